@@ -1,0 +1,48 @@
+# crane-hinf: derive, check, generate and run nonlinear H-infinity crane controllers.
+#
+#   make sim              set up .venv if needed, run the paper's experiments into out/
+#   make test             set up .venv if needed, run the test suite (incl. freshness check)
+#   make derive           regenerate generated/ from derive/ (commit the result)
+#   make check-generated  fail if generated/ is stale
+#   make lint             ruff
+#   make bench            timing benchmark of the control-step paths
+#   make c-lib            static and shared C library in build/
+#   make c-example        build and run the C closed-loop example
+#   make clean            remove build products (keeps .venv)
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+export PYTHONHASHSEED := 0
+
+.PHONY: sim test derive check-generated lint bench c-lib c-example clean venv
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+sim: $(STAMP)
+	$(PY) -m crane_ctrl.sim --out out
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+derive: $(STAMP)
+	$(PY) -m derive --out generated
+
+check-generated: $(STAMP)
+	$(PY) -m derive.check_generated
+
+lint: $(STAMP)
+	$(PY) -m ruff check crane_ctrl derive tests
+
+bench: $(STAMP)
+	$(PY) -m crane_ctrl.bench --json out/bench.json
+
+clean:
+	rm -rf build out dist *.egg-info .pytest_cache

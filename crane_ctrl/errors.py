@@ -1,0 +1,42 @@
+"""The project's exception hierarchy (all subclass ValueError or LinAlgError)."""
+
+from numpy.linalg import LinAlgError
+
+
+class CraneError(ValueError):
+    """Base class for the project's user-facing errors."""
+
+
+class GeneratedModelError(CraneError):
+    """The generated model files are missing or cannot be loaded."""
+
+
+class RiccatiError(LinAlgError, CraneError):
+    """The H-infinity Riccati equation has no valid stabilising solution.
+
+    Attributes: ``rho`` (the attenuation level tried), ``condition`` (the
+    check that failed) and ``min_rho`` (the smallest feasible rho, if known).
+    """
+
+    def __init__(self, message, *, rho=None, condition=None, min_rho=None):
+        super().__init__(message)
+        self.rho = rho
+        self.condition = condition
+        self.min_rho = min_rho
+
+
+class FilterError(LinAlgError, CraneError):
+    """The H-infinity Kalman filter's positivity condition failed."""
+
+    def __init__(self, message, *, theta_bar=None, step=None):
+        super().__init__(message)
+        self.theta_bar = theta_bar
+        self.step = step
+
+
+class WorkspaceError(CraneError):
+    """A setpoint or trajectory leaves the cable-feasible workspace."""
+
+
+class ConfigError(CraneError):
+    """A configuration file or option is invalid."""
