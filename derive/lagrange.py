@@ -13,7 +13,22 @@ from functools import lru_cache
 import sympy as sp
 
 from .symbols import (
-    L3, QDD, STATE, INPUT, M, g, m, q_t, t, th_t, to_state, x2, x4, x6, xR_t, yR_t,
+    INPUT,
+    L3,
+    QDD,
+    STATE,
+    M,
+    g,
+    m,
+    q_t,
+    t,
+    th_t,
+    to_state,
+    x2,
+    x4,
+    x6,
+    xR_t,
+    yR_t,
 )
 
 

@@ -30,7 +30,7 @@ PARAMS = sp.Matrix(P)
 def to_state(expr):
     """Replace q(t), qdot(t), qddot(t) by x1..x6 and xdd, ydd, thdd."""
     subs = {}
-    for q, pos, vel, acc in zip(q_t, (x1, x3, x5), (x2, x4, x6), QDD):
+    for q, vel, acc in zip(q_t, (x2, x4, x6), QDD):
         subs[q.diff(t, 2)] = acc
         subs[q.diff(t)] = vel
     # Derivatives first (dict order), then the coordinates themselves.

@@ -1,0 +1,280 @@
+"""The closed loop of Sections 3-4: linearise every sample, solve Eq 49, act.
+
+At every sample k (period Ts):
+  1. measure x1, x3, x5 and update the H-infinity Kalman filter (Eq 70), or
+     take the true state (``state_source="true"``);
+  2. linearise the controller's model at (x*, u*) = (xhat(k), u(k-1)) (Eq 33-34);
+  3. solve the H-infinity Riccati equation (Eq 49), K = (1/r) B'P;
+  4. u(k) = u_ff(k) - K (xhat(k) - x_d(k))   (Eq 48 plus feedforward);
+  5. hold u(k) over the sample on the nonlinear plant, predict the filter (Eq 71).
+
+Feedforward ``model`` (default) is the reference's input on the controller's
+model (gravity (M+m) g at rest; the flat input along a transfer); ``none`` is
+the paper's u = -K e as printed, which leaves the steady-state error that
+gravity implies.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import model
+from .errors import CraneError, RiccatiError
+from .hinf import solve_hinf_are, validate_problem
+from .model import NX, Params, as_vector
+from .plant import Plant
+
+FEEDFORWARD = ("model", "none")
+STATE_SOURCES = ("estimate", "true")
+RICCATI_POLICIES = ("raise", "hold")
+
+# Default tuning (see README "Tuning"): position errors weighted most, the
+# swing angle enough to damp it, velocities lightly.
+DEFAULT_Q_DIAG = (20.0, 1.0, 20.0, 1.0, 5.0, 0.5)
+DEFAULT_R = 0.05
+DEFAULT_RHO = 4.0
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """Riccati weights: Q (6x6 PSD), r > 0, rho > 0, L (6xk, default identity)."""
+
+    Q: np.ndarray = field(default_factory=lambda: np.diag(DEFAULT_Q_DIAG))
+    r: float = DEFAULT_R
+    rho: float = DEFAULT_RHO
+    L: np.ndarray = field(default_factory=lambda: np.eye(NX))
+
+    def __post_init__(self):
+        A = np.zeros((NX, NX))
+        B = np.zeros((NX, 2))
+        _, _, Q, r, rho, L = validate_problem(A, B, self.Q, self.r, self.rho, self.L)
+        object.__setattr__(self, "Q", Q)
+        object.__setattr__(self, "r", r)
+        object.__setattr__(self, "rho", rho)
+        object.__setattr__(self, "L", L)
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Run settings. ``riccati_policy``: on a sample with no valid Riccati
+    solution, ``raise`` or ``hold`` the last valid gain (counted, reported)."""
+
+    Ts: float = 0.01
+    duration: float = 10.0
+    substeps: int = 10
+    feedforward: str = "model"
+    state_source: str = "estimate"
+    riccati_policy: str = "raise"
+    warm_start: bool = True
+
+    def __post_init__(self):
+        for name, allowed in (("feedforward", FEEDFORWARD), ("state_source", STATE_SOURCES),
+                              ("riccati_policy", RICCATI_POLICIES)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}; got {getattr(self, name)!r}")
+        for name in ("Ts", "duration"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite positive number; got {v!r}")
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ValueError(f"substeps must be a positive integer; got {self.substeps!r}")
+
+    @property
+    def n_samples(self) -> int:
+        return int(round(self.duration / self.Ts))
+
+
+@dataclass
+class RunResult:
+    """Time series at the sample instants t_k = k Ts, k = 0..N-1.
+
+    x: true state, x_hat: what the controller used, x_d / u_ff: reference and
+    feedforward, u: applied input (held over [t_k, t_k+1)), K_norm: gain norm.
+    ``riccati_failures``: list of {k, t, message} samples where the gain was held.
+    """
+
+    name: str
+    t: np.ndarray
+    x: np.ndarray
+    x_hat: np.ndarray
+    x_d: np.ndarray
+    u: np.ndarray
+    u_ff: np.ndarray
+    K_norm: np.ndarray
+    x_final: np.ndarray
+    riccati_failures: list
+    filter_fallbacks: list
+    solver_stats: dict
+    step_times: np.ndarray
+    settings: dict
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.x - self.x_d
+
+
+def reference_at(reference, t):
+    x_d, u_d = reference.at(t)
+    return as_vector(x_d, NX, "x_d"), as_vector(u_d, 2, "u_d")
+
+
+class HinfController:
+    """The paper's controller, one sample at a time (the Python reference path).
+
+    ``step(x_hat, u_prev, x_d, u_ff, k)`` linearises the controller's model at
+    (x_hat, u_prev), solves Eq 49 (warm-started from the last P when
+    ``warm_start``), and returns u = u_ff - K (x_hat - x_d). Other controllers
+    (the C backend, the baselines) implement the same method.
+    """
+
+    name = "hinf"
+
+    def __init__(self, params: Params, tuning: Tuning, *, policy: str = "raise",
+                 warm_start: bool = True, rho_schedule=None):
+        if policy not in RICCATI_POLICIES:
+            raise ValueError(f"policy must be one of {RICCATI_POLICIES}; got {policy!r}")
+        self.p = params.vector()
+        self.tuning = tuning
+        self.policy = policy
+        self.warm_start = warm_start
+        self.rho_schedule = rho_schedule
+        self.K = None
+        self.P = None
+        self.failures = []
+        self.stats = {}
+
+    def step(self, x_hat, u_prev, x_d, u_ff, k: int, t: float = 0.0) -> np.ndarray:
+        tun = self.tuning
+        A, B = model.linearize(x_hat, u_prev, self.p)  # (x*, u*) = (xhat(k), u(k-1))
+        rho = tun.rho if self.rho_schedule is None else self.rho_schedule(k)
+        try:
+            res = solve_hinf_are(A, B, tun.Q, r=tun.r, rho=rho, L=tun.L,
+                                 P_warm=self.P if self.warm_start else None,
+                                 explain=self.policy == "raise", stats=self.stats)
+            self.K, self.P = res.K, res.P
+        except RiccatiError as exc:
+            if self.policy == "raise" or self.K is None:
+                raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
+                                   condition=exc.condition, min_rho=exc.min_rho) from None
+            self.failures.append({"k": k, "t": float(t), "message": str(exc)})
+        return u_ff - self.K @ (x_hat - x_d)
+
+
+def run_loop(reference, x0, *, params: Params, plant_params: Params | None = None,
+             tuning: Tuning | None = None, config: LoopConfig | None = None,
+             filter_settings=None, seed: int = 0, name: str = "run",
+             rho_schedule=None, controller=None) -> RunResult:
+    """One closed-loop run on the nonlinear plant.
+
+    Parameters
+    ----------
+    reference : object with ``at(t) -> (x_d (6,), u_d (2,))``
+    x0 : (6,) true initial state (the filter starts from it, velocities 0)
+    params : the controller's model;  plant_params : the true crane (default params)
+    controller : object with ``step(x_hat, u_prev, x_d, u_ff, k, t) -> u`` and
+        ``failures`` / ``stats``; default the H-infinity ``HinfController``.
+    rho_schedule : optional callable k -> rho (tests force infeasible rho mid-run)
+    """
+    tuning = tuning or Tuning()
+    config = config or LoopConfig()
+    plant_params = plant_params or params
+    x = as_vector(x0, NX, "x0").copy()
+    plant = Plant(plant_params, Ts=config.Ts, substeps=config.substeps)
+    N = config.n_samples
+    rng = np.random.default_rng(seed)
+    if controller is None:
+        controller = HinfController(params, tuning, policy=config.riccati_policy,
+                                    warm_start=config.warm_start, rho_schedule=rho_schedule)
+
+    filt = None
+    if config.state_source == "estimate":
+        from .hkf import FilterSettings, HInfKalmanFilter, measure
+        filter_settings = filter_settings or FilterSettings()
+        x0_hat = x.copy()
+        x0_hat[[1, 3, 5]] = 0.0  # velocities are not measured
+        filt = HInfKalmanFilter(params, x0_hat, settings=filter_settings, Ts=config.Ts,
+                                on_failure=config.riccati_policy)
+
+    T = np.arange(N) * config.Ts
+    X = np.empty((N, NX))
+    XH = np.empty((N, NX))
+    XD = np.empty((N, NX))
+    U = np.empty((N, 2))
+    UFF = np.empty((N, 2))
+    KN = np.full(N, np.nan)
+    step_times = np.empty(N)
+    _, u_d0 = reference_at(reference, 0.0)
+    u_prev = u_d0 if config.feedforward == "model" else np.zeros(2)
+
+    for k in range(N):
+        t = T[k]
+        tic = time.perf_counter()
+        if filt is not None:
+            y = measure(x, rng, filt.settings.meas_noise_std)
+            x_hat = filt.update(y, k)
+        else:
+            x_hat = x.copy()
+        x_d, u_d = reference_at(reference, t)
+        u_ff = u_d if config.feedforward == "model" else np.zeros(2)
+        u = np.asarray(controller.step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)
+        if u.shape != (2,) or not np.all(np.isfinite(u)):
+            raise CraneError(f"sample k={k} (t={t:.2f} s): non-finite input {u.tolist()} "
+                             f"from x_hat={x_hat.tolist()}")
+        step_times[k] = time.perf_counter() - tic
+
+        X[k], XH[k], XD[k], U[k], UFF[k] = x, x_hat, x_d, u, u_ff
+        if getattr(controller, "K", None) is not None:
+            KN[k] = np.linalg.norm(controller.K)
+        x = plant.step(x, u)
+        if filt is not None:
+            filt.predict(u)
+        u_prev = u
+
+    return RunResult(
+        name=name, t=T, x=X, x_hat=XH, x_d=XD, u=U, u_ff=UFF, K_norm=KN, x_final=x,
+        riccati_failures=list(getattr(controller, "failures", [])),
+        filter_fallbacks=list(getattr(filt, "fallback_steps", [])) if filt else [],
+        solver_stats=dict(getattr(controller, "stats", {})), step_times=step_times,
+        settings={"controller": getattr(controller, "name", type(controller).__name__),
+                  "Ts": config.Ts, "duration": config.duration,
+                  "feedforward": config.feedforward, "state_source": config.state_source,
+                  "riccati_policy": config.riccati_policy, "r": tuning.r, "rho": tuning.rho,
+                  "Q_diag": np.diag(tuning.Q).tolist(), "seed": seed,
+                  "params": params.vector().tolist(),
+                  "plant_params": plant_params.vector().tolist()},
+    )
+
+
+def rmse(result: RunResult) -> np.ndarray:
+    """RMSE of each state against its reference over the run (Table I)."""
+    return np.sqrt(np.mean(result.error**2, axis=0))
+
+
+# Absolute floors of the convergence band: 1 mm, 1 mm/s, 1 mrad, 1 mrad/s.
+BAND_FLOOR = np.array([1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3])
+BAND_FRACTION = 0.02
+
+
+def convergence_times(t, error) -> np.ndarray:
+    """Per state: the time of the last entry into the 2 % band, and nan if the
+    error is still outside it at the end of the run.
+
+    The band half-width is 2 % of the largest |error| of that state during the
+    run (for a position step: 2 % of the step), floored at 1 mm / 1 mm/s /
+    1 mrad / 1 mrad/s so that states that barely move count as converged.
+    """
+    t = np.asarray(t)
+    err = np.abs(np.asarray(error))
+    band = np.maximum(BAND_FRACTION * err.max(axis=0), BAND_FLOOR)
+    out = np.empty(err.shape[1])
+    for i in range(err.shape[1]):
+        outside = np.nonzero(err[:, i] > band[i])[0]
+        if outside.size == 0:
+            out[i] = t[0]
+        elif outside[-1] == len(t) - 1:
+            out[i] = np.nan
+        else:
+            out[i] = t[outside[-1] + 1]
+    return out
