@@ -20,8 +20,9 @@ export PYTHONHASHSEED := 0
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[dev]"
+	$(PY) -m pip install --quiet --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
+	$(PY) -m pip install --quiet -e ".[dev]" 2>&1 | grep -vE "^WARNING: Location|BuildBackendWarning" || true
+	$(PY) -c "import crane_ctrl, casadi, scipy, sympy, pytest"
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -43,6 +44,12 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m crane_ctrl.bench --json out/bench.json
+
+c-lib: $(STAMP)
+	$(MAKE) -C csrc lib
+
+c-example: $(STAMP)
+	$(MAKE) -C csrc example
 
 clean:
 	rm -rf build out dist *.egg-info .pytest_cache
