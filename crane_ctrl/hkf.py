@@ -1,0 +1,500 @@
+"""H-infinity Kalman filter for the crane (paper Section 5.2, Eqs 70-71).
+
+Only ``x1 = x_R``, ``x3 = y_R`` and ``x5 = theta`` are measured (``C_MEAS``);
+the velocities ``x2, x4, x6`` are estimated.
+
+The recursion, with ``P^-`` the predicted covariance and ``C`` = ``C_MEAS``::
+
+    measurement update (Eq 70)
+        D(k)    = [I - theta_bar W P^-(k) + C' R^-1 C P^-(k)]^-1
+        K(k)    = P^-(k) D(k) C' R^-1
+        xhat(k) = xhat^-(k) + K(k) [y(k) - C xhat^-(k)]
+    time update (Eq 71, corrected, see below)
+        xhat^-(k+1) = Phi_Ts(xhat(k), u(k))          (nonlinear model over Ts)
+        P^-(k+1)    = A_d(k) P^-(k) D(k) A_d(k)' + Q
+
+valid while ``P^-(k)^-1 - theta_bar W + C' R^-1 C`` is positive definite
+(checked at every step by Cholesky). ``P^-(k) D(k)`` equals
+``(P^-(k)^-1 - theta_bar W + C' R^-1 C)^-1``, the (inflated) posterior
+covariance, exposed as ``P`` after ``update``. With ``theta_bar = 0`` it is the
+standard Kalman posterior ``(P^-^-1 + C'R^-1 C)^-1`` and the filter is exactly
+an extended Kalman filter.
+
+Corrections to the printed Eq 71
+--------------------------------
+1. The paper prints ``xhat^-(k+1) = A(k) x(k) + B(k) u(k)`` with the *true*
+   state ``x(k)``, which the filter does not have; the *estimate* ``xhat(k)``
+   is propagated.
+2. ``A(k) x + B(k) u`` of the Jacobians drops the affine term of the
+   linearisation (``f(x*) + g(x*) u* - A x* - B u*``), so the estimate is
+   instead propagated with the nonlinear model: ``substeps`` RK4 steps of the
+   generated ``rk4_step(x, u, p, h)``, ``h = Ts / substeps``, with ``u(k)``
+   held over ``[k Ts, (k+1) Ts]`` (zero-order hold).
+3. The covariance uses the discretised per-sample linearisation
+   ``A_d(k) = expm(A Ts)``, with ``A`` the continuous Jacobian of
+   ``f(x) + g(x) u`` from ``model.linearize(xhat(k), u(k), p)`` (Eq 33).
+   ``expm`` is evaluated inside the same CasADi graph as the RK4 step, as a
+   degree-10 Taylor polynomial with 4 squarings (error ~1e-16 relative for
+   ``||A Ts||_1 <= 2``; the crane at rest has 0.5); above that bound
+   ``scipy.linalg.expm`` is used. See ``_propagator``. Cost: about 120 us per
+   update + predict, 0.12-0.14 s per 1000 samples.
+
+Numerics: with ``P^- = L L'`` (Cholesky) the condition is equivalent to
+``S = I + L' (C'R^-1 C - theta_bar W) L`` being positive definite, and the
+posterior is ``P = L S^-1 L' = G G'`` with ``G = L Lc^-T``, ``S = Lc Lc'``.
+This never inverts ``P^-`` (whose entries get as small as ``1e-7``) and keeps
+``P`` symmetric positive semidefinite by construction; both covariances are
+symmetrised after every update anyway.
+
+Defaults (``FilterSettings``) and why
+-------------------------------------
+- ``meas_noise_std = (1e-3 m, 1e-3 m, 1e-3 rad)``: a good encoder/winch
+  measurement; ``Rf = None`` gives ``diag(max(std, 1e-6)^2)``, i.e. the filter
+  believes the simulated noise (the floor keeps ``R^-1`` finite for zero noise).
+- ``Qf = None``: a white-acceleration model on each of the three degrees of
+  freedom with intensity ``q_accel = 1e-2`` (m/s^2)^2 s (rad^2/s^3 for theta),
+  discretised exactly for a double integrator:
+  ``q [[Ts^3/3, Ts^2/2], [Ts^2/2, Ts]]`` per (position, velocity) pair. For a
+  double integrator with measurement density ``r_c = std^2 Ts`` this gives a
+  filter bandwidth ``(q / r_c)^(1/4)`` = 32 rad/s at the defaults: five times
+  the pendulum frequency ``sqrt((M+m) g / (M L3))`` = 6.3 rad/s (so the swing is
+  tracked) and ten times below Nyquist (314 rad/s), with a steady velocity
+  noise of about ``sqrt(sqrt(2) q^(3/4) r_c^(1/4))`` = 0.02 m/s.
+- ``P0 = diag(0.1^2, 0.5^2, 0.1^2, 0.5^2, 0.1^2, 0.5^2)``: a loose prior
+  (10 cm / 0.1 rad, 0.5 m/s / 0.5 rad/s); the first measurements dominate it.
+- ``theta_bar = 0.5`` with ``W = I``: the condition's smallest eigenvalue is
+  about ``1 / max prior variance`` (4 at ``P0``, a few hundred in steady
+  state), so 0.5 is admissible from step 0 and robustifies the velocity
+  estimates mildly; ``theta_bar = 0`` is the EKF.
+- ``substeps = 4``: RK4 with ``h = 2.5 ms``, far below the 160 ms pendulum
+  period scale, matching the plant's integration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.linalg import expm, lapack
+
+from . import model
+from .errors import FilterError
+from .model import NP, NU, NX, Params, as_vector
+
+__all__ = ["C_MEAS", "FilterSettings", "HInfKalmanFilter", "measure", "estimation_rmse"]
+
+NY = 3
+#: Measurement matrix: y = [x1, x3, x5] = [x_R, y_R, theta].
+C_MEAS = np.zeros((NY, NX))
+C_MEAS[0, 0] = C_MEAS[1, 2] = C_MEAS[2, 4] = 1.0
+C_MEAS.setflags(write=False)
+
+#: Smallest standard deviation used to build the default ``Rf`` (keeps R^-1 finite).
+R_FLOOR_STD = 1e-6
+
+
+def _as_matrix(value, shape, name, *, kind=None):
+    """Validate a finite float matrix of ``shape``; ``kind`` 'pd' or 'psd' checks symmetry too."""
+    arr = np.array(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}; got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite; got {arr.tolist()}")
+    if kind is not None:
+        scale = max(np.linalg.norm(arr, 2), np.finfo(float).tiny)
+        asym = np.linalg.norm(arr - arr.T, 2)
+        if asym > 1e-10 * scale:
+            raise ValueError(f"{name} must be symmetric; |{name} - {name}'| = {asym:.3g} "
+                             f"(|{name}| = {scale:.3g})")
+        arr = 0.5 * (arr + arr.T)
+        eig_min = float(np.linalg.eigvalsh(arr)[0])
+        if kind == "pd" and eig_min <= 0:
+            raise ValueError(f"{name} must be positive definite; smallest eigenvalue {eig_min:.3g}")
+        if kind == "psd" and eig_min < -1e-12 * scale:
+            raise ValueError(f"{name} must be positive semidefinite; "
+                             f"smallest eigenvalue {eig_min:.3g}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _default_p0():
+    return np.diag([0.1**2, 0.5**2, 0.1**2, 0.5**2, 0.1**2, 0.5**2])
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    """Tuning of the H-infinity Kalman filter (validated on construction).
+
+    Parameters
+    ----------
+    theta_bar : float, default 0.5
+        H-infinity level of Eq 70, >= 0; 0 gives the extended Kalman filter.
+    W : (6, 6) array_like or None, default None
+        Symmetric positive semidefinite weight W(k) (constant); None -> identity.
+    Qf : (6, 6) array_like or None, default None
+        Process covariance Q (symmetric positive definite); None -> the
+        white-acceleration model of intensity ``q_accel`` for the filter's Ts
+        (see :meth:`process_covariance`).
+    Rf : (3, 3) array_like or None, default None
+        Measurement covariance R (symmetric positive definite); None ->
+        ``diag(max(meas_noise_std, R_FLOOR_STD)^2)``.
+    P0 : (6, 6) array_like, default diag(0.1^2, 0.5^2, 0.1^2, 0.5^2, 0.1^2, 0.5^2)
+        Initial (prior) covariance P^-(0), symmetric positive definite.
+    meas_noise_std : (3,) array_like, default (1e-3, 1e-3, 1e-3)
+        Standard deviations (m, m, rad) of the Gaussian noise on x1, x3, x5
+        used by :func:`measure`; zeros allowed, negatives rejected.
+    substeps : int, default 4
+        RK4 substeps per sample for the nonlinear propagation of the estimate.
+    q_accel : float, default 1e-2
+        Intensity of the white-acceleration model behind the default Qf, > 0.
+
+    Raises
+    ------
+    ValueError
+        Naming the field, for a wrong shape, non-finite value, asymmetric or
+        indefinite covariance, negative noise level, or bad scalar.
+    """
+
+    theta_bar: float = 0.5
+    W: np.ndarray | None = None
+    Qf: np.ndarray | None = None
+    Rf: np.ndarray | None = None
+    P0: np.ndarray = field(default_factory=_default_p0)
+    meas_noise_std: np.ndarray = (1e-3, 1e-3, 1e-3)
+    substeps: int = 4
+    q_accel: float = 1e-2
+
+    def __post_init__(self):
+        def put(name, value):
+            object.__setattr__(self, name, value)
+
+        try:
+            theta = float(self.theta_bar)
+        except (TypeError, ValueError):
+            raise ValueError(f"theta_bar must be a number; got {self.theta_bar!r}") from None
+        if not (np.isfinite(theta) and theta >= 0):
+            raise ValueError(f"theta_bar must be finite and >= 0; got {self.theta_bar!r}")
+        put("theta_bar", theta)
+        put("W", _as_matrix(np.eye(NX) if self.W is None else self.W, (NX, NX), "W",
+                            kind="psd"))
+        if self.Qf is not None:
+            put("Qf", _as_matrix(self.Qf, (NX, NX), "Qf", kind="pd"))
+        std = np.array(as_vector(self.meas_noise_std, NY, "meas_noise_std"))
+        if np.any(std < 0):
+            raise ValueError(f"meas_noise_std must be >= 0; got {std.tolist()}")
+        std.setflags(write=False)
+        put("meas_noise_std", std)
+        if self.Rf is not None:
+            put("Rf", _as_matrix(self.Rf, (NY, NY), "Rf", kind="pd"))
+        put("P0", _as_matrix(self.P0, (NX, NX), "P0", kind="pd"))
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) \
+                or self.substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1; got {self.substeps!r}")
+        put("substeps", int(self.substeps))
+        try:
+            q = float(self.q_accel)
+        except (TypeError, ValueError):
+            raise ValueError(f"q_accel must be a number; got {self.q_accel!r}") from None
+        if not (np.isfinite(q) and q > 0):
+            raise ValueError(f"q_accel must be finite and > 0; got {self.q_accel!r}")
+        put("q_accel", q)
+
+    def process_covariance(self, Ts: float) -> np.ndarray:
+        """Q (6, 6): ``Qf`` if given, else the white-acceleration model for ``Ts``.
+
+        Each (position, velocity) pair gets ``q [[Ts^3/3, Ts^2/2], [Ts^2/2, Ts]]``,
+        the exact covariance of a double integrator driven over ``Ts`` by white
+        acceleration of intensity ``q = q_accel``.
+        """
+        if self.Qf is not None:
+            return np.array(self.Qf)
+        block = self.q_accel * np.array([[Ts**3 / 3, Ts**2 / 2], [Ts**2 / 2, Ts]])
+        return np.kron(np.eye(3), block)
+
+    def measurement_covariance(self) -> np.ndarray:
+        """R (3, 3): ``Rf`` if given, else ``diag(max(meas_noise_std, R_FLOOR_STD)^2)``."""
+        if self.Rf is not None:
+            return np.array(self.Rf)
+        return np.diag(np.maximum(self.meas_noise_std, R_FLOOR_STD) ** 2)
+
+
+#: Taylor order and squarings of the in-graph matrix exponential (see _propagator).
+EXPM_ORDER, EXPM_SQUARINGS = 10, 4
+#: Above this ||A Ts||_1 the filter uses scipy.linalg.expm instead.
+EXPM_TAYLOR_MAX = 2.0
+
+
+@lru_cache(maxsize=None)
+def _propagator(substeps: int) -> ca.Function:
+    """CasADi Function (x, u, p, Ts) -> (x_next, A_d, A, norm1): ``substeps`` RK4
+    steps of the generated ``rk4_step`` over Ts, the continuous Jacobian A at
+    (x, u), ``A_d ~= expm(A Ts)`` and ``||A Ts||_1``.
+
+    ``A_d`` is a degree-``EXPM_ORDER`` Taylor polynomial of ``expm(A Ts / 2^s)``
+    squared ``s = EXPM_SQUARINGS`` times. For ``||A Ts||_1 <= EXPM_TAYLOR_MAX``
+    (= 2; the nominal crane at rest has 0.5) the truncation error is below
+    ``2^s (1/8)^11 / 11! e^(1/8)`` ~ 1e-16 relative, i.e. round-off; beyond it
+    the caller uses ``scipy.linalg.expm``. This saves scipy's ~50-70 us per call.
+
+    One call instead of ``substeps + 1``, evaluated through a CasADi
+    ``FunctionBuffer`` on preallocated NumPy arrays, keeps the Python overhead
+    per sample at a few microseconds (a plain call converting NumPy arrays costs
+    about 100 us).
+    """
+    x = ca.SX.sym("x", NX)
+    u = ca.SX.sym("u", NU)
+    p = ca.SX.sym("p", NP)
+    Ts = ca.SX.sym("Ts")
+    step = model.function("rk4_step")
+    h = Ts / substeps
+    xn = x
+    for _ in range(substeps):
+        xn = step(xn, u, p, h)
+    A, _B = model.function("linearize")(x, u, p)
+    At = A * Ts
+    norm1 = ca.mmax(ca.sum1(ca.fabs(At)))
+    Bs = At / 2**EXPM_SQUARINGS
+    eye = ca.SX.eye(NX)
+    Ad = eye
+    for j in range(EXPM_ORDER, 0, -1):  # Horner: I + B/j (I + B/(j+1) (...))
+        Ad = eye + ca.mtimes(Bs, Ad) / j
+    for _ in range(EXPM_SQUARINGS):
+        Ad = ca.mtimes(Ad, Ad)
+    return ca.Function("hkf_propagate", [x, u, p, Ts], [xn, Ad, A, norm1],
+                       ["x", "u", "p", "Ts"], ["x_next", "A_d", "A", "norm1"])
+
+
+class HInfKalmanFilter:
+    """H-infinity Kalman filter of Eqs 70-71 measuring x1, x3, x5.
+
+    Parameters
+    ----------
+    params : Params or (4,) array_like
+        The filter's model parameters p = [M, m, L3, g].
+    x0_hat : (6,) array_like
+        Initial (prior) estimate xhat^-(0).
+    settings : FilterSettings, optional
+        Tuning; defaults documented on :class:`FilterSettings`.
+    Ts : float, default 0.01
+        Sampling period (s), > 0.
+    on_failure : {"raise", "hold"}, default "raise"
+        What to do when the positivity condition fails at a step: raise
+        :class:`~crane_ctrl.errors.FilterError`, or use theta_bar = 0 for that
+        step and record the step index in ``fallback_steps``.
+
+    Attributes
+    ----------
+    x_hat : (6,) ndarray
+        Current estimate: corrected after :meth:`update`, predicted after :meth:`predict`.
+    P : (6, 6) ndarray
+        Current covariance: posterior ``P^- D`` after update, ``P^-`` after predict.
+    fallback_steps : list of int
+        Steps where theta_bar = 0 was used (``on_failure="hold"``).
+
+    Notes
+    -----
+    Call order per sample: ``xhat = f.update(y, k)`` then ``f.predict(u)``.
+    """
+
+    def __init__(self, params, x0_hat, settings: FilterSettings | None = None, Ts: float = 0.01,
+                 on_failure: str = "raise"):
+        if isinstance(params, Params):
+            self._p = params.vector()
+        else:
+            self._p = as_vector(params, NP, "params")
+            if np.any(self._p <= 0):
+                raise ValueError(f"params must be positive; got {self._p.tolist()}")
+        if settings is None:
+            settings = FilterSettings()
+        if not isinstance(settings, FilterSettings):
+            raise ValueError(f"settings must be a FilterSettings; got {type(settings).__name__}")
+        try:
+            Ts_f = float(Ts)
+        except (TypeError, ValueError):
+            raise ValueError(f"Ts must be a number; got {Ts!r}") from None
+        if not (np.isfinite(Ts_f) and Ts_f > 0):
+            raise ValueError(f"Ts must be finite and > 0; got {Ts!r}")
+        if on_failure not in ("raise", "hold"):
+            raise ValueError(f"on_failure must be 'raise' or 'hold'; got {on_failure!r}")
+        self.settings = settings
+        self.Ts = Ts_f
+        self.on_failure = on_failure
+        self.x_hat = np.array(as_vector(x0_hat, NX, "x0_hat"))
+        self.P = np.array(settings.P0)
+        self.fallback_steps: list[int] = []
+        self._Q = settings.process_covariance(Ts_f)
+        R = settings.measurement_covariance()
+        self._R = R
+        # C' R^-1 C (Eq 70), constant; R^-1 C'... computed once.
+        Rinv = np.linalg.inv(R)
+        self._CtRinv = C_MEAS.T @ Rinv
+        self._CtRinvC = self._CtRinv @ C_MEAS
+        self._M_theta = self._CtRinvC - settings.theta_bar * settings.W
+        self._make_buffers()
+
+    def _make_buffers(self):
+        # Preallocated in/out arrays bound to a CasADi FunctionBuffer (see _propagator).
+        self._buf_in = [np.zeros(NX), np.zeros(NU), np.array(self._p, dtype=float),
+                        np.array([self.Ts])]
+        self._buf_out = [np.zeros(NX), np.zeros(NX * NX), np.zeros(NX * NX), np.zeros(1)]
+        buf, self._prop_eval = _propagator(self.settings.substeps).buffer()
+        for i, arr in enumerate(self._buf_in):
+            buf.set_arg(i, memoryview(arr))
+        for i, arr in enumerate(self._buf_out):
+            buf.set_res(i, memoryview(arr))
+        self._prop_buf = buf
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        for key in ("_buf_in", "_buf_out", "_prop_eval", "_prop_buf"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._make_buffers()
+
+    # -- measurement update, Eq 70 ------------------------------------------------
+    def update(self, y, k: int) -> np.ndarray:
+        """Measurement update (Eq 70) with y = [x1, x3, x5] + noise at step k.
+
+        Parameters
+        ----------
+        y : (3,) array_like
+            Measurement at step k.
+        k : int
+            Step index (used in error messages and ``fallback_steps``).
+
+        Returns
+        -------
+        (6,) ndarray
+            Corrected estimate xhat(k) (also stored as ``x_hat``; ``P`` becomes
+            the posterior ``P^-(k) D(k)``).
+
+        Raises
+        ------
+        FilterError
+            If ``P^-(k)^-1 - theta_bar W + C'R^-1 C`` is not positive definite
+            and ``on_failure="raise"``; ``.step`` and ``.theta_bar`` are set.
+        """
+        y = as_vector(y, NY, "y")
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise ValueError(f"k must be an integer step index; got {k!r}")
+        k = int(k)
+        # P^-(k) = L L' (LAPACK potrf; info > 0: not positive definite).
+        L, info = lapack.dpotrf(self.P, lower=1, clean=1)
+        if info != 0:
+            raise FilterError(f"predicted covariance P^-({k}) is not positive definite "
+                              f"(theta_bar = {self.settings.theta_bar})",
+                              theta_bar=self.settings.theta_bar, step=k)
+        # S = L' (P^-^-1 - theta W + C'R^-1 C) L; PD <=> the paper's condition (Eq 70).
+        S = L.T @ self._M_theta @ L
+        S = np.eye(NX) + 0.5 * (S + S.T)
+        Lc, info = lapack.dpotrf(S, lower=1, clean=1)
+        if info != 0:
+            if self.on_failure == "raise":
+                eig = float(np.linalg.eigvalsh(S)[0])
+                raise FilterError(
+                    f"H-infinity filter condition failed at step {k}: "
+                    f"P^-({k})^-1 - theta_bar W + C'R^-1 C is not positive definite for "
+                    f"theta_bar = {self.settings.theta_bar} (smallest eigenvalue of the "
+                    f"P^-({k})-scaled matrix {eig:.3g}); lower theta_bar or use "
+                    f"on_failure='hold'",
+                    theta_bar=self.settings.theta_bar, step=k)
+            self.fallback_steps.append(k)
+            S = L.T @ self._CtRinvC @ L  # theta_bar = 0: I + (PSD) is always PD
+            S = np.eye(NX) + 0.5 * (S + S.T)
+            Lc, info = lapack.dpotrf(S, lower=1, clean=1)
+        # P^- D = L S^-1 L' = G G', G = L Lc^-T (posterior covariance, Eq 70).
+        X, info = lapack.dtrtrs(Lc, L.T, lower=1)  # X = Lc^-1 L' = G'
+        P_post = X.T @ X
+        P_post = 0.5 * (P_post + P_post.T)
+        K = P_post @ self._CtRinv  # K = P^- D C' R^-1 (Eq 70)
+        innovation = y - C_MEAS @ self.x_hat
+        self.x_hat = self.x_hat + K @ innovation
+        self.P = P_post
+        return self.x_hat.copy()
+
+    # -- time update, Eq 71 (corrected) -------------------------------------------
+    def predict(self, u) -> None:
+        """Time update (Eq 71) with u held over [k Ts, (k+1) Ts].
+
+        The estimate is propagated by the nonlinear model (``substeps`` RK4
+        steps); ``P^-(k+1) = A_d P A_d' + Q`` with ``A_d = expm(A Ts)`` and A the
+        Jacobian at (xhat(k), u(k)).
+
+        Parameters
+        ----------
+        u : (2,) array_like
+            Input [F1, F2] (N) applied over the coming sample.
+        """
+        u = as_vector(u, NU, "u")
+        self._buf_in[0][:] = self.x_hat
+        self._buf_in[1][:] = u
+        self._prop_eval()
+        xn = self._buf_out[0].copy()
+        if not (np.isfinite(xn.sum()) and np.isfinite(self._buf_out[2].sum())):
+            raise FilterError(f"propagated estimate is not finite: {xn.tolist()} "
+                              f"(from x_hat = {self.x_hat.tolist()}, u = {u.tolist()})",
+                              theta_bar=self.settings.theta_bar)
+        # A_d(k) = expm(A Ts) (see the module docstring); CasADi is column-major.
+        if self._buf_out[3][0] <= EXPM_TAYLOR_MAX:
+            Ad = self._buf_out[1].reshape(NX, NX, order="F")
+        else:
+            Ad = expm(self._buf_out[2].reshape(NX, NX, order="F") * self.Ts)
+        Pn = Ad @ self.P @ Ad.T + self._Q
+        self.P = 0.5 * (Pn + Pn.T)
+        self.x_hat = xn
+
+    @property
+    def R(self) -> np.ndarray:
+        """Measurement covariance used by the filter (3, 3)."""
+        return self._R.copy()
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Process covariance used by the filter (6, 6)."""
+        return self._Q.copy()
+
+
+def measure(x_true, rng: np.random.Generator, std) -> np.ndarray:
+    """Noisy measurement y = [x1, x3, x5] + N(0, diag(std^2)), (3,).
+
+    Parameters
+    ----------
+    x_true : (6,) array_like
+        True state.
+    rng : numpy.random.Generator
+        Seeded generator, e.g. ``np.random.default_rng(seed)``; reproducible.
+    std : (3,) array_like
+        Noise standard deviations (m, m, rad), >= 0 (zeros give exact measurements).
+    """
+    x = as_vector(x_true, NX, "x_true")
+    std = as_vector(std, NY, "std")
+    if np.any(std < 0):
+        raise ValueError(f"std must be >= 0; got {std.tolist()}")
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
+    return C_MEAS @ x + std * rng.standard_normal(NY)
+
+
+def estimation_rmse(x_true, x_hat) -> np.ndarray:
+    """Per-state RMSE of the estimates (the paper's Table III), (6,).
+
+    Parameters
+    ----------
+    x_true, x_hat : (N, 6) array_like
+        True states and estimates, one row per sample, N >= 1.
+    """
+    xt = np.asarray(x_true, dtype=float)
+    xh = np.asarray(x_hat, dtype=float)
+    if xt.ndim != 2 or xt.shape[1] != NX or xt.shape[0] < 1:
+        raise ValueError(f"x_true must have shape (N, 6) with N >= 1; got {xt.shape}")
+    if xh.shape != xt.shape:
+        raise ValueError(f"x_hat must have the shape of x_true {xt.shape}; got {xh.shape}")
+    for name, arr in (("x_true", xt), ("x_hat", xh)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite")
+    return np.sqrt(np.mean((xt - xh) ** 2, axis=0))
