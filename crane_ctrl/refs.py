@@ -169,7 +169,7 @@ class Setpoint:
         return x_d, model.holding_input(x_d, self.params)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array fields: identity equality
 class FlatTransfer:
     """Rest-to-rest anti-sway transfer of the cart from ``start`` to ``end``.
 
@@ -234,7 +234,7 @@ class FlatTransfer:
         return flat_batch(self._jets(t), self.params)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array fields: identity equality
 class CartPolynomialTransfer:
     """NAIVE baseline (for comparison only): rest-to-rest polynomial in the cart position.
 
