@@ -1,0 +1,840 @@
+"""Robustness and tuning sweeps over closed-loop runs, serial or on Dask.
+
+``python -m crane_ctrl.sweep --config SWEEP.toml`` expands a sweep file into
+a deterministic list of runs (scenarios x grid points x Monte Carlo draws),
+runs each one with :func:`crane_ctrl.loop.run_loop`, and writes
+
+    OUT/results.csv    one row per run: inputs, metrics, success, error message
+    OUT/summary.md     success rate, percentiles, per-value tables
+    OUT/summary.json   the same numbers, machine-readable
+    OUT/plots/*.png    success / RMSE over two swept parameters (heat maps)
+
+Runs execute on a local Dask cluster sized to the machine by default,
+on an existing scheduler with ``--scheduler tcp://host:8786``, or serially
+in-process with ``--workers 0``. Every finished run is appended to
+``results.csv`` at once, keyed by ``run_id`` (a hash of the run's inputs), so
+an interrupted sweep restarted with the same command skips finished runs; the
+final CSV is rewritten in the deterministic run order.
+
+Sweep file (TOML)::
+
+    [sweep]                  # settings shared by all runs
+    scenarios = ["s1_right"] # names from crane_ctrl/data/scenarios.toml, or "all"
+    duration = 6.0           # s
+    state = "true"           # or "estimate" (H-infinity Kalman filter)
+    seed = 0                 # Monte Carlo draws and measurement noise
+    riccati_policy = "raise" # a Riccati failure is a failed run; "hold" keeps the gain
+    rho_factor = 2.0         # any sweepable key given here is fixed for all runs
+    [grid]                   # full factorial over these
+    plant_M_pct = [-50, 0, 100]
+    [montecarlo]             # n seeded random draws (shared by every grid point)
+    n = 10
+    plant_m_pct = { uniform = [-50, 100] }
+
+Sweepable keys: see ``KEYS`` (``python -m crane_ctrl.sweep --keys``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ConfigError
+
+STATE_NAMES = ("x_R", "xdot_R", "y_R", "ydot_R", "theta", "thetadot")
+MASS_NAMES = ("M", "m", "L3")
+
+
+def _num(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _positive(v):
+    return None if _num(v) and v > 0 else "a finite number > 0"
+
+
+def _nonneg(v):
+    return None if _num(v) and v >= 0 else "a finite number >= 0"
+
+
+def _pct(v):
+    return None if _num(v) and v > -100 else "a percentage > -100 (a mass or length must stay > 0)"
+
+
+def _seed(v):
+    ok = isinstance(v, int) and not isinstance(v, bool) and v >= 0
+    return None if ok else "an integer >= 0"
+
+
+def _qdiag(v):
+    ok = isinstance(v, list) and len(v) == 6 and all(_num(q) and q >= 0 for q in v)
+    return None if ok else "a list of 6 numbers >= 0 (the diagonal of Q)"
+
+
+# Sweepable key -> (check returning None or what was expected, description).
+KEYS = {
+    **{f"plant_{n}": (_positive, f"true crane's {n} (absolute, SI)") for n in MASS_NAMES},
+    **{f"plant_{n}_pct": (_pct, f"true crane's {n}, % off the controller's model")
+       for n in MASS_NAMES},
+    **{f"model_{n}": (_positive, f"controller's model {n} (absolute, SI; default nominal)")
+       for n in MASS_NAMES},
+    "Ts": (_positive, "sample period (s)"),
+    "r": (_positive, "input weight r of Eq 49"),
+    "rho": (_positive, "attenuation level rho (absolute)"),
+    "rho_factor": (_positive, "rho as a multiple of min_rho at the scenario's start"),
+    "Q_diag": (_qdiag, "diagonal of Q (6 numbers)"),
+    **{f"q{i + 1}": (_nonneg, f"Q[{i},{i}] ({STATE_NAMES[i]})") for i in range(6)},
+    "meas_noise_pos": (_nonneg, "measurement noise std on x_R, y_R (m); state='estimate'"),
+    "meas_noise_theta": (_nonneg, "measurement noise std on theta (rad); state='estimate'"),
+    "seed": (_seed, "noise seed of the run"),
+}
+EXCLUSIVE = [(f"plant_{n}", f"plant_{n}_pct") for n in MASS_NAMES] + [
+    ("rho", "rho_factor")] + [("Q_diag", f"q{i + 1}") for i in range(6)]
+NOISE_KEYS = ("meas_noise_pos", "meas_noise_theta")
+SWEEP_SETTINGS = {"scenarios", "duration", "state", "seed", "riccati_policy", "feedforward",
+                  "substeps", "plot"}
+DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
+
+# Columns every run produces (after run_id, index, scenario and the swept keys).
+RESOLVED = (["state", "duration", "seed", "riccati_policy"]
+            + [f"model_{n}" for n in MASS_NAMES] + [f"plant_{n}" for n in MASS_NAMES]
+            + ["Ts", "r", "rho", "min_rho"] + [f"q{i + 1}" for i in range(6)]
+            + list(NOISE_KEYS))
+METRICS = ([f"rmse_{s}" for s in STATE_NAMES] + ["rmse_pos"]
+           + [f"tconv_{s}" for s in STATE_NAMES]
+           + ["t_conv", "peak_swing", "effort", "riccati_failures", "tension_violations",
+              "slack_samples", "compute_time", "completed", "success", "error"])
+TIMING_COLUMNS = ("compute_time",)
+MIN_RHO_RTOL = 1e-5  # relative bracket of the min_rho bisection behind rho_factor  # wall-clock: differ between otherwise identical runs
+
+
+# --------------------------------------------------------------------------- config
+
+class SweepPlan:
+    """A validated sweep: shared settings, the run list and the CSV columns."""
+
+    def __init__(self, settings: dict, fixed: dict, grid: dict, mc: dict, mc_n: int,
+                 source: str):
+        self.settings, self.fixed, self.grid, self.mc, self.mc_n = settings, fixed, grid, mc, mc_n
+        self.source = source
+        self.swept = list(grid) + sorted(mc)
+        extra = [k for k in self.swept + sorted(fixed) if k not in RESOLVED and k != "Q_diag"]
+        self.columns = ["run_id", "index", "scenario"] + list(dict.fromkeys(extra)) \
+            + RESOLVED + METRICS
+        self.runs = self._expand()
+
+    def _draws(self) -> list[dict]:
+        if not self.mc:
+            return [{}]
+        rng = np.random.default_rng(self.settings["seed"])
+        out = []
+        for _ in range(self.mc_n):
+            draw = {}
+            for key in sorted(self.mc):
+                kind, args = self.mc[key]
+                if kind == "uniform":
+                    draw[key] = float(rng.uniform(args[0], args[1]))
+                elif kind == "normal":
+                    draw[key] = float(rng.normal(args[0], args[1]))
+                elif kind == "loguniform":
+                    draw[key] = float(np.exp(rng.uniform(np.log(args[0]), np.log(args[1]))))
+                else:  # choice
+                    draw[key] = args[int(rng.integers(len(args)))]
+            out.append(draw)
+        return out
+
+    def _expand(self) -> list[dict]:
+        s = self.settings
+        draws = self._draws()
+        points = [dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values())]
+        runs = []
+        for scenario in s["scenarios"]:
+            for point in points:
+                for j, draw in enumerate(draws):
+                    values = {**self.fixed, **point, **draw}
+                    seed = values.get("seed", s["seed"])
+                    if self.mc:  # each draw its own noise realisation, reproducibly
+                        seed = int(np.random.SeedSequence([seed, j]).generate_state(1)[0])
+                    values["seed"] = seed
+                    spec = {"scenario": scenario, "duration": s["duration"], "state": s["state"],
+                            "riccati_policy": s["riccati_policy"],
+                            "feedforward": s["feedforward"], "substeps": s["substeps"],
+                            "values": values}
+                    blob = json.dumps(spec, sort_keys=True, default=repr)
+                    spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
+                    spec["index"] = len(runs)
+                    spec["columns"] = self.columns
+                    runs.append(spec)
+        ids = [r["run_id"] for r in runs]
+        if len(set(ids)) != len(ids):
+            raise ConfigError(f"{self.source}: the sweep lists the same run more than once "
+                              "(duplicate grid values?)")
+        return runs
+
+
+def _check_value(key, value, where, source):
+    check, _ = KEYS[key]
+    expected = check(value)
+    if expected is not None:
+        raise ConfigError(f"{source}: {where}{key} must be {expected}; got {value!r}")
+
+
+def _check_keys(table: dict, allowed, where, source):
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{source}: unknown key {where}{key!r}; expected one of "
+                              f"{', '.join(sorted(allowed))}")
+
+
+def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
+    """Validate a parsed sweep file and expand it into runs.
+
+    Raises
+    ------
+    ConfigError
+        Naming the key, for an unknown key or table, an empty grid, a wrong
+        type, a mass/length percentage <= -100, an unknown scenario, or a
+        key given twice (fixed and swept, or an absolute value and a percentage).
+    """
+    _check_keys(data, {"sweep", "grid", "montecarlo"}, "", source)
+    for name in ("sweep", "grid", "montecarlo"):
+        if name in data and not isinstance(data[name], dict):
+            raise ConfigError(f"{source}: [{name}] must be a table")
+    raw = data.get("sweep", {})
+    _check_keys(raw, SWEEP_SETTINGS | set(KEYS), "sweep.", source)
+    from . import scenarios as scen  # noqa: PLC0415 (lazy: keeps --keys fast)
+
+    names = raw.get("scenarios", "all")
+    if names == "all":
+        names = list(scen.builtin_scenarios())
+    if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+        raise ConfigError(f"{source}: sweep.scenarios must be a non-empty list of scenario "
+                          f"names or \"all\"; got {names!r}")
+    try:
+        scen.get(names)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: sweep.scenarios: {exc}") from None
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{source}: sweep.scenarios lists a scenario twice: {names!r}")
+    settings = {"scenarios": names, "duration": raw.get("duration", 6.0),
+                "state": raw.get("state", "true"), "seed": raw.get("seed", 0),
+                "riccati_policy": raw.get("riccati_policy", "raise"),
+                "feedforward": raw.get("feedforward", "model"),
+                "substeps": raw.get("substeps", 10), "plot": raw.get("plot")}
+    if _positive(settings["duration"]):
+        raise ConfigError(f"{source}: sweep.duration must be a finite number > 0 (s); "
+                          f"got {settings['duration']!r}")
+    if settings["state"] not in ("true", "estimate"):
+        raise ConfigError(f"{source}: sweep.state must be \"true\" or \"estimate\"; "
+                          f"got {settings['state']!r}")
+    if settings["state"] == "estimate":
+        try:
+            from . import hkf  # noqa: F401, PLC0415
+        except ImportError as exc:
+            raise ConfigError(f"{source}: sweep.state = \"estimate\" needs crane_ctrl.hkf "
+                              f"({exc})") from None
+    if _seed(settings["seed"]):
+        raise ConfigError(f"{source}: sweep.seed must be an integer >= 0; "
+                          f"got {settings['seed']!r}")
+    for key, allowed in (("riccati_policy", ("raise", "hold")),
+                         ("feedforward", ("model", "none"))):
+        if settings[key] not in allowed:
+            raise ConfigError(f"{source}: sweep.{key} must be one of {allowed}; "
+                              f"got {settings[key]!r}")
+    sub = settings["substeps"]
+    if not (isinstance(sub, int) and not isinstance(sub, bool) and sub >= 1):
+        raise ConfigError(f"{source}: sweep.substeps must be an integer >= 1; got {sub!r}")
+
+    fixed = {k: v for k, v in raw.items() if k in KEYS}
+    for key, value in fixed.items():
+        _check_value(key, value, "sweep.", source)
+
+    grid = {}
+    if "grid" in data:
+        if not data["grid"]:
+            raise ConfigError(f"{source}: [grid] is empty; give at least one key with a list "
+                              "of values (or drop the table)")
+        _check_keys(data["grid"], set(KEYS), "grid.", source)
+        for key, values in data["grid"].items():
+            if not isinstance(values, list) or not values:
+                raise ConfigError(f"{source}: grid.{key} must be a non-empty list of values; "
+                                  f"got {values!r}")
+            for v in values:
+                _check_value(key, v, "grid.", source)
+            grid[key] = values
+
+    mc, mc_n = {}, 0
+    if "montecarlo" in data:
+        table = dict(data["montecarlo"])
+        if "n" not in table:
+            raise ConfigError(f"{source}: montecarlo.n (number of draws) is missing")
+        mc_n = table.pop("n")
+        if not (isinstance(mc_n, int) and not isinstance(mc_n, bool) and mc_n >= 1):
+            raise ConfigError(f"{source}: montecarlo.n must be an integer >= 1; got {mc_n!r}")
+        if not table:
+            raise ConfigError(f"{source}: [montecarlo] has no key to draw (only n)")
+        _check_keys(table, set(KEYS) - {"seed", "Q_diag"}, "montecarlo.", source)
+        for key, dist in table.items():
+            mc[key] = _parse_distribution(key, dist, source)
+
+    if not grid and not mc:
+        raise ConfigError(f"{source}: nothing to sweep; give a [grid] and/or a [montecarlo] "
+                          "table")
+    given = [("sweep.", k) for k in fixed] + [("grid.", k) for k in grid] \
+        + [("montecarlo.", k) for k in mc]
+    seen = {}
+    for where, key in given:
+        if key in seen:
+            raise ConfigError(f"{source}: {key} is given twice ({seen[key]}{key} and "
+                              f"{where}{key})")
+        seen[key] = where
+    for a, b in EXCLUSIVE:
+        if a in seen and b in seen:
+            raise ConfigError(f"{source}: {seen[a]}{a} and {seen[b]}{b} set the same "
+                              "quantity; give one")
+    if settings["state"] != "estimate":
+        for key in NOISE_KEYS:
+            if key in seen:
+                raise ConfigError(f"{source}: {seen[key]}{key} needs sweep.state = "
+                                  "\"estimate\" (with the true state there is no measurement)")
+    plot = settings["plot"]
+    if plot is not None and not (isinstance(plot, list) and 1 <= len(plot) <= 2
+                                 and all(p in grid or p in mc for p in plot)):
+        raise ConfigError(f"{source}: sweep.plot must list one or two swept keys; got {plot!r}")
+    return SweepPlan(settings, fixed, grid, mc, mc_n, source)
+
+
+def _parse_distribution(key, dist, source):
+    where = f"montecarlo.{key}"
+    if not (isinstance(dist, dict) and len(dist) == 1):
+        raise ConfigError(f"{source}: {where} must be one of {{ uniform = [lo, hi] }}, "
+                          "{ normal = [mean, std] }, { loguniform = [lo, hi] }, "
+                          f"{{ choice = [v1, v2, ...] }}; got {dist!r}")
+    kind, args = next(iter(dist.items()))
+    if kind not in DISTRIBUTIONS:
+        raise ConfigError(f"{source}: {where}: unknown distribution {kind!r}; expected one of "
+                          f"{', '.join(DISTRIBUTIONS)}")
+    if not isinstance(args, list) or not args:
+        raise ConfigError(f"{source}: {where}.{kind} must be a list; got {args!r}")
+    if kind == "choice":
+        for v in args:
+            _check_value(key, v, "montecarlo.", source)
+        return kind, list(args)
+    if len(args) != 2 or not all(_num(a) for a in args):
+        raise ConfigError(f"{source}: {where}.{kind} must be two numbers; got {args!r}")
+    if kind == "normal":
+        _check_value(key, args[0], "montecarlo.", source)
+        if not args[1] >= 0:
+            raise ConfigError(f"{source}: {where}.normal std must be >= 0; got {args[1]!r}")
+    else:
+        if not args[0] < args[1]:
+            raise ConfigError(f"{source}: {where}.{kind} needs lo < hi; got {args!r}")
+        for a in args:
+            _check_value(key, a, "montecarlo.", source)
+        if kind == "loguniform" and args[0] <= 0:
+            raise ConfigError(f"{source}: {where}.loguniform needs lo > 0; got {args!r}")
+    return kind, [float(a) for a in args]
+
+
+def load_sweep(path) -> SweepPlan:
+    """Read and validate a sweep file; errors are ConfigError naming the file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML ({exc})") from None
+    return parse_sweep(data, str(path))
+
+
+# --------------------------------------------------------------------------- one run
+
+def _resolve(spec: dict, row: dict):
+    """Build (reference, x0, params, plant, tuning, config, filter) of one run and
+    record the resolved inputs in ``row``."""
+    from . import hinf, loop, model, refs, scenarios  # noqa: PLC0415 (workers import lazily)
+    from .model import Params  # noqa: PLC0415
+
+    v = spec["values"]
+    (scenario,) = scenarios.get([spec["scenario"]])
+    params = Params(**{n: v.get(f"model_{n}", getattr(Params(), n)) for n in MASS_NAMES})
+    plant_values = {}
+    for n in MASS_NAMES:
+        base = getattr(params, n)
+        if f"plant_{n}" in v:
+            plant_values[n] = v[f"plant_{n}"]
+        else:
+            plant_values[n] = base * (1.0 + v.get(f"plant_{n}_pct", 0.0) / 100.0)
+    for n in MASS_NAMES:
+        row[f"model_{n}"] = getattr(params, n)
+        row[f"plant_{n}"] = plant_values[n]
+    plant = Params(**plant_values, g=params.g)
+    q = list(v.get("Q_diag", loop.DEFAULT_Q_DIAG))
+    for i in range(6):
+        q[i] = v.get(f"q{i + 1}", q[i])
+    Q = np.diag(np.asarray(q, dtype=float))
+    r = v.get("r", loop.DEFAULT_R)
+    row.update({f"q{i + 1}": q[i] for i in range(6)})
+    row["r"] = r
+    x0 = scenario.x0()
+    if "rho_factor" in v:
+        # min_rho at the initial operating point x0, u = [0, (M + m) g] (controller's model)
+        A, B = model.linearize(x0, model.holding_input(x0, params), params)
+        row["min_rho"] = hinf.min_rho(A, B, Q, r=r, L=np.eye(6), rtol=MIN_RHO_RTOL)
+        rho = v["rho_factor"] * row["min_rho"]
+    else:
+        rho = v.get("rho", loop.DEFAULT_RHO)
+    row["rho"] = rho
+    Ts = v.get("Ts", 0.01)
+    row["Ts"] = Ts
+    tuning = loop.Tuning(Q=Q, r=r, rho=rho)
+    config = loop.LoopConfig(Ts=Ts, duration=spec["duration"], substeps=spec["substeps"],
+                             feedforward=spec["feedforward"], state_source=spec["state"],
+                             riccati_policy=spec["riccati_policy"])
+    filt = None
+    if spec["state"] == "estimate":
+        from .hkf import FilterSettings  # noqa: PLC0415
+
+        std = FilterSettings().meas_noise_std
+        pos = v.get("meas_noise_pos", float(std[0]))
+        th = v.get("meas_noise_theta", float(std[2]))
+        row["meas_noise_pos"], row["meas_noise_theta"] = pos, th
+        filt = FilterSettings(meas_noise_std=(pos, pos, th))
+    reference = refs.Setpoint(scenario.target[0], scenario.target[1], params)
+    return reference, x0, params, plant, tuning, config, filt
+
+
+def _metrics(result, row: dict):
+    from . import loop  # noqa: PLC0415
+
+    e = loop.rmse(result)
+    row.update({f"rmse_{s}": float(e[i]) for i, s in enumerate(STATE_NAMES)})
+    row["rmse_pos"] = float(np.hypot(e[0], e[2]))
+    tc = loop.convergence_times(result.t, result.error)
+    row.update({f"tconv_{s}": float(tc[i]) for i, s in enumerate(STATE_NAMES)})
+    main = tc[[0, 2, 4]]  # x_R, y_R, theta
+    row["t_conv"] = float(np.max(main)) if np.all(np.isfinite(main)) else math.nan
+    row["peak_swing"] = float(np.max(np.abs(result.x[:, 4])))
+    Ts = result.settings["Ts"]
+    row["effort"] = float(np.sum(result.u**2) * Ts)  # integral |u|^2 dt, u held (ZOH)
+    row["riccati_failures"] = len(result.riccati_failures)
+    row["compute_time"] = float(np.sum(result.step_times))
+    try:
+        from . import cables  # noqa: PLC0415
+    except ImportError:
+        cables = None
+    if cables is not None:
+        try:
+            series = cables.winch_series(result.t, result.x, result.u)
+        except ValueError:  # e.g. the cart left the region where tensions are defined
+            series = None
+        if series is not None:
+            viol = series["violations"]
+            row["tension_violations"] = len(viol)
+            row["slack_samples"] = len({v["t"] for v in viol if v["limit"] == "slack"})
+
+
+def run_one(spec: dict) -> dict:
+    """Run one sweep entry; never raises for a failing simulation.
+
+    Returns the CSV row (dict column -> value). A run whose simulation raises
+    has ``completed = False``, ``success = False`` and the exception's type and
+    message in ``error``; the metrics are left empty.
+    """
+    row = {c: None for c in spec["columns"]}
+    row.update({"run_id": spec["run_id"], "index": spec["index"], "scenario": spec["scenario"],
+                "state": spec["state"], "duration": spec["duration"],
+                "riccati_policy": spec["riccati_policy"]})
+    row.update({k: val for k, val in spec["values"].items() if k in row})
+    row["completed"] = row["success"] = False
+    try:
+        from . import loop  # noqa: PLC0415
+
+        reference, x0, params, plant, tuning, config, filt = _resolve(spec, row)
+        result = loop.run_loop(reference, x0, params=params, plant_params=plant, tuning=tuning,
+                               config=config, filter_settings=filt, seed=spec["values"]["seed"],
+                               name=spec["run_id"])
+        _metrics(result, row)
+        row["completed"] = True
+        row["success"] = bool(np.isfinite(row["t_conv"]))
+    except Exception as exc:  # noqa: BLE001 - a failing run is a result, not a crash
+        row["error"] = _message(exc)
+    return row
+
+
+def _message(exc) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}"[:500]
+
+
+# --------------------------------------------------------------------------- CSV
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    return str(value)
+
+
+def read_results(path: Path, columns: list) -> dict:
+    """run_id -> row (dict of strings) from an existing results CSV.
+
+    Rows cut short by an interruption are dropped. A header that differs from
+    ``columns`` means the file belongs to another sweep: ConfigError.
+    """
+    if not path.exists():
+        return {}
+    text = path.read_text()
+    if text and not text.endswith("\n"):  # a row cut short by a kill: drop it
+        text = text[: text.rfind("\n") + 1]
+    with io.StringIO(text, newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None:
+            return {}
+        if header != columns:
+            raise ConfigError(f"{path}: columns differ from this sweep's; it was written by "
+                              "another sweep (use another --out, or --fresh to overwrite)")
+        rows = {}
+        for cells in reader:
+            if len(cells) == len(columns) and cells[-2] in ("true", "false"):
+                rows[cells[0]] = dict(zip(columns, cells))
+    return rows
+
+
+def _write_all(path: Path, columns: list, rows: list):
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(columns)
+        for row in rows:
+            w.writerow([row[c] for c in columns])
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- execution
+
+def _progress(done, total, row, t0, stream):
+    status = "ok" if row["success"] == "true" else (
+        "not converged" if row["completed"] == "true" else f"FAILED {row['error'][:90]}")
+    elapsed = time.perf_counter() - t0
+    print(f"[{done}/{total}] {elapsed:6.1f} s  {row['run_id']}  {row['scenario']}: {status}",
+          file=stream, flush=True)
+
+
+def execute(plan: SweepPlan, out: Path, *, workers: int | None = None,
+            scheduler: str | None = None, fresh: bool = False, stream=sys.stderr) -> list:
+    """Run every planned run not already in ``out/results.csv``; return all rows
+    (dicts of strings) in run order."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "results.csv"
+    cols = plan.columns
+    if fresh and path.exists():
+        path.unlink()
+    done = read_results(path, cols)
+    planned = {r["run_id"] for r in plan.runs}
+    stale = set(done) - planned
+    if stale:
+        print(f"note: dropping {len(stale)} rows of {path} that are not in this sweep",
+              file=stream)
+    done = {k: v for k, v in done.items() if k in planned}
+    todo = [r for r in plan.runs if r["run_id"] not in done]
+    print(f"sweep {plan.source}: {len(plan.runs)} runs, {len(done)} already in {path}, "
+          f"{len(todo)} to run", file=stream, flush=True)
+    _write_all(path, cols, [done[r["run_id"]] for r in plan.runs if r["run_id"] in done])
+    t0 = time.perf_counter()
+    with path.open("a", newline="") as fh:
+        writer = csv.writer(fh)
+
+        def record(row):
+            cells = {c: _cell(row.get(c)) for c in cols}
+            writer.writerow([cells[c] for c in cols])
+            fh.flush()
+            done[cells["run_id"]] = cells
+            _progress(len(done), len(plan.runs), cells, t0, stream)
+
+        if todo and workers == 0 and scheduler is None:
+            for spec in todo:
+                record(run_one(spec))
+        elif todo:
+            _run_dask(todo, record, workers=workers, scheduler=scheduler, stream=stream)
+    rows = [done[r["run_id"]] for r in plan.runs]
+    _write_all(path, cols, rows)
+    return rows
+
+
+def _run_dask(todo, record, *, workers, scheduler, stream):
+    from dask.distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
+
+    cluster = None
+    if scheduler is None:
+        n = workers or os.cpu_count() or 1
+        try:
+            import bokeh  # noqa: F401, PLC0415
+
+            dashboard = ":8787"
+        except ImportError:
+            dashboard = None
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=dashboard)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        link = client.dashboard_link if client.dashboard_link else None
+        where = scheduler or f"local cluster, {len(client.scheduler_info()['workers'])} workers"
+        print(f"dask: {where}; dashboard: {link or 'unavailable (needs bokeh)'}",
+              file=stream, flush=True)
+        specs = {f"crane-sweep-{s['run_id']}": s for s in todo}
+        futures = client.map(run_one, list(specs.values()), key=list(specs), pure=False)
+        for fut in as_completed(futures):
+            spec = specs[fut.key]
+            try:
+                row = fut.result()
+            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
+                row = {"run_id": spec["run_id"], "index": spec["index"],
+                       "scenario": spec["scenario"], "completed": False, "success": False,
+                       "error": _message(exc), **{k: v for k, v in spec["values"].items()}}
+            fut.release()
+            record(row)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# --------------------------------------------------------------------------- summary
+
+def _float(s):
+    try:
+        return float(s)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _pcts(values):
+    v = np.asarray([x for x in values if math.isfinite(x)])
+    if v.size == 0:
+        return None
+    return {f"p{q}": float(np.percentile(v, q)) for q in (5, 25, 50, 75, 95)}
+
+
+def summarize(plan: SweepPlan, rows: list) -> dict:
+    """Success rate, percentiles of RMSE / convergence time, and per-value
+    tables for every swept key and scenario."""
+    ok = [r for r in rows if r["success"] == "true"]
+    comp = [r for r in rows if r["completed"] == "true"]
+    errors = {}
+    for r in rows:
+        if r["completed"] != "true":
+            kind = r["error"].split(":", 1)[0]
+            errors[kind] = errors.get(kind, 0) + 1
+
+    def group(key):
+        table = {}
+        for r in rows:
+            table.setdefault(r[key], []).append(r)
+        out = []
+        for value, rs in table.items():
+            good = [x for x in rs if x["success"] == "true"]
+            out.append({"value": value, "n": len(rs),
+                        "success_rate": len(good) / len(rs),
+                        "median_rmse_pos": _median([_float(x["rmse_pos"]) for x in good]),
+                        "median_t_conv": _median([_float(x["t_conv"]) for x in good])})
+        if key != "scenario":
+            out.sort(key=lambda e: _float(e["value"]))
+        return out
+
+    by = {"scenario": group("scenario")}
+    for key in plan.grid:
+        col = key if key in plan.columns else None
+        if col and key not in ("Q_diag",):
+            by[key] = group(col)
+    return {
+        "source": plan.source, "n_runs": len(rows), "n_completed": len(comp),
+        "n_success": len(ok), "success_rate": len(ok) / len(rows) if rows else math.nan,
+        "success_definition": "no exception and x_R, y_R, theta inside their 2 % band at the "
+                              "end (loop.convergence_times)",
+        "failures_by_type": errors,
+        "rmse_percentiles": {s: _pcts(_float(r[f"rmse_{s}"]) for r in comp)
+                             for s in STATE_NAMES + ("pos",)},
+        "t_conv_percentiles": _pcts(_float(r["t_conv"]) for r in ok),
+        "by": by,
+    }
+
+
+def _median(v):
+    v = [x for x in v if math.isfinite(x)]
+    return float(np.median(v)) if v else None
+
+
+def _fmt(x, nd=4):
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return f"{x:.{nd}g}"
+    return str(x)
+
+
+def summary_markdown(s: dict) -> str:
+    lines = [f"# Sweep summary: {s['source']}", "",
+             f"{s['n_runs']} runs, {s['n_completed']} completed, {s['n_success']} succeeded "
+             f"(success rate {s['success_rate']:.1%}).", "",
+             f"Success: {s['success_definition']}.", ""]
+    if s["failures_by_type"]:
+        lines += ["Failures: " + ", ".join(f"{k} x{v}" for k, v in
+                                           sorted(s["failures_by_type"].items())), ""]
+    lines += ["| quantity | p5 | p25 | p50 | p75 | p95 |", "|---|---|---|---|---|---|"]
+    rows = [(f"RMSE {k}", v) for k, v in s["rmse_percentiles"].items()]
+    rows.append(("convergence time (s)", s["t_conv_percentiles"]))
+    for name, p in rows:
+        cells = [_fmt(p[f"p{q}"]) if p else "-" for q in (5, 25, 50, 75, 95)]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    for key, table in s["by"].items():
+        lines += ["", f"## By {key}", "",
+                  f"| {key} | runs | success rate | median RMSE pos (m) | median t_conv (s) |",
+                  "|---|---|---|---|---|"]
+        for e in table:
+            lines.append(f"| {e['value']} | {e['n']} | {e['success_rate']:.0%} | "
+                         f"{_fmt(e['median_rmse_pos'])} | {_fmt(e['median_t_conv'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
+    """Heat maps (two grid keys) or line/scatter plots of success and RMSE."""
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    numeric = [k for k in plan.swept if k in plan.columns]
+    axes = plan.settings["plot"] or numeric[:2]
+    if not axes:
+        return []
+    outdir.mkdir(parents=True, exist_ok=True)
+    succ = np.array([r["success"] == "true" for r in rows], dtype=float)
+    rmse = np.array([_float(r["rmse_pos"]) if r["success"] == "true" else math.nan
+                     for r in rows])
+    written = []
+    if len(axes) == 2 and all(a in plan.grid for a in axes):
+        a, b = axes
+        va = sorted({_float(r[a]) for r in rows})
+        vb = sorted({_float(r[b]) for r in rows})
+        S = np.full((len(vb), len(va)), np.nan)
+        E = np.full((len(vb), len(va)), np.nan)
+        xa = np.array([va.index(_float(r[a])) for r in rows])
+        xb = np.array([vb.index(_float(r[b])) for r in rows])
+        for i in range(len(vb)):
+            for j in range(len(va)):
+                sel = (xa == j) & (xb == i)
+                if sel.any():
+                    S[i, j] = succ[sel].mean()
+                    good = rmse[sel][np.isfinite(rmse[sel])]
+                    E[i, j] = np.median(good) if good.size else np.nan
+        for name, Z, label, cmap in (("success", S, "success rate", "RdYlGn"),
+                                     ("rmse", E, "median position RMSE (m), successful runs",
+                                      "viridis")):
+            fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(va), 1.2 + 0.6 * len(vb)))
+            im = ax.imshow(Z, origin="lower", aspect="auto", cmap=cmap,
+                           vmin=0 if name == "success" else None,
+                           vmax=1 if name == "success" else None)
+            ax.set_xticks(range(len(va)), [f"{v:g}" for v in va])
+            ax.set_yticks(range(len(vb)), [f"{v:g}" for v in vb])
+            ax.set_xlabel(a)
+            ax.set_ylabel(b)
+            for i in range(len(vb)):
+                for j in range(len(va)):
+                    if np.isfinite(Z[i, j]):
+                        ax.text(j, i, f"{Z[i, j]:.2g}", ha="center", va="center", fontsize=7)
+            fig.colorbar(im, ax=ax, label=label)
+            ax.set_title(f"{label} (over {', '.join(plan.settings['scenarios'])})", fontsize=8)
+            fig.tight_layout()
+            p = outdir / f"{name}_{a}_{b}.png"
+            fig.savefig(p, dpi=110)
+            plt.close(fig)
+            written.append(p)
+    else:
+        x = np.array([_float(r[axes[0]]) for r in rows])
+        y = np.array([_float(r[axes[1]]) for r in rows]) if len(axes) == 2 else rmse
+        fig, ax = plt.subplots(figsize=(6, 4))
+        ax.scatter(x[succ == 1], y[succ == 1], c="tab:green", s=14, label="success")
+        ax.scatter(x[succ == 0], y[succ == 0] if len(axes) == 2 else np.zeros((succ == 0).sum()),
+                   c="tab:red", marker="x", s=14, label="failed / not converged")
+        ax.set_xlabel(axes[0])
+        ax.set_ylabel(axes[1] if len(axes) == 2 else "position RMSE (m)")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        p = outdir / f"success_{'_'.join(axes)}.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        written.append(p)
+    return written
+
+
+# --------------------------------------------------------------------------- CLI
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m crane_ctrl.sweep",
+        description="Grid / Monte Carlo sweeps of closed-loop runs, serial or on Dask.")
+    parser.add_argument("--config", help="sweep file (TOML); see crane_ctrl/data/sweep_*.toml")
+    parser.add_argument("--out", help="output folder (default out/sweep/<config name>)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local Dask workers (default: one per core); 0 = serial, no Dask")
+    parser.add_argument("--scheduler", help="address of a running Dask scheduler, "
+                        "e.g. tcp://host:8786 (overrides --workers)")
+    parser.add_argument("--fresh", action="store_true",
+                        help="discard existing results in --out instead of resuming")
+    parser.add_argument("--no-plots", action="store_true", help="skip the plots")
+    parser.add_argument("--dry-run", action="store_true", help="validate and list the runs only")
+    parser.add_argument("--keys", action="store_true", help="list the sweepable keys and exit")
+    args = parser.parse_args(argv)
+    if args.keys:
+        for k, (_, desc) in KEYS.items():
+            print(f"{k:18s} {desc}")
+        return 0
+    if not args.config:
+        parser.error("--config is required")
+    if args.workers is not None and args.workers < 0:
+        raise SystemExit(f"error: --workers must be >= 0; got {args.workers}")
+    try:
+        plan = load_sweep(args.config)
+        if args.dry_run:
+            for r in plan.runs:
+                print(r["index"], r["run_id"], r["scenario"], json.dumps(r["values"]))
+            return 0
+        out = Path(args.out or Path("out") / "sweep" / Path(args.config).stem)
+        rows = execute(plan, out, workers=args.workers, scheduler=args.scheduler,
+                       fresh=args.fresh)
+    except ConfigError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    summary = summarize(plan, rows)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    md = summary_markdown(summary)
+    (out / "summary.md").write_text(md)
+    (out / "sweep.toml").write_text(Path(args.config).read_text())
+    plots = [] if args.no_plots else plot(plan, rows, out / "plots")
+    print(md)
+    print(f"wrote {out / 'results.csv'}, summary.md, summary.json"
+          + (f", {len(plots)} plots in {out / 'plots'}" if plots else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
