@@ -1,0 +1,48 @@
+# csrc/Makefile: the C control-step library (hand-written csrc/*.c plus the
+# generated model generated/c/crane_model.c), built into ../build/.
+#
+#   make -C csrc lib       build/libcranehinf.a and build/libcranehinf.so
+#   make -C csrc example   build and run examples/closed_loop.c (prints the trajectory)
+#   make -C csrc clean     remove the C build products
+#
+# Override OPT (default -O2) or CC as needed; the warning flags are strict on purpose.
+
+CC ?= gcc
+OPT ?= -O2
+BUILD ?= ../build
+GEN := ../generated/c
+WARN := -std=c99 -pedantic -Wall -Wextra -Werror
+CFLAGS_ALL := $(WARN) $(OPT) -fPIC -I. -I$(GEN) $(CFLAGS)
+LDLIBS := -lm
+
+HDRS := crane_hinf.h $(GEN)/crane_model.h
+OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_hinf.o
+
+.PHONY: lib example clean
+
+lib: $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so
+
+$(BUILD):
+	mkdir -p $(BUILD)
+
+$(BUILD)/crane_model.o: $(GEN)/crane_model.c $(GEN)/crane_model.h | $(BUILD)
+	$(CC) $(CFLAGS_ALL) -c $< -o $@
+
+$(BUILD)/crane_hinf.o: crane_hinf.c $(HDRS) | $(BUILD)
+	$(CC) $(CFLAGS_ALL) -c $< -o $@
+
+$(BUILD)/libcranehinf.a: $(OBJS)
+	rm -f $@
+	ar rcs $@ $(OBJS)
+
+$(BUILD)/libcranehinf.so: $(OBJS)
+	$(CC) -shared -o $@ $(OBJS) $(LDLIBS)
+
+$(BUILD)/closed_loop: ../examples/closed_loop.c $(BUILD)/libcranehinf.a $(HDRS)
+	$(CC) $(CFLAGS_ALL) ../examples/closed_loop.c $(BUILD)/libcranehinf.a $(LDLIBS) -o $@
+
+example: $(BUILD)/closed_loop
+	$(BUILD)/closed_loop
+
+clean:
+	rm -f $(OBJS) $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so $(BUILD)/closed_loop

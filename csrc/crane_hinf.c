@@ -1,0 +1,524 @@
+/*
+ * crane_hinf.c: the H-infinity control step (see crane_hinf.h). Hand-written
+ * C99; the model (crane_linearize) comes from generated/c/crane_model.c.
+ * Same math as crane_ctrl/hinf.py (newton_kleinman, check_solution).
+ */
+#include "crane_hinf.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "crane_model.h"
+
+#define N 6
+#define NS CRANE_NSYM
+
+/* Position of (i, j), i >= j, among the lower-triangle unknowns, column by
+ * column (the order of hinf._duplication); symmetric, so (j, i) too. */
+static const int SIDX[36] = {
+    0, 1, 2, 3, 4, 5,
+    1, 6, 7, 8, 9, 10,
+    2, 7, 11, 12, 13, 14,
+    3, 8, 12, 15, 16, 17,
+    4, 9, 13, 16, 18, 19,
+    5, 10, 14, 17, 19, 20,
+};
+
+size_t crane_hinf_work_size(void) { return sizeof(crane_hinf_work); }
+
+const char *crane_status_name(crane_status status)
+{
+    switch (status) {
+    case CRANE_OK: return "ok";
+    case CRANE_NOT_CONVERGED: return "not converged";
+    case CRANE_NO_SOLUTION: return "no solution";
+    case CRANE_BAD_INPUT: return "bad input";
+    }
+    return "unknown status";
+}
+
+static int all_finite(const double *v, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(v[i])) return 0;
+    }
+    return 1;
+}
+
+static double max_abs(const double *v, int n)
+{
+    double m = 0.0;
+    int i;
+    for (i = 0; i < n; ++i) {
+        double a = fabs(v[i]);
+        if (a > m) m = a;
+    }
+    return m;
+}
+
+static double frob(const double *v, int n)
+{
+    double s = 0.0;
+    int i;
+    for (i = 0; i < n; ++i) s += v[i] * v[i];
+    return sqrt(s);
+}
+
+/* C = A B for 6x6 column-major matrices (C must not alias A or B). */
+static void mul66(const double *A, const double *B, double *C)
+{
+    int i, j, k;
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) {
+            double s = 0.0;
+            for (k = 0; k < N; ++k) s += A[i + N * k] * B[k + N * j];
+            C[i + N * j] = s;
+        }
+    }
+}
+
+/* In-place LU with partial pivoting of the n x n column-major M (leading
+ * dimension n). Returns 0, or 1 on a zero / non-finite pivot. */
+static int lu_factor(double *M, int n, int *piv)
+{
+    int i, j, k;
+    for (k = 0; k < n; ++k) {
+        int p = k;
+        double best = fabs(M[k + n * k]);
+        for (i = k + 1; i < n; ++i) {
+            double a = fabs(M[i + n * k]);
+            if (a > best) { best = a; p = i; }
+        }
+        piv[k] = p;
+        if (!(best > 0.0) || !isfinite(best)) return 1;
+        if (p != k) {
+            for (j = 0; j < n; ++j) {
+                double t = M[k + n * j];
+                M[k + n * j] = M[p + n * j];
+                M[p + n * j] = t;
+            }
+        }
+        for (i = k + 1; i < n; ++i) M[i + n * k] /= M[k + n * k];
+        for (j = k + 1; j < n; ++j) {
+            double mkj = M[k + n * j];
+            if (mkj != 0.0) {
+                for (i = k + 1; i < n; ++i) M[i + n * j] -= M[i + n * k] * mkj;
+            }
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(const double *M, int n, const int *piv, double *b)
+{
+    int i, k;
+    for (k = 0; k < n; ++k) {
+        if (piv[k] != k) {
+            double t = b[k];
+            b[k] = b[piv[k]];
+            b[piv[k]] = t;
+        }
+    }
+    for (k = 0; k < n; ++k) {
+        for (i = k + 1; i < n; ++i) b[i] -= M[i + n * k] * b[k];
+    }
+    for (k = n - 1; k >= 0; --k) {
+        b[k] /= M[k + n * k];
+        for (i = 0; i < k; ++i) b[i] -= M[i + n * k] * b[k];
+    }
+}
+
+/* Cholesky test of a symmetric 6x6 (lower triangle read). 1 if PD. */
+static int is_pd(const double *P)
+{
+    double Lc[36];
+    int i, j, k;
+    for (j = 0; j < N; ++j) {
+        double d = P[j + N * j];
+        for (k = 0; k < j; ++k) d -= Lc[j + N * k] * Lc[j + N * k];
+        if (!(d > 0.0) || !isfinite(d)) return 0;
+        d = sqrt(d);
+        Lc[j + N * j] = d;
+        for (i = j + 1; i < N; ++i) {
+            double s = P[i + N * j];
+            for (k = 0; k < j; ++k) s -= Lc[i + N * k] * Lc[j + N * k];
+            Lc[i + N * j] = s / d;
+        }
+    }
+    return 1;
+}
+
+/* Solve Ac'X + X Ac = R (R symmetric) for symmetric X, as the 21x21 system
+ * E (I kron Ac' + Ac' kron I) D p = E vec(R). Returns 0, or 1 if singular. */
+static int lyap_sym(const double *Ac, const double *R, double *X, crane_hinf_work *w)
+{
+    double *M = w->M;
+    int i, j, k, c;
+    memset(M, 0, sizeof(double) * NS * NS);
+    for (j = 0; j < N; ++j) {
+        for (i = j; i < N; ++i) {
+            c = SIDX[i + N * j];
+            /* (Ac'X)_ij = sum_k Ac_ki X_kj;  (X Ac)_ij = sum_k X_ik Ac_kj */
+            for (k = 0; k < N; ++k) {
+                M[c + NS * SIDX[k + N * j]] += Ac[k + N * i];
+                M[c + NS * SIDX[i + N * k]] += Ac[k + N * j];
+            }
+            w->rhs[c] = R[i + N * j];
+        }
+    }
+    if (lu_factor(M, NS, w->piv)) return 1;
+    lu_solve(M, NS, w->piv, w->rhs);
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) X[i + N * j] = w->rhs[SIDX[i + N * j]];
+    }
+    return 0;
+}
+
+/* hinf.relative_residual: ||A'P + PA + Q - PSP||_F / (2||A'P|| + ||Q|| + ||PSP||). */
+static double rel_residual(const double *A, const double *Q, const double *S, const double *P,
+                           crane_hinf_work *w)
+{
+    double AtP[36], res[36];
+    int i, j, k;
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) {
+            double s = 0.0;
+            for (k = 0; k < N; ++k) s += A[k + N * i] * P[k + N * j];
+            AtP[i + N * j] = s;
+        }
+    }
+    mul66(S, P, w->T1);
+    mul66(P, w->T1, w->T2); /* PSP */
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) {
+            res[i + N * j] = AtP[i + N * j] + AtP[j + N * i] + Q[i + N * j] - w->T2[i + N * j];
+        }
+    }
+    {
+        double scale = 2.0 * frob(AtP, 36) + frob(Q, 36) + frob(w->T2, 36);
+        if (scale < 2.2250738585072014e-308) scale = 2.2250738585072014e-308;
+        return frob(res, 36) / scale;
+    }
+}
+
+static int tuning_ok(const crane_hinf_tuning *t)
+{
+    int i, j;
+    double qmax;
+    if (t == NULL) return 0;
+    if (t->nL < 1 || t->nL > N) return 0;
+    if (!all_finite(t->Q, 36) || !all_finite(t->L, N * t->nL)) return 0;
+    if (!(isfinite(t->r) && t->r > 0.0 && isfinite(t->rho) && t->rho > 0.0)) return 0;
+    if (!isfinite(t->tol)) return 0;
+    qmax = max_abs(t->Q, 36);
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < j; ++i) {
+            if (fabs(t->Q[i + N * j] - t->Q[j + N * i]) > 1e-12 * (qmax > 1.0 ? qmax : 1.0))
+                return 0;
+        }
+    }
+    return 1;
+}
+
+/* S = (2/r) B B' - (1/rho^2) L L' (Eq 49) into w->S. */
+static void riccati_S(const crane_hinf_tuning *t, crane_hinf_work *w)
+{
+    int i, j, k;
+    double a = 2.0 / t->r, b = 1.0 / (t->rho * t->rho);
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) {
+            double sb = 0.0, sl = 0.0;
+            for (k = 0; k < CRANE_NU; ++k) sb += w->B[i + N * k] * w->B[j + N * k];
+            for (k = 0; k < t->nL; ++k) sl += t->L[i + N * k] * t->L[j + N * k];
+            w->S[i + N * j] = a * sb - b * sl;
+        }
+    }
+}
+
+static void set_info(crane_hinf_info *info, const crane_hinf_work *w, double residual,
+                     double step, int iterations, int failed)
+{
+    if (info == NULL) return;
+    memcpy(info->A, w->A, sizeof info->A);
+    memcpy(info->B, w->B, sizeof info->B);
+    info->residual = residual;
+    info->step = step;
+    info->iterations = iterations;
+    info->failed_check = failed;
+}
+
+/* Newton-Kleinman from w->P on (w->A, w->B, w->S) and every check; the
+ * solution is left in w->P and K in Kout[12] (local to the caller). */
+static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
+                                 crane_hinf_info *info, crane_hinf_work *w)
+{
+    const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
+    const double tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
+    double step = 0.0, residual, pmax, sigma;
+    int it, i, j, k, converged = 0;
+
+    for (it = 1; it <= max_iter; ++it) {
+        mul66(w->S, w->P, w->T1); /* S P */
+        for (i = 0; i < 36; ++i) w->Ac[i] = w->A[i] - w->T1[i];
+        mul66(w->P, w->T1, w->T2); /* P S P */
+        for (i = 0; i < 36; ++i) w->T2[i] = -(t->Q[i] + w->T2[i]);
+        if (lyap_sym(w->Ac, w->T2, w->Pn, w)) {
+            set_info(info, w, NAN, step, it, 5);
+            return CRANE_NOT_CONVERGED;
+        }
+        step = 0.0;
+        for (i = 0; i < 36; ++i) {
+            double d = fabs(w->Pn[i] - w->P[i]);
+            if (d > step || isnan(d)) step = d;
+        }
+        memcpy(w->P, w->Pn, sizeof w->P);
+        if (!all_finite(w->P, 36)) {
+            set_info(info, w, NAN, step, it, 1);
+            return CRANE_NOT_CONVERGED;
+        }
+        pmax = max_abs(w->P, 36);
+        if (step <= tol * (pmax > 1.0 ? pmax : 1.0)) {
+            converged = 1;
+            break;
+        }
+    }
+    if (it > max_iter) it = max_iter;
+    residual = rel_residual(w->A, t->Q, w->S, w->P, w);
+    if (!converged && !(residual < CRANE_RESIDUAL_TOL)) {
+        set_info(info, w, residual, step, it, 6);
+        return CRANE_NOT_CONVERGED;
+    }
+    /* check_solution: PD, residual, A - S P Hurwitz with margin */
+    if (!is_pd(w->P)) {
+        set_info(info, w, residual, step, it, 2);
+        return CRANE_NO_SOLUTION;
+    }
+    if (!(residual < CRANE_RESIDUAL_TOL)) {
+        set_info(info, w, residual, step, it, 3);
+        return CRANE_NO_SOLUTION;
+    }
+    sigma = CRANE_HURWITZ_MARGIN * (frob(w->A, 36) > 1.0 ? frob(w->A, 36) : 1.0);
+    mul66(w->S, w->P, w->T1);
+    for (i = 0; i < 36; ++i) w->Ac[i] = w->A[i] - w->T1[i];
+    for (i = 0; i < N; ++i) w->Ac[i + N * i] += sigma;
+    for (i = 0; i < 36; ++i) w->T2[i] = 0.0;
+    for (i = 0; i < N; ++i) w->T2[i + N * i] = -1.0;
+    /* Lyapunov: Ac + sigma I Hurwitz <=> (.)'X + X(.) = -I has X > 0 */
+    if (lyap_sym(w->Ac, w->T2, w->Pn, w) || !is_pd(w->Pn)) {
+        set_info(info, w, residual, step, it, 4);
+        return CRANE_NO_SOLUTION;
+    }
+    for (j = 0; j < N; ++j) { /* K = (1/r) B'P, Eq 48 */
+        for (i = 0; i < CRANE_NU; ++i) {
+            double s = 0.0;
+            for (k = 0; k < N; ++k) s += w->B[k + N * i] * w->P[k + N * j];
+            Kout[i + CRANE_NU * j] = s / t->r;
+        }
+    }
+    if (!all_finite(Kout, 12)) {
+        set_info(info, w, residual, step, it, 1);
+        return CRANE_NO_SOLUTION;
+    }
+    set_info(info, w, residual, step, it, 0);
+    return CRANE_OK;
+}
+
+static crane_status linearize_into(const double *x, const double *u, const double *p,
+                                   double *A, double *B)
+{
+    const double *arg[3];
+    double *res[2];
+    int i;
+    if (x == NULL || u == NULL || p == NULL) return CRANE_BAD_INPUT;
+    if (!all_finite(x, N) || !all_finite(u, CRANE_NU) || !all_finite(p, CRANE_NP))
+        return CRANE_BAD_INPUT;
+    for (i = 0; i < CRANE_NP; ++i) {
+        if (!(p[i] > 0.0)) return CRANE_BAD_INPUT;
+    }
+    arg[0] = x;
+    arg[1] = u;
+    arg[2] = p;
+    res[0] = A;
+    res[1] = B;
+    /* crane_linearize needs no iw / w (SZ_IW = SZ_W = 0) and no memory slot */
+    if (crane_linearize(arg, res, NULL, NULL, 0) != 0) return CRANE_BAD_INPUT;
+    if (!all_finite(A, 36) || !all_finite(B, 12)) return CRANE_BAD_INPUT;
+    return CRANE_OK;
+}
+
+crane_status crane_hinf_linearize(const double x[6], const double u[2], const double p[4],
+                                  double A[36], double B[12])
+{
+    double At[36], Bt[12];
+    crane_status s;
+    if (A == NULL || B == NULL) return CRANE_BAD_INPUT;
+    s = linearize_into(x, u, p, At, Bt);
+    if (s != CRANE_OK) return s;
+    memcpy(A, At, sizeof At);
+    memcpy(B, Bt, sizeof Bt);
+    return CRANE_OK;
+}
+
+crane_status crane_hinf_riccati(const double A[36], const double B[12],
+                                const crane_hinf_tuning *tuning, const double P_warm[36],
+                                double P[36], double K[12], crane_hinf_info *info,
+                                crane_hinf_work *work)
+{
+    double Kl[12];
+    crane_status s;
+    if (work == NULL || A == NULL || B == NULL || P_warm == NULL || P == NULL)
+        return CRANE_BAD_INPUT;
+    if (!tuning_ok(tuning) || !all_finite(A, 36) || !all_finite(B, 12) ||
+        !all_finite(P_warm, 36))
+        return CRANE_BAD_INPUT;
+    memcpy(work->A, A, sizeof work->A);
+    memcpy(work->B, B, sizeof work->B);
+    memcpy(work->P, P_warm, sizeof work->P);
+    riccati_S(tuning, work);
+    s = riccati_core(tuning, Kl, info, work);
+    if (s != CRANE_OK) return s;
+    memcpy(P, work->P, sizeof work->P);
+    if (K != NULL) memcpy(K, Kl, sizeof Kl);
+    return CRANE_OK;
+}
+
+crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
+                             const double x_d[6], const double u_ff[2], const double p[4],
+                             const crane_hinf_tuning *tuning, const double P_warm[36],
+                             double u[2], double K[12], double P[36],
+                             crane_hinf_info *info, crane_hinf_work *work)
+{
+    double Kl[12], ul[2], e[N];
+    crane_status s;
+    int i, j;
+    if (work == NULL || x_d == NULL || u_ff == NULL || P_warm == NULL || u == NULL ||
+        K == NULL || P == NULL)
+        return CRANE_BAD_INPUT;
+    if (!tuning_ok(tuning) || !all_finite(x_d, N) || !all_finite(u_ff, CRANE_NU) ||
+        !all_finite(P_warm, 36))
+        return CRANE_BAD_INPUT;
+    /* Eqs 33-34 at (x*, u*) = (xhat(k), u(k-1)) */
+    s = linearize_into(xhat, u_prev, p, work->A, work->B);
+    if (s != CRANE_OK) return s;
+    memcpy(work->P, P_warm, sizeof work->P);
+    riccati_S(tuning, work);
+    s = riccati_core(tuning, Kl, info, work);
+    if (s != CRANE_OK) return s;
+    for (i = 0; i < N; ++i) e[i] = xhat[i] - x_d[i];
+    for (i = 0; i < CRANE_NU; ++i) { /* u = u_ff - K (xhat - x_d), Eq 48 + feedforward */
+        double v = u_ff[i];
+        for (j = 0; j < N; ++j) v -= Kl[i + CRANE_NU * j] * e[j];
+        ul[i] = v;
+    }
+    if (!all_finite(ul, CRANE_NU)) {
+        if (info != NULL) info->failed_check = 1;
+        return CRANE_NO_SOLUTION;
+    }
+    memcpy(P, work->P, sizeof work->P);
+    memcpy(K, Kl, sizeof Kl);
+    memcpy(u, ul, sizeof ul);
+    return CRANE_OK;
+}
+
+/* ---- cold start: matrix sign function of the Hamiltonian ---- */
+
+#define NH 12
+
+crane_status crane_hinf_cold_start(const double A[36], const double B[12],
+                                   const crane_hinf_tuning *tuning, double P[36],
+                                   double K[12], crane_hinf_info *info,
+                                   crane_hinf_work *work)
+{
+    double *Z = work ? work->Z : NULL;
+    double *LU, *Zi;
+    double G[NH * N], Hr[NH * N], GtG[36], Kl[12];
+    int i, j, k, it, converged = 0;
+    crane_status s;
+    if (work == NULL || A == NULL || B == NULL || P == NULL) return CRANE_BAD_INPUT;
+    if (!tuning_ok(tuning) || !all_finite(A, 36) || !all_finite(B, 12)) return CRANE_BAD_INPUT;
+    LU = work->M;
+    Zi = work->M + NH * NH;
+    memcpy(work->A, A, sizeof work->A);
+    memcpy(work->B, B, sizeof work->B);
+    riccati_S(tuning, work);
+    /* H = [A, -S; -Q, -A'] (stable invariant subspace = span [I; P]) */
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) {
+            Z[i + NH * j] = A[i + N * j];
+            Z[i + NH * (j + N)] = -work->S[i + N * j];
+            Z[(i + N) + NH * j] = -tuning->Q[i + N * j];
+            Z[(i + N) + NH * (j + N)] = -A[j + N * i];
+        }
+    }
+    for (it = 0; it < 100; ++it) {
+        double logdet = 0.0, c, diff = 0.0, znorm = 0.0;
+        memcpy(LU, Z, sizeof(double) * NH * NH);
+        if (lu_factor(LU, NH, work->piv)) break;
+        for (i = 0; i < NH; ++i) logdet += log(fabs(LU[i + NH * i]));
+        c = exp(-logdet / NH); /* determinant scaling */
+        for (j = 0; j < NH; ++j) {
+            double *col = Zi + NH * j;
+            for (i = 0; i < NH; ++i) col[i] = (i == j) ? 1.0 : 0.0;
+            lu_solve(LU, NH, work->piv, col);
+        }
+        for (j = 0; j < NH; ++j) { /* 1-norm of the change and of Z */
+            double cd = 0.0, cz = 0.0;
+            for (i = 0; i < NH; ++i) {
+                double zn = 0.5 * (c * Z[i + NH * j] + Zi[i + NH * j] / c);
+                cd += fabs(zn - Z[i + NH * j]);
+                cz += fabs(zn);
+                Z[i + NH * j] = zn;
+            }
+            if (cd > diff) diff = cd;
+            if (cz > znorm) znorm = cz;
+        }
+        if (!all_finite(Z, NH * NH)) break;
+        if (diff <= 1e-10 * znorm) {
+            converged = 1;
+            break;
+        }
+    }
+    if (!converged) {
+        set_info(info, work, NAN, NAN, it, 5);
+        return CRANE_NO_SOLUTION;
+    }
+    /* (W + I)[I; P] = 0:  [W12; W22 + I] P = -[W11 + I; W21], least squares */
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < NH; ++i) {
+            G[i + NH * j] = Z[i + NH * (j + N)] + (i == j + N ? 1.0 : 0.0);
+            Hr[i + NH * j] = -(Z[i + NH * j] + (i == j ? 1.0 : 0.0));
+        }
+    }
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) {
+            double sg = 0.0, sh = 0.0;
+            for (k = 0; k < NH; ++k) {
+                sg += G[k + NH * i] * G[k + NH * j];
+                sh += G[k + NH * i] * Hr[k + NH * j];
+            }
+            GtG[i + N * j] = sg;
+            work->Pn[i + N * j] = sh;
+        }
+    }
+    if (lu_factor(GtG, N, work->piv)) {
+        set_info(info, work, NAN, NAN, it, 5);
+        return CRANE_NO_SOLUTION;
+    }
+    for (j = 0; j < N; ++j) lu_solve(GtG, N, work->piv, work->Pn + N * j);
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) {
+            work->P[i + N * j] = 0.5 * (work->Pn[i + N * j] + work->Pn[j + N * i]);
+        }
+    }
+    if (!all_finite(work->P, 36)) {
+        set_info(info, work, NAN, NAN, it, 1);
+        return CRANE_NO_SOLUTION;
+    }
+    /* Newton polish + checks */
+    s = riccati_core(tuning, Kl, info, work);
+    if (s != CRANE_OK) return s == CRANE_NOT_CONVERGED ? CRANE_NO_SOLUTION : s;
+    memcpy(P, work->P, sizeof work->P);
+    if (K != NULL) memcpy(K, Kl, sizeof Kl);
+    return CRANE_OK;
+}

@@ -1,0 +1,170 @@
+/*
+ * crane_hinf: one sample of the paper's nonlinear H-infinity controller for
+ * the two-cable 3-DOF crane, as dependency-free C99 (libm only).
+ *
+ * Per sample (paper Sections 3-4, Eqs 33-34, 48-49):
+ *   1. linearise the generated model at (x*, u*) = (xhat(k), u(k-1)):
+ *      A = d(f + g u)/dx, B = g(x)            (crane_linearize, generated)
+ *   2. solve the H-infinity Riccati equation (Eq 49)
+ *      A'P + PA + Q - P S P = 0,  S = (2/r) B B' - (1/rho^2) L L'
+ *      by Newton-Kleinman warm-started from the previous sample's P: each
+ *      step solves the Lyapunov equation Ac'X + X Ac = -(Q + P S P),
+ *      Ac = A - S P, as a 21x21 linear system in the symmetric unknowns
+ *      (LU with partial pivoting);
+ *   3. check the solution exactly as crane_ctrl/hinf.py check_solution does:
+ *      finite, positive definite (Cholesky), relative residual < 1e-9,
+ *      A - S P Hurwitz with margin sigma = 1e-9 max(1, ||A||_F);
+ *   4. K = (1/r) B'P (Eq 48) and u = u_ff - K (xhat - x_d).
+ *
+ * Hurwitz test (no eigen solver): by Lyapunov's theorem, Ac + sigma I is
+ * Hurwitz iff (Ac + sigma I)'X + X (Ac + sigma I) = -I has a positive definite
+ * solution X. The library solves that 21x21 system and runs a Cholesky on X,
+ * so "max Re eig(A - S P) < -sigma" is decided without eigenvalues.
+ *
+ * Cold start: Newton-Kleinman needs a stabilising P to start from. Either
+ * pass the P of `solve_hinf_are` (Python; crane_ctrl/cbackend.py does this at
+ * the first sample), or call crane_hinf_cold_start(), which computes it in C
+ * with the matrix sign function of the 12x12 Hamiltonian and Newton polish.
+ *
+ * Conventions: all arrays are double, dense, matrices COLUMN-MAJOR
+ * (element (i, j) of an n-row matrix is M[i + n*j]). SI units.
+ *   x (xhat, x_d)  6: [x_R m, xdot_R m/s, y_R m (up), ydot_R m/s, theta rad, thetadot rad/s]
+ *   u (u_prev, u_ff, u) 2: [F1 N (on the cart along x), F2 N (along y)]
+ *   p  4: [M kg (cart), m kg (payload), L3 m (link), g m/s^2]
+ *   A 6x6 (36), B 6x2 (12), Q 6x6 (36), L 6xnL (6*nL, up to 36),
+ *   P 6x6 (36, symmetric), K 2x6 (12, K[i + 2*j] = K_ij).
+ *
+ * Memory: no heap allocation, no global or static mutable state. All scratch
+ * lives in a caller-owned crane_hinf_work (sizeof about 8 KB, see
+ * crane_hinf_work_size()), so two controllers with two work structs can run
+ * interleaved or in separate threads. Stack use of every entry point is
+ * below 1 KB (a few 6x6 temporaries; the 21x21 and 12x12 systems are in the
+ * work struct).
+ *
+ * Failure: every entry point returns a crane_status. On anything but
+ * CRANE_OK the caller's output arrays (u, K, P) are left untouched - no NaN
+ * is ever written into u; only the diagnostic `info` (if non-NULL) is set.
+ */
+#ifndef CRANE_HINF_H
+#define CRANE_HINF_H
+
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define CRANE_NX 6
+#define CRANE_NU 2
+#define CRANE_NP 4
+#define CRANE_NSYM 21            /* n (n + 1) / 2 symmetric unknowns, n = 6 */
+#define CRANE_NEWTON_MAX_ITER 8  /* default iteration cap (hinf.NEWTON_MAX_ITER) */
+#define CRANE_NEWTON_TOL 1e-13   /* default step tolerance (hinf.newton_kleinman) */
+#define CRANE_RESIDUAL_TOL 1e-9  /* hinf.RESIDUAL_TOL */
+#define CRANE_HURWITZ_MARGIN 1e-9 /* hinf.HURWITZ_MARGIN */
+
+typedef enum {
+    CRANE_OK = 0,            /* converged; solution passed every check */
+    CRANE_NOT_CONVERGED = 1, /* iteration cap hit (or singular/non-finite Newton step) */
+    CRANE_NO_SOLUTION = 2,   /* converged P failed a check: not PD, residual, not Hurwitz */
+    CRANE_BAD_INPUT = 3      /* NULL pointer, non-finite entry, r/rho/p <= 0, bad nL, Q not symmetric */
+} crane_status;
+
+/* Controller weights (paper Eq 49). Fill every field; zero max_iter / tol
+ * select the defaults above. */
+typedef struct {
+    double Q[36];   /* 6x6 symmetric PSD state weight, column-major */
+    double L[36];   /* 6 x nL disturbance input matrix, column-major (first 6*nL used) */
+    double r;       /* input weight, > 0 */
+    double rho;     /* disturbance attenuation level, > 0 */
+    double tol;     /* Newton step tolerance (relative to max(1, max|P|)); <= 0: default */
+    int nL;         /* columns of L, 1..6 */
+    int max_iter;   /* Newton iteration cap, >= 1; <= 0: default */
+} crane_hinf_tuning;
+
+/* Diagnostics of one call (all fields written whenever info != NULL). */
+typedef struct {
+    double A[36];       /* linearisation at (xhat, u_prev), 6x6 column-major */
+    double B[12];       /* 6x2 column-major */
+    double residual;    /* relative residual of the last iterate (hinf.relative_residual) */
+    double step;        /* max |P_new - P| of the last Newton step */
+    int iterations;     /* Newton iterations run */
+    int failed_check;   /* 0 none, 1 not finite, 2 not PD, 3 residual, 4 not Hurwitz,
+                           5 singular Lyapunov system, 6 iteration cap */
+} crane_hinf_info;
+
+/* Scratch space, owned by the caller (one per controller). Contents are
+ * meaningless between calls; no initialisation needed. */
+typedef struct {
+    double M[24 * 24];      /* 21x21 Lyapunov system / 12x12 sign-function matrix */
+    double Z[12 * 12];      /* sign-function iterate */
+    double rhs[24];
+    int piv[24];
+    double A[36], B[12], S[36], P[36], Pn[36], Ac[36], T1[36], T2[36];
+} crane_hinf_work;
+
+/* sizeof(crane_hinf_work), for callers (e.g. ctypes) that allocate it opaquely. */
+size_t crane_hinf_work_size(void);
+
+/*
+ * One control sample.
+ *   xhat[6]    state estimate x(k) (linearisation point x*)
+ *   u_prev[2]  previous input u(k-1) (linearisation point u*), N
+ *   x_d[6]     reference state x_d(k)
+ *   u_ff[2]    feedforward input u_ff(k), N
+ *   p[4]       model parameters [M, m, L3, g], all > 0
+ *   tuning     Q, L, r, rho, iteration cap, tolerance
+ *   P_warm[36] previous sample's P (6x6 symmetric, stabilising), the Newton start
+ *   u[2]       out: u = u_ff - K (xhat - x_d), N          (only written on CRANE_OK)
+ *   K[12]      out: K = (1/r) B'P, 2x6 column-major      (only written on CRANE_OK)
+ *   P[36]      out: the validated Riccati solution      (only written on CRANE_OK)
+ *   info       out, may be NULL: diagnostics (always written)
+ *   work       scratch, not NULL
+ * P may alias P_warm (update in place). Returns a crane_status.
+ */
+crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
+                             const double x_d[6], const double u_ff[2], const double p[4],
+                             const crane_hinf_tuning *tuning, const double P_warm[36],
+                             double u[2], double K[12], double P[36],
+                             crane_hinf_info *info, crane_hinf_work *work);
+
+/*
+ * The Riccati part alone, for given A (6x6) and B (6x2): Newton-Kleinman
+ * from P_warm plus all checks. Writes P[36] and K[12] only on CRANE_OK
+ * (P may alias P_warm; K may be NULL). info (may be NULL) gets residual,
+ * step, iterations, failed_check; its A and B are copied from the arguments.
+ */
+crane_status crane_hinf_riccati(const double A[36], const double B[12],
+                                const crane_hinf_tuning *tuning, const double P_warm[36],
+                                double P[36], double K[12], crane_hinf_info *info,
+                                crane_hinf_work *work);
+
+/*
+ * Cold start without a previous P: matrix sign function of the Hamiltonian
+ * H = [A, -S; -Q, -A'] (determinant-scaled Newton iteration, at most 100
+ * steps), P from the stable invariant subspace, then Newton-Kleinman polish
+ * and the same checks as crane_hinf_riccati. Writes P[36] (and K[12] if not
+ * NULL) only on CRANE_OK. CRANE_NO_SOLUTION also covers a Hamiltonian with
+ * eigenvalues on the imaginary axis (e.g. rho below the feasible bound).
+ */
+crane_status crane_hinf_cold_start(const double A[36], const double B[12],
+                                   const crane_hinf_tuning *tuning, double P[36],
+                                   double K[12], crane_hinf_info *info,
+                                   crane_hinf_work *work);
+
+/*
+ * Linearisation only (the generated crane_linearize with checks):
+ * A[36], B[12] out (written only on CRANE_OK; CRANE_BAD_INPUT for
+ * non-finite inputs or outputs, or p <= 0).
+ */
+crane_status crane_hinf_linearize(const double x[6], const double u[2], const double p[4],
+                                  double A[36], double B[12]);
+
+/* Short English name of a status ("ok", "not converged", ...). */
+const char *crane_status_name(crane_status status);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* CRANE_HINF_H */
