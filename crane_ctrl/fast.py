@@ -1,0 +1,341 @@
+"""The fast Python path: the same controller and plant as loop/plant, cheaper.
+
+Three sources of cost in the reference path (``loop.HinfController``,
+``plant.Plant``) are removed here without changing a single check:
+
+1. CasADi calls. ``f(x, u, p)`` converts every argument and result to and from
+   ``DM`` (tens to hundreds of microseconds of Python overhead). Here each
+   generated function is bound once to preallocated NumPy arrays through
+   CasADi's zero-copy ``FunctionBuffer`` (``buf, trigger = f.buffer();
+   buf.set_arg(i, memoryview(a)); buf.set_res(i, memoryview(out))``) and a
+   call is ``trigger()`` (well under a microsecond of overhead).
+2. The Riccati solve (Eq 49). :class:`FastRiccati` runs Newton-Kleinman in
+   correction form on the n(n+1)/2 = 21 symmetric unknowns, warm-started
+   from the previous sample's P: with ``R(P) = A'P + PA + Q - PSP`` and
+   ``Ac = A - SP``, solve ``Ac' D + D Ac = -R(P)``, ``P <- P + D``. The
+   21 x 21 Lyapunov operator is one precomputed (441, 36) tensor times
+   ``vec(Ac)``; the solve is LAPACK ``dgesv``. The iteration stops on the
+   relative residual, which is also the check's residual. When it does not
+   converge, or its P fails a check, the full SciPy solve
+   (``hinf.solve_hinf_are`` without warm start) is used and counted in
+   ``stats["fallback"]``.
+3. Validation repeated on already-validated data (``validate_problem`` on a
+   constant Q every sample): done once in ``__init__``.
+
+Every returned P passes the same checks as ``hinf.check_solution``: finite,
+symmetric (to 1e-10 relative), positive definite (Cholesky), relative
+residual below ``hinf.RESIDUAL_TOL`` and ``A - S P`` Hurwitz with the margin
+``c = hinf.HURWITZ_MARGIN * max(1, ||A||_F)``. The Hurwitz test is exact but
+cheap: with ``Ac = A - S P`` and ``R`` the computed residual matrix, the
+identity ``(Ac + cI)'P + P(Ac + cI) = -(Q + PSP - R - 2cP)`` holds exactly, so
+if ``W = Q + PSP - R - 2cP`` is positive definite (one Cholesky) then, P being
+positive definite, Lyapunov's theorem puts every eigenvalue of Ac left of -c.
+The certificate is sufficient only; when the Cholesky fails, the eigenvalues
+of Ac (LAPACK ``dgeev``) decide.
+"""
+
+import math
+
+import numpy as np
+from scipy.linalg import lapack
+
+from . import model
+from .errors import RiccatiError
+from .hinf import HURWITZ_MARGIN, NEWTON_MAX_ITER, RESIDUAL_TOL, solve_hinf_are, validate_problem
+from .model import NU, NX, Params
+from .plant import DivergenceError, sample_function
+
+# Newton stops once the relative residual is below this (far below the
+# acceptance threshold RESIDUAL_TOL so that P matches the Schur solution to
+# ~1e-12 relative).
+NEWTON_STOP = 1e-13
+
+
+def _bind(function, inputs, outputs):
+    """Bind a CasADi Function to preallocated float arrays; return (buffer, trigger)."""
+    buf, trigger = function.buffer()
+    for i, arr in enumerate(inputs):
+        buf.set_arg(i, memoryview(arr))
+    for i, arr in enumerate(outputs):
+        buf.set_res(i, memoryview(arr))
+    return buf, trigger
+
+
+def _check_vector(value, n, name):
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},); got {arr.shape}")
+    return arr
+
+
+def _not_finite(name, arr):
+    return ValueError(f"{name} must be finite; got {np.asarray(arr).tolist()}")
+
+
+class FastLinearizer:
+    """``model.linearize`` through a zero-copy CasADi buffer.
+
+    ``lin(x, u)`` returns views ``A (6, 6)`` and ``B (6, 2)`` of internal
+    buffers, overwritten by the next call (copy them to keep them).
+    """
+
+    def __init__(self, params):
+        p = params.vector() if isinstance(params, Params) else model.as_vector(params, 4,
+                                                                                 "params")
+        self._f = model.function("linearize")
+        self.x = np.zeros(NX)
+        self.u = np.zeros(NU)
+        self.p = np.array(p, dtype=float)
+        self._a = np.zeros(NX * NX)
+        self._b = np.zeros(NX * NU)
+        # CasADi outputs are dense column-major: Fortran-order views of flat buffers.
+        self.A = self._a.reshape((NX, NX), order="F")
+        self.B = self._b.reshape((NX, NU), order="F")
+        self._buf, self._trigger = _bind(self._f, (self.x, self.u, self.p), (self._a, self._b))
+
+    def __call__(self, x, u):
+        """A = d(f + g u)/dx, B = g(x) at (x, u) (Eqs 33-34); x (6,), u (2,)."""
+        self.x[:] = _check_vector(x, NX, "x")
+        self.u[:] = _check_vector(u, NU, "u")
+        if not math.isfinite(self.x.sum() + self.u.sum()):
+            raise _not_finite("x" if not np.all(np.isfinite(self.x)) else "u",
+                              self.x if not np.all(np.isfinite(self.x)) else self.u)
+        self._trigger()
+        return self.A, self.B
+
+
+class FastPlant:
+    """``plant.Plant`` through a zero-copy CasADi buffer (same function, same result).
+
+    Parameters
+    ----------
+    params : Params
+        The true crane.
+    Ts : float, default 0.01;  substeps : int, default 10
+        Sample period and RK4 substeps per sample (zero-order hold on u).
+    """
+
+    def __init__(self, params: Params, Ts: float = 0.01, substeps: int = 10):
+        self.params = params
+        self.Ts = float(Ts)
+        self.substeps = int(substeps)
+        self._p = params.vector()
+        self._f = sample_function(self.Ts, self.substeps)  # validates Ts, substeps
+        self._xu = np.zeros(NX + NU)
+        self._x = self._xu[:NX]
+        self._u = self._xu[NX:]
+        self._out = np.zeros(NX)
+        self._buf, self._trigger = _bind(self._f, (self._x, self._u, self._p), (self._out,))
+
+    def step(self, x, u) -> np.ndarray:
+        """State after one sample with u held (zero-order hold); x (6,), u (2,) -> (6,)."""
+        self._x[:] = _check_vector(x, NX, "x")
+        self._u[:] = _check_vector(u, NU, "u")
+        if not math.isfinite(self._xu.sum()):
+            bad_x = not np.all(np.isfinite(self._x))
+            raise _not_finite("x" if bad_x else "u", self._x if bad_x else self._u)
+        self._trigger()
+        out = self._out.copy()
+        if not math.isfinite(out.sum()):
+            raise DivergenceError(f"plant state became non-finite from x={self._x.tolist()}, "
+                                  f"u={self._u.tolist()}")
+        return out
+
+
+def _lyapunov_tensor(n):
+    """T (N*N, n*n) with N = n(n+1)/2: reshape(T @ Ac.ravel(), (N, N), order="F") is
+    the matrix of X -> Ac'X + X Ac on the lower-triangle coordinates of symmetric X.
+
+    Also returns ``sel`` (positions of the coordinates in a C-order ravel) and
+    ``unpack`` (coordinate index of every entry of X, C order)."""
+    pairs = [(i, j) for j in range(n) for i in range(j, n)]
+    N = len(pairs)
+    index = {pair: c for c, pair in enumerate(pairs)}
+    T = np.zeros((N, N, n * n))  # T[row, col, a*n + b]: coefficient of Ac[a, b]
+    for col, (i, j) in enumerate(pairs):
+        # X = E_ij + E_ji (or E_ii): (Ac'X + X Ac)[r, s] = sum_a Ac[a, r] X[a, s] + X[r, a] Ac[a, s]
+        X_entries = {(i, j), (j, i)}
+        for row, (r, s) in enumerate(pairs):
+            for (a, b) in X_entries:
+                if b == s:  # Ac[a, r] X[a, s]
+                    T[row, col, a * n + r] += 1.0
+                if a == r:  # X[r, b] Ac[b, s]
+                    T[row, col, b * n + s] += 1.0
+    T = T.transpose(1, 0, 2).reshape(N * N, n * n)  # Fortran order of (row, col)
+    sel = np.array([i * n + j for (i, j) in pairs])
+    unpack = np.array([index[(max(i, j), min(i, j))] for i in range(n) for j in range(n)])
+    return np.ascontiguousarray(T), sel, unpack
+
+
+class FastRiccati:
+    """Warm-started solver of Eq 49 for fixed Q, r, L (rho may change).
+
+    ``solve(A, B, P_warm, rho)`` returns ``(P, iterations)`` with P a fresh
+    (n, n) array passing every check of ``hinf.check_solution``, or ``None``
+    when Newton did not converge or a check failed (the caller then falls
+    back to the reference solve). ``last_failure`` names the reason.
+    """
+
+    def __init__(self, Q, r, L, n=NX):
+        A0 = np.zeros((n, n))
+        B0 = np.zeros((n, 1))
+        _, _, Q, r, _, L = validate_problem(A0, B0, Q, r, 1.0, L)  # once, not per sample
+        self.n = n
+        self.Q = np.array(Q)
+        self.r = r
+        self.LLt = L @ L.T
+        self.q_norm = float(np.linalg.norm(Q))
+        self._rho = None
+        self._Sl = None
+        self.T, self.sel, self.unpack = _lyapunov_tensor(n)
+        self.S = np.empty((n, n))
+        self.last_failure = None
+
+    def S_matrix(self, B, rho):
+        """S = (2/r) B B' - (1/rho^2) L L' (Eq 49) into a preallocated array."""
+        if rho != self._rho:
+            self._Sl = self.LLt / (rho * rho)
+            self._rho = rho
+        S = self.S
+        np.dot(B, B.T, out=S)
+        S *= 2.0 / self.r
+        S -= self._Sl
+        return S
+
+    def residual(self, A, S, P):
+        """(R, relative residual, PSP, PS) with R = A'P + PA + Q - PSP."""
+        AtP = A.T @ P
+        PS = P @ S
+        PSP = PS @ P
+        R = AtP + AtP.T
+        R += self.Q
+        R -= PSP
+        scale = 2.0 * math.sqrt(np.vdot(AtP, AtP)) + self.q_norm + math.sqrt(np.vdot(PSP, PSP))
+        res = math.sqrt(np.vdot(R, R)) / max(scale, np.finfo(float).tiny)
+        return R, res, PSP, PS
+
+    def newton(self, A, S, P0, *, max_iter=NEWTON_MAX_ITER, stop=NEWTON_STOP):
+        """Newton-Kleinman in correction form from P0.
+
+        Returns (P, iterations, relative residual, R, PSP, PS, converged) with the
+        residual terms of the returned P.
+        """
+        n = self.n
+        N = n * (n + 1) // 2
+        P = np.array(P0, dtype=float)
+        it = 0
+        while True:
+            R, res, PSP, PS = self.residual(A, S, P)
+            if not math.isfinite(res):
+                return P, it, res, R, PSP, PS, False
+            if res <= stop or it == max_iter:
+                return P, it, res, R, PSP, PS, res < RESIDUAL_TOL
+            it += 1
+            Ac = A - PS.T  # A - S P  (S, P symmetric)
+            M = (self.T @ Ac.ravel()).reshape((N, N), order="F")
+            _, _, d, info = lapack.dgesv(M, R.ravel()[self.sel], overwrite_a=1, overwrite_b=1)
+            if info != 0:
+                return P, it, res, R, PSP, PS, False
+            P -= d[self.unpack].reshape(n, n)  # Ac' D + D Ac = -R(P)
+
+    def check(self, A, P, res, R, PSP, PS):
+        """Every check of ``hinf.check_solution`` on P; returns None or the failed condition.
+
+        ``res``, ``R``, ``PSP``, ``PS`` are the residual terms of this P (from ``newton``).
+        """
+        if not math.isfinite(P.sum()):
+            return "P not finite"
+        if (P - P.T).max() > 1e-10 * max(1.0, float(np.abs(P).max())):  # antisym.: max = max|.|
+            return "P not symmetric"
+        _, info = lapack.dpotrf(P)
+        if info != 0:
+            return "P not positive definite"
+        if not res < RESIDUAL_TOL:
+            return "residual too large"
+        # A - S P Hurwitz with margin c (hinf.check_solution: c = margin * max(1, ||A||_F)).
+        c = HURWITZ_MARGIN * max(1.0, math.sqrt(np.vdot(A, A)))
+        # Lyapunov certificate: (Ac + cI)'P + P(Ac + cI) = -(Q + PSP - R - 2cP) exactly,
+        # with R the computed residual; W > 0 and P > 0 imply Re eig(Ac) < -c.
+        W = self.Q + PSP
+        W -= R
+        W -= (2.0 * c) * P
+        _, info = lapack.dpotrf(W)
+        if info == 0:
+            return None
+        # Certificate inconclusive (it is only sufficient): the eigenvalues decide.
+        wr, _, _, _, info = lapack.dgeev(A - PS.T, compute_vl=0, compute_vr=0)
+        if info != 0 or not wr.max() < -c:
+            return "A - S P not Hurwitz"
+        return None
+
+    def solve(self, A, B, P_warm, rho):
+        S = self.S_matrix(B, rho)
+        P, its, res, R, PSP, PS, ok = self.newton(A, S, P_warm)
+        if not ok:
+            self.last_failure = "Newton did not converge"
+            return None
+        failed = self.check(A, P, res, R, PSP, PS)
+        if failed is not None:
+            self.last_failure = failed
+            return None
+        return P, its
+
+
+class FastHinfController:
+    """``loop.HinfController`` with the fast linearisation and Riccati solve.
+
+    Same interface and semantics: ``step(x_hat, u_prev, x_d, u_ff, k, t) -> u``
+    linearises at (x_hat, u_prev) (Eqs 33-34), solves Eq 49 (Newton warm start
+    from the previous P when ``warm_start``, else SciPy), sets
+    ``K = (1/r) B'P`` (Eq 48) and returns ``u = u_ff - K (x_hat - x_d)``.
+    ``stats`` counts ``newton``, ``fallback`` and ``scipy`` solves like
+    ``hinf.solve_hinf_are``; ``failures`` lists held-gain samples
+    (``policy="hold"``).
+    """
+
+    name = "hinf-fast"
+
+    def __init__(self, params: Params, tuning, *, policy: str = "raise",
+                 warm_start: bool = True, rho_schedule=None):
+        if policy not in ("raise", "hold"):
+            raise ValueError(f"policy must be one of ('raise', 'hold'); got {policy!r}")
+        self.p = params.vector()
+        self.tuning = tuning
+        self.policy = policy
+        self.warm_start = warm_start
+        self.rho_schedule = rho_schedule
+        self.K = None
+        self.P = None
+        self.failures = []
+        self.stats = {}
+        self._lin = FastLinearizer(params)
+        self._ric = FastRiccati(tuning.Q, tuning.r, tuning.L)
+        self._inv_r = 1.0 / tuning.r
+
+    def step(self, x_hat, u_prev, x_d, u_ff, k: int, t: float = 0.0) -> np.ndarray:
+        A, B = self._lin(x_hat, u_prev)  # (x*, u*) = (xhat(k), u(k-1)), Eqs 33-34
+        tun = self.tuning
+        rho = tun.rho if self.rho_schedule is None else self.rho_schedule(k)
+        sol = None
+        if self.warm_start and self.P is not None and rho > 0 and math.isfinite(rho):
+            sol = self._ric.solve(A, B, self.P, float(rho))
+            if sol is None:
+                self.stats["fallback"] = self.stats.get("fallback", 0) + 1
+            else:
+                self.stats["newton"] = self.stats.get("newton", 0) + 1
+                self.P = sol[0]
+                self.K = (B.T @ self.P) * self._inv_r  # Eq 48
+        if sol is None:
+            try:
+                res = solve_hinf_are(A, B, tun.Q, r=tun.r, rho=rho, L=tun.L, P_warm=None,
+                                     explain=self.policy == "raise", stats=self.stats)
+                self.K, self.P = res.K, res.P
+            except RiccatiError as exc:
+                if self.policy == "raise" or self.K is None:
+                    raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
+                                       condition=exc.condition, min_rho=exc.min_rho) from None
+                self.failures.append({"k": k, "t": float(t), "message": str(exc)})
+        return u_ff - self.K @ (self._lin.x - x_d)
+
+
+__all__ = ["FastHinfController", "FastLinearizer", "FastPlant", "FastRiccati"]
