@@ -62,12 +62,16 @@ Defaults (``FilterSettings``) and why
   noise of about ``sqrt(sqrt(2) q^(3/4) r_c^(1/4))`` = 0.02 m/s.
 - ``P0 = diag(0.1^2, 0.5^2, 0.1^2, 0.5^2, 0.1^2, 0.5^2)``: a loose prior
   (10 cm / 0.1 rad, 0.5 m/s / 0.5 rad/s); the first measurements dominate it.
-- ``theta_bar = 0.5`` with ``W = I``: the condition's smallest eigenvalue is
-  about ``1 / max prior variance`` (4 at ``P0``, a few hundred in steady
-  state), so 0.5 is admissible from step 0 and robustifies the velocity
-  estimates mildly; ``theta_bar = 0`` is the EKF.
-- ``substeps = 4``: RK4 with ``h = 2.5 ms``, far below the 160 ms pendulum
-  period scale, matching the plant's integration.
+- ``theta_bar = 0.5`` with ``W = I``: the condition holds while
+  ``theta_bar`` is below the smallest eigenvalue of ``P^-^-1 + C'R^-1 C``,
+  which is ``1 / 0.5^2 = 4`` at the default ``P0`` (the velocities are not
+  measured) and about 2500 in steady state at the default noise. 0.5 is
+  therefore admissible from step 0 on; in steady state its effect is mild
+  (estimates within 0.1 % of the EKF). The steady-state limit is about 700-800
+  (with a tight ``P0``); beyond it the filter fails (``FilterError``) or, under
+  ``"hold"``, falls back. ``theta_bar = 0`` is exactly the EKF.
+- ``substeps = 4``: RK4 with ``h = 2.5 ms``, far below the pendulum time
+  scale ``1 / 6.3 rad/s = 0.16 s``.
 """
 
 from __future__ import annotations
@@ -332,6 +336,7 @@ class HInfKalmanFilter:
         self._CtRinv = C_MEAS.T @ Rinv
         self._CtRinvC = self._CtRinv @ C_MEAS
         self._M_theta = self._CtRinvC - settings.theta_bar * settings.W
+        self._I = np.eye(NX)
         self._make_buffers()
 
     def _make_buffers(self):
@@ -391,7 +396,7 @@ class HInfKalmanFilter:
                               theta_bar=self.settings.theta_bar, step=k)
         # S = L' (P^-^-1 - theta W + C'R^-1 C) L; PD <=> the paper's condition (Eq 70).
         S = L.T @ self._M_theta @ L
-        S = np.eye(NX) + 0.5 * (S + S.T)
+        S = self._I + 0.5 * (S + S.T)
         Lc, info = lapack.dpotrf(S, lower=1, clean=1)
         if info != 0:
             if self.on_failure == "raise":
@@ -405,10 +410,13 @@ class HInfKalmanFilter:
                     theta_bar=self.settings.theta_bar, step=k)
             self.fallback_steps.append(k)
             S = L.T @ self._CtRinvC @ L  # theta_bar = 0: I + (PSD) is always PD
-            S = np.eye(NX) + 0.5 * (S + S.T)
+            S = self._I + 0.5 * (S + S.T)
             Lc, info = lapack.dpotrf(S, lower=1, clean=1)
         # P^- D = L S^-1 L' = G G', G = L Lc^-T (posterior covariance, Eq 70).
-        X, info = lapack.dtrtrs(Lc, L.T, lower=1)  # X = Lc^-1 L' = G'
+        # (dtrtri, not dtrtrs: scipy's dtrtrs takes ~2 ms under CPU contention
+        # because of OpenBLAS threading; dtrtri stays at a few us.)
+        Lc_inv, _ = lapack.dtrtri(Lc, lower=1)
+        X = Lc_inv @ L.T  # X = Lc^-1 L' = G'
         P_post = X.T @ X
         P_post = 0.5 * (P_post + P_post.T)
         K = P_post @ self._CtRinv  # K = P^- D C' R^-1 (Eq 70)
