@@ -582,7 +582,7 @@ def execute(plan: SweepPlan, out: Path, *, workers: int | None = None,
 def _run_dask(todo, record, *, workers, scheduler, stream):
     from dask.distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
 
-    cluster = None
+    cluster = dashboard = None
     if scheduler is None:
         n = workers or os.cpu_count() or 1
         try:
@@ -597,7 +597,7 @@ def _run_dask(todo, record, *, workers, scheduler, stream):
     else:
         client = Client(scheduler)
     try:
-        link = client.dashboard_link if client.dashboard_link else None
+        link = client.dashboard_link if (scheduler or dashboard) else None
         where = scheduler or f"local cluster, {len(client.scheduler_info()['workers'])} workers"
         print(f"dask: {where}; dashboard: {link or 'unavailable (needs bokeh)'}",
               file=stream, flush=True)

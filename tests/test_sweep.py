@@ -1,0 +1,204 @@
+"""Sweeps: Dask vs serial rows, failures recorded, resume after a kill, strict config."""
+
+import csv
+import itertools
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crane_ctrl import sweep
+
+SMALL = """
+[sweep]
+scenarios = ["s1_right", "s2_up"]
+duration = 1.5
+seed = 3
+[grid]
+plant_M_pct = [0, 100, -50]
+rho_factor = [0.5, 2.0]
+"""
+SCENARIOS = ["s1_right", "s2_up"]
+M_PCT = [0, 100, -50]
+RHO_FACTOR = [0.5, 2.0]
+
+
+def _write(tmp_path, text, name="sweep.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _without_timing(rows):
+    return [{k: v for k, v in r.items() if k not in sweep.TIMING_COLUMNS} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    d = tmp_path_factory.mktemp("serial")
+    cfg = _write(d, SMALL)
+    assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(d / "out"),
+                       "--no-plots"]) == 0
+    return cfg, d / "out"
+
+
+def test_dask_cluster_gives_the_serial_rows_in_order(serial, tmp_path):
+    from dask.distributed import LocalCluster
+
+    cfg, serial_out = serial
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        assert sweep.main(["--config", str(cfg), "--scheduler", cluster.scheduler_address,
+                           "--out", str(tmp_path / "out"), "--no-plots"]) == 0
+    a = _rows(serial_out / "results.csv")
+    b = _rows(tmp_path / "out" / "results.csv")
+    assert len(a) == 12
+    assert _without_timing(a) == _without_timing(b)
+    # Deterministic run order: scenarios outermost, then the grid in file order.
+    expected = list(itertools.product(SCENARIOS, M_PCT, RHO_FACTOR))
+    got = [(r["scenario"], float(r["plant_M_pct"]), float(r["rho_factor"])) for r in a]
+    assert got == [(s, float(m), float(f)) for s, m, f in expected]
+    assert [int(r["index"]) for r in a] == list(range(12))
+    # Percentages resolve against the controller's model (M = 1 kg nominal).
+    for r in a:
+        assert float(r["plant_M"]) == pytest.approx(1.0 * (1 + float(r["plant_M_pct"]) / 100))
+        assert float(r["rho"]) == pytest.approx(float(r["rho_factor"]) * float(r["min_rho"]))
+
+
+def test_failing_runs_are_recorded_and_the_rest_complete(serial):
+    _, out = serial
+    rows = _rows(out / "results.csv")
+    for r in rows:
+        if float(r["rho_factor"]) < 1:
+            # rho below the smallest feasible rho at the start: the first solve must fail.
+            assert r["completed"] == "false" and r["success"] == "false"
+            assert r["error"].startswith("RiccatiError") and "k=0" in r["error"]
+            assert r["rmse_x_R"] == ""
+        else:
+            assert r["completed"] == "true", r["error"]
+            assert r["error"] == ""
+            assert np.isfinite(float(r["rmse_pos"])) and float(r["effort"]) > 0
+    summary = (out / "summary.md").read_text()
+    assert "RiccatiError x6" in summary
+
+
+def test_run_metrics_match_an_independent_computation():
+    from crane_ctrl import loop, refs, scenarios
+    from crane_ctrl.model import Params
+
+    plan = sweep.parse_sweep({"sweep": {"scenarios": ["s7_damp_swing"], "duration": 1.0},
+                              "grid": {"plant_m_pct": [50], "q5": [8.0]}}, "t")
+    row = sweep.run_one(plan.runs[0])
+    assert row["completed"] and row["error"] is None
+    s = scenarios.get(["s7_damp_swing"])[0]
+    Q = np.diag([20.0, 1.0, 20.0, 1.0, 8.0, 0.5])
+    res = loop.run_loop(refs.Setpoint(*s.target, Params()), s.x0(), params=Params(),
+                        plant_params=Params(m=1.5), tuning=loop.Tuning(Q=Q),
+                        config=loop.LoopConfig(duration=1.0, state_source="true"))
+    err = res.x - res.x_d
+    assert row["rmse_theta"] == pytest.approx(np.sqrt(np.mean(err[:, 4] ** 2)), rel=1e-12)
+    assert row["peak_swing"] == pytest.approx(0.3)  # starts swung out by 0.3 rad
+    # integral of |u|^2 with u held over each sample of 0.01 s
+    effort = sum(0.01 * (u[0] ** 2 + u[1] ** 2) for u in res.u)
+    assert row["effort"] == pytest.approx(effort, rel=1e-12)
+
+
+def test_interrupted_sweep_resumes_without_redoing_runs(tmp_path):
+    text = SMALL.replace("duration = 1.5", "duration = 1.0")
+    cfg = _write(tmp_path, text)
+    out = tmp_path / "out"
+    csv_path = out / "results.csv"
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    proc = subprocess.Popen([sys.executable, "-m", "crane_ctrl.sweep", "--config", str(cfg),
+                             "--workers", "0", "--out", str(out), "--no-plots"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    try:
+        while proc.poll() is None:
+            if csv_path.exists() and len(csv_path.read_text().splitlines()) >= 1 + 4:
+                break
+            time.sleep(0.05)
+    finally:
+        proc.kill()
+        proc.wait()
+    before = _rows(csv_path)
+    assert 4 <= len(before) < 12, "the sweep finished before it could be interrupted"
+    # A row cut short mid-write by the kill is dropped, not trusted.
+    with open(csv_path, "a") as fh:
+        fh.write("deadbeefdeadbeef,7,s2_up,0,0.5")
+    assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(out),
+                       "--no-plots"]) == 0
+    after = _rows(csv_path)
+    plan = sweep.load_sweep(cfg)
+    assert [r["run_id"] for r in after] == [r["run_id"] for r in plan.runs]
+    assert len({r["run_id"] for r in after}) == 12
+    by_id = {r["run_id"]: r for r in after}
+    for r in before:  # finished rows kept verbatim (compute_time would differ if redone)
+        assert by_id[r["run_id"]] == r
+    # A second restart has nothing to do and changes nothing.
+    assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(out),
+                       "--no-plots"]) == 0
+    assert _rows(csv_path) == after
+
+
+def test_monte_carlo_draws_are_seeded_and_inside_their_ranges():
+    data = {"sweep": {"scenarios": ["s1_right"], "seed": 5},
+            "grid": {"rho_factor": [2.0, 3.0]},
+            "montecarlo": {"n": 20, "plant_m_pct": {"uniform": [-50, 100]},
+                           "r": {"loguniform": [0.01, 1.0]}}}
+    a = sweep.parse_sweep(data, "t")
+    b = sweep.parse_sweep(data, "t")
+    assert [r["run_id"] for r in a.runs] == [r["run_id"] for r in b.runs]
+    assert len(a.runs) == 40
+    m = np.array([r["values"]["plant_m_pct"] for r in a.runs])
+    r_ = np.array([r["values"]["r"] for r in a.runs])
+    assert np.all((m >= -50) & (m <= 100)) and np.all((r_ >= 0.01) & (r_ <= 1.0))
+    # The same draws at every grid point (common random numbers), distinct seeds per draw.
+    assert np.array_equal(m[:20], m[20:])
+    assert len({r["values"]["seed"] for r in a.runs[:20]}) == 20
+    data["sweep"]["seed"] = 6
+    c = sweep.parse_sweep(data, "t")
+    assert not np.array_equal(m, [r["values"]["plant_m_pct"] for r in c.runs])
+
+
+@pytest.mark.parametrize("body, key", [
+    ("[sweep]\nscenarios = ['s1_right']\n[grid]\nplant_X_pct = [0]\n", "plant_X_pct"),
+    ("[sweep]\nscenarios = ['s1_right']\ncolour = 'red'\n[grid]\nrho = [4]\n", "colour"),
+    ("[sweep]\nscenarios = ['s1_right']\n[grid]\n", "[grid]"),
+    ("[sweep]\nscenarios = ['s1_right']\n[grid]\nplant_M_pct = [0, -150]\n", "plant_M_pct"),
+    ("[sweep]\nscenarios = ['s1_right']\n[grid]\nplant_m_pct = [-100]\n", "plant_m_pct"),
+    ("[montecarlo]\nn = 3\nplant_M_pct = { uniform = [-120, 0] }\n", "plant_M_pct"),
+    ("[sweep]\nduration = 'long'\n[grid]\nrho = [4]\n", "duration"),
+    ("[grid]\nrho = 4\n", "rho"),
+    ("[grid]\nrho = [4, 'x']\n", "rho"),
+    ("[grid]\nrho = [4]\nrho_factor = [2]\n", "rho_factor"),
+    ("[sweep]\nscenarios = ['nowhere']\n[grid]\nrho = [4]\n", "nowhere"),
+    ("[sweep]\nscenarios = ['s1_right']\n", "nothing to sweep"),
+    ("[grid]\nQ_diag = [[1, 2, 3]]\n", "Q_diag"),
+    ("[montecarlo]\nn = 0\nr = { uniform = [0.1, 1] }\n", "montecarlo.n"),
+])
+def test_invalid_sweep_files_give_one_clear_error(tmp_path, body, key, capsys):
+    cfg = _write(tmp_path, body, "bad.toml")
+    with pytest.raises(SystemExit) as info:
+        sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(tmp_path / "o")])
+    msg = str(info.value.code)
+    assert msg.startswith(f"error: {cfg}: ") and "\n" not in msg
+    assert key in msg
+    assert not (tmp_path / "o").exists()  # nothing ran
+
+
+def test_example_sweep_files_are_valid():
+    data_dir = Path(sweep.__file__).parent / "data"
+    files = sorted(data_dir.glob("sweep_*.toml"))
+    assert files
+    for f in files:
+        plan = sweep.load_sweep(f)
+        assert plan.runs
