@@ -58,8 +58,10 @@ Defaults (``FilterSettings``) and why
   double integrator with measurement density ``r_c = std^2 Ts`` this gives a
   filter bandwidth ``(q / r_c)^(1/4)`` = 32 rad/s at the defaults: five times
   the pendulum frequency ``sqrt((M+m) g / (M L3))`` = 6.3 rad/s (so the swing is
-  tracked) and ten times below Nyquist (314 rad/s), with a steady velocity
-  noise of about ``sqrt(sqrt(2) q^(3/4) r_c^(1/4))`` = 0.02 m/s.
+  tracked) and ten times below Nyquist (314 rad/s), with a posterior velocity
+  standard deviation of about ``sqrt(sqrt(2) q^(3/4) r_c^(1/4))`` = 0.02 m/s
+  (with an exact model, the actual noise-driven error is about half: 0.0105 m/s,
+  see tests/test_hkf.py).
 - ``P0 = diag(0.1^2, 0.5^2, 0.1^2, 0.5^2, 0.1^2, 0.5^2)``: a loose prior
   (10 cm / 0.1 rad, 0.5 m/s / 0.5 rad/s); the first measurements dominate it.
 - ``theta_bar = 0.5`` with ``W = I``: the condition holds while
@@ -67,9 +69,10 @@ Defaults (``FilterSettings``) and why
   which is ``1 / 0.5^2 = 4`` at the default ``P0`` (the velocities are not
   measured) and about 2500 in steady state at the default noise. 0.5 is
   therefore admissible from step 0 on; in steady state its effect is mild
-  (estimates within 0.1 % of the EKF). The steady-state limit is about 700-800
-  (with a tight ``P0``); beyond it the filter fails (``FilterError``) or, under
-  ``"hold"``, falls back. ``theta_bar = 0`` is exactly the EKF.
+  (velocity RMSE within 0.1 % of the EKF's over 1000 samples). The
+  steady-state limit is about 700-800 (with a tight ``P0``); beyond it the
+  filter fails (``FilterError``) or, under ``"hold"``, falls back.
+  ``theta_bar = 0`` is exactly the EKF.
 - ``substeps = 4``: RK4 with ``h = 2.5 ms``, far below the pendulum time
   scale ``1 / 6.3 rad/s = 0.16 s``.
 """
@@ -127,7 +130,7 @@ def _default_p0():
     return np.diag([0.1**2, 0.5**2, 0.1**2, 0.5**2, 0.1**2, 0.5**2])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # eq=False: array fields; identity equality
 class FilterSettings:
     """Tuning of the H-infinity Kalman filter (validated on construction).
 
