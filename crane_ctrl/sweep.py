@@ -116,8 +116,8 @@ METRICS = ([f"rmse_{s}" for s in STATE_NAMES] + ["rmse_pos"]
            + [f"tconv_{s}" for s in STATE_NAMES]
            + ["t_conv", "peak_swing", "effort", "riccati_failures", "tension_violations",
               "slack_samples", "compute_time", "completed", "success", "error"])
-TIMING_COLUMNS = ("compute_time",)
-MIN_RHO_RTOL = 1e-5  # relative bracket of the min_rho bisection behind rho_factor  # wall-clock: differ between otherwise identical runs
+TIMING_COLUMNS = ("compute_time",)  # wall-clock: differ between otherwise identical runs
+MIN_RHO_RTOL = 1e-5  # relative bracket of the min_rho bisection behind rho_factor
 
 
 # --------------------------------------------------------------------------- config
