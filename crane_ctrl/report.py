@@ -1,0 +1,239 @@
+"""Tables, figures, CSV time series, results.json and report.md for ``crane_ctrl.sim``.
+
+Every number written here comes from a run, except the paper's own Tables I-IV
+(``PAPER_TABLES``), which are copied verbatim from the paper and always labelled
+"as printed in the paper" (tests/test_sim.py checks them against the paper text).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+STATE_LABELS = ("x1", "x2", "x3", "x4", "x5", "x6")
+STATE_NAMES = (r"$x_1 = x_R$ [m]", r"$x_2 = \dot x_R$ [m/s]", r"$x_3 = y_R$ [m]",
+               r"$x_4 = \dot y_R$ [m/s]", r"$x_5 = \theta$ [rad]", r"$x_6 = \dot\theta$ [rad/s]")
+CSV_COLUMNS = (["t"] + [f"x{i}" for i in range(1, 7)] + [f"xhat{i}" for i in range(1, 7)]
+               + [f"xd{i}" for i in range(1, 7)] + ["u1", "u2", "uff1", "uff2"])
+
+# The paper's Tables I-IV, copied verbatim from its Section 6 (typos included:
+# Table III, test 6, x2 reads "9,9991"). Rows: label, six entries as printed.
+_PAPER_I = """test1 0.0015 0.0000 0.0012 0.0000 0.0000 0.0000
+test2 0.0015 0.0000 0.0015 0.0000 0.0000 0.0000
+test3 0.0012 0.0000 0.0014 0.0000 0.0000 0.0000
+test4 0.0022 0.0001 0.0028 0.0002 0.0000 0.0000
+test5 0.0004 0.0001 0.0070 0.0002 0.0000 0.0000
+test6 0.0020 0.0000 0.0039 0.0002 0.0000 0.0000
+test7 0.0025 0.0001 0.0058 0.0002 0.0000 0.0000
+test8 0.0040 0.0013 0.0056 0.0006 0.0010 0.0003"""
+_PAPER_II = """0% 0.0012 0.0000 0.0012 0.0001 0.0000 0.0000
+10% 0.0068 0.0001 0.0088 0.0001 0.0000 0.0000
+20% 0.0099 0.0001 0.0121 0.0001 0.0000 0.0000
+30% 0.0111 0.0001 0.0131 0.0001 0.0000 0.0000
+40% 0.0125 0.0001 0.0126 0.0001 0.0000 0.0000
+50% 0.0128 0.0001 0.0113 0.0001 0.0000 0.0000
+60% 0.0129 0.0001 0.0004 0.0001 0.0000 0.0000"""
+_PAPER_III = """test1 0.0001 0.0009 0.0001 0.0009 0.0000 0.0000
+test2 0.0001 0.0010 0.0001 0.0010 0.0000 0.0000
+test3 0.0000 0.0008 0.0001 0.0009 0.0000 0.0000
+test4 0.0002 0.0001 0.0002 0.0020 0.0000 0.0000
+test5 0.0000 0.0003 0.0006 0.0052 0.0000 0.0000
+test6 0.0002 9,9991 0.0003 0.0027 0.0000 0.0000
+test7 0.0002 0.0002 0.0005 0.0043 0.0000 0.0000
+test8 0.0002 0.0001 0.0007 0.0029 0.0000 0.0000"""
+_PAPER_IV = """test1 3.5 3.5 2.5 2.5 2.5 2.0
+test2 2.5 3.0 3.0 2.5 1.5 3.0
+test3 3.5 3.5 3.0 4.0 3.5 2.5
+test4 3.5 3.5 2.5 3.5 3.0 1.5
+test5 3.5 3.5 3.0 3.0 3.0 1.5
+test6 2.5 3.0 3.0 3.5 2.5 1.5
+test7 3.5 3.5 3.0 3.5 3.5 1.5
+test8 3.5 4.0 3.5 3.5 3.0 2.5"""
+
+
+def _rows(text):
+    return [line.split() for line in text.splitlines()]
+
+
+PAPER_TABLES = {
+    "I": ("Tracking RMSE in the disturbance-free case", _rows(_PAPER_I)),
+    "II": ("Tracking RMSE in the case of disturbances (Delta a % in the cart mass M)",
+           _rows(_PAPER_II)),
+    "III": ("RMSE of state estimates provided by the HKF", _rows(_PAPER_III)),
+    "IV": ("Convergence times T_s (sec) of the state variables", _rows(_PAPER_IV)),
+}
+
+
+@dataclass
+class Table:
+    """A titled table of strings: ``header`` (list) and ``rows`` (list of lists)."""
+
+    title: str
+    header: list
+    rows: list
+    note: str = ""
+
+    def markdown(self) -> str:
+        lines = [f"**{self.title}**", "", "| " + " | ".join(self.header) + " |",
+                 "|" + "|".join("---" for _ in self.header) + "|"]
+        lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in self.rows]
+        if self.note:
+            lines += ["", self.note]
+        return "\n".join(lines)
+
+    def text(self) -> str:
+        cols = [self.header] + [[str(c) for c in r] for r in self.rows]
+        widths = [max(len(r[i]) for r in cols) for i in range(len(self.header))]
+        fmt = "  ".join(f"{{:<{w}}}" if i == 0 else f"{{:>{w}}}" for i, w in enumerate(widths))
+        lines = [self.title, fmt.format(*self.header)]
+        lines.append("-" * len(lines[-1]))
+        lines += [fmt.format(*r) for r in cols[1:]]
+        return "\n".join(lines)
+
+
+def fmt_num(v, digits=4) -> str:
+    """Fixed-point number; 'n/c' (not converged) for nan/None."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/c"
+    return f"{v:.{digits}f}"
+
+
+def metric_table(title, label, records, key, digits=4, note="", row_label=None):
+    """One row per record: ``record[key]`` (6 values) formatted."""
+    rows = [[row_label(r) if row_label else r["name"]] + [fmt_num(v, digits) for v in r[key]]
+            for r in records]
+    return Table(title, [label] + [f"{key_label(key)} {s}" for s in STATE_LABELS], rows, note)
+
+
+def key_label(key):
+    return {"rmse": "RMSE", "estimation_rmse": "RMSE est", "convergence_times": "Ts"}.get(key, key)
+
+
+def paper_table(name) -> Table:
+    title, rows = PAPER_TABLES[name]
+    first = "Delta a" if name == "II" else "test"
+    label = "Ts" if name == "IV" else "RMSE"
+    return Table(f"Table {name} as printed in the paper: {title}",
+                 [first] + [f"{label} {s}" for s in STATE_LABELS], rows)
+
+
+# -- files ----------------------------------------------------------------------
+
+def write_csv(run, path: Path) -> None:
+    """Time series of one run: t, x1..6, xhat1..6, xd1..6, u1, u2, uff1, uff2 (SI units)."""
+    data = np.column_stack([run.t, run.x, run.x_hat, run.x_d, run.u, run.u_ff])
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for row in data:
+            w.writerow([repr(float(v)) for v in row])
+
+
+def read_csv(path: Path) -> dict:
+    """Column name -> (N,) array (inverse of :func:`write_csv`)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    arr = np.array(rows[1:], dtype=float)
+    return {name: arr[:, i] for i, name in enumerate(rows[0])}
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        return None if not math.isfinite(float(obj)) else float(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def write_json(data: dict, path: Path) -> None:
+    """JSON with nan/inf written as null (strict JSON)."""
+    path.write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n")
+
+
+# -- figures ----------------------------------------------------------------------
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_states(run, path: Path, title: str) -> None:
+    """Figure 1 of a scenario: x1..x6 (blue), setpoints (red), estimates (green)."""
+    plt = _plt()
+    fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
+    for i, ax in enumerate(axes.T.ravel()):
+        ax.plot(run.t, run.x[:, i], color="tab:blue", label="true")
+        ax.plot(run.t, run.x_d[:, i], color="tab:red", ls="--", label="setpoint")
+        ax.plot(run.t, run.x_hat[:, i], color="tab:green", lw=0.8, label="estimate")
+        ax.set_ylabel(STATE_NAMES[i])
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time t [s]")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    fig.suptitle(f"{title}\nstates (blue), setpoints (red), estimates (green)", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def plot_inputs_errors(run, path: Path, title: str) -> None:
+    """Figure 2 of a scenario: inputs u1, u2 (and feedforward); errors e1, e3, e5."""
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    ax = axes[0]
+    for j, c in ((0, "tab:blue"), (1, "tab:orange")):
+        ax.plot(run.t, run.u[:, j], color=c, label=f"$u_{j + 1} = F_{j + 1}$")
+        ax.plot(run.t, run.u_ff[:, j], color=c, ls=":", lw=1,
+                label=f"feedforward $u_{{ff,{j + 1}}}$")
+    ax.set_ylabel("input force [N]")
+    ax.legend(loc="best", fontsize=8)
+    e = run.x - run.x_d
+    axes[1].plot(run.t, e[:, 0], label="$e_1 = x_R - x_{R,d}$")
+    axes[1].plot(run.t, e[:, 2], label="$e_3 = y_R - y_{R,d}$")
+    axes[1].set_ylabel("position error [m]")
+    axes[1].legend(loc="best", fontsize=8)
+    axes[2].plot(run.t, e[:, 4], color="tab:green", label=r"$e_5 = \theta - \theta_d$")
+    axes[2].set_ylabel("angle error [rad]")
+    axes[2].legend(loc="best", fontsize=8)
+    axes[2].set_xlabel("time t [s]")
+    for a in axes:
+        a.grid(alpha=0.3)
+    fig.suptitle(f"{title}\ncontrol inputs and tracking errors", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+DIFFERENCES = """\
+**Why our numbers differ from the paper's.** (1) The setpoints differ: the
+paper does not give its eight setpoints, so ours are the scenarios of
+`crane_ctrl/data/scenarios.toml` (steps of 0.3-2 m applied at t = 0), and an
+RMSE over a step response is dominated by the transient, which scales with the
+step size; the paper's near-zero RMSE values suggest much smaller or smooth
+setpoints. (2) The model is corrected: the paper's Eq 20 drops gravity from the
+y equation (and has further typos, see `generated/crosscheck.md`), while our
+plant and controller use the derived Lagrangian model in which holding the
+cart takes u2 = (M + m) g. (3) Feedforward: with the printed law u = -K e the
+gravity term would leave a steady-state error in y_R; we add the reference's
+input u_ff (`--feedforward none` reproduces the printed law). (4) Convergence
+times use the 2 % band of `crane_ctrl.loop.convergence_times` (floored at
+1 mm, 1 mrad), which with measurement noise can keep velocity states outside
+the band; the paper does not define its criterion. (5) Tuning Q, r, rho and
+the filter settings are ours; the paper does not print them."""

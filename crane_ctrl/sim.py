@@ -1,0 +1,596 @@
+"""``python -m crane_ctrl.sim``: the paper's Section 6 experiments as a reproducible report.
+
+By default: the 8 setpoint scenarios on the nominal crane (Tables I, III, IV and
+two figures each), a cart-mass sweep Delta a = 0..60 % on the plant only
+(Table II, on one representative scenario, see ``[sweep]`` in the config), and
+(if ``crane_ctrl.refs`` / ``crane_ctrl.cables`` exist) cable tensions per run
+and a step-vs-flat-transfer table. Output folder: ``report.md``,
+``results.json``, ``csv/<run>.csv``, ``fig/<run>_*.png``.
+
+Public API: :func:`run_scenario` (one closed-loop run -> :class:`ScenarioResult`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import config as config_mod
+from . import loop, model, report, scenarios
+from .errors import CraneError
+from .model import Params
+
+BACKENDS = ("python", "c")
+
+
+def _optional(name):
+    """crane_ctrl.<name> or None if that module does not exist (yet)."""
+    try:
+        return importlib.import_module(f"crane_ctrl.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name == f"crane_ctrl.{name}":
+            return None
+        raise
+
+
+@dataclass
+class ScenarioResult:
+    """One closed-loop run and its metrics.
+
+    Attributes
+    ----------
+    name : str
+    run : loop.RunResult (time series: t (N,), x, x_hat, x_d (N, 6), u, u_ff (N, 2))
+    metrics : dict with ``rmse`` (6,) (Table I/II), ``convergence_times`` (6,) s
+        (Table IV, nan = not converged), ``estimation_rmse`` (6,) (Table III),
+        ``u_peak`` (2,) N, ``theta_peak`` rad, ``riccati_failures``,
+        ``filter_fallbacks``, ``wall_time_s``, ``step_time_mean_s``,
+        ``step_time_max_s``, and ``cables`` (dict or None).
+    """
+
+    name: str
+    run: loop.RunResult
+    metrics: dict = field(default_factory=dict)
+
+
+def initial_operating_point(scenario, params: Params, loop_config: loop.LoopConfig):
+    """(x*, u*) the controller linearises at on its first sample (Eqs 33-34)."""
+    x0 = scenario.x0()
+    u0 = model.holding_input(x0, params) if loop_config.feedforward == "model" else np.zeros(2)
+    return x0, u0
+
+
+def min_rho_at_start(scenario, params: Params, tuning: loop.Tuning,
+                     loop_config: loop.LoopConfig) -> float:
+    """Smallest feasible rho of Eq 49 at the scenario's initial operating point."""
+    from .hinf import min_rho
+
+    A, B = model.linearize(*initial_operating_point(scenario, params, loop_config), params)
+    return float(min_rho(A, B, tuning.Q, r=tuning.r, L=tuning.L))
+
+
+def cable_summary(run, plant_params: Params, geom) -> dict | None:
+    """Tensions and winch torques along a run (needs crane_ctrl.cables), or None."""
+    cables = _optional("cables")
+    if cables is None or geom is None:
+        return None
+    try:
+        ws = cables.winch_series(run.t, run.x, run.u, geom, params=plant_params)
+    except CraneError as exc:
+        return {"error": str(exc)}
+    viol = ws["violations"]
+    return {"T_min_seen": float(ws["T"].min()), "T_max_seen": float(ws["T"].max()),
+            "slack_samples": sum(v["limit"] == "slack" for v in viol),
+            "over_limit_samples": sum(v["limit"] == "max" for v in viol),
+            "peak_torque": [float(v) for v in ws["peaks"]["tau_abs"]],
+            "energy": [float(v) for v in ws["energy"]]}
+
+
+def run_scenario(scenario, *, params: Params | None = None, plant_params: Params | None = None,
+                 tuning: loop.Tuning | None = None, config: loop.LoopConfig | None = None,
+                 filter_settings=None, seed: int = 0, reference=None, controller=None,
+                 geom=None, name: str | None = None) -> ScenarioResult:
+    """One closed-loop run of a scenario on the nonlinear plant, with its metrics.
+
+    Parameters
+    ----------
+    scenario : scenarios.Scenario
+        Start (rest at ``x0()``) and target.
+    params : Params, the controller's (and filter's) model; default nominal.
+    plant_params : Params, the true crane; default ``params``.
+    tuning, config, filter_settings, seed : as for :func:`crane_ctrl.loop.run_loop`.
+    reference : object with ``at(t) -> (x_d, u_d)``; default a setpoint step to the
+        target at t = 0 (``refs.Setpoint``).
+    controller : optional controller object (e.g. the C backend's).
+    geom : cables.CableGeometry, optional: if given (and crane_ctrl.cables exists)
+        start and target are checked against the workspace first
+        (WorkspaceError), and tensions/torques are recorded in ``metrics["cables"]``.
+
+    Returns
+    -------
+    ScenarioResult
+    """
+    params = params or Params()
+    plant_params = plant_params or params
+    config = config or loop.LoopConfig()
+    name = name or scenario.name
+    cables = _optional("cables")
+    if geom is not None and cables is not None:
+        cables.check_point(*scenario.start, plant_params, geom,
+                           what=f"scenario {scenario.name!r}: start")
+        cables.check_point(*scenario.target, plant_params, geom,
+                           what=f"scenario {scenario.name!r}: target")
+    if reference is None:
+        from .refs import Setpoint
+
+        reference = Setpoint(scenario.target[0], scenario.target[1], params)
+    tic = time.perf_counter()
+    run = loop.run_loop(reference, scenario.x0(), params=params, plant_params=plant_params,
+                        tuning=tuning, config=config, filter_settings=filter_settings,
+                        seed=seed, name=name, controller=controller)
+    wall = time.perf_counter() - tic
+    from .hkf import estimation_rmse
+
+    metrics = {
+        "rmse": loop.rmse(run),
+        "convergence_times": loop.convergence_times(run.t, run.error),
+        "estimation_rmse": estimation_rmse(run.x, run.x_hat),
+        "u_peak": np.abs(run.u).max(axis=0),
+        "theta_peak": float(np.abs(run.x[:, 4]).max()),
+        "riccati_failures": len(run.riccati_failures),
+        "filter_fallbacks": len(run.filter_fallbacks),
+        "wall_time_s": wall,
+        "step_time_total_s": float(run.step_times.sum()),
+        "step_time_mean_s": float(run.step_times.mean()),
+        "step_time_max_s": float(run.step_times.max()),
+        "cables": cable_summary(run, plant_params, geom),
+    }
+    return ScenarioResult(name=name, run=run, metrics=metrics)
+
+
+def transfer_metrics(run, target, T_arrive: float) -> dict:
+    """Swing, settling and effort figures of a move (step-vs-flat table).
+
+    ``residual_swing``: max |theta| for t >= T_arrive (the flat transfer's
+    arrival time, the same window for both references); ``settling_time``: the
+    latest of the convergence times (``loop.convergence_times``) of x_R, y_R,
+    theta against the *final* target; ``tracking_rmse``: sqrt(mean(e1^2 + e3^2))
+    against the run's own reference.
+    """
+    after = run.t >= T_arrive - 1e-12
+    tgt = np.asarray(target, dtype=float)
+    ts = loop.convergence_times(run.t, run.x - tgt)[[0, 2, 4]]
+    e = run.error
+    return {"peak_swing": float(np.abs(run.x[:, 4]).max()),
+            "residual_swing": float(np.abs(run.x[after, 4]).max()) if after.any() else float("nan"),
+            "settling_time": float(np.nan if np.any(np.isnan(ts)) else ts.max()),
+            "u_peak": np.abs(run.u).max(axis=0).tolist(),
+            "tracking_rmse": float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 2] ** 2)))}
+
+
+# -- jobs (run in worker processes) ------------------------------------------------
+
+@dataclass(frozen=True)
+class Job:
+    name: str
+    kind: str               # "scenario" | "sweep" | "transfer"
+    scenario: scenarios.Scenario
+    delta: float = 0.0      # cart-mass error of the plant (percent)
+    rho: float | None = None
+    transfer_T: float | None = None
+    plots: bool = False
+
+
+def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> dict:
+    """Run one job, write its CSV (and figures); return its JSON-ready record."""
+    rec = {"name": job.name, "kind": job.kind, "scenario": job.scenario.name,
+           "delta_percent": job.delta, "reference": "flat" if job.transfer_T else "step"}
+    try:
+        tuning = cfg.tuning if job.rho is None else dataclasses.replace(cfg.tuning, rho=job.rho)
+        rec["rho"] = tuning.rho
+        plant = cfg.params.replace(M=cfg.params.M * (1.0 + job.delta / 100.0))
+        reference = None
+        if job.transfer_T:
+            from .refs import flat_transfer
+
+            reference = flat_transfer(job.scenario.start, job.scenario.target, job.transfer_T,
+                                      cfg.params, cables=cfg.geom)
+        controller = None
+        if backend == "c":
+            from . import cbackend
+
+            controller = cbackend.CHinfController(cfg.params, tuning,
+                                                  policy=cfg.loop.riccati_policy)
+        res = run_scenario(job.scenario, params=cfg.params, plant_params=plant, tuning=tuning,
+                           config=cfg.loop, filter_settings=cfg.filter_settings, seed=cfg.seed,
+                           reference=reference, controller=controller, geom=cfg.geom,
+                           name=job.name)
+    except CraneError as exc:
+        rec["error"] = f"{type(exc).__name__}: {exc}"
+        return rec
+    rec.update(res.metrics)
+    if job.kind in ("scenario", "transfer"):
+        T_arr = job.transfer_T or cfg.transfer_T
+        rec["transfer_metrics"] = transfer_metrics(res.run, job.scenario.x_target(), T_arr)
+    csv_path = out / "csv" / f"{job.name}.csv"
+    report.write_csv(res.run, csv_path)
+    rec["csv"] = str(csv_path.relative_to(out))
+    rec["figures"] = []
+    if job.plots:
+        for suffix, fn in (("states", report.plot_states),
+                           ("inputs_errors", report.plot_inputs_errors)):
+            p = out / "fig" / f"{job.name}_{suffix}.png"
+            fn(res.run, p, f"{job.name} ({job.scenario.description})")
+            rec["figures"].append(str(p.relative_to(out)))
+    return report._jsonable(rec)
+
+
+def _check_writable(out: Path) -> None:
+    try:
+        for sub in ("", "csv", "fig"):
+            (out / sub).mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_test"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as exc:
+        raise CraneError(f"output folder {str(out)!r} cannot be written: "
+                         f"{exc.strerror or exc}") from None
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="python -m crane_ctrl.sim",
+        description="Run the paper's simulation experiments (Tables I-IV, figures) and write "
+                    "a report (report.md, results.json, CSV, PNG) into --out.")
+    ap.add_argument("--out", default="out", help="output folder (default: out/)")
+    ap.add_argument("--scenario", action="append", metavar="NAME",
+                    help="run only this scenario (repeatable; default: all, see --list)")
+    ap.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    ap.add_argument("--config", metavar="FILE.toml",
+                    help="TOML file overriding crane_ctrl/data/default.toml (every key checked)")
+    ap.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
+    ap.add_argument("--seed", type=int, help="seed of the measurement noise (default: config)")
+    ap.add_argument("--feedforward", choices=loop.FEEDFORWARD,
+                    help="'model': u = u_d - K e; 'none': the paper's u = -K e")
+    ap.add_argument("--state", choices=loop.STATE_SOURCES,
+                    help="controller uses the filter's 'estimate' or the 'true' state")
+    ap.add_argument("--duration", type=float, help="length of every run in s (default: config)")
+    ap.add_argument("--backend", choices=BACKENDS, default="python",
+                    help="controller implementation: 'python' (default) or 'c' "
+                         "(crane_ctrl.cbackend)")
+    ap.add_argument("--compare", action="store_true",
+                    help="append the comparison section of crane_ctrl.compare to the report")
+    ap.add_argument("--min-rho", action="store_true",
+                    help="report min rho (Eq 49 feasibility) at each scenario's initial "
+                         "operating point")
+    ap.add_argument("--rho-factor", type=float, metavar="F",
+                    help="use rho = F * min_rho per scenario (implies --min-rho); F > 1")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                    help="worker processes (default: number of CPUs; 1 runs in-process)")
+    return ap
+
+
+def _settings(cfg, args, backend) -> dict:
+    lc = cfg.loop
+    return {"params": dataclasses.asdict(cfg.params), "Ts": lc.Ts, "duration": lc.duration,
+            "substeps": lc.substeps, "feedforward": lc.feedforward,
+            "state_source": lc.state_source, "riccati_policy": lc.riccati_policy,
+            "Q_diag": np.diag(cfg.tuning.Q).tolist(), "r": cfg.tuning.r, "rho": cfg.tuning.rho,
+            "seed": cfg.seed, "backend": backend, "config_sources": list(cfg.sources),
+            "sweep_scenario": cfg.sweep_scenario, "sweep_deltas": list(cfg.sweep_deltas),
+            "transfer_T": cfg.transfer_T if cfg.transfer_enabled else None,
+            "filter": None if cfg.filter_settings is None else {
+                "theta_bar": cfg.filter_settings.theta_bar,
+                "meas_noise_std": cfg.filter_settings.meas_noise_std.tolist(),
+                "q_accel": cfg.filter_settings.q_accel}}
+
+
+def _prepare(args):
+    """Validate everything that can fail before any simulation starts."""
+    cfg = config_mod.load(args.config)
+    lc = cfg.loop
+    over = {k: v for k, v in (("duration", args.duration), ("feedforward", args.feedforward),
+                              ("state_source", args.state)) if v is not None}
+    try:
+        lc = dataclasses.replace(lc, **over)
+    except ValueError as exc:
+        raise CraneError(f"option: {exc}") from None
+    seed = cfg.seed if args.seed is None else args.seed
+    if seed < 0:
+        raise CraneError(f"--seed must be >= 0; got {seed}")
+    if args.rho_factor is not None and not (np.isfinite(args.rho_factor)
+                                            and args.rho_factor > 0):
+        raise CraneError(f"--rho-factor must be a positive number; got {args.rho_factor}")
+    if args.jobs < 1:
+        raise CraneError(f"--jobs must be >= 1; got {args.jobs}")
+    cfg = dataclasses.replace(cfg, loop=lc, seed=seed)
+    if lc.state_source == "estimate" and cfg.filter_settings is None:
+        raise CraneError("--state estimate needs crane_ctrl.hkf, which is not available; "
+                         "use --state true")
+    chosen = scenarios.get(args.scenario)
+    out = Path(args.out)
+    _check_writable(out)
+    if args.backend == "c":
+        mod = _optional("cbackend")
+        if mod is None or not hasattr(mod, "CHinfController"):
+            raise CraneError("--backend c needs crane_ctrl.cbackend.CHinfController, which is "
+                             "not available (is the C backend built and installed?)")
+    compare = None
+    if args.compare:
+        compare = _optional("compare")
+        if compare is None or not hasattr(compare, "run_comparison"):
+            raise CraneError("--compare needs crane_ctrl.compare.run_comparison, which is not "
+                             "available")
+    return cfg, chosen, out, compare
+
+
+def _workspace_checks(cfg, jobs) -> None:
+    cables = _optional("cables")
+    if cables is None or cfg.geom is None:
+        return
+    for job in jobs:
+        plant = cfg.params.replace(M=cfg.params.M * (1.0 + job.delta / 100.0))
+        for what, pt in (("start", job.scenario.start), ("target", job.scenario.target)):
+            extra = f" (plant cart mass +{job.delta:g} %)" if job.delta else ""
+            cables.check_point(*pt, plant, cfg.geom,
+                               what=f"scenario {job.scenario.name!r}: {what}{extra}")
+
+
+def _run_jobs(jobs, cfg, backend, out, n_workers) -> dict:
+    records = {}
+    t0 = time.perf_counter()
+
+    def progress(i, rec):
+        msg = rec.get("error") or (f"RMSE x1 {rec['rmse'][0]:.4f} m, x3 {rec['rmse'][2]:.4f} m, "
+                                   f"run {rec['wall_time_s']:.2f} s")
+        print(f"[{i}/{len(jobs)}] {rec['name']}: {msg} (elapsed {time.perf_counter() - t0:.1f} s)",
+              file=sys.stderr, flush=True)
+
+    if n_workers == 1:
+        for i, job in enumerate(jobs, 1):
+            records[job.name] = _execute(job, cfg, backend, out)
+            progress(i, records[job.name])
+    else:
+        with ProcessPoolExecutor(max_workers=n_workers) as pool:
+            futs = {pool.submit(_execute, job, cfg, backend, out): job for job in jobs}
+            for i, fut in enumerate(as_completed(futs), 1):
+                rec = fut.result()
+                records[rec["name"]] = rec
+                progress(i, rec)
+    return {job.name: records[job.name] for job in jobs}
+
+
+def main(argv=None) -> int:
+    """CLI entry point; returns the exit status (user errors: one line, SystemExit(1))."""
+    args = _parser().parse_args(argv)
+    if args.list:
+        for s in scenarios.get():
+            th = f", theta0 {s.theta0:g} rad" if s.theta0 else ""
+            print(f"{s.name:20s} {s.start} -> {s.target}{th}: {s.description}")
+        return 0
+    try:
+        return _main(args)
+    except CraneError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(1) from None
+
+
+def _main(args) -> int:
+    wall0 = time.perf_counter()
+    cfg, chosen, out, compare = _prepare(args)
+    refs_mod, cables_mod = _optional("refs"), _optional("cables")
+
+    rho_of, min_rhos = {}, {}
+    if args.min_rho or args.rho_factor is not None:
+        for s in chosen:
+            min_rhos[s.name] = min_rho_at_start(s, cfg.params, cfg.tuning, cfg.loop)
+            if args.rho_factor is not None:
+                rho_of[s.name] = args.rho_factor * min_rhos[s.name]
+
+    plots = not args.no_plots
+    jobs = [Job(s.name, "scenario", s, rho=rho_of.get(s.name), plots=plots) for s in chosen]
+    if cfg.sweep_scenario == "all":
+        sweep_sc = chosen
+    else:
+        named = [s for s in chosen if s.name == cfg.sweep_scenario]
+        sweep_sc = named or chosen[:1]
+    for s in sweep_sc:
+        for d in cfg.sweep_deltas:
+            if d != 0:
+                jobs.append(Job(f"sweep_{s.name}_da{d:g}", "sweep", s, delta=d,
+                                rho=rho_of.get(s.name)))
+    transfer = cfg.transfer_enabled and refs_mod is not None and cables_mod is not None
+    if transfer:
+        jobs += [Job(f"flat_{s.name}", "transfer", s, rho=rho_of.get(s.name),
+                     transfer_T=cfg.transfer_T) for s in chosen]
+    _workspace_checks(cfg, jobs)
+
+    print(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
+          f"({min(args.jobs, len(jobs))} worker(s)) into {out}/", file=sys.stderr)
+    t_runs = time.perf_counter()
+    records = _run_jobs(jobs, cfg, args.backend, out, min(args.jobs, len(jobs)))
+    t_runs = time.perf_counter() - t_runs
+
+    ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
+           "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args}
+    tables = build_tables(ctx)
+    for t in tables.values():
+        print(t.text() + "\n")
+
+    sections = []
+    if compare is not None:
+        print("running the comparison (crane_ctrl.compare)", file=sys.stderr)
+        sections.append(compare.run_comparison(
+            chosen, out, params=cfg.params, tuning=cfg.tuning, config=cfg.loop,
+            filter_settings=cfg.filter_settings, seed=cfg.seed))
+    wall = time.perf_counter() - wall0
+    timing = {"wall_time_s": wall, "runs_wall_time_s": t_runs, "workers": min(args.jobs, len(jobs)),
+              "n_runs": len(jobs),
+              "sum_run_time_s": sum(r.get("wall_time_s", 0.0) for r in records.values()),
+              "sum_step_time_s": sum(r.get("step_time_total_s", 0.0) for r in records.values())}
+    results = {"settings": _settings(cfg, args, args.backend), "timing": timing,
+               "scenarios": [dataclasses.asdict(s) for s in chosen], "min_rho": min_rhos,
+               "runs": records, "tables": {k: {"title": t.title, "header": t.header,
+                                               "rows": t.rows} for k, t in tables.items()}}
+    report.write_json(results, out / "results.json")
+    (out / "report.md").write_text(render_markdown(ctx, tables, timing, sections))
+    print(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
+          f"in {wall:.1f} s", file=sys.stderr)
+    failed = [r for r in records.values() if "error" in r]
+    if failed:
+        print(f"error: {len(failed)} run(s) failed; first: {failed[0]['name']}: "
+              f"{failed[0]['error']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+# -- tables and report -----------------------------------------------------------
+
+def _ok(records):
+    return [r for r in records if "error" not in r]
+
+
+def build_tables(ctx) -> dict:
+    cfg, records = ctx["cfg"], ctx["records"]
+    main_runs = _ok(records[s.name] for s in ctx["chosen"])
+    tables = {}
+    tables["I"] = report.metric_table(
+        "Table I (ours): tracking RMSE per state, nominal model", "scenario", main_runs, "rmse",
+        note="Units: m, m/s, m, m/s, rad, rad/s; RMSE of x - x_d over the whole run.")
+    # Table II: one row per delta; mean over the sweep scenarios.
+    rows = []
+    for d in cfg.sweep_deltas:
+        recs = _ok(records[s.name] if d == 0 else records[f"sweep_{s.name}_da{d:g}"]
+                   for s in ctx["sweep_sc"])
+        if recs:
+            rows.append([f"{d:g}%"] + [report.fmt_num(v) for v in
+                                        np.mean([r["rmse"] for r in recs], axis=0)])
+    which = (f"mean over {len(ctx['sweep_sc'])} scenarios" if len(ctx["sweep_sc"]) > 1
+             else f"scenario {ctx['sweep_sc'][0].name}")
+    tables["II"] = report.Table(
+        f"Table II (ours): tracking RMSE with the plant's cart mass M (1 + Delta a), {which}",
+        ["Delta a"] + [f"RMSE {s}" for s in report.STATE_LABELS], rows,
+        "The controller and filter keep the nominal model (M = 1 kg).")
+    note3 = ("" if cfg.loop.state_source == "estimate"
+             else "Run with --state true: the controller used the true state (no filter).")
+    tables["III"] = report.metric_table(
+        "Table III (ours): RMSE of the H-infinity Kalman filter's estimates", "scenario",
+        main_runs, "estimation_rmse", note=note3)
+    tables["IV"] = report.metric_table(
+        "Table IV (ours): convergence time per state (s)", "scenario", main_runs,
+        "convergence_times", digits=2,
+        note="Last entry into the 2 % band of loop.convergence_times; n/c = still outside "
+             "at the end of the run.")
+    if ctx["min_rhos"]:
+        tables["rho"] = report.Table(
+            "min rho at each scenario's initial operating point (Eq 49)",
+            ["scenario", "min rho", "rho used"],
+            [[n, f"{v:.4g}", f"{records[n].get('rho', float('nan')):.4g}"]
+             for n, v in ctx["min_rhos"].items()])
+    cab = [r for r in records.values() if r.get("cables") and "error" not in r["cables"]]
+    if cab:
+        tables["cables"] = report.Table(
+            "Cable tensions and winch torques per run",
+            ["run", "T min (N)", "T max (N)", "slack samples", "over-limit samples",
+             "peak torque 1 (N m)", "peak torque 2 (N m)"],
+            [[r["name"], f"{r['cables']['T_min_seen']:.2f}", f"{r['cables']['T_max_seen']:.2f}",
+              r["cables"]["slack_samples"], r["cables"]["over_limit_samples"],
+              f"{r['cables']['peak_torque'][0]:.3f}", f"{r['cables']['peak_torque'][1]:.3f}"]
+             for r in cab],
+            f"Limits: T_min = {cfg.geom.T_min:g} N (slack), T_max = {cfg.geom.T_max:g} N; "
+            "tensions of the applied u (cart forces), torques with drum inertia.")
+    if ctx["transfer"]:
+        rows = []
+        for s in ctx["chosen"]:
+            for ref, key in (("step", s.name), ("flat", f"flat_{s.name}")):
+                r = records[key]
+                if "error" in r:
+                    rows.append([s.name, ref] + ["failed"] * 6)
+                    continue
+                m = r["transfer_metrics"]
+                rows.append([s.name, ref, report.fmt_num(m["peak_swing"]),
+                             report.fmt_num(m["residual_swing"]),
+                             report.fmt_num(m["settling_time"], 2), f"{m['u_peak'][0]:.2f}",
+                             f"{m['u_peak'][1]:.2f}", f"{m['tracking_rmse']:.4f}"])
+        tables["transfer"] = report.Table(
+            f"Step vs flat transfer (T = {cfg.transfer_T:g} s, u_ff = u_d)",
+            ["scenario", "reference", "peak swing (rad)", "residual swing (rad)",
+             "settling (s)", "peak |u1| (N)", "peak |u2| (N)", "tracking RMSE (m)"], rows,
+            f"Residual swing: max |theta| for t >= {cfg.transfer_T:g} s (arrival of the flat "
+            "transfer), for both. Settling: latest convergence time of x_R, y_R, theta against "
+            "the final target. Tracking RMSE: sqrt(mean(e1^2 + e3^2)) against the run's own "
+            "reference.")
+    return tables
+
+
+def render_markdown(ctx, tables, timing, sections) -> str:
+    cfg, args, records = ctx["cfg"], ctx["args"], ctx["records"]
+    lc = cfg.loop
+    argv = " ".join(sys.argv[1:]) if args is not None else ""
+    lines = [
+        "# Nonlinear H-infinity control of the two-cable 3-DOF crane: simulation report", "",
+        f"Made by `python -m crane_ctrl.sim {argv}`".rstrip() + ". Every number below comes "
+        "from the runs of this report, except the tables marked *as printed in the paper*.", "",
+        "## Settings", "",
+        f"- Crane (controller model): M = {cfg.params.M:g} kg, m = {cfg.params.m:g} kg, "
+        f"L3 = {cfg.params.L3:g} m, g = {cfg.params.g:g} m/s^2; Ts = {lc.Ts:g} s, "
+        f"duration {lc.duration:g} s, plant RK4 substeps {lc.substeps}.",
+        f"- Tuning: Q = diag({', '.join(f'{v:g}' for v in np.diag(cfg.tuning.Q))}), "
+        f"r = {cfg.tuning.r:g}, rho = {cfg.tuning.rho:g}"
+        + (f" (per scenario: {args.rho_factor:g} x min rho)" if args.rho_factor else "") + ".",
+        f"- Feedforward `{lc.feedforward}`, controller state `{lc.state_source}`, Riccati "
+        f"policy `{lc.riccati_policy}`, backend `{args.backend}`, seed {cfg.seed}.",
+        f"- Config: {', '.join(cfg.sources)}.",
+        f"- Wall time: {timing['wall_time_s']:.1f} s for {timing['n_runs']} runs on "
+        f"{timing['workers']} worker(s) (sum of per-run times {timing['sum_run_time_s']:.1f} s, "
+        f"of which controller + filter update steps {timing['sum_step_time_s']:.1f} s; the "
+        "rest is the plant integration and the filter's time update).", "",
+        "## Scenarios", "",
+        "| scenario | start (m) | target (m) | theta0 (rad) | description |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [f"| {s.name} | {s.start} | {s.target} | {s.theta0:g} | {s.description} |"
+              for s in ctx["chosen"]]
+    lines += ["", "Scenario i of our tables is *not* the paper's test i (the paper does not "
+              "give its setpoints).", ""]
+    for key, paper in (("I", "I"), ("II", "II"), ("III", "III"), ("IV", "IV")):
+        lines += [f"## Table {key}", "", tables[key].markdown(), "",
+                  report.paper_table(paper).markdown(), ""]
+    lines += ["## What differs and why", "", report.DIFFERENCES, ""]
+    for key, head in (("rho", "Attenuation level"), ("cables", "Cable tensions"),
+                      ("transfer", "Step vs flat transfer")):
+        if key in tables:
+            lines += [f"## {head}", "", tables[key].markdown(), ""]
+    failed = [r for r in records.values() if "error" in r]
+    if failed:
+        lines += ["## Failed runs", ""] + [f"- {r['name']}: {r['error']}" for r in failed] + [""]
+    lines += ["## Per-run timing", "", "| run | run time (s) | mean step (ms) | max step (ms) |"
+              " Riccati holds | filter fallbacks |", "|---|---|---|---|---|---|"]
+    lines += [f"| {r['name']} | {r['wall_time_s']:.2f} | {1e3 * r['step_time_mean_s']:.3f} | "
+              f"{1e3 * r['step_time_max_s']:.3f} | {r['riccati_failures']} | "
+              f"{r['filter_fallbacks']} |" for r in _ok(records.values())]
+    lines += ["", "Step time = filter measurement update + linearisation + Riccati solve + "
+              "control law (loop.RunResult.step_times).", ""]
+    figs = [r for r in (records[s.name] for s in ctx["chosen"]) if r.get("figures")]
+    if figs:
+        lines += ["## Figures", ""]
+        for r in figs:
+            lines += [f"### {r['name']}", ""] + [f"![{r['name']} {Path(f).stem}]({f})"
+                                                 for f in r["figures"]] + [""]
+    lines += [f"Time series: `csv/<run>.csv` (columns {', '.join(report.CSV_COLUMNS)}).", ""]
+    for sec in sections:
+        lines += ["## Comparison", "", sec.strip(), ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
