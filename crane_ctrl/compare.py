@@ -1,0 +1,516 @@
+"""Measured comparison of Section 6: H-infinity vs LQR vs nonlinear MPC.
+
+Every controller runs through ``loop.run_loop`` on the same nonlinear plant,
+the same state source (true state or the H-infinity Kalman filter), the same
+feedforward option and the same setpoint scenarios. Per scenario and
+controller: tracking RMSE, convergence time, peak swing, control effort, peak
+input, compute time per step, controller failures and cable-tension
+violations. Robustness: the largest cart-mass disturbance (plant M multiplied
+by 1 + Delta, Delta = 0, 10, ..., 100 %, the paper's Table II) and the largest
+measurement-noise level (``state_source="estimate"``) at which each
+controller still *converges*:
+
+    converged  <=>  during the last CONV_WINDOW s of the run
+                    |x_R - x_R,d| < 2 cm, |y_R - y_R,d| < 2 cm and |theta| < 0.02 rad.
+
+"Largest Delta" is the largest value with every smaller value in the sweep
+also converged. Time series go to CSV (one file per run) so that every number
+in the tables can be recomputed (tests/test_baselines.py does).
+
+``python -m crane_ctrl.compare --out DIR [--scenario NAME ...] [--quick]``
+"""
+
+import argparse
+import csv
+import dataclasses
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from . import loop, scenarios
+from .baselines import LQRController, NMPCController
+from .errors import CraneError
+from .model import Params
+
+CONTROLLERS = ("hinf", "lqr", "nmpc")
+POS_TOL = 0.02      # m
+SWING_TOL = 0.02    # rad
+CONV_WINDOW = 0.5   # s
+DELTAS = tuple(range(0, 101, 10))          # % change of the plant's cart mass M
+NOISE_LEVELS = (0.001, 0.003, 0.01, 0.03, 0.1)  # std of x1, x3, x5 noise (m, m, rad)
+QUICK_SCENARIOS = ("s1_right", "s8_swing_and_move")
+QUICK_DURATION = 5.0
+QUICK_DELTAS = (0, 20, 50, 100)
+QUICK_NOISE = (0.003, 0.03)
+SERIES_COLUMNS = (["t"] + [f"x{i}" for i in range(1, 7)] + [f"xhat{i}" for i in range(1, 7)]
+                  + [f"xd{i}" for i in range(1, 7)] + ["u1", "u2", "uff1", "uff2", "step_time"])
+METRIC_KEYS = ("rmse_x1", "rmse_x2", "rmse_x3", "rmse_x4", "rmse_x5", "rmse_x6",
+               "t_conv", "peak_swing", "effort", "effort_dev", "peak_u1", "peak_u2",
+               "step_ms_median", "step_ms_max", "failures", "tension_violations",
+               "final_pos_err", "final_swing", "converged", "diverged")
+
+
+# ---------------------------------------------------------------- metrics ----
+def metrics(t, x, x_d, u, u_ff, step_times, Ts, u_hold=None, geom_tensions=None) -> dict:
+    """Metrics of one run from its time series (all (N, .) arrays at t_k = k Ts).
+
+    rmse_x1..6: RMSE of x - x_d;  t_conv: max of loop.convergence_times over
+    x_R, y_R, theta (nan if one has not converged);  peak_swing: max |theta|;
+    effort: sum |u_k|^2 Ts (the integral of |u|^2 under zero-order hold);
+    effort_dev: the same for u - u_hold (u_hold: the holding input, default
+    the run's first feedforward, i.e. excluding the gravity load);
+    peak_u1/2: max |u_i|;  step_ms_*: median/max compute time per step (ms);
+    final_pos_err / final_swing: max over the last CONV_WINDOW s;
+    converged: see the module docstring.
+    """
+    t, x, x_d, u = (np.asarray(a, dtype=float) for a in (t, x, x_d, u))
+    e = x - x_d
+    ct = loop.convergence_times(t, e)
+    out = {f"rmse_x{i + 1}": float(v) for i, v in enumerate(np.sqrt(np.mean(e**2, axis=0)))}
+    out["t_conv"] = float(np.max(ct[[0, 2, 4]]))  # nan propagates
+    out["peak_swing"] = float(np.max(np.abs(x[:, 4])))
+    out["effort"] = float(np.sum(u**2) * Ts)
+    u_hold = np.asarray(u_ff, dtype=float)[0] if u_hold is None else np.asarray(u_hold)
+    out["effort_dev"] = float(np.sum((u - u_hold) ** 2) * Ts)
+    out["peak_u1"], out["peak_u2"] = (float(v) for v in np.max(np.abs(u), axis=0))
+    st = np.asarray(step_times, dtype=float) * 1e3
+    out["step_ms_median"], out["step_ms_max"] = float(np.median(st)), float(np.max(st))
+    win = t >= t[-1] - CONV_WINDOW + 1e-12
+    out["final_pos_err"] = float(np.max(np.abs(e[win][:, [0, 2]])))
+    out["final_swing"] = float(np.max(np.abs(x[win, 4])))
+    out["converged"] = bool(out["final_pos_err"] < POS_TOL and out["final_swing"] < SWING_TOL)
+    out["tension_violations"] = (int(geom_tensions(x, u)) if geom_tensions is not None
+                                 else float("nan"))
+    return out
+
+
+def tension_violation_count(x, u) -> int:
+    """Samples where a cable would be slack or over T_max (default CableGeometry)."""
+    from . import cables
+
+    geom = cables.CableGeometry()
+    try:
+        T1, T2 = cables.tensions(x[:, 0], x[:, 2], u, geom)
+    except CraneError:
+        return -1  # cables aligned somewhere: the map is singular
+    T = np.stack([T1, T2], axis=1)
+    return int(np.sum(np.any((T < geom.T_min) | (T > geom.T_max), axis=1)))
+
+
+def _has_cables() -> bool:
+    try:
+        from . import cables  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _has_filter() -> tuple:
+    try:
+        from .hkf import FilterSettings  # noqa: F401
+    except ImportError as exc:
+        return False, f"crane_ctrl.hkf is not importable ({exc})"
+    return True, ""
+
+
+# ------------------------------------------------------------------- runs ----
+class _Recorder:
+    """Wraps a controller and keeps what it saw, so a diverged run still leaves data."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.name = inner.name
+        self.rows = []
+
+    @property
+    def K(self):
+        return self.inner.K
+
+    @property
+    def failures(self):
+        return self.inner.failures
+
+    @property
+    def stats(self):
+        return self.inner.stats
+
+    def step(self, x_hat, u_prev, x_d, u_ff, k, t=0.0):
+        u = self.inner.step(x_hat, u_prev, x_d, u_ff, k, t)
+        self.rows.append((t, np.array(x_hat), np.array(x_d), np.array(u), np.array(u_ff)))
+        return u
+
+
+def make_controller(name, params, tuning, config, nmpc_options=None):
+    if name == "hinf":
+        return loop.HinfController(params, tuning, policy=config.riccati_policy,
+                                   warm_start=config.warm_start)
+    if name == "lqr":
+        return LQRController(params, tuning)
+    if name == "nmpc":
+        return NMPCController(params, tuning, Ts=config.Ts, **(nmpc_options or {}))
+    raise ValueError(f"controller must be one of {CONTROLLERS}; got {name!r}")
+
+
+def run_one(spec: dict) -> dict:
+    """One closed-loop run described by ``spec`` (picklable, for worker processes).
+
+    Keys: scenario (Scenario), controller (name), params, tuning, config,
+    filter_settings, seed, delta (fraction), noise (std or None), nmpc_options.
+    Returns the spec's labels, the metrics and the time series.
+    """
+    from .refs import Setpoint
+
+    sc, params, config = spec["scenario"], spec["params"], spec["config"]
+    plant_params = params.replace(M=params.M * (1.0 + spec.get("delta", 0.0)))
+    fs = spec.get("filter_settings")
+    if spec.get("noise") is not None:
+        from .hkf import FilterSettings
+
+        config = dataclasses.replace(config, state_source="estimate")
+        fs = dataclasses.replace(fs or FilterSettings(),
+                                 meas_noise_std=np.full(3, float(spec["noise"])))
+    ctrl = _Recorder(make_controller(spec["controller"], params, spec["tuning"], config,
+                                     spec.get("nmpc_options")))
+    ref = Setpoint(sc.target[0], sc.target[1], params)
+    label = {k: spec[k] for k in ("kind",) if k in spec}
+    label.update(scenario=sc.name, controller=spec["controller"],
+                 delta=float(spec.get("delta", 0.0)), noise=spec.get("noise"))
+    tic = time.perf_counter()
+    try:
+        res = loop.run_loop(ref, sc.x0(), params=params, plant_params=plant_params,
+                            tuning=spec["tuning"], config=config, filter_settings=fs,
+                            seed=spec.get("seed", 0), name=f"{sc.name}/{spec['controller']}",
+                            controller=ctrl)
+    except CraneError as exc:  # divergence, or a Riccati failure under policy "raise"
+        rows = ctrl.rows
+        n = len(rows)
+        xh = np.array([r[1] for r in rows]).reshape(n, 6)
+        series = {"t": np.array([r[0] for r in rows]), "x": np.full((n, 6), np.nan), "x_hat": xh,
+                  "x_d": np.array([r[2] for r in rows]).reshape(n, 6),
+                  "u": np.array([r[3] for r in rows]).reshape(n, 2),
+                  "u_ff": np.array([r[4] for r in rows]).reshape(n, 2),
+                  "step_times": np.full(n, np.nan)}
+        m = {k: float("nan") for k in METRIC_KEYS}
+        m.update(converged=False, diverged=True, failures=len(ctrl.failures))
+        msg = str(exc).splitlines()[0]
+        return {**label, "metrics": m, "series": series, "error": msg[:300],
+                "wall": time.perf_counter() - tic, "failure_list": list(ctrl.failures)}
+    series = {"t": res.t, "x": res.x, "x_hat": res.x_hat, "x_d": res.x_d, "u": res.u,
+              "u_ff": res.u_ff, "step_times": res.step_times}
+    m = metrics(res.t, res.x, res.x_d, res.u, res.u_ff, res.step_times, config.Ts,
+                u_hold=np.array([0.0, (params.M + params.m) * params.g]),
+                geom_tensions=tension_violation_count if _has_cables() else None)
+    m.update(failures=len(ctrl.failures), diverged=False)
+    return {**label, "metrics": m, "series": series, "error": "",
+            "wall": time.perf_counter() - tic, "failure_list": list(ctrl.failures)}
+
+
+def write_series(path, series) -> None:
+    """CSV with SERIES_COLUMNS, one row per sample."""
+    n = len(series["t"])
+    cols = [series["t"].reshape(n, 1), series["x"], series["x_hat"], series["x_d"],
+            series["u"], series["u_ff"], np.asarray(series["step_times"]).reshape(n, 1)]
+    data = np.hstack(cols) if n else np.zeros((0, len(SERIES_COLUMNS)))
+    np.savetxt(path, data, delimiter=",", header=",".join(SERIES_COLUMNS), comments="",
+               fmt="%.10g")
+
+
+def read_series(path) -> dict:
+    """Inverse of write_series: dict of arrays keyed as in RunResult."""
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {"t": data[:, 0], "x": data[:, 1:7], "x_hat": data[:, 7:13], "x_d": data[:, 13:19],
+            "u": data[:, 19:21], "u_ff": data[:, 21:23], "step_times": data[:, 23]}
+
+
+def _series_name(r) -> str:
+    kind = r.get("kind", "nominal")
+    tag = (f"_dM{r['delta'] * 100:.0f}" if kind == "mass" else
+           f"_noise{r['noise']:g}" if kind == "noise" else "")
+    return f"series_{kind}_{r['scenario']}_{r['controller']}{tag}.csv"
+
+
+# ------------------------------------------------------------- comparison ----
+def _fmt(v, nd=3):
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return "—"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return f"{v:.{nd}g}" if abs(v) >= 1e3 else f"{v:.{nd}f}"
+
+
+def _largest(results, key):
+    """Per controller: the largest sweep value with all smaller values converged."""
+    out = {}
+    for c in CONTROLLERS:
+        rs = sorted((r for r in results if r["controller"] == c), key=lambda r: r[key])
+        best = None
+        for r in rs:
+            if not r["metrics"]["converged"]:
+                break
+            best = r[key]
+        out[c] = (best, rs)
+    return out
+
+
+def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuning=None,
+                   config=None, filter_settings=None, seed: int = 0, quick: bool = False,
+                   controllers=CONTROLLERS, robust_scenario=None, deltas=None,
+                   noise_levels=None, nmpc_options=None, jobs: int = 1,
+                   plot: bool = True) -> str:
+    """Run the comparison; write CSVs, metrics.csv/json and plots into out_dir.
+
+    Parameters
+    ----------
+    scenario_list : list of scenarios.Scenario (None/empty: all built-in; with
+        ``quick``: QUICK_SCENARIOS)
+    out_dir : folder for the outputs (created)
+    params, tuning, config, filter_settings, seed : as for ``loop.run_loop``;
+        config default ``LoopConfig(state_source="true", riccati_policy="hold")``
+    quick : shorter runs (QUICK_DURATION), fewer sweep points
+    robust_scenario : scenario for the mass/noise sweeps (default: the first)
+    deltas : cart-mass changes in % (default DELTAS or QUICK_DELTAS)
+    noise_levels : measurement noise std (default NOISE_LEVELS or QUICK_NOISE);
+        skipped (with the reason in the report) if crane_ctrl.hkf is missing
+    jobs : worker processes (runs are independent)
+
+    Returns
+    -------
+    str : a markdown section with the tables (numbers from these runs).
+    """
+    t_start = time.perf_counter()
+    params = params or Params()
+    tuning = tuning or loop.Tuning()
+    config = config or loop.LoopConfig(state_source="true", riccati_policy="hold")
+    if quick:
+        config = dataclasses.replace(config, duration=min(config.duration, QUICK_DURATION))
+    if not scenario_list:
+        scenario_list = scenarios.get(list(QUICK_SCENARIOS) if quick else None)
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ValueError(f"controllers must be a subset of {CONTROLLERS}; got {c!r}")
+    deltas = tuple(deltas if deltas is not None else (QUICK_DELTAS if quick else DELTAS))
+    noise_levels = tuple(noise_levels if noise_levels is not None
+                         else (QUICK_NOISE if quick else NOISE_LEVELS))
+    robust = robust_scenario or scenario_list[0]
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    base = {"params": params, "tuning": tuning, "config": config,
+            "filter_settings": filter_settings, "seed": seed, "nmpc_options": nmpc_options}
+    names = [s.name for s in scenario_list]
+    specs = [{**base, "kind": "nominal", "scenario": s, "controller": c}
+             for s in scenario_list for c in controllers]
+    specs += [{**base, "kind": "mass", "scenario": robust, "controller": c, "delta": d / 100}
+              for d in deltas if d != 0 or robust.name not in names for c in controllers]
+    have_filter, why_no_filter = _has_filter()
+    if have_filter:
+        specs += [{**base, "kind": "noise", "scenario": robust, "controller": c, "noise": s}
+                  for s in noise_levels for c in controllers]
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            results = list(pool.map(run_one, specs))
+    else:
+        results = [run_one(s) for s in specs]
+    # Delta = 0 of the mass sweep is the nominal run of the robust scenario.
+    for r in list(results):
+        if r["kind"] == "nominal" and r["scenario"] == robust.name and 0 in deltas \
+                and robust.name in names:
+            results.append({**r, "kind": "mass", "delta": 0.0, "alias": True})
+
+    rows = []
+    for r in results:
+        if not r.get("alias"):
+            write_series(out / _series_name(r), r["series"])
+        rows.append({"kind": r["kind"], "scenario": r["scenario"], "controller": r["controller"],
+                     "delta_pct": round(r["delta"] * 100, 6),
+                     "noise": "" if r["noise"] is None else r["noise"],
+                     "series": _series_name(r if not r.get("alias") else {**r, "kind": "nominal"}),
+                     **r["metrics"], "error": r["error"]})
+    keys = list(rows[0].keys())
+    with open(out / "metrics.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    fails = [{"scenario": r["scenario"], "controller": r["controller"], "kind": r["kind"],
+              "delta": r["delta"], "noise": r["noise"], **f}
+             for r in results if not r.get("alias") for f in r["failure_list"]]
+    wall = time.perf_counter() - t_start
+    (out / "failures.json").write_text(json.dumps(fails, indent=1))
+    (out / "run_info.json").write_text(json.dumps({
+        "wall_seconds": wall, "quick": quick, "jobs": jobs, "duration": config.duration,
+        "Ts": config.Ts, "state_source": config.state_source,
+        "feedforward": config.feedforward, "riccati_policy": config.riccati_policy,
+        "robust_scenario": robust.name, "deltas_pct": list(deltas),
+        "noise_levels": list(noise_levels) if have_filter else [],
+        "noise_skipped": "" if have_filter else why_no_filter,
+        "nmpc_options": nmpc_options or {}, "r": tuning.r, "rho": tuning.rho,
+        "Q_diag": np.diag(tuning.Q).tolist()}, indent=1))
+    if plot:
+        plot_comparison(results, out, scenario_list[0].name, robust.name)
+    return report(results, config=config, robust=robust.name, wall=wall,
+                  noise_skipped="" if have_filter else why_no_filter, quick=quick)
+
+
+def report(results, *, config, robust, wall, noise_skipped, quick) -> str:
+    """The markdown section."""
+    L = ["## Comparison: H-infinity vs LQR vs nonlinear MPC", ""]
+    L.append(f"Measured by `crane_ctrl.compare` ({'quick' if quick else 'full'} run, "
+             f"{wall:.0f} s wall time): Ts = {config.Ts} s, {config.duration} s per run, "
+             f"state source `{config.state_source}`, feedforward `{config.feedforward}`, "
+             f"H-infinity Riccati policy `{config.riccati_policy}`. "
+             f"Converged = last {CONV_WINDOW} s within {POS_TOL * 100:.0f} cm and "
+             f"{SWING_TOL} rad. t_conv = latest 2 % settling time of x_R, y_R, theta. "
+             "Effort = ∫|u|² dt; effort_dev = ∫|u − u_hold|² dt (without the gravity "
+             "load). Tension violations: samples where a cable would be slack or over "
+             "T_max (default geometry).")
+    L.append("")
+    L.append("| scenario | ctrl | RMSE x_R (m) | RMSE y_R (m) | RMSE θ (rad) | t_conv (s) | "
+             "peak θ (rad) | effort (N²s) | effort_dev (N²s) | peak |F1| (N) | peak |F2| (N) | "
+             "step ms med / max | failures | tension viol. | converged |")
+    L.append("|" + "---|" * 15)
+    for r in results:
+        if r["kind"] != "nominal":
+            continue
+        m = r["metrics"]
+        conv = "diverged" if m["diverged"] else _fmt(m["converged"])
+        L.append(f"| {r['scenario']} | {r['controller']} | {_fmt(m['rmse_x1'])} | "
+                 f"{_fmt(m['rmse_x3'])} | {_fmt(m['rmse_x5'])} | {_fmt(m['t_conv'], 2)} | "
+                 f"{_fmt(m['peak_swing'])} | {_fmt(m['effort'], 4)} | "
+                 f"{_fmt(m['effort_dev'], 4)} | {_fmt(m['peak_u1'], 1)} | "
+                 f"{_fmt(m['peak_u2'], 1)} | {_fmt(m['step_ms_median'], 2)} / "
+                 f"{_fmt(m['step_ms_max'], 1)} | {_fmt(m['failures'])} | "
+                 f"{_fmt(m['tension_violations'])} | {conv} |")
+    L.append("")
+    mass = [r for r in results if r["kind"] == "mass"]
+    if mass:
+        L.append(f"**Cart-mass disturbance** (scenario `{robust}`, plant M × (1 + Δ), "
+                 "controllers keep the nominal model): final position error (max over the "
+                 "last window, m) per Δ; ✗ = not converged.")
+        L.append("")
+        ds = sorted({r["delta"] for r in mass})
+        L.append("| ctrl | largest converged Δ | " + " | ".join(f"Δ={d * 100:.0f}%" for d in ds)
+                 + " |")
+        L.append("|" + "---|" * (len(ds) + 2))
+        for c, (best, rs) in _largest(mass, "delta").items():
+            if not rs:
+                continue
+            cells = []
+            for r in rs:
+                m = r["metrics"]
+                cells.append("diverged" if m["diverged"] else
+                             f"{m['final_pos_err']:.3f}{'' if m['converged'] else ' ✗'}")
+            b = "none" if best is None else f"{best * 100:.0f} %"
+            L.append(f"| {c} | {b} | " + " | ".join(cells) + " |")
+        L.append("")
+    noise = [r for r in results if r["kind"] == "noise"]
+    if noise_skipped:
+        L.append(f"**Measurement noise**: skipped — {noise_skipped}.")
+    elif noise:
+        L.append(f"**Measurement noise** (scenario `{robust}`, state from the H-infinity "
+                 "Kalman filter, noise std on x_R, y_R, theta): RMSE x_R, y_R (m) / "
+                 "final position error (m); ✗ = not converged.")
+        L.append("")
+        ns = sorted({r["noise"] for r in noise})
+        L.append("| ctrl | largest converged std | " + " | ".join(f"σ={s:g}" for s in ns) + " |")
+        L.append("|" + "---|" * (len(ns) + 2))
+        for c, (best, rs) in _largest(noise, "noise").items():
+            if not rs:
+                continue
+            cells = []
+            for r in rs:
+                m = r["metrics"]
+                cells.append("diverged" if m["diverged"] else
+                             f"{m['rmse_x1']:.3f}, {m['rmse_x3']:.3f} / {m['final_pos_err']:.3f}"
+                             f"{'' if m['converged'] else ' ✗'}")
+            L.append(f"| {c} | {'none' if best is None else f'{best:g}'} | "
+                     + " | ".join(cells) + " |")
+    L.append("")
+    return "\n".join(L)
+
+
+def plot_comparison(results, out: Path, scenario: str, robust: str) -> None:
+    """comparison_<scenario>.png (errors and inputs overlaid) and robustness_mass.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    nom = [r for r in results if r["kind"] == "nominal" and r["scenario"] == scenario]
+    fig, axs = plt.subplots(5, 1, figsize=(8, 11), sharex=True)
+    labels = ["x_R - x_R,d (m)", "y_R - y_R,d (m)", "theta (rad)", "F1 (N)", "F2 (N)"]
+    for r in nom:
+        s = r["series"]
+        x = s["x"] if np.all(np.isfinite(s["x"])) else s["x_hat"]
+        e = x - s["x_d"]
+        for ax, y in zip(axs, (e[:, 0], e[:, 2], e[:, 4], s["u"][:, 0], s["u"][:, 1])):
+            ax.plot(s["t"], y, label=r["controller"])
+    for ax, lab in zip(axs, labels):
+        ax.set_ylabel(lab)
+        ax.grid(True, alpha=0.3)
+    axs[0].legend()
+    axs[-1].set_xlabel("t (s)")
+    axs[0].set_title(f"scenario {scenario}: H-infinity vs LQR vs NMPC")
+    fig.tight_layout()
+    fig.savefig(out / f"comparison_{scenario}.png", dpi=110)
+    plt.close(fig)
+    mass = [r for r in results if r["kind"] == "mass"]
+    if mass:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for c in CONTROLLERS:
+            rs = sorted((r for r in mass if r["controller"] == c), key=lambda r: r["delta"])
+            if rs:
+                ax.plot([r["delta"] * 100 for r in rs],
+                        [r["metrics"]["final_pos_err"] for r in rs], "o-", label=c)
+        ax.axhline(POS_TOL, color="k", ls="--", lw=0.8, label="2 cm")
+        ax.set_xlabel("cart mass change Δ (%)")
+        ax.set_ylabel("final position error (m)")
+        ax.set_title(f"robustness to cart mass, scenario {robust}")
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "robustness_mass.png", dpi=110)
+        plt.close(fig)
+
+
+# -------------------------------------------------------------------- CLI ----
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m crane_ctrl.compare",
+                                 description="H-infinity vs LQR vs NMPC on the same scenarios.")
+    ap.add_argument("--out", required=True, help="output folder (CSV, plots, metrics)")
+    ap.add_argument("--scenario", action="append", default=None,
+                    help="scenario name (repeatable; default all, or the quick subset)")
+    ap.add_argument("--quick", action="store_true",
+                    help=f"{QUICK_DURATION:g} s runs, scenarios {', '.join(QUICK_SCENARIOS)} "
+                         "unless given, fewer sweep points")
+    ap.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
+    ap.add_argument("--state-source", choices=loop.STATE_SOURCES, default="true",
+                    help="controller input for the nominal runs (default: true state)")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    ap.add_argument("--robust-scenario", default=None,
+                    help="scenario for the mass and noise sweeps (default: the first)")
+    ap.add_argument("--seed", type=int, default=0, help="noise seed")
+    args = ap.parse_args(argv)
+    try:
+        scs = scenarios.get(args.scenario) if args.scenario else None
+        rob = scenarios.get([args.robust_scenario])[0] if args.robust_scenario else None
+        cfg = loop.LoopConfig(duration=args.duration, state_source=args.state_source,
+                              riccati_policy="hold")
+        if args.jobs < 1:
+            raise ValueError(f"--jobs must be >= 1; got {args.jobs}")
+        md = run_comparison(scs, args.out, params=Params(), tuning=loop.Tuning(), config=cfg,
+                            seed=args.seed, quick=args.quick, robust_scenario=rob,
+                            jobs=args.jobs)
+    except (ValueError, OSError) as exc:
+        raise SystemExit(f"error: {exc}") from None
+    Path(args.out, "comparison.md").write_text(md)
+    sys.stdout.write(md + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
