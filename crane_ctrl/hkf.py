@@ -303,6 +303,9 @@ class HInfKalmanFilter:
     Notes
     -----
     Call order per sample: ``xhat = f.update(y, k)`` then ``f.predict(u)``.
+    Each ``update`` applies the H-infinity inflation ``- theta_bar W`` once, so
+    call it once per sample (repeated updates without a prediction shrink the
+    admissible margin by ``theta_bar`` each time).
     """
 
     def __init__(self, params, x0_hat, settings: FilterSettings | None = None, Ts: float = 0.01,
