@@ -10,7 +10,7 @@ by 1 + Delta, Delta = 0, 10, ..., 100 %, the paper's Table II) and the largest
 measurement-noise level (``state_source="estimate"``) at which each
 controller still *converges*:
 
-    converged  <=>  during the last CONV_WINDOW s of the run
+    converged  <=>  over the last CONV_WINDOW s (round(CONV_WINDOW / Ts) samples)
                     |x_R - x_R,d| < 2 cm, |y_R - y_R,d| < 2 cm and |theta| < 0.02 rad.
 
 "Largest Delta" is the largest value with every smaller value in the sweep
@@ -79,7 +79,7 @@ def metrics(t, x, x_d, u, u_ff, step_times, Ts, u_hold=None, geom_tensions=None)
     out["peak_u1"], out["peak_u2"] = (float(v) for v in np.max(np.abs(u), axis=0))
     st = np.asarray(step_times, dtype=float) * 1e3
     out["step_ms_median"], out["step_ms_max"] = float(np.median(st)), float(np.max(st))
-    win = t >= t[-1] - CONV_WINDOW + 1e-12
+    win = slice(-max(1, int(round(CONV_WINDOW / Ts))), None)  # the last 0.5 s of samples
     out["final_pos_err"] = float(np.max(np.abs(e[win][:, [0, 2]])))
     out["final_swing"] = float(np.max(np.abs(x[win, 4])))
     out["converged"] = bool(out["final_pos_err"] < POS_TOL and out["final_swing"] < SWING_TOL)
