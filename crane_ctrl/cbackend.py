@@ -1,0 +1,324 @@
+"""The C control step (csrc/crane_hinf.c) from Python, via ctypes.
+
+``CHinfController`` has the interface of ``loop.HinfController`` (``step``,
+``K``, ``P``, ``failures``, ``stats``) and plugs into ``run_loop(...,
+controller=CHinfController(params, tuning))``. One call per sample goes into
+``crane_hinf_step``: linearisation (generated C), Newton-Kleinman on Eq 49
+warm-started from the last P, the checks of ``hinf.check_solution`` and
+u = u_ff - K (x_hat - x_d). Inputs are copied into one preallocated buffer and
+the C call takes precomputed pointers, so the Python overhead per step is a
+few microseconds.
+
+Cold start: at the first sample (and every sample if ``warm_start=False``) P
+comes from ``hinf.solve_hinf_are`` (SciPy); the C step then polishes it.
+When the C Newton iteration does not converge or its result fails a check,
+the step falls back to ``solve_hinf_are`` in Python, exactly as the Python
+path does, and counts it in ``stats["fallback"]``.
+
+The shared library is built on demand into ``build/`` with gcc
+(``csrc/Makefile`` flags) when it is missing or older than its sources.
+"""
+
+import ctypes
+import os
+import shutil
+import subprocess
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from . import model
+from .errors import CraneError, RiccatiError
+from .hinf import solve_hinf_are
+from .loop import RICCATI_POLICIES, Tuning
+from .model import NU, NX, Params, as_vector, generated_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+CSRC = ROOT / "csrc"
+BUILD = ROOT / "build"
+LIB_NAME = "libcranehinf.so"
+
+CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
+STATUS_NAMES = {0: "ok", 1: "not converged", 2: "no solution", 3: "bad input"}
+FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
+                 3: "residual too large", 4: "A - S P not Hurwitz",
+                 5: "singular Lyapunov system", 6: "iteration cap"}
+CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-fPIC"]
+
+
+class CBackendError(CraneError):
+    """The C library could not be built or loaded."""
+
+
+class Tuning_C(ctypes.Structure):
+    """Mirror of crane_hinf_tuning (csrc/crane_hinf.h)."""
+
+    _fields_ = [("Q", ctypes.c_double * 36), ("L", ctypes.c_double * 36),
+                ("r", ctypes.c_double), ("rho", ctypes.c_double), ("tol", ctypes.c_double),
+                ("nL", ctypes.c_int), ("max_iter", ctypes.c_int)]
+
+
+class Info_C(ctypes.Structure):
+    """Mirror of crane_hinf_info."""
+
+    _fields_ = [("A", ctypes.c_double * 36), ("B", ctypes.c_double * 12),
+                ("residual", ctypes.c_double), ("step", ctypes.c_double),
+                ("iterations", ctypes.c_int), ("failed_check", ctypes.c_int)]
+
+
+def sources() -> list:
+    gen = generated_dir() / "c"
+    return [CSRC / "crane_hinf.c", CSRC / "crane_hinf.h", gen / "crane_model.c",
+            gen / "crane_model.h"]
+
+
+def build_library(out_dir=None, *, opt="-O2", force=False) -> Path:
+    """Compile csrc/crane_hinf.c + generated/c/crane_model.c into a shared library.
+
+    Rebuilds when the library is missing or older than any source (or ``force``).
+    Returns the path. Raises CBackendError if gcc is missing or compilation fails.
+    """
+    out_dir = Path(out_dir) if out_dir is not None else BUILD
+    lib = out_dir / LIB_NAME
+    srcs = sources()
+    if (not force and lib.exists()
+            and lib.stat().st_mtime >= max(s.stat().st_mtime for s in srcs)):
+        return lib
+    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("gcc")
+    if cc is None:
+        raise CBackendError("cannot build the C backend: no C compiler (gcc) found")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp = out_dir / f".{LIB_NAME}.{os.getpid()}.tmp"
+    cmd = [cc, *CFLAGS, opt, "-shared", f"-I{CSRC}", f"-I{srcs[2].parent}",
+           str(srcs[0]), str(srcs[2]), "-o", str(tmp), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise CBackendError(f"building {lib} failed:\n{' '.join(cmd)}\n{proc.stderr}")
+    os.replace(tmp, lib)  # atomic: concurrent builders never load a half-written file
+    return lib
+
+
+_LOCK = threading.Lock()
+_LIB = {}
+
+
+def load_library(path=None) -> ctypes.CDLL:
+    """Load (building if needed) the shared library, with argtypes set. Cached."""
+    with _LOCK:
+        path = Path(path) if path is not None else build_library()
+        key = str(path)
+        if key in _LIB:
+            return _LIB[key]
+        lib = ctypes.CDLL(key)
+        vp = ctypes.c_void_p
+        lib.crane_hinf_step.argtypes = [vp] * 12
+        lib.crane_hinf_step.restype = ctypes.c_int
+        lib.crane_hinf_riccati.argtypes = [vp] * 8
+        lib.crane_hinf_riccati.restype = ctypes.c_int
+        lib.crane_hinf_cold_start.argtypes = [vp] * 7
+        lib.crane_hinf_cold_start.restype = ctypes.c_int
+        lib.crane_hinf_linearize.argtypes = [vp] * 5
+        lib.crane_hinf_linearize.restype = ctypes.c_int
+        lib.crane_hinf_work_size.argtypes = []
+        lib.crane_hinf_work_size.restype = ctypes.c_size_t
+        _LIB[key] = lib
+        return lib
+
+
+def make_tuning(tuning: Tuning, *, max_iter: int = 0, tol: float = 0.0) -> Tuning_C:
+    """crane_hinf_tuning from a loop.Tuning (max_iter / tol 0: library defaults)."""
+    L = np.asarray(tuning.L, dtype=float)
+    if L.shape[0] != NX or not 1 <= L.shape[1] <= NX:
+        raise ValueError(f"L must have shape (6, k) with 1 <= k <= 6 for the C backend; "
+                         f"got {L.shape}")
+    t = Tuning_C()
+    t.Q[:] = np.asarray(tuning.Q, dtype=float).reshape(-1, order="F").tolist()
+    Lf = np.zeros(36)
+    Lf[: L.size] = L.reshape(-1, order="F")
+    t.L[:] = Lf.tolist()
+    t.r, t.rho, t.tol = float(tuning.r), float(tuning.rho), float(tol)
+    t.nL, t.max_iter = int(L.shape[1]), int(max_iter)
+    return t
+
+
+def _ptr(arr) -> ctypes.c_void_p:
+    return ctypes.c_void_p(arr.ctypes.data)
+
+
+class Workspace:
+    """A caller-owned crane_hinf_work (one per controller: reentrancy)."""
+
+    def __init__(self, lib):
+        n = int(lib.crane_hinf_work_size())
+        self.buf = np.zeros((n + 7) // 8)
+        self.ptr = _ptr(self.buf)
+
+
+class CHinfController:
+    """The H-infinity controller with the C step (``name = "hinf-c"``).
+
+    Parameters
+    ----------
+    params : Params, the controller's model
+    tuning : loop.Tuning (Q, r, rho, L with at most 6 columns)
+    policy : "raise" or "hold" (keep the last K on a sample without solution,
+        recorded in ``failures``), as ``loop.HinfController``
+    warm_start : bool, Newton from the last P (False: SciPy P every sample)
+    max_iter, tol : Newton cap and step tolerance (0: library defaults 8, 1e-13)
+    lib : optional path of a built shared library
+
+    Attributes
+    ----------
+    K : (2, 6) array or None (updated in place, Fortran order);  P : (6, 6) or None
+    failures : list of {k, t, message};  stats : dict of counts "newton"
+        (C converged), "fallback" (SciPy after a C failure), "scipy" (SciPy
+        solves incl. cold starts);  status : last C status
+    """
+
+    name = "hinf-c"
+
+    def __init__(self, params: Params, tuning: Tuning, *, policy: str = "raise",
+                 warm_start: bool = True, max_iter: int = 0, tol: float = 0.0, lib=None):
+        if policy not in RICCATI_POLICIES:
+            raise ValueError(f"policy must be one of {RICCATI_POLICIES}; got {policy!r}")
+        if not isinstance(params, Params):
+            raise ValueError(f"params must be a Params; got {type(params).__name__}")
+        self.params = params
+        self.tuning = tuning
+        self.policy = policy
+        self.warm_start = bool(warm_start)
+        self.lib = load_library(lib)
+        self._fn = self.lib.crane_hinf_step
+        self._tun = make_tuning(tuning, max_iter=max_iter, tol=tol)
+        self._work = Workspace(self.lib)
+        self._info = Info_C()
+        # inputs: xhat(6) u_prev(2) x_d(6) u_ff(2) p(4) in one buffer
+        self._in = np.zeros(20)
+        self._in[16:] = params.vector()
+        self._u = np.zeros(NU)
+        self._K = np.zeros((NU, NX), order="F")
+        self._P = np.zeros((NX, NX), order="F")
+        self._have = False
+        self.failures = []
+        self.stats = {}
+        self.status = None
+        b = self._in.ctypes.data
+        d = 8  # sizeof(double)
+        self._args = (ctypes.c_void_p(b), ctypes.c_void_p(b + 6 * d),
+                      ctypes.c_void_p(b + 8 * d), ctypes.c_void_p(b + 14 * d),
+                      ctypes.c_void_p(b + 16 * d), ctypes.byref(self._tun), _ptr(self._P),
+                      _ptr(self._u), _ptr(self._K), _ptr(self._P), ctypes.byref(self._info),
+                      self._work.ptr)
+
+    @property
+    def K(self):
+        return self._K if self._have else None
+
+    @property
+    def P(self):
+        return self._P if self._have else None
+
+    def _count(self, key):
+        self.stats[key] = self.stats.get(key, 0) + 1
+
+    def _scipy(self, x_hat, u_prev):
+        """solve_hinf_are at (x_hat, u_prev); stores P, K. Raises RiccatiError."""
+        A, B = model.linearize(x_hat, u_prev, self.params.vector())
+        tun = self.tuning
+        res = solve_hinf_are(A, B, tun.Q, r=tun.r, rho=tun.rho, L=tun.L,
+                             explain=self.policy == "raise")
+        self._count("scipy")
+        self._P[:] = res.P
+        self._K[:] = res.K
+        self._have = True
+
+    def step(self, x_hat, u_prev, x_d, u_ff, k: int = 0, t: float = 0.0) -> np.ndarray:
+        """u = u_ff - K (x_hat - x_d) with K from Eq 49 at (x_hat, u_prev); (2,)."""
+        buf = self._in
+        try:
+            if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:
+                raise ValueError
+            buf[0:6] = x_hat
+            buf[6:8] = u_prev
+            buf[8:14] = x_d
+            buf[14:16] = u_ff
+        except (ValueError, TypeError):
+            for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
+                                   (x_d, NX, "x_d"), (u_ff, NU, "u_ff")):
+                as_vector(value, n, name)
+            raise ValueError("x_hat, u_prev, x_d, u_ff must be 1-D of lengths 6, 2, 6, 2") from None
+        try:
+            if not self._have or not self.warm_start:
+                self._scipy(buf[0:6], buf[6:8])
+            status = self._fn(*self._args)
+            self.status = status
+            if status == CRANE_OK:
+                self._count("newton")
+                return self._u.copy()
+            if status == CRANE_BAD_INPUT:
+                for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
+                                       (x_d, NX, "x_d"), (u_ff, NU, "u_ff")):
+                    as_vector(value, n, name)
+                raise ValueError(f"sample k={k}: the C step rejected its input (model not "
+                                 f"finite at x_hat={list(buf[0:6])}, u_prev={list(buf[6:8])})")
+            # not converged / failed a check: the Python path's fallback
+            self._count("fallback")
+            self._scipy(buf[0:6], buf[6:8])
+        except RiccatiError as exc:
+            if self.policy == "raise" or not self._have:
+                raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
+                                   condition=exc.condition, min_rho=exc.min_rho) from None
+            self.failures.append({"k": k, "t": float(t), "message": str(exc),
+                                  "c_status": STATUS_NAMES.get(self.status, "?")})
+        return buf[14:16] - self._K @ (buf[0:6] - buf[8:14])
+
+    def last_info(self) -> dict:
+        """Diagnostics of the last C call: iterations, residual, step, failed check, A, B."""
+        i = self._info
+        return {"iterations": i.iterations, "residual": i.residual, "step": i.step,
+                "failed_check": FAILED_CHECKS.get(i.failed_check, str(i.failed_check)),
+                "A": np.array(i.A).reshape(6, 6, order="F"),
+                "B": np.array(i.B).reshape(6, 2, order="F")}
+
+
+class CRiccati:
+    """Direct access to crane_hinf_riccati / crane_hinf_cold_start (tests, benchmarks).
+
+    ``solve(A, B, P_warm) -> (status, P, K, info)``; ``cold(A, B) -> same``.
+    P and K are None unless status is CRANE_OK.
+    """
+
+    def __init__(self, tuning: Tuning, *, max_iter: int = 0, tol: float = 0.0, lib=None):
+        self.lib = load_library(lib)
+        self._tun = make_tuning(tuning, max_iter=max_iter, tol=tol)
+        self._work = Workspace(self.lib)
+        self._info = Info_C()
+
+    def _out(self, status, P, K):
+        i = self._info
+        info = {"iterations": i.iterations, "residual": i.residual,
+                "failed_check": FAILED_CHECKS.get(i.failed_check, str(i.failed_check))}
+        if status != CRANE_OK:
+            return status, None, None, info
+        return status, P, K, info
+
+    def solve(self, A, B, P_warm):
+        A = np.asfortranarray(A, dtype=float)
+        B = np.asfortranarray(B, dtype=float)
+        Pw = np.asfortranarray(P_warm, dtype=float)
+        P = np.zeros((6, 6), order="F")
+        K = np.zeros((2, 6), order="F")
+        s = self.lib.crane_hinf_riccati(_ptr(A), _ptr(B), ctypes.byref(self._tun), _ptr(Pw),
+                                        _ptr(P), _ptr(K), ctypes.byref(self._info),
+                                        self._work.ptr)
+        return self._out(s, P, K)
+
+    def cold(self, A, B):
+        A = np.asfortranarray(A, dtype=float)
+        B = np.asfortranarray(B, dtype=float)
+        P = np.zeros((6, 6), order="F")
+        K = np.zeros((2, 6), order="F")
+        s = self.lib.crane_hinf_cold_start(_ptr(A), _ptr(B), ctypes.byref(self._tun), _ptr(P),
+                                           _ptr(K), ctypes.byref(self._info), self._work.ptr)
+        return self._out(s, P, K)

@@ -1,0 +1,357 @@
+"""The C control step (csrc/, crane_ctrl/cbackend.py) against the Python path and SciPy."""
+
+import ctypes
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from conftest import SEED, random_states
+
+from crane_ctrl import cbackend, model, scenarios
+from crane_ctrl.hinf import RiccatiError, check_solution, min_rho, riccati_S
+from crane_ctrl.loop import HinfController, Tuning
+from crane_ctrl.model import Params
+from crane_ctrl.plant import Plant
+from crane_ctrl.refs import Setpoint
+
+HAVE_CC = shutil.which("gcc") is not None
+pytestmark = [pytest.mark.needs_cc,
+              pytest.mark.skipif(not HAVE_CC, reason="gcc not installed: the C backend "
+                                 "cannot be built")]
+
+ROOT = cbackend.ROOT
+GEN = model.generated_dir() / "c"
+SRCS = [ROOT / "csrc" / "crane_hinf.c", GEN / "crane_model.c"]
+STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
+REL_TOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def libpath(tmp_path_factory):
+    return cbackend.build_library(tmp_path_factory.mktemp("clib"), force=True)
+
+
+@pytest.fixture(scope="module")
+def lib(libpath):
+    return cbackend.load_library(libpath)
+
+
+def scipy_P(A, B, tun):
+    """Eq 49 as SciPy's extended CARE: B -> [B L], R -> diag(r/2 I, -rho^2 I)."""
+    k = tun.L.shape[1]
+    R = np.diag(np.r_[np.full(2, tun.r / 2), np.full(k, -tun.rho**2)])
+    return sla.solve_continuous_are(A, np.hstack([B, tun.L]), tun.Q, R)
+
+
+def rel_err(a, b):
+    return np.abs(np.asarray(a) - np.asarray(b)).max() / max(np.abs(b).max(), 1e-300)
+
+
+@pytest.mark.parametrize("opt", ["-O0", "-O2"])
+def test_strict_build_and_no_heap(tmp_path, opt):
+    for src in SRCS:
+        obj = tmp_path / (src.stem + ".o")
+        proc = subprocess.run(["gcc", *STRICT, opt, f"-I{ROOT / 'csrc'}", f"-I{GEN}", "-c",
+                               str(src), "-o", str(obj)], capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+        undefined = subprocess.run(["nm", "-u", str(obj)], capture_output=True,
+                                   text=True).stdout.split()
+        for sym in ("malloc", "calloc", "realloc", "free"):
+            assert sym not in undefined, f"{src.name} at {opt} uses {sym}"
+
+
+def closed_loop_pairs(scenario, params, tun, duration=2.0):
+    """Run the Python controller in closed loop; at every sample also step the C one
+    on the same (x_hat, u_prev) and collect both inputs."""
+    py = HinfController(params, tun, policy="hold")
+    c = cbackend.CHinfController(params, tun, policy="hold", lib=LIBPATH[0])
+    plant = Plant(params, Ts=0.01, substeps=10)
+    ref = Setpoint(*scenario.target, params)
+    x = scenario.x0()
+    x_d, u_ff = ref.at(0.0)
+    u_prev = u_ff.copy()
+    out = []
+    for k in range(int(round(duration / 0.01))):
+        u_py = py.step(x, u_prev, x_d, u_ff, k, 0.01 * k)
+        u_c = c.step(x, u_prev, x_d, u_ff, k, 0.01 * k)
+        out.append((u_py, u_c))
+        x = plant.step(x, u_py)
+        if np.abs(x).max() > 1e3:  # the run diverged (infeasible rho): stop comparing
+            break
+        u_prev = u_py
+    return np.array(out), py, c
+
+
+LIBPATH = []
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _remember(libpath):
+    LIBPATH[:] = [libpath]
+
+
+@pytest.mark.parametrize("scenario", scenarios.get(), ids=lambda s: s.name)
+def test_same_u_as_python_along_scenarios(scenario, lib):
+    params = Params()
+    pairs, py, c = closed_loop_pairs(scenario, params, Tuning())
+    assert len(pairs) > 50, f"diverged after {len(pairs)} samples"
+    u_py, u_c = pairs[:, 0], pairs[:, 1]
+    scale = np.maximum(np.abs(u_py).max(axis=1), 1.0)
+    err = np.abs(u_c - u_py).max(axis=1) / scale
+    assert err.max() < REL_TOL, f"max relative difference {err.max():.3g} at k={err.argmax()}"
+    assert len(c.failures) == len(py.failures)
+    assert c.stats.get("newton", 0) > 0
+
+
+def test_P_matches_scipy_at_1000_points(lib):
+    rng = np.random.default_rng(SEED)
+    params = Params()
+    tun = Tuning()
+    ric = cbackend.CRiccati(tun, lib=LIBPATH[0])
+    u_hold = model.holding_input(np.zeros(6), params)
+    checked = 0
+    worst = 0.0
+    iters = []
+    X = random_states(rng, 1500, swing=0.5)
+    for x in X:
+        u = u_hold + rng.normal(0, 2.0, 2)
+        A, B = model.linearize(x, u, params)
+        try:
+            P_ref = scipy_P(A, B, tun)
+            check_solution(A, B, tun.Q, tun.r, tun.rho, tun.L, P_ref)
+        except (RiccatiError, np.linalg.LinAlgError, ValueError):
+            continue  # infeasible for rho = 4 here: covered by the failure tests
+        # warm start: the C cold start (sign function) at a nearby operating point
+        A2, B2 = model.linearize(x + rng.normal(0, 0.01, 6), u, params)
+        status, P_warm, _, _ = ric.cold(A2, B2)
+        if status != cbackend.CRANE_OK:
+            continue
+        status, P, K, info = ric.solve(A, B, P_warm)
+        assert status == cbackend.CRANE_OK, (x, info)
+        worst = max(worst, rel_err(P, P_ref))
+        np.testing.assert_allclose(K, B.T @ P_ref / tun.r, rtol=0,
+                                   atol=REL_TOL * np.abs(B.T @ P_ref / tun.r).max())
+        iters.append(info["iterations"])
+        checked += 1
+        if checked >= 1000:
+            break
+    assert checked >= 1000, f"only {checked} feasible points"
+    assert worst < REL_TOL, f"worst relative P difference {worst:.3g}"
+    assert max(iters) <= 5
+
+
+def test_cold_start_matches_scipy(lib):
+    rng = np.random.default_rng(SEED + 1)
+    params = Params()
+    tun = Tuning()
+    ric = cbackend.CRiccati(tun, lib=LIBPATH[0])
+    done = 0
+    for x in random_states(rng, 60, swing=0.3):
+        A, B = model.linearize(x, model.holding_input(x, params), params)
+        try:
+            P_ref = scipy_P(A, B, tun)
+            check_solution(A, B, tun.Q, tun.r, tun.rho, tun.L, P_ref)
+        except (RiccatiError, np.linalg.LinAlgError, ValueError):
+            continue
+        status, P, _, info = ric.cold(A, B)
+        assert status == cbackend.CRANE_OK, info
+        assert rel_err(P, P_ref) < REL_TOL
+        done += 1
+    assert done >= 20
+
+
+# --- failure paths: documented status, u/K/P untouched ---------------------------
+
+class RawStep:
+    """crane_hinf_step through ctypes with sentinel-filled outputs."""
+
+    def __init__(self, lib, tun, *, max_iter=0):
+        self.lib = lib
+        self.tun = cbackend.make_tuning(tun, max_iter=max_iter)
+        self.work = cbackend.Workspace(lib)
+        self.info = cbackend.Info_C()
+
+    def __call__(self, xhat, u_prev, x_d, u_ff, p, P_warm):
+        arrs = [np.array(a, dtype=float, order="F") for a in (xhat, u_prev, x_d, u_ff, p,
+                                                               P_warm)]
+        u = np.full(2, 123.0)
+        K = np.full((2, 6), 7.0, order="F")
+        P = np.full((6, 6), 5.0, order="F")
+        ptr = cbackend._ptr
+        s = self.lib.crane_hinf_step(*(ptr(a) for a in arrs[:5]), ctypes.byref(self.tun),
+                                     ptr(arrs[5]), ptr(u), ptr(K), ptr(P),
+                                     ctypes.byref(self.info), self.work.ptr)
+        return s, u, K, P
+
+
+def operating_point(params):
+    x = np.array([0.2, 0.1, 1.0, -0.1, 0.1, 0.2])
+    u = model.holding_input(x, params)
+    A, B = model.linearize(x, u, params)
+    return x, u, A, B
+
+
+def assert_untouched(u, K, P):
+    assert np.all(u == 123.0) and np.all(K == 7.0) and np.all(P == 5.0)
+
+
+def test_rho_below_bound(lib):
+    params = Params()
+    x, u, A, B = operating_point(params)
+    tun = Tuning()
+    P_ok = scipy_P(A, B, tun)
+    rho_min = min_rho(A, B, tun.Q, r=tun.r, L=tun.L)
+    bad = Tuning(rho=0.5 * rho_min)
+    step = RawStep(lib, bad)
+    s, u_out, K, P = step(x, u, x, u, params.vector(), P_ok)
+    assert s in (cbackend.CRANE_NO_SOLUTION, cbackend.CRANE_NOT_CONVERGED)
+    assert_untouched(u_out, K, P)
+    # the cold start decides it without a warm P: no solution
+    status, P_c, _, _ = cbackend.CRiccati(bad, lib=LIBPATH[0]).cold(A, B)
+    assert status == cbackend.CRANE_NO_SOLUTION and P_c is None
+    # just above the bound it is solvable
+    status, P_c, _, _ = cbackend.CRiccati(Tuning(rho=1.01 * rho_min), lib=LIBPATH[0]).cold(A, B)
+    assert status == cbackend.CRANE_OK
+
+
+def test_hold_policy_keeps_last_gain(lib):
+    params = Params()
+    x, u, A, B = operating_point(params)
+    c = cbackend.CHinfController(params, Tuning(), policy="hold", lib=LIBPATH[0])
+    u0 = c.step(x, u, x + 0.1, u, 0, 0.0)
+    K0 = c.K.copy()
+    rho_min = min_rho(A, B, Tuning().Q, r=Tuning().r, L=Tuning().L)
+    c._tun.rho = 0.5 * rho_min  # force an infeasible sample
+    c.tuning = Tuning(rho=0.5 * rho_min)
+    u1 = c.step(x, u, x + 0.1, u, 1, 0.01)
+    assert len(c.failures) == 1 and c.failures[0]["k"] == 1
+    assert c.stats["fallback"] == 1
+    np.testing.assert_array_equal(c.K, K0)
+    np.testing.assert_allclose(u1, u0, rtol=1e-12)
+    c.policy = "raise"
+    with pytest.raises(RiccatiError, match="k=2"):
+        c.step(x, u, x + 0.1, u, 2, 0.02)
+
+
+@pytest.mark.parametrize("arg", range(6))
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_input(lib, arg, bad):
+    params = Params()
+    x, u, A, B = operating_point(params)
+    tun = Tuning()
+    args = [x.copy(), u.copy(), x.copy(), u.copy(), params.vector(), scipy_P(A, B, tun)]
+    step = RawStep(lib, tun)
+    s, *outs = step(*args)
+    assert s == cbackend.CRANE_OK
+    rng = np.random.default_rng(SEED + arg)
+    flat = args[arg].reshape(-1, order="F")
+    flat[rng.integers(flat.size)] = bad
+    args[arg] = flat.reshape(args[arg].shape, order="F")
+    s, *outs = step(*args)
+    assert s == cbackend.CRANE_BAD_INPUT
+    assert_untouched(*outs)
+
+
+def test_non_finite_tuning_and_python_error(lib):
+    params = Params()
+    x, u, A, B = operating_point(params)
+    tun = Tuning()
+    step = RawStep(lib, tun)
+    step.tun.Q[7] = np.nan
+    s, *outs = step(x, u, x, u, params.vector(), scipy_P(A, B, tun))
+    assert s == cbackend.CRANE_BAD_INPUT
+    assert_untouched(*outs)
+    c = cbackend.CHinfController(params, tun, lib=LIBPATH[0])
+    c.step(x, u, x, u, 0)
+    with pytest.raises(ValueError, match="x_hat must be finite"):
+        c.step(np.r_[np.nan, x[1:]], u, x, u, 1)
+    with pytest.raises(ValueError, match=r"u_ff must have shape \(2,\)"):
+        c.step(x, u, x, np.zeros(3), 1)
+
+
+def test_iteration_cap_from_far_start(lib):
+    params = Params()
+    x, u, A, B = operating_point(params)
+    tun = Tuning()
+    P_far = 2.0 * scipy_P(A, B, tun)
+    s, *outs = RawStep(lib, tun, max_iter=1)(x, u, x, u, params.vector(), P_far)
+    assert s == cbackend.CRANE_NOT_CONVERGED
+    assert_untouched(*outs)
+    # with the default cap the same start converges to the SciPy solution
+    s, u_out, K, P = RawStep(lib, tun)(x, u, x, u, params.vector(), P_far)
+    assert s == cbackend.CRANE_OK and rel_err(P, scipy_P(A, B, tun)) < REL_TOL
+
+
+def test_python_fallback_on_not_converged(lib):
+    params = Params()
+    x, u, A, B = operating_point(params)
+    tun = Tuning()
+    c = cbackend.CHinfController(params, tun, max_iter=1, lib=LIBPATH[0])
+    c.step(x, u, x, u, 0)
+    c._P[:] *= 2.0  # far-away warm start: one Newton step is not enough
+    u1 = c.step(x + 0.01, u, x, u, 1)
+    assert c.stats["fallback"] == 1
+    A1, B1 = model.linearize(x + 0.01, u, params)
+    P_ref = scipy_P(A1, B1, tun)
+    np.testing.assert_allclose(u1, u - (B1.T @ P_ref / tun.r) @ np.full(6, 0.01),
+                               rtol=REL_TOL)
+
+
+def test_two_interleaved_controllers_bit_identical(lib):
+    params = Params()
+    tun = Tuning()
+    rng = np.random.default_rng(SEED + 7)
+    seqs = []
+    for scen in scenarios.get(["s1_right", "s2_up"]):
+        base = scen.x0()
+        xs = base + np.cumsum(rng.normal(0, 0.002, (100, 6)), axis=0)
+        seqs.append((xs, scen.x_target(), model.holding_input(base, params)))
+
+    def run(ctrls_and_seqs):
+        outs = [[] for _ in ctrls_and_seqs]
+        for k in range(100):
+            for i, (c, (xs, xd, uff)) in enumerate(ctrls_and_seqs):
+                outs[i].append(np.r_[c.step(xs[k], uff, xd, uff, k), c.K.ravel(),
+                                     c.P.ravel()])
+        return [np.array(o) for o in outs]
+
+    alone = [run([(cbackend.CHinfController(params, tun, lib=LIBPATH[0]), s)])[0]
+             for s in seqs]
+    together = run([(cbackend.CHinfController(params, tun, lib=LIBPATH[0]), s) for s in seqs])
+    for a, b in zip(alone, together):
+        assert np.array_equal(a, b)
+    assert not np.array_equal(alone[0], alone[1])
+
+
+def test_example_under_valgrind(tmp_path):
+    if shutil.which("valgrind") is None:
+        pytest.skip("valgrind not installed: memory check of the C example skipped")
+    exe = tmp_path / "closed_loop"
+    proc = subprocess.run(["gcc", *STRICT, "-O1", "-g", f"-I{ROOT / 'csrc'}", f"-I{GEN}",
+                           str(ROOT / "examples" / "closed_loop.c"), *map(str, SRCS), "-lm",
+                           "-o", str(exe)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    run = subprocess.run(["valgrind", "--error-exitcode=1", "--leak-check=full", "-q",
+                          str(exe)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    lines = [ln for ln in run.stdout.splitlines() if not ln.startswith("#")]
+    final = np.array(lines[-1].split(), dtype=float)
+    assert final.shape == (9,)
+    # s1_right: the cart ends near its setpoint (0.5, 1.0) m after 10 s
+    assert abs(final[1] - 0.5) < 1e-3 and abs(final[3] - 1.0) < 1e-3
+    assert "ok 1000" in run.stdout
+
+
+def test_riccati_S_convention_used_by_c(lib):
+    """P from C satisfies Eq 49 with S = (2/r)BB' - LL'/rho^2 (independent residual)."""
+    params = Params()
+    x, u, A, B = operating_point(params)
+    tun = Tuning(rho=7.0)
+    status, P, K, _ = cbackend.CRiccati(tun, lib=LIBPATH[0]).cold(A, B)
+    assert status == cbackend.CRANE_OK
+    S = riccati_S(B, tun.L, tun.r, tun.rho)
+    res = A.T @ P + P @ A + tun.Q - P @ S @ P
+    assert np.abs(res).max() < 1e-8 * np.abs(P).max() * max(1, np.abs(A).max())
+    np.testing.assert_allclose(K, B.T @ P / tun.r, rtol=1e-14, atol=0)
