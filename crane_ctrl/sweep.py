@@ -114,10 +114,15 @@ RESOLVED = (["state", "duration", "seed", "riccati_policy"]
             + list(NOISE_KEYS))
 METRICS = ([f"rmse_{s}" for s in STATE_NAMES] + ["rmse_pos"]
            + [f"tconv_{s}" for s in STATE_NAMES]
-           + ["t_conv", "peak_swing", "effort", "riccati_failures", "tension_violations",
-              "slack_samples", "compute_time", "completed", "success", "error"])
+           + ["t_conv", "final_pos_error", "settled", "peak_swing", "effort", "riccati_failures",
+              "tension_violations", "slack_samples", "compute_time", "completed", "success",
+              "error"])
 TIMING_COLUMNS = ("compute_time",)  # wall-clock: differ between otherwise identical runs
 MIN_RHO_RTOL = 1e-5  # relative bracket of the min_rho bisection behind rho_factor
+# "settled": over the last SETTLE_WINDOW s the crane is at rest with the payload
+# hanging (a steady offset allowed): |xdot_R|, |ydot_R| < SETTLE_SPEED m/s,
+# |thetadot| < SETTLE_RATE rad/s, |theta| < SETTLE_ANGLE rad.
+SETTLE_WINDOW, SETTLE_SPEED, SETTLE_RATE, SETTLE_ANGLE = 1.0, 0.01, 0.05, 0.05
 
 
 # --------------------------------------------------------------------------- config
@@ -427,6 +432,12 @@ def _metrics(result, row: dict):
     row.update({f"tconv_{s}": float(tc[i]) for i, s in enumerate(STATE_NAMES)})
     main = tc[[0, 2, 4]]  # x_R, y_R, theta
     row["t_conv"] = float(np.max(main)) if np.all(np.isfinite(main)) else math.nan
+    e_end = result.error[-1]
+    row["final_pos_error"] = float(np.hypot(e_end[0], e_end[2]))
+    tail = result.x[result.t >= result.t[-1] - SETTLE_WINDOW + 1e-12]
+    row["settled"] = bool(np.max(np.abs(tail[:, [1, 3]])) < SETTLE_SPEED
+                          and np.max(np.abs(tail[:, 5])) < SETTLE_RATE
+                          and np.max(np.abs(tail[:, 4])) < SETTLE_ANGLE)
     row["peak_swing"] = float(np.max(np.abs(result.x[:, 4])))
     Ts = result.settings["Ts"]
     row["effort"] = float(np.sum(result.u**2) * Ts)  # integral |u|^2 dt, u held (ZOH)
@@ -459,7 +470,7 @@ def run_one(spec: dict) -> dict:
                 "state": spec["state"], "duration": spec["duration"],
                 "riccati_policy": spec["riccati_policy"]})
     row.update({k: val for k, val in spec["values"].items() if k in row})
-    row["completed"] = row["success"] = False
+    row["completed"] = row["success"] = row["settled"] = False
     try:
         from . import loop  # noqa: PLC0415
 
@@ -531,8 +542,12 @@ def _write_all(path: Path, columns: list, rows: list):
 # --------------------------------------------------------------------------- execution
 
 def _progress(done, total, row, t0, stream):
-    status = "ok" if row["success"] == "true" else (
-        "not converged" if row["completed"] == "true" else f"FAILED {row['error'][:90]}")
+    if row["success"] == "true":
+        status = "ok"
+    elif row["completed"] == "true":
+        status = "settled, not converged" if row["settled"] == "true" else "not settled"
+    else:
+        status = f"FAILED {row['error'][:90]}"
     elapsed = time.perf_counter() - t0
     print(f"[{done}/{total}] {elapsed:6.1f} s  {row['run_id']}  {row['scenario']}: {status}",
           file=stream, flush=True)
@@ -655,6 +670,9 @@ def summarize(plan: SweepPlan, rows: list) -> dict:
             good = [x for x in rs if x["success"] == "true"]
             out.append({"value": value, "n": len(rs),
                         "success_rate": len(good) / len(rs),
+                        "settled_rate": sum(x["settled"] == "true" for x in rs) / len(rs),
+                        "median_final_pos_error": _median(
+                            [_float(x["final_pos_error"]) for x in rs if x["settled"] == "true"]),
                         "median_rmse_pos": _median([_float(x["rmse_pos"]) for x in good]),
                         "median_t_conv": _median([_float(x["t_conv"]) for x in good])})
         if key != "scenario":
@@ -669,8 +687,13 @@ def summarize(plan: SweepPlan, rows: list) -> dict:
     return {
         "source": plan.source, "n_runs": len(rows), "n_completed": len(comp),
         "n_success": len(ok), "success_rate": len(ok) / len(rows) if rows else math.nan,
+        "n_settled": sum(r["settled"] == "true" for r in rows),
         "success_definition": "no exception and x_R, y_R, theta inside their 2 % band at the "
                               "end (loop.convergence_times)",
+        "settled_definition": f"no exception and, over the last {SETTLE_WINDOW:g} s, "
+                              f"|xdot_R|, |ydot_R| < {SETTLE_SPEED:g} m/s, |thetadot| < "
+                              f"{SETTLE_RATE:g} rad/s, |theta| < {SETTLE_ANGLE:g} rad "
+                              "(a steady position offset allowed)",
         "failures_by_type": errors,
         "rmse_percentiles": {s: _pcts(_float(r[f"rmse_{s}"]) for r in comp)
                              for s in STATE_NAMES + ("pos",)},
@@ -695,8 +718,9 @@ def _fmt(x, nd=4):
 def summary_markdown(s: dict) -> str:
     lines = [f"# Sweep summary: {s['source']}", "",
              f"{s['n_runs']} runs, {s['n_completed']} completed, {s['n_success']} succeeded "
-             f"(success rate {s['success_rate']:.1%}).", "",
-             f"Success: {s['success_definition']}.", ""]
+             f"(success rate {s['success_rate']:.1%}), {s['n_settled']} settled.", "",
+             f"Success: {s['success_definition']}.", "",
+             f"Settled: {s['settled_definition']}.", ""]
     if s["failures_by_type"]:
         lines += ["Failures: " + ", ".join(f"{k} x{v}" for k, v in
                                            sorted(s["failures_by_type"].items())), ""]
@@ -708,10 +732,12 @@ def summary_markdown(s: dict) -> str:
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     for key, table in s["by"].items():
         lines += ["", f"## By {key}", "",
-                  f"| {key} | runs | success rate | median RMSE pos (m) | median t_conv (s) |",
-                  "|---|---|---|---|---|"]
+                  f"| {key} | runs | success | settled | median final offset (m), settled "
+                  "| median RMSE pos (m), success | median t_conv (s) |",
+                  "|---|---|---|---|---|---|---|"]
         for e in table:
             lines.append(f"| {e['value']} | {e['n']} | {e['success_rate']:.0%} | "
+                         f"{e['settled_rate']:.0%} | {_fmt(e['median_final_pos_error'])} | "
                          f"{_fmt(e['median_rmse_pos'])} | {_fmt(e['median_t_conv'])} |")
     return "\n".join(lines) + "\n"
 
@@ -729,6 +755,7 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
         return []
     outdir.mkdir(parents=True, exist_ok=True)
     succ = np.array([r["success"] == "true" for r in rows], dtype=float)
+    settled = np.array([r["settled"] == "true" for r in rows], dtype=float)
     rmse = np.array([_float(r["rmse_pos"]) if r["success"] == "true" else math.nan
                      for r in rows])
     written = []
@@ -738,6 +765,7 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
         vb = sorted({_float(r[b]) for r in rows})
         S = np.full((len(vb), len(va)), np.nan)
         E = np.full((len(vb), len(va)), np.nan)
+        D = np.full((len(vb), len(va)), np.nan)
         xa = np.array([va.index(_float(r[a])) for r in rows])
         xb = np.array([vb.index(_float(r[b])) for r in rows])
         for i in range(len(vb)):
@@ -745,15 +773,17 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
                 sel = (xa == j) & (xb == i)
                 if sel.any():
                     S[i, j] = succ[sel].mean()
+                    D[i, j] = settled[sel].mean()
                     good = rmse[sel][np.isfinite(rmse[sel])]
                     E[i, j] = np.median(good) if good.size else np.nan
         for name, Z, label, cmap in (("success", S, "success rate", "RdYlGn"),
+                                     ("settled", D, "settled rate", "RdYlGn"),
                                      ("rmse", E, "median position RMSE (m), successful runs",
                                       "viridis")):
             fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(va), 1.2 + 0.6 * len(vb)))
             im = ax.imshow(Z, origin="lower", aspect="auto", cmap=cmap,
-                           vmin=0 if name == "success" else None,
-                           vmax=1 if name == "success" else None)
+                           vmin=0 if name != "rmse" else None,
+                           vmax=1 if name != "rmse" else None)
             ax.set_xticks(range(len(va)), [f"{v:g}" for v in va])
             ax.set_yticks(range(len(vb)), [f"{v:g}" for v in vb])
             ax.set_xlabel(a)

@@ -110,6 +110,10 @@ def test_run_metrics_match_an_independent_computation():
     # integral of |u|^2 with u held over each sample of 0.01 s
     effort = sum(0.01 * (u[0] ** 2 + u[1] ** 2) for u in res.u)
     assert row["effort"] == pytest.approx(effort, rel=1e-12)
+    e_end = res.x[-1] - res.x_d[-1]
+    assert row["final_pos_error"] == pytest.approx(np.hypot(e_end[0], e_end[2]), rel=1e-12)
+    # 1 s after release from a 0.3 rad swing the payload still swings: not settled.
+    assert np.max(np.abs(res.x[:, 4])) > 0.05 and row["settled"] is False
 
 
 def test_interrupted_sweep_resumes_without_redoing_runs(tmp_path):
