@@ -1,0 +1,357 @@
+"""Timing benchmark of the control-step paths, all measured in one run.
+
+``python -m crane_ctrl.bench [--quick] [--json FILE]`` times, on the same
+operating points (consecutive samples of a closed-loop trajectory):
+
+- the linearisation (Eqs 33-34): naive SymPy ``lambdify`` (built here from
+  ``derive.lagrange.derive()``; this dev tool may import SymPy, the runtime
+  never does), CasADi with ``DM`` conversion (``model.linearize``), the
+  zero-copy CasADi buffer (``fast.FastLinearizer``) and the C library;
+- the Riccati solve (Eq 49): ``scipy.linalg.solve_continuous_are`` in the
+  extended form (naive), ``hinf.solve_hinf_are`` warm and cold, and
+  ``fast.FastRiccati`` (warm-started Newton-Kleinman + all checks);
+- the whole control step (linearise + Riccati + gain), without and with the
+  H-infinity Kalman filter update/predict, per backend;
+- a 10 s closed loop (1000 samples, plant included) per backend through
+  ``loop.run_loop(controller=...)``; ``loop.Plant`` is set per backend
+  (``plant.Plant`` for naive/reference, ``fast.FastPlant`` for fast/C).
+
+Repetitions are interleaved across paths so that load changes hit all paths
+alike; median, min and max of the per-call time are reported with the ratio
+naive / path (speed-up) of the medians.
+"""
+
+import argparse
+import contextlib
+import datetime
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+# Small matrices: multithreaded BLAS only adds contention (7x slower SciPy CARE on a
+# loaded 2-core machine). Effective only if NumPy is not imported yet (python -m).
+_BLAS_PRESET = "numpy" in sys.modules
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+import scipy.linalg as sla  # noqa: E402
+
+from . import fast, hinf, loop, model, plant  # noqa: E402
+from .loop import HinfController, LoopConfig, Tuning, run_loop  # noqa: E402
+from .model import Params  # noqa: E402
+
+
+def machine_info() -> dict:
+    import casadi
+
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "platform": platform.platform(), "python": platform.python_version(),
+            "cpu": cpu, "numpy": np.__version__, "scipy": scipy.__version__,
+            "casadi": casadi.__version__,
+            "blas_threads": ("as imported before the benchmark" if _BLAS_PRESET else
+                             os.environ.get("OPENBLAS_NUM_THREADS")),
+            "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
+
+
+# -- the naive baseline -------------------------------------------------------------
+def naive_linearizer():
+    """(x, u, p) -> (A, B) by SymPy lambdify to NumPy of the derived Jacobians."""
+    import sympy as sp
+
+    from derive.lagrange import derive
+    from derive.symbols import P, U, X
+
+    dm = derive()
+    fA = sp.lambdify((X, U, P), dm.A, "numpy")
+    fB = sp.lambdify((X, U, P), dm.B, "numpy")
+
+    def lin(x, u, p):
+        return (np.asarray(fA(x, u, p), dtype=float).reshape(6, 6),
+                np.asarray(fB(x, u, p), dtype=float).reshape(6, 2))
+    return lin
+
+
+def naive_riccati(A, B, tuning, rho=None):
+    """P of Eq 49 by scipy.linalg.solve_continuous_are in the extended form."""
+    rho = tuning.rho if rho is None else rho
+    k = tuning.L.shape[1]
+    R = np.zeros((2 + k, 2 + k))
+    R[:2, :2] = (tuning.r / 2.0) * np.eye(2)
+    R[2:, 2:] = -(rho**2) * np.eye(k)
+    return sla.solve_continuous_are(A, np.hstack([B, tuning.L]), tuning.Q, R)
+
+
+class NaiveController:
+    """lambdify Jacobians + solve_continuous_are every sample (no checks, no warm start)."""
+
+    name = "naive"
+
+    def __init__(self, params, tuning, lin=None):
+        self.p = params.vector()
+        self.tuning = tuning
+        self.lin = lin or naive_linearizer()
+        self.K = self.P = None
+        self.failures, self.stats = [], {}
+
+    def step(self, x_hat, u_prev, x_d, u_ff, k=0, t=0.0):
+        A, B = self.lin(x_hat, u_prev, self.p)
+        self.P = naive_riccati(A, B, self.tuning)
+        self.K = (B.T @ self.P) / self.tuning.r
+        return u_ff - self.K @ (x_hat - x_d)
+
+
+def c_backend():
+    """(module, None) or (None, reason)."""
+    try:
+        from . import cbackend
+
+        cbackend.load_library()
+        return cbackend, None
+    except Exception as exc:  # any build/import problem: report it, benchmark the rest
+        return None, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+
+
+def hkf_module():
+    try:
+        from . import hkf
+        return hkf
+    except Exception:
+        return None
+
+
+# -- timing --------------------------------------------------------------------------
+def _stats(samples):
+    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples),
+            "n": len(samples)}
+
+
+def time_interleaved(paths: dict, reps: int, per: int) -> dict:
+    """paths: name -> callable running ``per`` calls; returns name -> stats of s/call."""
+    samples = {name: [] for name in paths}
+    for fn in paths.values():  # warm-up
+        fn()
+    for _ in range(reps):
+        for name, fn in paths.items():
+            tic = time.perf_counter()
+            fn()
+            samples[name].append((time.perf_counter() - tic) / per)
+    return {name: _stats(s) for name, s in samples.items()}
+
+
+def operating_points(params, tuning, n):
+    """n consecutive samples (x_hat, u_prev, x_d, u_ff) from the start of a transfer."""
+    from .refs import Setpoint
+
+    ref = Setpoint(0.3, 0.2, params)
+    cfg = LoopConfig(duration=n * 0.01, state_source="true")
+    res = run_loop(ref, np.array([0.0, 0, 0, 0, 0.05, 0]), params=params, tuning=tuning,
+                   config=cfg, controller=fast.FastHinfController(params, tuning))
+    u_prev = np.vstack([res.u_ff[:1], res.u[:-1]])
+    return [(res.x[i].copy(), u_prev[i].copy(), res.x_d[i].copy(), res.u_ff[i].copy())
+            for i in range(n)]
+
+
+@contextlib.contextmanager
+def plant_class(cls):
+    saved = loop.Plant
+    loop.Plant = cls
+    try:
+        yield
+    finally:
+        loop.Plant = saved
+
+
+def _ratio_table(title, res, base="naive"):
+    lines = [f"\n{title}", f"  {'path':<34}{'median':>12}{'min':>12}{'max':>12}{'speed-up':>10}"]
+    b = res.get(base, {}).get("median")
+    for name, s in res.items():
+        ratio = b / s["median"] if b else float("nan")
+        s["speedup_vs_naive"] = ratio
+        lines.append(f"  {name:<34}{_fmt(s['median']):>12}{_fmt(s['min']):>12}"
+                     f"{_fmt(s['max']):>12}{ratio:>9.1f}x")
+    return "\n".join(lines)
+
+
+def _fmt(sec):
+    if sec >= 0.1:
+        return f"{sec:.3f} s"
+    if sec >= 1e-4:
+        return f"{sec * 1e3:.3f} ms"
+    return f"{sec * 1e6:.2f} us"
+
+
+def run(quick=False, out=print) -> dict:
+    params, tuning = Params(), Tuning()
+    p = params.vector()
+    n_pts = 40 if quick else 200
+    reps = 3 if quick else 11
+    loop_reps = 1 if quick else 3
+    info = machine_info()
+    out(f"crane-hinf benchmark  {info['date']}  {info['cpu']}  ({info['platform']})")
+    out(f"numpy {info['numpy']}  scipy {info['scipy']}  casadi {info['casadi']}  "
+        f"python {info['python']}  BLAS threads {info['blas_threads']}  "
+        f"load {info['load_average']};  {n_pts} operating points, {reps} repetitions"
+        f"{' (quick)' if quick else ''}")
+    pts = operating_points(params, tuning, n_pts)
+    cb, why = c_backend()
+    if cb is None:
+        out(f"C backend not available: {why}")
+    hkf = hkf_module()
+    if hkf is None:
+        out("H-infinity Kalman filter (crane_ctrl.hkf) not available: steps without filter only")
+    results = {"machine": info, "quick": quick, "n_points": n_pts, "repetitions": reps,
+               "c_backend": None if cb else why}
+
+    # 1. linearisation
+    naive_lin = naive_linearizer()
+    flin = fast.FastLinearizer(params)
+    xs = [(x, u) for x, u, _, _ in pts]
+    lin_paths = {
+        "naive": lambda: [naive_lin(x, u, p) for x, u in xs],
+        "casadi DM (model.linearize)": lambda: [model.linearize(x, u, p) for x, u in xs],
+        "casadi buffer (fast)": lambda: [flin(x, u) for x, u in xs],
+    }
+    if cb is not None:
+        import ctypes
+        lib = cb.load_library()
+        Ac = np.zeros((6, 6), order="F")
+        Bc = np.zeros((6, 2), order="F")
+        pc = np.array(p)
+        pa, pb, pp = (ctypes.c_void_p(a.ctypes.data) for a in (Ac, Bc, pc))
+        cx = [(np.array(x), np.array(u)) for x, u in xs]
+        cx = [(ctypes.c_void_p(x.ctypes.data), ctypes.c_void_p(u.ctypes.data), x, u)
+              for x, u in cx]
+        lin_paths["C (crane_hinf_linearize, ctypes)"] = lambda: [
+            lib.crane_hinf_linearize(x, u, pp, pa, pb) for x, u, _, _ in cx]
+    results["linearize"] = time_interleaved(lin_paths, reps, n_pts)
+    out(_ratio_table("Linearisation (A, B), per call", results["linearize"]))
+
+    # 2. Riccati: warm start from the previous sample's solution
+    AB = [tuple(np.array(m) for m in model.linearize(x, u, p)) for x, u in xs]
+    Pref = [naive_riccati(A, B, tuning) for A, B in AB]
+    warm = [Pref[0]] + Pref[:-1]
+    fr = fast.FastRiccati(tuning.Q, tuning.r, tuning.L)
+    Q, r, rho, L = tuning.Q, tuning.r, tuning.rho, tuning.L
+    ric_paths = {
+        "naive": lambda: [naive_riccati(A, B, tuning) for A, B in AB],
+        "hinf.solve_hinf_are cold (SciPy+checks)": lambda: [
+            hinf.solve_hinf_are(A, B, Q, r=r, rho=rho, L=L) for A, B in AB],
+        "hinf.solve_hinf_are warm (Newton)": lambda: [
+            hinf.solve_hinf_are(A, B, Q, r=r, rho=rho, L=L, P_warm=W)
+            for (A, B), W in zip(AB, warm)],
+        "fast.FastRiccati warm (Newton)": lambda: [
+            fr.solve(A, B, W, rho) for (A, B), W in zip(AB, warm)],
+    }
+    if cb is not None:
+        cr = cb.CRiccati(tuning)
+        ric_paths["C (crane_hinf_riccati, ctypes)"] = lambda: [
+            cr.solve(A, B, W) for (A, B), W in zip(AB, warm)]
+    results["riccati"] = time_interleaved(ric_paths, reps, n_pts)
+    fails = sum(fr.solve(A, B, W, rho) is None for (A, B), W in zip(AB, warm))
+    err = max(float(np.abs(fr.solve(A, B, W, rho)[0] - Pr).max() / np.abs(Pr).max())
+              for (A, B), W, Pr in zip(AB, warm, Pref))
+    results["riccati_check"] = {"fast_fallbacks": fails, "max_rel_err_vs_scipy": err}
+    out(_ratio_table("Riccati solve (Eq 49), per call", results["riccati"]))
+    out(f"  FastRiccati vs solve_continuous_are: max rel. error {err:.2e}, "
+        f"{fails} non-converged of {n_pts}")
+
+    # 3. whole control step, sequential through the points (real warm start)
+    def make(kind):
+        if kind == "naive":
+            return NaiveController(params, tuning, naive_lin)
+        if kind == "reference (loop.HinfController)":
+            return HinfController(params, tuning)
+        if kind == "fast (fast.FastHinfController)":
+            return fast.FastHinfController(params, tuning)
+        return cb.CHinfController(params, tuning)
+
+    kinds = ["naive", "reference (loop.HinfController)", "fast (fast.FastHinfController)"]
+    if cb is not None:
+        kinds.append("C (cbackend.CHinfController)")
+    ctrls = {kd: make(kd) for kd in kinds}
+    for c in ctrls.values():
+        x, u, xd, uf = pts[0]
+        c.step(x, u, xd, uf, 0)
+
+    def step_path(c):
+        def go():
+            for k, (x, u, xd, uf) in enumerate(pts):
+                c.step(x, u, xd, uf, k)
+        return go
+    results["step"] = time_interleaved({kd: step_path(c) for kd, c in ctrls.items()},
+                                       reps, n_pts)
+    out(_ratio_table("Control step (linearise + Riccati + gain), true state", results["step"]))
+
+    if hkf is not None:
+        def filt_path(c):
+            filt = hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01)
+            rng = np.random.default_rng(0)
+            ys = [hkf.measure(x, rng, filt.settings.meas_noise_std) for x, _, _, _ in pts]
+
+            def go():
+                for k, ((x, u, xd, uf), y) in enumerate(zip(pts, ys)):
+                    xh = filt.update(y, k)
+                    u_new = c.step(xh, u, xd, uf, k)
+                    filt.predict(u_new)
+                    filt.x_hat = x.copy()  # stay on the trajectory (same for every path)
+            return go
+        ctrls2 = {kd: make(kd) for kd in kinds}
+        results["step_filter"] = time_interleaved({kd: filt_path(c) for kd, c in ctrls2.items()},
+                                                  reps, n_pts)
+        out(_ratio_table("Control step + filter update/predict", results["step_filter"]))
+
+    # 4. 10 s closed loop, plant included
+    from .refs import Setpoint
+    ref = Setpoint(0.3, 0.2, params)
+    x0 = np.array([0.0, 0, 0, 0, 0.05, 0])
+    sources = ["true"] + (["estimate"] if hkf is not None else [])
+    plants = {"naive": plant.Plant, "reference (loop.HinfController)": plant.Plant}
+    results["closed_loop"] = {}
+    for src in sources:
+        cfg = LoopConfig(duration=10.0, state_source=src)
+
+        def loop_path(kd, cfg=cfg):
+            def go():
+                with plant_class(plants.get(kd, fast.FastPlant)):
+                    run_loop(ref, x0, params=params, tuning=tuning, config=cfg,
+                             controller=make(kd))
+            return go
+        res = time_interleaved({kd: loop_path(kd) for kd in kinds}, loop_reps, 1)
+        results["closed_loop"][src] = res
+        out(_ratio_table(f"10 s closed loop (1000 samples, plant included), "
+                         f"state_source={src!r}", res))
+    out("  plants: naive/reference use plant.Plant (CasADi DM); fast/C use fast.FastPlant")
+    return results
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m crane_ctrl.bench",
+                                 description="Time the control-step paths in one run.")
+    ap.add_argument("--quick", action="store_true", help="fewer points and repetitions")
+    ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    args = ap.parse_args(argv)
+    results = run(quick=args.quick)
+    if args.json:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(results, indent=2, default=float) + "\n")
+        print(f"\nwrote {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
