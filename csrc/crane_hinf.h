@@ -37,9 +37,10 @@
  * Memory: no heap allocation, no global or static mutable state. All scratch
  * lives in a caller-owned crane_hinf_work (sizeof about 8 KB, see
  * crane_hinf_work_size()), so two controllers with two work structs can run
- * interleaved or in separate threads. Stack use of every entry point is
- * below 1 KB (a few 6x6 temporaries; the 21x21 and 12x12 systems are in the
- * work struct).
+ * interleaved or in separate threads. Stack use (locals only, no
+ * recursion): about 1.5 KB for crane_hinf_step / crane_hinf_riccati (a few 6x6
+ * temporaries), about 3 KB for crane_hinf_cold_start (12x6 least-squares
+ * blocks); the 21x21 and 12x12 systems live in the work struct.
  *
  * Failure: every entry point returns a crane_status. On anything but
  * CRANE_OK the caller's output arrays (u, K, P) are left untouched - no NaN
