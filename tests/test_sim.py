@@ -1,0 +1,409 @@
+"""Tests of ``python -m crane_ctrl.sim`` (crane_ctrl/sim.py, report.py, config.py).
+
+The metrics in results.json are recomputed here from the CSV time series with
+an independent implementation (plain numpy) of the definitions: RMSE per state,
+the 2 % convergence band of loop.convergence_times' docstring, and the
+estimate RMSE of Table III.
+"""
+
+import csv
+import dataclasses
+import json
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crane_ctrl import config, loop, report, scenarios, sim
+from crane_ctrl.errors import ConfigError, WorkspaceError
+
+PAPER = Path("/work/shared/paper.txt")
+
+
+def read_csv(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    arr = np.array(rows[1:], dtype=float)
+    return {name: arr[:, i] for i, name in enumerate(rows[0])}
+
+
+def conv_times_reference(t, err):
+    """Independent transcription of the docstring: per state, the time of the last
+    entry into the band max(2 % of max |e|, floor 1e-3); nan if outside at the end."""
+    out = []
+    for i in range(err.shape[1]):
+        e = np.abs(err[:, i])
+        band = max(0.02 * e.max(), 1e-3)
+        last_out = None
+        for k in range(len(t)):
+            if e[k] > band:
+                last_out = k
+        if last_out is None:
+            out.append(t[0])
+        elif last_out == len(t) - 1:
+            out.append(np.nan)
+        else:
+            out.append(t[last_out + 1])
+    return np.array(out)
+
+
+def nan_of(values):
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    """Two scenarios, 2 s, with plots, in-process: the shared end-to-end run."""
+    out = tmp_path_factory.mktemp("sim")
+    code = sim.main(["--scenario", "s1_right", "--scenario", "s7_damp_swing", "--duration", "2",
+                     "--out", str(out), "--jobs", "1", "--seed", "3"])
+    return code, out
+
+
+def test_end_to_end_files(short_run):
+    code, out = short_run
+    assert code == 0
+    for rel in ("report.md", "results.json", "csv/s1_right.csv", "csv/s7_damp_swing.csv",
+                "fig/s1_right_states.png", "fig/s1_right_inputs_errors.png",
+                "fig/s7_damp_swing_states.png", "fig/s7_damp_swing_inputs_errors.png"):
+        assert (out / rel).stat().st_size > 0, rel
+    assert (out / "fig/s1_right_states.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    text = (out / "report.md").read_text()
+    for needle in ("Table I (ours)", "Table II (ours)", "Table III (ours)", "Table IV (ours)",
+                   "as printed in the paper", "fig/s1_right_states.png", "What differs"):
+        assert needle in text
+    data = json.loads((out / "results.json").read_text())
+    assert data["settings"]["duration"] == 2.0 and data["settings"]["seed"] == 3
+    header = read_csv(out / "csv/s1_right.csv").keys()
+    assert list(header) == report.CSV_COLUMNS
+
+
+@pytest.mark.parametrize("name", ["s1_right", "s7_damp_swing", "sweep_s1_right_da30"])
+def test_metrics_match_csv(short_run, name):
+    _, out = short_run
+    rec = json.loads((out / "results.json").read_text())["runs"][name]
+    d = read_csv(out / rec["csv"])
+    t = d["t"]
+    x = np.column_stack([d[f"x{i}"] for i in range(1, 7)])
+    xh = np.column_stack([d[f"xhat{i}"] for i in range(1, 7)])
+    xd = np.column_stack([d[f"xd{i}"] for i in range(1, 7)])
+    assert len(t) == 200 and np.allclose(np.diff(t), 0.01)
+    np.testing.assert_allclose(rec["rmse"], np.sqrt(((x - xd) ** 2).mean(axis=0)), rtol=1e-12)
+    np.testing.assert_allclose(rec["estimation_rmse"], np.sqrt(((x - xh) ** 2).mean(axis=0)),
+                               rtol=1e-12)
+    np.testing.assert_array_equal(nan_of(rec["convergence_times"]),
+                                  conv_times_reference(t, x - xd))
+    u = np.column_stack([d["u1"], d["u2"]])
+    np.testing.assert_allclose(rec["u_peak"], np.abs(u).max(axis=0), rtol=1e-12)
+
+
+def test_sweep_changes_only_the_plant(short_run):
+    _, out = short_run
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    nominal = read_csv(out / runs["s1_right"]["csv"])
+    heavy = read_csv(out / runs["sweep_s1_right_da60"]["csv"])
+    # Same reference and feedforward (controller keeps the nominal model) ...
+    np.testing.assert_array_equal(nominal["uff2"], heavy["uff2"])
+    np.testing.assert_array_equal(nominal["uff2"], 20.0)  # (M + m) g of the nominal model
+    # ... but a heavier cart sags: y_R ends lower than on the nominal plant.
+    assert heavy["x3"][-1] < nominal["x3"][-1] - 1e-3
+
+
+def test_table_ii_rows_come_from_the_runs(short_run):
+    _, out = short_run
+    data = json.loads((out / "results.json").read_text())
+    rows = data["tables"]["II"]["rows"]
+    assert [r[0] for r in rows] == ["0%", "10%", "20%", "30%", "40%", "50%", "60%"]
+    r30 = data["runs"]["sweep_s1_right_da30"]["rmse"]
+    assert rows[3][1:] == [f"{v:.4f}" for v in r30]
+    assert rows[0][1:] == [f"{v:.4f}" for v in data["runs"]["s1_right"]["rmse"]]
+
+
+def test_flat_transfer_swings_less_than_step(short_run):
+    _, out = short_run
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    if "flat_s1_right" not in runs:
+        pytest.skip("refs/cables not available")
+    d = read_csv(out / runs["flat_s1_right"]["csv"])
+    step = read_csv(out / runs["s1_right"]["csv"])
+    assert np.abs(d["x5"]).max() == pytest.approx(runs["flat_s1_right"]["transfer_metrics"]
+                                                  ["peak_swing"], rel=1e-12)
+    assert np.abs(d["x5"]).max() < 0.5 * np.abs(step["x5"]).max()
+    # u_ff = u_d of the flat reference: not the constant holding input.
+    assert np.ptp(d["uff1"]) > 0.1
+
+
+def test_cables_recorded(short_run):
+    _, out = short_run
+    rec = json.loads((out / "results.json").read_text())["runs"]["s1_right"]
+    if rec["cables"] is None:
+        pytest.skip("crane_ctrl.cables not available")
+    from crane_ctrl import cables
+
+    d = read_csv(out / rec["csv"])
+    T1, T2 = cables.tensions(d["x1"], d["x3"], np.column_stack([d["u1"], d["u2"]]))
+    assert rec["cables"]["T_max_seen"] == pytest.approx(max(T1.max(), T2.max()), rel=1e-9)
+    g = cables.CableGeometry()
+    slack = int((T1 < g.T_min).sum() + (T2 < g.T_min).sum())
+    assert rec["cables"]["slack_samples"] == slack
+
+
+def test_run_scenario_api():
+    sc = scenarios.get(["s2_up"])[0]
+    cfg = loop.LoopConfig(duration=0.5, state_source="true")
+    res = sim.run_scenario(sc, config=cfg)
+    assert res.run.x.shape == (50, 6)
+    np.testing.assert_allclose(res.metrics["rmse"], np.sqrt(((res.run.x - res.run.x_d) ** 2)
+                                                           .mean(axis=0)))
+    np.testing.assert_array_equal(res.run.x_hat, res.run.x)  # true state: no filter
+    assert res.metrics["estimation_rmse"].max() == 0.0
+    # y_R moves up towards the 1.5 m target from 0.5 m
+    assert res.run.x[-1, 2] > 0.6
+
+
+def test_run_scenario_rejects_target_outside_workspace():
+    pytest.importorskip("crane_ctrl.cables")
+    from crane_ctrl.cables import CableGeometry
+
+    bad = scenarios.Scenario("bad", "", start=(0.0, 1.0), target=(0.0, 3.5))
+    with pytest.raises(WorkspaceError, match="target"):
+        sim.run_scenario(bad, config=loop.LoopConfig(duration=0.1, state_source="true"),
+                         geom=CableGeometry())
+
+
+def test_min_rho_option_and_factor(tmp_path, capsys):
+    out = tmp_path / "o"
+    code = sim.main(["--scenario", "s2_up", "--duration", "0.3", "--out", str(out),
+                     "--no-plots", "--jobs", "1", "--rho-factor", "1.5", "--state", "true"])
+    assert code == 0
+    data = json.loads((out / "results.json").read_text())
+    mr = data["min_rho"]["s2_up"]
+    # independent: SciPy's extended CARE at the initial operating point, bisected here
+    from scipy.linalg import solve_continuous_are
+
+    from crane_ctrl import model
+    from crane_ctrl.model import Params
+
+    p = Params()
+    sc = scenarios.get(["s2_up"])[0]
+    A, B = model.linearize(sc.x0(), [0.0, 20.0], p)
+    tun = loop.Tuning()
+
+    def feasible(rho):
+        Bx = np.hstack([B, tun.L])
+        R = np.diag([tun.r / 2] * 2 + [-rho**2] * 6)
+        try:
+            P = solve_continuous_are(A, Bx, tun.Q, R)
+        except (np.linalg.LinAlgError, ValueError):
+            return False
+        S = (2 / tun.r) * B @ B.T - tun.L @ tun.L.T / rho**2
+        ok = np.all(np.linalg.eigvalsh(0.5 * (P + P.T)) > 0)
+        return bool(ok and np.all(np.linalg.eigvals(A - S @ P).real < 0))
+
+    assert feasible(mr * 1.001) and not feasible(mr * 0.98)
+    assert data["runs"]["s2_up"]["rho"] == pytest.approx(1.5 * mr)
+    assert "min rho" in (out / "report.md").read_text()
+
+
+def test_csv_written_for_every_run_and_no_plots(tmp_path):
+    out = tmp_path / "np"
+    assert sim.main(["--scenario", "s3_down_left", "--duration", "0.2", "--out", str(out),
+                     "--no-plots", "--jobs", "1", "--state", "true"]) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert data["settings"]["state_source"] == "true"
+    for rec in data["runs"].values():
+        assert (out / rec["csv"]).stat().st_size > 0
+        assert rec["figures"] == []
+    assert not list((out / "fig").glob("*.png"))
+    d = read_csv(out / "csv/s3_down_left.csv")
+    np.testing.assert_array_equal(d["xhat1"], d["x1"])  # --state true
+
+
+def test_failed_run_is_reported_not_a_traceback(tmp_path, capsys):
+    # --feedforward none: loop.run_loop linearises the first sample at u* = 0 (no
+    # gravity support), where Eq 49 has no valid solution; the run fails cleanly.
+    out = tmp_path / "ff"
+    code = sim.main(["--scenario", "s2_up", "--duration", "0.2", "--out", str(out),
+                     "--no-plots", "--jobs", "1", "--feedforward", "none"])
+    assert code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and "s2_up" in err[-1] and "Traceback" not in err[-1]
+    rec = json.loads((out / "results.json").read_text())["runs"]["s2_up"]
+    assert "RiccatiError" in rec["error"] and "k=0" in rec["error"]
+    assert "Failed runs" in (out / "report.md").read_text()
+
+
+# -- CLI: help, list, errors --------------------------------------------------------
+
+def test_help(capsys):
+    with pytest.raises(SystemExit) as exc:
+        sim.main(["--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert "python -m crane_ctrl.sim" in text
+    for opt in ("--scenario", "--list", "--config", "--no-plots", "--seed", "--feedforward",
+                "--state", "--duration", "--backend", "--compare", "--min-rho", "--rho-factor"):
+        assert opt in text
+
+
+def test_list(capsys):
+    assert sim.main(["--list"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [ln.split()[0] for ln in lines] == [s.name for s in scenarios.get()]
+
+
+def one_line_error(capsys, argv):
+    with pytest.raises(SystemExit) as exc:
+        sim.main(argv)
+    assert exc.value.code not in (0, None)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("error: ") and "Traceback" not in err[0]
+    return err[0]
+
+
+def test_unknown_scenario_lists_valid(capsys, tmp_path):
+    msg = one_line_error(capsys, ["--scenario", "nope", "--out", str(tmp_path)])
+    assert "'nope'" in msg
+    for s in scenarios.get():
+        assert s.name in msg
+
+
+@pytest.mark.parametrize("text,key", [
+    ("[tuning]\nrhoo = 3.0\n", "rhoo"),
+    ("[loop]\nduratoin = 3.0\n", "duratoin"),
+    ("[cranes]\nM = 2.0\n", "cranes"),
+    ("sed = 1\n", "sed"),
+])
+def test_unknown_config_key_names_key_and_file(capsys, tmp_path, text, key):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    msg = one_line_error(capsys, ["--config", str(path), "--out", str(tmp_path / "o")])
+    assert str(path) in msg and f"'{key}'" in msg
+    assert not (tmp_path / "o").exists()  # nothing written, nothing run
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("[tuning]\nr = -1.0\n", "tuning.r"),
+    ("[crane]\nM = \"heavy\"\n", "crane.M"),
+    ("[loop]\nfeedforward = \"yes\"\n", "loop.feedforward"),
+    ("[tuning]\nQ_diag = [1, 2]\n", "tuning.Q_diag"),
+    ("[filter]\nRf = [[1, 0, 0], [0, 1, 0], [0, 0, -1]]\n", "filter"),
+    ("[crane\nM = 1\n", "invalid TOML"),
+])
+def test_bad_config_values(capsys, tmp_path, text, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    msg = one_line_error(capsys, ["--config", str(path), "--out", str(tmp_path / "o")])
+    assert str(path) in msg and needle in msg
+
+
+def test_config_overrides_apply(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("seed = 7\n[crane]\nM = 2.0\n[tuning]\nrho = 9.0\n[loop]\nduration = 1.5\n"
+                    "[noise]\nmeas_std = [0.0, 0.0, 0.0]\n")
+    cfg = config.load(path)
+    assert cfg.params.M == 2.0 and cfg.params.m == 1.0
+    assert cfg.tuning.rho == 9.0 and cfg.tuning.r == loop.DEFAULT_R
+    assert cfg.loop.duration == 1.5 and cfg.seed == 7
+    np.testing.assert_array_equal(cfg.filter_settings.meas_noise_std, 0.0)
+    assert cfg.sources == (config.DEFAULT_SOURCE, str(path))
+
+
+def test_default_toml_matches_code_defaults():
+    cfg = config.load()
+    from crane_ctrl.hkf import FilterSettings
+
+    fs = FilterSettings()
+    np.testing.assert_array_equal(cfg.tuning.Q, loop.Tuning().Q)
+    assert cfg.tuning.r == loop.Tuning().r
+    # The sim's two documented deviations from loop.py's defaults (see default.toml):
+    assert cfg.tuning.rho == 10.0 and loop.Tuning().rho == 4.0
+    assert cfg.loop == dataclasses.replace(loop.LoopConfig(), riccati_policy="hold")
+    assert cfg.filter_settings.theta_bar == fs.theta_bar
+    assert cfg.filter_settings.q_accel == fs.q_accel
+    assert cfg.filter_settings.substeps == fs.substeps
+    np.testing.assert_allclose(cfg.filter_settings.P0, fs.P0, rtol=1e-15)
+    np.testing.assert_array_equal(cfg.filter_settings.meas_noise_std, fs.meas_noise_std)
+    assert (cfg.params.M, cfg.params.m, cfg.params.L3, cfg.params.g) == (1.0, 1.0, 0.5, 10.0)
+    # every default key is in the schema, and every schema key is documented
+    raw = tomllib.loads(Path(config.__file__).with_name("data").joinpath("default.toml")
+                        .read_text())
+    text = Path(config.__file__).with_name("data").joinpath("default.toml").read_text()
+    for sec, keys in config.SCHEMA.items():
+        for k in keys:
+            assert re.search(rf"^#?\s*{k}\s*=", text, re.M) or k in ("Q", "P0", "W", "Qf",
+                                                                       "Rf"), (sec, k)
+    assert set(raw) <= set(config.SCHEMA) | set(config.SCHEMA[""])
+
+
+def test_unwritable_out_dir(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    msg = one_line_error(capsys, ["--out", str(blocker / "sub"), "--scenario", "s1_right"])
+    assert "output folder" in msg and str(blocker / "sub") in msg
+
+
+def test_target_outside_workspace_is_one_line(capsys, tmp_path, monkeypatch):
+    pytest.importorskip("crane_ctrl.cables")
+    bad = scenarios.Scenario("s_bad", "", start=(0.0, 1.0), target=(0.0, 2.99))
+    monkeypatch.setattr(scenarios, "builtin_scenarios", lambda: {"s_bad": bad})
+    msg = one_line_error(capsys, ["--out", str(tmp_path / "o"), "--no-plots", "--jobs", "1"])
+    assert "s_bad" in msg and "target" in msg and "workspace" in msg
+    assert not list((tmp_path / "o" / "csv").glob("*.csv"))  # nothing ran
+
+
+def test_missing_optional_modules_are_one_line(capsys, tmp_path, monkeypatch):
+    real = sim._optional
+    monkeypatch.setattr(sim, "_optional",
+                        lambda name: None if name in ("cbackend", "compare") else real(name))
+    msg = one_line_error(capsys, ["--backend", "c", "--out", str(tmp_path)])
+    assert "cbackend" in msg
+    msg = one_line_error(capsys, ["--compare", "--out", str(tmp_path)])
+    assert "compare" in msg
+
+
+def test_compare_section_appended(tmp_path, monkeypatch):
+    import types
+
+    calls = {}
+
+    def run_comparison(scs, out_dir, *, params, tuning, config, filter_settings, seed):
+        calls.update(names=[s.name for s in scs], out=out_dir, seed=seed,
+                     duration=config.duration)
+        return "| baseline | RMSE |\n|---|---|\n| lqr | 0.1 |"
+
+    fake = types.SimpleNamespace(run_comparison=run_comparison)
+    real = sim._optional
+    monkeypatch.setattr(sim, "_optional", lambda n: fake if n == "compare" else real(n))
+    out = tmp_path / "c"
+    assert sim.main(["--compare", "--scenario", "s2_up", "--duration", "0.2", "--out", str(out),
+                     "--no-plots", "--jobs", "1", "--seed", "5"]) == 0
+    assert calls == {"names": ["s2_up"], "out": out, "seed": 5, "duration": 0.2}
+    assert "## Comparison" in (out / "report.md").read_text()
+    assert "| lqr | 0.1 |" in (out / "report.md").read_text()
+
+
+# -- the paper's tables as printed ---------------------------------------------------
+
+@pytest.mark.skipif(not PAPER.exists(), reason="paper text not available")
+@pytest.mark.parametrize("name", ["I", "II", "III", "IV"])
+def test_paper_tables_copied_verbatim(name):
+    text = PAPER.read_text()
+    start = text.index(f"Table {name} - Nonlinear optimal control")
+    block = text[start:].split("\n\n")[0].strip().splitlines()[3:]
+    subscripts = "\u2080\u2081\u2082\u2083\u2084\u2085\u2086\u2087\u2088\u2089"
+    printed = []
+    for ln in block:
+        parts = [p.strip() for p in ln.split("\t")]
+        label = parts[0]
+        if label.startswith("test"):
+            label = "test" + str(subscripts.index(label.split()[1]))
+        printed.append([label] + parts[1:])
+    assert printed == report.PAPER_TABLES[name][1]
+
+
+def test_configerror_is_cranerror():
+    assert issubclass(ConfigError, ValueError)
