@@ -36,6 +36,7 @@ of Ac (LAPACK ``dgeev``) decide.
 
 import math
 
+import casadi as ca
 import numpy as np
 from scipy.linalg import lapack
 
@@ -281,8 +282,61 @@ class FastRiccati:
         return P, its
 
 
+FUSED_ITERATIONS = 3  # Newton steps inside the fused CasADi step (continued in NumPy if needed)
+
+
+def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
+    """One CasADi Function for the whole warm-started control step.
+
+    (x, u_prev, p, x_d, u_ff, P0, rho) -> (P, K, u, res, W, Ac, A, B): linearise
+    (generated ``linearize``, Eqs 33-34), S of Eq 49, ``n_iter`` Newton-Kleinman
+    corrections from P0 (the 21 x 21 Lyapunov system solved by LAPACK LU inside
+    CasADi), the relative residual ``res`` of the final P, the Lyapunov
+    certificate ``W = Q + PSP - R - 2cP`` and ``Ac = A - SP`` for the Hurwitz
+    check, K = (1/r) B'P (Eq 48) and u = u_ff - K (x - x_d). Every check is
+    then made in Python on these outputs (:meth:`FastHinfController.step`).
+    """
+    n = NX
+    N = n * (n + 1) // 2
+    T, sel, unpack = _lyapunov_tensor(n)
+    Td = ca.sparsify(ca.DM(T))
+    sel, unpack = [int(i) for i in sel], [int(i) for i in unpack]
+    Qd, LLt = ca.DM(Q), ca.DM(L @ L.T)
+    q_norm = float(np.linalg.norm(Q))
+    x, u, p = ca.MX.sym("x", n), ca.MX.sym("u_prev", NU), ca.MX.sym("p", 4)
+    xd, uff = ca.MX.sym("x_d", n), ca.MX.sym("u_ff", NU)
+    P0, rho = ca.MX.sym("P0", n, n), ca.MX.sym("rho")
+    A, B = model.function("linearize")(x, u, p)
+    S = (2.0 / r) * ca.mtimes(B, B.T) - LLt / (rho * rho)  # Eq 49
+
+    def residual(P):
+        AtP = ca.mtimes(A.T, P)
+        PS = ca.mtimes(P, S)
+        PSP = ca.mtimes(PS, P)
+        R = AtP + AtP.T + Qd - PSP
+        res = ca.norm_fro(R) / (2 * ca.norm_fro(AtP) + q_norm + ca.norm_fro(PSP))
+        return R, res, PSP, PS
+
+    P = P0
+    for _ in range(n_iter):
+        R, _, _, PS = residual(P)
+        Ac = A - PS.T
+        M = ca.reshape(ca.mtimes(Td, ca.vec(Ac.T)), N, N)  # Ac'D + D Ac on 21 unknowns
+        d = ca.solve(M, ca.vec(R)[sel], "lapacklu")
+        P = P - ca.reshape(d[unpack], n, n)
+    R, res, PSP, PS = residual(P)
+    c = HURWITZ_MARGIN * ca.fmax(1.0, ca.norm_fro(A))
+    W = Qd + PSP - R - 2 * c * P
+    K = ca.mtimes(B.T, P) / r  # Eq 48
+    u_out = uff - ca.mtimes(K, x - xd)
+    return ca.Function("hinf_fast_step", [x, u, p, xd, uff, P0, rho],
+                       [P, K, u_out, res, W, A - PS.T, A, B],
+                       ["x", "u_prev", "p", "x_d", "u_ff", "P0", "rho"],
+                       ["P", "K", "u", "res", "W", "Ac", "A", "B"])
+
+
 class FastHinfController:
-    """``loop.HinfController`` with the fast linearisation and Riccati solve.
+    """``loop.HinfController`` with the fused CasADi step and full checks in Python.
 
     Same interface and semantics: ``step(x_hat, u_prev, x_d, u_ff, k, t) -> u``
     linearises at (x_hat, u_prev) (Eqs 33-34), solves Eq 49 (Newton warm start
@@ -291,6 +345,13 @@ class FastHinfController:
     ``stats`` counts ``newton``, ``fallback`` and ``scipy`` solves like
     ``hinf.solve_hinf_are``; ``failures`` lists held-gain samples
     (``policy="hold"``).
+
+    A warm step is one call of :func:`fused_step_function` through a zero-copy
+    buffer (two Newton corrections); if its residual is above ``NEWTON_STOP``
+    the Newton iteration continues in NumPy (:class:`FastRiccati`). The P is
+    then checked exactly as ``hinf.check_solution`` does (finite, symmetric,
+    Cholesky, residual, Hurwitz margin); on any failure the SciPy solve is used
+    and ``stats["fallback"]`` counted.
     """
 
     name = "hinf-fast"
@@ -311,31 +372,98 @@ class FastHinfController:
         self._lin = FastLinearizer(params)
         self._ric = FastRiccati(tuning.Q, tuning.r, tuning.L)
         self._inv_r = 1.0 / tuning.r
+        # One flat input and one flat output array, bound once (views below).
+        self._f = fused_step_function(self._ric.Q, self._ric.r, tuning.L)
+        self._in = np.zeros(NX + NU + NX + NU + NX * NX + 1 + 4)
+        sizes_in = (NX, NU, 4, NX, NU, NX * NX, 1)
+        self._x, self._u, self._pv, self._xd, self._uff, self._P0, self._rho = \
+            _split(self._in, sizes_in)
+        self._pv[:] = self.p
+        self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU)
+        outs = _split(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU))
+        self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B = outs
+        self._buf, self._trigger = _bind(self._f, _split(self._in, sizes_in), outs)
+        self._Pm = self._Pf.reshape(NX, NX)  # symmetric: order irrelevant
+        self._Wm = self._W.reshape(NX, NX)
+        self._Am = self._A.reshape((NX, NX), order="F")
+        self._Bm = self._B.reshape((NX, NU), order="F")
+        self._Acm = self._Ac.reshape((NX, NX), order="F")
+
+    def _inputs(self, x_hat, u_prev, x_d, u_ff):
+        self._x[:] = _check_vector(x_hat, NX, "x_hat")
+        self._u[:] = _check_vector(u_prev, NU, "u_prev")
+        self._xd[:] = _check_vector(x_d, NX, "x_d")
+        self._uff[:] = _check_vector(u_ff, NU, "u_ff")
+        if not math.isfinite(self._in[:2 * (NX + NU) + 4].sum()):
+            for name, arr in (("x_hat", self._x), ("u_prev", self._u), ("x_d", self._xd),
+                              ("u_ff", self._uff)):
+                if not np.all(np.isfinite(arr)):
+                    raise _not_finite(name, arr)
+
+    def _warm(self, rho):
+        """Fused Newton step + every check; returns (P, K, u) or None."""
+        self._P0[:] = self.P.ravel()
+        self._rho[0] = rho
+        self._trigger()
+        res = float(self._res[0])
+        P = self._Pm
+        if not res <= NEWTON_STOP:  # continue the Newton iteration in NumPy
+            ric = self._ric
+            A, B = self._Am, self._Bm
+            S = ric.S_matrix(B, rho)
+            P, _, res, R, PSP, PS, ok = ric.newton(A, S, P, max_iter=NEWTON_MAX_ITER
+                                                   - FUSED_ITERATIONS)
+            if not ok or ric.check(A, P, res, R, PSP, PS) is not None:
+                return None
+            K = (B.T @ P) * self._inv_r  # Eq 48
+            return P, K, self._uff - K @ (self._x - self._xd)
+        # The checks of hinf.check_solution on the fused step's P.
+        if not math.isfinite(P.sum()):
+            return None
+        if (P - P.T).max() > 1e-10 * max(1.0, float(np.abs(P).max())):
+            return None
+        if lapack.dpotrf(P)[1] != 0:  # positive definite
+            return None
+        if not res < RESIDUAL_TOL:
+            return None
+        if lapack.dpotrf(self._Wm)[1] != 0:  # Lyapunov certificate inconclusive: eig
+            c = HURWITZ_MARGIN * max(1.0, math.sqrt(np.vdot(self._A, self._A)))
+            wr, _, _, _, info = lapack.dgeev(self._Acm, compute_vl=0, compute_vr=0)
+            if info != 0 or not wr.max() < -c:
+                return None
+        return P.copy(), self._Kf.reshape((NU, NX), order="F").copy(), self._uf.copy()
 
     def step(self, x_hat, u_prev, x_d, u_ff, k: int, t: float = 0.0) -> np.ndarray:
-        A, B = self._lin(x_hat, u_prev)  # (x*, u*) = (xhat(k), u(k-1)), Eqs 33-34
+        self._inputs(x_hat, u_prev, x_d, u_ff)
         tun = self.tuning
         rho = tun.rho if self.rho_schedule is None else self.rho_schedule(k)
-        sol = None
-        if self.warm_start and self.P is not None and rho > 0 and math.isfinite(rho):
-            sol = self._ric.solve(A, B, self.P, float(rho))
-            if sol is None:
-                self.stats["fallback"] = self.stats.get("fallback", 0) + 1
-            else:
+        if self.warm_start and self.P is not None and isinstance(rho, (int, float)) \
+                and math.isfinite(rho) and rho > 0:
+            sol = self._warm(float(rho))
+            if sol is not None:
                 self.stats["newton"] = self.stats.get("newton", 0) + 1
-                self.P = sol[0]
-                self.K = (B.T @ self.P) * self._inv_r  # Eq 48
-        if sol is None:
-            try:
-                res = solve_hinf_are(A, B, tun.Q, r=tun.r, rho=rho, L=tun.L, P_warm=None,
-                                     explain=self.policy == "raise", stats=self.stats)
-                self.K, self.P = res.K, res.P
-            except RiccatiError as exc:
-                if self.policy == "raise" or self.K is None:
-                    raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
-                                       condition=exc.condition, min_rho=exc.min_rho) from None
-                self.failures.append({"k": k, "t": float(t), "message": str(exc)})
-        return u_ff - self.K @ (self._lin.x - x_d)
+                self.P, self.K, u = sol
+                return u
+            self.stats["fallback"] = self.stats.get("fallback", 0) + 1
+        A, B = self._lin(self._x, self._u)  # (x*, u*) = (xhat(k), u(k-1)), Eqs 33-34
+        try:
+            res = solve_hinf_are(A, B, tun.Q, r=tun.r, rho=rho, L=tun.L, P_warm=None,
+                                 explain=self.policy == "raise", stats=self.stats)
+            self.K, self.P = res.K, res.P
+        except RiccatiError as exc:
+            if self.policy == "raise" or self.K is None:
+                raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
+                                   condition=exc.condition, min_rho=exc.min_rho) from None
+            self.failures.append({"k": k, "t": float(t), "message": str(exc)})
+        return self._uff - self.K @ (self._x - self._xd)
+
+
+def _split(flat, sizes):
+    out, i = [], 0
+    for n in sizes:
+        out.append(flat[i:i + n])
+        i += n
+    return out
 
 
 __all__ = ["FastHinfController", "FastLinearizer", "FastPlant", "FastRiccati"]
