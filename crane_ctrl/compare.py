@@ -386,6 +386,16 @@ def report(results, *, config, robust, wall, noise_skipped, quick) -> str:
                  f"{_fmt(m['step_ms_max'], 1)} | {_fmt(m['failures'])} | "
                  f"{_fmt(m['tension_violations'])} | {conv} |")
     L.append("")
+    stopped = [r for r in results if r["error"] and not r.get("alias")]
+    if stopped:
+        L.append("Runs that stopped early (metrics shown as —):")
+        L.append("")
+        for r in stopped:
+            tag = (f", Δ = {r['delta'] * 100:.0f} %" if r["kind"] == "mass" else
+                   f", σ = {r['noise']:g}" if r["kind"] == "noise" else "")
+            L.append(f"- {r['scenario']} / {r['controller']} ({r['kind']}{tag}): "
+                     f"{r['error'][:160]}")
+        L.append("")
     mass = [r for r in results if r["kind"] == "mass"]
     if mass:
         L.append(f"**Cart-mass disturbance** (scenario `{robust}`, plant M × (1 + Δ), "
