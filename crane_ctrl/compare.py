@@ -504,6 +504,9 @@ def main(argv=None) -> int:
     ap.add_argument("--robust-scenario", default=None,
                     help="scenario for the mass and noise sweeps (default: the first)")
     ap.add_argument("--seed", type=int, default=0, help="noise seed")
+    ap.add_argument("--rho", type=float, default=loop.DEFAULT_RHO,
+                    help=f"H-infinity attenuation level (default {loop.DEFAULT_RHO:g}, the "
+                         "loop default; LQR/NMPC ignore it)")
     args = ap.parse_args(argv)
     try:
         scs = scenarios.get(args.scenario) if args.scenario else None
@@ -512,8 +515,8 @@ def main(argv=None) -> int:
                               riccati_policy="hold")
         if args.jobs < 1:
             raise ValueError(f"--jobs must be >= 1; got {args.jobs}")
-        md = run_comparison(scs, args.out, params=Params(), tuning=loop.Tuning(), config=cfg,
-                            seed=args.seed, quick=args.quick, robust_scenario=rob,
+        md = run_comparison(scs, args.out, params=Params(), tuning=loop.Tuning(rho=args.rho),
+                            config=cfg, seed=args.seed, quick=args.quick, robust_scenario=rob,
                             jobs=args.jobs)
     except (ValueError, OSError) as exc:
         raise SystemExit(f"error: {exc}") from None
