@@ -236,4 +236,6 @@ input u_ff (`--feedforward none` reproduces the printed law). (4) Convergence
 times use the 2 % band of `crane_ctrl.loop.convergence_times` (floored at
 1 mm, 1 mrad), which with measurement noise can keep velocity states outside
 the band; the paper does not define its criterion. (5) Tuning Q, r, rho and
-the filter settings are ours; the paper does not print them."""
+the filter settings are ours; the paper does not print them. Our default rho = 10
+(not the 4 of `crane_ctrl.loop`): at rho = 4 Eq 49 has no valid solution along 6
+of our 8 step responses."""

@@ -157,6 +157,28 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
     return ScenarioResult(name=name, run=run, metrics=metrics)
 
 
+class SampledReference:
+    """A reference tabulated once on the sample grid t_k = k Ts (vectorised).
+
+    ``at(t)`` returns the tabulated row when t is a grid instant, else the
+    wrapped reference's own ``at(t)``. For a ``refs.FlatTransfer`` the table
+    comes from its vectorised ``sample`` (one CasADi map call instead of two
+    calls per sample, ~0.9 ms/sample).
+    """
+
+    def __init__(self, reference, Ts: float, n: int):
+        self.reference = reference
+        self.Ts = float(Ts)
+        t = np.arange(n) * self.Ts
+        self.X, self.U = (np.asarray(a, dtype=float) for a in reference.sample(t))
+
+    def at(self, t: float):
+        k = int(round(t / self.Ts))
+        if 0 <= k < len(self.X) and abs(t - k * self.Ts) <= 1e-9 * max(1.0, abs(t)):
+            return self.X[k].copy(), self.U[k].copy()
+        return self.reference.at(t)
+
+
 def transfer_metrics(run, target, T_arrive: float) -> dict:
     """Swing, settling and effort figures of a move (step-vs-flat table).
 
@@ -204,6 +226,7 @@ def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> di
 
             reference = flat_transfer(job.scenario.start, job.scenario.target, job.transfer_T,
                                       cfg.params, cables=cfg.geom)
+            reference = SampledReference(reference, cfg.loop.Ts, cfg.loop.n_samples)
         controller = None
         if backend == "c":
             from . import cbackend
@@ -372,6 +395,7 @@ def _run_jobs(jobs, cfg, backend, out, n_workers) -> dict:
 def main(argv=None) -> int:
     """CLI entry point; returns the exit status (user errors: one line, SystemExit(1))."""
     args = _parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     if args.list:
         for s in scenarios.get():
             th = f", theta0 {s.theta0:g} rad" if s.theta0 else ""
@@ -535,7 +559,7 @@ def build_tables(ctx) -> dict:
 def render_markdown(ctx, tables, timing, sections) -> str:
     cfg, args, records = ctx["cfg"], ctx["args"], ctx["records"]
     lc = cfg.loop
-    argv = " ".join(sys.argv[1:]) if args is not None else ""
+    argv = " ".join(getattr(args, "argv", None) or [])
     lines = [
         "# Nonlinear H-infinity control of the two-cable 3-DOF crane: simulation report", "",
         f"Made by `python -m crane_ctrl.sim {argv}`".rstrip() + ". Every number below comes "
@@ -550,6 +574,9 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         f"- Feedforward `{lc.feedforward}`, controller state `{lc.state_source}`, Riccati "
         f"policy `{lc.riccati_policy}`, backend `{args.backend}`, seed {cfg.seed}.",
         f"- Config: {', '.join(cfg.sources)}.",
+        f"- Riccati holds (samples with no valid solution of Eq 49, last gain kept): "
+        f"{sum(r.get('riccati_failures', 0) for r in records.values())} in total "
+        f"(per run in the timing table).",
         f"- Wall time: {timing['wall_time_s']:.1f} s for {timing['n_runs']} runs on "
         f"{timing['workers']} worker(s) (sum of per-run times {timing['sum_run_time_s']:.1f} s, "
         f"of which controller + filter update steps {timing['sum_step_time_s']:.1f} s; the "

@@ -163,6 +163,19 @@ def test_run_scenario_api():
     assert res.run.x[-1, 2] > 0.6
 
 
+def test_sampled_reference_matches_flat_transfer():
+    refs = pytest.importorskip("crane_ctrl.refs")
+    from crane_ctrl.model import Params
+
+    ft = refs.flat_transfer((0.0, 1.0), (1.0, 1.5), 3.0, Params())
+    sr = sim.SampledReference(ft, 0.01, 400)
+    for t in (0.0, 0.37, 1.5, 2.99, 3.5, 0.123456):  # grid instants and one off-grid time
+        xd, ud = sr.at(t)
+        xr, ur = ft.at(t)
+        np.testing.assert_allclose(xd, xr, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ud, ur, rtol=1e-12, atol=1e-12)
+
+
 def test_run_scenario_rejects_target_outside_workspace():
     pytest.importorskip("crane_ctrl.cables")
     from crane_ctrl.cables import CableGeometry
