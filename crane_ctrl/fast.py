@@ -35,6 +35,7 @@ of Ac (LAPACK ``dgeev``) decide.
 """
 
 import math
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -143,6 +144,7 @@ class FastPlant:
         return out
 
 
+@lru_cache(maxsize=None)
 def _lyapunov_tensor(n):
     """T (N*N, n*n) with N = n(n+1)/2: reshape(T @ Ac.ravel(), (N, N), order="F") is
     the matrix of X -> Ac'X + X Ac on the lower-triangle coordinates of symmetric X.
@@ -165,6 +167,8 @@ def _lyapunov_tensor(n):
     T = T.transpose(1, 0, 2).reshape(N * N, n * n)  # Fortran order of (row, col)
     sel = np.array([i * n + j for (i, j) in pairs])
     unpack = np.array([index[(max(i, j), min(i, j))] for i in range(n) for j in range(n)])
+    for arr in (T, sel, unpack):
+        arr.flags.writeable = False  # shared by every solver (cached)
     return np.ascontiguousarray(T), sel, unpack
 
 
@@ -285,6 +289,17 @@ class FastRiccati:
 FUSED_ITERATIONS = 3  # Newton steps inside the fused CasADi step (continued in NumPy if needed)
 
 
+_FUSED_CACHE = {}
+
+
+def _fused_cached(Q, r, L):
+    """fused_step_function, built once per (Q, r, L) (graph construction costs ~50 ms)."""
+    key = (Q.shape, Q.tobytes(), float(r), L.shape, L.tobytes())
+    if key not in _FUSED_CACHE:
+        _FUSED_CACHE[key] = fused_step_function(Q, r, L)
+    return _FUSED_CACHE[key]
+
+
 def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
     """One CasADi Function for the whole warm-started control step.
 
@@ -373,7 +388,7 @@ class FastHinfController:
         self._ric = FastRiccati(tuning.Q, tuning.r, tuning.L)
         self._inv_r = 1.0 / tuning.r
         # One flat input and one flat output array, bound once (views below).
-        self._f = fused_step_function(self._ric.Q, self._ric.r, tuning.L)
+        self._f = _fused_cached(self._ric.Q, self._ric.r, np.asarray(tuning.L, dtype=float))
         self._in = np.zeros(NX + NU + NX + NU + NX * NX + 1 + 4)
         sizes_in = (NX, NU, 4, NX, NU, NX * NX, 1)
         self._x, self._u, self._pv, self._xd, self._uff, self._P0, self._rho = \

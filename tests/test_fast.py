@@ -378,3 +378,25 @@ def test_infeasible_rho_raises_like_reference():
         fast.FastHinfController(PARAMS, tun).step(x, u, x, u, 0)
     assert e_fast.value.condition == e_ref.value.condition
     assert str(e_fast.value) == str(e_ref.value)
+
+
+def test_benchmark_baseline_does_the_same_work():
+    """The naive baseline of crane_ctrl.bench (SymPy lambdify + SciPy CARE) gives the
+    same A, B and u as the generated model and the reference controller."""
+    pytest.importorskip("sympy")
+    from crane_ctrl import bench
+
+    rng = np.random.default_rng(SEED + 2)
+    lin = bench.naive_linearizer()
+    naive = bench.NaiveController(PARAMS, TUNING, lin)
+    for _ in range(5):
+        x = rng.normal(0, 0.3, 6)
+        u = np.array([rng.normal(0, 2), 20 + rng.normal(0, 2)])
+        A, B = lin(x, u, PARAMS.vector())
+        A0, B0 = model.linearize(x, u, PARAMS)
+        np.testing.assert_allclose(A, A0, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(B, B0, rtol=1e-12, atol=1e-12)
+        ref = HinfController(PARAMS, TUNING)
+        x_d = np.zeros(6)
+        np.testing.assert_allclose(naive.step(x, u, x_d, u), ref.step(x, u, x_d, u, 0),
+                                   rtol=0, atol=1e-8)
