@@ -556,6 +556,37 @@ def build_tables(ctx) -> dict:
     return tables
 
 
+def observations(ctx) -> list:
+    """A few sentences whose numbers are computed from the records."""
+    records, out = ctx["records"], []
+    main_recs = _ok(records[s.name] for s in ctx["chosen"])
+    cab = [r for r in main_recs if r.get("cables") and "error" not in r["cables"]]
+    if cab:
+        slack = [r for r in cab if r["cables"]["slack_samples"]]
+        worst = min(cab, key=lambda r: r["cables"]["T_min_seen"])
+        out.append(f"- Cables: {len(slack)} of {len(cab)} step responses ask for a slack "
+                   f"(or pushing) cable on some samples; the lowest tension asked for is "
+                   f"{worst['cables']['T_min_seen']:.2f} N ({worst['name']}). The model's "
+                   "input is a cart force, so the controller does not know cables only pull.")
+    if ctx["transfer"]:
+        pairs = [(records[s.name], records[f"flat_{s.name}"]) for s in ctx["chosen"]]
+        pairs = [(a, b) for a, b in pairs if "error" not in a and "error" not in b]
+        if pairs:
+            ps = np.mean([a["transfer_metrics"]["peak_swing"] for a, _ in pairs])
+            pf = np.mean([b["transfer_metrics"]["peak_swing"] for _, b in pairs])
+            us = np.mean([a["transfer_metrics"]["u_peak"][0] for a, _ in pairs])
+            uf = np.mean([b["transfer_metrics"]["u_peak"][0] for _, b in pairs])
+            out.append(f"- Flat transfers vs steps (mean over {len(pairs)} scenarios): peak "
+                       f"swing {pf:.3f} vs {ps:.3f} rad, peak |u1| {uf:.2f} vs {us:.2f} N.")
+    if len(main_recs) > 1:
+        est = np.array([r["estimation_rmse"] for r in main_recs])
+        spread = float(np.max(est.max(axis=0) - est.min(axis=0)))
+        out.append(f"- Table III: every run uses the same seed, so the same measurement noise "
+                   f"sequence; the estimate RMSE differs across scenarios by at most "
+                   f"{spread:.2g}: the estimation error is set by the noise, not by the motion.")
+    return out
+
+
 def render_markdown(ctx, tables, timing, sections) -> str:
     cfg, args, records = ctx["cfg"], ctx["args"], ctx["records"]
     lc = cfg.loop
@@ -593,6 +624,9 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         lines += [f"## Table {key}", "", tables[key].markdown(), "",
                   report.paper_table(paper).markdown(), ""]
     lines += ["## What differs and why", "", report.DIFFERENCES, ""]
+    obs = observations(ctx)
+    if obs:
+        lines += ["## Observations (computed from the runs above)", ""] + obs + [""]
     for key, head in (("rho", "Attenuation level"), ("cables", "Cable tensions"),
                       ("transfer", "Step vs flat transfer")):
         if key in tables:
@@ -615,7 +649,8 @@ def render_markdown(ctx, tables, timing, sections) -> str:
                                                  for f in r["figures"]] + [""]
     lines += [f"Time series: `csv/<run>.csv` (columns {', '.join(report.CSV_COLUMNS)}).", ""]
     for sec in sections:
-        lines += ["## Comparison", "", sec.strip(), ""]
+        sec = sec.strip()
+        lines += ([] if sec.startswith("#") else ["## Comparison", ""]) + [sec, ""]
     return "\n".join(lines)
 
 
