@@ -253,7 +253,7 @@ def run(quick=False, out=print) -> dict:
         "hinf.solve_hinf_are warm (Newton)": lambda: [
             hinf.solve_hinf_are(A, B, Q, r=r, rho=rho, L=L, P_warm=W)
             for (A, B), W in zip(AB, warm)],
-        "fast.FastRiccati warm (Newton)": lambda: [
+        "fast.FastRiccati warm (NumPy Newton)": lambda: [
             fr.solve(A, B, W, rho) for (A, B), W in zip(AB, warm)],
     }
     if cb is not None:

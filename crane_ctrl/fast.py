@@ -106,6 +106,11 @@ class FastLinearizer:
         return self.A, self.B
 
 
+@lru_cache(maxsize=None)
+def _plant_function(Ts: float, substeps: int) -> ca.Function:
+    return sample_function(Ts, substeps).expand()  # validates Ts, substeps
+
+
 class FastPlant:
     """``plant.Plant`` through a zero-copy CasADi buffer (same function, same result).
 
@@ -122,7 +127,9 @@ class FastPlant:
         self.Ts = float(Ts)
         self.substeps = int(substeps)
         self._p = params.vector()
-        self._f = sample_function(self.Ts, self.substeps)  # validates Ts, substeps
+        # The same RK4 graph as plant.Plant, expanded to one SX function (identical
+        # arithmetic, no MX call overhead per substep); cached per (Ts, substeps).
+        self._f = _plant_function(self.Ts, self.substeps)
         self._xu = np.zeros(NX + NU)
         self._x = self._xu[:NX]
         self._u = self._xu[NX:]
