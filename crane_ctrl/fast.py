@@ -18,7 +18,10 @@ Three sources of cost in the reference path (``loop.HinfController``,
    relative residual, which is also the check's residual. When it does not
    converge, or its P fails a check, the full SciPy solve
    (``hinf.solve_hinf_are`` without warm start) is used and counted in
-   ``stats["fallback"]``.
+   ``stats["fallback"]``. ``FastHinfController`` runs the warm step as ONE
+   CasADi call (:func:`fused_step_function`: linearisation, three Newton
+   corrections with a LAPACK LU inside CasADi, residual, check terms, K, u),
+   continuing in NumPy when three corrections are not enough.
 3. Validation repeated on already-validated data (``validate_problem`` on a
    constant Q every sample): done once in ``__init__``.
 
