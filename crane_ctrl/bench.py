@@ -167,12 +167,12 @@ def operating_points(params, tuning, n):
 
 @contextlib.contextmanager
 def plant_class(cls):
-    saved = loop.Plant
-    loop.Plant = cls
+    saved = loop.Plant, loop.FastPlant
+    loop.Plant = loop.FastPlant = cls  # whichever plant the loop's backend picks
     try:
         yield
     finally:
-        loop.Plant = saved
+        loop.Plant, loop.FastPlant = saved
 
 
 def _ratio_table(title, res, base="naive"):

@@ -21,11 +21,15 @@ import numpy as np
 
 from . import model
 from .errors import CraneError, RiccatiError
+from .fast import FastHinfController, FastPlant
 from .hinf import solve_hinf_are, validate_problem
 from .model import NX, Params, as_vector
 from .plant import Plant
 
 FEEDFORWARD = ("model", "none")
+# fast: fused CasADi step + checked Newton (crane_ctrl.fast), the default;
+# reference: the plain Python path (HinfController, plant.Plant); c: the C library.
+BACKENDS = ("fast", "reference", "c")
 STATE_SOURCES = ("estimate", "true")
 RICCATI_POLICIES = ("raise", "hold")
 
@@ -33,7 +37,7 @@ RICCATI_POLICIES = ("raise", "hold")
 # swing angle enough to damp it, velocities lightly.
 DEFAULT_Q_DIAG = (20.0, 1.0, 20.0, 1.0, 5.0, 0.5)
 DEFAULT_R = 0.05
-DEFAULT_RHO = 4.0
+DEFAULT_RHO = 10.0  # at 4, Eq 49 has no solution along several step responses
 
 
 @dataclass(frozen=True)
@@ -67,9 +71,11 @@ class LoopConfig:
     state_source: str = "estimate"
     riccati_policy: str = "raise"
     warm_start: bool = True
+    backend: str = "fast"
 
     def __post_init__(self):
         for name, allowed in (("feedforward", FEEDFORWARD), ("state_source", STATE_SOURCES),
+                              ("backend", BACKENDS),
                               ("riccati_policy", RICCATI_POLICIES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}; got {getattr(self, name)!r}")
@@ -162,6 +168,20 @@ class HinfController:
         return u_ff - self.K @ (x_hat - x_d)
 
 
+def make_controller(params: Params, tuning: "Tuning", config: "LoopConfig", *,
+                    rho_schedule=None):
+    """The H-infinity controller of ``config.backend``."""
+    kw = dict(policy=config.riccati_policy, warm_start=config.warm_start)
+    if config.backend == "reference":
+        return HinfController(params, tuning, rho_schedule=rho_schedule, **kw)
+    if config.backend == "c":
+        if rho_schedule is not None:
+            raise ValueError("rho_schedule is not supported by the C backend")
+        from .cbackend import CHinfController
+        return CHinfController(params, tuning, **kw)
+    return FastHinfController(params, tuning, rho_schedule=rho_schedule, **kw)
+
+
 def run_loop(reference, x0, *, params: Params, plant_params: Params | None = None,
              tuning: Tuning | None = None, config: LoopConfig | None = None,
              filter_settings=None, seed: int = 0, name: str = "run",
@@ -174,19 +194,21 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     x0 : (6,) true initial state (the filter starts from it, velocities 0)
     params : the controller's model;  plant_params : the true crane (default params)
     controller : object with ``step(x_hat, u_prev, x_d, u_ff, k, t) -> u`` and
-        ``failures`` / ``stats``; default the H-infinity ``HinfController``.
+        ``failures`` / ``stats``; default the H-infinity controller of
+        ``config.backend`` (fast: ``FastHinfController``, reference:
+        ``HinfController``, c: ``cbackend.CHinfController``).
     rho_schedule : optional callable k -> rho (tests force infeasible rho mid-run)
     """
     tuning = tuning or Tuning()
     config = config or LoopConfig()
     plant_params = plant_params or params
     x = as_vector(x0, NX, "x0").copy()
-    plant = Plant(plant_params, Ts=config.Ts, substeps=config.substeps)
+    plant_cls = Plant if config.backend == "reference" else FastPlant
+    plant = plant_cls(plant_params, Ts=config.Ts, substeps=config.substeps)
     N = config.n_samples
     rng = np.random.default_rng(seed)
     if controller is None:
-        controller = HinfController(params, tuning, policy=config.riccati_policy,
-                                    warm_start=config.warm_start, rho_schedule=rho_schedule)
+        controller = make_controller(params, tuning, config, rho_schedule=rho_schedule)
 
     filt = None
     if config.state_source == "estimate":
@@ -205,8 +227,10 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     UFF = np.empty((N, 2))
     KN = np.full(N, np.nan)
     step_times = np.empty(N)
-    _, u_d0 = reference_at(reference, 0.0)
-    u_prev = u_d0 if config.feedforward == "model" else np.zeros(2)
+    # u(-1): before t = 0 the crane hangs at rest, held against gravity. The
+    # first linearisation needs that support whatever the feedforward mode
+    # (at u = 0 the model is in free fall and Eq 49 has no solution).
+    u_prev = model.holding_input(x, params)
 
     for k in range(N):
         t = T[k]
@@ -216,10 +240,13 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
             x_hat = filt.update(y, k)
         else:
             x_hat = x.copy()
-        x_d, u_d = reference_at(reference, t)
+        if k == 0:
+            x_d, u_d = reference_at(reference, t)  # validated once
+        else:
+            x_d, u_d = reference.at(t)
         u_ff = u_d if config.feedforward == "model" else np.zeros(2)
         u = np.asarray(controller.step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)
-        if u.shape != (2,) or not np.all(np.isfinite(u)):
+        if u.shape != (2,) or not (np.isfinite(u[0]) and np.isfinite(u[1])):
             raise CraneError(f"sample k={k} (t={t:.2f} s): non-finite input {u.tolist()} "
                              f"from x_hat={x_hat.tolist()}")
         step_times[k] = time.perf_counter() - tic

@@ -1,0 +1,118 @@
+"""The generated model against independent truths: energy, finite differences, statics."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from crane_ctrl import model
+from crane_ctrl.errors import GeneratedModelError
+from crane_ctrl.model import Params
+from tests.conftest import random_params, random_states
+
+
+def integrate(x0, u, params, T):
+    sol = solve_ivp(lambda t, x: model.xdot(x, u, params), (0, T), x0, method="DOP853",
+                    rtol=1e-13, atol=1e-13, dense_output=True)
+    assert sol.success
+    return sol
+
+
+def test_energy_conserved_unforced(params):
+    """u = 0, gravity on: cart and payload fall freely; K + P stays constant."""
+    x0 = np.array([0.1, 0.3, 1.0, -0.2, 0.6, 1.5])
+    sol = integrate(x0, np.zeros(2), params, 5.0)
+    E = np.array([model.energy(x, params) for x in sol.sol(np.linspace(0, 5, 201)).T])
+    scale = max(abs(E[0]), max(abs(model.energy(x * [0, 1, 0, 1, 0, 1], params)) for x in
+                               sol.sol(np.linspace(0, 5, 21)).T))  # kinetic scale
+    assert np.abs(E - E[0]).max() / scale < 1e-8
+
+
+def test_energy_conserved_with_constant_holding_force(params):
+    """A constant force u is the gradient of -u.q: E - u.q is conserved. With the
+    holding force the cart stays up and the payload swings (a non-trivial run)."""
+    u = np.array([0.0, (params.M + params.m) * params.g])
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.9, 0.0])
+    sol = integrate(x0, u, params, 5.0)
+    X = sol.sol(np.linspace(0, 5, 201)).T
+    H = np.array([model.energy(x, params) - u @ x[[0, 2]] for x in X])
+    assert np.abs(X[:, 4]).max() > 0.8  # it really swings
+    assert np.abs(H - H[0]).max() / abs(H[0]) < 1e-8
+
+
+def test_jacobians_match_central_differences(rng):
+    for x in random_states(rng, 60):
+        p = random_params(rng)
+        u = rng.uniform(-20, 40, 2)
+        A, B = model.linearize(x, u, p)
+        h = 1e-6
+        A_fd = np.column_stack([(model.xdot(x + h * e, u, p) - model.xdot(x - h * e, u, p))
+                                / (2 * h) for e in np.eye(6)])
+        B_fd = np.column_stack([(model.xdot(x, u + h * e, p) - model.xdot(x, u - h * e, p))
+                                / (2 * h) for e in np.eye(2)])
+        np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-6 * max(1, np.abs(A).max()))
+        np.testing.assert_allclose(B, B_fd, rtol=1e-6, atol=1e-9)
+
+
+def test_holding_input_at_rest(rng):
+    """At rest with theta = 0 the input that cancels every acceleration is
+    [0, (M + m) g]: solved here from f and g, not taken from the code."""
+    for _ in range(10):
+        p = random_params(rng)
+        x = np.array([rng.uniform(-1, 1), 0, rng.uniform(0, 2), 0, 0, 0])
+        f, g = model.drift(x, p), model.input_matrix(x, p)
+        u, *_ = np.linalg.lstsq(g[[1, 3, 5]], -f[[1, 3, 5]], rcond=None)
+        np.testing.assert_allclose(u, [0, (p.M + p.m) * p.g], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(model.xdot(x, u, p), 0, atol=1e-12)
+        np.testing.assert_allclose(model.holding_input(x, p), u, rtol=1e-12, atol=1e-12)
+
+
+def test_mass_matrix_is_kinetic_energy_hessian(rng):
+    for x in random_states(rng, 10):
+        p = random_params(rng)
+        Mq = model.mass_matrix(x, p)
+        qd = x[[1, 3, 5]]
+        K = model.energy(x, p) - model.energy(x * [1, 0, 1, 0, 1, 0], p)
+        assert K == pytest.approx(0.5 * qd @ Mq @ qd, rel=1e-12)
+        assert np.linalg.eigvalsh(Mq).min() > 0
+
+
+@pytest.mark.parametrize("field,value", [("M", 0.0), ("m", -1.0), ("L3", float("nan")),
+                                         ("g", float("inf")), ("M", "heavy")])
+def test_params_rejects_bad_values(field, value):
+    with pytest.raises(ValueError, match=f"Params.{field}"):
+        Params(**{field: value})
+
+
+@pytest.mark.parametrize("bad,match", [(np.zeros(5), r"x must have shape \(6,\)"),
+                                       ([0, 0, np.nan, 0, 0, 0], "x must be finite")])
+def test_xdot_rejects_bad_state(bad, match, params):
+    with pytest.raises(ValueError, match=match):
+        model.xdot(bad, [0, 20], params)
+
+
+def test_runtime_does_not_import_sympy():
+    code = ("import sys, crane_ctrl.model as m, crane_ctrl.loop, crane_ctrl.hinf; "
+            "m.linearize([0]*6, [0, 20], m.Params()); print('sympy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_incompatible_casadi_is_one_clear_line(monkeypatch):
+    def broken_load(path):
+        raise RuntimeError("deserialization failed: version mismatch")
+
+    model.function.cache_clear()
+    monkeypatch.setattr(model.ca.Function, "load", staticmethod(broken_load))
+    try:
+        with pytest.raises(GeneratedModelError) as err:
+            model.function("xdot")
+        msg = str(err.value)
+        assert "\n" not in msg
+        assert f"installed casadi {model.ca.__version__}" in msg
+        assert "generated with casadi " + model.manifest()["versions"]["casadi"] in msg
+    finally:
+        model.function.cache_clear()
