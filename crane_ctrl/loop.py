@@ -8,6 +8,12 @@ At every sample k (period Ts):
   4. u(k) = u_ff(k) - K (xhat(k) - x_d(k))   (Eq 48 plus feedforward);
   5. hold u(k) over the sample on the nonlinear plant, predict the filter (Eq 71).
 
+Offset-free (``LoopConfig(offset_free=True)``, the default; crane_ctrl.offsetfree):
+the filter also estimates a constant input disturbance d (forces along x, y),
+and the controller is called with u_prev + d_hat (linearise at the support
+force the model needs) and u_ff - d_hat, i.e. u = u_ff - d_hat - K e. With
+``state_source="true"`` the augmented filter still runs (for d_hat only).
+
 Feedforward ``model`` (default) is the reference's input on the controller's
 model (gravity (M+m) g at rest; the flat input along a transfer); ``none`` is
 the paper's u = -K e as printed, which leaves the steady-state error that
@@ -72,6 +78,7 @@ class LoopConfig:
     riccati_policy: str = "raise"
     warm_start: bool = True
     backend: str = "fast"
+    offset_free: bool = True
 
     def __post_init__(self):
         for name, allowed in (("feedforward", FEEDFORWARD), ("state_source", STATE_SOURCES),
@@ -83,6 +90,8 @@ class LoopConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite positive number; got {v!r}")
+        if not isinstance(self.offset_free, bool):
+            raise ValueError(f"offset_free must be True or False; got {self.offset_free!r}")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(f"substeps must be a positive integer; got {self.substeps!r}")
 
@@ -185,7 +194,7 @@ def make_controller(params: Params, tuning: "Tuning", config: "LoopConfig", *,
 def run_loop(reference, x0, *, params: Params, plant_params: Params | None = None,
              tuning: Tuning | None = None, config: LoopConfig | None = None,
              filter_settings=None, seed: int = 0, name: str = "run",
-             rho_schedule=None, controller=None) -> RunResult:
+             rho_schedule=None, controller=None, disturbance_settings=None) -> RunResult:
     """One closed-loop run on the nonlinear plant.
 
     Parameters
@@ -198,6 +207,10 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         ``config.backend`` (fast: ``FastHinfController``, reference:
         ``HinfController``, c: ``cbackend.CHinfController``).
     rho_schedule : optional callable k -> rho (tests force infeasible rho mid-run)
+    disturbance_settings : offsetfree.DisturbanceSettings for ``config.offset_free``
+
+    With ``config.offset_free`` the disturbance estimate is in
+    ``result.extra["d_hat"]`` (N, 2); ``u_ff`` stays the reference's feedforward.
     """
     tuning = tuning or Tuning()
     config = config or LoopConfig()
@@ -211,13 +224,20 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         controller = make_controller(params, tuning, config, rho_schedule=rho_schedule)
 
     filt = None
-    if config.state_source == "estimate":
+    if config.state_source == "estimate" or config.offset_free:
         from .hkf import FilterSettings, HInfKalmanFilter, measure
         filter_settings = filter_settings or FilterSettings()
         x0_hat = x.copy()
         x0_hat[[1, 3, 5]] = 0.0  # velocities are not measured
-        filt = HInfKalmanFilter(params, x0_hat, settings=filter_settings, Ts=config.Ts,
-                                on_failure=config.riccati_policy)
+        if config.offset_free:
+            from .offsetfree import DisturbanceFilter
+            filt = DisturbanceFilter(params, x0_hat, settings=filter_settings,
+                                     dist=disturbance_settings, Ts=config.Ts,
+                                     on_failure=config.riccati_policy)
+        else:
+            filt = HInfKalmanFilter(params, x0_hat, settings=filter_settings, Ts=config.Ts,
+                                    on_failure=config.riccati_policy)
+    DH = np.zeros((N, 2)) if config.offset_free else None
 
     T = np.arange(N) * config.Ts
     X = np.empty((N, NX))
@@ -238,14 +258,20 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         if filt is not None:
             y = measure(x, rng, filt.settings.meas_noise_std)
             x_hat = filt.update(y, k)
-        else:
+        if config.state_source == "true":
             x_hat = x.copy()
         if k == 0:
             x_d, u_d = reference_at(reference, t)  # validated once
         else:
             x_d, u_d = reference.at(t)
         u_ff = u_d if config.feedforward == "model" else np.zeros(2)
-        u = np.asarray(controller.step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)
+        if DH is not None:  # offset-free: linearise at u(k-1) + d_hat, u = u_ff - d_hat - K e
+            d_hat = filt.d_hat
+            DH[k] = d_hat
+            u = np.asarray(controller.step(x_hat, u_prev + d_hat, x_d, u_ff - d_hat, k, t),
+                           dtype=float)
+        else:
+            u = np.asarray(controller.step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)
         if u.shape != (2,) or not (np.isfinite(u[0]) and np.isfinite(u[1])):
             raise CraneError(f"sample k={k} (t={t:.2f} s): non-finite input {u.tolist()} "
                              f"from x_hat={x_hat.tolist()}")
@@ -267,10 +293,12 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         settings={"controller": getattr(controller, "name", type(controller).__name__),
                   "Ts": config.Ts, "duration": config.duration,
                   "feedforward": config.feedforward, "state_source": config.state_source,
+                  "offset_free": config.offset_free,
                   "riccati_policy": config.riccati_policy, "r": tuning.r, "rho": tuning.rho,
                   "Q_diag": np.diag(tuning.Q).tolist(), "seed": seed,
                   "params": params.vector().tolist(),
                   "plant_params": plant_params.vector().tolist()},
+        extra={} if DH is None else {"d_hat": DH},
     )
 
 

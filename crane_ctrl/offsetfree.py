@@ -1,0 +1,294 @@
+"""Offset-free tracking under model error: an input-disturbance estimate (issue 12).
+
+Why
+---
+With the correct model (gravity in the y equation) the input must hold the
+weight. The feedforward ``u_ff = u_d`` uses the controller's nominal masses, so
+on a crane whose real weight differs by ``dW = (dM + dm) g`` the proportional
+law ``u = u_ff - K e`` settles where ``K[:, (0, 2)] e_pos = -[0, dW]`` (theta and
+velocities 0): a vertical offset of roughly ``dW`` over the vertical gain, which
+never decays (0.62-0.69 m per kg at the default tuning).
+
+How (the method)
+----------------
+The filter's model is augmented with a constant input disturbance
+``d = (d_x, d_y)`` (forces along x and y, N) entering like ``u``::
+
+    xdot = f(x) + g(x) (u + d),   ddot = w_d  (random walk, intensity q_d)
+
+and the augmented state ``z = [x, d]`` (8,) is estimated by the same
+H-infinity Kalman recursion as :class:`crane_ctrl.hkf.HInfKalmanFilter`
+(Eq 70; time update with the nonlinear model over Ts, Eq 71 corrected),
+measuring x1, x3, x5 as before. The controller then sees the disturbance:
+
+* linearisation at ``(xhat, u(k-1) + d_hat)`` -- the support force the
+  model actually needs (Eqs 33-34);
+* ``u = (u_ff - d_hat) - K (xhat - x_d)``.
+
+Both are implemented by handing ``u_prev + d_hat`` and ``u_ff - d_hat`` to the
+unchanged controller ``step`` (``loop.run_loop``), so the fast, reference and
+C backends (the C step takes ``u_ff`` and ``u_prev``) are offset-free alike.
+
+Sign convention: ``d`` is what must be *added* to the applied force for the
+nominal model to reproduce the real crane. A heavier real crane (cart mass
+``M + dM``) at rest needs ``u_y = (M + dM + m) g``; the model reproduces the
+rest with ``u_y + d_y = (M + m) g``, so ``d_y -> -dM g`` (``-dm g`` for a
+payload-mass error), ``d_x -> 0``.
+
+Why it is offset-free: in steady state the innovation of the filter is zero
+(the random-walk ``d`` is an integrating mode driven by it), so ``xhat`` equals
+the measured positions and the model with ``u + d_hat`` is at rest, i.e.
+``u + d_hat = (M + m) g``. The control law gives ``u + d_hat = u_ff - K e``
+with ``u_ff = (M + m) g``, hence ``K e = 0`` and (``K[:, (0, 2)]`` invertible)
+``e = 0``. This needs the augmented pair to be detectable:
+``rank [[A, B], [C, 0]] = 8`` at rest, which holds (B has full column rank on
+the measured accelerations).
+
+Why not integral action: on the exact model the disturbance estimate stays at
+zero (up to noise), so the nominal response is the nominal controller's
+unchanged, and Eq 49 keeps its 6 states and its validated solvers (the fast
+fused step and the C library need no change). Integral states would enter the
+Riccati problem, change the nominal response and need anti-windup.
+
+The H-infinity inflation ``- theta_bar W`` of Eq 70 acts on the crane states
+only (``W_aug = blockdiag(W, 0)``): the disturbance's loose prior (variance
+``P0_d``) would otherwise violate the positivity condition at step 0. The
+disturbance states are estimated in the Kalman sense.
+
+Defaults (:class:`DisturbanceSettings`): ``q_d = 2`` N^2/s (d_hat noise std
+0.14 N at the default measurement noise; d_hat within 5 % about 1 s after a
+step, measured on s1_right with +30 % cart mass) and a prior
+standard deviation of 5 N (half the nominal weight). See README "Offset-free
+tracking" for the measured convergence and the nominal-performance check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.linalg import expm, lapack
+
+from . import model
+from .errors import FilterError
+from .hkf import C_MEAS, EXPM_ORDER, EXPM_SQUARINGS, EXPM_TAYLOR_MAX, NY, FilterSettings
+from .model import NP, NU, NX, Params, as_vector
+
+__all__ = ["DisturbanceSettings", "DisturbanceFilter", "predicted_offset", "steady_offset",
+           "augmented_jacobian"]
+
+NZ = NX + NU  # augmented state [x (6), d (2)]
+C_AUG = np.hstack([C_MEAS, np.zeros((NY, NU))])
+C_AUG.setflags(write=False)
+
+
+@dataclass(frozen=True)
+class DisturbanceSettings:
+    """Random-walk model of the input disturbance d = (d_x, d_y) (N).
+
+    Parameters
+    ----------
+    q_d : float, default 2
+        Intensity of the random walk (N^2/s): per sample ``Q_d = q_d Ts I``, > 0.
+        Larger: faster estimate, more noise on d_hat (and on u).
+    P0_d : float, default 25
+        Prior variance of each component (N^2), > 0 (5 N std: half the weight).
+    """
+
+    q_d: float = 2.0
+    P0_d: float = 25.0
+
+    def __post_init__(self):
+        for name in ("q_d", "P0_d"):
+            v = getattr(self, name)
+            try:
+                f = float(v)
+            except (TypeError, ValueError):
+                raise ValueError(f"{name} must be a number; got {v!r}") from None
+            if not (np.isfinite(f) and f > 0):
+                raise ValueError(f"{name} must be finite and > 0; got {v!r}")
+            object.__setattr__(self, name, f)
+
+
+def augmented_jacobian(x, u, d, params) -> np.ndarray:
+    """Continuous Jacobian (8, 8) of ``[f(x) + g(x)(u + d), 0]`` wrt ``[x, d]``:
+    ``[[A, B], [0, 0]]`` with (A, B) = linearize(x, u + d) (Eq 33-34)."""
+    A, B = model.linearize(x, np.asarray(u, float) + np.asarray(d, float), params)
+    Z = np.zeros((NZ, NZ))
+    Z[:NX, :NX], Z[:NX, NX:] = A, B
+    return Z
+
+
+@lru_cache(maxsize=None)
+def _propagator(substeps: int) -> ca.Function:
+    """CasADi Function (z, u, p, Ts) -> (z_next, A_d, A, norm1) of the augmented model.
+
+    ``substeps`` RK4 steps of the generated ``rk4_step(x, u + d, p, h)`` (d held
+    over the sample like u), d unchanged; ``A`` the augmented Jacobian
+    ``[[A, B], [0, 0]]`` at (x, u + d); ``A_d ~= expm(A Ts)`` as in
+    ``hkf._propagator`` (Taylor + squaring, valid for ``||A Ts||_1 <= 2``).
+    """
+    z = ca.SX.sym("z", NZ)
+    u = ca.SX.sym("u", NU)
+    p = ca.SX.sym("p", NP)
+    Ts = ca.SX.sym("Ts")
+    x, d = z[:NX], z[NX:]
+    step = model.function("rk4_step")
+    h = Ts / substeps
+    xn = x
+    for _ in range(substeps):
+        xn = step(xn, u + d, p, h)
+    A, B = model.function("linearize")(x, u + d, p)
+    Aa = ca.vertcat(ca.horzcat(A, B), ca.SX.zeros(NU, NZ))
+    At = Aa * Ts
+    norm1 = ca.mmax(ca.sum1(ca.fabs(At)))
+    Bs = At / 2**EXPM_SQUARINGS
+    eye = ca.SX.eye(NZ)
+    Ad = eye
+    for j in range(EXPM_ORDER, 0, -1):  # Horner
+        Ad = eye + ca.mtimes(Bs, Ad) / j
+    for _ in range(EXPM_SQUARINGS):
+        Ad = ca.mtimes(Ad, Ad)
+    return ca.Function("hkf_dist_propagate", [z, u, p, Ts],
+                       [ca.vertcat(xn, d), Ad, Aa, norm1],
+                       ["z", "u", "p", "Ts"], ["z_next", "A_d", "A", "norm1"])
+
+
+class DisturbanceFilter:
+    """H-infinity Kalman filter (Eqs 70-71) on the state augmented with d (8 states).
+
+    Same interface as :class:`crane_ctrl.hkf.HInfKalmanFilter` (``update(y, k)``
+    returns the (6,) crane-state estimate, ``predict(u)``), plus ``d_hat``.
+
+    Parameters
+    ----------
+    params : Params, the filter's (nominal) model
+    x0_hat : (6,) array_like, prior estimate of x; d starts at 0
+    settings : hkf.FilterSettings (crane-state part: theta_bar, W, Q, R, P0, substeps)
+    dist : DisturbanceSettings
+    Ts : float, sampling period (s)
+    on_failure : "raise" or "hold" (theta_bar = 0 for that step, recorded in
+        ``fallback_steps``), as the plain filter
+
+    Attributes
+    ----------
+    x_hat : (6,);  d_hat : (2,) N;  z_hat : (8,);  P : (8, 8);  fallback_steps : list
+    """
+
+    def __init__(self, params: Params, x0_hat, settings: FilterSettings | None = None,
+                 dist: DisturbanceSettings | None = None, Ts: float = 0.01,
+                 on_failure: str = "raise"):
+        if not isinstance(params, Params):
+            raise ValueError(f"params must be a Params; got {type(params).__name__}")
+        settings = settings or FilterSettings()
+        dist = dist or DisturbanceSettings()
+        if not isinstance(settings, FilterSettings):
+            raise ValueError(f"settings must be a FilterSettings; got {type(settings).__name__}")
+        if not isinstance(dist, DisturbanceSettings):
+            raise ValueError(f"dist must be a DisturbanceSettings; got {type(dist).__name__}")
+        if not (isinstance(Ts, (int, float)) and np.isfinite(Ts) and Ts > 0):
+            raise ValueError(f"Ts must be finite and > 0; got {Ts!r}")
+        if on_failure not in ("raise", "hold"):
+            raise ValueError(f"on_failure must be 'raise' or 'hold'; got {on_failure!r}")
+        self.settings, self.dist, self.Ts, self.on_failure = settings, dist, float(Ts), on_failure
+        self._p = params.vector()
+        self.z_hat = np.concatenate([as_vector(x0_hat, NX, "x0_hat"), np.zeros(NU)])
+        P = np.zeros((NZ, NZ))
+        P[:NX, :NX] = settings.P0
+        P[NX:, NX:] = dist.P0_d * np.eye(NU)
+        self.P = P
+        Q = np.zeros((NZ, NZ))
+        Q[:NX, :NX] = settings.process_covariance(self.Ts)
+        Q[NX:, NX:] = dist.q_d * self.Ts * np.eye(NU)  # random walk over Ts
+        self._Q = Q
+        Rinv = np.linalg.inv(settings.measurement_covariance())
+        self._CtRinv = C_AUG.T @ Rinv
+        self._CtRinvC = self._CtRinv @ C_AUG
+        W = np.zeros((NZ, NZ))
+        W[:NX, :NX] = settings.W  # H-inf inflation on the crane states only
+        self._M_theta = self._CtRinvC - settings.theta_bar * W
+        self._I = np.eye(NZ)
+        self.fallback_steps: list[int] = []
+        self._fn = _propagator(settings.substeps)
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        return self.z_hat[:NX].copy()
+
+    @property
+    def d_hat(self) -> np.ndarray:
+        return self.z_hat[NX:].copy()
+
+    def update(self, y, k: int) -> np.ndarray:
+        """Measurement update (Eq 70) on the augmented state; returns x_hat (6,).
+
+        Raises FilterError (``on_failure="raise"``) when the condition of Eq 70 fails.
+        """
+        y = as_vector(y, NY, "y")
+        L, info = lapack.dpotrf(self.P, lower=1, clean=1)
+        if info != 0:
+            raise FilterError(f"predicted covariance P^-({k}) of the augmented filter is not "
+                              "positive definite", theta_bar=self.settings.theta_bar, step=k)
+        S = L.T @ self._M_theta @ L
+        S = self._I + 0.5 * (S + S.T)
+        Lc, info = lapack.dpotrf(S, lower=1, clean=1)
+        if info != 0:
+            if self.on_failure == "raise":
+                raise FilterError(f"H-infinity filter condition failed at step {k} (augmented "
+                                  f"filter, theta_bar = {self.settings.theta_bar}); lower "
+                                  "theta_bar or use on_failure='hold'",
+                                  theta_bar=self.settings.theta_bar, step=k)
+            self.fallback_steps.append(int(k))
+            S = L.T @ self._CtRinvC @ L
+            Lc, info = lapack.dpotrf(self._I + 0.5 * (S + S.T), lower=1, clean=1)
+        Lc_inv, _ = lapack.dtrtri(Lc, lower=1)
+        X = Lc_inv @ L.T
+        P_post = X.T @ X  # (P^-^-1 - theta W + C'R^-1 C)^-1 (Eq 70)
+        P_post = 0.5 * (P_post + P_post.T)
+        Kf = P_post @ self._CtRinv
+        self.z_hat = self.z_hat + Kf @ (y - C_AUG @ self.z_hat)
+        self.P = P_post
+        return self.x_hat
+
+    def predict(self, u) -> None:
+        """Time update (Eq 71, corrected): nonlinear model with u + d_hat over Ts."""
+        u = as_vector(u, NU, "u")
+        zn, Ad, A, norm1 = self._fn(self.z_hat, u, self._p, self.Ts)
+        zn = np.asarray(zn, dtype=float).ravel()
+        if not np.all(np.isfinite(zn)):
+            raise FilterError(f"propagated estimate is not finite: {zn.tolist()}",
+                              theta_bar=self.settings.theta_bar)
+        Ad = np.asarray(Ad) if float(norm1) <= EXPM_TAYLOR_MAX else expm(np.asarray(A) * self.Ts)
+        Pn = Ad @ self.P @ Ad.T + self._Q
+        self.P = 0.5 * (Pn + Pn.T)
+        self.z_hat = zn
+
+
+def predicted_offset(K, dW) -> np.ndarray:
+    """Steady position error (x_R, y_R) of ``u = u_ff - K e`` under a weight error dW (N).
+
+    Solves ``K[:, (0, 2)] e = -[0, dW]`` (theta and velocities 0 at rest).
+
+    Parameters
+    ----------
+    K : (2, 6) array_like, the gain at the final operating point
+    dW : float, real weight minus the model's (N), e.g. ``dM g``
+    """
+    K = np.asarray(K, dtype=float)
+    if K.shape != (NU, NX):
+        raise ValueError(f"K must have shape (2, 6); got {K.shape}")
+    return np.linalg.solve(K[:, [0, 2]], -np.array([0.0, float(dW)]))
+
+
+def steady_offset(result, window: float = 1.0) -> np.ndarray:
+    """Mean position error (x_R, y_R) over the last ``window`` seconds of a run (2,).
+
+    The mean removes the zero-mean noise-driven wander; a steady offset remains.
+    """
+    t = np.asarray(result.t)
+    if not (np.isfinite(window) and 0 < window <= t[-1] - t[0] + 1e-12):
+        raise ValueError(f"window must be in (0, run length]; got {window!r}")
+    sel = t >= t[-1] - window + 1e-12
+    return result.error[sel][:, [0, 2]].mean(axis=0)
