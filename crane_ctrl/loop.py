@@ -12,7 +12,8 @@ Offset-free (``LoopConfig(offset_free=True)``, the default; crane_ctrl.offsetfre
 the filter also estimates a constant input disturbance d (forces along x, y),
 and the controller is called with u_prev + d_hat (linearise at the support
 force the model needs) and u_ff - d_hat, i.e. u = u_ff - d_hat - K e. With
-``state_source="true"`` the augmented filter still runs (for d_hat only).
+``state_source="true"`` the augmented filter still runs, for d_hat only, on
+noise-free measurements of the true x1, x3, x5 (ideal sensing, like the state).
 
 Feedforward ``model`` (default) is the reference's input on the controller's
 model (gravity (M+m) g at rest; the flat input along a transfer); ``none`` is
@@ -237,6 +238,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         else:
             filt = HInfKalmanFilter(params, x0_hat, settings=filter_settings, Ts=config.Ts,
                                     on_failure=config.riccati_policy)
+        noise_std = (filt.settings.meas_noise_std if config.state_source == "estimate"
+                     else np.zeros(3))
     DH = np.zeros((N, 2)) if config.offset_free else None
 
     T = np.arange(N) * config.Ts
@@ -256,7 +259,9 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         t = T[k]
         tic = time.perf_counter()
         if filt is not None:
-            y = measure(x, rng, filt.settings.meas_noise_std)
+            # state_source "true" (ideal sensing): the disturbance observer gets the
+            # true positions without noise; only its d_hat is used.
+            y = measure(x, rng, noise_std)
             x_hat = filt.update(y, k)
         if config.state_source == "true":
             x_hat = x.copy()
