@@ -1,0 +1,131 @@
+"""Offset-free tracking (crane_ctrl.offsetfree) against closed forms and finite differences."""
+
+import shutil
+
+import numpy as np
+import pytest
+from conftest import SEED
+
+from crane_ctrl import model
+from crane_ctrl.hkf import C_MEAS, FilterSettings
+from crane_ctrl.loop import LoopConfig, Tuning, make_controller, run_loop
+from crane_ctrl.offsetfree import DisturbanceSettings, augmented_jacobian
+from crane_ctrl.refs import Setpoint
+
+NOISE_FREE = FilterSettings(meas_noise_std=(0.0, 0.0, 0.0))
+START, TARGET = (0.0, 1.0), (0.5, 1.0)  # scenario s1_right
+
+
+def x_start():
+    return np.array([START[0], 0.0, START[1], 0.0, 0.0, 0.0])
+
+
+def heavy_run(params, *, offset_free, dM=0.3, dm=0.0, state="estimate", fs=NOISE_FREE,
+              duration=10.0, backend="fast", seed=SEED):
+    plant = params.replace(M=params.M * (1 + dM), m=params.m * (1 + dm))
+    cfg = LoopConfig(duration=duration, state_source=state, offset_free=offset_free,
+                     riccati_policy="hold", backend=backend)
+    ctrl = make_controller(params, Tuning(), cfg)
+    res = run_loop(Setpoint(*TARGET, params), x_start(), params=params, plant_params=plant,
+                   config=cfg, filter_settings=fs, controller=ctrl, seed=seed)
+    return res, ctrl
+
+
+@pytest.mark.parametrize("state", ["true", "estimate"])
+def test_without_offset_free_the_sag_matches_weight_error_over_gain(params, state):
+    dM = 0.3
+    res, ctrl = heavy_run(params, offset_free=False, dM=dM, state=state)
+    # Independent prediction: at rest (theta, velocities 0) u = u_ff - K e must
+    # hold the extra weight dM g: K[:, (0, 2)] e = -[0, dM g].
+    e_pred = np.linalg.solve(ctrl.K[:, [0, 2]], -np.array([0.0, dM * params.M * params.g]))
+    e = res.error[-1, [0, 2]]
+    assert e[1] < -0.1  # tens of centimetres ...
+    assert abs(e[1] - e_pred[1]) < 0.05 * abs(e_pred[1])  # ... as predicted (5 %)
+    assert abs(e[0] - e_pred[0]) < 0.05 * abs(e_pred[1])
+
+
+@pytest.mark.parametrize("state", ["true", "estimate"])
+def test_offset_free_removes_the_sag(params, state):
+    res, _ = heavy_run(params, offset_free=True, state=state)
+    assert np.abs(res.error[-1, [0, 2]]).max() < 1e-4
+    assert np.abs(res.error[-1]).max() < 1e-3  # at rest too
+
+
+def test_offset_free_with_measurement_noise_is_noise_limited(params):
+    """Default noise (1 mm): the mean error over the last second is at the noise
+    floor (a fraction of a millimetre), three orders below the 0.2 m sag."""
+    res, _ = heavy_run(params, offset_free=True, fs=FilterSettings())
+    off = res.error[-100:, [0, 2]].mean(axis=0)
+    assert np.abs(off).max() < 3e-4
+
+
+@pytest.mark.parametrize("dM, dm", [(0.3, 0.0), (0.6, 0.0), (0.0, -0.5), (0.0, 1.0)])
+def test_disturbance_estimate_converges_to_the_weight_error(params, dM, dm):
+    """d_y -> -(dM + dm) g (d is added to u in the model), d_x -> 0, within 2 s."""
+    res, _ = heavy_run(params, offset_free=True, dM=dM, dm=dm, state="true")
+    dW = (dM * params.M + dm * params.m) * params.g
+    after = res.t >= 2.0
+    d = res.extra["d_hat"]
+    assert np.abs(d[after, 1] + dW).max() < 0.05 * abs(dW)
+    assert np.abs(d[after, 0]).max() < 0.05 * abs(dW)
+
+
+def test_disturbance_estimate_with_noise_converges_on_average(params):
+    dW = 0.3 * params.M * params.g
+    res, _ = heavy_run(params, offset_free=True, fs=FilterSettings())
+    d = res.extra["d_hat"][:, 1]
+    for t0 in np.arange(2.0, 9.5, 0.5):  # 0.5 s means after 2 s
+        sel = (res.t >= t0) & (res.t < t0 + 0.5)
+        assert abs(d[sel].mean() + dW) < 0.05 * dW, t0
+
+
+def test_nominal_response_is_unchanged(params):
+    """On the exact model d_hat stays at ~0 and the run equals the plain one."""
+    a, _ = heavy_run(params, offset_free=True, dM=0.0, state="true", duration=5.0)
+    b, _ = heavy_run(params, offset_free=False, dM=0.0, state="true", duration=5.0)
+    assert np.abs(a.extra["d_hat"]).max() < 1e-2  # N, against a 20 N weight
+    assert np.abs(a.x - b.x).max() < 1e-4
+
+
+def test_augmented_jacobian_matches_finite_differences(params, rng):
+    for _ in range(5):
+        x = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(0, 2),
+                      rng.uniform(-1, 1), rng.uniform(-0.5, 0.5), rng.uniform(-1, 1)])
+        u = np.array([rng.uniform(-3, 3), rng.uniform(15, 25)])
+        d = rng.uniform(-3, 3, 2)
+        J = augmented_jacobian(x, u, d, params)
+        z = np.concatenate([x, d])
+
+        def f(z, u=u):
+            return np.concatenate([model.xdot(z[:6], u + z[6:], params), np.zeros(2)])
+
+        h = 1e-6
+        J_fd = np.column_stack([(f(z + h * e) - f(z - h * e)) / (2 * h) for e in np.eye(8)])
+        np.testing.assert_allclose(J, J_fd, atol=1e-6)
+
+
+def test_augmented_pair_is_detectable_at_rest(params):
+    """Offset-free estimation needs rank [[A, B], [C, 0]] = 8 (no invariant zero at s = 0)."""
+    x = np.array([0.3, 0, 1.0, 0, 0, 0])
+    A, B = model.linearize(x, model.holding_input(x, params), params)
+    M = np.block([[A, B], [C_MEAS, np.zeros((3, 2))]])
+    assert np.linalg.matrix_rank(M) == 8
+
+
+def test_settings_are_validated():
+    with pytest.raises(ValueError, match="q_d"):
+        DisturbanceSettings(q_d=-1.0)
+    with pytest.raises(ValueError, match="P0_d"):
+        DisturbanceSettings(P0_d=float("nan"))
+    with pytest.raises(ValueError, match="offset_free"):
+        LoopConfig(offset_free="yes")
+
+
+@pytest.mark.needs_cc
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_c_backend_is_offset_free_like_the_fast_path(params):
+    """d_hat folded into u_ff / u_prev by the caller: the C step gives the same run."""
+    c, _ = heavy_run(params, offset_free=True, state="true", duration=3.0, backend="c")
+    f, _ = heavy_run(params, offset_free=True, state="true", duration=3.0, backend="fast")
+    np.testing.assert_allclose(c.u, f.u, atol=1e-6)
+    np.testing.assert_allclose(c.extra["d_hat"], f.extra["d_hat"], atol=1e-6)
