@@ -235,11 +235,13 @@ def test_csv_written_for_every_run_and_no_plots(tmp_path):
 
 
 def test_failed_run_is_reported_not_a_traceback(tmp_path, capsys):
-    # --feedforward none: loop.run_loop linearises the first sample at u* = 0 (no
-    # gravity support), where Eq 49 has no valid solution; the run fails cleanly.
+    # rho = 0.5 is below the smallest feasible rho at the first sample (about 2),
+    # and with no earlier gain to hold the run fails cleanly at k=0.
     out = tmp_path / "ff"
+    cfg = tmp_path / "low_rho.toml"
+    cfg.write_text("[tuning]\nrho = 0.5\n")
     code = sim.main(["--scenario", "s2_up", "--duration", "0.2", "--out", str(out),
-                     "--no-plots", "--jobs", "1", "--feedforward", "none"])
+                     "--no-plots", "--jobs", "1", "--config", str(cfg)])
     assert code == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error: ") and "s2_up" in err[-1] and "Traceback" not in err[-1]
@@ -333,7 +335,7 @@ def test_default_toml_matches_code_defaults():
     np.testing.assert_array_equal(cfg.tuning.Q, loop.Tuning().Q)
     assert cfg.tuning.r == loop.Tuning().r
     # The sim's two documented deviations from loop.py's defaults (see default.toml):
-    assert cfg.tuning.rho == 10.0 and loop.Tuning().rho == 4.0
+    assert cfg.tuning.rho == 10.0 and loop.Tuning().rho == 10.0
     assert cfg.loop == dataclasses.replace(loop.LoopConfig(), riccati_policy="hold")
     assert cfg.filter_settings.theta_bar == fs.theta_bar
     assert cfg.filter_settings.q_accel == fs.q_accel
