@@ -34,8 +34,26 @@ from . import paper
 from .flatness import ORDER, XP, YP, flat_maps, total_derivative
 from .lagrange import derive, payload_position
 from .symbols import (
-    INPUT, L3, QDD, STATE, M, g, m, t, thdd, to_state, u1, u2, x1, x2, x3, x4, x5, x6,
-    xdd, ydd,
+    INPUT,
+    L3,
+    QDD,
+    STATE,
+    M,
+    g,
+    m,
+    t,
+    thdd,
+    to_state,
+    u1,
+    u2,
+    x1,
+    x2,
+    x3,
+    x4,
+    x5,
+    x6,
+    xdd,
+    ydd,
 )
 
 SEED = 20240531
@@ -336,6 +354,8 @@ EXPLAIN = {
         "typo (M L3 sin th)^2 for (m L3 sin th)^2",
     ("22", "M23", "derived"):
         "cos(th) for sin(th): the minor deleting row 2, column 3 is (M + m) m L3 sin(th)",
+    ("22", "M_ij (all nine)", "minors of Eq 20 matrix"):
+        "M11 and M23 are not the sub-determinants of the Eq 20 matrix (M11 typo, M23 cos)",
     ("22", "M23 vs M32", "Eq 22"):
         "M(q) is symmetric so M23 = M32; the printed M23 has cos where M32 has sin",
     ("22", "det M", "derived"):
@@ -458,7 +478,6 @@ def run_checks(src=None):
     d = derive()
     pts = _points()
     rows = []
-    N = src.NAMED
 
     def cmp(eq, quantity, against, p, r):
         rows.append(compare(eq, quantity, against, p, r,
@@ -622,7 +641,7 @@ def _appendix_checks(src, pv, dv, pts):
         jac[eq] = jg[c][r, :]
     # Parents for the calculus and internal-consistency checks.
     parents_printed, parents_calc = {}, {}
-    for eq, (peq, key, _) in _F_ROWS.items():
+    for eq, (peq, _key, _) in _F_ROWS.items():
         parents_printed[eq] = fill(src.APPENDIX[peq], src, pv)
         parents_calc[eq] = fill(src.APPENDIX[peq], src, dv)
     for eq, key in _NUM_EQ.items():
@@ -898,7 +917,7 @@ def consequences(src=None):
     for name, (xv, uv) in cases.items():
         ev = {k: np.asarray(f(xv, uv, P_NOMINAL), dtype=float) for k, f in fns.items()}
 
-        def worst(a, b):
+        def worst(a, b, ev=ev):
             diff = np.abs(ev[a] - ev[b])
             idx = np.unravel_index(int(np.argmax(diff)), diff.shape)
             return {"max_abs_diff": fmt(float(diff.max())),
