@@ -32,12 +32,14 @@ SCHEMA = {
                "L": ("mat", 6, None)},
     "loop": {"Ts": "pos", "duration": "pos", "substeps": "int",
              "feedforward": ("choice", FEEDFORWARD), "state_source": ("choice", STATE_SOURCES),
-             "riccati_policy": ("choice", RICCATI_POLICIES), "warm_start": "bool"},
+             "riccati_policy": ("choice", RICCATI_POLICIES), "warm_start": "bool",
+             "offset_free": "bool"},
     "filter": {"theta_bar": "nonneg", "q_accel": "pos", "substeps": "int",
                "P0_diag": ("vec", 6), "P0": ("mat", 6, 6), "W": ("mat", 6, 6),
                "Qf": ("mat", 6, 6), "Rf": ("mat", 3, 3)},
     "noise": {"meas_std": ("vec", 3)},
-    "sweep": {"scenario": "str", "delta_percent": "numlist"},
+    "sweep": {"scenario": "str", "delta_percent": "numlist", "payload_percent": "numlist",
+              "link_percent": "numlist"},
     "transfer": {"enabled": "bool", "T": "pos"},
     "cables": {"x_a": "number", "y_a": "number", "x_b": "number", "y_b": "number",
                "T_min": "nonneg", "T_max": "pos", "drum_radius": "pos", "I_a": "nonneg",
@@ -58,7 +60,8 @@ class SimConfig:
     geom : cables.CableGeometry or None (None if cables is unavailable)
     seed : int
     sweep_scenario : str (a scenario name or "all")
-    sweep_deltas : tuple of float (percent)
+    sweep_deltas : tuple of float (percent, cart mass M)
+    sweep_payload, sweep_link : tuple of float (percent, payload mass m / link length L3)
     transfer_enabled : bool;  transfer_T : float (s)
     sources : tuple of str (the files read, in order)
     raw : dict (the merged, validated TOML values)
@@ -76,6 +79,8 @@ class SimConfig:
     transfer_T: float
     sources: tuple
     raw: dict
+    sweep_payload: tuple = ()
+    sweep_link: tuple = ()
 
 
 def _fail(source, key, msg):
@@ -255,4 +260,6 @@ def build(values: dict, source: str, sources: tuple = ()) -> SimConfig:
     return SimConfig(params=params, tuning=tuning, loop=loop, filter_settings=filter_settings,
                      geom=geom, seed=values[""]["seed"], sweep_scenario=sw["scenario"],
                      sweep_deltas=tuple(sw["delta_percent"]), transfer_enabled=tr["enabled"],
-                     transfer_T=tr["T"], sources=sources, raw=values)
+                     transfer_T=tr["T"], sources=sources, raw=values,
+                     sweep_payload=tuple(sw.get("payload_percent", ())),
+                     sweep_link=tuple(sw.get("link_percent", ())))

@@ -2,7 +2,9 @@
 
 By default: the 8 setpoint scenarios on the nominal crane (Tables I, III, IV and
 two figures each), a cart-mass sweep Delta a = 0..60 % on the plant only
-(Table II, on one representative scenario, see ``[sweep]`` in the config), and
+(Table II, on one representative scenario, see ``[sweep]`` in the config) plus
+payload-mass and link-length sweeps, each run with and without offset-free
+tracking (``--no-offset-free`` turns it off for the main runs), and
 (if ``crane_ctrl.refs`` / ``crane_ctrl.cables`` exist) cable tensions per run
 and a step-vs-flat-transfer table. Output folder: ``report.md``,
 ``results.json``, ``csv/<run>.csv``, ``fig/<run>_*.png``.
@@ -145,6 +147,10 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         "convergence_times": loop.convergence_times(run.t, run.error),
         "estimation_rmse": estimation_rmse(run.x, run.x_hat),
         "u_peak": np.abs(run.u).max(axis=0),
+        # position error (x_R, y_R) at the last sample and its mean over the last 1 s
+        "final_offset": run.error[-1, [0, 2]],
+        "final_offset_mean_1s": run.error[run.t >= run.t[-1] - 1.0 + 1e-9][:, [0, 2]].mean(axis=0),
+        "d_hat_final": run.extra["d_hat"][-1] if "d_hat" in run.extra else None,
         "theta_peak": float(np.abs(run.x[:, 4]).max()),
         "riccati_failures": len(run.riccati_failures),
         "filter_fallbacks": len(run.filter_fallbacks),
@@ -206,20 +212,42 @@ class Job:
     name: str
     kind: str               # "scenario" | "sweep" | "transfer"
     scenario: scenarios.Scenario
-    delta: float = 0.0      # cart-mass error of the plant (percent)
+    delta: float = 0.0      # error of the plant's parameter ``param`` (percent)
+    param: str = "M"        # "M" (cart mass), "m" (payload mass), "L3" (link length)
+    offset_free: bool | None = None  # None: the config's loop.offset_free
     rho: float | None = None
     transfer_T: float | None = None
     plots: bool = False
 
 
+PARAM_LABELS = {"M": "cart mass M", "m": "payload mass m", "L3": "link length L3"}
+PARAM_TAGS = {"M": "da", "m": "dm", "L3": "dL"}
+
+
+def plant_params(params: Params, job: Job) -> Params:
+    """The plant of a job: ``params`` with ``job.param`` scaled by (1 + delta/100)."""
+    return params.replace(**{job.param: getattr(params, job.param) * (1.0 + job.delta / 100.0)})
+
+
+def sweep_name(scenario: str, param: str, delta: float, offset_free: bool,
+               configured: bool) -> str:
+    """Run name of a sweep point; the config's own mode keeps the plain name
+    (``sweep_<s>_da30``), the other mode gets ``_of`` (on) or ``_noof`` (off)."""
+    base = f"sweep_{scenario}_{PARAM_TAGS[param]}{delta:g}"
+    return base if offset_free == configured else base + ("_of" if offset_free else "_noof")
+
+
 def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> dict:
     """Run one job, write its CSV (and figures); return its JSON-ready record."""
+    lc = cfg.loop if job.offset_free is None else dataclasses.replace(
+        cfg.loop, offset_free=job.offset_free)
     rec = {"name": job.name, "kind": job.kind, "scenario": job.scenario.name,
-           "delta_percent": job.delta, "reference": "flat" if job.transfer_T else "step"}
+           "delta_percent": job.delta, "param": job.param, "offset_free": lc.offset_free,
+           "reference": "flat" if job.transfer_T else "step"}
     try:
         tuning = cfg.tuning if job.rho is None else dataclasses.replace(cfg.tuning, rho=job.rho)
         rec["rho"] = tuning.rho
-        plant = cfg.params.replace(M=cfg.params.M * (1.0 + job.delta / 100.0))
+        plant = plant_params(cfg.params, job)
         reference = None
         if job.transfer_T:
             from .refs import flat_transfer
@@ -234,7 +262,7 @@ def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> di
             controller = cbackend.CHinfController(cfg.params, tuning,
                                                   policy=cfg.loop.riccati_policy)
         res = run_scenario(job.scenario, params=cfg.params, plant_params=plant, tuning=tuning,
-                           config=cfg.loop, filter_settings=cfg.filter_settings, seed=cfg.seed,
+                           config=lc, filter_settings=cfg.filter_settings, seed=cfg.seed,
                            reference=reference, controller=controller, geom=cfg.geom,
                            name=job.name)
     except CraneError as exc:
@@ -287,6 +315,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--state", choices=loop.STATE_SOURCES,
                     help="controller uses the filter's 'estimate' or the 'true' state")
     ap.add_argument("--duration", type=float, help="length of every run in s (default: config)")
+    ap.add_argument("--no-offset-free", action="store_true",
+                    help="main runs without the disturbance estimate (u = u_ff - K e with the "
+                         "nominal masses); Table II shows both modes anyway")
     ap.add_argument("--backend", choices=BACKENDS, default="python",
                     help="controller implementation: 'python' (default) or 'c' "
                          "(crane_ctrl.cbackend)")
@@ -307,6 +338,8 @@ def _settings(cfg, args, backend) -> dict:
     return {"params": dataclasses.asdict(cfg.params), "Ts": lc.Ts, "duration": lc.duration,
             "substeps": lc.substeps, "feedforward": lc.feedforward,
             "state_source": lc.state_source, "riccati_policy": lc.riccati_policy,
+            "offset_free": lc.offset_free, "sweep_payload": list(cfg.sweep_payload),
+            "sweep_link": list(cfg.sweep_link),
             "Q_diag": np.diag(cfg.tuning.Q).tolist(), "r": cfg.tuning.r, "rho": cfg.tuning.rho,
             "seed": cfg.seed, "backend": backend, "config_sources": list(cfg.sources),
             "sweep_scenario": cfg.sweep_scenario, "sweep_deltas": list(cfg.sweep_deltas),
@@ -323,6 +356,8 @@ def _prepare(args):
     lc = cfg.loop
     over = {k: v for k, v in (("duration", args.duration), ("feedforward", args.feedforward),
                               ("state_source", args.state)) if v is not None}
+    if args.no_offset_free:
+        over["offset_free"] = False
     try:
         lc = dataclasses.replace(lc, **over)
     except ValueError as exc:
@@ -361,9 +396,10 @@ def _workspace_checks(cfg, jobs) -> None:
     if cables is None or cfg.geom is None:
         return
     for job in jobs:
-        plant = cfg.params.replace(M=cfg.params.M * (1.0 + job.delta / 100.0))
+        plant = plant_params(cfg.params, job)
         for what, pt in (("start", job.scenario.start), ("target", job.scenario.target)):
-            extra = f" (plant cart mass +{job.delta:g} %)" if job.delta else ""
+            extra = (f" (plant {PARAM_LABELS[job.param]} {job.delta:+g} %)" if job.delta
+                     else "")
             cables.check_point(*pt, plant, cfg.geom,
                                what=f"scenario {job.scenario.name!r}: {what}{extra}")
 
@@ -427,11 +463,17 @@ def _main(args) -> int:
     else:
         named = [s for s in chosen if s.name == cfg.sweep_scenario]
         sweep_sc = named or chosen[:1]
+    conf_of = cfg.loop.offset_free
     for s in sweep_sc:
-        for d in cfg.sweep_deltas:
-            if d != 0:
-                jobs.append(Job(f"sweep_{s.name}_da{d:g}", "sweep", s, delta=d,
-                                rho=rho_of.get(s.name)))
+        for param, deltas in (("M", cfg.sweep_deltas), ("m", cfg.sweep_payload),
+                              ("L3", cfg.sweep_link)):
+            for d in sorted(set(deltas) | {0}):
+                for of in (conf_of, not conf_of):  # both modes, side by side in Table II
+                    if d == 0 and (of == conf_of or param != "M"):
+                        continue  # the nominal run of this mode exists once
+                    jobs.append(Job(sweep_name(s.name, param, d, of, conf_of), "sweep", s,
+                                    delta=d, param=param, offset_free=of,
+                                    rho=rho_of.get(s.name)))
     transfer = cfg.transfer_enabled and refs_mod is not None and cables_mod is not None
     if transfer:
         jobs += [Job(f"flat_{s.name}", "transfer", s, rho=rho_of.get(s.name),
@@ -503,7 +545,11 @@ def build_tables(ctx) -> dict:
     tables["II"] = report.Table(
         f"Table II (ours): tracking RMSE with the plant's cart mass M (1 + Delta a), {which}",
         ["Delta a"] + [f"RMSE {s}" for s in report.STATE_LABELS], rows,
-        "The controller and filter keep the nominal model (M = 1 kg).")
+        "The controller and filter keep the nominal model (M = 1 kg); offset-free tracking "
+        + ("on" if cfg.loop.offset_free else "off") + " (both modes: the side-by-side table).")
+    side = offset_free_table(ctx)
+    if side is not None:
+        tables["II_of"] = side
     note3 = ("" if cfg.loop.state_source == "estimate"
              else "Run with --state true: the controller used the true state (no filter).")
     tables["III"] = report.metric_table(
@@ -556,9 +602,104 @@ def build_tables(ctx) -> dict:
     return tables
 
 
+def sweep_record(ctx, scenario: str, param: str, delta: float, offset_free: bool):
+    """The record of one sweep point (the nominal runs are shared), or None."""
+    conf = ctx["cfg"].loop.offset_free
+    if delta == 0:
+        name = scenario if offset_free == conf else sweep_name(scenario, "M", 0, offset_free,
+                                                                 conf)
+    else:
+        name = sweep_name(scenario, param, delta, offset_free, conf)
+    rec = ctx["records"].get(name)
+    return None if rec is None or "error" in rec else rec
+
+
+def _settle(rec) -> float:
+    """Latest convergence time of x_R, y_R, theta (nan if one is not converged)."""
+    ct = np.array([np.nan if v is None else v for v in rec["convergence_times"]], dtype=float)
+    return float(np.nan if np.any(np.isnan(ct[[0, 2, 4]])) else ct[[0, 2, 4]].max())
+
+
+def _pos_rmse(rec) -> float:
+    return float(np.hypot(rec["rmse"][0], rec["rmse"][2]))
+
+
+def sweep_point(ctx, param, delta, offset_free) -> dict | None:
+    """Mean over the sweep scenarios of position RMSE, |final offset|, settling time."""
+    recs = [sweep_record(ctx, sc.name, param, delta, offset_free) for sc in ctx["sweep_sc"]]
+    if not recs or any(r is None for r in recs):
+        return None
+    return {"pos_rmse": float(np.mean([_pos_rmse(r) for r in recs])),
+            "offset": float(max(np.abs(r["final_offset"]).max() for r in recs)),
+            "offset_mean": float(max(np.abs(r["final_offset_mean_1s"]).max() for r in recs)),
+            "settle": float(np.mean([_settle(r) for r in recs]))}
+
+
+def offset_free_table(ctx):
+    """Table II side by side: each plant error without and with offset-free tracking."""
+    cfg, rows = ctx["cfg"], []
+    for param, deltas in (("M", cfg.sweep_deltas), ("m", cfg.sweep_payload),
+                          ("L3", cfg.sweep_link)):
+        for d in sorted(set(deltas) | {0}) if deltas else ():
+            off, on = sweep_point(ctx, param, d, False), sweep_point(ctx, param, d, True)
+            if off is None or on is None:
+                continue
+            rows.append([PARAM_LABELS[param], f"{d:+g}%",
+                         f"{off['pos_rmse']:.4f}", f"{on['pos_rmse']:.4f}",
+                         f"{off['offset']:.2e}", f"{on['offset']:.2e}",
+                         f"{off['offset_mean']:.2e}", f"{on['offset_mean']:.2e}",
+                         report.fmt_num(off["settle"], 2), report.fmt_num(on["settle"], 2)])
+    if not rows:
+        return None
+    which = (f"mean over {len(ctx['sweep_sc'])} scenarios" if len(ctx["sweep_sc"]) > 1
+             else f"scenario {ctx['sweep_sc'][0].name}")
+    return report.Table(
+        f"Table II (ours), side by side: plant errors without / with offset-free tracking, "
+        f"{which}",
+        ["plant error", "Delta", "pos. RMSE off (m)", "pos. RMSE on (m)",
+         "|e| at end off (m)", "|e| at end on (m)", "|mean e| last 1 s off (m)",
+         "|mean e| last 1 s on (m)", "settling off (s)", "settling on (s)"], rows,
+        "pos. RMSE = sqrt(RMSE x_R^2 + RMSE y_R^2); |e| = largest |x_R - x_d|, |y_R - y_d| "
+        "over the scenarios at the last sample, and of its mean over the last second (the "
+        "mean removes the noise-driven wander); settling = latest convergence time of "
+        "x_R, y_R, theta (n/c: not converged). 'on' estimates the input disturbance d "
+        "(crane_ctrl.offsetfree) and applies u = u_ff - d_hat - K e.")
+
+
+def offset_free_targets(ctx) -> list:
+    """Issue 12's three targets, computed from the sweep records (markdown lines)."""
+    cfg = ctx["cfg"]
+    nom = sweep_point(ctx, "M", 0, True)
+    worst_M = max(cfg.sweep_deltas, default=0)
+    heavy = sweep_point(ctx, "M", worst_M, True) if worst_M else None
+    nom_off = sweep_point(ctx, "M", 0, False)
+    if nom is None or heavy is None or nom_off is None:
+        return []
+    pts = [(p, d, sweep_point(ctx, p, d, True))
+           for p, ds in (("M", [d for d in cfg.sweep_deltas if d >= 0]),
+                         ("m", cfg.sweep_payload)) for d in ds]
+    pts = [x for x in pts if x[2] is not None]
+    worst = max(pts, key=lambda x: x[2]["offset"])
+    worst_mean = max(pts, key=lambda x: x[2]["offset_mean"])
+    return [
+        f"- Offset-free targets ({len(ctx['sweep_sc'])} sweep scenario(s), with measurement "
+        f"noise): largest |position error| at the end over cart-mass and payload-mass errors "
+        f"{worst[2]['offset']:.2e} m ({PARAM_LABELS[worst[0]]} {worst[1]:+g} %); of its mean "
+        f"over the last second {worst_mean[2]['offset_mean']:.2e} m (target 1e-4 m; the "
+        f"nominal run without offset-free tracking has {nom_off['offset_mean']:.2e} m, i.e. "
+        "the floor is the 1 mm measurement noise).",
+        f"- At +{worst_M:g} % cart mass with offset-free tracking: position RMSE "
+        f"{heavy['pos_rmse'] / nom['pos_rmse']:.3f} x nominal, settling "
+        f"{heavy['settle'] / nom['settle']:.3f} x nominal (targets <= 1.5).",
+        f"- Nominal plant, offset-free on vs off: position RMSE "
+        f"{nom['pos_rmse'] / nom_off['pos_rmse']:.4f} x, settling "
+        f"{nom['settle'] / nom_off['settle']:.4f} x (target: within 10 %).",
+    ]
+
+
 def observations(ctx) -> list:
     """A few sentences whose numbers are computed from the records."""
-    records, out = ctx["records"], []
+    records, out = ctx["records"], offset_free_targets(ctx)
     main_recs = _ok(records[s.name] for s in ctx["chosen"])
     cab = [r for r in main_recs if r.get("cables") and "error" not in r["cables"]]
     if cab:
@@ -602,6 +743,8 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         f"- Tuning: Q = diag({', '.join(f'{v:g}' for v in np.diag(cfg.tuning.Q))}), "
         f"r = {cfg.tuning.r:g}, rho = {cfg.tuning.rho:g}"
         + (f" (per scenario: {args.rho_factor:g} x min rho)" if args.rho_factor else "") + ".",
+        f"- Offset-free tracking (disturbance estimate, crane_ctrl.offsetfree) in the main "
+        f"runs: {'on' if lc.offset_free else 'off (--no-offset-free)'}; Table II shows both.",
         f"- Feedforward `{lc.feedforward}`, controller state `{lc.state_source}`, Riccati "
         f"policy `{lc.riccati_policy}`, backend `{args.backend}`, seed {cfg.seed}.",
         f"- Config: {', '.join(cfg.sources)}.",
@@ -621,8 +764,10 @@ def render_markdown(ctx, tables, timing, sections) -> str:
     lines += ["", "Scenario i of our tables is *not* the paper's test i (the paper does not "
               "give its setpoints).", ""]
     for key, paper in (("I", "I"), ("II", "II"), ("III", "III"), ("IV", "IV")):
-        lines += [f"## Table {key}", "", tables[key].markdown(), "",
-                  report.paper_table(paper).markdown(), ""]
+        lines += [f"## Table {key}", "", tables[key].markdown(), ""]
+        if key == "II" and "II_of" in tables:
+            lines += [tables["II_of"].markdown(), ""]
+        lines += [report.paper_table(paper).markdown(), ""]
     lines += ["## What differs and why", "", report.DIFFERENCES, ""]
     obs = observations(ctx)
     if obs:
