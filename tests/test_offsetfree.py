@@ -129,3 +129,18 @@ def test_c_backend_is_offset_free_like_the_fast_path(params):
     f, _ = heavy_run(params, offset_free=True, state="true", duration=3.0, backend="fast")
     np.testing.assert_allclose(c.u, f.u, atol=1e-6)
     np.testing.assert_allclose(c.extra["d_hat"], f.extra["d_hat"], atol=1e-6)
+
+
+def test_config_key_and_cli_flag(tmp_path):
+    from crane_ctrl import config, sim
+
+    assert config.load().loop.offset_free is True  # on by default
+    f = tmp_path / "c.toml"
+    f.write_text("[loop]\noffset_free = false\n")
+    assert config.load(f).loop.offset_free is False
+    f.write_text("[loop]\noffset_free = 1\n")
+    with pytest.raises(ValueError, match="offset_free"):
+        config.load(f)
+    args = sim._parser().parse_args(["--no-offset-free", "--out", str(tmp_path / "o")])
+    cfg, *_ = sim._prepare(args)
+    assert cfg.loop.offset_free is False
