@@ -12,7 +12,8 @@ from crane_ctrl.loop import LoopConfig, Tuning, make_controller, run_loop
 from crane_ctrl.offsetfree import DisturbanceSettings, augmented_jacobian
 from crane_ctrl.refs import Setpoint
 
-NOISE_FREE = FilterSettings(meas_noise_std=(0.0, 0.0, 0.0))
+# exact measurements; the filter keeps the default R (1 mm std): a 1e-12 R is ill-conditioned
+NOISE_FREE = FilterSettings(meas_noise_std=(0.0, 0.0, 0.0), Rf=1e-6 * np.eye(3))
 START, TARGET = (0.0, 1.0), (0.5, 1.0)  # scenario s1_right
 
 
@@ -31,10 +32,11 @@ def heavy_run(params, *, offset_free, dM=0.3, dm=0.0, state="estimate", fs=NOISE
     return res, ctrl
 
 
-@pytest.mark.parametrize("state", ["true", "estimate"])
-def test_without_offset_free_the_sag_matches_weight_error_over_gain(params, state):
+def test_without_offset_free_the_sag_matches_weight_error_over_gain(params):
+    # true state: with the plain filter the estimate is itself biased under the
+    # model error, and the prediction holds for x_hat, not x
     dM = 0.3
-    res, ctrl = heavy_run(params, offset_free=False, dM=dM, state=state)
+    res, ctrl = heavy_run(params, offset_free=False, dM=dM, state="true")
     # Independent prediction: at rest (theta, velocities 0) u = u_ff - K e must
     # hold the extra weight dM g: K[:, (0, 2)] e = -[0, dM g].
     e_pred = np.linalg.solve(ctrl.K[:, [0, 2]], -np.array([0.0, dM * params.M * params.g]))
