@@ -942,10 +942,10 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
   a00=arg[1]? arg[1][2] : 0;
-  a01=arg[0]? arg[0][8] : 0;
+  a01=arg[0]? arg[0][4] : 0;
   a02=casadi_sq(a01);
   a03=arg[1]? arg[1][3] : 0;
-  a04=arg[0]? arg[0][1] : 0;
+  a04=arg[0]? arg[0][5] : 0;
   a03=(a03+a04);
   a04=casadi_sq(a03);
   a04=(a02+a04);
@@ -955,8 +955,8 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a08=arg[0]? arg[0][0] : 0;
   a07=(a07+a08);
   if (res[0]!=0) res[0][0]=a07;
-  a07=arg[0]? arg[0][4] : 0;
-  a08=arg[0]? arg[0][5] : 0;
+  a07=arg[0]? arg[0][2] : 0;
+  a08=arg[0]? arg[0][7] : 0;
   a09=(a01*a08);
   a10=1.5000000000000000e+00;
   a10=pow(a04,a10);
@@ -964,7 +964,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a11=(a03*a10);
   a12=(a09*a11);
   a07=(a07-a12);
-  a12=arg[0]? arg[0][3] : 0;
+  a12=arg[0]? arg[0][6] : 0;
   a00=(a00/a05);
   a02=(a02*a10);
   a00=(a00-a02);
@@ -972,10 +972,10 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a07=(a07+a00);
   if (res[0]!=0) res[0][1]=a07;
   a07=(a03*a06);
-  a00=arg[0]? arg[0][2] : 0;
+  a00=arg[0]? arg[0][1] : 0;
   a07=(a07+a00);
   if (res[0]!=0) res[0][2]=a07;
-  a07=arg[0]? arg[0][6] : 0;
+  a07=arg[0]? arg[0][3] : 0;
   a12=(a03*a12);
   a10=(a10*a12);
   a10=(a10*a01);
@@ -1083,11 +1083,11 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28;
   a00=arg[1]? arg[1][0] : 0;
-  a01=arg[0]? arg[0][8] : 0;
+  a01=arg[0]? arg[0][4] : 0;
   a02=arg[0]? arg[0][9] : 0;
   a03=(a01*a02);
   a04=arg[1]? arg[1][3] : 0;
-  a05=arg[0]? arg[0][1] : 0;
+  a05=arg[0]? arg[0][5] : 0;
   a06=(a04+a05);
   a07=arg[1]? arg[1][2] : 0;
   a08=casadi_sq(a01);
@@ -1099,7 +1099,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a12=(a06*a11);
   a13=(a03*a12);
   a13=(a01-a13);
-  a14=arg[0]? arg[0][3] : 0;
+  a14=arg[0]? arg[0][6] : 0;
   a15=3.;
   a16=2.5000000000000000e+00;
   a16=pow(a09,a16);
@@ -1107,7 +1107,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a17=(a15*a16);
   a18=(a06*a17);
   a19=(a08*a18);
-  a20=arg[0]? arg[0][5] : 0;
+  a20=arg[0]? arg[0][7] : 0;
   a19=(a19*a20);
   a21=(a12*a20);
   a19=(a19-a21);
@@ -1121,7 +1121,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a19=(a19+a21);
   a19=(a14*a19);
   a13=(a13+a19);
-  a19=arg[0]? arg[0][7] : 0;
+  a19=arg[0]? arg[0][8] : 0;
   a21=sqrt(a09);
   a23=(a07/a21);
   a24=(a08*a11);
