@@ -46,7 +46,7 @@ def to_casadi(name, inputs, outputs, in_names, out_names):
                 f"{name}: output {oname!r} has free symbols {free} that are not inputs"
             )
     sx_in = [ca.SX.sym(n, *sp.Matrix(i).shape) for n, i in zip(in_names, inputs)]
-    flat_syms = [s for i in inputs for s in sp.Matrix(i).T]  # row-major flatten
+    flat_syms = [s for i in inputs for s in sp.Matrix(i)]  # row-major, as flat_sx
     flat_sx = []
     for sx, i in zip(sx_in, inputs):
         rows, cols = sp.Matrix(i).shape
