@@ -103,12 +103,15 @@ def test_sweep_changes_only_the_plant(short_run):
     _, out = short_run
     runs = json.loads((out / "results.json").read_text())["runs"]
     nominal = read_csv(out / runs["s1_right"]["csv"])
+    heavy_plain = read_csv(out / runs["sweep_s1_right_da60_noof"]["csv"])
     heavy = read_csv(out / runs["sweep_s1_right_da60"]["csv"])
     # Same reference and feedforward (controller keeps the nominal model) ...
-    np.testing.assert_array_equal(nominal["uff2"], heavy["uff2"])
+    np.testing.assert_array_equal(nominal["uff2"], heavy_plain["uff2"])
     np.testing.assert_array_equal(nominal["uff2"], 20.0)  # (M + m) g of the nominal model
-    # ... but a heavier cart sags: y_R ends lower than on the nominal plant.
-    assert heavy["x3"][-1] < nominal["x3"][-1] - 1e-3
+    # ... but without offset-free tracking a heavier cart sags below the nominal run,
+    assert heavy_plain["x3"][-1] < nominal["x3"][-1] - 1e-3
+    # and with it (the default) it does not.
+    assert heavy["x3"][-1] > heavy_plain["x3"][-1] + 1e-3
 
 
 def test_table_ii_rows_come_from_the_runs(short_run):
