@@ -157,7 +157,7 @@ def operating_points(params, tuning, n):
     from .refs import Setpoint
 
     ref = Setpoint(0.3, 0.2, params)
-    cfg = LoopConfig(duration=n * 0.01, state_source="true")
+    cfg = LoopConfig(duration=n * 0.01, state_source="true", offset_free=False)
     res = run_loop(ref, np.array([0.0, 0, 0, 0, 0.05, 0]), params=params, tuning=tuning,
                    config=cfg, controller=fast.FastHinfController(params, tuning))
     u_prev = np.vstack([res.u_ff[:1], res.u[:-1]])
@@ -322,7 +322,7 @@ def run(quick=False, out=print) -> dict:
     plants = {"naive": plant.Plant, "reference (loop.HinfController)": plant.Plant}
     results["closed_loop"] = {}
     for src in sources:
-        cfg = LoopConfig(duration=10.0, state_source=src)
+        cfg = LoopConfig(duration=10.0, state_source=src, offset_free=False)  # the paper's loop
 
         def loop_path(kd, cfg=cfg):
             def go():

@@ -10,8 +10,8 @@ At every sample k (period Ts):
 
 Offset-free (``LoopConfig(offset_free=True)``, the default; crane_ctrl.offsetfree):
 the filter also estimates a constant input disturbance d (forces along x, y),
-and the controller is called with u_prev + d_hat (linearise at the support
-force the model needs) and u_ff - d_hat, i.e. u = u_ff - d_hat - K e. With
+and the controller is called with u_ff - d_hat, i.e. u = u_ff - d_hat - K e,
+still linearising at the applied u(k-1) (see crane_ctrl.offsetfree). With
 ``state_source="true"`` the augmented filter still runs, for d_hat only, on
 noise-free measurements of the true x1, x3, x5 (ideal sensing, like the state).
 
@@ -270,10 +270,10 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         else:
             x_d, u_d = reference.at(t)
         u_ff = u_d if config.feedforward == "model" else np.zeros(2)
-        if DH is not None:  # offset-free: linearise at u(k-1) + d_hat, u = u_ff - d_hat - K e
+        if DH is not None:  # offset-free: u = u_ff - d_hat - K e, linearised at u(k-1)
             d_hat = filt.d_hat
             DH[k] = d_hat
-            u = np.asarray(controller.step(x_hat, u_prev + d_hat, x_d, u_ff - d_hat, k, t),
+            u = np.asarray(controller.step(x_hat, u_prev, x_d, u_ff - d_hat, k, t),
                            dtype=float)
         else:
             u = np.asarray(controller.step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)
@@ -312,8 +312,12 @@ def rmse(result: RunResult) -> np.ndarray:
     return np.sqrt(np.mean(result.error**2, axis=0))
 
 
-# Absolute floors of the convergence band: 1 mm, 1 mm/s, 1 mrad, 1 mrad/s.
-BAND_FLOOR = np.array([1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3])
+# Absolute floors of the convergence band, per state: 1 mm, 2 cm/s, 1 mm,
+# 2 cm/s, 2 mrad, 0.05 rad/s. They sit above the jitter that the default
+# measurement noise (1 mm, 1 mrad) leaves in the closed loop: the largest
+# steady-state |error| over the last 3 s of the default runs is 0.7 mm,
+# 13 mm/s, 1.4 mrad and 29 mrad/s. A smaller floor would call noise "not converged".
+BAND_FLOOR = np.array([1e-3, 2e-2, 1e-3, 2e-2, 2e-3, 5e-2])
 BAND_FRACTION = 0.02
 
 
@@ -322,8 +326,9 @@ def convergence_times(t, error) -> np.ndarray:
     error is still outside it at the end of the run.
 
     The band half-width is 2 % of the largest |error| of that state during the
-    run (for a position step: 2 % of the step), floored at 1 mm / 1 mm/s /
-    1 mrad / 1 mrad/s so that states that barely move count as converged.
+    run (for a position step: 2 % of the step), floored at BAND_FLOOR (1 mm for
+    positions, 2 cm/s for velocities, 2 mrad for theta, 0.05 rad/s for its
+    rate), above the closed-loop jitter that measurement noise causes.
     """
     t = np.asarray(t)
     err = np.abs(np.asarray(error))

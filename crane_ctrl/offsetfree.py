@@ -21,13 +21,17 @@ H-infinity Kalman recursion as :class:`crane_ctrl.hkf.HInfKalmanFilter`
 (Eq 70; time update with the nonlinear model over Ts, Eq 71 corrected),
 measuring x1, x3, x5 as before. The controller then sees the disturbance:
 
-* linearisation at ``(xhat, u(k-1) + d_hat)`` -- the support force the
-  model actually needs (Eqs 33-34);
-* ``u = (u_ff - d_hat) - K (xhat - x_d)``.
+* ``u = (u_ff - d_hat) - K (xhat - x_d)``;
+* the linearisation stays at the paper's ``(xhat, u(k-1))``, the input actually
+  applied. Linearising at ``u(k-1) + d_hat`` (the support force the model
+  "needs") was tried first and measured worse: during long, fast moves d_hat
+  also absorbs the inertia error of a wrong mass (``-dM a``), and feeding that
+  transient into the operating point made s4/s5 at +60 % cart mass track with
+  1.5-1.8 m position RMSE instead of 0.2 m, with held Riccati samples.
 
-Both are implemented by handing ``u_prev + d_hat`` and ``u_ff - d_hat`` to the
-unchanged controller ``step`` (``loop.run_loop``), so the fast, reference and
-C backends (the C step takes ``u_ff`` and ``u_prev``) are offset-free alike.
+It is implemented by handing ``u_ff - d_hat`` to the unchanged controller
+``step`` (``loop.run_loop``), so the fast, reference and C backends (the C
+step takes ``u_ff``) are offset-free alike.
 
 Sign convention: ``d`` is what must be *added* to the applied force for the
 nominal model to reproduce the real crane. A heavier real crane (cart mass

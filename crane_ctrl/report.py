@@ -234,8 +234,8 @@ cart takes u2 = (M + m) g. (3) Feedforward: with the printed law u = -K e the
 gravity term would leave a steady-state error in y_R; we add the reference's
 input u_ff (`--feedforward none` reproduces the printed law). (4) Convergence
 times use the 2 % band of `crane_ctrl.loop.convergence_times` (floored at
-1 mm, 1 mrad), which with measurement noise can keep velocity states outside
-the band; the paper does not define its criterion. (5) Tuning Q, r, rho and
-the filter settings are ours; the paper does not print them. Our default rho = 10
-(not the 4 of `crane_ctrl.loop`): at rho = 4 Eq 49 has no valid solution along 6
-of our 8 step responses."""
+1 mm, 2 cm/s, 2 mrad, 0.05 rad/s, above the jitter that the measurement
+noise leaves in the closed loop); the paper does not define its criterion. (5) Tuning Q, r, rho and
+the filter settings are ours; the paper does not print them. Our default rho = 10:
+at rho = 4 Eq 49 has no valid solution along several of our 8 step responses
+(with L = I the bound grows without limit as the support force u2 goes to 0)."""

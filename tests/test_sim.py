@@ -31,11 +31,13 @@ def read_csv(path):
 
 def conv_times_reference(t, err):
     """Independent transcription of the docstring: per state, the time of the last
-    entry into the band max(2 % of max |e|, floor 1e-3); nan if outside at the end."""
+    entry into the band max(2 % of max |e|, floor); nan if outside at the end.
+    Floors: 1 mm, 2 cm/s, 1 mm, 2 cm/s, 2 mrad, 0.05 rad/s."""
+    floors = [1e-3, 2e-2, 1e-3, 2e-2, 2e-3, 5e-2]
     out = []
     for i in range(err.shape[1]):
         e = np.abs(err[:, i])
-        band = max(0.02 * e.max(), 1e-3)
+        band = max(0.02 * e.max(), floors[i])
         last_out = None
         for k in range(len(t)):
             if e[k] > band:
