@@ -31,7 +31,7 @@ from .errors import CraneError, RiccatiError
 from .fast import FastHinfController, FastPlant
 from .hinf import solve_hinf_are, validate_problem
 from .model import NX, Params, as_vector
-from .plant import Plant
+from .plant import DivergenceError, Plant
 
 FEEDFORWARD = ("model", "none")
 # fast: fused CasADi step + checked Newton (crane_ctrl.fast), the default;
@@ -263,6 +263,10 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
             # true positions without noise; only its d_hat is used.
             y = measure(x, rng, noise_std)
             x_hat = filt.update(y, k)
+            if not np.all(np.isfinite(x_hat)) or (DH is not None
+                                                  and not np.all(np.isfinite(filt.d_hat))):
+                raise DivergenceError(f"sample k={k} (t={t:.2f} s): the filter's estimate "
+                                      "became non-finite (the closed loop diverged)")
         if config.state_source == "true":
             x_hat = x.copy()
         if k == 0:

@@ -265,7 +265,9 @@ def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> di
                            config=lc, filter_settings=cfg.filter_settings, seed=cfg.seed,
                            reference=reference, controller=controller, geom=cfg.geom,
                            name=job.name)
-    except CraneError as exc:
+    except (CraneError, ValueError, ArithmeticError) as exc:
+        # A run that fails numerically (no Riccati solution, a diverged filter
+        # or plant) is a result to report, not a crash of the whole sim.
         rec["error"] = f"{type(exc).__name__}: {exc}"
         return rec
     rec.update(res.metrics)

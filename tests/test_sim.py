@@ -427,3 +427,27 @@ def test_paper_tables_copied_verbatim(name):
 
 def test_configerror_is_cranerror():
     assert issubclass(ConfigError, ValueError)
+
+
+def test_numerical_failure_inside_a_run_is_reported(tmp_path, capsys, monkeypatch):
+    """A run that dies numerically (here: a diverged filter) is listed as failed,
+    the other runs complete, and there is no traceback."""
+    from crane_ctrl.plant import DivergenceError
+
+    real = sim.run_scenario
+
+    def flaky(scenario, **kw):
+        if scenario.name == "s2_up":
+            raise DivergenceError("sample k=7 (t=0.07 s): the filter's estimate became "
+                                  "non-finite (the closed loop diverged)")
+        return real(scenario, **kw)
+
+    monkeypatch.setattr(sim, "run_scenario", flaky)
+    out = tmp_path / "div"
+    code = sim.main(["--scenario", "s1_right", "--scenario", "s2_up", "--duration", "0.3",
+                     "--out", str(out), "--no-plots", "--jobs", "1"])
+    assert code == 1
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    assert "DivergenceError" in runs["s2_up"]["error"]
+    assert "error" not in runs["s1_right"]
+    assert "Traceback" not in capsys.readouterr().err
