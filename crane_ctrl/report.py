@@ -193,10 +193,12 @@ def plot_states(run, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def plot_inputs_errors(run, path: Path, title: str) -> None:
-    """Figure 2 of a scenario: inputs u1, u2 (and feedforward); errors e1, e3, e5."""
+def plot_inputs_errors(run, path: Path, title: str, *, geom=None) -> None:
+    """Figure 2 of a scenario: inputs u1, u2 (and feedforward), the cable
+    tensions that produce them (with geom: limits T_min, T_max), errors e1, e3, e5."""
     plt = _plt()
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    n = 4 if geom is not None else 3
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.6 * n + 0.4), sharex=True)
     ax = axes[0]
     for j, c in ((0, "tab:blue"), (1, "tab:orange")):
         ax.plot(run.t, run.u[:, j], color=c, label=f"$u_{j + 1} = F_{j + 1}$")
@@ -204,18 +206,61 @@ def plot_inputs_errors(run, path: Path, title: str) -> None:
                 label=f"feedforward $u_{{ff,{j + 1}}}$")
     ax.set_ylabel("input force [N]")
     ax.legend(loc="best", fontsize=8)
+    if geom is not None:
+        from .cables import tensions
+
+        T1, T2 = tensions(run.x[:, 0], run.x[:, 2], run.u, geom)
+        ax = axes[1]
+        ax.plot(run.t, T1, label="$T_1$ (left cable)")
+        ax.plot(run.t, T2, label="$T_2$ (right cable)")
+        for lim, name in ((geom.T_min, "$T_{min}$ (slack)"), (geom.T_max, "$T_{max}$")):
+            if lim <= 1.2 * max(np.max(T1), np.max(T2)):
+                ax.axhline(lim, color="k", ls="--", lw=0.8, label=name)
+        ax.set_ylabel("cable tension [N]")
+        ax.legend(loc="best", fontsize=8)
     e = run.x - run.x_d
-    axes[1].plot(run.t, e[:, 0], label="$e_1 = x_R - x_{R,d}$")
-    axes[1].plot(run.t, e[:, 2], label="$e_3 = y_R - y_{R,d}$")
-    axes[1].set_ylabel("position error [m]")
-    axes[1].legend(loc="best", fontsize=8)
-    axes[2].plot(run.t, e[:, 4], color="tab:green", label=r"$e_5 = \theta - \theta_d$")
-    axes[2].set_ylabel("angle error [rad]")
-    axes[2].legend(loc="best", fontsize=8)
-    axes[2].set_xlabel("time t [s]")
+    axes[-2].plot(run.t, e[:, 0], label="$e_1 = x_R - x_{R,d}$")
+    axes[-2].plot(run.t, e[:, 2], label="$e_3 = y_R - y_{R,d}$")
+    axes[-2].set_ylabel("position error [m]")
+    axes[-2].legend(loc="best", fontsize=8)
+    axes[-1].plot(run.t, e[:, 4], color="tab:green", label=r"$e_5 = \theta - \theta_d$")
+    axes[-1].set_ylabel("angle error [rad]")
+    axes[-1].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("time t [s]")
     for a in axes:
         a.grid(alpha=0.3)
-    fig.suptitle(f"{title}\ncontrol inputs and tracking errors", fontsize=11)
+    fig.suptitle(f"{title}\ncontrol inputs, cable tensions and tracking errors", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def plot_workspace(params, geom, scenarios, path: Path) -> None:
+    """The static wrench-feasible workspace (gravity held with T_min <= T_i <=
+    T_max) with the winches and every scenario's start and target."""
+    from .cables import workspace_grid
+
+    plt = _plt()
+    xs = np.linspace(min(geom.x_a, geom.x_b) - 0.5, max(geom.x_a, geom.x_b) + 0.5, 161)
+    ys = np.linspace(-1.0, max(geom.y_a, geom.y_b) + 0.3, 141)
+    mask = workspace_grid(params, geom, xs, ys)
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    ax.contourf(xs, ys, mask.astype(float), levels=[0.5, 1.5], colors=["#d8ecd8"])
+    ax.contour(xs, ys, mask.astype(float), levels=[0.5], colors=["tab:green"], linewidths=1)
+    ax.plot([geom.x_a, geom.x_b], [geom.y_a, geom.y_b], "ks", label="winches")
+    for k, sc in enumerate(scenarios):
+        c = f"C{k % 10}"
+        ax.annotate("", xy=sc.target, xytext=sc.start,
+                    arrowprops=dict(arrowstyle="->", color=c, lw=1.2))
+        ax.plot(*sc.start, "o", color=c, ms=4)
+        ax.plot(*sc.target, "*", color=c, ms=9, label=sc.name)
+    ax.set_xlabel("cart position $x_R$ [m]")
+    ax.set_ylabel("cart position $y_R$ [m] (up)")
+    ax.set_title(f"static workspace (green): gravity held with {geom.T_min:g} N <= T_i <= "
+                 f"{geom.T_max:g} N", fontsize=10)
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left", fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

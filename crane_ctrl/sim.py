@@ -279,10 +279,12 @@ def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> di
     rec["csv"] = str(csv_path.relative_to(out))
     rec["figures"] = []
     if job.plots:
-        for suffix, fn in (("states", report.plot_states),
-                           ("inputs_errors", report.plot_inputs_errors)):
+        title = f"{job.name} ({job.scenario.description})"
+        for suffix, draw in (("states", lambda p: report.plot_states(res.run, p, title)),
+                             ("inputs_errors", lambda p: report.plot_inputs_errors(
+                                 res.run, p, title, geom=cfg.geom))):
             p = out / "fig" / f"{job.name}_{suffix}.png"
-            fn(res.run, p, f"{job.name} ({job.scenario.description})")
+            draw(p)
             rec["figures"].append(str(p.relative_to(out)))
     return report._jsonable(rec)
 
@@ -510,6 +512,9 @@ def _main(args) -> int:
                "runs": records, "tables": {k: {"title": t.title, "header": t.header,
                                                "rows": t.rows} for k, t in tables.items()}}
     report.write_json(results, out / "results.json")
+    if plots and cfg.geom is not None:
+        report.plot_workspace(cfg.params, cfg.geom, chosen, out / "fig" / "workspace.png")
+        ctx["workspace_figure"] = "fig/workspace.png"
     (out / "report.md").write_text(render_markdown(ctx, tables, timing, sections))
     print(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
           f"in {wall:.1f} s", file=sys.stderr)
@@ -791,6 +796,9 @@ def render_markdown(ctx, tables, timing, sections) -> str:
     figs = [r for r in (records[s.name] for s in ctx["chosen"]) if r.get("figures")]
     if figs:
         lines += ["## Figures", ""]
+        if ctx.get("workspace_figure"):
+            lines += ["### Cable workspace and scenario moves", "",
+                      f"![workspace]({ctx['workspace_figure']})", ""]
         for r in figs:
             lines += [f"### {r['name']}", ""] + [f"![{r['name']} {Path(f).stem}]({f})"
                                                  for f in r["figures"]] + [""]

@@ -69,7 +69,8 @@ def test_end_to_end_files(short_run):
     assert code == 0
     for rel in ("report.md", "results.json", "csv/s1_right.csv", "csv/s7_damp_swing.csv",
                 "fig/s1_right_states.png", "fig/s1_right_inputs_errors.png",
-                "fig/s7_damp_swing_states.png", "fig/s7_damp_swing_inputs_errors.png"):
+                "fig/s7_damp_swing_states.png", "fig/s7_damp_swing_inputs_errors.png",
+                "fig/workspace.png"):
         assert (out / rel).stat().st_size > 0, rel
     assert (out / "fig/s1_right_states.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = (out / "report.md").read_text()
