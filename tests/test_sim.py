@@ -19,7 +19,10 @@ import pytest
 from crane_ctrl import config, loop, report, scenarios, sim
 from crane_ctrl.errors import ConfigError, WorkspaceError
 
-PAPER = Path("/work/shared/paper.txt")
+# The paper lives in shared/ beside the checkout (the CI lays a copy there too).
+PAPER = next((p for p in (Path(__file__).resolve().parents[2] / "shared" / "paper.txt",
+                          Path("/work/shared/paper.txt")) if p.exists()),
+             Path("/work/shared/paper.txt"))
 
 
 def read_csv(path):
