@@ -175,11 +175,14 @@ static int lyap_sym(const double *Ac, const double *R, double *X, crane_hinf_wor
     return 0;
 }
 
-/* hinf.relative_residual: ||A'P + PA + Q - PSP||_F / (2||A'P|| + ||Q|| + ||PSP||). */
-static double rel_residual(const double *A, const double *Q, const double *S, const double *P,
-                           crane_hinf_work *w)
+/* The residual terms of P (symmetric, lower triangle read): w->T1 = S P,
+ * w->T2 = P S P, R = A'P + PA + Q - PSP (into R, full, symmetric) and the
+ * relative residual of hinf.relative_residual,
+ * ||R||_F / (2||A'P||_F + ||Q||_F + ||PSP||_F). */
+static double residual_terms(const double *A, const double *Q, const double *S,
+                             const double *P, double *R, crane_hinf_work *w)
 {
-    double AtP[36], res[36];
+    double AtP[36];
     int i, j, k;
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) {
@@ -192,13 +195,13 @@ static double rel_residual(const double *A, const double *Q, const double *S, co
     mul66(P, w->T1, w->T2); /* PSP */
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) {
-            res[i + N * j] = AtP[i + N * j] + AtP[j + N * i] + Q[i + N * j] - w->T2[i + N * j];
+            R[i + N * j] = AtP[i + N * j] + AtP[j + N * i] + Q[i + N * j] - w->T2[i + N * j];
         }
     }
     {
         double scale = 2.0 * frob(AtP, 36) + frob(Q, 36) + frob(w->T2, 36);
         if (scale < 2.2250738585072014e-308) scale = 2.2250738585072014e-308;
-        return frob(res, 36) / scale;
+        return frob(R, 36) / scale;
     }
 }
 
@@ -249,42 +252,67 @@ static void set_info(crane_hinf_info *info, const crane_hinf_work *w, double res
 }
 
 /* Newton-Kleinman from w->P on (w->A, w->B, w->S) and every check; the
- * solution is left in w->P and K in Kout[12] (local to the caller). */
+ * solution is left in w->P and K in Kout[12] (local to the caller).
+ *
+ * Correction form (same iterates as hinf.newton_kleinman up to rounding):
+ * with R(P) = A'P + PA + Q - PSP and Ac = A - SP, solve Ac'D + D Ac = -R(P)
+ * and set P <- P + D. The residual terms of every iterate are computed
+ * anyway (R is the right-hand side), so the iteration stops as soon as the
+ * relative residual is below NEWTON_STOP (or the step below tol, the old
+ * test): a warm start close to the solution costs one or two 21x21 solves
+ * instead of one more iteration only to measure a tiny step. */
+#define NEWTON_STOP 1e-13 /* fast.NEWTON_STOP: far below CRANE_RESIDUAL_TOL */
+
 static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
                                  crane_hinf_info *info, crane_hinf_work *w)
 {
     const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
     const double tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
-    double step = 0.0, residual, pmax, sigma;
-    int it, i, j, k, converged = 0;
+    double step = 0.0, residual, pmax, sigma, R[36];
+    int it = 0, i, j, k, converged = 0;
 
-    for (it = 1; it <= max_iter; ++it) {
-        mul66(w->S, w->P, w->T1); /* S P */
-        for (i = 0; i < 36; ++i) w->Ac[i] = w->A[i] - w->T1[i];
-        mul66(w->P, w->T1, w->T2); /* P S P */
-        for (i = 0; i < 36; ++i) w->T2[i] = -(t->Q[i] + w->T2[i]);
-        if (lyap_sym(w->Ac, w->T2, w->Pn, w)) {
+    /* P symmetric from its lower triangle (the iterates stay exactly symmetric) */
+    for (j = 0; j < N; ++j) {
+        for (i = j + 1; i < N; ++i) w->P[j + N * i] = w->P[i + N * j];
+    }
+    for (;;) {
+        residual = residual_terms(w->A, t->Q, w->S, w->P, R, w); /* T1 = SP, T2 = PSP */
+        if (!isfinite(residual)) {
+            set_info(info, w, residual, step, it, 1);
+            return CRANE_NOT_CONVERGED;
+        }
+        if (residual <= NEWTON_STOP) {
+            converged = 1;
+            break;
+        }
+        if (it > 0) {
+            pmax = max_abs(w->P, 36);
+            if (step <= tol * (pmax > 1.0 ? pmax : 1.0)) {
+                converged = 1;
+                break;
+            }
+        }
+        if (it == max_iter) break;
+        ++it;
+        for (i = 0; i < 36; ++i) {
+            w->Ac[i] = w->A[i] - w->T1[i];
+            w->T2[i] = -R[i];
+        }
+        if (lyap_sym(w->Ac, w->T2, w->Pn, w)) { /* Ac'D + D Ac = -R(P) */
             set_info(info, w, NAN, step, it, 5);
             return CRANE_NOT_CONVERGED;
         }
         step = 0.0;
         for (i = 0; i < 36; ++i) {
-            double d = fabs(w->Pn[i] - w->P[i]);
+            double d = fabs(w->Pn[i]);
             if (d > step || isnan(d)) step = d;
+            w->P[i] += w->Pn[i];
         }
-        memcpy(w->P, w->Pn, sizeof w->P);
         if (!all_finite(w->P, 36)) {
             set_info(info, w, NAN, step, it, 1);
             return CRANE_NOT_CONVERGED;
         }
-        pmax = max_abs(w->P, 36);
-        if (step <= tol * (pmax > 1.0 ? pmax : 1.0)) {
-            converged = 1;
-            break;
-        }
     }
-    if (it > max_iter) it = max_iter;
-    residual = rel_residual(w->A, t->Q, w->S, w->P, w);
     if (!converged && !(residual < CRANE_RESIDUAL_TOL)) {
         set_info(info, w, residual, step, it, 6);
         return CRANE_NOT_CONVERGED;
@@ -299,15 +327,24 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         return CRANE_NO_SOLUTION;
     }
     sigma = CRANE_HURWITZ_MARGIN * (frob(w->A, 36) > 1.0 ? frob(w->A, 36) : 1.0);
-    mul66(w->S, w->P, w->T1);
-    for (i = 0; i < 36; ++i) w->Ac[i] = w->A[i] - w->T1[i];
-    for (i = 0; i < N; ++i) w->Ac[i + N * i] += sigma;
-    for (i = 0; i < 36; ++i) w->T2[i] = 0.0;
-    for (i = 0; i < N; ++i) w->T2[i + N * i] = -1.0;
-    /* Lyapunov: Ac + sigma I Hurwitz <=> (.)'X + X(.) = -I has X > 0 */
-    if (lyap_sym(w->Ac, w->T2, w->Pn, w) || !is_pd(w->Pn)) {
-        set_info(info, w, residual, step, it, 4);
-        return CRANE_NO_SOLUTION;
+    /* Hurwitz certificate (as fast.FastRiccati.check): with Ac = A - SP and R the
+     * residual just computed, (Ac + sigma I)'P + P (Ac + sigma I) = -W with
+     * W = Q + PSP - R - 2 sigma P holds identically. P > 0 (Cholesky above) and
+     * W > 0 (Cholesky) give, by Lyapunov's theorem, Re eig(Ac) < -sigma: the
+     * same condition as the Lyapunov test below, decided without a 21x21
+     * solve. It is sufficient only; when W is not PD, the test below decides. */
+    for (i = 0; i < 36; ++i) w->Pn[i] = t->Q[i] + w->T2[i] - R[i] - 2.0 * sigma * w->P[i];
+    if (!is_pd(w->Pn)) {
+        mul66(w->S, w->P, w->T1);
+        for (i = 0; i < 36; ++i) w->Ac[i] = w->A[i] - w->T1[i];
+        for (i = 0; i < N; ++i) w->Ac[i + N * i] += sigma;
+        for (i = 0; i < 36; ++i) w->T2[i] = 0.0;
+        for (i = 0; i < N; ++i) w->T2[i + N * i] = -1.0;
+        /* Lyapunov: Ac + sigma I Hurwitz <=> (.)'X + X(.) = -I has X > 0 */
+        if (lyap_sym(w->Ac, w->T2, w->Pn, w) || !is_pd(w->Pn)) {
+            set_info(info, w, residual, step, it, 4);
+            return CRANE_NO_SOLUTION;
+        }
     }
     for (j = 0; j < N; ++j) { /* K = (1/r) B'P, Eq 48 */
         for (i = 0; i < CRANE_NU; ++i) {
