@@ -29,10 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from . import model
-from .errors import CraneError, RiccatiError
+from .errors import CraneError, FilterError, RiccatiError
 from .hinf import solve_hinf_are
+from .hkf import C_MEAS, FilterSettings
 from .loop import RICCATI_POLICIES, Tuning
-from .model import NU, NX, Params, as_vector, generated_dir
+from .model import NP, NU, NX, Params, as_vector, generated_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 CSRC = ROOT / "csrc"
@@ -44,6 +45,9 @@ STATUS_NAMES = {0: "ok", 1: "not converged", 2: "no solution", 3: "bad input"}
 FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
                  3: "residual too large", 4: "A - S P not Hurwitz",
                  5: "singular Lyapunov system", 6: "iteration cap"}
+HKF_OK, HKF_FILTER_CONDITION, HKF_NOT_PD, HKF_BAD_INPUT, HKF_DIVERGED = 0, 1, 2, 3, 4
+HKF_STATUS_NAMES = {0: "ok", 1: "filter condition", 2: "covariance not positive definite",
+                    3: "bad input", 4: "diverged"}
 CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-fPIC"]
 
 
@@ -67,14 +71,26 @@ class Info_C(ctypes.Structure):
                 ("iterations", ctypes.c_int), ("failed_check", ctypes.c_int)]
 
 
+class HKFSettings_C(ctypes.Structure):
+    """Mirror of crane_hkf_settings (csrc/crane_hkf.h)."""
+
+    _fields_ = [("p", ctypes.c_double * 4), ("W", ctypes.c_double * 36),
+                ("Q", ctypes.c_double * 36), ("R", ctypes.c_double * 9),
+                ("theta_bar", ctypes.c_double), ("Ts", ctypes.c_double),
+                ("substeps", ctypes.c_int), ("hold", ctypes.c_int)]
+
+
 def sources() -> list:
+    """C sources of the library: [crane_hinf.c, crane_hinf.h, crane_model.c, crane_model.h,
+    crane_hkf.c, crane_hkf.h]."""
     gen = generated_dir() / "c"
     return [CSRC / "crane_hinf.c", CSRC / "crane_hinf.h", gen / "crane_model.c",
-            gen / "crane_model.h"]
+            gen / "crane_model.h", CSRC / "crane_hkf.c", CSRC / "crane_hkf.h"]
 
 
 def build_library(out_dir=None, *, opt="-O2", force=False) -> Path:
-    """Compile csrc/crane_hinf.c + generated/c/crane_model.c into a shared library.
+    """Compile csrc/crane_hinf.c, csrc/crane_hkf.c + generated/c/crane_model.c into a
+    shared library.
 
     Rebuilds when the library is missing or older than any source (or ``force``).
     Returns the path. Raises CBackendError if gcc is missing or compilation fails.
@@ -91,7 +107,7 @@ def build_library(out_dir=None, *, opt="-O2", force=False) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     tmp = out_dir / f".{LIB_NAME}.{os.getpid()}.tmp"
     cmd = [cc, *CFLAGS, opt, "-shared", f"-I{CSRC}", f"-I{srcs[2].parent}",
-           str(srcs[0]), str(srcs[2]), "-o", str(tmp), "-lm"]
+           str(srcs[0]), str(srcs[4]), str(srcs[2]), "-o", str(tmp), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise CBackendError(f"building {lib} failed:\n{' '.join(cmd)}\n{proc.stderr}")
@@ -122,6 +138,16 @@ def load_library(path=None) -> ctypes.CDLL:
         lib.crane_hinf_linearize.restype = ctypes.c_int
         lib.crane_hinf_work_size.argtypes = []
         lib.crane_hinf_work_size.restype = ctypes.c_size_t
+        lib.crane_hkf_update.argtypes = [vp] * 6
+        lib.crane_hkf_update.restype = ctypes.c_int
+        lib.crane_hkf_predict.argtypes = [vp] * 5
+        lib.crane_hkf_predict.restype = ctypes.c_int
+        lib.crane_hkf_step.argtypes = [vp] * 8
+        lib.crane_hkf_step.restype = ctypes.c_int
+        lib.crane_hkf_expm.argtypes = [vp, ctypes.c_double, vp, vp]
+        lib.crane_hkf_expm.restype = ctypes.c_int
+        lib.crane_hkf_work_size.argtypes = []
+        lib.crane_hkf_work_size.restype = ctypes.c_size_t
         _LIB[key] = lib
         return lib
 
@@ -322,3 +348,204 @@ class CRiccati:
         s = self.lib.crane_hinf_cold_start(_ptr(A), _ptr(B), ctypes.byref(self._tun), _ptr(P),
                                            _ptr(K), ctypes.byref(self._info), self._work.ptr)
         return self._out(s, P, K)
+
+
+class HKFWorkspace:
+    """A caller-owned crane_hkf_work (one per filter)."""
+
+    def __init__(self, lib):
+        n = int(lib.crane_hkf_work_size())
+        self.buf = np.zeros((n + 7) // 8)
+        self.ptr = _ptr(self.buf)
+
+
+class CHKF:
+    """The H-infinity Kalman filter of ``hkf.HInfKalmanFilter`` with the C step
+    (csrc/crane_hkf.c: ``crane_hkf_update`` / ``crane_hkf_predict``).
+
+    Same constructor, methods and attributes as :class:`crane_ctrl.hkf.HInfKalmanFilter`
+    (``update(y, k) -> x_hat``, ``predict(u)``, ``x_hat``, ``P``, ``settings``,
+    ``fallback_steps``, ``R``, ``Q``), and the same :class:`~crane_ctrl.errors.FilterError`
+    at the same step. Equal to the Python filter to round-off (about 1e-13 relative
+    along a closed-loop run, tests/test_clib.py). The one difference: for
+    ``||A Ts||_1 > 2`` the C matrix exponential uses more squarings of the same Taylor
+    polynomial instead of SciPy's Pade(13) (agreement ~1e-13, see crane_hkf.h).
+
+    Parameters
+    ----------
+    params : Params or (4,) array_like
+        The filter's model parameters p = [M, m, L3, g].
+    x0_hat : (6,) array_like
+        Initial (prior) estimate xhat^-(0).
+    settings : FilterSettings, optional
+    Ts : float, default 0.01
+        Sampling period (s), > 0.
+    on_failure : {"raise", "hold"}, default "raise"
+    lib : optional path of a built shared library
+
+    Attributes
+    ----------
+    x_hat : (6,) ndarray;  P : (6, 6) ndarray;  fallback_steps : list of int;
+    status : last C status (int, see ``HKF_STATUS_NAMES``)
+    """
+
+    name = "hkf-c"
+
+    def __init__(self, params, x0_hat, settings: FilterSettings | None = None, Ts: float = 0.01,
+                 on_failure: str = "raise", *, lib=None):
+        if isinstance(params, Params):
+            p = np.asarray(params.vector(), dtype=float)
+        else:
+            p = np.asarray(as_vector(params, NP, "params"), dtype=float)
+            if np.any(p <= 0):
+                raise ValueError(f"params must be positive; got {p.tolist()}")
+        if settings is None:
+            settings = FilterSettings()
+        if not isinstance(settings, FilterSettings):
+            raise ValueError(f"settings must be a FilterSettings; got {type(settings).__name__}")
+        try:
+            Ts_f = float(Ts)
+        except (TypeError, ValueError):
+            raise ValueError(f"Ts must be a number; got {Ts!r}") from None
+        if not (np.isfinite(Ts_f) and Ts_f > 0):
+            raise ValueError(f"Ts must be finite and > 0; got {Ts!r}")
+        if on_failure not in ("raise", "hold"):
+            raise ValueError(f"on_failure must be 'raise' or 'hold'; got {on_failure!r}")
+        self.settings = settings
+        self.Ts = Ts_f
+        self.on_failure = on_failure
+        self.lib = load_library(lib)
+        self._Q = settings.process_covariance(Ts_f)
+        self._R = settings.measurement_covariance()
+        s = HKFSettings_C()
+        s.p[:] = p.tolist()
+        s.W[:] = np.asarray(settings.W, dtype=float).reshape(-1, order="F").tolist()
+        s.Q[:] = np.asarray(self._Q, dtype=float).reshape(-1, order="F").tolist()
+        s.R[:] = np.asarray(self._R, dtype=float).reshape(-1, order="F").tolist()
+        s.theta_bar, s.Ts = float(settings.theta_bar), Ts_f
+        s.substeps, s.hold = int(settings.substeps), int(on_failure == "hold")
+        self._s = s
+        self._work = HKFWorkspace(self.lib)
+        # state and I/O buffers (x_hat 6, P 36 column-major, y 3, u 2, fallback flag)
+        self._x = np.array(as_vector(x0_hat, NX, "x0_hat"), dtype=float)
+        self._P = np.asfortranarray(np.array(settings.P0, dtype=float))
+        self._y = np.zeros(3)
+        self._u = np.zeros(NU)
+        self._fb = ctypes.c_int(0)
+        self.fallback_steps: list[int] = []
+        self.status = None
+        sp, wp = ctypes.byref(self._s), self._work.ptr
+        self._upd_args = (sp, _ptr(self._y), _ptr(self._x), _ptr(self._P),
+                          ctypes.byref(self._fb), wp)
+        self._pred_args = (sp, _ptr(self._u), _ptr(self._x), _ptr(self._P), wp)
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        """Current estimate (6,) (a copy)."""
+        return self._x.copy()
+
+    @x_hat.setter
+    def x_hat(self, value):
+        self._x[:] = as_vector(value, NX, "x_hat")
+
+    @property
+    def P(self) -> np.ndarray:
+        """Current covariance (6, 6) (a copy)."""
+        return np.array(self._P)
+
+    @P.setter
+    def P(self, value):
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (NX, NX) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"P must be a finite (6, 6) array; got shape {arr.shape}")
+        self._P[:] = arr
+
+    @property
+    def R(self) -> np.ndarray:
+        return self._R.copy()
+
+    @property
+    def Q(self) -> np.ndarray:
+        return self._Q.copy()
+
+    def update(self, y, k: int) -> np.ndarray:
+        """Measurement update (Eq 70) in C; same contract as ``HInfKalmanFilter.update``.
+
+        Raises
+        ------
+        FilterError
+            ``P^-(k)`` not positive definite, or the condition of Eq 70 fails with
+            ``on_failure="raise"`` (``.step``, ``.theta_bar`` set).
+        ValueError
+            Non-finite or mis-shaped ``y`` (the C step returns BAD_INPUT; nothing changes).
+        """
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise ValueError(f"k must be an integer step index; got {k!r}")
+        k = int(k)
+        self._y[:] = as_vector(y, 3, "y")
+        status = self.lib.crane_hkf_update(*self._upd_args)
+        self.status = status
+        theta = self.settings.theta_bar
+        if status == HKF_OK:
+            if self._fb.value:
+                self.fallback_steps.append(k)
+            return self._x.copy()
+        if status == HKF_FILTER_CONDITION:
+            eig = self._condition_eig()
+            raise FilterError(
+                f"H-infinity filter condition failed at step {k}: "
+                f"P^-({k})^-1 - theta_bar W + C'R^-1 C is not positive definite for "
+                f"theta_bar = {theta} (smallest eigenvalue of the "
+                f"P^-({k})-scaled matrix {eig:.3g}); lower theta_bar or use "
+                f"on_failure='hold' [C status: {HKF_STATUS_NAMES[status]}]",
+                theta_bar=theta, step=k)
+        if status == HKF_NOT_PD:
+            raise FilterError(f"predicted covariance P^-({k}) is not positive definite "
+                              f"(theta_bar = {theta}) [C status: {HKF_STATUS_NAMES[status]}]",
+                              theta_bar=theta, step=k)
+        if status == HKF_BAD_INPUT:
+            raise ValueError(f"step {k}: the C filter rejected its input (y = "
+                             f"{self._y.tolist()}, x_hat = {self._x.tolist()})")
+        raise FilterError(f"step {k}: corrected estimate not finite "
+                          f"[C status: {HKF_STATUS_NAMES.get(status, status)}]",
+                          theta_bar=theta, step=k)
+
+    def _condition_eig(self) -> float:
+        """Smallest eigenvalue of I + L'(C'R^-1 C - theta_bar W)L (for the error message)."""
+        L = np.linalg.cholesky(self._P)
+        M = C_MEAS.T @ np.linalg.inv(self._R) @ C_MEAS - self.settings.theta_bar * self.settings.W
+        S = L.T @ M @ L
+        return float(np.linalg.eigvalsh(np.eye(NX) + 0.5 * (S + S.T))[0])
+
+    def predict(self, u) -> None:
+        """Time update (Eq 71, corrected) in C; same contract as ``HInfKalmanFilter.predict``.
+
+        Raises
+        ------
+        FilterError
+            The propagated estimate (or the Jacobian) is not finite; nothing changes.
+        ValueError
+            Non-finite or mis-shaped ``u``.
+        """
+        self._u[:] = as_vector(u, NU, "u")
+        status = self.lib.crane_hkf_predict(*self._pred_args)
+        self.status = status
+        if status == HKF_OK:
+            return
+        if status == HKF_BAD_INPUT:
+            raise ValueError(f"the C filter rejected its input (u = {self._u.tolist()}, "
+                             f"x_hat = {self._x.tolist()})")
+        raise FilterError(f"propagated estimate is not finite (from x_hat = "
+                          f"{self._x.tolist()}, u = {self._u.tolist()}) "
+                          f"[C status: {HKF_STATUS_NAMES.get(status, status)}]",
+                          theta_bar=self.settings.theta_bar)
+
+
+def c_expm(A, Ts: float, *, lib=None):
+    """``crane_hkf_expm(A, Ts)``: (status, A_d (6, 6) or None, squarings)."""
+    lib = load_library(lib)
+    A = np.asfortranarray(A, dtype=float)
+    Ad = np.zeros((NX, NX), order="F")
+    sq = ctypes.c_int(-1)
+    s = lib.crane_hkf_expm(_ptr(A), ctypes.c_double(Ts), _ptr(Ad), ctypes.byref(sq))
+    return s, (Ad if s == HKF_OK else None), sq.value

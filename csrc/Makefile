@@ -1,4 +1,4 @@
-# csrc/Makefile: the C control-step library (hand-written csrc/*.c plus the
+# csrc/Makefile: the C control-step and filter-step library (hand-written csrc/*.c plus the
 # generated model generated/c/crane_model.c), built into ../build/.
 #
 #   make -C csrc lib       build/libcranehinf.a and build/libcranehinf.so
@@ -15,8 +15,8 @@ WARN := -std=c99 -pedantic -Wall -Wextra -Werror
 CFLAGS_ALL := $(WARN) $(OPT) -fPIC -I. -I$(GEN) $(CFLAGS)
 LDLIBS := -lm
 
-HDRS := crane_hinf.h $(GEN)/crane_model.h
-OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_hinf.o
+HDRS := crane_hinf.h crane_hkf.h $(GEN)/crane_model.h
+OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_hinf.o $(BUILD)/crane_hkf.o
 
 .PHONY: lib example clean
 
@@ -29,6 +29,9 @@ $(BUILD)/crane_model.o: $(GEN)/crane_model.c $(GEN)/crane_model.h | $(BUILD)
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
 $(BUILD)/crane_hinf.o: crane_hinf.c $(HDRS) | $(BUILD)
+	$(CC) $(CFLAGS_ALL) -c $< -o $@
+
+$(BUILD)/crane_hkf.o: crane_hkf.c $(HDRS) | $(BUILD)
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
 $(BUILD)/libcranehinf.a: $(OBJS)

@@ -10,7 +10,9 @@ import scipy.linalg as sla
 from conftest import SEED, random_states
 
 from crane_ctrl import cbackend, model, scenarios
+from crane_ctrl.errors import FilterError
 from crane_ctrl.hinf import RiccatiError, check_solution, min_rho, riccati_S
+from crane_ctrl.hkf import FilterSettings, HInfKalmanFilter, measure
 from crane_ctrl.loop import HinfController, Tuning
 from crane_ctrl.model import Params
 from crane_ctrl.plant import Plant
@@ -23,7 +25,7 @@ pytestmark = [pytest.mark.needs_cc,
 
 ROOT = cbackend.ROOT
 GEN = model.generated_dir() / "c"
-SRCS = [ROOT / "csrc" / "crane_hinf.c", GEN / "crane_model.c"]
+SRCS = [ROOT / "csrc" / "crane_hinf.c", ROOT / "csrc" / "crane_hkf.c", GEN / "crane_model.c"]
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 REL_TOL = 1e-9
 
@@ -355,3 +357,213 @@ def test_riccati_S_convention_used_by_c(lib):
     res = A.T @ P + P @ A + tun.Q - P @ S @ P
     assert np.abs(res).max() < 1e-8 * np.abs(P).max() * max(1, np.abs(A).max())
     np.testing.assert_allclose(K, B.T @ P / tun.r, rtol=1e-14, atol=0)
+
+
+# -- the filter step (csrc/crane_hkf.c, cbackend.CHKF) ---------------------------------
+
+
+def noisy_closed_loop(n=1000, seed=SEED, settings=None):
+    """Closed loop on the Python filter's estimate from noisy measurements (s1_right,
+    C controller); returns the measurements y (n, 3), inputs u (n, 2) and, per sample,
+    the Python filter's corrected x_hat, posterior P, predicted x_hat and P."""
+    params = Params()
+    settings = settings or FilterSettings()
+    scenario = scenarios.get(["s1_right"])[0]
+    rng = np.random.default_rng(seed)
+    x = scenario.x0()
+    x0_hat = x.copy()
+    x0_hat[[1, 3, 5]] = 0.0
+    filt = HInfKalmanFilter(params, x0_hat, settings=settings)
+    ctrl = cbackend.CHinfController(params, Tuning(), lib=LIBPATH[0])
+    plant = Plant(params, Ts=0.01, substeps=10)
+    ref = Setpoint(*scenario.target, params)
+    u_prev = model.holding_input(x, params)
+    rec = {key: [] for key in ("y", "u", "x_post", "P_post", "x_pred", "P_pred")}
+    for k in range(n):
+        y = measure(x, rng, settings.meas_noise_std)
+        x_hat = filt.update(y, k)
+        rec["x_post"].append(x_hat)
+        rec["P_post"].append(filt.P.copy())
+        x_d, u_ff = ref.at(0.01 * k)
+        u = ctrl.step(x_hat, u_prev, x_d, u_ff, k, 0.01 * k)
+        x = plant.step(x, u)
+        filt.predict(u)
+        rec["x_pred"].append(filt.x_hat.copy())
+        rec["P_pred"].append(filt.P.copy())
+        rec["y"].append(y)
+        rec["u"].append(u)
+        u_prev = u
+    return {key: np.array(v) for key, v in rec.items()}, x0_hat
+
+
+def rel_rows(a, b):
+    """Per-sample max |a - b| / max |b| (arrays of shape (n, ...))."""
+    n = a.shape[0]
+    a, b = a.reshape(n, -1), b.reshape(n, -1)
+    return np.abs(a - b).max(axis=1) / np.maximum(np.abs(b).max(axis=1), 1e-300)
+
+
+def test_chkf_equals_python_filter_along_noisy_closed_loop(lib):
+    rec, x0_hat = noisy_closed_loop()
+    c = cbackend.CHKF(Params(), x0_hat, lib=LIBPATH[0])
+    out = {key: [] for key in ("x_post", "P_post", "x_pred", "P_pred")}
+    for k, (y, u) in enumerate(zip(rec["y"], rec["u"])):
+        out["x_post"].append(c.update(y, k))
+        out["P_post"].append(c.P)
+        c.predict(u)
+        out["x_pred"].append(c.x_hat)
+        out["P_pred"].append(c.P)
+    for key, val in out.items():
+        err = rel_rows(np.array(val), rec[key])
+        assert err.max() < REL_TOL, f"{key}: max relative difference {err.max():.3g} " \
+                                    f"at k={err.argmax()}"
+    # the run moved: the loop is not trivially at rest (filter and plant exercised)
+    assert np.ptp(rec["x_post"][:, 0]) > 0.4 and np.abs(rec["x_post"][:, 5]).max() > 0.05
+    assert c.fallback_steps == []
+
+
+def hkf_settings_c(filt_settings, params, Ts=0.01, hold=0):
+    s = cbackend.HKFSettings_C()
+    s.p[:] = params.vector().tolist()
+    s.W[:] = np.asarray(filt_settings.W).reshape(-1, order="F").tolist()
+    s.Q[:] = filt_settings.process_covariance(Ts).reshape(-1, order="F").tolist()
+    s.R[:] = filt_settings.measurement_covariance().reshape(-1, order="F").tolist()
+    s.theta_bar, s.Ts, s.substeps, s.hold = filt_settings.theta_bar, Ts, \
+        filt_settings.substeps, hold
+    return s
+
+
+def test_c_step_equals_update_then_predict(lib):
+    """crane_hkf_step == crane_hkf_update + crane_hkf_predict, bit for bit."""
+    rng = np.random.default_rng(SEED)
+    params = Params()
+    s = hkf_settings_c(FilterSettings(), params)
+    w1, w2 = cbackend.HKFWorkspace(lib), cbackend.HKFWorkspace(lib)
+    x1 = np.array([0.1, 0.0, 1.0, 0.0, 0.05, 0.0])
+    x2 = x1.copy()
+    P1 = np.asfortranarray(FilterSettings().P0.copy())
+    P2 = P1.copy(order="F")
+    xpost = np.zeros(6)
+    fb = ctypes.c_int(7)
+    p = cbackend._ptr
+    for _ in range(50):
+        y = x1[[0, 2, 4]] + 1e-3 * rng.standard_normal(3)
+        u = np.array([0.0, 20.0]) + rng.normal(0, 1, 2)
+        assert lib.crane_hkf_update(ctypes.byref(s), p(y), p(x1), p(P1), ctypes.byref(fb),
+                                    w1.ptr) == 0
+        xc = x1.copy()
+        assert lib.crane_hkf_predict(ctypes.byref(s), p(u), p(x1), p(P1), w1.ptr) == 0
+        assert lib.crane_hkf_step(ctypes.byref(s), p(y), p(u), p(x2), p(P2), p(xpost),
+                                  ctypes.byref(fb), w2.ptr) == 0
+        assert fb.value == 0
+        assert np.array_equal(xpost, xc) and np.array_equal(x1, x2) and np.array_equal(P1, P2)
+
+
+def test_theta_bar_too_large_same_step_and_error(lib):
+    """A theta_bar above the steady-state limit (~700-800, hkf.py docstring) fails at
+    the same step in C and Python, with the same FilterError; under "hold" both fall
+    back at the same steps and stay equal."""
+    settings = FilterSettings(theta_bar=3000.0, P0=np.diag([1e-6, 1e-4] * 3))
+    params = Params()
+    rng = np.random.default_rng(SEED)
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    u = model.holding_input(x0, params)
+    ys = x0[[0, 2, 4]] + 1e-3 * rng.standard_normal((200, 3))
+    errors = []
+    for cls in (HInfKalmanFilter, cbackend.CHKF):
+        kw = {"lib": LIBPATH[0]} if cls is cbackend.CHKF else {}
+        f = cls(params, x0, settings=settings, **kw)
+        with pytest.raises(FilterError) as info:
+            for k, y in enumerate(ys):
+                f.update(y, k)
+                f.predict(u)
+        errors.append(info.value)
+    py, c = errors
+    assert py.step == c.step and py.theta_bar == c.theta_bar == 3000.0
+    assert "condition failed" in str(c) and "condition failed" in str(py)
+    # the step where it fails: the margin is still positive one step earlier
+    assert c.step >= 1
+    # hold: same fallback steps, same estimates
+    fp = HInfKalmanFilter(params, x0, settings=settings, on_failure="hold")
+    fc = cbackend.CHKF(params, x0, settings=settings, on_failure="hold", lib=LIBPATH[0])
+    for k, y in enumerate(ys):
+        a, b = fp.update(y, k), fc.update(y, k)
+        assert rel_err(b, a) < REL_TOL
+        fp.predict(u)
+        fc.predict(u)
+        assert rel_err(fc.P, fp.P) < REL_TOL
+    assert fp.fallback_steps == fc.fallback_steps and len(fc.fallback_steps) > 0
+    assert fc.fallback_steps[0] == c.step
+
+
+@pytest.mark.parametrize("which", ["y", "u", "x_hat", "P", "theta_bar", "Q"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_hkf_non_finite_input_bad_input_outputs_untouched(lib, which, bad):
+    params = Params()
+    s = hkf_settings_c(FilterSettings(), params)
+    y = np.array([0.01, 1.0, 0.0])
+    u = np.array([0.0, 20.0])
+    x = np.array([0.0, 0.1, 1.0, 0.0, 0.0, 0.2])
+    P = np.asfortranarray(FilterSettings().P0.copy())
+    if which == "y":
+        y[1] = bad
+    elif which == "u":
+        u[0] = bad
+    elif which == "x_hat":
+        x[3] = bad
+    elif which == "P":
+        P[2, 2] = bad
+    elif which == "theta_bar":
+        s.theta_bar = bad
+    else:
+        s.Q[7] = bad
+    x0, P0 = x.copy(), P.copy()
+    xpost = np.full(6, 123.0)
+    fb = ctypes.c_int(0)
+    work = cbackend.HKFWorkspace(lib)
+    p = cbackend._ptr
+    calls = [lambda: lib.crane_hkf_step(ctypes.byref(s), p(y), p(u), p(x), p(P), p(xpost),
+                                        ctypes.byref(fb), work.ptr)]
+    if which != "u":
+        calls.append(lambda: lib.crane_hkf_update(ctypes.byref(s), p(y), p(x), p(P),
+                                                  ctypes.byref(fb), work.ptr))
+    if which != "y":
+        calls.append(lambda: lib.crane_hkf_predict(ctypes.byref(s), p(u), p(x), p(P),
+                                                   work.ptr))
+    for call in calls:
+        assert call() == cbackend.HKF_BAD_INPUT
+        np.testing.assert_array_equal(x, x0)
+        np.testing.assert_array_equal(P, P0)
+        assert np.all(xpost == 123.0)
+
+
+def test_hkf_not_pd_prior_and_python_errors(lib):
+    params = Params()
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    c = cbackend.CHKF(params, x0, lib=LIBPATH[0])
+    c.P = np.diag([1e-2, 1e-2, -1e-3, 1e-2, 1e-2, 1e-2])  # indefinite prior
+    x_before = c.x_hat
+    with pytest.raises(FilterError, match="not positive definite") as info:
+        c.update([0.0, 1.0, 0.0], 5)
+    assert info.value.step == 5 and c.status == cbackend.HKF_NOT_PD
+    np.testing.assert_array_equal(c.x_hat, x_before)
+    with pytest.raises(ValueError, match="y must be finite"):
+        c.update([np.nan, 1.0, 0.0], 0)
+    with pytest.raises(ValueError, match="u must have shape"):
+        c.predict([1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="on_failure"):
+        cbackend.CHKF(params, x0, on_failure="ignore", lib=LIBPATH[0])
+
+
+@pytest.mark.parametrize("scale", [0.3, 1.0, 3.0, 30.0, 300.0])
+def test_c_expm_matches_scipy(lib, scale):
+    """Taylor 10 + 4 squarings up to ||A Ts||_1 = 2 (hkf.py), more squarings beyond."""
+    rng = np.random.default_rng(SEED)
+    for _ in range(20):
+        A = rng.standard_normal((6, 6))
+        A *= scale / np.abs(A).sum(axis=0).max()  # ||A Ts||_1 = scale with Ts = 1
+        status, Ad, sq = cbackend.c_expm(A, 1.0, lib=LIBPATH[0])
+        assert status == cbackend.HKF_OK
+        ref = sla.expm(A)
+        assert rel_err(Ad, ref) < 1e-12 * max(1.0, scale)
+        assert sq == (4 if scale <= 2 else 4 + int(np.ceil(np.log2(scale / 2))))
