@@ -10,7 +10,18 @@
  * Prints t, x (6), u (2) every 0.1 s, then the mean wall time of one
  * crane_hinf_step measured with clock_gettime(CLOCK_MONOTONIC).
  *
- * Build and run: make c-example (or make -C csrc example).
+ * With the argument --filter the controller runs on the estimate of the
+ * H-infinity Kalman filter (crane_hkf.h, default settings of
+ * crane_ctrl/hkf.py FilterSettings: theta_bar = 0.5, W = I, white-acceleration
+ * Q with q = 1e-2, R = diag(1e-6), P0 = diag(0.1^2, 0.5^2, ...), 4 RK4
+ * substeps) from measurements y = [x_R, y_R, theta] + N(0, (1e-3)^2)
+ * (a seeded xorshift64* generator with Box-Muller, local state), as
+ * run_loop(state_source="estimate", offset_free=False). It also prints the
+ * per-state estimation RMSE and the mean time per filter sample
+ * (crane_hkf_update + crane_hkf_predict).
+ *
+ * Build and run: make c-example (or make -C csrc example); then
+ * build/closed_loop --filter.
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
@@ -19,6 +30,7 @@
 #include <time.h>
 
 #include "crane_hinf.h"
+#include "crane_hkf.h"
 #include "crane_model.h"
 
 #define TS 0.01
@@ -44,6 +56,50 @@ static int plant_sample(double x[6], const double u[2], const double p[4])
     return 0;
 }
 
+/* xorshift64* uniform in (0, 1), state owned by the caller */
+static double uniform01(unsigned long long *state)
+{
+    unsigned long long z;
+    *state ^= *state >> 12;
+    *state ^= *state << 25;
+    *state ^= *state >> 27;
+    z = *state * 2685821657736338717ULL;
+    return ((double)(z >> 11) + 0.5) / 9007199254740992.0; /* 2^53 */
+}
+
+static double gauss(unsigned long long *state)
+{
+    const double two_pi = 6.283185307179586;
+    double a = uniform01(state), b = uniform01(state);
+    return sqrt(-2.0 * log(a)) * cos(two_pi * b);
+}
+
+/* The defaults of crane_ctrl/hkf.py FilterSettings for the nominal crane. */
+static void filter_defaults(crane_hkf_settings *fs, double P0[36], const double p[4])
+{
+    const double q = 1e-2, std = 1e-3;
+    const double p0d[6] = {0.01, 0.25, 0.01, 0.25, 0.01, 0.25};
+    int i;
+    memset(fs, 0, sizeof *fs);
+    memset(P0, 0, 36 * sizeof(double));
+    memcpy(fs->p, p, sizeof fs->p);
+    for (i = 0; i < 6; ++i) {
+        fs->W[i + 6 * i] = 1.0;
+        P0[i + 6 * i] = p0d[i];
+    }
+    for (i = 0; i < 3; ++i) { /* q [[Ts^3/3, Ts^2/2], [Ts^2/2, Ts]] per (pos, vel) pair */
+        int a = 2 * i, b = 2 * i + 1;
+        fs->Q[a + 6 * a] = q * TS * TS * TS / 3.0;
+        fs->Q[a + 6 * b] = fs->Q[b + 6 * a] = q * TS * TS / 2.0;
+        fs->Q[b + 6 * b] = q * TS;
+        fs->R[i + 3 * i] = std * std;
+    }
+    fs->theta_bar = 0.5;
+    fs->Ts = TS;
+    fs->substeps = 4;
+    fs->hold = 0;
+}
+
 static double now_s(void)
 {
     struct timespec ts;
@@ -51,7 +107,7 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-int main(void)
+int main(int argc, char **argv)
 {
     static const double qd[6] = {20.0, 1.0, 20.0, 1.0, 5.0, 0.5};
     const double p[4] = {1.0, 1.0, 0.5, 10.0}; /* M, m, L3, g */
@@ -64,6 +120,13 @@ int main(void)
     crane_status st;
     double t_total = 0.0, err = 0.0;
     int k, i, n_samples = (int)(DURATION / TS + 0.5), counts[4] = {0, 0, 0, 0};
+    int use_filter = (argc > 1 && strcmp(argv[1], "--filter") == 0);
+    crane_hkf_settings fs;
+    crane_hkf_work fwork;
+    crane_hkf_status fst;
+    double x_hat[6], Pf[36], y[3], sq_err[6] = {0, 0, 0, 0, 0, 0}, t_filter = 0.0;
+    unsigned long long seed = 20261213ULL;
+    int fallback = 0, n_fallback = 0;
 
     memset(&tun, 0, sizeof tun);
     for (i = 0; i < 6; ++i) {
@@ -80,6 +143,10 @@ int main(void)
     u_ff[1] = (p[0] + p[1]) * p[3]; /* holding input at rest */
     memcpy(u_prev, u_ff, sizeof u_ff);
 
+    filter_defaults(&fs, Pf, p);
+    memcpy(x_hat, x, sizeof x_hat);
+    x_hat[1] = x_hat[3] = x_hat[5] = 0.0; /* velocities are not measured */
+
     /* cold start at the initial operating point, in C */
     st = crane_hinf_linearize(x, u_prev, p, A, B);
     if (st == CRANE_OK) st = crane_hinf_cold_start(A, B, &tun, P, K, &info, &work);
@@ -88,11 +155,31 @@ int main(void)
         return 1;
     }
 
-    printf("# scenario s1_right, Ts = %g s, %d RK4 substeps\n", TS, SUBSTEPS);
+    printf("# scenario s1_right, Ts = %g s, %d RK4 substeps, %s\n", TS, SUBSTEPS,
+           use_filter ? "feedback on the H-inf Kalman filter estimate (noise 1e-3)"
+                      : "true state feedback");
     printf("# t x_R xdot_R y_R ydot_R theta thetadot F1 F2\n");
     for (k = 0; k < n_samples; ++k) {
-        double tic = now_s();
-        st = crane_hinf_step(x, u_prev, x_d, u_ff, p, &tun, P, u, K, P, &info, &work);
+        const double *xfb = x;
+        double tic;
+        if (use_filter) {
+            y[0] = x[0] + 1e-3 * gauss(&seed);
+            y[1] = x[2] + 1e-3 * gauss(&seed);
+            y[2] = x[4] + 1e-3 * gauss(&seed);
+            tic = now_s();
+            fst = crane_hkf_update(&fs, y, x_hat, Pf, &fallback, &fwork);
+            t_filter += now_s() - tic;
+            if (fst != CRANE_HKF_OK) {
+                fprintf(stderr, "filter update failed at k=%d: %s\n", k,
+                        crane_hkf_status_name(fst));
+                return 1;
+            }
+            n_fallback += fallback;
+            for (i = 0; i < 6; ++i) sq_err[i] += (x_hat[i] - x[i]) * (x_hat[i] - x[i]);
+            xfb = x_hat;
+        }
+        tic = now_s();
+        st = crane_hinf_step(xfb, u_prev, x_d, u_ff, p, &tun, P, u, K, P, &info, &work);
         t_total += now_s() - tic;
         counts[st]++;
         if (st != CRANE_OK) {
@@ -108,6 +195,16 @@ int main(void)
             fprintf(stderr, "plant integration failed at k=%d\n", k);
             return 1;
         }
+        if (use_filter) {
+            tic = now_s();
+            fst = crane_hkf_predict(&fs, u, x_hat, Pf, &fwork);
+            t_filter += now_s() - tic;
+            if (fst != CRANE_HKF_OK) {
+                fprintf(stderr, "filter predict failed at k=%d: %s\n", k,
+                        crane_hkf_status_name(fst));
+                return 1;
+            }
+        }
         memcpy(u_prev, u, sizeof u);
     }
     for (i = 0; i < 6; ++i) {
@@ -119,5 +216,12 @@ int main(void)
            counts[0], counts[1], counts[2], counts[3]);
     printf("# mean time per control step (crane_hinf_step, clock_gettime): %.3f us over %d "
            "steps\n", 1e6 * t_total / n_samples, n_samples);
+    if (use_filter) {
+        printf("# estimation RMSE (x_R, xdot_R, y_R, ydot_R, theta, thetadot):");
+        for (i = 0; i < 6; ++i) printf(" %.3e", sqrt(sq_err[i] / n_samples));
+        printf("\n# filter fallbacks %d\n", n_fallback);
+        printf("# mean time per filter sample (crane_hkf_update + crane_hkf_predict): "
+               "%.3f us over %d samples\n", 1e6 * t_filter / n_samples, n_samples);
+    }
     return (counts[0] == n_samples) ? 0 : 2;
 }

@@ -567,3 +567,26 @@ def test_c_expm_matches_scipy(lib, scale):
         ref = sla.expm(A)
         assert rel_err(Ad, ref) < 1e-12 * max(1.0, scale)
         assert sq == (4 if scale <= 2 else 4 + int(np.ceil(np.log2(scale / 2))))
+
+
+def test_example_with_filter_under_valgrind(tmp_path):
+    """examples/closed_loop.c --filter: the loop on crane_hkf's estimate from noisy
+    measurements, memory-checked; the cart settles at its setpoint within the noise."""
+    if shutil.which("valgrind") is None:
+        pytest.skip("valgrind not installed: memory check of the C example skipped")
+    exe = tmp_path / "closed_loop"
+    proc = subprocess.run(["gcc", *STRICT, "-O1", "-g", f"-I{ROOT / 'csrc'}", f"-I{GEN}",
+                           str(ROOT / "examples" / "closed_loop.c"), *map(str, SRCS), "-lm",
+                           "-o", str(exe)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    run = subprocess.run(["valgrind", "--error-exitcode=1", "--leak-check=full", "-q",
+                          str(exe), "--filter"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "ok 1000" in run.stdout and "filter fallbacks 0" in run.stdout
+    lines = [ln for ln in run.stdout.splitlines() if not ln.startswith("#")]
+    final = np.array(lines[-1].split(), dtype=float)
+    assert abs(final[1] - 0.5) < 5e-3 and abs(final[3] - 1.0) < 5e-3
+    rmse_line = next(ln for ln in run.stdout.splitlines() if "estimation RMSE" in ln)
+    rmse = np.array(rmse_line.split(":")[1].split(), dtype=float)
+    # positions measured with 1e-3 noise: the estimate is better than the raw measurement
+    assert np.all(rmse[[0, 2, 4]] < 1e-3) and np.all(rmse[[1, 3, 5]] < 0.05)
