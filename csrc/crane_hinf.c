@@ -129,6 +129,60 @@ static void lu_solve(const double *M, int n, const int *piv, double *b)
     }
 }
 
+/* lu_factor / lu_solve for the 21x21 Lyapunov system with the size known at
+ * compile time (unrolled / vectorised inner loops); same arithmetic. */
+static int lu_factor_ns(double *M, int *piv)
+{
+    int i, j, k;
+    for (k = 0; k < NS; ++k) {
+        int p = k;
+        double best = fabs(M[k + NS * k]), inv;
+        for (i = k + 1; i < NS; ++i) {
+            double a = fabs(M[i + NS * k]);
+            if (a > best) { best = a; p = i; }
+        }
+        piv[k] = p;
+        if (!(best > 0.0) || !isfinite(best)) return 1;
+        if (p != k) {
+            for (j = 0; j < NS; ++j) {
+                double t = M[k + NS * j];
+                M[k + NS * j] = M[p + NS * j];
+                M[p + NS * j] = t;
+            }
+        }
+        inv = M[k + NS * k];
+        for (i = k + 1; i < NS; ++i) M[i + NS * k] /= inv;
+        for (j = k + 1; j < NS; ++j) {
+            const double mkj = M[k + NS * j];
+            double *col = M + NS * j;
+            const double *lk = M + NS * k;
+            for (i = k + 1; i < NS; ++i) col[i] -= lk[i] * mkj;
+        }
+    }
+    return 0;
+}
+
+static void lu_solve_ns(const double *M, const int *piv, double *b)
+{
+    int i, k;
+    for (k = 0; k < NS; ++k) {
+        if (piv[k] != k) {
+            double t = b[k];
+            b[k] = b[piv[k]];
+            b[piv[k]] = t;
+        }
+    }
+    for (k = 0; k < NS; ++k) {
+        const double bk = b[k];
+        for (i = k + 1; i < NS; ++i) b[i] -= M[i + NS * k] * bk;
+    }
+    for (k = NS - 1; k >= 0; --k) {
+        double bk = b[k] / M[k + NS * k];
+        b[k] = bk;
+        for (i = 0; i < k; ++i) b[i] -= M[i + NS * k] * bk;
+    }
+}
+
 /* Cholesky test of a symmetric 6x6 (lower triangle read). 1 if PD. */
 static int is_pd(const double *P)
 {
@@ -149,9 +203,10 @@ static int is_pd(const double *P)
     return 1;
 }
 
-/* Solve Ac'X + X Ac = R (R symmetric) for symmetric X, as the 21x21 system
- * E (I kron Ac' + Ac' kron I) D p = E vec(R). Returns 0, or 1 if singular. */
-static int lyap_sym(const double *Ac, const double *R, double *X, crane_hinf_work *w)
+/* Build E (I kron Ac' + Ac' kron I) D, the matrix of X -> Ac'X + X Ac on the
+ * 21 lower-triangle unknowns of symmetric X, into w->M and LU-factor it.
+ * Returns 0, or 1 if singular. */
+static int lyap_factor(const double *Ac, crane_hinf_work *w)
 {
     double *M = w->M;
     int i, j, k, c;
@@ -164,15 +219,55 @@ static int lyap_sym(const double *Ac, const double *R, double *X, crane_hinf_wor
                 M[c + NS * SIDX[k + N * j]] += Ac[k + N * i];
                 M[c + NS * SIDX[i + N * k]] += Ac[k + N * j];
             }
-            w->rhs[c] = R[i + N * j];
         }
     }
-    if (lu_factor(M, NS, w->piv)) return 1;
-    lu_solve(M, NS, w->piv, w->rhs);
+    return lu_factor_ns(M, w->piv);
+}
+
+/* X (symmetric, full) from the factored operator in w->M and R (lower triangle read). */
+static void lyap_solve(const double *R, double *X, crane_hinf_work *w)
+{
+    int i, j;
+    for (j = 0; j < N; ++j) {
+        for (i = j; i < N; ++i) w->rhs[SIDX[i + N * j]] = R[i + N * j];
+    }
+    lu_solve_ns(w->M, w->piv, w->rhs);
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) X[i + N * j] = w->rhs[SIDX[i + N * j]];
     }
+}
+
+/* Solve Ac'X + X Ac = R (R symmetric) for symmetric X, as the 21x21 system
+ * E (I kron Ac' + Ac' kron I) D p = E vec(R). Returns 0, or 1 if singular. */
+static int lyap_sym(const double *Ac, const double *R, double *X, crane_hinf_work *w)
+{
+    if (lyap_factor(Ac, w)) return 1;
+    lyap_solve(R, X, w);
     return 0;
+}
+
+/* Reuse of the last Newton operator across calls (chord steps, see riccati_core).
+ * w->Z[0] holds CHORD_TAG while w->M / w->piv hold the LU of a Newton-Kleinman
+ * operator (set by riccati_core, cleared by everything else that writes M or Z).
+ * Correctness never depends on it: a chord step is only a cheaper way to
+ * propose the next iterate, which is tested like any other; a stale or
+ * garbage operator (uninitialised work) only costs an iteration. The pivot
+ * indices are range-checked before use so that garbage cannot index out of
+ * bounds. */
+#define CHORD_TAG 1.2345678901234567e+300
+#ifndef CHORD_RATE
+#define CHORD_RATE 1e-3 /* slower chord contraction than this: refactor next step */
+#endif
+#define CHORD_UNDO 0.5  /* a chord step that does not halve the residual is undone */
+
+static int chord_ready(const crane_hinf_work *w)
+{
+    int k;
+    if (!(w->Z[0] == CHORD_TAG)) return 0;
+    for (k = 0; k < NS; ++k) {
+        if (w->piv[k] < k || w->piv[k] >= NS) return 0;
+    }
+    return 1;
 }
 
 /* The residual terms of P (symmetric, lower triangle read): w->T1 = S P,
@@ -268,8 +363,8 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
 {
     const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
     const double tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
-    double step = 0.0, residual, pmax, sigma, R[36];
-    int it = 0, i, j, k, converged = 0;
+    double step = 0.0, residual, res_prev = 0.0, pmax, sigma, R[36];
+    int it = 0, i, j, k, converged = 0, chord = chord_ready(w), last_chord = 0;
 
     /* P symmetric from its lower triangle (the iterates stay exactly symmetric) */
     for (j = 0; j < N; ++j) {
@@ -277,6 +372,16 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
     }
     for (;;) {
         residual = residual_terms(w->A, t->Q, w->S, w->P, R, w); /* T1 = SP, T2 = PSP */
+        if (last_chord && !(residual <= CHORD_UNDO * res_prev)) {
+            /* the chord step did not contract: undo it, continue with Newton */
+            for (i = 0; i < 36; ++i) w->P[i] -= w->Pn[i];
+            residual = residual_terms(w->A, t->Q, w->S, w->P, R, w);
+            chord = 0;
+            step = HUGE_VAL; /* no step was taken: not a convergence test */
+        } else if (last_chord && !(residual <= CHORD_RATE * res_prev)) {
+            chord = 0; /* slow contraction: the operator is stale, refactor */
+        }
+        last_chord = 0;
         if (!isfinite(residual)) {
             set_info(info, w, residual, step, it, 1);
             return CRANE_NOT_CONVERGED;
@@ -298,10 +403,21 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
             w->Ac[i] = w->A[i] - w->T1[i];
             w->T2[i] = -R[i];
         }
-        if (lyap_sym(w->Ac, w->T2, w->Pn, w)) { /* Ac'D + D Ac = -R(P) */
-            set_info(info, w, NAN, step, it, 5);
-            return CRANE_NOT_CONVERGED;
+        /* Ac'D + D Ac = -R(P): Newton (operator of this iterate), or a chord step
+         * with the last factored operator (a previous iterate or sample) */
+        if (chord) {
+            last_chord = 1;
+            res_prev = residual;
+        } else {
+            if (lyap_factor(w->Ac, w)) {
+                w->Z[0] = 0.0;
+                set_info(info, w, NAN, step, it, 5);
+                return CRANE_NOT_CONVERGED;
+            }
+            w->Z[0] = CHORD_TAG;
+            chord = 1; /* the next steps reuse this operator while it contracts */
         }
+        lyap_solve(w->T2, w->Pn, w);
         step = 0.0;
         for (i = 0; i < 36; ++i) {
             double d = fabs(w->Pn[i]);
@@ -341,6 +457,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         for (i = 0; i < 36; ++i) w->T2[i] = 0.0;
         for (i = 0; i < N; ++i) w->T2[i + N * i] = -1.0;
         /* Lyapunov: Ac + sigma I Hurwitz <=> (.)'X + X(.) = -I has X > 0 */
+        w->Z[0] = 0.0; /* M no longer holds a Newton operator */
         if (lyap_sym(w->Ac, w->T2, w->Pn, w) || !is_pd(w->Pn)) {
             set_info(info, w, residual, step, it, 4);
             return CRANE_NO_SOLUTION;
@@ -552,7 +669,8 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
         set_info(info, work, NAN, NAN, it, 1);
         return CRANE_NO_SOLUTION;
     }
-    /* Newton polish + checks */
+    /* Newton polish + checks (Z and M no longer hold a Newton operator) */
+    work->Z[0] = 0.0;
     s = riccati_core(tuning, Kl, info, work);
     if (s != CRANE_OK) return s == CRANE_NOT_CONVERGED ? CRANE_NO_SOLUTION : s;
     memcpy(P, work->P, sizeof work->P);
