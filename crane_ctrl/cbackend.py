@@ -367,7 +367,7 @@ class CHKF:
     (``update(y, k) -> x_hat``, ``predict(u)``, ``x_hat``, ``P``, ``settings``,
     ``fallback_steps``, ``R``, ``Q``), and the same :class:`~crane_ctrl.errors.FilterError`
     at the same step. Equal to the Python filter to round-off (about 1e-13 relative
-    along a closed-loop run, tests/test_clib.py). The one difference: for
+    along a closed-loop run: < 1e-14, tests/test_clib.py). The one difference: for
     ``||A Ts||_1 > 2`` the C matrix exponential uses more squarings of the same Taylor
     polynomial instead of SciPy's Pade(13) (agreement ~1e-13, see crane_hkf.h).
 

@@ -459,34 +459,43 @@ def test_c_step_equals_update_then_predict(lib):
         assert np.array_equal(xpost, xc) and np.array_equal(x1, x2) and np.array_equal(P1, P2)
 
 
-def test_theta_bar_too_large_same_step_and_error(lib):
-    """A theta_bar above the steady-state limit (~700-800, hkf.py docstring) fails at
-    the same step in C and Python, with the same FilterError; under "hold" both fall
-    back at the same steps and stay equal."""
-    settings = FilterSettings(theta_bar=3000.0, P0=np.diag([1e-6, 1e-4] * 3))
+@pytest.mark.parametrize("theta_bar, p_vel", [(3000.0, 1e-4), (900.0, 1e-5), (800.0, 1e-5)])
+def test_theta_bar_too_large_same_step_and_error(lib, theta_bar, p_vel):
+    """theta_bar above the steady-state limit (~700-800, hkf.py docstring) fails at the
+    same step in C and Python, with the same FilterError (800 passes in both); under
+    "hold" both fall back at the same steps and stay equal."""
+    settings = FilterSettings(theta_bar=theta_bar, P0=np.diag([1e-6, p_vel] * 3))
     params = Params()
     rng = np.random.default_rng(SEED)
     x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     u = model.holding_input(x0, params)
-    ys = x0[[0, 2, 4]] + 1e-3 * rng.standard_normal((200, 3))
+    ys = x0[[0, 2, 4]] + 1e-3 * rng.standard_normal((300, 3))
     errors = []
     for cls in (HInfKalmanFilter, cbackend.CHKF):
         kw = {"lib": LIBPATH[0]} if cls is cbackend.CHKF else {}
         f = cls(params, x0, settings=settings, **kw)
-        with pytest.raises(FilterError) as info:
+        try:
             for k, y in enumerate(ys):
                 f.update(y, k)
                 f.predict(u)
-        errors.append(info.value)
+            errors.append(None)
+        except FilterError as exc:
+            errors.append(exc)
     py, c = errors
-    assert py.step == c.step and py.theta_bar == c.theta_bar == 3000.0
-    assert "condition failed" in str(c) and "condition failed" in str(py)
-    # the step where it fails: the margin is still positive one step earlier
-    assert c.step >= 1
-    # hold: same fallback steps, same estimates
+    if theta_bar <= 800:
+        assert py is None and c is None
+        return
+    assert py is not None and c is not None
+    assert py.step == c.step and py.theta_bar == c.theta_bar == theta_bar
+    assert c.step >= 2  # admissible at the start (tight P0), fails once P^- settles
+    assert str(c).startswith(str(py).split(" (smallest")[0])
+    # hold: same fallback steps, same estimates over the first 30 samples. (Later, with
+    # theta_bar beyond the limit, S = I + L'(C'R^-1C - theta_bar W)L gets near-singular
+    # on the accepted steps - smallest eigenvalue 0.04 at k = 33 for 900 - and S^-1
+    # amplifies round-off, so two correct implementations drift apart by 1e-8 and more.)
     fp = HInfKalmanFilter(params, x0, settings=settings, on_failure="hold")
     fc = cbackend.CHKF(params, x0, settings=settings, on_failure="hold", lib=LIBPATH[0])
-    for k, y in enumerate(ys):
+    for k, y in enumerate(ys[:30]):
         a, b = fp.update(y, k), fc.update(y, k)
         assert rel_err(b, a) < REL_TOL
         fp.predict(u)
