@@ -67,10 +67,18 @@ def _bind(function, inputs, outputs):
 
 
 def _check_vector(value, n, name):
+    if value.__class__ is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
+        return value  # what np.asarray(value, dtype=float) returns, without the call
     arr = np.asarray(value, dtype=float)
     if arr.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},); got {arr.shape}")
     return arr
+
+
+def _finite_sum(arr, ones):
+    """math.isfinite(arr.sum()) for a 1-D float array, as one BLAS dot with ones
+    (inf/NaN propagate through it like through sum; no ufunc-reduce overhead)."""
+    return math.isfinite(arr.dot(ones))
 
 
 def _not_finite(name, arr):
@@ -137,18 +145,19 @@ class FastPlant:
         self._x = self._xu[:NX]
         self._u = self._xu[NX:]
         self._out = np.zeros(NX)
+        self._ones = np.ones(NX + NU)
         self._buf, self._trigger = _bind(self._f, (self._x, self._u, self._p), (self._out,))
 
     def step(self, x, u) -> np.ndarray:
         """State after one sample with u held (zero-order hold); x (6,), u (2,) -> (6,)."""
         self._x[:] = _check_vector(x, NX, "x")
         self._u[:] = _check_vector(u, NU, "u")
-        if not math.isfinite(self._xu.sum()):
+        if not _finite_sum(self._xu, self._ones):
             bad_x = not np.all(np.isfinite(self._x))
             raise _not_finite("x" if bad_x else "u", self._x if bad_x else self._u)
         self._trigger()
         out = self._out.copy()
-        if not math.isfinite(out.sum()):
+        if not _finite_sum(out, self._ones[:NX]):
             raise DivergenceError(f"plant state became non-finite from x={self._x.tolist()}, "
                                   f"u={self._u.tolist()}")
         return out
@@ -354,10 +363,12 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
     W = Qd + PSP - R - 2 * c * P
     K = ca.mtimes(B.T, P) / r  # Eq 48
     u_out = uff - ca.mtimes(K, x - xd)
+    asym = ca.mmax(P - P.T)  # symmetry check terms (exact max on a finite P)
+    pabs = ca.mmax(ca.fabs(P))
     return ca.Function("hinf_fast_step", [x, u, p, xd, uff, P0, rho],
-                       [P, K, u_out, res, W, A - PS.T, A, B],
+                       [P, K, u_out, res, W, A - PS.T, A, B, asym, pabs],
                        ["x", "u_prev", "p", "x_d", "u_ff", "P0", "rho"],
-                       ["P", "K", "u", "res", "W", "Ac", "A", "B"])
+                       ["P", "K", "u", "res", "W", "Ac", "A", "B", "asym", "pabs"])
 
 
 class FastHinfController:
@@ -404,9 +415,14 @@ class FastHinfController:
         self._x, self._u, self._pv, self._xd, self._uff, self._P0, self._rho = \
             _split(self._in, sizes_in)
         self._pv[:] = self.p
-        self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU)
-        outs = _split(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU))
-        self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B = outs
+        self._in_head = self._in[:2 * (NX + NU) + 4]  # x, u_prev, p, x_d, u_ff
+        self._ones_head = np.ones(self._in_head.size)
+        self._ones_P = np.ones(NX * NX)
+        self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 2)
+        outs = _split(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU,
+                                  1, 1))
+        (self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B,
+         self._asym, self._pabs) = outs
         self._buf, self._trigger = _bind(self._f, _split(self._in, sizes_in), outs)
         self._Pm = self._Pf.reshape(NX, NX)  # symmetric: order irrelevant
         self._Wm = self._W.reshape(NX, NX)
@@ -419,7 +435,7 @@ class FastHinfController:
         self._u[:] = _check_vector(u_prev, NU, "u_prev")
         self._xd[:] = _check_vector(x_d, NX, "x_d")
         self._uff[:] = _check_vector(u_ff, NU, "u_ff")
-        if not math.isfinite(self._in[:2 * (NX + NU) + 4].sum()):
+        if not _finite_sum(self._in_head, self._ones_head):
             for name, arr in (("x_hat", self._x), ("u_prev", self._u), ("x_d", self._xd),
                               ("u_ff", self._uff)):
                 if not np.all(np.isfinite(arr)):
@@ -442,10 +458,11 @@ class FastHinfController:
                 return None
             K = (B.T @ P) * self._inv_r  # Eq 48
             return P, K, self._uff - K @ (self._x - self._xd)
-        # The checks of hinf.check_solution on the fused step's P.
-        if not math.isfinite(P.sum()):
+        # The checks of hinf.check_solution on the fused step's P (finite; symmetric:
+        # max(P - P') and max|P| come out of the fused step, exact on a finite P).
+        if not _finite_sum(self._Pf, self._ones_P):
             return None
-        if (P - P.T).max() > 1e-10 * max(1.0, float(np.abs(P).max())):
+        if self._asym[0] > 1e-10 * max(1.0, self._pabs[0]):
             return None
         if lapack.dpotrf(P)[1] != 0:  # positive definite
             return None

@@ -21,6 +21,7 @@ the paper's u = -K e as printed, which leaves the steady-state error that
 gravity implies.
 """
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -255,9 +256,18 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     # (at u = 0 the model is in free fall and Eq 49 has no solution).
     u_prev = model.holding_input(x, params)
 
+    # Per-sample bookkeeping kept lean (the fast / C backends' step costs only tens
+    # of microseconds): loop-invariant decisions hoisted, scalar finiteness by math,
+    # ||K||_F as numpy.linalg.norm computes it (sqrt of the dot of the ravel).
+    perf = time.perf_counter
+    true_state = config.state_source == "true"
+    ff_model = config.feedforward == "model"
+    step = controller.step
+    plant_step = plant.step
+    isfinite = math.isfinite
     for k in range(N):
         t = T[k]
-        tic = time.perf_counter()
+        tic = perf()
         if filt is not None:
             # state_source "true" (ideal sensing): the disturbance observer gets the
             # true positions without noise; only its d_hat is used.
@@ -267,29 +277,33 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
                                                   and not np.all(np.isfinite(filt.d_hat))):
                 raise DivergenceError(f"sample k={k} (t={t:.2f} s): the filter's estimate "
                                       "became non-finite (the closed loop diverged)")
-        if config.state_source == "true":
+        if true_state:
             x_hat = x.copy()
         if k == 0:
             x_d, u_d = reference_at(reference, t)  # validated once
         else:
             x_d, u_d = reference.at(t)
-        u_ff = u_d if config.feedforward == "model" else np.zeros(2)
+        u_ff = u_d if ff_model else np.zeros(2)
         if DH is not None:  # offset-free: u = u_ff - d_hat - K e, linearised at u(k-1)
             d_hat = filt.d_hat
             DH[k] = d_hat
-            u = np.asarray(controller.step(x_hat, u_prev, x_d, u_ff - d_hat, k, t),
-                           dtype=float)
+            u = np.asarray(step(x_hat, u_prev, x_d, u_ff - d_hat, k, t), dtype=float)
         else:
-            u = np.asarray(controller.step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)
-        if u.shape != (2,) or not (np.isfinite(u[0]) and np.isfinite(u[1])):
+            u = np.asarray(step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)
+        if u.shape != (2,) or not (isfinite(u[0]) and isfinite(u[1])):
             raise CraneError(f"sample k={k} (t={t:.2f} s): non-finite input {u.tolist()} "
                              f"from x_hat={x_hat.tolist()}")
-        step_times[k] = time.perf_counter() - tic
+        step_times[k] = perf() - tic
 
         X[k], XH[k], XD[k], U[k], UFF[k] = x, x_hat, x_d, u, u_ff
-        if getattr(controller, "K", None) is not None:
-            KN[k] = np.linalg.norm(controller.K)
-        x = plant.step(x, u)
+        K = getattr(controller, "K", None)
+        if K is not None:
+            if K.__class__ is np.ndarray and K.dtype == np.float64:
+                kr = K.ravel(order="K")  # numpy.linalg.norm(K), same arithmetic
+                KN[k] = math.sqrt(kr.dot(kr))
+            else:
+                KN[k] = np.linalg.norm(K)
+        x = plant_step(x, u)
         if filt is not None:
             filt.predict(u)
         u_prev = u
