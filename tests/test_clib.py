@@ -599,3 +599,21 @@ def test_example_with_filter_under_valgrind(tmp_path):
     rmse = np.array(rmse_line.split(":")[1].split(), dtype=float)
     # positions measured with 1e-3 noise: the estimate is better than the raw measurement
     assert np.all(rmse[[0, 2, 4]] < 1e-3) and np.all(rmse[[1, 3, 5]] < 0.05)
+
+
+def test_hkf_diverged_propagation_raises_like_python(lib):
+    """A finite estimate whose RK4 propagation overflows: C returns DIVERGED and leaves
+    x_hat, P untouched; CHKF raises FilterError like hkf.py."""
+    params = Params()
+    x_big = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 1e155])  # thetadot^2 overflows
+    u = model.holding_input(np.zeros(6), params)
+    fp = HInfKalmanFilter(params, x_big)
+    with pytest.raises(FilterError, match="not finite"):
+        fp.predict(u)
+    fc = cbackend.CHKF(params, x_big, lib=LIBPATH[0])
+    P_before = fc.P
+    with pytest.raises(FilterError, match="not finite"):
+        fc.predict(u)
+    assert fc.status == cbackend.HKF_DIVERGED
+    np.testing.assert_array_equal(fc.x_hat, x_big)
+    np.testing.assert_array_equal(fc.P, P_before)
