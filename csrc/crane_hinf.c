@@ -129,6 +129,14 @@ static void lu_solve(const double *M, int n, const int *piv, double *b)
     }
 }
 
+/* Unrolling hint for the short inner loops (GCC >= 8 and clang know it; -O2
+ * does not unroll them otherwise); a no-op elsewhere. */
+#if (defined(__GNUC__) && __GNUC__ >= 8) || defined(__clang__)
+#define UNROLL4 _Pragma("GCC unroll 4")
+#else
+#define UNROLL4
+#endif
+
 /* lu_factor / lu_solve for the 21x21 Lyapunov system with the size known at
  * compile time (unrolled / vectorised inner loops); same arithmetic. */
 static int lu_factor_ns(double *M, int *piv)
@@ -156,6 +164,7 @@ static int lu_factor_ns(double *M, int *piv)
             const double mkj = M[k + NS * j];
             double *col = M + NS * j;
             const double *lk = M + NS * k;
+            UNROLL4
             for (i = k + 1; i < NS; ++i) col[i] -= lk[i] * mkj;
         }
     }
@@ -174,11 +183,13 @@ static void lu_solve_ns(const double *M, const int *piv, double *b)
     }
     for (k = 0; k < NS; ++k) {
         const double bk = b[k];
+        UNROLL4
         for (i = k + 1; i < NS; ++i) b[i] -= M[i + NS * k] * bk;
     }
     for (k = NS - 1; k >= 0; --k) {
         double bk = b[k] / M[k + NS * k];
         b[k] = bk;
+        UNROLL4
         for (i = 0; i < k; ++i) b[i] -= M[i + NS * k] * bk;
     }
 }
