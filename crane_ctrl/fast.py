@@ -119,7 +119,16 @@ class FastLinearizer:
 
 @lru_cache(maxsize=None)
 def _plant_function(Ts: float, substeps: int) -> ca.Function:
-    return sample_function(Ts, substeps).expand()  # validates Ts, substeps
+    """The plant sample as one SX function with common subexpressions merged.
+
+    ``ca.cse`` only merges structurally identical operations on identical operands
+    (e.g. the parameter-only terms of the 4 x substeps model evaluations), so the
+    result is bit-identical to ``plant.Plant``; ~30 % fewer instructions.
+    """
+    f = sample_function(Ts, substeps).expand()  # validates Ts, substeps
+    args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    outs = [ca.cse(o) for o in f.call(args)]
+    return ca.Function(f.name(), args, outs, f.name_in(), f.name_out())
 
 
 class FastPlant:
