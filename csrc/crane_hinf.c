@@ -298,7 +298,14 @@ static double residual_terms(const double *A, const double *Q, const double *S,
         }
     }
     mul66(S, P, w->T1);
-    mul66(P, w->T1, w->T2); /* PSP */
+    for (j = 0; j < N; ++j) { /* PSP = P (SP), symmetric: lower triangle, mirrored */
+        for (i = j; i < N; ++i) {
+            double s = 0.0;
+            for (k = 0; k < N; ++k) s += P[k + N * i] * w->T1[k + N * j]; /* P' = P */
+            w->T2[i + N * j] = s;
+            w->T2[j + N * i] = s;
+        }
+    }
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) {
             R[i + N * j] = AtP[i + N * j] + AtP[j + N * i] + Q[i + N * j] - w->T2[i + N * j];
