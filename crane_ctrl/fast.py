@@ -155,18 +155,19 @@ class FastPlant:
         self._u = self._xu[NX:]
         self._out = np.zeros(NX)
         self._ones = np.ones(NX + NU)
+        self._ones6 = self._ones[:NX]
         self._buf, self._trigger = _bind(self._f, (self._x, self._u, self._p), (self._out,))
 
     def step(self, x, u) -> np.ndarray:
         """State after one sample with u held (zero-order hold); x (6,), u (2,) -> (6,)."""
         self._x[:] = _check_vector(x, NX, "x")
         self._u[:] = _check_vector(u, NU, "u")
-        if not _finite_sum(self._xu, self._ones):
+        if not math.isfinite(self._xu.dot(self._ones)):  # = isfinite(sum), see _finite_sum
             bad_x = not np.all(np.isfinite(self._x))
             raise _not_finite("x" if bad_x else "u", self._x if bad_x else self._u)
         self._trigger()
         out = self._out.copy()
-        if not _finite_sum(out, self._ones[:NX]):
+        if not math.isfinite(out.dot(self._ones6)):
             raise DivergenceError(f"plant state became non-finite from x={self._x.tolist()}, "
                                   f"u={self._u.tolist()}")
         return out
@@ -392,7 +393,7 @@ class FastHinfController:
     (``policy="hold"``).
 
     A warm step is one call of :func:`fused_step_function` through a zero-copy
-    buffer (two Newton corrections); if its residual is above ``NEWTON_STOP``
+    buffer (``FUSED_ITERATIONS`` = 3 Newton corrections); if its residual is above ``NEWTON_STOP``
     the Newton iteration continues in NumPy (:class:`FastRiccati`). The P is
     then checked exactly as ``hinf.check_solution`` does (finite, symmetric,
     Cholesky, residual, Hurwitz margin); on any failure the SciPy solve is used
