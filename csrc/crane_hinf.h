@@ -7,19 +7,25 @@
  *      A = d(f + g u)/dx, B = g(x)            (crane_linearize, generated)
  *   2. solve the H-infinity Riccati equation (Eq 49)
  *      A'P + PA + Q - P S P = 0,  S = (2/r) B B' - (1/rho^2) L L'
- *      by Newton-Kleinman warm-started from the previous sample's P: each
- *      step solves the Lyapunov equation Ac'X + X Ac = -(Q + P S P),
- *      Ac = A - S P, as a 21x21 linear system in the symmetric unknowns
- *      (LU with partial pivoting);
+ *      by Newton-Kleinman warm-started from the previous sample's P, in
+ *      correction form: each step solves Ac'D + D Ac = -R(P), Ac = A - S P,
+ *      R the Riccati residual, as a 21x21 linear system in the symmetric
+ *      unknowns (LU with partial pivoting), sets P += D, and stops at a
+ *      relative residual <= 1e-13. The last factored operator may be reused
+ *      from the work struct (chord steps; a step that does not halve the
+ *      residual is undone and refactored); the work struct's contents never
+ *      affect correctness, every iterate is checked;
  *   3. check the solution exactly as crane_ctrl/hinf.py check_solution does:
  *      finite, positive definite (Cholesky), relative residual < 1e-9,
  *      A - S P Hurwitz with margin sigma = 1e-9 max(1, ||A||_F);
  *   4. K = (1/r) B'P (Eq 48) and u = u_ff - K (xhat - x_d).
  *
- * Hurwitz test (no eigen solver): by Lyapunov's theorem, Ac + sigma I is
- * Hurwitz iff (Ac + sigma I)'X + X (Ac + sigma I) = -I has a positive definite
- * solution X. The library solves that 21x21 system and runs a Cholesky on X,
- * so "max Re eig(A - S P) < -sigma" is decided without eigenvalues.
+ * Hurwitz test (no eigen solver): first the Lyapunov certificate
+ * W = Q + P S P - R - 2 sigma P: (Ac + sigma I)'P + P (Ac + sigma I) = -W holds
+ * exactly, so P > 0 and W > 0 (Cholesky) prove max Re eig(A - S P) < -sigma.
+ * When W is not positive definite (inconclusive), Lyapunov's theorem decides:
+ * Ac + sigma I is Hurwitz iff (Ac + sigma I)'X + X (Ac + sigma I) = -I has a
+ * positive definite solution X (a 21x21 solve and a Cholesky on X).
  *
  * Cold start: Newton-Kleinman needs a stabilising P to start from. Either
  * pass the P of `solve_hinf_are` (Python; crane_ctrl/cbackend.py does this at
