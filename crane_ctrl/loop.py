@@ -257,8 +257,7 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     u_prev = model.holding_input(x, params)
 
     # Per-sample bookkeeping kept lean (the fast / C backends' step costs only tens
-    # of microseconds): loop-invariant decisions hoisted, scalar finiteness by math,
-    # ||K||_F as numpy.linalg.norm computes it (sqrt of the dot of the ravel).
+    # of microseconds): loop-invariant decisions hoisted, scalar finiteness by math.
     perf = time.perf_counter
     true_state = config.state_source == "true"
     ff_model = config.feedforward == "model"
@@ -298,11 +297,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         X[k], XH[k], XD[k], U[k], UFF[k] = x, x_hat, x_d, u, u_ff
         K = getattr(controller, "K", None)
         if K is not None:
-            if K.__class__ is np.ndarray and K.dtype == np.float64:
-                kr = K.ravel(order="K")  # numpy.linalg.norm(K), same arithmetic
-                KN[k] = math.sqrt(kr.dot(kr))
-            else:
-                KN[k] = np.linalg.norm(K)
+            kr = np.ravel(K)  # ||K||_F without numpy.linalg.norm's call overhead
+            KN[k] = math.sqrt(kr @ kr)
         x = plant_step(x, u)
         if filt is not None:
             filt.predict(u)
