@@ -297,8 +297,11 @@ def run(quick=False, out=print) -> dict:
     out(_ratio_table("Control step (linearise + Riccati + gain), true state", results["step"]))
 
     if hkf is not None:
-        def filt_path(c):
-            filt = hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01)
+        def filt_path(c, kind):
+            # The C backend runs the C filter (cbackend.CHKF), the others hkf.py's.
+            filter_cls = (cb.CHKF if kind.startswith("C ") and hasattr(cb, "CHKF")
+                          else hkf.HInfKalmanFilter)
+            filt = filter_cls(params, pts[0][0], Ts=0.01)
             rng = np.random.default_rng(0)
             ys = [hkf.measure(x, rng, filt.settings.meas_noise_std) for x, _, _, _ in pts]
 
@@ -310,8 +313,8 @@ def run(quick=False, out=print) -> dict:
                     filt.x_hat = x.copy()  # stay on the trajectory (same for every path)
             return go
         ctrls2 = {kd: make(kd) for kd in kinds}
-        results["step_filter"] = time_interleaved({kd: filt_path(c) for kd, c in ctrls2.items()},
-                                                  reps, n_pts)
+        results["step_filter"] = time_interleaved(
+            {kd: filt_path(c, kd) for kd, c in ctrls2.items()}, reps, n_pts)
         out(_ratio_table("Control step + filter update/predict", results["step_filter"]))
 
     # 4. 10 s closed loop, plant included
