@@ -31,9 +31,9 @@ import numpy as np
 from . import model
 from .errors import CraneError, FilterError, RiccatiError
 from .hinf import solve_hinf_are
-from .hkf import C_MEAS, FilterSettings
+from .hkf import C_MEAS, FilterSettings, filter_arguments
 from .loop import RICCATI_POLICIES, Tuning
-from .model import NP, NU, NX, Params, as_vector, generated_dir
+from .model import NU, NX, Params, as_vector, generated_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 CSRC = ROOT / "csrc"
@@ -393,24 +393,7 @@ class CHKF:
 
     def __init__(self, params, x0_hat, settings: FilterSettings | None = None, Ts: float = 0.01,
                  on_failure: str = "raise", *, lib=None):
-        if isinstance(params, Params):
-            p = np.asarray(params.vector(), dtype=float)
-        else:
-            p = np.asarray(as_vector(params, NP, "params"), dtype=float)
-            if np.any(p <= 0):
-                raise ValueError(f"params must be positive; got {p.tolist()}")
-        if settings is None:
-            settings = FilterSettings()
-        if not isinstance(settings, FilterSettings):
-            raise ValueError(f"settings must be a FilterSettings; got {type(settings).__name__}")
-        try:
-            Ts_f = float(Ts)
-        except (TypeError, ValueError):
-            raise ValueError(f"Ts must be a number; got {Ts!r}") from None
-        if not (np.isfinite(Ts_f) and Ts_f > 0):
-            raise ValueError(f"Ts must be finite and > 0; got {Ts!r}")
-        if on_failure not in ("raise", "hold"):
-            raise ValueError(f"on_failure must be 'raise' or 'hold'; got {on_failure!r}")
+        p, settings, Ts_f = filter_arguments(params, settings, Ts, on_failure)
         self.settings = settings
         self.Ts = Ts_f
         self.on_failure = on_failure

@@ -273,6 +273,30 @@ def _propagator(substeps: int) -> ca.Function:
                        ["x", "u", "p", "Ts"], ["x_next", "A_d", "A", "norm1"])
 
 
+def filter_arguments(params, settings, Ts, on_failure):
+    """Validate the constructor arguments every filter takes (this one, the C
+    filter, the offset-free filter). Returns ``(p (4,), settings, Ts)``."""
+    if isinstance(params, Params):
+        p = params.vector()
+    else:
+        p = as_vector(params, NP, "params")
+        if np.any(p <= 0):
+            raise ValueError(f"params must be positive; got {p.tolist()}")
+    if settings is None:
+        settings = FilterSettings()
+    if not isinstance(settings, FilterSettings):
+        raise ValueError(f"settings must be a FilterSettings; got {type(settings).__name__}")
+    try:
+        Ts_f = float(Ts)
+    except (TypeError, ValueError):
+        raise ValueError(f"Ts must be a number; got {Ts!r}") from None
+    if not (np.isfinite(Ts_f) and Ts_f > 0):
+        raise ValueError(f"Ts must be finite and > 0; got {Ts!r}")
+    if on_failure not in ("raise", "hold"):
+        raise ValueError(f"on_failure must be 'raise' or 'hold'; got {on_failure!r}")
+    return p, settings, Ts_f
+
+
 class HInfKalmanFilter:
     """H-infinity Kalman filter of Eqs 70-71 measuring x1, x3, x5.
 
@@ -310,24 +334,7 @@ class HInfKalmanFilter:
 
     def __init__(self, params, x0_hat, settings: FilterSettings | None = None, Ts: float = 0.01,
                  on_failure: str = "raise"):
-        if isinstance(params, Params):
-            self._p = params.vector()
-        else:
-            self._p = as_vector(params, NP, "params")
-            if np.any(self._p <= 0):
-                raise ValueError(f"params must be positive; got {self._p.tolist()}")
-        if settings is None:
-            settings = FilterSettings()
-        if not isinstance(settings, FilterSettings):
-            raise ValueError(f"settings must be a FilterSettings; got {type(settings).__name__}")
-        try:
-            Ts_f = float(Ts)
-        except (TypeError, ValueError):
-            raise ValueError(f"Ts must be a number; got {Ts!r}") from None
-        if not (np.isfinite(Ts_f) and Ts_f > 0):
-            raise ValueError(f"Ts must be finite and > 0; got {Ts!r}")
-        if on_failure not in ("raise", "hold"):
-            raise ValueError(f"on_failure must be 'raise' or 'hold'; got {on_failure!r}")
+        self._p, settings, Ts_f = filter_arguments(params, settings, Ts, on_failure)
         self.settings = settings
         self.Ts = Ts_f
         self.on_failure = on_failure

@@ -77,7 +77,15 @@ from scipy.linalg import expm, lapack
 
 from . import model
 from .errors import FilterError
-from .hkf import C_MEAS, EXPM_ORDER, EXPM_SQUARINGS, EXPM_TAYLOR_MAX, NY, FilterSettings
+from .hkf import (
+    C_MEAS,
+    EXPM_ORDER,
+    EXPM_SQUARINGS,
+    EXPM_TAYLOR_MAX,
+    NY,
+    FilterSettings,
+    filter_arguments,
+)
 from .model import NP, NU, NX, Params, as_vector
 
 __all__ = ["DisturbanceSettings", "DisturbanceFilter", "predicted_offset", "steady_offset",
@@ -184,20 +192,11 @@ class DisturbanceFilter:
     def __init__(self, params: Params, x0_hat, settings: FilterSettings | None = None,
                  dist: DisturbanceSettings | None = None, Ts: float = 0.01,
                  on_failure: str = "raise"):
-        if not isinstance(params, Params):
-            raise ValueError(f"params must be a Params; got {type(params).__name__}")
-        settings = settings or FilterSettings()
+        self._p, settings, Ts = filter_arguments(params, settings, Ts, on_failure)
         dist = dist or DisturbanceSettings()
-        if not isinstance(settings, FilterSettings):
-            raise ValueError(f"settings must be a FilterSettings; got {type(settings).__name__}")
         if not isinstance(dist, DisturbanceSettings):
             raise ValueError(f"dist must be a DisturbanceSettings; got {type(dist).__name__}")
-        if not (isinstance(Ts, (int, float)) and np.isfinite(Ts) and Ts > 0):
-            raise ValueError(f"Ts must be finite and > 0; got {Ts!r}")
-        if on_failure not in ("raise", "hold"):
-            raise ValueError(f"on_failure must be 'raise' or 'hold'; got {on_failure!r}")
-        self.settings, self.dist, self.Ts, self.on_failure = settings, dist, float(Ts), on_failure
-        self._p = params.vector()
+        self.settings, self.dist, self.Ts, self.on_failure = settings, dist, Ts, on_failure
         self.z_hat = np.concatenate([as_vector(x0_hat, NX, "x0_hat"), np.zeros(NU)])
         P = np.zeros((NZ, NZ))
         P[:NX, :NX] = settings.P0
