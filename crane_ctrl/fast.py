@@ -46,7 +46,14 @@ from scipy.linalg import lapack
 
 from . import model
 from .errors import RiccatiError
-from .hinf import HURWITZ_MARGIN, NEWTON_MAX_ITER, RESIDUAL_TOL, solve_hinf_are, validate_problem
+from .hinf import (
+    HURWITZ_MARGIN,
+    NEWTON_MAX_ITER,
+    RESIDUAL_TOL,
+    ControllerState,
+    solve_hinf_are,
+    validate_problem,
+)
 from .model import NU, NX, Params
 from .plant import DivergenceError, sample_function
 
@@ -381,7 +388,7 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
                        ["P", "K", "u", "res", "W", "Ac", "A", "B", "asym", "pabs"])
 
 
-class FastHinfController:
+class FastHinfController(ControllerState):
     """``loop.HinfController`` with the fused CasADi step and full checks in Python.
 
     Same interface and semantics: ``step(x_hat, u_prev, x_d, u_ff, k, t) -> u``
@@ -404,17 +411,8 @@ class FastHinfController:
 
     def __init__(self, params: Params, tuning, *, policy: str = "raise",
                  warm_start: bool = True, rho_schedule=None):
-        if policy not in ("raise", "hold"):
-            raise ValueError(f"policy must be one of ('raise', 'hold'); got {policy!r}")
-        self.p = params.vector()
-        self.tuning = tuning
-        self.policy = policy
-        self.warm_start = warm_start
-        self.rho_schedule = rho_schedule
-        self.K = None
-        self.P = None
-        self.failures = []
-        self.stats = {}
+        super().__init__(params, tuning, policy=policy, warm_start=warm_start,
+                         rho_schedule=rho_schedule)
         self._lin = FastLinearizer(params)
         self._ric = FastRiccati(tuning.Q, tuning.r, tuning.L)
         self._inv_r = 1.0 / tuning.r

@@ -30,7 +30,7 @@ import numpy as np
 from . import model
 from .errors import CraneError, RiccatiError
 from .fast import FastHinfController, FastPlant
-from .hinf import solve_hinf_are, validate_problem
+from .hinf import RICCATI_POLICIES, ControllerState, solve_hinf_are, validate_problem
 from .model import NX, Params, as_vector
 from .plant import DivergenceError, Plant
 
@@ -39,7 +39,6 @@ FEEDFORWARD = ("model", "none")
 # reference: the plain Python path (HinfController, plant.Plant); c: the C library.
 BACKENDS = ("fast", "reference", "c")
 STATE_SOURCES = ("estimate", "true")
-RICCATI_POLICIES = ("raise", "hold")
 
 # Default tuning (see README "Tuning"): position errors weighted most, the
 # swing angle enough to damp it, velocities lightly.
@@ -137,7 +136,7 @@ def reference_at(reference, t):
     return as_vector(x_d, NX, "x_d"), as_vector(u_d, 2, "u_d")
 
 
-class HinfController:
+class HinfController(ControllerState):
     """The paper's controller, one sample at a time (the Python reference path).
 
     ``step(x_hat, u_prev, x_d, u_ff, k)`` linearises the controller's model at
@@ -147,20 +146,6 @@ class HinfController:
     """
 
     name = "hinf"
-
-    def __init__(self, params: Params, tuning: Tuning, *, policy: str = "raise",
-                 warm_start: bool = True, rho_schedule=None):
-        if policy not in RICCATI_POLICIES:
-            raise ValueError(f"policy must be one of {RICCATI_POLICIES}; got {policy!r}")
-        self.p = params.vector()
-        self.tuning = tuning
-        self.policy = policy
-        self.warm_start = warm_start
-        self.rho_schedule = rho_schedule
-        self.K = None
-        self.P = None
-        self.failures = []
-        self.stats = {}
 
     def step(self, x_hat, u_prev, x_d, u_ff, k: int, t: float = 0.0) -> np.ndarray:
         tun = self.tuning
