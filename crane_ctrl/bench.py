@@ -12,9 +12,10 @@ operating points (consecutive samples of a closed-loop trajectory):
   ``fast.FastRiccati`` (warm-started Newton-Kleinman + all checks);
 - the whole control step (linearise + Riccati + gain), without and with the
   H-infinity Kalman filter update/predict, per backend;
-- a 10 s closed loop (1000 samples, plant included) per backend through
-  ``loop.run_loop(controller=...)``; ``loop.Plant`` is set per backend
-  (``plant.Plant`` for naive/reference, ``fast.FastPlant`` for fast/C).
+- a 10 s closed loop (1000 samples, plant included) per backend: through
+  ``loop.run_loop(controller=...)`` with ``plant.Plant`` for naive/reference and
+  ``fast.FastPlant`` for fast; the C backend's loop is ``cbackend.run_loop_c``
+  (plant, filter and controller in C, one ctypes call per run).
 
 Repetitions are interleaved across paths so that load changes hit all paths
 alike; median, min and max of the per-call time are reported with the ratio
@@ -328,16 +329,23 @@ def run(quick=False, out=print) -> dict:
         cfg = LoopConfig(duration=10.0, state_source=src, offset_free=False)  # the paper's loop
 
         def loop_path(kd, cfg=cfg):
+            if kd.startswith("C "):  # the C backend's loop: plant, filter, step in C
+                def go():
+                    cb.run_loop_c(ref, x0, params=params, tuning=tuning, config=cfg)
+                return go
+
             def go():
                 with plant_class(plants.get(kd, fast.FastPlant)):
                     run_loop(ref, x0, params=params, tuning=tuning, config=cfg,
                              controller=make(kd))
             return go
-        res = time_interleaved({kd: loop_path(kd) for kd in kinds}, loop_reps, 1)
+        res = time_interleaved({("C (cbackend.run_loop_c)" if kd.startswith("C ") else kd):
+                                loop_path(kd) for kd in kinds}, loop_reps, 1)
         results["closed_loop"][src] = res
         out(_ratio_table(f"10 s closed loop (1000 samples, plant included), "
                          f"state_source={src!r}", res))
-    out("  plants: naive/reference use plant.Plant (CasADi DM); fast/C use fast.FastPlant")
+    out("  plants: naive/reference use plant.Plant (CasADi DM), fast uses fast.FastPlant; "
+        "C is cbackend.run_loop_c (plant, filter and controller in C, one call per run)")
     return results
 
 

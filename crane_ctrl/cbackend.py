@@ -81,16 +81,17 @@ class HKFSettings_C(ctypes.Structure):
 
 
 def sources() -> list:
-    """C sources of the library: [crane_hinf.c, crane_hinf.h, crane_model.c, crane_model.h,
-    crane_hkf.c, crane_hkf.h]."""
+    """C sources of the library: csrc/crane_hinf.c/.h, crane_hkf.c/.h, crane_sim.c/.h and
+    generated/c/crane_model.c/.h."""
     gen = generated_dir() / "c"
-    return [CSRC / "crane_hinf.c", CSRC / "crane_hinf.h", gen / "crane_model.c",
-            gen / "crane_model.h", CSRC / "crane_hkf.c", CSRC / "crane_hkf.h"]
+    return [CSRC / "crane_hinf.c", CSRC / "crane_hinf.h", CSRC / "crane_hkf.c",
+            CSRC / "crane_hkf.h", CSRC / "crane_sim.c", CSRC / "crane_sim.h",
+            gen / "crane_model.c", gen / "crane_model.h"]
 
 
-def build_library(out_dir=None, *, opt="-O2", force=False) -> Path:
-    """Compile csrc/crane_hinf.c, csrc/crane_hkf.c + generated/c/crane_model.c into a
-    shared library.
+def build_library(out_dir=None, *, opt="-O3 -funroll-loops", force=False) -> Path:
+    """Compile the csrc/*.c sources + generated/c/crane_model.c into a shared library
+    (``opt``: the optimisation flags of csrc/Makefile, about 25 % faster steps than -O2).
 
     Rebuilds when the library is missing or older than any source (or ``force``).
     Returns the path. Raises CBackendError if gcc is missing or compilation fails.
@@ -106,8 +107,9 @@ def build_library(out_dir=None, *, opt="-O2", force=False) -> Path:
         raise CBackendError("cannot build the C backend: no C compiler (gcc) found")
     out_dir.mkdir(parents=True, exist_ok=True)
     tmp = out_dir / f".{LIB_NAME}.{os.getpid()}.tmp"
-    cmd = [cc, *CFLAGS, opt, "-shared", f"-I{CSRC}", f"-I{srcs[2].parent}",
-           str(srcs[0]), str(srcs[4]), str(srcs[2]), "-o", str(tmp), "-lm"]
+    c_files = [str(s) for s in srcs if s.suffix == ".c"]
+    cmd = [cc, *CFLAGS, *opt.split(), "-shared", f"-I{CSRC}", f"-I{srcs[-1].parent}",
+           *c_files, "-o", str(tmp), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise CBackendError(f"building {lib} failed:\n{' '.join(cmd)}\n{proc.stderr}")
@@ -148,6 +150,10 @@ def load_library(path=None) -> ctypes.CDLL:
         lib.crane_hkf_expm.restype = ctypes.c_int
         lib.crane_hkf_work_size.argtypes = []
         lib.crane_hkf_work_size.restype = ctypes.c_size_t
+        lib.crane_sim_run.argtypes = [vp] * 17
+        lib.crane_sim_run.restype = ctypes.c_int
+        lib.crane_sim_work_size.argtypes = []
+        lib.crane_sim_work_size.restype = ctypes.c_size_t
         _LIB[key] = lib
         return lib
 
@@ -227,7 +233,8 @@ class CHinfController:
         self._P = np.zeros((NX, NX), order="F")
         self._have = False
         self.failures = []
-        self.stats = {}
+        self._stats = {}
+        self._n_newton = 0  # a plain int on the hot path; merged into stats
         self.status = None
         b = self._in.ctypes.data
         d = 8  # sizeof(double)
@@ -245,8 +252,17 @@ class CHinfController:
     def P(self):
         return self._P if self._have else None
 
+    @property
+    def stats(self) -> dict:
+        """Counts: "newton" (C converged), "fallback" (SciPy after a C failure),
+        "scipy" (SciPy solves incl. cold starts)."""
+        out = dict(self._stats)
+        if self._n_newton:
+            out["newton"] = self._n_newton
+        return out
+
     def _count(self, key):
-        self.stats[key] = self.stats.get(key, 0) + 1
+        self._stats[key] = self._stats.get(key, 0) + 1
 
     def _scipy(self, x_hat, u_prev):
         """solve_hinf_are at (x_hat, u_prev); stores P, K. Raises RiccatiError."""
@@ -265,10 +281,8 @@ class CHinfController:
         try:
             if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:
                 raise ValueError
-            buf[0:6] = x_hat
-            buf[6:8] = u_prev
-            buf[8:14] = x_d
-            buf[14:16] = u_ff
+            # one concatenation + one copy: a third of four slice assignments' cost
+            buf[0:16] = np.concatenate((x_hat, u_prev, x_d, u_ff))
         except (ValueError, TypeError):
             for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
                                    (x_d, NX, "x_d"), (u_ff, NU, "u_ff")):
@@ -280,7 +294,7 @@ class CHinfController:
             status = self._fn(*self._args)
             self.status = status
             if status == CRANE_OK:
-                self._count("newton")
+                self._n_newton += 1
                 return self._u.copy()
             if status == CRANE_BAD_INPUT:
                 for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
@@ -350,6 +364,21 @@ class CRiccati:
         return self._out(s, P, K)
 
 
+def make_filter_settings(p, settings: FilterSettings, Ts: float,
+                         on_failure: str) -> HKFSettings_C:
+    """crane_hkf_settings from validated filter arguments (see ``hkf.filter_arguments``)."""
+    s = HKFSettings_C()
+    s.p[:] = np.asarray(p, dtype=float).tolist()
+    s.W[:] = np.asarray(settings.W, dtype=float).reshape(-1, order="F").tolist()
+    Qf = np.asarray(settings.process_covariance(Ts), dtype=float)
+    s.Q[:] = Qf.reshape(-1, order="F").tolist()
+    s.R[:] = np.asarray(settings.measurement_covariance(), dtype=float).reshape(
+        -1, order="F").tolist()
+    s.theta_bar, s.Ts = float(settings.theta_bar), float(Ts)
+    s.substeps, s.hold = int(settings.substeps), int(on_failure == "hold")
+    return s
+
+
 class HKFWorkspace:
     """A caller-owned crane_hkf_work (one per filter)."""
 
@@ -400,14 +429,7 @@ class CHKF:
         self.lib = load_library(lib)
         self._Q = settings.process_covariance(Ts_f)
         self._R = settings.measurement_covariance()
-        s = HKFSettings_C()
-        s.p[:] = p.tolist()
-        s.W[:] = np.asarray(settings.W, dtype=float).reshape(-1, order="F").tolist()
-        s.Q[:] = np.asarray(self._Q, dtype=float).reshape(-1, order="F").tolist()
-        s.R[:] = np.asarray(self._R, dtype=float).reshape(-1, order="F").tolist()
-        s.theta_bar, s.Ts = float(settings.theta_bar), Ts_f
-        s.substeps, s.hold = int(settings.substeps), int(on_failure == "hold")
-        self._s = s
+        self._s = make_filter_settings(p, settings, Ts_f, on_failure)
         self._work = HKFWorkspace(self.lib)
         # state and I/O buffers (x_hat 6, P 36 column-major, y 3, u 2, fallback flag)
         self._x = np.array(as_vector(x0_hat, NX, "x0_hat"), dtype=float)
@@ -532,3 +554,125 @@ def c_expm(A, Ts: float, *, lib=None):
     sq = ctypes.c_int(-1)
     s = lib.crane_hkf_expm(_ptr(A), ctypes.c_double(Ts), _ptr(Ad), ctypes.byref(sq))
     return s, (Ad if s == HKF_OK else None), sq.value
+
+
+class SimConfig_C(ctypes.Structure):
+    """Mirror of crane_sim_config (csrc/crane_sim.h)."""
+
+    _fields_ = [("p_model", ctypes.c_double * 4), ("p_plant", ctypes.c_double * 4),
+                ("Ts", ctypes.c_double), ("substeps", ctypes.c_int), ("n", ctypes.c_int),
+                ("use_filter", ctypes.c_int), ("hold", ctypes.c_int)]
+
+
+SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT = range(5)
+SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER = 1, 2, 4
+
+
+def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = None,
+               tuning: Tuning | None = None, config=None, filter_settings=None,
+               seed: int = 0, name: str = "run", lib=None):
+    """``loop.run_loop`` with the whole loop in C (csrc/crane_sim.c): plant, filter and
+    controller, one ctypes call per run. Returns a ``loop.RunResult``.
+
+    The same loop as ``run_loop(..., controller=CHinfController(...))`` with
+    ``offset_free=False`` (the paper's loop): the reference and the measurement noise
+    (the same seeded draws as ``hkf.measure``) are computed here, everything else in C.
+    Equal to that Python loop to round-off (tests/test_clib.py). Differences: the cold
+    start (k = 0) and the fallback after a failed step are the C sign-function solve,
+    not SciPy; ``step_times`` holds the run's mean time per sample.
+
+    Raises ValueError for a configuration it does not run (``offset_free=True``,
+    ``warm_start=False``), RiccatiError / FilterError / DivergenceError at the sample
+    where the run stopped (as ``run_loop``).
+    """
+    import time
+
+    from .hkf import FilterSettings
+    from .loop import LoopConfig, RunResult, reference_at
+    from .plant import DivergenceError
+
+    tuning = tuning or Tuning()
+    config = config or LoopConfig()
+    plant_params = plant_params or params
+    if config.offset_free:
+        raise ValueError("run_loop_c runs the paper's loop only: config.offset_free must be "
+                         "False (the disturbance-augmented filter is Python only)")
+    if not config.warm_start:
+        raise ValueError("run_loop_c needs config.warm_start=True")
+    for label, pp in (("params", params), ("plant_params", plant_params)):
+        if not isinstance(pp, Params):
+            raise ValueError(f"{label} must be a Params; got {type(pp).__name__}")
+    lib = load_library(lib)
+    x0 = as_vector(x0, NX, "x0").copy()
+    N = config.n_samples
+    T = np.arange(N) * config.Ts
+    XD = np.empty((N, NX))
+    UFF = np.zeros((N, NU))
+    for k in range(N):
+        x_d, u_d = reference_at(reference, T[k]) if k == 0 else reference.at(T[k])
+        XD[k] = x_d
+        if config.feedforward == "model":
+            UFF[k] = u_d
+    use_filter = config.state_source == "estimate"
+    fs_c, P0f, noise = None, None, None
+    if use_filter:
+        p_f, fset, Ts_f = filter_arguments(params, filter_settings or FilterSettings(),
+                                           config.Ts, config.riccati_policy)
+        fs_c = make_filter_settings(p_f, fset, Ts_f, config.riccati_policy)
+        P0f = np.asfortranarray(np.array(fset.P0, dtype=float))
+        rng = np.random.default_rng(seed)
+        std = np.asarray(fset.meas_noise_std, dtype=float)
+        # the draws of N calls hkf.measure(x, rng, std), in the same order
+        noise = std * rng.standard_normal((N, 3))
+    cfg = SimConfig_C()
+    cfg.p_model[:] = params.vector().tolist()
+    cfg.p_plant[:] = plant_params.vector().tolist()
+    cfg.Ts, cfg.substeps, cfg.n = float(config.Ts), int(config.substeps), int(N)
+    cfg.use_filter, cfg.hold = int(use_filter), int(config.riccati_policy == "hold")
+    tun = make_tuning(tuning)
+    X, XH = np.zeros((N, NX)), np.zeros((N, NX))
+    U, KN = np.zeros((N, NU)), np.full(N, np.nan)
+    flags = np.zeros(N, dtype=np.intc)
+    x_final = np.zeros(NX)
+    n_done = ctypes.c_int(0)
+    work = np.zeros((int(lib.crane_sim_work_size()) + 7) // 8)
+    XDc, UFFc = np.ascontiguousarray(XD), np.ascontiguousarray(UFF)
+    null = ctypes.c_void_p(None)
+    tic = time.perf_counter()
+    status = lib.crane_sim_run(
+        ctypes.byref(cfg), ctypes.byref(tun), ctypes.byref(fs_c) if use_filter else null,
+        _ptr(P0f) if use_filter else null, _ptr(x0), _ptr(XDc), _ptr(UFFc),
+        _ptr(noise) if use_filter else null, null, _ptr(X), _ptr(XH), _ptr(U), _ptr(KN),
+        _ptr(flags), _ptr(x_final), ctypes.byref(n_done), _ptr(work))
+    elapsed = time.perf_counter() - tic
+    n = n_done.value
+    if status != SIM_OK:
+        t = n * config.Ts
+        where = f"sample k={n} (t={t:.2f} s)"
+        if status == SIM_CONTROL_FAILED:
+            raise RiccatiError(f"{where}: the C control step and its cold start found no "
+                               f"stabilising solution (rho={tuning.rho})", rho=tuning.rho)
+        if status == SIM_FILTER_FAILED:
+            raise FilterError(f"{where}: the C filter step failed", step=n)
+        if status == SIM_DIVERGED:
+            raise DivergenceError(f"{where}: the plant state became non-finite")
+        raise ValueError(f"crane_sim_run rejected its input (status {status})")
+    held = np.nonzero(flags & SIM_FLAG_HELD)[0]
+    cold = np.nonzero(flags & SIM_FLAG_COLD)[0]
+    failures = [{"k": int(k), "t": float(T[k]),
+                 "message": "no stabilising solution (C step and cold start); last K kept"}
+                for k in held]
+    stats = {"newton": int(N - held.size - cold.size), "fallback": int(cold.size),
+             "cold_start": 1 + int(cold.size), "held": int(held.size)}
+    return RunResult(
+        name=name, t=T, x=X, x_hat=XH, x_d=XD, u=U, u_ff=UFF, K_norm=KN, x_final=x_final,
+        riccati_failures=failures,
+        filter_fallbacks=[int(k) for k in np.nonzero(flags & SIM_FLAG_FILTER)[0]],
+        solver_stats=stats, step_times=np.full(N, elapsed / N),
+        settings={"controller": "hinf-c-loop", "Ts": config.Ts, "duration": config.duration,
+                  "feedforward": config.feedforward, "state_source": config.state_source,
+                  "offset_free": False, "riccati_policy": config.riccati_policy,
+                  "r": tuning.r, "rho": tuning.rho, "Q_diag": np.diag(tuning.Q).tolist(),
+                  "seed": seed, "params": params.vector().tolist(),
+                  "plant_params": plant_params.vector().tolist(),
+                  "step_times": "mean per sample of the whole C run"})

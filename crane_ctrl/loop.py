@@ -282,7 +282,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         X[k], XH[k], XD[k], U[k], UFF[k] = x, x_hat, x_d, u, u_ff
         K = getattr(controller, "K", None)
         if K is not None:
-            kr = np.ravel(K)  # ||K||_F without numpy.linalg.norm's call overhead
+            # ||K||_F without numpy.linalg.norm's (or np.ravel's) call overhead
+            kr = K.ravel() if K.__class__ is np.ndarray else np.ravel(K)
             KN[k] = math.sqrt(kr @ kr)
         x = plant_step(x, u)
         if filt is not None:

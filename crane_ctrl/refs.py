@@ -162,11 +162,14 @@ class Setpoint:
         object.__setattr__(self, "x_R", float(x[0]))
         object.__setattr__(self, "y_R", float(x[1]))
         _params(self.params)
+        # built once: at() is called every sample of a closed loop
+        x_d = np.array([self.x_R, 0.0, self.y_R, 0.0, 0.0, 0.0])
+        object.__setattr__(self, "_x_d", x_d)
+        object.__setattr__(self, "_u_d", model.holding_input(x_d, self.params))
 
     def at(self, t: float):
-        """(x_d (6,), u_d (2,)), the same for every t."""
-        x_d = np.array([self.x_R, 0.0, self.y_R, 0.0, 0.0, 0.0])
-        return x_d, model.holding_input(x_d, self.params)
+        """(x_d (6,), u_d (2,)), the same for every t (fresh copies)."""
+        return self._x_d.copy(), self._u_d.copy()
 
 
 @dataclass(frozen=True, eq=False)  # array fields: identity equality

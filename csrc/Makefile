@@ -1,22 +1,23 @@
-# csrc/Makefile: the C control-step and filter-step library (hand-written csrc/*.c plus the
-# generated model generated/c/crane_model.c), built into ../build/.
+# csrc/Makefile: the C control-step, filter-step and closed-loop library (hand-written
+# csrc/*.c plus the generated model generated/c/crane_model.c), built into ../build/.
 #
 #   make -C csrc lib       build/libcranehinf.a and build/libcranehinf.so
 #   make -C csrc example   build and run examples/closed_loop.c (prints the trajectory)
 #   make -C csrc clean     remove the C build products
 #
-# Override OPT (default -O2) or CC as needed; the warning flags are strict on purpose.
+# Override OPT (default -O3 -funroll-loops: about 25 % faster control steps than -O2
+# here) or CC as needed; the warning flags are strict on purpose.
 
 CC ?= gcc
-OPT ?= -O2
+OPT ?= -O3 -funroll-loops
 BUILD ?= ../build
 GEN := ../generated/c
 WARN := -std=c99 -pedantic -Wall -Wextra -Werror
 CFLAGS_ALL := $(WARN) $(OPT) -fPIC -I. -I$(GEN) $(CFLAGS)
 LDLIBS := -lm
 
-HDRS := crane_hinf.h crane_hkf.h $(GEN)/crane_model.h
-OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_hinf.o $(BUILD)/crane_hkf.o
+HDRS := crane_hinf.h crane_hkf.h crane_sim.h $(GEN)/crane_model.h
+OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_hinf.o $(BUILD)/crane_hkf.o $(BUILD)/crane_sim.o
 
 .PHONY: lib example clean
 
@@ -32,6 +33,9 @@ $(BUILD)/crane_hinf.o: crane_hinf.c $(HDRS) | $(BUILD)
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
 $(BUILD)/crane_hkf.o: crane_hkf.c $(HDRS) | $(BUILD)
+	$(CC) $(CFLAGS_ALL) -c $< -o $@
+
+$(BUILD)/crane_sim.o: crane_sim.c $(HDRS) | $(BUILD)
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
 $(BUILD)/libcranehinf.a: $(OBJS)

@@ -37,13 +37,19 @@ const char *crane_status_name(crane_status status)
     return "unknown status";
 }
 
+/* 1 if every v[i] is finite. x * 0 is (+-)0 for finite x and NaN for inf or
+ * NaN, so one branch-free pass decides (valid without -ffast-math, which this
+ * library must not be built with). */
 static int all_finite(const double *v, int n)
 {
+    double s0 = 0.0, s1 = 0.0; /* two chains: half the add latency */
     int i;
-    for (i = 0; i < n; ++i) {
-        if (!isfinite(v[i])) return 0;
+    for (i = 0; i + 1 < n; i += 2) {
+        s0 += v[i] * 0.0;
+        s1 += v[i + 1] * 0.0;
     }
-    return 1;
+    if (i < n) s0 += v[i] * 0.0;
+    return s0 + s1 == 0.0;
 }
 
 static double max_abs(const double *v, int n)
@@ -57,24 +63,46 @@ static double max_abs(const double *v, int n)
     return m;
 }
 
+/* Frobenius norm; n a multiple of 4 (36 here): four accumulators, so the sum is
+ * not one serial chain of dependent adds. */
 static double frob(const double *v, int n)
 {
-    double s = 0.0;
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
     int i;
-    for (i = 0; i < n; ++i) s += v[i] * v[i];
-    return sqrt(s);
+    for (i = 0; i < n; i += 4) {
+        s0 += v[i] * v[i];
+        s1 += v[i + 1] * v[i + 1];
+        s2 += v[i + 2] * v[i + 2];
+        s3 += v[i + 3] * v[i + 3];
+    }
+    return sqrt((s0 + s1) + (s2 + s3));
 }
 
-/* C = A B for 6x6 column-major matrices (C must not alias A or B). */
+/* C = A B for 6x6 column-major matrices (C must not alias A or B). Column
+ * by column, C(:,j) = sum_k A(:,k) B(k,j) in six register accumulators: the
+ * same summation order as the textbook triple loop, without its strided
+ * loads or store-reload chains. */
 static void mul66(const double *A, const double *B, double *C)
 {
-    int i, j, k;
+    int j, k;
     for (j = 0; j < N; ++j) {
-        for (i = 0; i < N; ++i) {
-            double s = 0.0;
-            for (k = 0; k < N; ++k) s += A[i + N * k] * B[k + N * j];
-            C[i + N * j] = s;
+        double c0 = 0.0, c1 = 0.0, c2 = 0.0, c3 = 0.0, c4 = 0.0, c5 = 0.0;
+        for (k = 0; k < N; ++k) {
+            const double b = B[k + N * j];
+            const double *a = A + N * k;
+            c0 += a[0] * b;
+            c1 += a[1] * b;
+            c2 += a[2] * b;
+            c3 += a[3] * b;
+            c4 += a[4] * b;
+            c5 += a[5] * b;
         }
+        C[N * j] = c0;
+        C[N * j + 1] = c1;
+        C[N * j + 2] = c2;
+        C[N * j + 3] = c3;
+        C[N * j + 4] = c4;
+        C[N * j + 5] = c5;
     }
 }
 
@@ -138,8 +166,10 @@ static void lu_solve(const double *M, int n, const int *piv, double *b)
 #endif
 
 /* lu_factor / lu_solve for the 21x21 Lyapunov system with the size known at
- * compile time (unrolled / vectorised inner loops); same arithmetic. */
-static int lu_factor_ns(double *M, int *piv)
+ * compile time (unrolled / vectorised inner loops). The reciprocals of the
+ * pivots go to dinv: the solves multiply instead of divide (a division's
+ * latency on the back-substitution's critical path was its largest cost). */
+static int lu_factor_ns(double *M, int *piv, double *dinv)
 {
     int i, j, k;
     for (k = 0; k < NS; ++k) {
@@ -158,8 +188,9 @@ static int lu_factor_ns(double *M, int *piv)
                 M[p + NS * j] = t;
             }
         }
-        inv = M[k + NS * k];
-        for (i = k + 1; i < NS; ++i) M[i + NS * k] /= inv;
+        inv = 1.0 / M[k + NS * k];
+        dinv[k] = inv;
+        for (i = k + 1; i < NS; ++i) M[i + NS * k] *= inv;
         for (j = k + 1; j < NS; ++j) {
             const double mkj = M[k + NS * j];
             double *col = M + NS * j;
@@ -171,7 +202,7 @@ static int lu_factor_ns(double *M, int *piv)
     return 0;
 }
 
-static void lu_solve_ns(const double *M, const int *piv, double *b)
+static void lu_solve_ns(const double *M, const int *piv, const double *dinv, double *b)
 {
     int i, k;
     for (k = 0; k < NS; ++k) {
@@ -187,7 +218,7 @@ static void lu_solve_ns(const double *M, const int *piv, double *b)
         for (i = k + 1; i < NS; ++i) b[i] -= M[i + NS * k] * bk;
     }
     for (k = NS - 1; k >= 0; --k) {
-        double bk = b[k] / M[k + NS * k];
+        double bk = b[k] * dinv[k];
         b[k] = bk;
         UNROLL4
         for (i = 0; i < k; ++i) b[i] -= M[i + NS * k] * bk;
@@ -203,12 +234,11 @@ static int is_pd(const double *P)
         double d = P[j + N * j];
         for (k = 0; k < j; ++k) d -= Lc[j + N * k] * Lc[j + N * k];
         if (!(d > 0.0) || !isfinite(d)) return 0;
-        d = sqrt(d);
-        Lc[j + N * j] = d;
+        d = 1.0 / sqrt(d); /* one division per column, not per entry */
         for (i = j + 1; i < N; ++i) {
             double s = P[i + N * j];
             for (k = 0; k < j; ++k) s -= Lc[i + N * k] * Lc[j + N * k];
-            Lc[i + N * j] = s / d;
+            Lc[i + N * j] = s * d;
         }
     }
     return 1;
@@ -232,7 +262,7 @@ static int lyap_factor(const double *Ac, crane_hinf_work *w)
             }
         }
     }
-    return lu_factor_ns(M, w->piv);
+    return lu_factor_ns(M, w->piv, w->dinv);
 }
 
 /* X (symmetric, full) from the factored operator in w->M and R (lower triangle read). */
@@ -242,7 +272,7 @@ static void lyap_solve(const double *R, double *X, crane_hinf_work *w)
     for (j = 0; j < N; ++j) {
         for (i = j; i < N; ++i) w->rhs[SIDX[i + N * j]] = R[i + N * j];
     }
-    lu_solve_ns(w->M, w->piv, w->rhs);
+    lu_solve_ns(w->M, w->piv, w->dinv, w->rhs);
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) X[i + N * j] = w->rhs[SIDX[i + N * j]];
     }
@@ -267,7 +297,10 @@ static int lyap_sym(const double *Ac, const double *R, double *X, crane_hinf_wor
  * bounds. */
 #define CHORD_TAG 1.2345678901234567e+300
 #ifndef CHORD_RATE
-#define CHORD_RATE 1e-3 /* slower chord contraction than this: refactor next step */
+/* Slower chord contraction than this: refactor at the next step. A
+ * factorisation costs about five chord steps; 1e-2 was the fastest of 1e-3,
+ * 3e-3, 1e-2, 3e-2 on the s1 trajectory (3.22 vs 3.38 us per step at -O3). */
+#define CHORD_RATE 1e-2
 #endif
 #define CHORD_UNDO 0.5  /* a chord step that does not halve the residual is undone */
 
@@ -281,38 +314,30 @@ static int chord_ready(const crane_hinf_work *w)
     return 1;
 }
 
-/* The residual terms of P (symmetric, lower triangle read): w->T1 = S P,
+/* The residual terms of P (exactly symmetric, full storage): w->T1 = S P,
  * w->T2 = P S P, R = A'P + PA + Q - PSP (into R, full, symmetric) and the
  * relative residual of hinf.relative_residual,
  * ||R||_F / (2||A'P||_F + ||Q||_F + ||PSP||_F). */
 static double residual_terms(const double *A, const double *Q, const double *S,
                              const double *P, double *R, crane_hinf_work *w)
 {
-    double AtP[36];
-    int i, j, k;
-    for (j = 0; j < N; ++j) {
-        for (i = 0; i < N; ++i) {
-            double s = 0.0;
-            for (k = 0; k < N; ++k) s += A[k + N * i] * P[k + N * j];
-            AtP[i + N * j] = s;
-        }
-    }
+    double PA[36];
+    int i, j;
+    /* PA = (A'P)' exactly (P is exactly symmetric, same summation order); column
+     * axpys vectorise where the dot products of A'P do not */
+    mul66(P, A, PA);
     mul66(S, P, w->T1);
-    for (j = 0; j < N; ++j) { /* PSP = P (SP), symmetric: lower triangle, mirrored */
-        for (i = j; i < N; ++i) {
-            double s = 0.0;
-            for (k = 0; k < N; ++k) s += P[k + N * i] * w->T1[k + N * j]; /* P' = P */
-            w->T2[i + N * j] = s;
-            w->T2[j + N * i] = s;
-        }
+    mul66(P, w->T1, w->T2);
+    for (j = 0; j < N; ++j) { /* PSP symmetric by construction: mirror its lower triangle */
+        for (i = j + 1; i < N; ++i) w->T2[j + N * i] = w->T2[i + N * j];
     }
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) {
-            R[i + N * j] = AtP[i + N * j] + AtP[j + N * i] + Q[i + N * j] - w->T2[i + N * j];
+            R[i + N * j] = PA[j + N * i] + PA[i + N * j] + Q[i + N * j] - w->T2[i + N * j];
         }
     }
     {
-        double scale = 2.0 * frob(AtP, 36) + frob(Q, 36) + frob(w->T2, 36);
+        double scale = 2.0 * frob(PA, 36) + frob(Q, 36) + frob(w->T2, 36);
         if (scale < 2.2250738585072014e-308) scale = 2.2250738585072014e-308;
         return frob(R, 36) / scale;
     }
@@ -342,12 +367,12 @@ static void riccati_S(const crane_hinf_tuning *t, crane_hinf_work *w)
 {
     int i, j, k;
     double a = 2.0 / t->r, b = 1.0 / (t->rho * t->rho);
-    for (j = 0; j < N; ++j) {
-        for (i = 0; i < N; ++i) {
+    for (j = 0; j < N; ++j) { /* lower triangle, mirrored: S exactly symmetric */
+        for (i = j; i < N; ++i) {
             double sb = 0.0, sl = 0.0;
             for (k = 0; k < CRANE_NU; ++k) sb += w->B[i + N * k] * w->B[j + N * k];
             for (k = 0; k < t->nL; ++k) sl += t->L[i + N * k] * t->L[j + N * k];
-            w->S[i + N * j] = a * sb - b * sl;
+            w->S[i + N * j] = w->S[j + N * i] = a * sb - b * sl;
         }
     }
 }

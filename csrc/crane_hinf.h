@@ -106,6 +106,7 @@ typedef struct {
     double M[24 * 24];      /* 21x21 Lyapunov system / 12x12 sign-function matrix */
     double Z[12 * 12];      /* sign-function iterate */
     double rhs[24];
+    double dinv[24];        /* reciprocal pivots of the factored 21x21 system */
     int piv[24];
     double A[36], B[12], S[36], P[36], Pn[36], Ac[36], T1[36], T2[36];
 } crane_hinf_work;

@@ -4,11 +4,12 @@
  * sample, zero-order hold), on scenario s1_right of
  * crane_ctrl/data/scenarios.toml: from rest at (x_R, y_R) = (0, 1) m to
  * the setpoint (0.5, 1) m, nominal crane, default tuning of crane_ctrl/loop.py
- * (Q = diag(20, 1, 20, 1, 5, 0.5), r = 0.05, rho = 4, L = I), true state
+ * (Q = diag(20, 1, 20, 1, 5, 0.5), r = 0.05, rho = 10, L = I), true state
  * feedback, feedforward u_ff = [0, (M + m) g].
  *
- * Prints t, x (6), u (2) every 0.1 s, then the mean wall time of one
- * crane_hinf_step measured with clock_gettime(CLOCK_MONOTONIC).
+ * Prints t, x (6), u (2) every 0.1 s, then the median, mean and max wall
+ * time of one crane_hinf_step, each call timed with
+ * clock_gettime(CLOCK_MONOTONIC) (the benchmark's targets are medians).
  *
  * With the argument --filter the controller runs on the estimate of the
  * H-infinity Kalman filter (crane_hkf.h, default settings of
@@ -25,6 +26,7 @@
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
+#include <stdlib.h>
 #include <math.h>
 #include <string.h>
 #include <time.h>
@@ -36,6 +38,7 @@
 #define TS 0.01
 #define SUBSTEPS 10
 #define DURATION 10.0
+#define MAX_SAMPLES 1000
 
 static int plant_sample(double x[6], const double u[2], const double p[4])
 {
@@ -100,6 +103,12 @@ static void filter_defaults(crane_hkf_settings *fs, double P0[36], const double 
     fs->hold = 0;
 }
 
+static int cmp_double(const void *a, const void *b)
+{
+    const double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
 static double now_s(void)
 {
     struct timespec ts;
@@ -118,7 +127,7 @@ int main(int argc, char **argv)
     crane_hinf_work work;
     crane_hinf_info info;
     crane_status st;
-    double t_total = 0.0, err = 0.0;
+    double t_total = 0.0, err = 0.0, t_step[MAX_SAMPLES], t_max = 0.0;
     int k, i, n_samples = (int)(DURATION / TS + 0.5), counts[4] = {0, 0, 0, 0};
     int use_filter = (argc > 1 && strcmp(argv[1], "--filter") == 0);
     crane_hkf_settings fs;
@@ -128,6 +137,11 @@ int main(int argc, char **argv)
     unsigned long long seed = 20261213ULL;
     int fallback = 0, n_fallback = 0;
 
+    if (n_samples > MAX_SAMPLES) {
+        fprintf(stderr, "DURATION / TS = %d samples exceeds MAX_SAMPLES = %d\n", n_samples,
+                MAX_SAMPLES);
+        return 1;
+    }
     memset(&tun, 0, sizeof tun);
     for (i = 0; i < 6; ++i) {
         tun.Q[i + 6 * i] = qd[i];
@@ -135,7 +149,7 @@ int main(int argc, char **argv)
     }
     tun.nL = 6;
     tun.r = 0.05;
-    tun.rho = 4.0;
+    tun.rho = 10.0;
     tun.max_iter = 0; /* defaults */
     tun.tol = 0.0;
 
@@ -180,7 +194,9 @@ int main(int argc, char **argv)
         }
         tic = now_s();
         st = crane_hinf_step(xfb, u_prev, x_d, u_ff, p, &tun, P, u, K, P, &info, &work);
-        t_total += now_s() - tic;
+        t_step[k] = now_s() - tic;
+        t_total += t_step[k];
+        if (t_step[k] > t_max) t_max = t_step[k];
         counts[st]++;
         if (st != CRANE_OK) {
             /* hold: u, K and P are untouched; keep the last input */
@@ -214,8 +230,11 @@ int main(int argc, char **argv)
     printf("# final state error norm %.3e after %.1f s\n", sqrt(err), DURATION);
     printf("# status counts: ok %d, not converged %d, no solution %d, bad input %d\n",
            counts[0], counts[1], counts[2], counts[3]);
-    printf("# mean time per control step (crane_hinf_step, clock_gettime): %.3f us over %d "
-           "steps\n", 1e6 * t_total / n_samples, n_samples);
+    qsort(t_step, (size_t)n_samples, sizeof t_step[0], cmp_double);
+    printf("# time per control step (crane_hinf_step, clock_gettime) over %d steps: "
+           "median %.3f us, mean %.3f us, max %.3f us\n", n_samples,
+           1e6 * 0.5 * (t_step[(n_samples - 1) / 2] + t_step[n_samples / 2]),
+           1e6 * t_total / n_samples, 1e6 * t_max);
     if (use_filter) {
         printf("# estimation RMSE (x_R, xdot_R, y_R, ydot_R, theta, thetadot):");
         for (i = 0; i < 6; ++i) printf(" %.3e", sqrt(sq_err[i] / n_samples));

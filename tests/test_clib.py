@@ -25,7 +25,8 @@ pytestmark = [pytest.mark.needs_cc,
 
 ROOT = cbackend.ROOT
 GEN = model.generated_dir() / "c"
-SRCS = [ROOT / "csrc" / "crane_hinf.c", ROOT / "csrc" / "crane_hkf.c", GEN / "crane_model.c"]
+SRCS = [ROOT / "csrc" / "crane_hinf.c", ROOT / "csrc" / "crane_hkf.c",
+        ROOT / "csrc" / "crane_sim.c", GEN / "crane_model.c"]
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 REL_TOL = 1e-9
 
@@ -51,7 +52,7 @@ def rel_err(a, b):
     return np.abs(np.asarray(a) - np.asarray(b)).max() / max(np.abs(b).max(), 1e-300)
 
 
-@pytest.mark.parametrize("opt", ["-O0", "-O2"])
+@pytest.mark.parametrize("opt", ["-O0", "-O2", "-O3"])
 def test_strict_build_and_no_heap(tmp_path, opt):
     for src in SRCS:
         obj = tmp_path / (src.stem + ".o")
@@ -141,7 +142,9 @@ def test_P_matches_scipy_at_1000_points(lib):
             break
     assert checked >= 1000, f"only {checked} feasible points"
     assert worst < REL_TOL, f"worst relative P difference {worst:.3g}"
-    assert max(iters) <= 5
+    # iterations count chord steps too (cheap: no refactorisation); from a nearby
+    # warm start they stay well inside the cap of 8 (CRANE_NEWTON_MAX_ITER)
+    assert max(iters) < 8 and np.median(iters) <= 4, np.bincount(iters)
 
 
 def test_cold_start_matches_scipy(lib):
@@ -617,3 +620,64 @@ def test_hkf_diverged_propagation_raises_like_python(lib):
     assert fc.status == cbackend.HKF_DIVERGED
     np.testing.assert_array_equal(fc.x_hat, x_big)
     np.testing.assert_array_equal(fc.P, P_before)
+
+
+# -- the whole closed loop in C (csrc/crane_sim.c, cbackend.run_loop_c) ---------------
+@pytest.mark.parametrize("name,source,cart", [("s1_right", "true", 1.0),
+                                              ("s8_swing_and_move", "estimate", 1.0),
+                                              ("s2_up", "estimate", 1.3)])
+def test_c_loop_equals_python_loop_with_c_step(lib, name, source, cart):
+    """run_loop_c (plant, filter, controller all in C) against loop.run_loop driving the
+    C step from Python with the Python filter and the CasADi plant: the same closed loop
+    by independent plumbing (and a plant 30 % heavier than the model in one case)."""
+    from crane_ctrl.loop import LoopConfig, run_loop
+    scen = scenarios.get([name])[0]
+    params = Params()
+    plant = Params(M=cart * params.M)
+    ref = Setpoint(*scen.target, params)
+    cfg = LoopConfig(duration=3.0, state_source=source, offset_free=False)
+    rc = cbackend.run_loop_c(ref, scen.x0(), params=params, plant_params=plant, config=cfg,
+                             seed=SEED, lib=LIBPATH[0])
+    rp = run_loop(ref, scen.x0(), params=params, plant_params=plant, config=cfg, seed=SEED,
+                  controller=cbackend.CHinfController(params, Tuning(), lib=LIBPATH[0]))
+    for field in ("x", "x_hat", "u", "K_norm", "x_d", "u_ff"):
+        a, b = getattr(rc, field), getattr(rp, field)
+        scale = max(np.abs(b).max(), 1.0)
+        assert np.abs(a - b).max() <= REL_TOL * scale, field
+    np.testing.assert_allclose(rc.x_final, rp.x_final, rtol=0, atol=REL_TOL)
+    assert rc.solver_stats["newton"] == cfg.n_samples and rc.riccati_failures == []
+
+
+def test_c_loop_errors(lib):
+    from crane_ctrl.loop import LoopConfig
+    params = Params()
+    ref = Setpoint(0.5, 1.0, params)
+    x0 = np.array([0.0, 0, 1.0, 0, 0, 0])
+    with pytest.raises(ValueError, match="offset_free"):
+        cbackend.run_loop_c(ref, x0, params=params, config=LoopConfig(duration=0.1),
+                            lib=LIBPATH[0])
+    cfg = LoopConfig(duration=0.1, offset_free=False, state_source="true")
+    with pytest.raises(RiccatiError, match="k=0"):  # rho far below min_rho: no solution
+        cbackend.run_loop_c(ref, x0, params=params, tuning=Tuning(rho=0.05), config=cfg,
+                            lib=LIBPATH[0])
+    with pytest.raises(ValueError, match="x0"):
+        cbackend.run_loop_c(ref, [np.nan, 0, 1, 0, 0, 0], params=params, config=cfg,
+                            lib=LIBPATH[0])
+    # the C entry point itself rejects n < 1 and a non-positive plant mass
+    c = cbackend.SimConfig_C()
+    c.p_model[:] = c.p_plant[:] = params.vector().tolist()
+    c.Ts, c.substeps, c.n, c.use_filter, c.hold = 0.01, 10, 0, 0, 0
+    tun = cbackend.make_tuning(Tuning())
+    buf = np.zeros(64)
+    flags = np.zeros(4, dtype=np.intc)
+    n_done = ctypes.c_int(-1)
+    work = np.zeros(int(lib.crane_sim_work_size()) // 8 + 1)
+    p = cbackend._ptr
+
+    def call():
+        return lib.crane_sim_run(ctypes.byref(c), ctypes.byref(tun), None, None, p(x0),
+                                 p(buf), p(buf), None, None, p(buf), p(buf), p(buf), p(buf),
+                                 p(flags), p(buf), ctypes.byref(n_done), p(work))
+    assert call() == cbackend.SIM_BAD_INPUT and n_done.value == 0
+    c.n, c.p_plant[0] = 1, -1.0
+    assert call() == cbackend.SIM_BAD_INPUT

@@ -1,0 +1,182 @@
+/*
+ * crane_sim.c: a closed-loop run in C (see crane_sim.h). Hand-written C99;
+ * the plant is the generated crane_rk4_step, the controller crane_hinf.c and
+ * the filter crane_hkf.c. The sample order is that of crane_ctrl/loop.py
+ * run_loop (measure, update, control, plant, predict).
+ */
+#include "crane_sim.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "crane_model.h"
+
+size_t crane_sim_work_size(void) { return sizeof(crane_sim_work); }
+
+const char *crane_sim_status_name(crane_sim_status status)
+{
+    switch (status) {
+    case CRANE_SIM_OK: return "ok";
+    case CRANE_SIM_CONTROL_FAILED: return "control failed";
+    case CRANE_SIM_FILTER_FAILED: return "filter failed";
+    case CRANE_SIM_DIVERGED: return "diverged";
+    case CRANE_SIM_BAD_INPUT: return "bad input";
+    }
+    return "unknown status";
+}
+
+static int finite_all(const double *v, long n)
+{
+    long i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(v[i])) return 0;
+    }
+    return 1;
+}
+
+static int params_ok(const double *p)
+{
+    int i;
+    for (i = 0; i < 4; ++i) {
+        if (!(isfinite(p[i]) && p[i] > 0.0)) return 0;
+    }
+    return 1;
+}
+
+/* x <- x after one sample with u held: `substeps` RK4 steps of h. 1 if not finite. */
+static int plant_sample(double x[6], const double u[2], const double p[4], double h,
+                        int substeps)
+{
+    double xn[6];
+    const double *arg[crane_rk4_step_SZ_ARG];
+    double *res[crane_rk4_step_SZ_RES];
+    int s;
+    arg[1] = u;
+    arg[2] = p;
+    arg[3] = &h;
+    res[0] = xn;
+    for (s = 0; s < substeps; ++s) {
+        arg[0] = x;
+        /* crane_rk4_step needs no iw / w (SZ_IW = SZ_W = 0) and no memory slot */
+        if (crane_rk4_step(arg, res, NULL, NULL, 0) != 0) return 1;
+        memcpy(x, xn, sizeof xn);
+    }
+    return !finite_all(x, 6);
+}
+
+/* u = u_ff - K (xhat - x_d) */
+static void feedback(const double K[12], const double xhat[6], const double x_d[6],
+                     const double u_ff[2], double u[2])
+{
+    int i, j;
+    for (i = 0; i < 2; ++i) {
+        double v = u_ff[i];
+        for (j = 0; j < 6; ++j) v -= K[i + 2 * j] * (xhat[j] - x_d[j]);
+        u[i] = v;
+    }
+}
+
+/* P, K by the cold start at (xhat, u_prev) on the model. */
+static crane_status cold(const double xhat[6], const double u_prev[2], const double p[4],
+                         const crane_hinf_tuning *tuning, double P[36], double K[12],
+                         crane_sim_work *w)
+{
+    double A[36], B[12];
+    crane_status s = crane_hinf_linearize(xhat, u_prev, p, A, B);
+    if (s != CRANE_OK) return s;
+    return crane_hinf_cold_start(A, B, tuning, P, K, &w->info, &w->hinf);
+}
+
+crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
+                               const crane_hkf_settings *filter, const double *P0_filter,
+                               const double *x0, const double *x_d, const double *u_ff,
+                               const double *noise, const double *P_init, double *X,
+                               double *XH, double *U, double *K_norm, int *flags,
+                               double *x_final, int *n_done, crane_sim_work *work)
+{
+    double x[6], xhat[6], u[2], u_prev[2], K[12], P[36], Pf[36], y[3], h;
+    int k, i, n, have_K = 0, fb = 0;
+    crane_status cs;
+    crane_hkf_status fs;
+
+    if (n_done != NULL) *n_done = 0;
+    if (cfg == NULL || tuning == NULL || x0 == NULL || x_d == NULL || u_ff == NULL ||
+        X == NULL || XH == NULL || U == NULL || K_norm == NULL || flags == NULL ||
+        x_final == NULL || n_done == NULL || work == NULL)
+        return CRANE_SIM_BAD_INPUT;
+    n = cfg->n;
+    if (n < 1 || !(isfinite(cfg->Ts) && cfg->Ts > 0.0) || cfg->substeps < 1 ||
+        cfg->substeps > CRANE_SIM_MAX_SUBSTEPS || !params_ok(cfg->p_model) ||
+        !params_ok(cfg->p_plant))
+        return CRANE_SIM_BAD_INPUT;
+    if (cfg->use_filter && (filter == NULL || P0_filter == NULL || noise == NULL))
+        return CRANE_SIM_BAD_INPUT;
+    if (!finite_all(x0, 6) || !finite_all(x_d, 6L * n) || !finite_all(u_ff, 2L * n) ||
+        (cfg->use_filter && (!finite_all(noise, 3L * n) || !finite_all(P0_filter, 36))) ||
+        (P_init != NULL && !finite_all(P_init, 36)))
+        return CRANE_SIM_BAD_INPUT;
+
+    h = cfg->Ts / cfg->substeps;
+    memcpy(x, x0, sizeof x);
+    memcpy(xhat, x0, sizeof xhat);
+    if (cfg->use_filter) {
+        xhat[1] = xhat[3] = xhat[5] = 0.0; /* velocities are not measured */
+        memcpy(Pf, P0_filter, sizeof Pf);
+    }
+    /* u(-1): at rest, held against gravity (loop.py: model.holding_input) */
+    u_prev[0] = 0.0;
+    u_prev[1] = (cfg->p_model[0] + cfg->p_model[1]) * cfg->p_model[3];
+
+    for (k = 0; k < n; ++k) {
+        const double *xd = x_d + 6 * k, *uf = u_ff + 2 * k;
+        double s2 = 0.0;
+        flags[k] = 0;
+        if (cfg->use_filter) {
+            y[0] = x[0] + noise[3 * k];
+            y[1] = x[2] + noise[3 * k + 1];
+            y[2] = x[4] + noise[3 * k + 2];
+            fs = crane_hkf_update(filter, y, xhat, Pf, &fb, &work->hkf);
+            if (fs != CRANE_HKF_OK) return CRANE_SIM_FILTER_FAILED;
+            if (fb) flags[k] |= CRANE_SIM_FLAG_FILTER;
+        } else {
+            memcpy(xhat, x, sizeof xhat);
+        }
+        if (!have_K) { /* first sample: P to polish */
+            if (P_init != NULL) {
+                memcpy(P, P_init, sizeof P);
+            } else if (cold(xhat, u_prev, cfg->p_model, tuning, P, K, work) != CRANE_OK) {
+                return CRANE_SIM_CONTROL_FAILED;
+            }
+        }
+        cs = crane_hinf_step(xhat, u_prev, xd, uf, cfg->p_model, tuning, P, u, K, P,
+                             &work->info, &work->hinf);
+        if (cs == CRANE_BAD_INPUT) return CRANE_SIM_BAD_INPUT;
+        if (cs != CRANE_OK) {
+            /* the Python path's fallback: a full solve at the same point */
+            if (cold(xhat, u_prev, cfg->p_model, tuning, P, K, work) == CRANE_OK) {
+                flags[k] |= CRANE_SIM_FLAG_COLD;
+            } else if (cfg->hold && have_K) {
+                flags[k] |= CRANE_SIM_FLAG_HELD; /* K, P from the last good sample */
+            } else {
+                return CRANE_SIM_CONTROL_FAILED;
+            }
+            feedback(K, xhat, xd, uf, u);
+        }
+        have_K = 1;
+        if (!finite_all(u, 2)) return CRANE_SIM_CONTROL_FAILED;
+        for (i = 0; i < 12; ++i) s2 += K[i] * K[i];
+        memcpy(X + 6 * k, x, sizeof x);
+        memcpy(XH + 6 * k, xhat, sizeof xhat);
+        memcpy(U + 2 * k, u, sizeof u);
+        K_norm[k] = sqrt(s2);
+        *n_done = k + 1;
+        if (plant_sample(x, u, cfg->p_plant, h, cfg->substeps)) return CRANE_SIM_DIVERGED;
+        if (cfg->use_filter) {
+            fs = crane_hkf_predict(filter, u, xhat, Pf, &work->hkf);
+            if (fs != CRANE_HKF_OK) return CRANE_SIM_FILTER_FAILED;
+        }
+        memcpy(u_prev, u, sizeof u);
+    }
+    memcpy(x_final, x, sizeof x);
+    return CRANE_SIM_OK;
+}

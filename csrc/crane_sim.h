@@ -1,0 +1,105 @@
+/*
+ * crane_sim: a whole closed-loop run in C (the loop of crane_ctrl/loop.py
+ * run_loop with offset_free=False): the nonlinear plant (generated
+ * crane_rk4_step, zero-order hold), the optional H-infinity Kalman filter
+ * (crane_hkf.h) and the H-infinity control step (crane_hinf.h), sample by
+ * sample. For firmware-in-the-loop checks, Monte Carlo runs and the
+ * benchmark's "10 s closed loop with the C backend"; the Python wrapper is
+ * crane_ctrl/cbackend.py run_loop_c, equal to run_loop with
+ * CHinfController to round-off (tests/test_clib.py).
+ *
+ * Per sample k = 0 .. n-1 (t = k Ts):
+ *   with the filter: y = [x1, x3, x5] + noise[k]; crane_hkf_update -> xhat(k)
+ *   without:         xhat(k) = x(k) (true state feedback)
+ *   u(k) = crane_hinf_step(xhat(k), u(k-1), x_d[k], u_ff[k]) with P warm from
+ *          k-1; u(-1) = the holding input [0, (M + m) g] of the model
+ *   a step that fails (not converged / no solution) is retried once from a
+ *   cold start (crane_hinf_cold_start at the same point: the Python path's
+ *   SciPy fallback); if that fails too, hold = 1 keeps the last K (flags[k]
+ *   records it) and hold = 0 stops the run with CRANE_SIM_CONTROL_FAILED
+ *   x(k+1) = `substeps` RK4 steps of h = Ts / substeps with u(k) held, on the
+ *            plant parameters (which may differ from the model's)
+ *   with the filter: crane_hkf_predict(u(k))
+ * At k = 0 the controller's P comes from crane_hinf_cold_start at
+ * (xhat(0), u(-1)) unless P_init is given.
+ *
+ * Conventions as crane_hinf.h: column-major 6x6 / 6x2 matrices; trajectories
+ * are sample-major: X[6 k + i] is state i at sample k.
+ * Memory: no heap, no globals; scratch in a caller-owned crane_sim_work.
+ * On any status the outputs of samples 0 .. *n_done - 1 are valid.
+ */
+#ifndef CRANE_SIM_H
+#define CRANE_SIM_H
+
+#include "crane_hinf.h"
+#include "crane_hkf.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define CRANE_SIM_MAX_SUBSTEPS 10000
+
+typedef enum {
+    CRANE_SIM_OK = 0,
+    CRANE_SIM_CONTROL_FAILED = 1, /* control step and cold start failed, hold == 0 */
+    CRANE_SIM_FILTER_FAILED = 2,  /* crane_hkf_update / predict did not return OK */
+    CRANE_SIM_DIVERGED = 3,       /* plant state not finite */
+    CRANE_SIM_BAD_INPUT = 4       /* NULL pointer, n < 1, Ts / substeps / p out of range,
+                                     non-finite x0 / x_d / u_ff / noise */
+} crane_sim_status;
+
+/* Per-sample flags, OR-ed into flags[k] (0: nothing to report). */
+#define CRANE_SIM_FLAG_COLD 1     /* crane_hinf_step failed; the cold start at the same point
+                                     succeeded and gave K */
+#define CRANE_SIM_FLAG_HELD 2     /* both failed; the last K was kept (hold = 1) */
+#define CRANE_SIM_FLAG_FILTER 4   /* the filter update used theta_bar = 0 (filter->hold) */
+
+typedef struct {
+    double p_model[4];  /* the controller's (and filter's) model [M, m, L3, g], > 0 */
+    double p_plant[4];  /* the simulated crane, > 0 */
+    double Ts;          /* sampling period s, > 0 */
+    int substeps;       /* plant RK4 substeps per sample, 1..CRANE_SIM_MAX_SUBSTEPS */
+    int n;              /* number of samples, >= 1 */
+    int use_filter;     /* 1: feedback on the filter estimate, 0: on the true state */
+    int hold;           /* 1: keep the last K when a sample has no solution, 0: stop */
+} crane_sim_config;
+
+typedef struct {
+    crane_hinf_work hinf;
+    crane_hkf_work hkf;
+    crane_hinf_info info;
+} crane_sim_work;
+
+size_t crane_sim_work_size(void);
+
+/*
+ * One closed-loop run.
+ *   cfg, tuning      run and controller constants
+ *   filter           filter constants (used when cfg->use_filter), else may be NULL
+ *   P0_filter[36]    initial filter covariance P^-(0) (use_filter), else may be NULL
+ *   x0[6]            true initial state; the filter starts from it with zero velocities
+ *   x_d[6 n]         setpoint per sample;  u_ff[2 n] feedforward per sample
+ *   noise[3 n]       measurement noise added to [x1, x3, x5] (use_filter), may be NULL
+ *   P_init[36]       controller P at k = 0 to polish, or NULL for the C cold start
+ *   X[6 n], XH[6 n], U[2 n], K_norm[n], flags[n]   out: x(k), xhat(k), u(k),
+ *                    ||K(k)||_F, the per-sample flags above
+ *   x_final[6]       out: x(n) (valid when the run returned CRANE_SIM_OK)
+ *   n_done           out: samples completed (their outputs are valid)
+ *   work             scratch, not NULL
+ */
+crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
+                               const crane_hkf_settings *filter, const double *P0_filter,
+                               const double *x0, const double *x_d, const double *u_ff,
+                               const double *noise, const double *P_init, double *X,
+                               double *XH, double *U, double *K_norm, int *flags,
+                               double *x_final, int *n_done, crane_sim_work *work);
+
+/* Short English name of a status ("ok", "control failed", ...). */
+const char *crane_sim_status_name(crane_sim_status status);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* CRANE_SIM_H */
