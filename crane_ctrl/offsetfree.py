@@ -59,11 +59,14 @@ only (``W_aug = blockdiag(W, 0)``): the disturbance's loose prior (variance
 ``P0_d``) would otherwise violate the positivity condition at step 0. The
 disturbance states are estimated in the Kalman sense.
 
-Defaults (:class:`DisturbanceSettings`): ``q_d = 2`` N^2/s (d_hat noise std
+Defaults (:class:`DisturbanceSettings`): ``q_d = 2`` N^2/s (d_hat_y noise std
 0.14 N at the default measurement noise; d_hat within 5 % about 1 s after a
-step, measured on s1_right with +30 % cart mass) and a prior
-standard deviation of 5 N (half the nominal weight). See README "Offset-free
-tracking" for the measured convergence and the nominal-performance check.
+step, measured on s1_right with +30 % cart mass) and a prior standard deviation
+of 5 N on d_y (half the nominal weight). d_x has a small prior (0.1 N) and its
+intensity follows the estimated motion, from 0.02 N^2/s at rest to 2 N^2/s
+while the cart or the swing moves (``DisturbanceSettings.q_at``): a mass error
+pushes along x only through inertia. See README "Offset-free tracking" for the
+measured convergence and the nominal-performance check.
 """
 
 from __future__ import annotations
@@ -102,19 +105,50 @@ class DisturbanceSettings:
 
     Parameters
     ----------
-    q_d : float, default 2
-        Intensity of the random walk (N^2/s): per sample ``Q_d = q_d Ts I``, > 0.
-        Larger: faster estimate, more noise on d_hat (and on u).
-    P0_d : float, default 25
-        Prior variance of each component (N^2), > 0 (5 N std: half the weight).
+    q_d : float or (q_x, q_y), default 2
+        Intensity of the random walk (N^2/s) while the crane moves: per sample
+        ``Q_d = diag(q) Ts``, > 0. Larger: faster estimate, more noise on d_hat (and u).
+    P0_d : float or (P0_x, P0_y), default (0.01, 25)
+        Prior variance (N^2), > 0: 5 N std on d_y (half the weight), 0.1 N on d_x
+        (a mass error causes no horizontal force at rest).
+    q_x_rest : float or None, default 0.02
+        Intensity of d_x at rest (N^2/s), > 0; None: ``q_x`` always (no schedule).
+    motion_speed, motion_rate : float, default 0.1 m/s, 0.5 rad/s
+        Scales of the motion indicator ``s = min(1, (xdot_R / motion_speed)^2 +
+        (thetadot / motion_rate)^2)`` on the corrected estimate; the intensity of d_x
+        over the next sample is ``q_x_rest + (q_x - q_x_rest) s``.
+
+    Why the schedule: a mass error shows up along x only as an inertia force
+    (``-dM xddot``, the payload's swing), which exists only while the crane moves.
+    A constant ``q_x`` large enough to follow it during long moves (which the loop
+    needs at +60 % cart mass) lets measurement noise move d_hat_x by ~0.15 N at rest,
+    and on a purely vertical move that force pushes the cart by ~5 mm (README,
+    "Offset-free tracking", measured).
     """
 
-    q_d: float = 2.0
-    P0_d: float = 25.0
+    q_d: float | tuple = 2.0
+    P0_d: float | tuple = (0.01, 25.0)
+    q_x_rest: float | None = 0.02
+    motion_speed: float = 0.1
+    motion_rate: float = 0.5
 
     def __post_init__(self):
         for name in ("q_d", "P0_d"):
             v = getattr(self, name)
+            vals = list(v) if isinstance(v, (tuple, list, np.ndarray)) else [v]
+            try:
+                f = [float(a) for a in vals]
+            except (TypeError, ValueError):
+                raise ValueError(f"{name} must be a number or a pair of numbers; "
+                                 f"got {v!r}") from None
+            if len(f) not in (1, 2) or not all(np.isfinite(a) and a > 0 for a in f):
+                raise ValueError(f"{name} must be finite and > 0 (one value or a pair "
+                                 f"(x, y)); got {v!r}")
+            object.__setattr__(self, name, f[0] if len(f) == 1 else (f[0], f[1]))
+        for name in ("q_x_rest", "motion_speed", "motion_rate"):
+            v = getattr(self, name)
+            if v is None and name == "q_x_rest":
+                continue
             try:
                 f = float(v)
             except (TypeError, ValueError):
@@ -122,6 +156,29 @@ class DisturbanceSettings:
             if not (np.isfinite(f) and f > 0):
                 raise ValueError(f"{name} must be finite and > 0; got {v!r}")
             object.__setattr__(self, name, f)
+
+    def q_at(self, x_hat) -> np.ndarray:
+        """Intensities (q_x, q_y) for the next sample from the corrected estimate x_hat."""
+        q = self.q
+        if self.q_x_rest is not None:
+            s = min(1.0, (x_hat[1] / self.motion_speed) ** 2
+                    + (x_hat[5] / self.motion_rate) ** 2)
+            q[0] = self.q_x_rest + (q[0] - self.q_x_rest) * s
+        return q
+
+    @staticmethod
+    def _pair(v) -> np.ndarray:
+        return np.broadcast_to(np.asarray(v, dtype=float), (NU,)).copy()
+
+    @property
+    def q(self) -> np.ndarray:
+        """Random-walk intensities (q_x, q_y), N^2/s."""
+        return self._pair(self.q_d)
+
+    @property
+    def P0(self) -> np.ndarray:
+        """Prior variances (P0_x, P0_y), N^2."""
+        return self._pair(self.P0_d)
 
 
 def augmented_jacobian(x, u, d, params) -> np.ndarray:
@@ -200,11 +257,11 @@ class DisturbanceFilter:
         self.z_hat = np.concatenate([as_vector(x0_hat, NX, "x0_hat"), np.zeros(NU)])
         P = np.zeros((NZ, NZ))
         P[:NX, :NX] = settings.P0
-        P[NX:, NX:] = dist.P0_d * np.eye(NU)
+        P[NX:, NX:] = np.diag(dist.P0)
         self.P = P
         Q = np.zeros((NZ, NZ))
         Q[:NX, :NX] = settings.process_covariance(self.Ts)
-        Q[NX:, NX:] = dist.q_d * self.Ts * np.eye(NU)  # random walk over Ts
+        Q[NX:, NX:] = np.diag(dist.q * self.Ts)  # random walk over Ts (d_x: see predict)
         self._Q = Q
         Rinv = np.linalg.inv(settings.measurement_covariance())
         self._CtRinv = C_AUG.T @ Rinv
@@ -264,6 +321,8 @@ class DisturbanceFilter:
             raise FilterError(f"propagated estimate is not finite: {zn.tolist()}",
                               theta_bar=self.settings.theta_bar)
         Ad = np.asarray(Ad) if float(norm1) <= EXPM_TAYLOR_MAX else expm(np.asarray(A) * self.Ts)
+        q = self.dist.q_at(self.z_hat)  # d_x's intensity follows the motion
+        self._Q[NX, NX], self._Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
         Pn = Ad @ self.P @ Ad.T + self._Q
         self.P = 0.5 * (Pn + Pn.T)
         self.z_hat = zn

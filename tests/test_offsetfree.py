@@ -117,8 +117,47 @@ def test_augmented_pair_is_detectable_at_rest(params):
 def test_settings_are_validated():
     with pytest.raises(ValueError, match="q_d"):
         DisturbanceSettings(q_d=-1.0)
+    with pytest.raises(ValueError, match="q_d"):
+        DisturbanceSettings(q_d=(1.0, 2.0, 3.0))
     with pytest.raises(ValueError, match="P0_d"):
         DisturbanceSettings(P0_d=float("nan"))
+    with pytest.raises(ValueError, match="q_x_rest"):
+        DisturbanceSettings(q_x_rest=0.0)
+    with pytest.raises(ValueError, match="motion_rate"):
+        DisturbanceSettings(motion_rate="fast")
+    assert DisturbanceSettings(q_d=(1, 3), P0_d=4).P0.tolist() == [4.0, 4.0]
+
+
+def test_d_x_intensity_follows_the_motion():
+    ds = DisturbanceSettings(q_d=(2.0, 3.0), q_x_rest=0.02, motion_speed=0.1, motion_rate=0.5)
+    rest = np.zeros(6)
+    assert ds.q_at(rest).tolist() == [0.02, 3.0]
+    moving = np.array([0, 0.2, 0, 0, 0, 0.0])
+    assert ds.q_at(moving).tolist() == [2.0, 3.0]  # saturates at q_x
+    qs = [ds.q_at(np.array([0, v, 0, 0, 0, 0.0]))[0] for v in np.linspace(0, 0.1, 11)]
+    assert np.all(np.diff(qs) > 0) and np.isclose(qs[-1], 2.0)
+    swing = np.array([0, 0, 0, 0, 0.3, 0.25])  # (0.25 / 0.5)^2 = 1/4 of the way
+    assert np.isclose(ds.q_at(swing)[0], 0.02 + 0.25 * (2.0 - 0.02))
+    assert DisturbanceSettings(q_x_rest=None).q_at(rest).tolist() == [2.0, 2.0]
+
+
+def test_scheduled_d_x_does_not_push_the_cart_on_a_vertical_lift(params):
+    """Scenario s2_up (lift 1 m, x_R should not move) with 1 mm noise: a constant d_x
+    intensity turns noise into a horizontal force that moves the cart by millimetres;
+    the motion schedule (the default) removes most of it."""
+    ref = Setpoint(0.0, 1.5, params)
+    x0 = np.array([0.0, 0, 0.5, 0, 0, 0])
+    cfg = LoopConfig(duration=5.0, state_source="estimate", offset_free=True)
+    peak = {}
+    for label, ds in (("schedule", DisturbanceSettings()),
+                      ("constant", DisturbanceSettings(q_x_rest=None, P0_d=25.0))):
+        r = run_loop(ref, x0, params=params, config=cfg, disturbance_settings=ds, seed=SEED)
+        peak[label] = np.abs(r.error[:, 0]).max()
+    plain = run_loop(ref, x0, params=params, seed=SEED,
+                     config=LoopConfig(duration=5.0, state_source="estimate",
+                                       offset_free=False))
+    assert peak["schedule"] < 0.5 * peak["constant"], peak
+    assert peak["schedule"] < 3 * np.abs(plain.error[:, 0]).max(), peak
     with pytest.raises(ValueError, match="offset_free"):
         LoopConfig(offset_free="yes")
 
