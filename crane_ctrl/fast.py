@@ -167,8 +167,13 @@ class FastPlant:
 
     def step(self, x, u) -> np.ndarray:
         """State after one sample with u held (zero-order hold); x (6,), u (2,) -> (6,)."""
-        self._x[:] = _check_vector(x, NX, "x")
-        self._u[:] = _check_vector(u, NU, "u")
+        try:  # the common case in one concatenation + one copy
+            if len(x) != NX or len(u) != NU:
+                raise ValueError
+            self._xu[:] = np.concatenate((x, u))
+        except (ValueError, TypeError):  # say which input is wrong
+            self._x[:] = _check_vector(x, NX, "x")
+            self._u[:] = _check_vector(u, NU, "u")
         if not math.isfinite(self._xu.dot(self._ones)):  # = isfinite(sum), see _finite_sum
             bad_x = not np.all(np.isfinite(self._x))
             raise _not_finite("x" if bad_x else "u", self._x if bad_x else self._u)
@@ -418,12 +423,15 @@ class FastHinfController(ControllerState):
         self._inv_r = 1.0 / tuning.r
         # One flat input and one flat output array, bound once (views below).
         self._f = _fused_cached(self._ric.Q, self._ric.r, np.asarray(tuning.L, dtype=float))
+        # Memory order x, u_prev, x_d, u_ff, p, P0, rho (the function's argument order
+        # is x, u_prev, p, x_d, u_ff, P0, rho): the four per-sample vectors are one
+        # contiguous head, written by one concatenation per step.
         self._in = np.zeros(NX + NU + NX + NU + NX * NX + 1 + 4)
-        sizes_in = (NX, NU, 4, NX, NU, NX * NX, 1)
-        self._x, self._u, self._pv, self._xd, self._uff, self._P0, self._rho = \
-            _split(self._in, sizes_in)
+        self._x, self._u, self._xd, self._uff, self._pv, self._P0, self._rho = \
+            _split(self._in, (NX, NU, NX, NU, 4, NX * NX, 1))
+        inputs = (self._x, self._u, self._pv, self._xd, self._uff, self._P0, self._rho)
         self._pv[:] = self.p
-        self._in_head = self._in[:2 * (NX + NU) + 4]  # x, u_prev, p, x_d, u_ff
+        self._in_head = self._in[:2 * (NX + NU)]  # x, u_prev, x_d, u_ff
         self._ones_head = np.ones(self._in_head.size)
         self._ones_P = np.ones(NX * NX)
         self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 2)
@@ -431,7 +439,7 @@ class FastHinfController(ControllerState):
                                   1, 1))
         (self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B,
          self._asym, self._pabs) = outs
-        self._buf, self._trigger = _bind(self._f, _split(self._in, sizes_in), outs)
+        self._buf, self._trigger = _bind(self._f, inputs, outs)
         self._Pm = self._Pf.reshape(NX, NX)  # symmetric: order irrelevant
         self._Wm = self._W.reshape(NX, NX)
         self._Am = self._A.reshape((NX, NX), order="F")
@@ -439,10 +447,15 @@ class FastHinfController(ControllerState):
         self._Acm = self._Ac.reshape((NX, NX), order="F")
 
     def _inputs(self, x_hat, u_prev, x_d, u_ff):
-        self._x[:] = _check_vector(x_hat, NX, "x_hat")
-        self._u[:] = _check_vector(u_prev, NU, "u_prev")
-        self._xd[:] = _check_vector(x_d, NX, "x_d")
-        self._uff[:] = _check_vector(u_ff, NU, "u_ff")
+        try:  # the common case: four 1-D float vectors, one concatenation + one copy
+            if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:
+                raise ValueError
+            self._in_head[:] = np.concatenate((x_hat, u_prev, x_d, u_ff))
+        except (ValueError, TypeError):  # say which input is wrong
+            self._x[:] = _check_vector(x_hat, NX, "x_hat")
+            self._u[:] = _check_vector(u_prev, NU, "u_prev")
+            self._xd[:] = _check_vector(x_d, NX, "x_d")
+            self._uff[:] = _check_vector(u_ff, NU, "u_ff")
         if not _finite_sum(self._in_head, self._ones_head):
             for name, arr in (("x_hat", self._x), ("u_prev", self._u), ("x_d", self._xd),
                               ("u_ff", self._uff)):
