@@ -29,7 +29,12 @@ Nonlinear MPC (``NMPCController``)
     at the current cart position for the whole horizon (``bounds="cables"``),
     or the box ``|F1| <= 40 N, 0 <= F2 <= 60 N`` (``bounds="box"``), or none.
     Warm start: the previous primal solution shifted by Ts (linear interpolation
-    on the grid) and the previous multipliers. Every sample where IPOPT does not
+    on the grid) and the previous multipliers. Offset-free tracking: with
+    ``LoopConfig(offset_free=True)`` the loop hands the disturbance estimate to
+    ``set_disturbance(d_hat)`` before each step and the plan's model becomes
+    ``rk4(X, U + d_hat)`` (d_hat held over the horizon), consistent with the
+    feedforward ``u_ff - d_hat`` it receives; without it the plan would fight the
+    feedforward and keep the weight offset. Every sample where IPOPT does not
     report ``Solve_Succeeded`` / ``Solved_To_Acceptable_Level`` is appended to
     ``failures`` and the controller applies the last successful plan's input for
     the current time (it always returns a finite u).
@@ -183,11 +188,20 @@ class NMPCController:
         self.K = None
         self.failures = []
         self.stats = {"solve_times": [], "iterations": [], "acceptable": 0, "solves": 0}
+        self._d = np.zeros(NU)
         self._build(max_iter, tol)
         self._w = None      # last primal solution (from a successful solve)
         self._lam_g = None
         self._lam_x = None
         self._plan_age = 0  # samples since the last successful plan
+
+    def set_disturbance(self, d_hat) -> None:
+        """Input disturbance estimate (2,) N for the next plans (``offsetfree``): the
+        prediction model is ``rk4(x, u + d_hat)``."""
+        d = as_vector(d_hat, NU, "d_hat")
+        if not np.all(np.isfinite(d)):
+            raise ValueError(f"d_hat must be finite; got {d.tolist()}")
+        self._d = d.copy()
 
     # -- the NLP -------------------------------------------------------------
     def _build(self, max_iter, tol):
@@ -250,7 +264,7 @@ class NMPCController:
         lbg = np.concatenate([np.zeros(nx * (self.N + 1)), lbt])
         ubg = np.concatenate([np.zeros(nx * (self.N + 1)), ubt])
         par = np.concatenate([x_hat, x_d, u_ref, Einv.reshape(-1, order="F"),
-                              P_f.reshape(-1, order="F")])
+                              P_f.reshape(-1, order="F"), self._d])
         w0, lam_x, lam_g = self._guess(x_hat, x_d, u_ref)
         args = {"x0": w0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
         if lam_x is not None:
@@ -292,18 +306,20 @@ def build_nlp(p, Q, R, *, N: int, dt: float, substeps: int):
     """The NMPC's NLP as an ``nlpsol`` dict (SX), and the number of decision variables.
 
     Decision vector ``w = [X_0 .. X_N (6 each), U_0 .. U_{N-1} (2 each)]``;
-    parameter ``par = [x0 (6), x_d (6), u_ref (2), vec(E^-1) (4), vec(P_f) (36)]``
-    (column-major); constraints ``g = [X_0 - x0; X_{j+1} - F(X_j, U_j); E^-1 U_j]``.
+    parameter ``par = [x0 (6), x_d (6), u_ref (2), vec(E^-1) (4), vec(P_f) (36),
+    d (2)]`` (column-major); constraints ``g = [X_0 - x0; X_{j+1} - F(X_j, U_j + d);
+    E^-1 U_j]`` (the tensions bound the applied force U).
     """
     rk4 = model.function("rk4_step")
     nx, nu = NX, NU
     X = ca.SX.sym("X", nx, N + 1)
     U = ca.SX.sym("U", nu, N)
-    par = ca.SX.sym("par", 2 * nx + nu + 4 + nx * nx)
+    par = ca.SX.sym("par", 2 * nx + nu + 4 + nx * nx + nu)
     x0, xd, uref = par[0:nx], par[nx:2 * nx], par[2 * nx:2 * nx + nu]
     o = 2 * nx + nu
     Einv = ca.reshape(par[o:o + 4], 2, 2)
-    Pf = ca.reshape(par[o + 4:], nx, nx)
+    Pf = ca.reshape(par[o + 4:o + 4 + nx * nx], nx, nx)
+    d = par[o + 4 + nx * nx:]
     pv = ca.DM(np.asarray(p, dtype=float))
     Qd, Rd = ca.DM(Q), ca.DM(R)
     h = dt / substeps
@@ -314,7 +330,7 @@ def build_nlp(p, Q, R, *, N: int, dt: float, substeps: int):
         J += dt * (ca.mtimes([e.T, Qd, e]) + ca.mtimes([du.T, Rd, du]))
         xn = X[:, j]
         for _ in range(substeps):
-            xn = rk4(xn, U[:, j], pv, h)
+            xn = rk4(xn, U[:, j] + d, pv, h)
         g.append(X[:, j + 1] - xn)
     eN = X[:, N] - xd
     J += ca.mtimes([eN.T, Pf, eN])

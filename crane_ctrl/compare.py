@@ -125,6 +125,8 @@ class _Recorder:
         self.inner = inner
         self.name = inner.name
         self.rows = []
+        if hasattr(inner, "set_disturbance"):  # forwarded only where the inner has it
+            self.set_disturbance = inner.set_disturbance
 
     @property
     def K(self):

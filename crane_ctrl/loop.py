@@ -198,6 +198,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
 
     With ``config.offset_free`` the disturbance estimate is in
     ``result.extra["d_hat"]`` (N, 2); ``u_ff`` stays the reference's feedforward.
+    Every controller receives ``u_ff - d_hat`` as its feedforward; one with a
+    ``set_disturbance(d_hat)`` method (the NMPC) also gets d_hat before each step.
     """
     tuning = tuning or Tuning()
     config = config or LoopConfig()
@@ -247,6 +249,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     true_state = config.state_source == "true"
     ff_model = config.feedforward == "model"
     step = controller.step
+    # controllers with their own prediction model (the NMPC) take d_hat explicitly
+    set_disturbance = getattr(controller, "set_disturbance", None)
     plant_step = plant.step
     isfinite = math.isfinite
     for k in range(N):
@@ -271,6 +275,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         if DH is not None:  # offset-free: u = u_ff - d_hat - K e, linearised at u(k-1)
             d_hat = filt.d_hat
             DH[k] = d_hat
+            if set_disturbance is not None:
+                set_disturbance(d_hat)
             u = np.asarray(step(x_hat, u_prev, x_d, u_ff - d_hat, k, t), dtype=float)
         else:
             u = np.asarray(step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)

@@ -248,3 +248,20 @@ def test_comparison_table_recomputed_from_csv(tmp_path):
 def test_compare_main_rejects_unknown_scenario(tmp_path):
     with pytest.raises(SystemExit, match="error: .*unknown scenario"):
         compare.main(["--out", str(tmp_path), "--scenario", "nope"])
+
+
+def test_nmpc_is_offset_free_with_the_disturbance_estimate():
+    """Plant 20 % heavier than the model: with the loop's disturbance estimate in its
+    prediction model the NMPC removes the weight offset (it kept ~8 cm without it)."""
+    sc = scenarios.get(["s1_right"])[0]
+    plant = P.replace(M=1.2 * P.M)
+    cfg = loop.LoopConfig(duration=5.0, state_source="true", offset_free=True)
+    ctrl = baselines.NMPCController(P, TUN, N=12, dt=0.1)
+    res = loop.run_loop(Setpoint(*sc.target, P), sc.x0(), params=P, plant_params=plant,
+                        config=cfg, controller=ctrl)
+    d_true = -0.2 * P.M * P.g  # the weight the model misses, as an input disturbance
+    assert abs(res.extra["d_hat"][-1, 1] - d_true) < 0.05 * abs(d_true)
+    assert np.abs(res.error[-1, [0, 2]]).max() < 1e-3
+    assert ctrl.failures == []
+    with pytest.raises(ValueError, match="d_hat"):
+        ctrl.set_disturbance([0.0, np.nan])
