@@ -80,12 +80,21 @@ class HKFSettings_C(ctypes.Structure):
                 ("substeps", ctypes.c_int), ("hold", ctypes.c_int)]
 
 
+class DHKFSettings_C(ctypes.Structure):
+    """Mirror of crane_dhkf_settings (csrc/crane_dhkf.h)."""
+
+    _fields_ = [("base", HKFSettings_C), ("q", ctypes.c_double * 2),
+                ("q_x_rest", ctypes.c_double), ("motion_speed", ctypes.c_double),
+                ("motion_rate", ctypes.c_double)]
+
+
 def sources() -> list:
-    """C sources of the library: csrc/crane_hinf.c/.h, crane_hkf.c/.h, crane_sim.c/.h and
-    generated/c/crane_model.c/.h."""
+    """C sources of the library: csrc/crane_hinf.c/.h, crane_hkf.c/.h, crane_dhkf.c/.h,
+    crane_sim.c/.h and generated/c/crane_model.c/.h."""
     gen = generated_dir() / "c"
     return [CSRC / "crane_hinf.c", CSRC / "crane_hinf.h", CSRC / "crane_hkf.c",
-            CSRC / "crane_hkf.h", CSRC / "crane_sim.c", CSRC / "crane_sim.h",
+            CSRC / "crane_hkf.h", CSRC / "crane_dhkf.c", CSRC / "crane_dhkf.h",
+            CSRC / "crane_sim.c", CSRC / "crane_sim.h",
             gen / "crane_model.c", gen / "crane_model.h"]
 
 
@@ -150,8 +159,18 @@ def load_library(path=None) -> ctypes.CDLL:
         lib.crane_hkf_expm.restype = ctypes.c_int
         lib.crane_hkf_work_size.argtypes = []
         lib.crane_hkf_work_size.restype = ctypes.c_size_t
+        lib.crane_dhkf_update.argtypes = [vp] * 6
+        lib.crane_dhkf_update.restype = ctypes.c_int
+        lib.crane_dhkf_predict.argtypes = [vp] * 5
+        lib.crane_dhkf_predict.restype = ctypes.c_int
+        lib.crane_dhkf_expm.argtypes = [vp, ctypes.c_double, vp, vp]
+        lib.crane_dhkf_expm.restype = ctypes.c_int
+        lib.crane_dhkf_work_size.argtypes = []
+        lib.crane_dhkf_work_size.restype = ctypes.c_size_t
         lib.crane_sim_run.argtypes = [vp] * 17
         lib.crane_sim_run.restype = ctypes.c_int
+        lib.crane_sim_run_offset_free.argtypes = [vp] * 18
+        lib.crane_sim_run_offset_free.restype = ctypes.c_int
         lib.crane_sim_work_size.argtypes = []
         lib.crane_sim_work_size.restype = ctypes.c_size_t
         _LIB[key] = lib
@@ -556,6 +575,182 @@ def c_expm(A, Ts: float, *, lib=None):
     return s, (Ad if s == HKF_OK else None), sq.value
 
 
+def c_expm8(A, Ts: float, *, lib=None):
+    """``crane_dhkf_expm(A, Ts)`` for the augmented (8, 8) A: (status, A_d or None,
+    squarings)."""
+    lib = load_library(lib)
+    A = np.asfortranarray(A, dtype=float)
+    if A.shape != (8, 8):
+        raise ValueError(f"A must have shape (8, 8); got {A.shape}")
+    Ad = np.zeros((8, 8), order="F")
+    sq = ctypes.c_int(-1)
+    s = lib.crane_dhkf_expm(_ptr(A), ctypes.c_double(Ts), _ptr(Ad), ctypes.byref(sq))
+    return s, (Ad if s == HKF_OK else None), sq.value
+
+
+def make_disturbance_settings(p, settings: FilterSettings, dist, Ts: float,
+                              on_failure: str) -> DHKFSettings_C:
+    """crane_dhkf_settings from validated filter arguments and an
+    ``offsetfree.DisturbanceSettings`` (``q_x_rest=None``: 0, no schedule)."""
+    s = DHKFSettings_C()
+    s.base = make_filter_settings(p, settings, Ts, on_failure)
+    s.q[:] = np.asarray(dist.q, dtype=float).tolist()
+    s.q_x_rest = 0.0 if dist.q_x_rest is None else float(dist.q_x_rest)
+    s.motion_speed, s.motion_rate = float(dist.motion_speed), float(dist.motion_rate)
+    return s
+
+
+def disturbance_prior(settings: FilterSettings, dist) -> np.ndarray:
+    """P^-(0) of the augmented filter, blockdiag(P0, diag(P0_d)) (8, 8), Fortran order
+    (as ``offsetfree.DisturbanceFilter``)."""
+    P = np.zeros((8, 8), order="F")
+    P[:NX, :NX] = settings.P0
+    P[NX:, NX:] = np.diag(dist.P0)
+    return P
+
+
+class DHKFWorkspace:
+    """A caller-owned crane_dhkf_work (one per filter)."""
+
+    def __init__(self, lib):
+        n = int(lib.crane_dhkf_work_size())
+        self.buf = np.zeros((n + 7) // 8)
+        self.ptr = _ptr(self.buf)
+
+
+class CDisturbanceFilter:
+    """The offset-free filter of ``offsetfree.DisturbanceFilter`` with the C step
+    (csrc/crane_dhkf.c: ``crane_dhkf_update`` / ``crane_dhkf_predict``).
+
+    Same constructor, methods and attributes as
+    :class:`crane_ctrl.offsetfree.DisturbanceFilter` (``update(y, k) -> x_hat (6,)``,
+    ``predict(u)``, ``x_hat``, ``d_hat``, ``z_hat``, ``P`` (8, 8), ``settings``,
+    ``dist``, ``fallback_steps``) and the same :class:`~crane_ctrl.errors.FilterError`
+    at the same step. Equal to the Python filter to round-off (tests/test_clib.py).
+    The one difference: for ``||A Ts||_1 > 2`` the C matrix exponential uses more
+    squarings of the same Taylor polynomial instead of SciPy's Pade(13) (see
+    crane_dhkf.h).
+
+    Parameters
+    ----------
+    params : Params or (4,) array_like, the filter's (nominal) model
+    x0_hat : (6,) array_like, prior estimate of x; d starts at 0
+    settings : hkf.FilterSettings, optional
+    dist : offsetfree.DisturbanceSettings, optional
+    Ts : float, default 0.01
+    on_failure : {"raise", "hold"}, default "raise"
+    lib : optional path of a built shared library
+
+    Attributes
+    ----------
+    status : last C status (int, see ``HKF_STATUS_NAMES``)
+    """
+
+    name = "dhkf-c"
+
+    def __init__(self, params, x0_hat, settings: FilterSettings | None = None, dist=None,
+                 Ts: float = 0.01, on_failure: str = "raise", lib=None):
+        from .offsetfree import DisturbanceSettings
+        p, settings, Ts_f = filter_arguments(params, settings, Ts, on_failure)
+        dist = dist or DisturbanceSettings()
+        if not isinstance(dist, DisturbanceSettings):
+            raise ValueError(f"dist must be a DisturbanceSettings; got {type(dist).__name__}")
+        self.settings, self.dist, self.Ts, self.on_failure = settings, dist, Ts_f, on_failure
+        self.lib = load_library(lib)
+        self._s = make_disturbance_settings(p, settings, dist, Ts_f, on_failure)
+        self._work = DHKFWorkspace(self.lib)
+        self._z = np.concatenate([as_vector(x0_hat, NX, "x0_hat"), np.zeros(NU)])
+        self._P = disturbance_prior(settings, dist)
+        self._y = np.zeros(3)
+        self._u = np.zeros(NU)
+        self._fb = ctypes.c_int(0)
+        self.fallback_steps: list[int] = []
+        self.status = None
+        sp, wp = ctypes.byref(self._s), self._work.ptr
+        self._upd_args = (sp, _ptr(self._y), _ptr(self._z), _ptr(self._P),
+                          ctypes.byref(self._fb), wp)
+        self._pred_args = (sp, _ptr(self._u), _ptr(self._z), _ptr(self._P), wp)
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        """Crane-state estimate (6,) (a copy)."""
+        return self._z[:NX].copy()
+
+    @property
+    def d_hat(self) -> np.ndarray:
+        """Disturbance estimate (d_x, d_y) N (2,) (a copy)."""
+        return self._z[NX:].copy()
+
+    @property
+    def z_hat(self) -> np.ndarray:
+        """Augmented estimate [x, d] (8,) (a copy)."""
+        return self._z.copy()
+
+    @z_hat.setter
+    def z_hat(self, value):
+        self._z[:] = as_vector(value, NX + NU, "z_hat")
+
+    @property
+    def P(self) -> np.ndarray:
+        """Current covariance (8, 8) (a copy)."""
+        return np.array(self._P)
+
+    @P.setter
+    def P(self, value):
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (8, 8) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"P must be a finite (8, 8) array; got shape {arr.shape}")
+        self._P[:] = arr
+
+    def update(self, y, k: int) -> np.ndarray:
+        """Measurement update (Eq 70) in C; same contract as ``DisturbanceFilter.update``.
+
+        Raises FilterError (P^-(k) not positive definite, or the condition of Eq 70
+        with ``on_failure="raise"``), ValueError for non-finite or mis-shaped ``y``.
+        """
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise ValueError(f"k must be an integer step index; got {k!r}")
+        k = int(k)
+        self._y[:] = as_vector(y, 3, "y")
+        status = self.lib.crane_dhkf_update(*self._upd_args)
+        self.status = status
+        theta = self.settings.theta_bar
+        if status == HKF_OK:
+            if self._fb.value:
+                self.fallback_steps.append(k)
+            return self._z[:NX].copy()
+        tag = f" [C status: {HKF_STATUS_NAMES.get(status, status)}]"
+        if status == HKF_FILTER_CONDITION:
+            raise FilterError(f"H-infinity filter condition failed at step {k} (augmented "
+                              f"filter, theta_bar = {theta}); lower theta_bar or use "
+                              f"on_failure='hold'{tag}", theta_bar=theta, step=k)
+        if status == HKF_NOT_PD:
+            raise FilterError(f"predicted covariance P^-({k}) of the augmented filter is not "
+                              f"positive definite{tag}", theta_bar=theta, step=k)
+        if status == HKF_BAD_INPUT:
+            raise ValueError(f"step {k}: the C filter rejected its input (y = "
+                             f"{self._y.tolist()}, z_hat = {self._z.tolist()})")
+        raise FilterError(f"step {k}: corrected estimate not finite{tag}",
+                          theta_bar=theta, step=k)
+
+    def predict(self, u) -> None:
+        """Time update (Eq 71, corrected) in C with u + d_hat; same contract as
+        ``DisturbanceFilter.predict`` (FilterError if the propagated estimate is not
+        finite, nothing changes; ValueError for non-finite or mis-shaped ``u``)."""
+        self._u[:] = as_vector(u, NU, "u")
+        status = self.lib.crane_dhkf_predict(*self._pred_args)
+        self.status = status
+        if status == HKF_OK:
+            return
+        if status == HKF_BAD_INPUT:
+            raise ValueError(f"the C filter rejected its input (u = {self._u.tolist()}, "
+                             f"z_hat = {self._z.tolist()})")
+        raise FilterError(f"propagated estimate is not finite (from z_hat = "
+                          f"{self._z.tolist()}, u = {self._u.tolist()}) "
+                          f"[C status: {HKF_STATUS_NAMES.get(status, status)}]",
+                          theta_bar=self.settings.theta_bar)
+
+
 class SimConfig_C(ctypes.Structure):
     """Mirror of crane_sim_config (csrc/crane_sim.h)."""
 
@@ -570,20 +765,23 @@ SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER = 1, 2, 4
 
 def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = None,
                tuning: Tuning | None = None, config=None, filter_settings=None,
-               seed: int = 0, name: str = "run", lib=None):
+               disturbance_settings=None, seed: int = 0, name: str = "run", lib=None):
     """``loop.run_loop`` with the whole loop in C (csrc/crane_sim.c): plant, filter and
     controller, one ctypes call per run. Returns a ``loop.RunResult``.
 
-    The same loop as ``run_loop(..., controller=CHinfController(...))`` with
-    ``offset_free=False`` (the paper's loop): the reference and the measurement noise
-    (the same seeded draws as ``hkf.measure``) are computed here, everything else in C.
-    Equal to that Python loop to round-off (tests/test_clib.py). Differences: the cold
-    start (k = 0) and the fallback after a failed step are the C sign-function solve,
-    not SciPy; ``step_times`` holds the run's mean time per sample.
+    The same loop as ``run_loop(..., controller=CHinfController(...))``: the reference
+    and the measurement noise (the same seeded draws as ``hkf.measure``) are computed
+    here, everything else in C. With ``config.offset_free`` (the default) the 8-state
+    disturbance filter (csrc/crane_dhkf.c, ``disturbance_settings``) runs every sample
+    (on exact measurements with ``state_source="true"``, where only its d_hat is used),
+    the step gets ``u_ff - d_hat`` and d_hat is in ``result.extra["d_hat"]`` (N, 2), as
+    in ``run_loop``. Equal to that Python loop to round-off (tests/test_clib.py).
+    Differences: the cold start (k = 0) and the fallback after a failed step are the C
+    sign-function solve, not SciPy; ``step_times`` holds the run's mean time per sample.
 
-    Raises ValueError for a configuration it does not run (``offset_free=True``,
-    ``warm_start=False``), RiccatiError / FilterError / DivergenceError at the sample
-    where the run stopped (as ``run_loop``).
+    Raises ValueError for a configuration it does not run (``warm_start=False``),
+    RiccatiError / FilterError / DivergenceError at the sample where the run stopped
+    (as ``run_loop``).
     """
     import time
 
@@ -594,14 +792,19 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     tuning = tuning or Tuning()
     config = config or LoopConfig()
     plant_params = plant_params or params
-    if config.offset_free:
-        raise ValueError("run_loop_c runs the paper's loop only: config.offset_free must be "
-                         "False (the disturbance-augmented filter is Python only)")
     if not config.warm_start:
         raise ValueError("run_loop_c needs config.warm_start=True")
     for label, pp in (("params", params), ("plant_params", plant_params)):
         if not isinstance(pp, Params):
             raise ValueError(f"{label} must be a Params; got {type(pp).__name__}")
+    offset_free = bool(config.offset_free)
+    dist = None
+    if offset_free:
+        from .offsetfree import DisturbanceSettings
+        dist = disturbance_settings or DisturbanceSettings()
+        if not isinstance(dist, DisturbanceSettings):
+            raise ValueError(f"disturbance_settings must be a DisturbanceSettings; got "
+                             f"{type(dist).__name__}")
     lib = load_library(lib)
     x0 = as_vector(x0, NX, "x0").copy()
     N = config.n_samples
@@ -615,15 +818,20 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
             UFF[k] = u_d
     use_filter = config.state_source == "estimate"
     fs_c, P0f, noise = None, None, None
-    if use_filter:
+    if use_filter or offset_free:
         p_f, fset, Ts_f = filter_arguments(params, filter_settings or FilterSettings(),
                                            config.Ts, config.riccati_policy)
-        fs_c = make_filter_settings(p_f, fset, Ts_f, config.riccati_policy)
-        P0f = np.asfortranarray(np.array(fset.P0, dtype=float))
-        rng = np.random.default_rng(seed)
-        std = np.asarray(fset.meas_noise_std, dtype=float)
-        # the draws of N calls hkf.measure(x, rng, std), in the same order
-        noise = std * rng.standard_normal((N, 3))
+        if offset_free:
+            fs_c = make_disturbance_settings(p_f, fset, dist, Ts_f, config.riccati_policy)
+            P0f = disturbance_prior(fset, dist)
+        else:
+            fs_c = make_filter_settings(p_f, fset, Ts_f, config.riccati_policy)
+            P0f = np.asfortranarray(np.array(fset.P0, dtype=float))
+        if use_filter:
+            rng = np.random.default_rng(seed)
+            std = np.asarray(fset.meas_noise_std, dtype=float)
+            # the draws of N calls hkf.measure(x, rng, std), in the same order
+            noise = std * rng.standard_normal((N, 3))
     cfg = SimConfig_C()
     cfg.p_model[:] = params.vector().tolist()
     cfg.p_plant[:] = plant_params.vector().tolist()
@@ -632,18 +840,27 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     tun = make_tuning(tuning)
     X, XH = np.zeros((N, NX)), np.zeros((N, NX))
     U, KN = np.zeros((N, NU)), np.full(N, np.nan)
+    DH = np.zeros((N, NU))
     flags = np.zeros(N, dtype=np.intc)
     x_final = np.zeros(NX)
     n_done = ctypes.c_int(0)
     work = np.zeros((int(lib.crane_sim_work_size()) + 7) // 8)
     XDc, UFFc = np.ascontiguousarray(XD), np.ascontiguousarray(UFF)
     null = ctypes.c_void_p(None)
+    fs_p = ctypes.byref(fs_c) if fs_c is not None else null
+    P0_p = _ptr(P0f) if P0f is not None else null
+    noise_p = _ptr(noise) if noise is not None else null
     tic = time.perf_counter()
-    status = lib.crane_sim_run(
-        ctypes.byref(cfg), ctypes.byref(tun), ctypes.byref(fs_c) if use_filter else null,
-        _ptr(P0f) if use_filter else null, _ptr(x0), _ptr(XDc), _ptr(UFFc),
-        _ptr(noise) if use_filter else null, null, _ptr(X), _ptr(XH), _ptr(U), _ptr(KN),
-        _ptr(flags), _ptr(x_final), ctypes.byref(n_done), _ptr(work))
+    if offset_free:
+        status = lib.crane_sim_run_offset_free(
+            ctypes.byref(cfg), ctypes.byref(tun), fs_p, P0_p, _ptr(x0), _ptr(XDc),
+            _ptr(UFFc), noise_p, null, _ptr(X), _ptr(XH), _ptr(U), _ptr(KN), _ptr(DH),
+            _ptr(flags), _ptr(x_final), ctypes.byref(n_done), _ptr(work))
+    else:
+        status = lib.crane_sim_run(
+            ctypes.byref(cfg), ctypes.byref(tun), fs_p, P0_p, _ptr(x0), _ptr(XDc),
+            _ptr(UFFc), noise_p, null, _ptr(X), _ptr(XH), _ptr(U), _ptr(KN), _ptr(flags),
+            _ptr(x_final), ctypes.byref(n_done), _ptr(work))
     elapsed = time.perf_counter() - tic
     n = n_done.value
     if status != SIM_OK:
@@ -653,7 +870,8 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
             raise RiccatiError(f"{where}: the C control step and its cold start found no "
                                f"stabilising solution (rho={tuning.rho})", rho=tuning.rho)
         if status == SIM_FILTER_FAILED:
-            raise FilterError(f"{where}: the C filter step failed", step=n)
+            which = "offset-free (augmented) filter" if offset_free else "filter"
+            raise FilterError(f"{where}: the C {which} step failed", step=n)
         if status == SIM_DIVERGED:
             raise DivergenceError(f"{where}: the plant state became non-finite")
         raise ValueError(f"crane_sim_run rejected its input (status {status})")
@@ -671,8 +889,9 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         solver_stats=stats, step_times=np.full(N, elapsed / N),
         settings={"controller": "hinf-c-loop", "Ts": config.Ts, "duration": config.duration,
                   "feedforward": config.feedforward, "state_source": config.state_source,
-                  "offset_free": False, "riccati_policy": config.riccati_policy,
+                  "offset_free": offset_free, "riccati_policy": config.riccati_policy,
                   "r": tuning.r, "rho": tuning.rho, "Q_diag": np.diag(tuning.Q).tolist(),
                   "seed": seed, "params": params.vector().tolist(),
                   "plant_params": plant_params.vector().tolist(),
-                  "step_times": "mean per sample of the whole C run"})
+                  "step_times": "mean per sample of the whole C run"},
+        extra={"d_hat": DH} if offset_free else {})

@@ -1,5 +1,6 @@
-# csrc/Makefile: the C control-step, filter-step and closed-loop library (hand-written
-# csrc/*.c plus the generated model generated/c/crane_model.c), built into ../build/.
+# csrc/Makefile: the C control-step, filter-step (6-state and offset-free 8-state) and
+# closed-loop library (hand-written csrc/*.c plus the generated model
+# generated/c/crane_model.c), built into ../build/.
 #
 #   make -C csrc lib       build/libcranehinf.a and build/libcranehinf.so
 #   make -C csrc example   build and run examples/closed_loop.c (prints the trajectory)
@@ -16,8 +17,9 @@ WARN := -std=c99 -pedantic -Wall -Wextra -Werror
 CFLAGS_ALL := $(WARN) $(OPT) -fPIC -I. -I$(GEN) $(CFLAGS)
 LDLIBS := -lm
 
-HDRS := crane_hinf.h crane_hkf.h crane_sim.h $(GEN)/crane_model.h
-OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_hinf.o $(BUILD)/crane_hkf.o $(BUILD)/crane_sim.o
+HDRS := crane_hinf.h crane_hkf.h crane_dhkf.h crane_sim.h $(GEN)/crane_model.h
+OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_hinf.o $(BUILD)/crane_hkf.o \
+	$(BUILD)/crane_dhkf.o $(BUILD)/crane_sim.o
 
 .PHONY: lib example clean
 
@@ -33,6 +35,9 @@ $(BUILD)/crane_hinf.o: crane_hinf.c $(HDRS) | $(BUILD)
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
 $(BUILD)/crane_hkf.o: crane_hkf.c $(HDRS) | $(BUILD)
+	$(CC) $(CFLAGS_ALL) -c $< -o $@
+
+$(BUILD)/crane_dhkf.o: crane_dhkf.c $(HDRS) | $(BUILD)
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
 $(BUILD)/crane_sim.o: crane_sim.c $(HDRS) | $(BUILD)

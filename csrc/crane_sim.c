@@ -87,41 +87,51 @@ static crane_status cold(const double xhat[6], const double u_prev[2], const dou
     return crane_hinf_cold_start(A, B, tuning, P, K, &w->info, &w->hinf);
 }
 
-crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
-                               const crane_hkf_settings *filter, const double *P0_filter,
-                               const double *x0, const double *x_d, const double *u_ff,
-                               const double *noise, const double *P_init, double *X,
-                               double *XH, double *U, double *K_norm, int *flags,
-                               double *x_final, int *n_done, crane_sim_work *work)
+/* The loop of both entry points: dfilter != NULL runs the offset-free loop. */
+static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
+                            const crane_hkf_settings *filter,
+                            const crane_dhkf_settings *dfilter, const double *P0_filter,
+                            const double *x0, const double *x_d, const double *u_ff,
+                            const double *noise, const double *P_init, double *X,
+                            double *XH, double *U, double *K_norm, double *D_hat,
+                            int *flags, double *x_final, int *n_done, crane_sim_work *work)
 {
-    double x[6], xhat[6], u[2], u_prev[2], K[12], P[36], Pf[36], y[3], h;
-    int k, i, n, have_K = 0, fb = 0;
+    double x[6], xhat[6], u[2], u_prev[2], K[12], P[36], Pf[64], y[3], h;
+    double z[8], uf_eff[2];
+    int k, i, n, have_K = 0, fb = 0, npf;
+    int offset_free = dfilter != NULL, noisy = cfg != NULL && cfg->use_filter;
     crane_status cs;
     crane_hkf_status fs;
 
     if (n_done != NULL) *n_done = 0;
     if (cfg == NULL || tuning == NULL || x0 == NULL || x_d == NULL || u_ff == NULL ||
         X == NULL || XH == NULL || U == NULL || K_norm == NULL || flags == NULL ||
-        x_final == NULL || n_done == NULL || work == NULL)
+        x_final == NULL || n_done == NULL || work == NULL ||
+        (offset_free && (D_hat == NULL || P0_filter == NULL)))
         return CRANE_SIM_BAD_INPUT;
     n = cfg->n;
     if (n < 1 || !(isfinite(cfg->Ts) && cfg->Ts > 0.0) || cfg->substeps < 1 ||
         cfg->substeps > CRANE_SIM_MAX_SUBSTEPS || !params_ok(cfg->p_model) ||
         !params_ok(cfg->p_plant))
         return CRANE_SIM_BAD_INPUT;
-    if (cfg->use_filter && (filter == NULL || P0_filter == NULL || noise == NULL))
+    if (noisy && ((filter == NULL && !offset_free) || P0_filter == NULL || noise == NULL))
         return CRANE_SIM_BAD_INPUT;
+    npf = offset_free ? 64 : 36;
     if (!finite_all(x0, 6) || !finite_all(x_d, 6L * n) || !finite_all(u_ff, 2L * n) ||
-        (cfg->use_filter && (!finite_all(noise, 3L * n) || !finite_all(P0_filter, 36))) ||
+        (noisy && !finite_all(noise, 3L * n)) ||
+        ((noisy || offset_free) && !finite_all(P0_filter, npf)) ||
         (P_init != NULL && !finite_all(P_init, 36)))
         return CRANE_SIM_BAD_INPUT;
 
     h = cfg->Ts / cfg->substeps;
     memcpy(x, x0, sizeof x);
     memcpy(xhat, x0, sizeof xhat);
-    if (cfg->use_filter) {
-        xhat[1] = xhat[3] = xhat[5] = 0.0; /* velocities are not measured */
-        memcpy(Pf, P0_filter, sizeof Pf);
+    if (noisy || offset_free) {
+        memcpy(z, x0, 6 * sizeof(double));
+        z[1] = z[3] = z[5] = 0.0; /* velocities are not measured */
+        z[6] = z[7] = 0.0;        /* d starts at 0 */
+        memcpy(xhat, z, sizeof xhat);
+        memcpy(Pf, P0_filter, npf * sizeof(double));
     }
     /* u(-1): at rest, held against gravity (loop.py: model.holding_input) */
     u_prev[0] = 0.0;
@@ -131,15 +141,33 @@ crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tun
         const double *xd = x_d + 6 * k, *uf = u_ff + 2 * k;
         double s2 = 0.0;
         flags[k] = 0;
-        if (cfg->use_filter) {
-            y[0] = x[0] + noise[3 * k];
-            y[1] = x[2] + noise[3 * k + 1];
-            y[2] = x[4] + noise[3 * k + 2];
-            fs = crane_hkf_update(filter, y, xhat, Pf, &fb, &work->hkf);
+        if (noisy || offset_free) {
+            /* with use_filter = 0 the offset-free filter gets exact positions */
+            y[0] = x[0];
+            y[1] = x[2];
+            y[2] = x[4];
+            if (noisy) {
+                y[0] += noise[3 * k];
+                y[1] += noise[3 * k + 1];
+                y[2] += noise[3 * k + 2];
+            }
+            if (offset_free) {
+                fs = crane_dhkf_update(dfilter, y, z, Pf, &fb, &work->dhkf);
+            } else {
+                fs = crane_hkf_update(filter, y, xhat, Pf, &fb, &work->hkf);
+            }
             if (fs != CRANE_HKF_OK) return CRANE_SIM_FILTER_FAILED;
             if (fb) flags[k] |= CRANE_SIM_FLAG_FILTER;
-        } else {
-            memcpy(xhat, x, sizeof xhat);
+        }
+        if (offset_free) memcpy(xhat, z, sizeof xhat);
+        if (!noisy) memcpy(xhat, x, sizeof xhat);
+        uf_eff[0] = uf[0];
+        uf_eff[1] = uf[1];
+        if (offset_free) { /* u = (u_ff - d_hat) - K e, linearised at u(k-1) */
+            uf_eff[0] -= z[6];
+            uf_eff[1] -= z[7];
+            D_hat[2 * k] = z[6];
+            D_hat[2 * k + 1] = z[7];
         }
         if (!have_K) { /* first sample: P to polish */
             if (P_init != NULL) {
@@ -148,7 +176,7 @@ crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tun
                 return CRANE_SIM_CONTROL_FAILED;
             }
         }
-        cs = crane_hinf_step(xhat, u_prev, xd, uf, cfg->p_model, tuning, P, u, K, P,
+        cs = crane_hinf_step(xhat, u_prev, xd, uf_eff, cfg->p_model, tuning, P, u, K, P,
                              &work->info, &work->hinf);
         if (cs == CRANE_BAD_INPUT) return CRANE_SIM_BAD_INPUT;
         if (cs != CRANE_OK) {
@@ -160,7 +188,7 @@ crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tun
             } else {
                 return CRANE_SIM_CONTROL_FAILED;
             }
-            feedback(K, xhat, xd, uf, u);
+            feedback(K, xhat, xd, uf_eff, u);
         }
         have_K = 1;
         if (!finite_all(u, 2)) return CRANE_SIM_CONTROL_FAILED;
@@ -171,7 +199,10 @@ crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tun
         K_norm[k] = sqrt(s2);
         *n_done = k + 1;
         if (plant_sample(x, u, cfg->p_plant, h, cfg->substeps)) return CRANE_SIM_DIVERGED;
-        if (cfg->use_filter) {
+        if (offset_free) {
+            fs = crane_dhkf_predict(dfilter, u, z, Pf, &work->dhkf);
+            if (fs != CRANE_HKF_OK) return CRANE_SIM_FILTER_FAILED;
+        } else if (noisy) {
             fs = crane_hkf_predict(filter, u, xhat, Pf, &work->hkf);
             if (fs != CRANE_HKF_OK) return CRANE_SIM_FILTER_FAILED;
         }
@@ -179,4 +210,32 @@ crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tun
     }
     memcpy(x_final, x, sizeof x);
     return CRANE_SIM_OK;
+}
+
+crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
+                               const crane_hkf_settings *filter, const double *P0_filter,
+                               const double *x0, const double *x_d, const double *u_ff,
+                               const double *noise, const double *P_init, double *X,
+                               double *XH, double *U, double *K_norm, int *flags,
+                               double *x_final, int *n_done, crane_sim_work *work)
+{
+    return run(cfg, tuning, filter, NULL, P0_filter, x0, x_d, u_ff, noise, P_init, X, XH, U,
+               K_norm, NULL, flags, x_final, n_done, work);
+}
+
+crane_sim_status crane_sim_run_offset_free(const crane_sim_config *cfg,
+                                           const crane_hinf_tuning *tuning,
+                                           const crane_dhkf_settings *filter,
+                                           const double *P0_filter, const double *x0,
+                                           const double *x_d, const double *u_ff,
+                                           const double *noise, const double *P_init,
+                                           double *X, double *XH, double *U,
+                                           double *K_norm, double *D_hat, int *flags,
+                                           double *x_final, int *n_done,
+                                           crane_sim_work *work)
+{
+    if (n_done != NULL) *n_done = 0;
+    if (filter == NULL) return CRANE_SIM_BAD_INPUT;
+    return run(cfg, tuning, NULL, filter, P0_filter, x0, x_d, u_ff, noise, P_init, X, XH, U,
+               K_norm, D_hat, flags, x_final, n_done, work);
 }

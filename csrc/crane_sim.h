@@ -1,12 +1,13 @@
 /*
  * crane_sim: a whole closed-loop run in C (the loop of crane_ctrl/loop.py
- * run_loop with offset_free=False): the nonlinear plant (generated
- * crane_rk4_step, zero-order hold), the optional H-infinity Kalman filter
- * (crane_hkf.h) and the H-infinity control step (crane_hinf.h), sample by
- * sample. For firmware-in-the-loop checks, Monte Carlo runs and the
- * benchmark's "10 s closed loop with the C backend"; the Python wrapper is
- * crane_ctrl/cbackend.py run_loop_c, equal to run_loop with
- * CHinfController to round-off (tests/test_clib.py).
+ * run_loop): the nonlinear plant (generated crane_rk4_step, zero-order hold),
+ * the optional H-infinity Kalman filter (crane_hkf.h) or the offset-free
+ * disturbance-augmented filter (crane_dhkf.h) and the H-infinity control step
+ * (crane_hinf.h), sample by sample. crane_sim_run is the paper's loop
+ * (offset_free=False), crane_sim_run_offset_free the offset-free one. For
+ * firmware-in-the-loop checks, Monte Carlo runs and the benchmark's "10 s
+ * closed loop with the C backend"; the Python wrapper is crane_ctrl/cbackend.py
+ * run_loop_c, equal to run_loop with CHinfController to round-off (tests/test_clib.py).
  *
  * Per sample k = 0 .. n-1 (t = k Ts):
  *   with the filter: y = [x1, x3, x5] + noise[k]; crane_hkf_update -> xhat(k)
@@ -20,6 +21,14 @@
  *   x(k+1) = `substeps` RK4 steps of h = Ts / substeps with u(k) held, on the
  *            plant parameters (which may differ from the model's)
  *   with the filter: crane_hkf_predict(u(k))
+ * Offset-free (crane_sim_run_offset_free; loop.py with offset_free=True): the
+ * 8-state filter crane_dhkf always runs, z^-(0) = [x0 with zero velocities, 0, 0]:
+ *   y = [x1, x3, x5] + noise[k] (use_filter = 1) or the exact [x1, x3, x5]
+ *   (use_filter = 0: ideal sensing, only d_hat is used); crane_dhkf_update -> z(k)
+ *   xhat(k) = z(k)[0..5] (use_filter = 1) or x(k) (use_filter = 0)
+ *   u(k) = crane_hinf_step(xhat(k), u(k-1), x_d[k], u_ff[k] - d_hat(k))
+ *   d_hat(k) = z(k)[6..7] is returned in D_hat[2 k .. 2 k + 1]
+ *   after the plant: crane_dhkf_predict(u(k))
  * At k = 0 the controller's P comes from crane_hinf_cold_start at
  * (xhat(0), u(-1)) unless P_init is given.
  *
@@ -32,6 +41,7 @@
 #define CRANE_SIM_H
 
 #include "crane_hinf.h"
+#include "crane_dhkf.h"
 #include "crane_hkf.h"
 
 #ifdef __cplusplus
@@ -53,7 +63,7 @@ typedef enum {
 #define CRANE_SIM_FLAG_COLD 1     /* crane_hinf_step failed; the cold start at the same point
                                      succeeded and gave K */
 #define CRANE_SIM_FLAG_HELD 2     /* both failed; the last K was kept (hold = 1) */
-#define CRANE_SIM_FLAG_FILTER 4   /* the filter update used theta_bar = 0 (filter->hold) */
+#define CRANE_SIM_FLAG_FILTER 4   /* the filter update used theta_bar = 0 (filter hold) */
 
 typedef struct {
     double p_model[4];  /* the controller's (and filter's) model [M, m, L3, g], > 0 */
@@ -61,13 +71,15 @@ typedef struct {
     double Ts;          /* sampling period s, > 0 */
     int substeps;       /* plant RK4 substeps per sample, 1..CRANE_SIM_MAX_SUBSTEPS */
     int n;              /* number of samples, >= 1 */
-    int use_filter;     /* 1: feedback on the filter estimate, 0: on the true state */
+    int use_filter;     /* 1: feedback on the filter estimate, 0: on the true state
+                           (offset-free: the filter still runs, on exact measurements) */
     int hold;           /* 1: keep the last K when a sample has no solution, 0: stop */
 } crane_sim_config;
 
 typedef struct {
     crane_hinf_work hinf;
     crane_hkf_work hkf;
+    crane_dhkf_work dhkf;
     crane_hinf_info info;
 } crane_sim_work;
 
@@ -94,6 +106,25 @@ crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tun
                                const double *noise, const double *P_init, double *X,
                                double *XH, double *U, double *K_norm, int *flags,
                                double *x_final, int *n_done, crane_sim_work *work);
+
+/*
+ * One offset-free closed-loop run (see above); arguments as crane_sim_run except
+ *   filter           the 8-state filter's constants, not NULL
+ *   P0_filter[64]    its initial covariance P^-(0) (8x8), not NULL
+ *   noise[3 n]       measurement noise (use_filter = 1), else may be NULL
+ *   D_hat[2 n]       out: d_hat(k) = [d_x, d_y] N, the estimate the step used, not NULL
+ *   XH               xhat(k) the controller used (the true x(k) with use_filter = 0)
+ */
+crane_sim_status crane_sim_run_offset_free(const crane_sim_config *cfg,
+                                           const crane_hinf_tuning *tuning,
+                                           const crane_dhkf_settings *filter,
+                                           const double *P0_filter, const double *x0,
+                                           const double *x_d, const double *u_ff,
+                                           const double *noise, const double *P_init,
+                                           double *X, double *XH, double *U,
+                                           double *K_norm, double *D_hat, int *flags,
+                                           double *x_final, int *n_done,
+                                           crane_sim_work *work);
 
 /* Short English name of a status ("ok", "control failed", ...). */
 const char *crane_sim_status_name(crane_sim_status status);

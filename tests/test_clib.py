@@ -9,12 +9,13 @@ import pytest
 import scipy.linalg as sla
 from conftest import SEED, random_states
 
-from crane_ctrl import cbackend, model, scenarios
+from crane_ctrl import cbackend, model, offsetfree, scenarios
 from crane_ctrl.errors import FilterError
 from crane_ctrl.hinf import RiccatiError, check_solution, min_rho, riccati_S
 from crane_ctrl.hkf import FilterSettings, HInfKalmanFilter, measure
 from crane_ctrl.loop import HinfController, Tuning
 from crane_ctrl.model import Params
+from crane_ctrl.offsetfree import DisturbanceFilter, DisturbanceSettings
 from crane_ctrl.plant import Plant
 from crane_ctrl.refs import Setpoint
 
@@ -26,7 +27,7 @@ pytestmark = [pytest.mark.needs_cc,
 ROOT = cbackend.ROOT
 GEN = model.generated_dir() / "c"
 SRCS = [ROOT / "csrc" / "crane_hinf.c", ROOT / "csrc" / "crane_hkf.c",
-        ROOT / "csrc" / "crane_sim.c", GEN / "crane_model.c"]
+        ROOT / "csrc" / "crane_dhkf.c", ROOT / "csrc" / "crane_sim.c", GEN / "crane_model.c"]
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 REL_TOL = 1e-9
 
@@ -653,9 +654,16 @@ def test_c_loop_errors(lib):
     params = Params()
     ref = Setpoint(0.5, 1.0, params)
     x0 = np.array([0.0, 0, 1.0, 0, 0, 0])
-    with pytest.raises(ValueError, match="offset_free"):
-        cbackend.run_loop_c(ref, x0, params=params, config=LoopConfig(duration=0.1),
+    # the default config (offset_free=True) runs now: the 8-state filter in C
+    r = cbackend.run_loop_c(ref, x0, params=params, config=LoopConfig(duration=0.1),
                             lib=LIBPATH[0])
+    assert r.settings["offset_free"] is True and r.extra["d_hat"].shape == (10, 2)
+    with pytest.raises(ValueError, match="disturbance_settings"):
+        cbackend.run_loop_c(ref, x0, params=params, config=LoopConfig(duration=0.1),
+                            disturbance_settings=FilterSettings(), lib=LIBPATH[0])
+    with pytest.raises(ValueError, match="warm_start"):
+        cbackend.run_loop_c(ref, x0, params=params,
+                            config=LoopConfig(duration=0.1, warm_start=False), lib=LIBPATH[0])
     cfg = LoopConfig(duration=0.1, offset_free=False, state_source="true")
     with pytest.raises(RiccatiError, match="k=0"):  # rho far below min_rho: no solution
         cbackend.run_loop_c(ref, x0, params=params, tuning=Tuning(rho=0.05), config=cfg,
@@ -681,3 +689,279 @@ def test_c_loop_errors(lib):
     assert call() == cbackend.SIM_BAD_INPUT and n_done.value == 0
     c.n, c.p_plant[0] = 1, -1.0
     assert call() == cbackend.SIM_BAD_INPUT
+    # the offset-free entry point rejects a missing filter, prior or D_hat
+    c.n, c.p_plant[0] = 1, params.M
+    ds = cbackend.make_disturbance_settings(params.vector(), FilterSettings(),
+                                            DisturbanceSettings(), 0.01, "raise")
+    P0 = cbackend.disturbance_prior(FilterSettings(), DisturbanceSettings())
+
+    def call_of(filt, P0p, dh):
+        return lib.crane_sim_run_offset_free(
+            ctypes.byref(c), ctypes.byref(tun), filt, P0p, p(x0), p(buf), p(buf), None, None,
+            p(buf), p(buf), p(buf), p(buf), dh, p(flags), p(buf), ctypes.byref(n_done),
+            p(work))
+    assert call_of(None, p(P0), p(buf)) == cbackend.SIM_BAD_INPUT
+    assert call_of(ctypes.byref(ds), None, p(buf)) == cbackend.SIM_BAD_INPUT
+    assert call_of(ctypes.byref(ds), p(P0), None) == cbackend.SIM_BAD_INPUT
+    c.use_filter = 1  # noisy measurements need the noise array
+    assert call_of(ctypes.byref(ds), p(P0), p(buf)) == cbackend.SIM_BAD_INPUT
+    c.use_filter = 0
+    assert call_of(ctypes.byref(ds), p(P0), p(buf)) == cbackend.SIM_OK and n_done.value == 1
+
+
+# -- the offset-free (disturbance-augmented, 8-state) filter (csrc/crane_dhkf.c) -------
+DIST_TOL = 1e-12  # C vs offsetfree.DisturbanceFilter, per sample, relative
+
+
+def noisy_offset_free_loop(dist, n=1000, seed=SEED, cart=1.3):
+    """Closed loop u = C step(x_hat, u_ff - d_hat) on the Python DisturbanceFilter's
+    estimate from noisy measurements, on a plant with ``cart`` x the model's cart mass
+    (s1_right); returns y, u and the Python filter's corrected / predicted z and P."""
+    params = Params()
+    settings = FilterSettings()
+    scenario = scenarios.get(["s1_right"])[0]
+    rng = np.random.default_rng(seed)
+    x = scenario.x0()
+    x0_hat = x.copy()
+    x0_hat[[1, 3, 5]] = 0.0
+    filt = DisturbanceFilter(params, x0_hat, settings=settings, dist=dist)
+    ctrl = cbackend.CHinfController(params, Tuning(), lib=LIBPATH[0])
+    plant = Plant(Params(M=cart * params.M), Ts=0.01, substeps=10)
+    ref = Setpoint(*scenario.target, params)
+    u_prev = model.holding_input(x, params)
+    rec = {key: [] for key in ("y", "u", "z_post", "P_post", "z_pred", "P_pred")}
+    for k in range(n):
+        y = measure(x, rng, settings.meas_noise_std)
+        x_hat = filt.update(y, k)
+        rec["z_post"].append(filt.z_hat.copy())
+        rec["P_post"].append(filt.P.copy())
+        x_d, u_ff = ref.at(0.01 * k)
+        u = ctrl.step(x_hat, u_prev, x_d, u_ff - filt.d_hat, k, 0.01 * k)
+        x = plant.step(x, u)
+        filt.predict(u)
+        rec["z_pred"].append(filt.z_hat.copy())
+        rec["P_pred"].append(filt.P.copy())
+        rec["y"].append(y)
+        rec["u"].append(u)
+        u_prev = u
+    return {key: np.array(v) for key, v in rec.items()}, x0_hat, filt
+
+
+@pytest.mark.parametrize("dist", [DisturbanceSettings(),
+                                  DisturbanceSettings(q_d=(1.0, 3.0), P0_d=(0.5, 10.0),
+                                                      q_x_rest=None)],
+                         ids=["scheduled", "constant_q"])
+def test_c_disturbance_filter_equals_python_along_noisy_closed_loop(lib, dist):
+    rec, x0_hat, py = noisy_offset_free_loop(dist)
+    c = cbackend.CDisturbanceFilter(Params(), x0_hat, dist=dist, lib=LIBPATH[0])
+    assert c.P.shape == (8, 8)
+    np.testing.assert_array_equal(c.z_hat, np.r_[x0_hat, 0.0, 0.0])
+    out = {key: [] for key in ("z_post", "P_post", "z_pred", "P_pred")}
+    for k, (y, u) in enumerate(zip(rec["y"], rec["u"])):
+        x_hat = c.update(y, k)
+        np.testing.assert_array_equal(x_hat, c.z_hat[:6])
+        out["z_post"].append(c.z_hat)
+        out["P_post"].append(c.P)
+        c.predict(u)
+        out["z_pred"].append(c.z_hat)
+        out["P_pred"].append(c.P)
+    for key, val in out.items():
+        err = rel_rows(np.array(val), rec[key])
+        assert err.max() < DIST_TOL, f"{key}: max relative difference {err.max():.3g} " \
+                                     f"at k={err.argmax()}"
+    np.testing.assert_array_equal(c.d_hat, c.z_hat[6:])
+    np.testing.assert_array_equal(c.x_hat, c.z_hat[:6])
+    assert c.fallback_steps == py.fallback_steps == []
+    # exercised: the cart moved, d_y converged towards -dM g = -3 N (30 % heavier cart)
+    z = rec["z_post"]
+    assert np.ptp(z[:, 0]) > 0.4 and abs(z[-1, 7] + 0.3 * Params().M * Params().g) < 0.5
+    if dist.q_x_rest is not None:  # the motion schedule went through rest and full motion
+        s = np.minimum(1.0, (z[:, 1] / dist.motion_speed) ** 2
+                       + (z[:, 5] / dist.motion_rate) ** 2)
+        assert s.min() < 0.05 and s.max() == 1.0
+
+
+@pytest.mark.parametrize("theta_bar, p_vel", [(3000.0, 1e-4), (900.0, 1e-5)])
+def test_c_disturbance_filter_condition_and_hold_like_python(lib, theta_bar, p_vel):
+    """theta_bar too large: the C and the Python augmented filter raise the same
+    FilterError at the same step; under "hold" both fall back at the same steps."""
+    settings = FilterSettings(theta_bar=theta_bar, P0=np.diag([1e-6, p_vel] * 3))
+    params = Params()
+    rng = np.random.default_rng(SEED)
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    u = model.holding_input(x0, params)
+    ys = x0[[0, 2, 4]] + 1e-3 * rng.standard_normal((300, 3))
+    errors = []
+    for cls in (DisturbanceFilter, cbackend.CDisturbanceFilter):
+        kw = {"lib": LIBPATH[0]} if cls is cbackend.CDisturbanceFilter else {}
+        f = cls(params, x0, settings=settings, **kw)
+        with pytest.raises(FilterError) as info:
+            for k, y in enumerate(ys):
+                f.update(y, k)
+                f.predict(u)
+        errors.append(info.value)
+    py, c = errors
+    assert py.step == c.step and py.theta_bar == c.theta_bar == theta_bar
+    assert str(c).startswith(str(py))  # the C message adds "[C status: ...]"
+    z_before = f.z_hat
+    with pytest.raises(FilterError):
+        f.update(ys[0], c.step)  # nothing was written by the failed step
+    np.testing.assert_array_equal(f.z_hat, z_before)
+    fp = DisturbanceFilter(params, x0, settings=settings, on_failure="hold")
+    fc = cbackend.CDisturbanceFilter(params, x0, settings=settings, on_failure="hold",
+                                     lib=LIBPATH[0])
+    for k, y in enumerate(ys):
+        a, b = fp.update(y, k), fc.update(y, k)
+        if k < 30:  # later S gets near-singular on accepted steps (see the 6-state test)
+            assert rel_err(b, a) < REL_TOL and rel_err(fc.P, fp.P) < REL_TOL
+        fp.predict(u)
+        fc.predict(u)
+    assert fp.fallback_steps == fc.fallback_steps and len(fc.fallback_steps) > 0
+    assert fc.fallback_steps[0] == c.step
+
+
+def test_c_disturbance_filter_not_pd_diverged_and_python_errors(lib):
+    params = Params()
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    P_bad = np.diag([1e-2] * 6 + [-1e-3, 1.0])  # indefinite: the d_x variance < 0
+    py = DisturbanceFilter(params, x0)
+    c = cbackend.CDisturbanceFilter(params, x0, lib=LIBPATH[0])
+    py.P, c.P = P_bad.copy(), P_bad.copy()
+    errs = []
+    for f in (py, c):
+        with pytest.raises(FilterError, match="not positive definite") as info:
+            f.update([0.0, 1.0, 0.0], 5)
+        errs.append(info.value)
+    assert errs[0].step == errs[1].step == 5 and c.status == cbackend.HKF_NOT_PD
+    assert str(errs[1]).startswith(str(errs[0]))
+    np.testing.assert_array_equal(c.z_hat, np.r_[x0, 0, 0])
+    np.testing.assert_array_equal(c.P, P_bad)
+    # a finite estimate whose propagation overflows (thetadot^2): both raise, C untouched
+    x_big = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 1e155])
+    u = model.holding_input(np.zeros(6), params)
+    for f in (DisturbanceFilter(params, x_big),
+              cbackend.CDisturbanceFilter(params, x_big, lib=LIBPATH[0])):
+        P_before = f.P.copy()
+        with pytest.raises(FilterError, match="not finite"):
+            f.predict(u)
+    assert f.status == cbackend.HKF_DIVERGED
+    np.testing.assert_array_equal(f.z_hat, np.r_[x_big, 0, 0])
+    np.testing.assert_array_equal(f.P, P_before)
+    for f in (py, c):
+        with pytest.raises(ValueError, match="y must be finite"):
+            f.update([np.nan, 1.0, 0.0], 0)
+        with pytest.raises(ValueError, match="u must have shape"):
+            f.predict([1.0, 2.0, 3.0])
+    for kw in ({"on_failure": "ignore"}, {"dist": FilterSettings()}, {"Ts": -1.0}):
+        with pytest.raises(ValueError):
+            DisturbanceFilter(params, x0, **kw)
+        with pytest.raises(ValueError):
+            cbackend.CDisturbanceFilter(params, x0, lib=LIBPATH[0], **kw)
+
+
+@pytest.mark.parametrize("which", ["y", "u", "z", "P", "q", "q_x_rest", "motion_speed",
+                                   "q_zero", "Ts"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_dhkf_bad_input_outputs_untouched(lib, which, bad):
+    params = Params()
+    s = cbackend.make_disturbance_settings(params.vector(), FilterSettings(),
+                                           DisturbanceSettings(), 0.01, "raise")
+    y = np.array([0.01, 1.0, 0.0])
+    u = np.array([0.0, 20.0])
+    z = np.array([0.0, 0.1, 1.0, 0.0, 0.0, 0.2, 0.01, -0.5])
+    P = cbackend.disturbance_prior(FilterSettings(), DisturbanceSettings())
+    if which == "y":
+        y[1] = bad
+    elif which == "u":
+        u[0] = bad
+    elif which == "z":
+        z[7] = bad
+    elif which == "P":
+        P[6, 7] = bad
+    elif which == "q":
+        s.q[1] = bad
+    elif which == "q_x_rest":
+        s.q_x_rest = bad
+    elif which == "motion_speed":
+        s.motion_speed = bad
+    elif which == "q_zero":
+        s.q[0] = 0.0
+    else:
+        s.base.Ts = bad
+    z0, P0 = z.copy(), P.copy()
+    fb = ctypes.c_int(7)
+    work = cbackend.DHKFWorkspace(lib)
+    p = cbackend._ptr
+    calls = []
+    if which != "u":
+        calls.append(lambda: lib.crane_dhkf_update(ctypes.byref(s), p(y), p(z), p(P),
+                                                   ctypes.byref(fb), work.ptr))
+    if which != "y":
+        calls.append(lambda: lib.crane_dhkf_predict(ctypes.byref(s), p(u), p(z), p(P),
+                                                    work.ptr))
+    for call in calls:
+        assert call() == cbackend.HKF_BAD_INPUT
+        np.testing.assert_array_equal(z, z0)
+        np.testing.assert_array_equal(P, P0)
+    if which != "u":
+        assert fb.value == 0
+
+
+@pytest.mark.parametrize("scale", [0.3, 1.0, 1.9, 3.0, 30.0, 300.0])
+def test_c_expm8_matches_scipy(lib, scale):
+    """Augmented [[A, B], [0, 0]]: Taylor 10 + 4 squarings up to ||A Ts||_1 = 2, more
+    squarings beyond (where the Python filter calls SciPy)."""
+    rng = np.random.default_rng(SEED)
+    for _ in range(20):
+        Aa = np.zeros((8, 8))
+        Aa[:6] = rng.standard_normal((6, 8))
+        Aa *= scale / np.abs(Aa).sum(axis=0).max()  # ||A Ts||_1 = scale with Ts = 1
+        status, Ad, sq = cbackend.c_expm8(Aa, 1.0, lib=LIBPATH[0])
+        assert status == cbackend.HKF_OK
+        assert rel_err(Ad, sla.expm(Aa)) < 1e-12 * max(1.0, scale)
+        assert sq == (4 if scale <= 2 else 4 + int(np.ceil(np.log2(scale / 2))))
+
+
+def test_c_expm8_equals_python_in_graph_expm(lib):
+    """In the Taylor range the C exponential is the Python filter's polynomial."""
+    prop = offsetfree._propagator(10)
+    z = np.array([0.1, 0.3, 1.0, -0.2, 0.1, 0.4, 0.05, -2.0])
+    for Ts in (0.005, 0.01, 0.04):
+        _, Ad_py, A_py, norm1 = prop(z, [0.5, 19.0], Params().vector(), Ts)
+        assert float(norm1) <= 2.0
+        status, Ad, sq = cbackend.c_expm8(np.asarray(A_py), Ts, lib=LIBPATH[0])
+        assert status == cbackend.HKF_OK and sq == 4
+        assert rel_err(Ad, np.asarray(Ad_py)) < 1e-14
+
+
+@pytest.mark.parametrize("name,source", [("s2_up", "estimate"), ("s1_right", "true"),
+                                         ("s8_swing_and_move", "estimate")])
+def test_c_offset_free_loop_equals_python_loop_with_c_step(lib, name, source):
+    """run_loop_c(offset_free=True): plant, 8-state filter and controller all in C,
+    against loop.run_loop with the Python DisturbanceFilter and the C step, on a plant
+    with a 30 % heavier cart (a weight error the filter must estimate)."""
+    from crane_ctrl.loop import LoopConfig, run_loop
+    scen = scenarios.get([name])[0]
+    params = Params()
+    plant = Params(M=1.3 * params.M)
+    ref = Setpoint(*scen.target, params)
+    cfg = LoopConfig(duration=3.0, state_source=source, offset_free=True)
+    rc = cbackend.run_loop_c(ref, scen.x0(), params=params, plant_params=plant, config=cfg,
+                             seed=SEED, lib=LIBPATH[0])
+    rp = run_loop(ref, scen.x0(), params=params, plant_params=plant, config=cfg, seed=SEED,
+                  controller=cbackend.CHinfController(params, Tuning(), lib=LIBPATH[0]))
+    for field in ("x", "x_hat", "u", "K_norm", "x_d", "u_ff"):
+        a, b = getattr(rc, field), getattr(rp, field)
+        scale = max(np.abs(b).max(), 1.0)
+        assert np.abs(a - b).max() <= REL_TOL * scale, field
+    dc, dp = rc.extra["d_hat"], rp.extra["d_hat"]
+    assert dc.shape == dp.shape == (cfg.n_samples, 2)
+    assert np.abs(dc - dp).max() <= REL_TOL * max(np.abs(dp).max(), 1.0)
+    np.testing.assert_allclose(rc.x_final, rp.x_final, rtol=0, atol=REL_TOL)
+    assert rc.solver_stats["newton"] == cfg.n_samples and rc.riccati_failures == []
+    assert rc.filter_fallbacks == rp.filter_fallbacks
+    assert rc.settings["offset_free"] is True and rc.settings["state_source"] == source
+    if source == "true":
+        np.testing.assert_array_equal(rc.x_hat, rc.x)
+    # the disturbance estimate moved to the weight error (-dM g = -3 N) within 3 s
+    assert abs(dp[-1, 1] + 0.3 * params.M * params.g) < 0.5
