@@ -12,6 +12,8 @@ operating points (consecutive samples of a closed-loop trajectory):
   ``fast.FastRiccati`` (warm-started Newton-Kleinman + all checks);
 - the whole control step (linearise + Riccati + gain), without and with the
   H-infinity Kalman filter update/predict, per backend;
+- the control step in a pure C loop: ``examples/closed_loop.c`` built with the
+  library's flags and timed by itself (``clock_gettime`` per call);
 - a 10 s closed loop (1000 samples, plant included) per backend: through
   ``loop.run_loop(controller=...)`` with ``plant.Plant`` for naive/reference and
   ``fast.FastPlant`` for fast; the C backend's loop is ``cbackend.run_loop_c``
@@ -124,6 +126,43 @@ def c_backend():
         return cbackend, None
     except Exception as exc:  # any build/import problem: report it, benchmark the rest
         return None, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+
+
+def pure_c_example(cb, runs: int = 3) -> dict:
+    """Build examples/closed_loop.c against the library sources with the library's
+    flags, run it ``runs`` times (true state, scenario s1_right, 1000 steps) and
+    parse its own clock_gettime timing: {"median_us": [...], "mean_us": [...],
+    "max_us": [...], "opt": flags} per run, or {"error": reason}."""
+    import inspect
+    import re
+    import shutil
+    import subprocess
+    import tempfile
+
+    opt = inspect.signature(cb.build_library).parameters["opt"].default
+    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("gcc")
+    if cc is None:
+        return {"error": "no C compiler"}
+    srcs = [str(s) for s in cb.sources() if s.suffix == ".c"]
+    incs = sorted({f"-I{s.parent}" for s in cb.sources()})
+    example = cb.ROOT / "examples" / "closed_loop.c"
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = Path(tmp) / "closed_loop"
+        cmd = [cc, *cb.CFLAGS, *opt.split(), *incs, str(example), *srcs, "-o", str(exe), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            errs = [ln for ln in proc.stderr.splitlines() if "error" in ln] or ["?"]
+            return {"error": f"building examples/closed_loop.c failed: {errs[0]}"}
+        out = {"median_us": [], "mean_us": [], "max_us": [], "opt": opt}
+        pat = re.compile(r"median ([0-9.]+) us, mean ([0-9.]+) us, max ([0-9.]+) us")
+        for _ in range(runs):
+            run = subprocess.run([str(exe)], capture_output=True, text=True)
+            m = pat.search(run.stdout)
+            if run.returncode != 0 or m is None:
+                return {"error": f"example failed (exit {run.returncode})"}
+            for key, val in zip(("median_us", "mean_us", "max_us"), m.groups()):
+                out[key].append(float(val))
+        return out
 
 
 def hkf_module():
@@ -346,6 +385,20 @@ def run(quick=False, out=print) -> dict:
                          f"state_source={src!r}", res))
     out("  plants: naive/reference use plant.Plant (CasADi DM), fast uses fast.FastPlant; "
         "C is cbackend.run_loop_c (plant, filter and controller in C, one call per run)")
+
+    # 5. the control step in a pure C loop (examples/closed_loop.c, timed in C)
+    if cb is not None:
+        pc = pure_c_example(cb)
+        results["pure_c_step"] = pc
+        if "error" in pc:
+            out(f"\nPure C control step (examples/closed_loop.c): {pc['error']}")
+        else:
+            med = statistics.median(pc["median_us"])
+            out(f"\nPure C control step (examples/closed_loop.c, {pc['opt']}, 1000 steps of "
+                f"s1_right, {len(pc['median_us'])} runs): median {med:.2f} us (per run: "
+                + ", ".join(f"{v:.2f}" for v in pc["median_us"]) + "); mean "
+                + ", ".join(f"{v:.2f}" for v in pc["mean_us"]) + " us; max "
+                + ", ".join(f"{v:.1f}" for v in pc["max_us"]) + " us")
     return results
 
 

@@ -341,6 +341,27 @@ def _fused_cached(Q, r, L):
     return _FUSED_CACHE[key]
 
 
+@lru_cache(maxsize=None)
+def _min_pivot_function(n: int) -> ca.Function:
+    """SX Function (n x n) -> the smallest pivot d_j of its LDL' factorisation without
+    pivoting, read from the lower triangle. d_j is the ratio of consecutive leading
+    principal minors, so min d_j > 0 iff the matrix is positive definite: the test of
+    a Cholesky factorisation (LAPACK dpotrf), without its square roots, inside the
+    fused step (one SX call instead of a Python LAPACK call per matrix)."""
+    A = ca.SX.sym("A", n, n)
+    L = [[None] * n for _ in range(n)]
+    d = []
+    for j in range(n):
+        d.append(A[j, j] - sum((L[j][k] ** 2 * d[k] for k in range(j)), ca.SX(0)))
+        for i in range(j + 1, n):
+            L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] * d[k] for k in range(j)),
+                                     ca.SX(0))) / d[j]
+    low = d[0]
+    for dj in d[1:]:  # once a pivot is <= 0 the minimum is too, whatever follows
+        low = ca.fmin(low, dj)
+    return ca.Function("min_ldl_pivot", [A], [low])
+
+
 def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
     """One CasADi Function for the whole warm-started control step.
 
@@ -387,10 +408,12 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
     u_out = uff - ca.mtimes(K, x - xd)
     asym = ca.mmax(P - P.T)  # symmetry check terms (exact max on a finite P)
     pabs = ca.mmax(ca.fabs(P))
+    piv = _min_pivot_function(n)
     return ca.Function("hinf_fast_step", [x, u, p, xd, uff, P0, rho],
-                       [P, K, u_out, res, W, A - PS.T, A, B, asym, pabs],
+                       [P, K, u_out, res, W, A - PS.T, A, B, asym, pabs, piv(P), piv(W)],
                        ["x", "u_prev", "p", "x_d", "u_ff", "P0", "rho"],
-                       ["P", "K", "u", "res", "W", "Ac", "A", "B", "asym", "pabs"])
+                       ["P", "K", "u", "res", "W", "Ac", "A", "B", "asym", "pabs",
+                        "pivot_P", "pivot_W"])
 
 
 class FastHinfController(ControllerState):
@@ -434,11 +457,11 @@ class FastHinfController(ControllerState):
         self._in_head = self._in[:2 * (NX + NU)]  # x, u_prev, x_d, u_ff
         self._ones_head = np.ones(self._in_head.size)
         self._ones_P = np.ones(NX * NX)
-        self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 2)
+        self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 4)
         outs = _split(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU,
-                                  1, 1))
+                                  1, 1, 1, 1))
         (self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B,
-         self._asym, self._pabs) = outs
+         self._asym, self._pabs, self._pivP, self._pivW) = outs
         self._buf, self._trigger = _bind(self._f, inputs, outs)
         self._Pm = self._Pf.reshape(NX, NX)  # symmetric: order irrelevant
         self._Wm = self._W.reshape(NX, NX)
@@ -485,11 +508,11 @@ class FastHinfController(ControllerState):
             return None
         if self._asym[0] > 1e-10 * max(1.0, self._pabs[0]):
             return None
-        if lapack.dpotrf(P)[1] != 0:  # positive definite
+        if not self._pivP[0] > 0.0:  # positive definite (smallest LDL' pivot, in the step)
             return None
         if not res < RESIDUAL_TOL:
             return None
-        if lapack.dpotrf(self._Wm)[1] != 0:  # Lyapunov certificate inconclusive: eig
+        if not self._pivW[0] > 0.0:  # Lyapunov certificate inconclusive: eig
             c = HURWITZ_MARGIN * max(1.0, math.sqrt(np.vdot(self._A, self._A)))
             wr, _, _, _, info = lapack.dgeev(self._Acm, compute_vl=0, compute_vr=0)
             if info != 0 or not wr.max() < -c:

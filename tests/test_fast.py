@@ -6,6 +6,7 @@ standard form for CAREX), plant.Plant / model.linearize (the DM path), and the
 reference controller loop.HinfController. No timing assertions.
 """
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -400,3 +401,16 @@ def test_benchmark_baseline_does_the_same_work():
         x_d = np.zeros(6)
         np.testing.assert_allclose(naive.step(x, u, x_d, u), ref.step(x, u, x_d, u, 0),
                                    rtol=0, atol=1e-8)
+
+
+@pytest.mark.needs_cc
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_benchmark_times_the_pure_c_example(monkeypatch):
+    """The bench builds examples/closed_loop.c with the library's flags and reads the
+    example's own timing; a failed build is reported, not raised."""
+    from crane_ctrl import bench, cbackend
+    res = bench.pure_c_example(cbackend, runs=1)
+    assert "error" not in res, res
+    assert res["median_us"][0] > 0 and res["max_us"][0] >= res["median_us"][0]
+    monkeypatch.setenv("CC", "false")  # a "compiler" that always fails
+    assert "failed" in bench.pure_c_example(cbackend, runs=1)["error"]
