@@ -90,10 +90,12 @@ class DHKFSettings_C(ctypes.Structure):
 
 def sources() -> list:
     """C sources of the library: csrc/crane_hinf.c/.h, crane_hkf.c/.h, crane_dhkf.c/.h,
-    crane_sim.c/.h and generated/c/crane_model.c/.h."""
+    crane_kf_core.h (their shared numerics, header-only), crane_sim.c/.h and
+    generated/c/crane_model.c/.h."""
     gen = generated_dir() / "c"
     return [CSRC / "crane_hinf.c", CSRC / "crane_hinf.h", CSRC / "crane_hkf.c",
             CSRC / "crane_hkf.h", CSRC / "crane_dhkf.c", CSRC / "crane_dhkf.h",
+            CSRC / "crane_kf_core.h",
             CSRC / "crane_sim.c", CSRC / "crane_sim.h",
             gen / "crane_model.c", gen / "crane_model.h"]
 

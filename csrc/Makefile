@@ -17,7 +17,8 @@ WARN := -std=c99 -pedantic -Wall -Wextra -Werror
 CFLAGS_ALL := $(WARN) $(OPT) -fPIC -I. -I$(GEN) $(CFLAGS)
 LDLIBS := -lm
 
-HDRS := crane_hinf.h crane_hkf.h crane_dhkf.h crane_sim.h $(GEN)/crane_model.h
+HDRS := crane_hinf.h crane_hkf.h crane_dhkf.h crane_kf_core.h crane_sim.h \
+	$(GEN)/crane_model.h
 OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_hinf.o $(BUILD)/crane_hkf.o \
 	$(BUILD)/crane_dhkf.o $(BUILD)/crane_sim.o
 
