@@ -132,6 +132,29 @@ _LOCK = threading.Lock()
 _LIB = {}
 
 
+_VP, _INT, _SIZE = ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t
+#: (argtypes, restype) of every library entry point called from here
+_SIGNATURES = {
+    "crane_hinf_step": ([_VP] * 12, _INT),
+    "crane_hinf_riccati": ([_VP] * 8, _INT),
+    "crane_hinf_cold_start": ([_VP] * 7, _INT),
+    "crane_hinf_linearize": ([_VP] * 5, _INT),
+    "crane_hinf_work_size": ([], _SIZE),
+    "crane_hkf_update": ([_VP] * 6, _INT),
+    "crane_hkf_predict": ([_VP] * 5, _INT),
+    "crane_hkf_step": ([_VP] * 8, _INT),
+    "crane_hkf_expm": ([_VP, ctypes.c_double, _VP, _VP], _INT),
+    "crane_hkf_work_size": ([], _SIZE),
+    "crane_dhkf_update": ([_VP] * 6, _INT),
+    "crane_dhkf_predict": ([_VP] * 5, _INT),
+    "crane_dhkf_expm": ([_VP, ctypes.c_double, _VP, _VP], _INT),
+    "crane_dhkf_work_size": ([], _SIZE),
+    "crane_sim_run": ([_VP] * 17, _INT),
+    "crane_sim_run_offset_free": ([_VP] * 18, _INT),
+    "crane_sim_work_size": ([], _SIZE),
+}
+
+
 def load_library(path=None) -> ctypes.CDLL:
     """Load (building if needed) the shared library, with argtypes set. Cached."""
     with _LOCK:
@@ -140,41 +163,9 @@ def load_library(path=None) -> ctypes.CDLL:
         if key in _LIB:
             return _LIB[key]
         lib = ctypes.CDLL(key)
-        vp = ctypes.c_void_p
-        lib.crane_hinf_step.argtypes = [vp] * 12
-        lib.crane_hinf_step.restype = ctypes.c_int
-        lib.crane_hinf_riccati.argtypes = [vp] * 8
-        lib.crane_hinf_riccati.restype = ctypes.c_int
-        lib.crane_hinf_cold_start.argtypes = [vp] * 7
-        lib.crane_hinf_cold_start.restype = ctypes.c_int
-        lib.crane_hinf_linearize.argtypes = [vp] * 5
-        lib.crane_hinf_linearize.restype = ctypes.c_int
-        lib.crane_hinf_work_size.argtypes = []
-        lib.crane_hinf_work_size.restype = ctypes.c_size_t
-        lib.crane_hkf_update.argtypes = [vp] * 6
-        lib.crane_hkf_update.restype = ctypes.c_int
-        lib.crane_hkf_predict.argtypes = [vp] * 5
-        lib.crane_hkf_predict.restype = ctypes.c_int
-        lib.crane_hkf_step.argtypes = [vp] * 8
-        lib.crane_hkf_step.restype = ctypes.c_int
-        lib.crane_hkf_expm.argtypes = [vp, ctypes.c_double, vp, vp]
-        lib.crane_hkf_expm.restype = ctypes.c_int
-        lib.crane_hkf_work_size.argtypes = []
-        lib.crane_hkf_work_size.restype = ctypes.c_size_t
-        lib.crane_dhkf_update.argtypes = [vp] * 6
-        lib.crane_dhkf_update.restype = ctypes.c_int
-        lib.crane_dhkf_predict.argtypes = [vp] * 5
-        lib.crane_dhkf_predict.restype = ctypes.c_int
-        lib.crane_dhkf_expm.argtypes = [vp, ctypes.c_double, vp, vp]
-        lib.crane_dhkf_expm.restype = ctypes.c_int
-        lib.crane_dhkf_work_size.argtypes = []
-        lib.crane_dhkf_work_size.restype = ctypes.c_size_t
-        lib.crane_sim_run.argtypes = [vp] * 17
-        lib.crane_sim_run.restype = ctypes.c_int
-        lib.crane_sim_run_offset_free.argtypes = [vp] * 18
-        lib.crane_sim_run_offset_free.restype = ctypes.c_int
-        lib.crane_sim_work_size.argtypes = []
-        lib.crane_sim_work_size.restype = ctypes.c_size_t
+        for name, (argtypes, restype) in _SIGNATURES.items():
+            fn = getattr(lib, name)
+            fn.argtypes, fn.restype = argtypes, restype
         _LIB[key] = lib
         return lib
 
