@@ -191,11 +191,12 @@ def _ptr(arr) -> ctypes.c_void_p:
 
 
 class Workspace:
-    """A caller-owned crane_hinf_work (one per controller: reentrancy)."""
+    """A caller-owned C work struct of ``nbytes`` bytes (8-byte aligned), e.g.
+    ``Workspace(lib.crane_hinf_work_size())``: one per controller, filter or run
+    (reentrancy)."""
 
-    def __init__(self, lib):
-        n = int(lib.crane_hinf_work_size())
-        self.buf = np.zeros((n + 7) // 8)
+    def __init__(self, nbytes):
+        self.buf = np.zeros((int(nbytes) + 7) // 8)
         self.ptr = _ptr(self.buf)
 
 
@@ -235,7 +236,7 @@ class CHinfController:
         self.lib = load_library(lib)
         self._fn = self.lib.crane_hinf_step
         self._tun = make_tuning(tuning, max_iter=max_iter, tol=tol)
-        self._work = Workspace(self.lib)
+        self._work = Workspace(self.lib.crane_hinf_work_size())
         self._info = Info_C()
         # inputs: xhat(6) u_prev(2) x_d(6) u_ff(2) p(4) in one buffer
         self._in = np.zeros(20)
@@ -344,7 +345,7 @@ class CRiccati:
     def __init__(self, tuning: Tuning, *, max_iter: int = 0, tol: float = 0.0, lib=None):
         self.lib = load_library(lib)
         self._tun = make_tuning(tuning, max_iter=max_iter, tol=tol)
-        self._work = Workspace(self.lib)
+        self._work = Workspace(self.lib.crane_hinf_work_size())
         self._info = Info_C()
 
     def _out(self, status, P, K):
@@ -391,16 +392,106 @@ def make_filter_settings(p, settings: FilterSettings, Ts: float,
     return s
 
 
-class HKFWorkspace:
-    """A caller-owned crane_hkf_work (one per filter)."""
+class _CFilter:
+    """What the C filters (``CHKF``, ``CDisturbanceFilter``) share: the state vector
+    ``_x`` (n) and covariance ``_P`` (n x n, Fortran order) bound once to the C
+    update / predict calls, ``P``, ``fallback_steps``, ``status``, and the calls
+    with their status handling. Subclasses set ``_update_fn``, ``_predict_fn`` (the
+    library's entry points) and ``_state_name``, and build the FilterError of a
+    failed condition / a not-PD covariance exactly as their Python twin words it."""
 
-    def __init__(self, lib):
-        n = int(lib.crane_hkf_work_size())
-        self.buf = np.zeros((n + 7) // 8)
-        self.ptr = _ptr(self.buf)
+    _update_fn = _predict_fn = _state_name = None
+
+    def _bind(self, lib, settings_c, work_bytes, x0, P0):
+        self.lib = lib
+        self._s = settings_c
+        self._work = Workspace(work_bytes)
+        self._x = np.array(x0, dtype=float)
+        self._P = np.asfortranarray(np.array(P0, dtype=float))
+        self._y = np.zeros(3)
+        self._u = np.zeros(NU)
+        self._fb = ctypes.c_int(0)
+        self.fallback_steps: list[int] = []
+        self.status = None
+        sp, wp = ctypes.byref(self._s), self._work.ptr
+        self._update_c = getattr(lib, self._update_fn)
+        self._predict_c = getattr(lib, self._predict_fn)
+        self._upd_args = (sp, _ptr(self._y), _ptr(self._x), _ptr(self._P),
+                          ctypes.byref(self._fb), wp)
+        self._pred_args = (sp, _ptr(self._u), _ptr(self._x), _ptr(self._P), wp)
+
+    @property
+    def P(self) -> np.ndarray:
+        """Current covariance (n, n) (a copy)."""
+        return np.array(self._P)
+
+    @P.setter
+    def P(self, value):
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != self._P.shape or not np.all(np.isfinite(arr)):
+            n = self._P.shape[0]
+            raise ValueError(f"P must be a finite ({n}, {n}) array; got shape {arr.shape}")
+        self._P[:] = arr
+
+    def update(self, y, k: int) -> np.ndarray:
+        """Measurement update (Eq 70) in C; the contract of the Python filter's
+        ``update``: returns the crane-state estimate x_hat (6,).
+
+        Raises
+        ------
+        FilterError
+            ``P^-(k)`` not positive definite, or the condition of Eq 70 fails with
+            ``on_failure="raise"`` (``.step``, ``.theta_bar`` set); nothing changes.
+        ValueError
+            Non-finite or mis-shaped ``y`` (the C step returns BAD_INPUT).
+        """
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise ValueError(f"k must be an integer step index; got {k!r}")
+        k = int(k)
+        self._y[:] = as_vector(y, 3, "y")
+        status = self._update_c(*self._upd_args)
+        self.status = status
+        if status == HKF_OK:
+            if self._fb.value:
+                self.fallback_steps.append(k)
+            return self._x[:NX].copy()
+        tag = f" [C status: {HKF_STATUS_NAMES.get(status, status)}]"
+        if status == HKF_FILTER_CONDITION:
+            raise self._condition_error(k, tag)
+        if status == HKF_NOT_PD:
+            raise self._not_pd_error(k, tag)
+        if status == HKF_BAD_INPUT:
+            raise ValueError(f"step {k}: the C filter rejected its input (y = "
+                             f"{self._y.tolist()}, {self._state_name} = {self._x.tolist()})")
+        raise FilterError(f"step {k}: corrected estimate not finite{tag}",
+                          theta_bar=self.settings.theta_bar, step=k)
+
+    def predict(self, u) -> None:
+        """Time update (Eq 71, corrected) in C; the contract of the Python filter's
+        ``predict``.
+
+        Raises
+        ------
+        FilterError
+            The propagated estimate (or the Jacobian) is not finite; nothing changes.
+        ValueError
+            Non-finite or mis-shaped ``u``.
+        """
+        self._u[:] = as_vector(u, NU, "u")
+        status = self._predict_c(*self._pred_args)
+        self.status = status
+        if status == HKF_OK:
+            return
+        if status == HKF_BAD_INPUT:
+            raise ValueError(f"the C filter rejected its input (u = {self._u.tolist()}, "
+                             f"{self._state_name} = {self._x.tolist()})")
+        raise FilterError(f"propagated estimate is not finite (from {self._state_name} = "
+                          f"{self._x.tolist()}, u = {self._u.tolist()}) "
+                          f"[C status: {HKF_STATUS_NAMES.get(status, status)}]",
+                          theta_bar=self.settings.theta_bar)
 
 
-class CHKF:
+class CHKF(_CFilter):
     """The H-infinity Kalman filter of ``hkf.HInfKalmanFilter`` with the C step
     (csrc/crane_hkf.c: ``crane_hkf_update`` / ``crane_hkf_predict``).
 
@@ -431,6 +522,7 @@ class CHKF:
     """
 
     name = "hkf-c"
+    _update_fn, _predict_fn, _state_name = "crane_hkf_update", "crane_hkf_predict", "x_hat"
 
     def __init__(self, params, x0_hat, settings: FilterSettings | None = None, Ts: float = 0.01,
                  on_failure: str = "raise", *, lib=None):
@@ -441,20 +533,9 @@ class CHKF:
         self.lib = load_library(lib)
         self._Q = settings.process_covariance(Ts_f)
         self._R = settings.measurement_covariance()
-        self._s = make_filter_settings(p, settings, Ts_f, on_failure)
-        self._work = HKFWorkspace(self.lib)
-        # state and I/O buffers (x_hat 6, P 36 column-major, y 3, u 2, fallback flag)
-        self._x = np.array(as_vector(x0_hat, NX, "x0_hat"), dtype=float)
-        self._P = np.asfortranarray(np.array(settings.P0, dtype=float))
-        self._y = np.zeros(3)
-        self._u = np.zeros(NU)
-        self._fb = ctypes.c_int(0)
-        self.fallback_steps: list[int] = []
-        self.status = None
-        sp, wp = ctypes.byref(self._s), self._work.ptr
-        self._upd_args = (sp, _ptr(self._y), _ptr(self._x), _ptr(self._P),
-                          ctypes.byref(self._fb), wp)
-        self._pred_args = (sp, _ptr(self._u), _ptr(self._x), _ptr(self._P), wp)
+        self._bind(self.lib, make_filter_settings(p, settings, Ts_f, on_failure),
+                   self.lib.crane_hkf_work_size(), as_vector(x0_hat, NX, "x0_hat"),
+                   settings.P0)
 
     @property
     def x_hat(self) -> np.ndarray:
@@ -466,18 +547,6 @@ class CHKF:
         self._x[:] = as_vector(value, NX, "x_hat")
 
     @property
-    def P(self) -> np.ndarray:
-        """Current covariance (6, 6) (a copy)."""
-        return np.array(self._P)
-
-    @P.setter
-    def P(self, value):
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != (NX, NX) or not np.all(np.isfinite(arr)):
-            raise ValueError(f"P must be a finite (6, 6) array; got shape {arr.shape}")
-        self._P[:] = arr
-
-    @property
     def R(self) -> np.ndarray:
         return self._R.copy()
 
@@ -485,47 +554,19 @@ class CHKF:
     def Q(self) -> np.ndarray:
         return self._Q.copy()
 
-    def update(self, y, k: int) -> np.ndarray:
-        """Measurement update (Eq 70) in C; same contract as ``HInfKalmanFilter.update``.
-
-        Raises
-        ------
-        FilterError
-            ``P^-(k)`` not positive definite, or the condition of Eq 70 fails with
-            ``on_failure="raise"`` (``.step``, ``.theta_bar`` set).
-        ValueError
-            Non-finite or mis-shaped ``y`` (the C step returns BAD_INPUT; nothing changes).
-        """
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
-            raise ValueError(f"k must be an integer step index; got {k!r}")
-        k = int(k)
-        self._y[:] = as_vector(y, 3, "y")
-        status = self.lib.crane_hkf_update(*self._upd_args)
-        self.status = status
+    def _condition_error(self, k, tag) -> FilterError:
         theta = self.settings.theta_bar
-        if status == HKF_OK:
-            if self._fb.value:
-                self.fallback_steps.append(k)
-            return self._x.copy()
-        if status == HKF_FILTER_CONDITION:
-            eig = self._condition_eig()
-            raise FilterError(
-                f"H-infinity filter condition failed at step {k}: "
-                f"P^-({k})^-1 - theta_bar W + C'R^-1 C is not positive definite for "
-                f"theta_bar = {theta} (smallest eigenvalue of the "
-                f"P^-({k})-scaled matrix {eig:.3g}); lower theta_bar or use "
-                f"on_failure='hold' [C status: {HKF_STATUS_NAMES[status]}]",
-                theta_bar=theta, step=k)
-        if status == HKF_NOT_PD:
-            raise FilterError(f"predicted covariance P^-({k}) is not positive definite "
-                              f"(theta_bar = {theta}) [C status: {HKF_STATUS_NAMES[status]}]",
-                              theta_bar=theta, step=k)
-        if status == HKF_BAD_INPUT:
-            raise ValueError(f"step {k}: the C filter rejected its input (y = "
-                             f"{self._y.tolist()}, x_hat = {self._x.tolist()})")
-        raise FilterError(f"step {k}: corrected estimate not finite "
-                          f"[C status: {HKF_STATUS_NAMES.get(status, status)}]",
-                          theta_bar=theta, step=k)
+        return FilterError(
+            f"H-infinity filter condition failed at step {k}: "
+            f"P^-({k})^-1 - theta_bar W + C'R^-1 C is not positive definite for "
+            f"theta_bar = {theta} (smallest eigenvalue of the "
+            f"P^-({k})-scaled matrix {self._condition_eig():.3g}); lower theta_bar or use "
+            f"on_failure='hold'{tag}", theta_bar=theta, step=k)
+
+    def _not_pd_error(self, k, tag) -> FilterError:
+        theta = self.settings.theta_bar
+        return FilterError(f"predicted covariance P^-({k}) is not positive definite "
+                           f"(theta_bar = {theta}){tag}", theta_bar=theta, step=k)
 
     def _condition_eig(self) -> float:
         """Smallest eigenvalue of I + L'(C'R^-1 C - theta_bar W)L (for the error message)."""
@@ -533,29 +574,6 @@ class CHKF:
         M = C_MEAS.T @ np.linalg.inv(self._R) @ C_MEAS - self.settings.theta_bar * self.settings.W
         S = L.T @ M @ L
         return float(np.linalg.eigvalsh(np.eye(NX) + 0.5 * (S + S.T))[0])
-
-    def predict(self, u) -> None:
-        """Time update (Eq 71, corrected) in C; same contract as ``HInfKalmanFilter.predict``.
-
-        Raises
-        ------
-        FilterError
-            The propagated estimate (or the Jacobian) is not finite; nothing changes.
-        ValueError
-            Non-finite or mis-shaped ``u``.
-        """
-        self._u[:] = as_vector(u, NU, "u")
-        status = self.lib.crane_hkf_predict(*self._pred_args)
-        self.status = status
-        if status == HKF_OK:
-            return
-        if status == HKF_BAD_INPUT:
-            raise ValueError(f"the C filter rejected its input (u = {self._u.tolist()}, "
-                             f"x_hat = {self._x.tolist()})")
-        raise FilterError(f"propagated estimate is not finite (from x_hat = "
-                          f"{self._x.tolist()}, u = {self._u.tolist()}) "
-                          f"[C status: {HKF_STATUS_NAMES.get(status, status)}]",
-                          theta_bar=self.settings.theta_bar)
 
 
 def c_expm(A, Ts: float, *, lib=None):
@@ -602,16 +620,7 @@ def disturbance_prior(settings: FilterSettings, dist) -> np.ndarray:
     return P
 
 
-class DHKFWorkspace:
-    """A caller-owned crane_dhkf_work (one per filter)."""
-
-    def __init__(self, lib):
-        n = int(lib.crane_dhkf_work_size())
-        self.buf = np.zeros((n + 7) // 8)
-        self.ptr = _ptr(self.buf)
-
-
-class CDisturbanceFilter:
+class CDisturbanceFilter(_CFilter):
     """The offset-free filter of ``offsetfree.DisturbanceFilter`` with the C step
     (csrc/crane_dhkf.c: ``crane_dhkf_update`` / ``crane_dhkf_predict``).
 
@@ -640,6 +649,7 @@ class CDisturbanceFilter:
     """
 
     name = "dhkf-c"
+    _update_fn, _predict_fn, _state_name = "crane_dhkf_update", "crane_dhkf_predict", "z_hat"
 
     def __init__(self, params, x0_hat, settings: FilterSettings | None = None, dist=None,
                  Ts: float = 0.01, on_failure: str = "raise", lib=None):
@@ -649,99 +659,41 @@ class CDisturbanceFilter:
         if not isinstance(dist, DisturbanceSettings):
             raise ValueError(f"dist must be a DisturbanceSettings; got {type(dist).__name__}")
         self.settings, self.dist, self.Ts, self.on_failure = settings, dist, Ts_f, on_failure
-        self.lib = load_library(lib)
-        self._s = make_disturbance_settings(p, settings, dist, Ts_f, on_failure)
-        self._work = DHKFWorkspace(self.lib)
-        self._z = np.concatenate([as_vector(x0_hat, NX, "x0_hat"), np.zeros(NU)])
-        self._P = disturbance_prior(settings, dist)
-        self._y = np.zeros(3)
-        self._u = np.zeros(NU)
-        self._fb = ctypes.c_int(0)
-        self.fallback_steps: list[int] = []
-        self.status = None
-        sp, wp = ctypes.byref(self._s), self._work.ptr
-        self._upd_args = (sp, _ptr(self._y), _ptr(self._z), _ptr(self._P),
-                          ctypes.byref(self._fb), wp)
-        self._pred_args = (sp, _ptr(self._u), _ptr(self._z), _ptr(self._P), wp)
+        c_lib = load_library(lib)
+        self._bind(c_lib, make_disturbance_settings(p, settings, dist, Ts_f, on_failure),
+                   c_lib.crane_dhkf_work_size(),
+                   np.concatenate([as_vector(x0_hat, NX, "x0_hat"), np.zeros(NU)]),
+                   disturbance_prior(settings, dist))
 
     @property
     def x_hat(self) -> np.ndarray:
         """Crane-state estimate (6,) (a copy)."""
-        return self._z[:NX].copy()
+        return self._x[:NX].copy()
 
     @property
     def d_hat(self) -> np.ndarray:
         """Disturbance estimate (d_x, d_y) N (2,) (a copy)."""
-        return self._z[NX:].copy()
+        return self._x[NX:].copy()
 
     @property
     def z_hat(self) -> np.ndarray:
         """Augmented estimate [x, d] (8,) (a copy)."""
-        return self._z.copy()
+        return self._x.copy()
 
     @z_hat.setter
     def z_hat(self, value):
-        self._z[:] = as_vector(value, NX + NU, "z_hat")
+        self._x[:] = as_vector(value, NX + NU, "z_hat")
 
-    @property
-    def P(self) -> np.ndarray:
-        """Current covariance (8, 8) (a copy)."""
-        return np.array(self._P)
-
-    @P.setter
-    def P(self, value):
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != (8, 8) or not np.all(np.isfinite(arr)):
-            raise ValueError(f"P must be a finite (8, 8) array; got shape {arr.shape}")
-        self._P[:] = arr
-
-    def update(self, y, k: int) -> np.ndarray:
-        """Measurement update (Eq 70) in C; same contract as ``DisturbanceFilter.update``.
-
-        Raises FilterError (P^-(k) not positive definite, or the condition of Eq 70
-        with ``on_failure="raise"``), ValueError for non-finite or mis-shaped ``y``.
-        """
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
-            raise ValueError(f"k must be an integer step index; got {k!r}")
-        k = int(k)
-        self._y[:] = as_vector(y, 3, "y")
-        status = self.lib.crane_dhkf_update(*self._upd_args)
-        self.status = status
+    def _condition_error(self, k, tag) -> FilterError:
         theta = self.settings.theta_bar
-        if status == HKF_OK:
-            if self._fb.value:
-                self.fallback_steps.append(k)
-            return self._z[:NX].copy()
-        tag = f" [C status: {HKF_STATUS_NAMES.get(status, status)}]"
-        if status == HKF_FILTER_CONDITION:
-            raise FilterError(f"H-infinity filter condition failed at step {k} (augmented "
-                              f"filter, theta_bar = {theta}); lower theta_bar or use "
-                              f"on_failure='hold'{tag}", theta_bar=theta, step=k)
-        if status == HKF_NOT_PD:
-            raise FilterError(f"predicted covariance P^-({k}) of the augmented filter is not "
-                              f"positive definite{tag}", theta_bar=theta, step=k)
-        if status == HKF_BAD_INPUT:
-            raise ValueError(f"step {k}: the C filter rejected its input (y = "
-                             f"{self._y.tolist()}, z_hat = {self._z.tolist()})")
-        raise FilterError(f"step {k}: corrected estimate not finite{tag}",
-                          theta_bar=theta, step=k)
+        return FilterError(f"H-infinity filter condition failed at step {k} (augmented "
+                           f"filter, theta_bar = {theta}); lower theta_bar or use "
+                           f"on_failure='hold'{tag}", theta_bar=theta, step=k)
 
-    def predict(self, u) -> None:
-        """Time update (Eq 71, corrected) in C with u + d_hat; same contract as
-        ``DisturbanceFilter.predict`` (FilterError if the propagated estimate is not
-        finite, nothing changes; ValueError for non-finite or mis-shaped ``u``)."""
-        self._u[:] = as_vector(u, NU, "u")
-        status = self.lib.crane_dhkf_predict(*self._pred_args)
-        self.status = status
-        if status == HKF_OK:
-            return
-        if status == HKF_BAD_INPUT:
-            raise ValueError(f"the C filter rejected its input (u = {self._u.tolist()}, "
-                             f"z_hat = {self._z.tolist()})")
-        raise FilterError(f"propagated estimate is not finite (from z_hat = "
-                          f"{self._z.tolist()}, u = {self._u.tolist()}) "
-                          f"[C status: {HKF_STATUS_NAMES.get(status, status)}]",
-                          theta_bar=self.settings.theta_bar)
+    def _not_pd_error(self, k, tag) -> FilterError:
+        return FilterError(f"predicted covariance P^-({k}) of the augmented filter is not "
+                           f"positive definite{tag}", theta_bar=self.settings.theta_bar,
+                           step=k)
 
 
 class SimConfig_C(ctypes.Structure):
@@ -837,7 +789,7 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     flags = np.zeros(N, dtype=np.intc)
     x_final = np.zeros(NX)
     n_done = ctypes.c_int(0)
-    work = np.zeros((int(lib.crane_sim_work_size()) + 7) // 8)
+    work = Workspace(lib.crane_sim_work_size())
     XDc, UFFc = np.ascontiguousarray(XD), np.ascontiguousarray(UFF)
     null = ctypes.c_void_p(None)
     fs_p = ctypes.byref(fs_c) if fs_c is not None else null
@@ -848,12 +800,12 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         status = lib.crane_sim_run_offset_free(
             ctypes.byref(cfg), ctypes.byref(tun), fs_p, P0_p, _ptr(x0), _ptr(XDc),
             _ptr(UFFc), noise_p, null, _ptr(X), _ptr(XH), _ptr(U), _ptr(KN), _ptr(DH),
-            _ptr(flags), _ptr(x_final), ctypes.byref(n_done), _ptr(work))
+            _ptr(flags), _ptr(x_final), ctypes.byref(n_done), work.ptr)
     else:
         status = lib.crane_sim_run(
             ctypes.byref(cfg), ctypes.byref(tun), fs_p, P0_p, _ptr(x0), _ptr(XDc),
             _ptr(UFFc), noise_p, null, _ptr(X), _ptr(XH), _ptr(U), _ptr(KN), _ptr(flags),
-            _ptr(x_final), ctypes.byref(n_done), _ptr(work))
+            _ptr(x_final), ctypes.byref(n_done), work.ptr)
     elapsed = time.perf_counter() - tic
     n = n_done.value
     if status != SIM_OK:

@@ -176,7 +176,7 @@ class RawStep:
     def __init__(self, lib, tun, *, max_iter=0):
         self.lib = lib
         self.tun = cbackend.make_tuning(tun, max_iter=max_iter)
-        self.work = cbackend.Workspace(lib)
+        self.work = cbackend.Workspace(lib.crane_hinf_work_size())
         self.info = cbackend.Info_C()
 
     def __call__(self, xhat, u_prev, x_d, u_ff, p, P_warm):
@@ -442,7 +442,8 @@ def test_c_step_equals_update_then_predict(lib):
     rng = np.random.default_rng(SEED)
     params = Params()
     s = hkf_settings_c(FilterSettings(), params)
-    w1, w2 = cbackend.HKFWorkspace(lib), cbackend.HKFWorkspace(lib)
+    nbytes = lib.crane_hkf_work_size()
+    w1, w2 = cbackend.Workspace(nbytes), cbackend.Workspace(nbytes)
     x1 = np.array([0.1, 0.0, 1.0, 0.0, 0.05, 0.0])
     x2 = x1.copy()
     P1 = np.asfortranarray(FilterSettings().P0.copy())
@@ -533,7 +534,7 @@ def test_hkf_non_finite_input_bad_input_outputs_untouched(lib, which, bad):
     x0, P0 = x.copy(), P.copy()
     xpost = np.full(6, 123.0)
     fb = ctypes.c_int(0)
-    work = cbackend.HKFWorkspace(lib)
+    work = cbackend.Workspace(lib.crane_hkf_work_size())
     p = cbackend._ptr
     calls = [lambda: lib.crane_hkf_step(ctypes.byref(s), p(y), p(u), p(x), p(P), p(xpost),
                                         ctypes.byref(fb), work.ptr)]
@@ -890,7 +891,7 @@ def test_dhkf_bad_input_outputs_untouched(lib, which, bad):
         s.base.Ts = bad
     z0, P0 = z.copy(), P.copy()
     fb = ctypes.c_int(7)
-    work = cbackend.DHKFWorkspace(lib)
+    work = cbackend.Workspace(lib.crane_dhkf_work_size())
     p = cbackend._ptr
     calls = []
     if which != "u":
