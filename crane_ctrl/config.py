@@ -37,6 +37,8 @@ SCHEMA = {
     "filter": {"theta_bar": "nonneg", "q_accel": "pos", "substeps": "int",
                "P0_diag": ("vec", 6), "P0": ("mat", 6, 6), "W": ("mat", 6, 6),
                "Qf": ("mat", 6, 6), "Rf": ("mat", 3, 3)},
+    "disturbance": {"q_x": "pos", "q_y": "pos", "P0_x": "pos", "P0_y": "pos",
+                    "q_x_rest": "nonneg", "motion_speed": "pos", "motion_rate": "pos"},
     "noise": {"meas_std": ("vec", 3)},
     "sweep": {"scenario": "str", "delta_percent": "numlist", "payload_percent": "numlist",
               "link_percent": "numlist"},
@@ -57,6 +59,7 @@ class SimConfig:
     tuning : Tuning
     loop : LoopConfig
     filter_settings : hkf.FilterSettings or None (None if hkf is unavailable)
+    disturbance_settings : offsetfree.DisturbanceSettings or None (offset-free tracking)
     geom : cables.CableGeometry or None (None if cables is unavailable)
     seed : int
     sweep_scenario : str (a scenario name or "all")
@@ -81,6 +84,7 @@ class SimConfig:
     raw: dict
     sweep_payload: tuple = ()
     sweep_link: tuple = ()
+    disturbance_settings: object = None
 
 
 def _fail(source, key, msg):
@@ -251,6 +255,20 @@ def build(values: dict, source: str, sources: tuple = ()) -> SimConfig:
         kw["meas_noise_std"] = np.array(values["noise"]["meas_std"])
         filter_settings = make("filter", lambda: FilterSettings(**kw))
     try:
+        from .offsetfree import DisturbanceSettings
+    except ImportError:
+        disturbance_settings = None
+    else:
+        di = values["disturbance"]
+        dkw = {k: di[k] for k in ("motion_speed", "motion_rate") if k in di}
+        if "q_x" in di or "q_y" in di:
+            dkw["q_d"] = (di.get("q_x", 2.0), di.get("q_y", 2.0))
+        if "P0_x" in di or "P0_y" in di:
+            dkw["P0_d"] = (di.get("P0_x", 0.01), di.get("P0_y", 25.0))
+        if "q_x_rest" in di:  # 0: no motion schedule (q_x always)
+            dkw["q_x_rest"] = di["q_x_rest"] if di["q_x_rest"] > 0 else None
+        disturbance_settings = make("disturbance", lambda: DisturbanceSettings(**dkw))
+    try:
         from .cables import CableGeometry
     except ImportError:
         geom = None
@@ -262,4 +280,5 @@ def build(values: dict, source: str, sources: tuple = ()) -> SimConfig:
                      sweep_deltas=tuple(sw["delta_percent"]), transfer_enabled=tr["enabled"],
                      transfer_T=tr["T"], sources=sources, raw=values,
                      sweep_payload=tuple(sw.get("payload_percent", ())),
-                     sweep_link=tuple(sw.get("link_percent", ())))
+                     sweep_link=tuple(sw.get("link_percent", ())),
+                     disturbance_settings=disturbance_settings)

@@ -105,10 +105,10 @@ class DisturbanceSettings:
 
     Parameters
     ----------
-    q_d : float or (q_x, q_y), default 2
+    q_d : float or (q_x, q_y), default 2 (stored as the pair)
         Intensity of the random walk (N^2/s) while the crane moves: per sample
         ``Q_d = diag(q) Ts``, > 0. Larger: faster estimate, more noise on d_hat (and u).
-    P0_d : float or (P0_x, P0_y), default (0.01, 25)
+    P0_d : float or (P0_x, P0_y), default (0.01, 25) (stored as the pair)
         Prior variance (N^2), > 0: 5 N std on d_y (half the weight), 0.1 N on d_x
         (a mass error causes no horizontal force at rest).
     q_x_rest : float or None, default 0.02
@@ -144,7 +144,8 @@ class DisturbanceSettings:
             if len(f) not in (1, 2) or not all(np.isfinite(a) and a > 0 for a in f):
                 raise ValueError(f"{name} must be finite and > 0 (one value or a pair "
                                  f"(x, y)); got {v!r}")
-            object.__setattr__(self, name, f[0] if len(f) == 1 else (f[0], f[1]))
+            # stored as the pair (x, y): one value means both components
+            object.__setattr__(self, name, (f[0], f[0]) if len(f) == 1 else (f[0], f[1]))
         for name in ("q_x_rest", "motion_speed", "motion_rate"):
             v = getattr(self, name)
             if v is None and name == "q_x_rest":

@@ -100,7 +100,8 @@ def cable_summary(run, plant_params: Params, geom) -> dict | None:
 def run_scenario(scenario, *, params: Params | None = None, plant_params: Params | None = None,
                  tuning: loop.Tuning | None = None, config: loop.LoopConfig | None = None,
                  filter_settings=None, seed: int = 0, reference=None, controller=None,
-                 geom=None, name: str | None = None) -> ScenarioResult:
+                 geom=None, name: str | None = None,
+                 disturbance_settings=None) -> ScenarioResult:
     """One closed-loop run of a scenario on the nonlinear plant, with its metrics.
 
     Parameters
@@ -109,7 +110,8 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         Start (rest at ``x0()``) and target.
     params : Params, the controller's (and filter's) model; default nominal.
     plant_params : Params, the true crane; default ``params``.
-    tuning, config, filter_settings, seed : as for :func:`crane_ctrl.loop.run_loop`.
+    tuning, config, filter_settings, seed, disturbance_settings : as for
+        :func:`crane_ctrl.loop.run_loop`.
     reference : object with ``at(t) -> (x_d, u_d)``; default a setpoint step to the
         target at t = 0 (``refs.Setpoint``).
     controller : optional controller object (e.g. the C backend's).
@@ -138,7 +140,8 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
     tic = time.perf_counter()
     run = loop.run_loop(reference, scenario.x0(), params=params, plant_params=plant_params,
                         tuning=tuning, config=config, filter_settings=filter_settings,
-                        seed=seed, name=name, controller=controller)
+                        seed=seed, name=name, controller=controller,
+                        disturbance_settings=disturbance_settings)
     wall = time.perf_counter() - tic
     from .hkf import estimation_rmse
 
@@ -264,7 +267,7 @@ def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> di
         res = run_scenario(job.scenario, params=cfg.params, plant_params=plant, tuning=tuning,
                            config=lc, filter_settings=cfg.filter_settings, seed=cfg.seed,
                            reference=reference, controller=controller, geom=cfg.geom,
-                           name=job.name)
+                           name=job.name, disturbance_settings=cfg.disturbance_settings)
     except (CraneError, ValueError, ArithmeticError) as exc:
         # A run that fails numerically (no Riccati solution, a diverged filter
         # or plant) is a result to report, not a crash of the whole sim.
@@ -351,7 +354,13 @@ def _settings(cfg, args, backend) -> dict:
             "filter": None if cfg.filter_settings is None else {
                 "theta_bar": cfg.filter_settings.theta_bar,
                 "meas_noise_std": cfg.filter_settings.meas_noise_std.tolist(),
-                "q_accel": cfg.filter_settings.q_accel}}
+                "q_accel": cfg.filter_settings.q_accel},
+            "disturbance": None if cfg.disturbance_settings is None else {
+                "q_d": list(cfg.disturbance_settings.q_d),
+                "P0_d": list(cfg.disturbance_settings.P0_d),
+                "q_x_rest": cfg.disturbance_settings.q_x_rest,
+                "motion_speed": cfg.disturbance_settings.motion_speed,
+                "motion_rate": cfg.disturbance_settings.motion_rate}}
 
 
 def _prepare(args):

@@ -185,3 +185,29 @@ def test_config_key_and_cli_flag(tmp_path):
     args = sim._parser().parse_args(["--no-offset-free", "--out", str(tmp_path / "o")])
     cfg, *_ = sim._prepare(args)
     assert cfg.loop.offset_free is False
+
+
+def test_disturbance_config_section_reaches_the_loop(tmp_path, params):
+    """[disturbance] keys build the DisturbanceSettings the sim's runs use (defaults =
+    the dataclass's), are validated, and q_x_rest = 0 switches the schedule off."""
+    from crane_ctrl import config, scenarios, sim
+
+    assert config.load().disturbance_settings == DisturbanceSettings()
+    f = tmp_path / "d.toml"
+    f.write_text("[disturbance]\nq_x = 1.5\nP0_y = 16.0\nq_x_rest = 0\n")
+    ds = config.load(f).disturbance_settings
+    assert ds == DisturbanceSettings(q_d=(1.5, 2.0), P0_d=(0.01, 16.0), q_x_rest=None)
+    f.write_text("[disturbance]\nq_y = -1\n")
+    with pytest.raises(ValueError, match="disturbance.q_y"):
+        config.load(f)
+    f.write_text("[disturbance]\nq_xrest = 0.1\n")
+    with pytest.raises(ValueError, match="q_x_rest"):  # the did-you-mean hint
+        config.load(f)
+    # the settings reach run_loop: a 2 s offset-free run differs with them
+    sc = scenarios.get(["s2_up"])[0]
+    cfg = LoopConfig(duration=2.0, state_source="estimate", offset_free=True)
+    a = sim.run_scenario(sc, params=params, config=cfg, seed=SEED)
+    b = sim.run_scenario(sc, params=params, config=cfg, seed=SEED, disturbance_settings=ds)
+    c = sim.run_scenario(sc, params=params, config=cfg, seed=SEED,
+                         disturbance_settings=DisturbanceSettings())
+    assert np.array_equal(a.run.x, c.run.x) and not np.array_equal(a.run.x, b.run.x)
