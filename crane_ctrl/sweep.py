@@ -24,6 +24,7 @@ Sweep file (TOML)::
     state = "true"           # or "estimate" (H-infinity Kalman filter)
     seed = 0                 # Monte Carlo draws and measurement noise
     riccati_policy = "raise" # a Riccati failure is a failed run; "hold" keeps the gain
+    backend = "python"       # or "c": each run is cbackend.run_loop_c (10-20x faster)
     rho_factor = 2.0         # any sweepable key given here is fixed for all runs
     [grid]                   # full factorial over these
     plant_M_pct = [-50, 0, 100]
@@ -104,7 +105,8 @@ EXCLUSIVE = [(f"plant_{n}", f"plant_{n}_pct") for n in MASS_NAMES] + [
     ("rho", "rho_factor")] + [("Q_diag", f"q{i + 1}") for i in range(6)]
 NOISE_KEYS = ("meas_noise_pos", "meas_noise_theta")
 SWEEP_SETTINGS = {"scenarios", "duration", "state", "seed", "riccati_policy", "feedforward",
-                  "substeps", "plot"}
+                  "substeps", "plot", "backend"}
+BACKENDS = ("python", "c")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
 
 # Columns every run produces (after run_id, index, scenario and the swept keys).
@@ -176,7 +178,7 @@ class SweepPlan:
                     spec = {"scenario": scenario, "duration": s["duration"], "state": s["state"],
                             "riccati_policy": s["riccati_policy"],
                             "feedforward": s["feedforward"], "substeps": s["substeps"],
-                            "values": values}
+                            "backend": s["backend"], "values": values}
                     blob = json.dumps(spec, sort_keys=True, default=repr)
                     spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
                     spec["index"] = len(runs)
@@ -237,7 +239,8 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
                 "state": raw.get("state", "true"), "seed": raw.get("seed", 0),
                 "riccati_policy": raw.get("riccati_policy", "raise"),
                 "feedforward": raw.get("feedforward", "model"),
-                "substeps": raw.get("substeps", 10), "plot": raw.get("plot")}
+                "substeps": raw.get("substeps", 10), "plot": raw.get("plot"),
+                "backend": raw.get("backend", "python")}
     if _positive(settings["duration"]):
         raise ConfigError(f"{source}: sweep.duration must be a finite number > 0 (s); "
                           f"got {settings['duration']!r}")
@@ -254,7 +257,7 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
         raise ConfigError(f"{source}: sweep.seed must be an integer >= 0; "
                           f"got {settings['seed']!r}")
     for key, allowed in (("riccati_policy", ("raise", "hold")),
-                         ("feedforward", ("model", "none"))):
+                         ("feedforward", ("model", "none")), ("backend", BACKENDS)):
         if settings[key] not in allowed:
             raise ConfigError(f"{source}: sweep.{key} must be one of {allowed}; "
                               f"got {settings[key]!r}")
@@ -475,9 +478,15 @@ def run_one(spec: dict) -> dict:
         from . import loop  # noqa: PLC0415
 
         reference, x0, params, plant, tuning, config, filt = _resolve(spec, row)
-        result = loop.run_loop(reference, x0, params=params, plant_params=plant, tuning=tuning,
-                               config=config, filter_settings=filt, seed=spec["values"]["seed"],
-                               name=spec["run_id"])
+        if spec.get("backend", "python") == "c":  # the same loop, all in C (tested equal)
+            from . import cbackend  # noqa: PLC0415
+
+            run = cbackend.run_loop_c
+        else:
+            run = loop.run_loop
+        result = run(reference, x0, params=params, plant_params=plant, tuning=tuning,
+                     config=config, filter_settings=filt, seed=spec["values"]["seed"],
+                     name=spec["run_id"])
         _metrics(result, row)
         row["completed"] = True
         row["success"] = bool(np.isfinite(row["t_conv"]))

@@ -206,3 +206,43 @@ def test_example_sweep_files_are_valid():
     for f in files:
         plan = sweep.load_sweep(f)
         assert plan.runs
+
+
+@pytest.mark.needs_cc
+@pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="gcc not installed")
+def test_c_backend_gives_the_python_rows(tmp_path):
+    """backend = "c" runs every run through cbackend.run_loop_c: the same metrics as the
+    Python loop (estimate and true state, offset-free, a failing run included)."""
+    text = """
+[sweep]
+scenarios = ["s1_right", "s2_up"]
+duration = 2.0
+seed = 3
+state = "estimate"
+backend = "BACKEND"
+[grid]
+plant_M_pct = [0, 60]
+rho_factor = [0.5, 2.0]
+"""
+    rows = {}
+    for backend in ("python", "c"):
+        cfg = _write(tmp_path, text.replace("BACKEND", backend), f"{backend}.toml")
+        out = tmp_path / backend
+        assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(out),
+                           "--no-plots"]) == 0
+        rows[backend] = _rows(out / "results.csv")
+    assert len(rows["c"]) == len(rows["python"]) == 8
+    numeric = ["rmse_pos", "t_conv", "final_pos_error", "peak_swing", "effort"]
+    for a, b in zip(rows["python"], rows["c"]):
+        assert (a["scenario"], a["plant_M_pct"], a["rho_factor"]) == \
+               (b["scenario"], b["plant_M_pct"], b["rho_factor"])
+        assert a["completed"] == b["completed"] and a["success"] == b["success"]
+        assert bool(a["error"]) == bool(b["error"])  # rho_factor 0.5: no solution in both
+        for col in numeric:
+            if a[col] and b[col]:
+                x, y = float(a[col]), float(b[col])
+                assert (np.isnan(x) and np.isnan(y)) or abs(x - y) <= 1e-8 * max(1.0, abs(x)), \
+                    (col, x, y)
+            else:
+                assert a[col] == b[col], col
+    assert any(r["error"] for r in rows["c"]) and any(r["success"] == "true" for r in rows["c"])
