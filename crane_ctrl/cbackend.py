@@ -277,9 +277,16 @@ class CHinfController:
     def _count(self, key):
         self._stats[key] = self._stats.get(key, 0) + 1
 
+    def set_params(self, p) -> None:
+        """The model's p = [M, m, L3, g] for the next steps (``LoopConfig.mass_estimate``)."""
+        p = np.asarray(p, dtype=float)
+        if p.shape != (4,) or not np.all(np.isfinite(p)) or not np.all(p > 0):
+            raise ValueError(f"p must be 4 finite numbers > 0 [M, m, L3, g]; got {p.tolist()}")
+        self._in[16:] = p
+
     def _scipy(self, x_hat, u_prev):
         """solve_hinf_are at (x_hat, u_prev); stores P, K. Raises RiccatiError."""
-        A, B = model.linearize(x_hat, u_prev, self.params.vector())
+        A, B = model.linearize(x_hat, u_prev, self._in[16:].copy())
         tun = self.tuning
         res = solve_hinf_are(A, B, tun.Q, r=tun.r, rho=tun.rho, L=tun.L,
                              explain=self.policy == "raise")
@@ -701,7 +708,11 @@ class SimConfig_C(ctypes.Structure):
 
     _fields_ = [("p_model", ctypes.c_double * 4), ("p_plant", ctypes.c_double * 4),
                 ("Ts", ctypes.c_double), ("substeps", ctypes.c_int), ("n", ctypes.c_int),
-                ("use_filter", ctypes.c_int), ("hold", ctypes.c_int)]
+                ("use_filter", ctypes.c_int), ("hold", ctypes.c_int),
+                ("mass_estimate", ctypes.c_int)]
+
+#: LoopConfig.mass_estimate -> crane_sim_config.mass_estimate
+SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
 
 
 SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT = range(5)
@@ -782,6 +793,7 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     cfg.p_plant[:] = plant_params.vector().tolist()
     cfg.Ts, cfg.substeps, cfg.n = float(config.Ts), int(config.substeps), int(N)
     cfg.use_filter, cfg.hold = int(use_filter), int(config.riccati_policy == "hold")
+    cfg.mass_estimate = SIM_MASS_ESTIMATE[config.mass_estimate]
     tun = make_tuning(tuning)
     X, XH = np.zeros((N, NX)), np.zeros((N, NX))
     U, KN = np.zeros((N, NU)), np.full(N, np.nan)
@@ -827,6 +839,12 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
                 for k in held]
     stats = {"newton": int(N - held.size - cold.size), "fallback": int(cold.size),
              "cold_start": 1 + int(cold.size), "held": int(held.size)}
+    extra = {"d_hat": DH} if offset_free else {}
+    if config.mass_estimate != "none":  # the model p the C step used (same formula)
+        from .offsetfree import estimated_params
+        est = [estimated_params(params.vector(), d, config.mass_estimate) for d in DH]
+        extra["p_hat"] = np.array([e[0] for e in est])
+        extra["mass_clipped"] = int(sum(e[1] for e in est))
     return RunResult(
         name=name, t=T, x=X, x_hat=XH, x_d=XD, u=U, u_ff=UFF, K_norm=KN, x_final=x_final,
         riccati_failures=failures,
@@ -838,5 +856,6 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
                   "r": tuning.r, "rho": tuning.rho, "Q_diag": np.diag(tuning.Q).tolist(),
                   "seed": seed, "params": params.vector().tolist(),
                   "plant_params": plant_params.vector().tolist(),
+                  "mass_estimate": config.mass_estimate,
                   "step_times": "mean per sample of the whole C run"},
-        extra={"d_hat": DH} if offset_free else {})
+        extra=extra)

@@ -18,7 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ConfigError
-from .loop import FEEDFORWARD, RICCATI_POLICIES, STATE_SOURCES, LoopConfig, Tuning
+from .loop import (
+    FEEDFORWARD,
+    MASS_ESTIMATES,
+    RICCATI_POLICIES,
+    STATE_SOURCES,
+    LoopConfig,
+    Tuning,
+)
 from .model import Params
 
 DEFAULT_SOURCE = "crane_ctrl/data/default.toml"
@@ -33,7 +40,7 @@ SCHEMA = {
     "loop": {"Ts": "pos", "duration": "pos", "substeps": "int",
              "feedforward": ("choice", FEEDFORWARD), "state_source": ("choice", STATE_SOURCES),
              "riccati_policy": ("choice", RICCATI_POLICIES), "warm_start": "bool",
-             "offset_free": "bool"},
+             "offset_free": "bool", "mass_estimate": ("choice", MASS_ESTIMATES)},
     "filter": {"theta_bar": "nonneg", "q_accel": "pos", "substeps": "int",
                "P0_diag": ("vec", 6), "P0": ("mat", 6, 6), "W": ("mat", 6, 6),
                "Qf": ("mat", 6, 6), "Rf": ("mat", 3, 3)},

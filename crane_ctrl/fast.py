@@ -469,6 +469,11 @@ class FastHinfController(ControllerState):
         self._Bm = self._B.reshape((NX, NU), order="F")
         self._Acm = self._Ac.reshape((NX, NX), order="F")
 
+    def set_params(self, p) -> None:
+        super().set_params(p)
+        self._pv[:] = self.p  # the fused step's and the fallback linearisation's p
+        self._lin.p[:] = self.p
+
     def _inputs(self, x_hat, u_prev, x_d, u_ff):
         try:  # the common case: four 1-D float vectors, one concatenation + one copy
             if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:

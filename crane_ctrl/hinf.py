@@ -326,3 +326,11 @@ class ControllerState:
         self.P = None
         self.failures = []
         self.stats = {}
+
+    def set_params(self, p) -> None:
+        """The model's p = [M, m, L3, g] for the next linearisations (the loop's mass
+        estimate, ``LoopConfig.mass_estimate``); finite and > 0."""
+        p = np.asarray(p, dtype=float)
+        if p.shape != (4,) or not np.all(np.isfinite(p)) or not np.all(p > 0):
+            raise ValueError(f"p must be 4 finite numbers > 0 [M, m, L3, g]; got {p.tolist()}")
+        self.p[:] = p

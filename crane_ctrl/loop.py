@@ -35,6 +35,7 @@ from .model import NX, Params, as_vector
 from .plant import DivergenceError, Plant
 
 FEEDFORWARD = ("model", "none")
+MASS_ESTIMATES = ("none", "cart", "payload")  # = offsetfree.MASS_ESTIMATES (tested)
 # fast: fused CasADi step + checked Newton (crane_ctrl.fast), the default;
 # reference: the plain Python path (HinfController, plant.Plant); c: the C library.
 BACKENDS = ("fast", "reference", "c")
@@ -80,6 +81,7 @@ class LoopConfig:
     warm_start: bool = True
     backend: str = "fast"
     offset_free: bool = True
+    mass_estimate: str = "none"
 
     def __post_init__(self):
         for name, allowed in (("feedforward", FEEDFORWARD), ("state_source", STATE_SOURCES),
@@ -93,6 +95,12 @@ class LoopConfig:
                 raise ValueError(f"{name} must be a finite positive number; got {v!r}")
         if not isinstance(self.offset_free, bool):
             raise ValueError(f"offset_free must be True or False; got {self.offset_free!r}")
+        if self.mass_estimate not in MASS_ESTIMATES:
+            raise ValueError(f"mass_estimate must be one of {MASS_ESTIMATES}; "
+                             f"got {self.mass_estimate!r}")
+        if self.mass_estimate != "none" and not self.offset_free:
+            raise ValueError(f"mass_estimate={self.mass_estimate!r} needs offset_free=True "
+                             "(the mass comes from the disturbance estimate)")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(f"substeps must be a positive integer; got {self.substeps!r}")
 
@@ -198,6 +206,10 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
 
     With ``config.offset_free`` the disturbance estimate is in
     ``result.extra["d_hat"]`` (N, 2); ``u_ff`` stays the reference's feedforward.
+    With ``config.mass_estimate`` "cart" or "payload" the controller's model mass is
+    updated every sample from d_hat (``offsetfree.estimated_params``): the model p
+    used is in ``extra["p_hat"]`` (N, 4), the clipped samples in
+    ``extra["mass_clipped"]``.
     Every controller receives ``u_ff - d_hat`` as its feedforward; one with a
     ``set_disturbance(d_hat)`` method (the NMPC) also gets d_hat before each step.
     """
@@ -251,6 +263,17 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     step = controller.step
     # controllers with their own prediction model (the NMPC) take d_hat explicitly
     set_disturbance = getattr(controller, "set_disturbance", None)
+    mass_estimate = config.mass_estimate if DH is not None else "none"
+    if mass_estimate != "none":
+        from .offsetfree import estimated_params
+        set_params = getattr(controller, "set_params", None)
+        if set_params is None:
+            raise ValueError(f"mass_estimate={mass_estimate!r}: the controller "
+                             f"{getattr(controller, 'name', type(controller).__name__)!r} "
+                             "cannot change its model (no set_params)")
+        p_model = params.vector()
+        PH = np.zeros((N, 4))
+        n_clipped = 0
     plant_step = plant.step
     isfinite = math.isfinite
     for k in range(N):
@@ -277,6 +300,11 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
             DH[k] = d_hat
             if set_disturbance is not None:
                 set_disturbance(d_hat)
+            if mass_estimate != "none":  # the weight error attributed to one mass
+                p_hat, clipped = estimated_params(p_model, d_hat, mass_estimate)
+                set_params(p_hat)
+                PH[k] = p_hat
+                n_clipped += clipped
             u = np.asarray(step(x_hat, u_prev, x_d, u_ff - d_hat, k, t), dtype=float)
         else:
             u = np.asarray(step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)
@@ -304,12 +332,13 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         settings={"controller": getattr(controller, "name", type(controller).__name__),
                   "Ts": config.Ts, "duration": config.duration,
                   "feedforward": config.feedforward, "state_source": config.state_source,
-                  "offset_free": config.offset_free,
+                  "offset_free": config.offset_free, "mass_estimate": config.mass_estimate,
                   "riccati_policy": config.riccati_policy, "r": tuning.r, "rho": tuning.rho,
                   "Q_diag": np.diag(tuning.Q).tolist(), "seed": seed,
                   "params": params.vector().tolist(),
                   "plant_params": plant_params.vector().tolist()},
-        extra={} if DH is None else {"d_hat": DH},
+        extra=({} if DH is None else {"d_hat": DH}) | (
+            {} if mass_estimate == "none" else {"p_hat": PH, "mass_clipped": n_clipped}),
     )
 
 

@@ -92,7 +92,7 @@ from .hkf import (
 from .model import NP, NU, NX, Params, as_vector
 
 __all__ = ["DisturbanceSettings", "DisturbanceFilter", "predicted_offset", "steady_offset",
-           "augmented_jacobian"]
+           "augmented_jacobian", "estimated_params", "MASS_ESTIMATES"]
 
 NZ = NX + NU  # augmented state [x (6), d (2)]
 C_AUG = np.hstack([C_MEAS, np.zeros((NY, NU))])
@@ -327,6 +327,35 @@ class DisturbanceFilter:
         Pn = Ad @ self.P @ Ad.T + self._Q
         self.P = 0.5 * (Pn + Pn.T)
         self.z_hat = zn
+
+
+#: which model mass the weight error is attributed to (LoopConfig.mass_estimate)
+MASS_ESTIMATES = ("none", "cart", "payload")
+#: the mass estimate is clipped to this range times the model's value (and flagged)
+MASS_ESTIMATE_RANGE = (0.2, 5.0)
+
+
+def estimated_params(p, d_hat, which: str):
+    """(p_hat, clipped): the model p = [M, m, L3, g] with the weight error of the
+    disturbance estimate attributed to one mass.
+
+    At rest d_y = -(real weight - model weight), so the weight alone tells the total
+    mass error, not which mass carries it (the split is unobservable at rest): the
+    caller says which one is uncertain. ``which="cart"``: M_hat = M - d_y / g;
+    ``"payload"``: m_hat = m - d_y / g; ``"none"``: p unchanged. The estimate is
+    clipped to MASS_ESTIMATE_RANGE times the model's value; ``clipped`` says so.
+    """
+    p = np.array(p, dtype=float)
+    if which == "none":
+        return p, False
+    if which not in MASS_ESTIMATES:
+        raise ValueError(f"which must be one of {MASS_ESTIMATES}; got {which!r}")
+    i = 0 if which == "cart" else 1
+    value = p[i] - float(d_hat[1]) / p[3]
+    lo, hi = MASS_ESTIMATE_RANGE[0] * p[i], MASS_ESTIMATE_RANGE[1] * p[i]
+    clipped = not lo <= value <= hi
+    p[i] = min(max(value, lo), hi)
+    return p, clipped
 
 
 def predicted_offset(K, dW) -> np.ndarray:

@@ -243,7 +243,9 @@ def sweep_name(scenario: str, param: str, delta: float, offset_free: bool,
 def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> dict:
     """Run one job, write its CSV (and figures); return its JSON-ready record."""
     lc = cfg.loop if job.offset_free is None else dataclasses.replace(
-        cfg.loop, offset_free=job.offset_free)
+        cfg.loop, offset_free=job.offset_free,
+        # the mass estimate comes from d_hat: off with the offset-free tracking
+        mass_estimate=cfg.loop.mass_estimate if job.offset_free else "none")
     rec = {"name": job.name, "kind": job.kind, "scenario": job.scenario.name,
            "delta_percent": job.delta, "param": job.param, "offset_free": lc.offset_free,
            "reference": "flat" if job.transfer_T else "step"}
@@ -325,6 +327,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-offset-free", action="store_true",
                     help="main runs without the disturbance estimate (u = u_ff - K e with the "
                          "nominal masses); Table II shows both modes anyway")
+    ap.add_argument("--mass-estimate", choices=loop.MASS_ESTIMATES,
+                    help="offset-free tracking also updates the controller's model mass "
+                         "from the weight error: 'cart', 'payload' (the uncertain one) or "
+                         "'none' (default: config)")
     ap.add_argument("--backend", choices=BACKENDS, default="python",
                     help="controller implementation: 'python' (default) or 'c' "
                          "(crane_ctrl.cbackend)")
@@ -345,7 +351,8 @@ def _settings(cfg, args, backend) -> dict:
     return {"params": dataclasses.asdict(cfg.params), "Ts": lc.Ts, "duration": lc.duration,
             "substeps": lc.substeps, "feedforward": lc.feedforward,
             "state_source": lc.state_source, "riccati_policy": lc.riccati_policy,
-            "offset_free": lc.offset_free, "sweep_payload": list(cfg.sweep_payload),
+            "offset_free": lc.offset_free, "mass_estimate": lc.mass_estimate,
+            "sweep_payload": list(cfg.sweep_payload),
             "sweep_link": list(cfg.sweep_link),
             "Q_diag": np.diag(cfg.tuning.Q).tolist(), "r": cfg.tuning.r, "rho": cfg.tuning.rho,
             "seed": cfg.seed, "backend": backend, "config_sources": list(cfg.sources),
@@ -371,6 +378,9 @@ def _prepare(args):
                               ("state_source", args.state)) if v is not None}
     if args.no_offset_free:
         over["offset_free"] = False
+        over["mass_estimate"] = "none"
+    if args.mass_estimate is not None:
+        over["mass_estimate"] = args.mass_estimate
     try:
         lc = dataclasses.replace(lc, **over)
     except ValueError as exc:

@@ -97,7 +97,7 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
                             int *flags, double *x_final, int *n_done, crane_sim_work *work)
 {
     double x[6], xhat[6], u[2], u_prev[2], K[12], P[36], Pf[64], y[3], h;
-    double z[8], uf_eff[2];
+    double z[8], uf_eff[2], p_eff[4];
     int k, i, n, have_K = 0, fb = 0, npf;
     int offset_free = dfilter != NULL, noisy = cfg != NULL && cfg->use_filter;
     crane_status cs;
@@ -110,6 +110,9 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
         (offset_free && (D_hat == NULL || P0_filter == NULL)))
         return CRANE_SIM_BAD_INPUT;
     n = cfg->n;
+    if (cfg->mass_estimate < 0 || cfg->mass_estimate > 2 ||
+        (cfg->mass_estimate != 0 && !offset_free))
+        return CRANE_SIM_BAD_INPUT;
     if (n < 1 || !(isfinite(cfg->Ts) && cfg->Ts > 0.0) || cfg->substeps < 1 ||
         cfg->substeps > CRANE_SIM_MAX_SUBSTEPS || !params_ok(cfg->p_model) ||
         !params_ok(cfg->p_plant))
@@ -136,6 +139,7 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
     /* u(-1): at rest, held against gravity (loop.py: model.holding_input) */
     u_prev[0] = 0.0;
     u_prev[1] = (cfg->p_model[0] + cfg->p_model[1]) * cfg->p_model[3];
+    memcpy(p_eff, cfg->p_model, sizeof p_eff);
 
     for (k = 0; k < n; ++k) {
         const double *xd = x_d + 6 * k, *uf = u_ff + 2 * k;
@@ -168,20 +172,28 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
             uf_eff[1] -= z[7];
             D_hat[2 * k] = z[6];
             D_hat[2 * k + 1] = z[7];
+            if (cfg->mass_estimate != 0) { /* the weight error attributed to one mass */
+                const int m = cfg->mass_estimate == 1 ? 0 : 1;
+                const double lo = 0.2 * cfg->p_model[m], hi = 5.0 * cfg->p_model[m];
+                double v = cfg->p_model[m] - z[7] / cfg->p_model[3];
+                if (v < lo) v = lo;
+                if (v > hi) v = hi;
+                p_eff[m] = v;
+            }
         }
         if (!have_K) { /* first sample: P to polish */
             if (P_init != NULL) {
                 memcpy(P, P_init, sizeof P);
-            } else if (cold(xhat, u_prev, cfg->p_model, tuning, P, K, work) != CRANE_OK) {
+            } else if (cold(xhat, u_prev, p_eff, tuning, P, K, work) != CRANE_OK) {
                 return CRANE_SIM_CONTROL_FAILED;
             }
         }
-        cs = crane_hinf_step(xhat, u_prev, xd, uf_eff, cfg->p_model, tuning, P, u, K, P,
+        cs = crane_hinf_step(xhat, u_prev, xd, uf_eff, p_eff, tuning, P, u, K, P,
                              &work->info, &work->hinf);
         if (cs == CRANE_BAD_INPUT) return CRANE_SIM_BAD_INPUT;
         if (cs != CRANE_OK) {
             /* the Python path's fallback: a full solve at the same point */
-            if (cold(xhat, u_prev, cfg->p_model, tuning, P, K, work) == CRANE_OK) {
+            if (cold(xhat, u_prev, p_eff, tuning, P, K, work) == CRANE_OK) {
                 flags[k] |= CRANE_SIM_FLAG_COLD;
             } else if (cfg->hold && have_K) {
                 flags[k] |= CRANE_SIM_FLAG_HELD; /* K, P from the last good sample */

@@ -74,6 +74,10 @@ typedef struct {
     int use_filter;     /* 1: feedback on the filter estimate, 0: on the true state
                            (offset-free: the filter still runs, on exact measurements) */
     int hold;           /* 1: keep the last K when a sample has no solution, 0: stop */
+    int mass_estimate;  /* offset-free loop only: the controller's model mass follows the
+                           weight error of d_hat (offsetfree.estimated_params):
+                           0 none, 1 cart (M_hat = M - d_y / g), 2 payload (m_hat =
+                           m - d_y / g), clipped to [0.2, 5] x the model's value */
 } crane_sim_config;
 
 typedef struct {

@@ -690,6 +690,10 @@ def test_c_loop_errors(lib):
     assert call() == cbackend.SIM_BAD_INPUT and n_done.value == 0
     c.n, c.p_plant[0] = 1, -1.0
     assert call() == cbackend.SIM_BAD_INPUT
+    c.p_plant[0], c.mass_estimate = params.M, 2  # a mass estimate needs the offset-free loop
+    assert call() == cbackend.SIM_BAD_INPUT
+    c.mass_estimate = 0
+    assert call() == cbackend.SIM_OK  # the same call without it runs
     # the offset-free entry point rejects a missing filter, prior or D_hat
     c.n, c.p_plant[0] = 1, params.M
     ds = cbackend.make_disturbance_settings(params.vector(), FilterSettings(),
@@ -966,3 +970,29 @@ def test_c_offset_free_loop_equals_python_loop_with_c_step(lib, name, source):
         np.testing.assert_array_equal(rc.x_hat, rc.x)
     # the disturbance estimate moved to the weight error (-dM g = -3 N) within 3 s
     assert abs(dp[-1, 1] + 0.3 * params.M * params.g) < 0.5
+
+
+@pytest.mark.parametrize("which,plant_kw,source", [("payload", {"m": 0.5}, "estimate"),
+                                                   ("cart", {"M": 1.6}, "true")])
+def test_c_loop_mass_estimate_equals_python_loop(lib, which, plant_kw, source):
+    """LoopConfig.mass_estimate in the C loop (crane_sim_config.mass_estimate) against
+    run_loop with the C step: the same model p every sample, the same trajectory."""
+    from crane_ctrl.loop import LoopConfig, run_loop
+    scen = scenarios.get(["s5_long_left"])[0]
+    params = Params()
+    plant = params.replace(**{k: v * getattr(params, k) for k, v in plant_kw.items()})
+    ref = Setpoint(*scen.target, params)
+    cfg = LoopConfig(duration=3.0, state_source=source, riccati_policy="hold",
+                     mass_estimate=which)
+    rc = cbackend.run_loop_c(ref, scen.x0(), params=params, plant_params=plant, config=cfg,
+                             seed=SEED, lib=LIBPATH[0])
+    rp = run_loop(ref, scen.x0(), params=params, plant_params=plant, config=cfg, seed=SEED,
+                  controller=cbackend.CHinfController(params, Tuning(), policy="hold",
+                                                      lib=LIBPATH[0]))
+    for field in ("x", "u", "K_norm"):
+        a, b = getattr(rc, field), getattr(rp, field)
+        assert np.abs(a - b).max() <= REL_TOL * max(np.abs(b).max(), 1.0), field
+    assert np.abs(rc.extra["p_hat"] - rp.extra["p_hat"]).max() <= REL_TOL
+    i = 0 if which == "cart" else 1
+    assert rc.extra["p_hat"][-1, i] != params.vector()[i]  # the estimate really moved
+    assert rc.settings["mass_estimate"] == which

@@ -211,3 +211,58 @@ def test_disturbance_config_section_reaches_the_loop(tmp_path, params):
     c = sim.run_scenario(sc, params=params, config=cfg, seed=SEED,
                          disturbance_settings=DisturbanceSettings())
     assert np.array_equal(a.run.x, c.run.x) and not np.array_equal(a.run.x, b.run.x)
+
+
+# -- the mass estimate (LoopConfig.mass_estimate) ------------------------------------
+def _long_move(params, plant, mass_estimate, name="s5_long_left"):
+    from crane_ctrl import scenarios
+    sc = scenarios.get([name])[0]
+    cfg = LoopConfig(duration=10.0, state_source="true", riccati_policy="hold",
+                     mass_estimate=mass_estimate)
+    return run_loop(Setpoint(*sc.target, params), sc.x0(), params=params, plant_params=plant,
+                    config=cfg, filter_settings=NOISE_FREE)
+
+
+def test_payload_estimate_rescues_the_light_payload_long_move(params):
+    """Payload 50 % lighter than the model on the 2 m step s5: with the plain model the
+    loop swings hard and holds its gain on infeasible samples; with the weight error
+    attributed to the payload, the model's m converges to the true 0.5 kg and the run
+    settles without one infeasible sample and without offset."""
+    plant = params.replace(m=0.5 * params.m)
+    plain = _long_move(params, plant, "none")
+    est = _long_move(params, plant, "payload")
+    assert len(plain.riccati_failures) > 0
+    assert est.riccati_failures == [] and est.extra["mass_clipped"] == 0
+    m_hat = est.extra["p_hat"][:, 1]
+    assert abs(m_hat[-1] - plant.m) < 1e-3 * plant.m
+    assert np.allclose(est.extra["p_hat"][:, [0, 2, 3]], [params.M, params.L3, params.g])
+    assert np.abs(est.error[-1, [0, 2]]).max() < 1e-4
+    assert np.abs(est.x[:, 4]).max() < np.abs(plain.x[:, 4]).max()
+
+
+def test_cart_estimate_follows_a_heavier_cart(params):
+    plant = params.replace(M=1.6 * params.M)
+    est = _long_move(params, plant, "cart", name="s4_long_diagonal")
+    assert abs(est.extra["p_hat"][-1, 0] - plant.M) < 1e-3 * plant.M
+    assert np.abs(est.error[-1, [0, 2]]).max() < 1e-4 and est.riccati_failures == []
+
+
+def test_mass_estimate_settings_and_clipping(params):
+    from crane_ctrl import baselines, loop, offsetfree
+    assert loop.MASS_ESTIMATES == offsetfree.MASS_ESTIMATES
+    with pytest.raises(ValueError, match="mass_estimate"):
+        LoopConfig(mass_estimate="pay")
+    with pytest.raises(ValueError, match="needs offset_free"):
+        LoopConfig(offset_free=False, mass_estimate="cart")
+    # d_y = -(dm g): m_hat = m - d_y / g, clipped to [0.2, 5] x m and flagged
+    p = params.vector()
+    p_hat, clipped = offsetfree.estimated_params(p, [0.0, -0.3 * params.g], "payload")
+    assert np.isclose(p_hat[1], 1.3 * params.m) and not clipped
+    p_hat, clipped = offsetfree.estimated_params(p, [0.0, -100.0 * params.g], "payload")
+    assert p_hat[1] == 5.0 * params.m and clipped
+    assert offsetfree.estimated_params(p, [0.0, 3.0], "none")[0].tolist() == p.tolist()
+    # a controller that cannot change its model is refused by name
+    cfg = LoopConfig(duration=0.1, state_source="true", mass_estimate="payload")
+    with pytest.raises(ValueError, match="lqr"):
+        run_loop(Setpoint(*TARGET, params), x_start(), params=params, config=cfg,
+                 controller=baselines.LQRController(params, Tuning()))
