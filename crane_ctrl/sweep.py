@@ -25,6 +25,7 @@ Sweep file (TOML)::
     seed = 0                 # Monte Carlo draws and measurement noise
     riccati_policy = "raise" # a Riccati failure is a failed run; "hold" keeps the gain
     backend = "python"       # or "c": each run is cbackend.run_loop_c (10-20x faster)
+    mass_estimate = "none"   # or "cart" / "payload": LoopConfig.mass_estimate
     rho_factor = 2.0         # any sweepable key given here is fixed for all runs
     [grid]                   # full factorial over these
     plant_M_pct = [-50, 0, 100]
@@ -105,8 +106,9 @@ EXCLUSIVE = [(f"plant_{n}", f"plant_{n}_pct") for n in MASS_NAMES] + [
     ("rho", "rho_factor")] + [("Q_diag", f"q{i + 1}") for i in range(6)]
 NOISE_KEYS = ("meas_noise_pos", "meas_noise_theta")
 SWEEP_SETTINGS = {"scenarios", "duration", "state", "seed", "riccati_policy", "feedforward",
-                  "substeps", "plot", "backend"}
+                  "substeps", "plot", "backend", "mass_estimate"}
 BACKENDS = ("python", "c")
+MASS_ESTIMATES = ("none", "cart", "payload")  # loop.MASS_ESTIMATES (tested)
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
 
 # Columns every run produces (after run_id, index, scenario and the swept keys).
@@ -178,7 +180,8 @@ class SweepPlan:
                     spec = {"scenario": scenario, "duration": s["duration"], "state": s["state"],
                             "riccati_policy": s["riccati_policy"],
                             "feedforward": s["feedforward"], "substeps": s["substeps"],
-                            "backend": s["backend"], "values": values}
+                            "backend": s["backend"], "mass_estimate": s["mass_estimate"],
+                            "values": values}
                     blob = json.dumps(spec, sort_keys=True, default=repr)
                     spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
                     spec["index"] = len(runs)
@@ -240,7 +243,8 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
                 "riccati_policy": raw.get("riccati_policy", "raise"),
                 "feedforward": raw.get("feedforward", "model"),
                 "substeps": raw.get("substeps", 10), "plot": raw.get("plot"),
-                "backend": raw.get("backend", "python")}
+                "backend": raw.get("backend", "python"),
+                "mass_estimate": raw.get("mass_estimate", "none")}
     if _positive(settings["duration"]):
         raise ConfigError(f"{source}: sweep.duration must be a finite number > 0 (s); "
                           f"got {settings['duration']!r}")
@@ -257,7 +261,8 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
         raise ConfigError(f"{source}: sweep.seed must be an integer >= 0; "
                           f"got {settings['seed']!r}")
     for key, allowed in (("riccati_policy", ("raise", "hold")),
-                         ("feedforward", ("model", "none")), ("backend", BACKENDS)):
+                         ("feedforward", ("model", "none")), ("backend", BACKENDS),
+                         ("mass_estimate", MASS_ESTIMATES)):
         if settings[key] not in allowed:
             raise ConfigError(f"{source}: sweep.{key} must be one of {allowed}; "
                               f"got {settings[key]!r}")
@@ -411,7 +416,8 @@ def _resolve(spec: dict, row: dict):
     tuning = loop.Tuning(Q=Q, r=r, rho=rho)
     config = loop.LoopConfig(Ts=Ts, duration=spec["duration"], substeps=spec["substeps"],
                              feedforward=spec["feedforward"], state_source=spec["state"],
-                             riccati_policy=spec["riccati_policy"])
+                             riccati_policy=spec["riccati_policy"],
+                             mass_estimate=spec.get("mass_estimate", "none"))
     filt = None
     if spec["state"] == "estimate":
         from .hkf import FilterSettings  # noqa: PLC0415

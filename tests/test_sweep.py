@@ -246,3 +246,29 @@ rho_factor = [0.5, 2.0]
             else:
                 assert a[col] == b[col], col
     assert any(r["error"] for r in rows["c"]) and any(r["success"] == "true" for r in rows["c"])
+
+
+def test_mass_estimate_setting_reaches_the_runs(tmp_path):
+    """sweep.mass_estimate is validated and passed to LoopConfig (a payload 50 % lighter
+    on s1_right gives a different run with the payload estimate)."""
+    from crane_ctrl import loop
+    assert sweep.MASS_ESTIMATES == loop.MASS_ESTIMATES
+    bad = _write(tmp_path, "[sweep]\nscenarios = [\"s1_right\"]\nmass_estimate = \"pay\"\n",
+                 "bad.toml")
+    with pytest.raises(SystemExit, match="sweep.mass_estimate must be one of"):
+        sweep.main(["--config", str(bad), "--workers", "0", "--out", str(tmp_path / "b"),
+                    "--no-plots"])
+    rows = {}
+    for me in ("none", "payload"):
+        cfg = _write(tmp_path, f"""
+[sweep]
+scenarios = ["s1_right"]
+duration = 4.0
+mass_estimate = "{me}"
+[grid]
+plant_m_pct = [-50]
+""", f"{me}.toml")
+        assert sweep.main(["--config", str(cfg), "--workers", "0", "--out",
+                           str(tmp_path / me), "--no-plots"]) == 0
+        rows[me] = _rows(tmp_path / me / "results.csv")[0]
+    assert rows["none"]["rmse_pos"] != rows["payload"]["rmse_pos"]  # the setting took effect
