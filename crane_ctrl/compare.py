@@ -289,6 +289,10 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
     params = params or Params()
     tuning = tuning or loop.Tuning()
     config = config or loop.LoopConfig(state_source="true", riccati_policy="hold")
+    if config.mass_estimate != "none":  # the baselines have no model to move
+        raise ValueError(f"the comparison runs every controller on the same loop; "
+                         f"mass_estimate={config.mass_estimate!r} is for the H-infinity "
+                         "controller only: compare with mass_estimate = \"none\"")
     if quick:
         config = dataclasses.replace(config, duration=min(config.duration, QUICK_DURATION))
     if not scenario_list:

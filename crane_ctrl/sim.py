@@ -411,6 +411,9 @@ def _prepare(args):
         if compare is None or not hasattr(compare, "run_comparison"):
             raise CraneError("--compare needs crane_ctrl.compare.run_comparison, which is not "
                              "available")
+        if cfg.loop.mass_estimate != "none":
+            raise CraneError(f"--compare runs the LQR and NMPC baselines, which cannot use "
+                             f"mass_estimate={cfg.loop.mass_estimate!r}; drop one of the two")
     return cfg, chosen, out, compare
 
 

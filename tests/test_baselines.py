@@ -265,3 +265,9 @@ def test_nmpc_is_offset_free_with_the_disturbance_estimate():
     assert ctrl.failures == []
     with pytest.raises(ValueError, match="d_hat"):
         ctrl.set_disturbance([0.0, np.nan])
+
+
+def test_comparison_refuses_a_mass_estimate(tmp_path):
+    cfg = loop.LoopConfig(state_source="true", mass_estimate="payload")
+    with pytest.raises(ValueError, match="mass_estimate"):
+        compare.run_comparison(None, tmp_path, config=cfg, quick=True)

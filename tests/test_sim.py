@@ -455,3 +455,17 @@ def test_numerical_failure_inside_a_run_is_reported(tmp_path, capsys, monkeypatc
     assert "DivergenceError" in runs["s2_up"]["error"]
     assert "error" not in runs["s1_right"]
     assert "Traceback" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["--compare", "--mass-estimate", "payload"], "baselines"),
+    (["--no-offset-free", "--mass-estimate", "cart"], "needs offset_free"),
+    (["--mass-estimate", "pay"], "invalid choice"),
+])
+def test_mass_estimate_option_errors(capsys, tmp_path, argv, words):
+    if words == "invalid choice":  # argparse's own message and exit code 2
+        with pytest.raises(SystemExit) as exc:
+            sim.main(argv + ["--out", str(tmp_path)])
+        assert exc.value.code == 2 and words in capsys.readouterr().err
+        return
+    assert words in one_line_error(capsys, argv + ["--out", str(tmp_path)])
