@@ -96,11 +96,25 @@ class Row:
         }
 
 
+# Measured numbers are written into generated/, which must be byte-identical on any
+# machine. Digits below this floor are round-off whose value follows the CPU, BLAS
+# and numpy's SIMD dispatch, so such a value is written as a bound, never as digits.
+# Every quantity reported here is O(1e-2) .. O(1e2) or a residual that should be 0.
+ROUNDOFF_FLOOR = 1e-12
+
+
 def fmt(v: float) -> str:
-    """Fixed float formatting for the report (byte-stable)."""
+    """A measured magnitude for the report: 3 significant digits, or ``< 1e-12``.
+
+    Three digits are far above round-off (about 1e-16 relative here), so the
+    text does not depend on the machine; a value below ``ROUNDOFF_FLOOR`` is
+    round-off itself and is written as the bound.
+    """
     if v == 0:
         return "0"
-    return f"{v:.3e}"
+    if abs(v) < ROUNDOFF_FLOOR:
+        return f"< {ROUNDOFF_FLOOR:.0e}"
+    return f"{v:.2e}"
 
 
 _S, _C = sp.symbols("S_x5 C_x5", real=True)
@@ -712,11 +726,12 @@ def flatness_claim_rows(src):
                     "" if ok else EXPLAIN[("28", "theta = atan(ydot_R / xdot_R)", "derived")],
                     "along a simulated trajectory max |theta - atan(ydot/xdot)| = "
                     f"{ev['eq16_trajectory']['max_theta_minus_atan']}"))
+    rest = ev["rest_with_swing"]
     rows.append(Row("2.2", "flat output Y = (x_R, y_R)", "derived",
                     AGREES if ok else DISAGREES,
                     "" if ok else EXPLAIN[("2.2", "flat output Y = (x_R, y_R)", "derived")],
-                    f"cart held still (max |Y - Y(0)| = {ev['rest_with_swing']['max_cart_motion']})"
-                    f", theta spans {ev['rest_with_swing']['theta_span_str']} rad"))
+                    f"cart held still (max |Y - Y(0)| {_relation(rest['max_cart_motion'])})"
+                    f", theta spans {rest['theta_span_str']} rad"))
     return rows
 
 
@@ -937,8 +952,18 @@ def consequences(src=None):
     return out
 
 
+def _relation(text: str) -> str:
+    """'= 2.55e-01' for a formatted value, '< 1e-12' for a bound."""
+    return text if text.startswith("<") else f"= {text}"
+
+
 def fmt_signed(v: float) -> str:
-    return "0" if v == 0 else f"{v:+.4e}"
+    """A measured signed value: 4 significant digits, or a bound below the floor."""
+    if v == 0:
+        return "0"
+    if abs(v) < ROUNDOFF_FLOOR:
+        return f"|v| < {ROUNDOFF_FLOOR:.0e}"
+    return f"{v:+.3e}"
 
 
 # ----------------------------------------------------------------------------------
@@ -1020,7 +1045,7 @@ def render_markdown(rep):
         L.append("")
         for k, v in res.items():
             if isinstance(v, dict):
-                L.append(f"- {k}: max |diff| = {v['max_abs_diff']} at {v['at']} "
+                L.append(f"- {k}: max |diff| {_relation(v['max_abs_diff'])} at {v['at']} "
                          f"(paper {v['paper']}, derived {v['derived']})")
             else:
                 L.append(f"- {k}: [{', '.join(v)}]")

@@ -1,4 +1,4 @@
 # GENERATED FILE - DO NOT EDIT.
 # Made by `python -m derive` (make derive) from derive/codegen.py.
-# Inputs (the .py files of derive/) sha256: bd341236def8c1f98e15411a9717e671b5fabe2ff03fecc6348c14fe7928e56f
+# Inputs (the .py files of derive/) sha256: b4d73df753229a156de8b0a840dbab494eca5f7535fa0fcd5bb0149b0c856daa
 """Generated model artifacts (read by crane_ctrl.model)."""
