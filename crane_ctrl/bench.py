@@ -133,27 +133,32 @@ def pure_c_example(cb, runs: int = 3) -> dict:
     flags, run it ``runs`` times (true state, scenario s1_right, 1000 steps) and
     parse its own clock_gettime timing: {"median_us": [...], "mean_us": [...],
     "max_us": [...], "opt": flags} per run, or {"error": reason}."""
-    import inspect
     import re
-    import shutil
     import subprocess
     import tempfile
 
-    opt = inspect.signature(cb.build_library).parameters["opt"].default
-    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("gcc")
-    if cc is None:
+    from . import cbuild
+    from .errors import CBackendError
+
+    try:
+        cc = cbuild.compiler()
+    except CBackendError:
         return {"error": "no C compiler"}
-    srcs = [str(s) for s in cb.sources() if s.suffix == ".c"]
-    incs = sorted({f"-I{s.parent}" for s in cb.sources()})
-    example = cb.ROOT / "examples" / "closed_loop.c"
+    opt = cbuild.flags()["opt"]
+    srcs = [str(s) for s in cbuild.sources() if s.suffix == ".c"]
+    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
+    example = Path(__file__).resolve().parent.parent / "examples" / "closed_loop.c"
+    if not example.exists():
+        return {"error": f"{example} not found (run the benchmark from a source checkout)"}
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / "closed_loop"
-        cmd = [cc, *cb.CFLAGS, *opt.split(), *incs, str(example), *srcs, "-o", str(exe), "-lm"]
+        cmd = [cc, *cbuild.flags()["warn"], *opt, *incs, str(example), *srcs, "-o", str(exe),
+               "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             errs = [ln for ln in proc.stderr.splitlines() if "error" in ln] or ["?"]
             return {"error": f"building examples/closed_loop.c failed: {errs[0]}"}
-        out = {"median_us": [], "mean_us": [], "max_us": [], "opt": opt}
+        out = {"median_us": [], "mean_us": [], "max_us": [], "opt": " ".join(opt)}
         pat = re.compile(r"median ([0-9.]+) us, mean ([0-9.]+) us, max ([0-9.]+) us")
         for _ in range(runs):
             run = subprocess.run([str(exe)], capture_output=True, text=True)

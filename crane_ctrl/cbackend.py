@@ -15,30 +15,24 @@ When the C Newton iteration does not converge or its result fails a check,
 the step falls back to ``solve_hinf_are`` in Python, exactly as the Python
 path does, and counts it in ``stats["fallback"]``.
 
-The shared library is built on demand into ``build/`` with gcc
-(``csrc/Makefile`` flags) when it is missing or older than its sources.
+The shared library is built on demand by ``cbuild.build_library`` into a
+per-user cache folder keyed by the sources, the compiler and the flags
+(``csrc/flags.mk``).
 """
 
 import ctypes
-import os
-import shutil
-import subprocess
 import threading
 from pathlib import Path
 
 import numpy as np
 
 from . import model
-from .errors import CraneError, FilterError, RiccatiError
+from .cbuild import build_library, sources  # noqa: F401  (re-exported: the C backend's API)
+from .errors import FilterError, RiccatiError
 from .hinf import solve_hinf_are
 from .hkf import C_MEAS, FilterSettings, filter_arguments
 from .loop import RICCATI_POLICIES, Tuning
-from .model import NU, NX, Params, as_vector, generated_dir
-
-ROOT = Path(__file__).resolve().parent.parent
-CSRC = ROOT / "csrc"
-BUILD = ROOT / "build"
-LIB_NAME = "libcranehinf.so"
+from .model import NU, NX, Params, as_vector
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
 STATUS_NAMES = {0: "ok", 1: "not converged", 2: "no solution", 3: "bad input"}
@@ -48,11 +42,6 @@ FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
 HKF_OK, HKF_FILTER_CONDITION, HKF_NOT_PD, HKF_BAD_INPUT, HKF_DIVERGED = 0, 1, 2, 3, 4
 HKF_STATUS_NAMES = {0: "ok", 1: "filter condition", 2: "covariance not positive definite",
                     3: "bad input", 4: "diverged"}
-CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-fPIC"]
-
-
-class CBackendError(CraneError):
-    """The C library could not be built or loaded."""
 
 
 class Tuning_C(ctypes.Structure):
@@ -86,46 +75,6 @@ class DHKFSettings_C(ctypes.Structure):
     _fields_ = [("base", HKFSettings_C), ("q", ctypes.c_double * 2),
                 ("q_x_rest", ctypes.c_double), ("motion_speed", ctypes.c_double),
                 ("motion_rate", ctypes.c_double)]
-
-
-def sources() -> list:
-    """C sources of the library: csrc/crane_hinf.c/.h, crane_hkf.c/.h, crane_dhkf.c/.h,
-    crane_kf_core.h (their shared numerics, header-only), crane_sim.c/.h and
-    generated/c/crane_model.c/.h."""
-    gen = generated_dir() / "c"
-    return [CSRC / "crane_hinf.c", CSRC / "crane_hinf.h", CSRC / "crane_hkf.c",
-            CSRC / "crane_hkf.h", CSRC / "crane_dhkf.c", CSRC / "crane_dhkf.h",
-            CSRC / "crane_kf_core.h",
-            CSRC / "crane_sim.c", CSRC / "crane_sim.h",
-            gen / "crane_model.c", gen / "crane_model.h"]
-
-
-def build_library(out_dir=None, *, opt="-O3 -funroll-loops", force=False) -> Path:
-    """Compile the csrc/*.c sources + generated/c/crane_model.c into a shared library
-    (``opt``: the optimisation flags of csrc/Makefile, about 25 % faster steps than -O2).
-
-    Rebuilds when the library is missing or older than any source (or ``force``).
-    Returns the path. Raises CBackendError if gcc is missing or compilation fails.
-    """
-    out_dir = Path(out_dir) if out_dir is not None else BUILD
-    lib = out_dir / LIB_NAME
-    srcs = sources()
-    if (not force and lib.exists()
-            and lib.stat().st_mtime >= max(s.stat().st_mtime for s in srcs)):
-        return lib
-    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("gcc")
-    if cc is None:
-        raise CBackendError("cannot build the C backend: no C compiler (gcc) found")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tmp = out_dir / f".{LIB_NAME}.{os.getpid()}.tmp"
-    c_files = [str(s) for s in srcs if s.suffix == ".c"]
-    cmd = [cc, *CFLAGS, *opt.split(), "-shared", f"-I{CSRC}", f"-I{srcs[-1].parent}",
-           *c_files, "-o", str(tmp), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise CBackendError(f"building {lib} failed:\n{' '.join(cmd)}\n{proc.stderr}")
-    os.replace(tmp, lib)  # atomic: concurrent builders never load a half-written file
-    return lib
 
 
 _LOCK = threading.Lock()

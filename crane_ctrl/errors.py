@@ -40,3 +40,7 @@ class WorkspaceError(CraneError):
 
 class ConfigError(CraneError):
     """A configuration file or option is invalid."""
+
+
+class CBackendError(CraneError):
+    """The C library could not be built or loaded."""

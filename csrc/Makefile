@@ -6,14 +6,15 @@
 #   make -C csrc example   build and run examples/closed_loop.c (prints the trajectory)
 #   make -C csrc clean     remove the C build products
 #
-# Override OPT (default -O3 -funroll-loops: about 25 % faster control steps than -O2
-# here) or CC as needed; the warning flags are strict on purpose.
+# The flags live in flags.mk (shared with the Python backend's build). Override
+# OPT or CC as needed.
 
+include flags.mk
 CC ?= gcc
-OPT ?= -O3 -funroll-loops
+OPT ?= $(CRANE_OPT)
 BUILD ?= ../build
 GEN := ../generated/c
-WARN := -std=c99 -pedantic -Wall -Wextra -Werror
+WARN := $(CRANE_WARN)
 CFLAGS_ALL := $(WARN) $(OPT) -fPIC -I. -I$(GEN) $(CFLAGS)
 LDLIBS := -lm
 

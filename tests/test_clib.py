@@ -3,6 +3,7 @@
 import ctypes
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ pytestmark = [pytest.mark.needs_cc,
               pytest.mark.skipif(not HAVE_CC, reason="gcc not installed: the C backend "
                                  "cannot be built")]
 
-ROOT = cbackend.ROOT
+ROOT = Path(__file__).resolve().parent.parent
 GEN = model.generated_dir() / "c"
 SRCS = [ROOT / "csrc" / "crane_hinf.c", ROOT / "csrc" / "crane_hkf.c",
         ROOT / "csrc" / "crane_dhkf.c", ROOT / "csrc" / "crane_sim.c", GEN / "crane_model.c"]

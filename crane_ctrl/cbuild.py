@@ -1,0 +1,178 @@
+"""Building the C library for the Python backends: sources, flags, compiler, cache.
+
+The C sources travel with the package (``csrc/`` in a source checkout,
+``crane_ctrl/_csrc`` in an installed wheel; the generated model likewise), and
+the shared library is compiled on first use into a per-user cache folder,
+never into the source tree or site-packages::
+
+    $CRANE_HINF_CACHE_DIR  (if set), else
+    $XDG_CACHE_HOME/crane-hinf, else ~/.cache/crane-hinf
+        /<key>/libcranehinf.so
+
+``<key>`` is a hash of every source file, the compiler's identity and the
+flags, so a changed source, compiler or flag builds a new library and two
+installs never share a stale one. Clearing the cache is always safe
+(``python -m crane_ctrl.cbuild --clear``, or delete the folder).
+
+The flags come from ``csrc/flags.mk``, the one place they are written
+(``csrc/Makefile`` includes the same file).
+"""
+
+import argparse
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import sys
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+from .errors import CBackendError
+from .model import generated_dir
+
+LIB_NAME = "libcranehinf.so"
+#: the library's C sources and headers (csrc/), in build order
+C_SOURCES = ("crane_hinf.c", "crane_hinf.h", "crane_hkf.c", "crane_hkf.h", "crane_dhkf.c",
+             "crane_dhkf.h", "crane_kf_core.h", "crane_sim.c", "crane_sim.h")
+FLAGS_FILE = "flags.mk"
+
+
+def csrc_dir() -> Path:
+    """The folder holding the C sources: ``csrc/`` beside the package in a source
+    checkout, else the package data ``crane_ctrl/_csrc`` of an installed wheel."""
+    source_tree = Path(__file__).resolve().parent.parent / "csrc"
+    if (source_tree / FLAGS_FILE).exists():
+        return source_tree
+    try:
+        installed = Path(str(resources.files("crane_ctrl._csrc")))
+    except ModuleNotFoundError:
+        installed = None
+    if installed is not None and (installed / FLAGS_FILE).exists():
+        return installed
+    raise CBackendError(f"the C sources were not found (looked in {source_tree} and "
+                        "crane_ctrl/_csrc); reinstall crane-hinf")
+
+
+def sources() -> list[Path]:
+    """Every file the library is built from: csrc/*.c/.h and generated/c/crane_model.c/.h."""
+    src, gen = csrc_dir(), generated_dir() / "c"
+    return [src / name for name in C_SOURCES] + [gen / "crane_model.c", gen / "crane_model.h"]
+
+
+@lru_cache(maxsize=None)
+def flags() -> dict[str, list[str]]:
+    """{"warn": [...], "opt": [...]}: the assignments of csrc/flags.mk."""
+    text = (csrc_dir() / FLAGS_FILE).read_text()
+    found = dict(re.findall(r"^CRANE_(WARN|OPT)\s*:=\s*(.*?)\s*$", text, flags=re.M))
+    if set(found) != {"WARN", "OPT"}:
+        raise CBackendError(f"{csrc_dir() / FLAGS_FILE} must assign CRANE_WARN and CRANE_OPT; "
+                            f"found {sorted(found)}")
+    return {"warn": found["WARN"].split(), "opt": found["OPT"].split()}
+
+
+def compiler() -> str:
+    """Path of the C compiler ($CC, else cc, else gcc); CBackendError in one line if none."""
+    names = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc"]
+    for name in names:
+        path = shutil.which(name)
+        if path:
+            return path
+    raise CBackendError(f"the C backend needs a C compiler and none was found "
+                        f"(tried {', '.join(names)}); install gcc or set CC, or use "
+                        f"another backend")
+
+
+@lru_cache(maxsize=None)
+def _compiler_identity(cc: str) -> str:
+    proc = subprocess.run([cc, "--version"], capture_output=True, text=True)
+    return proc.stdout.splitlines()[0] if proc.returncode == 0 and proc.stdout else cc
+
+
+def cache_root() -> Path:
+    """The per-user cache folder of built libraries (see the module docstring)."""
+    if os.environ.get("CRANE_HINF_CACHE_DIR"):
+        return Path(os.environ["CRANE_HINF_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "crane-hinf"
+
+
+def build_command(cc: str, opt: list[str], out: Path) -> list[str]:
+    """The compiler command that builds the shared library into ``out``."""
+    srcs = sources()
+    c_files = [str(s) for s in srcs if s.suffix == ".c"]
+    includes = sorted({f"-I{s.parent}" for s in srcs})
+    return [cc, *flags()["warn"], *opt, "-fPIC", "-shared", *includes, *c_files,
+            "-o", str(out), "-lm"]
+
+
+def library_key(cc: str, opt: list[str]) -> str:
+    """Hash of the sources' bytes, the compiler's identity and the flags."""
+    h = hashlib.sha256()
+    for s in sources():
+        h.update(s.name.encode() + b"\0" + s.read_bytes() + b"\0")
+    h.update(_compiler_identity(cc).encode() + b"\0")
+    h.update(" ".join(flags()["warn"] + opt).encode())
+    return h.hexdigest()[:16]
+
+
+def build_library(out_dir=None, *, opt=None, force=False) -> Path:
+    """Compile the library (csrc + generated model) unless an identical build exists.
+
+    Parameters
+    ----------
+    out_dir : path, optional
+        Where to put it; default ``cache_root() / library_key(...)``.
+    opt : str, optional
+        Optimisation flags; default CRANE_OPT of csrc/flags.mk.
+    force : bool
+        Rebuild even if the library exists.
+
+    Returns the library's path. Raises CBackendError (one line naming the cause)
+    if there is no compiler, the folder is not writable, or compilation fails.
+    """
+    cc = compiler()
+    opt_flags = flags()["opt"] if opt is None else opt.split()
+    out_dir = (Path(out_dir) if out_dir is not None
+               else cache_root() / library_key(cc, opt_flags))
+    lib = out_dir / LIB_NAME
+    if lib.exists() and not force:
+        return lib
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CBackendError(f"cannot create the C library folder {out_dir}: {e.strerror}; "
+                            "set CRANE_HINF_CACHE_DIR to a writable folder") from None
+    tmp = out_dir / f".{LIB_NAME}.{os.getpid()}.tmp"
+    cmd = build_command(cc, opt_flags, tmp)
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        tmp.unlink(missing_ok=True)
+        first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr[:200])
+        raise CBackendError(f"building the C library failed: {first.strip()} "
+                            f"(command: {' '.join(cmd)})")
+    os.replace(tmp, lib)  # atomic: concurrent builders never load a half-written file
+    return lib
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m crane_ctrl.cbuild",
+                                 description="Build, locate or clear the cached C library.")
+    ap.add_argument("--clear", action="store_true",
+                    help=f"delete the cache folder ({cache_root()}) and exit")
+    args = ap.parse_args(argv)
+    if args.clear:
+        shutil.rmtree(cache_root(), ignore_errors=True)
+        print(f"removed {cache_root()}")
+        return 0
+    try:
+        print(build_library())
+    except CBackendError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
