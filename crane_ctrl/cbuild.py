@@ -26,7 +26,6 @@ import shutil
 import subprocess
 import sys
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 
 from .errors import CBackendError
@@ -45,11 +44,8 @@ def csrc_dir() -> Path:
     source_tree = Path(__file__).resolve().parent.parent / "csrc"
     if (source_tree / FLAGS_FILE).exists():
         return source_tree
-    try:
-        installed = Path(str(resources.files("crane_ctrl._csrc")))
-    except ModuleNotFoundError:
-        installed = None
-    if installed is not None and (installed / FLAGS_FILE).exists():
+    installed = Path(__file__).resolve().parent / "_csrc"  # a namespace package: no files()
+    if (installed / FLAGS_FILE).exists():
         return installed
     raise CBackendError(f"the C sources were not found (looked in {source_tree} and "
                         "crane_ctrl/_csrc); reinstall crane-hinf")

@@ -198,29 +198,103 @@ def test_manifest_hashes_and_versions():
         assert hashlib.sha256((ROOT / "generated" / name).read_bytes()).hexdigest() == digest
 
 
-@pytest.mark.slow
-def test_wheel_installs_and_linearizes(tmp_path):
-    """Build a wheel, install it (no deps) into a fresh venv that borrows the
-    dependencies from this environment through a .pth, call linearize."""
-    wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w",
-                    str(wheels), str(ROOT)], check=True, capture_output=True)
-    venv = tmp_path / "venv"
+def _tree_snapshot(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in folder.rglob("*")}
+
+
+@pytest.fixture(scope="module")
+def installed_wheel(tmp_path_factory):
+    """The wheel built from this tree, installed (no deps) into a fresh venv that
+    borrows the dependencies of this environment through a .pth file.
+    Returns (python, site-packages, wheel path)."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    wheels = tmp / "wheels"
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-w",
+                           str(wheels), str(ROOT)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "would be ignored" not in proc.stdout + proc.stderr  # setuptools package-data warning
+    venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
-    site = subprocess.run([str(py), "-c", "import site; print(site.getsitepackages()[0])"],
-                          capture_output=True, text=True, check=True).stdout.strip()
+    site = Path(subprocess.run([str(py), "-c", "import site; print(site.getsitepackages()[0])"],
+                               capture_output=True, text=True, check=True).stdout.strip())
     deps = [p for p in sys.path if p.endswith("site-packages")]
-    (Path(site) / "deps.pth").write_text("\n".join(deps) + "\n")
+    (site / "deps.pth").write_text("\n".join(deps) + "\n")
     wheel = next(wheels.glob("crane_hinf-*.whl"))
     subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps",
                     "-q", str(wheel)], check=True, capture_output=True)
-    code = ("import crane_ctrl, crane_ctrl.model as m; "
-            "A, B = m.linearize([0]*6, [0, 20], m.Params()); "
-            "print(crane_ctrl.__file__); print(m.generated_dir()); print(A.shape, B.shape)")
-    out = subprocess.run([str(py), "-c", code], capture_output=True, text=True, cwd=tmp_path,
-                         env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
+    return py, site, wheel
+
+
+def _outside_env(tmp_path):
+    """Run as a user would: no PYTHONPATH, a fresh C-library cache, cwd outside the repo."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["CRANE_HINF_CACHE_DIR"] = str(tmp_path / "cache")
+    return env
+
+
+def test_wheel_contents(installed_wheel):
+    import zipfile
+    names = set(zipfile.ZipFile(installed_wheel[2]).namelist())
+    assert not any(n.startswith("derive/") for n in names)  # build-time tool, not installed
+    for need in ("crane_ctrl/_csrc/crane_hinf.c", "crane_ctrl/_csrc/flags.mk",
+                 "crane_ctrl/_generated/c/crane_model.c", "crane_ctrl/_generated/MANIFEST.json",
+                 "crane_ctrl/_generated/casadi/xdot.casadi", "crane_ctrl/data/default.toml"):
+        assert need in names, need
+    assert any(n.endswith("licenses/LICENSE") for n in names)
+
+
+@pytest.mark.slow
+@needs_cc
+def test_wheel_runs_every_backend_outside_the_repo(installed_wheel, tmp_path):
+    """From a folder outside the repo, one short closed loop with each backend; the
+    C library is compiled into the cache, and nothing is written into site-packages."""
+    py, site, _ = installed_wheel
+    before = _tree_snapshot(site)
+    code = (
+        "import sys, crane_ctrl, crane_ctrl.model as m\n"
+        "from crane_ctrl import loop, scenarios\n"
+        "from crane_ctrl.refs import Setpoint\n"
+        "assert crane_ctrl.__file__.startswith(sys.argv[1]), crane_ctrl.__file__\n"
+        "s, p = scenarios.get(['s1_right'])[0], m.Params()\n"
+        "for backend in loop.BACKENDS:\n"
+        "    cfg = loop.LoopConfig(duration=0.5, backend=backend, state_source='true')\n"
+        "    res = loop.run_loop(Setpoint(*s.target, p), s.x0(), params=p, config=cfg)\n"
+        "    print(backend, f'{res.x[-1][0]:.9f}')\n")
+    out = subprocess.run([str(py), "-c", code, str(site)], capture_output=True, text=True,
+                         cwd=tmp_path, env=_outside_env(tmp_path))
     assert out.returncode == 0, out.stderr
-    lines = out.stdout.splitlines()
-    assert lines[0].startswith(site) and "_generated" in lines[1]
-    assert lines[2] == "(6, 6) (6, 2)"
+    finals = dict(line.split() for line in out.stdout.splitlines())
+    assert set(finals) == {"fast", "reference", "c"}
+    assert len(set(finals.values())) == 1, finals  # the same run, to 1e-9 m
+    assert list((tmp_path / "cache").glob("*/libcranehinf.so"))
+    assert _tree_snapshot(site) == before, "the run wrote into site-packages"
+    assert not (tmp_path / "build").exists()
+
+
+@needs_cc
+def test_no_compiler_is_one_line_before_any_run(installed_wheel, tmp_path):
+    py, _, _ = installed_wheel
+    env = dict(_outside_env(tmp_path), CC="no-such-compiler")
+    code = ("from crane_ctrl import cbuild\n"
+            "try:\n    cbuild.build_library()\n"
+            "except Exception as e:\n    print(type(e).__name__, '|', e)\n")
+    out = subprocess.run([str(py), "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                         env=env)
+    assert out.returncode == 0, out.stderr
+    name, msg = out.stdout.strip().split(" | ", 1)
+    assert name == "CBackendError" and "\n" not in msg and "no-such-compiler" in msg
+
+
+def test_sdist_carries_what_rebuilding_and_testing_need(tmp_path):
+    import tarfile
+    proc = subprocess.run([sys.executable, "-m", "build", "--sdist", "--no-isolation",
+                           "--outdir", str(tmp_path), str(ROOT)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "would be ignored" not in proc.stdout + proc.stderr
+    with tarfile.open(next(tmp_path.glob("crane_hinf-*.tar.gz"))) as tar:
+        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    for need in ("LICENSE", "Makefile", "pyproject.toml", "README.md", "derive/__main__.py",
+                 "generated/MANIFEST.json", "csrc/crane_hinf.c", "csrc/flags.mk",
+                 "examples/closed_loop.c", "tests/conftest.py", ".ci/run"):
+        assert need in names, need
