@@ -21,6 +21,11 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "generated",
                         help="output folder (default: generated/ in the source tree)")
     args = parser.parse_args(argv)
+    try:
+        import sympy  # noqa: F401
+    except ImportError:
+        raise SystemExit("error: python -m derive needs SymPy; install the `derive` extra "
+                         "(pip install -e '.[derive]') or run `make derive`") from None
 
     from . import codegen
 

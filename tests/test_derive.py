@@ -298,3 +298,14 @@ def test_sdist_carries_what_rebuilding_and_testing_need(tmp_path):
                  "generated/MANIFEST.json", "csrc/crane_hinf.c", "csrc/flags.mk",
                  "examples/closed_loop.c", "tests/conftest.py", ".ci/run"):
         assert need in names, need
+
+
+def test_derive_without_sympy_is_one_line():
+    code = ("import sys, runpy; sys.modules['sympy'] = None; sys.argv = ['derive', '--out', "
+            "'/nonexistent']; runpy.run_module('derive', run_name='__main__')")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                          env=dict(os.environ, PYTHONHASHSEED="0"))
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [
+        "error: python -m derive needs SymPy; install the `derive` extra "
+        "(pip install -e '.[derive]') or run `make derive`"]
