@@ -29,7 +29,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from .errors import CBackendError
-from .model import generated_dir
+from .model import generated_dir, manifest
 
 LIB_NAME = "libcranehinf.so"
 #: the library's C sources and headers (csrc/), in build order
@@ -128,6 +128,7 @@ def build_library(out_dir=None, *, opt=None, force=False) -> Path:
     Returns the library's path. Raises CBackendError (one line naming the cause)
     if there is no compiler, the folder is not writable, or compilation fails.
     """
+    manifest()  # the generated C is verified against MANIFEST.json like every generated file
     cc = compiler()
     opt_flags = flags()["opt"] if opt is None else opt.split()
     out_dir = (Path(out_dir) if out_dir is not None

@@ -4,11 +4,11 @@ State ``x = [x_R, xdot_R, y_R, ydot_R, theta, thetadot]`` (y up), input
 ``u = [F1, F2]``, parameters ``p = [M, m, L3, g]``.
 """
 
+import hashlib
 import json
 import math
 from dataclasses import astuple, dataclass
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 
 import casadi as ca
@@ -57,43 +57,90 @@ class Params:
 def generated_dir() -> Path:
     """The folder holding the generated artifacts.
 
-    From a source checkout it is ``generated/`` beside the package; from an
-    installed wheel it is the package data ``crane_ctrl/_generated``.
+    In a source checkout (the package folder sits beside ``pyproject.toml``) it
+    is ``generated/`` of that checkout, and nothing else; in an installed wheel it
+    is the package data ``crane_ctrl/_generated``. There is no fallback from one
+    to the other: a checkout whose ``generated/`` is broken must not silently run
+    another tree's model.
     """
-    source_tree = Path(__file__).resolve().parent.parent / "generated"
-    if (source_tree / "MANIFEST.json").exists():
-        return source_tree
+    package = Path(__file__).resolve().parent
+    if (package.parent / "pyproject.toml").exists() and (package.parent / "derive").is_dir():
+        return package.parent / "generated"
+    return package / "_generated"
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def verify_generated(folder: Path) -> dict:
+    """Check ``folder`` against its MANIFEST.json and return the manifest.
+
+    Every file the manifest lists must exist with its recorded sha256, and the
+    installed CasADi must be the version that serialized the ``.casadi`` files.
+    Raises GeneratedModelError (one line naming the file and what to do) on a
+    missing or unreadable manifest, a missing or changed file, or another CasADi.
+    """
+    folder = Path(folder)
+    fix = "run `make derive` in a source checkout, or reinstall crane-hinf"
+    man_path = folder / "MANIFEST.json"
     try:
-        installed = Path(str(resources.files("crane_ctrl._generated")))
-    except ModuleNotFoundError:
-        installed = None
-    if installed is not None and (installed / "MANIFEST.json").exists():
-        return installed
-    raise GeneratedModelError(
-        f"generated model not found (looked in {source_tree} and crane_ctrl/_generated); "
-        "run `make derive`"
-    )
+        man = json.loads(man_path.read_text(encoding="utf-8"))
+        files, versions = man["files"], man["versions"]
+    except FileNotFoundError:
+        raise GeneratedModelError(f"generated model not found: {man_path} is missing; "
+                                  f"{fix}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise GeneratedModelError(f"{man_path} is corrupt ({type(exc).__name__}: "
+                                  f"{str(exc).splitlines()[0] if str(exc) else ''}); "
+                                  f"{fix}") from None
+    for name in sorted(files):
+        path = folder / name
+        if not path.is_file():
+            raise GeneratedModelError(f"generated file {path} is missing; {fix}")
+        if _sha256(path) != files[name]:
+            raise GeneratedModelError(f"generated file {path} differs from MANIFEST.json "
+                                      f"(sha256 mismatch: edited or corrupt); {fix}")
+    made_with = versions.get("casadi")
+    if made_with != ca.__version__:
+        raise GeneratedModelError(
+            f"{folder / 'casadi'} was serialized by casadi {made_with} and casadi "
+            f"{ca.__version__} is installed; install casadi=={made_with} "
+            f"(pip install 'casadi=={made_with}') or run `make derive`")
+    return man
 
 
 @lru_cache(maxsize=1)
 def manifest() -> dict:
-    return json.loads((generated_dir() / "MANIFEST.json").read_text())
+    """MANIFEST.json of the generated model, verified once per process
+    (``verify_generated``)."""
+    return verify_generated(generated_dir())
 
 
 @lru_cache(maxsize=None)
 def function(name: str) -> ca.Function:
-    """The generated CasADi Function ``name`` (loaded once)."""
+    """The generated CasADi Function ``name`` (loaded once, after the files are verified)."""
     if name not in FUNCTION_NAMES:
         raise ValueError(f"unknown generated function {name!r}; expected one of {FUNCTION_NAMES}")
+    spec = manifest()["functions"].get(name)
     path = generated_dir() / "casadi" / f"{name}.casadi"
     try:
-        return ca.Function.load(str(path))
+        fn = ca.Function.load(str(path))
     except RuntimeError as exc:
-        made_with = manifest().get("versions", {}).get("casadi", "unknown")
+        made_with = manifest()["versions"].get("casadi", "unknown")
         raise GeneratedModelError(
-            f"cannot load {path.name}: generated with casadi {made_with}, installed casadi "
+            f"cannot load {path}: generated with casadi {made_with}, installed casadi "
             f"{ca.__version__} ({str(exc).splitlines()[0] if str(exc) else 'load failed'})"
         ) from None
+    if spec is not None:
+        got = {"inputs": fn.name_in(), "outputs": fn.name_out(),
+               "input_shapes": [list(fn.size_in(i)) for i in range(fn.n_in())],
+               "output_shapes": [list(fn.size_out(i)) for i in range(fn.n_out())]}
+        want = {k: spec.get(k) for k in got}
+        if any(want[k] is not None and want[k] != got[k] for k in got):
+            raise GeneratedModelError(f"{path} has signature {got}, MANIFEST.json records "
+                                      f"{want}; run `make derive` or reinstall crane-hinf")
+    return fn
 
 
 def as_vector(value, n, name) -> np.ndarray:

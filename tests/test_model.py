@@ -116,3 +116,89 @@ def test_incompatible_casadi_is_one_clear_line(monkeypatch):
         assert "generated with casadi " + model.manifest()["versions"]["casadi"] in msg
     finally:
         model.function.cache_clear()
+
+
+# -- verified generated files ---------------------------------------------------
+
+@pytest.fixture
+def generated_copy(tmp_path):
+    import shutil
+    copy = tmp_path / "generated"
+    shutil.copytree(model.generated_dir(), copy, ignore=shutil.ignore_patterns("__pycache__"))
+    return copy
+
+
+def _flip_byte(path, offset):
+    data = bytearray(path.read_bytes())
+    data[offset % len(data)] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+def test_committed_generated_verifies():
+    assert model.verify_generated(model.generated_dir())["files"]
+
+
+def test_one_byte_anywhere_in_generated_is_refused(generated_copy, rng):
+    """Every listed file, one flipped byte at a random offset: one clear line each."""
+    import json
+    names = sorted(json.loads((generated_copy / "MANIFEST.json").read_text())["files"])
+    for name in names:
+        path = generated_copy / name
+        original = path.read_bytes()
+        _flip_byte(path, int(rng.integers(0, len(original))))
+        with pytest.raises(GeneratedModelError) as err:
+            model.verify_generated(generated_copy)
+        msg = str(err.value)
+        assert "\n" not in msg and name.split("/")[-1] in msg and "make derive" in msg
+        path.write_bytes(original)
+    model.verify_generated(generated_copy)  # restored: accepted again
+
+
+@pytest.mark.parametrize("damage", ["missing", "not json", "no files key", "not utf-8"])
+def test_missing_or_corrupt_manifest_is_one_line(generated_copy, damage):
+    man = generated_copy / "MANIFEST.json"
+    if damage == "missing":
+        man.unlink()
+    elif damage == "not json":
+        man.write_text('{"files": ')
+    elif damage == "no files key":
+        man.write_text("{}")
+    else:
+        man.write_bytes(b"\xff\xfe{}")
+    with pytest.raises(GeneratedModelError) as err:
+        model.verify_generated(generated_copy)
+    assert "\n" not in str(err.value) and "MANIFEST.json" in str(err.value)
+
+
+def test_a_file_copied_over_another_is_refused(generated_copy):
+    import shutil
+    shutil.copy(generated_copy / "casadi" / "f.casadi", generated_copy / "casadi" / "xdot.casadi")
+    with pytest.raises(GeneratedModelError, match="xdot.casadi differs from MANIFEST.json"):
+        model.verify_generated(generated_copy)
+
+
+def test_another_casadi_version_is_refused(generated_copy, monkeypatch):
+    monkeypatch.setattr(model.ca, "__version__", "0.0.1")
+    with pytest.raises(GeneratedModelError, match=r"install casadi==3\.8\.2"):
+        model.verify_generated(generated_copy)
+
+
+def test_function_signature_is_checked_against_the_manifest(monkeypatch):
+    """A loadable Function of the wrong signature (f where xdot is expected) is refused
+    even if its bytes were accepted."""
+    real_load = model.ca.Function.load
+    monkeypatch.setattr(model.ca.Function, "load",
+                        staticmethod(lambda path: real_load(path.replace("xdot", "f"))))
+    model.function.cache_clear()
+    try:
+        with pytest.raises(GeneratedModelError, match="has signature"):
+            model.function("xdot")
+    finally:
+        model.function.cache_clear()
+
+
+def test_no_fallback_to_another_tree():
+    """In a source checkout the model comes from that checkout's generated/ only."""
+    from pathlib import Path
+    root = Path(model.__file__).resolve().parent.parent
+    assert model.generated_dir() == root / "generated"
