@@ -154,9 +154,15 @@ def as_vector(value, n, name) -> np.ndarray:
 
 
 def _p(params) -> np.ndarray:
+    """p = [M, m, L3, g] from Params or a raw vector, validated like Params
+    (each entry finite and positive: M = 0 or L3 = 0 would make M(q) singular)."""
     if isinstance(params, Params):
         return params.vector()
-    return as_vector(params, NP, "params")
+    p = as_vector(params, NP, "params")
+    if not np.all(p > 0):
+        bad = [f"{n} = {v!r}" for n, v in zip(("M", "m", "L3", "g"), p.tolist()) if v <= 0]
+        raise ValueError(f"params = [M, m, L3, g] must all be positive; got {', '.join(bad)}")
+    return p
 
 
 def xdot(x, u, params: Params) -> np.ndarray:

@@ -202,3 +202,12 @@ def test_no_fallback_to_another_tree():
     from pathlib import Path
     root = Path(model.__file__).resolve().parent.parent
     assert model.generated_dir() == root / "generated"
+
+
+@pytest.mark.parametrize("p", [[1.0, 1.0, 0.0, 10.0], [0.0, 1.0, 0.5, 10.0],
+                               [-1.0, 1.0, 0.5, 10.0], [1.0, 1.0, 0.5, -10.0]])
+def test_raw_parameter_vector_is_validated_like_params(p):
+    for call in (lambda: model.xdot(np.zeros(6), [0, 20], p),
+                 lambda: model.linearize(np.zeros(6), [0, 20], p)):
+        with pytest.raises(ValueError, match=r"params = \[M, m, L3, g\] must all be positive"):
+            call()
