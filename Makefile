@@ -6,6 +6,8 @@
 #   make check-generated  fail if generated/ is stale
 #   make lint             ruff
 #   make bench            timing benchmark of the control-step paths
+#   make readme-check     fail if the README's result tables differ from a fresh make sim run
+#   make readme-update    rewrite those README tables from a fresh run
 #   make c-lib            static and shared C library in build/
 #   make c-example        build and run the C closed-loop example
 #   make clean            remove build products (keeps .venv)
@@ -16,7 +18,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export PYTHONHASHSEED := 0
 
-.PHONY: sim test derive check-generated lint bench c-lib c-example clean venv
+.PHONY: sim test derive check-generated lint bench c-lib c-example clean venv readme-check \
+	readme-update
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -40,10 +43,16 @@ check-generated: $(STAMP)
 	$(PY) -m derive.check_generated
 
 lint: $(STAMP)
-	$(PY) -m ruff check crane_ctrl derive tests
+	$(PY) -m ruff check crane_ctrl derive tests tools
 
 bench: $(STAMP)
 	$(PY) -m crane_ctrl.bench --json out/bench.json
+
+readme-check: $(STAMP)
+	$(PY) tools/readme_check.py
+
+readme-update: $(STAMP)
+	$(PY) tools/readme_check.py --write
 
 c-lib: $(STAMP)
 	$(MAKE) -C csrc lib

@@ -1,0 +1,97 @@
+"""`python tools/readme_check.py [--write]`: the README's result tables against a fresh run.
+
+Every fenced block in README.md whose first line is the title of a table that
+`make sim` prints (e.g. "Table I (ours): ...") must equal that table as a fresh
+`python -m crane_ctrl.sim` run renders it. Without `--write` a drift is a
+unified diff and exit status 1 (`make readme-check`, run by CI); with
+`--write` the blocks are replaced by the fresh tables (`make readme-update`),
+so the numbers in the README always come from a command.
+"""
+
+import argparse
+import difflib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+
+
+def fresh_tables(sim_args) -> dict[str, str]:
+    """{title: rendered text} of every table of one sim run."""
+    from crane_ctrl.report import Table
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "crane_ctrl.sim", "--out", tmp, "--no-plots", *sim_args]
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise SystemExit(f"error: {' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
+        tables = json.loads((Path(tmp) / "results.json").read_text())["tables"]
+    return {t["title"]: Table(t["title"], t["header"], t["rows"]).text() + "\n"
+            for t in tables.values()}
+
+
+def table_blocks(text: str):
+    """(start, end, body) of each fenced block whose first line is a table title."""
+    pos, start, fence_open = 0, None, False
+    for line in text.splitlines(keepends=True):
+        if line.startswith("```"):
+            if not fence_open:
+                start = pos + len(line)
+            else:
+                body = text[start:pos]
+                if body.startswith("Table "):
+                    yield start, pos, body
+            fence_open = not fence_open
+        pos += len(line)
+
+
+def render_block(body: str, tables: dict[str, str]) -> str:
+    """The same tables (found by their titles) as the fresh run renders them."""
+    titles = [ln for ln in body.splitlines() if ln.startswith("Table ")]
+    missing = [t for t in titles if t not in tables]
+    if missing:
+        raise SystemExit(f"error: README table {missing[0]!r} is not produced by make sim "
+                         f"(produced: {', '.join(tables)})")
+    return "\n".join(tables[t] for t in titles)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python tools/readme_check.py", description=__doc__)
+    ap.add_argument("--write", action="store_true", help="update README.md in place")
+    args = ap.parse_args(argv)
+    text = README.read_text(encoding="utf-8")
+    blocks = list(table_blocks(text))
+    if not blocks:
+        raise SystemExit("error: README.md has no result-table block to check")
+    tables = fresh_tables([])
+    new, pos, diffs = [], 0, []
+    for start, end, body in blocks:
+        fresh = render_block(body, tables)
+        new += [text[pos:start], fresh]
+        pos = end
+        if fresh != body:
+            diffs += difflib.unified_diff(body.splitlines(), fresh.splitlines(),
+                                          "README.md", "fresh run", lineterm="")
+    new.append(text[pos:])
+    if args.write:
+        tmp = README.with_suffix(".md.tmp")
+        tmp.write_text("".join(new), encoding="utf-8")
+        os.replace(tmp, README)
+        print(f"README.md: {len(blocks)} table block(s) written from a fresh run")
+        return 0
+    if diffs:
+        print("\n".join(diffs))
+        print("error: README tables differ from a fresh `make sim` run; "
+              "run `make readme-update` and commit")
+        return 1
+    print(f"README.md: {len(blocks)} table block(s) equal a fresh run")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
