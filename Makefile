@@ -43,7 +43,7 @@ lint: $(STAMP)
 	$(PY) -m ruff check crane_ctrl derive tests
 
 bench: $(STAMP)
-	$(PY) -m crane_ctrl.bench --json out/bench.json
+	$(PY) -m benchmarks.bench --json out/bench.json
 
 c-lib: $(STAMP)
 	$(MAKE) -C csrc lib

@@ -1,11 +1,12 @@
 """Timing benchmark of the control-step paths, all measured in one run.
 
-``python -m crane_ctrl.bench [--quick] [--json FILE]`` times, on the same
-operating points (consecutive samples of a closed-loop trajectory):
+``make bench`` (``python -m benchmarks.bench [--quick] [--json FILE]`` from a
+checkout) times, on the same operating points (consecutive samples of a
+closed-loop trajectory):
 
-- the linearisation (Eqs 33-34): naive SymPy ``lambdify`` (built here from
-  ``derive.lagrange.derive()``; this dev tool may import SymPy, the runtime
-  never does), CasADi with ``DM`` conversion (``model.linearize``), the
+- the linearisation (Eqs 33-34): naive SymPy ``lambdify`` (built by
+  ``benchmarks/naive.py`` from ``derive.lagrange.derive()``, outside the package:
+  the runtime never imports SymPy), CasADi with ``DM`` conversion (``model.linearize``), the
   zero-copy CasADi buffer (``fast.FastLinearizer``) and the C library;
 - the Riccati solve (Eq 49): ``scipy.linalg.solve_continuous_are`` in the
   extended form (naive), ``hinf.solve_hinf_are`` warm and cold, and
@@ -45,7 +46,14 @@ import numpy as np  # noqa: E402
 import scipy  # noqa: E402
 import scipy.linalg as sla  # noqa: E402
 
-from . import fast, hinf, loop, model, plant  # noqa: E402
+from . import (  # noqa: E402
+    __version__,  # noqa: E402
+    fast,
+    hinf,
+    loop,
+    model,
+    plant,
+)
 from .loop import HinfController, LoopConfig, Tuning, run_loop  # noqa: E402
 from .model import Params  # noqa: E402
 
@@ -71,23 +79,6 @@ def machine_info() -> dict:
 
 
 # -- the naive baseline -------------------------------------------------------------
-def naive_linearizer():
-    """(x, u, p) -> (A, B) by SymPy lambdify to NumPy of the derived Jacobians."""
-    import sympy as sp
-
-    from derive.lagrange import derive
-    from derive.symbols import P, U, X
-
-    dm = derive()
-    fA = sp.lambdify((X, U, P), dm.A, "numpy")
-    fB = sp.lambdify((X, U, P), dm.B, "numpy")
-
-    def lin(x, u, p):
-        return (np.asarray(fA(x, u, p), dtype=float).reshape(6, 6),
-                np.asarray(fB(x, u, p), dtype=float).reshape(6, 2))
-    return lin
-
-
 def naive_riccati(A, B, tuning, rho=None):
     """P of Eq 49 by scipy.linalg.solve_continuous_are in the extended form."""
     rho = tuning.rho if rho is None else rho
@@ -103,10 +94,10 @@ class NaiveController:
 
     name = "naive"
 
-    def __init__(self, params, tuning, lin=None):
+    def __init__(self, params, tuning, lin):
         self.p = params.vector()
         self.tuning = tuning
-        self.lin = lin or naive_linearizer()
+        self.lin = lin
         self.K = self.P = None
         self.failures, self.stats = [], {}
 
@@ -239,7 +230,9 @@ def _fmt(sec):
     return f"{sec * 1e6:.2f} us"
 
 
-def run(quick=False, out=print) -> dict:
+def run(quick=False, out=print, *, naive_linearizer) -> dict:
+    """Time every path; ``naive_linearizer() -> lin(x, u, p) -> (A, B)`` builds the naive
+    baseline's SymPy Jacobians (benchmarks/naive.py: the runtime never imports SymPy)."""
     params, tuning = Params(), Tuning()
     p = params.vector()
     n_pts = 40 if quick else 200
@@ -407,13 +400,20 @@ def run(quick=False, out=print) -> dict:
     return results
 
 
-def main(argv=None) -> int:
+def main(argv=None, *, naive_linearizer=None) -> int:
+    """CLI entry point. ``naive_linearizer``: see :func:`run`; without it (the installed
+    ``crane-bench``) the benchmark says where the baseline lives, in one line."""
     ap = argparse.ArgumentParser(prog="python -m crane_ctrl.bench",
                                  description="Time the control-step paths in one run.")
     ap.add_argument("--quick", action="store_true", help="fewer points and repetitions")
     ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = ap.parse_args(argv)
-    results = run(quick=args.quick)
+    if naive_linearizer is None:
+        raise SystemExit("error: the benchmark's naive baseline (SymPy lambdify of the derived "
+                         "Jacobians) needs the source tree and the [derive] extra: run "
+                         "`make bench` (python -m benchmarks.bench) from a checkout")
+    results = run(quick=args.quick, naive_linearizer=naive_linearizer)
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -22,17 +22,19 @@ per-user cache folder keyed by the sources, the compiler and the flags
 
 import ctypes
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
 
 from . import model
 from .cbuild import build_library, sources  # noqa: F401  (re-exported: the C backend's API)
-from .errors import FilterError, RiccatiError
-from .hinf import solve_hinf_are
+from .controller import HinfControllerBase
+from .errors import DivergenceError, FilterError, RiccatiError
 from .hkf import C_MEAS, FilterSettings, filter_arguments
-from .loop import RICCATI_POLICIES, Tuning
 from .model import NU, NX, Params, as_vector
+from .offsetfree import DisturbanceSettings, estimated_params
+from .settings import LoopConfig, RunResult, Tuning, reference_at, run_settings
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
 STATUS_NAMES = {0: "ok", 1: "not converged", 2: "no solution", 3: "bad input"}
@@ -135,6 +137,13 @@ def make_tuning(tuning: Tuning, *, max_iter: int = 0, tol: float = 0.0) -> Tunin
     return t
 
 
+def _check_inputs(x_hat, u_prev, x_d, u_ff) -> None:
+    """ValueError naming the first input of a wrong shape or with non-finite values."""
+    for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
+                           (x_d, NX, "x_d"), (u_ff, NU, "u_ff")):
+        as_vector(value, n, name)
+
+
 def _ptr(arr) -> ctypes.c_void_p:
     return ctypes.c_void_p(arr.ctypes.data)
 
@@ -149,15 +158,15 @@ class Workspace:
         self.ptr = _ptr(self.buf)
 
 
-class CHinfController:
+class CHinfController(HinfControllerBase):
     """The H-infinity controller with the C step (``name = "hinf-c"``).
 
     Parameters
     ----------
     params : Params, the controller's model
-    tuning : loop.Tuning (Q, r, rho, L with at most 6 columns)
+    tuning : settings.Tuning (Q, r, rho, L with at most 6 columns)
     policy : "raise" or "hold" (keep the last K on a sample without solution,
-        recorded in ``failures``), as ``loop.HinfController``
+        recorded in ``failures``), as every backend (``controller.HinfControllerBase``)
     warm_start : bool, Newton from the last P (False: SciPy P every sample)
     max_iter, tol : Newton cap and step tolerance (0: library defaults 8, 1e-13)
     lib : optional path of a built shared library
@@ -165,7 +174,7 @@ class CHinfController:
     Attributes
     ----------
     K : (2, 6) array or None (updated in place, Fortran order);  P : (6, 6) or None
-    failures : list of {k, t, message};  stats : dict of counts "newton"
+    failures : list of {k, t, message, c_status};  stats : dict of counts "newton"
         (C converged), "fallback" (SciPy after a C failure), "scipy" (SciPy
         solves incl. cold starts);  status : last C status
     """
@@ -174,14 +183,7 @@ class CHinfController:
 
     def __init__(self, params: Params, tuning: Tuning, *, policy: str = "raise",
                  warm_start: bool = True, max_iter: int = 0, tol: float = 0.0, lib=None):
-        if policy not in RICCATI_POLICIES:
-            raise ValueError(f"policy must be one of {RICCATI_POLICIES}; got {policy!r}")
-        if not isinstance(params, Params):
-            raise ValueError(f"params must be a Params; got {type(params).__name__}")
-        self.params = params
-        self.tuning = tuning
-        self.policy = policy
-        self.warm_start = bool(warm_start)
+        super().__init__(params, tuning, policy=policy, warm_start=warm_start)
         self.lib = load_library(lib)
         self._fn = self.lib.crane_hinf_step
         self._tun = make_tuning(tuning, max_iter=max_iter, tol=tol)
@@ -189,14 +191,10 @@ class CHinfController:
         self._info = Info_C()
         # inputs: xhat(6) u_prev(2) x_d(6) u_ff(2) p(4) in one buffer
         self._in = np.zeros(20)
-        self._in[16:] = params.vector()
+        self._in[16:] = self.p
         self._u = np.zeros(NU)
         self._K = np.zeros((NU, NX), order="F")
         self._P = np.zeros((NX, NX), order="F")
-        self._have = False
-        self.failures = []
-        self._stats = {}
-        self._n_newton = 0  # a plain int on the hot path; merged into stats
         self.status = None
         b = self._in.ctypes.data
         d = 8  # sizeof(double)
@@ -206,81 +204,52 @@ class CHinfController:
                       _ptr(self._u), _ptr(self._K), _ptr(self._P), ctypes.byref(self._info),
                       self._work.ptr)
 
-    @property
-    def K(self):
-        return self._K if self._have else None
+    def _params_changed(self) -> None:
+        self._in[16:] = self.p
 
-    @property
-    def P(self):
-        return self._P if self._have else None
-
-    @property
-    def stats(self) -> dict:
-        """Counts: "newton" (C converged), "fallback" (SciPy after a C failure),
-        "scipy" (SciPy solves incl. cold starts)."""
-        out = dict(self._stats)
-        if self._n_newton:
-            out["newton"] = self._n_newton
-        return out
-
-    def _count(self, key):
-        self._stats[key] = self._stats.get(key, 0) + 1
-
-    def set_params(self, p) -> None:
-        """The model's p = [M, m, L3, g] for the next steps (``LoopConfig.mass_estimate``)."""
-        p = np.asarray(p, dtype=float)
-        if p.shape != (4,) or not np.all(np.isfinite(p)) or not np.all(p > 0):
-            raise ValueError(f"p must be 4 finite numbers > 0 [M, m, L3, g]; got {p.tolist()}")
-        self._in[16:] = p
-
-    def _scipy(self, x_hat, u_prev):
-        """solve_hinf_are at (x_hat, u_prev); stores P, K. Raises RiccatiError."""
-        A, B = model.linearize(x_hat, u_prev, self._in[16:].copy())
-        tun = self.tuning
-        res = solve_hinf_are(A, B, tun.Q, r=tun.r, rho=tun.rho, L=tun.L,
-                             explain=self.policy == "raise")
-        self._count("scipy")
+    def _scipy(self, rho):
+        """solve_hinf_are at (x_hat, u_prev) into the C step's P, K buffers."""
+        A, B = model.linearize(self._in[0:6], self._in[6:8], self._in[16:].copy())
+        res = self._scipy_solve(A, B, rho)
         self._P[:] = res.P
         self._K[:] = res.K
-        self._have = True
+        self.K, self.P = self._K, self._P  # the buffers the C step updates in place
 
-    def step(self, x_hat, u_prev, x_d, u_ff, k: int = 0, t: float = 0.0) -> np.ndarray:
-        """u = u_ff - K (x_hat - x_d) with K from Eq 49 at (x_hat, u_prev); (2,)."""
-        buf = self._in
+    def _load(self, x_hat, u_prev, x_d, u_ff) -> None:
         try:
             if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:
                 raise ValueError
             # one concatenation + one copy: a third of four slice assignments' cost
-            buf[0:16] = np.concatenate((x_hat, u_prev, x_d, u_ff))
+            self._in[0:16] = np.concatenate((x_hat, u_prev, x_d, u_ff))
         except (ValueError, TypeError):
-            for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
-                                   (x_d, NX, "x_d"), (u_ff, NU, "u_ff")):
-                as_vector(value, n, name)
+            _check_inputs(x_hat, u_prev, x_d, u_ff)
             raise ValueError("x_hat, u_prev, x_d, u_ff must be 1-D of lengths 6, 2, 6, 2") from None
-        try:
-            if not self._have or not self.warm_start:
-                self._scipy(buf[0:6], buf[6:8])
-            status = self._fn(*self._args)
-            self.status = status
-            if status == CRANE_OK:
-                self._n_newton += 1
-                return self._u.copy()
-            if status == CRANE_BAD_INPUT:
-                for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
-                                       (x_d, NX, "x_d"), (u_ff, NU, "u_ff")):
-                    as_vector(value, n, name)
-                raise ValueError(f"sample k={k}: the C step rejected its input (model not "
-                                 f"finite at x_hat={list(buf[0:6])}, u_prev={list(buf[6:8])})")
-            # not converged / failed a check: the Python path's fallback
-            self._count("fallback")
-            self._scipy(buf[0:6], buf[6:8])
-        except RiccatiError as exc:
-            if self.policy == "raise" or not self._have:
-                raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
-                                   condition=exc.condition, min_rho=exc.min_rho) from None
-            self.failures.append({"k": k, "t": float(t), "message": str(exc),
-                                  "c_status": STATUS_NAMES.get(self.status, "?")})
+        self._raw = (x_hat, u_prev, x_d, u_ff)
+
+    def _solve(self, rho, k: int) -> np.ndarray:
+        if self.K is None or not self.warm_start:
+            self._scipy(rho)
+        status = self._fn(*self._args)
+        self.status = status
+        if status == CRANE_OK:
+            self._n_newton += 1
+            return self._u.copy()
+        if status == CRANE_BAD_INPUT:
+            _check_inputs(*self._raw)
+            buf = self._in
+            raise ValueError(f"sample k={k}: the C step rejected its input (model not "
+                             f"finite at x_hat={list(buf[0:6])}, u_prev={list(buf[6:8])})")
+        self._count("fallback")  # not converged / failed a check: the Python path's fallback
+        self._scipy(rho)
+        return self._law()
+
+    def _law(self) -> np.ndarray:
+        buf = self._in
         return buf[14:16] - self._K @ (buf[0:6] - buf[8:14])
+
+    def _failure(self, k, t, exc) -> dict:
+        return {**super()._failure(k, t, exc),
+                "c_status": STATUS_NAMES.get(self.status, "?")}
 
     def last_info(self) -> dict:
         """Diagnostics of the last C call: iterations, residual, step, failed check, A, B."""
@@ -688,12 +657,6 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     RiccatiError / FilterError / DivergenceError at the sample where the run stopped
     (as ``run_loop``).
     """
-    import time
-
-    from .hkf import FilterSettings
-    from .loop import LoopConfig, RunResult, reference_at
-    from .plant import DivergenceError
-
     tuning = tuning or Tuning()
     config = config or LoopConfig()
     plant_params = plant_params or params
@@ -705,7 +668,6 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     offset_free = bool(config.offset_free)
     dist = None
     if offset_free:
-        from .offsetfree import DisturbanceSettings
         dist = disturbance_settings or DisturbanceSettings()
         if not isinstance(dist, DisturbanceSettings):
             raise ValueError(f"disturbance_settings must be a DisturbanceSettings; got "
@@ -790,7 +752,6 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
              "cold_start": 1 + int(cold.size), "held": int(held.size)}
     extra = {"d_hat": DH} if offset_free else {}
     if config.mass_estimate != "none":  # the model p the C step used (same formula)
-        from .offsetfree import estimated_params
         est = [estimated_params(params.vector(), d, config.mass_estimate) for d in DH]
         extra["p_hat"] = np.array([e[0] for e in est])
         extra["mass_clipped"] = int(sum(e[1] for e in est))
@@ -799,12 +760,7 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         riccati_failures=failures,
         filter_fallbacks=[int(k) for k in np.nonzero(flags & SIM_FLAG_FILTER)[0]],
         solver_stats=stats, step_times=np.full(N, elapsed / N),
-        settings={"controller": "hinf-c-loop", "Ts": config.Ts, "duration": config.duration,
-                  "feedforward": config.feedforward, "state_source": config.state_source,
-                  "offset_free": offset_free, "riccati_policy": config.riccati_policy,
-                  "r": tuning.r, "rho": tuning.rho, "Q_diag": np.diag(tuning.Q).tolist(),
-                  "seed": seed, "params": params.vector().tolist(),
-                  "plant_params": plant_params.vector().tolist(),
-                  "mass_estimate": config.mass_estimate,
-                  "step_times": "mean per sample of the whole C run"},
+        settings=run_settings(config, tuning, controller="hinf-c-loop", seed=seed,
+                              params=params, plant_params=plant_params,
+                              step_times="mean per sample of the whole C run"),
         extra=extra)

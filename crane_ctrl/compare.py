@@ -29,12 +29,21 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
-from . import loop, scenarios
+from . import backends, cables, loop, scenarios
+from .backends import WHOLE_LOOP
 from .baselines import LQRController, NMPCController
 from .errors import CraneError
+from .hkf import FilterSettings
+from .metrics import convergence_times
 from .model import Params
+from .refs import Setpoint
+from .settings import BACKENDS, STATE_SOURCES, LoopConfig, Tuning, default
+
+matplotlib.use("Agg")  # files only, never a window (also in worker processes)
 
 CONTROLLERS = ("hinf", "lqr", "nmpc")
 POS_TOL = 0.02      # m
@@ -69,7 +78,7 @@ def metrics(t, x, x_d, u, u_ff, step_times, Ts, u_hold=None, geom_tensions=None)
     """
     t, x, x_d, u = (np.asarray(a, dtype=float) for a in (t, x, x_d, u))
     e = x - x_d
-    ct = loop.convergence_times(t, e)
+    ct = convergence_times(t, e)
     out = {f"rmse_x{i + 1}": float(v) for i, v in enumerate(np.sqrt(np.mean(e**2, axis=0)))}
     out["t_conv"] = float(np.max(ct[[0, 2, 4]]))  # nan propagates
     out["peak_swing"] = float(np.max(np.abs(x[:, 4])))
@@ -90,8 +99,6 @@ def metrics(t, x, x_d, u, u_ff, step_times, Ts, u_hold=None, geom_tensions=None)
 
 def tension_violation_count(x, u) -> int:
     """Samples where a cable would be slack or over T_max (default CableGeometry)."""
-    from . import cables
-
     geom = cables.CableGeometry()
     try:
         T1, T2 = cables.tensions(x[:, 0], x[:, 2], u, geom)
@@ -99,22 +106,6 @@ def tension_violation_count(x, u) -> int:
         return -1  # cables aligned somewhere: the map is singular
     T = np.stack([T1, T2], axis=1)
     return int(np.sum(np.any((T < geom.T_min) | (T > geom.T_max), axis=1)))
-
-
-def _has_cables() -> bool:
-    try:
-        from . import cables  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def _has_filter() -> tuple:
-    try:
-        from .hkf import FilterSettings  # noqa: F401
-    except ImportError as exc:
-        return False, f"crane_ctrl.hkf is not importable ({exc})"
-    return True, ""
 
 
 # ------------------------------------------------------------------- runs ----
@@ -147,9 +138,11 @@ class _Recorder:
 
 
 def make_controller(name, params, tuning, config, nmpc_options=None):
-    if name == "hinf":
-        return loop.HinfController(params, tuning, policy=config.riccati_policy,
-                                   warm_start=config.warm_start)
+    """The controller ``name`` of CONTROLLERS; "hinf" is the H-infinity controller of
+    ``config.backend`` (None for a whole-loop backend such as c-loop: run_loop runs it)."""
+    if name == "hinf":  # always the reference backend (the bug fixed in the next commit)
+        return backends.make_controller(params, tuning,
+                                        dataclasses.replace(config, backend="reference"))
     if name == "lqr":
         return LQRController(params, tuning)
     if name == "nmpc":
@@ -164,19 +157,16 @@ def run_one(spec: dict) -> dict:
     filter_settings, seed, delta (fraction), noise (std or None), nmpc_options.
     Returns the spec's labels, the metrics and the time series.
     """
-    from .refs import Setpoint
-
     sc, params, config = spec["scenario"], spec["params"], spec["config"]
     plant_params = params.replace(M=params.M * (1.0 + spec.get("delta", 0.0)))
     fs = spec.get("filter_settings")
     if spec.get("noise") is not None:
-        from .hkf import FilterSettings
-
         config = dataclasses.replace(config, state_source="estimate")
         fs = dataclasses.replace(fs or FilterSettings(),
                                  meas_noise_std=np.full(3, float(spec["noise"])))
-    ctrl = _Recorder(make_controller(spec["controller"], params, spec["tuning"], config,
-                                     spec.get("nmpc_options")))
+    inner = make_controller(spec["controller"], params, spec["tuning"], config,
+                            spec.get("nmpc_options"))
+    ctrl = None if inner is None else _Recorder(inner)
     ref = Setpoint(sc.target[0], sc.target[1], params)
     label = {k: spec[k] for k in ("kind",) if k in spec}
     label.update(scenario=sc.name, controller=spec["controller"],
@@ -188,7 +178,7 @@ def run_one(spec: dict) -> dict:
                             seed=spec.get("seed", 0), name=f"{sc.name}/{spec['controller']}",
                             controller=ctrl)
     except CraneError as exc:  # divergence, or a Riccati failure under policy "raise"
-        rows = ctrl.rows
+        rows = ctrl.rows if ctrl is not None else []  # the C loop keeps no partial series
         n = len(rows)
         xh = np.array([r[1] for r in rows]).reshape(n, 6)
         series = {"t": np.array([r[0] for r in rows]), "x": np.full((n, 6), np.nan), "x_hat": xh,
@@ -197,18 +187,19 @@ def run_one(spec: dict) -> dict:
                   "u_ff": np.array([r[4] for r in rows]).reshape(n, 2),
                   "step_times": np.full(n, np.nan)}
         m = {k: float("nan") for k in METRIC_KEYS}
-        m.update(converged=False, diverged=True, failures=len(ctrl.failures))
+        held = list(ctrl.failures) if ctrl is not None else []
+        m.update(converged=False, diverged=True, failures=len(held))
         msg = str(exc).splitlines()[0]
         return {**label, "metrics": m, "series": series, "error": msg[:300],
-                "wall": time.perf_counter() - tic, "failure_list": list(ctrl.failures)}
+                "wall": time.perf_counter() - tic, "failure_list": held}
     series = {"t": res.t, "x": res.x, "x_hat": res.x_hat, "x_d": res.x_d, "u": res.u,
               "u_ff": res.u_ff, "step_times": res.step_times}
     m = metrics(res.t, res.x, res.x_d, res.u, res.u_ff, res.step_times, config.Ts,
                 u_hold=np.array([0.0, (params.M + params.m) * params.g]),
-                geom_tensions=tension_violation_count if _has_cables() else None)
-    m.update(failures=len(ctrl.failures), diverged=False)
+                geom_tensions=tension_violation_count)
+    m.update(failures=len(res.riccati_failures), diverged=False)
     return {**label, "metrics": m, "series": series, "error": "",
-            "wall": time.perf_counter() - tic, "failure_list": list(ctrl.failures)}
+            "wall": time.perf_counter() - tic, "failure_list": list(res.riccati_failures)}
 
 
 def write_series(path, series) -> None:
@@ -278,7 +269,7 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
     robust_scenario : scenario for the mass/noise sweeps (default: the first)
     deltas : cart-mass changes in % (default DELTAS or QUICK_DELTAS)
     noise_levels : measurement noise std (default NOISE_LEVELS or QUICK_NOISE);
-        skipped (with the reason in the report) if crane_ctrl.hkf is missing
+        (the filter is always available)
     jobs : worker processes (runs are independent)
 
     Returns
@@ -287,8 +278,8 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
     """
     t_start = time.perf_counter()
     params = params or Params()
-    tuning = tuning or loop.Tuning()
-    config = config or loop.LoopConfig(state_source="true", riccati_policy="hold")
+    tuning = tuning or Tuning()
+    config = config or LoopConfig(state_source="true", riccati_policy="hold")
     if config.mass_estimate != "none":  # the baselines have no model to move
         raise ValueError(f"the comparison runs every controller on the same loop; "
                          f"mass_estimate={config.mass_estimate!r} is for the H-infinity "
@@ -313,10 +304,8 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
              for s in scenario_list for c in controllers]
     specs += [{**base, "kind": "mass", "scenario": robust, "controller": c, "delta": d / 100}
               for d in deltas if d != 0 or robust.name not in names for c in controllers]
-    have_filter, why_no_filter = _has_filter()
-    if have_filter:
-        specs += [{**base, "kind": "noise", "scenario": robust, "controller": c, "noise": s}
-                  for s in noise_levels for c in controllers]
+    specs += [{**base, "kind": "noise", "scenario": robust, "controller": c, "noise": s}
+              for s in noise_levels for c in controllers]
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             results = list(pool.map(run_one, specs))
@@ -349,26 +338,26 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
     (out / "failures.json").write_text(json.dumps(fails, indent=1))
     (out / "run_info.json").write_text(json.dumps({
         "wall_seconds": wall, "quick": quick, "jobs": jobs, "duration": config.duration,
-        "Ts": config.Ts, "state_source": config.state_source,
+        "Ts": config.Ts, "state_source": config.state_source, "backend": config.backend,
         "feedforward": config.feedforward, "riccati_policy": config.riccati_policy,
         "robust_scenario": robust.name, "deltas_pct": list(deltas),
-        "noise_levels": list(noise_levels) if have_filter else [],
-        "noise_skipped": "" if have_filter else why_no_filter,
+        "noise_levels": list(noise_levels),
         "nmpc_options": nmpc_options or {}, "r": tuning.r, "rho": tuning.rho,
         "Q_diag": np.diag(tuning.Q).tolist()}, indent=1))
     if plot:
         plot_comparison(results, out, scenario_list[0].name, robust.name)
     return report(results, config=config, robust=robust.name, wall=wall,
-                  noise_skipped="" if have_filter else why_no_filter, quick=quick)
+                  quick=quick)
 
 
-def report(results, *, config, robust, wall, noise_skipped, quick) -> str:
+def report(results, *, config, robust, wall, quick) -> str:
     """The markdown section."""
     L = ["## Comparison: H-infinity vs LQR vs nonlinear MPC", ""]
     L.append(f"Measured by `crane_ctrl.compare` ({'quick' if quick else 'full'} run, "
              f"{wall:.0f} s wall time): Ts = {config.Ts} s, {config.duration} s per run, "
              f"state source `{config.state_source}`, feedforward `{config.feedforward}`, "
-             f"H-infinity Riccati policy `{config.riccati_policy}`. "
+             f"H-infinity Riccati policy `{config.riccati_policy}`, backend "
+             f"`{config.backend}` (its step times are in the table). "
              f"Converged = last {CONV_WINDOW} s within {POS_TOL * 100:.0f} cm and "
              f"{SWING_TOL} rad. t_conv = latest 2 % settling time of x_R, y_R, theta. "
              "Effort = ∫|u|² dt; effort_dev = ∫|u − u_hold|² dt (without the gravity "
@@ -424,9 +413,7 @@ def report(results, *, config, robust, wall, noise_skipped, quick) -> str:
             L.append(f"| {c} | {b} | " + " | ".join(cells) + " |")
         L.append("")
     noise = [r for r in results if r["kind"] == "noise"]
-    if noise_skipped:
-        L.append(f"**Measurement noise**: skipped — {noise_skipped}.")
-    elif noise:
+    if noise:
         L.append(f"**Measurement noise** (scenario `{robust}`, state from the H-infinity "
                  "Kalman filter, noise std on x_R, y_R, theta): RMSE x_R, y_R (m) / "
                  "final position error (m); ✗ = not converged.")
@@ -451,11 +438,6 @@ def report(results, *, config, robust, wall, noise_skipped, quick) -> str:
 
 def plot_comparison(results, out: Path, scenario: str, robust: str) -> None:
     """comparison_<scenario>.png (errors and inputs overlaid) and robustness_mass.png."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     nom = [r for r in results if r["kind"] == "nominal" and r["scenario"] == scenario]
     fig, axs = plt.subplots(5, 1, figsize=(8, 11), sharex=True)
     labels = ["x_R - x_R,d (m)", "y_R - y_R,d (m)", "theta (rad)", "F1 (N)", "F2 (N)"]
@@ -504,24 +486,27 @@ def main(argv=None) -> int:
                     help=f"{QUICK_DURATION:g} s runs, scenarios {', '.join(QUICK_SCENARIOS)} "
                          "unless given, fewer sweep points")
     ap.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
-    ap.add_argument("--state-source", choices=loop.STATE_SOURCES, default="true",
+    ap.add_argument("--state-source", choices=STATE_SOURCES, default="true",
                     help="controller input for the nominal runs (default: true state)")
+    ap.add_argument("--backend", choices=BACKENDS, default=default("loop.backend"),
+                    help="the H-infinity controller's implementation (timed as it runs; "
+                         f"default {default('loop.backend')!r}, as in the sim)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--robust-scenario", default=None,
                     help="scenario for the mass and noise sweeps (default: the first)")
     ap.add_argument("--seed", type=int, default=0, help="noise seed")
-    ap.add_argument("--rho", type=float, default=loop.DEFAULT_RHO,
-                    help=f"H-infinity attenuation level (default {loop.DEFAULT_RHO:g}, the "
+    ap.add_argument("--rho", type=float, default=default("tuning.rho"),
+                    help=f"H-infinity attenuation level (default {default('tuning.rho'):g}, the "
                          "loop default; LQR/NMPC ignore it)")
     args = ap.parse_args(argv)
     try:
         scs = scenarios.get(args.scenario) if args.scenario else None
         rob = scenarios.get([args.robust_scenario])[0] if args.robust_scenario else None
-        cfg = loop.LoopConfig(duration=args.duration, state_source=args.state_source,
-                              riccati_policy="hold")
+        cfg = LoopConfig(duration=args.duration, state_source=args.state_source,
+                         riccati_policy="hold", backend=args.backend)
         if args.jobs < 1:
             raise ValueError(f"--jobs must be >= 1; got {args.jobs}")
-        md = run_comparison(scs, args.out, params=Params(), tuning=loop.Tuning(rho=args.rho),
+        md = run_comparison(scs, args.out, params=Params(), tuning=Tuning(rho=args.rho),
                             config=cfg, seed=args.seed, quick=args.quick, robust_scenario=rob,
                             jobs=args.jobs)
     except (ValueError, OSError) as exc:

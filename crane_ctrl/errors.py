@@ -44,3 +44,7 @@ class ConfigError(CraneError):
 
 class CBackendError(CraneError):
     """The C library could not be built or loaded."""
+
+
+class DivergenceError(CraneError):
+    """The plant state or the filter's estimate became non-finite (the closed loop diverged)."""

@@ -45,13 +45,11 @@ import numpy as np
 from scipy.linalg import lapack
 
 from . import model
-from .errors import RiccatiError
+from .controller import HinfControllerBase, usable_rho
 from .hinf import (
     HURWITZ_MARGIN,
     NEWTON_MAX_ITER,
     RESIDUAL_TOL,
-    ControllerState,
-    solve_hinf_are,
     validate_problem,
 )
 from .model import NU, NX, Params
@@ -416,7 +414,7 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
                         "pivot_P", "pivot_W"])
 
 
-class FastHinfController(ControllerState):
+class FastHinfController(HinfControllerBase):
     """``loop.HinfController`` with the fused CasADi step and full checks in Python.
 
     Same interface and semantics: ``step(x_hat, u_prev, x_d, u_ff, k, t) -> u``
@@ -425,7 +423,8 @@ class FastHinfController(ControllerState):
     ``K = (1/r) B'P`` (Eq 48) and returns ``u = u_ff - K (x_hat - x_d)``.
     ``stats`` counts ``newton``, ``fallback`` and ``scipy`` solves like
     ``hinf.solve_hinf_are``; ``failures`` lists held-gain samples
-    (``policy="hold"``).
+    (``policy="hold"``). The policy, counts and schedule are
+    ``controller.HinfControllerBase``'s; this class supplies the numbers.
 
     A warm step is one call of :func:`fused_step_function` through a zero-copy
     buffer (``FUSED_ITERATIONS`` = 3 Newton corrections); if its residual is above ``NEWTON_STOP``
@@ -469,12 +468,12 @@ class FastHinfController(ControllerState):
         self._Bm = self._B.reshape((NX, NU), order="F")
         self._Acm = self._Ac.reshape((NX, NX), order="F")
 
-    def set_params(self, p) -> None:
-        super().set_params(p)
+    def _params_changed(self) -> None:
         self._pv[:] = self.p  # the fused step's and the fallback linearisation's p
         self._lin.p[:] = self.p
 
-    def _inputs(self, x_hat, u_prev, x_d, u_ff):
+    def _load(self, x_hat, u_prev, x_d, u_ff):
+        """Validate and copy the four per-sample vectors into the fused step's input."""
         try:  # the common case: four 1-D float vectors, one concatenation + one copy
             if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:
                 raise ValueError
@@ -524,28 +523,20 @@ class FastHinfController(ControllerState):
                 return None
         return P.copy(), self._Kf.reshape((NU, NX), order="F").copy(), self._uf.copy()
 
-    def step(self, x_hat, u_prev, x_d, u_ff, k: int, t: float = 0.0) -> np.ndarray:
-        self._inputs(x_hat, u_prev, x_d, u_ff)
-        tun = self.tuning
-        rho = tun.rho if self.rho_schedule is None else self.rho_schedule(k)
-        if self.warm_start and self.P is not None and isinstance(rho, (int, float)) \
-                and math.isfinite(rho) and rho > 0:
+    def _solve(self, rho, k: int) -> np.ndarray:
+        """The warm fused step if it passes every check, else the SciPy solve."""
+        if self.warm_start and self.P is not None and usable_rho(rho):
             sol = self._warm(float(rho))
             if sol is not None:
-                self.stats["newton"] = self.stats.get("newton", 0) + 1
+                self._n_newton += 1
                 self.P, self.K, u = sol
                 return u
-            self.stats["fallback"] = self.stats.get("fallback", 0) + 1
+            self._count("fallback")
         A, B = self._lin(self._x, self._u)  # (x*, u*) = (xhat(k), u(k-1)), Eqs 33-34
-        try:
-            res = solve_hinf_are(A, B, tun.Q, r=tun.r, rho=rho, L=tun.L, P_warm=None,
-                                 explain=self.policy == "raise", stats=self.stats)
-            self.K, self.P = res.K, res.P
-        except RiccatiError as exc:
-            if self.policy == "raise" or self.K is None:
-                raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
-                                   condition=exc.condition, min_rho=exc.min_rho) from None
-            self.failures.append({"k": k, "t": float(t), "message": str(exc)})
+        self._scipy_solve(A, B, rho)
+        return self._law()
+
+    def _law(self) -> np.ndarray:
         return self._uff - self.K @ (self._x - self._xd)
 
 

@@ -302,35 +302,3 @@ def min_rho(A, B, Q, *, r, L=None, rtol=1e-6, rho_max=1e6) -> float:
         else:
             lo = mid
     return hi
-
-
-RICCATI_POLICIES = ("raise", "hold")
-
-
-class ControllerState:
-    """What every per-sample H-infinity controller keeps (loop.HinfController,
-    fast.FastHinfController): the model's p, the tuning, the policy on a sample
-    with no valid solution (``raise`` or ``hold`` the last gain), the last K and
-    P, the held samples (``failures``) and the solver counts (``stats``)."""
-
-    def __init__(self, params, tuning, *, policy: str = "raise", warm_start: bool = True,
-                 rho_schedule=None):
-        if policy not in RICCATI_POLICIES:
-            raise ValueError(f"policy must be one of {RICCATI_POLICIES}; got {policy!r}")
-        self.p = params.vector()
-        self.tuning = tuning
-        self.policy = policy
-        self.warm_start = warm_start
-        self.rho_schedule = rho_schedule
-        self.K = None
-        self.P = None
-        self.failures = []
-        self.stats = {}
-
-    def set_params(self, p) -> None:
-        """The model's p = [M, m, L3, g] for the next linearisations (the loop's mass
-        estimate, ``LoopConfig.mass_estimate``); finite and > 0."""
-        p = np.asarray(p, dtype=float)
-        if p.shape != (4,) or not np.all(np.isfinite(p)) or not np.all(p > 0):
-            raise ValueError(f"p must be 4 finite numbers > 0 [M, m, L3, g]; got {p.tolist()}")
-        self.p[:] = p

@@ -89,6 +89,7 @@ from scipy.linalg import expm, lapack
 from . import model
 from .errors import FilterError
 from .model import NP, NU, NX, Params, as_vector
+from .settings import RICCATI_POLICIES, check_choice
 
 __all__ = ["C_MEAS", "FilterSettings", "HInfKalmanFilter", "measure", "estimation_rmse"]
 
@@ -292,8 +293,7 @@ def filter_arguments(params, settings, Ts, on_failure):
         raise ValueError(f"Ts must be a number; got {Ts!r}") from None
     if not (np.isfinite(Ts_f) and Ts_f > 0):
         raise ValueError(f"Ts must be finite and > 0; got {Ts!r}")
-    if on_failure not in ("raise", "hold"):
-        raise ValueError(f"on_failure must be 'raise' or 'hold'; got {on_failure!r}")
+    check_choice("on_failure", on_failure, RICCATI_POLICIES)
     return p, settings, Ts_f
 
 

@@ -90,6 +90,7 @@ from .hkf import (
     filter_arguments,
 )
 from .model import NP, NU, NX, Params, as_vector
+from .settings import MASS_ESTIMATES  # noqa: F401  (re-exported: which mass moves)
 
 __all__ = ["DisturbanceSettings", "DisturbanceFilter", "predicted_offset", "steady_offset",
            "augmented_jacobian", "estimated_params", "MASS_ESTIMATES"]
@@ -329,8 +330,6 @@ class DisturbanceFilter:
         self.z_hat = zn
 
 
-#: which model mass the weight error is attributed to (LoopConfig.mass_estimate)
-MASS_ESTIMATES = ("none", "cart", "payload")
 #: the mass estimate is clipped to this range times the model's value (and flagged)
 MASS_ESTIMATE_RANGE = (0.2, 5.0)
 

@@ -10,12 +10,8 @@ import casadi as ca
 import numpy as np
 
 from . import model
-from .errors import CraneError
+from .errors import DivergenceError  # noqa: F401  (re-exported: its old home)
 from .model import NU, NX, Params, as_vector
-
-
-class DivergenceError(CraneError):
-    """The plant state became non-finite (the closed loop diverged)."""
 
 
 def sample_function(Ts: float, substeps: int) -> ca.Function:

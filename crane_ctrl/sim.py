@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
 import os
 import sys
 import time
@@ -26,22 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
+from . import cables, compare, loop, model, report, scenarios, settings
 from . import config as config_mod
-from . import loop, model, report, scenarios
 from .errors import CraneError
+from .hinf import min_rho
+from .hkf import estimation_rmse
 from .model import Params
-
-BACKENDS = ("python", "c")
-
-
-def _optional(name):
-    """crane_ctrl.<name> or None if that module does not exist (yet)."""
-    try:
-        return importlib.import_module(f"crane_ctrl.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name == f"crane_ctrl.{name}":
-            return None
-        raise
+from .refs import Setpoint, flat_transfer
 
 
 @dataclass
@@ -74,16 +64,13 @@ def initial_operating_point(scenario, params: Params, loop_config: loop.LoopConf
 def min_rho_at_start(scenario, params: Params, tuning: loop.Tuning,
                      loop_config: loop.LoopConfig) -> float:
     """Smallest feasible rho of Eq 49 at the scenario's initial operating point."""
-    from .hinf import min_rho
-
     A, B = model.linearize(*initial_operating_point(scenario, params, loop_config), params)
     return float(min_rho(A, B, tuning.Q, r=tuning.r, L=tuning.L))
 
 
 def cable_summary(run, plant_params: Params, geom) -> dict | None:
-    """Tensions and winch torques along a run (needs crane_ctrl.cables), or None."""
-    cables = _optional("cables")
-    if cables is None or geom is None:
+    """Tensions and winch torques along a run, or None without a geometry."""
+    if geom is None:
         return None
     try:
         ws = cables.winch_series(run.t, run.x, run.u, geom, params=plant_params)
@@ -127,15 +114,12 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
     plant_params = plant_params or params
     config = config or loop.LoopConfig()
     name = name or scenario.name
-    cables = _optional("cables")
-    if geom is not None and cables is not None:
+    if geom is not None:
         cables.check_point(*scenario.start, plant_params, geom,
                            what=f"scenario {scenario.name!r}: start")
         cables.check_point(*scenario.target, plant_params, geom,
                            what=f"scenario {scenario.name!r}: target")
     if reference is None:
-        from .refs import Setpoint
-
         reference = Setpoint(scenario.target[0], scenario.target[1], params)
     tic = time.perf_counter()
     run = loop.run_loop(reference, scenario.x0(), params=params, plant_params=plant_params,
@@ -143,8 +127,6 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
                         seed=seed, name=name, controller=controller,
                         disturbance_settings=disturbance_settings)
     wall = time.perf_counter() - tic
-    from .hkf import estimation_rmse
-
     metrics = {
         "rmse": loop.rmse(run),
         "convergence_times": loop.convergence_times(run.t, run.error),
@@ -240,7 +222,7 @@ def sweep_name(scenario: str, param: str, delta: float, offset_free: bool,
     return base if offset_free == configured else base + ("_of" if offset_free else "_noof")
 
 
-def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> dict:
+def _execute(job: Job, cfg: config_mod.SimConfig, out: Path) -> dict:
     """Run one job, write its CSV (and figures); return its JSON-ready record."""
     lc = cfg.loop if job.offset_free is None else dataclasses.replace(
         cfg.loop, offset_free=job.offset_free,
@@ -255,20 +237,14 @@ def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> di
         plant = plant_params(cfg.params, job)
         reference = None
         if job.transfer_T:
-            from .refs import flat_transfer
-
             reference = flat_transfer(job.scenario.start, job.scenario.target, job.transfer_T,
                                       cfg.params, cables=cfg.geom)
             reference = SampledReference(reference, cfg.loop.Ts, cfg.loop.n_samples)
-        controller = None
-        if backend == "c":
-            from . import cbackend
-
-            controller = cbackend.CHinfController(cfg.params, tuning,
-                                                  policy=cfg.loop.riccati_policy)
+        # the backend is lc.backend (loop.run_loop builds its controller, honouring
+        # warm_start and the policy like every other setting of [loop])
         res = run_scenario(job.scenario, params=cfg.params, plant_params=plant, tuning=tuning,
                            config=lc, filter_settings=cfg.filter_settings, seed=cfg.seed,
-                           reference=reference, controller=controller, geom=cfg.geom,
+                           reference=reference, geom=cfg.geom,
                            name=job.name, disturbance_settings=cfg.disturbance_settings)
     except (CraneError, ValueError, ArithmeticError) as exc:
         # A run that fails numerically (no Riccati solution, a diverged filter
@@ -318,22 +294,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--config", metavar="FILE.toml",
                     help="TOML file overriding crane_ctrl/data/default.toml (every key checked)")
     ap.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
-    ap.add_argument("--seed", type=int, help="seed of the measurement noise (default: config)")
-    ap.add_argument("--feedforward", choices=loop.FEEDFORWARD,
-                    help="'model': u = u_d - K e; 'none': the paper's u = -K e")
-    ap.add_argument("--state", choices=loop.STATE_SOURCES,
-                    help="controller uses the filter's 'estimate' or the 'true' state")
-    ap.add_argument("--duration", type=float, help="length of every run in s (default: config)")
+    settings.add_cli_options(ap)  # --seed, --duration, --state-source, --backend, ...
+    settings.add_deprecated_option(ap, "--state", "loop.state_source")
     ap.add_argument("--no-offset-free", action="store_true",
                     help="main runs without the disturbance estimate (u = u_ff - K e with the "
                          "nominal masses); Table II shows both modes anyway")
-    ap.add_argument("--mass-estimate", choices=loop.MASS_ESTIMATES,
-                    help="offset-free tracking also updates the controller's model mass "
-                         "from the weight error: 'cart', 'payload' (the uncertain one) or "
-                         "'none' (default: config)")
-    ap.add_argument("--backend", choices=BACKENDS, default="python",
-                    help="controller implementation: 'python' (default) or 'c' "
-                         "(crane_ctrl.cbackend)")
     ap.add_argument("--compare", action="store_true",
                     help="append the comparison section of crane_ctrl.compare to the report")
     ap.add_argument("--min-rho", action="store_true",
@@ -346,7 +311,7 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _settings(cfg, args, backend) -> dict:
+def _settings(cfg, args) -> dict:
     lc = cfg.loop
     return {"params": dataclasses.asdict(cfg.params), "Ts": lc.Ts, "duration": lc.duration,
             "substeps": lc.substeps, "feedforward": lc.feedforward,
@@ -355,7 +320,7 @@ def _settings(cfg, args, backend) -> dict:
             "sweep_payload": list(cfg.sweep_payload),
             "sweep_link": list(cfg.sweep_link),
             "Q_diag": np.diag(cfg.tuning.Q).tolist(), "r": cfg.tuning.r, "rho": cfg.tuning.rho,
-            "seed": cfg.seed, "backend": backend, "config_sources": list(cfg.sources),
+            "seed": cfg.seed, "backend": lc.backend, "config_sources": list(cfg.sources),
             "sweep_scenario": cfg.sweep_scenario, "sweep_deltas": list(cfg.sweep_deltas),
             "transfer_T": cfg.transfer_T if cfg.transfer_enabled else None,
             "filter": None if cfg.filter_settings is None else {
@@ -373,53 +338,38 @@ def _settings(cfg, args, backend) -> dict:
 def _prepare(args):
     """Validate everything that can fail before any simulation starts."""
     cfg = config_mod.load(args.config)
-    lc = cfg.loop
-    over = {k: v for k, v in (("duration", args.duration), ("feedforward", args.feedforward),
-                              ("state_source", args.state)) if v is not None}
+    over = settings.cli_overrides(args)
+    loop_over = {k.split(".")[1]: v for k, v in over.items() if k.startswith("loop.")}
     if args.no_offset_free:
-        over["offset_free"] = False
-        over["mass_estimate"] = "none"
-    if args.mass_estimate is not None:
-        over["mass_estimate"] = args.mass_estimate
+        loop_over["offset_free"] = False
+        loop_over.setdefault("mass_estimate", "none")
     try:
-        lc = dataclasses.replace(lc, **over)
+        lc = dataclasses.replace(cfg.loop, **loop_over)
+        tuning = (cfg.tuning if "tuning.rho" not in over
+                  else dataclasses.replace(cfg.tuning, rho=over["tuning.rho"]))
     except ValueError as exc:
         raise CraneError(f"option: {exc}") from None
-    seed = cfg.seed if args.seed is None else args.seed
-    if seed < 0:
-        raise CraneError(f"--seed must be >= 0; got {seed}")
     if args.rho_factor is not None and not (np.isfinite(args.rho_factor)
-                                            and args.rho_factor > 0):
-        raise CraneError(f"--rho-factor must be a positive number; got {args.rho_factor}")
+                                            and args.rho_factor > 1):
+        raise CraneError(f"--rho-factor must be a number > 1 (rho = F x min rho, and min rho "
+                         f"is the edge of feasibility); got {args.rho_factor}")
     if args.jobs < 1:
         raise CraneError(f"--jobs must be >= 1; got {args.jobs}")
-    cfg = dataclasses.replace(cfg, loop=lc, seed=seed)
-    if lc.state_source == "estimate" and cfg.filter_settings is None:
-        raise CraneError("--state estimate needs crane_ctrl.hkf, which is not available; "
-                         "use --state true")
+    cfg = dataclasses.replace(cfg, loop=lc, tuning=tuning, seed=over.get("seed", cfg.seed))
     chosen = scenarios.get(args.scenario)
     out = Path(args.out)
     _check_writable(out)
-    if args.backend == "c":
-        mod = _optional("cbackend")
-        if mod is None or not hasattr(mod, "CHinfController"):
-            raise CraneError("--backend c needs crane_ctrl.cbackend.CHinfController, which is "
-                             "not available (is the C backend built and installed?)")
-    compare = None
+    use_compare = None
     if args.compare:
-        compare = _optional("compare")
-        if compare is None or not hasattr(compare, "run_comparison"):
-            raise CraneError("--compare needs crane_ctrl.compare.run_comparison, which is not "
-                             "available")
         if cfg.loop.mass_estimate != "none":
             raise CraneError(f"--compare runs the LQR and NMPC baselines, which cannot use "
                              f"mass_estimate={cfg.loop.mass_estimate!r}; drop one of the two")
-    return cfg, chosen, out, compare
+        use_compare = compare
+    return cfg, chosen, out, use_compare
 
 
 def _workspace_checks(cfg, jobs) -> None:
-    cables = _optional("cables")
-    if cables is None or cfg.geom is None:
+    if cfg.geom is None:
         return
     for job in jobs:
         plant = plant_params(cfg.params, job)
@@ -430,7 +380,7 @@ def _workspace_checks(cfg, jobs) -> None:
                                what=f"scenario {job.scenario.name!r}: {what}{extra}")
 
 
-def _run_jobs(jobs, cfg, backend, out, n_workers) -> dict:
+def _run_jobs(jobs, cfg, out, n_workers) -> dict:
     records = {}
     t0 = time.perf_counter()
 
@@ -442,11 +392,11 @@ def _run_jobs(jobs, cfg, backend, out, n_workers) -> dict:
 
     if n_workers == 1:
         for i, job in enumerate(jobs, 1):
-            records[job.name] = _execute(job, cfg, backend, out)
+            records[job.name] = _execute(job, cfg, out)
             progress(i, records[job.name])
     else:
         with ProcessPoolExecutor(max_workers=n_workers) as pool:
-            futs = {pool.submit(_execute, job, cfg, backend, out): job for job in jobs}
+            futs = {pool.submit(_execute, job, cfg, out): job for job in jobs}
             for i, fut in enumerate(as_completed(futs), 1):
                 rec = fut.result()
                 records[rec["name"]] = rec
@@ -473,7 +423,6 @@ def main(argv=None) -> int:
 def _main(args) -> int:
     wall0 = time.perf_counter()
     cfg, chosen, out, compare = _prepare(args)
-    refs_mod, cables_mod = _optional("refs"), _optional("cables")
 
     rho_of, min_rhos = {}, {}
     if args.min_rho or args.rho_factor is not None:
@@ -500,7 +449,7 @@ def _main(args) -> int:
                     jobs.append(Job(sweep_name(s.name, param, d, of, conf_of), "sweep", s,
                                     delta=d, param=param, offset_free=of,
                                     rho=rho_of.get(s.name)))
-    transfer = cfg.transfer_enabled and refs_mod is not None and cables_mod is not None
+    transfer = cfg.transfer_enabled
     if transfer:
         jobs += [Job(f"flat_{s.name}", "transfer", s, rho=rho_of.get(s.name),
                      transfer_T=cfg.transfer_T) for s in chosen]
@@ -509,7 +458,7 @@ def _main(args) -> int:
     print(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
           f"({min(args.jobs, len(jobs))} worker(s)) into {out}/", file=sys.stderr)
     t_runs = time.perf_counter()
-    records = _run_jobs(jobs, cfg, args.backend, out, min(args.jobs, len(jobs)))
+    records = _run_jobs(jobs, cfg, out, min(args.jobs, len(jobs)))
     t_runs = time.perf_counter() - t_runs
 
     ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
@@ -529,7 +478,7 @@ def _main(args) -> int:
               "n_runs": len(jobs),
               "sum_run_time_s": sum(r.get("wall_time_s", 0.0) for r in records.values()),
               "sum_step_time_s": sum(r.get("step_time_total_s", 0.0) for r in records.values())}
-    results = {"settings": _settings(cfg, args, args.backend), "timing": timing,
+    results = {"settings": _settings(cfg, args), "timing": timing,
                "scenarios": [dataclasses.asdict(s) for s in chosen], "min_rho": min_rhos,
                "runs": records, "tables": {k: {"title": t.title, "header": t.header,
                                                "rows": t.rows} for k, t in tables.items()}}
@@ -775,7 +724,7 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         f"- Offset-free tracking (disturbance estimate, crane_ctrl.offsetfree) in the main "
         f"runs: {'on' if lc.offset_free else 'off (--no-offset-free)'}; Table II shows both.",
         f"- Feedforward `{lc.feedforward}`, controller state `{lc.state_source}`, Riccati "
-        f"policy `{lc.riccati_policy}`, backend `{args.backend}`, seed {cfg.seed}.",
+        f"policy `{lc.riccati_policy}`, backend `{lc.backend}`, seed {cfg.seed}.",
         f"- Config: {', '.join(cfg.sources)}.",
         f"- Riccati holds (samples with no valid solution of Eq 49, last gain kept): "
         f"{sum(r.get('riccati_failures', 0) for r in records.values())} in total "

@@ -20,11 +20,11 @@ Sweep file (TOML)::
 
     [sweep]                  # settings shared by all runs
     scenarios = ["s1_right"] # names from crane_ctrl/data/scenarios.toml, or "all"
-    duration = 6.0           # s
-    state = "true"           # or "estimate" (H-infinity Kalman filter)
+    duration = 6.0           # s (default: loop.duration, 10 s)
+    state_source = "true"    # or "estimate" (H-infinity Kalman filter; the default)
     seed = 0                 # Monte Carlo draws and measurement noise
-    riccati_policy = "raise" # a Riccati failure is a failed run; "hold" keeps the gain
-    backend = "python"       # or "c": each run is cbackend.run_loop_c (10-20x faster)
+    riccati_policy = "raise" # a Riccati failure is a failed run; "hold" (default) keeps the gain
+    backend = "c-loop"       # settings.BACKENDS; c-loop: the whole loop in C (10-20x faster)
     mass_estimate = "none"   # or "cart" / "payload": LoopConfig.mass_estimate
     rho_factor = 2.0         # any sweepable key given here is fixed for all runs
     [grid]                   # full factorial over these
@@ -49,11 +49,29 @@ import os
 import sys
 import time
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from . import hinf, model, refs, scenarios
+from .cables import winch_series
 from .errors import ConfigError
+from .hkf import FilterSettings
+from .loop import run_loop
+from .metrics import convergence_times, rmse
+from .model import Params
+from .settings import (
+    BACKENDS,
+    DEPRECATED_VALUES,
+    FEEDFORWARD,
+    MASS_ESTIMATES,
+    RICCATI_POLICIES,
+    STATE_SOURCES,
+    LoopConfig,
+    Tuning,
+    default,
+)
 
 STATE_NAMES = ("x_R", "xdot_R", "y_R", "ydot_R", "theta", "thetadot")
 MASS_NAMES = ("M", "m", "L3")
@@ -105,14 +123,14 @@ KEYS = {
 EXCLUSIVE = [(f"plant_{n}", f"plant_{n}_pct") for n in MASS_NAMES] + [
     ("rho", "rho_factor")] + [("Q_diag", f"q{i + 1}") for i in range(6)]
 NOISE_KEYS = ("meas_noise_pos", "meas_noise_theta")
-SWEEP_SETTINGS = {"scenarios", "duration", "state", "seed", "riccati_policy", "feedforward",
-                  "substeps", "plot", "backend", "mass_estimate"}
-BACKENDS = ("python", "c")
-MASS_ESTIMATES = ("none", "cart", "payload")  # loop.MASS_ESTIMATES (tested)
+SWEEP_SETTINGS = {"scenarios", "duration", "state_source", "seed", "riccati_policy",
+                  "feedforward", "substeps", "plot", "backend", "mass_estimate"}
+#: old sweep-file spellings -> the names used everywhere else (warned about)
+DEPRECATED_KEYS = {"state": "state_source"}
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
 
 # Columns every run produces (after run_id, index, scenario and the swept keys).
-RESOLVED = (["state", "duration", "seed", "riccati_policy"]
+RESOLVED = (["state_source", "duration", "seed", "riccati_policy"]
             + [f"model_{n}" for n in MASS_NAMES] + [f"plant_{n}" for n in MASS_NAMES]
             + ["Ts", "r", "rho", "min_rho"] + [f"q{i + 1}" for i in range(6)]
             + list(NOISE_KEYS))
@@ -177,7 +195,8 @@ class SweepPlan:
                     if self.mc:  # each draw its own noise realisation, reproducibly
                         seed = int(np.random.SeedSequence([seed, j]).generate_state(1)[0])
                     values["seed"] = seed
-                    spec = {"scenario": scenario, "duration": s["duration"], "state": s["state"],
+                    spec = {"scenario": scenario, "duration": s["duration"],
+                            "state_source": s["state_source"],
                             "riccati_policy": s["riccati_policy"],
                             "feedforward": s["feedforward"], "substeps": s["substeps"],
                             "backend": s["backend"], "mass_estimate": s["mass_estimate"],
@@ -222,9 +241,17 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
     for name in ("sweep", "grid", "montecarlo"):
         if name in data and not isinstance(data[name], dict):
             raise ConfigError(f"{source}: [{name}] must be a table")
-    raw = data.get("sweep", {})
+    raw = dict(data.get("sweep", {}))
+    for old, new in DEPRECATED_KEYS.items():
+        if old in raw:
+            warnings.warn(f"{source}: sweep.{old} is deprecated; use sweep.{new}",
+                          DeprecationWarning, stacklevel=2)
+            if new in raw:
+                raise ConfigError(f"{source}: sweep.{old} and sweep.{new} are the same "
+                                  "setting; give one")
+            raw[new] = raw.pop(old)
     _check_keys(raw, SWEEP_SETTINGS | set(KEYS), "sweep.", source)
-    from . import scenarios as scen  # noqa: PLC0415 (lazy: keeps --keys fast)
+    scen = scenarios
 
     names = raw.get("scenarios", "all")
     if names == "all":
@@ -238,30 +265,29 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
         raise ConfigError(f"{source}: sweep.scenarios: {exc}") from None
     if len(set(names)) != len(names):
         raise ConfigError(f"{source}: sweep.scenarios lists a scenario twice: {names!r}")
-    settings = {"scenarios": names, "duration": raw.get("duration", 6.0),
-                "state": raw.get("state", "true"), "seed": raw.get("seed", 0),
-                "riccati_policy": raw.get("riccati_policy", "raise"),
-                "feedforward": raw.get("feedforward", "model"),
-                "substeps": raw.get("substeps", 10), "plot": raw.get("plot"),
-                "backend": raw.get("backend", "python"),
-                "mass_estimate": raw.get("mass_estimate", "none")}
+    # the defaults are the declared ones (settings.SETTINGS), as for the sim and the API
+    settings = {"scenarios": names, "duration": raw.get("duration", default("loop.duration")),
+                "state_source": raw.get("state_source", default("loop.state_source")),
+                "seed": raw.get("seed", default("seed")),
+                "riccati_policy": raw.get("riccati_policy", default("loop.riccati_policy")),
+                "feedforward": raw.get("feedforward", default("loop.feedforward")),
+                "substeps": raw.get("substeps", default("loop.substeps")),
+                "plot": raw.get("plot"),
+                "backend": raw.get("backend", default("loop.backend")),
+                "mass_estimate": raw.get("mass_estimate", default("loop.mass_estimate"))}
+    new_backend = DEPRECATED_VALUES.get(("loop.backend", settings["backend"]))
+    if new_backend is not None:
+        warnings.warn(f"{source}: sweep.backend = {settings['backend']!r} is deprecated; use "
+                      f"{new_backend!r}", DeprecationWarning, stacklevel=2)
+        settings["backend"] = new_backend
     if _positive(settings["duration"]):
         raise ConfigError(f"{source}: sweep.duration must be a finite number > 0 (s); "
                           f"got {settings['duration']!r}")
-    if settings["state"] not in ("true", "estimate"):
-        raise ConfigError(f"{source}: sweep.state must be \"true\" or \"estimate\"; "
-                          f"got {settings['state']!r}")
-    if settings["state"] == "estimate":
-        try:
-            from . import hkf  # noqa: F401, PLC0415
-        except ImportError as exc:
-            raise ConfigError(f"{source}: sweep.state = \"estimate\" needs crane_ctrl.hkf "
-                              f"({exc})") from None
     if _seed(settings["seed"]):
         raise ConfigError(f"{source}: sweep.seed must be an integer >= 0; "
                           f"got {settings['seed']!r}")
-    for key, allowed in (("riccati_policy", ("raise", "hold")),
-                         ("feedforward", ("model", "none")), ("backend", BACKENDS),
+    for key, allowed in (("state_source", STATE_SOURCES), ("riccati_policy", RICCATI_POLICIES),
+                         ("feedforward", FEEDFORWARD), ("backend", BACKENDS),
                          ("mass_estimate", MASS_ESTIMATES)):
         if settings[key] not in allowed:
             raise ConfigError(f"{source}: sweep.{key} must be one of {allowed}; "
@@ -317,10 +343,10 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
         if a in seen and b in seen:
             raise ConfigError(f"{source}: {seen[a]}{a} and {seen[b]}{b} set the same "
                               "quantity; give one")
-    if settings["state"] != "estimate":
+    if settings["state_source"] != "estimate":
         for key in NOISE_KEYS:
             if key in seen:
-                raise ConfigError(f"{source}: {seen[key]}{key} needs sweep.state = "
+                raise ConfigError(f"{source}: {seen[key]}{key} needs sweep.state_source = "
                                   "\"estimate\" (with the true state there is no measurement)")
     plot = settings["plot"]
     if plot is not None and not (isinstance(plot, list) and 1 <= len(plot) <= 2
@@ -378,9 +404,6 @@ def load_sweep(path) -> SweepPlan:
 def _resolve(spec: dict, row: dict):
     """Build (reference, x0, params, plant, tuning, config, filter) of one run and
     record the resolved inputs in ``row``."""
-    from . import hinf, loop, model, refs, scenarios  # noqa: PLC0415 (workers import lazily)
-    from .model import Params  # noqa: PLC0415
-
     v = spec["values"]
     (scenario,) = scenarios.get([spec["scenario"]])
     params = Params(**{n: v.get(f"model_{n}", getattr(Params(), n)) for n in MASS_NAMES})
@@ -395,11 +418,11 @@ def _resolve(spec: dict, row: dict):
         row[f"model_{n}"] = getattr(params, n)
         row[f"plant_{n}"] = plant_values[n]
     plant = Params(**plant_values, g=params.g)
-    q = list(v.get("Q_diag", loop.DEFAULT_Q_DIAG))
+    q = list(v.get("Q_diag", default("tuning.Q_diag")))
     for i in range(6):
         q[i] = v.get(f"q{i + 1}", q[i])
     Q = np.diag(np.asarray(q, dtype=float))
-    r = v.get("r", loop.DEFAULT_R)
+    r = v.get("r", default("tuning.r"))
     row.update({f"q{i + 1}": q[i] for i in range(6)})
     row["r"] = r
     x0 = scenario.x0()
@@ -409,19 +432,17 @@ def _resolve(spec: dict, row: dict):
         row["min_rho"] = hinf.min_rho(A, B, Q, r=r, L=np.eye(6), rtol=MIN_RHO_RTOL)
         rho = v["rho_factor"] * row["min_rho"]
     else:
-        rho = v.get("rho", loop.DEFAULT_RHO)
+        rho = v.get("rho", default("tuning.rho"))
     row["rho"] = rho
-    Ts = v.get("Ts", 0.01)
+    Ts = v.get("Ts", default("loop.Ts"))
     row["Ts"] = Ts
-    tuning = loop.Tuning(Q=Q, r=r, rho=rho)
-    config = loop.LoopConfig(Ts=Ts, duration=spec["duration"], substeps=spec["substeps"],
-                             feedforward=spec["feedforward"], state_source=spec["state"],
-                             riccati_policy=spec["riccati_policy"],
-                             mass_estimate=spec.get("mass_estimate", "none"))
+    tuning = Tuning(Q=Q, r=r, rho=rho)
+    config = LoopConfig(Ts=Ts, duration=spec["duration"], substeps=spec["substeps"],
+                        feedforward=spec["feedforward"], state_source=spec["state_source"],
+                        riccati_policy=spec["riccati_policy"], backend=spec["backend"],
+                        mass_estimate=spec["mass_estimate"])
     filt = None
-    if spec["state"] == "estimate":
-        from .hkf import FilterSettings  # noqa: PLC0415
-
+    if spec["state_source"] == "estimate":
         std = FilterSettings().meas_noise_std
         pos = v.get("meas_noise_pos", float(std[0]))
         th = v.get("meas_noise_theta", float(std[2]))
@@ -432,12 +453,10 @@ def _resolve(spec: dict, row: dict):
 
 
 def _metrics(result, row: dict):
-    from . import loop  # noqa: PLC0415
-
-    e = loop.rmse(result)
+    e = rmse(result)
     row.update({f"rmse_{s}": float(e[i]) for i, s in enumerate(STATE_NAMES)})
     row["rmse_pos"] = float(np.hypot(e[0], e[2]))
-    tc = loop.convergence_times(result.t, result.error)
+    tc = convergence_times(result.t, result.error)
     row.update({f"tconv_{s}": float(tc[i]) for i, s in enumerate(STATE_NAMES)})
     main = tc[[0, 2, 4]]  # x_R, y_R, theta
     row["t_conv"] = float(np.max(main)) if np.all(np.isfinite(main)) else math.nan
@@ -453,18 +472,13 @@ def _metrics(result, row: dict):
     row["riccati_failures"] = len(result.riccati_failures)
     row["compute_time"] = float(np.sum(result.step_times))
     try:
-        from . import cables  # noqa: PLC0415
-    except ImportError:
-        cables = None
-    if cables is not None:
-        try:
-            series = cables.winch_series(result.t, result.x, result.u)
-        except ValueError:  # e.g. the cart left the region where tensions are defined
-            series = None
-        if series is not None:
-            viol = series["violations"]
-            row["tension_violations"] = len(viol)
-            row["slack_samples"] = len({v["t"] for v in viol if v["limit"] == "slack"})
+        series = winch_series(result.t, result.x, result.u)
+    except ValueError:  # e.g. the cart left the region where tensions are defined
+        series = None
+    if series is not None:
+        viol = series["violations"]
+        row["tension_violations"] = len(viol)
+        row["slack_samples"] = len({v["t"] for v in viol if v["limit"] == "slack"})
 
 
 def run_one(spec: dict) -> dict:
@@ -476,21 +490,14 @@ def run_one(spec: dict) -> dict:
     """
     row = {c: None for c in spec["columns"]}
     row.update({"run_id": spec["run_id"], "index": spec["index"], "scenario": spec["scenario"],
-                "state": spec["state"], "duration": spec["duration"],
+                "state_source": spec["state_source"], "duration": spec["duration"],
                 "riccati_policy": spec["riccati_policy"]})
     row.update({k: val for k, val in spec["values"].items() if k in row})
     row["completed"] = row["success"] = row["settled"] = False
     try:
-        from . import loop  # noqa: PLC0415
-
         reference, x0, params, plant, tuning, config, filt = _resolve(spec, row)
-        if spec.get("backend", "python") == "c":  # the same loop, all in C (tested equal)
-            from . import cbackend  # noqa: PLC0415
-
-            run = cbackend.run_loop_c
-        else:
-            run = loop.run_loop
-        result = run(reference, x0, params=params, plant_params=plant, tuning=tuning,
+        # config.backend selects the implementation (c-loop: the whole loop in C)
+        result = run_loop(reference, x0, params=params, plant_params=plant, tuning=tuning,
                      config=config, filter_settings=filt, seed=spec["values"]["seed"],
                      name=spec["run_id"])
         _metrics(result, row)

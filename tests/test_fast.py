@@ -382,13 +382,14 @@ def test_infeasible_rho_raises_like_reference():
 
 
 def test_benchmark_baseline_does_the_same_work():
-    """The naive baseline of crane_ctrl.bench (SymPy lambdify + SciPy CARE) gives the
-    same A, B and u as the generated model and the reference controller."""
+    """The naive baseline of the benchmark (benchmarks/naive.py: SymPy lambdify + SciPy
+    CARE) gives the same A, B and u as the generated model and the reference controller."""
     pytest.importorskip("sympy")
+    from benchmarks.naive import naive_linearizer
     from crane_ctrl import bench
 
     rng = np.random.default_rng(SEED + 2)
-    lin = bench.naive_linearizer()
+    lin = naive_linearizer()
     naive = bench.NaiveController(PARAMS, TUNING, lin)
     for _ in range(5):
         x = rng.normal(0, 0.3, 6)

@@ -60,7 +60,8 @@ def test_feedforward_none_from_the_setpoint_is_refused_clearly(params):
     target = Setpoint(0.0, 1.0, params)
     with pytest.raises(RiccatiError, match="sample k=1"):
         run_loop(target, target.at(0)[0], params=params,
-                 config=LoopConfig(duration=1.0, feedforward="none", **TRUE))
+                 config=LoopConfig(duration=1.0, feedforward="none", riccati_policy="raise",
+                                   **TRUE))
 
 
 def solve_gain(A, B):

@@ -7,7 +7,6 @@ estimate RMSE of Table III.
 """
 
 import csv
-import dataclasses
 import json
 import re
 import tomllib
@@ -198,7 +197,7 @@ def test_run_scenario_rejects_target_outside_workspace():
 def test_min_rho_option_and_factor(tmp_path, capsys):
     out = tmp_path / "o"
     code = sim.main(["--scenario", "s2_up", "--duration", "0.3", "--out", str(out),
-                     "--no-plots", "--jobs", "1", "--rho-factor", "1.5", "--state", "true"])
+                     "--no-plots", "--jobs", "1", "--rho-factor", "1.5", "--state-source", "true"])
     assert code == 0
     data = json.loads((out / "results.json").read_text())
     mr = data["min_rho"]["s2_up"]
@@ -232,7 +231,7 @@ def test_min_rho_option_and_factor(tmp_path, capsys):
 def test_csv_written_for_every_run_and_no_plots(tmp_path):
     out = tmp_path / "np"
     assert sim.main(["--scenario", "s3_down_left", "--duration", "0.2", "--out", str(out),
-                     "--no-plots", "--jobs", "1", "--state", "true"]) == 0
+                     "--no-plots", "--jobs", "1", "--state-source", "true"]) == 0
     data = json.loads((out / "results.json").read_text())
     assert data["settings"]["state_source"] == "true"
     for rec in data["runs"].values():
@@ -343,9 +342,9 @@ def test_default_toml_matches_code_defaults():
     fs = FilterSettings()
     np.testing.assert_array_equal(cfg.tuning.Q, loop.Tuning().Q)
     assert cfg.tuning.r == loop.Tuning().r
-    # The sim's two documented deviations from loop.py's defaults (see default.toml):
+    # one default per setting (crane_ctrl.settings): the file and the API agree
     assert cfg.tuning.rho == 10.0 and loop.Tuning().rho == 10.0
-    assert cfg.loop == dataclasses.replace(loop.LoopConfig(), riccati_policy="hold")
+    assert cfg.loop == loop.LoopConfig()
     assert cfg.filter_settings.theta_bar == fs.theta_bar
     assert cfg.filter_settings.q_accel == fs.q_accel
     assert cfg.filter_settings.substeps == fs.substeps
@@ -379,16 +378,6 @@ def test_target_outside_workspace_is_one_line(capsys, tmp_path, monkeypatch):
     assert not list((tmp_path / "o" / "csv").glob("*.csv"))  # nothing ran
 
 
-def test_missing_optional_modules_are_one_line(capsys, tmp_path, monkeypatch):
-    real = sim._optional
-    monkeypatch.setattr(sim, "_optional",
-                        lambda name: None if name in ("cbackend", "compare") else real(name))
-    msg = one_line_error(capsys, ["--backend", "c", "--out", str(tmp_path)])
-    assert "cbackend" in msg
-    msg = one_line_error(capsys, ["--compare", "--out", str(tmp_path)])
-    assert "compare" in msg
-
-
 def test_compare_section_appended(tmp_path, monkeypatch):
     import types
 
@@ -400,8 +389,7 @@ def test_compare_section_appended(tmp_path, monkeypatch):
         return "| baseline | RMSE |\n|---|---|\n| lqr | 0.1 |"
 
     fake = types.SimpleNamespace(run_comparison=run_comparison)
-    real = sim._optional
-    monkeypatch.setattr(sim, "_optional", lambda n: fake if n == "compare" else real(n))
+    monkeypatch.setattr(sim, "compare", fake)
     out = tmp_path / "c"
     assert sim.main(["--compare", "--scenario", "s2_up", "--duration", "0.2", "--out", str(out),
                      "--no-plots", "--jobs", "1", "--seed", "5"]) == 0

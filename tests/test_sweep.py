@@ -12,12 +12,15 @@ import numpy as np
 import pytest
 
 from crane_ctrl import sweep
+from crane_ctrl.errors import ConfigError
 
 SMALL = """
 [sweep]
 scenarios = ["s1_right", "s2_up"]
 duration = 1.5
 seed = 3
+state_source = "true"
+riccati_policy = "raise"
 [grid]
 plant_M_pct = [0, 100, -50]
 rho_factor = [0.5, 2.0]
@@ -95,7 +98,8 @@ def test_run_metrics_match_an_independent_computation():
     from crane_ctrl import loop, refs, scenarios
     from crane_ctrl.model import Params
 
-    plan = sweep.parse_sweep({"sweep": {"scenarios": ["s7_damp_swing"], "duration": 1.0},
+    plan = sweep.parse_sweep({"sweep": {"scenarios": ["s7_damp_swing"], "duration": 1.0,
+                                        "state_source": "true"},
                               "grid": {"plant_m_pct": [50], "q5": [8.0]}}, "t")
     row = sweep.run_one(plan.runs[0])
     assert row["completed"] and row["error"] is None
@@ -211,29 +215,29 @@ def test_example_sweep_files_are_valid():
 @pytest.mark.needs_cc
 @pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="gcc not installed")
 def test_c_backend_gives_the_python_rows(tmp_path):
-    """backend = "c" runs every run through cbackend.run_loop_c: the same metrics as the
-    Python loop (estimate and true state, offset-free, a failing run included)."""
+    """backend = "c-loop" runs every run through cbackend.run_loop_c: the same metrics as
+    the Python loop (estimate and true state, offset-free, a failing run included)."""
     text = """
 [sweep]
 scenarios = ["s1_right", "s2_up"]
 duration = 2.0
 seed = 3
-state = "estimate"
+state_source = "estimate"
 backend = "BACKEND"
 [grid]
 plant_M_pct = [0, 60]
 rho_factor = [0.5, 2.0]
 """
     rows = {}
-    for backend in ("python", "c"):
+    for backend in ("fast", "c-loop"):
         cfg = _write(tmp_path, text.replace("BACKEND", backend), f"{backend}.toml")
         out = tmp_path / backend
         assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(out),
                            "--no-plots"]) == 0
         rows[backend] = _rows(out / "results.csv")
-    assert len(rows["c"]) == len(rows["python"]) == 8
+    assert len(rows["c-loop"]) == len(rows["fast"]) == 8
     numeric = ["rmse_pos", "t_conv", "final_pos_error", "peak_swing", "effort"]
-    for a, b in zip(rows["python"], rows["c"]):
+    for a, b in zip(rows["fast"], rows["c-loop"]):
         assert (a["scenario"], a["plant_M_pct"], a["rho_factor"]) == \
                (b["scenario"], b["plant_M_pct"], b["rho_factor"])
         assert a["completed"] == b["completed"] and a["success"] == b["success"]
@@ -245,7 +249,8 @@ rho_factor = [0.5, 2.0]
                     (col, x, y)
             else:
                 assert a[col] == b[col], col
-    assert any(r["error"] for r in rows["c"]) and any(r["success"] == "true" for r in rows["c"])
+    assert any(r["error"] for r in rows["c-loop"]) and any(r["success"] == "true"
+                                                        for r in rows["c-loop"])
 
 
 def test_mass_estimate_setting_reaches_the_runs(tmp_path):
@@ -264,6 +269,7 @@ def test_mass_estimate_setting_reaches_the_runs(tmp_path):
 [sweep]
 scenarios = ["s1_right"]
 duration = 4.0
+state_source = "true"
 mass_estimate = "{me}"
 [grid]
 plant_m_pct = [-50]
@@ -272,3 +278,19 @@ plant_m_pct = [-50]
                            str(tmp_path / me), "--no-plots"]) == 0
         rows[me] = _rows(tmp_path / me / "results.csv")[0]
     assert rows["none"]["rmse_pos"] != rows["payload"]["rmse_pos"]  # the setting took effect
+
+
+def test_old_sweep_spellings_warn_and_mean_the_new_ones():
+    """sweep.state and backend = "python" (before crane_ctrl.settings) still work, with a
+    DeprecationWarning, and give the same plan as state_source / "fast"."""
+    new = {"sweep": {"scenarios": ["s1_right"], "state_source": "true", "backend": "fast"},
+           "grid": {"rho": [5.0, 10.0]}}
+    old = {"sweep": {"scenarios": ["s1_right"], "state": "true", "backend": "python"},
+           "grid": {"rho": [5.0, 10.0]}}
+    with pytest.warns(DeprecationWarning, match="state_source"):
+        plan_old = sweep.parse_sweep(old, "old")
+    assert [r["run_id"] for r in plan_old.runs] == \
+        [r["run_id"] for r in sweep.parse_sweep(new, "new").runs]
+    both = {"sweep": {**new["sweep"], "state": "true"}, "grid": new["grid"]}
+    with pytest.warns(DeprecationWarning), pytest.raises(ConfigError, match="give one"):
+        sweep.parse_sweep(both, "both")

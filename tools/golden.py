@@ -19,7 +19,6 @@ tries the new names first, then the old ones).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -87,9 +86,10 @@ def loop_runs() -> dict:
 
 def sim_runs() -> dict:
     """Table II rows of the sim for one scenario via run_scenario (metrics only)."""
+    import dataclasses
+
     from crane_ctrl import config, scenarios
     from crane_ctrl.sim import run_scenario
-    import dataclasses
     cfg = config.load(None)
     sc = scenarios.get(["s3_down_left"])[0]
     out = {}

@@ -1,0 +1,1 @@
+"""Benchmarks run from a source checkout (may import SymPy and derive; never installed)."""

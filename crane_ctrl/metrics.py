@@ -1,0 +1,44 @@
+"""The metrics of a closed-loop run: RMSE, convergence, tensions, effort, failures.
+
+One definition of each figure, used by ``sim``, ``sweep`` and ``compare``.
+"""
+
+import numpy as np
+
+
+def rmse(result) -> np.ndarray:
+    """RMSE of each state against its reference over the run (Table I)."""
+    return np.sqrt(np.mean(result.error**2, axis=0))
+
+
+# Absolute floors of the convergence band, per state: 1 mm, 2 cm/s, 1 mm,
+# 2 cm/s, 2 mrad, 0.05 rad/s. They sit above the jitter that the default
+# measurement noise (1 mm, 1 mrad) leaves in the closed loop: the largest
+# steady-state |error| over the last 3 s of the default runs is 0.7 mm,
+# 13 mm/s, 1.4 mrad and 29 mrad/s. A smaller floor would call noise "not converged".
+BAND_FLOOR = np.array([1e-3, 2e-2, 1e-3, 2e-2, 2e-3, 5e-2])
+BAND_FRACTION = 0.02
+
+
+def convergence_times(t, error) -> np.ndarray:
+    """Per state: the time of the last entry into the 2 % band, and nan if the
+    error is still outside it at the end of the run.
+
+    The band half-width is 2 % of the largest |error| of that state during the
+    run (for a position step: 2 % of the step), floored at BAND_FLOOR (1 mm for
+    positions, 2 cm/s for velocities, 2 mrad for theta, 0.05 rad/s for its
+    rate), above the closed-loop jitter that measurement noise causes.
+    """
+    t = np.asarray(t)
+    err = np.abs(np.asarray(error))
+    band = np.maximum(BAND_FRACTION * err.max(axis=0), BAND_FLOOR)
+    out = np.empty(err.shape[1])
+    for i in range(err.shape[1]):
+        outside = np.nonzero(err[:, i] > band[i])[0]
+        if outside.size == 0:
+            out[i] = t[0]
+        elif outside[-1] == len(t) - 1:
+            out[i] = np.nan
+        else:
+            out[i] = t[outside[-1] + 1]
+    return out

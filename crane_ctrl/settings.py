@@ -1,0 +1,471 @@
+"""Every setting of the runtime, declared once: name, kind, default, choices, help.
+
+One declaration per knob (:data:`SETTINGS`) feeds
+
+- the TOML schema of ``crane_ctrl.config`` (:data:`SCHEMA`) and its defaults
+  (:func:`defaults`; ``crane_ctrl/data/default.toml`` is tested equal to them),
+- the command-line options of ``sim`` / ``sweep`` / ``compare``
+  (:func:`add_cli_options`, the same names with ``--`` and dashes),
+- the keys a sweep file may fix or sweep (``[grid]`` / ``[montecarlo]`` over the
+  dotted keys ``loop.backend``, ``tuning.rho``, ``crane.M`` ...),
+- the dataclasses :class:`Tuning` and :class:`LoopConfig` (their defaults).
+
+The choice tuples (:data:`BACKENDS`, :data:`STATE_SOURCES`, ...) exist only here;
+a test greps the package for stray copies. Validation of one value is
+:func:`check_value`, used by the config loader, the sweep and the CLIs.
+
+Dependencies: numpy, ``errors``, ``model`` (state size) and ``hinf.validate_problem``
+(the Riccati problem's own checks, applied once to a Tuning). Nothing above.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ConfigError
+from .hinf import validate_problem
+from .model import NX, as_vector
+
+# ----------------------------------------------------------------------- choices
+
+#: The H-infinity controller's implementation. fast: fused CasADi step + checked
+#: Newton (crane_ctrl.fast); reference: the plain SciPy-checked path; c: the C step
+#: in the Python loop; c-loop: the whole closed loop in C (cbackend.run_loop_c).
+BACKENDS = ("fast", "reference", "c", "c-loop")
+#: What the controller uses as its state: the filter's estimate or the true state.
+STATE_SOURCES = ("estimate", "true")
+#: On a sample without a valid Riccati solution: raise, or hold the last gain (counted).
+RICCATI_POLICIES = ("raise", "hold")
+#: Feedforward: the reference's input on the controller's model, or none (the paper's u = -K e).
+FEEDFORWARD = ("model", "none")
+#: Which mass of the controller's model the offset-free weight error moves.
+MASS_ESTIMATES = ("none", "cart", "payload")
+
+#: Old spellings still accepted (with a DeprecationWarning): old -> new.
+DEPRECATED_VALUES = {("loop.backend", "python"): "fast"}
+
+
+# ------------------------------------------------------------------ declarations
+
+@dataclass(frozen=True)
+class Setting:
+    """One configurable knob.
+
+    Attributes
+    ----------
+    key : str, dotted ``section.name`` ("" section: top level, e.g. ``seed``)
+    kind : str or tuple, the value's type (see :func:`check_value`): ``pos``,
+        ``nonneg``, ``number``, ``int`` (>= 1), ``seed`` (int >= 0), ``bool``,
+        ``str``, ``numlist``, ``("choice", options)``, ``("vec", n)``,
+        ``("mat", rows, cols or None)``
+    default : the default value (None: no default, the key is optional)
+    help : one line for ``--help``, ``docs/config.md`` and the sweep's ``--keys``
+    cli : True if every front-end offers it as ``--name`` (dashes for underscores)
+    """
+
+    key: str
+    kind: object
+    default: object
+    help: str
+    cli: bool = False
+
+    @property
+    def section(self) -> str:
+        return self.key.rpartition(".")[0]
+
+    @property
+    def name(self) -> str:
+        return self.key.rpartition(".")[2]
+
+    @property
+    def choices(self):
+        return self.kind[1] if isinstance(self.kind, tuple) and self.kind[0] == "choice" else None
+
+    @property
+    def option(self) -> str:
+        return "--" + self.name.replace("_", "-")
+
+
+def _choice(options):
+    return ("choice", options)
+
+
+SETTINGS = (
+    Setting("seed", "seed", 0, "seed of the measurement noise (np.random.default_rng)", cli=True),
+    Setting("crane.M", "pos", 1.0, "cart mass (kg)"),
+    Setting("crane.m", "pos", 1.0, "payload mass (kg)"),
+    Setting("crane.L3", "pos", 0.5, "link length (m)"),
+    Setting("crane.g", "pos", 10.0, "gravity (m/s^2)"),
+    Setting("tuning.Q_diag", ("vec", 6), [20.0, 1.0, 20.0, 1.0, 5.0, 0.5],
+            "diagonal of Q in Eq 49 (or give Q)"),
+    Setting("tuning.Q", ("mat", 6, 6), None, "Q of Eq 49 as 6 rows of 6 (instead of Q_diag)"),
+    Setting("tuning.r", "pos", 0.05, "input penalty r > 0 of Eq 49"),
+    Setting("tuning.rho", "pos", 10.0, "attenuation level rho > 0 of Eq 49", cli=True),
+    Setting("tuning.L", ("mat", 6, None), None, "6 x k disturbance input matrix (default I)"),
+    Setting("loop.Ts", "pos", 0.01, "sampling period (s)"),
+    Setting("loop.duration", "pos", 10.0, "length of every run (s)", cli=True),
+    Setting("loop.substeps", "int", 10, "RK4 substeps of the plant per sample"),
+    Setting("loop.feedforward", _choice(FEEDFORWARD), "model",
+            "'model': u_ff = u_d (gravity at rest); 'none': the paper's u = -K e", cli=True),
+    Setting("loop.state_source", _choice(STATE_SOURCES), "estimate",
+            "controller uses the filter's 'estimate' or the 'true' state", cli=True),
+    Setting("loop.riccati_policy", _choice(RICCATI_POLICIES), "hold",
+            "'raise' or 'hold' the last gain on a sample without a valid Riccati solution "
+            "(held samples are counted)", cli=True),
+    Setting("loop.warm_start", "bool", True, "Newton-Kleinman warm start from the last P"),
+    Setting("loop.backend", _choice(BACKENDS), "fast",
+            "H-infinity implementation: fast, reference (SciPy), c (C step), "
+            "c-loop (whole loop in C)", cli=True),
+    Setting("loop.offset_free", "bool", True,
+            "estimate the input disturbance d and apply u = u_ff - d_hat - K e"),
+    Setting("loop.mass_estimate", _choice(MASS_ESTIMATES), "none",
+            "with offset_free: move the 'cart' or 'payload' mass of the model by the weight "
+            "error", cli=True),
+    Setting("filter.theta_bar", "nonneg", 0.5, "H-infinity level of Eq 70 (0: EKF)"),
+    Setting("filter.q_accel", "pos", 1e-2, "white-acceleration intensity behind the default Qf"),
+    Setting("filter.substeps", "int", 4, "RK4 substeps of the estimate's propagation"),
+    Setting("filter.P0_diag", ("vec", 6), [0.01, 0.25, 0.01, 0.25, 0.01, 0.25],
+            "diagonal of the prior covariance (or give P0)"),
+    Setting("filter.P0", ("mat", 6, 6), None, "prior covariance, 6 rows of 6"),
+    Setting("filter.W", ("mat", 6, 6), None, "weight W of Eq 70 (default I)"),
+    Setting("filter.Qf", ("mat", 6, 6), None, "process covariance (default from q_accel)"),
+    Setting("filter.Rf", ("mat", 3, 3), None, "measurement covariance (default from noise)"),
+    Setting("disturbance.q_x", "pos", 2.0, "random-walk intensity of d_x while moving (N^2/s)"),
+    Setting("disturbance.q_y", "pos", 2.0, "random-walk intensity of d_y (N^2/s)"),
+    Setting("disturbance.P0_x", "pos", 0.01, "prior variance of d_x (N^2)"),
+    Setting("disturbance.P0_y", "pos", 25.0, "prior variance of d_y (N^2)"),
+    Setting("disturbance.q_x_rest", "nonneg", 0.02,
+            "intensity of d_x at rest (N^2/s); 0: no motion schedule"),
+    Setting("disturbance.motion_speed", "pos", 0.1, "the schedule's scale of xdot_R (m/s)"),
+    Setting("disturbance.motion_rate", "pos", 0.5, "the schedule's scale of thetadot (rad/s)"),
+    Setting("noise.meas_std", ("vec", 3), [1e-3, 1e-3, 1e-3],
+            "std of the noise on x1 (m), x3 (m), x5 (rad)"),
+    Setting("sweep.scenario", "str", "s3_down_left",
+            "Table II's scenario (a scenario name, or 'all': mean over the scenarios)"),
+    Setting("sweep.delta_percent", "numlist", [0, 10, 20, 30, 40, 50, 60],
+            "plant cart mass M (1 + delta/100) of Table II"),
+    Setting("sweep.payload_percent", "numlist", [-50, -25, 25, 50, 100],
+            "plant payload mass m (1 + delta/100)"),
+    Setting("sweep.link_percent", "numlist", [-30, -15, 15, 30],
+            "plant link length L3 (1 + delta/100)"),
+    Setting("transfer.enabled", "bool", True, "run the step vs flat transfer table"),
+    Setting("transfer.T", "pos", 3.0, "transfer time (s)"),
+    Setting("cables.x_a", "number", -2.0, "left motor x (m)"),
+    Setting("cables.y_a", "number", 3.0, "left motor y (m)"),
+    Setting("cables.x_b", "number", 2.0, "right motor x (m)"),
+    Setting("cables.y_b", "number", 3.0, "right motor y (m)"),
+    Setting("cables.T_min", "nonneg", 0.5, "slack below this tension (N)"),
+    Setting("cables.T_max", "pos", 100.0, "over-limit above this tension (N)"),
+    Setting("cables.drum_radius", "pos", 0.05, "drum radius (m)"),
+    Setting("cables.I_a", "nonneg", 0.01, "left drum inertia (kg m^2)"),
+    Setting("cables.I_b", "nonneg", 0.01, "right drum inertia (kg m^2)"),
+)
+
+BY_KEY = {s.key: s for s in SETTINGS}
+SECTIONS = tuple(dict.fromkeys(s.section for s in SETTINGS))
+#: section -> name -> kind (the config file's schema)
+SCHEMA = {sec: {s.name: s.kind for s in SETTINGS if s.section == sec} for sec in SECTIONS}
+#: Pairs of keys that set the same quantity (give one).
+EXCLUSIVE = (("tuning.Q", "tuning.Q_diag"), ("filter.P0", "filter.P0_diag"))
+
+
+def defaults() -> dict:
+    """{section: {name: default}} of every setting that has a default (fresh copies)."""
+    out = {sec: {} for sec in SECTIONS}
+    for s in SETTINGS:
+        if s.default is not None:
+            out[s.section][s.name] = list(s.default) if isinstance(s.default, list) \
+                else s.default
+    return out
+
+
+def default(key: str):
+    """The declared default of a dotted key (a list is copied)."""
+    d = BY_KEY[key].default
+    return list(d) if isinstance(d, list) else d
+
+
+# -------------------------------------------------------------------- validation
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) \
+        and math.isfinite(float(value))
+
+
+def expected(kind) -> str:
+    """What a value of this kind must be, in words (for error messages and docs)."""
+    words = {"pos": "a finite number > 0", "nonneg": "a finite number >= 0",
+             "number": "a finite number", "int": "an integer >= 1",
+             "seed": "an integer >= 0", "bool": "true or false", "str": "a non-empty string",
+             "numlist": "a non-empty list of numbers"}
+    if isinstance(kind, str):
+        return words[kind]
+    if kind[0] == "choice":
+        return f"one of {list(kind[1])}"
+    if kind[0] == "vec":
+        return f"a list of {kind[1]} finite numbers"
+    rows, cols = kind[1], kind[2]
+    return f"a {rows} x {cols or 'k'} list of rows of finite numbers"
+
+
+def _valid(kind, value) -> bool:
+    if kind in ("pos", "nonneg", "number"):
+        return _number(value) and (kind == "number" or value > 0 or
+                                   (kind == "nonneg" and value == 0))
+    if kind in ("int", "seed"):
+        return isinstance(value, int) and not isinstance(value, bool) \
+            and value >= (1 if kind == "int" else 0)
+    if kind == "bool":
+        return isinstance(value, bool)
+    if kind == "str":
+        return isinstance(value, str) and bool(value)
+    if kind == "numlist":
+        return isinstance(value, list) and bool(value) and all(_number(v) for v in value)
+    if kind[0] == "choice":
+        return isinstance(value, str) and value in kind[1]
+    if kind[0] == "vec":
+        return isinstance(value, list) and len(value) == kind[1] \
+            and all(_number(v) for v in value)
+    rows, cols = kind[1], kind[2]
+    ok = isinstance(value, list) and len(value) == rows and all(
+        isinstance(r, list) and r and all(_number(v) for v in r) for r in value)
+    widths = {len(r) for r in value} if ok else set()
+    return ok and len(widths) == 1 and (cols is None or widths == {cols})
+
+
+def check_value(key: str, value, source: str = "<settings>"):
+    """Validate ``value`` for the dotted ``key``; return it normalised (floats, lists).
+
+    Raises
+    ------
+    ConfigError
+        ``"<source>: <key> must be <what>; got <value>"`` for a wrong type or value;
+        an unknown key names the closest valid one.
+    """
+    if key not in BY_KEY:
+        raise ConfigError(f"{source}: unknown key {key!r}{did_you_mean(key, BY_KEY)}")
+    kind = BY_KEY[key].kind
+    new = DEPRECATED_VALUES.get((key, value)) if isinstance(value, str) else None
+    if new is not None:
+        warnings.warn(f"{source}: {key} = {value!r} is deprecated; use {new!r}",
+                      DeprecationWarning, stacklevel=2)
+        value = new
+    if not _valid(kind, value):
+        hint = did_you_mean(value, kind[1]) if BY_KEY[key].choices else ""
+        raise ConfigError(f"{source}: {key} must be {expected(kind)}; got {value!r}{hint}")
+    if kind in ("pos", "nonneg", "number"):
+        return float(value)
+    if kind == "numlist" or (isinstance(kind, tuple) and kind[0] == "vec"):
+        return [float(v) for v in value]
+    if isinstance(kind, tuple) and kind[0] == "mat":
+        return [[float(v) for v in r] for r in value]
+    return value
+
+
+def did_you_mean(word: str, valid) -> str:
+    """' (did you mean 'x'?)' for the closest of ``valid``, or ''."""
+    close = difflib.get_close_matches(str(word), [str(v) for v in valid], n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def check_choice(name: str, value, choices) -> None:
+    """ValueError ``"<name> must be one of (...); got 'x' (did you mean 'y'?)"``."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}; got {value!r}"
+                         f"{did_you_mean(value, choices)}")
+
+
+# ------------------------------------------------------------------- dataclasses
+
+@dataclass(frozen=True)
+class Tuning:
+    """Riccati weights of Eq 49: Q (6x6 PSD), r > 0, rho > 0, L (6xk, default identity).
+
+    Defaults from :data:`SETTINGS` (``tuning.Q_diag``, ``tuning.r``, ``tuning.rho``).
+    """
+
+    Q: np.ndarray = field(default_factory=lambda: np.diag(default("tuning.Q_diag")))
+    r: float = default("tuning.r")
+    rho: float = default("tuning.rho")
+    L: np.ndarray = field(default_factory=lambda: np.eye(NX))
+
+    def __post_init__(self):
+        A = np.zeros((NX, NX))
+        B = np.zeros((NX, 2))
+        _, _, Q, r, rho, L = validate_problem(A, B, self.Q, self.r, self.rho, self.L)
+        object.__setattr__(self, "Q", Q)
+        object.__setattr__(self, "r", r)
+        object.__setattr__(self, "rho", rho)
+        object.__setattr__(self, "L", L)
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Run settings (the ``[loop]`` section; defaults from :data:`SETTINGS`).
+
+    ``riccati_policy``: on a sample with no valid Riccati solution, ``raise`` or
+    ``hold`` the last valid gain (counted, reported). ``backend``: one of
+    :data:`BACKENDS`. ``mass_estimate`` needs ``offset_free``.
+
+    Raises
+    ------
+    ValueError
+        Naming the field, for a value outside its choices or range.
+    """
+
+    Ts: float = default("loop.Ts")
+    duration: float = default("loop.duration")
+    substeps: int = default("loop.substeps")
+    feedforward: str = default("loop.feedforward")
+    state_source: str = default("loop.state_source")
+    riccati_policy: str = default("loop.riccati_policy")
+    warm_start: bool = default("loop.warm_start")
+    backend: str = default("loop.backend")
+    offset_free: bool = default("loop.offset_free")
+    mass_estimate: str = default("loop.mass_estimate")
+
+    def __post_init__(self):
+        if self.backend == "python":  # the old sim/sweep spelling of the default path
+            warnings.warn("backend 'python' is deprecated; use 'fast'", DeprecationWarning,
+                          stacklevel=3)
+            object.__setattr__(self, "backend", "fast")
+        for name in ("feedforward", "state_source", "backend", "riccati_policy",
+                     "mass_estimate"):
+            check_choice(name, getattr(self, name), BY_KEY[f"loop.{name}"].choices)
+        for name in ("Ts", "duration"):
+            v = getattr(self, name)
+            if not (_number(v) and v > 0):
+                raise ValueError(f"{name} must be a finite positive number; got {v!r}")
+        for name in ("offset_free", "warm_start"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False; got {getattr(self, name)!r}")
+        if self.mass_estimate != "none" and not self.offset_free:
+            raise ValueError(f"mass_estimate={self.mass_estimate!r} needs offset_free=True "
+                             "(the mass comes from the disturbance estimate)")
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ValueError(f"substeps must be a positive integer; got {self.substeps!r}")
+
+    @property
+    def n_samples(self) -> int:
+        """Samples per run: round(duration / Ts)."""
+        return int(round(self.duration / self.Ts))
+
+
+@dataclass
+class RunResult:
+    """Time series at the sample instants t_k = k Ts, k = 0..N-1.
+
+    Attributes
+    ----------
+    t : (N,);  x : (N, 6) true state;  x_hat : (N, 6) what the controller used
+    x_d, u_ff : (N, 6), (N, 2) reference and feedforward;  u : (N, 2) applied
+        input (held over [t_k, t_k+1));  K_norm : (N,) Frobenius norm of the gain
+    x_final : (6,) state after the last sample
+    riccati_failures : list of {k, t, message}: samples where the gain was held
+    filter_fallbacks : list of samples where the filter held its covariance
+    solver_stats : dict of solver counts;  step_times : (N,) s per sample
+    settings : dict, the run's settings;  extra : dict (``d_hat`` (N, 2), ``p_hat``
+        (N, 4), ``mass_clipped`` with offset-free tracking / a mass estimate)
+    """
+
+    name: str
+    t: np.ndarray
+    x: np.ndarray
+    x_hat: np.ndarray
+    x_d: np.ndarray
+    u: np.ndarray
+    u_ff: np.ndarray
+    K_norm: np.ndarray
+    x_final: np.ndarray
+    riccati_failures: list
+    filter_fallbacks: list
+    solver_stats: dict
+    step_times: np.ndarray
+    settings: dict
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def error(self) -> np.ndarray:
+        """x - x_d, (N, 6)."""
+        return self.x - self.x_d
+
+
+def run_settings(config: LoopConfig, tuning: Tuning, *, controller: str, seed: int,
+                 params, plant_params, **more) -> dict:
+    """The ``RunResult.settings`` record of a run (the same keys for every backend)."""
+    return {"controller": controller, "backend": config.backend, "Ts": config.Ts,
+            "duration": config.duration, "feedforward": config.feedforward,
+            "state_source": config.state_source, "offset_free": config.offset_free,
+            "mass_estimate": config.mass_estimate, "riccati_policy": config.riccati_policy,
+            "r": tuning.r, "rho": tuning.rho, "Q_diag": np.diag(tuning.Q).tolist(),
+            "seed": seed, "params": params.vector().tolist(),
+            "plant_params": plant_params.vector().tolist(), **more}
+
+
+def reference_at(reference, t):
+    """``reference.at(t)`` validated: (x_d (6,), u_d (2,)) float arrays."""
+    x_d, u_d = reference.at(t)
+    return as_vector(x_d, NX, "x_d"), as_vector(u_d, 2, "u_d")
+
+
+# ---------------------------------------------------------------------- CLI glue
+
+def add_cli_options(parser, keys=None, *, defaults_from_config: bool = True) -> None:
+    """Add ``--name`` for every ``cli`` setting (or the dotted ``keys`` given).
+
+    The option's dest is the dotted key with dots as ``__`` (read back with
+    :func:`cli_overrides`); its default is None (the config file's value holds)
+    unless ``defaults_from_config`` is False.
+    """
+    chosen = [BY_KEY[k] for k in keys] if keys is not None else [s for s in SETTINGS if s.cli]
+    for s in chosen:
+        kw = {"dest": s.key.replace(".", "__"), "help": s.help + " (default: config)"}
+        if s.choices is not None:  # old spellings stay accepted (check_value warns)
+            kw["choices"] = s.choices + tuple(old for (key, old) in DEPRECATED_VALUES
+                                              if key == s.key)
+        elif s.kind in ("pos", "nonneg", "number"):
+            kw["type"] = float
+        elif s.kind in ("int", "seed"):
+            kw["type"] = int
+        if not defaults_from_config:
+            kw["default"] = s.default
+            kw["help"] = f"{s.help} (default: {s.default})"
+        parser.add_argument(s.option, **kw)
+
+
+class _DeprecatedOption(argparse.Action):
+    """An old option name: stores into the new one's dest and warns."""
+
+    def __init__(self, option_strings, dest, new_option=None, **kw):
+        self.new_option = new_option
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        warnings.warn(f"{option_string} is deprecated; use {self.new_option}",
+                      DeprecationWarning, stacklevel=2)
+        setattr(namespace, self.dest, values)
+
+
+def add_deprecated_option(parser, old: str, key: str) -> None:
+    """Accept ``old`` (e.g. ``--state``) as a deprecated alias of the option of ``key``."""
+    s = BY_KEY[key]
+    parser.add_argument(old, dest=s.key.replace(".", "__"), action=_DeprecatedOption,
+                        new_option=s.option, choices=s.choices,
+                        help=f"deprecated spelling of {s.option}")
+
+
+def cli_overrides(args, source: str = "option") -> dict:
+    """{dotted key: value} of the options of :func:`add_cli_options` that were given,
+    each checked with :func:`check_value` (ConfigError naming the option)."""
+    out = {}
+    for s in SETTINGS:
+        value = getattr(args, s.key.replace(".", "__"), None)
+        if value is not None:
+            out[s.key] = check_value(s.key, value, f"{source} {s.option}")
+    return out
