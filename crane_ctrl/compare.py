@@ -140,9 +140,10 @@ class _Recorder:
 def make_controller(name, params, tuning, config, nmpc_options=None):
     """The controller ``name`` of CONTROLLERS; "hinf" is the H-infinity controller of
     ``config.backend`` (None for a whole-loop backend such as c-loop: run_loop runs it)."""
-    if name == "hinf":  # always the reference backend (the bug fixed in the next commit)
-        return backends.make_controller(params, tuning,
-                                        dataclasses.replace(config, backend="reference"))
+    if name == "hinf":
+        if config.backend in WHOLE_LOOP:
+            return None
+        return backends.make_controller(params, tuning, config)
     if name == "lqr":
         return LQRController(params, tuning)
     if name == "nmpc":
