@@ -20,7 +20,8 @@ from .errors import ConfigError
 from .hkf import FilterSettings
 from .model import Params
 from .offsetfree import DisturbanceSettings
-from .settings import EXCLUSIVE, SCHEMA, LoopConfig, Tuning, check_value, defaults
+from .scenarios import builtin_scenarios
+from .settings import EXCLUSIVE, SCHEMA, LoopConfig, Tuning, check_value, defaults, did_you_mean
 
 DEFAULT_SOURCE = "crane_ctrl/data/default.toml"
 
@@ -179,6 +180,11 @@ def build(values: dict, source: str, sources: tuple = ()) -> SimConfig:
     disturbance_settings = make("disturbance", lambda: DisturbanceSettings(**dkw))
     geom = make("cables", lambda: CableGeometry(**values["cables"]))
     sw, tr = values["sweep"], values["transfer"]
+    names = list(builtin_scenarios())
+    if sw["scenario"] != "all" and sw["scenario"] not in names:
+        raise ConfigError(f"{source}: sweep.scenario: unknown scenario {sw['scenario']!r}"
+                          f"{did_you_mean(sw['scenario'], names)}; expected \"all\" or one "
+                          f"of {', '.join(names)}")
     return SimConfig(params=params, tuning=tuning, loop=loop, filter_settings=filter_settings,
                      geom=geom, seed=values[""]["seed"], sweep_scenario=sw["scenario"],
                      sweep_deltas=tuple(sw["delta_percent"]), transfer_enabled=tr["enabled"],

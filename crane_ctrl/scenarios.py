@@ -7,6 +7,7 @@ from importlib import resources
 import numpy as np
 
 from .errors import ConfigError
+from .settings import did_you_mean
 
 SCENARIO_KEYS = {"description", "start", "target", "theta0"}
 
@@ -73,5 +74,6 @@ def get(names=None) -> list:
         return list(table.values())
     missing = [n for n in names if n not in table]
     if missing:
-        raise ConfigError(f"unknown scenario {missing[0]!r}; valid: {', '.join(table)}")
+        raise ConfigError(f"unknown scenario {missing[0]!r}{did_you_mean(missing[0], table)}; "
+                          f"valid: {', '.join(table)}")
     return [table[n] for n in names]

@@ -478,7 +478,11 @@ def _main(args) -> int:
               "n_runs": len(jobs),
               "sum_run_time_s": sum(r.get("wall_time_s", 0.0) for r in records.values()),
               "sum_step_time_s": sum(r.get("step_time_total_s", 0.0) for r in records.values())}
-    results = {"settings": _settings(cfg, args), "timing": timing,
+    results = {"settings": {**_settings(cfg, args),
+                            # what Table II ran on (the named one, or the first chosen
+                            # scenario when --scenario leaves it out)
+                            "sweep_scenarios_run": [sc.name for sc in sweep_sc]},
+               "timing": timing,
                "scenarios": [dataclasses.asdict(s) for s in chosen], "min_rho": min_rhos,
                "runs": records, "tables": {k: {"title": t.title, "header": t.header,
                                                "rows": t.rows} for k, t in tables.items()}}

@@ -288,8 +288,8 @@ def one_line_error(capsys, argv):
 
 
 def test_unknown_scenario_lists_valid(capsys, tmp_path):
-    msg = one_line_error(capsys, ["--scenario", "nope", "--out", str(tmp_path)])
-    assert "'nope'" in msg
+    msg = one_line_error(capsys, ["--scenario", "s2_uq", "--out", str(tmp_path)])
+    assert "'s2_uq'" in msg and "did you mean 's2_up'" in msg
     for s in scenarios.get():
         assert s.name in msg
 
@@ -321,6 +321,16 @@ def test_bad_config_values(capsys, tmp_path, text, needle):
     path.write_text(text)
     msg = one_line_error(capsys, ["--config", str(path), "--out", str(tmp_path / "o")])
     assert str(path) in msg and needle in msg
+
+
+def test_mistyped_sweep_scenario_is_an_error(capsys, tmp_path):
+    """[sweep] scenario = "s9_nope" used to run Table II on s1_right while results.json
+    recorded "s9_nope"; now it is one line naming the file, the key and the closest name."""
+    path = tmp_path / "typo.toml"
+    path.write_text('[sweep]\nscenario = "s3_down_lft"\n')
+    msg = one_line_error(capsys, ["--config", str(path), "--out", str(tmp_path / "o")])
+    assert str(path) in msg and "sweep.scenario" in msg and "did you mean 's3_down_left'" in msg
+    assert not (tmp_path / "o").exists()
 
 
 def test_config_overrides_apply(tmp_path):
