@@ -17,6 +17,7 @@ import numpy as np
 
 from .cables import CableGeometry
 from .errors import ConfigError
+from .experiment import plant_of
 from .hkf import FilterSettings
 from .model import Params
 from .offsetfree import DisturbanceSettings
@@ -33,6 +34,7 @@ class SimConfig:
     Attributes
     ----------
     params : Params (controller's nominal model)
+    plant : Params (the simulated crane: params with [plant] M_pct, m_pct, L3_pct applied)
     tuning : Tuning
     loop : LoopConfig
     filter_settings : hkf.FilterSettings or None (None if hkf is unavailable)
@@ -62,6 +64,7 @@ class SimConfig:
     sweep_payload: tuple = ()
     sweep_link: tuple = ()
     disturbance_settings: object = None
+    plant: Params | None = None
 
 
 def _unknown(key, valid, where, source):
@@ -138,16 +141,21 @@ def load(path=None) -> SimConfig:
     sources = [DEFAULT_SOURCE]
     if path is not None:
         source = str(path)
-        user = validate(_read(Path(path), source), source)
-        # A full matrix given by the user replaces the default's diagonal form.
-        if "Q" in user["tuning"]:
-            merged["tuning"].pop("Q_diag", None)
-        if "P0" in user["filter"]:
-            merged["filter"].pop("P0_diag", None)
-        for sec, values in user.items():
-            merged[sec].update(values)
+        overlay(merged, validate(_read(Path(path), source), source))
         sources.append(source)
     return build(merged, sources[-1], tuple(sources))
+
+
+def overlay(merged: dict, user: dict) -> dict:
+    """Overlay validated ``user`` values on ``merged`` (in place, returned); a full matrix
+    (Q, P0) given by the user replaces the diagonal form (Q_diag, P0_diag) below it."""
+    for full, diag in EXCLUSIVE:
+        (sec, kf), (_, kd) = full.split("."), diag.split(".")
+        if kf in user.get(sec, {}):
+            merged[sec].pop(kd, None)
+    for sec, values in user.items():
+        merged[sec].update(values)
+    return merged
 
 
 def build(values: dict, source: str, sources: tuple = ()) -> SimConfig:
@@ -160,6 +168,8 @@ def build(values: dict, source: str, sources: tuple = ()) -> SimConfig:
 
     cr, tu, lo, fi = values["crane"], values["tuning"], values["loop"], values["filter"]
     params = make("crane", lambda: Params(**cr))
+    pl = values["plant"]
+    plant = plant_of(params, {"M": pl["M_pct"], "m": pl["m_pct"], "L3": pl["L3_pct"]})
     Q = np.array(tu["Q"]) if "Q" in tu else np.diag(tu["Q_diag"])
     tuning = make("tuning", lambda: Tuning(Q=Q, r=tu["r"], rho=tu["rho"],
                                            L=np.array(tu["L"]) if "L" in tu else np.eye(6)))
@@ -191,4 +201,4 @@ def build(values: dict, source: str, sources: tuple = ()) -> SimConfig:
                      transfer_T=tr["T"], sources=sources, raw=values,
                      sweep_payload=tuple(sw.get("payload_percent", ())),
                      sweep_link=tuple(sw.get("link_percent", ())),
-                     disturbance_settings=disturbance_settings)
+                     disturbance_settings=disturbance_settings, plant=plant)

@@ -61,7 +61,7 @@ class Setting:
     ----------
     key : str, dotted ``section.name`` ("" section: top level, e.g. ``seed``)
     kind : str or tuple, the value's type (see :func:`check_value`): ``pos``,
-        ``nonneg``, ``number``, ``int`` (>= 1), ``seed`` (int >= 0), ``bool``,
+        ``nonneg``, ``number``, ``pct`` (> -100), ``int`` (>= 1), ``seed`` (int >= 0), ``bool``,
         ``str``, ``numlist``, ``("choice", options)``, ``("vec", n)``,
         ``("mat", rows, cols or None)``
     default : the default value (None: no default, the key is optional)
@@ -102,6 +102,9 @@ SETTINGS = (
     Setting("crane.m", "pos", 1.0, "payload mass (kg)"),
     Setting("crane.L3", "pos", 0.5, "link length (m)"),
     Setting("crane.g", "pos", 10.0, "gravity (m/s^2)"),
+    Setting("plant.M_pct", "pct", 0.0, "true crane's cart mass, % off crane.M (a model error)"),
+    Setting("plant.m_pct", "pct", 0.0, "true crane's payload mass, % off crane.m"),
+    Setting("plant.L3_pct", "pct", 0.0, "true crane's link length, % off crane.L3"),
     Setting("tuning.Q_diag", ("vec", 6), [20.0, 1.0, 20.0, 1.0, 5.0, 0.5],
             "diagonal of Q in Eq 49 (or give Q)"),
     Setting("tuning.Q", ("mat", 6, 6), None, "Q of Eq 49 as 6 rows of 6 (instead of Q_diag)"),
@@ -203,7 +206,8 @@ def expected(kind) -> str:
     words = {"pos": "a finite number > 0", "nonneg": "a finite number >= 0",
              "number": "a finite number", "int": "an integer >= 1",
              "seed": "an integer >= 0", "bool": "true or false", "str": "a non-empty string",
-             "numlist": "a non-empty list of numbers"}
+             "numlist": "a non-empty list of numbers",
+             "pct": "a percentage > -100 (a mass or length stays > 0)"}
     if isinstance(kind, str):
         return words[kind]
     if kind[0] == "choice":
@@ -218,6 +222,8 @@ def _valid(kind, value) -> bool:
     if kind in ("pos", "nonneg", "number"):
         return _number(value) and (kind == "number" or value > 0 or
                                    (kind == "nonneg" and value == 0))
+    if kind == "pct":
+        return _number(value) and value > -100
     if kind in ("int", "seed"):
         return isinstance(value, int) and not isinstance(value, bool) \
             and value >= (1 if kind == "int" else 0)
@@ -259,7 +265,7 @@ def check_value(key: str, value, source: str = "<settings>"):
     if not _valid(kind, value):
         hint = did_you_mean(value, kind[1]) if BY_KEY[key].choices else ""
         raise ConfigError(f"{source}: {key} must be {expected(kind)}; got {value!r}{hint}")
-    if kind in ("pos", "nonneg", "number"):
+    if kind in ("pos", "nonneg", "number", "pct"):
         return float(value)
     if kind == "numlist" or (isinstance(kind, tuple) and kind[0] == "vec"):
         return [float(v) for v in value]
@@ -429,7 +435,7 @@ def add_cli_options(parser, keys=None, *, defaults_from_config: bool = True) -> 
         if s.choices is not None:  # old spellings stay accepted (check_value warns)
             kw["choices"] = s.choices + tuple(old for (key, old) in DEPRECATED_VALUES
                                               if key == s.key)
-        elif s.kind in ("pos", "nonneg", "number"):
+        elif s.kind in ("pos", "nonneg", "number", "pct"):
             kw["type"] = float
         elif s.kind in ("int", "seed"):
             kw["type"] = int

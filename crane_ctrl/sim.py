@@ -20,175 +20,28 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import cables, compare, loop, model, report, scenarios, settings
+from . import cables, compare, report, scenarios, settings
 from . import config as config_mod
 from .errors import CraneError
-from .hinf import min_rho
-from .hkf import estimation_rmse
+
+# The experiment driver's API, re-exported: crane_ctrl.sim.run_scenario is public (DESIGN.md).
+from .experiment import (  # noqa: F401
+    SampledReference,
+    ScenarioResult,
+    cable_summary,
+    initial_operating_point,
+    min_rho_at_start,
+    plant_of,
+    run_scenario,
+    transfer_metrics,
+)
 from .model import Params
-from .refs import Setpoint, flat_transfer
-
-
-@dataclass
-class ScenarioResult:
-    """One closed-loop run and its metrics.
-
-    Attributes
-    ----------
-    name : str
-    run : loop.RunResult (time series: t (N,), x, x_hat, x_d (N, 6), u, u_ff (N, 2))
-    metrics : dict with ``rmse`` (6,) (Table I/II), ``convergence_times`` (6,) s
-        (Table IV, nan = not converged), ``estimation_rmse`` (6,) (Table III),
-        ``u_peak`` (2,) N, ``theta_peak`` rad, ``riccati_failures``,
-        ``filter_fallbacks``, ``wall_time_s``, ``step_time_mean_s``,
-        ``step_time_max_s``, and ``cables`` (dict or None).
-    """
-
-    name: str
-    run: loop.RunResult
-    metrics: dict = field(default_factory=dict)
-
-
-def initial_operating_point(scenario, params: Params, loop_config: loop.LoopConfig):
-    """(x*, u*) the controller linearises at on its first sample (Eqs 33-34)."""
-    x0 = scenario.x0()
-    u0 = model.holding_input(x0, params) if loop_config.feedforward == "model" else np.zeros(2)
-    return x0, u0
-
-
-def min_rho_at_start(scenario, params: Params, tuning: loop.Tuning,
-                     loop_config: loop.LoopConfig) -> float:
-    """Smallest feasible rho of Eq 49 at the scenario's initial operating point."""
-    A, B = model.linearize(*initial_operating_point(scenario, params, loop_config), params)
-    return float(min_rho(A, B, tuning.Q, r=tuning.r, L=tuning.L))
-
-
-def cable_summary(run, plant_params: Params, geom) -> dict | None:
-    """Tensions and winch torques along a run, or None without a geometry."""
-    if geom is None:
-        return None
-    try:
-        ws = cables.winch_series(run.t, run.x, run.u, geom, params=plant_params)
-    except CraneError as exc:
-        return {"error": str(exc)}
-    viol = ws["violations"]
-    return {"T_min_seen": float(ws["T"].min()), "T_max_seen": float(ws["T"].max()),
-            "slack_samples": sum(v["limit"] == "slack" for v in viol),
-            "over_limit_samples": sum(v["limit"] == "max" for v in viol),
-            "peak_torque": [float(v) for v in ws["peaks"]["tau_abs"]],
-            "energy": [float(v) for v in ws["energy"]]}
-
-
-def run_scenario(scenario, *, params: Params | None = None, plant_params: Params | None = None,
-                 tuning: loop.Tuning | None = None, config: loop.LoopConfig | None = None,
-                 filter_settings=None, seed: int = 0, reference=None, controller=None,
-                 geom=None, name: str | None = None,
-                 disturbance_settings=None) -> ScenarioResult:
-    """One closed-loop run of a scenario on the nonlinear plant, with its metrics.
-
-    Parameters
-    ----------
-    scenario : scenarios.Scenario
-        Start (rest at ``x0()``) and target.
-    params : Params, the controller's (and filter's) model; default nominal.
-    plant_params : Params, the true crane; default ``params``.
-    tuning, config, filter_settings, seed, disturbance_settings : as for
-        :func:`crane_ctrl.loop.run_loop`.
-    reference : object with ``at(t) -> (x_d, u_d)``; default a setpoint step to the
-        target at t = 0 (``refs.Setpoint``).
-    controller : optional controller object (e.g. the C backend's).
-    geom : cables.CableGeometry, optional: if given (and crane_ctrl.cables exists)
-        start and target are checked against the workspace first
-        (WorkspaceError), and tensions/torques are recorded in ``metrics["cables"]``.
-
-    Returns
-    -------
-    ScenarioResult
-    """
-    params = params or Params()
-    plant_params = plant_params or params
-    config = config or loop.LoopConfig()
-    name = name or scenario.name
-    if geom is not None:
-        cables.check_point(*scenario.start, plant_params, geom,
-                           what=f"scenario {scenario.name!r}: start")
-        cables.check_point(*scenario.target, plant_params, geom,
-                           what=f"scenario {scenario.name!r}: target")
-    if reference is None:
-        reference = Setpoint(scenario.target[0], scenario.target[1], params)
-    tic = time.perf_counter()
-    run = loop.run_loop(reference, scenario.x0(), params=params, plant_params=plant_params,
-                        tuning=tuning, config=config, filter_settings=filter_settings,
-                        seed=seed, name=name, controller=controller,
-                        disturbance_settings=disturbance_settings)
-    wall = time.perf_counter() - tic
-    metrics = {
-        "rmse": loop.rmse(run),
-        "convergence_times": loop.convergence_times(run.t, run.error),
-        "estimation_rmse": estimation_rmse(run.x, run.x_hat),
-        "u_peak": np.abs(run.u).max(axis=0),
-        # position error (x_R, y_R) at the last sample and its mean over the last 1 s
-        "final_offset": run.error[-1, [0, 2]],
-        "final_offset_mean_1s": run.error[run.t >= run.t[-1] - 1.0 + 1e-9][:, [0, 2]].mean(axis=0),
-        "d_hat_final": run.extra["d_hat"][-1] if "d_hat" in run.extra else None,
-        "theta_peak": float(np.abs(run.x[:, 4]).max()),
-        "riccati_failures": len(run.riccati_failures),
-        "filter_fallbacks": len(run.filter_fallbacks),
-        "wall_time_s": wall,
-        "step_time_total_s": float(run.step_times.sum()),
-        "step_time_mean_s": float(run.step_times.mean()),
-        "step_time_max_s": float(run.step_times.max()),
-        "cables": cable_summary(run, plant_params, geom),
-    }
-    return ScenarioResult(name=name, run=run, metrics=metrics)
-
-
-class SampledReference:
-    """A reference tabulated once on the sample grid t_k = k Ts (vectorised).
-
-    ``at(t)`` returns the tabulated row when t is a grid instant, else the
-    wrapped reference's own ``at(t)``. For a ``refs.FlatTransfer`` the table
-    comes from its vectorised ``sample`` (one CasADi map call instead of two
-    calls per sample, ~0.9 ms/sample).
-    """
-
-    def __init__(self, reference, Ts: float, n: int):
-        self.reference = reference
-        self.Ts = float(Ts)
-        t = np.arange(n) * self.Ts
-        self.X, self.U = (np.asarray(a, dtype=float) for a in reference.sample(t))
-
-    def at(self, t: float):
-        k = int(round(t / self.Ts))
-        if 0 <= k < len(self.X) and abs(t - k * self.Ts) <= 1e-9 * max(1.0, abs(t)):
-            return self.X[k].copy(), self.U[k].copy()
-        return self.reference.at(t)
-
-
-def transfer_metrics(run, target, T_arrive: float) -> dict:
-    """Swing, settling and effort figures of a move (step-vs-flat table).
-
-    ``residual_swing``: max |theta| for t >= T_arrive (the flat transfer's
-    arrival time, the same window for both references); ``settling_time``: the
-    latest of the convergence times (``loop.convergence_times``) of x_R, y_R,
-    theta against the *final* target; ``tracking_rmse``: sqrt(mean(e1^2 + e3^2))
-    against the run's own reference.
-    """
-    after = run.t >= T_arrive - 1e-12
-    tgt = np.asarray(target, dtype=float)
-    ts = loop.convergence_times(run.t, run.x - tgt)[[0, 2, 4]]
-    e = run.error
-    return {"peak_swing": float(np.abs(run.x[:, 4]).max()),
-            "residual_swing": float(np.abs(run.x[after, 4]).max()) if after.any() else float("nan"),
-            "settling_time": float(np.nan if np.any(np.isnan(ts)) else ts.max()),
-            "u_peak": np.abs(run.u).max(axis=0).tolist(),
-            "tracking_rmse": float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 2] ** 2)))}
-
+from .refs import flat_transfer
 
 # -- jobs (run in worker processes) ------------------------------------------------
 
@@ -211,7 +64,7 @@ PARAM_TAGS = {"M": "da", "m": "dm", "L3": "dL"}
 
 def plant_params(params: Params, job: Job) -> Params:
     """The plant of a job: ``params`` with ``job.param`` scaled by (1 + delta/100)."""
-    return params.replace(**{job.param: getattr(params, job.param) * (1.0 + job.delta / 100.0)})
+    return plant_of(params, {job.param: job.delta})
 
 
 def sweep_name(scenario: str, param: str, delta: float, offset_free: bool,
@@ -234,7 +87,7 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path) -> dict:
     try:
         tuning = cfg.tuning if job.rho is None else dataclasses.replace(cfg.tuning, rho=job.rho)
         rec["rho"] = tuning.rho
-        plant = plant_params(cfg.params, job)
+        plant = plant_params(cfg.plant, job)
         reference = None
         if job.transfer_T:
             reference = flat_transfer(job.scenario.start, job.scenario.target, job.transfer_T,
@@ -313,7 +166,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _settings(cfg, args) -> dict:
     lc = cfg.loop
-    return {"params": dataclasses.asdict(cfg.params), "Ts": lc.Ts, "duration": lc.duration,
+    return {"params": dataclasses.asdict(cfg.params), "plant": dataclasses.asdict(cfg.plant),
+            "Ts": lc.Ts, "duration": lc.duration,
             "substeps": lc.substeps, "feedforward": lc.feedforward,
             "state_source": lc.state_source, "riccati_policy": lc.riccati_policy,
             "offset_free": lc.offset_free, "mass_estimate": lc.mass_estimate,
@@ -372,7 +226,7 @@ def _workspace_checks(cfg, jobs) -> None:
     if cfg.geom is None:
         return
     for job in jobs:
-        plant = plant_params(cfg.params, job)
+        plant = plant_params(cfg.plant, job)
         for what, pt in (("start", job.scenario.start), ("target", job.scenario.target)):
             extra = (f" (plant {PARAM_LABELS[job.param]} {job.delta:+g} %)" if job.delta
                      else "")

@@ -34,6 +34,21 @@ Sweep file (TOML)::
     plant_m_pct = { uniform = [-50, 100] }
 
 Sweepable keys: see ``KEYS`` (``python -m crane_ctrl.sweep --keys``).
+
+Config-file sweeps (the recommended form): an ordinary config file of
+``python -m crane_ctrl.sim`` (docs/config.md) plus ``[grid]`` / ``[montecarlo]``
+over the same dotted keys, e.g.::
+
+    [loop]
+    duration = 6.0
+    [grid]
+    plant.M_pct = [0, 30, 60]      # the true crane's cart mass, % off crane.M
+    loop.backend = ["fast", "c-loop"]
+    scenario = ["s1_right", "s2_up"]  # default: the config's sweep.scenario
+
+Every run is the sim's run of that config (``experiment.run_scenario``): a
+plain config plus ``[grid] plant.M_pct`` gives the sim's Table II rows exactly
+(tests/test_sweep.py).
 """
 
 from __future__ import annotations
@@ -54,9 +69,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import hinf, model, refs, scenarios
+from . import config, hinf, model, refs, scenarios
 from .cables import winch_series
 from .errors import ConfigError
+from .experiment import run_scenario
 from .hkf import FilterSettings
 from .loop import run_loop
 from .metrics import convergence_times, rmse
@@ -70,6 +86,7 @@ from .settings import (
     STATE_SOURCES,
     LoopConfig,
     Tuning,
+    check_value,
     default,
 )
 
@@ -157,7 +174,8 @@ class SweepPlan:
         self.settings, self.fixed, self.grid, self.mc, self.mc_n = settings, fixed, grid, mc, mc_n
         self.source = source
         self.swept = list(grid) + sorted(mc)
-        extra = [k for k in self.swept + sorted(fixed) if k not in RESOLVED and k != "Q_diag"]
+        extra = [k for k in self.swept + sorted(fixed)
+                 if k not in RESOLVED and k not in ("Q_diag", "scenario")]
         self.columns = ["run_id", "index", "scenario"] + list(dict.fromkeys(extra)) \
             + RESOLVED + METRICS
         self.runs = self._expand()
@@ -355,7 +373,9 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
     return SweepPlan(settings, fixed, grid, mc, mc_n, source)
 
 
-def _parse_distribution(key, dist, source):
+def _parse_distribution(key, dist, source, check=None):
+    """(kind, args) of one [montecarlo] entry; ``check(key, value)`` validates a bound."""
+    check = check or (lambda k, v: _check_value(k, v, "montecarlo.", source))
     where = f"montecarlo.{key}"
     if not (isinstance(dist, dict) and len(dist) == 1):
         raise ConfigError(f"{source}: {where} must be one of {{ uniform = [lo, hi] }}, "
@@ -369,22 +389,152 @@ def _parse_distribution(key, dist, source):
         raise ConfigError(f"{source}: {where}.{kind} must be a list; got {args!r}")
     if kind == "choice":
         for v in args:
-            _check_value(key, v, "montecarlo.", source)
+            check(key, v)
         return kind, list(args)
     if len(args) != 2 or not all(_num(a) for a in args):
         raise ConfigError(f"{source}: {where}.{kind} must be two numbers; got {args!r}")
     if kind == "normal":
-        _check_value(key, args[0], "montecarlo.", source)
+        check(key, args[0])
         if not args[1] >= 0:
             raise ConfigError(f"{source}: {where}.normal std must be >= 0; got {args[1]!r}")
     else:
         if not args[0] < args[1]:
             raise ConfigError(f"{source}: {where}.{kind} needs lo < hi; got {args!r}")
         for a in args:
-            _check_value(key, a, "montecarlo.", source)
+            check(key, a)
         if kind == "loguniform" and args[0] <= 0:
             raise ConfigError(f"{source}: {where}.loguniform needs lo > 0; got {args!r}")
     return kind, [float(a) for a in args]
+
+
+# ----------------------------------------------------- config-file sweeps (dotted keys)
+
+def _flatten(table: dict, prefix: str = "") -> dict:
+    """{"crane": {"M": [..]}} -> {"crane.M": [..]} (TOML dotted keys), stopping at a
+    Monte Carlo distribution ({uniform = [lo, hi]} & co.)."""
+    out = {}
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict) and not (len(value) == 1 and next(iter(value)) in
+                                            DISTRIBUTIONS):
+            out.update(_flatten(value, dotted + "."))
+        else:
+            out[dotted] = value
+    return out
+
+
+def is_config_sweep(data: dict) -> bool:
+    """A config-file sweep: [grid] / [montecarlo] name dotted config keys (crane.M, ...)."""
+    keys = [k for name in ("grid", "montecarlo") if isinstance(data.get(name), dict)
+            for k in _flatten(data[name]) if k != "n"]
+    return bool(keys) and all("." in k or k == "scenario" for k in keys)
+
+
+class ConfigSweepPlan(SweepPlan):
+    """A sweep over an ordinary config file: the file's values for every run, with the
+    [grid] / [montecarlo] dotted keys (``crane.M``, ``plant.M_pct``, ``tuning.rho``,
+    ``loop.backend`` ...; ``scenario`` too) varied. Each run is the sim's run of that
+    config (``experiment.run_scenario``), scored by the sweep's metrics."""
+
+    def __init__(self, base: dict, grid: dict, mc: dict, mc_n: int, names: list, source: str):
+        self.base = base
+        seed = base[""].get("seed", default("seed"))
+        super().__init__({"scenarios": names, "seed": seed, "plot": None}, {}, grid, mc,
+                         mc_n, source)
+
+    def _expand(self) -> list[dict]:
+        draws = self._draws()
+        points = [dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values())]
+        names = self.settings["scenarios"]
+        runs = []
+        for scenario in names:
+            for point in points:
+                for j, draw in enumerate(draws):
+                    values = {**point, **draw}
+                    sc = values.pop("scenario", scenario)
+                    if "scenario" in point and sc != scenario:
+                        continue  # the grid names the scenarios itself
+                    if self.mc:  # each draw its own noise realisation, reproducibly
+                        seed = values.get("seed", self.settings["seed"])
+                        values["seed"] = int(np.random.SeedSequence([seed, j])
+                                             .generate_state(1)[0])
+                    spec = {"mode": "config", "scenario": sc, "base": self.base,
+                            "values": values}
+                    blob = json.dumps(spec, sort_keys=True, default=repr)
+                    spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
+                    spec["index"] = len(runs)
+                    spec["columns"] = self.columns
+                    runs.append(spec)
+        if len({r["run_id"] for r in runs}) != len(runs):
+            raise ConfigError(f"{self.source}: the sweep lists the same run more than once "
+                              "(duplicate grid values?)")
+        return runs
+
+
+def parse_config_sweep(data: dict, source: str) -> ConfigSweepPlan:
+    """Validate a config-file sweep (see :class:`ConfigSweepPlan`).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the key: any error of the config file itself, an unknown
+        or mistyped dotted key in [grid] / [montecarlo], a bad value or distribution.
+    """
+    base = config.validate({k: v for k, v in data.items() if k not in ("grid", "montecarlo")},
+                           source)
+    grid = {}
+    for key, values in _flatten(data.get("grid", {})).items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{source}: grid.{key} must be a non-empty list of values; "
+                              f"got {values!r}")
+        if key == "scenario":
+            scenarios.get([str(v) for v in values])  # unknown names: ConfigError with a hint
+            grid[key] = list(values)
+        else:
+            grid[key] = [check_value(key, v, f"{source}: grid") for v in values]
+    mc, mc_n = {}, 0
+    if "montecarlo" in data:
+        table = _flatten(data["montecarlo"])
+        mc_n = table.pop("n", None)
+        if not (isinstance(mc_n, int) and not isinstance(mc_n, bool) and mc_n >= 1):
+            raise ConfigError(f"{source}: montecarlo.n must be an integer >= 1; got {mc_n!r}")
+        for key, dist in table.items():
+            check_value(key, default(key) if default(key) is not None else 0.0, source)
+            mc[key] = _parse_distribution(key, dist, source,
+                                          check=lambda k, v: check_value(k, v, source))
+    if not grid and not mc:
+        raise ConfigError(f"{source}: nothing to sweep; give a [grid] and/or a [montecarlo] "
+                          "table")
+    named = base["sweep"].get("scenario", default("sweep.scenario"))
+    names = list(scenarios.builtin_scenarios()) if named == "all" else [named]
+    if "scenario" in grid:
+        names = list(grid["scenario"])
+    scenarios.get(names)
+    return ConfigSweepPlan(base, grid, mc, mc_n, names, source)
+
+
+def _run_config(spec: dict, row: dict):
+    """One config-file sweep run: the sim's run of the file's config with the run's values."""
+    merged = config.overlay(config.default_values(), spec["base"])
+    dotted = {}
+    for key, value in spec["values"].items():
+        sec, _, name = key.rpartition(".")
+        dotted.setdefault(sec, {})[name] = value
+    cfg = config.build(config.overlay(merged, dotted), f"run {spec['run_id']}")
+    (scenario,) = scenarios.get([spec["scenario"]])
+    res = run_scenario(scenario, params=cfg.params, plant_params=cfg.plant, tuning=cfg.tuning,
+                       config=cfg.loop, filter_settings=cfg.filter_settings, seed=cfg.seed,
+                       disturbance_settings=cfg.disturbance_settings, name=spec["run_id"])
+    lc, tun = cfg.loop, cfg.tuning
+    row.update({"state_source": lc.state_source, "duration": lc.duration, "seed": cfg.seed,
+                "riccati_policy": lc.riccati_policy, "Ts": lc.Ts, "r": tun.r, "rho": tun.rho})
+    for n in MASS_NAMES:
+        row[f"model_{n}"], row[f"plant_{n}"] = getattr(cfg.params, n), getattr(cfg.plant, n)
+    row.update({f"q{i + 1}": float(tun.Q[i, i]) for i in range(6)})
+    if lc.state_source == "estimate":
+        std = cfg.filter_settings.meas_noise_std
+        row["meas_noise_pos"], row["meas_noise_theta"] = float(std[0]), float(std[2])
+    return res.run
 
 
 def load_sweep(path) -> SweepPlan:
@@ -396,6 +546,8 @@ def load_sweep(path) -> SweepPlan:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML ({exc})") from None
+    if is_config_sweep(data):
+        return parse_config_sweep(data, str(path))
     return parse_sweep(data, str(path))
 
 
@@ -490,16 +642,19 @@ def run_one(spec: dict) -> dict:
     """
     row = {c: None for c in spec["columns"]}
     row.update({"run_id": spec["run_id"], "index": spec["index"], "scenario": spec["scenario"],
-                "state_source": spec["state_source"], "duration": spec["duration"],
-                "riccati_policy": spec["riccati_policy"]})
+                **{k: spec[k] for k in ("state_source", "duration", "riccati_policy")
+                   if k in spec}})
     row.update({k: val for k, val in spec["values"].items() if k in row})
     row["completed"] = row["success"] = row["settled"] = False
     try:
-        reference, x0, params, plant, tuning, config, filt = _resolve(spec, row)
-        # config.backend selects the implementation (c-loop: the whole loop in C)
-        result = run_loop(reference, x0, params=params, plant_params=plant, tuning=tuning,
-                     config=config, filter_settings=filt, seed=spec["values"]["seed"],
-                     name=spec["run_id"])
+        if spec.get("mode") == "config":
+            result = _run_config(spec, row)
+        else:
+            reference, x0, params, plant, tuning, lc, filt = _resolve(spec, row)
+            # lc.backend selects the implementation (c-loop: the whole loop in C)
+            result = run_loop(reference, x0, params=params, plant_params=plant, tuning=tuning,
+                              config=lc, filter_settings=filt, seed=spec["values"]["seed"],
+                              name=spec["run_id"])
         _metrics(result, row)
         row["completed"] = True
         row["success"] = bool(np.isfinite(row["t_conv"]))

@@ -294,3 +294,51 @@ def test_old_sweep_spellings_warn_and_mean_the_new_ones():
     both = {"sweep": {**new["sweep"], "state": "true"}, "grid": new["grid"]}
     with pytest.warns(DeprecationWarning), pytest.raises(ConfigError, match="give one"):
         sweep.parse_sweep(both, "both")
+
+
+TABLE_II_CONFIG = """
+[loop]
+duration = 1.0
+[sweep]
+scenario = "s3_down_left"
+delta_percent = [0, 30]
+payload_percent = [0]
+link_percent = [0]
+[transfer]
+enabled = false
+"""
+
+
+def test_config_sweep_reproduces_the_sims_table_ii_rows(tmp_path):
+    """An ordinary config file plus [grid] plant.M_pct = [...] through
+    `python -m crane_ctrl.sweep` gives the sim's Table II rows exactly (same runs,
+    bitwise: both are experiment.run_scenario of the same config)."""
+    import json
+
+    from crane_ctrl import report, sim
+
+    base = _write(tmp_path, TABLE_II_CONFIG, "t2.toml")
+    grid = _write(tmp_path, TABLE_II_CONFIG + "[grid]\nplant.M_pct = [0, 30]\n", "t2g.toml")
+    assert sim.main(["--config", str(base), "--scenario", "s3_down_left", "--out",
+                     str(tmp_path / "sim"), "--no-plots", "--jobs", "1"]) == 0
+    assert sweep.main(["--config", str(grid), "--workers", "0", "--out", str(tmp_path / "sw"),
+                       "--no-plots"]) == 0
+    table = json.loads((tmp_path / "sim" / "results.json").read_text())["tables"]["II"]
+    rows = _rows(tmp_path / "sw" / "results.csv")
+    names = ["x_R", "xdot_R", "y_R", "ydot_R", "theta", "thetadot"]
+    assert [r["plant.M_pct"] for r in rows] == ["0.0", "30.0"]
+    mine = [[f"{float(r['plant.M_pct']):g}%"] + [report.fmt_num(float(r[f"rmse_{n}"]))
+                                                   for n in names] for r in rows]
+    assert mine == table["rows"]
+    runs = json.loads((tmp_path / "sim" / "results.json").read_text())["runs"]
+    for r, key in zip(rows, ("s3_down_left", "sweep_s3_down_left_da30")):
+        assert [float(r[f"rmse_{n}"]) for n in names] == runs[key]["rmse"]  # bitwise
+
+
+def test_config_sweep_rejects_unknown_dotted_keys(tmp_path, capsys):
+    bad = _write(tmp_path, "[grid]\ncrane.MM = [1.0, 2.0]\n", "bad.toml")
+    with pytest.raises(SystemExit, match="crane.MM.*did you mean 'crane.M'"):
+        sweep.main(["--config", str(bad), "--workers", "0", "--out", str(tmp_path / "o")])
+    bad = _write(tmp_path, "[grid]\nloop.backend = [\"fast\", \"cc\"]\n", "bad2.toml")
+    with pytest.raises(SystemExit, match="loop.backend must be one of"):
+        sweep.main(["--config", str(bad), "--workers", "0", "--out", str(tmp_path / "o")])
