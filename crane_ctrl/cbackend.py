@@ -30,20 +30,17 @@ import numpy as np
 from . import model
 from .cbuild import build_library, sources  # noqa: F401  (re-exported: the C backend's API)
 from .controller import HinfControllerBase
-from .errors import DivergenceError, FilterError, RiccatiError
+from .errors import CBackendError, DivergenceError, FilterError, RiccatiError
 from .hkf import C_MEAS, FilterSettings, filter_arguments
 from .model import NU, NX, Params, as_vector
-from .offsetfree import DisturbanceSettings, estimated_params
+from .offsetfree import MASS_ESTIMATE_RANGE, DisturbanceSettings, estimated_params
 from .settings import LoopConfig, RunResult, Tuning, reference_at, run_settings
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
-STATUS_NAMES = {0: "ok", 1: "not converged", 2: "no solution", 3: "bad input"}
 FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
                  3: "residual too large", 4: "A - S P not Hurwitz",
                  5: "singular Lyapunov system", 6: "iteration cap"}
 HKF_OK, HKF_FILTER_CONDITION, HKF_NOT_PD, HKF_BAD_INPUT, HKF_DIVERGED = 0, 1, 2, 3, 4
-HKF_STATUS_NAMES = {0: "ok", 1: "filter condition", 2: "covariance not positive definite",
-                    3: "bad input", 4: "diverged"}
 
 
 class Tuning_C(ctypes.Structure):
@@ -103,6 +100,12 @@ _SIGNATURES = {
     "crane_sim_run": ([_VP] * 17, _INT),
     "crane_sim_run_offset_free": ([_VP] * 18, _INT),
     "crane_sim_work_size": ([], _SIZE),
+    "crane_status_name": ([_INT], ctypes.c_char_p),
+    "crane_hkf_status_name": ([_INT], ctypes.c_char_p),
+    "crane_sim_status_name": ([_INT], ctypes.c_char_p),
+    "crane_abi_sizeof": ([ctypes.c_char_p], _SIZE),
+    "crane_abi_offsetof": ([ctypes.c_char_p, ctypes.c_char_p], ctypes.c_long),
+    "crane_abi_field": ([ctypes.c_char_p, _INT], ctypes.c_char_p),
 }
 
 
@@ -117,8 +120,49 @@ def load_library(path=None) -> ctypes.CDLL:
         for name, (argtypes, restype) in _SIGNATURES.items():
             fn = getattr(lib, name)
             fn.argtypes, fn.restype = argtypes, restype
+        check_layout(lib)  # a struct mirrored here that drifted from C: one clear error
         _LIB[key] = lib
         return lib
+
+
+#: C struct name -> its ctypes mirror (checked against the compiler by check_layout)
+STRUCTS = {}  # filled below the class definitions
+
+
+def layout_differences(lib) -> list:
+    """Where the ctypes mirrors differ from the C structs (crane_abi.c): list of str."""
+    out = []
+    for cname, cls in STRUCTS.items():
+        size = lib.crane_abi_sizeof(cname.encode())
+        if size != ctypes.sizeof(cls):
+            out.append(f"sizeof({cname}) is {size} in C, {ctypes.sizeof(cls)} in Python")
+        c_fields = []
+        while (f := lib.crane_abi_field(cname.encode(), len(c_fields))) is not None:
+            c_fields.append(f.decode())
+        py_fields = [f[0] for f in cls._fields_]
+        if c_fields != py_fields:
+            out.append(f"{cname} fields are {c_fields} in C, {py_fields} in Python")
+        for name in py_fields:
+            off = lib.crane_abi_offsetof(cname.encode(), name.encode())
+            if off != getattr(cls, name).offset:
+                out.append(f"offsetof({cname}, {name}) is {off} in C, "
+                           f"{getattr(cls, name).offset} in Python")
+    return out
+
+
+def check_layout(lib) -> None:
+    """Raise CBackendError if a ctypes struct does not match the compiled library's."""
+    diff = layout_differences(lib)
+    if diff:
+        raise CBackendError(f"the C library's structs differ from crane_ctrl.cbackend's "
+                            f"ctypes mirrors: {'; '.join(diff)}")
+
+
+def status_name(lib, code: int, kind: str = "hinf") -> str:
+    """The C library's name of a status code (crane_status_name & co.)."""
+    fn = {"hinf": lib.crane_status_name, "hkf": lib.crane_hkf_status_name,
+          "sim": lib.crane_sim_status_name}[kind]
+    return fn(int(code)).decode()
 
 
 def make_tuning(tuning: Tuning, *, max_iter: int = 0, tol: float = 0.0) -> Tuning_C:
@@ -249,7 +293,7 @@ class CHinfController(HinfControllerBase):
 
     def _failure(self, k, t, exc) -> dict:
         return {**super()._failure(k, t, exc),
-                "c_status": STATUS_NAMES.get(self.status, "?")}
+                "c_status": status_name(self.lib, self.status)}
 
     def last_info(self) -> dict:
         """Diagnostics of the last C call: iterations, residual, step, failed check, A, B."""
@@ -380,7 +424,7 @@ class _CFilter:
             if self._fb.value:
                 self.fallback_steps.append(k)
             return self._x[:NX].copy()
-        tag = f" [C status: {HKF_STATUS_NAMES.get(status, status)}]"
+        tag = f" [C status: {status_name(self.lib, status, 'hkf')}]"
         if status == HKF_FILTER_CONDITION:
             raise self._condition_error(k, tag)
         if status == HKF_NOT_PD:
@@ -412,7 +456,7 @@ class _CFilter:
                              f"{self._state_name} = {self._x.tolist()})")
         raise FilterError(f"propagated estimate is not finite (from {self._state_name} = "
                           f"{self._x.tolist()}, u = {self._u.tolist()}) "
-                          f"[C status: {HKF_STATUS_NAMES.get(status, status)}]",
+                          f"[C status: {status_name(self.lib, status, 'hkf')}]",
                           theta_bar=self.settings.theta_bar)
 
 
@@ -443,7 +487,7 @@ class CHKF(_CFilter):
     Attributes
     ----------
     x_hat : (6,) ndarray;  P : (6, 6) ndarray;  fallback_steps : list of int;
-    status : last C status (int, see ``HKF_STATUS_NAMES``)
+    status : last C status (int; its name: ``status_name(lib, status, "hkf")``)
     """
 
     name = "hkf-c"
@@ -570,7 +614,7 @@ class CDisturbanceFilter(_CFilter):
 
     Attributes
     ----------
-    status : last C status (int, see ``HKF_STATUS_NAMES``)
+    status : last C status (int; its name: ``status_name(lib, status, "hkf")``)
     """
 
     name = "dhkf-c"
@@ -627,7 +671,11 @@ class SimConfig_C(ctypes.Structure):
     _fields_ = [("p_model", ctypes.c_double * 4), ("p_plant", ctypes.c_double * 4),
                 ("Ts", ctypes.c_double), ("substeps", ctypes.c_int), ("n", ctypes.c_int),
                 ("use_filter", ctypes.c_int), ("hold", ctypes.c_int),
-                ("mass_estimate", ctypes.c_int)]
+                ("mass_estimate", ctypes.c_int), ("mass_range", ctypes.c_double * 2)]
+
+STRUCTS.update({"crane_hinf_tuning": Tuning_C, "crane_hinf_info": Info_C,
+                "crane_hkf_settings": HKFSettings_C, "crane_dhkf_settings": DHKFSettings_C,
+                "crane_sim_config": SimConfig_C})
 
 #: LoopConfig.mass_estimate -> crane_sim_config.mass_estimate
 SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
@@ -705,6 +753,7 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     cfg.Ts, cfg.substeps, cfg.n = float(config.Ts), int(config.substeps), int(N)
     cfg.use_filter, cfg.hold = int(use_filter), int(config.riccati_policy == "hold")
     cfg.mass_estimate = SIM_MASS_ESTIMATE[config.mass_estimate]
+    cfg.mass_range[:] = list(MASS_ESTIMATE_RANGE)  # the clip, passed in (C keeps no copy)
     tun = make_tuning(tuning)
     X, XH = np.zeros((N, NX)), np.zeros((N, NX))
     U, KN = np.zeros((N, NU)), np.full(N, np.nan)

@@ -35,7 +35,8 @@ from .model import generated_dir
 LIB_NAME = "libcranehinf.so"
 #: the library's C sources and headers (csrc/), in build order
 C_SOURCES = ("crane_hinf.c", "crane_hinf.h", "crane_hkf.c", "crane_hkf.h", "crane_dhkf.c",
-             "crane_dhkf.h", "crane_kf_core.h", "crane_sim.c", "crane_sim.h")
+             "crane_dhkf.h", "crane_kf_core.h", "crane_sim.c", "crane_sim.h", "crane_abi.c",
+             "crane_abi.h")
 FLAGS_FILE = "flags.mk"
 
 

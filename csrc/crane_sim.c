@@ -113,6 +113,10 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
     if (cfg->mass_estimate < 0 || cfg->mass_estimate > 2 ||
         (cfg->mass_estimate != 0 && !offset_free))
         return CRANE_SIM_BAD_INPUT;
+    if (cfg->mass_estimate != 0 &&
+        !(isfinite(cfg->mass_range[0]) && isfinite(cfg->mass_range[1]) &&
+          cfg->mass_range[0] > 0.0 && cfg->mass_range[0] <= cfg->mass_range[1]))
+        return CRANE_SIM_BAD_INPUT;
     if (n < 1 || !(isfinite(cfg->Ts) && cfg->Ts > 0.0) || cfg->substeps < 1 ||
         cfg->substeps > CRANE_SIM_MAX_SUBSTEPS || !params_ok(cfg->p_model) ||
         !params_ok(cfg->p_plant))
@@ -174,7 +178,8 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
             D_hat[2 * k + 1] = z[7];
             if (cfg->mass_estimate != 0) { /* the weight error attributed to one mass */
                 const int m = cfg->mass_estimate == 1 ? 0 : 1;
-                const double lo = 0.2 * cfg->p_model[m], hi = 5.0 * cfg->p_model[m];
+                const double lo = cfg->mass_range[0] * cfg->p_model[m];
+                const double hi = cfg->mass_range[1] * cfg->p_model[m];
                 double v = cfg->p_model[m] - z[7] / cfg->p_model[3];
                 if (v < lo) v = lo;
                 if (v > hi) v = hi;

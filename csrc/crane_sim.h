@@ -77,7 +77,10 @@ typedef struct {
     int mass_estimate;  /* offset-free loop only: the controller's model mass follows the
                            weight error of d_hat (offsetfree.estimated_params):
                            0 none, 1 cart (M_hat = M - d_y / g), 2 payload (m_hat =
-                           m - d_y / g), clipped to [0.2, 5] x the model's value */
+                           m - d_y / g), clipped to mass_range x the model's value */
+    double mass_range[2]; /* with mass_estimate: the clip [lo, hi] as factors of the
+                           model's mass, 0 < lo <= hi, finite (the caller's constant,
+                           offsetfree.MASS_ESTIMATE_RANGE; no copy of it here) */
 } crane_sim_config;
 
 typedef struct {

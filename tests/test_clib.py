@@ -997,3 +997,62 @@ def test_c_loop_mass_estimate_equals_python_loop(lib, which, plant_kw, source):
     i = 0 if which == "cart" else 1
     assert rc.extra["p_hat"][-1, i] != params.vector()[i]  # the estimate really moved
     assert rc.settings["mass_estimate"] == which
+
+
+# -- the C interface, checked against the compiler (csrc/crane_abi.c) -------------------
+
+def test_ctypes_structs_match_the_c_layout():
+    """Every ctypes mirror has the C struct's size, field names (in order) and offsets."""
+    lib = cbackend.load_library()
+    assert cbackend.layout_differences(lib) == []
+    assert set(cbackend.STRUCTS) == {"crane_hinf_tuning", "crane_hinf_info",
+                                     "crane_hkf_settings", "crane_dhkf_settings",
+                                     "crane_sim_config"}
+    assert lib.crane_abi_sizeof(b"no_such_struct") == 0
+    assert lib.crane_abi_offsetof(b"crane_sim_config", b"no_such_field") == -1
+
+
+def test_a_drifted_mirror_is_caught(monkeypatch):
+    """A mirror with two fields swapped (same size) is reported by name and refused."""
+    class Swapped(ctypes.Structure):
+        _fields_ = [("Q", ctypes.c_double * 36), ("L", ctypes.c_double * 36),
+                    ("rho", ctypes.c_double), ("r", ctypes.c_double), ("tol", ctypes.c_double),
+                    ("nL", ctypes.c_int), ("max_iter", ctypes.c_int)]
+
+    lib = cbackend.load_library()
+    monkeypatch.setitem(cbackend.STRUCTS, "crane_hinf_tuning", Swapped)
+    diff = cbackend.layout_differences(lib)
+    assert any("offsetof(crane_hinf_tuning, rho)" in d for d in diff)
+    with pytest.raises(cbackend.CBackendError, match="crane_hinf_tuning"):
+        cbackend.check_layout(lib)
+
+
+def test_status_names_come_from_c():
+    lib = cbackend.load_library()
+    named = {cbackend.CRANE_OK: "ok", cbackend.CRANE_NOT_CONVERGED: "not converged",
+             cbackend.CRANE_NO_SOLUTION: "no solution", cbackend.CRANE_BAD_INPUT: "bad input"}
+    assert {c: cbackend.status_name(lib, c) for c in named} == named
+    hkf = {cbackend.HKF_OK: "ok", cbackend.HKF_FILTER_CONDITION: "filter condition",
+           cbackend.HKF_NOT_PD: "covariance not positive definite",
+           cbackend.HKF_BAD_INPUT: "bad input", cbackend.HKF_DIVERGED: "diverged"}
+    assert {c: cbackend.status_name(lib, c, "hkf") for c in hkf} == hkf
+    sim = {cbackend.SIM_OK: "ok", cbackend.SIM_CONTROL_FAILED: "control failed",
+           cbackend.SIM_FILTER_FAILED: "filter failed", cbackend.SIM_DIVERGED: "diverged",
+           cbackend.SIM_BAD_INPUT: "bad input"}
+    assert {c: cbackend.status_name(lib, c, "sim") for c in sim} == sim
+
+
+def test_c_loop_takes_the_mass_clip_from_python(params, monkeypatch):
+    """crane_sim_config.mass_range is offsetfree.MASS_ESTIMATE_RANGE, passed in: a narrower
+    range given from Python clips the C loop's mass estimate there (no C copy of 0.2 / 5)."""
+    from crane_ctrl.settings import LoopConfig
+    sc = scenarios.get(["s2_up"])[0]
+    ref = Setpoint(*sc.target, params)
+    cfg = LoopConfig(duration=1.0, mass_estimate="payload", state_source="true")
+    heavy = params.replace(m=3.0)
+    free = cbackend.run_loop_c(ref, sc.x0(), params=params, plant_params=heavy, config=cfg)
+    monkeypatch.setattr(cbackend, "MASS_ESTIMATE_RANGE", (0.5, 1.2))
+    clipped = cbackend.run_loop_c(ref, sc.x0(), params=params, plant_params=heavy, config=cfg)
+    assert free.extra["p_hat"][:, 1].max() > 1.2 * params.m  # the estimate moves past 1.2
+    # the C loop's model (its u) follows the clipped mass: different runs
+    assert not np.array_equal(free.u, clipped.u)
