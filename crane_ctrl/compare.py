@@ -33,7 +33,7 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
-from . import backends, cables, loop, scenarios
+from . import __version__, backends, cables, loop, scenarios
 from .backends import WHOLE_LOOP
 from .baselines import LQRController, NMPCController
 from .errors import CraneError
@@ -41,7 +41,7 @@ from .hkf import FilterSettings
 from .metrics import convergence_times
 from .model import Params
 from .refs import Setpoint
-from .settings import BACKENDS, STATE_SOURCES, LoopConfig, Tuning, default
+from .settings import BACKENDS, STATE_SOURCES, LoopConfig, Tuning, choice_type, default
 
 matplotlib.use("Agg")  # files only, never a window (also in worker processes)
 
@@ -487,12 +487,16 @@ def main(argv=None) -> int:
                     help=f"{QUICK_DURATION:g} s runs, scenarios {', '.join(QUICK_SCENARIOS)} "
                          "unless given, fewer sweep points")
     ap.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
-    ap.add_argument("--state-source", choices=STATE_SOURCES, default="true",
+    ap.add_argument("--state-source", type=choice_type("--state-source", STATE_SOURCES),
+                    metavar="{" + ",".join(STATE_SOURCES) + "}", default="true",
                     help="controller input for the nominal runs (default: true state)")
-    ap.add_argument("--backend", choices=BACKENDS, default=default("loop.backend"),
+    ap.add_argument("--backend", type=choice_type("--backend", BACKENDS),
+                    metavar="{" + ",".join(BACKENDS) + "}", default=default("loop.backend"),
                     help="the H-infinity controller's implementation (timed as it runs; "
                          f"default {default('loop.backend')!r}, as in the sim)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     ap.add_argument("--robust-scenario", default=None,
                     help="scenario for the mass and noise sweeps (default: the first)")
     ap.add_argument("--seed", type=int, default=0, help="noise seed")
@@ -513,7 +517,8 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as exc:
         raise SystemExit(f"error: {exc}") from None
     Path(args.out, "comparison.md").write_text(md)
-    sys.stdout.write(md + "\n")
+    if not args.quiet:
+        sys.stdout.write(md + "\n")
     return 0
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -106,7 +107,10 @@ def _read(path: Path, source: str) -> dict:
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ConfigError(f"cannot read config file {source}: {exc.strerror or exc}") from None
+        names = builtin_configs()
+        hint = did_you_mean(Path(source).stem, names)
+        raise ConfigError(f"cannot read config file {source}: {exc.strerror or exc}{hint}"
+                          f" (built-in configs: {', '.join(names)})") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -128,6 +132,36 @@ def _nested(values: dict) -> dict:
     return out
 
 
+BUILTIN_PREFIX = "builtin:"
+
+
+def builtin_configs() -> list:
+    """Names of the config files shipped in crane_ctrl/data (``default``, ``sweep_*``)."""
+    data = resources.files("crane_ctrl").joinpath("data")
+    return sorted(p.name[:-5] for p in data.iterdir()
+                  if p.name.endswith(".toml") and p.name != "scenarios.toml")
+
+
+def resolve(path) -> Path:
+    """The file a ``--config`` value names: ``builtin:NAME`` or a bare ``NAME`` of
+    :func:`builtin_configs` (from any folder), else the path itself.
+
+    Raises ConfigError for an unknown ``builtin:`` name (with the closest one).
+    """
+    text = str(path)
+    names = builtin_configs()
+    if text.startswith(BUILTIN_PREFIX):
+        name = text[len(BUILTIN_PREFIX):].removesuffix(".toml")
+        if name not in names:
+            raise ConfigError(f"unknown built-in config {name!r}{did_you_mean(name, names)}; "
+                              f"built-in: {', '.join(names)}")
+    elif Path(text).exists() or "/" in text or text.removesuffix(".toml") not in names:
+        return Path(text)
+    else:
+        name = text.removesuffix(".toml")
+    return Path(str(resources.files("crane_ctrl").joinpath("data", f"{name}.toml")))
+
+
 def load(path=None) -> SimConfig:
     """Defaults overlaid with the TOML file ``path`` (if given), as a :class:`SimConfig`.
 
@@ -141,7 +175,7 @@ def load(path=None) -> SimConfig:
     sources = [DEFAULT_SOURCE]
     if path is not None:
         source = str(path)
-        overlay(merged, validate(_read(Path(path), source), source))
+        overlay(merged, validate(_read(resolve(path), source), source))
         sources.append(source)
     return build(merged, sources[-1], tuple(sources))
 

@@ -48,3 +48,7 @@ class CBackendError(CraneError):
 
 class DivergenceError(CraneError):
     """The plant state or the filter's estimate became non-finite (the closed loop diverged)."""
+
+
+class MissingDependencyError(CraneError):
+    """An optional dependency (an extra such as ``[sweep]``) is not installed."""

@@ -433,16 +433,30 @@ def add_cli_options(parser, keys=None, *, defaults_from_config: bool = True) -> 
     for s in chosen:
         kw = {"dest": s.key.replace(".", "__"), "help": s.help + " (default: config)"}
         if s.choices is not None:  # old spellings stay accepted (check_value warns)
-            kw["choices"] = s.choices + tuple(old for (key, old) in DEPRECATED_VALUES
-                                              if key == s.key)
+            kw["type"] = choice_type(s.option, s.choices + tuple(
+                old for (key, old) in DEPRECATED_VALUES if key == s.key))
+            kw["metavar"] = "{" + ",".join(s.choices) + "}"
         elif s.kind in ("pos", "nonneg", "number", "pct"):
-            kw["type"] = float
+            kw["type"], kw["metavar"] = float, s.name.upper()
         elif s.kind in ("int", "seed"):
-            kw["type"] = int
+            kw["type"], kw["metavar"] = int, s.name.upper()
         if not defaults_from_config:
             kw["default"] = s.default
             kw["help"] = f"{s.help} (default: {s.default})"
         parser.add_argument(s.option, **kw)
+
+
+def choice_type(option: str, choices):
+    """An argparse ``type`` accepting one of ``choices``; otherwise the error names the
+    option, the choices and the closest one ("did you mean 'c-loop'?")."""
+    def parse(text):
+        if text not in choices:
+            raise argparse.ArgumentTypeError(
+                f"invalid choice {text!r}{did_you_mean(text, choices)}; choose from "
+                f"{', '.join(choices)}")
+        return text
+    parse.__name__ = option.lstrip("-")
+    return parse
 
 
 class _DeprecatedOption(argparse.Action):
@@ -462,7 +476,8 @@ def add_deprecated_option(parser, old: str, key: str) -> None:
     """Accept ``old`` (e.g. ``--state``) as a deprecated alias of the option of ``key``."""
     s = BY_KEY[key]
     parser.add_argument(old, dest=s.key.replace(".", "__"), action=_DeprecatedOption,
-                        new_option=s.option, choices=s.choices,
+                        new_option=s.option, type=choice_type(old, s.choices),
+                        metavar="{" + ",".join(s.choices) + "}",
                         help=f"deprecated spelling of {s.option}")
 
 
@@ -475,3 +490,35 @@ def cli_overrides(args, source: str = "option") -> dict:
         if value is not None:
             out[s.key] = check_value(s.key, value, f"{source} {s.option}")
     return out
+
+
+# ------------------------------------------------------------------ documentation
+
+def config_reference() -> str:
+    """docs/config.md: every setting, rendered from :data:`SETTINGS` (tested equal)."""
+    lines = ["# Configuration keys", "",
+             "<!-- generated from crane_ctrl/settings.py by settings.config_reference(); "
+             "tests/test_settings.py checks this file equals it -->", "",
+             "A config file (TOML) overrides the defaults key by key; every key is validated "
+             "(an unknown key names the closest one). Built-in files: `--config default`, "
+             "`--config sweep_cart_mass` (or `builtin:NAME`). A sweep file is a config file "
+             "plus `[grid]` / `[montecarlo]` over the same dotted keys "
+             "(`plant.M_pct = [0, 30]`, `loop.backend = [\"fast\", \"c-loop\"]`, `scenario = "
+             "[...]`; see docs/cli.md).", ""]
+    for sec in SECTIONS:
+        lines += [f"## `[{sec}]`" if sec else "## top level", "",
+                  "| key | type | default | CLI | meaning |", "|---|---|---|---|---|"]
+        for s in SETTINGS:
+            if s.section != sec:
+                continue
+            dflt = "—" if s.default is None else f"`{s.default!r}`".replace("'", '"')
+            if isinstance(s.default, bool):
+                dflt = f"`{str(s.default).lower()}`"
+            cli = f"`{s.option}`" if s.cli else ""
+            lines.append(f"| `{s.key}` | {expected(s.kind)} | {dflt} | {cli} | {s.help} |")
+        lines.append("")
+    lines += ["Deprecated spellings (accepted with a DeprecationWarning): "
+              + ", ".join(f"`{k} = {old!r}` -> `{new!r}`" for (k, old), new in
+                          DEPRECATED_VALUES.items())
+              + "; `--state` -> `--state-source`; sweep `state` -> `state_source`.", ""]
+    return "\n".join(lines)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cables, compare, report, scenarios, settings
+from . import __version__, cables, compare, report, scenarios, settings
 from . import config as config_mod
 from .errors import CraneError
 
@@ -123,9 +123,9 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path) -> dict:
     return report._jsonable(rec)
 
 
-def _check_writable(out: Path) -> None:
+def _check_writable(out: Path, plots: bool = True) -> None:
     try:
-        for sub in ("", "csv", "fig"):
+        for sub in ("", "csv") + (("fig",) if plots else ()):
             (out / sub).mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"
         probe.write_text("ok")
@@ -143,10 +143,17 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default="out", help="output folder (default: out/)")
     ap.add_argument("--scenario", action="append", metavar="NAME",
                     help="run only this scenario (repeatable; default: all, see --list)")
+    ap.add_argument("--only", metavar="NAME",
+                    help="run exactly this scenario once: no Table II sweep, no flat transfer")
     ap.add_argument("--list", action="store_true", help="list the scenarios and exit")
     ap.add_argument("--config", metavar="FILE.toml",
-                    help="TOML file overriding crane_ctrl/data/default.toml (every key checked)")
-    ap.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
+                    help="TOML file overriding the defaults (every key checked); a built-in "
+                         "one by name, e.g. 'default' or 'builtin:default' (docs/config.md)")
+    ap.add_argument("--no-plots", action="store_true",
+                    help="do not write PNG figures (no fig/ folder)")
+    ap.add_argument("--quiet", action="store_true",
+                    help="print nothing but errors (no progress, no tables)")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     settings.add_cli_options(ap)  # --seed, --duration, --state-source, --backend, ...
     settings.add_deprecated_option(ap, "--state", "loop.state_source")
     ap.add_argument("--no-offset-free", action="store_true",
@@ -210,9 +217,11 @@ def _prepare(args):
     if args.jobs < 1:
         raise CraneError(f"--jobs must be >= 1; got {args.jobs}")
     cfg = dataclasses.replace(cfg, loop=lc, tuning=tuning, seed=over.get("seed", cfg.seed))
-    chosen = scenarios.get(args.scenario)
+    if args.only is not None and args.scenario:
+        raise CraneError("--only runs one scenario; drop --scenario (or --only)")
+    chosen = scenarios.get([args.only] if args.only is not None else args.scenario)
     out = Path(args.out)
-    _check_writable(out)
+    _check_writable(out, plots=not args.no_plots)
     use_compare = None
     if args.compare:
         if cfg.loop.mass_estimate != "none":
@@ -234,11 +243,13 @@ def _workspace_checks(cfg, jobs) -> None:
                                what=f"scenario {job.scenario.name!r}: {what}{extra}")
 
 
-def _run_jobs(jobs, cfg, out, n_workers) -> dict:
+def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False) -> dict:
     records = {}
     t0 = time.perf_counter()
 
     def progress(i, rec):
+        if quiet:
+            return
         msg = rec.get("error") or (f"RMSE x1 {rec['rmse'][0]:.4f} m, x3 {rec['rmse'][2]:.4f} m, "
                                    f"run {rec['wall_time_s']:.2f} s")
         print(f"[{i}/{len(jobs)}] {rec['name']}: {msg} (elapsed {time.perf_counter() - t0:.1f} s)",
@@ -287,7 +298,9 @@ def _main(args) -> int:
 
     plots = not args.no_plots
     jobs = [Job(s.name, "scenario", s, rho=rho_of.get(s.name), plots=plots) for s in chosen]
-    if cfg.sweep_scenario == "all":
+    if args.only is not None:
+        sweep_sc = []  # exactly one run
+    elif cfg.sweep_scenario == "all":
         sweep_sc = chosen
     else:
         named = [s for s in chosen if s.name == cfg.sweep_scenario]
@@ -303,27 +316,28 @@ def _main(args) -> int:
                     jobs.append(Job(sweep_name(s.name, param, d, of, conf_of), "sweep", s,
                                     delta=d, param=param, offset_free=of,
                                     rho=rho_of.get(s.name)))
-    transfer = cfg.transfer_enabled
+    transfer = cfg.transfer_enabled and args.only is None
     if transfer:
         jobs += [Job(f"flat_{s.name}", "transfer", s, rho=rho_of.get(s.name),
                      transfer_T=cfg.transfer_T) for s in chosen]
     _workspace_checks(cfg, jobs)
 
-    print(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
-          f"({min(args.jobs, len(jobs))} worker(s)) into {out}/", file=sys.stderr)
+    say = (lambda *a, **k: None) if args.quiet else print
+    say(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
+        f"({min(args.jobs, len(jobs))} worker(s)) into {out}/", file=sys.stderr)
     t_runs = time.perf_counter()
-    records = _run_jobs(jobs, cfg, out, min(args.jobs, len(jobs)))
+    records = _run_jobs(jobs, cfg, out, min(args.jobs, len(jobs)), args.quiet)
     t_runs = time.perf_counter() - t_runs
 
     ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
            "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args}
     tables = build_tables(ctx)
     for t in tables.values():
-        print(t.text() + "\n")
+        say(t.text() + "\n")
 
     sections = []
     if compare is not None:
-        print("running the comparison (crane_ctrl.compare)", file=sys.stderr)
+        say("running the comparison (crane_ctrl.compare)", file=sys.stderr)
         sections.append(compare.run_comparison(
             chosen, out, params=cfg.params, tuning=cfg.tuning, config=cfg.loop,
             filter_settings=cfg.filter_settings, seed=cfg.seed))
@@ -345,8 +359,8 @@ def _main(args) -> int:
         report.plot_workspace(cfg.params, cfg.geom, chosen, out / "fig" / "workspace.png")
         ctx["workspace_figure"] = "fig/workspace.png"
     (out / "report.md").write_text(render_markdown(ctx, tables, timing, sections))
-    print(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
-          f"in {wall:.1f} s", file=sys.stderr)
+    say(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
+        f"in {wall:.1f} s", file=sys.stderr)
     failed = [r for r in records.values() if "error" in r]
     if failed:
         print(f"error: {len(failed)} run(s) failed; first: {failed[0]['name']}: "
@@ -377,7 +391,8 @@ def build_tables(ctx) -> dict:
             rows.append([f"{d:g}%"] + [report.fmt_num(v) for v in
                                         np.mean([r["rmse"] for r in recs], axis=0)])
     which = (f"mean over {len(ctx['sweep_sc'])} scenarios" if len(ctx["sweep_sc"]) > 1
-             else f"scenario {ctx['sweep_sc'][0].name}")
+             else f"scenario {ctx['sweep_sc'][0].name}" if ctx["sweep_sc"]
+             else "not run (--only)")
     tables["II"] = report.Table(
         f"Table II (ours): tracking RMSE with the plant's cart mass M (1 + Delta a), {which}",
         ["Delta a"] + [f"RMSE {s}" for s in report.STATE_LABELS], rows,

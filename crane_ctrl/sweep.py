@@ -56,6 +56,7 @@ from __future__ import annotations
 import argparse
 import csv
 import hashlib
+import importlib.util
 import io
 import itertools
 import json
@@ -69,9 +70,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import config, hinf, model, refs, scenarios
+from . import __version__, config, hinf, model, refs, scenarios
 from .cables import winch_series
-from .errors import ConfigError
+from .errors import ConfigError, CraneError, MissingDependencyError
 from .experiment import run_scenario
 from .hkf import FilterSettings
 from .loop import run_loop
@@ -538,8 +539,9 @@ def _run_config(spec: dict, row: dict):
 
 
 def load_sweep(path) -> SweepPlan:
-    """Read and validate a sweep file; errors are ConfigError naming the file."""
-    path = Path(path)
+    """Read and validate a sweep file (a path, or a built-in name such as
+    ``sweep_cart_mass`` / ``builtin:sweep_cart_mass``); errors are ConfigError naming it."""
+    path = config.resolve(path)
     try:
         data = tomllib.loads(path.read_text())
     except OSError as exc:
@@ -771,7 +773,17 @@ def execute(plan: SweepPlan, out: Path, *, workers: int | None = None,
     return rows
 
 
+def _need_dask() -> None:
+    """One clear line when the optional dask extra is missing (before any run starts)."""
+    if importlib.util.find_spec("dask") is None or \
+            importlib.util.find_spec("dask.distributed") is None:
+        raise MissingDependencyError(
+            "sweeps on workers need dask: pip install 'crane-hinf[sweep]' "
+            "(or run serially with --workers 0)")
+
+
 def _run_dask(todo, record, *, workers, scheduler, stream):
+    # dask is an optional extra ([sweep]): imported only when a sweep uses workers
     from dask.distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
 
     cluster = dashboard = None
@@ -1011,6 +1023,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-plots", action="store_true", help="skip the plots")
     parser.add_argument("--dry-run", action="store_true", help="validate and list the runs only")
     parser.add_argument("--keys", action="store_true", help="list the sweepable keys and exit")
+    parser.add_argument("--quiet", action="store_true",
+                        help="print nothing but errors (no progress, no summary)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
     if args.keys:
         for k, (_, desc) in KEYS.items():
@@ -1026,21 +1041,29 @@ def main(argv=None) -> int:
             for r in plan.runs:
                 print(r["index"], r["run_id"], r["scenario"], json.dumps(r["values"]))
             return 0
-        out = Path(args.out or Path("out") / "sweep" / Path(args.config).stem)
+        out = Path(args.out or Path("out") / "sweep" / config.resolve(args.config).stem)
+        if args.workers != 0 or args.scheduler is not None:
+            _need_dask()
         rows = execute(plan, out, workers=args.workers, scheduler=args.scheduler,
-                       fresh=args.fresh)
-    except ConfigError as exc:
+                       fresh=args.fresh, stream=_null() if args.quiet else sys.stderr)
+    except CraneError as exc:
         raise SystemExit(f"error: {exc}") from None
     summary = summarize(plan, rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     md = summary_markdown(summary)
     (out / "summary.md").write_text(md)
-    (out / "sweep.toml").write_text(Path(args.config).read_text())
+    (out / "sweep.toml").write_text(config.resolve(args.config).read_text())
     plots = [] if args.no_plots else plot(plan, rows, out / "plots")
-    print(md)
-    print(f"wrote {out / 'results.csv'}, summary.md, summary.json"
-          + (f", {len(plots)} plots in {out / 'plots'}" if plots else ""))
+    if not args.quiet:
+        print(md)
+        print(f"wrote {out / 'results.csv'}, summary.md, summary.json"
+              + (f", {len(plots)} plots in {out / 'plots'}" if plots else ""))
     return 0
+
+
+def _null():
+    """A text stream that drops everything (--quiet)."""
+    return open(os.devnull, "w")  # noqa: SIM115 - lives for the process (one CLI call)
 
 
 if __name__ == "__main__":

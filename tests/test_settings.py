@@ -215,3 +215,9 @@ def test_backend_table_covers_every_backend_name():
 
     assert set(backends.CONTROLLERS) | set(backends.WHOLE_LOOP) == set(settings.BACKENDS)
     assert not set(backends.CONTROLLERS) & set(backends.WHOLE_LOOP)
+
+
+def test_docs_config_md_is_rendered_from_the_declarations():
+    path = PKG.parent / "docs" / "config.md"
+    assert path.read_text() == settings.config_reference(), \
+        "docs/config.md is stale: write settings.config_reference() into it"
