@@ -130,6 +130,7 @@ class LQRController:
         return self._cache[key]
 
     def step(self, x_hat, u_prev, x_d, u_ff, k: int, t: float = 0.0) -> np.ndarray:
+        """u = u_ff - K (x_hat - x_d), K the LQR gain of the linearisation at x_d; (2,)."""
         self.K, self.P = self.gain(x_d)
         return np.asarray(u_ff, dtype=float) - self.K @ (np.asarray(x_hat) - np.asarray(x_d))
 
@@ -254,6 +255,7 @@ class NMPCController:
         return self._w[self._iu[j]].copy()
 
     def step(self, x_hat, u_prev, x_d, u_ff, k: int, t: float = 0.0) -> np.ndarray:
+        """u of the first move of the NMPC plan from x_hat (with d_hat if set); (2,)."""
         x_hat = as_vector(x_hat, NX, "x_hat")
         x_d = as_vector(x_d, NX, "x_d")
         u_ref = as_vector(u_ff, NU, "u_ff")

@@ -59,6 +59,7 @@ from .model import Params  # noqa: E402
 
 
 def machine_info() -> dict:
+    """CPU, platform, library versions, BLAS threads and load of this machine."""
     import casadi
 
     cpu = "unknown"
@@ -162,6 +163,7 @@ def pure_c_example(cb, runs: int = 3) -> dict:
 
 
 def hkf_module():
+    """crane_ctrl.hkf, or None if it cannot be imported."""
     try:
         from . import hkf
         return hkf
@@ -203,6 +205,7 @@ def operating_points(params, tuning, n):
 
 @contextlib.contextmanager
 def plant_class(cls):
+    """Context: run_loop uses plant class ``cls`` whatever the backend (restored after)."""
     saved = loop.Plant, loop.FastPlant
     loop.Plant = loop.FastPlant = cls  # whichever plant the loop's backend picks
     try:

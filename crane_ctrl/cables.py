@@ -98,6 +98,7 @@ class CableGeometry:
 
     @property
     def inertias(self) -> np.ndarray:
+        """Drum inertias (I_a, I_b) in kg m^2."""
         return np.array([self.I_a, self.I_b])
 
     def motor_line_height(self, x_R):

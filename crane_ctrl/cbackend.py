@@ -326,6 +326,7 @@ class CRiccati:
         return status, P, K, info
 
     def solve(self, A, B, P_warm):
+        """Newton from P_warm in C: (status, P, K, info); P, K None unless status is CRANE_OK."""
         A = np.asfortranarray(A, dtype=float)
         B = np.asfortranarray(B, dtype=float)
         Pw = np.asfortranarray(P_warm, dtype=float)
@@ -337,6 +338,7 @@ class CRiccati:
         return self._out(s, P, K)
 
     def cold(self, A, B):
+        """The C cold start (sign-function solve): (status, P, K, info)."""
         A = np.asfortranarray(A, dtype=float)
         B = np.asfortranarray(B, dtype=float)
         P = np.zeros((6, 6), order="F")

@@ -121,17 +121,21 @@ class _Recorder:
 
     @property
     def K(self):
+        """The wrapped controller's gain."""
         return self.inner.K
 
     @property
     def failures(self):
+        """The wrapped controller's held samples."""
         return self.inner.failures
 
     @property
     def stats(self):
+        """The wrapped controller's solver counts."""
         return self.inner.stats
 
     def step(self, x_hat, u_prev, x_d, u_ff, k, t=0.0):
+        """The wrapped controller's u, recorded with its inputs."""
         u = self.inner.step(x_hat, u_prev, x_d, u_ff, k, t)
         self.rows.append((t, np.array(x_hat), np.array(x_d), np.array(u), np.array(u_ff)))
         return u
@@ -478,6 +482,7 @@ def plot_comparison(results, out: Path, scenario: str, robust: str) -> None:
 
 # -------------------------------------------------------------------- CLI ----
 def main(argv=None) -> int:
+    """CLI entry point; returns the exit status (user errors: one line)."""
     ap = argparse.ArgumentParser(prog="python -m crane_ctrl.compare",
                                  description="H-infinity vs LQR vs NMPC on the same scenarios.")
     ap.add_argument("--out", required=True, help="output folder (CSV, plots, metrics)")

@@ -162,6 +162,7 @@ class SampledReference:
         self.X, self.U = (np.asarray(a, dtype=float) for a in reference.sample(t))
 
     def at(self, t: float):
+        """(x_d, u_d) at t: the tabulated row on a grid instant, else the wrapped reference's."""
         k = int(round(t / self.Ts))
         if 0 <= k < len(self.X) and abs(t - k * self.Ts) <= 1e-9 * max(1.0, abs(t)):
             return self.X[k].copy(), self.U[k].copy()

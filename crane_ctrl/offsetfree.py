@@ -277,10 +277,12 @@ class DisturbanceFilter:
 
     @property
     def x_hat(self) -> np.ndarray:
+        """The crane-state part of the estimate, (6,)."""
         return self.z_hat[:NX].copy()
 
     @property
     def d_hat(self) -> np.ndarray:
+        """The disturbance estimate d_hat = (d_x, d_y) in N, (2,)."""
         return self.z_hat[NX:].copy()
 
     def update(self, y, k: int) -> np.ndarray:

@@ -79,6 +79,7 @@ class Table:
     note: str = ""
 
     def markdown(self) -> str:
+        """The table as GitHub markdown."""
         lines = [f"**{self.title}**", "", "| " + " | ".join(self.header) + " |",
                  "|" + "|".join("---" for _ in self.header) + "|"]
         lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in self.rows]
@@ -87,6 +88,7 @@ class Table:
         return "\n".join(lines)
 
     def text(self) -> str:
+        """The table as aligned plain text (the console)."""
         cols = [self.header] + [[str(c) for c in r] for r in self.rows]
         widths = [max(len(r[i]) for r in cols) for i in range(len(self.header))]
         fmt = "  ".join(f"{{:<{w}}}" if i == 0 else f"{{:>{w}}}" for i, w in enumerate(widths))
@@ -111,10 +113,12 @@ def metric_table(title, label, records, key, digits=4, note="", row_label=None):
 
 
 def key_label(key):
+    """The row label of a record in a metric table."""
     return {"rmse": "RMSE", "estimation_rmse": "RMSE est", "convergence_times": "Ts"}.get(key, key)
 
 
 def paper_table(name) -> Table:
+    """One of the paper's Tables I-IV as printed (labelled so)."""
     title, rows = PAPER_TABLES[name]
     first = "Delta a" if name == "II" else "test"
     label = "Ts" if name == "IV" else "RMSE"

@@ -27,6 +27,7 @@ class Scenario:
         return np.array([self.start[0], 0.0, self.start[1], 0.0, self.theta0, 0.0])
 
     def x_target(self) -> np.ndarray:
+        """Rest at the target: [x_R, 0, y_R, 0, 0, 0]."""
         return np.array([self.target[0], 0.0, self.target[1], 0.0, 0.0, 0.0])
 
 
@@ -39,6 +40,7 @@ def _point(value, key, name, source):
 
 
 def parse_scenarios(data: dict, source: str) -> dict:
+    """name -> Scenario from a parsed scenarios TOML; ConfigError naming the entry."""
     out = {}
     for name, entry in data.items():
         if not isinstance(entry, dict):

@@ -77,18 +77,22 @@ class Setting:
 
     @property
     def section(self) -> str:
+        """The section of the dotted key ('' at top level)."""
         return self.key.rpartition(".")[0]
 
     @property
     def name(self) -> str:
+        """The key's last part (the dataclass field / TOML key)."""
         return self.key.rpartition(".")[2]
 
     @property
     def choices(self):
+        """The allowed values of a choice setting, else None."""
         return self.kind[1] if isinstance(self.kind, tuple) and self.kind[0] == "choice" else None
 
     @property
     def option(self) -> str:
+        """The command-line option: --name with dashes."""
         return "--" + self.name.replace("_", "-")
 
 

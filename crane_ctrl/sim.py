@@ -376,6 +376,7 @@ def _ok(records):
 
 
 def build_tables(ctx) -> dict:
+    """Tables I-IV, Table II side by side, min rho, cables and transfers from the records."""
     cfg, records = ctx["cfg"], ctx["records"]
     main_runs = _ok(records[s.name] for s in ctx["chosen"])
     tables = {}
@@ -580,6 +581,7 @@ def observations(ctx) -> list:
 
 
 def render_markdown(ctx, tables, timing, sections) -> str:
+    """report.md: settings, scenarios, tables, observations, failures, timing, figures."""
     cfg, args, records = ctx["cfg"], ctx["args"], ctx["records"]
     lc = cfg.loop
     argv = " ".join(getattr(args, "argv", None) or [])

@@ -905,6 +905,7 @@ def _fmt(x, nd=4):
 
 
 def summary_markdown(s: dict) -> str:
+    """summary.md from :func:`summarize`'s dict."""
     lines = [f"# Sweep summary: {s['source']}", "",
              f"{s['n_runs']} runs, {s['n_completed']} completed, {s['n_success']} succeeded "
              f"(success rate {s['success_rate']:.1%}), {s['n_settled']} settled.", "",
@@ -1009,6 +1010,7 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
 # --------------------------------------------------------------------------- CLI
 
 def main(argv=None) -> int:
+    """CLI entry point; returns the exit status (user errors: one line)."""
     parser = argparse.ArgumentParser(
         prog="python -m crane_ctrl.sweep",
         description="Grid / Monte Carlo sweeps of closed-loop runs, serial or on Dask.")

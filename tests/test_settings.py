@@ -221,3 +221,27 @@ def test_docs_config_md_is_rendered_from_the_declarations():
     path = PKG.parent / "docs" / "config.md"
     assert path.read_text() == settings.config_reference(), \
         "docs/config.md is stale: write settings.config_reference() into it"
+
+
+#: The layers of docs/architecture.md, bottom first. A module may import its own layer
+#: or a lower one (apps -> driver -> loop -> backends -> library -> settings -> model).
+LAYERS = [
+    {"errors"}, {"model"}, {"hinf"}, {"settings"},
+    {"hkf", "offsetfree", "plant", "refs", "cables", "baselines", "metrics", "scenarios",
+     "cbuild"},
+    {"controller", "fast", "cbackend", "backends"},
+    {"loop"},
+    {"experiment"},
+    {"config", "sim", "sweep", "compare", "bench", "report", "__main__"},
+]
+
+
+def test_imports_point_down_the_layers():
+    level = {f"crane_ctrl.{m}": i for i, layer in enumerate(LAYERS) for m in layer}
+    graph = _graph()
+    assert set(graph) - {"crane_ctrl"} == set(level), "a module missing from LAYERS"
+    for mod, deps in graph.items():
+        for dep in deps:
+            if mod in level and dep in level:
+                assert level[dep] <= level[mod], f"{mod} (layer {level[mod]}) imports " \
+                                                 f"{dep} (layer {level[dep]})"
