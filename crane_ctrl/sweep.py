@@ -214,19 +214,25 @@ class SweepPlan:
                     if self.mc:  # each draw its own noise realisation, reproducibly
                         seed = int(np.random.SeedSequence([seed, j]).generate_state(1)[0])
                     values["seed"] = seed
-                    spec = {"scenario": scenario, "duration": s["duration"],
-                            "state_source": s["state_source"],
-                            "riccati_policy": s["riccati_policy"],
-                            "feedforward": s["feedforward"], "substeps": s["substeps"],
-                            "backend": s["backend"], "mass_estimate": s["mass_estimate"],
-                            "values": values}
-                    blob = json.dumps(spec, sort_keys=True, default=repr)
-                    spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
-                    spec["index"] = len(runs)
-                    spec["columns"] = self.columns
-                    runs.append(spec)
-        ids = [r["run_id"] for r in runs]
-        if len(set(ids)) != len(ids):
+                    self._add(runs, {"scenario": scenario, "duration": s["duration"],
+                                     "state_source": s["state_source"],
+                                     "riccati_policy": s["riccati_policy"],
+                                     "feedforward": s["feedforward"], "substeps": s["substeps"],
+                                     "backend": s["backend"],
+                                     "mass_estimate": s["mass_estimate"], "values": values})
+        return self._unique(runs)
+
+    def _add(self, runs: list, spec: dict) -> None:
+        """Append ``spec`` with its run_id (a hash of its inputs), index and columns."""
+        blob = json.dumps(spec, sort_keys=True, default=repr)
+        spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
+        spec["index"] = len(runs)
+        spec["columns"] = self.columns
+        runs.append(spec)
+
+    def _unique(self, runs: list) -> list:
+        """``runs``, or ConfigError if two of them are the same run."""
+        if len({r["run_id"] for r in runs}) != len(runs):
             raise ConfigError(f"{self.source}: the sweep lists the same run more than once "
                               "(duplicate grid values?)")
         return runs
@@ -459,17 +465,9 @@ class ConfigSweepPlan(SweepPlan):
                         seed = values.get("seed", self.settings["seed"])
                         values["seed"] = int(np.random.SeedSequence([seed, j])
                                              .generate_state(1)[0])
-                    spec = {"mode": "config", "scenario": sc, "base": self.base,
-                            "values": values}
-                    blob = json.dumps(spec, sort_keys=True, default=repr)
-                    spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
-                    spec["index"] = len(runs)
-                    spec["columns"] = self.columns
-                    runs.append(spec)
-        if len({r["run_id"] for r in runs}) != len(runs):
-            raise ConfigError(f"{self.source}: the sweep lists the same run more than once "
-                              "(duplicate grid values?)")
-        return runs
+                    self._add(runs, {"mode": "config", "scenario": sc, "base": self.base,
+                                     "values": values})
+        return self._unique(runs)
 
 
 def parse_config_sweep(data: dict, source: str) -> ConfigSweepPlan:

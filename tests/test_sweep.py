@@ -287,8 +287,10 @@ def test_old_sweep_spellings_warn_and_mean_the_new_ones():
            "grid": {"rho": [5.0, 10.0]}}
     old = {"sweep": {"scenarios": ["s1_right"], "state": "true", "backend": "python"},
            "grid": {"rho": [5.0, 10.0]}}
-    with pytest.warns(DeprecationWarning, match="state_source"):
+    with pytest.warns(DeprecationWarning) as caught:
         plan_old = sweep.parse_sweep(old, "old")
+    text = " ".join(str(w.message) for w in caught)
+    assert "use sweep.state_source" in text and "use 'fast'" in text
     assert [r["run_id"] for r in plan_old.runs] == \
         [r["run_id"] for r in sweep.parse_sweep(new, "new").runs]
     both = {"sweep": {**new["sweep"], "state": "true"}, "grid": new["grid"]}
