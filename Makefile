@@ -46,7 +46,7 @@ lint: $(STAMP)
 	$(PY) -m ruff check crane_ctrl derive tests tools
 
 bench: $(STAMP)
-	$(PY) -m crane_ctrl.bench --json out/bench.json
+	$(PY) -m benchmarks.bench --json out/bench.json
 
 readme-check: $(STAMP)
 	$(PY) tools/readme_check.py

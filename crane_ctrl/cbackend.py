@@ -22,26 +22,25 @@ per-user cache folder keyed by the sources, the compiler and the flags
 
 import ctypes
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
 
 from . import model
 from .cbuild import build_library, sources  # noqa: F401  (re-exported: the C backend's API)
-from .errors import FilterError, RiccatiError
-from .hinf import solve_hinf_are
+from .controller import HinfControllerBase
+from .errors import CBackendError, DivergenceError, FilterError, RiccatiError
 from .hkf import C_MEAS, FilterSettings, filter_arguments
-from .loop import RICCATI_POLICIES, Tuning
 from .model import NU, NX, Params, as_vector
+from .offsetfree import MASS_ESTIMATE_RANGE, DisturbanceSettings, estimated_params
+from .settings import LoopConfig, RunResult, Tuning, reference_at, run_settings
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
-STATUS_NAMES = {0: "ok", 1: "not converged", 2: "no solution", 3: "bad input"}
 FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
                  3: "residual too large", 4: "A - S P not Hurwitz",
                  5: "singular Lyapunov system", 6: "iteration cap"}
 HKF_OK, HKF_FILTER_CONDITION, HKF_NOT_PD, HKF_BAD_INPUT, HKF_DIVERGED = 0, 1, 2, 3, 4
-HKF_STATUS_NAMES = {0: "ok", 1: "filter condition", 2: "covariance not positive definite",
-                    3: "bad input", 4: "diverged"}
 
 
 class Tuning_C(ctypes.Structure):
@@ -101,6 +100,12 @@ _SIGNATURES = {
     "crane_sim_run": ([_VP] * 17, _INT),
     "crane_sim_run_offset_free": ([_VP] * 18, _INT),
     "crane_sim_work_size": ([], _SIZE),
+    "crane_status_name": ([_INT], ctypes.c_char_p),
+    "crane_hkf_status_name": ([_INT], ctypes.c_char_p),
+    "crane_sim_status_name": ([_INT], ctypes.c_char_p),
+    "crane_abi_sizeof": ([ctypes.c_char_p], _SIZE),
+    "crane_abi_offsetof": ([ctypes.c_char_p, ctypes.c_char_p], ctypes.c_long),
+    "crane_abi_field": ([ctypes.c_char_p, _INT], ctypes.c_char_p),
 }
 
 
@@ -115,8 +120,49 @@ def load_library(path=None) -> ctypes.CDLL:
         for name, (argtypes, restype) in _SIGNATURES.items():
             fn = getattr(lib, name)
             fn.argtypes, fn.restype = argtypes, restype
+        check_layout(lib)  # a struct mirrored here that drifted from C: one clear error
         _LIB[key] = lib
         return lib
+
+
+#: C struct name -> its ctypes mirror (checked against the compiler by check_layout)
+STRUCTS = {}  # filled below the class definitions
+
+
+def layout_differences(lib) -> list:
+    """Where the ctypes mirrors differ from the C structs (crane_abi.c): list of str."""
+    out = []
+    for cname, cls in STRUCTS.items():
+        size = lib.crane_abi_sizeof(cname.encode())
+        if size != ctypes.sizeof(cls):
+            out.append(f"sizeof({cname}) is {size} in C, {ctypes.sizeof(cls)} in Python")
+        c_fields = []
+        while (f := lib.crane_abi_field(cname.encode(), len(c_fields))) is not None:
+            c_fields.append(f.decode())
+        py_fields = [f[0] for f in cls._fields_]
+        if c_fields != py_fields:
+            out.append(f"{cname} fields are {c_fields} in C, {py_fields} in Python")
+        for name in py_fields:
+            off = lib.crane_abi_offsetof(cname.encode(), name.encode())
+            if off != getattr(cls, name).offset:
+                out.append(f"offsetof({cname}, {name}) is {off} in C, "
+                           f"{getattr(cls, name).offset} in Python")
+    return out
+
+
+def check_layout(lib) -> None:
+    """Raise CBackendError if a ctypes struct does not match the compiled library's."""
+    diff = layout_differences(lib)
+    if diff:
+        raise CBackendError(f"the C library's structs differ from crane_ctrl.cbackend's "
+                            f"ctypes mirrors: {'; '.join(diff)}")
+
+
+def status_name(lib, code: int, kind: str = "hinf") -> str:
+    """The C library's name of a status code (crane_status_name & co.)."""
+    fn = {"hinf": lib.crane_status_name, "hkf": lib.crane_hkf_status_name,
+          "sim": lib.crane_sim_status_name}[kind]
+    return fn(int(code)).decode()
 
 
 def make_tuning(tuning: Tuning, *, max_iter: int = 0, tol: float = 0.0) -> Tuning_C:
@@ -135,6 +181,13 @@ def make_tuning(tuning: Tuning, *, max_iter: int = 0, tol: float = 0.0) -> Tunin
     return t
 
 
+def _check_inputs(x_hat, u_prev, x_d, u_ff) -> None:
+    """ValueError naming the first input of a wrong shape or with non-finite values."""
+    for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
+                           (x_d, NX, "x_d"), (u_ff, NU, "u_ff")):
+        as_vector(value, n, name)
+
+
 def _ptr(arr) -> ctypes.c_void_p:
     return ctypes.c_void_p(arr.ctypes.data)
 
@@ -149,15 +202,15 @@ class Workspace:
         self.ptr = _ptr(self.buf)
 
 
-class CHinfController:
+class CHinfController(HinfControllerBase):
     """The H-infinity controller with the C step (``name = "hinf-c"``).
 
     Parameters
     ----------
     params : Params, the controller's model
-    tuning : loop.Tuning (Q, r, rho, L with at most 6 columns)
+    tuning : settings.Tuning (Q, r, rho, L with at most 6 columns)
     policy : "raise" or "hold" (keep the last K on a sample without solution,
-        recorded in ``failures``), as ``loop.HinfController``
+        recorded in ``failures``), as every backend (``controller.HinfControllerBase``)
     warm_start : bool, Newton from the last P (False: SciPy P every sample)
     max_iter, tol : Newton cap and step tolerance (0: library defaults 8, 1e-13)
     lib : optional path of a built shared library
@@ -165,7 +218,7 @@ class CHinfController:
     Attributes
     ----------
     K : (2, 6) array or None (updated in place, Fortran order);  P : (6, 6) or None
-    failures : list of {k, t, message};  stats : dict of counts "newton"
+    failures : list of {k, t, message, c_status};  stats : dict of counts "newton"
         (C converged), "fallback" (SciPy after a C failure), "scipy" (SciPy
         solves incl. cold starts);  status : last C status
     """
@@ -174,14 +227,7 @@ class CHinfController:
 
     def __init__(self, params: Params, tuning: Tuning, *, policy: str = "raise",
                  warm_start: bool = True, max_iter: int = 0, tol: float = 0.0, lib=None):
-        if policy not in RICCATI_POLICIES:
-            raise ValueError(f"policy must be one of {RICCATI_POLICIES}; got {policy!r}")
-        if not isinstance(params, Params):
-            raise ValueError(f"params must be a Params; got {type(params).__name__}")
-        self.params = params
-        self.tuning = tuning
-        self.policy = policy
-        self.warm_start = bool(warm_start)
+        super().__init__(params, tuning, policy=policy, warm_start=warm_start)
         self.lib = load_library(lib)
         self._fn = self.lib.crane_hinf_step
         self._tun = make_tuning(tuning, max_iter=max_iter, tol=tol)
@@ -189,14 +235,10 @@ class CHinfController:
         self._info = Info_C()
         # inputs: xhat(6) u_prev(2) x_d(6) u_ff(2) p(4) in one buffer
         self._in = np.zeros(20)
-        self._in[16:] = params.vector()
+        self._in[16:] = self.p
         self._u = np.zeros(NU)
         self._K = np.zeros((NU, NX), order="F")
         self._P = np.zeros((NX, NX), order="F")
-        self._have = False
-        self.failures = []
-        self._stats = {}
-        self._n_newton = 0  # a plain int on the hot path; merged into stats
         self.status = None
         b = self._in.ctypes.data
         d = 8  # sizeof(double)
@@ -206,81 +248,52 @@ class CHinfController:
                       _ptr(self._u), _ptr(self._K), _ptr(self._P), ctypes.byref(self._info),
                       self._work.ptr)
 
-    @property
-    def K(self):
-        return self._K if self._have else None
+    def _params_changed(self) -> None:
+        self._in[16:] = self.p
 
-    @property
-    def P(self):
-        return self._P if self._have else None
-
-    @property
-    def stats(self) -> dict:
-        """Counts: "newton" (C converged), "fallback" (SciPy after a C failure),
-        "scipy" (SciPy solves incl. cold starts)."""
-        out = dict(self._stats)
-        if self._n_newton:
-            out["newton"] = self._n_newton
-        return out
-
-    def _count(self, key):
-        self._stats[key] = self._stats.get(key, 0) + 1
-
-    def set_params(self, p) -> None:
-        """The model's p = [M, m, L3, g] for the next steps (``LoopConfig.mass_estimate``)."""
-        p = np.asarray(p, dtype=float)
-        if p.shape != (4,) or not np.all(np.isfinite(p)) or not np.all(p > 0):
-            raise ValueError(f"p must be 4 finite numbers > 0 [M, m, L3, g]; got {p.tolist()}")
-        self._in[16:] = p
-
-    def _scipy(self, x_hat, u_prev):
-        """solve_hinf_are at (x_hat, u_prev); stores P, K. Raises RiccatiError."""
-        A, B = model.linearize(x_hat, u_prev, self._in[16:].copy())
-        tun = self.tuning
-        res = solve_hinf_are(A, B, tun.Q, r=tun.r, rho=tun.rho, L=tun.L,
-                             explain=self.policy == "raise")
-        self._count("scipy")
+    def _scipy(self, rho):
+        """solve_hinf_are at (x_hat, u_prev) into the C step's P, K buffers."""
+        A, B = model.linearize(self._in[0:6], self._in[6:8], self._in[16:].copy())
+        res = self._scipy_solve(A, B, rho)
         self._P[:] = res.P
         self._K[:] = res.K
-        self._have = True
+        self.K, self.P = self._K, self._P  # the buffers the C step updates in place
 
-    def step(self, x_hat, u_prev, x_d, u_ff, k: int = 0, t: float = 0.0) -> np.ndarray:
-        """u = u_ff - K (x_hat - x_d) with K from Eq 49 at (x_hat, u_prev); (2,)."""
-        buf = self._in
+    def _load(self, x_hat, u_prev, x_d, u_ff) -> None:
         try:
             if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:
                 raise ValueError
             # one concatenation + one copy: a third of four slice assignments' cost
-            buf[0:16] = np.concatenate((x_hat, u_prev, x_d, u_ff))
+            self._in[0:16] = np.concatenate((x_hat, u_prev, x_d, u_ff))
         except (ValueError, TypeError):
-            for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
-                                   (x_d, NX, "x_d"), (u_ff, NU, "u_ff")):
-                as_vector(value, n, name)
+            _check_inputs(x_hat, u_prev, x_d, u_ff)
             raise ValueError("x_hat, u_prev, x_d, u_ff must be 1-D of lengths 6, 2, 6, 2") from None
-        try:
-            if not self._have or not self.warm_start:
-                self._scipy(buf[0:6], buf[6:8])
-            status = self._fn(*self._args)
-            self.status = status
-            if status == CRANE_OK:
-                self._n_newton += 1
-                return self._u.copy()
-            if status == CRANE_BAD_INPUT:
-                for value, n, name in ((x_hat, NX, "x_hat"), (u_prev, NU, "u_prev"),
-                                       (x_d, NX, "x_d"), (u_ff, NU, "u_ff")):
-                    as_vector(value, n, name)
-                raise ValueError(f"sample k={k}: the C step rejected its input (model not "
-                                 f"finite at x_hat={list(buf[0:6])}, u_prev={list(buf[6:8])})")
-            # not converged / failed a check: the Python path's fallback
-            self._count("fallback")
-            self._scipy(buf[0:6], buf[6:8])
-        except RiccatiError as exc:
-            if self.policy == "raise" or not self._have:
-                raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
-                                   condition=exc.condition, min_rho=exc.min_rho) from None
-            self.failures.append({"k": k, "t": float(t), "message": str(exc),
-                                  "c_status": STATUS_NAMES.get(self.status, "?")})
+        self._raw = (x_hat, u_prev, x_d, u_ff)
+
+    def _solve(self, rho, k: int) -> np.ndarray:
+        if self.K is None or not self.warm_start:
+            self._scipy(rho)
+        status = self._fn(*self._args)
+        self.status = status
+        if status == CRANE_OK:
+            self._n_newton += 1
+            return self._u.copy()
+        if status == CRANE_BAD_INPUT:
+            _check_inputs(*self._raw)
+            buf = self._in
+            raise ValueError(f"sample k={k}: the C step rejected its input (model not "
+                             f"finite at x_hat={list(buf[0:6])}, u_prev={list(buf[6:8])})")
+        self._count("fallback")  # not converged / failed a check: the Python path's fallback
+        self._scipy(rho)
+        return self._law()
+
+    def _law(self) -> np.ndarray:
+        buf = self._in
         return buf[14:16] - self._K @ (buf[0:6] - buf[8:14])
+
+    def _failure(self, k, t, exc) -> dict:
+        return {**super()._failure(k, t, exc),
+                "c_status": status_name(self.lib, self.status)}
 
     def last_info(self) -> dict:
         """Diagnostics of the last C call: iterations, residual, step, failed check, A, B."""
@@ -313,6 +326,7 @@ class CRiccati:
         return status, P, K, info
 
     def solve(self, A, B, P_warm):
+        """Newton from P_warm in C: (status, P, K, info); P, K None unless status is CRANE_OK."""
         A = np.asfortranarray(A, dtype=float)
         B = np.asfortranarray(B, dtype=float)
         Pw = np.asfortranarray(P_warm, dtype=float)
@@ -324,6 +338,7 @@ class CRiccati:
         return self._out(s, P, K)
 
     def cold(self, A, B):
+        """The C cold start (sign-function solve): (status, P, K, info)."""
         A = np.asfortranarray(A, dtype=float)
         B = np.asfortranarray(B, dtype=float)
         P = np.zeros((6, 6), order="F")
@@ -411,7 +426,7 @@ class _CFilter:
             if self._fb.value:
                 self.fallback_steps.append(k)
             return self._x[:NX].copy()
-        tag = f" [C status: {HKF_STATUS_NAMES.get(status, status)}]"
+        tag = f" [C status: {status_name(self.lib, status, 'hkf')}]"
         if status == HKF_FILTER_CONDITION:
             raise self._condition_error(k, tag)
         if status == HKF_NOT_PD:
@@ -443,7 +458,7 @@ class _CFilter:
                              f"{self._state_name} = {self._x.tolist()})")
         raise FilterError(f"propagated estimate is not finite (from {self._state_name} = "
                           f"{self._x.tolist()}, u = {self._u.tolist()}) "
-                          f"[C status: {HKF_STATUS_NAMES.get(status, status)}]",
+                          f"[C status: {status_name(self.lib, status, 'hkf')}]",
                           theta_bar=self.settings.theta_bar)
 
 
@@ -474,7 +489,7 @@ class CHKF(_CFilter):
     Attributes
     ----------
     x_hat : (6,) ndarray;  P : (6, 6) ndarray;  fallback_steps : list of int;
-    status : last C status (int, see ``HKF_STATUS_NAMES``)
+    status : last C status (int; its name: ``status_name(lib, status, "hkf")``)
     """
 
     name = "hkf-c"
@@ -601,7 +616,7 @@ class CDisturbanceFilter(_CFilter):
 
     Attributes
     ----------
-    status : last C status (int, see ``HKF_STATUS_NAMES``)
+    status : last C status (int; its name: ``status_name(lib, status, "hkf")``)
     """
 
     name = "dhkf-c"
@@ -658,7 +673,11 @@ class SimConfig_C(ctypes.Structure):
     _fields_ = [("p_model", ctypes.c_double * 4), ("p_plant", ctypes.c_double * 4),
                 ("Ts", ctypes.c_double), ("substeps", ctypes.c_int), ("n", ctypes.c_int),
                 ("use_filter", ctypes.c_int), ("hold", ctypes.c_int),
-                ("mass_estimate", ctypes.c_int)]
+                ("mass_estimate", ctypes.c_int), ("mass_range", ctypes.c_double * 2)]
+
+STRUCTS.update({"crane_hinf_tuning": Tuning_C, "crane_hinf_info": Info_C,
+                "crane_hkf_settings": HKFSettings_C, "crane_dhkf_settings": DHKFSettings_C,
+                "crane_sim_config": SimConfig_C})
 
 #: LoopConfig.mass_estimate -> crane_sim_config.mass_estimate
 SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
@@ -688,12 +707,6 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     RiccatiError / FilterError / DivergenceError at the sample where the run stopped
     (as ``run_loop``).
     """
-    import time
-
-    from .hkf import FilterSettings
-    from .loop import LoopConfig, RunResult, reference_at
-    from .plant import DivergenceError
-
     tuning = tuning or Tuning()
     config = config or LoopConfig()
     plant_params = plant_params or params
@@ -705,7 +718,6 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     offset_free = bool(config.offset_free)
     dist = None
     if offset_free:
-        from .offsetfree import DisturbanceSettings
         dist = disturbance_settings or DisturbanceSettings()
         if not isinstance(dist, DisturbanceSettings):
             raise ValueError(f"disturbance_settings must be a DisturbanceSettings; got "
@@ -743,6 +755,7 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     cfg.Ts, cfg.substeps, cfg.n = float(config.Ts), int(config.substeps), int(N)
     cfg.use_filter, cfg.hold = int(use_filter), int(config.riccati_policy == "hold")
     cfg.mass_estimate = SIM_MASS_ESTIMATE[config.mass_estimate]
+    cfg.mass_range[:] = list(MASS_ESTIMATE_RANGE)  # the clip, passed in (C keeps no copy)
     tun = make_tuning(tuning)
     X, XH = np.zeros((N, NX)), np.zeros((N, NX))
     U, KN = np.zeros((N, NU)), np.full(N, np.nan)
@@ -790,7 +803,6 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
              "cold_start": 1 + int(cold.size), "held": int(held.size)}
     extra = {"d_hat": DH} if offset_free else {}
     if config.mass_estimate != "none":  # the model p the C step used (same formula)
-        from .offsetfree import estimated_params
         est = [estimated_params(params.vector(), d, config.mass_estimate) for d in DH]
         extra["p_hat"] = np.array([e[0] for e in est])
         extra["mass_clipped"] = int(sum(e[1] for e in est))
@@ -799,12 +811,7 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         riccati_failures=failures,
         filter_fallbacks=[int(k) for k in np.nonzero(flags & SIM_FLAG_FILTER)[0]],
         solver_stats=stats, step_times=np.full(N, elapsed / N),
-        settings={"controller": "hinf-c-loop", "Ts": config.Ts, "duration": config.duration,
-                  "feedforward": config.feedforward, "state_source": config.state_source,
-                  "offset_free": offset_free, "riccati_policy": config.riccati_policy,
-                  "r": tuning.r, "rho": tuning.rho, "Q_diag": np.diag(tuning.Q).tolist(),
-                  "seed": seed, "params": params.vector().tolist(),
-                  "plant_params": plant_params.vector().tolist(),
-                  "mass_estimate": config.mass_estimate,
-                  "step_times": "mean per sample of the whole C run"},
+        settings=run_settings(config, tuning, controller="hinf-c-loop", seed=seed,
+                              params=params, plant_params=plant_params,
+                              step_times="mean per sample of the whole C run"),
         extra=extra)

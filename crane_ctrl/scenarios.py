@@ -7,6 +7,7 @@ from importlib import resources
 import numpy as np
 
 from .errors import ConfigError
+from .settings import did_you_mean
 
 SCENARIO_KEYS = {"description", "start", "target", "theta0"}
 
@@ -26,6 +27,7 @@ class Scenario:
         return np.array([self.start[0], 0.0, self.start[1], 0.0, self.theta0, 0.0])
 
     def x_target(self) -> np.ndarray:
+        """Rest at the target: [x_R, 0, y_R, 0, 0, 0]."""
         return np.array([self.target[0], 0.0, self.target[1], 0.0, 0.0, 0.0])
 
 
@@ -38,6 +40,7 @@ def _point(value, key, name, source):
 
 
 def parse_scenarios(data: dict, source: str) -> dict:
+    """name -> Scenario from a parsed scenarios TOML; ConfigError naming the entry."""
     out = {}
     for name, entry in data.items():
         if not isinstance(entry, dict):
@@ -73,5 +76,6 @@ def get(names=None) -> list:
         return list(table.values())
     missing = [n for n in names if n not in table]
     if missing:
-        raise ConfigError(f"unknown scenario {missing[0]!r}; valid: {', '.join(table)}")
+        raise ConfigError(f"unknown scenario {missing[0]!r}{did_you_mean(missing[0], table)}; "
+                          f"valid: {', '.join(table)}")
     return [table[n] for n in names]

@@ -16,197 +16,32 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
 import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from . import __version__, cables, compare, report, scenarios, settings
 from . import config as config_mod
-from . import loop, model, report, scenarios
 from .errors import CraneError
+
+# The experiment driver's API, re-exported: crane_ctrl.sim.run_scenario is public (DESIGN.md).
+from .experiment import (  # noqa: F401
+    SampledReference,
+    ScenarioResult,
+    cable_summary,
+    initial_operating_point,
+    min_rho_at_start,
+    plant_of,
+    run_scenario,
+    transfer_metrics,
+)
 from .model import Params
-
-BACKENDS = ("python", "c")
-
-
-def _optional(name):
-    """crane_ctrl.<name> or None if that module does not exist (yet)."""
-    try:
-        return importlib.import_module(f"crane_ctrl.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name == f"crane_ctrl.{name}":
-            return None
-        raise
-
-
-@dataclass
-class ScenarioResult:
-    """One closed-loop run and its metrics.
-
-    Attributes
-    ----------
-    name : str
-    run : loop.RunResult (time series: t (N,), x, x_hat, x_d (N, 6), u, u_ff (N, 2))
-    metrics : dict with ``rmse`` (6,) (Table I/II), ``convergence_times`` (6,) s
-        (Table IV, nan = not converged), ``estimation_rmse`` (6,) (Table III),
-        ``u_peak`` (2,) N, ``theta_peak`` rad, ``riccati_failures``,
-        ``filter_fallbacks``, ``wall_time_s``, ``step_time_mean_s``,
-        ``step_time_max_s``, and ``cables`` (dict or None).
-    """
-
-    name: str
-    run: loop.RunResult
-    metrics: dict = field(default_factory=dict)
-
-
-def initial_operating_point(scenario, params: Params, loop_config: loop.LoopConfig):
-    """(x*, u*) the controller linearises at on its first sample (Eqs 33-34)."""
-    x0 = scenario.x0()
-    u0 = model.holding_input(x0, params) if loop_config.feedforward == "model" else np.zeros(2)
-    return x0, u0
-
-
-def min_rho_at_start(scenario, params: Params, tuning: loop.Tuning,
-                     loop_config: loop.LoopConfig) -> float:
-    """Smallest feasible rho of Eq 49 at the scenario's initial operating point."""
-    from .hinf import min_rho
-
-    A, B = model.linearize(*initial_operating_point(scenario, params, loop_config), params)
-    return float(min_rho(A, B, tuning.Q, r=tuning.r, L=tuning.L))
-
-
-def cable_summary(run, plant_params: Params, geom) -> dict | None:
-    """Tensions and winch torques along a run (needs crane_ctrl.cables), or None."""
-    cables = _optional("cables")
-    if cables is None or geom is None:
-        return None
-    try:
-        ws = cables.winch_series(run.t, run.x, run.u, geom, params=plant_params)
-    except CraneError as exc:
-        return {"error": str(exc)}
-    viol = ws["violations"]
-    return {"T_min_seen": float(ws["T"].min()), "T_max_seen": float(ws["T"].max()),
-            "slack_samples": sum(v["limit"] == "slack" for v in viol),
-            "over_limit_samples": sum(v["limit"] == "max" for v in viol),
-            "peak_torque": [float(v) for v in ws["peaks"]["tau_abs"]],
-            "energy": [float(v) for v in ws["energy"]]}
-
-
-def run_scenario(scenario, *, params: Params | None = None, plant_params: Params | None = None,
-                 tuning: loop.Tuning | None = None, config: loop.LoopConfig | None = None,
-                 filter_settings=None, seed: int = 0, reference=None, controller=None,
-                 geom=None, name: str | None = None,
-                 disturbance_settings=None) -> ScenarioResult:
-    """One closed-loop run of a scenario on the nonlinear plant, with its metrics.
-
-    Parameters
-    ----------
-    scenario : scenarios.Scenario
-        Start (rest at ``x0()``) and target.
-    params : Params, the controller's (and filter's) model; default nominal.
-    plant_params : Params, the true crane; default ``params``.
-    tuning, config, filter_settings, seed, disturbance_settings : as for
-        :func:`crane_ctrl.loop.run_loop`.
-    reference : object with ``at(t) -> (x_d, u_d)``; default a setpoint step to the
-        target at t = 0 (``refs.Setpoint``).
-    controller : optional controller object (e.g. the C backend's).
-    geom : cables.CableGeometry, optional: if given (and crane_ctrl.cables exists)
-        start and target are checked against the workspace first
-        (WorkspaceError), and tensions/torques are recorded in ``metrics["cables"]``.
-
-    Returns
-    -------
-    ScenarioResult
-    """
-    params = params or Params()
-    plant_params = plant_params or params
-    config = config or loop.LoopConfig()
-    name = name or scenario.name
-    cables = _optional("cables")
-    if geom is not None and cables is not None:
-        cables.check_point(*scenario.start, plant_params, geom,
-                           what=f"scenario {scenario.name!r}: start")
-        cables.check_point(*scenario.target, plant_params, geom,
-                           what=f"scenario {scenario.name!r}: target")
-    if reference is None:
-        from .refs import Setpoint
-
-        reference = Setpoint(scenario.target[0], scenario.target[1], params)
-    tic = time.perf_counter()
-    run = loop.run_loop(reference, scenario.x0(), params=params, plant_params=plant_params,
-                        tuning=tuning, config=config, filter_settings=filter_settings,
-                        seed=seed, name=name, controller=controller,
-                        disturbance_settings=disturbance_settings)
-    wall = time.perf_counter() - tic
-    from .hkf import estimation_rmse
-
-    metrics = {
-        "rmse": loop.rmse(run),
-        "convergence_times": loop.convergence_times(run.t, run.error),
-        "estimation_rmse": estimation_rmse(run.x, run.x_hat),
-        "u_peak": np.abs(run.u).max(axis=0),
-        # position error (x_R, y_R) at the last sample and its mean over the last 1 s
-        "final_offset": run.error[-1, [0, 2]],
-        "final_offset_mean_1s": run.error[run.t >= run.t[-1] - 1.0 + 1e-9][:, [0, 2]].mean(axis=0),
-        "d_hat_final": run.extra["d_hat"][-1] if "d_hat" in run.extra else None,
-        "theta_peak": float(np.abs(run.x[:, 4]).max()),
-        "riccati_failures": len(run.riccati_failures),
-        "filter_fallbacks": len(run.filter_fallbacks),
-        "wall_time_s": wall,
-        "step_time_total_s": float(run.step_times.sum()),
-        "step_time_mean_s": float(run.step_times.mean()),
-        "step_time_max_s": float(run.step_times.max()),
-        "cables": cable_summary(run, plant_params, geom),
-    }
-    return ScenarioResult(name=name, run=run, metrics=metrics)
-
-
-class SampledReference:
-    """A reference tabulated once on the sample grid t_k = k Ts (vectorised).
-
-    ``at(t)`` returns the tabulated row when t is a grid instant, else the
-    wrapped reference's own ``at(t)``. For a ``refs.FlatTransfer`` the table
-    comes from its vectorised ``sample`` (one CasADi map call instead of two
-    calls per sample, ~0.9 ms/sample).
-    """
-
-    def __init__(self, reference, Ts: float, n: int):
-        self.reference = reference
-        self.Ts = float(Ts)
-        t = np.arange(n) * self.Ts
-        self.X, self.U = (np.asarray(a, dtype=float) for a in reference.sample(t))
-
-    def at(self, t: float):
-        k = int(round(t / self.Ts))
-        if 0 <= k < len(self.X) and abs(t - k * self.Ts) <= 1e-9 * max(1.0, abs(t)):
-            return self.X[k].copy(), self.U[k].copy()
-        return self.reference.at(t)
-
-
-def transfer_metrics(run, target, T_arrive: float) -> dict:
-    """Swing, settling and effort figures of a move (step-vs-flat table).
-
-    ``residual_swing``: max |theta| for t >= T_arrive (the flat transfer's
-    arrival time, the same window for both references); ``settling_time``: the
-    latest of the convergence times (``loop.convergence_times``) of x_R, y_R,
-    theta against the *final* target; ``tracking_rmse``: sqrt(mean(e1^2 + e3^2))
-    against the run's own reference.
-    """
-    after = run.t >= T_arrive - 1e-12
-    tgt = np.asarray(target, dtype=float)
-    ts = loop.convergence_times(run.t, run.x - tgt)[[0, 2, 4]]
-    e = run.error
-    return {"peak_swing": float(np.abs(run.x[:, 4]).max()),
-            "residual_swing": float(np.abs(run.x[after, 4]).max()) if after.any() else float("nan"),
-            "settling_time": float(np.nan if np.any(np.isnan(ts)) else ts.max()),
-            "u_peak": np.abs(run.u).max(axis=0).tolist(),
-            "tracking_rmse": float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 2] ** 2)))}
-
+from .refs import flat_transfer
 
 # -- jobs (run in worker processes) ------------------------------------------------
 
@@ -229,7 +64,7 @@ PARAM_TAGS = {"M": "da", "m": "dm", "L3": "dL"}
 
 def plant_params(params: Params, job: Job) -> Params:
     """The plant of a job: ``params`` with ``job.param`` scaled by (1 + delta/100)."""
-    return params.replace(**{job.param: getattr(params, job.param) * (1.0 + job.delta / 100.0)})
+    return plant_of(params, {job.param: job.delta})
 
 
 def sweep_name(scenario: str, param: str, delta: float, offset_free: bool,
@@ -240,7 +75,7 @@ def sweep_name(scenario: str, param: str, delta: float, offset_free: bool,
     return base if offset_free == configured else base + ("_of" if offset_free else "_noof")
 
 
-def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> dict:
+def _execute(job: Job, cfg: config_mod.SimConfig, out: Path) -> dict:
     """Run one job, write its CSV (and figures); return its JSON-ready record."""
     lc = cfg.loop if job.offset_free is None else dataclasses.replace(
         cfg.loop, offset_free=job.offset_free,
@@ -252,23 +87,17 @@ def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> di
     try:
         tuning = cfg.tuning if job.rho is None else dataclasses.replace(cfg.tuning, rho=job.rho)
         rec["rho"] = tuning.rho
-        plant = plant_params(cfg.params, job)
+        plant = plant_params(cfg.plant, job)
         reference = None
         if job.transfer_T:
-            from .refs import flat_transfer
-
             reference = flat_transfer(job.scenario.start, job.scenario.target, job.transfer_T,
                                       cfg.params, cables=cfg.geom)
             reference = SampledReference(reference, cfg.loop.Ts, cfg.loop.n_samples)
-        controller = None
-        if backend == "c":
-            from . import cbackend
-
-            controller = cbackend.CHinfController(cfg.params, tuning,
-                                                  policy=cfg.loop.riccati_policy)
+        # the backend is lc.backend (loop.run_loop builds its controller, honouring
+        # warm_start and the policy like every other setting of [loop])
         res = run_scenario(job.scenario, params=cfg.params, plant_params=plant, tuning=tuning,
                            config=lc, filter_settings=cfg.filter_settings, seed=cfg.seed,
-                           reference=reference, controller=controller, geom=cfg.geom,
+                           reference=reference, geom=cfg.geom,
                            name=job.name, disturbance_settings=cfg.disturbance_settings)
     except (CraneError, ValueError, ArithmeticError) as exc:
         # A run that fails numerically (no Riccati solution, a diverged filter
@@ -294,9 +123,9 @@ def _execute(job: Job, cfg: config_mod.SimConfig, backend: str, out: Path) -> di
     return report._jsonable(rec)
 
 
-def _check_writable(out: Path) -> None:
+def _check_writable(out: Path, plots: bool = True) -> None:
     try:
-        for sub in ("", "csv", "fig"):
+        for sub in ("", "csv") + (("fig",) if plots else ()):
             (out / sub).mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"
         probe.write_text("ok")
@@ -314,26 +143,22 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default="out", help="output folder (default: out/)")
     ap.add_argument("--scenario", action="append", metavar="NAME",
                     help="run only this scenario (repeatable; default: all, see --list)")
+    ap.add_argument("--only", metavar="NAME",
+                    help="run exactly this scenario once: no Table II sweep, no flat transfer")
     ap.add_argument("--list", action="store_true", help="list the scenarios and exit")
     ap.add_argument("--config", metavar="FILE.toml",
-                    help="TOML file overriding crane_ctrl/data/default.toml (every key checked)")
-    ap.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
-    ap.add_argument("--seed", type=int, help="seed of the measurement noise (default: config)")
-    ap.add_argument("--feedforward", choices=loop.FEEDFORWARD,
-                    help="'model': u = u_d - K e; 'none': the paper's u = -K e")
-    ap.add_argument("--state", choices=loop.STATE_SOURCES,
-                    help="controller uses the filter's 'estimate' or the 'true' state")
-    ap.add_argument("--duration", type=float, help="length of every run in s (default: config)")
+                    help="TOML file overriding the defaults (every key checked); a built-in "
+                         "one by name, e.g. 'default' or 'builtin:default' (docs/config.md)")
+    ap.add_argument("--no-plots", action="store_true",
+                    help="do not write PNG figures (no fig/ folder)")
+    ap.add_argument("--quiet", action="store_true",
+                    help="print nothing but errors (no progress, no tables)")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    settings.add_cli_options(ap)  # --seed, --duration, --state-source, --backend, ...
+    settings.add_deprecated_option(ap, "--state", "loop.state_source")
     ap.add_argument("--no-offset-free", action="store_true",
                     help="main runs without the disturbance estimate (u = u_ff - K e with the "
                          "nominal masses); Table II shows both modes anyway")
-    ap.add_argument("--mass-estimate", choices=loop.MASS_ESTIMATES,
-                    help="offset-free tracking also updates the controller's model mass "
-                         "from the weight error: 'cart', 'payload' (the uncertain one) or "
-                         "'none' (default: config)")
-    ap.add_argument("--backend", choices=BACKENDS, default="python",
-                    help="controller implementation: 'python' (default) or 'c' "
-                         "(crane_ctrl.cbackend)")
     ap.add_argument("--compare", action="store_true",
                     help="append the comparison section of crane_ctrl.compare to the report")
     ap.add_argument("--min-rho", action="store_true",
@@ -346,16 +171,17 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _settings(cfg, args, backend) -> dict:
+def _settings(cfg, args) -> dict:
     lc = cfg.loop
-    return {"params": dataclasses.asdict(cfg.params), "Ts": lc.Ts, "duration": lc.duration,
+    return {"params": dataclasses.asdict(cfg.params), "plant": dataclasses.asdict(cfg.plant),
+            "Ts": lc.Ts, "duration": lc.duration,
             "substeps": lc.substeps, "feedforward": lc.feedforward,
             "state_source": lc.state_source, "riccati_policy": lc.riccati_policy,
             "offset_free": lc.offset_free, "mass_estimate": lc.mass_estimate,
             "sweep_payload": list(cfg.sweep_payload),
             "sweep_link": list(cfg.sweep_link),
             "Q_diag": np.diag(cfg.tuning.Q).tolist(), "r": cfg.tuning.r, "rho": cfg.tuning.rho,
-            "seed": cfg.seed, "backend": backend, "config_sources": list(cfg.sources),
+            "seed": cfg.seed, "backend": lc.backend, "config_sources": list(cfg.sources),
             "sweep_scenario": cfg.sweep_scenario, "sweep_deltas": list(cfg.sweep_deltas),
             "transfer_T": cfg.transfer_T if cfg.transfer_enabled else None,
             "filter": None if cfg.filter_settings is None else {
@@ -373,56 +199,43 @@ def _settings(cfg, args, backend) -> dict:
 def _prepare(args):
     """Validate everything that can fail before any simulation starts."""
     cfg = config_mod.load(args.config)
-    lc = cfg.loop
-    over = {k: v for k, v in (("duration", args.duration), ("feedforward", args.feedforward),
-                              ("state_source", args.state)) if v is not None}
+    over = settings.cli_overrides(args)
+    loop_over = {k.split(".")[1]: v for k, v in over.items() if k.startswith("loop.")}
     if args.no_offset_free:
-        over["offset_free"] = False
-        over["mass_estimate"] = "none"
-    if args.mass_estimate is not None:
-        over["mass_estimate"] = args.mass_estimate
+        loop_over["offset_free"] = False
+        loop_over.setdefault("mass_estimate", "none")
     try:
-        lc = dataclasses.replace(lc, **over)
+        lc = dataclasses.replace(cfg.loop, **loop_over)
+        tuning = (cfg.tuning if "tuning.rho" not in over
+                  else dataclasses.replace(cfg.tuning, rho=over["tuning.rho"]))
     except ValueError as exc:
         raise CraneError(f"option: {exc}") from None
-    seed = cfg.seed if args.seed is None else args.seed
-    if seed < 0:
-        raise CraneError(f"--seed must be >= 0; got {seed}")
     if args.rho_factor is not None and not (np.isfinite(args.rho_factor)
-                                            and args.rho_factor > 0):
-        raise CraneError(f"--rho-factor must be a positive number; got {args.rho_factor}")
+                                            and args.rho_factor > 1):
+        raise CraneError(f"--rho-factor must be a number > 1 (rho = F x min rho, and min rho "
+                         f"is the edge of feasibility); got {args.rho_factor}")
     if args.jobs < 1:
         raise CraneError(f"--jobs must be >= 1; got {args.jobs}")
-    cfg = dataclasses.replace(cfg, loop=lc, seed=seed)
-    if lc.state_source == "estimate" and cfg.filter_settings is None:
-        raise CraneError("--state estimate needs crane_ctrl.hkf, which is not available; "
-                         "use --state true")
-    chosen = scenarios.get(args.scenario)
+    cfg = dataclasses.replace(cfg, loop=lc, tuning=tuning, seed=over.get("seed", cfg.seed))
+    if args.only is not None and args.scenario:
+        raise CraneError("--only runs one scenario; drop --scenario (or --only)")
+    chosen = scenarios.get([args.only] if args.only is not None else args.scenario)
     out = Path(args.out)
-    _check_writable(out)
-    if args.backend == "c":
-        mod = _optional("cbackend")
-        if mod is None or not hasattr(mod, "CHinfController"):
-            raise CraneError("--backend c needs crane_ctrl.cbackend.CHinfController, which is "
-                             "not available (is the C backend built and installed?)")
-    compare = None
+    _check_writable(out, plots=not args.no_plots)
+    use_compare = None
     if args.compare:
-        compare = _optional("compare")
-        if compare is None or not hasattr(compare, "run_comparison"):
-            raise CraneError("--compare needs crane_ctrl.compare.run_comparison, which is not "
-                             "available")
         if cfg.loop.mass_estimate != "none":
             raise CraneError(f"--compare runs the LQR and NMPC baselines, which cannot use "
                              f"mass_estimate={cfg.loop.mass_estimate!r}; drop one of the two")
-    return cfg, chosen, out, compare
+        use_compare = compare
+    return cfg, chosen, out, use_compare
 
 
 def _workspace_checks(cfg, jobs) -> None:
-    cables = _optional("cables")
-    if cables is None or cfg.geom is None:
+    if cfg.geom is None:
         return
     for job in jobs:
-        plant = plant_params(cfg.params, job)
+        plant = plant_params(cfg.plant, job)
         for what, pt in (("start", job.scenario.start), ("target", job.scenario.target)):
             extra = (f" (plant {PARAM_LABELS[job.param]} {job.delta:+g} %)" if job.delta
                      else "")
@@ -430,11 +243,13 @@ def _workspace_checks(cfg, jobs) -> None:
                                what=f"scenario {job.scenario.name!r}: {what}{extra}")
 
 
-def _run_jobs(jobs, cfg, backend, out, n_workers) -> dict:
+def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False) -> dict:
     records = {}
     t0 = time.perf_counter()
 
     def progress(i, rec):
+        if quiet:
+            return
         msg = rec.get("error") or (f"RMSE x1 {rec['rmse'][0]:.4f} m, x3 {rec['rmse'][2]:.4f} m, "
                                    f"run {rec['wall_time_s']:.2f} s")
         print(f"[{i}/{len(jobs)}] {rec['name']}: {msg} (elapsed {time.perf_counter() - t0:.1f} s)",
@@ -442,11 +257,11 @@ def _run_jobs(jobs, cfg, backend, out, n_workers) -> dict:
 
     if n_workers == 1:
         for i, job in enumerate(jobs, 1):
-            records[job.name] = _execute(job, cfg, backend, out)
+            records[job.name] = _execute(job, cfg, out)
             progress(i, records[job.name])
     else:
         with ProcessPoolExecutor(max_workers=n_workers) as pool:
-            futs = {pool.submit(_execute, job, cfg, backend, out): job for job in jobs}
+            futs = {pool.submit(_execute, job, cfg, out): job for job in jobs}
             for i, fut in enumerate(as_completed(futs), 1):
                 rec = fut.result()
                 records[rec["name"]] = rec
@@ -473,7 +288,6 @@ def main(argv=None) -> int:
 def _main(args) -> int:
     wall0 = time.perf_counter()
     cfg, chosen, out, compare = _prepare(args)
-    refs_mod, cables_mod = _optional("refs"), _optional("cables")
 
     rho_of, min_rhos = {}, {}
     if args.min_rho or args.rho_factor is not None:
@@ -484,7 +298,9 @@ def _main(args) -> int:
 
     plots = not args.no_plots
     jobs = [Job(s.name, "scenario", s, rho=rho_of.get(s.name), plots=plots) for s in chosen]
-    if cfg.sweep_scenario == "all":
+    if args.only is not None:
+        sweep_sc = []  # exactly one run
+    elif cfg.sweep_scenario == "all":
         sweep_sc = chosen
     else:
         named = [s for s in chosen if s.name == cfg.sweep_scenario]
@@ -500,27 +316,28 @@ def _main(args) -> int:
                     jobs.append(Job(sweep_name(s.name, param, d, of, conf_of), "sweep", s,
                                     delta=d, param=param, offset_free=of,
                                     rho=rho_of.get(s.name)))
-    transfer = cfg.transfer_enabled and refs_mod is not None and cables_mod is not None
+    transfer = cfg.transfer_enabled and args.only is None
     if transfer:
         jobs += [Job(f"flat_{s.name}", "transfer", s, rho=rho_of.get(s.name),
                      transfer_T=cfg.transfer_T) for s in chosen]
     _workspace_checks(cfg, jobs)
 
-    print(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
-          f"({min(args.jobs, len(jobs))} worker(s)) into {out}/", file=sys.stderr)
+    say = (lambda *a, **k: None) if args.quiet else print
+    say(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
+        f"({min(args.jobs, len(jobs))} worker(s)) into {out}/", file=sys.stderr)
     t_runs = time.perf_counter()
-    records = _run_jobs(jobs, cfg, args.backend, out, min(args.jobs, len(jobs)))
+    records = _run_jobs(jobs, cfg, out, min(args.jobs, len(jobs)), args.quiet)
     t_runs = time.perf_counter() - t_runs
 
     ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
            "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args}
     tables = build_tables(ctx)
     for t in tables.values():
-        print(t.text() + "\n")
+        say(t.text() + "\n")
 
     sections = []
     if compare is not None:
-        print("running the comparison (crane_ctrl.compare)", file=sys.stderr)
+        say("running the comparison (crane_ctrl.compare)", file=sys.stderr)
         sections.append(compare.run_comparison(
             chosen, out, params=cfg.params, tuning=cfg.tuning, config=cfg.loop,
             filter_settings=cfg.filter_settings, seed=cfg.seed))
@@ -529,7 +346,11 @@ def _main(args) -> int:
               "n_runs": len(jobs),
               "sum_run_time_s": sum(r.get("wall_time_s", 0.0) for r in records.values()),
               "sum_step_time_s": sum(r.get("step_time_total_s", 0.0) for r in records.values())}
-    results = {"settings": _settings(cfg, args, args.backend), "timing": timing,
+    results = {"settings": {**_settings(cfg, args),
+                            # what Table II ran on (the named one, or the first chosen
+                            # scenario when --scenario leaves it out)
+                            "sweep_scenarios_run": [sc.name for sc in sweep_sc]},
+               "timing": timing,
                "scenarios": [dataclasses.asdict(s) for s in chosen], "min_rho": min_rhos,
                "runs": records, "tables": {k: {"title": t.title, "header": t.header,
                                                "rows": t.rows} for k, t in tables.items()}}
@@ -538,8 +359,8 @@ def _main(args) -> int:
         report.plot_workspace(cfg.params, cfg.geom, chosen, out / "fig" / "workspace.png")
         ctx["workspace_figure"] = "fig/workspace.png"
     (out / "report.md").write_text(render_markdown(ctx, tables, timing, sections))
-    print(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
-          f"in {wall:.1f} s", file=sys.stderr)
+    say(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
+        f"in {wall:.1f} s", file=sys.stderr)
     failed = [r for r in records.values() if "error" in r]
     if failed:
         print(f"error: {len(failed)} run(s) failed; first: {failed[0]['name']}: "
@@ -555,6 +376,7 @@ def _ok(records):
 
 
 def build_tables(ctx) -> dict:
+    """Tables I-IV, Table II side by side, min rho, cables and transfers from the records."""
     cfg, records = ctx["cfg"], ctx["records"]
     main_runs = _ok(records[s.name] for s in ctx["chosen"])
     tables = {}
@@ -570,7 +392,8 @@ def build_tables(ctx) -> dict:
             rows.append([f"{d:g}%"] + [report.fmt_num(v) for v in
                                         np.mean([r["rmse"] for r in recs], axis=0)])
     which = (f"mean over {len(ctx['sweep_sc'])} scenarios" if len(ctx["sweep_sc"]) > 1
-             else f"scenario {ctx['sweep_sc'][0].name}")
+             else f"scenario {ctx['sweep_sc'][0].name}" if ctx["sweep_sc"]
+             else "not run (--only)")
     tables["II"] = report.Table(
         f"Table II (ours): tracking RMSE with the plant's cart mass M (1 + Delta a), {which}",
         ["Delta a"] + [f"RMSE {s}" for s in report.STATE_LABELS], rows,
@@ -758,6 +581,7 @@ def observations(ctx) -> list:
 
 
 def render_markdown(ctx, tables, timing, sections) -> str:
+    """report.md: settings, scenarios, tables, observations, failures, timing, figures."""
     cfg, args, records = ctx["cfg"], ctx["args"], ctx["records"]
     lc = cfg.loop
     argv = " ".join(getattr(args, "argv", None) or [])
@@ -775,7 +599,7 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         f"- Offset-free tracking (disturbance estimate, crane_ctrl.offsetfree) in the main "
         f"runs: {'on' if lc.offset_free else 'off (--no-offset-free)'}; Table II shows both.",
         f"- Feedforward `{lc.feedforward}`, controller state `{lc.state_source}`, Riccati "
-        f"policy `{lc.riccati_policy}`, backend `{args.backend}`, seed {cfg.seed}.",
+        f"policy `{lc.riccati_policy}`, backend `{lc.backend}`, seed {cfg.seed}.",
         f"- Config: {', '.join(cfg.sources)}.",
         f"- Riccati holds (samples with no valid solution of Eq 49, last gain kept): "
         f"{sum(r.get('riccati_failures', 0) for r in records.values())} in total "

@@ -20,11 +20,11 @@ Sweep file (TOML)::
 
     [sweep]                  # settings shared by all runs
     scenarios = ["s1_right"] # names from crane_ctrl/data/scenarios.toml, or "all"
-    duration = 6.0           # s
-    state = "true"           # or "estimate" (H-infinity Kalman filter)
+    duration = 6.0           # s (default: loop.duration, 10 s)
+    state_source = "true"    # or "estimate" (H-infinity Kalman filter; the default)
     seed = 0                 # Monte Carlo draws and measurement noise
-    riccati_policy = "raise" # a Riccati failure is a failed run; "hold" keeps the gain
-    backend = "python"       # or "c": each run is cbackend.run_loop_c (10-20x faster)
+    riccati_policy = "raise" # a Riccati failure is a failed run; "hold" (default) keeps the gain
+    backend = "c-loop"       # settings.BACKENDS; c-loop: the whole loop in C (10-20x faster)
     mass_estimate = "none"   # or "cart" / "payload": LoopConfig.mass_estimate
     rho_factor = 2.0         # any sweepable key given here is fixed for all runs
     [grid]                   # full factorial over these
@@ -34,6 +34,21 @@ Sweep file (TOML)::
     plant_m_pct = { uniform = [-50, 100] }
 
 Sweepable keys: see ``KEYS`` (``python -m crane_ctrl.sweep --keys``).
+
+Config-file sweeps (the recommended form): an ordinary config file of
+``python -m crane_ctrl.sim`` (docs/config.md) plus ``[grid]`` / ``[montecarlo]``
+over the same dotted keys, e.g.::
+
+    [loop]
+    duration = 6.0
+    [grid]
+    plant.M_pct = [0, 30, 60]      # the true crane's cart mass, % off crane.M
+    loop.backend = ["fast", "c-loop"]
+    scenario = ["s1_right", "s2_up"]  # default: the config's sweep.scenario
+
+Every run is the sim's run of that config (``experiment.run_scenario``): a
+plain config plus ``[grid] plant.M_pct`` gives the sim's Table II rows exactly
+(tests/test_sweep.py).
 """
 
 from __future__ import annotations
@@ -41,6 +56,7 @@ from __future__ import annotations
 import argparse
 import csv
 import hashlib
+import importlib.util
 import io
 import itertools
 import json
@@ -49,11 +65,31 @@ import os
 import sys
 import time
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError
+from . import __version__, config, hinf, model, refs, scenarios
+from .cables import winch_series
+from .errors import ConfigError, CraneError, MissingDependencyError
+from .experiment import run_scenario
+from .hkf import FilterSettings
+from .loop import run_loop
+from .metrics import convergence_times, rmse
+from .model import Params
+from .settings import (
+    BACKENDS,
+    DEPRECATED_VALUES,
+    FEEDFORWARD,
+    MASS_ESTIMATES,
+    RICCATI_POLICIES,
+    STATE_SOURCES,
+    LoopConfig,
+    Tuning,
+    check_value,
+    default,
+)
 
 STATE_NAMES = ("x_R", "xdot_R", "y_R", "ydot_R", "theta", "thetadot")
 MASS_NAMES = ("M", "m", "L3")
@@ -105,14 +141,14 @@ KEYS = {
 EXCLUSIVE = [(f"plant_{n}", f"plant_{n}_pct") for n in MASS_NAMES] + [
     ("rho", "rho_factor")] + [("Q_diag", f"q{i + 1}") for i in range(6)]
 NOISE_KEYS = ("meas_noise_pos", "meas_noise_theta")
-SWEEP_SETTINGS = {"scenarios", "duration", "state", "seed", "riccati_policy", "feedforward",
-                  "substeps", "plot", "backend", "mass_estimate"}
-BACKENDS = ("python", "c")
-MASS_ESTIMATES = ("none", "cart", "payload")  # loop.MASS_ESTIMATES (tested)
+SWEEP_SETTINGS = {"scenarios", "duration", "state_source", "seed", "riccati_policy",
+                  "feedforward", "substeps", "plot", "backend", "mass_estimate"}
+#: old sweep-file spellings -> the names used everywhere else (warned about)
+DEPRECATED_KEYS = {"state": "state_source"}
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
 
 # Columns every run produces (after run_id, index, scenario and the swept keys).
-RESOLVED = (["state", "duration", "seed", "riccati_policy"]
+RESOLVED = (["state_source", "duration", "seed", "riccati_policy"]
             + [f"model_{n}" for n in MASS_NAMES] + [f"plant_{n}" for n in MASS_NAMES]
             + ["Ts", "r", "rho", "min_rho"] + [f"q{i + 1}" for i in range(6)]
             + list(NOISE_KEYS))
@@ -139,7 +175,8 @@ class SweepPlan:
         self.settings, self.fixed, self.grid, self.mc, self.mc_n = settings, fixed, grid, mc, mc_n
         self.source = source
         self.swept = list(grid) + sorted(mc)
-        extra = [k for k in self.swept + sorted(fixed) if k not in RESOLVED and k != "Q_diag"]
+        extra = [k for k in self.swept + sorted(fixed)
+                 if k not in RESOLVED and k not in ("Q_diag", "scenario")]
         self.columns = ["run_id", "index", "scenario"] + list(dict.fromkeys(extra)) \
             + RESOLVED + METRICS
         self.runs = self._expand()
@@ -177,18 +214,25 @@ class SweepPlan:
                     if self.mc:  # each draw its own noise realisation, reproducibly
                         seed = int(np.random.SeedSequence([seed, j]).generate_state(1)[0])
                     values["seed"] = seed
-                    spec = {"scenario": scenario, "duration": s["duration"], "state": s["state"],
-                            "riccati_policy": s["riccati_policy"],
-                            "feedforward": s["feedforward"], "substeps": s["substeps"],
-                            "backend": s["backend"], "mass_estimate": s["mass_estimate"],
-                            "values": values}
-                    blob = json.dumps(spec, sort_keys=True, default=repr)
-                    spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
-                    spec["index"] = len(runs)
-                    spec["columns"] = self.columns
-                    runs.append(spec)
-        ids = [r["run_id"] for r in runs]
-        if len(set(ids)) != len(ids):
+                    self._add(runs, {"scenario": scenario, "duration": s["duration"],
+                                     "state_source": s["state_source"],
+                                     "riccati_policy": s["riccati_policy"],
+                                     "feedforward": s["feedforward"], "substeps": s["substeps"],
+                                     "backend": s["backend"],
+                                     "mass_estimate": s["mass_estimate"], "values": values})
+        return self._unique(runs)
+
+    def _add(self, runs: list, spec: dict) -> None:
+        """Append ``spec`` with its run_id (a hash of its inputs), index and columns."""
+        blob = json.dumps(spec, sort_keys=True, default=repr)
+        spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
+        spec["index"] = len(runs)
+        spec["columns"] = self.columns
+        runs.append(spec)
+
+    def _unique(self, runs: list) -> list:
+        """``runs``, or ConfigError if two of them are the same run."""
+        if len({r["run_id"] for r in runs}) != len(runs):
             raise ConfigError(f"{self.source}: the sweep lists the same run more than once "
                               "(duplicate grid values?)")
         return runs
@@ -222,9 +266,17 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
     for name in ("sweep", "grid", "montecarlo"):
         if name in data and not isinstance(data[name], dict):
             raise ConfigError(f"{source}: [{name}] must be a table")
-    raw = data.get("sweep", {})
+    raw = dict(data.get("sweep", {}))
+    for old, new in DEPRECATED_KEYS.items():
+        if old in raw:
+            warnings.warn(f"{source}: sweep.{old} is deprecated; use sweep.{new}",
+                          DeprecationWarning, stacklevel=2)
+            if new in raw:
+                raise ConfigError(f"{source}: sweep.{old} and sweep.{new} are the same "
+                                  "setting; give one")
+            raw[new] = raw.pop(old)
     _check_keys(raw, SWEEP_SETTINGS | set(KEYS), "sweep.", source)
-    from . import scenarios as scen  # noqa: PLC0415 (lazy: keeps --keys fast)
+    scen = scenarios
 
     names = raw.get("scenarios", "all")
     if names == "all":
@@ -238,30 +290,29 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
         raise ConfigError(f"{source}: sweep.scenarios: {exc}") from None
     if len(set(names)) != len(names):
         raise ConfigError(f"{source}: sweep.scenarios lists a scenario twice: {names!r}")
-    settings = {"scenarios": names, "duration": raw.get("duration", 6.0),
-                "state": raw.get("state", "true"), "seed": raw.get("seed", 0),
-                "riccati_policy": raw.get("riccati_policy", "raise"),
-                "feedforward": raw.get("feedforward", "model"),
-                "substeps": raw.get("substeps", 10), "plot": raw.get("plot"),
-                "backend": raw.get("backend", "python"),
-                "mass_estimate": raw.get("mass_estimate", "none")}
+    # the defaults are the declared ones (settings.SETTINGS), as for the sim and the API
+    settings = {"scenarios": names, "duration": raw.get("duration", default("loop.duration")),
+                "state_source": raw.get("state_source", default("loop.state_source")),
+                "seed": raw.get("seed", default("seed")),
+                "riccati_policy": raw.get("riccati_policy", default("loop.riccati_policy")),
+                "feedforward": raw.get("feedforward", default("loop.feedforward")),
+                "substeps": raw.get("substeps", default("loop.substeps")),
+                "plot": raw.get("plot"),
+                "backend": raw.get("backend", default("loop.backend")),
+                "mass_estimate": raw.get("mass_estimate", default("loop.mass_estimate"))}
+    new_backend = DEPRECATED_VALUES.get(("loop.backend", settings["backend"]))
+    if new_backend is not None:
+        warnings.warn(f"{source}: sweep.backend = {settings['backend']!r} is deprecated; use "
+                      f"{new_backend!r}", DeprecationWarning, stacklevel=2)
+        settings["backend"] = new_backend
     if _positive(settings["duration"]):
         raise ConfigError(f"{source}: sweep.duration must be a finite number > 0 (s); "
                           f"got {settings['duration']!r}")
-    if settings["state"] not in ("true", "estimate"):
-        raise ConfigError(f"{source}: sweep.state must be \"true\" or \"estimate\"; "
-                          f"got {settings['state']!r}")
-    if settings["state"] == "estimate":
-        try:
-            from . import hkf  # noqa: F401, PLC0415
-        except ImportError as exc:
-            raise ConfigError(f"{source}: sweep.state = \"estimate\" needs crane_ctrl.hkf "
-                              f"({exc})") from None
     if _seed(settings["seed"]):
         raise ConfigError(f"{source}: sweep.seed must be an integer >= 0; "
                           f"got {settings['seed']!r}")
-    for key, allowed in (("riccati_policy", ("raise", "hold")),
-                         ("feedforward", ("model", "none")), ("backend", BACKENDS),
+    for key, allowed in (("state_source", STATE_SOURCES), ("riccati_policy", RICCATI_POLICIES),
+                         ("feedforward", FEEDFORWARD), ("backend", BACKENDS),
                          ("mass_estimate", MASS_ESTIMATES)):
         if settings[key] not in allowed:
             raise ConfigError(f"{source}: sweep.{key} must be one of {allowed}; "
@@ -317,10 +368,10 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
         if a in seen and b in seen:
             raise ConfigError(f"{source}: {seen[a]}{a} and {seen[b]}{b} set the same "
                               "quantity; give one")
-    if settings["state"] != "estimate":
+    if settings["state_source"] != "estimate":
         for key in NOISE_KEYS:
             if key in seen:
-                raise ConfigError(f"{source}: {seen[key]}{key} needs sweep.state = "
+                raise ConfigError(f"{source}: {seen[key]}{key} needs sweep.state_source = "
                                   "\"estimate\" (with the true state there is no measurement)")
     plot = settings["plot"]
     if plot is not None and not (isinstance(plot, list) and 1 <= len(plot) <= 2
@@ -329,7 +380,9 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
     return SweepPlan(settings, fixed, grid, mc, mc_n, source)
 
 
-def _parse_distribution(key, dist, source):
+def _parse_distribution(key, dist, source, check=None):
+    """(kind, args) of one [montecarlo] entry; ``check(key, value)`` validates a bound."""
+    check = check or (lambda k, v: _check_value(k, v, "montecarlo.", source))
     where = f"montecarlo.{key}"
     if not (isinstance(dist, dict) and len(dist) == 1):
         raise ConfigError(f"{source}: {where} must be one of {{ uniform = [lo, hi] }}, "
@@ -343,33 +396,158 @@ def _parse_distribution(key, dist, source):
         raise ConfigError(f"{source}: {where}.{kind} must be a list; got {args!r}")
     if kind == "choice":
         for v in args:
-            _check_value(key, v, "montecarlo.", source)
+            check(key, v)
         return kind, list(args)
     if len(args) != 2 or not all(_num(a) for a in args):
         raise ConfigError(f"{source}: {where}.{kind} must be two numbers; got {args!r}")
     if kind == "normal":
-        _check_value(key, args[0], "montecarlo.", source)
+        check(key, args[0])
         if not args[1] >= 0:
             raise ConfigError(f"{source}: {where}.normal std must be >= 0; got {args[1]!r}")
     else:
         if not args[0] < args[1]:
             raise ConfigError(f"{source}: {where}.{kind} needs lo < hi; got {args!r}")
         for a in args:
-            _check_value(key, a, "montecarlo.", source)
+            check(key, a)
         if kind == "loguniform" and args[0] <= 0:
             raise ConfigError(f"{source}: {where}.loguniform needs lo > 0; got {args!r}")
     return kind, [float(a) for a in args]
 
 
+# ----------------------------------------------------- config-file sweeps (dotted keys)
+
+def _flatten(table: dict, prefix: str = "") -> dict:
+    """{"crane": {"M": [..]}} -> {"crane.M": [..]} (TOML dotted keys), stopping at a
+    Monte Carlo distribution ({uniform = [lo, hi]} & co.)."""
+    out = {}
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict) and not (len(value) == 1 and next(iter(value)) in
+                                            DISTRIBUTIONS):
+            out.update(_flatten(value, dotted + "."))
+        else:
+            out[dotted] = value
+    return out
+
+
+def is_config_sweep(data: dict) -> bool:
+    """A config-file sweep: [grid] / [montecarlo] name dotted config keys (crane.M, ...)."""
+    keys = [k for name in ("grid", "montecarlo") if isinstance(data.get(name), dict)
+            for k in _flatten(data[name]) if k != "n"]
+    return bool(keys) and all("." in k or k == "scenario" for k in keys)
+
+
+class ConfigSweepPlan(SweepPlan):
+    """A sweep over an ordinary config file: the file's values for every run, with the
+    [grid] / [montecarlo] dotted keys (``crane.M``, ``plant.M_pct``, ``tuning.rho``,
+    ``loop.backend`` ...; ``scenario`` too) varied. Each run is the sim's run of that
+    config (``experiment.run_scenario``), scored by the sweep's metrics."""
+
+    def __init__(self, base: dict, grid: dict, mc: dict, mc_n: int, names: list, source: str):
+        self.base = base
+        seed = base[""].get("seed", default("seed"))
+        super().__init__({"scenarios": names, "seed": seed, "plot": None}, {}, grid, mc,
+                         mc_n, source)
+
+    def _expand(self) -> list[dict]:
+        draws = self._draws()
+        points = [dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values())]
+        names = self.settings["scenarios"]
+        runs = []
+        for scenario in names:
+            for point in points:
+                for j, draw in enumerate(draws):
+                    values = {**point, **draw}
+                    sc = values.pop("scenario", scenario)
+                    if "scenario" in point and sc != scenario:
+                        continue  # the grid names the scenarios itself
+                    if self.mc:  # each draw its own noise realisation, reproducibly
+                        seed = values.get("seed", self.settings["seed"])
+                        values["seed"] = int(np.random.SeedSequence([seed, j])
+                                             .generate_state(1)[0])
+                    self._add(runs, {"mode": "config", "scenario": sc, "base": self.base,
+                                     "values": values})
+        return self._unique(runs)
+
+
+def parse_config_sweep(data: dict, source: str) -> ConfigSweepPlan:
+    """Validate a config-file sweep (see :class:`ConfigSweepPlan`).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the key: any error of the config file itself, an unknown
+        or mistyped dotted key in [grid] / [montecarlo], a bad value or distribution.
+    """
+    base = config.validate({k: v for k, v in data.items() if k not in ("grid", "montecarlo")},
+                           source)
+    grid = {}
+    for key, values in _flatten(data.get("grid", {})).items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{source}: grid.{key} must be a non-empty list of values; "
+                              f"got {values!r}")
+        if key == "scenario":
+            scenarios.get([str(v) for v in values])  # unknown names: ConfigError with a hint
+            grid[key] = list(values)
+        else:
+            grid[key] = [check_value(key, v, f"{source}: grid") for v in values]
+    mc, mc_n = {}, 0
+    if "montecarlo" in data:
+        table = _flatten(data["montecarlo"])
+        mc_n = table.pop("n", None)
+        if not (isinstance(mc_n, int) and not isinstance(mc_n, bool) and mc_n >= 1):
+            raise ConfigError(f"{source}: montecarlo.n must be an integer >= 1; got {mc_n!r}")
+        for key, dist in table.items():
+            check_value(key, default(key) if default(key) is not None else 0.0, source)
+            mc[key] = _parse_distribution(key, dist, source,
+                                          check=lambda k, v: check_value(k, v, source))
+    if not grid and not mc:
+        raise ConfigError(f"{source}: nothing to sweep; give a [grid] and/or a [montecarlo] "
+                          "table")
+    named = base["sweep"].get("scenario", default("sweep.scenario"))
+    names = list(scenarios.builtin_scenarios()) if named == "all" else [named]
+    if "scenario" in grid:
+        names = list(grid["scenario"])
+    scenarios.get(names)
+    return ConfigSweepPlan(base, grid, mc, mc_n, names, source)
+
+
+def _run_config(spec: dict, row: dict):
+    """One config-file sweep run: the sim's run of the file's config with the run's values."""
+    merged = config.overlay(config.default_values(), spec["base"])
+    dotted = {}
+    for key, value in spec["values"].items():
+        sec, _, name = key.rpartition(".")
+        dotted.setdefault(sec, {})[name] = value
+    cfg = config.build(config.overlay(merged, dotted), f"run {spec['run_id']}")
+    (scenario,) = scenarios.get([spec["scenario"]])
+    res = run_scenario(scenario, params=cfg.params, plant_params=cfg.plant, tuning=cfg.tuning,
+                       config=cfg.loop, filter_settings=cfg.filter_settings, seed=cfg.seed,
+                       disturbance_settings=cfg.disturbance_settings, name=spec["run_id"])
+    lc, tun = cfg.loop, cfg.tuning
+    row.update({"state_source": lc.state_source, "duration": lc.duration, "seed": cfg.seed,
+                "riccati_policy": lc.riccati_policy, "Ts": lc.Ts, "r": tun.r, "rho": tun.rho})
+    for n in MASS_NAMES:
+        row[f"model_{n}"], row[f"plant_{n}"] = getattr(cfg.params, n), getattr(cfg.plant, n)
+    row.update({f"q{i + 1}": float(tun.Q[i, i]) for i in range(6)})
+    if lc.state_source == "estimate":
+        std = cfg.filter_settings.meas_noise_std
+        row["meas_noise_pos"], row["meas_noise_theta"] = float(std[0]), float(std[2])
+    return res.run
+
+
 def load_sweep(path) -> SweepPlan:
-    """Read and validate a sweep file; errors are ConfigError naming the file."""
-    path = Path(path)
+    """Read and validate a sweep file (a path, or a built-in name such as
+    ``sweep_cart_mass`` / ``builtin:sweep_cart_mass``); errors are ConfigError naming it."""
+    path = config.resolve(path)
     try:
         data = tomllib.loads(path.read_text())
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML ({exc})") from None
+    if is_config_sweep(data):
+        return parse_config_sweep(data, str(path))
     return parse_sweep(data, str(path))
 
 
@@ -378,9 +556,6 @@ def load_sweep(path) -> SweepPlan:
 def _resolve(spec: dict, row: dict):
     """Build (reference, x0, params, plant, tuning, config, filter) of one run and
     record the resolved inputs in ``row``."""
-    from . import hinf, loop, model, refs, scenarios  # noqa: PLC0415 (workers import lazily)
-    from .model import Params  # noqa: PLC0415
-
     v = spec["values"]
     (scenario,) = scenarios.get([spec["scenario"]])
     params = Params(**{n: v.get(f"model_{n}", getattr(Params(), n)) for n in MASS_NAMES})
@@ -395,11 +570,11 @@ def _resolve(spec: dict, row: dict):
         row[f"model_{n}"] = getattr(params, n)
         row[f"plant_{n}"] = plant_values[n]
     plant = Params(**plant_values, g=params.g)
-    q = list(v.get("Q_diag", loop.DEFAULT_Q_DIAG))
+    q = list(v.get("Q_diag", default("tuning.Q_diag")))
     for i in range(6):
         q[i] = v.get(f"q{i + 1}", q[i])
     Q = np.diag(np.asarray(q, dtype=float))
-    r = v.get("r", loop.DEFAULT_R)
+    r = v.get("r", default("tuning.r"))
     row.update({f"q{i + 1}": q[i] for i in range(6)})
     row["r"] = r
     x0 = scenario.x0()
@@ -409,19 +584,17 @@ def _resolve(spec: dict, row: dict):
         row["min_rho"] = hinf.min_rho(A, B, Q, r=r, L=np.eye(6), rtol=MIN_RHO_RTOL)
         rho = v["rho_factor"] * row["min_rho"]
     else:
-        rho = v.get("rho", loop.DEFAULT_RHO)
+        rho = v.get("rho", default("tuning.rho"))
     row["rho"] = rho
-    Ts = v.get("Ts", 0.01)
+    Ts = v.get("Ts", default("loop.Ts"))
     row["Ts"] = Ts
-    tuning = loop.Tuning(Q=Q, r=r, rho=rho)
-    config = loop.LoopConfig(Ts=Ts, duration=spec["duration"], substeps=spec["substeps"],
-                             feedforward=spec["feedforward"], state_source=spec["state"],
-                             riccati_policy=spec["riccati_policy"],
-                             mass_estimate=spec.get("mass_estimate", "none"))
+    tuning = Tuning(Q=Q, r=r, rho=rho)
+    config = LoopConfig(Ts=Ts, duration=spec["duration"], substeps=spec["substeps"],
+                        feedforward=spec["feedforward"], state_source=spec["state_source"],
+                        riccati_policy=spec["riccati_policy"], backend=spec["backend"],
+                        mass_estimate=spec["mass_estimate"])
     filt = None
-    if spec["state"] == "estimate":
-        from .hkf import FilterSettings  # noqa: PLC0415
-
+    if spec["state_source"] == "estimate":
         std = FilterSettings().meas_noise_std
         pos = v.get("meas_noise_pos", float(std[0]))
         th = v.get("meas_noise_theta", float(std[2]))
@@ -432,12 +605,10 @@ def _resolve(spec: dict, row: dict):
 
 
 def _metrics(result, row: dict):
-    from . import loop  # noqa: PLC0415
-
-    e = loop.rmse(result)
+    e = rmse(result)
     row.update({f"rmse_{s}": float(e[i]) for i, s in enumerate(STATE_NAMES)})
     row["rmse_pos"] = float(np.hypot(e[0], e[2]))
-    tc = loop.convergence_times(result.t, result.error)
+    tc = convergence_times(result.t, result.error)
     row.update({f"tconv_{s}": float(tc[i]) for i, s in enumerate(STATE_NAMES)})
     main = tc[[0, 2, 4]]  # x_R, y_R, theta
     row["t_conv"] = float(np.max(main)) if np.all(np.isfinite(main)) else math.nan
@@ -453,18 +624,13 @@ def _metrics(result, row: dict):
     row["riccati_failures"] = len(result.riccati_failures)
     row["compute_time"] = float(np.sum(result.step_times))
     try:
-        from . import cables  # noqa: PLC0415
-    except ImportError:
-        cables = None
-    if cables is not None:
-        try:
-            series = cables.winch_series(result.t, result.x, result.u)
-        except ValueError:  # e.g. the cart left the region where tensions are defined
-            series = None
-        if series is not None:
-            viol = series["violations"]
-            row["tension_violations"] = len(viol)
-            row["slack_samples"] = len({v["t"] for v in viol if v["limit"] == "slack"})
+        series = winch_series(result.t, result.x, result.u)
+    except ValueError:  # e.g. the cart left the region where tensions are defined
+        series = None
+    if series is not None:
+        viol = series["violations"]
+        row["tension_violations"] = len(viol)
+        row["slack_samples"] = len({v["t"] for v in viol if v["limit"] == "slack"})
 
 
 def run_one(spec: dict) -> dict:
@@ -476,23 +642,19 @@ def run_one(spec: dict) -> dict:
     """
     row = {c: None for c in spec["columns"]}
     row.update({"run_id": spec["run_id"], "index": spec["index"], "scenario": spec["scenario"],
-                "state": spec["state"], "duration": spec["duration"],
-                "riccati_policy": spec["riccati_policy"]})
+                **{k: spec[k] for k in ("state_source", "duration", "riccati_policy")
+                   if k in spec}})
     row.update({k: val for k, val in spec["values"].items() if k in row})
     row["completed"] = row["success"] = row["settled"] = False
     try:
-        from . import loop  # noqa: PLC0415
-
-        reference, x0, params, plant, tuning, config, filt = _resolve(spec, row)
-        if spec.get("backend", "python") == "c":  # the same loop, all in C (tested equal)
-            from . import cbackend  # noqa: PLC0415
-
-            run = cbackend.run_loop_c
+        if spec.get("mode") == "config":
+            result = _run_config(spec, row)
         else:
-            run = loop.run_loop
-        result = run(reference, x0, params=params, plant_params=plant, tuning=tuning,
-                     config=config, filter_settings=filt, seed=spec["values"]["seed"],
-                     name=spec["run_id"])
+            reference, x0, params, plant, tuning, lc, filt = _resolve(spec, row)
+            # lc.backend selects the implementation (c-loop: the whole loop in C)
+            result = run_loop(reference, x0, params=params, plant_params=plant, tuning=tuning,
+                              config=lc, filter_settings=filt, seed=spec["values"]["seed"],
+                              name=spec["run_id"])
         _metrics(result, row)
         row["completed"] = True
         row["success"] = bool(np.isfinite(row["t_conv"]))
@@ -609,7 +771,17 @@ def execute(plan: SweepPlan, out: Path, *, workers: int | None = None,
     return rows
 
 
+def _need_dask() -> None:
+    """One clear line when the optional dask extra is missing (before any run starts)."""
+    if importlib.util.find_spec("dask") is None or \
+            importlib.util.find_spec("dask.distributed") is None:
+        raise MissingDependencyError(
+            "sweeps on workers need dask: pip install 'crane-hinf[sweep]' "
+            "(or run serially with --workers 0)")
+
+
 def _run_dask(todo, record, *, workers, scheduler, stream):
+    # dask is an optional extra ([sweep]): imported only when a sweep uses workers
     from dask.distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
 
     cluster = dashboard = None
@@ -731,6 +903,7 @@ def _fmt(x, nd=4):
 
 
 def summary_markdown(s: dict) -> str:
+    """summary.md from :func:`summarize`'s dict."""
     lines = [f"# Sweep summary: {s['source']}", "",
              f"{s['n_runs']} runs, {s['n_completed']} completed, {s['n_success']} succeeded "
              f"(success rate {s['success_rate']:.1%}), {s['n_settled']} settled.", "",
@@ -835,6 +1008,7 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
 # --------------------------------------------------------------------------- CLI
 
 def main(argv=None) -> int:
+    """CLI entry point; returns the exit status (user errors: one line)."""
     parser = argparse.ArgumentParser(
         prog="python -m crane_ctrl.sweep",
         description="Grid / Monte Carlo sweeps of closed-loop runs, serial or on Dask.")
@@ -849,6 +1023,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-plots", action="store_true", help="skip the plots")
     parser.add_argument("--dry-run", action="store_true", help="validate and list the runs only")
     parser.add_argument("--keys", action="store_true", help="list the sweepable keys and exit")
+    parser.add_argument("--quiet", action="store_true",
+                        help="print nothing but errors (no progress, no summary)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
     if args.keys:
         for k, (_, desc) in KEYS.items():
@@ -864,21 +1041,29 @@ def main(argv=None) -> int:
             for r in plan.runs:
                 print(r["index"], r["run_id"], r["scenario"], json.dumps(r["values"]))
             return 0
-        out = Path(args.out or Path("out") / "sweep" / Path(args.config).stem)
+        out = Path(args.out or Path("out") / "sweep" / config.resolve(args.config).stem)
+        if args.workers != 0 or args.scheduler is not None:
+            _need_dask()
         rows = execute(plan, out, workers=args.workers, scheduler=args.scheduler,
-                       fresh=args.fresh)
-    except ConfigError as exc:
+                       fresh=args.fresh, stream=_null() if args.quiet else sys.stderr)
+    except CraneError as exc:
         raise SystemExit(f"error: {exc}") from None
     summary = summarize(plan, rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     md = summary_markdown(summary)
     (out / "summary.md").write_text(md)
-    (out / "sweep.toml").write_text(Path(args.config).read_text())
+    (out / "sweep.toml").write_text(config.resolve(args.config).read_text())
     plots = [] if args.no_plots else plot(plan, rows, out / "plots")
-    print(md)
-    print(f"wrote {out / 'results.csv'}, summary.md, summary.json"
-          + (f", {len(plots)} plots in {out / 'plots'}" if plots else ""))
+    if not args.quiet:
+        print(md)
+        print(f"wrote {out / 'results.csv'}, summary.md, summary.json"
+              + (f", {len(plots)} plots in {out / 'plots'}" if plots else ""))
     return 0
+
+
+def _null():
+    """A text stream that drops everything (--quiet)."""
+    return open(os.devnull, "w")  # noqa: SIM115 - lives for the process (one CLI call)
 
 
 if __name__ == "__main__":
