@@ -43,7 +43,7 @@ LIB_NAME = "libcranehinf.so"
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
 STATUS_NAMES = {0: "ok", 1: "not converged", 2: "no solution", 3: "bad input"}
 FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
-                 3: "residual too large", 4: "A - S P not Hurwitz",
+                 3: "backward error too large", 4: "A - S P not Hurwitz",
                  5: "singular Lyapunov system", 6: "iteration cap"}
 HKF_OK, HKF_FILTER_CONDITION, HKF_NOT_PD, HKF_BAD_INPUT, HKF_DIVERGED = 0, 1, 2, 3, 4
 HKF_STATUS_NAMES = {0: "ok", 1: "filter condition", 2: "covariance not positive definite",
@@ -68,7 +68,8 @@ class Info_C(ctypes.Structure):
 
     _fields_ = [("A", ctypes.c_double * 36), ("B", ctypes.c_double * 12),
                 ("residual", ctypes.c_double), ("step", ctypes.c_double),
-                ("iterations", ctypes.c_int), ("failed_check", ctypes.c_int)]
+                ("iterations", ctypes.c_int), ("failed_check", ctypes.c_int),
+                ("backward_error", ctypes.c_double), ("margin", ctypes.c_double)]
 
 
 class HKFSettings_C(ctypes.Structure):
@@ -358,6 +359,7 @@ class CRiccati:
     def _out(self, status, P, K):
         i = self._info
         info = {"iterations": i.iterations, "residual": i.residual,
+                "backward_error": i.backward_error, "margin": i.margin,
                 "failed_check": FAILED_CHECKS.get(i.failed_check, str(i.failed_check))}
         if status != CRANE_OK:
             return status, None, None, info

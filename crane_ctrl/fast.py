@@ -25,16 +25,15 @@ Three sources of cost in the reference path (``loop.HinfController``,
 3. Validation repeated on already-validated data (``validate_problem`` on a
    constant Q every sample): done once in ``__init__``.
 
-Every returned P passes the same checks as ``hinf.check_solution``: finite,
-symmetric (to 1e-10 relative), positive definite (Cholesky), relative
-residual below ``hinf.RESIDUAL_TOL`` and ``A - S P`` Hurwitz with the margin
-``c = hinf.HURWITZ_MARGIN * max(1, ||A||_F)``. The Hurwitz test is exact but
-cheap: with ``Ac = A - S P`` and ``R`` the computed residual matrix, the
-identity ``(Ac + cI)'P + P(Ac + cI) = -(Q + PSP - R - 2cP)`` holds exactly, so
-if ``W = Q + PSP - R - 2cP`` is positive definite (one Cholesky) then, P being
-positive definite, Lyapunov's theorem puts every eigenvalue of Ac left of -c.
-The certificate is sufficient only; when the Cholesky fails, the eigenvalues
-of Ac (LAPACK ``dgeev``) decide.
+Every returned P passes the same acceptance test, ``hinf.judge`` (finite,
+symmetric to 1e-10 relative, positive definite, backward error below
+``hinf.BACKWARD_TOL``, ``A - S P`` Hurwitz with the margin
+``c = hinf.hurwitz_margin(A, Q, S)``): :meth:`FastRiccati.check` calls it with the
+residual terms Newton already has. The fused step computes the same terms in its
+graph (Lyapunov certificate ``W = Q + PSP - R - 2cP`` with the same c; its P is
+taken only when the relative residual is <= NEWTON_STOP = 1e-13, which bounds the
+backward error from above, so the backward-error test holds there by construction);
+when the certificate is inconclusive the eigenvalues of Ac decide, as in ``judge``.
 """
 
 import math
@@ -47,10 +46,12 @@ from scipy.linalg import lapack
 from . import model
 from .errors import RiccatiError
 from .hinf import (
-    HURWITZ_MARGIN,
+    HURWITZ_REL_MARGIN,
     NEWTON_MAX_ITER,
     RESIDUAL_TOL,
     ControllerState,
+    hurwitz_margin,
+    judge,
     solve_hinf_are,
     validate_problem,
 )
@@ -285,34 +286,12 @@ class FastRiccati:
             P -= d[self.unpack].reshape(n, n)  # Ac' D + D Ac = -R(P)
 
     def check(self, A, P, res, R, PSP, PS):
-        """Every check of ``hinf.check_solution`` on P; returns None or the failed condition.
+        """``hinf.judge`` on P; returns None or the failed condition.
 
-        ``res``, ``R``, ``PSP``, ``PS`` are the residual terms of this P (from ``newton``).
+        ``R``, ``PSP`` are the residual terms of this P (from ``newton``; ``res`` and
+        ``PS`` are not needed by the judge), ``self.S`` the S they were made with.
         """
-        if not math.isfinite(P.sum()):
-            return "P not finite"
-        if (P - P.T).max() > 1e-10 * max(1.0, float(np.abs(P).max())):  # antisym.: max = max|.|
-            return "P not symmetric"
-        _, info = lapack.dpotrf(P)
-        if info != 0:
-            return "P not positive definite"
-        if not res < RESIDUAL_TOL:
-            return "residual too large"
-        # A - S P Hurwitz with margin c (hinf.check_solution: c = margin * max(1, ||A||_F)).
-        c = HURWITZ_MARGIN * max(1.0, math.sqrt(np.vdot(A, A)))
-        # Lyapunov certificate: (Ac + cI)'P + P(Ac + cI) = -(Q + PSP - R - 2cP) exactly,
-        # with R the computed residual; W > 0 and P > 0 imply Re eig(Ac) < -c.
-        W = self.Q + PSP
-        W -= R
-        W -= (2.0 * c) * P
-        _, info = lapack.dpotrf(W)
-        if info == 0:
-            return None
-        # Certificate inconclusive (it is only sufficient): the eigenvalues decide.
-        wr, _, _, _, info = lapack.dgeev(A - PS.T, compute_vl=0, compute_vr=0)
-        if info != 0 or not wr.max() < -c:
-            return "A - S P not Hurwitz"
-        return None
+        return judge(A, self.Q, self.S, P, R, PSP)[0]
 
     def solve(self, A, B, P_warm, rho):
         S = self.S_matrix(B, rho)
@@ -402,7 +381,8 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
         d = ca.solve(M, ca.vec(R)[sel], "lapacklu")
         P = P - ca.reshape(d[unpack], n, n)
     R, res, PSP, PS = residual(P)
-    c = HURWITZ_MARGIN * ca.fmax(1.0, ca.norm_fro(A))
+    # hinf.hurwitz_margin (same formula)
+    c = HURWITZ_REL_MARGIN * (ca.norm_fro(A) + ca.sqrt(ca.norm_fro(S) * q_norm))
     W = Qd + PSP - R - 2 * c * P
     K = ca.mtimes(B.T, P) / r  # Eq 48
     u_out = uff - ca.mtimes(K, x - xd)
@@ -515,10 +495,10 @@ class FastHinfController(ControllerState):
             return None
         if not self._pivP[0] > 0.0:  # positive definite (smallest LDL' pivot, in the step)
             return None
-        if not res < RESIDUAL_TOL:
-            return None
+        # backward error < hinf.BACKWARD_TOL: implied by res <= NEWTON_STOP (its
+        # denominator bounds the relative residual's from above)
         if not self._pivW[0] > 0.0:  # Lyapunov certificate inconclusive: eig
-            c = HURWITZ_MARGIN * max(1.0, math.sqrt(np.vdot(self._A, self._A)))
+            c = hurwitz_margin(self._Am, self._ric.Q, self._ric.S_matrix(self._Bm, rho))
             wr, _, _, _, info = lapack.dgeev(self._Acm, compute_vl=0, compute_vr=0)
             if info != 0 or not wr.max() < -c:
                 return None

@@ -387,6 +387,15 @@ static void set_info(crane_hinf_info *info, const crane_hinf_work *w, double res
     info->step = step;
     info->iterations = iterations;
     info->failed_check = failed;
+    info->backward_error = NAN;
+    info->margin = NAN;
+}
+
+static void set_acceptance(crane_hinf_info *info, double backward_error, double margin)
+{
+    if (info == NULL) return;
+    info->backward_error = backward_error;
+    info->margin = margin;
 }
 
 /* Newton-Kleinman from w->P on (w->A, w->B, w->S) and every check; the
@@ -406,7 +415,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
 {
     const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
     const double tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
-    double step = 0.0, residual, res_prev = 0.0, pmax, sigma, R[36];
+    double step = 0.0, residual, res_prev = 0.0, pmax, sigma, backward, R[36];
     int it = 0, i, j, k, converged = 0, chord = chord_ready(w), last_chord = 0;
 
     /* P symmetric from its lower triangle (the iterates stay exactly symmetric) */
@@ -476,17 +485,27 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         set_info(info, w, residual, step, it, 6);
         return CRANE_NOT_CONVERGED;
     }
-    /* check_solution: PD, residual, A - S P Hurwitz with margin */
+    /* hinf.judge: PD, backward error, A - S P Hurwitz with margin */
     if (!is_pd(w->P)) {
         set_info(info, w, residual, step, it, 2);
         return CRANE_NO_SOLUTION;
     }
-    if (!(residual < CRANE_RESIDUAL_TOL)) {
+    {
+        /* backward error ||R|| / (||Q|| + 2||A|| ||P|| + ||S|| ||P||^2) and margin
+         * sigma = rel (||A|| + sqrt(||S|| ||Q||)), Frobenius norms (hinf.backward_error,
+         * hinf.hurwitz_margin) */
+        double nA = frob(w->A, 36), nQ = frob(t->Q, 36), nS = frob(w->S, 36);
+        double nP = frob(w->P, 36), scale = nQ + 2.0 * nA * nP + nS * nP * nP;
+        if (scale < 2.2250738585072014e-308) scale = 2.2250738585072014e-308;
+        backward = frob(R, 36) / scale;
+        sigma = CRANE_HURWITZ_REL_MARGIN * (nA + sqrt(nS * nQ));
+    }
+    if (!(backward < CRANE_BACKWARD_TOL)) {
         set_info(info, w, residual, step, it, 3);
+        set_acceptance(info, backward, sigma);
         return CRANE_NO_SOLUTION;
     }
-    sigma = CRANE_HURWITZ_MARGIN * (frob(w->A, 36) > 1.0 ? frob(w->A, 36) : 1.0);
-    /* Hurwitz certificate (as fast.FastRiccati.check): with Ac = A - SP and R the
+    /* Hurwitz certificate (as hinf.judge): with Ac = A - SP and R the
      * residual just computed, (Ac + sigma I)'P + P (Ac + sigma I) = -W with
      * W = Q + PSP - R - 2 sigma P holds identically. P > 0 (Cholesky above) and
      * W > 0 (Cholesky) give, by Lyapunov's theorem, Re eig(Ac) < -sigma: the
@@ -503,6 +522,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         w->Z[0] = 0.0; /* M no longer holds a Newton operator */
         if (lyap_sym(w->Ac, w->T2, w->Pn, w) || !is_pd(w->Pn)) {
             set_info(info, w, residual, step, it, 4);
+            set_acceptance(info, backward, sigma);
             return CRANE_NO_SOLUTION;
         }
     }
@@ -518,6 +538,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         return CRANE_NO_SOLUTION;
     }
     set_info(info, w, residual, step, it, 0);
+    set_acceptance(info, backward, sigma);
     return CRANE_OK;
 }
 
@@ -630,6 +651,7 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
     double *Z = work ? work->Z : NULL;
     double *LU, *Zi;
     double G[NH * N], Hr[NH * N], GtG[36], Kl[12];
+    crane_hinf_tuning polish;
     int i, j, k, it, converged = 0;
     crane_status s;
     if (work == NULL || A == NULL || B == NULL || P == NULL) return CRANE_BAD_INPUT;
@@ -712,9 +734,14 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
         set_info(info, work, NAN, NAN, it, 1);
         return CRANE_NO_SOLUTION;
     }
-    /* Newton polish + checks (Z and M no longer hold a Newton operator) */
+    /* Newton polish to the warm step's stopping rule (not just under the
+     * acceptance threshold: up to CRANE_COLD_POLISH_ITER iterations, so that P is
+     * as accurate as the Schur solve) + the acceptance test (Z and M no longer
+     * hold a Newton operator) */
     work->Z[0] = 0.0;
-    s = riccati_core(tuning, Kl, info, work);
+    polish = *tuning;
+    if (polish.max_iter < CRANE_COLD_POLISH_ITER) polish.max_iter = CRANE_COLD_POLISH_ITER;
+    s = riccati_core(&polish, Kl, info, work);
     if (s != CRANE_OK) return s == CRANE_NOT_CONVERGED ? CRANE_NO_SOLUTION : s;
     memcpy(P, work->P, sizeof work->P);
     if (K != NULL) memcpy(K, Kl, sizeof Kl);

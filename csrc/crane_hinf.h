@@ -15,9 +15,11 @@
  *      from the work struct (chord steps; a step that does not halve the
  *      residual is undone and refactored); the work struct's contents never
  *      affect correctness, every iterate is checked;
- *   3. check the solution exactly as crane_ctrl/hinf.py check_solution does:
- *      finite, positive definite (Cholesky), relative residual < 1e-9,
- *      A - S P Hurwitz with margin sigma = 1e-9 max(1, ||A||_F);
+ *   3. accept the solution exactly as crane_ctrl/hinf.py judge does:
+ *      finite, positive definite (Cholesky), backward error
+ *      ||R||_F / (||Q||_F + 2 ||A||_F ||P||_F + ||S||_F ||P||_F^2) < 1e-12,
+ *      A - S P Hurwitz with margin
+ *      sigma = 1e-8 (||A||_F + sqrt(||S||_F ||Q||_F));
  *   4. K = (1/r) B'P (Eq 48) and u = u_ff - K (xhat - x_d).
  *
  * Hurwitz test (no eigen solver): first the Lyapunov certificate
@@ -30,7 +32,8 @@
  * Cold start: Newton-Kleinman needs a stabilising P to start from. Either
  * pass the P of `solve_hinf_are` (Python; crane_ctrl/cbackend.py does this at
  * the first sample), or call crane_hinf_cold_start(), which computes it in C
- * with the matrix sign function of the 12x12 Hamiltonian and Newton polish.
+ * with the matrix sign function of the 12x12 Hamiltonian and Newton polish
+ * (up to CRANE_COLD_POLISH_ITER iterations, to the same stopping rule).
  *
  * Conventions: all arrays are double, dense, matrices COLUMN-MAJOR
  * (element (i, j) of an n-row matrix is M[i + n*j]). SI units.
@@ -67,13 +70,15 @@ extern "C" {
 #define CRANE_NSYM 21            /* n (n + 1) / 2 symmetric unknowns, n = 6 */
 #define CRANE_NEWTON_MAX_ITER 8  /* default iteration cap (hinf.NEWTON_MAX_ITER) */
 #define CRANE_NEWTON_TOL 1e-13   /* default step tolerance (hinf.newton_kleinman) */
-#define CRANE_RESIDUAL_TOL 1e-9  /* hinf.RESIDUAL_TOL */
-#define CRANE_HURWITZ_MARGIN 1e-9 /* hinf.HURWITZ_MARGIN */
+#define CRANE_RESIDUAL_TOL 1e-9  /* hinf.RESIDUAL_TOL: Newton's stop rule at the cap */
+#define CRANE_BACKWARD_TOL 1e-12 /* hinf.BACKWARD_TOL: acceptance */
+#define CRANE_HURWITZ_REL_MARGIN 1e-8 /* hinf.HURWITZ_REL_MARGIN: acceptance */
+#define CRANE_COLD_POLISH_ITER 50 /* Newton polish cap of crane_hinf_cold_start */
 
 typedef enum {
     CRANE_OK = 0,            /* converged; solution passed every check */
     CRANE_NOT_CONVERGED = 1, /* iteration cap hit (or singular/non-finite Newton step) */
-    CRANE_NO_SOLUTION = 2,   /* converged P failed a check: not PD, residual, not Hurwitz */
+    CRANE_NO_SOLUTION = 2,   /* converged P failed a check: not PD, backward error, not Hurwitz */
     CRANE_BAD_INPUT = 3      /* NULL pointer, non-finite entry, r/rho/p <= 0, bad nL, Q not symmetric */
 } crane_status;
 
@@ -96,8 +101,11 @@ typedef struct {
     double residual;    /* relative residual of the last iterate (hinf.relative_residual) */
     double step;        /* max |P_new - P| of the last Newton step */
     int iterations;     /* Newton iterations run */
-    int failed_check;   /* 0 none, 1 not finite, 2 not PD, 3 residual, 4 not Hurwitz,
+    int failed_check;   /* 0 none, 1 not finite, 2 not PD, 3 backward error, 4 not Hurwitz,
                            5 singular Lyapunov system, 6 iteration cap */
+    double backward_error; /* acceptance measure of the last iterate (hinf.backward_error);
+                              NaN if not reached */
+    double margin;      /* Hurwitz margin sigma it was held to (hinf.hurwitz_margin) */
 } crane_hinf_info;
 
 /* Scratch space, owned by the caller (one per controller). Contents are
