@@ -34,6 +34,11 @@ HURWITZ_REL_MARGIN = 1e-8  # Re eig(A - SP) < -c, c = this * (||A|| + sqrt(||S||
 RESIDUAL_TOL = 1e-9
 NEWTON_MAX_ITER = 8
 REFINE_MAX_STEPS = 3  # Newton refinement steps of a cold solve, while they help
+# ... and only while the backward error is above this (rounding level, ~ 10 n eps):
+# below it the computed residual is rounding noise, and a Newton step moves P along
+# the CARE's ill-conditioned directions (measured near the bound: Schur's P 1e-11
+# from the 50-digit reference, one Newton step later 5e-9).
+REFINE_FLOOR = 1e-14
 STRUCTURAL_TOL = 1e-10  # relative singular value of a PBH test matrix taken as 0
 AXIS_TOL = 1e-8  # |Re lambda| <= this * max(1, ||A||): a mode of A on the imaginary axis
 
@@ -304,7 +309,10 @@ def hamiltonian_solution(A, Q, S):
     nq, ns = float(np.linalg.norm(Q)), float(np.linalg.norm(S))
     a = math.sqrt(nq / ns) if nq > 0 and ns > 0 else 1.0
     H = np.block([[A, -a * S], [-Q / a, -A.T]])
-    T, Z, sdim = sla.schur(H, output="real", sort="lhp")
+    try:
+        T, Z, sdim = sla.schur(H, output="real", sort="lhp")
+    except np.linalg.LinAlgError:  # reordering moved eigenvalues across the axis
+        return None, "Hamiltonian eigenvalues too close to the imaginary axis to separate"
     dist = float(np.abs(np.linalg.eigvals(T).real).min())
     c = hurwitz_margin(A, Q, S)
     if sdim != n or not dist > c:
@@ -320,11 +328,12 @@ def hamiltonian_solution(A, Q, S):
 def refine(A, Q, S, P, *, max_steps=REFINE_MAX_STEPS):
     """Newton refinement of P (correction form, same precision): solve
     Ac'D + D Ac = -R(P), Ac = A - SP (Bartels-Stewart), P <- P + D, while a step
-    lowers the backward error (at most ``max_steps``). Returns (P, steps kept)."""
+    lowers the backward error (at most ``max_steps``) and the backward error is
+    above REFINE_FLOOR. Returns (P, steps kept)."""
     be = backward_error(A, Q, S, P)
     kept = 0
     for _ in range(max_steps):
-        if not be > 4 * np.finfo(float).eps:
+        if not be > REFINE_FLOOR:
             break
         AtP = A.T @ P
         R = AtP + AtP.T + Q - P @ S @ P

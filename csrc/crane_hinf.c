@@ -411,7 +411,7 @@ static void set_acceptance(crane_hinf_info *info, double backward_error, double 
 #define NEWTON_STOP 1e-13 /* fast.NEWTON_STOP: far below CRANE_RESIDUAL_TOL */
 
 static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
-                                 crane_hinf_info *info, crane_hinf_work *w)
+                                 crane_hinf_info *info, crane_hinf_work *w, int cold)
 {
     const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
     const double tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
@@ -441,6 +441,18 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         if (residual <= NEWTON_STOP) {
             converged = 1;
             break;
+        }
+        if (cold) {
+            /* cold polish: stop once the backward error is at the rounding level
+             * (hinf.REFINE_FLOOR). Below it the computed R is rounding noise and a
+             * Newton step only moves P along the CARE's ill-conditioned directions:
+             * near the bound that costs digits the Hamiltonian start had. */
+            double nP = frob(w->P, 36);
+            double sc = frob(t->Q, 36) + 2.0 * frob(w->A, 36) * nP + frob(w->S, 36) * nP * nP;
+            if (frob(R, 36) <= CRANE_REFINE_FLOOR * sc) {
+                converged = 1;
+                break;
+            }
         }
         if (it > 0) {
             pmax = max_abs(w->P, 36);
@@ -594,7 +606,7 @@ crane_status crane_hinf_riccati(const double A[36], const double B[12],
     memcpy(work->B, B, sizeof work->B);
     memcpy(work->P, P_warm, sizeof work->P);
     riccati_S(tuning, work);
-    s = riccati_core(tuning, Kl, info, work);
+    s = riccati_core(tuning, Kl, info, work, 0);
     if (s != CRANE_OK) return s;
     memcpy(P, work->P, sizeof work->P);
     if (K != NULL) memcpy(K, Kl, sizeof Kl);
@@ -621,7 +633,7 @@ crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
     if (s != CRANE_OK) return s;
     memcpy(work->P, P_warm, sizeof work->P);
     riccati_S(tuning, work);
-    s = riccati_core(tuning, Kl, info, work);
+    s = riccati_core(tuning, Kl, info, work, 0);
     if (s != CRANE_OK) return s;
     for (i = 0; i < N; ++i) e[i] = xhat[i] - x_d[i];
     for (i = 0; i < CRANE_NU; ++i) { /* u = u_ff - K (xhat - x_d), Eq 48 + feedforward */
@@ -693,10 +705,8 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
             if (cz > znorm) znorm = cz;
         }
         if (!all_finite(Z, NH * NH)) break;
-        if (diff <= 1e-10 * znorm) {
-            converged = 1;
-            break;
-        }
+        if (converged) break; /* one more (quadratically convergent) step was taken */
+        if (diff <= 1e-10 * znorm) converged = 1;
     }
     if (!converged) {
         set_info(info, work, NAN, NAN, it, 5);
@@ -709,22 +719,37 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
             Hr[i + NH * j] = -(Z[i + NH * j] + (i == j ? 1.0 : 0.0));
         }
     }
-    for (j = 0; j < N; ++j) {
-        for (i = 0; i < N; ++i) {
-            double sg = 0.0, sh = 0.0;
-            for (k = 0; k < NH; ++k) {
-                sg += G[k + NH * i] * G[k + NH * j];
-                sh += G[k + NH * i] * Hr[k + NH * j];
-            }
-            GtG[i + N * j] = sg;
-            work->Pn[i + N * j] = sh;
+    /* Householder QR of G (12x6), applied to Hr, then R P = (Q'Hr)[0:6]: the normal
+     * equations G'G P = G'Hr would square G's condition number and cost digits
+     * near the bound (measured: 1.3e-9 from the 50-digit reference vs 3e-13 for
+     * SciPy's Schur solve at 1.001 x the bound of a crane linearisation). */
+    for (k = 0; k < N; ++k) {
+        double nrm = 0.0, alpha, vtv;
+        for (i = k; i < NH; ++i) nrm += G[i + NH * k] * G[i + NH * k];
+        nrm = sqrt(nrm);
+        if (!(nrm > 0.0) || !isfinite(nrm)) {
+            set_info(info, work, NAN, NAN, it, 5);
+            return CRANE_NO_SOLUTION;
+        }
+        alpha = G[k + NH * k] > 0.0 ? -nrm : nrm; /* v = x - alpha e1, no cancellation */
+        G[k + NH * k] -= alpha;
+        vtv = 0.0;
+        for (i = k; i < NH; ++i) vtv += G[i + NH * k] * G[i + NH * k];
+        for (j = k + 1; j < N + N; ++j) { /* columns k+1..5 of G, then the 6 of Hr */
+            double *col = j < N ? G + NH * j : Hr + NH * (j - N), d = 0.0;
+            for (i = k; i < NH; ++i) d += G[i + NH * k] * col[i];
+            d = 2.0 * d / vtv;
+            for (i = k; i < NH; ++i) col[i] -= d * G[i + NH * k];
+        }
+        GtG[k + N * k] = alpha; /* R's diagonal; its upper part stays in G */
+    }
+    for (j = 0; j < N; ++j) { /* back substitution R P(:, j) = (Q'Hr)(0:6, j) */
+        for (i = N - 1; i >= 0; --i) {
+            double v = Hr[i + NH * j];
+            for (k = i + 1; k < N; ++k) v -= G[i + NH * k] * work->Pn[k + N * j];
+            work->Pn[i + N * j] = v / GtG[i + N * i];
         }
     }
-    if (lu_factor(GtG, N, work->piv)) {
-        set_info(info, work, NAN, NAN, it, 5);
-        return CRANE_NO_SOLUTION;
-    }
-    for (j = 0; j < N; ++j) lu_solve(GtG, N, work->piv, work->Pn + N * j);
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) {
             work->P[i + N * j] = 0.5 * (work->Pn[i + N * j] + work->Pn[j + N * i]);
@@ -741,7 +766,7 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
     work->Z[0] = 0.0;
     polish = *tuning;
     if (polish.max_iter < CRANE_COLD_POLISH_ITER) polish.max_iter = CRANE_COLD_POLISH_ITER;
-    s = riccati_core(&polish, Kl, info, work);
+    s = riccati_core(&polish, Kl, info, work, 1);
     if (s != CRANE_OK) return s == CRANE_NOT_CONVERGED ? CRANE_NO_SOLUTION : s;
     memcpy(P, work->P, sizeof work->P);
     if (K != NULL) memcpy(K, Kl, sizeof Kl);

@@ -33,7 +33,8 @@
  * pass the P of `solve_hinf_are` (Python; crane_ctrl/cbackend.py does this at
  * the first sample), or call crane_hinf_cold_start(), which computes it in C
  * with the matrix sign function of the 12x12 Hamiltonian and Newton polish
- * (up to CRANE_COLD_POLISH_ITER iterations, to the same stopping rule).
+ * (up to CRANE_COLD_POLISH_ITER iterations, until the backward error reaches
+ * the rounding level CRANE_REFINE_FLOOR or the warm step's stopping rule holds).
  *
  * Conventions: all arrays are double, dense, matrices COLUMN-MAJOR
  * (element (i, j) of an n-row matrix is M[i + n*j]). SI units.
@@ -74,6 +75,8 @@ extern "C" {
 #define CRANE_BACKWARD_TOL 1e-12 /* hinf.BACKWARD_TOL: acceptance */
 #define CRANE_HURWITZ_REL_MARGIN 1e-8 /* hinf.HURWITZ_REL_MARGIN: acceptance */
 #define CRANE_COLD_POLISH_ITER 50 /* Newton polish cap of crane_hinf_cold_start */
+#define CRANE_REFINE_FLOOR 1e-14 /* hinf.REFINE_FLOOR: the cold polish stops at this
+                                    backward error (rounding level) */
 
 typedef enum {
     CRANE_OK = 0,            /* converged; solution passed every check */
