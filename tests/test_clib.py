@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg as sla
 from conftest import SEED, random_states
 
-from crane_ctrl import cbackend, model, offsetfree, scenarios
+from crane_ctrl import cbackend, hinf, model, offsetfree, scenarios
 from crane_ctrl.errors import FilterError
 from crane_ctrl.hinf import RiccatiError, check_solution, min_rho, riccati_S
 from crane_ctrl.hkf import FilterSettings, HInfKalmanFilter, measure
@@ -164,6 +164,27 @@ def test_cold_start_matches_scipy(lib):
         status, P, _, info = ric.cold(A, B)
         assert status == cbackend.CRANE_OK, info
         assert rel_err(P, P_ref) < REL_TOL
+        done += 1
+    assert done >= 20
+
+
+def test_c_acceptance_is_hinf_judge(lib):
+    """The C acceptance measures are hinf.backward_error and hinf.hurwitz_margin (same
+    formula): on the C's own P they agree to rounding, and the judge accepts it."""
+    rng = np.random.default_rng(SEED + 2)
+    params = Params()
+    tun = Tuning()
+    ric = cbackend.CRiccati(tun, lib=LIBPATH[0])
+    done = 0
+    for x in random_states(rng, 30, swing=0.3):
+        A, B = model.linearize(x, model.holding_input(x, params), params)
+        status, P, _, info = ric.cold(A, B)
+        if status != cbackend.CRANE_OK:
+            continue
+        S = riccati_S(B, tun.L, tun.r, tun.rho)
+        assert abs(info["backward_error"] - hinf.backward_error(A, tun.Q, S, P)) <= 1e-15
+        assert info["margin"] == pytest.approx(hinf.hurwitz_margin(A, tun.Q, S), rel=1e-12)
+        assert hinf.judge(A, tun.Q, S, P)[0] is None
         done += 1
     assert done >= 20
 

@@ -156,3 +156,43 @@ def test_tuning_rejects_bad_values():
         Tuning(Q=np.triu(np.ones((6, 6))))
     with pytest.raises(ValueError, match="rho must be"):
         Tuning(rho=0)
+
+
+def test_condition_estimate_bounds_sun_condition_and_forward_error(rng):
+    """HinfResult.condition (hinf.care_condition) bounds Sun's condition number from
+    above (independent formula in test_riccati_fuzz) and condition * backward_error
+    bounds the actual error of a perturbed P to first order."""
+    from test_riccati_fuzz import sun_condition
+
+    from crane_ctrl import hinf
+    for _ in range(10):
+        n = 4
+        A = rng.standard_normal((n, n))
+        B = rng.standard_normal((n, 2))
+        G = rng.standard_normal((n, n))
+        Q = G @ G.T
+        bound = hinf.feasibility_bound(A, B, Q, r=0.5)
+        res = solve_hinf_are(A, B, Q, r=0.5, rho=2 * bound.rho)
+        S = hinf.riccati_S(B, np.eye(n), 0.5, 2 * bound.rho)
+        assert res.condition >= sun_condition(A, Q, S, res.P) * (1 - 1e-9)
+        E = rng.standard_normal((n, n))
+        P_off = res.P + 1e-7 * np.linalg.norm(res.P) * (E + E.T) / np.linalg.norm(E + E.T)
+        err = np.linalg.norm(P_off - res.P) / np.linalg.norm(res.P)
+        assert err <= 1.01 * res.condition * hinf.backward_error(A, Q, S, P_off)
+
+
+def test_backward_error_is_at_rounding_level_where_old_residual_was_not():
+    """The issue's reproducer: SciPy's P (within 1e-8 of the 50-digit reference) had
+    an old relative residual above 1e-9 (rounding in P S P, S = (2/r) BB' with
+    r = 0.0026, over ||A'P|| + ||PSP|| that cancel); its backward error divides by
+    ||S|| ||P||^2, which bounds that rounding, and is at the rounding level."""
+    from test_riccati_fuzz import REPRO
+
+    from crane_ctrl import hinf
+    A, B, Q, r = REPRO["A"], REPRO["B"], REPRO["Q"], REPRO["r"]
+    rho = 683.9314735482936
+    P = scipy_extended(A, B, Q, r, rho, np.eye(2))
+    S = hinf.riccati_S(B, np.eye(2), r, rho)
+    assert hinf.relative_residual(A, Q, S, P) > 1e-10
+    assert hinf.backward_error(A, Q, S, P) < 1e-14
+    assert hinf.backward_error(A, Q, S, P) <= hinf.relative_residual(A, Q, S, P)
