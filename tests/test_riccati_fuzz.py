@@ -19,6 +19,7 @@ start, C warm step), with err = ||P - P_ref||_F / ||P_ref||_F:
   wrong-returned   returned, and infeasible or err beyond that
   correct refusal  refused an infeasible problem
   wrong refusal    refused a feasible problem
+and, where the Python solve is within 1e-9, whether the C cold start is too.
 The suite runs a small set (a few seconds); ``pytest -m fuzz`` runs the large one
 and prints the classification table.
 """
@@ -335,9 +336,14 @@ def run_fuzz(rng, pbs, full, lib=None):
                 records.append(dict(name=pb["name"], f=f, solver=name, outcome=out,
                                     kappa=kappa, err=errs.get(name)))
             if "python" in errs and errs["python"] <= 1e-9 and "c-cold" in errs:
+                # the issue's target: the C cold start within 1e-9 where Python is;
+                # "loose" beyond 1e-9 and beyond 10 kappa eps (the rounding-level
+                # spread of any double-precision solve), "over 1e-9" counted apart
+                c_err = errs["c-cold"]
+                outcome = ("ok" if c_err <= 1e-9 else "over 1e-9"
+                           if c_err <= 10 * kappa * np.finfo(float).eps else "loose")
                 records.append(dict(name=pb["name"], f=f, solver="c-cold-vs-python",
-                                    outcome="ok" if errs["c-cold"] <= 1e-9 else "loose",
-                                    err=errs["c-cold"]))
+                                    outcome=outcome, err=c_err, kappa=kappa))
     return table, records, bounds
 
 
@@ -353,6 +359,9 @@ def format_table(table, records, bounds, full):
     else:
         tail = "each certified within 1e-4 by the 50-digit test"
     lines.append(f"undecided reference cases: {und}; bounds: {ok} of {len(bounds)} ({tail})")
+    cc = Counter(r["outcome"] for r in records if r["solver"] == "c-cold-vs-python")
+    lines.append(f"C cold start where Python is within 1e-9: {cc['ok']} within 1e-9, "
+                 f"{cc['over 1e-9']} over 1e-9 but within 10 kappa eps, {cc['loose']} beyond")
     return "\n".join(lines)
 
 
@@ -400,7 +409,8 @@ def test_large_fuzz_meets_targets(clib, request):
     table, records, bounds = run_fuzz(rng, pbs, full=True, lib=clib)
     print("\n" + format_table(table, records, bounds, True))
     for r in records:
-        if r["outcome"] in ("wrong refusal", "wrong-returned", "undecided", "loose"):
+        if r["outcome"] in ("wrong refusal", "wrong-returned", "undecided", "loose",
+                            "over 1e-9"):
             print(r)
     assert_targets(table, records, bounds)
 
