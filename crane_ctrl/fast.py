@@ -495,8 +495,8 @@ class FastHinfController(ControllerState):
             return None
         if not self._pivP[0] > 0.0:  # positive definite (smallest LDL' pivot, in the step)
             return None
-        # backward error < hinf.BACKWARD_TOL: implied by res <= NEWTON_STOP (its
-        # denominator bounds the relative residual's from above)
+        # backward error < hinf.BACKWARD_TOL: implied by res <= NEWTON_STOP, since
+        # backward error <= relative residual (its denominator is the larger one)
         if not self._pivW[0] > 0.0:  # Lyapunov certificate inconclusive: eig
             c = hurwitz_margin(self._Am, self._ric.Q, self._ric.S_matrix(self._Bm, rho))
             wr, _, _, _, info = lapack.dgeev(self._Acm, compute_vl=0, compute_vr=0)

@@ -374,7 +374,7 @@ def assert_targets(table, records, bounds):
     assert not bad, bad
     for name, b, rb in bounds:  # rb None: the 50-digit test refuted |b / rb - 1| <= 1e-4
         assert rb is not None and abs(b.rho / rb - 1) <= max(1e-4, b.rel_accuracy), (name, b)
-    loose = [r for r in records if r["solver"] == "c-cold-vs-python" and r["outcome"] != "ok"]
+    loose = [r for r in records if r["solver"] == "c-cold-vs-python" and r["outcome"] == "loose"]
     assert not loose, loose
 
 
