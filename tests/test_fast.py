@@ -414,3 +414,25 @@ def test_benchmark_times_the_pure_c_example(monkeypatch):
     assert res["median_us"][0] > 0 and res["max_us"][0] >= res["median_us"][0]
     monkeypatch.setenv("CC", "false")  # a "compiler" that always fails
     assert "failed" in bench.pure_c_example(cbackend, runs=1)["error"]
+
+
+def test_fused_step_margin_is_hinf_hurwitz_margin():
+    """The fused step's Lyapunov certificate W = Q + PSP - R - 2cP uses
+    c = hinf.hurwitz_margin(A, Q, S) (the judge's margin), recomputed here in NumPy
+    from the step's own A, B and P."""
+    tun = Tuning()
+    f = fast.fused_step_function(tun.Q, tun.r, tun.L)
+    x = np.array([0.2, 0.1, 1.0, -0.1, 0.1, 0.2])
+    u = model.holding_input(x, Params())
+    A0, B0 = model.linearize(x, u, Params())
+    P0 = hinf.solve_hinf_are(A0, B0, tun.Q, r=tun.r, rho=tun.rho).P
+    out = f(x, u, Params().vector(), x, u, P0, tun.rho)
+    P, W, A, B = (np.array(out[i]) for i in (0, 4, 6, 7))
+    S = hinf.riccati_S(B, tun.L, tun.r, tun.rho)
+    AtP = A.T @ P
+    R = AtP + AtP.T + tun.Q - P @ S @ P
+    c = hinf.hurwitz_margin(A, tun.Q, S)
+    W_np = tun.Q + P @ S @ P - R - 2 * c * P
+    assert np.abs(W - W_np).max() <= 1e-9 * np.abs(W_np).max()
+    # the margin term is resolved: a different c would not match
+    assert np.abs(2 * c * P).max() > 100 * np.abs(W - W_np).max()
