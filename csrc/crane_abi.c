@@ -22,6 +22,7 @@ static const crane_abi_entry FIELDS[] = {
     F(crane_hinf_tuning, max_iter),
     F(crane_hinf_info, A), F(crane_hinf_info, B), F(crane_hinf_info, residual),
     F(crane_hinf_info, step), F(crane_hinf_info, iterations), F(crane_hinf_info, failed_check),
+    F(crane_hinf_info, backward_error), F(crane_hinf_info, margin),
     F(crane_hkf_settings, p), F(crane_hkf_settings, W), F(crane_hkf_settings, Q),
     F(crane_hkf_settings, R), F(crane_hkf_settings, theta_bar), F(crane_hkf_settings, Ts),
     F(crane_hkf_settings, substeps), F(crane_hkf_settings, hold),
