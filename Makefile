@@ -6,8 +6,11 @@
 #   make check-generated  fail if generated/ is stale
 #   make lint             ruff
 #   make bench            timing benchmark of the control-step paths
-#   make c-lib            static and shared C library in build/
-#   make c-example        build and run the C closed-loop example
+#   make c-lib            static and shared C library in build/ (no Python needed)
+#   make c-example        build and run the C closed-loop example (no Python needed)
+#   make amalgamation     build/amalgamation/crane_hinf_amalgamated.{c,h} (one file each)
+#   make abi-symbols      rewrite csrc/abi/libcranehinf.symbols (commit the diff)
+#   make cmake-check      CMake configure, build and install into build/cmake-prefix
 #   make clean            remove build products (keeps .venv)
 
 PYTHON ?= python3
@@ -16,7 +19,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export PYTHONHASHSEED := 0
 
-.PHONY: sim test derive check-generated lint bench c-lib c-example clean venv
+.PHONY: sim test derive check-generated lint bench c-lib c-example amalgamation abi-symbols \
+	cmake-check clean venv
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -45,11 +49,25 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m crane_ctrl.bench --json out/bench.json
 
-c-lib: $(STAMP)
+# The C targets need only make and a C compiler (never the venv).
+c-lib:
 	$(MAKE) -C csrc lib
 
-c-example: $(STAMP)
+c-example:
 	$(MAKE) -C csrc example
+
+amalgamation:
+	$(MAKE) -C csrc amalgamation
+
+abi-symbols:
+	$(MAKE) -C csrc abi-symbols
+
+cmake-check:
+	cmake -S . -B build/cmake
+	cmake --build build/cmake
+	rm -rf build/cmake-prefix
+	cmake --install build/cmake --prefix build/cmake-prefix
+	build/cmake/one_step
 
 clean:
 	rm -rf build out dist *.egg-info .pytest_cache

@@ -34,8 +34,9 @@ from .model import generated_dir
 
 LIB_NAME = "libcranehinf.so"
 #: the library's C sources and headers (csrc/), in build order
-C_SOURCES = ("crane_hinf.c", "crane_hinf.h", "crane_hkf.c", "crane_hkf.h", "crane_dhkf.c",
-             "crane_dhkf.h", "crane_kf_core.h", "crane_sim.c", "crane_sim.h")
+C_SOURCES = ("crane_version.c", "crane_version.h", "crane_hinf.c", "crane_hinf.h",
+             "crane_hkf.c", "crane_hkf.h", "crane_dhkf.c", "crane_dhkf.h", "crane_kf_core.h",
+             "crane_sim.c", "crane_sim.h")
 FLAGS_FILE = "flags.mk"
 
 
@@ -63,13 +64,15 @@ def sources() -> list[Path]:
 
 @lru_cache(maxsize=None)
 def flags() -> dict[str, list[str]]:
-    """{"warn": [...], "opt": [...]}: the assignments of csrc/flags.mk."""
+    """{"warn": [...], "opt": [...], "lib": [...]}: the assignments of csrc/flags.mk
+    ("lib": flags for the library's own objects, e.g. symbol visibility)."""
     text = (csrc_dir() / FLAGS_FILE).read_text()
-    found = dict(re.findall(r"^CRANE_(WARN|OPT)\s*:=\s*(.*?)\s*$", text, flags=re.M))
-    if set(found) != {"WARN", "OPT"}:
-        raise CBackendError(f"{csrc_dir() / FLAGS_FILE} must assign CRANE_WARN and CRANE_OPT; "
-                            f"found {sorted(found)}")
-    return {"warn": found["WARN"].split(), "opt": found["OPT"].split()}
+    found = dict(re.findall(r"^CRANE_(WARN|OPT|LIB)\s*:=\s*(.*?)\s*$", text, flags=re.M))
+    if set(found) != {"WARN", "OPT", "LIB"}:
+        raise CBackendError(f"{csrc_dir() / FLAGS_FILE} must assign CRANE_WARN, CRANE_OPT and "
+                            f"CRANE_LIB; found {sorted(found)}")
+    return {"warn": found["WARN"].split(), "opt": found["OPT"].split(),
+            "lib": found["LIB"].split()}
 
 
 def compiler() -> str:
@@ -103,8 +106,8 @@ def build_command(cc: str, opt: list[str], out: Path) -> list[str]:
     srcs = sources()
     c_files = [str(s) for s in srcs if s.suffix == ".c"]
     includes = sorted({f"-I{s.parent}" for s in srcs})
-    return [cc, *flags()["warn"], *opt, "-fPIC", "-shared", *includes, *c_files,
-            "-o", str(out), "-lm"]
+    return [cc, *flags()["warn"], *opt, *flags()["lib"], "-fPIC", "-shared", *includes,
+            *c_files, "-o", str(out), "-lm"]
 
 
 def library_key(cc: str, opt: list[str]) -> str:
@@ -113,7 +116,7 @@ def library_key(cc: str, opt: list[str]) -> str:
     for s in sources():
         h.update(s.name.encode() + b"\0" + s.read_bytes() + b"\0")
     h.update(_compiler_identity(cc).encode() + b"\0")
-    h.update(" ".join(flags()["warn"] + opt).encode())
+    h.update(" ".join(flags()["warn"] + opt + flags()["lib"]).encode())
     return h.hexdigest()[:16]
 
 

@@ -1,13 +1,20 @@
 # csrc/Makefile: the C control-step, filter-step (6-state and offset-free 8-state) and
 # closed-loop library (hand-written csrc/*.c plus the generated model
-# generated/c/crane_model.c), built into ../build/.
+# generated/c/crane_model.c), built into ../build/. Needs only make, a C99
+# compiler and a POSIX shell (no Python); CMakeLists.txt at the top is the other route.
 #
-#   make -C csrc lib       build/libcranehinf.a and build/libcranehinf.so
-#   make -C csrc example   build and run examples/closed_loop.c (prints the trajectory)
-#   make -C csrc clean     remove the C build products
+#   make -C csrc lib           build/libcranehinf.a and build/libcranehinf.so
+#                              (libcranehinf.so.VERSION, SONAME libcranehinf.so.ABI)
+#   make -C csrc example       build and run examples/closed_loop.c (prints the trajectory)
+#   make -C csrc amalgamation  build/amalgamation/crane_hinf_amalgamated.{c,h}: the whole
+#                              library as one C file and one header (firmware builds)
+#   make -C csrc install PREFIX=/opt/x   headers, libraries and crane-hinf.pc
+#   make -C csrc abi-symbols   rewrite abi/libcranehinf.symbols from the built library
+#   make -C csrc clean         remove the C build products
 #
-# The flags live in flags.mk (shared with the Python backend's build). Override
-# OPT or CC as needed.
+# The flags live in flags.mk (shared with the Python backend's build and CMake).
+# Override OPT or CC as needed. The version and the ABI number come from
+# crane_version.h.
 
 include flags.mk
 CC ?= gcc
@@ -17,46 +24,75 @@ GEN := ../generated/c
 WARN := $(CRANE_WARN)
 CFLAGS_ALL := $(WARN) $(OPT) -fPIC -I. -I$(GEN) $(CFLAGS)
 LDLIBS := -lm
+PREFIX ?= /usr/local
+LIBDIR ?= $(PREFIX)/lib
+INCLUDEDIR ?= $(PREFIX)/include
 
-HDRS := crane_hinf.h crane_hkf.h crane_dhkf.h crane_kf_core.h crane_sim.h \
-	$(GEN)/crane_model.h
-OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_hinf.o $(BUILD)/crane_hkf.o \
-	$(BUILD)/crane_dhkf.o $(BUILD)/crane_sim.o
+VERSION := $(shell awk '/^\#define CRANE_HINF_VERSION_(MAJOR|MINOR|PATCH) /{printf "%s%s", s, $$3; s = "."}' crane_version.h)
+ABI := $(shell awk '/^\#define CRANE_HINF_ABI_VERSION /{print $$3}' crane_version.h)
+SONAME := libcranehinf.so.$(ABI)
 
-.PHONY: lib example clean
+# the installed (public) headers; crane_kf_core.h and crane_model.h are internal
+PUBLIC_HDRS := crane_version.h crane_hinf.h crane_hkf.h crane_dhkf.h crane_sim.h
+HDRS := $(PUBLIC_HDRS) crane_kf_core.h $(GEN)/crane_model.h
+OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_version.o $(BUILD)/crane_hinf.o \
+	$(BUILD)/crane_hkf.o $(BUILD)/crane_dhkf.o $(BUILD)/crane_sim.o
+
+.PHONY: lib example amalgamation install abi-symbols clean
 
 lib: $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so
 
 $(BUILD):
 	mkdir -p $(BUILD)
 
+# the library's own objects: CRANE_LIB (-fvisibility=hidden) exports only CRANE_API
 $(BUILD)/crane_model.o: $(GEN)/crane_model.c $(GEN)/crane_model.h | $(BUILD)
-	$(CC) $(CFLAGS_ALL) -c $< -o $@
+	$(CC) $(CFLAGS_ALL) $(CRANE_LIB) -c $< -o $@
 
-$(BUILD)/crane_hinf.o: crane_hinf.c $(HDRS) | $(BUILD)
-	$(CC) $(CFLAGS_ALL) -c $< -o $@
-
-$(BUILD)/crane_hkf.o: crane_hkf.c $(HDRS) | $(BUILD)
-	$(CC) $(CFLAGS_ALL) -c $< -o $@
-
-$(BUILD)/crane_dhkf.o: crane_dhkf.c $(HDRS) | $(BUILD)
-	$(CC) $(CFLAGS_ALL) -c $< -o $@
-
-$(BUILD)/crane_sim.o: crane_sim.c $(HDRS) | $(BUILD)
-	$(CC) $(CFLAGS_ALL) -c $< -o $@
+$(BUILD)/%.o: %.c $(HDRS) | $(BUILD)
+	$(CC) $(CFLAGS_ALL) $(CRANE_LIB) -c $< -o $@
 
 $(BUILD)/libcranehinf.a: $(OBJS)
 	rm -f $@
 	ar rcs $@ $(OBJS)
 
-$(BUILD)/libcranehinf.so: $(OBJS)
-	$(CC) -shared -o $@ $(OBJS) $(LDLIBS)
+$(BUILD)/libcranehinf.so.$(VERSION): $(OBJS)
+	$(CC) -shared -Wl,-soname,$(SONAME) -o $@ $(OBJS) $(LDLIBS)
 
-$(BUILD)/closed_loop: ../examples/closed_loop.c $(BUILD)/libcranehinf.a $(HDRS)
-	$(CC) $(CFLAGS_ALL) ../examples/closed_loop.c $(BUILD)/libcranehinf.a $(LDLIBS) -o $@
+$(BUILD)/libcranehinf.so: $(BUILD)/libcranehinf.so.$(VERSION)
+	ln -sf libcranehinf.so.$(VERSION) $(BUILD)/$(SONAME)
+	ln -sf libcranehinf.so.$(VERSION) $@
+
+# the example also drives the generated plant model (crane_rk4_step), which the
+# library keeps internal: it links the objects, not the shared library
+$(BUILD)/closed_loop: ../examples/closed_loop.c $(OBJS) $(HDRS)
+	$(CC) $(CFLAGS_ALL) ../examples/closed_loop.c $(OBJS) $(LDLIBS) -o $@
 
 example: $(BUILD)/closed_loop
 	$(BUILD)/closed_loop
 
+AMALG := $(BUILD)/amalgamation
+$(AMALG)/crane_hinf_amalgamated.c: ../cmake/amalgamate.sh $(HDRS) *.c $(GEN)/crane_model.c
+	sh ../cmake/amalgamate.sh . $(GEN) $(AMALG)
+
+amalgamation: $(AMALG)/crane_hinf_amalgamated.c
+
+install: lib
+	mkdir -p $(DESTDIR)$(LIBDIR)/pkgconfig $(DESTDIR)$(INCLUDEDIR)
+	cp $(PUBLIC_HDRS) $(DESTDIR)$(INCLUDEDIR)/
+	cp $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so.$(VERSION) $(DESTDIR)$(LIBDIR)/
+	ln -sf libcranehinf.so.$(VERSION) $(DESTDIR)$(LIBDIR)/$(SONAME)
+	ln -sf libcranehinf.so.$(VERSION) $(DESTDIR)$(LIBDIR)/libcranehinf.so
+	sed -e 's|@PC_PREFIX@|$(PREFIX)|' -e 's|@PC_LIBDIR@|$(LIBDIR)|' \
+	    -e 's|@PC_INCLUDEDIR@|$(INCLUDEDIR)|' -e 's|@PC_VERSION@|$(VERSION)|' \
+	    ../cmake/crane-hinf.pc.in > $(DESTDIR)$(LIBDIR)/pkgconfig/crane-hinf.pc
+
+abi-symbols: $(BUILD)/libcranehinf.so
+	{ sed -n '/^#/p' abi/libcranehinf.symbols; \
+	  nm -D --defined-only $(BUILD)/libcranehinf.so | awk '{print $$3}' | LC_ALL=C sort; \
+	} > abi/libcranehinf.symbols.tmp
+	mv abi/libcranehinf.symbols.tmp abi/libcranehinf.symbols
+
 clean:
-	rm -f $(OBJS) $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so $(BUILD)/closed_loop
+	rm -f $(OBJS) $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so* $(BUILD)/closed_loop
+	rm -rf $(AMALG)

@@ -74,7 +74,7 @@ typedef struct {
 } crane_dhkf_work;
 
 /* sizeof(crane_dhkf_work), for callers (e.g. ctypes) that allocate it opaquely. */
-size_t crane_dhkf_work_size(void);
+CRANE_API size_t crane_dhkf_work_size(void);
 
 /*
  * Measurement update (Eq 70) at one sample.
@@ -83,9 +83,9 @@ size_t crane_dhkf_work_size(void);
  *   P[64]      in: P^-(k) (lower triangle read by the Cholesky); out: posterior (on OK)
  *   fallback   out, may be NULL: 1 if theta_bar = 0 was used (hold), else 0
  */
-crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const double y[3],
-                                   double z_hat[8], double P[64], int *fallback,
-                                   crane_dhkf_work *work);
+CRANE_API crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const double y[3],
+                                             double z_hat[8], double P[64], int *fallback,
+                                             crane_dhkf_work *work);
 
 /*
  * Time update (Eq 71, corrected) over one sample with u held (the model sees u + d).
@@ -93,16 +93,16 @@ crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const double y[
  *   z_hat[8]   in: corrected z(k); out: z^-(k+1)                     (written on OK)
  *   P[64]      in: posterior; out: P^-(k+1) = sym(A_d P A_d' + Q_aug)  (written on OK)
  */
-crane_hkf_status crane_dhkf_predict(const crane_dhkf_settings *s, const double u[2],
-                                    double z_hat[8], double P[64], crane_dhkf_work *work);
+CRANE_API crane_hkf_status crane_dhkf_predict(const crane_dhkf_settings *s, const double u[2],
+                                              double z_hat[8], double P[64], crane_dhkf_work *work);
 
 /*
  * A_d = expm(A Ts) for an 8x8 A (column-major) by the method above.
  *   squarings, may be NULL: out, the number of squarings (4 up to ||A Ts||_1 = 2).
  * CRANE_HKF_BAD_INPUT for non-finite A or Ts, or ||A Ts||_1 > 2^60.
  */
-crane_hkf_status crane_dhkf_expm(const double A[64], double Ts, double Ad[64],
-                                 int *squarings);
+CRANE_API crane_hkf_status crane_dhkf_expm(const double A[64], double Ts, double Ad[64],
+                                           int *squarings);
 
 #ifdef __cplusplus
 }

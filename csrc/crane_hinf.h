@@ -57,6 +57,8 @@
 
 #include <stddef.h>
 
+#include "crane_version.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -112,7 +114,7 @@ typedef struct {
 } crane_hinf_work;
 
 /* sizeof(crane_hinf_work), for callers (e.g. ctypes) that allocate it opaquely. */
-size_t crane_hinf_work_size(void);
+CRANE_API size_t crane_hinf_work_size(void);
 
 /*
  * One control sample.
@@ -130,11 +132,11 @@ size_t crane_hinf_work_size(void);
  *   work       scratch, not NULL
  * P may alias P_warm (update in place). Returns a crane_status.
  */
-crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
-                             const double x_d[6], const double u_ff[2], const double p[4],
-                             const crane_hinf_tuning *tuning, const double P_warm[36],
-                             double u[2], double K[12], double P[36],
-                             crane_hinf_info *info, crane_hinf_work *work);
+CRANE_API crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
+                                       const double x_d[6], const double u_ff[2], const double p[4],
+                                       const crane_hinf_tuning *tuning, const double P_warm[36],
+                                       double u[2], double K[12], double P[36],
+                                       crane_hinf_info *info, crane_hinf_work *work);
 
 /*
  * The Riccati part alone, for given A (6x6) and B (6x2): Newton-Kleinman
@@ -142,10 +144,10 @@ crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
  * (P may alias P_warm; K may be NULL). info (may be NULL) gets residual,
  * step, iterations, failed_check; its A and B are copied from the arguments.
  */
-crane_status crane_hinf_riccati(const double A[36], const double B[12],
-                                const crane_hinf_tuning *tuning, const double P_warm[36],
-                                double P[36], double K[12], crane_hinf_info *info,
-                                crane_hinf_work *work);
+CRANE_API crane_status crane_hinf_riccati(const double A[36], const double B[12],
+                                          const crane_hinf_tuning *tuning, const double P_warm[36],
+                                          double P[36], double K[12], crane_hinf_info *info,
+                                          crane_hinf_work *work);
 
 /*
  * Cold start without a previous P: matrix sign function of the Hamiltonian
@@ -155,21 +157,21 @@ crane_status crane_hinf_riccati(const double A[36], const double B[12],
  * NULL) only on CRANE_OK. CRANE_NO_SOLUTION also covers a Hamiltonian with
  * eigenvalues on the imaginary axis (e.g. rho below the feasible bound).
  */
-crane_status crane_hinf_cold_start(const double A[36], const double B[12],
-                                   const crane_hinf_tuning *tuning, double P[36],
-                                   double K[12], crane_hinf_info *info,
-                                   crane_hinf_work *work);
+CRANE_API crane_status crane_hinf_cold_start(const double A[36], const double B[12],
+                                             const crane_hinf_tuning *tuning, double P[36],
+                                             double K[12], crane_hinf_info *info,
+                                             crane_hinf_work *work);
 
 /*
  * Linearisation only (the generated crane_linearize with checks):
  * A[36], B[12] out (written only on CRANE_OK; CRANE_BAD_INPUT for
  * non-finite inputs or outputs, or p <= 0).
  */
-crane_status crane_hinf_linearize(const double x[6], const double u[2], const double p[4],
-                                  double A[36], double B[12]);
+CRANE_API crane_status crane_hinf_linearize(const double x[6], const double u[2], const double p[4],
+                                            double A[36], double B[12]);
 
 /* Short English name of a status ("ok", "not converged", ...). */
-const char *crane_status_name(crane_status status);
+CRANE_API const char *crane_status_name(crane_status status);
 
 #ifdef __cplusplus
 }

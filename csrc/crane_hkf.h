@@ -49,6 +49,8 @@
 
 #include <stddef.h>
 
+#include "crane_version.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -97,7 +99,7 @@ typedef struct {
 } crane_hkf_work;
 
 /* sizeof(crane_hkf_work), for callers (e.g. ctypes) that allocate it opaquely. */
-size_t crane_hkf_work_size(void);
+CRANE_API size_t crane_hkf_work_size(void);
 
 /*
  * Measurement update (Eq 70) at one sample.
@@ -109,9 +111,9 @@ size_t crane_hkf_work_size(void);
  *   fallback   out, may be NULL: 1 if theta_bar = 0 was used (hold), else 0
  *   work       scratch, not NULL
  */
-crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const double y[3],
-                                  double x_hat[6], double P[36], int *fallback,
-                                  crane_hkf_work *work);
+CRANE_API crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const double y[3],
+                                            double x_hat[6], double P[36], int *fallback,
+                                            crane_hkf_work *work);
 
 /*
  * Time update (Eq 71, corrected) over one sample with u held.
@@ -121,8 +123,8 @@ crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const double y[3]
  *   P[36]      in: posterior covariance; out: P^-(k+1) = sym(A_d P A_d' + Q) (on OK)
  *   work       scratch, not NULL
  */
-crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const double u[2],
-                                   double x_hat[6], double P[36], crane_hkf_work *work);
+CRANE_API crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const double u[2],
+                                             double x_hat[6], double P[36], crane_hkf_work *work);
 
 /*
  * One full sample: update with y(k), then predict with u(k). All or nothing:
@@ -131,9 +133,9 @@ crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const double u[2
  *   P[36]      in: P^-(k);    out: P^-(k+1)
  *   x_post[6]  out, may be NULL: corrected estimate xhat(k) (what the controller uses)
  */
-crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const double y[3],
-                                const double u[2], double x_hat[6], double P[36],
-                                double x_post[6], int *fallback, crane_hkf_work *work);
+CRANE_API crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const double y[3],
+                                          const double u[2], double x_hat[6], double P[36],
+                                          double x_post[6], int *fallback, crane_hkf_work *work);
 
 /*
  * A_d = expm(A Ts) by the method described above (Taylor 10 + squarings).
@@ -141,10 +143,11 @@ crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const double y[3],
  *   squarings, may be NULL: out, the number of squarings used (4 up to ||A Ts||_1 = 2).
  * CRANE_HKF_BAD_INPUT for non-finite A or Ts, or ||A Ts||_1 > 2^60.
  */
-crane_hkf_status crane_hkf_expm(const double A[36], double Ts, double Ad[36], int *squarings);
+CRANE_API crane_hkf_status crane_hkf_expm(const double A[36], double Ts, double Ad[36],
+                                          int *squarings);
 
 /* Short English name of a status ("ok", "filter condition", ...). */
-const char *crane_hkf_status_name(crane_hkf_status status);
+CRANE_API const char *crane_hkf_status_name(crane_hkf_status status);
 
 #ifdef __cplusplus
 }

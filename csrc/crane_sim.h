@@ -87,7 +87,7 @@ typedef struct {
     crane_hinf_info info;
 } crane_sim_work;
 
-size_t crane_sim_work_size(void);
+CRANE_API size_t crane_sim_work_size(void);
 
 /*
  * One closed-loop run.
@@ -104,12 +104,13 @@ size_t crane_sim_work_size(void);
  *   n_done           out: samples completed (their outputs are valid)
  *   work             scratch, not NULL
  */
-crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
-                               const crane_hkf_settings *filter, const double *P0_filter,
-                               const double *x0, const double *x_d, const double *u_ff,
-                               const double *noise, const double *P_init, double *X,
-                               double *XH, double *U, double *K_norm, int *flags,
-                               double *x_final, int *n_done, crane_sim_work *work);
+CRANE_API crane_sim_status crane_sim_run(const crane_sim_config *cfg,
+                                         const crane_hinf_tuning *tuning,
+                                         const crane_hkf_settings *filter, const double *P0_filter,
+                                         const double *x0, const double *x_d, const double *u_ff,
+                                         const double *noise, const double *P_init, double *X,
+                                         double *XH, double *U, double *K_norm, int *flags,
+                                         double *x_final, int *n_done, crane_sim_work *work);
 
 /*
  * One offset-free closed-loop run (see above); arguments as crane_sim_run except
@@ -119,19 +120,19 @@ crane_sim_status crane_sim_run(const crane_sim_config *cfg, const crane_hinf_tun
  *   D_hat[2 n]       out: d_hat(k) = [d_x, d_y] N, the estimate the step used, not NULL
  *   XH               xhat(k) the controller used (the true x(k) with use_filter = 0)
  */
-crane_sim_status crane_sim_run_offset_free(const crane_sim_config *cfg,
-                                           const crane_hinf_tuning *tuning,
-                                           const crane_dhkf_settings *filter,
-                                           const double *P0_filter, const double *x0,
-                                           const double *x_d, const double *u_ff,
-                                           const double *noise, const double *P_init,
-                                           double *X, double *XH, double *U,
-                                           double *K_norm, double *D_hat, int *flags,
-                                           double *x_final, int *n_done,
-                                           crane_sim_work *work);
+CRANE_API crane_sim_status crane_sim_run_offset_free(const crane_sim_config *cfg,
+                                                     const crane_hinf_tuning *tuning,
+                                                     const crane_dhkf_settings *filter,
+                                                     const double *P0_filter, const double *x0,
+                                                     const double *x_d, const double *u_ff,
+                                                     const double *noise, const double *P_init,
+                                                     double *X, double *XH, double *U,
+                                                     double *K_norm, double *D_hat, int *flags,
+                                                     double *x_final, int *n_done,
+                                                     crane_sim_work *work);
 
 /* Short English name of a status ("ok", "control failed", ...). */
-const char *crane_sim_status_name(crane_sim_status status);
+CRANE_API const char *crane_sim_status_name(crane_sim_status status);
 
 #ifdef __cplusplus
 }

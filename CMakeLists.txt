@@ -1,0 +1,117 @@
+# CMake build of the crane-hinf C library (the Makefile route csrc/Makefile builds
+# the same library). Needs only CMake and a C99 compiler; no Python.
+#
+#   cmake -S . -B build/cmake && cmake --build build/cmake
+#   cmake --install build/cmake --prefix /opt/crane-hinf
+#
+# Installs the public headers, libcranehinf.so.VERSION (SONAME libcranehinf.so.ABI),
+# libcranehinf.a, lib/pkgconfig/crane-hinf.pc and the package files for
+# find_package(crane_hinf) with the targets crane_hinf::crane_hinf (shared) and
+# crane_hinf::crane_hinf_static. The version and ABI number come from
+# csrc/crane_version.h, the compile flags from csrc/flags.mk (one place each).
+cmake_minimum_required(VERSION 3.16)
+
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/csrc/crane_version.h" _crane_version_lines
+     REGEX "^#define CRANE_HINF_(VERSION_MAJOR|VERSION_MINOR|VERSION_PATCH|ABI_VERSION) ")
+foreach(_line IN LISTS _crane_version_lines)
+  string(REGEX MATCH "^#define CRANE_HINF_([A-Z_]+) ([0-9]+)" _m "${_line}")
+  set(CRANE_${CMAKE_MATCH_1} "${CMAKE_MATCH_2}")
+endforeach()
+if(NOT DEFINED CRANE_VERSION_MAJOR OR NOT DEFINED CRANE_ABI_VERSION)
+  message(FATAL_ERROR "csrc/crane_version.h: version macros not found")
+endif()
+
+project(crane_hinf
+        VERSION ${CRANE_VERSION_MAJOR}.${CRANE_VERSION_MINOR}.${CRANE_VERSION_PATCH}
+        DESCRIPTION "Nonlinear H-infinity crane controller (C99, libm only)"
+        LANGUAGES C)
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+# csrc/flags.mk: CRANE_WARN (standard, warnings), CRANE_OPT (used when no
+# CMAKE_BUILD_TYPE is given), CRANE_LIB (visibility of the library's objects)
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/csrc/flags.mk" _crane_flag_lines
+     REGEX "^CRANE_(WARN|OPT|LIB) *:=")
+foreach(_line IN LISTS _crane_flag_lines)
+  string(REGEX MATCH "^CRANE_([A-Z]+) *:= *(.*)$" _m "${_line}")
+  separate_arguments(CRANE_FLAGS_${CMAKE_MATCH_1} UNIX_COMMAND "${CMAKE_MATCH_2}")
+endforeach()
+
+set(CRANE_PUBLIC_HEADERS
+    csrc/crane_version.h csrc/crane_hinf.h csrc/crane_hkf.h csrc/crane_dhkf.h csrc/crane_sim.h)
+set(CRANE_SOURCES
+    generated/c/crane_model.c csrc/crane_version.c csrc/crane_hinf.c csrc/crane_hkf.c
+    csrc/crane_dhkf.c csrc/crane_sim.c)
+
+# one set of position-independent objects for both libraries
+add_library(crane_hinf_objects OBJECT ${CRANE_SOURCES})
+set_target_properties(crane_hinf_objects PROPERTIES
+                      POSITION_INDEPENDENT_CODE ON C_VISIBILITY_PRESET hidden)
+target_include_directories(crane_hinf_objects PRIVATE csrc generated/c)
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(crane_hinf_objects PRIVATE ${CRANE_FLAGS_WARN} ${CRANE_FLAGS_LIB})
+  if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+    target_compile_options(crane_hinf_objects PRIVATE ${CRANE_FLAGS_OPT})
+  endif()
+endif()
+
+find_library(CRANE_LIBM m)
+
+add_library(crane_hinf SHARED $<TARGET_OBJECTS:crane_hinf_objects>)
+add_library(crane_hinf_static STATIC $<TARGET_OBJECTS:crane_hinf_objects>)
+set_target_properties(crane_hinf PROPERTIES
+                      OUTPUT_NAME cranehinf VERSION ${PROJECT_VERSION} SOVERSION ${CRANE_ABI_VERSION})
+set_target_properties(crane_hinf_static PROPERTIES OUTPUT_NAME cranehinf)
+foreach(_t crane_hinf crane_hinf_static)
+  target_include_directories(${_t} PUBLIC
+                             $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/csrc>
+                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  if(CRANE_LIBM)
+    target_link_libraries(${_t} PRIVATE m)
+  endif()
+  set_target_properties(${_t} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+endforeach()
+add_library(crane_hinf::crane_hinf ALIAS crane_hinf)
+add_library(crane_hinf::crane_hinf_static ALIAS crane_hinf_static)
+
+option(CRANE_HINF_BUILD_EXAMPLES "build examples/closed_loop and examples/one_step" ON)
+if(CRANE_HINF_BUILD_EXAMPLES)
+  # closed_loop also drives the internal generated plant model: it links the objects
+  add_executable(closed_loop examples/closed_loop.c $<TARGET_OBJECTS:crane_hinf_objects>)
+  target_include_directories(closed_loop PRIVATE csrc generated/c)
+  if(CRANE_LIBM)
+    target_link_libraries(closed_loop PRIVATE m)
+  endif()
+  add_executable(one_step examples/one_step.c)
+  target_link_libraries(one_step PRIVATE crane_hinf)
+endif()
+
+install(TARGETS crane_hinf crane_hinf_static EXPORT crane_hinfTargets
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+        INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES ${CRANE_PUBLIC_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+set(_cmake_dir ${CMAKE_INSTALL_LIBDIR}/cmake/crane_hinf)
+install(EXPORT crane_hinfTargets NAMESPACE crane_hinf:: DESTINATION ${_cmake_dir})
+configure_package_config_file(cmake/crane_hinfConfig.cmake.in
+                              ${CMAKE_CURRENT_BINARY_DIR}/crane_hinfConfig.cmake
+                              INSTALL_DESTINATION ${_cmake_dir})
+# 0.x: a new minor version may change the API
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/crane_hinfConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/crane_hinfConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/crane_hinfConfigVersion.cmake
+        DESTINATION ${_cmake_dir})
+
+# pkg-config file, relocatable: paths relative to where it is installed
+file(RELATIVE_PATH _pc_to_prefix "/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/")
+set(PC_PREFIX "\${pcfiledir}/${_pc_to_prefix}")
+string(REGEX REPLACE "/$" "" PC_PREFIX "${PC_PREFIX}")
+set(PC_LIBDIR "\${prefix}/${CMAKE_INSTALL_LIBDIR}")
+set(PC_INCLUDEDIR "\${prefix}/${CMAKE_INSTALL_INCLUDEDIR}")
+set(PC_VERSION ${PROJECT_VERSION})
+configure_file(cmake/crane-hinf.pc.in ${CMAKE_CURRENT_BINARY_DIR}/crane-hinf.pc @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/crane-hinf.pc
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

@@ -1,0 +1,190 @@
+"""The C library as a product others embed: CMake and Makefile installs, pkg-config,
+find_package, the version macros, the exported symbols (ABI list) and the SONAME.
+
+A user program (examples/one_step.c) built against each installed copy runs one
+control step; its u must equal the Python reference controller's (SciPy's Riccati
+solver, loop.HinfController) and the C backend's. Builds use -O1 / Debug to keep
+the whole file near 15 s.
+"""
+
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import crane_ctrl
+from crane_ctrl import cbackend, cbuild
+from crane_ctrl.loop import HinfController, Tuning
+from crane_ctrl.model import Params
+
+ROOT = Path(__file__).resolve().parent.parent
+CSRC = ROOT / "csrc"
+SYMBOLS = CSRC / "abi" / "libcranehinf.symbols"
+HEADERS = ("crane_version.h", "crane_hinf.h", "crane_hkf.h", "crane_dhkf.h", "crane_sim.h")
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+needs_cmake = pytest.mark.skipif(shutil.which("cmake") is None,
+                                 reason="cmake not installed (apt-get install cmake)")
+needs_pkg_config = pytest.mark.skipif(shutil.which("pkg-config") is None,
+                                      reason="pkg-config not installed "
+                                             "(apt-get install pkg-config)")
+needs_nm = pytest.mark.skipif(shutil.which("nm") is None or shutil.which("readelf") is None,
+                              reason="binutils (nm, readelf) not installed")
+
+
+def run(cmd, **kw):
+    proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
+    if proc.returncode != 0:
+        pytest.fail(f"{' '.join(map(str, cmd))} failed ({proc.returncode}):\n"
+                    f"{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
+    return proc.stdout
+
+
+def committed_symbols() -> list[str]:
+    return [ln for ln in SYMBOLS.read_text().splitlines() if ln and not ln.startswith("#")]
+
+
+def exported_symbols(lib: Path) -> list[str]:
+    out = run(["nm", "-D", "--defined-only", lib])
+    return sorted(ln.split()[-1] for ln in out.splitlines() if ln.strip())
+
+
+def soname(lib: Path) -> str:
+    m = re.search(r"\(SONAME\)\s+Library soname: \[(.*)\]", run(["readelf", "-d", lib]))
+    return m.group(1) if m else ""
+
+
+def header_macro(name: str) -> int:
+    text = (CSRC / "crane_version.h").read_text()
+    return int(re.search(rf"^#define {name} (\d+)$", text, flags=re.M).group(1))
+
+
+def python_step_u() -> np.ndarray:
+    """u of examples/one_step.c's sample by the Python reference path (SciPy ARE)."""
+    x = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    x_d = np.array([0.5, 0.0, 1.2, 0.0, 0.0, 0.0])
+    u_ff = np.array([0.0, 20.0])
+    return HinfController(Params(), Tuning()).step(x, u_ff, x_d, u_ff, 0)
+
+
+def program_u(exe: Path, env=None) -> np.ndarray:
+    out = run([exe], env=env)
+    assert out.splitlines()[0] == f"crane-hinf {crane_ctrl.__version__}"
+    return np.array([float(v) for v in out.splitlines()[1].split()[1:]])
+
+
+@pytest.fixture(scope="module")
+def cmake_prefix(tmp_path_factory):
+    """cmake configure / build / install of the top-level CMakeLists.txt into a temp prefix."""
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not installed (apt-get install cmake)")
+    tmp = tmp_path_factory.mktemp("cmake")
+    build, prefix = tmp / "build", tmp / "prefix"
+    run(["cmake", "-S", ROOT, "-B", build, "-DCMAKE_BUILD_TYPE=Debug",
+         "-DCRANE_HINF_BUILD_EXAMPLES=OFF"])
+    run(["cmake", "--build", build, "-j2"])
+    run(["cmake", "--install", build, "--prefix", prefix])
+    return prefix
+
+
+@pytest.fixture(scope="module")
+def make_prefix(tmp_path_factory):
+    """The Makefile route: make -C csrc lib install into a temp prefix."""
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not installed")
+    tmp = tmp_path_factory.mktemp("make")
+    run(["make", "-s", "-C", CSRC, "-j2", "install", f"BUILD={tmp / 'build'}", "OPT=-O1",
+         f"PREFIX={tmp / 'prefix'}"])
+    return tmp / "prefix"
+
+
+def test_version_macros_equal_the_python_version():
+    v = tuple(header_macro(f"CRANE_HINF_VERSION_{k}") for k in ("MAJOR", "MINOR", "PATCH"))
+    assert ".".join(map(str, v)) == crane_ctrl.__version__
+    text = (CSRC / "crane_version.h").read_text()
+    assert f'#define CRANE_HINF_VERSION_STRING "{crane_ctrl.__version__}"' in text
+
+
+def test_committed_symbol_list_is_the_documented_api():
+    """The list equals the CRANE_API declarations of the public headers (read here
+    from the header text, independent of any build) and holds every entry point
+    the Python backend calls."""
+    declared = set()
+    for h in HEADERS:
+        declared |= set(re.findall(r"^CRANE_API\b[^(]*?\b(crane_\w+)\(",
+                                   (CSRC / h).read_text(), flags=re.M))
+    assert committed_symbols() == sorted(declared)
+    assert set(cbackend._SIGNATURES) <= declared
+
+
+@needs_cmake
+@needs_nm
+def test_cmake_install_exports_only_the_api_with_soname(cmake_prefix):
+    lib = cmake_prefix / "lib" / "libcranehinf.so"
+    assert exported_symbols(lib) == committed_symbols()
+    assert soname(lib) == f"libcranehinf.so.{header_macro('CRANE_HINF_ABI_VERSION')}"
+    assert lib.resolve().name == f"libcranehinf.so.{crane_ctrl.__version__}"
+    for h in HEADERS:
+        assert (cmake_prefix / "include" / h).exists()
+    assert not (cmake_prefix / "include" / "crane_model.h").exists()  # internal
+
+
+@needs_gcc
+@needs_nm
+def test_makefile_route_exports_only_the_api_with_soname(make_prefix):
+    lib = make_prefix / "lib" / "libcranehinf.so"
+    assert exported_symbols(lib) == committed_symbols()
+    assert soname(lib) == f"libcranehinf.so.{header_macro('CRANE_HINF_ABI_VERSION')}"
+
+
+@needs_gcc
+@needs_nm
+def test_python_backend_library_exports_the_same_api(tmp_path):
+    lib = cbuild.build_library(tmp_path, opt="-O1")
+    assert exported_symbols(lib) == committed_symbols()
+    loaded = cbackend.load_library(lib)  # every _SIGNATURES entry resolves
+    assert loaded.crane_hinf_work_size() > 0
+
+
+@needs_gcc
+@needs_pkg_config
+@pytest.mark.parametrize("route", ["cmake", "make"])
+def test_pkg_config_user_program_runs_one_control_step(route, request, tmp_path):
+    if route == "cmake" and shutil.which("cmake") is None:
+        pytest.skip("cmake not installed (apt-get install cmake)")
+    prefix = request.getfixturevalue(f"{route}_prefix")
+    env = dict(os.environ, PKG_CONFIG_PATH=str(prefix / "lib" / "pkgconfig"))
+    flags = run(["pkg-config", "--cflags", "--libs", "crane-hinf"], env=env).split()
+    assert run(["pkg-config", "--modversion", "crane-hinf"], env=env).strip() \
+        == crane_ctrl.__version__
+    exe = tmp_path / "one_step"
+    run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror",
+         ROOT / "examples" / "one_step.c", *flags, f"-Wl,-rpath,{prefix / 'lib'}", "-o", exe])
+    assert "libcranehinf.so.0" in run(["ldd", exe])  # the shared library, by SONAME
+    u = program_u(exe)
+    np.testing.assert_allclose(u, python_step_u(), rtol=0, atol=1e-12)
+
+
+@needs_cmake
+def test_find_package_user_program_runs_one_control_step(cmake_prefix, tmp_path):
+    build = tmp_path / "user"
+    run(["cmake", "-S", ROOT / "examples" / "find_package", "-B", build,
+         f"-DCMAKE_PREFIX_PATH={cmake_prefix}"])
+    run(["cmake", "--build", build])
+    u = program_u(build / "one_step")
+    np.testing.assert_allclose(u, python_step_u(), rtol=0, atol=1e-12)
+
+
+@needs_gcc
+def test_the_c_backend_gives_the_same_step():
+    """The Python C backend (cbackend.CHinfController) on the same sample."""
+    c = cbackend.CHinfController(Params(), Tuning())
+    x = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    x_d = np.array([0.5, 0.0, 1.2, 0.0, 0.0, 0.0])
+    u_ff = np.array([0.0, 20.0])
+    np.testing.assert_allclose(c.step(x, u_ff, x_d, u_ff, 0), python_step_u(),
+                               rtol=0, atol=1e-12)
