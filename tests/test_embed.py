@@ -188,3 +188,33 @@ def test_the_c_backend_gives_the_same_step():
     u_ff = np.array([0.0, 20.0])
     np.testing.assert_allclose(c.step(x, u_ff, x_d, u_ff, 0), python_step_u(),
                                rtol=0, atol=1e-12)
+
+
+@needs_gcc
+def test_amalgamation_compiles_strictly_and_runs_the_example_identically(tmp_path):
+    """make amalgamation writes one .c and one .h; both compile with plain gcc -std=c99
+    -pedantic -Werror, and examples/closed_loop.c built on them prints the same
+    trajectory as when built on the separate sources."""
+    run(["make", "-s", "-C", CSRC, "amalgamation", f"BUILD={tmp_path}"])
+    amalg = tmp_path / "amalgamation"
+    assert sorted(p.name for p in amalg.iterdir()) == ["crane_hinf_amalgamated.c",
+                                                        "crane_hinf_amalgamated.h"]
+    shims = tmp_path / "shims"  # the example's #include lines, served by the one header
+    shims.mkdir()
+    for h in ("crane_hinf.h", "crane_hkf.h", "crane_model.h"):
+        (shims / h).write_text('#include "crane_hinf_amalgamated.h"\n')
+    strict = ["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O0"]
+    example = ROOT / "examples" / "closed_loop.c"
+    one = tmp_path / "closed_loop_amalgamated"
+    run([*strict, f"-I{shims}", f"-I{amalg}", example, amalg / "crane_hinf_amalgamated.c",
+         "-o", one, "-lm"])
+    sep = tmp_path / "closed_loop_separate"
+    srcs = [s for s in cbuild.sources() if s.suffix == ".c"]
+    run([*strict, f"-I{CSRC}", f"-I{ROOT / 'generated' / 'c'}", example, *srcs, "-o", sep,
+         "-lm"])
+
+    def trajectory(exe):
+        return [ln for ln in run([exe]).splitlines() if not ln.startswith("# time")]
+
+    out = trajectory(one)
+    assert len(out) > 100 and out == trajectory(sep)
