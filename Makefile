@@ -11,6 +11,8 @@
 #   make amalgamation     build/amalgamation/crane_hinf_amalgamated.{c,h} (one file each)
 #   make abi-symbols      rewrite csrc/abi/libcranehinf.symbols (commit the diff)
 #   make cmake-check      CMake configure, build and install into build/cmake-prefix
+#   make fmu              FMI 2.0 co-simulation FMUs build/fmu/crane_hinf_controller.fmu
+#                         and build/fmu/crane_plant.fmu (uses the venv: fmpy's FMI headers)
 #   make clean            remove build products (keeps .venv)
 
 PYTHON ?= python3
@@ -20,7 +22,7 @@ STAMP := $(VENV)/.installed
 export PYTHONHASHSEED := 0
 
 .PHONY: sim test derive check-generated lint bench c-lib c-example amalgamation abi-symbols \
-	cmake-check clean venv
+	cmake-check fmu clean venv
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -61,6 +63,9 @@ amalgamation:
 
 abi-symbols:
 	$(MAKE) -C csrc abi-symbols
+
+fmu: $(STAMP)
+	$(PY) fmu/build_fmu.py --out build/fmu
 
 cmake-check:
 	cmake -S . -B build/cmake

@@ -27,10 +27,12 @@
 #define CRANE_HINF_VERSION_STRING "0.1.0"
 #define CRANE_HINF_ABI_VERSION 0
 
+#ifndef CRANE_API /* a program embedding the sources may predefine it (e.g. empty) */
 #if defined(__GNUC__) && __GNUC__ >= 4 /* GCC and Clang */
 #define CRANE_API __attribute__((visibility("default")))
 #else
 #define CRANE_API
+#endif
 #endif
 
 #ifdef __cplusplus

@@ -1,0 +1,187 @@
+/*
+ * crane_hinf_controller.c: the crane-hinf controller as an FMI 2.0
+ * co-simulation FMU: the H-infinity Kalman filter (crane_hkf.h) on the
+ * measured [x_R, y_R, theta] and the H-infinity control step (crane_hinf.h),
+ * one sample per communication step of length Ts. Built with the library's C
+ * sources by fmu/build_fmu.py (make fmu); variables in the generated
+ * crane_hinf_controller_vars.h and modelDescription.xml.
+ *
+ * Per sample k (the order of crane_ctrl/loop.py run_loop with
+ * state_source = "estimate", offset_free = False):
+ *   at t_k, the outputs (read after the inputs y(k), x_d(k), u_ff(k) are set):
+ *     xhat(k) = crane_hkf_update(y(k)) from the prior xhat^-(k), P^-(k)
+ *     u(k)    = crane_hinf_step(xhat(k), u(k-1), x_d(k), u_ff(k)), P warm from k-1;
+ *               at k = 0 P comes from crane_hinf_cold_start at (xhat(0), u(-1)),
+ *               u(-1) = [0, (M + m) g] (the holding input, as run_loop)
+ *     a step that fails is retried from a cold start at the same point (status 1);
+ *     if that fails too: hold = true keeps the last K (status 2), hold = false
+ *     is an fmi2Error (logged with the library's status name)
+ *   fmi2DoStep(t_k, Ts): crane_hkf_predict(u(k)) -> xhat^-(k+1), P^-(k+1)
+ * The outputs are recomputed from the same prior whenever an input changes
+ * before the step, so reading them twice never advances the filter.
+ *
+ * Filter settings from the parameters: W = diag(W_i), Q the white-acceleration
+ * model q_accel [[Ts^3/3, Ts^2/2], [Ts^2/2, Ts]] per (position, velocity) pair,
+ * R = diag(max(R_std_i, R_FLOOR_STD)^2), P^-(0) = diag(P0_i), xhat^-(0) =
+ * [xhat0_x_R, 0, xhat0_y_R, 0, xhat0_theta, 0] (hkf.FilterSettings' defaults).
+ * Controller: Q = diag(Q_i), L = I (6 columns), r, rho.
+ */
+#include "crane_hinf.h"
+#include "crane_hkf.h"
+
+typedef struct {
+    crane_hinf_tuning tun;
+    crane_hkf_settings fs;
+    crane_hinf_work work;
+    crane_hkf_work fwork;
+    crane_hinf_info info;
+    double p[4];
+    double xprior[6], Pprior[36]; /* filter state xhat^-(k), P^-(k) */
+    double xpost[6], Ppost[36];   /* candidate corrected estimate at t_k */
+    double P[36], K[12];          /* controller: last accepted P, K */
+    double Pn[36], Kn[12];        /* candidate at t_k */
+    double u_prev[2], u[2];
+    int have_P, have_Pn;
+} model_state;
+
+#include "crane_hinf_controller_vars.h"
+
+#include "fmi2_frame.h"
+
+static int all_finite(const double *v, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(v[i])) return 0;
+    }
+    return 1;
+}
+
+static fmi2Status model_init(fmu *c)
+{
+    model_state *m = &c->m;
+    const double Ts = c->r[VR_Ts];
+    const double q = c->r[VR_q_accel];
+    int i;
+    memset(m, 0, sizeof *m);
+    for (i = 0; i < 4; ++i) m->p[i] = c->r[VR_M + i];
+    for (i = 0; i < 6; ++i) {
+        m->tun.Q[i + 6 * i] = c->r[VR_Q_1 + i];
+        m->tun.L[i + 6 * i] = 1.0;
+        m->fs.W[i + 6 * i] = c->r[VR_W_1 + i];
+        m->Pprior[i + 6 * i] = c->r[VR_P0_1 + i];
+    }
+    m->tun.nL = 6;
+    m->tun.r = c->r[VR_r];
+    m->tun.rho = c->r[VR_rho];
+    memcpy(m->fs.p, m->p, sizeof m->p);
+    for (i = 0; i < 3; ++i) {
+        const int a = 2 * i, b = 2 * i + 1;
+        const double sd = c->r[VR_R_std_1 + i] > FMU_R_FLOOR_STD ? c->r[VR_R_std_1 + i]
+                                                                  : FMU_R_FLOOR_STD;
+        m->fs.Q[a + 6 * a] = q * Ts * Ts * Ts / 3.0;
+        m->fs.Q[a + 6 * b] = m->fs.Q[b + 6 * a] = q * Ts * Ts / 2.0;
+        m->fs.Q[b + 6 * b] = q * Ts;
+        m->fs.R[i + 3 * i] = sd * sd;
+    }
+    m->fs.theta_bar = c->r[VR_theta_bar];
+    m->fs.Ts = Ts;
+    m->fs.substeps = c->i[VRI_filter_substeps];
+    m->fs.hold = c->b[VRB_filter_hold] ? 1 : 0;
+    m->xprior[0] = c->r[VR_xhat0_x_R];
+    m->xprior[2] = c->r[VR_xhat0_y_R];
+    m->xprior[4] = c->r[VR_xhat0_theta];
+    m->u_prev[0] = 0.0;
+    m->u_prev[1] = (m->p[0] + m->p[1]) * m->p[3]; /* holding input u(-1) */
+    if (!(isfinite(Ts) && Ts > 0.0) || !(q > 0.0) || !all_finite(m->p, 4) ||
+        !(m->tun.r > 0.0) || !(m->tun.rho > 0.0) || m->fs.substeps < 1 ||
+        m->fs.substeps > CRANE_HKF_MAX_SUBSTEPS)
+        return fmu_fail(c, "parameters out of range: %s",
+                        "need Ts > 0, q_accel > 0, r > 0, rho > 0, finite M, m, L3, g, "
+                        "1 <= filter_substeps <= 10000");
+    return fmi2OK;
+}
+
+/* P, K by the cold start at (x, u_prev). */
+static crane_status cold(model_state *m, const double x[6], double P[36], double K[12])
+{
+    double A[36], B[12];
+    crane_status s = crane_hinf_linearize(x, m->u_prev, m->p, A, B);
+    if (s != CRANE_OK) return s;
+    return crane_hinf_cold_start(A, B, &m->tun, P, K, &m->info, &m->work);
+}
+
+static fmi2Status model_outputs(fmu *c)
+{
+    model_state *m = &c->m;
+    const double y[3] = {c->r[VR_x_R_meas], c->r[VR_y_R_meas], c->r[VR_theta_meas]};
+    const double *x_d = &c->r[VR_x_R_d];
+    const double u_ff[2] = {c->r[VR_F1_ff], c->r[VR_F2_ff]};
+    double Pw[36];
+    int fallback = 0, i, j, status = 0;
+    crane_hkf_status fst;
+    crane_status st = CRANE_NOT_CONVERGED;
+
+    memcpy(m->xpost, m->xprior, sizeof m->xpost);
+    memcpy(m->Ppost, m->Pprior, sizeof m->Ppost);
+    fst = crane_hkf_update(&m->fs, y, m->xpost, m->Ppost, &fallback, &m->fwork);
+    if (fst != CRANE_HKF_OK)
+        return fmu_fail(c, "filter update failed: %s", crane_hkf_status_name(fst));
+
+    m->have_Pn = 0;
+    if (m->have_P) {
+        memcpy(Pw, m->P, sizeof Pw);
+        st = crane_hinf_step(m->xpost, m->u_prev, x_d, u_ff, m->p, &m->tun, Pw, m->u, m->Kn,
+                             m->Pn, &m->info, &m->work);
+    }
+    if (st != CRANE_OK) { /* first sample, or retry from a cold start at the same point */
+        st = cold(m, m->xpost, Pw, m->Kn);
+        if (st == CRANE_OK)
+            st = crane_hinf_step(m->xpost, m->u_prev, x_d, u_ff, m->p, &m->tun, Pw, m->u,
+                                 m->Kn, m->Pn, &m->info, &m->work);
+        if (st == CRANE_OK && m->have_P) status = 1;
+    }
+    if (st == CRANE_OK) {
+        m->have_Pn = 1;
+    } else if (m->have_P && c->b[VRB_hold]) {
+        for (i = 0; i < 2; ++i) { /* u = u_ff - K (xhat - x_d) with the last K */
+            double v = u_ff[i];
+            for (j = 0; j < 6; ++j) v -= m->K[i + 2 * j] * (m->xpost[j] - x_d[j]);
+            m->u[i] = v;
+        }
+        status = 2;
+    } else {
+        return fmu_fail(c, "control step failed: %s (set hold = true to keep the last gain)",
+                        crane_status_name(st));
+    }
+    c->r[VR_F1] = m->u[0];
+    c->r[VR_F2] = m->u[1];
+    for (i = 0; i < 6; ++i) c->r[VR_x_R_hat + i] = m->xpost[i];
+    c->i[VRI_status] = status;
+    c->i[VRI_filter_fallback] = fallback;
+    return fmi2OK;
+}
+
+static fmi2Status model_step(fmu *c, fmi2Real h)
+{
+    model_state *m = &c->m;
+    crane_hkf_status fst;
+    char detail[96];
+    if (fabs(h - m->fs.Ts) > 1e-9 * m->fs.Ts) {
+        snprintf(detail, sizeof detail, "%.17g s; this FMU samples at Ts = %.17g s", h,
+                 m->fs.Ts);
+        return fmu_fail(c, "communication step size %s", detail);
+    }
+    fst = crane_hkf_predict(&m->fs, m->u, m->xpost, m->Ppost, &m->fwork);
+    if (fst != CRANE_HKF_OK)
+        return fmu_fail(c, "filter predict failed: %s", crane_hkf_status_name(fst));
+    memcpy(m->xprior, m->xpost, sizeof m->xprior);
+    memcpy(m->Pprior, m->Ppost, sizeof m->Pprior);
+    if (m->have_Pn) {
+        memcpy(m->P, m->Pn, sizeof m->P);
+        memcpy(m->K, m->Kn, sizeof m->K);
+        m->have_P = 1;
+    }
+    memcpy(m->u_prev, m->u, sizeof m->u_prev);
+    return fmi2OK;
+}
