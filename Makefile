@@ -11,6 +11,9 @@
 #   make amalgamation     build/amalgamation/crane_hinf_amalgamated.{c,h} (one file each)
 #   make abi-symbols      rewrite csrc/abi/libcranehinf.symbols (commit the diff)
 #   make cmake-check      CMake configure, build and install into build/cmake-prefix
+#   make firmware-check   install the cross toolchains (apt-get, Debian) if missing, then
+#                         check the Cortex-M4/M7 builds and the aarch64 qemu run and
+#                         print code size and stack use (tests/firmware.py)
 #   make fmu              FMI 2.0 co-simulation FMUs build/fmu/crane_hinf_controller.fmu
 #                         and build/fmu/crane_plant.fmu (uses the venv: fmpy's FMI headers)
 #   make clean            remove build products (keeps .venv)
@@ -22,7 +25,7 @@ STAMP := $(VENV)/.installed
 export PYTHONHASHSEED := 0
 
 .PHONY: sim test derive check-generated lint bench c-lib c-example amalgamation abi-symbols \
-	cmake-check fmu clean venv
+	cmake-check fmu firmware-check clean venv
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -63,6 +66,19 @@ amalgamation:
 
 abi-symbols:
 	$(MAKE) -C csrc abi-symbols
+
+# Debian packages of the firmware checks (installed only by this target, never by `make test`)
+FIRMWARE_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi gcc-aarch64-linux-gnu \
+	libc6-dev-arm64-cross qemu-user
+SUDO ?= $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+firmware-check: $(STAMP)
+	@if ! command -v arm-none-eabi-gcc >/dev/null || ! command -v aarch64-linux-gnu-gcc \
+	    >/dev/null || ! command -v qemu-aarch64 >/dev/null; then \
+	  $(SUDO) apt-get update && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y \
+	    --no-install-recommends $(FIRMWARE_PACKAGES); fi
+	$(PY) -m pytest -q tests/test_firmware.py
+	$(PY) tests/firmware.py
 
 fmu: $(STAMP)
 	$(PY) fmu/build_fmu.py --out build/fmu

@@ -21,6 +21,10 @@
  * per-state estimation RMSE and the mean time per filter sample
  * (crane_hkf_update + crane_hkf_predict).
  *
+ * With the argument --exact every printed number of the trajectory has 17
+ * significant digits (for comparing builds: tests/test_firmware.py runs an
+ * aarch64 build under qemu-user against the native one).
+ *
  * Build and run: make c-example (or make -C csrc example); then
  * build/closed_loop --filter.
  */
@@ -129,7 +133,7 @@ int main(int argc, char **argv)
     crane_status st;
     double t_total = 0.0, err = 0.0, t_step[MAX_SAMPLES], t_max = 0.0;
     int k, i, n_samples = (int)(DURATION / TS + 0.5), counts[4] = {0, 0, 0, 0};
-    int use_filter = (argc > 1 && strcmp(argv[1], "--filter") == 0);
+    int use_filter = 0, exact = 0;
     crane_hkf_settings fs;
     crane_hkf_work fwork;
     crane_hkf_status fst;
@@ -137,6 +141,16 @@ int main(int argc, char **argv)
     unsigned long long seed = 20261213ULL;
     int fallback = 0, n_fallback = 0;
 
+    for (i = 1; i < argc; ++i) {
+        if (strcmp(argv[i], "--filter") == 0) {
+            use_filter = 1;
+        } else if (strcmp(argv[i], "--exact") == 0) {
+            exact = 1;
+        } else {
+            fprintf(stderr, "unknown argument %s (expected --filter or --exact)\n", argv[i]);
+            return 1;
+        }
+    }
     if (n_samples > MAX_SAMPLES) {
         fprintf(stderr, "DURATION / TS = %d samples exceeds MAX_SAMPLES = %d\n", n_samples,
                 MAX_SAMPLES);
@@ -204,8 +218,8 @@ int main(int argc, char **argv)
         }
         if (k % 10 == 0) {
             printf("%.2f", k * TS);
-            for (i = 0; i < 6; ++i) printf(" %.6f", x[i]);
-            printf(" %.4f %.4f\n", u[0], u[1]);
+            for (i = 0; i < 6; ++i) printf(exact ? " %.17g" : " %.6f", x[i]);
+            printf(exact ? " %.17g %.17g\n" : " %.4f %.4f\n", u[0], u[1]);
         }
         if (plant_sample(x, u, p)) {
             fprintf(stderr, "plant integration failed at k=%d\n", k);
@@ -227,7 +241,8 @@ int main(int argc, char **argv)
         double d = x[i] - x_d[i];
         err += d * d;
     }
-    printf("# final state error norm %.3e after %.1f s\n", sqrt(err), DURATION);
+    printf(exact ? "# final state error norm %.17g after %.1f s\n"
+                 : "# final state error norm %.3e after %.1f s\n", sqrt(err), DURATION);
     printf("# status counts: ok %d, not converged %d, no solution %d, bad input %d\n",
            counts[0], counts[1], counts[2], counts[3]);
     qsort(t_step, (size_t)n_samples, sizeof t_step[0], cmp_double);

@@ -1,0 +1,213 @@
+"""Firmware builds of the C library, measured: Cortex-M4 / M7 code size and stack use of
+one control step, and the closed-loop example on aarch64 under qemu-user.
+
+Used by tests/test_firmware.py, and run by ``make firmware-check`` as a script that
+prints the numbers quoted in the README::
+
+    python tests/firmware.py
+
+Cortex-M: every library source compiles with ``arm-none-eabi-gcc -std=c99 -pedantic
+-Wall -Wextra -Werror -O2 -fstack-usage -fcallgraph-info=su`` (any diagnostic is a
+failure). An entry point (crane_hinf_step, crane_hkf_step) is linked alone
+(``-nostartfiles -nostdlib -Wl,--gc-sections -Wl,-e,<entry>`` with newlib's libm /
+libc and libgcc) so the image holds exactly its call tree: text / data / bss by
+``arm-none-eabi-size``, and the bytes of crane-hinf's own functions in it. Stack:
+the deepest path of GCC's call graph (.ci files) from the entry, summing each
+function's frame (.su); calls into libm / libc / libgcc are listed, their frames are
+not in that sum (newlib ships no stack-usage data).
+"""
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from crane_ctrl import cbuild  # noqa: E402
+
+ARM_GCC = "arm-none-eabi-gcc"
+TARGETS = {
+    "cortex-m4": ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"],
+    "cortex-m7": ["-mcpu=cortex-m7", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv5-d16"],
+}
+ENTRIES = ("crane_hinf_step", "crane_hkf_step")
+STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
+#: what the library may need from outside itself: <math.h>, memcpy / memset (which
+#: GCC may emit for struct copies anyway) and the compiler's runtime (libgcc)
+ALLOWED_EXTERNAL = re.compile(r"^(sin|cos|exp|log|pow|atan2|sqrt|fabs|floor|ceil|log2|"
+                              r"ldexp|frexp|fmax|fmin|memcpy|memset|__aeabi_\w+|__\w+df\w*)$")
+QEMU_CC, QEMU = "aarch64-linux-gnu-gcc", "qemu-aarch64"
+
+
+def have_arm() -> bool:
+    return all(shutil.which(t) for t in (ARM_GCC, "arm-none-eabi-size", "arm-none-eabi-nm"))
+
+
+def have_qemu() -> bool:
+    return all(shutil.which(t) for t in (QEMU_CC, QEMU))
+
+
+def _run(cmd, **kw):
+    proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))} failed:\n{proc.stderr[-3000:]}")
+    return proc
+
+
+def library_c_sources() -> list[Path]:
+    return [s for s in cbuild.sources() if s.suffix == ".c"]
+
+
+def compile_arm(target: str, out: Path) -> tuple[list[Path], str]:
+    """Compile every library source for ``target`` into ``out``; returns the objects
+    and all compiler diagnostics (empty when warning-free)."""
+    out.mkdir(parents=True, exist_ok=True)
+    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
+    objs, diags = [], ""
+    for src in library_c_sources():
+        obj = out / f"{src.stem}.o"
+        proc = _run([ARM_GCC, *TARGETS[target], *STRICT, "-O2", "-ffunction-sections",
+                     "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su", *incs,
+                     "-c", src, "-o", obj], cwd=out)
+        diags += proc.stderr
+        objs.append(obj)
+    return objs, diags
+
+
+def link_entry(target: str, objs: list[Path], entry: str, out: Path) -> dict:
+    """The entry's call tree alone; sizes of the image and of crane-hinf's part."""
+    elf = out / f"{entry}.elf"
+    _run([ARM_GCC, *TARGETS[target], "-nostartfiles", "-nostdlib", "-Wl,--gc-sections",
+          f"-Wl,-e,{entry}", f"-Wl,--undefined={entry}", *objs, "-lm", "-lc", "-lgcc",
+          "-o", elf])
+    lines = _run(["arm-none-eabi-size", elf]).stdout.splitlines()
+    text, data, bss = (int(v) for v in lines[1].split()[:3])
+    ours = set()
+    for obj in objs:
+        for ln in _run(["arm-none-eabi-nm", "--defined-only", obj]).stdout.splitlines():
+            parts = ln.split()
+            if len(parts) == 3 and parts[1] in "TtRrDdBb":
+                ours.add(parts[2])
+    own = 0
+    for ln in _run(["arm-none-eabi-nm", "-S", "--defined-only", elf]).stdout.splitlines():
+        parts = ln.split()
+        if len(parts) == 4 and parts[3] in ours:
+            own += int(parts[1], 16)
+    return {"text": text, "data": data, "bss": bss, "library_bytes": own}
+
+
+def call_graph(out: Path):
+    """Frames (bytes, qualifier) and call edges from the .ci files in ``out``."""
+    frames, edges = {}, {}
+    node = re.compile(r'node: \{ title: "([^"]+)" label: "[^"]*?\\n[^"]*?(?:\\n(\d+) bytes '
+                      r'\(([^)]*)\))?"')
+    edge = re.compile(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
+    for ci in sorted(out.glob("*.ci")):
+        text = ci.read_text()
+        for title, size, qual in node.findall(text):
+            if size:
+                frames[title] = (int(size), qual)
+        for a, b in edge.findall(text):
+            edges.setdefault(a, set()).add(b)
+    return frames, edges
+
+
+def worst_stack(out: Path, entry: str) -> dict:
+    """Deepest sum of frames from ``entry``; the external functions reached; whether
+    any frame is dynamic or the graph recursive."""
+    frames, edges = call_graph(out)
+    external, dynamic = set(), []
+    memo, active = {}, set()
+
+    def depth(f):  # -> (bytes, path)
+        if f in memo:
+            return memo[f]
+        if f in active:
+            raise RuntimeError(f"recursion through {f}: stack depth unbounded")
+        if f not in frames:
+            external.add(f.split(":")[-1])
+            return 0, []
+        active.add(f)
+        size, qual = frames[f]
+        if qual != "static":
+            dynamic.append((f, qual))
+        deepest = max((depth(g) for g in sorted(edges.get(f, ()))), default=(0, []))
+        active.discard(f)
+        memo[f] = (size + deepest[0], [f.split(":")[-1], *deepest[1]])
+        return memo[f]
+
+    total, path = depth(entry)
+    return {"bytes": total, "path": path, "external": sorted(external), "dynamic": dynamic}
+
+
+def qemu_closed_loop(out: Path, args=("--exact",), opt="-O2") -> tuple[str, str]:
+    """examples/closed_loop.c built natively (gcc) and for aarch64 (static, run under
+    qemu-aarch64), same flags; returns both outputs."""
+    out.mkdir(parents=True, exist_ok=True)
+    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
+    # the example's part of the library: the control step, the filter, the model
+    srcs = [ROOT / "examples" / "closed_loop.c",
+            *[s for s in library_c_sources() if s.stem in ("crane_model", "crane_hinf",
+                                                            "crane_hkf")]]
+    outputs = []
+    for cc, extra, runner in (("gcc", [], []), (QEMU_CC, ["-static"], [QEMU])):
+        exe = out / f"closed_loop_{cc}"
+        _run([cc, *STRICT, opt, *extra, *incs, *srcs, "-o", exe, "-lm"])
+        outputs.append(_run([*runner, exe, *args]).stdout)
+    return outputs[0], outputs[1]
+
+
+def trajectory_numbers(text: str) -> list[float]:
+    """Every number of the trajectory rows and the final-error line (not the timings)."""
+    vals = []
+    for ln in text.splitlines():
+        if ln.startswith("# final state error norm"):
+            vals.append(float(ln.split()[5]))
+        elif ln and not ln.startswith("#"):
+            vals += [float(v) for v in ln.split()]
+    return vals
+
+
+def main() -> int:
+    import tempfile
+    if not have_arm():
+        print(f"{ARM_GCC} not found: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
+        return 1
+    version = _run([ARM_GCC, "--version"]).stdout.splitlines()[0]
+    print(f"# {version}; -O2; entry linked alone with newlib libm/libc + libgcc")
+    print("| target | entry | text | data | bss | crane-hinf code | stack (own frames) "
+          "| calls outside |")
+    print("|---|---|---|---|---|---|---|---|")
+    status = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for target in TARGETS:
+            out = Path(tmp) / target
+            objs, diags = compile_arm(target, out)
+            if diags.strip():
+                print(f"{target}: compiler diagnostics:\n{diags}")
+                status = 1
+            for entry in ENTRIES:
+                size = link_entry(target, objs, entry, out)
+                stack = worst_stack(out, entry)
+                ext = [e for e in stack["external"] if not e.startswith("__aeabi")]
+                print(f"| {target} | {entry} | {size['text']} | {size['data']} | "
+                      f"{size['bss']} | {size['library_bytes']} | {stack['bytes']} B | "
+                      f"{', '.join(ext)} |")
+                print(f"#   deepest path: {' > '.join(stack['path'])}")
+        if have_qemu():
+            native, emulated = qemu_closed_loop(Path(tmp) / "qemu", ("--exact", "--filter"))
+            a, b = trajectory_numbers(native), trajectory_numbers(emulated)
+            diff = max(abs(x - y) for x, y in zip(a, b)) if len(a) == len(b) else float("inf")
+            print(f"# closed_loop --exact --filter: aarch64 under {QEMU} vs x86-64, "
+                  f"{len(a)} numbers, max |difference| = {diff:.3g}")
+            status |= int(not diff <= 1e-12)
+        else:
+            print(f"# {QEMU_CC} / {QEMU} not found: qemu comparison skipped")
+    return status
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

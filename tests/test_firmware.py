@@ -1,0 +1,58 @@
+"""Firmware targets (tests/firmware.py): the library builds warning-free for Cortex-M4
+(single-precision FPU, doubles in software) and Cortex-M7 (double-precision FPU)
+needing nothing outside <math.h> but memcpy / memset and the compiler runtime, the
+control step's stack is bounded (no recursion, no dynamic frames), and the
+closed-loop example built for aarch64 runs under qemu-user with the x86-64 results.
+
+The toolchains come from Debian (``make firmware-check`` installs them); without
+them these tests skip, and nothing is installed by the suite."""
+
+import firmware
+import pytest
+
+needs_arm = pytest.mark.skipif(not firmware.have_arm(),
+                               reason="arm-none-eabi-gcc not installed (make firmware-check "
+                                      "installs gcc-arm-none-eabi libnewlib-arm-none-eabi)")
+needs_qemu = pytest.mark.skipif(not firmware.have_qemu(),
+                                reason="aarch64-linux-gnu-gcc / qemu-aarch64 not installed "
+                                       "(make firmware-check installs gcc-aarch64-linux-gnu "
+                                       "libc6-dev-arm64-cross qemu-user)")
+
+
+@pytest.fixture(scope="module", params=sorted(firmware.TARGETS))
+def arm_build(request, tmp_path_factory):
+    if not firmware.have_arm():
+        pytest.skip("arm-none-eabi-gcc not installed")
+    out = tmp_path_factory.mktemp(request.param)
+    objs, diags = firmware.compile_arm(request.param, out)
+    return request.param, out, objs, diags
+
+
+@needs_arm
+def test_library_builds_warning_free(arm_build):
+    target, _, objs, diags = arm_build
+    assert diags.strip() == "", f"{target}: {diags}"
+    assert len(objs) == len(firmware.library_c_sources())
+
+
+@needs_arm
+@pytest.mark.parametrize("entry", firmware.ENTRIES)
+def test_one_step_links_alone_with_only_libm_outside(arm_build, entry):
+    target, out, objs, _ = arm_build
+    size = firmware.link_entry(target, objs, entry, out)
+    stack = firmware.worst_stack(out, entry)
+    outside = [e for e in stack["external"] if not firmware.ALLOWED_EXTERNAL.match(e)]
+    assert outside == [], f"{target} {entry} calls {outside}"
+    assert stack["dynamic"] == []  # every frame has a static size
+    # plausibility, not a snapshot: the step's own code is a few kB, no static RAM
+    assert 1000 < size["library_bytes"] <= size["text"] + size["data"]
+    assert size["bss"] == 0
+    assert 0 < stack["bytes"] < 16384 and stack["path"][0] == entry
+
+
+@needs_qemu
+def test_closed_loop_on_aarch64_under_qemu_equals_x86(tmp_path):
+    native, emulated = firmware.qemu_closed_loop(tmp_path, ("--exact", "--filter"), opt="-O1")
+    a, b = firmware.trajectory_numbers(native), firmware.trajectory_numbers(emulated)
+    assert len(a) == len(b) > 800
+    assert max(abs(x - y) for x, y in zip(a, b)) <= 1e-12
