@@ -111,6 +111,8 @@ def plant_variables():
     return v
 
 
+#: model -> (variable table, variability of its Real outputs, description); the
+#: controller samples at Ts, so only the plant takes any communication step size
 MODELS = {
     "crane_hinf_controller": (controller_variables, "discrete",
                               "Nonlinear H-infinity crane controller: H-infinity Kalman "
@@ -160,7 +162,8 @@ def model_description(model: str, guid: str) -> str:
 <fmiModelDescription fmiVersion="2.0" modelName="{model}" guid="{guid}"
   description="{escape(description)}" generationTool="crane-hinf {__version__} fmu/build_fmu.py"
   variableNamingConvention="flat" numberOfEventIndicators="0">
-  <CoSimulation modelIdentifier="{model}" canHandleVariableCommunicationStepSize="true"
+  <CoSimulation modelIdentifier="{model}"
+    canHandleVariableCommunicationStepSize="{str(model == 'crane_plant').lower()}"
     canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="false"
     canGetAndSetFMUstate="false" canSerializeFMUstate="false"
     providesDirectionalDerivative="false"/>
