@@ -143,8 +143,8 @@ def test_makefile_route_exports_only_the_api_with_soname(make_prefix):
 
 @needs_gcc
 @needs_nm
-def test_python_backend_library_exports_the_same_api(tmp_path):
-    lib = cbuild.build_library(tmp_path, opt="-O1")
+def test_python_backend_library_exports_the_same_api():
+    lib = cbuild.build_library()  # the cached build the C backend loads
     assert exported_symbols(lib) == committed_symbols()
     loaded = cbackend.load_library(lib)  # every _SIGNATURES entry resolves
     assert loaded.crane_hinf_work_size() > 0
