@@ -59,7 +59,23 @@ endif()
 find_library(CRANE_LIBM m)
 
 add_library(crane_hinf SHARED $<TARGET_OBJECTS:crane_hinf_objects>)
-add_library(crane_hinf_static STATIC $<TARGET_OBJECTS:crane_hinf_objects>)
+# The static library holds one relocatable object whose hidden symbols are made
+# local (as csrc/Makefile does), so it exports the same CRANE_API list as the
+# shared one; without objcopy it is a plain archive of the objects.
+if(CMAKE_OBJCOPY AND CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  set(_all ${CMAKE_CURRENT_BINARY_DIR}/cranehinf_all${CMAKE_C_OUTPUT_EXTENSION})
+  add_custom_command(OUTPUT ${_all}
+                     COMMAND ${CMAKE_C_COMPILER} -r -nostdlib -o ${_all}
+                             $<TARGET_OBJECTS:crane_hinf_objects>
+                     COMMAND ${CMAKE_OBJCOPY} --localize-hidden ${_all}
+                     DEPENDS crane_hinf_objects $<TARGET_OBJECTS:crane_hinf_objects>
+                     COMMAND_EXPAND_LISTS VERBATIM)
+  set_source_files_properties(${_all} PROPERTIES EXTERNAL_OBJECT TRUE GENERATED TRUE)
+  add_library(crane_hinf_static STATIC ${_all})
+  set_target_properties(crane_hinf_static PROPERTIES LINKER_LANGUAGE C)
+else()
+  add_library(crane_hinf_static STATIC $<TARGET_OBJECTS:crane_hinf_objects>)
+endif()
 set_target_properties(crane_hinf PROPERTIES
                       OUTPUT_NAME cranehinf VERSION ${PROJECT_VERSION} SOVERSION ${CRANE_ABI_VERSION})
 set_target_properties(crane_hinf_static PROPERTIES OUTPUT_NAME cranehinf)

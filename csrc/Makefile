@@ -52,9 +52,17 @@ $(BUILD)/crane_model.o: $(GEN)/crane_model.c $(GEN)/crane_model.h | $(BUILD)
 $(BUILD)/%.o: %.c $(HDRS) | $(BUILD)
 	$(CC) $(CFLAGS_ALL) $(CRANE_LIB) -c $< -o $@
 
-$(BUILD)/libcranehinf.a: $(OBJS)
+# The static archive holds one relocatable object whose hidden symbols are made
+# local, so it exports the same CRANE_API list as the shared library (the
+# generated model's crane_f, crane_g, ... cannot clash with a user's names).
+OBJCOPY ?= objcopy
+$(BUILD)/cranehinf_all.o: $(OBJS)
+	$(CC) -r -nostdlib -o $@ $(OBJS)
+	$(OBJCOPY) --localize-hidden $@
+
+$(BUILD)/libcranehinf.a: $(BUILD)/cranehinf_all.o
 	rm -f $@
-	ar rcs $@ $(OBJS)
+	ar rcs $@ $(BUILD)/cranehinf_all.o
 
 $(BUILD)/libcranehinf.so.$(VERSION): $(OBJS)
 	$(CC) -shared -Wl,-soname,$(SONAME) -o $@ $(OBJS) $(LDLIBS)
@@ -94,5 +102,5 @@ abi-symbols: $(BUILD)/libcranehinf.so
 	mv abi/libcranehinf.symbols.tmp abi/libcranehinf.symbols
 
 clean:
-	rm -f $(OBJS) $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so* $(BUILD)/closed_loop
+	rm -f $(OBJS) $(BUILD)/cranehinf_all.o $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so* $(BUILD)/closed_loop
 	rm -rf $(AMALG)

@@ -49,8 +49,11 @@ def committed_symbols() -> list[str]:
 
 
 def exported_symbols(lib: Path) -> list[str]:
-    out = run(["nm", "-D", "--defined-only", lib])
-    return sorted(ln.split()[-1] for ln in out.splitlines() if ln.strip())
+    """Global defined symbols: of the dynamic table (.so) or of every member (.a)."""
+    cmd = ["nm", "-D", "--defined-only", lib] if lib.suffix != ".a" else \
+        ["nm", "-g", "--defined-only", lib]
+    out = run(cmd)
+    return sorted(ln.split()[-1] for ln in out.splitlines() if len(ln.split()) == 3)
 
 
 def soname(lib: Path) -> str:
@@ -126,6 +129,7 @@ def test_committed_symbol_list_is_the_documented_api():
 def test_cmake_install_exports_only_the_api_with_soname(cmake_prefix):
     lib = cmake_prefix / "lib" / "libcranehinf.so"
     assert exported_symbols(lib) == committed_symbols()
+    assert exported_symbols(cmake_prefix / "lib" / "libcranehinf.a") == committed_symbols()
     assert soname(lib) == f"libcranehinf.so.{header_macro('CRANE_HINF_ABI_VERSION')}"
     assert lib.resolve().name == f"libcranehinf.so.{crane_ctrl.__version__}"
     for h in HEADERS:
@@ -138,6 +142,7 @@ def test_cmake_install_exports_only_the_api_with_soname(cmake_prefix):
 def test_makefile_route_exports_only_the_api_with_soname(make_prefix):
     lib = make_prefix / "lib" / "libcranehinf.so"
     assert exported_symbols(lib) == committed_symbols()
+    assert exported_symbols(make_prefix / "lib" / "libcranehinf.a") == committed_symbols()
     assert soname(lib) == f"libcranehinf.so.{header_macro('CRANE_HINF_ABI_VERSION')}"
 
 
@@ -167,6 +172,17 @@ def test_pkg_config_user_program_runs_one_control_step(route, request, tmp_path)
     assert "libcranehinf.so.0" in run(["ldd", exe])  # the shared library, by SONAME
     u = program_u(exe)
     np.testing.assert_allclose(u, python_step_u(), rtol=0, atol=1e-12)
+
+
+@needs_gcc
+def test_static_library_user_program_runs_one_control_step(make_prefix, tmp_path):
+    """Linked against libcranehinf.a (its model functions localised): same u."""
+    exe = tmp_path / "one_step_static"
+    run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror",
+         f"-I{make_prefix / 'include'}", ROOT / "examples" / "one_step.c",
+         make_prefix / "lib" / "libcranehinf.a", "-lm", "-o", exe])
+    assert "libcranehinf" not in run(["ldd", exe])
+    np.testing.assert_allclose(program_u(exe), python_step_u(), rtol=0, atol=1e-12)
 
 
 @needs_cmake
