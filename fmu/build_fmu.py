@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT))
 from crane_ctrl import __version__, cbuild, hkf  # noqa: E402
 from crane_ctrl.loop import LoopConfig, Tuning  # noqa: E402
 from crane_ctrl.model import Params  # noqa: E402
+from crane_ctrl.offsetfree import DisturbanceSettings  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 STATE = ("x_R", "xdot_R", "y_R", "ydot_R", "theta", "thetadot")
@@ -50,7 +51,7 @@ def _params_vars(doc):
 
 def controller_variables():
     """(name, type, causality, start, description) of crane_hinf_controller."""
-    tun, fs, cfg = Tuning(), hkf.FilterSettings(), LoopConfig()
+    tun, fs, cfg, dist = Tuning(), hkf.FilterSettings(), LoopConfig(), DisturbanceSettings()
     v = _params_vars("the controller's and filter's model")
     v += [(f"Q_{i + 1}", "Real", "parameter", float(tun.Q[i, i]),
            f"state weight Q[{i},{i}] (Q diagonal, Eq 49)") for i in range(6)]
@@ -72,6 +73,19 @@ def controller_variables():
     v += [("xhat0_x_R", "Real", "parameter", 0.0, "initial estimate of x_R m"),
           ("xhat0_y_R", "Real", "parameter", 1.0, "initial estimate of y_R m"),
           ("xhat0_theta", "Real", "parameter", 0.0, "initial estimate of theta rad")]
+    v += [("q_d_x", "Real", "parameter", float(dist.q[0]),
+           "offset-free: random-walk intensity of d_x N^2/s (while moving)"),
+          ("q_d_y", "Real", "parameter", float(dist.q[1]),
+           "offset-free: random-walk intensity of d_y N^2/s"),
+          ("P0_d_x", "Real", "parameter", float(dist.P0[0]), "offset-free: prior variance of d_x"),
+          ("P0_d_y", "Real", "parameter", float(dist.P0[1]), "offset-free: prior variance of d_y"),
+          ("q_x_rest", "Real", "parameter",
+           0.0 if dist.q_x_rest is None else float(dist.q_x_rest),
+           "offset-free: intensity of d_x at rest N^2/s (<= 0: no motion schedule)"),
+          ("motion_speed", "Real", "parameter", float(dist.motion_speed),
+           "offset-free: scale of xdot_R in the motion indicator m/s"),
+          ("motion_rate", "Real", "parameter", float(dist.motion_rate),
+           "offset-free: scale of thetadot in the motion indicator rad/s")]
     v += [("x_R_meas", "Real", "input", 0.0, "measured x_R m"),
           ("y_R_meas", "Real", "input", 1.0, "measured y_R m"),
           ("theta_meas", "Real", "input", 0.0, "measured theta rad")]
@@ -84,6 +98,10 @@ def controller_variables():
           ("F2", "Real", "output", None, "control force on the cart along y N")]
     v += [(f"{s}_hat", "Real", "output", None, f"filter estimate: {d}")
           for s, d in zip(STATE, STATE_DOC)]
+    v += [("d_hat_x", "Real", "output", None,
+           "offset-free: input disturbance estimate along x N (0 otherwise)"),
+          ("d_hat_y", "Real", "output", None,
+           "offset-free: input disturbance estimate along y N (0 otherwise)")]
     v += [("filter_substeps", "Integer", "parameter", int(fs.substeps),
            "RK4 substeps per sample of the filter's prediction"),
           ("status", "Integer", "output", None,
@@ -93,7 +111,9 @@ def controller_variables():
     v += [("hold", "Boolean", "parameter", False,
            "keep the last gain when a sample has no Riccati solution (else fmi2Error)"),
           ("filter_hold", "Boolean", "parameter", False,
-           "use theta_bar = 0 when the filter condition fails (else fmi2Error)")]
+           "use theta_bar = 0 when the filter condition fails (else fmi2Error)"),
+          ("offset_free", "Boolean", "parameter", bool(cfg.offset_free),
+           "8-state disturbance filter; the step gets u_ff - d_hat (run_loop offset_free)")]
     return v
 
 

@@ -25,19 +25,31 @@
  * R = diag(max(R_std_i, R_FLOOR_STD)^2), P^-(0) = diag(P0_i), xhat^-(0) =
  * [xhat0_x_R, 0, xhat0_y_R, 0, xhat0_theta, 0] (hkf.FilterSettings' defaults).
  * Controller: Q = diag(Q_i), L = I (6 columns), r, rho.
+ *
+ * offset_free = true (the runtime's default, run_loop with offset_free = True):
+ * the 8-state disturbance filter crane_dhkf.h on z = [x, d] replaces crane_hkf,
+ * with z^-(0) = [xhat^-(0), 0, 0], P^-(0) = blockdiag(P^-(0), diag(P0_d_x, P0_d_y)),
+ * intensities q_d_x, q_d_y, the motion schedule q_x_rest / motion_speed /
+ * motion_rate (offsetfree.DisturbanceSettings); the step gets u_ff - d_hat(k)
+ * and d_hat is an output.
  */
+#include "crane_dhkf.h"
 #include "crane_hinf.h"
 #include "crane_hkf.h"
 
 typedef struct {
     crane_hinf_tuning tun;
     crane_hkf_settings fs;
+    crane_dhkf_settings ds;
     crane_hinf_work work;
     crane_hkf_work fwork;
+    crane_dhkf_work dwork;
     crane_hinf_info info;
     double p[4];
     double xprior[6], Pprior[36]; /* filter state xhat^-(k), P^-(k) */
     double xpost[6], Ppost[36];   /* candidate corrected estimate at t_k */
+    double zprior[8], Pzprior[64]; /* offset-free filter state z^-(k) = [x, d], P^-(k) */
+    double zpost[8], Pzpost[64];
     double P[36], K[12];          /* controller: last accepted P, K */
     double Pn[36], Kn[12];        /* candidate at t_k */
     double u_prev[2], u[2];
@@ -62,7 +74,7 @@ static fmi2Status model_init(fmu *c)
     model_state *m = &c->m;
     const double Ts = c->r[VR_Ts];
     const double q = c->r[VR_q_accel];
-    int i;
+    int i, j;
     memset(m, 0, sizeof *m);
     for (i = 0; i < 4; ++i) m->p[i] = c->r[VR_M + i];
     for (i = 0; i < 6; ++i) {
@@ -91,6 +103,19 @@ static fmi2Status model_init(fmu *c)
     m->xprior[0] = c->r[VR_xhat0_x_R];
     m->xprior[2] = c->r[VR_xhat0_y_R];
     m->xprior[4] = c->r[VR_xhat0_theta];
+    /* offset-free: z = [x, d], P^-(0) = blockdiag(P0, diag(P0_d)) (offsetfree.py) */
+    m->ds.base = m->fs;
+    m->ds.q[0] = c->r[VR_q_d_x];
+    m->ds.q[1] = c->r[VR_q_d_y];
+    m->ds.q_x_rest = c->r[VR_q_x_rest];
+    m->ds.motion_speed = c->r[VR_motion_speed];
+    m->ds.motion_rate = c->r[VR_motion_rate];
+    memcpy(m->zprior, m->xprior, sizeof m->xprior);
+    for (i = 0; i < 6; ++i) {
+        for (j = 0; j < 6; ++j) m->Pzprior[i + 8 * j] = m->Pprior[i + 6 * j];
+    }
+    m->Pzprior[6 + 8 * 6] = c->r[VR_P0_d_x];
+    m->Pzprior[7 + 8 * 7] = c->r[VR_P0_d_y];
     m->u_prev[0] = 0.0;
     m->u_prev[1] = (m->p[0] + m->p[1]) * m->p[3]; /* holding input u(-1) */
     if (!(isfinite(Ts) && Ts > 0.0) || !(q > 0.0) || !all_finite(m->p, 4) ||
@@ -116,17 +141,29 @@ static fmi2Status model_outputs(fmu *c)
     model_state *m = &c->m;
     const double y[3] = {c->r[VR_x_R_meas], c->r[VR_y_R_meas], c->r[VR_theta_meas]};
     const double *x_d = &c->r[VR_x_R_d];
-    const double u_ff[2] = {c->r[VR_F1_ff], c->r[VR_F2_ff]};
+    const double u_ff_in[2] = {c->r[VR_F1_ff], c->r[VR_F2_ff]};
+    double u_eff[2]; /* the feedforward the step gets: u_ff, minus d_hat if offset-free */
+    const double *u_ff = u_eff;
     double Pw[36];
     int fallback = 0, i, j, status = 0;
     crane_hkf_status fst;
     crane_status st = CRANE_NOT_CONVERGED;
 
-    memcpy(m->xpost, m->xprior, sizeof m->xpost);
-    memcpy(m->Ppost, m->Pprior, sizeof m->Ppost);
-    fst = crane_hkf_update(&m->fs, y, m->xpost, m->Ppost, &fallback, &m->fwork);
+    if (c->b[VRB_offset_free]) { /* u_ff - d_hat, as run_loop with offset_free */
+        memcpy(m->zpost, m->zprior, sizeof m->zpost);
+        memcpy(m->Pzpost, m->Pzprior, sizeof m->Pzpost);
+        fst = crane_dhkf_update(&m->ds, y, m->zpost, m->Pzpost, &fallback, &m->dwork);
+        memcpy(m->xpost, m->zpost, sizeof m->xpost);
+    } else {
+        memcpy(m->xpost, m->xprior, sizeof m->xpost);
+        memcpy(m->Ppost, m->Pprior, sizeof m->Ppost);
+        fst = crane_hkf_update(&m->fs, y, m->xpost, m->Ppost, &fallback, &m->fwork);
+        m->zpost[6] = m->zpost[7] = 0.0;
+    }
     if (fst != CRANE_HKF_OK)
         return fmu_fail(c, "filter update failed: %s", crane_hkf_status_name(fst));
+    u_eff[0] = u_ff_in[0] - m->zpost[6];
+    u_eff[1] = u_ff_in[1] - m->zpost[7];
 
     m->have_Pn = 0;
     if (m->have_P) {
@@ -157,6 +194,8 @@ static fmi2Status model_outputs(fmu *c)
     c->r[VR_F1] = m->u[0];
     c->r[VR_F2] = m->u[1];
     for (i = 0; i < 6; ++i) c->r[VR_x_R_hat + i] = m->xpost[i];
+    c->r[VR_d_hat_x] = m->zpost[6];
+    c->r[VR_d_hat_y] = m->zpost[7];
     c->i[VRI_status] = status;
     c->i[VRI_filter_fallback] = fallback;
     return fmi2OK;
@@ -172,11 +211,17 @@ static fmi2Status model_step(fmu *c, fmi2Real h)
                  m->fs.Ts);
         return fmu_fail(c, "communication step size %s", detail);
     }
-    fst = crane_hkf_predict(&m->fs, m->u, m->xpost, m->Ppost, &m->fwork);
+    if (c->b[VRB_offset_free]) {
+        fst = crane_dhkf_predict(&m->ds, m->u, m->zpost, m->Pzpost, &m->dwork);
+        memcpy(m->zprior, m->zpost, sizeof m->zprior);
+        memcpy(m->Pzprior, m->Pzpost, sizeof m->Pzprior);
+    } else {
+        fst = crane_hkf_predict(&m->fs, m->u, m->xpost, m->Ppost, &m->fwork);
+        memcpy(m->xprior, m->xpost, sizeof m->xprior);
+        memcpy(m->Pprior, m->Ppost, sizeof m->Pprior);
+    }
     if (fst != CRANE_HKF_OK)
         return fmu_fail(c, "filter predict failed: %s", crane_hkf_status_name(fst));
-    memcpy(m->xprior, m->xpost, sizeof m->xprior);
-    memcpy(m->Pprior, m->Ppost, sizeof m->Pprior);
     if (m->have_Pn) {
         memcpy(m->P, m->Pn, sizeof m->P);
         memcpy(m->K, m->Kn, sizeof m->K);

@@ -87,20 +87,24 @@ def test_fmus_pass_fmpy_validation(fmus):
         assert validate_fmu(str(path)) == [], path.name
 
 
-def test_controller_fmu_with_the_python_plant_equals_run_loop_c(fmus):
-    """Measurement noise from the same seeded generator, the same plant: u and x of
-    the FMU loop equal run_loop(backend="c", offset_free=False) to 1e-9."""
-    params, cfg = Params(), LoopConfig(backend="c", offset_free=False, duration=DURATION)
+@pytest.mark.parametrize("offset_free", [False, True])
+def test_controller_fmu_with_the_python_plant_equals_run_loop_c(fmus, offset_free):
+    """Measurement noise from the same seeded generator, the same plant (30 % heavier
+    cart than the model, so the offset-free filter has a disturbance to find): u, x
+    (and d_hat) of the FMU loop equal run_loop(backend="c") to 1e-9."""
+    params = Params()
+    cfg = LoopConfig(backend="c", offset_free=offset_free, duration=DURATION)
     ref = Setpoint(X_D, params)
-    res = run_loop(ref, X0, params=params, config=cfg, seed=7)
+    plant_params = Params(M=1.3)
+    res = run_loop(ref, X0, params=params, plant_params=plant_params, config=cfg, seed=7)
     assert not res.riccati_failures and not res.filter_fallbacks
 
-    ctrl = Slave(fmus["crane_hinf_controller"], "ctrl")
-    plant = FastPlant(params, Ts=cfg.Ts, substeps=cfg.substeps)
+    ctrl = Slave(fmus["crane_hinf_controller"], "ctrl", offset_free=offset_free)
+    plant = FastPlant(plant_params, Ts=cfg.Ts, substeps=cfg.substeps)
     rng = np.random.default_rng(7)
     std = hkf.FilterSettings().meas_noise_std
     x = X0.copy()
-    U, X = [], []
+    U, X, D = [], [], []
     for k in range(cfg.n_samples):
         y = hkf.measure(x, rng, std)
         x_d, u_ff = ref.at(k * cfg.Ts)
@@ -110,12 +114,18 @@ def test_controller_fmu_with_the_python_plant_equals_run_loop_c(fmus):
         assert ctrl.fmu.getInteger([ctrl.vr["status"]]) == [0]
         U.append(u)
         X.append(x)
+        D.append(ctrl.real("d_hat_x", "d_hat_y"))
         x = plant.step(x, u)
         ctrl.fmu.doStep(currentCommunicationPoint=k * cfg.Ts, communicationStepSize=cfg.Ts)
     ctrl.close()
     assert np.max(np.abs(np.array(U) - res.u)) <= 1e-9
     assert np.max(np.abs(np.array(X) - res.x)) <= 1e-9
-    assert np.linalg.norm(res.x[-1, [0, 2]] - X_D[[0, 2]]) < 0.1  # it did move the crane
+    assert res.x[-1, 0] > 0.4  # it did move the crane (toward x_R = 0.5 m)
+    if offset_free:
+        np.testing.assert_allclose(np.array(D), res.extra["d_hat"], rtol=0, atol=1e-9)
+        assert abs(res.extra["d_hat"][-1, 1]) > 1.0  # the heavier cart's weight, found
+    else:
+        assert not np.any(np.array(D))
 
 
 def test_controller_and_plant_fmus_close_the_loop_without_python_model(fmus):
@@ -127,7 +137,7 @@ def test_controller_and_plant_fmus_close_the_loop_without_python_model(fmus):
     ref = Setpoint(X_D, params)
     res = run_loop(ref, X0, params=params, config=cfg, filter_settings=fs)
     ctrl = Slave(fmus["crane_hinf_controller"], "ctrl", R_std_1=0.0, R_std_2=0.0,
-                 R_std_3=0.0)
+                 R_std_3=0.0, offset_free=False)
     plant = Slave(fmus["crane_plant"], "plant", **dict(zip((f"x0_{s}" for s in STATE), X0)))
     x_d, u_ff = ref.at(0.0)
     ctrl.set(F1_ff=u_ff[0], F2_ff=u_ff[1], **dict(zip(SETPOINT, x_d)))
