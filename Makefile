@@ -8,8 +8,16 @@
 #   make bench            timing benchmark of the control-step paths
 #   make readme-check     fail if the README's result tables differ from a fresh make sim run
 #   make readme-update    rewrite those README tables from a fresh run
-#   make c-lib            static and shared C library in build/
-#   make c-example        build and run the C closed-loop example
+#   make c-lib            static and shared C library in build/ (no Python needed)
+#   make c-example        build and run the C closed-loop example (no Python needed)
+#   make amalgamation     build/amalgamation/crane_hinf_amalgamated.{c,h} (one file each)
+#   make abi-symbols      rewrite csrc/abi/libcranehinf.symbols (commit the diff)
+#   make cmake-check      CMake configure, build and install into build/cmake-prefix
+#   make firmware-check   install the cross toolchains (apt-get, Debian) if missing, then
+#                         check the Cortex-M4/M7 builds and the aarch64 qemu run and
+#                         print code size and stack use (tests/firmware.py)
+#   make fmu              FMI 2.0 co-simulation FMUs build/fmu/crane_hinf_controller.fmu
+#                         and build/fmu/crane_plant.fmu (uses the venv: fmpy's FMI headers)
 #   make clean            remove build products (keeps .venv)
 
 PYTHON ?= python3
@@ -18,8 +26,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export PYTHONHASHSEED := 0
 
-.PHONY: sim test derive check-generated lint bench c-lib c-example clean venv readme-check \
-	readme-update
+.PHONY: sim test derive check-generated lint bench c-lib c-example amalgamation abi-symbols \
+	cmake-check fmu firmware-check clean venv readme-check readme-update
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -54,11 +62,41 @@ readme-check: $(STAMP)
 readme-update: $(STAMP)
 	$(PY) tools/readme_check.py --write
 
-c-lib: $(STAMP)
+# The C targets need only make and a C compiler (never the venv).
+c-lib:
 	$(MAKE) -C csrc lib
 
-c-example: $(STAMP)
+c-example:
 	$(MAKE) -C csrc example
+
+amalgamation:
+	$(MAKE) -C csrc amalgamation
+
+abi-symbols:
+	$(MAKE) -C csrc abi-symbols
+
+# Debian packages of the firmware checks (installed only by this target, never by `make test`)
+FIRMWARE_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi gcc-aarch64-linux-gnu \
+	libc6-dev-arm64-cross qemu-user
+SUDO ?= $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+firmware-check: $(STAMP)
+	@if ! command -v arm-none-eabi-gcc >/dev/null || ! command -v aarch64-linux-gnu-gcc \
+	    >/dev/null || ! command -v qemu-aarch64 >/dev/null; then \
+	  $(SUDO) apt-get update && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y \
+	    --no-install-recommends $(FIRMWARE_PACKAGES); fi
+	$(PY) -m pytest -q tests/test_firmware.py
+	$(PY) tests/firmware.py
+
+fmu: $(STAMP)
+	$(PY) fmu/build_fmu.py --out build/fmu
+
+cmake-check:
+	cmake -S . -B build/cmake
+	cmake --build build/cmake
+	rm -rf build/cmake-prefix
+	cmake --install build/cmake --prefix build/cmake-prefix
+	build/cmake/one_step
 
 clean:
 	rm -rf build out dist *.egg-info .pytest_cache

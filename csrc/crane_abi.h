@@ -12,19 +12,21 @@
 
 #include <stddef.h>
 
+#include "crane_version.h" /* CRANE_API */
+
 #ifdef __cplusplus
 extern "C" {
 #endif
 
 /* sizeof the named struct (crane_hinf_tuning, crane_hinf_info, crane_hkf_settings,
  * crane_dhkf_settings, crane_sim_config), 0 if the name is unknown. */
-size_t crane_abi_sizeof(const char *type);
+CRANE_API size_t crane_abi_sizeof(const char *type);
 
 /* offsetof(type, field) in bytes, -1 if the type or the field is unknown. */
-long crane_abi_offsetof(const char *type, const char *field);
+CRANE_API long crane_abi_offsetof(const char *type, const char *field);
 
 /* The i-th field name of the named struct (declaration order), NULL past the end. */
-const char *crane_abi_field(const char *type, int i);
+CRANE_API const char *crane_abi_field(const char *type, int i);
 
 #ifdef __cplusplus
 }

@@ -296,7 +296,9 @@ def test_sdist_carries_what_rebuilding_and_testing_need(tmp_path):
         names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
     for need in ("LICENSE", "Makefile", "pyproject.toml", "README.md", "derive/__main__.py",
                  "generated/MANIFEST.json", "csrc/crane_hinf.c", "csrc/flags.mk",
-                 "examples/closed_loop.c", "tests/conftest.py", ".ci/run"):
+                 "examples/closed_loop.c", "tests/conftest.py", ".ci/run", "CMakeLists.txt",
+                 "cmake/crane-hinf.pc.in", "fmu/build_fmu.py", "benchmarks/naive.py",
+                 "tools/readme_check.py"):
         assert need in names, need
 
 
