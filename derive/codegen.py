@@ -132,11 +132,12 @@ def silence_unused_parameters(c_source: str) -> str:
 
 
 def inputs_sha256() -> str:
-    """Hash of the generator's inputs: every .py file of derive/, by name and content."""
+    """Hash of the generator's inputs: every .py file of derive/ and its subpackages
+    (derive/crosscheck/), by path relative to derive/ and content."""
     h = hashlib.sha256()
     root = Path(__file__).resolve().parent
-    for path in sorted(root.glob("*.py")):
-        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    for path in sorted(root.rglob("*.py"), key=lambda p: p.relative_to(root).as_posix()):
+        h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()
 
 

@@ -1,4 +1,4 @@
 # GENERATED FILE - DO NOT EDIT.
 # Made by `python -m derive` (make derive) from derive/codegen.py.
-# Inputs (the .py files of derive/) sha256: b4d73df753229a156de8b0a840dbab494eca5f7535fa0fcd5bb0149b0c856daa
+# Inputs (the .py files of derive/) sha256: 5d59715164cbf08402e6a1fa0a37aad9bef8b741f8287442cc4d02bbc0ab571b
 """Generated model artifacts (read by crane_ctrl.model)."""

@@ -66,10 +66,10 @@ def test_known_errata_are_reported():
         ("20", "G(q)", "derived"),
         ("22", "M11", "derived"),
         ("22", "M23", "derived"),
-        ("24", "input matrix (structure, derived ingredients)", "derived"),
-        ("74", "d f2num/dx (calculus, derived ingredients)", "exact derivative"),
-        ("75", "d det M/dx (calculus, derived ingredients)", "exact derivative"),
-        ("81", "d f6num/dx (calculus, derived ingredients)", "exact derivative"),
+        ("24", "input matrix (structure, definitions of Eqs 20-22)", "derived"),
+        ("74", "d f2num/dx (calculus, definitions of Eqs 20-22)", "exact derivative"),
+        ("75", "d det M/dx (calculus, definitions of Eqs 20-22)", "exact derivative"),
+        ("81", "d f6num/dx (calculus, definitions of Eqs 20-22)", "exact derivative"),
         ("2.2", "flat output Y = (x_R, y_R)", "derived"),
     ]
     expect_agree = [
@@ -78,9 +78,9 @@ def test_known_errata_are_reported():
         ("20", "M(q)", "derived"),
         ("20", "C(q, qdot)", "derived"),
         ("22", "M12 vs M21", "Eq 22"),
-        ("22", "M(q)^-1 (structure, derived minors)", "derived"),
-        ("25", "g(x) (structure, derived ingredients)", "derived"),
-        ("78", "d f4num/dx (calculus, derived ingredients)", "exact derivative"),
+        ("22", "M(q)^-1 (structure, minors of Eq 20's M)", "derived"),
+        ("25", "g(x) (structure, definitions of Eqs 20-22)", "derived"),
+        ("78", "d f4num/dx (calculus, definitions of Eqs 20-22)", "exact derivative"),
     ]
     for key in expect_disagree:
         assert _verdict(rows, *key).verdict == cc.DISAGREES, key
