@@ -1,4 +1,4 @@
 # GENERATED FILE - DO NOT EDIT.
 # Made by `python -m derive` (make derive) from derive/codegen.py.
-# Inputs (the .py files of derive/) sha256: 5d59715164cbf08402e6a1fa0a37aad9bef8b741f8287442cc4d02bbc0ab571b
+# Inputs (the .py files of derive/) sha256: 65c23da6ebca2c6a650fc73b7eba54eb6756cd4fdccf18952aa83a4ab26121f1
 """Generated model artifacts (read by crane_ctrl.model)."""

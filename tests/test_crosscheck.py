@@ -92,7 +92,7 @@ def test_known_errata_are_reported():
             assert r.explanation, (r.eq, r.quantity, r.against)
     assert cc.summary(rows)[cc.UNDECIDED] == 0
     # Eq 24's extra 1/det M: the automatic diagnosis names a factor.
-    r24 = _verdict(rows, "24", "input matrix (structure, derived ingredients)", "derived")
+    r24 = _verdict(rows, "24", "input matrix (structure, definitions of Eqs 20-22)", "derived")
     assert "factor" in r24.diagnosis
 
 

@@ -80,6 +80,10 @@ class Row:
 # Every quantity reported here is O(1e-2) .. O(1e2) or a residual that should be 0.
 ROUNDOFF_FLOOR = 1e-12
 
+# Tests set QUICK (through ``quick()``) to get numerical verdicts only, for the many
+# planted-error runs; the report never uses it.
+QUICK = False
+
 
 def fmt(v: float) -> str:
     """A measured magnitude for the report: 3 significant digits, or ``< 1e-12``.
@@ -216,6 +220,9 @@ def compare(eq, quantity, against, printed, reference, explanation="", points=No
         return Row(eq, quantity, against, DISAGREES, explanation,
                    f"shape {pm.shape} printed, {rm.shape} derived")
     rel, worst_abs = numeric_diff(pm, rm, points)
+    if QUICK:  # tests only: the numerical verdict and a fingerprint of every entry's diff
+        return Row(eq, quantity, against, AGREES if rel <= RTOL else DISAGREES, explanation,
+                   _fingerprint(pm, rm, points), max_abs_diff=worst_abs)
     entries, decided = [], True
     for k in range(len(pm)):
         dk = pm[k] - rm[k]
@@ -249,6 +256,30 @@ def compare(eq, quantity, against, printed, reference, explanation="", points=No
     )
 
 
+def _fingerprint(pm, rm, points):
+    """Entrywise |printed - reference| at the points, summed with distinct weights
+    (3 digits): changes when any entry changes, unlike the maximum."""
+    fd = sp.lambdify(VARIABLES, pm - rm, "numpy")
+    w = np.arange(1, len(pm) + 1, dtype=float).reshape(pm.shape)
+    tot = sum(float(np.sum(w * np.abs(np.asarray(fd(*[pt[v] for v in VARIABLES]), dtype=float))))
+              for pt in points)
+    return fmt(tot)
+
+
+class quick:
+    """Context manager: numerical verdicts only (``QUICK``), for planted-error tests."""
+
+    def __enter__(self):
+        global QUICK
+        self._old, QUICK = QUICK, True
+        return self
+
+    def __exit__(self, *exc):
+        global QUICK
+        QUICK = self._old
+        return False
+
+
 def not_comparable(eq, quantity, reason):
     """A definition or notation: nothing to compare; ``reason`` says why."""
     return Row(eq, quantity, "-", NOT_COMPARABLE, reason)
@@ -264,9 +295,11 @@ def claim(eq, quantity, reason):
 # ----------------------------------------------------------------------------------
 
 def paper_copy():
-    """A mutable deep copy of the printed data (module attributes in upper case)."""
+    """A mutable deep copy of the printed data (every data attribute of derive.paper)."""
+    data = {k: getattr(paper, k) for k in dir(paper) if not k.startswith("__")}
     return types.SimpleNamespace(**{
-        k: copy.deepcopy(getattr(paper, k)) for k in dir(paper) if k.isupper()
+        k: copy.deepcopy(v) for k, v in data.items()
+        if not isinstance(v, types.ModuleType) and not callable(v) or isinstance(v, sp.Basic)
     })
 
 
@@ -319,7 +352,7 @@ def fill(template, src, values, partials=None):
     subs = {src.NAMED[k]: v for k, v in values.items() if k in src.NAMED}
     if partials:
         subs.update({src.DNAMED[k]: v for k, v in partials.items()})
-    return template.subs(subs)
+    return template.xreplace(subs)  # placeholders are plain symbols: exact and fast
 
 
 def _row_of_partials(src, values, printed_partials, i):
@@ -364,7 +397,7 @@ def explicit(expr, symmetric=SYMMETRIC):
             sp.Symbol(f"{ms.name}_{min(i, j)}{max(i, j)}" if sym else f"{ms.name}_{i}{j}",
                       real=True) for i in range(rows) for j in range(cols)])
         subs[ms] = ent
-    out = expr.xreplace(subs) if subs else expr
+    out = expr.xreplace(subs).doit() if subs else expr  # doit: explicit products, not Sums
     out = sp.Matrix(out.as_explicit()) if hasattr(out, "as_explicit") else out
     return sp.Matrix(out) if isinstance(out, sp.MatrixBase) else sp.Matrix([out])
 
@@ -388,13 +421,19 @@ def compare_free(eq, quantity, against, printed, reference, explanation=""):
     if pm.shape != rm.shape:
         return Row(eq, quantity, against, DISAGREES, explanation,
                    f"shape {pm.shape} printed, {rm.shape} reference")
-    diff = (pm - rm).applyfunc(lambda z: sp.cancel(sp.expand(z)))
+    diff = pm - rm if QUICK else (pm - rm).applyfunc(sp.cancel)
     syms = sorted(diff.free_symbols | rm.free_symbols, key=str)
     worst = 0.0
     fd = sp.lambdify(syms, diff, "numpy")
     for pt in _generic_points(syms):
         worst = max(worst, float(np.max(np.abs(np.asarray(fd(*[pt[s] for s in syms]),
                                                           dtype=float)))))
+    if QUICK:
+        tot = sum(float(np.sum(np.arange(1, len(diff) + 1).reshape(diff.shape) * np.abs(
+            np.asarray(fd(*[pt[s] for s in syms]), dtype=float))))
+            for pt in _generic_points(syms))
+        return Row(eq, quantity, against, AGREES if worst <= RTOL else DISAGREES, explanation,
+                   fmt(tot), max_abs_diff=worst)
     nonzero = [k for k in range(len(diff)) if diff[k] != 0]
     if not nonzero and worst <= RTOL:
         return Row(eq, quantity, against, AGREES, explanation, max_abs_diff=worst)

@@ -135,7 +135,7 @@ EXPLAIN.update({
         "L d~ = d1 - d2 - B u* holds the feedforward (the weight at hover) for all time, so "
         "its energy is unbounded; the printed law u = -K e has no feedforward",
     ("4.3 (ii)", "[A, B] stabilizable", "derived at hover (measured)"):
-        "not stabilizable at u = 0",
+        "holds at hover; not at u = 0 (free fall), which u = -K e commands at e = 0",
     ("49", "Riccati equation", "min-max of Eq 47"):
         "BB' coefficient 2/r; the min-max of Eq 47 (cost r u'u / 2, gain (1/r) B'P) gives "
         "1/r (Eq 49 is the Riccati of cost r u'u / 4, whose gain is (2/r) B'P)",

@@ -35,7 +35,7 @@ def hkf_rows(src=None):
     rows.append(compare_free("71", "P^- D", "(P^-^-1 - th W + C'R^-1 C)^-1 (H-inf posterior)",
                              Pm * E(src.HKF_D_EQ70), E(src.HKF_CONDITION).inv()))
     # Time update of the estimate: printed A x(k) + B u(k) vs A xhat(k) + B u(k).
-    xh = E(src.HKF_XHAT_EQ70)
+    xh = E(H["xh"])  # xhat(k), the output of Eq 70's measurement update
     rows.append(compare_free("71", "xhat^-(k+1)", "A xhat(k) + B u(k) (standard form)",
                              E(src.HKF_XPRED_EQ71), A * xh + E(H["Bk"]) * H["uk"],
                              EXPLAIN[("71", "xhat^-(k+1)", "A xhat(k) + B u(k) (standard form)")]))

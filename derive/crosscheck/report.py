@@ -59,11 +59,11 @@ def section_of(eq):
     head = eq.split()[0]
     if head.startswith("App"):
         return "Appendix"
-    if head.startswith("Table") or head == "6":
+    if head.startswith("Table") or (head == "6" and "(text)" in eq):
         return "6"
     if len(head) == 3 and head[1] == ".":  # a section number: 2.1, 2.2, 4.1, 4.3, 5.1, 5.2
         return head[0]
-    if head in ("2", "3", "4", "5"):
+    if head in ("2", "3", "4", "5") and "(text)" in eq:  # text of a section, not Eqs 2-5
         return head
     v = int(head.split("-")[0])
     for last, sec in ((31, "2"), (37, "3"), (50, "4"), (71, "5")):
@@ -88,7 +88,9 @@ def build_report():
         d = r.as_dict()
         d["section"] = section_of(r.eq)
         if not d["explanation"]:
-            d["explanation"] = _DEFAULT.get(r.verdict, "")
+            measured = r.verdict == AGREES and r.diagnosis  # decided by a measurement
+            d["explanation"] = ("holds: the evidence is in the parentheses" if measured
+                                else _DEFAULT.get(r.verdict, ""))
         dicts.append(d)
     covered = {e for er in ERRATA for e in er["rows"]}
     orphans = sorted({r.eq for r in rows if r.verdict == DISAGREES} - covered)
