@@ -52,7 +52,7 @@ EXPLAIN = {
     ("24", "input matrix", "derived"):
         "extra 1/det M factor (printed twice: in front and in every entry) plus the "
         "inherited M11, M23, det M",
-    ("24", "input matrix (structure, derived ingredients)", "derived"):
+    ("24", "input matrix (structure, definitions of Eqs 20-22)", "derived"):
         "extra factor 1/det M: the 1/det M in front and in every entry is applied twice",
     ("24", "input matrix", "Eq 23"):
         "Eq 24's input matrix is Eq 23's divided once more by det M",
@@ -103,7 +103,13 @@ _INHERITS = ("inherits the printed model's errors (M11, M23, det M, G) and the p
 
 
 # --- Sections 2 additions, 3-6 ---------------------------------------------------------
+_G_DEF = ("the template is right for the named quantities, but the paper's own G (Eq 20, "
+          "named G = [0, 0, G3] after Eq 22) has no G2 = (M + m) g and G3 = m g L3 cos: the "
+          "printed formula inherits both")
 EXPLAIN.update({
+    ("23", "qdd (structure, definitions of Eqs 20-22)", "derived"): _G_DEF,
+    ("24", "drift (structure, definitions of Eqs 20-22)", "derived"): _G_DEF,
+    ("25", "f(x) (structure, definitions of Eqs 20-22)", "derived"): _G_DEF,
     ("13", "Euler-Lagrange y equation", "Eq 10 applied to Eq 8"):
         "Eq 10 applied to the paper's own Eq 8 (P = +(M + m) g y_R) gives +(M + m) g",
     ("14", "Euler-Lagrange theta equation", "Eq 11 applied to Eq 8"):
