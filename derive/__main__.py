@@ -1,7 +1,6 @@
 """`python -m derive [--out DIR]`: regenerate the model artifacts (make derive)."""
 
 import argparse
-import importlib.util
 import os
 import sys
 from pathlib import Path
@@ -27,15 +26,10 @@ def main(argv=None) -> int:
         raise SystemExit("error: python -m derive needs SymPy; install the `derive` extra "
                          "(pip install -e '.[derive]') or run `make derive`") from None
 
-    from . import codegen
+    from . import codegen, crosscheck
 
     codegen.check_versions(ROOT / "generated" / "MANIFEST.json")
-    writers = []
-    if importlib.util.find_spec("derive.crosscheck") is not None:
-        from . import crosscheck
-
-        writers.append(crosscheck.write_report)
-    funcs = codegen.write_all(args.out, extra_writers=writers)
+    funcs = codegen.write_all(args.out, extra_writers=[crosscheck.write_report])
     print(f"wrote {len(funcs)} functions and their C source to {args.out}")
     return 0
 
