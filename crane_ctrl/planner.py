@@ -1,0 +1,655 @@
+"""Minimum-time rest-to-rest transfers of the payload (issue #20).
+
+The flat output is the payload position ``p = (x_p, y_p)`` (``derive/flatness.py``);
+the state needs its derivatives up to order 3 and the input up to order 4. The
+planner works in two stages.
+
+1. **Continuous plan.** ``p(t) = sum_j C_j N_j(t / T)``, a clamped B-spline of
+   degree 5 (C^4: the input is continuous) on ``[0, 1]`` with uniform knots, and
+   the free final time ``T``. Time derivatives are ``d^k p / dt^k =
+   (1/T^k) d^k p / d tau^k``, linear in the control points ``C``. IPOPT (through
+   CasADi) minimises ``T`` subject to, on a dense grid of ``N_GRID`` points in
+   ``tau`` (not only at knots):
+
+   - cable tensions ``T_min + margin <= T_i <= T_max - margin`` (Eq 1 geometry,
+     2x2 solve of ``u = T1 e1 + T2 e2``);
+   - swing ``|theta| <= max(theta_max, |theta(0)|)`` (an initial swing larger than
+     the limit is allowed to decay, never to grow);
+   - winch torque ``|tau_i| <= tau_max`` and power ``|tau_i omega_i| <= power_max``
+     with ``tau_i = r T_i - (I_i / r) Lddot_i``, ``omega_i = -Ldot_i / r``
+     (the drum balance of ``crane_ctrl.cables``);
+   - optional cart speed ``|v| <= v_max`` and acceleration ``|a| <= a_max``;
+   - a ceiling ``y_R <= motor line - ceiling_clearance``;
+   - the link in tension ``ypdd + g >= 0.05 g`` (where the flat maps are valid).
+
+   The start jet reproduces the initial state exactly (``flat_state(Y(0)) = x0``,
+   so an initial swing is allowed); the end is at rest (the last five control
+   points coincide: derivatives 1..4 vanish).
+   Tension-feasibility at the start and end points (the static workspace with
+   the margin) is checked before solving.
+
+2. **Exact zero-order hold.** The loop holds ``u`` over each sample, so the
+   continuous feedforward sampled at ``t_k`` misses the plan (by millimetres;
+   ``stats["naive_zoh_error"]``). The plan is stretched to ``N Ts`` (``N =
+   ceil(T / Ts)``), its input averaged over each sample (Simpson), and corrected
+   by Gauss-Newton steps on the exact sampled plant (the same RK4 with the same
+   substeps as ``crane_ctrl.plant``) to the minimum-norm change that ends exactly
+   at rest at the target. The resulting :class:`PlannedTransfer` holds the
+   per-sample inputs ``U`` and the states ``X`` they produce: open loop on the
+   nominal plant it is exact to round-off.
+
+The tension check of the final per-sample plan uses the sampled states and
+inputs (``stats["tension_range"]``); the hard limits ``[T_min, T_max]`` are
+enforced (:class:`PlannerError` otherwise), the margin is reported.
+
+``python -m crane_ctrl.planner --evaluate`` runs the built-in scenarios in
+closed loop (nominal and with plant mass errors) and prints the figures quoted
+in ``docs/planner.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.interpolate import BSpline
+
+from . import model
+from .cables import CableGeometry, in_workspace, tensions
+from .errors import CraneError
+from .model import NU, NX, Params
+
+DEGREE = 5  # C^4 spline: the input (order 4) is continuous
+N_CTRL = 20  # control points per coordinate
+N_GRID = 81  # constraint points in tau, including both ends
+LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
+T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
+_EXTRA = ()
+
+
+class PlannerError(CraneError):
+    """No transfer satisfies the limits; the message names the constraint.
+
+    Attributes: ``constraint`` (short name of the binding constraint, or None).
+    (Defined here for now; belongs in ``crane_ctrl/errors.py``.)
+    """
+
+    def __init__(self, message, *, constraint=None):
+        super().__init__(message)
+        self.constraint = constraint
+
+
+@dataclass(frozen=True)
+class PlannerLimits:
+    """Limits of a planned move (defaults: the issue's acceptance setting).
+
+    Attributes
+    ----------
+    tension_margin : float
+        N kept free on both sides of ``[T_min, T_max]`` for the feedback.
+    theta_max : float
+        Swing limit (rad), in (0, pi/2).
+    tau_max : float or None
+        Winch motor torque limit (N m) per drum; None: ``drum_radius * T_max``,
+        the torque that holds ``T_max`` statically (5 N m on the default geometry).
+    power_max : float or None
+        Winch mechanical power limit ``|tau_i omega_i|`` (W) per drum; None: none.
+    v_max, a_max : float or None
+        Optional cart speed (m/s) and acceleration (m/s^2) limits (Euclidean norm).
+    ceiling_clearance : float
+        The cart stays this far (m) below the motor line.
+    """
+
+    tension_margin: float = 2.0
+    theta_max: float = 0.2
+    tau_max: float | None = None
+    power_max: float | None = 300.0
+    v_max: float | None = None
+    a_max: float | None = None
+    ceiling_clearance: float = 0.1
+
+    def __post_init__(self):
+        def number(name, value, *, positive, optional=False):
+            if optional and value is None:
+                return
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) \
+                and math.isfinite(value) and (value > 0 if positive else value >= 0)
+            if not ok:
+                want = "a finite number > 0" if positive else "a finite number >= 0"
+                raise ValueError(f"PlannerLimits.{name} must be {want}"
+                                 f"{' or None' if optional else ''}; got {value!r}")
+            object.__setattr__(self, name, float(value))
+
+        number("tension_margin", self.tension_margin, positive=False)
+        number("ceiling_clearance", self.ceiling_clearance, positive=False)
+        number("theta_max", self.theta_max, positive=True)
+        if not self.theta_max < math.pi / 2:
+            raise ValueError(f"PlannerLimits.theta_max must be < pi/2 rad; got {self.theta_max}")
+        for name in ("tau_max", "power_max", "v_max", "a_max"):
+            number(name, getattr(self, name), positive=True, optional=True)
+
+    def torque_limit(self, geom: CableGeometry) -> float:
+        return self.tau_max if self.tau_max is not None else geom.drum_radius * geom.T_max
+
+    def tension_band(self, geom: CableGeometry) -> tuple[float, float]:
+        lo, hi = geom.T_min + self.tension_margin, geom.T_max - self.tension_margin
+        if not lo < hi:
+            raise PlannerError(
+                f"tension_margin = {self.tension_margin:g} N leaves no tension band in "
+                f"[T_min, T_max] = [{geom.T_min:g}, {geom.T_max:g}] N", constraint="margin")
+        return lo, hi
+
+
+# ---------------------------------------------------------------- the B-spline
+@lru_cache(maxsize=None)
+def _knots(n_ctrl: int) -> np.ndarray:
+    interior = np.linspace(0.0, 1.0, n_ctrl - DEGREE + 1)[1:-1]
+    return np.concatenate([np.zeros(DEGREE + 1), interior, np.ones(DEGREE + 1)])
+
+
+@lru_cache(maxsize=None)
+def _basis(n_ctrl: int, n_grid: int) -> tuple:
+    """(B_0..B_4), each (n_grid, n_ctrl): d^k/dtau^k of the basis on the uniform tau grid."""
+    tau = np.linspace(0.0, 1.0, n_grid)
+    spl = BSpline(_knots(n_ctrl), np.eye(n_ctrl), DEGREE)
+    return tuple(np.asarray(spl.derivative(k)(tau) if k else spl(tau)) for k in range(5))
+
+
+def _jets(C: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
+    """Flat-output jets (N, 2, 5) of the spline C (2, n_ctrl) with duration T at times t."""
+    tau = np.clip(np.asarray(t, dtype=float) / T, 0.0, 1.0)
+    spl = BSpline(_knots(C.shape[1]), C.T, DEGREE)
+    out = np.empty((tau.size, 2, 5))
+    out[:, :, 0] = spl(tau)
+    for k in range(1, 5):
+        out[:, :, k] = spl.derivative(k)(tau) / T**k
+    return out
+
+
+# ------------------------------------------------------ pointwise constraint map
+# geometry vector: [x_a, y_a, x_b, y_b, r, I_a, I_b, ceil0, ceil1]; ceiling y = ceil0 + ceil1 x
+N_GEO = 9
+G_NAMES = ("T1", "T2", "theta", "tau1", "tau2", "P1", "P2", "ceiling", "speed2", "accel2",
+           "link")
+
+
+@lru_cache(maxsize=1)
+def _point_function() -> ca.Function:
+    """SX function (Y (2, 5), p (4), geo (9)) -> (x (6), u (2), g (11)) at one instant.
+
+    The flat maps written out compactly (the generated ``flat_state`` and
+    ``flat_input`` take ~3x the instructions, and the NLP's Hessian cost grows
+    with them; ``tests/test_planner.py`` checks these against the generated
+    maps). With ``a = p'' + g e_y`` the link direction is ``n = a / |a|``
+    (payload to cart), so
+
+        cart r = p + L3 n,   theta = atan2(-a_x, a_y),
+        u = M r'' + M g e_y + m a        (cart: M r'' = u - M g e_y - m a),
+
+    and ``n'``, ``n''`` follow from ``a' = p^(3)``, ``a'' = p^(4)``.
+    """
+    Y = ca.SX.sym("Y", 2, 5)
+    p = ca.SX.sym("p", 4)
+    geo = ca.SX.sym("geo", N_GEO)
+    M, m, L3, grav = ca.vertsplit(p)
+    xa, ya, xb, yb, r, Ia, Ib, c0, c1 = ca.vertsplit(geo)
+    a = Y[:, 2] + ca.vertcat(0, grav)
+    a1, a2 = Y[:, 3], Y[:, 4]
+    s = ca.norm_2(a)
+    n = a / s
+    s1 = ca.dot(n, a1)
+    n1 = (a1 - s1 * n) / s
+    s2 = (ca.dot(a1, a1) - s1**2) / s + ca.dot(n, a2)
+    n2 = (a2 - s2 * n - 2 * s1 * n1) / s
+    pos = Y[:, 0] + L3 * n
+    vel = Y[:, 1] + L3 * n1
+    acc = Y[:, 2] + L3 * n2
+    theta = ca.atan2(-a[0], a[1])
+    thetadot = n1[1] * n[0] - n1[0] * n[1]
+    x = ca.vertcat(pos[0], vel[0], pos[1], vel[1], theta, thetadot)
+    u = M * acc + ca.vertcat(0, M * grav) + m * a
+    e, Ldot, Lddot = [], [], []
+    for mx, my in ((xa, ya), (xb, yb)):
+        rv = pos - ca.vertcat(mx, my)  # motor -> cart
+        L = ca.norm_2(rv)
+        e.append(-rv / L)
+        rdv = ca.dot(rv, vel)
+        Ldot.append(rdv / L)
+        Lddot.append((ca.dot(vel, vel) + ca.dot(rv, acc)) / L - rdv**2 / L**3)
+    det = e[0][0] * e[1][1] - e[0][1] * e[1][0]
+    T1 = (u[0] * e[1][1] - u[1] * e[1][0]) / det
+    T2 = (e[0][0] * u[1] - e[0][1] * u[0]) / det
+    tau1 = r * T1 - Ia / r * Lddot[0]
+    tau2 = r * T2 - Ib / r * Lddot[1]
+    g = ca.vertcat(T1, T2, theta, tau1, tau2, tau1 * (-Ldot[0] / r), tau2 * (-Ldot[1] / r),
+                   pos[1] - (c0 + c1 * pos[0]), ca.dot(vel, vel), ca.dot(acc, acc), a[1])
+    return ca.Function("plan_point", [Y, p, geo], [x, u, g], ["Y", "p", "geo"],
+                       ["x", "u", "g"])
+
+
+@lru_cache(maxsize=1)
+def _point_tau_function() -> ca.Function:
+    """SX function (Z (10,) tau-jet stacked by order, T, p, geo) -> (x (6), g (11))."""
+    Z = ca.SX.sym("Z", 10)
+    T = ca.SX.sym("T")
+    p = ca.SX.sym("p", 4)
+    geo = ca.SX.sym("geo", N_GEO)
+    Y = ca.horzcat(*[Z[2 * k:2 * k + 2] / T**k for k in range(5)])
+    x, _, g = _point_function()(Y, p, geo)
+    return ca.Function("plan_point_tau", [Z, T, p, geo], [x, g])
+
+
+def _geo_vector(geom: CableGeometry, limits: PlannerLimits) -> np.ndarray:
+    if abs(geom.x_b - geom.x_a) < 1e-12:  # vertical motor line: no ceiling
+        c0, c1 = 1e6, 0.0
+    else:
+        c1 = (geom.y_b - geom.y_a) / (geom.x_b - geom.x_a)
+        c0 = geom.y_a - c1 * geom.x_a - limits.ceiling_clearance
+    return np.array([geom.x_a, geom.y_a, geom.x_b, geom.y_b, geom.drum_radius, geom.I_a,
+                     geom.I_b, c0, c1])
+
+
+@dataclass(frozen=True)
+class _Nlp:
+    solver: ca.Function
+    n_ctrl: int
+    n_grid: int
+    rows: tuple
+    g_fun: ca.Function  # (w, par) -> g at the grid (len(rows), n_grid) for diagnosis
+
+
+@lru_cache(maxsize=4)
+def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = ()) -> _Nlp:
+    """Build the IPOPT problem once; every move only changes its parameters and bounds.
+
+    ``rows``: the indices into G_NAMES of the constraints with a finite bound.
+    """
+    # sparse: each basis function lives on DEGREE + 1 knot spans, so each grid point
+    # depends on few control points (a dense DM would couple all of them)
+    B = [ca.sparsify(ca.DM(b)) for b in _basis(n_ctrl, n_grid)]
+    C = ca.SX.sym("C", 2, n_ctrl)
+    T = ca.SX.sym("T")
+    par = ca.SX.sym("par", NX + 4 + N_GEO)
+    x0, p, geo = par[:NX], par[NX:NX + 4], par[NX + 4:]
+    Z = ca.vertcat(*[ca.mtimes(C, B[k].T) for k in range(5)])  # (10, n_grid) tau-jets
+    point = _point_tau_function()
+    gs = []
+    x_start = None
+    for j in range(n_grid):
+        xj, gj = point(Z[:, j], T, p, geo)
+        if j == 0:
+            x_start = xj
+        gs.append(gj[list(rows)])
+    G = ca.horzcat(*gs)  # (len(rows), n_grid)
+    # tiny smoothing term: the optimum in T is not unique in C; 1e-6 does not move T
+    d2 = C[:, 2:] - 2 * C[:, 1:-1] + C[:, :-2]
+    f = T + 1e-6 * ca.sumsqr(d2)
+    w = ca.vertcat(ca.vec(C), T)
+    g = ca.vertcat(x_start - x0, ca.vec(G))
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": 400, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}
+    opts.update(dict(extra_opts))
+    solver = ca.nlpsol("min_time_plan", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
+    return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
+                g_fun=ca.Function("plan_g", [w, par], [G]))
+
+
+def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_env: float):
+    lo_T, hi_T = limits.tension_band(geom)
+    tau = limits.torque_limit(geom)
+    P = limits.power_max if limits.power_max is not None else np.inf
+    v2 = limits.v_max**2 if limits.v_max is not None else np.inf
+    a2 = limits.a_max**2 if limits.a_max is not None else np.inf
+    lo = [lo_T, lo_T, -theta_env, -tau, -tau, -P, -P, -np.inf, -np.inf, -np.inf,
+          LINK_TENSION_FLOOR * params.g]
+    hi = [hi_T, hi_T, theta_env, tau, tau, P, P, 0.0, v2, a2, np.inf]
+    return np.array(lo), np.array(hi)
+
+
+def _describe(name: str, lo: float, hi: float) -> str:
+    what = {"T1": "cable 1 tension", "T2": "cable 2 tension", "theta": "swing theta",
+            "tau1": "winch 1 torque", "tau2": "winch 2 torque", "P1": "winch 1 power",
+            "P2": "winch 2 power", "ceiling": "cart height below the ceiling",
+            "speed2": "cart speed^2", "accel2": "cart acceleration^2",
+            "link": "payload ypdd + g (link in tension)"}[name]
+    return f"{what} in [{lo:.4g}, {hi:.4g}]"
+
+
+# --------------------------------------------------------------- the reference
+@dataclass(frozen=True, eq=False)
+class PlannedTransfer:
+    """A planned move as a Reference: ``at(t) -> (x_d (6,), u_d (2,))``.
+
+    Under the loop's zero-order hold (period ``Ts``) the input ``U[k]`` applied over
+    ``[t0 + k Ts, t0 + (k+1) Ts)`` takes the nominal plant exactly through ``X[k]``
+    to ``X[N]``, at rest at the target. Before ``t0`` it returns ``X[0]`` with the
+    holding input, from ``t0 + N Ts`` on the target at rest with the holding input.
+
+    Attributes
+    ----------
+    X : (N + 1, 6) array, states at the samples;  U : (N, 2) array, held inputs
+    Ts : float;  t0 : float;  params : Params (the model planned for)
+    T_min_time : float, the continuous minimum time of stage 1 (s)
+    duration : float, ``N Ts`` (s)
+    stats : dict, solver and check figures (see :func:`plan_transfer`)
+    """
+
+    X: np.ndarray
+    U: np.ndarray
+    Ts: float
+    t0: float
+    params: Params
+    T_min_time: float
+    stats: dict
+    spline: np.ndarray  # (2, n_ctrl) control points of the continuous plan (duration T_min_time)
+
+    @property
+    def duration(self) -> float:
+        return self.U.shape[0] * self.Ts
+
+    @property
+    def t_end(self) -> float:
+        return self.t0 + self.duration
+
+    def at(self, t: float):
+        """(x_d (6,), u_d (2,)) at time t (exact at the samples; between samples the
+        state is integrated from the last sample with its held input)."""
+        t = float(t)
+        u_hold = model.holding_input(self.X[-1], self.params)
+        s = (t - self.t0) / self.Ts
+        N = self.U.shape[0]
+        if s < 0:
+            return self.X[0].copy(), model.holding_input(self.X[0], self.params)
+        k = int(math.floor(s + 1e-9))
+        if k >= N:
+            return self.X[-1].copy(), u_hold
+        frac = s - k
+        if frac < 1e-9:
+            return self.X[k].copy(), self.U[k].copy()
+        x = _integrate(self.X[k], self.U[k], self.params, frac * self.Ts)
+        return x, self.U[k].copy()
+
+    def continuous_at(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """The stage-1 continuous plan (duration ``T_min_time``) at times t (N,):
+        (X (N, 6), U (N, 2))."""
+        from .refs import flat_batch
+
+        t = np.atleast_1d(np.asarray(t, dtype=float)) - self.t0
+        return flat_batch(_jets(self.spline, self.T_min_time, t), self.params)
+
+
+def _integrate(x, u, params: Params, h: float, steps: int = 10) -> np.ndarray:
+    rk4 = model.function("rk4_step")
+    p = params.vector()
+    for _ in range(steps):
+        x = rk4(x, u, p, h / steps)
+    return np.asarray(x).ravel()
+
+
+@lru_cache(maxsize=4)
+def _sample_jac(Ts: float, substeps: int) -> ca.Function:
+    """(x, u, p) -> (x_next, d x_next / dx, d x_next / du) of the plant's sample."""
+    from .plant import sample_function
+
+    F = sample_function(Ts, substeps).expand()
+    x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("p", 4)
+    xn = F(x, u, p)
+    return ca.Function("sample_jac", [x, u, p], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)])
+
+
+@lru_cache(maxsize=16)
+def _simulator(Ts: float, substeps: int, N: int) -> tuple:
+    """(sim: (x0, U (2, N), p) -> X (6, N) after each sample, jac: mapped sample_jac)."""
+    from .plant import sample_function
+
+    F = sample_function(Ts, substeps).expand()
+    return F.mapaccum("plan_sim", N, [0], [0]), _sample_jac(Ts, substeps).map(N)
+
+
+def _simulate(x0, U, params: Params, Ts: float, substeps: int) -> np.ndarray:
+    """States (N + 1, 6) of the sampled plant from x0 under the held inputs U (N, 2)."""
+    sim, _ = _simulator(float(Ts), int(substeps), U.shape[0])
+    X = np.asarray(sim(x0, U.T, params.vector())).T
+    return np.vstack([x0, X])
+
+
+def _exact_zoh(x0, x_target, U0, params: Params, Ts: float, substeps: int,
+               max_iter: int = 10, tol: float = 1e-11):
+    """Minimum-norm change of U0 (N, 2) that ends exactly at x_target (Gauss-Newton)."""
+    N = U0.shape[0]
+    _, jac = _simulator(float(Ts), int(substeps), N)
+    p = params.vector()
+    P = np.tile(p[:, None], (1, N))
+    U = U0.copy()
+    for it in range(max_iter + 1):
+        X = _simulate(x0, U, params, Ts, substeps)
+        e = X[N] - x_target
+        if np.max(np.abs(e)) < tol:
+            return X, U, it
+        if it == max_iter:
+            break
+        _, A, B = jac(X[:-1].T, U.T, P)
+        A = np.asarray(A).reshape(NX, N, NX).transpose(1, 0, 2)  # A[k] (6, 6)
+        B = np.asarray(B).reshape(NX, N, NU).transpose(1, 0, 2)  # B[k] (6, 2)
+        S = np.eye(NX)
+        J = np.empty((NX, N, NU))
+        for k in range(N - 1, -1, -1):  # d x_N / d u_k = A_{N-1} ... A_{k+1} B_k
+            J[:, k, :] = S @ B[k]
+            S = S @ A[k]
+        Jm = J.reshape(NX, N * NU)
+        dU = -Jm.T @ np.linalg.solve(Jm @ Jm.T, e)
+        U = U + dU.reshape(N, NU)
+    raise PlannerError(f"the zero-order-hold correction did not reach the target: terminal "
+                       f"error {np.max(np.abs(e)):.3g} after {max_iter} Gauss-Newton steps",
+                       constraint="zoh")
+
+
+# ------------------------------------------------------------------ the planner
+def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
+                  limits: PlannerLimits | None = None, *, Ts: float = 0.01,
+                  substeps: int = 10, t0: float = 0.0, n_ctrl: int = N_CTRL,
+                  n_grid: int = N_GRID) -> PlannedTransfer:
+    """The fastest rest-to-rest transfer from the state x0 to rest at the cart position target.
+
+    Parameters
+    ----------
+    x0 : (6,) array_like
+        Initial state ``[x_R, xdot_R, y_R, ydot_R, theta, thetadot]`` (an initial
+        swing is allowed; the cart may move).
+    target : (2,) array_like
+        Cart rest position ``(x_R, y_R)`` at the end (payload hanging, theta = 0).
+    params : Params
+        The model planned for (the controller's model).
+    geom : CableGeometry, optional (default geometry)
+    limits : PlannerLimits, optional (defaults)
+    Ts, substeps : the loop's sample period and the plant's RK4 substeps per
+        sample (the zero-order-hold stage uses exactly this discretisation).
+    t0 : float, start time (s).
+    n_ctrl, n_grid : spline control points and constraint grid size.
+
+    Returns
+    -------
+    PlannedTransfer
+        ``stats``: ``solve_time`` (s, stage 1 IPOPT), ``zoh_time`` (s),
+        ``iterations``, ``status``, ``zoh_iterations``, ``naive_zoh_error`` (m, the
+        payload miss at the end of sampling the continuous input at ``t_k``),
+        ``tension_range`` (min, max over the samples of the per-sample plan),
+        ``peaks`` (|theta|, |tau|, |power| of the continuous plan on a fine grid).
+
+    Raises
+    ------
+    PlannerError (a ValueError)
+        When no transfer satisfies the limits, naming the constraint.
+    ValueError
+        For malformed inputs.
+    """
+    if not isinstance(params, Params):
+        raise ValueError(f"params must be a crane_ctrl.model.Params; got {type(params).__name__}")
+    geom = geom if geom is not None else CableGeometry()
+    if not isinstance(geom, CableGeometry):
+        raise ValueError(f"geom must be a CableGeometry; got {type(geom).__name__}")
+    limits = limits if limits is not None else PlannerLimits()
+    if not isinstance(limits, PlannerLimits):
+        raise ValueError(f"limits must be a PlannerLimits; got {type(limits).__name__}")
+    x0 = model.as_vector(x0, NX, "x0")
+    target = model.as_vector(target, 2, "target")
+    if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
+        raise ValueError(f"Ts must be a finite positive number; got {Ts!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer; got {substeps!r}")
+    if not abs(x0[4]) < math.pi / 2:
+        raise ValueError(f"x0 theta must be in (-pi/2, pi/2) rad; got {x0[4]!r}")
+    _check_endpoints(x0, target, params, geom, limits)
+
+    theta_env = max(limits.theta_max, abs(float(x0[4])))
+    lbg_pt, ubg_pt = _g_bounds(limits, geom, params, theta_env)
+    rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
+    lbg_pt, ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
+    nlp = _nlp(int(n_ctrl), int(n_grid), rows, _EXTRA)
+    x_target = np.array([target[0], 0.0, target[1], 0.0, 0.0, 0.0])
+    L3 = params.L3
+    p_start = x0[[0, 2]] + L3 * np.array([math.sin(x0[4]), -math.cos(x0[4])])
+    p_end = target - np.array([0.0, L3])
+    par = np.concatenate([x0, params.vector(), _geo_vector(geom, limits)])
+    lbg = np.concatenate([np.zeros(NX), np.tile(lbg_pt, nlp.n_grid)])
+    ubg = np.concatenate([np.zeros(NX), np.tile(ubg_pt, nlp.n_grid)])
+    n = nlp.n_ctrl
+    lbx = np.full(2 * n + 1, -np.inf)
+    ubx = np.full(2 * n + 1, np.inf)
+    lbx[-1], ubx[-1] = T_BOUNDS
+    C_fixed = np.repeat(p_end[:, None], DEGREE, axis=1)  # rest at the end
+    for j in range(n - DEGREE, n):
+        lbx[2 * j:2 * j + 2] = ubx[2 * j:2 * j + 2] = p_end
+    w0 = _initial_guess(p_start, p_end, n, x0)
+    tic = time.perf_counter()
+    sol = nlp.solver(x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    solve_time = time.perf_counter() - tic
+    st = nlp.solver.stats()
+    w = np.asarray(sol["x"]).ravel()
+    if not st["success"]:
+        raise _infeasible(nlp, w, par, lbg_pt, ubg_pt, st["return_status"])
+    C = w[:-1].reshape(n, 2).T
+    C[:, n - DEGREE:] = C_fixed
+    T_opt = float(w[-1])
+
+    # stage 2: the exact zero-order hold
+    tic = time.perf_counter()
+    N = max(1, int(math.ceil(T_opt / Ts - 1e-9)))
+    stretch = N * Ts / T_opt
+    from .refs import flat_batch
+
+    tk = np.arange(N) * Ts
+    # Simpson average over each sample of the plan stretched to N Ts
+    _, Ua = flat_batch(_jets(C, T_opt, tk / stretch), params)
+    _, Um = flat_batch(_jets(C, T_opt, (tk + 0.5 * Ts) / stretch), params)
+    _, Ub = flat_batch(_jets(C, T_opt, (tk + Ts) / stretch), params)
+    U0 = (Ua + 4 * Um + Ub) / 6
+    # the error of naively holding the continuous input sampled at t_k (unstretched)
+    Nn = max(1, int(round(T_opt / Ts)))
+    _, Un = flat_batch(_jets(C, T_opt, np.arange(Nn) * Ts), params)
+    xn = _simulate(x0, Un, params, Ts, substeps)[-1]
+    naive = float(np.hypot(*(xn[[0, 2]] - x_target[[0, 2]])))
+    X, U, zoh_iter = _exact_zoh(x0, x_target, U0, params, Ts, substeps)
+    zoh_time = time.perf_counter() - tic
+
+    Tk = np.column_stack(tensions(X[:-1, 0], X[:-1, 2], U, geom))
+    Tk_end = np.column_stack(tensions(X[1:, 0], X[1:, 2], U, geom))
+    T_lo, T_hi = float(min(Tk.min(), Tk_end.min())), float(max(Tk.max(), Tk_end.max()))
+    if T_lo < geom.T_min or T_hi > geom.T_max:
+        raise PlannerError(f"the sampled plan leaves [T_min, T_max] = [{geom.T_min:g}, "
+                           f"{geom.T_max:g}] N (tensions {T_lo:.4g} .. {T_hi:.4g} N); "
+                           "raise tension_margin", constraint="tension")
+    fine = np.linspace(0.0, T_opt, 1001)
+    Gf = _dense_g(C, T_opt, params, geom, limits, fine)
+    peaks = {"theta_abs": float(np.abs(Gf[2]).max()),
+             "tau_abs": float(np.abs(Gf[3:5]).max()),
+             "power_abs": float(np.abs(Gf[5:7]).max()),
+             "T_lo": float(Gf[0:2].min()), "T_hi": float(Gf[0:2].max())}
+    stats = {"solve_time": solve_time, "zoh_time": zoh_time, "iterations": st["iter_count"],
+             "status": st["return_status"], "zoh_iterations": zoh_iter,
+             "naive_zoh_error": naive, "tension_range": (T_lo, T_hi), "peaks": peaks,
+             "limits": asdict(limits), "theta_envelope": theta_env}
+    return PlannedTransfer(X=X, U=U, Ts=float(Ts), t0=float(t0), params=params,
+                           T_min_time=T_opt, stats=stats, spline=C)
+
+
+def _dense_g(C, T, params, geom, limits, t) -> np.ndarray:
+    """Constraint values (11, len(t)) of the continuous plan at times t (for checks)."""
+    point = _point_function().map(len(t))
+    Y = _jets(C, T, t)
+    H = np.concatenate(list(Y), axis=1)
+    P = np.tile(params.vector()[:, None], (1, len(t)))
+    Gv = np.tile(_geo_vector(geom, limits)[:, None], (1, len(t)))
+    return np.asarray(point(H, P, Gv)[2])
+
+
+def _initial_guess(p_start, p_end, n, x0) -> np.ndarray:
+    """Control points of the straight rest-to-rest polynomial (least squares) from the
+    payload's start position at rest; T from the distance."""
+    from .refs import rest_to_rest
+
+    dist = float(np.hypot(*(p_end - p_start)))
+    T0 = 1.0 + dist + abs(float(x0[4]))
+    tau = np.linspace(0.0, 1.0, 4 * n)
+    s = rest_to_rest(tau, order=0)[0]
+    path = p_start[:, None] + (p_end - p_start)[:, None] * s[None, :]
+    spl = BSpline(_knots(n), np.eye(n), DEGREE)
+    Bm = spl(tau)
+    # start: position and velocity 0 (imposing the released pendulum's acceleration
+    # as well made IPOPT slower on s7/s8, measured)
+    jet0 = np.array([p_start, np.zeros(2)])
+    E = np.array([np.asarray(spl.derivative(1)(0.0)), np.asarray(spl(0.0))])[::-1]
+    free = n - DEGREE  # the last DEGREE control points are the end rest point
+    fixed = np.tile(p_end, (DEGREE, 1))
+    A, Eq = Bm[:, :free], E[:, :free]
+    K = np.block([[A.T @ A, Eq.T], [Eq, np.zeros((2, 2))]])
+    rhs = np.vstack([A.T @ (path.T - Bm[:, free:] @ fixed), jet0 - E[:, free:] @ fixed])
+    sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+    C = np.vstack([sol[:free], fixed])  # (n, 2)
+    return np.concatenate([C.ravel(), [T0]])
+
+
+def _check_endpoints(x0, target, params, geom, limits):
+    lo, hi = limits.tension_band(geom)
+    for what, (xr, yr) in (("start", x0[[0, 2]]), ("target", target)):
+        ok, reason = in_workspace(xr, yr, params, geom)
+        if not ok:
+            raise PlannerError(f"no transfer: the {what} is outside the cable workspace: "
+                               f"{reason}", constraint="workspace")
+        ceiling = float(_geo_vector(geom, limits)[7] + _geo_vector(geom, limits)[8] * xr)
+        if yr > ceiling:
+            raise PlannerError(f"no transfer: the {what} height y_R = {yr:.4g} m is above the "
+                               f"ceiling {ceiling:.4g} m (ceiling_clearance = "
+                               f"{limits.ceiling_clearance:g} m below the motor line)",
+                               constraint="ceiling")
+        T1, T2 = tensions(xr, yr, model.holding_input(None, params), geom)
+        for i, Ti in ((1, T1), (2, T2)):
+            if not lo <= Ti <= hi:
+                raise PlannerError(
+                    f"no transfer: at the {what} (x_R, y_R) = ({xr:.4g}, {yr:.4g}) cable {i} "
+                    f"holds {Ti:.4g} N at rest, outside [T_min + margin, T_max - margin] = "
+                    f"[{lo:.4g}, {hi:.4g}] N", constraint=f"T{i}")
+
+
+def _infeasible(nlp, w, par, lbg_pt, ubg_pt, status) -> PlannerError:
+    """Name the constraint the solver's last point violates most (scaled by its band)."""
+    G = np.asarray(nlp.g_fun(w, par))
+    scale = np.where(np.isfinite(ubg_pt - lbg_pt), ubg_pt - lbg_pt, 1.0)
+    scale = np.where(scale > 0, scale, 1.0)
+    viol = np.maximum(lbg_pt[:, None] - G, G - ubg_pt[:, None]) / scale[:, None]
+    i, j = np.unravel_index(np.argmax(viol), viol.shape)
+    if viol[i, j] <= 1e-6:
+        return PlannerError(f"no transfer found: IPOPT ended with {status!r} without a "
+                            "violated path constraint (start state unreachable?)",
+                            constraint=None)
+    name = G_NAMES[nlp.rows[i]]
+    T = float(w[-1])
+    return PlannerError(
+        f"no transfer found (IPOPT: {status}): the closest motion violates "
+        f"{_describe(name, lbg_pt[i], ubg_pt[i])} (value {G[i, j]:.4g} at t = "
+        f"{T * j / (nlp.n_grid - 1):.3g} s of {T:.3g} s)", constraint=name)
