@@ -65,8 +65,8 @@ from .errors import CraneError
 from .model import NU, NX, Params
 
 DEGREE = 5  # C^4 spline: the input (order 4) is continuous
-N_CTRL = 20  # control points per coordinate
-N_GRID = 81  # constraint points in tau, including both ends
+N_CTRL = 40  # control points per coordinate
+N_GRID = 161  # constraint points in tau, including both ends
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
 T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 _EXTRA = ()
@@ -452,8 +452,8 @@ def _exact_zoh(x0, x_target, U0, params: Params, Ts: float, substeps: int,
 # ------------------------------------------------------------------ the planner
 def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
                   limits: PlannerLimits | None = None, *, Ts: float = 0.01,
-                  substeps: int = 10, t0: float = 0.0, n_ctrl: int = N_CTRL,
-                  n_grid: int = N_GRID) -> PlannedTransfer:
+                  substeps: int = 10, t0: float = 0.0, duration: float | None = None,
+                  n_ctrl: int = N_CTRL, n_grid: int = N_GRID) -> PlannedTransfer:
     """The fastest rest-to-rest transfer from the state x0 to rest at the cart position target.
 
     Parameters
@@ -470,6 +470,9 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     Ts, substeps : the loop's sample period and the plant's RK4 substeps per
         sample (the zero-order-hold stage uses exactly this discretisation).
     t0 : float, start time (s).
+    duration : float, optional
+        Fix the move's duration (s) instead of minimising it (a feasibility
+        problem; for comparisons at equal duration).
     n_ctrl, n_grid : spline control points and constraint grid size.
 
     Returns
@@ -522,10 +525,17 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     lbx = np.full(2 * n + 1, -np.inf)
     ubx = np.full(2 * n + 1, np.inf)
     lbx[-1], ubx[-1] = T_BOUNDS
+    if duration is not None:
+        if not (isinstance(duration, (int, float)) and T_BOUNDS[0] <= duration <= T_BOUNDS[1]):
+            raise ValueError(f"duration must be a number in [{T_BOUNDS[0]}, {T_BOUNDS[1]}] s; "
+                             f"got {duration!r}")
+        lbx[-1] = ubx[-1] = float(duration)
     C_fixed = np.repeat(p_end[:, None], DEGREE, axis=1)  # rest at the end
     for j in range(n - DEGREE, n):
         lbx[2 * j:2 * j + 2] = ubx[2 * j:2 * j + 2] = p_end
     w0 = _initial_guess(p_start, p_end, n, x0)
+    if duration is not None:
+        w0[-1] = float(duration)
     tic = time.perf_counter()
     sol = nlp.solver(x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     solve_time = time.perf_counter() - tic
@@ -653,3 +663,90 @@ def _infeasible(nlp, w, par, lbg_pt, ubg_pt, status) -> PlannerError:
         f"no transfer found (IPOPT: {status}): the closest motion violates "
         f"{_describe(name, lbg_pt[i], ubg_pt[i])} (value {G[i, j]:.4g} at t = "
         f"{T * j / (nlp.n_grid - 1):.3g} s of {T:.3g} s)", constraint=name)
+
+
+# ------------------------------------------------------------------ evaluation
+MASS_ERRORS = (("payload -50 %", "m", 0.5), ("payload +100 %", "m", 2.0),
+               ("cart -50 %", "M", 0.5), ("cart +100 %", "M", 2.0))
+
+
+def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0):
+    from .loop import LoopConfig, run_loop
+    from .settling import settling_time
+
+    cfg = LoopConfig(duration=round(ref.duration + extra, 2), state_source=state_source,
+                     backend="fast", riccati_policy="hold")
+    res = run_loop(ref, sc.x0(), params=params, plant_params=plant_params, config=cfg,
+                   name=sc.name)
+    T = np.column_stack(tensions(res.x[:, 0], res.x[:, 2], res.u, geom))
+    slack = int(np.sum(np.any((T < geom.T_min) | (T > geom.T_max), axis=1)))
+    return {"settling_time": settling_time(res.t, res.x, sc.target),
+            "T_lo": float(T.min()), "T_hi": float(T.max()), "out_of_range_samples": slack,
+            "peak_theta": float(np.abs(res.x[:, 4]).max()),
+            "riccati_held": len(res.riccati_failures)}
+
+
+def evaluate(names=None, *, out=print) -> dict:
+    """Plan every scenario, run it in closed loop (true state and estimate; nominal and
+    with plant mass errors) and print the figures of ``docs/planner.md``."""
+    from . import scenarios
+
+    params, geom = Params(), CableGeometry()
+    rows, times = {}, []
+    plan = {}
+    for sc in scenarios.get(names):
+        tic = time.perf_counter()
+        ref = plan_transfer(sc.x0(), sc.target, params, geom)
+        times.append(time.perf_counter() - tic)
+        plan[sc.name] = ref
+        out(f"{sc.name:18s} T_min = {ref.T_min_time:.3f} s  N Ts = {ref.duration:.2f} s  "
+            f"plan {times[-1]:.2f} s (IPOPT {ref.stats['solve_time']:.2f} s, "
+            f"{ref.stats['iterations']} it; ZOH {ref.stats['zoh_time']:.2f} s)  "
+            f"naive ZOH miss {1e3 * ref.stats['naive_zoh_error']:.1f} mm  "
+            f"T {ref.stats['tension_range'][0]:.2f}..{ref.stats['tension_range'][1]:.1f} N  "
+            f"peaks |theta| {ref.stats['peaks']['theta_abs']:.3f} "
+            f"|tau| {ref.stats['peaks']['tau_abs']:.2f} |P| {ref.stats['peaks']['power_abs']:.0f}")
+    out(f"planning time (first includes building the NLP): median {np.median(times):.2f} s, "
+        f"max {np.max(times):.2f} s, median without the first "
+        f"{np.median(times[1:]) if len(times) > 1 else float('nan'):.2f} s")
+    for sc in scenarios.get(names):
+        ref = plan[sc.name]
+        for src in ("true", "estimate"):
+            r = _closed_loop(ref, sc, params, params, src, geom)
+            r["ratio"] = r["settling_time"] / ref.T_min_time
+            rows[(sc.name, "nominal", src)] = r
+            out(f"{sc.name:18s} nominal {src:8s} settle {r['settling_time']:.2f} s = "
+                f"{r['ratio']:.2f} x T_min  T {r['T_lo']:.2f}..{r['T_hi']:.1f} N "
+                f"(outside [T_min, T_max]: {r['out_of_range_samples']})  peak |theta| "
+                f"{r['peak_theta']:.3f}  held Riccati {r['riccati_held']}")
+    for label, field, factor in MASS_ERRORS:
+        plant = params.replace(**{field: getattr(params, field) * factor})
+        for sc in scenarios.get(names):
+            r = _closed_loop(plan[sc.name], sc, params, plant, "estimate", geom)
+            rows[(sc.name, label, "estimate")] = r
+            out(f"{sc.name:18s} {label:14s} settle {r['settling_time']:.2f} s  T "
+                f"{r['T_lo']:.2f}..{r['T_hi']:.1f} N (outside: {r['out_of_range_samples']})  "
+                f"peak |theta| {r['peak_theta']:.3f}  held Riccati {r['riccati_held']}")
+    return {"plans": plan, "runs": rows, "plan_times": times}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m crane_ctrl.planner",
+                                     description="Minimum-time transfer planner (issue #20).")
+    parser.add_argument("--evaluate", action="store_true",
+                        help="plan and run the built-in scenarios, print the figures")
+    parser.add_argument("--scenario", action="append", default=None,
+                        help="restrict to this scenario (repeatable)")
+    args = parser.parse_args(argv)
+    if not args.evaluate:
+        parser.print_help()
+        return 0
+    try:
+        evaluate(args.scenario)
+    except CraneError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,202 @@
+"""Minimum-time planner: its compact flat maps against the generated ones, exactness
+under the zero-order hold, the optimum against an independent direct optimal-control
+solution, the closed loop, and the errors for impossible moves."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from crane_ctrl import loop, model, planner, scenarios
+from crane_ctrl.cables import CableGeometry, static_tensions, tensions
+from crane_ctrl.fast import FastPlant
+from crane_ctrl.model import Params
+from crane_ctrl.refs import _to_generated
+from crane_ctrl.settling import settling_time
+
+SEED = 20
+P = Params()
+GEOM = CableGeometry()
+
+
+@pytest.fixture(scope="module")
+def plans():
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            sc = scenarios.get([name])[0]
+            cache[name] = (sc, planner.plan_transfer(sc.x0(), sc.target, P, GEOM))
+        return cache[name]
+    return get
+
+
+def test_compact_flat_maps_match_the_generated_ones():
+    rng = np.random.default_rng(SEED)
+    f = planner._point_function()
+    geo = planner._geo_vector(GEOM, planner.PlannerLimits())
+    for _ in range(20):
+        Y = rng.normal(size=(2, 5))
+        Y[1, 2] = rng.uniform(-5.0, 5.0)  # ypdd + g in (5, 15): link in tension
+        p = Params(M=rng.uniform(0.5, 2), m=rng.uniform(0.5, 2), L3=rng.uniform(0.2, 1))
+        x, u, g = (np.asarray(v).ravel() for v in f(Y, p.vector(), geo))
+        np.testing.assert_allclose(x, model.flat_state(_to_generated(Y), p), atol=1e-12)
+        np.testing.assert_allclose(u, model.flat_input(_to_generated(Y), p), atol=1e-11)
+        T1, T2 = tensions(x[0], x[2], u, GEOM)
+        np.testing.assert_allclose(g[:2], [T1, T2], rtol=1e-12, atol=1e-12)
+
+
+def test_plan_is_exact_under_the_zero_order_hold(plans):
+    sc, ref = plans("s1_right")
+    plant = FastPlant(P)  # the loop's plant: same RK4, same substeps
+    x = sc.x0()
+    worst = 0.0
+    for k in range(ref.U.shape[0]):
+        x_d, u_d = ref.at(k * ref.Ts)
+        np.testing.assert_array_equal(u_d, ref.U[k])
+        x = plant.step(x, u_d)
+        worst = max(worst, float(np.abs(x - ref.X[k + 1]).max()))
+    assert worst < 1e-9
+    np.testing.assert_allclose(x, sc.x_target(), atol=1e-10)
+    x_d, u_d = ref.at(ref.t_end + 1.0)  # after the move: rest, holding input
+    np.testing.assert_array_equal(x_d, ref.X[-1])
+    np.testing.assert_allclose(u_d, [0.0, (P.M + P.m) * P.g])
+    # held u keeps the nominal plant at rest
+    np.testing.assert_allclose(plant.step(x, u_d), sc.x_target(), atol=1e-10)
+    # the continuous plan sampled and held naively misses (why stage 2 exists)
+    assert ref.stats["naive_zoh_error"] > 1e-3
+    assert ref.stats["zoh_iterations"] >= 1
+    lo, hi = ref.stats["tension_range"]
+    assert GEOM.T_min <= lo and hi <= GEOM.T_max
+
+
+def _direct_ocp(x0, target, params, geom, limits, T_guess, K=80, sub=3):
+    """Independent minimum-time OCP: direct multiple shooting on the generated model
+    (RK4, `sub` steps per interval), tensions piecewise constant over K intervals, the
+    same limits as the planner: tension band at the interval values, swing, winch
+    torque and power at both ends of every interval, ceiling at the nodes."""
+    xdot = model.function("xdot").expand()
+    p = params.vector()
+    r, I, motors = geom.drum_radius, geom.inertias, geom.motors
+
+    def u_of(x, Tn):
+        pos = ca.vertcat(x[0], x[2])
+        d = [ca.DM(motors[i]) - pos for i in range(2)]
+        return Tn[0] * d[0] / ca.norm_2(d[0]) + Tn[1] * d[1] / ca.norm_2(d[1])
+
+    def f(x, Tn):
+        return xdot(x, u_of(x, Tn), p)
+
+    xs, tn, hs = ca.SX.sym("x", 6), ca.SX.sym("T", 2), ca.SX.sym("h")
+    xk = xs
+    for _ in range(sub):
+        k1 = f(xk, tn)
+        k2 = f(xk + hs / 2 * k1, tn)
+        k3 = f(xk + hs / 2 * k2, tn)
+        k4 = f(xk + hs * k3, tn)
+        xk = xk + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    F = ca.Function("F", [xs, tn, hs], [xk])
+    a = f(xs, tn)
+    pos, vel, acc = ca.vertcat(xs[0], xs[2]), ca.vertcat(xs[1], xs[3]), ca.vertcat(a[1], a[3])
+    w_out = []
+    for i in range(2):
+        rv = pos - ca.DM(motors[i])
+        L = ca.norm_2(rv)
+        rdv = ca.dot(rv, vel)
+        Lddot = (ca.dot(vel, vel) + ca.dot(rv, acc)) / L - rdv**2 / L**3
+        tau = r * tn[i] - I[i] / r * Lddot
+        w_out += [tau, tau * (-rdv / L / r)]
+    W = ca.Function("W", [xs, tn], [ca.vertcat(*w_out)]).map(K)
+    X, U, T = ca.SX.sym("X", 6, K + 1), ca.SX.sym("U", 2, K), ca.SX.sym("Tf")
+    xt = np.array([target[0], 0, target[1], 0, 0, 0])
+    g = [ca.vec(F.map(K)(X[:, :K], U, ca.repmat(T / K / sub, 1, K)) - X[:, 1:]),
+         X[:, 0] - x0, X[:, K] - xt]
+    lbg = [np.zeros(6 * K + 12)]
+    ubg = [np.zeros(6 * K + 12)]
+    tau_max, P_max = limits.torque_limit(geom), limits.power_max
+    wl = np.tile([-tau_max, -P_max, -tau_max, -P_max], K)
+    for XX in (X[:, :K], X[:, 1:]):
+        g.append(ca.vec(W(XX, U)))
+        lbg.append(wl)
+        ubg.append(-wl)
+    th = max(limits.theta_max, abs(x0[4]))
+    g.append(X[4, 1:].T)
+    lbg.append(np.full(K, -th))
+    ubg.append(np.full(K, th))
+    c0 = geom.y_a - limits.ceiling_clearance  # horizontal motor line
+    g.append((X[2, :] - c0).T)
+    lbg.append(np.full(K + 1, -np.inf))
+    ubg.append(np.zeros(K + 1))
+    lo, hi = limits.tension_band(geom)
+    w = ca.vertcat(ca.vec(X), ca.vec(U), T)
+    S = ca.nlpsol("ocp", "ipopt", {"x": w, "f": T, "g": ca.vertcat(*g)},
+                  {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                   "ipopt.max_iter": 3000, "ipopt.tol": 1e-8})
+    # initial guess: straight line between the rest states, static tensions, T_guess
+    s = np.linspace(0, 1, K + 1)
+    Xg = (1 - s)[None, :] * x0[:, None] + s[None, :] * xt[:, None]
+    Tg = np.array(static_tensions(*target, params, geom))
+    w0 = np.concatenate([Xg.T.ravel(), np.tile(Tg, K), [T_guess]])
+    lbx = np.concatenate([np.full(6 * (K + 1), -np.inf), np.full(2 * K, lo), [0.05]])
+    ubx = np.concatenate([np.full(6 * (K + 1), np.inf), np.full(2 * K, hi), [50.0]])
+    sol = S(x0=w0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+    assert S.stats()["success"], S.stats()["return_status"]
+    return float(sol["x"][-1])
+
+
+# s2_up: torque- and tension-limited lift; s1_right: swing-limited horizontal move
+@pytest.mark.parametrize("name", ["s2_up", "s1_right"])
+def test_minimum_time_matches_a_direct_optimal_control_solution(plans, name):
+    sc, ref = plans(name)
+    T_ocp = _direct_ocp(sc.x0(), sc.target, P, GEOM, planner.PlannerLimits(), T_guess=2.0)
+    assert abs(ref.T_min_time / T_ocp - 1.0) <= 0.05, (ref.T_min_time, T_ocp)
+
+
+@pytest.mark.parametrize("name", ["s3_down_left", "s8_swing_and_move"])
+@pytest.mark.parametrize("state_source", ["true", "estimate"])
+def test_closed_loop_completes_within_1_5_times_the_minimum(plans, name, state_source):
+    sc, ref = plans(name)
+    cfg = loop.LoopConfig(duration=round(ref.duration + 2.0, 2), state_source=state_source,
+                          backend="fast")
+    res = loop.run_loop(ref, sc.x0(), params=P, config=cfg)
+    ts = settling_time(res.t, res.x, sc.target)
+    assert ts <= 1.5 * ref.T_min_time, (ts, ref.T_min_time)
+    T = np.column_stack(tensions(res.x[:, 0], res.x[:, 2], res.u, GEOM))
+    assert GEOM.T_min <= T.min() and T.max() <= GEOM.T_max
+    assert res.riccati_failures == []
+
+
+def test_no_transfer_names_the_constraint():
+    sc = scenarios.get(["s1_right"])[0]
+    # holding the cart needs r T_i ~ 0.6 N m per winch: 0.3 N m cannot
+    with pytest.raises(planner.PlannerError, match="winch . torque") as exc:
+        planner.plan_transfer(sc.x0(), sc.target, P, GEOM, planner.PlannerLimits(tau_max=0.3))
+    assert exc.value.constraint in ("tau1", "tau2")
+    with pytest.raises(planner.PlannerError, match="target is outside the cable workspace"):
+        planner.plan_transfer(sc.x0(), [0.0, 3.5], P, GEOM)
+    with pytest.raises(planner.PlannerError, match="no tension band"):
+        planner.plan_transfer(sc.x0(), sc.target, P, GEOM,
+                              planner.PlannerLimits(tension_margin=60.0))
+    with pytest.raises(planner.PlannerError, match="cable 1 holds"):
+        planner.plan_transfer(sc.x0(), [1.9, 0.3], P, GEOM)
+    assert issubclass(planner.PlannerError, ValueError)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"theta_max": 1.6}, "theta_max must be < pi/2"),
+    ({"theta_max": 0.0}, "theta_max must be a finite number > 0"),
+    ({"tension_margin": -1.0}, "tension_margin must be a finite number >= 0"),
+    ({"power_max": float("nan")}, "power_max must be a finite number > 0 or None"),
+    ({"v_max": True}, "v_max must be"),
+])
+def test_limits_are_validated(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        planner.PlannerLimits(**kwargs)
+
+
+def test_bad_inputs():
+    with pytest.raises(ValueError, match="x0 must have shape"):
+        planner.plan_transfer([0, 1], [0.5, 1.0], P)
+    with pytest.raises(ValueError, match="params must be"):
+        planner.plan_transfer(np.zeros(6), [0.5, 1.0], P.vector())
+    with pytest.raises(ValueError, match="limits must be a PlannerLimits"):
+        planner.plan_transfer(np.zeros(6), [0.5, 1.0], P, limits={"theta_max": 0.2})
