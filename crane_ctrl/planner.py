@@ -67,6 +67,7 @@ from .model import NU, NX, Params
 DEGREE = 5  # C^4 spline: the input (order 4) is continuous
 N_CTRL = 40  # control points per coordinate
 N_GRID = 161  # constraint points in tau, including both ends
+COARSE = (20, 81)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
 T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 _EXTRA = ()
@@ -479,7 +480,8 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     -------
     PlannedTransfer
         ``stats``: ``solve_time`` (s, stage 1 IPOPT), ``zoh_time`` (s),
-        ``iterations``, ``status``, ``zoh_iterations``, ``naive_zoh_error`` (m, the
+        ``iterations``, ``retried_from_coarse``, ``status``, ``zoh_iterations``,
+        ``naive_zoh_error`` (m, the
         payload miss at the end of sampling the continuous input at ``t_k``),
         ``tension_range`` (min, max over the samples of the per-sample plan),
         ``peaks`` (|theta|, |tau|, |power| of the continuous plan on a fine grid).
@@ -538,8 +540,34 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         w0[-1] = float(duration)
     tic = time.perf_counter()
     sol = nlp.solver(x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-    solve_time = time.perf_counter() - tic
     st = nlp.solver.stats()
+    retried = False
+    if not st["success"] and (nlp.n_ctrl, nlp.n_grid) != COARSE:
+        # IPOPT can stall from the straight-line guess (seen with an initial swing):
+        # solve the coarse problem and start the fine one from its motion
+        coarse = _nlp(*COARSE, rows, _EXTRA)
+        lbc = np.full(2 * COARSE[0] + 1, -np.inf)
+        ubc = np.full(2 * COARSE[0] + 1, np.inf)
+        lbc[-1], ubc[-1] = lbx[-1], ubx[-1]
+        for j in range(COARSE[0] - DEGREE, COARSE[0]):
+            lbc[2 * j:2 * j + 2] = ubc[2 * j:2 * j + 2] = p_end
+        wc0 = _initial_guess(p_start, p_end, COARSE[0], x0)
+        wc0[-1] = w0[-1]
+        solc = coarse.solver(x0=wc0, p=par, lbx=lbc, ubx=ubc,
+                             lbg=np.concatenate([np.zeros(NX), np.tile(lbg_pt, COARSE[1])]),
+                             ubg=np.concatenate([np.zeros(NX), np.tile(ubg_pt, COARSE[1])]))
+        if coarse.solver.stats()["success"]:
+            wc = np.asarray(solc["x"]).ravel()
+            Cc = wc[:-1].reshape(COARSE[0], 2)
+            tau = np.linspace(0.0, 1.0, 8 * n)
+            path = BSpline(_knots(COARSE[0]), Cc, DEGREE)(tau)
+            Cf = np.linalg.lstsq(BSpline(_knots(n), np.eye(n), DEGREE)(tau), path, rcond=None)[0]
+            Cf[n - DEGREE:] = p_end
+            w0 = np.concatenate([Cf.ravel(), [wc[-1]]])
+            sol = nlp.solver(x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            st = nlp.solver.stats()
+            retried = True
+    solve_time = time.perf_counter() - tic
     w = np.asarray(sol["x"]).ravel()
     if not st["success"]:
         raise _infeasible(nlp, w, par, lbg_pt, ubg_pt, st["return_status"])
@@ -581,6 +609,7 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
              "power_abs": float(np.abs(Gf[5:7]).max()),
              "T_lo": float(Gf[0:2].min()), "T_hi": float(Gf[0:2].max())}
     stats = {"solve_time": solve_time, "zoh_time": zoh_time, "iterations": st["iter_count"],
+             "retried_from_coarse": retried,
              "status": st["return_status"], "zoh_iterations": zoh_iter,
              "naive_zoh_error": naive, "tension_range": (T_lo, T_hi), "peaks": peaks,
              "limits": asdict(limits), "theta_envelope": theta_env}

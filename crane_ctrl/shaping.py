@@ -124,7 +124,7 @@ def residual_swing(cart_acc, t_end: float, L3: float, g: float, *, theta0: float
     """Swing amplitude (rad) left after a prescribed cart motion.
 
     Integrates ``L3 theta'' + a_x cos(theta) + (a_y + g) sin(theta) = 0`` from rest at
-    ``theta0`` over ``[0, t_end + horizon]`` (``solve_ivp`` DOP853, rtol 1e-10) and
+    ``theta0`` over ``[0, t_end + horizon]`` (``solve_ivp`` DOP853, rtol 1e-10, atol 1e-12) and
     returns ``max |theta|`` over the last ``horizon`` seconds (the cart at rest).
 
     Parameters
@@ -138,7 +138,7 @@ def residual_swing(cart_acc, t_end: float, L3: float, g: float, *, theta0: float
         return [y[1], -(a[0] * math.cos(y[0]) + (a[1] + g) * math.sin(y[0])) / L3]
 
     sol = solve_ivp(rhs, (0.0, t_end), [theta0, 0.0], method="DOP853", rtol=1e-10,
-                    atol=1e-12, max_step=0.005)
+                    atol=1e-12)
     y_end = sol.y[:, -1]
     # after the move: free pendulum; its amplitude from a fine sampling of the horizon
     tail = solve_ivp(rhs, (t_end, t_end + horizon), y_end, method="DOP853", rtol=1e-10,

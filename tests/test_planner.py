@@ -144,15 +144,18 @@ def _direct_ocp(x0, target, params, geom, limits, T_guess, K=80, sub=3):
 
 
 # s2_up: torque- and tension-limited lift; s1_right: swing-limited horizontal move
-@pytest.mark.parametrize("name", ["s2_up", "s1_right"])
+@pytest.mark.parametrize("name", ["s2_up", pytest.param("s1_right", marks=pytest.mark.slow)])
 def test_minimum_time_matches_a_direct_optimal_control_solution(plans, name):
     sc, ref = plans(name)
     T_ocp = _direct_ocp(sc.x0(), sc.target, P, GEOM, planner.PlannerLimits(), T_guess=2.0)
     assert abs(ref.T_min_time / T_ocp - 1.0) <= 0.05, (ref.T_min_time, T_ocp)
 
 
-@pytest.mark.parametrize("name", ["s3_down_left", "s8_swing_and_move"])
-@pytest.mark.parametrize("state_source", ["true", "estimate"])
+@pytest.mark.parametrize("name, state_source", [
+    ("s3_down_left", "true"), ("s8_swing_and_move", "estimate"),
+    pytest.param("s3_down_left", "estimate", marks=pytest.mark.slow),
+    pytest.param("s8_swing_and_move", "true", marks=pytest.mark.slow),
+])
 def test_closed_loop_completes_within_1_5_times_the_minimum(plans, name, state_source):
     sc, ref = plans(name)
     cfg = loop.LoopConfig(duration=round(ref.duration + 2.0, 2), state_source=state_source,
