@@ -759,6 +759,39 @@ def evaluate(names=None, *, out=print) -> dict:
     return {"plans": plan, "runs": rows, "plan_times": times}
 
 
+def compare_shaping(names=("s1_right", "s5_long_left"), errors=(-0.2, -0.1, 0.0, 0.1, 0.2),
+                    *, out=print) -> list:
+    """Open-loop residual swing (cart motion prescribed, true link length L3 (1 + err)):
+    the planned move against a ZVD-shaped rest-to-rest cart move of the same duration
+    ``D = max(T_min, ZVD length + 0.3 s)`` (the planned move re-planned at duration D)."""
+    from scipy.interpolate import CubicSpline
+
+    from . import scenarios, shaping
+
+    params = Params()
+    Z = shaping.zvd(shaping.swing_frequency(params))
+    rows = []
+    for sc in scenarios.get(list(names)):
+        fastest = plan_transfer(sc.x0(), sc.target, params)
+        base = max(0.3, fastest.T_min_time - Z.duration)
+        move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), base, Z)
+        D = move.duration
+        ref = plan_transfer(sc.x0(), sc.target, params, duration=D)
+        tt = np.linspace(0.0, D, 3001)
+        X, U = ref.continuous_at(tt)
+        acc = CubicSpline(tt, np.array([model.xdot(X[k], U[k], params)[[1, 3]]
+                                        for k in range(tt.size)]))
+        for err in errors:
+            L3 = params.L3 * (1 + err)
+            rp = shaping.residual_swing(acc, D, L3, params.g)
+            rz = shaping.residual_swing(lambda t, mv=move: mv.cart(t, 2)[0], D, L3,
+                                         params.g)
+            rows.append((sc.name, D, err, rp, rz))
+            out(f"{sc.name:18s} D = {D:.3f} s (T_min {fastest.T_min_time:.3f} s)  L3 error "
+                f"{100 * err:+.0f} %  residual swing planned {rp:.4f} rad, ZVD {rz:.4f} rad")
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m crane_ctrl.planner",
                                      description="Minimum-time transfer planner (issue #20).")
@@ -766,7 +799,15 @@ def main(argv=None) -> int:
                         help="plan and run the built-in scenarios, print the figures")
     parser.add_argument("--scenario", action="append", default=None,
                         help="restrict to this scenario (repeatable)")
+    parser.add_argument("--shaping", action="store_true",
+                        help="residual swing at -20..+20 %% link-length error: planned vs ZVD")
     args = parser.parse_args(argv)
+    if args.shaping:
+        try:
+            compare_shaping(args.scenario or ("s1_right", "s5_long_left"))
+        except CraneError as exc:
+            raise SystemExit(f"error: {exc}") from None
+        return 0
     if not args.evaluate:
         parser.print_help()
         return 0
