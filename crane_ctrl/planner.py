@@ -667,7 +667,13 @@ def _check_endpoints(x0, target, params, geom, limits):
                                f"{limits.ceiling_clearance:g} m below the motor line)",
                                constraint="ceiling")
         T1, T2 = tensions(xr, yr, model.holding_input(None, params), geom)
+        tau = limits.torque_limit(geom)
         for i, Ti in ((1, T1), (2, T2)):
+            if geom.drum_radius * Ti > tau:
+                raise PlannerError(
+                    f"no transfer: holding the cart at the {what} (x_R, y_R) = ({xr:.4g}, "
+                    f"{yr:.4g}) needs winch {i} torque r T_{i} = {geom.drum_radius * Ti:.4g} "
+                    f"N m > tau_max = {tau:.4g} N m", constraint=f"tau{i}")
             if not lo <= Ti <= hi:
                 raise PlannerError(
                     f"no transfer: at the {what} (x_R, y_R) = ({xr:.4g}, {yr:.4g}) cable {i} "

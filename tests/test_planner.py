@@ -170,8 +170,8 @@ def test_closed_loop_completes_within_1_5_times_the_minimum(plans, name, state_s
 
 def test_no_transfer_names_the_constraint():
     sc = scenarios.get(["s1_right"])[0]
-    # holding the cart needs r T_i ~ 0.6 N m per winch: 0.3 N m cannot
-    with pytest.raises(planner.PlannerError, match="winch . torque") as exc:
+    # holding the cart needs r T_i ~ 0.5 N m per winch: 0.3 N m cannot (checked before IPOPT)
+    with pytest.raises(planner.PlannerError, match="needs winch . torque") as exc:
         planner.plan_transfer(sc.x0(), sc.target, P, GEOM, planner.PlannerLimits(tau_max=0.3))
     assert exc.value.constraint in ("tau1", "tau2")
     with pytest.raises(planner.PlannerError, match="target is outside the cable workspace"):
