@@ -55,3 +55,33 @@ def test_a_table_the_run_does_not_produce_is_an_error():
 
 def test_the_readme_has_result_tables_to_check():
     assert list(readme_check.table_blocks((ROOT / "README.md").read_text()))
+
+
+def _python_blocks(text):
+    blocks, current = [], None
+    for line in text.splitlines(keepends=True):
+        if current is None and line.startswith("```python"):
+            current = []
+        elif current is not None and line.startswith("```"):
+            blocks.append("".join(current))
+            current = None
+        elif current is not None:
+            current.append(line)
+    return blocks
+
+
+def test_readme_example_runs_as_written(tmp_path):
+    """Every Python block of the README front page runs unchanged from a folder
+    outside the repo (the first program a user copies)."""
+    import subprocess
+    import sys
+    blocks = _python_blocks((ROOT / "README.md").read_text())
+    assert blocks
+    for i, code in enumerate(blocks):
+        proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                              text=True)
+        assert proc.returncode == 0, f"README python block {i + 1}:\n{proc.stderr}"
+
+
+def test_readme_is_a_front_page():
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 250

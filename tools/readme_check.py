@@ -1,7 +1,7 @@
 """`python tools/readme_check.py [--write]`: the README's result tables against a fresh run.
 
-Every fenced block in README.md whose first line is the title of a table that
-`make sim` prints (e.g. "Table I (ours): ...") must equal that table as a fresh
+Every fenced block in README.md and docs/experiments.md whose first line is
+the title of a table that `make sim` prints (e.g. "Table I (ours): ...") must equal that table as a fresh
 `python -m crane_ctrl.sim` run renders it. Without `--write` a drift is a
 unified diff and exit status 1 (`make readme-check`, run by CI); with
 `--write` the blocks are replaced by the fresh tables (`make readme-update`),
@@ -19,6 +19,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
+#: the files whose result-table blocks are checked
+CHECKED = (README, ROOT / "docs" / "experiments.md")
 
 
 def fresh_tables(sim_args) -> dict[str, str]:
@@ -64,32 +66,35 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python tools/readme_check.py", description=__doc__)
     ap.add_argument("--write", action="store_true", help="update README.md in place")
     args = ap.parse_args(argv)
-    text = README.read_text(encoding="utf-8")
-    blocks = list(table_blocks(text))
-    if not blocks:
+    texts = {path: path.read_text(encoding="utf-8") for path in CHECKED}
+    if not any(list(table_blocks(text)) for text in texts.values()):
         raise SystemExit("error: README.md has no result-table block to check")
     tables = fresh_tables([])
-    new, pos, diffs = [], 0, []
-    for start, end, body in blocks:
-        fresh = render_block(body, tables)
-        new += [text[pos:start], fresh]
-        pos = end
-        if fresh != body:
-            diffs += difflib.unified_diff(body.splitlines(), fresh.splitlines(),
-                                          "README.md", "fresh run", lineterm="")
-    new.append(text[pos:])
+    diffs, n_blocks = [], 0
+    for path, text in texts.items():
+        new, pos = [], 0
+        for start, end, body in table_blocks(text):
+            fresh = render_block(body, tables)
+            new += [text[pos:start], fresh]
+            pos, n_blocks = end, n_blocks + 1
+            if fresh != body:
+                diffs += difflib.unified_diff(body.splitlines(), fresh.splitlines(),
+                                              str(path.relative_to(ROOT)), "fresh run",
+                                              lineterm="")
+        new.append(text[pos:])
+        if args.write:
+            tmp = path.with_suffix(".md.tmp")
+            tmp.write_text("".join(new), encoding="utf-8")
+            os.replace(tmp, path)  # atomic: never a half-written README
     if args.write:
-        tmp = README.with_suffix(".md.tmp")
-        tmp.write_text("".join(new), encoding="utf-8")
-        os.replace(tmp, README)
-        print(f"README.md: {len(blocks)} table block(s) written from a fresh run")
+        print(f"{n_blocks} table block(s) written from a fresh run")
         return 0
     if diffs:
         print("\n".join(diffs))
-        print("error: README tables differ from a fresh `make sim` run; "
+        print("error: result tables differ from a fresh `make sim` run; "
               "run `make readme-update` and commit")
         return 1
-    print(f"README.md: {len(blocks)} table block(s) equal a fresh run")
+    print(f"{n_blocks} table block(s) in README.md and docs/ equal a fresh run")
     return 0
 
 
