@@ -1,11 +1,11 @@
 """`python tools/readme_check.py [--write]`: the README's result tables against a fresh run.
 
 Every fenced block in README.md and docs/experiments.md whose first line is
-the title of a table that `make sim` prints (e.g. "Table I (ours): ...") must equal that table as a fresh
-`python -m crane_ctrl.sim` run renders it. Without `--write` a drift is a
-unified diff and exit status 1 (`make readme-check`, run by CI); with
-`--write` the blocks are replaced by the fresh tables (`make readme-update`),
-so the numbers in the README always come from a command.
+the title of a table that `make sim` prints (e.g. "Table I (ours): ...") must
+equal that table as a fresh `python -m crane_ctrl.sim` run renders it. Without
+`--write` a drift is a unified diff and exit status 1 (`make readme-check`, run
+by CI); with `--write` the blocks are replaced by the fresh tables
+(`make readme-update`), so the numbers always come from a command.
 """
 
 import argparse
