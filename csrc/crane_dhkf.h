@@ -35,7 +35,9 @@
  *   P 8x8 (64) symmetric covariance of z. The caller builds P^-(0) (e.g.
  *   blockdiag(P0, diag(P0_d))) and z^-(0) (e.g. [x0_hat, 0, 0]).
  * Memory: no heap, no global or static mutable state; scratch in a
- * caller-owned crane_dhkf_work. Stack: a few 8x8 temporaries (< 4 KB).
+ * caller-owned crane_dhkf_work. Stack: the 8x8 temporaries of the shared update
+ * (crane_kf_core.h; not measured for this entry point: the 6-state filter's
+ * crane_hkf_step needs about 5.4 KB on Cortex-M4).
  * Failure: statuses are crane_hkf_status (crane_hkf.h). On anything but
  * CRANE_HKF_OK z_hat and P are left untouched (no NaN is ever written);
  * *fallback (if not NULL) is always written.

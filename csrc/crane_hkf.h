@@ -37,8 +37,9 @@
  *   P         6x6 (36) symmetric covariance, units of x_i x_j
  *
  * Memory: no heap allocation, no global or static mutable state; scratch in
- * a caller-owned crane_hkf_work (one per filter). Stack: a few 6x6
- * temporaries (< 2 KB), no recursion.
+ * a caller-owned crane_hkf_work (one per filter). Stack: about 5.4 KB on
+ * Cortex-M4 (the 8x8 temporaries of the shared update in crane_kf_core.h;
+ * measured by tests/firmware.py), no recursion.
  *
  * Failure: every entry point returns a crane_hkf_status. On anything but
  * CRANE_HKF_OK the caller's x_hat, P and x_post are left untouched (no NaN is
