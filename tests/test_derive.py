@@ -247,8 +247,9 @@ def test_wheel_contents(installed_wheel):
 @pytest.mark.slow
 @needs_cc
 def test_wheel_runs_every_backend_outside_the_repo(installed_wheel, tmp_path):
-    """From a folder outside the repo, one short closed loop with each backend; the
-    C library is compiled into the cache, and nothing is written into site-packages."""
+    """From a folder outside the repo, one short closed loop with each backend (fast,
+    reference, c, c-loop); the C library is compiled into the cache, and nothing is
+    written into site-packages."""
     py, site, _ = installed_wheel
     before = _tree_snapshot(site)
     code = (
@@ -265,11 +266,35 @@ def test_wheel_runs_every_backend_outside_the_repo(installed_wheel, tmp_path):
                          cwd=tmp_path, env=_outside_env(tmp_path))
     assert out.returncode == 0, out.stderr
     finals = dict(line.split() for line in out.stdout.splitlines())
-    assert set(finals) == {"fast", "reference", "c"}
+    assert set(finals) == {"fast", "reference", "c", "c-loop"}
     assert len(set(finals.values())) == 1, finals  # the same run, to 1e-9 m
     assert list((tmp_path / "cache").glob("*/libcranehinf.so"))
     assert _tree_snapshot(site) == before, "the run wrote into site-packages"
     assert not (tmp_path / "build").exists()
+
+
+@pytest.mark.slow
+@needs_cc
+def test_console_scripts_work_outside_the_repo(installed_wheel, tmp_path):
+    """crane-sim --version and one scenario run once (--only) with the C backend,
+    from a folder outside the repo, through the installed console script."""
+    import crane_ctrl
+    py, site, _ = installed_wheel
+    before = _tree_snapshot(site)
+    script = py.parent / "crane-sim"
+    env = _outside_env(tmp_path)
+    out = subprocess.run([str(script), "--version"], capture_output=True, text=True,
+                         cwd=tmp_path, env=env)
+    assert out.returncode == 0 and crane_ctrl.__version__ in out.stdout + out.stderr
+    out = subprocess.run([str(script), "--only", "s1_right", "--duration", "1", "--no-plots",
+                          "--quiet", "--backend", "c", "--out", "res"], capture_output=True,
+                         text=True, cwd=tmp_path, env=env)
+    assert out.returncode == 0, out.stderr
+    import json
+    runs = json.loads((tmp_path / "res" / "results.json").read_text())["runs"]
+    assert list(runs) == ["s1_right"]
+    assert not (tmp_path / "res" / "fig").exists()
+    assert _tree_snapshot(site) == before
 
 
 @needs_cc
