@@ -3,7 +3,7 @@
 # file and one header (SQLite-style amalgamation, for firmware builds that take a
 # single file):
 #   OUT/crane_hinf_amalgamated.h  the public headers (crane_version.h, crane_hinf.h,
-#                                 crane_hkf.h, crane_dhkf.h, crane_sim.h) and the
+#                                 crane_hkf.h, crane_dhkf.h, crane_sim.h, crane_abi.h) and the
 #                                 generated model's header crane_model.h
 #   OUT/crane_hinf_amalgamated.c  crane_model.c, crane_kf_core.h and csrc/*.c
 # Local #include "..." lines are dropped (everything is inlined once, in order).
@@ -32,7 +32,7 @@ strip_local_includes() {
     echo "#ifndef CRANE_HINF_AMALGAMATED_H"
     echo "#define CRANE_HINF_AMALGAMATED_H"
     for f in "$CSRC/crane_version.h" "$CSRC/crane_hinf.h" "$CSRC/crane_hkf.h" \
-             "$CSRC/crane_dhkf.h" "$CSRC/crane_sim.h" "$GEN/crane_model.h"; do
+             "$CSRC/crane_dhkf.h" "$CSRC/crane_sim.h" "$CSRC/crane_abi.h" "$GEN/crane_model.h"; do
         echo "/* ===== $(basename "$f") ===== */"
         strip_local_includes "$f"
     done

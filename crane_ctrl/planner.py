@@ -63,6 +63,7 @@ from . import model
 from .cables import CableGeometry, in_workspace, tensions
 from .errors import CraneError
 from .model import NU, NX, Params
+from .settings import STATE_SOURCES
 
 DEGREE = 5  # C^4 spline: the input (order 4) is continuous
 N_CTRL = 40  # control points per coordinate
@@ -746,7 +747,7 @@ def evaluate(names=None, *, out=print) -> dict:
         f"{np.median(times[1:]) if len(times) > 1 else float('nan'):.2f} s")
     for sc in scenarios.get(names):
         ref = plan[sc.name]
-        for src in ("true", "estimate"):
+        for src in STATE_SOURCES:
             r = _closed_loop(ref, sc, params, params, src, geom)
             r["ratio"] = r["settling_time"] / ref.T_min_time
             rows[(sc.name, "nominal", src)] = r

@@ -36,10 +36,12 @@ static const crane_abi_entry FIELDS[] = {
 
 #undef F
 
-static const struct {
+typedef struct {
     const char *type;
     size_t size;
-} SIZES[] = {
+} crane_abi_size;
+
+static const crane_abi_size SIZES[] = {
     { "crane_hinf_tuning", sizeof(crane_hinf_tuning) },
     { "crane_hinf_info", sizeof(crane_hinf_info) },
     { "crane_hkf_settings", sizeof(crane_hkf_settings) },

@@ -24,7 +24,10 @@ from crane_ctrl.model import Params
 ROOT = Path(__file__).resolve().parent.parent
 CSRC = ROOT / "csrc"
 SYMBOLS = CSRC / "abi" / "libcranehinf.symbols"
-HEADERS = ("crane_version.h", "crane_hinf.h", "crane_hkf.h", "crane_dhkf.h", "crane_sim.h")
+# the public headers, as csrc/Makefile installs them (CMake's list is checked against the
+# install tree below)
+HEADERS = tuple(re.search(r"^PUBLIC_HDRS := (.*)$", (CSRC / "Makefile").read_text(),
+                          flags=re.M).group(1).split())
 
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 needs_cmake = pytest.mark.skipif(shutil.which("cmake") is None,
