@@ -48,7 +48,6 @@ from .controller import HinfControllerBase, usable_rho
 from .hinf import (
     HURWITZ_REL_MARGIN,
     NEWTON_MAX_ITER,
-    RESIDUAL_TOL,
     hurwitz_margin,
     judge,
     validate_problem,
@@ -262,8 +261,13 @@ class FastRiccati:
     def newton(self, A, S, P0, *, max_iter=NEWTON_MAX_ITER, stop=NEWTON_STOP):
         """Newton-Kleinman in correction form from P0.
 
-        Returns (P, iterations, relative residual, R, PSP, PS, converged) with the
-        residual terms of the returned P.
+        Returns (P, iterations, relative residual, R, PSP, PS, usable) with the
+        residual terms of the returned P. ``usable`` is False only when an iterate
+        is not finite or a Lyapunov system is singular; whether P is accepted is
+        for ``check`` (``hinf.judge``, the backward error) to say, not for the
+        relative residual, whose rounding floor can exceed any fixed threshold on
+        an ill-conditioned problem (it stagnated at 0.5-1.3e-9 on the issue's 2x2
+        reproducer, whose backward error is at the rounding level).
         """
         n = self.n
         N = n * (n + 1) // 2
@@ -274,7 +278,7 @@ class FastRiccati:
             if not math.isfinite(res):
                 return P, it, res, R, PSP, PS, False
             if res <= stop or it == max_iter:
-                return P, it, res, R, PSP, PS, res < RESIDUAL_TOL
+                return P, it, res, R, PSP, PS, True
             it += 1
             Ac = A - PS.T  # A - S P  (S, P symmetric)
             M = (self.T @ Ac.ravel()).reshape((N, N), order="F")
@@ -295,7 +299,7 @@ class FastRiccati:
         S = self.S_matrix(B, rho)
         P, its, res, R, PSP, PS, ok = self.newton(A, S, P_warm)
         if not ok:
-            self.last_failure = "Newton did not converge"
+            self.last_failure = "Newton iterate not finite or singular Lyapunov system"
             return None
         failed = self.check(A, P, res, R, PSP, PS)
         if failed is not None:
