@@ -7,6 +7,7 @@ import pytest
 from conftest import SEED
 
 from crane_ctrl import model
+from crane_ctrl.errors import FilterError
 from crane_ctrl.hkf import C_MEAS, FilterSettings
 from crane_ctrl.loop import LoopConfig, Tuning, make_controller, run_loop
 from crane_ctrl.offsetfree import DisturbanceSettings, augmented_jacobian
@@ -229,15 +230,23 @@ def test_payload_estimate_rescues_the_light_payload_long_move(params):
     attributed to the payload, the model's m converges to the true 0.5 kg and the run
     settles without one infeasible sample and without offset."""
     plant = params.replace(m=0.5 * params.m)
-    plain = _long_move(params, plant, "none")
+    try:
+        plain = _long_move(params, plant, "none")
+    except FilterError:
+        # The plain loop is marginal here and its outcome follows round-off: with numpy's
+        # SIMD limited to its baseline its augmented filter loses definiteness at k = 636
+        # (measured 2026-12-16), on the default dispatch it completes with held gains.
+        plain = None
     est = _long_move(params, plant, "payload")
-    assert len(plain.riccati_failures) > 0
+    if plain is not None:
+        assert len(plain.riccati_failures) > 0
     assert est.riccati_failures == [] and est.extra["mass_clipped"] == 0
     m_hat = est.extra["p_hat"][:, 1]
     assert abs(m_hat[-1] - plant.m) < 1e-3 * plant.m
     assert np.allclose(est.extra["p_hat"][:, [0, 2, 3]], [params.M, params.L3, params.g])
     assert np.abs(est.error[-1, [0, 2]]).max() < 1e-4
-    assert np.abs(est.x[:, 4]).max() < np.abs(plain.x[:, 4]).max()
+    if plain is not None:
+        assert np.abs(est.x[:, 4]).max() < np.abs(plain.x[:, 4]).max()
 
 
 def test_cart_estimate_follows_a_heavier_cart(params):
