@@ -5,6 +5,8 @@
 #   make derive           regenerate generated/ from derive/ (commit the result)
 #   make check-generated  fail if generated/ is stale
 #   make lint             ruff
+#   make docs             the reference (docs/ + the API from docstrings) into build/docs;
+#                         any warning is an error (mkdocs --strict)
 #   make bench            timing benchmark of the control-step paths
 #   make readme-check     fail if the README's result tables differ from a fresh make sim run
 #   make readme-update    rewrite those README tables from a fresh run
@@ -26,7 +28,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export PYTHONHASHSEED := 0
 
-.PHONY: sim test derive check-generated lint bench c-lib c-example amalgamation abi-symbols \
+.PHONY: sim test derive check-generated lint docs bench c-lib c-example amalgamation abi-symbols \
 	cmake-check fmu firmware-check clean venv readme-check readme-update
 
 $(STAMP): pyproject.toml
@@ -39,7 +41,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 sim: $(STAMP)
-	$(PY) -m crane_ctrl.sim --out out
+	$(PY) -m crane_ctrl.sim --out out/sim
 
 test: $(STAMP)
 	$(PY) -m pytest -q
@@ -52,6 +54,9 @@ check-generated: $(STAMP)
 
 lint: $(STAMP)
 	$(PY) -m ruff check crane_ctrl derive tests tools
+
+docs: $(STAMP)
+	$(PY) -m mkdocs build --strict
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.bench --json out/bench.json

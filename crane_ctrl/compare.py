@@ -10,8 +10,10 @@ by 1 + Delta, Delta = 0, 10, ..., 100 %, the paper's Table II) and the largest
 measurement-noise level (``state_source="estimate"``) at which each
 controller still *converges*:
 
-    converged  <=>  over the last CONV_WINDOW s (round(CONV_WINDOW / Ts) samples)
-                    |x_R - x_R,d| < 2 cm, |y_R - y_R,d| < 2 cm and |theta| < 0.02 rad.
+    converged  <=>  the run's settling metric (position within +-1 cm of the
+                    target, swing within +-0.01 rad until the end) holds at least
+                    over the last CONV_WINDOW s: ``metrics.settled``, the one rule
+                    of sim, sweep and compare.
 
 "Largest Delta" is the largest value with every smaller value in the sweep
 also converged. Time series go to CSV (one file per run) so that every number
@@ -33,22 +35,19 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
-from . import __version__, backends, cables, loop, scenarios
+from . import __version__, backends, cables, scenarios, settling
 from .backends import WHOLE_LOOP
 from .baselines import LQRController, NMPCController
 from .errors import CraneError
+from .experiment import plant_of, run_scenario
 from .hkf import FilterSettings
-from .metrics import convergence_times
+from .metrics import CONV_WINDOW
 from .model import Params
-from .refs import Setpoint
 from .settings import BACKENDS, STATE_SOURCES, LoopConfig, Tuning, choice_type, default
 
 matplotlib.use("Agg")  # files only, never a window (also in worker processes)
 
 CONTROLLERS = ("hinf", "lqr", "nmpc")
-POS_TOL = 0.02      # m
-SWING_TOL = 0.02    # rad
-CONV_WINDOW = 0.5   # s
 DELTAS = tuple(range(0, 101, 10))          # % change of the plant's cart mass M
 NOISE_LEVELS = (0.001, 0.003, 0.01, 0.03, 0.1)  # std of x1, x3, x5 noise (m, m, rad)
 QUICK_SCENARIOS = ("s1_right", "s8_swing_and_move")
@@ -58,54 +57,45 @@ QUICK_NOISE = (0.003, 0.03)
 SERIES_COLUMNS = (["t"] + [f"x{i}" for i in range(1, 7)] + [f"xhat{i}" for i in range(1, 7)]
                   + [f"xd{i}" for i in range(1, 7)] + ["u1", "u2", "uff1", "uff2", "step_time"])
 METRIC_KEYS = ("rmse_x1", "rmse_x2", "rmse_x3", "rmse_x4", "rmse_x5", "rmse_x6",
-               "t_conv", "peak_swing", "effort", "effort_dev", "peak_u1", "peak_u2",
+               "t_conv", "settling_time", "peak_swing", "effort", "effort_dev", "peak_u1",
+               "peak_u2",
                "step_ms_median", "step_ms_max", "failures", "tension_violations",
                "final_pos_err", "final_swing", "converged", "diverged")
 
 
 # ---------------------------------------------------------------- metrics ----
-def metrics(t, x, x_d, u, u_ff, step_times, Ts, u_hold=None, geom_tensions=None) -> dict:
-    """Metrics of one run from its time series (all (N, .) arrays at t_k = k Ts).
+def metrics(result, Ts, u_hold) -> dict:
+    """The comparison's figures of one run, from its ``experiment.ScenarioResult``.
 
-    rmse_x1..6: RMSE of x - x_d;  t_conv: max of loop.convergence_times over
-    x_R, y_R, theta (nan if one has not converged);  peak_swing: max |theta|;
-    effort: sum |u_k|^2 Ts (the integral of |u|^2 under zero-order hold);
-    effort_dev: the same for u - u_hold (u_hold: the holding input, default
-    the run's first feedforward, i.e. excluding the gravity load);
-    peak_u1/2: max |u_i|;  step_ms_*: median/max compute time per step (ms);
-    final_pos_err / final_swing: max over the last CONV_WINDOW s;
-    converged: see the module docstring.
+    rmse_x1..6, t_conv (the latest 2 % band time of x_R, y_R, theta,
+    ``metrics.convergence_times``; nan if one has not converged), settling_time
+    and converged (``metrics.settled``), tension_violations
+    (``metrics.tension_counts`` on the default geometry; -1 where the tensions are
+    undefined) come from the experiment driver's metrics. Here: peak_swing
+    max |theta|; effort sum |u_k|^2 Ts (the integral of |u|^2 under zero-order
+    hold); effort_dev the same for u - u_hold (u_hold: the holding input,
+    excluding the gravity load); peak_u1/2 max |u_i|; step_ms_* median/max
+    compute time per step (ms); final_pos_err / final_swing: max over the last
+    CONV_WINDOW s.
     """
-    t, x, x_d, u = (np.asarray(a, dtype=float) for a in (t, x, x_d, u))
-    e = x - x_d
-    ct = convergence_times(t, e)
-    out = {f"rmse_x{i + 1}": float(v) for i, v in enumerate(np.sqrt(np.mean(e**2, axis=0)))}
-    out["t_conv"] = float(np.max(ct[[0, 2, 4]]))  # nan propagates
-    out["peak_swing"] = float(np.max(np.abs(x[:, 4])))
-    out["effort"] = float(np.sum(u**2) * Ts)
-    u_hold = np.asarray(u_ff, dtype=float)[0] if u_hold is None else np.asarray(u_hold)
-    out["effort_dev"] = float(np.sum((u - u_hold) ** 2) * Ts)
-    out["peak_u1"], out["peak_u2"] = (float(v) for v in np.max(np.abs(u), axis=0))
-    st = np.asarray(step_times, dtype=float) * 1e3
+    run, mt = result.run, result.metrics
+    e = run.error
+    out = {f"rmse_x{i + 1}": float(v) for i, v in enumerate(mt["rmse"])}
+    out["t_conv"] = float(np.max(mt["convergence_times"][[0, 2, 4]]))  # nan propagates
+    out["settling_time"] = float(mt["settling_time"])
+    out["peak_swing"] = float(np.max(np.abs(run.x[:, 4])))
+    out["effort"] = float(np.sum(run.u**2) * Ts)
+    out["effort_dev"] = float(np.sum((run.u - np.asarray(u_hold)) ** 2) * Ts)
+    out["peak_u1"], out["peak_u2"] = (float(v) for v in np.max(np.abs(run.u), axis=0))
+    st = np.asarray(run.step_times, dtype=float) * 1e3
     out["step_ms_median"], out["step_ms_max"] = float(np.median(st)), float(np.max(st))
     win = slice(-max(1, int(round(CONV_WINDOW / Ts))), None)  # the last 0.5 s of samples
     out["final_pos_err"] = float(np.max(np.abs(e[win][:, [0, 2]])))
-    out["final_swing"] = float(np.max(np.abs(x[win, 4])))
-    out["converged"] = bool(out["final_pos_err"] < POS_TOL and out["final_swing"] < SWING_TOL)
-    out["tension_violations"] = (int(geom_tensions(x, u)) if geom_tensions is not None
-                                 else float("nan"))
+    out["final_swing"] = float(np.max(np.abs(run.x[win, 4])))
+    out["converged"] = bool(mt["converged"])
+    cab = mt["cables"]
+    out["tension_violations"] = -1 if "error" in cab else cab["tension_violations"]
     return out
-
-
-def tension_violation_count(x, u) -> int:
-    """Samples where a cable would be slack or over T_max (default CableGeometry)."""
-    geom = cables.CableGeometry()
-    try:
-        T1, T2 = cables.tensions(x[:, 0], x[:, 2], u, geom)
-    except CraneError:
-        return -1  # cables aligned somewhere: the map is singular
-    T = np.stack([T1, T2], axis=1)
-    return int(np.sum(np.any((T < geom.T_min) | (T > geom.T_max), axis=1)))
 
 
 # ------------------------------------------------------------------- runs ----
@@ -160,10 +150,11 @@ def run_one(spec: dict) -> dict:
 
     Keys: scenario (Scenario), controller (name), params, tuning, config,
     filter_settings, seed, delta (fraction), noise (std or None), nmpc_options.
-    Returns the spec's labels, the metrics and the time series.
+    Every run is ``experiment.run_scenario`` (a setpoint step to the target, the
+    default cable geometry). Returns the spec's labels, the metrics and the time series.
     """
     sc, params, config = spec["scenario"], spec["params"], spec["config"]
-    plant_params = params.replace(M=params.M * (1.0 + spec.get("delta", 0.0)))
+    plant_params = plant_of(params, {"M": 100.0 * spec.get("delta", 0.0)})
     fs = spec.get("filter_settings")
     if spec.get("noise") is not None:
         config = dataclasses.replace(config, state_source="estimate")
@@ -172,39 +163,41 @@ def run_one(spec: dict) -> dict:
     inner = make_controller(spec["controller"], params, spec["tuning"], config,
                             spec.get("nmpc_options"))
     ctrl = None if inner is None else _Recorder(inner)
-    ref = Setpoint(sc.target[0], sc.target[1], params)
     label = {k: spec[k] for k in ("kind",) if k in spec}
     label.update(scenario=sc.name, controller=spec["controller"],
                  delta=float(spec.get("delta", 0.0)), noise=spec.get("noise"))
     tic = time.perf_counter()
     try:
-        res = loop.run_loop(ref, sc.x0(), params=params, plant_params=plant_params,
-                            tuning=spec["tuning"], config=config, filter_settings=fs,
-                            seed=spec.get("seed", 0), name=f"{sc.name}/{spec['controller']}",
-                            controller=ctrl)
+        res = run_scenario(sc, params=params, plant_params=plant_params, tuning=spec["tuning"],
+                           config=config, filter_settings=fs, seed=spec.get("seed", 0),
+                           controller=ctrl, geom=cables.CableGeometry(),
+                           name=f"{sc.name}/{spec['controller']}")
     except CraneError as exc:  # divergence, or a Riccati failure under policy "raise"
-        rows = ctrl.rows if ctrl is not None else []  # the C loop keeps no partial series
-        n = len(rows)
-        xh = np.array([r[1] for r in rows]).reshape(n, 6)
-        series = {"t": np.array([r[0] for r in rows]), "x": np.full((n, 6), np.nan), "x_hat": xh,
-                  "x_d": np.array([r[2] for r in rows]).reshape(n, 6),
-                  "u": np.array([r[3] for r in rows]).reshape(n, 2),
-                  "u_ff": np.array([r[4] for r in rows]).reshape(n, 2),
-                  "step_times": np.full(n, np.nan)}
-        m = {k: float("nan") for k in METRIC_KEYS}
-        held = list(ctrl.failures) if ctrl is not None else []
-        m.update(converged=False, diverged=True, failures=len(held))
-        msg = str(exc).splitlines()[0]
-        return {**label, "metrics": m, "series": series, "error": msg[:300],
-                "wall": time.perf_counter() - tic, "failure_list": held}
-    series = {"t": res.t, "x": res.x, "x_hat": res.x_hat, "x_d": res.x_d, "u": res.u,
-              "u_ff": res.u_ff, "step_times": res.step_times}
-    m = metrics(res.t, res.x, res.x_d, res.u, res.u_ff, res.step_times, config.Ts,
-                u_hold=np.array([0.0, (params.M + params.m) * params.g]),
-                geom_tensions=tension_violation_count)
-    m.update(failures=len(res.riccati_failures), diverged=False)
+        return {**label, **_partial(ctrl, exc), "wall": time.perf_counter() - tic}
+    run = res.run
+    series = {"t": run.t, "x": run.x, "x_hat": run.x_hat, "x_d": run.x_d, "u": run.u,
+              "u_ff": run.u_ff, "step_times": run.step_times}
+    m = metrics(res, config.Ts, u_hold=np.array([0.0, (params.M + params.m) * params.g]))
+    m.update(failures=len(run.riccati_failures), diverged=False)
     return {**label, "metrics": m, "series": series, "error": "",
-            "wall": time.perf_counter() - tic, "failure_list": list(res.riccati_failures)}
+            "wall": time.perf_counter() - tic, "failure_list": list(run.riccati_failures)}
+
+
+def _partial(ctrl, exc) -> dict:
+    """What a diverged run leaves: the controller's recorded inputs (none for the C loop)."""
+    rows = ctrl.rows if ctrl is not None else []
+    n = len(rows)
+    series = {"t": np.array([r[0] for r in rows]), "x": np.full((n, 6), np.nan),
+              "x_hat": np.array([r[1] for r in rows]).reshape(n, 6),
+              "x_d": np.array([r[2] for r in rows]).reshape(n, 6),
+              "u": np.array([r[3] for r in rows]).reshape(n, 2),
+              "u_ff": np.array([r[4] for r in rows]).reshape(n, 2),
+              "step_times": np.full(n, np.nan)}
+    m = {k: float("nan") for k in METRIC_KEYS}
+    held = list(ctrl.failures) if ctrl is not None else []
+    m.update(converged=False, diverged=True, failures=len(held))
+    return {"metrics": m, "series": series, "error": str(exc).splitlines()[0][:300],
+            "failure_list": held}
 
 
 def write_series(path, series) -> None:
@@ -363,23 +356,27 @@ def report(results, *, config, robust, wall, quick) -> str:
              f"state source `{config.state_source}`, feedforward `{config.feedforward}`, "
              f"H-infinity Riccati policy `{config.riccati_policy}`, backend "
              f"`{config.backend}` (its step times are in the table). "
-             f"Converged = last {CONV_WINDOW} s within {POS_TOL * 100:.0f} cm and "
-             f"{SWING_TOL} rad. t_conv = latest 2 % settling time of x_R, y_R, theta. "
+             "Converged = settled (position within ±1 cm of the target, swing within "
+             f"±0.01 rad until the end) for at least the last {CONV_WINDOW} s. "
+             "Settling = that time (s, n/s: not settled); t_conv = latest 2 % band time "
+             "of x_R, y_R, theta (the older rule). "
              "Effort = ∫|u|² dt; effort_dev = ∫|u − u_hold|² dt (without the gravity "
              "load). Tension violations: samples where a cable would be slack or over "
              "T_max (default geometry).")
     L.append("")
-    L.append("| scenario | ctrl | RMSE x_R (m) | RMSE y_R (m) | RMSE θ (rad) | t_conv (s) | "
-             "peak θ (rad) | effort (N²s) | effort_dev (N²s) | peak |F1| (N) | peak |F2| (N) | "
-             "step ms med / max | failures | tension viol. | converged |")
-    L.append("|" + "---|" * 15)
+    L.append("| scenario | ctrl | RMSE x_R (m) | RMSE y_R (m) | RMSE θ (rad) | settling (s) | "
+             "t_conv (s) | peak θ (rad) | effort (N²s) | effort_dev (N²s) | peak |F1| (N) | "
+             "peak |F2| (N) | step ms med / max | failures | tension viol. | converged |")
+    L.append("|" + "---|" * 16)
     for r in results:
         if r["kind"] != "nominal":
             continue
         m = r["metrics"]
         conv = "diverged" if m["diverged"] else _fmt(m["converged"])
         L.append(f"| {r['scenario']} | {r['controller']} | {_fmt(m['rmse_x1'])} | "
-                 f"{_fmt(m['rmse_x3'])} | {_fmt(m['rmse_x5'])} | {_fmt(m['t_conv'], 2)} | "
+                 f"{_fmt(m['rmse_x3'])} | {_fmt(m['rmse_x5'])} | "
+                 f"{'n/s' if np.isnan(m['settling_time']) else _fmt(m['settling_time'], 2)} | "
+                 f"{_fmt(m['t_conv'], 2)} | "
                  f"{_fmt(m['peak_swing'])} | {_fmt(m['effort'], 4)} | "
                  f"{_fmt(m['effort_dev'], 4)} | {_fmt(m['peak_u1'], 1)} | "
                  f"{_fmt(m['peak_u2'], 1)} | {_fmt(m['step_ms_median'], 2)} / "
@@ -469,7 +466,7 @@ def plot_comparison(results, out: Path, scenario: str, robust: str) -> None:
             if rs:
                 ax.plot([r["delta"] * 100 for r in rs],
                         [r["metrics"]["final_pos_err"] for r in rs], "o-", label=c)
-        ax.axhline(POS_TOL, color="k", ls="--", lw=0.8, label="2 cm")
+        ax.axhline(settling.POS_TOL, color="k", ls="--", lw=0.8, label="1 cm")
         ax.set_xlabel("cart mass change Δ (%)")
         ax.set_ylabel("final position error (m)")
         ax.set_title(f"robustness to cart mass, scenario {robust}")

@@ -85,6 +85,9 @@ def validate(data: dict, source: str) -> dict:
     out = {sec: {} for sec in SCHEMA}
     sections = [s for s in SCHEMA if s]
     for key, value in data.items():
+        if key in sections and not isinstance(value, dict):
+            raise ConfigError(f"{source}: {key} is a section: write [{key}] with its keys "
+                              f"({', '.join(sorted(SCHEMA[key]))}); got {key} = {value!r}")
         if isinstance(value, dict):
             if key not in SCHEMA or not key:
                 _unknown(key, sections + list(SCHEMA[""]), "", source)
@@ -103,9 +106,14 @@ def validate(data: dict, source: str) -> dict:
     return out
 
 
-def _read(path: Path, source: str) -> dict:
+def read_toml(path: Path, source: str) -> dict:
+    """The parsed TOML file; ConfigError (one line, naming ``source``) if it cannot be
+    read, is not UTF-8 or is not valid TOML."""
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{source}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+                          f"offset {exc.start}); a TOML file is UTF-8") from None
     except OSError as exc:
         names = builtin_configs()
         hint = did_you_mean(Path(source).stem, names)
@@ -175,7 +183,7 @@ def load(path=None) -> SimConfig:
     sources = [DEFAULT_SOURCE]
     if path is not None:
         source = str(path)
-        overlay(merged, validate(_read(resolve(path), source), source))
+        overlay(merged, validate(read_toml(resolve(path), source), source))
         sources.append(source)
     return build(merged, sources[-1], tuple(sources))
 

@@ -52,3 +52,7 @@ class DivergenceError(CraneError):
 
 class MissingDependencyError(CraneError):
     """An optional dependency (an extra such as ``[sweep]``) is not installed."""
+
+
+class OutputError(CraneError):
+    """An output folder or file cannot be used or written (the earlier output is kept)."""

@@ -17,7 +17,7 @@ from . import cables, loop, model
 from .errors import CraneError
 from .hinf import min_rho
 from .hkf import estimation_rmse
-from .metrics import convergence_times, rmse
+from .metrics import convergence_times, rmse, settled, tension_counts
 from .model import Params
 from .refs import Setpoint
 from .settings import LoopConfig, RunResult, Tuning
@@ -42,6 +42,7 @@ class ScenarioResult:
     run : loop.RunResult (time series: t (N,), x, x_hat, x_d (N, 6), u, u_ff (N, 2))
     metrics : dict with ``rmse`` (6,) (Table I/II), ``convergence_times`` (6,) s
         (Table IV, nan = not converged), ``estimation_rmse`` (6,) (Table III),
+        ``settling_time`` s and ``converged`` (``metrics.settled``: +-1 cm, +-0.01 rad),
         ``u_peak`` (2,) N, ``theta_peak`` rad, ``riccati_failures``,
         ``filter_fallbacks``, ``wall_time_s``, ``step_time_mean_s``,
         ``step_time_max_s``, and ``cables`` (dict or None).
@@ -67,18 +68,16 @@ def min_rho_at_start(scenario, params: Params, tuning: Tuning,
 
 
 def cable_summary(run, plant_params: Params, geom) -> dict | None:
-    """Tensions and winch torques along a run, or None without a geometry."""
+    """Tension counts (``metrics.tension_counts``), winch torques and energies along a
+    run, or None without a geometry; ``{"error": ...}`` where tensions are undefined."""
     if geom is None:
         return None
     try:
+        counts = tension_counts(run.x, run.u, geom)
         ws = cables.winch_series(run.t, run.x, run.u, geom, params=plant_params)
     except CraneError as exc:
         return {"error": str(exc)}
-    viol = ws["violations"]
-    return {"T_min_seen": float(ws["T"].min()), "T_max_seen": float(ws["T"].max()),
-            "slack_samples": sum(v["limit"] == "slack" for v in viol),
-            "over_limit_samples": sum(v["limit"] == "max" for v in viol),
-            "peak_torque": [float(v) for v in ws["peaks"]["tau_abs"]],
+    return {**counts, "peak_torque": [float(v) for v in ws["peaks"]["tau_abs"]],
             "energy": [float(v) for v in ws["energy"]]}
 
 
@@ -125,6 +124,7 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
                         seed=seed, name=name, controller=controller,
                         disturbance_settings=disturbance_settings)
     wall = time.perf_counter() - tic
+    settling_time, converged = settled(run.t, run.x, run.x_d[-1])
     metrics = {
         "rmse": rmse(run),
         "convergence_times": convergence_times(run.t, run.error),
@@ -135,6 +135,8 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         "final_offset_mean_1s": run.error[run.t >= run.t[-1] - 1.0 + 1e-9][:, [0, 2]].mean(axis=0),
         "d_hat_final": run.extra["d_hat"][-1] if "d_hat" in run.extra else None,
         "theta_peak": float(np.abs(run.x[:, 4]).max()),
+        "settling_time": settling_time,
+        "converged": converged,
         "riccati_failures": len(run.riccati_failures),
         "filter_fallbacks": len(run.filter_fallbacks),
         "wall_time_s": wall,

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
 
@@ -62,7 +63,8 @@ class Setting:
     key : str, dotted ``section.name`` ("" section: top level, e.g. ``seed``)
     kind : str or tuple, the value's type (see :func:`check_value`): ``pos``,
         ``nonneg``, ``number``, ``pct`` (> -100), ``int`` (>= 1), ``seed`` (int >= 0), ``bool``,
-        ``str``, ``numlist``, ``("choice", options)``, ``("vec", n)``,
+        ``str``, ``numlist``, ``pctlist`` (percentages > -100), ``("choice", options)``,
+        ``("vec", n)``,
         ``("mat", rows, cols or None)``
     default : the default value (None: no default, the key is optional)
     help : one line for ``--help``, ``docs/config.md`` and the sweep's ``--keys``
@@ -155,11 +157,11 @@ SETTINGS = (
             "std of the noise on x1 (m), x3 (m), x5 (rad)"),
     Setting("sweep.scenario", "str", "s3_down_left",
             "Table II's scenario (a scenario name, or 'all': mean over the scenarios)"),
-    Setting("sweep.delta_percent", "numlist", [0, 10, 20, 30, 40, 50, 60],
+    Setting("sweep.delta_percent", "pctlist", [0, 10, 20, 30, 40, 50, 60],
             "plant cart mass M (1 + delta/100) of Table II"),
-    Setting("sweep.payload_percent", "numlist", [-50, -25, 25, 50, 100],
+    Setting("sweep.payload_percent", "pctlist", [-50, -25, 25, 50, 100],
             "plant payload mass m (1 + delta/100)"),
-    Setting("sweep.link_percent", "numlist", [-30, -15, 15, 30],
+    Setting("sweep.link_percent", "pctlist", [-30, -15, 15, 30],
             "plant link length L3 (1 + delta/100)"),
     Setting("transfer.enabled", "bool", True, "run the step vs flat transfer table"),
     Setting("transfer.T", "pos", 3.0, "transfer time (s)"),
@@ -211,6 +213,7 @@ def expected(kind) -> str:
              "number": "a finite number", "int": "an integer >= 1",
              "seed": "an integer >= 0", "bool": "true or false", "str": "a non-empty string",
              "numlist": "a non-empty list of numbers",
+             "pctlist": "a non-empty list of percentages > -100 (a mass or length stays > 0)",
              "pct": "a percentage > -100 (a mass or length stays > 0)"}
     if isinstance(kind, str):
         return words[kind]
@@ -235,8 +238,9 @@ def _valid(kind, value) -> bool:
         return isinstance(value, bool)
     if kind == "str":
         return isinstance(value, str) and bool(value)
-    if kind == "numlist":
-        return isinstance(value, list) and bool(value) and all(_number(v) for v in value)
+    if kind in ("numlist", "pctlist"):
+        return isinstance(value, list) and bool(value) and all(
+            _number(v) and (kind == "numlist" or v > -100) for v in value)
     if kind[0] == "choice":
         return isinstance(value, str) and value in kind[1]
     if kind[0] == "vec":
@@ -271,7 +275,7 @@ def check_value(key: str, value, source: str = "<settings>"):
         raise ConfigError(f"{source}: {key} must be {expected(kind)}; got {value!r}{hint}")
     if kind in ("pos", "nonneg", "number", "pct"):
         return float(value)
-    if kind == "numlist" or (isinstance(kind, tuple) and kind[0] == "vec"):
+    if kind in ("numlist", "pctlist") or (isinstance(kind, tuple) and kind[0] == "vec"):
         return [float(v) for v in value]
     if isinstance(kind, tuple) and kind[0] == "mat":
         return [[float(v) for v in r] for r in value]
@@ -360,11 +364,32 @@ class LoopConfig:
                              "(the mass comes from the disturbance estimate)")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(f"substeps must be a positive integer; got {self.substeps!r}")
+        n = self.n_samples
+        if n < 2:
+            raise ValueError(f"duration = {self.duration!r} s is {n} sample(s) of Ts = "
+                             f"{self.Ts!r} s; a run needs at least 2 samples")
+        need, have = n * RUN_BYTES_PER_SAMPLE, _physical_memory()
+        if have is not None and need > have:
+            raise ValueError(f"duration = {self.duration!r} s at Ts = {self.Ts!r} s is {n:.3g} "
+                             f"samples, about {need / 2**30:.3g} GiB of time series; this "
+                             f"machine has {have / 2**30:.3g} GiB")
 
     @property
     def n_samples(self) -> int:
         """Samples per run: round(duration / Ts)."""
         return int(round(self.duration / self.Ts))
+
+
+#: Lower bound of the memory one sample of a run holds (t, x, x_hat, x_d, u, u_ff,
+#: step time, gain norm, d_hat: 27 float64), for refusing runs that cannot fit.
+RUN_BYTES_PER_SAMPLE = 27 * 8
+
+
+def _physical_memory() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # not a POSIX system: no check
+        return None
 
 
 @dataclass

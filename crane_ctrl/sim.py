@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, cables, compare, report, scenarios, settings
+from . import __version__, cables, compare, outputs, report, scenarios, settings
 from . import config as config_mod
 from .errors import CraneError
 
@@ -109,6 +109,7 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path) -> dict:
         T_arr = job.transfer_T or cfg.transfer_T
         rec["transfer_metrics"] = transfer_metrics(res.run, job.scenario.x_target(), T_arr)
     csv_path = out / "csv" / f"{job.name}.csv"
+    csv_path.parent.mkdir(exist_ok=True)  # workers write into the staged report folder
     report.write_csv(res.run, csv_path)
     rec["csv"] = str(csv_path.relative_to(out))
     rec["figures"] = []
@@ -118,21 +119,10 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path) -> dict:
                              ("inputs_errors", lambda p: report.plot_inputs_errors(
                                  res.run, p, title, geom=cfg.geom))):
             p = out / "fig" / f"{job.name}_{suffix}.png"
+            p.parent.mkdir(exist_ok=True)
             draw(p)
             rec["figures"].append(str(p.relative_to(out)))
     return report._jsonable(rec)
-
-
-def _check_writable(out: Path, plots: bool = True) -> None:
-    try:
-        for sub in ("", "csv") + (("fig",) if plots else ()):
-            (out / sub).mkdir(parents=True, exist_ok=True)
-        probe = out / ".write_test"
-        probe.write_text("ok")
-        probe.unlink()
-    except OSError as exc:
-        raise CraneError(f"output folder {str(out)!r} cannot be written: "
-                         f"{exc.strerror or exc}") from None
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -140,7 +130,9 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m crane_ctrl.sim",
         description="Run the paper's simulation experiments (Tables I-IV, figures) and write "
                     "a report (report.md, results.json, CSV, PNG) into --out.")
-    ap.add_argument("--out", default="out", help="output folder (default: out/)")
+    ap.add_argument("--out", default="out/sim",
+                    help="output folder, replaced as a whole when the report is complete "
+                         "(default: out/sim)")
     ap.add_argument("--scenario", action="append", metavar="NAME",
                     help="run only this scenario (repeatable; default: all, see --list)")
     ap.add_argument("--only", metavar="NAME",
@@ -220,8 +212,7 @@ def _prepare(args):
     if args.only is not None and args.scenario:
         raise CraneError("--only runs one scenario; drop --scenario (or --only)")
     chosen = scenarios.get([args.only] if args.only is not None else args.scenario)
-    out = Path(args.out)
-    _check_writable(out, plots=not args.no_plots)
+    out = outputs.check_folder(args.out)
     use_compare = None
     if args.compare:
         if cfg.loop.mass_estimate != "none":
@@ -295,7 +286,47 @@ def _main(args) -> int:
             min_rhos[s.name] = min_rho_at_start(s, cfg.params, cfg.tuning, cfg.loop)
             if args.rho_factor is not None:
                 rho_of[s.name] = args.rho_factor * min_rhos[s.name]
+    jobs, sweep_sc, transfer = plan_jobs(cfg, chosen, args, rho_of)
+    _workspace_checks(cfg, jobs)
 
+    say = (lambda *a, **k: None) if args.quiet else print
+    n_workers = min(args.jobs, len(jobs))
+    say(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
+        f"({n_workers} worker(s)) into {out}/", file=sys.stderr)
+    with outputs.staged(out, "crane_ctrl.sim report") as stage:
+        t_runs = time.perf_counter()
+        records = _run_jobs(jobs, cfg, stage, n_workers, args.quiet)
+        t_runs = time.perf_counter() - t_runs
+        ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
+               "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args}
+        tables = build_tables(ctx)
+        for t in tables.values():
+            say(t.text() + "\n")
+        sections = []
+        if compare is not None:
+            say("running the comparison (crane_ctrl.compare)", file=sys.stderr)
+            sections.append(compare.run_comparison(
+                chosen, stage, params=cfg.params, tuning=cfg.tuning, config=cfg.loop,
+                filter_settings=cfg.filter_settings, seed=cfg.seed))
+        wall = time.perf_counter() - wall0
+        timing = {"wall_time_s": wall, "runs_wall_time_s": t_runs, "workers": n_workers,
+                  "n_runs": len(jobs),
+                  "sum_run_time_s": sum(r.get("wall_time_s", 0.0) for r in records.values()),
+                  "sum_step_time_s": sum(r.get("step_time_total_s", 0.0)
+                                         for r in records.values())}
+        _write_report(stage, ctx, tables, timing, sections)
+    say(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
+        f"in {wall:.1f} s", file=sys.stderr)
+    failed = [r for r in records.values() if "error" in r]
+    if failed:
+        print(f"error: {len(failed)} run(s) failed; first: {failed[0]['name']}: "
+              f"{failed[0]['error']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def plan_jobs(cfg, chosen, args, rho_of) -> tuple[list, list, bool]:
+    """The runs of a sim: (jobs, the scenarios of the Table II sweeps, flat transfers on?)."""
     plots = not args.no_plots
     jobs = [Job(s.name, "scenario", s, rho=rho_of.get(s.name), plots=plots) for s in chosen]
     if args.only is not None:
@@ -320,53 +351,27 @@ def _main(args) -> int:
     if transfer:
         jobs += [Job(f"flat_{s.name}", "transfer", s, rho=rho_of.get(s.name),
                      transfer_T=cfg.transfer_T) for s in chosen]
-    _workspace_checks(cfg, jobs)
+    return jobs, sweep_sc, transfer
 
-    say = (lambda *a, **k: None) if args.quiet else print
-    say(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
-        f"({min(args.jobs, len(jobs))} worker(s)) into {out}/", file=sys.stderr)
-    t_runs = time.perf_counter()
-    records = _run_jobs(jobs, cfg, out, min(args.jobs, len(jobs)), args.quiet)
-    t_runs = time.perf_counter() - t_runs
 
-    ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
-           "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args}
-    tables = build_tables(ctx)
-    for t in tables.values():
-        say(t.text() + "\n")
-
-    sections = []
-    if compare is not None:
-        say("running the comparison (crane_ctrl.compare)", file=sys.stderr)
-        sections.append(compare.run_comparison(
-            chosen, out, params=cfg.params, tuning=cfg.tuning, config=cfg.loop,
-            filter_settings=cfg.filter_settings, seed=cfg.seed))
-    wall = time.perf_counter() - wall0
-    timing = {"wall_time_s": wall, "runs_wall_time_s": t_runs, "workers": min(args.jobs, len(jobs)),
-              "n_runs": len(jobs),
-              "sum_run_time_s": sum(r.get("wall_time_s", 0.0) for r in records.values()),
-              "sum_step_time_s": sum(r.get("step_time_total_s", 0.0) for r in records.values())}
+def _write_report(stage: Path, ctx, tables, timing, sections) -> None:
+    """results.json, the workspace figure and report.md into the staged folder."""
+    cfg, chosen, args = ctx["cfg"], ctx["chosen"], ctx["args"]
     results = {"settings": {**_settings(cfg, args),
                             # what Table II ran on (the named one, or the first chosen
                             # scenario when --scenario leaves it out)
-                            "sweep_scenarios_run": [sc.name for sc in sweep_sc]},
+                            "sweep_scenarios_run": [sc.name for sc in ctx["sweep_sc"]]},
                "timing": timing,
-               "scenarios": [dataclasses.asdict(s) for s in chosen], "min_rho": min_rhos,
-               "runs": records, "tables": {k: {"title": t.title, "header": t.header,
-                                               "rows": t.rows} for k, t in tables.items()}}
-    report.write_json(results, out / "results.json")
-    if plots and cfg.geom is not None:
-        report.plot_workspace(cfg.params, cfg.geom, chosen, out / "fig" / "workspace.png")
+               "scenarios": [dataclasses.asdict(s) for s in chosen],
+               "min_rho": ctx["min_rhos"], "runs": ctx["records"],
+               "tables": {k: {"title": t.title, "header": t.header, "rows": t.rows}
+                          for k, t in tables.items()}}
+    report.write_json(results, stage / "results.json")
+    if not args.no_plots and cfg.geom is not None:
+        (stage / "fig").mkdir(exist_ok=True)
+        report.plot_workspace(cfg.params, cfg.geom, chosen, stage / "fig" / "workspace.png")
         ctx["workspace_figure"] = "fig/workspace.png"
-    (out / "report.md").write_text(render_markdown(ctx, tables, timing, sections))
-    say(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
-        f"in {wall:.1f} s", file=sys.stderr)
-    failed = [r for r in records.values() if "error" in r]
-    if failed:
-        print(f"error: {len(failed)} run(s) failed; first: {failed[0]['name']}: "
-              f"{failed[0]['error']}", file=sys.stderr)
-        return 1
-    return 0
+    (stage / "report.md").write_text(render_markdown(ctx, tables, timing, sections))
 
 
 # -- tables and report -----------------------------------------------------------

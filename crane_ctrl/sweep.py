@@ -64,19 +64,18 @@ import math
 import os
 import sys
 import time
-import tomllib
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__, config, hinf, model, refs, scenarios
-from .cables import winch_series
-from .errors import ConfigError, CraneError, MissingDependencyError
+from . import __version__, config, hinf, model, outputs, refs, scenarios
+from .cables import CableGeometry
+from .errors import ConfigError, CraneError, MissingDependencyError, OutputError
 from .experiment import run_scenario
 from .hkf import FilterSettings
 from .loop import run_loop
-from .metrics import convergence_times, rmse
+from .metrics import CONV_WINDOW, convergence_times, rmse, settled, tension_counts
 from .model import Params
 from .settings import (
     BACKENDS,
@@ -154,15 +153,11 @@ RESOLVED = (["state_source", "duration", "seed", "riccati_policy"]
             + list(NOISE_KEYS))
 METRICS = ([f"rmse_{s}" for s in STATE_NAMES] + ["rmse_pos"]
            + [f"tconv_{s}" for s in STATE_NAMES]
-           + ["t_conv", "final_pos_error", "settled", "peak_swing", "effort", "riccati_failures",
-              "tension_violations", "slack_samples", "compute_time", "completed", "success",
-              "error"])
+           + ["t_conv", "final_pos_error", "settling_time", "converged", "peak_swing", "effort",
+              "riccati_failures", "tension_violations", "slack_samples", "compute_time",
+              "completed", "success", "error", "lost"])
 TIMING_COLUMNS = ("compute_time",)  # wall-clock: differ between otherwise identical runs
 MIN_RHO_RTOL = 1e-5  # relative bracket of the min_rho bisection behind rho_factor
-# "settled": over the last SETTLE_WINDOW s the crane is at rest with the payload
-# hanging (a steady offset allowed): |xdot_R|, |ydot_R| < SETTLE_SPEED m/s,
-# |thetadot| < SETTLE_RATE rad/s, |theta| < SETTLE_ANGLE rad.
-SETTLE_WINDOW, SETTLE_SPEED, SETTLE_RATE, SETTLE_ANGLE = 1.0, 0.01, 0.05, 0.05
 
 
 # --------------------------------------------------------------------------- config
@@ -540,12 +535,7 @@ def load_sweep(path) -> SweepPlan:
     """Read and validate a sweep file (a path, or a built-in name such as
     ``sweep_cart_mass`` / ``builtin:sweep_cart_mass``); errors are ConfigError naming it."""
     path = config.resolve(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML ({exc})") from None
+    data = config.read_toml(path, str(path))
     if is_config_sweep(data):
         return parse_config_sweep(data, str(path))
     return parse_sweep(data, str(path))
@@ -614,23 +604,19 @@ def _metrics(result, row: dict):
     row["t_conv"] = float(np.max(main)) if np.all(np.isfinite(main)) else math.nan
     e_end = result.error[-1]
     row["final_pos_error"] = float(np.hypot(e_end[0], e_end[2]))
-    tail = result.x[result.t >= result.t[-1] - SETTLE_WINDOW + 1e-12]
-    row["settled"] = bool(np.max(np.abs(tail[:, [1, 3]])) < SETTLE_SPEED
-                          and np.max(np.abs(tail[:, 5])) < SETTLE_RATE
-                          and np.max(np.abs(tail[:, 4])) < SETTLE_ANGLE)
+    row["settling_time"], row["converged"] = settled(result.t, result.x, result.x_d[-1])
     row["peak_swing"] = float(np.max(np.abs(result.x[:, 4])))
     Ts = result.settings["Ts"]
     row["effort"] = float(np.sum(result.u**2) * Ts)  # integral |u|^2 dt, u held (ZOH)
     row["riccati_failures"] = len(result.riccati_failures)
     row["compute_time"] = float(np.sum(result.step_times))
     try:
-        series = winch_series(result.t, result.x, result.u)
-    except ValueError:  # e.g. the cart left the region where tensions are defined
-        series = None
-    if series is not None:
-        viol = series["violations"]
-        row["tension_violations"] = len(viol)
-        row["slack_samples"] = len({v["t"] for v in viol if v["limit"] == "slack"})
+        counts = tension_counts(result.x, result.u, CableGeometry())
+    except CraneError:  # the cart crossed the line through the motors: tensions undefined
+        counts = None
+    if counts is not None:
+        row["tension_violations"] = counts["tension_violations"]
+        row["slack_samples"] = counts["slack_samples"]
 
 
 def run_one(spec: dict) -> dict:
@@ -645,7 +631,7 @@ def run_one(spec: dict) -> dict:
                 **{k: spec[k] for k in ("state_source", "duration", "riccati_policy")
                    if k in spec}})
     row.update({k: val for k, val in spec["values"].items() if k in row})
-    row["completed"] = row["success"] = row["settled"] = False
+    row["completed"] = row["success"] = row["converged"] = row["lost"] = False
     try:
         if spec.get("mode") == "config":
             result = _run_config(spec, row)
@@ -657,7 +643,7 @@ def run_one(spec: dict) -> dict:
                               name=spec["run_id"])
         _metrics(result, row)
         row["completed"] = True
-        row["success"] = bool(np.isfinite(row["t_conv"]))
+        row["success"] = row["converged"]
     except Exception as exc:  # noqa: BLE001 - a failing run is a result, not a crash
         row["error"] = _message(exc)
     return row
@@ -701,9 +687,40 @@ def read_results(path: Path, columns: list) -> dict:
                               "another sweep (use another --out, or --fresh to overwrite)")
         rows = {}
         for cells in reader:
-            if len(cells) == len(columns) and cells[-2] in ("true", "false"):
+            if len(cells) == len(columns) and cells[columns.index("completed")] in ("true",
+                                                                                      "false"):
                 rows[cells[0]] = dict(zip(columns, cells))
     return rows
+
+
+def _read_any(path: Path) -> tuple[list, list]:
+    """(header, rows as lists of cells) of a CSV, complete lines only."""
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    with io.StringIO(text, newline="") as fh:
+        cells = list(csv.reader(fh))
+    return (cells[0], cells[1:]) if cells else ([], [])
+
+
+def _supersede(out: Path, header: list, rows: list, stream) -> None:
+    """Append rows that are no longer part of the sweep to superseded*.csv (never lost)."""
+    if not rows:
+        return
+    n = 0
+    while True:
+        path = out / ("superseded.csv" if n == 0 else f"superseded-{n}.csv")
+        if not path.exists() or _read_any(path)[0] == header:
+            break
+        n += 1
+    new = not path.exists()
+    with path.open("a", newline="") as fh:
+        w = csv.writer(fh)
+        if new:
+            w.writerow(header)
+        w.writerows(rows)
+    print(f"note: {len(rows)} earlier rows are not in this sweep; moved to {path}",
+          file=stream)
 
 
 def _write_all(path: Path, columns: list, rows: list):
@@ -722,7 +739,7 @@ def _progress(done, total, row, t0, stream):
     if row["success"] == "true":
         status = "ok"
     elif row["completed"] == "true":
-        status = "settled, not converged" if row["settled"] == "true" else "not settled"
+        status = "not converged"
     else:
         status = f"FAILED {row['error'][:90]}"
     elapsed = time.perf_counter() - t0
@@ -733,19 +750,28 @@ def _progress(done, total, row, t0, stream):
 def execute(plan: SweepPlan, out: Path, *, workers: int | None = None,
             scheduler: str | None = None, fresh: bool = False, stream=sys.stderr) -> list:
     """Run every planned run not already in ``out/results.csv``; return all rows
-    (dicts of strings) in run order."""
-    out.mkdir(parents=True, exist_ok=True)
+    (dicts of strings) in run order.
+
+    Rows are keyed by ``run_id``, a hash of the run's full specification: an edited
+    sweep reuses the rows of unchanged runs, and the rows it no longer plans (or a
+    results.csv with other columns) move to ``superseded*.csv``, never deleted. A
+    row whose worker was lost (``lost = true``, e.g. dask's KilledWorker) is re-run.
+    ``fresh`` moves every earlier row to superseded*.csv and runs all.
+    """
+    _make_folder(out)
     path = out / "results.csv"
     cols = plan.columns
-    if fresh and path.exists():
-        path.unlink()
-    done = read_results(path, cols)
     planned = {r["run_id"] for r in plan.runs}
-    stale = set(done) - planned
-    if stale:
-        print(f"note: dropping {len(stale)} rows of {path} that are not in this sweep",
-              file=stream)
-    done = {k: v for k, v in done.items() if k in planned}
+    done = {}
+    if path.exists():
+        header, cells = _read_any(path)
+        if header != cols or fresh:
+            _supersede(out, header, cells, stream)
+        else:
+            done = read_results(path, cols)
+            _supersede(out, cols, [[v[c] for c in cols] for k, v in done.items()
+                                   if k not in planned], stream)
+    done = {k: v for k, v in done.items() if k in planned and v["lost"] != "true"}
     todo = [r for r in plan.runs if r["run_id"] not in done]
     print(f"sweep {plan.source}: {len(plan.runs)} runs, {len(done)} already in {path}, "
           f"{len(todo)} to run", file=stream, flush=True)
@@ -769,6 +795,19 @@ def execute(plan: SweepPlan, out: Path, *, workers: int | None = None,
     rows = [done[r["run_id"]] for r in plan.runs]
     _write_all(path, cols, rows)
     return rows
+
+
+def _make_folder(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {str(out)!r} is a file; give a folder for the sweep")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"--out {str(out)!r} cannot be written: {exc.strerror or exc}") \
+            from None
 
 
 def _need_dask() -> None:
@@ -812,7 +851,8 @@ def _run_dask(todo, record, *, workers, scheduler, stream):
             except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
                 row = {"run_id": spec["run_id"], "index": spec["index"],
                        "scenario": spec["scenario"], "completed": False, "success": False,
-                       "error": _message(exc), **{k: v for k, v in spec["values"].items()}}
+                       "error": _message(exc), "lost": True,
+                       **{k: v for k, v in spec["values"].items()}}
             fut.release()
             record(row)
     finally:
@@ -857,10 +897,10 @@ def summarize(plan: SweepPlan, rows: list) -> dict:
             good = [x for x in rs if x["success"] == "true"]
             out.append({"value": value, "n": len(rs),
                         "success_rate": len(good) / len(rs),
-                        "settled_rate": sum(x["settled"] == "true" for x in rs) / len(rs),
                         "median_final_pos_error": _median(
-                            [_float(x["final_pos_error"]) for x in rs if x["settled"] == "true"]),
+                            [_float(x["final_pos_error"]) for x in rs if x["completed"] == "true"]),
                         "median_rmse_pos": _median([_float(x["rmse_pos"]) for x in good]),
+                        "median_settling_time": _median([_float(x["settling_time"]) for x in good]),
                         "median_t_conv": _median([_float(x["t_conv"]) for x in good])})
         if key != "scenario":
             out.sort(key=lambda e: _float(e["value"]))
@@ -874,16 +914,13 @@ def summarize(plan: SweepPlan, rows: list) -> dict:
     return {
         "source": plan.source, "n_runs": len(rows), "n_completed": len(comp),
         "n_success": len(ok), "success_rate": len(ok) / len(rows) if rows else math.nan,
-        "n_settled": sum(r["settled"] == "true" for r in rows),
-        "success_definition": "no exception and x_R, y_R, theta inside their 2 % band at the "
-                              "end (loop.convergence_times)",
-        "settled_definition": f"no exception and, over the last {SETTLE_WINDOW:g} s, "
-                              f"|xdot_R|, |ydot_R| < {SETTLE_SPEED:g} m/s, |thetadot| < "
-                              f"{SETTLE_RATE:g} rad/s, |theta| < {SETTLE_ANGLE:g} rad "
-                              "(a steady position offset allowed)",
+        "success_definition": "no exception and converged (metrics.settled): the cart within "
+                              "±1 cm of the target and the swing within ±0.01 rad from the "
+                              f"settling time to the end, for at least the last {CONV_WINDOW:g} s",
         "failures_by_type": errors,
         "rmse_percentiles": {s: _pcts(_float(r[f"rmse_{s}"]) for r in comp)
                              for s in STATE_NAMES + ("pos",)},
+        "settling_time_percentiles": _pcts(_float(r["settling_time"]) for r in ok),
         "t_conv_percentiles": _pcts(_float(r["t_conv"]) for r in ok),
         "by": by,
     }
@@ -906,27 +943,29 @@ def summary_markdown(s: dict) -> str:
     """summary.md from :func:`summarize`'s dict."""
     lines = [f"# Sweep summary: {s['source']}", "",
              f"{s['n_runs']} runs, {s['n_completed']} completed, {s['n_success']} succeeded "
-             f"(success rate {s['success_rate']:.1%}), {s['n_settled']} settled.", "",
-             f"Success: {s['success_definition']}.", "",
-             f"Settled: {s['settled_definition']}.", ""]
+             f"(success rate {s['success_rate']:.1%}).", "",
+             f"Success: {s['success_definition']}.", ""]
     if s["failures_by_type"]:
         lines += ["Failures: " + ", ".join(f"{k} x{v}" for k, v in
                                            sorted(s["failures_by_type"].items())), ""]
     lines += ["| quantity | p5 | p25 | p50 | p75 | p95 |", "|---|---|---|---|---|---|"]
     rows = [(f"RMSE {k}", v) for k, v in s["rmse_percentiles"].items()]
-    rows.append(("convergence time (s)", s["t_conv_percentiles"]))
+    rows.append(("settling time (s), ±1 cm / ±0.01 rad", s["settling_time_percentiles"]))
+    rows.append(("2 % band time t_conv (s)", s["t_conv_percentiles"]))
     for name, p in rows:
         cells = [_fmt(p[f"p{q}"]) if p else "-" for q in (5, 25, 50, 75, 95)]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     for key, table in s["by"].items():
         lines += ["", f"## By {key}", "",
-                  f"| {key} | runs | success | settled | median final offset (m), settled "
-                  "| median RMSE pos (m), success | median t_conv (s) |",
+                  f"| {key} | runs | success | median final offset (m), completed "
+                  "| median RMSE pos (m), success | median settling time (s), success "
+                  "| median t_conv (s), success |",
                   "|---|---|---|---|---|---|---|"]
         for e in table:
             lines.append(f"| {e['value']} | {e['n']} | {e['success_rate']:.0%} | "
-                         f"{e['settled_rate']:.0%} | {_fmt(e['median_final_pos_error'])} | "
-                         f"{_fmt(e['median_rmse_pos'])} | {_fmt(e['median_t_conv'])} |")
+                         f"{_fmt(e['median_final_pos_error'])} | "
+                         f"{_fmt(e['median_rmse_pos'])} | {_fmt(e['median_settling_time'])} | "
+                         f"{_fmt(e['median_t_conv'])} |")
     return "\n".join(lines) + "\n"
 
 
@@ -943,7 +982,6 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
         return []
     outdir.mkdir(parents=True, exist_ok=True)
     succ = np.array([r["success"] == "true" for r in rows], dtype=float)
-    settled = np.array([r["settled"] == "true" for r in rows], dtype=float)
     rmse = np.array([_float(r["rmse_pos"]) if r["success"] == "true" else math.nan
                      for r in rows])
     written = []
@@ -953,7 +991,6 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
         vb = sorted({_float(r[b]) for r in rows})
         S = np.full((len(vb), len(va)), np.nan)
         E = np.full((len(vb), len(va)), np.nan)
-        D = np.full((len(vb), len(va)), np.nan)
         xa = np.array([va.index(_float(r[a])) for r in rows])
         xb = np.array([vb.index(_float(r[b])) for r in rows])
         for i in range(len(vb)):
@@ -961,11 +998,9 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
                 sel = (xa == j) & (xb == i)
                 if sel.any():
                     S[i, j] = succ[sel].mean()
-                    D[i, j] = settled[sel].mean()
                     good = rmse[sel][np.isfinite(rmse[sel])]
                     E[i, j] = np.median(good) if good.size else np.nan
         for name, Z, label, cmap in (("success", S, "success rate", "RdYlGn"),
-                                     ("settled", D, "settled rate", "RdYlGn"),
                                      ("rmse", E, "median position RMSE (m), successful runs",
                                       "viridis")):
             fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(va), 1.2 + 0.6 * len(vb)))
@@ -1019,7 +1054,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scheduler", help="address of a running Dask scheduler, "
                         "e.g. tcp://host:8786 (overrides --workers)")
     parser.add_argument("--fresh", action="store_true",
-                        help="discard existing results in --out instead of resuming")
+                        help="move existing results in --out to superseded.csv and run all")
     parser.add_argument("--no-plots", action="store_true", help="skip the plots")
     parser.add_argument("--dry-run", action="store_true", help="validate and list the runs only")
     parser.add_argument("--keys", action="store_true", help="list the sweepable keys and exit")
@@ -1041,23 +1076,30 @@ def main(argv=None) -> int:
             for r in plan.runs:
                 print(r["index"], r["run_id"], r["scenario"], json.dumps(r["values"]))
             return 0
-        out = Path(args.out or Path("out") / "sweep" / config.resolve(args.config).stem)
+        out = outputs.check_path(Path("out") / "sweep" / config.resolve(args.config).stem
+                                 if args.out is None else args.out)
         if args.workers != 0 or args.scheduler is not None:
             _need_dask()
         rows = execute(plan, out, workers=args.workers, scheduler=args.scheduler,
                        fresh=args.fresh, stream=_null() if args.quiet else sys.stderr)
+        summary = summarize(plan, rows)
+        md = summary_markdown(summary)
+        outputs.write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        outputs.write_text(out / "summary.md", md)
+        outputs.write_text(out / "sweep.toml", config.resolve(args.config).read_text())
     except CraneError as exc:
         raise SystemExit(f"error: {exc}") from None
-    summary = summarize(plan, rows)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    md = summary_markdown(summary)
-    (out / "summary.md").write_text(md)
-    (out / "sweep.toml").write_text(config.resolve(args.config).read_text())
     plots = [] if args.no_plots else plot(plan, rows, out / "plots")
     if not args.quiet:
         print(md)
         print(f"wrote {out / 'results.csv'}, summary.md, summary.json"
               + (f", {len(plots)} plots in {out / 'plots'}" if plots else ""))
+    failed = [r for r in rows if r["completed"] != "true"]
+    if failed:
+        kinds = ", ".join(f"{k} x{v}" for k, v in sorted(summary["failures_by_type"].items()))
+        print(f"error: {len(failed)} of {len(rows)} runs failed ({kinds}); their messages are "
+              f"in {out / 'results.csv'}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -376,7 +376,7 @@ def test_unwritable_out_dir(capsys, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     msg = one_line_error(capsys, ["--out", str(blocker / "sub"), "--scenario", "s1_right"])
-    assert "output folder" in msg and str(blocker / "sub") in msg
+    assert "cannot be created" in msg and str(blocker / "sub") in msg
 
 
 def test_target_outside_workspace_is_one_line(capsys, tmp_path, monkeypatch):

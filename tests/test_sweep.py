@@ -49,8 +49,9 @@ def _without_timing(rows):
 def serial(tmp_path_factory):
     d = tmp_path_factory.mktemp("serial")
     cfg = _write(d, SMALL)
+    # rho_factor 0.5 has no Riccati solution: those runs fail, so the exit code is 1
     assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(d / "out"),
-                       "--no-plots"]) == 0
+                       "--no-plots"]) == 1
     return cfg, d / "out"
 
 
@@ -61,7 +62,7 @@ def test_dask_cluster_gives_the_serial_rows_in_order(serial, tmp_path):
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
                       dashboard_address=None) as cluster:
         assert sweep.main(["--config", str(cfg), "--scheduler", cluster.scheduler_address,
-                           "--out", str(tmp_path / "out"), "--no-plots"]) == 0
+                           "--out", str(tmp_path / "out"), "--no-plots"]) == 1
     a = _rows(serial_out / "results.csv")
     b = _rows(tmp_path / "out" / "results.csv")
     assert len(a) == 12
@@ -116,8 +117,8 @@ def test_run_metrics_match_an_independent_computation():
     assert row["effort"] == pytest.approx(effort, rel=1e-12)
     e_end = res.x[-1] - res.x_d[-1]
     assert row["final_pos_error"] == pytest.approx(np.hypot(e_end[0], e_end[2]), rel=1e-12)
-    # 1 s after release from a 0.3 rad swing the payload still swings: not settled.
-    assert np.max(np.abs(res.x[:, 4])) > 0.05 and row["settled"] is False
+    # 1 s after release from a 0.3 rad swing the payload still swings: not converged.
+    assert np.max(np.abs(res.x[:, 4])) > 0.05 and row["converged"] is False
 
 
 def test_interrupted_sweep_resumes_without_redoing_runs(tmp_path):
@@ -143,7 +144,7 @@ def test_interrupted_sweep_resumes_without_redoing_runs(tmp_path):
     with open(csv_path, "a") as fh:
         fh.write("deadbeefdeadbeef,7,s2_up,0,0.5")
     assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(out),
-                       "--no-plots"]) == 0
+                       "--no-plots"]) == 1  # the rho_factor 0.5 runs fail
     after = _rows(csv_path)
     plan = sweep.load_sweep(cfg)
     assert [r["run_id"] for r in after] == [r["run_id"] for r in plan.runs]
@@ -153,7 +154,7 @@ def test_interrupted_sweep_resumes_without_redoing_runs(tmp_path):
         assert by_id[r["run_id"]] == r
     # A second restart has nothing to do and changes nothing.
     assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(out),
-                       "--no-plots"]) == 0
+                       "--no-plots"]) == 1
     assert _rows(csv_path) == after
 
 
@@ -233,10 +234,10 @@ rho_factor = [0.5, 2.0]
         cfg = _write(tmp_path, text.replace("BACKEND", backend), f"{backend}.toml")
         out = tmp_path / backend
         assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(out),
-                           "--no-plots"]) == 0
+                           "--no-plots"]) == 1  # rho_factor 0.5 fails in both
         rows[backend] = _rows(out / "results.csv")
     assert len(rows["c-loop"]) == len(rows["fast"]) == 8
-    numeric = ["rmse_pos", "t_conv", "final_pos_error", "peak_swing", "effort"]
+    numeric = ["rmse_pos", "t_conv", "settling_time", "final_pos_error", "peak_swing", "effort"]
     for a, b in zip(rows["fast"], rows["c-loop"]):
         assert (a["scenario"], a["plant_M_pct"], a["rho_factor"]) == \
                (b["scenario"], b["plant_M_pct"], b["rho_factor"])
@@ -249,7 +250,8 @@ rho_factor = [0.5, 2.0]
                     (col, x, y)
             else:
                 assert a[col] == b[col], col
-    assert any(r["error"] for r in rows["c-loop"]) and any(r["success"] == "true"
+    # a failing and a completed run on both (2 s runs are too short to converge)
+    assert any(r["error"] for r in rows["c-loop"]) and any(r["completed"] == "true"
                                                         for r in rows["c-loop"])
 
 
@@ -344,3 +346,74 @@ def test_config_sweep_rejects_unknown_dotted_keys(tmp_path, capsys):
     bad = _write(tmp_path, "[grid]\nloop.backend = [\"fast\", \"cc\"]\n", "bad2.toml")
     with pytest.raises(SystemExit, match="loop.backend must be one of"):
         sweep.main(["--config", str(bad), "--workers", "0", "--out", str(tmp_path / "o")])
+
+
+TINY = """
+[sweep]
+scenarios = ["s2_up"]
+duration = 0.3
+state_source = "true"
+[grid]
+plant_M_pct = [0, 20]
+"""
+
+
+def test_edited_sweep_reuses_rows_and_moves_the_others(tmp_path):
+    out = tmp_path / "o"
+    args = ["--workers", "0", "--out", str(out), "--no-plots", "--quiet"]
+    assert sweep.main(["--config", str(_write(tmp_path, TINY))] + args) == 0
+    first = {r["run_id"]: r for r in _rows(out / "results.csv")}
+    edited = TINY.replace("[0, 20]", "[20, 40]")
+    assert sweep.main(["--config", str(_write(tmp_path, edited))] + args) == 0
+    now = {r["run_id"]: r for r in _rows(out / "results.csv")}
+    kept = set(first) & set(now)
+    assert len(kept) == 1 and now[kept.pop()] == first[[k for k in first if k in now][0]]
+    moved = _rows(out / "superseded.csv")
+    assert [r["plant_M_pct"] for r in moved] == ["0"]  # the dropped grid point, not deleted
+    assert moved[0] == first[moved[0]["run_id"]]
+    # a sweep with other columns (rho_factor swept): the whole earlier file moves
+    other = edited.replace("[grid]", "[grid]\nrho_factor = [3.0]")
+    assert sweep.main(["--config", str(_write(tmp_path, other))] + args) == 0
+    assert len(_rows(out / "superseded.csv")) == 3
+    assert [r["rho_factor"] for r in _rows(out / "results.csv")] == ["3.0", "3.0"]
+
+
+def test_row_of_a_lost_worker_is_rerun_on_resume(tmp_path):
+    out = tmp_path / "o"
+    cfg = _write(tmp_path, TINY)
+    args = ["--config", str(cfg), "--workers", "0", "--out", str(out), "--no-plots", "--quiet"]
+    assert sweep.main(args) == 0
+    rows = _rows(out / "results.csv")
+    lost = dict(rows[0], completed="false", success="false", lost="true",
+                error="KilledWorker: worker died", rmse_pos="")
+    with open(out / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows([lost, rows[1]])
+    assert sweep.main(args) == 0
+    again = _rows(out / "results.csv")
+    assert again[0]["lost"] == "false" and again[0]["completed"] == "true"
+    assert again[0]["rmse_pos"] == rows[0]["rmse_pos"]
+    assert again[1] == rows[1]  # the finished row is not redone
+
+
+def test_all_failed_sweep_exits_nonzero(tmp_path, capsys):
+    text = TINY.replace("[grid]", "riccati_policy = \"raise\"\n[grid]\nrho_factor = [0.5]")
+    code = sweep.main(["--config", str(_write(tmp_path, text)), "--workers", "0",
+                       "--out", str(tmp_path / "o"), "--no-plots", "--quiet"])
+    assert code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: 2 of 2 runs failed (RiccatiError x2)"), err
+
+
+@pytest.mark.parametrize("make, expect", [
+    (lambda d: d / "a_file", "is a file"),
+    (lambda d: d / "a_file" / "sub", "cannot be created"),
+    (lambda d: "", "--out is empty"),
+])
+def test_bad_sweep_out_is_one_line(tmp_path, make, expect):
+    (tmp_path / "a_file").write_text("keep")
+    with pytest.raises(SystemExit, match=expect):
+        sweep.main(["--config", str(_write(tmp_path, TINY)), "--workers", "0",
+                    "--out", str(make(tmp_path)), "--no-plots"])
+    assert (tmp_path / "a_file").read_text() == "keep"
