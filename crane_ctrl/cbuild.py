@@ -128,8 +128,16 @@ def build_library(out_dir=None, *, opt=None, force=False) -> Path:
     force : bool
         Rebuild even if the library exists.
 
-    Returns the library's path. Raises CBackendError (one line naming the cause)
-    if there is no compiler, the folder is not writable, or compilation fails.
+    Returns
+    -------
+    Path
+        The library's path.
+
+    Raises
+    ------
+    CBackendError
+        One line naming the cause: no compiler, a folder that is not writable, or
+        a compilation that fails.
     """
     manifest()  # the generated C is verified against MANIFEST.json like every generated file
     cc = compiler()

@@ -78,6 +78,12 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     rho_schedule : optional callable k -> rho (tests force infeasible rho mid-run)
     disturbance_settings : offsetfree.DisturbanceSettings for ``config.offset_free``
 
+    Returns
+    -------
+    RunResult
+
+    Notes
+    -----
     With ``config.offset_free`` the disturbance estimate is in
     ``result.extra["d_hat"]`` (N, 2); ``u_ff`` stays the reference's feedforward.
     With ``config.mass_estimate`` "cart" or "payload" the controller's model mass is

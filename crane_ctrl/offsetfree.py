@@ -119,6 +119,8 @@ class DisturbanceSettings:
         (thetadot / motion_rate)^2)`` on the corrected estimate; the intensity of d_x
         over the next sample is ``q_x_rest + (q_x - q_x_rest) s``.
 
+    Notes
+    -----
     Why the schedule: a mass error shows up along x only as an inertia force
     (``-dM xddot``, the payload's swing), which exists only while the crane moves.
     A constant ``q_x`` large enough to follow it during long moves (which the loop
