@@ -1,5 +1,8 @@
 """Tests of derive/crosscheck.py: verdicts recomputed, planted errors, flat output."""
 
+import json
+from types import SimpleNamespace
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -56,8 +59,12 @@ def test_printed_minors_verdicts_match_an_independent_numpy_minor():
                 assert (row.verdict == cc.AGREES) == np.isclose(printed, true[i, j]), name
 
 
-def test_known_errata_are_reported():
-    rows = cc.run_checks()
+def test_known_errata_are_reported(regenerated):
+    # The rows of a fresh `python -m derive` (the session's regeneration, which
+    # tests/test_derive.py compares with generated/ byte for byte): one run of the
+    # whole cross-check serves both tests.
+    data = json.loads((regenerated["default"] / "crosscheck.json").read_text())
+    rows = [SimpleNamespace(**r) for r in data["rows"]]
     expect_disagree = [
         ("13", "Euler-Lagrange y equation", "derived"),
         ("18", "Euler-Lagrange y equation", "derived"),
@@ -90,7 +97,7 @@ def test_known_errata_are_reported():
     for r in rows:
         if r.verdict == cc.DISAGREES:
             assert r.explanation, (r.eq, r.quantity, r.against)
-    assert cc.summary(rows)[cc.UNDECIDED] == 0
+    assert not [r for r in rows if r.verdict == cc.UNDECIDED]
     # Eq 24's extra 1/det M: the automatic diagnosis names a factor.
     r24 = _verdict(rows, "24", "input matrix (structure, definitions of Eqs 20-22)", "derived")
     assert "factor" in r24.diagnosis
