@@ -35,7 +35,8 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
-from . import __version__, backends, cables, scenarios, settling
+from . import __version__, backends, cables, outputs, scenarios, settings, settling
+from . import config as config_mod
 from .backends import WHOLE_LOOP
 from .baselines import LQRController, NMPCController
 from .errors import CraneError
@@ -43,7 +44,7 @@ from .experiment import plant_of, run_scenario
 from .hkf import FilterSettings
 from .metrics import CONV_WINDOW
 from .model import Params
-from .settings import BACKENDS, STATE_SOURCES, LoopConfig, Tuning, choice_type, default
+from .settings import LoopConfig, Tuning
 
 matplotlib.use("Agg")  # files only, never a window (also in worker processes)
 
@@ -149,7 +150,8 @@ def run_one(spec: dict) -> dict:
     """One closed-loop run described by ``spec`` (picklable, for worker processes).
 
     Keys: scenario (Scenario), controller (name), params, tuning, config,
-    filter_settings, seed, delta (fraction), noise (std or None), nmpc_options.
+    filter_settings, disturbance_settings, seed, delta (fraction), noise (std or
+    None), nmpc_options.
     Every run is ``experiment.run_scenario`` (a setpoint step to the target, the
     default cable geometry). Returns the spec's labels, the metrics and the time series.
     """
@@ -171,6 +173,7 @@ def run_one(spec: dict) -> dict:
         res = run_scenario(sc, params=params, plant_params=plant_params, tuning=spec["tuning"],
                            config=config, filter_settings=fs, seed=spec.get("seed", 0),
                            controller=ctrl, geom=cables.CableGeometry(),
+                           disturbance_settings=spec.get("disturbance_settings"),
                            name=f"{sc.name}/{spec['controller']}")
     except CraneError as exc:  # divergence, or a Riccati failure under policy "raise"
         return {**label, **_partial(ctrl, exc), "wall": time.perf_counter() - tic}
@@ -253,6 +256,7 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
                    config=None, filter_settings=None, seed: int = 0, quick: bool = False,
                    controllers=CONTROLLERS, robust_scenario=None, deltas=None,
                    noise_levels=None, nmpc_options=None, jobs: int = 1,
+                   disturbance_settings=None,
                    plot: bool = True) -> str:
     """Run the comparison; write CSVs, metrics.csv/json and plots into out_dir.
 
@@ -261,7 +265,8 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
     scenario_list : list of scenarios.Scenario (None/empty: all built-in; with
         ``quick``: QUICK_SCENARIOS)
     out_dir : folder for the outputs (created)
-    params, tuning, config, filter_settings, seed : as for ``loop.run_loop``;
+    params, tuning, config, filter_settings, seed, disturbance_settings : as for
+        ``loop.run_loop``;
         config default ``LoopConfig(state_source="true", riccati_policy="hold")``
     quick : shorter runs (QUICK_DURATION), fewer sweep points
     robust_scenario : scenario for the mass/noise sweeps (default: the first)
@@ -296,7 +301,8 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     base = {"params": params, "tuning": tuning, "config": config,
-            "filter_settings": filter_settings, "seed": seed, "nmpc_options": nmpc_options}
+            "filter_settings": filter_settings, "disturbance_settings": disturbance_settings,
+            "seed": seed, "nmpc_options": nmpc_options}
     names = [s.name for s in scenario_list]
     specs = [{**base, "kind": "nominal", "scenario": s, "controller": c}
              for s in scenario_list for c in controllers]
@@ -315,6 +321,23 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
                 and robust.name in names:
             results.append({**r, "kind": "mass", "delta": 0.0, "alias": True})
 
+    wall = time.perf_counter() - t_start
+    _write_outputs(out, results, {
+        "wall_seconds": wall, "quick": quick, "jobs": jobs, "duration": config.duration,
+        "Ts": config.Ts, "state_source": config.state_source, "backend": config.backend,
+        "feedforward": config.feedforward, "riccati_policy": config.riccati_policy,
+        "robust_scenario": robust.name, "deltas_pct": list(deltas),
+        "noise_levels": list(noise_levels),
+        "nmpc_options": nmpc_options or {}, "r": tuning.r, "rho": tuning.rho,
+        "Q_diag": np.diag(tuning.Q).tolist()})
+    if plot:
+        plot_comparison(results, out, scenario_list[0].name, robust.name)
+    return report(results, config=config, robust=robust.name, wall=wall,
+                  quick=quick)
+
+
+def _write_outputs(out: Path, results, run_info: dict) -> None:
+    """One CSV per run, metrics.csv, failures.json and run_info.json into ``out``."""
     rows = []
     for r in results:
         if not r.get("alias"):
@@ -332,20 +355,8 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
     fails = [{"scenario": r["scenario"], "controller": r["controller"], "kind": r["kind"],
               "delta": r["delta"], "noise": r["noise"], **f}
              for r in results if not r.get("alias") for f in r["failure_list"]]
-    wall = time.perf_counter() - t_start
     (out / "failures.json").write_text(json.dumps(fails, indent=1))
-    (out / "run_info.json").write_text(json.dumps({
-        "wall_seconds": wall, "quick": quick, "jobs": jobs, "duration": config.duration,
-        "Ts": config.Ts, "state_source": config.state_source, "backend": config.backend,
-        "feedforward": config.feedforward, "riccati_policy": config.riccati_policy,
-        "robust_scenario": robust.name, "deltas_pct": list(deltas),
-        "noise_levels": list(noise_levels),
-        "nmpc_options": nmpc_options or {}, "r": tuning.r, "rho": tuning.rho,
-        "Q_diag": np.diag(tuning.Q).tolist()}, indent=1))
-    if plot:
-        plot_comparison(results, out, scenario_list[0].name, robust.name)
-    return report(results, config=config, robust=robust.name, wall=wall,
-                  quick=quick)
+    (out / "run_info.json").write_text(json.dumps(run_info, indent=1))
 
 
 def report(results, *, config, robust, wall, quick) -> str:
@@ -478,47 +489,55 @@ def plot_comparison(results, out: Path, scenario: str, robust: str) -> None:
 
 
 # -------------------------------------------------------------------- CLI ----
+#: The comparison's own defaults where no --config is given: every controller on the
+#: true state, the H-infinity one holding its gain on a sample without a solution.
+COMPARE_DEFAULTS = {"state_source": "true", "riccati_policy": "hold"}
+
+
 def main(argv=None) -> int:
     """CLI entry point; returns the exit status (user errors: one line)."""
     ap = argparse.ArgumentParser(prog="python -m crane_ctrl.compare",
                                  description="H-infinity vs LQR vs NMPC on the same scenarios.")
-    ap.add_argument("--out", required=True, help="output folder (CSV, plots, metrics)")
+    ap.add_argument("--out", required=True,
+                    help="output folder (CSV, plots, metrics), replaced as a whole when the "
+                         "comparison is complete")
+    ap.add_argument("--config", metavar="FILE.toml",
+                    help="TOML config as for the sim (crane, tuning, loop, filter); without "
+                         "it: the defaults with state_source 'true' and riccati_policy 'hold'")
     ap.add_argument("--scenario", action="append", default=None,
                     help="scenario name (repeatable; default all, or the quick subset)")
     ap.add_argument("--quick", action="store_true",
                     help=f"{QUICK_DURATION:g} s runs, scenarios {', '.join(QUICK_SCENARIOS)} "
                          "unless given, fewer sweep points")
-    ap.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
-    ap.add_argument("--state-source", type=choice_type("--state-source", STATE_SOURCES),
-                    metavar="{" + ",".join(STATE_SOURCES) + "}", default="true",
-                    help="controller input for the nominal runs (default: true state)")
-    ap.add_argument("--backend", type=choice_type("--backend", BACKENDS),
-                    metavar="{" + ",".join(BACKENDS) + "}", default=default("loop.backend"),
-                    help="the H-infinity controller's implementation (timed as it runs; "
-                         f"default {default('loop.backend')!r}, as in the sim)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
     ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     ap.add_argument("--robust-scenario", default=None,
                     help="scenario for the mass and noise sweeps (default: the first)")
-    ap.add_argument("--seed", type=int, default=0, help="noise seed")
-    ap.add_argument("--rho", type=float, default=default("tuning.rho"),
-                    help=f"H-infinity attenuation level (default {default('tuning.rho'):g}, the "
-                         "loop default; LQR/NMPC ignore it)")
+    settings.add_cli_options(ap)  # --seed, --rho, --duration, --state-source, --backend, ...
     args = ap.parse_args(argv)
     try:
+        out = outputs.check_folder(args.out)
+        cfg = config_mod.load(args.config)
+        over = settings.cli_overrides(args)
+        loop_over = {} if args.config else dict(COMPARE_DEFAULTS)
+        loop_over.update({k.split(".")[1]: v for k, v in over.items() if k.startswith("loop.")})
+        lc = dataclasses.replace(cfg.loop, **loop_over)
+        tuning = (cfg.tuning if "tuning.rho" not in over
+                  else dataclasses.replace(cfg.tuning, rho=over["tuning.rho"]))
         scs = scenarios.get(args.scenario) if args.scenario else None
         rob = scenarios.get([args.robust_scenario])[0] if args.robust_scenario else None
-        cfg = LoopConfig(duration=args.duration, state_source=args.state_source,
-                         riccati_policy="hold", backend=args.backend)
         if args.jobs < 1:
             raise ValueError(f"--jobs must be >= 1; got {args.jobs}")
-        md = run_comparison(scs, args.out, params=Params(), tuning=Tuning(rho=args.rho),
-                            config=cfg, seed=args.seed, quick=args.quick, robust_scenario=rob,
-                            jobs=args.jobs)
-    except (ValueError, OSError) as exc:
+        with outputs.staged(out, "crane_ctrl.compare report") as stage:
+            md = run_comparison(scs, stage, params=cfg.params, tuning=tuning, config=lc,
+                                filter_settings=cfg.filter_settings,
+                                seed=over.get("seed", cfg.seed), quick=args.quick,
+                                robust_scenario=rob, jobs=args.jobs,
+                                disturbance_settings=cfg.disturbance_settings)
+            (stage / "comparison.md").write_text(md)
+    except ValueError as exc:  # CraneError is a ValueError
         raise SystemExit(f"error: {exc}") from None
-    Path(args.out, "comparison.md").write_text(md)
     if not args.quiet:
         sys.stdout.write(md + "\n")
     return 0

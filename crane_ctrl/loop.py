@@ -111,30 +111,9 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     if controller is None:
         controller = make_controller(params, tuning, config, rho_schedule=rho_schedule)
 
-    filt = None
-    if config.state_source == "estimate" or config.offset_free:
-        filter_settings = filter_settings or FilterSettings()
-        x0_hat = x.copy()
-        x0_hat[[1, 3, 5]] = 0.0  # velocities are not measured
-        if config.offset_free:
-            filt = DisturbanceFilter(params, x0_hat, settings=filter_settings,
-                                     dist=disturbance_settings, Ts=config.Ts,
-                                     on_failure=config.riccati_policy)
-        else:
-            filt = HInfKalmanFilter(params, x0_hat, settings=filter_settings, Ts=config.Ts,
-                                    on_failure=config.riccati_policy)
-        noise_std = (filt.settings.meas_noise_std if config.state_source == "estimate"
-                     else np.zeros(3))
+    filt, noise_std = _make_filter(x, params, config, filter_settings, disturbance_settings)
     DH = np.zeros((N, 2)) if config.offset_free else None
-
-    T = np.arange(N) * config.Ts
-    X = np.empty((N, NX))
-    XH = np.empty((N, NX))
-    XD = np.empty((N, NX))
-    U = np.empty((N, 2))
-    UFF = np.empty((N, 2))
-    KN = np.full(N, np.nan)
-    step_times = np.empty(N)
+    T, X, XH, XD, U, UFF, KN, step_times = _series(N, config.Ts)
     # u(-1): before t = 0 the crane hangs at rest, held against gravity. The
     # first linearisation needs that support whatever the feedforward mode
     # (at u = 0 the model is in free fall and Eq 49 has no solution).
@@ -150,11 +129,7 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     set_disturbance = getattr(controller, "set_disturbance", None)
     mass_estimate = config.mass_estimate if DH is not None else "none"
     if mass_estimate != "none":
-        set_params = getattr(controller, "set_params", None)
-        if set_params is None:
-            raise ValueError(f"mass_estimate={mass_estimate!r}: the controller "
-                             f"{getattr(controller, 'name', type(controller).__name__)!r} "
-                             "cannot change its model (no set_params)")
+        set_params = _model_setter(controller, mass_estimate)
         p_model = params.vector()
         PH = np.zeros((N, 4))
         n_clipped = 0
@@ -208,15 +183,55 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
             filt.predict(u)
         u_prev = u
 
+    extra = {} if DH is None else {"d_hat": DH}
+    if mass_estimate != "none":
+        extra.update(p_hat=PH, mass_clipped=n_clipped)
+    return _result(name, (T, X, XH, XD, U, UFF, KN, step_times), x, controller, filt,
+                   extra, settings=run_settings(
+                       config, tuning, seed=seed, params=params, plant_params=plant_params,
+                       controller=getattr(controller, "name", type(controller).__name__)))
+
+
+def _make_filter(x0, params, config, filter_settings, disturbance_settings):
+    """(filter or None, measurement noise std (3,)) of a run: the H-infinity Kalman
+    filter for the estimate, its disturbance-augmented form for offset-free tracking."""
+    if not (config.state_source == "estimate" or config.offset_free):
+        return None, None
+    filter_settings = filter_settings or FilterSettings()
+    x0_hat = x0.copy()
+    x0_hat[[1, 3, 5]] = 0.0  # velocities are not measured
+    if config.offset_free:
+        filt = DisturbanceFilter(params, x0_hat, settings=filter_settings,
+                                 dist=disturbance_settings, Ts=config.Ts,
+                                 on_failure=config.riccati_policy)
+    else:
+        filt = HInfKalmanFilter(params, x0_hat, settings=filter_settings, Ts=config.Ts,
+                                on_failure=config.riccati_policy)
+    noise_std = (filt.settings.meas_noise_std if config.state_source == "estimate"
+                 else np.zeros(3))
+    return filt, noise_std
+
+
+def _series(N: int, Ts: float):
+    """Preallocated time series of a run: t, x, x_hat, x_d, u, u_ff, ||K||, step times."""
+    return (np.arange(N) * Ts, np.empty((N, NX)), np.empty((N, NX)), np.empty((N, NX)),
+            np.empty((N, 2)), np.empty((N, 2)), np.full(N, np.nan), np.empty(N))
+
+
+def _model_setter(controller, mass_estimate):
+    set_params = getattr(controller, "set_params", None)
+    if set_params is None:
+        raise ValueError(f"mass_estimate={mass_estimate!r}: the controller "
+                         f"{getattr(controller, 'name', type(controller).__name__)!r} "
+                         "cannot change its model (no set_params)")
+    return set_params
+
+
+def _result(name, series, x_final, controller, filt, extra, settings) -> RunResult:
+    T, X, XH, XD, U, UFF, KN, step_times = series
     return RunResult(
-        name=name, t=T, x=X, x_hat=XH, x_d=XD, u=U, u_ff=UFF, K_norm=KN, x_final=x,
+        name=name, t=T, x=X, x_hat=XH, x_d=XD, u=U, u_ff=UFF, K_norm=KN, x_final=x_final,
         riccati_failures=list(getattr(controller, "failures", [])),
         filter_fallbacks=list(getattr(filt, "fallback_steps", [])) if filt else [],
         solver_stats=dict(getattr(controller, "stats", {})), step_times=step_times,
-        settings=run_settings(config, tuning, seed=seed, params=params,
-                              plant_params=plant_params,
-                              controller=getattr(controller, "name",
-                                                 type(controller).__name__)),
-        extra=({} if DH is None else {"d_hat": DH}) | (
-            {} if mass_estimate == "none" else {"p_hat": PH, "mass_clipped": n_clipped}),
-    )
+        settings=settings, extra=extra)

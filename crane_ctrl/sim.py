@@ -307,7 +307,8 @@ def _main(args) -> int:
             say("running the comparison (crane_ctrl.compare)", file=sys.stderr)
             sections.append(compare.run_comparison(
                 chosen, stage, params=cfg.params, tuning=cfg.tuning, config=cfg.loop,
-                filter_settings=cfg.filter_settings, seed=cfg.seed))
+                filter_settings=cfg.filter_settings, seed=cfg.seed,
+                disturbance_settings=cfg.disturbance_settings))
         wall = time.perf_counter() - wall0
         timing = {"wall_time_s": wall, "runs_wall_time_s": t_runs, "workers": n_workers,
                   "n_runs": len(jobs),

@@ -237,8 +237,16 @@ def test_comparison_table_recomputed_from_csv(tmp_path):
         last = np.arange(len(t)) >= len(t) - 50  # 0.5 s at Ts = 0.01
         fpe = np.abs(e[last][:, [0, 2]]).max()
         assert float(r["final_pos_err"]) == pytest.approx(fpe, rel=1e-6)
-        ok = fpe < 0.02 and np.abs(x[last, 4]).max() < 0.02
-        assert r["converged"] == str(bool(ok))
+        # converged: inside +-1 cm / +-0.01 rad of the target from some sample to the
+        # end, and for at least the last 0.5 s (recomputed here from the CSV)
+        outside = (np.abs(x[:, [0, 2]] - xd[-1, [0, 2]]) > 0.01).any(axis=1) \
+            | (np.abs(x[:, 4]) > 0.01)
+        idx = np.flatnonzero(outside)
+        ts = t[0] if idx.size == 0 else (np.nan if idx[-1] == len(t) - 1 else t[idx[-1] + 1])
+        ok = bool(np.isfinite(ts) and ts <= t[-1] - 0.5 + 1e-9)
+        assert r["converged"] == str(ok)
+        settling = float(r["settling_time"]) if r["settling_time"] else np.nan
+        assert (np.isnan(ts) and np.isnan(settling)) or settling == pytest.approx(ts)
     # The markdown table shows the same RMSE of x_R as the CSV, per nominal run.
     for r in rows:
         if r["kind"] == "nominal":
