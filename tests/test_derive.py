@@ -1,11 +1,13 @@
 """The generated artifacts against the SymPy derivation, the C compiler and a wheel."""
 
 import ctypes
+import json
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -14,6 +16,7 @@ import sympy as sp
 
 from crane_ctrl import model
 from derive import check_generated
+from derive import crosscheck as cc
 from derive.codegen import FreeSymbolError, to_casadi
 from derive.flatness import flat_maps
 from derive.lagrange import derive
@@ -304,3 +307,54 @@ def test_derive_without_sympy_is_one_line():
     assert proc.stderr.strip().splitlines() == [
         "error: python -m derive needs SymPy; install the `derive` extra "
         "(pip install -e '.[derive]') or run `make derive`"]
+
+
+def _crosscheck_row(rows, eq, quantity, against):
+    hits = [r for r in rows if (r.eq, r.quantity, r.against) == (eq, quantity, against)]
+    assert len(hits) == 1, (eq, quantity, against, len(hits))
+    return hits[0]
+
+
+def test_known_errata_are_reported(regenerated):
+    # The rows of a fresh `python -m derive` (the session's regeneration, which
+    # tests/test_derive.py compares with generated/ byte for byte): one run of the
+    # whole cross-check serves both tests.
+    data = json.loads((regenerated["default"] / "crosscheck.json").read_text())
+    rows = [SimpleNamespace(**r) for r in data["rows"]]
+    expect_disagree = [
+        ("13", "Euler-Lagrange y equation", "derived"),
+        ("18", "Euler-Lagrange y equation", "derived"),
+        ("14", "Euler-Lagrange theta equation", "derived"),
+        ("16", "constraint -xdot_R sin th + ydot_R cos th = 0", "derived"),
+        ("20", "G(q)", "derived"),
+        ("22", "M11", "derived"),
+        ("22", "M23", "derived"),
+        ("24", "input matrix (structure, definitions of Eqs 20-22)", "derived"),
+        ("74", "d f2num/dx (calculus, definitions of Eqs 20-22)", "exact derivative"),
+        ("75", "d det M/dx (calculus, definitions of Eqs 20-22)", "exact derivative"),
+        ("81", "d f6num/dx (calculus, definitions of Eqs 20-22)", "exact derivative"),
+        ("2.2", "flat output Y = (x_R, y_R)", "derived"),
+    ]
+    expect_agree = [
+        ("12", "Euler-Lagrange x equation", "derived"),
+        ("19", "Euler-Lagrange theta equation", "derived"),
+        ("20", "M(q)", "derived"),
+        ("20", "C(q, qdot)", "derived"),
+        ("22", "M12 vs M21", "Eq 22"),
+        ("22", "M(q)^-1 (structure, minors of Eq 20's M)", "derived"),
+        ("25", "g(x) (structure, definitions of Eqs 20-22)", "derived"),
+        ("78", "d f4num/dx (calculus, definitions of Eqs 20-22)", "exact derivative"),
+    ]
+    for key in expect_disagree:
+        assert _crosscheck_row(rows, *key).verdict == cc.DISAGREES, key
+    for key in expect_agree:
+        assert _crosscheck_row(rows, *key).verdict == cc.AGREES, key
+    # Every disagreement carries a one-line explanation; nothing is undecided.
+    for r in rows:
+        if r.verdict == cc.DISAGREES:
+            assert r.explanation, (r.eq, r.quantity, r.against)
+    assert not [r for r in rows if r.verdict == cc.UNDECIDED]
+    # Eq 24's extra 1/det M: the automatic diagnosis names a factor.
+    r24 = _crosscheck_row(rows, "24", "input matrix (structure, definitions of Eqs 20-22)",
+                          "derived")
+    assert "factor" in r24.diagnosis
