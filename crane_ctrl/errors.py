@@ -52,3 +52,15 @@ class DivergenceError(CraneError):
 
 class MissingDependencyError(CraneError):
     """An optional dependency (an extra such as ``[sweep]``) is not installed."""
+
+
+class PlannerError(CraneError):
+    """No transfer satisfies the planner's limits (``crane_ctrl.planner``); the message
+    names the constraint.
+
+    Attributes: ``constraint`` (short name of the binding constraint, or None).
+    """
+
+    def __init__(self, message, *, constraint=None):
+        super().__init__(message)
+        self.constraint = constraint

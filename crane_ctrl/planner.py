@@ -61,29 +61,22 @@ from scipy.interpolate import BSpline
 
 from . import model
 from .cables import CableGeometry, in_workspace, tensions
-from .errors import CraneError
+from .errors import CraneError, PlannerError
 from .model import NU, NX, Params
 from .settings import STATE_SOURCES
 
 DEGREE = 5  # C^4 spline: the input (order 4) is continuous
-N_CTRL = 40  # control points per coordinate
-N_GRID = 161  # constraint points in tau, including both ends
-COARSE = (20, 81)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
+# 30 control points on 81 grid points: 3x faster than 40 on 161 (measured, docs/planner.md)
+# and within 2 % of its minimum time; fewer than ~2.5 grid points per knot span let the
+# tensions swing between the grid points (40 on 81 left the sampled plan slack)
+N_CTRL = 30  # control points per coordinate
+N_GRID = 81  # constraint points in tau, including both ends
+N_CTRL_FINE, N_GRID_FINE = 40, 161  # the accurate setting (tests against a direct OCP)
+COARSE = (16, 49)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
+MAX_ITER = 150  # a stalled solve goes to the coarse start early (s7 stalled 227 iterations)
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
 T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 _EXTRA = ()
-
-
-class PlannerError(CraneError):
-    """No transfer satisfies the limits; the message names the constraint.
-
-    Attributes: ``constraint`` (short name of the binding constraint, or None).
-    (Defined here for now; belongs in ``crane_ctrl/errors.py``.)
-    """
-
-    def __init__(self, message, *, constraint=None):
-        super().__init__(message)
-        self.constraint = constraint
 
 
 @dataclass(frozen=True)
@@ -294,7 +287,7 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = ()) -> _Nlp:
     w = ca.vertcat(ca.vec(C), T)
     g = ca.vertcat(x_start - x0, ca.vec(G))
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": 400, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}
+            "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}
     opts.update(dict(extra_opts))
     solver = ca.nlpsol("min_time_plan", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
     return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
@@ -475,7 +468,11 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     duration : float, optional
         Fix the move's duration (s) instead of minimising it (a feasibility
         problem; for comparisons at equal duration).
-    n_ctrl, n_grid : spline control points and constraint grid size.
+    n_ctrl, n_grid : spline control points and constraint grid size. With the
+        defaults (``N_CTRL``, ``N_GRID``) a plan whose sampled tensions leave
+        ``[T_min, T_max]`` (dense check between the grid points) or that IPOPT does
+        not solve is re-planned with ``N_CTRL_FINE``, ``N_GRID_FINE``
+        (``stats["refined"]``).
 
     Returns
     -------
@@ -511,7 +508,23 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     if not abs(x0[4]) < math.pi / 2:
         raise ValueError(f"x0 theta must be in (-pi/2, pi/2) rad; got {x0[4]!r}")
     _check_endpoints(x0, target, params, geom, limits)
+    args = (x0, target, params, geom, limits, float(Ts), substeps, float(t0), duration)
+    if (n_ctrl, n_grid) != (N_CTRL, N_GRID):
+        return _plan(*args, int(n_ctrl), int(n_grid))
+    try:
+        return _plan(*args, N_CTRL, N_GRID)
+    except PlannerError as exc:
+        if exc.constraint not in ("tension", None):
+            raise
+    # the dense check of the sampled plan failed (the tensions dip between the grid
+    # points) or IPOPT found nothing: the accurate setting decides
+    ref = _plan(*args, N_CTRL_FINE, N_GRID_FINE)
+    ref.stats["refined"] = True
+    return ref
 
+
+def _plan(x0, target, params, geom, limits, Ts, substeps, t0, duration, n_ctrl, n_grid):
+    """plan_transfer on checked inputs, with n_ctrl control points on n_grid points."""
     theta_env = max(limits.theta_max, abs(float(x0[4])))
     lbg_pt, ubg_pt = _g_bounds(limits, geom, params, theta_env)
     rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
@@ -610,7 +623,8 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
              "power_abs": float(np.abs(Gf[5:7]).max()),
              "T_lo": float(Gf[0:2].min()), "T_hi": float(Gf[0:2].max())}
     stats = {"solve_time": solve_time, "zoh_time": zoh_time, "iterations": st["iter_count"],
-             "retried_from_coarse": retried,
+             "retried_from_coarse": retried, "refined": False,
+             "n_ctrl": nlp.n_ctrl, "n_grid": nlp.n_grid,
              "status": st["return_status"], "zoh_iterations": zoh_iter,
              "naive_zoh_error": naive, "tension_range": (T_lo, T_hi), "peaks": peaks,
              "limits": asdict(limits), "theta_envelope": theta_env}
