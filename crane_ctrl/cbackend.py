@@ -28,13 +28,15 @@ from pathlib import Path
 import numpy as np
 
 from . import model
+from .cables import CableGeometry
 from .cbuild import build_library, sources  # noqa: F401  (re-exported: the C backend's API)
 from .controller import HinfControllerBase
-from .errors import CBackendError, DivergenceError, FilterError, RiccatiError
+from .errors import CBackendError, DivergenceError, FilterError, RiccatiError, WorkspaceError
 from .hkf import C_MEAS, FilterSettings, filter_arguments
 from .model import NU, NX, Params, as_vector
 from .offsetfree import MASS_ESTIMATE_RANGE, DisturbanceSettings, estimated_params
 from .settings import LoopConfig, RunResult, Tuning, reference_at, run_settings
+from .tension import TensionProjection
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
 FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
@@ -675,7 +677,9 @@ class SimConfig_C(ctypes.Structure):
     _fields_ = [("p_model", ctypes.c_double * 4), ("p_plant", ctypes.c_double * 4),
                 ("Ts", ctypes.c_double), ("substeps", ctypes.c_int), ("n", ctypes.c_int),
                 ("use_filter", ctypes.c_int), ("hold", ctypes.c_int),
-                ("mass_estimate", ctypes.c_int), ("mass_range", ctypes.c_double * 2)]
+                ("mass_estimate", ctypes.c_int), ("mass_range", ctypes.c_double * 2),
+                ("tension_projection", ctypes.c_int), ("tension_band", ctypes.c_double * 2),
+                ("motors", ctypes.c_double * 4)]
 
 STRUCTS.update({"crane_hinf_tuning": Tuning_C, "crane_hinf_info": Info_C,
                 "crane_hkf_settings": HKFSettings_C, "crane_dhkf_settings": DHKFSettings_C,
@@ -685,13 +689,15 @@ STRUCTS.update({"crane_hinf_tuning": Tuning_C, "crane_hinf_info": Info_C,
 SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
 
 
-SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT = range(5)
-SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER = 1, 2, 4
+SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT, \
+    SIM_TENSION_SINGULAR = range(6)
+SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED = 1, 2, 4, 8
 
 
 def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = None,
                tuning: Tuning | None = None, config=None, filter_settings=None,
-               disturbance_settings=None, seed: int = 0, name: str = "run", lib=None):
+               disturbance_settings=None, seed: int = 0, name: str = "run", lib=None,
+               geom=None):
     """``loop.run_loop`` with the whole loop in C (csrc/crane_sim.c): plant, filter and
     controller, one ctypes call per run. Returns a ``loop.RunResult``.
 
@@ -704,6 +710,9 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     in ``run_loop``. Equal to that Python loop to round-off (tests/test_clib.py).
     Differences: the cold start (k = 0) and the fallback after a failed step are the C
     sign-function solve, not SciPy; ``step_times`` holds the run's mean time per sample.
+    With ``config.tension_projection`` the C loop projects u (csrc/crane_sim.c
+    project_tensions, the arithmetic of ``crane_ctrl.tension``) on the band of ``geom``
+    (default geometry); the samples are in ``extra["tension_projected"]``.
 
     Raises ValueError for a configuration it does not run (``warm_start=False``),
     RiccatiError / FilterError / DivergenceError at the sample where the run stopped
@@ -758,6 +767,11 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     cfg.use_filter, cfg.hold = int(use_filter), int(config.riccati_policy == "hold")
     cfg.mass_estimate = SIM_MASS_ESTIMATE[config.mass_estimate]
     cfg.mass_range[:] = list(MASS_ESTIMATE_RANGE)  # the clip, passed in (C keeps no copy)
+    if config.tension_projection:
+        proj = TensionProjection(geom or CableGeometry(), config.projection_margin)
+        cfg.tension_projection = 1
+        cfg.tension_band[:] = [proj.lo, proj.hi]
+        cfg.motors[:] = list(proj.motors)
     tun = make_tuning(tuning)
     X, XH = np.zeros((N, NX)), np.zeros((N, NX))
     U, KN = np.zeros((N, NU)), np.full(N, np.nan)
@@ -795,6 +809,9 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
             raise FilterError(f"{where}: the C {which} step failed", step=n)
         if status == SIM_DIVERGED:
             raise DivergenceError(f"{where}: the plant state became non-finite")
+        if status == SIM_TENSION_SINGULAR:
+            raise WorkspaceError(f"{where}: tension projection: the cart estimate is on "
+                                 "the line through the motors (no tension map)")
         raise ValueError(f"crane_sim_run rejected its input (status {status})")
     held = np.nonzero(flags & SIM_FLAG_HELD)[0]
     cold = np.nonzero(flags & SIM_FLAG_COLD)[0]
@@ -804,6 +821,11 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     stats = {"newton": int(N - held.size - cold.size), "fallback": int(cold.size),
              "cold_start": 1 + int(cold.size), "held": int(held.size)}
     extra = {"d_hat": DH} if offset_free else {}
+    if config.tension_projection:
+        projected = np.nonzero(flags & SIM_FLAG_PROJECTED)[0]
+        extra["tension_projected"] = projected.astype(int)
+        if projected.size:  # as the per-sample controllers' counts: present when > 0
+            stats["tension_projected"] = int(projected.size)
     if config.mass_estimate != "none":  # the model p the C step used (same formula)
         est = [estimated_params(params.vector(), d, config.mass_estimate) for d in DH]
         extra["p_hat"] = np.array([e[0] for e in est])

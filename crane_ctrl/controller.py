@@ -65,6 +65,8 @@ class HinfControllerBase:
         self.K = None
         self.P = None
         self.failures = []
+        self.projection = None  # tension.TensionProjection or None (set_tension_projection)
+        self.projected = []  # samples k where the projection changed u
         self._stats = {}
         self._n_newton = 0  # a plain int on the hot path; merged into stats
 
@@ -122,13 +124,30 @@ class HinfControllerBase:
         """
         self._load(x_hat, u_prev, x_d, u_ff)
         try:
-            return self._solve(self.rho_at(k), k)
+            u = self._solve(self.rho_at(k), k)
         except RiccatiError as exc:
             if self.policy == "raise" or self.K is None:
                 raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
                                    condition=exc.condition, min_rho=exc.min_rho) from None
             self.failures.append(self._failure(k, t, exc))
-        return self._law()
+            u = self._law()
+        if self.projection is not None:
+            u, moved = self.projection(float(x_hat[0]), float(x_hat[2]), u)
+            if moved:
+                self.projected.append(k)
+                self._count("tension_projected")
+        return u
+
+    def set_tension_projection(self, projection) -> None:
+        """Apply the closest cable-feasible input (``tension.TensionProjection``, called
+        as ``projection(x_R, y_R, u) -> (v, moved)`` at the cart position of x_hat)
+        wherever the feedback's tensions leave its band; None: off (the default).
+        The samples where it acted are in ``projected`` and counted in
+        ``stats["tension_projected"]``. The loop then linearises at, and the filter
+        predicts with, the applied (projected) input: the offset-free estimate sees the
+        input the crane got, so it does not wind up.
+        """
+        self.projection = projection
 
     def _failure(self, k, t, exc) -> dict:
         """The record of a held sample (a backend may add fields)."""

@@ -123,7 +123,7 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
     run = loop.run_loop(reference, scenario.x0(), params=params, plant_params=plant_params,
                         tuning=tuning, config=config, filter_settings=filter_settings,
                         seed=seed, name=name, controller=controller,
-                        disturbance_settings=disturbance_settings)
+                        disturbance_settings=disturbance_settings, geom=geom)
     wall = time.perf_counter() - tic
     metrics = {
         "rmse": rmse(run),
@@ -142,6 +142,9 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         "step_time_mean_s": float(run.step_times.mean()),
         "step_time_max_s": float(run.step_times.max()),
         "cables": cable_summary(run, plant_params, geom),
+        # samples where the tension projection changed u (None: projection off)
+        "tension_projected": (int(run.extra["tension_projected"].size)
+                              if "tension_projected" in run.extra else None),
     }
     return ScenarioResult(name=name, run=run, metrics=metrics)
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from . import model
 from .backends import CONTROLLERS, WHOLE_LOOP, make_controller  # noqa: F401  (re-exported)
+from .cables import CableGeometry
 from .controller import ReferenceHinfController
 from .errors import CraneError, DivergenceError
 from .fast import FastPlant
@@ -51,6 +52,7 @@ from .settings import (  # noqa: F401
     reference_at,
     run_settings,
 )
+from .tension import TensionProjection
 
 DEFAULT_Q_DIAG = tuple(default("tuning.Q_diag"))
 DEFAULT_R = default("tuning.r")
@@ -63,7 +65,8 @@ HinfController = ReferenceHinfController
 def run_loop(reference, x0, *, params: Params, plant_params: Params | None = None,
              tuning: Tuning | None = None, config: LoopConfig | None = None,
              filter_settings=None, seed: int = 0, name: str = "run",
-             rho_schedule=None, controller=None, disturbance_settings=None) -> RunResult:
+             rho_schedule=None, controller=None, disturbance_settings=None,
+             geom=None) -> RunResult:
     """One closed-loop run on the nonlinear plant.
 
     Parameters
@@ -77,6 +80,11 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         ``HinfController``, c: ``cbackend.CHinfController``).
     rho_schedule : optional callable k -> rho (tests force infeasible rho mid-run)
     disturbance_settings : offsetfree.DisturbanceSettings for ``config.offset_free``
+    geom : cables.CableGeometry of ``config.tension_projection`` (default geometry)
+
+    With ``config.tension_projection`` the controller applies the closest
+    cable-feasible input (``crane_ctrl.tension``) at every sample where its feedback
+    leaves the tension band; those samples are in ``extra["tension_projected"]``.
 
     With ``config.offset_free`` the disturbance estimate is in
     ``result.extra["d_hat"]`` (N, 2); ``u_ff`` stays the reference's feedforward.
@@ -95,7 +103,7 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         return WHOLE_LOOP[config.backend](
             reference, x0, params=params, plant_params=plant_params, tuning=tuning,
             config=config, filter_settings=filter_settings,
-            disturbance_settings=disturbance_settings, seed=seed, name=name)
+            disturbance_settings=disturbance_settings, seed=seed, name=name, geom=geom)
     plant_params = plant_params or params
     x = model.as_vector(x0, NX, "x0").copy()
     plant_cls = Plant if config.backend == "reference" else FastPlant
@@ -104,6 +112,13 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     rng = np.random.default_rng(seed)
     if controller is None:
         controller = make_controller(params, tuning, config, rho_schedule=rho_schedule)
+    if config.tension_projection:
+        if not hasattr(controller, "set_tension_projection"):
+            raise ValueError(f"tension_projection: the controller "
+                             f"{getattr(controller, 'name', type(controller).__name__)!r} "
+                             "cannot project its input (no set_tension_projection)")
+        controller.set_tension_projection(
+            TensionProjection(geom or CableGeometry(), config.projection_margin))
 
     filt = None
     if config.state_source == "estimate" or config.offset_free:
@@ -212,5 +227,7 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
                               controller=getattr(controller, "name",
                                                  type(controller).__name__)),
         extra=({} if DH is None else {"d_hat": DH}) | (
-            {} if mass_estimate == "none" else {"p_hat": PH, "mass_clipped": n_clipped}),
+            {} if mass_estimate == "none" else {"p_hat": PH, "mass_clipped": n_clipped}) | (
+            {"tension_projected": np.array(controller.projected, dtype=int)}
+            if config.tension_projection else {}),
     )

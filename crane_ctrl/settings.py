@@ -134,6 +134,11 @@ SETTINGS = (
     Setting("loop.mass_estimate", _choice(MASS_ESTIMATES), "none",
             "with offset_free: move the 'cart' or 'payload' mass of the model by the weight "
             "error", cli=True),
+    Setting("loop.tension_projection", "bool", False,
+            "apply the closest cable-feasible input (Riccati input metric) where the "
+            "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),
+    Setting("loop.projection_margin", "nonneg", 0.0,
+            "tension margin (N) of loop.tension_projection on both sides of [T_min, T_max]"),
     Setting("filter.theta_bar", "nonneg", 0.5, "H-infinity level of Eq 70 (0: EKF)"),
     Setting("filter.q_accel", "pos", 1e-2, "white-acceleration intensity behind the default Qf"),
     Setting("filter.substeps", "int", 4, "RK4 substeps of the estimate's propagation"),
@@ -339,6 +344,8 @@ class LoopConfig:
     backend: str = default("loop.backend")
     offset_free: bool = default("loop.offset_free")
     mass_estimate: str = default("loop.mass_estimate")
+    tension_projection: bool = default("loop.tension_projection")
+    projection_margin: float = default("loop.projection_margin")
 
     def __post_init__(self):
         if self.backend == "python":  # the old sim/sweep spelling of the default path
@@ -352,7 +359,10 @@ class LoopConfig:
             v = getattr(self, name)
             if not (_number(v) and v > 0):
                 raise ValueError(f"{name} must be a finite positive number; got {v!r}")
-        for name in ("offset_free", "warm_start"):
+        if not (_number(self.projection_margin) and self.projection_margin >= 0):
+            raise ValueError(f"projection_margin must be a finite number >= 0 N; got "
+                             f"{self.projection_margin!r}")
+        for name in ("offset_free", "warm_start", "tension_projection"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False; got {getattr(self, name)!r}")
         if self.mass_estimate != "none" and not self.offset_free:
@@ -413,6 +423,8 @@ def run_settings(config: LoopConfig, tuning: Tuning, *, controller: str, seed: i
             "duration": config.duration, "feedforward": config.feedforward,
             "state_source": config.state_source, "offset_free": config.offset_free,
             "mass_estimate": config.mass_estimate, "riccati_policy": config.riccati_policy,
+            "tension_projection": config.tension_projection,
+            "projection_margin": config.projection_margin,
             "r": tuning.r, "rho": tuning.rho, "Q_diag": np.diag(tuning.Q).tolist(),
             "seed": seed, "params": params.vector().tolist(),
             "plant_params": plant_params.vector().tolist(), **more}
@@ -444,6 +456,8 @@ def add_cli_options(parser, keys=None, *, defaults_from_config: bool = True) -> 
             kw["type"], kw["metavar"] = float, s.name.upper()
         elif s.kind in ("int", "seed"):
             kw["type"], kw["metavar"] = int, s.name.upper()
+        elif s.kind == "bool":  # --name / --no-name
+            kw["action"] = argparse.BooleanOptionalAction
         if not defaults_from_config:
             kw["default"] = s.default
             kw["help"] = f"{s.help} (default: {s.default})"

@@ -31,7 +31,8 @@ static const crane_abi_entry FIELDS[] = {
     F(crane_sim_config, p_model), F(crane_sim_config, p_plant), F(crane_sim_config, Ts),
     F(crane_sim_config, substeps), F(crane_sim_config, n), F(crane_sim_config, use_filter),
     F(crane_sim_config, hold), F(crane_sim_config, mass_estimate),
-    F(crane_sim_config, mass_range),
+    F(crane_sim_config, mass_range), F(crane_sim_config, tension_projection),
+    F(crane_sim_config, tension_band), F(crane_sim_config, motors),
 };
 
 #undef F

@@ -21,6 +21,7 @@ const char *crane_sim_status_name(crane_sim_status status)
     case CRANE_SIM_FILTER_FAILED: return "filter failed";
     case CRANE_SIM_DIVERGED: return "diverged";
     case CRANE_SIM_BAD_INPUT: return "bad input";
+    case CRANE_SIM_TENSION_SINGULAR: return "tension map singular";
     }
     return "unknown status";
 }
@@ -76,6 +77,60 @@ static void feedback(const double K[12], const double xhat[6], const double x_d[
     }
 }
 
+/* Keep (s1, s2) if it beats the best cost so far (H = [[1, c], [c, 1]]). */
+static void tension_candidate(double s1, double s2, double t1, double t2, double c,
+                              double *best, double *b1, double *b2)
+{
+    double d1 = s1 - t1, d2 = s2 - t2;
+    double cost = d1 * d1 + 2.0 * c * d1 * d2 + d2 * d2;
+    if (cost < *best) {
+        *best = cost;
+        *b1 = s1;
+        *b2 = s2;
+    }
+}
+
+/* u <- the closest input (Euclidean) whose cable tensions at the cart (x_R, y_R) are in
+ * [lo, hi]: the box QP in the tensions, solved exactly by enumerating the edge minimisers
+ * and the corners (crane_ctrl/tension.py, same arithmetic and order).
+ * Returns 0 (u inside, unchanged), 1 (projected), -1 (cables aligned: no tension map). */
+static int project_tensions(double x_R, double y_R, const double motors[4], double lo,
+                            double hi, double u[2])
+{
+    double dx1 = motors[0] - x_R, dy1 = motors[1] - y_R;
+    double dx2 = motors[2] - x_R, dy2 = motors[3] - y_R;
+    double L1 = sqrt(dx1 * dx1 + dy1 * dy1), L2 = sqrt(dx2 * dx2 + dy2 * dy2);
+    double e1x, e1y, e2x, e2y, det, t1, t2, c, s, best = INFINITY, b1 = 0.0, b2 = 0.0;
+    int i, j;
+    if (L1 == 0.0 || L2 == 0.0) return -1;
+    e1x = dx1 / L1;
+    e1y = dy1 / L1;
+    e2x = dx2 / L2;
+    e2y = dy2 / L2;
+    det = e1x * e2y - e1y * e2x;
+    if (!(fabs(det) >= 1e-9)) return -1; /* tension.SINGULAR_DET */
+    t1 = (u[0] * e2y - u[1] * e2x) / det;
+    t2 = (e1x * u[1] - e1y * u[0]) / det;
+    if (lo <= t1 && t1 <= hi && lo <= t2 && t2 <= hi) return 0;
+    c = e1x * e2x + e1y * e2y;
+    for (i = 0; i < 2; ++i) { /* T1 at a bound, T2 free */
+        double b = i ? hi : lo;
+        s = t2 - c * (b - t1);
+        if (lo <= s && s <= hi) tension_candidate(b, s, t1, t2, c, &best, &b1, &b2);
+    }
+    for (i = 0; i < 2; ++i) { /* T2 at a bound, T1 free */
+        double b = i ? hi : lo;
+        s = t1 - c * (b - t2);
+        if (lo <= s && s <= hi) tension_candidate(s, b, t1, t2, c, &best, &b1, &b2);
+    }
+    for (i = 0; i < 2; ++i)
+        for (j = 0; j < 2; ++j)
+            tension_candidate(i ? hi : lo, j ? hi : lo, t1, t2, c, &best, &b1, &b2);
+    u[0] = b1 * e1x + b2 * e2x;
+    u[1] = b1 * e1y + b2 * e2y;
+    return 1;
+}
+
 /* P, K by the cold start at (xhat, u_prev) on the model. */
 static crane_status cold(const double xhat[6], const double u_prev[2], const double p[4],
                          const crane_hinf_tuning *tuning, double P[36], double K[12],
@@ -116,6 +171,10 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
     if (cfg->mass_estimate != 0 &&
         !(isfinite(cfg->mass_range[0]) && isfinite(cfg->mass_range[1]) &&
           cfg->mass_range[0] > 0.0 && cfg->mass_range[0] <= cfg->mass_range[1]))
+        return CRANE_SIM_BAD_INPUT;
+    if (cfg->tension_projection != 0 &&
+        (cfg->tension_projection != 1 || !finite_all(cfg->tension_band, 2) ||
+         !(cfg->tension_band[0] < cfg->tension_band[1]) || !finite_all(cfg->motors, 4)))
         return CRANE_SIM_BAD_INPUT;
     if (n < 1 || !(isfinite(cfg->Ts) && cfg->Ts > 0.0) || cfg->substeps < 1 ||
         cfg->substeps > CRANE_SIM_MAX_SUBSTEPS || !params_ok(cfg->p_model) ||
@@ -209,6 +268,12 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
         }
         have_K = 1;
         if (!finite_all(u, 2)) return CRANE_SIM_CONTROL_FAILED;
+        if (cfg->tension_projection) {
+            int pr = project_tensions(xhat[0], xhat[2], cfg->motors, cfg->tension_band[0],
+                                      cfg->tension_band[1], u);
+            if (pr < 0) return CRANE_SIM_TENSION_SINGULAR;
+            if (pr) flags[k] |= CRANE_SIM_FLAG_PROJECTED;
+        }
         for (i = 0; i < 12; ++i) s2 += K[i] * K[i];
         memcpy(X + 6 * k, x, sizeof x);
         memcpy(XH + 6 * k, xhat, sizeof xhat);

@@ -20,6 +20,9 @@
  *   records it) and hold = 0 stops the run with CRANE_SIM_CONTROL_FAILED
  *   x(k+1) = `substeps` RK4 steps of h = Ts / substeps with u(k) held, on the
  *            plant parameters (which may differ from the model's)
+ *   with tension_projection: u(k) <- the closest input with tensions in tension_band
+ *            at the cart position of xhat(k), before it is applied, recorded and used
+ *            as u(k-1) / by the filter's prediction
  *   with the filter: crane_hkf_predict(u(k))
  * Offset-free (crane_sim_run_offset_free; loop.py with offset_free=True): the
  * 8-state filter crane_dhkf always runs, z^-(0) = [x0 with zero velocities, 0, 0]:
@@ -55,8 +58,10 @@ typedef enum {
     CRANE_SIM_CONTROL_FAILED = 1, /* control step and cold start failed, hold == 0 */
     CRANE_SIM_FILTER_FAILED = 2,  /* crane_hkf_update / predict did not return OK */
     CRANE_SIM_DIVERGED = 3,       /* plant state not finite */
-    CRANE_SIM_BAD_INPUT = 4       /* NULL pointer, n < 1, Ts / substeps / p out of range,
+    CRANE_SIM_BAD_INPUT = 4,      /* NULL pointer, n < 1, Ts / substeps / p out of range,
                                      non-finite x0 / x_d / u_ff / noise */
+    CRANE_SIM_TENSION_SINGULAR = 5 /* tension_projection: the cart estimate is on the line
+                                     through the motors (no tension map) */
 } crane_sim_status;
 
 /* Per-sample flags, OR-ed into flags[k] (0: nothing to report). */
@@ -64,6 +69,7 @@ typedef enum {
                                      succeeded and gave K */
 #define CRANE_SIM_FLAG_HELD 2     /* both failed; the last K was kept (hold = 1) */
 #define CRANE_SIM_FLAG_FILTER 4   /* the filter update used theta_bar = 0 (filter hold) */
+#define CRANE_SIM_FLAG_PROJECTED 8 /* the tension projection changed u(k) */
 
 typedef struct {
     double p_model[4];  /* the controller's (and filter's) model [M, m, L3, g], > 0 */
@@ -81,6 +87,12 @@ typedef struct {
     double mass_range[2]; /* with mass_estimate: the clip [lo, hi] as factors of the
                            model's mass, 0 < lo <= hi, finite (the caller's constant,
                            offsetfree.MASS_ESTIMATE_RANGE; no copy of it here) */
+    int tension_projection; /* 1: where u(k)'s cable tensions at the cart position of
+                           xhat(k) leave tension_band, apply the closest input whose
+                           tensions are inside (Euclidean: the Riccati cost's input
+                           weight r I; crane_ctrl/tension.py); flags[k] records it */
+    double tension_band[2]; /* with tension_projection: [lo, hi] N, lo < hi */
+    double motors[4];   /* with tension_projection: motor positions x_a, y_a, x_b, y_b (m) */
 } crane_sim_config;
 
 typedef struct {

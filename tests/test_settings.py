@@ -228,7 +228,7 @@ def test_docs_config_md_is_rendered_from_the_declarations():
 LAYERS = [
     {"errors"}, {"model"}, {"hinf"}, {"settings"},
     {"hkf", "offsetfree", "plant", "refs", "cables", "baselines", "metrics", "scenarios",
-     "cbuild", "planner", "settling", "shaping", "interop"},
+     "cbuild", "planner", "settling", "shaping", "interop", "tension"},
     {"controller", "fast", "cbackend", "backends"},
     {"loop"},
     {"experiment"},
