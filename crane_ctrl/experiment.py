@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from .metrics import convergence_times, rmse
 from .model import Params
 from .refs import Setpoint
 from .settings import LoopConfig, RunResult, Tuning
+from .settling import settling
 
 
 def plant_of(params: Params, percent: dict) -> Params:
@@ -44,7 +46,9 @@ class ScenarioResult:
         (Table IV, nan = not converged), ``estimation_rmse`` (6,) (Table III),
         ``u_peak`` (2,) N, ``theta_peak`` rad, ``riccati_failures``,
         ``filter_fallbacks``, ``wall_time_s``, ``step_time_mean_s``,
-        ``step_time_max_s``, and ``cables`` (dict or None).
+        ``step_time_max_s``, ``cables`` (dict or None), ``settling``
+        (``settling.settling``: ±1 cm / ±0.01 rad, hook ±50 mm, port acceptance) and
+        ``tension_projected`` (samples, or None without the projection).
     """
 
     name: str
@@ -142,11 +146,52 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         "step_time_mean_s": float(run.step_times.mean()),
         "step_time_max_s": float(run.step_times.max()),
         "cables": cable_summary(run, plant_params, geom),
+        # the defined metric (crane_ctrl.settling): +-1 cm, +-0.01 rad; hook +-50 mm / 5 s
+        "settling": settling(run, L3=plant_params.L3, target=scenario.x_target()),
         # samples where the tension projection changed u (None: projection off)
         "tension_projected": (int(run.extra["tension_projected"].size)
                               if "tension_projected" in run.extra else None),
     }
     return ScenarioResult(name=name, run=run, metrics=metrics)
+
+
+def planner_limits(planner: dict):
+    """The ``planner.PlannerLimits`` of a config's ``[planner]`` values."""
+    from .planner import PlannerLimits
+
+    return PlannerLimits(theta_max=planner["theta_max"], tension_margin=planner["t_max_margin"])
+
+
+@lru_cache(maxsize=64)
+def _planned(x0: tuple, target: tuple, params: Params, geom, limits, Ts: float,
+             substeps: int):
+    from .planner import plan_transfer
+
+    return plan_transfer(np.array(x0), np.array(target), params, geom, limits, Ts=Ts,
+                         substeps=substeps)
+
+
+def scenario_reference(scenario, params: Params, geom, loop_config: LoopConfig,
+                       planner: dict | None):
+    """The reference of a config's run: None (the setpoint step of :func:`run_scenario`)
+    for ``planner.reference = "step"``, else the minimum-time planned move of the
+    controller's model under ``[planner]`` (``theta_max``, ``t_max_margin``) and the
+    cable geometry, exact under the loop's zero-order hold. Plans are cached per
+    (x0, target, model, geometry, limits, Ts, substeps).
+
+    Raises
+    ------
+    PlannerError
+        When no transfer satisfies the limits (the message names the constraint).
+    """
+    if planner is None or planner.get("reference", "step") == "step":
+        return None
+    from .cables import CableGeometry
+
+    return _planned(tuple(float(v) for v in scenario.x0()),
+                    tuple(float(v) for v in scenario.target), params,
+                    geom if geom is not None else CableGeometry(), planner_limits(planner),
+                    float(loop_config.Ts), int(loop_config.substeps))
 
 
 class SampledReference:

@@ -47,6 +47,10 @@ FEEDFORWARD = ("model", "none")
 #: Which mass of the controller's model the offset-free weight error moves.
 MASS_ESTIMATES = ("none", "cart", "payload")
 
+#: The sim's reference for each scenario: a setpoint step, or the minimum-time planned
+#: move (crane_ctrl.planner) under the [planner] limits.
+REFERENCES = ("step", "mintime")
+
 #: Old spellings still accepted (with a DeprecationWarning): old -> new.
 DEPRECATED_VALUES = {("loop.backend", "python"): "fast"}
 
@@ -139,6 +143,14 @@ SETTINGS = (
             "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),
     Setting("loop.projection_margin", "nonneg", 0.0,
             "tension margin (N) of loop.tension_projection on both sides of [T_min, T_max]"),
+    Setting("planner.reference", _choice(REFERENCES), "step",
+            "'step': setpoint at t = 0; 'mintime': the minimum-time planned move "
+            "(crane_ctrl.planner)", cli=True),
+    Setting("planner.theta_max", "pos", 0.2, "swing limit |theta| of planned moves (rad)",
+            cli=True),
+    Setting("planner.t_max_margin", "nonneg", 2.0,
+            "tension margin (N) a planned move keeps free on both sides of [T_min, T_max] "
+            "for the feedback", cli=True),
     Setting("filter.theta_bar", "nonneg", 0.5, "H-infinity level of Eq 70 (0: EKF)"),
     Setting("filter.q_accel", "pos", 1e-2, "white-acceleration intensity behind the default Qf"),
     Setting("filter.substeps", "int", 4, "RK4 substeps of the estimate's propagation"),

@@ -38,6 +38,7 @@ from .experiment import (  # noqa: F401
     min_rho_at_start,
     plant_of,
     run_scenario,
+    scenario_reference,
     transfer_metrics,
 )
 from .model import Params
@@ -89,6 +90,12 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path) -> dict:
         rec["rho"] = tuning.rho
         plant = plant_params(cfg.plant, job)
         reference = None
+        if not job.transfer_T:  # planner.reference: the step, or the planned move
+            reference = scenario_reference(job.scenario, cfg.params, cfg.geom, lc,
+                                           cfg.raw.get("planner"))
+            if reference is not None:
+                rec["reference"] = "mintime"
+                rec["T_min_time"] = reference.T_min_time
         if job.transfer_T:
             reference = flat_transfer(job.scenario.start, job.scenario.target, job.transfer_T,
                                       cfg.params, cables=cfg.geom)
@@ -178,6 +185,7 @@ def _settings(cfg, args) -> dict:
             "substeps": lc.substeps, "feedforward": lc.feedforward,
             "state_source": lc.state_source, "riccati_policy": lc.riccati_policy,
             "offset_free": lc.offset_free, "mass_estimate": lc.mass_estimate,
+            "tension_projection": lc.tension_projection, "planner": cfg.raw.get("planner"),
             "sweep_payload": list(cfg.sweep_payload),
             "sweep_link": list(cfg.sweep_link),
             "Q_diag": np.diag(cfg.tuning.Q).tolist(), "r": cfg.tuning.r, "rho": cfg.tuning.rho,
@@ -217,6 +225,10 @@ def _prepare(args):
     if args.jobs < 1:
         raise CraneError(f"--jobs must be >= 1; got {args.jobs}")
     cfg = dataclasses.replace(cfg, loop=lc, tuning=tuning, seed=over.get("seed", cfg.seed))
+    planner_over = {k.split(".")[1]: v for k, v in over.items() if k.startswith("planner.")}
+    if planner_over:  # --reference / --theta-max / --t-max-margin over [planner]
+        cfg = dataclasses.replace(cfg, raw={**cfg.raw, "planner": {
+            **cfg.raw.get("planner", {}), **planner_over}})
     if args.only is not None and args.scenario:
         raise CraneError("--only runs one scenario; drop --scenario (or --only)")
     chosen = scenarios.get([args.only] if args.only is not None else args.scenario)
@@ -412,6 +424,7 @@ def build_tables(ctx) -> dict:
         "convergence_times", digits=2,
         note="Last entry into the 2 % band of loop.convergence_times; n/c = still outside "
              "at the end of the run.")
+    tables["settling"] = settling_table(main_runs)
     if ctx["min_rhos"]:
         tables["rho"] = report.Table(
             "min rho at each scenario's initial operating point (Eq 49)",
@@ -452,6 +465,35 @@ def build_tables(ctx) -> dict:
             "the final target. Tracking RMSE: sqrt(mean(e1^2 + e3^2)) against the run's own "
             "reference.")
     return tables
+
+
+def settling_table(runs) -> report.Table:
+    """The defined settling metric of every main run (issue #20; crane_ctrl.settling)."""
+    rows = []
+    for r in runs:
+        st = r["settling"]
+        T_min = r.get("T_min_time")
+        proj = r.get("tension_projected")
+        slack = r["cables"]["slack_samples"] if r.get("cables") and "error" not in \
+            r["cables"] else "n/a"
+        rows.append([r["name"], r.get("reference", "step"),
+                     report.fmt_num(st["settling_time"], 2),
+                     report.fmt_num(st["payload_settling_time"], 2),
+                     "yes" if st["port_acceptance"] else "no",
+                     f"{T_min:.3f}" if T_min else "-",
+                     f"{st['settling_time'] / T_min:.2f}" if T_min and isinstance(
+                         st["settling_time"], float) and st["settling_time"] == st[
+                         "settling_time"] else "-",
+                     "off" if proj is None else proj, slack])
+    return report.Table(
+        "Settling (defined metric): cart within ±1 cm and |theta| within ±0.01 rad",
+        ["scenario", "reference", "settling (s)", "hook ±50 mm (s)", "port (≤ 5 s)",
+         "T_min (s)", "settling / T_min", "projected samples", "slack samples"], rows,
+        "crane_ctrl.settling: the first sample after which the cart stays within ±1 cm of "
+        "the target and |theta| within ±0.01 rad to the end of the run (n/c: never); hook: "
+        "the payload within ±50 mm; port: hook settled within 5 s. T_min: the planned "
+        "move's minimum time (reference mintime). Table IV's 2 % bands stay the paper's "
+        "alternative.")
 
 
 def sweep_record(ctx, scenario: str, param: str, delta: float, offset_free: bool):
@@ -621,6 +663,8 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         if key == "II" and "II_of" in tables:
             lines += [tables["II_of"].markdown(), ""]
         lines += [report.paper_table(paper).markdown(), ""]
+    if "settling" in tables:
+        lines += ["## Settling (defined metric)", "", tables["settling"].markdown(), ""]
     lines += ["## What differs and why", "", report.DIFFERENCES, ""]
     obs = observations(ctx)
     if obs:

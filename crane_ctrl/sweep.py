@@ -73,7 +73,7 @@ import numpy as np
 from . import __version__, config, hinf, model, refs, scenarios
 from .cables import winch_series
 from .errors import ConfigError, CraneError, MissingDependencyError
-from .experiment import run_scenario
+from .experiment import run_scenario, scenario_reference
 from .hkf import FilterSettings
 from .loop import run_loop
 from .metrics import convergence_times, rmse
@@ -521,9 +521,14 @@ def _run_config(spec: dict, row: dict):
         dotted.setdefault(sec, {})[name] = value
     cfg = config.build(config.overlay(merged, dotted), f"run {spec['run_id']}")
     (scenario,) = scenarios.get([spec["scenario"]])
+    reference = scenario_reference(scenario, cfg.params, cfg.geom, cfg.loop,
+                                   cfg.raw.get("planner"))
     res = run_scenario(scenario, params=cfg.params, plant_params=cfg.plant, tuning=cfg.tuning,
                        config=cfg.loop, filter_settings=cfg.filter_settings, seed=cfg.seed,
-                       disturbance_settings=cfg.disturbance_settings, name=spec["run_id"])
+                       disturbance_settings=cfg.disturbance_settings, name=spec["run_id"],
+                       reference=reference,
+                       # the projection's band; without it the run stays as before
+                       geom=cfg.geom if cfg.loop.tension_projection else None)
     lc, tun = cfg.loop, cfg.tuning
     row.update({"state_source": lc.state_source, "duration": lc.duration, "seed": cfg.seed,
                 "riccati_policy": lc.riccati_policy, "Ts": lc.Ts, "r": tun.r, "rho": tun.rho})

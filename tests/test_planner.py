@@ -146,9 +146,15 @@ def _direct_ocp(x0, target, params, geom, limits, T_guess, K=80, sub=3):
 # s2_up: torque- and tension-limited lift; s1_right: swing-limited horizontal move
 @pytest.mark.parametrize("name", ["s2_up", pytest.param("s1_right", marks=pytest.mark.slow)])
 def test_minimum_time_matches_a_direct_optimal_control_solution(plans, name):
+    """The accurate setting (40 control points, 161 grid points) within 5 % of the direct
+    OCP; the fast default (30 on 81) gives up a little of the optimum: within 7 %
+    (measured: s2_up 0.6169 s against 0.5806 s, +6.3 %)."""
     sc, ref = plans(name)
     T_ocp = _direct_ocp(sc.x0(), sc.target, P, GEOM, planner.PlannerLimits(), T_guess=2.0)
-    assert abs(ref.T_min_time / T_ocp - 1.0) <= 0.05, (ref.T_min_time, T_ocp)
+    fine = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, n_ctrl=planner.N_CTRL_FINE,
+                                 n_grid=planner.N_GRID_FINE)
+    assert abs(fine.T_min_time / T_ocp - 1.0) <= 0.05, (fine.T_min_time, T_ocp)
+    assert 0.0 <= ref.T_min_time / T_ocp - 1.0 <= 0.07, (ref.T_min_time, T_ocp)
 
 
 @pytest.mark.parametrize("name, state_source", [
@@ -203,3 +209,31 @@ def test_bad_inputs():
         planner.plan_transfer(np.zeros(6), [0.5, 1.0], P.vector())
     with pytest.raises(ValueError, match="limits must be a PlannerLimits"):
         planner.plan_transfer(np.zeros(6), [0.5, 1.0], P, limits={"theta_max": 0.2})
+
+
+def test_sim_cli_runs_the_planned_move_with_the_projection(tmp_path):
+    """--reference mintime / --theta-max / --t-max-margin / --tension-projection reach the
+    run (settings -> sim -> experiment.scenario_reference), and the report's settling
+    table gives the ratio to the planned minimum time."""
+    import json
+
+    from crane_ctrl import sim
+
+    out = tmp_path / "o"
+    assert sim.main(["--only", "s6_lower", "--duration", "2", "--out", str(out),
+                     "--no-plots", "--quiet", "--jobs", "1", "--state-source", "true",
+                     "--reference", "mintime", "--theta-max", "0.15", "--t-max-margin", "3",
+                     "--tension-projection"]) == 0
+    data = json.loads((out / "results.json").read_text())
+    rec = data["runs"]["s6_lower"]
+    assert rec["reference"] == "mintime"
+    assert data["settings"]["planner"] == {"reference": "mintime", "theta_max": 0.15,
+                                           "t_max_margin": 3.0}
+    assert data["settings"]["tension_projection"] is True
+    expected = planner.plan_transfer(scenarios.get(["s6_lower"])[0].x0(), (0.0, 0.8), P,
+                                     GEOM, planner.PlannerLimits(theta_max=0.15,
+                                                                 tension_margin=3.0))
+    assert rec["T_min_time"] == pytest.approx(expected.T_min_time, rel=1e-9)
+    assert rec["tension_projected"] == 0 and rec["cables"]["slack_samples"] == 0
+    assert rec["settling"]["settling_time"] <= 1.5 * rec["T_min_time"]
+    assert "| s6_lower | mintime |" in (out / "report.md").read_text()
