@@ -73,6 +73,7 @@ N_CTRL = 30  # control points per coordinate
 N_GRID = 81  # constraint points in tau, including both ends
 N_CTRL_FINE, N_GRID_FINE = 40, 161  # the accurate setting (tests against a direct OCP)
 COARSE = (16, 49)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
+N_INSENSITIVE = 2  # equalities of PlannerLimits.swing_insensitive
 MAX_ITER = 150  # a stalled solve goes to the coarse start early (s7 stalled 227 iterations)
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
 T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
@@ -98,6 +99,13 @@ class PlannerLimits:
         Optional cart speed (m/s) and acceleration (m/s^2) limits (Euclidean norm).
     ceiling_clearance : float
         The cart stays this far (m) below the motor line.
+    swing_insensitive : bool
+        Also make the final swing insensitive to the link length to first order: the
+        ZVD derivative condition on the cart's horizontal acceleration a_x,
+        ``int_0^T t a_x(t) exp(i omega t) dt = 0`` with ``omega = sqrt(g / L3)`` (the
+        linear swing mode ``L theta'' + g theta = -a_x``; its residual amplitude at
+        ``omega`` is ``|int a_x exp(i omega t) dt| / L``, whose omega-derivative this
+        zeroes). Costs time: the move is no longer minimum-time.
     """
 
     tension_margin: float = 2.0
@@ -107,6 +115,7 @@ class PlannerLimits:
     v_max: float | None = None
     a_max: float | None = None
     ceiling_clearance: float = 0.1
+    swing_insensitive: bool = False
 
     def __post_init__(self):
         def number(name, value, *, positive, optional=False):
@@ -127,6 +136,9 @@ class PlannerLimits:
             raise ValueError(f"PlannerLimits.theta_max must be < pi/2 rad; got {self.theta_max}")
         for name in ("tau_max", "power_max", "v_max", "a_max"):
             number(name, getattr(self, name), positive=True, optional=True)
+        if not isinstance(self.swing_insensitive, bool):
+            raise ValueError(f"PlannerLimits.swing_insensitive must be True or False; got "
+                             f"{self.swing_insensitive!r}")
 
     def torque_limit(self, geom: CableGeometry) -> float:
         return self.tau_max if self.tau_max is not None else geom.drum_radius * geom.T_max
@@ -229,14 +241,16 @@ def _point_function() -> ca.Function:
 
 @lru_cache(maxsize=1)
 def _point_tau_function() -> ca.Function:
-    """SX function (Z (10,) tau-jet stacked by order, T, p, geo) -> (x (6), g (11))."""
+    """SX function (Z (10,) tau-jet stacked by order, T, p, geo) -> (x (6), g (11),
+    cart x acceleration (the cart's own balance M r'' = u - M g e_y - m a))."""
     Z = ca.SX.sym("Z", 10)
     T = ca.SX.sym("T")
     p = ca.SX.sym("p", 4)
     geo = ca.SX.sym("geo", N_GEO)
     Y = ca.horzcat(*[Z[2 * k:2 * k + 2] / T**k for k in range(5)])
-    x, _, g = _point_function()(Y, p, geo)
-    return ca.Function("plan_point_tau", [Z, T, p, geo], [x, g])
+    x, u, g = _point_function()(Y, p, geo)
+    acc_x = (u[0] - p[1] * Y[0, 2]) / p[0]
+    return ca.Function("plan_point_tau", [Z, T, p, geo], [x, g, acc_x])
 
 
 def _geo_vector(geom: CableGeometry, limits: PlannerLimits) -> np.ndarray:
@@ -258,11 +272,14 @@ class _Nlp:
     g_fun: ca.Function  # (w, par) -> g at the grid (len(rows), n_grid) for diagnosis
 
 
-@lru_cache(maxsize=4)
-def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = ()) -> _Nlp:
+@lru_cache(maxsize=8)
+def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
+         insensitive: bool = False) -> _Nlp:
     """Build the IPOPT problem once; every move only changes its parameters and bounds.
 
     ``rows``: the indices into G_NAMES of the constraints with a finite bound.
+    ``insensitive``: two more equalities after the start jet (N_INSENSITIVE), the
+    ZVD derivative condition on the cart's x acceleration (``PlannerLimits``).
     """
     # sparse: each basis function lives on DEGREE + 1 knot spans, so each grid point
     # depends on few control points (a dense DM would couple all of them)
@@ -275,17 +292,26 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = ()) -> _Nlp:
     point = _point_tau_function()
     gs = []
     x_start = None
+    # trapezoid weights in tau; t = T tau; omega of the linear swing mode
+    wq = np.full(n_grid, 1.0 / (n_grid - 1))
+    wq[[0, -1]] *= 0.5
+    omega = ca.sqrt(p[3] / p[2])
+    sens = [0, 0]
     for j in range(n_grid):
-        xj, gj = point(Z[:, j], T, p, geo)
+        xj, gj, acc_x = point(Z[:, j], T, p, geo)
         if j == 0:
             x_start = xj
         gs.append(gj[list(rows)])
+        if insensitive:
+            tj = T * (j / (n_grid - 1))
+            sens[0] += wq[j] * tj * acc_x * ca.cos(omega * tj)
+            sens[1] += wq[j] * tj * acc_x * ca.sin(omega * tj)
     G = ca.horzcat(*gs)  # (len(rows), n_grid)
     # tiny smoothing term: the optimum in T is not unique in C; 1e-6 does not move T
     d2 = C[:, 2:] - 2 * C[:, 1:-1] + C[:, :-2]
     f = T + 1e-6 * ca.sumsqr(d2)
     w = ca.vertcat(ca.vec(C), T)
-    g = ca.vertcat(x_start - x0, ca.vec(G))
+    g = ca.vertcat(x_start - x0, *(sens if insensitive else []), ca.vec(G))
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}
     opts.update(dict(extra_opts))
@@ -529,14 +555,16 @@ def _plan(x0, target, params, geom, limits, Ts, substeps, t0, duration, n_ctrl, 
     lbg_pt, ubg_pt = _g_bounds(limits, geom, params, theta_env)
     rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
     lbg_pt, ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
-    nlp = _nlp(int(n_ctrl), int(n_grid), rows, _EXTRA)
+    ins = bool(limits.swing_insensitive)
+    n_eq = NX + N_INSENSITIVE * ins
+    nlp = _nlp(int(n_ctrl), int(n_grid), rows, _EXTRA, ins)
     x_target = np.array([target[0], 0.0, target[1], 0.0, 0.0, 0.0])
     L3 = params.L3
     p_start = x0[[0, 2]] + L3 * np.array([math.sin(x0[4]), -math.cos(x0[4])])
     p_end = target - np.array([0.0, L3])
     par = np.concatenate([x0, params.vector(), _geo_vector(geom, limits)])
-    lbg = np.concatenate([np.zeros(NX), np.tile(lbg_pt, nlp.n_grid)])
-    ubg = np.concatenate([np.zeros(NX), np.tile(ubg_pt, nlp.n_grid)])
+    lbg = np.concatenate([np.zeros(n_eq), np.tile(lbg_pt, nlp.n_grid)])
+    ubg = np.concatenate([np.zeros(n_eq), np.tile(ubg_pt, nlp.n_grid)])
     n = nlp.n_ctrl
     lbx = np.full(2 * n + 1, -np.inf)
     ubx = np.full(2 * n + 1, np.inf)
@@ -559,7 +587,7 @@ def _plan(x0, target, params, geom, limits, Ts, substeps, t0, duration, n_ctrl, 
     if not st["success"] and (nlp.n_ctrl, nlp.n_grid) != COARSE:
         # IPOPT can stall from the straight-line guess (seen with an initial swing):
         # solve the coarse problem and start the fine one from its motion
-        coarse = _nlp(*COARSE, rows, _EXTRA)
+        coarse = _nlp(*COARSE, rows, _EXTRA, ins)
         lbc = np.full(2 * COARSE[0] + 1, -np.inf)
         ubc = np.full(2 * COARSE[0] + 1, np.inf)
         lbc[-1], ubc[-1] = lbx[-1], ubx[-1]
@@ -568,8 +596,8 @@ def _plan(x0, target, params, geom, limits, Ts, substeps, t0, duration, n_ctrl, 
         wc0 = _initial_guess(p_start, p_end, COARSE[0], x0)
         wc0[-1] = w0[-1]
         solc = coarse.solver(x0=wc0, p=par, lbx=lbc, ubx=ubc,
-                             lbg=np.concatenate([np.zeros(NX), np.tile(lbg_pt, COARSE[1])]),
-                             ubg=np.concatenate([np.zeros(NX), np.tile(ubg_pt, COARSE[1])]))
+                             lbg=np.concatenate([np.zeros(n_eq), np.tile(lbg_pt, COARSE[1])]),
+                             ubg=np.concatenate([np.zeros(n_eq), np.tile(ubg_pt, COARSE[1])]))
         if coarse.solver.stats()["success"]:
             wc = np.asarray(solc["x"]).ravel()
             Cc = wc[:-1].reshape(COARSE[0], 2)
@@ -720,20 +748,59 @@ MASS_ERRORS = (("payload -50 %", "m", 0.5), ("payload +100 %", "m", 2.0),
                ("cart -50 %", "M", 0.5), ("cart +100 %", "M", 2.0))
 
 
-def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0):
+def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0, **loop_kw):
     from .loop import LoopConfig, run_loop
     from .settling import settling_time
 
     cfg = LoopConfig(duration=round(ref.duration + extra, 2), state_source=state_source,
-                     backend="fast", riccati_policy="hold")
+                     backend="fast", riccati_policy="hold", **loop_kw)
     res = run_loop(ref, sc.x0(), params=params, plant_params=plant_params, config=cfg,
-                   name=sc.name)
+                   name=sc.name, geom=geom)
     T = np.column_stack(tensions(res.x[:, 0], res.x[:, 2], res.u, geom))
     slack = int(np.sum(np.any((T < geom.T_min) | (T > geom.T_max), axis=1)))
     return {"settling_time": settling_time(res.t, res.x, sc.target),
             "T_lo": float(T.min()), "T_hi": float(T.max()), "out_of_range_samples": slack,
             "peak_theta": float(np.abs(res.x[:, 4]).max()),
-            "riccati_held": len(res.riccati_failures)}
+            "riccati_held": len(res.riccati_failures),
+            "projected": int(res.extra.get("tension_projected", np.zeros(0)).size)}
+
+
+def robustness(names=None, *, out=print, projection=True) -> list:
+    """Planned moves (nominal model) on plants with the payload or cart mass at
+    -50 % / +100 %, filter estimate, offset-free, with and without the mass estimate of
+    the mis-modelled mass (``LoopConfig.mass_estimate``), with the tension projection
+    (``projection``): settling (+-1 cm, +-0.01 rad), held Riccati samples, peak |theta|,
+    samples outside [T_min, T_max] (true tensions), projected samples."""
+    from . import scenarios
+
+    params, geom = Params(), CableGeometry()
+    rows = []
+    plans = {sc.name: (sc, plan_transfer(sc.x0(), sc.target, params, geom))
+             for sc in scenarios.get(names)}
+    for label, field, factor in MASS_ERRORS:
+        plant = params.replace(**{field: getattr(params, field) * factor})
+        for est in ("none", "payload" if field == "m" else "cart"):
+            for name, (sc, ref) in plans.items():
+                try:
+                    r = _closed_loop(ref, sc, params, plant, "estimate", geom,
+                                     mass_estimate=est, tension_projection=projection)
+                except CraneError as exc:
+                    r = {"error": f"{type(exc).__name__}: {exc}"}
+                rows.append((name, label, est, r))
+                if "error" in r:
+                    out(f"{name:18s} {label:14s} mass_estimate={est:8s} FAILED {r['error']}")
+                    continue
+                out(f"{name:18s} {label:14s} mass_estimate={est:8s} settle "
+                    f"{r['settling_time']:.2f} s  held {r['riccati_held']}  peak |theta| "
+                    f"{r['peak_theta']:.3f}  outside [T_min, T_max] "
+                    f"{r['out_of_range_samples']}  projected {r['projected']}")
+    ok = [r for *_, r in rows if "error" not in r]
+    conv = [r for r in ok if np.isfinite(r["settling_time"])]
+    out(f"runs {len(rows)}: converged {len(conv)}, failed {len(rows) - len(ok)}; with 0 held "
+        f"{sum(r['riccati_held'] == 0 for r in ok)}, peak |theta| <= 0.25 "
+        f"{sum(r['peak_theta'] <= 0.25 for r in ok)}, 0 outside "
+        f"{sum(r['out_of_range_samples'] == 0 for r in ok)}")
+    return rows
 
 
 def evaluate(names=None, *, out=print) -> dict:
@@ -783,8 +850,12 @@ def evaluate(names=None, *, out=print) -> dict:
 def compare_shaping(names=("s1_right", "s5_long_left"), errors=(-0.2, -0.1, 0.0, 0.1, 0.2),
                     *, out=print) -> list:
     """Open-loop residual swing (cart motion prescribed, true link length L3 (1 + err)):
-    the planned move against a ZVD-shaped rest-to-rest cart move of the same duration
-    ``D = max(T_min, ZVD length + 0.3 s)`` (the planned move re-planned at duration D)."""
+    the planned move, the planned move with ``swing_insensitive``, and a ZVD-shaped
+    rest-to-rest cart move, all of the same duration ``D = max(T_min, ZVD length +
+    0.3 s)`` (the planned moves re-planned at duration D).
+
+    Rows: (scenario, D, err, planned, planned insensitive, ZVD) residual swings (rad).
+    """
     from scipy.interpolate import CubicSpline
 
     from . import scenarios, shaping
@@ -797,19 +868,22 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=(-0.2, -0.1, 0.0,
         base = max(0.3, fastest.T_min_time - Z.duration)
         move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), base, Z)
         D = move.duration
-        ref = plan_transfer(sc.x0(), sc.target, params, duration=D)
-        tt = np.linspace(0.0, D, 3001)
-        X, U = ref.continuous_at(tt)
-        acc = CubicSpline(tt, np.array([model.xdot(X[k], U[k], params)[[1, 3]]
-                                        for k in range(tt.size)]))
+        accs = []
+        for lim in (PlannerLimits(), PlannerLimits(swing_insensitive=True)):
+            ref = plan_transfer(sc.x0(), sc.target, params, limits=lim, duration=D)
+            tt = np.linspace(0.0, D, 3001)
+            X, U = ref.continuous_at(tt)
+            accs.append(CubicSpline(tt, np.array([model.xdot(X[k], U[k], params)[[1, 3]]
+                                                  for k in range(tt.size)])))
         for err in errors:
             L3 = params.L3 * (1 + err)
-            rp = shaping.residual_swing(acc, D, L3, params.g)
+            rp, ri = (shaping.residual_swing(a, D, L3, params.g) for a in accs)
             rz = shaping.residual_swing(lambda t, mv=move: mv.cart(t, 2)[0], D, L3,
                                          params.g)
-            rows.append((sc.name, D, err, rp, rz))
+            rows.append((sc.name, D, err, rp, ri, rz))
             out(f"{sc.name:18s} D = {D:.3f} s (T_min {fastest.T_min_time:.3f} s)  L3 error "
-                f"{100 * err:+.0f} %  residual swing planned {rp:.4f} rad, ZVD {rz:.4f} rad")
+                f"{100 * err:+.0f} %  residual swing planned {rp:.4f} rad, insensitive "
+                f"{ri:.4f} rad, ZVD {rz:.4f} rad")
     return rows
 
 
@@ -820,6 +894,11 @@ def main(argv=None) -> int:
                         help="plan and run the built-in scenarios, print the figures")
     parser.add_argument("--scenario", action="append", default=None,
                         help="restrict to this scenario (repeatable)")
+    parser.add_argument("--robustness", action="store_true",
+                        help="planned moves with payload/cart mass -50 %% / +100 %% (closed "
+                             "loop, estimate, tension projection, with/without mass_estimate)")
+    parser.add_argument("--no-projection", action="store_true",
+                        help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
                         help="residual swing at -20..+20 %% link-length error: planned vs ZVD")
     args = parser.parse_args(argv)
@@ -828,6 +907,9 @@ def main(argv=None) -> int:
             compare_shaping(args.scenario or ("s1_right", "s5_long_left"))
         except CraneError as exc:
             raise SystemExit(f"error: {exc}") from None
+        return 0
+    if args.robustness:
+        robustness(args.scenario, projection=not args.no_projection)
         return 0
     if not args.evaluate:
         parser.print_help()

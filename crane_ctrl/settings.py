@@ -141,8 +141,9 @@ SETTINGS = (
     Setting("loop.tension_projection", "bool", False,
             "apply the closest cable-feasible input (Riccati input metric) where the "
             "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),
-    Setting("loop.projection_margin", "nonneg", 0.0,
-            "tension margin (N) of loop.tension_projection on both sides of [T_min, T_max]"),
+    Setting("loop.projection_margin", "nonneg", 0.05,
+            "tension margin (N) of loop.tension_projection on both sides of [T_min, T_max] "
+            "(it acts at the estimated cart position)"),
     Setting("planner.reference", _choice(REFERENCES), "step",
             "'step': setpoint at t = 0; 'mintime': the minimum-time planned move "
             "(crane_ctrl.planner)", cli=True),

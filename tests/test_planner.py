@@ -237,3 +237,34 @@ def test_sim_cli_runs_the_planned_move_with_the_projection(tmp_path):
     assert rec["tension_projected"] == 0 and rec["cables"]["slack_samples"] == 0
     assert rec["settling"]["settling_time"] <= 1.5 * rec["T_min_time"]
     assert "| s6_lower | mintime |" in (out / "report.md").read_text()
+
+
+def test_swing_insensitive_plan_zeroes_the_zvd_derivative_condition():
+    """PlannerLimits(swing_insensitive=True): int t a_x(t) exp(i omega t) dt = 0 for the
+    cart acceleration of the generated model (model.xdot on the plan's own state and
+    input, not the NLP's compact map), and at -20 % link length the residual swing
+    (shaping.residual_swing, DOP853) is below the plain plan's of the same duration."""
+    from scipy.interpolate import CubicSpline
+
+    from crane_ctrl import shaping
+
+    sc = scenarios.get(["s1_right"])[0]
+    D = 1.7
+    tt = np.linspace(0.0, D, 1201)
+    omega = np.sqrt(P.g / P.L3)
+    swings = []
+    for insensitive in (False, True):
+        ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, duration=D,
+                                    limits=planner.PlannerLimits(swing_insensitive=insensitive))
+        X, U = ref.continuous_at(tt)
+        acc = np.array([model.xdot(X[k], U[k], P)[[1, 3]] for k in range(tt.size)])
+        S = np.trapezoid(tt * acc[:, 0] * np.exp(1j * omega * tt), tt)
+        scale = np.trapezoid(tt * np.abs(acc[:, 0]), tt)
+        # measured |S| / scale: plain 0.18, insensitive 0.005 (the NLP's 81-point
+        # trapezoid against this 1201-point one)
+        if insensitive:
+            assert abs(S) < 0.01 * scale, (abs(S), scale)
+        else:
+            assert abs(S) > 0.1 * scale  # the plain plan does not satisfy it by itself
+        swings.append(shaping.residual_swing(CubicSpline(tt, acc), D, 0.8 * P.L3, P.g))
+    assert swings[1] < 0.5 * swings[0], swings
