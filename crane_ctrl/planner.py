@@ -765,6 +765,34 @@ def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0, *
             "projected": int(res.extra.get("tension_projected", np.zeros(0)).size)}
 
 
+def nominal(names=None, *, out=print) -> list:
+    """Plan every scenario (CPU and wall time of ``plan_transfer``, the first including
+    the NLP build) and run it on the nominal plant (estimate, offset-free) without and
+    with the tension projection: the figures of docs/planner.md."""
+    from . import scenarios
+
+    params, geom = Params(), CableGeometry()
+    rows = []
+    for sc in scenarios.get(names):
+        cpu, wall = time.process_time(), time.perf_counter()
+        ref = plan_transfer(sc.x0(), sc.target, params, geom)
+        cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+        for proj in (False, True):
+            r = _closed_loop(ref, sc, params, params, "estimate", geom,
+                             tension_projection=proj)
+            rows.append((sc.name, cpu, wall, ref, proj, r))
+            out(f"{sc.name:18s} plan CPU {cpu:.2f} s wall {wall:.2f} s (refined "
+                f"{ref.stats['refined']}, coarse restart {ref.stats['retried_from_coarse']}) "
+                f"T_min {ref.T_min_time:.3f} s  projection {proj!s:5s} settle "
+                f"{r['settling_time']:.2f} s = {r['settling_time'] / ref.T_min_time:.2f} x "
+                f"T_min  T {r['T_lo']:.3f}..{r['T_hi']:.1f} N  outside {r['out_of_range_samples']}"
+                f"  held {r['riccati_held']}  projected {r['projected']}  peak |theta| "
+                f"{r['peak_theta']:.3f}")
+    cpus = [r[1] for r in rows[::2]]
+    out(f"planning CPU time: median {np.median(cpus):.2f} s, max {np.max(cpus):.2f} s")
+    return rows
+
+
 def robustness(names=None, *, out=print, projection=True) -> list:
     """Planned moves (nominal model) on plants with the payload or cart mass at
     -50 % / +100 %, filter estimate, offset-free, with and without the mass estimate of
@@ -894,6 +922,9 @@ def main(argv=None) -> int:
                         help="plan and run the built-in scenarios, print the figures")
     parser.add_argument("--scenario", action="append", default=None,
                         help="restrict to this scenario (repeatable)")
+    parser.add_argument("--nominal", action="store_true",
+                        help="plan times and the nominal closed loop without / with the "
+                             "tension projection")
     parser.add_argument("--robustness", action="store_true",
                         help="planned moves with payload/cart mass -50 %% / +100 %% (closed "
                              "loop, estimate, tension projection, with/without mass_estimate)")
@@ -907,6 +938,9 @@ def main(argv=None) -> int:
             compare_shaping(args.scenario or ("s1_right", "s5_long_left"))
         except CraneError as exc:
             raise SystemExit(f"error: {exc}") from None
+        return 0
+    if args.nominal:
+        nominal(args.scenario)
         return 0
     if args.robustness:
         robustness(args.scenario, projection=not args.no_projection)
