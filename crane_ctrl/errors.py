@@ -56,3 +56,15 @@ class MissingDependencyError(CraneError):
 
 class OutputError(CraneError):
     """An output folder or file cannot be used or written (the earlier output is kept)."""
+
+
+class PlannerError(CraneError):
+    """No transfer satisfies the planner's limits (``crane_ctrl.planner``); the message
+    names the constraint.
+
+    Attributes: ``constraint`` (short name of the binding constraint, or None).
+    """
+
+    def __init__(self, message, *, constraint=None):
+        super().__init__(message)
+        self.constraint = constraint
