@@ -162,6 +162,83 @@ def pure_c_example(cb, runs: int = 3) -> dict:
         return out
 
 
+def write_step_trace(path, params, tuning, names=None) -> int:
+    """The controller's inputs along the closed loops of the built-in scenarios
+    (default ``LoopConfig``: filter estimate in the loop), for
+    ``benchmarks/step_timing.c``: Q (36), L (36, padded), r, rho, nL, p (4) as
+    doubles, the number of scenarios (int32), then per scenario its number of
+    samples (int32) and per sample x_hat (6), u_prev (2), x_d (6), u_ff (2).
+    Returns the number of samples written."""
+    from . import scenarios
+    from .experiment import run_scenario
+
+    L = np.zeros((6, 6))
+    L[:, :tuning.L.shape[1]] = tuning.L
+    head = np.concatenate([tuning.Q.ravel(order="F"), L.ravel(order="F"),
+                           [tuning.r, tuning.rho, tuning.L.shape[1]], params.vector()])
+    chunks, total = [], 0
+    for sc in scenarios.get(names):
+        run = run_scenario(sc, params=params, tuning=tuning).run
+        u_prev = np.vstack([run.u_ff[:1], run.u[:-1]])
+        rows = np.hstack([run.x_hat, u_prev, run.x_d, run.u_ff])
+        chunks.append(rows)
+        total += len(rows)
+    with open(path, "wb") as fh:
+        fh.write(head.astype("<f8").tobytes())
+        fh.write(np.int32(len(chunks)).tobytes())
+        for rows in chunks:
+            fh.write(np.int32(len(rows)).tobytes())
+            fh.write(np.ascontiguousarray(rows, dtype="<f8").tobytes())
+    return total
+
+
+def pure_c_percentiles(min_steps: int = 100_000, max_iter: int = 0) -> dict:
+    """Build ``benchmarks/step_timing.c`` with the library's flags and run it on the
+    traces of the 8 built-in scenarios (:func:`write_step_trace`): p50/p99/p99.9/max
+    of ``crane_hinf_step`` over at least ``min_steps`` warm steps (move starts
+    included), the count above 10x the median, status counts and the cold start
+    timed separately. Returns the parsed key=value line (times in us) plus the
+    iteration histogram line, or {"error": reason}."""
+    import subprocess
+    import tempfile
+
+    from . import cbuild
+    from .errors import CBackendError
+
+    try:
+        cc = cbuild.compiler()
+    except CBackendError:
+        return {"error": "no C compiler"}
+    src = Path(__file__).resolve().parent.parent / "benchmarks" / "step_timing.c"
+    if not src.exists():
+        return {"error": f"{src} not found (run the benchmark from a source checkout)"}
+    opt = cbuild.flags()["opt"]
+    srcs = [str(s) for s in cbuild.sources() if s.suffix == ".c"]
+    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
+    with tempfile.TemporaryDirectory() as tmp:
+        exe, trace = Path(tmp) / "step_timing", Path(tmp) / "trace.bin"
+        proc = subprocess.run([cc, *cbuild.flags()["warn"], *opt, *incs, str(src), *srcs,
+                               "-o", str(exe), "-lm"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            errs = [ln for ln in proc.stderr.splitlines() if "error" in ln] or ["?"]
+            return {"error": f"building benchmarks/step_timing.c failed: {errs[0]}"}
+        write_step_trace(trace, Params(), Tuning())
+        run = subprocess.run([str(exe), str(trace), str(min_steps), str(max_iter)],
+                             capture_output=True, text=True)
+        if run.returncode != 0:
+            return {"error": f"step_timing failed (exit {run.returncode}): "
+                             f"{run.stderr.strip()[:200]}"}
+    out = {"opt": " ".join(opt)}
+    for line in run.stdout.splitlines():
+        if line.startswith("# iterations per step:"):
+            out["iterations"] = line.split(":", 1)[1].strip()
+        elif line.startswith("steps="):
+            for kv in line.split():
+                k, v = kv.split("=")
+                out[k] = float(v)
+    return out
+
+
 def hkf_module():
     """crane_ctrl.hkf, or None if it cannot be imported."""
     try:

@@ -81,7 +81,11 @@ static double frob(const double *v, int n)
 /* C = A B for 6x6 column-major matrices (C must not alias A or B). Column
  * by column, C(:,j) = sum_k A(:,k) B(k,j) in six register accumulators: the
  * same summation order as the textbook triple loop, without its strided
- * loads or store-reload chains. */
+ * loads or store-reload chains. Zero entries of B are skipped: the crane's
+ * A has 9 and S = (2/r) B B' - L L'/rho^2 (L = I) 12 nonzeros of 36, so P A
+ * and P S cost a quarter and a third of a dense product (docs/speed.md). For
+ * finite A the result is bitwise the same as without the skip (c + a * 0 = c;
+ * the callers check finiteness first). */
 static void mul66(const double *A, const double *B, double *C)
 {
     int j, k;
@@ -90,6 +94,7 @@ static void mul66(const double *A, const double *B, double *C)
         for (k = 0; k < N; ++k) {
             const double b = B[k + N * j];
             const double *a = A + N * k;
+            if (b == 0.0) continue;
             c0 += a[0] * b;
             c1 += a[1] * b;
             c2 += a[2] * b;
@@ -326,7 +331,10 @@ static double residual_terms(const double *A, const double *Q, const double *S,
     /* PA = (A'P)' exactly (P is exactly symmetric, same summation order); column
      * axpys vectorise where the dot products of A'P do not */
     mul66(P, A, PA);
-    mul66(S, P, w->T1);
+    mul66(P, S, w->T2); /* P S: S's zeros skipped; S P = (P S)' (P, S symmetric) */
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) w->T1[i + N * j] = w->T2[j + N * i];
+    }
     mul66(P, w->T1, w->T2);
     for (j = 0; j < N; ++j) { /* PSP symmetric by construction: mirror its lower triangle */
         for (i = j + 1; i < N; ++i) w->T2[j + N * i] = w->T2[i + N * j];
@@ -409,6 +417,7 @@ static void set_acceptance(crane_hinf_info *info, double backward_error, double 
  * test): a warm start close to the solution costs one or two 21x21 solves
  * instead of one more iteration only to measure a tiny step. */
 #define NEWTON_STOP 1e-13 /* fast.NEWTON_STOP: far below CRANE_RESIDUAL_TOL */
+#define RELAXED_BACKWARD (0.1 * CRANE_BACKWARD_TOL) /* relaxed stop: 10x margin */
 
 static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
                                  crane_hinf_info *info, crane_hinf_work *w, int cold)
@@ -416,6 +425,9 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
     const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
     const double tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
     double step = 0.0, residual, res_prev = 0.0, pmax, sigma, backward, R[36];
+    double rn_prev = HUGE_VAL;
+    /* terms of the backward error's scale that do not change along the iteration */
+    const double nA0 = frob(w->A, 36), nQ0 = frob(t->Q, 36), nS0 = frob(w->S, 36);
     int it = 0, i, j, k, converged = 0, chord = chord_ready(w), last_chord = 0;
 
     /* P symmetric from its lower triangle (the iterates stay exactly symmetric) */
@@ -442,6 +454,23 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
             converged = 1;
             break;
         }
+        if (!cold && it > 0 && step < HUGE_VAL) {
+            /* Relaxed stop (warm steps only), verified twice: the backward error
+             * of this iterate is 10x below the acceptance bound, and its forward
+             * error, estimated from the last correction and the contraction
+             * q = ||R_k|| / ||R_k-1|| as step q / (1 - q) (linear convergence of
+             * the chord / Newton steps), is below CRANE_FORWARD_TOL max(1, |P|).
+             * It saves about one 21x21 solve + residual of the four a warm step
+             * needed to reach NEWTON_STOP (measured along the 8 scenarios). */
+            double rn = frob(R, 36), nP = frob(w->P, 36), q = rn / rn_prev;
+            if (rn <= RELAXED_BACKWARD * (nQ0 + 2.0 * nA0 * nP + nS0 * nP * nP) && q < 0.5) {
+                pmax = max_abs(w->P, 36);
+                if (step * q / (1.0 - q) <= CRANE_FORWARD_TOL * (pmax > 1.0 ? pmax : 1.0)) {
+                    converged = 1;
+                    break;
+                }
+            }
+        }
         if (cold) {
             /* cold polish: stop once the backward error is at the rounding level
              * (hinf.REFINE_FLOOR). Below it the computed R is rounding noise and a
@@ -463,6 +492,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         }
         if (it == max_iter) break;
         ++it;
+        rn_prev = frob(R, 36);
         for (i = 0; i < 36; ++i) {
             w->Ac[i] = w->A[i] - w->T1[i];
             w->T2[i] = -R[i];

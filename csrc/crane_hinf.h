@@ -75,6 +75,8 @@ extern "C" {
 #define CRANE_NEWTON_TOL 1e-13   /* default step tolerance (hinf.newton_kleinman) */
 #define CRANE_RESIDUAL_TOL 1e-9  /* hinf.RESIDUAL_TOL: Newton's stop rule at the cap */
 #define CRANE_BACKWARD_TOL 1e-12 /* hinf.BACKWARD_TOL: acceptance */
+#define CRANE_FORWARD_TOL 1e-11  /* warm step's relaxed stop: estimated forward error of P
+                                    relative to max(1, max|P|) (see crane_hinf_step) */
 #define CRANE_HURWITZ_REL_MARGIN 1e-8 /* hinf.HURWITZ_REL_MARGIN: acceptance */
 #define CRANE_COLD_POLISH_ITER 50 /* Newton polish cap of crane_hinf_cold_start */
 #define CRANE_REFINE_FLOOR 1e-14 /* hinf.REFINE_FLOOR: the cold polish stops at this
