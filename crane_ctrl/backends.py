@@ -41,5 +41,5 @@ def make_controller(params, tuning, config, *, rho_schedule=None):
     if config.backend == "c":
         if rho_schedule is not None:
             raise ValueError("rho_schedule is not supported by the C backend")
-        return CHinfController(params, tuning, **kw)
+        return CHinfController(params, tuning, max_iter=config.max_iter, **kw)
     return CONTROLLERS[config.backend](params, tuning, rho_schedule=rho_schedule, **kw)

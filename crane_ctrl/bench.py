@@ -477,7 +477,30 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
                 + ", ".join(f"{v:.2f}" for v in pc["median_us"]) + "); mean "
                 + ", ".join(f"{v:.2f}" for v in pc["mean_us"]) + " us; max "
                 + ", ".join(f"{v:.1f}" for v in pc["max_us"]) + " us")
+        pct = pure_c_percentiles(min_steps=20_000 if quick else 100_000)
+        results["pure_c_percentiles"] = pct
+        out(_percentile_report(pct, results))
     return results
+
+
+def _percentile_report(pct: dict, results: dict) -> str:
+    """The percentile run's lines, with the ratios to the naive control step of this run."""
+    if "error" in pct:
+        return f"\nPure C percentile run (benchmarks/step_timing.c): {pct['error']}"
+    naive = results.get("step", {}).get("naive", {}).get("median")
+    ratio = f"{naive / (pct['p50'] * 1e-6):.0f}x naive" if naive else "naive not timed"
+    return (f"\nPure C percentile run (benchmarks/step_timing.c, {pct['opt']}; the 8 built-in "
+            f"scenarios, filter estimate in the loop, cycled; cold start timed apart):\n"
+            f"  {int(pct['steps'])} warm steps: p50 {pct['p50']:.2f} us ({ratio}), "
+            f"p99 {pct['p99']:.2f} us, p99.9 {pct['p999']:.2f} us, max {pct['max']:.1f} us; "
+            f"{int(pct['above10x'])} steps above 10x the median (preemption on this machine: "
+            f"load {os.getloadavg()[0]:.1f})\n"
+            f"  iterations per step (count): {pct.get('iterations', '?')}; mean "
+            f"{pct['mean_iters']:.2f}; status ok {int(pct['ok'])}, budget exhausted "
+            f"{int(pct['budget'])}, other failures "
+            f"{int(pct['not_converged'] + pct['no_solution'] + pct['bad_input'])}\n"
+            f"  cold start (linearise + crane_hinf_cold_start), {int(pct['cold_n'])} calls: "
+            f"p50 {pct['cold_p50']:.1f} us, max {pct['cold_max']:.1f} us")
 
 
 def main(argv=None, *, naive_linearizer=None) -> int:

@@ -37,9 +37,10 @@ from .offsetfree import MASS_ESTIMATE_RANGE, DisturbanceSettings, estimated_para
 from .settings import LoopConfig, RunResult, Tuning, reference_at, run_settings
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
+CRANE_BUDGET_EXHAUSTED = 4
 FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
                  3: "backward error too large", 4: "A - S P not Hurwitz",
-                 5: "singular Lyapunov system", 6: "iteration cap"}
+                 5: "singular Lyapunov system", 6: "iteration cap", 7: "bad input"}
 HKF_OK, HKF_FILTER_CONDITION, HKF_NOT_PD, HKF_BAD_INPUT, HKF_DIVERGED = 0, 1, 2, 3, 4
 
 
@@ -213,15 +214,19 @@ class CHinfController(HinfControllerBase):
     policy : "raise" or "hold" (keep the last K on a sample without solution,
         recorded in ``failures``), as every backend (``controller.HinfControllerBase``)
     warm_start : bool, Newton from the last P (False: SciPy P every sample)
-    max_iter, tol : Newton cap and step tolerance (0: library defaults 8, 1e-13)
+    max_iter, tol : Newton/chord iteration cap per sample (``LoopConfig.max_iter``) and
+        step tolerance (0: library defaults 8, 1e-13). A sample that reaches the cap
+        unconverged (CRANE_BUDGET_EXHAUSTED) holds the last K, counted in
+        ``stats["budget_held"]``, whatever ``policy`` says (bounded time: no SciPy solve)
     lib : optional path of a built shared library
 
     Attributes
     ----------
     K : (2, 6) array or None (updated in place, Fortran order);  P : (6, 6) or None
     failures : list of {k, t, message, c_status};  stats : dict of counts "newton"
-        (C converged), "fallback" (SciPy after a C failure), "scipy" (SciPy
-        solves incl. cold starts);  status : last C status
+        (C converged), "fallback" (SciPy after a C failure), "budget_held" (iteration
+        cap reached, last K held), "scipy" (SciPy solves incl. cold starts);
+        status : last C status
     """
 
     name = "hinf-c"
@@ -284,6 +289,10 @@ class CHinfController(HinfControllerBase):
             buf = self._in
             raise ValueError(f"sample k={k}: the C step rejected its input (model not "
                              f"finite at x_hat={list(buf[0:6])}, u_prev={list(buf[6:8])})")
+        if status == CRANE_BUDGET_EXHAUSTED and self.K is not None:
+            # bounded time: the iteration cap ended the step; K, P untouched: hold them
+            self._count("budget_held")
+            return self._law()
         self._count("fallback")  # not converged / failed a check: the Python path's fallback
         self._scipy(rho)
         return self._law()
@@ -758,7 +767,7 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     cfg.use_filter, cfg.hold = int(use_filter), int(config.riccati_policy == "hold")
     cfg.mass_estimate = SIM_MASS_ESTIMATE[config.mass_estimate]
     cfg.mass_range[:] = list(MASS_ESTIMATE_RANGE)  # the clip, passed in (C keeps no copy)
-    tun = make_tuning(tuning)
+    tun = make_tuning(tuning, max_iter=config.max_iter)
     X, XH = np.zeros((N, NX)), np.zeros((N, NX))
     U, KN = np.zeros((N, NU)), np.full(N, np.nan)
     DH = np.zeros((N, NU))

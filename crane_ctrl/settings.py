@@ -100,6 +100,9 @@ def _choice(options):
     return ("choice", options)
 
 
+#: Largest ``loop.max_iter`` (the C library's CRANE_MAX_ITER_LIMIT).
+MAX_ITER_LIMIT = 100
+
 SETTINGS = (
     Setting("seed", "seed", 0, "seed of the measurement noise (np.random.default_rng)", cli=True),
     Setting("crane.M", "pos", 1.0, "cart mass (kg)"),
@@ -126,6 +129,10 @@ SETTINGS = (
             "'raise' or 'hold' the last gain on a sample without a valid Riccati solution "
             "(held samples are counted)", cli=True),
     Setting("loop.warm_start", "bool", True, "Newton-Kleinman warm start from the last P"),
+    Setting("loop.max_iter", "int", 8,
+            "hard cap on Newton/chord iterations per sample of the C step (backends c, "
+            "c-loop; crane_hinf_tuning.max_iter, at most 100); a sample that reaches it "
+            "unconverged is 'budget exhausted' and holds the last gain (counted)"),
     Setting("loop.backend", _choice(BACKENDS), "fast",
             "H-infinity implementation: fast, reference (SciPy), c (C step), "
             "c-loop (whole loop in C)", cli=True),
@@ -336,6 +343,7 @@ class LoopConfig:
     state_source: str = default("loop.state_source")
     riccati_policy: str = default("loop.riccati_policy")
     warm_start: bool = default("loop.warm_start")
+    max_iter: int = default("loop.max_iter")
     backend: str = default("loop.backend")
     offset_free: bool = default("loop.offset_free")
     mass_estimate: str = default("loop.mass_estimate")
@@ -360,6 +368,10 @@ class LoopConfig:
                              "(the mass comes from the disturbance estimate)")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(f"substeps must be a positive integer; got {self.substeps!r}")
+        if (isinstance(self.max_iter, bool) or int(self.max_iter) != self.max_iter
+                or not 1 <= self.max_iter <= MAX_ITER_LIMIT):
+            raise ValueError(f"max_iter must be an integer in 1..{MAX_ITER_LIMIT}; "
+                             f"got {self.max_iter!r}")
 
     @property
     def n_samples(self) -> int:

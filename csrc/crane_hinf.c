@@ -33,6 +33,7 @@ const char *crane_status_name(crane_status status)
     case CRANE_NOT_CONVERGED: return "not converged";
     case CRANE_NO_SOLUTION: return "no solution";
     case CRANE_BAD_INPUT: return "bad input";
+    case CRANE_BUDGET_EXHAUSTED: return "budget exhausted";
     }
     return "unknown status";
 }
@@ -319,6 +320,18 @@ static int chord_ready(const crane_hinf_work *w)
     return 1;
 }
 
+/* 1 if a chord step D is finite and no larger than max(1, max|P|): a warm
+ * correction is a small fraction of P, so a larger one comes from a stale or
+ * garbage operator (it is replaced by a Newton step, never applied). */
+static int chord_step_sane(const double *D, const double *P)
+{
+    double pmax = max_abs(P, 36);
+    int i, ok = 1;
+    if (pmax < 1.0) pmax = 1.0;
+    for (i = 0; i < 36; ++i) ok &= fabs(D[i]) <= pmax; /* false for NaN */
+    return ok;
+}
+
 /* The residual terms of P (exactly symmetric, full storage): w->T1 = S P,
  * w->T2 = P S P, R = A'P + PA + Q - PSP (into R, full, symmetric) and the
  * relative residual of hinf.relative_residual,
@@ -360,6 +373,7 @@ static int tuning_ok(const crane_hinf_tuning *t)
     if (!all_finite(t->Q, 36) || !all_finite(t->L, N * t->nL)) return 0;
     if (!(isfinite(t->r) && t->r > 0.0 && isfinite(t->rho) && t->rho > 0.0)) return 0;
     if (!isfinite(t->tol)) return 0;
+    if (t->max_iter > CRANE_MAX_ITER_LIMIT) return 0;
     qmax = max_abs(t->Q, 36);
     for (j = 0; j < N; ++j) {
         for (i = 0; i < j; ++i) {
@@ -404,6 +418,28 @@ static void set_acceptance(crane_hinf_info *info, double backward_error, double 
     if (info == NULL) return;
     info->backward_error = backward_error;
     info->margin = margin;
+}
+
+/* info on CRANE_BAD_INPUT (the header's "written on every return"); returns the status */
+static crane_status bad_input(crane_hinf_info *info)
+{
+    int i;
+    if (info != NULL) {
+        for (i = 0; i < 36; ++i) info->A[i] = NAN;
+        for (i = 0; i < 12; ++i) info->B[i] = NAN;
+        info->residual = info->step = info->backward_error = info->margin = NAN;
+        info->iterations = 0;
+        info->failed_check = 7;
+    }
+    return CRANE_BAD_INPUT;
+}
+
+/* 1 if every |v[i]| <= CRANE_INPUT_MAX (false for NaN): the documented input range */
+static int in_range(const double *v, int n)
+{
+    int i, ok = 1;
+    for (i = 0; i < n; ++i) ok &= fabs(v[i]) <= CRANE_INPUT_MAX;
+    return ok;
 }
 
 /* Newton-Kleinman from w->P on (w->A, w->B, w->S) and every check; the
@@ -512,6 +548,19 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
             chord = 1; /* the next steps reuse this operator while it contracts */
         }
         lyap_solve(w->T2, w->Pn, w);
+        if (last_chord && !chord_step_sane(w->Pn, w->P)) {
+            /* a garbage / NaN-filled stored operator: refactor this iterate's operator
+             * and take a Newton step instead (same iteration). Checked before P is
+             * updated, since undoing a huge step by subtraction would lose P. */
+            last_chord = 0;
+            if (lyap_factor(w->Ac, w)) {
+                w->Z[0] = 0.0;
+                set_info(info, w, NAN, step, it, 5);
+                return CRANE_NOT_CONVERGED;
+            }
+            w->Z[0] = CHORD_TAG;
+            lyap_solve(w->T2, w->Pn, w);
+        }
         step = 0.0;
         for (i = 0; i < 36; ++i) {
             double d = fabs(w->Pn[i]);
@@ -524,8 +573,9 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         }
     }
     if (!converged && !(residual < CRANE_RESIDUAL_TOL)) {
+        /* the iteration cap ends the step (bounded time): budget exhausted */
         set_info(info, w, residual, step, it, 6);
-        return CRANE_NOT_CONVERGED;
+        return CRANE_BUDGET_EXHAUSTED;
     }
     /* hinf.judge: PD, backward error, A - S P Hurwitz with margin */
     if (!is_pd(w->P)) {
@@ -543,9 +593,10 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         sigma = CRANE_HURWITZ_REL_MARGIN * (nA + sqrt(nS * nQ));
     }
     if (!(backward < CRANE_BACKWARD_TOL)) {
-        set_info(info, w, residual, step, it, 3);
+        /* stopped by the cap, not by the stop rule: the budget, not the problem */
+        set_info(info, w, residual, step, it, converged ? 3 : 6);
         set_acceptance(info, backward, sigma);
-        return CRANE_NO_SOLUTION;
+        return converged ? CRANE_NO_SOLUTION : CRANE_BUDGET_EXHAUSTED;
     }
     /* Hurwitz certificate (as hinf.judge): with Ac = A - SP and R the
      * residual just computed, (Ac + sigma I)'P + P (Ac + sigma I) = -W with
@@ -591,7 +642,7 @@ static crane_status linearize_into(const double *x, const double *u, const doubl
     double *res[2];
     int i;
     if (x == NULL || u == NULL || p == NULL) return CRANE_BAD_INPUT;
-    if (!all_finite(x, N) || !all_finite(u, CRANE_NU) || !all_finite(p, CRANE_NP))
+    if (!in_range(x, N) || !in_range(u, CRANE_NU) || !in_range(p, CRANE_NP))
         return CRANE_BAD_INPUT;
     for (i = 0; i < CRANE_NP; ++i) {
         if (!(p[i] > 0.0)) return CRANE_BAD_INPUT;
@@ -628,10 +679,10 @@ crane_status crane_hinf_riccati(const double A[36], const double B[12],
     double Kl[12];
     crane_status s;
     if (work == NULL || A == NULL || B == NULL || P_warm == NULL || P == NULL)
-        return CRANE_BAD_INPUT;
+        return bad_input(info);
     if (!tuning_ok(tuning) || !all_finite(A, 36) || !all_finite(B, 12) ||
         !all_finite(P_warm, 36))
-        return CRANE_BAD_INPUT;
+        return bad_input(info);
     memcpy(work->A, A, sizeof work->A);
     memcpy(work->B, B, sizeof work->B);
     memcpy(work->P, P_warm, sizeof work->P);
@@ -654,13 +705,13 @@ crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
     int i, j;
     if (work == NULL || x_d == NULL || u_ff == NULL || P_warm == NULL || u == NULL ||
         K == NULL || P == NULL)
-        return CRANE_BAD_INPUT;
-    if (!tuning_ok(tuning) || !all_finite(x_d, N) || !all_finite(u_ff, CRANE_NU) ||
+        return bad_input(info);
+    if (!tuning_ok(tuning) || !in_range(x_d, N) || !in_range(u_ff, CRANE_NU) ||
         !all_finite(P_warm, 36))
-        return CRANE_BAD_INPUT;
+        return bad_input(info);
     /* Eqs 33-34 at (x*, u*) = (xhat(k), u(k-1)) */
     s = linearize_into(xhat, u_prev, p, work->A, work->B);
-    if (s != CRANE_OK) return s;
+    if (s != CRANE_OK) return bad_input(info);
     memcpy(work->P, P_warm, sizeof work->P);
     riccati_S(tuning, work);
     s = riccati_core(tuning, Kl, info, work, 0);
@@ -672,7 +723,7 @@ crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
         ul[i] = v;
     }
     if (!all_finite(ul, CRANE_NU)) {
-        if (info != NULL) info->failed_check = 1;
+        if (info != NULL) info->failed_check = 1; /* the rest of info is this call's */
         return CRANE_NO_SOLUTION;
     }
     memcpy(P, work->P, sizeof work->P);
@@ -696,8 +747,8 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
     crane_hinf_tuning polish;
     int i, j, k, it, converged = 0;
     crane_status s;
-    if (work == NULL || A == NULL || B == NULL || P == NULL) return CRANE_BAD_INPUT;
-    if (!tuning_ok(tuning) || !all_finite(A, 36) || !all_finite(B, 12)) return CRANE_BAD_INPUT;
+    if (work == NULL || A == NULL || B == NULL || P == NULL) return bad_input(info);
+    if (!tuning_ok(tuning) || !all_finite(A, 36) || !all_finite(B, 12)) return bad_input(info);
     LU = work->M;
     Zi = work->M + NH * NH;
     memcpy(work->A, A, sizeof work->A);
@@ -797,7 +848,8 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
     polish = *tuning;
     if (polish.max_iter < CRANE_COLD_POLISH_ITER) polish.max_iter = CRANE_COLD_POLISH_ITER;
     s = riccati_core(&polish, Kl, info, work, 1);
-    if (s != CRANE_OK) return s == CRANE_NOT_CONVERGED ? CRANE_NO_SOLUTION : s;
+    if (s != CRANE_OK)
+        return (s == CRANE_NOT_CONVERGED || s == CRANE_BUDGET_EXHAUSTED) ? CRANE_NO_SOLUTION : s;
     memcpy(P, work->P, sizeof work->P);
     if (K != NULL) memcpy(K, Kl, sizeof Kl);
     return CRANE_OK;

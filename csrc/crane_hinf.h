@@ -71,7 +71,11 @@ extern "C" {
 #define CRANE_NU 2
 #define CRANE_NP 4
 #define CRANE_NSYM 21            /* n (n + 1) / 2 symmetric unknowns, n = 6 */
-#define CRANE_NEWTON_MAX_ITER 8  /* default iteration cap (hinf.NEWTON_MAX_ITER) */
+#define CRANE_NEWTON_MAX_ITER 8  /* default iteration cap (hinf.NEWTON_MAX_ITER, loop.max_iter) */
+#define CRANE_MAX_ITER_LIMIT 100 /* largest accepted tuning.max_iter (CRANE_BAD_INPUT above) */
+#define CRANE_INPUT_MAX 1e6      /* documented input range: |xhat_i|, |x_d_i|, |u_prev_i|, |u_ff_i|
+                                    <= CRANE_INPUT_MAX (SI units) and 0 < p_i <= CRANE_INPUT_MAX;
+                                    CRANE_BAD_INPUT outside it */
 #define CRANE_NEWTON_TOL 1e-13   /* default step tolerance (hinf.newton_kleinman) */
 #define CRANE_RESIDUAL_TOL 1e-9  /* hinf.RESIDUAL_TOL: Newton's stop rule at the cap */
 #define CRANE_BACKWARD_TOL 1e-12 /* hinf.BACKWARD_TOL: acceptance */
@@ -86,7 +90,11 @@ typedef enum {
     CRANE_OK = 0,            /* converged; solution passed every check */
     CRANE_NOT_CONVERGED = 1, /* iteration cap hit (or singular/non-finite Newton step) */
     CRANE_NO_SOLUTION = 2,   /* converged P failed a check: not PD, backward error, not Hurwitz */
-    CRANE_BAD_INPUT = 3      /* NULL pointer, non-finite entry, r/rho/p <= 0, bad nL, Q not symmetric */
+    CRANE_BAD_INPUT = 3,     /* NULL pointer, non-finite entry, input outside the documented range,
+                                r/rho/p <= 0, bad nL or max_iter, Q not symmetric */
+    CRANE_BUDGET_EXHAUSTED = 4 /* the iteration cap (tuning.max_iter) was reached before the stop
+                                  rule and the last iterate does not pass acceptance: outputs
+                                  untouched; the caller holds the last gain (and counts it) */
 } crane_status;
 
 /* Controller weights (paper Eq 49). Fill every field; zero max_iter / tol
@@ -98,10 +106,13 @@ typedef struct {
     double rho;     /* disturbance attenuation level, > 0 */
     double tol;     /* Newton step tolerance (relative to max(1, max|P|)); <= 0: default */
     int nL;         /* columns of L, 1..6 */
-    int max_iter;   /* Newton iteration cap, >= 1; <= 0: default */
+    int max_iter;   /* hard cap on Newton/chord iterations per call, 1..CRANE_MAX_ITER_LIMIT;
+                       <= 0: CRANE_NEWTON_MAX_ITER (Python: LoopConfig.max_iter) */
 } crane_hinf_tuning;
 
-/* Diagnostics of one call (all fields written whenever info != NULL). */
+/* Diagnostics of one call: every field is written on every return whenever
+ * info != NULL (on CRANE_BAD_INPUT: A, B, residual, step, backward_error and
+ * margin NaN, iterations 0, failed_check 7). */
 typedef struct {
     double A[36];       /* linearisation at (xhat, u_prev), 6x6 column-major */
     double B[12];       /* 6x2 column-major */
@@ -109,14 +120,22 @@ typedef struct {
     double step;        /* max |P_new - P| of the last Newton step */
     int iterations;     /* Newton iterations run */
     int failed_check;   /* 0 none, 1 not finite, 2 not PD, 3 backward error, 4 not Hurwitz,
-                           5 singular Lyapunov system, 6 iteration cap */
+                           5 singular Lyapunov system, 6 iteration cap, 7 bad input */
     double backward_error; /* acceptance measure of the last iterate (hinf.backward_error);
                               NaN if not reached */
     double margin;      /* Hurwitz margin sigma it was held to (hinf.hurwitz_margin) */
 } crane_hinf_info;
 
-/* Scratch space, owned by the caller (one per controller). Contents are
- * meaningless between calls; no initialisation needed. */
+/* Scratch space, owned by the caller (one per controller). Any content is
+ * safe: stale (another problem's), garbage or NaN-filled contents never change
+ * a result beyond round-off and never cause a failure a fresh struct would not
+ * have. The only state read before it is written is the reuse of the last
+ * Newton operator (chord steps): its tag, its pivot indices (range-checked) and
+ * its factors, whose every step is tested (a non-finite or non-contracting
+ * chord step is undone and the operator refactored), so garbage costs at most
+ * one iteration of the max_iter budget. No initialisation is needed; memcheck
+ * reports the tag compare of a never-written struct as a read of uninitialised
+ * memory, so zero it once (memset) when running under valgrind. */
 typedef struct {
     double M[24 * 24];      /* 21x21 Lyapunov system / 12x12 sign-function matrix */
     double Z[12 * 12];      /* sign-function iterate */
