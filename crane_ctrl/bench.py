@@ -162,9 +162,9 @@ def pure_c_example(cb, runs: int = 3) -> dict:
         return out
 
 
-def write_step_trace(path, params, tuning, names=None) -> int:
+def write_step_trace(path, params, tuning, names=None, config=None) -> int:
     """The controller's inputs along the closed loops of the built-in scenarios
-    (default ``LoopConfig``: filter estimate in the loop), for
+    (``config``, default ``LoopConfig()``: filter estimate in the loop), for
     ``benchmarks/step_timing.c``: Q (36), L (36, padded), r, rho, nL, p (4) as
     doubles, the number of scenarios (int32), then per scenario its number of
     samples (int32) and per sample x_hat (6), u_prev (2), x_d (6), u_ff (2).
@@ -178,7 +178,7 @@ def write_step_trace(path, params, tuning, names=None) -> int:
                            [tuning.r, tuning.rho, tuning.L.shape[1]], params.vector()])
     chunks, total = [], 0
     for sc in scenarios.get(names):
-        run = run_scenario(sc, params=params, tuning=tuning).run
+        run = run_scenario(sc, params=params, tuning=tuning, config=config).run
         u_prev = np.vstack([run.u_ff[:1], run.u[:-1]])
         rows = np.hstack([run.x_hat, u_prev, run.x_d, run.u_ff])
         chunks.append(rows)

@@ -216,16 +216,17 @@ class CHinfController(HinfControllerBase):
     warm_start : bool, Newton from the last P (False: SciPy P every sample)
     max_iter, tol : Newton/chord iteration cap per sample (``LoopConfig.max_iter``) and
         step tolerance (0: library defaults 8, 1e-13). A sample that reaches the cap
-        unconverged (CRANE_BUDGET_EXHAUSTED) holds the last K, counted in
-        ``stats["budget_held"]``, whatever ``policy`` says (bounded time: no SciPy solve)
+        unconverged (CRANE_BUDGET_EXHAUSTED) gets no SciPy solve (bounded time): it
+        is counted in ``stats["budget_exhausted"]`` and ``policy`` applies (hold:
+        the last K, recorded in ``failures``; raise: RiccatiError)
     lib : optional path of a built shared library
 
     Attributes
     ----------
     K : (2, 6) array or None (updated in place, Fortran order);  P : (6, 6) or None
     failures : list of {k, t, message, c_status};  stats : dict of counts "newton"
-        (C converged), "fallback" (SciPy after a C failure), "budget_held" (iteration
-        cap reached, last K held), "scipy" (SciPy solves incl. cold starts);
+        (C converged), "fallback" (SciPy after a C failure), "budget_exhausted"
+        (iteration cap reached, policy applied), "scipy" (SciPy solves incl. cold starts);
         status : last C status
     """
 
@@ -290,9 +291,12 @@ class CHinfController(HinfControllerBase):
             raise ValueError(f"sample k={k}: the C step rejected its input (model not "
                              f"finite at x_hat={list(buf[0:6])}, u_prev={list(buf[6:8])})")
         if status == CRANE_BUDGET_EXHAUSTED and self.K is not None:
-            # bounded time: the iteration cap ended the step; K, P untouched: hold them
-            self._count("budget_held")
-            return self._law()
+            # bounded time: the iteration cap ended the step (K, P untouched) and no
+            # SciPy solve follows; the controller's policy applies (hold: recorded)
+            self._count("budget_exhausted")
+            raise RiccatiError(f"iteration budget exhausted: {self._info.iterations} "
+                               f"iterations (the cap max_iter), relative residual "
+                               f"{self._info.residual:.3g}", rho=float(rho))
         self._count("fallback")  # not converged / failed a check: the Python path's fallback
         self._scipy(rho)
         return self._law()

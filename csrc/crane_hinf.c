@@ -199,8 +199,11 @@ static int lu_factor_ns(double *M, int *piv, double *dinv)
         for (i = k + 1; i < NS; ++i) M[i + NS * k] *= inv;
         for (j = k + 1; j < NS; ++j) {
             const double mkj = M[k + NS * j];
-            double *col = M + NS * j;
-            const double *lk = M + NS * k;
+            /* distinct columns of M: restrict spares the vectoriser's run-time
+             * overlap test (one per column, a third of the factorisation's
+             * instructions at these lengths) */
+            double *restrict col = M + NS * j;
+            const double *restrict lk = M + NS * k;
             UNROLL4
             for (i = k + 1; i < NS; ++i) col[i] -= lk[i] * mkj;
         }
@@ -208,7 +211,8 @@ static int lu_factor_ns(double *M, int *piv, double *dinv)
     return 0;
 }
 
-static void lu_solve_ns(const double *M, const int *piv, const double *dinv, double *b)
+static void lu_solve_ns(const double *restrict M, const int *restrict piv,
+                        const double *restrict dinv, double *restrict b)
 {
     int i, k;
     for (k = 0; k < NS; ++k) {
@@ -464,7 +468,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
     double rn_prev = HUGE_VAL;
     /* terms of the backward error's scale that do not change along the iteration */
     const double nA0 = frob(w->A, 36), nQ0 = frob(t->Q, 36), nS0 = frob(w->S, 36);
-    int it = 0, i, j, k, converged = 0, chord = chord_ready(w), last_chord = 0;
+    int it = 0, i, j, k, converged = 0, chord = chord_ready(w), last_chord = 0, contracting;
 
     /* P symmetric from its lower triangle (the iterates stay exactly symmetric) */
     for (j = 0; j < N; ++j) {
@@ -572,10 +576,12 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
             return CRANE_NOT_CONVERGED;
         }
     }
+    /* stopped by the cap while the last step still contracted (halved ||R||): more
+     * budget would have helped, "budget exhausted"; otherwise "not converged" */
+    contracting = !converged && it > 0 && frob(R, 36) < CHORD_UNDO * rn_prev;
     if (!converged && !(residual < CRANE_RESIDUAL_TOL)) {
-        /* the iteration cap ends the step (bounded time): budget exhausted */
         set_info(info, w, residual, step, it, 6);
-        return CRANE_BUDGET_EXHAUSTED;
+        return contracting ? CRANE_BUDGET_EXHAUSTED : CRANE_NOT_CONVERGED;
     }
     /* hinf.judge: PD, backward error, A - S P Hurwitz with margin */
     if (!is_pd(w->P)) {
@@ -596,7 +602,8 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         /* stopped by the cap, not by the stop rule: the budget, not the problem */
         set_info(info, w, residual, step, it, converged ? 3 : 6);
         set_acceptance(info, backward, sigma);
-        return converged ? CRANE_NO_SOLUTION : CRANE_BUDGET_EXHAUSTED;
+        return converged ? CRANE_NO_SOLUTION
+                         : (contracting ? CRANE_BUDGET_EXHAUSTED : CRANE_NOT_CONVERGED);
     }
     /* Hurwitz certificate (as hinf.judge): with Ac = A - SP and R the
      * residual just computed, (Ac + sigma I)'P + P (Ac + sigma I) = -W with

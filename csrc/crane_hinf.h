@@ -88,13 +88,16 @@ extern "C" {
 
 typedef enum {
     CRANE_OK = 0,            /* converged; solution passed every check */
-    CRANE_NOT_CONVERGED = 1, /* iteration cap hit (or singular/non-finite Newton step) */
+    CRANE_NOT_CONVERGED = 1, /* no convergence: iteration cap hit while the iteration no longer
+                                contracted (e.g. rho below the bound), or a singular /
+                                non-finite Newton step */
     CRANE_NO_SOLUTION = 2,   /* converged P failed a check: not PD, backward error, not Hurwitz */
     CRANE_BAD_INPUT = 3,     /* NULL pointer, non-finite entry, input outside the documented range,
                                 r/rho/p <= 0, bad nL or max_iter, Q not symmetric */
     CRANE_BUDGET_EXHAUSTED = 4 /* the iteration cap (tuning.max_iter) was reached before the stop
-                                  rule and the last iterate does not pass acceptance: outputs
-                                  untouched; the caller holds the last gain (and counts it) */
+                                  rule while the last step still contracted (halved the
+                                  residual), and the last iterate does not pass acceptance:
+                                  outputs untouched; the caller holds the last gain (counted) */
 } crane_status;
 
 /* Controller weights (paper Eq 49). Fill every field; zero max_iter / tol

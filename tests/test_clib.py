@@ -234,7 +234,10 @@ def test_rho_below_bound(lib):
     bad = Tuning(rho=0.5 * rho_min)
     step = RawStep(lib, bad)
     s, u_out, K, P = step(x, u, x, u, params.vector(), P_ok)
-    assert s in (cbackend.CRANE_NO_SOLUTION, cbackend.CRANE_NOT_CONVERGED)
+    # the warm step cannot tell "no solution" from "more iterations needed" when its
+    # Newton iterates still contract at the cap: budget exhausted is a valid outcome
+    assert s in (cbackend.CRANE_NO_SOLUTION, cbackend.CRANE_NOT_CONVERGED,
+                 cbackend.CRANE_BUDGET_EXHAUSTED)
     assert_untouched(u_out, K, P)
     # the cold start decides it without a warm P: no solution
     status, P_c, _, _ = cbackend.CRiccati(bad, lib=LIBPATH[0]).cold(A, B)
@@ -255,7 +258,9 @@ def test_hold_policy_keeps_last_gain(lib):
     c.tuning = Tuning(rho=0.5 * rho_min)
     u1 = c.step(x, u, x + 0.1, u, 1, 0.01)
     assert len(c.failures) == 1 and c.failures[0]["k"] == 1
-    assert c.stats["fallback"] == 1
+    # the C step ends on its iteration budget (then no SciPy solve: bounded time) or
+    # fails otherwise and falls back to SciPy, which refuses: either way one failure
+    assert c.stats.get("fallback", 0) + c.stats.get("budget_exhausted", 0) == 1
     np.testing.assert_array_equal(c.K, K0)
     np.testing.assert_allclose(u1, u0, rtol=1e-12)
     c.policy = "raise"
@@ -305,7 +310,7 @@ def test_iteration_cap_from_far_start(lib):
     tun = Tuning()
     P_far = 2.0 * scipy_P(A, B, tun)
     s, *outs = RawStep(lib, tun, max_iter=1)(x, u, x, u, params.vector(), P_far)
-    assert s == cbackend.CRANE_NOT_CONVERGED
+    assert s == cbackend.CRANE_BUDGET_EXHAUSTED  # the one step contracted: the cap ended it
     assert_untouched(*outs)
     # with the default cap the same start converges to the SciPy solution
     s, u_out, K, P = RawStep(lib, tun)(x, u, x, u, params.vector(), P_far)
@@ -1051,7 +1056,8 @@ def test_a_drifted_mirror_is_caught(monkeypatch):
 def test_status_names_come_from_c():
     lib = cbackend.load_library()
     named = {cbackend.CRANE_OK: "ok", cbackend.CRANE_NOT_CONVERGED: "not converged",
-             cbackend.CRANE_NO_SOLUTION: "no solution", cbackend.CRANE_BAD_INPUT: "bad input"}
+             cbackend.CRANE_NO_SOLUTION: "no solution", cbackend.CRANE_BAD_INPUT: "bad input",
+             cbackend.CRANE_BUDGET_EXHAUSTED: "budget exhausted"}
     assert {c: cbackend.status_name(lib, c) for c in named} == named
     hkf = {cbackend.HKF_OK: "ok", cbackend.HKF_FILTER_CONDITION: "filter condition",
            cbackend.HKF_NOT_PD: "covariance not positive definite",

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from crane_ctrl import cbackend, cbuild, hinf, model, settings
+from crane_ctrl.errors import RiccatiError
 from crane_ctrl.loop import LoopConfig, Tuning
 from crane_ctrl.model import Params
 
@@ -68,23 +69,28 @@ def test_loop_config_max_iter_range(bad):
 
 def test_budget_exhausted_holds_the_gain_counted():
     """max_iter = 1 at a point the last P is far from: the C step ends on its budget,
-    the wrapper holds the last K (no SciPy fallback) and counts it."""
+    no SciPy solve follows, the policy applies (hold: last K, recorded; raise: error)."""
     lib = cbackend.load_library()
     assert cbackend.status_name(lib, cbackend.CRANE_BUDGET_EXHAUSTED) == "budget exhausted"
     params, tun = Params(), Tuning()
     x0 = np.array([0.0, 0, 1.0, 0, 0, 0])
     u0 = model.holding_input(x0, params)
     x_d = np.array([0.5, 0, 1.0, 0, 0, 0])
-    c = cbackend.CHinfController(params, tun, policy="raise", max_iter=1)
+    c = cbackend.CHinfController(params, tun, policy="hold", max_iter=1)
     c.step(x0, u0, x_d, u0, 0)  # first sample: SciPy start, then the C step
     K_before = c.K.copy()
     x1 = x0 + np.array([0.05, 0.3, 0.05, -0.2, 0.2, 0.5])  # a jump: P0 is 1e-2 off
     u = c.step(x1, u0, x_d, u0, 1)
     assert c.status == cbackend.CRANE_BUDGET_EXHAUSTED
-    assert c.stats.get("budget_held") == 1
+    assert c.stats.get("budget_exhausted") == 1
     assert c.stats.get("fallback", 0) == 0
+    assert len(c.failures) == 1 and "budget exhausted: 1 iterations" in c.failures[0]["message"]
+    assert c.failures[0]["c_status"] == "budget exhausted"
     np.testing.assert_array_equal(c.K, K_before)
     np.testing.assert_allclose(u, u0 - K_before @ (x1 - x_d), rtol=1e-14)
+    c.policy = "raise"
+    with pytest.raises(RiccatiError, match="k=2.*budget exhausted"):
+        c.step(x1 + 0.05, u0, x_d, u0, 2)
     # the same point with the default cap converges
     c8 = cbackend.CHinfController(params, tun, policy="raise")
     c8.step(x0, u0, x_d, u0, 0)

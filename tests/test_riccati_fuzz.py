@@ -40,7 +40,7 @@ from crane_ctrl.loop import Tuning
 
 DPS = 50
 OUTCOMES = ("correct", "inaccurate", "wrong-returned", "correct refusal", "wrong refusal")
-SOLVERS = ("python", "fast", "c-cold", "c-warm")
+SOLVERS = ("python", "fast", "c-cold", "c-warm", "fused")
 
 # The issue's 2x2 reproducer (bound 172.85): refused at 3.96x and 74x the bound before.
 REPRO = dict(
@@ -226,7 +226,7 @@ def _crane_problem(rng):
     u = np.array([rng.uniform(-10, 10), rng.uniform(12, 35)])
     A, B = model.linearize(x, u, model.Params())
     tun = Tuning()
-    return dict(A=A, B=B, Q=tun.Q, r=tun.r, L=tun.L)
+    return dict(A=A, B=B, Q=tun.Q, r=tun.r, L=tun.L, x=x, u=u)
 
 
 def problems(rng, count, sizes=(2, 4, 6), crane=0):
@@ -274,6 +274,19 @@ def _c(pb, rho, P_warm, lib, cold):
     return P
 
 
+def _fused(pb, rho, P_warm):
+    """The fused CasADi control step (fast.FastHinfController) at the problem's own
+    crane operating point, warm from P_warm: its P, or RiccatiError when it falls
+    back to SciPy (the fused step's checks refused its P)."""
+    from crane_ctrl.fast import FastHinfController
+    ctrl = FastHinfController(model.Params(), Tuning(Q=pb["Q"], r=pb["r"], rho=rho, L=pb["L"]))
+    ctrl.P, ctrl.K = P_warm.copy(), (pb["B"].T @ P_warm) / pb["r"]
+    ctrl.step(pb["x"], pb["u"], pb["x"], pb["u"], 1)
+    if ctrl.stats.get("fallback", 0):
+        raise RiccatiError("fused step refused")
+    return ctrl.P
+
+
 def classify(P, ref, kappa, tol=1e-8):
     if P is None:
         return "correct refusal" if ref[0] == "infeasible" else "wrong refusal"
@@ -318,12 +331,14 @@ def run_fuzz(rng, pbs, full, lib=None):
             warm_rho = max(rho, ref_bound) * 1.05
             P_warm = _double_start(A, Q, hinf.riccati_S(B, L, r, warm_rho))
             solvers = {"python": _python, "fast": _fast}
+            if "x" in pb:  # a crane linearisation: the fused step solves it at (x, u)
+                solvers["fused"] = _fused
             if is_c:
                 solvers["c-cold"] = lambda pb, rho, Pw: _c(pb, rho, Pw, lib, True)
                 solvers["c-warm"] = lambda pb, rho, Pw: _c(pb, rho, Pw, lib, False)
             errs = {}
             for name, solve in solvers.items():
-                if name in ("fast", "c-warm") and P_warm is None:
+                if name in ("fast", "c-warm", "fused") and P_warm is None:
                     continue
                 try:
                     P = solve(pb, rho, P_warm)
