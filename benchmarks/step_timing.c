@@ -3,7 +3,7 @@
  * closed loops (the percentile run of `make bench`, crane_ctrl/bench.py
  * pure_c_percentiles).
  *
- *   step_timing TRACE [MIN_STEPS]
+ *   step_timing TRACE [MIN_STEPS [MAX_ITER [DUMP]]]
  *
  * TRACE (written by crane_ctrl/bench.py write_step_trace) holds the tuning,
  * the model parameters and, per scenario, the controller's inputs of every
@@ -19,6 +19,11 @@
  * where available, since clock_gettime itself costs about 0.15 us in this
  * VM; clock_gettime elsewhere. Output: one line of key=value pairs (times in
  * microseconds) for the benchmark to parse, after human-readable lines.
+ *
+ * Precision-agnostic: built with -DCRANE_FLOAT32 (crane_real = float) it runs the
+ * single-precision step on the same trace. With DUMP, one pass over the
+ * scenarios writes per warm step the status, u (2) and P (36) as doubles to
+ * DUMP (crane_ctrl/bench.py float_accuracy compares a float and a double run).
  */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
@@ -95,7 +100,9 @@ int main(int argc, char **argv)
     crane_hinf_tuning tun;
     crane_hinf_work work;
     crane_hinf_info info;
-    double p[4], P[36], K[12], u[2], A[36], B[12], *t_step, *t_cold, sec;
+    crane_real p[4], P[36], K[12], u[2], A[36], B[12], in[NIN];
+    double *t_step, *t_cold, sec;
+    FILE *dump = NULL;
     long n_steps = 0, cap_steps, n_cold = 0, cap_cold, counts[8] = {0, 0, 0, 0, 0, 0, 0, 0}, above10 = 0;
     long iters_hist[64], fails = 0, iters_sum = 0;
     int max_iters = 0;
@@ -111,14 +118,20 @@ int main(int argc, char **argv)
         return 1;
     }
     memset(&tun, 0, sizeof tun);
-    memcpy(tun.Q, hdr, sizeof tun.Q);
-    memcpy(tun.L, hdr + 36, sizeof tun.L);
-    tun.r = hdr[72];
-    tun.rho = hdr[73];
+    for (i = 0; i < 36; ++i) {
+        tun.Q[i] = (crane_real)hdr[i];
+        tun.L[i] = (crane_real)hdr[36 + i];
+    }
+    tun.r = (crane_real)hdr[72];
+    tun.rho = (crane_real)hdr[73];
     nL = (int)hdr[74];
     tun.nL = nL;
-    memcpy(p, hdr + 75, sizeof p);
+    for (i = 0; i < 4; ++i) p[i] = (crane_real)hdr[75 + i];
     if (argc > 3) tun.max_iter = atoi(argv[3]);
+    if (argc > 4 && (dump = fopen(argv[4], "wb")) == NULL) {
+        fprintf(stderr, "cannot write %s\n", argv[4]);
+        return 1;
+    }
     len = malloc(sizeof(int) * (size_t)nscen);
     data = malloc(sizeof(double *) * (size_t)nscen);
     for (s = 0; s < nscen; ++s) {
@@ -139,11 +152,14 @@ int main(int argc, char **argv)
     t_cold = malloc(sizeof(double) * (size_t)cap_cold);
     memset(iters_hist, 0, sizeof iters_hist);
     sec = tick_seconds();
-    while (n_steps < min_steps) {
+    while (n_steps < min_steps || (dump != NULL && n_steps == 0)) {
         for (s = 0; s < nscen && n_steps < cap_steps - len[s]; ++s) {
             const double *d = data[s];
-            unsigned long long c0 = ticks();
-            crane_status st = crane_hinf_linearize(d, d + 6, p, A, B);
+            unsigned long long c0;
+            crane_status st;
+            for (i = 0; i < NIN; ++i) in[i] = (crane_real)d[i];
+            c0 = ticks();
+            st = crane_hinf_linearize(in, in + 6, p, A, B);
             if (st == CRANE_OK) st = crane_hinf_cold_start(A, B, &tun, P, K, &info, &work);
             t_cold[n_cold++] = (double)(ticks() - c0) * sec;
             if (st != CRANE_OK) {
@@ -152,9 +168,19 @@ int main(int argc, char **argv)
             }
             for (i = 0; i < len[s]; ++i) {
                 const double *r = d + NIN * i;
+                int m;
+                for (m = 0; m < NIN; ++m) in[m] = (crane_real)r[m];
                 c0 = ticks();
-                st = crane_hinf_step(r, r + 6, r + 8, r + 14, p, &tun, P, u, K, P, &info, &work);
+                st = crane_hinf_step(in, in + 6, in + 8, in + 14, p, &tun, P, u, K, P, &info,
+                                     &work);
                 t_step[n_steps++] = (double)(ticks() - c0) * sec;
+                if (dump != NULL) {
+                    double row[39];
+                    row[0] = (double)st;
+                    for (m = 0; m < 2; ++m) row[1 + m] = st == CRANE_OK ? (double)u[m] : NAN;
+                    for (m = 0; m < 36; ++m) row[3 + m] = (double)P[m];
+                    fwrite(row, sizeof row, 1, dump);
+                }
                 if ((int)st >= 0 && (int)st < 8) counts[st]++;
                 iters_sum += info.iterations;
                 if (st != CRANE_OK) ++fails; /* hold: P, K, u untouched */
@@ -163,6 +189,7 @@ int main(int argc, char **argv)
             }
         }
     }
+    if (dump != NULL) fclose(dump);
     qsort(t_step, (size_t)n_steps, sizeof(double), cmp_double);
     qsort(t_cold, (size_t)n_cold, sizeof(double), cmp_double);
     {

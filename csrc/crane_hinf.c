@@ -8,6 +8,22 @@
 #include <math.h>
 #include <string.h>
 
+/* libm in the step's precision (<tgmath.h> would do this, but newlib's is unusable) */
+#ifdef CRANE_FLOAT32
+#define R_FABS fabsf
+#define R_SQRT sqrtf
+#define R_LOG logf
+#define R_EXP expf
+#else
+#define R_FABS fabs
+#define R_SQRT sqrt
+#define R_LOG log
+#define R_EXP exp
+#endif
+
+#if defined(CRANE_FLOAT32) && !defined(casadi_real)
+#define casadi_real float /* the generated model in the step's precision (build it alike) */
+#endif
 #include "crane_model.h"
 
 #define N 6
@@ -41,9 +57,9 @@ const char *crane_status_name(crane_status status)
 /* 1 if every v[i] is finite. x * 0 is (+-)0 for finite x and NaN for inf or
  * NaN, so one branch-free pass decides (valid without -ffast-math, which this
  * library must not be built with). */
-static int all_finite(const double *v, int n)
+static int all_finite(const crane_real *v, int n)
 {
-    double s0 = 0.0, s1 = 0.0; /* two chains: half the add latency */
+    crane_real s0 = 0.0, s1 = 0.0; /* two chains: half the add latency */
     int i;
     for (i = 0; i + 1 < n; i += 2) {
         s0 += v[i] * 0.0;
@@ -53,12 +69,12 @@ static int all_finite(const double *v, int n)
     return s0 + s1 == 0.0;
 }
 
-static double max_abs(const double *v, int n)
+static crane_real max_abs(const crane_real *v, int n)
 {
-    double m = 0.0;
+    crane_real m = 0.0;
     int i;
     for (i = 0; i < n; ++i) {
-        double a = fabs(v[i]);
+        crane_real a = R_FABS(v[i]);
         if (a > m) m = a;
     }
     return m;
@@ -66,9 +82,9 @@ static double max_abs(const double *v, int n)
 
 /* Frobenius norm; n a multiple of 4 (36 here): four accumulators, so the sum is
  * not one serial chain of dependent adds. */
-static double frob(const double *v, int n)
+static crane_real frob(const crane_real *v, int n)
 {
-    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    crane_real s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
     int i;
     for (i = 0; i < n; i += 4) {
         s0 += v[i] * v[i];
@@ -76,7 +92,7 @@ static double frob(const double *v, int n)
         s2 += v[i + 2] * v[i + 2];
         s3 += v[i + 3] * v[i + 3];
     }
-    return sqrt((s0 + s1) + (s2 + s3));
+    return R_SQRT((s0 + s1) + (s2 + s3));
 }
 
 /* C = A B for 6x6 column-major matrices (C must not alias A or B). Column
@@ -87,14 +103,14 @@ static double frob(const double *v, int n)
  * and P S cost a quarter and a third of a dense product (docs/speed.md). For
  * finite A the result is bitwise the same as without the skip (c + a * 0 = c;
  * the callers check finiteness first). */
-static void mul66(const double *A, const double *B, double *C)
+static void mul66(const crane_real *A, const crane_real *B, crane_real *C)
 {
     int j, k;
     for (j = 0; j < N; ++j) {
-        double c0 = 0.0, c1 = 0.0, c2 = 0.0, c3 = 0.0, c4 = 0.0, c5 = 0.0;
+        crane_real c0 = 0.0, c1 = 0.0, c2 = 0.0, c3 = 0.0, c4 = 0.0, c5 = 0.0;
         for (k = 0; k < N; ++k) {
-            const double b = B[k + N * j];
-            const double *a = A + N * k;
+            const crane_real b = B[k + N * j];
+            const crane_real *a = A + N * k;
             if (b == 0.0) continue;
             c0 += a[0] * b;
             c1 += a[1] * b;
@@ -114,28 +130,28 @@ static void mul66(const double *A, const double *B, double *C)
 
 /* In-place LU with partial pivoting of the n x n column-major M (leading
  * dimension n). Returns 0, or 1 on a zero / non-finite pivot. */
-static int lu_factor(double *M, int n, int *piv)
+static int lu_factor(crane_real *M, int n, int *piv)
 {
     int i, j, k;
     for (k = 0; k < n; ++k) {
         int p = k;
-        double best = fabs(M[k + n * k]);
+        crane_real best = R_FABS(M[k + n * k]);
         for (i = k + 1; i < n; ++i) {
-            double a = fabs(M[i + n * k]);
+            crane_real a = R_FABS(M[i + n * k]);
             if (a > best) { best = a; p = i; }
         }
         piv[k] = p;
         if (!(best > 0.0) || !isfinite(best)) return 1;
         if (p != k) {
             for (j = 0; j < n; ++j) {
-                double t = M[k + n * j];
+                crane_real t = M[k + n * j];
                 M[k + n * j] = M[p + n * j];
                 M[p + n * j] = t;
             }
         }
         for (i = k + 1; i < n; ++i) M[i + n * k] /= M[k + n * k];
         for (j = k + 1; j < n; ++j) {
-            double mkj = M[k + n * j];
+            crane_real mkj = M[k + n * j];
             if (mkj != 0.0) {
                 for (i = k + 1; i < n; ++i) M[i + n * j] -= M[i + n * k] * mkj;
             }
@@ -144,12 +160,12 @@ static int lu_factor(double *M, int n, int *piv)
     return 0;
 }
 
-static void lu_solve(const double *M, int n, const int *piv, double *b)
+static void lu_solve(const crane_real *M, int n, const int *piv, crane_real *b)
 {
     int i, k;
     for (k = 0; k < n; ++k) {
         if (piv[k] != k) {
-            double t = b[k];
+            crane_real t = b[k];
             b[k] = b[piv[k]];
             b[piv[k]] = t;
         }
@@ -175,21 +191,21 @@ static void lu_solve(const double *M, int n, const int *piv, double *b)
  * compile time (unrolled / vectorised inner loops). The reciprocals of the
  * pivots go to dinv: the solves multiply instead of divide (a division's
  * latency on the back-substitution's critical path was its largest cost). */
-static int lu_factor_ns(double *M, int *piv, double *dinv)
+static int lu_factor_ns(crane_real *M, int *piv, crane_real *dinv)
 {
     int i, j, k;
     for (k = 0; k < NS; ++k) {
         int p = k;
-        double best = fabs(M[k + NS * k]), inv;
+        crane_real best = R_FABS(M[k + NS * k]), inv;
         for (i = k + 1; i < NS; ++i) {
-            double a = fabs(M[i + NS * k]);
+            crane_real a = R_FABS(M[i + NS * k]);
             if (a > best) { best = a; p = i; }
         }
         piv[k] = p;
         if (!(best > 0.0) || !isfinite(best)) return 1;
         if (p != k) {
             for (j = 0; j < NS; ++j) {
-                double t = M[k + NS * j];
+                crane_real t = M[k + NS * j];
                 M[k + NS * j] = M[p + NS * j];
                 M[p + NS * j] = t;
             }
@@ -198,12 +214,12 @@ static int lu_factor_ns(double *M, int *piv, double *dinv)
         dinv[k] = inv;
         for (i = k + 1; i < NS; ++i) M[i + NS * k] *= inv;
         for (j = k + 1; j < NS; ++j) {
-            const double mkj = M[k + NS * j];
+            const crane_real mkj = M[k + NS * j];
             /* distinct columns of M: restrict spares the vectoriser's run-time
              * overlap test (one per column, a third of the factorisation's
              * instructions at these lengths) */
-            double *restrict col = M + NS * j;
-            const double *restrict lk = M + NS * k;
+            crane_real *restrict col = M + NS * j;
+            const crane_real *restrict lk = M + NS * k;
             UNROLL4
             for (i = k + 1; i < NS; ++i) col[i] -= lk[i] * mkj;
         }
@@ -211,24 +227,24 @@ static int lu_factor_ns(double *M, int *piv, double *dinv)
     return 0;
 }
 
-static void lu_solve_ns(const double *restrict M, const int *restrict piv,
-                        const double *restrict dinv, double *restrict b)
+static void lu_solve_ns(const crane_real *restrict M, const int *restrict piv,
+                        const crane_real *restrict dinv, crane_real *restrict b)
 {
     int i, k;
     for (k = 0; k < NS; ++k) {
         if (piv[k] != k) {
-            double t = b[k];
+            crane_real t = b[k];
             b[k] = b[piv[k]];
             b[piv[k]] = t;
         }
     }
     for (k = 0; k < NS; ++k) {
-        const double bk = b[k];
+        const crane_real bk = b[k];
         UNROLL4
         for (i = k + 1; i < NS; ++i) b[i] -= M[i + NS * k] * bk;
     }
     for (k = NS - 1; k >= 0; --k) {
-        double bk = b[k] * dinv[k];
+        crane_real bk = b[k] * dinv[k];
         b[k] = bk;
         UNROLL4
         for (i = 0; i < k; ++i) b[i] -= M[i + NS * k] * bk;
@@ -236,17 +252,17 @@ static void lu_solve_ns(const double *restrict M, const int *restrict piv,
 }
 
 /* Cholesky test of a symmetric 6x6 (lower triangle read). 1 if PD. */
-static int is_pd(const double *P)
+static int is_pd(const crane_real *P)
 {
-    double Lc[36];
+    crane_real Lc[36];
     int i, j, k;
     for (j = 0; j < N; ++j) {
-        double d = P[j + N * j];
+        crane_real d = P[j + N * j];
         for (k = 0; k < j; ++k) d -= Lc[j + N * k] * Lc[j + N * k];
         if (!(d > 0.0) || !isfinite(d)) return 0;
-        d = 1.0 / sqrt(d); /* one division per column, not per entry */
+        d = 1.0 / R_SQRT(d); /* one division per column, not per entry */
         for (i = j + 1; i < N; ++i) {
-            double s = P[i + N * j];
+            crane_real s = P[i + N * j];
             for (k = 0; k < j; ++k) s -= Lc[i + N * k] * Lc[j + N * k];
             Lc[i + N * j] = s * d;
         }
@@ -257,11 +273,11 @@ static int is_pd(const double *P)
 /* Build E (I kron Ac' + Ac' kron I) D, the matrix of X -> Ac'X + X Ac on the
  * 21 lower-triangle unknowns of symmetric X, into w->M and LU-factor it.
  * Returns 0, or 1 if singular. */
-static int lyap_factor(const double *Ac, crane_hinf_work *w)
+static int lyap_factor(const crane_real *Ac, crane_hinf_work *w)
 {
-    double *M = w->M;
+    crane_real *M = w->M;
     int i, j, k, c;
-    memset(M, 0, sizeof(double) * NS * NS);
+    memset(M, 0, sizeof(crane_real) * NS * NS);
     for (j = 0; j < N; ++j) {
         for (i = j; i < N; ++i) {
             c = SIDX[i + N * j];
@@ -276,7 +292,7 @@ static int lyap_factor(const double *Ac, crane_hinf_work *w)
 }
 
 /* X (symmetric, full) from the factored operator in w->M and R (lower triangle read). */
-static void lyap_solve(const double *R, double *X, crane_hinf_work *w)
+static void lyap_solve(const crane_real *R, crane_real *X, crane_hinf_work *w)
 {
     int i, j;
     for (j = 0; j < N; ++j) {
@@ -290,7 +306,7 @@ static void lyap_solve(const double *R, double *X, crane_hinf_work *w)
 
 /* Solve Ac'X + X Ac = R (R symmetric) for symmetric X, as the 21x21 system
  * E (I kron Ac' + Ac' kron I) D p = E vec(R). Returns 0, or 1 if singular. */
-static int lyap_sym(const double *Ac, const double *R, double *X, crane_hinf_work *w)
+static int lyap_sym(const crane_real *Ac, const crane_real *R, crane_real *X, crane_hinf_work *w)
 {
     if (lyap_factor(Ac, w)) return 1;
     lyap_solve(R, X, w);
@@ -305,7 +321,7 @@ static int lyap_sym(const double *Ac, const double *R, double *X, crane_hinf_wor
  * garbage operator (uninitialised work) only costs an iteration. The pivot
  * indices are range-checked before use so that garbage cannot index out of
  * bounds. */
-#define CHORD_TAG 1.2345678901234567e+300
+#define CHORD_TAG ((crane_real)1.2345678e+30) /* representable in float and crane_real */
 #ifndef CHORD_RATE
 /* Slower chord contraction than this: refactor at the next step. A
  * factorisation costs about five chord steps; 1e-2 was the fastest of 1e-3,
@@ -327,12 +343,12 @@ static int chord_ready(const crane_hinf_work *w)
 /* 1 if a chord step D is finite and no larger than max(1, max|P|): a warm
  * correction is a small fraction of P, so a larger one comes from a stale or
  * garbage operator (it is replaced by a Newton step, never applied). */
-static int chord_step_sane(const double *D, const double *P)
+static int chord_step_sane(const crane_real *D, const crane_real *P)
 {
-    double pmax = max_abs(P, 36);
+    crane_real pmax = max_abs(P, 36);
     int i, ok = 1;
     if (pmax < 1.0) pmax = 1.0;
-    for (i = 0; i < 36; ++i) ok &= fabs(D[i]) <= pmax; /* false for NaN */
+    for (i = 0; i < 36; ++i) ok &= R_FABS(D[i]) <= pmax; /* false for NaN */
     return ok;
 }
 
@@ -340,10 +356,10 @@ static int chord_step_sane(const double *D, const double *P)
  * w->T2 = P S P, R = A'P + PA + Q - PSP (into R, full, symmetric) and the
  * relative residual of hinf.relative_residual,
  * ||R||_F / (2||A'P||_F + ||Q||_F + ||PSP||_F). */
-static double residual_terms(const double *A, const double *Q, const double *S,
-                             const double *P, double *R, crane_hinf_work *w)
+static crane_real residual_terms(const crane_real *A, const crane_real *Q, const crane_real *S,
+                             const crane_real *P, crane_real *R, crane_hinf_work *w)
 {
-    double PA[36];
+    crane_real PA[36];
     int i, j;
     /* PA = (A'P)' exactly (P is exactly symmetric, same summation order); column
      * axpys vectorise where the dot products of A'P do not */
@@ -362,8 +378,8 @@ static double residual_terms(const double *A, const double *Q, const double *S,
         }
     }
     {
-        double scale = 2.0 * frob(PA, 36) + frob(Q, 36) + frob(w->T2, 36);
-        if (scale < 2.2250738585072014e-308) scale = 2.2250738585072014e-308;
+        crane_real scale = 2.0 * frob(PA, 36) + frob(Q, 36) + frob(w->T2, 36);
+        if (scale < CRANE_REAL_MIN) scale = CRANE_REAL_MIN;
         return frob(R, 36) / scale;
     }
 }
@@ -371,7 +387,7 @@ static double residual_terms(const double *A, const double *Q, const double *S,
 static int tuning_ok(const crane_hinf_tuning *t)
 {
     int i, j;
-    double qmax;
+    crane_real qmax;
     if (t == NULL) return 0;
     if (t->nL < 1 || t->nL > N) return 0;
     if (!all_finite(t->Q, 36) || !all_finite(t->L, N * t->nL)) return 0;
@@ -381,7 +397,7 @@ static int tuning_ok(const crane_hinf_tuning *t)
     qmax = max_abs(t->Q, 36);
     for (j = 0; j < N; ++j) {
         for (i = 0; i < j; ++i) {
-            if (fabs(t->Q[i + N * j] - t->Q[j + N * i]) > 1e-12 * (qmax > 1.0 ? qmax : 1.0))
+            if (R_FABS(t->Q[i + N * j] - t->Q[j + N * i]) > CRANE_SYMMETRY_TOL * (qmax > 1.0 ? qmax : 1.0))
                 return 0;
         }
     }
@@ -392,10 +408,10 @@ static int tuning_ok(const crane_hinf_tuning *t)
 static void riccati_S(const crane_hinf_tuning *t, crane_hinf_work *w)
 {
     int i, j, k;
-    double a = 2.0 / t->r, b = 1.0 / (t->rho * t->rho);
+    crane_real a = 2.0 / t->r, b = 1.0 / (t->rho * t->rho);
     for (j = 0; j < N; ++j) { /* lower triangle, mirrored: S exactly symmetric */
         for (i = j; i < N; ++i) {
-            double sb = 0.0, sl = 0.0;
+            crane_real sb = 0.0, sl = 0.0;
             for (k = 0; k < CRANE_NU; ++k) sb += w->B[i + N * k] * w->B[j + N * k];
             for (k = 0; k < t->nL; ++k) sl += t->L[i + N * k] * t->L[j + N * k];
             w->S[i + N * j] = w->S[j + N * i] = a * sb - b * sl;
@@ -403,8 +419,8 @@ static void riccati_S(const crane_hinf_tuning *t, crane_hinf_work *w)
     }
 }
 
-static void set_info(crane_hinf_info *info, const crane_hinf_work *w, double residual,
-                     double step, int iterations, int failed)
+static void set_info(crane_hinf_info *info, const crane_hinf_work *w, crane_real residual,
+                     crane_real step, int iterations, int failed)
 {
     if (info == NULL) return;
     memcpy(info->A, w->A, sizeof info->A);
@@ -417,7 +433,7 @@ static void set_info(crane_hinf_info *info, const crane_hinf_work *w, double res
     info->margin = NAN;
 }
 
-static void set_acceptance(crane_hinf_info *info, double backward_error, double margin)
+static void set_acceptance(crane_hinf_info *info, crane_real backward_error, crane_real margin)
 {
     if (info == NULL) return;
     info->backward_error = backward_error;
@@ -439,10 +455,10 @@ static crane_status bad_input(crane_hinf_info *info)
 }
 
 /* 1 if every |v[i]| <= CRANE_INPUT_MAX (false for NaN): the documented input range */
-static int in_range(const double *v, int n)
+static int in_range(const crane_real *v, int n)
 {
     int i, ok = 1;
-    for (i = 0; i < n; ++i) ok &= fabs(v[i]) <= CRANE_INPUT_MAX;
+    for (i = 0; i < n; ++i) ok &= R_FABS(v[i]) <= CRANE_INPUT_MAX;
     return ok;
 }
 
@@ -456,18 +472,18 @@ static int in_range(const double *v, int n)
  * relative residual is below NEWTON_STOP (or the step below tol, the old
  * test): a warm start close to the solution costs one or two 21x21 solves
  * instead of one more iteration only to measure a tiny step. */
-#define NEWTON_STOP 1e-13 /* fast.NEWTON_STOP: far below CRANE_RESIDUAL_TOL */
+#define NEWTON_STOP CRANE_NEWTON_STOP /* fast.NEWTON_STOP: far below CRANE_RESIDUAL_TOL */
 #define RELAXED_BACKWARD (0.1 * CRANE_BACKWARD_TOL) /* relaxed stop: 10x margin */
 
-static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
+static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
                                  crane_hinf_info *info, crane_hinf_work *w, int cold)
 {
     const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
-    const double tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
-    double step = 0.0, residual, res_prev = 0.0, pmax, sigma, backward, R[36];
-    double rn_prev = HUGE_VAL;
+    const crane_real tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
+    crane_real step = 0.0, residual, res_prev = 0.0, pmax, sigma, backward, R[36];
+    crane_real rn_prev = INFINITY;
     /* terms of the backward error's scale that do not change along the iteration */
-    const double nA0 = frob(w->A, 36), nQ0 = frob(t->Q, 36), nS0 = frob(w->S, 36);
+    const crane_real nA0 = frob(w->A, 36), nQ0 = frob(t->Q, 36), nS0 = frob(w->S, 36);
     int it = 0, i, j, k, converged = 0, chord = chord_ready(w), last_chord = 0, contracting;
 
     /* P symmetric from its lower triangle (the iterates stay exactly symmetric) */
@@ -481,7 +497,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
             for (i = 0; i < 36; ++i) w->P[i] -= w->Pn[i];
             residual = residual_terms(w->A, t->Q, w->S, w->P, R, w);
             chord = 0;
-            step = HUGE_VAL; /* no step was taken: not a convergence test */
+            step = INFINITY; /* no step was taken: not a convergence test */
         } else if (last_chord && !(residual <= CHORD_RATE * res_prev)) {
             chord = 0; /* slow contraction: the operator is stale, refactor */
         }
@@ -494,7 +510,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
             converged = 1;
             break;
         }
-        if (!cold && it > 0 && step < HUGE_VAL) {
+        if (!cold && it > 0 && step < INFINITY) {
             /* Relaxed stop (warm steps only), verified twice: the backward error
              * of this iterate is 10x below the acceptance bound, and its forward
              * error, estimated from the last correction and the contraction
@@ -502,7 +518,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
              * the chord / Newton steps), is below CRANE_FORWARD_TOL max(1, |P|).
              * It saves about one 21x21 solve + residual of the four a warm step
              * needed to reach NEWTON_STOP (measured along the 8 scenarios). */
-            double rn = frob(R, 36), nP = frob(w->P, 36), q = rn / rn_prev;
+            crane_real rn = frob(R, 36), nP = frob(w->P, 36), q = rn / rn_prev;
             if (rn <= RELAXED_BACKWARD * (nQ0 + 2.0 * nA0 * nP + nS0 * nP * nP) && q < 0.5) {
                 pmax = max_abs(w->P, 36);
                 if (step * q / (1.0 - q) <= CRANE_FORWARD_TOL * (pmax > 1.0 ? pmax : 1.0)) {
@@ -516,8 +532,8 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
              * (hinf.REFINE_FLOOR). Below it the computed R is rounding noise and a
              * Newton step only moves P along the CARE's ill-conditioned directions:
              * near the bound that costs digits the Hamiltonian start had. */
-            double nP = frob(w->P, 36);
-            double sc = frob(t->Q, 36) + 2.0 * frob(w->A, 36) * nP + frob(w->S, 36) * nP * nP;
+            crane_real nP = frob(w->P, 36);
+            crane_real sc = frob(t->Q, 36) + 2.0 * frob(w->A, 36) * nP + frob(w->S, 36) * nP * nP;
             if (frob(R, 36) <= CRANE_REFINE_FLOOR * sc) {
                 converged = 1;
                 break;
@@ -567,7 +583,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
         }
         step = 0.0;
         for (i = 0; i < 36; ++i) {
-            double d = fabs(w->Pn[i]);
+            crane_real d = R_FABS(w->Pn[i]);
             if (d > step || isnan(d)) step = d;
             w->P[i] += w->Pn[i];
         }
@@ -590,13 +606,13 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
     }
     {
         /* backward error ||R|| / (||Q|| + 2||A|| ||P|| + ||S|| ||P||^2) and margin
-         * sigma = rel (||A|| + sqrt(||S|| ||Q||)), Frobenius norms (hinf.backward_error,
+         * sigma = rel (||A|| + R_SQRT(||S|| ||Q||)), Frobenius norms (hinf.backward_error,
          * hinf.hurwitz_margin) */
-        double nA = frob(w->A, 36), nQ = frob(t->Q, 36), nS = frob(w->S, 36);
-        double nP = frob(w->P, 36), scale = nQ + 2.0 * nA * nP + nS * nP * nP;
-        if (scale < 2.2250738585072014e-308) scale = 2.2250738585072014e-308;
+        crane_real nA = frob(w->A, 36), nQ = frob(t->Q, 36), nS = frob(w->S, 36);
+        crane_real nP = frob(w->P, 36), scale = nQ + 2.0 * nA * nP + nS * nP * nP;
+        if (scale < CRANE_REAL_MIN) scale = CRANE_REAL_MIN;
         backward = frob(R, 36) / scale;
-        sigma = CRANE_HURWITZ_REL_MARGIN * (nA + sqrt(nS * nQ));
+        sigma = CRANE_HURWITZ_REL_MARGIN * (nA + R_SQRT(nS * nQ));
     }
     if (!(backward < CRANE_BACKWARD_TOL)) {
         /* stopped by the cap, not by the stop rule: the budget, not the problem */
@@ -628,7 +644,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
     }
     for (j = 0; j < N; ++j) { /* K = (1/r) B'P, Eq 48 */
         for (i = 0; i < CRANE_NU; ++i) {
-            double s = 0.0;
+            crane_real s = 0.0;
             for (k = 0; k < N; ++k) s += w->B[k + N * i] * w->P[k + N * j];
             Kout[i + CRANE_NU * j] = s / t->r;
         }
@@ -642,11 +658,11 @@ static crane_status riccati_core(const crane_hinf_tuning *t, double *Kout,
     return CRANE_OK;
 }
 
-static crane_status linearize_into(const double *x, const double *u, const double *p,
-                                   double *A, double *B)
+static crane_status linearize_into(const crane_real *x, const crane_real *u, const crane_real *p,
+                                   crane_real *A, crane_real *B)
 {
-    const double *arg[3];
-    double *res[2];
+    const crane_real *arg[3];
+    crane_real *res[2];
     int i;
     if (x == NULL || u == NULL || p == NULL) return CRANE_BAD_INPUT;
     if (!in_range(x, N) || !in_range(u, CRANE_NU) || !in_range(p, CRANE_NP))
@@ -665,10 +681,10 @@ static crane_status linearize_into(const double *x, const double *u, const doubl
     return CRANE_OK;
 }
 
-crane_status crane_hinf_linearize(const double x[6], const double u[2], const double p[4],
-                                  double A[36], double B[12])
+crane_status crane_hinf_linearize(const crane_real x[6], const crane_real u[2], const crane_real p[4],
+                                  crane_real A[36], crane_real B[12])
 {
-    double At[36], Bt[12];
+    crane_real At[36], Bt[12];
     crane_status s;
     if (A == NULL || B == NULL) return CRANE_BAD_INPUT;
     s = linearize_into(x, u, p, At, Bt);
@@ -678,12 +694,12 @@ crane_status crane_hinf_linearize(const double x[6], const double u[2], const do
     return CRANE_OK;
 }
 
-crane_status crane_hinf_riccati(const double A[36], const double B[12],
-                                const crane_hinf_tuning *tuning, const double P_warm[36],
-                                double P[36], double K[12], crane_hinf_info *info,
+crane_status crane_hinf_riccati(const crane_real A[36], const crane_real B[12],
+                                const crane_hinf_tuning *tuning, const crane_real P_warm[36],
+                                crane_real P[36], crane_real K[12], crane_hinf_info *info,
                                 crane_hinf_work *work)
 {
-    double Kl[12];
+    crane_real Kl[12];
     crane_status s;
     if (work == NULL || A == NULL || B == NULL || P_warm == NULL || P == NULL)
         return bad_input(info);
@@ -701,13 +717,13 @@ crane_status crane_hinf_riccati(const double A[36], const double B[12],
     return CRANE_OK;
 }
 
-crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
-                             const double x_d[6], const double u_ff[2], const double p[4],
-                             const crane_hinf_tuning *tuning, const double P_warm[36],
-                             double u[2], double K[12], double P[36],
+crane_status crane_hinf_step(const crane_real xhat[6], const crane_real u_prev[2],
+                             const crane_real x_d[6], const crane_real u_ff[2], const crane_real p[4],
+                             const crane_hinf_tuning *tuning, const crane_real P_warm[36],
+                             crane_real u[2], crane_real K[12], crane_real P[36],
                              crane_hinf_info *info, crane_hinf_work *work)
 {
-    double Kl[12], ul[2], e[N];
+    crane_real Kl[12], ul[2], e[N];
     crane_status s;
     int i, j;
     if (work == NULL || x_d == NULL || u_ff == NULL || P_warm == NULL || u == NULL ||
@@ -725,7 +741,7 @@ crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
     if (s != CRANE_OK) return s;
     for (i = 0; i < N; ++i) e[i] = xhat[i] - x_d[i];
     for (i = 0; i < CRANE_NU; ++i) { /* u = u_ff - K (xhat - x_d), Eq 48 + feedforward */
-        double v = u_ff[i];
+        crane_real v = u_ff[i];
         for (j = 0; j < N; ++j) v -= Kl[i + CRANE_NU * j] * e[j];
         ul[i] = v;
     }
@@ -743,14 +759,14 @@ crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
 
 #define NH 12
 
-crane_status crane_hinf_cold_start(const double A[36], const double B[12],
-                                   const crane_hinf_tuning *tuning, double P[36],
-                                   double K[12], crane_hinf_info *info,
+crane_status crane_hinf_cold_start(const crane_real A[36], const crane_real B[12],
+                                   const crane_hinf_tuning *tuning, crane_real P[36],
+                                   crane_real K[12], crane_hinf_info *info,
                                    crane_hinf_work *work)
 {
-    double *Z = work ? work->Z : NULL;
-    double *LU, *Zi;
-    double G[NH * N], Hr[NH * N], GtG[36], Kl[12];
+    crane_real *Z = work ? work->Z : NULL;
+    crane_real *LU, *Zi;
+    crane_real G[NH * N], Hr[NH * N], GtG[36], Kl[12];
     crane_hinf_tuning polish;
     int i, j, k, it, converged = 0;
     crane_status s;
@@ -771,22 +787,22 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
         }
     }
     for (it = 0; it < 100; ++it) {
-        double logdet = 0.0, c, diff = 0.0, znorm = 0.0;
-        memcpy(LU, Z, sizeof(double) * NH * NH);
+        crane_real logdet = 0.0, c, diff = 0.0, znorm = 0.0;
+        memcpy(LU, Z, sizeof(crane_real) * NH * NH);
         if (lu_factor(LU, NH, work->piv)) break;
-        for (i = 0; i < NH; ++i) logdet += log(fabs(LU[i + NH * i]));
-        c = exp(-logdet / NH); /* determinant scaling */
+        for (i = 0; i < NH; ++i) logdet += R_LOG(R_FABS(LU[i + NH * i]));
+        c = R_EXP(-logdet / NH); /* determinant scaling */
         for (j = 0; j < NH; ++j) {
-            double *col = Zi + NH * j;
+            crane_real *col = Zi + NH * j;
             for (i = 0; i < NH; ++i) col[i] = (i == j) ? 1.0 : 0.0;
             lu_solve(LU, NH, work->piv, col);
         }
         for (j = 0; j < NH; ++j) { /* 1-norm of the change and of Z */
-            double cd = 0.0, cz = 0.0;
+            crane_real cd = 0.0, cz = 0.0;
             for (i = 0; i < NH; ++i) {
-                double zn = 0.5 * (c * Z[i + NH * j] + Zi[i + NH * j] / c);
-                cd += fabs(zn - Z[i + NH * j]);
-                cz += fabs(zn);
+                crane_real zn = 0.5 * (c * Z[i + NH * j] + Zi[i + NH * j] / c);
+                cd += R_FABS(zn - Z[i + NH * j]);
+                cz += R_FABS(zn);
                 Z[i + NH * j] = zn;
             }
             if (cd > diff) diff = cd;
@@ -794,7 +810,7 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
         }
         if (!all_finite(Z, NH * NH)) break;
         if (converged) break; /* one more (quadratically convergent) step was taken */
-        if (diff <= 1e-10 * znorm) converged = 1;
+        if (diff <= CRANE_SIGN_TOL * znorm) converged = 1;
     }
     if (!converged) {
         set_info(info, work, NAN, NAN, it, 5);
@@ -812,9 +828,9 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
      * near the bound (measured: 1.3e-9 from the 50-digit reference vs 3e-13 for
      * SciPy's Schur solve at 1.001 x the bound of a crane linearisation). */
     for (k = 0; k < N; ++k) {
-        double nrm = 0.0, alpha, vtv;
+        crane_real nrm = 0.0, alpha, vtv;
         for (i = k; i < NH; ++i) nrm += G[i + NH * k] * G[i + NH * k];
-        nrm = sqrt(nrm);
+        nrm = R_SQRT(nrm);
         if (!(nrm > 0.0) || !isfinite(nrm)) {
             set_info(info, work, NAN, NAN, it, 5);
             return CRANE_NO_SOLUTION;
@@ -824,7 +840,7 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
         vtv = 0.0;
         for (i = k; i < NH; ++i) vtv += G[i + NH * k] * G[i + NH * k];
         for (j = k + 1; j < N + N; ++j) { /* columns k+1..5 of G, then the 6 of Hr */
-            double *col = j < N ? G + NH * j : Hr + NH * (j - N), d = 0.0;
+            crane_real *col = j < N ? G + NH * j : Hr + NH * (j - N), d = 0.0;
             for (i = k; i < NH; ++i) d += G[i + NH * k] * col[i];
             d = 2.0 * d / vtv;
             for (i = k; i < NH; ++i) col[i] -= d * G[i + NH * k];
@@ -833,7 +849,7 @@ crane_status crane_hinf_cold_start(const double A[36], const double B[12],
     }
     for (j = 0; j < N; ++j) { /* back substitution R P(:, j) = (Q'Hr)(0:6, j) */
         for (i = N - 1; i >= 0; --i) {
-            double v = Hr[i + NH * j];
+            crane_real v = Hr[i + NH * j];
             for (k = i + 1; k < N; ++k) v -= G[i + NH * k] * work->Pn[k + N * j];
             work->Pn[i + N * j] = v / GtG[i + N * i];
         }

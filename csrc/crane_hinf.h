@@ -36,7 +36,8 @@
  * (up to CRANE_COLD_POLISH_ITER iterations, until the backward error reaches
  * the rounding level CRANE_REFINE_FLOOR or the warm step's stopping rule holds).
  *
- * Conventions: all arrays are double, dense, matrices COLUMN-MAJOR
+ * Conventions: all arrays are crane_real (double; float in the CRANE_FLOAT32
+ * build), dense, matrices COLUMN-MAJOR
  * (element (i, j) of an n-row matrix is M[i + n*j]). SI units.
  *   x (xhat, x_d)  6: [x_R m, xdot_R m/s, y_R m (up), ydot_R m/s, theta rad, thetadot rad/s]
  *   u (u_prev, u_ff, u) 2: [F1 N (on the cart along x), F2 N (along y)]
@@ -67,6 +68,16 @@
 extern "C" {
 #endif
 
+/* Precision. The default build is double. -DCRANE_FLOAT32 (with -Dcasadi_real=float
+ * for the generated model; csrc/Makefile `float-check`, tests/test_float32.py) builds
+ * the whole step in single precision for FPUs such as the Cortex-M4F's, with its own
+ * tolerances below (measured accuracy and its limits: docs/c-library.md). */
+#ifdef CRANE_FLOAT32
+typedef float crane_real;
+#else
+typedef double crane_real;
+#endif
+
 #define CRANE_NX 6
 #define CRANE_NU 2
 #define CRANE_NP 4
@@ -76,16 +87,33 @@ extern "C" {
 #define CRANE_INPUT_MAX 1e6      /* documented input range: |xhat_i|, |x_d_i|, |u_prev_i|, |u_ff_i|
                                     <= CRANE_INPUT_MAX (SI units) and 0 < p_i <= CRANE_INPUT_MAX;
                                     CRANE_BAD_INPUT outside it */
+#ifndef CRANE_FLOAT32
 #define CRANE_NEWTON_TOL 1e-13   /* default step tolerance (hinf.newton_kleinman) */
+#define CRANE_NEWTON_STOP 1e-13  /* relative residual that ends the iteration (fast.NEWTON_STOP) */
 #define CRANE_RESIDUAL_TOL 1e-9  /* hinf.RESIDUAL_TOL: Newton's stop rule at the cap */
 #define CRANE_BACKWARD_TOL 1e-12 /* hinf.BACKWARD_TOL: acceptance */
 #define CRANE_FORWARD_TOL 1e-11  /* warm step's relaxed stop: estimated forward error of P
                                     relative to max(1, max|P|) (see crane_hinf_step) */
 #define CRANE_HURWITZ_REL_MARGIN 1e-8 /* hinf.HURWITZ_REL_MARGIN: acceptance */
-#define CRANE_COLD_POLISH_ITER 50 /* Newton polish cap of crane_hinf_cold_start */
 #define CRANE_REFINE_FLOOR 1e-14 /* hinf.REFINE_FLOOR: the cold polish stops at this
                                     backward error (rounding level) */
-
+#define CRANE_SYMMETRY_TOL 1e-12 /* Q symmetric to this, relative to max(1, max|Q|) */
+#define CRANE_SIGN_TOL 1e-10     /* cold start: sign-function iteration converged */
+#define CRANE_REAL_MIN 2.2250738585072014e-308 /* DBL_MIN: floor of a norm denominator */
+#else
+/* single precision (eps = 1.2e-7): the same rules, scaled to its rounding level */
+#define CRANE_NEWTON_TOL 1e-6f
+#define CRANE_NEWTON_STOP 1e-6f
+#define CRANE_RESIDUAL_TOL 1e-3f
+#define CRANE_BACKWARD_TOL 1e-5f
+#define CRANE_FORWARD_TOL 1e-4f
+#define CRANE_HURWITZ_REL_MARGIN 1e-5f
+#define CRANE_REFINE_FLOOR 1e-7f
+#define CRANE_SYMMETRY_TOL 1e-6f
+#define CRANE_SIGN_TOL 1e-4f
+#define CRANE_REAL_MIN 1.17549435e-38f /* FLT_MIN */
+#endif
+#define CRANE_COLD_POLISH_ITER 50 /* Newton polish cap of crane_hinf_cold_start */
 typedef enum {
     CRANE_OK = 0,            /* converged; solution passed every check */
     CRANE_NOT_CONVERGED = 1, /* no convergence: iteration cap hit while the iteration no longer
@@ -103,11 +131,11 @@ typedef enum {
 /* Controller weights (paper Eq 49). Fill every field; zero max_iter / tol
  * select the defaults above. */
 typedef struct {
-    double Q[36];   /* 6x6 symmetric PSD state weight, column-major */
-    double L[36];   /* 6 x nL disturbance input matrix, column-major (first 6*nL used) */
-    double r;       /* input weight, > 0 */
-    double rho;     /* disturbance attenuation level, > 0 */
-    double tol;     /* Newton step tolerance (relative to max(1, max|P|)); <= 0: default */
+    crane_real Q[36];   /* 6x6 symmetric PSD state weight, column-major */
+    crane_real L[36];   /* 6 x nL disturbance input matrix, column-major (first 6*nL used) */
+    crane_real r;       /* input weight, > 0 */
+    crane_real rho;     /* disturbance attenuation level, > 0 */
+    crane_real tol;     /* Newton step tolerance (relative to max(1, max|P|)); <= 0: default */
     int nL;         /* columns of L, 1..6 */
     int max_iter;   /* hard cap on Newton/chord iterations per call, 1..CRANE_MAX_ITER_LIMIT;
                        <= 0: CRANE_NEWTON_MAX_ITER (Python: LoopConfig.max_iter) */
@@ -117,16 +145,16 @@ typedef struct {
  * info != NULL (on CRANE_BAD_INPUT: A, B, residual, step, backward_error and
  * margin NaN, iterations 0, failed_check 7). */
 typedef struct {
-    double A[36];       /* linearisation at (xhat, u_prev), 6x6 column-major */
-    double B[12];       /* 6x2 column-major */
-    double residual;    /* relative residual of the last iterate (hinf.relative_residual) */
-    double step;        /* max |P_new - P| of the last Newton step */
+    crane_real A[36];       /* linearisation at (xhat, u_prev), 6x6 column-major */
+    crane_real B[12];       /* 6x2 column-major */
+    crane_real residual;    /* relative residual of the last iterate (hinf.relative_residual) */
+    crane_real step;        /* max |P_new - P| of the last Newton step */
     int iterations;     /* Newton iterations run */
     int failed_check;   /* 0 none, 1 not finite, 2 not PD, 3 backward error, 4 not Hurwitz,
                            5 singular Lyapunov system, 6 iteration cap, 7 bad input */
-    double backward_error; /* acceptance measure of the last iterate (hinf.backward_error);
+    crane_real backward_error; /* acceptance measure of the last iterate (hinf.backward_error);
                               NaN if not reached */
-    double margin;      /* Hurwitz margin sigma it was held to (hinf.hurwitz_margin) */
+    crane_real margin;      /* Hurwitz margin sigma it was held to (hinf.hurwitz_margin) */
 } crane_hinf_info;
 
 /* Scratch space, owned by the caller (one per controller). Any content is
@@ -140,12 +168,12 @@ typedef struct {
  * reports the tag compare of a never-written struct as a read of uninitialised
  * memory, so zero it once (memset) when running under valgrind. */
 typedef struct {
-    double M[24 * 24];      /* 21x21 Lyapunov system / 12x12 sign-function matrix */
-    double Z[12 * 12];      /* sign-function iterate */
-    double rhs[24];
-    double dinv[24];        /* reciprocal pivots of the factored 21x21 system */
+    crane_real M[24 * 24];      /* 21x21 Lyapunov system / 12x12 sign-function matrix */
+    crane_real Z[12 * 12];      /* sign-function iterate */
+    crane_real rhs[24];
+    crane_real dinv[24];        /* reciprocal pivots of the factored 21x21 system */
     int piv[24];
-    double A[36], B[12], S[36], P[36], Pn[36], Ac[36], T1[36], T2[36];
+    crane_real A[36], B[12], S[36], P[36], Pn[36], Ac[36], T1[36], T2[36];
 } crane_hinf_work;
 
 /* sizeof(crane_hinf_work), for callers (e.g. ctypes) that allocate it opaquely. */
@@ -167,10 +195,10 @@ CRANE_API size_t crane_hinf_work_size(void);
  *   work       scratch, not NULL
  * P may alias P_warm (update in place). Returns a crane_status.
  */
-CRANE_API crane_status crane_hinf_step(const double xhat[6], const double u_prev[2],
-                                       const double x_d[6], const double u_ff[2], const double p[4],
-                                       const crane_hinf_tuning *tuning, const double P_warm[36],
-                                       double u[2], double K[12], double P[36],
+CRANE_API crane_status crane_hinf_step(const crane_real xhat[6], const crane_real u_prev[2],
+                                       const crane_real x_d[6], const crane_real u_ff[2], const crane_real p[4],
+                                       const crane_hinf_tuning *tuning, const crane_real P_warm[36],
+                                       crane_real u[2], crane_real K[12], crane_real P[36],
                                        crane_hinf_info *info, crane_hinf_work *work);
 
 /*
@@ -179,9 +207,9 @@ CRANE_API crane_status crane_hinf_step(const double xhat[6], const double u_prev
  * (P may alias P_warm; K may be NULL). info (may be NULL) gets residual,
  * step, iterations, failed_check; its A and B are copied from the arguments.
  */
-CRANE_API crane_status crane_hinf_riccati(const double A[36], const double B[12],
-                                          const crane_hinf_tuning *tuning, const double P_warm[36],
-                                          double P[36], double K[12], crane_hinf_info *info,
+CRANE_API crane_status crane_hinf_riccati(const crane_real A[36], const crane_real B[12],
+                                          const crane_hinf_tuning *tuning, const crane_real P_warm[36],
+                                          crane_real P[36], crane_real K[12], crane_hinf_info *info,
                                           crane_hinf_work *work);
 
 /*
@@ -192,9 +220,9 @@ CRANE_API crane_status crane_hinf_riccati(const double A[36], const double B[12]
  * NULL) only on CRANE_OK. CRANE_NO_SOLUTION also covers a Hamiltonian with
  * eigenvalues on the imaginary axis (e.g. rho below the feasible bound).
  */
-CRANE_API crane_status crane_hinf_cold_start(const double A[36], const double B[12],
-                                             const crane_hinf_tuning *tuning, double P[36],
-                                             double K[12], crane_hinf_info *info,
+CRANE_API crane_status crane_hinf_cold_start(const crane_real A[36], const crane_real B[12],
+                                             const crane_hinf_tuning *tuning, crane_real P[36],
+                                             crane_real K[12], crane_hinf_info *info,
                                              crane_hinf_work *work);
 
 /*
@@ -202,8 +230,8 @@ CRANE_API crane_status crane_hinf_cold_start(const double A[36], const double B[
  * A[36], B[12] out (written only on CRANE_OK; CRANE_BAD_INPUT for
  * non-finite inputs or outputs, or p <= 0).
  */
-CRANE_API crane_status crane_hinf_linearize(const double x[6], const double u[2], const double p[4],
-                                            double A[36], double B[12]);
+CRANE_API crane_status crane_hinf_linearize(const crane_real x[6], const crane_real u[2], const crane_real p[4],
+                                            crane_real A[36], crane_real B[12]);
 
 /* Short English name of a status ("ok", "not converged", ...). */
 CRANE_API const char *crane_status_name(crane_status status);

@@ -317,14 +317,18 @@ def test_iteration_cap_from_far_start(lib):
     assert s == cbackend.CRANE_OK and rel_err(P, scipy_P(A, B, tun)) < REL_TOL
 
 
-def test_python_fallback_on_not_converged(lib):
+def test_python_fallback_on_failed_step(lib):
+    """A C step that fails (not the iteration budget, which holds: test_hinf_contract)
+    falls back to SciPy: from -P Newton-Kleinman heads for the anti-stabilising
+    solution, which the checks refuse."""
     params = Params()
     x, u, A, B = operating_point(params)
     tun = Tuning()
-    c = cbackend.CHinfController(params, tun, max_iter=1, lib=LIBPATH[0])
+    c = cbackend.CHinfController(params, tun, lib=LIBPATH[0])
     c.step(x, u, x, u, 0)
-    c._P[:] *= 2.0  # far-away warm start: one Newton step is not enough
+    c._P[:] *= -1.0  # a non-stabilising warm start
     u1 = c.step(x + 0.01, u, x, u, 1)
+    assert c.status in (cbackend.CRANE_NOT_CONVERGED, cbackend.CRANE_NO_SOLUTION)
     assert c.stats["fallback"] == 1
     A1, B1 = model.linearize(x + 0.01, u, params)
     P_ref = scipy_P(A1, B1, tun)
