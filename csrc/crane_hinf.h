@@ -11,7 +11,12 @@
  *      correction form: each step solves Ac'D + D Ac = -R(P), Ac = A - S P,
  *      R the Riccati residual, as a 21x21 linear system in the symmetric
  *      unknowns (LU with partial pivoting), sets P += D, and stops at a
- *      relative residual <= 1e-13. The last factored operator may be reused
+ *      relative residual <= 1e-13, or earlier (relaxed stop) once the backward
+ *      error is below 1e-13 and the forward error estimated from the last step
+ *      and the contraction, |D| q / (1 - q), is below CRANE_FORWARD_TOL
+ *      max(1, max|P|); at most tuning.max_iter steps (bounded time, worst case
+ *      about 11 kflop per iteration + 13.5 kflop: docs/speed.md). The last factored
+ *      operator may be reused
  *      from the work struct (chord steps; a step that does not halve the
  *      residual is undone and refactored); the work struct's contents never
  *      affect correctness, every iterate is checked;
@@ -68,8 +73,8 @@
 extern "C" {
 #endif
 
-/* Precision. The default build is double. -DCRANE_FLOAT32 (with -Dcasadi_real=float
- * for the generated model; csrc/Makefile `float-check`, tests/test_float32.py) builds
+/* Precision. The default build is double. -DCRANE_FLOAT32 (the generated model with
+ * -Dcasadi_real=float -include crane_model_float32.h; benchmarks/float32.py) builds
  * the whole step in single precision for FPUs such as the Cortex-M4F's, with its own
  * tolerances below (measured accuracy and its limits: docs/c-library.md). */
 #ifdef CRANE_FLOAT32
@@ -162,9 +167,10 @@ typedef struct {
  * a result beyond round-off and never cause a failure a fresh struct would not
  * have. The only state read before it is written is the reuse of the last
  * Newton operator (chord steps): its tag, its pivot indices (range-checked) and
- * its factors, whose every step is tested (a non-finite or non-contracting
- * chord step is undone and the operator refactored), so garbage costs at most
- * one iteration of the max_iter budget. No initialisation is needed; memcheck
+ * its factors, whose every step is tested (a non-finite chord step, or one
+ * larger than max(1, max|P|), is replaced by a Newton step before P changes; a
+ * non-contracting one is undone), so garbage costs at most one iteration of the
+ * max_iter budget. No initialisation is needed; memcheck
  * reports the tag compare of a never-written struct as a read of uninitialised
  * memory, so zero it once (memset) when running under valgrind. */
 typedef struct {
