@@ -39,9 +39,10 @@ from .settings import LoopConfig, RunResult, Tuning, reference_at, run_settings
 from .tension import TensionProjection
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
+CRANE_BUDGET_EXHAUSTED = 4
 FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
                  3: "backward error too large", 4: "A - S P not Hurwitz",
-                 5: "singular Lyapunov system", 6: "iteration cap"}
+                 5: "singular Lyapunov system", 6: "iteration cap", 7: "bad input"}
 HKF_OK, HKF_FILTER_CONDITION, HKF_NOT_PD, HKF_BAD_INPUT, HKF_DIVERGED = 0, 1, 2, 3, 4
 
 
@@ -215,15 +216,20 @@ class CHinfController(HinfControllerBase):
     policy : "raise" or "hold" (keep the last K on a sample without solution,
         recorded in ``failures``), as every backend (``controller.HinfControllerBase``)
     warm_start : bool, Newton from the last P (False: SciPy P every sample)
-    max_iter, tol : Newton cap and step tolerance (0: library defaults 8, 1e-13)
+    max_iter, tol : Newton/chord iteration cap per sample (``LoopConfig.max_iter``) and
+        step tolerance (0: library defaults 8, 1e-13). A sample that reaches the cap
+        unconverged (CRANE_BUDGET_EXHAUSTED) gets no SciPy solve (bounded time): it
+        is counted in ``stats["budget_exhausted"]`` and ``policy`` applies (hold:
+        the last K, recorded in ``failures``; raise: RiccatiError)
     lib : optional path of a built shared library
 
     Attributes
     ----------
     K : (2, 6) array or None (updated in place, Fortran order);  P : (6, 6) or None
     failures : list of {k, t, message, c_status};  stats : dict of counts "newton"
-        (C converged), "fallback" (SciPy after a C failure), "scipy" (SciPy
-        solves incl. cold starts);  status : last C status
+        (C converged), "fallback" (SciPy after a C failure), "budget_exhausted"
+        (iteration cap reached, policy applied), "scipy" (SciPy solves incl. cold starts);
+        status : last C status
     """
 
     name = "hinf-c"
@@ -286,6 +292,13 @@ class CHinfController(HinfControllerBase):
             buf = self._in
             raise ValueError(f"sample k={k}: the C step rejected its input (model not "
                              f"finite at x_hat={list(buf[0:6])}, u_prev={list(buf[6:8])})")
+        if status == CRANE_BUDGET_EXHAUSTED and self.K is not None:
+            # bounded time: the iteration cap ended the step (K, P untouched) and no
+            # SciPy solve follows; the controller's policy applies (hold: recorded)
+            self._count("budget_exhausted")
+            raise RiccatiError(f"iteration budget exhausted: {self._info.iterations} "
+                               f"iterations (the cap max_iter), relative residual "
+                               f"{self._info.residual:.3g}", rho=float(rho))
         self._count("fallback")  # not converged / failed a check: the Python path's fallback
         self._scipy(rho)
         return self._law()
@@ -772,7 +785,7 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         cfg.tension_projection = 1
         cfg.tension_band[:] = [proj.lo, proj.hi]
         cfg.motors[:] = list(proj.motors)
-    tun = make_tuning(tuning)
+    tun = make_tuning(tuning, max_iter=config.max_iter)
     X, XH = np.zeros((N, NX)), np.zeros((N, NX))
     U, KN = np.zeros((N, NU)), np.full(N, np.nan)
     DH = np.zeros((N, NU))
