@@ -36,8 +36,9 @@ Corrections to the printed Eq 71
    ``expm`` is evaluated inside the same CasADi graph as the RK4 step, as a
    degree-10 Taylor polynomial with 4 squarings (error ~1e-16 relative for
    ``||A Ts||_1 <= 2``; the crane at rest has 0.5); above that bound
-   ``scipy.linalg.expm`` is used. See ``_propagator``. Cost: about 120 us per
-   update + predict, 0.12-0.14 s per 1000 samples.
+   ``scipy.linalg.expm`` is used. See ``_propagator``. ``update`` and ``predict``
+   are one CasADi call each (``fused=True``, the default; ``_fused_update``,
+   ``_fused_predict``), NumPy/LAPACK with ``fused=False``.
 
 Numerics: with ``P^- = L L'`` (Cholesky) the condition is equivalent to
 ``S = I + L' (C'R^-1 C - theta_bar W) L`` being positive definite, and the
@@ -79,6 +80,7 @@ Defaults (``FilterSettings``) and why
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -98,6 +100,8 @@ NY = 3
 C_MEAS = np.zeros((NY, NX))
 C_MEAS[0, 0] = C_MEAS[1, 2] = C_MEAS[2, 4] = 1.0
 C_MEAS.setflags(write=False)
+#: Indices of the measured states in x (the rows of C_MEAS).
+MEASURED = (0, 2, 4)
 
 #: Smallest standard deviation used to build the default ``Rf`` (keeps R^-1 finite).
 R_FLOOR_STD = 1e-6
@@ -274,6 +278,108 @@ def _propagator(substeps: int) -> ca.Function:
                        ["x", "u", "p", "Ts"], ["x_next", "A_d", "A", "norm1"])
 
 
+def _cholesky_sx(A, n):
+    """Lower Cholesky factor (sparse lower-triangular SX) of the SX (n, n) ``A`` from
+    its lower triangle, as LAPACK ``dpotrf(lower=1)`` computes it, and its smallest
+    pivot ``d_j = A_jj - sum_k L_jk^2``: all pivots are > 0 iff dpotrf succeeds (a
+    pivot <= 0 makes the later ones NaN; the minimum stays <= 0, ``fmin`` skips NaN)."""
+    L = ca.SX(n, n)
+    low = None
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        low = d if low is None else ca.fmin(low, d)
+        L[j, j] = ca.sqrt(d)
+        for i in range(j + 1, n):
+            v = A[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / L[j, j]
+    return L, low
+
+
+def _lower_inverse_sx(L, n):
+    """Inverse of the SX lower-triangular (n, n) ``L`` by forward substitution
+    (what LAPACK ``dtrtri(lower=1)`` returns), sparse lower-triangular."""
+    X = ca.SX(n, n)
+    for j in range(n):
+        X[j, j] = 1 / L[j, j]
+        for i in range(j + 1, n):
+            v = L[i, j] * X[j, j]
+            for m in range(j + 1, i):
+                v += L[i, m] * X[m, j]
+            X[i, j] = -v / L[i, i]
+    return X
+
+
+def _symmetric_product(A, B, n):
+    """The product A B (SX, n x n) known to be symmetric: the lower triangle computed,
+    the upper mirrored (half the multiplications of ``mtimes`` plus ``sym``)."""
+    out = ca.SX(n, n)
+    for j in range(n):
+        for i in range(j, n):
+            v = ca.dot(A[i, :].T, B[:, j])
+            out[i, j] = v
+            if i != j:
+                out[j, i] = v
+    return ca.densify(out)
+
+
+@lru_cache(maxsize=1)
+def _fused_update() -> ca.Function:
+    """SX Function (x, P, y, M, Rinv) -> (x_post, P_post, pivot_P, pivot_S): the
+    measurement update of Eq 70 as :meth:`HInfKalmanFilter.update` computes it in
+    NumPy/LAPACK (``P^- = L L'``, ``S = I + L' M L`` with ``M = C'R^-1 C -
+    theta_bar W``, ``P = X'X`` with ``X = Lc^-1 L'``, ``K = P C'R^-1``), in one call;
+    symmetric products computed on the lower triangle (hence symmetric exactly).
+    ``pivot_P``, ``pivot_S``: the smallest Cholesky pivots of ``P^-`` and ``S``; the
+    caller takes the result only when both are > 0 (else the NumPy path decides:
+    error or fallback, exactly as before)."""
+    x, P, y = ca.SX.sym("x", NX), ca.SX.sym("P", NX, NX), ca.SX.sym("y", NY)
+    M, Rinv = ca.SX.sym("M", NX, NX), ca.SX.sym("Rinv", NY, NY)
+    L, piv_P = _cholesky_sx(P, NX)
+    S = ca.SX.eye(NX) + _symmetric_product(L.T, ca.mtimes(M, L), NX)
+    Lc, piv_S = _cholesky_sx(S, NX)
+    X = ca.mtimes(_lower_inverse_sx(Lc, NX), L.T)
+    P_post = _symmetric_product(X.T, X, NX)
+    innovation = y - ca.vertcat(*[x[i] for i in MEASURED])
+    # K (y - C x) = P C' R^-1 (y - C x): only the measured columns of P enter
+    P_meas = ca.horzcat(*[P_post[:, i] for i in MEASURED])
+    x_post = x + ca.mtimes(P_meas, ca.mtimes(Rinv, innovation))
+    outs = [ca.cse(o) for o in (x_post, P_post, piv_P, piv_S)]
+    return ca.Function("hkf_fused_update", [x, P, y, M, Rinv], outs,
+                       ["x", "P", "y", "M", "Rinv"], ["x_post", "P_post", "pivot_P",
+                                                     "pivot_S"])
+
+
+@lru_cache(maxsize=None)
+def _fused_predict(substeps: int) -> ca.Function:
+    """SX Function (x, u, p, Ts, P, Q) -> (x_next, P_next, A, norm1): the time update
+    of Eq 71 (corrected) in one call, i.e. :func:`_propagator` with
+    ``P_next = A_d P A_d' + Q`` appended (lower triangle computed, mirrored) and common
+    subexpressions merged (``ca.cse``: identical operations only, same arithmetic).
+    ``P_next`` uses the Taylor ``A_d``: the caller recomputes it with
+    ``scipy.linalg.expm`` when ``norm1 > EXPM_TAYLOR_MAX``."""
+    x, u, p, Ts = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("p", NP), ca.SX.sym("Ts")
+    P, Q = ca.SX.sym("P", NX, NX), ca.SX.sym("Q", NX, NX)
+    xn, Ad, A, norm1 = _propagator(substeps)(x, u, p, Ts)
+    Pn = _symmetric_product(ca.mtimes(Ad, P), Ad.T, NX) + 0.5 * (Q + Q.T)
+    outs = [ca.cse(o) for o in (xn, Pn, A, norm1)]
+    return ca.Function("hkf_fused_predict", [x, u, p, Ts, P, Q], outs,
+                       ["x", "u", "p", "Ts", "P", "Q"], ["x_next", "P_next", "A", "norm1"])
+
+
+def _bind_buffer(function, inputs, outputs):
+    """Bind a CasADi Function to preallocated float arrays; return (buffer, trigger)."""
+    buf, trigger = function.buffer()
+    for i, arr in enumerate(inputs):
+        buf.set_arg(i, memoryview(arr))
+    for i, arr in enumerate(outputs):
+        buf.set_res(i, memoryview(arr))
+    return buf, trigger
+
+
 def filter_arguments(params, settings, Ts, on_failure):
     """Validate the constructor arguments every filter takes (this one, the C
     filter, the offset-free filter). Returns ``(p (4,), settings, Ts)``."""
@@ -314,6 +420,14 @@ class HInfKalmanFilter:
         What to do when the positivity condition fails at a step: raise
         :class:`~crane_ctrl.errors.FilterError`, or use theta_bar = 0 for that
         step and record the step index in ``fallback_steps``.
+    fused : bool, default True
+        Evaluate :meth:`update` and :meth:`predict` as one CasADi call each
+        (:func:`_fused_update`, :func:`_fused_predict`, bound once to preallocated
+        arrays) instead of NumPy/LAPACK operations and the propagator call. Same
+        arithmetic up to summation order: equal to the NumPy path to 1e-12 along a
+        trajectory (tests/test_hkf.py). A step whose Cholesky test fails, whose result
+        is not finite, or whose ``||A Ts||_1`` exceeds ``EXPM_TAYLOR_MAX`` is redone on
+        the NumPy path, which raises or falls back exactly as with ``fused=False``.
 
     Attributes
     ----------
@@ -326,15 +440,20 @@ class HInfKalmanFilter:
 
     Notes
     -----
-    Call order per sample: ``xhat = f.update(y, k)`` then ``f.predict(u)``.
+    Call order per sample: ``xhat = f.update(y, k)`` then ``f.predict(u)``. (The
+    control step needs ``xhat`` before ``u`` exists, so update and predict of one
+    sample cannot be one call; the fused path makes each of them one.)
     Each ``update`` applies the H-infinity inflation ``- theta_bar W`` once, so
     call it once per sample (repeated updates without a prediction shrink the
     admissible margin by ``theta_bar`` each time).
     """
 
     def __init__(self, params, x0_hat, settings: FilterSettings | None = None, Ts: float = 0.01,
-                 on_failure: str = "raise"):
+                 on_failure: str = "raise", *, fused: bool = True):
         self._p, settings, Ts_f = filter_arguments(params, settings, Ts, on_failure)
+        if not isinstance(fused, bool):
+            raise ValueError(f"fused must be True or False; got {fused!r}")
+        self.fused = fused
         self.settings = settings
         self.Ts = Ts_f
         self.on_failure = on_failure
@@ -363,10 +482,26 @@ class HInfKalmanFilter:
         for i, arr in enumerate(self._buf_out):
             buf.set_res(i, memoryview(arr))
         self._prop_buf = buf
+        # The fused update and predict (one CasADi call each), bound the same way.
+        # Matrices are column-major in CasADi; P, M, Q, R^-1 are symmetric.
+        self._upd_in = [np.zeros(NX), np.zeros(NX * NX), np.zeros(NY),
+                        np.array(self._M_theta, dtype=float).ravel(order="F"),
+                        np.linalg.inv(self._R).ravel(order="F")]
+        self._upd_out = [np.zeros(NX), np.zeros(NX * NX), np.zeros(1), np.zeros(1)]
+        self._upd_buf, self._upd_eval = _bind_buffer(_fused_update(), self._upd_in,
+                                                     self._upd_out)
+        self._pred_in = [np.zeros(NX), np.zeros(NU), self._buf_in[2], self._buf_in[3],
+                         np.zeros(NX * NX), np.array(self._Q, dtype=float).ravel(order="F")]
+        self._pred_out = [np.zeros(NX), np.zeros(NX * NX), np.zeros(NX * NX), np.zeros(1)]
+        self._pred_buf, self._pred_eval = _bind_buffer(_fused_predict(self.settings.substeps),
+                                                       self._pred_in, self._pred_out)
+        self._ones = np.ones(NX + NX * NX)
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        for key in ("_buf_in", "_buf_out", "_prop_eval", "_prop_buf"):
+        for key in ("_buf_in", "_buf_out", "_prop_eval", "_prop_buf", "_upd_in", "_upd_out",
+                    "_upd_buf", "_upd_eval", "_pred_in", "_pred_out", "_pred_buf",
+                    "_pred_eval", "_ones"):
             state.pop(key, None)
         return state
 
@@ -401,6 +536,25 @@ class HInfKalmanFilter:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise ValueError(f"k must be an integer step index; got {k!r}")
         k = int(k)
+        if self.fused:
+            x_in, P_in, y_in = self._upd_in[:3]
+            x_in[:] = self.x_hat
+            P_in[:] = self.P.ravel()  # symmetric: the order does not matter
+            y_in[:] = y
+            self._upd_eval()
+            x_post, P_post, piv_P, piv_S = self._upd_out
+            # Taken when both Cholesky factorisations exist (the NumPy path's test)
+            # and the result is finite; anything else goes the NumPy way below, which
+            # raises or falls back exactly as without the fused call.
+            if piv_P[0] > 0.0 and piv_S[0] > 0.0 and math.isfinite(
+                    x_post.dot(self._ones[:NX]) + P_post.dot(self._ones[NX:])):
+                self.x_hat = x_post.copy()
+                self.P = P_post.reshape(NX, NX).copy()
+                return x_post.copy()
+        return self._update_numpy(y, k)
+
+    def _update_numpy(self, y, k: int) -> np.ndarray:
+        """The update of :meth:`update` in NumPy/LAPACK (validated y, int k)."""
         # P^-(k) = L L' (LAPACK potrf; info > 0: not positive definite).
         L, info = lapack.dpotrf(self.P, lower=1, clean=1)
         if info != 0:
@@ -452,6 +606,19 @@ class HInfKalmanFilter:
             Input [F1, F2] (N) applied over the coming sample.
         """
         u = as_vector(u, NU, "u")
+        if self.fused:
+            x_in, u_in = self._pred_in[:2]
+            x_in[:] = self.x_hat
+            u_in[:] = u
+            self._pred_in[4][:] = self.P.ravel()
+            self._pred_eval()
+            xn, Pn, A, norm1 = self._pred_out
+            if norm1[0] <= EXPM_TAYLOR_MAX and math.isfinite(
+                    xn.dot(self._ones[:NX]) + A.dot(self._ones[NX:])):
+                self.P = Pn.reshape(NX, NX).copy()
+                self.x_hat = xn.copy()
+                return
+            # beyond the Taylor bound, or not finite: the NumPy path (scipy expm, error)
         self._buf_in[0][:] = self.x_hat
         self._buf_in[1][:] = u
         self._prop_eval()

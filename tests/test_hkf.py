@@ -447,3 +447,61 @@ def test_settings_validation(kwargs, name):
 def test_call_validation(call, name):
     with pytest.raises(ValueError, match=name):
         call()
+
+
+# -- the fused CasADi update / predict equal the NumPy/LAPACK path -------------------------
+
+@pytest.mark.parametrize("theta_bar, Ts", [(0.5, TS), (0.0, TS), (0.5, 0.05)])
+def test_fused_calls_equal_numpy_path_along_a_trajectory(theta_bar, Ts):
+    """fused=True (one CasADi call per update and per predict) gives the NumPy/LAPACK
+    filter's estimates and covariances to 1e-12 along 400 samples with a wrong initial
+    estimate; at Ts = 0.05 ||A Ts||_1 > 2, so predict takes scipy's expm either way."""
+    N = 400
+    X = simulate_plant(np.array([0.05, 0.0, 0.0, 0.0, 0.1, 0.0]), N)
+    settings = FilterSettings(theta_bar=theta_bar, substeps=SUBSTEPS)
+    Y = noisy_measurements(X, settings.meas_noise_std, SEED + 7)
+    x0 = X[0] + np.array([0.02, 0.1, -0.01, 0.0, 0.03, 0.2])
+    fused = HInfKalmanFilter(PARAMS, x0, settings, Ts=Ts)
+    plain = HInfKalmanFilter(PARAMS, x0, settings, Ts=Ts, fused=False)
+    fused._update_numpy = None  # the fused update must take every sample here
+    if Ts == TS:
+        fused._prop_eval = None  # and the fused predict (||A Ts||_1 <= 2 at Ts = 0.01)
+
+    worst_x = worst_P = 0.0
+    for k in range(N):
+        a, b = fused.update(Y[k], k), plain.update(Y[k], k)
+        worst_x = max(worst_x, np.abs(a - b).max() / (1 + np.abs(b).max()))
+        worst_P = max(worst_P, np.abs(fused.P - plain.P).max() / np.abs(plain.P).max())
+        fused.predict(input_at(k))
+        plain.predict(input_at(k))
+        worst_x = max(worst_x, np.abs(fused.x_hat - plain.x_hat).max()
+                      / (1 + np.abs(plain.x_hat).max()))
+        worst_P = max(worst_P, np.abs(fused.P - plain.P).max() / np.abs(plain.P).max())
+    assert worst_x < 1e-12 and worst_P < 1e-12
+
+
+def test_fused_hold_and_raise_follow_the_numpy_path():
+    """Where the condition of Eq 70 fails the fused filter records the same fallback
+    steps (hold) and raises at the same step (raise) as fused=False."""
+    X, settings, Y, inputs = _bad_case()
+    runs = {}
+    for fused in (True, False):
+        f = HInfKalmanFilter(PARAMS, X[0], settings, Ts=TS, on_failure="hold", fused=fused)
+        xs = []
+        for k in range(len(Y)):
+            xs.append(f.update(Y[k], k))
+            f.predict(inputs[k])
+        runs[fused] = (f.fallback_steps, np.array(xs))
+    assert runs[True][0] == runs[False][0] and len(runs[True][0]) > 0
+    assert np.abs(runs[True][1] - runs[False][1]).max() < 1e-12
+    g = HInfKalmanFilter(PARAMS, X[0], settings, Ts=TS)
+    with pytest.raises(FilterError) as info:
+        for k in range(len(Y)):
+            g.update(Y[k], k)
+            g.predict(inputs[k])
+    assert info.value.step == runs[True][0][0]
+
+
+def test_fused_flag_is_validated():
+    with pytest.raises(ValueError, match="fused must be True or False"):
+        HInfKalmanFilter(PARAMS, np.zeros(6), fused=1)
