@@ -193,6 +193,18 @@ def _ptr(arr) -> ctypes.c_void_p:
     return ctypes.c_void_p(arr.ctypes.data)
 
 
+def _raw_entry(lib, name):
+    """A second handle on entry point ``name`` without ``argtypes`` (restype kept),
+    for hot calls whose arguments are all prebuilt ctypes objects (``c_void_p``,
+    ``byref``): ctypes then passes them as they are instead of running one
+    ``from_param`` conversion per argument (about a fifth of a 12-pointer call).
+    Only for argument tuples built once from ``_ptr`` / ``byref``: a plain Python
+    int would be passed as a C int."""
+    fn = lib[name]  # lib[name] is a new function object; lib.name is the cached one
+    fn.restype = _SIGNATURES[name][1]
+    return fn
+
+
 class Workspace:
     """A caller-owned C work struct of ``nbytes`` bytes (8-byte aligned), e.g.
     ``Workspace(lib.crane_hinf_work_size())``: one per controller, filter or run
@@ -231,12 +243,14 @@ class CHinfController(HinfControllerBase):
         super().__init__(params, tuning, policy=policy, warm_start=warm_start)
         self.lib = load_library(lib)
         self._fn = self.lib.crane_hinf_step
+        self._fn_raw = _raw_entry(self.lib, "crane_hinf_step")  # the hot call (step)
         self._tun = make_tuning(tuning, max_iter=max_iter, tol=tol)
         self._work = Workspace(self.lib.crane_hinf_work_size())
         self._info = Info_C()
         # inputs: xhat(6) u_prev(2) x_d(6) u_ff(2) p(4) in one buffer
         self._in = np.zeros(20)
         self._in[16:] = self.p
+        self._head = self._in[0:16]  # x_hat, u_prev, x_d, u_ff
         self._u = np.zeros(NU)
         self._K = np.zeros((NU, NX), order="F")
         self._P = np.zeros((NX, NX), order="F")
@@ -252,6 +266,28 @@ class CHinfController(HinfControllerBase):
     def _params_changed(self) -> None:
         self._in[16:] = self.p
 
+    def step(self, x_hat, u_prev, x_d, u_ff, k: int = 0, t: float = 0.0) -> np.ndarray:
+        """``controller.HinfControllerBase.step`` (same contract), with the common case
+        (warm start, C step accepted) as one copy of the inputs and one ctypes call.
+
+        Any other case (first sample, ``warm_start=False``, a rejected or failed C
+        step, malformed inputs) runs the base class's step. ``crane_hinf_step`` writes
+        P, K and u only when it succeeds, so repeating it there sees the same inputs.
+        """
+        if self.K is not None and self.warm_start:
+            try:
+                if len(x_hat) == NX and len(u_prev) == NU and len(x_d) == NX \
+                        and len(u_ff) == NU:
+                    np.concatenate((x_hat, u_prev, x_d, u_ff), out=self._head)
+                    status = self._fn_raw(*self._args)
+                    self.status = status
+                    if status == CRANE_OK:
+                        self._n_newton += 1
+                        return self._u.copy()
+            except (ValueError, TypeError):
+                pass  # the base class's step names the bad input
+        return super().step(x_hat, u_prev, x_d, u_ff, k, t)
+
     def _scipy(self, rho):
         """solve_hinf_are at (x_hat, u_prev) into the C step's P, K buffers."""
         A, B = model.linearize(self._in[0:6], self._in[6:8], self._in[16:].copy())
@@ -264,8 +300,8 @@ class CHinfController(HinfControllerBase):
         try:
             if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:
                 raise ValueError
-            # one concatenation + one copy: a third of four slice assignments' cost
-            self._in[0:16] = np.concatenate((x_hat, u_prev, x_d, u_ff))
+            # one concatenation into the buffer (no temporary)
+            np.concatenate((x_hat, u_prev, x_d, u_ff), out=self._head)
         except (ValueError, TypeError):
             _check_inputs(x_hat, u_prev, x_d, u_ff)
             raise ValueError("x_hat, u_prev, x_d, u_ff must be 1-D of lengths 6, 2, 6, 2") from None

@@ -327,6 +327,28 @@ def test_python_fallback_on_not_converged(lib):
                                rtol=REL_TOL)
 
 
+def test_one_call_step_equals_the_base_class_step(lib):
+    """CHinfController.step's one-call path (warm start, C step accepted) returns the
+    base class's step bit for bit along a disturbed trajectory, and refuses inputs whose
+    lengths only add up to 16 with the base class's message."""
+    params = Params()
+    tun = Tuning()
+    rng = np.random.default_rng(SEED + 11)
+    base = scenarios.get(["s1_right"])[0].x0()
+    xs = base + np.cumsum(rng.normal(0, 0.002, (60, 6)), axis=0)
+    u = model.holding_input(base, params)
+    xd = base + 0.05
+    lean = cbackend.CHinfController(params, tun, lib=LIBPATH[0])
+    plain = cbackend.CHinfController(params, tun, lib=LIBPATH[0])
+    plain_step = super(cbackend.CHinfController, plain).step  # HinfControllerBase.step
+    for k, x in enumerate(xs):
+        a, b = lean.step(x, u, xd, u, k), plain_step(x, u, xd, u, k)
+        assert np.array_equal(a, b) and np.array_equal(lean.K, plain.K)
+    assert lean.stats == plain.stats and lean.stats["newton"] == len(xs)
+    with pytest.raises(ValueError, match=r"x_hat must have shape \(6,\)"):
+        lean.step(np.r_[xs[0], 0.0], u[:1], xd, u, 1)
+
+
 def test_two_interleaved_controllers_bit_identical(lib):
     params = Params()
     tun = Tuning()
