@@ -423,8 +423,8 @@ class _CFilter:
         self.fallback_steps: list[int] = []
         self.status = None
         sp, wp = ctypes.byref(self._s), self._work.ptr
-        self._update_c = getattr(lib, self._update_fn)
-        self._predict_c = getattr(lib, self._predict_fn)
+        self._update_c = _raw_entry(lib, self._update_fn)  # prebuilt arguments below
+        self._predict_c = _raw_entry(lib, self._predict_fn)
         self._upd_args = (sp, _ptr(self._y), _ptr(self._x), _ptr(self._P),
                           ctypes.byref(self._fb), wp)
         self._pred_args = (sp, _ptr(self._u), _ptr(self._x), _ptr(self._P), wp)
