@@ -15,9 +15,10 @@ closed-loop trajectory):
   H-infinity Kalman filter update/predict, per backend;
 - the control step in a pure C loop: ``examples/closed_loop.c`` built with the
   library's flags and timed by itself (``clock_gettime`` per call);
+- the filter update + predict alone (Eqs 70-71): NumPy/LAPACK, fused CasADi, C;
 - a 10 s closed loop (1000 samples, plant included) per backend: through
-  ``loop.run_loop(controller=...)`` with ``plant.Plant`` for naive/reference and
-  ``fast.FastPlant`` for fast; the C backend's loop is ``cbackend.run_loop_c``
+  ``loop.run_loop(controller=...)`` with the same plant (``LOOP_PLANT``) and filter
+  for naive, reference and fast; the C backend's loop is ``cbackend.run_loop_c``
   (plant, filter and controller in C, one ctypes call per run).
 
 Repetitions are interleaved across paths so that load changes hit all paths
@@ -52,31 +53,63 @@ from . import (  # noqa: E402
     hinf,
     loop,
     model,
-    plant,
 )
 from .loop import HinfController, LoopConfig, Tuning, run_loop  # noqa: E402
 from .model import Params  # noqa: E402
 
 
+def _read(path) -> str | None:
+    try:
+        return Path(path).read_text().strip()
+    except OSError:
+        return None
+
+
+def cpu_info() -> dict:
+    """CPU model, logical CPU count, current clock (MHz, per CPU as the kernel reports
+    it) and frequency governor ("unavailable" where the kernel exposes no cpufreq,
+    e.g. in most VMs: the hypervisor sets the clock)."""
+    cpu, mhz = "unknown", []
+    for line in (_read("/proc/cpuinfo") or "").splitlines():
+        if line.startswith("model name") and cpu == "unknown":
+            cpu = line.split(":", 1)[1].strip()
+        elif line.startswith("cpu MHz"):
+            mhz.append(float(line.split(":", 1)[1]))
+    governors = sorted({g for g in (_read(f"/sys/devices/system/cpu/cpu{i}/cpufreq/"
+                                         "scaling_governor") for i in range(os.cpu_count() or 1))
+                        if g})
+    return {"cpu": cpu, "cpus": os.cpu_count(), "cpu_mhz": mhz,
+            "governor": ",".join(governors) if governors else "unavailable"}
+
+
+def load_average():
+    """The 1, 5 and 15 min load averages, or None where the OS has none."""
+    return [round(v, 2) for v in os.getloadavg()] if hasattr(os, "getloadavg") else None
+
+
 def machine_info() -> dict:
-    """CPU, platform, library versions, BLAS threads and load of this machine."""
+    """CPU (model, clock, governor), platform, library versions, BLAS threads and load."""
     import casadi
 
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     return {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "platform": platform.platform(), "python": platform.python_version(),
-            "cpu": cpu, "numpy": np.__version__, "scipy": scipy.__version__,
+            **cpu_info(), "numpy": np.__version__, "scipy": scipy.__version__,
             "casadi": casadi.__version__,
             "blas_threads": ("as imported before the benchmark" if _BLAS_PRESET else
                              os.environ.get("OPENBLAS_NUM_THREADS")),
-            "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
+            "load_average": load_average()}
+
+
+def machine_lines(info) -> list:
+    """The benchmark's header: what ran, on what, under which load."""
+    mhz = info["cpu_mhz"]
+    clock = (f"{min(mhz):.0f}-{max(mhz):.0f} MHz" if mhz and min(mhz) != max(mhz) else
+             f"{mhz[0]:.0f} MHz" if mhz else "clock unknown")
+    return [f"crane-hinf benchmark  {info['date']}  {info['platform']}",
+            f"CPU {info['cpu']}, {info['cpus']} logical CPUs, {clock}, frequency governor "
+            f"{info['governor']}; load average (1, 5, 15 min) {info['load_average']}",
+            f"numpy {info['numpy']}  scipy {info['scipy']}  casadi {info['casadi']}  "
+            f"python {info['python']}  BLAS threads {info['blas_threads']}"]
 
 
 # -- the naive baseline -------------------------------------------------------------
@@ -203,6 +236,12 @@ def operating_points(params, tuning, n):
             for i in range(n)]
 
 
+#: The plant of every Python closed loop in the benchmark (naive, reference, fast), so
+#: that the loops differ only in their controller: ``fast.FastPlant`` is
+#: ``plant.Plant``'s RK4 graph through a buffer, the same states bit for bit.
+LOOP_PLANT = fast.FastPlant
+
+
 @contextlib.contextmanager
 def plant_class(cls):
     """Context: run_loop uses plant class ``cls`` whatever the backend (restored after)."""
@@ -214,12 +253,37 @@ def plant_class(cls):
         loop.Plant, loop.FastPlant = saved
 
 
+def filter_paths(params, pts, hkf, cb) -> dict:
+    """name -> callable running update + predict of one filter along ``pts`` (the
+    estimate reset to the trajectory each sample, as in the step + filter paths): the
+    Python filter on its NumPy/LAPACK path and fused (one CasADi call each), and the
+    C filter ``cbackend.CHKF`` when the library is there."""
+    rng = np.random.default_rng(1)
+    std = hkf.FilterSettings().meas_noise_std
+    ys = [hkf.measure(x, rng, std) for x, _, _, _ in pts]
+    filters = {"hkf NumPy/LAPACK (fused=False)":
+               hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01, fused=False),
+               "hkf fused CasADi (default)": hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01)}
+    if cb is not None and hasattr(cb, "CHKF"):
+        filters["C (cbackend.CHKF)"] = cb.CHKF(params, pts[0][0], Ts=0.01)
+
+    def path(filt):
+        def go():
+            for k, ((x, u, _, _), y) in enumerate(zip(pts, ys)):
+                filt.update(y, k)
+                filt.predict(u)
+                filt.x_hat = x.copy()
+        return go
+    return {name: path(f) for name, f in filters.items()}
+
+
 def _ratio_table(title, res, base="naive"):
-    lines = [f"\n{title}", f"  {'path':<34}{'median':>12}{'min':>12}{'max':>12}{'speed-up':>10}"]
+    lines = [f"\n{title}", f"  {'path':<34}{'median':>12}{'min':>12}{'max':>12}"
+             f"{'speed-up':>10}" + ("" if base == "naive" else f"  (vs {base})")]
     b = res.get(base, {}).get("median")
     for name, s in res.items():
         ratio = b / s["median"] if b else float("nan")
-        s["speedup_vs_naive"] = ratio
+        s["speedup_vs_naive" if base == "naive" else "speedup_vs_base"] = ratio
         lines.append(f"  {name:<34}{_fmt(s['median']):>12}{_fmt(s['min']):>12}"
                      f"{_fmt(s['max']):>12}{ratio:>9.1f}x")
     return "\n".join(lines)
@@ -242,11 +306,10 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
     reps = 3 if quick else 11
     loop_reps = 1 if quick else 3
     info = machine_info()
-    out(f"crane-hinf benchmark  {info['date']}  {info['cpu']}  ({info['platform']})")
-    out(f"numpy {info['numpy']}  scipy {info['scipy']}  casadi {info['casadi']}  "
-        f"python {info['python']}  BLAS threads {info['blas_threads']}  "
-        f"load {info['load_average']};  {n_pts} operating points, {reps} repetitions"
-        f"{' (quick)' if quick else ''}")
+    for line in machine_lines(info):
+        out(line)
+    out(f"{n_pts} operating points, {reps} repetitions{' (quick)' if quick else ''}; "
+        "every ratio below is to the naive path measured in this run")
     pts = operating_points(params, tuning, n_pts)
     cb, why = c_backend()
     if cb is None:
@@ -357,13 +420,15 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
         results["step_filter"] = time_interleaved(
             {kd: filt_path(c, kd) for kd, c in ctrls2.items()}, reps, n_pts)
         out(_ratio_table("Control step + filter update/predict", results["step_filter"]))
+        results["filter"] = time_interleaved(filter_paths(params, pts, hkf, cb), reps, n_pts)
+        out(_ratio_table("Filter update + predict alone (Eqs 70-71)", results["filter"],
+                         base="hkf NumPy/LAPACK (fused=False)"))
 
     # 4. 10 s closed loop, plant included
     from .refs import Setpoint
     ref = Setpoint(0.3, 0.2, params)
     x0 = np.array([0.0, 0, 0, 0, 0.05, 0])
     sources = ["true"] + (["estimate"] if hkf is not None else [])
-    plants = {"naive": plant.Plant, "reference (loop.HinfController)": plant.Plant}
     results["closed_loop"] = {}
     for src in sources:
         cfg = LoopConfig(duration=10.0, state_source=src, offset_free=False)  # the paper's loop
@@ -374,8 +439,8 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
                     cb.run_loop_c(ref, x0, params=params, tuning=tuning, config=cfg)
                 return go
 
-            def go():
-                with plant_class(plants.get(kd, fast.FastPlant)):
+            def go():  # the same plant and filter for every Python path (see loop_plant)
+                with plant_class(LOOP_PLANT):
                     run_loop(ref, x0, params=params, tuning=tuning, config=cfg,
                              controller=make(kd))
             return go
@@ -384,8 +449,12 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
         results["closed_loop"][src] = res
         out(_ratio_table(f"10 s closed loop (1000 samples, plant included), "
                          f"state_source={src!r}", res))
-    out("  plants: naive/reference use plant.Plant (CasADi DM), fast uses fast.FastPlant; "
-        "C is cbackend.run_loop_c (plant, filter and controller in C, one call per run)")
+    results["machine"]["load_average_end"] = load_average()
+    out(f"  load average at the end of the Python timings: "
+        f"{results['machine']['load_average_end']}")
+    out(f"  every Python loop: plant {LOOP_PLANT.__module__}.{LOOP_PLANT.__name__}, filter "
+        "hkf.HInfKalmanFilter (fused); only the controller differs. C is "
+        "cbackend.run_loop_c (plant, filter and controller in C, one call per run)")
 
     # 5. the control step in a pure C loop (examples/closed_loop.c, timed in C)
     if cb is not None:
