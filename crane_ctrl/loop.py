@@ -21,13 +21,20 @@ the paper's u = -K e as printed, which leaves the steady-state error that
 gravity implies.
 """
 
+import dataclasses
 import math
 import time
 
 import numpy as np
 
 from . import model
-from .backends import CONTROLLERS, WHOLE_LOOP, make_controller  # noqa: F401  (re-exported)
+from .backends import (  # noqa: F401  (re-exported)
+    AUTO,
+    CONTROLLERS,
+    WHOLE_LOOP,
+    make_controller,
+    resolve_backend,
+)
 from .controller import ReferenceHinfController
 from .errors import CraneError, DivergenceError
 from .fast import FastPlant
@@ -89,6 +96,9 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     """
     tuning = tuning or Tuning()
     config = config or LoopConfig()
+    if config.backend == AUTO and controller is None:  # the backend this run uses, recorded
+        config = dataclasses.replace(config, backend=resolve_backend(
+            config, rho_schedule=rho_schedule))
     if config.backend in WHOLE_LOOP and controller is None:
         if rho_schedule is not None:
             raise ValueError(f"rho_schedule is not supported by backend {config.backend!r}")

@@ -36,8 +36,9 @@ from .model import NX, as_vector
 
 #: The H-infinity controller's implementation. fast: fused CasADi step + checked
 #: Newton (crane_ctrl.fast); reference: the plain SciPy-checked path; c: the C step
-#: in the Python loop; c-loop: the whole closed loop in C (cbackend.run_loop_c).
-BACKENDS = ("fast", "reference", "c", "c-loop")
+#: in the Python loop; c-loop: the whole closed loop in C (cbackend.run_loop_c);
+#: auto: per run the fastest of c-loop, c, fast that runs it (backends.resolve_backend).
+BACKENDS = ("auto", "fast", "reference", "c", "c-loop")
 #: What the controller uses as its state: the filter's estimate or the true state.
 STATE_SOURCES = ("estimate", "true")
 #: On a sample without a valid Riccati solution: raise, or hold the last gain (counted).
@@ -126,8 +127,9 @@ SETTINGS = (
             "'raise' or 'hold' the last gain on a sample without a valid Riccati solution "
             "(held samples are counted)", cli=True),
     Setting("loop.warm_start", "bool", True, "Newton-Kleinman warm start from the last P"),
-    Setting("loop.backend", _choice(BACKENDS), "fast",
-            "H-infinity implementation: fast, reference (SciPy), c (C step), "
+    Setting("loop.backend", _choice(BACKENDS), "auto",
+            "H-infinity implementation: auto (per run the fastest of c-loop, c, fast "
+            "that runs it; equal results), fast, reference (SciPy), c (C step), "
             "c-loop (whole loop in C)", cli=True),
     Setting("loop.offset_free", "bool", True,
             "estimate the input disturbance d and apply u = u_ff - d_hat - K e"),

@@ -127,3 +127,42 @@ def test_loop_config_rejects_bad_values():
         LoopConfig(Ts=0)
     with pytest.raises(ValueError, match="x0 must have shape"):
         run_loop(Setpoint(0, 1, model.Params()), np.zeros(5), params=model.Params())
+
+
+# -- backend "auto" (the default): the fastest backend that runs the run ------------------
+
+def test_auto_resolves_to_the_fastest_backend_that_runs_the_run(monkeypatch):
+    from crane_ctrl import backends
+
+    auto = LoopConfig()
+    assert auto.backend == "auto"
+    if not backends.c_library_available():
+        pytest.skip("C library not available: auto is fast everywhere (tested below)")
+    assert backends.resolve_backend(auto) == "c-loop"
+    assert backends.resolve_backend(auto, per_sample=True) == "c"
+    assert backends.resolve_backend(LoopConfig(warm_start=False)) == "c"
+    assert backends.resolve_backend(auto, rho_schedule=lambda k: 10.0) == "fast"
+    for name in ("fast", "reference", "c", "c-loop"):
+        assert backends.resolve_backend(LoopConfig(backend=name)) == name
+    monkeypatch.setattr(backends, "c_library_available", lambda: False)
+    assert backends.resolve_backend(auto) == "fast"
+    assert backends.resolve_backend(auto, per_sample=True) == "fast"
+
+
+@pytest.mark.parametrize("state_source", ["estimate", "true"])
+def test_auto_equals_the_fast_path_and_records_its_backend(params, state_source):
+    """The default backend's run (the C loop where the library is there) gives the fast
+    Python path's u to 1e-9 (filter and offset-free observer in the loop), and the run
+    records the backend that ran it."""
+    from crane_ctrl import backends
+
+    ref = Setpoint(-0.4, 1.4, params)
+    x0 = np.array([0.3, 0, 0.8, 0, 0.1, 0])
+    a = run_loop(ref, x0, params=params, seed=3,
+                 config=LoopConfig(duration=3, state_source=state_source))
+    b = run_loop(ref, x0, params=params, seed=3,
+                 config=LoopConfig(duration=3, state_source=state_source, backend="fast"))
+    want = "c-loop" if backends.c_library_available() else "fast"
+    assert a.settings["backend"] == want and b.settings["backend"] == "fast"
+    np.testing.assert_allclose(a.u, b.u, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-9, atol=1e-9)

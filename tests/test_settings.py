@@ -213,8 +213,10 @@ def test_cli_options_from_the_declarations():
 def test_backend_table_covers_every_backend_name():
     from crane_ctrl import backends
 
-    assert set(backends.CONTROLLERS) | set(backends.WHOLE_LOOP) == set(settings.BACKENDS)
+    assert set(backends.CONTROLLERS) | set(backends.WHOLE_LOOP) | {backends.AUTO} \
+        == set(settings.BACKENDS)
     assert not set(backends.CONTROLLERS) & set(backends.WHOLE_LOOP)
+    assert backends.AUTO not in set(backends.CONTROLLERS) | set(backends.WHOLE_LOOP)
 
 
 def test_docs_config_md_is_rendered_from_the_declarations():

@@ -1,0 +1,177 @@
+"""``python -m benchmarks.sweep_scaling [--quick] [--json FILE]``: Dask scaling of a sweep.
+
+Runs the same planned sweep runs (``sweep.parse_sweep`` + ``sweep.run_one``, what
+``python -m crane_ctrl.sweep`` executes per run) three ways and reports runs per
+second:
+
+- serially in this process (no Dask), the cost of the runs themselves;
+- on a local Dask cluster with 1 worker and with 2 workers (one process, one thread
+  each, as ``sweep`` starts them), with the cluster started and every worker warmed
+  up (modules imported, C library loaded) before the clock starts, so the 1 -> 2
+  scaling is that of the sweep, not of the start-up (reported separately);
+- with 2 workers on growing run counts, fitted as ``t = a + b n``: ``a`` is the fixed
+  cost of a sweep on a running cluster, ``b`` the cost per run.
+
+A run is a short Monte Carlo closed loop (``DURATION`` s of s1_right, true state,
+plant payload mass drawn uniformly in +-20 %) on ``BACKEND`` (the fastest backend:
+runs are then short and the per-run overhead of Dask is visible). The machine's CPU
+and load averages are printed: with fewer free cores than workers the scaling says
+more about the load than about the sweep.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one BLAS thread per worker process
+
+from crane_ctrl import bench, sweep  # noqa: E402
+
+BACKEND = "c-loop"
+DURATION = 2.0
+SCENARIO = "s1_right"
+
+
+def plan_runs(n: int, backend: str = BACKEND, seed: int = 0) -> list:
+    """``n`` run specs of one Monte Carlo sweep (distinct seeded draws)."""
+    plan = sweep.parse_sweep({
+        "sweep": {"scenarios": [SCENARIO], "duration": DURATION, "state_source": "true",
+                  "seed": seed, "backend": backend},
+        "montecarlo": {"n": n, "plant_m_pct": {"uniform": [-20, 20]}}},
+        source="<sweep_scaling>")
+    return plan.runs
+
+
+def _check(rows) -> None:
+    bad = [r for r in rows if not r.get("completed")]
+    if bad:
+        raise SystemExit(f"error: {len(bad)} of {len(rows)} runs did not complete; first: "
+                         f"{bad[0].get('error')}")
+
+
+def time_serial(specs) -> float:
+    """Seconds for ``specs`` run one after the other in this process."""
+    sweep.run_one(specs[0])  # warm-up: imports, C library, cached CasADi graphs
+    tic = time.perf_counter()
+    rows = [sweep.run_one(s) for s in specs]
+    elapsed = time.perf_counter() - tic
+    _check(rows)
+    return elapsed
+
+
+class Cluster:
+    """A local Dask cluster of ``n`` single-threaded worker processes, warmed up."""
+
+    def __init__(self, n: int, warm_spec: dict):
+        from dask.distributed import Client, LocalCluster
+
+        tic = time.perf_counter()
+        self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                    dashboard_address=":0")  # no fixed port
+        self.client = Client(self.cluster)
+        self.client.wait_for_workers(n)
+        self.start_s = time.perf_counter() - tic
+        # every worker runs one run first (imports, library load, graph caches)
+        workers = list(self.client.scheduler_info()["workers"])
+        futs = [self.client.submit(sweep.run_one, warm_spec, workers=[w], pure=False,
+                                   allow_other_workers=False) for w in workers]
+        self.client.gather(futs)
+        self.warm_s = time.perf_counter() - tic - self.start_s
+
+    def time_runs(self, specs) -> float:
+        """Seconds from submitting ``specs`` (as ``sweep`` does: client.map) to the
+        last result back in this process."""
+        from dask.distributed import as_completed
+
+        tic = time.perf_counter()
+        futs = self.client.map(sweep.run_one, specs, pure=False)
+        rows = [f.result() for f in as_completed(futs)]
+        elapsed = time.perf_counter() - tic
+        _check(rows)
+        for f in futs:
+            f.release()
+        return elapsed
+
+    def close(self):
+        self.client.close()
+        self.cluster.close()
+
+
+def fit_line(ns, ts):
+    """Least-squares (a, b) of t = a + b n."""
+    mn, mt = statistics.fmean(ns), statistics.fmean(ts)
+    b = sum((n - mn) * (t - mt) for n, t in zip(ns, ts)) / sum((n - mn) ** 2 for n in ns)
+    return mt - b * mn, b
+
+
+def run(quick: bool = False, out=print) -> dict:
+    n_runs = 200 if quick else 1000
+    counts = [n_runs // 4, n_runs // 2, n_runs]
+    info = bench.machine_info()
+    for line in bench.machine_lines(info):
+        out(line)
+    out(f"sweep runs: {DURATION:g} s of {SCENARIO}, true state, backend {BACKEND!r}, "
+        f"plant m +-20 % (Monte Carlo); {n_runs} runs{' (quick)' if quick else ''}")
+    specs = plan_runs(n_runs)
+    res = {"machine": info, "quick": quick, "n_runs": n_runs, "backend": BACKEND,
+           "duration_s": DURATION}
+
+    t = time_serial(specs)
+    res["serial"] = {"seconds": t, "runs_per_s": n_runs / t}
+    out(f"\nserial, in-process (no Dask): {t:.2f} s, {n_runs / t:.1f} runs/s")
+
+    per = {}
+    for n_workers in (1, 2):
+        cl = Cluster(n_workers, specs[0])
+        try:
+            t = cl.time_runs(specs)
+            per[n_workers] = {"seconds": t, "runs_per_s": n_runs / t,
+                              "runs_per_s_per_worker": n_runs / t / n_workers,
+                              "cluster_start_s": cl.start_s, "warm_up_s": cl.warm_s}
+            out(f"Dask, {n_workers} worker(s): {t:.2f} s, {n_runs / t:.1f} runs/s, "
+                f"{n_runs / t / n_workers:.1f} runs/s per worker (cluster start "
+                f"{cl.start_s:.1f} s and warm-up {cl.warm_s:.1f} s not included)")
+            if n_workers == 2:
+                growth = {n: cl.time_runs(specs[:n]) for n in counts}
+        finally:
+            cl.close()
+    res["dask"] = per
+    scaling = per[2]["runs_per_s"] / per[1]["runs_per_s"]
+    res["scaling_1_to_2"] = scaling
+    out(f"1 -> 2 workers: {scaling:.2f}x the throughput")
+    a, b = fit_line(list(growth), list(growth.values()))
+    res["growth"] = {"counts": counts, "seconds": [growth[n] for n in counts],
+                     "fixed_s": a, "per_run_s": b}
+    out("cost vs number of runs, 2 workers: " + ", ".join(
+        f"{n} runs {growth[n]:.2f} s" for n in counts)
+        + f"; fit t = {a:.2f} s + {b * 1e3:.2f} ms x runs")
+    res["machine"]["load_average_end"] = bench.load_average()
+    out(f"load average at the end: {res['machine']['load_average_end']}")
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.sweep_scaling",
+                                 description="Dask scaling of a sweep (runs/s, 1 -> 2 workers).")
+    ap.add_argument("--quick", action="store_true", help="200 runs instead of 1000")
+    ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    args = ap.parse_args(argv)
+    sweep._need_dask()
+    res = run(quick=args.quick)
+    if args.json:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(res, indent=2, default=float) + "\n")
+        print(f"\nwrote {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
