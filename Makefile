@@ -5,7 +5,8 @@
 #   make derive           regenerate generated/ from derive/ (commit the result)
 #   make check-generated  fail if generated/ is stale
 #   make lint             ruff
-#   make bench            timing benchmark of the control-step paths
+#   make bench            timing benchmark of the control-step paths, then the Dask
+#                         scaling of a 1000-run sweep (benchmarks/sweep_scaling.py)
 #   make readme-check     fail if the README's result tables differ from a fresh make sim run
 #   make readme-update    rewrite those README tables from a fresh run
 #   make c-lib            static and shared C library in build/ (no Python needed)
@@ -55,6 +56,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.bench --json out/bench.json
+	$(PY) -m benchmarks.sweep_scaling --json out/sweep_scaling.json
 
 readme-check: $(STAMP)
 	$(PY) tools/readme_check.py

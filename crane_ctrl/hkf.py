@@ -532,11 +532,8 @@ class HInfKalmanFilter:
             If ``P^-(k)^-1 - theta_bar W + C'R^-1 C`` is not positive definite
             and ``on_failure="raise"``; ``.step`` and ``.theta_bar`` are set.
         """
-        y = as_vector(y, NY, "y")
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
-            raise ValueError(f"k must be an integer step index; got {k!r}")
-        k = int(k)
-        if self.fused:
+        if self.fused and y.__class__ is np.ndarray and y.shape == (NY,) \
+                and y.dtype == np.float64 and k.__class__ is int:
             x_in, P_in, y_in = self._upd_in[:3]
             x_in[:] = self.x_hat
             P_in[:] = self.P.ravel()  # symmetric: the order does not matter
@@ -544,14 +541,18 @@ class HInfKalmanFilter:
             self._upd_eval()
             x_post, P_post, piv_P, piv_S = self._upd_out
             # Taken when both Cholesky factorisations exist (the NumPy path's test)
-            # and the result is finite; anything else goes the NumPy way below, which
-            # raises or falls back exactly as without the fused call.
+            # and the result is finite (a non-finite y makes it so); anything else goes
+            # the NumPy way below, which validates y, raises or falls back exactly as
+            # without the fused call.
             if piv_P[0] > 0.0 and piv_S[0] > 0.0 and math.isfinite(
                     x_post.dot(self._ones[:NX]) + P_post.dot(self._ones[NX:])):
                 self.x_hat = x_post.copy()
                 self.P = P_post.reshape(NX, NX).copy()
                 return x_post.copy()
-        return self._update_numpy(y, k)
+        y = as_vector(y, NY, "y")
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise ValueError(f"k must be an integer step index; got {k!r}")
+        return self._update_numpy(y, int(k))
 
     def _update_numpy(self, y, k: int) -> np.ndarray:
         """The update of :meth:`update` in NumPy/LAPACK (validated y, int k)."""
@@ -605,8 +606,8 @@ class HInfKalmanFilter:
         u : (2,) array_like
             Input [F1, F2] (N) applied over the coming sample.
         """
-        u = as_vector(u, NU, "u")
-        if self.fused:
+        if self.fused and u.__class__ is np.ndarray and u.shape == (NU,) \
+                and u.dtype == np.float64:
             x_in, u_in = self._pred_in[:2]
             x_in[:] = self.x_hat
             u_in[:] = u
@@ -618,7 +619,9 @@ class HInfKalmanFilter:
                 self.P = Pn.reshape(NX, NX).copy()
                 self.x_hat = xn.copy()
                 return
-            # beyond the Taylor bound, or not finite: the NumPy path (scipy expm, error)
+            # beyond the Taylor bound, or not finite (also from a non-finite u): the
+            # NumPy path (validates u; scipy expm; the error)
+        u = as_vector(u, NU, "u")
         self._buf_in[0][:] = self.x_hat
         self._buf_in[1][:] = u
         self._prop_eval()
