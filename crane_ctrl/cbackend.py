@@ -79,6 +79,7 @@ class DHKFSettings_C(ctypes.Structure):
 
 _LOCK = threading.Lock()
 _LIB = {}
+_DEFAULT_LIB = None  # _LIB's key of the library load_library() located by default
 
 
 _VP, _INT, _SIZE = ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t
@@ -111,11 +112,18 @@ _SIGNATURES = {
 
 
 def load_library(path=None) -> ctypes.CDLL:
-    """Load (building if needed) the shared library, with argtypes set. Cached."""
+    """Load (building if needed) the shared library, with argtypes set. Cached; the
+    default library (``path=None``) is located once per process (locating it hashes
+    every C source, ~8 ms: once per run of a sweep otherwise)."""
     with _LOCK:
+        if path is None and _DEFAULT_LIB in _LIB:
+            return _LIB[_DEFAULT_LIB]
+        default = path is None
         path = Path(path) if path is not None else build_library()
         key = str(path)
         if key in _LIB:
+            if default:
+                _LIB[_DEFAULT_LIB] = _LIB[key]
             return _LIB[key]
         lib = ctypes.CDLL(key)
         for name, (argtypes, restype) in _SIGNATURES.items():
@@ -123,6 +131,8 @@ def load_library(path=None) -> ctypes.CDLL:
             fn.argtypes, fn.restype = argtypes, restype
         check_layout(lib)  # a struct mirrored here that drifted from C: one clear error
         _LIB[key] = lib
+        if default:
+            _LIB[_DEFAULT_LIB] = lib
         return lib
 
 
