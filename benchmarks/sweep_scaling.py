@@ -9,6 +9,9 @@ second:
   each, as ``sweep`` starts them), with the cluster started and every worker warmed
   up (modules imported, C library loaded) before the clock starts, so the 1 -> 2
   scaling is that of the sweep, not of the start-up (reported separately);
+- the same with a Dask task per ``CHUNK`` runs instead of one per run, which shows
+  how much of the per-run cost is Dask's scheduling (a run of the C loop takes
+  milliseconds, a task round trip is of the same order);
 - with 2 workers on growing run counts, fitted as ``t = a + b n``: ``a`` is the fixed
   cost of a sweep on a running cluster, ``b`` the cost per run.
 
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import statistics
 import sys
@@ -37,6 +41,8 @@ from crane_ctrl import bench, sweep  # noqa: E402
 BACKEND = "c-loop"
 DURATION = 2.0
 SCENARIO = "s1_right"
+#: runs per Dask task in the chunked variant (sweep itself submits one task per run)
+CHUNK = 25
 
 
 def plan_runs(n: int, backend: str = BACKEND, seed: int = 0) -> list:
@@ -74,7 +80,8 @@ class Cluster:
 
         tic = time.perf_counter()
         self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                    dashboard_address=":0")  # no fixed port
+                                    dashboard_address=":0",  # no fixed port
+                                    silence_logs=logging.CRITICAL)  # e.g. shutdown chatter
         self.client = Client(self.cluster)
         self.client.wait_for_workers(n)
         self.start_s = time.perf_counter() - tic
@@ -85,14 +92,23 @@ class Cluster:
         self.client.gather(futs)
         self.warm_s = time.perf_counter() - tic - self.start_s
 
-    def time_runs(self, specs) -> float:
-        """Seconds from submitting ``specs`` (as ``sweep`` does: client.map) to the
-        last result back in this process."""
+    def time_runs(self, specs, chunk: int = 1) -> float:
+        """Seconds from submitting ``specs`` to the last result back in this process:
+        one Dask task per run (``chunk=1``, what ``sweep`` does: client.map of
+        run_one), or per ``chunk`` consecutive runs (``run_chunk``)."""
         from dask.distributed import as_completed
 
         tic = time.perf_counter()
-        futs = self.client.map(sweep.run_one, specs, pure=False)
-        rows = [f.result() for f in as_completed(futs)]
+        if chunk == 1:
+            futs = self.client.map(sweep.run_one, specs, pure=False)
+        else:
+            futs = self.client.map(run_chunk, [specs[i:i + chunk]
+                                               for i in range(0, len(specs), chunk)],
+                                   pure=False)
+        rows = []
+        for f in as_completed(futs):
+            res = f.result()
+            rows += res if chunk > 1 else [res]
         elapsed = time.perf_counter() - tic
         _check(rows)
         for f in futs:
@@ -102,6 +118,11 @@ class Cluster:
     def close(self):
         self.client.close()
         self.cluster.close()
+
+
+def run_chunk(specs) -> list:
+    """``sweep.run_one`` of each spec, in one Dask task (fewer scheduler round trips)."""
+    return [sweep.run_one(s) for s in specs]
 
 
 def fit_line(ns, ts):
@@ -135,17 +156,26 @@ def run(quick: bool = False, out=print) -> dict:
             per[n_workers] = {"seconds": t, "runs_per_s": n_runs / t,
                               "runs_per_s_per_worker": n_runs / t / n_workers,
                               "cluster_start_s": cl.start_s, "warm_up_s": cl.warm_s}
-            out(f"Dask, {n_workers} worker(s): {t:.2f} s, {n_runs / t:.1f} runs/s, "
-                f"{n_runs / t / n_workers:.1f} runs/s per worker (cluster start "
-                f"{cl.start_s:.1f} s and warm-up {cl.warm_s:.1f} s not included)")
-            if n_workers == 2:
-                growth = {n: cl.time_runs(specs[:n]) for n in counts}
+            out(f"Dask, {n_workers} worker(s), a task per run: {t:.2f} s, "
+                f"{n_runs / t:.1f} runs/s, {n_runs / t / n_workers:.1f} runs/s per worker "
+                f"(cluster start {cl.start_s:.1f} s and warm-up {cl.warm_s:.1f} s not "
+                "included)")
+            tc = cl.time_runs(specs, chunk=CHUNK)
+            per[n_workers].update(chunked_seconds=tc, chunked_runs_per_s=n_runs / tc)
+            out(f"Dask, {n_workers} worker(s), a task per {CHUNK} runs: {tc:.2f} s, "
+                f"{n_runs / tc:.1f} runs/s, {n_runs / tc / n_workers:.1f} runs/s per worker")
+            if n_workers == 2:  # the smaller sweeps on the same running cluster
+                growth = {n: cl.time_runs(specs[:n]) for n in counts[:-1]}
+                growth[n_runs] = t
         finally:
             cl.close()
     res["dask"] = per
     scaling = per[2]["runs_per_s"] / per[1]["runs_per_s"]
     res["scaling_1_to_2"] = scaling
-    out(f"1 -> 2 workers: {scaling:.2f}x the throughput")
+    chunked = per[2]["chunked_runs_per_s"] / per[1]["chunked_runs_per_s"]
+    res["scaling_1_to_2_chunked"] = chunked
+    out(f"1 -> 2 workers: {scaling:.2f}x the throughput with a task per run (as sweep "
+        f"runs), {chunked:.2f}x with a task per {CHUNK} runs")
     a, b = fit_line(list(growth), list(growth.values()))
     res["growth"] = {"counts": counts, "seconds": [growth[n] for n in counts],
                      "fixed_s": a, "per_run_s": b}

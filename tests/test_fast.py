@@ -6,6 +6,7 @@ standard form for CAREX), plant.Plant / model.linearize (the DM path), and the
 reference controller loop.HinfController. No timing assertions.
 """
 
+import os
 import shutil
 from pathlib import Path
 
@@ -402,6 +403,20 @@ def test_benchmark_baseline_does_the_same_work():
         x_d = np.zeros(6)
         np.testing.assert_allclose(naive.step(x, u, x_d, u), ref.step(x, u, x_d, u, 0),
                                    rtol=0, atol=1e-8)
+
+
+def test_benchmark_header_names_cpu_governor_and_load(monkeypatch):
+    """The header states the CPU model, clock, governor and load; a machine without
+    cpufreq says 'unavailable' instead of guessing."""
+    from crane_ctrl import bench
+
+    info = bench.machine_info()
+    text = "\n".join(bench.machine_lines(info))
+    assert info["cpu"] in text and "frequency governor" in text and "load average" in text
+    assert info["cpus"] == os.cpu_count()
+    monkeypatch.setattr(bench, "_read", lambda path: None)  # no /proc, no /sys
+    assert bench.cpu_info() == {"cpu": "unknown", "cpus": os.cpu_count(), "cpu_mhz": [],
+                                "governor": "unavailable"}
 
 
 @pytest.mark.needs_cc
