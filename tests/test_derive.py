@@ -247,8 +247,8 @@ def test_wheel_contents(installed_wheel):
 @pytest.mark.slow
 @needs_cc
 def test_wheel_runs_every_backend_outside_the_repo(installed_wheel, tmp_path):
-    """From a folder outside the repo, one short closed loop with each backend (fast,
-    reference, c, c-loop); the C library is compiled into the cache, and nothing is
+    """From a folder outside the repo, one short closed loop with each backend (auto,
+    fast, reference, c, c-loop); the C library is compiled into the cache, and nothing is
     written into site-packages."""
     py, site, _ = installed_wheel
     before = _tree_snapshot(site)
@@ -266,7 +266,7 @@ def test_wheel_runs_every_backend_outside_the_repo(installed_wheel, tmp_path):
                          cwd=tmp_path, env=_outside_env(tmp_path))
     assert out.returncode == 0, out.stderr
     finals = dict(line.split() for line in out.stdout.splitlines())
-    assert set(finals) == {"fast", "reference", "c", "c-loop"}
+    assert set(finals) == {"auto", "fast", "reference", "c", "c-loop"}
     assert len(set(finals.values())) == 1, finals  # the same run, to 1e-9 m
     assert list((tmp_path / "cache").glob("*/libcranehinf.so"))
     assert _tree_snapshot(site) == before, "the run wrote into site-packages"
