@@ -393,9 +393,11 @@ def test_compare_section_appended(tmp_path, monkeypatch):
 
     calls = {}
 
-    def run_comparison(scs, out_dir, *, params, tuning, config, filter_settings, seed):
-        calls.update(names=[s.name for s in scs], out=out_dir, seed=seed,
-                     duration=config.duration)
+    def run_comparison(scs, out_dir, *, params, tuning, config, filter_settings, seed,
+                       disturbance_settings):
+        # the comparison writes into the report's staged folder, a hidden sibling of --out
+        calls.update(names=[s.name for s in scs], out=out_dir.parent, seed=seed,
+                     duration=config.duration, staged=out_dir.name.startswith(".c.partial-"))
         return "| baseline | RMSE |\n|---|---|\n| lqr | 0.1 |"
 
     fake = types.SimpleNamespace(run_comparison=run_comparison)
@@ -403,7 +405,8 @@ def test_compare_section_appended(tmp_path, monkeypatch):
     out = tmp_path / "c"
     assert sim.main(["--compare", "--scenario", "s2_up", "--duration", "0.2", "--out", str(out),
                      "--no-plots", "--jobs", "1", "--seed", "5"]) == 0
-    assert calls == {"names": ["s2_up"], "out": out, "seed": 5, "duration": 0.2}
+    assert calls == {"names": ["s2_up"], "out": out.parent, "seed": 5, "duration": 0.2,
+                     "staged": True}
     assert "## Comparison" in (out / "report.md").read_text()
     assert "| lqr | 0.1 |" in (out / "report.md").read_text()
 
