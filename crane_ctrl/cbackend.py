@@ -31,7 +31,7 @@ from . import model
 from .cbuild import build_library, sources  # noqa: F401  (re-exported: the C backend's API)
 from .controller import HinfControllerBase
 from .errors import CBackendError, DivergenceError, FilterError, RiccatiError
-from .hkf import C_MEAS, FilterSettings, filter_arguments
+from .hkf import C_MEAS, FilterSettings, check_measurement, filter_arguments
 from .model import NU, NX, Params, as_vector
 from .offsetfree import MASS_ESTIMATE_RANGE, DisturbanceSettings, estimated_params
 from .settings import LoopConfig, RunResult, Tuning, reference_at, run_settings
@@ -421,7 +421,7 @@ class _CFilter:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise ValueError(f"k must be an integer step index; got {k!r}")
         k = int(k)
-        self._y[:] = as_vector(y, 3, "y")
+        self._y[:] = check_measurement(y)
         status = self._update_c(*self._upd_args)
         self.status = status
         if status == HKF_OK:

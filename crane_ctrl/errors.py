@@ -7,6 +7,10 @@ class CraneError(ValueError):
     """Base class for the project's user-facing errors."""
 
 
+class InputError(CraneError):
+    """An argument has the wrong type, shape or value (see crane_ctrl/checks.py)."""
+
+
 class GeneratedModelError(CraneError):
     """The generated model files are missing or cannot be loaded."""
 

@@ -23,7 +23,8 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg import lapack
 
-from .errors import RiccatiError
+from .checks import finite_matrix, positive, symmetric
+from .errors import InputError, RiccatiError
 
 # Acceptance (one judge for every solver: check_solution here, FastRiccati.check and
 # the fused step in fast.py, riccati_core in csrc/crane_hinf.c):
@@ -86,53 +87,37 @@ class FeasibilityBound:
     tests: int
 
 
-def _matrix(value, name, shape=None):
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim != 2 or (shape is not None and arr.shape != shape):
-        want = f"({shape[0]}, {shape[1]})" if shape else "a 2-D shape"
-        raise ValueError(f"{name} must have shape {want}; got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite; got non-finite entries")
-    return arr
-
-
-def _positive(value, name):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number; got {value!r}") from None
-    if not (np.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a finite positive number; got {value!r}")
-    return v
-
-
 def validate_problem(A, B, Q, r, rho, L):
-    """asarray + shape/finiteness/PSD checks, scipy.linalg style. Returns arrays."""
-    A = _matrix(A, "A")
+    """asarray + shape/finiteness/PSD checks, scipy.linalg style. Returns arrays.
+
+    Real-valued matrices only (`checks.real_array`); Q under the one symmetry
+    rule (`checks.symmetric`: accepted and symmetrised within ``SYM_RTOL``,
+    refused beyond) and PSD; r and rho real numbers > 0 (not bool).
+    Raises InputError (a ValueError) naming the value.
+    """
+    A = finite_matrix(A, "A")
     n = A.shape[0]
     if A.shape != (n, n):
-        raise ValueError(f"A must be square; got {A.shape}")
-    B = _matrix(B, "B")
+        raise InputError(f"A must be square; got {A.shape}")
+    B = finite_matrix(B, "B")
     if B.shape[0] != n:
-        raise ValueError(f"B must have shape ({n}, m); got {B.shape}")
-    Q = _matrix(Q, "Q", (n, n))
-    if not np.allclose(Q, Q.T, rtol=0, atol=1e-12 * max(1.0, np.abs(Q).max())):
-        raise ValueError("Q must be symmetric; got Q - Q' with max |entry| "
-                         f"{np.abs(Q - Q.T).max():.3g}")
-    if np.linalg.eigvalsh(Q).min() < -1e-12 * max(1.0, np.abs(Q).max()):
-        raise ValueError(f"Q must be positive semi-definite; got min eigenvalue "
-                         f"{np.linalg.eigvalsh(Q).min():.3g}")
-    r = _positive(r, "r")
-    rho = _positive(rho, "rho")
-    L = np.eye(n) if L is None else _matrix(L, "L")
+        raise InputError(f"B must have shape ({n}, m); got {B.shape}")
+    Q = symmetric(finite_matrix(Q, "Q", (n, n)), "Q", definite="psd")
+    r = positive(r, "r")
+    rho = positive(rho, "rho")
+    L = np.eye(n) if L is None else finite_matrix(L, "L")
     if L.shape[0] != n:
-        raise ValueError(f"L must have shape ({n}, k); got {L.shape}")
+        raise InputError(f"L must have shape ({n}, k); got {L.shape}")
     return A, B, Q, r, rho, L
 
 
 def riccati_S(B, L, r, rho):
-    """S = (2/r) B B' - (1/rho^2) L L' (Eq 49); rho = inf gives the LQR limit."""
-    return (2.0 / r) * B @ B.T - (1.0 / rho**2) * L @ L.T
+    """S = (2/r) B B' - (1/rho^2) L L' (Eq 49); rho = inf gives the LQR limit.
+
+    (1/rho)^2, not 1/rho^2: rho^2 overflows (OverflowError) above rho ~ 1e154,
+    where the term simply underflows to the LQR limit.
+    """
+    return (2.0 / r) * B @ B.T - (1.0 / rho) ** 2 * L @ L.T
 
 
 def relative_residual(A, Q, S, P):
@@ -496,7 +481,7 @@ def solve_hinf_are(A, B, Q, *, r, rho, L=None, P_warm=None, explain=True,
     A, B, Q, r, rho, L = validate_problem(A, B, Q, r, rho, L)
     S = riccati_S(B, L, r, rho)
     if P_warm is not None:
-        P_warm = _matrix(P_warm, "P_warm", A.shape)
+        P_warm = finite_matrix(P_warm, "P_warm", A.shape)
         P, iters, ok = newton_kleinman(A, Q, S, P_warm)
         if ok:
             try:
@@ -577,13 +562,13 @@ def feasibility_bound(A, B, Q, *, r, L=None, rtol=1e-6) -> FeasibilityBound:
         message names the structural mode (`imaginary_axis_defect`) if there is one.
     """
     A, B, Q, r, _, L = validate_problem(A, B, Q, r, 1.0, L)
-    rtol = _positive(rtol, "rtol")
+    rtol = positive(rtol, "rtol")
     SB, LLt = (2.0 / r) * B @ B.T, L @ L.T
     count = [0]
 
     def test(rho):
         count[0] += 1
-        return hamiltonian_feasible(A, Q, SB - LLt / rho**2 if math.isfinite(rho) else SB)[0]
+        return hamiltonian_feasible(A, Q, SB - (1.0 / rho) ** 2 * LLt)[0]
 
     if not test(math.inf):
         why = imaginary_axis_defect(A, B, Q, L) or (

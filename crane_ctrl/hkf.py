@@ -87,11 +87,13 @@ import numpy as np
 from scipy.linalg import expm, lapack
 
 from . import model
-from .errors import FilterError
+from .checks import finite_matrix, real_number, symmetric
+from .errors import FilterError, InputError
 from .model import NP, NU, NX, Params, as_vector
 from .settings import RICCATI_POLICIES, check_choice
 
-__all__ = ["C_MEAS", "FilterSettings", "HInfKalmanFilter", "measure", "estimation_rmse"]
+__all__ = ["C_MEAS", "Y_MAX", "check_measurement", "FilterSettings", "HInfKalmanFilter", "measure",
+           "estimation_rmse"]
 
 NY = 3
 #: Measurement matrix: y = [x1, x3, x5] = [x_R, y_R, theta].
@@ -99,32 +101,36 @@ C_MEAS = np.zeros((NY, NX))
 C_MEAS[0, 0] = C_MEAS[1, 2] = C_MEAS[2, 4] = 1.0
 C_MEAS.setflags(write=False)
 
+#: Largest |y_i| (m, m, rad) the filters accept (csrc/crane_hkf.h CRANE_HKF_Y_MAX).
+#: The crane's workspace is metres; a larger reading is a sensor or unit fault, and
+#: the gain would carry it into the estimate (y = 1e300 overflowed the propagation).
+Y_MAX = 1e6
+
 #: Smallest standard deviation used to build the default ``Rf`` (keeps R^-1 finite).
 R_FLOOR_STD = 1e-6
 
 
 def _as_matrix(value, shape, name, *, kind=None):
-    """Validate a finite float matrix of ``shape``; ``kind`` 'pd' or 'psd' checks symmetry too."""
-    arr = np.array(value, dtype=float)
-    if arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}; got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite; got {arr.tolist()}")
-    if kind is not None:
-        scale = max(np.linalg.norm(arr, 2), np.finfo(float).tiny)
-        asym = np.linalg.norm(arr - arr.T, 2)
-        if asym > 1e-10 * scale:
-            raise ValueError(f"{name} must be symmetric; |{name} - {name}'| = {asym:.3g} "
-                             f"(|{name}| = {scale:.3g})")
-        arr = 0.5 * (arr + arr.T)
-        eig_min = float(np.linalg.eigvalsh(arr)[0])
-        if kind == "pd" and eig_min <= 0:
-            raise ValueError(f"{name} must be positive definite; smallest eigenvalue {eig_min:.3g}")
-        if kind == "psd" and eig_min < -1e-12 * scale:
-            raise ValueError(f"{name} must be positive semidefinite; "
-                             f"smallest eigenvalue {eig_min:.3g}")
+    """A finite real float matrix of ``shape``, read-only; ``kind`` 'pd' or 'psd' also
+    applies the one symmetry rule (`checks.symmetric`) and the definiteness check."""
+    arr = finite_matrix(value, name, shape)
+    arr = symmetric(arr, name, definite=kind) if kind is not None else np.array(arr)
     arr.setflags(write=False)
     return arr
+
+
+def check_measurement(y) -> np.ndarray:
+    """A measurement y = [x_R, y_R, theta] (3,): real, finite, ``|y_i| <= Y_MAX``.
+
+    Raises
+    ------
+    InputError
+        Wrong shape or type, non-finite entry, or an entry beyond ``Y_MAX``.
+    """
+    y = as_vector(y, NY, "y")
+    if not np.all(np.abs(y) <= Y_MAX):
+        raise InputError(f"y must have |y_i| <= {Y_MAX:g} (m, m, rad); got {y.tolist()}")
+    return y
 
 
 def _default_p0():
@@ -178,10 +184,7 @@ class FilterSettings:
         def put(name, value):
             object.__setattr__(self, name, value)
 
-        try:
-            theta = float(self.theta_bar)
-        except (TypeError, ValueError):
-            raise ValueError(f"theta_bar must be a number; got {self.theta_bar!r}") from None
+        theta = real_number(self.theta_bar, "theta_bar")
         if not (np.isfinite(theta) and theta >= 0):
             raise ValueError(f"theta_bar must be finite and >= 0; got {self.theta_bar!r}")
         put("theta_bar", theta)
@@ -201,10 +204,7 @@ class FilterSettings:
                 or self.substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1; got {self.substeps!r}")
         put("substeps", int(self.substeps))
-        try:
-            q = float(self.q_accel)
-        except (TypeError, ValueError):
-            raise ValueError(f"q_accel must be a number; got {self.q_accel!r}") from None
+        q = real_number(self.q_accel, "q_accel")
         if not (np.isfinite(q) and q > 0):
             raise ValueError(f"q_accel must be finite and > 0; got {self.q_accel!r}")
         put("q_accel", q)
@@ -396,8 +396,10 @@ class HInfKalmanFilter:
         FilterError
             If ``P^-(k)^-1 - theta_bar W + C'R^-1 C`` is not positive definite
             and ``on_failure="raise"``; ``.step`` and ``.theta_bar`` are set.
+        InputError
+            ``y`` not 3 real finite numbers within ``Y_MAX`` (`check_measurement`).
         """
-        y = as_vector(y, NY, "y")
+        y = check_measurement(y)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise ValueError(f"k must be an integer step index; got {k!r}")
         k = int(k)

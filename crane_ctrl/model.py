@@ -14,7 +14,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .errors import GeneratedModelError
+from .checks import real_array, real_number
+from .errors import GeneratedModelError, InputError
 
 FUNCTION_NAMES = ("xdot", "f", "g", "linearize", "mass_matrix", "energy",
                   "flat_state", "flat_input", "rk4_step")
@@ -26,6 +27,12 @@ class Params:
     """Crane parameters: cart mass M (kg), payload mass m (kg), link L3 (m), g (m/s^2).
 
     The paper's nominal crane is the default (M = 1, m = 1, L3 = 0.5, g = 10).
+
+    Raises
+    ------
+    InputError
+        A field that is not a finite real number > 0 (bool, complex and strings
+        are refused, not converted).
     """
 
     M: float = 1.0
@@ -36,13 +43,11 @@ class Params:
     def __post_init__(self):
         for name in ("M", "m", "L3", "g"):
             value = getattr(self, name)
-            try:
-                ok = math.isfinite(float(value)) and float(value) > 0
-            except (TypeError, ValueError):
-                ok = False
-            if not ok:
-                raise ValueError(f"Params.{name} must be a finite positive number; got {value!r}")
-            object.__setattr__(self, name, float(value))
+            v = real_number(value, f"Params.{name}")  # refuses bool, complex, str
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"Params.{name} must be a finite positive number; "
+                                 f"got {value!r}")
+            object.__setattr__(self, name, v)
 
     def vector(self) -> np.ndarray:
         """p = [M, m, L3, g] as a float array."""
@@ -144,12 +149,13 @@ def function(name: str) -> ca.Function:
 
 
 def as_vector(value, n, name) -> np.ndarray:
-    """Validate a finite 1-D float vector of length n, naming it in errors."""
-    arr = np.asarray(value, dtype=float)
+    """Validate a finite real 1-D float vector of length n, naming it in errors
+    (InputError; complex or boolean entries refused, see `checks.real_array`)."""
+    arr = real_array(value, name)
     if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},); got {arr.shape}")
+        raise InputError(f"{name} must have shape ({n},); got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite; got {arr.tolist()}")
+        raise InputError(f"{name} must be finite; got {arr.tolist()}")
     return arr
 
 

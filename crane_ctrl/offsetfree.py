@@ -87,6 +87,7 @@ from .hkf import (
     EXPM_TAYLOR_MAX,
     NY,
     FilterSettings,
+    check_measurement,
     filter_arguments,
 )
 from .model import NP, NU, NX, Params, as_vector
@@ -288,9 +289,10 @@ class DisturbanceFilter:
     def update(self, y, k: int) -> np.ndarray:
         """Measurement update (Eq 70) on the augmented state; returns x_hat (6,).
 
-        Raises FilterError (``on_failure="raise"``) when the condition of Eq 70 fails.
+        Raises FilterError (``on_failure="raise"``) when the condition of Eq 70 fails;
+        InputError for a ``y`` that `hkf.check_measurement` refuses.
         """
-        y = as_vector(y, NY, "y")
+        y = check_measurement(y)
         L, info = lapack.dpotrf(self.P, lower=1, clean=1)
         if info != 0:
             raise FilterError(f"predicted covariance P^-({k}) of the augmented filter is not "

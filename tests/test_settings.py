@@ -226,7 +226,7 @@ def test_docs_config_md_is_rendered_from_the_declarations():
 #: The layers of docs/architecture.md, bottom first. A module may import its own layer
 #: or a lower one (apps -> driver -> loop -> backends -> library -> settings -> model).
 LAYERS = [
-    {"errors"}, {"model"}, {"hinf"}, {"settings"},
+    {"errors"}, {"checks"}, {"model"}, {"hinf"}, {"settings"},
     {"hkf", "offsetfree", "plant", "refs", "cables", "baselines", "metrics", "scenarios",
      "cbuild", "planner", "settling", "shaping", "interop"},
     {"controller", "fast", "cbackend", "backends"},
