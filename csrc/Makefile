@@ -10,6 +10,7 @@
 #                              library as one C file and one header (firmware builds)
 #   make -C csrc install PREFIX=/opt/x   headers, libraries and crane-hinf.pc
 #   make -C csrc abi-symbols   rewrite abi/libcranehinf.symbols from the built library
+#   make -C csrc print-lib-srcs  the library's sources (absolute paths)
 #   make -C csrc clean         remove the C build products
 #
 # The flags live in flags.mk (shared with the Python backend's build and CMake).
@@ -35,12 +36,18 @@ SONAME := libcranehinf.so.$(ABI)
 # the installed (public) headers; crane_kf_core.h and crane_model.h are internal
 PUBLIC_HDRS := crane_version.h crane_hinf.h crane_hkf.h crane_dhkf.h crane_sim.h crane_abi.h
 HDRS := $(PUBLIC_HDRS) crane_kf_core.h $(GEN)/crane_model.h
-OBJS := $(BUILD)/crane_model.o $(BUILD)/crane_version.o $(BUILD)/crane_hinf.o \
-	$(BUILD)/crane_hkf.o $(BUILD)/crane_dhkf.o $(BUILD)/crane_sim.o $(BUILD)/crane_abi.o
+# the library's sources (fuzz/Makefile reads them with `make -s -C csrc print-lib-srcs`)
+LIB_SRCS := $(GEN)/crane_model.c crane_version.c crane_hinf.c crane_hkf.c crane_dhkf.c \
+	crane_sim.c crane_abi.c
+OBJS := $(patsubst %.c,$(BUILD)/%.o,$(notdir $(LIB_SRCS)))
 
-.PHONY: lib example amalgamation install abi-symbols clean
+.PHONY: lib example amalgamation install abi-symbols clean print-lib-srcs
 
 lib: $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so
+
+# absolute paths of LIB_SRCS (their folders are the include folders)
+print-lib-srcs:
+	@echo $(abspath $(LIB_SRCS))
 
 $(BUILD):
 	mkdir -p $(BUILD)

@@ -116,7 +116,7 @@ crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const double y[
     crane_hkf_status st;
     if (fallback != NULL) *fallback = 0;
     if (work == NULL || y == NULL || z_hat == NULL || P == NULL || !settings_ok(s) ||
-        !crane_kf_all_finite(y, NY) || !crane_kf_all_finite(z_hat, NZ) ||
+        !crane_kf_measurement_ok(y) || !crane_kf_all_finite(z_hat, NZ) ||
         !crane_kf_all_finite(P, 64))
         return CRANE_HKF_BAD_INPUT;
     st = update_into(s, y, z_hat, P, zo, Po, &fb);

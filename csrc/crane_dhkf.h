@@ -40,7 +40,10 @@
  * crane_hkf_step needs about 5.4 KB on Cortex-M4).
  * Failure: statuses are crane_hkf_status (crane_hkf.h). On anything but
  * CRANE_HKF_OK z_hat and P are left untouched (no NaN is ever written);
- * *fallback (if not NULL) is always written.
+ * *fallback (if not NULL) is written on every return.
+ * Input range and work struct: as crane_hkf.h ("Input range", "Work struct"),
+ * with z_hat (8) and P (8x8) in place of x_hat and P, and q[i] > 0,
+ * motion_speed > 0, motion_rate > 0, q_x_rest finite.
  */
 #ifndef CRANE_DHKF_H
 #define CRANE_DHKF_H
@@ -66,7 +69,8 @@ typedef struct {
     double motion_rate;      /* scale of thetadot rad/s, > 0 */
 } crane_dhkf_settings;
 
-/* Scratch, owned by the caller (one per filter); no initialisation needed. */
+/* Scratch, owned by the caller (one per filter); any content, no initialisation
+ * needed (crane_hkf.h, "Work struct"). */
 typedef struct {
     double x[6], xn[6], ud[2], A[36], B[12], Aa[64], Ad[64], P[64], T[64];
     double w[CRANE_HKF_RK4_W];

@@ -64,7 +64,7 @@ crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const double y[3]
     crane_hkf_status st;
     if (fallback != NULL) *fallback = 0;
     if (work == NULL || y == NULL || x_hat == NULL || P == NULL || !crane_kf_settings_ok(s) ||
-        !crane_kf_all_finite(y, NY) || !crane_kf_all_finite(x_hat, N) ||
+        !crane_kf_measurement_ok(y) || !crane_kf_all_finite(x_hat, N) ||
         !crane_kf_all_finite(P, 36))
         return CRANE_HKF_BAD_INPUT;
     st = crane_kf_update(s, s->W, N, y, x_hat, P, xo, Po, &fb);
@@ -100,7 +100,7 @@ crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const double y[3],
     crane_hkf_status st;
     if (fallback != NULL) *fallback = 0;
     if (work == NULL || y == NULL || u == NULL || x_hat == NULL || P == NULL ||
-        !crane_kf_settings_ok(s) || !crane_kf_all_finite(y, NY) ||
+        !crane_kf_settings_ok(s) || !crane_kf_measurement_ok(y) ||
         !crane_kf_all_finite(u, 2) || !crane_kf_all_finite(x_hat, N) ||
         !crane_kf_all_finite(P, 36))
         return CRANE_HKF_BAD_INPUT;

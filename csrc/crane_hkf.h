@@ -43,7 +43,24 @@
  *
  * Failure: every entry point returns a crane_hkf_status. On anything but
  * CRANE_HKF_OK the caller's x_hat, P and x_post are left untouched (no NaN is
- * ever written); *fallback (if not NULL) is always written.
+ * ever written); *fallback (if not NULL) is written on every return (0 unless
+ * the hold fallback was used).
+ *
+ * Input range (anything outside it returns CRANE_HKF_BAD_INPUT before any
+ * arithmetic, nothing written but *fallback = 0): no NULL pointer except
+ * fallback / x_post; every double of y, u, x_hat, P and the settings finite;
+ * |y_i| <= CRANE_HKF_Y_MAX; p[i] > 0, theta_bar >= 0, Ts > 0,
+ * 1 <= substeps <= CRANE_HKF_MAX_SUBSTEPS, hold 0 or 1; R positive definite
+ * (checked by Cholesky). Inside the range every result is either CRANE_HKF_OK
+ * with finite outputs or a failure status (NOT_PD, FILTER_CONDITION,
+ * DIVERGED) with the outputs untouched; x_hat and P are the filter's own
+ * state and are not range-limited (a diverging estimate ends in DIVERGED).
+ *
+ * Work struct: pure scratch. Every entry point writes each scratch entry it
+ * reads before reading it, so its content on entry (uninitialised stack,
+ * stale results of another filter, NaN fill) never changes a result or a
+ * status, and it needs no initialisation (tests/test_clib_contract.py runs
+ * the steps under valgrind with garbage-filled stack and work memory).
  */
 #ifndef CRANE_HKF_H
 #define CRANE_HKF_H
@@ -64,6 +81,7 @@ extern "C" {
 #define CRANE_HKF_EXPM_SQUARINGS 4   /* hkf.EXPM_SQUARINGS */
 #define CRANE_HKF_EXPM_TAYLOR_MAX 2.0 /* hkf.EXPM_TAYLOR_MAX (||A Ts||_1) */
 #define CRANE_HKF_MAX_SUBSTEPS 10000
+#define CRANE_HKF_Y_MAX 1e6          /* largest |y_i| accepted (m, m, rad); hkf.Y_MAX */
 #define CRANE_HKF_RK4_W 8            /* >= crane_rk4_step_work sz_w (0 today), checked */
 #define CRANE_HKF_RK4_IW 8           /* >= sz_iw, checked */
 
@@ -90,7 +108,8 @@ typedef struct {
                          1: use theta_bar = 0 for that step, *fallback = 1 */
 } crane_hkf_settings;
 
-/* Scratch, owned by the caller (one per filter); no initialisation needed. */
+/* Scratch, owned by the caller (one per filter); any content, no initialisation
+ * needed (see "Work struct" above). */
 typedef struct {
     double x[6], xn[6], A[36], B[12], Ad[36], P[36], T[36];
     double w[CRANE_HKF_RK4_W];

@@ -11,6 +11,7 @@
  * (y = [x_R, y_R, theta]).
  *
  *   crane_kf_all_finite(v, n)            1 if every v[i] is finite
+ *   crane_kf_measurement_ok(y)           1 if y (3) is finite with |y_i| <= CRANE_HKF_Y_MAX
  *   crane_kf_settings_ok(s)              the crane_hkf_settings fields in range
  *   crane_kf_update(s, W, n, y, x, P, xo, Po, &fb)
  *       measurement update (Eq 70) into xo / Po: P^- = L L',
@@ -42,6 +43,15 @@ static inline int crane_kf_all_finite(const double *v, int n)
     int i;
     for (i = 0; i < n; ++i) {
         if (!isfinite(v[i])) return 0;
+    }
+    return 1;
+}
+
+static inline int crane_kf_measurement_ok(const double *y)
+{
+    int i;
+    for (i = 0; i < CRANE_KF_NY; ++i) {
+        if (!(fabs(y[i]) <= CRANE_HKF_Y_MAX)) return 0; /* also false for NaN */
     }
     return 1;
 }

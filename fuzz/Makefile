@@ -1,0 +1,50 @@
+# fuzz/Makefile: libFuzzer harnesses (clang, AddressSanitizer + UndefinedBehaviorSanitizer)
+# over the C library: crane_hinf_step (fuzz_hinf_step.c) and the filter steps
+# (fuzz_filters.c: crane_hkf_* and crane_dhkf_*). Built from the library's own
+# sources as csrc/Makefile lists them (print-lib-srcs), nothing copied.
+#
+#   make -C fuzz build          build/fuzz/<harness> for every harness
+#   make -C fuzz run            run each harness for FUZZ_SECONDS / (number of
+#                               harnesses) s from the committed corpus/<harness>/;
+#                               new inputs go to build/fuzz/corpus-<harness>/, a crash
+#                               to build/fuzz/crash-* (and the run fails)
+#   make -C fuzz seeds          rewrite corpus/ from make_seeds.py (commit the diff)
+#   make fuzz (top level)       build + run, FUZZ_SECONDS ?= 600 in total
+#
+# Needs clang with libFuzzer (Debian: apt-get install clang). CLANG overrides the compiler.
+
+CLANG ?= clang
+FUZZ_SECONDS ?= 600
+PYTHON ?= python3
+BUILD ?= ../build/fuzz
+HARNESSES := fuzz_hinf_step fuzz_filters
+LIB_SRCS := $(shell $(MAKE) -s --no-print-directory -C ../csrc print-lib-srcs)
+LIB_INCS := $(addprefix -I,$(sort $(dir $(LIB_SRCS))))
+SAN := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
+FUZZ_CFLAGS := -std=c99 -g -O1 -Wall -Wextra -Werror $(SAN) $(LIB_INCS) -I.
+PER_HARNESS := $(shell expr $(FUZZ_SECONDS) / $(words $(HARNESSES)))
+
+.PHONY: build run seeds clean
+
+build: $(addprefix $(BUILD)/,$(HARNESSES))
+
+$(BUILD):
+	mkdir -p $(BUILD)
+
+$(BUILD)/%: %.c fuzz_common.h $(LIB_SRCS) | $(BUILD)
+	$(CLANG) $(FUZZ_CFLAGS) $< $(LIB_SRCS) -lm -o $@
+
+run: build
+	@for h in $(HARNESSES); do \
+		mkdir -p $(BUILD)/corpus-$$h; \
+		echo "== $$h: $(PER_HARNESS) s"; \
+		$(BUILD)/$$h -max_total_time=$(PER_HARNESS) -timeout=10 -rss_limit_mb=1024 \
+			-print_final_stats=1 -artifact_prefix=$(BUILD)/ \
+			$(BUILD)/corpus-$$h corpus/$$h || exit 1; \
+	done
+
+seeds:
+	$(PYTHON) make_seeds.py
+
+clean:
+	rm -rf $(BUILD)
