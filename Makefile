@@ -18,6 +18,9 @@
 #                         print code size and stack use (tests/firmware.py)
 #   make fmu              FMI 2.0 co-simulation FMUs build/fmu/crane_hinf_controller.fmu
 #                         and build/fmu/crane_plant.fmu (uses the venv: fmpy's FMI headers)
+#   make fuzz             libFuzzer (clang, ASan + UBSan) over crane_hinf_step and the filter
+#                         steps from the committed corpus in fuzz/, FUZZ_SECONDS (default
+#                         600) in total; fails on any crash or contract violation
 #   make clean            remove build products (keeps .venv)
 
 PYTHON ?= python3
@@ -27,7 +30,7 @@ STAMP := $(VENV)/.installed
 export PYTHONHASHSEED := 0
 
 .PHONY: sim test derive check-generated lint bench c-lib c-example amalgamation abi-symbols \
-	cmake-check fmu firmware-check clean venv readme-check readme-update
+	cmake-check fmu firmware-check clean venv readme-check readme-update fuzz
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -63,6 +66,10 @@ readme-update: $(STAMP)
 	$(PY) tools/readme_check.py --write
 
 # The C targets need only make and a C compiler (never the venv).
+FUZZ_SECONDS ?= 600
+fuzz:
+	$(MAKE) -C fuzz run FUZZ_SECONDS=$(FUZZ_SECONDS)
+
 c-lib:
 	$(MAKE) -C csrc lib
 

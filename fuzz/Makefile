@@ -3,7 +3,8 @@
 # (fuzz_filters.c: crane_hkf_* and crane_dhkf_*). Built from the library's own
 # sources as csrc/Makefile lists them (print-lib-srcs), nothing copied.
 #
-#   make -C fuzz build          build/fuzz/<harness> for every harness
+#   make -C fuzz build          build/fuzz/<harness> for every harness (FUZZ_OPT ?= -O1;
+#                               the suite's short run builds with -O0, faster to compile)
 #   make -C fuzz run            run each harness for FUZZ_SECONDS / (number of
 #                               harnesses) s from the committed corpus/<harness>/;
 #                               new inputs go to build/fuzz/corpus-<harness>/, a crash
@@ -21,18 +22,25 @@ HARNESSES := fuzz_hinf_step fuzz_filters
 LIB_SRCS := $(shell $(MAKE) -s --no-print-directory -C ../csrc print-lib-srcs)
 LIB_INCS := $(addprefix -I,$(sort $(dir $(LIB_SRCS))))
 SAN := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
-FUZZ_CFLAGS := -std=c99 -g -O1 -Wall -Wextra -Werror $(SAN) $(LIB_INCS) -I.
+FUZZ_OPT ?= -O1
+FUZZ_CFLAGS := -std=c99 -g $(FUZZ_OPT) -Wall -Wextra -Werror $(SAN) $(LIB_INCS) -I.
+# the library's objects, compiled once for every harness
+LIB_OBJS := $(addprefix $(BUILD)/obj/,$(notdir $(LIB_SRCS:.c=.o)))
 PER_HARNESS := $(shell expr $(FUZZ_SECONDS) / $(words $(HARNESSES)))
 
 .PHONY: build run seeds clean
 
 build: $(addprefix $(BUILD)/,$(HARNESSES))
 
-$(BUILD):
-	mkdir -p $(BUILD)
+$(BUILD)/obj:
+	mkdir -p $(BUILD)/obj
 
-$(BUILD)/%: %.c fuzz_common.h $(LIB_SRCS) | $(BUILD)
-	$(CLANG) $(FUZZ_CFLAGS) $< $(LIB_SRCS) -lm -o $@
+vpath %.c $(sort $(dir $(LIB_SRCS)))
+$(BUILD)/obj/%.o: %.c $(wildcard $(addsuffix *.h,$(sort $(dir $(LIB_SRCS))))) | $(BUILD)/obj
+	$(CLANG) $(FUZZ_CFLAGS) -c $< -o $@
+
+$(BUILD)/%: %.c fuzz_common.h $(LIB_OBJS)
+	$(CLANG) $(FUZZ_CFLAGS) $< $(LIB_OBJS) -lm -o $@
 
 run: build
 	@for h in $(HARNESSES); do \
