@@ -41,6 +41,7 @@ REFINE_MAX_STEPS = 3  # Newton refinement steps of a cold solve, while they help
 # from the 50-digit reference, one Newton step later 5e-9).
 REFINE_FLOOR = 1e-14
 STRUCTURAL_TOL = 1e-10  # relative singular value of a PBH test matrix taken as 0
+WEIGHT_MIN = 1e-150  # smallest r and rho accepted: 2/r, 1/rho^2 <= 1e300 (no overflow)
 AXIS_TOL = 1e-8  # |Re lambda| <= this * max(1, ||A||): a mode of A on the imaginary axis
 
 
@@ -92,7 +93,8 @@ def validate_problem(A, B, Q, r, rho, L):
 
     Real-valued matrices only (`checks.real_array`); Q under the one symmetry
     rule (`checks.symmetric`: accepted and symmetrised within ``SYM_RTOL``,
-    refused beyond) and PSD; r and rho real numbers > 0 (not bool).
+    refused beyond) and PSD; r and rho real numbers >= WEIGHT_MIN (not bool;
+    rho may be as large as 1e308: the LQR limit).
     Raises InputError (a ValueError) naming the value.
     """
     A = finite_matrix(A, "A")
@@ -103,8 +105,11 @@ def validate_problem(A, B, Q, r, rho, L):
     if B.shape[0] != n:
         raise InputError(f"B must have shape ({n}, m); got {B.shape}")
     Q = symmetric(finite_matrix(Q, "Q", (n, n)), "Q", definite="psd")
-    r = positive(r, "r")
-    rho = positive(rho, "rho")
+    r, rho = positive(r, "r"), positive(rho, "rho")
+    for name, v in (("r", r), ("rho", rho)):
+        if v < WEIGHT_MIN:
+            raise InputError(f"{name} must be >= {WEIGHT_MIN:g} (2/r and 1/rho^2 must stay "
+                             f"representable); got {v!r}")
     L = np.eye(n) if L is None else finite_matrix(L, "L")
     if L.shape[0] != n:
         raise InputError(f"L must have shape ({n}, k); got {L.shape}")

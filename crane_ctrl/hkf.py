@@ -186,7 +186,7 @@ class FilterSettings:
 
         theta = real_number(self.theta_bar, "theta_bar")
         if not (np.isfinite(theta) and theta >= 0):
-            raise ValueError(f"theta_bar must be finite and >= 0; got {self.theta_bar!r}")
+            raise InputError(f"theta_bar must be finite and >= 0; got {self.theta_bar!r}")
         put("theta_bar", theta)
         put("W", _as_matrix(np.eye(NX) if self.W is None else self.W, (NX, NX), "W",
                             kind="psd"))
@@ -194,7 +194,7 @@ class FilterSettings:
             put("Qf", _as_matrix(self.Qf, (NX, NX), "Qf", kind="pd"))
         std = np.array(as_vector(self.meas_noise_std, NY, "meas_noise_std"))
         if np.any(std < 0):
-            raise ValueError(f"meas_noise_std must be >= 0; got {std.tolist()}")
+            raise InputError(f"meas_noise_std must be >= 0; got {std.tolist()}")
         std.setflags(write=False)
         put("meas_noise_std", std)
         if self.Rf is not None:
@@ -202,11 +202,11 @@ class FilterSettings:
         put("P0", _as_matrix(self.P0, (NX, NX), "P0", kind="pd"))
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) \
                 or self.substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1; got {self.substeps!r}")
+            raise InputError(f"substeps must be an integer >= 1; got {self.substeps!r}")
         put("substeps", int(self.substeps))
         q = real_number(self.q_accel, "q_accel")
         if not (np.isfinite(q) and q > 0):
-            raise ValueError(f"q_accel must be finite and > 0; got {self.q_accel!r}")
+            raise InputError(f"q_accel must be finite and > 0; got {self.q_accel!r}")
         put("q_accel", q)
 
     def process_covariance(self, Ts: float) -> np.ndarray:
@@ -452,6 +452,14 @@ class HInfKalmanFilter:
         ----------
         u : (2,) array_like
             Input [F1, F2] (N) applied over the coming sample.
+
+        Raises
+        ------
+        FilterError
+            The propagated estimate, the Jacobian or the covariance is not finite
+            (x_hat and P are left unchanged).
+        InputError
+            ``u`` not 2 real finite numbers.
         """
         u = as_vector(u, NU, "u")
         self._buf_in[0][:] = self.x_hat
@@ -463,12 +471,18 @@ class HInfKalmanFilter:
                               f"(from x_hat = {self.x_hat.tolist()}, u = {u.tolist()})",
                               theta_bar=self.settings.theta_bar)
         # A_d(k) = expm(A Ts) (see the module docstring); CasADi is column-major.
-        if self._buf_out[3][0] <= EXPM_TAYLOR_MAX:
-            Ad = self._buf_out[1].reshape(NX, NX, order="F")
-        else:
-            Ad = expm(self._buf_out[2].reshape(NX, NX, order="F") * self.Ts)
-        Pn = Ad @ self.P @ Ad.T + self._Q
-        self.P = 0.5 * (Pn + Pn.T)
+        with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+            if self._buf_out[3][0] <= EXPM_TAYLOR_MAX:
+                Ad = self._buf_out[1].reshape(NX, NX, order="F")
+            else:
+                Ad = expm(self._buf_out[2].reshape(NX, NX, order="F") * self.Ts)
+            Pn = Ad @ self.P @ Ad.T + self._Q
+            Pn = 0.5 * (Pn + Pn.T)
+        if not np.isfinite(Pn.sum()):  # as crane_hkf_predict: DIVERGED, nothing written
+            raise FilterError(f"propagated covariance is not finite (from x_hat = "
+                              f"{self.x_hat.tolist()}, u = {u.tolist()})",
+                              theta_bar=self.settings.theta_bar)
+        self.P = Pn
         self.x_hat = xn
 
     @property

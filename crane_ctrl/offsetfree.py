@@ -319,18 +319,31 @@ class DisturbanceFilter:
         return self.x_hat
 
     def predict(self, u) -> None:
-        """Time update (Eq 71, corrected): nonlinear model with u + d_hat over Ts."""
+        """Time update (Eq 71, corrected): nonlinear model with u + d_hat over Ts.
+
+        Raises FilterError if the propagated estimate or covariance is not finite
+        (z_hat and P unchanged); InputError for a bad ``u``.
+        """
         u = as_vector(u, NU, "u")
         zn, Ad, A, norm1 = self._fn(self.z_hat, u, self._p, self.Ts)
         zn = np.asarray(zn, dtype=float).ravel()
         if not np.all(np.isfinite(zn)):
             raise FilterError(f"propagated estimate is not finite: {zn.tolist()}",
                               theta_bar=self.settings.theta_bar)
-        Ad = np.asarray(Ad) if float(norm1) <= EXPM_TAYLOR_MAX else expm(np.asarray(A) * self.Ts)
         q = self.dist.q_at(self.z_hat)  # d_x's intensity follows the motion
-        self._Q[NX, NX], self._Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
-        Pn = Ad @ self.P @ Ad.T + self._Q
-        self.P = 0.5 * (Pn + Pn.T)
+        Q = self._Q.copy()
+        Q[NX, NX], Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
+        with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+            Ad = np.asarray(Ad) if float(norm1) <= EXPM_TAYLOR_MAX \
+                else expm(np.asarray(A) * self.Ts)
+            Pn = Ad @ self.P @ Ad.T + Q
+            Pn = 0.5 * (Pn + Pn.T)
+        if not np.isfinite(Pn.sum()):  # as crane_dhkf_predict: DIVERGED, nothing written
+            raise FilterError(f"propagated covariance is not finite (from z_hat = "
+                              f"{self.z_hat.tolist()}, u = {u.tolist()})",
+                              theta_bar=self.settings.theta_bar)
+        self._Q = Q
+        self.P = Pn
         self.z_hat = zn
 
 
