@@ -123,18 +123,22 @@ def symmetric(arr: np.ndarray, name: str, *, definite: str | None = None) -> np.
     """
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
         raise InputError(f"{name} must be a square matrix; got shape {arr.shape}")
-    asym = float(np.linalg.norm(arr - arr.T))
-    scale = float(np.linalg.norm(arr))
+    # the tests on arr / max|arr| (same ratios; no overflow for entries up to 1e308)
+    big = float(np.abs(arr).max()) if arr.size else 0.0
+    unit = arr / big if big > 0 else arr
+    asym = float(np.linalg.norm(unit - unit.T))
+    scale = float(np.linalg.norm(unit))
     if not asym <= SYM_RTOL * scale:
-        raise InputError(f"{name} must be symmetric: ||{name} - {name}'||_F = {asym:.3g} "
-                         f"exceeds {SYM_RTOL:g} ||{name}||_F = {SYM_RTOL * scale:.3g}")
-    sym = 0.5 * (arr + arr.T)
+        raise InputError(f"{name} must be symmetric: ||{name} - {name}'||_F = {asym * big:.3g} "
+                         f"exceeds {SYM_RTOL:g} ||{name}||_F = {SYM_RTOL * scale * big:.3g}")
+    sym = 0.5 * arr + 0.5 * arr.T
     if definite is not None:
-        eig_min = float(np.linalg.eigvalsh(sym)[0])
+        unit_sym = 0.5 * (unit + unit.T)
+        eig_min = float(np.linalg.eigvalsh(unit_sym)[0])
         if definite == "pd" and not eig_min > 0:
             raise InputError(f"{name} must be positive definite; got smallest eigenvalue "
-                             f"{eig_min:.3g}")
-        if definite == "psd" and eig_min < -PSD_RTOL * np.linalg.norm(sym, 2):
+                             f"{eig_min * big:.3g}")
+        if definite == "psd" and eig_min < -PSD_RTOL * np.linalg.norm(unit_sym, 2):
             raise InputError(f"{name} must be positive semi-definite; got smallest "
-                             f"eigenvalue {eig_min:.3g}")
+                             f"eigenvalue {eig_min * big:.3g}")
     return sym

@@ -44,7 +44,9 @@ import numpy as np
 from scipy.linalg import lapack
 
 from . import model
+from .checks import real_array
 from .controller import HinfControllerBase, usable_rho
+from .errors import InputError
 from .hinf import (
     HURWITZ_REL_MARGIN,
     NEWTON_MAX_ITER,
@@ -74,9 +76,9 @@ def _bind(function, inputs, outputs):
 def _check_vector(value, n, name):
     if value.__class__ is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
         return value  # what np.asarray(value, dtype=float) returns, without the call
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(value, name)  # complex / bool refused (checks.py), not cast
     if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},); got {arr.shape}")
+        raise InputError(f"{name} must have shape ({n},); got {arr.shape}")
     return arr
 
 
@@ -461,7 +463,10 @@ class FastHinfController(HinfControllerBase):
         try:  # the common case: four 1-D float vectors, one concatenation + one copy
             if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:
                 raise ValueError
-            self._in_head[:] = np.concatenate((x_hat, u_prev, x_d, u_ff))
+            head = np.concatenate((x_hat, u_prev, x_d, u_ff))
+            if head.dtype.kind != "f":  # complex, bool, int, object: checked one by one
+                raise ValueError
+            self._in_head[:] = head
         except (ValueError, TypeError):  # say which input is wrong
             self._x[:] = _check_vector(x_hat, NX, "x_hat")
             self._u[:] = _check_vector(u_prev, NU, "u_prev")

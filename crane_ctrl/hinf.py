@@ -285,6 +285,12 @@ def _scipy_solve(A, B, Q, r, rho, L):
     return sla.solve_continuous_are(A, BL, Q, np.diag(np.r_[np.ones(m), -np.ones(k)]))
 
 
+def _safe_norm(M):
+    """||M||_F without overflow (np.linalg.norm overflows above ~1e154 entries)."""
+    big = float(np.abs(M).max()) if M.size else 0.0
+    return big * float(np.linalg.norm(M / big)) if big > 0 and math.isfinite(big) else big
+
+
 def hamiltonian_solution(A, Q, S):
     """P from the stable invariant subspace of H = [A, -S; -Q, -A'] (Eq 49).
 
@@ -296,9 +302,11 @@ def hamiltonian_solution(A, Q, S):
     numerically singular (P unbounded).
     """
     n = A.shape[0]
-    nq, ns = float(np.linalg.norm(Q)), float(np.linalg.norm(S))
+    nq, ns = _safe_norm(Q), _safe_norm(S)
     a = math.sqrt(nq / ns) if nq > 0 and ns > 0 else 1.0
     H = np.block([[A, -a * S], [-Q / a, -A.T]])
+    if not np.all(np.isfinite(H)):
+        return None, "the Hamiltonian's entries overflow (S or Q beyond the double range)"
     try:
         T, Z, sdim = sla.schur(H, output="real", sort="lhp")
     except np.linalg.LinAlgError:  # reordering moved eigenvalues across the axis

@@ -177,3 +177,13 @@ def test_filters_refuse_out_of_range_measurements(filt, bad):
 def test_measurement_at_the_bound_accepted():
     y = np.array([Y_MAX, -Y_MAX, 0.0])
     assert np.array_equal(check_measurement(y), y)
+
+
+@pytest.mark.parametrize("backend", ["fast", "reference"])
+def test_controller_step_refuses_complex_state(backend):
+    from crane_ctrl.backends import CONTROLLERS
+
+    ctrl = CONTROLLERS[backend](Params(), Tuning())
+    u0 = model.holding_input(X0, Params())
+    with pytest.raises(InputError, match="x_hat must be real-valued"):
+        ctrl.step(X0 + 1e-3j, u0, X0, u0)
