@@ -8,7 +8,8 @@
 #   make -C fuzz run            run each harness for FUZZ_SECONDS / (number of
 #                               harnesses) s from the committed corpus/<harness>/;
 #                               new inputs go to build/fuzz/corpus-<harness>/, a crash
-#                               to build/fuzz/crash-* (and the run fails)
+#                               to build/fuzz/crash-*; every harness runs, and the run
+#                               fails at the end if any of them found something
 #   make -C fuzz seeds          rewrite corpus/ from make_seeds.py (commit the diff)
 #   make fuzz (top level)       build + run, FUZZ_SECONDS ?= 600 in total
 #
@@ -43,13 +44,15 @@ $(BUILD)/%: %.c fuzz_common.h $(LIB_OBJS)
 	$(CLANG) $(FUZZ_CFLAGS) $< $(LIB_OBJS) -lm -o $@
 
 run: build
-	@for h in $(HARNESSES); do \
+	@failed=""; for h in $(HARNESSES); do \
 		mkdir -p $(BUILD)/corpus-$$h; \
 		echo "== $$h: $(PER_HARNESS) s"; \
 		$(BUILD)/$$h -max_total_time=$(PER_HARNESS) -timeout=10 -rss_limit_mb=1024 \
 			-print_final_stats=1 -artifact_prefix=$(BUILD)/ \
-			$(BUILD)/corpus-$$h corpus/$$h || exit 1; \
-	done
+			$(BUILD)/corpus-$$h corpus/$$h || failed="$$failed $$h"; \
+	done; \
+	if [ -n "$$failed" ]; then echo "fuzz: FAILED:$$failed (inputs in $(BUILD)/crash-*)"; exit 1; fi; \
+	echo "fuzz: every harness ran clean"
 
 seeds:
 	$(PYTHON) make_seeds.py
