@@ -21,6 +21,7 @@ nav:
   - C library: c-library.md
   - Speed: speed.md
   - Tests: tests.md
+  - Reliability: reliability.md
   - Limitations: limitations.md
   - Python API: api.md
 theme:

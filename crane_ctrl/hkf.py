@@ -89,11 +89,13 @@ import numpy as np
 from scipy.linalg import expm, lapack
 
 from . import model
-from .errors import FilterError
+from .checks import finite_matrix, real_number, symmetric
+from .errors import FilterError, InputError
 from .model import NP, NU, NX, Params, as_vector
 from .settings import RICCATI_POLICIES, check_choice
 
-__all__ = ["C_MEAS", "FilterSettings", "HInfKalmanFilter", "measure", "estimation_rmse"]
+__all__ = ["C_MEAS", "Y_MAX", "check_measurement", "FilterSettings", "HInfKalmanFilter", "measure",
+           "estimation_rmse"]
 
 NY = 3
 #: Measurement matrix: y = [x1, x3, x5] = [x_R, y_R, theta].
@@ -103,32 +105,36 @@ C_MEAS.setflags(write=False)
 #: Indices of the measured states in x (the rows of C_MEAS).
 MEASURED = (0, 2, 4)
 
+#: Largest |y_i| (m, m, rad) the filters accept (csrc/crane_hkf.h CRANE_HKF_Y_MAX).
+#: The crane's workspace is metres; a larger reading is a sensor or unit fault, and
+#: the gain would carry it into the estimate (y = 1e300 overflowed the propagation).
+Y_MAX = 1e6
+
 #: Smallest standard deviation used to build the default ``Rf`` (keeps R^-1 finite).
 R_FLOOR_STD = 1e-6
 
 
 def _as_matrix(value, shape, name, *, kind=None):
-    """Validate a finite float matrix of ``shape``; ``kind`` 'pd' or 'psd' checks symmetry too."""
-    arr = np.array(value, dtype=float)
-    if arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}; got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite; got {arr.tolist()}")
-    if kind is not None:
-        scale = max(np.linalg.norm(arr, 2), np.finfo(float).tiny)
-        asym = np.linalg.norm(arr - arr.T, 2)
-        if asym > 1e-10 * scale:
-            raise ValueError(f"{name} must be symmetric; |{name} - {name}'| = {asym:.3g} "
-                             f"(|{name}| = {scale:.3g})")
-        arr = 0.5 * (arr + arr.T)
-        eig_min = float(np.linalg.eigvalsh(arr)[0])
-        if kind == "pd" and eig_min <= 0:
-            raise ValueError(f"{name} must be positive definite; smallest eigenvalue {eig_min:.3g}")
-        if kind == "psd" and eig_min < -1e-12 * scale:
-            raise ValueError(f"{name} must be positive semidefinite; "
-                             f"smallest eigenvalue {eig_min:.3g}")
+    """A finite real float matrix of ``shape``, read-only; ``kind`` 'pd' or 'psd' also
+    applies the one symmetry rule (`checks.symmetric`) and the definiteness check."""
+    arr = finite_matrix(value, name, shape)
+    arr = symmetric(arr, name, definite=kind) if kind is not None else np.array(arr)
     arr.setflags(write=False)
     return arr
+
+
+def check_measurement(y) -> np.ndarray:
+    """A measurement y = [x_R, y_R, theta] (3,): real, finite, ``|y_i| <= Y_MAX``.
+
+    Raises
+    ------
+    InputError
+        Wrong shape or type, non-finite entry, or an entry beyond ``Y_MAX``.
+    """
+    y = as_vector(y, NY, "y")
+    if not np.all(np.abs(y) <= Y_MAX):
+        raise InputError(f"y must have |y_i| <= {Y_MAX:g} (m, m, rad); got {y.tolist()}")
+    return y
 
 
 def _default_p0():
@@ -182,12 +188,9 @@ class FilterSettings:
         def put(name, value):
             object.__setattr__(self, name, value)
 
-        try:
-            theta = float(self.theta_bar)
-        except (TypeError, ValueError):
-            raise ValueError(f"theta_bar must be a number; got {self.theta_bar!r}") from None
+        theta = real_number(self.theta_bar, "theta_bar")
         if not (np.isfinite(theta) and theta >= 0):
-            raise ValueError(f"theta_bar must be finite and >= 0; got {self.theta_bar!r}")
+            raise InputError(f"theta_bar must be finite and >= 0; got {self.theta_bar!r}")
         put("theta_bar", theta)
         put("W", _as_matrix(np.eye(NX) if self.W is None else self.W, (NX, NX), "W",
                             kind="psd"))
@@ -195,7 +198,7 @@ class FilterSettings:
             put("Qf", _as_matrix(self.Qf, (NX, NX), "Qf", kind="pd"))
         std = np.array(as_vector(self.meas_noise_std, NY, "meas_noise_std"))
         if np.any(std < 0):
-            raise ValueError(f"meas_noise_std must be >= 0; got {std.tolist()}")
+            raise InputError(f"meas_noise_std must be >= 0; got {std.tolist()}")
         std.setflags(write=False)
         put("meas_noise_std", std)
         if self.Rf is not None:
@@ -203,14 +206,11 @@ class FilterSettings:
         put("P0", _as_matrix(self.P0, (NX, NX), "P0", kind="pd"))
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) \
                 or self.substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1; got {self.substeps!r}")
+            raise InputError(f"substeps must be an integer >= 1; got {self.substeps!r}")
         put("substeps", int(self.substeps))
-        try:
-            q = float(self.q_accel)
-        except (TypeError, ValueError):
-            raise ValueError(f"q_accel must be a number; got {self.q_accel!r}") from None
+        q = real_number(self.q_accel, "q_accel")
         if not (np.isfinite(q) and q > 0):
-            raise ValueError(f"q_accel must be finite and > 0; got {self.q_accel!r}")
+            raise InputError(f"q_accel must be finite and > 0; got {self.q_accel!r}")
         put("q_accel", q)
 
     def process_covariance(self, Ts: float) -> np.ndarray:
@@ -531,9 +531,14 @@ class HInfKalmanFilter:
         FilterError
             If ``P^-(k)^-1 - theta_bar W + C'R^-1 C`` is not positive definite
             and ``on_failure="raise"``; ``.step`` and ``.theta_bar`` are set.
+        InputError
+            ``y`` not 3 real finite numbers within ``Y_MAX`` (`check_measurement`).
         """
+        # the fused call only for a measurement check_measurement accepts (a NaN fails
+        # both comparisons); anything else takes the NumPy path, which names it
         if self.fused and y.__class__ is np.ndarray and y.shape == (NY,) \
-                and y.dtype == np.float64 and k.__class__ is int:
+                and y.dtype == np.float64 and k.__class__ is int \
+                and -Y_MAX <= y.min() and y.max() <= Y_MAX:
             x_in, P_in, y_in = self._upd_in[:3]
             x_in[:] = self.x_hat
             P_in[:] = self.P.ravel()  # symmetric: the order does not matter
@@ -549,7 +554,7 @@ class HInfKalmanFilter:
                 self.x_hat = x_post.copy()
                 self.P = P_post.reshape(NX, NX).copy()
                 return x_post.copy()
-        y = as_vector(y, NY, "y")
+        y = check_measurement(y)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise ValueError(f"k must be an integer step index; got {k!r}")
         return self._update_numpy(y, int(k))
@@ -605,6 +610,14 @@ class HInfKalmanFilter:
         ----------
         u : (2,) array_like
             Input [F1, F2] (N) applied over the coming sample.
+
+        Raises
+        ------
+        FilterError
+            The propagated estimate, the Jacobian or the covariance is not finite
+            (x_hat and P are left unchanged).
+        InputError
+            ``u`` not 2 real finite numbers.
         """
         if self.fused and u.__class__ is np.ndarray and u.shape == (NU,) \
                 and u.dtype == np.float64:
@@ -631,12 +644,18 @@ class HInfKalmanFilter:
                               f"(from x_hat = {self.x_hat.tolist()}, u = {u.tolist()})",
                               theta_bar=self.settings.theta_bar)
         # A_d(k) = expm(A Ts) (see the module docstring); CasADi is column-major.
-        if self._buf_out[3][0] <= EXPM_TAYLOR_MAX:
-            Ad = self._buf_out[1].reshape(NX, NX, order="F")
-        else:
-            Ad = expm(self._buf_out[2].reshape(NX, NX, order="F") * self.Ts)
-        Pn = Ad @ self.P @ Ad.T + self._Q
-        self.P = 0.5 * (Pn + Pn.T)
+        with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+            if self._buf_out[3][0] <= EXPM_TAYLOR_MAX:
+                Ad = self._buf_out[1].reshape(NX, NX, order="F")
+            else:
+                Ad = expm(self._buf_out[2].reshape(NX, NX, order="F") * self.Ts)
+            Pn = Ad @ self.P @ Ad.T + self._Q
+            Pn = 0.5 * (Pn + Pn.T)
+        if not np.isfinite(Pn.sum()):  # as crane_hkf_predict: DIVERGED, nothing written
+            raise FilterError(f"propagated covariance is not finite (from x_hat = "
+                              f"{self.x_hat.tolist()}, u = {u.tolist()})",
+                              theta_bar=self.settings.theta_bar)
+        self.P = Pn
         self.x_hat = xn
 
     @property

@@ -89,16 +89,15 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     disturbance_settings : offsetfree.DisturbanceSettings for ``config.offset_free``
     geom : cables.CableGeometry of ``config.tension_projection`` (default geometry)
 
-    With ``config.tension_projection`` the controller applies the closest
-    cable-feasible input (``crane_ctrl.tension``) at every sample where its feedback
-    leaves the tension band; those samples are in ``extra["tension_projected"]``.
-
     Returns
     -------
     RunResult
 
     Notes
     -----
+    With ``config.tension_projection`` the controller applies the closest
+    cable-feasible input (``crane_ctrl.tension``) at every sample where its feedback
+    leaves the tension band; those samples are in ``extra["tension_projected"]``.
     With ``config.offset_free`` the disturbance estimate is in
     ``result.extra["d_hat"]`` (N, 2); ``u_ff`` stays the reference's feedforward.
     With ``config.mass_estimate`` "cart" or "payload" the controller's model mass is

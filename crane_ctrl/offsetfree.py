@@ -87,6 +87,7 @@ from .hkf import (
     EXPM_TAYLOR_MAX,
     NY,
     FilterSettings,
+    check_measurement,
     filter_arguments,
 )
 from .model import NP, NU, NX, Params, as_vector
@@ -290,9 +291,10 @@ class DisturbanceFilter:
     def update(self, y, k: int) -> np.ndarray:
         """Measurement update (Eq 70) on the augmented state; returns x_hat (6,).
 
-        Raises FilterError (``on_failure="raise"``) when the condition of Eq 70 fails.
+        Raises FilterError (``on_failure="raise"``) when the condition of Eq 70 fails;
+        InputError for a ``y`` that `hkf.check_measurement` refuses.
         """
-        y = as_vector(y, NY, "y")
+        y = check_measurement(y)
         L, info = lapack.dpotrf(self.P, lower=1, clean=1)
         if info != 0:
             raise FilterError(f"predicted covariance P^-({k}) of the augmented filter is not "
@@ -319,18 +321,31 @@ class DisturbanceFilter:
         return self.x_hat
 
     def predict(self, u) -> None:
-        """Time update (Eq 71, corrected): nonlinear model with u + d_hat over Ts."""
+        """Time update (Eq 71, corrected): nonlinear model with u + d_hat over Ts.
+
+        Raises FilterError if the propagated estimate or covariance is not finite
+        (z_hat and P unchanged); InputError for a bad ``u``.
+        """
         u = as_vector(u, NU, "u")
         zn, Ad, A, norm1 = self._fn(self.z_hat, u, self._p, self.Ts)
         zn = np.asarray(zn, dtype=float).ravel()
         if not np.all(np.isfinite(zn)):
             raise FilterError(f"propagated estimate is not finite: {zn.tolist()}",
                               theta_bar=self.settings.theta_bar)
-        Ad = np.asarray(Ad) if float(norm1) <= EXPM_TAYLOR_MAX else expm(np.asarray(A) * self.Ts)
         q = self.dist.q_at(self.z_hat)  # d_x's intensity follows the motion
-        self._Q[NX, NX], self._Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
-        Pn = Ad @ self.P @ Ad.T + self._Q
-        self.P = 0.5 * (Pn + Pn.T)
+        Q = self._Q.copy()
+        Q[NX, NX], Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
+        with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+            Ad = np.asarray(Ad) if float(norm1) <= EXPM_TAYLOR_MAX \
+                else expm(np.asarray(A) * self.Ts)
+            Pn = Ad @ self.P @ Ad.T + Q
+            Pn = 0.5 * (Pn + Pn.T)
+        if not np.isfinite(Pn.sum()):  # as crane_dhkf_predict: DIVERGED, nothing written
+            raise FilterError(f"propagated covariance is not finite (from z_hat = "
+                              f"{self.z_hat.tolist()}, u = {u.tolist()})",
+                              theta_bar=self.settings.theta_bar)
+        self._Q = Q
+        self.P = Pn
         self.z_hat = zn
 
 

@@ -21,3 +21,10 @@ def test_every_docs_page_is_in_the_navigation():
     nav = (ROOT / "mkdocs.yml").read_text()
     pages = sorted(p.name for p in (ROOT / "docs").glob("*.md"))
     assert [p for p in pages if f": {p}" not in nav] == []
+
+
+def test_every_module_has_an_api_section():
+    api = (ROOT / "docs" / "api.md").read_text()
+    modules = sorted(p.stem for p in (ROOT / "crane_ctrl").glob("*.py")
+                     if not p.stem.startswith("__"))
+    assert [m for m in modules if f"\n::: crane_ctrl.{m}\n" not in api] == []
