@@ -39,7 +39,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
 	$(PY) -m pip install --quiet -e ".[dev]" 2>&1 | grep -vE "^WARNING: Location|BuildBackendWarning" || true
-	$(PY) -c "import crane_ctrl, casadi, scipy, sympy, pytest"
+	$(PY) -c "import crane_ctrl, casadi, scipy, sympy, pytest, xdist"
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -47,8 +47,10 @@ venv: $(STAMP)
 sim: $(STAMP)
 	$(PY) -m crane_ctrl.sim --out out/sim
 
+# -n auto --dist loadfile: one worker per core, each test file on one worker (its
+# module fixtures, e.g. the regeneration of generated/, run once)
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 derive: $(STAMP)
 	$(PY) -m derive --out generated
