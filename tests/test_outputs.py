@@ -75,12 +75,14 @@ def test_full_disk_is_one_line_and_keeps_the_earlier_report(old_report, monkeypa
     (lambda d: str(d / "a_file"), "is a file"),
     (lambda d: str(d / "a_file" / "sub"), "cannot be created"),
     (lambda d: str(d / "foreign"), "not written by crane-hinf"),
+    (lambda d: str(d / "dir_report"), "not written by crane-hinf"),  # report.md a folder
     (lambda d: str(outputs._PACKAGE / "data" / "rep"), "inside the crane_ctrl package"),
 ])
 def test_bad_out_is_refused_before_any_run(tmp_path, capsys, monkeypatch, make, expect):
     (tmp_path / "a_file").write_text("keep me")
     (tmp_path / "foreign").mkdir()
     (tmp_path / "foreign" / "thesis.tex").write_text("keep me too")
+    (tmp_path / "dir_report" / "report.md").mkdir(parents=True)
     monkeypatch.setattr(sim, "_run_jobs", lambda *a, **k: pytest.fail("a run started"))
     msg = _error(capsys, FAST + ["--out", make(tmp_path)])
     assert expect in msg
@@ -88,11 +90,14 @@ def test_bad_out_is_refused_before_any_run(tmp_path, capsys, monkeypatch, make, 
     assert (tmp_path / "foreign" / "thesis.tex").read_text() == "keep me too"
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_read_only_parent_is_refused(tmp_path, capsys):
+def test_read_only_parent_is_refused(tmp_path, capsys, monkeypatch):
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o555)
+    if os.geteuid() == 0:  # root writes anyway: make the permission check see 0o555
+        real = os.access
+        monkeypatch.setattr(outputs.os, "access", lambda p, mode: False if str(p) == str(ro)
+                            else real(p, mode))
     try:
         assert "read-only" in _error(capsys, FAST + ["--out", str(ro / "rep")])
     finally:
