@@ -9,7 +9,8 @@ second:
   each, as ``sweep`` starts them), with the cluster started and every worker warmed
   up (modules imported, C library loaded) before the clock starts, so the 1 -> 2
   scaling is that of the sweep, not of the start-up (reported separately);
-- the same with a Dask task per ``CHUNK`` runs instead of one per run, which shows
+- the same with a Dask task per ``CHUNK`` runs (``sweep.run_chunk``, what ``sweep``
+  submits for this many runs: ``sweep.chunk_size``); the task-per-run variant shows
   how much of the per-run cost is Dask's scheduling (a run of the C loop takes
   milliseconds, a task round trip is of the same order);
 - with 2 workers on growing run counts, fitted as ``t = a + b n``: ``a`` is the fixed
@@ -41,8 +42,9 @@ from crane_ctrl import bench, sweep  # noqa: E402
 BACKEND = "c-loop"
 DURATION = 2.0
 SCENARIO = "s1_right"
-#: runs per Dask task in the chunked variant (sweep itself submits one task per run)
-CHUNK = 25
+#: runs per Dask task in the chunked variant: what sweep submits for 1000 runs
+#: (sweep.chunk_size); the one-task-per-run variant shows the scheduling cost
+CHUNK = sweep.MAX_CHUNK
 
 
 def plan_runs(n: int, backend: str = BACKEND, seed: int = 0) -> list:
@@ -94,16 +96,16 @@ class Cluster:
 
     def time_runs(self, specs, chunk: int = 1) -> float:
         """Seconds from submitting ``specs`` to the last result back in this process:
-        one Dask task per run (``chunk=1``, what ``sweep`` does: client.map of
-        run_one), or per ``chunk`` consecutive runs (``run_chunk``)."""
+        one Dask task per run (``chunk=1``), or per ``chunk`` consecutive runs
+        (``sweep.run_chunk``, what ``sweep`` submits)."""
         from dask.distributed import as_completed
 
         tic = time.perf_counter()
         if chunk == 1:
             futs = self.client.map(sweep.run_one, specs, pure=False)
         else:
-            futs = self.client.map(run_chunk, [specs[i:i + chunk]
-                                               for i in range(0, len(specs), chunk)],
+            futs = self.client.map(sweep.run_chunk, [specs[i:i + chunk]
+                                                     for i in range(0, len(specs), chunk)],
                                    pure=False)
         rows = []
         for f in as_completed(futs):
@@ -118,11 +120,6 @@ class Cluster:
     def close(self):
         self.client.close()
         self.cluster.close()
-
-
-def run_chunk(specs) -> list:
-    """``sweep.run_one`` of each spec, in one Dask task (fewer scheduler round trips)."""
-    return [sweep.run_one(s) for s in specs]
 
 
 def fit_line(ns, ts):
@@ -174,8 +171,8 @@ def run(quick: bool = False, out=print) -> dict:
     res["scaling_1_to_2"] = scaling
     chunked = per[2]["chunked_runs_per_s"] / per[1]["chunked_runs_per_s"]
     res["scaling_1_to_2_chunked"] = chunked
-    out(f"1 -> 2 workers: {scaling:.2f}x the throughput with a task per run (as sweep "
-        f"runs), {chunked:.2f}x with a task per {CHUNK} runs")
+    out(f"1 -> 2 workers: {chunked:.2f}x the throughput with a task per {CHUNK} runs (as "
+        f"sweep submits them), {scaling:.2f}x with a task per run")
     a, b = fit_line(list(growth), list(growth.values()))
     res["growth"] = {"counts": counts, "seconds": [growth[n] for n in counts],
                      "fixed_s": a, "per_run_s": b}

@@ -824,6 +824,23 @@ def _need_dask() -> None:
             "(or run serially with --workers 0)")
 
 
+#: Most runs per Dask task: a run of the C loop takes milliseconds, about one
+#: scheduler round trip, so a task per run spends half the time in Dask
+#: (benchmarks/sweep_scaling.py); chunks of consecutive runs amortise it.
+MAX_CHUNK = 25
+
+
+def chunk_size(n_runs: int, n_workers: int) -> int:
+    """Runs per Dask task: at most MAX_CHUNK, and at least 8 tasks per worker while
+    there are enough runs (so that no worker idles at the end of the sweep)."""
+    return max(1, min(MAX_CHUNK, n_runs // (8 * max(1, n_workers))))
+
+
+def run_chunk(specs) -> list:
+    """:func:`run_one` of each spec, in order, as one Dask task."""
+    return [run_one(s) for s in specs]
+
+
 def _run_dask(todo, record, *, workers, scheduler, stream):
     # dask is an optional extra ([sweep]): imported only when a sweep uses workers
     from dask.distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
@@ -847,19 +864,23 @@ def _run_dask(todo, record, *, workers, scheduler, stream):
         where = scheduler or f"local cluster, {len(client.scheduler_info()['workers'])} workers"
         print(f"dask: {where}; dashboard: {link or 'unavailable (needs bokeh)'}",
               file=stream, flush=True)
-        specs = {f"crane-sweep-{s['run_id']}": s for s in todo}
-        futures = client.map(run_one, list(specs.values()), key=list(specs), pure=False)
+        n_workers = max(1, len(client.scheduler_info()["workers"]))
+        size = chunk_size(len(todo), n_workers)
+        chunks = {f"crane-sweep-{c[0]['run_id']}-{len(c)}": c
+                  for c in (todo[i:i + size] for i in range(0, len(todo), size))}
+        futures = client.map(run_chunk, list(chunks.values()), key=list(chunks), pure=False)
         for fut in as_completed(futures):
-            spec = specs[fut.key]
+            chunk = chunks[fut.key]
             try:
-                row = fut.result()
+                rows = fut.result()
             except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: record, go on
-                row = {"run_id": spec["run_id"], "index": spec["index"],
-                       "scenario": spec["scenario"], "completed": False, "success": False,
-                       "error": _message(exc), "lost": True,
-                       **{k: v for k, v in spec["values"].items()}}
+                rows = [{"run_id": spec["run_id"], "index": spec["index"],
+                         "scenario": spec["scenario"], "completed": False, "success": False,
+                         "error": _message(exc), "lost": True,
+                         **{k: v for k, v in spec["values"].items()}} for spec in chunk]
             fut.release()
-            record(row)
+            for row in rows:
+                record(row)
     finally:
         client.close()
         if cluster is not None:

@@ -417,3 +417,27 @@ def test_bad_sweep_out_is_one_line(tmp_path, make, expect):
         sweep.main(["--config", str(_write(tmp_path, TINY)), "--workers", "0",
                     "--out", str(make(tmp_path)), "--no-plots"])
     assert (tmp_path / "a_file").read_text() == "keep"
+
+
+def test_chunk_size_amortises_dask_and_keeps_workers_busy():
+    assert sweep.chunk_size(1000, 2) == sweep.MAX_CHUNK
+    assert sweep.chunk_size(12, 2) == 1  # few runs: a task each
+    assert sweep.chunk_size(48, 2) == 3  # at least 8 tasks per worker
+    assert sweep.chunk_size(5, 0) == 1
+
+
+def test_chunked_dask_sweep_gives_the_serial_rows(tmp_path):
+    from dask.distributed import LocalCluster
+
+    text = TINY.replace("[0, 20]", str(list(range(0, 48))))
+    cfg = _write(tmp_path, text)
+    assert sweep.chunk_size(48, 2) > 1  # the case exercises chunks
+    assert sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(tmp_path / "a"),
+                       "--no-plots", "--quiet"]) == 0
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        assert sweep.main(["--config", str(cfg), "--scheduler", cluster.scheduler_address,
+                           "--out", str(tmp_path / "b"), "--no-plots", "--quiet"]) == 0
+    a = _rows(tmp_path / "a" / "results.csv")
+    b = _rows(tmp_path / "b" / "results.csv")
+    assert len(a) == 48 and _without_timing(a) == _without_timing(b)
