@@ -9,11 +9,12 @@ second:
   each, as ``sweep`` starts them), with the cluster started and every worker warmed
   up (modules imported, C library loaded) before the clock starts, so the 1 -> 2
   scaling is that of the sweep, not of the start-up (reported separately);
-- the same with a Dask task per ``CHUNK`` runs (``sweep.run_chunk``, what ``sweep``
-  submits for this many runs: ``sweep.chunk_size``); the task-per-run variant shows
+- the same with a Dask task per ``sweep.chunk_size`` runs (``sweep.run_chunk``, what
+  ``sweep`` submits); the task-per-run variant shows
   how much of the per-run cost is Dask's scheduling (a run of the C loop takes
   milliseconds, a task round trip is of the same order);
-- with 2 workers on growing run counts, fitted as ``t = a + b n``: ``a`` is the fixed
+- with 2 workers on growing run counts, chunked as ``sweep`` does, fitted as
+  ``t = a + b n``: ``a`` is the fixed
   cost of a sweep on a running cluster, ``b`` the cost per run.
 
 A run is a short Monte Carlo closed loop (``DURATION`` s of s1_right, true state,
@@ -42,9 +43,6 @@ from crane_ctrl import bench, sweep  # noqa: E402
 BACKEND = "c-loop"
 DURATION = 2.0
 SCENARIO = "s1_right"
-#: runs per Dask task in the chunked variant: what sweep submits for 1000 runs
-#: (sweep.chunk_size); the one-task-per-run variant shows the scheduling cost
-CHUNK = sweep.MAX_CHUNK
 
 
 def plan_runs(n: int, backend: str = BACKEND, seed: int = 0) -> list:
@@ -157,13 +155,17 @@ def run(quick: bool = False, out=print) -> dict:
                 f"{n_runs / t:.1f} runs/s, {n_runs / t / n_workers:.1f} runs/s per worker "
                 f"(cluster start {cl.start_s:.1f} s and warm-up {cl.warm_s:.1f} s not "
                 "included)")
-            tc = cl.time_runs(specs, chunk=CHUNK)
-            per[n_workers].update(chunked_seconds=tc, chunked_runs_per_s=n_runs / tc)
-            out(f"Dask, {n_workers} worker(s), a task per {CHUNK} runs: {tc:.2f} s, "
+            size = sweep.chunk_size(n_runs, n_workers)
+            tc = cl.time_runs(specs, chunk=size)
+            per[n_workers].update(chunked_seconds=tc, chunked_runs_per_s=n_runs / tc,
+                                  chunk=size)
+            out(f"Dask, {n_workers} worker(s), a task per {size} runs: {tc:.2f} s, "
                 f"{n_runs / tc:.1f} runs/s, {n_runs / tc / n_workers:.1f} runs/s per worker")
             if n_workers == 2:  # the smaller sweeps on the same running cluster
-                growth = {n: cl.time_runs(specs[:n]) for n in counts[:-1]}
-                growth[n_runs] = t
+                # as sweep submits them: sweep.chunk_size runs per task
+                growth = {n: cl.time_runs(specs[:n], chunk=sweep.chunk_size(n, 2))
+                          for n in counts[:-1]}
+                growth[n_runs] = tc
         finally:
             cl.close()
     res["dask"] = per
@@ -171,12 +173,12 @@ def run(quick: bool = False, out=print) -> dict:
     res["scaling_1_to_2"] = scaling
     chunked = per[2]["chunked_runs_per_s"] / per[1]["chunked_runs_per_s"]
     res["scaling_1_to_2_chunked"] = chunked
-    out(f"1 -> 2 workers: {chunked:.2f}x the throughput with a task per {CHUNK} runs (as "
-        f"sweep submits them), {scaling:.2f}x with a task per run")
+    out(f"1 -> 2 workers: {chunked:.2f}x the throughput in tasks of sweep.chunk_size runs "
+        f"(as sweep submits them), {scaling:.2f}x with a task per run")
     a, b = fit_line(list(growth), list(growth.values()))
     res["growth"] = {"counts": counts, "seconds": [growth[n] for n in counts],
                      "fixed_s": a, "per_run_s": b}
-    out("cost vs number of runs, 2 workers: " + ", ".join(
+    out("cost vs number of runs, 2 workers, as sweep submits them: " + ", ".join(
         f"{n} runs {growth[n]:.2f} s" for n in counts)
         + f"; fit t = {a:.2f} s + {b * 1e3:.2f} ms x runs")
     res["machine"]["load_average_end"] = bench.load_average()
