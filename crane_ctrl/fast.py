@@ -54,23 +54,13 @@ from .hinf import (
     judge,
     validate_problem,
 )
-from .model import NU, NX, Params
+from .model import NU, NX, Params, bind_buffer
 from .plant import DivergenceError, sample_function
 
 # Newton stops once the relative residual is below this (far below the
 # acceptance threshold RESIDUAL_TOL so that P matches the Schur solution to
 # ~1e-12 relative).
 NEWTON_STOP = 1e-13
-
-
-def _bind(function, inputs, outputs):
-    """Bind a CasADi Function to preallocated float arrays; return (buffer, trigger)."""
-    buf, trigger = function.buffer()
-    for i, arr in enumerate(inputs):
-        buf.set_arg(i, memoryview(arr))
-    for i, arr in enumerate(outputs):
-        buf.set_res(i, memoryview(arr))
-    return buf, trigger
 
 
 def _check_vector(value, n, name):
@@ -111,7 +101,8 @@ class FastLinearizer:
         # CasADi outputs are dense column-major: Fortran-order views of flat buffers.
         self.A = self._a.reshape((NX, NX), order="F")
         self.B = self._b.reshape((NX, NU), order="F")
-        self._buf, self._trigger = _bind(self._f, (self.x, self.u, self.p), (self._a, self._b))
+        self._buf, self._trigger = bind_buffer(self._f, (self.x, self.u, self.p),
+                                               (self._a, self._b))
 
     def __call__(self, x, u):
         """A = d(f + g u)/dx, B = g(x) at (x, u) (Eqs 33-34); x (6,), u (2,)."""
@@ -163,7 +154,7 @@ class FastPlant:
         self._out = np.zeros(NX)
         self._ones = np.ones(NX + NU)
         self._ones6 = self._ones[:NX]
-        self._buf, self._trigger = _bind(self._f, (self._x, self._u, self._p), (self._out,))
+        self._buf, self._trigger = bind_buffer(self._f, (self._x, self._u, self._p), (self._out,))
 
     def step(self, x, u) -> np.ndarray:
         """State after one sample with u held (zero-order hold); x (6,), u (2,) -> (6,)."""
@@ -447,7 +438,7 @@ class FastHinfController(HinfControllerBase):
                                   1, 1, 1, 1))
         (self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B,
          self._asym, self._pabs, self._pivP, self._pivW) = outs
-        self._buf, self._trigger = _bind(self._f, inputs, outs)
+        self._buf, self._trigger = bind_buffer(self._f, inputs, outs)
         self._Pm = self._Pf.reshape(NX, NX)  # symmetric: order irrelevant
         self._Wm = self._W.reshape(NX, NX)
         self._Am = self._A.reshape((NX, NX), order="F")

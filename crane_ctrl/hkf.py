@@ -91,7 +91,7 @@ from scipy.linalg import expm, lapack
 from . import model
 from .checks import finite_matrix, real_number, symmetric
 from .errors import FilterError, InputError
-from .model import NP, NU, NX, Params, as_vector
+from .model import NP, NU, NX, Params, as_vector, bind_buffer
 from .settings import RICCATI_POLICIES, check_choice
 
 __all__ = ["C_MEAS", "Y_MAX", "check_measurement", "FilterSettings", "HInfKalmanFilter", "measure",
@@ -370,16 +370,6 @@ def _fused_predict(substeps: int) -> ca.Function:
                        ["x", "u", "p", "Ts", "P", "Q"], ["x_next", "P_next", "A", "norm1"])
 
 
-def _bind_buffer(function, inputs, outputs):
-    """Bind a CasADi Function to preallocated float arrays; return (buffer, trigger)."""
-    buf, trigger = function.buffer()
-    for i, arr in enumerate(inputs):
-        buf.set_arg(i, memoryview(arr))
-    for i, arr in enumerate(outputs):
-        buf.set_res(i, memoryview(arr))
-    return buf, trigger
-
-
 def filter_arguments(params, settings, Ts, on_failure):
     """Validate the constructor arguments every filter takes (this one, the C
     filter, the offset-free filter). Returns ``(p (4,), settings, Ts)``."""
@@ -476,24 +466,20 @@ class HInfKalmanFilter:
         self._buf_in = [np.zeros(NX), np.zeros(NU), np.array(self._p, dtype=float),
                         np.array([self.Ts])]
         self._buf_out = [np.zeros(NX), np.zeros(NX * NX), np.zeros(NX * NX), np.zeros(1)]
-        buf, self._prop_eval = _propagator(self.settings.substeps).buffer()
-        for i, arr in enumerate(self._buf_in):
-            buf.set_arg(i, memoryview(arr))
-        for i, arr in enumerate(self._buf_out):
-            buf.set_res(i, memoryview(arr))
-        self._prop_buf = buf
+        self._prop_buf, self._prop_eval = bind_buffer(_propagator(self.settings.substeps),
+                                                       self._buf_in, self._buf_out)
         # The fused update and predict (one CasADi call each), bound the same way.
         # Matrices are column-major in CasADi; P, M, Q, R^-1 are symmetric.
         self._upd_in = [np.zeros(NX), np.zeros(NX * NX), np.zeros(NY),
                         np.array(self._M_theta, dtype=float).ravel(order="F"),
                         np.linalg.inv(self._R).ravel(order="F")]
         self._upd_out = [np.zeros(NX), np.zeros(NX * NX), np.zeros(1), np.zeros(1)]
-        self._upd_buf, self._upd_eval = _bind_buffer(_fused_update(), self._upd_in,
+        self._upd_buf, self._upd_eval = bind_buffer(_fused_update(), self._upd_in,
                                                      self._upd_out)
         self._pred_in = [np.zeros(NX), np.zeros(NU), self._buf_in[2], self._buf_in[3],
                          np.zeros(NX * NX), np.array(self._Q, dtype=float).ravel(order="F")]
         self._pred_out = [np.zeros(NX), np.zeros(NX * NX), np.zeros(NX * NX), np.zeros(1)]
-        self._pred_buf, self._pred_eval = _bind_buffer(_fused_predict(self.settings.substeps),
+        self._pred_buf, self._pred_eval = bind_buffer(_fused_predict(self.settings.substeps),
                                                        self._pred_in, self._pred_out)
         self._ones = np.ones(NX + NX * NX)
 

@@ -148,6 +148,20 @@ def function(name: str) -> ca.Function:
     return fn
 
 
+def bind_buffer(function: ca.Function, inputs, outputs):
+    """Bind a CasADi Function to preallocated float arrays (zero-copy FunctionBuffer).
+
+    Returns ``(buffer, trigger)``: calling ``trigger()`` evaluates ``function`` on the
+    current contents of ``inputs`` into ``outputs``; keep ``buffer`` alive meanwhile.
+    """
+    buf, trigger = function.buffer()
+    for i, arr in enumerate(inputs):
+        buf.set_arg(i, memoryview(arr))
+    for i, arr in enumerate(outputs):
+        buf.set_res(i, memoryview(arr))
+    return buf, trigger
+
+
 def as_vector(value, n, name) -> np.ndarray:
     """Validate a finite real 1-D float vector of length n, naming it in errors
     (InputError; complex or boolean entries refused, see `checks.real_array`)."""

@@ -86,28 +86,7 @@ def test_python_m_crane_ctrl_lists_and_dispatches(capsys):
         crane_main.main(["swep"])
 
 
-@pytest.mark.parametrize("text, expect", [
-    ("crane = 5\n", "crane is a section: write [crane]"),
-    ("[sweep]\ndelta_percent = [-100]\n", "sweep.delta_percent must be a non-empty list of "
-                                          "percentages > -100"),
-    ("[sweep]\npayload_percent = [-200]\n", "sweep.payload_percent must be"),
-    ("[loop]\nduration = 0.005\n", "a run needs at least 2 samples"),
-    ("[loop]\nduration = 1e9\n", "GiB of time series; this machine has"),
-])
-def test_config_values_that_used_to_crash_are_one_line_errors(tmp_path, capsys, text, expect):
-
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(text)
-    with pytest.raises(SystemExit) as exc:
-        sim.main(["--config", str(cfg), "--out", str(tmp_path / "o"), "--no-plots"])
-    assert exc.value.code == 1
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and expect in err[0], err
-    assert not (tmp_path / "o").exists()  # refused before any run
-
-
 def test_non_utf8_config_is_one_line_error_in_sim_and_sweep(tmp_path, capsys):
-
     cfg = tmp_path / "c.toml"
     cfg.write_bytes(b"# caf\xe9\n[loop]\nduration = 1.0\n")
     with pytest.raises(SystemExit):

@@ -294,6 +294,23 @@ def test_unknown_scenario_lists_valid(capsys, tmp_path):
         assert s.name in msg
 
 
+@pytest.mark.parametrize("text, expect", [
+    ("crane = 5\n", "crane is a section: write [crane]"),
+    ("[sweep]\ndelta_percent = [-100]\n", "sweep.delta_percent must be a non-empty list of "
+                                          "percentages > -100"),
+    ("[sweep]\npayload_percent = [-200]\n", "sweep.payload_percent must be"),
+    ("[loop]\nduration = 0.005\n", "a run needs at least 2 samples"),
+    ("[loop]\nduration = 1e9\n", "GiB of time series; this machine has"),
+])
+def test_config_values_that_used_to_crash_are_one_line_errors(tmp_path, capsys, text, expect):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    msg = one_line_error(capsys, ["--config", str(cfg), "--out", str(tmp_path / "o"),
+                                  "--no-plots"])
+    assert expect in msg
+    assert not (tmp_path / "o").exists()  # refused before any run
+
+
 @pytest.mark.parametrize("text,key", [
     ("[tuning]\nrhoo = 3.0\n", "rhoo"),
     ("[loop]\nduratoin = 3.0\n", "duratoin"),
