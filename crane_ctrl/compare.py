@@ -39,7 +39,7 @@ from . import __version__, backends, cables, outputs, scenarios, settings, settl
 from . import config as config_mod
 from .backends import WHOLE_LOOP
 from .baselines import LQRController, NMPCController
-from .errors import CraneError
+from .errors import ConfigError, CraneError
 from .experiment import plant_of, run_scenario
 from .hkf import FilterSettings
 from .metrics import CONV_WINDOW
@@ -494,6 +494,16 @@ def plot_comparison(results, out: Path, scenario: str, robust: str) -> None:
 COMPARE_DEFAULTS = {"state_source": "true", "riccati_policy": "hold"}
 
 
+def _refuse_unused(cfg, source) -> None:
+    """ConfigError for config settings the comparison would otherwise ignore silently."""
+    if cfg.rho_factor is not None:
+        raise ConfigError(f"{source}: tuning.rho_factor is not used by compare (one rho for "
+                          "every scenario); give tuning.rho")
+    if cfg.plant != cfg.params:
+        raise ConfigError(f"{source}: [plant] is not used by compare (it runs the model's "
+                          "crane and sweeps the masses itself); remove the [plant] keys")
+
+
 def main(argv=None) -> int:
     """CLI entry point; returns the exit status (user errors: one line)."""
     ap = argparse.ArgumentParser(prog="python -m crane_ctrl.compare",
@@ -519,6 +529,7 @@ def main(argv=None) -> int:
     try:
         out = outputs.check_folder(args.out)
         cfg = config_mod.load(args.config)
+        _refuse_unused(cfg, args.config)
         over = settings.cli_overrides(args)
         loop_over = {} if args.config else dict(COMPARE_DEFAULTS)
         loop_over.update({k.split(".")[1]: v for k, v in over.items() if k.startswith("loop.")})

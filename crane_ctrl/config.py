@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import difflib
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from .cables import CableGeometry
 from .errors import ConfigError
-from .experiment import plant_of
+from .experiment import min_rho_at_start, plant_of
 from .hkf import FilterSettings
 from .model import Params
 from .offsetfree import DisturbanceSettings
@@ -35,7 +35,8 @@ class SimConfig:
     Attributes
     ----------
     params : Params (controller's nominal model)
-    plant : Params (the simulated crane: params with [plant] M_pct, m_pct, L3_pct applied)
+    plant : Params (the simulated crane: params with [plant] M_pct, m_pct, L3_pct applied,
+        or its absolute M, m, L3)
     tuning : Tuning
     loop : LoopConfig
     filter_settings : hkf.FilterSettings or None (None if hkf is unavailable)
@@ -48,6 +49,7 @@ class SimConfig:
     transfer_enabled : bool;  transfer_T : float (s)
     sources : tuple of str (the files read, in order)
     raw : dict (the merged, validated TOML values)
+    rho_factor : float or None (``tuning.rho_factor``: see :meth:`tuning_at`)
     """
 
     params: Params
@@ -66,6 +68,17 @@ class SimConfig:
     sweep_link: tuple = ()
     disturbance_settings: object = None
     plant: Params | None = None
+    rho_factor: float | None = None
+
+    def tuning_at(self, scenario, rtol: float = 1e-6) -> Tuning:
+        """The tuning of a run of ``scenario``: :attr:`tuning`, with rho = rho_factor x
+        min rho at the scenario's initial operating point when ``tuning.rho_factor``
+        is set (:func:`~crane_ctrl.experiment.min_rho_at_start`)."""
+        if self.rho_factor is None:
+            return self.tuning
+        rho = self.rho_factor * min_rho_at_start(scenario, self.params, self.tuning, self.loop,
+                                                 rtol=rtol)
+        return replace(self.tuning, rho=rho)
 
 
 def _unknown(key, valid, where, source):
@@ -189,12 +202,17 @@ def load(path=None) -> SimConfig:
 
 
 def overlay(merged: dict, user: dict) -> dict:
-    """Overlay validated ``user`` values on ``merged`` (in place, returned); a full matrix
-    (Q, P0) given by the user replaces the diagonal form (Q_diag, P0_diag) below it."""
-    for full, diag in EXCLUSIVE:
-        (sec, kf), (_, kd) = full.split("."), diag.split(".")
-        if kf in user.get(sec, {}):
-            merged[sec].pop(kd, None)
+    """Overlay validated ``user`` values on ``merged`` (in place, returned). A key of an
+    :data:`~crane_ctrl.settings.EXCLUSIVE` pair given by the user drops the other one
+    below it (``Q`` replaces ``Q_diag``, ``plant.M`` replaces ``plant.M_pct`` and back),
+    except that ``tuning.rho`` stays under ``tuning.rho_factor``: it is the tuning's
+    nominal rho, which each run replaces by the factor x its scenario's min rho."""
+    for a, b in EXCLUSIVE:
+        (sec, ka), (_, kb) = a.split("."), b.split(".")
+        if ka in user.get(sec, {}) and b != "tuning.rho":
+            merged[sec].pop(kb, None)
+        if kb in user.get(sec, {}):
+            merged[sec].pop(ka, None)
     for sec, values in user.items():
         merged[sec].update(values)
     return merged
@@ -211,7 +229,8 @@ def build(values: dict, source: str, sources: tuple = ()) -> SimConfig:
     cr, tu, lo, fi = values["crane"], values["tuning"], values["loop"], values["filter"]
     params = make("crane", lambda: Params(**cr))
     pl = values["plant"]
-    plant = plant_of(params, {"M": pl["M_pct"], "m": pl["m_pct"], "L3": pl["L3_pct"]})
+    plant = plant_of(params, {n: pl.get(f"{n}_pct", 0.0) for n in ("M", "m", "L3")})
+    plant = replace(plant, **{n: pl[n] for n in ("M", "m", "L3") if n in pl})
     Q = np.array(tu["Q"]) if "Q" in tu else np.diag(tu["Q_diag"])
     tuning = make("tuning", lambda: Tuning(Q=Q, r=tu["r"], rho=tu["rho"],
                                            L=np.array(tu["L"]) if "L" in tu else np.eye(6)))
@@ -243,4 +262,5 @@ def build(values: dict, source: str, sources: tuple = ()) -> SimConfig:
                      transfer_T=tr["T"], sources=sources, raw=values,
                      sweep_payload=tuple(sw.get("payload_percent", ())),
                      sweep_link=tuple(sw.get("link_percent", ())),
-                     disturbance_settings=disturbance_settings, plant=plant)
+                     disturbance_settings=disturbance_settings, plant=plant,
+                     rho_factor=tu.get("rho_factor"))

@@ -65,10 +65,11 @@ def initial_operating_point(scenario, params: Params, loop_config: LoopConfig):
 
 
 def min_rho_at_start(scenario, params: Params, tuning: Tuning,
-                     loop_config: LoopConfig) -> float:
-    """Smallest feasible rho of Eq 49 at the scenario's initial operating point."""
+                     loop_config: LoopConfig, rtol: float = 1e-6) -> float:
+    """Smallest feasible rho of Eq 49 at the scenario's initial operating point
+    (``hinf.min_rho``, bracketed to ``rtol`` relative)."""
     A, B = model.linearize(*initial_operating_point(scenario, params, loop_config), params)
-    return float(min_rho(A, B, tuning.Q, r=tuning.r, L=tuning.L))
+    return float(min_rho(A, B, tuning.Q, r=tuning.r, L=tuning.L, rtol=rtol))
 
 
 def cable_summary(run, plant_params: Params, geom) -> dict | None:

@@ -119,11 +119,17 @@ SETTINGS = (
     Setting("plant.M_pct", "pct", 0.0, "true crane's cart mass, % off crane.M (a model error)"),
     Setting("plant.m_pct", "pct", 0.0, "true crane's payload mass, % off crane.m"),
     Setting("plant.L3_pct", "pct", 0.0, "true crane's link length, % off crane.L3"),
+    Setting("plant.M", "pos", None, "true crane's cart mass (kg; instead of M_pct)"),
+    Setting("plant.m", "pos", None, "true crane's payload mass (kg; instead of m_pct)"),
+    Setting("plant.L3", "pos", None, "true crane's link length (m; instead of L3_pct)"),
     Setting("tuning.Q_diag", ("vec", 6), [20.0, 1.0, 20.0, 1.0, 5.0, 0.5],
             "diagonal of Q in Eq 49 (or give Q)"),
     Setting("tuning.Q", ("mat", 6, 6), None, "Q of Eq 49 as 6 rows of 6 (instead of Q_diag)"),
     Setting("tuning.r", "pos", 0.05, "input penalty r > 0 of Eq 49"),
     Setting("tuning.rho", "pos", 10.0, "attenuation level rho > 0 of Eq 49", cli=True),
+    Setting("tuning.rho_factor", "pos", None,
+            "rho = this factor x min rho at each scenario's initial operating point "
+            "(instead of rho; sim --rho-factor)"),
     Setting("tuning.L", ("mat", 6, None), None, "6 x k disturbance input matrix (default I)"),
     Setting("loop.Ts", "pos", 0.01, "sampling period (s)"),
     Setting("loop.duration", "pos", 10.0, "length of every run (s)", cli=True),
@@ -207,8 +213,11 @@ BY_KEY = {s.key: s for s in SETTINGS}
 SECTIONS = tuple(dict.fromkeys(s.section for s in SETTINGS))
 #: section -> name -> kind (the config file's schema)
 SCHEMA = {sec: {s.name: s.kind for s in SETTINGS if s.section == sec} for sec in SECTIONS}
-#: Pairs of keys that set the same quantity (give one).
-EXCLUSIVE = (("tuning.Q", "tuning.Q_diag"), ("filter.P0", "filter.P0_diag"))
+#: Pairs of keys that set the same quantity: a file gives at most one, and a file that
+#: gives one replaces the other of the files below it (the defaults give the second).
+EXCLUSIVE = (("tuning.Q", "tuning.Q_diag"), ("filter.P0", "filter.P0_diag"),
+             ("plant.M", "plant.M_pct"), ("plant.m", "plant.m_pct"),
+             ("plant.L3", "plant.L3_pct"), ("tuning.rho_factor", "tuning.rho"))
 
 
 def defaults() -> dict:
@@ -280,8 +289,9 @@ def _valid(kind, value) -> bool:
     return ok and len(widths) == 1 and (cols is None or widths == {cols})
 
 
-def check_value(key: str, value, source: str = "<settings>"):
+def check_value(key: str, value, source: str = "<settings>", shown: str | None = None):
     """Validate ``value`` for the dotted ``key``; return it normalised (floats, lists).
+    ``shown``: how the messages name the key (default ``key``).
 
     Raises
     ------
@@ -299,7 +309,8 @@ def check_value(key: str, value, source: str = "<settings>"):
         value = new
     if not _valid(kind, value):
         hint = did_you_mean(value, kind[1]) if BY_KEY[key].choices else ""
-        raise ConfigError(f"{source}: {key} must be {expected(kind)}; got {value!r}{hint}")
+        raise ConfigError(f"{source}: {shown or key} must be {expected(kind)}; "
+                          f"got {value!r}{hint}")
     if kind in ("pos", "nonneg", "number", "pct"):
         return float(value)
     if kind in ("numlist", "pctlist") or (isinstance(kind, tuple) and kind[0] == "vec"):

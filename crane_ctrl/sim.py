@@ -210,10 +210,13 @@ def _prepare(args):
                   else dataclasses.replace(cfg.tuning, rho=over["tuning.rho"]))
     except ValueError as exc:
         raise CraneError(f"option: {exc}") from None
+    if args.rho_factor is None:  # the option, else the config's tuning.rho_factor
+        args.rho_factor = cfg.rho_factor
     if args.rho_factor is not None and not (np.isfinite(args.rho_factor)
                                             and args.rho_factor > 1):
-        raise CraneError(f"--rho-factor must be a number > 1 (rho = F x min rho, and min rho "
-                         f"is the edge of feasibility); got {args.rho_factor}")
+        raise CraneError(f"--rho-factor must be a number > 1 (tuning.rho_factor; rho = F x "
+                         f"min rho, and min rho is the edge of feasibility); "
+                         f"got {args.rho_factor}")
     if args.jobs < 1:
         raise CraneError(f"--jobs must be >= 1; got {args.jobs}")
     cfg = dataclasses.replace(cfg, loop=lc, tuning=tuning, seed=over.get("seed", cfg.seed))

@@ -33,7 +33,8 @@ Sweep file (TOML)::
     n = 10
     plant_m_pct = { uniform = [-50, 100] }
 
-Sweepable keys: see ``KEYS`` (``python -m crane_ctrl.sweep --keys``).
+Flat keys: ``FLAT_KEYS`` (``python -m crane_ctrl.sweep --keys``), a translation onto
+the config keys of the form below: one schema (``settings.SETTINGS``).
 
 Config-file sweeps (the recommended form): an ordinary config file of
 ``python -m crane_ctrl.sim`` (docs/config.md) plus ``[grid]`` / ``[montecarlo]``
@@ -54,6 +55,7 @@ plain config plus ``[grid] plant.M_pct`` gives the sim's Table II rows exactly
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import hashlib
 import importlib.util
@@ -62,6 +64,7 @@ import itertools
 import json
 import math
 import os
+import re
 import sys
 import time
 import warnings
@@ -69,82 +72,45 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, config, hinf, model, outputs, refs, scenarios
+from . import __version__, config, outputs, scenarios
 from .cables import CableGeometry
 from .errors import ConfigError, CraneError, MissingDependencyError, OutputError
 from .experiment import run_scenario, scenario_reference
-from .hkf import FilterSettings
-from .loop import run_loop
 from .metrics import CONV_WINDOW, convergence_times, rmse, settled, tension_counts
-from .model import Params
-from .settings import (
-    BACKENDS,
-    DEPRECATED_VALUES,
-    FEEDFORWARD,
-    MASS_ESTIMATES,
-    RICCATI_POLICIES,
-    STATE_SOURCES,
-    LoopConfig,
-    Tuning,
-    check_value,
-    default,
-)
+from .settings import BY_KEY, EXCLUSIVE, check_value, default, did_you_mean
 
 STATE_NAMES = ("x_R", "xdot_R", "y_R", "ydot_R", "theta", "thetadot")
 MASS_NAMES = ("M", "m", "L3")
 
-
-def _num(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _positive(v):
-    return None if _num(v) and v > 0 else "a finite number > 0"
-
-
-def _nonneg(v):
-    return None if _num(v) and v >= 0 else "a finite number >= 0"
-
-
-def _pct(v):
-    return None if _num(v) and v > -100 else "a percentage > -100 (a mass or length must stay > 0)"
-
-
-def _seed(v):
-    ok = isinstance(v, int) and not isinstance(v, bool) and v >= 0
-    return None if ok else "an integer >= 0"
-
-
-def _qdiag(v):
-    ok = isinstance(v, list) and len(v) == 6 and all(_num(q) and q >= 0 for q in v)
-    return None if ok else "a list of 6 numbers >= 0 (the diagonal of Q)"
-
-
-# Sweepable key -> (check returning None or what was expected, description).
-KEYS = {
-    **{f"plant_{n}": (_positive, f"true crane's {n} (absolute, SI)") for n in MASS_NAMES},
-    **{f"plant_{n}_pct": (_pct, f"true crane's {n}, % off the controller's model")
-       for n in MASS_NAMES},
-    **{f"model_{n}": (_positive, f"controller's model {n} (absolute, SI; default nominal)")
-       for n in MASS_NAMES},
-    "Ts": (_positive, "sample period (s)"),
-    "r": (_positive, "input weight r of Eq 49"),
-    "rho": (_positive, "attenuation level rho (absolute)"),
-    "rho_factor": (_positive, "rho as a multiple of min_rho at the scenario's start"),
-    "Q_diag": (_qdiag, "diagonal of Q (6 numbers)"),
-    **{f"q{i + 1}": (_nonneg, f"Q[{i},{i}] ({STATE_NAMES[i]})") for i in range(6)},
-    "meas_noise_pos": (_nonneg, "measurement noise std on x_R, y_R (m); state='estimate'"),
-    "meas_noise_theta": (_nonneg, "measurement noise std on theta (rad); state='estimate'"),
-    "seed": (_seed, "noise seed of the run"),
+# The flat sweep form ([sweep] settings, flat keys such as plant_M_pct) is a translation
+# onto the config form: each flat key names the config keys it sets, and their settings
+# (settings.SETTINGS) check the values; "name[i]" is element i of a vector setting.
+FLAT_KEYS = {
+    **{f"plant_{n}": (f"plant.{n}",) for n in MASS_NAMES},
+    **{f"plant_{n}_pct": (f"plant.{n}_pct",) for n in MASS_NAMES},
+    **{f"model_{n}": (f"crane.{n}",) for n in MASS_NAMES},
+    "Ts": ("loop.Ts",),
+    "r": ("tuning.r",),
+    "rho": ("tuning.rho",),
+    "rho_factor": ("tuning.rho_factor",),
+    "Q_diag": ("tuning.Q_diag",),
+    **{f"q{i + 1}": (f"tuning.Q_diag[{i}]",) for i in range(6)},
+    "meas_noise_pos": ("noise.meas_std[0]", "noise.meas_std[1]"),
+    "meas_noise_theta": ("noise.meas_std[2]",),
+    "seed": ("seed",),
 }
-EXCLUSIVE = [(f"plant_{n}", f"plant_{n}_pct") for n in MASS_NAMES] + [
-    ("rho", "rho_factor")] + [("Q_diag", f"q{i + 1}") for i in range(6)]
-NOISE_KEYS = ("meas_noise_pos", "meas_noise_theta")
-SWEEP_SETTINGS = {"scenarios", "duration", "state_source", "seed", "riccati_policy",
-                  "feedforward", "substeps", "plot", "backend", "mass_estimate"}
+#: The flat form's [sweep] settings -> config keys ("scenarios" and "plot" are the sweep's).
+FLAT_SETTINGS = {"duration": "loop.duration", "state_source": "loop.state_source",
+                 "seed": "seed", "riccati_policy": "loop.riccati_policy",
+                 "feedforward": "loop.feedforward", "substeps": "loop.substeps",
+                 "backend": "loop.backend", "mass_estimate": "loop.mass_estimate"}
 #: old sweep-file spellings -> the names used everywhere else (warned about)
 DEPRECATED_KEYS = {"state": "state_source"}
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
+NOISE_KEYS = ("meas_noise_pos", "meas_noise_theta")
+#: Sections whose keys only act on the filter (no effect with loop.state_source = "true").
+ESTIMATE_SECTIONS = ("noise", "filter")
+_ELEMENT = re.compile(r"^(?P<name>[^\[\]]+)\[(?P<i>\d+)\]$")
 
 # Columns every run produces (after run_id, index, scenario and the swept keys).
 RESOLVED = (["state_source", "duration", "seed", "riccati_policy"]
@@ -162,15 +128,91 @@ MIN_RHO_RTOL = 1e-5  # relative bracket of the min_rho bisection behind rho_fact
 
 # --------------------------------------------------------------------------- config
 
-class SweepPlan:
-    """A validated sweep: shared settings, the run list and the CSV columns."""
+def _num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
-    def __init__(self, settings: dict, fixed: dict, grid: dict, mc: dict, mc_n: int,
-                 source: str):
-        self.settings, self.fixed, self.grid, self.mc, self.mc_n = settings, fixed, grid, mc, mc_n
+
+def _config_keys(key: str) -> tuple:
+    """The config keys a sweep key sets: a flat key's translation, else the key itself."""
+    return FLAT_KEYS.get(key, (key,))
+
+
+def _element(dotted: str, source: str) -> tuple:
+    """("tuning.Q_diag", 2) for "tuning.Q_diag[2]"; (dotted, None) for a plain key."""
+    found = _ELEMENT.match(dotted)
+    if found is None:
+        return dotted, None
+    name, i = found["name"], int(found["i"])
+    kind = BY_KEY[name].kind if name in BY_KEY else None
+    if not (isinstance(kind, tuple) and kind[0] == "vec" and i < kind[1]):
+        raise ConfigError(f"{source}: {dotted!r} is not an element of a vector setting "
+                          "(e.g. tuning.Q_diag[0] .. tuning.Q_diag[5])")
+    return name, i
+
+
+def run_config(base: dict, values: dict, source: str):
+    """The :class:`~crane_ctrl.config.SimConfig` of one run: the declared defaults,
+    overlaid with the sweep's ``base`` config and the run's ``values`` (sweep keys:
+    dotted config keys, ``name[i]`` elements, or flat keys, translated).
+
+    Raises ConfigError (naming ``source``) for a value the config rejects."""
+    merged = config.overlay(config.default_values(), copy.deepcopy(base))
+    user: dict = {}
+    for key, value in values.items():
+        for dotted in _config_keys(key):
+            name, i = _element(dotted, source)
+            sec, _, k = name.rpartition(".")
+            setting = value
+            if i is not None:
+                vec = user.get(sec, {}).get(k, merged[sec].get(k))
+                if vec is None:
+                    raise ConfigError(f"{source}: {dotted} needs {name} (the config gives "
+                                      "the full matrix instead)")
+                setting = [*vec[:i], value, *vec[i + 1:]]
+            user.setdefault(sec, {})[k] = setting
+    return config.build(config.overlay(merged, user), source)
+
+
+def _check(base: dict, key: str, value, where: str, source: str):
+    """``value`` of sweep key ``key`` checked by its settings and by building a run's
+    config with it. Returns a config key's value normalised (a flat key's as given, as
+    its results.csv cell). ConfigError names ``where`` + ``key``."""
+    normalised = value
+    for dotted in _config_keys(key):
+        name, i = _element(dotted, source)
+        if i is None:
+            normalised = check_value(name, value, source, shown=f"{where}{key}")
+        elif not _num(value):
+            raise ConfigError(f"{source}: {where}{key} must be a finite number; got {value!r}")
+    try:
+        run_config(base, {key: value}, source)
+    except ConfigError as exc:
+        inner = str(exc).removeprefix(f"{source}: ")
+        raise ConfigError(f"{source}: {where}{key} = {value!r}: {inner}") from None
+    return value if key in FLAT_KEYS else normalised
+
+
+class SweepPlan:
+    """A validated sweep over a config: the file's values for every run, with the
+    [grid] / [montecarlo] keys (``plant.M_pct``, ``tuning.rho``, ``loop.backend``,
+    ``tuning.Q_diag[4]``, ``scenario`` ...; or the flat form's keys) varied. Each run
+    is the sim's run of that config (``experiment.run_scenario``), scored by the
+    sweep's metrics.
+
+    Attributes: ``base`` (the validated config), ``settings`` (scenarios, seed, plot),
+    ``fixed`` (flat-form keys given in [sweep], set in every run), ``grid``, ``mc``,
+    ``mc_n``, ``swept``, ``columns`` (of results.csv), ``runs`` (the run specs, in order).
+    """
+
+    def __init__(self, base: dict, grid: dict, mc: dict, mc_n: int, names: list, source: str,
+                 *, fixed: dict | None = None, plot=None):
+        self.base, self.grid, self.mc, self.mc_n = base, grid, mc, mc_n
+        self.fixed = fixed or {}
+        self.settings = {"scenarios": names, "seed": base[""].get("seed", default("seed")),
+                         "plot": plot}
         self.source = source
         self.swept = list(grid) + sorted(mc)
-        extra = [k for k in self.swept + sorted(fixed)
+        extra = [k for k in self.swept + sorted(self.fixed)
                  if k not in RESOLVED and k not in ("Q_diag", "scenario")]
         self.columns = ["run_id", "index", "scenario"] + list(dict.fromkeys(extra)) \
             + RESOLVED + METRICS
@@ -197,24 +239,22 @@ class SweepPlan:
         return out
 
     def _expand(self) -> list[dict]:
-        s = self.settings
         draws = self._draws()
         points = [dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values())]
         runs = []
-        for scenario in s["scenarios"]:
+        for scenario in self.settings["scenarios"]:
             for point in points:
                 for j, draw in enumerate(draws):
                     values = {**self.fixed, **point, **draw}
-                    seed = values.get("seed", s["seed"])
+                    sc = values.pop("scenario", scenario)
+                    if "scenario" in point and sc != scenario:
+                        continue  # the grid names the scenarios itself
                     if self.mc:  # each draw its own noise realisation, reproducibly
-                        seed = int(np.random.SeedSequence([seed, j]).generate_state(1)[0])
-                    values["seed"] = seed
-                    self._add(runs, {"scenario": scenario, "duration": s["duration"],
-                                     "state_source": s["state_source"],
-                                     "riccati_policy": s["riccati_policy"],
-                                     "feedforward": s["feedforward"], "substeps": s["substeps"],
-                                     "backend": s["backend"],
-                                     "mass_estimate": s["mass_estimate"], "values": values})
+                        seed = values.get("seed", self.settings["seed"])
+                        values["seed"] = int(np.random.SeedSequence([seed, j])
+                                             .generate_state(1)[0])
+                    self._add(runs, {"mode": "config", "scenario": sc, "base": self.base,
+                                     "values": values})
         return self._unique(runs)
 
     def _add(self, runs: list, spec: dict) -> None:
@@ -233,22 +273,56 @@ class SweepPlan:
         return runs
 
 
-def _check_value(key, value, where, source):
-    check, _ = KEYS[key]
-    expected = check(value)
-    if expected is not None:
-        raise ConfigError(f"{source}: {where}{key} must be {expected}; got {value!r}")
+#: The config-form sweep plan (the one plan; kept name).
+ConfigSweepPlan = SweepPlan
 
 
 def _check_keys(table: dict, allowed, where, source):
     for key in table:
         if key not in allowed:
-            raise ConfigError(f"{source}: unknown key {where}{key!r}; expected one of "
+            raise ConfigError(f"{source}: unknown key {where}{key!r}"
+                              f"{did_you_mean(key, allowed)}; expected one of "
                               f"{', '.join(sorted(allowed))}")
 
 
+def _scenario_names(raw: dict, source: str) -> list:
+    """The flat form's sweep.scenarios ("all" by default), validated."""
+    names = raw.get("scenarios", "all")
+    if names == "all":
+        names = list(scenarios.builtin_scenarios())
+    if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+        raise ConfigError(f"{source}: sweep.scenarios must be a non-empty list of scenario "
+                          f"names or \"all\"; got {names!r}")
+    try:
+        scenarios.get(names)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: sweep.scenarios: {exc}") from None
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{source}: sweep.scenarios lists a scenario twice: {names!r}")
+    return names
+
+
+def _flat_base(raw: dict, source: str) -> dict:
+    """The config ({section: {key: value}}) of the flat form's [sweep] settings."""
+    nested: dict = {}
+    for key, dotted in FLAT_SETTINGS.items():
+        if key in raw:
+            sec, _, name = dotted.rpartition(".")
+            if sec:
+                nested.setdefault(sec, {})[name] = raw[key]
+            else:
+                nested[name] = raw[key]
+    try:
+        return config.validate(nested, source)
+    except ConfigError as exc:  # name the flat key the user wrote
+        text = str(exc)
+        for key, dotted in FLAT_SETTINGS.items():
+            text = text.replace(f" {dotted} ", f" sweep.{key} ")
+        raise ConfigError(text) from None
+
+
 def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
-    """Validate a parsed sweep file and expand it into runs.
+    """Validate a flat-form sweep file and translate it onto the config form.
 
     Raises
     ------
@@ -270,73 +344,53 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
                 raise ConfigError(f"{source}: sweep.{old} and sweep.{new} are the same "
                                   "setting; give one")
             raw[new] = raw.pop(old)
-    _check_keys(raw, SWEEP_SETTINGS | set(KEYS), "sweep.", source)
-    scen = scenarios
+    _check_keys(raw, {"scenarios", "plot"} | set(FLAT_SETTINGS) | set(FLAT_KEYS), "sweep.",
+                source)
+    names = _scenario_names(raw, source)
+    base = _flat_base(raw, source)
+    fixed = {k: _check(base, k, v, "sweep.", source) for k, v in raw.items()
+             if k in FLAT_KEYS and k not in FLAT_SETTINGS}
+    if "grid" in data:
+        _check_keys(data["grid"], set(FLAT_KEYS), "grid.", source)
+    if "montecarlo" in data:
+        _check_keys({k: v for k, v in data["montecarlo"].items() if k != "n"},
+                    set(FLAT_KEYS) - {"seed", "Q_diag"}, "montecarlo.", source)
+    grid, mc, mc_n = _swept(data, base, source)
+    given = [("sweep.", k) for k in fixed] + [("grid.", k) for k in grid] \
+        + [("montecarlo.", k) for k in mc]
+    seen: dict = {}
+    for where, key in given:
+        if key in seen:
+            raise ConfigError(f"{source}: {key} is given twice ({seen[key]}{key} and "
+                              f"{where}{key})")
+        seen[key] = where
+    _check_combination(base, seen, source)
+    plot = raw.get("plot")
+    if plot is not None and not (isinstance(plot, list) and 1 <= len(plot) <= 2
+                                 and all(p in grid or p in mc for p in plot)):
+        raise ConfigError(f"{source}: sweep.plot must list one or two swept keys; got {plot!r}")
+    return SweepPlan(base, grid, mc, mc_n, names, source, fixed=fixed, plot=plot)
 
-    names = raw.get("scenarios", "all")
-    if names == "all":
-        names = list(scen.builtin_scenarios())
-    if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
-        raise ConfigError(f"{source}: sweep.scenarios must be a non-empty list of scenario "
-                          f"names or \"all\"; got {names!r}")
-    try:
-        scen.get(names)
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: sweep.scenarios: {exc}") from None
-    if len(set(names)) != len(names):
-        raise ConfigError(f"{source}: sweep.scenarios lists a scenario twice: {names!r}")
-    # the defaults are the declared ones (settings.SETTINGS), as for the sim and the API
-    settings = {"scenarios": names, "duration": raw.get("duration", default("loop.duration")),
-                "state_source": raw.get("state_source", default("loop.state_source")),
-                "seed": raw.get("seed", default("seed")),
-                "riccati_policy": raw.get("riccati_policy", default("loop.riccati_policy")),
-                "feedforward": raw.get("feedforward", default("loop.feedforward")),
-                "substeps": raw.get("substeps", default("loop.substeps")),
-                "plot": raw.get("plot"),
-                "backend": raw.get("backend", default("loop.backend")),
-                "mass_estimate": raw.get("mass_estimate", default("loop.mass_estimate"))}
-    new_backend = DEPRECATED_VALUES.get(("loop.backend", settings["backend"]))
-    if new_backend is not None:
-        warnings.warn(f"{source}: sweep.backend = {settings['backend']!r} is deprecated; use "
-                      f"{new_backend!r}", DeprecationWarning, stacklevel=2)
-        settings["backend"] = new_backend
-    if _positive(settings["duration"]):
-        raise ConfigError(f"{source}: sweep.duration must be a finite number > 0 (s); "
-                          f"got {settings['duration']!r}")
-    if _seed(settings["seed"]):
-        raise ConfigError(f"{source}: sweep.seed must be an integer >= 0; "
-                          f"got {settings['seed']!r}")
-    for key, allowed in (("state_source", STATE_SOURCES), ("riccati_policy", RICCATI_POLICIES),
-                         ("feedforward", FEEDFORWARD), ("backend", BACKENDS),
-                         ("mass_estimate", MASS_ESTIMATES)):
-        if settings[key] not in allowed:
-            raise ConfigError(f"{source}: sweep.{key} must be one of {allowed}; "
-                              f"got {settings[key]!r}")
-    sub = settings["substeps"]
-    if not (isinstance(sub, int) and not isinstance(sub, bool) and sub >= 1):
-        raise ConfigError(f"{source}: sweep.substeps must be an integer >= 1; got {sub!r}")
 
-    fixed = {k: v for k, v in raw.items() if k in KEYS}
-    for key, value in fixed.items():
-        _check_value(key, value, "sweep.", source)
-
+def _swept(data: dict, base: dict, source: str) -> tuple[dict, dict, int]:
+    """(grid, mc, mc_n) of a sweep file's [grid] and [montecarlo], every value checked."""
     grid = {}
     if "grid" in data:
         if not data["grid"]:
             raise ConfigError(f"{source}: [grid] is empty; give at least one key with a list "
                               "of values (or drop the table)")
-        _check_keys(data["grid"], set(KEYS), "grid.", source)
-        for key, values in data["grid"].items():
+        for key, values in _flatten(data["grid"]).items():
             if not isinstance(values, list) or not values:
                 raise ConfigError(f"{source}: grid.{key} must be a non-empty list of values; "
                                   f"got {values!r}")
-            for v in values:
-                _check_value(key, v, "grid.", source)
-            grid[key] = values
-
+            if key == "scenario":
+                scenarios.get([str(v) for v in values])  # unknown names: with a hint
+                grid[key] = list(values)
+            else:
+                grid[key] = [_check(base, key, v, "grid.", source) for v in values]
     mc, mc_n = {}, 0
     if "montecarlo" in data:
-        table = dict(data["montecarlo"])
+        table = _flatten(data["montecarlo"])
         if "n" not in table:
             raise ConfigError(f"{source}: montecarlo.n (number of draws) is missing")
         mc_n = table.pop("n")
@@ -344,40 +398,37 @@ def parse_sweep(data: dict, source: str = "<sweep>") -> SweepPlan:
             raise ConfigError(f"{source}: montecarlo.n must be an integer >= 1; got {mc_n!r}")
         if not table:
             raise ConfigError(f"{source}: [montecarlo] has no key to draw (only n)")
-        _check_keys(table, set(KEYS) - {"seed", "Q_diag"}, "montecarlo.", source)
         for key, dist in table.items():
-            mc[key] = _parse_distribution(key, dist, source)
-
+            mc[key] = _parse_distribution(
+                key, dist, source, check=lambda k, v: _check(base, k, v, "montecarlo.", source))
     if not grid and not mc:
         raise ConfigError(f"{source}: nothing to sweep; give a [grid] and/or a [montecarlo] "
                           "table")
-    given = [("sweep.", k) for k in fixed] + [("grid.", k) for k in grid] \
-        + [("montecarlo.", k) for k in mc]
-    seen = {}
-    for where, key in given:
-        if key in seen:
-            raise ConfigError(f"{source}: {key} is given twice ({seen[key]}{key} and "
-                              f"{where}{key})")
-        seen[key] = where
+    return grid, mc, mc_n
+
+
+def _check_combination(base: dict, given: dict, source: str) -> None:
+    """ConfigError for swept/fixed keys ({key: where}) that set the same quantity, or
+    that only act on the filter while every run uses the true state."""
+    sets = {}  # config key -> the sweep key that sets it
+    for key in given:
+        for dotted in _config_keys(key):
+            sets[_element(dotted, source)[0]] = key
     for a, b in EXCLUSIVE:
-        if a in seen and b in seen:
-            raise ConfigError(f"{source}: {seen[a]}{a} and {seen[b]}{b} set the same "
+        if a in sets and b in sets:
+            ka, kb = sets[a], sets[b]
+            raise ConfigError(f"{source}: {given[ka]}{ka} and {given[kb]}{kb} set the same "
                               "quantity; give one")
-    if settings["state_source"] != "estimate":
-        for key in NOISE_KEYS:
-            if key in seen:
-                raise ConfigError(f"{source}: {seen[key]}{key} needs sweep.state_source = "
+    state = base["loop"].get("state_source", default("loop.state_source"))
+    if state != "estimate" and "loop.state_source" not in sets:
+        for dotted, key in sets.items():
+            if dotted.split(".")[0] in ESTIMATE_SECTIONS:
+                raise ConfigError(f"{source}: {given[key]}{key} needs state_source = "
                                   "\"estimate\" (with the true state there is no measurement)")
-    plot = settings["plot"]
-    if plot is not None and not (isinstance(plot, list) and 1 <= len(plot) <= 2
-                                 and all(p in grid or p in mc for p in plot)):
-        raise ConfigError(f"{source}: sweep.plot must list one or two swept keys; got {plot!r}")
-    return SweepPlan(settings, fixed, grid, mc, mc_n, source)
 
 
-def _parse_distribution(key, dist, source, check=None):
+def _parse_distribution(key, dist, source, check):
     """(kind, args) of one [montecarlo] entry; ``check(key, value)`` validates a bound."""
-    check = check or (lambda k, v: _check_value(k, v, "montecarlo.", source))
     where = f"montecarlo.{key}"
     if not (isinstance(dist, dict) and len(dist) == 1):
         raise ConfigError(f"{source}: {where} must be one of {{ uniform = [lo, hi] }}, "
@@ -432,107 +483,56 @@ def is_config_sweep(data: dict) -> bool:
     return bool(keys) and all("." in k or k == "scenario" for k in keys)
 
 
-class ConfigSweepPlan(SweepPlan):
-    """A sweep over an ordinary config file: the file's values for every run, with the
-    [grid] / [montecarlo] dotted keys (``crane.M``, ``plant.M_pct``, ``tuning.rho``,
-    ``loop.backend`` ...; ``scenario`` too) varied. Each run is the sim's run of that
-    config (``experiment.run_scenario``), scored by the sweep's metrics."""
-
-    def __init__(self, base: dict, grid: dict, mc: dict, mc_n: int, names: list, source: str):
-        self.base = base
-        seed = base[""].get("seed", default("seed"))
-        super().__init__({"scenarios": names, "seed": seed, "plot": None}, {}, grid, mc,
-                         mc_n, source)
-
-    def _expand(self) -> list[dict]:
-        draws = self._draws()
-        points = [dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values())]
-        names = self.settings["scenarios"]
-        runs = []
-        for scenario in names:
-            for point in points:
-                for j, draw in enumerate(draws):
-                    values = {**point, **draw}
-                    sc = values.pop("scenario", scenario)
-                    if "scenario" in point and sc != scenario:
-                        continue  # the grid names the scenarios itself
-                    if self.mc:  # each draw its own noise realisation, reproducibly
-                        seed = values.get("seed", self.settings["seed"])
-                        values["seed"] = int(np.random.SeedSequence([seed, j])
-                                             .generate_state(1)[0])
-                    self._add(runs, {"mode": "config", "scenario": sc, "base": self.base,
-                                     "values": values})
-        return self._unique(runs)
-
-
-def parse_config_sweep(data: dict, source: str) -> ConfigSweepPlan:
-    """Validate a config-file sweep (see :class:`ConfigSweepPlan`).
+def parse_config_sweep(data: dict, source: str) -> SweepPlan:
+    """Validate a config-file sweep (see :class:`SweepPlan`).
 
     Raises
     ------
     ConfigError
         Naming the file and the key: any error of the config file itself, an unknown
-        or mistyped dotted key in [grid] / [montecarlo], a bad value or distribution.
+        or mistyped dotted key in [grid] / [montecarlo], a bad value or distribution,
+        two keys that set the same quantity, a filter key swept with the true state.
     """
     base = config.validate({k: v for k, v in data.items() if k not in ("grid", "montecarlo")},
                            source)
-    grid = {}
-    for key, values in _flatten(data.get("grid", {})).items():
-        if not isinstance(values, list) or not values:
-            raise ConfigError(f"{source}: grid.{key} must be a non-empty list of values; "
-                              f"got {values!r}")
-        if key == "scenario":
-            scenarios.get([str(v) for v in values])  # unknown names: ConfigError with a hint
-            grid[key] = list(values)
-        else:
-            grid[key] = [check_value(key, v, f"{source}: grid") for v in values]
-    mc, mc_n = {}, 0
-    if "montecarlo" in data:
-        table = _flatten(data["montecarlo"])
-        mc_n = table.pop("n", None)
-        if not (isinstance(mc_n, int) and not isinstance(mc_n, bool) and mc_n >= 1):
-            raise ConfigError(f"{source}: montecarlo.n must be an integer >= 1; got {mc_n!r}")
-        for key, dist in table.items():
-            check_value(key, default(key) if default(key) is not None else 0.0, source)
-            mc[key] = _parse_distribution(key, dist, source,
-                                          check=lambda k, v: check_value(k, v, source))
-    if not grid and not mc:
-        raise ConfigError(f"{source}: nothing to sweep; give a [grid] and/or a [montecarlo] "
-                          "table")
+    grid, mc, mc_n = _swept(data, base, source)
+    _check_combination(base, {**{k: "grid." for k in grid}, **{k: "montecarlo." for k in mc}},
+                       source)
     named = base["sweep"].get("scenario", default("sweep.scenario"))
     names = list(scenarios.builtin_scenarios()) if named == "all" else [named]
     if "scenario" in grid:
         names = list(grid["scenario"])
     scenarios.get(names)
-    return ConfigSweepPlan(base, grid, mc, mc_n, names, source)
+    return SweepPlan(base, grid, mc, mc_n, names, source)
 
 
 def _run_config(spec: dict, row: dict):
-    """One config-file sweep run: the sim's run of the file's config with the run's values."""
-    merged = config.overlay(config.default_values(), spec["base"])
-    dotted = {}
-    for key, value in spec["values"].items():
-        sec, _, name = key.rpartition(".")
-        dotted.setdefault(sec, {})[name] = value
-    cfg = config.build(config.overlay(merged, dotted), f"run {spec['run_id']}")
+    """One sweep run: the sim's run of the sweep's config with the run's values; the
+    resolved inputs are recorded in ``row``."""
+    cfg = run_config(spec["base"], spec["values"], f"run {spec['run_id']}")
     (scenario,) = scenarios.get([spec["scenario"]])
+    tuning = cfg.tuning_at(scenario, rtol=MIN_RHO_RTOL)
+    if cfg.rho_factor is not None:
+        row["min_rho"] = tuning.rho / cfg.rho_factor
+    # the resolved inputs first: a run that fails keeps them in its row
+    lc = cfg.loop
+    row.update({"state_source": lc.state_source, "duration": lc.duration, "seed": cfg.seed,
+                "riccati_policy": lc.riccati_policy, "Ts": lc.Ts, "r": tuning.r,
+                "rho": tuning.rho})
+    for n in MASS_NAMES:
+        row[f"model_{n}"], row[f"plant_{n}"] = getattr(cfg.params, n), getattr(cfg.plant, n)
+    row.update({f"q{i + 1}": float(tuning.Q[i, i]) for i in range(6)})
+    if lc.state_source == "estimate":
+        std = cfg.filter_settings.meas_noise_std
+        row["meas_noise_pos"], row["meas_noise_theta"] = float(std[0]), float(std[2])
     reference = scenario_reference(scenario, cfg.params, cfg.geom, cfg.loop,
                                    cfg.raw.get("planner"))
-    res = run_scenario(scenario, params=cfg.params, plant_params=cfg.plant, tuning=cfg.tuning,
+    res = run_scenario(scenario, params=cfg.params, plant_params=cfg.plant, tuning=tuning,
                        config=cfg.loop, filter_settings=cfg.filter_settings, seed=cfg.seed,
                        disturbance_settings=cfg.disturbance_settings, name=spec["run_id"],
                        reference=reference,
                        # the projection's band; without it the run stays as before
                        geom=cfg.geom if cfg.loop.tension_projection else None)
-    lc, tun = cfg.loop, cfg.tuning
-    row.update({"state_source": lc.state_source, "duration": lc.duration, "seed": cfg.seed,
-                "riccati_policy": lc.riccati_policy, "Ts": lc.Ts, "r": tun.r, "rho": tun.rho})
-    for n in MASS_NAMES:
-        row[f"model_{n}"], row[f"plant_{n}"] = getattr(cfg.params, n), getattr(cfg.plant, n)
-    row.update({f"q{i + 1}": float(tun.Q[i, i]) for i in range(6)})
-    if lc.state_source == "estimate":
-        std = cfg.filter_settings.meas_noise_std
-        row["meas_noise_pos"], row["meas_noise_theta"] = float(std[0]), float(std[2])
     return res.run
 
 
@@ -547,57 +547,6 @@ def load_sweep(path) -> SweepPlan:
 
 
 # --------------------------------------------------------------------------- one run
-
-def _resolve(spec: dict, row: dict):
-    """Build (reference, x0, params, plant, tuning, config, filter) of one run and
-    record the resolved inputs in ``row``."""
-    v = spec["values"]
-    (scenario,) = scenarios.get([spec["scenario"]])
-    params = Params(**{n: v.get(f"model_{n}", getattr(Params(), n)) for n in MASS_NAMES})
-    plant_values = {}
-    for n in MASS_NAMES:
-        base = getattr(params, n)
-        if f"plant_{n}" in v:
-            plant_values[n] = v[f"plant_{n}"]
-        else:
-            plant_values[n] = base * (1.0 + v.get(f"plant_{n}_pct", 0.0) / 100.0)
-    for n in MASS_NAMES:
-        row[f"model_{n}"] = getattr(params, n)
-        row[f"plant_{n}"] = plant_values[n]
-    plant = Params(**plant_values, g=params.g)
-    q = list(v.get("Q_diag", default("tuning.Q_diag")))
-    for i in range(6):
-        q[i] = v.get(f"q{i + 1}", q[i])
-    Q = np.diag(np.asarray(q, dtype=float))
-    r = v.get("r", default("tuning.r"))
-    row.update({f"q{i + 1}": q[i] for i in range(6)})
-    row["r"] = r
-    x0 = scenario.x0()
-    if "rho_factor" in v:
-        # min_rho at the initial operating point x0, u = [0, (M + m) g] (controller's model)
-        A, B = model.linearize(x0, model.holding_input(x0, params), params)
-        row["min_rho"] = hinf.min_rho(A, B, Q, r=r, L=np.eye(6), rtol=MIN_RHO_RTOL)
-        rho = v["rho_factor"] * row["min_rho"]
-    else:
-        rho = v.get("rho", default("tuning.rho"))
-    row["rho"] = rho
-    Ts = v.get("Ts", default("loop.Ts"))
-    row["Ts"] = Ts
-    tuning = Tuning(Q=Q, r=r, rho=rho)
-    config = LoopConfig(Ts=Ts, duration=spec["duration"], substeps=spec["substeps"],
-                        feedforward=spec["feedforward"], state_source=spec["state_source"],
-                        riccati_policy=spec["riccati_policy"], backend=spec["backend"],
-                        mass_estimate=spec["mass_estimate"])
-    filt = None
-    if spec["state_source"] == "estimate":
-        std = FilterSettings().meas_noise_std
-        pos = v.get("meas_noise_pos", float(std[0]))
-        th = v.get("meas_noise_theta", float(std[2]))
-        row["meas_noise_pos"], row["meas_noise_theta"] = pos, th
-        filt = FilterSettings(meas_noise_std=(pos, pos, th))
-    reference = refs.Setpoint(scenario.target[0], scenario.target[1], params)
-    return reference, x0, params, plant, tuning, config, filt
-
 
 def _metrics(result, row: dict):
     e = rmse(result)
@@ -638,14 +587,7 @@ def run_one(spec: dict) -> dict:
     row.update({k: val for k, val in spec["values"].items() if k in row})
     row["completed"] = row["success"] = row["converged"] = row["lost"] = False
     try:
-        if spec.get("mode") == "config":
-            result = _run_config(spec, row)
-        else:
-            reference, x0, params, plant, tuning, lc, filt = _resolve(spec, row)
-            # lc.backend selects the implementation (c-loop: the whole loop in C)
-            result = run_loop(reference, x0, params=params, plant_params=plant, tuning=tuning,
-                              config=lc, filter_settings=filt, seed=spec["values"]["seed"],
-                              name=spec["run_id"])
+        result = _run_config(spec, row)
         _metrics(result, row)
         row["completed"] = True
         row["success"] = row["converged"]
@@ -1089,8 +1031,10 @@ def main(argv=None) -> int:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = parser.parse_args(argv)
     if args.keys:
-        for k, (_, desc) in KEYS.items():
-            print(f"{k:18s} {desc}")
+        for k, dotted in FLAT_KEYS.items():
+            names = ", ".join(dotted)
+            help_ = BY_KEY[_element(dotted[0], "--keys")[0]].help
+            print(f"{k:18s} {names}: {help_}")
         return 0
     if not args.config:
         parser.error("--config is required")

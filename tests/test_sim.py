@@ -487,3 +487,38 @@ def test_mass_estimate_option_errors(capsys, tmp_path, argv, words):
         assert exc.value.code == 2 and words in capsys.readouterr().err
         return
     assert words in one_line_error(capsys, argv + ["--out", str(tmp_path)])
+
+
+def test_config_rho_factor_and_absolute_plant_values_reach_the_runs(tmp_path):
+    """tuning.rho_factor in a config file is the sim's --rho-factor; plant.M gives the
+    true cart mass itself (and replaces the default plant.M_pct)."""
+    import json
+
+    from crane_ctrl import hinf, model, scenarios
+    from crane_ctrl.model import Params
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[loop]\nduration = 0.5\n[tuning]\nrho_factor = 3.0\n[plant]\nM = 1.3\n"
+                   "[transfer]\nenabled = false\n")
+    assert sim.main(["--config", str(cfg), "--only", "s1_right", "--out", str(tmp_path / "o"),
+                     "--no-plots", "--jobs", "1", "--quiet"]) == 0
+    out = json.loads((tmp_path / "o" / "results.json").read_text())
+    s = scenarios.get(["s1_right"])[0]
+    x0 = s.x0()
+    A, B = model.linearize(x0, model.holding_input(x0, Params()), Params())
+    bound = hinf.min_rho(A, B, np.diag([20.0, 1.0, 20.0, 1.0, 5.0, 0.5]), r=0.05)
+    assert out["runs"]["s1_right"]["rho"] == pytest.approx(3.0 * bound, rel=1e-12)
+    assert out["settings"]["plant"]["M"] == 1.3
+
+
+def test_compare_refuses_config_settings_it_would_ignore(tmp_path, capsys):
+    from crane_ctrl import compare
+
+    for body, needle in (("[plant]\nM_pct = 30\n", "[plant] is not used by compare"),
+                         ("[tuning]\nrho_factor = 2.0\n", "tuning.rho_factor is not used")):
+        cfg = tmp_path / "c.toml"
+        cfg.write_text(body)
+        with pytest.raises(SystemExit) as exc:
+            compare.main(["--config", str(cfg), "--out", str(tmp_path / "o"), "--quick"])
+        assert needle in str(exc.value.code) and "\n" not in str(exc.value.code)
+        assert not (tmp_path / "o").exists()

@@ -258,8 +258,6 @@ rho_factor = [0.5, 2.0]
 def test_mass_estimate_setting_reaches_the_runs(tmp_path):
     """sweep.mass_estimate is validated and passed to LoopConfig (a payload 50 % lighter
     on s1_right gives a different run with the payload estimate)."""
-    from crane_ctrl import loop
-    assert sweep.MASS_ESTIMATES == loop.MASS_ESTIMATES
     bad = _write(tmp_path, "[sweep]\nscenarios = [\"s1_right\"]\nmass_estimate = \"pay\"\n",
                  "bad.toml")
     with pytest.raises(SystemExit, match="sweep.mass_estimate must be one of"):
@@ -441,3 +439,84 @@ def test_chunked_dask_sweep_gives_the_serial_rows(tmp_path):
     a = _rows(tmp_path / "a" / "results.csv")
     b = _rows(tmp_path / "b" / "results.csv")
     assert len(a) == 48 and _without_timing(a) == _without_timing(b)
+
+
+def test_flat_keys_mean_what_the_config_keys_mean():
+    """The flat form is a translation onto the config form: absolute plant values, the
+    model's masses, rho_factor, one element of Q and the position noise, given as flat
+    keys, give the run a hand-built run_loop gives (rho from hinf.min_rho at the start)."""
+    from crane_ctrl import hinf, loop, model, refs, scenarios
+    from crane_ctrl.hkf import FilterSettings
+    from crane_ctrl.model import Params
+
+    plan = sweep.parse_sweep({
+        "sweep": {"scenarios": ["s1_right"], "duration": 1.0, "model_M": 1.2, "seed": 4},
+        "grid": {"plant_L3": [0.6], "q3": [12.0], "rho_factor": [2.5],
+                 "meas_noise_pos": [0.004]}}, "t")
+    row = sweep.run_one(plan.runs[0])
+    assert row["completed"] and row["error"] is None
+    s = scenarios.get(["s1_right"])[0]
+    params = Params(M=1.2)
+    Q = np.diag([20.0, 1.0, 12.0, 1.0, 5.0, 0.5])
+    x0 = s.x0()
+    A, B = model.linearize(x0, model.holding_input(x0, params), params)
+    rho = 2.5 * hinf.min_rho(A, B, Q, r=0.05, rtol=sweep.MIN_RHO_RTOL)
+    res = loop.run_loop(refs.Setpoint(*s.target, params), x0, params=params,
+                        plant_params=Params(M=1.2, L3=0.6), seed=4,
+                        tuning=loop.Tuning(Q=Q, rho=rho),
+                        filter_settings=FilterSettings(meas_noise_std=(0.004, 0.004, 1e-3)),
+                        config=loop.LoopConfig(duration=1.0))
+    assert row["rho"] == pytest.approx(rho, rel=1e-12)
+    assert (row["plant_L3"], row["model_M"], row["q3"]) == (0.6, 1.2, 12.0)
+    assert (row["meas_noise_pos"], row["meas_noise_theta"]) == (0.004, 1e-3)
+    err = res.x - res.x_d
+    assert row["rmse_x_R"] == pytest.approx(np.sqrt(np.mean(err[:, 0] ** 2)), rel=1e-12)
+
+
+def test_flat_and_config_spellings_give_the_same_rows():
+    flat = sweep.parse_sweep({"sweep": {"scenarios": ["s2_up"], "duration": 0.5,
+                                        "state_source": "true", "Ts": 0.02},
+                              "grid": {"plant_M_pct": [0, 40], "q5": [2.0]}}, "flat")
+    dotted = sweep.parse_config_sweep({"loop": {"duration": 0.5, "state_source": "true",
+                                                "Ts": 0.02},
+                                       "sweep": {"scenario": "s2_up"},
+                                       "grid": {"plant.M_pct": [0, 40],
+                                                "tuning.Q_diag[4]": [2.0]}}, "config")
+    metrics = [c for c in sweep.METRICS if c not in sweep.TIMING_COLUMNS]
+    for a, b in zip(flat.runs, dotted.runs, strict=True):
+        ra, rb = sweep.run_one(a), sweep.run_one(b)
+        assert ra["completed"] and rb["completed"]
+        for cols in (metrics, sweep.RESOLVED):  # as results.csv writes them (nan == nan)
+            assert {c: sweep._cell(ra[c]) for c in cols} == {c: sweep._cell(rb[c]) for c in cols}
+
+
+@pytest.mark.parametrize("body, needle", [
+    ('[grid]\n"tuning.Q_diag[7]" = [1.0]\n', "'tuning.Q_diag[7]' is not an element"),
+    ('[grid]\n"tuning.Q_diag[4]" = [-1.0]\n', "grid.tuning.Q_diag[4] = -1.0: [tuning]: Q must"),
+    ('[grid]\n"tuning.r[0]" = [1.0]\n', "is not an element of a vector setting"),
+    ('[loop]\nstate_source = "true"\n[grid]\n"noise.meas_std[0]" = [0.01]\n',
+     "grid.noise.meas_std[0] needs state_source = \"estimate\""),
+    ("[grid]\nplant.M = [1.2]\nplant.M_pct = [3]\n", "plant.M and grid.plant.M_pct set the same"),
+    ("[grid]\ntuning.rho_factor = [2.0]\ntuning.rho = [3.0]\n", "set the same quantity"),
+    ("[sweep]\nscenarios = ['s1_right']\n[grid]\nq5 = [-1]\n", "grid.q5 = -1: [tuning]: Q must"),
+    ("[sweep]\nscenarios = ['s1_right']\nstate_source = 'true'\n[grid]\nmeas_noise_pos = [0.1]\n",
+     "grid.meas_noise_pos needs state_source"),
+    ("[sweep]\nscenarios = ['s1_right']\n[grid]\nplant_M = [1.0]\nplant_M_pct = [3]\n",
+     "grid.plant_M and grid.plant_M_pct set the same quantity"),
+])
+def test_sweep_values_are_checked_by_the_config_schema(tmp_path, body, needle):
+    cfg = _write(tmp_path, body, "bad.toml")
+    with pytest.raises(SystemExit) as info:
+        sweep.main(["--config", str(cfg), "--workers", "0", "--out", str(tmp_path / "o")])
+    msg = str(info.value.code)
+    assert msg.startswith(f"error: {cfg}: ") and "\n" not in msg
+    assert needle in msg, msg
+    assert not (tmp_path / "o").exists()
+
+
+def test_keys_lists_each_flat_key_with_the_config_keys_it_sets(capsys):
+    assert sweep.main(["--keys"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(sweep.FLAT_KEYS)
+    assert any(line.split()[:3] == ["meas_noise_pos", "noise.meas_std[0],",
+                                    "noise.meas_std[1]:"] for line in lines)
