@@ -123,7 +123,6 @@ METRICS = ([f"rmse_{s}" for s in STATE_NAMES] + ["rmse_pos"]
               "riccati_failures", "tension_violations", "slack_samples", "compute_time",
               "completed", "success", "error", "lost"])
 TIMING_COLUMNS = ("compute_time",)  # wall-clock: differ between otherwise identical runs
-MIN_RHO_RTOL = 1e-5  # relative bracket of the min_rho bisection behind rho_factor
 
 
 # --------------------------------------------------------------------------- config
@@ -511,7 +510,7 @@ def _run_config(spec: dict, row: dict):
     resolved inputs are recorded in ``row``."""
     cfg = run_config(spec["base"], spec["values"], f"run {spec['run_id']}")
     (scenario,) = scenarios.get([spec["scenario"]])
-    tuning = cfg.tuning_at(scenario, rtol=MIN_RHO_RTOL)
+    tuning = cfg.tuning_at(scenario)  # rho_factor: as the sim (min_rho_at_start)
     if cfg.rho_factor is not None:
         row["min_rho"] = tuning.rho / cfg.rho_factor
     # the resolved inputs first: a run that fails keeps them in its row

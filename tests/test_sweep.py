@@ -460,7 +460,7 @@ def test_flat_keys_mean_what_the_config_keys_mean():
     Q = np.diag([20.0, 1.0, 12.0, 1.0, 5.0, 0.5])
     x0 = s.x0()
     A, B = model.linearize(x0, model.holding_input(x0, params), params)
-    rho = 2.5 * hinf.min_rho(A, B, Q, r=0.05, rtol=sweep.MIN_RHO_RTOL)
+    rho = 2.5 * hinf.min_rho(A, B, Q, r=0.05)
     res = loop.run_loop(refs.Setpoint(*s.target, params), x0, params=params,
                         plant_params=Params(M=1.2, L3=0.6), seed=4,
                         tuning=loop.Tuning(Q=Q, rho=rho),
