@@ -38,12 +38,19 @@ foreach(_line IN LISTS _crane_flag_lines)
   separate_arguments(CRANE_FLAGS_${CMAKE_MATCH_1} UNIX_COMMAND "${CMAKE_MATCH_2}")
 endforeach()
 
-set(CRANE_PUBLIC_HEADERS
-    csrc/crane_version.h csrc/crane_hinf.h csrc/crane_hkf.h csrc/crane_dhkf.h csrc/crane_sim.h
-    csrc/crane_abi.h)
-set(CRANE_SOURCES
-    generated/c/crane_model.c csrc/crane_version.c csrc/crane_hinf.c csrc/crane_hkf.c
-    csrc/crane_dhkf.c csrc/crane_sim.c csrc/crane_abi.c)
+# csrc/files.mk: the library's public headers and sources (the one list)
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/csrc/files.mk" _crane_file_lines
+     REGEX "^CRANE_(PUBLIC_HDRS|LIB_SRCS) *:=")
+foreach(_line IN LISTS _crane_file_lines)
+  string(REGEX MATCH "^CRANE_([A-Z_]+) *:= *(.*)$" _m "${_line}")
+  separate_arguments(_crane_files UNIX_COMMAND "${CMAKE_MATCH_2}")
+  list(TRANSFORM _crane_files PREPEND "csrc/" OUTPUT_VARIABLE CRANE_FILES_${CMAKE_MATCH_1})
+endforeach()
+if(NOT CRANE_FILES_PUBLIC_HDRS OR NOT CRANE_FILES_LIB_SRCS)
+  message(FATAL_ERROR "csrc/files.mk: CRANE_PUBLIC_HDRS / CRANE_LIB_SRCS not found")
+endif()
+set(CRANE_PUBLIC_HEADERS ${CRANE_FILES_PUBLIC_HDRS})
+set(CRANE_SOURCES generated/c/crane_model.c ${CRANE_FILES_LIB_SRCS})
 
 # one set of position-independent objects for both libraries
 add_library(crane_hinf_objects OBJECT ${CRANE_SOURCES})

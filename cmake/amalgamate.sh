@@ -2,10 +2,10 @@
 # amalgamate.sh CSRC GEN OUT: write the whole crane-hinf C library as one source
 # file and one header (SQLite-style amalgamation, for firmware builds that take a
 # single file):
-#   OUT/crane_hinf_amalgamated.h  the public headers (crane_version.h, crane_hinf.h,
-#                                 crane_hkf.h, crane_dhkf.h, crane_sim.h, crane_abi.h) and the
-#                                 generated model's header crane_model.h
-#   OUT/crane_hinf_amalgamated.c  crane_model.c, crane_kf_core.h and csrc/*.c
+#   OUT/crane_hinf_amalgamated.h  the public headers (CRANE_PUBLIC_HDRS of csrc/files.mk)
+#                                 and the generated model's header crane_model.h
+#   OUT/crane_hinf_amalgamated.c  crane_model.c, the internal headers and the library's
+#                                 sources (CRANE_INTERNAL_HDRS, CRANE_LIB_SRCS)
 # Local #include "..." lines are dropped (everything is inlined once, in order).
 # Each csrc/*.c keeps its file-local names: its static functions and objects are
 # renamed crane_amalg_<file>_<name> by a #define before the file (#undef after),
@@ -22,6 +22,18 @@ C="$OUT/crane_hinf_amalgamated.c"
 VERSION=$(awk '/^#define CRANE_HINF_VERSION_STRING /{gsub(/"/, "", $3); print $3}' \
           "$CSRC/crane_version.h")
 
+# the library's files: csrc/files.mk, the one list
+files_of() {
+    sed -n "s/^CRANE_$1 *:= *//p" "$CSRC/files.mk"
+}
+PUBLIC_HDRS=$(files_of PUBLIC_HDRS)
+INTERNAL_HDRS=$(files_of INTERNAL_HDRS)
+LIB_SRCS=$(files_of LIB_SRCS)
+if [ -z "$PUBLIC_HDRS" ] || [ -z "$LIB_SRCS" ]; then
+    echo "amalgamate.sh: $CSRC/files.mk: CRANE_PUBLIC_HDRS / CRANE_LIB_SRCS not found" >&2
+    exit 1
+fi
+
 strip_local_includes() {
     sed -e '/^#include "[^"]*"/d' "$1"
 }
@@ -31,11 +43,12 @@ strip_local_includes() {
     echo " * one file (written by cmake/amalgamate.sh; do not edit, regenerate). */"
     echo "#ifndef CRANE_HINF_AMALGAMATED_H"
     echo "#define CRANE_HINF_AMALGAMATED_H"
-    for f in "$CSRC/crane_version.h" "$CSRC/crane_hinf.h" "$CSRC/crane_hkf.h" \
-             "$CSRC/crane_dhkf.h" "$CSRC/crane_sim.h" "$CSRC/crane_abi.h" "$GEN/crane_model.h"; do
-        echo "/* ===== $(basename "$f") ===== */"
-        strip_local_includes "$f"
+    for h in $PUBLIC_HDRS; do
+        echo "/* ===== $h ===== */"
+        strip_local_includes "$CSRC/$h"
     done
+    echo "/* ===== crane_model.h (generated) ===== */"
+    strip_local_includes "$GEN/crane_model.h"
     echo "#endif /* CRANE_HINF_AMALGAMATED_H */"
 } > "$H.tmp"
 
@@ -46,9 +59,12 @@ strip_local_includes() {
     echo '#include "crane_hinf_amalgamated.h"'
     echo "/* ===== crane_model.c (generated) ===== */"
     strip_local_includes "$GEN/crane_model.c"
-    echo "/* ===== crane_kf_core.h (internal) ===== */"
-    strip_local_includes "$CSRC/crane_kf_core.h"
-    for f in "$CSRC"/crane_*.c; do
+    for h in $INTERNAL_HDRS; do
+        echo "/* ===== $h (internal) ===== */"
+        strip_local_includes "$CSRC/$h"
+    done
+    for s in $LIB_SRCS; do
+        f="$CSRC/$s"
         tag=$(basename "$f" .c | sed 's/^crane_//')
         statics=$(awk '/^static[ \t]/ {
                            line = $0; sub(/[(\[=;].*/, "", line);

@@ -32,11 +32,11 @@ from .errors import CBackendError
 from .model import generated_dir, manifest
 
 LIB_NAME = "libcranehinf.so"
-#: the library's C sources and headers (csrc/), in build order
-C_SOURCES = ("crane_version.c", "crane_version.h", "crane_hinf.c", "crane_hinf.h",
-             "crane_hkf.c", "crane_hkf.h", "crane_dhkf.c", "crane_dhkf.h", "crane_kf_core.h",
-             "crane_sim.c", "crane_sim.h", "crane_abi.c", "crane_abi.h")
 FLAGS_FILE = "flags.mk"
+#: csrc/files.mk: the library's headers and sources, the one list (Makefile, CMake and
+#: the amalgamation read it too)
+FILES_FILE = "files.mk"
+FILE_LISTS = ("PUBLIC_HDRS", "INTERNAL_HDRS", "LIB_SRCS", "FLOAT32_HDRS")
 
 
 def csrc_dir() -> Path:
@@ -52,10 +52,25 @@ def csrc_dir() -> Path:
                         "crane_ctrl/_csrc); reinstall crane-hinf")
 
 
+@lru_cache(maxsize=None)
+def file_lists() -> dict[str, list[str]]:
+    """{"PUBLIC_HDRS": [...], "INTERNAL_HDRS": [...], "LIB_SRCS": [...],
+    "FLOAT32_HDRS": [...]}: the assignments of csrc/files.mk (names in csrc/)."""
+    text = (csrc_dir() / FILES_FILE).read_text()
+    found = dict(re.findall(r"^CRANE_([A-Z0-9_]+)\s*:=\s*(.*?)\s*$", text, flags=re.M))
+    if not set(FILE_LISTS) <= set(found):
+        raise CBackendError(f"{csrc_dir() / FILES_FILE} must assign "
+                            f"{', '.join('CRANE_' + n for n in FILE_LISTS)}; found {sorted(found)}")
+    return {name: found[name].split() for name in FILE_LISTS}
+
+
 def sources() -> list[Path]:
-    """Every file the library is built from: csrc/*.c/.h and generated/c/crane_model.c/.h."""
+    """Every file the library is built from: the generated model (generated/c/
+    crane_model.c, .h), then the headers and sources of csrc/files.mk."""
     src, gen = csrc_dir(), generated_dir() / "c"
-    return [src / name for name in C_SOURCES] + [gen / "crane_model.c", gen / "crane_model.h"]
+    lists = file_lists()
+    return [gen / "crane_model.c", gen / "crane_model.h"] + [
+        src / name for name in lists["PUBLIC_HDRS"] + lists["INTERNAL_HDRS"] + lists["LIB_SRCS"]]
 
 
 @lru_cache(maxsize=None)

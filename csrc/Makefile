@@ -13,11 +13,13 @@
 #   make -C csrc print-lib-srcs  the library's sources (absolute paths)
 #   make -C csrc clean         remove the C build products
 #
-# The flags live in flags.mk (shared with the Python backend's build and CMake).
+# The flags live in flags.mk and the file lists in files.mk (both shared with the
+# Python backend's build, CMake and the amalgamation).
 # Override OPT or CC as needed. The version and the ABI number come from
 # crane_version.h.
 
 include flags.mk
+include files.mk
 CC ?= gcc
 OPT ?= $(CRANE_OPT)
 BUILD ?= ../build
@@ -33,12 +35,11 @@ VERSION := $(shell awk '/^\#define CRANE_HINF_VERSION_(MAJOR|MINOR|PATCH) /{prin
 ABI := $(shell awk '/^\#define CRANE_HINF_ABI_VERSION /{print $$3}' crane_version.h)
 SONAME := libcranehinf.so.$(ABI)
 
-# the installed (public) headers; crane_kf_core.h and crane_model.h are internal
-PUBLIC_HDRS := crane_version.h crane_hinf.h crane_hkf.h crane_dhkf.h crane_sim.h crane_abi.h
-HDRS := $(PUBLIC_HDRS) crane_kf_core.h $(GEN)/crane_model.h
+# the installed (public) headers and the sources: files.mk, the one list
+PUBLIC_HDRS := $(CRANE_PUBLIC_HDRS)
+HDRS := $(PUBLIC_HDRS) $(CRANE_INTERNAL_HDRS) $(GEN)/crane_model.h
 # the library's sources (fuzz/Makefile reads them with `make -s -C csrc print-lib-srcs`)
-LIB_SRCS := $(GEN)/crane_model.c crane_version.c crane_hinf.c crane_hkf.c crane_dhkf.c \
-	crane_sim.c crane_abi.c
+LIB_SRCS := $(GEN)/crane_model.c $(CRANE_LIB_SRCS)
 OBJS := $(patsubst %.c,$(BUILD)/%.o,$(notdir $(LIB_SRCS)))
 
 .PHONY: lib example amalgamation install abi-symbols clean print-lib-srcs
@@ -87,7 +88,7 @@ example: $(BUILD)/closed_loop
 	$(BUILD)/closed_loop
 
 AMALG := $(BUILD)/amalgamation
-$(AMALG)/crane_hinf_amalgamated.c: ../cmake/amalgamate.sh $(HDRS) *.c $(GEN)/crane_model.c
+$(AMALG)/crane_hinf_amalgamated.c: ../cmake/amalgamate.sh files.mk $(HDRS) $(LIB_SRCS)
 	sh ../cmake/amalgamate.sh . $(GEN) $(AMALG)
 
 amalgamation: $(AMALG)/crane_hinf_amalgamated.c

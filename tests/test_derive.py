@@ -209,7 +209,8 @@ def test_wheel_contents(installed_wheel):
     names = set(zipfile.ZipFile(installed_wheel[2]).namelist())
     assert not any(n.startswith("derive/") for n in names)  # build-time tool, not installed
     for need in ("crane_ctrl/_csrc/crane_hinf.c", "crane_ctrl/_csrc/flags.mk",
-                 "crane_ctrl/_generated/c/crane_model.c", "crane_ctrl/_generated/MANIFEST.json",
+                 "crane_ctrl/_csrc/files.mk", "crane_ctrl/_generated/c/crane_model.c",
+                 "crane_ctrl/_generated/MANIFEST.json",
                  "crane_ctrl/_generated/casadi/xdot.casadi", "crane_ctrl/data/default.toml"):
         assert need in names, need
     assert any(n.endswith("licenses/LICENSE") for n in names)
@@ -292,7 +293,8 @@ def test_sdist_carries_what_rebuilding_and_testing_need(tmp_path):
         names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
     for need in ("LICENSE", "Makefile", "pyproject.toml", "README.md", "derive/__main__.py",
                  "generated/MANIFEST.json", "csrc/crane_hinf.c", "csrc/flags.mk",
-                 "examples/closed_loop.c", "tests/conftest.py", ".ci/run", "CMakeLists.txt",
+                 "csrc/files.mk", "examples/closed_loop.c", "tests/conftest.py", ".ci/run",
+                 "CMakeLists.txt",
                  "cmake/crane-hinf.pc.in", "fmu/build_fmu.py", "benchmarks/naive.py",
                  "tools/readme_check.py"):
         assert need in names, need

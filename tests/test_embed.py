@@ -24,9 +24,9 @@ from crane_ctrl.model import Params
 ROOT = Path(__file__).resolve().parent.parent
 CSRC = ROOT / "csrc"
 SYMBOLS = CSRC / "abi" / "libcranehinf.symbols"
-# the public headers, as csrc/Makefile installs them (CMake's list is checked against the
-# install tree below)
-HEADERS = tuple(re.search(r"^PUBLIC_HDRS := (.*)$", (CSRC / "Makefile").read_text(),
+# the public headers of csrc/files.mk (the one list: both install routes are checked
+# against it below, and test_header_lists_come_from_files_mk checks every reader)
+HEADERS = tuple(re.search(r"^CRANE_PUBLIC_HDRS := (.*)$", (CSRC / "files.mk").read_text(),
                           flags=re.M).group(1).split())
 
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
@@ -237,3 +237,25 @@ def test_amalgamation_compiles_strictly_and_runs_the_example_identically(tmp_pat
 
     out = trajectory(one)
     assert len(out) > 100 and out == trajectory(sep)
+    # every file of csrc/files.mk is in the amalgamation, in its order
+    lists = cbuild.file_lists()
+    for name, text in (("crane_hinf_amalgamated.h", lists["PUBLIC_HDRS"]),
+                       ("crane_hinf_amalgamated.c",
+                        lists["INTERNAL_HDRS"] + lists["LIB_SRCS"])):
+        found = re.findall(r"^/\* ===== (\S+) ", (amalg / name).read_text(), flags=re.M)
+        assert [f for f in found if f != "crane_model.h" and f != "crane_model.c"] == text
+
+
+def test_files_mk_lists_every_library_file_once():
+    """csrc/files.mk, the one list of the library's files (read by csrc/Makefile, CMake,
+    the amalgamation and cbuild), names exactly the C files on disk in csrc/: every
+    header is public, internal or the float32 build's, every source is built, none twice."""
+    lists = cbuild.file_lists()
+    headers = lists["PUBLIC_HDRS"] + lists["INTERNAL_HDRS"] + lists["FLOAT32_HDRS"]
+    assert sorted(headers) == sorted(p.name for p in CSRC.glob("*.h"))
+    assert sorted(lists["LIB_SRCS"]) == sorted(p.name for p in CSRC.glob("*.c"))
+    assert len(set(headers + lists["LIB_SRCS"])) == len(headers + lists["LIB_SRCS"])
+    assert list(HEADERS) == lists["PUBLIC_HDRS"]
+    mk = (CSRC / "Makefile").read_text() + (ROOT / "CMakeLists.txt").read_text()
+    for name in headers + lists["LIB_SRCS"]:  # no second copy of the list
+        assert name not in mk.replace("crane_version.h", ""), name
