@@ -337,8 +337,11 @@ class CHinfController(HinfControllerBase):
         if status == CRANE_BAD_INPUT:
             _check_inputs(*self._raw)
             buf = self._in
-            raise ValueError(f"sample k={k}: the C step rejected its input (model not "
-                             f"finite at x_hat={list(buf[0:6])}, u_prev={list(buf[6:8])})")
+            # finite inputs of the right shapes whose model is not finite: the loop
+            # has run away (e.g. x_R ~ 1e2 m, u ~ 1e6 N), a result, not a caller's error
+            raise DivergenceError(f"sample k={k}: the C step rejected its input (model not "
+                                  f"finite at x_hat={list(buf[0:6])}, "
+                                  f"u_prev={list(buf[6:8])}): the closed loop diverged")
         if status == CRANE_BUDGET_EXHAUSTED and self.K is not None:
             # bounded time: the iteration cap ended the step (K, P untouched) and no
             # SciPy solve follows; the controller's policy applies (hold: recorded)

@@ -268,6 +268,20 @@ def test_hold_policy_keeps_last_gain(lib):
         c.step(x, u, x + 0.1, u, 2, 0.02)
 
 
+def test_a_run_away_state_is_a_divergence_not_a_bad_call(lib):
+    """Finite inputs whose model overflows (a compare run at +400 % cart mass reached
+    these at k = 199) end the run as DivergenceError, which the drivers record."""
+    from crane_ctrl.errors import DivergenceError
+
+    params = Params()
+    x, u, A, B = operating_point(params)
+    c = cbackend.CHinfController(params, Tuning(), policy="hold", lib=LIBPATH[0])
+    c.step(x, u, x + 0.1, u, 0, 0.0)
+    far = np.array([385.3, -30361.5, -66.7, -16942.3, 199.9, 4025.9])
+    with pytest.raises(DivergenceError, match="diverged"):
+        c.step(far, np.array([-2124364.8, 85776.9]), x, u, 1, 0.01)
+
+
 @pytest.mark.parametrize("arg", range(6))
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_non_finite_input(lib, arg, bad):
