@@ -303,23 +303,16 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
     base = {"params": params, "tuning": tuning, "config": config,
             "filter_settings": filter_settings, "disturbance_settings": disturbance_settings,
             "seed": seed, "nmpc_options": nmpc_options}
-    names = [s.name for s in scenario_list]
-    specs = [{**base, "kind": "nominal", "scenario": s, "controller": c}
-             for s in scenario_list for c in controllers]
-    specs += [{**base, "kind": "mass", "scenario": robust, "controller": c, "delta": d / 100}
-              for d in deltas if d != 0 or robust.name not in names for c in controllers]
-    specs += [{**base, "kind": "noise", "scenario": robust, "controller": c, "noise": s}
-              for s in noise_levels for c in controllers]
+    specs = _run_specs(base, scenario_list, controllers, robust, deltas, noise_levels)
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             results = list(pool.map(run_one, specs))
     else:
         results = [run_one(s) for s in specs]
-    # Delta = 0 of the mass sweep is the nominal run of the robust scenario.
-    for r in list(results):
-        if r["kind"] == "nominal" and r["scenario"] == robust.name and 0 in deltas \
-                and robust.name in names:
-            results.append({**r, "kind": "mass", "delta": 0.0, "alias": True})
+    if 0 in deltas and robust.name in [sc.name for sc in scenario_list]:
+        # Delta = 0 of the mass sweep is the nominal run of the robust scenario.
+        results += [{**r, "kind": "mass", "delta": 0.0, "alias": True} for r in results
+                    if r["kind"] == "nominal" and r["scenario"] == robust.name]
 
     wall = time.perf_counter() - t_start
     _write_outputs(out, results, {
@@ -334,6 +327,20 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
         plot_comparison(results, out, scenario_list[0].name, robust.name)
     return report(results, config=config, robust=robust.name, wall=wall,
                   quick=quick)
+
+
+def _run_specs(base: dict, scenario_list, controllers, robust, deltas, noise_levels) -> list:
+    """The comparison's runs: every controller on every scenario (nominal), then on the
+    robust scenario per cart-mass change (Delta = 0 only if the robust scenario is not
+    among the nominal ones) and per measurement-noise level."""
+    names = [s.name for s in scenario_list]
+    specs = [{**base, "kind": "nominal", "scenario": s, "controller": c}
+             for s in scenario_list for c in controllers]
+    specs += [{**base, "kind": "mass", "scenario": robust, "controller": c, "delta": d / 100}
+              for d in deltas if d != 0 or robust.name not in names for c in controllers]
+    specs += [{**base, "kind": "noise", "scenario": robust, "controller": c, "noise": s}
+              for s in noise_levels for c in controllers]
+    return specs
 
 
 def _write_outputs(out: Path, results, run_info: dict) -> None:
@@ -360,7 +367,8 @@ def _write_outputs(out: Path, results, run_info: dict) -> None:
 
 
 def report(results, *, config, robust, wall, quick) -> str:
-    """The markdown section."""
+    """The markdown section: the setup, the nominal table, the runs that stopped, the
+    cart-mass and noise tables."""
     L = ["## Comparison: H-infinity vs LQR vs nonlinear MPC", ""]
     L.append(f"Measured by `crane_ctrl.compare` ({'quick' if quick else 'full'} run, "
              f"{wall:.0f} s wall time): Ts = {config.Ts} s, {config.duration} s per run, "
@@ -375,6 +383,17 @@ def report(results, *, config, robust, wall, quick) -> str:
              "load). Tension violations: samples where a cable would be slack or over "
              "T_max (default geometry).")
     L.append("")
+    L += _nominal_table(results)
+    L += _stopped_runs(results)
+    L += _mass_table(results, robust)
+    L += _noise_table(results, robust)
+    L.append("")
+    return "\n".join(L)
+
+
+def _nominal_table(results) -> list:
+    """Markdown lines: one row per nominal run."""
+    L = []
     L.append("| scenario | ctrl | RMSE x_R (m) | RMSE y_R (m) | RMSE θ (rad) | settling (s) | "
              "t_conv (s) | peak θ (rad) | effort (N²s) | effort_dev (N²s) | peak |F1| (N) | "
              "peak |F2| (N) | step ms med / max | failures | tension viol. | converged |")
@@ -394,6 +413,12 @@ def report(results, *, config, robust, wall, quick) -> str:
                  f"{_fmt(m['step_ms_max'], 1)} | {_fmt(m['failures'])} | "
                  f"{_fmt(m['tension_violations'])} | {conv} |")
     L.append("")
+    return L
+
+
+def _stopped_runs(results) -> list:
+    """Markdown lines: the runs that raised, with their messages."""
+    L = []
     stopped = [r for r in results if r["error"] and not r.get("alias")]
     if stopped:
         L.append("Runs that stopped early (metrics shown as —):")
@@ -404,6 +429,12 @@ def report(results, *, config, robust, wall, quick) -> str:
             L.append(f"- {r['scenario']} / {r['controller']} ({r['kind']}{tag}): "
                      f"{r['error'][:160]}")
         L.append("")
+    return L
+
+
+def _mass_table(results, robust) -> list:
+    """Markdown lines: final position error per cart-mass change."""
+    L = []
     mass = [r for r in results if r["kind"] == "mass"]
     if mass:
         L.append(f"**Cart-mass disturbance** (scenario `{robust}`, plant M × (1 + Δ), "
@@ -425,6 +456,12 @@ def report(results, *, config, robust, wall, quick) -> str:
             b = "none" if best is None else f"{best * 100:.0f} %"
             L.append(f"| {c} | {b} | " + " | ".join(cells) + " |")
         L.append("")
+    return L
+
+
+def _noise_table(results, robust) -> list:
+    """Markdown lines: RMSE / final error per measurement-noise level."""
+    L = []
     noise = [r for r in results if r["kind"] == "noise"]
     if noise:
         L.append(f"**Measurement noise** (scenario `{robust}`, state from the H-infinity "
@@ -445,8 +482,7 @@ def report(results, *, config, robust, wall, quick) -> str:
                              f"{'' if m['converged'] else ' ✗'}")
             L.append(f"| {c} | {'none' if best is None else f'{best:g}'} | "
                      + " | ".join(cells) + " |")
-    L.append("")
-    return "\n".join(L)
+    return L
 
 
 def plot_comparison(results, out: Path, scenario: str, robust: str) -> None:
