@@ -368,7 +368,7 @@ def _write_outputs(out: Path, results, run_info: dict) -> None:
 
 def report(results, *, config, robust, wall, quick) -> str:
     """The markdown section: the setup, the nominal table, the runs that stopped, the
-    cart-mass and noise tables."""
+    cart-mass and noise tables (``ROBUSTNESS_TABLES``)."""
     L = ["## Comparison: H-infinity vs LQR vs nonlinear MPC", ""]
     L.append(f"Measured by `crane_ctrl.compare` ({'quick' if quick else 'full'} run, "
              f"{wall:.0f} s wall time): Ts = {config.Ts} s, {config.duration} s per run, "
@@ -385,9 +385,8 @@ def report(results, *, config, robust, wall, quick) -> str:
     L.append("")
     L += _nominal_table(results)
     L += _stopped_runs(results)
-    L += _mass_table(results, robust)
-    L += _noise_table(results, robust)
-    L.append("")
+    L += _robustness_table(results, "mass", robust)
+    L += _robustness_table(results, "noise", robust)
     return "\n".join(L)
 
 
@@ -432,57 +431,43 @@ def _stopped_runs(results) -> list:
     return L
 
 
-def _mass_table(results, robust) -> list:
-    """Markdown lines: final position error per cart-mass change."""
-    L = []
-    mass = [r for r in results if r["kind"] == "mass"]
-    if mass:
-        L.append(f"**Cart-mass disturbance** (scenario `{robust}`, plant M × (1 + Δ), "
-                 "controllers keep the nominal model): final position error (max over the "
-                 "last window, m) per Δ; ✗ = not converged.")
-        L.append("")
-        ds = sorted({r["delta"] for r in mass})
-        L.append("| ctrl | largest converged Δ | " + " | ".join(f"Δ={d * 100:.0f}%" for d in ds)
-                 + " |")
-        L.append("|" + "---|" * (len(ds) + 2))
-        for c, (best, rs) in _largest(mass, "delta").items():
-            if not rs:
-                continue
-            cells = []
-            for r in rs:
-                m = r["metrics"]
-                cells.append("diverged" if m["diverged"] else
-                             f"{m['final_pos_err']:.3f}{'' if m['converged'] else ' ✗'}")
-            b = "none" if best is None else f"{best * 100:.0f} %"
-            L.append(f"| {c} | {b} | " + " | ".join(cells) + " |")
-        L.append("")
-    return L
+#: The robustness tables: kind -> (swept key, intro, label of the best column,
+#: column header of a value, the best value as text, a converged cell's text).
+ROBUSTNESS_TABLES = {
+    "mass": ("delta",
+             "**Cart-mass disturbance** (scenario `{robust}`, plant M × (1 + Δ), controllers "
+             "keep the nominal model): final position error (max over the last window, m) "
+             "per Δ; ✗ = not converged.",
+             "largest converged Δ", lambda d: f"Δ={d * 100:.0f}%", lambda d: f"{d * 100:.0f} %",
+             lambda m: f"{m['final_pos_err']:.3f}"),
+    "noise": ("noise",
+              "**Measurement noise** (scenario `{robust}`, state from the H-infinity Kalman "
+              "filter, noise std on x_R, y_R, theta): RMSE x_R, y_R (m) / final position "
+              "error (m); ✗ = not converged.",
+              "largest converged std", lambda s: f"σ={s:g}", lambda s: f"{s:g}",
+              lambda m: f"{m['rmse_x1']:.3f}, {m['rmse_x3']:.3f} / {m['final_pos_err']:.3f}"),
+}
 
 
-def _noise_table(results, robust) -> list:
-    """Markdown lines: RMSE / final error per measurement-noise level."""
-    L = []
-    noise = [r for r in results if r["kind"] == "noise"]
-    if noise:
-        L.append(f"**Measurement noise** (scenario `{robust}`, state from the H-infinity "
-                 "Kalman filter, noise std on x_R, y_R, theta): RMSE x_R, y_R (m) / "
-                 "final position error (m); ✗ = not converged.")
-        L.append("")
-        ns = sorted({r["noise"] for r in noise})
-        L.append("| ctrl | largest converged std | " + " | ".join(f"σ={s:g}" for s in ns) + " |")
-        L.append("|" + "---|" * (len(ns) + 2))
-        for c, (best, rs) in _largest(noise, "noise").items():
-            if not rs:
-                continue
-            cells = []
-            for r in rs:
-                m = r["metrics"]
-                cells.append("diverged" if m["diverged"] else
-                             f"{m['rmse_x1']:.3f}, {m['rmse_x3']:.3f} / {m['final_pos_err']:.3f}"
-                             f"{'' if m['converged'] else ' ✗'}")
-            L.append(f"| {c} | {'none' if best is None else f'{best:g}'} | "
-                     + " | ".join(cells) + " |")
-    return L
+def _robustness_table(results, kind: str, robust: str) -> list:
+    """Markdown lines of one robustness sweep (``ROBUSTNESS_TABLES``): per controller
+    the largest converged value and a cell per value; none if the sweep has no run."""
+    key, intro, label, head, best_text, cell = ROBUSTNESS_TABLES[kind]
+    runs = [r for r in results if r["kind"] == kind]
+    if not runs:
+        return []
+    values = sorted({r[key] for r in runs})
+    L = [intro.format(robust=robust), "",
+         f"| ctrl | {label} | " + " | ".join(head(v) for v in values) + " |",
+         "|" + "---|" * (len(values) + 2)]
+    for c, (best, rs) in _largest(runs, key).items():
+        if not rs:
+            continue
+        cells = ["diverged" if m["diverged"] else cell(m) + ("" if m["converged"] else " ✗")
+                 for m in (r["metrics"] for r in rs)]
+        L.append(f"| {c} | {'none' if best is None else best_text(best)} | "
+                 + " | ".join(cells) + " |")
+    return L + [""]
 
 
 def plot_comparison(results, out: Path, scenario: str, robust: str) -> None:
