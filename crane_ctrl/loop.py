@@ -128,12 +128,7 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     if controller is None:
         controller = make_controller(params, tuning, config, rho_schedule=rho_schedule)
     if config.tension_projection:
-        if not hasattr(controller, "set_tension_projection"):
-            raise ValueError(f"tension_projection: the controller "
-                             f"{getattr(controller, 'name', type(controller).__name__)!r} "
-                             "cannot project its input (no set_tension_projection)")
-        controller.set_tension_projection(
-            TensionProjection(geom or CableGeometry(), config.projection_margin))
+        _attach_projection(controller, config, geom)
 
     filt, noise_std = _make_filter(x, params, config, filter_settings, disturbance_settings)
     DH = np.zeros((N, 2)) if config.offset_free else None
@@ -212,10 +207,23 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         extra.update(p_hat=PH, mass_clipped=n_clipped)
     if config.tension_projection:
         extra["tension_projected"] = np.array(controller.projected, dtype=int)
+    # the per-sample loop above stays inline: a call per sample would cost more than
+    # the C backend's whole step
     return _result(name, (T, X, XH, XD, U, UFF, KN, step_times), x, controller, filt,
                    extra, settings=run_settings(
                        config, tuning, seed=seed, params=params, plant_params=plant_params,
                        controller=getattr(controller, "name", type(controller).__name__)))
+
+
+def _attach_projection(controller, config: LoopConfig, geom) -> None:
+    """Give ``controller`` the tension projection of ``config`` (``crane_ctrl.tension``);
+    ValueError if it cannot project its input."""
+    if not hasattr(controller, "set_tension_projection"):
+        raise ValueError(f"tension_projection: the controller "
+                         f"{getattr(controller, 'name', type(controller).__name__)!r} "
+                         "cannot project its input (no set_tension_projection)")
+    controller.set_tension_projection(
+        TensionProjection(geom or CableGeometry(), config.projection_margin))
 
 
 def _make_filter(x0, params, config, filter_settings, disturbance_settings):
