@@ -31,7 +31,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .errors import WorkspaceError
-from .model import NX, Params, xdot
+from .model import NX, Params, xdot_rows
 
 # |det [e1 e2]| below this: cables (anti)parallel, tensions undefined.
 _SINGULAR_TOL = 1e-9
@@ -504,7 +504,7 @@ def winch_series(t, X, U, geom: CableGeometry | None = None, *,
     if np.any(np.diff(t) <= 0):
         raise ValueError("t must be strictly increasing")
     if params is not None:
-        A = np.array([xdot(X[k], U[k], params)[[1, 3]] for k in range(t.size)])
+        A = xdot_rows(X, U, params)[:, [1, 3]]  # one CasADi call for all rows
     else:
         A = np.column_stack([np.gradient(X[:, 1], t), np.gradient(X[:, 3], t)])
     L = np.column_stack(cable_lengths(X[:, 0], X[:, 2], g))

@@ -31,8 +31,6 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import matplotlib
-import matplotlib.pyplot as plt
 import numpy as np
 
 from . import __version__, backends, cables, outputs, scenarios, settings, settling
@@ -45,8 +43,6 @@ from .hkf import FilterSettings
 from .metrics import CONV_WINDOW
 from .model import Params
 from .settings import LoopConfig, Tuning
-
-matplotlib.use("Agg")  # files only, never a window (also in worker processes)
 
 CONTROLLERS = ("hinf", "lqr", "nmpc")
 DELTAS = tuple(range(0, 101, 10))          # % change of the plant's cart mass M
@@ -449,8 +445,20 @@ def report(results, *, config, robust, wall, quick) -> str:
     return "\n".join(L)
 
 
+def _pyplot():
+    """pyplot on Agg (files only, never a window), imported only when a figure is
+    drawn: matplotlib costs about a second of start-up to every command importing it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def plot_comparison(results, out: Path, scenario: str, robust: str) -> None:
     """comparison_<scenario>.png (errors and inputs overlaid) and robustness_mass.png."""
+    plt = _pyplot()
     nom = [r for r in results if r["kind"] == "nominal" and r["scenario"] == scenario]
     fig, axs = plt.subplots(5, 1, figsize=(8, 11), sharex=True)
     labels = ["x_R - x_R,d (m)", "y_R - y_R,d (m)", "theta (rad)", "F1 (N)", "F2 (N)"]

@@ -191,6 +191,23 @@ def xdot(x, u, params: Params) -> np.ndarray:
     return np.asarray(out, dtype=float).reshape(NX)
 
 
+def xdot_rows(X, U, params: Params) -> np.ndarray:
+    """:func:`xdot` at every row of X (N, 6), U (N, 2) -> (N, 6), in one CasADi call on
+    N columns (the same SX evaluation per column: bitwise the row-by-row result)."""
+    X = np.asarray(X, dtype=float)
+    U = np.asarray(U, dtype=float)
+    if X.ndim != 2 or X.shape[1] != NX or U.shape != (X.shape[0], NU):
+        raise InputError(f"X must have shape (N, {NX}) and U (N, {NU}); got {X.shape}, "
+                         f"{U.shape}")
+    for name, arr in (("X", X), ("U", U)):
+        if not np.all(np.isfinite(arr)):
+            raise InputError(f"{name} must be finite")
+    if X.shape[0] == 0:
+        return np.zeros((0, NX))
+    out = function("xdot")(X.T, U.T, _p(params))
+    return np.asarray(out, dtype=float).reshape((NX, X.shape[0]), order="F").T
+
+
 def linearize(x, u, params: Params):
     """Jacobians at (x, u): A = d(f + g u)/dx (6, 6) and B = g(x) (6, 2) (Eqs 33-34)."""
     A, B = function("linearize")(as_vector(x, NX, "x"), as_vector(u, NU, "u"), _p(params))

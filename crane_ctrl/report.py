@@ -8,9 +8,13 @@ Every number written here comes from a run, except the paper's own Tables I-IV
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
+import shutil
+import struct
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -131,11 +135,10 @@ def paper_table(name) -> Table:
 def write_csv(run, path: Path) -> None:
     """Time series of one run: t, x1..6, xhat1..6, xd1..6, u1, u2, uff1, uff2 (SI units)."""
     data = np.column_stack([run.t, run.x, run.x_hat, run.x_d, run.u, run.u_ff])
+    # What csv.writer writes (repr of each float, "\r\n" line ends), a third faster
+    lines = [",".join(CSV_COLUMNS)] + [",".join(map(repr, row)) for row in data.tolist()]
     with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(CSV_COLUMNS)
-        for row in data:
-            w.writerow([repr(float(v)) for v in row])
+        fh.write("\r\n".join(lines) + "\r\n")
 
 
 def read_csv(path: Path) -> dict:
@@ -168,20 +171,103 @@ def write_json(data: dict, path: Path) -> None:
 
 
 # -- figures ----------------------------------------------------------------------
+#
+# Figures are drawn on a bare ``matplotlib.figure.Figure`` (no pyplot: no figure
+# manager, no GUI backend; savefig picks Agg for .png) with fixed margins instead of
+# ``tight_layout`` (which draws the whole figure once more to measure it: ~40 % of a
+# figure's time). Every PNG carries a key (:func:`figure_key`: the plotted data, the
+# title, this module's source and the matplotlib version) in a text chunk; a figure
+# whose key equals the one of the same file in the previous report is copied from it
+# instead of drawn (:func:`cached_figure`), which gives the same bytes (Agg output
+# is deterministic; tests/test_sim.py renders one figure twice and compares).
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+#: PNG text-chunk keyword holding a figure's key.
+FIGURE_KEY = "crane-hinf-figure-key"
+_DPI = 90
 
 
-def plot_states(run, path: Path, title: str) -> None:
-    """Figure 1 of a scenario: x1..x6 (blue), setpoints (red), estimates (green)."""
-    plt = _plt()
-    fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
+def _figure(figsize):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=figsize)
+
+
+@lru_cache(maxsize=1)
+def _renderer_id() -> bytes:
+    """What else decides a figure's pixels: this module's source and matplotlib's
+    version (read from its metadata: importing matplotlib costs ~1 s)."""
+    from importlib.metadata import version
+
+    return Path(__file__).read_bytes() + version("matplotlib").encode()
+
+
+def figure_key(kind: str, *parts) -> str:
+    """sha256 over the figure kind, ``parts`` (arrays by dtype, shape and bytes;
+    anything else by repr) and :func:`_renderer_id`."""
+    h = hashlib.sha256(_renderer_id())
+    h.update(kind.encode())
+    for part in parts:
+        if isinstance(part, np.ndarray):
+            arr = np.ascontiguousarray(part)
+            h.update(f"{arr.dtype.str}{arr.shape}".encode())
+            h.update(arr.tobytes())
+        else:
+            h.update(repr(part).encode())
+    return h.hexdigest()
+
+
+def png_text(path: Path) -> dict:
+    """The tEXt chunks of a PNG file before its image data ({} if unreadable)."""
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(8) != b"\x89PNG\r\n\x1a\n":
+                return {}
+            out = {}
+            while True:
+                head = fh.read(8)
+                if len(head) < 8:
+                    return out
+                length, ctype = struct.unpack(">I4s", head)
+                if ctype in (b"IDAT", b"IEND"):
+                    return out
+                data = fh.read(length)
+                fh.read(4)  # CRC
+                if ctype == b"tEXt" and b"\0" in data:
+                    k, v = data.split(b"\0", 1)
+                    out[k.decode("latin-1")] = v.decode("latin-1")
+    except OSError:
+        return {}
+
+
+def _save(fig, path: Path, key: str | None) -> None:
+    fig.savefig(path, dpi=_DPI, metadata=None if key is None else {FIGURE_KEY: key})
+
+
+def cached_figure(path: Path, key: str, previous: Path | None, draw) -> bool:
+    """Write the figure ``path``: a copy of ``previous / path.name`` when that PNG
+    carries ``key``, else ``draw(path, key)``. Returns True if it was copied."""
+    if previous is not None:
+        old = Path(previous) / Path(path).name
+        if png_text(old).get(FIGURE_KEY) == key:
+            try:
+                shutil.copyfile(old, path)
+                return True
+            except OSError:
+                pass  # unreadable or vanished: draw it
+    draw(path, key)
+    return False
+
+
+def states_key(run, title: str) -> str:
+    """The key of :func:`plot_states` for this run and title."""
+    return figure_key("states", run.t, run.x, run.x_d, run.x_hat, title)
+
+
+def plot_states(run, path: Path, title: str, key: str | None = None) -> None:
+    """Figure 1 of a scenario: x1..x6 (blue), setpoints (red), estimates (green);
+    ``key`` (see :func:`figure_key`) is stored in the PNG."""
+    fig = _figure((10, 8))
+    axes = fig.subplots(3, 2, sharex=True)
     for i, ax in enumerate(axes.T.ravel()):
         ax.plot(run.t, run.x[:, i], color="tab:blue", label="true")
         ax.plot(run.t, run.x_d[:, i], color="tab:red", ls="--", label="setpoint")
@@ -192,17 +278,25 @@ def plot_states(run, path: Path, title: str) -> None:
         ax.set_xlabel("time t [s]")
     axes[0, 0].legend(loc="best", fontsize=8)
     fig.suptitle(f"{title}\nstates (blue), setpoints (red), estimates (green)", fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    # the margins tight_layout chose for these figures, with room for wider tick labels
+    fig.subplots_adjust(left=0.09, right=0.985, bottom=0.075, top=0.915, wspace=0.27,
+                        hspace=0.12)
+    _save(fig, path, key)
 
 
-def plot_inputs_errors(run, path: Path, title: str, *, geom=None) -> None:
+def inputs_errors_key(run, title: str, geom=None) -> str:
+    """The key of :func:`plot_inputs_errors` for this run, title and geometry."""
+    return figure_key("inputs_errors", run.t, run.u, run.u_ff, run.x, run.x_d, title, geom)
+
+
+def plot_inputs_errors(run, path: Path, title: str, *, geom=None, key: str | None = None) -> None:
     """Figure 2 of a scenario: inputs u1, u2 (and feedforward), the cable
-    tensions that produce them (with geom: limits T_min, T_max), errors e1, e3, e5."""
-    plt = _plt()
+    tensions that produce them (with geom: limits T_min, T_max), errors e1, e3, e5;
+    ``key`` (see :func:`figure_key`) is stored in the PNG."""
     n = 4 if geom is not None else 3
-    fig, axes = plt.subplots(n, 1, figsize=(9, 2.6 * n + 0.4), sharex=True)
+    height = 2.6 * n + 0.4
+    fig = _figure((9, height))
+    axes = fig.subplots(n, 1, sharex=True)
     ax = axes[0]
     for j, c in ((0, "tab:blue"), (1, "tab:orange")):
         ax.plot(run.t, run.u[:, j], color=c, label=f"$u_{j + 1} = F_{j + 1}$")
@@ -234,21 +328,28 @@ def plot_inputs_errors(run, path: Path, title: str, *, geom=None) -> None:
     for a in axes:
         a.grid(alpha=0.3)
     fig.suptitle(f"{title}\ncontrol inputs, cable tensions and tracking errors", fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    # tight_layout's margins for these figures, in inches (0.58 below, 0.67 above)
+    fig.subplots_adjust(left=0.09, right=0.983, bottom=0.6 / height, top=1 - 0.7 / height,
+                        hspace=0.12)
+    _save(fig, path, key)
 
 
-def plot_workspace(params, geom, scenarios, path: Path) -> None:
+def workspace_key(params, geom, scenarios) -> str:
+    """The key of :func:`plot_workspace` for these inputs."""
+    return figure_key("workspace", params, geom, list(scenarios))
+
+
+def plot_workspace(params, geom, scenarios, path: Path, key: str | None = None) -> None:
     """The static wrench-feasible workspace (gravity held with T_min <= T_i <=
-    T_max) with the winches and every scenario's start and target."""
+    T_max) with the winches and every scenario's start and target; ``key`` (see
+    :func:`figure_key`) is stored in the PNG."""
     from .cables import workspace_grid
 
-    plt = _plt()
     xs = np.linspace(min(geom.x_a, geom.x_b) - 0.5, max(geom.x_a, geom.x_b) + 0.5, 161)
     ys = np.linspace(-1.0, max(geom.y_a, geom.y_b) + 0.3, 141)
     mask = workspace_grid(params, geom, xs, ys)
-    fig, ax = plt.subplots(figsize=(7, 5.5))
+    fig = _figure((7, 5.5))
+    ax = fig.subplots()
     ax.contourf(xs, ys, mask.astype(float), levels=[0.5, 1.5], colors=["#d8ecd8"])
     ax.contour(xs, ys, mask.astype(float), levels=[0.5], colors=["tab:green"], linewidths=1)
     ax.plot([geom.x_a, geom.x_b], [geom.y_a, geom.y_b], "ks", label="winches")
@@ -265,9 +366,8 @@ def plot_workspace(params, geom, scenarios, path: Path) -> None:
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower left", fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    fig.tight_layout()  # one figure per report (and cached): the aspect needs the measure
+    _save(fig, path, key)
 
 
 DIFFERENCES = """\

@@ -76,8 +76,13 @@ def sweep_name(scenario: str, param: str, delta: float, offset_free: bool,
     return base if offset_free == configured else base + ("_of" if offset_free else "_noof")
 
 
-def _execute(job: Job, cfg: config_mod.SimConfig, out: Path) -> dict:
-    """Run one job, write its CSV (and figures); return its JSON-ready record."""
+def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
+             previous: Path | None = None) -> dict:
+    """Run one job, write its CSV (and figures); return its JSON-ready record.
+
+    ``previous``: the figure folder of the previous report, or None; a figure whose
+    key (its data, title and plotting code, ``report.figure_key``) is unchanged is
+    copied from there instead of drawn."""
     lc = cfg.loop if job.offset_free is None else dataclasses.replace(
         cfg.loop, offset_free=job.offset_free,
         # the mass estimate comes from d_hat: off with the offset-free tracking
@@ -122,12 +127,16 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path) -> dict:
     rec["figures"] = []
     if job.plots:
         title = f"{job.name} ({job.scenario.description})"
-        for suffix, draw in (("states", lambda p: report.plot_states(res.run, p, title)),
-                             ("inputs_errors", lambda p: report.plot_inputs_errors(
-                                 res.run, p, title, geom=cfg.geom))):
+        run = res.run
+        for suffix, key, draw in (
+                ("states", report.states_key(run, title),
+                 lambda p, key: report.plot_states(run, p, title, key=key)),
+                ("inputs_errors", report.inputs_errors_key(run, title, cfg.geom),
+                 lambda p, key: report.plot_inputs_errors(run, p, title, geom=cfg.geom,
+                                                          key=key))):
             p = out / "fig" / f"{job.name}_{suffix}.png"
             p.parent.mkdir(exist_ok=True)
-            draw(p)
+            report.cached_figure(p, key, previous, draw)
             rec["figures"].append(str(p.relative_to(out)))
     return report._jsonable(rec)
 
@@ -150,6 +159,9 @@ def _parser() -> argparse.ArgumentParser:
                          "one by name, e.g. 'default' or 'builtin:default' (docs/config.md)")
     ap.add_argument("--no-plots", action="store_true",
                     help="do not write PNG figures (no fig/ folder)")
+    ap.add_argument("--no-figure-cache", action="store_true",
+                    help="draw every figure (default: copy a figure of the report being "
+                         "replaced when its data, title and plotting code are unchanged)")
     ap.add_argument("--quiet", action="store_true",
                     help="print nothing but errors (no progress, no tables)")
     ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -246,7 +258,8 @@ def _workspace_checks(cfg, jobs) -> None:
                                what=f"scenario {job.scenario.name!r}: {what}{extra}")
 
 
-def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False) -> dict:
+def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False,
+              previous: Path | None = None) -> dict:
     records = {}
     t0 = time.perf_counter()
 
@@ -260,11 +273,11 @@ def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False) -> dict:
 
     if n_workers == 1:
         for i, job in enumerate(jobs, 1):
-            records[job.name] = _execute(job, cfg, out)
+            records[job.name] = _execute(job, cfg, out, previous)
             progress(i, records[job.name])
     else:
         with ProcessPoolExecutor(max_workers=n_workers) as pool:
-            futs = {pool.submit(_execute, job, cfg, out): job for job in jobs}
+            futs = {pool.submit(_execute, job, cfg, out, previous): job for job in jobs}
             for i, fut in enumerate(as_completed(futs), 1):
                 rec = fut.result()
                 records[rec["name"]] = rec
@@ -305,9 +318,10 @@ def _main(args) -> int:
     n_workers = min(args.jobs, len(jobs))
     say(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
         f"({n_workers} worker(s)) into {out}/", file=sys.stderr)
+    previous = _previous_figures(out, args)
     with outputs.staged(out, "crane_ctrl.sim report") as stage:
         t_runs = time.perf_counter()
-        records = _run_jobs(jobs, cfg, stage, n_workers, args.quiet)
+        records = _run_jobs(jobs, cfg, stage, n_workers, args.quiet, previous)
         t_runs = time.perf_counter() - t_runs
         ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
                "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args}
@@ -327,7 +341,7 @@ def _main(args) -> int:
                   "sum_run_time_s": sum(r.get("wall_time_s", 0.0) for r in records.values()),
                   "sum_step_time_s": sum(r.get("step_time_total_s", 0.0)
                                          for r in records.values())}
-        _write_report(stage, ctx, tables, timing, sections)
+        _write_report(stage, ctx, tables, timing, sections, previous)
     say(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
         f"in {wall:.1f} s", file=sys.stderr)
     failed = [r for r in records.values() if "error" in r]
@@ -367,7 +381,15 @@ def plan_jobs(cfg, chosen, args, rho_of) -> tuple[list, list, bool]:
     return jobs, sweep_sc, transfer
 
 
-def _write_report(stage: Path, ctx, tables, timing, sections) -> None:
+def _previous_figures(out: Path, args) -> Path | None:
+    """The figure folder of the report being replaced (the figure cache), or None."""
+    if args.no_plots or args.no_figure_cache:
+        return None
+    fig = Path(out) / "fig"
+    return fig if (Path(out) / outputs.MARKER).exists() and fig.is_dir() else None
+
+
+def _write_report(stage: Path, ctx, tables, timing, sections, previous=None) -> None:
     """results.json, the workspace figure and report.md into the staged folder."""
     cfg, chosen, args = ctx["cfg"], ctx["chosen"], ctx["args"]
     results = {"settings": {**_settings(cfg, args),
@@ -382,7 +404,10 @@ def _write_report(stage: Path, ctx, tables, timing, sections) -> None:
     report.write_json(results, stage / "results.json")
     if not args.no_plots and cfg.geom is not None:
         (stage / "fig").mkdir(exist_ok=True)
-        report.plot_workspace(cfg.params, cfg.geom, chosen, stage / "fig" / "workspace.png")
+        report.cached_figure(
+            stage / "fig" / "workspace.png", report.workspace_key(cfg.params, cfg.geom, chosen),
+            previous, lambda p, key: report.plot_workspace(cfg.params, cfg.geom, chosen, p,
+                                                           key=key))
         ctx["workspace_figure"] = "fig/workspace.png"
     (stage / "report.md").write_text(render_markdown(ctx, tables, timing, sections))
 

@@ -93,6 +93,20 @@ def test_xdot_rejects_bad_state(bad, match, params):
         model.xdot(bad, [0, 20], params)
 
 
+def test_xdot_rows_is_xdot_row_by_row(rng):
+    p = random_params(rng)
+    X = random_states(rng, 50)
+    U = rng.normal(0, 10, (50, 2))
+    expected = np.array([model.xdot(x, u, p) for x, u in zip(X, U)])
+    np.testing.assert_array_equal(model.xdot_rows(X, U, p), expected)  # bitwise
+    assert model.xdot_rows(X[:0], U[:0], p).shape == (0, 6)
+    with pytest.raises(ValueError, match=r"X must have shape \(N, 6\) and U \(N, 2\)"):
+        model.xdot_rows(X, U[:-1], p)
+    X[3, 2] = np.nan
+    with pytest.raises(ValueError, match="X must be finite"):
+        model.xdot_rows(X, U, p)
+
+
 def test_runtime_does_not_import_sympy():
     code = ("import sys, crane_ctrl.model as m, crane_ctrl.loop, crane_ctrl.hinf; "
             "m.linearize([0]*6, [0, 20], m.Params()); print('sympy' in sys.modules)")

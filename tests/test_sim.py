@@ -487,3 +487,70 @@ def test_mass_estimate_option_errors(capsys, tmp_path, argv, words):
         assert exc.value.code == 2 and words in capsys.readouterr().err
         return
     assert words in one_line_error(capsys, argv + ["--out", str(tmp_path)])
+
+
+def _short_run():
+    sc = scenarios.get(["s7_damp_swing"])[0]
+    return sim.run_scenario(sc, config=loop.LoopConfig(duration=0.5)).run
+
+
+def test_csv_is_what_csv_writer_writes(tmp_path):
+    """report.write_csv formats the rows itself; the stdlib csv writer is the truth."""
+    run = _short_run()
+    report.write_csv(run, tmp_path / "a.csv")
+    with open(tmp_path / "b.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(report.CSV_COLUMNS)
+        for row in np.column_stack([run.t, run.x, run.x_hat, run.x_d, run.u, run.u_ff]):
+            w.writerow([repr(float(v)) for v in row])
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def test_cached_figure_is_the_drawn_figure(tmp_path):
+    """A figure drawn twice from the same data has the same bytes, so the copy that
+    cached_figure makes from the previous report equals a fresh drawing."""
+    run = _short_run()
+    key = report.states_key(run, "t")
+    for d in ("a", "b", "c"):
+        (tmp_path / d).mkdir()
+    report.plot_states(run, tmp_path / "a" / "f.png", "t", key=key)
+    report.plot_states(run, tmp_path / "b" / "f.png", "t", key=key)
+    fresh = (tmp_path / "a" / "f.png").read_bytes()
+    assert fresh == (tmp_path / "b" / "f.png").read_bytes()
+    assert report.png_text(tmp_path / "a" / "f.png")[report.FIGURE_KEY] == key
+
+    def must_not_draw(path, key):
+        raise AssertionError("drawn although the key matched")
+    assert report.cached_figure(tmp_path / "c" / "f.png", key, tmp_path / "a", must_not_draw)
+    assert (tmp_path / "c" / "f.png").read_bytes() == fresh
+    # other data (the estimate), other title: other keys, drawn
+    run.x_hat[3, 0] += 1e-9
+    drawn = []
+    assert report.states_key(run, "t") != key != report.states_key(_short_run(), "u")
+    assert not report.cached_figure(tmp_path / "c" / "g.png", report.states_key(run, "t"),
+                                    tmp_path / "a", lambda p, k: drawn.append(k))
+    assert drawn and report.png_text(tmp_path / "nothing.png") == {}
+
+
+def test_sim_reuses_unchanged_figures(tmp_path, monkeypatch):
+    """The second identical sim copies every figure from the report it replaces;
+    --no-figure-cache and changed data draw again."""
+    args = ["--only", "s1_right", "--duration", "0.5", "--jobs", "1", "--quiet",
+            "--out", str(tmp_path / "o")]
+    assert sim.main(args) == 0
+    figs = sorted((tmp_path / "o" / "fig").glob("*.png"))
+    first = {f.name: f.read_bytes() for f in figs}
+    assert len(first) == 3
+    drawn = []
+    for name in ("plot_states", "plot_inputs_errors", "plot_workspace"):
+        real = getattr(report, name)
+        monkeypatch.setattr(report, name, lambda *a, _real=real, _n=name, **k: (
+            drawn.append(_n), _real(*a, **k)))
+    assert sim.main(args) == 0
+    assert drawn == []
+    assert {f.name: f.read_bytes() for f in (tmp_path / "o" / "fig").glob("*.png")} == first
+    assert sim.main(args + ["--no-figure-cache"]) == 0
+    assert sorted(drawn) == ["plot_inputs_errors", "plot_states", "plot_workspace"]
+    drawn.clear()
+    assert sim.main(args + ["--seed", "5"]) == 0  # other noise: the run's figures change
+    assert sorted(drawn) == ["plot_inputs_errors", "plot_states"]
