@@ -35,6 +35,7 @@ import platform
 import statistics
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 # Small matrices: multithreaded BLAS only adds contention (7x slower SciPy CARE on a
@@ -374,14 +375,44 @@ def _fmt(sec):
     return f"{sec * 1e6:.2f} us"
 
 
+@dataclass
+class _Setup:
+    """What every timing phase of :func:`run` shares (one run, one set of points)."""
+
+    params: Params
+    tuning: Tuning
+    pts: list          # operating points (x, u_prev, x_d, u_ff)
+    reps: int          # repetitions of the per-call phases
+    loop_reps: int     # repetitions of the closed loops
+    cb: object         # crane_ctrl.cbackend, or None
+    hkf: object        # crane_ctrl.hkf, or None
+    naive_lin: object  # lin(x, u, p) -> (A, B) of the naive path
+    out: object        # print-like
+
+    @property
+    def n_pts(self) -> int:
+        return len(self.pts)
+
+    def kinds(self) -> list:
+        """The control-step paths, naive first (the ratios' base)."""
+        kinds = ["naive", "reference (loop.HinfController)", "fast (fast.FastHinfController)"]
+        return kinds + (["C (cbackend.CHinfController)"] if self.cb is not None else [])
+
+    def controller(self, kind):
+        if kind == "naive":
+            return NaiveController(self.params, self.tuning, self.naive_lin)
+        if kind == "reference (loop.HinfController)":
+            return HinfController(self.params, self.tuning)
+        if kind == "fast (fast.FastHinfController)":
+            return fast.FastHinfController(self.params, self.tuning)
+        return self.cb.CHinfController(self.params, self.tuning)
+
+
 def run(quick=False, out=print, *, naive_linearizer) -> dict:
     """Time every path; ``naive_linearizer() -> lin(x, u, p) -> (A, B)`` builds the naive
     baseline's SymPy Jacobians (benchmarks/naive.py: the runtime never imports SymPy)."""
     params, tuning = Params(), Tuning()
-    p = params.vector()
-    n_pts = 40 if quick else 200
-    reps = 3 if quick else 11
-    loop_reps = 1 if quick else 3
+    n_pts, reps = (40, 3) if quick else (200, 11)
     info = machine_info()
     for line in machine_lines(info):
         out(line)
@@ -394,21 +425,46 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
     hkf = hkf_module()
     if hkf is None:
         out("H-infinity Kalman filter (crane_ctrl.hkf) not available: steps without filter only")
+    setup = _Setup(params, tuning, pts, reps, 1 if quick else 3, cb, hkf, naive_linearizer(),
+                   out)
     results = {"machine": info, "quick": quick, "n_points": n_pts, "repetitions": reps,
                "c_backend": None if cb else why}
+    results["linearize"] = _time_linearisation(setup)
+    results["riccati"], results["riccati_check"] = _time_riccati(setup)
+    results["step"] = _time_steps(setup)
+    if hkf is not None:
+        results["step_filter"] = _time_steps_with_filter(setup)
+        results["filter"] = time_interleaved(filter_paths(params, pts, hkf, cb), reps, n_pts)
+        out(_ratio_table("Filter update + predict alone (Eqs 70-71)", results["filter"],
+                         base="hkf NumPy/LAPACK (fused=False)"))
+    if cb is not None:
+        results["c_call_overhead"] = _time_c_call_overhead(setup)
+    results["closed_loop"] = _time_closed_loops(setup)
+    results["machine"]["load_average_end"] = load_average()
+    out(f"  load average at the end of the Python timings: "
+        f"{results['machine']['load_average_end']}")
+    out(f"  every Python loop: plant {LOOP_PLANT.__module__}.{LOOP_PLANT.__name__}, filter "
+        "hkf.HInfKalmanFilter (fused); only the controller differs. C is "
+        "cbackend.run_loop_c (plant, filter and controller in C, one call per run)")
+    if cb is not None:
+        _time_pure_c(setup, results, quick)
+    return results
 
-    # 1. linearisation
-    naive_lin = naive_linearizer()
-    flin = fast.FastLinearizer(params)
-    xs = [(x, u) for x, u, _, _ in pts]
-    lin_paths = {
+
+def _time_linearisation(setup: _Setup) -> dict:
+    """1. The linearisation (Eqs 33-34) per call: naive, CasADi DM, CasADi buffer, C."""
+    p = setup.params.vector()
+    flin = fast.FastLinearizer(setup.params)
+    xs = [(x, u) for x, u, _, _ in setup.pts]
+    naive_lin = setup.naive_lin
+    paths = {
         "naive": lambda: [naive_lin(x, u, p) for x, u in xs],
         "casadi DM (model.linearize)": lambda: [model.linearize(x, u, p) for x, u in xs],
         "casadi buffer (fast)": lambda: [flin(x, u) for x, u in xs],
     }
-    if cb is not None:
+    if setup.cb is not None:
         import ctypes
-        lib = cb.load_library()
+        lib = setup.cb.load_library()
         Ac = np.zeros((6, 6), order="F")
         Bc = np.zeros((6, 2), order="F")
         pc = np.array(p)
@@ -416,18 +472,23 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
         cx = [(np.array(x), np.array(u)) for x, u in xs]
         cx = [(ctypes.c_void_p(x.ctypes.data), ctypes.c_void_p(u.ctypes.data), x, u)
               for x, u in cx]
-        lin_paths["C (crane_hinf_linearize, ctypes)"] = lambda: [
+        paths["C (crane_hinf_linearize, ctypes)"] = lambda: [
             lib.crane_hinf_linearize(x, u, pp, pa, pb) for x, u, _, _ in cx]
-    results["linearize"] = time_interleaved(lin_paths, reps, n_pts)
-    out(_ratio_table("Linearisation (A, B), per call", results["linearize"]))
+    res = time_interleaved(paths, setup.reps, setup.n_pts)
+    setup.out(_ratio_table("Linearisation (A, B), per call", res))
+    return res
 
-    # 2. Riccati: warm start from the previous sample's solution
-    AB = [tuple(np.array(m) for m in model.linearize(x, u, p)) for x, u in xs]
+
+def _time_riccati(setup: _Setup):
+    """2. The Riccati solve (Eq 49), warm-started from the previous sample's solution;
+    returns (timings, FastRiccati's accuracy against SciPy)."""
+    tuning, p = setup.tuning, setup.params.vector()
+    AB = [tuple(np.array(m) for m in model.linearize(x, u, p)) for x, u, _, _ in setup.pts]
     Pref = [naive_riccati(A, B, tuning) for A, B in AB]
     warm = [Pref[0]] + Pref[:-1]
     fr = fast.FastRiccati(tuning.Q, tuning.r, tuning.L)
     Q, r, rho, L = tuning.Q, tuning.r, tuning.rho, tuning.L
-    ric_paths = {
+    paths = {
         "naive": lambda: [naive_riccati(A, B, tuning) for A, B in AB],
         "hinf.solve_hinf_are cold (SciPy+checks)": lambda: [
             hinf.solve_hinf_are(A, B, Q, r=r, rho=rho, L=L) for A, B in AB],
@@ -437,77 +498,114 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
         "fast.FastRiccati warm (NumPy Newton)": lambda: [
             fr.solve(A, B, W, rho) for (A, B), W in zip(AB, warm)],
     }
-    if cb is not None:
-        cr = cb.CRiccati(tuning)
-        ric_paths["C (crane_hinf_riccati, ctypes)"] = lambda: [
+    if setup.cb is not None:
+        cr = setup.cb.CRiccati(tuning)
+        paths["C (crane_hinf_riccati, ctypes)"] = lambda: [
             cr.solve(A, B, W) for (A, B), W in zip(AB, warm)]
-    results["riccati"] = time_interleaved(ric_paths, reps, n_pts)
+    res = time_interleaved(paths, setup.reps, setup.n_pts)
     fails = sum(fr.solve(A, B, W, rho) is None for (A, B), W in zip(AB, warm))
     err = max(float(np.abs(fr.solve(A, B, W, rho)[0] - Pr).max() / np.abs(Pr).max())
               for (A, B), W, Pr in zip(AB, warm, Pref))
-    results["riccati_check"] = {"fast_fallbacks": fails, "max_rel_err_vs_scipy": err}
-    out(_ratio_table("Riccati solve (Eq 49), per call", results["riccati"]))
-    out(f"  FastRiccati vs solve_continuous_are: max rel. error {err:.2e}, "
-        f"{fails} non-converged of {n_pts}")
+    setup.out(_ratio_table("Riccati solve (Eq 49), per call", res))
+    setup.out(f"  FastRiccati vs solve_continuous_are: max rel. error {err:.2e}, "
+              f"{fails} non-converged of {setup.n_pts}")
+    return res, {"fast_fallbacks": fails, "max_rel_err_vs_scipy": err}
 
-    # 3. whole control step, sequential through the points (real warm start)
-    def make(kind):
-        if kind == "naive":
-            return NaiveController(params, tuning, naive_lin)
-        if kind == "reference (loop.HinfController)":
-            return HinfController(params, tuning)
-        if kind == "fast (fast.FastHinfController)":
-            return fast.FastHinfController(params, tuning)
-        return cb.CHinfController(params, tuning)
 
-    kinds = ["naive", "reference (loop.HinfController)", "fast (fast.FastHinfController)"]
-    if cb is not None:
-        kinds.append("C (cbackend.CHinfController)")
-    ctrls = {kd: make(kd) for kd in kinds}
+def _time_steps(setup: _Setup) -> dict:
+    """3. The whole control step (linearise + Riccati + gain), sequential through the
+    points (a real warm start), true state."""
+    ctrls = {kd: setup.controller(kd) for kd in setup.kinds()}
     for c in ctrls.values():
-        x, u, xd, uf = pts[0]
+        x, u, xd, uf = setup.pts[0]
         c.step(x, u, xd, uf, 0)
 
     def step_path(c):
         def go():
-            for k, (x, u, xd, uf) in enumerate(pts):
+            for k, (x, u, xd, uf) in enumerate(setup.pts):
                 c.step(x, u, xd, uf, k)
         return go
-    results["step"] = time_interleaved({kd: step_path(c) for kd, c in ctrls.items()},
-                                       reps, n_pts)
-    out(_ratio_table("Control step (linearise + Riccati + gain), true state", results["step"]))
+    res = time_interleaved({kd: step_path(c) for kd, c in ctrls.items()}, setup.reps,
+                           setup.n_pts)
+    setup.out(_ratio_table("Control step (linearise + Riccati + gain), true state", res))
+    return res
 
-    if hkf is not None:
-        def filt_path(c, kind):
-            # The C backend runs the C filter (cbackend.CHKF), the others hkf.py's.
-            filter_cls = (cb.CHKF if kind.startswith("C ") and hasattr(cb, "CHKF")
-                          else hkf.HInfKalmanFilter)
-            filt = filter_cls(params, pts[0][0], Ts=0.01)
-            rng = np.random.default_rng(0)
-            ys = [hkf.measure(x, rng, filt.settings.meas_noise_std) for x, _, _, _ in pts]
 
-            def go():
-                for k, ((x, u, xd, uf), y) in enumerate(zip(pts, ys)):
-                    xh = filt.update(y, k)
-                    u_new = c.step(xh, u, xd, uf, k)
-                    filt.predict(u_new)
-                    filt.x_hat = x.copy()  # stay on the trajectory (same for every path)
-            return go
-        ctrls2 = {kd: make(kd) for kd in kinds}
-        results["step_filter"] = time_interleaved(
-            {kd: filt_path(c, kd) for kd, c in ctrls2.items()}, reps, n_pts)
-        out(_ratio_table("Control step + filter update/predict", results["step_filter"]))
-        results["filter"] = time_interleaved(filter_paths(params, pts, hkf, cb), reps, n_pts)
-        out(_ratio_table("Filter update + predict alone (Eqs 70-71)", results["filter"],
-                         base="hkf NumPy/LAPACK (fused=False)"))
+def _time_steps_with_filter(setup: _Setup) -> dict:
+    """3b. Filter update, control step on its estimate, filter predict, per sample; the
+    estimate is reset to the trajectory after each sample (the same for every path).
+    The C backend runs the C filter (cbackend.CHKF), the others hkf.py's."""
+    hkf, cb = setup.hkf, setup.cb
 
-    # 4. 10 s closed loop, plant included
+    def filt_path(c, kind):
+        filter_cls = (cb.CHKF if kind.startswith("C ") and hasattr(cb, "CHKF")
+                      else hkf.HInfKalmanFilter)
+        filt = filter_cls(setup.params, setup.pts[0][0], Ts=0.01)
+        rng = np.random.default_rng(0)
+        ys = [hkf.measure(x, rng, filt.settings.meas_noise_std) for x, _, _, _ in setup.pts]
+
+        def go():
+            for k, ((x, u, xd, uf), y) in enumerate(zip(setup.pts, ys)):
+                xh = filt.update(y, k)
+                u_new = c.step(xh, u, xd, uf, k)
+                filt.predict(u_new)
+                filt.x_hat = x.copy()  # stay on the trajectory (same for every path)
+        return go
+    res = time_interleaved({kd: filt_path(setup.controller(kd), kd) for kd in setup.kinds()},
+                           setup.reps, setup.n_pts)
+    setup.out(_ratio_table("Control step + filter update/predict", res))
+    return res
+
+
+def _time_c_call_overhead(setup: _Setup) -> dict:
+    """The Python side of one C step: ``CHinfController.step`` against the bare ctypes
+    call of ``crane_hinf_step`` (its 12 prebuilt pointer arguments, inputs already in
+    place) along the same points, each warm from its own previous P (so the C work is
+    the same), and a 0-argument library call (the ctypes floor). Per call, the minimum
+    over the repetitions of the per-sample sums of perf_counter_ns (a vDSO clock: ~50 ns
+    per reading, the same in each of the three)."""
+    cb, pts = setup.cb, setup.pts
+    wrapped, bare = (cb.CHinfController(setup.params, setup.tuning) for _ in range(2))
+    for c in (wrapped, bare):
+        c.step(*pts[0], 0)
+    fn, args, head = bare._fn_raw, bare._args, bare._head
+    null = cb._raw_entry(cb.load_library(), "crane_hinf_work_size")
+    clock = time.perf_counter_ns
+    best = {"step_us": float("inf"), "bare_call_us": float("inf"), "null_call_us": float("inf")}
+    for _ in range(setup.reps):
+        t_step = t_bare = t_null = 0
+        for k, (x, u, xd, uf) in enumerate(pts):
+            tic = clock()
+            wrapped.step(x, u, xd, uf, k)
+            t_step += clock() - tic
+            np.concatenate((x, u, xd, uf), out=head)
+            tic = clock()
+            fn(*args)
+            t_bare += clock() - tic
+            tic = clock()
+            null()
+            t_null += clock() - tic
+        for key, total in (("step_us", t_step), ("bare_call_us", t_bare),
+                           ("null_call_us", t_null)):
+            best[key] = min(best[key], total / len(pts) / 1e3)
+    best["wrapper_us"] = best["step_us"] - best["bare_call_us"]
+    setup.out(f"\nC step from Python, per call (minimum over {setup.reps} x "
+              f"{len(pts)} samples): CHinfController.step {best['step_us']:.2f} us, the bare "
+              f"ctypes call {best['bare_call_us']:.2f} us, so the Python wrapper "
+              f"{best['wrapper_us']:.2f} us; a 0-argument ctypes call "
+              f"{best['null_call_us']:.2f} us")
+    return best
+
+
+def _time_closed_loops(setup: _Setup) -> dict:
+    """4. A 10 s closed loop (1000 samples, plant included) per path and state source."""
     from .refs import Setpoint
+
+    params, tuning, cb = setup.params, setup.tuning, setup.cb
     ref = Setpoint(0.3, 0.2, params)
     x0 = np.array([0.0, 0, 0, 0, 0.05, 0])
-    sources = ["true"] + (["estimate"] if hkf is not None else [])
-    results["closed_loop"] = {}
-    for src in sources:
+    out = {}
+    for src in ["true"] + (["estimate"] if setup.hkf is not None else []):
         cfg = LoopConfig(duration=10.0, state_source=src, offset_free=False)  # the paper's loop
 
         def loop_path(kd, cfg=cfg):
@@ -519,37 +617,40 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
             def go():  # the same plant and filter for every Python path (see loop_plant)
                 with plant_class(LOOP_PLANT):
                     run_loop(ref, x0, params=params, tuning=tuning, config=cfg,
-                             controller=make(kd))
+                             controller=setup.controller(kd))
             return go
-        res = time_interleaved({("C (cbackend.run_loop_c)" if kd.startswith("C ") else kd):
-                                loop_path(kd) for kd in kinds}, loop_reps, 1)
-        results["closed_loop"][src] = res
-        out(_ratio_table(f"10 s closed loop (1000 samples, plant included), "
-                         f"state_source={src!r}", res))
-    results["machine"]["load_average_end"] = load_average()
-    out(f"  load average at the end of the Python timings: "
-        f"{results['machine']['load_average_end']}")
-    out(f"  every Python loop: plant {LOOP_PLANT.__module__}.{LOOP_PLANT.__name__}, filter "
-        "hkf.HInfKalmanFilter (fused); only the controller differs. C is "
-        "cbackend.run_loop_c (plant, filter and controller in C, one call per run)")
+        out[src] = time_interleaved({("C (cbackend.run_loop_c)" if kd.startswith("C ") else kd):
+                                     loop_path(kd) for kd in setup.kinds()}, setup.loop_reps, 1)
+        setup.out(_ratio_table(f"10 s closed loop (1000 samples, plant included), "
+                               f"state_source={src!r}", out[src]))
+    return out
 
-    # 5. the control step in a pure C loop (examples/closed_loop.c, timed in C)
-    if cb is not None:
-        pc = pure_c_example(cb)
-        results["pure_c_step"] = pc
-        if "error" in pc:
-            out(f"\nPure C control step (examples/closed_loop.c): {pc['error']}")
-        else:
-            med = statistics.median(pc["median_us"])
-            out(f"\nPure C control step (examples/closed_loop.c, {pc['opt']}, 1000 steps of "
-                f"s1_right, {len(pc['median_us'])} runs): median {med:.2f} us (per run: "
-                + ", ".join(f"{v:.2f}" for v in pc["median_us"]) + "); mean "
-                + ", ".join(f"{v:.2f}" for v in pc["mean_us"]) + " us; max "
-                + ", ".join(f"{v:.1f}" for v in pc["max_us"]) + " us")
-        pct = pure_c_percentiles(min_steps=20_000 if quick else 100_000)
-        results["pure_c_percentiles"] = pct
-        out(_percentile_report(pct, results))
-    return results
+
+def _time_pure_c(setup: _Setup, results: dict, quick: bool) -> None:
+    """5. The control step in a pure C loop (examples/closed_loop.c, timed in C) and the
+    percentile run (benchmarks/step_timing.c) into ``results``."""
+    out = setup.out
+    pc = pure_c_example(setup.cb)
+    results["pure_c_step"] = pc
+    if "error" in pc:
+        out(f"\nPure C control step (examples/closed_loop.c): {pc['error']}")
+    else:
+        med = statistics.median(pc["median_us"])
+        out(f"\nPure C control step (examples/closed_loop.c, {pc['opt']}, 1000 steps of "
+            f"s1_right, {len(pc['median_us'])} runs): median {med:.2f} us (per run: "
+            + ", ".join(f"{v:.2f}" for v in pc["median_us"]) + "); mean "
+            + ", ".join(f"{v:.2f}" for v in pc["mean_us"]) + " us; max "
+            + ", ".join(f"{v:.1f}" for v in pc["max_us"]) + " us")
+        c_call = results.get("c_call_overhead")
+        if c_call and "error" not in c_call:
+            # Python -> C overhead: the C step through ctypes minus the pure C step
+            over = c_call["step_us"] - med
+            c_call["overhead_us"] = over
+            out(f"  Python -> C call overhead (CHinfController.step through ctypes, "
+                f"{c_call['step_us']:.2f} us, minus the pure C median): {over:.2f} us")
+    pct = pure_c_percentiles(min_steps=20_000 if quick else 100_000)
+    results["pure_c_percentiles"] = pct
+    out(_percentile_report(pct, results))
 
 
 def _percentile_report(pct: dict, results: dict) -> str:

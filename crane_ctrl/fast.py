@@ -439,11 +439,30 @@ class FastHinfController(HinfControllerBase):
         (self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B,
          self._asym, self._pabs, self._pivP, self._pivW) = outs
         self._buf, self._trigger = bind_buffer(self._f, inputs, outs)
+        self._PKu = self._out[:NX * NX + NU * NX + NU]  # P, K, u: contiguous outputs
         self._Pm = self._Pf.reshape(NX, NX)  # symmetric: order irrelevant
         self._Wm = self._W.reshape(NX, NX)
         self._Am = self._A.reshape((NX, NX), order="F")
         self._Bm = self._B.reshape((NX, NU), order="F")
         self._Acm = self._Ac.reshape((NX, NX), order="F")
+
+    def step(self, x_hat, u_prev, x_d, u_ff, k: int = 0, t: float = 0.0) -> np.ndarray:
+        """``controller.HinfControllerBase.step`` (same contract), with the common case
+        (warm start, no tension projection, no rho schedule, the fused step accepted)
+        without the base class's dispatch. Any other case runs the base class's step,
+        which repeats the (deterministic, side-effect free) warm step before its
+        fallback."""
+        if self.P is not None and self.warm_start and self.projection is None \
+                and self.rho_schedule is None:  # (a schedule is called once per sample)
+            rho = self.tuning.rho
+            if usable_rho(rho):
+                self._load(x_hat, u_prev, x_d, u_ff)  # raises on bad input, as the base
+                sol = self._warm(float(rho))
+                if sol is not None:
+                    self._n_newton += 1
+                    self.P, self.K, u = sol
+                    return u
+        return super().step(x_hat, u_prev, x_d, u_ff, k, t)
 
     def _params_changed(self) -> None:
         self._pv[:] = self.p  # the fused step's and the fallback linearisation's p
@@ -451,13 +470,12 @@ class FastHinfController(HinfControllerBase):
 
     def _load(self, x_hat, u_prev, x_d, u_ff):
         """Validate and copy the four per-sample vectors into the fused step's input."""
-        try:  # the common case: four 1-D float vectors, one concatenation + one copy
+        try:  # the common case: four 1-D float64 vectors, one concatenation into place
             if len(x_hat) != NX or len(u_prev) != NU or len(x_d) != NX or len(u_ff) != NU:
                 raise ValueError
-            head = np.concatenate((x_hat, u_prev, x_d, u_ff))
-            if head.dtype.kind != "f":  # complex, bool, int, object: checked one by one
-                raise ValueError
-            self._in_head[:] = head
+            # casting="no": anything but float64 (complex, bool, int, object, float32)
+            # raises TypeError and is checked one by one below
+            np.concatenate((x_hat, u_prev, x_d, u_ff), out=self._in_head, casting="no")
         except (ValueError, TypeError):  # say which input is wrong
             self._x[:] = _check_vector(x_hat, NX, "x_hat")
             self._u[:] = _check_vector(u_prev, NU, "u_prev")
@@ -501,7 +519,9 @@ class FastHinfController(HinfControllerBase):
             wr, _, _, _, info = lapack.dgeev(self._Acm, compute_vl=0, compute_vr=0)
             if info != 0 or not wr.max() < -c:
                 return None
-        return P.copy(), self._Kf.reshape((NU, NX), order="F").copy(), self._uf.copy()
+        PKu = self._PKu.copy()  # P, K, u: views of one fresh array (one copy, not three)
+        return (PKu[:NX * NX].reshape(NX, NX), PKu[NX * NX:-NU].reshape((NU, NX), order="F"),
+                PKu[-NU:])
 
     def _solve(self, rho, k: int) -> np.ndarray:
         """The warm fused step if it passes every check, else the SciPy solve."""

@@ -473,21 +473,34 @@ class HInfKalmanFilter:
         self._upd_in = [np.zeros(NX), np.zeros(NX * NX), np.zeros(NY),
                         np.array(self._M_theta, dtype=float).ravel(order="F"),
                         np.linalg.inv(self._R).ravel(order="F")]
-        self._upd_out = [np.zeros(NX), np.zeros(NX * NX), np.zeros(1), np.zeros(1)]
+        # outputs x, P (contiguous: one finiteness test, one copy), then the two pivots
+        self._upd_flat = np.zeros(NX + NX * NX + 2)
+        self._upd_xP = self._upd_flat[:NX + NX * NX]
+        self._upd_out = [self._upd_flat[:NX], self._upd_flat[NX:NX + NX * NX],
+                         self._upd_flat[-2:-1], self._upd_flat[-1:]]
         self._upd_buf, self._upd_eval = bind_buffer(_fused_update(), self._upd_in,
                                                      self._upd_out)
         self._pred_in = [np.zeros(NX), np.zeros(NU), self._buf_in[2], self._buf_in[3],
                          np.zeros(NX * NX), np.array(self._Q, dtype=float).ravel(order="F")]
-        self._pred_out = [np.zeros(NX), np.zeros(NX * NX), np.zeros(NX * NX), np.zeros(1)]
+        # outputs x, P contiguous (one copy), then the Jacobian A and ||A Ts||_1
+        self._pred_flat = np.zeros(NX + 2 * NX * NX + 1)
+        self._pred_xP = self._pred_flat[:NX + NX * NX]
+        self._pred_out = [self._pred_flat[:NX], self._pred_flat[NX:NX + NX * NX],
+                          self._pred_flat[NX + NX * NX:-1], self._pred_flat[-1:]]
+        self._pred_x = self._pred_in[0]
+        self._pred_u = self._pred_in[1]
+        self._pred_P = self._pred_in[4]
         self._pred_buf, self._pred_eval = bind_buffer(_fused_predict(self.settings.substeps),
                                                        self._pred_in, self._pred_out)
         self._ones = np.ones(NX + NX * NX)
+        self._ones_x, self._ones_A = self._ones[:NX], self._ones[NX:]
 
     def __getstate__(self):
         state = self.__dict__.copy()
         for key in ("_buf_in", "_buf_out", "_prop_eval", "_prop_buf", "_upd_in", "_upd_out",
-                    "_upd_buf", "_upd_eval", "_pred_in", "_pred_out", "_pred_buf",
-                    "_pred_eval", "_ones"):
+                    "_upd_flat", "_upd_xP", "_upd_buf", "_upd_eval", "_pred_in", "_pred_out",
+                    "_pred_flat", "_pred_xP", "_pred_x", "_pred_u", "_pred_P", "_pred_buf",
+                    "_pred_eval", "_ones", "_ones_x", "_ones_A"):
             state.pop(key, None)
         return state
 
@@ -521,25 +534,27 @@ class HInfKalmanFilter:
             ``y`` not 3 real finite numbers within ``Y_MAX`` (`check_measurement`).
         """
         # the fused call only for a measurement check_measurement accepts (a NaN fails
-        # both comparisons); anything else takes the NumPy path, which names it
+        # the comparisons); anything else takes the NumPy path, which names it
         if self.fused and y.__class__ is np.ndarray and y.shape == (NY,) \
-                and y.dtype == np.float64 and k.__class__ is int \
-                and -Y_MAX <= y.min() and y.max() <= Y_MAX:
-            x_in, P_in, y_in = self._upd_in[:3]
-            x_in[:] = self.x_hat
-            P_in[:] = self.P.ravel()  # symmetric: the order does not matter
-            y_in[:] = y
-            self._upd_eval()
-            x_post, P_post, piv_P, piv_S = self._upd_out
-            # Taken when both Cholesky factorisations exist (the NumPy path's test)
-            # and the result is finite (a non-finite y makes it so); anything else goes
-            # the NumPy way below, which validates y, raises or falls back exactly as
-            # without the fused call.
-            if piv_P[0] > 0.0 and piv_S[0] > 0.0 and math.isfinite(
-                    x_post.dot(self._ones[:NX]) + P_post.dot(self._ones[NX:])):
-                self.x_hat = x_post.copy()
-                self.P = P_post.reshape(NX, NX).copy()
-                return x_post.copy()
+                and y.dtype == np.float64 and k.__class__ is int:
+            y0, y1, y2 = y.tolist()  # NY = 3 floats: compared without ufunc reductions
+            if -Y_MAX <= y0 <= Y_MAX and -Y_MAX <= y1 <= Y_MAX and -Y_MAX <= y2 <= Y_MAX:
+                x_in, P_in, y_in = self._upd_in[:3]
+                x_in[:] = self.x_hat
+                P_in[:] = self.P.ravel()  # symmetric: the order does not matter
+                y_in[:] = y
+                self._upd_eval()
+                flat = self._upd_flat
+                # Taken when both Cholesky factorisations exist (the NumPy path's test)
+                # and the result is finite (a non-finite y makes it so); anything else
+                # goes the NumPy way below, which validates y, raises or falls back
+                # exactly as without the fused call.
+                if flat[-2] > 0.0 and flat[-1] > 0.0 and math.isfinite(
+                        self._upd_xP.dot(self._ones)):
+                    xP = self._upd_xP.copy()  # x_hat and P: views of one fresh array
+                    self.x_hat = xP[:NX]
+                    self.P = xP[NX:].reshape(NX, NX)
+                    return xP[:NX].copy()
         y = check_measurement(y)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise ValueError(f"k must be an integer step index; got {k!r}")
@@ -607,16 +622,16 @@ class HInfKalmanFilter:
         """
         if self.fused and u.__class__ is np.ndarray and u.shape == (NU,) \
                 and u.dtype == np.float64:
-            x_in, u_in = self._pred_in[:2]
-            x_in[:] = self.x_hat
-            u_in[:] = u
-            self._pred_in[4][:] = self.P.ravel()
+            self._pred_x[:] = self.x_hat
+            self._pred_u[:] = u
+            self._pred_P[:] = self.P.ravel()
             self._pred_eval()
-            xn, Pn, A, norm1 = self._pred_out
+            xn, _, A, norm1 = self._pred_out
             if norm1[0] <= EXPM_TAYLOR_MAX and math.isfinite(
-                    xn.dot(self._ones[:NX]) + A.dot(self._ones[NX:])):
-                self.P = Pn.reshape(NX, NX).copy()
-                self.x_hat = xn.copy()
+                    xn.dot(self._ones_x) + A.dot(self._ones_A)):
+                xP = self._pred_xP.copy()  # x_hat and P: views of one fresh array
+                self.x_hat = xP[:NX]
+                self.P = xP[NX:].reshape(NX, NX)
                 return
             # beyond the Taylor bound, or not finite (also from a non-finite u): the
             # NumPy path (validates u; scipy expm; the error)
