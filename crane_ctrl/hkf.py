@@ -238,6 +238,30 @@ EXPM_ORDER, EXPM_SQUARINGS = 10, 4
 EXPM_TAYLOR_MAX = 2.0
 
 
+def propagated_covariance(P, Q, Ad_taylor, A, norm1: float, Ts: float, *, estimate,
+                          u, name: str, theta_bar: float) -> np.ndarray:
+    """P(k+1|k) = A_d P A_d' + Q, symmetrised (Eq 71), of the 6-state and the
+    offset-free filters: A_d = expm(A Ts) is the Taylor series ``Ad_taylor`` where
+    ``norm1`` = ||A Ts||_1 <= EXPM_TAYLOR_MAX, else SciPy's expm.
+
+    Raises
+    ------
+    FilterError
+        If the result is not finite (as crane_hkf_predict / crane_dhkf_predict:
+        DIVERGED, the caller keeps its P), naming the estimate (``name`` = value)
+        and the input it was propagated with.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+        Ad = Ad_taylor if float(norm1) <= EXPM_TAYLOR_MAX else expm(np.asarray(A) * Ts)
+        Pn = Ad @ P @ Ad.T + Q
+        Pn = 0.5 * (Pn + Pn.T)
+    if not np.isfinite(Pn.sum()):
+        raise FilterError(f"propagated covariance is not finite (from {name} = "
+                          f"{np.asarray(estimate).tolist()}, u = {np.asarray(u).tolist()})",
+                          theta_bar=theta_bar)
+    return Pn
+
+
 @lru_cache(maxsize=None)
 def _propagator(substeps: int) -> ca.Function:
     """CasADi Function (x, u, p, Ts) -> (x_next, A_d, A, norm1): ``substeps`` RK4
@@ -644,19 +668,11 @@ class HInfKalmanFilter:
             raise FilterError(f"propagated estimate is not finite: {xn.tolist()} "
                               f"(from x_hat = {self.x_hat.tolist()}, u = {u.tolist()})",
                               theta_bar=self.settings.theta_bar)
-        # A_d(k) = expm(A Ts) (see the module docstring); CasADi is column-major.
-        with np.errstate(over="ignore", invalid="ignore"):  # checked just below
-            if self._buf_out[3][0] <= EXPM_TAYLOR_MAX:
-                Ad = self._buf_out[1].reshape(NX, NX, order="F")
-            else:
-                Ad = expm(self._buf_out[2].reshape(NX, NX, order="F") * self.Ts)
-            Pn = Ad @ self.P @ Ad.T + self._Q
-            Pn = 0.5 * (Pn + Pn.T)
-        if not np.isfinite(Pn.sum()):  # as crane_hkf_predict: DIVERGED, nothing written
-            raise FilterError(f"propagated covariance is not finite (from x_hat = "
-                              f"{self.x_hat.tolist()}, u = {u.tolist()})",
-                              theta_bar=self.settings.theta_bar)
-        self.P = Pn
+        # CasADi is column-major
+        self.P = propagated_covariance(
+            self.P, self._Q, self._buf_out[1].reshape(NX, NX, order="F"),
+            self._buf_out[2].reshape(NX, NX, order="F"), self._buf_out[3][0], self.Ts,
+            estimate=self.x_hat, u=u, name="x_hat", theta_bar=self.settings.theta_bar)
         self.x_hat = xn
 
     @property

@@ -76,7 +76,7 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import expm, lapack
+from scipy.linalg import lapack
 
 from . import model
 from .errors import FilterError
@@ -84,11 +84,11 @@ from .hkf import (
     C_MEAS,
     EXPM_ORDER,
     EXPM_SQUARINGS,
-    EXPM_TAYLOR_MAX,
     NY,
     FilterSettings,
     check_measurement,
     filter_arguments,
+    propagated_covariance,
 )
 from .model import NP, NU, NX, Params, as_vector
 from .settings import MASS_ESTIMATES  # noqa: F401  (re-exported: which mass moves)
@@ -335,15 +335,9 @@ class DisturbanceFilter:
         q = self.dist.q_at(self.z_hat)  # d_x's intensity follows the motion
         Q = self._Q.copy()
         Q[NX, NX], Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
-        with np.errstate(over="ignore", invalid="ignore"):  # checked just below
-            Ad = np.asarray(Ad) if float(norm1) <= EXPM_TAYLOR_MAX \
-                else expm(np.asarray(A) * self.Ts)
-            Pn = Ad @ self.P @ Ad.T + Q
-            Pn = 0.5 * (Pn + Pn.T)
-        if not np.isfinite(Pn.sum()):  # as crane_dhkf_predict: DIVERGED, nothing written
-            raise FilterError(f"propagated covariance is not finite (from z_hat = "
-                              f"{self.z_hat.tolist()}, u = {u.tolist()})",
-                              theta_bar=self.settings.theta_bar)
+        Pn = propagated_covariance(self.P, Q, np.asarray(Ad), A, norm1, self.Ts,
+                                   estimate=self.z_hat, u=u, name="z_hat",
+                                   theta_bar=self.settings.theta_bar)
         self._Q = Q
         self.P = Pn
         self.z_hat = zn
