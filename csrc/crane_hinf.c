@@ -5,6 +5,7 @@
  */
 #include "crane_hinf.h"
 
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -352,12 +353,137 @@ static int chord_step_sane(const crane_real *D, const crane_real *P)
     return ok;
 }
 
+/* ---- the cold polish's residual in double-double arithmetic ----
+ * Near the feasibility bound the CARE's condition number reaches 1e7-1e8, and the
+ * residual of P computed in double is dominated by the rounding of P A and P S P
+ * (about eps (2||A|| ||P|| + ||S|| ||P||^2)): a Newton step on it moves P along the
+ * ill-conditioned directions by up to kappa eps. With R computed to ~1e-32 relative
+ * (each product and sum an error-free transformation, rounded to double once at the
+ * end) the polish is iterative refinement with an exact residual, which converges to
+ * P to about eps relative whenever kappa eps < 1 (Higham, Accuracy and Stability of
+ * Numerical Algorithms, 2nd ed., Sec. 12.1). Only the cold start uses it; a warm step
+ * never does. Double builds only, and only where double arithmetic is evaluated in
+ * double (FLT_EVAL_METHOD 0 or 1: x87 excess precision would break the error-free
+ * sums); elsewhere, and in the float32 build, the polish keeps its double residual
+ * and the rounding-level stop (CRANE_REFINE_FLOOR). */
+#if !defined(CRANE_FLOAT32) && defined(FLT_EVAL_METHOD) && (FLT_EVAL_METHOD == 0 || FLT_EVAL_METHOD == 1)
+#define CRANE_EXT_RESIDUAL 1
+
+typedef struct {
+    double hi, lo; /* value hi + lo, |lo| <= ulp(hi) / 2 */
+} ddouble;
+
+/* a + b exactly (Knuth's TwoSum: no assumption on |a| vs |b|) */
+static ddouble two_sum(double a, double b)
+{
+    ddouble r;
+    double bb;
+    r.hi = a + b;
+    bb = r.hi - a;
+    r.lo = (a - (r.hi - bb)) + (b - bb);
+    return r;
+}
+
+/* a + b exactly for |a| >= |b| (Dekker's FastTwoSum) */
+static ddouble fast_two_sum(double a, double b)
+{
+    ddouble r;
+    r.hi = a + b;
+    r.lo = b - (r.hi - a);
+    return r;
+}
+
+/* a b exactly: with a hardware FMA its rounding error is fma(a, b, -ab); without one,
+ * Dekker's product on Veltkamp halves (no FMA instruction, so the compiler cannot
+ * contract these products either) */
+static ddouble two_prod(double a, double b)
+{
+    ddouble r;
+    r.hi = a * b;
+#if defined(FP_FAST_FMA) || defined(__FP_FAST_FMA)
+    r.lo = fma(a, b, -r.hi);
+#else
+    {
+        const double split = 134217729.0; /* 2^27 + 1 */
+        double ca = split * a, cb = split * b;
+        double ah = ca - (ca - a), al = a - ah, bh = cb - (cb - b), bl = b - bh;
+        r.lo = ((ah * bh - r.hi) + ah * bl + al * bh) + al * bl;
+    }
+#endif
+    return r;
+}
+
+static ddouble dd_add(ddouble x, ddouble y)
+{
+    ddouble s = two_sum(x.hi, y.hi), t = two_sum(x.lo, y.lo);
+    s = fast_two_sum(s.hi, s.lo + t.hi);
+    return fast_two_sum(s.hi, s.lo + t.lo);
+}
+
+/* x + a b */
+static ddouble dd_fma(ddouble x, double a, double b) { return dd_add(x, two_prod(a, b)); }
+
+/* x + a y */
+static ddouble dd_fma_dd(ddouble x, double a, ddouble y)
+{
+    ddouble p = two_prod(a, y.hi);
+    p = fast_two_sum(p.hi, p.lo + a * y.lo);
+    return dd_add(x, p);
+}
+
+/* x / y, x double-double, y double (one correction of the rounded quotient) */
+static ddouble dd_div_d(ddouble x, double y)
+{
+    double q1 = x.hi / y;
+    ddouble p = two_prod(q1, y), r = two_sum(x.hi, -p.hi);
+    r.lo += x.lo - p.lo;
+    return fast_two_sum(q1, (r.hi + r.lo) / y);
+}
+
+/* R = A'P + PA + Q - P (S + S_lo) P for symmetric P, Q, S, S_lo (full storage) in
+ * double-double, rounded to double once; R exactly symmetric (lower triangle,
+ * mirrored). S_lo is the rounding error of S (riccati_S_dd), |S_lo| <= ulp(S) / 2: its
+ * product with P is needed to double precision only. */
+static void residual_dd(const double *A, const double *Q, const double *S,
+                        const double *S_lo, const double *P, double *R)
+{
+    ddouble SP[36];
+    int i, j, k;
+    for (j = 0; j < N; ++j) {
+        for (i = 0; i < N; ++i) {
+            ddouble s = {0.0, 0.0};
+            double lo = 0.0;
+            for (k = 0; k < N; ++k) {
+                s = dd_fma(s, S[i + N * k], P[k + N * j]);
+                lo += S_lo[i + N * k] * P[k + N * j];
+            }
+            {
+                ddouble l = {lo, 0.0};
+                SP[i + N * j] = dd_add(s, l);
+            }
+        }
+    }
+    for (j = 0; j < N; ++j) {
+        for (i = j; i < N; ++i) {
+            ddouble s = {Q[i + N * j], 0.0};
+            for (k = 0; k < N; ++k) {
+                s = dd_fma(s, P[i + N * k], A[k + N * j]);  /* (PA)_ij */
+                s = dd_fma(s, P[j + N * k], A[k + N * i]);  /* (A'P)_ij = (PA)_ji */
+                s = dd_fma_dd(s, -P[i + N * k], SP[k + N * j]); /* -(P (SP))_ij */
+            }
+            R[i + N * j] = R[j + N * i] = s.hi + s.lo;
+        }
+    }
+}
+#endif
+
 /* The residual terms of P (exactly symmetric, full storage): w->T1 = S P,
  * w->T2 = P S P, R = A'P + PA + Q - PSP (into R, full, symmetric) and the
  * relative residual of hinf.relative_residual,
  * ||R||_F / (2||A'P||_F + ||Q||_F + ||PSP||_F). */
 static crane_real residual_terms(const crane_real *A, const crane_real *Q, const crane_real *S,
-                             const crane_real *P, crane_real *R, crane_hinf_work *w)
+                             const crane_real *P, crane_real *R, crane_hinf_work *w,
+                             const crane_real *S_lo)
 {
     crane_real PA[36];
     int i, j;
@@ -377,6 +503,12 @@ static crane_real residual_terms(const crane_real *A, const crane_real *Q, const
             R[i + N * j] = PA[j + N * i] + PA[i + N * j] + Q[i + N * j] - w->T2[i + N * j];
         }
     }
+#ifdef CRANE_EXT_RESIDUAL
+    /* the cold polish: the same R, without the rounding of its terms and of S */
+    if (S_lo != NULL) residual_dd(A, Q, S, S_lo, P, R);
+#else
+    (void)S_lo;
+#endif
     {
         crane_real scale = 2.0 * frob(PA, 36) + frob(Q, 36) + frob(w->T2, 36);
         if (scale < CRANE_REAL_MIN) scale = CRANE_REAL_MIN;
@@ -418,6 +550,35 @@ static void riccati_S(const crane_hinf_tuning *t, crane_hinf_work *w)
         }
     }
 }
+
+#ifdef CRANE_EXT_RESIDUAL
+/* S = (2/r) B B' - (1/rho^2) L L' in double-double, for the cold start: S (rounded,
+ * into w->S) for the sign function and the Newton operators, and its rounding error
+ * S_lo[36] for the residual. S is data of the CARE: riccati_S's few roundings per
+ * entry perturb it and move P by up to kappa times their size (measured on a fuzz case
+ * at 1.001 x the bound, kappa = 5.7e7: 7.8e-10 from the 50-digit solution with
+ * riccati_S's S and an exact residual; tests/test_riccati_fuzz.py). */
+static void riccati_S_dd(const crane_hinf_tuning *t, crane_hinf_work *w, double *S_lo)
+{
+    int i, j, k;
+    for (j = 0; j < N; ++j) {
+        for (i = j; i < N; ++i) {
+            ddouble sb = {0.0, 0.0}, sl = {0.0, 0.0};
+            for (k = 0; k < CRANE_NU; ++k) sb = dd_fma(sb, w->B[i + N * k], w->B[j + N * k]);
+            for (k = 0; k < t->nL; ++k) sl = dd_fma(sl, t->L[i + N * k], t->L[j + N * k]);
+            sb.hi *= 2.0; /* exact */
+            sb.lo *= 2.0;
+            sb = dd_div_d(sb, t->r);
+            sl = dd_div_d(dd_div_d(sl, t->rho), t->rho);
+            sl.hi = -sl.hi;
+            sl.lo = -sl.lo;
+            sb = dd_add(sb, sl); /* normalised: hi is the rounded S, lo its error */
+            w->S[i + N * j] = w->S[j + N * i] = sb.hi;
+            S_lo[i + N * j] = S_lo[j + N * i] = sb.lo;
+        }
+    }
+}
+#endif
 
 static void set_info(crane_hinf_info *info, const crane_hinf_work *w, crane_real residual,
                      crane_real step, int iterations, int failed)
@@ -474,9 +635,15 @@ static int in_range(const crane_real *v, int n)
  * instead of one more iteration only to measure a tiny step. */
 #define NEWTON_STOP CRANE_NEWTON_STOP /* fast.NEWTON_STOP: far below CRANE_RESIDUAL_TOL */
 #define RELAXED_BACKWARD (0.1 * CRANE_BACKWARD_TOL) /* relaxed stop: 10x margin */
+#ifdef CRANE_EXT_RESIDUAL
+#define EXT_POLISH 1 /* the cold polish refines on the exact residual (residual_dd) */
+#else
+#define EXT_POLISH 0
+#endif
 
 static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
-                                 crane_hinf_info *info, crane_hinf_work *w, int cold)
+                                 crane_hinf_info *info, crane_hinf_work *w, int cold,
+                                 const crane_real *S_lo)
 {
     const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
     const crane_real tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
@@ -491,11 +658,11 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
         for (i = j + 1; i < N; ++i) w->P[j + N * i] = w->P[i + N * j];
     }
     for (;;) {
-        residual = residual_terms(w->A, t->Q, w->S, w->P, R, w); /* T1 = SP, T2 = PSP */
+        residual = residual_terms(w->A, t->Q, w->S, w->P, R, w, S_lo); /* T1 = SP, T2 = PSP */
         if (last_chord && !(residual <= CHORD_UNDO * res_prev)) {
             /* the chord step did not contract: undo it, continue with Newton */
             for (i = 0; i < 36; ++i) w->P[i] -= w->Pn[i];
-            residual = residual_terms(w->A, t->Q, w->S, w->P, R, w);
+            residual = residual_terms(w->A, t->Q, w->S, w->P, R, w, S_lo);
             chord = 0;
             step = INFINITY; /* no step was taken: not a convergence test */
         } else if (last_chord && !(residual <= CHORD_RATE * res_prev)) {
@@ -506,7 +673,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
             set_info(info, w, residual, step, it, 1);
             return CRANE_NOT_CONVERGED;
         }
-        if (residual <= NEWTON_STOP) {
+        if (residual <= NEWTON_STOP && !(cold && EXT_POLISH)) {
             converged = 1;
             break;
         }
@@ -527,6 +694,17 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
                 }
             }
         }
+#ifdef CRANE_EXT_RESIDUAL
+        if (cold && it > 0 && step < INFINITY) {
+            /* cold polish with the exact residual: iterative refinement until the
+             * correction is at the rounding level of P (relative to max|P| itself,
+             * not max(1, max|P|): a small P keeps its relative accuracy) */
+            if (step <= CRANE_NEWTON_TOL * max_abs(w->P, 36)) {
+                converged = 1;
+                break;
+            }
+        }
+#else
         if (cold) {
             /* cold polish: stop once the backward error is at the rounding level
              * (hinf.REFINE_FLOOR). Below it the computed R is rounding noise and a
@@ -539,7 +717,8 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
                 break;
             }
         }
-        if (it > 0) {
+#endif
+        if (it > 0 && !(cold && EXT_POLISH)) {
             pmax = max_abs(w->P, 36);
             if (step <= tol * (pmax > 1.0 ? pmax : 1.0)) {
                 converged = 1;
@@ -710,7 +889,7 @@ crane_status crane_hinf_riccati(const crane_real A[36], const crane_real B[12],
     memcpy(work->B, B, sizeof work->B);
     memcpy(work->P, P_warm, sizeof work->P);
     riccati_S(tuning, work);
-    s = riccati_core(tuning, Kl, info, work, 0);
+    s = riccati_core(tuning, Kl, info, work, 0, NULL);
     if (s != CRANE_OK) return s;
     memcpy(P, work->P, sizeof work->P);
     if (K != NULL) memcpy(K, Kl, sizeof Kl);
@@ -737,7 +916,7 @@ crane_status crane_hinf_step(const crane_real xhat[6], const crane_real u_prev[2
     if (s != CRANE_OK) return bad_input(info);
     memcpy(work->P, P_warm, sizeof work->P);
     riccati_S(tuning, work);
-    s = riccati_core(tuning, Kl, info, work, 0);
+    s = riccati_core(tuning, Kl, info, work, 0, NULL);
     if (s != CRANE_OK) return s;
     for (i = 0; i < N; ++i) e[i] = xhat[i] - x_d[i];
     for (i = 0; i < CRANE_NU; ++i) { /* u = u_ff - K (xhat - x_d), Eq 48 + feedforward */
@@ -767,6 +946,9 @@ crane_status crane_hinf_cold_start(const crane_real A[36], const crane_real B[12
     crane_real *Z = work ? work->Z : NULL;
     crane_real *LU, *Zi;
     crane_real G[NH * N], Hr[NH * N], GtG[36], Kl[12];
+#ifdef CRANE_EXT_RESIDUAL
+    double S_lo[36]; /* S's rounding error (riccati_S_dd) */
+#endif
     crane_hinf_tuning polish;
     int i, j, k, it, converged = 0;
     crane_status s;
@@ -776,7 +958,11 @@ crane_status crane_hinf_cold_start(const crane_real A[36], const crane_real B[12
     Zi = work->M + NH * NH;
     memcpy(work->A, A, sizeof work->A);
     memcpy(work->B, B, sizeof work->B);
+#ifdef CRANE_EXT_RESIDUAL
+    riccati_S_dd(tuning, work, S_lo);
+#else
     riccati_S(tuning, work);
+#endif
     /* H = [A, -S; -Q, -A'] (stable invariant subspace = span [I; P]) */
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) {
@@ -870,7 +1056,11 @@ crane_status crane_hinf_cold_start(const crane_real A[36], const crane_real B[12
     work->Z[0] = 0.0;
     polish = *tuning;
     if (polish.max_iter < CRANE_COLD_POLISH_ITER) polish.max_iter = CRANE_COLD_POLISH_ITER;
-    s = riccati_core(&polish, Kl, info, work, 1);
+#ifdef CRANE_EXT_RESIDUAL
+    s = riccati_core(&polish, Kl, info, work, 1, S_lo);
+#else
+    s = riccati_core(&polish, Kl, info, work, 1, NULL);
+#endif
     if (s != CRANE_OK)
         return (s == CRANE_NOT_CONVERGED || s == CRANE_BUDGET_EXHAUSTED) ? CRANE_NO_SOLUTION : s;
     memcpy(P, work->P, sizeof work->P);

@@ -38,8 +38,15 @@
  * pass the P of `solve_hinf_are` (Python; crane_ctrl/cbackend.py does this at
  * the first sample), or call crane_hinf_cold_start(), which computes it in C
  * with the matrix sign function of the 12x12 Hamiltonian and Newton polish
- * (up to CRANE_COLD_POLISH_ITER iterations, until the backward error reaches
- * the rounding level CRANE_REFINE_FLOOR or the warm step's stopping rule holds).
+ * (up to CRANE_COLD_POLISH_ITER iterations). In the double build the polish is
+ * iterative refinement on an exact residual: R(P) and S in double-double
+ * arithmetic (error-free sums and products, rounded once), Newton corrections
+ * in double, until a correction is below CRANE_NEWTON_TOL max|P|; P is then
+ * the solution of the CARE of the given A, B, Q, L, r, rho to about eps
+ * whenever its condition number is well below 1/eps (docs/controller.md). The
+ * float32 build (and a double build with x87 excess precision,
+ * FLT_EVAL_METHOD 2) keeps the rounded residual and stops at the rounding level
+ * CRANE_REFINE_FLOOR.
  *
  * Conventions: all arrays are crane_real (double; float in the CRANE_FLOAT32
  * build), dense, matrices COLUMN-MAJOR

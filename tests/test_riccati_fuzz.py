@@ -8,7 +8,11 @@ solution X of Ac'X + X Ac = -I is PD), and the problem is feasible when that
 stabilising P is also PD. A problem is certified infeasible when the stabilising
 solution exists but is not PD, or when H has an eigenvalue within 1e-30 ||H|| of
 the imaginary axis (mpmath's eigenvalues at 50 digits). Anything else is
-"undecided" and not scored (counted). The reference feasibility bound is found
+"undecided" and not scored (counted). The 50-digit problem's S is computed at 50
+digits from (B, L, r, rho) (``exact_S``): the double S each solver forms is its own
+rounding of the data (before, the reference took NumPy's double S, which is the
+Python solver's own, and scored the C library's differently rounded S as its error:
+up to 1e-9 at kappa ~ 5e7). The reference feasibility bound is found
 by bisection on that test, started from a bracket checked at 50 digits.
 
 Outcomes per solver (Python ``solve_hinf_are``, ``fast.FastRiccati`` warm, C cold
@@ -106,13 +110,25 @@ def _double_start(A, Q, S):
     return 0.5 * (P + P.T) if np.all(np.isfinite(P)) else None
 
 
-def reference(A, Q, S):
-    """('feasible', P_ref (float), kappa) | ('infeasible', why, None) | ('undecided', ., None)."""
+def exact_S(B, L, r, rho):
+    """S = (2/r) B B' - (1/rho)^2 L L' (Eq 49) at 50 digits from the problem's data."""
+    with mp.workdps(DPS):
+        Bm, Lm = _mp(B), _mp(L)
+        return (mp.mpf(2) / mp.mpf(r)) * Bm * Bm.T - (1 / mp.mpf(rho)) ** 2 * Lm * Lm.T
+
+
+def reference(A, Q, S, S_exact=None):
+    """('feasible', P_ref (float), kappa) | ('infeasible', why, None) | ('undecided', ., None).
+
+    S (double) gives the double-precision start; the 50-digit problem uses S_exact
+    (``exact_S``: the S of the data, not a solver's rounding of it) when given, else
+    the symmetric part of S."""
     n = A.shape[0]
     with mp.workdps(DPS):
-        Am, Qm, Sm = _mp(A), _mp(Q), _mp(S)
+        Am, Qm = _mp(A), _mp(Q)
         # B B' from BLAS can be asymmetric by an ulp: the symmetric parts (a backward
         # perturbation of 1e-16, far below every tolerance here)
+        Sm = _mp(S) if S_exact is None else S_exact
         Qm, Sm = (Qm + Qm.T) / 2, (Sm + Sm.T) / 2
         P0 = _double_start(A, Q, S)
         if P0 is not None:
@@ -176,7 +192,7 @@ def sun_condition(A, Q, S, P):
 
 
 def _ref_feasible(A, B, Q, r, L, rho):
-    return reference(A, Q, hinf.riccati_S(B, L, r, rho))[0] == "feasible"
+    return reference(A, Q, hinf.riccati_S(B, L, r, rho), exact_S(B, L, r, rho))[0] == "feasible"
 
 
 def reference_bound(A, B, Q, r, L, guess, *, rtol=1e-4, bisect_to=None):
@@ -322,7 +338,7 @@ def run_fuzz(rng, pbs, full, lib=None):
         for f in rho_factors(rng, full):
             rho = ref_bound * f
             S = hinf.riccati_S(B, L, r, rho)
-            ref = reference(A, Q, S)
+            ref = reference(A, Q, S, exact_S(B, L, r, rho))
             if ref[0] == "undecided":
                 records.append(dict(name=pb["name"], f=f, solver="-", outcome="undecided"))
                 continue
@@ -389,8 +405,11 @@ def assert_targets(table, records, bounds):
     assert not bad, bad
     for name, b, rb in bounds:  # rb None: the 50-digit test refuted |b / rb - 1| <= 1e-4
         assert rb is not None and abs(b.rho / rb - 1) <= max(1e-4, b.rel_accuracy), (name, b)
-    loose = [r for r in records if r["solver"] == "c-cold-vs-python" and r["outcome"] == "loose"]
-    assert not loose, loose
+    # the issue's target: the C cold start within 1e-9 wherever solve_hinf_are is
+    vs_python = [r for r in records if r["solver"] == "c-cold-vs-python"]
+    assert all(r["outcome"] == "ok" for r in vs_python), [r for r in vs_python
+                                                          if r["outcome"] != "ok"]
+    return len(vs_python)
 
 
 @pytest.fixture(scope="module")
@@ -410,7 +429,7 @@ def test_small_fuzz_meets_targets(clib):
     pbs = problems(rng, 4, sizes=(2,), crane=1)
     table, records, bounds = run_fuzz(rng, pbs, full=False, lib=clib)
     print("\n" + format_table(table, records, bounds, False))
-    assert_targets(table, records, bounds)
+    assert assert_targets(table, records, bounds) >= 3  # C cold-vs-Python comparisons
     assert sum(table["python"].values()) >= 20
 
 
@@ -427,7 +446,23 @@ def test_large_fuzz_meets_targets(clib, request):
         if r["outcome"] in ("wrong refusal", "wrong-returned", "undecided", "loose",
                             "over 1e-9"):
             print(r)
-    assert_targets(table, records, bounds)
+    print(f"C cold start within 1e-9 where Python is: {assert_targets(table, records, bounds)}")
+
+
+def test_c_cold_start_exact_near_the_bound(clib):
+    """The large run's one C cold start beyond 1e-9 before its residual and S were
+    double-double (1.29e-9 from the 50-digit solution; kappa = 5.7e7 at 1.001 x the
+    bound of the large set's "spread-n6-5"): now the correctly rounded solution."""
+    if clib is None:
+        pytest.skip("no C compiler")
+    rng = np.random.default_rng(SEED + 1)
+    pb = {p["name"]: p for p in problems(rng, 36, sizes=(2, 4, 6), crane=6)}["spread-n6-5"]
+    rho = 1.001 * 35.96364713681636  # the 50-digit bisection's bound (to 1e-7)
+    A, B, Q, r, L = pb["A"], pb["B"], pb["Q"], pb["r"], pb["L"]
+    ref = reference(A, Q, hinf.riccati_S(B, L, r, rho), exact_S(B, L, r, rho))
+    assert ref[0] == "feasible" and ref[2] > 1e7  # the ill-conditioned case it was
+    P = _c(pb, rho, None, clib, True)
+    assert np.linalg.norm(P - ref[1]) <= 1e-12 * np.linalg.norm(ref[1])
 
 
 # -- regressions from the issue ----------------------------------------------------
@@ -437,7 +472,7 @@ def test_issue_reproducer_is_solved(factor):
     A, B, Q, r = REPRO["A"], REPRO["B"], REPRO["Q"], REPRO["r"]
     rho = 172.85 * factor
     res = hinf.solve_hinf_are(A, B, Q, r=r, rho=rho)
-    ref = reference(A, Q, hinf.riccati_S(B, np.eye(2), r, rho))
+    ref = reference(A, Q, hinf.riccati_S(B, np.eye(2), r, rho), exact_S(B, np.eye(2), r, rho))
     assert ref[0] == "feasible"
     assert np.linalg.norm(res.P - ref[1]) <= 1e-8 * np.linalg.norm(ref[1])
     assert res.backward_error < hinf.BACKWARD_TOL
