@@ -40,9 +40,6 @@ from .tension import TensionProjection
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
 CRANE_BUDGET_EXHAUSTED = 4
-FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
-                 3: "backward error too large", 4: "A - S P not Hurwitz",
-                 5: "singular Lyapunov system", 6: "iteration cap", 7: "bad input"}
 HKF_OK, HKF_FILTER_CONDITION, HKF_NOT_PD, HKF_BAD_INPUT, HKF_DIVERGED = 0, 1, 2, 3, 4
 
 
@@ -106,6 +103,7 @@ _SIGNATURES = {
     "crane_sim_run_offset_free": ([_VP] * 18, _INT),
     "crane_sim_work_size": ([], _SIZE),
     "crane_status_name": ([_INT], ctypes.c_char_p),
+    "crane_check_name": ([_INT], ctypes.c_char_p),
     "crane_hkf_status_name": ([_INT], ctypes.c_char_p),
     "crane_sim_status_name": ([_INT], ctypes.c_char_p),
     "crane_abi_sizeof": ([ctypes.c_char_p], _SIZE),
@@ -177,6 +175,11 @@ def status_name(lib, code: int, kind: str = "hinf") -> str:
     fn = {"hinf": lib.crane_status_name, "hkf": lib.crane_hkf_status_name,
           "sim": lib.crane_sim_status_name}[kind]
     return fn(int(code)).decode()
+
+
+def check_name(lib, failed_check: int) -> str:
+    """The C library's name of ``crane_hinf_info.failed_check`` (crane_check_name)."""
+    return lib.crane_check_name(int(failed_check)).decode()
 
 
 def make_tuning(tuning: Tuning, *, max_iter: int = 0, tol: float = 0.0) -> Tuning_C:
@@ -362,7 +365,7 @@ class CHinfController(HinfControllerBase):
         """Diagnostics of the last C call: iterations, residual, step, failed check, A, B."""
         i = self._info
         return {"iterations": i.iterations, "residual": i.residual, "step": i.step,
-                "failed_check": FAILED_CHECKS.get(i.failed_check, str(i.failed_check)),
+                "failed_check": check_name(self.lib, i.failed_check),
                 "A": np.array(i.A).reshape(6, 6, order="F"),
                 "B": np.array(i.B).reshape(6, 2, order="F")}
 
@@ -384,7 +387,7 @@ class CRiccati:
         i = self._info
         info = {"iterations": i.iterations, "residual": i.residual,
                 "backward_error": i.backward_error, "margin": i.margin,
-                "failed_check": FAILED_CHECKS.get(i.failed_check, str(i.failed_check))}
+                "failed_check": check_name(self.lib, i.failed_check)}
         if status != CRANE_OK:
             return status, None, None, info
         return status, P, K, info

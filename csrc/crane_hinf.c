@@ -55,6 +55,21 @@ const char *crane_status_name(crane_status status)
     return "unknown status";
 }
 
+const char *crane_check_name(int failed_check)
+{
+    switch (failed_check) { /* the names of hinf.judge where it has the same check */
+    case 0: return "none";
+    case 1: return "not finite";
+    case 2: return "P not positive definite";
+    case 3: return "backward error too large";
+    case 4: return "A - S P not Hurwitz";
+    case 5: return "singular Lyapunov system";
+    case 6: return "iteration cap";
+    case 7: return "bad input";
+    }
+    return "unknown check";
+}
+
 /* 1 if every v[i] is finite. x * 0 is (+-)0 for finite x and NaN for inf or
  * NaN, so one branch-free pass decides (valid without -ffast-math, which this
  * library must not be built with). */

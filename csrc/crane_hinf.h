@@ -249,6 +249,10 @@ CRANE_API crane_status crane_hinf_linearize(const crane_real x[6], const crane_r
 /* Short English name of a status ("ok", "not converged", ...). */
 CRANE_API const char *crane_status_name(crane_status status);
 
+/* Short English name of crane_hinf_info.failed_check (0 "none", 1 "not finite",
+ * 2 "P not positive definite", ...); "unknown check" outside 0..7. */
+CRANE_API const char *crane_check_name(int failed_check);
+
 #ifdef __cplusplus
 }
 #endif

@@ -1095,6 +1095,23 @@ def test_status_names_come_from_c():
     assert {c: cbackend.status_name(lib, c, "sim") for c in sim} == sim
 
 
+def test_failed_check_names_come_from_c():
+    """crane_check_name names crane_hinf_info.failed_check (the codes documented in
+    crane_hinf.h); the checks hinf.judge also makes carry its names."""
+    lib = cbackend.load_library()
+    names = [cbackend.check_name(lib, c) for c in range(8)]
+    assert names == ["none", "not finite", "P not positive definite",
+                     "backward error too large", "A - S P not Hurwitz",
+                     "singular Lyapunov system", "iteration cap", "bad input"]
+    assert cbackend.check_name(lib, 8) == cbackend.check_name(lib, -1) == "unknown check"
+    judge = hinf.judge(np.zeros((6, 6)), np.eye(6), np.eye(6), -np.eye(6))
+    assert judge is not None and judge[0] == names[2]
+    # through the wrapper: a refusal below the feasibility bound names its check
+    A, B = model.linearize(np.array([0.0, 0, 1.0, 0, 0, 0]), np.array([0.0, 20.0]), Params())
+    status, P, _, info = cbackend.CRiccati(Tuning(rho=0.1)).cold(A, B)
+    assert status != cbackend.CRANE_OK and P is None and info["failed_check"] in names[1:]
+
+
 def test_c_loop_takes_the_mass_clip_from_python(params, monkeypatch):
     """crane_sim_config.mass_range is offsetfree.MASS_ESTIMATE_RANGE, passed in: a narrower
     range given from Python clips the C loop's mass estimate there (no C copy of 0.2 / 5)."""
