@@ -276,6 +276,7 @@ class CHinfController(HinfControllerBase):
         self._K = np.zeros((NU, NX), order="F")
         self._P = np.zeros((NX, NX), order="F")
         self.status = None
+        self._done = None  # status of this sample's C call made by step(), if any
         b = self._in.ctypes.data
         d = 8  # sizeof(double)
         self._args = (ctypes.c_void_p(b), ctypes.c_void_p(b + 6 * d),
@@ -292,9 +293,10 @@ class CHinfController(HinfControllerBase):
         (warm start, C step accepted) as one copy of the inputs and one ctypes call.
 
         Any other case (first sample, ``warm_start=False``, a tension projection, a
-        rejected or failed C step, malformed inputs) runs the base class's step.
-        ``crane_hinf_step`` writes P, K and u only when it succeeds, so repeating it
-        there sees the same inputs.
+        rejected or failed C step, malformed inputs) runs the base class's step. A C
+        step that failed here is not called again there (``_done``): a second call
+        would start from the work struct's new chord operator, i.e. a second iteration
+        budget, and ``max_iter`` would bound nothing.
         """
         if self.K is not None and self.warm_start and self.projection is None:
             try:
@@ -306,9 +308,13 @@ class CHinfController(HinfControllerBase):
                     if status == CRANE_OK:
                         self._n_newton += 1
                         return self._u.copy()
+                    self._done = status  # the base class's step applies this status
             except (ValueError, TypeError):
                 pass  # the base class's step names the bad input
-        return super().step(x_hat, u_prev, x_d, u_ff, k, t)
+        try:
+            return super().step(x_hat, u_prev, x_d, u_ff, k, t)
+        finally:
+            self._done = None
 
     def _scipy(self, rho):
         """solve_hinf_are at (x_hat, u_prev) into the C step's P, K buffers."""
@@ -330,9 +336,12 @@ class CHinfController(HinfControllerBase):
         self._raw = (x_hat, u_prev, x_d, u_ff)
 
     def _solve(self, rho, k: int) -> np.ndarray:
-        if self.K is None or not self.warm_start:
-            self._scipy(rho)
-        status = self._fn(*self._args)
+        if self._done is not None:  # step() has called the C step on these inputs
+            status = self._done
+        else:
+            if self.K is None or not self.warm_start:
+                self._scipy(rho)
+            status = self._fn(*self._args)
         self.status = status
         if status == CRANE_OK:
             self._n_newton += 1
@@ -753,8 +762,9 @@ SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
 
 
 SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT, \
-    SIM_TENSION_SINGULAR = range(6)
-SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED = 1, 2, 4, 8
+    SIM_TENSION_SINGULAR, SIM_BUDGET_EXHAUSTED = range(7)
+SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED, SIM_FLAG_BUDGET = \
+    1, 2, 4, 8, 16
 
 
 def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = None,
@@ -867,6 +877,10 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         if status == SIM_CONTROL_FAILED:
             raise RiccatiError(f"{where}: the C control step and its cold start found no "
                                f"stabilising solution (rho={tuning.rho})", rho=tuning.rho)
+        if status == SIM_BUDGET_EXHAUSTED:
+            raise RiccatiError(f"{where}: iteration budget exhausted: the C step reached "
+                               f"its cap max_iter={config.max_iter} while still converging "
+                               f"(no cold start follows: bounded time)", rho=tuning.rho)
         if status == SIM_FILTER_FAILED:
             which = "offset-free (augmented) filter" if offset_free else "filter"
             raise FilterError(f"{where}: the C {which} step failed", step=n)
@@ -878,11 +892,16 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         raise ValueError(f"crane_sim_run rejected its input (status {status})")
     held = np.nonzero(flags & SIM_FLAG_HELD)[0]
     cold = np.nonzero(flags & SIM_FLAG_COLD)[0]
+    budget = int(np.count_nonzero(flags & SIM_FLAG_BUDGET))
     failures = [{"k": int(k), "t": float(T[k]),
-                 "message": "no stabilising solution (C step and cold start); last K kept"}
+                 "message": (f"iteration budget exhausted (max_iter={config.max_iter}); "
+                             "last K kept" if flags[k] & SIM_FLAG_BUDGET else
+                             "no stabilising solution (C step and cold start); last K kept")}
                 for k in held]
     stats = {"newton": int(N - held.size - cold.size), "fallback": int(cold.size),
              "cold_start": 1 + int(cold.size), "held": int(held.size)}
+    if budget:  # as CHinfController's count: present when > 0
+        stats["budget_exhausted"] = budget
     extra = {"d_hat": DH} if offset_free else {}
     if config.tension_projection:
         projected = np.nonzero(flags & SIM_FLAG_PROJECTED)[0]
