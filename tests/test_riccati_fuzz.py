@@ -465,6 +465,38 @@ def test_c_cold_start_exact_near_the_bound(clib):
     assert np.linalg.norm(P - ref[1]) <= 1e-12 * np.linalg.norm(ref[1])
 
 
+def _cpu_has_fma():
+    try:
+        flags = next(ln for ln in open("/proc/cpuinfo") if ln.startswith("flags"))
+    except (OSError, StopIteration):
+        return False
+    return " fma" in flags
+
+
+def test_c_cold_start_fma_and_dekker_products_agree(clib, tmp_path):
+    """The exact products of the cold polish come from fma() where the target has an FMA
+    (aarch64, x86-64 with -mfma) and from Dekker's split otherwise (the default x86-64
+    build): both are error-free, so the two builds give bitwise the same P."""
+    import platform
+
+    from crane_ctrl import cbuild
+    if clib is None or platform.machine() != "x86_64" or not _cpu_has_fma():
+        pytest.skip("needs gcc and an x86-64 CPU with FMA")
+    fma_lib = cbuild.build_library(tmp_path, opt=" ".join(cbuild.flags()["opt"] + ["-mfma"]))
+    rng = np.random.default_rng(SEED + 1)
+    pbs = problems(rng, 36, sizes=(2, 4, 6), crane=6)
+    pbs = [pb for pb in pbs if pb["name"] in ("spread-n6-5", "plain-n6-11", "crane-0")]
+    compared = 0
+    for pb in pbs:
+        bound = hinf.feasibility_bound(pb["A"], pb["B"], pb["Q"], r=pb["r"], L=pb["L"]).rho
+        for f in (1.001, 1.1, 10.0):
+            P_default = _c(pb, f * bound, None, clib, True)
+            P_fma = _c(pb, f * bound, None, fma_lib, True)
+            np.testing.assert_array_equal(P_default, P_fma)
+            compared += 1
+    assert compared == 9
+
+
 # -- regressions from the issue ----------------------------------------------------
 @pytest.mark.parametrize("factor", [3.96, 74.0])
 def test_issue_reproducer_is_solved(factor):
