@@ -462,29 +462,26 @@ static ddouble dd_div_d(ddouble x, double y)
 static void residual_dd(const double *A, const double *Q, const double *S,
                         const double *S_lo, const double *P, double *R)
 {
-    ddouble SP[36];
+    ddouble SPj[N]; /* column j of (S + S_lo) P: one column at a time (stack: firmware) */
     int i, j, k;
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) {
-            ddouble s = {0.0, 0.0};
+            ddouble s = {0.0, 0.0}, l;
             double lo = 0.0;
             for (k = 0; k < N; ++k) {
                 s = dd_fma(s, S[i + N * k], P[k + N * j]);
                 lo += S_lo[i + N * k] * P[k + N * j];
             }
-            {
-                ddouble l = {lo, 0.0};
-                SP[i + N * j] = dd_add(s, l);
-            }
+            l.hi = lo;
+            l.lo = 0.0;
+            SPj[i] = dd_add(s, l);
         }
-    }
-    for (j = 0; j < N; ++j) {
         for (i = j; i < N; ++i) {
             ddouble s = {Q[i + N * j], 0.0};
             for (k = 0; k < N; ++k) {
-                s = dd_fma(s, P[i + N * k], A[k + N * j]);  /* (PA)_ij */
-                s = dd_fma(s, P[j + N * k], A[k + N * i]);  /* (A'P)_ij = (PA)_ji */
-                s = dd_fma_dd(s, -P[i + N * k], SP[k + N * j]); /* -(P (SP))_ij */
+                s = dd_fma(s, P[i + N * k], A[k + N * j]);     /* (PA)_ij */
+                s = dd_fma(s, P[j + N * k], A[k + N * i]);     /* (A'P)_ij = (PA)_ji */
+                s = dd_fma_dd(s, -P[i + N * k], SPj[k]);       /* -(P (SP))_ij */
             }
             R[i + N * j] = R[j + N * i] = s.hi + s.lo;
         }
