@@ -762,7 +762,7 @@ SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
 
 
 SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT, \
-    SIM_TENSION_SINGULAR, SIM_BUDGET_EXHAUSTED = range(7)
+    SIM_TENSION_SINGULAR = range(6)
 SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED, SIM_FLAG_BUDGET = \
     1, 2, 4, 8, 16
 
@@ -877,10 +877,6 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         if status == SIM_CONTROL_FAILED:
             raise RiccatiError(f"{where}: the C control step and its cold start found no "
                                f"stabilising solution (rho={tuning.rho})", rho=tuning.rho)
-        if status == SIM_BUDGET_EXHAUSTED:
-            raise RiccatiError(f"{where}: iteration budget exhausted: the C step reached "
-                               f"its cap max_iter={config.max_iter} while still converging "
-                               f"(no cold start follows: bounded time)", rho=tuning.rho)
         if status == SIM_FILTER_FAILED:
             which = "offset-free (augmented) filter" if offset_free else "filter"
             raise FilterError(f"{where}: the C {which} step failed", step=n)
@@ -894,13 +890,14 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     cold = np.nonzero(flags & SIM_FLAG_COLD)[0]
     budget = int(np.count_nonzero(flags & SIM_FLAG_BUDGET))
     failures = [{"k": int(k), "t": float(T[k]),
-                 "message": (f"iteration budget exhausted (max_iter={config.max_iter}); "
-                             "last K kept" if flags[k] & SIM_FLAG_BUDGET else
+                 "message": ("C step on its iteration cap (max_iter="
+                             f"{config.max_iter}) and cold start failed; last K kept"
+                             if flags[k] & SIM_FLAG_BUDGET else
                              "no stabilising solution (C step and cold start); last K kept")}
                 for k in held]
     stats = {"newton": int(N - held.size - cold.size), "fallback": int(cold.size),
              "cold_start": 1 + int(cold.size), "held": int(held.size)}
-    if budget:  # as CHinfController's count: present when > 0
+    if budget:  # as CHinfController's count: present when > 0 (then a cold start here)
         stats["budget_exhausted"] = budget
     extra = {"d_hat": DH} if offset_free else {}
     if config.tension_projection:

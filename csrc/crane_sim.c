@@ -22,7 +22,6 @@ const char *crane_sim_status_name(crane_sim_status status)
     case CRANE_SIM_DIVERGED: return "diverged";
     case CRANE_SIM_BAD_INPUT: return "bad input";
     case CRANE_SIM_TENSION_SINGULAR: return "tension map singular";
-    case CRANE_SIM_BUDGET_EXHAUSTED: return "budget exhausted";
     }
     return "unknown status";
 }
@@ -256,16 +255,13 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
         cs = crane_hinf_step(xhat, u_prev, xd, uf_eff, p_eff, tuning, P, u, K, P,
                              &work->info, &work->hinf);
         if (cs == CRANE_BAD_INPUT) return CRANE_SIM_BAD_INPUT;
-        if (cs == CRANE_BUDGET_EXHAUSTED && (have_K || P_init == NULL)) {
-            /* bounded time (docs/speed.md): the iteration cap ended a step that was still
-             * converging; a cold start here would make the sample's time unbounded, so
-             * none follows (as cbackend.CHinfController). hold = 1 keeps K and P of the
-             * last good sample (at k = 0: of the cold start), hold = 0 stops the run. */
-            if (!cfg->hold) return CRANE_SIM_BUDGET_EXHAUSTED;
-            flags[k] |= CRANE_SIM_FLAG_HELD | CRANE_SIM_FLAG_BUDGET;
-            feedback(K, xhat, xd, uf_eff, u);
-        } else if (cs != CRANE_OK) {
-            /* the Python path's fallback: a full solve at the same point */
+        if (cs != CRANE_OK) {
+            /* the Python path's fallback: a full solve at the same point. Also after
+             * CRANE_BUDGET_EXHAUSTED (flagged, counted): holding a gain the cap cut
+             * short destabilised a marginal loop (docs/speed.md), and the cold start
+             * is bounded by its own caps (at most 100 sign-function and
+             * CRANE_COLD_POLISH_ITER polish iterations, about 3.5 Mflop worst case) */
+            if (cs == CRANE_BUDGET_EXHAUSTED) flags[k] |= CRANE_SIM_FLAG_BUDGET;
             if (cold(xhat, u_prev, p_eff, tuning, P, K, work) == CRANE_OK) {
                 flags[k] |= CRANE_SIM_FLAG_COLD;
             } else if (cfg->hold && have_K) {

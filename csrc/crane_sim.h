@@ -19,10 +19,8 @@
  *   SciPy fallback); if that fails too, hold = 1 keeps the last K (flags[k]
  *   records it) and hold = 0 stops the run with CRANE_SIM_CONTROL_FAILED;
  *   a step that ends on its iteration cap (CRANE_BUDGET_EXHAUSTED, tuning.max_iter)
- *   gets no cold start, so that every sample but the first has bounded time:
- *   hold = 1 keeps the last K (flags HELD | BUDGET), hold = 0 stops the run with
- *   CRANE_SIM_BUDGET_EXHAUSTED (the first sample with a caller's P_init and no K
- *   yet is retried from the cold start, like any start)
+ *   is treated alike and flagged CRANE_SIM_FLAG_BUDGET: the cold start's own caps
+ *   bound the sample's time (docs/speed.md)
  *   x(k+1) = `substeps` RK4 steps of h = Ts / substeps with u(k) held, on the
  *            plant parameters (which may differ from the model's)
  *   with tension_projection: u(k) <- the closest input with tensions in tension_band
@@ -65,10 +63,8 @@ typedef enum {
     CRANE_SIM_DIVERGED = 3,       /* plant state not finite */
     CRANE_SIM_BAD_INPUT = 4,      /* NULL pointer, n < 1, Ts / substeps / p out of range,
                                      non-finite x0 / x_d / u_ff / noise */
-    CRANE_SIM_TENSION_SINGULAR = 5, /* tension_projection: the cart estimate is on the line
+    CRANE_SIM_TENSION_SINGULAR = 5 /* tension_projection: the cart estimate is on the line
                                      through the motors (no tension map) */
-    CRANE_SIM_BUDGET_EXHAUSTED = 6 /* crane_hinf_step ended on its iteration cap
-                                      (CRANE_BUDGET_EXHAUSTED) with hold == 0 */
 } crane_sim_status;
 
 /* Per-sample flags, OR-ed into flags[k] (0: nothing to report). */
@@ -77,9 +73,8 @@ typedef enum {
 #define CRANE_SIM_FLAG_HELD 2     /* both failed; the last K was kept (hold = 1) */
 #define CRANE_SIM_FLAG_FILTER 4   /* the filter update used theta_bar = 0 (filter hold) */
 #define CRANE_SIM_FLAG_PROJECTED 8 /* the tension projection changed u(k) */
-#define CRANE_SIM_FLAG_BUDGET 16  /* crane_hinf_step ended on its iteration cap; no cold start
-                                     was tried, the last K was kept (hold = 1; with
-                                     CRANE_SIM_FLAG_HELD) */
+#define CRANE_SIM_FLAG_BUDGET 16  /* crane_hinf_step ended on its iteration cap
+                                     (CRANE_BUDGET_EXHAUSTED); with FLAG_COLD or FLAG_HELD */
 
 typedef struct {
     double p_model[4];  /* the controller's (and filter's) model [M, m, L3, g], > 0 */

@@ -703,38 +703,25 @@ def test_c_loop_equals_python_loop_with_c_step(lib, name, source, cart):
     assert rc.solver_stats["newton"] == cfg.n_samples and rc.riccati_failures == []
 
 
-@pytest.mark.parametrize("policy", ["hold", "raise"])
-def test_c_loop_budget_exhausted_holds_without_a_cold_start(lib, policy):
-    """max_iter = 3 is below what s1_right's first samples need: the C loop applies the
-    policy on CRANE_BUDGET_EXHAUSTED exactly as CHinfController in run_loop does (hold:
-    the last K, counted; raise: the run stops there), and tries no cold start (its time
-    would be unbounded): the same u and the same held samples by independent plumbing."""
-    from crane_ctrl.loop import LoopConfig, run_loop
+def test_c_loop_budget_exhausted_is_counted_and_solved_cold(lib):
+    """max_iter = 3 is below what s1_right's first samples need: the C loop flags and
+    counts each CRANE_BUDGET_EXHAUSTED sample and solves it by the (bounded) cold start,
+    so the run equals the one with the default cap, where every sample converges."""
+    from crane_ctrl.loop import LoopConfig
     scen = scenarios.get(["s1_right"])[0]
     params = Params()
     ref = Setpoint(*scen.target, params)
-    cfg = LoopConfig(duration=3.0, state_source="true", offset_free=False, max_iter=3,
-                     riccati_policy=policy)
-    ctrl = cbackend.CHinfController(params, Tuning(), policy=policy, max_iter=3,
-                                    lib=LIBPATH[0])
-    if policy == "raise":
-        for run in (lambda: cbackend.run_loop_c(ref, scen.x0(), params=params, config=cfg,
-                                                lib=LIBPATH[0]),
-                    lambda: run_loop(ref, scen.x0(), params=params, config=cfg,
-                                     controller=ctrl)):
-            with pytest.raises(RiccatiError, match=r"k=1 .*budget exhausted"):
-                run()
-        return
-    rc = cbackend.run_loop_c(ref, scen.x0(), params=params, config=cfg, lib=LIBPATH[0])
-    rp = run_loop(ref, scen.x0(), params=params, config=cfg, controller=ctrl)
-    assert np.abs(rc.u - rp.u).max() <= REL_TOL * max(np.abs(rp.u).max(), 1.0)
-    held = [f["k"] for f in rc.riccati_failures]
-    assert held == [f["k"] for f in rp.riccati_failures] and len(held) > 10
-    assert all("budget exhausted" in f["message"] for f in rc.riccati_failures)
-    assert rc.solver_stats["budget_exhausted"] == rp.solver_stats["budget_exhausted"] \
-        == len(held)
-    assert rc.solver_stats["fallback"] == 0 and rc.solver_stats["cold_start"] == 1
-    assert rp.solver_stats.get("fallback", 0) == 0 and rp.solver_stats["scipy"] == 1
+    runs = {}
+    for cap in (3, 8):
+        cfg = LoopConfig(duration=3.0, state_source="true", offset_free=False, max_iter=cap)
+        runs[cap] = cbackend.run_loop_c(ref, scen.x0(), params=params, config=cfg,
+                                        lib=LIBPATH[0])
+    capped, full = runs[3], runs[8]
+    assert full.solver_stats["fallback"] == 0 and "budget_exhausted" not in full.solver_stats
+    assert capped.solver_stats["budget_exhausted"] >= 3  # 6 measured
+    assert capped.solver_stats["fallback"] == capped.solver_stats["budget_exhausted"]
+    assert capped.riccati_failures == []
+    assert np.abs(capped.u - full.u).max() <= REL_TOL * np.abs(full.u).max()
 
 
 def test_c_loop_errors(lib):
@@ -1126,8 +1113,7 @@ def test_status_names_come_from_c():
     sim = {cbackend.SIM_OK: "ok", cbackend.SIM_CONTROL_FAILED: "control failed",
            cbackend.SIM_FILTER_FAILED: "filter failed", cbackend.SIM_DIVERGED: "diverged",
            cbackend.SIM_BAD_INPUT: "bad input",
-           cbackend.SIM_TENSION_SINGULAR: "tension map singular",
-           cbackend.SIM_BUDGET_EXHAUSTED: "budget exhausted"}
+           cbackend.SIM_TENSION_SINGULAR: "tension map singular"}
     assert {c: cbackend.status_name(lib, c, "sim") for c in sim} == sim
 
 
