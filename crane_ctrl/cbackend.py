@@ -40,9 +40,6 @@ from .tension import TensionProjection
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
 CRANE_BUDGET_EXHAUSTED = 4
-FAILED_CHECKS = {0: "none", 1: "not finite", 2: "P not positive definite",
-                 3: "backward error too large", 4: "A - S P not Hurwitz",
-                 5: "singular Lyapunov system", 6: "iteration cap", 7: "bad input"}
 HKF_OK, HKF_FILTER_CONDITION, HKF_NOT_PD, HKF_BAD_INPUT, HKF_DIVERGED = 0, 1, 2, 3, 4
 
 
@@ -106,6 +103,7 @@ _SIGNATURES = {
     "crane_sim_run_offset_free": ([_VP] * 18, _INT),
     "crane_sim_work_size": ([], _SIZE),
     "crane_status_name": ([_INT], ctypes.c_char_p),
+    "crane_check_name": ([_INT], ctypes.c_char_p),
     "crane_hkf_status_name": ([_INT], ctypes.c_char_p),
     "crane_sim_status_name": ([_INT], ctypes.c_char_p),
     "crane_abi_sizeof": ([ctypes.c_char_p], _SIZE),
@@ -177,6 +175,11 @@ def status_name(lib, code: int, kind: str = "hinf") -> str:
     fn = {"hinf": lib.crane_status_name, "hkf": lib.crane_hkf_status_name,
           "sim": lib.crane_sim_status_name}[kind]
     return fn(int(code)).decode()
+
+
+def check_name(lib, failed_check: int) -> str:
+    """The C library's name of ``crane_hinf_info.failed_check`` (crane_check_name)."""
+    return lib.crane_check_name(int(failed_check)).decode()
 
 
 def make_tuning(tuning: Tuning, *, max_iter: int = 0, tol: float = 0.0) -> Tuning_C:
@@ -273,6 +276,7 @@ class CHinfController(HinfControllerBase):
         self._K = np.zeros((NU, NX), order="F")
         self._P = np.zeros((NX, NX), order="F")
         self.status = None
+        self._done = None  # status of this sample's C call made by step(), if any
         b = self._in.ctypes.data
         d = 8  # sizeof(double)
         self._args = (ctypes.c_void_p(b), ctypes.c_void_p(b + 6 * d),
@@ -289,9 +293,10 @@ class CHinfController(HinfControllerBase):
         (warm start, C step accepted) as one copy of the inputs and one ctypes call.
 
         Any other case (first sample, ``warm_start=False``, a tension projection, a
-        rejected or failed C step, malformed inputs) runs the base class's step.
-        ``crane_hinf_step`` writes P, K and u only when it succeeds, so repeating it
-        there sees the same inputs.
+        rejected or failed C step, malformed inputs) runs the base class's step. A C
+        step that failed here is not called again there (``_done``): a second call
+        would start from the work struct's new chord operator, i.e. a second iteration
+        budget, and ``max_iter`` would bound nothing.
         """
         if self.K is not None and self.warm_start and self.projection is None:
             try:
@@ -303,9 +308,13 @@ class CHinfController(HinfControllerBase):
                     if status == CRANE_OK:
                         self._n_newton += 1
                         return self._u.copy()
+                    self._done = status  # the base class's step applies this status
             except (ValueError, TypeError):
                 pass  # the base class's step names the bad input
-        return super().step(x_hat, u_prev, x_d, u_ff, k, t)
+        try:
+            return super().step(x_hat, u_prev, x_d, u_ff, k, t)
+        finally:
+            self._done = None
 
     def _scipy(self, rho):
         """solve_hinf_are at (x_hat, u_prev) into the C step's P, K buffers."""
@@ -327,9 +336,12 @@ class CHinfController(HinfControllerBase):
         self._raw = (x_hat, u_prev, x_d, u_ff)
 
     def _solve(self, rho, k: int) -> np.ndarray:
-        if self.K is None or not self.warm_start:
-            self._scipy(rho)
-        status = self._fn(*self._args)
+        if self._done is not None:  # step() has called the C step on these inputs
+            status = self._done
+        else:
+            if self.K is None or not self.warm_start:
+                self._scipy(rho)
+            status = self._fn(*self._args)
         self.status = status
         if status == CRANE_OK:
             self._n_newton += 1
@@ -365,7 +377,7 @@ class CHinfController(HinfControllerBase):
         """Diagnostics of the last C call: iterations, residual, step, failed check, A, B."""
         i = self._info
         return {"iterations": i.iterations, "residual": i.residual, "step": i.step,
-                "failed_check": FAILED_CHECKS.get(i.failed_check, str(i.failed_check)),
+                "failed_check": check_name(self.lib, i.failed_check),
                 "A": np.array(i.A).reshape(6, 6, order="F"),
                 "B": np.array(i.B).reshape(6, 2, order="F")}
 
@@ -387,7 +399,7 @@ class CRiccati:
         i = self._info
         info = {"iterations": i.iterations, "residual": i.residual,
                 "backward_error": i.backward_error, "margin": i.margin,
-                "failed_check": FAILED_CHECKS.get(i.failed_check, str(i.failed_check))}
+                "failed_check": check_name(self.lib, i.failed_check)}
         if status != CRANE_OK:
             return status, None, None, info
         return status, P, K, info
@@ -754,7 +766,8 @@ SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
 
 SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT, \
     SIM_TENSION_SINGULAR = range(6)
-SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED = 1, 2, 4, 8
+SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED, SIM_FLAG_BUDGET = \
+    1, 2, 4, 8, 16
 
 
 def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = None,
@@ -878,11 +891,17 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         raise ValueError(f"crane_sim_run rejected its input (status {status})")
     held = np.nonzero(flags & SIM_FLAG_HELD)[0]
     cold = np.nonzero(flags & SIM_FLAG_COLD)[0]
+    budget = int(np.count_nonzero(flags & SIM_FLAG_BUDGET))
     failures = [{"k": int(k), "t": float(T[k]),
-                 "message": "no stabilising solution (C step and cold start); last K kept"}
+                 "message": ("C step on its iteration cap (max_iter="
+                             f"{config.max_iter}) and cold start failed; last K kept"
+                             if flags[k] & SIM_FLAG_BUDGET else
+                             "no stabilising solution (C step and cold start); last K kept")}
                 for k in held]
     stats = {"newton": int(N - held.size - cold.size), "fallback": int(cold.size),
              "cold_start": 1 + int(cold.size), "held": int(held.size)}
+    if budget:  # as CHinfController's count: present when > 0 (then a cold start here)
+        stats["budget_exhausted"] = budget
     extra = {"d_hat": DH} if offset_free else {}
     if config.tension_projection:
         projected = np.nonzero(flags & SIM_FLAG_PROJECTED)[0]

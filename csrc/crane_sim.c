@@ -256,7 +256,12 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
                              &work->info, &work->hinf);
         if (cs == CRANE_BAD_INPUT) return CRANE_SIM_BAD_INPUT;
         if (cs != CRANE_OK) {
-            /* the Python path's fallback: a full solve at the same point */
+            /* the Python path's fallback: a full solve at the same point. Also after
+             * CRANE_BUDGET_EXHAUSTED (flagged, counted): holding a gain the cap cut
+             * short destabilised a marginal loop (docs/speed.md), and the cold start
+             * is bounded by its own caps (at most 100 sign-function and
+             * CRANE_COLD_POLISH_ITER polish iterations, about 3.5 Mflop worst case) */
+            if (cs == CRANE_BUDGET_EXHAUSTED) flags[k] |= CRANE_SIM_FLAG_BUDGET;
             if (cold(xhat, u_prev, p_eff, tuning, P, K, work) == CRANE_OK) {
                 flags[k] |= CRANE_SIM_FLAG_COLD;
             } else if (cfg->hold && have_K) {

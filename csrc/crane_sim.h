@@ -17,7 +17,10 @@
  *   a step that fails (not converged / no solution) is retried once from a
  *   cold start (crane_hinf_cold_start at the same point: the Python path's
  *   SciPy fallback); if that fails too, hold = 1 keeps the last K (flags[k]
- *   records it) and hold = 0 stops the run with CRANE_SIM_CONTROL_FAILED
+ *   records it) and hold = 0 stops the run with CRANE_SIM_CONTROL_FAILED;
+ *   a step that ends on its iteration cap (CRANE_BUDGET_EXHAUSTED, tuning.max_iter)
+ *   is treated alike and flagged CRANE_SIM_FLAG_BUDGET: the cold start's own caps
+ *   bound the sample's time (docs/speed.md)
  *   x(k+1) = `substeps` RK4 steps of h = Ts / substeps with u(k) held, on the
  *            plant parameters (which may differ from the model's)
  *   with tension_projection: u(k) <- the closest input with tensions in tension_band
@@ -70,6 +73,8 @@ typedef enum {
 #define CRANE_SIM_FLAG_HELD 2     /* both failed; the last K was kept (hold = 1) */
 #define CRANE_SIM_FLAG_FILTER 4   /* the filter update used theta_bar = 0 (filter hold) */
 #define CRANE_SIM_FLAG_PROJECTED 8 /* the tension projection changed u(k) */
+#define CRANE_SIM_FLAG_BUDGET 16  /* crane_hinf_step ended on its iteration cap
+                                     (CRANE_BUDGET_EXHAUSTED); with FLAG_COLD or FLAG_HELD */
 
 typedef struct {
     double p_model[4];  /* the controller's (and filter's) model [M, m, L3, g], > 0 */

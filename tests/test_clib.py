@@ -717,6 +717,27 @@ def test_c_loop_equals_python_loop_with_c_step(lib, name, source, cart):
     assert rc.solver_stats["newton"] == cfg.n_samples and rc.riccati_failures == []
 
 
+def test_c_loop_budget_exhausted_is_counted_and_solved_cold(lib):
+    """max_iter = 3 is below what s1_right's first samples need: the C loop flags and
+    counts each CRANE_BUDGET_EXHAUSTED sample and solves it by the (bounded) cold start,
+    so the run equals the one with the default cap, where every sample converges."""
+    from crane_ctrl.loop import LoopConfig
+    scen = scenarios.get(["s1_right"])[0]
+    params = Params()
+    ref = Setpoint(*scen.target, params)
+    runs = {}
+    for cap in (3, 8):
+        cfg = LoopConfig(duration=3.0, state_source="true", offset_free=False, max_iter=cap)
+        runs[cap] = cbackend.run_loop_c(ref, scen.x0(), params=params, config=cfg,
+                                        lib=LIBPATH[0])
+    capped, full = runs[3], runs[8]
+    assert full.solver_stats["fallback"] == 0 and "budget_exhausted" not in full.solver_stats
+    assert capped.solver_stats["budget_exhausted"] >= 3  # 6 measured
+    assert capped.solver_stats["fallback"] == capped.solver_stats["budget_exhausted"]
+    assert capped.riccati_failures == []
+    assert np.abs(capped.u - full.u).max() <= REL_TOL * np.abs(full.u).max()
+
+
 def test_c_loop_errors(lib):
     from crane_ctrl.loop import LoopConfig
     params = Params()
@@ -1105,8 +1126,26 @@ def test_status_names_come_from_c():
     assert {c: cbackend.status_name(lib, c, "hkf") for c in hkf} == hkf
     sim = {cbackend.SIM_OK: "ok", cbackend.SIM_CONTROL_FAILED: "control failed",
            cbackend.SIM_FILTER_FAILED: "filter failed", cbackend.SIM_DIVERGED: "diverged",
-           cbackend.SIM_BAD_INPUT: "bad input"}
+           cbackend.SIM_BAD_INPUT: "bad input",
+           cbackend.SIM_TENSION_SINGULAR: "tension map singular"}
     assert {c: cbackend.status_name(lib, c, "sim") for c in sim} == sim
+
+
+def test_failed_check_names_come_from_c():
+    """crane_check_name names crane_hinf_info.failed_check (the codes documented in
+    crane_hinf.h); the checks hinf.judge also makes carry its names."""
+    lib = cbackend.load_library()
+    names = [cbackend.check_name(lib, c) for c in range(8)]
+    assert names == ["none", "not finite", "P not positive definite",
+                     "backward error too large", "A - S P not Hurwitz",
+                     "singular Lyapunov system", "iteration cap", "bad input"]
+    assert cbackend.check_name(lib, 8) == cbackend.check_name(lib, -1) == "unknown check"
+    judge = hinf.judge(np.zeros((6, 6)), np.eye(6), np.eye(6), -np.eye(6))
+    assert judge is not None and judge[0] == names[2]
+    # through the wrapper: a refusal below the feasibility bound names its check
+    A, B = model.linearize(np.array([0.0, 0, 1.0, 0, 0, 0]), np.array([0.0, 20.0]), Params())
+    status, P, _, info = cbackend.CRiccati(Tuning(rho=0.1)).cold(A, B)
+    assert status != cbackend.CRANE_OK and P is None and info["failed_check"] in names[1:]
 
 
 def test_c_loop_takes_the_mass_clip_from_python(params, monkeypatch):
