@@ -19,7 +19,7 @@ from .cbackend import CHinfController, load_library, run_loop_c
 from .controller import ReferenceHinfController
 from .errors import CraneError
 from .fast import FastHinfController
-from .settings import BACKENDS, check_choice
+from .settings import BACKENDS, check_choice, check_max_iter
 
 #: backend name -> controller class (one sample at a time, in the Python loop)
 CONTROLLERS = {"fast": FastHinfController, "reference": ReferenceHinfController,
@@ -72,6 +72,7 @@ def make_controller(params, tuning, config, *, rho_schedule=None):
     """
     check_choice("backend", config.backend, BACKENDS)
     backend = resolve_backend(config, rho_schedule=rho_schedule, per_sample=True)
+    check_max_iter(backend, config.max_iter)  # auto may resolve to fast
     if backend in WHOLE_LOOP:
         raise ValueError(f"backend {backend!r} runs the whole loop, not one sample; "
                          f"per-sample backends: {tuple(CONTROLLERS)}")

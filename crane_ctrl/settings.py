@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
-from .hinf import validate_problem
+from .hinf import NEWTON_MAX_ITER, validate_problem
 from .model import NX, as_vector
 
 # ----------------------------------------------------------------------- choices
@@ -142,7 +142,7 @@ SETTINGS = (
             "'raise' or 'hold' the last gain on a sample without a valid Riccati solution "
             "(held samples are counted)", cli=True),
     Setting("loop.warm_start", "bool", True, "Newton-Kleinman warm start from the last P"),
-    Setting("loop.max_iter", "int", 8,
+    Setting("loop.max_iter", "int", NEWTON_MAX_ITER,
             "hard cap on Newton/chord iterations per sample of the C step (backends c, "
             "c-loop; crane_hinf_tuning.max_iter, at most 100); a sample that reaches it "
             "unconverged is 'budget exhausted' and holds the last gain (counted)"),
@@ -320,6 +320,17 @@ def check_value(key: str, value, source: str = "<settings>", shown: str | None =
     return value
 
 
+def check_max_iter(backend: str, max_iter: int) -> None:
+    """ValueError if ``max_iter`` is not the default and ``backend`` cannot apply it: the
+    budget caps the C step (backends c, c-loop); fast and reference run at most
+    ``hinf.NEWTON_MAX_ITER`` Newton iterations, then fall back to SciPy (not bounded)."""
+    if backend in ("fast", "reference") and max_iter != NEWTON_MAX_ITER:
+        raise ValueError(f"max_iter = {max_iter} caps the C step only (backends c, c-loop); "
+                         f"backend {backend!r} runs at most {NEWTON_MAX_ITER} Newton "
+                         "iterations and then SciPy (no time bound): use backend 'c' or "
+                         f"'c-loop', or max_iter = {NEWTON_MAX_ITER}")
+
+
 def did_you_mean(word: str, valid) -> str:
     """' (did you mean 'x'?)' for the closest of ``valid``, or ''."""
     close = difflib.get_close_matches(str(word), [str(v) for v in valid], n=1)
@@ -412,6 +423,7 @@ class LoopConfig:
                 or not 1 <= self.max_iter <= MAX_ITER_LIMIT):
             raise ValueError(f"max_iter must be an integer in 1..{MAX_ITER_LIMIT}; "
                              f"got {self.max_iter!r}")
+        check_max_iter(self.backend, self.max_iter)
         n = self.n_samples
         if n < 2:
             raise ValueError(f"duration = {self.duration!r} s is {n} sample(s) of Ts = "

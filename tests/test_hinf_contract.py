@@ -61,6 +61,21 @@ def test_max_iter_declared_once_and_equal_to_the_c_defaults():
     assert settings.MAX_ITER_LIMIT == _header_define("CRANE_MAX_ITER_LIMIT")
 
 
+def test_a_budget_the_backend_cannot_apply_is_refused(monkeypatch):
+    """A non-default max_iter bounds the C step; fast and reference would ignore it."""
+    from crane_ctrl import backends, loop
+
+    for name in ("fast", "reference"):
+        with pytest.raises(ValueError, match=f"max_iter = 3 caps the C step only.*{name}"):
+            LoopConfig(backend=name, max_iter=3)
+    LoopConfig(backend="c", max_iter=3)
+    LoopConfig(backend="c-loop", max_iter=3)
+    # auto resolves to fast without a C library: refused when the controller is made
+    monkeypatch.setattr(backends, "c_library_available", lambda: False)
+    with pytest.raises(ValueError, match="backend 'fast'"):
+        loop.make_controller(Params(), Tuning(), LoopConfig(max_iter=3))
+
+
 @pytest.mark.parametrize("bad", [0, 101, 2.5, True, "8"])
 def test_loop_config_max_iter_range(bad):
     with pytest.raises(ValueError, match="max_iter must be an integer in 1..100"):
