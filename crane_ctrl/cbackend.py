@@ -812,42 +812,9 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     lib = load_library(lib)
     x0 = as_vector(x0, NX, "x0").copy()
     N = config.n_samples
-    T = np.arange(N) * config.Ts
-    XD = np.empty((N, NX))
-    UFF = np.zeros((N, NU))
-    for k in range(N):
-        x_d, u_d = reference_at(reference, T[k]) if k == 0 else reference.at(T[k])
-        XD[k] = x_d
-        if config.feedforward == "model":
-            UFF[k] = u_d
-    use_filter = config.state_source == "estimate"
-    fs_c, P0f, noise = None, None, None
-    if use_filter or offset_free:
-        p_f, fset, Ts_f = filter_arguments(params, filter_settings or FilterSettings(),
-                                           config.Ts, config.riccati_policy)
-        if offset_free:
-            fs_c = make_disturbance_settings(p_f, fset, dist, Ts_f, config.riccati_policy)
-            P0f = disturbance_prior(fset, dist)
-        else:
-            fs_c = make_filter_settings(p_f, fset, Ts_f, config.riccati_policy)
-            P0f = np.asfortranarray(np.array(fset.P0, dtype=float))
-        if use_filter:
-            rng = np.random.default_rng(seed)
-            std = np.asarray(fset.meas_noise_std, dtype=float)
-            # the draws of N calls hkf.measure(x, rng, std), in the same order
-            noise = std * rng.standard_normal((N, 3))
-    cfg = SimConfig_C()
-    cfg.p_model[:] = params.vector().tolist()
-    cfg.p_plant[:] = plant_params.vector().tolist()
-    cfg.Ts, cfg.substeps, cfg.n = float(config.Ts), int(config.substeps), int(N)
-    cfg.use_filter, cfg.hold = int(use_filter), int(config.riccati_policy == "hold")
-    cfg.mass_estimate = SIM_MASS_ESTIMATE[config.mass_estimate]
-    cfg.mass_range[:] = list(MASS_ESTIMATE_RANGE)  # the clip, passed in (C keeps no copy)
-    if config.tension_projection:
-        proj = TensionProjection(geom or CableGeometry(), config.projection_margin)
-        cfg.tension_projection = 1
-        cfg.tension_band[:] = [proj.lo, proj.hi]
-        cfg.motors[:] = list(proj.motors)
+    T, XD, UFF = _sampled_reference(reference, config)
+    fs_c, P0f, noise = _filter_arguments(params, filter_settings, dist, config, seed)
+    cfg = _sim_config(params, plant_params, config, geom)
     tun = make_tuning(tuning, max_iter=config.max_iter)
     X, XH = np.zeros((N, NX)), np.zeros((N, NX))
     U, KN = np.zeros((N, NU)), np.full(N, np.nan)
@@ -873,35 +840,9 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
             _ptr(UFFc), noise_p, null, _ptr(X), _ptr(XH), _ptr(U), _ptr(KN), _ptr(flags),
             _ptr(x_final), ctypes.byref(n_done), work.ptr)
     elapsed = time.perf_counter() - tic
-    n = n_done.value
     if status != SIM_OK:
-        t = n * config.Ts
-        where = f"sample k={n} (t={t:.2f} s)"
-        if status == SIM_CONTROL_FAILED:
-            raise RiccatiError(f"{where}: the C control step and its cold start found no "
-                               f"stabilising solution (rho={tuning.rho})", rho=tuning.rho)
-        if status == SIM_FILTER_FAILED:
-            which = "offset-free (augmented) filter" if offset_free else "filter"
-            raise FilterError(f"{where}: the C {which} step failed", step=n)
-        if status == SIM_DIVERGED:
-            raise DivergenceError(f"{where}: the plant state became non-finite")
-        if status == SIM_TENSION_SINGULAR:
-            raise WorkspaceError(f"{where}: tension projection: the cart estimate is on "
-                                 "the line through the motors (no tension map)")
-        raise ValueError(f"crane_sim_run rejected its input (status {status})")
-    held = np.nonzero(flags & SIM_FLAG_HELD)[0]
-    cold = np.nonzero(flags & SIM_FLAG_COLD)[0]
-    budget = int(np.count_nonzero(flags & SIM_FLAG_BUDGET))
-    failures = [{"k": int(k), "t": float(T[k]),
-                 "message": ("C step on its iteration cap (max_iter="
-                             f"{config.max_iter}) and cold start failed; last K kept"
-                             if flags[k] & SIM_FLAG_BUDGET else
-                             "no stabilising solution (C step and cold start); last K kept")}
-                for k in held]
-    stats = {"newton": int(N - held.size - cold.size), "fallback": int(cold.size),
-             "cold_start": 1 + int(cold.size), "held": int(held.size)}
-    if budget:  # as CHinfController's count: present when > 0 (then a cold start here)
-        stats["budget_exhausted"] = budget
+        _raise_sim_status(status, n_done.value, config, tuning, offset_free)
+    failures, stats = _flagged_samples(flags, T, config)
     extra = {"d_hat": DH} if offset_free else {}
     if config.tension_projection:
         projected = np.nonzero(flags & SIM_FLAG_PROJECTED)[0]
@@ -921,3 +862,97 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
                               params=params, plant_params=plant_params,
                               step_times="mean per sample of the whole C run"),
         extra=extra)
+
+
+def _sampled_reference(reference, config) -> tuple:
+    """(T (N,), x_d (N, 6), u_ff (N, 2)) of the run: the reference on the sample grid,
+    its feedforward with ``feedforward = "model"`` (else 0)."""
+    N = config.n_samples
+    T = np.arange(N) * config.Ts
+    XD = np.empty((N, NX))
+    UFF = np.zeros((N, NU))
+    for k in range(N):
+        x_d, u_d = reference_at(reference, T[k]) if k == 0 else reference.at(T[k])
+        XD[k] = x_d
+        if config.feedforward == "model":
+            UFF[k] = u_d
+    return T, XD, UFF
+
+
+def _filter_arguments(params, filter_settings, dist, config, seed: int) -> tuple:
+    """(C filter settings, prior covariance, measurement noise (N, 3)) of the run; None
+    for what it does not use (no filter: true state without offset-free tracking)."""
+    use_filter = config.state_source == "estimate"
+    fs_c, P0f, noise = None, None, None
+    if use_filter or config.offset_free:
+        p_f, fset, Ts_f = filter_arguments(params, filter_settings or FilterSettings(),
+                                           config.Ts, config.riccati_policy)
+        if config.offset_free:
+            fs_c = make_disturbance_settings(p_f, fset, dist, Ts_f, config.riccati_policy)
+            P0f = disturbance_prior(fset, dist)
+        else:
+            fs_c = make_filter_settings(p_f, fset, Ts_f, config.riccati_policy)
+            P0f = np.asfortranarray(np.array(fset.P0, dtype=float))
+        if use_filter:
+            rng = np.random.default_rng(seed)
+            std = np.asarray(fset.meas_noise_std, dtype=float)
+            # the draws of N calls hkf.measure(x, rng, std), in the same order
+            noise = std * rng.standard_normal((config.n_samples, 3))
+    return fs_c, P0f, noise
+
+
+def _sim_config(params, plant_params, config, geom) -> "SimConfig_C":
+    """The crane_sim_config of the run (models, sampling, policy, mass estimate, the
+    tension projection's band and motors)."""
+    cfg = SimConfig_C()
+    cfg.p_model[:] = params.vector().tolist()
+    cfg.p_plant[:] = plant_params.vector().tolist()
+    cfg.Ts, cfg.substeps, cfg.n = float(config.Ts), int(config.substeps), int(config.n_samples)
+    cfg.use_filter = int(config.state_source == "estimate")
+    cfg.hold = int(config.riccati_policy == "hold")
+    cfg.mass_estimate = SIM_MASS_ESTIMATE[config.mass_estimate]
+    cfg.mass_range[:] = list(MASS_ESTIMATE_RANGE)  # the clip, passed in (C keeps no copy)
+    if config.tension_projection:
+        proj = TensionProjection(geom or CableGeometry(), config.projection_margin)
+        cfg.tension_projection = 1
+        cfg.tension_band[:] = [proj.lo, proj.hi]
+        cfg.motors[:] = list(proj.motors)
+    return cfg
+
+
+def _raise_sim_status(status: int, n: int, config, tuning, offset_free: bool) -> None:
+    """The error of a C loop that stopped at sample ``n`` with ``status`` (as run_loop's)."""
+    t = n * config.Ts
+    where = f"sample k={n} (t={t:.2f} s)"
+    if status == SIM_CONTROL_FAILED:
+        raise RiccatiError(f"{where}: the C control step and its cold start found no "
+                           f"stabilising solution (rho={tuning.rho})", rho=tuning.rho)
+    if status == SIM_FILTER_FAILED:
+        which = "offset-free (augmented) filter" if offset_free else "filter"
+        raise FilterError(f"{where}: the C {which} step failed", step=n)
+    if status == SIM_DIVERGED:
+        raise DivergenceError(f"{where}: the plant state became non-finite")
+    if status == SIM_TENSION_SINGULAR:
+        raise WorkspaceError(f"{where}: tension projection: the cart estimate is on "
+                             "the line through the motors (no tension map)")
+    raise ValueError(f"crane_sim_run rejected its input (status {status})")
+
+
+def _flagged_samples(flags, T, config) -> tuple[list, dict]:
+    """(riccati_failures, solver_stats) of a C loop from its per-sample flags: held
+    samples, cold-start fallbacks, samples on the iteration budget."""
+    N = len(flags)
+    held = np.nonzero(flags & SIM_FLAG_HELD)[0]
+    cold = np.nonzero(flags & SIM_FLAG_COLD)[0]
+    budget = int(np.count_nonzero(flags & SIM_FLAG_BUDGET))
+    failures = [{"k": int(k), "t": float(T[k]),
+                 "message": ("C step on its iteration cap (max_iter="
+                             f"{config.max_iter}) and cold start failed; last K kept"
+                             if flags[k] & SIM_FLAG_BUDGET else
+                             "no stabilising solution (C step and cold start); last K kept")}
+                for k in held]
+    stats = {"newton": int(N - held.size - cold.size), "fallback": int(cold.size),
+             "cold_start": 1 + int(cold.size), "held": int(held.size)}
+    if budget:  # as CHinfController's count: present when > 0 (then a cold start here)
+        stats["budget_exhausted"] = budget
+    return failures, stats
