@@ -74,6 +74,7 @@ N_GRID = 81  # constraint points in tau, including both ends
 N_CTRL_FINE, N_GRID_FINE = 40, 161  # the accurate setting (tests against a direct OCP)
 COARSE = (16, 49)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
 N_INSENSITIVE = 2  # equalities of PlannerLimits.swing_insensitive
+DIP_SAMPLES, DIP_ROUNDS = 8, 3  # dense tension check per grid interval; re-solves (_tighten_dips)
 MAX_ITER = 150  # a stalled solve goes to the coarse start early (s7 stalled 227 iterations)
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
 T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
@@ -183,6 +184,9 @@ def _jets(C: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
 N_GEO = 9
 G_NAMES = ("T1", "T2", "theta", "tau1", "tau2", "P1", "P2", "ceiling", "speed2", "accel2",
            "link")
+# the NLP's constraint rows are divided by these typical magnitudes (N, rad, N m, W, m,
+# m^2/s^2, m^2/s^4, m/s^2) so that IPOPT sees rows of order 1
+G_SCALE = np.array([10.0, 10.0, 0.2, 1.0, 1.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0])
 
 
 @lru_cache(maxsize=1)
@@ -301,12 +305,12 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
         xj, gj, acc_x = point(Z[:, j], T, p, geo)
         if j == 0:
             x_start = xj
-        gs.append(gj[list(rows)])
+        gs.append(gj[list(rows)] / G_SCALE[list(rows)])
         if insensitive:
             tj = T * (j / (n_grid - 1))
             sens[0] += wq[j] * tj * acc_x * ca.cos(omega * tj)
             sens[1] += wq[j] * tj * acc_x * ca.sin(omega * tj)
-    G = ca.horzcat(*gs)  # (len(rows), n_grid)
+    G = ca.horzcat(*gs)  # (len(rows), n_grid), scaled by G_SCALE
     # tiny smoothing term: the optimum in T is not unique in C; 1e-6 does not move T
     d2 = C[:, 2:] - 2 * C[:, 1:-1] + C[:, :-2]
     f = T + 1e-6 * ca.sumsqr(d2)
@@ -317,7 +321,7 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     opts.update(dict(extra_opts))
     solver = ca.nlpsol("min_time_plan", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
     return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
-                g_fun=ca.Function("plan_g", [w, par], [G]))
+                g_fun=ca.Function("plan_g", [w, par], [G * G_SCALE[list(rows)]]))
 
 
 def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_env: float):
@@ -533,110 +537,201 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         raise ValueError(f"substeps must be a positive integer; got {substeps!r}")
     if not abs(x0[4]) < math.pi / 2:
         raise ValueError(f"x0 theta must be in (-pi/2, pi/2) rad; got {x0[4]!r}")
+    if duration is not None and not (isinstance(duration, (int, float))
+                                     and T_BOUNDS[0] <= duration <= T_BOUNDS[1]):
+        raise ValueError(f"duration must be a number in [{T_BOUNDS[0]}, {T_BOUNDS[1]}] s; "
+                         f"got {duration!r}")
     _check_endpoints(x0, target, params, geom, limits)
-    args = (x0, target, params, geom, limits, float(Ts), substeps, float(t0), duration)
+    move = _Move(x0, target, params, geom, limits, None if duration is None else float(duration))
+    sampling = (float(Ts), substeps, float(t0))
     if (n_ctrl, n_grid) != (N_CTRL, N_GRID):
-        return _plan(*args, int(n_ctrl), int(n_grid))
+        return _sampled_plan(move, _continuous_plan(move, int(n_ctrl), int(n_grid)), *sampling)
     try:
-        return _plan(*args, N_CTRL, N_GRID)
+        plan = _continuous_plan(move, N_CTRL, N_GRID)
     except PlannerError as exc:
-        if exc.constraint not in ("tension", None):
+        if exc.constraint is not None:
             raise
+        plan = None  # IPOPT found nothing: the accurate setting decides, from scratch
+    if plan is not None:
+        try:
+            return _sampled_plan(move, plan, *sampling)
+        except PlannerError as exc:
+            if exc.constraint != "tension":
+                raise
     # the dense check of the sampled plan failed (the tensions dip between the grid
-    # points) or IPOPT found nothing: the accurate setting decides
-    ref = _plan(*args, N_CTRL_FINE, N_GRID_FINE)
+    # points): re-plan with the accurate setting, started from the default solution
+    fine = _continuous_plan(move, N_CTRL_FINE, N_GRID_FINE, start=plan)
+    ref = _sampled_plan(move, fine, *sampling)
     ref.stats["refined"] = True
     return ref
 
 
-def _plan(x0, target, params, geom, limits, Ts, substeps, t0, duration, n_ctrl, n_grid):
-    """plan_transfer on checked inputs, with n_ctrl control points on n_grid points."""
-    theta_env = max(limits.theta_max, abs(float(x0[4])))
-    lbg_pt, ubg_pt = _g_bounds(limits, geom, params, theta_env)
-    rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
-    lbg_pt, ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
-    ins = bool(limits.swing_insensitive)
-    n_eq = NX + N_INSENSITIVE * ins
-    nlp = _nlp(int(n_ctrl), int(n_grid), rows, _EXTRA, ins)
-    x_target = np.array([target[0], 0.0, target[1], 0.0, 0.0, 0.0])
-    L3 = params.L3
-    p_start = x0[[0, 2]] + L3 * np.array([math.sin(x0[4]), -math.cos(x0[4])])
-    p_end = target - np.array([0.0, L3])
-    par = np.concatenate([x0, params.vector(), _geo_vector(geom, limits)])
-    lbg = np.concatenate([np.zeros(n_eq), np.tile(lbg_pt, nlp.n_grid)])
-    ubg = np.concatenate([np.zeros(n_eq), np.tile(ubg_pt, nlp.n_grid)])
-    n = nlp.n_ctrl
-    lbx = np.full(2 * n + 1, -np.inf)
-    ubx = np.full(2 * n + 1, np.inf)
-    lbx[-1], ubx[-1] = T_BOUNDS
-    if duration is not None:
-        if not (isinstance(duration, (int, float)) and T_BOUNDS[0] <= duration <= T_BOUNDS[1]):
-            raise ValueError(f"duration must be a number in [{T_BOUNDS[0]}, {T_BOUNDS[1]}] s; "
-                             f"got {duration!r}")
-        lbx[-1] = ubx[-1] = float(duration)
-    C_fixed = np.repeat(p_end[:, None], DEGREE, axis=1)  # rest at the end
-    for j in range(n - DEGREE, n):
-        lbx[2 * j:2 * j + 2] = ubx[2 * j:2 * j + 2] = p_end
-    w0 = _initial_guess(p_start, p_end, n, x0)
-    if duration is not None:
-        w0[-1] = float(duration)
+@dataclass(frozen=True)
+class _Move:
+    """A checked planning request (the arguments of :func:`plan_transfer`)."""
+
+    x0: np.ndarray
+    target: np.ndarray
+    params: Params
+    geom: CableGeometry
+    limits: PlannerLimits
+    duration: float | None
+
+    @property
+    def theta_envelope(self) -> float:
+        return max(self.limits.theta_max, abs(float(self.x0[4])))
+
+    @property
+    def p_start(self) -> np.ndarray:
+        th = float(self.x0[4])
+        return self.x0[[0, 2]] + self.params.L3 * np.array([math.sin(th), -math.cos(th)])
+
+    @property
+    def p_end(self) -> np.ndarray:
+        return self.target - np.array([0.0, self.params.L3])
+
+    @property
+    def x_target(self) -> np.ndarray:
+        return np.array([self.target[0], 0.0, self.target[1], 0.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True)
+class _Continuous:
+    """Stage 1's solution: control points C (2, n_ctrl), duration T, IPOPT figures."""
+
+    C: np.ndarray
+    T: float
+    stats: dict
+
+
+class _Problem:
+    """One NLP instance of a move on (n_ctrl, n_grid): parameters and bounds."""
+
+    def __init__(self, move: _Move, n_ctrl: int, n_grid: int):
+        lbg_pt, ubg_pt = _g_bounds(move.limits, move.geom, move.params, move.theta_envelope)
+        rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
+        self.lbg_pt, self.ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
+        ins = bool(move.limits.swing_insensitive)
+        self.nlp = _nlp(n_ctrl, n_grid, rows, _EXTRA, ins)
+        self.move, self.n = move, n_ctrl
+        self.par = np.concatenate([move.x0, move.params.vector(),
+                                   _geo_vector(move.geom, move.limits)])
+        self.n_eq = n_eq = NX + N_INSENSITIVE * ins
+        scale = G_SCALE[list(rows)]
+        self.lbg = np.concatenate([np.zeros(n_eq), np.tile(self.lbg_pt / scale, n_grid)])
+        self.ubg = np.concatenate([np.zeros(n_eq), np.tile(self.ubg_pt / scale, n_grid)])
+        self.lbx = np.full(2 * n_ctrl + 1, -np.inf)
+        self.ubx = np.full(2 * n_ctrl + 1, np.inf)
+        self.lbx[-1], self.ubx[-1] = T_BOUNDS
+        if move.duration is not None:
+            self.lbx[-1] = self.ubx[-1] = move.duration
+        for j in range(n_ctrl - DEGREE, n_ctrl):  # rest at the end
+            self.lbx[2 * j:2 * j + 2] = self.ubx[2 * j:2 * j + 2] = move.p_end
+
+    def solve(self, w0: np.ndarray) -> tuple[np.ndarray, dict]:
+        if self.move.duration is not None:
+            w0 = w0.copy()
+            w0[-1] = self.move.duration
+        sol = self.nlp.solver(x0=w0, p=self.par, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
+                              ubg=self.ubg)
+        return np.asarray(sol["x"]).ravel(), dict(self.nlp.solver.stats())
+
+    def guess(self) -> np.ndarray:
+        return _initial_guess(self.move, self.n)
+
+    def refit(self, C: np.ndarray, T: float) -> np.ndarray:
+        """The start w (C, T) on this problem's spline closest (least squares) to C."""
+        n = self.n
+        tau = np.linspace(0.0, 1.0, 8 * n)
+        path = BSpline(_knots(C.shape[1]), C.T, DEGREE)(tau)
+        Cf = np.linalg.lstsq(BSpline(_knots(n), np.eye(n), DEGREE)(tau), path, rcond=None)[0]
+        Cf[n - DEGREE:] = self.move.p_end
+        return np.concatenate([Cf.ravel(), [T]])
+
+    def result(self, w, st, **extra) -> _Continuous:
+        if not st["success"]:
+            raise _infeasible(self.nlp, w, self.par, self.lbg_pt, self.ubg_pt,
+                              st["return_status"])
+        C = w[:-1].reshape(self.n, 2).T.copy()
+        C[:, self.n - DEGREE:] = self.move.p_end[:, None]
+        stats = {"iterations": st["iter_count"], "status": st["return_status"],
+                 "n_ctrl": self.n, "n_grid": self.nlp.n_grid, "retried_from_coarse": False,
+                 **extra}
+        return _Continuous(C=C, T=float(w[-1]), stats=stats)
+
+
+def _continuous_plan(move: _Move, n_ctrl: int, n_grid: int,
+                     start: _Continuous | None = None) -> _Continuous:
+    """Stage 1: the minimum-time spline on (n_ctrl, n_grid), from ``start`` (a solution
+    on another grid, refitted) or the straight-line guess; an IPOPT stall restarts from
+    the coarse solution. PlannerError naming the constraint when none is found."""
+    prob = _Problem(move, n_ctrl, n_grid)
     tic = time.perf_counter()
-    sol = nlp.solver(x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-    st = nlp.solver.stats()
+    w0 = prob.guess() if start is None else prob.refit(start.C, start.T)
+    w, st = prob.solve(w0)
     retried = False
-    if not st["success"] and (nlp.n_ctrl, nlp.n_grid) != COARSE:
+    if not st["success"] and (n_ctrl, n_grid) != COARSE:
         # IPOPT can stall from the straight-line guess (seen with an initial swing):
-        # solve the coarse problem and start the fine one from its motion
-        coarse = _nlp(*COARSE, rows, _EXTRA, ins)
-        lbc = np.full(2 * COARSE[0] + 1, -np.inf)
-        ubc = np.full(2 * COARSE[0] + 1, np.inf)
-        lbc[-1], ubc[-1] = lbx[-1], ubx[-1]
-        for j in range(COARSE[0] - DEGREE, COARSE[0]):
-            lbc[2 * j:2 * j + 2] = ubc[2 * j:2 * j + 2] = p_end
-        wc0 = _initial_guess(p_start, p_end, COARSE[0], x0)
-        wc0[-1] = w0[-1]
-        solc = coarse.solver(x0=wc0, p=par, lbx=lbc, ubx=ubc,
-                             lbg=np.concatenate([np.zeros(n_eq), np.tile(lbg_pt, COARSE[1])]),
-                             ubg=np.concatenate([np.zeros(n_eq), np.tile(ubg_pt, COARSE[1])]))
-        if coarse.solver.stats()["success"]:
-            wc = np.asarray(solc["x"]).ravel()
-            Cc = wc[:-1].reshape(COARSE[0], 2)
-            tau = np.linspace(0.0, 1.0, 8 * n)
-            path = BSpline(_knots(COARSE[0]), Cc, DEGREE)(tau)
-            Cf = np.linalg.lstsq(BSpline(_knots(n), np.eye(n), DEGREE)(tau), path, rcond=None)[0]
-            Cf[n - DEGREE:] = p_end
-            w0 = np.concatenate([Cf.ravel(), [wc[-1]]])
-            sol = nlp.solver(x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            st = nlp.solver.stats()
+        # solve the coarse problem and start this one from its motion
+        coarse = _Problem(move, *COARSE)
+        wc, stc = coarse.solve(coarse.guess())
+        if stc["success"]:
+            Cc = wc[:-1].reshape(COARSE[0], 2).T
+            w, st = prob.solve(prob.refit(Cc, float(wc[-1])))
             retried = True
-    solve_time = time.perf_counter() - tic
-    w = np.asarray(sol["x"]).ravel()
-    if not st["success"]:
-        raise _infeasible(nlp, w, par, lbg_pt, ubg_pt, st["return_status"])
-    C = w[:-1].reshape(n, 2).T
-    C[:, n - DEGREE:] = C_fixed
-    T_opt = float(w[-1])
+    plan = prob.result(w, st, warm_started=start is not None)
+    plan = _tighten_dips(prob, plan)
+    plan.stats["retried_from_coarse"] = retried
+    plan.stats["solve_time"] = time.perf_counter() - tic
+    return plan
 
-    # stage 2: the exact zero-order hold
+
+def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
+    """Where the tensions of the continuous plan leave the band between two grid points
+    by more than half the margin, tighten the band at those two points by the excess
+    and re-solve from the plan (same NLP: only bounds change); up to DIP_ROUNDS times.
+    The optimum exploits the gaps between the grid points (s8_swing_and_move dipped
+    to -3.9 N between points held at 2.5 N); re-solving on a finer grid costs ~5x."""
+    move = prob.move
+    lo_T, hi_T = move.limits.tension_band(move.geom)
+    tol = 0.5 * move.limits.tension_margin
+    n_grid = prob.nlp.n_grid
+    rows = list(prob.nlp.rows)
+    k_T = [rows.index(i) for i in (0, 1)]  # T1, T2 rows of the NLP
+    t = np.linspace(0.0, 1.0, DIP_SAMPLES * (n_grid - 1) + 1)
+    rounds = 0
+    while True:
+        G = _dense_g(plan.C, plan.T, move.params, move.geom, move.limits, t * plan.T)[:2]
+        low = (lo_T - G).reshape(2, -1)[:, :-1].reshape(2, n_grid - 1, DIP_SAMPLES).max(2)
+        high = (G - hi_T).reshape(2, -1)[:, :-1].reshape(2, n_grid - 1, DIP_SAMPLES).max(2)
+        if max(low.max(), high.max()) <= tol or rounds == DIP_ROUNDS:
+            plan.stats["dip_rounds"] = rounds
+            return plan
+        rounds += 1
+        nr = len(rows)
+        for i, k in enumerate(k_T):
+            for j in np.flatnonzero(low[i] > tol):
+                for q in (j, j + 1):
+                    prob.lbg[prob.n_eq + q * nr + k] += low[i, j] / G_SCALE[0]
+            for j in np.flatnonzero(high[i] > tol):
+                for q in (j, j + 1):
+                    prob.ubg[prob.n_eq + q * nr + k] -= high[i, j] / G_SCALE[0]
+        w, st = prob.solve(np.concatenate([plan.C.T.ravel(), [plan.T]]))
+        iters = plan.stats["iterations"]
+        plan = prob.result(w, st, warm_started=plan.stats["warm_started"])
+        plan.stats["iterations"] += iters
+
+
+def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
+                  t0: float) -> PlannedTransfer:
+    """Stage 2: the per-sample inputs that are exact under the zero-order hold, checked
+    against [T_min, T_max] at every sample (PlannerError "tension" otherwise)."""
+    params, geom, limits = move.params, move.geom, move.limits
+    C, T_opt = plan.C, plan.T
     tic = time.perf_counter()
-    N = max(1, int(math.ceil(T_opt / Ts - 1e-9)))
-    stretch = N * Ts / T_opt
-    from .refs import flat_batch
-
-    tk = np.arange(N) * Ts
-    # Simpson average over each sample of the plan stretched to N Ts
-    _, Ua = flat_batch(_jets(C, T_opt, tk / stretch), params)
-    _, Um = flat_batch(_jets(C, T_opt, (tk + 0.5 * Ts) / stretch), params)
-    _, Ub = flat_batch(_jets(C, T_opt, (tk + Ts) / stretch), params)
-    U0 = (Ua + 4 * Um + Ub) / 6
-    # the error of naively holding the continuous input sampled at t_k (unstretched)
-    Nn = max(1, int(round(T_opt / Ts)))
-    _, Un = flat_batch(_jets(C, T_opt, np.arange(Nn) * Ts), params)
-    xn = _simulate(x0, Un, params, Ts, substeps)[-1]
-    naive = float(np.hypot(*(xn[[0, 2]] - x_target[[0, 2]])))
-    X, U, zoh_iter = _exact_zoh(x0, x_target, U0, params, Ts, substeps)
+    U0, naive = _held_inputs(move, C, T_opt, Ts, substeps)
+    X, U, zoh_iter = _exact_zoh(move.x0, move.x_target, U0, params, Ts, substeps)
     zoh_time = time.perf_counter() - tic
-
     Tk = np.column_stack(tensions(X[:-1, 0], X[:-1, 2], U, geom))
     Tk_end = np.column_stack(tensions(X[1:, 0], X[1:, 2], U, geom))
     T_lo, T_hi = float(min(Tk.min(), Tk_end.min())), float(max(Tk.max(), Tk_end.max()))
@@ -644,20 +739,36 @@ def _plan(x0, target, params, geom, limits, Ts, substeps, t0, duration, n_ctrl, 
         raise PlannerError(f"the sampled plan leaves [T_min, T_max] = [{geom.T_min:g}, "
                            f"{geom.T_max:g}] N (tensions {T_lo:.4g} .. {T_hi:.4g} N); "
                            "raise tension_margin", constraint="tension")
-    fine = np.linspace(0.0, T_opt, 1001)
-    Gf = _dense_g(C, T_opt, params, geom, limits, fine)
+    Gf = _dense_g(C, T_opt, params, geom, limits, np.linspace(0.0, T_opt, 1001))
     peaks = {"theta_abs": float(np.abs(Gf[2]).max()),
              "tau_abs": float(np.abs(Gf[3:5]).max()),
              "power_abs": float(np.abs(Gf[5:7]).max()),
              "T_lo": float(Gf[0:2].min()), "T_hi": float(Gf[0:2].max())}
-    stats = {"solve_time": solve_time, "zoh_time": zoh_time, "iterations": st["iter_count"],
-             "retried_from_coarse": retried, "refined": False,
-             "n_ctrl": nlp.n_ctrl, "n_grid": nlp.n_grid,
-             "status": st["return_status"], "zoh_iterations": zoh_iter,
+    stats = {**plan.stats, "zoh_time": zoh_time, "refined": False, "zoh_iterations": zoh_iter,
              "naive_zoh_error": naive, "tension_range": (T_lo, T_hi), "peaks": peaks,
-             "limits": asdict(limits), "theta_envelope": theta_env}
+             "limits": asdict(limits), "theta_envelope": move.theta_envelope}
     return PlannedTransfer(X=X, U=U, Ts=float(Ts), t0=float(t0), params=params,
                            T_min_time=T_opt, stats=stats, spline=C)
+
+
+def _held_inputs(move: _Move, C, T_opt, Ts, substeps) -> tuple[np.ndarray, float]:
+    """The plan stretched to N Ts (N = ceil(T / Ts)) with its input averaged over each
+    sample (Simpson), (N, 2); and the payload miss (m) of naively holding the
+    continuous input sampled at t_k (why stage 2 corrects)."""
+    from .refs import flat_batch
+
+    params = move.params
+    N = max(1, int(math.ceil(T_opt / Ts - 1e-9)))
+    stretch = N * Ts / T_opt
+    tk = np.arange(N) * Ts
+    _, Ua = flat_batch(_jets(C, T_opt, tk / stretch), params)
+    _, Um = flat_batch(_jets(C, T_opt, (tk + 0.5 * Ts) / stretch), params)
+    _, Ub = flat_batch(_jets(C, T_opt, (tk + Ts) / stretch), params)
+    Nn = max(1, int(round(T_opt / Ts)))
+    _, Un = flat_batch(_jets(C, T_opt, np.arange(Nn) * Ts), params)
+    xn = _simulate(move.x0, Un, params, Ts, substeps)[-1]
+    naive = float(np.hypot(*(xn[[0, 2]] - move.x_target[[0, 2]])))
+    return (Ua + 4 * Um + Ub) / 6, naive
 
 
 def _dense_g(C, T, params, geom, limits, t) -> np.ndarray:
@@ -670,24 +781,30 @@ def _dense_g(C, T, params, geom, limits, t) -> np.ndarray:
     return np.asarray(point(H, P, Gv)[2])
 
 
-def _initial_guess(p_start, p_end, n, x0) -> np.ndarray:
-    """Control points of the straight rest-to-rest polynomial (least squares) from the
-    payload's start position at rest; T from the distance."""
+def _initial_guess(move: _Move, n: int) -> np.ndarray:
+    """Control points (least squares) and T of a guess: the cart on the straight
+    rest-to-rest polynomial, the payload hanging below it with the initial swing
+    decaying as ``theta(t) = theta0 cos(omega t) (1 - s(t / T))`` (the free linear
+    pendulum at the start, so that the guess meets the start state; starting an
+    initial swing from a payload at rest stalled IPOPT on s7_damp_swing). T from
+    the distance."""
     from .refs import rest_to_rest
 
-    dist = float(np.hypot(*(p_end - p_start)))
+    x0, L3 = move.x0, move.params.L3
+    dist = float(np.hypot(*(move.p_end - move.p_start)))
     T0 = 1.0 + dist + abs(float(x0[4]))
     tau = np.linspace(0.0, 1.0, 4 * n)
     s = rest_to_rest(tau, order=0)[0]
-    path = p_start[:, None] + (p_end - p_start)[:, None] * s[None, :]
+    cart = x0[[0, 2]][:, None] + (move.target - x0[[0, 2]])[:, None] * s[None, :]
+    omega = math.sqrt(move.params.g / L3)
+    theta = float(x0[4]) * np.cos(omega * T0 * tau) * (1.0 - s)
+    path = cart + L3 * np.array([np.sin(theta), -np.cos(theta)])
     spl = BSpline(_knots(n), np.eye(n), DEGREE)
     Bm = spl(tau)
-    # start: position and velocity 0 (imposing the released pendulum's acceleration
-    # as well made IPOPT slower on s7/s8, measured)
-    jet0 = np.array([p_start, np.zeros(2)])
+    jet0 = np.array([move.p_start, np.zeros(2)])  # start: position and velocity
     E = np.array([np.asarray(spl.derivative(1)(0.0)), np.asarray(spl(0.0))])[::-1]
     free = n - DEGREE  # the last DEGREE control points are the end rest point
-    fixed = np.tile(p_end, (DEGREE, 1))
+    fixed = np.tile(move.p_end, (DEGREE, 1))
     A, Eq = Bm[:, :free], E[:, :free]
     K = np.block([[A.T @ A, Eq.T], [Eq, np.zeros((2, 2))]])
     rhs = np.vstack([A.T @ (path.T - Bm[:, free:] @ fixed), jet0 - E[:, free:] @ fixed])
@@ -763,6 +880,34 @@ def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0, *
             "peak_theta": float(np.abs(res.x[:, 4]).max()),
             "riccati_held": len(res.riccati_failures),
             "projected": int(res.extra.get("tension_projected", np.zeros(0)).size)}
+
+
+def timing(names=None, *, out=print) -> list:
+    """CPU and wall time of ``plan_transfer`` per scenario with the default NLP built
+    beforehand (its build time printed on its own), IPOPT iterations and which
+    fallbacks ran. Rows: (name, cpu, wall, PlannedTransfer)."""
+    from . import scenarios
+
+    params, geom = Params(), CableGeometry()
+    move = _Move(np.zeros(NX), np.zeros(2), params, geom, PlannerLimits(), None)
+    cpu = time.process_time()
+    _Problem(move, N_CTRL, N_GRID)
+    out(f"building the default NLP ({N_CTRL} control points, {N_GRID} grid points): CPU "
+        f"{time.process_time() - cpu:.2f} s")
+    rows = []
+    for sc in scenarios.get(names):
+        cpu, wall = time.process_time(), time.perf_counter()
+        ref = plan_transfer(sc.x0(), sc.target, params, geom)
+        cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+        s = ref.stats
+        rows.append((sc.name, cpu, wall, ref))
+        out(f"{sc.name:18s} CPU {cpu:.2f} s  wall {wall:.2f} s  T_min {ref.T_min_time:.4f} s  "
+            f"IPOPT iterations {s['iterations']}  dip re-solves {s['dip_rounds']}  coarse "
+            f"restart {s['retried_from_coarse']}  refined {s['refined']}  grid "
+            f"{s['n_ctrl']}/{s['n_grid']}")
+    cpus = [r[1] for r in rows]
+    out(f"CPU per move: median {np.median(cpus):.2f} s, max {np.max(cpus):.2f} s")
+    return rows
 
 
 def nominal(names=None, *, out=print) -> list:
@@ -922,6 +1067,8 @@ def main(argv=None) -> int:
                         help="plan and run the built-in scenarios, print the figures")
     parser.add_argument("--scenario", action="append", default=None,
                         help="restrict to this scenario (repeatable)")
+    parser.add_argument("--timing", action="store_true",
+                        help="planning CPU/wall time per move (the default NLP built first)")
     parser.add_argument("--nominal", action="store_true",
                         help="plan times and the nominal closed loop without / with the "
                              "tension projection")
@@ -938,6 +1085,9 @@ def main(argv=None) -> int:
             compare_shaping(args.scenario or ("s1_right", "s5_long_left"))
         except CraneError as exc:
             raise SystemExit(f"error: {exc}") from None
+        return 0
+    if args.timing:
+        timing(args.scenario)
         return 0
     if args.nominal:
         nominal(args.scenario)
