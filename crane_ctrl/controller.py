@@ -67,6 +67,8 @@ class HinfControllerBase:
         self.failures = []
         self.projection = None  # tension.TensionProjection or None (set_tension_projection)
         self.projected = []  # samples k where the projection changed u
+        self.rho_fallback = ()  # larger attenuation levels to try (set_rho_fallback)
+        self.rho_raised = []  # (k, rho) of the samples solved at a raised rho
         self._stats = {}
         self._n_newton = 0  # a plain int on the hot path; merged into stats
 
@@ -126,11 +128,14 @@ class HinfControllerBase:
         try:
             u = self._solve(self.rho_at(k), k)
         except RiccatiError as exc:
-            if self.policy == "raise" or self.K is None:
-                raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
-                                   condition=exc.condition, min_rho=exc.min_rho) from None
-            self.failures.append(self._failure(k, t, exc))
-            u = self._law()
+            u = self._raised_rho(k, self.rho_at(k))
+            if u is None:
+                if self.policy == "raise" or self.K is None:
+                    raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
+                                       condition=exc.condition,
+                                       min_rho=exc.min_rho) from None
+                self.failures.append(self._failure(k, t, exc))
+                u = self._law()
         if self.projection is not None:
             u, moved = self.projection(float(x_hat[0]), float(x_hat[2]), u)
             if moved:
@@ -148,6 +153,35 @@ class HinfControllerBase:
         input the crane got, so it does not wind up.
         """
         self.projection = projection
+
+    def set_rho_fallback(self, factors) -> None:
+        """On a sample where Eq 49 has no valid solution at rho = ``rho_at(k)``, try
+        ``rho * f`` for each factor f (increasing, > 1) before the policy applies (rho
+        scheduling: a larger rho is a weaker attenuation bound, toward the LQR limit,
+        so Eq 49 is solvable where the linearisation has lost the bound at rho). The
+        samples solved this way are in ``rho_raised`` as (k, rho) and counted in
+        ``stats["rho_raised"]``; () switches it off (the default).
+
+        Raises ValueError unless the factors are finite, > 1 and increasing.
+        """
+        f = [float(v) for v in factors]
+        if not all(math.isfinite(v) and v > 1.0 for v in f) or f != sorted(set(f)):
+            raise ValueError(f"rho fallback factors must be finite numbers > 1, increasing; "
+                             f"got {list(factors)!r}")
+        self.rho_fallback = tuple(f)
+
+    def _raised_rho(self, k: int, rho) -> np.ndarray | None:
+        """u from the first rho * factor for which Eq 49 is solvable, else None (also
+        when ``rho_fallback`` is empty)."""
+        for f in self.rho_fallback:
+            try:
+                u = self._solve(rho * f, k)
+            except RiccatiError:
+                continue
+            self.rho_raised.append((k, rho * f))
+            self._count("rho_raised")
+            return u
+        return None
 
     def _failure(self, k, t, exc) -> dict:
         """The record of a held sample (a backend may add fields)."""

@@ -865,20 +865,27 @@ MASS_ERRORS = (("payload -50 %", "m", 0.5), ("payload +100 %", "m", 2.0),
                ("cart -50 %", "M", 0.5), ("cart +100 %", "M", 2.0))
 
 
-def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0, **loop_kw):
+def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0,
+                 rho_fallback=(), **loop_kw):
+    from .backends import make_controller
     from .loop import LoopConfig, run_loop
+    from .settings import Tuning
     from .settling import settling_time
 
     cfg = LoopConfig(duration=round(ref.duration + extra, 2), state_source=state_source,
                      backend="fast", riccati_policy="hold", **loop_kw)
+    ctrl = make_controller(params, Tuning(), cfg)
+    ctrl.set_rho_fallback(rho_fallback)
     res = run_loop(ref, sc.x0(), params=params, plant_params=plant_params, config=cfg,
-                   name=sc.name, geom=geom)
+                   name=sc.name, geom=geom, controller=ctrl)
     T = np.column_stack(tensions(res.x[:, 0], res.x[:, 2], res.u, geom))
     slack = int(np.sum(np.any((T < geom.T_min) | (T > geom.T_max), axis=1)))
     return {"settling_time": settling_time(res.t, res.x, sc.target),
             "T_lo": float(T.min()), "T_hi": float(T.max()), "out_of_range_samples": slack,
             "peak_theta": float(np.abs(res.x[:, 4]).max()),
             "riccati_held": len(res.riccati_failures),
+            "rho_raised": len(ctrl.rho_raised),
+            "rho_peak": max((r for _, r in ctrl.rho_raised), default=ctrl.tuning.rho),
             "projected": int(res.extra.get("tension_projected", np.zeros(0)).size)}
 
 
@@ -938,12 +945,17 @@ def nominal(names=None, *, out=print) -> list:
     return rows
 
 
-def robustness(names=None, *, out=print, projection=True) -> list:
+RHO_FALLBACK = (2.0, 5.0, 10.0, 30.0, 100.0, 1000.0)  # factors of rho (--rho-fallback)
+
+
+def robustness(names=None, *, out=print, projection=True, rho_fallback=()) -> list:
     """Planned moves (nominal model) on plants with the payload or cart mass at
     -50 % / +100 %, filter estimate, offset-free, with and without the mass estimate of
     the mis-modelled mass (``LoopConfig.mass_estimate``), with the tension projection
     (``projection``): settling (+-1 cm, +-0.01 rad), held Riccati samples, peak |theta|,
-    samples outside [T_min, T_max] (true tensions), projected samples."""
+    samples outside [T_min, T_max] (true tensions), projected samples; with
+    ``rho_fallback`` (factors of rho, ``HinfControllerBase.set_rho_fallback``) the
+    samples solved at a raised rho and the largest rho used."""
     from . import scenarios
 
     params, geom = Params(), CableGeometry()
@@ -956,7 +968,8 @@ def robustness(names=None, *, out=print, projection=True) -> list:
             for name, (sc, ref) in plans.items():
                 try:
                     r = _closed_loop(ref, sc, params, plant, "estimate", geom,
-                                     mass_estimate=est, tension_projection=projection)
+                                     mass_estimate=est, tension_projection=projection,
+                                     rho_fallback=rho_fallback)
                 except CraneError as exc:
                     r = {"error": f"{type(exc).__name__}: {exc}"}
                 rows.append((name, label, est, r))
@@ -966,13 +979,15 @@ def robustness(names=None, *, out=print, projection=True) -> list:
                 out(f"{name:18s} {label:14s} mass_estimate={est:8s} settle "
                     f"{r['settling_time']:.2f} s  held {r['riccati_held']}  peak |theta| "
                     f"{r['peak_theta']:.3f}  outside [T_min, T_max] "
-                    f"{r['out_of_range_samples']}  projected {r['projected']}")
+                    f"{r['out_of_range_samples']}  projected {r['projected']}  rho raised "
+                    f"{r['rho_raised']} (max {r['rho_peak']:g})")
     ok = [r for *_, r in rows if "error" not in r]
     conv = [r for r in ok if np.isfinite(r["settling_time"])]
     out(f"runs {len(rows)}: converged {len(conv)}, failed {len(rows) - len(ok)}; with 0 held "
         f"{sum(r['riccati_held'] == 0 for r in ok)}, peak |theta| <= 0.25 "
         f"{sum(r['peak_theta'] <= 0.25 for r in ok)}, 0 outside "
-        f"{sum(r['out_of_range_samples'] == 0 for r in ok)}")
+        f"{sum(r['out_of_range_samples'] == 0 for r in ok)}, rho raised on "
+        f"{sum(r['rho_raised'] > 0 for r in ok)} runs")
     return rows
 
 
@@ -1075,6 +1090,9 @@ def main(argv=None) -> int:
     parser.add_argument("--robustness", action="store_true",
                         help="planned moves with payload/cart mass -50 %% / +100 %% (closed "
                              "loop, estimate, tension projection, with/without mass_estimate)")
+    parser.add_argument("--rho-fallback", action="store_true",
+                        help="with --robustness: on a sample with no valid Riccati solution "
+                             "try rho times 2, 5, 10, 30, 100, 1000 before holding the gain")
     parser.add_argument("--no-projection", action="store_true",
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
@@ -1093,7 +1111,8 @@ def main(argv=None) -> int:
         nominal(args.scenario)
         return 0
     if args.robustness:
-        robustness(args.scenario, projection=not args.no_projection)
+        robustness(args.scenario, projection=not args.no_projection,
+                   rho_fallback=RHO_FALLBACK if args.rho_fallback else ())
         return 0
     if not args.evaluate:
         parser.print_help()

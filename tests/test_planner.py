@@ -268,3 +268,53 @@ def test_swing_insensitive_plan_zeroes_the_zvd_derivative_condition():
             assert abs(S) > 0.1 * scale  # the plain plan does not satisfy it by itself
         swings.append(shaping.residual_swing(CubicSpline(tt, acc), D, 0.8 * P.L3, P.g))
     assert swings[1] < 0.5 * swings[0], swings
+
+
+@pytest.mark.parametrize("name", ["s7_damp_swing", "s8_swing_and_move"])
+def test_swing_moves_plan_without_fallbacks_and_keep_half_the_margin(plans, name):
+    """The moves that start with a swing plan on the default NLP alone (no coarse
+    restart, no 40/161 re-plan: what made them take 5-14 s), and the tensions of the
+    continuous plan, through the generated flat maps on a grid 8x finer than the
+    NLP's (independent of the NLP's compact map), keep at least half the margin."""
+    sc, ref = plans(name)
+    assert not ref.stats["retried_from_coarse"] and not ref.stats["refined"]
+    assert (ref.stats["n_ctrl"], ref.stats["n_grid"]) == (planner.N_CTRL, planner.N_GRID)
+    tt = np.linspace(0.0, ref.T_min_time, 8 * (planner.N_GRID - 1) * 2 + 1)
+    X, U = ref.continuous_at(tt)
+    T = np.column_stack(tensions(X[:, 0], X[:, 2], U, GEOM))
+    lo, hi = planner.PlannerLimits().tension_band(GEOM)
+    half = 0.5 * planner.PlannerLimits().tension_margin
+    assert T.min() >= lo - half - 1e-3 and T.max() <= hi + half + 1e-3, (T.min(), T.max())
+
+
+def test_rho_fallback_solves_at_the_first_feasible_raised_rho():
+    """set_rho_fallback: at an operating point where Eq 49 has no valid solution at
+    rho = 10 (a throw of planned s5_long_left: both cables near T_min), the controller
+    uses the first rho * f at or above the point's feasibility bound (bisection on the
+    Hamiltonian, hinf.min_rho) and the gain of SciPy's solve there; without the
+    fallback the sample raises."""
+    from crane_ctrl import hinf
+    from crane_ctrl.controller import ReferenceHinfController
+    from crane_ctrl.errors import RiccatiError
+    from crane_ctrl.settings import Tuning
+
+    tun = Tuning()
+    x_hat = np.array([-0.02, -1.11, 2.82, -0.11, 0.01, -0.94])
+    u_prev = np.array([0.7, 0.4])
+    x_d, u_ff = x_hat + 0.01, np.array([0.5, 19.6])
+    A, B = model.linearize(x_hat, u_prev, P)
+    bound = hinf.min_rho(A, B, tun.Q, r=tun.r, L=tun.L)
+    assert 5 * tun.rho < bound < 1000 * tun.rho, bound  # the premise of this point
+    factors = planner.RHO_FALLBACK
+    expected = tun.rho * min(f for f in factors if tun.rho * f >= bound)
+    ctrl = ReferenceHinfController(P, tun, policy="raise")
+    with pytest.raises(RiccatiError):
+        ctrl.step(x_hat, u_prev, x_d, u_ff)
+    ctrl.set_rho_fallback(factors)
+    u = ctrl.step(x_hat, u_prev, x_d, u_ff)
+    assert ctrl.rho_raised == [(0, expected)] and ctrl.stats["rho_raised"] == 1
+    res = hinf.solve_hinf_are(A, B, tun.Q, r=tun.r, rho=expected, L=tun.L)
+    np.testing.assert_allclose(u, u_ff - res.K @ (x_hat - x_d), rtol=1e-9, atol=1e-9)
+    for bad in ([0.5], [2.0, 2.0], [float("inf")]):
+        with pytest.raises(ValueError, match="rho fallback factors"):
+            ctrl.set_rho_fallback(bad)
