@@ -917,7 +917,7 @@ def timing(names=None, *, out=print) -> list:
     return rows
 
 
-def nominal(names=None, *, out=print) -> list:
+def nominal(names=None, *, out=print, rho_fallback=()) -> list:
     """Plan every scenario (CPU and wall time of ``plan_transfer``, the first including
     the NLP build) and run it on the nominal plant (estimate, offset-free) without and
     with the tension projection: the figures of docs/planner.md."""
@@ -931,14 +931,15 @@ def nominal(names=None, *, out=print) -> list:
         cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
         for proj in (False, True):
             r = _closed_loop(ref, sc, params, params, "estimate", geom,
-                             tension_projection=proj)
+                             tension_projection=proj, rho_fallback=rho_fallback)
             rows.append((sc.name, cpu, wall, ref, proj, r))
             out(f"{sc.name:18s} plan CPU {cpu:.2f} s wall {wall:.2f} s (refined "
                 f"{ref.stats['refined']}, coarse restart {ref.stats['retried_from_coarse']}) "
                 f"T_min {ref.T_min_time:.3f} s  projection {proj!s:5s} settle "
                 f"{r['settling_time']:.2f} s = {r['settling_time'] / ref.T_min_time:.2f} x "
                 f"T_min  T {r['T_lo']:.3f}..{r['T_hi']:.1f} N  outside {r['out_of_range_samples']}"
-                f"  held {r['riccati_held']}  projected {r['projected']}  peak |theta| "
+                f"  held {r['riccati_held']}  rho raised {r['rho_raised']} (max "
+                f"{r['rho_peak']:g})  projected {r['projected']}  peak |theta| "
                 f"{r['peak_theta']:.3f}")
     cpus = [r[1] for r in rows[::2]]
     out(f"planning CPU time: median {np.median(cpus):.2f} s, max {np.max(cpus):.2f} s")
@@ -1091,8 +1092,9 @@ def main(argv=None) -> int:
                         help="planned moves with payload/cart mass -50 %% / +100 %% (closed "
                              "loop, estimate, tension projection, with/without mass_estimate)")
     parser.add_argument("--rho-fallback", action="store_true",
-                        help="with --robustness: on a sample with no valid Riccati solution "
-                             "try rho times 2, 5, 10, 30, 100, 1000 before holding the gain")
+                        help="with --robustness / --nominal: on a sample with no valid "
+                             "Riccati solution try rho times 2, 5, 10, 30, 100, 1000 before "
+                             "holding the gain")
     parser.add_argument("--no-projection", action="store_true",
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
@@ -1108,7 +1110,7 @@ def main(argv=None) -> int:
         timing(args.scenario)
         return 0
     if args.nominal:
-        nominal(args.scenario)
+        nominal(args.scenario, rho_fallback=RHO_FALLBACK if args.rho_fallback else ())
         return 0
     if args.robustness:
         robustness(args.scenario, projection=not args.no_projection,
