@@ -705,7 +705,7 @@ def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
         low = (lo_T - G).reshape(2, -1)[:, :-1].reshape(2, n_grid - 1, DIP_SAMPLES).max(2)
         high = (G - hi_T).reshape(2, -1)[:, :-1].reshape(2, n_grid - 1, DIP_SAMPLES).max(2)
         if max(low.max(), high.max()) <= tol or rounds == DIP_ROUNDS:
-            plan.stats["dip_rounds"] = rounds
+            plan.stats.update(dip_rounds=rounds, dip_resolve_failed=False)
             return plan
         rounds += 1
         nr = len(rows)
@@ -717,9 +717,12 @@ def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
                 for q in (j, j + 1):
                     prob.ubg[prob.n_eq + q * nr + k] -= high[i, j] / G_SCALE[0]
         w, st = prob.solve(np.concatenate([plan.C.T.ravel(), [plan.T]]))
-        iters = plan.stats["iterations"]
+        iters = plan.stats["iterations"] + st["iter_count"]
+        if not st["success"]:  # keep the last solution: the sampled check decides
+            plan.stats.update(iterations=iters, dip_rounds=rounds, dip_resolve_failed=True)
+            return plan
         plan = prob.result(w, st, warm_started=plan.stats["warm_started"])
-        plan.stats["iterations"] += iters
+        plan.stats["iterations"] = iters
 
 
 def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
