@@ -498,17 +498,20 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     duration : float, optional
         Fix the move's duration (s) instead of minimising it (a feasibility
         problem; for comparisons at equal duration).
-    n_ctrl, n_grid : spline control points and constraint grid size. With the
-        defaults (``N_CTRL``, ``N_GRID``) a plan whose sampled tensions leave
-        ``[T_min, T_max]`` (dense check between the grid points) or that IPOPT does
-        not solve is re-planned with ``N_CTRL_FINE``, ``N_GRID_FINE``
-        (``stats["refined"]``).
+    n_ctrl, n_grid : spline control points and constraint grid size. On any grid,
+        tension dips between the grid points are tightened and re-solved on the same
+        NLP (``stats["dip_rounds"]``). With the defaults (``N_CTRL``, ``N_GRID``) a
+        plan whose sampled tensions still leave ``[T_min, T_max]`` is re-planned with
+        ``N_CTRL_FINE``, ``N_GRID_FINE`` started from it, one that IPOPT does not
+        solve from scratch (``stats["refined"]``).
 
     Returns
     -------
     PlannedTransfer
         ``stats``: ``solve_time`` (s, stage 1 IPOPT), ``zoh_time`` (s),
-        ``iterations``, ``retried_from_coarse``, ``status``, ``zoh_iterations``,
+        ``iterations`` (all IPOPT solves of the final grid), ``dip_rounds``,
+        ``dip_resolve_failed``, ``warm_started``, ``n_ctrl``, ``n_grid``,
+        ``retried_from_coarse``, ``status``, ``zoh_iterations``,
         ``naive_zoh_error`` (m, the
         payload miss at the end of sampling the continuous input at ``t_k``),
         ``tension_range`` (min, max over the samples of the per-sample plan),
