@@ -254,6 +254,7 @@ class CHinfController(HinfControllerBase):
         status : last C status
     """
 
+    rho_fixed = True  # the C step takes rho from its tuning struct (no rho fallback)
     name = "hinf-c"
 
     def __init__(self, params: Params, tuning: Tuning, *, policy: str = "raise",

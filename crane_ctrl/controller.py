@@ -50,6 +50,9 @@ class HinfControllerBase:
     """
 
     name = "hinf"
+    #: True for a backend that takes rho from its own tuning, not per solve (the C
+    #: step): it cannot raise rho on a sample (set_rho_fallback refuses).
+    rho_fixed = False
 
     def __init__(self, params: Params, tuning, *, policy: str = "raise",
                  warm_start: bool = True, rho_schedule=None):
@@ -162,8 +165,13 @@ class HinfControllerBase:
         samples solved this way are in ``rho_raised`` as (k, rho) and counted in
         ``stats["rho_raised"]``; () switches it off (the default).
 
-        Raises ValueError unless the factors are finite, > 1 and increasing.
+        Raises ValueError unless the factors are finite, > 1 and increasing, or for
+        a backend with ``rho_fixed`` (the C step, whose warm step keeps its own rho;
+        measured on planned s5_long_left: 13 samples still held).
         """
+        if self.rho_fixed and len(factors):
+            raise ValueError(f"rho fallback is not supported by the {self.name!r} backend "
+                             "(it takes rho from its tuning); use 'fast' or 'reference'")
         f = [float(v) for v in factors]
         if not all(math.isfinite(v) and v > 1.0 for v in f) or f != sorted(set(f)):
             raise ValueError(f"rho fallback factors must be finite numbers > 1, increasing; "

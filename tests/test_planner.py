@@ -2,6 +2,8 @@
 under the zero-order hold, the optimum against an independent direct optimal-control
 solution, the closed loop, and the errors for impossible moves."""
 
+import shutil
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -318,3 +320,17 @@ def test_rho_fallback_solves_at_the_first_feasible_raised_rho():
     for bad in ([0.5], [2.0, 2.0], [float("inf")]):
         with pytest.raises(ValueError, match="rho fallback factors"):
             ctrl.set_rho_fallback(bad)
+
+
+@pytest.mark.needs_cc
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_rho_fallback_is_refused_by_the_c_step():
+    """The C step keeps the rho of its tuning struct in its warm step, so a raised rho
+    never reaches it (measured: 13 samples still held on planned s5_long_left)."""
+    from crane_ctrl.cbackend import CHinfController
+    from crane_ctrl.settings import Tuning
+
+    ctrl = CHinfController(P, Tuning())
+    with pytest.raises(ValueError, match="not supported by the 'hinf-c' backend"):
+        ctrl.set_rho_fallback(planner.RHO_FALLBACK)
+    ctrl.set_rho_fallback(())  # off is always allowed
