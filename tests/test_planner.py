@@ -334,3 +334,20 @@ def test_rho_fallback_is_refused_by_the_c_step():
     with pytest.raises(ValueError, match="not supported by the 'hinf-c' backend"):
         ctrl.set_rho_fallback(planner.RHO_FALLBACK)
     ctrl.set_rho_fallback(())  # off is always allowed
+
+
+def test_rho_fallback_removes_the_held_samples_along_a_planned_move(plans):
+    """The robustness grid's claim on one of its runs (planned s5_long_left, payload
+    -50 %, estimate, offset-free, projection): samples held without rho scheduling,
+    none with it, and the move still settles."""
+    sc, ref = plans("s5_long_left")
+    plant = P.replace(m=0.5 * P.m)
+    runs = [planner._closed_loop(ref, sc, P, plant, "estimate", GEOM, extra=2.5,
+                                 tension_projection=True, rho_fallback=f)
+            for f in ((), planner.RHO_FALLBACK)]
+    assert runs[0]["riccati_held"] > 0 and runs[0]["rho_raised"] == 0
+    assert runs[1]["riccati_held"] == 0 and runs[1]["rho_raised"] > 0
+    from crane_ctrl.settings import Tuning
+
+    assert runs[1]["rho_peak"] >= planner.RHO_FALLBACK[0] * Tuning().rho
+    assert np.isfinite(runs[1]["settling_time"])
