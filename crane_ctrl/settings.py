@@ -169,6 +169,9 @@ SETTINGS = (
     Setting("planner.t_max_margin", "nonneg", 2.0,
             "tension margin (N) a planned move keeps free on both sides of [T_min, T_max] "
             "for the feedback", cli=True),
+    Setting("planner.moves_table", "bool", True,
+            "also run every scenario along its minimum-time move (tension projection on) "
+            "for the settling table, Table S (with reference = 'step')"),
     Setting("filter.theta_bar", "nonneg", 0.5, "H-infinity level of Eq 70 (0: EKF)"),
     Setting("filter.q_accel", "pos", 1e-2, "white-acceleration intensity behind the default Qf"),
     Setting("filter.substeps", "int", 4, "RK4 substeps of the estimate's propagation"),

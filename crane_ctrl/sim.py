@@ -49,7 +49,7 @@ from .refs import flat_transfer
 @dataclass(frozen=True)
 class Job:
     name: str
-    kind: str               # "scenario" | "sweep" | "transfer"
+    kind: str               # "scenario" | "sweep" | "transfer" | "planned"
     scenario: scenarios.Scenario
     delta: float = 0.0      # error of the plant's parameter ``param`` (percent)
     param: str = "M"        # "M" (cart mass), "m" (payload mass), "L3" (link length)
@@ -87,6 +87,10 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
         cfg.loop, offset_free=job.offset_free,
         # the mass estimate comes from d_hat: off with the offset-free tracking
         mass_estimate=cfg.loop.mass_estimate if job.offset_free else "none")
+    planner = cfg.raw.get("planner")
+    if job.kind == "planned":  # Table S: the minimum-time move, cables kept taut
+        lc = dataclasses.replace(lc, tension_projection=True)
+        planner = {**(planner or {}), "reference": "mintime"}
     rec = {"name": job.name, "kind": job.kind, "scenario": job.scenario.name,
            "delta_percent": job.delta, "param": job.param, "offset_free": lc.offset_free,
            "reference": "flat" if job.transfer_T else "step"}
@@ -96,8 +100,7 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
         plant = plant_params(cfg.plant, job)
         reference = None
         if not job.transfer_T:  # planner.reference: the step, or the planned move
-            reference = scenario_reference(job.scenario, cfg.params, cfg.geom, lc,
-                                           cfg.raw.get("planner"))
+            reference = scenario_reference(job.scenario, cfg.params, cfg.geom, lc, planner)
             if reference is not None:
                 rec["reference"] = "mintime"
                 rec["T_min_time"] = reference.T_min_time
@@ -377,6 +380,11 @@ def plan_jobs(cfg, chosen, args, rho_of) -> tuple[list, list, bool]:
                     jobs.append(Job(sweep_name(s.name, param, d, of, conf_of), "sweep", s,
                                     delta=d, param=param, offset_free=of,
                                     rho=rho_of.get(s.name)))
+    planner = cfg.raw.get("planner", {})
+    if planner.get("moves_table") and planner.get("reference", "step") == "step" \
+            and args.only is None:
+        jobs += [Job(f"planned_{s.name}", "planned", s, rho=rho_of.get(s.name))
+                 for s in chosen]
     transfer = cfg.transfer_enabled and args.only is None
     if transfer:
         jobs += [Job(f"flat_{s.name}", "transfer", s, rho=rho_of.get(s.name),
@@ -458,7 +466,11 @@ def build_tables(ctx) -> dict:
         "convergence_times", digits=2,
         note="Last entry into the 2 % band of loop.convergence_times; n/c = still outside "
              "at the end of the run.")
-    tables["settling"] = settling_table(main_runs)
+    planned = _ok(records[f"planned_{s.name}"] for s in ctx["chosen"]
+                  if f"planned_{s.name}" in records)
+    tables["settling"] = settling_table(main_runs + planned)
+    if planned:
+        tables["S"] = step_vs_planned_table(main_runs, planned)
     if ctx["min_rhos"]:
         tables["rho"] = report.Table(
             "min rho at each scenario's initial operating point (Eq 49)",
@@ -528,6 +540,42 @@ def settling_table(runs) -> report.Table:
         "the payload within ±50 mm; port: hook settled within 5 s. T_min: the planned "
         "move's minimum time (reference mintime). Table IV's 2 % bands stay the paper's "
         "alternative.")
+
+
+def step_vs_planned_table(step_runs, planned_runs) -> report.Table:
+    """Table S: the defined settling time of the step and of the minimum-time planned move
+    per scenario, against the planned move's minimum time (issue #20)."""
+    planned = {r["scenario"]: r for r in planned_runs}
+    rows = []
+    for r in step_runs:
+        p = planned.get(r["scenario"])
+        if p is None:
+            continue
+        t_step, t_plan = r["settling"]["settling_time"], p["settling"]["settling_time"]
+        T_min = p["T_min_time"]
+        rows.append([r["scenario"], report.fmt_num(t_step, 2), report.fmt_num(t_plan, 2),
+                     f"{T_min:.3f}", report.fmt_num(_ratio(t_plan, T_min), 2),
+                     report.fmt_num(_ratio(t_step, T_min), 2), _slack(r), _slack(p),
+                     p["riccati_failures"]])
+    return report.Table(
+        "Table S (ours): settling time (s), step vs minimum-time move",
+        ["scenario", "step", "planned", "T_min", "planned/T_min", "step/T_min",
+         "slack step", "slack planned", "held planned"], rows,
+        "Settling: the cart within ±1 cm of the target and |theta| within ±0.01 rad to the "
+        "end (crane_ctrl.settling). Planned: the minimum-time move (planner.theta_max, "
+        "t_max_margin, winch limits) with the tension projection on; T_min its duration. "
+        "Slack: samples with a cable below T_min or over T_max; held: samples where Eq 49 "
+        "had no valid solution and the last gain was kept.")
+
+
+def _ratio(t, T_min: float):
+    """t / T_min, or None when t is None (not settled: n/c)."""
+    return None if t is None else t / T_min
+
+
+def _slack(rec) -> str:
+    cab = rec.get("cables")
+    return str(cab["slack_samples"]) if cab and "error" not in cab else "n/a"
 
 
 def sweep_record(ctx, scenario: str, param: str, delta: float, offset_free: bool):
@@ -699,6 +747,8 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         lines += [report.paper_table(paper).markdown(), ""]
     if "settling" in tables:
         lines += ["## Settling (defined metric)", "", tables["settling"].markdown(), ""]
+        if "S" in tables:
+            lines += [tables["S"].markdown(), ""]
     lines += ["## What differs and why", "", report.DIFFERENCES, ""]
     obs = observations(ctx)
     if obs:

@@ -589,3 +589,38 @@ def test_sim_reuses_unchanged_figures(tmp_path, monkeypatch):
     drawn.clear()
     assert sim.main(args + ["--seed", "5"]) == 0  # other noise: the run's figures change
     assert sorted(drawn) == ["plot_inputs_errors", "plot_states"]
+
+
+def test_table_s_runs_each_scenario_along_its_planned_move(tmp_path):
+    """With reference = "step" the sim also runs every scenario along its minimum-time
+    move (tension projection on): Table S puts its settling time beside the step's,
+    against T_min from an independent planner call; planner.moves_table = false drops
+    it."""
+    import json
+
+    from crane_ctrl import planner
+    from crane_ctrl.model import Params
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[loop]\nduration = 2.0\nstate_source = \"true\"\n[transfer]\n"
+                   "enabled = false\n[sweep]\ndelta_percent = [0]\npayload_percent = [0]\n"
+                   "link_percent = [0]\n")
+    assert sim.main(["--config", str(cfg), "--scenario", "s1_right", "--out",
+                     str(tmp_path / "o"), "--no-plots", "--jobs", "1", "--quiet"]) == 0
+    res = json.loads((tmp_path / "o" / "results.json").read_text())
+    rec = res["runs"]["planned_s1_right"]
+    assert rec["reference"] == "mintime" and rec["tension_projected"] is not None
+    s = scenarios.get(["s1_right"])[0]
+    plan = planner.plan_transfer(s.x0(), s.target, Params(), Ts=0.01)
+    assert rec["T_min_time"] == pytest.approx(plan.T_min_time, rel=1e-9)
+    (row,) = res["tables"]["S"]["rows"]
+    assert row[0] == "s1_right" and float(row[3]) == pytest.approx(plan.T_min_time, abs=5e-4)
+    # the step has not settled after 2 s (it takes 2.9 s); the planned move has (~1 s)
+    assert res["runs"]["s1_right"]["settling"]["settling_time"] is None and row[1] == "n/c"
+    assert float(row[2]) == pytest.approx(rec["settling"]["settling_time"], abs=5e-3)
+    assert float(row[4]) == pytest.approx(float(row[2]) / plan.T_min_time, abs=1e-2)
+    cfg.write_text(cfg.read_text() + "[planner]\nmoves_table = false\n")
+    assert sim.main(["--config", str(cfg), "--scenario", "s1_right", "--out",
+                     str(tmp_path / "o2"), "--no-plots", "--jobs", "1", "--quiet"]) == 0
+    res = json.loads((tmp_path / "o2" / "results.json").read_text())
+    assert "planned_s1_right" not in res["runs"] and "S" not in res["tables"]
