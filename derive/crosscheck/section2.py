@@ -70,7 +70,8 @@ def euler_lagrange_of_printed_L(src):
 
 
 def section2_rows(src=None):
-    """Rows of Section 2 (Eqs 1-31 and text); ``src`` is the printed data."""
+    """Rows of Section 2 (Eqs 1-31 and text), in the paper's order; ``src`` is the
+    printed data."""
     src = _src(src)
     d = derive()
     pts = _points()
@@ -80,6 +81,17 @@ def section2_rows(src=None):
         rows.append(compare(eq, quantity, against, p, r,
                             EXPLAIN.get((eq, quantity, against), ""), pts))
 
+    pv = printed_values(src)
+    _eqs_1_to_19(src, d, cmp, rows)
+    _eqs_20_to_22(src, d, cmp, rows, pv)
+    _eqs_23_to_26(src, d, cmp, rows, pv)
+    _section_2_2(src, d, cmp, rows, pv)
+    return rows
+
+
+def _eqs_1_to_19(src, d, cmp, rows) -> None:
+    """Section 2.1: the geometry, the energies (Eqs 1-8), the Euler-Lagrange
+    equations as printed (Eqs 9-19) and the body-frame constraint (Eqs 15-16)."""
     # Section 2.1 text and Eqs 1-8
     rows.append(not_comparable("1", "cable geometry", "cable lengths L1, L2 are not states of "
                                "the derived model (cables only transmit F1, F2)"))
@@ -123,6 +135,11 @@ def section2_rows(src=None):
     cmp("16", "body-frame transverse load velocity = 0", "derived", src.EQ16_BODY_TRANSVERSE, 0)
     cmp("16", "constraint -xdot_R sin th + ydot_R cos th = 0", "derived", src.EQ16_CONSTRAINT, 0)
 
+
+def _eqs_20_to_22(src, d, cmp, rows, pv) -> None:
+    """Eqs 20-22: M, C, G, the minors M_ij, det M and M^-1."""
+    tau = [u1, u2, sp.S.Zero]
+    el = src.EULER_LAGRANGE
     # Eq 20-21
     cmp("20", "M(q)", "derived", src.MASS_MATRIX_EQ20, d.mass_matrix)
     cmp("20", "C(q, qdot)", "derived", src.CORIOLIS_EQ20, d.coriolis)
@@ -136,7 +153,6 @@ def section2_rows(src=None):
     rows.append(not_comparable("21", "M(q) qdd + C + G = tau", "notation for Eq 20"))
 
     # Eq 22
-    pv = printed_values(src)
     dv = defined_values(src)  # the definitions: minors of Eq 20's M(q)
     for name in MINOR_NAMES:
         cmp("22", name, "derived", src.MINORS[name], d.minors[name])
@@ -157,6 +173,9 @@ def section2_rows(src=None):
     cmp("22", "M(q)^-1 (structure, minors of Eq 20's M)", "derived",
         fill(src.ADJUGATE_EQ22, src, dv) / dv["detM"], minv)
 
+
+def _eqs_23_to_26(src, d, cmp, rows, pv) -> None:
+    """Eqs 23-26: qdd, drift and input matrix, f(x) and g(x), the shape of g."""
     # Eqs 23-25
     # Structural rows: the printed template read with the paper's own definitions
     # (minors of Eq 20's M, C and G of Eq 20 named as in the text after Eq 22).
@@ -195,6 +214,9 @@ def section2_rows(src=None):
                     "" if shape_g == d.g.shape else EXPLAIN[("26", "shape of g(x)", "derived")],
                     f"printed {shape_g}, derived {d.g.shape}"))
 
+
+def _section_2_2(src, d, cmp, rows, pv) -> None:
+    """Section 2.2, Eqs 27-31 and the text (flatness claims, the steady state)."""
     # Section 2.2, Eqs 27-31 (claims; evidence in flatness_claims())
     cmp("27", "x2 = d/dt x1", "derived", x2, d.xdot[0])
     cmp("27", "x4 = d/dt x3", "derived", x4, d.xdot[2])
@@ -212,8 +234,6 @@ def section2_rows(src=None):
     key = ("2.2 (text)", "sin(theta) = 0 implies theta = 0", "solutions in (-pi, pi]")
     rows.append(Row(*key, AGREES if ok else DISAGREES, "" if ok else EXPLAIN[key],
                     f"claimed {claimed}, solutions {sols}"))
-
-    return rows
 
 
 
