@@ -558,43 +558,63 @@ def _time_steps_with_filter(setup: _Setup) -> dict:
 
 
 def _time_c_call_overhead(setup: _Setup) -> dict:
-    """The Python side of one C step: ``CHinfController.step`` against the bare ctypes
-    call of ``crane_hinf_step`` (its 12 prebuilt pointer arguments, inputs already in
-    place) along the same points, each warm from its own previous P (so the C work is
-    the same), and a 0-argument library call (the ctypes floor). Per call, the minimum
-    over the repetitions of the per-sample sums of perf_counter_ns (a vDSO clock: ~50 ns
-    per reading, the same in each of the three)."""
+    """The Python side of one C step along the same points: ``CHinfController.step``
+    (its fast path calls ``crane_hinf_step_block`` with the bound argument block), the
+    bare ctypes call of ``crane_hinf_step_block`` (one prebuilt pointer), the bare
+    classic call of ``crane_hinf_step`` (its 12 prebuilt pointer arguments), inputs
+    already in place for both, and a 0-argument library call (the ctypes floor). Each
+    path has its own controller, warm from its own previous P (so the C work is the
+    same). Per call: the per-sample mean of each repetition (perf_counter_ns, a vDSO
+    clock: ~50 ns per reading, the same in each path); the median and the minimum
+    over the repetitions of one run, with the load average."""
     cb, pts = setup.cb, setup.pts
-    wrapped, bare = (cb.CHinfController(setup.params, setup.tuning) for _ in range(2))
-    for c in (wrapped, bare):
+    lib = cb.load_library()
+    wrapped, block, classic = (cb.CHinfController(setup.params, setup.tuning)
+                               for _ in range(3))
+    for c in (wrapped, block, classic):
         c.step(*pts[0], 0)
-    fn, args, head = bare._fn_raw, bare._args, bare._head
-    null = cb._raw_entry(cb.load_library(), "crane_hinf_work_size")
+    block_fn, block_ref = block._step_c, block._block_ref
+    classic_fn, classic_args = cb._raw_entry(lib, "crane_hinf_step"), classic._args
+    null = cb._raw_entry(lib, "crane_hinf_work_size")
     clock = time.perf_counter_ns
-    best = {"step_us": float("inf"), "bare_call_us": float("inf"), "null_call_us": float("inf")}
+    keys = ("step_us", "block_call_us", "classic_call_us", "null_call_us")
+    samples = {key: [] for key in keys}
+    load = load_average()
     for _ in range(setup.reps):
-        t_step = t_bare = t_null = 0
+        tot = dict.fromkeys(keys, 0)
         for k, (x, u, xd, uf) in enumerate(pts):
             tic = clock()
             wrapped.step(x, u, xd, uf, k)
-            t_step += clock() - tic
-            np.concatenate((x, u, xd, uf), out=head)
+            tot["step_us"] += clock() - tic
+            np.concatenate((x, u, xd, uf), out=block._head)
             tic = clock()
-            fn(*args)
-            t_bare += clock() - tic
+            block_fn(block_ref)
+            tot["block_call_us"] += clock() - tic
+            np.concatenate((x, u, xd, uf), out=classic._head)
+            tic = clock()
+            classic_fn(*classic_args)
+            tot["classic_call_us"] += clock() - tic
             tic = clock()
             null()
-            t_null += clock() - tic
-        for key, total in (("step_us", t_step), ("bare_call_us", t_bare),
-                           ("null_call_us", t_null)):
-            best[key] = min(best[key], total / len(pts) / 1e3)
-    best["wrapper_us"] = best["step_us"] - best["bare_call_us"]
-    setup.out(f"\nC step from Python, per call (minimum over {setup.reps} x "
-              f"{len(pts)} samples): CHinfController.step {best['step_us']:.2f} us, the bare "
-              f"ctypes call {best['bare_call_us']:.2f} us, so the Python wrapper "
-              f"{best['wrapper_us']:.2f} us; a 0-argument ctypes call "
-              f"{best['null_call_us']:.2f} us")
-    return best
+            tot["null_call_us"] += clock() - tic
+        for key in keys:
+            samples[key].append(tot[key] / len(pts) / 1e3)
+    res = {key: statistics.median(v) for key, v in samples.items()}
+    res.update({f"{key[:-3]}_min_us": min(v) for key, v in samples.items()})
+    res["wrapper_us"] = res["step_us"] - res["block_call_us"]
+    res["block_saving_us"] = res["classic_call_us"] - res["block_call_us"]
+    res["load_average"] = load
+    setup.out(f"\nC step from Python, per call (median / minimum over {setup.reps} x "
+              f"{len(pts)} samples, load {load}): CHinfController.step "
+              f"{res['step_us']:.2f} / {res['step_min_us']:.2f} us; bare ctypes call of "
+              f"crane_hinf_step_block (1 argument, what step calls) "
+              f"{res['block_call_us']:.2f} / {res['block_call_min_us']:.2f} us; of the "
+              f"classic crane_hinf_step (12 arguments) {res['classic_call_us']:.2f} / "
+              f"{res['classic_call_min_us']:.2f} us; so the block saves "
+              f"{res['block_saving_us']:.2f} us and the Python wrapper costs "
+              f"{res['wrapper_us']:.2f} us (medians); a 0-argument ctypes call "
+              f"{res['null_call_us']:.2f} / {res['null_call_min_us']:.2f} us")
+    return res
 
 
 def _time_closed_loops(setup: _Setup) -> dict:

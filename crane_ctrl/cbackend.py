@@ -6,8 +6,9 @@ controller=CHinfController(params, tuning))``. One call per sample goes into
 ``crane_hinf_step``: linearisation (generated C), Newton-Kleinman on Eq 49
 warm-started from the last P, the checks of ``hinf.check_solution`` and
 u = u_ff - K (x_hat - x_d). Inputs are copied into one preallocated buffer and
-the C call takes precomputed pointers, so the Python overhead per step is a
-few microseconds.
+the C call (``crane_hinf_step_block``) takes one pointer to a block of the step's
+arguments bound at construction, so the Python overhead per step is a few
+microseconds.
 
 Cold start: at the first sample (and every sample if ``warm_start=False``) P
 comes from ``hinf.solve_hinf_are`` (SciPy); the C step then polishes it.
@@ -60,6 +61,14 @@ class Info_C(ctypes.Structure):
                 ("backward_error", ctypes.c_double), ("margin", ctypes.c_double)]
 
 
+class Block_C(ctypes.Structure):
+    """Mirror of crane_hinf_block: the 12 arguments of crane_hinf_step as pointers."""
+
+    _fields_ = [(name, ctypes.c_void_p) for name in
+                ("xhat", "u_prev", "x_d", "u_ff", "p", "tuning", "P_warm", "u", "K", "P",
+                 "info", "work")]
+
+
 class HKFSettings_C(ctypes.Structure):
     """Mirror of crane_hkf_settings (csrc/crane_hkf.h)."""
 
@@ -86,6 +95,7 @@ _VP, _INT, _SIZE = ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t
 #: (argtypes, restype) of every library entry point called from here
 _SIGNATURES = {
     "crane_hinf_step": ([_VP] * 12, _INT),
+    "crane_hinf_step_block": ([_VP], _INT),
     "crane_hinf_riccati": ([_VP] * 8, _INT),
     "crane_hinf_cold_start": ([_VP] * 7, _INT),
     "crane_hinf_linearize": ([_VP] * 5, _INT),
@@ -264,8 +274,7 @@ class CHinfController(HinfControllerBase):
                  warm_start: bool = True, max_iter: int = 0, tol: float = 0.0, lib=None):
         super().__init__(params, tuning, policy=policy, warm_start=warm_start)
         self.lib = load_library(lib)
-        self._fn = self.lib.crane_hinf_step
-        self._fn_raw = _raw_entry(self.lib, "crane_hinf_step")  # the hot call (step)
+        self._step_c = _raw_entry(self.lib, "crane_hinf_step_block")  # the hot call
         self._tun = make_tuning(tuning, max_iter=max_iter, tol=tol)
         self._work = Workspace(self.lib.crane_hinf_work_size())
         self._info = Info_C()
@@ -280,11 +289,14 @@ class CHinfController(HinfControllerBase):
         self._done = None  # status of this sample's C call made by step(), if any
         b = self._in.ctypes.data
         d = 8  # sizeof(double)
-        self._args = (ctypes.c_void_p(b), ctypes.c_void_p(b + 6 * d),
-                      ctypes.c_void_p(b + 8 * d), ctypes.c_void_p(b + 14 * d),
-                      ctypes.c_void_p(b + 16 * d), ctypes.byref(self._tun), _ptr(self._P),
-                      _ptr(self._u), _ptr(self._K), _ptr(self._P), ctypes.byref(self._info),
-                      self._work.ptr)
+        # crane_hinf_step's 12 arguments, bound once into one crane_hinf_block: a call
+        # then marshals one pointer instead of 12 (docs/speed.md)
+        self._args = tuple(ctypes.c_void_p(a) for a in (
+            b, b + 6 * d, b + 8 * d, b + 14 * d, b + 16 * d, ctypes.addressof(self._tun),
+            self._P.ctypes.data, self._u.ctypes.data, self._K.ctypes.data,
+            self._P.ctypes.data, ctypes.addressof(self._info), self._work.ptr.value))
+        self._block = Block_C(*(a.value for a in self._args))
+        self._block_ref = ctypes.byref(self._block)
 
     def _params_changed(self) -> None:
         self._in[16:] = self.p
@@ -304,7 +316,7 @@ class CHinfController(HinfControllerBase):
                 if len(x_hat) == NX and len(u_prev) == NU and len(x_d) == NX \
                         and len(u_ff) == NU:
                     np.concatenate((x_hat, u_prev, x_d, u_ff), out=self._head)
-                    status = self._fn_raw(*self._args)
+                    status = self._step_c(self._block_ref)
                     self.status = status
                     if status == CRANE_OK:
                         self._n_newton += 1
@@ -342,7 +354,7 @@ class CHinfController(HinfControllerBase):
         else:
             if self.K is None or not self.warm_start:
                 self._scipy(rho)
-            status = self._fn(*self._args)
+            status = self._step_c(self._block_ref)
         self.status = status
         if status == CRANE_OK:
             self._n_newton += 1
@@ -758,6 +770,7 @@ class SimConfig_C(ctypes.Structure):
                 ("motors", ctypes.c_double * 4)]
 
 STRUCTS.update({"crane_hinf_tuning": Tuning_C, "crane_hinf_info": Info_C,
+                "crane_hinf_block": Block_C,
                 "crane_hkf_settings": HKFSettings_C, "crane_dhkf_settings": DHKFSettings_C,
                 "crane_sim_config": SimConfig_C})
 

@@ -23,6 +23,10 @@ static const crane_abi_entry FIELDS[] = {
     F(crane_hinf_info, A), F(crane_hinf_info, B), F(crane_hinf_info, residual),
     F(crane_hinf_info, step), F(crane_hinf_info, iterations), F(crane_hinf_info, failed_check),
     F(crane_hinf_info, backward_error), F(crane_hinf_info, margin),
+    F(crane_hinf_block, xhat), F(crane_hinf_block, u_prev), F(crane_hinf_block, x_d),
+    F(crane_hinf_block, u_ff), F(crane_hinf_block, p), F(crane_hinf_block, tuning),
+    F(crane_hinf_block, P_warm), F(crane_hinf_block, u), F(crane_hinf_block, K),
+    F(crane_hinf_block, P), F(crane_hinf_block, info), F(crane_hinf_block, work),
     F(crane_hkf_settings, p), F(crane_hkf_settings, W), F(crane_hkf_settings, Q),
     F(crane_hkf_settings, R), F(crane_hkf_settings, theta_bar), F(crane_hkf_settings, Ts),
     F(crane_hkf_settings, substeps), F(crane_hkf_settings, hold),
@@ -45,6 +49,7 @@ typedef struct {
 static const crane_abi_size SIZES[] = {
     { "crane_hinf_tuning", sizeof(crane_hinf_tuning) },
     { "crane_hinf_info", sizeof(crane_hinf_info) },
+    { "crane_hinf_block", sizeof(crane_hinf_block) },
     { "crane_hkf_settings", sizeof(crane_hkf_settings) },
     { "crane_dhkf_settings", sizeof(crane_dhkf_settings) },
     { "crane_sim_config", sizeof(crane_sim_config) },

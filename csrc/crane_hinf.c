@@ -946,6 +946,13 @@ crane_status crane_hinf_step(const crane_real xhat[6], const crane_real u_prev[2
     return CRANE_OK;
 }
 
+crane_status crane_hinf_step_block(const crane_hinf_block *b)
+{
+    if (b == NULL) return CRANE_BAD_INPUT;
+    return crane_hinf_step(b->xhat, b->u_prev, b->x_d, b->u_ff, b->p, b->tuning, b->P_warm,
+                           b->u, b->K, b->P, b->info, b->work);
+}
+
 /* ---- cold start: matrix sign function of the Hamiltonian ---- */
 
 #define NH 12

@@ -215,6 +215,38 @@ CRANE_API crane_status crane_hinf_step(const crane_real xhat[6], const crane_rea
                                        crane_hinf_info *info, crane_hinf_work *work);
 
 /*
+ * The arguments of crane_hinf_step as one block, for callers whose cost per call
+ * grows with the number of arguments (Python's ctypes marshals each of the 12
+ * pointers separately; crane_ctrl/cbackend.py binds one block per controller,
+ * fills it once and then passes one pointer). Fields are the crane_hinf_step
+ * arguments of the same names, with the same rules (NULL info allowed, P may
+ * alias P_warm); the pointed-to arrays are read and written at each call, so a
+ * block can stay bound to buffers that change between calls. Layout exported
+ * through crane_abi.h.
+ */
+typedef struct {
+    const crane_real *xhat;    /* [6] */
+    const crane_real *u_prev;  /* [2] */
+    const crane_real *x_d;     /* [6] */
+    const crane_real *u_ff;    /* [2] */
+    const crane_real *p;       /* [4] */
+    const crane_hinf_tuning *tuning;
+    const crane_real *P_warm;  /* [36] */
+    crane_real *u;             /* [2] out */
+    crane_real *K;             /* [12] out */
+    crane_real *P;             /* [36] out */
+    crane_hinf_info *info;     /* out, may be NULL */
+    crane_hinf_work *work;
+} crane_hinf_block;
+
+/*
+ * crane_hinf_step(b->xhat, b->u_prev, ..., b->work): the same call (a thin
+ * wrapper, bitwise the same results), with its arguments from one block.
+ * CRANE_BAD_INPUT if b is NULL (nothing written).
+ */
+CRANE_API crane_status crane_hinf_step_block(const crane_hinf_block *b);
+
+/*
  * The Riccati part alone, for given A (6x6) and B (6x2): Newton-Kleinman
  * from P_warm plus all checks. Writes P[36] and K[12] only on CRANE_OK
  * (P may alias P_warm; K may be NULL). info (may be NULL) gets residual,

@@ -372,6 +372,36 @@ def test_one_call_step_equals_the_base_class_step(lib):
         lean.step(np.r_[xs[0], 0.0], u[:1], xd, u, 1)
 
 
+def test_block_call_is_bitwise_the_classic_call(lib):
+    """CHinfController.step (crane_hinf_step_block through the bound block) gives bit for
+    bit the u, K, P and info of the classic 12-argument crane_hinf_step called from fresh
+    arrays (argtypes set) with the same warm P and a copy of the same work struct, along
+    a disturbed trajectory with a moving u_prev; a NULL block is CRANE_BAD_INPUT."""
+    params = Params()
+    tun = Tuning()
+    rng = np.random.default_rng(SEED + 13)
+    base = scenarios.get(["s1_right"])[0].x0()
+    xs = base + np.cumsum(rng.normal(0, 0.002, (40, 6)), axis=0)
+    us = model.holding_input(base, params) + np.cumsum(rng.normal(0, 0.05, (40, 2)), axis=0)
+    xd = scenarios.get(["s1_right"])[0].x_target()
+    uff = model.holding_input(xd, params)
+    ctrl = cbackend.CHinfController(params, tun, lib=LIBPATH[0])
+    ctrl.step(xs[0], us[0], xd, uff, 0)  # cold start (SciPy) + C polish
+    classic = RawStep(lib, tun)
+    classic.work.buf[:] = ctrl._work.buf  # the same chord-reuse state from here on
+    P_warm = ctrl.P.copy(order="F")
+    for k in range(1, len(xs)):
+        u_b = ctrl.step(xs[k], us[k - 1], xd, uff, k)
+        s, u_c, K_c, P_c = classic(xs[k], us[k - 1], xd, uff, params.vector(), P_warm)
+        assert s == ctrl.status == cbackend.CRANE_OK
+        assert np.array_equal(u_b, u_c) and np.array_equal(ctrl.K, K_c)
+        assert np.array_equal(ctrl.P, P_c)
+        assert bytes(ctrl._info) == bytes(classic.info)
+        P_warm = P_c
+    assert ctrl.stats["newton"] == len(xs)  # sample 0 too: SciPy start, C polish
+    assert ctrl._step_c(None) == cbackend.CRANE_BAD_INPUT
+
+
 def test_two_interleaved_controllers_bit_identical(lib):
     params = Params()
     tun = Tuning()
@@ -1092,7 +1122,7 @@ def test_ctypes_structs_match_the_c_layout():
     """Every ctypes mirror has the C struct's size, field names (in order) and offsets."""
     lib = cbackend.load_library()
     assert cbackend.layout_differences(lib) == []
-    assert set(cbackend.STRUCTS) == {"crane_hinf_tuning", "crane_hinf_info",
+    assert set(cbackend.STRUCTS) == {"crane_hinf_tuning", "crane_hinf_info", "crane_hinf_block",
                                      "crane_hkf_settings", "crane_dhkf_settings",
                                      "crane_sim_config"}
     assert lib.crane_abi_sizeof(b"no_such_struct") == 0
