@@ -402,6 +402,21 @@ def test_block_call_is_bitwise_the_classic_call(lib):
     assert ctrl._step_c(None) == cbackend.CRANE_BAD_INPUT
 
 
+def test_bench_c_call_phase_runs():
+    """The benchmark's C-call phase (block call, classic call, step, null call) on a few
+    points: every path timed, the load recorded (a smoke test; no timing asserted)."""
+    from crane_ctrl import bench
+
+    params, tun = Params(), Tuning()
+    lines = []
+    setup = bench._Setup(params, tun, bench.operating_points(params, tun, 5), 1, 1,
+                         cbackend, None, None, lines.append)
+    res = bench._time_c_call_overhead(setup)
+    for key in ("step_us", "block_call_us", "classic_call_us", "null_call_us"):
+        assert 0 < res[key] < 1e5 and 0 < res[key[:-3] + "_min_us"] <= res[key]
+    assert "crane_hinf_step_block" in lines[0] and "load" in lines[0]
+
+
 def test_two_interleaved_controllers_bit_identical(lib):
     params = Params()
     tun = Tuning()
