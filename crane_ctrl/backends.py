@@ -80,5 +80,8 @@ def make_controller(params, tuning, config, *, rho_schedule=None):
     if backend == "c":
         if rho_schedule is not None:
             raise ValueError("rho_schedule is not supported by the C backend")
-        return CHinfController(params, tuning, max_iter=config.max_iter, **kw)
-    return CONTROLLERS[backend](params, tuning, rho_schedule=rho_schedule, **kw)
+        ctrl = CHinfController(params, tuning, max_iter=config.max_iter, **kw)
+    else:
+        ctrl = CONTROLLERS[backend](params, tuning, rho_schedule=rho_schedule, **kw)
+    ctrl.set_rho_fallback(config.rho_fallback)  # rho scheduling (() off)
+    return ctrl

@@ -35,7 +35,15 @@ from .errors import CBackendError, DivergenceError, FilterError, RiccatiError, W
 from .hkf import C_MEAS, FilterSettings, check_measurement, filter_arguments
 from .model import NU, NX, Params, as_vector
 from .offsetfree import MASS_ESTIMATE_RANGE, DisturbanceSettings, estimated_params
-from .settings import LoopConfig, RunResult, Tuning, reference_at, run_settings
+from .settings import (
+    MAX_RHO_FALLBACK,
+    LoopConfig,
+    RunResult,
+    Tuning,
+    reference_at,
+    rho_raised_extra,
+    run_settings,
+)
 from .tension import TensionProjection
 
 CRANE_OK, CRANE_NOT_CONVERGED, CRANE_NO_SOLUTION, CRANE_BAD_INPUT = 0, 1, 2, 3
@@ -241,11 +249,14 @@ class CHinfController(HinfControllerBase):
     policy : "raise" or "hold" (keep the last K on a sample without solution,
         recorded in ``failures``), as every backend (``controller.HinfControllerBase``)
     warm_start : bool, Newton from the last P (False: SciPy P every sample)
-    max_iter, tol : Newton/chord iteration cap per sample (``LoopConfig.max_iter``) and
+    max_iter, tol : Newton/chord iteration cap per C call (``LoopConfig.max_iter``) and
         step tolerance (0: library defaults 8, 1e-13). A sample that reaches the cap
         unconverged (CRANE_BUDGET_EXHAUSTED) gets no SciPy solve (bounded time): it
         is counted in ``stats["budget_exhausted"]`` and ``policy`` applies (hold:
-        the last K, recorded in ``failures``; raise: RiccatiError)
+        the last K, recorded in ``failures``; raise: RiccatiError). With rho
+        scheduling (``set_rho_fallback``) a sample is no longer bounded by one budget:
+        every rho tried, the nominal one included, is one C call (its own budget) and,
+        if that fails for any reason, a SciPy solve, as in the C loop (C cold start)
     lib : optional path of a built shared library
 
     Attributes
@@ -257,7 +268,6 @@ class CHinfController(HinfControllerBase):
         status : last C status
     """
 
-    rho_fixed = True  # the C step takes rho from its tuning struct (no rho fallback)
     name = "hinf-c"
 
     def __init__(self, params: Params, tuning: Tuning, *, policy: str = "raise",
@@ -337,12 +347,19 @@ class CHinfController(HinfControllerBase):
         self._raw = (x_hat, u_prev, x_d, u_ff)
 
     def _solve(self, rho, k: int) -> np.ndarray:
-        if self._done is not None:  # step() has called the C step on these inputs
+        nominal = rho == self.tuning.rho
+        if self._done is not None and nominal:  # step() called the C step on these inputs
             status = self._done
         else:
             if self.K is None or not self.warm_start:
                 self._scipy(rho)
-            status = self._fn(*self._args)
+            # a raised rho (rho scheduling, set_rho_fallback) goes into the tuning struct
+            # for this one call: its own iteration budget, counted in stats["rho_tried"]
+            self._tun.rho = float(rho)
+            try:
+                status = self._fn(*self._args)
+            finally:
+                self._tun.rho = float(self.tuning.rho)
         self.status = status
         if status == CRANE_OK:
             self._n_newton += 1
@@ -355,9 +372,10 @@ class CHinfController(HinfControllerBase):
             raise DivergenceError(f"sample k={k}: the C step rejected its input (model not "
                                   f"finite at x_hat={list(buf[0:6])}, "
                                   f"u_prev={list(buf[6:8])}): the closed loop diverged")
-        if status == CRANE_BUDGET_EXHAUSTED and self.K is not None:
+        if status == CRANE_BUDGET_EXHAUSTED and self.K is not None and not self.rho_fallback:
             # bounded time: the iteration cap ended the step (K, P untouched) and no
-            # SciPy solve follows; the controller's policy applies (hold: recorded)
+            # SciPy solve follows; the controller's policy applies (hold: recorded). With
+            # rho scheduling every rho tried is warm step + cold solve, as in the C loop
             self._count("budget_exhausted")
             raise RiccatiError(f"iteration budget exhausted: {self._info.iterations} "
                                f"iterations (the cap max_iter), relative residual "
@@ -755,7 +773,8 @@ class SimConfig_C(ctypes.Structure):
                 ("use_filter", ctypes.c_int), ("hold", ctypes.c_int),
                 ("mass_estimate", ctypes.c_int), ("mass_range", ctypes.c_double * 2),
                 ("tension_projection", ctypes.c_int), ("tension_band", ctypes.c_double * 2),
-                ("motors", ctypes.c_double * 4)]
+                ("motors", ctypes.c_double * 4), ("n_rho_fallback", ctypes.c_int),
+                ("rho_fallback", ctypes.c_double * MAX_RHO_FALLBACK)]
 
 STRUCTS.update({"crane_hinf_tuning": Tuning_C, "crane_hinf_info": Info_C,
                 "crane_hkf_settings": HKFSettings_C, "crane_dhkf_settings": DHKFSettings_C,
@@ -767,8 +786,9 @@ SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
 
 SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT, \
     SIM_TENSION_SINGULAR = range(6)
-SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED, SIM_FLAG_BUDGET = \
-    1, 2, 4, 8, 16
+SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED, SIM_FLAG_BUDGET, \
+    SIM_FLAG_RHO_RAISED = 1, 2, 4, 8, 16, 32
+SIM_RHO_RUNG_SHIFT = 8  # flags >> this: j + 1 of the rho_fallback factor that solved
 
 
 def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = None,
@@ -845,6 +865,8 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         _raise_sim_status(status, n_done.value, config, tuning, offset_free)
     failures, stats = _flagged_samples(flags, T, config)
     extra = {"d_hat": DH} if offset_free else {}
+    if config.rho_fallback:  # rho scheduling: as the per-sample controllers report it
+        extra.update(_rho_raised(flags[:n_done.value], tuning.rho, config.rho_fallback, stats))
     if config.tension_projection:
         projected = np.nonzero(flags & SIM_FLAG_PROJECTED)[0]
         extra["tension_projected"] = projected.astype(int)
@@ -918,6 +940,8 @@ def _sim_config(params, plant_params, config, geom) -> "SimConfig_C":
         cfg.tension_projection = 1
         cfg.tension_band[:] = [proj.lo, proj.hi]
         cfg.motors[:] = list(proj.motors)
+    cfg.n_rho_fallback = len(config.rho_fallback)  # LoopConfig checked the factors
+    cfg.rho_fallback[:len(config.rho_fallback)] = list(config.rho_fallback)
     return cfg
 
 
@@ -937,6 +961,20 @@ def _raise_sim_status(status: int, n: int, config, tuning, offset_free: bool) ->
         raise WorkspaceError(f"{where}: tension projection: the cart estimate is on "
                              "the line through the motors (no tension map)")
     raise ValueError(f"crane_sim_run rejected its input (status {status})")
+
+
+def _rho_raised(flags, rho, factors, stats) -> dict:
+    """extra["rho_raised"], ["rho_raised_rho"] of a C loop from its flags; adds the counts
+    "rho_raised" and "rho_tried" (a raised sample at factor j tried j + 1 factors, a held
+    one all of them) to ``stats`` when > 0, as ``HinfControllerBase`` counts them."""
+    ks = np.nonzero(flags & SIM_FLAG_RHO_RAISED)[0]
+    rungs = flags[ks] >> SIM_RHO_RUNG_SHIFT
+    tried = int(rungs.sum()) + len(factors) * int(np.count_nonzero(flags & SIM_FLAG_HELD))
+    if ks.size:
+        stats["rho_raised"] = int(ks.size)
+    if tried:
+        stats["rho_tried"] = tried
+    return rho_raised_extra([(int(k), rho * factors[j - 1]) for k, j in zip(ks, rungs)])
 
 
 def _flagged_samples(flags, T, config) -> tuple[list, dict]:

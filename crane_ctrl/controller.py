@@ -27,7 +27,7 @@ from . import model
 from .errors import RiccatiError
 from .hinf import solve_hinf_are
 from .model import NU, NX, Params, as_vector
-from .settings import RICCATI_POLICIES, check_choice
+from .settings import RICCATI_POLICIES, check_choice, check_rho_fallback
 
 
 class HinfControllerBase:
@@ -50,9 +50,6 @@ class HinfControllerBase:
     """
 
     name = "hinf"
-    #: True for a backend that takes rho from its own tuning, not per solve (the C
-    #: step): it cannot raise rho on a sample (set_rho_fallback refuses).
-    rho_fixed = False
 
     def __init__(self, params: Params, tuning, *, policy: str = "raise",
                  warm_start: bool = True, rho_schedule=None):
@@ -160,28 +157,22 @@ class HinfControllerBase:
     def set_rho_fallback(self, factors) -> None:
         """On a sample where Eq 49 has no valid solution at rho = ``rho_at(k)``, try
         ``rho * f`` for each factor f (increasing, > 1) before the policy applies (rho
-        scheduling: a larger rho is a weaker attenuation bound, toward the LQR limit,
-        so Eq 49 is solvable where the linearisation has lost the bound at rho). The
-        samples solved this way are in ``rho_raised`` as (k, rho) and counted in
+        scheduling, ``LoopConfig.rho_fallback``: a larger rho is a weaker attenuation
+        bound, toward the LQR limit, so Eq 49 is solvable where the linearisation has
+        lost the bound at rho). Each try is a full solve (warm from the last valid P,
+        then the backend's cold solve), counted in ``stats["rho_tried"]``; the samples
+        solved this way are in ``rho_raised`` as (k, rho) and counted in
         ``stats["rho_raised"]``; () switches it off (the default).
 
-        Raises ValueError unless the factors are finite, > 1 and increasing, or for
-        a backend with ``rho_fixed`` (the C step, whose warm step keeps its own rho;
-        measured on planned s5_long_left: 13 samples still held).
+        Raises ValueError unless ``settings.check_rho_fallback`` accepts the factors.
         """
-        if self.rho_fixed and len(factors):
-            raise ValueError(f"rho fallback is not supported by the {self.name!r} backend "
-                             "(it takes rho from its tuning); use 'fast' or 'reference'")
-        f = [float(v) for v in factors]
-        if not all(math.isfinite(v) and v > 1.0 for v in f) or f != sorted(set(f)):
-            raise ValueError(f"rho fallback factors must be finite numbers > 1, increasing; "
-                             f"got {list(factors)!r}")
-        self.rho_fallback = tuple(f)
+        self.rho_fallback = check_rho_fallback(factors)
 
     def _raised_rho(self, k: int, rho) -> np.ndarray | None:
         """u from the first rho * factor for which Eq 49 is solvable, else None (also
         when ``rho_fallback`` is empty)."""
         for f in self.rho_fallback:
+            self._count("rho_tried")
             try:
                 u = self._solve(rho * f, k)
             except RiccatiError:

@@ -57,6 +57,7 @@ from .settings import (  # noqa: F401
     Tuning,
     default,
     reference_at,
+    rho_raised_extra,
     run_settings,
 )
 from .tension import TensionProjection
@@ -104,6 +105,10 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     updated every sample from d_hat (``offsetfree.estimated_params``): the model p
     used is in ``extra["p_hat"]`` (N, 4), the clipped samples in
     ``extra["mass_clipped"]``.
+    With ``config.rho_fallback`` (rho scheduling, ``HinfControllerBase.set_rho_fallback``)
+    the samples solved at a raised rho are in ``extra["rho_raised"]`` (k) and
+    ``extra["rho_raised_rho"]`` (the rho used), counted in ``solver_stats["rho_raised"]``
+    (and every try in ``"rho_tried"``).
     Every controller receives ``u_ff - d_hat`` as its feedforward; one with a
     ``set_disturbance(d_hat)`` method (the NMPC) also gets d_hat before each step.
     """
@@ -207,6 +212,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         extra.update(p_hat=PH, mass_clipped=n_clipped)
     if config.tension_projection:
         extra["tension_projected"] = np.array(controller.projected, dtype=int)
+    if getattr(controller, "rho_fallback", ()):  # rho scheduling on (the controller's)
+        extra.update(rho_raised_extra(controller.rho_raised))
     # the per-sample loop above stays inline: a call per sample would cost more than
     # the C backend's whole step
     return _result(name, (T, X, XH, XD, U, UFF, KN, step_times), x, controller, filt,

@@ -63,7 +63,7 @@ from . import model
 from .cables import CableGeometry, in_workspace, tensions
 from .errors import CraneError, PlannerError
 from .model import NU, NX, Params
-from .settings import STATE_SOURCES
+from .settings import RHO_FALLBACK, STATE_SOURCES
 
 DEGREE = 5  # C^4 spline: the input (order 4) is continuous
 # 30 control points on 81 grid points: 3x faster than 40 on 161 (measured, docs/planner.md)
@@ -879,9 +879,9 @@ def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0,
     from .settling import settling_time
 
     cfg = LoopConfig(duration=round(ref.duration + extra, 2), state_source=state_source,
-                     backend="fast", riccati_policy="hold", **loop_kw)
+                     backend="fast", riccati_policy="hold", rho_fallback=rho_fallback,
+                     **loop_kw)
     ctrl = make_controller(params, Tuning(), cfg)
-    ctrl.set_rho_fallback(rho_fallback)
     res = run_loop(ref, sc.x0(), params=params, plant_params=plant_params, config=cfg,
                    name=sc.name, geom=geom, controller=ctrl)
     T = np.column_stack(tensions(res.x[:, 0], res.x[:, 2], res.u, geom))
@@ -952,16 +952,13 @@ def nominal(names=None, *, out=print, rho_fallback=()) -> list:
     return rows
 
 
-RHO_FALLBACK = (2.0, 5.0, 10.0, 30.0, 100.0, 1000.0)  # factors of rho (--rho-fallback)
-
-
 def robustness(names=None, *, out=print, projection=True, rho_fallback=()) -> list:
     """Planned moves (nominal model) on plants with the payload or cart mass at
     -50 % / +100 %, filter estimate, offset-free, with and without the mass estimate of
     the mis-modelled mass (``LoopConfig.mass_estimate``), with the tension projection
     (``projection``): settling (+-1 cm, +-0.01 rad), held Riccati samples, peak |theta|,
     samples outside [T_min, T_max] (true tensions), projected samples; with
-    ``rho_fallback`` (factors of rho, ``HinfControllerBase.set_rho_fallback``) the
+    ``rho_fallback`` (factors of rho, ``LoopConfig.rho_fallback``) the
     samples solved at a raised rho and the largest rho used."""
     from . import scenarios
 

@@ -109,6 +109,12 @@ def _choice(options):
 
 #: Largest ``loop.max_iter`` (the C library's CRANE_MAX_ITER_LIMIT).
 MAX_ITER_LIMIT = 100
+#: Most factors in ``loop.rho_fallback`` (the C loop's CRANE_SIM_MAX_RHO_FALLBACK, the
+#: length of crane_sim_config.rho_fallback; the ctypes layout check compares them).
+MAX_RHO_FALLBACK = 8
+#: The ladder of rho factors used with ``loop.rho_fallback`` on (docs/planner.md: it
+#: removes every held sample of the planned robustness grid); not the default.
+RHO_FALLBACK = (2.0, 5.0, 10.0, 30.0, 100.0, 1000.0)
 
 SETTINGS = (
     Setting("seed", "seed", 0, "seed of the measurement noise (np.random.default_rng)", cli=True),
@@ -155,6 +161,11 @@ SETTINGS = (
     Setting("loop.mass_estimate", _choice(MASS_ESTIMATES), "none",
             "with offset_free: move the 'cart' or 'payload' mass of the model by the weight "
             "error", cli=True),
+    Setting("loop.rho_fallback", "factors", [],
+            "rho scheduling: on a sample where Eq 49 has no valid solution at rho, try rho "
+            f"x each factor (> 1, increasing, at most {MAX_RHO_FALLBACK}) and use the first "
+            "that solves (counted, every backend); [] off. The ladder of docs/planner.md: "
+            f"{[int(f) for f in RHO_FALLBACK]}", cli=True),
     Setting("loop.tension_projection", "bool", False,
             "apply the closest cable-feasible input (Riccati input metric) where the "
             "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),
@@ -250,6 +261,8 @@ def expected(kind) -> str:
              "seed": "an integer >= 0", "bool": "true or false", "str": "a non-empty string",
              "numlist": "a non-empty list of numbers",
              "pctlist": "a non-empty list of percentages > -100 (a mass or length stays > 0)",
+             "factors": f"a list of at most {MAX_RHO_FALLBACK} finite numbers > 1, "
+                        "strictly increasing ([] none)",
              "pct": "a percentage > -100 (a mass or length stays > 0)"}
     if isinstance(kind, str):
         return words[kind]
@@ -274,6 +287,9 @@ def _valid(kind, value) -> bool:
         return isinstance(value, bool)
     if kind == "str":
         return isinstance(value, str) and bool(value)
+    if kind == "factors":
+        return isinstance(value, list) and all(_number(v) for v in value) \
+            and _factors_ok([float(v) for v in value])
     if kind in ("numlist", "pctlist"):
         return isinstance(value, list) and bool(value) and all(
             _number(v) and (kind == "numlist" or v > -100) for v in value)
@@ -313,11 +329,37 @@ def check_value(key: str, value, source: str = "<settings>", shown: str | None =
                           f"got {value!r}{hint}")
     if kind in ("pos", "nonneg", "number", "pct"):
         return float(value)
-    if kind in ("numlist", "pctlist") or (isinstance(kind, tuple) and kind[0] == "vec"):
+    if kind in ("numlist", "pctlist", "factors") or (isinstance(kind, tuple)
+                                                      and kind[0] == "vec"):
         return [float(v) for v in value]
     if isinstance(kind, tuple) and kind[0] == "mat":
         return [[float(v) for v in r] for r in value]
     return value
+
+
+def _factors_ok(f: list) -> bool:
+    return len(f) <= MAX_RHO_FALLBACK and all(math.isfinite(v) and v > 1.0 for v in f) \
+        and all(a < b for a, b in zip(f, f[1:]))
+
+
+def check_rho_fallback(factors) -> tuple:
+    """``factors`` as a tuple of floats (rho scheduling, ``loop.rho_fallback``).
+
+    Raises
+    ------
+    ValueError
+        Naming the value, unless it is a sequence of at most ``MAX_RHO_FALLBACK``
+        finite numbers > 1, strictly increasing (empty: off).
+    """
+    try:
+        f = [float(v) for v in factors if not isinstance(v, bool)]
+        ok = len(f) == len(factors) and not isinstance(factors, (str, bytes)) \
+            and _factors_ok(f)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"rho_fallback must be {expected('factors')}; got {factors!r}")
+    return tuple(f)
 
 
 def check_max_iter(backend: str, max_iter: int) -> None:
@@ -395,6 +437,8 @@ class LoopConfig:
     mass_estimate: str = default("loop.mass_estimate")
     tension_projection: bool = default("loop.tension_projection")
     projection_margin: float = default("loop.projection_margin")
+    #: factors of rho tried on a sample without a valid solution (a tuple; () off)
+    rho_fallback: tuple = tuple(default("loop.rho_fallback"))
 
     def __post_init__(self):
         if self.backend == "python":  # the old sim/sweep spelling of the default path
@@ -424,6 +468,7 @@ class LoopConfig:
             raise ValueError(f"max_iter must be an integer in 1..{MAX_ITER_LIMIT}; "
                              f"got {self.max_iter!r}")
         check_max_iter(self.backend, self.max_iter)
+        object.__setattr__(self, "rho_fallback", check_rho_fallback(self.rho_fallback))
         n = self.n_samples
         if n < 2:
             raise ValueError(f"duration = {self.duration!r} s is {n} sample(s) of Ts = "
@@ -500,9 +545,17 @@ def run_settings(config: LoopConfig, tuning: Tuning, *, controller: str, seed: i
             "mass_estimate": config.mass_estimate, "riccati_policy": config.riccati_policy,
             "tension_projection": config.tension_projection,
             "projection_margin": config.projection_margin,
+            **({"rho_fallback": list(config.rho_fallback)} if config.rho_fallback else {}),
             "r": tuning.r, "rho": tuning.rho, "Q_diag": np.diag(tuning.Q).tolist(),
             "seed": seed, "params": params.vector().tolist(),
             "plant_params": plant_params.vector().tolist(), **more}
+
+
+def rho_raised_extra(raised) -> dict:
+    """``RunResult.extra`` of rho scheduling from (k, rho) pairs: "rho_raised" (n,) int
+    samples solved at a raised rho, "rho_raised_rho" (n,) the rho each used."""
+    return {"rho_raised": np.array([k for k, _ in raised], dtype=int),
+            "rho_raised_rho": np.array([r for _, r in raised], dtype=float)}
 
 
 def reference_at(reference, t):
@@ -531,12 +584,23 @@ def add_cli_options(parser, keys=None, *, defaults_from_config: bool = True) -> 
             kw["type"], kw["metavar"] = float, s.name.upper()
         elif s.kind in ("int", "seed"):
             kw["type"], kw["metavar"] = int, s.name.upper()
+        elif s.kind == "factors":  # --rho-fallback 2,5,10 ('' for none)
+            kw["type"], kw["metavar"] = _number_list, "F1,F2,..."
         elif s.kind == "bool":  # --name / --no-name
             kw["action"] = argparse.BooleanOptionalAction
         if not defaults_from_config:
             kw["default"] = s.default
             kw["help"] = f"{s.help} (default: {s.default})"
         parser.add_argument(s.option, **kw)
+
+
+def _number_list(text: str) -> list:
+    """argparse type: '2,5,10' -> [2.0, 5.0, 10.0]; '' -> []."""
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers (e.g. 2,5,10); got {text!r}") from None
 
 
 def choice_type(option: str, choices):

@@ -142,6 +142,62 @@ static crane_status cold(const double xhat[6], const double u_prev[2], const dou
     return crane_hinf_cold_start(A, B, tuning, P, K, &w->info, &w->hinf);
 }
 
+#define SOLVE_FAILED (-1)
+#define SOLVE_BAD_INPUT (-2)
+
+/* One try at the sample with `tun`: the warm step from P (after a cold start when there
+ * is no K yet and no P_init), else the cold start at the same point (the Python path's
+ * SciPy fallback; also after CRANE_BUDGET_EXHAUSTED, flagged: holding a gain the cap cut
+ * short destabilised a marginal loop (docs/speed.md), and the cold start is bounded by
+ * its own caps, at most 100 sign-function and CRANE_COLD_POLISH_ITER polish iterations,
+ * about 3.5 Mflop worst case). On success P, K, u are set (1); else they are untouched
+ * (0), or SOLVE_BAD_INPUT. */
+static int solve_once(const crane_hinf_tuning *tun, int have_K, const double *P_init,
+                      const double xhat[6], const double u_prev[2], const double xd[6],
+                      const double uf[2], const double p[4], double P[36], double K[12],
+                      double u[2], int *flag, crane_sim_work *work)
+{
+    crane_status cs;
+    if (!have_K) { /* first sample: P to polish */
+        if (P_init != NULL) {
+            memcpy(P, P_init, 36 * sizeof(double));
+        } else if (cold(xhat, u_prev, p, tun, P, K, work) != CRANE_OK) {
+            return 0;
+        }
+    }
+    cs = crane_hinf_step(xhat, u_prev, xd, uf, p, tun, P, u, K, P, &work->info, &work->hinf);
+    if (cs == CRANE_BAD_INPUT) return SOLVE_BAD_INPUT;
+    if (cs == CRANE_OK) return 1;
+    if (cs == CRANE_BUDGET_EXHAUSTED) *flag |= CRANE_SIM_FLAG_BUDGET;
+    if (cold(xhat, u_prev, p, tun, P, K, work) != CRANE_OK) return 0;
+    *flag |= CRANE_SIM_FLAG_COLD;
+    feedback(K, xhat, xd, uf, u);
+    return 1;
+}
+
+/* The sample's control step: the try at tuning->rho, then (rho scheduling) at
+ * tuning->rho x cfg->rho_fallback[j] in order. Returns the rung that solved (0: rho
+ * itself, j + 1: the j-th factor), SOLVE_FAILED (no solution: P, K untouched) or
+ * SOLVE_BAD_INPUT. */
+static int solve_sample(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
+                        int have_K, const double *P_init, const double xhat[6],
+                        const double u_prev[2], const double xd[6], const double uf[2],
+                        const double p[4], double P[36], double K[12], double u[2], int *flag,
+                        crane_sim_work *work)
+{
+    crane_hinf_tuning raised = *tuning;
+    int j, r = solve_once(tuning, have_K, P_init, xhat, u_prev, xd, uf, p, P, K, u, flag,
+                          work);
+    if (r != 0) return r == 1 ? 0 : r;
+    for (j = 0; j < cfg->n_rho_fallback; ++j) {
+        raised.rho = tuning->rho * cfg->rho_fallback[j];
+        r = solve_once(&raised, have_K, P_init, xhat, u_prev, xd, uf, p, P, K, u, flag,
+                       work);
+        if (r != 0) return r == 1 ? j + 1 : r;
+    }
+    return SOLVE_FAILED;
+}
+
 /* The loop of both entry points: dfilter != NULL runs the offset-free loop. */
 static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
                             const crane_hkf_settings *filter,
@@ -153,9 +209,8 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
 {
     double x[6], xhat[6], u[2], u_prev[2], K[12], P[36], Pf[64], y[3], h;
     double z[8], uf_eff[2], p_eff[4];
-    int k, i, n, have_K = 0, fb = 0, npf;
+    int k, i, n, have_K = 0, fb = 0, npf, rung;
     int offset_free = dfilter != NULL, noisy = cfg != NULL && cfg->use_filter;
-    crane_status cs;
     crane_hkf_status fs;
 
     if (n_done != NULL) *n_done = 0;
@@ -176,6 +231,13 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
         (cfg->tension_projection != 1 || !finite_all(cfg->tension_band, 2) ||
          !(cfg->tension_band[0] < cfg->tension_band[1]) || !finite_all(cfg->motors, 4)))
         return CRANE_SIM_BAD_INPUT;
+    if (cfg->n_rho_fallback < 0 || cfg->n_rho_fallback > CRANE_SIM_MAX_RHO_FALLBACK)
+        return CRANE_SIM_BAD_INPUT;
+    for (i = 0; i < cfg->n_rho_fallback; ++i) {
+        if (!(isfinite(cfg->rho_fallback[i]) && cfg->rho_fallback[i] > 1.0 &&
+              (i == 0 || cfg->rho_fallback[i] > cfg->rho_fallback[i - 1])))
+            return CRANE_SIM_BAD_INPUT;
+    }
     if (n < 1 || !(isfinite(cfg->Ts) && cfg->Ts > 0.0) || cfg->substeps < 1 ||
         cfg->substeps > CRANE_SIM_MAX_SUBSTEPS || !params_ok(cfg->p_model) ||
         !params_ok(cfg->p_plant))
@@ -245,31 +307,15 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
                 p_eff[m] = v;
             }
         }
-        if (!have_K) { /* first sample: P to polish */
-            if (P_init != NULL) {
-                memcpy(P, P_init, sizeof P);
-            } else if (cold(xhat, u_prev, p_eff, tuning, P, K, work) != CRANE_OK) {
-                return CRANE_SIM_CONTROL_FAILED;
-            }
-        }
-        cs = crane_hinf_step(xhat, u_prev, xd, uf_eff, p_eff, tuning, P, u, K, P,
-                             &work->info, &work->hinf);
-        if (cs == CRANE_BAD_INPUT) return CRANE_SIM_BAD_INPUT;
-        if (cs != CRANE_OK) {
-            /* the Python path's fallback: a full solve at the same point. Also after
-             * CRANE_BUDGET_EXHAUSTED (flagged, counted): holding a gain the cap cut
-             * short destabilised a marginal loop (docs/speed.md), and the cold start
-             * is bounded by its own caps (at most 100 sign-function and
-             * CRANE_COLD_POLISH_ITER polish iterations, about 3.5 Mflop worst case) */
-            if (cs == CRANE_BUDGET_EXHAUSTED) flags[k] |= CRANE_SIM_FLAG_BUDGET;
-            if (cold(xhat, u_prev, p_eff, tuning, P, K, work) == CRANE_OK) {
-                flags[k] |= CRANE_SIM_FLAG_COLD;
-            } else if (cfg->hold && have_K) {
-                flags[k] |= CRANE_SIM_FLAG_HELD; /* K, P from the last good sample */
-            } else {
-                return CRANE_SIM_CONTROL_FAILED;
-            }
+        rung = solve_sample(cfg, tuning, have_K, P_init, xhat, u_prev, xd, uf_eff, p_eff, P,
+                            K, u, &flags[k], work);
+        if (rung == SOLVE_BAD_INPUT) return CRANE_SIM_BAD_INPUT;
+        if (rung == SOLVE_FAILED) {
+            if (!(cfg->hold && have_K)) return CRANE_SIM_CONTROL_FAILED;
+            flags[k] |= CRANE_SIM_FLAG_HELD; /* K, P from the last good sample */
             feedback(K, xhat, xd, uf_eff, u);
+        } else if (rung > 0) {
+            flags[k] |= CRANE_SIM_FLAG_RHO_RAISED | (rung << CRANE_SIM_RHO_RUNG_SHIFT);
         }
         have_K = 1;
         if (!finite_all(u, 2)) return CRANE_SIM_CONTROL_FAILED;

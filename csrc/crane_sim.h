@@ -18,6 +18,9 @@
  *   cold start (crane_hinf_cold_start at the same point: the Python path's
  *   SciPy fallback); if that fails too, hold = 1 keeps the last K (flags[k]
  *   records it) and hold = 0 stops the run with CRANE_SIM_CONTROL_FAILED;
+ *   with n_rho_fallback > 0, before holding: the same (step, then cold start) at
+ *   rho x rho_fallback[j], j = 0, 1, ...; the first that succeeds gives K (flags[k]
+ *   records FLAG_RHO_RAISED and j + 1; P warm from the last good sample each time)
  *   a step that ends on its iteration cap (CRANE_BUDGET_EXHAUSTED, tuning.max_iter)
  *   is treated alike and flagged CRANE_SIM_FLAG_BUDGET: the cold start's own caps
  *   bound the sample's time (docs/speed.md)
@@ -55,6 +58,7 @@ extern "C" {
 #endif
 
 #define CRANE_SIM_MAX_SUBSTEPS 10000
+#define CRANE_SIM_MAX_RHO_FALLBACK 8 /* most factors in crane_sim_config.rho_fallback */
 
 typedef enum {
     CRANE_SIM_OK = 0,
@@ -75,6 +79,9 @@ typedef enum {
 #define CRANE_SIM_FLAG_PROJECTED 8 /* the tension projection changed u(k) */
 #define CRANE_SIM_FLAG_BUDGET 16  /* crane_hinf_step ended on its iteration cap
                                      (CRANE_BUDGET_EXHAUSTED); with FLAG_COLD or FLAG_HELD */
+#define CRANE_SIM_FLAG_RHO_RAISED 32 /* solved at rho x rho_fallback[j]: j + 1 is in the
+                                     bits from CRANE_SIM_RHO_RUNG_SHIFT up */
+#define CRANE_SIM_RHO_RUNG_SHIFT 8
 
 typedef struct {
     double p_model[4];  /* the controller's (and filter's) model [M, m, L3, g], > 0 */
@@ -98,6 +105,12 @@ typedef struct {
                            weight r I; crane_ctrl/tension.py); flags[k] records it */
     double tension_band[2]; /* with tension_projection: [lo, hi] N, lo < hi */
     double motors[4];   /* with tension_projection: motor positions x_a, y_a, x_b, y_b (m) */
+    int n_rho_fallback; /* rho scheduling: 0 off, else the number of factors below */
+    double rho_fallback[CRANE_SIM_MAX_RHO_FALLBACK]; /* factors > 1, strictly increasing
+                           (the caller's, settings.RHO_FALLBACK; no copy here): a sample
+                           without solution at tuning->rho is solved again (warm step, then
+                           cold start) at tuning->rho x each, first success kept, flagged
+                           CRANE_SIM_FLAG_RHO_RAISED; each try has its own iteration caps */
 } crane_sim_config;
 
 typedef struct {

@@ -2,7 +2,6 @@
 under the zero-order hold, the optimum against an independent direct optimal-control
 solution, the closed loop, and the errors for impossible moves."""
 
-import shutil
 
 import casadi as ca
 import numpy as np
@@ -318,22 +317,8 @@ def test_rho_fallback_solves_at_the_first_feasible_raised_rho():
     res = hinf.solve_hinf_are(A, B, tun.Q, r=tun.r, rho=expected, L=tun.L)
     np.testing.assert_allclose(u, u_ff - res.K @ (x_hat - x_d), rtol=1e-9, atol=1e-9)
     for bad in ([0.5], [2.0, 2.0], [float("inf")]):
-        with pytest.raises(ValueError, match="rho fallback factors"):
+        with pytest.raises(ValueError, match="rho_fallback must be"):
             ctrl.set_rho_fallback(bad)
-
-
-@pytest.mark.needs_cc
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
-def test_rho_fallback_is_refused_by_the_c_step():
-    """The C step keeps the rho of its tuning struct in its warm step, so a raised rho
-    never reaches it (measured: 13 samples still held on planned s5_long_left)."""
-    from crane_ctrl.cbackend import CHinfController
-    from crane_ctrl.settings import Tuning
-
-    ctrl = CHinfController(P, Tuning())
-    with pytest.raises(ValueError, match="not supported by the 'hinf-c' backend"):
-        ctrl.set_rho_fallback(planner.RHO_FALLBACK)
-    ctrl.set_rho_fallback(())  # off is always allowed
 
 
 def test_rho_fallback_removes_the_held_samples_along_a_planned_move(plans):

@@ -139,8 +139,9 @@ def test_dataclass_defaults_come_from_the_declarations():
 
     lc = settings.LoopConfig()
     for s in settings.SETTINGS:
-        if s.section == "loop":
-            assert getattr(lc, s.name) == s.default, s.key
+        if s.section == "loop":  # a list setting is a tuple in the frozen dataclass
+            v = getattr(lc, s.name)
+            assert (list(v) if isinstance(v, tuple) else v) == s.default, s.key
     t = settings.Tuning()
     np.testing.assert_array_equal(np.diag(t.Q), settings.default("tuning.Q_diag"))
     assert (t.r, t.rho) == (settings.default("tuning.r"), settings.default("tuning.rho"))

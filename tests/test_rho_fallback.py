@@ -1,0 +1,79 @@
+"""rho scheduling (``loop.rho_fallback``) in every backend: the same raised samples and
+the same u, the rho each chose against the Hamiltonian feasibility bound, bad lists."""
+
+import argparse
+import shutil
+
+import numpy as np
+import pytest
+
+from crane_ctrl import hinf, model, scenarios
+from crane_ctrl.errors import ConfigError
+from crane_ctrl.loop import LoopConfig, run_loop
+from crane_ctrl.model import Params
+from crane_ctrl.refs import Setpoint
+from crane_ctrl.settings import RHO_FALLBACK, Tuning, add_cli_options, check_value, cli_overrides
+
+P = Params()
+#: s6_lower at rho = 3 on the true state: 7 samples of 150 have no valid solution at rho
+#: (measured; rho = 10, the default, has none)
+RUN = dict(duration=1.5, state_source="true", offset_free=False, riccati_policy="hold")
+TUNING = Tuning(rho=3.0)
+
+
+def _run(backend, factors):
+    sc = scenarios.get(["s6_lower"])[0]
+    cfg = LoopConfig(backend=backend, rho_fallback=factors, **RUN)
+    return run_loop(Setpoint(*sc.target, P), sc.x0(), params=P, tuning=TUNING, config=cfg)
+
+
+@pytest.mark.needs_cc
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_every_backend_raises_rho_on_the_same_samples_with_the_same_u():
+    """fast, reference, c (C step) and c-loop (C loop): the same samples solved at the same
+    raised rho, none held, u equal to 1e-9 N; each chosen rho is the first factor at or
+    above the point's feasibility bound (hinf.min_rho, bisection on the Hamiltonian, an
+    independent test of Eq 49's solvability); without the fallback those samples hold."""
+    off = _run("fast", ())
+    assert len(off.riccati_failures) > 0 and "rho_raised" not in off.extra  # the premise
+    runs = {b: _run(b, RHO_FALLBACK) for b in ("fast", "reference", "c", "c-loop")}
+    base = runs["fast"]
+    ks, rhos = base.extra["rho_raised"], base.extra["rho_raised_rho"]
+    assert ks.size > 0
+    for name, r in runs.items():
+        assert r.riccati_failures == [], name
+        np.testing.assert_array_equal(r.extra["rho_raised"], ks, err_msg=name)
+        np.testing.assert_array_equal(r.extra["rho_raised_rho"], rhos, err_msg=name)
+        assert r.solver_stats["rho_raised"] == ks.size, name
+        assert r.solver_stats["rho_tried"] == base.solver_stats["rho_tried"], name
+        np.testing.assert_allclose(r.u, base.u, rtol=0, atol=1e-9, err_msg=name)
+    for k, rho in zip(ks, rhos):  # u(k-1) of sample 0 is the holding input
+        u_prev = base.u[k - 1] if k else model.holding_input(base.x_hat[0], P)
+        A, B = model.linearize(base.x_hat[k], u_prev, P.vector())
+        bound = hinf.min_rho(A, B, TUNING.Q, r=TUNING.r, L=TUNING.L)
+        tried = [TUNING.rho] + [TUNING.rho * f for f in RHO_FALLBACK]
+        below = tried[tried.index(rho) - 1]
+        assert below < bound * (1 + 1e-4) and bound <= rho, (k, below, bound, rho)
+
+
+def test_default_off_and_bad_lists():
+    """Off by default (nothing reported, no key in the run's settings); a bad list is one
+    line naming it, from the API, a config file and the command line."""
+    assert LoopConfig().rho_fallback == ()
+    msg = "rho_fallback must be a list of at most 8 finite numbers > 1, strictly increasing"
+    for bad in ([0.5], [2.0, 2.0], [5.0, 2.0], [float("inf")], list(range(2, 12)), "2,5"):
+        with pytest.raises(ValueError, match=msg):
+            LoopConfig(rho_fallback=bad)
+        with pytest.raises(ConfigError, match="loop.rho_fallback must be a list"):
+            check_value("loop.rho_fallback", bad, "run.toml")
+    assert check_value("loop.rho_fallback", [2, 5], "run.toml") == [2.0, 5.0]
+    parser = argparse.ArgumentParser()
+    add_cli_options(parser, ["loop.rho_fallback"])
+    assert cli_overrides(parser.parse_args(["--rho-fallback", "2,5,10"])) == {
+        "loop.rho_fallback": [2.0, 5.0, 10.0]}
+    with pytest.raises(ConfigError, match="option --rho-fallback: loop.rho_fallback must"):
+        cli_overrides(parser.parse_args(["--rho-fallback", "5,2"]))
+    r = run_loop(Setpoint(1.0, 1.5, P), np.array([0.5, 0, 1.5, 0, 0, 0]), params=P,
+                 config=LoopConfig(duration=0.1, backend="fast"))
+    assert "rho_fallback" not in r.settings and "rho_raised" not in r.solver_stats
+    assert "rho_raised" not in r.extra
