@@ -1096,8 +1096,9 @@ def main(argv=None) -> int:
                              "loop, estimate, tension projection, with/without mass_estimate)")
     parser.add_argument("--rho-fallback", action="store_true",
                         help="with --robustness / --nominal: on a sample with no valid "
-                             "Riccati solution try rho times 2, 5, 10, 30, 100, 1000 before "
-                             "holding the gain")
+                             "Riccati solution try rho times "
+                             f"{', '.join(f'{f:g}' for f in RHO_FALLBACK)} (settings."
+                             "RHO_FALLBACK, loop.rho_fallback) before holding the gain")
     parser.add_argument("--no-projection", action="store_true",
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
