@@ -59,11 +59,11 @@ import casadi as ca
 import numpy as np
 from scipy.interpolate import BSpline
 
-from . import model
+from . import model, settings
 from .cables import CableGeometry, in_workspace, tensions
 from .errors import CraneError, PlannerError
 from .model import NU, NX, Params
-from .settings import RHO_FALLBACK, STATE_SOURCES
+from .settings import STATE_SOURCES
 
 DEGREE = 5  # C^4 spline: the input (order 4) is continuous
 # 30 control points on 81 grid points: 3x faster than 40 on 161 (measured, docs/planner.md)
@@ -1094,11 +1094,8 @@ def main(argv=None) -> int:
     parser.add_argument("--robustness", action="store_true",
                         help="planned moves with payload/cart mass -50 %% / +100 %% (closed "
                              "loop, estimate, tension projection, with/without mass_estimate)")
-    parser.add_argument("--rho-fallback", action="store_true",
-                        help="with --robustness / --nominal: on a sample with no valid "
-                             "Riccati solution try rho times "
-                             f"{', '.join(f'{f:g}' for f in RHO_FALLBACK)} (settings."
-                             "RHO_FALLBACK, loop.rho_fallback) before holding the gain")
+    # the sim's option (loop.rho_fallback), e.g. --rho-fallback 2,5,10,30,100,1000
+    settings.add_cli_options(parser, ["loop.rho_fallback"])
     parser.add_argument("--no-projection", action="store_true",
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
@@ -1114,11 +1111,11 @@ def main(argv=None) -> int:
         timing(args.scenario)
         return 0
     if args.nominal:
-        nominal(args.scenario, rho_fallback=RHO_FALLBACK if args.rho_fallback else ())
+        nominal(args.scenario, rho_fallback=tuple(args.loop__rho_fallback or ()))
         return 0
     if args.robustness:
         robustness(args.scenario, projection=not args.no_projection,
-                   rho_fallback=RHO_FALLBACK if args.rho_fallback else ())
+                   rho_fallback=tuple(args.loop__rho_fallback or ()))
         return 0
     if not args.evaluate:
         parser.print_help()

@@ -7,7 +7,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from crane_ctrl import loop, model, planner, scenarios
+from crane_ctrl import loop, model, planner, scenarios, settings
 from crane_ctrl.cables import CableGeometry, static_tensions, tensions
 from crane_ctrl.fast import FastPlant
 from crane_ctrl.model import Params
@@ -306,7 +306,7 @@ def test_rho_fallback_solves_at_the_first_feasible_raised_rho():
     A, B = model.linearize(x_hat, u_prev, P)
     bound = hinf.min_rho(A, B, tun.Q, r=tun.r, L=tun.L)
     assert 5 * tun.rho < bound < 1000 * tun.rho, bound  # the premise of this point
-    factors = planner.RHO_FALLBACK
+    factors = settings.RHO_FALLBACK
     expected = tun.rho * min(f for f in factors if tun.rho * f >= bound)
     ctrl = ReferenceHinfController(P, tun, policy="raise")
     with pytest.raises(RiccatiError):
@@ -329,10 +329,10 @@ def test_rho_fallback_removes_the_held_samples_along_a_planned_move(plans):
     plant = P.replace(m=0.5 * P.m)
     runs = [planner._closed_loop(ref, sc, P, plant, "estimate", GEOM, extra=2.5,
                                  tension_projection=True, rho_fallback=f)
-            for f in ((), planner.RHO_FALLBACK)]
+            for f in ((), settings.RHO_FALLBACK)]
     assert runs[0]["riccati_held"] > 0 and runs[0]["rho_raised"] == 0
     assert runs[1]["riccati_held"] == 0 and runs[1]["rho_raised"] > 0
     from crane_ctrl.settings import Tuning
 
-    assert runs[1]["rho_peak"] >= planner.RHO_FALLBACK[0] * Tuning().rho
+    assert runs[1]["rho_peak"] >= settings.RHO_FALLBACK[0] * Tuning().rho
     assert np.isfinite(runs[1]["settling_time"])
