@@ -272,10 +272,6 @@ class SweepPlan:
         return runs
 
 
-#: The config-form sweep plan (the one plan; kept name).
-ConfigSweepPlan = SweepPlan
-
-
 def _check_keys(table: dict, allowed, where, source):
     for key in table:
         if key not in allowed:
