@@ -27,13 +27,10 @@ more about the load than about the sweep.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import statistics
-import sys
 import time
-from pathlib import Path
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # one BLAS thread per worker process
@@ -195,10 +192,7 @@ def main(argv=None) -> int:
     sweep._need_dask()
     res = run(quick=args.quick)
     if args.json:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(res, indent=2, default=float) + "\n")
-        print(f"\nwrote {path}", file=sys.stderr)
+        bench.write_json(args.json, res)
     return 0
 
 

@@ -54,6 +54,7 @@ from . import (  # noqa: E402
     hinf,
     loop,
     model,
+    outputs,
 )
 from .loop import HinfController, LoopConfig, Tuning, run_loop  # noqa: E402
 from .model import Params  # noqa: E402
@@ -693,6 +694,14 @@ def _percentile_report(pct: dict, results: dict) -> str:
             f"p50 {pct['cold_p50']:.1f} us, max {pct['cold_max']:.1f} us")
 
 
+def write_json(path, results: dict) -> None:
+    """A benchmark's results as JSON, written atomically (``outputs.write_text``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    outputs.write_text(path, json.dumps(results, indent=2, default=float) + "\n")
+    print(f"\nwrote {path}", file=sys.stderr)
+
+
 def main(argv=None, *, naive_linearizer=None) -> int:
     """CLI entry point. ``naive_linearizer``: see :func:`run`; without it (the installed
     ``crane-bench``) the benchmark says where the baseline lives, in one line."""
@@ -708,10 +717,7 @@ def main(argv=None, *, naive_linearizer=None) -> int:
                          "`make bench` (python -m benchmarks.bench) from a checkout")
     results = run(quick=args.quick, naive_linearizer=naive_linearizer)
     if args.json:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(results, indent=2, default=float) + "\n")
-        print(f"\nwrote {path}", file=sys.stderr)
+        write_json(args.json, results)
     return 0
 
 
