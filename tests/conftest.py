@@ -38,6 +38,17 @@ def random_params(rng):
 needs_cc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 
 
+def under_memcheck(exe) -> str:
+    """Run ``exe`` under valgrind memcheck (skip the test without valgrind); assert no
+    memcheck error and a zero exit; return its stdout."""
+    if shutil.which("valgrind") is None:
+        pytest.skip("valgrind not installed: the memcheck run is skipped")
+    run = subprocess.run(["valgrind", "--error-exitcode=9", "-q", str(exe)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return run.stdout
+
+
 def restricted_cpu_env():
     """The environment of another, older CPU: numpy's SIMD dispatch limited to its
     baseline (every feature this CPU has beyond it disabled) and OpenBLAS forced to

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import under_memcheck
 
 from crane_ctrl import hkf
 from crane_ctrl.errors import InputError
@@ -64,12 +65,8 @@ def test_filter_work_struct_and_input_range_native(contract_exe):
 
 @pytest.mark.needs_cc
 def test_filter_work_struct_under_valgrind(contract_exe):
-    if shutil.which("valgrind") is None:
-        pytest.skip("valgrind not installed: the uninitialised-memory check is skipped")
-    run = subprocess.run(["valgrind", "--error-exitcode=1", "-q", str(contract_exe)],
-                         capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr[-3000:]
-    assert run.stdout.startswith("ok "), run.stdout
+    out = under_memcheck(contract_exe)
+    assert out.startswith("ok "), out
 
 
 @pytest.mark.needs_cc

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import under_memcheck
 
 from crane_ctrl import cbackend, cbuild, hinf, model, settings
 from crane_ctrl.errors import RiccatiError
@@ -41,12 +42,7 @@ def test_contract_native(contract_exe):
 
 def test_contract_under_valgrind(contract_exe):
     """Garbage-filled stack work structs, every return path: no memcheck error."""
-    if shutil.which("valgrind") is None:
-        pytest.skip("valgrind not installed: memcheck of the C contract skipped")
-    run = subprocess.run(["valgrind", "--error-exitcode=9", "-q", str(contract_exe)],
-                         capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr[-3000:]
-    assert run.stdout.strip() == "contract ok"
+    assert under_memcheck(contract_exe).strip() == "contract ok"
 
 
 def _header_define(name):
