@@ -19,6 +19,7 @@ calls renamed to their float versions, ``MODEL_FLOAT_FLAGS``), gcc with
 ``-fsingle-precision-constant -Wdouble-promotion -Werror``: no double arithmetic.
 """
 
+import argparse
 import ctypes
 import subprocess
 import sys
@@ -215,7 +216,12 @@ def closed_loop(lib_path: Path, names=None) -> list[dict]:
     return out
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.float32",
+                                 description="The float32 C step against the double one.")
+    ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    args = ap.parse_args(argv)
+    res = {"machine": bench.machine_info()}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         trace = tmp / "trace.bin"
@@ -233,19 +239,28 @@ def main() -> int:
         print("open loop (same inputs, P chained per precision):")
         print(f"  {'scenario':16s} {'float not ok':>12s} {'max rel P':>10s} {'median rel P':>13s}"
               f" {'max rel u':>10s}")
+        res["open_loop"] = []
         for name, e in zip(names, open_loop_errors(f32, f64, lengths)):
+            res["open_loop"].append({"scenario": name, **e})
             print(f"  {name:16s} {e['float_not_ok']:12d} {e['P_rel_max']:10.2e} "
                   f"{e['P_rel_median']:13.2e} {e['u_rel_max']:10.2e}")
+        res["timing"] = {"float": t32, "double": t64}
         print(f"  median time per step: float {t32['p50']:.2f} us, double {t64['p50']:.2f} us; "
               f"mean iterations float {t32['mean_iters']:.2f}, double {t64['mean_iters']:.2f}")
         print("closed loop (default LoopConfig), state RMSE float / double:")
+        res["closed_loop"] = []
         for r in closed_loop(build(tmp, shared=True)):
             worst = np.max(np.abs(r["rmse_f32"] - r["rmse_f64"]) / np.maximum(r["rmse_f64"],
                                                                                  1e-12))
+            res["closed_loop"].append({**r, "rmse_f32": r["rmse_f32"].tolist(),
+                                       "rmse_f64": r["rmse_f64"].tolist(),
+                                       "max_rel_diff": float(worst)})
             print(f"  {r['scenario']:16s} x_R {r['rmse_f32'][0]:.5f}/{r['rmse_f64'][0]:.5f}  "
                   f"y_R {r['rmse_f32'][2]:.5f}/{r['rmse_f64'][2]:.5f}  theta "
                   f"{r['rmse_f32'][4]:.5f}/{r['rmse_f64'][4]:.5f}  max rel diff {worst:.2e}  "
                   f"held {r['held_f32']}/{r['held_f64']}")
+    if args.json:
+        bench.write_json(args.json, res)
     return 0
 
 

@@ -35,10 +35,11 @@ import numpy as np
 
 from . import __version__, backends, cables, outputs, scenarios, settings, settling
 from . import config as config_mod
+from . import report as report_mod
 from .backends import WHOLE_LOOP
 from .baselines import LQRController, NMPCController
-from .errors import ConfigError, CraneError
-from .experiment import plant_of, run_scenario
+from .errors import ConfigError, CraneError, PlannerError
+from .experiment import plant_of, run_scenario, scenario_reference
 from .hkf import FilterSettings
 from .metrics import CONV_WINDOW
 from .model import Params
@@ -253,7 +254,7 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
                    controllers=CONTROLLERS, robust_scenario=None, deltas=None,
                    noise_levels=None, nmpc_options=None, jobs: int = 1,
                    disturbance_settings=None,
-                   plot: bool = True) -> str:
+                   plot: bool = True, t_min: dict | None = None) -> str:
     """Run the comparison; write CSVs, metrics.csv/json and plots into out_dir.
 
     Parameters
@@ -270,6 +271,9 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
     noise_levels : measurement noise std (default NOISE_LEVELS or QUICK_NOISE);
         (the filter is always available)
     jobs : worker processes (runs are independent)
+    t_min : {scenario name: minimum time (s)} (:func:`minimum_times`), optional:
+        adds Table C (settling per controller and its ratio to T_min), also
+        written to ``tables.json`` as the sim writes its tables
 
     Returns
     -------
@@ -319,10 +323,14 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
         "noise_levels": list(noise_levels),
         "nmpc_options": nmpc_options or {}, "r": tuning.r, "rho": tuning.rho,
         "Q_diag": np.diag(tuning.Q).tolist()})
+    if t_min:
+        table = settling_table(results, t_min)
+        report_mod.write_json({"C": {"title": table.title, "header": table.header,
+                                     "rows": table.rows}}, out / "tables.json")
     if plot:
         plot_comparison(results, out, scenario_list[0].name, robust.name)
     return report(results, config=config, robust=robust.name, wall=wall,
-                  quick=quick)
+                  quick=quick, t_min=t_min)
 
 
 def _run_specs(base: dict, scenario_list, controllers, robust, deltas, noise_levels) -> list:
@@ -362,9 +370,9 @@ def _write_outputs(out: Path, results, run_info: dict) -> None:
     (out / "run_info.json").write_text(json.dumps(run_info, indent=1))
 
 
-def report(results, *, config, robust, wall, quick) -> str:
-    """The markdown section: the setup, the nominal table, the runs that stopped, the
-    cart-mass and noise tables (``ROBUSTNESS_TABLES``)."""
+def report(results, *, config, robust, wall, quick, t_min=None) -> str:
+    """The markdown section: the setup, the nominal table, Table C (with ``t_min``), the
+    runs that stopped, the cart-mass and noise tables (``ROBUSTNESS_TABLES``)."""
     L = ["## Comparison: H-infinity vs LQR vs nonlinear MPC", ""]
     L.append(f"Measured by `crane_ctrl.compare` ({'quick' if quick else 'full'} run, "
              f"{wall:.0f} s wall time): Ts = {config.Ts} s, {config.duration} s per run, "
@@ -380,6 +388,9 @@ def report(results, *, config, robust, wall, quick) -> str:
              "T_max (default geometry).")
     L.append("")
     L += _nominal_table(results)
+    if t_min:
+        table = settling_table(results, t_min)
+        L += [table.markdown(), ""]
     L += _stopped_runs(results)
     L += _robustness_table(results, "mass", robust)
     L += _robustness_table(results, "noise", robust)
@@ -409,6 +420,48 @@ def _nominal_table(results) -> list:
                  f"{_fmt(m['tension_violations'])} | {conv} |")
     L.append("")
     return L
+
+
+def minimum_times(scenario_list, params: Params, geom, config: LoopConfig,
+                  planner: dict) -> dict:
+    """{scenario name: T_min (s)}: the duration of each scenario's minimum-time planned
+    move under ``[planner]`` (``experiment.scenario_reference``, the same plan as the
+    sim's Table S), the limit Table C's ratios are taken against."""
+    planner = {**planner, "reference": "mintime"}
+    out = {}
+    for sc in scenario_list:
+        try:
+            out[sc.name] = float(scenario_reference(sc, params, geom, config,
+                                                    planner).T_min_time)
+        except PlannerError:  # no transfer within the limits: Table C says so
+            out[sc.name] = None
+    return out
+
+
+def settling_table(results, t_min: dict) -> report_mod.Table:
+    """Table C: the defined settling time (``crane_ctrl.settling``) of every controller's
+    nominal step run per scenario, and its ratio to the scenario's minimum time."""
+    nominal = {(r["scenario"], r["controller"]): r for r in results if r["kind"] == "nominal"}
+    ctrls = [c for c in CONTROLLERS if any(k[1] == c for k in nominal)]
+    rows = []
+    for name, T in t_min.items():
+        times = []
+        for c in ctrls:
+            r = nominal.get((name, c))
+            t = None if r is None or r["error"] else r["metrics"]["settling_time"]
+            times.append(None if t is None or np.isnan(t) else t)
+        ratios = [None if t is None or T is None else t / T for t in times]
+        rows.append([name, "no plan" if T is None else f"{T:.3f}",
+                     *(report_mod.fmt_num(t, 2) for t in times),
+                     *("-" if T is None else report_mod.fmt_num(q, 2) for q in ratios)])
+    return report_mod.Table(
+        "Table C (ours): settling time (s) per controller, step setpoints, and its ratio "
+        "to T_min",
+        ["scenario", "T_min", *ctrls, *(f"{c}/T_min" for c in ctrls)], rows,
+        "Settling: the cart within ±1 cm of the target and |theta| within ±0.01 rad to "
+        "the end (crane_ctrl.settling; n/c: never), each controller on the same plant, "
+        "state source and setpoint step (crane_ctrl.compare). T_min: the scenario's "
+        "minimum-time move (crane_ctrl.planner, [planner] limits), as in Table S.")
 
 
 def _stopped_runs(results) -> list:
@@ -551,6 +604,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
     ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    ap.add_argument("--nominal-only", action="store_true",
+                    help="only the nominal runs and Table C (no cart-mass or noise sweep)")
     ap.add_argument("--robust-scenario", default=None,
                     help="scenario for the mass and noise sweeps (default: the first)")
     settings.add_cli_options(ap)  # --seed, --rho, --duration, --state-source, --backend, ...
@@ -569,12 +624,20 @@ def main(argv=None) -> int:
         rob = scenarios.get([args.robust_scenario])[0] if args.robust_scenario else None
         if args.jobs < 1:
             raise ValueError(f"--jobs must be >= 1; got {args.jobs}")
+        if args.nominal_only and rob is not None:
+            raise ValueError("--robust-scenario names the sweeps' scenario; --nominal-only "
+                             "runs no sweep: drop one of the two")
+        sweeps = {"deltas": (), "noise_levels": ()} if args.nominal_only else {}
         with outputs.staged(out, "crane_ctrl.compare report") as stage:
-            md = run_comparison(scs, stage, params=cfg.params, tuning=tuning, config=lc,
+            run_list = scs or scenarios.get(list(QUICK_SCENARIOS) if args.quick else None)
+            t_min = minimum_times(run_list, cfg.params, cfg.geom, lc,
+                                  cfg.raw.get("planner", {}))
+            md = run_comparison(run_list, stage, params=cfg.params, tuning=tuning, config=lc,
                                 filter_settings=cfg.filter_settings,
                                 seed=over.get("seed", cfg.seed), quick=args.quick,
                                 robust_scenario=rob, jobs=args.jobs,
-                                disturbance_settings=cfg.disturbance_settings)
+                                disturbance_settings=cfg.disturbance_settings, t_min=t_min,
+                                **sweeps)
             (stage / "comparison.md").write_text(md)
     except ValueError as exc:  # CraneError is a ValueError
         raise SystemExit(f"error: {exc}") from None

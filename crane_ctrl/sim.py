@@ -340,7 +340,8 @@ def _main(args) -> int:
             sections.append(compare.run_comparison(
                 chosen, stage, params=cfg.params, tuning=cfg.tuning, config=cfg.loop,
                 filter_settings=cfg.filter_settings, seed=cfg.seed,
-                disturbance_settings=cfg.disturbance_settings))
+                disturbance_settings=cfg.disturbance_settings,
+                t_min=_minimum_times(records, chosen)))
         wall = time.perf_counter() - wall0
         timing = {"wall_time_s": wall, "runs_wall_time_s": t_runs, "workers": n_workers,
                   "n_runs": len(jobs),
@@ -356,6 +357,15 @@ def _main(args) -> int:
               f"{failed[0]['error']}", file=sys.stderr)
         return 1
     return 0
+
+
+def _minimum_times(records, chosen) -> dict | None:
+    """{scenario: T_min} of Table S's planned moves for compare's Table C (None without
+    them, or with a failed one)."""
+    planned = [records.get(f"planned_{s.name}") for s in chosen]
+    if not all(r is not None and "T_min_time" in r for r in planned):
+        return None
+    return {s.name: r["T_min_time"] for s, r in zip(chosen, planned)}
 
 
 def plan_jobs(cfg, chosen, args, rho_of) -> tuple[list, list, bool]:

@@ -7,6 +7,7 @@ time series (comparison table).
 """
 
 import csv
+import json
 
 import casadi as ca
 import numpy as np
@@ -211,8 +212,14 @@ def test_comparison_table_recomputed_from_csv(tmp_path):
     cfg = loop.LoopConfig(duration=1.5, state_source="true", riccati_policy="hold")
     md = compare.run_comparison(scenarios.get(["s1_right"]), tmp_path, params=P, tuning=TUN,
                                 config=cfg, deltas=(0, 40), noise_levels=(),
-                                nmpc_options={"N": 12, "dt": 0.1}, plot=True)
+                                nmpc_options={"N": 12, "dt": 0.1}, plot=True,
+                                t_min={"s1_right": 0.8})
     assert (tmp_path / "comparison_s1_right.png").exists()
+    table_c = json.loads((tmp_path / "tables.json").read_text())["C"]
+    assert table_c["header"] == ["scenario", "T_min", "hinf", "lqr", "nmpc", "hinf/T_min",
+                                 "lqr/T_min", "nmpc/T_min"]
+    (row_c,) = table_c["rows"]
+    assert row_c[:2] == ["s1_right", "0.800"]
     with open(tmp_path / "metrics.csv") as fh:
         rows = list(csv.DictReader(fh))
     kinds = {(r["kind"], r["controller"], float(r["delta_pct"])) for r in rows}
@@ -247,10 +254,30 @@ def test_comparison_table_recomputed_from_csv(tmp_path):
         assert r["converged"] == str(ok)
         settling = float(r["settling_time"]) if r["settling_time"] else np.nan
         assert (np.isnan(ts) and np.isnan(settling)) or settling == pytest.approx(ts)
+        if r["kind"] == "nominal":  # Table C: that settling time and its ratio to T_min
+            i = compare.CONTROLLERS.index(r["controller"])
+            expect = ("n/c", "n/c") if np.isnan(ts) else (f"{ts:.2f}", f"{ts / 0.8:.2f}")
+            assert (row_c[2 + i], row_c[5 + i]) == expect
     # The markdown table shows the same RMSE of x_R as the CSV, per nominal run.
     for r in rows:
         if r["kind"] == "nominal":
             assert f"| {r['scenario']} | {r['controller']} | {float(r['rmse_x1']):.3f} |" in md
+
+
+def test_table_c_marks_a_scenario_without_a_plan_and_a_run_that_never_settles():
+    results = [{"kind": "nominal", "scenario": "a", "controller": "hinf", "error": None,
+                "metrics": {"settling_time": float("nan")}},
+               {"kind": "nominal", "scenario": "b", "controller": "hinf", "error": None,
+                "metrics": {"settling_time": 1.5}}]
+    table = compare.settling_table(results, {"a": 2.0, "b": None})
+    assert table.header == ["scenario", "T_min", "hinf", "hinf/T_min"]
+    assert table.rows == [["a", "2.000", "n/c", "n/c"], ["b", "no plan", "1.50", "-"]]
+
+
+def test_compare_nominal_only_refuses_a_robust_scenario(tmp_path):
+    with pytest.raises(SystemExit, match="error: --robust-scenario .* --nominal-only"):
+        compare.main(["--out", str(tmp_path / "o"), "--nominal-only", "--robust-scenario",
+                      "s1_right"])
 
 
 def test_compare_main_rejects_unknown_scenario(tmp_path):
