@@ -120,7 +120,8 @@ RESOLVED = (["state_source", "duration", "seed", "riccati_policy"]
 METRICS = ([f"rmse_{s}" for s in STATE_NAMES] + ["rmse_pos"]
            + [f"tconv_{s}" for s in STATE_NAMES]
            + ["t_conv", "final_pos_error", "settling_time", "converged", "peak_swing", "effort",
-              "riccati_failures", "tension_violations", "slack_samples", "compute_time",
+              "riccati_failures", "rho_raised", "tension_projected", "tension_violations",
+              "slack_samples", "compute_time",
               "completed", "success", "error", "lost"])
 TIMING_COLUMNS = ("compute_time",)  # wall-clock: differ between otherwise identical runs
 
@@ -558,6 +559,10 @@ def _metrics(result, row: dict):
     Ts = result.settings["Ts"]
     row["effort"] = float(np.sum(result.u**2) * Ts)  # integral |u|^2 dt, u held (ZOH)
     row["riccati_failures"] = len(result.riccati_failures)
+    # samples solved at a raised rho (loop.rho_fallback) and samples whose u the tension
+    # projection changed (loop.tension_projection); 0 with the setting off
+    row["rho_raised"] = int(np.size(result.extra.get("rho_raised", ())))
+    row["tension_projected"] = int(np.size(result.extra.get("tension_projected", ())))
     row["compute_time"] = float(np.sum(result.step_times))
     try:
         counts = tension_counts(result.x, result.u, CableGeometry())

@@ -77,3 +77,28 @@ def test_default_off_and_bad_lists():
                  config=LoopConfig(duration=0.1, backend="fast"))
     assert "rho_fallback" not in r.settings and "rho_raised" not in r.solver_stats
     assert "rho_raised" not in r.extra
+
+
+def test_sweep_rows_count_the_raised_and_the_projected_samples():
+    """A sweep row counts what the run's extra records: the samples solved at a raised rho
+    and the samples the tension projection changed."""
+    from crane_ctrl import sweep
+    from crane_ctrl.cables import CableGeometry
+
+    rows = {}
+    for fallback in ((), RHO_FALLBACK):
+        plan = sweep.parse_config_sweep(
+            {"loop": {**RUN, "backend": "fast", "rho_fallback": list(fallback),
+                      "tension_projection": True},
+             "tuning": {"rho": 3.0}, "sweep": {"scenario": "s6_lower"},
+             "grid": {"loop.duration": [1.5]}}, "test")
+        (spec,) = plan.runs
+        rows[fallback] = sweep.run_one(spec)
+    sc = scenarios.get(["s6_lower"])[0]
+    cfg = LoopConfig(backend="fast", rho_fallback=RHO_FALLBACK, tension_projection=True, **RUN)
+    direct = run_loop(Setpoint(*sc.target, P), sc.x0(), params=P, tuning=TUNING, config=cfg,
+                      geom=CableGeometry())
+    row = rows[RHO_FALLBACK]
+    assert row["rho_raised"] == direct.extra["rho_raised"].size > 0
+    assert row["tension_projected"] == direct.extra["tension_projected"].size
+    assert rows[()]["rho_raised"] == 0 and rows[()]["riccati_failures"] > 0
