@@ -7,8 +7,9 @@
 #   make lint             ruff
 #   make docs             the reference (docs/ + the API from docstrings) into build/docs;
 #                         any warning is an error (mkdocs --strict)
-#   make bench            timing benchmark of the control-step paths, then the Dask
-#                         scaling of a 1000-run sweep (benchmarks/sweep_scaling.py)
+#   make bench            timing benchmark of the control-step paths, the float32 C
+#                         step against double, the Dask scaling of a 1000-run sweep
+#                         and make sim's wall time; results in out/*.json
 #   make readme-check     fail if the README's result tables differ from a fresh make sim run
 #   make readme-update    rewrite those README tables from a fresh run
 #   make c-lib            static and shared C library in build/ (no Python needed)
@@ -66,7 +67,9 @@ docs: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.bench --json out/bench.json
+	$(PY) -m benchmarks.float32 --json out/float32.json
 	$(PY) -m benchmarks.sweep_scaling --json out/sweep_scaling.json
+	$(PY) -m benchmarks.sim_time --json out/sim_time.json
 
 readme-check: $(STAMP)
 	$(PY) tools/readme_check.py

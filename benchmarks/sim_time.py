@@ -1,0 +1,60 @@
+"""``python -m benchmarks.sim_time``: the wall time of ``make sim``'s job after set-up
+(issue 22 item 5: "make sim after set-up ≤ 3 s").
+
+Runs ``python -m crane_ctrl.sim --out DIR`` (what ``make sim`` runs once ``.venv``
+exists) as a fresh process three times into one temporary folder: with every figure
+drawn (no previous report), again over that report (its figure cache: unchanged
+figures are copied), and with ``--no-plots``; each wall time includes the
+interpreter's start and the imports, as a user sees it.
+"""
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from crane_ctrl import bench
+
+#: (label, extra sim arguments, output folder): the second run replaces the first's
+#: report, whose figures it may copy
+RUNS = (("figures drawn", [], "sim"), ("figure cache", [], "sim"),
+        ("no figures", ["--no-plots"], "sim_no_plots"))
+
+
+def time_sim(out_dir: Path, extra: list) -> float:
+    """Wall time (s) of one ``python -m crane_ctrl.sim --out out_dir`` process."""
+    cmd = [sys.executable, "-m", "crane_ctrl.sim", "--out", str(out_dir), "--quiet", *extra]
+    tic = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - tic
+    if proc.returncode != 0:
+        raise SystemExit(f"error: {' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
+    return wall
+
+
+def run(out=print) -> dict:
+    res = {"machine": bench.machine_info(), "runs": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, extra, folder in RUNS:
+            wall = time_sim(Path(tmp) / folder, extra)
+            res["runs"][label] = wall
+            out(f"make sim's job ({label}): {wall:.1f} s wall")
+    res["machine"]["load_average_end"] = bench.load_average()
+    out(f"load average at the end: {res['machine']['load_average_end']}")
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.sim_time", description=__doc__)
+    ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    args = ap.parse_args(argv)
+    res = run()
+    if args.json:
+        bench.write_json(args.json, res)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
