@@ -1,0 +1,182 @@
+"""``python -m benchmarks.summary [--write-readme]``: the results of one ``make bench``
+against the targets of issue 22, and the README's speed block.
+
+Reads the JSON files ``make bench`` writes (``out/bench.json``, ``out/float32.json``,
+``out/sweep_scaling.json``, ``out/sim_time.json``; ``--dir`` for another folder),
+prints every target with the measured value and whether it is met, and with
+``--write-readme`` replaces the README's fenced block whose first line starts with
+``SPEED_TITLE`` by the block rendered from those files (atomically). The numbers are
+only ever copied from the files: a missing file or entry is an error naming it.
+"""
+
+import argparse
+import json
+import os
+import statistics
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+FILES = ("bench", "float32", "sweep_scaling", "sim_time")
+SPEED_TITLE = "Speed (make bench"
+
+
+def load(folder: Path) -> dict:
+    """{name: parsed JSON} of the four result files; SystemExit naming a missing one."""
+    out = {}
+    for name in FILES:
+        path = folder / f"{name}.json"
+        if not path.exists():
+            raise SystemExit(f"error: {path} not found: run `make bench` first")
+        out[name] = json.loads(path.read_text())
+    return out
+
+
+def _get(data: dict, *keys):
+    cur = data
+    for k in keys:
+        if not isinstance(cur, dict) or k not in cur:
+            raise SystemExit(f"error: the benchmark results have no {'/'.join(keys)} "
+                             "(an older or partial make bench run?)")
+        cur = cur[k]
+    return cur
+
+
+def _t(sec: float) -> str:
+    """A time to 3 significant digits with a unit chosen by its size."""
+    for scale, unit in ((1.0, "s"), (1e-3, "ms"), (1e-6, "us")):
+        if sec >= scale or unit == "us":
+            return f"{sec / scale:.3g} {unit}"
+
+
+def figures(res: dict) -> dict:
+    """The figures the targets and the README block use, from the result files."""
+    b = res["bench"]
+    f = {"machine": _get(b, "machine")}
+    for table in ("step", "step_filter"):
+        f[table] = {path: _get(b, table, path, "median")
+                    for path in ("naive", "fast (fast.FastHinfController)",
+                                 "C (cbackend.CHinfController)")}
+    loops = _get(b, "closed_loop", "estimate")
+    f["loop"] = {path: loops[path]["median"] for path in loops}
+    naive = f["step"]["naive"]
+    pc = _get(b, "pure_c_step")
+    f["pure_c_median_s"] = statistics.median(_get(pc, "median_us")) * 1e-6
+    pct = _get(b, "pure_c_percentiles")
+    f["pct"] = pct
+    f["pure_c_ratio"] = naive / f["pure_c_median_s"]
+    f["pct_ratio"] = naive / (_get(pct, "p50") * 1e-6)
+    f["tail_ratio"] = _get(pct, "p999") / _get(pct, "p50")
+    f["step_filter_ratio"] = f["step_filter"]["naive"] / f["step_filter"][
+        "fast (fast.FastHinfController)"]
+    f["step_filter_c_ratio"] = f["step_filter"]["naive"] / f["step_filter"][
+        "C (cbackend.CHinfController)"]
+    f32 = res["float32"]
+    f["f32"] = {"P": max(r["P_rel_max"] for r in _get(f32, "open_loop")),
+                "u": max(r["u_rel_max"] for r in f32["open_loop"]),
+                "rmse": max(r["max_rel_diff"] for r in _get(f32, "closed_loop")),
+                "not_ok": sum(r["float_not_ok"] for r in f32["open_loop"]),
+                "t_float": _get(f32, "timing", "float", "p50"),
+                "t_double": _get(f32, "timing", "double", "p50")}
+    f["sim"] = _get(res["sim_time"], "runs")
+    f["dask"] = _get(res["sweep_scaling"], "scaling_1_to_2_chunked")
+    f["dask_runs"] = _get(res["sweep_scaling"], "growth", "counts")[-1]
+    return f
+
+
+def targets(f: dict) -> list:
+    """(target, measured, met) of issue 22's Done-when, in its order."""
+    pct = f["pct"]
+    rows = [("pure C median >= 1000x naive",
+             f"{f['pure_c_ratio']:.0f}x (closed_loop.c, s1_right); percentile run p50 "
+             f"{f['pct_ratio']:.0f}x", f["pure_c_ratio"] >= 1000 and f["pct_ratio"] >= 1000),
+            ("p99.9 <= 2x median", f"{f['tail_ratio']:.2f}x ({pct['p999']:.2f} / "
+             f"{pct['p50']:.2f} us, {int(pct['steps'])} steps)", f["tail_ratio"] <= 2.0)]
+    if "cap_us" in pct:
+        rows.append(("max <= the documented cap", f"max {pct['max']:.1f} us, cap "
+                     f"{pct['cap_us']:.1f} us", pct["max"] <= pct["cap_us"]))
+    else:
+        rows.append(("max <= the documented cap", f"max {pct['max']:.1f} us; no time cap "
+                     "in the results", False))
+    rows += [("step + filter from Python >= 25x naive",
+              f"fast {f['step_filter_ratio']:.1f}x; C step + C filter "
+              f"{f['step_filter_c_ratio']:.1f}x", f["step_filter_ratio"] >= 25),
+             ("float32 accuracy table", f"P {f['f32']['P']:.1e}, u {f['f32']['u']:.1e}, "
+              f"closed-loop RMSE {f['f32']['rmse']:.1e} (relative)", True),
+             ("make sim <= 3 s after set-up", ", ".join(f"{k} {v:.1f} s"
+                                                      for k, v in f["sim"].items()),
+              min(f["sim"].values()) <= 3.0 and f["sim"]["figures drawn"] <= 3.0),
+             ("Dask 1 -> 2 workers >= 1.8x", f"{f['dask']:.2f}x ({f['dask_runs']} runs)",
+              f["dask"] >= 1.8)]
+    return rows
+
+
+def speed_block(f: dict) -> str:
+    """The README's speed block (plain text, the first line SPEED_TITLE...)."""
+    m = f["machine"]
+    load = m.get("load_average", ["?"])[0]
+    load_end = m.get("load_average_end", ["?"])[0]
+    naive_step, naive_sf = f["step"]["naive"], f["step_filter"]["naive"]
+    naive_loop = f["loop"]["naive"]
+    lines = [f"{SPEED_TITLE}, {m['date'][:16].replace('T', ' ')} UTC, {m['cpu']}, "
+             f"{m['cpus']} CPUs, load {load}-{load_end})"]
+    rows = [["path", "control step", "step + filter", "10 s loop (estimate)"],
+            ["naive (SymPy + SciPy)", _t(naive_step), _t(naive_sf), _t(naive_loop)]]
+    for label, key, loop_key in (("fast (Python)", "fast (fast.FastHinfController)",
+                                  "fast (fast.FastHinfController)"),
+                                 ("C via ctypes", "C (cbackend.CHinfController)",
+                                  "C (cbackend.run_loop_c)")):
+        s, sf, lp = f["step"][key], f["step_filter"][key], f["loop"][loop_key]
+        rows.append([label, f"{_t(s)} ({naive_step / s:.0f}x)",
+                     f"{_t(sf)} ({naive_sf / sf:.1f}x)", f"{_t(lp)} ({naive_loop / lp:.0f}x)"])
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    pct = f["pct"]
+    lines.append(f"pure C step: median {_t(f['pure_c_median_s'])} ({f['pure_c_ratio']:.0f}x "
+                 f"naive); {int(pct['steps'])} warm steps of the 8 scenarios: p50 "
+                 f"{pct['p50']:.2f} us, p99.9 {pct['p999']:.2f} us ({f['tail_ratio']:.1f}x), "
+                 f"max {pct['max']:.1f} us" + (f" (cap {pct['cap_us']:.0f} us)"
+                                              if "cap_us" in pct else ""))
+    f32 = f["f32"]
+    lines.append(f"float32 C step: P within {f32['P']:.1e}, u within {f32['u']:.1e} of "
+                 f"double, closed-loop RMSE within {f32['rmse']:.1e} (relative); "
+                 f"{f32['t_float']:.2f} vs {f32['t_double']:.2f} us")
+    lines.append("make sim: " + ", ".join(f"{v:.1f} s ({k})" for k, v in f["sim"].items())
+                 + f"; Dask sweep 1 -> 2 workers {f['dask']:.2f}x")
+    return "\n".join(lines) + "\n"
+
+
+def write_readme(block: str, readme: Path = README) -> None:
+    """Replace the README's speed block (the fenced block starting with SPEED_TITLE)."""
+    text = readme.read_text(encoding="utf-8")
+    start = text.find("```\n" + SPEED_TITLE)
+    if start < 0:
+        raise SystemExit(f"error: {readme} has no fenced block starting with {SPEED_TITLE!r}")
+    start += 4
+    end = text.index("```", start)
+    tmp = readme.with_suffix(".md.tmp")
+    tmp.write_text(text[:start] + block + text[end:], encoding="utf-8")
+    os.replace(tmp, readme)  # atomic: never a half-written README
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.summary", description=__doc__)
+    ap.add_argument("--dir", default=str(ROOT / "out"), help="folder of the result files")
+    ap.add_argument("--write-readme", action="store_true",
+                    help="replace the README's speed block by these results")
+    args = ap.parse_args(argv)
+    f = figures(load(Path(args.dir)))
+    print("issue 22 targets (one make bench run):")
+    for name, value, met in targets(f):
+        print(f"  [{'met' if met else 'NOT met'}] {name}: {value}")
+    block = speed_block(f)
+    print("\n" + block, end="")
+    if args.write_readme:
+        write_readme(block)
+        print(f"wrote the speed block of {README}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
