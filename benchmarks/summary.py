@@ -133,17 +133,16 @@ def speed_block(f: dict) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     pct = f["pct"]
-    lines.append(f"pure C step: median {_t(f['pure_c_median_s'])} ({f['pure_c_ratio']:.0f}x "
-                 f"naive); {int(pct['steps'])} warm steps of the 8 scenarios: p50 "
-                 f"{pct['p50']:.2f} us, p99.9 {pct['p999']:.2f} us ({f['tail_ratio']:.1f}x), "
-                 f"max {pct['max']:.1f} us" + (f" (cap {pct['cap_us']:.0f} us)"
-                                              if "cap_us" in pct else ""))
+    lines.append(f"pure C step: median {_t(f['pure_c_median_s'])} ({f['pure_c_ratio']:.0f}x); "
+                 f"{int(pct['steps'])} warm steps: p50 {pct['p50']:.3g}, p99.9 "
+                 f"{pct['p999']:.3g} us ({f['tail_ratio']:.1f}x), max {pct['max']:.3g} us"
+                 + (f" (cap {pct['cap_us']:.3g})" if "cap_us" in pct else ""))
     f32 = f["f32"]
-    lines.append(f"float32 C step: P within {f32['P']:.1e}, u within {f32['u']:.1e} of "
-                 f"double, closed-loop RMSE within {f32['rmse']:.1e} (relative); "
-                 f"{f32['t_float']:.2f} vs {f32['t_double']:.2f} us")
+    lines.append(f"float32 C step vs double: P {f32['P']:.1e}, u {f32['u']:.1e}, closed-loop "
+                 f"RMSE {f32['rmse']:.1e} (relative); {f32['t_float']:.3g} vs "
+                 f"{f32['t_double']:.3g} us")
     lines.append("make sim: " + ", ".join(f"{v:.1f} s ({k})" for k, v in f["sim"].items())
-                 + f"; Dask sweep 1 -> 2 workers {f['dask']:.2f}x")
+                 + f"; Dask 1 -> 2 workers {f['dask']:.2f}x")
     return "\n".join(lines) + "\n"
 
 
