@@ -284,6 +284,12 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     ``rows``: the indices into G_NAMES of the constraints with a finite bound.
     ``insensitive``: two more equalities after the start jet (N_INSENSITIVE), the
     ZVD derivative condition on the cart's x acceleration (``PlannerLimits``).
+
+    The constraint vector is ``g = (g_global, vec(G))``: ``g_global`` the equalities
+    (start jet, then optional terms), ``G`` the pointwise rows (len(rows), n_grid).
+    IPOPT gets the Hessian of the Lagrangian from :func:`_hess_lag` (assembled from
+    11x11 blocks per grid point) instead of CasADi's symbolic Hessian of the whole
+    graph (2x the instructions and most of the build time).
     """
     # sparse: each basis function lives on DEGREE + 1 knot spans, so each grid point
     # depends on few control points (a dense DM would couple all of them)
@@ -315,13 +321,67 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     d2 = C[:, 2:] - 2 * C[:, 1:-1] + C[:, :-2]
     f = T + 1e-6 * ca.sumsqr(d2)
     w = ca.vertcat(ca.vec(C), T)
-    g = ca.vertcat(x_start - x0, *(sens if insensitive else []), ca.vec(G))
+    g_global = ca.vertcat(x_start - x0, *(sens if insensitive else []))
+    g = ca.vertcat(g_global, ca.vec(G))
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}
+            "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
+            "hess_lag": _hess_lag(w, par, f, g_global, n_ctrl, n_grid, rows)}
     opts.update(dict(extra_opts))
     solver = ca.nlpsol("min_time_plan", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
     return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
                 g_fun=ca.Function("plan_g", [w, par], [G * G_SCALE[list(rows)]]))
+
+
+@lru_cache(maxsize=8)
+def _point_hessian(rows: tuple) -> ca.Function:
+    """SX function (Z (10,), T, p, geo, mu (len(rows),)) -> the Hessian (11, 11) in
+    (Z, T) of ``mu' g[rows] / G_SCALE[rows]``: one grid point's share of the
+    Lagrangian (its constraints depend only on its jet Z and on T)."""
+    Z, T = ca.SX.sym("Z", 10), ca.SX.sym("T")
+    p, geo = ca.SX.sym("p", 4), ca.SX.sym("geo", N_GEO)
+    mu = ca.SX.sym("mu", len(rows))
+    _, g, _ = _point_tau_function()(Z, T, p, geo)
+    H = ca.hessian(ca.dot(mu, g[list(rows)] / G_SCALE[list(rows)]), ca.vertcat(Z, T))[0]
+    return ca.Function("plan_point_hess", [Z, T, p, geo, mu], [H])
+
+
+def _jet_maps(n_ctrl: int, n_grid: int) -> list:
+    """P_j (11, 2 n_ctrl + 1) sparse, (Z_j, T) = P_j w for w = (vec(C), T):
+    Z_j[2 k + c] = sum_i B_k[j, i] C[c, i], and vec(C)[2 i + c] = C[c, i]."""
+    basis = _basis(n_ctrl, n_grid)
+    n_w = 2 * n_ctrl + 1
+    maps = []
+    for j in range(n_grid):
+        r, c, v = [10], [n_w - 1], [1.0]
+        for k in range(5):
+            for i in np.flatnonzero(basis[k][j]):
+                for xy in (0, 1):
+                    r.append(2 * k + xy)
+                    c.append(2 * int(i) + xy)
+                    v.append(float(basis[k][j, i]))
+        maps.append(ca.DM.triplet(r, c, ca.DM(v), 11, n_w))
+    return maps
+
+
+def _hess_lag(w, par, f, g_global, n_ctrl: int, n_grid: int, rows: tuple) -> ca.Function:
+    """IPOPT's Hessian of the Lagrangian, (x, p, lam_f, lam_g) -> triu(H) (n_w, n_w).
+
+    ``lam_f f + lam_global' g_global`` (the objective, the start jet and any other
+    global rows: few terms) is differentiated symbolically; the pointwise rows add
+    ``sum_j P_j' H_j P_j`` with ``H_j`` from :func:`_point_hessian` (the jets are
+    linear in w, so this is exact)."""
+    n_glob, nr = g_global.shape[0], len(rows)
+    lam_f = ca.SX.sym("lam_f")
+    lam_g = ca.SX.sym("lam_g", n_glob + nr * n_grid)
+    p, geo = par[NX:NX + 4], par[NX + 4:]
+    H = ca.hessian(lam_f * f + ca.dot(lam_g[:n_glob], g_global), w)[0]
+    hp = _point_hessian(rows)
+    for j, Pj in enumerate(_jet_maps(n_ctrl, n_grid)):
+        zt = ca.mtimes(Pj, w)
+        mu = lam_g[n_glob + j * nr:n_glob + (j + 1) * nr]
+        H += ca.mtimes([Pj.T, hp(zt[:10], zt[10], p, geo, mu), Pj])
+    return ca.Function("plan_hess_lag", [w, par, lam_f, lam_g], [ca.triu(H)],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
 
 def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_env: float):

@@ -46,6 +46,30 @@ def test_compact_flat_maps_match_the_generated_ones():
         np.testing.assert_allclose(g[:2], [T1, T2], rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("insensitive", [False, True])
+def test_structured_hessian_matches_casadis_hessian_of_the_whole_lagrangian(insensitive):
+    """planner._hess_lag (11x11 blocks per grid point, assembled) against CasADi's
+    symbolic Hessian of the whole Lagrangian built from the solver's own f and g."""
+    limits = planner.PlannerLimits(swing_insensitive=insensitive)
+    move = planner._Move(np.array([0.1, 0.0, 0.5, 0.0, 0.1, 0.0]), np.array([1.0, 1.0]), P,
+                         GEOM, limits, None)
+    prob = planner._Problem(move, 12, 17)
+    solver = prob.nlp.solver
+    nlp_f, nlp_g = solver.get_function("nlp_f"), solver.get_function("nlp_g")
+    n_w, n_g = nlp_g.size1_in(0), nlp_g.size1_out(0)
+    w, p = ca.SX.sym("w", n_w), ca.SX.sym("p", nlp_g.size1_in(1))
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
+    lagrangian = lam_f * nlp_f(w, p) + ca.dot(lam_g, nlp_g(w, p))
+    whole = ca.Function("whole", [w, p, lam_f, lam_g], [ca.triu(ca.hessian(lagrangian, w)[0])])
+    rng = np.random.default_rng(SEED)
+    for _ in range(3):
+        w0 = prob.guess() + 0.01 * rng.normal(size=n_w)
+        lam = rng.normal(size=n_g)
+        H_ref = np.asarray(whole(w0, prob.par, 0.7, lam))
+        H = np.asarray(solver.get_function("nlp_hess_l")(w0, prob.par, 0.7, lam))
+        np.testing.assert_allclose(H, H_ref, rtol=1e-10, atol=1e-10 * np.abs(H_ref).max())
+
+
 def test_plan_is_exact_under_the_zero_order_hold(plans):
     sc, ref = plans("s1_right")
     plant = FastPlant(P)  # the loop's plant: same RK4, same substeps
