@@ -287,9 +287,10 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
 
     The constraint vector is ``g = (g_global, vec(G))``: ``g_global`` the equalities
     (start jet, then optional terms), ``G`` the pointwise rows (len(rows), n_grid).
-    IPOPT gets the Hessian of the Lagrangian from :func:`_hess_lag` (assembled from
-    11x11 blocks per grid point) instead of CasADi's symbolic Hessian of the whole
-    graph (2x the instructions and most of the build time).
+    IPOPT gets the Hessian of the Lagrangian from :func:`_hess_lag` and the constraint
+    Jacobian from :func:`_jac_g`, both assembled from one grid point's derivatives in
+    (Z, T), instead of CasADi's symbolic derivatives of the whole graph (1.6x and 1.4x
+    the instructions, and most of the build time).
     """
     # sparse: each basis function lives on DEGREE + 1 knot spans, so each grid point
     # depends on few control points (a dense DM would couple all of them)
@@ -325,7 +326,8 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     g = ca.vertcat(g_global, ca.vec(G))
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
-            "hess_lag": _hess_lag(w, par, f, g_global, n_ctrl, n_grid, rows)}
+            "hess_lag": _hess_lag(w, par, f, g_global, n_ctrl, n_grid, rows),
+            "jac_g": _jac_g(w, par, g_global, n_ctrl, n_grid, rows)}
     opts.update(dict(extra_opts))
     solver = ca.nlpsol("min_time_plan", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
     return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
@@ -361,6 +363,33 @@ def _jet_maps(n_ctrl: int, n_grid: int) -> list:
                     v.append(float(basis[k][j, i]))
         maps.append(ca.DM.triplet(r, c, ca.DM(v), 11, n_w))
     return maps
+
+
+@lru_cache(maxsize=8)
+def _point_jacobian(rows: tuple) -> ca.Function:
+    """SX function (Z (10,), T, p, geo) -> (g[rows] / G_SCALE[rows], its Jacobian
+    (len(rows), 11) in (Z, T)): one grid point's constraint rows."""
+    Z, T = ca.SX.sym("Z", 10), ca.SX.sym("T")
+    p, geo = ca.SX.sym("p", 4), ca.SX.sym("geo", N_GEO)
+    _, g, _ = _point_tau_function()(Z, T, p, geo)
+    gr = g[list(rows)] / G_SCALE[list(rows)]
+    return ca.Function("plan_point_jac", [Z, T, p, geo], [gr, ca.jacobian(gr, ca.vertcat(Z, T))])
+
+
+def _jac_g(w, par, g_global, n_ctrl: int, n_grid: int, rows: tuple) -> ca.Function:
+    """IPOPT's constraint Jacobian, (x, p) -> (g, dg/dx): the global rows differentiated
+    symbolically, each grid point's rows as ``J_j P_j`` (:func:`_point_jacobian`,
+    :func:`_jet_maps`)."""
+    p, geo = par[NX:NX + 4], par[NX + 4:]
+    jp = _point_jacobian(rows)
+    gs, Js = [g_global], [ca.jacobian(g_global, w)]
+    for Pj in _jet_maps(n_ctrl, n_grid):
+        zt = ca.mtimes(Pj, w)
+        gj, Jj = jp(zt[:10], zt[10], p, geo)
+        gs.append(gj)
+        Js.append(ca.mtimes(Jj, Pj))
+    return ca.Function("plan_jac_g", [w, par], [ca.vertcat(*gs), ca.vertcat(*Js)],
+                       ["x", "p"], ["g", "jac_g_x"])
 
 
 def _hess_lag(w, par, f, g_global, n_ctrl: int, n_grid: int, rows: tuple) -> ca.Function:

@@ -47,9 +47,10 @@ def test_compact_flat_maps_match_the_generated_ones():
 
 
 @pytest.mark.parametrize("insensitive", [False, True])
-def test_structured_hessian_matches_casadis_hessian_of_the_whole_lagrangian(insensitive):
-    """planner._hess_lag (11x11 blocks per grid point, assembled) against CasADi's
-    symbolic Hessian of the whole Lagrangian built from the solver's own f and g."""
+def test_structured_derivatives_match_casadis_derivatives_of_the_whole_graph(insensitive):
+    """planner._hess_lag and planner._jac_g (one grid point's derivatives in (Z, T),
+    assembled) against CasADi's symbolic Hessian of the whole Lagrangian and Jacobian of
+    g, built from the solver's own f and g."""
     limits = planner.PlannerLimits(swing_insensitive=insensitive)
     move = planner._Move(np.array([0.1, 0.0, 0.5, 0.0, 0.1, 0.0]), np.array([1.0, 1.0]), P,
                          GEOM, limits, None)
@@ -61,6 +62,7 @@ def test_structured_hessian_matches_casadis_hessian_of_the_whole_lagrangian(inse
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n_g)
     lagrangian = lam_f * nlp_f(w, p) + ca.dot(lam_g, nlp_g(w, p))
     whole = ca.Function("whole", [w, p, lam_f, lam_g], [ca.triu(ca.hessian(lagrangian, w)[0])])
+    whole_jac = ca.Function("whole_jac", [w, p], [ca.jacobian(nlp_g(w, p), w)])
     rng = np.random.default_rng(SEED)
     for _ in range(3):
         w0 = prob.guess() + 0.01 * rng.normal(size=n_w)
@@ -68,6 +70,11 @@ def test_structured_hessian_matches_casadis_hessian_of_the_whole_lagrangian(inse
         H_ref = np.asarray(whole(w0, prob.par, 0.7, lam))
         H = np.asarray(solver.get_function("nlp_hess_l")(w0, prob.par, 0.7, lam))
         np.testing.assert_allclose(H, H_ref, rtol=1e-10, atol=1e-10 * np.abs(H_ref).max())
+        g, J = (np.asarray(v) for v in solver.get_function("nlp_jac_g")(w0, prob.par))
+        J_ref = np.asarray(whole_jac(w0, prob.par))
+        np.testing.assert_allclose(g.ravel(), np.asarray(nlp_g(w0, prob.par)).ravel(),
+                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(J, J_ref, rtol=1e-10, atol=1e-10 * np.abs(J_ref).max())
 
 
 def test_plan_is_exact_under_the_zero_order_hold(plans):
