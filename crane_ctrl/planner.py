@@ -59,9 +59,9 @@ import casadi as ca
 import numpy as np
 from scipy.interpolate import BSpline
 
-from . import model, settings
+from . import compiled, model, settings
 from .cables import CableGeometry, in_workspace, tensions
-from .errors import CraneError, PlannerError
+from .errors import CBackendError, CraneError, PlannerError
 from .model import NU, NX, Params
 from .settings import STATE_SOURCES
 
@@ -274,6 +274,7 @@ class _Nlp:
     n_grid: int
     rows: tuple
     g_fun: ca.Function  # (w, par) -> g at the grid (len(rows), n_grid) for diagnosis
+    derivatives: str  # how the grid points' derivatives are evaluated (_point_kernels)
 
 
 @lru_cache(maxsize=8)
@@ -287,10 +288,11 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
 
     The constraint vector is ``g = (g_global, vec(G))``: ``g_global`` the equalities
     (start jet, then optional terms), ``G`` the pointwise rows (len(rows), n_grid).
-    IPOPT gets the Hessian of the Lagrangian from :func:`_hess_lag` and the constraint
-    Jacobian from :func:`_jac_g`, both assembled from one grid point's derivatives in
-    (Z, T), instead of CasADi's symbolic derivatives of the whole graph (1.6x and 1.4x
-    the instructions, and most of the build time).
+    IPOPT gets the Hessian of the Lagrangian and the constraint Jacobian assembled
+    from one grid point's derivatives in (Z, T), instead of CasADi's symbolic
+    derivatives of the whole graph (1.6x and 1.4x the instructions, and most of the
+    build time): compiled and mapped over the grid (:func:`_mapped_derivatives`), or,
+    without a C compiler, inlined in SX (:func:`_hess_lag`, :func:`_jac_g`).
     """
     # sparse: each basis function lives on DEGREE + 1 knot spans, so each grid point
     # depends on few control points (a dense DM would couple all of them)
@@ -324,14 +326,20 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     w = ca.vertcat(ca.vec(C), T)
     g_global = ca.vertcat(x_start - x0, *(sens if insensitive else []))
     g = ca.vertcat(g_global, ca.vec(G))
+    hess_c, jac_c, derivatives = _point_kernels(rows)
+    if hess_c is None:
+        hess, jac = (_hess_lag(w, par, f, g_global, n_ctrl, n_grid, rows),
+                     _jac_g(w, par, g_global, n_ctrl, n_grid, rows))
+    else:
+        hess, jac = _mapped_derivatives(w, par, f, g_global, n_ctrl, n_grid, hess_c, jac_c)
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
-            "hess_lag": _hess_lag(w, par, f, g_global, n_ctrl, n_grid, rows),
-            "jac_g": _jac_g(w, par, g_global, n_ctrl, n_grid, rows)}
+            "hess_lag": hess, "jac_g": jac}
     opts.update(dict(extra_opts))
     solver = ca.nlpsol("min_time_plan", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
     return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
-                g_fun=ca.Function("plan_g", [w, par], [G * G_SCALE[list(rows)]]))
+                g_fun=ca.Function("plan_g", [w, par], [G * G_SCALE[list(rows)]]),
+                derivatives=derivatives)
 
 
 @lru_cache(maxsize=8)
@@ -411,6 +419,55 @@ def _hess_lag(w, par, f, g_global, n_ctrl: int, n_grid: int, rows: tuple) -> ca.
         H += ca.mtimes([Pj.T, hp(zt[:10], zt[10], p, geo, mu), Pj])
     return ca.Function("plan_hess_lag", [w, par, lam_f, lam_g], [ca.triu(H)],
                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+
+@lru_cache(maxsize=8)
+def _point_kernels(rows: tuple) -> tuple:
+    """(hessian, jacobian, description): :func:`_point_hessian` and
+    :func:`_point_jacobian` compiled to C (``crane_ctrl.compiled``, cached per user;
+    ~4x faster than CasADi's SX virtual machine), or (None, None, why) when they
+    cannot be compiled: the NLP then inlines them in SX (slower, same values)."""
+    try:
+        hess, jac = compiled.compiled_functions([_point_hessian(rows), _point_jacobian(rows)],
+                                                "plan_point_derivatives")
+    except CBackendError as exc:
+        return None, None, f"SX, not compiled: {exc}"
+    return hess, jac, "compiled C"
+
+
+def _mapped_derivatives(w, par, f, g_global, n_ctrl: int, n_grid: int, hess_point: ca.Function,
+                        jac_point: ca.Function) -> tuple:
+    """IPOPT's Hessian of the Lagrangian (x, p, lam_f, lam_g) -> triu(H) and constraint
+    Jacobian (x, p) -> (g, dg/dx), with the grid points' parts from the (compiled)
+    point functions mapped over the grid and assembled with the jet maps:
+    ``H = sum_j P_j' H_j P_j``, rows ``J_j P_j`` (exact: the jets are linear in w).
+    The global rows (``g_global``, the objective: few terms) are differentiated
+    symbolically."""
+    n_w, n_glob = w.shape[0], g_global.shape[0]
+    nr = jac_point.size1_out(0)
+    lam_f_s, lam_glob_s = ca.SX.sym("lam_f"), ca.SX.sym("lam_glob", n_glob)
+    glob_jac = ca.Function("plan_global_jac", [w, par], [g_global, ca.jacobian(g_global, w)])
+    lagrangian = lam_f_s * f + ca.dot(lam_glob_s, g_global)
+    glob_hess = ca.Function("plan_global_hess", [w, par, lam_f_s, lam_glob_s],
+                            [ca.triu(ca.hessian(lagrangian, w)[0])])
+    x, p = ca.MX.sym("x", n_w), ca.MX.sym("p", par.shape[0])
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_glob + nr * n_grid)
+    P = ca.vertcat(*_jet_maps(n_ctrl, n_grid))  # (11 n_grid, n_w)
+    zt = ca.reshape(ca.mtimes(P, x), 11, n_grid)
+    model_p = ca.repmat(p[NX:NX + 4], 1, n_grid)
+    geo = ca.repmat(p[NX + 4:], 1, n_grid)
+    H_pts = hess_point.map(n_grid)(zt[:10, :], zt[10, :], model_p, geo,
+                                   ca.reshape(lam_g[n_glob:], nr, n_grid))  # (11, 11 n_grid)
+    H = glob_hess(x, p, lam_f, lam_g[:n_glob]) + ca.triu(
+        ca.mtimes(P.T, ca.mtimes(ca.diagcat(*ca.horzsplit(H_pts, 11)), P)))
+    g_pts, J_pts = jac_point.map(n_grid)(zt[:10, :], zt[10, :], model_p, geo)
+    g0, J0 = glob_jac(x, p)
+    J = ca.vertcat(J0, ca.mtimes(ca.diagcat(*ca.horzsplit(J_pts, 11)), P))
+    hess = ca.Function("plan_hess_lag", [x, p, lam_f, lam_g], [H],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    jac = ca.Function("plan_jac_g", [x, p], [ca.vertcat(g0, ca.vec(g_pts)), J], ["x", "p"],
+                      ["g", "jac_g_x"])
+    return hess, jac
 
 
 def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_env: float):
@@ -748,6 +805,7 @@ class _Problem:
         C[:, self.n - DEGREE:] = self.move.p_end[:, None]
         stats = {"iterations": st["iter_count"], "status": st["return_status"],
                  "n_ctrl": self.n, "n_grid": self.nlp.n_grid, "retried_from_coarse": False,
+                 "derivatives": self.nlp.derivatives,
                  **extra}
         return _Continuous(C=C, T=float(w[-1]), stats=stats)
 
@@ -866,9 +924,14 @@ def _held_inputs(move: _Move, C, T_opt, Ts, substeps) -> tuple[np.ndarray, float
     return (Ua + 4 * Um + Ub) / 6, naive
 
 
+@lru_cache(maxsize=8)
+def _point_map(n: int) -> ca.Function:
+    return _point_function().map(n)  # built once per length (the checks reuse two)
+
+
 def _dense_g(C, T, params, geom, limits, t) -> np.ndarray:
     """Constraint values (11, len(t)) of the continuous plan at times t (for checks)."""
-    point = _point_function().map(len(t))
+    point = _point_map(len(t))
     Y = _jets(C, T, t)
     H = np.concatenate(list(Y), axis=1)
     P = np.tile(params.vector()[:, None], (1, len(t)))

@@ -47,15 +47,22 @@ def test_compact_flat_maps_match_the_generated_ones():
 
 
 @pytest.mark.parametrize("insensitive", [False, True])
-def test_structured_derivatives_match_casadis_derivatives_of_the_whole_graph(insensitive):
-    """planner._hess_lag and planner._jac_g (one grid point's derivatives in (Z, T),
-    assembled) against CasADi's symbolic Hessian of the whole Lagrangian and Jacobian of
+@pytest.mark.parametrize("kernels", ["compiled", "sx"])
+def test_structured_derivatives_match_casadis_derivatives_of_the_whole_graph(
+        insensitive, kernels, monkeypatch):
+    """IPOPT's Hessian of the Lagrangian and constraint Jacobian (one grid point's
+    derivatives in (Z, T), assembled: compiled and mapped, or inlined in SX without a
+    compiler) against CasADi's symbolic Hessian of the whole Lagrangian and Jacobian of
     g, built from the solver's own f and g."""
+    monkeypatch.setattr(planner, "_nlp", planner._nlp.__wrapped__)  # a fresh NLP
+    if kernels == "sx":
+        monkeypatch.setattr(planner, "_point_kernels", lambda rows: (None, None, "SX (test)"))
     limits = planner.PlannerLimits(swing_insensitive=insensitive)
     move = planner._Move(np.array([0.1, 0.0, 0.5, 0.0, 0.1, 0.0]), np.array([1.0, 1.0]), P,
                          GEOM, limits, None)
     prob = planner._Problem(move, 12, 17)
     solver = prob.nlp.solver
+    assert prob.nlp.derivatives == ("compiled C" if kernels == "compiled" else "SX (test)")
     nlp_f, nlp_g = solver.get_function("nlp_f"), solver.get_function("nlp_g")
     n_w, n_g = nlp_g.size1_in(0), nlp_g.size1_out(0)
     w, p = ca.SX.sym("w", n_w), ca.SX.sym("p", nlp_g.size1_in(1))
