@@ -55,8 +55,8 @@ def compiled_functions(functions: list[ca.Function], name: str) -> list[ca.Funct
     Raises
     ------
     CBackendError
-        One line naming the cause: no compiler, a folder that is not writable, or
-        a compilation that fails.
+        One line naming the cause: no compiler, a folder that is not writable, a
+        compilation that fails, or a cached library that does not load.
     """
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     for f in functions:
@@ -67,7 +67,11 @@ def compiled_functions(functions: list[ca.Function], name: str) -> list[ca.Funct
     lib = out_dir / f"{name}.so"
     if not lib.exists():
         _build(code, cc, out_dir, lib)
-    return [ca.external(f.name(), str(lib)) for f in functions]
+    try:
+        return [ca.external(f.name(), str(lib)) for f in functions]
+    except RuntimeError as e:  # e.g. a library from another platform in a shared cache
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CBackendError(f"loading {lib} failed: {first}; delete it to rebuild") from None
 
 
 def _build(code: str, cc: str, out_dir: Path, lib: Path) -> None:

@@ -657,7 +657,9 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         ``stats``: ``solve_time`` (s, stage 1 IPOPT), ``zoh_time`` (s),
         ``iterations`` (all IPOPT solves of the final grid), ``dip_rounds``,
         ``dip_resolve_failed``, ``warm_started``, ``n_ctrl``, ``n_grid``,
-        ``retried_from_coarse``, ``status``, ``zoh_iterations``,
+        ``retried_from_coarse``, ``status``, ``zoh_iterations``, ``derivatives``
+        (how the NLP's Hessian and Jacobian were evaluated: "compiled C", or SX with
+        the reason it was not compiled),
         ``naive_zoh_error`` (m, the
         payload miss at the end of sampling the continuous input at ``t_k``),
         ``tension_range`` (min, max over the samples of the per-sample plan),

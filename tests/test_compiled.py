@@ -34,3 +34,13 @@ def test_a_failing_compiler_is_a_one_line_error(monkeypatch, tmp_path):
     monkeypatch.setenv("CC", "false")
     with pytest.raises(CBackendError, match="compiling t_lib.so failed"):
         compiled.compiled_functions([_function()], "t_lib")
+
+
+def test_a_cached_library_that_does_not_load_is_a_one_line_error(monkeypatch, tmp_path):
+    monkeypatch.setenv("CRANE_HINF_CACHE_DIR", str(tmp_path))
+    f = _function(scale=5.0)
+    compiled.compiled_functions([f], "t_lib")
+    (lib,) = tmp_path.glob("casadi/*/t_lib.so")
+    lib.write_bytes(b"not a shared library")
+    with pytest.raises(CBackendError, match="loading .*t_lib.so failed"):
+        compiled.compiled_functions([f], "t_lib")
