@@ -74,6 +74,13 @@ N_GRID = 81  # constraint points in tau, including both ends
 N_CTRL_FINE, N_GRID_FINE = 40, 161  # the accurate setting (tests against a direct OCP)
 COARSE = (16, 49)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
 N_INSENSITIVE = 2  # equalities of PlannerLimits.swing_insensitive
+# PlannerLimits.swing_robust_L3: at least this many RK4 steps of each perturbed pendulum
+# over the move, a whole number per knot span (the cart velocity is smooth within a span);
+# on the default 30 points, 2, 3, 4 steps per span missed shaping.residual_swing by up to
+# 6e-4, 1e-4, 2e-5 rad (a robust plan at D = 1.705 s on s1_right). And the factor the
+# residual energy rows are multiplied by (0.01 rad -> a row of order 1).
+N_ROBUST_STEPS = 75
+ROBUST_SCALE = 1e4
 DIP_SAMPLES, DIP_ROUNDS = 8, 3  # dense tension check per grid interval; re-solves (_tighten_dips)
 MAX_ITER = 150  # a stalled solve goes to the coarse start early (s7 stalled 227 iterations)
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
@@ -107,6 +114,17 @@ class PlannerLimits:
         linear swing mode ``L theta'' + g theta = -a_x``; its residual amplitude at
         ``omega`` is ``|int a_x exp(i omega t) dt| / L``, whose omega-derivative this
         zeroes). Costs time: the move is no longer minimum-time.
+    swing_robust_L3 : tuple of float
+        Factors ``f`` of the link length (e.g. ``(0.8, 0.9, 1.1, 1.2)``; empty: off) at
+        which the plan must leave at most ``swing_robust_residual`` of swing: the cart
+        motion of the plan (nominal model) drives the exact planar pendulum
+        ``f L3 theta'' + a_x cos(theta) + (a_y + g) sin(theta) = 0`` (both components of
+        the cart acceleration; RK4 with ``N_ROBUST_STEPS`` steps inside the NLP, from the
+        start's theta, theta'), and its free-swing energy at the end,
+        ``2 (1 - cos theta) + theta'^2 f L3 / g = 2 (1 - cos A)`` with A the residual
+        amplitude, is bounded. The nominal length keeps its exact rest-to-rest end.
+    swing_robust_residual : float
+        The bound A (rad) on the residual swing amplitude at each factor, in (0, pi/2).
     """
 
     tension_margin: float = 2.0
@@ -117,6 +135,8 @@ class PlannerLimits:
     a_max: float | None = None
     ceiling_clearance: float = 0.1
     swing_insensitive: bool = False
+    swing_robust_L3: tuple = ()
+    swing_robust_residual: float = 0.01
 
     def __post_init__(self):
         def number(name, value, *, positive, optional=False):
@@ -140,6 +160,23 @@ class PlannerLimits:
         if not isinstance(self.swing_insensitive, bool):
             raise ValueError(f"PlannerLimits.swing_insensitive must be True or False; got "
                              f"{self.swing_insensitive!r}")
+        self._check_robust()
+
+    def _check_robust(self):
+        factors = self.swing_robust_L3
+        ok = isinstance(factors, (tuple, list)) and all(
+            isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f)
+            and 0 < f for f in factors)
+        if not ok:
+            raise ValueError("PlannerLimits.swing_robust_L3 must be a tuple of finite link-"
+                             f"length factors > 0 (e.g. (0.8, 1.2)); got {factors!r}")
+        object.__setattr__(self, "swing_robust_L3", tuple(float(f) for f in factors))
+        A = self.swing_robust_residual
+        if not (isinstance(A, (int, float)) and not isinstance(A, bool) and math.isfinite(A)
+                and 0 < A < math.pi / 2):
+            raise ValueError("PlannerLimits.swing_robust_residual must be a residual swing "
+                             f"amplitude in (0, pi/2) rad; got {A!r}")
+        object.__setattr__(self, "swing_robust_residual", float(A))
 
     def torque_limit(self, geom: CableGeometry) -> float:
         return self.tau_max if self.tau_max is not None else geom.drum_radius * geom.T_max
@@ -257,6 +294,59 @@ def _point_tau_function() -> ca.Function:
     return ca.Function("plan_point_tau", [Z, T, p, geo], [x, g, acc_x])
 
 
+def _robust_steps(n_ctrl: int) -> int:
+    """RK4 steps of the perturbed pendulums: >= N_ROBUST_STEPS, a multiple of the knot spans."""
+    spans = n_ctrl - DEGREE
+    return spans * math.ceil(N_ROBUST_STEPS / spans)
+
+
+def _robust_energies(C, T, par, n_ctrl: int, factors: tuple):
+    """Free-swing energies ``2 (1 - cos theta) + theta'^2 f L3 / g`` (SX, one per factor)
+    at the end of the move of the exact pendulum of length ``f L3`` hung from the plan's
+    cart (``PlannerLimits.swing_robust_L3``), from the start's (theta, theta').
+
+    The pendulum ``l theta'' + a_x cos(theta) + (a_y + g) sin(theta) = 0`` is integrated
+    in the payload's tangential velocity ``w = l theta' + v . t`` (``t = (cos theta,
+    sin theta)``, v the cart velocity):
+
+        theta' = (w - v . t) / l,   w' = -g sin(theta) + theta' v . (-sin theta, cos theta),
+
+    which needs the cart velocity only (C^1 on the spline, against the acceleration's
+    kinks at the knots that a fixed-step integrator of the theta'' form lets the optimum
+    exploit: with the acceleration form and 75 RK4 steps a plan met 0.0094 rad in the NLP
+    and left 0.018 rad by ``shaping.residual_swing``). RK4, ``_robust_steps`` steps on
+    nodes and midpoints of its own grid. The cart ends at rest, so ``w = l theta'`` there.
+    """
+    n_steps = _robust_steps(n_ctrl)
+    B = [ca.sparsify(ca.DM(b)) for b in _basis(n_ctrl, 2 * n_steps + 1)]
+    Z = ca.vertcat(*[ca.mtimes(C, B[k].T) for k in range(5)])
+    x0, p, geo = par[:NX], par[NX:NX + 4], par[NX + 4:]
+    point = _point_tau_function()
+    vel = [point(Z[:, j], T, p, geo)[0][[1, 3]] for j in range(2 * n_steps + 1)]
+    grav, h = p[3], T / n_steps
+    out = []
+    for f in factors:
+        length = f * p[2]
+
+        def rhs(th, w, v, length=length):
+            c, s = ca.cos(th), ca.sin(th)
+            thd = (w - v[0] * c - v[1] * s) / length
+            return thd, -grav * s + thd * (v[1] * c - v[0] * s)
+
+        th = x0[4]
+        w = length * x0[5] + x0[1] * ca.cos(th) + x0[3] * ca.sin(th)
+        for k in range(n_steps):
+            v0, vm, v1 = vel[2 * k], vel[2 * k + 1], vel[2 * k + 2]
+            k1 = rhs(th, w, v0)
+            k2 = rhs(th + 0.5 * h * k1[0], w + 0.5 * h * k1[1], vm)
+            k3 = rhs(th + 0.5 * h * k2[0], w + 0.5 * h * k2[1], vm)
+            k4 = rhs(th + h * k3[0], w + h * k3[1], v1)
+            th = th + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            w = w + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        out.append(2 * (1 - ca.cos(th)) + w**2 / (grav * length))
+    return out
+
+
 def _geo_vector(geom: CableGeometry, limits: PlannerLimits) -> np.ndarray:
     if abs(geom.x_b - geom.x_a) < 1e-12:  # vertical motor line: no ceiling
         c0, c1 = 1e6, 0.0
@@ -274,16 +364,20 @@ class _Nlp:
     n_grid: int
     rows: tuple
     g_fun: ca.Function  # (w, par) -> g at the grid (len(rows), n_grid) for diagnosis
+    # (w, par) -> the free-swing energies of PlannerLimits.swing_robust_L3 (None: off)
+    robust_fun: ca.Function | None = None
 
 
 @lru_cache(maxsize=8)
 def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
-         insensitive: bool = False) -> _Nlp:
+         insensitive: bool = False, robust: tuple = ()) -> _Nlp:
     """Build the IPOPT problem once; every move only changes its parameters and bounds.
 
     ``rows``: the indices into G_NAMES of the constraints with a finite bound.
     ``insensitive``: two more equalities after the start jet (N_INSENSITIVE), the
     ZVD derivative condition on the cart's x acceleration (``PlannerLimits``).
+    ``robust``: the link-length factors of ``PlannerLimits.swing_robust_L3``; one row
+    each after the grid rows, the end energy of the perturbed pendulum times ROBUST_SCALE.
     """
     # sparse: each basis function lives on DEGREE + 1 knot spans, so each grid point
     # depends on few control points (a dense DM would couple all of them)
@@ -315,13 +409,17 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     d2 = C[:, 2:] - 2 * C[:, 1:-1] + C[:, :-2]
     f = T + 1e-6 * ca.sumsqr(d2)
     w = ca.vertcat(ca.vec(C), T)
-    g = ca.vertcat(x_start - x0, *(sens if insensitive else []), ca.vec(G))
+    energies = _robust_energies(C, T, par, n_ctrl, robust) if robust else []
+    g = ca.vertcat(x_start - x0, *(sens if insensitive else []), ca.vec(G),
+                   *[ROBUST_SCALE * e for e in energies])
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}
     opts.update(dict(extra_opts))
     solver = ca.nlpsol("min_time_plan", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
     return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
-                g_fun=ca.Function("plan_g", [w, par], [G * G_SCALE[list(rows)]]))
+                g_fun=ca.Function("plan_g", [w, par], [G * G_SCALE[list(rows)]]),
+                robust_fun=ca.Function("plan_robust", [w, par], [ca.vertcat(*energies)])
+                if robust else None)
 
 
 def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_env: float):
@@ -615,7 +713,8 @@ class _Problem:
         rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
         self.lbg_pt, self.ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
         ins = bool(move.limits.swing_insensitive)
-        self.nlp = _nlp(n_ctrl, n_grid, rows, _EXTRA, ins)
+        robust = move.limits.swing_robust_L3
+        self.nlp = _nlp(n_ctrl, n_grid, rows, _EXTRA, ins, robust)
         self.move, self.n = move, n_ctrl
         self.par = np.concatenate([move.x0, move.params.vector(),
                                    _geo_vector(move.geom, move.limits)])
@@ -623,6 +722,10 @@ class _Problem:
         scale = G_SCALE[list(rows)]
         self.lbg = np.concatenate([np.zeros(n_eq), np.tile(self.lbg_pt / scale, n_grid)])
         self.ubg = np.concatenate([np.zeros(n_eq), np.tile(self.ubg_pt / scale, n_grid)])
+        if robust:  # the end energy 2 (1 - cos A) of a residual amplitude A, scaled
+            e_max = ROBUST_SCALE * 2 * (1 - math.cos(move.limits.swing_robust_residual))
+            self.lbg = np.concatenate([self.lbg, np.full(len(robust), -np.inf)])
+            self.ubg = np.concatenate([self.ubg, np.full(len(robust), e_max)])
         self.lbx = np.full(2 * n_ctrl + 1, -np.inf)
         self.ubx = np.full(2 * n_ctrl + 1, np.inf)
         self.lbx[-1], self.ubx[-1] = T_BOUNDS
@@ -651,10 +754,27 @@ class _Problem:
         Cf[n - DEGREE:] = self.move.p_end
         return np.concatenate([Cf.ravel(), [T]])
 
+    def robust_residuals(self, w) -> np.ndarray:
+        """Residual amplitudes (rad) at the factors of swing_robust_L3 (the NLP's RK4)."""
+        E = np.asarray(self.nlp.robust_fun(w, self.par)).ravel()
+        return np.arccos(np.clip(1 - 0.5 * E, -1.0, 1.0))
+
     def result(self, w, st, **extra) -> _Continuous:
+        limits = self.move.limits
+        robust = self.nlp.robust_fun is not None
         if not st["success"]:
+            if robust and np.max(self.robust_residuals(w)) > 1.001 * \
+                    limits.swing_robust_residual:
+                A = self.robust_residuals(w)
+                raise PlannerError(
+                    f"no transfer found (IPOPT: {st['return_status']}): the closest motion "
+                    f"leaves residual swings {np.array2string(A, precision=4)} rad at link "
+                    f"lengths L3 x {limits.swing_robust_L3}, above swing_robust_residual = "
+                    f"{limits.swing_robust_residual:g} rad", constraint="swing_robust")
             raise _infeasible(self.nlp, w, self.par, self.lbg_pt, self.ubg_pt,
                               st["return_status"])
+        if robust:
+            extra["robust_residuals"] = tuple(float(a) for a in self.robust_residuals(w))
         C = w[:-1].reshape(self.n, 2).T.copy()
         C[:, self.n - DEGREE:] = self.move.p_end[:, None]
         stats = {"iterations": st["iter_count"], "status": st["return_status"],
