@@ -294,16 +294,39 @@ def _point_tau_function() -> ca.Function:
     return ca.Function("plan_point_tau", [Z, T, p, geo], [x, g, acc_x])
 
 
-def _robust_steps(n_ctrl: int) -> int:
-    """RK4 steps of the perturbed pendulums: >= N_ROBUST_STEPS, a multiple of the knot spans."""
-    spans = n_ctrl - DEGREE
-    return spans * math.ceil(N_ROBUST_STEPS / spans)
+def _robust_substeps(n_ctrl: int) -> int:
+    """RK4 steps per knot span of the perturbed pendulums (>= N_ROBUST_STEPS in all)."""
+    return math.ceil(N_ROBUST_STEPS / (n_ctrl - DEGREE))
 
 
-def _robust_energies(C, T, par, n_ctrl: int, factors: tuple):
-    """Free-swing energies ``2 (1 - cos theta) + theta'^2 f L3 / g`` (SX, one per factor)
-    at the end of the move of the exact pendulum of length ``f L3`` hung from the plan's
-    cart (``PlannerLimits.swing_robust_L3``), from the start's (theta, theta').
+@lru_cache(maxsize=None)
+def _robust_span_function(sub: int) -> ca.Function:
+    """SX function (state (theta, w), V (2, 2 sub + 1) cart velocities at the nodes and
+    midpoints, h, length l, g) -> the state after ``sub`` RK4 steps of h (see
+    :func:`_robust_pendulums`)."""
+    state = ca.SX.sym("state", 2)
+    V = ca.SX.sym("V", 2, 2 * sub + 1)
+    h, length, grav = ca.SX.sym("h"), ca.SX.sym("l"), ca.SX.sym("g")
+
+    def rhs(x, v):
+        c, s = ca.cos(x[0]), ca.sin(x[0])
+        thd = (x[1] - v[0] * c - v[1] * s) / length
+        return ca.vertcat(thd, -grav * s + thd * (v[1] * c - v[0] * s))
+
+    x = state
+    for k in range(sub):
+        v0, vm, v1 = V[:, 2 * k], V[:, 2 * k + 1], V[:, 2 * k + 2]
+        k1 = rhs(x, v0)
+        k2 = rhs(x + 0.5 * h * k1, vm)
+        k3 = rhs(x + 0.5 * h * k2, vm)
+        k4 = rhs(x + h * k3, v1)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("robust_span", [state, V, h, length, grav], [x])
+
+
+def _robust_pendulums(C, T, par, n_ctrl: int, factors: tuple, starts=None):
+    """The exact pendulums of length ``f L3`` hung from the plan's cart
+    (``PlannerLimits.swing_robust_L3``), from the start's (theta, theta'), span by span.
 
     The pendulum ``l theta'' + a_x cos(theta) + (a_y + g) sin(theta) = 0`` is integrated
     in the payload's tangential velocity ``w = l theta' + v . t`` (``t = (cos theta,
@@ -311,40 +334,40 @@ def _robust_energies(C, T, par, n_ctrl: int, factors: tuple):
 
         theta' = (w - v . t) / l,   w' = -g sin(theta) + theta' v . (-sin theta, cos theta),
 
-    which needs the cart velocity only (C^1 on the spline, against the acceleration's
-    kinks at the knots that a fixed-step integrator of the theta'' form lets the optimum
-    exploit: with the acceleration form and 75 RK4 steps a plan met 0.0094 rad in the NLP
-    and left 0.018 rad by ``shaping.residual_swing``). RK4, ``_robust_steps`` steps on
-    nodes and midpoints of its own grid. The cart ends at rest, so ``w = l theta'`` there.
+    which needs the cart velocity only (smooth within a knot span, against the
+    acceleration's kinks that a fixed-step integrator of the theta'' form let the optimum
+    exploit: with that form and 75 RK4 steps a plan met 0.0094 rad in the NLP and left
+    0.018 rad by ``shaping.residual_swing``). RK4 with ``_robust_substeps`` steps per
+    knot span. The cart ends at rest, so ``w = l theta'`` at the end.
+
+    ``starts``: None (single shooting from the start), or (2, (spans - 1) len(factors))
+    states (theta, w) at the start of spans 1.. of each factor (multiple shooting: the
+    NLP's auxiliary variables, so that its derivatives stay sparse).
+
+    Returns (ends (2, spans len(factors)) at the end of each span, energies: one
+    ``2 (1 - cos theta) + w^2 / (g l)`` per factor at the end of the move).
     """
-    n_steps = _robust_steps(n_ctrl)
-    B = [ca.sparsify(ca.DM(b)) for b in _basis(n_ctrl, 2 * n_steps + 1)]
+    spans, sub = n_ctrl - DEGREE, _robust_substeps(n_ctrl)
+    n_pts = 2 * spans * sub + 1
+    B = [ca.sparsify(ca.DM(b)) for b in _basis(n_ctrl, n_pts)]
     Z = ca.vertcat(*[ca.mtimes(C, B[k].T) for k in range(5)])
     x0, p, geo = par[:NX], par[NX:NX + 4], par[NX + 4:]
-    point = _point_tau_function()
-    vel = [point(Z[:, j], T, p, geo)[0][[1, 3]] for j in range(2 * n_steps + 1)]
-    grav, h = p[3], T / n_steps
-    out = []
-    for f in factors:
+    X = _point_tau_function().map(n_pts)(Z, T, p, geo)[0]
+    V = X[[1, 3], :]  # cart velocity at the nodes and midpoints
+    span = _robust_span_function(sub)
+    ends, energies = [], []
+    for i, f in enumerate(factors):
         length = f * p[2]
-
-        def rhs(th, w, v, length=length):
-            c, s = ca.cos(th), ca.sin(th)
-            thd = (w - v[0] * c - v[1] * s) / length
-            return thd, -grav * s + thd * (v[1] * c - v[0] * s)
-
         th = x0[4]
-        w = length * x0[5] + x0[1] * ca.cos(th) + x0[3] * ca.sin(th)
-        for k in range(n_steps):
-            v0, vm, v1 = vel[2 * k], vel[2 * k + 1], vel[2 * k + 2]
-            k1 = rhs(th, w, v0)
-            k2 = rhs(th + 0.5 * h * k1[0], w + 0.5 * h * k1[1], vm)
-            k3 = rhs(th + 0.5 * h * k2[0], w + 0.5 * h * k2[1], vm)
-            k4 = rhs(th + h * k3[0], w + h * k3[1], v1)
-            th = th + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            w = w + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        out.append(2 * (1 - ca.cos(th)) + w**2 / (grav * length))
-    return out
+        state = ca.vertcat(th, length * x0[5] + x0[1] * ca.cos(th) + x0[3] * ca.sin(th))
+        for k in range(spans):
+            if starts is not None and k > 0:
+                state = starts[:, i * (spans - 1) + k - 1]
+            state = span(state, V[:, 2 * sub * k:2 * sub * (k + 1) + 1], T / (spans * sub),
+                         length, p[3])
+            ends.append(state)
+        energies.append(2 * (1 - ca.cos(state[0])) + state[1]**2 / (p[3] * length))
+    return ca.horzcat(*ends), energies
 
 
 def _geo_vector(geom: CableGeometry, limits: PlannerLimits) -> np.ndarray:
@@ -364,8 +387,11 @@ class _Nlp:
     n_grid: int
     rows: tuple
     g_fun: ca.Function  # (w, par) -> g at the grid (len(rows), n_grid) for diagnosis
-    # (w, par) -> the free-swing energies of PlannerLimits.swing_robust_L3 (None: off)
+    # PlannerLimits.swing_robust_L3 (None: off): (w, par) -> (span-end states (2, spans nf),
+    # free-swing energies (nf,)), single shooting; the solver's variables are w followed by
+    # n_aux multiple-shooting states (the span starts), which _Problem.solve adds and strips
     robust_fun: ca.Function | None = None
+    n_aux: int = 0
 
 
 @lru_cache(maxsize=8)
@@ -376,8 +402,9 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     ``rows``: the indices into G_NAMES of the constraints with a finite bound.
     ``insensitive``: two more equalities after the start jet (N_INSENSITIVE), the
     ZVD derivative condition on the cart's x acceleration (``PlannerLimits``).
-    ``robust``: the link-length factors of ``PlannerLimits.swing_robust_L3``; one row
-    each after the grid rows, the end energy of the perturbed pendulum times ROBUST_SCALE.
+    ``robust``: the link-length factors of ``PlannerLimits.swing_robust_L3``: after the
+    grid rows, the multiple-shooting defects (equalities, 2 (spans - 1) per factor) and
+    one row per factor, the end energy of the perturbed pendulum times ROBUST_SCALE.
     """
     # sparse: each basis function lives on DEGREE + 1 knot spans, so each grid point
     # depends on few control points (a dense DM would couple all of them)
@@ -409,17 +436,26 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     d2 = C[:, 2:] - 2 * C[:, 1:-1] + C[:, :-2]
     f = T + 1e-6 * ca.sumsqr(d2)
     w = ca.vertcat(ca.vec(C), T)
-    energies = _robust_energies(C, T, par, n_ctrl, robust) if robust else []
-    g = ca.vertcat(x_start - x0, *(sens if insensitive else []), ca.vec(G),
-                   *[ROBUST_SCALE * e for e in energies])
+    robust_rows, aux, robust_fun = [], ca.SX(0, 1), None
+    if robust:
+        spans = n_ctrl - DEGREE
+        starts = ca.SX.sym("robust_starts", 2, (spans - 1) * len(robust))
+        ends, energies = _robust_pendulums(C, T, par, n_ctrl, robust, starts)
+        keep = [i * spans + s for i in range(len(robust)) for s in range(spans - 1)]
+        robust_rows = [ca.vec(ends[:, keep] - starts), *[ROBUST_SCALE * e for e in energies]]
+        aux = ca.vec(starts)
+        ends1, energies1 = _robust_pendulums(C, T, par, n_ctrl, robust)
+        robust_fun = ca.Function("plan_robust", [w, par],
+                                 [ends1[:, keep], ca.vertcat(*energies1)])
+    g = ca.vertcat(x_start - x0, *(sens if insensitive else []), ca.vec(G), *robust_rows)
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}
     opts.update(dict(extra_opts))
-    solver = ca.nlpsol("min_time_plan", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
+    solver = ca.nlpsol("min_time_plan", "ipopt",
+                       {"x": ca.vertcat(w, aux), "p": par, "f": f, "g": g}, opts)
     return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
                 g_fun=ca.Function("plan_g", [w, par], [G * G_SCALE[list(rows)]]),
-                robust_fun=ca.Function("plan_robust", [w, par], [ca.vertcat(*energies)])
-                if robust else None)
+                robust_fun=robust_fun, n_aux=aux.numel())
 
 
 def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_env: float):
@@ -722,10 +758,11 @@ class _Problem:
         scale = G_SCALE[list(rows)]
         self.lbg = np.concatenate([np.zeros(n_eq), np.tile(self.lbg_pt / scale, n_grid)])
         self.ubg = np.concatenate([np.zeros(n_eq), np.tile(self.ubg_pt / scale, n_grid)])
-        if robust:  # the end energy 2 (1 - cos A) of a residual amplitude A, scaled
+        if robust:  # shooting defects = 0; end energy <= 2 (1 - cos A) (amplitude A), scaled
             e_max = ROBUST_SCALE * 2 * (1 - math.cos(move.limits.swing_robust_residual))
-            self.lbg = np.concatenate([self.lbg, np.full(len(robust), -np.inf)])
-            self.ubg = np.concatenate([self.ubg, np.full(len(robust), e_max)])
+            n_def = self.nlp.n_aux
+            self.lbg = np.concatenate([self.lbg, np.zeros(n_def), np.full(len(robust), -np.inf)])
+            self.ubg = np.concatenate([self.ubg, np.zeros(n_def), np.full(len(robust), e_max)])
         self.lbx = np.full(2 * n_ctrl + 1, -np.inf)
         self.ubx = np.full(2 * n_ctrl + 1, np.inf)
         self.lbx[-1], self.ubx[-1] = T_BOUNDS
@@ -738,9 +775,15 @@ class _Problem:
         if self.move.duration is not None:
             w0 = w0.copy()
             w0[-1] = self.move.duration
-        sol = self.nlp.solver(x0=w0, p=self.par, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
+        lbx, ubx, n_aux = self.lbx, self.ubx, self.nlp.n_aux
+        if n_aux:  # the multiple-shooting states, started on the pendulums of w0
+            w0 = np.concatenate([w0, np.asarray(self.nlp.robust_fun(w0, self.par)[0]).ravel(
+                order="F")])
+            lbx = np.concatenate([lbx, np.full(n_aux, -np.inf)])
+            ubx = np.concatenate([ubx, np.full(n_aux, np.inf)])
+        sol = self.nlp.solver(x0=w0, p=self.par, lbx=lbx, ubx=ubx, lbg=self.lbg,
                               ubg=self.ubg)
-        return np.asarray(sol["x"]).ravel(), dict(self.nlp.solver.stats())
+        return np.asarray(sol["x"]).ravel()[:self.lbx.size], dict(self.nlp.solver.stats())
 
     def guess(self) -> np.ndarray:
         return _initial_guess(self.move, self.n)
@@ -756,7 +799,7 @@ class _Problem:
 
     def robust_residuals(self, w) -> np.ndarray:
         """Residual amplitudes (rad) at the factors of swing_robust_L3 (the NLP's RK4)."""
-        E = np.asarray(self.nlp.robust_fun(w, self.par)).ravel()
+        E = np.asarray(self.nlp.robust_fun(w, self.par)[1]).ravel()
         return np.arccos(np.clip(1 - 0.5 * E, -1.0, 1.0))
 
     def result(self, w, st, **extra) -> _Continuous:
