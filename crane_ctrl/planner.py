@@ -1202,19 +1202,30 @@ def evaluate(names=None, *, out=print) -> dict:
     return {"plans": plan, "runs": rows, "plan_times": times}
 
 
-def compare_shaping(names=("s1_right", "s5_long_left"), errors=(-0.2, -0.1, 0.0, 0.1, 0.2),
-                    *, out=print) -> list:
-    """Open-loop residual swing (cart motion prescribed, true link length L3 (1 + err)):
-    the planned move, the planned move with ``swing_insensitive``, and a ZVD-shaped
-    rest-to-rest cart move, all of the same duration ``D = max(T_min, ZVD length +
-    0.3 s)`` (the planned moves re-planned at duration D).
+# the robust plan of compare_shaping (--shaping): residual swing <= 0.01 rad at -20, -10,
+# +10, +20 % link length, evaluated in between too (SHAPING_ERRORS)
+SHAPING_ROBUST = PlannerLimits(swing_robust_L3=(0.8, 0.9, 1.1, 1.2), swing_robust_residual=0.01)
+SHAPING_ERRORS = tuple(round(0.05 * k, 2) for k in range(-4, 5))  # -20 ... +20 % in 5 % steps
 
-    Rows: (scenario, D, err, planned, planned insensitive, ZVD) residual swings (rad).
+
+def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *,
+                    robust: PlannerLimits = SHAPING_ROBUST, out=print) -> list:
+    """Open-loop residual swing (cart motion prescribed, true link length L3 (1 + err)):
+    the planned move, the planned move with ``swing_insensitive``, the planned move with
+    ``robust`` (``swing_robust_L3``), and a ZVD-shaped rest-to-rest cart move, all of the
+    same duration ``D = max(T_min, ZVD length + 0.3 s)`` (the planned moves re-planned at
+    duration D; their stage-1 continuous motion). The residual swing is that of
+    ``shaping.residual_swing`` (DOP853), independent of the planner's own integrator.
+
+    Rows: (scenario, D, err, planned, planned insensitive, planned robust, ZVD) residual
+    swings (rad); NaN for a plan that does not exist at D (the reason printed).
     """
     from scipy.interpolate import CubicSpline
 
     from . import scenarios, shaping
 
+    if not isinstance(robust, PlannerLimits) or not robust.swing_robust_L3:
+        raise ValueError(f"robust must be a PlannerLimits with swing_robust_L3; got {robust!r}")
     params = Params()
     Z = shaping.zvd(shaping.swing_frequency(params))
     rows = []
@@ -1224,21 +1235,29 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=(-0.2, -0.1, 0.0,
         move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), base, Z)
         D = move.duration
         accs = []
-        for lim in (PlannerLimits(), PlannerLimits(swing_insensitive=True)):
-            ref = plan_transfer(sc.x0(), sc.target, params, limits=lim, duration=D)
+        for label, lim in (("planned", PlannerLimits()),
+                           ("insensitive", PlannerLimits(swing_insensitive=True)),
+                           ("robust", robust)):
+            try:
+                ref = plan_transfer(sc.x0(), sc.target, params, limits=lim, duration=D)
+            except PlannerError as exc:
+                out(f"{sc.name:18s} D = {D:.3f} s: no {label} plan: {exc}")
+                accs.append(None)
+                continue
             tt = np.linspace(0.0, D, 3001)
             X, U = ref.continuous_at(tt)
             accs.append(CubicSpline(tt, np.array([model.xdot(X[k], U[k], params)[[1, 3]]
                                                   for k in range(tt.size)])))
         for err in errors:
             L3 = params.L3 * (1 + err)
-            rp, ri = (shaping.residual_swing(a, D, L3, params.g) for a in accs)
+            rp, ri, rr = (np.nan if a is None else shaping.residual_swing(a, D, L3, params.g)
+                          for a in accs)
             rz = shaping.residual_swing(lambda t, mv=move: mv.cart(t, 2)[0], D, L3,
                                          params.g)
-            rows.append((sc.name, D, err, rp, ri, rz))
+            rows.append((sc.name, D, err, rp, ri, rr, rz))
             out(f"{sc.name:18s} D = {D:.3f} s (T_min {fastest.T_min_time:.3f} s)  L3 error "
                 f"{100 * err:+.0f} %  residual swing planned {rp:.4f} rad, insensitive "
-                f"{ri:.4f} rad, ZVD {rz:.4f} rad")
+                f"{ri:.4f} rad, robust {rr:.4f} rad, ZVD {rz:.4f} rad")
     return rows
 
 
@@ -1263,11 +1282,29 @@ def main(argv=None) -> int:
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
                         help="residual swing at -20..+20 %% link-length error: planned vs ZVD")
+    parser.add_argument("--robust-L3", default=None, metavar="F1,F2,...",
+                        help="with --shaping: the robust plan's link-length factors "
+                             "(PlannerLimits.swing_robust_L3; default 0.8,0.9,1.1,1.2)")
+    parser.add_argument("--robust-residual", type=float, default=None, metavar="RAD",
+                        help="with --shaping: its residual swing bound "
+                             "(PlannerLimits.swing_robust_residual; default 0.01)")
     args = parser.parse_args(argv)
     if args.shaping:
         try:
-            compare_shaping(args.scenario or ("s1_right", "s5_long_left"))
-        except CraneError as exc:
+            robust = SHAPING_ROBUST
+            if args.robust_L3 is not None or args.robust_residual is not None:
+                try:
+                    factors = robust.swing_robust_L3 if args.robust_L3 is None else tuple(
+                        float(f) for f in args.robust_L3.split(","))
+                except ValueError:
+                    raise SystemExit(f"error: --robust-L3 must be comma-separated numbers; "
+                                     f"got {args.robust_L3!r}") from None
+                robust = PlannerLimits(
+                    swing_robust_L3=factors,
+                    swing_robust_residual=robust.swing_robust_residual
+                    if args.robust_residual is None else args.robust_residual)
+            compare_shaping(args.scenario or ("s1_right", "s5_long_left"), robust=robust)
+        except (CraneError, ValueError) as exc:
             raise SystemExit(f"error: {exc}") from None
         return 0
     if args.timing:

@@ -197,6 +197,11 @@ def test_no_transfer_names_the_constraint():
     ({"tension_margin": -1.0}, "tension_margin must be a finite number >= 0"),
     ({"power_max": float("nan")}, "power_max must be a finite number > 0 or None"),
     ({"v_max": True}, "v_max must be"),
+    ({"swing_robust_L3": 0.8}, "swing_robust_L3 must be a tuple of finite link-length"),
+    ({"swing_robust_L3": (0.8, -1.2)}, "swing_robust_L3 must be a tuple"),
+    ({"swing_robust_L3": (0.8, float("nan"))}, "swing_robust_L3 must be a tuple"),
+    ({"swing_robust_residual": 0.0}, "swing_robust_residual must be a residual swing"),
+    ({"swing_robust_residual": 2.0}, "swing_robust_residual must be"),
 ])
 def test_limits_are_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -269,6 +274,44 @@ def test_swing_insensitive_plan_zeroes_the_zvd_derivative_condition():
             assert abs(S) > 0.1 * scale  # the plain plan does not satisfy it by itself
         swings.append(shaping.residual_swing(CubicSpline(tt, acc), D, 0.8 * P.L3, P.g))
     assert swings[1] < 0.5 * swings[0], swings
+
+
+def test_swing_robust_plan_leaves_less_swing_than_zvd_at_20_percent_link_error():
+    """PlannerLimits(swing_robust_L3=(0.8, 0.9, 1.1, 1.2)) at the duration of a ZVD move
+    (s1_right, D = ZVD length + 0.3 s): the residual swing of the plan's cart motion
+    (model.xdot on the plan's own state and input) by shaping.residual_swing (DOP853,
+    not the NLP's RK4) is at most the bound at the design lengths (5 % tolerance), ~0 at
+    the nominal length, and at most the ZVD move's at -20 % and +20 %."""
+    from scipy.interpolate import CubicSpline
+
+    from crane_ctrl import shaping
+
+    sc = scenarios.get(["s1_right"])[0]
+    zvd = shaping.zvd(shaping.swing_frequency(P))
+    move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), 0.3, zvd)
+    D = move.duration
+    bound = 0.01
+    limits = planner.PlannerLimits(swing_robust_L3=(0.8, 0.9, 1.1, 1.2),
+                                   swing_robust_residual=bound)
+    ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits=limits, duration=D)
+    assert max(ref.stats["robust_residuals"]) <= bound * (1 + 1e-6)
+    tt = np.linspace(0.0, D, 3001)
+    X, U = ref.continuous_at(tt)
+    acc = CubicSpline(tt, np.array([model.xdot(X[k], U[k], P)[[1, 3]]
+                                    for k in range(tt.size)]))
+    def residual(f):
+        return shaping.residual_swing(acc, D, f * P.L3, P.g)
+
+    # the NLP's RK4 against DOP853 at the design lengths (measured: within 1e-4 rad)
+    for f, a_nlp in zip(limits.swing_robust_L3, ref.stats["robust_residuals"]):
+        assert residual(f) == pytest.approx(a_nlp, abs=5e-4)
+        assert residual(f) <= 1.05 * bound
+    assert residual(1.0) < 1e-4  # the nominal length: exact rest to rest
+    for f in (0.8, 1.2):  # measured 0.0098 / 0.0099 rad against ZVD 0.0181 / 0.0188
+        z = shaping.residual_swing(lambda t: move.cart(t, 2)[0], D, f * P.L3, P.g)
+        assert residual(f) <= z, (f, residual(f), z)
+    lo, hi = ref.stats["tension_range"]
+    assert GEOM.T_min <= lo and hi <= GEOM.T_max
 
 
 @pytest.mark.parametrize("name", ["s7_damp_swing", "s8_swing_and_move"])
