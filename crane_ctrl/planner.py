@@ -1209,12 +1209,14 @@ SHAPING_ERRORS = tuple(round(0.05 * k, 2) for k in range(-4, 5))  # -20 ... +20 
 
 
 def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *,
-                    robust: PlannerLimits = SHAPING_ROBUST, out=print) -> list:
+                    robust: PlannerLimits = SHAPING_ROBUST, duration: float | None = None,
+                    out=print) -> list:
     """Open-loop residual swing (cart motion prescribed, true link length L3 (1 + err)):
     the planned move, the planned move with ``swing_insensitive``, the planned move with
     ``robust`` (``swing_robust_L3``), and a ZVD-shaped rest-to-rest cart move, all of the
-    same duration ``D = max(T_min, ZVD length + 0.3 s)`` (the planned moves re-planned at
-    duration D; their stage-1 continuous motion). The residual swing is that of
+    same duration ``D = max(T_min, ZVD length + 0.3 s)``, or ``duration`` (s, at least the
+    ZVD length + 0.3 s: the ZVD move's base polynomial D - ZVD length) (the planned moves
+    re-planned at duration D; their stage-1 continuous motion). The residual swing is that of
     ``shaping.residual_swing`` (DOP853), independent of the planner's own integrator.
 
     Rows: (scenario, D, err, planned, planned insensitive, planned robust, ZVD) residual
@@ -1228,10 +1230,16 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
         raise ValueError(f"robust must be a PlannerLimits with swing_robust_L3; got {robust!r}")
     params = Params()
     Z = shaping.zvd(shaping.swing_frequency(params))
+    if duration is not None and not (isinstance(duration, (int, float))
+                                     and math.isfinite(duration)
+                                     and Z.duration + 0.3 <= duration <= T_BOUNDS[1]):
+        raise ValueError(f"duration must be a number in [{Z.duration + 0.3:.4g}, "
+                         f"{T_BOUNDS[1]:g}] s (ZVD length + 0.3 s); got {duration!r}")
     rows = []
     for sc in scenarios.get(list(names)):
         fastest = plan_transfer(sc.x0(), sc.target, params)
-        base = max(0.3, fastest.T_min_time - Z.duration)
+        base = max(0.3, fastest.T_min_time - Z.duration) if duration is None \
+            else duration - Z.duration
         move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), base, Z)
         D = move.duration
         accs = []
@@ -1288,6 +1296,9 @@ def main(argv=None) -> int:
     parser.add_argument("--robust-residual", type=float, default=None, metavar="RAD",
                         help="with --shaping: its residual swing bound "
                              "(PlannerLimits.swing_robust_residual; default 0.01)")
+    parser.add_argument("--shaping-duration", type=float, default=None, metavar="S",
+                        help="with --shaping: compare at this duration (s) instead of "
+                             "max(T_min, ZVD length + 0.3 s)")
     args = parser.parse_args(argv)
     if args.shaping:
         try:
@@ -1303,7 +1314,8 @@ def main(argv=None) -> int:
                     swing_robust_L3=factors,
                     swing_robust_residual=robust.swing_robust_residual
                     if args.robust_residual is None else args.robust_residual)
-            compare_shaping(args.scenario or ("s1_right", "s5_long_left"), robust=robust)
+            compare_shaping(args.scenario or ("s1_right", "s5_long_left"), robust=robust,
+                            duration=args.shaping_duration)
         except (CraneError, ValueError) as exc:
             raise SystemExit(f"error: {exc}") from None
         return 0
