@@ -119,10 +119,12 @@ class PlannerLimits:
         which the plan must leave at most ``swing_robust_residual`` of swing: the cart
         motion of the plan (nominal model) drives the exact planar pendulum
         ``f L3 theta'' + a_x cos(theta) + (a_y + g) sin(theta) = 0`` (both components of
-        the cart acceleration; RK4 with ``N_ROBUST_STEPS`` steps inside the NLP, from the
+        the cart acceleration; integrated in the NLP, ``_robust_pendulums``, from the
         start's theta, theta'), and its free-swing energy at the end,
         ``2 (1 - cos theta) + theta'^2 f L3 / g = 2 (1 - cos A)`` with A the residual
-        amplitude, is bounded. The nominal length keeps its exact rest-to-rest end.
+        amplitude, is bounded. The nominal length keeps its exact rest-to-rest end. With
+        a free duration the move is the fastest that meets the bound; the NLP is larger
+        (built in ~7 s CPU on the default grid against ~3 s).
     swing_robust_residual : float
         The bound A (rad) on the residual swing amplitude at each factor, in (0, pi/2).
     """
