@@ -299,17 +299,16 @@ def test_swing_robust_plan_leaves_less_swing_than_zvd_at_20_percent_link_error()
     X, U = ref.continuous_at(tt)
     acc = CubicSpline(tt, np.array([model.xdot(X[k], U[k], P)[[1, 3]]
                                     for k in range(tt.size)]))
-    def residual(f):
-        return shaping.residual_swing(acc, D, f * P.L3, P.g)
-
+    residual = {f: shaping.residual_swing(acc, D, f * P.L3, P.g)
+                for f in (0.8, 0.9, 1.0, 1.1, 1.2)}
     # the NLP's RK4 against DOP853 at the design lengths (measured: within 1e-4 rad)
     for f, a_nlp in zip(limits.swing_robust_L3, ref.stats["robust_residuals"]):
-        assert residual(f) == pytest.approx(a_nlp, abs=5e-4)
-        assert residual(f) <= 1.05 * bound
-    assert residual(1.0) < 1e-4  # the nominal length: exact rest to rest
+        assert residual[f] == pytest.approx(a_nlp, abs=5e-4)
+        assert residual[f] <= 1.05 * bound
+    assert residual[1.0] < 1e-4  # the nominal length: exact rest to rest
     for f in (0.8, 1.2):  # measured 0.0098 / 0.0099 rad against ZVD 0.0181 / 0.0188
         z = shaping.residual_swing(lambda t: move.cart(t, 2)[0], D, f * P.L3, P.g)
-        assert residual(f) <= z, (f, residual(f), z)
+        assert residual[f] <= z, (f, residual[f], z)
     lo, hi = ref.stats["tension_range"]
     assert GEOM.T_min <= lo and hi <= GEOM.T_max
 
