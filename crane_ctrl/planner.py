@@ -1291,7 +1291,8 @@ def main(argv=None) -> int:
     parser.add_argument("--no-projection", action="store_true",
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
-                        help="residual swing at -20..+20 %% link-length error: planned vs ZVD")
+                        help="residual swing at -20..+20 %% link-length error: planned "
+                             "(plain, swing_insensitive, swing_robust_L3) vs ZVD")
     parser.add_argument("--robust-L3", default=None, metavar="F1,F2,...",
                         help="with --shaping: the robust plan's link-length factors "
                              "(PlannerLimits.swing_robust_L3; default 0.8,0.9,1.1,1.2)")

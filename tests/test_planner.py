@@ -313,6 +313,17 @@ def test_swing_robust_plan_leaves_less_swing_than_zvd_at_20_percent_link_error()
     assert GEOM.T_min <= lo and hi <= GEOM.T_max
 
 
+@pytest.mark.parametrize("argv, match", [
+    (["--robust-L3", "a,b"], "--robust-L3 must be comma-separated numbers"),
+    (["--robust-L3", "0.8,-1"], "swing_robust_L3 must be a tuple"),
+    (["--robust-residual", "0"], "swing_robust_residual must be"),
+    (["--shaping-duration", "1.0"], r"duration must be a number in \[1.705"),
+])
+def test_shaping_cli_rejects_bad_robust_options(argv, match):
+    with pytest.raises(SystemExit, match=match):
+        planner.main(["--shaping", "--scenario", "s1_right", *argv])
+
+
 @pytest.mark.parametrize("name", ["s7_damp_swing", "s8_swing_and_move"])
 def test_swing_moves_plan_without_fallbacks_and_keep_half_the_margin(plans, name):
     """The moves that start with a swing plan on the default NLP alone (no coarse
