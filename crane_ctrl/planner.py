@@ -651,7 +651,9 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         ``naive_zoh_error`` (m, the
         payload miss at the end of sampling the continuous input at ``t_k``),
         ``tension_range`` (min, max over the samples of the per-sample plan),
-        ``peaks`` (|theta|, |tau|, |power| of the continuous plan on a fine grid).
+        ``peaks`` (|theta|, |tau|, |power| of the continuous plan on a fine grid);
+        with ``limits.swing_robust_L3``, ``robust_residuals`` (rad, the NLP's residual
+        swing amplitude per factor, of the continuous plan).
 
     Raises
     ------
