@@ -74,6 +74,13 @@ N_GRID = 81  # constraint points in tau, including both ends
 N_CTRL_FINE, N_GRID_FINE = 40, 161  # the accurate setting (tests against a direct OCP)
 COARSE = (16, 49)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
 N_INSENSITIVE = 2  # equalities of PlannerLimits.swing_insensitive
+# PlannerLimits.swing_robust_L3: at least this many RK4 steps of each perturbed pendulum
+# over the move, a whole number per knot span (the cart velocity is smooth within a span);
+# on the default 30 points, 2, 3, 4 steps per span missed shaping.residual_swing by up to
+# 6e-4, 1e-4, 2e-5 rad (a robust plan at D = 1.705 s on s1_right). And the factor the
+# residual energy rows are multiplied by (0.01 rad -> a row of order 1).
+N_ROBUST_STEPS = 75
+ROBUST_SCALE = 1e4
 DIP_SAMPLES, DIP_ROUNDS = 8, 3  # dense tension check per grid interval; re-solves (_tighten_dips)
 MAX_ITER = 150  # a stalled solve goes to the coarse start early (s7 stalled 227 iterations)
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
@@ -107,6 +114,19 @@ class PlannerLimits:
         linear swing mode ``L theta'' + g theta = -a_x``; its residual amplitude at
         ``omega`` is ``|int a_x exp(i omega t) dt| / L``, whose omega-derivative this
         zeroes). Costs time: the move is no longer minimum-time.
+    swing_robust_L3 : tuple of float
+        Factors ``f`` of the link length (e.g. ``(0.8, 0.9, 1.1, 1.2)``; empty: off) at
+        which the plan must leave at most ``swing_robust_residual`` of swing: the cart
+        motion of the plan (nominal model) drives the exact planar pendulum
+        ``f L3 theta'' + a_x cos(theta) + (a_y + g) sin(theta) = 0`` (both components of
+        the cart acceleration; integrated in the NLP, ``_robust_pendulums``, from the
+        start's theta, theta'), and its free-swing energy at the end,
+        ``2 (1 - cos theta) + theta'^2 f L3 / g = 2 (1 - cos A)`` with A the residual
+        amplitude, is bounded. The nominal length keeps its exact rest-to-rest end. With
+        a free duration the move is the fastest that meets the bound; the NLP is larger
+        (built in ~7 s CPU on the default grid against ~3 s).
+    swing_robust_residual : float
+        The bound A (rad) on the residual swing amplitude at each factor, in (0, pi/2).
     """
 
     tension_margin: float = 2.0
@@ -117,6 +137,8 @@ class PlannerLimits:
     a_max: float | None = None
     ceiling_clearance: float = 0.1
     swing_insensitive: bool = False
+    swing_robust_L3: tuple = ()
+    swing_robust_residual: float = 0.01
 
     def __post_init__(self):
         def number(name, value, *, positive, optional=False):
@@ -140,6 +162,23 @@ class PlannerLimits:
         if not isinstance(self.swing_insensitive, bool):
             raise ValueError(f"PlannerLimits.swing_insensitive must be True or False; got "
                              f"{self.swing_insensitive!r}")
+        self._check_robust()
+
+    def _check_robust(self):
+        factors = self.swing_robust_L3
+        ok = isinstance(factors, (tuple, list)) and all(
+            isinstance(f, (int, float)) and not isinstance(f, bool) and math.isfinite(f)
+            and 0 < f for f in factors)
+        if not ok:
+            raise ValueError("PlannerLimits.swing_robust_L3 must be a tuple of finite link-"
+                             f"length factors > 0 (e.g. (0.8, 1.2)); got {factors!r}")
+        object.__setattr__(self, "swing_robust_L3", tuple(float(f) for f in factors))
+        A = self.swing_robust_residual
+        if not (isinstance(A, (int, float)) and not isinstance(A, bool) and math.isfinite(A)
+                and 0 < A < math.pi / 2):
+            raise ValueError("PlannerLimits.swing_robust_residual must be a residual swing "
+                             f"amplitude in (0, pi/2) rad; got {A!r}")
+        object.__setattr__(self, "swing_robust_residual", float(A))
 
     def torque_limit(self, geom: CableGeometry) -> float:
         return self.tau_max if self.tau_max is not None else geom.drum_radius * geom.T_max
@@ -257,6 +296,82 @@ def _point_tau_function() -> ca.Function:
     return ca.Function("plan_point_tau", [Z, T, p, geo], [x, g, acc_x])
 
 
+def _robust_substeps(n_ctrl: int) -> int:
+    """RK4 steps per knot span of the perturbed pendulums (>= N_ROBUST_STEPS in all)."""
+    return math.ceil(N_ROBUST_STEPS / (n_ctrl - DEGREE))
+
+
+@lru_cache(maxsize=None)
+def _robust_span_function(sub: int) -> ca.Function:
+    """SX function (state (theta, w), V (2, 2 sub + 1) cart velocities at the nodes and
+    midpoints, h, length l, g) -> the state after ``sub`` RK4 steps of h (see
+    :func:`_robust_pendulums`)."""
+    state = ca.SX.sym("state", 2)
+    V = ca.SX.sym("V", 2, 2 * sub + 1)
+    h, length, grav = ca.SX.sym("h"), ca.SX.sym("l"), ca.SX.sym("g")
+
+    def rhs(x, v):
+        c, s = ca.cos(x[0]), ca.sin(x[0])
+        thd = (x[1] - v[0] * c - v[1] * s) / length
+        return ca.vertcat(thd, -grav * s + thd * (v[1] * c - v[0] * s))
+
+    x = state
+    for k in range(sub):
+        v0, vm, v1 = V[:, 2 * k], V[:, 2 * k + 1], V[:, 2 * k + 2]
+        k1 = rhs(x, v0)
+        k2 = rhs(x + 0.5 * h * k1, vm)
+        k3 = rhs(x + 0.5 * h * k2, vm)
+        k4 = rhs(x + h * k3, v1)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("robust_span", [state, V, h, length, grav], [x])
+
+
+def _robust_pendulums(C, T, par, n_ctrl: int, factors: tuple, starts=None):
+    """The exact pendulums of length ``f L3`` hung from the plan's cart
+    (``PlannerLimits.swing_robust_L3``), from the start's (theta, theta'), span by span.
+
+    The pendulum ``l theta'' + a_x cos(theta) + (a_y + g) sin(theta) = 0`` is integrated
+    in the payload's tangential velocity ``w = l theta' + v . t`` (``t = (cos theta,
+    sin theta)``, v the cart velocity):
+
+        theta' = (w - v . t) / l,   w' = -g sin(theta) + theta' v . (-sin theta, cos theta),
+
+    which needs the cart velocity only (smooth within a knot span, against the
+    acceleration's kinks that a fixed-step integrator of the theta'' form let the optimum
+    exploit: with that form and 75 RK4 steps a plan met 0.0094 rad in the NLP and left
+    0.018 rad by ``shaping.residual_swing``). RK4 with ``_robust_substeps`` steps per
+    knot span. The cart ends at rest, so ``w = l theta'`` at the end.
+
+    ``starts``: None (single shooting from the start), or (2, (spans - 1) len(factors))
+    states (theta, w) at the start of spans 1.. of each factor (multiple shooting: the
+    NLP's auxiliary variables, so that its derivatives stay sparse).
+
+    Returns (ends (2, spans len(factors)) at the end of each span, energies: one
+    ``2 (1 - cos theta) + w^2 / (g l)`` per factor at the end of the move).
+    """
+    spans, sub = n_ctrl - DEGREE, _robust_substeps(n_ctrl)
+    n_pts = 2 * spans * sub + 1
+    B = [ca.sparsify(ca.DM(b)) for b in _basis(n_ctrl, n_pts)]
+    Z = ca.vertcat(*[ca.mtimes(C, B[k].T) for k in range(5)])
+    x0, p, geo = par[:NX], par[NX:NX + 4], par[NX + 4:]
+    X = _point_tau_function().map(n_pts)(Z, T, p, geo)[0]
+    V = X[[1, 3], :]  # cart velocity at the nodes and midpoints
+    span = _robust_span_function(sub)
+    ends, energies = [], []
+    for i, f in enumerate(factors):
+        length = f * p[2]
+        th = x0[4]
+        state = ca.vertcat(th, length * x0[5] + x0[1] * ca.cos(th) + x0[3] * ca.sin(th))
+        for k in range(spans):
+            if starts is not None and k > 0:
+                state = starts[:, i * (spans - 1) + k - 1]
+            state = span(state, V[:, 2 * sub * k:2 * sub * (k + 1) + 1], T / (spans * sub),
+                         length, p[3])
+            ends.append(state)
+        energies.append(2 * (1 - ca.cos(state[0])) + state[1]**2 / (p[3] * length))
+    return ca.horzcat(*ends), energies
+
+
 def _geo_vector(geom: CableGeometry, limits: PlannerLimits) -> np.ndarray:
     if abs(geom.x_b - geom.x_a) < 1e-12:  # vertical motor line: no ceiling
         c0, c1 = 1e6, 0.0
@@ -275,11 +390,16 @@ class _Nlp:
     rows: tuple
     g_fun: ca.Function  # (w, par) -> g at the grid (len(rows), n_grid) for diagnosis
     derivatives: str  # how the grid points' derivatives are evaluated (_point_kernels)
+    # PlannerLimits.swing_robust_L3 (None: off): (w, par) -> (span-end states (2, spans nf),
+    # free-swing energies (nf,)), single shooting; the solver's variables are w followed by
+    # n_aux multiple-shooting states (the span starts), which _Problem.solve adds and strips
+    robust_fun: ca.Function | None = None
+    n_aux: int = 0
 
 
 @lru_cache(maxsize=8)
 def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
-         insensitive: bool = False) -> _Nlp:
+         insensitive: bool = False, robust: tuple = ()) -> _Nlp:
     """Build the IPOPT problem once; every move only changes its parameters and bounds.
 
     ``rows``: the indices into G_NAMES of the constraints with a finite bound.
@@ -293,6 +413,12 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     derivatives of the whole graph (1.6x and 1.4x the instructions, and most of the
     build time): compiled and mapped over the grid (:func:`_mapped_derivatives`), or,
     without a C compiler, inlined in SX (:func:`_hess_lag`, :func:`_jac_g`).
+
+    ``robust``: the link-length factors of ``PlannerLimits.swing_robust_L3``: after the
+    grid rows, the multiple-shooting defects (equalities, 2 (spans - 1) per factor) and
+    one row per factor, the end energy of the perturbed pendulum times ROBUST_SCALE.
+    The robust rows and their auxiliary variables make CasADi derive the whole graph
+    (the assembled derivatives cover the grid rows and the global equalities only).
     """
     # sparse: each basis function lives on DEGREE + 1 knot spans, so each grid point
     # depends on few control points (a dense DM would couple all of them)
@@ -324,22 +450,40 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     d2 = C[:, 2:] - 2 * C[:, 1:-1] + C[:, :-2]
     f = T + 1e-6 * ca.sumsqr(d2)
     w = ca.vertcat(ca.vec(C), T)
+    robust_rows, aux, robust_fun = [], ca.SX(0, 1), None
+    if robust:
+        spans = n_ctrl - DEGREE
+        starts = ca.SX.sym("robust_starts", 2, (spans - 1) * len(robust))
+        ends, energies = _robust_pendulums(C, T, par, n_ctrl, robust, starts)
+        keep = [i * spans + s for i in range(len(robust)) for s in range(spans - 1)]
+        robust_rows = [ca.vec(ends[:, keep] - starts), *[ROBUST_SCALE * e for e in energies]]
+        aux = ca.vec(starts)
+        ends1, energies1 = _robust_pendulums(C, T, par, n_ctrl, robust)
+        robust_fun = ca.Function("plan_robust", [w, par],
+                                 [ends1[:, keep], ca.vertcat(*energies1)])
     g_global = ca.vertcat(x_start - x0, *(sens if insensitive else []))
-    g = ca.vertcat(g_global, ca.vec(G))
-    hess_c, jac_c, derivatives = _point_kernels(rows)
-    if hess_c is None:
-        hess, jac = (_hess_lag(w, par, f, g_global, n_ctrl, n_grid, rows),
-                     _jac_g(w, par, g_global, n_ctrl, n_grid, rows))
+    g = ca.vertcat(g_global, ca.vec(G), *robust_rows)
+    derivative_opts = {}
+    if robust:  # rows after the grid and variables after w: CasADi's own derivatives
+        derivatives = "casadi (swing_robust_L3)"
     else:
-        hess, jac = _mapped_derivatives(w, par, f, g_global, n_ctrl, n_grid, hess_c, jac_c)
+        hess_c, jac_c, derivatives = _point_kernels(rows)
+        if hess_c is None:
+            hess, jac = (_hess_lag(w, par, f, g_global, n_ctrl, n_grid, rows),
+                         _jac_g(w, par, g_global, n_ctrl, n_grid, rows))
+        else:
+            hess, jac = _mapped_derivatives(w, par, f, g_global, n_ctrl, n_grid, hess_c,
+                                            jac_c)
+        derivative_opts = {"hess_lag": hess, "jac_g": jac}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
-            "hess_lag": hess, "jac_g": jac}
+            **derivative_opts}
     opts.update(dict(extra_opts))
-    solver = ca.nlpsol("min_time_plan", "ipopt", {"x": w, "p": par, "f": f, "g": g}, opts)
+    solver = ca.nlpsol("min_time_plan", "ipopt",
+                       {"x": ca.vertcat(w, aux), "p": par, "f": f, "g": g}, opts)
     return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
                 g_fun=ca.Function("plan_g", [w, par], [G * G_SCALE[list(rows)]]),
-                derivatives=derivatives)
+                derivatives=derivatives, robust_fun=robust_fun, n_aux=aux.numel())
 
 
 @lru_cache(maxsize=8)
@@ -663,7 +807,9 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         ``naive_zoh_error`` (m, the
         payload miss at the end of sampling the continuous input at ``t_k``),
         ``tension_range`` (min, max over the samples of the per-sample plan),
-        ``peaks`` (|theta|, |tau|, |power| of the continuous plan on a fine grid).
+        ``peaks`` (|theta|, |tau|, |power| of the continuous plan on a fine grid);
+        with ``limits.swing_robust_L3``, ``robust_residuals`` (rad, the NLP's residual
+        swing amplitude per factor, of the continuous plan).
 
     Raises
     ------
@@ -763,7 +909,8 @@ class _Problem:
         rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
         self.lbg_pt, self.ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
         ins = bool(move.limits.swing_insensitive)
-        self.nlp = _nlp(n_ctrl, n_grid, rows, _EXTRA, ins)
+        robust = move.limits.swing_robust_L3
+        self.nlp = _nlp(n_ctrl, n_grid, rows, _EXTRA, ins, robust)
         self.move, self.n = move, n_ctrl
         self.par = np.concatenate([move.x0, move.params.vector(),
                                    _geo_vector(move.geom, move.limits)])
@@ -771,6 +918,11 @@ class _Problem:
         scale = G_SCALE[list(rows)]
         self.lbg = np.concatenate([np.zeros(n_eq), np.tile(self.lbg_pt / scale, n_grid)])
         self.ubg = np.concatenate([np.zeros(n_eq), np.tile(self.ubg_pt / scale, n_grid)])
+        if robust:  # shooting defects = 0; end energy <= 2 (1 - cos A) (amplitude A), scaled
+            e_max = ROBUST_SCALE * 2 * (1 - math.cos(move.limits.swing_robust_residual))
+            n_def = self.nlp.n_aux
+            self.lbg = np.concatenate([self.lbg, np.zeros(n_def), np.full(len(robust), -np.inf)])
+            self.ubg = np.concatenate([self.ubg, np.zeros(n_def), np.full(len(robust), e_max)])
         self.lbx = np.full(2 * n_ctrl + 1, -np.inf)
         self.ubx = np.full(2 * n_ctrl + 1, np.inf)
         self.lbx[-1], self.ubx[-1] = T_BOUNDS
@@ -783,9 +935,15 @@ class _Problem:
         if self.move.duration is not None:
             w0 = w0.copy()
             w0[-1] = self.move.duration
-        sol = self.nlp.solver(x0=w0, p=self.par, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
+        lbx, ubx, n_aux = self.lbx, self.ubx, self.nlp.n_aux
+        if n_aux:  # the multiple-shooting states, started on the pendulums of w0
+            w0 = np.concatenate([w0, np.asarray(self.nlp.robust_fun(w0, self.par)[0]).ravel(
+                order="F")])
+            lbx = np.concatenate([lbx, np.full(n_aux, -np.inf)])
+            ubx = np.concatenate([ubx, np.full(n_aux, np.inf)])
+        sol = self.nlp.solver(x0=w0, p=self.par, lbx=lbx, ubx=ubx, lbg=self.lbg,
                               ubg=self.ubg)
-        return np.asarray(sol["x"]).ravel(), dict(self.nlp.solver.stats())
+        return np.asarray(sol["x"]).ravel()[:self.lbx.size], dict(self.nlp.solver.stats())
 
     def guess(self) -> np.ndarray:
         return _initial_guess(self.move, self.n)
@@ -799,10 +957,27 @@ class _Problem:
         Cf[n - DEGREE:] = self.move.p_end
         return np.concatenate([Cf.ravel(), [T]])
 
+    def robust_residuals(self, w) -> np.ndarray:
+        """Residual amplitudes (rad) at the factors of swing_robust_L3 (the NLP's RK4)."""
+        E = np.asarray(self.nlp.robust_fun(w, self.par)[1]).ravel()
+        return np.arccos(np.clip(1 - 0.5 * E, -1.0, 1.0))
+
     def result(self, w, st, **extra) -> _Continuous:
+        limits = self.move.limits
+        robust = self.nlp.robust_fun is not None
         if not st["success"]:
+            if robust and np.max(self.robust_residuals(w)) > 1.001 * \
+                    limits.swing_robust_residual:
+                A = self.robust_residuals(w)
+                raise PlannerError(
+                    f"no transfer found (IPOPT: {st['return_status']}): the closest motion "
+                    f"leaves residual swings {np.array2string(A, precision=4)} rad at link "
+                    f"lengths L3 x {limits.swing_robust_L3}, above swing_robust_residual = "
+                    f"{limits.swing_robust_residual:g} rad", constraint="swing_robust")
             raise _infeasible(self.nlp, w, self.par, self.lbg_pt, self.ubg_pt,
                               st["return_status"])
+        if robust:
+            extra["robust_residuals"] = tuple(float(a) for a in self.robust_residuals(w))
         C = w[:-1].reshape(self.n, 2).T.copy()
         C[:, self.n - DEGREE:] = self.move.p_end[:, None]
         stats = {"iterations": st["iter_count"], "status": st["return_status"],
@@ -1193,43 +1368,70 @@ def evaluate(names=None, *, out=print) -> dict:
     return {"plans": plan, "runs": rows, "plan_times": times}
 
 
-def compare_shaping(names=("s1_right", "s5_long_left"), errors=(-0.2, -0.1, 0.0, 0.1, 0.2),
-                    *, out=print) -> list:
-    """Open-loop residual swing (cart motion prescribed, true link length L3 (1 + err)):
-    the planned move, the planned move with ``swing_insensitive``, and a ZVD-shaped
-    rest-to-rest cart move, all of the same duration ``D = max(T_min, ZVD length +
-    0.3 s)`` (the planned moves re-planned at duration D).
+# the robust plan of compare_shaping (--shaping): residual swing <= 0.01 rad at -20, -10,
+# +10, +20 % link length, evaluated in between too (SHAPING_ERRORS)
+SHAPING_ROBUST = PlannerLimits(swing_robust_L3=(0.8, 0.9, 1.1, 1.2), swing_robust_residual=0.01)
+SHAPING_ERRORS = tuple(round(0.05 * k, 2) for k in range(-4, 5))  # -20 ... +20 % in 5 % steps
 
-    Rows: (scenario, D, err, planned, planned insensitive, ZVD) residual swings (rad).
+
+def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *,
+                    robust: PlannerLimits = SHAPING_ROBUST, duration: float | None = None,
+                    out=print) -> list:
+    """Open-loop residual swing (cart motion prescribed, true link length L3 (1 + err)):
+    the planned move, the planned move with ``swing_insensitive``, the planned move with
+    ``robust`` (``swing_robust_L3``), and a ZVD-shaped rest-to-rest cart move, all of the
+    same duration ``D = max(T_min, ZVD length + 0.3 s)``, or ``duration`` (s, at least the
+    ZVD length + 0.3 s: the ZVD move's base polynomial D - ZVD length) (the planned moves
+    re-planned at duration D; their stage-1 continuous motion). The residual swing is that of
+    ``shaping.residual_swing`` (DOP853), independent of the planner's own integrator.
+
+    Rows: (scenario, D, err, planned, planned insensitive, planned robust, ZVD) residual
+    swings (rad); NaN for a plan that does not exist at D (the reason printed).
     """
     from scipy.interpolate import CubicSpline
 
     from . import scenarios, shaping
 
+    if not isinstance(robust, PlannerLimits) or not robust.swing_robust_L3:
+        raise ValueError(f"robust must be a PlannerLimits with swing_robust_L3; got {robust!r}")
     params = Params()
     Z = shaping.zvd(shaping.swing_frequency(params))
+    if duration is not None and not (isinstance(duration, (int, float))
+                                     and math.isfinite(duration)
+                                     and Z.duration + 0.3 <= duration <= T_BOUNDS[1]):
+        raise ValueError(f"duration must be a number in [{Z.duration + 0.3:.4g}, "
+                         f"{T_BOUNDS[1]:g}] s (ZVD length + 0.3 s); got {duration!r}")
     rows = []
     for sc in scenarios.get(list(names)):
         fastest = plan_transfer(sc.x0(), sc.target, params)
-        base = max(0.3, fastest.T_min_time - Z.duration)
+        base = max(0.3, fastest.T_min_time - Z.duration) if duration is None \
+            else duration - Z.duration
         move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), base, Z)
         D = move.duration
         accs = []
-        for lim in (PlannerLimits(), PlannerLimits(swing_insensitive=True)):
-            ref = plan_transfer(sc.x0(), sc.target, params, limits=lim, duration=D)
+        for label, lim in (("planned", PlannerLimits()),
+                           ("insensitive", PlannerLimits(swing_insensitive=True)),
+                           ("robust", robust)):
+            try:
+                ref = plan_transfer(sc.x0(), sc.target, params, limits=lim, duration=D)
+            except PlannerError as exc:
+                out(f"{sc.name:18s} D = {D:.3f} s: no {label} plan: {exc}")
+                accs.append(None)
+                continue
             tt = np.linspace(0.0, D, 3001)
             X, U = ref.continuous_at(tt)
             accs.append(CubicSpline(tt, np.array([model.xdot(X[k], U[k], params)[[1, 3]]
                                                   for k in range(tt.size)])))
         for err in errors:
             L3 = params.L3 * (1 + err)
-            rp, ri = (shaping.residual_swing(a, D, L3, params.g) for a in accs)
+            rp, ri, rr = (np.nan if a is None else shaping.residual_swing(a, D, L3, params.g)
+                          for a in accs)
             rz = shaping.residual_swing(lambda t, mv=move: mv.cart(t, 2)[0], D, L3,
                                          params.g)
-            rows.append((sc.name, D, err, rp, ri, rz))
+            rows.append((sc.name, D, err, rp, ri, rr, rz))
             out(f"{sc.name:18s} D = {D:.3f} s (T_min {fastest.T_min_time:.3f} s)  L3 error "
                 f"{100 * err:+.0f} %  residual swing planned {rp:.4f} rad, insensitive "
-                f"{ri:.4f} rad, ZVD {rz:.4f} rad")
+                f"{ri:.4f} rad, robust {rr:.4f} rad, ZVD {rz:.4f} rad")
     return rows
 
 
@@ -1253,12 +1455,35 @@ def main(argv=None) -> int:
     parser.add_argument("--no-projection", action="store_true",
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
-                        help="residual swing at -20..+20 %% link-length error: planned vs ZVD")
+                        help="residual swing at -20..+20 %% link-length error: planned "
+                             "(plain, swing_insensitive, swing_robust_L3) vs ZVD")
+    parser.add_argument("--robust-L3", default=None, metavar="F1,F2,...",
+                        help="with --shaping: the robust plan's link-length factors "
+                             "(PlannerLimits.swing_robust_L3; default 0.8,0.9,1.1,1.2)")
+    parser.add_argument("--robust-residual", type=float, default=None, metavar="RAD",
+                        help="with --shaping: its residual swing bound "
+                             "(PlannerLimits.swing_robust_residual; default 0.01)")
+    parser.add_argument("--shaping-duration", type=float, default=None, metavar="S",
+                        help="with --shaping: compare at this duration (s) instead of "
+                             "max(T_min, ZVD length + 0.3 s)")
     args = parser.parse_args(argv)
     if args.shaping:
         try:
-            compare_shaping(args.scenario or ("s1_right", "s5_long_left"))
-        except CraneError as exc:
+            robust = SHAPING_ROBUST
+            if args.robust_L3 is not None or args.robust_residual is not None:
+                try:
+                    factors = robust.swing_robust_L3 if args.robust_L3 is None else tuple(
+                        float(f) for f in args.robust_L3.split(","))
+                except ValueError:
+                    raise SystemExit(f"error: --robust-L3 must be comma-separated numbers; "
+                                     f"got {args.robust_L3!r}") from None
+                robust = PlannerLimits(
+                    swing_robust_L3=factors,
+                    swing_robust_residual=robust.swing_robust_residual
+                    if args.robust_residual is None else args.robust_residual)
+            compare_shaping(args.scenario or ("s1_right", "s5_long_left"), robust=robust,
+                            duration=args.shaping_duration)
+        except (CraneError, ValueError) as exc:
             raise SystemExit(f"error: {exc}") from None
         return 0
     if args.timing:
