@@ -3,7 +3,7 @@
  * closed loops (the percentile run of `make bench`, crane_ctrl/bench.py
  * pure_c_percentiles).
  *
- *   step_timing TRACE [MIN_STEPS [MAX_ITER [DUMP]]]
+ *   step_timing TRACE [MIN_STEPS [MAX_ITER [DUMP|- [REPEATS]]]]
  *
  * TRACE (written by crane_ctrl/bench.py write_step_trace) holds the tuning,
  * the model parameters and, per scenario, the controller's inputs of every
@@ -15,6 +15,18 @@
  * move start (the setpoint step at t = 0, the largest change of the
  * linearisation point) is among the timed steps.
  *
+ * With REPEATS = K > 1 every input is stepped K times, P and the work struct
+ * (which carries the last factored Newton operator) restored to their
+ * pre-step contents before each repeat, so all K calls do the same work
+ * (checked: their u and P must be bitwise equal). Reported apart: the first
+ * call's time (the loop's view, "raw") and the minimum over the K calls (the
+ * step's own time on that input, with preemption and interrupts filtered out;
+ * a slight underestimate, since the repeats find the caches and the branch
+ * predictor trained on that very input).
+ *
+ * Between scenarios the program sleeps 1 ms (untimed), so that a run under
+ * `chrt -f` is not stopped by the kernel's real-time throttling.
+ *
  * Time: the x86 time-stamp counter (rdtsc, calibrated against CLOCK_MONOTONIC)
  * where available, since clock_gettime itself costs about 0.15 us in this
  * VM; clock_gettime elsewhere. Output: one line of key=value pairs (times in
@@ -25,53 +37,7 @@
  * scenarios writes per warm step the status, u (2) and P (36) as doubles to
  * DUMP (crane_ctrl/bench.py float_accuracy compares a float and a double run).
  */
-#define _POSIX_C_SOURCE 199309L
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <time.h>
-
-#include "crane_hinf.h"
-
-#if defined(__x86_64__) || defined(__i386__)
-#include <x86intrin.h>
-#define HAVE_TSC 1
-#else
-#define HAVE_TSC 0
-#endif
-
-static double mono_s(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static unsigned long long ticks(void)
-{
-#if HAVE_TSC
-    return __rdtsc();
-#else
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (unsigned long long)ts.tv_sec * 1000000000ULL + (unsigned long long)ts.tv_nsec;
-#endif
-}
-
-/* seconds per tick */
-static double tick_seconds(void)
-{
-#if HAVE_TSC
-    double t0 = mono_s(), t1;
-    unsigned long long c0 = ticks(), c1;
-    do { t1 = mono_s(); } while (t1 - t0 < 0.05);
-    c1 = ticks();
-    return (t1 - t0) / (double)(c1 - c0);
-#else
-    return 1e-9;
-#endif
-}
+#include "step_trace.h"
 
 static int cmp_double(const void *a, const void *b)
 {
@@ -88,14 +54,14 @@ static double quantile(const double *v, size_t n, double q)
     return v[k - 1];
 }
 
-#define NIN 16 /* xhat 6, u_prev 2, x_d 6, u_ff 2 */
+
 
 int main(int argc, char **argv)
 {
-    FILE *f;
-    int nscen, s, i, nL;
+    step_trace tr;
+    int nscen, s, i;
     int *len;
-    double **data, hdr[36 + 36 + 2 + 1 + 4];
+    double **data;
     long min_steps = argc > 2 ? atol(argv[2]) : 100000L;
     crane_hinf_tuning tun;
     crane_hinf_work work;
@@ -104,51 +70,36 @@ int main(int argc, char **argv)
     double *t_step, *t_cold, sec;
     FILE *dump = NULL;
     long n_steps = 0, cap_steps, n_cold = 0, cap_cold, counts[8] = {0, 0, 0, 0, 0, 0, 0, 0}, above10 = 0;
-    long iters_hist[64], fails = 0, iters_sum = 0;
-    int max_iters = 0;
+    long iters_hist[64], fails = 0, iters_sum = 0, mismatch = 0;
+    int max_iters = 0, repeats = argc > 5 ? atoi(argv[5]) : 1;
+    double *t_own;
+    crane_hinf_work work0;
+    crane_real P0[36], u1[2], P1[36];
+    const struct timespec pause = {0, 1000000L};
 
     if (argc < 2) {
-        fprintf(stderr, "usage: step_timing TRACE [MIN_STEPS]\n");
+        fprintf(stderr, "usage: step_timing TRACE [MIN_STEPS [MAX_ITER [DUMP|- [REPEATS]]]]\n");
         return 1;
     }
-    f = fopen(argv[1], "rb");
-    if (f == NULL || fread(hdr, sizeof(double), 79, f) != 79 ||
-        fread(&nscen, sizeof nscen, 1, f) != 1 || nscen < 1 || nscen > 1000) {
-        fprintf(stderr, "%s: not a step trace\n", argv[1]);
-        return 1;
-    }
-    memset(&tun, 0, sizeof tun);
-    for (i = 0; i < 36; ++i) {
-        tun.Q[i] = (crane_real)hdr[i];
-        tun.L[i] = (crane_real)hdr[36 + i];
-    }
-    tun.r = (crane_real)hdr[72];
-    tun.rho = (crane_real)hdr[73];
-    nL = (int)hdr[74];
-    tun.nL = nL;
-    for (i = 0; i < 4; ++i) p[i] = (crane_real)hdr[75 + i];
+    if (read_trace(argv[1], &tr)) return 1;
+    tun = tr.tun;
+    for (i = 0; i < 4; ++i) p[i] = tr.p[i];
+    nscen = tr.nscen;
+    len = tr.len;
+    data = tr.data;
     if (argc > 3) tun.max_iter = atoi(argv[3]);
-    if (argc > 4 && (dump = fopen(argv[4], "wb")) == NULL) {
+    if (repeats < 1 || repeats > 100) {
+        fprintf(stderr, "REPEATS must be 1..100, got %s\n", argv[5]);
+        return 1;
+    }
+    if (argc > 4 && strcmp(argv[4], "-") != 0 && (dump = fopen(argv[4], "wb")) == NULL) {
         fprintf(stderr, "cannot write %s\n", argv[4]);
         return 1;
     }
-    len = malloc(sizeof(int) * (size_t)nscen);
-    data = malloc(sizeof(double *) * (size_t)nscen);
-    for (s = 0; s < nscen; ++s) {
-        if (fread(&len[s], sizeof(int), 1, f) != 1 || len[s] < 1) {
-            fprintf(stderr, "%s: truncated\n", argv[1]);
-            return 1;
-        }
-        data[s] = malloc(sizeof(double) * NIN * (size_t)len[s]);
-        if (fread(data[s], sizeof(double), (size_t)(NIN * len[s]), f) != (size_t)(NIN * len[s])) {
-            fprintf(stderr, "%s: truncated\n", argv[1]);
-            return 1;
-        }
-    }
-    fclose(f);
     cap_steps = min_steps + 100000L;
     cap_cold = cap_steps / 10 + nscen;
     t_step = malloc(sizeof(double) * (size_t)cap_steps);
+    t_own = malloc(sizeof(double) * (size_t)cap_steps);
     t_cold = malloc(sizeof(double) * (size_t)cap_cold);
     memset(iters_hist, 0, sizeof iters_hist);
     sec = tick_seconds();
@@ -157,6 +108,10 @@ int main(int argc, char **argv)
             const double *d = data[s];
             unsigned long long c0;
             crane_status st;
+            /* 1 ms off the CPU between scenarios (untimed): under a real-time
+             * priority (chrt -f) the kernel's RT throttling would otherwise stop
+             * the program for 50 ms of every second (sched_rt_runtime_us) */
+            nanosleep(&pause, NULL);
             for (i = 0; i < NIN; ++i) in[i] = (crane_real)d[i];
             c0 = ticks();
             st = crane_hinf_linearize(in, in + 6, p, A, B);
@@ -168,12 +123,37 @@ int main(int argc, char **argv)
             }
             for (i = 0; i < len[s]; ++i) {
                 const double *r = d + NIN * i;
-                int m;
+                int m, rep;
+                double own = INFINITY;
                 for (m = 0; m < NIN; ++m) in[m] = (crane_real)r[m];
-                c0 = ticks();
-                st = crane_hinf_step(in, in + 6, in + 8, in + 14, p, &tun, P, u, K, P, &info,
-                                     &work);
-                t_step[n_steps++] = (double)(ticks() - c0) * sec;
+                if (repeats > 1) {
+                    memcpy(&work0, &work, sizeof work);
+                    memcpy(P0, P, sizeof P);
+                }
+                st = CRANE_OK;
+                for (rep = 0; rep < repeats; ++rep) {
+                    double dt;
+                    crane_status st_rep;
+                    if (rep > 0) { /* the same call again: the pre-step P and work */
+                        memcpy(u1, u, sizeof u);
+                        memcpy(P1, P, sizeof P);
+                        memcpy(&work, &work0, sizeof work);
+                        memcpy(P, P0, sizeof P);
+                    }
+                    c0 = ticks();
+                    st_rep = crane_hinf_step(in, in + 6, in + 8, in + 14, p, &tun, P, u, K, P,
+                                             &info, &work);
+                    dt = (double)(ticks() - c0) * sec;
+                    if (rep == 0) {
+                        st = st_rep;
+                        t_step[n_steps] = dt;
+                    } else if (st_rep != st || memcmp(u1, u, sizeof u) != 0 ||
+                               memcmp(P1, P, sizeof P) != 0) {
+                        ++mismatch;
+                    }
+                    if (dt < own) own = dt;
+                }
+                t_own[n_steps++] = own;
                 if (dump != NULL) {
                     double row[39];
                     row[0] = (double)st;
@@ -192,6 +172,7 @@ int main(int argc, char **argv)
     if (dump != NULL) fclose(dump);
     qsort(t_step, (size_t)n_steps, sizeof(double), cmp_double);
     qsort(t_cold, (size_t)n_cold, sizeof(double), cmp_double);
+    qsort(t_own, (size_t)n_steps, sizeof(double), cmp_double);
     {
         double med = quantile(t_step, (size_t)n_steps, 0.5);
         long k;
@@ -203,11 +184,14 @@ int main(int argc, char **argv)
         printf("\n");
         printf("steps=%ld p50=%.4f p99=%.4f p999=%.4f max=%.4f mean_iters=%.4f above10x=%ld "
                "ok=%ld not_converged=%ld no_solution=%ld bad_input=%ld budget=%ld "
-               "cold_n=%ld cold_p50=%.4f cold_max=%.4f\n",
+               "cold_n=%ld cold_p50=%.4f cold_max=%.4f "
+               "repeats=%d own_p50=%.4f own_p99=%.4f own_p999=%.4f own_max=%.4f mismatch=%ld\n",
                n_steps, 1e6 * med, 1e6 * quantile(t_step, (size_t)n_steps, 0.99),
                1e6 * quantile(t_step, (size_t)n_steps, 0.999), 1e6 * t_step[n_steps - 1],
                (double)iters_sum / (double)n_steps, above10, counts[0], counts[1], counts[2], counts[3], fails, n_cold,
-               1e6 * quantile(t_cold, (size_t)n_cold, 0.5), 1e6 * t_cold[n_cold - 1]);
+               1e6 * quantile(t_cold, (size_t)n_cold, 0.5), 1e6 * t_cold[n_cold - 1], repeats,
+               1e6 * quantile(t_own, (size_t)n_steps, 0.5), 1e6 * quantile(t_own, (size_t)n_steps, 0.99),
+               1e6 * quantile(t_own, (size_t)n_steps, 0.999), 1e6 * t_own[n_steps - 1], mismatch);
     }
     return 0;
 }

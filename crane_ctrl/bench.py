@@ -227,13 +227,65 @@ def write_step_trace(path, params, tuning, names=None, config=None) -> int:
     return total
 
 
-def pure_c_percentiles(min_steps: int = 100_000, max_iter: int = 0) -> dict:
-    """Build ``benchmarks/step_timing.c`` with the library's flags and run it on the
-    traces of the 8 built-in scenarios (:func:`write_step_trace`): p50/p99/p99.9/max
-    of ``crane_hinf_step`` over at least ``min_steps`` warm steps (move starts
-    included), the count above 10x the median, status counts and the cold start
-    timed separately. Returns the parsed key=value line (times in us) plus the
-    iteration histogram line, or {"error": reason}."""
+PERCENTILE_STEPS = 100_000  # issue 22: >= 1e5 warm steps, move starts included
+PERCENTILE_REPEATS = 4      # each input stepped K times: the minimum is the step's own time
+
+
+def realtime_prefix() -> tuple[list, str]:
+    """The command prefix that runs a timing program pinned to one CPU at a real-time
+    priority (``chrt -f 1 taskset -c CPU``, the last CPU this process may use), and a
+    description; the parts that are missing or not permitted are left out and named."""
+    import shutil
+    import subprocess
+
+    prefix, notes = [], []
+    if shutil.which("chrt"):
+        ok = subprocess.run(["chrt", "-f", "1", "true"], capture_output=True).returncode == 0
+        if ok:
+            prefix += ["chrt", "-f", "1"]
+        else:
+            notes.append("chrt -f not permitted")
+    else:
+        notes.append("no chrt")
+    if shutil.which("taskset") and hasattr(os, "sched_getaffinity"):
+        prefix += ["taskset", "-c", str(max(os.sched_getaffinity(0)))]
+    else:
+        notes.append("no taskset")
+    desc = " ".join(prefix) if prefix else "no pinning, normal priority"
+    return prefix, desc + (f" ({', '.join(notes)})" if notes else "")
+
+
+def _parse_kv(stdout: str) -> dict:
+    """The key=value line of benchmarks/step_timing.c / step_cap.c as floats."""
+    out = {}
+    for line in stdout.splitlines():
+        if "=" in line and not line.startswith("#"):
+            for kv in line.split():
+                k, v = kv.split("=")
+                out[k] = float(v)
+    return out
+
+
+def pure_c_percentiles(min_steps: int = PERCENTILE_STEPS, max_iter: int = 0,
+                       repeats: int = PERCENTILE_REPEATS, names=None,
+                       realtime: bool = True, opt=None) -> dict:
+    """The percentile run: build ``benchmarks/step_timing.c`` and ``benchmarks/step_cap.c``
+    with the library's flags and run them on the traces of the built-in scenarios
+    (:func:`write_step_trace`, ``names`` None: all 8).
+
+    step_timing: p50/p99/p99.9/max of ``crane_hinf_step`` over at least ``min_steps``
+    warm steps (move starts included), each input stepped ``repeats`` times from the
+    same P and work struct: the first call's time (the loop's view, keys ``p50`` ...)
+    and the minimum over the repeats (the step's own time, ``own_p50`` ...;
+    ``mismatch`` counts repeats whose u or P differed bitwise, expected 0), the count
+    above 10x the median, status counts, the cold start timed separately.
+    step_cap: the operation counts per step along one pass and the documented cap of
+    one warm call at ``max_iter`` (``cap_us``, with the blocks' own times).
+    With ``realtime``, both run under :func:`realtime_prefix` where permitted. ``opt``:
+    the optimisation flags (default the library's, csrc/flags.mk).
+
+    Returns the parsed key=value lines (times in us) plus ``iterations`` (histogram),
+    ``factorisations`` (histogram), ``opt``, ``sched``, or {"error": reason}."""
     import subprocess
     import tempfile
 
@@ -244,33 +296,42 @@ def pure_c_percentiles(min_steps: int = 100_000, max_iter: int = 0) -> dict:
         cc = cbuild.compiler()
     except CBackendError:
         return {"error": "no C compiler"}
-    src = Path(__file__).resolve().parent.parent / "benchmarks" / "step_timing.c"
-    if not src.exists():
-        return {"error": f"{src} not found (run the benchmark from a source checkout)"}
-    opt = cbuild.flags()["opt"]
-    srcs = [str(s) for s in cbuild.sources() if s.suffix == ".c"]
+    bench_dir = Path(__file__).resolve().parent.parent / "benchmarks"
+    if not (bench_dir / "step_timing.c").exists():
+        return {"error": f"{bench_dir / 'step_timing.c'} not found (run the benchmark from a "
+                         f"source checkout)"}
+    opt, warn = cbuild.flags()["opt"] if opt is None else list(opt), cbuild.flags()["warn"]
+    srcs = [s for s in cbuild.sources() if s.suffix == ".c"]
     incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
+    prefix, sched = realtime_prefix() if realtime else ([], "not requested")
+    out = {"opt": " ".join(opt), "sched": sched}
     with tempfile.TemporaryDirectory() as tmp:
-        exe, trace = Path(tmp) / "step_timing", Path(tmp) / "trace.bin"
-        proc = subprocess.run([cc, *cbuild.flags()["warn"], *opt, *incs, str(src), *srcs,
-                               "-o", str(exe), "-lm"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            errs = [ln for ln in proc.stderr.splitlines() if "error" in ln] or ["?"]
-            return {"error": f"building benchmarks/step_timing.c failed: {errs[0]}"}
-        write_step_trace(trace, Params(), Tuning())
-        run = subprocess.run([str(exe), str(trace), str(min_steps), str(max_iter)],
-                             capture_output=True, text=True)
-        if run.returncode != 0:
-            return {"error": f"step_timing failed (exit {run.returncode}): "
-                             f"{run.stderr.strip()[:200]}"}
-    out = {"opt": " ".join(opt)}
-    for line in run.stdout.splitlines():
-        if line.startswith("# iterations per step:"):
-            out["iterations"] = line.split(":", 1)[1].strip()
-        elif line.startswith("steps="):
-            for kv in line.split():
-                k, v = kv.split("=")
-                out[k] = float(v)
+        tmp = Path(tmp)
+        timing, cap, trace = tmp / "step_timing", tmp / "step_cap", tmp / "trace.bin"
+        # step_cap includes csrc/crane_hinf.c itself (it times the step's static blocks)
+        builds = {timing: [bench_dir / "step_timing.c", *srcs],
+                  cap: [bench_dir / "step_cap.c", *[s for s in srcs if s.name != "crane_hinf.c"]]}
+        for exe, files in builds.items():
+            extra = ["-DCRANE_OP_COUNTS"] if exe == cap else []
+            proc = subprocess.run([cc, *warn, *opt, *extra, *incs, *map(str, files), "-o",
+                                   str(exe), "-lm"], capture_output=True, text=True)
+            if proc.returncode != 0:
+                errs = [ln for ln in proc.stderr.splitlines() if "error" in ln] or ["?"]
+                return {"error": f"building benchmarks/{exe.name}.c failed: {errs[0]}"}
+        write_step_trace(trace, Params(), Tuning(), names=names)
+        runs = {timing: [str(trace), str(min_steps), str(max_iter), "-", str(repeats)],
+                cap: [str(trace), str(max_iter)]}
+        for exe, args in runs.items():
+            run = subprocess.run([*prefix, str(exe), *args], capture_output=True, text=True)
+            if run.returncode != 0:
+                return {"error": f"{exe.name} failed (exit {run.returncode}): "
+                                 f"{run.stderr.strip()[:200]}"}
+            out.update(_parse_kv(run.stdout))
+            for line in run.stdout.splitlines():
+                for key, head in (("iterations", "# iterations per step:"),
+                                  ("factorisations", "# factorisations per step:")):
+                    if line.startswith(head):
+                        out[key] = line.split(":", 1)[1].strip()
     return out
 
 
@@ -669,29 +730,65 @@ def _time_pure_c(setup: _Setup, results: dict, quick: bool) -> None:
             c_call["overhead_us"] = over
             out(f"  Python -> C call overhead (CHinfController.step through ctypes, "
                 f"{c_call['step_us']:.2f} us, minus the pure C median): {over:.2f} us")
-    pct = pure_c_percentiles(min_steps=20_000 if quick else 100_000)
+    pct = pure_c_percentiles()  # >= 1e5 steps also with --quick (issue 22)
     results["pure_c_percentiles"] = pct
     out(_percentile_report(pct, results))
 
 
 def _percentile_report(pct: dict, results: dict) -> str:
-    """The percentile run's lines, with the ratios to the naive control step of this run."""
+    """The percentile run's lines, with the ratios to the naive control step of this run
+    and the bounded-time targets of issue 22 (p99.9 <= 2x median, max <= the cap)."""
     if "error" in pct:
         return f"\nPure C percentile run (benchmarks/step_timing.c): {pct['error']}"
     naive = results.get("step", {}).get("naive", {}).get("median")
     ratio = f"{naive / (pct['p50'] * 1e-6):.0f}x naive" if naive else "naive not timed"
-    return (f"\nPure C percentile run (benchmarks/step_timing.c, {pct['opt']}; the 8 built-in "
-            f"scenarios, filter estimate in the loop, cycled; cold start timed apart):\n"
-            f"  {int(pct['steps'])} warm steps: p50 {pct['p50']:.2f} us ({ratio}), "
-            f"p99 {pct['p99']:.2f} us, p99.9 {pct['p999']:.2f} us, max {pct['max']:.1f} us; "
-            f"{int(pct['above10x'])} steps above 10x the median (preemption on this machine: "
-            f"load {os.getloadavg()[0]:.1f})\n"
-            f"  iterations per step (count): {pct.get('iterations', '?')}; mean "
-            f"{pct['mean_iters']:.2f}; status ok {int(pct['ok'])}, budget exhausted "
-            f"{int(pct['budget'])}, other failures "
-            f"{int(pct['not_converged'] + pct['no_solution'] + pct['bad_input'])}\n"
-            f"  cold start (linearise + crane_hinf_cold_start), {int(pct['cold_n'])} calls: "
-            f"p50 {pct['cold_p50']:.1f} us, max {pct['cold_max']:.1f} us")
+    k = int(pct["repeats"])
+
+    def met(ok):
+        return "met" if ok else "NOT met"
+
+    def spread(pre):
+        return (f"p50 {pct[pre + 'p50']:.2f} us, p99 {pct[pre + 'p99']:.2f} us, p99.9 "
+                f"{pct[pre + 'p999']:.2f} us ({pct[pre + 'p999'] / pct[pre + 'p50']:.1f}x p50), "
+                f"max {pct[pre + 'max']:.1f} us")
+
+    lines = [
+        f"\nPure C percentile run (benchmarks/step_timing.c, {pct['opt']}; the 8 built-in "
+        f"scenarios, filter estimate in the loop, cycled; cold start timed apart; each input "
+        f"stepped {k} times from the same P and work struct; run under: {pct['sched']}; "
+        f"load {os.getloadavg()[0]:.1f}):",
+        f"  {int(pct['steps'])} warm steps, first call of each input (the loop's view): "
+        f"{spread('')} ({ratio}); {int(pct['above10x'])} above 10x the median",
+        f"  own time (minimum of the {k} calls per input): {spread('own_')}; repeats "
+        f"bitwise equal: {'yes' if pct['mismatch'] == 0 else 'NO, %d differ' % pct['mismatch']}",
+        f"  iterations per step (count): {pct.get('iterations', '?')}; mean "
+        f"{pct['mean_iters']:.2f}; status ok {int(pct['ok'])}, budget exhausted "
+        f"{int(pct['budget'])}, other failures "
+        f"{int(pct['not_converged'] + pct['no_solution'] + pct['bad_input'])}",
+    ]
+    if "cap_us" in pct:
+        lines += [
+            f"  work per step (benchmarks/step_cap.c, one pass): 21x21 factorisations "
+            f"{pct['fac_per_step']:.3f} (histogram {pct.get('factorisations', '?')}), solves "
+            f"{pct['solves_per_step']:.2f}, residuals {pct['res_per_step']:.2f}; at most "
+            f"{int(pct['max_fac'])}, {int(pct['max_solves'])}, {int(pct['max_res'])}",
+            f"  documented cap of one warm call at max_iter {int(pct['cap_max_iter'])} (entry + "
+            f"(max_iter + 1) x (2 residuals + bookkeeping) + max_iter x (factorisation + 2 solves) "
+            f"+ acceptance with the 21x21 Lyapunov test; the blocks' own times: entry "
+            f"{pct['entry_us']:.2f}, residual {pct['residual_us']:.2f}, bookkeeping "
+            f"{pct['bookkeeping_us']:.2f}, factorisation {pct['factor_us']:.2f}, solve "
+            f"{pct['solve_us']:.2f}, acceptance {pct['acceptance_us']:.2f} us): "
+            f"{pct['cap_us']:.1f} us",
+            f"  targets (issue 22): p99.9 <= 2x median: own "
+            f"{met(pct['own_p999'] <= 2 * pct['own_p50'])}"
+            f" ({pct['own_p999'] / pct['own_p50']:.2f}x), first call "
+            f"{met(pct['p999'] <= 2 * pct['p50'])} ({pct['p999'] / pct['p50']:.2f}x); max <= cap: "
+            f"own {met(pct['own_max'] <= pct['cap_us'])} ({pct['own_max']:.1f} us), first call "
+            f"{met(pct['max'] <= pct['cap_us'])} ({pct['max']:.1f} us)",
+        ]
+    lines.append(f"  cold start (linearise + crane_hinf_cold_start), {int(pct['cold_n'])} calls: "
+                 f"p50 {pct['cold_p50']:.1f} us, max {pct['cold_max']:.1f} us")
+    return "\n".join(lines)
 
 
 def write_json(path, results: dict) -> None:

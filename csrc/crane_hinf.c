@@ -43,6 +43,17 @@ static const int SIDX[36] = {
 
 size_t crane_hinf_work_size(void) { return sizeof(crane_hinf_work); }
 
+/* Operation counts for the benchmarks' analysis builds (benchmarks/step_cap.c,
+ * -DCRANE_OP_COUNTS): 21x21 factorisations, 21x21 solves, residual evaluations.
+ * Compiled out of the library. */
+#ifdef CRANE_OP_COUNTS
+extern long crane_op_counts[3];
+long crane_op_counts[3];
+#define COUNT_OP(i) (++crane_op_counts[i])
+#else
+#define COUNT_OP(i) ((void)0)
+#endif
+
 const char *crane_status_name(crane_status status)
 {
     switch (status) {
@@ -293,6 +304,7 @@ static int lyap_factor(const crane_real *Ac, crane_hinf_work *w)
 {
     crane_real *M = w->M;
     int i, j, k, c;
+    COUNT_OP(0);
     memset(M, 0, sizeof(crane_real) * NS * NS);
     for (j = 0; j < N; ++j) {
         for (i = j; i < N; ++i) {
@@ -311,6 +323,7 @@ static int lyap_factor(const crane_real *Ac, crane_hinf_work *w)
 static void lyap_solve(const crane_real *R, crane_real *X, crane_hinf_work *w)
 {
     int i, j;
+    COUNT_OP(1);
     for (j = 0; j < N; ++j) {
         for (i = j; i < N; ++i) w->rhs[SIDX[i + N * j]] = R[i + N * j];
     }
@@ -499,6 +512,7 @@ static crane_real residual_terms(const crane_real *A, const crane_real *Q, const
 {
     crane_real PA[36];
     int i, j;
+    COUNT_OP(2);
     /* PA = (A'P)' exactly (P is exactly symmetric, same summation order); column
      * axpys vectorise where the dot products of A'P do not */
     mul66(P, A, PA);

@@ -1,0 +1,59 @@
+"""The percentile run's programs (benchmarks/step_timing.c, benchmarks/step_cap.c)
+through bench.pure_c_percentiles, on one scenario at -O1 (the benchmark's
+correctness, not its speed)."""
+
+import pytest
+
+from crane_ctrl import bench, cbuild
+from crane_ctrl.errors import CBackendError
+
+
+@pytest.fixture(scope="module")
+def pct():
+    try:
+        cbuild.compiler()
+    except CBackendError:
+        pytest.skip("no C compiler")
+    out = bench.pure_c_percentiles(min_steps=1500, repeats=3, names=["s1_right"],
+                                   realtime=False, opt=["-O1"])
+    assert "error" not in out, out.get("error")
+    return out
+
+
+def test_repeats_restore_the_state(pct):
+    # every repeat of an input from the restored P and work struct gives the first
+    # call's status, u and P bitwise: the repeats time the same work
+    assert pct["repeats"] == 3 and pct["mismatch"] == 0
+    assert pct["ok"] == pct["steps"] >= 1500
+
+
+def test_own_time_is_the_minimum_over_the_repeats(pct):
+    # per input own <= first call, so every quantile of own <= the same quantile of raw
+    for q in ("p50", "p99", "p999", "max"):
+        assert 0 < pct["own_" + q] <= pct[q]
+    assert pct["own_p50"] <= pct["own_p99"] <= pct["own_p999"] <= pct["own_max"]
+
+
+def test_operation_counts_match_the_iterations(pct):
+    # one 21x21 solve per iteration (a rejected chord step adds one) and one residual
+    # per loop pass (an undone chord step adds one): solves >= iterations, residuals >=
+    # solves + 1 per step, both equal on average when nothing was rejected or undone
+    assert pct["solves_per_step"] >= pct["mean_iters"] - 1e-9
+    assert pct["res_per_step"] >= pct["solves_per_step"] + 1 - 1e-9
+    hist = dict(map(int, kv.split(":")) for kv in pct["factorisations"].split())
+    assert sum(hist.values()) == pct["pass_steps"] <= pct["steps"]  # one pass over the trace
+    assert max(hist) == pct["max_fac"] <= pct["cap_max_iter"] + 1
+
+
+def test_cap_is_the_counted_worst_case(pct):
+    # cap = entry + (m+1)(2 res + book) + m (fac + 2 solves) + acceptance + fac + solve + book
+    m = pct["cap_max_iter"]
+    assert m == 8  # max_iter 0: the library's default cap
+    expect = (pct["entry_us"] + (m + 1) * (2 * pct["residual_us"] + pct["bookkeeping_us"])
+              + m * (pct["factor_us"] + 2 * pct["solve_us"]) + pct["acceptance_us"]
+              + pct["factor_us"] + pct["solve_us"] + pct["bookkeeping_us"])
+    assert pct["cap_us"] == pytest.approx(expect, rel=1e-3)
+    # no step did more work than the cap counts at max_iter (the acceptance's 21x21
+    # Lyapunov test: one factorisation and one solve more)
+    assert pct["max_fac"] <= m + 1 and pct["max_solves"] <= 2 * m + 1
+    assert pct["max_res"] <= 2 * (m + 1)
