@@ -24,8 +24,9 @@
  * a slight underestimate, since the repeats find the caches and the branch
  * predictor trained on that very input).
  *
- * Between scenarios the program sleeps 1 ms (untimed), so that a run under
- * `chrt -f` is not stopped by the kernel's real-time throttling.
+ * Between scenarios the program sleeps (untimed) for a fifth of the last
+ * scenario's time, so that a run under `chrt -f` stays below the kernel's
+ * real-time throttling limit (95 % of each second).
  *
  * Time: the x86 time-stamp counter (rdtsc, calibrated against CLOCK_MONOTONIC)
  * where available, since clock_gettime itself costs about 0.15 us in this
@@ -75,7 +76,7 @@ int main(int argc, char **argv)
     double *t_own;
     crane_hinf_work work0;
     crane_real P0[36], u1[2], P1[36];
-    const struct timespec pause = {0, 1000000L};
+    double s_start = 0.0;
 
     if (argc < 2) {
         fprintf(stderr, "usage: step_timing TRACE [MIN_STEPS [MAX_ITER [DUMP|- [REPEATS]]]]\n");
@@ -108,10 +109,18 @@ int main(int argc, char **argv)
             const double *d = data[s];
             unsigned long long c0;
             crane_status st;
-            /* 1 ms off the CPU between scenarios (untimed): under a real-time
-             * priority (chrt -f) the kernel's RT throttling would otherwise stop
-             * the program for 50 ms of every second (sched_rt_runtime_us) */
-            nanosleep(&pause, NULL);
+            /* off the CPU between scenarios (untimed) for a fifth of the last
+             * scenario's time: under a real-time priority (chrt -f) the kernel's
+             * RT throttling would otherwise stop the program for 50 ms of every
+             * second (sched_rt_runtime_us = 95 %) */
+            if (s_start != 0.0) {
+                const double idle = 0.2 * (mono_s() - s_start) + 1e-3;
+                struct timespec pause;
+                pause.tv_sec = (time_t)idle;
+                pause.tv_nsec = (long)(1e9 * (idle - (double)pause.tv_sec));
+                nanosleep(&pause, NULL);
+            }
+            s_start = mono_s();
             for (i = 0; i < NIN; ++i) in[i] = (crane_real)d[i];
             c0 = ticks();
             st = crane_hinf_linearize(in, in + 6, p, A, B);
