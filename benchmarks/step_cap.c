@@ -20,8 +20,7 @@
  *      entry (checks, linearisation, S)
  *      + (m + 1) x (2 residuals + bookkeeping)   [an undone chord step costs a
  *                                                 second residual]
- *      + m x (1 factorisation + 2 solves + 1 line search)
- *                                                [a rejected chord step is
+ *      + m x (1 factorisation + 2 solves)        [a rejected chord step is
  *                                                 followed by a Newton step]
  *      + acceptance (3 Cholesky tests, the 21x21 Lyapunov test: 1
  *        factorisation + 1 solve, bookkeeping, K, u)
@@ -32,9 +31,6 @@
  *    sampled steps of the trace, the largest such minimum over the samples.
  *    cap = the sum of 2. with these times: a bound on the step's own time
  *    (warm caches, no preemption), not on the wall clock of a shared machine.
- * 4. A work model: each step's counted operations at the blocks' own times
- *    (model_p50 ... model_max; line searches not counted), a deterministic
- *    view of the distribution for comparing variants on a shared machine.
  * Output: human-readable lines, then one key=value line for the benchmark.
  */
 #include "step_trace.h"
@@ -92,9 +88,9 @@ static void acceptance_small(crane_hinf_work *w, const crane_hinf_tuning *t, con
     sink = (double)acc;
 }
 
-enum { B_ENTRY, B_RES, B_BOOK, B_FAC, B_SOLVE, B_LS, B_ACCEPT, NB };
+enum { B_ENTRY, B_RES, B_BOOK, B_FAC, B_SOLVE, B_ACCEPT, NB };
 static const char *BNAME[NB] = {"entry", "residual", "bookkeeping", "factorisation", "solve",
-                                "line_search", "acceptance"};
+                                "acceptance"};
 
 /* own time (s) of each block on the operands in w (a copy is used) */
 static void time_blocks(const crane_hinf_work *w0, const crane_hinf_tuning *t, const double *row,
@@ -112,11 +108,7 @@ static void time_blocks(const crane_hinf_work *w0, const crane_hinf_tuning *t, c
             memcpy(&w, w0, sizeof w);
             residual_terms(w.A, t->Q, w.S, w.P, R, &w, NULL);
             for (i = 0; i < 36; ++i) w.Ac[i] = w.A[i] - w.T1[i];
-            if (b == B_SOLVE || b == B_LS) lyap_factor(w.Ac, &w);
-            if (b == B_LS) {
-                for (i = 0; i < 36; ++i) w.T2[i] = -R[i];
-                lyap_solve(w.T2, w.Pn, &w);
-            }
+            if (b == B_SOLVE) lyap_factor(w.Ac, &w);
             c0 = ticks();
             switch (b) {
             case B_ENTRY: /* crane_hinf_step before riccati_core */
@@ -129,7 +121,6 @@ static void time_blocks(const crane_hinf_work *w0, const crane_hinf_tuning *t, c
             case B_BOOK: bookkeeping(&w, R); break;
             case B_FAC: sink = (double)lyap_factor(w.Ac, &w); break;
             case B_SOLVE: lyap_solve(R, w.Pn, &w); break;
-            case B_LS: sink = (double)line_search(R, w.Pn, w.S); break;
             default: acceptance_small(&w, t, R); break;
             }
             dt = (double)(ticks() - c0) * sec;
@@ -232,9 +223,9 @@ int main(int argc, char **argv)
             }
         }
     }
-    per_iter = 2.0 * best[B_RES] + best[B_BOOK] + best[B_FAC] + 2.0 * best[B_SOLVE] + best[B_LS];
+    per_iter = 2.0 * best[B_RES] + best[B_BOOK] + best[B_FAC] + 2.0 * best[B_SOLVE];
     cap = best[B_ENTRY] + (double)(m + 1) * (2.0 * best[B_RES] + best[B_BOOK]) +
-          (double)m * (best[B_FAC] + 2.0 * best[B_SOLVE] + best[B_LS]) +
+          (double)m * (best[B_FAC] + 2.0 * best[B_SOLVE]) +
           best[B_ACCEPT] + best[B_FAC] + best[B_SOLVE] + best[B_BOOK];
     /* the work model: each step's counted operations at the blocks' own times */
     for (i = 0; i < n; ++i)
@@ -263,14 +254,14 @@ int main(int argc, char **argv)
            REPS);
     for (i = 0; i < NB; ++i) printf(" %s %.3f", BNAME[i], 1e6 * best[i]);
     printf("\n# cap at max_iter %d: entry + %d x (2 residuals + bookkeeping) + %d x (factorisation"
-           " + 2 solves + line search) + acceptance + factorisation + solve + bookkeeping = %.2f us\n",
+           " + 2 solves) + acceptance + factorisation + solve + bookkeeping = %.2f us\n",
            m, m + 1, m, 1e6 * cap);
     printf("pass_steps=%ld cap_max_iter=%d cap_us=%.4f per_iter_us=%.4f entry_us=%.4f residual_us=%.4f "
-           "bookkeeping_us=%.4f factor_us=%.4f solve_us=%.4f line_search_us=%.4f acceptance_us=%.4f "
+           "bookkeeping_us=%.4f factor_us=%.4f solve_us=%.4f acceptance_us=%.4f "
            "fac_per_step=%.4f solves_per_step=%.4f res_per_step=%.4f max_fac=%ld max_solves=%ld "
            "max_res=%ld model_p50=%.4f model_p99=%.4f model_p999=%.4f model_max=%.4f\n",
            n, m, 1e6 * cap, 1e6 * per_iter, 1e6 * best[B_ENTRY], 1e6 * best[B_RES], 1e6 * best[B_BOOK],
-           1e6 * best[B_FAC], 1e6 * best[B_SOLVE], 1e6 * best[B_LS], 1e6 * best[B_ACCEPT], (double)sum[0] / (double)n,
+           1e6 * best[B_FAC], 1e6 * best[B_SOLVE], 1e6 * best[B_ACCEPT], (double)sum[0] / (double)n,
            (double)sum[1] / (double)n, (double)sum[2] / (double)n, maxc[0], maxc[1], maxc[2],
            1e6 * model[(n - 1) / 2], 1e6 * model[(long)ceil(0.99 * (double)n) - 1],
            1e6 * model[(long)ceil(0.999 * (double)n) - 1], 1e6 * model[n - 1]);

@@ -773,12 +773,11 @@ def _percentile_report(pct: dict, results: dict) -> str:
             f"{pct['solves_per_step']:.2f}, residuals {pct['res_per_step']:.2f}; at most "
             f"{int(pct['max_fac'])}, {int(pct['max_solves'])}, {int(pct['max_res'])}",
             f"  documented cap of one warm call at max_iter {int(pct['cap_max_iter'])} (entry + "
-            f"(max_iter + 1) x (2 residuals + bookkeeping) + max_iter x (factorisation + 2 solves "
-            f"+ line search) + acceptance with the 21x21 Lyapunov test; the blocks' own times: "
-            f"entry {pct['entry_us']:.2f}, residual {pct['residual_us']:.2f}, bookkeeping "
+            f"(max_iter + 1) x (2 residuals + bookkeeping) + max_iter x (factorisation + 2 solves) "
+            f"+ acceptance with the 21x21 Lyapunov test; the blocks' own times: entry "
+            f"{pct['entry_us']:.2f}, residual {pct['residual_us']:.2f}, bookkeeping "
             f"{pct['bookkeeping_us']:.2f}, factorisation {pct['factor_us']:.2f}, solve "
-            f"{pct['solve_us']:.2f}, line search {pct['line_search_us']:.2f}, acceptance "
-            f"{pct['acceptance_us']:.2f} us): "
+            f"{pct['solve_us']:.2f}, acceptance {pct['acceptance_us']:.2f} us): "
             f"{pct['cap_us']:.1f} us",
             f"  targets (issue 22): p99.9 <= 2x median: own "
             f"{met(pct['own_p999'] <= 2 * pct['own_p50'])}"

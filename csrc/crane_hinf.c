@@ -358,16 +358,6 @@ static int lyap_sym(const crane_real *Ac, const crane_real *R, crane_real *X, cr
 #define CHORD_RATE 1e-2
 #endif
 #define CHORD_UNDO 0.5  /* a chord step that does not halve the residual is undone */
-#ifndef CHORD_MAX_RESIDUAL
-/* No chord step from a relative residual above this: a Newton step instead.
- * Far from the solution (a move start: the linearisation point jumps and the
- * previous P starts at a relative residual of 0.1-0.25, against 1e-2 on a
- * typical sample) a chord step, from the previous sample's operator or from the
- * last Newton iterate's, did not halve the residual and was undone: a solve and
- * two residuals lost and an iteration of the max_iter budget spent (measured
- * along the 8 scenario traces, docs/speed.md "Bounded time"). */
-#define CHORD_MAX_RESIDUAL 5e-2
-#endif
 
 static int chord_ready(const crane_hinf_work *w)
 {
@@ -389,45 +379,6 @@ static int chord_step_sane(const crane_real *D, const crane_real *P)
     if (pmax < 1.0) pmax = 1.0;
     for (i = 0; i < 36; ++i) ok &= R_FABS(D[i]) <= pmax; /* false for NaN */
     return ok;
-}
-
-#ifndef LINE_SEARCH_MIN_RESIDUAL
-#define LINE_SEARCH_MIN_RESIDUAL 1e-2
-#endif
-
-/* The exact line search of Benner and Byers (IEEE TAC 43(1), 1998) along a Newton
- * step D (Ac'D + D Ac = -R(P) with Ac = A - SP of this P): R(P + tD) = (1 - t) R(P)
- * - t^2 D S D exactly, so f(t) = ||R(P + tD)||_F^2 = (1 - t)^2 a - 2 t^2 (1 - t) b
- * + t^4 c with a = <R, R>, b = <R, V>, c = <V, V>, V = D S D: a quartic whose
- * minimiser over [0, 2] is found by Newton's method on f' from t = 1. Returns t
- * (1 unless f(t) < f(1)). */
-static crane_real line_search(const crane_real *R, const crane_real *D, const crane_real *S)
-{
-    crane_real T[36], V[36], a = 0.0, b = 0.0, c = 0.0, t = 1.0, f1, ft;
-    int i;
-    mul66(D, S, T);
-    mul66(T, D, V);
-    for (i = 0; i < 36; ++i) {
-        a += R[i] * R[i];
-        b += R[i] * V[i];
-        c += V[i] * V[i];
-    }
-    for (i = 0; i < 20; ++i) {
-        crane_real g = -2.0 * (1.0 - t) * a - 2.0 * b * (2.0 * t - 3.0 * t * t) + 4.0 * c * t * t * t;
-        crane_real h = 2.0 * a - 2.0 * b * (2.0 - 6.0 * t) + 12.0 * c * t * t, tn;
-        if (!(h > 0.0)) break;
-        tn = t - g / h;
-        if (tn < 0.0) tn = 0.0;
-        if (tn > 2.0) tn = 2.0;
-        if (R_FABS(tn - t) <= 1e-12) {
-            t = tn;
-            break;
-        }
-        t = tn;
-    }
-    f1 = c;
-    ft = (1.0 - t) * (1.0 - t) * a - 2.0 * t * t * (1.0 - t) * b + t * t * t * t * c;
-    return (ft < f1 && t > 0.0) ? t : 1.0;
 }
 
 /* ---- the cold polish's residual in double-double arithmetic ----
@@ -809,7 +760,6 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
         }
         /* Ac'D + D Ac = -R(P): Newton (operator of this iterate), or a chord step
          * with the last factored operator (a previous iterate or sample) */
-        if (chord && !(residual <= CHORD_MAX_RESIDUAL)) chord = 0;
         if (chord) {
             last_chord = 1;
             res_prev = residual;
@@ -835,12 +785,6 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
             }
             w->Z[0] = CHORD_TAG;
             lyap_solve(w->T2, w->Pn, w);
-        }
-        if (!last_chord && !cold && residual > LINE_SEARCH_MIN_RESIDUAL) {
-            const crane_real ts = line_search(R, w->Pn, w->S);
-            if (ts != 1.0) {
-                for (i = 0; i < 36; ++i) w->Pn[i] *= ts;
-            }
         }
         step = 0.0;
         for (i = 0; i < 36; ++i) {

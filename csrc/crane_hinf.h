@@ -15,14 +15,11 @@
  *      error is below 1e-13 and the forward error estimated from the last step
  *      and the contraction, |D| q / (1 - q), is below CRANE_FORWARD_TOL
  *      max(1, max|P|); at most tuning.max_iter steps (bounded time, worst case
- *      about 12 kflop per iteration + 13.5 kflop: docs/speed.md). The last factored
+ *      about 11 kflop per iteration + 13.5 kflop: docs/speed.md). The last factored
  *      operator may be reused
  *      from the work struct (chord steps; a step that does not halve the
- *      residual is undone and refactored; none from a relative residual above
- *      5e-2); far from the solution (relative residual above 1e-2) a Newton
- *      step is scaled by the exact line search of Benner and Byers (1998);
- *      the work struct's contents never affect correctness, every iterate is
- *      checked;
+ *      residual is undone and refactored); the work struct's contents never
+ *      affect correctness, every iterate is checked;
  *   3. accept the solution exactly as crane_ctrl/hinf.py judge does:
  *      finite, positive definite (Cholesky), backward error
  *      ||R||_F / (||Q||_F + 2 ||A||_F ||P||_F + ||S||_F ||P||_F^2) < 1e-12,
