@@ -31,6 +31,9 @@
  *    sampled steps of the trace, the largest such minimum over the samples.
  *    cap = the sum of 2. with these times: a bound on the step's own time
  *    (warm caches, no preemption), not on the wall clock of a shared machine.
+ * 4. A work model: each step's counted operations at the blocks' own times
+ *    (model_p50 ... model_max), a deterministic view of the distribution for
+ *    comparing variants on a shared machine (not printed by the benchmark).
  * Output: human-readable lines, then one key=value line for the benchmark.
  */
 #include "step_trace.h"
