@@ -91,14 +91,12 @@ def targets(f: dict) -> list:
     rows = [("pure C median >= 1000x naive",
              f"{f['pure_c_ratio']:.0f}x (closed_loop.c, s1_right); percentile run p50 "
              f"{f['pct_ratio']:.0f}x", f["pure_c_ratio"] >= 1000 and f["pct_ratio"] >= 1000),
-            ("p99.9 <= 2x median", f"{f['tail_ratio']:.2f}x ({pct['p999']:.2f} / "
-             f"{pct['p50']:.2f} us, {int(pct['steps'])} steps)", f["tail_ratio"] <= 2.0)]
-    if "cap_us" in pct:
-        rows.append(("max <= the documented cap", f"max {pct['max']:.1f} us, cap "
-                     f"{pct['cap_us']:.1f} us", pct["max"] <= pct["cap_us"]))
-    else:
-        rows.append(("max <= the documented cap", f"max {pct['max']:.1f} us; no time cap "
-                     "in the results", False))
+            ("p99.9 <= 2x median", f"own time {pct['own_p999'] / pct['own_p50']:.2f}x, "
+             f"first call {f['tail_ratio']:.2f}x ({int(pct['steps'])} steps)",
+             pct["own_p999"] <= 2 * pct["own_p50"] and f["tail_ratio"] <= 2.0),
+            ("max <= the documented cap", f"own max {pct['own_max']:.1f} us, first call "
+             f"{pct['max']:.1f} us, cap {pct['cap_us']:.1f} us",
+             max(pct["own_max"], pct["max"]) <= pct["cap_us"])]
     rows += [("step + filter from Python >= 25x naive",
               f"fast {f['step_filter_ratio']:.1f}x; C step + C filter "
               f"{f['step_filter_c_ratio']:.1f}x", f["step_filter_ratio"] >= 25),
@@ -134,9 +132,10 @@ def speed_block(f: dict) -> str:
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     pct = f["pct"]
     lines.append(f"pure C step: median {_t(f['pure_c_median_s'])} ({f['pure_c_ratio']:.0f}x); "
-                 f"{int(pct['steps'])} warm steps: p50 {pct['p50']:.3g}, p99.9 "
-                 f"{pct['p999']:.3g} us ({f['tail_ratio']:.1f}x), max {pct['max']:.3g} us"
-                 + (f" (cap {pct['cap_us']:.3g})" if "cap_us" in pct else ""))
+                 f"{int(pct['steps'])} warm steps, own time: p50 {pct['own_p50']:.3g}, "
+                 f"p99.9 {pct['own_p999']:.3g} us, max {pct['own_max']:.3g} us (cap "
+                 f"{pct['cap_us']:.3g}); first call: p99.9 {pct['p999']:.3g}, max "
+                 f"{pct['max']:.3g} us")
     f32 = f["f32"]
     lines.append(f"float32 C step vs double: P {f32['P']:.1e}, u {f32['u']:.1e}, closed-loop "
                  f"RMSE {f32['rmse']:.1e} (relative); {f32['t_float']:.3g} vs "
