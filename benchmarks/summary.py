@@ -50,6 +50,11 @@ def _t(sec: float) -> str:
             return f"{sec / scale:.3g} {unit}"
 
 
+def _us(v: float) -> str:
+    """Microseconds to 3 significant digits (whole numbers from 1000 on)."""
+    return f"{v:.0f}" if v >= 1000 else f"{v:.3g}"
+
+
 def figures(res: dict) -> dict:
     """The figures the targets and the README block use, from the result files."""
     b = res["bench"]
@@ -132,10 +137,10 @@ def speed_block(f: dict) -> str:
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     pct = f["pct"]
     lines.append(f"pure C step: median {_t(f['pure_c_median_s'])} ({f['pure_c_ratio']:.0f}x); "
-                 f"{int(pct['steps'])} warm steps, own time: p50 {pct['own_p50']:.3g}, "
-                 f"p99.9 {pct['own_p999']:.3g} us, max {pct['own_max']:.3g} us (cap "
-                 f"{pct['cap_us']:.3g}); first call: p99.9 {pct['p999']:.3g}, max "
-                 f"{pct['max']:.3g} us")
+                 f"{int(pct['steps'])} warm steps, own time: p50 {_us(pct['own_p50'])}, "
+                 f"p99.9 {_us(pct['own_p999'])} us, max {_us(pct['own_max'])} us (cap "
+                 f"{_us(pct['cap_us'])}); first call: p99.9 {_us(pct['p999'])}, max "
+                 f"{_us(pct['max'])} us")
     f32 = f["f32"]
     lines.append(f"float32 C step vs double: P {f32['P']:.1e}, u {f32['u']:.1e}, closed-loop "
                  f"RMSE {f32['rmse']:.1e} (relative); {f32['t_float']:.3g} vs "
