@@ -168,15 +168,21 @@ def build_library(out_dir=None, *, opt=None, force=False) -> Path:
         raise CBackendError(f"cannot create the C library folder {out_dir}: {e.strerror}; "
                             "set CRANE_HINF_CACHE_DIR to a writable folder") from None
     tmp = out_dir / f".{LIB_NAME}.{os.getpid()}.tmp"
-    cmd = build_command(cc, opt_flags, tmp)
+    compile_into(build_command(cc, opt_flags, tmp), tmp, lib, "building the C library")
+    return lib
+
+
+def compile_into(cmd: list, tmp: Path, lib: Path, what: str) -> None:
+    """Run the compiler command ``cmd`` (which writes ``tmp``) and move ``tmp`` to ``lib``
+    atomically, so that concurrent builders never load a half-written file.
+
+    Raises CBackendError "<what> failed: <the compiler's first error line>"."""
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         tmp.unlink(missing_ok=True)
         first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr[:200])
-        raise CBackendError(f"building the C library failed: {first.strip()} "
-                            f"(command: {' '.join(cmd)})")
-    os.replace(tmp, lib)  # atomic: concurrent builders never load a half-written file
-    return lib
+        raise CBackendError(f"{what} failed: {first.strip()} (command: {' '.join(cmd)})")
+    os.replace(tmp, lib)
 
 
 def main(argv=None) -> int:

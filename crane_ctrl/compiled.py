@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import subprocess
 from pathlib import Path
 
 import casadi as ca
@@ -85,11 +84,7 @@ def _build(code: str, cc: str, out_dir: Path, lib: Path) -> None:
                             ) from None
     tmp = out_dir / f".{lib.name}.{os.getpid()}.tmp"
     cmd = [cc, *OPT_FLAGS, "-fPIC", "-shared", str(src), "-o", str(tmp), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    src.unlink(missing_ok=True)
-    if proc.returncode != 0:
-        tmp.unlink(missing_ok=True)
-        first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr[:200])
-        raise CBackendError(f"compiling {lib.name} failed: {first.strip()} "
-                            f"(command: {' '.join(cmd)})")
-    os.replace(tmp, lib)  # atomic: concurrent builders never load a half-written file
+    try:
+        cbuild.compile_into(cmd, tmp, lib, f"compiling {lib.name}")
+    finally:
+        src.unlink(missing_ok=True)
