@@ -411,10 +411,12 @@ def test_compare_section_appended(tmp_path, monkeypatch):
     calls = {}
 
     def run_comparison(scs, out_dir, *, params, tuning, config, filter_settings, seed,
-                       disturbance_settings):
-        # the comparison writes into the report's staged folder, a hidden sibling of --out
+                       disturbance_settings, t_min):
+        # the comparison writes into the report's staged folder, a hidden sibling of --out;
+        # Table C's T_min comes from Table S's planned move
         calls.update(names=[s.name for s in scs], out=out_dir.parent, seed=seed,
-                     duration=config.duration, staged=out_dir.name.startswith(".c.partial-"))
+                     duration=config.duration, staged=out_dir.name.startswith(".c.partial-"),
+                     t_min=t_min)
         return "| baseline | RMSE |\n|---|---|\n| lqr | 0.1 |"
 
     fake = types.SimpleNamespace(run_comparison=run_comparison)
@@ -422,8 +424,9 @@ def test_compare_section_appended(tmp_path, monkeypatch):
     out = tmp_path / "c"
     assert sim.main(["--compare", "--scenario", "s2_up", "--duration", "0.2", "--out", str(out),
                      "--no-plots", "--jobs", "1", "--seed", "5"]) == 0
+    planned = json.loads((out / "results.json").read_text())["runs"]["planned_s2_up"]
     assert calls == {"names": ["s2_up"], "out": out.parent, "seed": 5, "duration": 0.2,
-                     "staged": True}
+                     "staged": True, "t_min": {"s2_up": planned["T_min_time"]}}
     assert "## Comparison" in (out / "report.md").read_text()
     assert "| lqr | 0.1 |" in (out / "report.md").read_text()
 
