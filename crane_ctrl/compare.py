@@ -289,8 +289,7 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
                          "controller only: compare with mass_estimate = \"none\"")
     if quick:
         config = dataclasses.replace(config, duration=min(config.duration, QUICK_DURATION))
-    if not scenario_list:
-        scenario_list = scenarios.get(list(QUICK_SCENARIOS) if quick else None)
+    scenario_list = scenario_list or default_scenarios(quick)
     for c in controllers:
         if c not in CONTROLLERS:
             raise ValueError(f"controllers must be a subset of {CONTROLLERS}; got {c!r}")
@@ -323,14 +322,18 @@ def run_comparison(scenario_list, out_dir, *, params: Params | None = None, tuni
         "noise_levels": list(noise_levels),
         "nmpc_options": nmpc_options or {}, "r": tuning.r, "rho": tuning.rho,
         "Q_diag": np.diag(tuning.Q).tolist()})
-    if t_min:
-        table = settling_table(results, t_min)
-        report_mod.write_json({"C": {"title": table.title, "header": table.header,
-                                     "rows": table.rows}}, out / "tables.json")
+    table_c = settling_table(results, t_min) if t_min else None
+    if table_c is not None:
+        report_mod.write_json({"C": table_c.as_dict()}, out / "tables.json")
     if plot:
         plot_comparison(results, out, scenario_list[0].name, robust.name)
     return report(results, config=config, robust=robust.name, wall=wall,
-                  quick=quick, t_min=t_min)
+                  quick=quick, table_c=table_c)
+
+
+def default_scenarios(quick: bool) -> list:
+    """The scenarios of a comparison that names none: all built-in, or QUICK_SCENARIOS."""
+    return scenarios.get(list(QUICK_SCENARIOS) if quick else None)
 
 
 def _run_specs(base: dict, scenario_list, controllers, robust, deltas, noise_levels) -> list:
@@ -370,9 +373,10 @@ def _write_outputs(out: Path, results, run_info: dict) -> None:
     (out / "run_info.json").write_text(json.dumps(run_info, indent=1))
 
 
-def report(results, *, config, robust, wall, quick, t_min=None) -> str:
-    """The markdown section: the setup, the nominal table, Table C (with ``t_min``), the
-    runs that stopped, the cart-mass and noise tables (``ROBUSTNESS_TABLES``)."""
+def report(results, *, config, robust, wall, quick, table_c=None) -> str:
+    """The markdown section: the setup, the nominal table, Table C (``settling_table``,
+    if given), the runs that stopped, the cart-mass and noise tables
+    (``ROBUSTNESS_TABLES``)."""
     L = ["## Comparison: H-infinity vs LQR vs nonlinear MPC", ""]
     L.append(f"Measured by `crane_ctrl.compare` ({'quick' if quick else 'full'} run, "
              f"{wall:.0f} s wall time): Ts = {config.Ts} s, {config.duration} s per run, "
@@ -388,9 +392,8 @@ def report(results, *, config, robust, wall, quick, t_min=None) -> str:
              "T_max (default geometry).")
     L.append("")
     L += _nominal_table(results)
-    if t_min:
-        table = settling_table(results, t_min)
-        L += [table.markdown(), ""]
+    if table_c is not None:
+        L += [table_c.markdown(), ""]
     L += _stopped_runs(results)
     L += _robustness_table(results, "mass", robust)
     L += _robustness_table(results, "noise", robust)
@@ -629,7 +632,7 @@ def main(argv=None) -> int:
                              "runs no sweep: drop one of the two")
         sweeps = {"deltas": (), "noise_levels": ()} if args.nominal_only else {}
         with outputs.staged(out, "crane_ctrl.compare report") as stage:
-            run_list = scs or scenarios.get(list(QUICK_SCENARIOS) if args.quick else None)
+            run_list = scs or default_scenarios(args.quick)
             t_min = minimum_times(run_list, cfg.params, cfg.geom, lc,
                                   cfg.raw.get("planner", {}))
             md = run_comparison(run_list, stage, params=cfg.params, tuning=tuning, config=lc,

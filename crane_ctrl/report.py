@@ -82,6 +82,10 @@ class Table:
     rows: list
     note: str = ""
 
+    def as_dict(self) -> dict:
+        """title, header and rows: the JSON form of results.json / tables.json."""
+        return {"title": self.title, "header": self.header, "rows": self.rows}
+
     def markdown(self) -> str:
         """The table as GitHub markdown."""
         lines = [f"**{self.title}**", "", "| " + " | ".join(self.header) + " |",

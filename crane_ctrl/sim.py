@@ -420,8 +420,7 @@ def _write_report(stage: Path, ctx, tables, timing, sections, previous=None) -> 
                "timing": timing,
                "scenarios": [dataclasses.asdict(s) for s in chosen],
                "min_rho": ctx["min_rhos"], "runs": ctx["records"],
-               "tables": {k: {"title": t.title, "header": t.header, "rows": t.rows}
-                          for k, t in tables.items()}}
+               "tables": {k: t.as_dict() for k, t in tables.items()}}
     report.write_json(results, stage / "results.json")
     if not args.no_plots and cfg.geom is not None:
         (stage / "fig").mkdir(exist_ok=True)
