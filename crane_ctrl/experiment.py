@@ -49,7 +49,9 @@ class ScenarioResult:
         ``filter_fallbacks``, ``wall_time_s``, ``step_time_mean_s``,
         ``step_time_max_s``, ``cables`` (dict or None), ``settling``
         (``settling.settling``: ±1 cm / ±0.01 rad, hook ±50 mm, port acceptance) and
-        ``tension_projected`` (samples, or None without the projection).
+        ``tension_projected`` (samples, or None without the projection), ``rho_raised``
+        (samples solved at a raised rho, or None without ``loop.rho_fallback``) and
+        ``rho_peak`` (the largest rho used, or None).
     """
 
     name: str
@@ -154,6 +156,12 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         # samples where the tension projection changed u (None: projection off)
         "tension_projected": (int(run.extra["tension_projected"].size)
                               if "tension_projected" in run.extra else None),
+        # samples solved at a raised rho (rho scheduling; None: loop.rho_fallback off)
+        "rho_raised": (int(run.extra["rho_raised"].size) if "rho_raised" in run.extra
+                       else None),
+        "rho_peak": (float(run.extra["rho_raised_rho"].max())
+                     if run.extra.get("rho_raised_rho") is not None
+                     and run.extra["rho_raised_rho"].size else None),
     }
     return ScenarioResult(name=name, run=run, metrics=metrics)
 

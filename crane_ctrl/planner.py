@@ -1374,6 +1374,18 @@ SHAPING_ROBUST = PlannerLimits(swing_robust_L3=(0.8, 0.9, 1.1, 1.2), swing_robus
 SHAPING_ERRORS = tuple(round(0.05 * k, 2) for k in range(-4, 5))  # -20 ... +20 % in 5 % steps
 
 
+def plan_cart_acceleration(ref, params: Params):
+    """The cart acceleration (x, y) of a plan's continuous motion, t -> (2,) m/s^2: a cubic
+    spline through ``model.xdot`` on 3001 points of [0, duration] (the input of
+    ``shaping.residual_swing``)."""
+    from scipy.interpolate import CubicSpline
+
+    tt = np.linspace(0.0, ref.duration, 3001)
+    X, U = ref.continuous_at(tt)
+    return CubicSpline(tt, np.array([model.xdot(X[k], U[k], params)[[1, 3]]
+                                     for k in range(tt.size)]))
+
+
 def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *,
                     robust: PlannerLimits = SHAPING_ROBUST, duration: float | None = None,
                     out=print) -> list:
@@ -1388,8 +1400,6 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
     Rows: (scenario, D, err, planned, planned insensitive, planned robust, ZVD) residual
     swings (rad); NaN for a plan that does not exist at D (the reason printed).
     """
-    from scipy.interpolate import CubicSpline
-
     from . import scenarios, shaping
 
     if not isinstance(robust, PlannerLimits) or not robust.swing_robust_L3:
@@ -1418,16 +1428,15 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
                 out(f"{sc.name:18s} D = {D:.3f} s: no {label} plan: {exc}")
                 accs.append(None)
                 continue
-            tt = np.linspace(0.0, D, 3001)
-            X, U = ref.continuous_at(tt)
-            accs.append(CubicSpline(tt, np.array([model.xdot(X[k], U[k], params)[[1, 3]]
-                                                  for k in range(tt.size)])))
+            accs.append(plan_cart_acceleration(ref, params))
         for err in errors:
             L3 = params.L3 * (1 + err)
-            rp, ri, rr = (np.nan if a is None else shaping.residual_swing(a, D, L3, params.g)
+            # every move starts from the scenario's swing (s7, s8: 0.3, -0.4 rad at rest)
+            rp, ri, rr = (np.nan if a is None else
+                          shaping.residual_swing(a, D, L3, params.g, theta0=sc.theta0)
                           for a in accs)
             rz = shaping.residual_swing(lambda t, mv=move: mv.cart(t, 2)[0], D, L3,
-                                         params.g)
+                                         params.g, theta0=sc.theta0)
             rows.append((sc.name, D, err, rp, ri, rr, rz))
             out(f"{sc.name:18s} D = {D:.3f} s (T_min {fastest.T_min_time:.3f} s)  L3 error "
                 f"{100 * err:+.0f} %  residual swing planned {rp:.4f} rad, insensitive "
@@ -1450,8 +1459,8 @@ def main(argv=None) -> int:
     parser.add_argument("--robustness", action="store_true",
                         help="planned moves with payload/cart mass -50 %% / +100 %% (closed "
                              "loop, estimate, tension projection, with/without mass_estimate)")
-    # the sim's option (loop.rho_fallback), e.g. --rho-fallback 2,5,10,30,100,1000
-    settings.add_cli_options(parser, ["loop.rho_fallback"])
+    # the sim's option (loop.rho_fallback), its default the ladder; --rho-fallback '' off
+    settings.add_cli_options(parser, ["loop.rho_fallback"], defaults_from_config=False)
     parser.add_argument("--no-projection", action="store_true",
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",

@@ -112,8 +112,8 @@ MAX_ITER_LIMIT = 100
 #: Most factors in ``loop.rho_fallback`` (the C loop's CRANE_SIM_MAX_RHO_FALLBACK, the
 #: length of crane_sim_config.rho_fallback; the ctypes layout check compares them).
 MAX_RHO_FALLBACK = 8
-#: The ladder of rho factors used with ``loop.rho_fallback`` on (docs/planner.md: it
-#: removes every held sample of the planned robustness grid); not the default.
+#: The ladder of rho factors of ``loop.rho_fallback``, the default (docs/planner.md: it
+#: removes every held sample of the planned robustness grid and of make sim's moves).
 RHO_FALLBACK = (2.0, 5.0, 10.0, 30.0, 100.0, 1000.0)
 
 SETTINGS = (
@@ -161,11 +161,10 @@ SETTINGS = (
     Setting("loop.mass_estimate", _choice(MASS_ESTIMATES), "none",
             "with offset_free: move the 'cart' or 'payload' mass of the model by the weight "
             "error", cli=True),
-    Setting("loop.rho_fallback", "factors", [],
+    Setting("loop.rho_fallback", "factors", list(RHO_FALLBACK),
             "rho scheduling: on a sample where Eq 49 has no valid solution at rho, try rho "
             f"x each factor (> 1, increasing, at most {MAX_RHO_FALLBACK}) and use the first "
-            "that solves (counted, every backend); [] off. The ladder of docs/planner.md: "
-            f"{[int(f) for f in RHO_FALLBACK]}", cli=True),
+            "that solves (counted, every backend); [] off (hold or raise at rho)", cli=True),
     Setting("loop.tension_projection", "bool", False,
             "apply the closest cable-feasible input (Riccati input metric) where the "
             "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),

@@ -565,21 +565,42 @@ def step_vs_planned_table(step_runs, planned_runs) -> report.Table:
         rows.append([r["scenario"], report.fmt_num(t_step, 2), report.fmt_num(t_plan, 2),
                      f"{T_min:.3f}", report.fmt_num(_ratio(t_plan, T_min), 2),
                      report.fmt_num(_ratio(t_step, T_min), 2), _slack(r), _slack(p),
-                     p["riccati_failures"]])
+                     p["riccati_failures"], _count(p.get("rho_raised"))])
     return report.Table(
         "Table S (ours): settling time (s), step vs minimum-time move",
         ["scenario", "step", "planned", "T_min", "planned/T_min", "step/T_min",
-         "slack step", "slack planned", "held planned"], rows,
+         "slack step", "slack planned", "held planned", "raised planned"], rows,
         "Settling: the cart within ±1 cm of the target and |theta| within ±0.01 rad to the "
         "end (crane_ctrl.settling). Planned: the minimum-time move (planner.theta_max, "
         "t_max_margin, winch limits) with the tension projection on; T_min its duration. "
         "Slack: samples with a cable below T_min or over T_max; held: samples where Eq 49 "
-        "had no valid solution and the last gain was kept.")
+        "had no valid solution and the last gain was kept; raised: samples solved at a "
+        "raised rho (loop.rho_fallback; off: rho scheduling off).")
+
+
+def _count(n) -> str | int:
+    """A per-run count of a feature that may be off (None): the count, or "off"."""
+    return "off" if n is None else n
 
 
 def _ratio(t, T_min: float):
     """t / T_min, or None when t is None (not settled: n/c)."""
     return None if t is None else t / T_min
+
+
+def _raised_line(records, lc) -> str:
+    """The report's line on rho scheduling: samples solved at a raised rho, in how many
+    runs, the largest rho used (every record counts; records without it had it off)."""
+    if not lc.rho_fallback:
+        return ("- rho scheduling: off (loop.rho_fallback = []): a sample without a valid "
+                "solution of Eq 49 is held or raised by loop.riccati_policy.")
+    recs = [r for r in records if r.get("rho_raised") is not None]
+    runs = [r for r in recs if r["rho_raised"]]
+    peak = max((r["rho_peak"] for r in runs), default=None)
+    return (f"- rho scheduling (loop.rho_fallback = {[float(f) for f in lc.rho_fallback]} x "
+            f"rho): {sum(r['rho_raised'] for r in recs)} samples solved at a raised rho in "
+            f"{len(runs)} of {len(recs)} runs"
+            + (f" (largest rho {peak:g})" if peak is not None else "") + ".")
 
 
 def _slack(rec) -> str:
@@ -690,10 +711,15 @@ def observations(ctx) -> list:
     if cab:
         slack = [r for r in cab if r["cables"]["slack_samples"]]
         worst = min(cab, key=lambda r: r["cables"]["T_min_seen"])
+        projected = [r["tension_projected"] for r in cab if r.get("tension_projected") is not None]
+        why = (f"The tension projection acted on {sum(projected)} samples of "
+               f"{sum(1 for n in projected if n)} of them (loop.tension_projection)."
+               if len(projected) == len(cab) else
+               "The tension projection is off: the model's input is a cart force, so the "
+               "controller does not know cables only pull.")
         out.append(f"- Cables: {len(slack)} of {len(cab)} step responses ask for a slack "
                    f"(or pushing) cable on some samples; the lowest tension asked for is "
-                   f"{worst['cables']['T_min_seen']:.2f} N ({worst['name']}). The model's "
-                   "input is a cart force, so the controller does not know cables only pull.")
+                   f"{worst['cables']['T_min_seen']:.2f} N ({worst['name']}). {why}")
     if ctx["transfer"]:
         pairs = [(records[s.name], records[f"flat_{s.name}"]) for s in ctx["chosen"]]
         pairs = [(a, b) for a, b in pairs if "error" not in a and "error" not in b]
@@ -737,6 +763,7 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         f"- Riccati holds (samples with no valid solution of Eq 49, last gain kept): "
         f"{sum(r.get('riccati_failures', 0) for r in records.values())} in total "
         f"(per run in the timing table).",
+        _raised_line(records.values(), lc),
         f"- Wall time: {timing['wall_time_s']:.1f} s for {timing['n_runs']} runs on "
         f"{timing['workers']} worker(s) (sum of per-run times {timing['sum_run_time_s']:.1f} s, "
         f"of which controller + filter update steps {timing['sum_step_time_s']:.1f} s; the "
@@ -770,10 +797,11 @@ def render_markdown(ctx, tables, timing, sections) -> str:
     if failed:
         lines += ["## Failed runs", ""] + [f"- {r['name']}: {r['error']}" for r in failed] + [""]
     lines += ["## Per-run timing", "", "| run | run time (s) | mean step (ms) | max step (ms) |"
-              " Riccati holds | filter fallbacks |", "|---|---|---|---|---|---|"]
+              " Riccati holds | rho raised | filter fallbacks |", "|---|---|---|---|---|---|---|"]
     lines += [f"| {r['name']} | {r['wall_time_s']:.2f} | {1e3 * r['step_time_mean_s']:.3f} | "
               f"{1e3 * r['step_time_max_s']:.3f} | {r['riccati_failures']} | "
-              f"{r['filter_fallbacks']} |" for r in _ok(records.values())]
+              f"{_count(r.get('rho_raised'))} | {r['filter_fallbacks']} |"
+              for r in _ok(records.values())]
     lines += ["", "Step time = filter measurement update + linearisation + Riccati solve + "
               "control law (loop.RunResult.step_times).", ""]
     figs = [r for r in (records[s.name] for s in ctx["chosen"]) if r.get("figures")]

@@ -26,6 +26,7 @@ Sweep file (TOML)::
     riccati_policy = "raise" # a Riccati failure is a failed run; "hold" (default) keeps the gain
     backend = "c-loop"       # settings.BACKENDS; c-loop: the whole loop in C (10-20x faster)
     mass_estimate = "none"   # or "cart" / "payload": LoopConfig.mass_estimate
+    rho_fallback = []        # rho scheduling off (default: the ladder, loop.rho_fallback)
     rho_factor = 2.0         # any sweepable key given here is fixed for all runs
     [grid]                   # full factorial over these
     plant_M_pct = [-50, 0, 100]
@@ -103,7 +104,9 @@ FLAT_KEYS = {
 FLAT_SETTINGS = {"duration": "loop.duration", "state_source": "loop.state_source",
                  "seed": "seed", "riccati_policy": "loop.riccati_policy",
                  "feedforward": "loop.feedforward", "substeps": "loop.substeps",
-                 "backend": "loop.backend", "mass_estimate": "loop.mass_estimate"}
+                 "backend": "loop.backend", "mass_estimate": "loop.mass_estimate",
+                 "rho_fallback": "loop.rho_fallback",
+                 "tension_projection": "loop.tension_projection"}
 #: old sweep-file spellings -> the names used everywhere else (warned about)
 DEPRECATED_KEYS = {"state": "state_source"}
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")

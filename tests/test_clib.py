@@ -798,7 +798,7 @@ def test_c_loop_errors(lib):
     with pytest.raises(ValueError, match="warm_start"):
         cbackend.run_loop_c(ref, x0, params=params,
                             config=LoopConfig(duration=0.1, warm_start=False), lib=LIBPATH[0])
-    cfg = LoopConfig(duration=0.1, offset_free=False, state_source="true")
+    cfg = LoopConfig(duration=0.1, offset_free=False, state_source="true", rho_fallback=[])
     with pytest.raises(RiccatiError, match="k=0"):  # rho far below min_rho: no solution
         cbackend.run_loop_c(ref, x0, params=params, tuning=Tuning(rho=0.05), config=cfg,
                             lib=LIBPATH[0])

@@ -61,7 +61,7 @@ def test_feedforward_none_from_the_setpoint_is_refused_clearly(params):
     with pytest.raises(RiccatiError, match="sample k=1"):
         run_loop(target, target.at(0)[0], params=params,
                  config=LoopConfig(duration=1.0, feedforward="none", riccati_policy="raise",
-                                   **TRUE))
+                                   rho_fallback=[], **TRUE))
 
 
 def solve_gain(A, B):
@@ -78,7 +78,8 @@ def infeasible_schedule(params):
 
 @pytest.mark.parametrize("backend", ["reference", "fast"])
 def test_raise_policy_stops_at_the_first_infeasible_sample(params, backend):
-    cfg = LoopConfig(duration=1.0, riccati_policy="raise", backend=backend, **TRUE)
+    cfg = LoopConfig(duration=1.0, riccati_policy="raise", backend=backend, rho_fallback=[],
+                     **TRUE)
     with pytest.raises(RiccatiError, match=r"sample k=50 .*rho=") as err:
         run_loop(Setpoint(0.3, 1.0, params), np.array([0, 0, 1, 0, 0, 0.0]), params=params,
                  config=cfg, rho_schedule=infeasible_schedule(params))
@@ -87,7 +88,8 @@ def test_raise_policy_stops_at_the_first_infeasible_sample(params, backend):
 
 @pytest.mark.parametrize("backend", ["reference", "fast"])
 def test_hold_policy_keeps_the_gain_and_reports_each_sample(params, backend):
-    cfg = LoopConfig(duration=3.0, riccati_policy="hold", backend=backend, **TRUE)
+    cfg = LoopConfig(duration=3.0, riccati_policy="hold", backend=backend, rho_fallback=[],
+                     **TRUE)
     res = run_loop(Setpoint(0.3, 1.0, params), np.array([0, 0, 1, 0, 0, 0.0]), params=params,
                    config=cfg, rho_schedule=infeasible_schedule(params))
     assert [f["k"] for f in res.riccati_failures] == list(range(50, 60))

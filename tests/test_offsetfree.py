@@ -218,8 +218,10 @@ def test_disturbance_config_section_reaches_the_loop(tmp_path, params):
 def _long_move(params, plant, mass_estimate, name="s5_long_left"):
     from crane_ctrl import scenarios
     sc = scenarios.get([name])[0]
+    # rho scheduling off: what the mass estimate alone does (with it the plain loop's
+    # infeasible samples are solved at a raised rho instead of held)
     cfg = LoopConfig(duration=10.0, state_source="true", riccati_policy="hold",
-                     mass_estimate=mass_estimate)
+                     mass_estimate=mass_estimate, rho_fallback=[])
     return run_loop(Setpoint(*sc.target, params), sc.x0(), params=params, plant_params=plant,
                     config=cfg, filter_settings=NOISE_FREE)
 

@@ -57,9 +57,10 @@ def test_every_backend_raises_rho_on_the_same_samples_with_the_same_u():
 
 
 def test_default_off_and_bad_lists():
-    """Off by default (nothing reported, no key in the run's settings); a bad list is one
-    line naming it, from the API, a config file and the command line."""
-    assert LoopConfig().rho_fallback == ()
+    """On by default with the documented ladder; off with [] (nothing reported, no key in
+    the run's settings); a bad list is one line naming it, from the API, a config file and
+    the command line."""
+    assert LoopConfig().rho_fallback == RHO_FALLBACK == (2.0, 5.0, 10.0, 30.0, 100.0, 1000.0)
     msg = "rho_fallback must be a list of at most 8 finite numbers > 1, strictly increasing"
     for bad in ([0.5], [2.0, 2.0], [5.0, 2.0], [float("inf")], list(range(2, 12)), "2,5"):
         with pytest.raises(ValueError, match=msg):
@@ -74,7 +75,7 @@ def test_default_off_and_bad_lists():
     with pytest.raises(ConfigError, match="option --rho-fallback: loop.rho_fallback must"):
         cli_overrides(parser.parse_args(["--rho-fallback", "5,2"]))
     r = run_loop(Setpoint(1.0, 1.5, P), np.array([0.5, 0, 1.5, 0, 0, 0]), params=P,
-                 config=LoopConfig(duration=0.1, backend="fast"))
+                 config=LoopConfig(duration=0.1, backend="fast", rho_fallback=[]))
     assert "rho_fallback" not in r.settings and "rho_raised" not in r.solver_stats
     assert "rho_raised" not in r.extra
 

@@ -51,3 +51,18 @@ def test_bad_input():
         shaping.zvd(1.0, zeta=1.0)
     with pytest.raises(ValueError, match="params must be"):
         shaping.swing_frequency([1, 1, 0.5, 10])
+
+
+def test_a_planned_move_from_an_initial_swing_leaves_none_at_the_nominal_length():
+    """s7_damp_swing starts with the payload at rest at 0.3 rad; its planned move takes the
+    swing out. The independent pendulum (DOP853) driven by the plan's cart acceleration
+    from that start leaves ~0 at the true link length, and a large swing from rest: the
+    comparison with ZVD (planner --shaping) must start every move from the scenario's
+    swing (it did not before 2026-12-16: s7 and s8 showed 0.28 / 0.33 rad at 0 % error)."""
+    from crane_ctrl import planner, scenarios
+
+    sc = scenarios.get(["s7_damp_swing"])[0]
+    ref = planner.plan_transfer(sc.x0(), sc.target, P)
+    acc = planner.plan_cart_acceleration(ref, P)
+    assert shaping.residual_swing(acc, ref.duration, P.L3, P.g, theta0=sc.theta0) < 1e-4
+    assert shaping.residual_swing(acc, ref.duration, P.L3, P.g) > 0.3

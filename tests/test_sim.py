@@ -244,10 +244,10 @@ def test_csv_written_for_every_run_and_no_plots(tmp_path):
 
 def test_failed_run_is_reported_not_a_traceback(tmp_path, capsys):
     # rho = 0.5 is below the smallest feasible rho at the first sample (about 2),
-    # and with no earlier gain to hold the run fails cleanly at k=0.
+    # and with no earlier gain to hold (and rho scheduling off) the run fails cleanly at k=0.
     out = tmp_path / "ff"
     cfg = tmp_path / "low_rho.toml"
-    cfg.write_text("[tuning]\nrho = 0.5\n")
+    cfg.write_text("[tuning]\nrho = 0.5\n[loop]\nrho_fallback = []\n")
     code = sim.main(["--scenario", "s2_up", "--duration", "0.2", "--out", str(out),
                      "--no-plots", "--jobs", "1", "--config", str(cfg)])
     assert code == 1

@@ -21,6 +21,7 @@ duration = 1.5
 seed = 3
 state_source = "true"
 riccati_policy = "raise"
+rho_fallback = []
 [grid]
 plant_M_pct = [0, 100, -50]
 rho_factor = [0.5, 2.0]
@@ -225,6 +226,7 @@ duration = 2.0
 seed = 3
 state_source = "estimate"
 backend = "BACKEND"
+rho_fallback = []
 [grid]
 plant_M_pct = [0, 60]
 rho_factor = [0.5, 2.0]
@@ -396,7 +398,8 @@ def test_row_of_a_lost_worker_is_rerun_on_resume(tmp_path):
 
 
 def test_all_failed_sweep_exits_nonzero(tmp_path, capsys):
-    text = TINY.replace("[grid]", "riccati_policy = \"raise\"\n[grid]\nrho_factor = [0.5]")
+    text = TINY.replace("[grid]", "riccati_policy = \"raise\"\nrho_fallback = []\n[grid]\n"
+                                    "rho_factor = [0.5]")
     code = sweep.main(["--config", str(_write(tmp_path, text)), "--workers", "0",
                        "--out", str(tmp_path / "o"), "--no-plots", "--quiet"])
     assert code == 1
