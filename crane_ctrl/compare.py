@@ -430,7 +430,8 @@ def minimum_times(scenario_list, params: Params, geom, config: LoopConfig,
     """{scenario name: T_min (s)}: the duration of each scenario's minimum-time planned
     move under ``[planner]`` (``experiment.scenario_reference``, the same plan as the
     sim's Table S), the limit Table C's ratios are taken against."""
-    planner = {**planner, "reference": "mintime"}
+    # the move's own minimum time: a weighing (planner.weigh_time) would plan in the run
+    planner = {**planner, "reference": "mintime", "weigh_time": 0.0}
     out = {}
     for sc in scenario_list:
         try:

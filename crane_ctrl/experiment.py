@@ -49,7 +49,8 @@ class ScenarioResult:
         ``filter_fallbacks``, ``wall_time_s``, ``step_time_mean_s``,
         ``step_time_max_s``, ``cables`` (dict or None), ``settling``
         (``settling.settling``: ±1 cm / ±0.01 rad, hook ±50 mm, port acceptance) and
-        ``tension_projected`` (samples, or None without the projection).
+        ``tension_projected`` (samples, or None without the projection); after a
+        weighing (``weighing.WeighedMove``) ``weighing`` (:func:`weighing_summary`).
     """
 
     name: str
@@ -155,7 +156,19 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         "tension_projected": (int(run.extra["tension_projected"].size)
                               if "tension_projected" in run.extra else None),
     }
+    if run.extra.get("weighing"):  # a weighing before the move: its estimate vs the truth
+        metrics["weighing"] = weighing_summary(run.extra["weighing"], plant_params)
     return ScenarioResult(name=name, run=run, metrics=metrics)
+
+
+def weighing_summary(record: dict, plant_params: Params) -> dict:
+    """The loop's weighing record (``extra["weighing"]``) with the weighed mass against
+    the true crane's: ``estimate`` and ``true`` (kg), ``error_pct``, ``time`` (s, the
+    switch), ``clipped``, ``T_min_time`` (s, the plan on the weighed model)."""
+    i = 1 if record["mass"] == "payload" else 0
+    est, true = record["params"][i], plant_params.vector()[i]
+    return {**record, "estimate": float(est), "true": float(true),
+            "error_pct": float(100.0 * (est - true) / true), "time": record["t"]}
 
 
 def planner_limits(planner: dict):
@@ -180,7 +193,9 @@ def scenario_reference(scenario, params: Params, geom, loop_config: LoopConfig,
     for ``planner.reference = "step"``, else the minimum-time planned move of the
     controller's model under ``[planner]`` (``theta_max``, ``t_max_margin``) and the
     cable geometry, exact under the loop's zero-order hold. Plans are cached per
-    (x0, target, model, geometry, limits, Ts, substeps).
+    (x0, target, model, geometry, limits, Ts, substeps). With ``planner.weigh_time`` > 0
+    a fresh ``weighing.WeighedMove`` (the start held that long, then the move planned
+    during the run on the weighed ``planner.weigh_mass``).
 
     Raises
     ------
@@ -191,9 +206,17 @@ def scenario_reference(scenario, params: Params, geom, loop_config: LoopConfig,
         return None
     from .cables import CableGeometry
 
+    geom = geom if geom is not None else CableGeometry()
+    if planner.get("weigh_time", 0.0) > 0:
+        from .weighing import WeighedMove
+
+        return WeighedMove(scenario.x0(), scenario.target, params, geom,
+                           planner_limits(planner), weigh_time=planner["weigh_time"],
+                           mass=planner.get("weigh_mass", "payload"),
+                           Ts=float(loop_config.Ts), substeps=int(loop_config.substeps))
     return _planned(tuple(float(v) for v in scenario.x0()),
-                    tuple(float(v) for v in scenario.target), params,
-                    geom if geom is not None else CableGeometry(), planner_limits(planner),
+                    tuple(float(v) for v in scenario.target), params, geom,
+                    planner_limits(planner),
                     float(loop_config.Ts), int(loop_config.substeps))
 
 

@@ -114,9 +114,14 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     """
     tuning = tuning or Tuning()
     config = config or LoopConfig()
+    # a weighing phase before a planned move (crane_ctrl.weighing): the loop switches
+    # the model mid-run, which only the per-sample backends can
+    weighing = getattr(reference, "weigh", None) is not None
+    if weighing:
+        _check_weighing(reference, config, controller)
     if config.backend == AUTO and controller is None:  # the backend this run uses, recorded
         config = dataclasses.replace(config, backend=resolve_backend(
-            config, rho_schedule=rho_schedule))
+            config, rho_schedule=rho_schedule, per_sample=weighing))
     if config.backend in WHOLE_LOOP and controller is None:
         if rho_schedule is not None:
             raise ValueError(f"rho_schedule is not supported by backend {config.backend!r}")
@@ -152,9 +157,10 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     # controllers with their own prediction model (the NMPC) take d_hat explicitly
     set_disturbance = getattr(controller, "set_disturbance", None)
     mass_estimate = config.mass_estimate if DH is not None else "none"
+    p_model = params.vector()  # the model the mass estimate moves (the weighed one after k_w)
+    k_weigh = reference.switch_sample(config.Ts) if weighing else -1
     if mass_estimate != "none":
         set_params = _model_setter(controller, mass_estimate)
-        p_model = params.vector()
         PH = np.zeros((N, 4))
         n_clipped = 0
     plant_step = plant.step
@@ -173,6 +179,9 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
                                       "became non-finite (the closed loop diverged)")
         if true_state:
             x_hat = x.copy()
+        if k == k_weigh:  # weigh, switch the filter and controller, plan the move
+            p_model, plan_wall = _weigh(reference, filt, controller, x_hat, k, t)
+            tic += plan_wall  # a real crane plans while it holds: not the sample's step time
         if k == 0:
             x_d, u_d = reference_at(reference, t)  # validated once
         else:
@@ -208,6 +217,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         u_prev = u
 
     extra = {} if DH is None else {"d_hat": DH}
+    if weighing:
+        extra["weighing"] = reference.record
     if mass_estimate != "none":
         extra.update(p_hat=PH, mass_clipped=n_clipped)
     if config.tension_projection:
@@ -220,6 +231,40 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
                    extra, settings=run_settings(
                        config, tuning, seed=seed, params=params, plant_params=plant_params,
                        controller=getattr(controller, "name", type(controller).__name__)))
+
+
+def _check_weighing(reference, config: LoopConfig, controller) -> None:
+    """ValueError naming the setting if the loop of ``config`` cannot run a weighing."""
+    if not config.offset_free:
+        raise ValueError("a weighing before the move (planner.weigh_time > 0) needs "
+                         "loop.offset_free = true (the weight comes from d_hat)")
+    if config.mass_estimate not in ("none", reference.mass):
+        raise ValueError(f"loop.mass_estimate = {config.mass_estimate!r} and "
+                         f"planner.weigh_mass = {reference.mass!r} attribute the weight "
+                         "error to different masses; use the same one")
+    if controller is None and config.backend in WHOLE_LOOP:
+        raise ValueError(f"a weighing before the move (planner.weigh_time > 0) switches the "
+                         f"model mid-run: backend {config.backend!r} cannot; use auto, fast, "
+                         "reference or c")
+    if controller is not None and not hasattr(controller, "set_params"):
+        raise ValueError(f"a weighing before the move: the controller "
+                         f"{getattr(controller, 'name', type(controller).__name__)!r} cannot "
+                         "change its model (no set_params)")
+    if reference.switch_sample(config.Ts) >= config.n_samples:
+        raise ValueError(f"planner.weigh_time = {reference.weigh_time:g} s leaves no move in "
+                         f"a run of loop.duration = {config.duration:g} s")
+
+
+def _weigh(reference, filt, controller, x_hat, k: int, t: float):
+    """The weighing at sample k (crane_ctrl.weighing): the weight error of d_hat moved
+    into the filter's and the controller's model (``offsetfree.estimated_params``), the
+    move planned on it from x_hat. Returns (the weighed p (4,), planner wall seconds)."""
+    d_hat = filt.d_hat
+    p_w, clipped = estimated_params(filt.params, d_hat, reference.mass)
+    filt.set_params(p_w)  # d_y rebased: the model now carries the weight
+    controller.set_params(p_w)
+    reference.weigh(p_w, x_hat, k, t, d_hat=d_hat.tolist(), clipped=bool(clipped))
+    return p_w, reference.record["plan_wall_s"]
 
 
 def _attach_projection(controller, config: LoopConfig, geom) -> None:

@@ -288,6 +288,29 @@ class DisturbanceFilter:
         """The disturbance estimate d_hat = (d_x, d_y) in N, (2,)."""
         return self.z_hat[NX:].copy()
 
+    @property
+    def params(self) -> np.ndarray:
+        """The filter's model p = [M, m, L3, g] (4,) (a copy)."""
+        return self._p.copy()
+
+    def set_params(self, p) -> None:
+        """Switch the filter's model to p = [M, m, L3, g] (4,), keeping what it explains.
+
+        The weight the new model carries moves out of the disturbance estimate:
+        ``d_y += (M' + m') g' - (M + m) g``, so at rest ``u + d_hat`` still equals the
+        model's weight (the sign convention of this module). Used by a weighing before
+        a planned move (``crane_ctrl.weighing``); the covariance is kept.
+
+        Raises ValueError naming the value for anything but 4 finite numbers > 0.
+        """
+        p = np.asarray(p, dtype=float)
+        if p.shape != (NP,) or not np.all(np.isfinite(p)) or not np.all(p > 0):
+            raise ValueError(f"p must be 4 finite numbers > 0 [M, m, L3, g]; got "
+                             f"{np.asarray(p).tolist()}")
+        weight = lambda q: (q[0] + q[1]) * q[3]  # noqa: E731
+        self.z_hat[NX + 1] += weight(p) - weight(self._p)
+        self._p = p.copy()
+
     def update(self, y, k: int) -> np.ndarray:
         """Measurement update (Eq 70) on the augmented state; returns x_hat (6,).
 

@@ -1201,13 +1201,14 @@ MASS_ERRORS = (("payload -50 %", "m", 0.5), ("payload +100 %", "m", 2.0),
 
 
 def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0,
-                 rho_fallback=(), **loop_kw):
+                 rho_fallback=(), duration=None, **loop_kw):
     from .backends import make_controller
     from .loop import LoopConfig, run_loop
     from .settings import Tuning
     from .settling import settling_time
 
-    cfg = LoopConfig(duration=round(ref.duration + extra, 2), state_source=state_source,
+    duration = ref.duration if duration is None else duration
+    cfg = LoopConfig(duration=round(duration + extra, 2), state_source=state_source,
                      backend="fast", riccati_policy="hold", rho_fallback=rho_fallback,
                      **loop_kw)
     ctrl = make_controller(params, Tuning(), cfg)
@@ -1215,13 +1216,17 @@ def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0,
                    name=sc.name, geom=geom, controller=ctrl)
     T = np.column_stack(tensions(res.x[:, 0], res.x[:, 2], res.u, geom))
     slack = int(np.sum(np.any((T < geom.T_min) | (T > geom.T_max), axis=1)))
+    weighing = res.extra.get("weighing")
+    t_move = weighing["t"] if weighing else 0.0  # the move starts after the weighing
     return {"settling_time": settling_time(res.t, res.x, sc.target),
             "T_lo": float(T.min()), "T_hi": float(T.max()), "out_of_range_samples": slack,
             "peak_theta": float(np.abs(res.x[:, 4]).max()),
+            "peak_theta_move": float(np.abs(res.x[res.t >= t_move - 1e-12, 4]).max()),
             "riccati_held": len(res.riccati_failures),
             "rho_raised": len(ctrl.rho_raised),
             "rho_peak": max((r for _, r in ctrl.rho_raised), default=ctrl.tuning.rho),
-            "projected": int(res.extra.get("tension_projected", np.zeros(0)).size)}
+            "projected": int(res.extra.get("tension_projected", np.zeros(0)).size),
+            "weighing": weighing}
 
 
 def timing(names=None, *, out=print) -> list:
@@ -1281,46 +1286,81 @@ def nominal(names=None, *, out=print, rho_fallback=()) -> list:
     return rows
 
 
-def robustness(names=None, *, out=print, projection=True, rho_fallback=()) -> list:
-    """Planned moves (nominal model) on plants with the payload or cart mass at
-    -50 % / +100 %, filter estimate, offset-free, with and without the mass estimate of
-    the mis-modelled mass (``LoopConfig.mass_estimate``), with the tension projection
-    (``projection``): settling (+-1 cm, +-0.01 rad), held Riccati samples, peak |theta|,
-    samples outside [T_min, T_max] (true tensions), projected samples; with
-    ``rho_fallback`` (factors of rho, ``LoopConfig.rho_fallback``) the
-    samples solved at a raised rho and the largest rho used."""
-    from . import scenarios
+def robustness(names=None, *, out=print, projection=True, rho_fallback=(),
+               weigh_time=0.0) -> list:
+    """Planned moves on plants with the payload or cart mass at -50 % / +100 %, filter
+    estimate, offset-free, with and without the mass estimate of the mis-modelled mass
+    (``LoopConfig.mass_estimate``), with the tension projection (``projection``):
+    settling (+-1 cm, +-0.01 rad), held Riccati samples, peak |theta| (over the run, and
+    against ``max(|theta(0)|, theta_max) + 0.05``: s7/s8 start above 0.25 rad), samples
+    outside [T_min, T_max] (true tensions), projected samples; with ``rho_fallback``
+    (factors of rho, ``LoopConfig.rho_fallback``) the samples solved at a raised rho and
+    the largest rho used.
 
-    params, geom = Params(), CableGeometry()
+    ``weigh_time`` 0: the moves are planned on the nominal model. > 0
+    (``planner.weigh_time``): every run first holds the start that long and plans on the
+    weighed mis-modelled mass (``weighing.WeighedMove``; the run is then ``weigh_time``
+    plus the nominal plan's duration plus 4 s); the weighed mass and its error against
+    the true plant's are printed and summarised."""
+    from . import scenarios
+    from .weighing import WeighedMove
+
+    params, geom, limits = Params(), CableGeometry(), PlannerLimits()
     rows = []
     plans = {sc.name: (sc, plan_transfer(sc.x0(), sc.target, params, geom))
              for sc in scenarios.get(names)}
     for label, field, factor in MASS_ERRORS:
         plant = params.replace(**{field: getattr(params, field) * factor})
-        for est in ("none", "payload" if field == "m" else "cart"):
+        mass = "payload" if field == "m" else "cart"
+        for est in ("none", mass):
             for name, (sc, ref) in plans.items():
+                run_ref, duration = ref, ref.duration
+                if weigh_time > 0:
+                    # default limits (None: this module may run as __main__, whose
+                    # PlannerLimits is not crane_ctrl.planner's)
+                    run_ref = WeighedMove(sc.x0(), sc.target, params, geom, None,
+                                          weigh_time=weigh_time, mass=mass)
+                    duration = weigh_time + ref.duration
                 try:
-                    r = _closed_loop(ref, sc, params, plant, "estimate", geom,
+                    r = _closed_loop(run_ref, sc, params, plant, "estimate", geom,
                                      mass_estimate=est, tension_projection=projection,
-                                     rho_fallback=rho_fallback)
+                                     rho_fallback=rho_fallback, duration=duration)
                 except CraneError as exc:
                     r = {"error": f"{type(exc).__name__}: {exc}"}
+                r["theta_bound"] = max(abs(float(sc.x0()[4])), limits.theta_max) + 0.05
                 rows.append((name, label, est, r))
                 if "error" in r:
                     out(f"{name:18s} {label:14s} mass_estimate={est:8s} FAILED {r['error']}")
                     continue
+                w = r["weighing"]
+                if w:
+                    true = getattr(plant, field)
+                    r["weigh_error_pct"] = 100 * (w["params"][1 if mass == "payload" else 0]
+                                                  - true) / true
+                weighed = "" if not w else (
+                    f"  weighed {mass} {w['params'][0 if mass == 'cart' else 1]:.4f} kg "
+                    f"(true {getattr(plant, field):.4f}, {r['weigh_error_pct']:+.2f} %) at "
+                    f"{w['t']:.2f} s, T_min "
+                    f"{w['T_min_time']:.3f} s (nominal {ref.T_min_time:.3f} s), peak |theta| "
+                    f"in the move {r['peak_theta_move']:.3f}")
                 out(f"{name:18s} {label:14s} mass_estimate={est:8s} settle "
                     f"{r['settling_time']:.2f} s  held {r['riccati_held']}  peak |theta| "
                     f"{r['peak_theta']:.3f}  outside [T_min, T_max] "
                     f"{r['out_of_range_samples']}  projected {r['projected']}  rho raised "
-                    f"{r['rho_raised']} (max {r['rho_peak']:g})")
+                    f"{r['rho_raised']} (max {r['rho_peak']:g}){weighed}")
     ok = [r for *_, r in rows if "error" not in r]
     conv = [r for r in ok if np.isfinite(r["settling_time"])]
     out(f"runs {len(rows)}: converged {len(conv)}, failed {len(rows) - len(ok)}; with 0 held "
         f"{sum(r['riccati_held'] == 0 for r in ok)}, peak |theta| <= 0.25 "
-        f"{sum(r['peak_theta'] <= 0.25 for r in ok)}, 0 outside "
+        f"{sum(r['peak_theta'] <= 0.25 for r in ok)}, peak |theta| <= max(|theta(0)|, "
+        f"theta_max) + 0.05 {sum(r['peak_theta'] <= r['theta_bound'] for r in ok)}, 0 outside "
         f"{sum(r['out_of_range_samples'] == 0 for r in ok)}, rho raised on "
         f"{sum(r['rho_raised'] > 0 for r in ok)} runs")
+    if weigh_time > 0 and ok:
+        errs = [r["weigh_error_pct"] for r in ok]
+        out(f"weighing ({weigh_time:g} s): weighed mass error {min(errs):+.2f} ... "
+            f"{max(errs):+.2f} % (mean |error| {np.mean(np.abs(errs)):.2f} %); peak |theta| "
+            f"in the move <= 0.25 on {sum(r['peak_theta_move'] <= 0.25 for r in ok)} runs")
     return rows
 
 
@@ -1452,6 +1492,8 @@ def main(argv=None) -> int:
                              "loop, estimate, tension projection, with/without mass_estimate)")
     # the sim's option (loop.rho_fallback), e.g. --rho-fallback 2,5,10,30,100,1000
     settings.add_cli_options(parser, ["loop.rho_fallback"])
+    # the weighing before the move (planner.weigh_time), e.g. --weigh-time 1.5
+    settings.add_cli_options(parser, ["planner.weigh_time"])
     parser.add_argument("--no-projection", action="store_true",
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
@@ -1493,8 +1535,13 @@ def main(argv=None) -> int:
         nominal(args.scenario, rho_fallback=tuple(args.loop__rho_fallback or ()))
         return 0
     if args.robustness:
+        try:
+            over = settings.cli_overrides(args)
+        except CraneError as exc:
+            raise SystemExit(f"error: {exc}") from None
         robustness(args.scenario, projection=not args.no_projection,
-                   rho_fallback=tuple(args.loop__rho_fallback or ()))
+                   rho_fallback=tuple(args.loop__rho_fallback or ()),
+                   weigh_time=over.get("planner.weigh_time", 0.0))
         return 0
     if not args.evaluate:
         parser.print_help()

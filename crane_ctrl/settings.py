@@ -52,6 +52,8 @@ MASS_ESTIMATES = ("none", "cart", "payload")
 #: The sim's reference for each scenario: a setpoint step, or the minimum-time planned
 #: move (crane_ctrl.planner) under the [planner] limits.
 REFERENCES = ("step", "mintime")
+#: Which mass of the model a weighing before a planned move (planner.weigh_time) moves.
+WEIGH_MASSES = ("payload", "cart")
 
 #: Old spellings still accepted (with a DeprecationWarning): old -> new.
 DEPRECATED_VALUES = {("loop.backend", "python"): "fast"}
@@ -180,6 +182,14 @@ SETTINGS = (
     Setting("planner.t_max_margin", "nonneg", 2.0,
             "tension margin (N) a planned move keeps free on both sides of [T_min, T_max] "
             "for the feedback", cli=True),
+    Setting("planner.weigh_time", "nonneg", 0.0,
+            "planned moves (reference 'mintime', Table S): hold the start this long (s) "
+            "with the disturbance estimate running, then plan on the weighed mass and switch "
+            "the controller and filter to it (needs loop.offset_free; settling counts from "
+            "t = 0); 0: off", cli=True),
+    Setting("planner.weigh_mass", _choice(WEIGH_MASSES), "payload",
+            "which mass the weighing (planner.weigh_time) attributes the weight error to",
+            cli=True),
     Setting("planner.moves_table", "bool", True,
             "also run every scenario along its minimum-time move (tension projection on) "
             "for the settling table, Table S (with reference = 'step')"),

@@ -103,7 +103,8 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
             reference = scenario_reference(job.scenario, cfg.params, cfg.geom, lc, planner)
             if reference is not None:
                 rec["reference"] = "mintime"
-                rec["T_min_time"] = reference.T_min_time
+                if getattr(reference, "weigh", None) is None:  # a weighed move plans in the run
+                    rec["T_min_time"] = reference.T_min_time
         if job.transfer_T:
             reference = flat_transfer(job.scenario.start, job.scenario.target, job.transfer_T,
                                       cfg.params, cables=cfg.geom)
@@ -120,6 +121,8 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
         rec["error"] = f"{type(exc).__name__}: {exc}"
         return rec
     rec.update(res.metrics)
+    if "weighing" in res.metrics:  # the move planned on the weighed model during the run
+        rec["T_min_time"] = res.metrics["weighing"]["T_min_time"]
     if job.kind in ("scenario", "transfer"):
         T_arr = job.transfer_T or cfg.transfer_T
         rec["transfer_metrics"] = transfer_metrics(res.run, job.scenario.x_target(), T_arr)

@@ -231,7 +231,8 @@ def test_docs_config_md_is_rendered_from_the_declarations():
 LAYERS = [
     {"errors"}, {"checks"}, {"model"}, {"hinf"}, {"settings"},
     {"hkf", "offsetfree", "plant", "refs", "cables", "baselines", "metrics", "scenarios",
-     "cbuild", "compiled", "planner", "settling", "shaping", "interop", "outputs", "tension"},
+     "cbuild", "compiled", "planner", "settling", "shaping", "interop", "outputs", "tension",
+     "weighing"},
     {"controller", "fast", "cbackend", "backends"},
     {"loop"},
     {"experiment"},

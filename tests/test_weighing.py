@@ -1,0 +1,159 @@
+"""The weighing before a planned move (crane_ctrl.weighing, issue #20 item 3)."""
+
+import numpy as np
+import pytest
+
+from crane_ctrl import planner, scenarios, settings
+from crane_ctrl.cables import CableGeometry, tensions
+from crane_ctrl.errors import ConfigError
+from crane_ctrl.experiment import run_scenario, scenario_reference
+from crane_ctrl.hkf import FilterSettings
+from crane_ctrl.loop import LoopConfig, run_loop
+from crane_ctrl.model import Params, holding_input, xdot
+from crane_ctrl.offsetfree import DisturbanceFilter
+from crane_ctrl.plant import Plant
+from crane_ctrl.weighing import WeighedMove
+
+PLANNER = {"reference": "mintime", "theta_max": 0.2, "t_max_margin": 2.0,
+           "weigh_time": 1.0, "weigh_mass": "payload"}
+
+
+@pytest.fixture(scope="module")
+def weighed_run():
+    """s2_up on a crane whose payload is twice the model's (2 kg against 1 kg), weighed
+    for 1 s, backend auto (the C step or fast: the C loop cannot switch models)."""
+    sc = scenarios.get(["s2_up"])[0]
+    model, geom = Params(), CableGeometry()
+    plant = model.replace(m=2.0)
+    cfg = LoopConfig(duration=2.3, tension_projection=True, rho_fallback=settings.RHO_FALLBACK)
+    ref = scenario_reference(sc, model, geom, cfg, PLANNER)
+    res = run_scenario(sc, params=model, plant_params=plant, config=cfg, reference=ref,
+                       geom=geom)
+    return sc, model, plant, geom, ref, res
+
+
+def test_weighing_finds_the_true_payload_and_switches_the_model(weighed_run):
+    sc, model, plant, geom, ref, res = weighed_run
+    w = res.metrics["weighing"]
+    k = w["k"]
+    assert isinstance(ref, WeighedMove) and k == 100 and w["t"] == pytest.approx(1.0)
+    # the truth: the plant's payload (the model's is 100 % off)
+    assert w["true"] == plant.m == 2.0
+    assert abs(w["estimate"] - plant.m) < 0.03 * plant.m, w
+    assert not w["clipped"]
+    # before the switch d_y carries the weight error -(m_true - m_model) g = -10 N;
+    # after it the filter's model carries it (d_y rebased to ~0)
+    d = res.run.extra["d_hat"]
+    assert w["d_hat"][1] == pytest.approx(-(plant.m - model.m) * model.g, rel=0.03)
+    assert abs(d[k, 1]) < 1e-9 and abs(d[-1, 1]) < 0.5
+    # plan, feedforward and controller on the weighed model, from the estimate at the switch
+    assert ref.plan.params == ref.params_weighed
+    assert ref.params_weighed.vector().tolist() == w["params"]
+    np.testing.assert_array_equal(ref.plan.X[0], res.run.x_hat[k])
+    np.testing.assert_allclose(res.run.u_ff[k], ref.plan.U[0], rtol=0, atol=0)
+    np.testing.assert_allclose(res.run.u_ff[k - 1], holding_input(None, model), rtol=0)
+    assert res.run.settings["backend"] in ("c", "fast")
+    assert res.metrics["converged"] and res.metrics["riccati_failures"] == 0
+
+
+def test_the_weighed_plan_keeps_the_true_cranes_cables_taut(weighed_run):
+    """Independent truths: the planner's dense tension check (8 points per grid
+    interval) on the plan's payload path with the *true* masses, and the true plant
+    (crane_ctrl.plant's RK4) driven open loop by the plan's held inputs."""
+    sc, model, plant, geom, ref, res = weighed_run
+    plan = ref.plan
+    t = np.linspace(0.0, plan.T_min_time, 8 * (planner.N_GRID - 1) + 1)
+    T = planner._dense_g(plan.spline, plan.T_min_time, plant, geom, planner.PlannerLimits(),
+                         t)[:2]
+    assert geom.T_min < T.min() and T.max() < geom.T_max, (T.min(), T.max())
+
+    def open_loop(p):  # the true crane under the held inputs of a plan
+        x = p.X[0].copy()
+        crane = Plant(plant, Ts=p.Ts, substeps=10)
+        lo, hi = np.inf, -np.inf
+        for u in p.U:
+            T1, T2 = tensions(x[0], x[2], u, geom)
+            lo, hi = min(lo, T1, T2), max(hi, T1, T2)
+            x = crane.step(x, u)
+        return lo, hi, np.hypot(x[0] - sc.target[0], x[2] - sc.target[1])
+
+    lo, hi, miss = open_loop(plan)
+    assert geom.T_min < lo and hi < geom.T_max, (lo, hi)
+    # the feedforward alone: the weighed plan misses by the weighing's error (1.2 %:
+    # 2.3 cm), the nominal model's plan by the weight it does not know (0.97 m)
+    nominal = planner.plan_transfer(sc.x0(), sc.target, model, geom)
+    assert miss < 0.03 and open_loop(nominal)[2] > 0.5, miss
+
+
+def test_filter_set_params_moves_the_weight_into_the_model():
+    p = Params()
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    filt = DisturbanceFilter(p, x0, settings=FilterSettings())
+    filt.z_hat[7] = -7.0  # the real crane is 0.7 kg heavier
+    heavier = p.replace(m=1.7)
+    filt.set_params(heavier.vector())
+    assert filt.d_hat[1] == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_array_equal(filt.params, heavier.vector())
+    # the filter now predicts with the heavier model: holding its weight is rest
+    # (against the model's own dynamics, model.xdot)
+    u = holding_input(None, heavier)
+    filt.predict(u)
+    np.testing.assert_allclose(xdot(x0, u, heavier), 0.0, atol=1e-12)
+    np.testing.assert_allclose(filt.x_hat, x0, atol=1e-12)
+    with pytest.raises(ValueError, match="4 finite numbers > 0"):
+        filt.set_params([1.0, -1.0, 0.5, 10.0])
+
+
+def _move(**kw):
+    sc = scenarios.get(["s2_up"])[0]
+    return sc, WeighedMove(sc.x0(), sc.target, Params(), **{"weigh_time": 1.0, **kw})
+
+
+@pytest.mark.parametrize("kw,needle", [
+    ({"weigh_time": 0.0}, "weigh_time must be a finite number > 0 s; got 0.0"),
+    ({"weigh_time": float("nan")}, "weigh_time must be a finite number > 0 s"),
+    ({"weigh_time": True}, "weigh_time must be a finite number > 0 s"),
+    ({"mass": "hook"}, "weigh_mass must be one of ('payload', 'cart'); got 'hook'"),
+    ({"substeps": 0}, "substeps must be a positive integer"),
+])
+def test_bad_weighing_arguments_are_one_line_errors(kw, needle):
+    with pytest.raises(ValueError) as err:
+        _move(**kw)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("cfg,needle", [
+    (dict(offset_free=False), "needs loop.offset_free = true"),
+    (dict(backend="c-loop"), "backend 'c-loop' cannot"),
+    (dict(mass_estimate="cart"), "attribute the weight error to different masses"),
+    (dict(duration=1.0), "leaves no move in a run of loop.duration = 1 s"),
+    (dict(Ts=0.02), "differs from the weighed move's Ts = 0.01 s"),
+])
+def test_a_loop_that_cannot_weigh_says_why(cfg, needle):
+    sc, ref = _move()
+    with pytest.raises(ValueError) as err:
+        run_loop(ref, sc.x0(), params=Params(), config=LoopConfig(**cfg))
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("key,value,needle", [
+    ("planner.weigh_time", -1.0, "a finite number >= 0"),
+    ("planner.weigh_time", "1", "a finite number >= 0"),
+    ("planner.weigh_mass", "payloa", "did you mean 'payload'"),
+])
+def test_bad_settings_name_the_key(key, value, needle):
+    with pytest.raises(ConfigError, match=key) as err:
+        settings.check_value(key, value, "here")
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_robustness_cli_refuses_a_bad_weigh_time():
+    with pytest.raises(SystemExit) as err:
+        planner.main(["--robustness", "--weigh-time", "-1"])
+    assert "planner.weigh_time" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_weighed_move_has_no_minimum_time_before_the_run():
+    _, ref = _move()
+    with pytest.raises(ValueError, match="planned during the run"):
+        ref.T_min_time
