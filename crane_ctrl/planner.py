@@ -1287,7 +1287,7 @@ def nominal(names=None, *, out=print, rho_fallback=()) -> list:
 
 
 def robustness(names=None, *, out=print, projection=True, rho_fallback=(),
-               weigh_time=0.0) -> list:
+               weigh_time=0.0, true_model=False) -> list:
     """Planned moves on plants with the payload or cart mass at -50 % / +100 %, filter
     estimate, offset-free, with and without the mass estimate of the mis-modelled mass
     (``LoopConfig.mass_estimate``), with the tension projection (``projection``):
@@ -1301,7 +1301,9 @@ def robustness(names=None, *, out=print, projection=True, rho_fallback=(),
     (``planner.weigh_time``): every run first holds the start that long and plans on the
     weighed mis-modelled mass (``weighing.WeighedMove``; the run is then ``weigh_time``
     plus the nominal plan's duration plus 4 s); the weighed mass and its error against
-    the true plant's are printed and summarised."""
+    the true plant's are printed and summarised. ``true_model`` (an oracle, without a
+    weighing): the move is planned on the true plant's masses and the controller and
+    filter use them from the start."""
     from . import scenarios
     from .weighing import WeighedMove
 
@@ -1314,15 +1316,19 @@ def robustness(names=None, *, out=print, projection=True, rho_fallback=(),
         mass = "payload" if field == "m" else "cart"
         for est in ("none", mass):
             for name, (sc, ref) in plans.items():
-                run_ref, duration = ref, ref.duration
-                if weigh_time > 0:
+                run_ref, duration, model = ref, ref.duration, params
+                if true_model:
+                    model = plant
+                    run_ref = plan_transfer(sc.x0(), sc.target, plant, geom)
+                    duration = run_ref.duration
+                elif weigh_time > 0:
                     # default limits (None: this module may run as __main__, whose
                     # PlannerLimits is not crane_ctrl.planner's)
                     run_ref = WeighedMove(sc.x0(), sc.target, params, geom, None,
                                           weigh_time=weigh_time, mass=mass)
                     duration = weigh_time + ref.duration
                 try:
-                    r = _closed_loop(run_ref, sc, params, plant, "estimate", geom,
+                    r = _closed_loop(run_ref, sc, model, plant, "estimate", geom,
                                      mass_estimate=est, tension_projection=projection,
                                      rho_fallback=rho_fallback, duration=duration)
                 except CraneError as exc:
@@ -1494,6 +1500,9 @@ def main(argv=None) -> int:
     settings.add_cli_options(parser, ["loop.rho_fallback"])
     # the weighing before the move (planner.weigh_time), e.g. --weigh-time 1.5
     settings.add_cli_options(parser, ["planner.weigh_time"])
+    parser.add_argument("--true-model", action="store_true",
+                        help="with --robustness: an oracle, the moves planned on the true "
+                             "masses and the controller and filter on them (no weighing)")
     parser.add_argument("--no-projection", action="store_true",
                         help="with --robustness: without the tension projection")
     parser.add_argument("--shaping", action="store_true",
@@ -1539,9 +1548,13 @@ def main(argv=None) -> int:
             over = settings.cli_overrides(args)
         except CraneError as exc:
             raise SystemExit(f"error: {exc}") from None
+        if args.true_model and over.get("planner.weigh_time", 0.0) > 0:
+            raise SystemExit("error: --true-model is the oracle without a weighing; drop "
+                             "--weigh-time or --true-model")
         robustness(args.scenario, projection=not args.no_projection,
                    rho_fallback=tuple(args.loop__rho_fallback or ()),
-                   weigh_time=over.get("planner.weigh_time", 0.0))
+                   weigh_time=over.get("planner.weigh_time", 0.0),
+                   true_model=args.true_model)
         return 0
     if not args.evaluate:
         parser.print_help()

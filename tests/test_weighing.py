@@ -156,4 +156,4 @@ def test_the_robustness_cli_refuses_a_bad_weigh_time():
 def test_the_weighed_move_has_no_minimum_time_before_the_run():
     _, ref = _move()
     with pytest.raises(ValueError, match="planned during the run"):
-        ref.T_min_time
+        _ = ref.T_min_time
