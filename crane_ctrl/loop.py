@@ -109,6 +109,11 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     the samples solved at a raised rho are in ``extra["rho_raised"]`` (k) and
     ``extra["rho_raised_rho"]`` (the rho used), counted in ``solver_stats["rho_raised"]``
     (and every try in ``"rho_tried"``).
+    With a reference that weighs (``weighing.WeighedMove``, ``planner.weigh_time``) the
+    loop calls its ``weigh`` once at ``reference.switch_sample(Ts)``: the weight error of
+    d_hat moves into the filter's and the controller's model and the move is planned on
+    it (``extra["weighing"]``); that needs ``offset_free`` and a per-sample backend
+    (ValueError otherwise; ``auto`` resolves to one).
     Every controller receives ``u_ff - d_hat`` as its feedforward; one with a
     ``set_disturbance(d_hat)`` method (the NMPC) also gets d_hat before each step.
     """
