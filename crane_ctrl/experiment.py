@@ -50,8 +50,9 @@ class ScenarioResult:
         ``step_time_max_s``, ``cables`` (dict or None), ``settling``
         (``settling.settling``: ±1 cm / ±0.01 rad, hook ±50 mm, port acceptance) and
         ``tension_projected`` (samples, or None without the projection), ``rho_raised``
-        (samples solved at a raised rho, or None without ``loop.rho_fallback``) and
-        ``rho_peak`` (the largest rho used, or None).
+        (samples solved at a raised rho, or None without ``loop.rho_fallback``),
+        ``rho_peak`` (the largest rho used, or None); after a weighing
+        (``weighing.WeighedMove``) ``weighing`` (:func:`weighing_summary`).
     """
 
     name: str
@@ -163,7 +164,19 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
                      if run.extra.get("rho_raised_rho") is not None
                      and run.extra["rho_raised_rho"].size else None),
     }
+    if run.extra.get("weighing"):  # a weighing before the move: its estimate vs the truth
+        metrics["weighing"] = weighing_summary(run.extra["weighing"], plant_params)
     return ScenarioResult(name=name, run=run, metrics=metrics)
+
+
+def weighing_summary(record: dict, plant_params: Params) -> dict:
+    """The loop's weighing record (``extra["weighing"]``) with the weighed mass against
+    the true crane's: ``estimate`` and ``true`` (kg), ``error_pct``, ``time`` (s, the
+    switch), ``clipped``, ``T_min_time`` (s, the plan on the weighed model)."""
+    i = 1 if record["mass"] == "payload" else 0
+    est, true = record["params"][i], plant_params.vector()[i]
+    return {**record, "estimate": float(est), "true": float(true),
+            "error_pct": float(100.0 * (est - true) / true), "time": record["t"]}
 
 
 def planner_limits(planner: dict):
@@ -188,7 +201,9 @@ def scenario_reference(scenario, params: Params, geom, loop_config: LoopConfig,
     for ``planner.reference = "step"``, else the minimum-time planned move of the
     controller's model under ``[planner]`` (``theta_max``, ``t_max_margin``) and the
     cable geometry, exact under the loop's zero-order hold. Plans are cached per
-    (x0, target, model, geometry, limits, Ts, substeps).
+    (x0, target, model, geometry, limits, Ts, substeps). With ``planner.weigh_time`` > 0
+    a fresh ``weighing.WeighedMove`` (the start held that long, then the move planned
+    during the run on the weighed ``planner.weigh_mass``).
 
     Raises
     ------
@@ -199,9 +214,17 @@ def scenario_reference(scenario, params: Params, geom, loop_config: LoopConfig,
         return None
     from .cables import CableGeometry
 
+    geom = geom if geom is not None else CableGeometry()
+    if planner.get("weigh_time", 0.0) > 0:
+        from .weighing import WeighedMove
+
+        return WeighedMove(scenario.x0(), scenario.target, params, geom,
+                           planner_limits(planner), weigh_time=planner["weigh_time"],
+                           mass=planner.get("weigh_mass", "payload"),
+                           Ts=float(loop_config.Ts), substeps=int(loop_config.substeps))
     return _planned(tuple(float(v) for v in scenario.x0()),
-                    tuple(float(v) for v in scenario.target), params,
-                    geom if geom is not None else CableGeometry(), planner_limits(planner),
+                    tuple(float(v) for v in scenario.target), params, geom,
+                    planner_limits(planner),
                     float(loop_config.Ts), int(loop_config.substeps))
 
 
