@@ -43,10 +43,11 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import lapack
 
+from . import compiled as compiled_c
 from . import model
 from .checks import real_array
 from .controller import HinfControllerBase, usable_rho
-from .errors import InputError
+from .errors import CBackendError, InputError
 from .hinf import (
     HURWITZ_REL_MARGIN,
     NEWTON_MAX_ITER,
@@ -303,16 +304,80 @@ class FastRiccati:
 
 FUSED_ITERATIONS = 3  # Newton steps inside the fused CasADi step (continued in NumPy if needed)
 
+#: What evaluates the fused step (``FastHinfController.evaluation``): the step compiled
+#: to C (crane_ctrl.compiled, cached per machine), or CasADi's MX virtual machine.
+EVAL_COMPILED = "compiled C"
+EVAL_VM = "CasADi VM"
 
 _FUSED_CACHE = {}
 
 
-def _fused_cached(Q, r, L):
-    """fused_step_function, built once per (Q, r, L) (graph construction costs ~50 ms)."""
-    key = (Q.shape, Q.tobytes(), float(r), L.shape, L.tobytes())
+def _fused_cached(Q, r, L, compiled: bool = True):
+    """(fused step Function, evaluation) once per (Q, r, L, compiled): the step compiled
+    to C when ``compiled`` and a C compiler works, else CasADi's VM with the reason
+    (graph construction costs ~50 ms, a first compile a few seconds; then cached)."""
+    key = (Q.shape, Q.tobytes(), float(r), L.shape, L.tobytes(), bool(compiled))
     if key not in _FUSED_CACHE:
-        _FUSED_CACHE[key] = fused_step_function(Q, r, L)
+        _FUSED_CACHE[key] = _fused_build(Q, r, L, compiled)
     return _FUSED_CACHE[key]
+
+
+def _fused_build(Q, r, L, compiled):
+    if compiled:
+        try:
+            (f,) = compiled_c.compiled_functions(
+                [fused_step_function(Q, r, L, solver=LU_SOLVER_C)], "hinf_fast_step")
+            return f, EVAL_COMPILED
+        except CBackendError as e:  # no compiler, a failed build: the same step in the VM
+            return fused_step_function(Q, r, L), f"{EVAL_VM} (not compiled: {e})"
+    return fused_step_function(Q, r, L), EVAL_VM
+
+
+#: The Newton step's 21 x 21 Lyapunov system in the compiled step: LAPACK's LU (what
+#: ``ca.solve(.., "lapacklu")`` runs in the VM) cannot be code-generated, so the
+#: compiled step solves it with this C body (LU with partial pivoting, the algorithm
+#: of LAPACK dgetf2 + dgetrs, unblocked) inlined by CasADi's code generator. An exactly
+#: zero pivot (singular system) gives NaN, which the residual test then rejects.
+LU_SOLVER_C = "crane_lu_solve"
+_LU_BODY = """{
+  casadi_real a[%(nn)d], x[%(n)d], t, piv, *ck, *cj;
+  int i, j, k, p, singular = 0;
+  for (i = 0; i < %(nn)d; ++i) a[i] = M[i];
+  for (i = 0; i < %(n)d; ++i) x[i] = b[i];
+  for (k = 0; k < %(n)d; ++k) {
+    ck = a + k * %(n)d; /* column k */
+    p = k; /* pivot row: the first largest |a_ik|, i >= k (idamax) */
+    for (i = k + 1; i < %(n)d; ++i) if (fabs(ck[i]) > fabs(ck[p])) p = i;
+    piv = ck[p];
+    if (piv == 0.0) singular = 1;
+    if (p != k) { /* swap rows k and p (dlaswp) */
+      for (j = 0; j < %(nn)d; j += %(n)d) { t = a[k + j]; a[k + j] = a[p + j]; a[p + j] = t; }
+      t = x[k]; x[k] = x[p]; x[p] = t;
+    }
+    for (i = k + 1; i < %(n)d; ++i) ck[i] /= piv;
+    for (j = k + 1; j < %(n)d; ++j) { /* rank-1 update of the trailing columns */
+      cj = a + j * %(n)d;
+      t = cj[k];
+      for (i = k + 1; i < %(n)d; ++i) cj[i] -= ck[i] * t;
+    }
+  }
+  for (k = 0; k < %(n)d; ++k) /* L y = P b, L unit lower triangular */
+    for (i = k + 1; i < %(n)d; ++i) x[i] -= a[i + k * %(n)d] * x[k];
+  for (k = %(n)d - 1; k >= 0; --k) { /* U d = y */
+    x[k] /= a[k + k * %(n)d];
+    for (i = 0; i < k; ++i) x[i] -= x[k] * a[i + k * %(n)d];
+  }
+  for (i = 0; i < %(n)d; ++i) d[i] = singular ? NAN : x[i];
+}"""
+
+
+@lru_cache(maxsize=None)
+def _lu_solve_function(n: int) -> ca.Function:
+    """(M (n, n) dense, b (n,)) -> d = M^-1 b as C code for CasADi's code generator only
+    (``jit=False``: it is never compiled or evaluated on its own)."""
+    return ca.Function.jit(LU_SOLVER_C, _LU_BODY % {"n": n, "nn": n * n}, ["M", "b"], ["d"],
+                           [ca.Sparsity.dense(n, n), ca.Sparsity.dense(n, 1)],
+                           [ca.Sparsity.dense(n, 1)], {"jit": False})
 
 
 @lru_cache(maxsize=None)
@@ -336,7 +401,7 @@ def _min_pivot_function(n: int) -> ca.Function:
     return ca.Function("min_ldl_pivot", [A], [low])
 
 
-def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
+def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS, solver="lapacklu") -> ca.Function:
     """One CasADi Function for the whole warm-started control step.
 
     (x, u_prev, p, x_d, u_ff, P0, rho) -> (P, K, u, res, W, Ac, A, B): linearise
@@ -346,6 +411,10 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
     certificate ``W = Q + PSP - R - 2cP`` and ``Ac = A - SP`` for the Hurwitz
     check, K = (1/r) B'P (Eq 48) and u = u_ff - K (x - x_d). Every check is
     then made in Python on these outputs (:meth:`FastHinfController.step`).
+
+    ``solver``: "lapacklu" (CasADi's LAPACK LU, VM only) or ``LU_SOLVER_C`` (the C LU
+    of ``_lu_solve_function``, for code generation only: that Function cannot be
+    evaluated by the VM).
     """
     n = NX
     N = n * (n + 1) // 2
@@ -373,7 +442,10 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
         R, _, _, PS = residual(P)
         Ac = A - PS.T
         M = ca.reshape(ca.mtimes(Td, ca.vec(Ac.T)), N, N)  # Ac'D + D Ac on 21 unknowns
-        d = ca.solve(M, ca.vec(R)[sel], "lapacklu")
+        if solver == LU_SOLVER_C:
+            d = _lu_solve_function(N)(ca.densify(M), ca.vec(R)[sel])
+        else:
+            d = ca.solve(M, ca.vec(R)[sel], solver)
         P = P - ca.reshape(d[unpack], n, n)
     R, res, PSP, PS = residual(P)
     # hinf.hurwitz_margin (same formula)
@@ -409,19 +481,29 @@ class FastHinfController(HinfControllerBase):
     then checked exactly as ``hinf.check_solution`` does (finite, symmetric,
     Cholesky, residual, Hurwitz margin); on any failure the SciPy solve is used
     and ``stats["fallback"]`` counted.
+
+    ``compiled`` (default True): evaluate the fused step compiled to C
+    (``crane_ctrl.compiled``: built once per machine, cached; its Lyapunov systems
+    solved by the C LU ``LU_SOLVER_C`` instead of LAPACK's, equal to round-off). When
+    no C compiler works, or with ``compiled=False``, CasADi's VM evaluates it.
+    ``evaluation`` says which: ``EVAL_COMPILED``, or ``EVAL_VM`` (with the reason
+    when compiling failed).
     """
 
     name = "hinf-fast"
 
     def __init__(self, params: Params, tuning, *, policy: str = "raise",
-                 warm_start: bool = True, rho_schedule=None):
+                 warm_start: bool = True, rho_schedule=None, compiled: bool = True):
         super().__init__(params, tuning, policy=policy, warm_start=warm_start,
                          rho_schedule=rho_schedule)
+        if not isinstance(compiled, bool):
+            raise InputError(f"compiled must be True or False; got {compiled!r}")
         self._lin = FastLinearizer(params)
         self._ric = FastRiccati(tuning.Q, tuning.r, tuning.L)
         self._inv_r = 1.0 / tuning.r
         # One flat input and one flat output array, bound once (views below).
-        self._f = _fused_cached(self._ric.Q, self._ric.r, np.asarray(tuning.L, dtype=float))
+        self._f, self.evaluation = _fused_cached(self._ric.Q, self._ric.r,
+                                                 np.asarray(tuning.L, dtype=float), compiled)
         # Memory order x, u_prev, x_d, u_ff, p, P0, rho (the function's argument order
         # is x, u_prev, p, x_d, u_ff, P0, rho): the four per-sample vectors are one
         # contiguous head, written by one concatenation per step.

@@ -88,9 +88,10 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import expm, lapack
 
+from . import compiled as compiled_c
 from . import model
 from .checks import finite_matrix, real_number, symmetric
-from .errors import FilterError, InputError
+from .errors import CBackendError, FilterError, InputError
 from .model import NP, NU, NX, Params, as_vector, bind_buffer
 from .settings import RICCATI_POLICIES, check_choice
 
@@ -394,6 +395,26 @@ def _fused_predict(substeps: int) -> ca.Function:
                        ["x", "u", "p", "Ts", "P", "Q"], ["x_next", "P_next", "A", "norm1"])
 
 
+#: What evaluates the fused update and predict (``HInfKalmanFilter.evaluation``).
+EVAL_COMPILED, EVAL_VM, EVAL_NUMPY = "compiled C", "CasADi VM", "NumPy/LAPACK"
+
+
+@lru_cache(maxsize=None)
+def _fused_functions(substeps: int, compiled: bool):
+    """(update, predict, evaluation): :func:`_fused_update` and :func:`_fused_predict`
+    compiled to C in one library (``crane_ctrl.compiled``, built once per machine; the
+    same SX operations, so the same results as the VM), or, with ``compiled=False`` or
+    when compiling fails, the SX Functions themselves (CasADi's VM) and the reason."""
+    upd, pred = _fused_update(), _fused_predict(substeps)
+    if not compiled:
+        return upd, pred, EVAL_VM
+    try:
+        upd_c, pred_c = compiled_c.compiled_functions([upd, pred], "hkf_fused")
+    except CBackendError as e:  # no compiler, a failed build: the VM, same values
+        return upd, pred, f"{EVAL_VM} (not compiled: {e})"
+    return upd_c, pred_c, EVAL_COMPILED
+
+
 def filter_arguments(params, settings, Ts, on_failure):
     """Validate the constructor arguments every filter takes (this one, the C
     filter, the offset-free filter). Returns ``(p (4,), settings, Ts)``."""
@@ -442,6 +463,10 @@ class HInfKalmanFilter:
         trajectory (tests/test_hkf.py). A step whose Cholesky test fails, whose result
         is not finite, or whose ``||A Ts||_1`` exceeds ``EXPM_TAYLOR_MAX`` is redone on
         the NumPy path, which raises or falls back exactly as with ``fused=False``.
+    compiled : bool, default True
+        With ``fused``: evaluate the two fused Functions compiled to C
+        (``crane_ctrl.compiled``, built once per machine and cached), else, or when
+        no C compiler works, in CasADi's VM (the same SX operations either way).
 
     Attributes
     ----------
@@ -451,6 +476,9 @@ class HInfKalmanFilter:
         Current covariance: posterior ``P^- D`` after update, ``P^-`` after predict.
     fallback_steps : list of int
         Steps where theta_bar = 0 was used (``on_failure="hold"``).
+    evaluation : str
+        What evaluates update and predict: ``EVAL_COMPILED``, ``EVAL_VM`` (with the
+        reason when compiling failed) or ``EVAL_NUMPY`` (``fused=False``).
 
     Notes
     -----
@@ -463,11 +491,13 @@ class HInfKalmanFilter:
     """
 
     def __init__(self, params, x0_hat, settings: FilterSettings | None = None, Ts: float = 0.01,
-                 on_failure: str = "raise", *, fused: bool = True):
+                 on_failure: str = "raise", *, fused: bool = True, compiled: bool = True):
         self._p, settings, Ts_f = filter_arguments(params, settings, Ts, on_failure)
-        if not isinstance(fused, bool):
-            raise ValueError(f"fused must be True or False; got {fused!r}")
+        for name, flag in (("fused", fused), ("compiled", compiled)):
+            if not isinstance(flag, bool):
+                raise ValueError(f"{name} must be True or False; got {flag!r}")
         self.fused = fused
+        self.compiled = compiled
         self.settings = settings
         self.Ts = Ts_f
         self.on_failure = on_failure
@@ -502,8 +532,11 @@ class HInfKalmanFilter:
         self._upd_xP = self._upd_flat[:NX + NX * NX]
         self._upd_out = [self._upd_flat[:NX], self._upd_flat[NX:NX + NX * NX],
                          self._upd_flat[-2:-1], self._upd_flat[-1:]]
-        self._upd_buf, self._upd_eval = bind_buffer(_fused_update(), self._upd_in,
-                                                     self._upd_out)
+        # (fused=False never calls them: the VM Functions, nothing compiled)
+        upd, pred, evaluation = _fused_functions(self.settings.substeps,
+                                                 self.compiled and self.fused)
+        self.evaluation = evaluation if self.fused else EVAL_NUMPY
+        self._upd_buf, self._upd_eval = bind_buffer(upd, self._upd_in, self._upd_out)
         self._pred_in = [np.zeros(NX), np.zeros(NU), self._buf_in[2], self._buf_in[3],
                          np.zeros(NX * NX), np.array(self._Q, dtype=float).ravel(order="F")]
         # outputs x, P contiguous (one copy), then the Jacobian A and ||A Ts||_1
@@ -514,8 +547,7 @@ class HInfKalmanFilter:
         self._pred_x = self._pred_in[0]
         self._pred_u = self._pred_in[1]
         self._pred_P = self._pred_in[4]
-        self._pred_buf, self._pred_eval = bind_buffer(_fused_predict(self.settings.substeps),
-                                                       self._pred_in, self._pred_out)
+        self._pred_buf, self._pred_eval = bind_buffer(pred, self._pred_in, self._pred_out)
         self._ones = np.ones(NX + NX * NX)
         self._ones_x, self._ones_A = self._ones[:NX], self._ones[NX:]
 
