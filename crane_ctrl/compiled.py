@@ -29,14 +29,22 @@ from .errors import CBackendError
 OPT_FLAGS = ("-O1",)
 
 
-def library_key(code: str, cc: str) -> str:
+#: The fast control path's step and filter (crane_ctrl.fast, crane_ctrl.hkf): -O3
+#: vectorises the C LU of the fused step (~25 % fewer instructions per step than -O1,
+#: valgrind/callgrind); no contraction into fused multiply-adds, so that the compiled
+#: SX functions do the same IEEE operations as CasADi's VM whatever the compiler targets.
+FAST_OPT_FLAGS = ("-O3", "-ffp-contract=off")
+
+
+def library_key(code: str, cc: str, opt_flags=OPT_FLAGS) -> str:
     """Hash of the generated code, the compiler's identity and the flags."""
     h = hashlib.sha256(code.encode())
-    h.update(b"\0" + cbuild._compiler_identity(cc).encode() + b"\0" + " ".join(OPT_FLAGS).encode())
+    h.update(b"\0" + cbuild._compiler_identity(cc).encode() + b"\0" + " ".join(opt_flags).encode())
     return h.hexdigest()[:16]
 
 
-def compiled_functions(functions: list[ca.Function], name: str) -> list[ca.Function]:
+def compiled_functions(functions: list[ca.Function], name: str,
+                       opt_flags=OPT_FLAGS) -> list[ca.Function]:
     """The functions compiled into one shared library (built unless cached), loaded.
 
     Parameters
@@ -45,6 +53,8 @@ def compiled_functions(functions: list[ca.Function], name: str) -> list[ca.Funct
         Functions with distinct names.
     name : str
         The library's base name.
+    opt_flags : tuple of str, default OPT_FLAGS
+        The compiler's optimisation flags (part of the cache key).
 
     Returns
     -------
@@ -62,10 +72,10 @@ def compiled_functions(functions: list[ca.Function], name: str) -> list[ca.Funct
         gen.add(f)
     code = gen.dump()
     cc = cbuild.compiler()
-    out_dir = cbuild.cache_root() / "casadi" / library_key(code, cc)
+    out_dir = cbuild.cache_root() / "casadi" / library_key(code, cc, opt_flags)
     lib = out_dir / f"{name}.so"
     if not lib.exists():
-        _build(code, cc, out_dir, lib)
+        _build(code, cc, out_dir, lib, opt_flags)
     try:
         return [ca.external(f.name(), str(lib)) for f in functions]
     except RuntimeError as e:  # e.g. a library from another platform in a shared cache
@@ -73,7 +83,7 @@ def compiled_functions(functions: list[ca.Function], name: str) -> list[ca.Funct
         raise CBackendError(f"loading {lib} failed: {first}; delete it to rebuild") from None
 
 
-def _build(code: str, cc: str, out_dir: Path, lib: Path) -> None:
+def _build(code: str, cc: str, out_dir: Path, lib: Path, opt_flags) -> None:
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         src = out_dir / f".{lib.stem}.{os.getpid()}.c"
@@ -83,7 +93,7 @@ def _build(code: str, cc: str, out_dir: Path, lib: Path) -> None:
                             f"{e.strerror}; set CRANE_HINF_CACHE_DIR to a writable folder"
                             ) from None
     tmp = out_dir / f".{lib.name}.{os.getpid()}.tmp"
-    cmd = [cc, *OPT_FLAGS, "-fPIC", "-shared", str(src), "-o", str(tmp), "-lm"]
+    cmd = [cc, *opt_flags, "-fPIC", "-shared", str(src), "-o", str(tmp), "-lm"]
     try:
         cbuild.compile_into(cmd, tmp, lib, f"compiling {lib.name}")
     finally:

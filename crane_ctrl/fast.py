@@ -304,6 +304,11 @@ class FastRiccati:
 
 FUSED_ITERATIONS = 3  # Newton steps inside the fused CasADi step (continued in NumPy if needed)
 
+#: The fused step's "verdict" output: its P passes every check; the residual is above
+#: NEWTON_STOP (continue Newton in NumPy); P fails a check (not finite, not symmetric,
+#: not positive definite); the Lyapunov certificate is inconclusive (eig decides).
+VERDICT_ACCEPT, VERDICT_CONTINUE, VERDICT_REJECT, VERDICT_EIG = 0.0, 1.0, 2.0, 3.0
+
 #: What evaluates the fused step (``FastHinfController.evaluation``): the step compiled
 #: to C (crane_ctrl.compiled, cached per machine), or CasADi's MX virtual machine.
 EVAL_COMPILED = "compiled C"
@@ -326,7 +331,8 @@ def _fused_build(Q, r, L, compiled):
     if compiled:
         try:
             (f,) = compiled_c.compiled_functions(
-                [fused_step_function(Q, r, L, solver=LU_SOLVER_C)], "hinf_fast_step")
+                [fused_step_function(Q, r, L, solver=LU_SOLVER_C)], "hinf_fast_step",
+                compiled_c.FAST_OPT_FLAGS)
             return f, EVAL_COMPILED
         except CBackendError as e:  # no compiler, a failed build: the same step in the VM
             return fused_step_function(Q, r, L), f"{EVAL_VM} (not compiled: {e})"
@@ -456,11 +462,26 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS, solver="lapacklu") -> 
     asym = ca.mmax(P - P.T)  # symmetry check terms (exact max on a finite P)
     pabs = ca.mmax(ca.fabs(P))
     piv = _min_pivot_function(n)
+    piv_P, piv_W = piv(P), piv(W)
+    # The checks of FastHinfController._warm as one number (one read in Python instead
+    # of six): residual converged; P finite (its sum, as _finite_sum), symmetric to
+    # 1e-10 relative, positive definite; then the certificate, else the eig test.
+    p_ok = ca.logic_and(ca.logic_and(_finite(ca.sum1(ca.sum2(P))),
+                                     asym <= 1e-10 * ca.fmax(1.0, pabs)), piv_P > 0)
+    verdict = ca.if_else(res <= NEWTON_STOP,
+                         ca.if_else(p_ok, ca.if_else(piv_W > 0, VERDICT_ACCEPT, VERDICT_EIG),
+                                    VERDICT_REJECT), VERDICT_CONTINUE)
     return ca.Function("hinf_fast_step", [x, u, p, xd, uff, P0, rho],
-                       [P, K, u_out, res, W, A - PS.T, A, B, asym, pabs, piv(P), piv(W)],
+                       [P, K, u_out, res, W, A - PS.T, A, B, asym, pabs, piv_P, piv_W,
+                        verdict],
                        ["x", "u_prev", "p", "x_d", "u_ff", "P0", "rho"],
                        ["P", "K", "u", "res", "W", "Ac", "A", "B", "asym", "pabs",
-                        "pivot_P", "pivot_W"])
+                        "pivot_P", "pivot_W", "verdict"])
+
+
+def _finite(v):
+    """1 where the CasADi scalar v is finite, else 0 (NaN compares false)."""
+    return ca.fabs(v) <= float(np.finfo(float).max)
 
 
 class FastHinfController(HinfControllerBase):
@@ -515,11 +536,11 @@ class FastHinfController(HinfControllerBase):
         self._in_head = self._in[:2 * (NX + NU)]  # x, u_prev, x_d, u_ff
         self._ones_head = np.ones(self._in_head.size)
         self._ones_P = np.ones(NX * NX)
-        self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 4)
+        self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 5)
         outs = _split(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU,
-                                  1, 1, 1, 1))
+                                  1, 1, 1, 1, 1))
         (self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B,
-         self._asym, self._pabs, self._pivP, self._pivW) = outs
+         self._asym, self._pabs, self._pivP, self._pivW, self._verdict) = outs
         self._buf, self._trigger = bind_buffer(self._f, inputs, outs)
         self._PKu = self._out[:NX * NX + NU * NX + NU]  # P, K, u: contiguous outputs
         self._Pm = self._Pf.reshape(NX, NX)  # symmetric: order irrelevant
@@ -573,35 +594,40 @@ class FastHinfController(HinfControllerBase):
         """Fused Newton step + every check; returns (P, K, u) or None."""
         self._P0[:] = self.P.ravel()
         self._rho[0] = rho
-        self._trigger()
-        res = float(self._res[0])
-        P = self._Pm
-        if not res <= NEWTON_STOP:  # continue the Newton iteration in NumPy
+        try:
+            self._trigger()
+        except RuntimeError:  # the VM's LAPACK LU refuses a singular Lyapunov system
+            return None
+        verdict = self._verdict[0]
+        if verdict == VERDICT_ACCEPT:
+            return self._accepted()
+        if verdict == VERDICT_CONTINUE:  # continue the Newton iteration in NumPy
             ric = self._ric
             A, B = self._Am, self._Bm
             S = ric.S_matrix(B, rho)
-            P, _, res, R, PSP, PS, ok = ric.newton(A, S, P, max_iter=NEWTON_MAX_ITER
+            P, _, res, R, PSP, PS, ok = ric.newton(A, S, self._Pm, max_iter=NEWTON_MAX_ITER
                                                    - FUSED_ITERATIONS)
             if not ok or ric.check(A, P, res, R, PSP, PS) is not None:
                 return None
             K = (B.T @ P) * self._inv_r  # Eq 48
             return P, K, self._uff - K @ (self._x - self._xd)
-        # The checks of hinf.check_solution on the fused step's P (finite; symmetric:
-        # max(P - P') and max|P| come out of the fused step, exact on a finite P).
-        if not _finite_sum(self._Pf, self._ones_P):
+        # The checks of hinf.check_solution on the fused step's P, made in its graph
+        # (see fused_step_function): finite, symmetric (max(P - P') against max|P|),
+        # positive definite (smallest LDL' pivot); the backward error < hinf.BACKWARD_TOL
+        # is implied by res <= NEWTON_STOP (backward error <= relative residual, whose
+        # denominator is the smaller one).
+        if verdict == VERDICT_REJECT:
             return None
-        if self._asym[0] > 1e-10 * max(1.0, self._pabs[0]):
+        # VERDICT_EIG: the Lyapunov certificate is inconclusive; the eigenvalues decide
+        c = hurwitz_margin(self._Am, self._ric.Q, self._ric.S_matrix(self._Bm, rho))
+        wr, _, _, _, info = lapack.dgeev(self._Acm, compute_vl=0, compute_vr=0)
+        if info != 0 or not wr.max() < -c:
             return None
-        if not self._pivP[0] > 0.0:  # positive definite (smallest LDL' pivot, in the step)
-            return None
-        # backward error < hinf.BACKWARD_TOL: implied by res <= NEWTON_STOP, since
-        # backward error <= relative residual (its denominator is the larger one)
-        if not self._pivW[0] > 0.0:  # Lyapunov certificate inconclusive: eig
-            c = hurwitz_margin(self._Am, self._ric.Q, self._ric.S_matrix(self._Bm, rho))
-            wr, _, _, _, info = lapack.dgeev(self._Acm, compute_vl=0, compute_vr=0)
-            if info != 0 or not wr.max() < -c:
-                return None
-        PKu = self._PKu.copy()  # P, K, u: views of one fresh array (one copy, not three)
+        return self._accepted()
+
+    def _accepted(self):
+        """(P, K, u) of the fused step: views of one fresh array (one copy, not three)."""
+        PKu = self._PKu.copy()
         return (PKu[:NX * NX].reshape(NX, NX), PKu[NX * NX:-NU].reshape((NU, NX), order="F"),
                 PKu[-NU:])
 

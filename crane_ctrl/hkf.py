@@ -80,7 +80,6 @@ Defaults (``FilterSettings``) and why
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -372,10 +371,16 @@ def _fused_update() -> ca.Function:
     # K (y - C x) = P C' R^-1 (y - C x): only the measured columns of P enter
     P_meas = ca.horzcat(*[P_post[:, i] for i in MEASURED])
     x_post = x + ca.mtimes(P_meas, ca.mtimes(Rinv, innovation))
-    outs = [ca.cse(o) for o in (x_post, P_post, piv_P, piv_S)]
+    # ok: the tests of HInfKalmanFilter.update in one number: |y_i| <= Y_MAX, both
+    # Cholesky factorisations exist, the result is finite (its sum, NaN compares false)
+    ok = ca.logic_and(piv_P > 0, piv_S > 0)
+    for i in range(NY):
+        ok = ca.logic_and(ok, ca.fabs(y[i]) <= Y_MAX)
+    ok = ca.logic_and(ok, _finite(ca.sum1(x_post) + ca.sum1(ca.vec(P_post))))
+    outs = [ca.cse(o) for o in (x_post, P_post, piv_P, piv_S, ok)]
     return ca.Function("hkf_fused_update", [x, P, y, M, Rinv], outs,
                        ["x", "P", "y", "M", "Rinv"], ["x_post", "P_post", "pivot_P",
-                                                     "pivot_S"])
+                                                     "pivot_S", "ok"])
 
 
 @lru_cache(maxsize=None)
@@ -390,9 +395,19 @@ def _fused_predict(substeps: int) -> ca.Function:
     P, Q = ca.SX.sym("P", NX, NX), ca.SX.sym("Q", NX, NX)
     xn, Ad, A, norm1 = _propagator(substeps)(x, u, p, Ts)
     Pn = _symmetric_product(ca.mtimes(Ad, P), Ad.T, NX) + 0.5 * (Q + Q.T)
-    outs = [ca.cse(o) for o in (xn, Pn, A, norm1)]
+    # ok: the tests of HInfKalmanFilter.predict in one number: ||A Ts||_1 within the
+    # Taylor bound, x_next and A finite (their sum)
+    ok = ca.logic_and(norm1 <= EXPM_TAYLOR_MAX,
+                      _finite(ca.sum1(xn) + ca.sum1(ca.vec(A))))
+    outs = [ca.cse(o) for o in (xn, Pn, A, norm1, ok)]
     return ca.Function("hkf_fused_predict", [x, u, p, Ts, P, Q], outs,
-                       ["x", "u", "p", "Ts", "P", "Q"], ["x_next", "P_next", "A", "norm1"])
+                       ["x", "u", "p", "Ts", "P", "Q"], ["x_next", "P_next", "A", "norm1",
+                                                         "ok"])
+
+
+def _finite(v):
+    """1 where the CasADi scalar v is finite, else 0 (NaN compares false)."""
+    return ca.fabs(v) <= float(np.finfo(float).max)
 
 
 #: What evaluates the fused update and predict (``HInfKalmanFilter.evaluation``).
@@ -409,10 +424,20 @@ def _fused_functions(substeps: int, compiled: bool):
     if not compiled:
         return upd, pred, EVAL_VM
     try:
-        upd_c, pred_c = compiled_c.compiled_functions([upd, pred], "hkf_fused")
+        upd_c, pred_c = compiled_c.compiled_functions([upd, pred], "hkf_fused",
+                                                       compiled_c.FAST_OPT_FLAGS)
     except CBackendError as e:  # no compiler, a failed build: the VM, same values
         return upd, pred, f"{EVAL_VM} (not compiled: {e})"
     return upd_c, pred_c, EVAL_COMPILED
+
+
+def _views(flat, sizes):
+    """Consecutive views of the 1-D ``flat`` with the given sizes."""
+    out, i = [], 0
+    for n in sizes:
+        out.append(flat[i:i + n])
+        i += n
+    return out
 
 
 def filter_arguments(params, settings, Ts, on_failure):
@@ -523,40 +548,39 @@ class HInfKalmanFilter:
         self._prop_buf, self._prop_eval = bind_buffer(_propagator(self.settings.substeps),
                                                        self._buf_in, self._buf_out)
         # The fused update and predict (one CasADi call each), bound the same way.
-        # Matrices are column-major in CasADi; P, M, Q, R^-1 are symmetric.
-        self._upd_in = [np.zeros(NX), np.zeros(NX * NX), np.zeros(NY),
+        # Matrices are column-major in CasADi; P, M, Q, R^-1 are symmetric. The
+        # per-sample inputs of each are one array (one concatenation per call).
+        self._upd_head = np.zeros(NX + NX * NX + NY)  # x, P, y
+        self._upd_in = [*_views(self._upd_head, (NX, NX * NX, NY)),
                         np.array(self._M_theta, dtype=float).ravel(order="F"),
                         np.linalg.inv(self._R).ravel(order="F")]
-        # outputs x, P (contiguous: one finiteness test, one copy), then the two pivots
-        self._upd_flat = np.zeros(NX + NX * NX + 2)
+        # outputs x, P (contiguous: one copy), the two pivots, ok
+        self._upd_flat = np.zeros(NX + NX * NX + 3)
         self._upd_xP = self._upd_flat[:NX + NX * NX]
-        self._upd_out = [self._upd_flat[:NX], self._upd_flat[NX:NX + NX * NX],
-                         self._upd_flat[-2:-1], self._upd_flat[-1:]]
+        self._upd_out = _views(self._upd_flat, (NX, NX * NX, 1, 1, 1))
+        self._upd_ok = self._upd_out[-1]
         # (fused=False never calls them: the VM Functions, nothing compiled)
         upd, pred, evaluation = _fused_functions(self.settings.substeps,
                                                  self.compiled and self.fused)
         self.evaluation = evaluation if self.fused else EVAL_NUMPY
         self._upd_buf, self._upd_eval = bind_buffer(upd, self._upd_in, self._upd_out)
-        self._pred_in = [np.zeros(NX), np.zeros(NU), self._buf_in[2], self._buf_in[3],
-                         np.zeros(NX * NX), np.array(self._Q, dtype=float).ravel(order="F")]
-        # outputs x, P contiguous (one copy), then the Jacobian A and ||A Ts||_1
-        self._pred_flat = np.zeros(NX + 2 * NX * NX + 1)
+        self._pred_head = np.zeros(NX + NU + NX * NX)  # x, u, P
+        pred_x, pred_u, pred_P = _views(self._pred_head, (NX, NU, NX * NX))
+        self._pred_in = [pred_x, pred_u, self._buf_in[2], self._buf_in[3], pred_P,
+                         np.array(self._Q, dtype=float).ravel(order="F")]
+        # outputs x, P contiguous (one copy), the Jacobian A, ||A Ts||_1, ok
+        self._pred_flat = np.zeros(NX + 2 * NX * NX + 2)
         self._pred_xP = self._pred_flat[:NX + NX * NX]
-        self._pred_out = [self._pred_flat[:NX], self._pred_flat[NX:NX + NX * NX],
-                          self._pred_flat[NX + NX * NX:-1], self._pred_flat[-1:]]
-        self._pred_x = self._pred_in[0]
-        self._pred_u = self._pred_in[1]
-        self._pred_P = self._pred_in[4]
+        self._pred_out = _views(self._pred_flat, (NX, NX * NX, NX * NX, 1, 1))
+        self._pred_ok = self._pred_out[-1]
         self._pred_buf, self._pred_eval = bind_buffer(pred, self._pred_in, self._pred_out)
-        self._ones = np.ones(NX + NX * NX)
-        self._ones_x, self._ones_A = self._ones[:NX], self._ones[NX:]
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        for key in ("_buf_in", "_buf_out", "_prop_eval", "_prop_buf", "_upd_in", "_upd_out",
-                    "_upd_flat", "_upd_xP", "_upd_buf", "_upd_eval", "_pred_in", "_pred_out",
-                    "_pred_flat", "_pred_xP", "_pred_x", "_pred_u", "_pred_P", "_pred_buf",
-                    "_pred_eval", "_ones", "_ones_x", "_ones_A"):
+        for key in ("_buf_in", "_buf_out", "_prop_eval", "_prop_buf", "_upd_head", "_upd_in",
+                    "_upd_out", "_upd_flat", "_upd_xP", "_upd_ok", "_upd_buf", "_upd_eval",
+                    "_pred_head", "_pred_in", "_pred_out", "_pred_flat", "_pred_xP",
+                    "_pred_ok", "_pred_buf", "_pred_eval"):
             state.pop(key, None)
         return state
 
@@ -589,28 +613,20 @@ class HInfKalmanFilter:
         InputError
             ``y`` not 3 real finite numbers within ``Y_MAX`` (`check_measurement`).
         """
-        # the fused call only for a measurement check_measurement accepts (a NaN fails
-        # the comparisons); anything else takes the NumPy path, which names it
+        # the fused call only for a float64 (3,) y and an int k; its "ok" output says
+        # whether check_measurement accepts y (|y_i| <= Y_MAX; a NaN fails), both
+        # Cholesky factorisations exist (the NumPy path's test) and the result is
+        # finite. Anything else goes the NumPy way below, which validates y, raises or
+        # falls back exactly as without the fused call.
         if self.fused and y.__class__ is np.ndarray and y.shape == (NY,) \
                 and y.dtype == np.float64 and k.__class__ is int:
-            y0, y1, y2 = y.tolist()  # NY = 3 floats: compared without ufunc reductions
-            if -Y_MAX <= y0 <= Y_MAX and -Y_MAX <= y1 <= Y_MAX and -Y_MAX <= y2 <= Y_MAX:
-                x_in, P_in, y_in = self._upd_in[:3]
-                x_in[:] = self.x_hat
-                P_in[:] = self.P.ravel()  # symmetric: the order does not matter
-                y_in[:] = y
-                self._upd_eval()
-                flat = self._upd_flat
-                # Taken when both Cholesky factorisations exist (the NumPy path's test)
-                # and the result is finite (a non-finite y makes it so); anything else
-                # goes the NumPy way below, which validates y, raises or falls back
-                # exactly as without the fused call.
-                if flat[-2] > 0.0 and flat[-1] > 0.0 and math.isfinite(
-                        self._upd_xP.dot(self._ones)):
-                    xP = self._upd_xP.copy()  # x_hat and P: views of one fresh array
-                    self.x_hat = xP[:NX]
-                    self.P = xP[NX:].reshape(NX, NX)
-                    return xP[:NX].copy()
+            np.concatenate((self.x_hat, self.P.ravel(), y), out=self._upd_head)
+            self._upd_eval()
+            if self._upd_ok[0] == 1.0:
+                xP = self._upd_xP.copy()  # x_hat and P: views of one fresh array
+                self.x_hat = xP[:NX]
+                self.P = xP[NX:].reshape(NX, NX)
+                return xP[:NX].copy()
         y = check_measurement(y)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise ValueError(f"k must be an integer step index; got {k!r}")
@@ -678,13 +694,9 @@ class HInfKalmanFilter:
         """
         if self.fused and u.__class__ is np.ndarray and u.shape == (NU,) \
                 and u.dtype == np.float64:
-            self._pred_x[:] = self.x_hat
-            self._pred_u[:] = u
-            self._pred_P[:] = self.P.ravel()
+            np.concatenate((self.x_hat, u, self.P.ravel()), out=self._pred_head)
             self._pred_eval()
-            xn, _, A, norm1 = self._pred_out
-            if norm1[0] <= EXPM_TAYLOR_MAX and math.isfinite(
-                    xn.dot(self._ones_x) + A.dot(self._ones_A)):
+            if self._pred_ok[0] == 1.0:  # ||A Ts||_1 <= EXPM_TAYLOR_MAX, x_next and A finite
                 xP = self._pred_xP.copy()  # x_hat and P: views of one fresh array
                 self.x_hat = xP[:NX]
                 self.P = xP[NX:].reshape(NX, NX)
