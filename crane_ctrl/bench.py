@@ -15,7 +15,8 @@ closed-loop trajectory):
   H-infinity Kalman filter update/predict, per backend;
 - the control step in a pure C loop: ``examples/closed_loop.c`` built with the
   library's flags and timed by itself (``clock_gettime`` per call);
-- the filter update + predict alone (Eqs 70-71): NumPy/LAPACK, fused CasADi, C;
+- the filter update + predict alone (Eqs 70-71): NumPy/LAPACK, fused CasADi (compiled
+  to C by default, and in CasADi's VM), C;
 - a 10 s closed loop (1000 samples, plant included) per backend: through
   ``loop.run_loop(controller=...)`` with the same plant (``LOOP_PLANT``) and filter
   for naive, reference and fast; the C backend's loop is ``cbackend.run_loop_c``
@@ -403,7 +404,9 @@ def filter_paths(params, pts, hkf, cb) -> dict:
     ys = [hkf.measure(x, rng, std) for x, _, _, _ in pts]
     filters = {"hkf NumPy/LAPACK (fused=False)":
                hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01, fused=False),
-               "hkf fused CasADi (default)": hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01)}
+               "hkf fused CasADi (default)": hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01),
+               "hkf fused, VM (compiled=False)":
+               hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01, compiled=False)}
     if cb is not None and hasattr(cb, "CHKF"):
         filters["C (cbackend.CHKF)"] = cb.CHKF(params, pts[0][0], Ts=0.01)
 
@@ -437,6 +440,11 @@ def _fmt(sec):
     return f"{sec * 1e6:.2f} us"
 
 
+#: The fast path's name in the tables, and its CasADi-VM variant (step + filter table).
+FAST = "fast (fast.FastHinfController)"
+FAST_VM = "fast, VM (compiled=False)"
+
+
 @dataclass
 class _Setup:
     """What every timing phase of :func:`run` shares (one run, one set of points)."""
@@ -457,7 +465,7 @@ class _Setup:
 
     def kinds(self) -> list:
         """The control-step paths, naive first (the ratios' base)."""
-        kinds = ["naive", "reference (loop.HinfController)", "fast (fast.FastHinfController)"]
+        kinds = ["naive", "reference (loop.HinfController)", FAST]
         return kinds + (["C (cbackend.CHinfController)"] if self.cb is not None else [])
 
     def controller(self, kind):
@@ -465,7 +473,7 @@ class _Setup:
             return NaiveController(self.params, self.tuning, self.naive_lin)
         if kind == "reference (loop.HinfController)":
             return HinfController(self.params, self.tuning)
-        if kind == "fast (fast.FastHinfController)":
+        if kind == FAST:
             return fast.FastHinfController(self.params, self.tuning)
         return self.cb.CHinfController(self.params, self.tuning)
 
@@ -495,7 +503,7 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
     results["riccati"], results["riccati_check"] = _time_riccati(setup)
     results["step"] = _time_steps(setup)
     if hkf is not None:
-        results["step_filter"] = _time_steps_with_filter(setup)
+        results["step_filter"], results["fast_evaluation"] = _time_steps_with_filter(setup)
         results["filter"] = time_interleaved(filter_paths(params, pts, hkf, cb), reps, n_pts)
         out(_ratio_table("Filter update + predict alone (Eqs 70-71)", results["filter"],
                          base="hkf NumPy/LAPACK (fused=False)"))
@@ -596,13 +604,21 @@ def _time_steps(setup: _Setup) -> dict:
 def _time_steps_with_filter(setup: _Setup) -> dict:
     """3b. Filter update, control step on its estimate, filter predict, per sample; the
     estimate is reset to the trajectory after each sample (the same for every path).
-    The C backend runs the C filter (cbackend.CHKF), the others hkf.py's."""
+    The C backend runs the C filter (cbackend.CHKF), the others hkf.py's. The fast
+    path runs its fused calls compiled to C when it can (``evaluation``); it is also
+    timed in CasADi's VM (``compiled=False``, step and filter) for comparison."""
     hkf, cb = setup.hkf, setup.cb
 
     def filt_path(c, kind):
-        filter_cls = (cb.CHKF if kind.startswith("C ") and hasattr(cb, "CHKF")
-                      else hkf.HInfKalmanFilter)
-        filt = filter_cls(setup.params, setup.pts[0][0], Ts=0.01)
+        if kind == FAST_VM:
+            c = fast.FastHinfController(setup.params, setup.tuning, compiled=False)
+            filt = hkf.HInfKalmanFilter(setup.params, setup.pts[0][0], Ts=0.01, compiled=False)
+        elif kind.startswith("C ") and hasattr(cb, "CHKF"):
+            filt = cb.CHKF(setup.params, setup.pts[0][0], Ts=0.01)
+        else:
+            filt = hkf.HInfKalmanFilter(setup.params, setup.pts[0][0], Ts=0.01)
+        if kind == FAST:
+            evaluation["step"], evaluation["filter"] = c.evaluation, filt.evaluation
         rng = np.random.default_rng(0)
         ys = [hkf.measure(x, rng, filt.settings.meas_noise_std) for x, _, _, _ in setup.pts]
 
@@ -613,10 +629,14 @@ def _time_steps_with_filter(setup: _Setup) -> dict:
                 filt.predict(u_new)
                 filt.x_hat = x.copy()  # stay on the trajectory (same for every path)
         return go
-    res = time_interleaved({kd: filt_path(setup.controller(kd), kd) for kd in setup.kinds()},
-                           setup.reps, setup.n_pts)
+    evaluation = {}
+    kinds = setup.kinds()
+    kinds.insert(kinds.index(FAST) + 1, FAST_VM)
+    res = time_interleaved({kd: filt_path(None if kd == FAST_VM else setup.controller(kd), kd)
+                            for kd in kinds}, setup.reps, setup.n_pts)
     setup.out(_ratio_table("Control step + filter update/predict", res))
-    return res
+    setup.out(f"  fast path: step {evaluation['step']}, filter {evaluation['filter']}")
+    return res, evaluation
 
 
 def _time_c_call_overhead(setup: _Setup) -> dict:
