@@ -24,6 +24,14 @@ Three sources of cost in the reference path (``loop.HinfController``,
    continuing in NumPy when three corrections are not enough.
 3. Validation repeated on already-validated data (``validate_problem`` on a
    constant Q every sample): done once in ``__init__``.
+4. CasADi's virtual machine. The fused step is compiled to C once per machine
+   (``crane_ctrl.compiled``, cached, keyed by a hash of the generated code) and
+   loaded as an external Function, still called through the buffer; LAPACK's LU
+   (``ca.solve(.., "lapacklu")``) cannot be code-generated, so the compiled step
+   solves its Lyapunov systems with an inlined C LU with partial pivoting
+   (``_LU_BODY``), equal to round-off. Without a working C compiler (or with
+   ``compiled=False``) the VM evaluates the same step with LAPACK's LU;
+   ``FastHinfController.evaluation`` says which ran.
 
 Every returned P passes the same acceptance test, ``hinf.judge`` (finite,
 symmetric to 1e-10 relative, positive definite, backward error below
@@ -34,6 +42,8 @@ graph (Lyapunov certificate ``W = Q + PSP - R - 2cP`` with the same c; its P is
 taken only when the relative residual is <= NEWTON_STOP = 1e-13, which bounds the
 backward error from above, so the backward-error test holds there by construction);
 when the certificate is inconclusive the eigenvalues of Ac decide, as in ``judge``.
+The step's tests on its own P (residual, finite, symmetric, positive definite,
+certificate) are one output of the graph, ``verdict``, read once per sample.
 """
 
 import math

@@ -38,7 +38,8 @@ Corrections to the printed Eq 71
    ``||A Ts||_1 <= 2``; the crane at rest has 0.5); above that bound
    ``scipy.linalg.expm`` is used. See ``_propagator``. ``update`` and ``predict``
    are one CasADi call each (``fused=True``, the default; ``_fused_update``,
-   ``_fused_predict``), NumPy/LAPACK with ``fused=False``.
+   ``_fused_predict``), compiled to C once per machine (``compiled=True``, the
+   default; CasADi's VM without a compiler), NumPy/LAPACK with ``fused=False``.
 
 Numerics: with ``P^- = L L'`` (Cholesky) the condition is equivalent to
 ``S = I + L' (C'R^-1 C - theta_bar W) L`` being positive definite, and the
