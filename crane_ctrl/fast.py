@@ -65,7 +65,7 @@ from .hinf import (
     judge,
     validate_problem,
 )
-from .model import NU, NX, Params, bind_buffer
+from .model import NU, NX, Params, bind_buffer, split_views
 from .plant import DivergenceError, sample_function
 
 # Newton stops once the relative residual is below this (far below the
@@ -420,13 +420,16 @@ def _min_pivot_function(n: int) -> ca.Function:
 def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS, solver="lapacklu") -> ca.Function:
     """One CasADi Function for the whole warm-started control step.
 
-    (x, u_prev, p, x_d, u_ff, P0, rho) -> (P, K, u, res, W, Ac, A, B): linearise
+    (x, u_prev, p, x_d, u_ff, P0, rho) -> (P, K, u, res, W, Ac, A, B, asym, pabs,
+    pivot_P, pivot_W, verdict): linearise
     (generated ``linearize``, Eqs 33-34), S of Eq 49, ``n_iter`` Newton-Kleinman
     corrections from P0 (the 21 x 21 Lyapunov system solved by LAPACK LU inside
     CasADi), the relative residual ``res`` of the final P, the Lyapunov
     certificate ``W = Q + PSP - R - 2cP`` and ``Ac = A - SP`` for the Hurwitz
-    check, K = (1/r) B'P (Eq 48) and u = u_ff - K (x - x_d). Every check is
-    then made in Python on these outputs (:meth:`FastHinfController.step`).
+    check, K = (1/r) B'P (Eq 48) and u = u_ff - K (x - x_d); the check terms of P
+    (max(P - P'), max|P|, the smallest LDL' pivots of P and W) and ``verdict``, the
+    outcome of the checks of :meth:`FastHinfController._warm` on them (one of the
+    ``VERDICT_*`` values), which Python reads and acts on.
 
     ``solver``: "lapacklu" (CasADi's LAPACK LU, VM only) or ``LU_SOLVER_C`` (the C LU
     of ``_lu_solve_function``, for code generation only: that Function cannot be
@@ -540,14 +543,13 @@ class FastHinfController(HinfControllerBase):
         # contiguous head, written by one concatenation per step.
         self._in = np.zeros(NX + NU + NX + NU + NX * NX + 1 + 4)
         self._x, self._u, self._xd, self._uff, self._pv, self._P0, self._rho = \
-            _split(self._in, (NX, NU, NX, NU, 4, NX * NX, 1))
+            split_views(self._in, (NX, NU, NX, NU, 4, NX * NX, 1))
         inputs = (self._x, self._u, self._pv, self._xd, self._uff, self._P0, self._rho)
         self._pv[:] = self.p
         self._in_head = self._in[:2 * (NX + NU)]  # x, u_prev, x_d, u_ff
         self._ones_head = np.ones(self._in_head.size)
-        self._ones_P = np.ones(NX * NX)
         self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 5)
-        outs = _split(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU,
+        outs = split_views(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU,
                                   1, 1, 1, 1, 1))
         (self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B,
          self._asym, self._pabs, self._pivP, self._pivW, self._verdict) = outs
@@ -624,8 +626,8 @@ class FastHinfController(HinfControllerBase):
         # The checks of hinf.check_solution on the fused step's P, made in its graph
         # (see fused_step_function): finite, symmetric (max(P - P') against max|P|),
         # positive definite (smallest LDL' pivot); the backward error < hinf.BACKWARD_TOL
-        # is implied by res <= NEWTON_STOP (backward error <= relative residual, whose
-        # denominator is the smaller one).
+        # is implied by res <= NEWTON_STOP (backward error <= relative residual: its
+        # denominator is the larger one).
         if verdict == VERDICT_REJECT:
             return None
         # VERDICT_EIG: the Lyapunov certificate is inconclusive; the eigenvalues decide
@@ -656,14 +658,6 @@ class FastHinfController(HinfControllerBase):
 
     def _law(self) -> np.ndarray:
         return self._uff - self.K @ (self._x - self._xd)
-
-
-def _split(flat, sizes):
-    out, i = [], 0
-    for n in sizes:
-        out.append(flat[i:i + n])
-        i += n
-    return out
 
 
 __all__ = ["FastHinfController", "FastLinearizer", "FastPlant", "FastRiccati"]

@@ -92,7 +92,7 @@ from . import compiled as compiled_c
 from . import model
 from .checks import finite_matrix, real_number, symmetric
 from .errors import CBackendError, FilterError, InputError
-from .model import NP, NU, NX, Params, as_vector, bind_buffer
+from .model import NP, NU, NX, Params, as_vector, bind_buffer, split_views
 from .settings import RICCATI_POLICIES, check_choice
 
 __all__ = ["C_MEAS", "Y_MAX", "check_measurement", "FilterSettings", "HInfKalmanFilter", "measure",
@@ -432,15 +432,6 @@ def _fused_functions(substeps: int, compiled: bool):
     return upd_c, pred_c, EVAL_COMPILED
 
 
-def _views(flat, sizes):
-    """Consecutive views of the 1-D ``flat`` with the given sizes."""
-    out, i = [], 0
-    for n in sizes:
-        out.append(flat[i:i + n])
-        i += n
-    return out
-
-
 def filter_arguments(params, settings, Ts, on_failure):
     """Validate the constructor arguments every filter takes (this one, the C
     filter, the offset-free filter). Returns ``(p (4,), settings, Ts)``."""
@@ -552,13 +543,13 @@ class HInfKalmanFilter:
         # Matrices are column-major in CasADi; P, M, Q, R^-1 are symmetric. The
         # per-sample inputs of each are one array (one concatenation per call).
         self._upd_head = np.zeros(NX + NX * NX + NY)  # x, P, y
-        self._upd_in = [*_views(self._upd_head, (NX, NX * NX, NY)),
+        self._upd_in = [*split_views(self._upd_head, (NX, NX * NX, NY)),
                         np.array(self._M_theta, dtype=float).ravel(order="F"),
                         np.linalg.inv(self._R).ravel(order="F")]
         # outputs x, P (contiguous: one copy), the two pivots, ok
         self._upd_flat = np.zeros(NX + NX * NX + 3)
         self._upd_xP = self._upd_flat[:NX + NX * NX]
-        self._upd_out = _views(self._upd_flat, (NX, NX * NX, 1, 1, 1))
+        self._upd_out = split_views(self._upd_flat, (NX, NX * NX, 1, 1, 1))
         self._upd_ok = self._upd_out[-1]
         # (fused=False never calls them: the VM Functions, nothing compiled)
         upd, pred, evaluation = _fused_functions(self.settings.substeps,
@@ -566,13 +557,13 @@ class HInfKalmanFilter:
         self.evaluation = evaluation if self.fused else EVAL_NUMPY
         self._upd_buf, self._upd_eval = bind_buffer(upd, self._upd_in, self._upd_out)
         self._pred_head = np.zeros(NX + NU + NX * NX)  # x, u, P
-        pred_x, pred_u, pred_P = _views(self._pred_head, (NX, NU, NX * NX))
+        pred_x, pred_u, pred_P = split_views(self._pred_head, (NX, NU, NX * NX))
         self._pred_in = [pred_x, pred_u, self._buf_in[2], self._buf_in[3], pred_P,
                          np.array(self._Q, dtype=float).ravel(order="F")]
         # outputs x, P contiguous (one copy), the Jacobian A, ||A Ts||_1, ok
         self._pred_flat = np.zeros(NX + 2 * NX * NX + 2)
         self._pred_xP = self._pred_flat[:NX + NX * NX]
-        self._pred_out = _views(self._pred_flat, (NX, NX * NX, NX * NX, 1, 1))
+        self._pred_out = split_views(self._pred_flat, (NX, NX * NX, NX * NX, 1, 1))
         self._pred_ok = self._pred_out[-1]
         self._pred_buf, self._pred_eval = bind_buffer(pred, self._pred_in, self._pred_out)
 

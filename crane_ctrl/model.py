@@ -162,6 +162,16 @@ def bind_buffer(function: ca.Function, inputs, outputs):
     return buf, trigger
 
 
+def split_views(flat, sizes) -> list:
+    """Consecutive views of the 1-D array ``flat`` with the given sizes (the buffers of
+    one :func:`bind_buffer` call carved out of one array: one copy in or out)."""
+    out, i = [], 0
+    for n in sizes:
+        out.append(flat[i:i + n])
+        i += n
+    return out
+
+
 def as_vector(value, n, name) -> np.ndarray:
     """Validate a finite real 1-D float vector of length n, naming it in errors
     (InputError; complex or boolean entries refused, see `checks.real_array`)."""
