@@ -24,6 +24,14 @@ Three sources of cost in the reference path (``loop.HinfController``,
    continuing in NumPy when three corrections are not enough.
 3. Validation repeated on already-validated data (``validate_problem`` on a
    constant Q every sample): done once in ``__init__``.
+4. CasADi's virtual machine. The fused step is compiled to C once per machine
+   (``crane_ctrl.compiled``, cached, keyed by a hash of the generated code) and
+   loaded as an external Function, still called through the buffer; LAPACK's LU
+   (``ca.solve(.., "lapacklu")``) cannot be code-generated, so the compiled step
+   solves its Lyapunov systems with an inlined C LU with partial pivoting
+   (``_LU_BODY``), equal to round-off. Without a working C compiler (or with
+   ``compiled=False``) the VM evaluates the same step with LAPACK's LU;
+   ``FastHinfController.evaluation`` says which ran.
 
 Every returned P passes the same acceptance test, ``hinf.judge`` (finite,
 symmetric to 1e-10 relative, positive definite, backward error below
@@ -34,6 +42,8 @@ graph (Lyapunov certificate ``W = Q + PSP - R - 2cP`` with the same c; its P is
 taken only when the relative residual is <= NEWTON_STOP = 1e-13, which bounds the
 backward error from above, so the backward-error test holds there by construction);
 when the certificate is inconclusive the eigenvalues of Ac decide, as in ``judge``.
+The step's tests on its own P (residual, finite, symmetric, positive definite,
+certificate) are one output of the graph, ``verdict``, read once per sample.
 """
 
 import math
@@ -43,10 +53,11 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import lapack
 
+from . import compiled as compiled_c
 from . import model
 from .checks import real_array
 from .controller import HinfControllerBase, usable_rho
-from .errors import InputError
+from .errors import CBackendError, InputError
 from .hinf import (
     HURWITZ_REL_MARGIN,
     NEWTON_MAX_ITER,
@@ -54,7 +65,7 @@ from .hinf import (
     judge,
     validate_problem,
 )
-from .model import NU, NX, Params, bind_buffer
+from .model import NU, NX, Params, bind_buffer, split_views
 from .plant import DivergenceError, sample_function
 
 # Newton stops once the relative residual is below this (far below the
@@ -303,16 +314,86 @@ class FastRiccati:
 
 FUSED_ITERATIONS = 3  # Newton steps inside the fused CasADi step (continued in NumPy if needed)
 
+#: The fused step's "verdict" output: its P passes every check; the residual is above
+#: NEWTON_STOP (continue Newton in NumPy); P fails a check (not finite, not symmetric,
+#: not positive definite); the Lyapunov certificate is inconclusive (eig decides).
+VERDICT_ACCEPT, VERDICT_CONTINUE, VERDICT_REJECT, VERDICT_EIG = 0.0, 1.0, 2.0, 3.0
+
+#: What evaluates the fused step (``FastHinfController.evaluation``): the step compiled
+#: to C (crane_ctrl.compiled, cached per machine), or CasADi's MX virtual machine.
+EVAL_COMPILED = "compiled C"
+EVAL_VM = "CasADi VM"
 
 _FUSED_CACHE = {}
 
 
-def _fused_cached(Q, r, L):
-    """fused_step_function, built once per (Q, r, L) (graph construction costs ~50 ms)."""
-    key = (Q.shape, Q.tobytes(), float(r), L.shape, L.tobytes())
+def _fused_cached(Q, r, L, compiled: bool = True):
+    """(fused step Function, evaluation) once per (Q, r, L, compiled): the step compiled
+    to C when ``compiled`` and a C compiler works, else CasADi's VM with the reason
+    (graph construction costs ~50 ms, a first compile a few seconds; then cached)."""
+    key = (Q.shape, Q.tobytes(), float(r), L.shape, L.tobytes(), bool(compiled))
     if key not in _FUSED_CACHE:
-        _FUSED_CACHE[key] = fused_step_function(Q, r, L)
+        _FUSED_CACHE[key] = _fused_build(Q, r, L, compiled)
     return _FUSED_CACHE[key]
+
+
+def _fused_build(Q, r, L, compiled):
+    if compiled:
+        try:
+            (f,) = compiled_c.compiled_functions(
+                [fused_step_function(Q, r, L, solver=LU_SOLVER_C)], "hinf_fast_step",
+                compiled_c.FAST_OPT_FLAGS)
+            return f, EVAL_COMPILED
+        except CBackendError as e:  # no compiler, a failed build: the same step in the VM
+            return fused_step_function(Q, r, L), f"{EVAL_VM} (not compiled: {e})"
+    return fused_step_function(Q, r, L), EVAL_VM
+
+
+#: The Newton step's 21 x 21 Lyapunov system in the compiled step: LAPACK's LU (what
+#: ``ca.solve(.., "lapacklu")`` runs in the VM) cannot be code-generated, so the
+#: compiled step solves it with this C body (LU with partial pivoting, the algorithm
+#: of LAPACK dgetf2 + dgetrs, unblocked) inlined by CasADi's code generator. An exactly
+#: zero pivot (singular system) gives NaN, which the residual test then rejects.
+LU_SOLVER_C = "crane_lu_solve"
+_LU_BODY = """{
+  casadi_real a[%(nn)d], x[%(n)d], t, piv, *ck, *cj;
+  int i, j, k, p, singular = 0;
+  for (i = 0; i < %(nn)d; ++i) a[i] = M[i];
+  for (i = 0; i < %(n)d; ++i) x[i] = b[i];
+  for (k = 0; k < %(n)d; ++k) {
+    ck = a + k * %(n)d; /* column k */
+    p = k; /* pivot row: the first largest |a_ik|, i >= k (idamax) */
+    for (i = k + 1; i < %(n)d; ++i) if (fabs(ck[i]) > fabs(ck[p])) p = i;
+    piv = ck[p];
+    if (piv == 0.0) singular = 1;
+    if (p != k) { /* swap rows k and p (dlaswp) */
+      for (j = 0; j < %(nn)d; j += %(n)d) { t = a[k + j]; a[k + j] = a[p + j]; a[p + j] = t; }
+      t = x[k]; x[k] = x[p]; x[p] = t;
+    }
+    for (i = k + 1; i < %(n)d; ++i) ck[i] /= piv;
+    for (j = k + 1; j < %(n)d; ++j) { /* rank-1 update of the trailing columns */
+      cj = a + j * %(n)d;
+      t = cj[k];
+      for (i = k + 1; i < %(n)d; ++i) cj[i] -= ck[i] * t;
+    }
+  }
+  for (k = 0; k < %(n)d; ++k) /* L y = P b, L unit lower triangular */
+    for (i = k + 1; i < %(n)d; ++i) x[i] -= a[i + k * %(n)d] * x[k];
+  for (k = %(n)d - 1; k >= 0; --k) { /* U d = y */
+    x[k] /= a[k + k * %(n)d];
+    for (i = 0; i < k; ++i) x[i] -= x[k] * a[i + k * %(n)d];
+  }
+  for (i = 0; i < %(n)d; ++i) d[i] = singular ? NAN : x[i];
+}"""
+
+
+@lru_cache(maxsize=None)
+def _lu_solve_function(n: int) -> ca.Function:
+    """(M (n, n) dense, b (n,)) -> d = M^-1 b as C code for CasADi's code generator only
+    (``jit=False``: it is never compiled or evaluated on its own)."""
+    return ca.Function.jit(LU_SOLVER_C, _LU_BODY % {"n": n, "nn": n * n}, ["M", "b"], ["d"],
+                           [ca.Sparsity.dense(n, n), ca.Sparsity.dense(n, 1)],
+                           [ca.Sparsity.dense(n, 1)], {"jit": False})
 
 
 @lru_cache(maxsize=None)
@@ -336,16 +417,23 @@ def _min_pivot_function(n: int) -> ca.Function:
     return ca.Function("min_ldl_pivot", [A], [low])
 
 
-def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
+def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS, solver="lapacklu") -> ca.Function:
     """One CasADi Function for the whole warm-started control step.
 
-    (x, u_prev, p, x_d, u_ff, P0, rho) -> (P, K, u, res, W, Ac, A, B): linearise
+    (x, u_prev, p, x_d, u_ff, P0, rho) -> (P, K, u, res, W, Ac, A, B, asym, pabs,
+    pivot_P, pivot_W, verdict): linearise
     (generated ``linearize``, Eqs 33-34), S of Eq 49, ``n_iter`` Newton-Kleinman
     corrections from P0 (the 21 x 21 Lyapunov system solved by LAPACK LU inside
     CasADi), the relative residual ``res`` of the final P, the Lyapunov
     certificate ``W = Q + PSP - R - 2cP`` and ``Ac = A - SP`` for the Hurwitz
-    check, K = (1/r) B'P (Eq 48) and u = u_ff - K (x - x_d). Every check is
-    then made in Python on these outputs (:meth:`FastHinfController.step`).
+    check, K = (1/r) B'P (Eq 48) and u = u_ff - K (x - x_d); the check terms of P
+    (max(P - P'), max|P|, the smallest LDL' pivots of P and W) and ``verdict``, the
+    outcome of the checks of :meth:`FastHinfController._warm` on them (one of the
+    ``VERDICT_*`` values), which Python reads and acts on.
+
+    ``solver``: "lapacklu" (CasADi's LAPACK LU, VM only) or ``LU_SOLVER_C`` (the C LU
+    of ``_lu_solve_function``, for code generation only: that Function cannot be
+    evaluated by the VM).
     """
     n = NX
     N = n * (n + 1) // 2
@@ -373,7 +461,10 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
         R, _, _, PS = residual(P)
         Ac = A - PS.T
         M = ca.reshape(ca.mtimes(Td, ca.vec(Ac.T)), N, N)  # Ac'D + D Ac on 21 unknowns
-        d = ca.solve(M, ca.vec(R)[sel], "lapacklu")
+        if solver == LU_SOLVER_C:
+            d = _lu_solve_function(N)(ca.densify(M), ca.vec(R)[sel])
+        else:
+            d = ca.solve(M, ca.vec(R)[sel], solver)
         P = P - ca.reshape(d[unpack], n, n)
     R, res, PSP, PS = residual(P)
     # hinf.hurwitz_margin (same formula)
@@ -384,11 +475,26 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS) -> ca.Function:
     asym = ca.mmax(P - P.T)  # symmetry check terms (exact max on a finite P)
     pabs = ca.mmax(ca.fabs(P))
     piv = _min_pivot_function(n)
+    piv_P, piv_W = piv(P), piv(W)
+    # The checks of FastHinfController._warm as one number (one read in Python instead
+    # of six): residual converged; P finite (its sum, as _finite_sum), symmetric to
+    # 1e-10 relative, positive definite; then the certificate, else the eig test.
+    p_ok = ca.logic_and(ca.logic_and(_finite(ca.sum1(ca.sum2(P))),
+                                     asym <= 1e-10 * ca.fmax(1.0, pabs)), piv_P > 0)
+    verdict = ca.if_else(res <= NEWTON_STOP,
+                         ca.if_else(p_ok, ca.if_else(piv_W > 0, VERDICT_ACCEPT, VERDICT_EIG),
+                                    VERDICT_REJECT), VERDICT_CONTINUE)
     return ca.Function("hinf_fast_step", [x, u, p, xd, uff, P0, rho],
-                       [P, K, u_out, res, W, A - PS.T, A, B, asym, pabs, piv(P), piv(W)],
+                       [P, K, u_out, res, W, A - PS.T, A, B, asym, pabs, piv_P, piv_W,
+                        verdict],
                        ["x", "u_prev", "p", "x_d", "u_ff", "P0", "rho"],
                        ["P", "K", "u", "res", "W", "Ac", "A", "B", "asym", "pabs",
-                        "pivot_P", "pivot_W"])
+                        "pivot_P", "pivot_W", "verdict"])
+
+
+def _finite(v):
+    """1 where the CasADi scalar v is finite, else 0 (NaN compares false)."""
+    return ca.fabs(v) <= float(np.finfo(float).max)
 
 
 class FastHinfController(HinfControllerBase):
@@ -409,35 +515,44 @@ class FastHinfController(HinfControllerBase):
     then checked exactly as ``hinf.check_solution`` does (finite, symmetric,
     Cholesky, residual, Hurwitz margin); on any failure the SciPy solve is used
     and ``stats["fallback"]`` counted.
+
+    ``compiled`` (default True): evaluate the fused step compiled to C
+    (``crane_ctrl.compiled``: built once per machine, cached; its Lyapunov systems
+    solved by the C LU ``LU_SOLVER_C`` instead of LAPACK's, equal to round-off). When
+    no C compiler works, or with ``compiled=False``, CasADi's VM evaluates it.
+    ``evaluation`` says which: ``EVAL_COMPILED``, or ``EVAL_VM`` (with the reason
+    when compiling failed).
     """
 
     name = "hinf-fast"
 
     def __init__(self, params: Params, tuning, *, policy: str = "raise",
-                 warm_start: bool = True, rho_schedule=None):
+                 warm_start: bool = True, rho_schedule=None, compiled: bool = True):
         super().__init__(params, tuning, policy=policy, warm_start=warm_start,
                          rho_schedule=rho_schedule)
+        if not isinstance(compiled, bool):
+            raise InputError(f"compiled must be True or False; got {compiled!r}")
         self._lin = FastLinearizer(params)
         self._ric = FastRiccati(tuning.Q, tuning.r, tuning.L)
         self._inv_r = 1.0 / tuning.r
         # One flat input and one flat output array, bound once (views below).
-        self._f = _fused_cached(self._ric.Q, self._ric.r, np.asarray(tuning.L, dtype=float))
+        self._f, self.evaluation = _fused_cached(self._ric.Q, self._ric.r,
+                                                 np.asarray(tuning.L, dtype=float), compiled)
         # Memory order x, u_prev, x_d, u_ff, p, P0, rho (the function's argument order
         # is x, u_prev, p, x_d, u_ff, P0, rho): the four per-sample vectors are one
         # contiguous head, written by one concatenation per step.
         self._in = np.zeros(NX + NU + NX + NU + NX * NX + 1 + 4)
         self._x, self._u, self._xd, self._uff, self._pv, self._P0, self._rho = \
-            _split(self._in, (NX, NU, NX, NU, 4, NX * NX, 1))
+            split_views(self._in, (NX, NU, NX, NU, 4, NX * NX, 1))
         inputs = (self._x, self._u, self._pv, self._xd, self._uff, self._P0, self._rho)
         self._pv[:] = self.p
         self._in_head = self._in[:2 * (NX + NU)]  # x, u_prev, x_d, u_ff
         self._ones_head = np.ones(self._in_head.size)
-        self._ones_P = np.ones(NX * NX)
-        self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 4)
-        outs = _split(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU,
-                                  1, 1, 1, 1))
+        self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 5)
+        outs = split_views(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU,
+                                  1, 1, 1, 1, 1))
         (self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B,
-         self._asym, self._pabs, self._pivP, self._pivW) = outs
+         self._asym, self._pabs, self._pivP, self._pivW, self._verdict) = outs
         self._buf, self._trigger = bind_buffer(self._f, inputs, outs)
         self._PKu = self._out[:NX * NX + NU * NX + NU]  # P, K, u: contiguous outputs
         self._Pm = self._Pf.reshape(NX, NX)  # symmetric: order irrelevant
@@ -491,35 +606,40 @@ class FastHinfController(HinfControllerBase):
         """Fused Newton step + every check; returns (P, K, u) or None."""
         self._P0[:] = self.P.ravel()
         self._rho[0] = rho
-        self._trigger()
-        res = float(self._res[0])
-        P = self._Pm
-        if not res <= NEWTON_STOP:  # continue the Newton iteration in NumPy
+        try:
+            self._trigger()
+        except RuntimeError:  # the VM's LAPACK LU refuses a singular Lyapunov system
+            return None
+        verdict = self._verdict[0]
+        if verdict == VERDICT_ACCEPT:
+            return self._accepted()
+        if verdict == VERDICT_CONTINUE:  # continue the Newton iteration in NumPy
             ric = self._ric
             A, B = self._Am, self._Bm
             S = ric.S_matrix(B, rho)
-            P, _, res, R, PSP, PS, ok = ric.newton(A, S, P, max_iter=NEWTON_MAX_ITER
+            P, _, res, R, PSP, PS, ok = ric.newton(A, S, self._Pm, max_iter=NEWTON_MAX_ITER
                                                    - FUSED_ITERATIONS)
             if not ok or ric.check(A, P, res, R, PSP, PS) is not None:
                 return None
             K = (B.T @ P) * self._inv_r  # Eq 48
             return P, K, self._uff - K @ (self._x - self._xd)
-        # The checks of hinf.check_solution on the fused step's P (finite; symmetric:
-        # max(P - P') and max|P| come out of the fused step, exact on a finite P).
-        if not _finite_sum(self._Pf, self._ones_P):
+        # The checks of hinf.check_solution on the fused step's P, made in its graph
+        # (see fused_step_function): finite, symmetric (max(P - P') against max|P|),
+        # positive definite (smallest LDL' pivot); the backward error < hinf.BACKWARD_TOL
+        # is implied by res <= NEWTON_STOP (backward error <= relative residual: its
+        # denominator is the larger one).
+        if verdict == VERDICT_REJECT:
             return None
-        if self._asym[0] > 1e-10 * max(1.0, self._pabs[0]):
+        # VERDICT_EIG: the Lyapunov certificate is inconclusive; the eigenvalues decide
+        c = hurwitz_margin(self._Am, self._ric.Q, self._ric.S_matrix(self._Bm, rho))
+        wr, _, _, _, info = lapack.dgeev(self._Acm, compute_vl=0, compute_vr=0)
+        if info != 0 or not wr.max() < -c:
             return None
-        if not self._pivP[0] > 0.0:  # positive definite (smallest LDL' pivot, in the step)
-            return None
-        # backward error < hinf.BACKWARD_TOL: implied by res <= NEWTON_STOP, since
-        # backward error <= relative residual (its denominator is the larger one)
-        if not self._pivW[0] > 0.0:  # Lyapunov certificate inconclusive: eig
-            c = hurwitz_margin(self._Am, self._ric.Q, self._ric.S_matrix(self._Bm, rho))
-            wr, _, _, _, info = lapack.dgeev(self._Acm, compute_vl=0, compute_vr=0)
-            if info != 0 or not wr.max() < -c:
-                return None
-        PKu = self._PKu.copy()  # P, K, u: views of one fresh array (one copy, not three)
+        return self._accepted()
+
+    def _accepted(self):
+        """(P, K, u) of the fused step: views of one fresh array (one copy, not three)."""
+        PKu = self._PKu.copy()
         return (PKu[:NX * NX].reshape(NX, NX), PKu[NX * NX:-NU].reshape((NU, NX), order="F"),
                 PKu[-NU:])
 
@@ -538,14 +658,6 @@ class FastHinfController(HinfControllerBase):
 
     def _law(self) -> np.ndarray:
         return self._uff - self.K @ (self._x - self._xd)
-
-
-def _split(flat, sizes):
-    out, i = [], 0
-    for n in sizes:
-        out.append(flat[i:i + n])
-        i += n
-    return out
 
 
 __all__ = ["FastHinfController", "FastLinearizer", "FastPlant", "FastRiccati"]
