@@ -23,8 +23,11 @@ planner works in two stages.
    - the link in tension ``ypdd + g >= 0.05 g`` (where the flat maps are valid).
 
    The start jet reproduces the initial state exactly (``flat_state(Y(0)) = x0``,
-   so an initial swing is allowed); the end is at rest (the last five control
-   points coincide: derivatives 1..4 vanish).
+   so an initial swing is allowed); the end state is the target at rest, and only
+   that: the payload's ``p, p'`` and horizontal ``p'', p'''`` at ``T``
+   (:func:`_end_rest_mask`). Its vertical ``p'', p'''`` and ``p''''`` at ``T`` are
+   free, so the input may jump to the holding input at the end as it may at the
+   start (the direct OCP's piecewise-constant tensions may too).
    Tension-feasibility at the start and end points (the static workspace with
    the margin) is checked before solving.
 
@@ -199,6 +202,24 @@ def _knots(n_ctrl: int) -> np.ndarray:
     return np.concatenate([np.zeros(DEGREE + 1), interior, np.ones(DEGREE + 1)])
 
 
+def _end_rest_mask(n_ctrl: int) -> np.ndarray:
+    """(n_ctrl, 2) bool: the control-point coordinates pinned to the end point ``p_end``.
+
+    At rest at the target (cart at rest, theta = theta' = 0) the payload has
+    ``p = p_end``, ``p' = 0`` and, with ``theta = atan2(-x_p'', y_p'' + g)`` and
+    ``theta' = 0``, ``x_p'' = x_p''' = 0``; nothing else. On a clamped spline the k-th
+    derivative at the end vanishes, given the lower ones do, iff ``C[n-1-k] = C[n-1]``:
+    so the last two points are pinned and the x coordinate of the two before. Pinning
+    all five last points (``p^(1..4)(T) = 0``, the input arriving continuously at the
+    holding input) cost 1-6 % of the minimum time on the 8 default moves, against the
+    direct OCP's free last interval (docs/planner.md).
+    """
+    mask = np.zeros((n_ctrl, 2), dtype=bool)
+    mask[n_ctrl - 2:] = True
+    mask[n_ctrl - 4:n_ctrl - 2, 0] = True
+    return mask
+
+
 @lru_cache(maxsize=None)
 def _basis(n_ctrl: int, n_grid: int) -> tuple:
     """(B_0..B_4), each (n_grid, n_ctrl): d^k/dtau^k of the basis on the uniform tau grid."""
@@ -208,13 +229,17 @@ def _basis(n_ctrl: int, n_grid: int) -> tuple:
 
 
 def _jets(C: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
-    """Flat-output jets (N, 2, 5) of the spline C (2, n_ctrl) with duration T at times t."""
-    tau = np.clip(np.asarray(t, dtype=float) / T, 0.0, 1.0)
+    """Flat-output jets (N, 2, 5) of the spline C (2, n_ctrl) with duration T at times t
+    (before 0 the start's jet; after T at rest: the end's accelerations may be nonzero,
+    :func:`_end_rest_mask`)."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    tau = np.clip(t / T, 0.0, 1.0)
     spl = BSpline(_knots(C.shape[1]), C.T, DEGREE)
     out = np.empty((tau.size, 2, 5))
     out[:, :, 0] = spl(tau)
     for k in range(1, 5):
         out[:, :, k] = spl.derivative(k)(tau) / T**k
+    out[t > T * (1 + 1e-12), :, 1:] = 0.0  # (round-off at t = T: the left limit)
     return out
 
 
@@ -284,16 +309,14 @@ def _point_function() -> ca.Function:
 
 @lru_cache(maxsize=1)
 def _point_tau_function() -> ca.Function:
-    """SX function (Z (10,) tau-jet stacked by order, T, p, geo) -> (x (6), g (11),
-    cart x acceleration (the cart's own balance M r'' = u - M g e_y - m a))."""
+    """SX function (Z (10,) tau-jet stacked by order, T, p, geo) -> (x (6), g (11))."""
     Z = ca.SX.sym("Z", 10)
     T = ca.SX.sym("T")
     p = ca.SX.sym("p", 4)
     geo = ca.SX.sym("geo", N_GEO)
     Y = ca.horzcat(*[Z[2 * k:2 * k + 2] / T**k for k in range(5)])
-    x, u, g = _point_function()(Y, p, geo)
-    acc_x = (u[0] - p[1] * Y[0, 2]) / p[0]
-    return ca.Function("plan_point_tau", [Z, T, p, geo], [x, g, acc_x])
+    x, _, g = _point_function()(Y, p, geo)
+    return ca.Function("plan_point_tau", [Z, T, p, geo], [x, g])
 
 
 def _robust_substeps(n_ctrl: int) -> int:
@@ -431,20 +454,24 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     point = _point_tau_function()
     gs = []
     x_start = None
-    # trapezoid weights in tau; t = T tau; omega of the linear swing mode
-    wq = np.full(n_grid, 1.0 / (n_grid - 1))
-    wq[[0, -1]] *= 0.5
+    # quadrature weights in tau (t = T tau): Simpson on an even number of intervals (the
+    # default 80), else trapezoid; omega of the linear swing mode
+    wq = _quadrature_weights(n_grid)
     omega = ca.sqrt(p[3] / p[2])
     sens = [0, 0]
     for j in range(n_grid):
-        xj, gj, acc_x = point(Z[:, j], T, p, geo)
+        xj, gj = point(Z[:, j], T, p, geo)
         if j == 0:
             x_start = xj
         gs.append(gj[list(rows)] / G_SCALE[list(rows)])
         if insensitive:
             tj = T * (j / (n_grid - 1))
-            sens[0] += wq[j] * tj * acc_x * ca.cos(omega * tj)
-            sens[1] += wq[j] * tj * acc_x * ca.sin(omega * tj)
+            # by parts, int t a_x e^(i w t) dt = -int (1 + i w t) e^(i w t) v_x dt (v_x(T) =
+            # 0): the cart velocity is smoother than its acceleration, which the optimum made
+            # vary fast between the grid points once the end accelerations were free
+            c, s = ca.cos(omega * tj), ca.sin(omega * tj)
+            sens[0] -= wq[j] * (c - omega * tj * s) * xj[1]
+            sens[1] -= wq[j] * (s + omega * tj * c) * xj[1]
     G = ca.horzcat(*gs)  # (len(rows), n_grid), scaled by G_SCALE
     # tiny smoothing term: the optimum in T is not unique in C; 1e-6 does not move T
     d2 = C[:, 2:] - 2 * C[:, 1:-1] + C[:, :-2]
@@ -486,6 +513,21 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
                 derivatives=derivatives, robust_fun=robust_fun, n_aux=aux.numel())
 
 
+def _quadrature_weights(n_grid: int) -> np.ndarray:
+    """Weights (n_grid,) of int_0^1 f(tau) dtau on the uniform grid: composite Simpson if
+    the number of intervals is even, else the trapezoid rule (``swing_insensitive``: on
+    the default grid the condition is met to 2e-4 of its scale with Simpson, 9e-4 with
+    the trapezoid rule, measured on s1_right at D = 1.7 s against a 1201-point rule)."""
+    n_int = n_grid - 1
+    if n_int % 2:
+        wq = np.full(n_grid, 1.0 / n_int)
+        wq[[0, -1]] *= 0.5
+        return wq
+    wq = np.where(np.arange(n_grid) % 2 == 1, 4.0, 2.0)
+    wq[[0, -1]] = 1.0
+    return wq / (3.0 * n_int)
+
+
 @lru_cache(maxsize=8)
 def _point_hessian(rows: tuple) -> ca.Function:
     """SX function (Z (10,), T, p, geo, mu (len(rows),)) -> the Hessian (11, 11) in
@@ -494,7 +536,7 @@ def _point_hessian(rows: tuple) -> ca.Function:
     Z, T = ca.SX.sym("Z", 10), ca.SX.sym("T")
     p, geo = ca.SX.sym("p", 4), ca.SX.sym("geo", N_GEO)
     mu = ca.SX.sym("mu", len(rows))
-    _, g, _ = _point_tau_function()(Z, T, p, geo)
+    _, g = _point_tau_function()(Z, T, p, geo)
     H = ca.hessian(ca.dot(mu, g[list(rows)] / G_SCALE[list(rows)]), ca.vertcat(Z, T))[0]
     return ca.Function("plan_point_hess", [Z, T, p, geo, mu], [H])
 
@@ -523,7 +565,7 @@ def _point_jacobian(rows: tuple) -> ca.Function:
     (len(rows), 11) in (Z, T)): one grid point's constraint rows."""
     Z, T = ca.SX.sym("Z", 10), ca.SX.sym("T")
     p, geo = ca.SX.sym("p", 4), ca.SX.sym("geo", N_GEO)
-    _, g, _ = _point_tau_function()(Z, T, p, geo)
+    _, g = _point_tau_function()(Z, T, p, geo)
     gr = g[list(rows)] / G_SCALE[list(rows)]
     return ca.Function("plan_point_jac", [Z, T, p, geo], [gr, ca.jacobian(gr, ca.vertcat(Z, T))])
 
@@ -928,8 +970,10 @@ class _Problem:
         self.lbx[-1], self.ubx[-1] = T_BOUNDS
         if move.duration is not None:
             self.lbx[-1] = self.ubx[-1] = move.duration
-        for j in range(n_ctrl - DEGREE, n_ctrl):  # rest at the end
-            self.lbx[2 * j:2 * j + 2] = self.ubx[2 * j:2 * j + 2] = move.p_end
+        # rest at the end; w[2 i + c] = C[c, i] is the row-major order of the (n_ctrl, 2) mask
+        self.end_mask = _end_rest_mask(n_ctrl)
+        pinned = np.flatnonzero(self.end_mask.ravel())
+        self.lbx[pinned] = self.ubx[pinned] = np.tile(move.p_end, n_ctrl)[pinned]
 
     def solve(self, w0: np.ndarray) -> tuple[np.ndarray, dict]:
         if self.move.duration is not None:
@@ -954,7 +998,7 @@ class _Problem:
         tau = np.linspace(0.0, 1.0, 8 * n)
         path = BSpline(_knots(C.shape[1]), C.T, DEGREE)(tau)
         Cf = np.linalg.lstsq(BSpline(_knots(n), np.eye(n), DEGREE)(tau), path, rcond=None)[0]
-        Cf[n - DEGREE:] = self.move.p_end
+        Cf[self.end_mask] = np.broadcast_to(self.move.p_end, Cf.shape)[self.end_mask]
         return np.concatenate([Cf.ravel(), [T]])
 
     def robust_residuals(self, w) -> np.ndarray:
@@ -978,8 +1022,9 @@ class _Problem:
                               st["return_status"])
         if robust:
             extra["robust_residuals"] = tuple(float(a) for a in self.robust_residuals(w))
-        C = w[:-1].reshape(self.n, 2).T.copy()
-        C[:, self.n - DEGREE:] = self.move.p_end[:, None]
+        Ct = w[:-1].reshape(self.n, 2).copy()
+        Ct[self.end_mask] = np.broadcast_to(self.move.p_end, Ct.shape)[self.end_mask]
+        C = Ct.T.copy()
         stats = {"iterations": st["iter_count"], "status": st["return_status"],
                  "n_ctrl": self.n, "n_grid": self.nlp.n_grid, "retried_from_coarse": False,
                  "derivatives": self.nlp.derivatives,
@@ -1138,7 +1183,8 @@ def _initial_guess(move: _Move, n: int) -> np.ndarray:
     Bm = spl(tau)
     jet0 = np.array([move.p_start, np.zeros(2)])  # start: position and velocity
     E = np.array([np.asarray(spl.derivative(1)(0.0)), np.asarray(spl(0.0))])[::-1]
-    free = n - DEGREE  # the last DEGREE control points are the end rest point
+    free = n - DEGREE  # the last DEGREE control points at p_end: a smooth stop (meets
+    # the end conditions of _end_rest_mask)
     fixed = np.tile(move.p_end, (DEGREE, 1))
     A, Eq = Bm[:, :free], E[:, :free]
     K = np.block([[A.T @ A, Eq.T], [Eq, np.zeros((2, 2))]])

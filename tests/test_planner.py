@@ -185,15 +185,31 @@ def _direct_ocp(x0, target, params, geom, limits, T_guess, K=80, sub=3):
 # s2_up: torque- and tension-limited lift; s1_right: swing-limited horizontal move
 @pytest.mark.parametrize("name", ["s2_up", pytest.param("s1_right", marks=pytest.mark.slow)])
 def test_minimum_time_matches_a_direct_optimal_control_solution(plans, name):
-    """The accurate setting (40 control points, 161 grid points) within 5 % of the direct
-    OCP; the fast default (30 on 81) gives up a little of the optimum: within 7 %
-    (measured: s2_up 0.6169 s against 0.5806 s, +6.3 %)."""
+    """The default (30 control points, 81 grid points) and the accurate setting (40 on
+    161) within 5 % of the direct OCP (measured: s2_up 0.5813 s and 0.5809 s against
+    0.5806 s, +0.12 % and +0.05 %; s1_right 0.9910 s against 0.9813 s, +1.0 %). Not
+    below it by more than the OCP's own discretisation (its K = 160 gives 0.5805 s on
+    s2_up)."""
     sc, ref = plans(name)
     T_ocp = _direct_ocp(sc.x0(), sc.target, P, GEOM, planner.PlannerLimits(), T_guess=2.0)
     fine = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, n_ctrl=planner.N_CTRL_FINE,
                                  n_grid=planner.N_GRID_FINE)
-    assert abs(fine.T_min_time / T_ocp - 1.0) <= 0.05, (fine.T_min_time, T_ocp)
-    assert 0.0 <= ref.T_min_time / T_ocp - 1.0 <= 0.07, (ref.T_min_time, T_ocp)
+    for T in (ref.T_min_time, fine.T_min_time):
+        assert -0.005 <= T / T_ocp - 1.0 <= 0.05, (T, T_ocp)
+
+
+def test_plan_ends_exactly_at_rest_with_a_free_end_input(plans):
+    """The end conditions pin only the rest state (``_end_rest_mask``): the continuous
+    plan at T, through the generated flat maps, is the target at rest, while its input
+    there is not the holding input (it jumps to it, as the OCP's last interval may);
+    after T the plan holds."""
+    sc, ref = plans("s2_up")
+    T = ref.T_min_time
+    X, U = ref.continuous_at(np.array([T, T + 0.1]))
+    np.testing.assert_allclose(X, np.tile(sc.x_target(), (2, 1)), atol=1e-9)
+    hold = model.holding_input(sc.x_target(), P)
+    assert np.abs(U[0] - hold).max() > 1.0, (U[0], hold)
+    np.testing.assert_allclose(U[1], hold, atol=1e-9)
 
 
 @pytest.mark.parametrize("name, state_source", [
