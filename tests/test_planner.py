@@ -320,8 +320,8 @@ def test_swing_insensitive_plan_zeroes_the_zvd_derivative_condition():
         acc = np.array([model.xdot(X[k], U[k], P)[[1, 3]] for k in range(tt.size)])
         S = np.trapezoid(tt * acc[:, 0] * np.exp(1j * omega * tt), tt)
         scale = np.trapezoid(tt * np.abs(acc[:, 0]), tt)
-        # measured |S| / scale: plain 0.18, insensitive 0.005 (the NLP's 81-point
-        # trapezoid against this 1201-point one)
+        # measured |S| / scale: plain 0.19, insensitive 2e-4 (the NLP's 81-point Simpson
+        # rule on the cart velocity, by parts, against this 1201-point trapezoid)
         if insensitive:
             assert abs(S) < 0.01 * scale, (abs(S), scale)
         else:
