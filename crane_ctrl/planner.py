@@ -1466,16 +1466,22 @@ SHAPING_ROBUST = PlannerLimits(swing_robust_L3=(0.8, 0.9, 1.1, 1.2), swing_robus
 SHAPING_ERRORS = tuple(round(0.05 * k, 2) for k in range(-4, 5))  # -20 ... +20 % in 5 % steps
 
 
-def plan_cart_acceleration(ref, params: Params):
+#: Samples of a plan's cart acceleration behind :func:`plan_cart_acceleration`: with the
+#: free end input the accelerations vary fast between grid points; on s7_damp_swing the
+#: spline's residual swing at the exact length was 1.2e-3 rad with 3001 points, 7.7e-5
+#: with 30001 (2.6e-9 evaluating the plan at every solver step, 15 s per evaluation).
+CART_ACC_SAMPLES = 30001
+
+
+def plan_cart_acceleration(ref, params: Params, n: int = CART_ACC_SAMPLES):
     """The cart acceleration (x, y) of a plan's continuous motion, t -> (2,) m/s^2: a cubic
-    spline through ``model.xdot`` on 3001 points of [0, duration] (the input of
+    spline through ``model.xdot`` on n points of [0, duration] (the input of
     ``shaping.residual_swing``)."""
     from scipy.interpolate import CubicSpline
 
-    tt = np.linspace(0.0, ref.duration, 3001)
+    tt = np.linspace(0.0, ref.duration, n)
     X, U = ref.continuous_at(tt)
-    return CubicSpline(tt, np.array([model.xdot(X[k], U[k], params)[[1, 3]]
-                                     for k in range(tt.size)]))
+    return CubicSpline(tt, model.xdot_rows(X, U, params)[:, [1, 3]])
 
 
 def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *,

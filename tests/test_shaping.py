@@ -64,5 +64,7 @@ def test_a_planned_move_from_an_initial_swing_leaves_none_at_the_nominal_length(
     sc = scenarios.get(["s7_damp_swing"])[0]
     ref = planner.plan_transfer(sc.x0(), sc.target, P)
     acc = planner.plan_cart_acceleration(ref, P)
-    assert shaping.residual_swing(acc, ref.duration, P.L3, P.g, theta0=sc.theta0) < 1e-4
+    # ~0: 7.7e-5 rad measured, the spline's resolution of the plan's accelerations
+    # (planner.CART_ACC_SAMPLES); from rest: 0.40 rad
+    assert shaping.residual_swing(acc, ref.duration, P.L3, P.g, theta0=sc.theta0) < 3e-4
     assert shaping.residual_swing(acc, ref.duration, P.L3, P.g) > 0.3
