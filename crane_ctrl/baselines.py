@@ -49,6 +49,7 @@ import scipy.linalg as sla
 from . import model
 from .errors import RiccatiError
 from .model import NU, NX, Params, as_vector
+from .tension import ProjectsInput
 
 BOX_BOUNDS = ((-40.0, 40.0), (0.0, 60.0))  # (F1 lo, hi), (F2 lo, hi) in N
 BOUND_MODES = ("cables", "box", "none")
@@ -91,7 +92,7 @@ def _R_of(tuning) -> np.ndarray:
     return 0.5 * tuning.r * np.eye(NU)  # R = (r/2) I, the rho -> inf limit of Eq 49
 
 
-class LQRController:
+class LQRController(ProjectsInput):
     """Fixed-gain LQR at the target equilibrium, recomputed (cached) per target.
 
     Parameters
@@ -114,6 +115,7 @@ class LQRController:
         self.K = None
         self.P = None
         self.failures = []
+        self.projected = []  # samples where the tension projection acted (ProjectsInput)
         self.stats = {"gain_computations": 0}
         self._cache = {}
 
@@ -130,9 +132,14 @@ class LQRController:
         return self._cache[key]
 
     def step(self, x_hat, u_prev, x_d, u_ff, k: int, t: float = 0.0) -> np.ndarray:
-        """u = u_ff - K (x_hat - x_d), K the LQR gain of the linearisation at x_d; (2,)."""
+        """u = u_ff - K (x_hat - x_d), K the LQR gain of the linearisation at x_d, then the
+        tension projection if set (``set_tension_projection``); (2,)."""
         self.K, self.P = self.gain(x_d)
-        return np.asarray(u_ff, dtype=float) - self.K @ (np.asarray(x_hat) - np.asarray(x_d))
+        u = np.asarray(u_ff, dtype=float) - self.K @ (np.asarray(x_hat) - np.asarray(x_d))
+        return self.project_input(x_hat, u, k)
+
+    def _count(self, key: str) -> None:
+        self.stats[key] = self.stats.get(key, 0) + 1
 
 
 def tension_map_inverse(x_R: float, y_R: float, geom=None) -> np.ndarray:
@@ -149,7 +156,7 @@ def tension_map_inverse(x_R: float, y_R: float, geom=None) -> np.ndarray:
     return np.array([[c1[0], c2[0]], [c1[1], c2[1]]])
 
 
-class NMPCController:
+class NMPCController(ProjectsInput):
     """Nonlinear MPC: multiple shooting + IPOPT (see module notes for the problem).
 
     Parameters
@@ -188,6 +195,7 @@ class NMPCController:
         self.lqr = LQRController(params, tuning)
         self.K = None
         self.failures = []
+        self.projected = []  # samples where the tension projection acted (ProjectsInput)
         self.stats = {"solve_times": [], "iterations": [], "acceptable": 0, "solves": 0}
         self._d = np.zeros(NU)
         self._build(max_iter, tol)
@@ -255,7 +263,16 @@ class NMPCController:
         return self._w[self._iu[j]].copy()
 
     def step(self, x_hat, u_prev, x_d, u_ff, k: int, t: float = 0.0) -> np.ndarray:
-        """u of the first move of the NMPC plan from x_hat (with d_hat if set); (2,)."""
+        """u of the first move of the NMPC plan from x_hat (with d_hat if set), then the
+        tension projection if set (``set_tension_projection``: the plan's tension bounds
+        use the map frozen at x_hat); (2,)."""
+        return self.project_input(x_hat, self._plan_step(x_hat, x_d, u_ff, k, t), k)
+
+    def _count(self, key: str) -> None:
+        self.stats[key] = self.stats.get(key, 0) + 1
+
+    def _plan_step(self, x_hat, x_d, u_ff, k: int, t: float) -> np.ndarray:
+        """The plan's first move (or the documented fallback on an IPOPT failure)."""
         x_hat = as_vector(x_hat, NX, "x_hat")
         x_d = as_vector(x_d, NX, "x_d")
         u_ref = as_vector(u_ff, NU, "u_ff")

@@ -315,13 +315,14 @@ class CHinfController(HinfControllerBase):
         """``controller.HinfControllerBase.step`` (same contract), with the common case
         (warm start, C step accepted) as one copy of the inputs and one ctypes call.
 
-        Any other case (first sample, ``warm_start=False``, a tension projection, a
-        rejected or failed C step, malformed inputs) runs the base class's step. A C
+        The tension projection, if set, acts on the u of either path. Any other case
+        (first sample, ``warm_start=False``, a rejected or failed C step, malformed
+        inputs) runs the base class's step. A C
         step that failed here is not called again there (``_done``): a second call
         would start from the work struct's new chord operator, i.e. a second iteration
         budget, and ``max_iter`` would bound nothing.
         """
-        if self.K is not None and self.warm_start and self.projection is None:
+        if self.K is not None and self.warm_start:
             try:
                 if len(x_hat) == NX and len(u_prev) == NU and len(x_d) == NX \
                         and len(u_ff) == NU:
@@ -330,7 +331,7 @@ class CHinfController(HinfControllerBase):
                     self.status = status
                     if status == CRANE_OK:
                         self._n_newton += 1
-                        return self._u.copy()
+                        return self.project_input(x_hat, self._u.copy(), k)
                     self._done = status  # the base class's step applies this status
             except (ValueError, TypeError):
                 pass  # the base class's step names the bad input

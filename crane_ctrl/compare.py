@@ -104,8 +104,14 @@ class _Recorder:
         self.inner = inner
         self.name = inner.name
         self.rows = []
-        if hasattr(inner, "set_disturbance"):  # forwarded only where the inner has it
-            self.set_disturbance = inner.set_disturbance
+        for name in ("set_disturbance", "set_tension_projection"):  # where the inner has it
+            if hasattr(inner, name):
+                setattr(self, name, getattr(inner, name))
+
+    @property
+    def projected(self):
+        """The wrapped controller's projected samples."""
+        return self.inner.projected
 
     @property
     def K(self):

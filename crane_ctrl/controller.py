@@ -28,9 +28,10 @@ from .errors import RiccatiError
 from .hinf import solve_hinf_are
 from .model import NU, NX, Params, as_vector
 from .settings import RICCATI_POLICIES, check_choice, check_rho_fallback
+from .tension import ProjectsInput
 
 
-class HinfControllerBase:
+class HinfControllerBase(ProjectsInput):
     """Per-sample logic shared by every H-infinity backend.
 
     Parameters
@@ -66,7 +67,7 @@ class HinfControllerBase:
         self.P = None
         self.failures = []
         self.projection = None  # tension.TensionProjection or None (set_tension_projection)
-        self.projected = []  # samples k where the projection changed u
+        self.projected = []  # samples k where the projection changed u (project_input)
         self.rho_fallback = ()  # larger attenuation levels to try (set_rho_fallback)
         self.rho_raised = []  # (k, rho) of the samples solved at a raised rho
         self._stats = {}
@@ -136,23 +137,7 @@ class HinfControllerBase:
                                        min_rho=exc.min_rho) from None
                 self.failures.append(self._failure(k, t, exc))
                 u = self._law()
-        if self.projection is not None:
-            u, moved = self.projection(float(x_hat[0]), float(x_hat[2]), u)
-            if moved:
-                self.projected.append(k)
-                self._count("tension_projected")
-        return u
-
-    def set_tension_projection(self, projection) -> None:
-        """Apply the closest cable-feasible input (``tension.TensionProjection``, called
-        as ``projection(x_R, y_R, u) -> (v, moved)`` at the cart position of x_hat)
-        wherever the feedback's tensions leave its band; None: off (the default).
-        The samples where it acted are in ``projected`` and counted in
-        ``stats["tension_projected"]``. The loop then linearises at, and the filter
-        predicts with, the applied (projected) input: the offset-free estimate sees the
-        input the crane got, so it does not wind up.
-        """
-        self.projection = projection
+        return self.project_input(x_hat, u, k)
 
     def set_rho_fallback(self, factors) -> None:
         """On a sample where Eq 49 has no valid solution at rho = ``rho_at(k)``, try

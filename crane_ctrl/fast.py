@@ -563,11 +563,11 @@ class FastHinfController(HinfControllerBase):
 
     def step(self, x_hat, u_prev, x_d, u_ff, k: int = 0, t: float = 0.0) -> np.ndarray:
         """``controller.HinfControllerBase.step`` (same contract), with the common case
-        (warm start, no tension projection, no rho schedule, the fused step accepted)
-        without the base class's dispatch. Any other case runs the base class's step,
-        which repeats the (deterministic, side-effect free) warm step before its
-        fallback."""
-        if self.P is not None and self.warm_start and self.projection is None \
+        (warm start, no rho schedule, the fused step accepted, then the tension
+        projection if set) without the base class's dispatch. Any other case runs the
+        base class's step, which repeats the (deterministic, side-effect free) warm step
+        before its fallback."""
+        if self.P is not None and self.warm_start \
                 and self.rho_schedule is None:  # (a schedule is called once per sample)
             rho = self.tuning.rho
             if usable_rho(rho):
@@ -576,7 +576,7 @@ class FastHinfController(HinfControllerBase):
                 if sol is not None:
                     self._n_newton += 1
                     self.P, self.K, u = sol
-                    return u
+                    return u if self.projection is None else self.project_input(x_hat, u, k)
         return super().step(x_hat, u_prev, x_d, u_ff, k, t)
 
     def _params_changed(self) -> None:

@@ -167,7 +167,7 @@ SETTINGS = (
             "rho scheduling: on a sample where Eq 49 has no valid solution at rho, try rho "
             f"x each factor (> 1, increasing, at most {MAX_RHO_FALLBACK}) and use the first "
             "that solves (counted, every backend); [] off (hold or raise at rho)", cli=True),
-    Setting("loop.tension_projection", "bool", False,
+    Setting("loop.tension_projection", "bool", True,
             "apply the closest cable-feasible input (Riccati input metric) where the "
             "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),
     Setting("loop.projection_margin", "nonneg", 0.05,

@@ -74,6 +74,40 @@ class TensionProjection:
         return project(x_R, y_R, float(u[0]), float(u[1]), self.motors, self.lo, self.hi)
 
 
+class ProjectsInput:
+    """A controller's tension projection (mixin): ``set_tension_projection`` and
+    ``project_input``, the same for the H-infinity backends and the baselines, so that
+    ``loop.tension_projection`` treats every controller alike.
+
+    The class needs ``_count(key)`` (its solver counts) and a ``projected`` list (the
+    samples k where the projection changed u), set in its ``__init__``.
+    """
+
+    projection = None  # TensionProjection or None (off)
+
+    def set_tension_projection(self, projection) -> None:
+        """Apply the closest cable-feasible input (``TensionProjection``, called as
+        ``projection(x_R, y_R, u) -> (v, moved)`` at the cart position of x_hat)
+        wherever the controller's tensions leave its band; None: off. The samples where
+        it acted are in ``projected`` and counted in ``stats["tension_projected"]``.
+        The loop then linearises at, and the filter predicts with, the applied
+        (projected) input: the offset-free estimate sees the input the crane got, so it
+        does not wind up.
+        """
+        self.projection = projection
+
+    def project_input(self, x_hat, u, k: int) -> np.ndarray:
+        """u, or its projection at the cart position of ``x_hat`` (counted) when a
+        projection is set and u's tensions leave the band."""
+        if self.projection is None:
+            return u
+        v, moved = self.projection(float(x_hat[0]), float(x_hat[2]), u)
+        if moved:
+            self.projected.append(k)
+            self._count("tension_projected")
+        return v
+
+
 def project(x_R, y_R, u1, u2, motors, lo, hi) -> tuple[np.ndarray, bool]:
     """The projection of :class:`TensionProjection` on plain floats (one sample)."""
     xa, ya, xb, yb = motors

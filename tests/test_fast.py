@@ -239,6 +239,13 @@ class Recording:
     def stats(self):
         return self.inner.stats
 
+    @property
+    def projected(self):
+        return self.inner.projected
+
+    def set_tension_projection(self, projection):
+        self.inner.set_tension_projection(projection)
+
     def step(self, x_hat, u_prev, x_d, u_ff, k, t=0.0):
         u = self.inner.step(x_hat, u_prev, x_d, u_ff, k, t)
         self.log.append((np.array(x_hat), np.array(u_prev), self.inner.P.copy(),

@@ -71,7 +71,8 @@ def test_projection_equal_across_backends():
         np.testing.assert_array_equal(run.extra["tension_projected"], k, err_msg=name)
         np.testing.assert_allclose(run.u, base.u, atol=1e-9, rtol=0, err_msg=name)
     off = loop.run_loop(ref, sc.x0(), params=P,
-                        config=LoopConfig(duration=1.0, state_source="true"))
+                        config=LoopConfig(duration=1.0, state_source="true",
+                                          tension_projection=False))
     T_off = np.column_stack(tensions(off.x[:, 0], off.x[:, 2], off.u, GEOM))
     assert T_off.min() < GEOM.T_min  # without it the feedback asks a cable to push
     assert "tension_projected" not in off.extra
