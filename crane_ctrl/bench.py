@@ -369,7 +369,8 @@ def operating_points(params, tuning, n):
     from .refs import Setpoint
 
     ref = Setpoint(0.3, 0.2, params)
-    cfg = LoopConfig(duration=n * 0.01, state_source="true", offset_free=False)
+    cfg = LoopConfig(duration=n * 0.01, state_source="true", offset_free=False,
+                     tension_projection=False)
     res = run_loop(ref, np.array([0.0, 0, 0, 0, 0.05, 0]), params=params, tuning=tuning,
                    config=cfg, controller=fast.FastHinfController(params, tuning))
     u_prev = np.vstack([res.u_ff[:1], res.u[:-1]])
@@ -708,7 +709,10 @@ def _time_closed_loops(setup: _Setup) -> dict:
     x0 = np.array([0.0, 0, 0, 0, 0.05, 0])
     out = {}
     for src in ["true"] + (["estimate"] if setup.hkf is not None else []):
-        cfg = LoopConfig(duration=10.0, state_source=src, offset_free=False)  # the paper's loop
+        # the paper's loop (no offset-free estimate, no tension projection: the naive
+        # controller has neither, and every path does the same work)
+        cfg = LoopConfig(duration=10.0, state_source=src, offset_free=False,
+                         tension_projection=False)
 
         def loop_path(kd, cfg=cfg):
             if kd.startswith("C "):  # the C backend's loop: plant, filter, step in C
