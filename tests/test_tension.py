@@ -76,3 +76,37 @@ def test_projection_equal_across_backends():
     T_off = np.column_stack(tensions(off.x[:, 0], off.x[:, 2], off.u, GEOM))
     assert T_off.min() < GEOM.T_min  # without it the feedback asks a cable to push
     assert "tension_projected" not in off.extra
+
+
+def test_the_baselines_project_like_the_hinf_controller():
+    """LQR with the projection (on by default): on s3_down_left's step its tensions stay
+    in the band; where it acted, the applied input is SciPy's bounded least-squares
+    projection of the LQR law's own u (recomputed from the run, not from the code under
+    test), and elsewhere the law's u itself."""
+    from crane_ctrl.baselines import LQRController
+    from crane_ctrl.settings import Tuning
+
+    sc = scenarios.get(["s3_down_left"])[0]
+    P = Params()
+    ref = Setpoint(*sc.target, P)
+    cfg = LoopConfig(duration=1.0, state_source="true", offset_free=False)
+    assert cfg.tension_projection
+    ctrl = LQRController(P, Tuning())
+    run = loop.run_loop(ref, sc.x0(), params=P, config=cfg, geom=GEOM, controller=ctrl)
+    k = run.extra["tension_projected"]
+    assert k.size >= 1 and ctrl.stats["tension_projected"] == k.size
+    T = np.column_stack(tensions(run.x[:, 0], run.x[:, 2], run.u, GEOM))
+    margin = cfg.projection_margin
+    assert T.min() >= GEOM.T_min + margin - 1e-9 and T.max() <= GEOM.T_max - margin + 1e-9
+    K, _ = ctrl.gain(run.x_d[0])
+    law = run.u_ff - (run.x - run.x_d) @ K.T  # u = u_ff - K e, every sample
+    others = np.setdiff1d(np.arange(run.u.shape[0]), k)
+    np.testing.assert_allclose(run.u[others], law[others], rtol=0, atol=1e-12)
+    for j in k:
+        x_R, y_R = run.x[j, 0], run.x[j, 2]
+        E = np.column_stack([np.array([GEOM.x_a - x_R, GEOM.y_a - y_R]),
+                             np.array([GEOM.x_b - x_R, GEOM.y_b - y_R])])
+        E /= np.linalg.norm(E, axis=0)
+        sol = lsq_linear(E, law[j], bounds=(GEOM.T_min + margin, GEOM.T_max - margin),
+                         method="bvls", tol=1e-14)
+        np.testing.assert_allclose(run.u[j], E @ sol.x, rtol=0, atol=1e-8)
