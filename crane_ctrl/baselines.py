@@ -138,9 +138,6 @@ class LQRController(ProjectsInput):
         u = np.asarray(u_ff, dtype=float) - self.K @ (np.asarray(x_hat) - np.asarray(x_d))
         return self.project_input(x_hat, u, k)
 
-    def _count(self, key: str) -> None:
-        self.stats[key] = self.stats.get(key, 0) + 1
-
 
 def tension_map_inverse(x_R: float, y_R: float, geom=None) -> np.ndarray:
     """E^-1 (2, 2) with u = E T, E = [e1 e2] the unit vectors cart -> motors, so T = E^-1 u.
@@ -267,9 +264,6 @@ class NMPCController(ProjectsInput):
         tension projection if set (``set_tension_projection``: the plan's tension bounds
         use the map frozen at x_hat); (2,)."""
         return self.project_input(x_hat, self._plan_step(x_hat, x_d, u_ff, k, t), k)
-
-    def _count(self, key: str) -> None:
-        self.stats[key] = self.stats.get(key, 0) + 1
 
     def _plan_step(self, x_hat, x_d, u_ff, k: int, t: float) -> np.ndarray:
         """The plan's first move (or the documented fallback on an IPOPT failure)."""

@@ -65,7 +65,7 @@ from .hinf import (
     judge,
     validate_problem,
 )
-from .model import NU, NX, Params, bind_buffer, split_views
+from .model import NU, NX, Params, bind_buffer, casadi_finite, split_views
 from .plant import DivergenceError, sample_function
 
 # Newton stops once the relative residual is below this (far below the
@@ -479,7 +479,7 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS, solver="lapacklu") -> 
     # The checks of FastHinfController._warm as one number (one read in Python instead
     # of six): residual converged; P finite (its sum, as _finite_sum), symmetric to
     # 1e-10 relative, positive definite; then the certificate, else the eig test.
-    p_ok = ca.logic_and(ca.logic_and(_finite(ca.sum1(ca.sum2(P))),
+    p_ok = ca.logic_and(ca.logic_and(casadi_finite(ca.sum1(ca.sum2(P))),
                                      asym <= 1e-10 * ca.fmax(1.0, pabs)), piv_P > 0)
     verdict = ca.if_else(res <= NEWTON_STOP,
                          ca.if_else(p_ok, ca.if_else(piv_W > 0, VERDICT_ACCEPT, VERDICT_EIG),
@@ -490,11 +490,6 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS, solver="lapacklu") -> 
                        ["x", "u_prev", "p", "x_d", "u_ff", "P0", "rho"],
                        ["P", "K", "u", "res", "W", "Ac", "A", "B", "asym", "pabs",
                         "pivot_P", "pivot_W", "verdict"])
-
-
-def _finite(v):
-    """1 where the CasADi scalar v is finite, else 0 (NaN compares false)."""
-    return ca.fabs(v) <= float(np.finfo(float).max)
 
 
 class FastHinfController(HinfControllerBase):
@@ -549,8 +544,8 @@ class FastHinfController(HinfControllerBase):
         self._in_head = self._in[:2 * (NX + NU)]  # x, u_prev, x_d, u_ff
         self._ones_head = np.ones(self._in_head.size)
         self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 5)
-        outs = split_views(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX, NX * NU,
-                                  1, 1, 1, 1, 1))
+        outs = split_views(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX,
+                                       NX * NU, 1, 1, 1, 1, 1))
         (self._Pf, self._Kf, self._uf, self._res, self._W, self._Ac, self._A, self._B,
          self._asym, self._pabs, self._pivP, self._pivW, self._verdict) = outs
         self._buf, self._trigger = bind_buffer(self._f, inputs, outs)

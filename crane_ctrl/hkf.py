@@ -92,7 +92,7 @@ from . import compiled as compiled_c
 from . import model
 from .checks import finite_matrix, real_number, symmetric
 from .errors import CBackendError, FilterError, InputError
-from .model import NP, NU, NX, Params, as_vector, bind_buffer, split_views
+from .model import NP, NU, NX, Params, as_vector, bind_buffer, casadi_finite, split_views
 from .settings import RICCATI_POLICIES, check_choice
 
 __all__ = ["C_MEAS", "Y_MAX", "check_measurement", "FilterSettings", "HInfKalmanFilter", "measure",
@@ -377,7 +377,7 @@ def _fused_update() -> ca.Function:
     ok = ca.logic_and(piv_P > 0, piv_S > 0)
     for i in range(NY):
         ok = ca.logic_and(ok, ca.fabs(y[i]) <= Y_MAX)
-    ok = ca.logic_and(ok, _finite(ca.sum1(x_post) + ca.sum1(ca.vec(P_post))))
+    ok = ca.logic_and(ok, casadi_finite(ca.sum1(x_post) + ca.sum1(ca.vec(P_post))))
     outs = [ca.cse(o) for o in (x_post, P_post, piv_P, piv_S, ok)]
     return ca.Function("hkf_fused_update", [x, P, y, M, Rinv], outs,
                        ["x", "P", "y", "M", "Rinv"], ["x_post", "P_post", "pivot_P",
@@ -399,16 +399,11 @@ def _fused_predict(substeps: int) -> ca.Function:
     # ok: the tests of HInfKalmanFilter.predict in one number: ||A Ts||_1 within the
     # Taylor bound, x_next and A finite (their sum)
     ok = ca.logic_and(norm1 <= EXPM_TAYLOR_MAX,
-                      _finite(ca.sum1(xn) + ca.sum1(ca.vec(A))))
+                      casadi_finite(ca.sum1(xn) + ca.sum1(ca.vec(A))))
     outs = [ca.cse(o) for o in (xn, Pn, A, norm1, ok)]
     return ca.Function("hkf_fused_predict", [x, u, p, Ts, P, Q], outs,
                        ["x", "u", "p", "Ts", "P", "Q"], ["x_next", "P_next", "A", "norm1",
                                                          "ok"])
-
-
-def _finite(v):
-    """1 where the CasADi scalar v is finite, else 0 (NaN compares false)."""
-    return ca.fabs(v) <= float(np.finfo(float).max)
 
 
 #: What evaluates the fused update and predict (``HInfKalmanFilter.evaluation``).

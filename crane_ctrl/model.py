@@ -162,6 +162,12 @@ def bind_buffer(function: ca.Function, inputs, outputs):
     return buf, trigger
 
 
+def casadi_finite(v):
+    """1 where the CasADi scalar expression v is finite, else 0 (NaN compares false): the
+    finiteness test inside the fused graphs of crane_ctrl.fast and crane_ctrl.hkf."""
+    return ca.fabs(v) <= float(np.finfo(float).max)
+
+
 def split_views(flat, sizes) -> list:
     """Consecutive views of the 1-D array ``flat`` with the given sizes (the buffers of
     one :func:`bind_buffer` call carved out of one array: one copy in or out)."""

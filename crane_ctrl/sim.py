@@ -568,7 +568,7 @@ def step_vs_planned_table(step_runs, planned_runs) -> report.Table:
         rows.append([r["scenario"], report.fmt_num(t_step, 2), report.fmt_num(t_plan, 2),
                      f"{T_min:.3f}", report.fmt_num(_ratio(t_plan, T_min), 2),
                      report.fmt_num(_ratio(t_step, T_min), 2), _slack(r), _slack(p),
-                     p["riccati_failures"], _count(p.get("rho_raised"))])
+                     p["riccati_failures"], _count_or_off(p.get("rho_raised"))])
     return report.Table(
         "Table S (ours): settling time (s), step vs minimum-time move",
         ["scenario", "step", "planned", "T_min", "planned/T_min", "step/T_min",
@@ -581,7 +581,7 @@ def step_vs_planned_table(step_runs, planned_runs) -> report.Table:
         "raised rho (loop.rho_fallback; off: rho scheduling off).")
 
 
-def _count(n) -> str | int:
+def _count_or_off(n) -> str | int:
     """A per-run count of a feature that may be off (None): the count, or "off"."""
     return "off" if n is None else n
 
@@ -803,7 +803,7 @@ def render_markdown(ctx, tables, timing, sections) -> str:
               " Riccati holds | rho raised | filter fallbacks |", "|---|---|---|---|---|---|---|"]
     lines += [f"| {r['name']} | {r['wall_time_s']:.2f} | {1e3 * r['step_time_mean_s']:.3f} | "
               f"{1e3 * r['step_time_max_s']:.3f} | {r['riccati_failures']} | "
-              f"{_count(r.get('rho_raised'))} | {r['filter_fallbacks']} |"
+              f"{_count_or_off(r.get('rho_raised'))} | {r['filter_fallbacks']} |"
               for r in _ok(records.values())]
     lines += ["", "Step time = filter measurement update + linearisation + Riccati solve + "
               "control law (loop.RunResult.step_times).", ""]

@@ -79,11 +79,14 @@ class ProjectsInput:
     ``project_input``, the same for the H-infinity backends and the baselines, so that
     ``loop.tension_projection`` treats every controller alike.
 
-    The class needs ``_count(key)`` (its solver counts) and a ``projected`` list (the
-    samples k where the projection changed u), set in its ``__init__``.
+    The class needs a ``projected`` list (the samples k where the projection changed u)
+    and a ``stats`` dict, set in its ``__init__``, or its own ``_count(key)``.
     """
 
     projection = None  # TensionProjection or None (off)
+
+    def _count(self, key: str) -> None:
+        self.stats[key] = self.stats.get(key, 0) + 1
 
     def set_tension_projection(self, projection) -> None:
         """Apply the closest cable-feasible input (``TensionProjection``, called as
