@@ -9,6 +9,7 @@ interpreter's start and the imports, as a user sees it.
 """
 
 import argparse
+import resource
 import subprocess
 import sys
 import tempfile
@@ -23,24 +24,34 @@ RUNS = (("figures drawn", [], "sim"), ("figure cache", [], "sim"),
         ("no figures", ["--no-plots"], "sim_no_plots"))
 
 
-def time_sim(out_dir: Path, extra: list) -> float:
-    """Wall time (s) of one ``python -m crane_ctrl.sim --out out_dir`` process."""
+def _children_cpu() -> float:
+    """CPU time (s, user + system) of the waited-for child processes so far."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def time_sim(out_dir: Path, extra: list) -> tuple[float, float]:
+    """(wall, CPU) time (s) of one ``python -m crane_ctrl.sim --out out_dir`` process;
+    CPU: user + system of it and its worker processes."""
     cmd = [sys.executable, "-m", "crane_ctrl.sim", "--out", str(out_dir), "--quiet", *extra]
-    tic = time.perf_counter()
+    cpu0, tic = _children_cpu(), time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
-    wall = time.perf_counter() - tic
+    wall, cpu = time.perf_counter() - tic, _children_cpu() - cpu0
     if proc.returncode != 0:
         raise SystemExit(f"error: {' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
-    return wall
+    return wall, cpu
 
 
 def run(out=print) -> dict:
-    res = {"machine": bench.machine_info(), "runs": {}}
+    res = {"machine": bench.machine_info(), "runs": {}, "cpu_s": {}, "load_average_start": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for label, extra, folder in RUNS:
-            wall = time_sim(Path(tmp) / folder, extra)
-            res["runs"][label] = wall
-            out(f"make sim's job ({label}): {wall:.1f} s wall")
+            load = bench.load_average()
+            wall, cpu = time_sim(Path(tmp) / folder, extra)
+            res["runs"][label], res["cpu_s"][label] = wall, cpu
+            res["load_average_start"][label] = load
+            out(f"make sim's job ({label}): {wall:.1f} s wall, {cpu:.1f} s CPU "
+                f"(load average at the start {load})")
     res["machine"]["load_average_end"] = bench.load_average()
     out(f"load average at the end: {res['machine']['load_average_end']}")
     return res

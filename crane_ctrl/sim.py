@@ -267,6 +267,29 @@ def _workspace_checks(cfg, jobs) -> None:
                                what=f"scenario {job.scenario.name!r}: {what}{extra}")
 
 
+def pool_tasks(jobs, n_workers: int) -> list[list[Job]]:
+    """The jobs grouped into the worker pool's tasks, the longest first.
+
+    The planned moves (Table S) go into ``ceil(n_workers / 2)`` tasks (one with 2
+    workers): each process that plans pays the planner's import (scipy.interpolate)
+    and its NLP build, ~1.7 s CPU, and with the default jobs the 8 moves take about
+    as long as all the other runs, which the other workers share meanwhile. Then the
+    flat transfers (~2x a setpoint run), then the other runs in their order. Every
+    job's result is independent of where and when it runs (tests/test_sim.py: the
+    outputs of ``--jobs 1`` and ``--jobs 2`` are byte-identical)."""
+    planned = [j for j in jobs if j.kind == "planned"]
+    n_plan = min(len(planned), -(-n_workers // 2))
+    tasks = [planned[i::n_plan] for i in range(n_plan)]
+    tasks += [[j] for j in jobs if j.kind == "transfer"]
+    tasks += [[j] for j in jobs if j.kind not in ("planned", "transfer")]
+    return tasks
+
+
+def _execute_task(task: list, cfg, out: Path, previous: Path | None) -> list:
+    """:func:`_execute` of each job of one pool task, in order (their records)."""
+    return [_execute(job, cfg, out, previous) for job in task]
+
+
 def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False,
               previous: Path | None = None) -> dict:
     records = {}
@@ -286,11 +309,14 @@ def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False,
             progress(i, records[job.name])
     else:
         with ProcessPoolExecutor(max_workers=n_workers) as pool:
-            futs = {pool.submit(_execute, job, cfg, out, previous): job for job in jobs}
-            for i, fut in enumerate(as_completed(futs), 1):
-                rec = fut.result()
-                records[rec["name"]] = rec
-                progress(i, rec)
+            futs = [pool.submit(_execute_task, task, cfg, out, previous)
+                    for task in pool_tasks(jobs, n_workers)]
+            i = 0
+            for fut in as_completed(futs):
+                for rec in fut.result():
+                    i += 1
+                    records[rec["name"]] = rec
+                    progress(i, rec)
     return {job.name: records[job.name] for job in jobs}
 
 
