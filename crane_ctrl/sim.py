@@ -274,15 +274,16 @@ def pool_tasks(jobs, n_workers: int) -> list[list[Job]]:
     workers): each process that plans pays the planner's import (scipy.interpolate)
     and its NLP build, ~1.7 s CPU, and with the default jobs the 8 moves take about
     as long as all the other runs, which the other workers share meanwhile. Then the
-    flat transfers (~2x a setpoint run), then the other runs in their order. Every
-    job's result is independent of where and when it runs (tests/test_sim.py: the
-    outputs of ``--jobs 1`` and ``--jobs 2`` are byte-identical)."""
+    runs that draw figures (~1 s per figure drawn), the flat transfers (~2x a setpoint
+    run), the other runs, each group in its order. Every job's result is independent
+    of where and when it runs (tests/test_sim.py: the outputs of ``--jobs 1`` and
+    ``--jobs 2`` are byte-identical)."""
     planned = [j for j in jobs if j.kind == "planned"]
     n_plan = min(len(planned), -(-n_workers // 2))
     tasks = [planned[i::n_plan] for i in range(n_plan)]
-    tasks += [[j] for j in jobs if j.kind == "transfer"]
-    tasks += [[j] for j in jobs if j.kind not in ("planned", "transfer")]
-    return tasks
+    rest = sorted((j for j in jobs if j.kind != "planned"),
+                  key=lambda j: (not j.plots, j.kind != "transfer"))  # stable
+    return tasks + [[j] for j in rest]
 
 
 def _execute_task(task: list, cfg, out: Path, previous: Path | None) -> list:

@@ -627,3 +627,58 @@ def test_table_s_runs_each_scenario_along_its_planned_move(tmp_path):
                      str(tmp_path / "o2"), "--no-plots", "--jobs", "1", "--quiet"]) == 0
     res = json.loads((tmp_path / "o2" / "results.json").read_text())
     assert "planned_s1_right" not in res["runs"] and "S" not in res["tables"]
+
+
+def _without_timings(obj):
+    """results.json without the wall-clock fields (the only ones that may differ)."""
+    if isinstance(obj, dict):
+        return {k: _without_timings(v) for k, v in obj.items()
+                if k != "timing" and not k.startswith(("wall_time", "step_time"))}
+    if isinstance(obj, list):
+        return [_without_timings(v) for v in obj]
+    return obj
+
+
+def test_parallel_and_serial_sims_write_identical_outputs(tmp_path):
+    """--jobs 2 (the pool's tasks: the planned move in one task, the flat transfer and
+    the other runs longest first) and --jobs 1 (the jobs in order in one process) write
+    byte-identical CSV files and the same results.json but the wall-clock times."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[loop]\nduration = 1.5\n[sweep]\ndelta_percent = [0, 30]\n"
+                   "payload_percent = [0]\nlink_percent = [0]\n")
+    outs = {}
+    for jobs in ("1", "2"):
+        outs[jobs] = tmp_path / f"o{jobs}"
+        assert sim.main(["--config", str(cfg), "--scenario", "s2_up", "--out",
+                         str(outs[jobs]), "--no-plots", "--jobs", jobs, "--quiet"]) == 0
+    csvs = sorted(p.name for p in (outs["1"] / "csv").iterdir())
+    assert csvs == sorted(p.name for p in (outs["2"] / "csv").iterdir())
+    assert {"planned_s2_up.csv", "flat_s2_up.csv", "sweep_s2_up_da30.csv"} <= set(csvs)
+    for name in csvs:
+        assert (outs["1"] / "csv" / name).read_bytes() == (outs["2"] / "csv" / name).read_bytes()
+    res = [json.loads((outs[j] / "results.json").read_text()) for j in ("1", "2")]
+    assert res[0]["timing"]["workers"] == 1 and res[1]["timing"]["workers"] == 2
+    res[1]["settings"]["config_sources"] = res[0]["settings"]["config_sources"]
+    assert _without_timings(res[0]) == _without_timings(res[1])
+
+
+def test_pool_tasks_put_the_planned_moves_together_longest_first():
+    """Every job in exactly one task; with 2 workers the planned moves form the first
+    task, then the runs drawing figures, the flat transfers, the other runs, each in
+    their order; with 4 workers the planned moves are split into 2 tasks."""
+    sc = scenarios.get()
+    jobs = ([sim.Job(s.name, "scenario", s) for s in sc[:3]]
+            + [sim.Job(f"planned_{s.name}", "planned", s) for s in sc[:5]]
+            + [sim.Job(f"flat_{s.name}", "transfer", s, transfer_T=2.0) for s in sc[:3]]
+            + [sim.Job(f"fig_{s.name}", "scenario", s, plots=True) for s in sc[:2]])
+    tasks = sim.pool_tasks(jobs, 2)
+    assert [j.kind for j in tasks[0]] == ["planned"] * 5
+    assert [[j.name for j in t] for t in tasks[1:]] == (
+        [[f"fig_{s.name}"] for s in sc[:2]] + [[f"flat_{s.name}"] for s in sc[:3]]
+        + [[s.name] for s in sc[:3]])
+    for n_workers in (1, 2, 3, 4, 7):
+        tasks = sim.pool_tasks(jobs, n_workers)
+        assert sorted(j.name for t in tasks for j in t) == sorted(j.name for j in jobs)
+    four = sim.pool_tasks(jobs, 4)
+    assert [len(t) for t in four[:2]] == [3, 2] and four[2][0].plots
+    assert sim.pool_tasks(jobs[:3], 2) == [[j] for j in jobs[:3]]  # no planned move
