@@ -272,12 +272,14 @@ def pool_tasks(jobs, n_workers: int) -> list[list[Job]]:
 
     The planned moves (Table S) go into ``ceil(n_workers / 2)`` tasks (one with 2
     workers): each process that plans pays the planner's import (scipy.interpolate)
-    and its NLP build, ~1.7 s CPU, and with the default jobs the 8 moves take about
-    as long as all the other runs, which the other workers share meanwhile. Then the
-    runs that draw figures (~1 s per figure drawn), the flat transfers (~2x a setpoint
-    run), the other runs, each group in its order. Every job's result is independent
-    of where and when it runs (tests/test_sim.py: the outputs of ``--jobs 1`` and
-    ``--jobs 2`` are byte-identical)."""
+    and its NLP build, ~1.7 s CPU, and with the default jobs the 8 moves take a little
+    longer than all the other runs together (8.5 s against 6.6 s in one run at load
+    4, docs/speed.md), which the other workers share meanwhile; the moves' progress
+    lines come when their task ends. Then the runs that draw figures (~1 s per figure
+    drawn), the flat transfers (~2x a setpoint run), the other runs, each group in its
+    order. Every job's result is independent of where and when it runs
+    (tests/test_sim.py: the outputs of ``--jobs 1`` and ``--jobs 2`` are
+    byte-identical)."""
     planned = [j for j in jobs if j.kind == "planned"]
     n_plan = min(len(planned), -(-n_workers // 2))
     tasks = [planned[i::n_plan] for i in range(n_plan)]
