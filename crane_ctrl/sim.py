@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import os
 import sys
 import time
@@ -294,7 +295,11 @@ def _execute_task(task: list, cfg, out: Path, previous: Path | None) -> list:
 
 
 def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False,
-              previous: Path | None = None) -> dict:
+              previous: Path | None = None, side_tasks: tuple = ()) -> dict:
+    """Run the jobs (in-process with one worker, else in a process pool) and return
+    their records by name in the jobs' order. ``side_tasks``: picklable callables
+    without arguments run beside them (the workspace figure), before the jobs in the
+    pool (the first free worker takes them), after them in-process."""
     records = {}
     t0 = time.perf_counter()
 
@@ -310,8 +315,11 @@ def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False,
         for i, job in enumerate(jobs, 1):
             records[job.name] = _execute(job, cfg, out, previous)
             progress(i, records[job.name])
+        for task in side_tasks:
+            task()
     else:
         with ProcessPoolExecutor(max_workers=n_workers) as pool:
+            sides = [pool.submit(task) for task in side_tasks]
             futs = [pool.submit(_execute_task, task, cfg, out, previous)
                     for task in pool_tasks(jobs, n_workers)]
             i = 0
@@ -320,6 +328,8 @@ def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False,
                     i += 1
                     records[rec["name"]] = rec
                     progress(i, rec)
+            for fut in sides:
+                fut.result()  # its error, if any
     return {job.name: records[job.name] for job in jobs}
 
 
@@ -359,10 +369,15 @@ def _main(args) -> int:
     previous = _previous_figures(out, args)
     with outputs.staged(out, "crane_ctrl.sim report") as stage:
         t_runs = time.perf_counter()
-        records = _run_jobs(jobs, cfg, stage, n_workers, args.quiet, previous)
+        # the workspace figure beside the runs (drawing it takes seconds)
+        figure = (not args.no_plots and cfg.geom is not None)
+        side = (functools.partial(_workspace_figure, stage, cfg, chosen, previous),) \
+            if figure else ()
+        records = _run_jobs(jobs, cfg, stage, n_workers, args.quiet, previous, side)
         t_runs = time.perf_counter() - t_runs
         ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
-               "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args}
+               "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args,
+               "workspace_figure": WORKSPACE_FIGURE if figure else None}
         tables = build_tables(ctx)
         for t in tables.values():
             say(t.text() + "\n")
@@ -380,7 +395,7 @@ def _main(args) -> int:
                   "sum_run_time_s": sum(r.get("wall_time_s", 0.0) for r in records.values()),
                   "sum_step_time_s": sum(r.get("step_time_total_s", 0.0)
                                          for r in records.values())}
-        _write_report(stage, ctx, tables, timing, sections, previous)
+        _write_report(stage, ctx, tables, timing, sections)
     say(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(records)} CSV files "
         f"in {wall:.1f} s", file=sys.stderr)
     failed = [r for r in records.values() if "error" in r]
@@ -442,8 +457,22 @@ def _previous_figures(out: Path, args) -> Path | None:
     return fig if (Path(out) / outputs.MARKER).exists() and fig.is_dir() else None
 
 
-def _write_report(stage: Path, ctx, tables, timing, sections, previous=None) -> None:
-    """results.json, the workspace figure and report.md into the staged folder."""
+#: the workspace figure's path in the report folder
+WORKSPACE_FIGURE = "fig/workspace.png"
+
+
+def _workspace_figure(stage: Path, cfg, chosen, previous: Path | None) -> None:
+    """The cable workspace and the scenarios' moves into the staged report's
+    ``WORKSPACE_FIGURE``: drawn, or copied from the figure cache (``previous``)."""
+    (stage / "fig").mkdir(exist_ok=True)
+    report.cached_figure(
+        stage / WORKSPACE_FIGURE, report.workspace_key(cfg.params, cfg.geom, chosen),
+        previous, lambda p, key: report.plot_workspace(cfg.params, cfg.geom, chosen, p,
+                                                       key=key))
+
+
+def _write_report(stage: Path, ctx, tables, timing, sections) -> None:
+    """results.json and report.md into the staged folder."""
     cfg, chosen, args = ctx["cfg"], ctx["chosen"], ctx["args"]
     results = {"settings": {**_settings(cfg, args),
                             # what Table II ran on (the named one, or the first chosen
@@ -454,13 +483,6 @@ def _write_report(stage: Path, ctx, tables, timing, sections, previous=None) -> 
                "min_rho": ctx["min_rhos"], "runs": ctx["records"],
                "tables": {k: t.as_dict() for k, t in tables.items()}}
     report.write_json(results, stage / "results.json")
-    if not args.no_plots and cfg.geom is not None:
-        (stage / "fig").mkdir(exist_ok=True)
-        report.cached_figure(
-            stage / "fig" / "workspace.png", report.workspace_key(cfg.params, cfg.geom, chosen),
-            previous, lambda p, key: report.plot_workspace(cfg.params, cfg.geom, chosen, p,
-                                                           key=key))
-        ctx["workspace_figure"] = "fig/workspace.png"
     (stage / "report.md").write_text(render_markdown(ctx, tables, timing, sections))
 
 

@@ -682,3 +682,24 @@ def test_pool_tasks_put_the_planned_moves_together_longest_first():
     four = sim.pool_tasks(jobs, 4)
     assert [len(t) for t in four[:2]] == [3, 2] and four[2][0].plots
     assert sim.pool_tasks(jobs[:3], 2) == [[j] for j in jobs[:3]]  # no planned move
+
+
+def test_workspace_figure_drawn_beside_the_runs_in_the_pool(tmp_path):
+    """With --jobs 2 the workspace figure is a task of the pool: every figure (the
+    workspace's too) byte-identical to the in-process run's, and linked in report.md."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[loop]\nduration = 0.5\n[transfer]\nenabled = false\n[planner]\n"
+                   "moves_table = false\n[sweep]\ndelta_percent = [0]\n"
+                   "payload_percent = [0]\nlink_percent = [0]\n")
+    figs = {}
+    for jobs in ("1", "2"):
+        out = tmp_path / f"o{jobs}"
+        assert sim.main(["--config", str(cfg), "--scenario", "s1_right", "--out", str(out),
+                         "--jobs", jobs, "--quiet"]) == 0
+        figs[jobs] = {p.name: p.read_bytes() for p in (out / "fig").glob("*.png")}
+        assert "![workspace](fig/workspace.png)" in (out / "report.md").read_text()
+        res = json.loads((out / "results.json").read_text())
+        assert res["timing"]["workers"] == int(jobs)
+    assert sorted(figs["1"]) == ["s1_right_inputs_errors.png", "s1_right_states.png",
+                                 "workspace.png"]
+    assert figs["1"] == figs["2"]
