@@ -48,14 +48,15 @@ def resolve_backend(config, *, rho_schedule=None, per_sample: bool = False) -> s
     tests/test_loop.py):
 
     1. ``c-loop`` (the whole loop in C), unless ``per_sample`` (a controller object is
-       wanted), ``config.warm_start`` is False or a ``rho_schedule`` is given;
+       wanted), ``config.warm_start`` is False, a ``rho_schedule`` is given or
+       ``config.rho_backoff`` > 0 (not in the C loop);
     2. ``c`` (the C step in the Python loop), unless a ``rho_schedule`` is given;
     3. ``fast``, also whenever the C library cannot be built or loaded.
     """
     if config.backend != AUTO:
         return config.backend
     if rho_schedule is None and c_library_available():
-        if not per_sample and config.warm_start:
+        if not per_sample and config.warm_start and not config.rho_backoff:
             return "c-loop"
         return "c"
     return "fast"
@@ -83,5 +84,5 @@ def make_controller(params, tuning, config, *, rho_schedule=None):
         ctrl = CHinfController(params, tuning, max_iter=config.max_iter, **kw)
     else:
         ctrl = CONTROLLERS[backend](params, tuning, rho_schedule=rho_schedule, **kw)
-    ctrl.set_rho_fallback(config.rho_fallback)  # rho scheduling (() off)
+    ctrl.set_rho_fallback(config.rho_fallback, backoff=config.rho_backoff)  # () off
     return ctrl

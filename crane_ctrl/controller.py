@@ -27,7 +27,7 @@ from . import model
 from .errors import RiccatiError
 from .hinf import solve_hinf_are
 from .model import NU, NX, Params, as_vector
-from .settings import RICCATI_POLICIES, check_choice, check_rho_fallback
+from .settings import RICCATI_POLICIES, check_choice, check_rho_backoff, check_rho_fallback
 from .tension import ProjectsInput
 
 
@@ -69,6 +69,7 @@ class HinfControllerBase(ProjectsInput):
         self.projection = None  # tension.TensionProjection or None (set_tension_projection)
         self.projected = []  # samples k where the projection changed u (project_input)
         self.rho_fallback = ()  # larger attenuation levels to try (set_rho_fallback)
+        self.rho_backoff = 0.0  # relative margin a raised rho keeps above the bound
         self.rho_raised = []  # (k, rho) of the samples solved at a raised rho
         self._stats = {}
         self._n_newton = 0  # a plain int on the hot path; merged into stats
@@ -139,7 +140,7 @@ class HinfControllerBase(ProjectsInput):
                 u = self._law()
         return self.project_input(x_hat, u, k)
 
-    def set_rho_fallback(self, factors) -> None:
+    def set_rho_fallback(self, factors, *, backoff: float = 0.0) -> None:
         """On a sample where Eq 49 has no valid solution at rho = ``rho_at(k)``, try
         ``rho * f`` for each factor f (increasing, > 1) before the policy applies (rho
         scheduling, ``LoopConfig.rho_fallback``: a larger rho is a weaker attenuation
@@ -149,16 +150,30 @@ class HinfControllerBase(ProjectsInput):
         solved this way are in ``rho_raised`` as (k, rho) and counted in
         ``stats["rho_raised"]``; () switches it off (the default).
 
-        Raises ValueError unless ``settings.check_rho_fallback`` accepts the factors.
+        ``backoff`` (``LoopConfig.rho_backoff``) > 0: a rung ``rho * f`` is used only if
+        ``rho * f / (1 + backoff)`` solves too, i.e. the point's feasibility bound
+        (``hinf.min_rho``; feasibility is monotone in rho) is at least that far below it;
+        otherwise the next rung is tried. Near the bound P, and the gain K = B'P / r,
+        grow without limit (about as 1 / (rho / bound - 1): docs/planner.md, "Gain
+        spikes at the ladder's rungs"); 0 takes the first rung that solves. The probe
+        is one more solve per rung tried (``stats["rho_probed"]``).
+
+        Raises ValueError unless ``settings.check_rho_fallback`` accepts the factors and
+        ``backoff`` is a finite number >= 0.
         """
         self.rho_fallback = check_rho_fallback(factors)
+        self.rho_backoff = check_rho_backoff(backoff)
 
     def _raised_rho(self, k: int, rho) -> np.ndarray | None:
-        """u from the first rho * factor for which Eq 49 is solvable, else None (also
+        """u from the first rho * factor for which Eq 49 is solvable (with
+        ``rho_backoff``: also at rho * factor / (1 + rho_backoff)), else None (also
         when ``rho_fallback`` is empty)."""
         for f in self.rho_fallback:
             self._count("rho_tried")
             try:
+                if self.rho_backoff:  # the bound below the rung by the margin (monotone)
+                    self._count("rho_probed")
+                    self._solve(rho * f / (1.0 + self.rho_backoff), k)
                 u = self._solve(rho * f, k)
             except RiccatiError:
                 continue

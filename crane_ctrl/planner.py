@@ -1333,7 +1333,7 @@ def nominal(names=None, *, out=print, rho_fallback=()) -> list:
 
 
 def robustness(names=None, *, out=print, projection=True, rho_fallback=(),
-               weigh_time=0.0, true_model=False) -> list:
+               rho_backoff=0.0, weigh_time=0.0, true_model=False) -> list:
     """Planned moves on plants with the payload or cart mass at -50 % / +100 %, filter
     estimate, offset-free, with and without the mass estimate of the mis-modelled mass
     (``LoopConfig.mass_estimate``), with the tension projection (``projection``):
@@ -1341,7 +1341,8 @@ def robustness(names=None, *, out=print, projection=True, rho_fallback=(),
     against ``max(|theta(0)|, theta_max) + 0.05``: s7/s8 start above 0.25 rad), samples
     outside [T_min, T_max] (true tensions), projected samples; with ``rho_fallback``
     (factors of rho, ``LoopConfig.rho_fallback``) the samples solved at a raised rho and
-    the largest rho used.
+    the largest rho used; ``rho_backoff`` (``LoopConfig.rho_backoff``) the margin a raised
+    rho keeps above the point's feasibility bound.
 
     ``weigh_time`` 0: the moves are planned on the nominal model. > 0
     (``planner.weigh_time``): every run first holds the start that long and plans on the
@@ -1376,7 +1377,8 @@ def robustness(names=None, *, out=print, projection=True, rho_fallback=(),
                 try:
                     r = _closed_loop(run_ref, sc, model, plant, "estimate", geom,
                                      mass_estimate=est, tension_projection=projection,
-                                     rho_fallback=rho_fallback, duration=duration)
+                                     rho_fallback=rho_fallback, rho_backoff=rho_backoff,
+                                     duration=duration)
                 except CraneError as exc:
                     r = {"error": f"{type(exc).__name__}: {exc}"}
                 r["theta_bound"] = max(abs(float(sc.x0()[4])), limits.theta_max) + 0.05
@@ -1558,7 +1560,8 @@ def main(argv=None) -> int:
                         help="planned moves with payload/cart mass -50 %% / +100 %% (closed "
                              "loop, estimate, tension projection, with/without mass_estimate)")
     # the sim's option (loop.rho_fallback), its default the ladder; --rho-fallback '' off
-    settings.add_cli_options(parser, ["loop.rho_fallback"], defaults_from_config=False)
+    settings.add_cli_options(parser, ["loop.rho_fallback", "loop.rho_backoff"],
+                             defaults_from_config=False)
     # the weighing before the move (planner.weigh_time), e.g. --weigh-time 1.5
     settings.add_cli_options(parser, ["planner.weigh_time"])
     parser.add_argument("--true-model", action="store_true",
@@ -1614,6 +1617,7 @@ def main(argv=None) -> int:
                              "--weigh-time or --true-model")
         robustness(args.scenario, projection=not args.no_projection,
                    rho_fallback=tuple(args.loop__rho_fallback or ()),
+                   rho_backoff=args.loop__rho_backoff,
                    weigh_time=over.get("planner.weigh_time", 0.0),
                    true_model=args.true_model)
         return 0

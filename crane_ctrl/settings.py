@@ -167,6 +167,10 @@ SETTINGS = (
             "rho scheduling: on a sample where Eq 49 has no valid solution at rho, try rho "
             f"x each factor (> 1, increasing, at most {MAX_RHO_FALLBACK}) and use the first "
             "that solves (counted, every backend); [] off (hold or raise at rho)", cli=True),
+    Setting("loop.rho_backoff", "nonneg", 0.0,
+            "rho scheduling: use a raised rho only if rho / (1 + rho_backoff) solves too (the "
+            "point's Eq 49 bound that far below it: near the bound the gain grows without "
+            "limit); 0: the first rung that solves. Not in backend c-loop", cli=True),
     Setting("loop.tension_projection", "bool", True,
             "apply the closest cable-feasible input (Riccati input metric) where the "
             "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),
@@ -374,6 +378,14 @@ def check_rho_fallback(factors) -> tuple:
     return tuple(f)
 
 
+def check_rho_backoff(backoff) -> float:
+    """``backoff`` as a float (``loop.rho_backoff``). ValueError naming the value unless
+    it is a finite number >= 0."""
+    if not (_number(backoff) and backoff >= 0):
+        raise ValueError(f"rho_backoff must be a finite number >= 0; got {backoff!r}")
+    return float(backoff)
+
+
 def check_max_iter(backend: str, max_iter: int) -> None:
     """ValueError if ``max_iter`` is not the default and ``backend`` cannot apply it: the
     budget caps the C step (backends c, c-loop); fast and reference run at most
@@ -451,6 +463,8 @@ class LoopConfig:
     projection_margin: float = default("loop.projection_margin")
     #: factors of rho tried on a sample without a valid solution (a tuple; () off)
     rho_fallback: tuple = tuple(default("loop.rho_fallback"))
+    #: a raised rho is used only with this relative margin above the point's bound
+    rho_backoff: float = default("loop.rho_backoff")
 
     def __post_init__(self):
         if self.backend == "python":  # the old sim/sweep spelling of the default path
@@ -481,6 +495,11 @@ class LoopConfig:
                              f"got {self.max_iter!r}")
         check_max_iter(self.backend, self.max_iter)
         object.__setattr__(self, "rho_fallback", check_rho_fallback(self.rho_fallback))
+        object.__setattr__(self, "rho_backoff", check_rho_backoff(self.rho_backoff))
+        if self.rho_backoff and self.backend == "c-loop":
+            raise ValueError(f"rho_backoff = {self.rho_backoff:g} is not implemented by backend "
+                             "'c-loop' (the C loop takes the first rung that solves); use auto, "
+                             "fast, reference or c, or rho_backoff = 0")
         n = self.n_samples
         if n < 2:
             raise ValueError(f"duration = {self.duration!r} s is {n} sample(s) of Ts = "
@@ -558,6 +577,7 @@ def run_settings(config: LoopConfig, tuning: Tuning, *, controller: str, seed: i
             "tension_projection": config.tension_projection,
             "projection_margin": config.projection_margin,
             **({"rho_fallback": list(config.rho_fallback)} if config.rho_fallback else {}),
+            **({"rho_backoff": config.rho_backoff} if config.rho_backoff else {}),
             "r": tuning.r, "rho": tuning.rho, "Q_diag": np.diag(tuning.Q).tolist(),
             "seed": seed, "params": params.vector().tolist(),
             "plant_params": plant_params.vector().tolist(), **more}
