@@ -103,3 +103,46 @@ def test_sweep_rows_count_the_raised_and_the_projected_samples():
     assert row["rho_raised"] == direct.extra["rho_raised"].size > 0
     assert row["tension_projected"] == direct.extra["tension_projected"].size
     assert rows[()]["rho_raised"] == 0 and rows[()]["riccati_failures"] > 0
+
+
+def _bound(run, k):
+    """The feasibility bound of Eq 49 at sample k's linearisation point (x_hat(k), u(k-1)):
+    hinf.min_rho, bisection on the Hamiltonian (independent of the controller's solves)."""
+    u_prev = run.u[k - 1] if k else model.holding_input(run.x_hat[0], P)
+    A, B = model.linearize(run.x_hat[k], u_prev, P.vector())
+    return hinf.min_rho(A, B, TUNING.Q, r=TUNING.r, L=TUNING.L)
+
+
+@pytest.mark.parametrize("backend", ["fast", "reference"])
+def test_rho_backoff_keeps_every_raised_rho_off_the_bound(backend):
+    """With loop.rho_backoff = 0.05 each raised rho is the first rung at or above 1.05 x the
+    point's feasibility bound (hinf.min_rho), none held; the probes are counted."""
+    sc = scenarios.get(["s6_lower"])[0]
+    cfg = LoopConfig(backend=backend, rho_fallback=RHO_FALLBACK, rho_backoff=0.05, **RUN)
+    r = run_loop(Setpoint(*sc.target, P), sc.x0(), params=P, tuning=TUNING, config=cfg)
+    ks, rhos = r.extra["rho_raised"], r.extra["rho_raised_rho"]
+    assert ks.size > 0 and r.riccati_failures == []
+    assert r.settings["rho_backoff"] == 0.05
+    assert r.solver_stats["rho_probed"] == r.solver_stats["rho_tried"]
+    tried = [TUNING.rho] + [TUNING.rho * f for f in RHO_FALLBACK]
+    for k, rho in zip(ks, rhos):
+        need = 1.05 * _bound(r, k)
+        below = tried[tried.index(rho) - 1]
+        assert below < need * (1 + 1e-4) and need <= rho * (1 + 1e-4), (k, below, need, rho)
+
+
+def test_rho_backoff_bad_values_and_the_c_loop():
+    """Off by default; a bad value is one line naming it; the C loop (which takes the first
+    rung that solves) refuses it, and auto then resolves to a per-sample backend."""
+    from crane_ctrl.backends import resolve_backend
+
+    assert LoopConfig().rho_backoff == 0.0
+    for bad in (-0.1, float("inf"), "0.1", True):
+        with pytest.raises(ValueError, match="rho_backoff must be a finite number >= 0"):
+            LoopConfig(rho_backoff=bad)
+    with pytest.raises(ValueError, match="rho_backoff = 0.05 is not implemented by backend "
+                                         "'c-loop'"):
+        LoopConfig(backend="c-loop", rho_backoff=0.05)
+    assert resolve_backend(LoopConfig(backend="auto", rho_backoff=0.05)) in ("c", "fast")
+    with pytest.raises(ConfigError, match="loop.rho_backoff"):
+        check_value("loop.rho_backoff", -1.0, "run.toml")

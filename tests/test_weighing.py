@@ -157,3 +157,38 @@ def test_the_weighed_move_has_no_minimum_time_before_the_run():
     _, ref = _move()
     with pytest.raises(ValueError, match="planned during the run"):
         _ = ref.T_min_time
+
+
+def test_the_rho_backoff_removes_the_gain_spike_of_a_weighed_long_move():
+    """s5_long_left with the payload twice the model's, weighed 1.5 s, no mass estimate
+    (the grid's worst run, docs/planner.md): with the default ladder alone one sample in
+    the throw was solved at rho = 20 with the point's bound at 19.987, |K| = 6.5e3, a
+    100 N kick (peak 0.302 rad, one tension above T_max). With loop.rho_backoff = 0.05:
+    every raised rho at least 1.05 x its point's bound (hinf.min_rho, bisection), the true
+    tensions in [T_min, T_max] and the swing within theta_max + 0.05 rad."""
+    from crane_ctrl import hinf, model
+    from crane_ctrl.backends import make_controller
+    from crane_ctrl.settings import Tuning
+
+    sc = scenarios.get(["s5_long_left"])[0]
+    params, geom = Params(), CableGeometry()
+    plant = params.replace(m=2.0)
+    move = WeighedMove(sc.x0(), sc.target, params, geom, weigh_time=1.5, mass="payload")
+    cfg = LoopConfig(duration=4.3, backend="fast", riccati_policy="hold",
+                     tension_projection=True, rho_fallback=settings.RHO_FALLBACK,
+                     rho_backoff=0.05)
+    tun = Tuning()
+    ctrl = make_controller(params, tun, cfg)
+    res = run_loop(move, sc.x0(), params=params, plant_params=plant, config=cfg,
+                   geom=geom, controller=ctrl)
+    assert res.riccati_failures == []
+    T = np.column_stack(tensions(res.x[:, 0], res.x[:, 2], res.u, geom))
+    assert geom.T_min <= T.min() and T.max() <= geom.T_max, (T.min(), T.max())
+    assert np.abs(res.x[:, 4]).max() <= 0.25
+    p_w = np.array(res.extra["weighing"]["params"])  # the model from the weighing on
+    ks, rhos = res.extra["rho_raised"], res.extra["rho_raised_rho"]
+    assert ks.size > 0 and ks.min() > res.extra["weighing"]["k"]
+    for k, rho in zip(ks, rhos):
+        A, B = model.linearize(res.x_hat[k], res.u[k - 1], p_w)
+        bound = hinf.min_rho(A, B, tun.Q, r=tun.r, L=tun.L, rtol=1e-4)
+        assert rho >= 1.05 * bound * (1 - 1e-3), (k, rho, bound)
