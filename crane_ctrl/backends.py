@@ -48,15 +48,14 @@ def resolve_backend(config, *, rho_schedule=None, per_sample: bool = False) -> s
     tests/test_loop.py):
 
     1. ``c-loop`` (the whole loop in C), unless ``per_sample`` (a controller object is
-       wanted), ``config.warm_start`` is False, a ``rho_schedule`` is given or
-       ``config.rho_backoff`` > 0 (not in the C loop);
+       wanted), ``config.warm_start`` is False or a ``rho_schedule`` is given;
     2. ``c`` (the C step in the Python loop), unless a ``rho_schedule`` is given;
     3. ``fast``, also whenever the C library cannot be built or loaded.
     """
     if config.backend != AUTO:
         return config.backend
     if rho_schedule is None and c_library_available():
-        if not per_sample and config.warm_start and not config.rho_backoff:
+        if not per_sample and config.warm_start:
             return "c-loop"
         return "c"
     return "fast"

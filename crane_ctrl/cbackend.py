@@ -787,7 +787,8 @@ class SimConfig_C(ctypes.Structure):
                 ("mass_estimate", ctypes.c_int), ("mass_range", ctypes.c_double * 2),
                 ("tension_projection", ctypes.c_int), ("tension_band", ctypes.c_double * 2),
                 ("motors", ctypes.c_double * 4), ("n_rho_fallback", ctypes.c_int),
-                ("rho_fallback", ctypes.c_double * MAX_RHO_FALLBACK)]
+                ("rho_fallback", ctypes.c_double * MAX_RHO_FALLBACK),
+                ("rho_backoff", ctypes.c_double)]
 
 STRUCTS.update({"crane_hinf_tuning": Tuning_C, "crane_hinf_info": Info_C,
                 "crane_hinf_block": Block_C,
@@ -880,7 +881,8 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     failures, stats = _flagged_samples(flags, T, config)
     extra = {"d_hat": DH} if offset_free else {}
     if config.rho_fallback:  # rho scheduling: as the per-sample controllers report it
-        extra.update(_rho_raised(flags[:n_done.value], tuning.rho, config.rho_fallback, stats))
+        extra.update(_rho_raised(flags[:n_done.value], tuning.rho, config.rho_fallback, stats,
+                                 probed=config.rho_backoff > 0))
     if config.tension_projection:
         projected = np.nonzero(flags & SIM_FLAG_PROJECTED)[0]
         extra["tension_projected"] = projected.astype(int)
@@ -956,6 +958,7 @@ def _sim_config(params, plant_params, config, geom) -> "SimConfig_C":
         cfg.motors[:] = list(proj.motors)
     cfg.n_rho_fallback = len(config.rho_fallback)  # LoopConfig checked the factors
     cfg.rho_fallback[:len(config.rho_fallback)] = list(config.rho_fallback)
+    cfg.rho_backoff = config.rho_backoff
     return cfg
 
 
@@ -977,10 +980,11 @@ def _raise_sim_status(status: int, n: int, config, tuning, offset_free: bool) ->
     raise ValueError(f"crane_sim_run rejected its input (status {status})")
 
 
-def _rho_raised(flags, rho, factors, stats) -> dict:
+def _rho_raised(flags, rho, factors, stats, *, probed: bool = False) -> dict:
     """extra["rho_raised"], ["rho_raised_rho"] of a C loop from its flags; adds the counts
     "rho_raised" and "rho_tried" (a raised sample at factor j tried j + 1 factors, a held
-    one all of them) to ``stats`` when > 0, as ``HinfControllerBase`` counts them."""
+    one all of them) to ``stats`` when > 0, as ``HinfControllerBase`` counts them, and with
+    ``probed`` (loop.rho_backoff > 0: one probe per rung tried) "rho_probed" alike."""
     ks = np.nonzero(flags & SIM_FLAG_RHO_RAISED)[0]
     rungs = flags[ks] >> SIM_RHO_RUNG_SHIFT
     tried = int(rungs.sum()) + len(factors) * int(np.count_nonzero(flags & SIM_FLAG_HELD))
@@ -988,6 +992,8 @@ def _rho_raised(flags, rho, factors, stats) -> dict:
         stats["rho_raised"] = int(ks.size)
     if tried:
         stats["rho_tried"] = tried
+        if probed:
+            stats["rho_probed"] = tried
     return rho_raised_extra([(int(k), rho * factors[j - 1]) for k, j in zip(ks, rungs)])
 
 

@@ -167,10 +167,10 @@ SETTINGS = (
             "rho scheduling: on a sample where Eq 49 has no valid solution at rho, try rho "
             f"x each factor (> 1, increasing, at most {MAX_RHO_FALLBACK}) and use the first "
             "that solves (counted, every backend); [] off (hold or raise at rho)", cli=True),
-    Setting("loop.rho_backoff", "nonneg", 0.0,
+    Setting("loop.rho_backoff", "nonneg", 0.05,
             "rho scheduling: use a raised rho only if rho / (1 + rho_backoff) solves too (the "
             "point's Eq 49 bound that far below it: near the bound the gain grows without "
-            "limit); 0: the first rung that solves. Not in backend c-loop", cli=True),
+            "limit; every backend); 0: the first rung that solves", cli=True),
     Setting("loop.tension_projection", "bool", True,
             "apply the closest cable-feasible input (Riccati input metric) where the "
             "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),
@@ -496,10 +496,6 @@ class LoopConfig:
         check_max_iter(self.backend, self.max_iter)
         object.__setattr__(self, "rho_fallback", check_rho_fallback(self.rho_fallback))
         object.__setattr__(self, "rho_backoff", check_rho_backoff(self.rho_backoff))
-        if self.rho_backoff and self.backend == "c-loop":
-            raise ValueError(f"rho_backoff = {self.rho_backoff:g} is not implemented by backend "
-                             "'c-loop' (the C loop takes the first rung that solves); use auto, "
-                             "fast, reference or c, or rho_backoff = 0")
         n = self.n_samples
         if n < 2:
             raise ValueError(f"duration = {self.duration!r} s is {n} sample(s) of Ts = "

@@ -176,9 +176,11 @@ static int solve_once(const crane_hinf_tuning *tun, int have_K, const double *P_
 }
 
 /* The sample's control step: the try at tuning->rho, then (rho scheduling) at
- * tuning->rho x cfg->rho_fallback[j] in order. Returns the rung that solved (0: rho
- * itself, j + 1: the j-th factor), SOLVE_FAILED (no solution: P, K untouched) or
- * SOLVE_BAD_INPUT. */
+ * tuning->rho x cfg->rho_fallback[j] in order, each rung with cfg->rho_backoff > 0 only
+ * after its probe at rung / (1 + rho_backoff) solved (controller.py _raised_rho: the
+ * same order of solves, so the same warm starts). Returns the rung that solved (0: rho
+ * itself, j + 1: the j-th factor), SOLVE_FAILED (no solution: K untouched; P untouched,
+ * or a probe's) or SOLVE_BAD_INPUT. */
 static int solve_sample(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
                         int have_K, const double *P_init, const double xhat[6],
                         const double u_prev[2], const double xd[6], const double uf[2],
@@ -190,6 +192,13 @@ static int solve_sample(const crane_sim_config *cfg, const crane_hinf_tuning *tu
                           work);
     if (r != 0) return r == 1 ? 0 : r;
     for (j = 0; j < cfg->n_rho_fallback; ++j) {
+        if (cfg->rho_backoff > 0.0) { /* the bound at least that far below the rung */
+            raised.rho = tuning->rho * cfg->rho_fallback[j] / (1.0 + cfg->rho_backoff);
+            r = solve_once(&raised, have_K, P_init, xhat, u_prev, xd, uf, p, P, K, u, flag,
+                           work);
+            if (r == SOLVE_BAD_INPUT) return r;
+            if (r == 0) continue;
+        }
         raised.rho = tuning->rho * cfg->rho_fallback[j];
         r = solve_once(&raised, have_K, P_init, xhat, u_prev, xd, uf, p, P, K, u, flag,
                        work);
@@ -238,6 +247,7 @@ static crane_sim_status run(const crane_sim_config *cfg, const crane_hinf_tuning
               (i == 0 || cfg->rho_fallback[i] > cfg->rho_fallback[i - 1])))
             return CRANE_SIM_BAD_INPUT;
     }
+    if (!(isfinite(cfg->rho_backoff) && cfg->rho_backoff >= 0.0)) return CRANE_SIM_BAD_INPUT;
     if (n < 1 || !(isfinite(cfg->Ts) && cfg->Ts > 0.0) || cfg->substeps < 1 ||
         cfg->substeps > CRANE_SIM_MAX_SUBSTEPS || !params_ok(cfg->p_model) ||
         !params_ok(cfg->p_plant))

@@ -20,7 +20,9 @@
  *   records it) and hold = 0 stops the run with CRANE_SIM_CONTROL_FAILED;
  *   with n_rho_fallback > 0, before holding: the same (step, then cold start) at
  *   rho x rho_fallback[j], j = 0, 1, ...; the first that succeeds gives K (flags[k]
- *   records FLAG_RHO_RAISED and j + 1; P warm from the last good sample each time)
+ *   records FLAG_RHO_RAISED and j + 1; P warm from the last good sample each time);
+ *   with rho_backoff > 0 a rung counts only if rho x rho_fallback[j] / (1 + rho_backoff)
+ *   solves first (the rung then starts from that probe's P)
  *   a step that ends on its iteration cap (CRANE_BUDGET_EXHAUSTED, tuning.max_iter)
  *   is treated alike and flagged CRANE_SIM_FLAG_BUDGET: the cold start's own caps
  *   bound the sample's time (docs/speed.md)
@@ -111,6 +113,12 @@ typedef struct {
                            without solution at tuning->rho is solved again (warm step, then
                            cold start) at tuning->rho x each, first success kept, flagged
                            CRANE_SIM_FLAG_RHO_RAISED; each try has its own iteration caps */
+    double rho_backoff; /* rho scheduling, >= 0, finite (loop.rho_backoff): a rung
+                           tuning->rho x f is used only if tuning->rho x f / (1 + rho_backoff)
+                           solves too (a probe, the same warm step then cold start, whose P
+                           the rung starts from), i.e. the point's feasibility bound is that
+                           far below the rung: near the bound the gain grows without limit;
+                           0: the first rung that solves */
 } crane_sim_config;
 
 typedef struct {

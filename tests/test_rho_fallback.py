@@ -117,9 +117,7 @@ def _bound(run, k):
 def test_rho_backoff_keeps_every_raised_rho_off_the_bound(backend):
     """With loop.rho_backoff = 0.05 each raised rho is the first rung at or above 1.05 x the
     point's feasibility bound (hinf.min_rho), none held; the probes are counted."""
-    sc = scenarios.get(["s6_lower"])[0]
-    cfg = LoopConfig(backend=backend, rho_fallback=RHO_FALLBACK, rho_backoff=0.05, **RUN)
-    r = run_loop(Setpoint(*sc.target, P), sc.x0(), params=P, tuning=TUNING, config=cfg)
+    r = _run_backoff(backend)
     ks, rhos = r.extra["rho_raised"], r.extra["rho_raised_rho"]
     assert ks.size > 0 and r.riccati_failures == []
     assert r.settings["rho_backoff"] == 0.05
@@ -131,18 +129,43 @@ def test_rho_backoff_keeps_every_raised_rho_off_the_bound(backend):
         assert below < need * (1 + 1e-4) and need <= rho * (1 + 1e-4), (k, below, need, rho)
 
 
-def test_rho_backoff_bad_values_and_the_c_loop():
-    """Off by default; a bad value is one line naming it; the C loop (which takes the first
-    rung that solves) refuses it, and auto then resolves to a per-sample backend."""
+def _run_backoff(backend, backoff=0.05):
+    sc = scenarios.get(["s6_lower"])[0]
+    cfg = LoopConfig(backend=backend, rho_fallback=RHO_FALLBACK, rho_backoff=backoff, **RUN)
+    return run_loop(Setpoint(*sc.target, P), sc.x0(), params=P, tuning=TUNING, config=cfg)
+
+
+@pytest.mark.needs_cc
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+def test_rho_backoff_is_the_same_in_the_c_step_and_the_c_loop():
+    """The C step (the Python ladder, controller.py) and the C loop (its own ladder in
+    crane_sim.c) with the back-off: the same samples at the same raised rho, the same
+    counts of tries and probes, u equal to fast's to 1e-9 N. A back-off of 1.5 (a rung
+    only with the bound below rung / 2.5) skips rungs the plain ladder uses, so the probe
+    decides there; auto keeps the C loop."""
     from crane_ctrl.backends import resolve_backend
 
-    assert LoopConfig().rho_backoff == 0.0
+    runs = {b: _run_backoff(b, backoff=1.5) for b in ("fast", "c", "c-loop")}
+    base = runs["fast"]
+    for name, r in runs.items():
+        assert r.riccati_failures == [], name
+        np.testing.assert_array_equal(r.extra["rho_raised"], base.extra["rho_raised"],
+                                      err_msg=name)
+        np.testing.assert_array_equal(r.extra["rho_raised_rho"], base.extra["rho_raised_rho"],
+                                      err_msg=name)
+        for key in ("rho_raised", "rho_tried", "rho_probed"):
+            assert r.solver_stats[key] == base.solver_stats[key], (name, key)
+        np.testing.assert_allclose(r.u, base.u, rtol=0, atol=1e-9, err_msg=name)
+    plain = _run_backoff("c-loop", backoff=0.0)
+    assert "rho_probed" not in plain.solver_stats
+    assert not np.array_equal(plain.extra["rho_raised_rho"], base.extra["rho_raised_rho"])
+    assert resolve_backend(LoopConfig(backend="auto", rho_backoff=0.05)) == "c-loop"
+
+
+def test_rho_backoff_bad_values():
+    """A bad value is one line naming it, from the API and a config file."""
     for bad in (-0.1, float("inf"), "0.1", True):
         with pytest.raises(ValueError, match="rho_backoff must be a finite number >= 0"):
             LoopConfig(rho_backoff=bad)
-    with pytest.raises(ValueError, match="rho_backoff = 0.05 is not implemented by backend "
-                                         "'c-loop'"):
-        LoopConfig(backend="c-loop", rho_backoff=0.05)
-    assert resolve_backend(LoopConfig(backend="auto", rho_backoff=0.05)) in ("c", "fast")
     with pytest.raises(ConfigError, match="loop.rho_backoff"):
         check_value("loop.rho_backoff", -1.0, "run.toml")
