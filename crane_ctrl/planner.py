@@ -86,6 +86,7 @@ N_ROBUST_STEPS = 75
 ROBUST_SCALE = 1e4
 DIP_SAMPLES, DIP_ROUNDS = 8, 3  # dense tension check per grid interval; re-solves (_tighten_dips)
 MAX_ITER = 150  # a stalled solve goes to the coarse start early (s7 stalled 227 iterations)
+MINMAX_MAX_ITER = 500  # PlannerLimits.swing_robust_minmax
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
 T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 _EXTRA = ()
@@ -128,8 +129,17 @@ class PlannerLimits:
         amplitude, is bounded. The nominal length keeps its exact rest-to-rest end. With
         a free duration the move is the fastest that meets the bound; the NLP is larger
         (built in ~7 s CPU on the default grid against ~3 s).
-    swing_robust_residual : float
-        The bound A (rad) on the residual swing amplitude at each factor, in (0, pi/2).
+    swing_robust_residual : float or tuple of float
+        The bound A (rad) on the residual swing amplitude at each factor, in (0, pi/2); a
+        tuple gives one bound per factor of ``swing_robust_L3``.
+    swing_robust_minmax : bool
+        Instead of bounding the residuals (infeasible when the duration leaves no
+        freedom), minimise the worst ratio over the factors: the epigraph variable s with
+        ``E_k <= s 2 (1 - cos A_k)`` (E_k the free-swing energy at factor k, A_k its
+        ``swing_robust_residual``), all the other constraints kept. Needs a fixed
+        ``duration`` (``plan_transfer``). With equal bounds it minimises the worst-case
+        residual; with per-factor bounds (a reference's residuals, e.g. a ZVD move's)
+        s <= 1 means at most the reference at every factor.
     """
 
     tension_margin: float = 2.0
@@ -141,7 +151,8 @@ class PlannerLimits:
     ceiling_clearance: float = 0.1
     swing_insensitive: bool = False
     swing_robust_L3: tuple = ()
-    swing_robust_residual: float = 0.01
+    swing_robust_residual: float | tuple = 0.01
+    swing_robust_minmax: bool = False
 
     def __post_init__(self):
         def number(name, value, *, positive, optional=False):
@@ -177,11 +188,33 @@ class PlannerLimits:
                              f"length factors > 0 (e.g. (0.8, 1.2)); got {factors!r}")
         object.__setattr__(self, "swing_robust_L3", tuple(float(f) for f in factors))
         A = self.swing_robust_residual
-        if not (isinstance(A, (int, float)) and not isinstance(A, bool) and math.isfinite(A)
-                and 0 < A < math.pi / 2):
+
+        def amplitude(a):
+            return isinstance(a, (int, float)) and not isinstance(a, bool) \
+                and math.isfinite(a) and 0 < a < math.pi / 2
+
+        if isinstance(A, (tuple, list)):
+            if not (len(A) == len(factors) and all(amplitude(a) for a in A)):
+                raise ValueError("PlannerLimits.swing_robust_residual must be one residual "
+                                 "swing amplitude in (0, pi/2) rad per factor of "
+                                 f"swing_robust_L3 ({len(factors)}); got {A!r}")
+            object.__setattr__(self, "swing_robust_residual", tuple(float(a) for a in A))
+        elif amplitude(A):
+            object.__setattr__(self, "swing_robust_residual", float(A))
+        else:
             raise ValueError("PlannerLimits.swing_robust_residual must be a residual swing "
-                             f"amplitude in (0, pi/2) rad; got {A!r}")
-        object.__setattr__(self, "swing_robust_residual", float(A))
+                             f"amplitude in (0, pi/2) rad (or one per factor); got {A!r}")
+        if not isinstance(self.swing_robust_minmax, bool):
+            raise ValueError(f"PlannerLimits.swing_robust_minmax must be True or False; got "
+                             f"{self.swing_robust_minmax!r}")
+        if self.swing_robust_minmax and not factors:
+            raise ValueError("PlannerLimits.swing_robust_minmax needs the link-length factors "
+                             "swing_robust_L3 (e.g. (0.8, 1.2)); got ()")
+
+    def robust_bounds(self) -> tuple:
+        """The residual bound A_k (rad) per factor of ``swing_robust_L3``."""
+        A = self.swing_robust_residual
+        return A if isinstance(A, tuple) else (A,) * len(self.swing_robust_L3)
 
     def torque_limit(self, geom: CableGeometry) -> float:
         return self.tau_max if self.tau_max is not None else geom.drum_radius * geom.T_max
@@ -477,14 +510,21 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
     d2 = C[:, 2:] - 2 * C[:, 1:-1] + C[:, :-2]
     f = T + 1e-6 * ca.sumsqr(d2)
     w = ca.vertcat(ca.vec(C), T)
-    robust_rows, aux, robust_fun = [], ca.SX(0, 1), None
+    robust_rows, aux, robust_fun, p_all = [], ca.SX(0, 1), None, par
     if robust:
         spans = n_ctrl - DEGREE
         starts = ca.SX.sym("robust_starts", 2, (spans - 1) * len(robust))
         ends, energies = _robust_pendulums(C, T, par, n_ctrl, robust, starts)
         keep = [i * spans + s for i in range(len(robust)) for s in range(spans - 1)]
-        robust_rows = [ca.vec(ends[:, keep] - starts), *[ROBUST_SCALE * e for e in energies]]
-        aux = ca.vec(starts)
+        # E_k <= s e_k, e_k = 2 (1 - cos A_k) a parameter, s the epigraph variable: fixed
+        # at 1 for the hard bound, minimised by swing_robust_minmax (at a fixed T: f = s)
+        ratio = ca.SX.sym("robust_ratio")
+        e_ref = ca.SX.sym("robust_energy", len(robust))
+        robust_rows = [ca.vec(ends[:, keep] - starts),
+                       *[ROBUST_SCALE * (e - ratio * e_ref[k]) for k, e in enumerate(energies)]]
+        aux = ca.vertcat(ca.vec(starts), ratio)
+        p_all = ca.vertcat(par, e_ref)
+        f = f + ratio
         ends1, energies1 = _robust_pendulums(C, T, par, n_ctrl, robust)
         robust_fun = ca.Function("plan_robust", [w, par],
                                  [ends1[:, keep], ca.vertcat(*energies1)])
@@ -507,7 +547,7 @@ def _nlp(n_ctrl: int, n_grid: int, rows: tuple, extra_opts: tuple = (),
             **derivative_opts}
     opts.update(dict(extra_opts))
     solver = ca.nlpsol("min_time_plan", "ipopt",
-                       {"x": ca.vertcat(w, aux), "p": par, "f": f, "g": g}, opts)
+                       {"x": ca.vertcat(w, aux), "p": p_all, "f": f, "g": g}, opts)
     return _Nlp(solver=solver, n_ctrl=n_ctrl, n_grid=n_grid, rows=rows,
                 g_fun=ca.Function("plan_g", [w, par], [G * G_SCALE[list(rows)]]),
                 derivatives=derivatives, robust_fun=robust_fun, n_aux=aux.numel())
@@ -810,7 +850,8 @@ def _exact_zoh(x0, x_target, U0, params: Params, Ts: float, substeps: int,
 def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
                   limits: PlannerLimits | None = None, *, Ts: float = 0.01,
                   substeps: int = 10, t0: float = 0.0, duration: float | None = None,
-                  n_ctrl: int = N_CTRL, n_grid: int = N_GRID) -> PlannedTransfer:
+                  n_ctrl: int = N_CTRL, n_grid: int = N_GRID,
+                  guess_path: tuple | None = None) -> PlannedTransfer:
     """The fastest rest-to-rest transfer from the state x0 to rest at the cart position target.
 
     Parameters
@@ -836,6 +877,11 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         plan whose sampled tensions still leave ``[T_min, T_max]`` is re-planned with
         ``N_CTRL_FINE``, ``N_GRID_FINE`` started from it, one that IPOPT does not
         solve from scratch (``stats["refined"]``).
+    guess_path : (t (N,), path (N, 2)), optional
+        With ``limits.swing_robust_minmax``: a payload path (m) at times t in [0,
+        duration] (e.g. a ZVD-shaped move's) that the min-max solve also starts from;
+        it always starts from the plain plan at ``duration`` (or, if none exists, the
+        straight-line guess) and keeps the start with the lower worst ratio.
 
     Returns
     -------
@@ -851,7 +897,10 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         ``tension_range`` (min, max over the samples of the per-sample plan),
         ``peaks`` (|theta|, |tau|, |power| of the continuous plan on a fine grid);
         with ``limits.swing_robust_L3``, ``robust_residuals`` (rad, the NLP's residual
-        swing amplitude per factor, of the continuous plan).
+        swing amplitude per factor, of the continuous plan) and ``robust_ratio`` (the
+        epigraph variable s: max_k E_k / (2 (1 - cos A_k))); with
+        ``swing_robust_minmax``, ``robust_starts`` (start -> its optimum's s, or why it
+        failed) and ``robust_start`` (the start kept).
 
     Raises
     ------
@@ -880,13 +929,19 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
                                      and T_BOUNDS[0] <= duration <= T_BOUNDS[1]):
         raise ValueError(f"duration must be a number in [{T_BOUNDS[0]}, {T_BOUNDS[1]}] s; "
                          f"got {duration!r}")
+    if limits.swing_robust_minmax and duration is None:
+        raise ValueError("PlannerLimits.swing_robust_minmax minimises the residual swing at "
+                         "a fixed duration: pass duration= (s); got duration=None")
+    if guess_path is not None:
+        guess_path = _check_guess_path(guess_path, duration)
     _check_endpoints(x0, target, params, geom, limits)
     move = _Move(x0, target, params, geom, limits, None if duration is None else float(duration))
     sampling = (float(Ts), substeps, float(t0))
     if (n_ctrl, n_grid) != (N_CTRL, N_GRID):
-        return _sampled_plan(move, _continuous_plan(move, int(n_ctrl), int(n_grid)), *sampling)
+        return _sampled_plan(move, _stage1(move, int(n_ctrl), int(n_grid), guess_path),
+                             *sampling)
     try:
-        plan = _continuous_plan(move, N_CTRL, N_GRID)
+        plan = _stage1(move, N_CTRL, N_GRID, guess_path)
     except PlannerError as exc:
         if exc.constraint is not None:
             raise
@@ -900,9 +955,64 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     # the dense check of the sampled plan failed (the tensions dip between the grid
     # points): re-plan with the accurate setting, started from the default solution
     fine = _continuous_plan(move, N_CTRL_FINE, N_GRID_FINE, start=plan)
+    for key in ("robust_start", "robust_starts"):  # the min-max start that led here
+        if plan is not None and key in plan.stats:
+            fine.stats[key] = plan.stats[key]
     ref = _sampled_plan(move, fine, *sampling)
     ref.stats["refined"] = True
     return ref
+
+
+def _check_guess_path(guess_path, duration) -> tuple:
+    try:
+        t, path = (np.asarray(a, dtype=float) for a in guess_path)
+    except (TypeError, ValueError):
+        raise ValueError("guess_path must be (t (N,), path (N, 2)) arrays; got "
+                         f"{type(guess_path).__name__}") from None
+    if duration is None or t.ndim != 1 or t.size < 2 or path.shape != (t.size, 2) or \
+            not (np.all(np.isfinite(t)) and np.all(np.isfinite(path))):
+        raise ValueError("guess_path must be finite (t (N,), path (N, 2)) arrays with a fixed "
+                         f"duration; got t {t.shape}, path {path.shape}, duration {duration!r}")
+    return t, path
+
+
+def _stage1(move: _Move, n_ctrl: int, n_grid: int, guess_path=None) -> _Continuous:
+    """The continuous plan: :func:`_continuous_plan`, or with ``swing_robust_minmax`` the
+    best of its solves from the plain plan at the same duration (or the straight-line
+    guess if there is none) and from ``guess_path`` (PlannerError if all fail)."""
+    limits = move.limits
+    if not limits.swing_robust_minmax:
+        return _continuous_plan(move, n_ctrl, n_grid)
+    plain_limits = PlannerLimits(**{**asdict(limits), "swing_robust_L3": (),
+                                    "swing_robust_residual": 0.01,
+                                    "swing_robust_minmax": False})
+    starts, tried = [], {}
+    try:
+        starts.append(("plain plan", _continuous_plan(
+            _Move(move.x0, move.target, move.params, move.geom, plain_limits, move.duration),
+            n_ctrl, n_grid)))
+    except PlannerError as exc:
+        tried["plain plan"] = f"no plain plan: {exc}"
+        starts.append(("straight line", None))
+    if guess_path is not None:
+        t, path = guess_path
+        w = _fit_path(move, n_ctrl, t / move.duration, path.T, move.duration)
+        starts.append(("guess_path", _Continuous(C=w[:-1].reshape(n_ctrl, 2).T.copy(),
+                                                 T=move.duration, stats={})))
+    best, error = None, None
+    for label, start in starts:
+        try:
+            plan = _continuous_plan(move, n_ctrl, n_grid, start=start)
+        except PlannerError as exc:
+            tried[label], error = f"failed: {exc}", exc
+            continue
+        tried[label] = plan.stats["robust_ratio"]
+        if best is None or plan.stats["robust_ratio"] < best[1].stats["robust_ratio"]:
+            best = (label, plan)
+    if best is None:
+        raise error
+    best[1].stats.update(robust_start=best[0], robust_starts=tried)
+    return best[1]
 
 
 @dataclass(frozen=True)
@@ -952,7 +1062,10 @@ class _Problem:
         self.lbg_pt, self.ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
         ins = bool(move.limits.swing_insensitive)
         robust = move.limits.swing_robust_L3
-        self.nlp = _nlp(n_ctrl, n_grid, rows, _EXTRA, ins, robust)
+        extra = _EXTRA
+        if move.limits.swing_robust_minmax:  # an optimum inside a narrow feasible set
+            extra = (*extra, ("ipopt.max_iter", MINMAX_MAX_ITER))
+        self.nlp = _nlp(n_ctrl, n_grid, rows, extra, ins, robust)
         self.move, self.n = move, n_ctrl
         self.par = np.concatenate([move.x0, move.params.vector(),
                                    _geo_vector(move.geom, move.limits)])
@@ -960,11 +1073,13 @@ class _Problem:
         scale = G_SCALE[list(rows)]
         self.lbg = np.concatenate([np.zeros(n_eq), np.tile(self.lbg_pt / scale, n_grid)])
         self.ubg = np.concatenate([np.zeros(n_eq), np.tile(self.ubg_pt / scale, n_grid)])
-        if robust:  # shooting defects = 0; end energy <= 2 (1 - cos A) (amplitude A), scaled
-            e_max = ROBUST_SCALE * 2 * (1 - math.cos(move.limits.swing_robust_residual))
-            n_def = self.nlp.n_aux
+        self.p_solver = self.par
+        if robust:  # shooting defects = 0; end energy <= s 2 (1 - cos A_k) (amplitude A_k)
+            self.e_ref = np.array([2 * (1 - math.cos(a)) for a in move.limits.robust_bounds()])
+            self.p_solver = np.concatenate([self.par, self.e_ref])
+            n_def = self.nlp.n_aux - 1
             self.lbg = np.concatenate([self.lbg, np.zeros(n_def), np.full(len(robust), -np.inf)])
-            self.ubg = np.concatenate([self.ubg, np.zeros(n_def), np.full(len(robust), e_max)])
+            self.ubg = np.concatenate([self.ubg, np.zeros(n_def), np.zeros(len(robust))])
         self.lbx = np.full(2 * n_ctrl + 1, -np.inf)
         self.ubx = np.full(2 * n_ctrl + 1, np.inf)
         self.lbx[-1], self.ubx[-1] = T_BOUNDS
@@ -980,12 +1095,14 @@ class _Problem:
             w0 = w0.copy()
             w0[-1] = self.move.duration
         lbx, ubx, n_aux = self.lbx, self.ubx, self.nlp.n_aux
-        if n_aux:  # the multiple-shooting states, started on the pendulums of w0
-            w0 = np.concatenate([w0, np.asarray(self.nlp.robust_fun(w0, self.par)[0]).ravel(
-                order="F")])
-            lbx = np.concatenate([lbx, np.full(n_aux, -np.inf)])
-            ubx = np.concatenate([ubx, np.full(n_aux, np.inf)])
-        sol = self.nlp.solver(x0=w0, p=self.par, lbx=lbx, ubx=ubx, lbg=self.lbg,
+        if n_aux:  # the multiple-shooting states, started on the pendulums of w0, and s
+            ends, _ = self.nlp.robust_fun(w0, self.par)
+            minmax = self.move.limits.swing_robust_minmax
+            s0 = self.robust_ratio(w0) if minmax else 1.0
+            w0 = np.concatenate([w0, np.asarray(ends).ravel(order="F"), [s0]])
+            lbx = np.concatenate([lbx, np.full(n_aux - 1, -np.inf), [0.0 if minmax else 1.0]])
+            ubx = np.concatenate([ubx, np.full(n_aux - 1, np.inf), [np.inf if minmax else 1.0]])
+        sol = self.nlp.solver(x0=w0, p=self.p_solver, lbx=lbx, ubx=ubx, lbg=self.lbg,
                               ubg=self.ubg)
         return np.asarray(sol["x"]).ravel()[:self.lbx.size], dict(self.nlp.solver.stats())
 
@@ -1006,22 +1123,28 @@ class _Problem:
         E = np.asarray(self.nlp.robust_fun(w, self.par)[1]).ravel()
         return np.arccos(np.clip(1 - 0.5 * E, -1.0, 1.0))
 
+    def robust_ratio(self, w) -> float:
+        """max_k E_k / (2 (1 - cos A_k)): the epigraph variable s that w needs."""
+        E = np.asarray(self.nlp.robust_fun(w, self.par)[1]).ravel()
+        return float(np.max(E / self.e_ref))
+
     def result(self, w, st, **extra) -> _Continuous:
         limits = self.move.limits
         robust = self.nlp.robust_fun is not None
         if not st["success"]:
-            if robust and np.max(self.robust_residuals(w)) > 1.001 * \
-                    limits.swing_robust_residual:
-                A = self.robust_residuals(w)
+            A = self.robust_residuals(w) if robust else None
+            if robust and not limits.swing_robust_minmax and \
+                    np.any(A > 1.001 * np.array(limits.robust_bounds())):
                 raise PlannerError(
                     f"no transfer found (IPOPT: {st['return_status']}): the closest motion "
                     f"leaves residual swings {np.array2string(A, precision=4)} rad at link "
                     f"lengths L3 x {limits.swing_robust_L3}, above swing_robust_residual = "
-                    f"{limits.swing_robust_residual:g} rad", constraint="swing_robust")
+                    f"{limits.swing_robust_residual} rad", constraint="swing_robust")
             raise _infeasible(self.nlp, w, self.par, self.lbg_pt, self.ubg_pt,
                               st["return_status"])
         if robust:
             extra["robust_residuals"] = tuple(float(a) for a in self.robust_residuals(w))
+            extra["robust_ratio"] = self.robust_ratio(w)
         Ct = w[:-1].reshape(self.n, 2).copy()
         Ct[self.end_mask] = np.broadcast_to(self.move.p_end, Ct.shape)[self.end_mask]
         C = Ct.T.copy()
@@ -1179,6 +1302,13 @@ def _initial_guess(move: _Move, n: int) -> np.ndarray:
     omega = math.sqrt(move.params.g / L3)
     theta = float(x0[4]) * np.cos(omega * T0 * tau) * (1.0 - s)
     path = cart + L3 * np.array([np.sin(theta), -np.cos(theta)])
+    return _fit_path(move, n, tau, path, T0)
+
+
+def _fit_path(move: _Move, n: int, tau: np.ndarray, path: np.ndarray, T: float) -> np.ndarray:
+    """w (C, T) of the spline on n control points closest (least squares) to the payload
+    path (2, len(tau)) at tau = t / T, with the start's position and velocity met and the
+    last DEGREE control points at the target (the end conditions of _end_rest_mask)."""
     spl = BSpline(_knots(n), np.eye(n), DEGREE)
     Bm = spl(tau)
     jet0 = np.array([move.p_start, np.zeros(2)])  # start: position and velocity
@@ -1191,7 +1321,7 @@ def _initial_guess(move: _Move, n: int) -> np.ndarray:
     rhs = np.vstack([A.T @ (path.T - Bm[:, free:] @ fixed), jet0 - E[:, free:] @ fixed])
     sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
     C = np.vstack([sol[:free], fixed])  # (n, 2)
-    return np.concatenate([C.ravel(), [T0]])
+    return np.concatenate([C.ravel(), [T]])
 
 
 def _check_endpoints(x0, target, params, geom, limits):
@@ -1484,19 +1614,96 @@ def plan_cart_acceleration(ref, params: Params, n: int = CART_ACC_SAMPLES):
     return CubicSpline(tt, model.xdot_rows(X, U, params)[:, [1, 3]])
 
 
+def _cart_motion_g(r, v, a, theta, thetadot, params: Params, geom: CableGeometry,
+                   limits: PlannerLimits) -> np.ndarray:
+    """The planner's constraint rows (len(G_NAMES), N) along a prescribed cart motion
+    (position r, velocity v, acceleration a, (N, 2)) with its swing (theta, theta', (N,)).
+
+    The same quantities as :func:`_point_function`, written from the cart side: the
+    pendulum ``L3 theta'' = -a_x cos(theta) - (a_y + g) sin(theta)``, the payload
+    acceleration ``p'' = a + L3 (theta'' (cos, sin) + theta'^2 (-sin, cos))``, the input
+    ``u = M a + M g e_y + m (p'' + g e_y)``, the tensions of ``u = T1 e1 + T2 e2``, and the
+    drum balance ``tau_i = r T_i - (I_i / r) L_i''``, ``omega_i = -L_i' / r``."""
+    M, m, L3, grav = params.vector()
+    c, s = np.cos(theta), np.sin(theta)
+    thdd = -(a[:, 0] * c + (a[:, 1] + grav) * s) / L3
+    pdd = a + L3 * (thdd[:, None] * np.column_stack([c, s])
+                    + (thetadot**2)[:, None] * np.column_stack([-s, c]))
+    ey = np.array([0.0, 1.0])
+    u = M * a + M * grav * ey + m * (pdd + grav * ey)
+    T = np.column_stack(tensions(r[:, 0], r[:, 1], u, geom))
+    tau, power = [], []
+    for i, (mx, my, inertia) in enumerate(((geom.x_a, geom.y_a, geom.I_a),
+                                           (geom.x_b, geom.y_b, geom.I_b))):
+        rv = r - np.array([mx, my])
+        L = np.hypot(rv[:, 0], rv[:, 1])
+        rdv = np.sum(rv * v, axis=1)
+        Ld = rdv / L
+        Ldd = (np.sum(v * v, axis=1) + np.sum(rv * a, axis=1)) / L - rdv**2 / L**3
+        tau.append(geom.drum_radius * T[:, i] - inertia / geom.drum_radius * Ldd)
+        power.append(tau[-1] * (-Ld / geom.drum_radius))
+    geo = _geo_vector(geom, limits)
+    return np.array([T[:, 0], T[:, 1], theta, tau[0], tau[1], power[0], power[1],
+                     r[:, 1] - (geo[7] + geo[8] * r[:, 0]), np.sum(v * v, axis=1),
+                     np.sum(a * a, axis=1), pdd[:, 1] + grav])
+
+
+def shaped_move_check(move, params: Params, geom: CableGeometry | None = None,
+                      limits: PlannerLimits | None = None, *, theta0: float = 0.0,
+                      n: int = 4001) -> dict:
+    """Does a shaped cart move (``shaping.ShapedCartMove``) satisfy the planner's
+    constraints (``PlannerLimits``: tension band with margin, swing, winch torque and
+    power, ceiling, ...)? On n points of its duration, swing from ``theta0`` at rest.
+
+    Returns a dict: ``t`` (n,), ``theta`` (2, n) (theta, theta'), ``payload`` (n, 2) (the
+    payload path, a start for the planner), ``G`` (len(G_NAMES), n) (the rows of
+    :func:`_cart_motion_g`), ``violations``: {name: worst excess beyond its band} for
+    every violated constraint (empty: the move is one the planner could return, apart
+    from its exact rest at the end).
+    """
+    from . import shaping
+
+    geom = geom if geom is not None else CableGeometry()
+    limits = limits if limits is not None else PlannerLimits()
+    t = np.linspace(0.0, move.duration, n)
+    th = shaping.swing_path(lambda s: move.cart(s, 2)[0], t, params.L3, params.g,
+                            theta0=theta0)
+    r, v, a = (move.cart(t, k) for k in range(3))
+    G = _cart_motion_g(r, v, a, th[0], th[1], params, geom, limits)
+    lo, hi = _g_bounds(limits, geom, params, max(limits.theta_max, abs(theta0)))
+    excess = np.maximum(lo[:, None] - G, G - hi[:, None]).max(axis=1)
+    violations = {G_NAMES[i]: float(excess[i]) for i in np.flatnonzero(excess > 1e-9)}
+    payload = r + params.L3 * np.column_stack([np.sin(th[0]), -np.cos(th[0])])
+    return {"t": t, "theta": th, "payload": payload, "G": G, "violations": violations}
+
+
+#: Floor (rad) of the ZVD residuals used as the min-max plan's per-factor bounds (a
+#: vertical move leaves ~0: the ratio needs a positive reference).
+SHAPING_MINMAX_FLOOR = 1e-3
+
+
 def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *,
                     robust: PlannerLimits = SHAPING_ROBUST, duration: float | None = None,
-                    out=print) -> list:
+                    minmax: bool = True, out=print) -> list:
     """Open-loop residual swing (cart motion prescribed, true link length L3 (1 + err)):
     the planned move, the planned move with ``swing_insensitive``, the planned move with
-    ``robust`` (``swing_robust_L3``), and a ZVD-shaped rest-to-rest cart move, all of the
-    same duration ``D = max(T_min, ZVD length + 0.3 s)``, or ``duration`` (s, at least the
-    ZVD length + 0.3 s: the ZVD move's base polynomial D - ZVD length) (the planned moves
-    re-planned at duration D; their stage-1 continuous motion). The residual swing is that of
-    ``shaping.residual_swing`` (DOP853), independent of the planner's own integrator.
+    ``robust`` (``swing_robust_L3``, the hard bound), the min-max plan, and a ZVD-shaped
+    rest-to-rest cart move, all of the same duration ``D = max(T_min, ZVD length + 0.3
+    s)``, or ``duration`` (s, at least the ZVD length + 0.3 s: the ZVD move's base
+    polynomial D - ZVD length) (the planned moves re-planned at duration D; their stage-1
+    continuous motion). The residual swing is that of ``shaping.residual_swing`` (DOP853),
+    independent of the planner's own integrator.
 
-    Rows: (scenario, D, err, planned, planned insensitive, planned robust, ZVD) residual
-    swings (rad); NaN for a plan that does not exist at D (the reason printed).
+    The min-max plan (``minmax``): ``robust`` with ``swing_robust_minmax`` and the ZVD
+    move's own residuals at the factors as the per-factor bounds (floored at
+    SHAPING_MINMAX_FLOOR), so that it minimises the worst ratio to ZVD (s <= 1: at most
+    ZVD at every factor, by the NLP's integrator); started from the plain plan and from
+    the ZVD move's payload path. The ZVD move's own violations of the planner's
+    constraints (``shaped_move_check``, default ``PlannerLimits``) are printed: where it
+    has any, it is a move the planner may not make.
+
+    Rows: (scenario, D, err, planned, planned insensitive, planned robust, ZVD, min-max)
+    residual swings (rad); NaN for a plan that does not exist at D (the reason printed).
     """
     from . import scenarios, shaping
 
@@ -1516,29 +1723,51 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
             else duration - Z.duration
         move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), base, Z)
         D = move.duration
+
+        def zvd_residual(L3, mv=move, th0=sc.theta0, D=D):
+            return shaping.residual_swing(lambda t: mv.cart(t, 2)[0], D, L3, params.g,
+                                          theta0=th0)
+
+        check = shaped_move_check(move, params, theta0=sc.theta0)
+        bad = ", ".join(f"{k} by {v:.3g}" for k, v in check["violations"].items())
+        out(f"{sc.name:18s} D = {D:.3f} s: the ZVD move "
+            + (f"violates the planner's constraints: {bad}" if bad else
+               "meets the planner's constraints"))
+        plans = [("planned", PlannerLimits(), {}),
+                 ("insensitive", PlannerLimits(swing_insensitive=True), {}),
+                 ("robust", robust, {})]
+        if minmax:
+            ref_bounds = tuple(max(SHAPING_MINMAX_FLOOR, zvd_residual(f * params.L3))
+                               for f in robust.swing_robust_L3)
+            plans.append(("min-max", PlannerLimits(**{
+                **asdict(robust), "swing_robust_residual": ref_bounds,
+                "swing_robust_minmax": True}), {"guess_path": (check["t"], check["payload"])}))
         accs = []
-        for label, lim in (("planned", PlannerLimits()),
-                           ("insensitive", PlannerLimits(swing_insensitive=True)),
-                           ("robust", robust)):
+        for label, lim, kw in plans:
             try:
-                ref = plan_transfer(sc.x0(), sc.target, params, limits=lim, duration=D)
+                ref = plan_transfer(sc.x0(), sc.target, params, limits=lim, duration=D, **kw)
             except PlannerError as exc:
                 out(f"{sc.name:18s} D = {D:.3f} s: no {label} plan: {exc}")
                 accs.append(None)
                 continue
+            if label == "min-max":
+                out(f"{sc.name:18s} D = {D:.3f} s: min-max plan: worst energy ratio to ZVD "
+                    f"s = {ref.stats['robust_ratio']:.4g} (from the {ref.stats['robust_start']}"
+                    f"; starts: {ref.stats['robust_starts']})")
             accs.append(plan_cart_acceleration(ref, params))
+        if not minmax:
+            accs.append(None)
         for err in errors:
             L3 = params.L3 * (1 + err)
             # every move starts from the scenario's swing (s7, s8: 0.3, -0.4 rad at rest)
-            rp, ri, rr = (np.nan if a is None else
-                          shaping.residual_swing(a, D, L3, params.g, theta0=sc.theta0)
-                          for a in accs)
-            rz = shaping.residual_swing(lambda t, mv=move: mv.cart(t, 2)[0], D, L3,
-                                         params.g, theta0=sc.theta0)
-            rows.append((sc.name, D, err, rp, ri, rr, rz))
+            rp, ri, rr, rm = (np.nan if a is None else
+                              shaping.residual_swing(a, D, L3, params.g, theta0=sc.theta0)
+                              for a in accs)
+            rz = zvd_residual(L3)
+            rows.append((sc.name, D, err, rp, ri, rr, rz, rm))
             out(f"{sc.name:18s} D = {D:.3f} s (T_min {fastest.T_min_time:.3f} s)  L3 error "
                 f"{100 * err:+.0f} %  residual swing planned {rp:.4f} rad, insensitive "
-                f"{ri:.4f} rad, robust {rr:.4f} rad, ZVD {rz:.4f} rad")
+                f"{ri:.4f} rad, robust {rr:.4f} rad, min-max {rm:.4f} rad, ZVD {rz:.4f} rad")
     return rows
 
 

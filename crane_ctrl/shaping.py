@@ -145,3 +145,21 @@ def residual_swing(cart_acc, t_end: float, L3: float, g: float, *, theta0: float
                      atol=1e-12, dense_output=True)
     ts = np.linspace(t_end, t_end + horizon, 2001)
     return float(np.abs(tail.sol(ts)[0]).max())
+
+
+def swing_path(cart_acc, t, L3: float, g: float, *, theta0: float = 0.0) -> np.ndarray:
+    """The swing (theta, theta') (2, N) at times t (N,) (increasing, from 0) of the pendulum
+    of :func:`residual_swing` (same equation and integrator) under a prescribed cart
+    acceleration: e.g. the payload path ``cart + L3 (sin theta, -cos theta)`` of a
+    shaped move, to start a planner from it."""
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2 or t[0] != 0 or np.any(np.diff(t) <= 0):
+        raise ValueError(f"t must be increasing times (N,) from 0; got shape {t.shape}")
+
+    def rhs(s, y):
+        a = cart_acc(s)
+        return [y[1], -(a[0] * math.cos(y[0]) + (a[1] + g) * math.sin(y[0])) / L3]
+
+    sol = solve_ivp(rhs, (0.0, float(t[-1])), [theta0, 0.0], method="DOP853", rtol=1e-10,
+                    atol=1e-12, t_eval=t)
+    return sol.y

@@ -256,6 +256,12 @@ def test_no_transfer_names_the_constraint():
     ({"swing_robust_L3": (0.8, float("nan"))}, "swing_robust_L3 must be a tuple"),
     ({"swing_robust_residual": 0.0}, "swing_robust_residual must be a residual swing"),
     ({"swing_robust_residual": 2.0}, "swing_robust_residual must be"),
+    ({"swing_robust_L3": (0.8, 1.2), "swing_robust_residual": (0.01,)},
+     r"one residual swing amplitude in \(0, pi/2\) rad per factor of swing_robust_L3 \(2\)"),
+    ({"swing_robust_L3": (0.8, 1.2), "swing_robust_residual": (0.01, 0.0)},
+     "swing_robust_residual must be one residual"),
+    ({"swing_robust_minmax": 1}, "swing_robust_minmax must be True or False; got 1"),
+    ({"swing_robust_minmax": True}, r"swing_robust_minmax needs the link-length factors"),
 ])
 def test_limits_are_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -269,6 +275,36 @@ def test_bad_inputs():
         planner.plan_transfer(np.zeros(6), [0.5, 1.0], P.vector())
     with pytest.raises(ValueError, match="limits must be a PlannerLimits"):
         planner.plan_transfer(np.zeros(6), [0.5, 1.0], P, limits={"theta_max": 0.2})
+
+
+def test_swing_robust_minmax_needs_a_fixed_duration_and_a_valid_guess_path():
+    sc = scenarios.get(["s1_right"])[0]
+    limits = planner.PlannerLimits(swing_robust_L3=(0.8, 1.2), swing_robust_minmax=True)
+    with pytest.raises(ValueError, match="swing_robust_minmax minimises the residual swing at "
+                                         "a fixed duration: pass duration="):
+        planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits)
+    with pytest.raises(ValueError, match=r"guess_path must be finite \(t \(N,\), path"):
+        planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits, duration=2.0,
+                              guess_path=(np.linspace(0, 2, 5), np.zeros((5, 3))))
+    assert limits.robust_bounds() == (0.01, 0.01)
+
+
+def test_cart_side_constraints_match_the_flat_maps_along_a_plan():
+    """planner._cart_motion_g (the constraint rows written from the cart's motion and
+    swing, used to check a ZVD move) against _dense_g (the flat maps from the payload's
+    jets) along a planned move's continuous motion: state and acceleration from the plan
+    through model.xdot. Measured: within 2e-11 on every row (s5_long_left)."""
+    sc = scenarios.get(["s5_long_left"])[0]
+    ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM)
+    tt = np.linspace(0.0, ref.T_min_time, 401)
+    X, U = ref.continuous_at(tt)
+    acc = model.xdot_rows(X, U, P)[:, [1, 3]]
+    limits = planner.PlannerLimits()
+    G_cart = planner._cart_motion_g(X[:, [0, 2]], X[:, [1, 3]], acc, X[:, 4], X[:, 5], P,
+                                    GEOM, limits)
+    G_flat = planner._dense_g(ref.spline, ref.T_min_time, P, GEOM, limits, tt)
+    scale = np.maximum(1.0, np.abs(G_flat).max(axis=1, keepdims=True))
+    assert np.abs(G_cart - G_flat).max() / 1.0 < 1e-8 * scale.max()
 
 
 def test_sim_cli_runs_the_planned_move_with_the_projection(tmp_path):
