@@ -1665,10 +1665,13 @@ def shaped_move_check(move, params: Params, geom: CableGeometry | None = None,
 
     geom = geom if geom is not None else CableGeometry()
     limits = limits if limits is not None else PlannerLimits()
+    from scipy.interpolate import CubicSpline
+
     t = np.linspace(0.0, move.duration, n)
-    th = shaping.swing_path(lambda s: move.cart(s, 2)[0], t, params.L3, params.g,
-                            theta0=theta0)
     r, v, a = (move.cart(t, k) for k in range(3))
+    # the cart acceleration through a spline of the n samples: one evaluation of the
+    # shaped polynomial per solver step cost ~5 s per check
+    th = shaping.swing_path(CubicSpline(t, a), t, params.L3, params.g, theta0=theta0)
     G = _cart_motion_g(r, v, a, th[0], th[1], params, geom, limits)
     lo, hi = _g_bounds(limits, geom, params, max(limits.theta_max, abs(theta0)))
     excess = np.maximum(lo[:, None] - G, G - hi[:, None]).max(axis=1)
@@ -1680,6 +1683,35 @@ def shaped_move_check(move, params: Params, geom: CableGeometry | None = None,
 #: Floor (rad) of the ZVD residuals used as the min-max plan's per-factor bounds (a
 #: vertical move leaves ~0: the ratio needs a positive reference).
 SHAPING_MINMAX_FLOOR = 1e-3
+
+
+def zvd_feasible_duration(start, target, params: Params, geom: CableGeometry | None = None,
+                          limits: PlannerLimits | None = None, *, theta0: float = 0.0,
+                          tol: float = 0.01) -> float:
+    """The shortest duration (s, to ``tol``) of a ZVD-shaped rest-to-rest cart move from
+    ``start`` to ``target`` (base polynomial ``D - ZVD length``, at least 0.05 s) that meets
+    the planner's constraints (:func:`shaped_move_check`), by bisection on [ZVD length +
+    0.05 s, T_BOUNDS[1]]; inf if even the longest violates them. Assumes that a longer move
+    violates less (checked at both ends only)."""
+    from . import shaping
+
+    Z = shaping.zvd(shaping.swing_frequency(params))
+
+    def ok(D):
+        mv = shaping.ShapedCartMove(np.asarray(start, dtype=float),
+                                    np.asarray(target, dtype=float), D - Z.duration, Z)
+        return not shaped_move_check(mv, params, geom, limits, theta0=theta0,
+                                     n=1001)["violations"]
+
+    lo, hi = Z.duration + 0.05, T_BOUNDS[1]
+    if ok(lo):
+        return lo
+    if not ok(hi):
+        return math.inf
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
 
 
 def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *,
@@ -1730,9 +1762,12 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
 
         check = shaped_move_check(move, params, theta0=sc.theta0)
         bad = ", ".join(f"{k} by {v:.3g}" for k, v in check["violations"].items())
-        out(f"{sc.name:18s} D = {D:.3f} s: the ZVD move "
-            + (f"violates the planner's constraints: {bad}" if bad else
-               "meets the planner's constraints"))
+        if bad:
+            D_ok = zvd_feasible_duration(sc.start, sc.target, params, theta0=sc.theta0)
+            out(f"{sc.name:18s} D = {D:.3f} s: the ZVD move violates the planner's "
+                f"constraints: {bad} (the shortest ZVD move that meets them: {D_ok:.2f} s)")
+        else:
+            out(f"{sc.name:18s} D = {D:.3f} s: the ZVD move meets the planner's constraints")
         plans = [("planned", PlannerLimits(), {}),
                  ("insensitive", PlannerLimits(swing_insensitive=True), {}),
                  ("robust", robust, {})]
@@ -1804,6 +1839,9 @@ def main(argv=None) -> int:
     parser.add_argument("--robust-residual", type=float, default=None, metavar="RAD",
                         help="with --shaping: its residual swing bound "
                              "(PlannerLimits.swing_robust_residual; default 0.01)")
+    parser.add_argument("--no-robust-minmax", action="store_true",
+                        help="with --shaping: without the min-max plan (PlannerLimits."
+                             "swing_robust_minmax, bounds: ZVD's residuals)")
     parser.add_argument("--shaping-duration", type=float, default=None, metavar="S",
                         help="with --shaping: compare at this duration (s) instead of "
                              "max(T_min, ZVD length + 0.3 s)")
@@ -1823,7 +1861,8 @@ def main(argv=None) -> int:
                     swing_robust_residual=robust.swing_robust_residual
                     if args.robust_residual is None else args.robust_residual)
             compare_shaping(args.scenario or ("s1_right", "s5_long_left"), robust=robust,
-                            duration=args.shaping_duration)
+                            duration=args.shaping_duration,
+                            minmax=not args.no_robust_minmax)
         except (CraneError, ValueError) as exc:
             raise SystemExit(f"error: {exc}") from None
         return 0
