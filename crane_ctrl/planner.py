@@ -1680,9 +1680,11 @@ def shaped_move_check(move, params: Params, geom: CableGeometry | None = None,
     return {"t": t, "theta": th, "payload": payload, "G": G, "violations": violations}
 
 
-#: Floor (rad) of the ZVD residuals used as the min-max plan's per-factor bounds (a
-#: vertical move leaves ~0: the ratio needs a positive reference).
-SHAPING_MINMAX_FLOOR = 1e-3
+#: Floor and cap (rad) of the ZVD residuals used as the min-max plan's per-factor bounds:
+#: a vertical move leaves ~0 (the ratio needs a positive reference); a ZVD move that
+#: throws the payload over leaves more than pi/2 (s4, s8), where the free-swing energy is
+#: no longer a measure of the amplitude: the bound is then the cap (stricter than ZVD).
+SHAPING_MINMAX_BOUNDS = (1e-3, 1.5)
 
 
 def zvd_feasible_duration(start, target, params: Params, geom: CableGeometry | None = None,
@@ -1727,8 +1729,8 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
     independent of the planner's own integrator.
 
     The min-max plan (``minmax``): ``robust`` with ``swing_robust_minmax`` and the ZVD
-    move's own residuals at the factors as the per-factor bounds (floored at
-    SHAPING_MINMAX_FLOOR), so that it minimises the worst ratio to ZVD (s <= 1: at most
+    move's own residuals at the factors as the per-factor bounds (clipped to
+    SHAPING_MINMAX_BOUNDS), so that it minimises the worst ratio to ZVD (s <= 1: at most
     ZVD at every factor, by the NLP's integrator); started from the plain plan and from
     the ZVD move's payload path. The ZVD move's own violations of the planner's
     constraints (``shaped_move_check``, default ``PlannerLimits``) are printed: where it
@@ -1772,7 +1774,8 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
                  ("insensitive", PlannerLimits(swing_insensitive=True), {}),
                  ("robust", robust, {})]
         if minmax:
-            ref_bounds = tuple(max(SHAPING_MINMAX_FLOOR, zvd_residual(f * params.L3))
+            ref_bounds = tuple(float(np.clip(zvd_residual(f * params.L3),
+                                             *SHAPING_MINMAX_BOUNDS))
                                for f in robust.swing_robust_L3)
             plans.append(("min-max", PlannerLimits(**{
                 **asdict(robust), "swing_robust_residual": ref_bounds,

@@ -367,7 +367,33 @@ def test_swing_insensitive_plan_zeroes_the_zvd_derivative_condition():
     assert swings[1] < 0.5 * swings[0], swings
 
 
-def test_swing_robust_plan_leaves_less_swing_than_zvd_at_20_percent_link_error():
+ROBUST_FACTORS = (0.8, 0.9, 1.1, 1.2)
+
+
+@pytest.fixture(scope="module")
+def s1_robust_plan():
+    """s1_right at the duration of a ZVD move (ZVD length + 0.3 s) with the hard bound
+    0.01 rad at ROBUST_FACTORS: (move, ZVD move, limits, plan)."""
+    from crane_ctrl import shaping
+
+    sc = scenarios.get(["s1_right"])[0]
+    zvd = shaping.zvd(shaping.swing_frequency(P))
+    move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), 0.3, zvd)
+    limits = planner.PlannerLimits(swing_robust_L3=ROBUST_FACTORS, swing_robust_residual=0.01)
+    ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits=limits,
+                                duration=move.duration)
+    return sc, move, limits, ref
+
+
+def _residuals(ref, D, factors, theta0=0.0):
+    """shaping.residual_swing of a plan's cart motion at L3 x factor (dict)."""
+    from crane_ctrl import shaping
+
+    acc = planner.plan_cart_acceleration(ref, P)
+    return {f: shaping.residual_swing(acc, D, f * P.L3, P.g, theta0=theta0) for f in factors}
+
+
+def test_swing_robust_plan_leaves_less_swing_than_zvd_at_20_percent_link_error(s1_robust_plan):
     """PlannerLimits(swing_robust_L3=(0.8, 0.9, 1.1, 1.2)) at the duration of a ZVD move
     (s1_right, D = ZVD length + 0.3 s): the residual swing of the plan's cart motion
     (model.xdot on the plan's own state and input) by shaping.residual_swing (DOP853,
@@ -377,14 +403,9 @@ def test_swing_robust_plan_leaves_less_swing_than_zvd_at_20_percent_link_error()
 
     from crane_ctrl import shaping
 
-    sc = scenarios.get(["s1_right"])[0]
-    zvd = shaping.zvd(shaping.swing_frequency(P))
-    move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), 0.3, zvd)
+    sc, move, limits, ref = s1_robust_plan
     D = move.duration
-    bound = 0.01
-    limits = planner.PlannerLimits(swing_robust_L3=(0.8, 0.9, 1.1, 1.2),
-                                   swing_robust_residual=bound)
-    ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits=limits, duration=D)
+    bound = limits.swing_robust_residual
     assert max(ref.stats["robust_residuals"]) <= bound * (1 + 1e-6)
     tt = np.linspace(0.0, D, 3001)
     X, U = ref.continuous_at(tt)
@@ -402,6 +423,57 @@ def test_swing_robust_plan_leaves_less_swing_than_zvd_at_20_percent_link_error()
         assert residual[f] <= z, (f, residual[f], z)
     lo, hi = ref.stats["tension_range"]
     assert GEOM.T_min <= lo and hi <= GEOM.T_max
+
+
+def test_minmax_plan_is_at_most_the_hard_bound_plan(s1_robust_plan):
+    """swing_robust_minmax with the same bounds (0.01 rad at ROBUST_FACTORS) on s1_right at
+    the same duration: the hard-bound plan is a feasible point of the epigraph problem
+    with s = 1, so its optimum has s <= 1 and, by shaping.residual_swing (DOP853, not the
+    NLP's RK4), a worst residual over the factors at most the hard-bound plan's (to the
+    integrators' 5e-4 rad agreement)."""
+    sc, move, limits, hard = s1_robust_plan
+    D = move.duration
+    mm = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits=planner.PlannerLimits(
+        swing_robust_L3=ROBUST_FACTORS, swing_robust_residual=0.01, swing_robust_minmax=True),
+        duration=D)
+    assert mm.stats["robust_ratio"] <= 1 + 1e-6
+    assert mm.stats["robust_ratio"] <= hard.stats["robust_ratio"] + 1e-6
+    r_mm, r_hard = _residuals(mm, D, ROBUST_FACTORS), _residuals(hard, D, ROBUST_FACTORS)
+    assert max(r_mm.values()) <= max(r_hard.values()) + 5e-4, (r_mm, r_hard)
+    lo, hi = mm.stats["tension_range"]
+    assert GEOM.T_min <= lo and hi <= GEOM.T_max
+    assert mm.stats["robust_start"] == "plain plan"
+
+
+def test_minmax_plan_leaves_at_most_zvd_at_every_error_on_s5_at_2s():
+    """s5_long_left at D = 2.0 s, where the hard bound 0.01 rad has no plan: the min-max
+    plan with ZVD's own residuals at ROBUST_FACTORS as its per-factor bounds leaves, by
+    shaping.residual_swing, at most the ZVD move's residual at every error of
+    SHAPING_ERRORS (-20 ... +20 % in 5 % steps, between the design points too).
+    Measured (compare_shaping): 0.0035 / 0.0328 rad at -20 / +20 % against ZVD's
+    0.0264 / 0.2503; ZVD itself leaves the tension band there (shaped_move_check)."""
+    from scipy.interpolate import CubicSpline
+
+    from crane_ctrl import shaping
+
+    sc = scenarios.get(["s5_long_left"])[0]
+    D = 2.0
+    zvd = shaping.zvd(shaping.swing_frequency(P))
+    move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), D - zvd.duration,
+                                  zvd)
+    tt = np.linspace(0.0, D, 30001)
+    zvd_acc = CubicSpline(tt, move.cart(tt, 2))
+    factors = [round(1 + e, 2) for e in planner.SHAPING_ERRORS]
+    r_zvd = {f: shaping.residual_swing(zvd_acc, D, f * P.L3, P.g) for f in factors}
+    limits = planner.PlannerLimits(
+        swing_robust_L3=ROBUST_FACTORS, swing_robust_minmax=True,
+        swing_robust_residual=tuple(r_zvd[f] for f in ROBUST_FACTORS))
+    ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits=limits, duration=D)
+    assert ref.stats["robust_ratio"] < 1
+    r_plan = _residuals(ref, D, factors)
+    for f in factors:
+        assert r_plan[f] <= r_zvd[f], (f, r_plan[f], r_zvd[f])
+    assert "T1" in planner.shaped_move_check(move, P, GEOM)["violations"]
 
 
 @pytest.mark.parametrize("argv, match", [
