@@ -425,12 +425,53 @@ def test_swing_robust_plan_leaves_less_swing_than_zvd_at_20_percent_link_error(s
     assert GEOM.T_min <= lo and hi <= GEOM.T_max
 
 
-def test_minmax_plan_is_at_most_the_hard_bound_plan(s1_robust_plan):
+def _needs_shaping_marker(request):
+    if "shaping" not in (request.config.getoption("-m") or ""):
+        pytest.skip("a long min-max plan on the default grid: select it with -m shaping")
+
+
+def test_minmax_plan_is_at_most_the_hard_bound_plan_and_zvd_coarse():
+    """The fast version of the two tests below, on the coarse grid (16 control points,
+    49 grid points; ~20 s CPU with both NLP builds): s1_right at the ZVD comparison
+    duration (1.705 s), factors (0.8, 1.2), bound 0.01 rad. The hard-bound plan is a
+    feasible point of the epigraph problem with s = 1, so the min-max optimum has s <= 1
+    and at most its ratio; by shaping.residual_swing (DOP853, not the NLP's RK4) its
+    worst residual is at most the hard-bound plan's (to the integrators' 5e-4 rad
+    agreement) and at most the ZVD move's at -20 % and +20 % (measured 0.556 against
+    0.978 in s)."""
+    from scipy.interpolate import CubicSpline
+
+    from crane_ctrl import shaping
+
+    sc = scenarios.get(["s1_right"])[0]
+    zvd = shaping.zvd(shaping.swing_frequency(P))
+    move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), 0.3, zvd)
+    D = move.duration
+    grid = {"n_ctrl": 16, "n_grid": 49, "duration": D}
+    plans = [planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits=planner.PlannerLimits(
+        swing_robust_L3=(0.8, 1.2), swing_robust_residual=0.01, swing_robust_minmax=mm),
+        **grid) for mm in (False, True)]
+    hard, mm = plans
+    assert mm.stats["robust_ratio"] <= min(1.0, hard.stats["robust_ratio"]) + 1e-6
+    r_hard, r_mm = _residuals(hard, D, (0.8, 1.2)), _residuals(mm, D, (0.8, 1.2))
+    assert max(r_mm.values()) <= max(r_hard.values()) + 5e-4, (r_mm, r_hard)
+    tt = np.linspace(0.0, D, 30001)  # the ZVD acceleration through a spline: 10x faster
+    zvd_acc = CubicSpline(tt, move.cart(tt, 2))
+    for f in (0.8, 1.2):
+        z = shaping.residual_swing(zvd_acc, D, f * P.L3, P.g)
+        assert r_mm[f] <= z, (f, r_mm[f], z)
+    lo, hi = mm.stats["tension_range"]
+    assert GEOM.T_min <= lo and hi <= GEOM.T_max
+
+
+@pytest.mark.shaping
+def test_minmax_plan_is_at_most_the_hard_bound_plan(s1_robust_plan, request):
     """swing_robust_minmax with the same bounds (0.01 rad at ROBUST_FACTORS) on s1_right at
     the same duration: the hard-bound plan is a feasible point of the epigraph problem
     with s = 1, so its optimum has s <= 1 and, by shaping.residual_swing (DOP853, not the
     NLP's RK4), a worst residual over the factors at most the hard-bound plan's (to the
     integrators' 5e-4 rad agreement)."""
+    _needs_shaping_marker(request)
     sc, move, limits, hard = s1_robust_plan
     D = move.duration
     mm = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits=planner.PlannerLimits(
@@ -445,13 +486,15 @@ def test_minmax_plan_is_at_most_the_hard_bound_plan(s1_robust_plan):
     assert mm.stats["robust_start"] == "plain plan"
 
 
-def test_minmax_plan_leaves_at_most_zvd_at_every_error_on_s5_at_2s():
+@pytest.mark.shaping
+def test_minmax_plan_leaves_at_most_zvd_at_every_error_on_s5_at_2s(request):
     """s5_long_left at D = 2.0 s, where the hard bound 0.01 rad has no plan: the min-max
     plan with ZVD's own residuals at ROBUST_FACTORS as its per-factor bounds leaves, by
     shaping.residual_swing, at most the ZVD move's residual at every error of
     SHAPING_ERRORS (-20 ... +20 % in 5 % steps, between the design points too).
     Measured (compare_shaping): 0.0035 / 0.0328 rad at -20 / +20 % against ZVD's
     0.0264 / 0.2503; ZVD itself leaves the tension band there (shaped_move_check)."""
+    _needs_shaping_marker(request)
     from scipy.interpolate import CubicSpline
 
     from crane_ctrl import shaping
