@@ -953,8 +953,10 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
             if exc.constraint != "tension":
                 raise
     # the dense check of the sampled plan failed (the tensions dip between the grid
-    # points): re-plan with the accurate setting, started from the default solution
-    fine = _continuous_plan(move, N_CTRL_FINE, N_GRID_FINE, start=plan)
+    # points): re-plan with the accurate setting, started from the default solution (or,
+    # without one, as on the default grid: the min-max plan from its starts)
+    fine = _stage1(move, N_CTRL_FINE, N_GRID_FINE, guess_path) if plan is None else \
+        _continuous_plan(move, N_CTRL_FINE, N_GRID_FINE, start=plan)
     for key in ("robust_start", "robust_starts"):  # the min-max start that led here
         if plan is not None and key in plan.stats:
             fine.stats[key] = plan.stats[key]
@@ -1790,8 +1792,9 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
                 continue
             if label == "min-max":
                 out(f"{sc.name:18s} D = {D:.3f} s: min-max plan: worst energy ratio to ZVD "
-                    f"s = {ref.stats['robust_ratio']:.4g} (from the {ref.stats['robust_start']}"
-                    f"; starts: {ref.stats['robust_starts']})")
+                    f"s = {ref.stats['robust_ratio']:.4g} (from the {ref.stats.get('robust_start')}"
+                    f"; starts: {ref.stats.get('robust_starts')}; refined on "
+                    f"{N_CTRL_FINE}/{N_GRID_FINE}: {ref.stats['refined']})")
             accs.append(plan_cart_acceleration(ref, params))
         if not minmax:
             accs.append(None)
