@@ -63,7 +63,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from . import compiled, model, settings
-from .cables import CableGeometry, in_workspace, tensions
+from .cables import CableGeometry, cable_rates, in_workspace, tensions, winch_torques
 from .errors import CBackendError, CraneError, PlannerError
 from .model import NU, NX, Params
 from .settings import STATE_SOURCES
@@ -1627,7 +1627,8 @@ def _cart_motion_g(r, v, a, theta, thetadot, params: Params, geom: CableGeometry
     pendulum ``L3 theta'' = -a_x cos(theta) - (a_y + g) sin(theta)``, the payload
     acceleration ``p'' = a + L3 (theta'' (cos, sin) + theta'^2 (-sin, cos))``, the input
     ``u = M a + M g e_y + m (p'' + g e_y)``, the tensions of ``u = T1 e1 + T2 e2``, and the
-    drum balance ``tau_i = r T_i - (I_i / r) L_i''``, ``omega_i = -L_i' / r``."""
+    drum balance ``tau_i = r T_i - (I_i / r) L_i''`` (``cables.winch_torques``),
+    ``omega_i = -L_i' / r`` (``cables.cable_rates``)."""
     M, m, L3, grav = params.vector()
     c, s = np.cos(theta), np.sin(theta)
     thdd = -(a[:, 0] * c + (a[:, 1] + grav) * s) / L3
@@ -1636,18 +1637,11 @@ def _cart_motion_g(r, v, a, theta, thetadot, params: Params, geom: CableGeometry
     ey = np.array([0.0, 1.0])
     u = M * a + M * grav * ey + m * (pdd + grav * ey)
     T = np.column_stack(tensions(r[:, 0], r[:, 1], u, geom))
-    tau, power = [], []
-    for i, (mx, my, inertia) in enumerate(((geom.x_a, geom.y_a, geom.I_a),
-                                           (geom.x_b, geom.y_b, geom.I_b))):
-        rv = r - np.array([mx, my])
-        L = np.hypot(rv[:, 0], rv[:, 1])
-        rdv = np.sum(rv * v, axis=1)
-        Ld = rdv / L
-        Ldd = (np.sum(v * v, axis=1) + np.sum(rv * a, axis=1)) / L - rdv**2 / L**3
-        tau.append(geom.drum_radius * T[:, i] - inertia / geom.drum_radius * Ldd)
-        power.append(tau[-1] * (-Ld / geom.drum_radius))
+    X = np.column_stack([r[:, 0], v[:, 0], r[:, 1], v[:, 1], theta, thetadot])
+    tau = winch_torques(X, a, T, geom)
+    power = tau * (-np.column_stack(cable_rates(X, geom)) / geom.drum_radius)
     geo = _geo_vector(geom, limits)
-    return np.array([T[:, 0], T[:, 1], theta, tau[0], tau[1], power[0], power[1],
+    return np.array([T[:, 0], T[:, 1], theta, tau[:, 0], tau[:, 1], power[:, 0], power[:, 1],
                      r[:, 1] - (geo[7] + geo[8] * r[:, 0]), np.sum(v * v, axis=1),
                      np.sum(a * a, axis=1), pdd[:, 1] + grav])
 
@@ -1665,11 +1659,12 @@ def shaped_move_check(move, params: Params, geom: CableGeometry | None = None,
     every violated constraint (empty: the move is one the planner could return, apart
     from its exact rest at the end).
     """
+    from scipy.interpolate import CubicSpline
+
     from . import shaping
 
     geom = geom if geom is not None else CableGeometry()
     limits = limits if limits is not None else PlannerLimits()
-    from scipy.interpolate import CubicSpline
 
     t = np.linspace(0.0, move.duration, n)
     r, v, a = (move.cart(t, k) for k in range(3))
