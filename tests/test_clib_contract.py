@@ -113,9 +113,15 @@ def test_fuzz_harness_runs_clean(fuzz_build, harness):
     assert any(corpus.iterdir()), f"no seed corpus in {corpus}"
     work = fuzz_build / f"corpus-{harness}"
     work.mkdir(exist_ok=True)
-    run = subprocess.run([str(fuzz_build / harness), f"-max_total_time={FUZZ_RUN_SECONDS}",
-                          "-timeout=10", "-rss_limit_mb=1024", f"-artifact_prefix={fuzz_build}/",
-                          str(work), str(corpus)], capture_output=True, text=True, timeout=120)
+    # started by a forked shell, not by this process: libFuzzer's RSS limit reads
+    # getrusage's ru_maxrss, which after fork + exec starts at the forking process's
+    # resident size, so a test worker above 1 GB made the harness "out of memory" at its
+    # first input (seen once on a restricted-SIMD CI run: rss 1061 MB with 24 MB live);
+    # the shell is small
+    cmd = [str(fuzz_build / harness), f"-max_total_time={FUZZ_RUN_SECONDS}", "-timeout=10",
+           "-rss_limit_mb=1024", f"-artifact_prefix={fuzz_build}/", str(work), str(corpus)]
+    run = subprocess.run(["sh", "-c", '"$@" & wait $!', "sh", *cmd], capture_output=True,
+                         text=True, timeout=120)
     tail = "\n".join(run.stderr.splitlines()[-30:])
     assert run.returncode == 0, tail
     assert "Done " in run.stderr, tail
