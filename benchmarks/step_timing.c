@@ -19,10 +19,15 @@
  * (which carries the last factored Newton operator) restored to their
  * pre-step contents before each repeat, so all K calls do the same work
  * (checked: their u and P must be bitwise equal). Reported apart: the first
- * call's time (the loop's view, "raw") and the minimum over the K calls (the
- * step's own time on that input, with preemption and interrupts filtered out;
- * a slight underestimate, since the repeats find the caches and the branch
- * predictor trained on that very input).
+ * call's time (the loop's view, "raw"; keys p50 ...), the minimum over the K
+ * back-to-back calls of one pass (keys rep_p50 ...), and the step's own time
+ * on that input (keys own_p50 ...): the minimum over every call made with it,
+ * the K repeats of each of the passes over the trace (13 passes at the default
+ * 100000 steps). Interference (the other CPU's load, host interrupts) lasts
+ * longer than K back-to-back calls but is rarely there for the same input in
+ * every pass, so the minimum over passes filters it where the back-to-back
+ * minimum cannot; it is a slight underestimate of the loop's cost, since the
+ * repeats find the caches and the branch predictor trained on that input.
  *
  * Between scenarios the program sleeps (untimed) for a fifth of the last
  * scenario's time, so that a run under `chrt -f` stays below the kernel's
@@ -73,7 +78,8 @@ int main(int argc, char **argv)
     long n_steps = 0, cap_steps, n_cold = 0, cap_cold, counts[8] = {0, 0, 0, 0, 0, 0, 0, 0}, above10 = 0;
     long iters_hist[64], fails = 0, iters_sum = 0, mismatch = 0;
     int max_iters = 0, repeats = argc > 5 ? atoi(argv[5]) : 1;
-    double *t_own;
+    double *t_own, *t_rep, *best;
+    long *input_of, n_inputs = 0, *first_input;
     crane_hinf_work work0;
     crane_real P0[36], u1[2], P1[36];
     double s_start = 0.0;
@@ -101,6 +107,19 @@ int main(int argc, char **argv)
     cap_cold = cap_steps / 10 + nscen;
     t_step = malloc(sizeof(double) * (size_t)cap_steps);
     t_own = malloc(sizeof(double) * (size_t)cap_steps);
+    t_rep = malloc(sizeof(double) * (size_t)cap_steps);
+    input_of = malloc(sizeof(long) * (size_t)cap_steps);
+    first_input = malloc(sizeof(long) * (size_t)nscen);
+    for (s = 0; s < nscen; ++s) {
+        first_input[s] = n_inputs;
+        n_inputs += len[s];
+    }
+    best = malloc(sizeof(double) * (size_t)n_inputs);
+    if (t_step == NULL || t_own == NULL || t_rep == NULL || input_of == NULL || best == NULL) {
+        fprintf(stderr, "out of memory\n");
+        return 1;
+    }
+    for (i = 0; i < n_inputs; ++i) best[i] = INFINITY;
     t_cold = malloc(sizeof(double) * (size_t)cap_cold);
     memset(iters_hist, 0, sizeof iters_hist);
     sec = tick_seconds();
@@ -162,7 +181,9 @@ int main(int argc, char **argv)
                     }
                     if (dt < own) own = dt;
                 }
-                t_own[n_steps++] = own;
+                t_rep[n_steps] = own;
+                input_of[n_steps++] = first_input[s] + i;
+                if (own < best[first_input[s] + i]) best[first_input[s] + i] = own;
                 if (dump != NULL) {
                     double row[39];
                     row[0] = (double)st;
@@ -181,7 +202,12 @@ int main(int argc, char **argv)
     if (dump != NULL) fclose(dump);
     qsort(t_step, (size_t)n_steps, sizeof(double), cmp_double);
     qsort(t_cold, (size_t)n_cold, sizeof(double), cmp_double);
+    {
+        long k; /* every timed step at its input's own time (the minimum over all its calls) */
+        for (k = 0; k < n_steps; ++k) t_own[k] = best[input_of[k]];
+    }
     qsort(t_own, (size_t)n_steps, sizeof(double), cmp_double);
+    qsort(t_rep, (size_t)n_steps, sizeof(double), cmp_double);
     {
         double med = quantile(t_step, (size_t)n_steps, 0.5);
         long k;
@@ -194,11 +220,14 @@ int main(int argc, char **argv)
         printf("steps=%ld p50=%.4f p99=%.4f p999=%.4f max=%.4f mean_iters=%.4f above10x=%ld "
                "ok=%ld not_converged=%ld no_solution=%ld bad_input=%ld budget=%ld "
                "cold_n=%ld cold_p50=%.4f cold_max=%.4f "
-               "repeats=%d own_p50=%.4f own_p99=%.4f own_p999=%.4f own_max=%.4f mismatch=%ld\n",
+               "repeats=%d rep_p50=%.4f rep_p99=%.4f rep_p999=%.4f rep_max=%.4f "
+               "inputs=%ld own_p50=%.4f own_p99=%.4f own_p999=%.4f own_max=%.4f mismatch=%ld\n",
                n_steps, 1e6 * med, 1e6 * quantile(t_step, (size_t)n_steps, 0.99),
                1e6 * quantile(t_step, (size_t)n_steps, 0.999), 1e6 * t_step[n_steps - 1],
                (double)iters_sum / (double)n_steps, above10, counts[0], counts[1], counts[2], counts[3], fails, n_cold,
                1e6 * quantile(t_cold, (size_t)n_cold, 0.5), 1e6 * t_cold[n_cold - 1], repeats,
+               1e6 * quantile(t_rep, (size_t)n_steps, 0.5), 1e6 * quantile(t_rep, (size_t)n_steps, 0.99),
+               1e6 * quantile(t_rep, (size_t)n_steps, 0.999), 1e6 * t_rep[n_steps - 1], n_inputs,
                1e6 * quantile(t_own, (size_t)n_steps, 0.5), 1e6 * quantile(t_own, (size_t)n_steps, 0.99),
                1e6 * quantile(t_own, (size_t)n_steps, 0.999), 1e6 * t_own[n_steps - 1], mismatch);
     }

@@ -276,9 +276,11 @@ def pure_c_percentiles(min_steps: int = PERCENTILE_STEPS, max_iter: int = 0,
 
     step_timing: p50/p99/p99.9/max of ``crane_hinf_step`` over at least ``min_steps``
     warm steps (move starts included), each input stepped ``repeats`` times from the
-    same P and work struct: the first call's time (the loop's view, keys ``p50`` ...)
-    and the minimum over the repeats (the step's own time, ``own_p50`` ...;
-    ``mismatch`` counts repeats whose u or P differed bitwise, expected 0), the count
+    same P and work struct, the traces cycled (each input timed in every pass): the
+    first call's time (the loop's view, keys ``p50`` ...), the minimum over one pass's
+    back-to-back repeats (``rep_p50`` ...) and the step's own time (``own_p50`` ...: per
+    input the minimum over all its calls, every repeat of every pass; ``inputs`` distinct
+    inputs; ``mismatch`` counts repeats whose u or P differed bitwise, expected 0), the count
     above 10x the median, status counts, the cold start timed separately.
     step_cap: the operation counts per step along one pass and the documented cap of
     one warm call at ``max_iter`` (``cap_us``, with the blocks' own times).
@@ -767,6 +769,7 @@ def _percentile_report(pct: dict, results: dict) -> str:
     naive = results.get("step", {}).get("naive", {}).get("median")
     ratio = f"{naive / (pct['p50'] * 1e-6):.0f}x naive" if naive else "naive not timed"
     k = int(pct["repeats"])
+    passes = pct["steps"] / pct["inputs"]
 
     def met(ok):
         return "met" if ok else "NOT met"
@@ -783,7 +786,9 @@ def _percentile_report(pct: dict, results: dict) -> str:
         f"load {os.getloadavg()[0]:.1f}):",
         f"  {int(pct['steps'])} warm steps, first call of each input (the loop's view): "
         f"{spread('')} ({ratio}); {int(pct['above10x'])} above 10x the median",
-        f"  own time (minimum of the {k} calls per input): {spread('own_')}; repeats "
+        f"  minimum of the {k} back-to-back calls of one pass: {spread('rep_')}",
+        f"  own time (per input the minimum over all its calls, {k} in each of "
+        f"{passes:g} passes over the {int(pct['inputs'])} inputs): {spread('own_')}; repeats "
         f"bitwise equal: {'yes' if pct['mismatch'] == 0 else 'NO, %d differ' % pct['mismatch']}",
         f"  iterations per step (count): {pct.get('iterations', '?')}; mean "
         f"{pct['mean_iters']:.2f}; status ok {int(pct['ok'])}, budget exhausted "

@@ -12,12 +12,12 @@ def summary():
     return summary
 
 
-def _results(naive=2e-3, p50=10.0, p999=15.0, cap=35.0):
+def _results(naive=2e-3, p50=10.0, p999=15.0, cap=35.0, own_max=30.0):
     machine = {"date": "2026-12-16T15:00:00+00:00", "cpu": "CPU", "cpus": 2,
                "load_average": [0.5, 0.5, 0.5], "load_average_end": [0.6, 0.5, 0.5]}
     paths = ("naive", "fast (fast.FastHinfController)", "C (cbackend.CHinfController)")
     pct = {"steps": 100000, "p50": p50, "p99": 12.0, "p999": p999, "max": 40.0,
-           "own_p50": p50, "own_p999": p999, "own_max": 30.0, "cap_us": cap}
+           "own_p50": p50, "own_p999": p999, "own_max": own_max, "cap_us": cap}
     bench = {"machine": machine,
              "step": {p: {"median": naive / k} for p, k in zip(paths, (1, 20, 100))},
              "step_filter": {p: {"median": naive / k} for p, k in zip(paths, (1, 10, 30))},
@@ -45,8 +45,15 @@ def test_targets_are_judged_on_the_copied_numbers(summary):
     assert met["step + filter from Python >= 25x naive"] is False  # 10x
     assert met["make sim <= 3 s after set-up"] is False  # drawn 20 s
     assert met["Dask 1 -> 2 workers >= 1.8x"] is True
-    over = {n: ok for n, _, ok in summary.targets(summary.figures(_results(cap=35.0)))}
-    assert over["max <= the documented cap"] is False  # the first call's 40 us
+    # the bounded-time targets are judged on the step's own time: a first call's wall
+    # clock above the cap (40 us, preemption) does not decide, an own max above it does
+    preempted = {n: ok for n, _, ok in summary.targets(summary.figures(_results(cap=35.0)))}
+    assert preempted["max <= the documented cap"] is True
+    over = {n: ok for n, _, ok in
+            summary.targets(summary.figures(_results(cap=35.0, own_max=36.0)))}
+    assert over["max <= the documented cap"] is False
+    tail = {n: ok for n, _, ok in summary.targets(summary.figures(_results(p999=21.0)))}
+    assert tail["p99.9 <= 2x median"] is False  # own 2.1x
 
 
 def test_a_missing_entry_names_it(summary, tmp_path):

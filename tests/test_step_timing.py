@@ -27,11 +27,16 @@ def test_repeats_restore_the_state(pct):
     assert pct["ok"] == pct["steps"] >= 1500
 
 
-def test_own_time_is_the_minimum_over_the_repeats(pct):
-    # per input own <= first call, so every quantile of own <= the same quantile of raw
+def test_own_time_is_the_minimum_over_the_repeats_and_passes(pct):
+    # 1500 steps of a 1000-sample trace: 2 whole passes, every input timed in both
+    assert pct["inputs"] == 1000 and pct["steps"] == 2000
+    # per timed step own (its input's minimum over all passes and repeats) <= that
+    # pass's back-to-back minimum <= its first call, so the same holds for every
+    # quantile of the three distributions
     for q in ("p50", "p99", "p999", "max"):
-        assert 0 < pct["own_" + q] <= pct[q]
-    assert pct["own_p50"] <= pct["own_p99"] <= pct["own_p999"] <= pct["own_max"]
+        assert 0 < pct["own_" + q] <= pct["rep_" + q] <= pct[q]
+    for pre in ("own_", "rep_"):
+        assert pct[pre + "p50"] <= pct[pre + "p99"] <= pct[pre + "p999"] <= pct[pre + "max"]
 
 
 def test_operation_counts_match_the_iterations(pct):
