@@ -1379,16 +1379,18 @@ MASS_ERRORS = (("payload -50 %", "m", 0.5), ("payload +100 %", "m", 2.0),
 
 
 def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0,
-                 rho_fallback=(), duration=None, **loop_kw):
+                 rho_fallback=None, duration=None, **loop_kw):
     from .backends import make_controller
     from .loop import LoopConfig, run_loop
     from .settings import Tuning
     from .settling import settling_time
 
     duration = ref.duration if duration is None else duration
+    if rho_fallback is not None:  # None: LoopConfig's default (the settings' ladder)
+        loop_kw["rho_fallback"] = rho_fallback
+    loop_kw = {k: v for k, v in loop_kw.items() if v is not None}
     cfg = LoopConfig(duration=round(duration + extra, 2), state_source=state_source,
-                     backend="fast", riccati_policy="hold", rho_fallback=rho_fallback,
-                     **loop_kw)
+                     backend="fast", riccati_policy="hold", **loop_kw)
     ctrl = make_controller(params, Tuning(), cfg)
     res = run_loop(ref, sc.x0(), params=params, plant_params=plant_params, config=cfg,
                    name=sc.name, geom=geom, controller=ctrl)
@@ -1435,10 +1437,11 @@ def timing(names=None, *, out=print) -> list:
     return rows
 
 
-def nominal(names=None, *, out=print, rho_fallback=()) -> list:
+def nominal(names=None, *, out=print, rho_fallback=None) -> list:
     """Plan every scenario (CPU and wall time of ``plan_transfer``, the first including
     the NLP build) and run it on the nominal plant (estimate, offset-free) without and
-    with the tension projection: the figures of docs/planner.md."""
+    with the tension projection: the figures of docs/planner.md. ``rho_fallback`` None:
+    the default ladder (``loop.rho_fallback``); () off."""
     from . import scenarios
 
     params, geom = Params(), CableGeometry()
@@ -1464,8 +1467,8 @@ def nominal(names=None, *, out=print, rho_fallback=()) -> list:
     return rows
 
 
-def robustness(names=None, *, out=print, projection=True, rho_fallback=(),
-               rho_backoff=0.0, weigh_time=0.0, true_model=False) -> list:
+def robustness(names=None, *, out=print, projection=True, rho_fallback=None,
+               rho_backoff=None, weigh_time=0.0, true_model=False) -> list:
     """Planned moves on plants with the payload or cart mass at -50 % / +100 %, filter
     estimate, offset-free, with and without the mass estimate of the mis-modelled mass
     (``LoopConfig.mass_estimate``), with the tension projection (``projection``):
@@ -1474,7 +1477,9 @@ def robustness(names=None, *, out=print, projection=True, rho_fallback=(),
     outside [T_min, T_max] (true tensions), projected samples; with ``rho_fallback``
     (factors of rho, ``LoopConfig.rho_fallback``) the samples solved at a raised rho and
     the largest rho used; ``rho_backoff`` (``LoopConfig.rho_backoff``) the margin a raised
-    rho keeps above the point's feasibility bound.
+    rho keeps above the point's feasibility bound. None (both): the settings' defaults
+    (``loop.rho_fallback``, ``loop.rho_backoff``), as on the CLI; ``rho_fallback=()``
+    turns rho scheduling off.
 
     ``weigh_time`` 0: the moves are planned on the nominal model. > 0
     (``planner.weigh_time``): every run first holds the start that long and plans on the

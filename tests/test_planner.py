@@ -597,3 +597,25 @@ def test_rho_fallback_removes_the_held_samples_along_a_planned_move(plans):
 
     assert runs[1]["rho_peak"] >= settings.RHO_FALLBACK[0] * Tuning().rho
     assert np.isfinite(runs[1]["settling_time"])
+
+
+class _LoopReached(Exception):
+    pass
+
+
+@pytest.mark.parametrize("kw, fallback, backoff", [
+    ({}, tuple(settings.default("loop.rho_fallback")), settings.default("loop.rho_backoff")),
+    ({"rho_fallback": (), "rho_backoff": 0.0}, (), 0.0)])
+def test_robustness_api_defaults_are_the_settings(monkeypatch, kw, fallback, backoff):
+    # planner.robustness() from Python runs with the same rho ladder and back-off as the
+    # CLI (the settings' defaults), and explicit values still reach the loop
+    seen = []
+
+    def run_loop(ref, x0, *, config, **_):
+        seen.append(config)
+        raise _LoopReached
+
+    monkeypatch.setattr(loop, "run_loop", run_loop)
+    with pytest.raises(_LoopReached):
+        planner.robustness(["s2_up"], out=lambda *_: None, **kw)
+    assert tuple(seen[0].rho_fallback) == fallback and seen[0].rho_backoff == backoff
