@@ -110,17 +110,22 @@ int main(int argc, char **argv)
     t_rep = malloc(sizeof(double) * (size_t)cap_steps);
     input_of = malloc(sizeof(long) * (size_t)cap_steps);
     first_input = malloc(sizeof(long) * (size_t)nscen);
+    if (first_input == NULL) {
+        fprintf(stderr, "out of memory\n");
+        return 1;
+    }
     for (s = 0; s < nscen; ++s) {
         first_input[s] = n_inputs;
         n_inputs += len[s];
     }
     best = malloc(sizeof(double) * (size_t)n_inputs);
-    if (t_step == NULL || t_own == NULL || t_rep == NULL || input_of == NULL || best == NULL) {
+    t_cold = malloc(sizeof(double) * (size_t)cap_cold);
+    if (t_step == NULL || t_own == NULL || t_rep == NULL || input_of == NULL || best == NULL ||
+        t_cold == NULL) {
         fprintf(stderr, "out of memory\n");
         return 1;
     }
     for (i = 0; i < n_inputs; ++i) best[i] = INFINITY;
-    t_cold = malloc(sizeof(double) * (size_t)cap_cold);
     memset(iters_hist, 0, sizeof iters_hist);
     sec = tick_seconds();
     while (n_steps < min_steps || (dump != NULL && n_steps == 0)) {
