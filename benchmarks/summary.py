@@ -141,7 +141,8 @@ def speed_block(f: dict) -> str:
     pct = f["pct"]
     lines.append(f"pure C step: median {_t(f['pure_c_median_s'])} ({f['pure_c_ratio']:.0f}x); "
                  f"{int(pct['steps'])} warm steps, own time: p50 {_us(pct['own_p50'])}, "
-                 f"p99.9 {_us(pct['own_p999'])} us, max {_us(pct['own_max'])} us (cap "
+                 f"p99.9 {_us(pct['own_p999'])} us ({pct['own_p999'] / pct['own_p50']:.2f}x), "
+                 f"max {_us(pct['own_max'])} us (cap "
                  f"{_us(pct['cap_us'])}); first call: p99.9 {_us(pct['p999'])}, max "
                  f"{_us(pct['max'])} us")
     f32 = f["f32"]
