@@ -1715,6 +1715,70 @@ def zvd_feasible_duration(start, target, params: Params, geom: CableGeometry | N
     return hi
 
 
+#: The plans of :func:`compare_shaping`, in its columns' order.
+SHAPING_LABELS = ("planned", "insensitive", "robust", "min-max")
+
+
+def _shaping_moves(sc, move, params: Params, robust: PlannerLimits, labels, *, out=print,
+                   feasible_duration: bool = True) -> tuple:
+    """The moves that :func:`compare_shaping` compares on scenario ``sc`` at the duration
+    D of the ZVD-shaped cart move ``move``: the plans named in ``labels`` (of
+    SHAPING_LABELS) re-planned at D, and the ZVD move. Prints whether the ZVD move meets
+    the planner's constraints (with ``feasible_duration``, also the shortest ZVD move that
+    does, a bisection of its own) and the min-max plan's ratio, or why a plan does not
+    exist.
+
+    Returns (refs, zvd_residual): {label: the PlannedTransfer, None where no plan
+    exists}, and L3 (m) -> the ZVD move's residual swing (rad, ``shaping.residual_swing``
+    from the scenario's swing).
+    """
+    from . import shaping
+
+    D = move.duration
+
+    def zvd_residual(L3):
+        return shaping.residual_swing(lambda t: move.cart(t, 2)[0], D, L3, params.g,
+                                      theta0=sc.theta0)
+
+    check = shaped_move_check(move, params, theta0=sc.theta0)
+    bad = ", ".join(f"{k} by {v:.3g}" for k, v in check["violations"].items())
+    if bad:
+        shortest = ""
+        if feasible_duration:
+            D_ok = zvd_feasible_duration(sc.start, sc.target, params, theta0=sc.theta0)
+            shortest = f" (the shortest ZVD move that meets them: {D_ok:.2f} s)"
+        out(f"{sc.name:18s} D = {D:.3f} s: the ZVD move violates the planner's "
+            f"constraints: {bad}{shortest}")
+    else:
+        out(f"{sc.name:18s} D = {D:.3f} s: the ZVD move meets the planner's constraints")
+    plans = {"planned": (PlannerLimits(), {}),
+             "insensitive": (PlannerLimits(swing_insensitive=True), {}),
+             "robust": (robust, {})}
+    if "min-max" in labels:
+        ref_bounds = tuple(float(np.clip(zvd_residual(f * params.L3), *SHAPING_MINMAX_BOUNDS))
+                           for f in robust.swing_robust_L3)
+        plans["min-max"] = (PlannerLimits(**{
+            **asdict(robust), "swing_robust_residual": ref_bounds,
+            "swing_robust_minmax": True}), {"guess_path": (check["t"], check["payload"])})
+    refs = {}
+    for label in labels:
+        lim, kw = plans[label]
+        try:
+            ref = plan_transfer(sc.x0(), sc.target, params, limits=lim, duration=D, **kw)
+        except PlannerError as exc:
+            out(f"{sc.name:18s} D = {D:.3f} s: no {label} plan: {exc}")
+            refs[label] = None
+            continue
+        if label == "min-max":
+            out(f"{sc.name:18s} D = {D:.3f} s: min-max plan: worst energy ratio to ZVD "
+                f"s = {ref.stats['robust_ratio']:.4g} (from the {ref.stats.get('robust_start')}"
+                f"; starts: {ref.stats.get('robust_starts')}; refined on "
+                f"{N_CTRL_FINE}/{N_GRID_FINE}: {ref.stats['refined']})")
+        refs[label] = ref
+    return refs, zvd_residual
+
+
+
 def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *,
                     robust: PlannerLimits = SHAPING_ROBUST, duration: float | None = None,
                     minmax: bool = True, out=print) -> list:
@@ -1750,62 +1814,250 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
         raise ValueError(f"duration must be a number in [{Z.duration + 0.3:.4g}, "
                          f"{T_BOUNDS[1]:g}] s (ZVD length + 0.3 s); got {duration!r}")
     rows = []
+    labels = ("planned", "insensitive", "robust") + (("min-max",) if minmax else ())
     for sc in scenarios.get(list(names)):
         fastest = plan_transfer(sc.x0(), sc.target, params)
         base = max(0.3, fastest.T_min_time - Z.duration) if duration is None \
             else duration - Z.duration
         move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), base, Z)
         D = move.duration
-
-        def zvd_residual(L3, mv=move, th0=sc.theta0, D=D):
-            return shaping.residual_swing(lambda t: mv.cart(t, 2)[0], D, L3, params.g,
-                                          theta0=th0)
-
-        check = shaped_move_check(move, params, theta0=sc.theta0)
-        bad = ", ".join(f"{k} by {v:.3g}" for k, v in check["violations"].items())
-        if bad:
-            D_ok = zvd_feasible_duration(sc.start, sc.target, params, theta0=sc.theta0)
-            out(f"{sc.name:18s} D = {D:.3f} s: the ZVD move violates the planner's "
-                f"constraints: {bad} (the shortest ZVD move that meets them: {D_ok:.2f} s)")
-        else:
-            out(f"{sc.name:18s} D = {D:.3f} s: the ZVD move meets the planner's constraints")
-        plans = [("planned", PlannerLimits(), {}),
-                 ("insensitive", PlannerLimits(swing_insensitive=True), {}),
-                 ("robust", robust, {})]
-        if minmax:
-            ref_bounds = tuple(float(np.clip(zvd_residual(f * params.L3),
-                                             *SHAPING_MINMAX_BOUNDS))
-                               for f in robust.swing_robust_L3)
-            plans.append(("min-max", PlannerLimits(**{
-                **asdict(robust), "swing_robust_residual": ref_bounds,
-                "swing_robust_minmax": True}), {"guess_path": (check["t"], check["payload"])}))
-        accs = []
-        for label, lim, kw in plans:
-            try:
-                ref = plan_transfer(sc.x0(), sc.target, params, limits=lim, duration=D, **kw)
-            except PlannerError as exc:
-                out(f"{sc.name:18s} D = {D:.3f} s: no {label} plan: {exc}")
-                accs.append(None)
-                continue
-            if label == "min-max":
-                out(f"{sc.name:18s} D = {D:.3f} s: min-max plan: worst energy ratio to ZVD "
-                    f"s = {ref.stats['robust_ratio']:.4g} (from the {ref.stats.get('robust_start')}"
-                    f"; starts: {ref.stats.get('robust_starts')}; refined on "
-                    f"{N_CTRL_FINE}/{N_GRID_FINE}: {ref.stats['refined']})")
-            accs.append(plan_cart_acceleration(ref, params))
-        if not minmax:
-            accs.append(None)
+        refs, zvd_residual = _shaping_moves(sc, move, params, robust, labels, out=out)
+        accs = {label: None if ref is None else plan_cart_acceleration(ref, params)
+                for label, ref in refs.items()}
         for err in errors:
             L3 = params.L3 * (1 + err)
             # every move starts from the scenario's swing (s7, s8: 0.3, -0.4 rad at rest)
             rp, ri, rr, rm = (np.nan if a is None else
                               shaping.residual_swing(a, D, L3, params.g, theta0=sc.theta0)
-                              for a in accs)
+                              for a in (accs.get(label) for label in SHAPING_LABELS))
             rz = zvd_residual(L3)
             rows.append((sc.name, D, err, rp, ri, rr, rz, rm))
             out(f"{sc.name:18s} D = {D:.3f} s (T_min {fastest.T_min_time:.3f} s)  L3 error "
                 f"{100 * err:+.0f} %  residual swing planned {rp:.4f} rad, insensitive "
                 f"{ri:.4f} rad, robust {rr:.4f} rad, min-max {rm:.4f} rad, ZVD {rz:.4f} rad")
+    return rows
+
+
+@dataclass(frozen=True)
+class ShapingDuration:
+    """The result of :func:`robust_shaping_duration`.
+
+    Attributes
+    ----------
+    name : str, the scenario
+    T_min : float, its minimum time (s, the plain plan's)
+    bounds : (lo, hi), the durations searched (s)
+    D_star : float, the shortest duration found (s, to ``tol``) at which the min-max
+        plan's residual swing is at most the ZVD move's at every error; inf if none in
+        ``bounds`` (not even ``hi``)
+    ratio : float, ``D_star / T_min`` (inf if none)
+    residuals : dict, {L3 error: (min-max, ZVD) residual swing (rad)} at ``D_star``
+        (empty if none)
+    evaluations : tuple of (D (s), ok (bool), {error: (min-max, ZVD)} or the reason no
+        min-max plan exists (str)), in the order evaluated (bisection, then ``check``)
+    monotone : bool, every evaluation agrees with one threshold at ``D_star`` (fails
+        below, passes from it on); False: a checked duration contradicts the bisection
+    """
+
+    name: str
+    T_min: float
+    bounds: tuple
+    D_star: float
+    ratio: float
+    residuals: dict
+    evaluations: tuple
+    monotone: bool
+
+
+#: The link-length errors of the issue's criterion ("at +-20 % link-length error").
+SHAPING_SEARCH_ERRORS = (-0.2, 0.2)
+
+
+def _minmax_vs_zvd(sc, D: float, params: Params, robust: PlannerLimits, errors, *,
+                   out=print):
+    """One step of :func:`robust_shaping_duration`: the min-max plan and the ZVD move of
+    duration D (as :func:`compare_shaping` makes them) and their residual swings at the
+    errors. Returns (ok, {error: (min-max, ZVD)}), ok when the min-max residual is at
+    most ZVD's at every error; (False, reason) when no min-max plan exists at D."""
+    from . import shaping
+
+    Z = shaping.zvd(shaping.swing_frequency(params))
+    move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), D - Z.duration, Z)
+    refs, zvd_residual = _shaping_moves(sc, move, params, robust, ("min-max",), out=out,
+                                        feasible_duration=False)
+    if refs["min-max"] is None:
+        return False, "no min-max plan"
+    acc = plan_cart_acceleration(refs["min-max"], params)
+    res = {}
+    for err in errors:
+        L3 = params.L3 * (1 + err)
+        res[err] = (shaping.residual_swing(acc, move.duration, L3, params.g,
+                                           theta0=sc.theta0), zvd_residual(L3))
+    return all(m <= z for m, z in res.values()), res
+
+
+def robust_shaping_duration(name: str, *, hi: float = 2.0, tol: float = 0.01,
+                            errors=SHAPING_SEARCH_ERRORS,
+                            robust: PlannerLimits = SHAPING_ROBUST, check=(),
+                            out=print) -> ShapingDuration:
+    """The shortest duration D* of scenario ``name`` at which the min-max plan (the one of
+    :func:`compare_shaping`: ``robust`` with ``swing_robust_minmax``, ZVD's own residuals
+    as the bounds) leaves at most the residual swing of a ZVD-shaped move of the same
+    duration at every link-length error in ``errors`` (default -20 % and +20 %), both by
+    ``shaping.residual_swing`` from the plans' continuous cart motion.
+
+    Bisection on D in [lo, hi], lo = max(T_min, ZVD length + 0.3 s) (compare_shaping's
+    default duration; a ZVD move needs the base polynomial), to ``tol``: lo first (if it
+    passes, D* = lo), then ``hi`` (if it fails, no D in the range works: ``D_star`` inf),
+    then halving the bracket; each step one min-max plan (15-60 s CPU on the default
+    grid). D* is an evaluated, passing duration.
+
+    The bisection assumes that "min-max <= ZVD" holds from one duration on; ZVD's own
+    residual is not monotone in D. ``check``: further durations (s, in [lo, hi]) to
+    evaluate afterwards; ``monotone`` is False if one of them contradicts the threshold
+    (passes below D* or fails above it).
+
+    Parameters
+    ----------
+    name : str, a built-in scenario
+    hi : float, the longest duration searched (s)
+    tol : float, the bracket width (s) at which the bisection stops, > 0
+    errors : sequence of float, link-length errors (true L3 = (1 + err) L3), each in
+        (-1, 1)
+    robust : PlannerLimits with ``swing_robust_L3``: the min-max plan's factors
+    check : sequence of float, durations (s) evaluated after the bisection
+
+    Returns
+    -------
+    ShapingDuration
+
+    Raises
+    ------
+    ValueError
+        For a bad ``tol``, ``hi`` (not above lo), ``errors``, ``robust`` or ``check``;
+        ConfigError (a ValueError) for an unknown scenario.
+    """
+    from . import scenarios, shaping
+
+    def finite(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    if not (finite(tol) and tol > 0):
+        raise ValueError(f"tol must be a finite number > 0 (s); got {tol!r}")
+    errors = tuple(errors) if isinstance(errors, (tuple, list)) else errors
+    if not (isinstance(errors, tuple) and errors
+            and all(finite(e) and -1 < e < 1 for e in errors)):
+        raise ValueError(f"errors must be a non-empty sequence of link-length errors in "
+                         f"(-1, 1) (e.g. (-0.2, 0.2)); got {errors!r}")
+    if not isinstance(robust, PlannerLimits) or not robust.swing_robust_L3:
+        raise ValueError(f"robust must be a PlannerLimits with swing_robust_L3; got {robust!r}")
+    if not finite(hi):
+        raise ValueError(f"hi must be a finite duration (s); got {hi!r}")
+    sc = scenarios.get([name])[0]
+    params = Params()
+    Z = shaping.zvd(shaping.swing_frequency(params))
+    T_min = plan_transfer(sc.x0(), sc.target, params).T_min_time
+    lo = max(T_min, Z.duration + 0.3)
+    if not lo < hi <= T_BOUNDS[1]:
+        raise ValueError(f"hi must be in ({lo:.4g}, {T_BOUNDS[1]:g}] s (above max(T_min, "
+                         f"ZVD length + 0.3 s) of {name}); got {hi!r}")
+    check = tuple(check) if isinstance(check, (tuple, list)) else check
+    if not (isinstance(check, tuple) and all(finite(d) and lo <= d <= hi for d in check)):
+        raise ValueError(f"check must be a sequence of durations in [{lo:.4g}, {hi:.4g}] s; "
+                         f"got {check!r}")
+    evaluations = []
+
+    def ok(D):
+        passed, res = _minmax_vs_zvd(sc, D, params, robust, errors, out=out)
+        evaluations.append((D, passed, res))
+        figures = res if isinstance(res, str) else ", ".join(
+            f"{100 * e:+.0f} %: min-max {m:.4f} / ZVD {z:.4f} rad" for e, (m, z) in res.items())
+        out(f"{name:18s} D = {D:.4f} s = {D / T_min:.3f} x T_min: "
+            f"{'min-max <= ZVD' if passed else 'NOT min-max <= ZVD'} ({figures})")
+        return passed
+
+    if ok(lo):
+        D_star = lo
+    elif not ok(hi):
+        D_star = math.inf
+    else:
+        a, b = lo, hi  # a fails, b passes
+        while b - a > tol:
+            mid = 0.5 * (a + b)
+            a, b = (a, mid) if ok(mid) else (mid, b)
+        D_star = b
+    for D in check:
+        ok(float(D))
+    monotone = all(passed == (D >= D_star) for D, passed, _ in evaluations)
+    at_star = [res for D, passed, res in evaluations if D == D_star and passed]
+    result = ShapingDuration(name=name, T_min=T_min, bounds=(lo, hi), D_star=D_star,
+                             ratio=D_star / T_min, residuals=at_star[0] if at_star else {},
+                             evaluations=tuple(evaluations), monotone=monotone)
+    if math.isinf(D_star):
+        out(f"{name:18s} no duration in [{lo:.4f}, {hi:.4f}] s: the min-max plan leaves more "
+            f"swing than ZVD at {hi:.4f} s")
+    else:
+        out(f"{name:18s} D* = {D_star:.4f} s (to {tol:g} s) = {result.ratio:.3f} x T_min "
+            f"({T_min:.4f} s); within 1.5 x T_min: {result.ratio <= 1.5}")
+    if not monotone:
+        out(f"{name:18s} NOT monotone: " + ", ".join(
+            f"{D:.4f} s {'passes' if passed else 'fails'}" for D, passed, _ in evaluations
+            if passed != (D >= D_star)))
+    return result
+
+
+def shaping_closed_loop(name: str, duration: float, *, factors=(0.8, 1.0, 1.2),
+                        robust: PlannerLimits = SHAPING_ROBUST, out=print) -> list:
+    """The H-infinity loop along the min-max plan of duration ``duration`` (that of
+    :func:`robust_shaping_duration`) and along the plain minimum-time plan of scenario
+    ``name``, on plants whose link length is ``f L3`` for f in ``factors`` (the model and
+    both plans keep L3). The loop of ``--robustness`` (:func:`_closed_loop`: filter
+    estimate, offset-free, tension projection, the default rho ladder and back-off, 4 s
+    after the move).
+
+    Rows: (plan label, f, the dict of :func:`_closed_loop`, the plan's T_min_time (s)),
+    with "ratio" (settling time over the scenario's minimum time) added; printed.
+
+    Raises
+    ------
+    ValueError
+        For a bad duration or factor; ConfigError for an unknown scenario; PlannerError
+        when the min-max plan does not exist at ``duration``.
+    """
+    from . import scenarios, shaping
+    from .settings import LoopConfig
+
+    if not (isinstance(factors, (tuple, list)) and factors and all(
+            isinstance(f, (int, float)) and math.isfinite(f) and f > 0 for f in factors)):
+        raise ValueError(f"factors must be a non-empty sequence of link-length factors > 0; "
+                         f"got {factors!r}")
+    sc = scenarios.get([name])[0]
+    params, geom = Params(), CableGeometry()
+    Z = shaping.zvd(shaping.swing_frequency(params))
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration)
+            and Z.duration + 0.3 <= duration <= T_BOUNDS[1]):
+        raise ValueError(f"duration must be a number in [{Z.duration + 0.3:.4g}, "
+                         f"{T_BOUNDS[1]:g}] s (ZVD length + 0.3 s); got {duration!r}")
+    fastest = plan_transfer(sc.x0(), sc.target, params, geom)
+    move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target),
+                                  duration - Z.duration, Z)
+    refs, _ = _shaping_moves(sc, move, params, robust, ("min-max",), out=out,
+                             feasible_duration=False)
+    if refs["min-max"] is None:
+        raise PlannerError(f"no min-max plan for {name} at {duration:g} s")
+    rows = []
+    for label, ref in (("minimum-time", fastest), (f"min-max {duration:.4g} s", refs["min-max"])):
+        for f in factors:
+            plant = params.replace(L3=params.L3 * f)
+            r = _closed_loop(ref, sc, params, plant, "estimate", geom,
+                             rho_fallback=LoopConfig().rho_fallback)
+            r["ratio"] = r["settling_time"] / fastest.T_min_time
+            rows.append((label, f, r, ref.T_min_time))
+            out(f"{name:18s} {label:16s} plant L3 x {f:g}  settle {r['settling_time']:.2f} s = "
+                f"{r['ratio']:.2f} x T_min ({fastest.T_min_time:.3f} s)  peak |theta| "
+                f"{r['peak_theta']:.3f}  outside [T_min, T_max] {r['out_of_range_samples']}  "
+                f"T {r['T_lo']:.2f}..{r['T_hi']:.1f} N  held {r['riccati_held']}  rho raised "
+                f"{r['rho_raised']} (max {r['rho_peak']:g})  projected {r['projected']}")
     return rows
 
 
@@ -1849,7 +2101,42 @@ def main(argv=None) -> int:
     parser.add_argument("--shaping-duration", type=float, default=None, metavar="S",
                         help="with --shaping: compare at this duration (s) instead of "
                              "max(T_min, ZVD length + 0.3 s)")
+    parser.add_argument("--shaping-search", action="store_true",
+                        help="the shortest duration at which the min-max plan leaves at most "
+                             "a ZVD move's residual swing at -20 %% and +20 %% link length "
+                             "(bisection; default scenario s5_long_left)")
+    parser.add_argument("--search-hi", type=float, default=2.0, metavar="S",
+                        help="with --shaping-search: the longest duration searched (s)")
+    parser.add_argument("--search-tol", type=float, default=0.01, metavar="S",
+                        help="with --shaping-search: the bisection's tolerance (s)")
+    parser.add_argument("--search-check", default="", metavar="D1,D2,...",
+                        help="with --shaping-search: durations (s) evaluated afterwards to "
+                             "check that the criterion holds from D* on")
+    parser.add_argument("--shaping-closed-loop", type=float, default=None, metavar="S",
+                        help="closed loop along the min-max plan of this duration (s) and "
+                             "the minimum-time plan, plant link length 0.8 / 1.0 / 1.2 x the "
+                             "model (default scenario s5_long_left)")
     args = parser.parse_args(argv)
+    if args.shaping_closed_loop is not None:
+        try:
+            for name in args.scenario or ("s5_long_left",):
+                shaping_closed_loop(name, args.shaping_closed_loop)
+        except (CraneError, ValueError) as exc:
+            raise SystemExit(f"error: {exc}") from None
+        return 0
+    if args.shaping_search:
+        try:
+            check = tuple(float(d) for d in args.search_check.split(",") if d.strip())
+        except ValueError:
+            raise SystemExit(f"error: --search-check must be comma-separated durations; "
+                             f"got {args.search_check!r}") from None
+        try:
+            for name in args.scenario or ("s5_long_left",):
+                robust_shaping_duration(name, hi=args.search_hi, tol=args.search_tol,
+                                        check=check)
+        except (CraneError, ValueError) as exc:
+            raise SystemExit(f"error: {exc}") from None
+        return 0
     if args.shaping:
         try:
             robust = SHAPING_ROBUST

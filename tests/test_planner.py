@@ -597,3 +597,137 @@ def test_rho_fallback_removes_the_held_samples_along_a_planned_move(plans):
 
     assert runs[1]["rho_peak"] >= settings.RHO_FALLBACK[0] * Tuning().rho
     assert np.isfinite(runs[1]["settling_time"])
+
+
+class _FakePlan:
+    T_min_time = 1.752  # s5_long_left's minimum time (docs/planner.md)
+
+
+def _fake_search(monkeypatch, passes):
+    """robust_shaping_duration with its T_min plan and its per-duration evaluation
+    replaced: ``passes(D)`` decides "min-max <= ZVD" (the test's own truth)."""
+    calls = []
+
+    def evaluate(sc, D, params, robust, errors, *, out=print):
+        calls.append(D)
+        return passes(D), {e: (0.0 if passes(D) else 1.0, 0.5) for e in errors}
+
+    monkeypatch.setattr(planner, "plan_transfer", lambda *a, **k: _FakePlan())
+    monkeypatch.setattr(planner, "_minmax_vs_zvd", evaluate)
+    return calls
+
+
+@pytest.mark.parametrize("threshold", [1.8731, 1.9999, 1.7521])
+def test_robust_shaping_duration_bisects_to_the_threshold(monkeypatch, threshold):
+    """A criterion that holds from ``threshold`` on: D* is a passing duration within tol
+    of it (D* - tol fails), found in 2 + ceil(log2((hi - lo) / tol)) evaluations."""
+    calls = _fake_search(monkeypatch, lambda D: D >= threshold)
+    tol = 0.01
+    r = planner.robust_shaping_duration("s5_long_left", tol=tol, out=lambda s: None)
+    assert threshold <= r.D_star <= threshold + tol
+    assert not r.D_star - tol >= threshold
+    assert r.bounds == (1.752, 2.0) and r.ratio == pytest.approx(r.D_star / 1.752)
+    assert r.monotone and r.residuals == {-0.2: (0.0, 0.5), 0.2: (0.0, 0.5)}
+    assert len(calls) <= 2 + int(np.ceil(np.log2((2.0 - 1.752) / tol)))
+    assert calls[:2] == [1.752, 2.0]
+
+
+def test_robust_shaping_duration_ends_of_the_range(monkeypatch):
+    """Passing at lo: D* = lo after one evaluation; failing at hi: none (inf)."""
+    calls = _fake_search(monkeypatch, lambda D: True)
+    r = planner.robust_shaping_duration("s5_long_left", out=lambda s: None)
+    assert (r.D_star, calls, r.monotone) == (1.752, [1.752], True)
+    calls = _fake_search(monkeypatch, lambda D: False)
+    r = planner.robust_shaping_duration("s5_long_left", out=lambda s: None)
+    assert r.D_star == np.inf and r.ratio == np.inf and r.residuals == {}
+    assert calls == [1.752, 2.0] and r.monotone
+
+
+def test_robust_shaping_duration_reports_a_non_monotone_criterion(monkeypatch):
+    """A criterion that also holds on an island below the bisection's D*: a checked
+    duration on it makes ``monotone`` False (and one above D* that passes keeps it)."""
+    _fake_search(monkeypatch, lambda D: D >= 1.9 or 1.76 <= D <= 1.78)
+    r = planner.robust_shaping_duration("s5_long_left", check=(1.95,), out=lambda s: None)
+    assert 1.9 <= r.D_star <= 1.91 and r.monotone
+    lines = []
+    r = planner.robust_shaping_duration("s5_long_left", check=(1.77, 1.95), out=lines.append)
+    assert not r.monotone and "NOT monotone: 1.7700 s passes" in lines[-1]
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"tol": 0.0}, "tol must be a finite number > 0"),
+    ({"tol": float("nan")}, "tol must be a finite number > 0"),
+    ({"errors": ()}, "errors must be a non-empty sequence"),
+    ({"errors": (-0.2, 1.5)}, "errors must be a non-empty sequence"),
+    ({"robust": planner.PlannerLimits()}, "robust must be a PlannerLimits with swing_robust_L3"),
+    ({"hi": float("inf")}, "hi must be a finite duration"),
+    ({"hi": 1.7}, r"hi must be in \(1.752, 100\] s"),
+    ({"check": (1.5,)}, r"check must be a sequence of durations in \[1.752, 2\] s"),
+    ({"name": "s9"}, "unknown scenario 's9'"),
+])
+def test_robust_shaping_duration_rejects_bad_input(monkeypatch, kw, match):
+    _fake_search(monkeypatch, lambda D: True)
+    kw = {"name": "s5_long_left", **kw}
+    with pytest.raises(ValueError, match=match):
+        planner.robust_shaping_duration(kw.pop("name"), out=lambda s: None, **kw)
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--search-check", "1.8,x"], "--search-check must be comma-separated durations"),
+    (["--search-tol", "-1"], "tol must be a finite number > 0"),
+])
+def test_shaping_search_cli_rejects_bad_options(monkeypatch, argv, match):
+    _fake_search(monkeypatch, lambda D: True)
+    with pytest.raises(SystemExit, match=match):
+        planner.main(["--shaping-search", *argv])
+
+
+def _minmax_and_zvd_at(sc, D, errors):
+    """Independently of robust_shaping_duration: the ZVD move of duration D (its
+    acceleration through a 30001-point spline), the min-max plan with ZVD's residuals at
+    ROBUST_FACTORS as bounds (started from the ZVD payload path too), and both residual
+    swings at L3 (1 + err) by shaping.residual_swing, the plan's cart acceleration from
+    model.xdot on its own continuous state and input. {err: (min-max, ZVD)}."""
+    from scipy.interpolate import CubicSpline
+
+    from crane_ctrl import shaping
+
+    zvd = shaping.zvd(shaping.swing_frequency(P))
+    move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), D - zvd.duration,
+                                  zvd)
+    tt = np.linspace(0.0, D, 30001)
+    zvd_acc = CubicSpline(tt, move.cart(tt, 2))
+
+    def r_zvd(f):
+        return shaping.residual_swing(zvd_acc, D, f * P.L3, P.g, theta0=sc.theta0)
+
+    limits = planner.PlannerLimits(
+        swing_robust_L3=ROBUST_FACTORS, swing_robust_minmax=True,
+        swing_robust_residual=tuple(float(np.clip(r_zvd(f), 1e-3, 1.5))
+                                    for f in ROBUST_FACTORS))
+    check = planner.shaped_move_check(move, P, GEOM, theta0=sc.theta0)
+    ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM, limits=limits, duration=D,
+                                guess_path=(check["t"], check["payload"]))
+    X, U = ref.continuous_at(tt)
+    acc = CubicSpline(tt, np.array([model.xdot(X[k], U[k], P)[[1, 3]]
+                                    for k in range(tt.size)]))
+    return {e: (shaping.residual_swing(acc, D, (1 + e) * P.L3, P.g, theta0=sc.theta0),
+                r_zvd(1 + e)) for e in errors}
+
+
+@pytest.mark.shaping
+def test_robust_shaping_duration_on_s5(request):
+    """s5_long_left: the bisection's D* (~10 min CPU) is within (T_min, 2.0 s]; at D* the
+    min-max plan re-made and re-evaluated here leaves at most ZVD's residual swing at -20 %
+    and +20 % link length, at D* - tol more than ZVD at one of them."""
+    _needs_shaping_marker(request)
+    sc = scenarios.get(["s5_long_left"])[0]
+    tol = 0.01
+    r = planner.robust_shaping_duration("s5_long_left", tol=tol, out=lambda s: None)
+    assert r.T_min < r.D_star <= 2.0 and r.monotone
+    at = _minmax_and_zvd_at(sc, r.D_star, (-0.2, 0.2))
+    for e, (m, z) in at.items():
+        assert m <= z, (e, m, z)
+        assert m == pytest.approx(r.residuals[e][0], abs=5e-4)
+    below = _minmax_and_zvd_at(sc, r.D_star - tol, (-0.2, 0.2))
+    assert any(m > z for m, z in below.values()), below
