@@ -1871,14 +1871,18 @@ class ShapingDuration:
 
 #: The link-length errors of the issue's criterion ("at +-20 % link-length error").
 SHAPING_SEARCH_ERRORS = (-0.2, 0.2)
+#: rad: "at most ZVD" to this. The vertical moves (s2, s6) leave no swing, and both
+#: residuals are then DOP853 round-off (its atol 1e-12 on theta) that decides nothing.
+SHAPING_SEARCH_ATOL = 1e-6
 
 
 def _minmax_vs_zvd(sc, D: float, params: Params, robust: PlannerLimits, errors, *,
-                   out=print):
+                   atol: float = 0.0, out=print):
     """One step of :func:`robust_shaping_duration`: the min-max plan and the ZVD move of
     duration D (as :func:`compare_shaping` makes them) and their residual swings at the
     errors. Returns (ok, {error: (min-max, ZVD)}), ok when the min-max residual is at
-    most ZVD's at every error; (False, reason) when no min-max plan exists at D."""
+    most ZVD's plus ``atol`` (rad) at every error; (False, reason) when no min-max plan
+    exists at D."""
     from . import shaping
 
     Z = shaping.zvd(shaping.swing_frequency(params))
@@ -1893,18 +1897,19 @@ def _minmax_vs_zvd(sc, D: float, params: Params, robust: PlannerLimits, errors, 
         L3 = params.L3 * (1 + err)
         res[err] = (shaping.residual_swing(acc, move.duration, L3, params.g,
                                            theta0=sc.theta0), zvd_residual(L3))
-    return all(m <= z for m, z in res.values()), res
+    return all(m <= z + atol for m, z in res.values()), res
 
 
 def robust_shaping_duration(name: str, *, hi: float = 2.0, tol: float = 0.01,
                             errors=SHAPING_SEARCH_ERRORS,
                             robust: PlannerLimits = SHAPING_ROBUST, check=(),
-                            out=print) -> ShapingDuration:
+                            atol: float = SHAPING_SEARCH_ATOL, out=print) -> ShapingDuration:
     """The shortest duration D* of scenario ``name`` at which the min-max plan (the one of
     :func:`compare_shaping`: ``robust`` with ``swing_robust_minmax``, ZVD's own residuals
     as the bounds) leaves at most the residual swing of a ZVD-shaped move of the same
     duration at every link-length error in ``errors`` (default -20 % and +20 %), both by
-    ``shaping.residual_swing`` from the plans' continuous cart motion.
+    ``shaping.residual_swing`` from the plans' continuous cart motion, to ``atol``
+    (rad; on the vertical moves both residuals are integrator round-off).
 
     Bisection on D in [lo, hi], lo = max(T_min, ZVD length + 0.3 s) (compare_shaping's
     default duration; a ZVD move needs the base polynomial), to ``tol``: lo first (if it
@@ -1926,6 +1931,7 @@ def robust_shaping_duration(name: str, *, hi: float = 2.0, tol: float = 0.01,
         (-1, 1)
     robust : PlannerLimits with ``swing_robust_L3``: the min-max plan's factors
     check : sequence of float, durations (s) evaluated after the bisection
+    atol : float, >= 0 (rad): "at most ZVD" is ``min-max <= ZVD + atol``
 
     Returns
     -------
@@ -1944,6 +1950,8 @@ def robust_shaping_duration(name: str, *, hi: float = 2.0, tol: float = 0.01,
 
     if not (finite(tol) and tol > 0):
         raise ValueError(f"tol must be a finite number > 0 (s); got {tol!r}")
+    if not (finite(atol) and atol >= 0):
+        raise ValueError(f"atol must be a finite number >= 0 (rad); got {atol!r}")
     errors = tuple(errors) if isinstance(errors, (tuple, list)) else errors
     if not (isinstance(errors, tuple) and errors
             and all(finite(e) and -1 < e < 1 for e in errors)):
@@ -1968,10 +1976,10 @@ def robust_shaping_duration(name: str, *, hi: float = 2.0, tol: float = 0.01,
     evaluations = []
 
     def ok(D):
-        passed, res = _minmax_vs_zvd(sc, D, params, robust, errors, out=out)
+        passed, res = _minmax_vs_zvd(sc, D, params, robust, errors, atol=atol, out=out)
         evaluations.append((D, passed, res))
         figures = res if isinstance(res, str) else ", ".join(
-            f"{100 * e:+.0f} %: min-max {m:.4f} / ZVD {z:.4f} rad" for e, (m, z) in res.items())
+            f"{100 * e:+.0f} %: min-max {m:.4g} / ZVD {z:.4g} rad" for e, (m, z) in res.items())
         out(f"{name:18s} D = {D:.4f} s = {D / T_min:.3f} x T_min: "
             f"{'min-max <= ZVD' if passed else 'NOT min-max <= ZVD'} ({figures})")
         return passed

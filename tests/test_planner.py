@@ -608,7 +608,7 @@ def _fake_search(monkeypatch, passes):
     replaced: ``passes(D)`` decides "min-max <= ZVD" (the test's own truth)."""
     calls = []
 
-    def evaluate(sc, D, params, robust, errors, *, out=print):
+    def evaluate(sc, D, params, robust, errors, *, atol, out=print):
         calls.append(D)
         return passes(D), {e: (0.0 if passes(D) else 1.0, 0.5) for e in errors}
 
@@ -657,6 +657,7 @@ def test_robust_shaping_duration_reports_a_non_monotone_criterion(monkeypatch):
 @pytest.mark.parametrize("kw, match", [
     ({"tol": 0.0}, "tol must be a finite number > 0"),
     ({"tol": float("nan")}, "tol must be a finite number > 0"),
+    ({"atol": -1e-6}, "atol must be a finite number >= 0"),
     ({"errors": ()}, "errors must be a non-empty sequence"),
     ({"errors": (-0.2, 1.5)}, "errors must be a non-empty sequence"),
     ({"robust": planner.PlannerLimits()}, "robust must be a PlannerLimits with swing_robust_L3"),
