@@ -732,3 +732,22 @@ def test_robust_shaping_duration_on_s5(request):
         assert m == pytest.approx(r.residuals[e][0], abs=5e-4)
     below = _minmax_and_zvd_at(sc, r.D_star - tol, (-0.2, 0.2))
     assert any(m > z for m, z in below.values()), below
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"duration": 1.0}, r"duration must be a number in \[1.705"),
+    ({"duration": float("nan")}, r"duration must be a number in \[1.705"),
+    ({"factors": ()}, "factors must be a non-empty sequence of link-length factors > 0"),
+    ({"factors": (0.8, -1.0)}, "factors must be a non-empty sequence of link-length factors"),
+    ({"name": "s9"}, "unknown scenario 's9'"),
+])
+def test_shaping_closed_loop_rejects_bad_input(kw, match):
+    kw = {"name": "s5_long_left", "duration": 1.8, **kw}
+    with pytest.raises(ValueError, match=match):
+        planner.shaping_closed_loop(kw.pop("name"), kw.pop("duration"), out=lambda s: None,
+                                    **kw)
+
+
+def test_shaping_closed_loop_cli_rejects_a_bad_duration():
+    with pytest.raises(SystemExit, match=r"error: duration must be a number in \[1.705"):
+        planner.main(["--shaping-closed-loop", "1.0"])
