@@ -718,9 +718,10 @@ def _minmax_and_zvd_at(sc, D, errors):
 
 @pytest.mark.shaping
 def test_robust_shaping_duration_on_s5(request):
-    """s5_long_left: the bisection's D* (~10 min CPU) is within (T_min, 2.0 s]; at D* the
-    min-max plan re-made and re-evaluated here leaves at most ZVD's residual swing at -20 %
-    and +20 % link length, at D* - tol more than ZVD at one of them."""
+    """s5_long_left: the bisection's D* is in (T_min, 2 s]; at D* the min-max plan re-made
+    and re-evaluated here leaves at most ZVD's residual swing at -20 % and +20 % link
+    length, at D* - tol more than ZVD at one of them (11.4 min in all, 2026-12-16;
+    measured D* = 1.7756 s)."""
     _needs_shaping_marker(request)
     sc = scenarios.get(["s5_long_left"])[0]
     tol = 0.01
