@@ -1379,16 +1379,18 @@ MASS_ERRORS = (("payload -50 %", "m", 0.5), ("payload +100 %", "m", 2.0),
 
 
 def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0,
-                 rho_fallback=None, duration=None, **loop_kw):
+                 rho_fallback=None, rho_backoff=None, duration=None, **loop_kw):
     from .backends import make_controller
     from .loop import LoopConfig, run_loop
     from .settings import Tuning
     from .settling import settling_time
 
     duration = ref.duration if duration is None else duration
-    if rho_fallback is not None:  # None: LoopConfig's default (the settings' ladder)
+    # None: LoopConfig's defaults (the settings' rho ladder and back-off)
+    if rho_fallback is not None:
         loop_kw["rho_fallback"] = rho_fallback
-    loop_kw = {k: v for k, v in loop_kw.items() if v is not None}
+    if rho_backoff is not None:
+        loop_kw["rho_backoff"] = rho_backoff
     cfg = LoopConfig(duration=round(duration + extra, 2), state_source=state_source,
                      backend="fast", riccati_policy="hold", **loop_kw)
     ctrl = make_controller(params, Tuning(), cfg)
@@ -1720,6 +1722,21 @@ def zvd_feasible_duration(start, target, params: Params, geom: CableGeometry | N
     return hi
 
 
+#: s: the shortest base polynomial of the ZVD-shaped moves compared (a ZVD move of
+#: duration D is the shaper's length plus a rest-to-rest polynomial of D minus it)
+SHAPING_MIN_BASE = 0.3
+
+
+def _check_shaping_duration(duration, Z) -> None:
+    """ValueError unless ``duration`` (s) allows a ZVD move (shaper ``Z``) with at least
+    SHAPING_MIN_BASE of base polynomial, within the planner's duration bounds."""
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration)
+            and Z.duration + SHAPING_MIN_BASE <= duration <= T_BOUNDS[1]):
+        raise ValueError(f"duration must be a number in [{Z.duration + SHAPING_MIN_BASE:.4g}, "
+                         f"{T_BOUNDS[1]:g}] s (ZVD length + {SHAPING_MIN_BASE:g} s); got "
+                         f"{duration!r}")
+
+
 #: The plans of :func:`compare_shaping`, in its columns' order.
 SHAPING_LABELS = ("planned", "insensitive", "robust", "min-max")
 
@@ -1813,16 +1830,13 @@ def compare_shaping(names=("s1_right", "s5_long_left"), errors=SHAPING_ERRORS, *
         raise ValueError(f"robust must be a PlannerLimits with swing_robust_L3; got {robust!r}")
     params = Params()
     Z = shaping.zvd(shaping.swing_frequency(params))
-    if duration is not None and not (isinstance(duration, (int, float))
-                                     and math.isfinite(duration)
-                                     and Z.duration + 0.3 <= duration <= T_BOUNDS[1]):
-        raise ValueError(f"duration must be a number in [{Z.duration + 0.3:.4g}, "
-                         f"{T_BOUNDS[1]:g}] s (ZVD length + 0.3 s); got {duration!r}")
+    if duration is not None:
+        _check_shaping_duration(duration, Z)
     rows = []
     labels = ("planned", "insensitive", "robust") + (("min-max",) if minmax else ())
     for sc in scenarios.get(list(names)):
         fastest = plan_transfer(sc.x0(), sc.target, params)
-        base = max(0.3, fastest.T_min_time - Z.duration) if duration is None \
+        base = max(SHAPING_MIN_BASE, fastest.T_min_time - Z.duration) if duration is None \
             else duration - Z.duration
         move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target), base, Z)
         D = move.duration
@@ -1970,7 +1984,7 @@ def robust_shaping_duration(name: str, *, hi: float = 2.0, tol: float = 0.01,
     params = Params()
     Z = shaping.zvd(shaping.swing_frequency(params))
     T_min = plan_transfer(sc.x0(), sc.target, params).T_min_time
-    lo = max(T_min, Z.duration + 0.3)
+    lo = max(T_min, Z.duration + SHAPING_MIN_BASE)
     if not lo < hi <= T_BOUNDS[1]:
         raise ValueError(f"hi must be in ({lo:.4g}, {T_BOUNDS[1]:g}] s (above max(T_min, "
                          f"ZVD length + 0.3 s) of {name}); got {hi!r}")
@@ -2038,7 +2052,6 @@ def shaping_closed_loop(name: str, duration: float, *, factors=(0.8, 1.0, 1.2),
         when the min-max plan does not exist at ``duration``.
     """
     from . import scenarios, shaping
-    from .settings import LoopConfig
 
     if not (isinstance(factors, (tuple, list)) and factors and all(
             isinstance(f, (int, float)) and math.isfinite(f) and f > 0 for f in factors)):
@@ -2047,10 +2060,7 @@ def shaping_closed_loop(name: str, duration: float, *, factors=(0.8, 1.0, 1.2),
     sc = scenarios.get([name])[0]
     params, geom = Params(), CableGeometry()
     Z = shaping.zvd(shaping.swing_frequency(params))
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration)
-            and Z.duration + 0.3 <= duration <= T_BOUNDS[1]):
-        raise ValueError(f"duration must be a number in [{Z.duration + 0.3:.4g}, "
-                         f"{T_BOUNDS[1]:g}] s (ZVD length + 0.3 s); got {duration!r}")
+    _check_shaping_duration(duration, Z)
     fastest = plan_transfer(sc.x0(), sc.target, params, geom)
     move = shaping.ShapedCartMove(np.array(sc.start), np.array(sc.target),
                                   duration - Z.duration, Z)
@@ -2062,8 +2072,7 @@ def shaping_closed_loop(name: str, duration: float, *, factors=(0.8, 1.0, 1.2),
     for label, ref in (("minimum-time", fastest), (f"min-max {duration:.4g} s", refs["min-max"])):
         for f in factors:
             plant = params.replace(L3=params.L3 * f)
-            r = _closed_loop(ref, sc, params, plant, "estimate", geom,
-                             rho_fallback=LoopConfig().rho_fallback)
+            r = _closed_loop(ref, sc, params, plant, "estimate", geom)
             r["ratio"] = r["settling_time"] / fastest.T_min_time
             rows.append((label, f, r, ref.T_min_time))
             out(f"{name:18s} {label:16s} plant L3 x {f:g}  settle {r['settling_time']:.2f} s = "
