@@ -194,8 +194,9 @@ SETTINGS = (
             "which mass the weighing (planner.weigh_time) attributes the weight error to",
             cli=True),
     Setting("planner.moves_table", "bool", True,
-            "also run every scenario along its minimum-time move (tension projection on) "
-            "for the settling table, Table S (with reference = 'step')"),
+            "also run every scenario along the other reference for the settling table, "
+            "Table S: its minimum-time move (tension projection on) with reference = 'step', "
+            "its setpoint step with 'mintime'"),
     Setting("filter.theta_bar", "nonneg", 0.5, "H-infinity level of Eq 70 (0: EKF)"),
     Setting("filter.q_accel", "pos", 1e-2, "white-acceleration intensity behind the default Qf"),
     Setting("filter.substeps", "int", 4, "RK4 substeps of the estimate's propagation"),

@@ -50,7 +50,7 @@ from .refs import flat_transfer
 @dataclass(frozen=True)
 class Job:
     name: str
-    kind: str               # "scenario" | "sweep" | "transfer" | "planned"
+    kind: str               # "scenario" | "sweep" | "transfer" | "planned" | "step"
     scenario: scenarios.Scenario
     delta: float = 0.0      # error of the plant's parameter ``param`` (percent)
     param: str = "M"        # "M" (cart mass), "m" (payload mass), "L3" (link length)
@@ -92,6 +92,8 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
     if job.kind == "planned":  # Table S: the minimum-time move, cables kept taut
         lc = dataclasses.replace(lc, tension_projection=True)
         planner = {**(planner or {}), "reference": "mintime"}
+    elif job.kind == "step":  # Table S with reference = "mintime": the setpoint step
+        planner = {**(planner or {}), "reference": "step"}
     rec = {"name": job.name, "kind": job.kind, "scenario": job.scenario.name,
            "delta_percent": job.delta, "param": job.param, "offset_free": lc.offset_free,
            "reference": "flat" if job.transfer_T else "step"}
@@ -124,7 +126,7 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
     rec.update(res.metrics)
     if "weighing" in res.metrics:  # the move planned on the weighed model during the run
         rec["T_min_time"] = res.metrics["weighing"]["T_min_time"]
-    if job.kind in ("scenario", "transfer"):
+    if job.kind in ("scenario", "transfer", "step"):
         T_arr = job.transfer_T or cfg.transfer_T
         rec["transfer_metrics"] = transfer_metrics(res.run, job.scenario.x_target(), T_arr)
     csv_path = out / "csv" / f"{job.name}.csv"
@@ -388,7 +390,7 @@ def _main(args) -> int:
                 chosen, stage, params=cfg.params, tuning=cfg.tuning, config=cfg.loop,
                 filter_settings=cfg.filter_settings, seed=cfg.seed,
                 disturbance_settings=cfg.disturbance_settings,
-                t_min=_minimum_times(records, chosen)))
+                t_min=_minimum_times(records, chosen, cfg)))
         wall = time.perf_counter() - wall0
         timing = {"wall_time_s": wall, "runs_wall_time_s": t_runs, "workers": n_workers,
                   "n_runs": len(jobs),
@@ -406,10 +408,30 @@ def _main(args) -> int:
     return 0
 
 
-def _minimum_times(records, chosen) -> dict | None:
-    """{scenario: T_min} of Table S's planned moves for compare's Table C (None without
-    them, or with a failed one)."""
-    planned = [records.get(f"planned_{s.name}") for s in chosen]
+def main_reference(cfg) -> str:
+    """The reference of the sim's main and sweep runs (planner.reference)."""
+    return (cfg.raw.get("planner") or {}).get("reference", "step")
+
+
+#: Table S's extra run of a scenario along the reference the main runs do not use:
+#: main reference -> (job kind, run-name prefix)
+TABLE_S_EXTRA = {"step": ("planned", "planned_"), "mintime": ("step", "step_")}
+
+
+def runs_along(records, chosen, cfg, reference: str) -> list:
+    """The record of each chosen scenario's run along ``reference`` ("step" or
+    "mintime"), None where there is none: the main run when that is the config's
+    reference, else Table S's extra run."""
+    if reference == main_reference(cfg):
+        return [records.get(s.name) for s in chosen]
+    prefix = TABLE_S_EXTRA[main_reference(cfg)][1]
+    return [records.get(prefix + s.name) for s in chosen]
+
+
+def _minimum_times(records, chosen, cfg) -> dict | None:
+    """{scenario: T_min} of the planned moves (Table S) for compare's Table C (None
+    without them, or with a failed one)."""
+    planned = runs_along(records, chosen, cfg, "mintime")
     if not all(r is not None and "T_min_time" in r for r in planned):
         return None
     return {s.name: r["T_min_time"] for s, r in zip(chosen, planned)}
@@ -437,11 +459,9 @@ def plan_jobs(cfg, chosen, args, rho_of) -> tuple[list, list, bool]:
                     jobs.append(Job(sweep_name(s.name, param, d, of, conf_of), "sweep", s,
                                     delta=d, param=param, offset_free=of,
                                     rho=rho_of.get(s.name)))
-    planner = cfg.raw.get("planner", {})
-    if planner.get("moves_table") and planner.get("reference", "step") == "step" \
-            and args.only is None:
-        jobs += [Job(f"planned_{s.name}", "planned", s, rho=rho_of.get(s.name))
-                 for s in chosen]
+    if (cfg.raw.get("planner") or {}).get("moves_table") and args.only is None:
+        kind, prefix = TABLE_S_EXTRA[main_reference(cfg)]
+        jobs += [Job(prefix + s.name, kind, s, rho=rho_of.get(s.name)) for s in chosen]
     transfer = cfg.transfer_enabled and args.only is None
     if transfer:
         jobs += [Job(f"flat_{s.name}", "transfer", s, rho=rho_of.get(s.name),
@@ -529,11 +549,14 @@ def build_tables(ctx) -> dict:
         "convergence_times", digits=2,
         note="Last entry into the 2 % band of loop.convergence_times; n/c = still outside "
              "at the end of the run.")
-    planned = _ok(records[f"planned_{s.name}"] for s in ctx["chosen"]
-                  if f"planned_{s.name}" in records)
-    tables["settling"] = settling_table(main_runs + planned)
-    if planned:
-        tables["S"] = step_vs_planned_table(main_runs, planned)
+    extra_prefix = TABLE_S_EXTRA[main_reference(cfg)][1]
+    extra = _ok(records[extra_prefix + s.name] for s in ctx["chosen"]
+                if extra_prefix + s.name in records)
+    tables["settling"] = settling_table(main_runs + extra)
+    step_runs, planned = (_ok(r for r in runs_along(records, ctx["chosen"], cfg, ref)
+                              if r is not None) for ref in ("step", "mintime"))
+    if step_runs and planned:
+        tables["S"] = step_vs_planned_table(step_runs, planned)
     if ctx["min_rhos"]:
         tables["rho"] = report.Table(
             "min rho at each scenario's initial operating point (Eq 49)",
@@ -555,8 +578,11 @@ def build_tables(ctx) -> dict:
     if ctx["transfer"]:
         rows = []
         for s in ctx["chosen"]:
-            for ref, key in (("step", s.name), ("flat", f"flat_{s.name}")):
-                r = records[key]
+            step = runs_along(records, [s], cfg, "step")[0]
+            # the setpoint step (the main run or Table S's), else the main run as it is
+            first = ("step", step) if step is not None else (main_reference(cfg),
+                                                              records[s.name])
+            for ref, r in (first, ("flat", records[f"flat_{s.name}"])):
                 if "error" in r:
                     rows.append([s.name, ref] + ["failed"] * 6)
                     continue

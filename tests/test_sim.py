@@ -629,6 +629,37 @@ def test_table_s_runs_each_scenario_along_its_planned_move(tmp_path):
     assert "planned_s1_right" not in res["runs"] and "S" not in res["tables"]
 
 
+def test_table_s_with_reference_mintime_runs_the_step(tmp_path):
+    """With reference = "mintime" the main runs are the planned moves and Table S's extra
+    runs are the setpoint steps (``step_<scenario>``): the two runs along each reference
+    are the same runs as with reference = "step" (CSV files byte-identical), and so is
+    Table S; the transfer table's step row is the step run."""
+    import json
+
+    body = ("[loop]\nduration = 2.0\nstate_source = \"true\"\n[transfer]\nT = 1.5\n"
+            "[sweep]\ndelta_percent = [0]\npayload_percent = [0]\nlink_percent = [0]\n")
+    res = {}
+    for ref in ("step", "mintime"):
+        cfg = tmp_path / f"{ref}.toml"
+        cfg.write_text(body + f"[planner]\nreference = \"{ref}\"\n")
+        assert sim.main(["--config", str(cfg), "--scenario", "s2_up", "--out",
+                         str(tmp_path / ref), "--no-plots", "--jobs", "1", "--quiet"]) == 0
+        res[ref] = json.loads((tmp_path / ref / "results.json").read_text())
+    step, mint = res["step"]["runs"], res["mintime"]["runs"]
+    sweep = "sweep_s2_up_da0_noof"  # the other offset-free mode, along the main reference
+    assert set(step) == {"s2_up", "planned_s2_up", "flat_s2_up", sweep}
+    assert set(mint) == {"s2_up", "step_s2_up", "flat_s2_up", sweep}
+    assert step[sweep]["reference"] == "step" and mint[sweep]["reference"] == "mintime"
+    assert mint["s2_up"]["reference"] == "mintime" and mint["step_s2_up"]["reference"] == "step"
+    csv = {ref: tmp_path / ref / "csv" for ref in res}
+    for a, b in (("s2_up", "step_s2_up"), ("planned_s2_up", "s2_up"),
+                 ("flat_s2_up", "flat_s2_up")):
+        assert (csv["step"] / f"{a}.csv").read_bytes() == (csv["mintime"] / f"{b}.csv").read_bytes()
+    for table in ("S", "transfer"):
+        assert res["mintime"]["tables"][table] == res["step"]["tables"][table]
+    assert res["mintime"]["tables"]["transfer"]["rows"][0][1] == "step"
+
+
 def _without_timings(obj):
     """results.json without the wall-clock fields (the only ones that may differ)."""
     if isinstance(obj, dict):
