@@ -45,8 +45,10 @@ SCENARIO = "s1_right"
 def plan_runs(n: int, backend: str = BACKEND, seed: int = 0) -> list:
     """``n`` run specs of one Monte Carlo sweep (distinct seeded draws)."""
     plan = sweep.parse_sweep({
+        # reference "step": the workload of the earlier runs (a planned move would add
+        # one plan per worker process, a constant the scaling should not measure)
         "sweep": {"scenarios": [SCENARIO], "duration": DURATION, "state_source": "true",
-                  "seed": seed, "backend": backend},
+                  "seed": seed, "backend": backend, "reference": "step"},
         "montecarlo": {"n": n, "plant_m_pct": {"uniform": [-20, 20]}}},
         source="<sweep_scaling>")
     return plan.runs

@@ -374,21 +374,43 @@ def plot_workspace(params, geom, scenarios, path: Path, key: str | None = None) 
     _save(fig, path, key)
 
 
-DIFFERENCES = """\
-**Why our numbers differ from the paper's.** (1) The setpoints differ: the
+#: point (1) of :func:`differences` per planner.reference
+_SETPOINTS = {
+    "mintime": """(1) The setpoints differ: the
 paper does not give its eight setpoints, so ours are the scenarios of
-`crane_ctrl/data/scenarios.toml` (steps of 0.3-2 m applied at t = 0), and an
-RMSE over a step response is dominated by the transient, which scales with the
-step size; the paper's near-zero RMSE values suggest much smaller or smooth
-setpoints. (2) The model is corrected: the paper's Eq 20 drops gravity from the
-y equation (and has further typos, see `generated/crosscheck.md`), while our
-plant and controller use the derived Lagrangian model in which holding the
-cart takes u2 = (M + m) g. (3) Feedforward: with the printed law u = -K e the
-gravity term would leave a steady-state error in y_R; we add the reference's
-input u_ff (`--feedforward none` reproduces the printed law). (4) Convergence
-times use the 2 % band of `crane_ctrl.loop.convergence_times` (floored at
-1 mm, 2 cm/s, 2 mrad, 0.05 rad/s, above the jitter that the measurement
-noise leaves in the closed loop); the paper does not define its criterion. (5) Tuning Q, r, rho and
-the filter settings are ours; the paper does not print them. Our default rho = 10:
-at rho = 4 Eq 49 has no valid solution along several of our 8 step responses
-(with L = I the bound grows without limit as the support force u2 goes to 0)."""
+`crane_ctrl/data/scenarios.toml` (moves of 0.3-2 m), each tracked along its
+minimum-time planned move (`planner.reference = "mintime"`, the default): a
+smooth reference, as the paper's near-zero RMSE values suggest. With
+`--reference step` the setpoint jumps at t = 0 and an RMSE over the step
+response is dominated by the transient, which scales with the step size (Table
+S puts the settling of both side by side).""",
+    "step": """(1) The setpoints differ: the
+paper does not give its eight setpoints, so ours are the scenarios of
+`crane_ctrl/data/scenarios.toml` (steps of 0.3-2 m applied at t = 0,
+`planner.reference = "step"`), and an RMSE over a step response is dominated by
+the transient, which scales with the step size; the paper's near-zero RMSE
+values suggest much smaller or smooth setpoints (the default reference, the
+minimum-time planned move, is one).""",
+}
+
+
+def differences(reference: str) -> str:
+    """The report's paragraph on why our numbers differ from the paper's, for the
+    main runs' ``planner.reference``."""
+    return _DIFFERENCES.replace("{setpoints}", _SETPOINTS[reference])
+
+
+_DIFFERENCES = """\
+**Why our numbers differ from the paper's.** {setpoints} (2) The model is corrected:
+the paper's Eq 20 drops gravity from the y equation (and has further typos, see
+`generated/crosscheck.md`), while our plant and controller use the derived
+Lagrangian model in which holding the cart takes u2 = (M + m) g. (3) Feedforward:
+with the printed law u = -K e the gravity term would leave a steady-state error in
+y_R; we add the reference's input u_ff (`--feedforward none` reproduces the printed
+law). (4) Convergence times use the 2 % band of `crane_ctrl.loop.convergence_times`
+(floored at 1 mm, 2 cm/s, 2 mrad, 0.05 rad/s, above the jitter that the measurement
+noise leaves in the closed loop); the paper does not define its criterion. (5)
+Tuning Q, r, rho and the filter settings are ours; the paper does not print them.
+Our default rho = 10: at rho = 4 Eq 49 has no valid solution along several of our 8
+step responses (with L = I the bound grows without limit as the support force u2
+goes to 0)."""

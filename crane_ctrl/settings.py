@@ -177,9 +177,9 @@ SETTINGS = (
     Setting("loop.projection_margin", "nonneg", 0.05,
             "tension margin (N) of loop.tension_projection on both sides of [T_min, T_max] "
             "(it acts at the estimated cart position)"),
-    Setting("planner.reference", _choice(REFERENCES), "step",
-            "'step': setpoint at t = 0; 'mintime': the minimum-time planned move "
-            "(crane_ctrl.planner)", cli=True),
+    Setting("planner.reference", _choice(REFERENCES), "mintime",
+            "'mintime': the minimum-time planned move (crane_ctrl.planner) under "
+            "[planner]'s limits; 'step': setpoint at t = 0", cli=True),
     Setting("planner.theta_max", "pos", 0.2, "swing limit |theta| of planned moves (rad)",
             cli=True),
     Setting("planner.t_max_margin", "nonneg", 2.0,

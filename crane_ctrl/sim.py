@@ -548,7 +548,11 @@ def build_tables(ctx) -> dict:
         "Table IV (ours): convergence time per state (s)", "scenario", main_runs,
         "convergence_times", digits=2,
         note="Last entry into the 2 % band of loop.convergence_times; n/c = still outside "
-             "at the end of the run.")
+             "at the end of the run." + (
+                 " Along planned moves the tracking error x - x_d stays small, so the band "
+                 "is mostly its floor (1 mm, 2 cm/s, 2 mrad, 0.05 rad/s) and a time is the "
+                 "last noise excursion past it, not the move's settling (see the Settling "
+                 "table)." if main_reference(cfg) == "mintime" else ""))
     extra_prefix = TABLE_S_EXTRA[main_reference(cfg)][1]
     extra = _ok(records[extra_prefix + s.name] for s in ctx["chosen"]
                 if extra_prefix + s.name in records)
@@ -775,12 +779,18 @@ def offset_free_targets(ctx) -> list:
         f"nominal run without offset-free tracking has {nom_off['offset_mean']:.2e} m, i.e. "
         "the floor is the 1 mm measurement noise).",
         f"- At +{worst_M:g} % cart mass with offset-free tracking: position RMSE "
-        f"{heavy['pos_rmse'] / nom['pos_rmse']:.3f} x nominal, settling "
-        f"{heavy['settle'] / nom['settle']:.3f} x nominal (targets <= 1.5).",
+        f"{_times(heavy['pos_rmse'], nom['pos_rmse'], 3)} nominal, settling "
+        f"{_times(heavy['settle'], nom['settle'], 3)} nominal (targets <= 1.5).",
         f"- Nominal plant, offset-free on vs off: position RMSE "
-        f"{nom['pos_rmse'] / nom_off['pos_rmse']:.4f} x, settling "
-        f"{nom['settle'] / nom_off['settle']:.4f} x (target: within 10 %).",
+        f"{_times(nom['pos_rmse'], nom_off['pos_rmse'], 4)}, settling "
+        f"{_times(nom['settle'], nom_off['settle'], 4)} (target: within 10 %).",
     ]
+
+
+def _times(a: float, b: float, digits: int) -> str:
+    """"a/b x", or why there is no ratio (b = 0: e.g. a planned move on the true state
+    whose error never leaves the convergence band, settling 0 s)."""
+    return f"{a / b:.{digits}f} x" if b else f"n/a ({a:.{digits}g} against 0)"
 
 
 def observations(ctx) -> list:
@@ -865,7 +875,7 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         lines += ["## Settling (defined metric)", "", tables["settling"].markdown(), ""]
         if "S" in tables:
             lines += [tables["S"].markdown(), ""]
-    lines += ["## What differs and why", "", report.DIFFERENCES, ""]
+    lines += ["## What differs and why", "", report.differences(main_reference(ctx["cfg"])), ""]
     obs = observations(ctx)
     if obs:
         lines += ["## Observations (computed from the runs above)", ""] + obs + [""]

@@ -106,7 +106,8 @@ FLAT_SETTINGS = {"duration": "loop.duration", "state_source": "loop.state_source
                  "feedforward": "loop.feedforward", "substeps": "loop.substeps",
                  "backend": "loop.backend", "mass_estimate": "loop.mass_estimate",
                  "rho_fallback": "loop.rho_fallback",
-                 "tension_projection": "loop.tension_projection"}
+                 "tension_projection": "loop.tension_projection",
+                 "reference": "planner.reference"}
 #: old sweep-file spellings -> the names used everywhere else (warned about)
 DEPRECATED_KEYS = {"state": "state_source"}
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")

@@ -92,6 +92,7 @@ def test_sweep_rows_count_the_raised_and_the_projected_samples():
             {"loop": {**RUN, "backend": "fast", "rho_fallback": list(fallback),
                       "tension_projection": True},
              "tuning": {"rho": 3.0}, "sweep": {"scenario": "s6_lower"},
+             "planner": {"reference": "step"},
              "grid": {"loop.duration": [1.5]}}, "test")
         (spec,) = plan.runs
         rows[fallback] = sweep.run_one(spec)

@@ -110,9 +110,10 @@ def test_sweep_changes_only_the_plant(short_run):
     nominal = read_csv(out / runs["s1_right"]["csv"])
     heavy_plain = read_csv(out / runs["sweep_s1_right_da60_noof"]["csv"])
     heavy = read_csv(out / runs["sweep_s1_right_da60"]["csv"])
-    # Same reference and feedforward (controller keeps the nominal model) ...
+    # Same reference and feedforward (controller keeps the nominal model: the move is
+    # planned on it) ...
     np.testing.assert_array_equal(nominal["uff2"], heavy_plain["uff2"])
-    np.testing.assert_array_equal(nominal["uff2"], 20.0)  # (M + m) g of the nominal model
+    assert nominal["uff2"][-1] == pytest.approx(20.0, rel=1e-9)  # (M + m) g at rest
     # ... but without offset-free tracking a heavier cart sags below the nominal run,
     assert heavy_plain["x3"][-1] < nominal["x3"][-1] - 1e-3
     # and with it (the default) it does not.
@@ -424,7 +425,7 @@ def test_compare_section_appended(tmp_path, monkeypatch):
     out = tmp_path / "c"
     assert sim.main(["--compare", "--scenario", "s2_up", "--duration", "0.2", "--out", str(out),
                      "--no-plots", "--jobs", "1", "--seed", "5"]) == 0
-    planned = json.loads((out / "results.json").read_text())["runs"]["planned_s2_up"]
+    planned = json.loads((out / "results.json").read_text())["runs"]["s2_up"]  # the default
     assert calls == {"names": ["s2_up"], "out": out.parent, "seed": 5, "duration": 0.2,
                      "staged": True, "t_min": {"s2_up": planned["T_min_time"]}}
     assert "## Comparison" in (out / "report.md").read_text()
@@ -605,9 +606,10 @@ def test_table_s_runs_each_scenario_along_its_planned_move(tmp_path):
     from crane_ctrl.model import Params
 
     cfg = tmp_path / "c.toml"
-    cfg.write_text("[loop]\nduration = 2.0\nstate_source = \"true\"\n[transfer]\n"
-                   "enabled = false\n[sweep]\ndelta_percent = [0]\npayload_percent = [0]\n"
-                   "link_percent = [0]\n")
+    body = ("[loop]\nduration = 2.0\nstate_source = \"true\"\n[transfer]\n"
+            "enabled = false\n[sweep]\ndelta_percent = [0]\npayload_percent = [0]\n"
+            "link_percent = [0]\n[planner]\nreference = \"step\"\n")
+    cfg.write_text(body)
     assert sim.main(["--config", str(cfg), "--scenario", "s1_right", "--out",
                      str(tmp_path / "o"), "--no-plots", "--jobs", "1", "--quiet"]) == 0
     res = json.loads((tmp_path / "o" / "results.json").read_text())
@@ -622,7 +624,7 @@ def test_table_s_runs_each_scenario_along_its_planned_move(tmp_path):
     assert res["runs"]["s1_right"]["settling"]["settling_time"] is None and row[1] == "n/c"
     assert float(row[2]) == pytest.approx(rec["settling"]["settling_time"], abs=5e-3)
     assert float(row[4]) == pytest.approx(float(row[2]) / plan.T_min_time, abs=1e-2)
-    cfg.write_text(cfg.read_text() + "[planner]\nmoves_table = false\n")
+    cfg.write_text(body + "moves_table = false\n")
     assert sim.main(["--config", str(cfg), "--scenario", "s1_right", "--out",
                      str(tmp_path / "o2"), "--no-plots", "--jobs", "1", "--quiet"]) == 0
     res = json.loads((tmp_path / "o2" / "results.json").read_text())
@@ -671,26 +673,30 @@ def _without_timings(obj):
 
 
 def test_parallel_and_serial_sims_write_identical_outputs(tmp_path):
-    """--jobs 2 (the pool's tasks: the planned move in one task, the flat transfer and
-    the other runs longest first) and --jobs 1 (the jobs in order in one process) write
-    byte-identical CSV files and the same results.json but the wall-clock times."""
-    cfg = tmp_path / "c.toml"
-    cfg.write_text("[loop]\nduration = 1.5\n[sweep]\ndelta_percent = [0, 30]\n"
-                   "payload_percent = [0]\nlink_percent = [0]\n")
-    outs = {}
-    for jobs in ("1", "2"):
-        outs[jobs] = tmp_path / f"o{jobs}"
-        assert sim.main(["--config", str(cfg), "--scenario", "s2_up", "--out",
-                         str(outs[jobs]), "--no-plots", "--jobs", jobs, "--quiet"]) == 0
-    csvs = sorted(p.name for p in (outs["1"] / "csv").iterdir())
-    assert csvs == sorted(p.name for p in (outs["2"] / "csv").iterdir())
-    assert {"planned_s2_up.csv", "flat_s2_up.csv", "sweep_s2_up_da30.csv"} <= set(csvs)
-    for name in csvs:
-        assert (outs["1"] / "csv" / name).read_bytes() == (outs["2"] / "csv" / name).read_bytes()
-    res = [json.loads((outs[j] / "results.json").read_text()) for j in ("1", "2")]
-    assert res[0]["timing"]["workers"] == 1 and res[1]["timing"]["workers"] == 2
-    res[1]["settings"]["config_sources"] = res[0]["settings"]["config_sources"]
-    assert _without_timings(res[0]) == _without_timings(res[1])
+    """--jobs 2 (the pool's tasks, the runs longest first) and --jobs 1 (the jobs in
+    order in one process) write byte-identical CSV files and the same results.json but
+    the wall-clock times, with either main reference (with "step" the planned moves
+    share one task)."""
+    for ref, extra in (("mintime", "step_s2_up.csv"), ("step", "planned_s2_up.csv")):
+        cfg = tmp_path / f"{ref}.toml"
+        cfg.write_text("[loop]\nduration = 1.5\n[sweep]\ndelta_percent = [0, 30]\n"
+                       f"payload_percent = [0]\nlink_percent = [0]\n[planner]\n"
+                       f"reference = \"{ref}\"\n")
+        outs = {}
+        for jobs in ("1", "2"):
+            outs[jobs] = tmp_path / f"{ref}{jobs}"
+            assert sim.main(["--config", str(cfg), "--scenario", "s2_up", "--out",
+                             str(outs[jobs]), "--no-plots", "--jobs", jobs, "--quiet"]) == 0
+        csvs = sorted(p.name for p in (outs["1"] / "csv").iterdir())
+        assert csvs == sorted(p.name for p in (outs["2"] / "csv").iterdir())
+        assert {extra, "flat_s2_up.csv", "sweep_s2_up_da30.csv"} <= set(csvs)
+        for name in csvs:
+            assert (outs["1"] / "csv" / name).read_bytes() == \
+                (outs["2"] / "csv" / name).read_bytes()
+        res = [json.loads((outs[j] / "results.json").read_text()) for j in ("1", "2")]
+        assert res[0]["timing"]["workers"] == 1 and res[1]["timing"]["workers"] == 2
+        res[1]["settings"]["config_sources"] = res[0]["settings"]["config_sources"]
+        assert _without_timings(res[0]) == _without_timings(res[1])
 
 
 def test_pool_tasks_put_the_planned_moves_together_longest_first():

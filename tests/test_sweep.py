@@ -22,6 +22,7 @@ seed = 3
 state_source = "true"
 riccati_policy = "raise"
 rho_fallback = []
+reference = "step"
 [grid]
 plant_M_pct = [0, 100, -50]
 rho_factor = [0.5, 2.0]
@@ -97,16 +98,35 @@ def test_failing_runs_are_recorded_and_the_rest_complete(serial):
 
 
 def test_run_metrics_match_an_independent_computation():
-    from crane_ctrl import loop, refs, scenarios
+    from crane_ctrl import loop, planner, refs, scenarios
     from crane_ctrl.model import Params
 
-    plan = sweep.parse_sweep({"sweep": {"scenarios": ["s7_damp_swing"], "duration": 1.0,
+    s = scenarios.get(["s7_damp_swing"])[0]
+    Q = np.diag([20.0, 1.0, 20.0, 1.0, 8.0, 0.5])
+    # the default reference: the planned move of the controller's (nominal) model
+    plan = sweep.parse_sweep({"sweep": {"scenarios": ["s7_damp_swing"], "duration": 2.0,
                                         "state_source": "true"},
                               "grid": {"plant_m_pct": [50], "q5": [8.0]}}, "t")
     row = sweep.run_one(plan.runs[0])
     assert row["completed"] and row["error"] is None
-    s = scenarios.get(["s7_damp_swing"])[0]
-    Q = np.diag([20.0, 1.0, 20.0, 1.0, 8.0, 0.5])
+    move = planner.plan_transfer(s.x0(), s.target, Params(), Ts=0.01)
+    res = loop.run_loop(move, s.x0(), params=Params(), plant_params=Params(m=1.5),
+                        tuning=loop.Tuning(Q=Q),
+                        config=loop.LoopConfig(duration=2.0, state_source="true"))
+    err = res.x - res.x_d
+    assert row["rmse_theta"] == pytest.approx(np.sqrt(np.mean(err[:, 4] ** 2)), rel=1e-12)
+    # settled: the cart within 1 cm of the target and |theta| within 0.01 rad to the end
+    inside = (np.abs(res.x[:, 0] - s.target[0]) <= 0.01) & \
+        (np.abs(res.x[:, 2] - s.target[1]) <= 0.01) & (np.abs(res.x[:, 4]) <= 0.01)
+    first = len(inside) - np.argmin(inside[::-1]) if not inside.all() else 0
+    assert 0 < first < len(inside)
+    assert row["settling_time"] == pytest.approx(res.t[first], abs=1e-12)
+    # the setpoint step
+    plan = sweep.parse_sweep({"sweep": {"scenarios": ["s7_damp_swing"], "duration": 1.0,
+                                        "state_source": "true", "reference": "step"},
+                              "grid": {"plant_m_pct": [50], "q5": [8.0]}}, "t")
+    row = sweep.run_one(plan.runs[0])
+    assert row["completed"] and row["error"] is None
     res = loop.run_loop(refs.Setpoint(*s.target, Params()), s.x0(), params=Params(),
                         plant_params=Params(m=1.5), tuning=loop.Tuning(Q=Q),
                         config=loop.LoopConfig(duration=1.0, state_source="true"))
@@ -453,7 +473,8 @@ def test_flat_keys_mean_what_the_config_keys_mean():
     from crane_ctrl.model import Params
 
     plan = sweep.parse_sweep({
-        "sweep": {"scenarios": ["s1_right"], "duration": 1.0, "model_M": 1.2, "seed": 4},
+        "sweep": {"scenarios": ["s1_right"], "duration": 1.0, "model_M": 1.2, "seed": 4,
+                  "reference": "step"},
         "grid": {"plant_L3": [0.6], "q3": [12.0], "rho_factor": [2.5],
                  "meas_noise_pos": [0.004]}}, "t")
     row = sweep.run_one(plan.runs[0])
