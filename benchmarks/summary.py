@@ -84,6 +84,7 @@ def figures(res: dict) -> dict:
                 "not_ok": sum(r["float_not_ok"] for r in f32["open_loop"]),
                 "t_float": _get(f32, "timing", "float", "p50"),
                 "t_double": _get(f32, "timing", "double", "p50")}
+    f["c_call"] = _get(b, "c_call_overhead")
     f["sim"] = _get(res["sim_time"], "runs")
     f["dask"] = _get(res["sweep_scaling"], "scaling_1_to_2_chunked")
     f["dask_runs"] = _get(res["sweep_scaling"], "growth", "counts")[-1]
@@ -105,9 +106,15 @@ def targets(f: dict) -> list:
             ("max <= the documented cap", f"own max {pct['own_max']:.1f} us, cap "
              f"{pct['cap_us']:.1f} us; first call max {pct['max']:.1f} us",
              pct["own_max"] <= pct["cap_us"])]
+    cc = f["c_call"]
     rows += [("step + filter from Python >= 25x naive",
               f"fast {f['step_filter_ratio']:.1f}x; C step + C filter "
               f"{f['step_filter_c_ratio']:.1f}x", f["step_filter_ratio"] >= 25),
+             ("Python -> C overhead halved", (
+                 f"extension {cc['overhead_extension_us']:.2f} us vs ctypes "
+                 f"{cc['overhead_ctypes_us']:.2f} us ({cc['overhead_ratio']:.2f}x)")
+              if "overhead_ratio" in cc else f"extension not available: "
+              f"{cc.get('extension_note')}", cc.get("overhead_ratio", 1.0) <= 0.5),
              ("float32 accuracy table", f"P {f['f32']['P']:.1e}, u {f['f32']['u']:.1e}, "
               f"closed-loop RMSE {f['f32']['rmse']:.1e} (relative)", True),
              ("make sim <= 3 s after set-up", ", ".join(f"{k} {v:.1f} s"
@@ -131,7 +138,7 @@ def speed_block(f: dict) -> str:
             ["naive (SymPy + SciPy)", _t(naive_step), _t(naive_sf), _t(naive_loop)]]
     for label, key, loop_key in (("fast (Python)", "fast (fast.FastHinfController)",
                                   "fast (fast.FastHinfController)"),
-                                 ("C via ctypes", "C (cbackend.CHinfController)",
+                                 ("C from Python", "C (cbackend.CHinfController)",
                                   "C (cbackend.run_loop_c)")):
         s, sf, lp = f["step"][key], f["step_filter"][key], f["loop"][loop_key]
         rows.append([label, f"{_t(s)} ({naive_step / s:.0f}x)",
@@ -145,6 +152,11 @@ def speed_block(f: dict) -> str:
                  f"max {_us(pct['own_max'])} us (cap "
                  f"{_us(pct['cap_us'])}); first call: p99.9 {_us(pct['p999'])}, max "
                  f"{_us(pct['max'])} us")
+    cc = f["c_call"]
+    if "overhead_ratio" in cc:
+        lines.append(f"Python -> C overhead of the C step (step minus the C work): _pystep "
+                     f"extension {_us(cc['overhead_extension_us'])} us, ctypes "
+                     f"{_us(cc['overhead_ctypes_us'])} us ({cc['overhead_ratio']:.2f}x)")
     f32 = f["f32"]
     lines.append(f"float32 C step vs double: P {f32['P']:.1e}, u {f32['u']:.1e}, closed-loop "
                  f"RMSE {f32['rmse']:.1e} (relative); {f32['t_float']:.3g} vs "

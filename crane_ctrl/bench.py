@@ -644,33 +644,41 @@ def _time_steps_with_filter(setup: _Setup) -> dict:
 
 def _time_c_call_overhead(setup: _Setup) -> dict:
     """The Python side of one C step along the same points: ``CHinfController.step``
-    (its fast path calls ``crane_hinf_step_block`` with the bound argument block), the
-    bare ctypes call of ``crane_hinf_step_block`` (one prebuilt pointer), the bare
-    classic call of ``crane_hinf_step`` (its 12 prebuilt pointer arguments), inputs
-    already in place for both, and a 0-argument library call (the ctypes floor). Each
-    path has its own controller, warm from its own previous P (so the C work is the
-    same). Per call: the per-sample mean of each repetition (perf_counter_ns, a vDSO
-    clock: ~50 ns per reading, the same in each path); the median and the minimum
-    over the repetitions of one run, with the load average."""
+    through its two hot-call paths (``call="extension"``: the ``_pystep`` extension
+    copies the inputs and calls ``crane_hinf_step_block``; ``call="ctypes"``: one NumPy
+    concatenation and one ctypes call), the bare ctypes call of ``crane_hinf_step_block``
+    (one prebuilt pointer), the bare classic call of ``crane_hinf_step`` (its 12 prebuilt
+    pointer arguments), inputs already in place for both, and a 0-argument library call
+    (the ctypes floor). Each path has its own controller, warm from its own previous P
+    (so the C work is the same). The C work itself is estimated as the bare block call
+    minus the 0-argument call; a path's Python -> C overhead is its step minus that. Per
+    call: the per-sample mean of each repetition (perf_counter_ns, a vDSO clock: ~50 ns
+    per reading, the same in each path); the median and the minimum over the repetitions
+    of one run, with the load average."""
     cb, pts = setup.cb, setup.pts
     lib = cb.load_library()
-    wrapped, block, classic = (cb.CHinfController(setup.params, setup.tuning)
-                               for _ in range(3))
-    for c in (wrapped, block, classic):
+    ext, reason = cb.pystep_module()
+    paths = {"step_ctypes_us": cb.CHinfController(setup.params, setup.tuning, call="ctypes")}
+    if ext is not None:
+        paths["step_extension_us"] = cb.CHinfController(setup.params, setup.tuning,
+                                                        call="extension")
+    block, classic = (cb.CHinfController(setup.params, setup.tuning) for _ in range(2))
+    for c in (*paths.values(), block, classic):
         c.step(*pts[0], 0)
     block_fn, block_ref = block._step_c, block._block_ref
     classic_fn, classic_args = cb._raw_entry(lib, "crane_hinf_step"), classic._args
     null = cb._raw_entry(lib, "crane_hinf_work_size")
     clock = time.perf_counter_ns
-    keys = ("step_us", "block_call_us", "classic_call_us", "null_call_us")
+    keys = (*paths, "block_call_us", "classic_call_us", "null_call_us")
     samples = {key: [] for key in keys}
     load = load_average()
     for _ in range(setup.reps):
         tot = dict.fromkeys(keys, 0)
         for k, (x, u, xd, uf) in enumerate(pts):
-            tic = clock()
-            wrapped.step(x, u, xd, uf, k)
-            tot["step_us"] += clock() - tic
+            for key, ctrl in paths.items():
+                tic = clock()
+                ctrl.step(x, u, xd, uf, k)
+                tot[key] += clock() - tic
             np.concatenate((x, u, xd, uf), out=block._head)
             tic = clock()
             block_fn(block_ref)
@@ -686,19 +694,35 @@ def _time_c_call_overhead(setup: _Setup) -> dict:
             samples[key].append(tot[key] / len(pts) / 1e3)
     res = {key: statistics.median(v) for key, v in samples.items()}
     res.update({f"{key[:-3]}_min_us": min(v) for key, v in samples.items()})
-    res["wrapper_us"] = res["step_us"] - res["block_call_us"]
+    res["step_us"] = res.get("step_extension_us", res["step_ctypes_us"])  # the default path
+    res["call_path"] = "extension" if ext is not None else "ctypes"
+    res["extension_note"] = reason
+    res["c_work_us"] = res["block_call_us"] - res["null_call_us"]
     res["block_saving_us"] = res["classic_call_us"] - res["block_call_us"]
+    for path in ("ctypes", "extension"):
+        if f"step_{path}_us" in res:
+            res[f"overhead_{path}_us"] = res[f"step_{path}_us"] - res["c_work_us"]
     res["load_average"] = load
+    ext_line = (f"through the _pystep extension {res['step_extension_us']:.2f} / "
+                f"{res['step_extension_min_us']:.2f} us, " if ext is not None
+                else f"(the _pystep extension is not available: {reason}) ")
     setup.out(f"\nC step from Python, per call (median / minimum over {setup.reps} x "
-              f"{len(pts)} samples, load {load}): CHinfController.step "
-              f"{res['step_us']:.2f} / {res['step_min_us']:.2f} us; bare ctypes call of "
-              f"crane_hinf_step_block (1 argument, what step calls) "
+              f"{len(pts)} samples, load {load}): CHinfController.step {ext_line}through "
+              f"ctypes {res['step_ctypes_us']:.2f} / {res['step_ctypes_min_us']:.2f} us; bare "
+              f"ctypes call of crane_hinf_step_block (1 argument) "
               f"{res['block_call_us']:.2f} / {res['block_call_min_us']:.2f} us; of the "
               f"classic crane_hinf_step (12 arguments) {res['classic_call_us']:.2f} / "
-              f"{res['classic_call_min_us']:.2f} us; so the block saves "
-              f"{res['block_saving_us']:.2f} us and the Python wrapper costs "
-              f"{res['wrapper_us']:.2f} us (medians); a 0-argument ctypes call "
+              f"{res['classic_call_min_us']:.2f} us (the block saves "
+              f"{res['block_saving_us']:.2f} us); a 0-argument ctypes call "
               f"{res['null_call_us']:.2f} / {res['null_call_min_us']:.2f} us")
+    if ext is not None:
+        ratio = res["overhead_extension_us"] / res["overhead_ctypes_us"]
+        res["overhead_ratio"] = ratio
+        setup.out(f"  Python -> C overhead (step minus the C work, {res['c_work_us']:.2f} us = "
+                  f"bare block call minus a 0-argument call; medians): ctypes "
+                  f"{res['overhead_ctypes_us']:.2f} us, extension "
+                  f"{res['overhead_extension_us']:.2f} us ({ratio:.2f}x; target 'halved': "
+                  f"{'met' if ratio <= 0.5 else 'NOT met'})")
     return res
 
 
@@ -749,13 +773,6 @@ def _time_pure_c(setup: _Setup, results: dict, quick: bool) -> None:
             + ", ".join(f"{v:.2f}" for v in pc["median_us"]) + "); mean "
             + ", ".join(f"{v:.2f}" for v in pc["mean_us"]) + " us; max "
             + ", ".join(f"{v:.1f}" for v in pc["max_us"]) + " us")
-        c_call = results.get("c_call_overhead")
-        if c_call and "error" not in c_call:
-            # Python -> C overhead: the C step through ctypes minus the pure C step
-            over = c_call["step_us"] - med
-            c_call["overhead_us"] = over
-            out(f"  Python -> C call overhead (CHinfController.step through ctypes, "
-                f"{c_call['step_us']:.2f} us, minus the pure C median): {over:.2f} us")
     pct = pure_c_percentiles()  # >= 1e5 steps also with --quick (issue 22)
     results["pure_c_percentiles"] = pct
     out(_percentile_report(pct, results))

@@ -239,6 +239,31 @@ def _raw_entry(lib, name):
     return fn
 
 
+#: CHinfController's hot-call paths: "extension" (crane_ctrl/_pystep.c), "ctypes", or
+#: "auto" (the extension where it builds, else ctypes; the reason is in call_path_note)
+CALL_PATHS = ("auto", "extension", "ctypes")
+_PYSTEP = {}  # the loaded extension module, or the reason it is not available
+
+
+def pystep_module():
+    """(module, None) of the ``_pystep`` extension (built on first use, cached), or
+    (None, reason) when it cannot be built or loaded (no compiler, no Python headers)."""
+    with _LOCK:
+        if not _PYSTEP:
+            import importlib.util
+
+            from .cbuild import build_extension
+            try:
+                path = build_extension()
+                spec = importlib.util.spec_from_file_location("crane_ctrl._pystep", path)
+                mod = importlib.util.module_from_spec(spec)
+                spec.loader.exec_module(mod)
+                _PYSTEP.update(module=mod, reason=None)
+            except (CBackendError, ImportError, OSError) as exc:
+                _PYSTEP.update(module=None, reason=f"{type(exc).__name__}: {exc}")
+        return _PYSTEP["module"], _PYSTEP["reason"]
+
+
 class Workspace:
     """A caller-owned C work struct of ``nbytes`` bytes (8-byte aligned), e.g.
     ``Workspace(lib.crane_hinf_work_size())``: one per controller, filter or run
@@ -268,10 +293,17 @@ class CHinfController(HinfControllerBase):
         every rho tried, the nominal one included, is one C call (its own budget) and,
         if that fails for any reason, a SciPy solve, as in the C loop (C cold start)
     lib : optional path of a built shared library
+    call : how ``step`` makes its hot call (``CALL_PATHS``): "extension" (the ``_pystep``
+        CPython extension copies the four inputs and calls the step: no NumPy call, no
+        ctypes), "ctypes" (one NumPy concatenation into the bound input buffer and one
+        ctypes call), or "auto" (the default: the extension, else ctypes when it cannot be
+        built, the reason in ``call_path_note``). Both call the same C function on the
+        same argument block: bitwise the same u, K, P (tested)
 
     Attributes
     ----------
     K : (2, 6) array or None (updated in place, Fortran order);  P : (6, 6) or None
+    call_path : "extension" or "ctypes";  call_path_note : why not the extension, or None
     failures : list of {k, t, message, c_status};  stats : dict of counts "newton"
         (C converged), "fallback" (SciPy after a C failure), "budget_exhausted"
         (iteration cap reached, policy applied), "scipy" (SciPy solves incl. cold starts);
@@ -281,7 +313,10 @@ class CHinfController(HinfControllerBase):
     name = "hinf-c"
 
     def __init__(self, params: Params, tuning: Tuning, *, policy: str = "raise",
-                 warm_start: bool = True, max_iter: int = 0, tol: float = 0.0, lib=None):
+                 warm_start: bool = True, max_iter: int = 0, tol: float = 0.0, lib=None,
+                 call: str = "auto"):
+        if call not in CALL_PATHS:
+            raise ValueError(f"call must be one of {', '.join(CALL_PATHS)}; got {call!r}")
         super().__init__(params, tuning, policy=policy, warm_start=warm_start)
         self.lib = load_library(lib)
         self._step_c = _raw_entry(self.lib, "crane_hinf_step_block")  # the hot call
@@ -307,6 +342,22 @@ class CHinfController(HinfControllerBase):
             self._P.ctypes.data, ctypes.addressof(self._info), self._work.ptr.value))
         self._block = Block_C(*(a.value for a in self._args))
         self._block_ref = ctypes.byref(self._block)
+        self._hot_call, self.call_path, self.call_path_note = self._ctypes_call, "ctypes", None
+        if call != "ctypes":
+            ext, reason = pystep_module()
+            if ext is None and call == "extension":
+                raise CBackendError(f"the _pystep extension is not available: {reason}")
+            if ext is None:
+                self.call_path_note = reason
+            else:
+                binding = ext.bind(ctypes.cast(self.lib.crane_hinf_step_block,
+                                               ctypes.c_void_p).value,
+                                   ctypes.addressof(self._block), self._in.ctypes.data)
+                step = ext.step
+                # None: not four float64 vectors of lengths 6, 2, 6, 2 (base class path)
+                self._hot_call = lambda x_hat, u_prev, x_d, u_ff: step(
+                    binding, x_hat, u_prev, x_d, u_ff)
+                self.call_path = "extension"
 
     def _params_changed(self) -> None:
         self._in[16:] = self.p
@@ -323,22 +374,29 @@ class CHinfController(HinfControllerBase):
         budget, and ``max_iter`` would bound nothing.
         """
         if self.K is not None and self.warm_start:
-            try:
-                if len(x_hat) == NX and len(u_prev) == NU and len(x_d) == NX \
-                        and len(u_ff) == NU:
-                    np.concatenate((x_hat, u_prev, x_d, u_ff), out=self._head)
-                    status = self._step_c(self._block_ref)
-                    self.status = status
-                    if status == CRANE_OK:
-                        self._n_newton += 1
-                        return self.project_input(x_hat, self._u.copy(), k)
-                    self._done = status  # the base class's step applies this status
-            except (ValueError, TypeError):
-                pass  # the base class's step names the bad input
+            status = self._hot_call(x_hat, u_prev, x_d, u_ff)
+            if status is not None:
+                self.status = status
+                if status == CRANE_OK:
+                    self._n_newton += 1
+                    return self.project_input(x_hat, self._u.copy(), k)
+                self._done = status  # the base class's step applies this status
         try:
             return super().step(x_hat, u_prev, x_d, u_ff, k, t)
         finally:
             self._done = None
+
+    def _ctypes_call(self, x_hat, u_prev, x_d, u_ff):
+        """The inputs into the bound buffer (one NumPy call) and the C step (one ctypes
+        call): its status, or None when the inputs do not fit (the base class's step
+        names the bad input)."""
+        try:
+            if len(x_hat) == NX and len(u_prev) == NU and len(x_d) == NX and len(u_ff) == NU:
+                np.concatenate((x_hat, u_prev, x_d, u_ff), out=self._head)
+                return self._step_c(self._block_ref)
+        except (ValueError, TypeError):
+            pass
+        return None
 
     def _scipy(self, rho):
         """solve_hinf_are at (x_hat, u_prev) into the C step's P, K buffers."""

@@ -185,6 +185,64 @@ def compile_into(cmd: list, tmp: Path, lib: Path, what: str) -> None:
     os.replace(tmp, lib)
 
 
+#: the Python extension of the C step's hot call (crane_ctrl/_pystep.c; cbackend)
+EXTENSION_SOURCE = Path(__file__).resolve().parent / "_pystep.c"
+
+
+def extension_command(cc: str, out: Path) -> list[str]:
+    """The compiler command that builds the ``_pystep`` extension into ``out``: the
+    library's warnings and optimisation, Python's headers, nothing linked (it calls the
+    step through the loaded library's function pointer)."""
+    import sysconfig
+
+    return [cc, *flags()["warn"], *flags()["opt"], "-fPIC", "-shared",
+            f"-I{sysconfig.get_paths()['include']}", str(EXTENSION_SOURCE), "-o", str(out)]
+
+
+def build_extension(out_dir=None, *, force=False) -> Path:
+    """Compile ``crane_ctrl/_pystep.c`` into a CPython extension (the C step's call from
+    Python without ctypes) unless an identical build exists; its key hashes the source,
+    the compiler, the flags, the interpreter and its extension suffix.
+
+    Returns
+    -------
+    Path
+        The extension's path (``_pystep<EXT_SUFFIX>``).
+
+    Raises
+    ------
+    CBackendError
+        One line naming the cause: no compiler, Python's headers missing (``Python.h``,
+        e.g. a distribution's python3-dev not installed), an unwritable folder, or a
+        compilation that fails.
+    """
+    import sysconfig
+
+    cc = compiler()
+    include = Path(sysconfig.get_paths()["include"])
+    if not (include / "Python.h").exists():
+        raise CBackendError(f"building the _pystep extension needs Python's headers, and "
+                            f"{include / 'Python.h'} does not exist (install the "
+                            "interpreter's development package)")
+    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    h = hashlib.sha256(EXTENSION_SOURCE.read_bytes())
+    for part in (_compiler_identity(cc), " ".join(flags()["warn"] + flags()["opt"]),
+                 sys.version, suffix, str(include)):
+        h.update(b"\0" + part.encode())
+    out_dir = Path(out_dir) if out_dir is not None else cache_root() / h.hexdigest()[:16]
+    ext = out_dir / f"_pystep{suffix}"
+    if ext.exists() and not force:
+        return ext
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CBackendError(f"cannot create the extension folder {out_dir}: {e.strerror}; "
+                            "set CRANE_HINF_CACHE_DIR to a writable folder") from None
+    tmp = out_dir / f"._pystep.{os.getpid()}.tmp"
+    compile_into(extension_command(cc, tmp), tmp, ext, "building the _pystep extension")
+    return ext
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m crane_ctrl.cbuild",
                                  description="Build, locate or clear the cached C library.")

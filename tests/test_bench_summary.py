@@ -12,7 +12,7 @@ def summary():
     return summary
 
 
-def _results(naive=2e-3, p50=10.0, p999=15.0, cap=35.0, own_max=30.0):
+def _results(naive=2e-3, p50=10.0, p999=15.0, cap=35.0, own_max=30.0, ext=1.5, ctyp=4.0):
     machine = {"date": "2026-12-16T15:00:00+00:00", "cpu": "CPU", "cpus": 2,
                "load_average": [0.5, 0.5, 0.5], "load_average_end": [0.6, 0.5, 0.5]}
     paths = ("naive", "fast (fast.FastHinfController)", "C (cbackend.CHinfController)")
@@ -24,7 +24,9 @@ def _results(naive=2e-3, p50=10.0, p999=15.0, cap=35.0, own_max=30.0):
              "closed_loop": {"estimate": {"naive": {"median": 2.0},
                                           "fast (fast.FastHinfController)": {"median": 0.4},
                                           "C (cbackend.run_loop_c)": {"median": 0.02}}},
-             "pure_c_step": {"median_us": [1.0, 2.0, 3.0]}, "pure_c_percentiles": pct}
+             "pure_c_step": {"median_us": [1.0, 2.0, 3.0]}, "pure_c_percentiles": pct,
+             "c_call_overhead": {"overhead_extension_us": ext, "overhead_ctypes_us": ctyp,
+                                 "overhead_ratio": ext / ctyp}}
     f32 = {"open_loop": [{"P_rel_max": 1e-4, "u_rel_max": 2e-4, "float_not_ok": 0}],
            "closed_loop": [{"max_rel_diff": 3e-5}],
            "timing": {"float": {"p50": 4.0}, "double": {"p50": 7.0}}}
@@ -45,6 +47,9 @@ def test_targets_are_judged_on_the_copied_numbers(summary):
     assert met["step + filter from Python >= 25x naive"] is False  # 10x
     assert met["make sim <= 3 s after set-up"] is False  # drawn 20 s
     assert met["Dask 1 -> 2 workers >= 1.8x"] is True
+    assert met["Python -> C overhead halved"] is True  # 1.5 / 4.0 us
+    half = {n: ok for n, _, ok in summary.targets(summary.figures(_results(ext=2.1)))}
+    assert half["Python -> C overhead halved"] is False  # 0.525x
     # the bounded-time targets are judged on the step's own time: a first call's wall
     # clock above the cap (40 us, preemption) does not decide, an own max above it does
     preempted = {n: ok for n, _, ok in summary.targets(summary.figures(_results(cap=35.0)))}
@@ -73,6 +78,7 @@ def test_write_readme_replaces_only_the_speed_block(summary, tmp_path):
     text = readme.read_text()
     assert text == "a\n```\n" + block + "```\nb\n```\nTable I\n```\n"
     assert "naive (SymPy + SciPy)  2 ms" in block and "(20x)" in block and "1.85x" in block
+    assert "extension 1.5 us, ctypes 4 us (0.38x)" in block
 
 
 def test_result_files_round_trip(summary, tmp_path):

@@ -11,7 +11,7 @@ import scipy.linalg as sla
 from conftest import SEED, random_states
 
 from crane_ctrl import cbackend, hinf, model, offsetfree, scenarios
-from crane_ctrl.errors import FilterError
+from crane_ctrl.errors import CBackendError, FilterError
 from crane_ctrl.hinf import RiccatiError, check_solution, min_rho, riccati_S
 from crane_ctrl.hkf import FilterSettings, HInfKalmanFilter, measure
 from crane_ctrl.loop import HinfController, Tuning
@@ -412,9 +412,91 @@ def test_bench_c_call_phase_runs():
     setup = bench._Setup(params, tun, bench.operating_points(params, tun, 5), 1, 1,
                          cbackend, None, None, lines.append)
     res = bench._time_c_call_overhead(setup)
-    for key in ("step_us", "block_call_us", "classic_call_us", "null_call_us"):
+    for key in ("step_ctypes_us", "step_extension_us", "block_call_us", "classic_call_us",
+                "null_call_us"):
         assert 0 < res[key] < 1e5 and 0 < res[key[:-3] + "_min_us"] <= res[key]
+    assert res["step_us"] == res["step_extension_us"] and res["call_path"] == "extension"
+    assert res["overhead_ratio"] == pytest.approx(
+        (res["step_extension_us"] - res["c_work_us"]) / (res["step_ctypes_us"] - res["c_work_us"]))
     assert "crane_hinf_step_block" in lines[0] and "load" in lines[0]
+    assert "Python -> C overhead" in lines[1]
+
+
+def test_extension_and_ctypes_calls_are_bitwise_equal(lib):
+    """CHinfController's two hot-call paths (the _pystep extension, ctypes) call the same
+    C step on the same argument block: along noisy trajectories, with raised-rho and
+    failed samples in between, u, K, P, the status and the solver's info agree bit for
+    bit; inputs the extension does not take (lists, int or float32 arrays, strided
+    views) go through the base class's checking path to the same result, and malformed
+    ones raise the same message."""
+    params, tun = Params(), Tuning(rho=3.0)  # raised-rho and fallback samples between
+    ext, reason = cbackend.pystep_module()
+    assert ext is not None, reason
+    rng = np.random.default_rng(SEED + 11)
+    ctrls = {c: cbackend.CHinfController(params, tun, lib=LIBPATH[0], policy="hold", call=c)
+             for c in ("extension", "ctypes")}
+    assert {c.call_path for c in ctrls.values()} == {"extension", "ctypes"}
+    assert all(c.call_path_note is None for c in ctrls.values())
+    for c in ctrls.values():
+        c.set_rho_fallback((2.0, 10.0))
+    for scen in scenarios.get(["s3_down_left", "s5_long_left"]):
+        base = scen.x0()
+        xs = base + np.cumsum(rng.normal(0, 0.01, (150, 6)), axis=0)
+        xd, uff = scen.x_target(), model.holding_input(scen.x_target(), params)
+        u_prev = model.holding_input(base, params)
+        for k, x in enumerate(xs):
+            inputs = (x, u_prev, xd, uff)
+            if k % 37 == 5:  # inputs the extension passes on to the checking path
+                inputs = (list(x), u_prev.astype(np.float32), np.asfortranarray(
+                    np.c_[xd, xd])[:, 0], uff.astype(int))
+            out = {name: c.step(*inputs, k=k) for name, c in ctrls.items()}
+            a, b = (np.r_[out[n], c.K.ravel(), c.P.ravel()] for n, c in ctrls.items())
+            assert np.array_equal(a, b), k
+            assert ctrls["extension"].status == ctrls["ctypes"].status
+            ia, ib = (c.last_info() for c in ctrls.values())
+            assert ia["iterations"] == ib["iterations"] and ia["residual"] == ib["residual"]
+            u_prev = out["ctypes"]
+    stats = ctrls["extension"].stats
+    assert stats == ctrls["ctypes"].stats
+    assert stats["newton"] > 100 and stats["rho_raised"] > 10 and stats["fallback"] > 10
+    assert ctrls["extension"].rho_raised == ctrls["ctypes"].rho_raised
+    for bad in ((np.zeros(5), u_prev, xd, uff), (np.full(6, np.nan), u_prev, xd, uff)):
+        msgs = []
+        for c in ctrls.values():
+            with pytest.raises((ValueError, RiccatiError)) as exc:
+                c.step(*bad, k=999)
+            msgs.append(str(exc.value))
+        assert msgs[0] == msgs[1]
+
+
+def test_extension_unavailable_falls_back_to_ctypes_and_says_why(monkeypatch):
+    """call="auto" without the extension (here: its build fails) uses ctypes and keeps
+    the reason; call="extension" refuses in one line; an unknown call is a ValueError."""
+    monkeypatch.setattr(cbackend, "_PYSTEP", {"module": None, "reason": "CBackendError: no cc"})
+    ctrl = cbackend.CHinfController(Params(), Tuning())
+    assert ctrl.call_path == "ctypes" and ctrl.call_path_note == "CBackendError: no cc"
+    x = np.zeros(6)
+    u = model.holding_input(x, Params())
+    assert np.array_equal(ctrl.step(x, u, x, u), cbackend.CHinfController(
+        Params(), Tuning(), call="ctypes").step(x, u, x, u))
+    with pytest.raises(CBackendError, match="_pystep extension is not available: "
+                                            "CBackendError: no cc"):
+        cbackend.CHinfController(Params(), Tuning(), call="extension")
+    with pytest.raises(ValueError, match="call must be one of auto, extension, ctypes; got 'x'"):
+        cbackend.CHinfController(Params(), Tuning(), call="x")
+
+
+def test_extension_build_without_python_headers_is_one_line(monkeypatch, tmp_path):
+    """No Python.h (a distribution's interpreter without its -dev package): one line."""
+    import sysconfig
+
+    from crane_ctrl import cbuild
+
+    paths = {**sysconfig.get_paths(), "include": str(tmp_path)}
+    monkeypatch.setattr(sysconfig, "get_paths", lambda *a, **k: paths)
+    with pytest.raises(CBackendError, match=r"needs Python's headers, and .*Python\.h does "
+                                            "not exist"):
+        cbuild.build_extension(tmp_path / "out")
 
 
 def test_two_interleaved_controllers_bit_identical(lib):

@@ -209,7 +209,8 @@ def test_wheel_contents(installed_wheel):
     names = set(zipfile.ZipFile(installed_wheel[2]).namelist())
     assert not any(n.startswith("derive/") for n in names)  # build-time tool, not installed
     for need in ("crane_ctrl/_csrc/crane_hinf.c", "crane_ctrl/_csrc/flags.mk",
-                 "crane_ctrl/_csrc/files.mk", "crane_ctrl/_generated/c/crane_model.c",
+                 "crane_ctrl/_csrc/files.mk", "crane_ctrl/_pystep.c",
+                 "crane_ctrl/_generated/c/crane_model.c",
                  "crane_ctrl/_generated/MANIFEST.json",
                  "crane_ctrl/_generated/casadi/xdot.casadi", "crane_ctrl/data/default.toml"):
         assert need in names, need
@@ -233,11 +234,15 @@ def test_wheel_runs_every_backend_outside_the_repo(installed_wheel, tmp_path):
         "for backend in loop.BACKENDS:\n"
         "    cfg = loop.LoopConfig(duration=0.5, backend=backend, state_source='true')\n"
         "    res = loop.run_loop(Setpoint(*s.target, p), s.x0(), params=p, config=cfg)\n"
-        "    print(backend, f'{res.x[-1][0]:.9f}')\n")
+        "    print(backend, f'{res.x[-1][0]:.9f}')\n"
+        "from crane_ctrl import cbackend\n"
+        "print('call_path', cbackend.CHinfController(p, loop.Tuning()).call_path)\n")
     out = subprocess.run([str(py), "-c", code, str(site)], capture_output=True, text=True,
                          cwd=tmp_path, env=_outside_env(tmp_path))
     assert out.returncode == 0, out.stderr
     finals = dict(line.split() for line in out.stdout.splitlines())
+    assert finals.pop("call_path") == "extension"  # _pystep built from the wheel's source
+    assert list((tmp_path / "cache").glob("*/_pystep*"))
     assert set(finals) == {"auto", "fast", "reference", "c", "c-loop"}
     assert len(set(finals.values())) == 1, finals  # the same run, to 1e-9 m
     assert list((tmp_path / "cache").glob("*/libcranehinf.so"))
