@@ -3,6 +3,7 @@
 import ctypes
 import shutil
 import subprocess
+import sysconfig
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,10 @@ from crane_ctrl.plant import Plant
 from crane_ctrl.refs import Setpoint
 
 HAVE_CC = shutil.which("gcc") is not None
+#: the _pystep extension needs Python's headers (a distribution's python3-dev)
+HAVE_PY_HEADERS = (Path(sysconfig.get_paths()["include"]) / "Python.h").exists()
+needs_py_headers = pytest.mark.skipif(not HAVE_PY_HEADERS, reason="Python.h not installed: "
+                                      "the _pystep extension cannot be built (ctypes path)")
 pytestmark = [pytest.mark.needs_cc,
               pytest.mark.skipif(not HAVE_CC, reason="gcc not installed: the C backend "
                                  "cannot be built")]
@@ -402,6 +407,7 @@ def test_block_call_is_bitwise_the_classic_call(lib):
     assert ctrl._step_c(None) == cbackend.CRANE_BAD_INPUT
 
 
+@needs_py_headers
 def test_bench_c_call_phase_runs():
     """The benchmark's C-call phase (block call, classic call, step, null call) on a few
     points: every path timed, the load recorded (a smoke test; no timing asserted)."""
@@ -422,6 +428,7 @@ def test_bench_c_call_phase_runs():
     assert "Python -> C overhead" in lines[1]
 
 
+@needs_py_headers
 def test_extension_and_ctypes_calls_are_bitwise_equal(lib):
     """CHinfController's two hot-call paths (the _pystep extension, ctypes) call the same
     C step on the same argument block: along noisy trajectories, with raised-rho and

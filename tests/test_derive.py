@@ -241,8 +241,12 @@ def test_wheel_runs_every_backend_outside_the_repo(installed_wheel, tmp_path):
                          cwd=tmp_path, env=_outside_env(tmp_path))
     assert out.returncode == 0, out.stderr
     finals = dict(line.split() for line in out.stdout.splitlines())
-    assert finals.pop("call_path") == "extension"  # _pystep built from the wheel's source
-    assert list((tmp_path / "cache").glob("*/_pystep*"))
+    import sysconfig
+    if (Path(sysconfig.get_paths()["include"]) / "Python.h").exists():
+        assert finals.pop("call_path") == "extension"  # _pystep built from the wheel's source
+        assert list((tmp_path / "cache").glob("*/_pystep*"))
+    else:  # no Python headers: the ctypes call (tests/test_clib.py checks the two agree)
+        assert finals.pop("call_path") == "ctypes"
     assert set(finals) == {"auto", "fast", "reference", "c", "c-loop"}
     assert len(set(finals.values())) == 1, finals  # the same run, to 1e-9 m
     assert list((tmp_path / "cache").glob("*/libcranehinf.so"))
