@@ -2,10 +2,11 @@
 (issue 22 item 5: "make sim after set-up ≤ 3 s").
 
 Runs ``python -m crane_ctrl.sim --out DIR`` (what ``make sim`` runs once ``.venv``
-exists) as a fresh process three times into one temporary folder: with every figure
-drawn (no previous report), again over that report (its figure cache: unchanged
-figures are copied), and with ``--no-plots``; each wall time includes the
-interpreter's start and the imports, as a user sees it.
+exists) as a fresh process four times: with every figure drawn (no previous report),
+again over that report (its figure and plan caches: unchanged figures are copied,
+unchanged planned moves loaded), with ``--no-plots`` into a new folder, and again over
+that one (its plan cache); each wall time includes the interpreter's start and the
+imports, as a user sees it.
 """
 
 import argparse
@@ -18,10 +19,11 @@ from pathlib import Path
 
 from crane_ctrl import bench
 
-#: (label, extra sim arguments, output folder): the second run replaces the first's
-#: report, whose figures it may copy
-RUNS = (("figures drawn", [], "sim"), ("figure cache", [], "sim"),
-        ("no figures", ["--no-plots"], "sim_no_plots"))
+#: (label, extra sim arguments, output folder): a run into a folder used before replaces
+#: that report, whose figures it may copy and whose planned moves it may load
+RUNS = (("figures drawn", [], "sim"), ("figure + plan cache", [], "sim"),
+        ("no figures", ["--no-plots"], "sim_no_plots"),
+        ("no figures, plan cache", ["--no-plots"], "sim_no_plots"))
 
 
 def _children_cpu() -> float:

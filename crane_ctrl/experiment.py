@@ -8,9 +8,11 @@ config keys) and ``compare`` (H-infinity vs the baselines) are front-ends over
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -186,22 +188,94 @@ def planner_limits(planner: dict):
     return PlannerLimits(theta_max=planner["theta_max"], tension_margin=planner["t_max_margin"])
 
 
-@lru_cache(maxsize=64)
-def _planned(x0: tuple, target: tuple, params: Params, geom, limits, Ts: float,
-             substeps: int):
-    from .planner import plan_transfer
+@lru_cache(maxsize=1)
+def _code_id() -> bytes:
+    """What else decides a plan: the runtime's sources, the generated model's manifest
+    and the numerical packages' versions (a cached plan of other code is never used)."""
+    from importlib.metadata import version
 
-    return plan_transfer(np.array(x0), np.array(target), params, geom, limits, Ts=Ts,
-                         substeps=substeps)
+    h = hashlib.sha256()
+    pkg = Path(__file__).resolve().parent
+    for path in sorted(pkg.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    h.update((model.generated_dir() / "MANIFEST.json").read_bytes())
+    for name in ("casadi", "numpy", "scipy"):
+        h.update(f"{name} {version(name)}".encode())
+    return h.digest()
+
+
+def plan_key(x0: tuple, target: tuple, params: Params, geom, limits, Ts: float,
+             substeps: int) -> str:
+    """The plan cache's name of a planned move: sha256 over its inputs (the floats by
+    repr, exact) and :func:`_code_id`."""
+    h = hashlib.sha256(_code_id())
+    h.update(repr((x0, target, params, geom, limits, float(Ts), int(substeps))).encode())
+    return h.hexdigest()[:32]
+
+
+@dataclass(eq=False)
+class PlanCache:
+    """The sim's plan cache: a planned move is looked up as ``<plan_key>.npz`` in
+    ``write`` (this report's ``plans/``, where another worker may have left it) and then
+    in ``read`` (the previous report's, or None) before it is planned, and every plan a
+    run uses is left in ``write``, so the next report has it. ``sources`` counts where
+    this run's plans came from: "planned", "cache" or "memory" (this process's)."""
+
+    read: Path | None
+    write: Path
+    sources: dict = field(default_factory=dict)
+
+    def load(self, key: str):
+        """The cached plan of ``key``, or None."""
+        from .planner import PlannedTransfer
+
+        for folder in (self.write, self.read):
+            path = folder / f"{key}.npz" if folder is not None else None
+            if path is not None and path.exists():
+                return PlannedTransfer.load(path)
+        return None
+
+    def keep(self, key: str, plan, source: str) -> None:
+        """Leave ``plan`` in ``write`` (if not there yet) and count its ``source``."""
+        path = self.write / f"{key}.npz"
+        if not path.exists():
+            self.write.mkdir(parents=True, exist_ok=True)
+            plan.save(path)
+        self.sources[source] = self.sources.get(source, 0) + 1
+
+
+_PLANS: dict = {}  # plan_key -> PlannedTransfer: this process's plans (the last 64)
+
+
+def _planned(x0: tuple, target: tuple, params: Params, geom, limits, Ts: float,
+             substeps: int, cache: PlanCache | None = None):
+    """The planned move of these inputs: from this process's plans, the plan cache, or
+    ``planner.plan_transfer`` (in that order)."""
+    key = plan_key(x0, target, params, geom, limits, Ts, substeps)
+    plan, source = _PLANS.get(key), "memory"
+    if plan is None:
+        plan, source = (cache.load(key) if cache is not None else None), "cache"
+        if plan is None:
+            from .planner import plan_transfer
+
+            plan, source = plan_transfer(np.array(x0), np.array(target), params, geom,
+                                         limits, Ts=Ts, substeps=substeps), "planned"
+        if len(_PLANS) >= 64:
+            _PLANS.pop(next(iter(_PLANS)))
+        _PLANS[key] = plan
+    if cache is not None:
+        cache.keep(key, plan, source)
+    return plan
 
 
 def scenario_reference(scenario, params: Params, geom, loop_config: LoopConfig,
-                       planner: dict | None):
+                       planner: dict | None, plan_cache: PlanCache | None = None):
     """The reference of a config's run: None (the setpoint step of :func:`run_scenario`)
     for ``planner.reference = "step"``, else the minimum-time planned move of the
     controller's model under ``[planner]`` (``theta_max``, ``t_max_margin``) and the
-    cable geometry, exact under the loop's zero-order hold. Plans are cached per
-    (x0, target, model, geometry, limits, Ts, substeps). With ``planner.weigh_time`` > 0
+    cable geometry, exact under the loop's zero-order hold. Plans are kept per process
+    by (x0, target, model, geometry, limits, Ts, substeps) and, with ``plan_cache``
+    (:class:`PlanCache`, the sim's), on disk across runs. With ``planner.weigh_time`` > 0
     a fresh ``weighing.WeighedMove`` (the start held that long, then the move planned
     during the run on the weighed ``planner.weigh_mass``).
 
@@ -225,7 +299,7 @@ def scenario_reference(scenario, params: Params, geom, loop_config: LoopConfig,
     return _planned(tuple(float(v) for v in scenario.x0()),
                     tuple(float(v) for v in scenario.target), params, geom,
                     planner_limits(planner),
-                    float(loop_config.Ts), int(loop_config.substeps))
+                    float(loop_config.Ts), int(loop_config.substeps), plan_cache)
 
 
 class SampledReference:

@@ -57,10 +57,10 @@ import math
 import time
 from dataclasses import asdict, dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
-from scipy.interpolate import BSpline
 
 from . import compiled, model, settings
 from .cables import CableGeometry, cable_rates, in_workspace, tensions, winch_torques
@@ -257,7 +257,7 @@ def _end_rest_mask(n_ctrl: int) -> np.ndarray:
 def _basis(n_ctrl: int, n_grid: int) -> tuple:
     """(B_0..B_4), each (n_grid, n_ctrl): d^k/dtau^k of the basis on the uniform tau grid."""
     tau = np.linspace(0.0, 1.0, n_grid)
-    spl = BSpline(_knots(n_ctrl), np.eye(n_ctrl), DEGREE)
+    spl = _bspline(_knots(n_ctrl), np.eye(n_ctrl), DEGREE)
     return tuple(np.asarray(spl.derivative(k)(tau) if k else spl(tau)) for k in range(5))
 
 
@@ -267,7 +267,7 @@ def _jets(C: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
     :func:`_end_rest_mask`)."""
     t = np.atleast_1d(np.asarray(t, dtype=float))
     tau = np.clip(t / T, 0.0, 1.0)
-    spl = BSpline(_knots(C.shape[1]), C.T, DEGREE)
+    spl = _bspline(_knots(C.shape[1]), C.T, DEGREE)
     out = np.empty((tau.size, 2, 5))
     out[:, :, 0] = spl(tau)
     for k in range(1, 5):
@@ -717,6 +717,14 @@ def _describe(name: str, lo: float, hi: float) -> str:
     return f"{what} in [{lo:.4g}, {hi:.4g}]"
 
 
+def _bspline(*args):
+    """``scipy.interpolate.BSpline(*args)``, imported on first use: the package takes
+    ~0.8 s to import and a plan loaded from the sim's plan cache never needs it."""
+    from scipy.interpolate import BSpline
+
+    return BSpline(*args)
+
+
 # --------------------------------------------------------------- the reference
 @dataclass(frozen=True, eq=False)
 class PlannedTransfer:
@@ -770,6 +778,35 @@ class PlannedTransfer:
             return self.X[k].copy(), self.U[k].copy()
         x = _integrate(self.X[k], self.U[k], self.params, frac * self.Ts)
         return x, self.U[k].copy()
+
+    def save(self, path) -> None:
+        """Write the plan to ``path`` atomically (NumPy .npz: ``X``, ``U`` and ``spline``
+        bit for bit; ``Ts``, ``t0``, the model, ``T_min_time`` and the stats as JSON, the
+        stats' non-finite numbers as null): :meth:`load` returns the same reference."""
+        import json
+        import os
+
+        from .report import _jsonable
+
+        path = Path(path)
+        meta = {"Ts": self.Ts, "t0": self.t0, "params": asdict(self.params),
+                "T_min_time": self.T_min_time, "stats": _jsonable(self.stats)}
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, X=self.X, U=self.U, spline=self.spline,
+                     meta=np.array(json.dumps(meta, allow_nan=False)))
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path) -> PlannedTransfer:
+        """The plan :meth:`save` wrote to ``path``."""
+        import json
+
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            return cls(X=z["X"], U=z["U"], Ts=meta["Ts"], t0=meta["t0"],
+                       params=Params(**meta["params"]), T_min_time=meta["T_min_time"],
+                       stats=meta["stats"], spline=z["spline"])
 
     def continuous_at(self, t) -> tuple[np.ndarray, np.ndarray]:
         """The stage-1 continuous plan (duration ``T_min_time``) at times t (N,):
@@ -1115,8 +1152,8 @@ class _Problem:
         """The start w (C, T) on this problem's spline closest (least squares) to C."""
         n = self.n
         tau = np.linspace(0.0, 1.0, 8 * n)
-        path = BSpline(_knots(C.shape[1]), C.T, DEGREE)(tau)
-        Cf = np.linalg.lstsq(BSpline(_knots(n), np.eye(n), DEGREE)(tau), path, rcond=None)[0]
+        path = _bspline(_knots(C.shape[1]), C.T, DEGREE)(tau)
+        Cf = np.linalg.lstsq(_bspline(_knots(n), np.eye(n), DEGREE)(tau), path, rcond=None)[0]
         Cf[self.end_mask] = np.broadcast_to(self.move.p_end, Cf.shape)[self.end_mask]
         return np.concatenate([Cf.ravel(), [T]])
 
@@ -1311,7 +1348,7 @@ def _fit_path(move: _Move, n: int, tau: np.ndarray, path: np.ndarray, T: float) 
     """w (C, T) of the spline on n control points closest (least squares) to the payload
     path (2, len(tau)) at tau = t / T, with the start's position and velocity met and the
     last DEGREE control points at the target (the end conditions of _end_rest_mask)."""
-    spl = BSpline(_knots(n), np.eye(n), DEGREE)
+    spl = _bspline(_knots(n), np.eye(n), DEGREE)
     Bm = spl(tau)
     jet0 = np.array([move.p_start, np.zeros(2)])  # start: position and velocity
     E = np.array([np.asarray(spl.derivative(1)(0.0)), np.asarray(spl(0.0))])[::-1]

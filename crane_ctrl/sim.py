@@ -32,6 +32,7 @@ from .errors import CraneError
 
 # The experiment driver's API, re-exported: crane_ctrl.sim.run_scenario is public (DESIGN.md).
 from .experiment import (  # noqa: F401
+    PlanCache,
     SampledReference,
     ScenarioResult,
     cable_summary,
@@ -78,12 +79,15 @@ def sweep_name(scenario: str, param: str, delta: float, offset_free: bool,
 
 
 def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
-             previous: Path | None = None) -> dict:
+             previous: Path | None = None, plans: Path | None = None) -> dict:
     """Run one job, write its CSV (and figures); return its JSON-ready record.
 
     ``previous``: the figure folder of the previous report, or None; a figure whose
     key (its data, title and plotting code, ``report.figure_key``) is unchanged is
-    copied from there instead of drawn."""
+    copied from there instead of drawn. ``plans``: the previous report's plan folder,
+    or None; a planned move whose inputs and code are unchanged is loaded from there
+    (``experiment.PlanCache``) instead of planned. Every plan used goes into
+    ``out/plans``."""
     lc = cfg.loop if job.offset_free is None else dataclasses.replace(
         cfg.loop, offset_free=job.offset_free,
         # the mass estimate comes from d_hat: off with the offset-free tracking
@@ -103,7 +107,11 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
         plant = plant_params(cfg.plant, job)
         reference = None
         if not job.transfer_T:  # planner.reference: the step, or the planned move
-            reference = scenario_reference(job.scenario, cfg.params, cfg.geom, lc, planner)
+            cache = PlanCache(read=plans, write=out / PLANS)
+            reference = scenario_reference(job.scenario, cfg.params, cfg.geom, lc, planner,
+                                           cache)
+            if cache.sources:  # where the plan came from: planned, cache or memory
+                rec["plan_source"] = next(iter(cache.sources))
             if reference is not None:
                 rec["reference"] = "mintime"
                 if getattr(reference, "weigh", None) is None:  # a weighed move plans in the run
@@ -171,6 +179,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-figure-cache", action="store_true",
                     help="draw every figure (default: copy a figure of the report being "
                          "replaced when its data, title and plotting code are unchanged)")
+    ap.add_argument("--no-plan-cache", action="store_true",
+                    help="plan every move (default: load a planned move from the report "
+                         "being replaced, its plans/ folder, when its inputs and the code are "
+                         "unchanged)")
     ap.add_argument("--quiet", action="store_true",
                     help="print nothing but errors (no progress, no tables)")
     ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -291,13 +303,15 @@ def pool_tasks(jobs, n_workers: int) -> list[list[Job]]:
     return tasks + [[j] for j in rest]
 
 
-def _execute_task(task: list, cfg, out: Path, previous: Path | None) -> list:
+def _execute_task(task: list, cfg, out: Path, previous: Path | None,
+                  plans: Path | None) -> list:
     """:func:`_execute` of each job of one pool task, in order (their records)."""
-    return [_execute(job, cfg, out, previous) for job in task]
+    return [_execute(job, cfg, out, previous, plans) for job in task]
 
 
 def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False,
-              previous: Path | None = None, side_tasks: tuple = ()) -> dict:
+              previous: Path | None = None, side_tasks: tuple = (),
+              plans: Path | None = None) -> dict:
     """Run the jobs (in-process with one worker, else in a process pool) and return
     their records by name in the jobs' order. ``side_tasks``: picklable callables
     without arguments run beside them (the workspace figure), before the jobs in the
@@ -315,14 +329,14 @@ def _run_jobs(jobs, cfg, out, n_workers, quiet: bool = False,
 
     if n_workers == 1:
         for i, job in enumerate(jobs, 1):
-            records[job.name] = _execute(job, cfg, out, previous)
+            records[job.name] = _execute(job, cfg, out, previous, plans)
             progress(i, records[job.name])
         for task in side_tasks:
             task()
     else:
         with ProcessPoolExecutor(max_workers=n_workers) as pool:
             sides = [pool.submit(task) for task in side_tasks]
-            futs = [pool.submit(_execute_task, task, cfg, out, previous)
+            futs = [pool.submit(_execute_task, task, cfg, out, previous, plans)
                     for task in pool_tasks(jobs, n_workers)]
             i = 0
             for fut in as_completed(futs):
@@ -369,13 +383,14 @@ def _main(args) -> int:
     say(f"running {len(jobs)} closed-loop runs of {cfg.loop.duration:g} s "
         f"({n_workers} worker(s)) into {out}/", file=sys.stderr)
     previous = _previous_figures(out, args)
+    plans = _previous_plans(out, args)
     with outputs.staged(out, "crane_ctrl.sim report") as stage:
         t_runs = time.perf_counter()
         # the workspace figure beside the runs (drawing it takes seconds)
         figure = (not args.no_plots and cfg.geom is not None)
         side = (functools.partial(_workspace_figure, stage, cfg, chosen, previous),) \
             if figure else ()
-        records = _run_jobs(jobs, cfg, stage, n_workers, args.quiet, previous, side)
+        records = _run_jobs(jobs, cfg, stage, n_workers, args.quiet, previous, side, plans)
         t_runs = time.perf_counter() - t_runs
         ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
                "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args,
@@ -475,6 +490,18 @@ def _previous_figures(out: Path, args) -> Path | None:
         return None
     fig = Path(out) / "fig"
     return fig if (Path(out) / outputs.MARKER).exists() and fig.is_dir() else None
+
+
+#: the report's folder of the planned moves its runs used (experiment.PlanCache)
+PLANS = "plans"
+
+
+def _previous_plans(out: Path, args) -> Path | None:
+    """The plan folder of the report being replaced (the plan cache), or None."""
+    if args.no_plan_cache:
+        return None
+    plans = Path(out) / PLANS
+    return plans if (Path(out) / outputs.MARKER).exists() and plans.is_dir() else None
 
 
 #: the workspace figure's path in the report folder
@@ -672,6 +699,18 @@ def _ratio(t, T_min: float):
     return None if t is None else t / T_min
 
 
+def _plan_sources_line(records) -> list:
+    """The report's line on where the runs' planned moves came from (none: no line)."""
+    n = {src: sum(r.get("plan_source") == src for r in records)
+         for src in ("planned", "cache", "memory")}
+    if not any(n.values()):
+        return []
+    return [f"- Planned moves: {n['planned']} planned in this run, {n['cache']} loaded from "
+            f"the plan cache (`{PLANS}/` of the report replaced, or of this one from another "
+            f"worker; `--no-plan-cache` plans every move), {n['memory']} reused within a "
+            "worker process."]
+
+
 def _raised_line(records, lc) -> str:
     """The report's line on rho scheduling: samples solved at a raised rho, in how many
     runs, the largest rho used (every record counts; records without it had it off)."""
@@ -857,7 +896,8 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         f"- Wall time: {timing['wall_time_s']:.1f} s for {timing['n_runs']} runs on "
         f"{timing['workers']} worker(s) (sum of per-run times {timing['sum_run_time_s']:.1f} s, "
         f"of which controller + filter update steps {timing['sum_step_time_s']:.1f} s; the "
-        "rest is the plant integration and the filter's time update).", "",
+        "rest is the plant integration and the filter's time update).",
+        *_plan_sources_line(records.values()), "",
         "## Scenarios", "",
         "| scenario | start (m) | target (m) | theta0 (rad) | description |",
         "|---|---|---|---|---|",

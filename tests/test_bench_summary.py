@@ -33,8 +33,8 @@ def _results(naive=2e-3, p50=10.0, p999=15.0, cap=35.0, own_max=30.0, ext=1.5, c
     return {"bench": bench, "float32": f32,
             "sweep_scaling": {"scaling_1_to_2_chunked": 1.85,
                               "growth": {"counts": [10, 1000]}},
-            "sim_time": {"runs": {"figures drawn": 20.0, "figure cache": 2.5,
-                                  "no figures": 2.0}}}
+            "sim_time": {"runs": {"figures drawn": 20.0, "figure + plan cache": 2.5,
+                                  "no figures": 4.0, "no figures, plan cache": 2.0}}}
 
 
 def test_targets_are_judged_on_the_copied_numbers(summary):

@@ -662,11 +662,101 @@ def test_table_s_with_reference_mintime_runs_the_step(tmp_path):
     assert res["mintime"]["tables"]["transfer"]["rows"][0][1] == "step"
 
 
+def test_plan_cache_reuses_the_moves_of_the_report_it_replaces(tmp_path, monkeypatch):
+    """A second sim into the same folder loads every planned move from the first report's
+    plans/ (the planner is not called: it would raise) and writes byte-identical CSV files
+    and the same results but for the plan sources; --no-plan-cache, or a changed planner
+    limit, plans again."""
+    import json
+
+    from crane_ctrl import experiment, planner
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[loop]\nduration = 1.5\n[transfer]\nenabled = false\n[sweep]\n"
+                   "delta_percent = [0, 30]\npayload_percent = [0]\nlink_percent = [0]\n")
+    out = tmp_path / "o"
+    args = ["--config", str(cfg), "--scenario", "s2_up", "--scenario", "s6_lower", "--out",
+            str(out), "--no-plots", "--jobs", "1", "--quiet"]
+
+    def run(extra=()):
+        experiment._PLANS.clear()  # a fresh process's memory
+        assert sim.main(args + list(extra)) == 0
+        res = json.loads((out / "results.json").read_text())
+        csvs = {p.name: p.read_bytes() for p in (out / "csv").iterdir()}
+        return res, csvs, (out / "report.md").read_text()
+
+    first, csv1, _ = run()
+    from crane_ctrl.cables import CableGeometry
+    from crane_ctrl.model import Params
+
+    keys = {experiment.plan_key(tuple(map(float, sc.x0())), tuple(map(float, sc.target)),
+                                Params(), CableGeometry(), planner.PlannerLimits(), 0.01, 10)
+            for sc in scenarios.get(["s2_up", "s6_lower"])}
+    assert {p.name for p in (out / "plans").iterdir()} == {f"{k}.npz" for k in keys}
+    assert {r.get("plan_source") for r in first["runs"].values()} == {"planned", "memory",
+                                                                       None}
+
+    def no_planning(*a, **k):
+        raise AssertionError("planned although the plan cache has the move")
+
+    monkeypatch.setattr(planner, "plan_transfer", no_planning)
+    second, csv2, text = run()
+    assert csv2 == csv1
+    assert _without_timings(second) == _without_timings(first)
+    assert {r.get("plan_source") for r in second["runs"].values()} == {"cache", "memory", None}
+    assert "0 planned in this run, 2 loaded from the plan cache" in text
+    assert len(list((out / "plans").glob("*.npz"))) == 2  # kept for the next report
+    with pytest.raises(AssertionError, match="planned although"):
+        run(["--no-plan-cache"])
+    with pytest.raises(AssertionError, match="planned although"):
+        run(["--theta-max", "0.19"])  # other limits: another key
+
+
+def test_planned_transfer_saves_and_loads_bit_for_bit(tmp_path):
+    """PlannedTransfer.save / load: X, U, the spline bit for bit, the same at(t) at and
+    between samples, T_min_time, the model and the stats (as JSON)."""
+    from crane_ctrl import planner, report
+    from crane_ctrl.model import Params
+
+    s = scenarios.get(["s2_up"])[0]
+    plan = planner.plan_transfer(s.x0(), s.target, Params(m=1.2), Ts=0.01)
+    plan.save(tmp_path / "p.npz")
+    back = planner.PlannedTransfer.load(tmp_path / "p.npz")
+    for name in ("X", "U", "spline"):
+        assert np.array_equal(getattr(back, name), getattr(plan, name)), name
+    assert (back.Ts, back.t0, back.params, back.T_min_time) == (
+        plan.Ts, plan.t0, plan.params, plan.T_min_time)
+    assert back.stats == report._jsonable(plan.stats)
+    for t in (-0.1, 0.0, 0.123, 0.305, plan.duration, plan.duration + 1.0):
+        for a, b in zip(back.at(t), plan.at(t)):
+            assert np.array_equal(a, b), t
+    assert list(tmp_path.iterdir()) == [tmp_path / "p.npz"]  # no temporary left
+
+
+def test_plan_key_names_every_input():
+    """plan_key: the same for equal inputs, another for any input changed."""
+    from crane_ctrl.cables import CableGeometry
+    from crane_ctrl.experiment import plan_key
+    from crane_ctrl.model import Params
+    from crane_ctrl.planner import PlannerLimits
+
+    base = dict(x0=(0.0,) * 6, target=(0.5, 1.0), params=Params(), geom=CableGeometry(),
+                limits=PlannerLimits(), Ts=0.01, substeps=10)
+    key = plan_key(**base)
+    assert plan_key(**dict(base)) == key
+    for name, other in (("x0", (0.0,) * 5 + (1e-12,)), ("target", (0.5, 1.0 + 1e-12)),
+                        ("params", Params(L3=0.5000001)), ("geom", CableGeometry(T_max=90.0)),
+                        ("limits", PlannerLimits(theta_max=0.19)), ("Ts", 0.02),
+                        ("substeps", 11)):
+        assert plan_key(**{**base, name: other}) != key, name
+
+
 def _without_timings(obj):
     """results.json without the wall-clock fields (the only ones that may differ)."""
     if isinstance(obj, dict):
         return {k: _without_timings(v) for k, v in obj.items()
-                if k != "timing" and not k.startswith(("wall_time", "step_time"))}
+                if k not in ("timing", "plan_source")
+                and not k.startswith(("wall_time", "step_time"))}
     if isinstance(obj, list):
         return [_without_timings(v) for v in obj]
     return obj
