@@ -159,17 +159,24 @@ def build_library(out_dir=None, *, opt=None, force=False) -> Path:
     opt_flags = flags()["opt"] if opt is None else opt.split()
     out_dir = (Path(out_dir) if out_dir is not None
                else cache_root() / library_key(cc, opt_flags))
-    lib = out_dir / LIB_NAME
-    if lib.exists() and not force:
-        return lib
+    return _build_into(out_dir / LIB_NAME, lambda tmp: build_command(cc, opt_flags, tmp),
+                       "the C library", force)
+
+
+def _build_into(target: Path, command, what: str, force: bool) -> Path:
+    """``target``, compiled by ``command(tmp)`` (a compiler command writing ``tmp``) unless
+    it exists (or ``force``); ``what`` names it in the errors (CBackendError)."""
+    if target.exists() and not force:
+        return target
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
+        target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise CBackendError(f"cannot create the C library folder {out_dir}: {e.strerror}; "
-                            "set CRANE_HINF_CACHE_DIR to a writable folder") from None
-    tmp = out_dir / f".{LIB_NAME}.{os.getpid()}.tmp"
-    compile_into(build_command(cc, opt_flags, tmp), tmp, lib, "building the C library")
-    return lib
+        raise CBackendError(f"cannot create the folder of {what} {target.parent}: "
+                            f"{e.strerror}; set CRANE_HINF_CACHE_DIR to a writable "
+                            "folder") from None
+    tmp = target.parent / f".{target.name}.{os.getpid()}.tmp"
+    compile_into(command(tmp), tmp, target, f"building {what}")
+    return target
 
 
 def compile_into(cmd: list, tmp: Path, lib: Path, what: str) -> None:
@@ -230,17 +237,8 @@ def build_extension(out_dir=None, *, force=False) -> Path:
                  sys.version, suffix, str(include)):
         h.update(b"\0" + part.encode())
     out_dir = Path(out_dir) if out_dir is not None else cache_root() / h.hexdigest()[:16]
-    ext = out_dir / f"_pystep{suffix}"
-    if ext.exists() and not force:
-        return ext
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise CBackendError(f"cannot create the extension folder {out_dir}: {e.strerror}; "
-                            "set CRANE_HINF_CACHE_DIR to a writable folder") from None
-    tmp = out_dir / f"._pystep.{os.getpid()}.tmp"
-    compile_into(extension_command(cc, tmp), tmp, ext, "building the _pystep extension")
-    return ext
+    return _build_into(out_dir / f"_pystep{suffix}", lambda tmp: extension_command(cc, tmp),
+                       "the _pystep extension", force)
 
 
 def main(argv=None) -> int:

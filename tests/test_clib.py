@@ -1296,3 +1296,17 @@ def test_c_loop_takes_the_mass_clip_from_python(params, monkeypatch):
     assert free.extra["p_hat"][:, 1].max() > 1.2 * params.m  # the estimate moves past 1.2
     # the C loop's model (its u) follows the clipped mass: different runs
     assert not np.array_equal(free.u, clipped.u)
+
+
+def test_unwritable_build_folder_is_one_line(tmp_path):
+    """A cache folder that cannot be created (here: under a file) is one line naming it,
+    for the library and the extension alike."""
+    from crane_ctrl import cbuild
+
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    for build, what in ((cbuild.build_library, "the C library"),
+                        (cbuild.build_extension, "the _pystep extension")):
+        with pytest.raises(CBackendError, match=f"cannot create the folder of {what} "
+                                                f".*file/sub: .*CRANE_HINF_CACHE_DIR"):
+            build(blocker / "sub")
