@@ -226,19 +226,26 @@ class PlanCache:
     sources: dict = field(default_factory=dict)
 
     def load(self, key: str):
-        """The cached plan of ``key``, or None."""
+        """The cached plan of ``key``, or None (a file that cannot be read is counted in
+        ``sources["unreadable"]`` and the move is planned again)."""
+        import zipfile
+
         from .planner import PlannedTransfer
 
         for folder in (self.write, self.read):
             path = folder / f"{key}.npz" if folder is not None else None
             if path is not None and path.exists():
-                return PlannedTransfer.load(path)
+                try:
+                    return PlannedTransfer.load(path)
+                except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile):
+                    self.sources["unreadable"] = self.sources.get("unreadable", 0) + 1
         return None
 
     def keep(self, key: str, plan, source: str) -> None:
-        """Leave ``plan`` in ``write`` (if not there yet) and count its ``source``."""
+        """Leave ``plan`` in ``write`` (if not there yet, or unreadable there) and count
+        its ``source``."""
         path = self.write / f"{key}.npz"
-        if not path.exists():
+        if source == "planned" or not path.exists():
             self.write.mkdir(parents=True, exist_ok=True)
             plan.save(path)
         self.sources[source] = self.sources.get(source, 0) + 1

@@ -111,7 +111,9 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
             reference = scenario_reference(job.scenario, cfg.params, cfg.geom, lc, planner,
                                            cache)
             if cache.sources:  # where the plan came from: planned, cache or memory
-                rec["plan_source"] = next(iter(cache.sources))
+                rec["plan_source"] = [k for k in cache.sources if k != "unreadable"][0]
+                if "unreadable" in cache.sources:
+                    rec["plan_cache_unreadable"] = True
             if reference is not None:
                 rec["reference"] = "mintime"
                 if getattr(reference, "weigh", None) is None:  # a weighed move plans in the run
@@ -701,14 +703,17 @@ def _ratio(t, T_min: float):
 
 def _plan_sources_line(records) -> list:
     """The report's line on where the runs' planned moves came from (none: no line)."""
+    records = list(records)
     n = {src: sum(r.get("plan_source") == src for r in records)
          for src in ("planned", "cache", "memory")}
+    bad = sum(bool(r.get("plan_cache_unreadable")) for r in records)
     if not any(n.values()):
         return []
     return [f"- Planned moves: {n['planned']} planned in this run, {n['cache']} loaded from "
             f"the plan cache (`{PLANS}/` of the report replaced, or of this one from another "
             f"worker; `--no-plan-cache` plans every move), {n['memory']} reused within a "
-            "worker process."]
+            "worker process" + (f"; {bad} cached plan file(s) could not be read and were "
+                                "planned again" if bad else "") + "."]
 
 
 def _raised_line(records, lc) -> str:

@@ -706,6 +706,14 @@ def test_plan_cache_reuses_the_moves_of_the_report_it_replaces(tmp_path, monkeyp
     assert {r.get("plan_source") for r in second["runs"].values()} == {"cache", "memory", None}
     assert "0 planned in this run, 2 loaded from the plan cache" in text
     assert len(list((out / "plans").glob("*.npz"))) == 2  # kept for the next report
+    monkeypatch.undo()  # the planner back
+    for f in (out / "plans").iterdir():  # a damaged cache: counted, planned again
+        f.write_bytes(b"not a plan")
+    third, csv3, text = run()
+    assert csv3 == csv1 and "2 cached plan file(s) could not be read" in text
+    assert {r.get("plan_source") for r in third["runs"].values()} == {"planned", "memory",
+                                                                       None}
+    monkeypatch.setattr(planner, "plan_transfer", no_planning)
     with pytest.raises(AssertionError, match="planned although"):
         run(["--no-plan-cache"])
     with pytest.raises(AssertionError, match="planned although"):
