@@ -392,7 +392,8 @@ def _main(args) -> int:
         figure = (not args.no_plots and cfg.geom is not None)
         side = (functools.partial(_workspace_figure, stage, cfg, chosen, previous),) \
             if figure else ()
-        records = _run_jobs(jobs, cfg, stage, n_workers, args.quiet, previous, side, plans)
+        records = _run_jobs(jobs, cfg, stage, n_workers, args.quiet, previous=previous,
+                            side_tasks=side, plans=plans)
         t_runs = time.perf_counter() - t_runs
         ctx = {"cfg": cfg, "chosen": chosen, "records": records, "sweep_sc": sweep_sc,
                "min_rhos": min_rhos, "rho_of": rho_of, "transfer": transfer, "args": args,

@@ -44,7 +44,8 @@ def test_rerun_replaces_the_report_as_a_whole(old_report):
 def test_interrupt_keeps_the_earlier_report(old_report, monkeypatch):
     before = {p: p.read_bytes() for p in old_report.rglob("*") if p.is_file()}
 
-    def interrupted(jobs, cfg, out, n_workers, quiet=False, previous=None, side_tasks=()):
+    def interrupted(jobs, cfg, out, n_workers, quiet=False, previous=None, side_tasks=(),
+                    plans=None):
         (out / "csv").mkdir()
         (out / "csv" / "half_written.csv").write_text("t\n")
         raise KeyboardInterrupt
