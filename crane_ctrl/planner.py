@@ -792,10 +792,13 @@ class PlannedTransfer:
         meta = {"Ts": self.Ts, "t0": self.t0, "params": asdict(self.params),
                 "T_min_time": self.T_min_time, "stats": _jsonable(self.stats)}
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "wb") as fh:
-            np.savez(fh, X=self.X, U=self.U, spline=self.spline,
-                     meta=np.array(json.dumps(meta, allow_nan=False)))
-        os.replace(tmp, path)
+        try:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, X=self.X, U=self.U, spline=self.spline,
+                         meta=np.array(json.dumps(meta, allow_nan=False)))
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)  # nothing left behind by a failed write
 
     @classmethod
     def load(cls, path) -> PlannedTransfer:
