@@ -259,14 +259,15 @@ def _planned(x0: tuple, target: tuple, params: Params, geom, limits, Ts: float,
     """The planned move of these inputs: from this process's plans, the plan cache, or
     ``planner.plan_transfer`` (in that order)."""
     key = plan_key(x0, target, params, geom, limits, Ts, substeps)
-    plan, source = _PLANS.get(key), "memory"
+    source, plan = "memory", _PLANS.get(key)
+    if plan is None and cache is not None:
+        source, plan = "cache", cache.load(key)
     if plan is None:
-        plan, source = (cache.load(key) if cache is not None else None), "cache"
-        if plan is None:
-            from .planner import plan_transfer
+        from .planner import plan_transfer
 
-            plan, source = plan_transfer(np.array(x0), np.array(target), params, geom,
-                                         limits, Ts=Ts, substeps=substeps), "planned"
+        source, plan = "planned", plan_transfer(np.array(x0), np.array(target), params,
+                                                geom, limits, Ts=Ts, substeps=substeps)
+    if source != "memory":
         if len(_PLANS) >= 64:
             _PLANS.pop(next(iter(_PLANS)))
         _PLANS[key] = plan

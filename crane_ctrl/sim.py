@@ -487,12 +487,16 @@ def plan_jobs(cfg, chosen, args, rho_of) -> tuple[list, list, bool]:
     return jobs, sweep_sc, transfer
 
 
+def _previous_folder(out: Path, name: str) -> Path | None:
+    """Folder ``name`` of the report being replaced (a cache), or None when ``out`` holds
+    no crane-hinf report or the report has no such folder."""
+    folder = Path(out) / name
+    return folder if (Path(out) / outputs.MARKER).exists() and folder.is_dir() else None
+
+
 def _previous_figures(out: Path, args) -> Path | None:
     """The figure folder of the report being replaced (the figure cache), or None."""
-    if args.no_plots or args.no_figure_cache:
-        return None
-    fig = Path(out) / "fig"
-    return fig if (Path(out) / outputs.MARKER).exists() and fig.is_dir() else None
+    return None if args.no_plots or args.no_figure_cache else _previous_folder(out, "fig")
 
 
 #: the report's folder of the planned moves its runs used (experiment.PlanCache)
@@ -501,10 +505,7 @@ PLANS = "plans"
 
 def _previous_plans(out: Path, args) -> Path | None:
     """The plan folder of the report being replaced (the plan cache), or None."""
-    if args.no_plan_cache:
-        return None
-    plans = Path(out) / PLANS
-    return plans if (Path(out) / outputs.MARKER).exists() and plans.is_dir() else None
+    return None if args.no_plan_cache else _previous_folder(out, PLANS)
 
 
 #: the workspace figure's path in the report folder
@@ -583,12 +584,10 @@ def build_tables(ctx) -> dict:
                  "is mostly its floor (1 mm, 2 cm/s, 2 mrad, 0.05 rad/s) and a time is the "
                  "last noise excursion past it, not the move's settling (see the Settling "
                  "table)." if main_reference(cfg) == "mintime" else ""))
-    extra_prefix = TABLE_S_EXTRA[main_reference(cfg)][1]
-    extra = _ok(records[extra_prefix + s.name] for s in ctx["chosen"]
-                if extra_prefix + s.name in records)
-    tables["settling"] = settling_table(main_runs + extra)
     step_runs, planned = (_ok(r for r in runs_along(records, ctx["chosen"], cfg, ref)
                               if r is not None) for ref in ("step", "mintime"))
+    tables["settling"] = settling_table(main_runs + (
+        planned if main_reference(cfg) == "step" else step_runs))  # + Table S's extra runs
     if step_runs and planned:
         tables["S"] = step_vs_planned_table(step_runs, planned)
     if ctx["min_rhos"]:
