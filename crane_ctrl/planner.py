@@ -76,6 +76,11 @@ N_CTRL = 30  # control points per coordinate
 N_GRID = 81  # constraint points in tau, including both ends
 N_CTRL_FINE, N_GRID_FINE = 40, 161  # the accurate setting (tests against a direct OCP)
 COARSE = (16, 49)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
+# when both starts stall: fixed-duration moves at these multiples of the straight-line
+# guess's duration (a feasibility problem, ~10 iterations) start the minimum-time solve;
+# on a 4 kg crane (M = m = 2 kg) s3_down_left's minimum-time solve stalled from the guess
+# and the coarse start (600 iterations) and from a 2 s move, and converged from a 3 s one
+FEASIBLE_START_FACTORS = (1.25, 1.6, 2.0, 2.5)
 N_INSENSITIVE = 2  # equalities of PlannerLimits.swing_insensitive
 # PlannerLimits.swing_robust_L3: at least this many RK4 steps of each perturbed pendulum
 # over the move, a whole number per knot span (the cart velocity is smooth within a span);
@@ -929,7 +934,9 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         ``stats``: ``solve_time`` (s, stage 1 IPOPT), ``zoh_time`` (s),
         ``iterations`` (all IPOPT solves of the final grid), ``dip_rounds``,
         ``dip_resolve_failed``, ``warm_started``, ``n_ctrl``, ``n_grid``,
-        ``retried_from_coarse``, ``status``, ``zoh_iterations``, ``derivatives``
+        ``retried_from_coarse``, ``feasible_start`` (the fixed duration, s, the
+        minimum-time solve was started from, None if not needed), ``status``,
+        ``zoh_iterations``, ``derivatives``
         (how the NLP's Hessian and Jacobian were evaluated: "compiled C", or SX with
         the reason it was not compiled),
         ``naive_zoh_error`` (m, the
@@ -1216,11 +1223,36 @@ def _continuous_plan(move: _Move, n_ctrl: int, n_grid: int,
             Cc = wc[:-1].reshape(COARSE[0], 2).T
             w, st = prob.solve(prob.refit(Cc, float(wc[-1])))
             retried = True
+    feasible_start = None
+    if not st["success"] and move.duration is None and not move.limits.swing_robust_L3:
+        w, st, feasible_start = _from_feasible_moves(prob, w, st)
     plan = prob.result(w, st, warm_started=start is not None)
     plan = _tighten_dips(prob, plan)
     plan.stats["retried_from_coarse"] = retried
+    plan.stats["feasible_start"] = feasible_start
     plan.stats["solve_time"] = time.perf_counter() - tic
     return plan
+
+
+def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict) -> tuple:
+    """(w, st, D): the minimum-time solve started from a move of fixed duration D, for D
+    the FEASIBLE_START_FACTORS times the straight-line guess's duration in turn, until one
+    converges; else the stalled solve's (w, st) and None. A fixed-duration move is an
+    easy feasibility problem; IPOPT's stall from the guess is not a proof that no
+    transfer exists."""
+    move = prob.move
+    T_guess = float(prob.guess()[-1])
+    for factor in FEASIBLE_START_FACTORS:
+        D = factor * T_guess
+        fixed = _Problem(_Move(move.x0, move.target, move.params, move.geom, move.limits, D),
+                         prob.n, prob.nlp.n_grid)
+        wf, stf = fixed.solve(fixed.guess())
+        if not stf["success"]:
+            continue
+        w_try, st_try = prob.solve(wf)
+        if st_try["success"]:
+            return w_try, st_try, D
+    return w, st, None
 
 
 def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:

@@ -229,6 +229,28 @@ def test_closed_loop_completes_within_1_5_times_the_minimum(plans, name, state_s
     assert res.riccati_failures == []
 
 
+def test_a_heavy_crane_plans_from_a_fixed_duration_move_when_the_guess_stalls():
+    """On a 4 kg crane (M = m = 2 kg) IPOPT stalls on s3_down_left's minimum-time solve
+    from the straight-line guess and from the coarse start; a transfer exists (a slower
+    one), and the planner finds the fastest from a fixed-duration move
+    (FEASIBLE_START_FACTORS). Checked independently: the loop's plant driven by the
+    planned inputs ends at rest on the target, with the tensions (cables.tensions of
+    its states) inside [T_min, T_max]."""
+    sc = scenarios.get(["s3_down_left"])[0]
+    heavy = Params(M=2.0, m=2.0)
+    ref = planner.plan_transfer(sc.x0(), sc.target, heavy, GEOM)
+    assert ref.stats["feasible_start"] is not None
+    assert ref.T_min_time < ref.stats["feasible_start"]
+    plant, x = FastPlant(heavy), sc.x0()
+    T_lo, T_hi = np.inf, -np.inf
+    for k in range(ref.U.shape[0]):
+        T1, T2 = tensions(x[0], x[2], ref.U[k], GEOM)
+        T_lo, T_hi = min(T_lo, T1, T2), max(T_hi, T1, T2)
+        x = plant.step(x, ref.U[k])
+    np.testing.assert_allclose(x, sc.x_target(), atol=1e-9)
+    assert GEOM.T_min <= T_lo and T_hi <= GEOM.T_max
+
+
 def test_no_transfer_names_the_constraint():
     sc = scenarios.get(["s1_right"])[0]
     # holding the cart needs r T_i ~ 0.5 N m per winch: 0.3 N m cannot (checked before IPOPT)
