@@ -173,10 +173,15 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
 
 def weighing_summary(record: dict, plant_params: Params) -> dict:
     """The loop's weighing record (``extra["weighing"]``) with the weighed mass against
-    the true crane's: ``estimate`` and ``true`` (kg), ``error_pct``, ``time`` (s, the
-    switch), ``clipped``, ``T_min_time`` (s, the plan on the weighed model)."""
-    i = 1 if record["mass"] == "payload" else 0
-    est, true = record["params"][i], plant_params.vector()[i]
+    the true crane's: ``estimate`` and ``true`` (kg; with ``weigh_mass`` "both" the total
+    M + m), ``error_pct``, ``time`` (s, the switch), ``clipped``, ``T_min_time`` (s, the
+    plan on the weighed model); with "both" also ``split`` (``WeighedMove.identify``)."""
+    pw, pt = record["params"], plant_params.vector()
+    if record["mass"] == "both":  # the weighed total (its split: record["split"])
+        est, true = pw[0] + pw[1], pt[0] + pt[1]
+    else:
+        i = 1 if record["mass"] == "payload" else 0
+        est, true = pw[i], pt[i]
     return {**record, "estimate": float(est), "true": float(true),
             "error_pct": float(100.0 * (est - true) / true), "time": record["t"]}
 

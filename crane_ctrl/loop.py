@@ -61,6 +61,7 @@ from .settings import (  # noqa: F401
     run_settings,
 )
 from .tension import TensionProjection
+from .weighing import weighed_params
 
 DEFAULT_Q_DIAG = tuple(default("tuning.Q_diag"))
 DEFAULT_R = default("tuning.r")
@@ -113,7 +114,10 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     loop calls its ``weigh`` once at ``reference.switch_sample(Ts)``: the weight error of
     d_hat moves into the filter's and the controller's model and the move is planned on
     it (``extra["weighing"]``); that needs ``offset_free`` and a per-sample backend
-    (ValueError otherwise; ``auto`` resolves to one).
+    (ValueError otherwise; ``auto`` resolves to one). With its ``mass`` "both" the loop
+    also calls ``identify`` at ``reference.split_sample()`` (the plan's end) with the
+    measurements and inputs since the weighing, and switches both models to the split
+    it returns (``extra["weighing"]["split"]``).
     Every controller receives ``u_ff - d_hat`` as its feedforward; one with a
     ``set_disturbance(d_hat)`` method (the NMPC) also gets d_hat before each step.
     """
@@ -164,6 +168,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     mass_estimate = config.mass_estimate if DH is not None else "none"
     p_model = params.vector()  # the model the mass estimate moves (the weighed one after k_w)
     k_weigh = reference.switch_sample(config.Ts) if weighing else -1
+    k_split = -1  # weigh_mass "both": the sample that identifies the split (after k_weigh)
+    YM = np.empty((N, 3)) if weighing and reference.mass == "both" else None
     if mass_estimate != "none":
         set_params = _model_setter(controller, mass_estimate)
         PH = np.zeros((N, 4))
@@ -177,6 +183,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
             # state_source "true" (ideal sensing): the disturbance observer gets the
             # true positions without noise; only its d_hat is used.
             y = measure(x, rng, noise_std)
+            if YM is not None:
+                YM[k] = y
             x_hat = filt.update(y, k)
             if not np.all(np.isfinite(x_hat)) or (DH is not None
                                                   and not np.all(np.isfinite(filt.d_hat))):
@@ -187,6 +195,15 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         if k == k_weigh:  # weigh, switch the filter and controller, plan the move
             p_model, plan_wall = _weigh(reference, filt, controller, x_hat, k, t)
             tic += plan_wall  # a real crane plans while it holds: not the sample's step time
+            if YM is not None:
+                k_split = reference.split_sample()
+        elif k == k_split:  # the split of the weighed total, identified from the move
+            p_id = reference.identify(YM[k_weigh:k + 1], U[k_weigh:k], k, t)
+            tic += reference.record["split"]["wall_s"]
+            if p_id is not None:
+                filt.set_params(p_id)
+                controller.set_params(p_id)
+                p_model = p_id
         if k == 0:
             x_d, u_d = reference_at(reference, t)  # validated once
         else:
@@ -262,10 +279,10 @@ def _check_weighing(reference, config: LoopConfig, controller) -> None:
 
 def _weigh(reference, filt, controller, x_hat, k: int, t: float):
     """The weighing at sample k (crane_ctrl.weighing): the weight error of d_hat moved
-    into the filter's and the controller's model (``offsetfree.estimated_params``), the
+    into the filter's and the controller's model (``weighing.weighed_params``), the
     move planned on it from x_hat. Returns (the weighed p (4,), planner wall seconds)."""
     d_hat = filt.d_hat
-    p_w, clipped = estimated_params(filt.params, d_hat, reference.mass)
+    p_w, clipped = weighed_params(filt.params, d_hat, reference.mass)
     filt.set_params(p_w)  # d_y rebased: the model now carries the weight
     controller.set_params(p_w)
     reference.weigh(p_w, x_hat, k, t, d_hat=d_hat.tolist(), clipped=bool(clipped))

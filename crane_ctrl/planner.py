@@ -76,11 +76,20 @@ N_CTRL = 30  # control points per coordinate
 N_GRID = 81  # constraint points in tau, including both ends
 N_CTRL_FINE, N_GRID_FINE = 40, 161  # the accurate setting (tests against a direct OCP)
 COARSE = (16, 49)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
-# when both starts stall: fixed-duration moves at these multiples of the straight-line
-# guess's duration (a feasibility problem, ~10 iterations) start the minimum-time solve;
+# when both starts stall: the first fixed-duration move that converges at these multiples
+# of the straight-line guess's duration (a feasibility problem, ~10 iterations) starts the
+# minimum-time solve;
 # on a 4 kg crane (M = m = 2 kg) s3_down_left's minimum-time solve stalled from the guess
 # and the coarse start (600 iterations) and from a 2 s move, and converged from a 3 s one
 FEASIBLE_START_FACTORS = (1.25, 1.6, 2.0, 2.5)
+# if it stalls from there too: bisection on the fixed duration, to this fraction of the
+# duration (from an x_hat with the cart moving, on a crane weighed at m = 2.96 kg,
+# M = 1 kg, it stalled from every fixed-duration start)
+DURATION_BISECTION_TOL = 0.01
+# IPOPT iterations of one bisection solve: the feasible ones took 7-20 on the weighed
+# cranes measured (one 111, which the cap then counts as infeasible: that s3 move ended at
+# 1.91 s instead of 1.39 s), an infeasible one runs to the cap (150: ~1.7 s each)
+BISECTION_MAX_ITER = 40
 N_INSENSITIVE = 2  # equalities of PlannerLimits.swing_insensitive
 # PlannerLimits.swing_robust_L3: at least this many RK4 steps of each perturbed pendulum
 # over the move, a whole number per knot span (the cart velocity is smooth within a span);
@@ -935,7 +944,10 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         ``iterations`` (all IPOPT solves of the final grid), ``dip_rounds``,
         ``dip_resolve_failed``, ``warm_started``, ``n_ctrl``, ``n_grid``,
         ``retried_from_coarse``, ``feasible_start`` (the fixed duration, s, the
-        minimum-time solve was started from, None if not needed), ``status``,
+        minimum-time solve was started from, None if not needed),
+        ``duration_bisection`` (fixed-duration solves of the bisection that found the
+        duration when the minimum-time solve stalled from every start; 0 if none: then
+        the plan is the shortest feasible fixed-duration move to 1 %), ``status``,
         ``zoh_iterations``, ``derivatives``
         (how the NLP's Hessian and Jacobian were evaluated: "compiled C", or SX with
         the reason it was not compiled),
@@ -1105,7 +1117,7 @@ class _Continuous:
 class _Problem:
     """One NLP instance of a move on (n_ctrl, n_grid): parameters and bounds."""
 
-    def __init__(self, move: _Move, n_ctrl: int, n_grid: int):
+    def __init__(self, move: _Move, n_ctrl: int, n_grid: int, max_iter: int | None = None):
         lbg_pt, ubg_pt = _g_bounds(move.limits, move.geom, move.params, move.theta_envelope)
         rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
         self.lbg_pt, self.ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
@@ -1114,6 +1126,8 @@ class _Problem:
         extra = _EXTRA
         if move.limits.swing_robust_minmax:  # an optimum inside a narrow feasible set
             extra = (*extra, ("ipopt.max_iter", MINMAX_MAX_ITER))
+        if max_iter is not None:
+            extra = (*extra, ("ipopt.max_iter", int(max_iter)))
         self.nlp = _nlp(n_ctrl, n_grid, rows, extra, ins, robust)
         self.move, self.n = move, n_ctrl
         self.par = np.concatenate([move.x0, move.params.vector(),
@@ -1223,36 +1237,62 @@ def _continuous_plan(move: _Move, n_ctrl: int, n_grid: int,
             Cc = wc[:-1].reshape(COARSE[0], 2).T
             w, st = prob.solve(prob.refit(Cc, float(wc[-1])))
             retried = True
-    feasible_start = None
+    how = None
     if not st["success"] and move.duration is None and not move.limits.swing_robust_L3:
-        w, st, feasible_start = _from_feasible_moves(prob, w, st)
+        w, st, how = _from_feasible_moves(prob, w, st)
     plan = prob.result(w, st, warm_started=start is not None)
     plan = _tighten_dips(prob, plan)
     plan.stats["retried_from_coarse"] = retried
-    plan.stats["feasible_start"] = feasible_start
+    plan.stats.update(how or {"feasible_start": None, "duration_bisection": 0})
     plan.stats["solve_time"] = time.perf_counter() - tic
     return plan
 
 
 def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict) -> tuple:
-    """(w, st, D): the minimum-time solve started from a move of fixed duration D, for D
-    the FEASIBLE_START_FACTORS times the straight-line guess's duration in turn, until one
-    converges; else the stalled solve's (w, st) and None. A fixed-duration move is an
-    easy feasibility problem; IPOPT's stall from the guess is not a proof that no
+    """(w, st, how) when the minimum-time solve stalled from the guess and the coarse
+    start: the minimum-time solve started from a move of fixed duration D, the first of
+    FEASIBLE_START_FACTORS times the straight-line guess's duration that converges (a
+    fixed-duration move is an easy feasibility problem); if that stalls too, the
+    shortest fixed duration found by bisection (to DURATION_BISECTION_TOL) below D, each
+    solve started from the last feasible motion (the spline is in tau = t / T, so a
+    motion at one duration starts another), and the minimum-time solve from it if that
+    converges shorter. ``how`` (a dict for the plan's stats:
+    ``feasible_start``, the duration started from, and ``duration_bisection``, the
+    number of bisection solves, 0 if none), or None with the stalled (w, st) when no
+    fixed-duration move converges either. IPOPT's stall is not a proof that no
     transfer exists."""
     move = prob.move
+
+    def fixed(D, w_start=None, max_iter=None):
+        fp = _Problem(_Move(move.x0, move.target, move.params, move.geom, move.limits, D),
+                      prob.n, prob.nlp.n_grid, max_iter)
+        return fp.solve(fp.guess() if w_start is None else w_start)
+
     T_guess = float(prob.guess()[-1])
-    for factor in FEASIBLE_START_FACTORS:
-        D = factor * T_guess
-        fixed = _Problem(_Move(move.x0, move.target, move.params, move.geom, move.limits, D),
-                         prob.n, prob.nlp.n_grid)
-        wf, stf = fixed.solve(fixed.guess())
-        if not stf["success"]:
-            continue
-        w_try, st_try = prob.solve(wf)
-        if st_try["success"]:
-            return w_try, st_try, D
-    return w, st, None
+    for factor in FEASIBLE_START_FACTORS:  # the first fixed duration that converges
+        D_hi = factor * T_guess
+        w_hi, st_hi = fixed(D_hi)
+        if st_hi["success"]:
+            break
+    else:
+        return w, st, None
+    w_try, st_try = prob.solve(w_hi)
+    if st_try["success"]:
+        return w_try, st_try, {"feasible_start": D_hi, "duration_bisection": 0}
+    lo, solves = 0.25 * D_hi, 0
+    while D_hi - lo > DURATION_BISECTION_TOL * D_hi:
+        D = 0.5 * (lo + D_hi)
+        wf, stf = fixed(D, np.concatenate([w_hi[:-1], [D]]), BISECTION_MAX_ITER)
+        solves += 1
+        if stf["success"]:
+            D_hi, w_hi, st_hi = D, wf, stf
+        else:
+            lo = D
+    how = {"feasible_start": D_hi, "duration_bisection": solves}
+    w_try, st_try = prob.solve(w_hi)
+    if st_try["success"] and w_try[-1] <= D_hi:
+        return w_try, st_try, how
+    return w_hi, st_hi, how
 
 
 def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:

@@ -52,8 +52,9 @@ MASS_ESTIMATES = ("none", "cart", "payload")
 #: The sim's reference for each scenario: a setpoint step, or the minimum-time planned
 #: move (crane_ctrl.planner) under the [planner] limits.
 REFERENCES = ("step", "mintime")
-#: Which mass of the model a weighing before a planned move (planner.weigh_time) moves.
-WEIGH_MASSES = ("payload", "cart")
+#: Which mass of the model a weighing before a planned move (planner.weigh_time) moves;
+#: "both": both in proportion, then the split identified from the move (crane_ctrl.weighing).
+WEIGH_MASSES = ("payload", "cart", "both")
 
 #: Old spellings still accepted (with a DeprecationWarning): old -> new.
 DEPRECATED_VALUES = {("loop.backend", "python"): "fast"}
@@ -191,7 +192,10 @@ SETTINGS = (
             "the controller and filter to it (needs loop.offset_free; settling counts from "
             "t = 0); 0: off", cli=True),
     Setting("planner.weigh_mass", _choice(WEIGH_MASSES), "payload",
-            "which mass the weighing (planner.weigh_time) attributes the weight error to",
+            "which mass the weighing (planner.weigh_time) attributes the weight error to; "
+            "'both': both masses scaled by it (the split is unobservable at rest), then the "
+            "split identified from the move's measurements and inputs at the plan's end and "
+            "the controller and filter switched to it (needs loop.mass_estimate = 'none')",
             cli=True),
     Setting("planner.moves_table", "bool", True,
             "also run every scenario along the other reference for the settling table, "

@@ -35,6 +35,27 @@ plans while it holds), and the plan's minimum time.
 
 Settling times of a weighed run count from ``t = 0``: the weighing is part of the
 move's cost.
+
+Both masses uncertain (``mass = "both"``)
+-----------------------------------------
+At rest the weight tells only the total ``M + m``, not its split. Attributing it to
+the wrong mass costs the loop its swing damping: with the cart twice the model's and
+the payload half of it (``M + m`` = 2.5 kg), a weighing that gives the payload the
+weight (1.0 + 1.5 kg) left every scenario unsettled after 8 s (docs/planner.md). With
+``"both"`` the weighing scales both masses by the weight ratio, the move is planned on
+that model, and at the plan's end (sample ``k_w + ceil(T_min / Ts)``) the split is
+identified from the move (:func:`identify_split`): the cart's horizontal force balance
+
+    u_x = M xdd + m v_x,   v_x = xdd sin^2 th - (ydd + g) sin th cos th - L3 thd^2 sin th
+
+(Eq 1 with the swing equation substituted: linear in the masses), integrated over
+windows of SPLIT_WINDOW samples (no differentiated input), with ``M = W - m`` for the
+weighed total ``W``, the positions differentiated by a Savitzky-Golay filter of the
+measurements. If the standard error of ``m`` is below SPLIT_MAX_SE times ``W`` and
+both masses are within ``offsetfree.MASS_ESTIMATE_RANGE`` of the weighed ones, the
+filter's and the controller's model switch to the identified split (the total, so the
+holding input and d_y, unchanged); otherwise (a move without swing, e.g. straight up)
+the weighed model is kept and the record says why. The plan stays the weighed one.
 """
 
 from __future__ import annotations
@@ -46,9 +67,104 @@ import numpy as np
 
 from .errors import PlannerError
 from .model import NX, Params, as_vector, holding_input
+from .offsetfree import MASS_ESTIMATE_RANGE, estimated_params
 from .settings import WEIGH_MASSES, check_choice
 
-__all__ = ["WeighedMove", "WEIGH_MASSES"]
+__all__ = ["WeighedMove", "WEIGH_MASSES", "weighed_params", "identify_split"]
+
+#: identify_split: the Savitzky-Golay window (samples) and polynomial order, the samples
+#: per integral of the regression, and the largest standard error of m, as a fraction of
+#: the weighed total, at which the split is taken. Measured on s1_right's move at M x 2,
+#: m x 0.5 (m = 0.5 kg; 1 mm / 1 mrad noise, 20 draws): (7, 2) and 10 give m = 0.509
+#: from the noise-free positions, 0.528 +- 0.084 kg noisy; (11, 3) 0.658 / 0.674 +- 0.083
+#: (it rounds off the velocity's kinks where the throws switch); (9, 4) and (11, 5) are
+#: unbiased noise-free but 0.63-0.71 +- 0.2 noisy; 5 / 20 samples per integral 0.43 +- 0.12
+#: / 0.52 +- 0.12. Using the plan as an instrument removed the noise bias (0.500) but
+#: doubled the spread (+- 0.156).
+SPLIT_SG_WINDOW, SPLIT_SG_ORDER = 7, 2
+SPLIT_WINDOW = 10
+SPLIT_MAX_SE = 0.1
+
+
+def weighed_params(p, d_hat, mass: str):
+    """(p_w (4,), clipped): the model p = [M, m, L3, g] with the weight error of d_hat
+    attributed to ``mass`` ("payload", "cart": ``offsetfree.estimated_params``; "both":
+    both masses scaled by (real weight) / (model weight), the ratio clipped to
+    ``offsetfree.MASS_ESTIMATE_RANGE``)."""
+    if mass != "both":
+        return estimated_params(p, d_hat, mass)
+    p = np.array(p, dtype=float)
+    total = p[0] + p[1]
+    ratio = (total - float(d_hat[1]) / p[3]) / total
+    lo, hi = MASS_ESTIMATE_RANGE
+    clipped = not lo <= ratio <= hi
+    p[:2] *= min(max(ratio, lo), hi)
+    return p, clipped
+
+
+def identify_split(Y, U, p, Ts: float) -> dict:
+    """The split of the total ``M + m`` of ``p`` identified from a move (module docstring).
+
+    Parameters
+    ----------
+    Y : (n + 1, 3) array_like, the measurements [x_R, y_R, theta] at samples 0 ... n
+    U : (n, 2) array_like, the inputs applied (held) over samples 0 ... n - 1
+    p : (4,) [M, m, L3, g], the weighed model (its total is kept, its L3 and g used)
+    Ts : float, the sample period (s)
+
+    Returns
+    -------
+    dict: ``params`` (4,) the identified model (``p`` if not identified), ``m``, ``m_se``
+    (kg, the least-squares estimate and its standard error), ``identified`` (bool),
+    ``reason`` (why not, else "").
+
+    Raises ValueError naming the value for inconsistent shapes, too few samples or a
+    non-positive Ts.
+    """
+    from scipy.signal import savgol_filter
+
+    Y, U = np.asarray(Y, dtype=float), np.asarray(U, dtype=float)
+    p = np.asarray(p, dtype=float)
+    n = U.shape[0] if U.ndim == 2 else -1
+    if U.ndim != 2 or U.shape[1] != 2 or Y.shape != (n + 1, 3):
+        raise ValueError(f"Y must be (n + 1, 3) and U (n, 2); got {Y.shape} and {U.shape}")
+    if n < max(SPLIT_SG_WINDOW, 3 * SPLIT_WINDOW):
+        raise ValueError(f"identify_split needs at least {max(SPLIT_SG_WINDOW, 3 * SPLIT_WINDOW)}"
+                         f" samples of a move; got {n}")
+    if not (math.isfinite(Ts) and Ts > 0):
+        raise ValueError(f"Ts must be a finite positive number; got {Ts!r}")
+    M, m, L3, g = (float(v) for v in p)
+    W = M + m
+    lo, hi = MASS_ESTIMATE_RANGE
+
+    def sg(col, deriv):
+        return savgol_filter(Y[:, col], SPLIT_SG_WINDOW, SPLIT_SG_ORDER, deriv=deriv,
+                             delta=Ts)
+
+    xd, th, thd = sg(0, 1), sg(2, 0), sg(2, 1)
+    xdd, ydd = sg(0, 2), sg(1, 2)
+    s, c = np.sin(th), np.cos(th)
+    vx = xdd * s * s - (ydd + g) * s * c - L3 * thd * thd * s
+    starts = np.arange(0, n - SPLIT_WINDOW + 1, SPLIT_WINDOW)
+    ends = starts + SPLIT_WINDOW
+    dxd = xd[ends] - xd[starts]
+    cum_v = np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * Ts)])  # trapezoid
+    cum_u = np.concatenate([[0.0], np.cumsum(U[:, 0] * Ts)])  # u held over each sample
+    r = (cum_v[ends] - cum_v[starts]) - dxd  # int u_x - W dxd = m (int v_x - dxd)
+    b = (cum_u[ends] - cum_u[starts]) - W * dxd
+    m_ls = float(r @ b / (r @ r)) if r @ r > 0 else math.nan
+    se = (math.sqrt(float(np.sum((b - r * m_ls) ** 2)) / (r.size - 1) / float(r @ r))
+          if math.isfinite(m_ls) else math.inf)
+    out = {"params": p.tolist(), "m": m_ls, "m_se": se, "identified": False, "reason": ""}
+    if not se <= SPLIT_MAX_SE * W:
+        out["reason"] = (f"standard error of m {se:.3g} kg above {SPLIT_MAX_SE:g} x (M + m) "
+                         f"= {SPLIT_MAX_SE * W:.3g} kg (too little swing or horizontal motion)")
+    elif not (lo * m <= m_ls <= hi * m and lo * M <= W - m_ls <= hi * M):
+        out["reason"] = (f"split M = {W - m_ls:.4g} kg, m = {m_ls:.4g} kg outside "
+                         f"{MASS_ESTIMATE_RANGE} x the weighed ({M:.4g}, {m:.4g}) kg")
+    else:
+        out.update(params=[W - m_ls, m_ls, L3, g], identified=True)
+    return out
 
 
 class WeighedMove:
@@ -63,8 +179,9 @@ class WeighedMove:
     geom : cables.CableGeometry or None (default geometry)
     limits : planner.PlannerLimits or None (defaults)
     weigh_time : float, > 0 s (``planner.weigh_time``)
-    mass : "payload" or "cart" (``planner.weigh_mass``): which mass carries the
-        weight error
+    mass : "payload", "cart" or "both" (``planner.weigh_mass``): which mass carries
+        the weight error; "both": both in proportion, the split identified at the plan's
+        end (:meth:`identify`)
     Ts, substeps : the loop's sample period and plant substeps (the plan is exact
         under this zero-order hold)
 
@@ -103,6 +220,7 @@ class WeighedMove:
         self.plan = None
         self.params_weighed = None
         self.record = None
+        self._k_weigh = None
 
     def switch_sample(self, Ts: float) -> int:
         """The sample k_w >= 1 at which the loop weighs: ``ceil(weigh_time / Ts)``.
@@ -147,13 +265,34 @@ class WeighedMove:
             plan = plan_transfer(x_hat, self.target, p, self.geom, self.limits, Ts=self.Ts,
                                  substeps=self.substeps, t0=t)
         except PlannerError as exc:
+            mass = {"payload": p.m, "cart": p.M, "both": p.M + p.m}[self.mass]
             raise PlannerError(f"weighing at t = {t:.2f} s ({self.mass} mass "
-                               f"{p.m if self.mass == 'payload' else p.M:.4g} kg): no move "
+                               f"{mass:.4g} kg): no move "
                                f"on the weighed model: {exc}",
                                constraint=exc.constraint) from exc
-        self.plan, self.params_weighed = plan, p
+        self.plan, self.params_weighed, self._k_weigh = plan, p, int(k)
         self.record = {"k": int(k), "t": float(t), "mass": self.mass,
                        "params": p.vector().tolist(), "T_min_time": float(plan.T_min_time),
                        "plan_duration": float(plan.duration),
                        "plan_cpu_s": time.process_time() - cpu,
                        "plan_wall_s": time.perf_counter() - wall, **record}
+
+    def split_sample(self) -> int | None:
+        """With ``mass = "both"``, after :meth:`weigh`: the sample at which the loop
+        identifies the split, the plan's end ``k_w + ceil(T_min / Ts)``; else None."""
+        if self.mass != "both" or self.plan is None:
+            return None
+        return self._k_weigh + math.ceil(self.plan.T_min_time / self.Ts - 1e-9)
+
+    def identify(self, Y, U, k: int, t: float):
+        """Identify the split from the move (:func:`identify_split` on the measurements
+        ``Y`` and inputs ``U`` since the weighing); record it in ``record["split"]``
+        with its CPU and wall time (the first call imports scipy.signal, about 1.5 s
+        here: the loop keeps it out of the sample's step time, as the planner's).
+        Returns the identified model (4,) or None when it is not identified."""
+        cpu, wall = time.process_time(), time.perf_counter()
+        res = identify_split(Y, U, self.params_weighed.vector(), self.Ts)
+        self.record["split"] = {"k": int(k), "t": float(t), **res,
+                                "cpu_s": time.process_time() - cpu,
+                                "wall_s": time.perf_counter() - wall}
+        return np.array(res["params"]) if res["identified"] else None

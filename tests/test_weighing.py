@@ -12,7 +12,7 @@ from crane_ctrl.loop import LoopConfig, run_loop
 from crane_ctrl.model import Params, holding_input, xdot
 from crane_ctrl.offsetfree import DisturbanceFilter
 from crane_ctrl.plant import Plant
-from crane_ctrl.weighing import WeighedMove
+from crane_ctrl.weighing import WeighedMove, identify_split, weighed_params
 
 PLANNER = {"reference": "mintime", "theta_max": 0.2, "t_max_margin": 2.0,
            "weigh_time": 1.0, "weigh_mass": "payload"}
@@ -113,7 +113,7 @@ def _move(**kw):
     ({"weigh_time": 0.0}, "weigh_time must be a finite number > 0 s; got 0.0"),
     ({"weigh_time": float("nan")}, "weigh_time must be a finite number > 0 s"),
     ({"weigh_time": True}, "weigh_time must be a finite number > 0 s"),
-    ({"mass": "hook"}, "weigh_mass must be one of ('payload', 'cart'); got 'hook'"),
+    ({"mass": "hook"}, "weigh_mass must be one of ('payload', 'cart', 'both'); got 'hook'"),
     ({"substeps": 0}, "substeps must be a positive integer"),
 ])
 def test_bad_weighing_arguments_are_one_line_errors(kw, needle):
@@ -192,3 +192,89 @@ def test_the_rho_backoff_removes_the_gain_spike_of_a_weighed_long_move():
         A, B = model.linearize(res.x_hat[k], res.u[k - 1], p_w)
         bound = hinf.min_rho(A, B, tun.Q, r=tun.r, L=tun.L, rtol=1e-4)
         assert rho >= 1.05 * bound * (1 - 1e-3), (k, rho, bound)
+
+
+# --------------------------------------------------------------- both masses uncertain
+
+BOTH = {**PLANNER, "weigh_time": 1.5}
+SPLIT_PLANT = Params(M=2.0, m=0.5)  # cart twice the model's, payload half: M + m = 2.5 kg
+
+
+def _split_run(name, mass, plant=SPLIT_PLANT):
+    sc = scenarios.get([name])[0]
+    model, geom = Params(), CableGeometry()
+    cfg = LoopConfig(duration=8.0, offset_free=True, tension_projection=True,
+                     rho_fallback=settings.RHO_FALLBACK)
+    ref = scenario_reference(sc, model, geom, cfg, {**BOTH, "weigh_mass": mass})
+    return ref, run_scenario(sc, params=model, plant_params=plant, config=cfg, reference=ref,
+                             geom=geom)
+
+
+@pytest.fixture(scope="module")
+def split_runs():
+    """s1_right on the crane with both masses wrong (M x 2, m x 0.5), weighed 1.5 s with
+    the weight given to the payload (the model 1 + 1.5 kg) and to both (1.25 + 1.25 kg,
+    then the split identified at the plan's end)."""
+    return {mass: _split_run("s1_right", mass) for mass in ("payload", "both")}
+
+
+def test_weighing_both_identifies_the_split_and_settles_where_the_payload_guess_does_not(
+        split_runs):
+    ref_p, res_p = split_runs["payload"]
+    ref_b, res_b = split_runs["both"]
+    # the weight alone: both weighings find the total within 1 % (truth: the plant's)
+    for res in (res_p, res_b):
+        w = res.metrics["weighing"]
+        total = w["params"][0] + w["params"][1]
+        assert abs(total - 2.5) < 0.01 * 2.5, w
+    wb = res_b.metrics["weighing"]
+    assert wb["mass"] == "both" and wb["params"][0] == pytest.approx(wb["params"][1])
+    split = wb["split"]
+    assert split["identified"], split
+    assert split["k"] == wb["k"] + int(np.ceil(ref_b.T_min_time / 0.01 - 1e-9))
+    # the identified split: closer to the truth (2, 0.5) than the weighed guess (1.25, 1.25)
+    M_id, m_id = split["params"][:2]
+    assert abs(m_id - 0.5) < 0.5 * abs(1.25 - 0.5)
+    assert abs(M_id + m_id - 2 * wb["params"][0]) < 1e-12  # the weighed total kept
+    # the payload guess leaves the swing undamped (not settled in 8 s), both settles
+    assert not res_p.metrics["converged"]
+    assert res_b.metrics["converged"] and res_b.metrics["riccati_failures"] == 0
+
+
+def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_runs):
+    """The regression (hand-derived from Eq 1) against the generated plant: the true
+    positions of the move (no noise) and its inputs give the plant's payload mass."""
+    ref, res = split_runs["both"]
+    w = res.metrics["weighing"]
+    k0, k1 = w["k"], w["split"]["k"]
+    Y = res.run.x[k0:k1 + 1][:, [0, 2, 4]]
+    out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
+    assert out["identified"] and abs(out["m"] - 0.5) < 0.05 * 0.5, out
+    assert out["m_se"] < 0.05  # the fit of the noise-free motion; the gate is 0.25 kg
+
+
+def test_identify_split_keeps_the_weighed_model_without_swing():
+    """s2_up is straight up: no swing, no horizontal motion, so nothing tells the split."""
+    _, res = _split_run("s2_up", "both")
+    split = res.metrics["weighing"]["split"]
+    assert not split["identified"] and "standard error of m" in split["reason"], split
+    assert split["params"] == res.metrics["weighing"]["params"]
+
+
+def test_weighed_params_both_scales_both_masses_to_the_real_weight():
+    p = Params().vector()  # 1 + 1 kg; real crane 2.5 kg: d_y = -(2.5 - 2) g
+    p_w, clipped = weighed_params(p, [0.0, -0.5 * p[3]], "both")
+    assert p_w[0] == p_w[1] == pytest.approx(1.25) and not clipped
+    np.testing.assert_array_equal(p_w[2:], p[2:])
+    p_w, clipped = weighed_params(p, [0.0, 50.0 * p[3]], "both")  # weight < 0: clipped
+    assert clipped and p_w[0] == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("args,needle", [
+    ((np.zeros((50, 3)), np.zeros((50, 2))), "Y must be (n + 1, 3) and U (n, 2)"),
+    ((np.zeros((11, 3)), np.zeros((10, 2))), "needs at least 30 samples of a move; got 10"),
+])
+def test_identify_split_bad_input_is_one_line(args, needle):
+    with pytest.raises(ValueError) as err:
+        identify_split(*args, Params().vector(), 0.01)
+    assert needle in str(err.value) and "\n" not in str(err.value)
