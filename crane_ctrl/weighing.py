@@ -84,6 +84,8 @@ __all__ = ["WeighedMove", "WEIGH_MASSES", "weighed_params", "identify_split"]
 SPLIT_SG_WINDOW, SPLIT_SG_ORDER = 7, 2
 SPLIT_WINDOW = 10
 SPLIT_MAX_SE = 0.1
+#: the fewest samples of a move identify_split takes (a shorter plan is identified later)
+SPLIT_MIN_SAMPLES = max(SPLIT_SG_WINDOW, 3 * SPLIT_WINDOW)
 
 
 def weighed_params(p, d_hat, mass: str):
@@ -128,9 +130,9 @@ def identify_split(Y, U, p, Ts: float) -> dict:
     n = U.shape[0] if U.ndim == 2 else -1
     if U.ndim != 2 or U.shape[1] != 2 or Y.shape != (n + 1, 3):
         raise ValueError(f"Y must be (n + 1, 3) and U (n, 2); got {Y.shape} and {U.shape}")
-    if n < max(SPLIT_SG_WINDOW, 3 * SPLIT_WINDOW):
-        raise ValueError(f"identify_split needs at least {max(SPLIT_SG_WINDOW, 3 * SPLIT_WINDOW)}"
-                         f" samples of a move; got {n}")
+    if n < SPLIT_MIN_SAMPLES:
+        raise ValueError(f"identify_split needs at least {SPLIT_MIN_SAMPLES} samples of a "
+                         f"move; got {n}")
     if not (math.isfinite(Ts) and Ts > 0):
         raise ValueError(f"Ts must be a finite positive number; got {Ts!r}")
     M, m, L3, g = (float(v) for v in p)
@@ -276,13 +278,18 @@ class WeighedMove:
                        "plan_duration": float(plan.duration),
                        "plan_cpu_s": time.process_time() - cpu,
                        "plan_wall_s": time.perf_counter() - wall, **record}
+        if self.mass == "both":  # replaced by identify() unless the run ends first
+            self.record["split"] = {"params": p.vector().tolist(), "identified": False,
+                                    "reason": "the run ended before the split sample"}
 
     def split_sample(self) -> int | None:
         """With ``mass = "both"``, after :meth:`weigh`: the sample at which the loop
-        identifies the split, the plan's end ``k_w + ceil(T_min / Ts)``; else None."""
+        identifies the split, the plan's end ``k_w + ceil(T_min / Ts)`` (at least
+        SPLIT_MIN_SAMPLES after ``k_w``); else None."""
         if self.mass != "both" or self.plan is None:
             return None
-        return self._k_weigh + math.ceil(self.plan.T_min_time / self.Ts - 1e-9)
+        return self._k_weigh + max(math.ceil(self.plan.T_min_time / self.Ts - 1e-9),
+                                   SPLIT_MIN_SAMPLES)
 
     def identify(self, Y, U, k: int, t: float):
         """Identify the split from the move (:func:`identify_split` on the measurements

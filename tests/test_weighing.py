@@ -231,7 +231,7 @@ def test_weighing_both_identifies_the_split_and_settles_where_the_payload_guess_
     assert wb["mass"] == "both" and wb["params"][0] == pytest.approx(wb["params"][1])
     split = wb["split"]
     assert split["identified"], split
-    assert split["k"] == wb["k"] + int(np.ceil(ref_b.T_min_time / 0.01 - 1e-9))
+    assert split["k"] == wb["k"] + max(int(np.ceil(ref_b.T_min_time / 0.01 - 1e-9)), 30)
     # the identified split: closer to the truth (2, 0.5) than the weighed guess (1.25, 1.25)
     M_id, m_id = split["params"][:2]
     assert abs(m_id - 0.5) < 0.5 * abs(1.25 - 0.5)
@@ -251,6 +251,17 @@ def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_ru
     out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
     assert out["identified"] and abs(out["m"] - 0.5) < 0.05 * 0.5, out
     assert out["m_se"] < 0.05  # the fit of the noise-free motion; the gate is 0.25 kg
+
+
+def test_a_run_that_ends_before_the_split_sample_says_so():
+    sc = scenarios.get(["s1_right"])[0]
+    model, geom = Params(), CableGeometry()
+    cfg = LoopConfig(duration=1.8, offset_free=True, tension_projection=True)
+    ref = scenario_reference(sc, model, geom, cfg, {**BOTH, "weigh_mass": "both"})
+    res = run_scenario(sc, params=model, plant_params=SPLIT_PLANT, config=cfg,
+                       reference=ref, geom=geom)
+    split = res.metrics["weighing"]["split"]
+    assert not split["identified"] and "ended before" in split["reason"]
 
 
 def test_identify_split_keeps_the_weighed_model_without_swing():
