@@ -101,6 +101,11 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
     rec = {"name": job.name, "kind": job.kind, "scenario": job.scenario.name,
            "delta_percent": job.delta, "param": job.param, "offset_free": lc.offset_free,
            "reference": "flat" if job.transfer_T else "step"}
+    if (planner or {}).get("weigh_time", 0.0) > 0 and not lc.offset_free:
+        # the weight comes from d_hat: a run without offset-free tracking (Table II's
+        # other mode) cannot weigh; it plans on the model, and the report counts it
+        planner = {**planner, "weigh_time": 0.0}
+        rec["weighing_skipped"] = True
     try:
         tuning = cfg.tuning if job.rho is None else dataclasses.replace(cfg.tuning, rho=job.rho)
         rec["rho"] = tuning.rho
@@ -136,6 +141,7 @@ def _execute(job: Job, cfg: config_mod.SimConfig, out: Path,
     rec.update(res.metrics)
     if "weighing" in res.metrics:  # the move planned on the weighed model during the run
         rec["T_min_time"] = res.metrics["weighing"]["T_min_time"]
+        rec["weighed"] = True
     if job.kind in ("scenario", "transfer", "step"):
         T_arr = job.transfer_T or cfg.transfer_T
         rec["transfer_metrics"] = transfer_metrics(res.run, job.scenario.x_target(), T_arr)
@@ -716,6 +722,20 @@ def _plan_sources_line(records) -> list:
                                 "planned again" if bad else "") + "."]
 
 
+def _weighing_line(records, planner: dict | None) -> list:
+    """The report's line on the weighing before planned moves (off: no line)."""
+    if not (planner or {}).get("weigh_time", 0.0) > 0:
+        return []
+    records = list(records)
+    weighed = sum(bool(r.get("weighed")) for r in records)
+    skipped = sum(bool(r.get("weighing_skipped")) for r in records)
+    return [f"- Weighing before the planned moves (`planner.weigh_time` = "
+            f"{planner['weigh_time']:g} s, `weigh_mass` = "
+            f"{planner.get('weigh_mass', 'payload')!r}): {weighed} run(s) weighed; "
+            f"{skipped} run(s) without offset-free tracking (the weight comes from d_hat) "
+            "planned on the model without weighing."]
+
+
 def _raised_line(records, lc) -> str:
     """The report's line on rho scheduling: samples solved at a raised rho, in how many
     runs, the largest rho used (every record counts; records without it had it off)."""
@@ -902,7 +922,8 @@ def render_markdown(ctx, tables, timing, sections) -> str:
         f"{timing['workers']} worker(s) (sum of per-run times {timing['sum_run_time_s']:.1f} s, "
         f"of which controller + filter update steps {timing['sum_step_time_s']:.1f} s; the "
         "rest is the plant integration and the filter's time update).",
-        *_plan_sources_line(records.values()), "",
+        *_plan_sources_line(records.values()),
+        *_weighing_line(records.values(), cfg.raw.get("planner")), "",
         "## Scenarios", "",
         "| scenario | start (m) | target (m) | theta0 (rad) | description |",
         "|---|---|---|---|---|",

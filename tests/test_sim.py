@@ -838,3 +838,21 @@ def test_workspace_figure_drawn_beside_the_runs_in_the_pool(tmp_path):
     assert sorted(figs["1"]) == ["s1_right_inputs_errors.png", "s1_right_states.png",
                                  "workspace.png"]
     assert figs["1"] == figs["2"]
+
+
+def test_a_run_without_offset_free_tracking_plans_without_the_weighing(tmp_path):
+    """Table II's other mode (offset-free off) cannot weigh (the weight comes from d_hat):
+    with planner.weigh_time on, such a run plans on the model and the report counts it;
+    the offset-free run of the same scenario weighs."""
+    path = tmp_path / "c.toml"
+    path.write_text("[planner]\nweigh_time = 1.0\n[loop]\nduration = 2.5\n")
+    cfg = config.load(path)
+    (sc,) = scenarios.get(["s2_up"])
+    off = sim._execute(sim.Job("sweep_s2_up_dm0_noof", "sweep", sc, offset_free=False),
+                       cfg, tmp_path)
+    on = sim._execute(sim.Job("s2_up", "scenario", sc), cfg, tmp_path)
+    assert "error" not in off and off["weighing_skipped"] and not off.get("weighed")
+    assert "error" not in on and on["weighed"] and not on.get("weighing_skipped")
+    (line,) = sim._weighing_line([off, on], cfg.raw["planner"])
+    assert "1 run(s) weighed; 1 run(s) without offset-free tracking" in line
+    assert sim._weighing_line([off, on], {"weigh_time": 0.0}) == []
