@@ -251,6 +251,35 @@ def test_a_heavy_crane_plans_from_a_fixed_duration_move_when_the_guess_stalls():
     assert GEOM.T_min <= T_lo and T_hi <= GEOM.T_max
 
 
+def test_duration_bisection_finds_a_feasible_move_when_every_minimum_time_solve_stalls(
+        plans, monkeypatch):
+    """The last fallback (planner._from_feasible_moves' bisection), forced: every
+    minimum-time solve is made to stall, fixed-duration solves run as usual. The plan
+    is the shortest feasible fixed duration found, checked independently (the loop's
+    plant driven by its inputs ends at rest on the target with the tensions in the band)
+    and against the unforced minimum time of the same move."""
+    sc, free = plans("s2_up")
+    solve = planner._Problem.solve
+
+    def stalled(self, w0):
+        if self.move.duration is None:
+            return np.asarray(w0, dtype=float), {"success": False, "iter_count": 0,
+                                                  "return_status": "Forced_Stall"}
+        return solve(self, w0)
+
+    monkeypatch.setattr(planner._Problem, "solve", stalled)
+    ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM)
+    assert ref.stats["duration_bisection"] > 0
+    assert ref.T_min_time == pytest.approx(ref.stats["feasible_start"])
+    assert 0.99 * free.T_min_time <= ref.T_min_time <= 1.15 * free.T_min_time
+    plant, x = FastPlant(P), sc.x0()
+    for k in range(ref.U.shape[0]):
+        T1, T2 = tensions(x[0], x[2], ref.U[k], GEOM)
+        assert GEOM.T_min <= min(T1, T2) and max(T1, T2) <= GEOM.T_max
+        x = plant.step(x, ref.U[k])
+    np.testing.assert_allclose(x, sc.x_target(), atol=1e-9)
+
+
 def test_no_transfer_names_the_constraint():
     sc = scenarios.get(["s1_right"])[0]
     # holding the cart needs r T_i ~ 0.5 N m per winch: 0.3 N m cannot (checked before IPOPT)
