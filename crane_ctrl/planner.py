@@ -76,13 +76,13 @@ N_CTRL = 30  # control points per coordinate
 N_GRID = 81  # constraint points in tau, including both ends
 N_CTRL_FINE, N_GRID_FINE = 40, 161  # the accurate setting (tests against a direct OCP)
 COARSE = (16, 49)  # (n_ctrl, n_grid) of the fallback start when IPOPT stalls
-# when both starts stall: the first fixed-duration move that converges at these multiples
-# of the straight-line guess's duration (a feasibility problem, ~10 iterations) starts the
-# minimum-time solve;
-# on a 4 kg crane (M = m = 2 kg) s3_down_left's minimum-time solve stalled from the guess
-# and the coarse start (600 iterations) and from a 2 s move, and converged from a 3 s one
+# when both starts stall: fixed-duration moves at these multiples of the straight-line
+# guess's duration (a feasibility problem, ~10 iterations) start the minimum-time solve
+# in turn; on a 4 kg crane (M = m = 2 kg) s3_down_left's minimum-time solve stalled from
+# the guess and the coarse start (600 iterations) and from a 2 s move, and converged from
+# a 3 s one
 FEASIBLE_START_FACTORS = (1.25, 1.6, 2.0, 2.5)
-# if it stalls from there too: bisection on the fixed duration, to this fraction of the
+# if it stalls from each: bisection on the fixed duration, to this fraction of the
 # duration (from an x_hat with the cart moving, on a crane weighed at m = 2.96 kg,
 # M = 1 kg, it stalled from every fixed-duration start)
 DURATION_BISECTION_TOL = 0.01
@@ -1250,10 +1250,11 @@ def _continuous_plan(move: _Move, n_ctrl: int, n_grid: int,
 
 def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict) -> tuple:
     """(w, st, how) when the minimum-time solve stalled from the guess and the coarse
-    start: the minimum-time solve started from a move of fixed duration D, the first of
-    FEASIBLE_START_FACTORS times the straight-line guess's duration that converges (a
-    fixed-duration move is an easy feasibility problem); if that stalls too, the
-    shortest fixed duration found by bisection (to DURATION_BISECTION_TOL) below D, each
+    start: the minimum-time solve started from a move of fixed duration D, for D the
+    FEASIBLE_START_FACTORS times the straight-line guess's duration in turn (a
+    fixed-duration move is an easy feasibility problem); if it stalls from each, the
+    shortest fixed duration found by bisection (to DURATION_BISECTION_TOL) below the
+    first D that converged, each
     solve started from the last feasible motion (the spline is in tau = t / T, so a
     motion at one duration starts another), and the minimum-time solve from it if that
     converges shorter. ``how`` (a dict for the plan's stats:
@@ -1269,16 +1270,19 @@ def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict) -> tuple:
         return fp.solve(fp.guess() if w_start is None else w_start)
 
     T_guess = float(prob.guess()[-1])
-    for factor in FEASIBLE_START_FACTORS:  # the first fixed duration that converges
-        D_hi = factor * T_guess
-        w_hi, st_hi = fixed(D_hi)
-        if st_hi["success"]:
-            break
-    else:
+    first = None  # the first fixed-duration move that converged: the bisection's top
+    for factor in FEASIBLE_START_FACTORS:
+        D = factor * T_guess
+        wf, stf = fixed(D)
+        if not stf["success"]:
+            continue
+        w_try, st_try = prob.solve(wf)
+        if st_try["success"]:
+            return w_try, st_try, {"feasible_start": D, "duration_bisection": 0}
+        first = first or (D, wf, stf)
+    if first is None:
         return w, st, None
-    w_try, st_try = prob.solve(w_hi)
-    if st_try["success"]:
-        return w_try, st_try, {"feasible_start": D_hi, "duration_bisection": 0}
+    D_hi, w_hi, st_hi = first
     lo, solves = 0.25 * D_hi, 0
     while D_hi - lo > DURATION_BISECTION_TOL * D_hi:
         D = 0.5 * (lo + D_hi)
