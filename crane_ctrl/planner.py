@@ -103,7 +103,14 @@ MAX_ITER = 150  # a stalled solve goes to the coarse start early (s7 stalled 227
 MINMAX_MAX_ITER = 500  # PlannerLimits.swing_robust_minmax
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
 T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
-_EXTRA = ()
+# IPOPT options of every plan. The adaptive barrier update (Nocedal, Waechter and Waltz
+# 2009) instead of the default monotone one: measured 2026-12-17 on the 8 default moves
+# 440 -> 284 iterations, 6.1 -> 4.8 s CPU, the same T_min to 5 digits; on 21 moves of
+# 4 kg and split cranes every solve converged from the straight-line guess (monotone: 7
+# needed the fixed-duration fallback), and on 3 weighed moves from a moving start, where
+# monotone stalled from every start (bisection: 1.57-1.91 s), it found 1.39-1.57 s in
+# 0.3-0.4 s
+_EXTRA = (("ipopt.mu_strategy", "adaptive"),)
 
 
 @dataclass(frozen=True)
