@@ -109,7 +109,9 @@ T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 # 4 kg and split cranes every solve converged from the straight-line guess (monotone: 7
 # needed the fixed-duration fallback), and on 3 weighed moves from a moving start, where
 # monotone stalled from every start (bisection: 1.57-1.91 s), it found 1.39-1.57 s in
-# 0.3-0.4 s
+# 0.3-0.4 s. Not for the swing_robust_L3 problems (their shooting rows and the min-max
+# epigraph), which keep IPOPT's monotone default: with adaptive the min-max plan on s5 at
+# 2 s ended at a worst ratio of 7.5 instead of below 1 (tests/test_planner.py -m shaping)
 _EXTRA = (("ipopt.mu_strategy", "adaptive"),)
 
 
@@ -1130,7 +1132,7 @@ class _Problem:
         self.lbg_pt, self.ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
         ins = bool(move.limits.swing_insensitive)
         robust = move.limits.swing_robust_L3
-        extra = _EXTRA
+        extra = () if robust else _EXTRA
         if move.limits.swing_robust_minmax:  # an optimum inside a narrow feasible set
             extra = (*extra, ("ipopt.max_iter", MINMAX_MAX_ITER))
         if max_iter is not None:
