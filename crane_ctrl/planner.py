@@ -108,8 +108,9 @@ T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 # 440 -> 284 iterations, 6.1 -> 4.8 s CPU, the same T_min to 5 digits; on 21 moves of
 # 4 kg and split cranes every solve converged from the straight-line guess (monotone: 7
 # needed the fixed-duration fallback), and on 3 weighed moves from a moving start, where
-# monotone stalled from every start (bisection: 1.57-1.91 s), it found 1.39-1.57 s in
-# 0.3-0.4 s. Not for the swing_robust_L3 problems (their shooting rows and the min-max
+# monotone stalled from every start (bisection: 1.57-1.91 s), it found 1.39-1.57 s
+# without the fixed-duration fallback (two in 0.3-1.2 s; s3's after a stall from the
+# guess and the coarse restart, 10-21 s). Not for the swing_robust_L3 problems (their shooting rows and the min-max
 # epigraph), which keep IPOPT's monotone default: with adaptive the min-max plan on s5 at
 # 2 s ended at a worst ratio of 7.5 instead of below 1 (tests/test_planner.py -m shaping)
 _EXTRA = (("ipopt.mu_strategy", "adaptive"),)
