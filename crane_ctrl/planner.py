@@ -110,9 +110,10 @@ T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 # needed the fixed-duration fallback), and on 3 weighed moves from a moving start, where
 # monotone stalled from every start (bisection: 1.57-1.91 s), it found 1.39-1.57 s
 # without the fixed-duration fallback (two in 0.3-1.2 s; s3's after a stall from the
-# guess and the coarse restart, 10-21 s). Not for the swing_robust_L3 problems (their shooting rows and the min-max
-# epigraph), which keep IPOPT's monotone default: with adaptive the min-max plan on s5 at
-# 2 s ended at a worst ratio of 7.5 instead of below 1 (tests/test_planner.py -m shaping)
+# guess and the coarse restart, 10-21 s). Not for the swing_robust_L3 problems (their
+# shooting rows and the min-max epigraph), which keep IPOPT's monotone default: with
+# adaptive the min-max plan on s5 at 2 s ended at a worst ratio of 7.5 instead of below 1
+# (tests/test_planner.py -m shaping)
 _EXTRA = (("ipopt.mu_strategy", "adaptive"),)
 
 
@@ -1264,12 +1265,11 @@ def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict) -> tuple:
     FEASIBLE_START_FACTORS times the straight-line guess's duration in turn (a
     fixed-duration move is an easy feasibility problem); if it stalls from each, the
     shortest fixed duration found by bisection (to DURATION_BISECTION_TOL) below the
-    first D that converged, each
-    solve started from the last feasible motion (the spline is in tau = t / T, so a
-    motion at one duration starts another), and the minimum-time solve from it if that
-    converges shorter. ``how`` (a dict for the plan's stats:
-    ``feasible_start``, the duration started from, and ``duration_bisection``, the
-    number of bisection solves, 0 if none), or None with the stalled (w, st) when no
+    first D that converged, each solve started from the last feasible motion (the spline
+    is in tau = t / T, so a motion at one duration starts another), and the minimum-time
+    solve from it if that converges shorter. ``how`` (a dict for the plan's stats:
+    ``feasible_start``, the duration started from, and ``duration_bisection``, the number
+    of bisection solves, 0 if none), or None with the stalled (w, st) when no
     fixed-duration move converges either. IPOPT's stall is not a proof that no
     transfer exists."""
     move = prob.move
