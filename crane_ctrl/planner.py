@@ -165,6 +165,13 @@ class PlannerLimits:
         ``duration`` (``plan_transfer``). With equal bounds it minimises the worst-case
         residual; with per-factor bounds (a reference's residuals, e.g. a ZVD move's)
         s <= 1 means at most the reference at every factor.
+    split_cart_mass : tuple of float
+        ``(M_lo, M_hi)`` kg (empty: off): the tension band (with ``tension_margin``) also
+        holds for every split ``(M', M + m - M')`` of the planned model's total with the
+        cart mass M' in this interval, for a crane whose weight is known but not its
+        split (``planner.weigh_mass = "both"``). Exact, not sampled: the motion is the
+        same for every split and the tensions are linear in M', so the two ends of the
+        interval are the worst cases. Needs ``0 < M_lo <= M_hi < M + m``.
     """
 
     tension_margin: float = 2.0
@@ -178,6 +185,7 @@ class PlannerLimits:
     swing_robust_L3: tuple = ()
     swing_robust_residual: float | tuple = 0.01
     swing_robust_minmax: bool = False
+    split_cart_mass: tuple = ()
 
     def __post_init__(self):
         def number(name, value, *, positive, optional=False):
@@ -202,6 +210,13 @@ class PlannerLimits:
             raise ValueError(f"PlannerLimits.swing_insensitive must be True or False; got "
                              f"{self.swing_insensitive!r}")
         self._check_robust()
+        split = self.split_cart_mass
+        if not (isinstance(split, (tuple, list)) and len(split) in (0, 2) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                and v > 0 for v in split) and (not split or split[0] <= split[1])):
+            raise ValueError("PlannerLimits.split_cart_mass must be () or (M_lo, M_hi) kg with "
+                             f"0 < M_lo <= M_hi; got {split!r}")
+        object.__setattr__(self, "split_cart_mass", tuple(float(v) for v in split))
 
     def _check_robust(self):
         factors = self.swing_robust_L3
@@ -302,18 +317,23 @@ def _jets(C: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------ pointwise constraint map
-# geometry vector: [x_a, y_a, x_b, y_b, r, I_a, I_b, ceil0, ceil1]; ceiling y = ceil0 + ceil1 x
-N_GEO = 9
+# geometry vector: [x_a, y_a, x_b, y_b, r, I_a, I_b, ceil0, ceil1, dM_lo, dM_hi]; ceiling
+# y = ceil0 + ceil1 x; dM: the cart-mass shifts of the extreme splits (M + dM, m - dM) of
+# PlannerLimits.split_cart_mass (0, 0 when off)
+N_GEO = 11
 G_NAMES = ("T1", "T2", "theta", "tau1", "tau2", "P1", "P2", "ceiling", "speed2", "accel2",
-           "link")
+           "link", "T1_split_lo", "T2_split_lo", "T1_split_hi", "T2_split_hi")
+#: the rows that are cable tensions (the dense dip check and the sampled check use them)
+TENSION_ROWS = (0, 1, 11, 12, 13, 14)
 # the NLP's constraint rows are divided by these typical magnitudes (N, rad, N m, W, m,
-# m^2/s^2, m^2/s^4, m/s^2) so that IPOPT sees rows of order 1
-G_SCALE = np.array([10.0, 10.0, 0.2, 1.0, 1.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0])
+# m^2/s^2, m^2/s^4, m/s^2, N) so that IPOPT sees rows of order 1
+G_SCALE = np.array([10.0, 10.0, 0.2, 1.0, 1.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0,
+                    10.0, 10.0, 10.0, 10.0])
 
 
 @lru_cache(maxsize=1)
 def _point_function() -> ca.Function:
-    """SX function (Y (2, 5), p (4), geo (9)) -> (x (6), u (2), g (11)) at one instant.
+    """SX function (Y (2, 5), p (4), geo (11)) -> (x (6), u (2), g (15)) at one instant.
 
     The flat maps written out compactly (the generated ``flat_state`` and
     ``flat_input`` take ~3x the instructions, and the NLP's Hessian cost grows
@@ -324,13 +344,17 @@ def _point_function() -> ca.Function:
         cart r = p + L3 n,   theta = atan2(-a_x, a_y),
         u = M r'' + M g e_y + m a        (cart: M r'' = u - M g e_y - m a),
 
-    and ``n'``, ``n''`` follow from ``a' = p^(3)``, ``a'' = p^(4)``.
+    and ``n'``, ``n''`` follow from ``a' = p^(3)``, ``a'' = p^(4)``. The motion is the
+    same for every split of the total ``M + m`` (it follows from the payload path and
+    L3 alone) and u is linear in the masses, so the tensions at the split
+    ``(M + dM, m - dM)`` are those of ``u + dM (r'' + g e_y - a)`` (rows ``T*_split_*``,
+    ``PlannerLimits.split_cart_mass``).
     """
     Y = ca.SX.sym("Y", 2, 5)
     p = ca.SX.sym("p", 4)
     geo = ca.SX.sym("geo", N_GEO)
     M, m, L3, grav = ca.vertsplit(p)
-    xa, ya, xb, yb, r, Ia, Ib, c0, c1 = ca.vertsplit(geo)
+    xa, ya, xb, yb, r, Ia, Ib, c0, c1, dM_lo, dM_hi = ca.vertsplit(geo)
     a = Y[:, 2] + ca.vertcat(0, grav)
     a1, a2 = Y[:, 3], Y[:, 4]
     s = ca.norm_2(a)
@@ -355,19 +379,24 @@ def _point_function() -> ca.Function:
         Ldot.append(rdv / L)
         Lddot.append((ca.dot(vel, vel) + ca.dot(rv, acc)) / L - rdv**2 / L**3)
     det = e[0][0] * e[1][1] - e[0][1] * e[1][0]
-    T1 = (u[0] * e[1][1] - u[1] * e[1][0]) / det
-    T2 = (e[0][0] * u[1] - e[0][1] * u[0]) / det
+
+    def cable_tensions(f):
+        return ((f[0] * e[1][1] - f[1] * e[1][0]) / det, (e[0][0] * f[1] - e[0][1] * f[0]) / det)
+
+    T1, T2 = cable_tensions(u)
+    d1, d2 = cable_tensions(acc + ca.vertcat(0, grav) - a)  # d T / d M along M + m fixed
     tau1 = r * T1 - Ia / r * Lddot[0]
     tau2 = r * T2 - Ib / r * Lddot[1]
     g = ca.vertcat(T1, T2, theta, tau1, tau2, tau1 * (-Ldot[0] / r), tau2 * (-Ldot[1] / r),
-                   pos[1] - (c0 + c1 * pos[0]), ca.dot(vel, vel), ca.dot(acc, acc), a[1])
+                   pos[1] - (c0 + c1 * pos[0]), ca.dot(vel, vel), ca.dot(acc, acc), a[1],
+                   T1 + dM_lo * d1, T2 + dM_lo * d2, T1 + dM_hi * d1, T2 + dM_hi * d2)
     return ca.Function("plan_point", [Y, p, geo], [x, u, g], ["Y", "p", "geo"],
                        ["x", "u", "g"])
 
 
 @lru_cache(maxsize=1)
 def _point_tau_function() -> ca.Function:
-    """SX function (Z (10,) tau-jet stacked by order, T, p, geo) -> (x (6), g (11))."""
+    """SX function (Z (10,) tau-jet stacked by order, T, p, geo) -> (x (6), g (15))."""
     Z = ca.SX.sym("Z", 10)
     T = ca.SX.sym("T")
     p = ca.SX.sym("p", 4)
@@ -453,14 +482,20 @@ def _robust_pendulums(C, T, par, n_ctrl: int, factors: tuple, starts=None):
     return ca.horzcat(*ends), energies
 
 
-def _geo_vector(geom: CableGeometry, limits: PlannerLimits) -> np.ndarray:
+def _geo_vector(geom: CableGeometry, limits: PlannerLimits,
+                params: Params | None = None) -> np.ndarray:
+    """The point function's fixed parameters (N_GEO); ``params`` (the planned model)
+    only with ``limits.split_cart_mass``."""
     if abs(geom.x_b - geom.x_a) < 1e-12:  # vertical motor line: no ceiling
         c0, c1 = 1e6, 0.0
     else:
         c1 = (geom.y_b - geom.y_a) / (geom.x_b - geom.x_a)
         c0 = geom.y_a - c1 * geom.x_a - limits.ceiling_clearance
+    dM = (0.0, 0.0)
+    if limits.split_cart_mass:
+        dM = tuple(M - params.M for M in limits.split_cart_mass)
     return np.array([geom.x_a, geom.y_a, geom.x_b, geom.y_b, geom.drum_radius, geom.I_a,
-                     geom.I_b, c0, c1])
+                     geom.I_b, c0, c1, *dM])
 
 
 @dataclass(frozen=True)
@@ -727,9 +762,10 @@ def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_
     P = limits.power_max if limits.power_max is not None else np.inf
     v2 = limits.v_max**2 if limits.v_max is not None else np.inf
     a2 = limits.a_max**2 if limits.a_max is not None else np.inf
+    lo_s, hi_s = (lo_T, hi_T) if limits.split_cart_mass else (-np.inf, np.inf)
     lo = [lo_T, lo_T, -theta_env, -tau, -tau, -P, -P, -np.inf, -np.inf, -np.inf,
-          LINK_TENSION_FLOOR * params.g]
-    hi = [hi_T, hi_T, theta_env, tau, tau, P, P, 0.0, v2, a2, np.inf]
+          LINK_TENSION_FLOOR * params.g, *(lo_s,) * 4]
+    hi = [hi_T, hi_T, theta_env, tau, tau, P, P, 0.0, v2, a2, np.inf, *(hi_s,) * 4]
     return np.array(lo), np.array(hi)
 
 
@@ -738,7 +774,11 @@ def _describe(name: str, lo: float, hi: float) -> str:
             "tau1": "winch 1 torque", "tau2": "winch 2 torque", "P1": "winch 1 power",
             "P2": "winch 2 power", "ceiling": "cart height below the ceiling",
             "speed2": "cart speed^2", "accel2": "cart acceleration^2",
-            "link": "payload ypdd + g (link in tension)"}[name]
+            "link": "payload ypdd + g (link in tension)",
+            "T1_split_lo": "cable 1 tension at the lightest cart of split_cart_mass",
+            "T2_split_lo": "cable 2 tension at the lightest cart of split_cart_mass",
+            "T1_split_hi": "cable 1 tension at the heaviest cart of split_cart_mass",
+            "T2_split_hi": "cable 2 tension at the heaviest cart of split_cart_mass"}[name]
     return f"{what} in [{lo:.4g}, {hi:.4g}]"
 
 
@@ -1142,7 +1182,7 @@ class _Problem:
         self.nlp = _nlp(n_ctrl, n_grid, rows, extra, ins, robust)
         self.move, self.n = move, n_ctrl
         self.par = np.concatenate([move.x0, move.params.vector(),
-                                   _geo_vector(move.geom, move.limits)])
+                                   _geo_vector(move.geom, move.limits, move.params)])
         self.n_eq = n_eq = NX + N_INSENSITIVE * ins
         scale = G_SCALE[list(rows)]
         self.lbg = np.concatenate([np.zeros(n_eq), np.tile(self.lbg_pt / scale, n_grid)])
@@ -1320,13 +1360,15 @@ def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
     tol = 0.5 * move.limits.tension_margin
     n_grid = prob.nlp.n_grid
     rows = list(prob.nlp.rows)
-    k_T = [rows.index(i) for i in (0, 1)]  # T1, T2 rows of the NLP
+    names = [i for i in TENSION_ROWS if i in rows]  # T1, T2 (and the split rows)
+    k_T = [rows.index(i) for i in names]  # their rows in the NLP
+    nt = len(names)
     t = np.linspace(0.0, 1.0, DIP_SAMPLES * (n_grid - 1) + 1)
     rounds = 0
     while True:
-        G = _dense_g(plan.C, plan.T, move.params, move.geom, move.limits, t * plan.T)[:2]
-        low = (lo_T - G).reshape(2, -1)[:, :-1].reshape(2, n_grid - 1, DIP_SAMPLES).max(2)
-        high = (G - hi_T).reshape(2, -1)[:, :-1].reshape(2, n_grid - 1, DIP_SAMPLES).max(2)
+        G = _dense_g(plan.C, plan.T, move.params, move.geom, move.limits, t * plan.T)[names]
+        low = (lo_T - G)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
+        high = (G - hi_T)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
         if max(low.max(), high.max()) <= tol or rounds == DIP_ROUNDS:
             plan.stats.update(dip_rounds=rounds, dip_resolve_failed=False)
             return plan
@@ -1370,6 +1412,8 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
              "tau_abs": float(np.abs(Gf[3:5]).max()),
              "power_abs": float(np.abs(Gf[5:7]).max()),
              "T_lo": float(Gf[0:2].min()), "T_hi": float(Gf[0:2].max())}
+    if limits.split_cart_mass:  # the continuous plan's tensions at the extreme splits
+        peaks.update(T_split_lo=float(Gf[11:15].min()), T_split_hi=float(Gf[11:15].max()))
     stats = {**plan.stats, "zoh_time": zoh_time, "refined": False, "zoh_iterations": zoh_iter,
              "naive_zoh_error": naive, "tension_range": (T_lo, T_hi), "peaks": peaks,
              "limits": asdict(limits), "theta_envelope": move.theta_envelope}
@@ -1408,7 +1452,7 @@ def _dense_g(C, T, params, geom, limits, t) -> np.ndarray:
     Y = _jets(C, T, t)
     H = np.concatenate(list(Y), axis=1)
     P = np.tile(params.vector()[:, None], (1, len(t)))
-    Gv = np.tile(_geo_vector(geom, limits)[:, None], (1, len(t)))
+    Gv = np.tile(_geo_vector(geom, limits, params)[:, None], (1, len(t)))
     return np.asarray(point(H, P, Gv)[2])
 
 
@@ -1454,12 +1498,18 @@ def _fit_path(move: _Move, n: int, tau: np.ndarray, path: np.ndarray, T: float) 
 
 def _check_endpoints(x0, target, params, geom, limits):
     lo, hi = limits.tension_band(geom)
+    split = limits.split_cart_mass
+    if split and not split[1] < params.M + params.m:
+        raise ValueError(f"PlannerLimits.split_cart_mass = {split} kg leaves no payload: the "
+                         f"cart mass must stay below the model's M + m = "
+                         f"{params.M + params.m:.4g} kg")
     for what, (xr, yr) in (("start", x0[[0, 2]]), ("target", target)):
         ok, reason = in_workspace(xr, yr, params, geom)
         if not ok:
             raise PlannerError(f"no transfer: the {what} is outside the cable workspace: "
                                f"{reason}", constraint="workspace")
-        ceiling = float(_geo_vector(geom, limits)[7] + _geo_vector(geom, limits)[8] * xr)
+        geo = _geo_vector(geom, limits, params)
+        ceiling = float(geo[7] + geo[8] * xr)
         if yr > ceiling:
             raise PlannerError(f"no transfer: the {what} height y_R = {yr:.4g} m is above the "
                                f"ceiling {ceiling:.4g} m (ceiling_clearance = "
@@ -1773,10 +1823,12 @@ def _cart_motion_g(r, v, a, theta, thetadot, params: Params, geom: CableGeometry
     X = np.column_stack([r[:, 0], v[:, 0], r[:, 1], v[:, 1], theta, thetadot])
     tau = winch_torques(X, a, T, geom)
     power = tau * (-np.column_stack(cable_rates(X, geom)) / geom.drum_radius)
-    geo = _geo_vector(geom, limits)
+    geo = _geo_vector(geom, limits, params)
+    T_split = [np.column_stack(tensions(r[:, 0], r[:, 1], u + dM * (a - pdd), geom))
+               for dM in geo[9:11]]  # (M + dM, m - dM): u moves by dM (r'' - p'')
     return np.array([T[:, 0], T[:, 1], theta, tau[:, 0], tau[:, 1], power[:, 0], power[:, 1],
                      r[:, 1] - (geo[7] + geo[8] * r[:, 0]), np.sum(v * v, axis=1),
-                     np.sum(a * a, axis=1), pdd[:, 1] + grav])
+                     np.sum(a * a, axis=1), pdd[:, 1] + grav, *T_split[0].T, *T_split[1].T])
 
 
 def shaped_move_check(move, params: Params, geom: CableGeometry | None = None,

@@ -55,6 +55,9 @@ REFERENCES = ("step", "mintime")
 #: Which mass of the model a weighing before a planned move (planner.weigh_time) moves;
 #: "both": both in proportion, then the split identified from the move (crane_ctrl.weighing).
 WEIGH_MASSES = ("payload", "cart", "both")
+#: planner.split_mass_range's default: with weigh_mass "both", each true mass is assumed
+#: within these factors of the model's (the payload and cart errors of issue 20's grid)
+SPLIT_MASS_RANGE = (0.5, 2.0)
 
 #: Old spellings still accepted (with a DeprecationWarning): old -> new.
 DEPRECATED_VALUES = {("loop.backend", "python"): "fast"}
@@ -71,7 +74,8 @@ class Setting:
     key : str, dotted ``section.name`` ("" section: top level, e.g. ``seed``)
     kind : str or tuple, the value's type (see :func:`check_value`): ``pos``,
         ``nonneg``, ``number``, ``pct`` (> -100), ``int`` (>= 1), ``seed`` (int >= 0), ``bool``,
-        ``str``, ``numlist``, ``pctlist`` (percentages > -100), ``("choice", options)``,
+        ``str``, ``numlist``, ``pctlist`` (percentages > -100), ``factors`` (rho
+        scheduling), ``range`` ([] or [lo, hi] around 1), ``("choice", options)``,
         ``("vec", n)``,
         ``("mat", rows, cols or None)``
     default : the default value (None: no default, the key is optional)
@@ -197,6 +201,10 @@ SETTINGS = (
             "split identified from the move's measurements and inputs at the plan's end and "
             "the controller and filter switched to it (needs loop.mass_estimate = 'none')",
             cli=True),
+    Setting("planner.split_mass_range", "range", list(SPLIT_MASS_RANGE),
+            "with weigh_mass = 'both': each true mass lies within these factors [lo, hi] of "
+            "the model's; the move keeps the tension band (t_max_margin) for every split of "
+            "the weighed total that this allows (its two extreme splits); [] off"),
     Setting("planner.moves_table", "bool", True,
             "also run every scenario along the other reference for the settling table, "
             "Table S: its minimum-time move (tension projection on) with reference = 'step', "
@@ -284,7 +292,8 @@ def expected(kind) -> str:
              "pctlist": "a non-empty list of percentages > -100 (a mass or length stays > 0)",
              "factors": f"a list of at most {MAX_RHO_FALLBACK} finite numbers > 1, "
                         "strictly increasing ([] none)",
-             "pct": "a percentage > -100 (a mass or length stays > 0)"}
+             "pct": "a percentage > -100 (a mass or length stays > 0)",
+             "range": "[] or [lo, hi], finite factors with 0 < lo <= 1 <= hi"}
     if isinstance(kind, str):
         return words[kind]
     if kind[0] == "choice":
@@ -311,6 +320,10 @@ def _valid(kind, value) -> bool:
     if kind == "factors":
         return isinstance(value, list) and all(_number(v) for v in value) \
             and _factors_ok([float(v) for v in value])
+    if kind == "range":
+        return isinstance(value, list) and (value == [] or (
+            len(value) == 2 and all(_number(v) for v in value)
+            and 0 < value[0] <= 1 <= value[1]))
     if kind in ("numlist", "pctlist"):
         return isinstance(value, list) and bool(value) and all(
             _number(v) and (kind == "numlist" or v > -100) for v in value)
@@ -350,7 +363,7 @@ def check_value(key: str, value, source: str = "<settings>", shown: str | None =
                           f"got {value!r}{hint}")
     if kind in ("pos", "nonneg", "number", "pct"):
         return float(value)
-    if kind in ("numlist", "pctlist", "factors") or (isinstance(kind, tuple)
+    if kind in ("numlist", "pctlist", "factors", "range") or (isinstance(kind, tuple)
                                                       and kind[0] == "vec"):
         return [float(v) for v in value]
     if isinstance(kind, tuple) and kind[0] == "mat":

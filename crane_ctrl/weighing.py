@@ -62,15 +62,17 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from .errors import PlannerError
 from .model import NX, Params, as_vector, holding_input
 from .offsetfree import MASS_ESTIMATE_RANGE, estimated_params
-from .settings import WEIGH_MASSES, check_choice
+from .settings import SPLIT_MASS_RANGE, WEIGH_MASSES, check_choice, check_value
 
-__all__ = ["WeighedMove", "WEIGH_MASSES", "weighed_params", "identify_split"]
+__all__ = ["WeighedMove", "WEIGH_MASSES", "weighed_params", "identify_split",
+           "split_cart_mass"]
 
 #: identify_split: the Savitzky-Golay window (samples) and polynomial order, the samples
 #: per integral of the regression, and the largest standard error of m, as a fraction of
@@ -80,7 +82,9 @@ __all__ = ["WeighedMove", "WEIGH_MASSES", "weighed_params", "identify_split"]
 #: (it rounds off the velocity's kinks where the throws switch); (9, 4) and (11, 5) are
 #: unbiased noise-free but 0.63-0.71 +- 0.2 noisy; 5 / 20 samples per integral 0.43 +- 0.12
 #: / 0.52 +- 0.12. Using the plan as an instrument removed the noise bias (0.500) but
-#: doubled the spread (+- 0.156).
+#: doubled the spread (+- 0.156). On the split-robust plan (planner.split_mass_range,
+#: 2026-12-17): (7, 2) 0.450 noise-free, 0.472 +- 0.092 noisy; (7, 3) 0.499 / 0.607 +- 0.199;
+#: (9, 3) 0.504 / 0.531 +- 0.134.
 SPLIT_SG_WINDOW, SPLIT_SG_ORDER = 7, 2
 SPLIT_WINDOW = 10
 SPLIT_MAX_SE = 0.1
@@ -169,6 +173,22 @@ def identify_split(Y, U, p, Ts: float) -> dict:
     return out
 
 
+def split_cart_mass(params: Params, total: float, split_range) -> tuple | None:
+    """The cart masses (M_lo, M_hi) kg of the splits ``(M', total - M')`` of a weighed
+    ``total`` that keep both masses within ``split_range`` = (lo, hi) times the model's
+    ``params`` (``M' in [lo M, hi M]`` and ``total - M' in [lo m, hi m]``): the range
+    ``PlannerLimits.split_cart_mass`` plans for. None when it is a single split (the
+    total at either end of ``[lo, hi] (M + m)``: nothing is uncertain) or empty (the
+    weight is outside what the range allows; the move is then planned on the scaled
+    split alone)."""
+    lo, hi = split_range
+    M_lo = max(lo * params.M, total - hi * params.m)
+    M_hi = min(hi * params.M, total - lo * params.m)
+    if not M_hi - M_lo > 1e-9 * total:
+        return None
+    return (float(M_lo), float(M_hi))
+
+
 class WeighedMove:
     """Hold the start for ``weigh_time`` s, then the move planned on the weighed model.
 
@@ -184,6 +204,10 @@ class WeighedMove:
     mass : "payload", "cart" or "both" (``planner.weigh_mass``): which mass carries
         the weight error; "both": both in proportion, the split identified at the plan's
         end (:meth:`identify`)
+    split_range : (lo, hi) or () (``planner.split_mass_range``), with ``mass = "both"``:
+        each true mass lies within these factors of ``params``' (0 < lo <= 1 <= hi); the
+        move keeps its tension band for every split of the weighed total this allows
+        (:func:`split_cart_mass`, ``PlannerLimits.split_cart_mass``); (): off
     Ts, substeps : the loop's sample period and plant substeps (the plan is exact
         under this zero-order hold)
 
@@ -199,7 +223,8 @@ class WeighedMove:
     """
 
     def __init__(self, x0, target, params: Params, geom=None, limits=None, *,
-                 weigh_time: float, mass: str = "payload", Ts: float = 0.01,
+                 weigh_time: float, mass: str = "payload",
+                 split_range: tuple = SPLIT_MASS_RANGE, Ts: float = 0.01,
                  substeps: int = 10):
         if not isinstance(params, Params):
             raise ValueError(f"params must be a crane_ctrl.model.Params; got "
@@ -208,6 +233,8 @@ class WeighedMove:
                 and math.isfinite(weigh_time) and weigh_time > 0):
             raise ValueError(f"weigh_time must be a finite number > 0 s; got {weigh_time!r}")
         check_choice("weigh_mass", mass, WEIGH_MASSES)
+        split_range = tuple(check_value("planner.split_mass_range", list(split_range),
+                                        shown="split_range"))
         if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
             raise ValueError(f"Ts must be a finite positive number; got {Ts!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -215,7 +242,7 @@ class WeighedMove:
         self.x0 = as_vector(x0, NX, "x0").copy()
         self.target = as_vector(target, 2, "target").copy()
         self.params, self.geom, self.limits = params, geom, limits
-        self.weigh_time, self.mass = float(weigh_time), mass
+        self.weigh_time, self.mass, self.split_range = float(weigh_time), mass, split_range
         self.Ts, self.substeps = float(Ts), substeps
         self._x_hold = np.array([self.x0[0], 0.0, self.x0[2], 0.0, 0.0, 0.0])
         self._u_hold = holding_input(self._x_hold, params)
@@ -259,12 +286,18 @@ class WeighedMove:
             When no move exists on the weighed model (the message names the mass and
             the constraint).
         """
-        from .planner import plan_transfer
+        from .planner import PlannerLimits, plan_transfer
 
         p = Params(*(float(v) for v in p_weighed))
+        limits = self.limits if self.limits is not None else PlannerLimits()
+        split = None
+        if self.mass == "both" and self.split_range:
+            split = split_cart_mass(self.params, p.M + p.m, self.split_range)
+            if split is not None:
+                limits = replace(limits, split_cart_mass=split)
         cpu, wall = time.process_time(), time.perf_counter()
         try:
-            plan = plan_transfer(x_hat, self.target, p, self.geom, self.limits, Ts=self.Ts,
+            plan = plan_transfer(x_hat, self.target, p, self.geom, limits, Ts=self.Ts,
                                  substeps=self.substeps, t0=t)
         except PlannerError as exc:
             mass = {"payload": p.m, "cart": p.M, "both": p.M + p.m}[self.mass]
@@ -278,6 +311,8 @@ class WeighedMove:
                        "plan_duration": float(plan.duration),
                        "plan_cpu_s": time.process_time() - cpu,
                        "plan_wall_s": time.perf_counter() - wall, **record}
+        if self.mass == "both":
+            self.record["split_cart_mass"] = split  # the split range planned for
         if self.mass == "both":  # replaced by identify() unless the run ends first
             self.record["split"] = {"params": p.vector().tolist(), "identified": False,
                                     "reason": "the run ended before the split sample"}

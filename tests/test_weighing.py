@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from crane_ctrl import planner, scenarios, settings
+from crane_ctrl import planner, scenarios, settings, weighing
 from crane_ctrl.cables import CableGeometry, tensions
 from crane_ctrl.errors import ConfigError
 from crane_ctrl.experiment import run_scenario, scenario_reference
@@ -12,7 +12,7 @@ from crane_ctrl.loop import LoopConfig, run_loop
 from crane_ctrl.model import Params, holding_input, xdot
 from crane_ctrl.offsetfree import DisturbanceFilter
 from crane_ctrl.plant import Plant
-from crane_ctrl.weighing import WeighedMove, identify_split, weighed_params
+from crane_ctrl.weighing import WeighedMove, identify_split, split_cart_mass, weighed_params
 
 PLANNER = {"reference": "mintime", "theta_max": 0.2, "t_max_margin": 2.0,
            "weigh_time": 1.0, "weigh_mass": "payload"}
@@ -241,16 +241,24 @@ def test_weighing_both_identifies_the_split_and_settles_where_the_payload_guess_
     assert res_b.metrics["converged"] and res_b.metrics["riccati_failures"] == 0
 
 
-def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_runs):
+def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_runs,
+                                                                        monkeypatch):
     """The regression (hand-derived from Eq 1) against the generated plant: the true
-    positions of the move (no noise) and its inputs give the plant's payload mass."""
+    positions of the move (no noise) and its inputs give the plant's payload mass. The
+    cubic Savitzky-Golay filter differentiates the noise-free motion closely (measured
+    m = 0.4990 kg for 0.5): the regression itself is right. The default quadratic one
+    (better with noise: 0.472 +- 0.092 kg against 0.607 +- 0.199 over 20 draws of 1 mm /
+    1 mrad) rounds off the velocity's kinks where the throws switch (0.450 kg)."""
     ref, res = split_runs["both"]
     w = res.metrics["weighing"]
     k0, k1 = w["k"], w["split"]["k"]
     Y = res.run.x[k0:k1 + 1][:, [0, 2, 4]]
     out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
-    assert out["identified"] and abs(out["m"] - 0.5) < 0.05 * 0.5, out
-    assert out["m_se"] < 0.05  # the fit of the noise-free motion; the gate is 0.25 kg
+    assert out["identified"] and abs(out["m"] - 0.5) < 0.15 * 0.5, out
+    monkeypatch.setattr(weighing, "SPLIT_SG_ORDER", 3)
+    out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
+    assert out["identified"] and abs(out["m"] - 0.5) < 0.01 * 0.5, out
+    assert out["m_se"] < 0.01  # the fit of the noise-free motion; the gate is 0.25 kg
 
 
 def test_a_run_that_ends_before_the_split_sample_says_so():
@@ -288,4 +296,87 @@ def test_weighed_params_both_scales_both_masses_to_the_real_weight():
 def test_identify_split_bad_input_is_one_line(args, needle):
     with pytest.raises(ValueError) as err:
         identify_split(*args, Params().vector(), 0.01)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_split_rows_are_the_flat_tensions_of_the_extreme_splits():
+    """The planner's split rows (T at (M + dM, m - dM), from the tensions' linearity in
+    the masses) against the generated flat input of that split's model (model.flat_input,
+    an independent implementation of the flat maps) and cables.tensions."""
+    from crane_ctrl import model
+    from crane_ctrl.refs import _to_generated
+
+    rng = np.random.default_rng(7)
+    geom = CableGeometry()
+    f = planner._point_function()
+    for _ in range(20):
+        Y = rng.normal(size=(2, 5))
+        Y[1, 2] = rng.uniform(-5.0, 5.0)
+        p = Params(M=rng.uniform(0.5, 2), m=rng.uniform(0.5, 2), L3=rng.uniform(0.2, 1))
+        W = p.M + p.m
+        split = tuple(sorted(rng.uniform(0.05, 0.95, 2) * W))
+        geo = planner._geo_vector(geom, planner.PlannerLimits(split_cart_mass=split), p)
+        x, _, g = (np.asarray(v).ravel() for v in f(Y, p.vector(), geo))
+        for Ms, rows in zip(split, ((11, 12), (13, 14))):
+            u = model.flat_input(_to_generated(Y), p.replace(M=Ms, m=W - Ms))
+            np.testing.assert_allclose(g[list(rows)], tensions(x[0], x[2], u, geom),
+                                       rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["s1_right", "s8_swing_and_move"])
+def test_a_split_robust_plan_keeps_every_split_of_the_weight_taut(name):
+    """Planned on the scaled split (1.25 + 1.25 kg) of a 2.5 kg weight, the move keeps the
+    tension band (less the dip tolerance, half the margin) for every split with both masses
+    in [0.5, 2] kg: checked by the tensions of the plan's payload path on each split's own
+    model (the flat maps), at splits inside the interval too. The plain plan's do not: a
+    2 kg cart under it would need a cable to push."""
+    sc = scenarios.get([name])[0]
+    geom, p = CableGeometry(), Params(M=1.25, m=1.25)
+    robust = planner.PlannerLimits(split_cart_mass=(0.5, 2.0))
+    lo = geom.T_min + robust.tension_margin - 0.5 * robust.tension_margin
+
+    def lowest(plan, M):
+        t = np.linspace(0.0, plan.T_min_time, 2001)
+        return planner._dense_g(plan.spline, plan.T_min_time, Params(M=M, m=2.5 - M), geom,
+                                planner.PlannerLimits(), t)[:2].min()
+
+    plan = planner.plan_transfer(sc.x0(), sc.target, p, geom, robust)
+    plain = planner.plan_transfer(sc.x0(), sc.target, p, geom)
+    for M in (0.5, 0.8, 1.25, 1.7, 2.0):
+        assert lowest(plan, M) >= lo, (M, lowest(plan, M))
+    assert lowest(plain, 2.0) < geom.T_min
+    assert plan.stats["peaks"]["T_split_lo"] >= lo
+    # robustness to the split costs little time here (measured: 3 % / 4 %)
+    assert plain.T_min_time < plan.T_min_time < 1.1 * plain.T_min_time
+
+
+def test_split_cart_mass_is_the_range_the_weight_leaves():
+    p = Params()  # 1 + 1 kg; both masses within [0.5, 2] x the model's
+    assert split_cart_mass(p, 2.5, (0.5, 2.0)) == (0.5, 2.0)
+    assert split_cart_mass(p, 3.0, (0.5, 2.0)) == (1.0, 2.0)
+    assert split_cart_mass(p, 1.0, (0.5, 2.0)) is None  # both at -50 %: one split
+    assert split_cart_mass(p, 4.0, (0.5, 2.0)) is None  # both at +100 %
+    assert split_cart_mass(p, 5.0, (0.5, 2.0)) is None  # heavier than the range allows
+
+
+@pytest.mark.parametrize("value,needle", [
+    ([2.0, 0.5], "[] or [lo, hi], finite factors with 0 < lo <= 1 <= hi; got [2.0, 0.5]"),
+    ([0.5], "got [0.5]"),
+])
+def test_a_bad_split_range_is_one_line(value, needle):
+    with pytest.raises(ValueError) as err:
+        _move(mass="both", split_range=value)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("split,needle", [
+    ((2.0, 1.0), "0 < M_lo <= M_hi; got (2.0, 1.0)"),
+    ((0.0, 1.0), "0 < M_lo <= M_hi"),
+    ((1.0, 2.5), "the cart mass must stay below the model's M + m = 2 kg"),
+])
+def test_a_bad_split_cart_mass_is_one_line(split, needle):
+    sc = scenarios.get(["s1_right"])[0]
+    with pytest.raises(ValueError) as err:
+        planner.plan_transfer(sc.x0(), sc.target, Params(),
+                              limits=planner.PlannerLimits(split_cart_mass=split))
     assert needle in str(err.value) and "\n" not in str(err.value)
