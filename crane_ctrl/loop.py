@@ -115,9 +115,9 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     d_hat moves into the filter's and the controller's model and the move is planned on
     it (``extra["weighing"]``); that needs ``offset_free`` and a per-sample backend
     (ValueError otherwise; ``auto`` resolves to one). With its ``mass`` "both" the loop
-    also calls ``identify`` at ``reference.split_sample()`` (the plan's end) with the
-    measurements and inputs since the weighing, and switches both models to the split
-    it returns (``extra["weighing"]["split"]``).
+    also calls ``identify`` at ``reference.split_sample()`` (the plan's end, then
+    periodically until identified) with the measurements and inputs since the weighing,
+    and switches both models to the split it returns (``extra["weighing"]["split"]``).
     Every controller receives ``u_ff - d_hat`` as its feedforward; one with a
     ``set_disturbance(d_hat)`` method (the NMPC) also gets d_hat before each step.
     """
@@ -200,6 +200,7 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         elif k == k_split:  # the split of the weighed total, identified from the move
             p_id = reference.identify(YM[k_weigh:k + 1], U[k_weigh:k], k, t)
             tic += reference.record["split"]["wall_s"]
+            k_split = reference.split_sample() or -1  # a later attempt if not identified
             if p_id is not None:
                 filt.set_params(p_id)
                 controller.set_params(p_id)

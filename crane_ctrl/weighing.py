@@ -90,6 +90,9 @@ SPLIT_WINDOW = 10
 SPLIT_MAX_SE = 0.1
 #: the fewest samples of a move identify_split takes (a shorter plan is identified later)
 SPLIT_MIN_SAMPLES = max(SPLIT_SG_WINDOW, 3 * SPLIT_WINDOW)
+#: s between attempts after one that did not identify the split (from all the samples
+#: since the weighing each time)
+SPLIT_RETRY_TIME = 0.5
 
 
 def weighed_params(p, d_hat, mass: str):
@@ -108,7 +111,7 @@ def weighed_params(p, d_hat, mass: str):
     return p, clipped
 
 
-def identify_split(Y, U, p, Ts: float) -> dict:
+def identify_split(Y, U, p, Ts: float, m_bounds: tuple | None = None) -> dict:
     """The split of the total ``M + m`` of ``p`` identified from a move (module docstring).
 
     Parameters
@@ -117,12 +120,16 @@ def identify_split(Y, U, p, Ts: float) -> dict:
     U : (n, 2) array_like, the inputs applied (held) over samples 0 ... n - 1
     p : (4,) [M, m, L3, g], the weighed model (its total is kept, its L3 and g used)
     Ts : float, the sample period (s)
+    m_bounds : (lo, hi) kg, optional: the payload masses the prior allows (the splits
+        of :func:`split_cart_mass`); the least-squares m is clipped into them (the
+        bounded one-parameter fit), and the clip is recorded
 
     Returns
     -------
     dict: ``params`` (4,) the identified model (``p`` if not identified), ``m``, ``m_se``
-    (kg, the least-squares estimate and its standard error), ``identified`` (bool),
-    ``reason`` (why not, else "").
+    (kg, the estimate and the standard error of the least-squares one), ``m_ls`` (the
+    least-squares estimate before ``m_bounds``), ``clipped`` (bool), ``identified``
+    (bool), ``reason`` (why not, else "").
 
     Raises ValueError naming the value for inconsistent shapes, too few samples or a
     non-positive Ts.
@@ -161,15 +168,20 @@ def identify_split(Y, U, p, Ts: float) -> dict:
     m_ls = float(r @ b / (r @ r)) if r @ r > 0 else math.nan
     se = (math.sqrt(float(np.sum((b - r * m_ls) ** 2)) / (r.size - 1) / float(r @ r))
           if math.isfinite(m_ls) else math.inf)
-    out = {"params": p.tolist(), "m": m_ls, "m_se": se, "identified": False, "reason": ""}
+    m_est, clipped = m_ls, False
+    if m_bounds is not None and math.isfinite(m_ls):
+        m_est = min(max(m_ls, m_bounds[0]), m_bounds[1])
+        clipped = m_est != m_ls
+    out = {"params": p.tolist(), "m": m_est, "m_se": se, "m_ls": m_ls, "clipped": clipped,
+           "identified": False, "reason": ""}
     if not se <= SPLIT_MAX_SE * W:
         out["reason"] = (f"standard error of m {se:.3g} kg above {SPLIT_MAX_SE:g} x (M + m) "
                          f"= {SPLIT_MAX_SE * W:.3g} kg (too little swing or horizontal motion)")
-    elif not (lo * m <= m_ls <= hi * m and lo * M <= W - m_ls <= hi * M):
-        out["reason"] = (f"split M = {W - m_ls:.4g} kg, m = {m_ls:.4g} kg outside "
+    elif not (lo * m <= m_est <= hi * m and lo * M <= W - m_est <= hi * M):
+        out["reason"] = (f"split M = {W - m_est:.4g} kg, m = {m_est:.4g} kg outside "
                          f"{MASS_ESTIMATE_RANGE} x the weighed ({M:.4g}, {m:.4g}) kg")
     else:
-        out.update(params=[W - m_ls, m_ls, L3, g], identified=True)
+        out.update(params=[W - m_est, m_est, L3, g], identified=True)
     return out
 
 
@@ -318,23 +330,38 @@ class WeighedMove:
                                     "reason": "the run ended before the split sample"}
 
     def split_sample(self) -> int | None:
-        """With ``mass = "both"``, after :meth:`weigh`: the sample at which the loop
-        identifies the split, the plan's end ``k_w + ceil(T_min / Ts)`` (at least
-        SPLIT_MIN_SAMPLES after ``k_w``); else None."""
+        """With ``mass = "both"``, after :meth:`weigh`: the next sample at which the loop
+        identifies the split: the plan's end ``k_w + ceil(T_min / Ts)`` (at least
+        SPLIT_MIN_SAMPLES after ``k_w``), then, while it is not identified, every
+        SPLIT_RETRY_TIME s (the swing that rings after the move also tells the split);
+        None once identified, or for another ``mass``."""
         if self.mass != "both" or self.plan is None:
             return None
+        split = self.record["split"]
+        if split.get("identified"):
+            return None
+        if "k" in split:  # a previous attempt did not identify it
+            return split["k"] + max(1, round(SPLIT_RETRY_TIME / self.Ts))
         return self._k_weigh + max(math.ceil(self.plan.T_min_time / self.Ts - 1e-9),
                                    SPLIT_MIN_SAMPLES)
 
     def identify(self, Y, U, k: int, t: float):
         """Identify the split from the move (:func:`identify_split` on the measurements
-        ``Y`` and inputs ``U`` since the weighing); record it in ``record["split"]``
+        ``Y`` and inputs ``U`` since the weighing, the payload mass bounded by the
+        prior's splits, ``record["split_cart_mass"]``); record it in ``record["split"]``
         with its CPU and wall time (the first call imports scipy.signal, about 1.5 s
-        here: the loop keeps it out of the sample's step time, as the planner's).
+        here: the loop keeps it out of the sample's step time, as the planner's), the
+        number of ``attempts`` and every attempt's ``tries`` (k, m_ls, m_se, reason).
         Returns the identified model (4,) or None when it is not identified."""
         cpu, wall = time.process_time(), time.perf_counter()
-        res = identify_split(Y, U, self.params_weighed.vector(), self.Ts)
-        self.record["split"] = {"k": int(k), "t": float(t), **res,
-                                "cpu_s": time.process_time() - cpu,
+        p = self.params_weighed
+        split = self.record["split_cart_mass"]
+        bounds = None if split is None else (p.M + p.m - split[1], p.M + p.m - split[0])
+        res = identify_split(Y, U, p.vector(), self.Ts, bounds)
+        tries = [*self.record["split"].get("tries", []),
+                 {"k": int(k), "m_ls": res["m_ls"], "m_se": res["m_se"],
+                  "reason": res["reason"]}]
+        self.record["split"] = {"k": int(k), "t": float(t), **res, "attempts": len(tries),
+                                "tries": tries, "cpu_s": time.process_time() - cpu,
                                 "wall_s": time.perf_counter() - wall}
         return np.array(res["params"]) if res["identified"] else None

@@ -272,12 +272,28 @@ def test_a_run_that_ends_before_the_split_sample_says_so():
     assert not split["identified"] and "ended before" in split["reason"]
 
 
-def test_identify_split_keeps_the_weighed_model_without_swing():
-    """s2_up is straight up: no swing, no horizontal motion, so nothing tells the split."""
-    _, res = _split_run("s2_up", "both")
-    split = res.metrics["weighing"]["split"]
-    assert not split["identified"] and "standard error of m" in split["reason"], split
-    assert split["params"] == res.metrics["weighing"]["params"]
+def test_a_move_without_swing_is_identified_later_from_the_ringing_swing():
+    """s2_up is straight up: the move itself has almost no swing or horizontal motion, so
+    the plan's end does not tell the split (the weighed model is kept, the record says
+    why); the swing that rings after it does, at a later attempt (every SPLIT_RETRY_TIME
+    s, from all the samples since the weighing), within the prior's splits."""
+    ref, res = _split_run("s2_up", "both")
+    w = res.metrics["weighing"]
+    split = w["split"]
+    retry = round(weighing.SPLIT_RETRY_TIME / 0.01)
+    first = split["k"] - (split["attempts"] - 1) * retry
+    assert first == w["k"] + max(int(np.ceil(ref.T_min_time / 0.01 - 1e-9)), 30)
+    assert split["attempts"] >= 2 and split["identified"], split
+    tries = split["tries"]
+    assert [tr["k"] for tr in tries] == [first + i * retry for i in range(split["attempts"])]
+    assert "standard error of m" in tries[0]["reason"], tries  # the move alone: not
+    assert all(tr["reason"] for tr in tries[:-1]) and tries[-1]["reason"] == ""
+    # the later one, bounded by the prior's splits (both masses in [0.5, 2] x the model's)
+    M_lo, M_hi = w["split_cart_mass"]
+    W = w["params"][0] + w["params"][1]
+    assert W - M_hi <= split["m"] <= W - M_lo
+    assert abs(split["m"] - SPLIT_PLANT.m) < 0.1, split
+    assert res.metrics["converged"]
 
 
 def test_weighed_params_both_scales_both_masses_to_the_real_weight():
@@ -380,3 +396,17 @@ def test_a_bad_split_cart_mass_is_one_line(split, needle):
         planner.plan_transfer(sc.x0(), sc.target, Params(),
                               limits=planner.PlannerLimits(split_cart_mass=split))
     assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_identify_split_clips_to_the_priors_payload_masses_and_says_so(split_runs):
+    ref, res = split_runs["both"]
+    w = res.metrics["weighing"]
+    k0, k1 = w["k"], w["split"]["k"]
+    Y = res.run.x[k0:k1 + 1][:, [0, 2, 4]]
+    free = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
+    lo = free["m"] + 0.2  # bounds above the free estimate: the clip is at lo, recorded
+    out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01, (lo, lo + 0.5))
+    assert out["clipped"] and out["m"] == lo and out["m_ls"] == free["m"]
+    assert out["params"][1] == lo and out["params"][0] + lo == pytest.approx(
+        w["params"][0] + w["params"][1], abs=1e-12)
+    assert not free["clipped"] and free["m_ls"] == free["m"]
