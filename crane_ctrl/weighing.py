@@ -55,7 +55,13 @@ measurements. If the standard error of ``m`` is below SPLIT_MAX_SE times ``W`` a
 both masses are within ``offsetfree.MASS_ESTIMATE_RANGE`` of the weighed ones, the
 filter's and the controller's model switch to the identified split (the total, so the
 holding input and d_y, unchanged); otherwise (a move without swing, e.g. straight up)
-the weighed model is kept and the record says why. The plan stays the weighed one.
+the weighed model is kept, the record says why, and the identification is repeated
+every SPLIT_RETRY_TIME s (the swing that rings after the move also tells the split).
+The plan stays the weighed one, but it is planned for every split the prior
+``split_range`` (``planner.split_mass_range``: each true mass within [lo, hi] x the
+model's) leaves of the weighed total (:func:`split_cart_mass`,
+``PlannerLimits.split_cart_mass``: its tensions stay in the band at every such split),
+and the identified payload mass is bounded by the same splits.
 """
 
 from __future__ import annotations
@@ -245,8 +251,10 @@ class WeighedMove:
                 and math.isfinite(weigh_time) and weigh_time > 0):
             raise ValueError(f"weigh_time must be a finite number > 0 s; got {weigh_time!r}")
         check_choice("weigh_mass", mass, WEIGH_MASSES)
-        split_range = tuple(check_value("planner.split_mass_range", list(split_range),
-                                        shown="split_range"))
+        split_range = tuple(check_value(
+            "planner.split_mass_range",
+            list(split_range) if isinstance(split_range, (tuple, list)) else split_range,
+            shown="split_range"))
         if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
             raise ValueError(f"Ts must be a finite positive number; got {Ts!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:

@@ -410,3 +410,10 @@ def test_identify_split_clips_to_the_priors_payload_masses_and_says_so(split_run
     assert out["params"][1] == lo and out["params"][0] + lo == pytest.approx(
         w["params"][0] + w["params"][1], abs=1e-12)
     assert not free["clipped"] and free["m_ls"] == free["m"]
+
+
+def test_a_split_range_that_is_not_a_list_is_one_line():
+    with pytest.raises(ValueError) as err:
+        _move(mass="both", split_range=0.5)
+    assert "split_range must be [] or [lo, hi]" in str(err.value) and "got 0.5" in str(
+        err.value) and "\n" not in str(err.value)
