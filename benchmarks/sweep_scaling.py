@@ -10,7 +10,8 @@ second:
   up (modules imported, C library loaded) before the clock starts, so the 1 -> 2
   scaling is that of the sweep, not of the start-up (reported separately);
 - the same with a Dask task per ``sweep.chunk_size`` runs (``sweep.run_chunk``, what
-  ``sweep`` submits); the task-per-run variant shows
+  ``sweep`` submits), REPEATS passes on each cluster in turn (both clusters up, the
+  idle one waiting), the scaling from the medians; the task-per-run variant shows
   how much of the per-run cost is Dask's scheduling (a run of the C loop takes
   milliseconds, a task round trip is of the same order);
 - with 2 workers on growing run counts, chunked as ``sweep`` does, fitted as
@@ -40,6 +41,7 @@ from crane_ctrl import bench, sweep  # noqa: E402
 BACKEND = "c-loop"
 DURATION = 2.0
 SCENARIO = "s1_right"
+REPEATS = 3  # interleaved 1- and 2-worker passes of the chunked sweep (median of each)
 
 
 def plan_runs(n: int, backend: str = BACKEND, seed: int = 0) -> list:
@@ -142,10 +144,10 @@ def run(quick: bool = False, out=print) -> dict:
     res["serial"] = {"seconds": t, "runs_per_s": n_runs / t}
     out(f"\nserial, in-process (no Dask): {t:.2f} s, {n_runs / t:.1f} runs/s")
 
-    per = {}
-    for n_workers in (1, 2):
-        cl = Cluster(n_workers, specs[0])
-        try:
+    per, clusters = {}, {}
+    try:
+        for n_workers in (1, 2):  # both up at once: the timings below interleave
+            clusters[n_workers] = cl = Cluster(n_workers, specs[0])
             t = cl.time_runs(specs)
             per[n_workers] = {"seconds": t, "runs_per_s": n_runs / t,
                               "runs_per_s_per_worker": n_runs / t / n_workers,
@@ -154,18 +156,33 @@ def run(quick: bool = False, out=print) -> dict:
                 f"{n_runs / t:.1f} runs/s, {n_runs / t / n_workers:.1f} runs/s per worker "
                 f"(cluster start {cl.start_s:.1f} s and warm-up {cl.warm_s:.1f} s not "
                 "included)")
+        # as sweep submits them (sweep.chunk_size runs per task), 1 and 2 workers in
+        # turn, REPEATS times: this VM's speed drifts by tens of per cent within a minute
+        # (one 1-worker pass took 7.7-11.9 s on 2026-12-17), so the scaling is the
+        # ratio of the medians of interleaved passes, not of one pass each
+        times = {1: [], 2: []}
+        for _ in range(REPEATS):
+            for n_workers in (1, 2):
+                times[n_workers].append(clusters[n_workers].time_runs(
+                    specs, chunk=sweep.chunk_size(n_runs, n_workers)))
+        for n_workers in (1, 2):
             size = sweep.chunk_size(n_runs, n_workers)
-            tc = cl.time_runs(specs, chunk=size)
+            tc = statistics.median(times[n_workers])
             per[n_workers].update(chunked_seconds=tc, chunked_runs_per_s=n_runs / tc,
-                                  chunk=size)
-            out(f"Dask, {n_workers} worker(s), a task per {size} runs: {tc:.2f} s, "
-                f"{n_runs / tc:.1f} runs/s, {n_runs / tc / n_workers:.1f} runs/s per worker")
-            if n_workers == 2:  # the smaller sweeps on the same running cluster
-                # as sweep submits them: sweep.chunk_size runs per task
-                growth = {n: cl.time_runs(specs[:n], chunk=sweep.chunk_size(n, 2))
-                          for n in counts[:-1]}
-                growth[n_runs] = tc
-        finally:
+                                  chunk=size, chunked_passes_s=times[n_workers])
+            out(f"Dask, {n_workers} worker(s), a task per {size} runs: median {tc:.2f} s of "
+                f"{REPEATS} interleaved passes ({', '.join(f'{t:.2f}' for t in times[n_workers])}"
+                f" s), {n_runs / tc:.1f} runs/s, {n_runs / tc / n_workers:.1f} runs/s per "
+                "worker")
+        # the smaller sweeps on the same running 2-worker cluster, chunked as sweep does
+        growth = {n: clusters[2].time_runs(specs[:n], chunk=sweep.chunk_size(n, 2))
+                  for n in counts[:-1]}
+        growth[n_runs] = per[2]["chunked_seconds"]
+    finally:
+        # closing the first cluster restores distributed's log level (silence_logs),
+        # and the second one's shutdown then logs at INFO
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        for cl in clusters.values():
             cl.close()
     res["dask"] = per
     scaling = per[2]["runs_per_s"] / per[1]["runs_per_s"]
