@@ -323,7 +323,8 @@ def _jets(C: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
 N_GEO = 11
 G_NAMES = ("T1", "T2", "theta", "tau1", "tau2", "P1", "P2", "ceiling", "speed2", "accel2",
            "link", "T1_split_lo", "T2_split_lo", "T1_split_hi", "T2_split_hi")
-#: the rows that are cable tensions (the dense dip check and the sampled check use them)
+#: the rows that are cable tensions: the planned split's, then the extreme splits' of
+#: PlannerLimits.split_cart_mass (the dense dip check tightens each of them)
 TENSION_ROWS = (0, 1, 11, 12, 13, 14)
 # the NLP's constraint rows are divided by these typical magnitudes (N, rad, N m, W, m,
 # m^2/s^2, m^2/s^4, m/s^2, N) so that IPOPT sees rows of order 1
@@ -1413,7 +1414,9 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
              "power_abs": float(np.abs(Gf[5:7]).max()),
              "T_lo": float(Gf[0:2].min()), "T_hi": float(Gf[0:2].max())}
     if limits.split_cart_mass:  # the continuous plan's tensions at the extreme splits
-        peaks.update(T_split_lo=float(Gf[11:15].min()), T_split_hi=float(Gf[11:15].max()))
+        split_rows = list(TENSION_ROWS[2:])
+        peaks.update(T_split_lo=float(Gf[split_rows].min()),
+                     T_split_hi=float(Gf[split_rows].max()))
     stats = {**plan.stats, "zoh_time": zoh_time, "refined": False, "zoh_iterations": zoh_iter,
              "naive_zoh_error": naive, "tension_range": (T_lo, T_hi), "peaks": peaks,
              "limits": asdict(limits), "theta_envelope": move.theta_envelope}
