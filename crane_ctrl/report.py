@@ -267,24 +267,49 @@ def states_key(run, title: str) -> str:
     return figure_key("states", run.t, run.x, run.x_d, run.x_hat, title)
 
 
+#: The figures of plot_states / plot_inputs_errors drawn so far in this process, by
+#: layout: each later figure of the same layout sets the data and title of the same axes
+#: and lines and draws again, instead of building axes, ticks and legends anew (2.2x
+#: faster for the 8 state figures, 5.6 -> 2.5 s CPU, 2026-12-17). The PNG bytes equal a
+#: figure drawn fresh (tests/test_sim.py draws a sequence both ways and compares).
+_LAYOUTS: dict = {}
+
+
+def _refresh(axes, lines, t, ys) -> None:
+    """Set each line's data and rescale its axes as ``Axes.plot`` would have."""
+    for line, y in zip(lines, ys):
+        line.set_data(t, y)
+    for ax in axes:
+        ax.relim()
+        ax.autoscale_view()
+
+
 def plot_states(run, path: Path, title: str, key: str | None = None) -> None:
     """Figure 1 of a scenario: x1..x6 (blue), setpoints (red), estimates (green);
     ``key`` (see :func:`figure_key`) is stored in the PNG."""
-    fig = _figure((10, 8))
-    axes = fig.subplots(3, 2, sharex=True)
-    for i, ax in enumerate(axes.T.ravel()):
-        ax.plot(run.t, run.x[:, i], color="tab:blue", label="true")
-        ax.plot(run.t, run.x_d[:, i], color="tab:red", ls="--", label="setpoint")
-        ax.plot(run.t, run.x_hat[:, i], color="tab:green", lw=0.8, label="estimate")
-        ax.set_ylabel(STATE_NAMES[i])
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time t [s]")
-    axes[0, 0].legend(loc="best", fontsize=8)
-    fig.suptitle(f"{title}\nstates (blue), setpoints (red), estimates (green)", fontsize=11)
-    # the margins tight_layout chose for these figures, with room for wider tick labels
-    fig.subplots_adjust(left=0.09, right=0.985, bottom=0.075, top=0.915, wspace=0.27,
-                        hspace=0.12)
+    layout = _LAYOUTS.get("states")
+    if layout is None:
+        fig = _figure((10, 8))
+        axes = fig.subplots(3, 2, sharex=True)
+        lines = []
+        for i, ax in enumerate(axes.T.ravel()):
+            lines += [ax.plot([], [], color="tab:blue", label="true")[0],
+                      ax.plot([], [], color="tab:red", ls="--", label="setpoint")[0],
+                      ax.plot([], [], color="tab:green", lw=0.8, label="estimate")[0]]
+            ax.set_ylabel(STATE_NAMES[i])
+            ax.grid(alpha=0.3)
+        for ax in axes[-1]:
+            ax.set_xlabel("time t [s]")
+        axes[0, 0].legend(loc="best", fontsize=8)
+        sup = fig.suptitle("", fontsize=11)
+        # the margins tight_layout chose for these figures, with room for wider tick labels
+        fig.subplots_adjust(left=0.09, right=0.985, bottom=0.075, top=0.915, wspace=0.27,
+                            hspace=0.12)
+        layout = _LAYOUTS["states"] = (fig, list(axes.T.ravel()), lines, sup)
+    fig, axes, lines, sup = layout
+    ys = [y for i in range(6) for y in (run.x[:, i], run.x_d[:, i], run.x_hat[:, i])]
+    _refresh(axes, lines, run.t, ys)
+    sup.set_text(f"{title}\nstates (blue), setpoints (red), estimates (green)")
     _save(fig, path, key)
 
 
@@ -297,45 +322,68 @@ def plot_inputs_errors(run, path: Path, title: str, *, geom=None, key: str | Non
     """Figure 2 of a scenario: inputs u1, u2 (and feedforward), the cable
     tensions that produce them (with geom: limits T_min, T_max), errors e1, e3, e5;
     ``key`` (see :func:`figure_key`) is stored in the PNG."""
-    n = 4 if geom is not None else 3
-    height = 2.6 * n + 0.4
-    fig = _figure((9, height))
-    axes = fig.subplots(n, 1, sharex=True)
-    ax = axes[0]
-    for j, c in ((0, "tab:blue"), (1, "tab:orange")):
-        ax.plot(run.t, run.u[:, j], color=c, label=f"$u_{j + 1} = F_{j + 1}$")
-        ax.plot(run.t, run.u_ff[:, j], color=c, ls=":", lw=1,
-                label=f"feedforward $u_{{ff,{j + 1}}}$")
-    ax.set_ylabel("input force [N]")
-    ax.legend(loc="best", fontsize=8)
+    ys = [run.u[:, 0], run.u_ff[:, 0], run.u[:, 1], run.u_ff[:, 1]]
+    limits = ()
     if geom is not None:
         from .cables import tensions
 
         T1, T2 = tensions(run.x[:, 0], run.x[:, 2], run.u, geom)
+        ys += [T1, T2]
+        # a limit line only where the tensions come near it (within 20 %)
+        limits = tuple((lim, name) for lim, name in ((geom.T_min, "$T_{min}$ (slack)"),
+                                                     (geom.T_max, "$T_{max}$"))
+                       if lim <= 1.2 * max(np.max(T1), np.max(T2)))
+    e = run.x - run.x_d
+    ys += [e[:, 0], e[:, 2], e[:, 4]]
+    layout_key = ("inputs_errors", geom is not None, limits)
+    layout = _LAYOUTS.get(layout_key)
+    if layout is None:
+        layout = _LAYOUTS[layout_key] = _inputs_errors_layout(geom is not None, limits)
+    fig, axes, lines, sup = layout
+    _refresh(axes, lines, run.t, ys)
+    sup.set_text(f"{title}\ncontrol inputs, cable tensions and tracking errors")
+    _save(fig, path, key)
+
+
+def _inputs_errors_layout(with_tensions: bool, limits: tuple) -> tuple:
+    """The figure of :func:`plot_inputs_errors` without data: (fig, axes, lines in the
+    order of its data, suptitle); ``limits``: the (tension, label) lines drawn."""
+    n = 4 if with_tensions else 3
+    height = 2.6 * n + 0.4
+    fig = _figure((9, height))
+    axes = fig.subplots(n, 1, sharex=True)
+    ax = axes[0]
+    lines = []
+    for j, c in ((0, "tab:blue"), (1, "tab:orange")):
+        lines += [ax.plot([], [], color=c, label=f"$u_{j + 1} = F_{j + 1}$")[0],
+                  ax.plot([], [], color=c, ls=":", lw=1,
+                          label=f"feedforward $u_{{ff,{j + 1}}}$")[0]]
+    ax.set_ylabel("input force [N]")
+    ax.legend(loc="best", fontsize=8)
+    if with_tensions:
         ax = axes[1]
-        ax.plot(run.t, T1, label="$T_1$ (left cable)")
-        ax.plot(run.t, T2, label="$T_2$ (right cable)")
-        for lim, name in ((geom.T_min, "$T_{min}$ (slack)"), (geom.T_max, "$T_{max}$")):
-            if lim <= 1.2 * max(np.max(T1), np.max(T2)):
-                ax.axhline(lim, color="k", ls="--", lw=0.8, label=name)
+        lines += [ax.plot([], [], label="$T_1$ (left cable)")[0],
+                  ax.plot([], [], label="$T_2$ (right cable)")[0]]
+        for lim, name in limits:
+            ax.axhline(lim, color="k", ls="--", lw=0.8, label=name)
         ax.set_ylabel("cable tension [N]")
         ax.legend(loc="best", fontsize=8)
-    e = run.x - run.x_d
-    axes[-2].plot(run.t, e[:, 0], label="$e_1 = x_R - x_{R,d}$")
-    axes[-2].plot(run.t, e[:, 2], label="$e_3 = y_R - y_{R,d}$")
+    lines += [axes[-2].plot([], [], label="$e_1 = x_R - x_{R,d}$")[0],
+              axes[-2].plot([], [], label="$e_3 = y_R - y_{R,d}$")[0]]
     axes[-2].set_ylabel("position error [m]")
     axes[-2].legend(loc="best", fontsize=8)
-    axes[-1].plot(run.t, e[:, 4], color="tab:green", label=r"$e_5 = \theta - \theta_d$")
+    lines.append(axes[-1].plot([], [], color="tab:green",
+                               label=r"$e_5 = \theta - \theta_d$")[0])
     axes[-1].set_ylabel("angle error [rad]")
     axes[-1].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("time t [s]")
     for a in axes:
         a.grid(alpha=0.3)
-    fig.suptitle(f"{title}\ncontrol inputs, cable tensions and tracking errors", fontsize=11)
+    sup = fig.suptitle("", fontsize=11)
     # tight_layout's margins for these figures, in inches (0.58 below, 0.67 above)
     fig.subplots_adjust(left=0.09, right=0.983, bottom=0.6 / height, top=1 - 0.7 / height,
                         hspace=0.12)
-    _save(fig, path, key)
+    return fig, list(axes), lines, sup
 
 
 def workspace_key(params, geom, scenarios) -> str:

@@ -571,6 +571,31 @@ def test_cached_figure_is_the_drawn_figure(tmp_path):
     assert drawn and report.png_text(tmp_path / "nothing.png") == {}
 
 
+def test_a_reused_figure_layout_draws_what_a_new_one_draws(tmp_path, monkeypatch):
+    """plot_states / plot_inputs_errors reuse one figure per layout in a process: a
+    figure drawn after others (another run, other limits, another title) has the bytes
+    of the same figure drawn on a new layout, so a report does not depend on which runs a
+    worker process drew before (and --jobs 1 equals --jobs 2)."""
+    from crane_ctrl.cables import CableGeometry
+
+    geom = CableGeometry()
+    runs = [_short_run(), sim.run_scenario(scenarios.get(["s3_down_left"])[0],
+                                           config=loop.LoopConfig(duration=1.0)).run]
+
+    def draw(run, d, title):
+        (tmp_path / d).mkdir(exist_ok=True)
+        report.plot_states(run, tmp_path / d / "s.png", title)
+        report.plot_inputs_errors(run, tmp_path / d / "i.png", title, geom=geom)
+        report.plot_inputs_errors(run, tmp_path / d / "n.png", title)
+        return {f: (tmp_path / d / f).read_bytes() for f in ("s.png", "i.png", "n.png")}
+
+    monkeypatch.setattr(report, "_LAYOUTS", {})
+    after = draw(runs[0], "a", "first") and draw(runs[1], "b", "second")
+    monkeypatch.setattr(report, "_LAYOUTS", {})  # a new process: nothing drawn before
+    assert draw(runs[1], "c", "second") == after
+    assert after != draw(runs[0], "d", "first")  # (the figures do show the data)
+
+
 def test_sim_reuses_unchanged_figures(tmp_path, monkeypatch):
     """The second identical sim copies every figure from the report it replaces;
     --no-figure-cache and changed data draw again."""
