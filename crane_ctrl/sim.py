@@ -729,11 +729,25 @@ def _weighing_line(records, planner: dict | None) -> list:
     records = list(records)
     weighed = sum(bool(r.get("weighed")) for r in records)
     skipped = sum(bool(r.get("weighing_skipped")) for r in records)
-    return [f"- Weighing before the planned moves (`planner.weigh_time` = "
+    line = (f"- Weighing before the planned moves (`planner.weigh_time` = "
             f"{planner['weigh_time']:g} s, `weigh_mass` = "
             f"{planner.get('weigh_mass', 'payload')!r}): {weighed} run(s) weighed; "
             f"{skipped} run(s) without offset-free tracking (the weight comes from d_hat) "
-            "planned on the model without weighing."]
+            "planned on the model without weighing.")
+    splits = [r["weighing"]["split"] for r in records
+              if r.get("weighed") and "split" in (r.get("weighing") or {})]
+    if splits:  # weigh_mass "both": the split of each weighed total, from its move
+        found = [sp for sp in splits if sp.get("identified")]
+        line += (f" The split identified in {len(found)} of {len(splits)}")
+        if found:
+            ms = [sp["m"] for sp in found]
+            line += (f" (payload {min(ms):.3g}-{max(ms):.3g} kg, at most "
+                     f"{max(sp.get('attempts', 1) for sp in found)} attempt(s), "
+                     f"{sum(bool(sp.get('clipped')) for sp in found)} bounded by "
+                     "`planner.split_mass_range`)")
+        line += ("." if len(found) == len(splits) else "; the others kept the scaled split "
+                 "(why: `weighing.split.reason` of their run in results.json).")
+    return [line]
 
 
 def _raised_line(records, lc) -> str:

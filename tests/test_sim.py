@@ -880,4 +880,20 @@ def test_a_run_without_offset_free_tracking_plans_without_the_weighing(tmp_path)
     assert "error" not in on and on["weighed"] and not on.get("weighing_skipped")
     (line,) = sim._weighing_line([off, on], cfg.raw["planner"])
     assert "1 run(s) weighed; 1 run(s) without offset-free tracking" in line
+    assert "split" not in line  # weigh_mass "payload": no split to identify
     assert sim._weighing_line([off, on], {"weigh_time": 0.0}) == []
+
+
+def test_the_report_counts_the_identified_splits():
+    def rec(**split):
+        return {"weighed": True, "weighing": {"split": split}}
+
+    records = [rec(identified=True, m=0.5, attempts=1, clipped=True),
+               rec(identified=True, m=1.9, attempts=3, clipped=False),
+               rec(identified=False, reason="standard error"), {"weighing_skipped": True}]
+    (line,) = sim._weighing_line(records, {"weigh_time": 1.5, "weigh_mass": "both"})
+    assert "3 run(s) weighed; 1 run(s) without offset-free" in line
+    assert ("The split identified in 2 of 3 (payload 0.5-1.9 kg, at most 3 attempt(s), 1 "
+            "bounded by `planner.split_mass_range`); the others kept the scaled split") in line
+    (line,) = sim._weighing_line(records[:2], {"weigh_time": 1.5, "weigh_mass": "both"})
+    assert line.endswith("bounded by `planner.split_mass_range`).")
