@@ -191,9 +191,15 @@ _DPI = 90
 
 
 def _figure(figsize):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    return Figure(figsize=figsize)
+    fig = Figure(figsize=figsize)
+    # its own Agg canvas: savefig then keeps one renderer for the figure, and with it the
+    # text-metric and mathtext caches (keyed by the renderer), instead of a new canvas
+    # and renderer per savefig
+    FigureCanvasAgg(fig)
+    return fig
 
 
 @lru_cache(maxsize=1)
