@@ -276,8 +276,9 @@ def states_key(run, title: str) -> str:
 #: The figures of plot_states / plot_inputs_errors drawn so far in this process, by
 #: layout: each later figure of the same layout sets the data and title of the same axes
 #: and lines and draws again, instead of building axes, ticks and legends anew (2.2x
-#: faster for the 8 state figures, 5.6 -> 2.5 s CPU, 2026-12-17). The PNG bytes equal a
-#: figure drawn fresh (tests/test_sim.py draws a sequence both ways and compares).
+#: faster for the 8 state figures, 5.6 -> 2.5 s CPU, 2026-12-17). A figure's PNG bytes do
+#: not depend on what the process drew before: they equal the same figure drawn on a new
+#: layout (tests/test_sim.py draws a sequence both ways and compares).
 _LAYOUTS: dict = {}
 
 
