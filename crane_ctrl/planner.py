@@ -1506,12 +1506,12 @@ def _check_endpoints(x0, target, params, geom, limits):
         raise ValueError(f"PlannerLimits.split_cart_mass = {split} kg leaves no payload: the "
                          f"cart mass must stay below the model's M + m = "
                          f"{params.M + params.m:.4g} kg")
+    geo = _geo_vector(geom, limits, params)
     for what, (xr, yr) in (("start", x0[[0, 2]]), ("target", target)):
         ok, reason = in_workspace(xr, yr, params, geom)
         if not ok:
             raise PlannerError(f"no transfer: the {what} is outside the cable workspace: "
                                f"{reason}", constraint="workspace")
-        geo = _geo_vector(geom, limits, params)
         ceiling = float(geo[7] + geo[8] * xr)
         if yr > ceiling:
             raise PlannerError(f"no transfer: the {what} height y_R = {yr:.4g} m is above the "

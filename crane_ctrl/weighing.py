@@ -331,9 +331,9 @@ class WeighedMove:
                        "plan_duration": float(plan.duration),
                        "plan_cpu_s": time.process_time() - cpu,
                        "plan_wall_s": time.perf_counter() - wall, **record}
-        if self.mass == "both":
-            self.record["split_cart_mass"] = split  # the split range planned for
-        if self.mass == "both":  # replaced by identify() unless the run ends first
+        if self.mass == "both":  # the split range planned for; "split" is replaced by
+            # identify() unless the run ends first
+            self.record["split_cart_mass"] = split
             self.record["split"] = {"params": p.vector().tolist(), "identified": False,
                                     "reason": "the run ended before the split sample"}
 
