@@ -1375,13 +1375,21 @@ def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
             return plan
         rounds += 1
         nr = len(rows)
+        lbg, ubg = prob.lbg.copy(), prob.ubg.copy()
         for i, k in enumerate(k_T):
             for j in np.flatnonzero(low[i] > tol):
                 for q in (j, j + 1):
-                    prob.lbg[prob.n_eq + q * nr + k] += low[i, j] / G_SCALE[0]
+                    lbg[prob.n_eq + q * nr + k] += low[i, j] / G_SCALE[0]
             for j in np.flatnonzero(high[i] > tol):
                 for q in (j, j + 1):
-                    prob.ubg[prob.n_eq + q * nr + k] -= high[i, j] / G_SCALE[0]
+                    ubg[prob.n_eq + q * nr + k] -= high[i, j] / G_SCALE[0]
+        if np.any(lbg > ubg):  # a row dips below the band on one side of a grid point and
+            # rises above it on the other: no band is left to tighten (IPOPT would refuse
+            # the bounds); keep the last solution, the sampled check decides
+            plan.stats.update(dip_rounds=rounds - 1, dip_resolve_failed=True,
+                              dip_bounds_crossed=True)
+            return plan
+        prob.lbg[:], prob.ubg[:] = lbg, ubg
         w, st = prob.solve(np.concatenate([plan.C.T.ravel(), [plan.T]]))
         iters = plan.stats["iterations"] + st["iter_count"]
         if not st["success"]:  # keep the last solution: the sampled check decides

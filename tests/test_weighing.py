@@ -417,3 +417,23 @@ def test_a_split_range_that_is_not_a_list_is_one_line():
         _move(mass="both", split_range=0.5)
     assert "split_range must be [] or [lo, hi]" in str(err.value) and "got 0.5" in str(
         err.value) and "\n" not in str(err.value)
+
+
+def test_a_dip_tightening_that_crosses_the_band_replans_instead_of_crashing():
+    """The weighed start of s1_right at payload and cart +100 % (noise seed 1 of
+    sweep_planned_both): a 4 kg crane weighed 3.96 kg, rising at 0.29 m/s after the hold.
+    The dense dip check's re-solve tightened one tension row's bounds past each other and
+    IPOPT refused the problem ("Ill-posed problem detected: LBG[19] <= UBG[19]"), which
+    ended the run. Now the tightening stops there, the sampled check rejects that plan,
+    and the accurate setting plans the move (refined)."""
+    x0 = [-0.0006500730312694011, 0.006261518674820858, 1.0115320830665593,
+          0.2866329328465196, 0.0010901419025257928, 0.005764924249883039]
+    p = Params(1.9798495008508832, 1.9798495008508832)
+    geom = CableGeometry()
+    plan = planner.plan_transfer(x0, scenarios.get(["s1_right"])[0].target, p, geom,
+                                 planner.PlannerLimits(split_cart_mass=(1.9596990017017664,
+                                                                        2.0)),
+                                 Ts=0.01, t0=1.5)
+    assert plan.stats["refined"]
+    T1, T2 = tensions(plan.X[:-1, 0], plan.X[:-1, 2], plan.U, geom)
+    assert min(T1.min(), T2.min()) >= geom.T_min and max(T1.max(), T2.max()) <= geom.T_max
