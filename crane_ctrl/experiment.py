@@ -23,7 +23,7 @@ from .hkf import estimation_rmse
 from .metrics import convergence_times, rmse, settled, tension_counts
 from .model import Params
 from .refs import Setpoint
-from .settings import SPLIT_MASS_RANGE, LoopConfig, RunResult, Tuning
+from .settings import SPLIT_MASS_RANGE, SPLIT_SWING_MARGIN, LoopConfig, RunResult, Tuning
 from .settling import settling
 
 
@@ -309,6 +309,8 @@ def scenario_reference(scenario, params: Params, geom, loop_config: LoopConfig,
                            planner_limits(planner), weigh_time=planner["weigh_time"],
                            mass=planner.get("weigh_mass", "payload"),
                            split_range=planner.get("split_mass_range", SPLIT_MASS_RANGE),
+                           swing_margin=planner.get("split_swing_margin",
+                                                    SPLIT_SWING_MARGIN),
                            Ts=float(loop_config.Ts), substeps=int(loop_config.substeps))
     return _planned(tuple(float(v) for v in scenario.x0()),
                     tuple(float(v) for v in scenario.target), params, geom,

@@ -58,6 +58,11 @@ WEIGH_MASSES = ("payload", "cart", "both")
 #: planner.split_mass_range's default: with weigh_mass "both", each true mass is assumed
 #: within these factors of the model's (the payload and cart errors of issue 20's grid)
 SPLIT_MASS_RANGE = (0.5, 2.0)
+#: planner.split_swing_margin's default (rad): with weigh_mass "both" the loop flies the
+#: move on the scaled split until it is identified, and the first throw swings up to
+#: 0.06 rad beyond the plan (sweep_planned_both, 2026-12-17: 0.256-0.264 rad at
+#: theta_max 0.2); planned 0.05 rad inside theta_max the peaks stay within it + 0.05
+SPLIT_SWING_MARGIN = 0.05
 
 #: Old spellings still accepted (with a DeprecationWarning): old -> new.
 DEPRECATED_VALUES = {("loop.backend", "python"): "fast"}
@@ -198,13 +203,17 @@ SETTINGS = (
     Setting("planner.weigh_mass", _choice(WEIGH_MASSES), "payload",
             "which mass the weighing (planner.weigh_time) attributes the weight error to; "
             "'both': both masses scaled by it (the split is unobservable at rest), then the "
-            "split identified from the move's measurements and inputs at the plan's end and "
+            "split identified from the move's measurements and inputs half-way and "
             "the controller and filter switched to it (needs loop.mass_estimate = 'none')",
             cli=True),
     Setting("planner.split_mass_range", "range", list(SPLIT_MASS_RANGE),
             "with weigh_mass = 'both': each true mass lies within these factors [lo, hi] of "
             "the model's; the move keeps the tension band (t_max_margin) for every split of "
             "the weighed total that this allows (its two extreme splits); [] off"),
+    Setting("planner.split_swing_margin", "nonneg", SPLIT_SWING_MARGIN,
+            "with weigh_mass = 'both' and a split that split_mass_range does not fix: the "
+            "move is planned with theta_max less this (rad; the loop flies it on the scaled "
+            "split until the split is identified, half-way)"),
     Setting("planner.moves_table", "bool", True,
             "also run every scenario along the other reference for the settling table, "
             "Table S: its minimum-time move (tension projection on) with reference = 'step', "

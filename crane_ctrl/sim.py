@@ -745,8 +745,12 @@ def _weighing_line(records, planner: dict | None) -> list:
                      f"{max(sp.get('attempts', 1) for sp in found)} attempt(s), "
                      f"{sum(bool(sp.get('clipped')) for sp in found)} bounded by "
                      "`planner.split_mass_range`)")
-        line += ("." if len(found) == len(splits) else "; the others kept the scaled split "
-                 "(why: `weighing.split.reason` of their run in results.json).")
+        known = sum(bool(sp.get("known")) for sp in splits)
+        if known:
+            line += (f"; {known} known from the prior (`planner.split_mass_range` leaves the "
+                     "weighed total one split)")
+        line += ("." if len(found) + known == len(splits) else "; the others kept the scaled "
+                 "split (why: `weighing.split.reason` of their run in results.json).")
     return [line]
 
 

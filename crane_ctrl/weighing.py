@@ -43,25 +43,34 @@ the wrong mass costs the loop its swing damping: with the cart twice the model's
 the payload half of it (``M + m`` = 2.5 kg), a weighing that gives the payload the
 weight (1.0 + 1.5 kg) left every scenario unsettled after 8 s (docs/planner.md). With
 ``"both"`` the weighing scales both masses by the weight ratio, the move is planned on
-that model, and at the plan's end (sample ``k_w + ceil(T_min / Ts)``) the split is
-identified from the move (:func:`identify_split`): the cart's horizontal force balance
+that model, and half-way through the plan (sample ``k_w + ceil(SPLIT_START_FRACTION
+T_min / Ts)``) the split is identified from the move (:func:`identify_split`): the cart's
+horizontal force balance
 
     u_x = M xdd + m v_x,   v_x = xdd sin^2 th - (ydd + g) sin th cos th - L3 thd^2 sin th
 
 (Eq 1 with the swing equation substituted: linear in the masses), integrated over
 windows of SPLIT_WINDOW samples (no differentiated input), with ``M = W - m`` for the
 weighed total ``W``, the positions differentiated by a Savitzky-Golay filter of the
-measurements. If the standard error of ``m`` is below SPLIT_MAX_SE times ``W`` and
-both masses are within ``offsetfree.MASS_ESTIMATE_RANGE`` of the weighed ones, the
-filter's and the controller's model switch to the identified split (the total, so the
+measurements. If the move excites the swing enough (SPLIT_MIN_EXCITATION), the
+standard error of ``m`` is below SPLIT_MAX_SE times ``W`` and both masses are within
+``offsetfree.MASS_ESTIMATE_RANGE`` of the weighed ones, the filter's and the
+controller's model switch to the identified split (the total, so the
 holding input and d_y, unchanged); otherwise (a move without swing, e.g. straight up)
 the weighed model is kept, the record says why, and the identification is repeated
-every SPLIT_RETRY_TIME s (the swing that rings after the move also tells the split).
+every SPLIT_RETRY_TIME s up to SPLIT_RETRY_WINDOW s after the plan's end (the swing that
+rings after the move also tells the split; later, the feedback biases the regression).
 The plan stays the weighed one, but it is planned for every split the prior
 ``split_range`` (``planner.split_mass_range``: each true mass within [lo, hi] x the
 model's) leaves of the weighed total (:func:`split_cart_mass`,
 ``PlannerLimits.split_cart_mass``: its tensions stay in the band at every such split),
-and the identified payload mass is bounded by the same splits.
+and the identified payload mass is bounded by the same splits. Until the split is known
+the loop tracks the move on the scaled split, which swings out further than planned (up
+to 0.06 rad more in the first throw, before any identification can see it): such a move
+is planned with its swing limit lowered by ``swing_margin``
+(``planner.split_swing_margin``). When the prior leaves the payload less room than the
+identification resolves (:func:`split_is_known`: at the corners of the prior, e.g. both
+masses half the model's), the scaled split is the split: no margin, no identification.
 """
 
 from __future__ import annotations
@@ -75,10 +84,17 @@ import numpy as np
 from .errors import PlannerError
 from .model import NX, Params, as_vector, holding_input
 from .offsetfree import MASS_ESTIMATE_RANGE, estimated_params
-from .settings import SPLIT_MASS_RANGE, WEIGH_MASSES, check_choice, check_value
+from .settings import (
+    SPLIT_MASS_RANGE,
+    SPLIT_SWING_MARGIN,
+    WEIGH_MASSES,
+    check_choice,
+    check_value,
+    default,
+)
 
 __all__ = ["WeighedMove", "WEIGH_MASSES", "weighed_params", "identify_split",
-           "split_cart_mass"]
+           "split_cart_mass", "split_is_known"]
 
 #: identify_split: the Savitzky-Golay window (samples) and polynomial order, the samples
 #: per integral of the regression, and the largest standard error of m, as a fraction of
@@ -90,15 +106,37 @@ __all__ = ["WeighedMove", "WEIGH_MASSES", "weighed_params", "identify_split",
 #: / 0.52 +- 0.12. Using the plan as an instrument removed the noise bias (0.500) but
 #: doubled the spread (+- 0.156). On the split-robust plan (planner.split_mass_range,
 #: 2026-12-17): (7, 2) 0.450 noise-free, 0.472 +- 0.092 noisy; (7, 3) 0.499 / 0.607 +- 0.199;
-#: (9, 3) 0.504 / 0.531 +- 0.134.
+#: (9, 3) 0.504 / 0.531 +- 0.134. Planned with the swing margin (split_swing_margin), noise-free:
+#: (7, 2) 0.483, (7, 3) 0.520, (5, 4) 0.501 (tests/test_weighing.py).
 SPLIT_SG_WINDOW, SPLIT_SG_ORDER = 7, 2
 SPLIT_WINDOW = 10
 SPLIT_MAX_SE = 0.1
+#: m/s: the least excitation (the norm of the regressor, the windows' change of the
+#: payload's horizontal velocity relative to the cart) at which the split is taken. The
+#: residuals of a move without swing are not white, so its standard error is too small:
+#: on sweep_planned_both's 16 runs with an uncertain split x 5 noise seeds (2026-12-17),
+#: every attempt that passed the standard-error gate with m off by more than 0.3 kg
+#: (0.82-1.75 kg too heavy, on the vertical moves s2_up and s6_lower: 2 runs then swung
+#: to 1.3 rad or did not settle) had an excitation of 0.08-0.21 m/s; the horizontal
+#: moves' attempts have 0.48 m/s and more
+SPLIT_MIN_EXCITATION = 0.3
 #: the fewest samples of a move identify_split takes (a shorter plan is identified later)
 SPLIT_MIN_SAMPLES = max(SPLIT_SG_WINDOW, 3 * SPLIT_WINDOW)
 #: s between attempts after one that did not identify the split (from all the samples
 #: since the weighing each time)
 SPLIT_RETRY_TIME = 0.5
+#: s after the plan's end up to which a split not yet identified is tried again. After the
+#: move the input is mostly feedback, which correlates with the measurement noise, and the
+#: regression drifts: s2_up at payload -50 %, cart +100 % went from m = 0.26 kg (1.8 s
+#: after the plan's end) to 1.58 kg (6 s after; truth 0.5) while its excitation rose
+#: towards SPLIT_MIN_EXCITATION. The splits found after a move were found 0.2-0.7 s after
+#: its end (sweep_planned_both, 5 noise seeds, 2026-12-17)
+SPLIT_RETRY_WINDOW = 1.5
+#: the first attempt, as a fraction of the plan's minimum time after the weighing:
+#: half-way, so that the controller and filter fly the move's second half on the
+#: identified split. On sweep_planned_both (2026-12-17) at the plan's end s4 at payload
+#: +100 %, cart -50 % peaked at 0.323 rad in the second half, half-way 0.224 rad
+SPLIT_START_FRACTION = 0.5
 
 
 def weighed_params(p, d_hat, mass: str):
@@ -134,8 +172,9 @@ def identify_split(Y, U, p, Ts: float, m_bounds: tuple | None = None) -> dict:
     -------
     dict: ``params`` (4,) the identified model (``p`` if not identified), ``m``, ``m_se``
     (kg, the estimate and the standard error of the least-squares one), ``m_ls`` (the
-    least-squares estimate before ``m_bounds``), ``clipped`` (bool), ``identified``
-    (bool), ``reason`` (why not, else "").
+    least-squares estimate before ``m_bounds``), ``clipped`` (bool), ``excitation``
+    (m/s, the regressor's norm; the split is taken from SPLIT_MIN_EXCITATION on),
+    ``identified`` (bool), ``reason`` (why not, else "").
 
     Raises ValueError naming the value for inconsistent shapes, too few samples or a
     non-positive Ts.
@@ -179,8 +218,12 @@ def identify_split(Y, U, p, Ts: float, m_bounds: tuple | None = None) -> dict:
         m_est = min(max(m_ls, m_bounds[0]), m_bounds[1])
         clipped = m_est != m_ls
     out = {"params": p.tolist(), "m": m_est, "m_se": se, "m_ls": m_ls, "clipped": clipped,
-           "identified": False, "reason": ""}
-    if not se <= SPLIT_MAX_SE * W:
+           "excitation": float(np.sqrt(r @ r)), "identified": False, "reason": ""}
+    if not out["excitation"] >= SPLIT_MIN_EXCITATION:
+        out["reason"] = (f"excitation {out['excitation']:.3g} m/s below "
+                         f"SPLIT_MIN_EXCITATION = {SPLIT_MIN_EXCITATION:g} m/s (too little "
+                         "swing: the standard error is not to be trusted)")
+    elif not se <= SPLIT_MAX_SE * W:
         out["reason"] = (f"standard error of m {se:.3g} kg above {SPLIT_MAX_SE:g} x (M + m) "
                          f"= {SPLIT_MAX_SE * W:.3g} kg (too little swing or horizontal motion)")
     elif not (lo * m <= m_est <= hi * m and lo * M <= W - m_est <= hi * M):
@@ -207,6 +250,23 @@ def split_cart_mass(params: Params, total: float, split_range) -> tuple | None:
     return (float(M_lo), float(M_hi))
 
 
+def split_is_known(params: Params, total: float, split_range) -> bool:
+    """True when the prior ``split_range`` = (lo, hi) leaves the payload mass less than
+    SPLIT_MAX_SE x ``total`` of room at the weighed ``total`` (clipped into the totals
+    the prior allows, [lo, hi] x (M + m) of ``params``: a weighed total outside them by
+    its own estimation error is at the prior's edge): no identification could tell more,
+    so the scaled split is kept. Why: at the prior's corners (both masses lo or hi times
+    the model's) every split the prior allows is the scaled one, while an identification
+    from a move without horizontal motion, tried again and again, can pass its
+    standard-error gate on noise (s2_up at both masses -50 %: m = 0.89 kg for 0.5)."""
+    lo, hi = split_range
+    W0 = params.M + params.m
+    W = min(max(float(total), lo * W0), hi * W0)
+    M_lo = max(lo * params.M, W - hi * params.m)
+    M_hi = min(hi * params.M, W - lo * params.m)
+    return M_hi - M_lo < SPLIT_MAX_SE * float(total)
+
+
 class WeighedMove:
     """Hold the start for ``weigh_time`` s, then the move planned on the weighed model.
 
@@ -226,6 +286,10 @@ class WeighedMove:
         each true mass lies within these factors of ``params``' (0 < lo <= 1 <= hi); the
         move keeps its tension band for every split of the weighed total this allows
         (:func:`split_cart_mass`, ``PlannerLimits.split_cart_mass``); (): off
+    swing_margin : float, rad, 0 <= swing_margin < the limits' theta_max
+        (``planner.split_swing_margin``), with ``mass = "both"`` and a split the prior
+        does not fix (:func:`split_is_known`): the move is planned with
+        ``theta_max - swing_margin``
     Ts, substeps : the loop's sample period and plant substeps (the plan is exact
         under this zero-order hold)
 
@@ -237,12 +301,14 @@ class WeighedMove:
     Raises
     ------
     ValueError
-        Naming the value, for a bad ``weigh_time``, ``mass``, ``Ts`` or ``substeps``.
+        Naming the value, for a bad ``weigh_time``, ``mass``, ``split_range``,
+        ``swing_margin``, ``Ts`` or ``substeps``.
     """
 
     def __init__(self, x0, target, params: Params, geom=None, limits=None, *,
                  weigh_time: float, mass: str = "payload",
-                 split_range: tuple = SPLIT_MASS_RANGE, Ts: float = 0.01,
+                 split_range: tuple = SPLIT_MASS_RANGE,
+                 swing_margin: float = SPLIT_SWING_MARGIN, Ts: float = 0.01,
                  substeps: int = 10):
         if not isinstance(params, Params):
             raise ValueError(f"params must be a crane_ctrl.model.Params; got "
@@ -255,6 +321,12 @@ class WeighedMove:
             "planner.split_mass_range",
             list(split_range) if isinstance(split_range, (tuple, list)) else split_range,
             shown="split_range"))
+        swing_margin = check_value("planner.split_swing_margin", swing_margin,
+                                   shown="swing_margin")
+        theta_max = limits.theta_max if limits is not None else default("planner.theta_max")
+        if not swing_margin < theta_max:
+            raise ValueError(f"swing_margin must be below the swing limit theta_max = "
+                             f"{theta_max:g} rad; got {swing_margin!r}")
         if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
             raise ValueError(f"Ts must be a finite positive number; got {Ts!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -263,6 +335,7 @@ class WeighedMove:
         self.target = as_vector(target, 2, "target").copy()
         self.params, self.geom, self.limits = params, geom, limits
         self.weigh_time, self.mass, self.split_range = float(weigh_time), mass, split_range
+        self.swing_margin = float(swing_margin)
         self.Ts, self.substeps = float(Ts), substeps
         self._x_hold = np.array([self.x0[0], 0.0, self.x0[2], 0.0, 0.0, 0.0])
         self._u_hold = holding_input(self._x_hold, params)
@@ -310,11 +383,14 @@ class WeighedMove:
 
         p = Params(*(float(v) for v in p_weighed))
         limits = self.limits if self.limits is not None else PlannerLimits()
-        split = None
+        split, known = None, False
         if self.mass == "both" and self.split_range:
+            known = split_is_known(self.params, p.M + p.m, self.split_range)
             split = split_cart_mass(self.params, p.M + p.m, self.split_range)
             if split is not None:
                 limits = replace(limits, split_cart_mass=split)
+        if self.mass == "both" and not known:  # flown on the scaled split until identified
+            limits = replace(limits, theta_max=limits.theta_max - self.swing_margin)
         cpu, wall = time.process_time(), time.perf_counter()
         try:
             plan = plan_transfer(x_hat, self.target, p, self.geom, limits, Ts=self.Ts,
@@ -331,27 +407,38 @@ class WeighedMove:
                        "plan_duration": float(plan.duration),
                        "plan_cpu_s": time.process_time() - cpu,
                        "plan_wall_s": time.perf_counter() - wall, **record}
-        if self.mass == "both":  # the split range planned for; "split" is replaced by
-            # identify() unless the run ends first
-            self.record["split_cart_mass"] = split
+        if self.mass == "both":  # the split range and swing limit planned for; "split"
+            # is replaced by identify() unless the run ends first or the prior fixes it
+            self.record.update(split_cart_mass=split, split_known=known,
+                               theta_max=float(limits.theta_max))
+            reason = ("the run ended before the split sample" if not known else
+                      f"the prior (split_mass_range {list(self.split_range)}) leaves the "
+                      f"payload less than {SPLIT_MAX_SE:g} x (M + m) of room at the weighed "
+                      f"total {p.M + p.m:.4g} kg: the scaled split kept")
             self.record["split"] = {"params": p.vector().tolist(), "identified": False,
-                                    "reason": "the run ended before the split sample"}
+                                    "known": known, "reason": reason}
 
     def split_sample(self) -> int | None:
         """With ``mass = "both"``, after :meth:`weigh`: the next sample at which the loop
-        identifies the split: the plan's end ``k_w + ceil(T_min / Ts)`` (at least
-        SPLIT_MIN_SAMPLES after ``k_w``), then, while it is not identified, every
-        SPLIT_RETRY_TIME s (the swing that rings after the move also tells the split);
-        None once identified, or for another ``mass``."""
-        if self.mass != "both" or self.plan is None:
+        identifies the split: half-way through the plan, ``k_w + ceil(SPLIT_START_FRACTION
+        T_min / Ts)`` (at least SPLIT_MIN_SAMPLES after ``k_w``), then, while it is not
+        identified, every SPLIT_RETRY_TIME s up to SPLIT_RETRY_WINDOW s after the plan's
+        end (the swing that rings after the move also tells the split); None once
+        identified, after the window (the scaled split kept), when the prior fixes the
+        split (:func:`split_is_known`), or for another ``mass``."""
+        if self.mass != "both" or self.plan is None or self.record["split_known"]:
             return None
         split = self.record["split"]
         if split.get("identified"):
             return None
-        if "k" in split:  # a previous attempt did not identify it
-            return split["k"] + max(1, round(SPLIT_RETRY_TIME / self.Ts))
-        return self._k_weigh + max(math.ceil(self.plan.T_min_time / self.Ts - 1e-9),
-                                   SPLIT_MIN_SAMPLES)
+        first = math.ceil(SPLIT_START_FRACTION * self.plan.T_min_time / self.Ts - 1e-9)
+        first = self._k_weigh + max(first, SPLIT_MIN_SAMPLES)
+        if "k" not in split:
+            return first
+        last = self._k_weigh + math.ceil((self.plan.T_min_time + SPLIT_RETRY_WINDOW)
+                                         / self.Ts - 1e-9)
+        nxt = split["k"] + max(1, round(SPLIT_RETRY_TIME / self.Ts))
+        return nxt if nxt <= last else None
 
     def identify(self, Y, U, k: int, t: float):
         """Identify the split from the move (:func:`identify_split` on the measurements
@@ -368,7 +455,7 @@ class WeighedMove:
         res = identify_split(Y, U, p.vector(), self.Ts, bounds)
         tries = [*self.record["split"].get("tries", []),
                  {"k": int(k), "m_ls": res["m_ls"], "m_se": res["m_se"],
-                  "reason": res["reason"]}]
+                  "excitation": res["excitation"], "reason": res["reason"]}]
         self.record["split"] = {"k": int(k), "t": float(t), **res, "attempts": len(tries),
                                 "tries": tries, "cpu_s": time.process_time() - cpu,
                                 "wall_s": time.perf_counter() - wall}

@@ -897,3 +897,8 @@ def test_the_report_counts_the_identified_splits():
             "bounded by `planner.split_mass_range`); the others kept the scaled split") in line
     (line,) = sim._weighing_line(records[:2], {"weigh_time": 1.5, "weigh_mass": "both"})
     assert line.endswith("bounded by `planner.split_mass_range`).")
+    known = rec(identified=False, known=True, reason="the prior ...")
+    (line,) = sim._weighing_line([*records[:2], known],
+                                 {"weigh_time": 1.5, "weigh_mass": "both"})
+    assert line.endswith("bounded by `planner.split_mass_range`); 1 known from the prior "
+                         "(`planner.split_mass_range` leaves the weighed total one split).")

@@ -12,7 +12,13 @@ from crane_ctrl.loop import LoopConfig, run_loop
 from crane_ctrl.model import Params, holding_input, xdot
 from crane_ctrl.offsetfree import DisturbanceFilter
 from crane_ctrl.plant import Plant
-from crane_ctrl.weighing import WeighedMove, identify_split, split_cart_mass, weighed_params
+from crane_ctrl.weighing import (
+    WeighedMove,
+    identify_split,
+    split_cart_mass,
+    split_is_known,
+    weighed_params,
+)
 
 PLANNER = {"reference": "mintime", "theta_max": 0.2, "t_max_margin": 2.0,
            "weigh_time": 1.0, "weigh_mass": "payload"}
@@ -200,12 +206,13 @@ BOTH = {**PLANNER, "weigh_time": 1.5}
 SPLIT_PLANT = Params(M=2.0, m=0.5)  # cart twice the model's, payload half: M + m = 2.5 kg
 
 
-def _split_run(name, mass, plant=SPLIT_PLANT):
+def _split_run(name, mass, plant=SPLIT_PLANT, **planner_values):
     sc = scenarios.get([name])[0]
     model, geom = Params(), CableGeometry()
     cfg = LoopConfig(duration=8.0, offset_free=True, tension_projection=True,
                      rho_fallback=settings.RHO_FALLBACK)
-    ref = scenario_reference(sc, model, geom, cfg, {**BOTH, "weigh_mass": mass})
+    ref = scenario_reference(sc, model, geom, cfg,
+                             {**BOTH, "weigh_mass": mass, **planner_values})
     return ref, run_scenario(sc, params=model, plant_params=plant, config=cfg, reference=ref,
                              geom=geom)
 
@@ -214,7 +221,7 @@ def _split_run(name, mass, plant=SPLIT_PLANT):
 def split_runs():
     """s1_right on the crane with both masses wrong (M x 2, m x 0.5), weighed 1.5 s with
     the weight given to the payload (the model 1 + 1.5 kg) and to both (1.25 + 1.25 kg,
-    then the split identified at the plan's end)."""
+    then the split identified half-way through the plan)."""
     return {mass: _split_run("s1_right", mass) for mass in ("payload", "both")}
 
 
@@ -231,7 +238,11 @@ def test_weighing_both_identifies_the_split_and_settles_where_the_payload_guess_
     assert wb["mass"] == "both" and wb["params"][0] == pytest.approx(wb["params"][1])
     split = wb["split"]
     assert split["identified"], split
-    assert split["k"] == wb["k"] + max(int(np.ceil(ref_b.T_min_time / 0.01 - 1e-9)), 30)
+    half = int(np.ceil(weighing.SPLIT_START_FRACTION * ref_b.T_min_time / 0.01 - 1e-9))
+    assert weighing.SPLIT_START_FRACTION == 0.5 and split["k"] == wb["k"] + max(half, 30)
+    # the split unknown at the weighing: planned with the swing margin, and the plan keeps it
+    assert not wb["split_known"] and wb["theta_max"] == pytest.approx(0.2 - 0.05)
+    assert np.max(np.abs(ref_b.plan.X[:, 4])) <= 0.15 + 1e-6
     # the identified split: closer to the truth (2, 0.5) than the weighed guess (1.25, 1.25)
     M_id, m_id = split["params"][:2]
     assert abs(m_id - 0.5) < 0.5 * abs(1.25 - 0.5)
@@ -244,21 +255,25 @@ def test_weighing_both_identifies_the_split_and_settles_where_the_payload_guess_
 def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_runs,
                                                                         monkeypatch):
     """The regression (hand-derived from Eq 1) against the generated plant: the true
-    positions of the move (no noise) and its inputs give the plant's payload mass. The
-    cubic Savitzky-Golay filter differentiates the noise-free motion closely (measured
-    m = 0.4990 kg for 0.5): the regression itself is right. The default quadratic one
-    (better with noise: 0.472 +- 0.092 kg against 0.607 +- 0.199 over 20 draws of 1 mm /
-    1 mrad) rounds off the velocity's kinks where the throws switch (0.450 kg)."""
+    positions of the move (no noise) and its inputs give the plant's payload mass. With
+    a differentiator that does not smooth (window 5, order 4: the polynomial through 5
+    samples, the fourth-order central difference) the regression is right to 1 %
+    (measured m = 0.5007 kg for 0.5 over the whole move, 0.5024 over its first half, as
+    the loop identifies it). The default (7, 2) filter, chosen for the loop's 1 mm /
+    1 mrad noise, rounds off the velocity's kinks where the throws switch (0.483 kg)."""
     ref, res = split_runs["both"]
     w = res.metrics["weighing"]
-    k0, k1 = w["k"], w["split"]["k"]
-    Y = res.run.x[k0:k1 + 1][:, [0, 2, 4]]
-    out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
-    assert out["identified"] and abs(out["m"] - 0.5) < 0.15 * 0.5, out
-    monkeypatch.setattr(weighing, "SPLIT_SG_ORDER", 3)
-    out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
-    assert out["identified"] and abs(out["m"] - 0.5) < 0.01 * 0.5, out
-    assert out["m_se"] < 0.01  # the fit of the noise-free motion; the gate is 0.25 kg
+    k0 = w["k"]
+    for k1 in (k0 + int(np.ceil(ref.T_min_time / 0.01 - 1e-9)), w["split"]["k"]):
+        Y = res.run.x[k0:k1 + 1][:, [0, 2, 4]]
+        out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
+        assert out["identified"] and abs(out["m"] - 0.5) < 0.15 * 0.5, out
+        with monkeypatch.context() as mp:
+            mp.setattr(weighing, "SPLIT_SG_WINDOW", 5)
+            mp.setattr(weighing, "SPLIT_SG_ORDER", 4)
+            out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
+        assert out["identified"] and abs(out["m"] - 0.5) < 0.01 * 0.5, out
+        assert out["m_se"] < 0.01  # the fit of the noise-free motion; the gate is 0.25 kg
 
 
 def test_a_run_that_ends_before_the_split_sample_says_so():
@@ -272,28 +287,110 @@ def test_a_run_that_ends_before_the_split_sample_says_so():
     assert not split["identified"] and "ended before" in split["reason"]
 
 
-def test_a_move_without_swing_is_identified_later_from_the_ringing_swing():
-    """s2_up is straight up: the move itself has almost no swing or horizontal motion, so
-    the plan's end does not tell the split (the weighed model is kept, the record says
-    why); the swing that rings after it does, at a later attempt (every SPLIT_RETRY_TIME
-    s, from all the samples since the weighing), within the prior's splits."""
+def _split_run_seeded(name, seed):
+    sc = scenarios.get([name])[0]
+    model, geom = Params(), CableGeometry()
+    cfg = LoopConfig(duration=8.0, offset_free=True, tension_projection=True,
+                     rho_fallback=settings.RHO_FALLBACK)
+    ref = scenario_reference(sc, model, geom, cfg, {**BOTH, "weigh_mass": "both"})
+    return ref, run_scenario(sc, params=model, plant_params=SPLIT_PLANT, config=cfg,
+                             reference=ref, geom=geom, seed=seed)
+
+
+def test_a_move_without_swing_keeps_the_scaled_split_and_settles():
+    """s2_up is straight up: neither the move nor the swing that rings after it excites
+    the regression enough (SPLIT_MIN_EXCITATION), although one attempt passes the
+    standard-error gate; the attempts come half-way, then every SPLIT_RETRY_TIME s up to
+    SPLIT_RETRY_WINDOW s after the plan's end, each recorded with its reason; the run
+    settles on the scaled split."""
     ref, res = _split_run("s2_up", "both")
     w = res.metrics["weighing"]
     split = w["split"]
+    assert not split["identified"] and not w["split_known"], split
     retry = round(weighing.SPLIT_RETRY_TIME / 0.01)
-    first = split["k"] - (split["attempts"] - 1) * retry
-    assert first == w["k"] + max(int(np.ceil(ref.T_min_time / 0.01 - 1e-9)), 30)
-    assert split["attempts"] >= 2 and split["identified"], split
+    half = int(np.ceil(weighing.SPLIT_START_FRACTION * ref.T_min_time / 0.01 - 1e-9))
+    first = w["k"] + max(half, 30)
+    last = w["k"] + int(np.ceil((ref.T_min_time + weighing.SPLIT_RETRY_WINDOW) / 0.01 - 1e-9))
     tries = split["tries"]
-    assert [tr["k"] for tr in tries] == [first + i * retry for i in range(split["attempts"])]
-    assert "standard error of m" in tries[0]["reason"], tries  # the move alone: not
-    assert all(tr["reason"] for tr in tries[:-1]) and tries[-1]["reason"] == ""
-    # the later one, bounded by the prior's splits (both masses in [0.5, 2] x the model's)
-    M_lo, M_hi = w["split_cart_mass"]
+    assert [tr["k"] for tr in tries] == list(range(first, last + 1, retry)), (first, last)
+    assert all(tr["excitation"] < weighing.SPLIT_MIN_EXCITATION for tr in tries)
     W = w["params"][0] + w["params"][1]
-    assert W - M_hi <= split["m"] <= W - M_lo
-    assert abs(split["m"] - SPLIT_PLANT.m) < 0.1, split
-    assert res.metrics["converged"]
+    gate = [tr for tr in tries if tr["m_se"] <= weighing.SPLIT_MAX_SE * W]
+    assert gate and all("excitation" in tr["reason"] for tr in gate), tries
+    assert split["params"] == w["params"]  # the scaled split kept
+    assert res.metrics["converged"] and res.metrics["riccati_failures"] == 0
+
+
+def test_the_excitation_floor_rejects_a_confident_wrong_split():
+    """s6_lower (straight down) at cart x 2, payload x 0.5, noise seed 4 of
+    sweep_planned_both: the first attempt's fit says m = 1.32 kg with a standard error of
+    0.037 kg (truth 0.5 kg), well inside the standard-error gate (0.25 kg), but from a
+    move with little swing (excitation 0.12 m/s); the floor rejects it, and the next
+    attempt, after the move's end, identifies the split within the prior."""
+    ref, res = _split_run_seeded("s6_lower", 4)
+    split = res.metrics["weighing"]["split"]
+    first, *later = split["tries"]
+    assert first["m_se"] < 0.05 and abs(first["m_ls"] - SPLIT_PLANT.m) > 0.5, first
+    assert first["excitation"] < weighing.SPLIT_MIN_EXCITATION
+    assert "excitation" in first["reason"]
+    assert split["identified"] and abs(split["m"] - SPLIT_PLANT.m) < 0.1, split
+    assert res.metrics["converged"] and res.metrics["riccati_failures"] == 0
+
+
+def test_split_is_known_where_the_prior_leaves_the_payload_no_room():
+    """By hand, for the 1 + 1 kg model and the prior [0.5, 2]: at a weighed total of W
+    the payload may lie in [max(0.5, W - 2), min(2, W - 0.5)] kg; the split is known when
+    that is narrower than SPLIT_MAX_SE x W (0.1 W); a total outside the prior's [1, 4] kg
+    is taken at its edge."""
+    p, prior = Params(), (0.5, 2.0)
+    assert weighing.SPLIT_MAX_SE == 0.1
+    assert not split_is_known(p, 2.5, prior)  # payload in [0.5, 2]: 1.5 kg of room
+    assert split_is_known(p, 1.0, prior) and split_is_known(p, 4.0, prior)  # the corners
+    assert split_is_known(p, 0.998, prior) and split_is_known(p, 4.01, prior)  # just off
+    assert split_is_known(p, 1.09, prior)  # room 0.09 kg < 0.109 kg
+    assert not split_is_known(p, 1.13, prior)  # room 0.13 kg > 0.113 kg
+    assert split_is_known(p, 3.9, prior) and not split_is_known(p, 3.5, prior)
+
+
+def test_a_split_the_prior_fixes_is_kept_without_margin_or_identification():
+    """s2_up with both masses half the model's: the weighed total (1 kg) is the prior's
+    lower corner, so the scaled split is the true one; the move keeps the full swing
+    limit and nothing is identified (a repeated identification on this straight-up move
+    once passed its gate on noise: m = 0.89 kg for 0.5)."""
+    ref, res = _split_run("s2_up", "both", plant=Params(M=0.5, m=0.5))
+    w = res.metrics["weighing"]
+    assert w["split_known"] and w["theta_max"] == 0.2 and w["split_cart_mass"] is None
+    split = w["split"]
+    assert split["known"] and not split["identified"] and "tries" not in split
+    assert "leaves the payload less than 0.1 x (M + m) of room" in split["reason"]
+    assert res.metrics["converged"] and res.metrics["riccati_failures"] == 0
+
+
+def test_the_swing_margin_keeps_the_first_throw_within_the_bound():
+    """s5_long_left with the payload twice the model's and the cart half (0.5 + 2 kg):
+    flown on the scaled split (1.25 + 1.25 kg) until the split is identified, the first
+    throw swung to 0.264 rad at theta_max = 0.2 (planned 0.200; sweep_planned_both,
+    2026-12-17). Planned with the margin (0.15 rad) the peak stays within theta_max +
+    0.05, as the issue asks; with the margin 0 the same run does not."""
+    plant = Params(M=0.5, m=2.0)
+    peaks = {}
+    for margin in (0.05, 0.0):
+        ref, res = _split_run("s5_long_left", "both", plant=plant, split_swing_margin=margin)
+        assert res.metrics["weighing"]["theta_max"] == pytest.approx(0.2 - margin)
+        assert res.metrics["converged"] and res.metrics["riccati_failures"] == 0
+        assert res.metrics["weighing"]["split"]["identified"]
+        peaks[margin] = float(np.max(np.abs(res.run.x[:, 4])))
+    assert peaks[0.05] <= 0.25 < peaks[0.0], peaks
+
+
+@pytest.mark.parametrize("margin,needle", [
+    (0.2, "swing_margin must be below the swing limit theta_max = 0.2 rad; got 0.2"),
+    (-0.01, "got -0.01"),
+])
+def test_a_bad_swing_margin_is_one_line(margin, needle):
+    with pytest.raises(ValueError) as err:
+        _move(mass="both", swing_margin=margin)
+    assert needle in str(err.value) and "\n" not in str(err.value)
 
 
 def test_weighed_params_both_scales_both_masses_to_the_real_weight():
