@@ -55,7 +55,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -86,6 +86,9 @@ FEASIBLE_START_FACTORS = (1.25, 1.6, 2.0, 2.5)
 # duration (from an x_hat with the cart moving, on a crane weighed at m = 2.96 kg,
 # M = 1 kg, it stalled from every fixed-duration start)
 DURATION_BISECTION_TOL = 0.01
+#: plan_transfer: re-plans below a lowered ceiling when the sampled plan passes it (each
+#: lowers it by the excess plus this margin, m)
+CEILING_REPLANS, CEILING_REPLAN_MARGIN = 3, 1e-3
 # IPOPT iterations of one bisection solve: the feasible ones took 7-20 on the weighed
 # cranes measured (one 111, which the cap then counts as infeasible: that s3 move ended at
 # 1.91 s instead of 1.39 s), an infeasible one runs to the cap (150: ~1.7 s each)
@@ -483,15 +486,20 @@ def _robust_pendulums(C, T, par, n_ctrl: int, factors: tuple, starts=None):
     return ca.horzcat(*ends), energies
 
 
+def _ceiling_line(geom: CableGeometry, limits: PlannerLimits) -> tuple:
+    """(c0, c1): the ceiling ``y_R <= c0 + c1 x_R``, ``ceiling_clearance`` below the motor
+    line (none for a vertical motor line)."""
+    if abs(geom.x_b - geom.x_a) < 1e-12:
+        return 1e6, 0.0
+    c1 = (geom.y_b - geom.y_a) / (geom.x_b - geom.x_a)
+    return geom.y_a - c1 * geom.x_a - limits.ceiling_clearance, c1
+
+
 def _geo_vector(geom: CableGeometry, limits: PlannerLimits,
                 params: Params | None = None) -> np.ndarray:
     """The point function's fixed parameters (N_GEO); ``params`` (the planned model)
     only with ``limits.split_cart_mass``."""
-    if abs(geom.x_b - geom.x_a) < 1e-12:  # vertical motor line: no ceiling
-        c0, c1 = 1e6, 0.0
-    else:
-        c1 = (geom.y_b - geom.y_a) / (geom.x_b - geom.x_a)
-        c0 = geom.y_a - c1 * geom.x_a - limits.ceiling_clearance
+    c0, c1 = _ceiling_line(geom, limits)
     dM = (0.0, 0.0)
     if limits.split_cart_mass:
         dM = tuple(M - params.M for M in limits.split_cart_mass)
@@ -1006,7 +1014,11 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         ``naive_zoh_error`` (m, the
         payload miss at the end of sampling the continuous input at ``t_k``),
         ``tension_range`` (min, max over the samples of the per-sample plan),
-        ``peaks`` (|theta|, |tau|, |power| of the continuous plan on a fine grid);
+        ``peaks`` (|theta|, |tau|, |power| of the continuous plan on a fine grid),
+        ``ceiling_replans`` (m: by how much each sampled plan before the returned one
+        passed the ceiling, re-planned below a ceiling lowered by that much plus
+        CEILING_REPLAN_MARGIN; [] if none; PlannerError "ceiling" after
+        CEILING_REPLANS);
         with ``limits.swing_robust_L3``, ``robust_residuals`` (rad, the NLP's residual
         swing amplitude per factor, of the continuous plan) and ``robust_ratio`` (the
         epigraph variable s: max_k E_k / (2 (1 - cos A_k))); with
@@ -1048,6 +1060,34 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     _check_endpoints(x0, target, params, geom, limits)
     move = _Move(x0, target, params, geom, limits, None if duration is None else float(duration))
     sampling = (float(Ts), substeps, float(t0))
+    plan = _plan_move(move, sampling, int(n_ctrl), int(n_grid), guess_path)
+    # the continuous plan keeps the ceiling on its grid, but the zero-order-hold stage
+    # moves the samples (up to 17 mm above it at the ceiling of weighed split-robust
+    # moves): re-plan below a ceiling lowered by the excess until the samples keep it
+    excesses = []
+    while (excess := _ceiling_excess(plan.X, geom, limits)) > 0.0:
+        excesses.append(excess)
+        if len(excesses) > CEILING_REPLANS:
+            raise PlannerError(f"the sampled plan passes the ceiling by {excess:.3g} m after "
+                               f"{CEILING_REPLANS} re-plans below a lowered ceiling",
+                               constraint="ceiling")
+        move = replace(move, limits=replace(
+            move.limits, ceiling_clearance=move.limits.ceiling_clearance + excess
+            + CEILING_REPLAN_MARGIN))
+        plan = _plan_move(move, sampling, int(n_ctrl), int(n_grid), guess_path)
+    plan.stats["ceiling_replans"] = excesses  # each re-plan's excess (m); [] if none
+    return plan
+
+
+def _ceiling_excess(X: np.ndarray, geom: CableGeometry, limits: PlannerLimits) -> float:
+    """m by which the samples X (N + 1, 6) of a plan pass the ceiling (<= 0: below it)."""
+    c0, c1 = _ceiling_line(geom, limits)
+    return float(np.max(X[:, 2] - (c0 + c1 * X[:, 0])))
+
+
+def _plan_move(move: _Move, sampling: tuple, n_ctrl: int, n_grid: int,
+               guess_path) -> PlannedTransfer:
+    """Stages 1 and 2 of :func:`plan_transfer` for a checked request."""
     if (n_ctrl, n_grid) != (N_CTRL, N_GRID):
         return _sampled_plan(move, _stage1(move, int(n_ctrl), int(n_grid), guess_path),
                              *sampling)

@@ -534,3 +534,21 @@ def test_a_dip_tightening_that_crosses_the_band_replans_instead_of_crashing():
     assert plan.stats["refined"]
     T1, T2 = tensions(plan.X[:-1, 0], plan.X[:-1, 2], plan.U, geom)
     assert min(T1.min(), T2.min()) >= geom.T_min and max(T1.max(), T2.max()) <= geom.T_max
+
+
+def test_the_sampled_plan_keeps_the_ceiling():
+    """The split-robust plan of s4_long_diagonal on the weighed 1.25 + 1.25 kg crane rises
+    to the ceiling (2.9 m): the continuous plan keeps it on its grid, but the
+    zero-order-hold stage moved the samples 2.3 mm (theta_max 0.15) / 7.9 mm (0.2) above
+    it. The planner re-plans below a ceiling lowered by the excess (recorded) until the
+    samples keep it."""
+    geom = CableGeometry()
+    sc = scenarios.get(["s4_long_diagonal"])[0]
+    for theta_max in (0.15, 0.2):
+        limits = planner.PlannerLimits(theta_max=theta_max, split_cart_mass=(0.5, 1.997))
+        plan = planner.plan_transfer(sc.x0(), sc.target, Params(1.2485, 1.2485), geom,
+                                     limits)
+        ceiling = geom.y_a - limits.ceiling_clearance  # the motor line is horizontal
+        assert np.max(plan.X[:, 2]) <= ceiling, np.max(plan.X[:, 2])
+        assert len(plan.stats["ceiling_replans"]) >= 1 and plan.stats["ceiling_replans"][0] > 0
+        assert plan.stats["limits"]["ceiling_clearance"] > limits.ceiling_clearance
