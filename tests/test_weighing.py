@@ -519,10 +519,12 @@ def test_a_split_range_that_is_not_a_list_is_one_line():
 def test_a_dip_tightening_that_crosses_the_band_replans_instead_of_crashing():
     """The weighed start of s1_right at payload and cart +100 % (noise seed 1 of
     sweep_planned_both): a 4 kg crane weighed 3.96 kg, rising at 0.29 m/s after the hold.
-    The dense dip check's re-solve tightened one tension row's bounds past each other and
-    IPOPT refused the problem ("Ill-posed problem detected: LBG[19] <= UBG[19]"), which
-    ended the run. Now the tightening stops there, the sampled check rejects that plan,
-    and the accurate setting plans the move (refined)."""
+    On the AMD EPYC VM of 2026-12-17 the dense dip check's re-solve tightened one tension
+    row's bounds past each other there and IPOPT refused the problem ("Ill-posed problem
+    detected: LBG[19] <= UBG[19]"), which ended the run; now the accurate setting plans
+    the move. (With numpy's SIMD paths restricted the solver's round-off takes another
+    path that does not cross: the guard itself is tested below.) Either way: a plan
+    within the band."""
     x0 = [-0.0006500730312694011, 0.006261518674820858, 1.0115320830665593,
           0.2866329328465196, 0.0010901419025257928, 0.005764924249883039]
     p = Params(1.9798495008508832, 1.9798495008508832)
@@ -531,9 +533,42 @@ def test_a_dip_tightening_that_crosses_the_band_replans_instead_of_crashing():
                                  planner.PlannerLimits(split_cart_mass=(1.9596990017017664,
                                                                         2.0)),
                                  Ts=0.01, t0=1.5)
-    assert plan.stats["refined"]
     T1, T2 = tensions(plan.X[:-1, 0], plan.X[:-1, 2], plan.U, geom)
     assert min(T1.min(), T2.min()) >= geom.T_min and max(T1.max(), T2.max()) <= geom.T_max
+
+
+def test_the_dip_tightening_stops_before_its_bounds_cross(monkeypatch):
+    """planner._tighten_dips on a problem whose dense check (made up here) has one tension
+    row 40 N below the band in the interval before grid point 1 and 110 N above it in the
+    interval after: raising the point's lower bound by 40 N and lowering its upper one by
+    110 N would cross them. The guard keeps the bounds and the plan, records why, and does
+    not call the solver."""
+    from types import SimpleNamespace
+
+    geom, limits = CableGeometry(), planner.PlannerLimits()
+    lo_T, hi_T = limits.tension_band(geom)
+    n_grid, rows = 3, list(range(11))  # the rows without split rows: T1, T2 are 0, 1
+    n_t = planner.DIP_SAMPLES * (n_grid - 1) + 1
+    G = np.full((15, n_t), 0.5 * (lo_T + hi_T))
+    G[0, planner.DIP_SAMPLES // 2] = lo_T - 40.0  # interval 0: a dip
+    G[0, planner.DIP_SAMPLES + planner.DIP_SAMPLES // 2] = hi_T + 110.0  # interval 1
+    monkeypatch.setattr(planner, "_dense_g", lambda *a: G)
+    lbg, ubg = np.zeros(5 + n_grid * len(rows)), np.zeros(5 + n_grid * len(rows))
+    k = 5 + 1 * len(rows) + 0  # grid point 1, row T1
+    lbg[k], ubg[k] = lo_T / planner.G_SCALE[0], hi_T / planner.G_SCALE[0]
+
+    def solve(w0):
+        raise AssertionError("the solver must not be called with crossed bounds")
+
+    prob = SimpleNamespace(move=SimpleNamespace(limits=limits, geom=geom, params=Params()),
+                           nlp=SimpleNamespace(n_grid=n_grid, rows=rows), lbg=lbg.copy(),
+                           ubg=ubg.copy(), n_eq=5, solve=solve)
+    plan = SimpleNamespace(C=np.zeros((2, 4)), T=1.0, stats={})
+    out = planner._tighten_dips(prob, plan)
+    assert out is plan and plan.stats == {"dip_rounds": 0, "dip_resolve_failed": True,
+                                          "dip_bounds_crossed": True}
+    np.testing.assert_array_equal(prob.lbg, lbg)
+    np.testing.assert_array_equal(prob.ubg, ubg)
 
 
 def test_the_sampled_plan_keeps_the_ceiling():
