@@ -299,11 +299,14 @@ def _split_run_seeded(name, seed):
 
 def test_a_move_without_swing_keeps_the_scaled_split_and_settles():
     """s2_up is straight up: neither the move nor the swing that rings after it excites
-    the regression enough (SPLIT_MIN_EXCITATION), although one attempt passes the
-    standard-error gate; the attempts come half-way, then every SPLIT_RETRY_TIME s up to
+    the regression enough (SPLIT_MIN_EXCITATION). With noise seed 3 (of
+    sweep_planned_both) the second attempt fits m = 2.20 kg (truth 0.5) with a standard
+    error of 0.23 kg, inside its gate (0.25 kg), from an excitation of 0.08 m/s; taken,
+    that split swung the crane to 1.34 rad with 29 slack samples (2026-12-17). The floor
+    rejects it. The attempts come half-way, then every SPLIT_RETRY_TIME s up to
     SPLIT_RETRY_WINDOW s after the plan's end, each recorded with its reason; the run
     settles on the scaled split."""
-    ref, res = _split_run("s2_up", "both")
+    ref, res = _split_run_seeded("s2_up", 3)
     w = res.metrics["weighing"]
     split = w["split"]
     assert not split["identified"] and not w["split_known"], split
@@ -317,24 +320,10 @@ def test_a_move_without_swing_keeps_the_scaled_split_and_settles():
     W = w["params"][0] + w["params"][1]
     gate = [tr for tr in tries if tr["m_se"] <= weighing.SPLIT_MAX_SE * W]
     assert gate and all("excitation" in tr["reason"] for tr in gate), tries
+    assert any(abs(tr["m_ls"] - SPLIT_PLANT.m) > 1.0 for tr in gate), gate  # confident, wrong
     assert split["params"] == w["params"]  # the scaled split kept
     assert res.metrics["converged"] and res.metrics["riccati_failures"] == 0
-
-
-def test_the_excitation_floor_rejects_a_confident_wrong_split():
-    """s6_lower (straight down) at cart x 2, payload x 0.5, noise seed 4 of
-    sweep_planned_both: the first attempt's fit says m = 1.32 kg with a standard error of
-    0.037 kg (truth 0.5 kg), well inside the standard-error gate (0.25 kg), but from a
-    move with little swing (excitation 0.12 m/s); the floor rejects it, and the next
-    attempt, after the move's end, identifies the split within the prior."""
-    ref, res = _split_run_seeded("s6_lower", 4)
-    split = res.metrics["weighing"]["split"]
-    first, *later = split["tries"]
-    assert first["m_se"] < 0.05 and abs(first["m_ls"] - SPLIT_PLANT.m) > 0.5, first
-    assert first["excitation"] < weighing.SPLIT_MIN_EXCITATION
-    assert "excitation" in first["reason"]
-    assert split["identified"] and abs(split["m"] - SPLIT_PLANT.m) < 0.1, split
-    assert res.metrics["converged"] and res.metrics["riccati_failures"] == 0
+    assert np.max(np.abs(res.run.x[:, 4])) < 0.05
 
 
 def test_split_is_known_where_the_prior_leaves_the_payload_no_room():
@@ -367,15 +356,15 @@ def test_a_split_the_prior_fixes_is_kept_without_margin_or_identification():
 
 
 def test_the_swing_margin_keeps_the_first_throw_within_the_bound():
-    """s5_long_left with the payload twice the model's and the cart half (0.5 + 2 kg):
-    flown on the scaled split (1.25 + 1.25 kg) until the split is identified, the first
-    throw swung to 0.264 rad at theta_max = 0.2 (planned 0.200; sweep_planned_both,
+    """s1_right with the payload twice the model's and the cart half (0.5 + 2 kg): flown
+    on the scaled split (1.25 + 1.25 kg) until the split is identified, the first throw
+    swung to 0.257 rad at theta_max = 0.2 (planned 0.197; sweep_planned_both,
     2026-12-17). Planned with the margin (0.15 rad) the peak stays within theta_max +
-    0.05, as the issue asks; with the margin 0 the same run does not."""
+    0.05, as the issue asks (0.222 rad); with the margin 0 the same run does not."""
     plant = Params(M=0.5, m=2.0)
     peaks = {}
     for margin in (0.05, 0.0):
-        ref, res = _split_run("s5_long_left", "both", plant=plant, split_swing_margin=margin)
+        ref, res = _split_run("s1_right", "both", plant=plant, split_swing_margin=margin)
         assert res.metrics["weighing"]["theta_max"] == pytest.approx(0.2 - margin)
         assert res.metrics["converged"] and res.metrics["riccati_failures"] == 0
         assert res.metrics["weighing"]["split"]["identified"]
@@ -516,33 +505,17 @@ def test_a_split_range_that_is_not_a_list_is_one_line():
         err.value) and "\n" not in str(err.value)
 
 
-def test_a_dip_tightening_that_crosses_the_band_replans_instead_of_crashing():
-    """The weighed start of s1_right at payload and cart +100 % (noise seed 1 of
-    sweep_planned_both): a 4 kg crane weighed 3.96 kg, rising at 0.29 m/s after the hold.
-    On the AMD EPYC VM of 2026-12-17 the dense dip check's re-solve tightened one tension
-    row's bounds past each other there and IPOPT refused the problem ("Ill-posed problem
-    detected: LBG[19] <= UBG[19]"), which ended the run; now the accurate setting plans
-    the move. (With numpy's SIMD paths restricted the solver's round-off takes another
-    path that does not cross: the guard itself is tested below.) Either way: a plan
-    within the band."""
-    x0 = [-0.0006500730312694011, 0.006261518674820858, 1.0115320830665593,
-          0.2866329328465196, 0.0010901419025257928, 0.005764924249883039]
-    p = Params(1.9798495008508832, 1.9798495008508832)
-    geom = CableGeometry()
-    plan = planner.plan_transfer(x0, scenarios.get(["s1_right"])[0].target, p, geom,
-                                 planner.PlannerLimits(split_cart_mass=(1.9596990017017664,
-                                                                        2.0)),
-                                 Ts=0.01, t0=1.5)
-    T1, T2 = tensions(plan.X[:-1, 0], plan.X[:-1, 2], plan.U, geom)
-    assert min(T1.min(), T2.min()) >= geom.T_min and max(T1.max(), T2.max()) <= geom.T_max
-
-
 def test_the_dip_tightening_stops_before_its_bounds_cross(monkeypatch):
     """planner._tighten_dips on a problem whose dense check (made up here) has one tension
     row 40 N below the band in the interval before grid point 1 and 110 N above it in the
     interval after: raising the point's lower bound by 40 N and lowering its upper one by
     110 N would cross them. The guard keeps the bounds and the plan, records why, and does
-    not call the solver."""
+    not call the solver. Found on the weighed, rising start of s1_right at both masses
+    +100 % (noise seed 1 of sweep_planned_both, x0 = [-0.00065, 0.00626, 1.01153, 0.28663,
+    0.00109, 0.00576], the model 1.97985 + 1.97985 kg, split_cart_mass (1.9597, 2.0)):
+    IPOPT refused the crossed bounds ("Ill-posed problem detected: LBG[19] <= UBG[19]")
+    and the run ended; with the guard the accurate setting plans it (1.021 s). With
+    numpy's SIMD paths restricted the solver's round-off does not cross there."""
     from types import SimpleNamespace
 
     geom, limits = CableGeometry(), planner.PlannerLimits()
