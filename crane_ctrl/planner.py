@@ -1059,8 +1059,8 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         guess_path = _check_guess_path(guess_path, duration)
     _check_endpoints(x0, target, params, geom, limits)
     move = _Move(x0, target, params, geom, limits, None if duration is None else float(duration))
-    sampling = (float(Ts), substeps, float(t0))
-    plan = _plan_move(move, sampling, int(n_ctrl), int(n_grid), guess_path)
+    sampling, sizes = (float(Ts), substeps, float(t0)), (int(n_ctrl), int(n_grid))
+    plan = _plan_move(move, sampling, *sizes, guess_path)
     # the continuous plan keeps the ceiling on its grid, but the zero-order-hold stage
     # moves the samples (up to 17 mm above it at the ceiling of weighed split-robust
     # moves): re-plan below a ceiling lowered by the excess until the samples keep it
@@ -1074,7 +1074,7 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         move = replace(move, limits=replace(
             move.limits, ceiling_clearance=move.limits.ceiling_clearance + excess
             + CEILING_REPLAN_MARGIN))
-        plan = _plan_move(move, sampling, int(n_ctrl), int(n_grid), guess_path)
+        plan = _plan_move(move, sampling, *sizes, guess_path)
     plan.stats["ceiling_replans"] = excesses  # each re-plan's excess (m); [] if none
     return plan
 
@@ -1089,8 +1089,7 @@ def _plan_move(move: _Move, sampling: tuple, n_ctrl: int, n_grid: int,
                guess_path) -> PlannedTransfer:
     """Stages 1 and 2 of :func:`plan_transfer` for a checked request."""
     if (n_ctrl, n_grid) != (N_CTRL, N_GRID):
-        return _sampled_plan(move, _stage1(move, int(n_ctrl), int(n_grid), guess_path),
-                             *sampling)
+        return _sampled_plan(move, _stage1(move, n_ctrl, n_grid, guess_path), *sampling)
     try:
         plan = _stage1(move, N_CTRL, N_GRID, guess_path)
     except PlannerError as exc:

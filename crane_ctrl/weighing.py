@@ -242,12 +242,18 @@ def split_cart_mass(params: Params, total: float, split_range) -> tuple | None:
     total at either end of ``[lo, hi] (M + m)``: nothing is uncertain) or empty (the
     weight is outside what the range allows; the move is then planned on the scaled
     split alone)."""
-    lo, hi = split_range
-    M_lo = max(lo * params.M, total - hi * params.m)
-    M_hi = min(hi * params.M, total - lo * params.m)
+    M_lo, M_hi = _split_bounds(params, total, split_range)
     if not M_hi - M_lo > 1e-9 * total:
         return None
     return (float(M_lo), float(M_hi))
+
+
+def _split_bounds(params: Params, total: float, split_range) -> tuple:
+    """(M_lo, M_hi): the cart masses of the splits of ``total`` with both masses within
+    ``split_range`` times ``params``' (M_lo > M_hi: none)."""
+    lo, hi = split_range
+    return (max(lo * params.M, total - hi * params.m),
+            min(hi * params.M, total - lo * params.m))
 
 
 def split_is_known(params: Params, total: float, split_range) -> bool:
@@ -261,9 +267,7 @@ def split_is_known(params: Params, total: float, split_range) -> bool:
     standard-error gate on noise (s2_up at both masses -50 %: m = 0.89 kg for 0.5)."""
     lo, hi = split_range
     W0 = params.M + params.m
-    W = min(max(float(total), lo * W0), hi * W0)
-    M_lo = max(lo * params.M, W - hi * params.m)
-    M_hi = min(hi * params.M, W - lo * params.m)
+    M_lo, M_hi = _split_bounds(params, min(max(float(total), lo * W0), hi * W0), split_range)
     return M_hi - M_lo < SPLIT_MAX_SE * float(total)
 
 
@@ -384,13 +388,14 @@ class WeighedMove:
         p = Params(*(float(v) for v in p_weighed))
         limits = self.limits if self.limits is not None else PlannerLimits()
         split, known = None, False
-        if self.mass == "both" and self.split_range:
-            known = split_is_known(self.params, p.M + p.m, self.split_range)
-            split = split_cart_mass(self.params, p.M + p.m, self.split_range)
-            if split is not None:
-                limits = replace(limits, split_cart_mass=split)
-        if self.mass == "both" and not known:  # flown on the scaled split until identified
-            limits = replace(limits, theta_max=limits.theta_max - self.swing_margin)
+        if self.mass == "both":
+            if self.split_range:
+                known = split_is_known(self.params, p.M + p.m, self.split_range)
+                split = split_cart_mass(self.params, p.M + p.m, self.split_range)
+                if split is not None:
+                    limits = replace(limits, split_cart_mass=split)
+            if not known:  # flown on the scaled split until identified
+                limits = replace(limits, theta_max=limits.theta_max - self.swing_margin)
         cpu, wall = time.process_time(), time.perf_counter()
         try:
             plan = plan_transfer(x_hat, self.target, p, self.geom, limits, Ts=self.Ts,

@@ -206,7 +206,7 @@ BOTH = {**PLANNER, "weigh_time": 1.5}
 SPLIT_PLANT = Params(M=2.0, m=0.5)  # cart twice the model's, payload half: M + m = 2.5 kg
 
 
-def _split_run(name, mass, plant=SPLIT_PLANT, **planner_values):
+def _split_run(name, mass, plant=SPLIT_PLANT, seed=0, **planner_values):
     sc = scenarios.get([name])[0]
     model, geom = Params(), CableGeometry()
     cfg = LoopConfig(duration=8.0, offset_free=True, tension_projection=True,
@@ -214,7 +214,7 @@ def _split_run(name, mass, plant=SPLIT_PLANT, **planner_values):
     ref = scenario_reference(sc, model, geom, cfg,
                              {**BOTH, "weigh_mass": mass, **planner_values})
     return ref, run_scenario(sc, params=model, plant_params=plant, config=cfg, reference=ref,
-                             geom=geom)
+                             geom=geom, seed=seed)
 
 
 @pytest.fixture(scope="module")
@@ -287,16 +287,6 @@ def test_a_run_that_ends_before_the_split_sample_says_so():
     assert not split["identified"] and "ended before" in split["reason"]
 
 
-def _split_run_seeded(name, seed):
-    sc = scenarios.get([name])[0]
-    model, geom = Params(), CableGeometry()
-    cfg = LoopConfig(duration=8.0, offset_free=True, tension_projection=True,
-                     rho_fallback=settings.RHO_FALLBACK)
-    ref = scenario_reference(sc, model, geom, cfg, {**BOTH, "weigh_mass": "both"})
-    return ref, run_scenario(sc, params=model, plant_params=SPLIT_PLANT, config=cfg,
-                             reference=ref, geom=geom, seed=seed)
-
-
 def test_a_move_without_swing_keeps_the_scaled_split_and_settles():
     """s2_up is straight up: neither the move nor the swing that rings after it excites
     the regression enough (SPLIT_MIN_EXCITATION). With noise seed 3 (of
@@ -306,7 +296,7 @@ def test_a_move_without_swing_keeps_the_scaled_split_and_settles():
     rejects it. The attempts come half-way, then every SPLIT_RETRY_TIME s up to
     SPLIT_RETRY_WINDOW s after the plan's end, each recorded with its reason; the run
     settles on the scaled split."""
-    ref, res = _split_run_seeded("s2_up", 3)
+    ref, res = _split_run("s2_up", "both", seed=3)
     w = res.metrics["weighing"]
     split = w["split"]
     assert not split["identified"] and not w["split_known"], split
