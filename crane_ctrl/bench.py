@@ -735,10 +735,10 @@ def _time_closed_loops(setup: _Setup) -> dict:
     x0 = np.array([0.0, 0, 0, 0, 0.05, 0])
     out = {}
     for src in ["true"] + (["estimate"] if setup.hkf is not None else []):
-        # the paper's loop (no offset-free estimate, no tension projection: the naive
-        # controller has neither, and every path does the same work)
+        # the paper's loop (no offset-free estimate, no tension projection, no rho
+        # scheduling: the naive controller has none, and every path does the same work)
         cfg = LoopConfig(duration=10.0, state_source=src, offset_free=False,
-                         tension_projection=False)
+                         tension_projection=False, rho_fallback=())
 
         def loop_path(kd, cfg=cfg):
             if kd.startswith("C "):  # the C backend's loop: plant, filter, step in C

@@ -362,6 +362,16 @@ class CHinfController(HinfControllerBase):
     def _params_changed(self) -> None:
         self._in[16:] = self.p
 
+    def _snapshot(self):
+        # the C step updates these buffers in place; the work struct holds the factored
+        # operator that the next call's chord steps reuse
+        return (self.K, self.P, self._K.copy(), self._P.copy(), self._u.copy(),
+                self._work.buf.copy())
+
+    def _restore(self, snapshot) -> None:
+        self.K, self.P, K, P, u, work = snapshot
+        self._K[:], self._P[:], self._u[:], self._work.buf[:] = K, P, u, work
+
     def step(self, x_hat, u_prev, x_d, u_ff, k: int = 0, t: float = 0.0) -> np.ndarray:
         """``controller.HinfControllerBase.step`` (same contract), with the common case
         (warm start, C step accepted) as one copy of the inputs and one ctypes call.
@@ -371,9 +381,10 @@ class CHinfController(HinfControllerBase):
         inputs) runs the base class's step. A C
         step that failed here is not called again there (``_done``): a second call
         would start from the work struct's new chord operator, i.e. a second iteration
-        budget, and ``max_iter`` would bound nothing.
+        budget, and ``max_iter`` would bound nothing. The probe of rho itself
+        (``probes_nominal``) runs in the base class's step.
         """
-        if self.K is not None and self.warm_start:
+        if self.K is not None and self.warm_start and not self.probes_nominal:
             status = self._hot_call(x_hat, u_prev, x_d, u_ff)
             if status is not None:
                 self.status = status
@@ -860,7 +871,7 @@ SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
 SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT, \
     SIM_TENSION_SINGULAR = range(6)
 SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED, SIM_FLAG_BUDGET, \
-    SIM_FLAG_RHO_RAISED = 1, 2, 4, 8, 16, 32
+    SIM_FLAG_RHO_RAISED, SIM_FLAG_BACKED_OFF = 1, 2, 4, 8, 16, 32, 64
 SIM_RHO_RUNG_SHIFT = 8  # flags >> this: j + 1 of the rho_fallback factor that solved
 
 
@@ -1042,16 +1053,23 @@ def _rho_raised(flags, rho, factors, stats, *, probed: bool = False) -> dict:
     """extra["rho_raised"], ["rho_raised_rho"] of a C loop from its flags; adds the counts
     "rho_raised" and "rho_tried" (a raised sample at factor j tried j + 1 factors, a held
     one all of them) to ``stats`` when > 0, as ``HinfControllerBase`` counts them, and with
-    ``probed`` (loop.rho_backoff > 0: one probe per rung tried) "rho_probed" alike."""
+    ``probed`` (loop.rho_backoff > 0: one probe per rung tried and one on each sample
+    whose own rho solved) "rho_probed" and "rho_backed_off" alike."""
     ks = np.nonzero(flags & SIM_FLAG_RHO_RAISED)[0]
     rungs = flags[ks] >> SIM_RHO_RUNG_SHIFT
-    tried = int(rungs.sum()) + len(factors) * int(np.count_nonzero(flags & SIM_FLAG_HELD))
+    held = int(np.count_nonzero(flags & SIM_FLAG_HELD))
+    tried = int(rungs.sum()) + len(factors) * held
     if ks.size:
         stats["rho_raised"] = int(ks.size)
     if tried:
         stats["rho_tried"] = tried
-        if probed:
-            stats["rho_probed"] = tried
+    if probed:
+        backed_off = int(np.count_nonzero(flags & SIM_FLAG_BACKED_OFF))
+        solved = len(flags) - ks.size - held + backed_off  # samples whose own rho solved
+        if tried + solved:
+            stats["rho_probed"] = tried + solved
+        if backed_off:
+            stats["rho_backed_off"] = backed_off
     return rho_raised_extra([(int(k), rho * factors[j - 1]) for k, j in zip(ks, rungs)])
 
 

@@ -128,7 +128,10 @@ class HinfControllerBase(ProjectsInput):
         """
         self._load(x_hat, u_prev, x_d, u_ff)
         try:
+            before = self._snapshot() if self.probes_nominal else None
             u = self._solve(self.rho_at(k), k)
+            if before is not None:
+                self._probe_solved(self.rho_at(k), k, before)
         except RiccatiError as exc:
             u = self._raised_rho(k, self.rho_at(k))
             if u is None:
@@ -150,19 +153,57 @@ class HinfControllerBase(ProjectsInput):
         solved this way are in ``rho_raised`` as (k, rho) and counted in
         ``stats["rho_raised"]``; () switches it off (the default).
 
-        ``backoff`` (``LoopConfig.rho_backoff``) > 0: a rung ``rho * f`` is used only if
-        ``rho * f / (1 + backoff)`` solves too, i.e. the point's feasibility bound
-        (``hinf.min_rho``; feasibility is monotone in rho) is at least that far below it;
-        otherwise the next rung is tried. Near the bound P, and the gain K = B'P / r,
-        grow without limit (about as 1 / (rho / bound - 1): docs/planner.md, "Gain
-        spikes at the ladder's rungs"); 0 takes the first rung that solves. The probe
-        is one more solve per rung tried (``stats["rho_probed"]``).
+        ``backoff`` (``LoopConfig.rho_backoff``) > 0: a rung, ``rho`` itself or ``rho *
+        f``, is used only if it divided by ``1 + backoff`` solves too, i.e. the point's
+        feasibility bound (``hinf.min_rho``; feasibility is monotone in rho) is at least
+        that far below it; otherwise the next rung is tried. Near the bound P, and the
+        gain K = B'P / r, grow without limit (about as 1 / (rho / bound - 1):
+        docs/planner.md, "Gain spikes at the ladder's rungs"); 0 takes the first rung
+        that solves. The probe is one more solve (``stats["rho_probed"]``): before each
+        raised rung tried (its P the rung's warm start), and after ``rho`` itself solved
+        (from its P; then K and P are those of the solve, as without the probe). A
+        sample whose ``rho`` solved but not its probe is counted in
+        ``stats["rho_backed_off"]`` and goes to the ladder from the state before it.
 
         Raises ValueError unless ``settings.check_rho_fallback`` accepts the factors and
         ``backoff`` is a finite number >= 0.
         """
         self.rho_fallback = check_rho_fallback(factors)
         self.rho_backoff = check_rho_backoff(backoff)
+
+    @property
+    def probes_nominal(self) -> bool:
+        """Whether ``step`` probes the sample's own rho too (rho scheduling with a
+        back-off, ``set_rho_fallback``)."""
+        return bool(self.rho_fallback) and self.rho_backoff > 0
+
+    def _probe(self, rung, k: int) -> None:
+        """The back-off's test of a rung: a solve at rung / (1 + rho_backoff), counted
+        in ``stats["rho_probed"]``; RiccatiError if it has no solution."""
+        self._count("rho_probed")
+        self._solve(rung / (1.0 + self.rho_backoff), k)
+
+    def _probe_solved(self, rho, k: int, before) -> None:
+        """The probe of the sample's own rho after it solved, from its P. Then the state
+        of that solve again (the probe decides, it changes no result); if the probe has
+        no solution, the state ``before`` the solve, counted in ``stats["rho_backed_off"]``,
+        and RiccatiError (the ladder follows)."""
+        solved = self._snapshot()
+        try:
+            self._probe(rho, k)
+        except RiccatiError:
+            self._restore(before)
+            self._count("rho_backed_off")
+            raise
+        self._restore(solved)
+
+    def _snapshot(self):
+        """What a solve changes and the next one starts from (a backend with more state
+        adds it)."""
+        return self.K, self.P
+
+    def _restore(self, snapshot) -> None:
+        self.K, self.P = snapshot
 
     def _raised_rho(self, k: int, rho) -> np.ndarray | None:
         """u from the first rho * factor for which Eq 49 is solvable (with
@@ -172,8 +213,7 @@ class HinfControllerBase(ProjectsInput):
             self._count("rho_tried")
             try:
                 if self.rho_backoff:  # the bound below the rung by the margin (monotone)
-                    self._count("rho_probed")
-                    self._solve(rho * f / (1.0 + self.rho_backoff), k)
+                    self._probe(rho * f, k)
                 u = self._solve(rho * f, k)
             except RiccatiError:
                 continue

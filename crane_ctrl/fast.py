@@ -558,11 +558,11 @@ class FastHinfController(HinfControllerBase):
 
     def step(self, x_hat, u_prev, x_d, u_ff, k: int = 0, t: float = 0.0) -> np.ndarray:
         """``controller.HinfControllerBase.step`` (same contract), with the common case
-        (warm start, no rho schedule, the fused step accepted, then the tension
-        projection if set) without the base class's dispatch. Any other case runs the
-        base class's step, which repeats the (deterministic, side-effect free) warm step
-        before its fallback."""
-        if self.P is not None and self.warm_start \
+        (warm start, no rho schedule, no probe of rho itself, the fused step accepted,
+        then the tension projection if set) without the base class's dispatch. Any other
+        case runs the base class's step, which repeats the (deterministic, side-effect
+        free) warm step before its fallback."""
+        if self.P is not None and self.warm_start and not self.probes_nominal \
                 and self.rho_schedule is None:  # (a schedule is called once per sample)
             rho = self.tuning.rho
             if usable_rho(rho):

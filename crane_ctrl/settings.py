@@ -178,9 +178,10 @@ SETTINGS = (
             f"x each factor (> 1, increasing, at most {MAX_RHO_FALLBACK}) and use the first "
             "that solves (counted, every backend); [] off (hold or raise at rho)", cli=True),
     Setting("loop.rho_backoff", "nonneg", 0.05,
-            "rho scheduling: use a raised rho only if rho / (1 + rho_backoff) solves too (the "
-            "point's Eq 49 bound that far below it: near the bound the gain grows without "
-            "limit; every backend); 0: the first rung that solves", cli=True),
+            "rho scheduling: use a rho, the nominal one or a raised one, only if rho / (1 + "
+            "rho_backoff) solves too (the point's Eq 49 bound that far below it: near the "
+            "bound the gain grows without limit; every backend); 0: the first rung that "
+            "solves", cli=True),
     Setting("loop.tension_projection", "bool", True,
             "apply the closest cable-feasible input (Riccati input metric) where the "
             "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),

@@ -763,10 +763,13 @@ def _raised_line(records, lc) -> str:
     recs = [r for r in records if r.get("rho_raised") is not None]
     runs = [r for r in recs if r["rho_raised"]]
     peak = max((r["rho_peak"] for r in runs), default=None)
+    backed_off = sum(r.get("rho_backed_off") or 0 for r in recs)
     return (f"- rho scheduling (loop.rho_fallback = {[float(f) for f in lc.rho_fallback]} x "
             f"rho): {sum(r['rho_raised'] for r in recs)} samples solved at a raised rho in "
             f"{len(runs)} of {len(recs)} runs"
-            + (f" (largest rho {peak:g})" if peak is not None else "") + ".")
+            + (f" (largest rho {peak:g})" if peak is not None else "")
+            + (f"; on {backed_off} of them rho itself solved, but not rho / (1 + "
+               f"loop.rho_backoff = {lc.rho_backoff:g})" if lc.rho_backoff else "") + ".")
 
 
 def _slack(rec) -> str:

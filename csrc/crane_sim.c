@@ -175,12 +175,34 @@ static int solve_once(const crane_hinf_tuning *tun, int have_K, const double *P_
     return 1;
 }
 
+static void snapshot_save(crane_sim_snapshot *s, const crane_hinf_work *hinf,
+                          const double P[36], const double K[12], const double u[2])
+{
+    memcpy(&s->hinf, hinf, sizeof s->hinf);
+    memcpy(s->P, P, sizeof s->P);
+    memcpy(s->K, K, sizeof s->K);
+    memcpy(s->u, u, sizeof s->u);
+}
+
+static void snapshot_load(const crane_sim_snapshot *s, crane_hinf_work *hinf, double P[36],
+                          double K[12], double u[2])
+{
+    memcpy(hinf, &s->hinf, sizeof s->hinf);
+    memcpy(P, s->P, sizeof s->P);
+    memcpy(K, s->K, sizeof s->K);
+    memcpy(u, s->u, sizeof s->u);
+}
+
 /* The sample's control step: the try at tuning->rho, then (rho scheduling) at
- * tuning->rho x cfg->rho_fallback[j] in order, each rung with cfg->rho_backoff > 0 only
- * after its probe at rung / (1 + rho_backoff) solved (controller.py _raised_rho: the
- * same order of solves, so the same warm starts). Returns the rung that solved (0: rho
- * itself, j + 1: the j-th factor), SOLVE_FAILED (no solution: K untouched; P untouched,
- * or a probe's) or SOLVE_BAD_INPUT. */
+ * tuning->rho x cfg->rho_fallback[j] in order. With rho scheduling and
+ * cfg->rho_backoff > 0 every rung is used only if rung / (1 + rho_backoff) solves too:
+ * for the raised rungs a probe before the rung (whose P the rung starts from), for
+ * tuning->rho one after it (from its P; then its P, K, u and work restored, so its result
+ * is that of the try alone; if the probe fails, the state before the try and
+ * FLAG_BACKED_OFF). controller.py HinfControllerBase.step: the same order of solves, so
+ * the same warm starts. Returns the rung that solved (0: rho itself, j + 1: the j-th
+ * factor), SOLVE_FAILED (no solution: K untouched; P untouched, or a probe's) or
+ * SOLVE_BAD_INPUT. */
 static int solve_sample(const crane_sim_config *cfg, const crane_hinf_tuning *tuning,
                         int have_K, const double *P_init, const double xhat[6],
                         const double u_prev[2], const double xd[6], const double uf[2],
@@ -188,8 +210,20 @@ static int solve_sample(const crane_sim_config *cfg, const crane_hinf_tuning *tu
                         crane_sim_work *work)
 {
     crane_hinf_tuning raised = *tuning;
-    int j, r = solve_once(tuning, have_K, P_init, xhat, u_prev, xd, uf, p, P, K, u, flag,
-                          work);
+    const int probe_rho = cfg->rho_backoff > 0.0 && cfg->n_rho_fallback > 0;
+    int j, r;
+    if (probe_rho) snapshot_save(&work->before, &work->hinf, P, K, u);
+    r = solve_once(tuning, have_K, P_init, xhat, u_prev, xd, uf, p, P, K, u, flag, work);
+    if (r == 1 && probe_rho) {
+        int probe_flag = 0; /* K is the try's: the probe's cold start is not reported */
+        snapshot_save(&work->solved, &work->hinf, P, K, u);
+        raised.rho = tuning->rho / (1.0 + cfg->rho_backoff);
+        r = solve_once(&raised, 1, P_init, xhat, u_prev, xd, uf, p, P, K, u, &probe_flag,
+                       work);
+        if (r == SOLVE_BAD_INPUT) return r;
+        snapshot_load(r == 1 ? &work->solved : &work->before, &work->hinf, P, K, u);
+        if (r == 0) *flag |= CRANE_SIM_FLAG_BACKED_OFF;
+    }
     if (r != 0) return r == 1 ? 0 : r;
     for (j = 0; j < cfg->n_rho_fallback; ++j) {
         if (cfg->rho_backoff > 0.0) { /* the bound at least that far below the rung */

@@ -22,7 +22,8 @@
  *   rho x rho_fallback[j], j = 0, 1, ...; the first that succeeds gives K (flags[k]
  *   records FLAG_RHO_RAISED and j + 1; P warm from the last good sample each time);
  *   with rho_backoff > 0 a rung counts only if rho x rho_fallback[j] / (1 + rho_backoff)
- *   solves first (the rung then starts from that probe's P)
+ *   solves first (the rung then starts from that probe's P), and rho itself only if
+ *   rho / (1 + rho_backoff) solves after it (from its P; its result kept as it was)
  *   a step that ends on its iteration cap (CRANE_BUDGET_EXHAUSTED, tuning.max_iter)
  *   is treated alike and flagged CRANE_SIM_FLAG_BUDGET: the cold start's own caps
  *   bound the sample's time (docs/speed.md)
@@ -83,6 +84,8 @@ typedef enum {
                                      (CRANE_BUDGET_EXHAUSTED); with FLAG_COLD or FLAG_HELD */
 #define CRANE_SIM_FLAG_RHO_RAISED 32 /* solved at rho x rho_fallback[j]: j + 1 is in the
                                      bits from CRANE_SIM_RHO_RUNG_SHIFT up */
+#define CRANE_SIM_FLAG_BACKED_OFF 64 /* rho itself solved but not rho / (1 + rho_backoff):
+                                     the ladder gave K (with FLAG_RHO_RAISED) or FLAG_HELD */
 #define CRANE_SIM_RHO_RUNG_SHIFT 8
 
 typedef struct {
@@ -118,14 +121,25 @@ typedef struct {
                            solves too (a probe, the same warm step then cold start, whose P
                            the rung starts from), i.e. the point's feasibility bound is that
                            far below the rung: near the bound the gain grows without limit;
-                           0: the first rung that solves */
+                           with n_rho_fallback > 0 tuning->rho itself likewise: after it
+                           solved, its probe from its P, then P, K, u and the step's work
+                           as after the solve (FLAG_BACKED_OFF and the ladder from the
+                           state before it if the probe fails); 0: the first rung that
+                           solves */
 } crane_sim_config;
+
+/* The controller's state around the probe of rho itself (rho_backoff > 0). */
+typedef struct {
+    crane_hinf_work hinf;
+    double P[36], K[12], u[2];
+} crane_sim_snapshot;
 
 typedef struct {
     crane_hinf_work hinf;
     crane_hkf_work hkf;
     crane_dhkf_work dhkf;
     crane_hinf_info info;
+    crane_sim_snapshot before, solved; /* before the try at rho, after it */
 } crane_sim_work;
 
 CRANE_API size_t crane_sim_work_size(void);

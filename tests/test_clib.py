@@ -1310,3 +1310,16 @@ def test_unwritable_build_folder_is_one_line(tmp_path):
         with pytest.raises(CBackendError, match=f"cannot create the folder of {what} "
                                                 f".*file/sub: .*CRANE_HINF_CACHE_DIR"):
             build(blocker / "sub")
+
+
+def test_the_c_loops_flags_are_the_headers():
+    """cbackend's SIM_FLAG_* and SIM_RHO_RUNG_SHIFT, which decode the C loop's per-sample
+    flags, equal the #defines of csrc/crane_sim.h (every one of them, none extra)."""
+    import re
+
+    header = (ROOT / "csrc" / "crane_sim.h").read_text()
+    defined = {name: int(value) for name, value in
+               re.findall(r"#define CRANE_(SIM_FLAG_\w+|SIM_RHO_RUNG_SHIFT)\s+(\d+)", header)}
+    ours = {name: getattr(cbackend, name) for name in dir(cbackend)
+            if name.startswith("SIM_FLAG_") or name == "SIM_RHO_RUNG_SHIFT"}
+    assert len(defined) >= 8 and ours == defined

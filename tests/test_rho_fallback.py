@@ -31,9 +31,12 @@ def _run(backend, factors):
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 def test_every_backend_raises_rho_on_the_same_samples_with_the_same_u():
     """fast, reference, c (C step) and c-loop (C loop): the same samples solved at the same
-    raised rho, none held, u equal to 1e-9 N; each chosen rho is the first factor at or
-    above the point's feasibility bound (hinf.min_rho, bisection on the Hamiltonian, an
-    independent test of Eq 49's solvability); without the fallback those samples hold."""
+    raised rho, none held, u equal to 1e-9 N, the same probes; each chosen rho is the first
+    rung (rho itself or a factor) whose rho / (1 + rho_backoff) is at or above the point's
+    feasibility bound (hinf.min_rho, bisection on the Hamiltonian, an independent test of
+    Eq 49's solvability); without the fallback those samples hold."""
+    backoff = LoopConfig().rho_backoff
+    assert backoff > 0  # the default: rho itself is probed too
     off = _run("fast", ())
     assert len(off.riccati_failures) > 0 and "rho_raised" not in off.extra  # the premise
     runs = {b: _run(b, RHO_FALLBACK) for b in ("fast", "reference", "c", "c-loop")}
@@ -45,15 +48,19 @@ def test_every_backend_raises_rho_on_the_same_samples_with_the_same_u():
         np.testing.assert_array_equal(r.extra["rho_raised"], ks, err_msg=name)
         np.testing.assert_array_equal(r.extra["rho_raised_rho"], rhos, err_msg=name)
         assert r.solver_stats["rho_raised"] == ks.size, name
-        assert r.solver_stats["rho_tried"] == base.solver_stats["rho_tried"], name
+        for key in ("rho_tried", "rho_probed", "rho_backed_off"):
+            assert r.solver_stats.get(key) == base.solver_stats.get(key), (name, key)
         np.testing.assert_allclose(r.u, base.u, rtol=0, atol=1e-9, err_msg=name)
+    # rho itself solved but within the back-off of the bound on some of them (measured: 1)
+    assert base.solver_stats.get("rho_backed_off", 0) >= 1
     for k, rho in zip(ks, rhos):  # u(k-1) of sample 0 is the holding input
         u_prev = base.u[k - 1] if k else model.holding_input(base.x_hat[0], P)
         A, B = model.linearize(base.x_hat[k], u_prev, P.vector())
         bound = hinf.min_rho(A, B, TUNING.Q, r=TUNING.r, L=TUNING.L)
         tried = [TUNING.rho] + [TUNING.rho * f for f in RHO_FALLBACK]
         below = tried[tried.index(rho) - 1]
-        assert below < bound * (1 + 1e-4) and bound <= rho, (k, below, bound, rho)
+        assert below / (1 + backoff) < bound * (1 + 1e-4) and bound <= rho / (1 + backoff), \
+            (k, below, bound, rho)
 
 
 def test_default_off_and_bad_lists():
@@ -117,17 +124,23 @@ def _bound(run, k):
 @pytest.mark.parametrize("backend", ["fast", "reference"])
 def test_rho_backoff_keeps_every_raised_rho_off_the_bound(backend):
     """With loop.rho_backoff = 0.05 each raised rho is the first rung at or above 1.05 x the
-    point's feasibility bound (hinf.min_rho), none held; the probes are counted."""
+    point's feasibility bound (hinf.min_rho), none held, and every other sample's rho is
+    at or above it too (rho itself is probed); the probes are counted: one per rung tried
+    and one on each sample whose own rho solved."""
     r = _run_backoff(backend)
     ks, rhos = r.extra["rho_raised"], r.extra["rho_raised_rho"]
     assert ks.size > 0 and r.riccati_failures == []
     assert r.settings["rho_backoff"] == 0.05
-    assert r.solver_stats["rho_probed"] == r.solver_stats["rho_tried"]
+    stats = r.solver_stats
+    solved = len(r.t) - ks.size + stats.get("rho_backed_off", 0)
+    assert stats["rho_probed"] == stats["rho_tried"] + solved
     tried = [TUNING.rho] + [TUNING.rho * f for f in RHO_FALLBACK]
     for k, rho in zip(ks, rhos):
         need = 1.05 * _bound(r, k)
         below = tried[tried.index(rho) - 1]
         assert below < need * (1 + 1e-4) and need <= rho * (1 + 1e-4), (k, below, need, rho)
+    for k in sorted(set(range(len(r.t))) - set(ks.tolist())):
+        assert 1.05 * _bound(r, k) <= TUNING.rho * (1 + 1e-4), k
 
 
 def _run_backoff(backend, backoff=0.05):
@@ -154,8 +167,8 @@ def test_rho_backoff_is_the_same_in_the_c_step_and_the_c_loop():
                                       err_msg=name)
         np.testing.assert_array_equal(r.extra["rho_raised_rho"], base.extra["rho_raised_rho"],
                                       err_msg=name)
-        for key in ("rho_raised", "rho_tried", "rho_probed"):
-            assert r.solver_stats[key] == base.solver_stats[key], (name, key)
+        for key in ("rho_raised", "rho_tried", "rho_probed", "rho_backed_off"):
+            assert r.solver_stats.get(key) == base.solver_stats.get(key), (name, key)
         np.testing.assert_allclose(r.u, base.u, rtol=0, atol=1e-9, err_msg=name)
     plain = _run_backoff("c-loop", backoff=0.0)
     assert "rho_probed" not in plain.solver_stats
