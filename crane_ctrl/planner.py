@@ -117,7 +117,14 @@ T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 # shooting rows and the min-max epigraph), which keep IPOPT's monotone default: with
 # adaptive the min-max plan on s5 at 2 s ended at a worst ratio of 7.5 instead of below 1
 # (tests/test_planner.py -m shaping)
-_EXTRA = (("ipopt.mu_strategy", "adaptive"),)
+# A solve that needs more than MAX_RESTO_ITER successive iterations of IPOPT's
+# feasibility restoration has stalled: it ends there and the coarse start follows. Measured
+# 2026-12-17 on weighed split-robust moves (sweep_planned_both): s2_up at payload -50 %,
+# cart +100 %, seed 0 spent 9.4 s in 150 iterations from the straight-line guess, most in
+# restoration (about 0.1 s each), before the coarse start solved it in 0.5 s; with the cap
+# 0.49 s. The 8 default moves never reach it (make sim's 55 CSV files byte-identical).
+MAX_RESTO_ITER = 5
+_EXTRA = (("ipopt.mu_strategy", "adaptive"), ("ipopt.max_resto_iter", MAX_RESTO_ITER))
 
 
 @dataclass(frozen=True)
@@ -1003,7 +1010,10 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         ``stats``: ``solve_time`` (s, stage 1 IPOPT), ``zoh_time`` (s),
         ``iterations`` (all IPOPT solves of the final grid), ``dip_rounds``,
         ``dip_resolve_failed``, ``warm_started``, ``n_ctrl``, ``n_grid``,
-        ``retried_from_coarse``, ``feasible_start`` (the fixed duration, s, the
+        ``retried_from_coarse``, ``first_solve`` (IPOPT's ``iterations`` and
+        ``status`` from the first start: a stall ends at MAX_ITER iterations or
+        MAX_RESTO_ITER successive restoration iterations), ``feasible_start`` (the fixed
+        duration, s, the
         minimum-time solve was started from, None if not needed),
         ``duration_bisection`` (fixed-duration solves of the bisection that found the
         duration when the minimum-time solve stalled from every start; 0 if none: then
@@ -1318,7 +1328,7 @@ def _continuous_plan(move: _Move, n_ctrl: int, n_grid: int,
     tic = time.perf_counter()
     w0 = prob.guess() if start is None else prob.refit(start.C, start.T)
     w, st = prob.solve(w0)
-    retried = False
+    retried, first = False, {"iterations": st["iter_count"], "status": st["return_status"]}
     if not st["success"] and (n_ctrl, n_grid) != COARSE:
         # IPOPT can stall from the straight-line guess (seen with an initial swing):
         # solve the coarse problem and start this one from its motion
@@ -1334,6 +1344,7 @@ def _continuous_plan(move: _Move, n_ctrl: int, n_grid: int,
     plan = prob.result(w, st, warm_started=start is not None)
     plan = _tighten_dips(prob, plan)
     plan.stats["retried_from_coarse"] = retried
+    plan.stats["first_solve"] = first  # IPOPT's iterations and status from the first start
     plan.stats.update(how or {"feasible_start": None, "duration_bisection": 0})
     plan.stats["solve_time"] = time.perf_counter() - tic
     return plan

@@ -550,3 +550,18 @@ def test_the_sampled_plan_keeps_the_ceiling():
         assert np.max(plan.X[:, 2]) <= ceiling, np.max(plan.X[:, 2])
         assert len(plan.stats["ceiling_replans"]) >= 1 and plan.stats["ceiling_replans"][0] > 0
         assert plan.stats["limits"]["ceiling_clearance"] > limits.ceiling_clearance
+
+
+def test_a_stalled_first_solve_ends_in_the_restoration_cap():
+    """s2_up on the split crane (M x 2, m x 0.5), weighed with "both", noise seed 0: from
+    the straight-line guess IPOPT enters its feasibility restoration and stays there (150
+    iterations, 9.4 s, before planner.MAX_RESTO_ITER). The cap ends that first solve
+    early (fewer than MAX_ITER iterations, IPOPT's "Maximum_Iterations_Exceeded"), the
+    coarse start plans the move, and the loop completes it."""
+    ref, res = _split_run("s2_up", "both", seed=0)
+    stats = ref.plan.stats
+    first = stats["first_solve"]
+    assert first["status"] == "Maximum_Iterations_Exceeded"
+    assert first["iterations"] < planner.MAX_ITER and stats["retried_from_coarse"]
+    assert stats["status"] == "Solve_Succeeded"
+    assert res.metrics["converged"] and res.metrics["cables"]["slack_samples"] == 0
