@@ -1084,7 +1084,8 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
         move = replace(move, limits=replace(
             move.limits, ceiling_clearance=move.limits.ceiling_clearance + excess
             + CEILING_REPLAN_MARGIN))
-        plan = _plan_move(move, sampling, *sizes, guess_path)
+        # from the plan it corrects (mm off the lowered ceiling), not the straight line
+        plan = _plan_move(move, sampling, *sizes, guess_path, start=plan)
     plan.stats["ceiling_replans"] = excesses  # each re-plan's excess (m); [] if none
     return plan
 
@@ -1096,12 +1097,16 @@ def _ceiling_excess(X: np.ndarray, geom: CableGeometry, limits: PlannerLimits) -
 
 
 def _plan_move(move: _Move, sampling: tuple, n_ctrl: int, n_grid: int,
-               guess_path) -> PlannedTransfer:
-    """Stages 1 and 2 of :func:`plan_transfer` for a checked request."""
+               guess_path, start: PlannedTransfer | None = None) -> PlannedTransfer:
+    """Stages 1 and 2 of :func:`plan_transfer` for a checked request; stage 1 from the
+    continuous plan of ``start`` (a plan of a nearby request) if given."""
+    cont = None if start is None else _Continuous(C=start.spline, T=start.T_min_time,
+                                                  stats={})
     if (n_ctrl, n_grid) != (N_CTRL, N_GRID):
-        return _sampled_plan(move, _stage1(move, n_ctrl, n_grid, guess_path), *sampling)
+        return _sampled_plan(move, _stage1(move, n_ctrl, n_grid, guess_path, cont),
+                             *sampling)
     try:
-        plan = _stage1(move, N_CTRL, N_GRID, guess_path)
+        plan = _stage1(move, N_CTRL, N_GRID, guess_path, cont)
     except PlannerError as exc:
         if exc.constraint is not None:
             raise
@@ -1115,7 +1120,7 @@ def _plan_move(move: _Move, sampling: tuple, n_ctrl: int, n_grid: int,
     # the dense check of the sampled plan failed (the tensions dip between the grid
     # points): re-plan with the accurate setting, started from the default solution (or,
     # without one, as on the default grid: the min-max plan from its starts)
-    fine = _stage1(move, N_CTRL_FINE, N_GRID_FINE, guess_path) if plan is None else \
+    fine = _stage1(move, N_CTRL_FINE, N_GRID_FINE, guess_path, cont) if plan is None else \
         _continuous_plan(move, N_CTRL_FINE, N_GRID_FINE, start=plan)
     for key in ("robust_start", "robust_starts"):  # the min-max start that led here
         if plan is not None and key in plan.stats:
@@ -1138,13 +1143,15 @@ def _check_guess_path(guess_path, duration) -> tuple:
     return t, path
 
 
-def _stage1(move: _Move, n_ctrl: int, n_grid: int, guess_path=None) -> _Continuous:
-    """The continuous plan: :func:`_continuous_plan`, or with ``swing_robust_minmax`` the
-    best of its solves from the plain plan at the same duration (or the straight-line
-    guess if there is none) and from ``guess_path`` (PlannerError if all fail)."""
+def _stage1(move: _Move, n_ctrl: int, n_grid: int, guess_path=None,
+            start: _Continuous | None = None) -> _Continuous:
+    """The continuous plan: :func:`_continuous_plan` (from ``start`` if given), or with
+    ``swing_robust_minmax`` the best of its solves from the plain plan at the same
+    duration (or the straight-line guess if there is none) and from ``guess_path``
+    (PlannerError if all fail)."""
     limits = move.limits
     if not limits.swing_robust_minmax:
-        return _continuous_plan(move, n_ctrl, n_grid)
+        return _continuous_plan(move, n_ctrl, n_grid, start=start)
     plain_limits = PlannerLimits(**{**asdict(limits), "swing_robust_L3": (),
                                     "swing_robust_residual": 0.01,
                                     "swing_robust_minmax": False})

@@ -1,5 +1,7 @@
 """The weighing before a planned move (crane_ctrl.weighing, issue #20 item 3)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -539,7 +541,8 @@ def test_the_sampled_plan_keeps_the_ceiling():
     to the ceiling (2.9 m): the continuous plan keeps it on its grid, but the
     zero-order-hold stage moved the samples 2.3 mm (theta_max 0.15) / 7.9 mm (0.2) above
     it. The planner re-plans below a ceiling lowered by the excess (recorded) until the
-    samples keep it."""
+    samples keep it. The re-plan starts from the plan it corrects, and finds the minimum
+    time that a plan from the straight-line guess finds at the lowered ceiling."""
     geom = CableGeometry()
     sc = scenarios.get(["s4_long_diagonal"])[0]
     for theta_max in (0.15, 0.2):
@@ -549,7 +552,11 @@ def test_the_sampled_plan_keeps_the_ceiling():
         ceiling = geom.y_a - limits.ceiling_clearance  # the motor line is horizontal
         assert np.max(plan.X[:, 2]) <= ceiling, np.max(plan.X[:, 2])
         assert len(plan.stats["ceiling_replans"]) >= 1 and plan.stats["ceiling_replans"][0] > 0
-        assert plan.stats["limits"]["ceiling_clearance"] > limits.ceiling_clearance
+        lowered = plan.stats["limits"]["ceiling_clearance"]
+        assert lowered > limits.ceiling_clearance and plan.stats["warm_started"]
+        cold = planner.plan_transfer(sc.x0(), sc.target, Params(1.2485, 1.2485), geom,
+                                     replace(limits, ceiling_clearance=lowered))
+        assert abs(cold.T_min_time - plan.T_min_time) < 1e-3 * cold.T_min_time
 
 
 def test_a_stalled_first_solve_ends_in_the_restoration_cap():
