@@ -109,14 +109,17 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     With ``config.rho_fallback`` (rho scheduling, ``HinfControllerBase.set_rho_fallback``)
     the samples solved at a raised rho are in ``extra["rho_raised"]`` (k) and
     ``extra["rho_raised_rho"]`` (the rho used), counted in ``solver_stats["rho_raised"]``
-    (and every try in ``"rho_tried"``).
+    (and every try in ``"rho_tried"``; with ``config.rho_backoff`` every probe in
+    ``"rho_probed"``, and the samples whose own rho solved within the back-off of the
+    point's bound in ``"rho_backed_off"``).
     With a reference that weighs (``weighing.WeighedMove``, ``planner.weigh_time``) the
     loop calls its ``weigh`` once at ``reference.switch_sample(Ts)``: the weight error of
     d_hat moves into the filter's and the controller's model and the move is planned on
     it (``extra["weighing"]``); that needs ``offset_free`` and a per-sample backend
     (ValueError otherwise; ``auto`` resolves to one). With its ``mass`` "both" the loop
-    also calls ``identify`` at ``reference.split_sample()`` (the plan's end, then
-    periodically until identified) with the measurements and inputs since the weighing,
+    also calls ``identify`` at ``reference.split_sample()`` (half-way through the
+    plan, then periodically until identified, up to weighing.SPLIT_RETRY_WINDOW after the
+    plan's end) with the measurements and inputs since the weighing,
     and switches both models to the split it returns (``extra["weighing"]["split"]``).
     Every controller receives ``u_ff - d_hat`` as its feedforward; one with a
     ``set_disturbance(d_hat)`` method (the NMPC) also gets d_hat before each step.
