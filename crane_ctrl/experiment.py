@@ -162,7 +162,7 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         # samples solved at a raised rho (rho scheduling; None: loop.rho_fallback off)
         "rho_raised": (int(run.extra["rho_raised"].size) if "rho_raised" in run.extra
                        else None),
-        # of them, samples whose own rho solved within the back-off of the point's bound
+        # samples whose own rho solved within the back-off of its bound (raised or held)
         "rho_backed_off": (int(run.solver_stats.get("rho_backed_off", 0))
                            if "rho_raised" in run.extra else None),
         "rho_peak": (float(run.extra["rho_raised_rho"].max())

@@ -768,8 +768,9 @@ def _raised_line(records, lc) -> str:
             f"rho): {sum(r['rho_raised'] for r in recs)} samples solved at a raised rho in "
             f"{len(runs)} of {len(recs)} runs"
             + (f" (largest rho {peak:g})" if peak is not None else "")
-            + (f"; on {backed_off} of them rho itself solved, but not rho / (1 + "
-               f"loop.rho_backoff = {lc.rho_backoff:g})" if lc.rho_backoff else "") + ".")
+            + (f"; {backed_off} samples where rho itself solved, but not rho / (1 + "
+               f"loop.rho_backoff = {lc.rho_backoff:g}), went to the ladder"
+               if lc.rho_backoff else "") + ".")
 
 
 def _slack(rec) -> str:
