@@ -127,13 +127,14 @@ class HinfControllerBase(ProjectsInput):
             For inputs of the wrong shape or non-finite values.
         """
         self._load(x_hat, u_prev, x_d, u_ff)
+        rho = self.rho_at(k)  # a schedule is called once per sample
         try:
             before = self._snapshot() if self.probes_nominal else None
-            u = self._solve(self.rho_at(k), k)
+            u = self._solve(rho, k)
             if before is not None:
-                self._probe_solved(self.rho_at(k), k, before)
+                self._probe_solved(rho, k, before)
         except RiccatiError as exc:
-            u = self._raised_rho(k, self.rho_at(k))
+            u = self._raised_rho(k, rho)
             if u is None:
                 if self.policy == "raise" or self.K is None:
                     raise RiccatiError(f"sample k={k} (t={t:.2f} s): {exc}", rho=exc.rho,
