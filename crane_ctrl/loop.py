@@ -117,10 +117,11 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     d_hat moves into the filter's and the controller's model and the move is planned on
     it (``extra["weighing"]``); that needs ``offset_free`` and a per-sample backend
     (ValueError otherwise; ``auto`` resolves to one). With its ``mass`` "both" the loop
-    also calls ``identify`` at ``reference.split_sample()`` (half-way through the
-    plan, then periodically until identified, up to weighing.SPLIT_RETRY_WINDOW after the
-    plan's end) with the measurements and inputs since the weighing,
-    and switches both models to the split it returns (``extra["weighing"]["split"]``).
+    also calls ``identify`` at ``reference.split_sample()`` (at
+    weighing.SPLIT_START_FRACTION of the plan, then periodically until identified, up to
+    weighing.SPLIT_RETRY_WINDOW after the plan's end) with the measurements and inputs
+    since the weighing, and switches both models to the split it returns
+    (``extra["weighing"]["split"]``; the reference corrects its feedforward to it).
     Every controller receives ``u_ff - d_hat`` as its feedforward; one with a
     ``set_disturbance(d_hat)`` method (the NMPC) also gets d_hat before each step.
     """

@@ -842,18 +842,22 @@ class PlannedTransfer:
     def t_end(self) -> float:
         return self.t0 + self.duration
 
+    def interval(self, t: float) -> int | None:
+        """The sample k whose input ``U[k]`` is held at time t, None before ``t0`` and
+        from ``t0 + N Ts`` on."""
+        k = math.floor((float(t) - self.t0) / self.Ts + 1e-9)
+        return int(k) if 0 <= k < self.U.shape[0] else None
+
     def at(self, t: float):
         """(x_d (6,), u_d (2,)) at time t (exact at the samples; between samples the
         state is integrated from the last sample with its held input)."""
         t = float(t)
-        u_hold = model.holding_input(self.X[-1], self.params)
         s = (t - self.t0) / self.Ts
-        N = self.U.shape[0]
         if s < 0:
             return self.X[0].copy(), model.holding_input(self.X[0], self.params)
-        k = int(math.floor(s + 1e-9))
-        if k >= N:
-            return self.X[-1].copy(), u_hold
+        k = self.interval(t)
+        if k is None:
+            return self.X[-1].copy(), model.holding_input(self.X[-1], self.params)
         frac = s - k
         if frac < 1e-9:
             return self.X[k].copy(), self.U[k].copy()

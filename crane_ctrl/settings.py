@@ -204,8 +204,9 @@ SETTINGS = (
     Setting("planner.weigh_mass", _choice(WEIGH_MASSES), "payload",
             "which mass the weighing (planner.weigh_time) attributes the weight error to; "
             "'both': both masses scaled by it (the split is unobservable at rest), then the "
-            "split identified from the move's measurements and inputs half-way and "
-            "the controller and filter switched to it (needs loop.mass_estimate = 'none')",
+            "split identified from the move's measurements and inputs early in the move (at "
+            "0.3 of its minimum time) and the controller, the filter and the plan's "
+            "feedforward switched to it (needs loop.mass_estimate = 'none')",
             cli=True),
     Setting("planner.split_mass_range", "range", list(SPLIT_MASS_RANGE),
             "with weigh_mass = 'both': each true mass lies within these factors [lo, hi] of "
@@ -214,7 +215,7 @@ SETTINGS = (
     Setting("planner.split_swing_margin", "nonneg", SPLIT_SWING_MARGIN,
             "with weigh_mass = 'both' and a split that split_mass_range does not fix: the "
             "move is planned with theta_max less this (rad; the loop flies it on the scaled "
-            "split until the split is identified, half-way)"),
+            "split until the split is identified)"),
     Setting("planner.moves_table", "bool", True,
             "also run every scenario along the other reference for the settling table, "
             "Table S: its minimum-time move (tension projection on) with reference = 'step', "

@@ -43,8 +43,9 @@ the wrong mass costs the loop its swing damping: with the cart twice the model's
 the payload half of it (``M + m`` = 2.5 kg), a weighing that gives the payload the
 weight (1.0 + 1.5 kg) left every scenario unsettled after 8 s (docs/planner.md). With
 ``"both"`` the weighing scales both masses by the weight ratio, the move is planned on
-that model, and half-way through the plan (sample ``k_w + ceil(SPLIT_START_FRACTION
-T_min / Ts)``) the split is identified from the move (:func:`identify_split`): the cart's
+that model, and early in the plan (sample ``k_w + ceil(SPLIT_START_FRACTION T_min /
+Ts)``, 0.3 of the plan's minimum time) the split is identified from the move
+(:func:`identify_split`): the cart's
 horizontal force balance
 
     u_x = M xdd + m v_x,   v_x = xdd sin^2 th - (ydd + g) sin th cos th - L3 thd^2 sin th
@@ -56,8 +57,10 @@ measurements. If the move excites the swing enough (SPLIT_MIN_EXCITATION), the
 standard error of ``m`` is below SPLIT_MAX_SE times ``W`` and both masses are within
 ``offsetfree.MASS_ESTIMATE_RANGE`` of the weighed ones, the filter's and the
 controller's model switch to the identified split (the total, so the
-holding input and d_y, unchanged); otherwise (a move without swing, e.g. straight up)
-the weighed model is kept, the record says why, and the identification is repeated
+holding input and d_y, unchanged) and the rest of the plan's feedforward is corrected to
+it (:func:`split_input_correction`: the same motion with the mass moved between the
+bodies needs dm times the payload's acceleration relative to the cart); otherwise (a
+move without swing, e.g. straight up) the weighed model is kept, the record says why, and the identification is repeated
 every SPLIT_RETRY_TIME s up to SPLIT_RETRY_WINDOW s after the plan's end (the swing that
 rings after the move also tells the split; later, the feedback biases the regression).
 The plan stays the weighed one, but it is planned for every split the prior
@@ -94,7 +97,7 @@ from .settings import (
 )
 
 __all__ = ["WeighedMove", "WEIGH_MASSES", "weighed_params", "identify_split",
-           "split_cart_mass", "split_is_known"]
+           "split_cart_mass", "split_is_known", "split_input_correction"]
 
 #: identify_split: the Savitzky-Golay window (samples) and polynomial order, the samples
 #: per integral of the regression, and the largest standard error of m, as a fraction of
@@ -132,11 +135,15 @@ SPLIT_RETRY_TIME = 0.5
 #: towards SPLIT_MIN_EXCITATION. The splits found after a move were found 0.2-0.7 s after
 #: its end (sweep_planned_both, 5 noise seeds, 2026-12-17)
 SPLIT_RETRY_WINDOW = 1.5
-#: the first attempt, as a fraction of the plan's minimum time after the weighing:
-#: half-way, so that the controller and filter fly the move's second half on the
-#: identified split. On sweep_planned_both (2026-12-17) at the plan's end s4 at payload
-#: +100 %, cart -50 % peaked at 0.323 rad in the second half, half-way 0.224 rad
-SPLIT_START_FRACTION = 0.5
+#: the first attempt, as a fraction of the plan's minimum time after the weighing: early,
+#: so that the controller, the filter and the feedforward (split_input_correction) fly
+#: most of the move on the identified split. On sweep_planned_both (2026-12-17) at the
+#: plan's end s4 at payload +100 %, cart -50 % peaked at 0.323 rad in the second half,
+#: half-way 0.224 rad. Over its 16 runs with an uncertain split x 5 noise seeds, peak
+#: within the bound: half-way 70/80 without the feedforward correction, 71/80 at 0.3
+#: without it; with it (a scratch version) 74/80 and one held sample half-way, 74/80 and
+#: none at 0.3. All 160 runs x 5 seeds as built: 154/160, 0 held (docs/planner.md)
+SPLIT_START_FRACTION = 0.3
 
 
 def weighed_params(p, d_hat, mass: str):
@@ -271,6 +278,26 @@ def split_is_known(params: Params, total: float, split_range) -> bool:
     return M_hi - M_lo < SPLIT_MAX_SE * float(total)
 
 
+def split_input_correction(plan, dm: float) -> np.ndarray:
+    """(N, 2) N: the change of a plan's held inputs ``plan.U`` that keeps its motion when
+    ``dm`` kg of its model's total moves from the cart to the payload (dm < 0: the other
+    way).
+
+    Why: summed over both bodies, Eq 1 is ``u = M a_c + m a_p + (M + m) g e_y`` (a_c, a_p
+    the cart's and the payload's accelerations), and the swing equation does not contain
+    the masses; so at a fixed total the same motion needs ``u + dm (a_p - a_c)``, dm
+    times the payload's acceleration relative to the cart. Under the zero-order hold a
+    sample's input is constant: its change is dm times that acceleration's mean over the
+    sample, which is the change of the relative velocity ``L3 theta' (cos theta,
+    sin theta)`` from ``X[k]`` to ``X[k + 1]`` divided by Ts. The impulse of every
+    sample is then exact; within a sample the correction is a mean (the motion off by
+    O(Ts^2) per sample, tests/test_weighing.py measures it)."""
+    X = np.asarray(plan.X, dtype=float)
+    w = plan.params.L3 * X[:, 5]
+    v_rel = np.column_stack([w * np.cos(X[:, 4]), w * np.sin(X[:, 4])])
+    return float(dm) * np.diff(v_rel, axis=0) / plan.Ts
+
+
 class WeighedMove:
     """Hold the start for ``weigh_time`` s, then the move planned on the weighed model.
 
@@ -284,8 +311,8 @@ class WeighedMove:
     limits : planner.PlannerLimits or None (defaults)
     weigh_time : float, > 0 s (``planner.weigh_time``)
     mass : "payload", "cart" or "both" (``planner.weigh_mass``): which mass carries
-        the weight error; "both": both in proportion, the split identified at the plan's
-        end (:meth:`identify`)
+        the weight error; "both": both in proportion, the split identified during the
+        move (:meth:`identify`)
     split_range : (lo, hi) or () (``planner.split_mass_range``), with ``mass = "both"``:
         each true mass lies within these factors of ``params``' (0 < lo <= 1 <= hi); the
         move keeps its tension band for every split of the weighed total this allows
@@ -347,6 +374,7 @@ class WeighedMove:
         self.params_weighed = None
         self.record = None
         self._k_weigh = None
+        self._du_split = None  # the plan's input correction once the split is identified
 
     def switch_sample(self, Ts: float) -> int:
         """The sample k_w >= 1 at which the loop weighs: ``ceil(weigh_time / Ts)``.
@@ -357,10 +385,17 @@ class WeighedMove:
         return max(1, math.ceil(self.weigh_time / self.Ts - 1e-9))
 
     def at(self, t: float):
-        """(x_d (6,), u_d (2,)): the hold before the weighing, then the plan."""
+        """(x_d (6,), u_d (2,)): the hold before the weighing, then the plan; once the
+        split is identified, the plan's input corrected to it
+        (:func:`split_input_correction`)."""
         if self.plan is None:
             return self._x_hold.copy(), self._u_hold.copy()
-        return self.plan.at(t)
+        x_d, u_d = self.plan.at(t)
+        if self._du_split is not None:
+            k = self.plan.interval(t)
+            if k is not None:
+                u_d += self._du_split[k]
+        return x_d, u_d
 
     @property
     def T_min_time(self) -> float:
@@ -425,8 +460,8 @@ class WeighedMove:
 
     def split_sample(self) -> int | None:
         """With ``mass = "both"``, after :meth:`weigh`: the next sample at which the loop
-        identifies the split: half-way through the plan, ``k_w + ceil(SPLIT_START_FRACTION
-        T_min / Ts)`` (at least SPLIT_MIN_SAMPLES after ``k_w``), then, while it is not
+        identifies the split: first ``k_w + ceil(SPLIT_START_FRACTION T_min / Ts)`` (at
+        least SPLIT_MIN_SAMPLES after ``k_w``), then, while it is not
         identified, every SPLIT_RETRY_TIME s up to SPLIT_RETRY_WINDOW s after the plan's
         end (the swing that rings after the move also tells the split); None once
         identified, after the window (the scaled split kept), when the prior fixes the
@@ -452,7 +487,10 @@ class WeighedMove:
         with its CPU and wall time (the first call imports scipy.signal, about 1.5 s
         here: the loop keeps it out of the sample's step time, as the planner's), the
         number of ``attempts`` and every attempt's ``tries`` (k, m_ls, m_se, reason).
-        Returns the identified model (4,) or None when it is not identified."""
+        Once identified, :meth:`at` adds the plan's input correction to the split
+        (:func:`split_input_correction`; its largest entry over the rest of the plan in
+        ``input_correction_max``, N). Returns the identified model (4,) or None when it
+        is not identified."""
         cpu, wall = time.process_time(), time.perf_counter()
         p = self.params_weighed
         split = self.record["split_cart_mass"]
@@ -461,7 +499,13 @@ class WeighedMove:
         tries = [*self.record["split"].get("tries", []),
                  {"k": int(k), "m_ls": res["m_ls"], "m_se": res["m_se"],
                   "excitation": res["excitation"], "reason": res["reason"]}]
+        if res["identified"]:  # the rest of the plan flown with the identified split
+            self._du_split = split_input_correction(self.plan, res["params"][1] - p.m)
         self.record["split"] = {"k": int(k), "t": float(t), **res, "attempts": len(tries),
                                 "tries": tries, "cpu_s": time.process_time() - cpu,
                                 "wall_s": time.perf_counter() - wall}
+        if res["identified"]:
+            rest = self._du_split[max(0, k - self._k_weigh):]
+            self.record["split"]["input_correction_max"] = (
+                float(np.max(np.abs(rest))) if rest.size else 0.0)
         return np.array(res["params"]) if res["identified"] else None

@@ -241,7 +241,7 @@ def test_weighing_both_identifies_the_split_and_settles_where_the_payload_guess_
     split = wb["split"]
     assert split["identified"], split
     half = int(np.ceil(weighing.SPLIT_START_FRACTION * ref_b.T_min_time / 0.01 - 1e-9))
-    assert weighing.SPLIT_START_FRACTION == 0.5 and split["k"] == wb["k"] + max(half, 30)
+    assert weighing.SPLIT_START_FRACTION == 0.3 and split["k"] == wb["k"] + max(half, 30)
     # the split unknown at the weighing: planned with the swing margin, and the plan keeps it
     assert not wb["split_known"] and wb["theta_max"] == pytest.approx(0.2 - 0.05)
     assert np.max(np.abs(ref_b.plan.X[:, 4])) <= 0.15 + 1e-6
@@ -576,3 +576,59 @@ def test_a_stalled_first_solve_ends_in_the_restoration_cap():
         assert first["iterations"] < planner.MAX_ITER and stats["retried_from_coarse"]
     assert stats["status"] == "Solve_Succeeded"
     assert res.metrics["converged"] and res.metrics["cables"]["slack_samples"] == 0
+
+
+def _fly_open_loop(plan, U, plant):
+    """The states at the samples of ``U`` held on ``plant`` from ``plan.X[0]``, by SciPy's
+    tight-tolerance integrator (an independent truth for the zero-order hold)."""
+    from scipy.integrate import solve_ivp
+    X = [plan.X[0].copy()]
+    for u in U:
+        sol = solve_ivp(lambda t, x, u=u: xdot(x, u, plant), (0.0, plan.Ts), X[-1],
+                        method="DOP853", rtol=1e-11, atol=1e-12)
+        X.append(sol.y[:, -1])
+    return np.array(X)
+
+
+def test_the_split_correction_keeps_the_planned_motion_on_the_identified_split(split_runs):
+    """The weighed plan of the split run (s1_right on the scaled split 1.25 + 1.25 kg)
+    flown open-loop on the true split of its weighed total (m = 0.5 kg, M = the rest of
+    the 2.497 kg weighed): its own inputs leave the planned motion, the inputs corrected
+    by split_input_correction (dm = -0.75 kg) follow it; measured 2026-12-17: swing off
+    by 0.275 rad against 1.1e-4 rad, the cart by 48 mm against 0.026 mm. The correction
+    is derived from Eq 1's sum over both bodies; the truth here is the generated plant
+    integrated by SciPy. (On the plant's own total, 2.5 kg, the 3 g weighing error
+    alone drifts the cart by 7 mm over the move: that is the offset-free loop's job.)"""
+    ref, res = split_runs["both"]
+    plan = ref.plan
+    dm = SPLIT_PLANT.m - plan.params.m
+    split = plan.params.replace(M=plan.params.M - dm, m=SPLIT_PLANT.m)  # the weighed total
+    du = weighing.split_input_correction(plan, dm)
+    assert du.shape == plan.U.shape
+    assert np.all(weighing.split_input_correction(plan, 0.0) == 0.0)
+    off = {}
+    for name, U in (("plain", plan.U), ("corrected", plan.U + du)):
+        X = _fly_open_loop(plan, U, split)
+        off[name] = (np.max(np.abs(X[:, 4] - plan.X[:, 4])),
+                     np.max(np.hypot(X[:, 0] - plan.X[:, 0], X[:, 2] - plan.X[:, 2])))
+    assert off["plain"][0] > 0.1 and off["plain"][1] > 0.02, off
+    # what is left: the correction is a mean over each sample (and SciPy's tolerance)
+    assert off["corrected"][0] < 1e-3 and off["corrected"][1] < 1e-4, off
+
+
+def test_the_identified_split_corrects_the_feedforward_from_its_sample_on(split_runs):
+    """The loop's feedforward is the plan's input until the split is identified, then the
+    plan's input plus the correction to the identified split."""
+    ref, res = split_runs["both"]
+    w = res.metrics["weighing"]
+    k_w, k_id = w["k"], w["split"]["k"]
+    plan = ref.plan
+    du = weighing.split_input_correction(plan, w["split"]["params"][1] - w["params"][1])
+    u_ff = res.run.u_ff
+    n = plan.U.shape[0]
+    np.testing.assert_array_equal(u_ff[k_w:k_id], plan.U[:k_id - k_w])
+    np.testing.assert_allclose(u_ff[k_id:k_w + n], plan.U[k_id - k_w:] + du[k_id - k_w:],
+                               rtol=0, atol=1e-12)
+    assert w["split"]["input_correction_max"] == pytest.approx(
+        np.max(np.abs(du[k_id - k_w:])))
+    assert np.max(np.abs(du[k_id - k_w:])) > 0.1  # N: a real correction, not a no-op
