@@ -60,9 +60,10 @@ controller's model switch to the identified split (the total, so the
 holding input and d_y, unchanged) and the rest of the plan's feedforward is corrected to
 it (:func:`split_input_correction`: the same motion with the mass moved between the
 bodies needs dm times the payload's acceleration relative to the cart); otherwise (a
-move without swing, e.g. straight up) the weighed model is kept, the record says why, and the identification is repeated
-every SPLIT_RETRY_TIME s up to SPLIT_RETRY_WINDOW s after the plan's end (the swing that
-rings after the move also tells the split; later, the feedback biases the regression).
+move without swing, e.g. straight up) the weighed model is kept, the record says why,
+and the identification is repeated every SPLIT_RETRY_TIME s up to SPLIT_RETRY_WINDOW s
+after the plan's end (the swing that rings after the move also tells the split; later,
+the feedback biases the regression).
 The plan stays the weighed one, but it is planned for every split the prior
 ``split_range`` (``planner.split_mass_range``: each true mass within [lo, hi] x the
 model's) leaves of the weighed total (:func:`split_cart_mass`,
