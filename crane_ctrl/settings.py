@@ -204,8 +204,8 @@ SETTINGS = (
     Setting("planner.weigh_mass", _choice(WEIGH_MASSES), "payload",
             "which mass the weighing (planner.weigh_time) attributes the weight error to; "
             "'both': both masses scaled by it (the split is unobservable at rest), then the "
-            "split identified from the move's measurements and inputs early in the move (at "
-            "0.3 of its minimum time) and the controller, the filter and the plan's "
+            "split identified from the move's measurements and inputs early in the move "
+            "(weighing.SPLIT_START_FRACTION) and the controller, the filter and the plan's "
             "feedforward switched to it (needs loop.mass_estimate = 'none')",
             cli=True),
     Setting("planner.split_mass_range", "range", list(SPLIT_MASS_RANGE),

@@ -44,8 +44,7 @@ the payload half of it (``M + m`` = 2.5 kg), a weighing that gives the payload t
 weight (1.0 + 1.5 kg) left every scenario unsettled after 8 s (docs/planner.md). With
 ``"both"`` the weighing scales both masses by the weight ratio, the move is planned on
 that model, and early in the plan (sample ``k_w + ceil(SPLIT_START_FRACTION T_min /
-Ts)``, 0.3 of the plan's minimum time) the split is identified from the move
-(:func:`identify_split`): the cart's
+Ts)``) the split is identified from the move (:func:`identify_split`): the cart's
 horizontal force balance
 
     u_x = M xdd + m v_x,   v_x = xdd sin^2 th - (ydd + g) sin th cos th - L3 thd^2 sin th
@@ -292,7 +291,12 @@ def split_input_correction(plan, dm: float) -> np.ndarray:
     sample, which is the change of the relative velocity ``L3 theta' (cos theta,
     sin theta)`` from ``X[k]`` to ``X[k + 1]`` divided by Ts. The impulse of every
     sample is then exact; within a sample the correction is a mean (the motion off by
-    O(Ts^2) per sample, tests/test_weighing.py measures it)."""
+    O(Ts^2) per sample, tests/test_weighing.py measures it).
+
+    ValueError naming the value for a ``dm`` that is not a finite number."""
+    if isinstance(dm, bool) or not (isinstance(dm, (int, float, np.floating))
+                                    and math.isfinite(dm)):
+        raise ValueError(f"dm must be a finite number (kg moved to the payload); got {dm!r}")
     X = np.asarray(plan.X, dtype=float)
     w = plan.params.L3 * X[:, 5]
     v_rel = np.column_stack([w * np.cos(X[:, 4]), w * np.sin(X[:, 4])])
@@ -500,13 +504,14 @@ class WeighedMove:
         tries = [*self.record["split"].get("tries", []),
                  {"k": int(k), "m_ls": res["m_ls"], "m_se": res["m_se"],
                   "excitation": res["excitation"], "reason": res["reason"]}]
+        correction = {}
         if res["identified"]:  # the rest of the plan flown with the identified split
             self._du_split = split_input_correction(self.plan, res["params"][1] - p.m)
-        self.record["split"] = {"k": int(k), "t": float(t), **res, "attempts": len(tries),
-                                "tries": tries, "cpu_s": time.process_time() - cpu,
-                                "wall_s": time.perf_counter() - wall}
-        if res["identified"]:
             rest = self._du_split[max(0, k - self._k_weigh):]
-            self.record["split"]["input_correction_max"] = (
-                float(np.max(np.abs(rest))) if rest.size else 0.0)
+            correction["input_correction_max"] = (float(np.max(np.abs(rest))) if rest.size
+                                                  else 0.0)
+        self.record["split"] = {"k": int(k), "t": float(t), **res, "attempts": len(tries),
+                                "tries": tries, **correction,
+                                "cpu_s": time.process_time() - cpu,
+                                "wall_s": time.perf_counter() - wall}
         return np.array(res["params"]) if res["identified"] else None

@@ -606,6 +606,9 @@ def test_the_split_correction_keeps_the_planned_motion_on_the_identified_split(s
     du = weighing.split_input_correction(plan, dm)
     assert du.shape == plan.U.shape
     assert np.all(weighing.split_input_correction(plan, 0.0) == 0.0)
+    for bad in (float("nan"), "0.5", True):
+        with pytest.raises(ValueError, match="dm must be a finite number"):
+            weighing.split_input_correction(plan, bad)
     off = {}
     for name, U in (("plain", plan.U), ("corrected", plan.U + du)):
         X = _fly_open_loop(plan, U, split)
