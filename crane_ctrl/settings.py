@@ -61,8 +61,11 @@ SPLIT_MASS_RANGE = (0.5, 2.0)
 #: planner.split_swing_margin's default (rad): with weigh_mass "both" the loop flies the
 #: move on the scaled split until it is identified, and the first throw swings up to
 #: 0.06 rad beyond the plan (sweep_planned_both, 2026-12-17: 0.256-0.264 rad at
-#: theta_max 0.2); planned 0.05 rad inside theta_max the peaks stay within it + 0.05
-SPLIT_SWING_MARGIN = 0.05
+#: theta_max 0.2). With the feedforward corrected to the identified split, on its 16
+#: uncertain-split runs x noise seeds 0-4, peak within theta_max + 0.05: margin 0.05
+#: 74/80, 0.065 and 0.08 80/80, 0.1 80/80 with a held sample; mean settling 3.82 / 3.69 /
+#: 3.63 / 3.77 s (docs/planner.md)
+SPLIT_SWING_MARGIN = 0.08
 
 #: Old spellings still accepted (with a DeprecationWarning): old -> new.
 DEPRECATED_VALUES = {("loop.backend", "python"): "fast"}

@@ -393,7 +393,7 @@ def test_sim_cli_runs_the_planned_move_with_the_projection(tmp_path):
                                            "t_max_margin": 3.0, "moves_table": True,
                                            "weigh_time": 0.0, "weigh_mass": "payload",
                                            "split_mass_range": [0.5, 2.0],
-                                           "split_swing_margin": 0.05}
+                                           "split_swing_margin": 0.08}
     assert data["settings"]["tension_projection"] is True
     expected = planner.plan_transfer(scenarios.get(["s6_lower"])[0].x0(), (0.0, 0.8), P,
                                      GEOM, planner.PlannerLimits(theta_max=0.15,
