@@ -67,7 +67,8 @@ def test_default_off_and_bad_lists():
     """On by default with the documented ladder; off with [] (nothing reported, no key in
     the run's settings); a bad list is one line naming it, from the API, a config file and
     the command line."""
-    assert LoopConfig().rho_fallback == RHO_FALLBACK == (2.0, 5.0, 10.0, 30.0, 100.0, 1000.0)
+    assert LoopConfig().rho_fallback == RHO_FALLBACK == (2.0, 5.0, 10.0, 30.0, 100.0, 1000.0,
+                                                         10000.0)
     msg = "rho_fallback must be a list of at most 8 finite numbers > 1, strictly increasing"
     for bad in ([0.5], [2.0, 2.0], [5.0, 2.0], [float("inf")], list(range(2, 12)), "2,5"):
         with pytest.raises(ValueError, match=msg):
