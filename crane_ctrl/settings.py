@@ -129,9 +129,9 @@ MAX_ITER_LIMIT = 100
 MAX_RHO_FALLBACK = 8
 #: The ladder of rho factors of ``loop.rho_fallback``, the default (docs/planner.md: it
 #: removes every held sample of the planned robustness grid and of make sim's moves).
-#: The top rung 10000 (rho = 1e5 at the default rho) was added for two samples of the
-#: weighed both-masses grids whose bounds (hinf.min_rho) were 10 014 and 14 744, above
-#: 1000 x rho (2026-12-17)
+#: The top rung 10000 (rho = 1e5 at the default rho) was added for held samples of the
+#: weighed both-masses grids whose bounds (hinf.min_rho) were above 1000 x rho: 10 014
+#: (sweep_planned_both_grid.toml) and, in an earlier version, 14 744 (2026-12-17)
 RHO_FALLBACK = (2.0, 5.0, 10.0, 30.0, 100.0, 1000.0, 10000.0)
 
 SETTINGS = (
