@@ -197,9 +197,10 @@ def planner_limits(planner: dict):
 
 
 @lru_cache(maxsize=1)
-def _code_id() -> bytes:
-    """What else decides a plan: the runtime's sources, the generated model's manifest
-    and the numerical packages' versions (a cached plan of other code is never used)."""
+def code_id() -> bytes:
+    """What else decides a plan or a run: the runtime's sources, the generated model's
+    manifest and the numerical packages' versions (a cached plan of other code is never
+    used; a sweep's run ids include it, so its rows from other code are not reused)."""
     from importlib.metadata import version
 
     h = hashlib.sha256()
@@ -215,8 +216,8 @@ def _code_id() -> bytes:
 def plan_key(x0: tuple, target: tuple, params: Params, geom, limits, Ts: float,
              substeps: int) -> str:
     """The plan cache's name of a planned move: sha256 over its inputs (the floats by
-    repr, exact) and :func:`_code_id`."""
-    h = hashlib.sha256(_code_id())
+    repr, exact) and :func:`code_id`."""
+    h = hashlib.sha256(code_id())
     h.update(repr((x0, target, params, geom, limits, float(Ts), int(substeps))).encode())
     return h.hexdigest()[:32]
 

@@ -12,9 +12,10 @@ runs each one with :func:`crane_ctrl.loop.run_loop`, and writes
 Runs execute on a local Dask cluster sized to the machine by default,
 on an existing scheduler with ``--scheduler tcp://host:8786``, or serially
 in-process with ``--workers 0``. Every finished run is appended to
-``results.csv`` at once, keyed by ``run_id`` (a hash of the run's inputs), so
-an interrupted sweep restarted with the same command skips finished runs; the
-final CSV is rewritten in the deterministic run order.
+``results.csv`` at once, keyed by ``run_id`` (a hash of the run's inputs and of the
+code, ``experiment.code_id``), so an interrupted sweep restarted with the same command
+skips finished runs, and rows written by other code are re-run (the old ones move to
+superseded*.csv); the final CSV is rewritten in the deterministic run order.
 
 Sweep file (TOML)::
 
@@ -76,7 +77,7 @@ import numpy as np
 from . import __version__, config, outputs, scenarios
 from .cables import CableGeometry
 from .errors import ConfigError, CraneError, MissingDependencyError, OutputError
-from .experiment import run_scenario, scenario_reference
+from .experiment import code_id, run_scenario, scenario_reference
 from .metrics import CONV_WINDOW, convergence_times, rmse, settled, tension_counts
 from .settings import BY_KEY, EXCLUSIVE, check_value, default, did_you_mean
 
@@ -262,9 +263,11 @@ class SweepPlan:
         return self._unique(runs)
 
     def _add(self, runs: list, spec: dict) -> None:
-        """Append ``spec`` with its run_id (a hash of its inputs), index and columns."""
+        """Append ``spec`` with its run_id (a hash of its inputs and of the code,
+        ``experiment.code_id``: a row written by other code, or under other defaults, is
+        not a finished run of this one), index and columns."""
         blob = json.dumps(spec, sort_keys=True, default=repr)
-        spec["run_id"] = hashlib.sha256(blob.encode()).hexdigest()[:16]
+        spec["run_id"] = hashlib.sha256(code_id() + blob.encode()).hexdigest()[:16]
         spec["index"] = len(runs)
         spec["columns"] = self.columns
         runs.append(spec)
@@ -703,8 +706,9 @@ def execute(plan: SweepPlan, out: Path, *, workers: int | None = None,
     """Run every planned run not already in ``out/results.csv``; return all rows
     (dicts of strings) in run order.
 
-    Rows are keyed by ``run_id``, a hash of the run's full specification: an edited
-    sweep reuses the rows of unchanged runs, and the rows it no longer plans (or a
+    Rows are keyed by ``run_id``, a hash of the run's full specification and of the
+    code (``experiment.code_id``): an edited sweep reuses the rows of unchanged runs
+    of the same code, and the rows it no longer plans (or a
     results.csv with other columns) move to ``superseded*.csv``, never deleted. A
     row whose worker was lost (``lost = true``, e.g. dask's KilledWorker) is re-run.
     ``fresh`` moves every earlier row to superseded*.csv and runs all.

@@ -544,3 +544,22 @@ def test_keys_lists_each_flat_key_with_the_config_keys_it_sets(capsys):
     assert len(lines) == len(sweep.FLAT_KEYS)
     assert any(line.split()[:3] == ["meas_noise_pos", "noise.meas_std[0],",
                                     "noise.meas_std[1]:"] for line in lines)
+
+
+def test_a_resumed_sweep_reruns_the_rows_of_other_code(tmp_path, monkeypatch):
+    """Run ids include experiment.code_id (the runtime's sources, which hold the
+    defaults): a sweep resumed after the code changed re-runs every run and moves the
+    old rows to superseded.csv, instead of reporting them as this code's results."""
+    out = tmp_path / "o"
+    args = ["--workers", "0", "--out", str(out), "--no-plots", "--quiet"]
+    cfg = str(_write(tmp_path, TINY))
+    assert sweep.main(["--config", cfg] + args) == 0
+    first = {r["run_id"]: r for r in _rows(out / "results.csv")}
+    assert sweep.main(["--config", cfg] + args) == 0  # the same code: every row reused
+    assert {r["run_id"] for r in _rows(out / "results.csv")} == set(first)
+    assert not (out / "superseded.csv").exists()
+    monkeypatch.setattr(sweep, "code_id", lambda: b"other code")
+    assert sweep.main(["--config", cfg] + args) == 0
+    now = {r["run_id"]: r for r in _rows(out / "results.csv")}
+    assert len(now) == 2 and not set(now) & set(first)
+    assert {r["run_id"] for r in _rows(out / "superseded.csv")} == set(first)
