@@ -20,7 +20,10 @@ planner works in two stages.
      (the drum balance of ``crane_ctrl.cables``);
    - optional cart speed ``|v| <= v_max`` and acceleration ``|a| <= a_max``;
    - a ceiling ``y_R <= motor line - ceiling_clearance``;
-   - the link in tension ``ypdd + g >= 0.05 g`` (where the flat maps are valid).
+   - the link in tension ``ypdd + g >= 0.05 g`` (where the flat maps are valid);
+   - the cart's acceleration plus gravity along the link ``(r'' + g e_y) . n >=
+     cart_link_floor g`` (0.1 g; where it is zero the controller's linearisation is
+     not stabilisable: ``PlannerLimits.cart_link_floor``).
 
    The start jet reproduces the initial state exactly (``flat_state(Y(0)) = x0``,
    so an initial swing is allowed); the end state is the target at rest, and only
@@ -182,6 +185,16 @@ class PlannerLimits:
         split (``planner.weigh_mass = "both"``). Exact, not sampled: the motion is the
         same for every split and the tensions are linear in M', so the two ends of the
         interval are the worst cases. Needs ``0 < M_lo <= M_hi < M + m``.
+    cart_link_floor : float or None
+        The cart's acceleration plus gravity along the link, ``(r'' + g e_y) . n``, stays
+        at least this fraction of g (in [0, 1); None: no bound). Why: where it is zero,
+        the linearisation the controller solves Eq 49 on has the cart's zero-frequency
+        mode uncontrollable (``det [B | dA/dtheta]`` on the acceleration rows is
+        proportional to it), so Eq 49 has no stabilising solution at any rho, and near
+        it the bound grows without limit (1.7e7 at c = 0, 30-58 at 0.01 g, 5-8 at 0.1 g at
+        a test state). Minimum-time throws pass it; with 0.1 the default moves' closed
+        loops raise rho on no sample (before: 33, 39, 11 on s4, s5, s7, up to rho = 1000,
+        10000, 1000), at 0.1-0.8 % more time (docs/planner.md).
     """
 
     tension_margin: float = 2.0
@@ -196,6 +209,7 @@ class PlannerLimits:
     swing_robust_residual: float | tuple = 0.01
     swing_robust_minmax: bool = False
     split_cart_mass: tuple = ()
+    cart_link_floor: float | None = 0.1
 
     def __post_init__(self):
         def number(name, value, *, positive, optional=False):
@@ -227,6 +241,10 @@ class PlannerLimits:
             raise ValueError("PlannerLimits.split_cart_mass must be () or (M_lo, M_hi) kg with "
                              f"0 < M_lo <= M_hi; got {split!r}")
         object.__setattr__(self, "split_cart_mass", tuple(float(v) for v in split))
+        number("cart_link_floor", self.cart_link_floor, positive=False, optional=True)
+        if self.cart_link_floor is not None and not self.cart_link_floor < 1.0:
+            raise ValueError("PlannerLimits.cart_link_floor must be below 1 (a fraction of g; "
+                             f"the cart at rest has g cos(theta)); got {self.cart_link_floor}")
 
     def _check_robust(self):
         factors = self.swing_robust_L3
@@ -332,14 +350,14 @@ def _jets(C: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
 # PlannerLimits.split_cart_mass (0, 0 when off)
 N_GEO = 11
 G_NAMES = ("T1", "T2", "theta", "tau1", "tau2", "P1", "P2", "ceiling", "speed2", "accel2",
-           "link", "T1_split_lo", "T2_split_lo", "T1_split_hi", "T2_split_hi")
+           "link", "T1_split_lo", "T2_split_lo", "T1_split_hi", "T2_split_hi", "cart_link")
 #: the rows that are cable tensions: the planned split's, then the extreme splits' of
 #: PlannerLimits.split_cart_mass (the dense dip check tightens each of them)
 TENSION_ROWS = (0, 1, 11, 12, 13, 14)
 # the NLP's constraint rows are divided by these typical magnitudes (N, rad, N m, W, m,
 # m^2/s^2, m^2/s^4, m/s^2, N) so that IPOPT sees rows of order 1
 G_SCALE = np.array([10.0, 10.0, 0.2, 1.0, 1.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0,
-                    10.0, 10.0, 10.0, 10.0])
+                    10.0, 10.0, 10.0, 10.0, 10.0])
 
 
 @lru_cache(maxsize=1)
@@ -400,7 +418,8 @@ def _point_function() -> ca.Function:
     tau2 = r * T2 - Ib / r * Lddot[1]
     g = ca.vertcat(T1, T2, theta, tau1, tau2, tau1 * (-Ldot[0] / r), tau2 * (-Ldot[1] / r),
                    pos[1] - (c0 + c1 * pos[0]), ca.dot(vel, vel), ca.dot(acc, acc), a[1],
-                   T1 + dM_lo * d1, T2 + dM_lo * d2, T1 + dM_hi * d1, T2 + dM_hi * d2)
+                   T1 + dM_lo * d1, T2 + dM_lo * d2, T1 + dM_hi * d1, T2 + dM_hi * d2,
+                   ca.dot(acc + ca.vertcat(0, grav), n))
     return ca.Function("plan_point", [Y, p, geo], [x, u, g], ["Y", "p", "geo"],
                        ["x", "u", "g"])
 
@@ -779,9 +798,10 @@ def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_
     v2 = limits.v_max**2 if limits.v_max is not None else np.inf
     a2 = limits.a_max**2 if limits.a_max is not None else np.inf
     lo_s, hi_s = (lo_T, hi_T) if limits.split_cart_mass else (-np.inf, np.inf)
+    cart = -np.inf if limits.cart_link_floor is None else limits.cart_link_floor * params.g
     lo = [lo_T, lo_T, -theta_env, -tau, -tau, -P, -P, -np.inf, -np.inf, -np.inf,
-          LINK_TENSION_FLOOR * params.g, *(lo_s,) * 4]
-    hi = [hi_T, hi_T, theta_env, tau, tau, P, P, 0.0, v2, a2, np.inf, *(hi_s,) * 4]
+          LINK_TENSION_FLOOR * params.g, *(lo_s,) * 4, cart]
+    hi = [hi_T, hi_T, theta_env, tau, tau, P, P, 0.0, v2, a2, np.inf, *(hi_s,) * 4, np.inf]
     return np.array(lo), np.array(hi)
 
 
@@ -794,7 +814,8 @@ def _describe(name: str, lo: float, hi: float) -> str:
             "T1_split_lo": "cable 1 tension at the lightest cart of split_cart_mass",
             "T2_split_lo": "cable 2 tension at the lightest cart of split_cart_mass",
             "T1_split_hi": "cable 1 tension at the heaviest cart of split_cart_mass",
-            "T2_split_hi": "cable 2 tension at the heaviest cart of split_cart_mass"}[name]
+            "T2_split_hi": "cable 2 tension at the heaviest cart of split_cart_mass",
+            "cart_link": "cart acceleration + g along the link"}[name]
     return f"{what} in [{lo:.4g}, {hi:.4g}]"
 
 
@@ -1900,7 +1921,8 @@ def _cart_motion_g(r, v, a, theta, thetadot, params: Params, geom: CableGeometry
                for dM in geo[9:11]]  # (M + dM, m - dM): u moves by dM (r'' - p'')
     return np.array([T[:, 0], T[:, 1], theta, tau[:, 0], tau[:, 1], power[:, 0], power[:, 1],
                      r[:, 1] - (geo[7] + geo[8] * r[:, 0]), np.sum(v * v, axis=1),
-                     np.sum(a * a, axis=1), pdd[:, 1] + grav, *T_split[0].T, *T_split[1].T])
+                     np.sum(a * a, axis=1), pdd[:, 1] + grav, *T_split[0].T, *T_split[1].T,
+                     -a[:, 0] * s + (a[:, 1] + grav) * c])
 
 
 def shaped_move_check(move, params: Params, geom: CableGeometry | None = None,

@@ -373,6 +373,77 @@ def test_cart_side_constraints_match_the_flat_maps_along_a_plan():
     assert np.abs(G_cart - G_flat).max() / 1.0 < 1e-8 * scale.max()
 
 
+def _cart_link(x, u, params):
+    """(r'' + g e_y) . n: the cart's acceleration plus gravity along the link (n =
+    (-sin theta, cos theta), payload to cart), from the generated model's xdot."""
+    xd = model.xdot(x, u, params)
+    return -xd[1] * np.sin(x[4]) + (xd[3] + params.g) * np.cos(x[4])
+
+
+@pytest.mark.parametrize("params", [Params(), Params(2.0, 0.5, 0.8, 9.81),
+                                    Params(0.7, 1.9, 0.3, 9.81)])
+def test_the_linearisation_is_unstabilisable_where_the_cart_falls_along_the_link(params):
+    """Why PlannerLimits.cart_link_floor. On the generated linearisation (A, B), the
+    determinant of [B | dA/dtheta] on the acceleration rows is -k c, with c = (r'' + g
+    e_y) . n and k > 0 a constant of the masses and link length; where it is zero the
+    cart's zero-frequency mode is uncontrollable (PBH: rank [A, B] < 6) and Eq 49 has no
+    stabilising solution at any rho. Measured: the bound (hinf.min_rho) is 1.7e7-1.9e7 or
+    infeasible at c = 0, 30-58 at c = 0.01 g and 5.0-8.1 at c = 0.1 g (the floor), below
+    the nominal rho 10."""
+    from crane_ctrl import hinf
+    from crane_ctrl.errors import RiccatiError
+
+    rng = np.random.default_rng(3)
+    ratios = []
+    for _ in range(5):
+        x = np.array([rng.uniform(-1, 1), rng.normal(), rng.uniform(1, 2), rng.normal(),
+                      rng.uniform(-0.6, 0.6), rng.normal()])
+        u = rng.normal(0.0, 10.0, 2)
+        A, B = (np.asarray(M) for M in model.linearize(x, u, params))
+        det = np.linalg.det(np.column_stack([B[[1, 3, 5]], A[[1, 3, 5], 4]]))
+        ratios.append(det / _cart_link(x, u, params))
+    assert ratios[0] < 0 and np.ptp(ratios) < 1e-9 * abs(ratios[0])
+
+    tun = settings.Tuning()
+    x = np.array([0.3, 0.4, 1.6, -0.5, 0.25, -0.8])
+    c0 = _cart_link(x, np.zeros(2), params)  # c is affine in u
+    grad = np.array([_cart_link(x, e, params) - c0 for e in np.eye(2)])
+    bounds = {}
+    for c in (0.0, 0.1 * params.g):
+        u = (c - c0) * grad / grad.dot(grad)
+        assert _cart_link(x, u, params) == pytest.approx(c, abs=1e-9)
+        A, B = (np.asarray(M) for M in model.linearize(x, u, params))
+        sv = np.linalg.svd(np.hstack([A, B]), compute_uv=False)
+        try:
+            bounds[c] = hinf.min_rho(A, B, tun.Q, r=tun.r, L=tun.L, rtol=1e-3)
+        except RiccatiError:
+            bounds[c] = np.inf
+        if c == 0.0:
+            assert sv[-1] < 1e-12 * sv[0]
+        else:
+            assert sv[-1] > 1e-2 * sv[0]
+    assert bounds[0.0] > 1e6 and bounds[0.1 * params.g] < settings.default("tuning.rho")
+
+
+def test_planned_moves_keep_the_cart_link_floor():
+    """The default plans keep c = (r'' + g e_y) . n >= cart_link_floor g at the sampled
+    plan's states and inputs (the generated model's xdot, not the planner's flat maps;
+    the zero-order-hold stage moves them by up to ~0.2 % of the floor), and without the
+    floor s5_long_left's minimum-time plan goes below it (to c = 0.05 m/s^2, 2026-12-17)
+    at 0.8 % less time."""
+    sc = scenarios.get(["s5_long_left"])[0]
+    floor = planner.PlannerLimits().cart_link_floor
+    assert floor == 0.1
+    mins = {}
+    for f in (floor, None):
+        ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM,
+                                    planner.PlannerLimits(cart_link_floor=f))
+        X, U = np.asarray(ref.X), np.asarray(ref.U)
+        mins[f] = (min(_cart_link(X[k], U[k], P) for k in range(U.shape[0])), ref.T_min_time)
+    assert mins[floor][0] >= 0.98 * floor * P.g
+    assert mins[None][0] < 0.5 * floor * P.g and mins[None][1] < mins[floor][1]
+
+
 def test_sim_cli_runs_the_planned_move_with_the_projection(tmp_path):
     """--reference mintime / --theta-max / --t-max-margin / --tension-projection reach the
     run (settings -> sim -> experiment.scenario_reference), and the report's settling
@@ -658,10 +729,11 @@ def test_rho_fallback_solves_at_the_first_feasible_raised_rho():
 
 def test_rho_fallback_removes_the_held_samples_along_a_planned_move(plans):
     """The robustness grid's claim on one of its runs (planned s4_long_diagonal, payload
-    -50 %, estimate, offset-free, projection): samples held without rho scheduling (23),
-    none with it, and the move still settles. (Not on every run since the plans' end
-    input is free: s5_long_left at payload -50 % holds 1 sample with the ladder, k = 71,
-    where every rung's Riccati solve fails; docs/planner.md, the grid.)"""
+    -50 %, estimate, offset-free, projection): samples held without rho scheduling (19; 23
+    before the planner's cart_link_floor), none with it, and the move still settles. (Not
+    on every run since the plans' end input is free: s5_long_left at payload -50 % held 1
+    sample with the ladder, k = 71, where every rung's Riccati solve failed; docs/planner.md,
+    the grid.)"""
     sc, ref = plans("s4_long_diagonal")
     plant = P.replace(m=0.5 * P.m)
     runs = [planner._closed_loop(ref, sc, P, plant, "estimate", GEOM, extra=2.5,
