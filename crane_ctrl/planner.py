@@ -1354,25 +1354,42 @@ class _Problem:
 def _continuous_plan(move: _Move, n_ctrl: int, n_grid: int,
                      start: _Continuous | None = None) -> _Continuous:
     """Stage 1: the minimum-time spline on (n_ctrl, n_grid), from ``start`` (a solution
-    on another grid, refitted) or the straight-line guess; an IPOPT stall restarts from
-    the coarse solution. PlannerError naming the constraint when none is found."""
+    on another grid, refitted) or the straight-line guess. When IPOPT stalls from it
+    (:func:`_from_feasible_moves`): the minimum-time solve from fixed-duration moves, then
+    from the coarse solution, then from the shortest fixed duration a bisection finds.
+    PlannerError naming the constraint when none is found.
+
+    Why that order: on weighed moves the solve from the coarse solution was the one that
+    stalled for long (s5_long_left at 4 kg: 150 iterations, 6.2 s, after which the first
+    fixed-duration start solved it in 0.2 s). Over 32 weighed plans (2026-12-17, two
+    interleaved runs each) the coarse-first order took 36.9 / 32.4 s, the longest plan
+    6.2 / 6.5 s; this order 24.8 / 24.8 s, the longest 3.1 s, with the same minimum
+    times. The robust problems (``swing_robust_L3``) and the fixed-duration ones keep the
+    coarse restart only."""
     prob = _Problem(move, n_ctrl, n_grid)
     tic = time.perf_counter()
     w0 = prob.guess() if start is None else prob.refit(start.C, start.T)
     w, st = prob.solve(w0)
     retried, first = False, {"iterations": st["iter_count"], "status": st["return_status"]}
-    if not st["success"] and (n_ctrl, n_grid) != COARSE:
-        # IPOPT can stall from the straight-line guess (seen with an initial swing):
-        # solve the coarse problem and start this one from its motion
+    how = None
+    min_time = move.duration is None and not move.limits.swing_robust_L3
+
+    def coarse_restart():
+        # solve the coarse problem and start this one from its motion (None: the coarse
+        # solve stalled too)
+        nonlocal retried
         coarse = _Problem(move, *COARSE)
         wc, stc = coarse.solve(coarse.guess())
-        if stc["success"]:
-            Cc = wc[:-1].reshape(COARSE[0], 2).T
-            w, st = prob.solve(prob.refit(Cc, float(wc[-1])))
-            retried = True
-    how = None
-    if not st["success"] and move.duration is None and not move.limits.swing_robust_L3:
-        w, st, how = _from_feasible_moves(prob, w, st)
+        if not stc["success"]:
+            return None
+        retried = True
+        return prob.solve(prob.refit(wc[:-1].reshape(COARSE[0], 2).T, float(wc[-1])))
+
+    restart = coarse_restart if (n_ctrl, n_grid) != COARSE else None
+    if not st["success"] and min_time:
+        w, st, how = _from_feasible_moves(prob, w, st, restart)
+    elif not st["success"] and restart is not None:
+        w, st = restart() or (w, st)
     plan = prob.result(w, st, warm_started=start is not None)
     plan = _tighten_dips(prob, plan)
     plan.stats["retried_from_coarse"] = retried
@@ -1382,11 +1399,14 @@ def _continuous_plan(move: _Move, n_ctrl: int, n_grid: int,
     return plan
 
 
-def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict) -> tuple:
-    """(w, st, how) when the minimum-time solve stalled from the guess and the coarse
-    start: the minimum-time solve started from a move of fixed duration D, for D the
+def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict,
+                         before_bisection=None) -> tuple:
+    """(w, st, how) when the minimum-time solve stalled from the guess: the minimum-time
+    solve started from a move of fixed duration D, for D the
     FEASIBLE_START_FACTORS times the straight-line guess's duration in turn (a
-    fixed-duration move is an easy feasibility problem); if it stalls from each, the
+    fixed-duration move is an easy feasibility problem); if it stalls from each,
+    ``before_bisection()`` if given (the coarse restart: (w, st), or None), and if that
+    does not converge either, the
     shortest fixed duration found by bisection (to DURATION_BISECTION_TOL) below the
     first D that converged, each solve started from the last feasible motion (the spline
     is in tau = t / T, so a motion at one duration starts another), and the minimum-time
@@ -1413,6 +1433,12 @@ def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict) -> tuple:
         if st_try["success"]:
             return w_try, st_try, {"feasible_start": D, "duration_bisection": 0}
         first = first or (D, wf, stf)
+    if before_bisection is not None:
+        restarted = before_bisection()
+        if restarted is not None:
+            w, st = restarted
+            if st["success"]:
+                return w, st, None
     if first is None:
         return w, st, None
     D_hi, w_hi, st_hi = first

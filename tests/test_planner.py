@@ -265,10 +265,11 @@ def _stall_free_duration_solves(monkeypatch, first_n=None):
     monkeypatch.setattr(planner._Problem, "solve", stalled)
 
 
-def test_a_stall_from_the_guess_and_the_coarse_start_plans_from_a_fixed_duration_move(
+def test_a_stall_from_the_guess_plans_from_a_fixed_duration_move(
         plans, monkeypatch):
     sc, free = plans("s2_up")
-    _stall_free_duration_solves(monkeypatch, first_n=2)  # the guess's and the coarse solve
+    # the guess's solve and the first fixed-duration start's minimum-time solve
+    _stall_free_duration_solves(monkeypatch, first_n=2)
     ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM)
     assert ref.stats["feasible_start"] is not None and ref.stats["duration_bisection"] == 0
     assert ref.T_min_time == pytest.approx(free.T_min_time, rel=1e-3)

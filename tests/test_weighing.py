@@ -577,7 +577,8 @@ def test_a_stalled_first_solve_ends_in_the_restoration_cap():
     the straight-line guess IPOPT entered its feasibility restoration and stayed there
     (150 iterations, 9.4 s, before planner.MAX_RESTO_ITER). With the cap that first solve
     ends early (fewer than MAX_ITER iterations, IPOPT's "Maximum_Iterations_Exceeded"),
-    the coarse start plans the move, and the loop completes it. Whether IPOPT stalls here
+    a fixed-duration start (planner._from_feasible_moves; before 2026-12-17 the coarse
+    start) plans the move, and the loop completes it. Whether IPOPT stalls here
     follows round-off: with numpy's SIMD paths restricted the first solve converged; then
     only the plan and the run are checked. Every plain plan's solver has the cap."""
     assert ("ipopt.max_resto_iter", planner.MAX_RESTO_ITER) in planner._EXTRA
@@ -586,7 +587,8 @@ def test_a_stalled_first_solve_ends_in_the_restoration_cap():
     first = stats["first_solve"]
     if first["status"] != "Solve_Succeeded":  # the stall: ended by the cap
         assert first["status"] == "Maximum_Iterations_Exceeded", first
-        assert first["iterations"] < planner.MAX_ITER and stats["retried_from_coarse"]
+        assert first["iterations"] < planner.MAX_ITER
+        assert stats["feasible_start"] is not None and not stats["retried_from_coarse"]
     assert stats["status"] == "Solve_Succeeded"
     assert res.metrics["converged"] and res.metrics["cables"]["slack_samples"] == 0
 
