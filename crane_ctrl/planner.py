@@ -128,6 +128,14 @@ T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 # 0.49 s. The 8 default moves never reach it (make sim's 55 CSV files byte-identical).
 MAX_RESTO_ITER = 5
 _EXTRA = (("ipopt.mu_strategy", "adaptive"), ("ipopt.max_resto_iter", MAX_RESTO_ITER))
+# IPOPT's gradient-based scaling of the split-robust plans (PlannerLimits.split_cart_mass)
+# scales down every row whose gradient at the start exceeds this (IPOPT's default 100).
+# Measured 2026-12-17 over 32 weighed planning requests, two runs each: summed 27.0 /
+# 29.2 -> 23.3 / 21.7 s, median 0.64 -> 0.53 s, p90 1.8-2.2 -> 1.1 s, the minimum times
+# 0.13 % shorter in sum. The longest plan is as long (3.3-4.2 -> 4.3-5.1 s, another move).
+# Without PlannerLimits.cart_link_floor it had moved a grid run's plan onto a sample where
+# Eq 49 had no solution at any rung (docs/planner.md)
+SPLIT_SCALING_MAX_GRADIENT = 20.0
 
 
 @dataclass(frozen=True)
@@ -1257,6 +1265,8 @@ class _Problem:
         ins = bool(move.limits.swing_insensitive)
         robust = move.limits.swing_robust_L3
         extra = () if robust else _EXTRA
+        if move.limits.split_cart_mass:
+            extra = (*extra, ("ipopt.nlp_scaling_max_gradient", SPLIT_SCALING_MAX_GRADIENT))
         if move.limits.swing_robust_minmax:  # an optimum inside a narrow feasible set
             extra = (*extra, ("ipopt.max_iter", MINMAX_MAX_ITER))
         if max_iter is not None:
