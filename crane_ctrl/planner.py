@@ -130,9 +130,10 @@ MAX_RESTO_ITER = 5
 _EXTRA = (("ipopt.mu_strategy", "adaptive"), ("ipopt.max_resto_iter", MAX_RESTO_ITER))
 # IPOPT's gradient-based scaling of the split-robust plans (PlannerLimits.split_cart_mass)
 # scales down every row whose gradient at the start exceeds this (IPOPT's default 100).
-# Measured 2026-12-17 over 32 weighed planning requests, two runs each: summed 27.0 /
-# 29.2 -> 23.3 / 21.7 s, median 0.64 -> 0.53 s, p90 1.8-2.2 -> 1.1 s, the minimum times
-# 0.13 % shorter in sum. The longest plan is as long (3.3-4.2 -> 4.3-5.1 s, another move).
+# Measured 2026-12-17 over 32 weighed planning requests (100: two runs, 20: three):
+# summed 27.0 / 29.2 -> 20.5-23.3 s, median 0.64 -> 0.48-0.54 s, p90 1.8-2.2 -> 0.9-1.1
+# s, the minimum times 0.13 % shorter in sum; the longest plan longer, 3.3-4.2 -> 4.1-5.1
+# s (s4 at 1.5 kg, 1.7 s before).
 # Without PlannerLimits.cart_link_floor it had moved a grid run's plan onto a sample where
 # Eq 49 had no solution at any rung (docs/planner.md)
 SPLIT_SCALING_MAX_GRADIENT = 20.0
@@ -200,9 +201,10 @@ class PlannerLimits:
         mode uncontrollable (``det [B | dA/dtheta]`` on the acceleration rows is
         proportional to it), so Eq 49 has no stabilising solution at any rho, and near
         it the bound grows without limit (1.7e7 at c = 0, 30-58 at 0.01 g, 5-8 at 0.1 g at
-        a test state). Minimum-time throws pass it; with 0.1 the default moves' closed
-        loops raise rho on no sample (before: 33, 39, 11 on s4, s5, s7, up to rho = 1000,
-        10000, 1000), at 0.1-0.8 % more time (docs/planner.md).
+        a test state). Minimum-time throws come close to it and the closed loop crossed
+        it; with 0.1 the default moves' closed loops raise rho on no sample (before: 33,
+        39, 11 on s4, s5, s7, up to rho = 1000, 10000, 1000), at up to 0.8 % more time
+        (s5; four moves unchanged; docs/planner.md).
     """
 
     tension_margin: float = 2.0
@@ -363,7 +365,7 @@ G_NAMES = ("T1", "T2", "theta", "tau1", "tau2", "P1", "P2", "ceiling", "speed2",
 #: PlannerLimits.split_cart_mass (the dense dip check tightens each of them)
 TENSION_ROWS = (0, 1, 11, 12, 13, 14)
 # the NLP's constraint rows are divided by these typical magnitudes (N, rad, N m, W, m,
-# m^2/s^2, m^2/s^4, m/s^2, N) so that IPOPT sees rows of order 1
+# m^2/s^2, m^2/s^4, m/s^2, N, m/s^2) so that IPOPT sees rows of order 1
 G_SCALE = np.array([10.0, 10.0, 0.2, 1.0, 1.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0,
                     10.0, 10.0, 10.0, 10.0, 10.0])
 
@@ -1415,9 +1417,9 @@ def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict,
     solve started from a move of fixed duration D, for D the
     FEASIBLE_START_FACTORS times the straight-line guess's duration in turn (a
     fixed-duration move is an easy feasibility problem); if it stalls from each,
-    ``before_bisection()`` if given (the coarse restart: (w, st), or None), and if that
-    does not converge either, the
-    shortest fixed duration found by bisection (to DURATION_BISECTION_TOL) below the
+    ``before_bisection()`` if given (the coarse restart: (w, st), or None); if that does
+    not converge either, the shortest fixed duration found by bisection (to
+    DURATION_BISECTION_TOL) below the
     first D that converged, each solve started from the last feasible motion (the spline
     is in tau = t / T, so a motion at one duration starts another), and the minimum-time
     solve from it if that converges shorter. ``how`` (a dict for the plan's stats:

@@ -426,6 +426,17 @@ def test_the_linearisation_is_unstabilisable_where_the_cart_falls_along_the_link
     assert bounds[0.0] > 1e6 and bounds[0.1 * params.g] < settings.default("tuning.rho")
 
 
+@pytest.mark.parametrize("value, message", [
+    (1.0, r"PlannerLimits.cart_link_floor must be below 1 \(a fraction of g"),
+    (-0.1, r"PlannerLimits.cart_link_floor must be a finite number >= 0 or None; got -0.1"),
+    (float("nan"), r"PlannerLimits.cart_link_floor must be a finite number >= 0 or None"),
+    ("0.1", r"PlannerLimits.cart_link_floor must be a finite number >= 0 or None")])
+def test_a_bad_cart_link_floor_is_refused_in_one_line(value, message):
+    with pytest.raises(ValueError, match=message):
+        planner.PlannerLimits(cart_link_floor=value)
+    assert planner.PlannerLimits(cart_link_floor=None).cart_link_floor is None
+
+
 def test_planned_moves_keep_the_cart_link_floor():
     """The default plans keep c = (r'' + g e_y) . n >= cart_link_floor g at the sampled
     plan's states and inputs (the generated model's xdot, not the planner's flat maps;
