@@ -127,7 +127,16 @@ T_BOUNDS = (0.05, 100.0)  # s, search range of the final time
 # restoration (about 0.1 s each), before the coarse start solved it in 0.5 s; with the cap
 # 0.49 s. The 8 default moves never reach it (make sim's 55 CSV files byte-identical).
 MAX_RESTO_ITER = 5
-_EXTRA = (("ipopt.mu_strategy", "adaptive"), ("ipopt.max_resto_iter", MAX_RESTO_ITER))
+# IPOPT's filter never accepts a trial point whose constraint violation exceeds
+# THETA_MAX_FACT x max(1, the start's violation) (ipopt.theta_max_fact; IPOPT's default
+# 1e4 let a solve that had reached a feasible motion step to an infeasibility of 1e3 and
+# stall there). Chosen on IPOPT's iteration counts over 32 weighed split-robust and 24
+# plain requests (docs/planner.md, "A bound on the infeasibility IPOPT's filter
+# accepts"): 2775 + 2923 with 1e4, 2539 + 1104 with 20, flat from 20 to 50, the stall
+# back at 100; the minimum times the same to 1e-4 s in sum.
+THETA_MAX_FACT = 20.0
+_EXTRA = (("ipopt.mu_strategy", "adaptive"), ("ipopt.max_resto_iter", MAX_RESTO_ITER),
+          ("ipopt.theta_max_fact", THETA_MAX_FACT))
 # IPOPT's gradient-based scaling of the split-robust plans (PlannerLimits.split_cart_mass)
 # scales down every row whose gradient at the start exceeds this (IPOPT's default 100).
 # Measured 2026-12-17 over 32 weighed planning requests (100: two runs, 20: three):

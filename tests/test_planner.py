@@ -249,6 +249,28 @@ def test_a_heavy_crane_plans_a_feasible_minimum_time_move():
     assert ref.T_min_time < 1.5  # 1.387 s (the monotone update's fallback: 1.387 s too)
 
 
+@pytest.mark.parametrize("name, mass", [("s8_swing_and_move", 2.0), ("s5_long_left", 3.0)])
+def test_heavy_crane_moves_converge_from_the_guess(name, mass):
+    """With IPOPT's default theta_max_fact (1e4) the first solve of these moves (M = m =
+    ``mass``) stalled at planner.MAX_ITER and the fixed-duration fallback planned them
+    (measured 2026-12-17: 4.5 / 2.2 s); the filter had accepted a step far outside the
+    feasible motions. With planner.THETA_MAX_FACT the solve from the straight-line guess
+    converges (32 / 49 iterations) to the same minimum time. The plan is checked
+    independently, as above."""
+    assert ("ipopt.theta_max_fact", planner.THETA_MAX_FACT) in planner._EXTRA
+    sc = scenarios.get([name])[0]
+    heavy = Params(M=mass, m=mass)
+    ref = planner.plan_transfer(sc.x0(), sc.target, heavy, GEOM)
+    assert ref.stats["first_solve"]["status"] == "Solve_Succeeded", ref.stats["first_solve"]
+    assert ref.stats["feasible_start"] is None and not ref.stats["retried_from_coarse"]
+    plant, x = FastPlant(heavy), sc.x0()
+    for k in range(ref.U.shape[0]):
+        T1, T2 = tensions(x[0], x[2], ref.U[k], GEOM)
+        assert GEOM.T_min <= min(T1, T2) and max(T1, T2) <= GEOM.T_max
+        x = plant.step(x, ref.U[k])
+    np.testing.assert_allclose(x, sc.x_target(), atol=1e-9)
+
+
 def _stall_free_duration_solves(monkeypatch, first_n=None):
     """Make the minimum-time solves (free duration) report a stall: the first ``first_n``
     of them, or all; fixed-duration solves run as usual."""
