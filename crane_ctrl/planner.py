@@ -36,8 +36,9 @@ planner works in two stages.
 
 2. **Exact zero-order hold.** The loop holds ``u`` over each sample, so the
    continuous feedforward sampled at ``t_k`` misses the plan (by millimetres;
-   ``stats["naive_zoh_error"]``). The plan is stretched to ``N Ts`` (``N =
-   ceil(T / Ts)``), its input averaged over each sample (Simpson), and corrected
+   ``stats["naive_zoh_error"]``). The plan is padded to ``N Ts`` (``N =
+   ceil(T / Ts)``; it holds at rest after ``T``), its input averaged over each
+   sample (Simpson), and corrected
    by Gauss-Newton steps on the exact sampled plant (the same RK4 with the same
    substeps as ``crane_ctrl.plant``) to the minimum-norm change that ends exactly
    at rest at the target. The resulting :class:`PlannedTransfer` holds the
@@ -1562,23 +1563,33 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
 
 
 def _held_inputs(move: _Move, C, T_opt, Ts, substeps) -> tuple[np.ndarray, float]:
-    """The plan stretched to N Ts (N = ceil(T / Ts)) with its input averaged over each
-    sample (Simpson), (N, 2); and the payload miss (m) of naively holding the
-    continuous input sampled at t_k (why stage 2 corrects)."""
+    """The plan's input averaged over each of the N = ceil(T / Ts) samples (Simpson),
+    (N, 2), the plan holding at rest after T (the last sample's part after T: the holding
+    input); and the payload miss (m) of naively holding the continuous input sampled at
+    t_k (why stage 2 corrects).
+
+    The plan is padded to N Ts, not stretched: a time-stretched flat output is not a
+    motion of the crane (gravity does not scale with it). Stretching by 0.4 % left the
+    held inputs of a weighed split-robust plan (s4_long_diagonal, 1.5 kg) 17 mm off the
+    target, and the correction moved the path by as much, above the ceiling; padded, 0.8
+    mm (docs/planner.md, "The zero-order hold pads the plan")."""
     from .refs import flat_batch
 
     params = move.params
     N = max(1, int(math.ceil(T_opt / Ts - 1e-9)))
-    stretch = N * Ts / T_opt
     tk = np.arange(N) * Ts
-    _, Ua = flat_batch(_jets(C, T_opt, tk / stretch), params)
-    _, Um = flat_batch(_jets(C, T_opt, (tk + 0.5 * Ts) / stretch), params)
-    _, Ub = flat_batch(_jets(C, T_opt, (tk + Ts) / stretch), params)
+    te = np.minimum(tk + Ts, T_opt)  # the end of each sample's part inside the plan
+    inside = ((te - tk) / Ts)[:, None]
+    _, Ua = flat_batch(_jets(C, T_opt, tk), params)
+    _, Um = flat_batch(_jets(C, T_opt, 0.5 * (tk + te)), params)
+    _, Ub = flat_batch(_jets(C, T_opt, te), params)
+    U0 = inside * (Ua + 4 * Um + Ub) / 6 + (1 - inside) * model.holding_input(
+        move.x_target, params)
     Nn = max(1, int(round(T_opt / Ts)))
     _, Un = flat_batch(_jets(C, T_opt, np.arange(Nn) * Ts), params)
     xn = _simulate(move.x0, Un, params, Ts, substeps)[-1]
     naive = float(np.hypot(*(xn[[0, 2]] - move.x_target[[0, 2]])))
-    return (Ua + 4 * Um + Ub) / 6, naive
+    return U0, naive
 
 
 @lru_cache(maxsize=8)

@@ -84,6 +84,22 @@ def test_structured_derivatives_match_casadis_derivatives_of_the_whole_graph(
         np.testing.assert_allclose(J, J_ref, rtol=1e-10, atol=1e-10 * np.abs(J_ref).max())
 
 
+@pytest.mark.parametrize("name", ["s1_right", "s2_up", "s8_swing_and_move"])
+def test_the_sampled_plan_follows_the_continuous_plan(plans, name):
+    """Stage 2's per-sample plan (held inputs, corrected to end exactly at rest) stays on
+    the optimised continuous plan at the sample times: within 1 mm and 2 mrad. With the
+    plan stretched to N Ts instead of padded (before 2026-12-17) these moves were 7.8 /
+    4.2 / 2.7 mm and 5.3 / 0 / 4.0 mrad off even the stretched continuous plan; padded
+    0.22 / 0.18 / 0.26 mm and 0.47 / 0 / 0.67 mrad. The continuous plan goes through
+    the flat maps, the sampled one through the plant's RK4: two independent paths."""
+    sc, ref = plans(name)
+    t = np.arange(ref.X.shape[0]) * ref.Ts
+    Xc, _ = ref.continuous_at(t)
+    assert np.abs(ref.X[:, [0, 2]] - Xc[:, [0, 2]]).max() < 1e-3
+    assert np.abs(ref.X[:, 4] - Xc[:, 4]).max() < 2e-3
+    assert ref.X.shape[0] - 1 == int(np.ceil(ref.T_min_time / ref.Ts - 1e-9))
+
+
 def test_plan_is_exact_under_the_zero_order_hold(plans):
     sc, ref = plans("s1_right")
     plant = FastPlant(P)  # the loop's plant: same RK4, same substeps

@@ -251,10 +251,12 @@ def test_weighing_both_identifies_the_split_and_settles_where_the_payload_guess_
     assert split["identified"], split
     half = int(np.ceil(weighing.SPLIT_START_FRACTION * ref_b.T_min_time / 0.01 - 1e-9))
     assert weighing.SPLIT_START_FRACTION == 0.3 and split["k"] == wb["k"] + max(half, 30)
-    # the split unknown at the weighing: planned with the swing margin, and the plan keeps it
+    # the split unknown at the weighing: planned with the swing margin, and the plan keeps
+    # it (theta_max holds at the grid points; between them and at the samples to 1 mrad,
+    # docs/planner.md "The zero-order hold pads the plan")
     margin = settings.SPLIT_SWING_MARGIN
     assert not wb["split_known"] and wb["theta_max"] == pytest.approx(0.2 - margin)
-    assert np.max(np.abs(ref_b.plan.X[:, 4])) <= 0.2 - margin + 1e-6
+    assert np.max(np.abs(ref_b.plan.X[:, 4])) <= 0.2 - margin + 1e-3
     # the identified split: closer to the truth (2, 0.5) than the weighed guess (1.25, 1.25)
     M_id, m_id = split["params"][:2]
     assert abs(m_id - 0.5) < 0.5 * abs(1.25 - 0.5)
