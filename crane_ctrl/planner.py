@@ -35,11 +35,11 @@ planner works in two stages.
    the margin) is checked before solving.
 
 2. **Exact zero-order hold.** The loop holds ``u`` over each sample, so the
-   continuous feedforward sampled at ``t_k`` misses the plan (by millimetres;
-   ``stats["naive_zoh_error"]``). The plan is padded to ``N Ts`` (``N =
-   ceil(T / Ts)``; it holds at rest after ``T``), its input averaged over each
-   sample (Simpson), and corrected
-   by Gauss-Newton steps on the exact sampled plant (the same RK4 with the same
+   continuous feedforward sampled at ``t_k`` misses the target (by 25-117 mm on
+   the 8 default moves, measured 2026-12-17; ``stats["naive_zoh_error"]``). The
+   plan is padded to ``N Ts`` (``N = ceil(T / Ts)``; it holds at rest after
+   ``T``), its input averaged over each sample (Simpson), and corrected by
+   Gauss-Newton steps on the exact sampled plant (the same RK4 with the same
    substeps as ``crane_ctrl.plant``) to the minimum-norm change that ends exactly
    at rest at the target. The resulting :class:`PlannedTransfer` holds the
    per-sample inputs ``U`` and the states ``X`` they produce: open loop on the
