@@ -245,6 +245,18 @@ def test_closed_loop_completes_within_1_5_times_the_minimum(plans, name, state_s
     assert res.riccati_failures == []
 
 
+def _assert_flies_in_band_to_rest(ref, params, sc):
+    """The independent check of a plan: the loop's plant driven by its held inputs from
+    the scenario's start ends at rest on the target, with the tensions (cables.tensions
+    of the states) inside [T_min, T_max] at every sample."""
+    plant, x = FastPlant(params), sc.x0()
+    for k in range(ref.U.shape[0]):
+        T1, T2 = tensions(x[0], x[2], ref.U[k], GEOM)
+        assert GEOM.T_min <= min(T1, T2) and max(T1, T2) <= GEOM.T_max, (k, T1, T2)
+        x = plant.step(x, ref.U[k])
+    np.testing.assert_allclose(x, sc.x_target(), atol=1e-9)
+
+
 def test_a_heavy_crane_plans_a_feasible_minimum_time_move():
     """On a 4 kg crane (M = m = 2 kg) s3_down_left once reported "no transfer found"
     (IPOPT stalled from the straight-line guess and the coarse start with the monotone
@@ -254,14 +266,7 @@ def test_a_heavy_crane_plans_a_feasible_minimum_time_move():
     sc = scenarios.get(["s3_down_left"])[0]
     heavy = Params(M=2.0, m=2.0)
     ref = planner.plan_transfer(sc.x0(), sc.target, heavy, GEOM)
-    plant, x = FastPlant(heavy), sc.x0()
-    T_lo, T_hi = np.inf, -np.inf
-    for k in range(ref.U.shape[0]):
-        T1, T2 = tensions(x[0], x[2], ref.U[k], GEOM)
-        T_lo, T_hi = min(T_lo, T1, T2), max(T_hi, T1, T2)
-        x = plant.step(x, ref.U[k])
-    np.testing.assert_allclose(x, sc.x_target(), atol=1e-9)
-    assert GEOM.T_min <= T_lo and T_hi <= GEOM.T_max
+    _assert_flies_in_band_to_rest(ref, heavy, sc)
     assert ref.T_min_time < 1.5  # 1.387 s (the monotone update's fallback: 1.387 s too)
 
 
@@ -279,12 +284,7 @@ def test_heavy_crane_moves_converge_from_the_guess(name, mass):
     ref = planner.plan_transfer(sc.x0(), sc.target, heavy, GEOM)
     assert ref.stats["first_solve"]["status"] == "Solve_Succeeded", ref.stats["first_solve"]
     assert ref.stats["feasible_start"] is None and not ref.stats["retried_from_coarse"]
-    plant, x = FastPlant(heavy), sc.x0()
-    for k in range(ref.U.shape[0]):
-        T1, T2 = tensions(x[0], x[2], ref.U[k], GEOM)
-        assert GEOM.T_min <= min(T1, T2) and max(T1, T2) <= GEOM.T_max
-        x = plant.step(x, ref.U[k])
-    np.testing.assert_allclose(x, sc.x_target(), atol=1e-9)
+    _assert_flies_in_band_to_rest(ref, heavy, sc)
 
 
 def _stall_free_duration_solves(monkeypatch, first_n=None):
@@ -326,12 +326,7 @@ def test_duration_bisection_finds_a_feasible_move_when_every_minimum_time_solve_
     assert ref.stats["duration_bisection"] > 0
     assert ref.T_min_time == pytest.approx(ref.stats["feasible_start"])
     assert 0.99 * free.T_min_time <= ref.T_min_time <= 1.15 * free.T_min_time
-    plant, x = FastPlant(P), sc.x0()
-    for k in range(ref.U.shape[0]):
-        T1, T2 = tensions(x[0], x[2], ref.U[k], GEOM)
-        assert GEOM.T_min <= min(T1, T2) and max(T1, T2) <= GEOM.T_max
-        x = plant.step(x, ref.U[k])
-    np.testing.assert_allclose(x, sc.x_target(), atol=1e-9)
+    _assert_flies_in_band_to_rest(ref, P, sc)
 
 
 def test_no_transfer_names_the_constraint():
