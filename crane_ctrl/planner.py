@@ -1116,9 +1116,10 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     move = _Move(x0, target, params, geom, limits, None if duration is None else float(duration))
     sampling, sizes = (float(Ts), substeps, float(t0)), (int(n_ctrl), int(n_grid))
     plan = _plan_move(move, sampling, *sizes, guess_path)
-    # the continuous plan keeps the ceiling on its grid, but the zero-order-hold stage
-    # moves the samples (up to 17 mm above it at the ceiling of weighed split-robust
-    # moves): re-plan below a ceiling lowered by the excess until the samples keep it
+    # the continuous plan keeps the ceiling on its grid, but between its grid points and
+    # after the zero-order-hold stage's correction the samples can pass it (up to 0.6 mm
+    # on weighed split-robust moves since stage 2 pads the plan; 17 mm when it stretched
+    # it): re-plan below a ceiling lowered by the excess until the samples keep it
     excesses = []
     while (excess := _ceiling_excess(plan.X, geom, limits)) > 0.0:
         excesses.append(excess)

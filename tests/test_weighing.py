@@ -550,13 +550,14 @@ def test_the_dip_tightening_stops_before_its_bounds_cross(monkeypatch):
 
 def test_the_sampled_plan_keeps_the_ceiling():
     """The split-robust plan of s4_long_diagonal on the weighed 1.25 + 1.25 kg crane rises
-    to the ceiling (2.9 m): the continuous plan keeps it on its grid, but the
-    zero-order-hold stage moved the samples 2.3 mm (theta_max 0.15) / 7.9 mm (0.2) above
-    it. The planner re-plans below a ceiling lowered by the excess (recorded) until the
-    samples keep it. The re-plan starts from the plan it corrects, and finds the minimum
-    time that a plan from the straight-line guess finds at the lowered ceiling. Planned
-    without the cart_link_floor, which this case predates: with the floor the samples pass
-    the ceiling by 9.0 mm at theta_max 0.15 and keep it at 0.2 (2026-12-17)."""
+    to the ceiling (2.9 m): the continuous plan keeps it on its grid, but the samples pass
+    it, by 0.16 mm (theta_max 0.15) / 0.02 mm (0.2) since the zero-order-hold stage pads
+    the plan (2.3 / 7.9 mm when it stretched it). The planner re-plans below a ceiling
+    lowered by the excess (recorded) until the samples keep it. The re-plan starts from
+    the plan it corrects, and finds the minimum time that a plan from the straight-line
+    guess finds at the lowered ceiling. Planned without the cart_link_floor, which this
+    case predates: with the floor (and the padding) the samples keep the ceiling at both
+    limits and no re-plan is needed (2026-12-17)."""
     geom = CableGeometry()
     sc = scenarios.get(["s4_long_diagonal"])[0]
     for theta_max in (0.15, 0.2):
