@@ -1274,6 +1274,13 @@ class _Problem:
     def __init__(self, move: _Move, n_ctrl: int, n_grid: int, max_iter: int | None = None):
         lbg_pt, ubg_pt = _g_bounds(move.limits, move.geom, move.params, move.theta_envelope)
         rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
+        split = move.limits.split_cart_mass
+        if split and split[0] <= move.params.M <= split[1]:
+            # the planned split lies between the extreme ones, and the tensions are linear
+            # in the cart mass with the same band on both: the extreme splits' rows bound
+            # the planned split's, so its rows T1, T2 leave the NLP (1134 -> 972 rows, each
+            # iteration about 30 % cheaper over 32 weighed plans)
+            rows = tuple(i for i in rows if G_NAMES[i] not in ("T1", "T2"))
         self.lbg_pt, self.ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
         ins = bool(move.limits.swing_insensitive)
         robust = move.limits.swing_robust_L3

@@ -287,7 +287,10 @@ def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_ru
             mp.setattr(weighing, "SPLIT_SG_ORDER", 4)
             out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
         assert out["identified"] and abs(out["m"] - 0.5) < 0.01 * 0.5, out
-        assert out["m_se"] < 0.01  # the fit of the noise-free motion; the gate is 0.25 kg
+        # the fit of the noise-free motion (measured 0.0106 / 0.0045 kg over the move / its
+        # first part; 0.0085 / 0.0043 before the planned split's rows left the NLP and the
+        # plan moved at IPOPT's tolerance); the gate is 0.25 kg
+        assert out["m_se"] < 0.02
 
 
 def test_a_run_that_ends_before_the_split_sample_says_so():
@@ -434,22 +437,28 @@ def test_a_split_robust_plan_keeps_every_split_of_the_weight_taut(name):
     """Planned on the scaled split (1.25 + 1.25 kg) of a 2.5 kg weight, the move keeps the
     tension band (less the dip tolerance, half the margin) for every split with both masses
     in [0.5, 2] kg: checked by the tensions of the plan's payload path on each split's own
-    model (the flat maps), at splits inside the interval too. The plain plan's do not: a
-    2 kg cart under it would need a cable to push."""
+    model (the flat maps), at splits inside the interval too, the planned one among them
+    (its own rows are not in the NLP: the extreme splits' bound them). The plain plan's do
+    not: a 2 kg cart under it would need a cable to push."""
     sc = scenarios.get([name])[0]
     geom, p = CableGeometry(), Params(M=1.25, m=1.25)
     robust = planner.PlannerLimits(split_cart_mass=(0.5, 2.0))
     lo = geom.T_min + robust.tension_margin - 0.5 * robust.tension_margin
+    hi = geom.T_max - robust.tension_margin + 0.5 * robust.tension_margin
 
-    def lowest(plan, M):
+    def tensions_on(plan, M):
         t = np.linspace(0.0, plan.T_min_time, 2001)
         return planner._dense_g(plan.spline, plan.T_min_time, Params(M=M, m=2.5 - M), geom,
-                                planner.PlannerLimits(), t)[:2].min()
+                                planner.PlannerLimits(), t)[:2]
+
+    def lowest(plan, M):
+        return tensions_on(plan, M).min()
 
     plan = planner.plan_transfer(sc.x0(), sc.target, p, geom, robust)
     plain = planner.plan_transfer(sc.x0(), sc.target, p, geom)
     for M in (0.5, 0.8, 1.25, 1.7, 2.0):
-        assert lowest(plan, M) >= lo, (M, lowest(plan, M))
+        T = tensions_on(plan, M)
+        assert lo <= T.min() and T.max() <= hi, (M, T.min(), T.max())
     assert lowest(plain, 2.0) < geom.T_min
     assert plan.stats["peaks"]["T_split_lo"] >= lo
     # robustness to the split costs little time here (measured: 3 % / 4 %)
