@@ -105,7 +105,10 @@ N_INSENSITIVE = 2  # equalities of PlannerLimits.swing_insensitive
 # residual energy rows are multiplied by (0.01 rad -> a row of order 1).
 N_ROBUST_STEPS = 75
 ROBUST_SCALE = 1e4
-DIP_SAMPLES, DIP_ROUNDS = 8, 3  # dense tension check per grid interval; re-solves (_tighten_dips)
+# dense check per grid interval and its re-solves (_tighten_dips); 32 samples, not 8: the
+# winch torque peaks within an eighth of an interval near the throws (s7_damp_swing: 5.013
+# N m at 8 samples, 5.032 N m at 100)
+DIP_SAMPLES, DIP_ROUNDS = 32, 3
 MAX_ITER = 150  # a stalled solve goes to the coarse start early (s7 stalled 227 iterations)
 MINMAX_MAX_ITER = 500  # PlannerLimits.swing_robust_minmax
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
@@ -374,6 +377,11 @@ G_NAMES = ("T1", "T2", "theta", "tau1", "tau2", "P1", "P2", "ceiling", "speed2",
 #: the rows that are cable tensions: the planned split's, then the extreme splits' of
 #: PlannerLimits.split_cart_mass (the dense dip check tightens each of them)
 TENSION_ROWS = (0, 1, 11, 12, 13, 14)
+#: the winch torque and power rows, which the dense dip check tightens too (their limits
+#: have no margin: the plan may pass them between grid points by DIP_LIMIT_TOL of the
+#: limit; before the check it passed the torque limit by up to 6.1 % on the default moves)
+WINCH_ROWS = (3, 4, 5, 6)
+DIP_LIMIT_TOL = 5e-3
 # the NLP's constraint rows are divided by these typical magnitudes (N, rad, N m, W, m,
 # m^2/s^2, m^2/s^4, m/s^2, N, m/s^2) so that IPOPT sees rows of order 1
 G_SCALE = np.array([10.0, 10.0, 0.2, 1.0, 1.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0,
@@ -1490,37 +1498,42 @@ def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict,
 
 def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
     """Where the tensions of the continuous plan leave the band between two grid points
-    by more than half the margin, tighten the band at those two points by the excess
-    and re-solve from the plan (same NLP: only bounds change); up to DIP_ROUNDS times.
-    The optimum exploits the gaps between the grid points (s8_swing_and_move dipped
-    to -3.9 N between points held at 2.5 N); re-solving on a finer grid costs ~5x."""
+    by more than half the margin (the winch torques and powers their limit by more than
+    DIP_LIMIT_TOL of it), tighten the bound at those two points by the excess and re-solve
+    from the plan (same NLP: only bounds change); up to DIP_ROUNDS times. The optimum
+    exploits the gaps between the grid points (s8_swing_and_move dipped to -3.9 N between
+    points held at 2.5 N; s7_damp_swing's winch torque reached 5.30 N m between points
+    held at 5 N m); re-solving on a finer grid costs ~5x."""
     move = prob.move
-    lo_T, hi_T = move.limits.tension_band(move.geom)
-    tol = 0.5 * move.limits.tension_margin
     n_grid = prob.nlp.n_grid
     rows = list(prob.nlp.rows)
-    names = [i for i in TENSION_ROWS if i in rows]  # T1, T2 (and the split rows)
-    k_T = [rows.index(i) for i in names]  # their rows in the NLP
+    names = [i for i in (*TENSION_ROWS, *WINCH_ROWS) if i in rows]
+    k_G = [rows.index(i) for i in names]  # their rows in the NLP
+    lo, hi = prob.lbg_pt[k_G][:, None], prob.ubg_pt[k_G][:, None]  # their bands, untightened
+    tol = np.array([0.5 * move.limits.tension_margin if i in TENSION_ROWS
+                    else DIP_LIMIT_TOL * min(abs(prob.lbg_pt[k]), abs(prob.ubg_pt[k]))
+                    for i, k in zip(names, k_G)])[:, None]
     nt = len(names)
     t = np.linspace(0.0, 1.0, DIP_SAMPLES * (n_grid - 1) + 1)
     rounds = 0
     while True:
         G = _dense_g(plan.C, plan.T, move.params, move.geom, move.limits, t * plan.T)[names]
-        low = (lo_T - G)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
-        high = (G - hi_T)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
-        if max(low.max(), high.max()) <= tol or rounds == DIP_ROUNDS:
+        low = (lo - G)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
+        high = (G - hi)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
+        if (np.all(low <= tol) and np.all(high <= tol)) or rounds == DIP_ROUNDS:
             plan.stats.update(dip_rounds=rounds, dip_resolve_failed=False)
             return plan
         rounds += 1
         nr = len(rows)
         lbg, ubg = prob.lbg.copy(), prob.ubg.copy()
-        for i, k in enumerate(k_T):
-            for j in np.flatnonzero(low[i] > tol):
+        for i, k in enumerate(k_G):
+            scale = G_SCALE[names[i]]
+            for j in np.flatnonzero(low[i] > tol[i]):
                 for q in (j, j + 1):
-                    lbg[prob.n_eq + q * nr + k] += low[i, j] / G_SCALE[0]
-            for j in np.flatnonzero(high[i] > tol):
+                    lbg[prob.n_eq + q * nr + k] += low[i, j] / scale
+            for j in np.flatnonzero(high[i] > tol[i]):
                 for q in (j, j + 1):
-                    ubg[prob.n_eq + q * nr + k] -= high[i, j] / G_SCALE[0]
+                    ubg[prob.n_eq + q * nr + k] -= high[i, j] / scale
         if np.any(lbg > ubg):  # a row dips below the band on one side of a grid point and
             # rises above it on the other: no band is left to tighten (IPOPT would refuse
             # the bounds); keep the last solution, the sampled check decides

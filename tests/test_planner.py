@@ -100,6 +100,28 @@ def test_the_sampled_plan_follows_the_continuous_plan(plans, name):
     assert ref.X.shape[0] - 1 == int(np.ceil(ref.T_min_time / ref.Ts - 1e-9))
 
 
+@pytest.mark.parametrize("name", ["s3_down_left", "s7_damp_swing"])
+def test_the_continuous_plan_keeps_the_winch_limits_between_its_grid_points(plans, name):
+    """The winch torque and power of the continuous plan on 20 points per dense-check
+    sample (5 000 per move), through the generated flat maps (``continuous_at``) and
+    cables.winch_series with the model's accelerations: an implementation independent of
+    the planner's point function. The dense check holds them within DIP_LIMIT_TOL of the
+    limit; before it these moves passed the torque limit by 2.2 / 6.1 % (5.112 / 5.304 N m
+    against 5 N m) between the grid points held at it."""
+    from crane_ctrl.cables import winch_series
+
+    sc, ref = plans(name)
+    limits = planner.PlannerLimits()
+    t = np.linspace(0.0, ref.T_min_time, 5001)
+    X, U = ref.continuous_at(t)
+    ws = winch_series(t, X, U, GEOM, params=P)
+    tol = 1.0 + planner.DIP_LIMIT_TOL
+    assert ws["peaks"]["tau_abs"].max() <= tol * limits.torque_limit(GEOM)
+    assert ws["peaks"]["power_abs"].max() <= tol * limits.power_max
+    # the torque limit is active: the check is not vacuous
+    assert ws["peaks"]["tau_abs"].max() > 0.99 * limits.torque_limit(GEOM)
+
+
 def test_plan_is_exact_under_the_zero_order_hold(plans):
     sc, ref = plans("s1_right")
     plant = FastPlant(P)  # the loop's plant: same RK4, same substeps

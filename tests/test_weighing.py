@@ -535,7 +535,8 @@ def test_the_dip_tightening_stops_before_its_bounds_cross(monkeypatch):
     lo_T, hi_T = limits.tension_band(geom)
     n_grid, rows = 3, list(range(11))  # the rows without split rows: T1, T2 are 0, 1
     n_t = planner.DIP_SAMPLES * (n_grid - 1) + 1
-    G = np.full((15, n_t), 0.5 * (lo_T + hi_T))
+    G = np.zeros((len(planner.G_NAMES), n_t))  # the winch rows at 0: inside their limits
+    G[:2] = 0.5 * (lo_T + hi_T)
     G[0, planner.DIP_SAMPLES // 2] = lo_T - 40.0  # interval 0: a dip
     G[0, planner.DIP_SAMPLES + planner.DIP_SAMPLES // 2] = hi_T + 110.0  # interval 1
     monkeypatch.setattr(planner, "_dense_g", lambda *a: G)
@@ -546,9 +547,11 @@ def test_the_dip_tightening_stops_before_its_bounds_cross(monkeypatch):
     def solve(w0):
         raise AssertionError("the solver must not be called with crossed bounds")
 
+    lbg_pt, ubg_pt = planner._g_bounds(limits, geom, Params(), limits.theta_max)
     prob = SimpleNamespace(move=SimpleNamespace(limits=limits, geom=geom, params=Params()),
                            nlp=SimpleNamespace(n_grid=n_grid, rows=rows), lbg=lbg.copy(),
-                           ubg=ubg.copy(), n_eq=5, solve=solve)
+                           ubg=ubg.copy(), n_eq=5, solve=solve, lbg_pt=lbg_pt[rows],
+                           ubg_pt=ubg_pt[rows])
     plan = SimpleNamespace(C=np.zeros((2, 4)), T=1.0, stats={})
     out = planner._tighten_dips(prob, plan)
     assert out is plan and plan.stats == {"dip_rounds": 0, "dip_resolve_failed": True,
@@ -560,16 +563,17 @@ def test_the_dip_tightening_stops_before_its_bounds_cross(monkeypatch):
 def test_the_sampled_plan_keeps_the_ceiling():
     """The split-robust plan of s4_long_diagonal on the weighed 1.25 + 1.25 kg crane rises
     to the ceiling (2.9 m): the continuous plan keeps it on its grid, but the samples pass
-    it, by 0.16 mm (theta_max 0.15) / 0.02 mm (0.2) since the zero-order-hold stage pads
-    the plan (2.3 / 7.9 mm when it stretched it). The planner re-plans below a ceiling
-    lowered by the excess (recorded) until the samples keep it. The re-plan starts from
-    the plan it corrects, and finds the minimum time that a plan from the straight-line
-    guess finds at the lowered ceiling. Planned without the cart_link_floor, which this
-    case predates: with the floor (and the padding) the samples keep the ceiling at both
-    limits and no re-plan is needed (2026-12-17)."""
+    it, by 0.66 mm (theta_max 0.12) / 0.16 mm (0.15) since the zero-order-hold stage pads
+    the plan (2.3 mm at 0.15 when it stretched it; at 0.2 by 7.9 mm then, 0.02 mm padded,
+    and not at all since the dense check holds the winch torque). The planner re-plans
+    below a ceiling lowered by the excess (recorded) until the samples keep it. The
+    re-plan starts from the plan it corrects, and finds the minimum time that a plan from
+    the straight-line guess finds at the lowered ceiling. Planned without the
+    cart_link_floor, which this case predates (with it the samples keep the ceiling at
+    0.15 and 0.2 and no re-plan is needed)."""
     geom = CableGeometry()
     sc = scenarios.get(["s4_long_diagonal"])[0]
-    for theta_max in (0.15, 0.2):
+    for theta_max in (0.12, 0.15):
         limits = planner.PlannerLimits(theta_max=theta_max, split_cart_mass=(0.5, 1.997),
                                        cart_link_floor=None)
         plan = planner.plan_transfer(sc.x0(), sc.target, Params(1.2485, 1.2485), geom,
