@@ -1286,8 +1286,8 @@ class _Problem:
         if split and split[0] <= move.params.M <= split[1]:
             # the planned split lies between the extreme ones, and the tensions are linear
             # in the cart mass with the same band on both: the extreme splits' rows bound
-            # the planned split's, so its rows T1, T2 leave the NLP (1134 -> 972 rows, each
-            # iteration about 30 % cheaper over 32 weighed plans)
+            # the planned split's, so its rows T1, T2 leave the NLP (1134 -> 972 rows; over
+            # 32 weighed plans 8 % fewer IPOPT iterations and 25-30 % less CPU)
             rows = tuple(i for i in rows if G_NAMES[i] not in ("T1", "T2"))
         self.lbg_pt, self.ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
         ins = bool(move.limits.swing_insensitive)

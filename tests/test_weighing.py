@@ -287,9 +287,9 @@ def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_ru
             mp.setattr(weighing, "SPLIT_SG_ORDER", 4)
             out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
         assert out["identified"] and abs(out["m"] - 0.5) < 0.01 * 0.5, out
-        # the fit of the noise-free motion (measured 0.0106 / 0.0045 kg over the move / its
+        # the fit of the noise-free motion (measured 0.0102 / 0.0046 kg over the move / its
         # first part; 0.0085 / 0.0043 before the planned split's rows left the NLP and the
-        # plan moved at IPOPT's tolerance); the gate is 0.25 kg
+        # dense check took in the winch rows, which moved the plan); the gate is 0.25 kg
         assert out["m_se"] < 0.02
 
 
