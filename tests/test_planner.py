@@ -411,17 +411,20 @@ def test_swing_robust_minmax_needs_a_fixed_duration_and_a_valid_guess_path():
     assert limits.robust_bounds() == (0.01, 0.01)
 
 
-def test_cart_side_constraints_match_the_flat_maps_along_a_plan():
+@pytest.mark.parametrize("split", [(), (0.6, 1.5)])
+def test_cart_side_constraints_match_the_flat_maps_along_a_plan(split):
     """planner._cart_motion_g (the constraint rows written from the cart's motion and
     swing, used to check a ZVD move) against _dense_g (the flat maps from the payload's
     jets) along a planned move's continuous motion: state and acceleration from the plan
-    through model.xdot. Measured: within 2e-11 on every row (s5_long_left)."""
+    through model.xdot; with a split_cart_mass, so that the extreme splits' rows (tensions,
+    winch torques and powers) differ from the planned split's. Measured: within 2e-11 on
+    every row (s5_long_left)."""
     sc = scenarios.get(["s5_long_left"])[0]
     ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM)
     tt = np.linspace(0.0, ref.T_min_time, 401)
     X, U = ref.continuous_at(tt)
     acc = model.xdot_rows(X, U, P)[:, [1, 3]]
-    limits = planner.PlannerLimits()
+    limits = planner.PlannerLimits(split_cart_mass=split)
     G_cart = planner._cart_motion_g(X[:, [0, 2]], X[:, [1, 3]], acc, X[:, 4], X[:, 5], P,
                                     GEOM, limits)
     G_flat = planner._dense_g(ref.spline, ref.T_min_time, P, GEOM, limits, tt)
