@@ -201,13 +201,12 @@ class PlannerLimits:
         residual; with per-factor bounds (a reference's residuals, e.g. a ZVD move's)
         s <= 1 means at most the reference at every factor.
     split_cart_mass : tuple of float
-        ``(M_lo, M_hi)`` kg (empty: off): the tension band (with ``tension_margin``) and
-        the winch torque and power limits also hold for every split ``(M', M + m - M')``
-        of the planned model's total with the cart mass M' in this interval, for a crane
-        whose weight is known but not its split (``planner.weigh_mass = "both"``). Exact,
-        not sampled: the motion is the same for every split and the tensions, torques
-        and powers are linear in M', so the two ends of the interval are the worst cases.
-        Needs ``0 < M_lo <= M_hi < M + m``.
+        ``(M_lo, M_hi)`` kg (empty: off): the tension band (with ``tension_margin``) also
+        holds for every split ``(M', M + m - M')`` of the planned model's total with the
+        cart mass M' in this interval, for a crane whose weight is known but not its
+        split (``planner.weigh_mass = "both"``). Exact, not sampled: the motion is the
+        same for every split and the tensions are linear in M', so the two ends of the
+        interval are the worst cases. Needs ``0 < M_lo <= M_hi < M + m``.
     cart_link_floor : float or None
         The cart's acceleration plus gravity along the link, ``(r'' + g e_y) . n``, stays
         at least this fraction of g (in [0, 1); None: no bound). Why: where it is zero,
@@ -374,31 +373,24 @@ def _jets(C: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
 # PlannerLimits.split_cart_mass (0, 0 when off)
 N_GEO = 11
 G_NAMES = ("T1", "T2", "theta", "tau1", "tau2", "P1", "P2", "ceiling", "speed2", "accel2",
-           "link", "T1_split_lo", "T2_split_lo", "T1_split_hi", "T2_split_hi", "cart_link",
-           "tau1_split_lo", "tau2_split_lo", "tau1_split_hi", "tau2_split_hi",
-           "P1_split_lo", "P2_split_lo", "P1_split_hi", "P2_split_hi")
+           "link", "T1_split_lo", "T2_split_lo", "T1_split_hi", "T2_split_hi", "cart_link")
 #: the rows that are cable tensions: the planned split's, then the extreme splits' of
 #: PlannerLimits.split_cart_mass (the dense dip check tightens each of them)
 TENSION_ROWS = (0, 1, 11, 12, 13, 14)
-#: the winch torque and power rows (the planned split's, then the extreme splits'), which
-#: the dense dip check tightens too (their limits have no margin: the plan may pass them
-#: between grid points by DIP_LIMIT_TOL of the limit; before the check it passed the
-#: torque limit by up to 6.1 % on the default moves)
-WINCH_ROWS = (3, 4, 5, 6, 16, 17, 18, 19, 20, 21, 22, 23)
-#: the planned split's rows that the extreme splits' bound (dropped with split_cart_mass)
-PLANNED_SPLIT_ROWS = ("T1", "T2", "tau1", "tau2", "P1", "P2")
+#: the winch torque and power rows, which the dense dip check tightens too (their limits
+#: have no margin: the plan may pass them between grid points by DIP_LIMIT_TOL of the
+#: limit; before the check it passed the torque limit by up to 6.1 % on the default moves)
+WINCH_ROWS = (3, 4, 5, 6)
 DIP_LIMIT_TOL = 5e-3
 # the NLP's constraint rows are divided by these typical magnitudes (N, rad, N m, W, m,
 # m^2/s^2, m^2/s^4, m/s^2, N, m/s^2) so that IPOPT sees rows of order 1
 G_SCALE = np.array([10.0, 10.0, 0.2, 1.0, 1.0, 100.0, 100.0, 1.0, 1.0, 100.0, 10.0,
-                    10.0, 10.0, 10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0,
-                    100.0, 100.0, 100.0, 100.0])
+                    10.0, 10.0, 10.0, 10.0, 10.0])
 
 
 @lru_cache(maxsize=1)
 def _point_function() -> ca.Function:
-    """SX function (Y (2, 5), p (4), geo (11)) -> (x (6), u (2), g (24, G_NAMES)) at one
-    instant.
+    """SX function (Y (2, 5), p (4), geo (11)) -> (x (6), u (2), g (15)) at one instant.
 
     The flat maps written out compactly (the generated ``flat_state`` and
     ``flat_input`` take ~3x the instructions, and the NLP's Hessian cost grows
@@ -413,8 +405,7 @@ def _point_function() -> ca.Function:
     same for every split of the total ``M + m`` (it follows from the payload path and
     L3 alone) and u is linear in the masses, so the tensions at the split
     ``(M + dM, m - dM)`` are those of ``u + dM (r'' + g e_y - a)`` (rows ``T*_split_*``,
-    ``PlannerLimits.split_cart_mass``), and their winch torques and powers follow from
-    those tensions with the same cable motion (rows ``tau*_split_*``, ``P*_split_*``).
+    ``PlannerLimits.split_cart_mass``).
     """
     Y = ca.SX.sym("Y", 2, 5)
     p = ca.SX.sym("p", 4)
@@ -451,26 +442,19 @@ def _point_function() -> ca.Function:
 
     T1, T2 = cable_tensions(u)
     d1, d2 = cable_tensions(acc + ca.vertcat(0, grav) - a)  # d T / d M along M + m fixed
-    w1, w2 = -Ldot[0] / r, -Ldot[1] / r  # drum speeds
-
-    def winch(Ta, Tb):  # drum torques and powers of the tensions Ta, Tb
-        tau_a, tau_b = r * Ta - Ia / r * Lddot[0], r * Tb - Ib / r * Lddot[1]
-        return tau_a, tau_b, tau_a * w1, tau_b * w2
-
-    tau1, tau2, P1, P2 = winch(T1, T2)
-    split_T = (T1 + dM_lo * d1, T2 + dM_lo * d2, T1 + dM_hi * d1, T2 + dM_hi * d2)
-    lo_w, hi_w = winch(*split_T[:2]), winch(*split_T[2:])
-    g = ca.vertcat(T1, T2, theta, tau1, tau2, P1, P2,
+    tau1 = r * T1 - Ia / r * Lddot[0]
+    tau2 = r * T2 - Ib / r * Lddot[1]
+    g = ca.vertcat(T1, T2, theta, tau1, tau2, tau1 * (-Ldot[0] / r), tau2 * (-Ldot[1] / r),
                    pos[1] - (c0 + c1 * pos[0]), ca.dot(vel, vel), ca.dot(acc, acc), a[1],
-                   *split_T, ca.dot(acc + ca.vertcat(0, grav), n),
-                   lo_w[0], lo_w[1], hi_w[0], hi_w[1], lo_w[2], lo_w[3], hi_w[2], hi_w[3])
+                   T1 + dM_lo * d1, T2 + dM_lo * d2, T1 + dM_hi * d1, T2 + dM_hi * d2,
+                   ca.dot(acc + ca.vertcat(0, grav), n))
     return ca.Function("plan_point", [Y, p, geo], [x, u, g], ["Y", "p", "geo"],
                        ["x", "u", "g"])
 
 
 @lru_cache(maxsize=1)
 def _point_tau_function() -> ca.Function:
-    """SX function (Z (10,) tau-jet stacked by order, T, p, geo) -> (x (6), g (24))."""
+    """SX function (Z (10,) tau-jet stacked by order, T, p, geo) -> (x (6), g (15))."""
     Z = ca.SX.sym("Z", 10)
     T = ca.SX.sym("T")
     p = ca.SX.sym("p", 4)
@@ -843,11 +827,9 @@ def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_
     a2 = limits.a_max**2 if limits.a_max is not None else np.inf
     lo_s, hi_s = (lo_T, hi_T) if limits.split_cart_mass else (-np.inf, np.inf)
     cart = -np.inf if limits.cart_link_floor is None else limits.cart_link_floor * params.g
-    tau_s, P_s = (tau, P) if limits.split_cart_mass else (np.inf, np.inf)
     lo = [lo_T, lo_T, -theta_env, -tau, -tau, -P, -P, -np.inf, -np.inf, -np.inf,
-          LINK_TENSION_FLOOR * params.g, *(lo_s,) * 4, cart, *(-tau_s,) * 4, *(-P_s,) * 4]
-    hi = [hi_T, hi_T, theta_env, tau, tau, P, P, 0.0, v2, a2, np.inf, *(hi_s,) * 4, np.inf,
-          *(tau_s,) * 4, *(P_s,) * 4]
+          LINK_TENSION_FLOOR * params.g, *(lo_s,) * 4, cart]
+    hi = [hi_T, hi_T, theta_env, tau, tau, P, P, 0.0, v2, a2, np.inf, *(hi_s,) * 4, np.inf]
     return np.array(lo), np.array(hi)
 
 
@@ -861,10 +843,7 @@ def _describe(name: str, lo: float, hi: float) -> str:
             "T2_split_lo": "cable 2 tension at the lightest cart of split_cart_mass",
             "T1_split_hi": "cable 1 tension at the heaviest cart of split_cart_mass",
             "T2_split_hi": "cable 2 tension at the heaviest cart of split_cart_mass",
-            "cart_link": "cart acceleration + g along the link",
-            **{f"{q}{i}_split_{e}": f"winch {i} {what_q} at the {end} cart of split_cart_mass"
-               for q, what_q in (("tau", "torque"), ("P", "power")) for i in (1, 2)
-               for e, end in (("lo", "lightest"), ("hi", "heaviest"))}}[name]
+            "cart_link": "cart acceleration + g along the link"}[name]
     return f"{what} in [{lo:.4g}, {hi:.4g}]"
 
 
@@ -1305,12 +1284,11 @@ class _Problem:
         rows = tuple(int(i) for i in np.flatnonzero(np.isfinite(lbg_pt) | np.isfinite(ubg_pt)))
         split = move.limits.split_cart_mass
         if split and split[0] <= move.params.M <= split[1]:
-            # the planned split lies between the extreme ones, and the tensions, winch
-            # torques and powers are linear in the cart mass with the same bounds on both:
-            # the extreme splits' rows bound the planned split's, so its rows leave the NLP
-            # (without them 12 rows per grid point bound the tensions and the winches at
-            # every split; the planned split's tension rows alone had cost 25-30 % CPU)
-            rows = tuple(i for i in rows if G_NAMES[i] not in PLANNED_SPLIT_ROWS)
+            # the planned split lies between the extreme ones, and the tensions are linear
+            # in the cart mass with the same band on both: the extreme splits' rows bound
+            # the planned split's, so its rows T1, T2 leave the NLP (1134 -> 972 rows; over
+            # 32 weighed plans 8 % fewer IPOPT iterations and 25-30 % less CPU)
+            rows = tuple(i for i in rows if G_NAMES[i] not in ("T1", "T2"))
         self.lbg_pt, self.ubg_pt = lbg_pt[list(rows)], ubg_pt[list(rows)]
         ins = bool(move.limits.swing_insensitive)
         robust = move.limits.swing_robust_L3
@@ -1597,9 +1575,7 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
     if limits.split_cart_mass:  # the continuous plan's tensions at the extreme splits
         split_rows = list(TENSION_ROWS[2:])
         peaks.update(T_split_lo=float(Gf[split_rows].min()),
-                     T_split_hi=float(Gf[split_rows].max()),
-                     tau_split_abs=float(np.abs(Gf[16:20]).max()),
-                     power_split_abs=float(np.abs(Gf[20:24]).max()))
+                     T_split_hi=float(Gf[split_rows].max()))
     stats = {**plan.stats, "zoh_time": zoh_time, "refined": False, "zoh_iterations": zoh_iter,
              "naive_zoh_error": naive, "tension_range": (T_lo, T_hi), "peaks": peaks,
              "limits": asdict(limits), "theta_envelope": move.theta_envelope}
@@ -1643,7 +1619,7 @@ def _point_map(n: int) -> ca.Function:
 
 
 def _dense_g(C, T, params, geom, limits, t) -> np.ndarray:
-    """Constraint values (len(G_NAMES), len(t)) of the continuous plan at times t."""
+    """Constraint values (11, len(t)) of the continuous plan at times t (for checks)."""
     point = _point_map(len(t))
     Y = _jets(C, T, t)
     H = np.concatenate(list(Y), axis=1)
@@ -2022,13 +1998,10 @@ def _cart_motion_g(r, v, a, theta, thetadot, params: Params, geom: CableGeometry
     geo = _geo_vector(geom, limits, params)
     T_split = [np.column_stack(tensions(r[:, 0], r[:, 1], u + dM * (a - pdd), geom))
                for dM in geo[9:11]]  # (M + dM, m - dM): u moves by dM (r'' - p'')
-    tau_split = [winch_torques(X, a, Ts, geom) for Ts in T_split]
-    omega = -np.column_stack(cable_rates(X, geom)) / geom.drum_radius
     return np.array([T[:, 0], T[:, 1], theta, tau[:, 0], tau[:, 1], power[:, 0], power[:, 1],
                      r[:, 1] - (geo[7] + geo[8] * r[:, 0]), np.sum(v * v, axis=1),
                      np.sum(a * a, axis=1), pdd[:, 1] + grav, *T_split[0].T, *T_split[1].T,
-                     -a[:, 0] * s + (a[:, 1] + grav) * c, *tau_split[0].T, *tau_split[1].T,
-                     *(tau_split[0] * omega).T, *(tau_split[1] * omega).T])
+                     -a[:, 0] * s + (a[:, 1] + grav) * c])
 
 
 def shaped_move_check(move, params: Params, geom: CableGeometry | None = None,

@@ -276,10 +276,10 @@ def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_ru
     difference) the fit's standard error is below 0.02 kg and the whole move gives m to
     1 %. The default (7, 2) filter, chosen for the loop's 1 mm / 1 mrad noise, rounds off
     the velocity's kinks where the throws switch. Measured on the plan of 2026-12-17 (T_min
-    1.2089 s): whole move 0.4808 kg (se 0.049) with the default filter, 0.4975 (0.0047)
-    with (5, 4); up to the split sample 0.4113 (0.066) and 0.4918 (0.0049). How close the
-    first part comes follows the plan's motion: on the plan before the winch rows of every
-    split (1.2045 s) it gave 0.4588 and 0.5016."""
+    1.2045 s): whole move 0.5249 kg (se 0.042) with the default filter, 0.4985 (0.0102)
+    with (5, 4); up to the split sample 0.4588 (0.058) and 0.5016 (0.0046). How close the
+    first part comes follows the plan's motion: a plan 1.2089 s long (the winch rows at
+    every split, tried and reverted) gave 0.4113 (0.066) and 0.4918 (0.0049) there."""
     ref, res = split_runs["both"]
     w = res.metrics["weighing"]
     k0 = w["k"]
@@ -415,12 +415,9 @@ def test_identify_split_bad_input_is_one_line(args, needle):
 
 def test_split_rows_are_the_flat_tensions_of_the_extreme_splits():
     """The planner's split rows (T at (M + dM, m - dM), from the tensions' linearity in
-    the masses; the winch torques and powers of those tensions) against the generated
-    flat input of that split's model (model.flat_input, an independent implementation of
-    the flat maps), cables.tensions, and the drum balance of cables.winch_torques with the
-    cart acceleration of that split's generated model (model.xdot)."""
+    the masses) against the generated flat input of that split's model (model.flat_input,
+    an independent implementation of the flat maps) and cables.tensions."""
     from crane_ctrl import model
-    from crane_ctrl.cables import cable_rates, winch_torques
     from crane_ctrl.refs import _to_generated
 
     rng = np.random.default_rng(7)
@@ -434,17 +431,10 @@ def test_split_rows_are_the_flat_tensions_of_the_extreme_splits():
         split = tuple(sorted(rng.uniform(0.05, 0.95, 2) * W))
         geo = planner._geo_vector(geom, planner.PlannerLimits(split_cart_mass=split), p)
         x, _, g = (np.asarray(v).ravel() for v in f(Y, p.vector(), geo))
-        for Ms, rows, w_rows in zip(split, ((11, 12), (13, 14)), ((16, 17, 20, 21),
-                                                                 (18, 19, 22, 23))):
-            ps = p.replace(M=Ms, m=W - Ms)
-            u = model.flat_input(_to_generated(Y), ps)
-            T = np.array(tensions(x[0], x[2], u, geom))
-            np.testing.assert_allclose(g[list(rows)], T, rtol=1e-10, atol=1e-10)
-            a = model.xdot(x, u, ps)[[1, 3]]
-            tau = winch_torques(x, a, T, geom)
-            power = tau * (-np.array(cable_rates(x, geom)) / geom.drum_radius)
-            np.testing.assert_allclose(g[list(w_rows)], np.concatenate([tau, power]),
-                                       rtol=1e-8, atol=1e-8)
+        for Ms, rows in zip(split, ((11, 12), (13, 14))):
+            u = model.flat_input(_to_generated(Y), p.replace(M=Ms, m=W - Ms))
+            np.testing.assert_allclose(g[list(rows)], tensions(x[0], x[2], u, geom),
+                                       rtol=1e-10, atol=1e-10)
 
 
 @pytest.mark.parametrize("name", ["s1_right", "s8_swing_and_move"])
