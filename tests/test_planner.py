@@ -416,9 +416,9 @@ def test_cart_side_constraints_match_the_flat_maps_along_a_plan(split):
     """planner._cart_motion_g (the constraint rows written from the cart's motion and
     swing, used to check a ZVD move) against _dense_g (the flat maps from the payload's
     jets) along a planned move's continuous motion: state and acceleration from the plan
-    through model.xdot; with a split_cart_mass, so that the extreme splits' rows (tensions,
-    winch torques and powers) differ from the planned split's. Measured: within 2e-11 on
-    every row (s5_long_left)."""
+    through model.xdot; with a split_cart_mass too, so that the extreme splits' tension
+    rows differ from the planned split's. Measured: within 2e-11 on every row
+    (s5_long_left)."""
     sc = scenarios.get(["s5_long_left"])[0]
     ref = planner.plan_transfer(sc.x0(), sc.target, P, GEOM)
     tt = np.linspace(0.0, ref.T_min_time, 401)

@@ -270,12 +270,12 @@ def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_ru
                                                                         monkeypatch):
     """The regression (hand-derived from Eq 1) against the generated plant: the true
     positions of the move (no noise) and its inputs give the plant's payload mass (0.5 kg),
-    over the whole move and over its part up to the loop's split sample. The estimate is
+    over the whole move and over its part up to the loop's split sample: within 15 %, and
     within 3 of its own standard errors of the truth. With a differentiator that does not
     smooth (window 5, order 4: the polynomial through 5 samples, the fourth-order central
-    difference) the fit's standard error is below 0.02 kg and the whole move gives m to
-    1 %. The default (7, 2) filter, chosen for the loop's 1 mm / 1 mrad noise, rounds off
-    the velocity's kinks where the throws switch. Measured on the plan of 2026-12-17 (T_min
+    difference) the fit's standard error is below 0.02 kg and m is right to 1 %. The
+    default (7, 2) filter, chosen for the loop's 1 mm / 1 mrad noise, rounds off the
+    velocity's kinks where the throws switch. Measured on the plan of 2026-12-17 (T_min
     1.2045 s): whole move 0.5249 kg (se 0.042) with the default filter, 0.4985 (0.0102)
     with (5, 4); up to the split sample 0.4588 (0.058) and 0.5016 (0.0046). How close the
     first part comes follows the plan's motion: a plan 1.2089 s long (the winch rows at
@@ -283,19 +283,18 @@ def test_identify_split_recovers_the_plants_masses_from_its_true_motion(split_ru
     ref, res = split_runs["both"]
     w = res.metrics["weighing"]
     k0 = w["k"]
-    whole = k0 + int(np.ceil(ref.T_min_time / 0.01 - 1e-9))
-    for k1 in (whole, w["split"]["k"]):
+    for k1 in (k0 + int(np.ceil(ref.T_min_time / 0.01 - 1e-9)), w["split"]["k"]):
         Y = res.run.x[k0:k1 + 1][:, [0, 2, 4]]
         out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
-        assert out["identified"] and abs(out["m"] - 0.5) < 3 * out["m_se"], out
+        err = abs(out["m"] - 0.5)
+        assert out["identified"] and err < 0.15 * 0.5 and err < 3 * out["m_se"], out
         with monkeypatch.context() as mp:
             mp.setattr(weighing, "SPLIT_SG_WINDOW", 5)
             mp.setattr(weighing, "SPLIT_SG_ORDER", 4)
             out = identify_split(Y, res.run.u[k0:k1], w["params"], 0.01)
-        assert out["identified"] and abs(out["m"] - 0.5) < 3 * out["m_se"], out
+        err = abs(out["m"] - 0.5)
+        assert out["identified"] and err < 0.01 * 0.5 and err < 3 * out["m_se"], out
         assert out["m_se"] < 0.02  # the identification's gate is 0.25 kg
-        if k1 == whole:
-            assert abs(out["m"] - 0.5) < 0.01 * 0.5, out
 
 
 def test_a_run_that_ends_before_the_split_sample_says_so():
@@ -456,15 +455,12 @@ def test_a_split_robust_plan_keeps_every_split_of_the_weight_taut(name):
         return planner._dense_g(plan.spline, plan.T_min_time, Params(M=M, m=2.5 - M), geom,
                                 planner.PlannerLimits(), t)[:2]
 
-    def lowest(plan, M):
-        return tensions_on(plan, M).min()
-
     plan = planner.plan_transfer(sc.x0(), sc.target, p, geom, robust)
     plain = planner.plan_transfer(sc.x0(), sc.target, p, geom)
     for M in (0.5, 0.8, 1.25, 1.7, 2.0):
         T = tensions_on(plan, M)
         assert lo <= T.min() and T.max() <= hi, (M, T.min(), T.max())
-    assert lowest(plain, 2.0) < geom.T_min
+    assert tensions_on(plain, 2.0).min() < geom.T_min
     assert plan.stats["peaks"]["T_split_lo"] >= lo
     # robustness to the split costs little time here (measured: 3 % / 4 %)
     assert plain.T_min_time < plan.T_min_time < 1.1 * plain.T_min_time
