@@ -107,8 +107,10 @@ N_ROBUST_STEPS = 75
 ROBUST_SCALE = 1e4
 # dense check per grid interval and its re-solves (_tighten_dips); 32 samples, not 8: the
 # winch torque peaks within an eighth of an interval near the throws (s7_damp_swing: 5.013
-# N m at 8 samples, 5.032 N m at 100)
-DIP_SAMPLES, DIP_ROUNDS = 32, 3
+# N m at 8 samples, 5.032 N m at 100); 6 rounds, not 3: with the knots checked too
+# (_interval_excess) the 6 kg crane's s7_damp_swing needs 4, and a violation left after
+# the last round sends the move to the accurate grid (~2 s; that s7 stalled there, 7 s)
+DIP_SAMPLES, DIP_ROUNDS = 32, 6
 MAX_ITER = 150  # a stalled solve goes to the coarse start early (s7 stalled 227 iterations)
 MINMAX_MAX_ITER = 500  # PlannerLimits.swing_robust_minmax
 LINK_TENSION_FLOOR = 0.05  # ypdd + g >= this * g (the flat maps need ypdd + g > 0)
@@ -1048,9 +1050,10 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     n_ctrl, n_grid : spline control points and constraint grid size. On any grid,
         tension dips between the grid points are tightened and re-solved on the same
         NLP (``stats["dip_rounds"]``). With the defaults (``N_CTRL``, ``N_GRID``) a
-        plan whose sampled tensions still leave ``[T_min, T_max]`` is re-planned with
-        ``N_CTRL_FINE``, ``N_GRID_FINE`` started from it, one that IPOPT does not
-        solve from scratch (``stats["refined"]``).
+        plan whose sampled tensions still leave ``[T_min, T_max]``, or whose winch
+        torque or power the re-solves left above its limit by more than DIP_LIMIT_TOL
+        of it, is re-planned with ``N_CTRL_FINE``, ``N_GRID_FINE`` started from it, one
+        that IPOPT does not solve from scratch (``stats["refined"]``).
     guess_path : (t (N,), path (N, 2)), optional
         With ``limits.swing_robust_minmax``: a payload path (m) at times t in [0,
         duration] (e.g. a ZVD-shaped move's) that the min-max solve also starts from;
@@ -1062,7 +1065,10 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     PlannedTransfer
         ``stats``: ``solve_time`` (s, stage 1 IPOPT), ``zoh_time`` (s),
         ``iterations`` (all IPOPT solves of the final grid), ``dip_rounds``,
-        ``dip_resolve_failed``, ``warm_started``, ``n_ctrl``, ``n_grid``,
+        ``dip_resolve_failed``, ``dip_violations`` (the tension rows the dense check
+        left more than half the margin outside the band, name -> excess in N; the winch
+        rows are never left above their limit: PlannerError "winch"), ``warm_started``,
+        ``n_ctrl``, ``n_grid``,
         ``retried_from_coarse``, ``first_solve`` (IPOPT's ``iterations`` and
         ``status`` from the first start: a stall ends at MAX_ITER iterations or
         MAX_RESTO_ITER successive restoration iterations), ``feasible_start`` (the fixed
@@ -1091,7 +1097,9 @@ def plan_transfer(x0, target, params: Params, geom: CableGeometry | None = None,
     Raises
     ------
     PlannerError (a ValueError)
-        When no transfer satisfies the limits, naming the constraint.
+        When no transfer satisfies the limits, naming the constraint (``constraint``
+        "winch": the dense check could not bring a winch torque or power back within
+        DIP_LIMIT_TOL of its limit between the grid points, on either grid).
     ValueError
         For malformed inputs.
     """
@@ -1169,10 +1177,11 @@ def _plan_move(move: _Move, sampling: tuple, n_ctrl: int, n_grid: int,
         try:
             return _sampled_plan(move, plan, *sampling)
         except PlannerError as exc:
-            if exc.constraint != "tension":
+            if exc.constraint not in ("tension", "winch"):
                 raise
     # the dense check of the sampled plan failed (the tensions dip between the grid
-    # points): re-plan with the accurate setting, started from the default solution (or,
+    # points, or a winch row is left above its limit between them): re-plan with the
+    # accurate setting, started from the default solution (or,
     # without one, as on the default grid: the min-max plan from its starts)
     fine = _stage1(move, N_CTRL_FINE, N_GRID_FINE, guess_path, cont) if plan is None else \
         _continuous_plan(move, N_CTRL_FINE, N_GRID_FINE, start=plan)
@@ -1496,6 +1505,29 @@ def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict,
     return w_hi, st_hi, how
 
 
+def _interval_excess(move: _Move, plan: _Continuous, names: list, lo, hi, n_ctrl: int,
+                     n_grid: int) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high), each (len(names), n_grid - 1): by how much the rows G_NAMES[names] of
+    the continuous plan leave [lo, hi] (columns (len(names), 1)) below and above in each
+    interval of the constraint grid (<= 0: inside). Sampled at DIP_SAMPLES points per
+    interval and at the spline's interior knots: the plan's fifth derivative jumps there,
+    so the torque has a corner, and a corner peak lies between the samples (a 2.5 kg
+    split-robust s5_long_left reached 5.043 N m at a knot, 5.023 N m at the samples)."""
+    nt = len(names)
+    t = np.linspace(0.0, 1.0, DIP_SAMPLES * (n_grid - 1) + 1)
+    knots = np.unique(_knots(n_ctrl))[1:-1]
+    span = np.minimum((knots * (n_grid - 1)).astype(int), n_grid - 2)
+    G = _dense_g(plan.C, plan.T, move.params, move.geom, move.limits,
+                 np.concatenate([t, knots]) * plan.T)[names]
+    Gu, Gk = G[:, :t.size], G[:, t.size:]
+    low = (lo - Gu)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
+    high = (Gu - hi)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
+    rows = np.arange(nt)[:, None]
+    np.maximum.at(low, (rows, span[None, :]), lo - Gk)
+    np.maximum.at(high, (rows, span[None, :]), Gk - hi)
+    return low, high
+
+
 def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
     """Where the tensions of the continuous plan leave the band between two grid points
     by more than half the margin (the winch torques and powers their limit by more than
@@ -1503,7 +1535,11 @@ def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
     from the plan (same NLP: only bounds change); up to DIP_ROUNDS times. The optimum
     exploits the gaps between the grid points (s8_swing_and_move dipped to -3.9 N between
     points held at 2.5 N; s7_damp_swing's winch torque reached 5.30 N m between points
-    held at 5 N m); re-solving on a finer grid costs ~5x."""
+    held at 5 N m); re-solving on a finer grid costs ~5x. ``stats["dip_violations"]``:
+    the rows still beyond their tolerance when it stops (rounds used up, bounds crossed,
+    or a failed re-solve, which keeps the last solution), name -> excess over the band
+    or limit (N, N m, W); {} if none. The tensions' samples are checked afterwards
+    (_sampled_plan), the winch rows by that entry."""
     move = prob.move
     n_grid = prob.nlp.n_grid
     rows = list(prob.nlp.rows)
@@ -1513,16 +1549,18 @@ def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
     tol = np.array([0.5 * move.limits.tension_margin if i in TENSION_ROWS
                     else DIP_LIMIT_TOL * min(abs(prob.lbg_pt[k]), abs(prob.ubg_pt[k]))
                     for i, k in zip(names, k_G)])[:, None]
-    nt = len(names)
-    t = np.linspace(0.0, 1.0, DIP_SAMPLES * (n_grid - 1) + 1)
+
+    def done(plan, low, high, **flags):
+        excess = np.maximum(low, high).max(1)  # per row, over the intervals
+        plan.stats.update(flags, dip_violations={
+            G_NAMES[i]: float(e) for i, e, t in zip(names, excess, tol[:, 0]) if e > t})
+        return plan
+
     rounds = 0
     while True:
-        G = _dense_g(plan.C, plan.T, move.params, move.geom, move.limits, t * plan.T)[names]
-        low = (lo - G)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
-        high = (G - hi)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
+        low, high = _interval_excess(move, plan, names, lo, hi, prob.n, n_grid)
         if (np.all(low <= tol) and np.all(high <= tol)) or rounds == DIP_ROUNDS:
-            plan.stats.update(dip_rounds=rounds, dip_resolve_failed=False)
-            return plan
+            return done(plan, low, high, dip_rounds=rounds, dip_resolve_failed=False)
         rounds += 1
         nr = len(rows)
         lbg, ubg = prob.lbg.copy(), prob.ubg.copy()
@@ -1536,16 +1574,15 @@ def _tighten_dips(prob: _Problem, plan: _Continuous) -> _Continuous:
                     ubg[prob.n_eq + q * nr + k] -= high[i, j] / scale
         if np.any(lbg > ubg):  # a row dips below the band on one side of a grid point and
             # rises above it on the other: no band is left to tighten (IPOPT would refuse
-            # the bounds); keep the last solution, the sampled check decides
-            plan.stats.update(dip_rounds=rounds - 1, dip_resolve_failed=True,
-                              dip_bounds_crossed=True)
-            return plan
+            # the bounds); keep the last solution
+            return done(plan, low, high, dip_rounds=rounds - 1, dip_resolve_failed=True,
+                        dip_bounds_crossed=True)
         prob.lbg[:], prob.ubg[:] = lbg, ubg
         w, st = prob.solve(np.concatenate([plan.C.T.ravel(), [plan.T]]))
         iters = plan.stats["iterations"] + st["iter_count"]
-        if not st["success"]:  # keep the last solution: the sampled check decides
-            plan.stats.update(iterations=iters, dip_rounds=rounds, dip_resolve_failed=True)
-            return plan
+        if not st["success"]:  # keep the last solution
+            plan.stats["iterations"] = iters
+            return done(plan, low, high, dip_rounds=rounds, dip_resolve_failed=True)
         plan = prob.result(w, st, warm_started=plan.stats["warm_started"])
         plan.stats["iterations"] = iters
 
@@ -1556,6 +1593,17 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
     against [T_min, T_max] at every sample (PlannerError "tension" otherwise)."""
     params, geom, limits = move.params, move.geom, move.limits
     C, T_opt = plan.C, plan.T
+    winch = {k: v for k, v in plan.stats.get("dip_violations", {}).items()
+             if G_NAMES.index(k) in WINCH_ROWS}
+    if winch:  # the dense check's re-solves left a torque or power above its limit
+        name, excess = max(winch.items(), key=lambda kv: kv[1] / G_SCALE[G_NAMES.index(kv[0])])
+        how = ("its re-solve failed" if plan.stats["dip_resolve_failed"] else
+               f"{plan.stats['dip_rounds']} re-solves")
+        limit = limits.torque_limit(geom) if name.startswith("tau") else limits.power_max
+        raise PlannerError(f"the continuous plan passes the {_describe(name, -limit, limit)} "
+                           f"by {excess:.3g} between its grid points ({how}, grid "
+                           f"{plan.stats['n_ctrl']}/{plan.stats['n_grid']})",
+                           constraint="winch")
     tic = time.perf_counter()
     U0, naive = _held_inputs(move, C, T_opt, Ts, substeps)
     X, U, zoh_iter = _exact_zoh(move.x0, move.x_target, U0, params, Ts, substeps)
@@ -1567,7 +1615,10 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
         raise PlannerError(f"the sampled plan leaves [T_min, T_max] = [{geom.T_min:g}, "
                            f"{geom.T_max:g}] N (tensions {T_lo:.4g} .. {T_hi:.4g} N); "
                            "raise tension_margin", constraint="tension")
-    Gf = _dense_g(C, T_opt, params, geom, limits, np.linspace(0.0, T_opt, 1001))
+    # on the dense check's points, the knots (the torque's corners) among them
+    t_check = np.linspace(0.0, 1.0, DIP_SAMPLES * (plan.stats['n_grid'] - 1) + 1)
+    Gf = _dense_g(C, T_opt, params, geom, limits,
+                  np.union1d(t_check, _knots(C.shape[1])) * T_opt)
     peaks = {"theta_abs": float(np.abs(Gf[2]).max()),
              "tau_abs": float(np.abs(Gf[3:5]).max()),
              "power_abs": float(np.abs(Gf[5:7]).max()),

@@ -103,23 +103,59 @@ def test_the_sampled_plan_follows_the_continuous_plan(plans, name):
 @pytest.mark.parametrize("name", ["s3_down_left", "s7_damp_swing"])
 def test_the_continuous_plan_keeps_the_winch_limits_between_its_grid_points(plans, name):
     """The winch torque and power of the continuous plan on 20 points per dense-check
-    sample (5 000 per move), through the generated flat maps (``continuous_at``) and
-    cables.winch_series with the model's accelerations: an implementation independent of
-    the planner's point function. The dense check holds them within DIP_LIMIT_TOL of the
-    limit; before it these moves passed the torque limit by 2.2 / 6.1 % (5.112 / 5.304 N m
-    against 5 N m) between the grid points held at it."""
+    sample (5 000 per move) and at the spline's knots, through the generated flat maps
+    (``continuous_at``) and cables.winch_series with the model's accelerations: an
+    implementation independent of the planner's point function. The dense check holds them
+    within DIP_LIMIT_TOL of the limit; before it these moves passed the torque limit by 2.2
+    / 6.1 % (5.112 / 5.304 N m against 5 N m) between the grid points held at it."""
+    sc, ref = plans(name)
+    _assert_winch_within_limits(ref, P)
+
+
+def _assert_winch_within_limits(ref, params):
+    """The plan's winch torque and power within DIP_LIMIT_TOL of their limits on 5001
+    points and at the interior knots of its degree-5 spline (uniform knots, one span per
+    control point beyond the degree): the plan's fifth derivative jumps there, so the
+    torque has corners, where its peaks are. And the torque limit is active."""
     from crane_ctrl.cables import winch_series
 
-    sc, ref = plans(name)
     limits = planner.PlannerLimits()
-    t = np.linspace(0.0, ref.T_min_time, 5001)
+    spans = ref.stats["n_ctrl"] - 5
+    t = np.union1d(np.linspace(0.0, 1.0, 5001), np.arange(1, spans) / spans)
+    t = t[np.r_[True, np.diff(t) > 1e-12]] * ref.T_min_time  # a knot on a point: once
     X, U = ref.continuous_at(t)
-    ws = winch_series(t, X, U, GEOM, params=P)
+    ws = winch_series(t, X, U, GEOM, params=params)
     tol = 1.0 + planner.DIP_LIMIT_TOL
     assert ws["peaks"]["tau_abs"].max() <= tol * limits.torque_limit(GEOM)
     assert ws["peaks"]["power_abs"].max() <= tol * limits.power_max
     # the torque limit is active: the check is not vacuous
     assert ws["peaks"]["tau_abs"].max() > 0.99 * limits.torque_limit(GEOM)
+
+
+def test_the_heavy_cranes_swing_damping_move_keeps_the_winch_limits():
+    """On the 6 kg crane (M = m = 3 kg) s7_damp_swing's torque passed its limit at a knot
+    of the spline by 6.8 % (5.338 N m) up to 89a8fe4: the dense check did not sample
+    the knots, its re-solve failed and the planner returned the last solution. Now the
+    knots are checked, the re-solves bring it within the limits (4 of DIP_ROUNDS), and a
+    violation left after them would re-plan on the accurate grid or raise (next test)."""
+    heavy = Params(M=3.0, m=3.0)
+    sc = scenarios.get(["s7_damp_swing"])[0]
+    ref = planner.plan_transfer(sc.x0(), sc.target, heavy, GEOM)
+    assert ref.stats["dip_violations"] == {}
+    _assert_winch_within_limits(ref, heavy)
+
+
+def test_the_planner_refuses_a_plan_left_above_the_winch_limit(monkeypatch):
+    """Without the dense check's re-solves (DIP_ROUNDS = 0) s7_damp_swing's torque passes
+    its limit between the grid points on the default grid, and so on the accurate grid
+    the planner re-plans on (40/161): PlannerError "winch", naming the row, the excess and
+    the grid, instead of a plan above the limit."""
+    monkeypatch.setattr(planner, "DIP_ROUNDS", 0)
+    sc = scenarios.get(["s7_damp_swing"])[0]
+    with pytest.raises(planner.PlannerError, match=r"winch \d torque in \[-5, 5\] by "
+                       r"0\.\d+ between its grid points \(0 re-solves, grid 40/161\)") as exc:
+        planner.plan_transfer(sc.x0(), sc.target, P, GEOM)
+    assert exc.value.constraint == "winch"
 
 
 def test_plan_is_exact_under_the_zero_order_hold(plans):

@@ -549,14 +549,18 @@ def test_the_dip_tightening_stops_before_its_bounds_cross(monkeypatch):
         raise AssertionError("the solver must not be called with crossed bounds")
 
     lbg_pt, ubg_pt = planner._g_bounds(limits, geom, Params(), limits.theta_max)
+    # one knot span: no interior knots, so the dense check's points are the mocked ones
     prob = SimpleNamespace(move=SimpleNamespace(limits=limits, geom=geom, params=Params()),
+                           n=planner.DEGREE + 1,
                            nlp=SimpleNamespace(n_grid=n_grid, rows=rows), lbg=lbg.copy(),
                            ubg=ubg.copy(), n_eq=5, solve=solve, lbg_pt=lbg_pt[rows],
                            ubg_pt=ubg_pt[rows])
     plan = SimpleNamespace(C=np.zeros((2, 4)), T=1.0, stats={})
     out = planner._tighten_dips(prob, plan)
+    # the plan kept is reported with what it still leaves: T1 110 N above the band
     assert out is plan and plan.stats == {"dip_rounds": 0, "dip_resolve_failed": True,
-                                          "dip_bounds_crossed": True}
+                                          "dip_bounds_crossed": True,
+                                          "dip_violations": {"T1": 110.0}}
     np.testing.assert_array_equal(prob.lbg, lbg)
     np.testing.assert_array_equal(prob.ubg, ubg)
 
