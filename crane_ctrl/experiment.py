@@ -193,7 +193,8 @@ def planner_limits(planner: dict):
     """The ``planner.PlannerLimits`` of a config's ``[planner]`` values."""
     from .planner import PlannerLimits
 
-    return PlannerLimits(theta_max=planner["theta_max"], tension_margin=planner["t_max_margin"])
+    return PlannerLimits(theta_max=planner["theta_max"], tension_margin=planner["t_max_margin"],
+                         torque_margin=planner["torque_margin"])
 
 
 @lru_cache(maxsize=1)

@@ -167,6 +167,12 @@ class PlannerLimits:
     tau_max : float or None
         Winch motor torque limit (N m) per drum; None: ``drum_radius * T_max``,
         the torque that holds ``T_max`` statically (5 N m on the default geometry).
+    torque_margin : float
+        N m of ``tau_max`` kept free for the feedback: the plan holds ``|tau_i| <=
+        tau_max - torque_margin``. On the default moves the loop's feedback adds up to
+        0.23 N m to the planned torque (``make sim``, 2026-12-17): with no margin their
+        closed loops peaked at 4.99-5.19 N m, with 0.25 N m at 4.79-4.98 N m, for 0.4-0.9 %
+        more time (docs/planner.md, "A torque margin for the feedback").
     power_max : float or None
         Winch mechanical power limit ``|tau_i omega_i|`` (W) per drum; None: none.
     v_max, a_max : float or None
@@ -225,6 +231,7 @@ class PlannerLimits:
     tension_margin: float = 2.0
     theta_max: float = 0.2
     tau_max: float | None = None
+    torque_margin: float = 0.25
     power_max: float | None = 300.0
     v_max: float | None = None
     a_max: float | None = None
@@ -249,6 +256,7 @@ class PlannerLimits:
             object.__setattr__(self, name, float(value))
 
         number("tension_margin", self.tension_margin, positive=False)
+        number("torque_margin", self.torque_margin, positive=False)
         number("ceiling_clearance", self.ceiling_clearance, positive=False)
         number("theta_max", self.theta_max, positive=True)
         if not self.theta_max < math.pi / 2:
@@ -310,7 +318,17 @@ class PlannerLimits:
         return A if isinstance(A, tuple) else (A,) * len(self.swing_robust_L3)
 
     def torque_limit(self, geom: CableGeometry) -> float:
+        """The winch motor's torque limit (N m): ``tau_max``, or ``r T_max``."""
         return self.tau_max if self.tau_max is not None else geom.drum_radius * geom.T_max
+
+    def torque_bound(self, geom: CableGeometry) -> float:
+        """The plan's bound on ``|tau_i|`` (N m): the limit less ``torque_margin``."""
+        bound = self.torque_limit(geom) - self.torque_margin
+        if not bound > 0:
+            raise PlannerError(
+                f"torque_margin = {self.torque_margin:g} N m leaves no torque below the "
+                f"winch torque limit {self.torque_limit(geom):g} N m", constraint="margin")
+        return bound
 
     def tension_band(self, geom: CableGeometry) -> tuple[float, float]:
         lo, hi = geom.T_min + self.tension_margin, geom.T_max - self.tension_margin
@@ -823,7 +841,7 @@ def _mapped_derivatives(w, par, f, g_global, n_ctrl: int, n_grid: int, hess_poin
 
 def _g_bounds(limits: PlannerLimits, geom: CableGeometry, params: Params, theta_env: float):
     lo_T, hi_T = limits.tension_band(geom)
-    tau = limits.torque_limit(geom)
+    tau = limits.torque_bound(geom)
     P = limits.power_max if limits.power_max is not None else np.inf
     v2 = limits.v_max**2 if limits.v_max is not None else np.inf
     a2 = limits.a_max**2 if limits.a_max is not None else np.inf
@@ -1599,7 +1617,7 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
         name, excess = max(winch.items(), key=lambda kv: kv[1] / G_SCALE[G_NAMES.index(kv[0])])
         how = ("its re-solve failed" if plan.stats["dip_resolve_failed"] else
                f"{plan.stats['dip_rounds']} re-solves")
-        limit = limits.torque_limit(geom) if name.startswith("tau") else limits.power_max
+        limit = limits.torque_bound(geom) if name.startswith("tau") else limits.power_max
         raise PlannerError(f"the continuous plan passes the {_describe(name, -limit, limit)} "
                            f"by {excess:.3g} between its grid points ({how}, grid "
                            f"{plan.stats['n_ctrl']}/{plan.stats['n_grid']})",
@@ -1739,13 +1757,13 @@ def _check_endpoints(x0, target, params, geom, limits):
                                f"{limits.ceiling_clearance:g} m below the motor line)",
                                constraint="ceiling")
         T1, T2 = tensions(xr, yr, model.holding_input(None, params), geom)
-        tau = limits.torque_limit(geom)
+        tau = limits.torque_bound(geom)
         for i, Ti in ((1, T1), (2, T2)):
             if geom.drum_radius * Ti > tau:
                 raise PlannerError(
                     f"no transfer: holding the cart at the {what} (x_R, y_R) = ({xr:.4g}, "
                     f"{yr:.4g}) needs winch {i} torque r T_{i} = {geom.drum_radius * Ti:.4g} "
-                    f"N m > tau_max = {tau:.4g} N m", constraint=f"tau{i}")
+                    f"N m > tau_max - torque_margin = {tau:.4g} N m", constraint=f"tau{i}")
             if not lo <= Ti <= hi:
                 raise PlannerError(
                     f"no transfer: at the {what} (x_R, y_R) = ({xr:.4g}, {yr:.4g}) cable {i} "

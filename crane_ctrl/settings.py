@@ -202,6 +202,9 @@ SETTINGS = (
     Setting("planner.t_max_margin", "nonneg", 2.0,
             "tension margin (N) a planned move keeps free on both sides of [T_min, T_max] "
             "for the feedback", cli=True),
+    Setting("planner.torque_margin", "nonneg", 0.25,
+            "winch torque margin (N m) a planned move keeps free below the torque limit "
+            "r T_max for the feedback", cli=True),
     Setting("planner.weigh_time", "nonneg", 0.0,
             "planned moves (reference 'mintime', Table S): hold the start this long (s) "
             "with the disturbance estimate running, then plan on the weighed mass and switch "

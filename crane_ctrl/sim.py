@@ -613,7 +613,9 @@ def build_tables(ctx) -> dict:
               f"{r['cables']['peak_torque'][0]:.3f}", f"{r['cables']['peak_torque'][1]:.3f}"]
              for r in cab],
             f"Limits: T_min = {cfg.geom.T_min:g} N (slack), T_max = {cfg.geom.T_max:g} N; "
-            "tensions of the applied u (cart forces), torques with drum inertia.")
+            "tensions of the applied u (cart forces), torques with drum inertia (limit r T_max = "
+            f"{cfg.geom.drum_radius * cfg.geom.T_max:g} N m; planned moves keep "
+            "planner.torque_margin below it).")
     if ctx["transfer"]:
         rows = []
         for s in ctx["chosen"]:
@@ -691,7 +693,8 @@ def step_vs_planned_table(step_runs, planned_runs) -> report.Table:
          "slack step", "slack planned", "held planned", "raised planned"], rows,
         "Settling: the cart within ±1 cm of the target and |theta| within ±0.01 rad to the "
         "end (crane_ctrl.settling). Planned: the minimum-time move (planner.theta_max, "
-        "t_max_margin, winch limits) with the tension projection on; T_min its duration. "
+        "t_max_margin, torque_margin, winch limits) with the tension projection on; T_min "
+        "its duration. "
         "Slack: samples with a cable below T_min or over T_max; held: samples where Eq 49 "
         "had no valid solution and the last gain was kept; raised: samples solved at a "
         "raised rho (loop.rho_fallback; off: rho scheduling off).")

@@ -126,10 +126,10 @@ def _assert_winch_within_limits(ref, params):
     X, U = ref.continuous_at(t)
     ws = winch_series(t, X, U, GEOM, params=params)
     tol = 1.0 + planner.DIP_LIMIT_TOL
-    assert ws["peaks"]["tau_abs"].max() <= tol * limits.torque_limit(GEOM)
+    assert ws["peaks"]["tau_abs"].max() <= tol * limits.torque_bound(GEOM)
     assert ws["peaks"]["power_abs"].max() <= tol * limits.power_max
-    # the torque limit is active: the check is not vacuous
-    assert ws["peaks"]["tau_abs"].max() > 0.99 * limits.torque_limit(GEOM)
+    # the torque bound is active: the check is not vacuous
+    assert ws["peaks"]["tau_abs"].max() > 0.99 * limits.torque_bound(GEOM)
 
 
 def test_the_heavy_cranes_swing_damping_move_keeps_the_winch_limits():
@@ -152,7 +152,7 @@ def test_the_planner_refuses_a_plan_left_above_the_winch_limit(monkeypatch):
     the grid, instead of a plan above the limit."""
     monkeypatch.setattr(planner, "DIP_ROUNDS", 0)
     sc = scenarios.get(["s7_damp_swing"])[0]
-    with pytest.raises(planner.PlannerError, match=r"winch \d torque in \[-5, 5\] by "
+    with pytest.raises(planner.PlannerError, match=r"winch \d torque in \[-4.75, 4.75\] by "
                        r"0\.\d+ between its grid points \(0 re-solves, grid 40/161\)") as exc:
         planner.plan_transfer(sc.x0(), sc.target, P, GEOM)
     assert exc.value.constraint == "winch"
@@ -225,7 +225,7 @@ def _direct_ocp(x0, target, params, geom, limits, T_guess, K=80, sub=3):
          X[:, 0] - x0, X[:, K] - xt]
     lbg = [np.zeros(6 * K + 12)]
     ubg = [np.zeros(6 * K + 12)]
-    tau_max, P_max = limits.torque_limit(geom), limits.power_max
+    tau_max, P_max = limits.torque_bound(geom), limits.power_max
     wl = np.tile([-tau_max, -P_max, -tau_max, -P_max], K)
     for XX in (X[:, :K], X[:, 1:]):
         g.append(ca.vec(W(XX, U)))
@@ -335,11 +335,14 @@ def test_heavy_crane_moves_converge_from_the_guess(name, mass):
     (measured 2026-12-17: 4.5 / 2.2 s); the filter had accepted a step far outside the
     feasible motions. With planner.THETA_MAX_FACT the solve from the straight-line guess
     converges (32 / 49 iterations) to the same minimum time. The plan is checked
-    independently, as above."""
+    independently, as above. On the limits of that measurement, without a torque margin:
+    with the default 0.25 N m the first solve of s5 at 3 kg stalls again (from a margin of
+    0.2 N m on; measured 2026-12-17) and the fixed-duration start plans it (1.17 s CPU)."""
     assert ("ipopt.theta_max_fact", planner.THETA_MAX_FACT) in planner._EXTRA
     sc = scenarios.get([name])[0]
     heavy = Params(M=mass, m=mass)
-    ref = planner.plan_transfer(sc.x0(), sc.target, heavy, GEOM)
+    ref = planner.plan_transfer(sc.x0(), sc.target, heavy, GEOM,
+                                planner.PlannerLimits(torque_margin=0.0))
     assert ref.stats["first_solve"]["status"] == "Solve_Succeeded", ref.stats["first_solve"]
     assert ref.stats["feasible_start"] is None and not ref.stats["retried_from_coarse"]
     _assert_flies_in_band_to_rest(ref, heavy, sc)
@@ -562,19 +565,21 @@ def test_sim_cli_runs_the_planned_move_with_the_projection(tmp_path):
     assert sim.main(["--only", "s6_lower", "--duration", "2", "--out", str(out),
                      "--no-plots", "--quiet", "--jobs", "1", "--state-source", "true",
                      "--reference", "mintime", "--theta-max", "0.15", "--t-max-margin", "3",
-                     "--tension-projection"]) == 0
+                     "--torque-margin", "0.4", "--tension-projection"]) == 0
     data = json.loads((out / "results.json").read_text())
     rec = data["runs"]["s6_lower"]
     assert rec["reference"] == "mintime"
     assert data["settings"]["planner"] == {"reference": "mintime", "theta_max": 0.15,
-                                           "t_max_margin": 3.0, "moves_table": True,
+                                           "t_max_margin": 3.0, "torque_margin": 0.4,
+                                           "moves_table": True,
                                            "weigh_time": 0.0, "weigh_mass": "payload",
                                            "split_mass_range": [0.5, 2.0],
                                            "split_swing_margin": 0.08}
     assert data["settings"]["tension_projection"] is True
     expected = planner.plan_transfer(scenarios.get(["s6_lower"])[0].x0(), (0.0, 0.8), P,
                                      GEOM, planner.PlannerLimits(theta_max=0.15,
-                                                                 tension_margin=3.0))
+                                                                 tension_margin=3.0,
+                                                                 torque_margin=0.4))
     assert rec["T_min_time"] == pytest.approx(expected.T_min_time, rel=1e-9)
     assert rec["tension_projected"] == 0 and rec["cables"]["slack_samples"] == 0
     assert rec["settling"]["settling_time"] <= 1.5 * rec["T_min_time"]

@@ -158,6 +158,11 @@ def test_dataclass_defaults_come_from_the_declarations():
     assert ds.q_x_rest == settings.default("disturbance.q_x_rest")
     for name in ("x_a", "y_a", "x_b", "y_b", "T_min", "T_max", "drum_radius", "I_a", "I_b"):
         assert getattr(geom, name) == settings.default(f"cables.{name}"), name
+    from crane_ctrl.planner import PlannerLimits  # [planner]'s limits, under other names
+    pl = PlannerLimits()
+    assert pl.theta_max == settings.default("planner.theta_max")
+    assert pl.tension_margin == settings.default("planner.t_max_margin")
+    assert pl.torque_margin == settings.default("planner.torque_margin")
 
 
 @pytest.mark.parametrize("key,value,needle", [

@@ -23,6 +23,7 @@ from crane_ctrl.weighing import (
 )
 
 PLANNER = {"reference": "mintime", "theta_max": 0.2, "t_max_margin": 2.0,
+           "torque_margin": settings.default("planner.torque_margin"),
            "weigh_time": 1.0, "weigh_mass": "payload"}
 
 
