@@ -1529,8 +1529,8 @@ def _interval_excess(move: _Move, plan: _Continuous, names: list, lo, hi, n_ctrl
     the continuous plan leave [lo, hi] (columns (len(names), 1)) below and above in each
     interval of the constraint grid (<= 0: inside). Sampled at DIP_SAMPLES points per
     interval and at the spline's interior knots: the plan's fifth derivative jumps there,
-    so the torque has a corner, and a corner peak lies between the samples (a 2.5 kg
-    split-robust s5_long_left reached 5.043 N m at a knot, 5.023 N m at the samples)."""
+    so the torque has a corner, where the optimum puts its peaks (a 2.5 kg split-robust
+    s5_long_left: 5.383 N m at the knot 13/25, about 5.36 N m at the nearest sample)."""
     nt = len(names)
     t = np.linspace(0.0, 1.0, DIP_SAMPLES * (n_grid - 1) + 1)
     knots = np.unique(_knots(n_ctrl))[1:-1]
