@@ -1523,6 +1523,13 @@ def _from_feasible_moves(prob: _Problem, w: np.ndarray, st: dict,
     return w_hi, st_hi, how
 
 
+def _check_points(n_ctrl: int, n_grid: int) -> tuple[np.ndarray, np.ndarray]:
+    """The dense check's points in tau: DIP_SAMPLES per interval of the constraint grid
+    (its points among them), and the spline's interior knots."""
+    return (np.linspace(0.0, 1.0, DIP_SAMPLES * (n_grid - 1) + 1),
+            np.unique(_knots(n_ctrl))[1:-1])
+
+
 def _interval_excess(move: _Move, plan: _Continuous, names: list, lo, hi, n_ctrl: int,
                      n_grid: int) -> tuple[np.ndarray, np.ndarray]:
     """(low, high), each (len(names), n_grid - 1): by how much the rows G_NAMES[names] of
@@ -1532,8 +1539,7 @@ def _interval_excess(move: _Move, plan: _Continuous, names: list, lo, hi, n_ctrl
     so the torque has a corner, where the optimum puts its peaks (a 2.5 kg split-robust
     s5_long_left: 5.383 N m at the knot 13/25, about 5.36 N m at the nearest sample)."""
     nt = len(names)
-    t = np.linspace(0.0, 1.0, DIP_SAMPLES * (n_grid - 1) + 1)
-    knots = np.unique(_knots(n_ctrl))[1:-1]
+    t, knots = _check_points(n_ctrl, n_grid)
     span = np.minimum((knots * (n_grid - 1)).astype(int), n_grid - 2)
     G = _dense_g(plan.C, plan.T, move.params, move.geom, move.limits,
                  np.concatenate([t, knots]) * plan.T)[names]
@@ -1614,11 +1620,15 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
     winch = {k: v for k, v in plan.stats.get("dip_violations", {}).items()
              if G_NAMES.index(k) in WINCH_ROWS}
     if winch:  # the dense check's re-solves left a torque or power above its limit
-        name, excess = max(winch.items(), key=lambda kv: kv[1] / G_SCALE[G_NAMES.index(kv[0])])
+
+        def limit(name):
+            return limits.torque_bound(geom) if name.startswith("tau") else limits.power_max
+
+        name, excess = max(winch.items(), key=lambda kv: kv[1] / limit(kv[0]))
         how = ("its re-solve failed" if plan.stats["dip_resolve_failed"] else
                f"{plan.stats['dip_rounds']} re-solves")
-        limit = limits.torque_bound(geom) if name.startswith("tau") else limits.power_max
-        raise PlannerError(f"the continuous plan passes the {_describe(name, -limit, limit)} "
+        row = _describe(name, -limit(name), limit(name))
+        raise PlannerError(f"the continuous plan passes the {row} "
                            f"by {excess:.3g} between its grid points ({how}, grid "
                            f"{plan.stats['n_ctrl']}/{plan.stats['n_grid']})",
                            constraint="winch")
@@ -1634,9 +1644,8 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
                            f"{geom.T_max:g}] N (tensions {T_lo:.4g} .. {T_hi:.4g} N); "
                            "raise tension_margin", constraint="tension")
     # on the dense check's points, the knots (the torque's corners) among them
-    t_check = np.linspace(0.0, 1.0, DIP_SAMPLES * (plan.stats['n_grid'] - 1) + 1)
     Gf = _dense_g(C, T_opt, params, geom, limits,
-                  np.union1d(t_check, _knots(C.shape[1])) * T_opt)
+                  np.union1d(*_check_points(C.shape[1], plan.stats["n_grid"])) * T_opt)
     peaks = {"theta_abs": float(np.abs(Gf[2]).max()),
              "tau_abs": float(np.abs(Gf[3:5]).max()),
              "power_abs": float(np.abs(Gf[5:7]).max()),
