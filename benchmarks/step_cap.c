@@ -21,9 +21,10 @@
  *      + (m + 1) x (2 residuals + bookkeeping)   [an undone chord step costs a
  *                                                 second residual]
  *      + m x (1 factorisation + 2 solves)        [a rejected chord step is
- *                                                 followed by a Newton step]
- *      + acceptance (3 Cholesky tests, the 21x21 Lyapunov test: 1
- *        factorisation + 1 solve, bookkeeping, K, u)
+ *                                                 followed by a Newton step;
+ *                                                 the operator's inverse]
+ *      + acceptance (3 Cholesky tests, the 21x21 Lyapunov test: 1 LU
+ *        factorisation + 1 LU solve, bookkeeping, K, u)
  *    where "bookkeeping" is the norms, maxima and elementwise passes over the
  *    36 entries one pass of the loop makes (4 Frobenius norms, 3 maxima, 3
  *    elementwise passes, 1 finiteness test).
@@ -79,7 +80,7 @@ static void acceptance_small(crane_hinf_work *w, const crane_hinf_tuning *t, con
     acc += (crane_real)is_pd(w->P) + (crane_real)is_pd(w->P) + (crane_real)is_pd(w->P);
     acc += frob(w->A, 36) + frob(t->Q, 36) + frob(w->S, 36) + frob(w->P, 36) + frob(R, 36);
     for (i = 0; i < 36; ++i) w->Pn[i] = t->Q[i] + w->T2[i] - R[i] - 2.0 * acc * w->P[i];
-    mul66(w->S, w->P, w->T1);
+    mul66(w->S, w->P, w->T1, 0);
     for (j = 0; j < N; ++j) {
         for (i = 0; i < CRANE_NU; ++i) {
             crane_real s = 0.0;
@@ -91,16 +92,18 @@ static void acceptance_small(crane_hinf_work *w, const crane_hinf_tuning *t, con
     sink = (double)acc;
 }
 
-enum { B_ENTRY, B_RES, B_BOOK, B_FAC, B_SOLVE, B_ACCEPT, NB };
+/* B_FAC / B_SOLVE: the warm iterations' operator (the explicit inverse);
+ * B_FAC_LU / B_SOLVE_LU: the LU of the acceptance's 21x21 Lyapunov test */
+enum { B_ENTRY, B_RES, B_BOOK, B_FAC, B_SOLVE, B_ACCEPT, B_FAC_LU, B_SOLVE_LU, NB };
 static const char *BNAME[NB] = {"entry", "residual", "bookkeeping", "factorisation", "solve",
-                                "acceptance"};
+                                "acceptance", "lu_factorisation", "lu_solve"};
 
 /* own time (s) of each block on the operands in w (a copy is used) */
 static void time_blocks(const crane_hinf_work *w0, const crane_hinf_tuning *t, const double *row,
                         const crane_real *p, double sec, double *best)
 {
     crane_hinf_work w;
-    crane_real R[36], in[NIN];
+    crane_real R[36], in[NIN], nR;
     int b, rep, i;
     for (i = 0; i < NIN; ++i) in[i] = (crane_real)row[i];
     for (b = 0; b < NB; ++b) {
@@ -109,9 +112,10 @@ static void time_blocks(const crane_hinf_work *w0, const crane_hinf_tuning *t, c
             unsigned long long c0;
             double dt;
             memcpy(&w, w0, sizeof w);
-            residual_terms(w.A, t->Q, w.S, w.P, R, &w, NULL);
+            residual_terms(w.A, t->Q, frob(t->Q, 36), w.S, w.P, R, &w, NULL, &nR);
             for (i = 0; i < 36; ++i) w.Ac[i] = w.A[i] - w.T1[i];
-            if (b == B_SOLVE) lyap_factor(w.Ac, &w);
+            if (b == B_SOLVE) lyap_factor(w.Ac, &w, LYAP_INVERSE);
+            if (b == B_SOLVE_LU) lyap_factor(w.Ac, &w, LYAP_LU);
             c0 = ticks();
             switch (b) {
             case B_ENTRY: /* crane_hinf_step before riccati_core */
@@ -120,10 +124,12 @@ static void time_blocks(const crane_hinf_work *w0, const crane_hinf_tuning *t, c
                 sink = (double)linearize_into(in, in + 6, p, w.A, w.B);
                 riccati_S(t, &w);
                 break;
-            case B_RES: sink = (double)residual_terms(w.A, t->Q, w.S, w.P, R, &w, NULL); break;
+            case B_RES: sink = (double)residual_terms(w.A, t->Q, frob(t->Q, 36), w.S, w.P, R, &w, NULL, &nR); break;
             case B_BOOK: bookkeeping(&w, R); break;
-            case B_FAC: sink = (double)lyap_factor(w.Ac, &w); break;
-            case B_SOLVE: lyap_solve(R, w.Pn, &w); break;
+            case B_FAC: sink = (double)lyap_factor(w.Ac, &w, LYAP_INVERSE); break;
+            case B_SOLVE: lyap_solve(R, w.Pn, &w, LYAP_INVERSE); break;
+            case B_FAC_LU: sink = (double)lyap_factor(w.Ac, &w, LYAP_LU); break;
+            case B_SOLVE_LU: lyap_solve(R, w.Pn, &w, LYAP_LU); break;
             default: acceptance_small(&w, t, R); break;
             }
             dt = (double)(ticks() - c0) * sec;
@@ -229,7 +235,7 @@ int main(int argc, char **argv)
     per_iter = 2.0 * best[B_RES] + best[B_BOOK] + best[B_FAC] + 2.0 * best[B_SOLVE];
     cap = best[B_ENTRY] + (double)(m + 1) * (2.0 * best[B_RES] + best[B_BOOK]) +
           (double)m * (best[B_FAC] + 2.0 * best[B_SOLVE]) +
-          best[B_ACCEPT] + best[B_FAC] + best[B_SOLVE] + best[B_BOOK];
+          best[B_ACCEPT] + best[B_FAC_LU] + best[B_SOLVE_LU] + best[B_BOOK];
     /* the work model: each step's counted operations at the blocks' own times */
     for (i = 0; i < n; ++i)
         model[i] = best[B_ENTRY] + (double)ops[i][0] * best[B_FAC] + (double)ops[i][1] * best[B_SOLVE] +
@@ -257,14 +263,16 @@ int main(int argc, char **argv)
            REPS);
     for (i = 0; i < NB; ++i) printf(" %s %.3f", BNAME[i], 1e6 * best[i]);
     printf("\n# cap at max_iter %d: entry + %d x (2 residuals + bookkeeping) + %d x (factorisation"
-           " + 2 solves) + acceptance + factorisation + solve + bookkeeping = %.2f us\n",
+           " + 2 solves) + acceptance + LU factorisation + LU solve + bookkeeping = %.2f us\n",
            m, m + 1, m, 1e6 * cap);
     printf("pass_steps=%ld cap_max_iter=%d cap_us=%.4f per_iter_us=%.4f entry_us=%.4f residual_us=%.4f "
            "bookkeeping_us=%.4f factor_us=%.4f solve_us=%.4f acceptance_us=%.4f "
+           "lu_factor_us=%.4f lu_solve_us=%.4f "
            "fac_per_step=%.4f solves_per_step=%.4f res_per_step=%.4f max_fac=%ld max_solves=%ld "
            "max_res=%ld model_p50=%.4f model_p99=%.4f model_p999=%.4f model_max=%.4f\n",
            n, m, 1e6 * cap, 1e6 * per_iter, 1e6 * best[B_ENTRY], 1e6 * best[B_RES], 1e6 * best[B_BOOK],
-           1e6 * best[B_FAC], 1e6 * best[B_SOLVE], 1e6 * best[B_ACCEPT], (double)sum[0] / (double)n,
+           1e6 * best[B_FAC], 1e6 * best[B_SOLVE], 1e6 * best[B_ACCEPT], 1e6 * best[B_FAC_LU],
+           1e6 * best[B_SOLVE_LU], (double)sum[0] / (double)n,
            (double)sum[1] / (double)n, (double)sum[2] / (double)n, maxc[0], maxc[1], maxc[2],
            1e6 * model[(n - 1) / 2], 1e6 * model[(long)ceil(0.99 * (double)n) - 1],
            1e6 * model[(long)ceil(0.999 * (double)n) - 1], 1e6 * model[n - 1]);

@@ -67,10 +67,14 @@ def figures(res: dict) -> dict:
     f["loop"] = {path: loops[path]["median"] for path in loops}
     naive = f["step"]["naive"]
     pc = _get(b, "pure_c_step")
+    f["pure_c"] = pc
     f["pure_c_median_s"] = statistics.median(_get(pc, "median_us")) * 1e-6
     pct = _get(b, "pure_c_percentiles")
     f["pct"] = pct
-    f["pure_c_ratio"] = naive / f["pure_c_median_s"]
+    # the ratio within each (naive pass, C run) pair when recorded (bench._time_pure_c:
+    # the VM's speed drifts by up to 2x between the phases of one run)
+    f["pure_c_ratio"] = (statistics.median(pc["paired_ratio"]) if "paired_ratio" in pc
+                         else naive / f["pure_c_median_s"])
     f["pct_ratio"] = naive / (_get(pct, "p50") * 1e-6)
     f["tail_ratio"] = _get(pct, "p999") / _get(pct, "p50")
     f["step_filter_ratio"] = f["step_filter"]["naive"] / f["step_filter"][
@@ -146,7 +150,8 @@ def speed_block(f: dict) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     pct = f["pct"]
-    lines.append(f"pure C step: median {_t(f['pure_c_median_s'])} ({f['pure_c_ratio']:.0f}x); "
+    lines.append(f"pure C step: median {_t(f['pure_c_median_s'])} ({f['pure_c_ratio']:.0f}x"
+                 f"{', paired' if 'paired_ratio' in f['pure_c'] else ''}); "
                  f"{int(pct['steps'])} warm steps, own time: p50 {_us(pct['own_p50'])}, "
                  f"p99.9 {_us(pct['own_p999'])} us ({pct['own_p999'] / pct['own_p50']:.2f}x), "
                  f"max {_us(pct['own_max'])} us (cap "

@@ -156,11 +156,13 @@ def c_backend():
         return None, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
 
 
-def pure_c_example(cb, runs: int = 3) -> dict:
+def pure_c_example(cb, runs: int = 3, before_each=None) -> dict:
     """Build examples/closed_loop.c against the library sources with the library's
     flags, run it ``runs`` times (true state, scenario s1_right, 1000 steps) and
     parse its own clock_gettime timing: {"median_us": [...], "mean_us": [...],
-    "max_us": [...], "opt": flags} per run, or {"error": reason}."""
+    "max_us": [...], "opt": flags} per run, or {"error": reason}. With
+    ``before_each`` (a callable returning a number), it is called right before each
+    run and its values are returned as "before": [...]."""
     import re
     import subprocess
     import tempfile
@@ -187,8 +189,12 @@ def pure_c_example(cb, runs: int = 3) -> dict:
             errs = [ln for ln in proc.stderr.splitlines() if "error" in ln] or ["?"]
             return {"error": f"building examples/closed_loop.c failed: {errs[0]}"}
         out = {"median_us": [], "mean_us": [], "max_us": [], "opt": " ".join(opt)}
+        if before_each is not None:
+            out["before"] = []
         pat = re.compile(r"median ([0-9.]+) us, mean ([0-9.]+) us, max ([0-9.]+) us")
         for _ in range(runs):
+            if before_each is not None:
+                out["before"].append(before_each())
             run = subprocess.run([str(exe)], capture_output=True, text=True)
             m = pat.search(run.stdout)
             if run.returncode != 0 or m is None:
@@ -758,11 +764,33 @@ def _time_closed_loops(setup: _Setup) -> dict:
     return out
 
 
+#: runs of examples/closed_loop.c, each paired with a naive pass right before it
+PURE_C_PAIRS = 7
+
+
 def _time_pure_c(setup: _Setup, results: dict, quick: bool) -> None:
     """5. The control step in a pure C loop (examples/closed_loop.c, timed in C) and the
-    percentile run (benchmarks/step_timing.c) into ``results``."""
+    percentile run (benchmarks/step_timing.c) into ``results``.
+
+    Each run of the example is paired with one pass of the naive control step over the
+    operating points right before it, and its ratio is taken within the pair: this VM's
+    speed changes by up to 2x for tens of seconds, for C and Python alike (measured:
+    closed_loop.c 0.90 -> 1.84 us and SciPy's CARE 746 -> 1442 us), so a ratio between
+    a naive median of one minute and a C run of another can be off by that factor."""
     out = setup.out
-    pc = pure_c_example(setup.cb)
+    naive = setup.controller("naive")
+    x, u, xd, uf = setup.pts[0]
+    naive.step(x, u, xd, uf, 0)
+
+    def naive_pass():
+        tic = time.perf_counter()
+        for k, (x, u, xd, uf) in enumerate(setup.pts):
+            naive.step(x, u, xd, uf, k)
+        return (time.perf_counter() - tic) / setup.n_pts
+
+    pc = pure_c_example(setup.cb, runs=PURE_C_PAIRS, before_each=naive_pass)
+    if "error" not in pc:
+        pc["paired_ratio"] = [n / (c * 1e-6) for n, c in zip(pc["before"], pc["median_us"])]
     results["pure_c_step"] = pc
     if "error" in pc:
         out(f"\nPure C control step (examples/closed_loop.c): {pc['error']}")
@@ -773,6 +801,10 @@ def _time_pure_c(setup: _Setup, results: dict, quick: bool) -> None:
             + ", ".join(f"{v:.2f}" for v in pc["median_us"]) + "); mean "
             + ", ".join(f"{v:.2f}" for v in pc["mean_us"]) + " us; max "
             + ", ".join(f"{v:.1f}" for v in pc["max_us"]) + " us")
+        out("  paired with a naive pass right before each run (naive "
+            + ", ".join(f"{1e3 * v:.3f}" for v in pc["before"]) + " ms per step): "
+            f"{statistics.median(pc['paired_ratio']):.0f}x naive (median of the pairs; "
+            "per pair " + ", ".join(f"{r:.0f}" for r in pc["paired_ratio"]) + ")")
     pct = pure_c_percentiles()  # >= 1e5 steps also with --quick (issue 22)
     results["pure_c_percentiles"] = pct
     out(_percentile_report(pct, results))
@@ -822,8 +854,9 @@ def _percentile_report(pct: dict, results: dict) -> str:
             f"(max_iter + 1) x (2 residuals + bookkeeping) + max_iter x (factorisation + 2 solves) "
             f"+ acceptance with the 21x21 Lyapunov test; the blocks' own times: entry "
             f"{pct['entry_us']:.2f}, residual {pct['residual_us']:.2f}, bookkeeping "
-            f"{pct['bookkeeping_us']:.2f}, factorisation {pct['factor_us']:.2f}, solve "
-            f"{pct['solve_us']:.2f}, acceptance {pct['acceptance_us']:.2f} us): "
+            f"{pct['bookkeeping_us']:.2f}, factorisation (inverse) {pct['factor_us']:.2f}, solve "
+            f"{pct['solve_us']:.2f}, acceptance {pct['acceptance_us']:.2f}, its LU "
+            f"factorisation {pct['lu_factor_us']:.2f} and solve {pct['lu_solve_us']:.2f} us): "
             f"{pct['cap_us']:.1f} us",
             f"  targets (issue 22): p99.9 <= 2x median: own "
             f"{met(pct['own_p999'] <= 2 * pct['own_p50'])}"

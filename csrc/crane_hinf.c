@@ -27,6 +27,20 @@
 #endif
 #include "crane_model.h"
 
+/* The warm step (step_body) compiled twice on x86-64 with GCC >= 6 / clang >= 14 and
+ * an ELF loader (ifunc): for AVX2 and for the baseline, chosen once at load time by
+ * the CPU; everything it calls in this file is inlined into it (flatten). AVX2 without FMA:
+ * every operation and its order are the same, so both give bit for bit the same
+ * results (tests/test_clib.py builds both); only the vector width differs (about
+ * 20 % faster, docs/speed.md). -DCRANE_NO_CLONES builds the baseline only. */
+#if !defined(CRANE_NO_CLONES) && defined(__x86_64__) && defined(__ELF__) && \
+    ((defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 6) || \
+     (defined(__clang__) && __clang_major__ >= 14))
+#define CRANE_CLONES __attribute__((target_clones("avx2", "default"), flatten))
+#else
+#define CRANE_CLONES
+#endif
+
 #define N 6
 #define NS CRANE_NSYM
 
@@ -81,19 +95,61 @@ const char *crane_check_name(int failed_check)
     return "unknown check";
 }
 
-/* 1 if every v[i] is finite. x * 0 is (+-)0 for finite x and NaN for inf or
- * NaN, so one branch-free pass decides (valid without -ffast-math, which this
- * library must not be built with). */
+/* The largest finite crane_real: |x| <= it is false for inf and NaN. */
+#ifdef CRANE_FLOAT32
+#define R_FINITE_MAX FLT_MAX
+#else
+#define R_FINITE_MAX DBL_MAX
+#endif
+
+/* 1 if every v[i] is finite: one comparison per entry, combined with &, so no
+ * chain of dependent additions (valid without -ffast-math, which this library must
+ * not be built with). */
 static int all_finite(const crane_real *v, int n)
 {
-    crane_real s0 = 0.0, s1 = 0.0; /* two chains: half the add latency */
-    int i;
-    for (i = 0; i + 1 < n; i += 2) {
-        s0 += v[i] * 0.0;
-        s1 += v[i + 1] * 0.0;
+    int i, ok = 1;
+    for (i = 0; i < n; ++i) ok &= R_FABS(v[i]) <= R_FINITE_MAX;
+    return ok;
+}
+
+/* 1 if a and b hold the same n bytes: memcmp without libc's string functions (the
+ * library calls only <math.h>, memcpy and memset), as an OR of the words' XORs */
+static int same_bytes(const void *a, const void *b, size_t n)
+{
+    const unsigned char *p = (const unsigned char *)a, *q = (const unsigned char *)b;
+    unsigned long long x, y, diff = 0;
+    size_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+        memcpy(&x, p + i, 8);
+        memcpy(&y, q + i, 8);
+        diff |= x ^ y;
     }
-    if (i < n) s0 += v[i] * 0.0;
-    return s0 + s1 == 0.0;
+    for (; i < n; ++i) diff |= (unsigned long long)(p[i] ^ q[i]);
+    return diff == 0;
+}
+
+/* frob(v, 36) and max_abs(v, 36) in one pass: the same sums, and the same maximum
+ * (four partial maxima, each ignoring NaN as max_abs does) */
+static crane_real frob_max36(const crane_real *v, crane_real *mx)
+{
+    crane_real s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, m0 = 0.0, m1 = 0.0, m2 = 0.0, m3 = 0.0;
+    int i;
+    for (i = 0; i < 36; i += 4) {
+        const crane_real a0 = R_FABS(v[i]), a1 = R_FABS(v[i + 1]);
+        const crane_real a2 = R_FABS(v[i + 2]), a3 = R_FABS(v[i + 3]);
+        s0 += v[i] * v[i];
+        s1 += v[i + 1] * v[i + 1];
+        s2 += v[i + 2] * v[i + 2];
+        s3 += v[i + 3] * v[i + 3];
+        m0 = a0 > m0 ? a0 : m0;
+        m1 = a1 > m1 ? a1 : m1;
+        m2 = a2 > m2 ? a2 : m2;
+        m3 = a3 > m3 ? a3 : m3;
+    }
+    m0 = m1 > m0 ? m1 : m0;
+    m2 = m3 > m2 ? m3 : m2;
+    *mx = m2 > m0 ? m2 : m0;
+    return R_SQRT((s0 + s1) + (s2 + s3));
 }
 
 static crane_real max_abs(const crane_real *v, int n)
@@ -125,12 +181,13 @@ static crane_real frob(const crane_real *v, int n)
 /* C = A B for 6x6 column-major matrices (C must not alias A or B). Column
  * by column, C(:,j) = sum_k A(:,k) B(k,j) in six register accumulators: the
  * same summation order as the textbook triple loop, without its strided
- * loads or store-reload chains. Zero entries of B are skipped: the crane's
- * A has 9 and S = (2/r) B B' - L L'/rho^2 (L = I) 12 nonzeros of 36, so P A
- * and P S cost a quarter and a third of a dense product (docs/speed.md). For
- * finite A the result is bitwise the same as without the skip (c + a * 0 = c;
- * the callers check finiteness first). */
-static void mul66(const crane_real *A, const crane_real *B, crane_real *C)
+ * loads or store-reload chains. With skip_zeros, zero entries of B are
+ * skipped: the crane's A has 9 and S = (2/r) B B' - L L'/rho^2 (L = I) 12
+ * nonzeros of 36, so P A and P S cost a quarter and a third of a dense product
+ * (docs/speed.md); for a dense B the test costs more than it saves. For finite A
+ * the result is bitwise the same as without the skip (c + a * 0 = c; the callers
+ * check finiteness first). */
+static void mul66(const crane_real *A, const crane_real *B, crane_real *C, int skip_zeros)
 {
     int j, k;
     for (j = 0; j < N; ++j) {
@@ -138,7 +195,7 @@ static void mul66(const crane_real *A, const crane_real *B, crane_real *C)
         for (k = 0; k < N; ++k) {
             const crane_real b = B[k + N * j];
             const crane_real *a = A + N * k;
-            if (b == 0.0) continue;
+            if (skip_zeros && b == 0.0) continue;
             c0 += a[0] * b;
             c1 += a[1] * b;
             c2 += a[2] * b;
@@ -278,6 +335,144 @@ static void lu_solve_ns(const crane_real *restrict M, const int *restrict piv,
     }
 }
 
+/* The explicit inverse of the 21x21 column-major M, in place, by Gauss-Jordan
+ * elimination with partial pivoting on M' (the buffer read row-major is M', and
+ * inv(M') read row-major is inv(M) column-major), so that every elimination runs
+ * over a contiguous row. The warm steps' operator: a solve is then one 21x21
+ * matrix-vector product whose 21 sums are independent (inv_apply_ns), against
+ * the two triangular substitutions of an LU, each a chain of 21 dependent steps;
+ * the inverse costs about 1.5 LU factorisations (docs/speed.md). Returns 0, or 1
+ * on a zero / non-finite pivot. */
+static void swap_rows_ns(crane_real *T, int a, int b)
+{
+    int j;
+    for (j = 0; j < NS; ++j) {
+        crane_real t = T[NS * a + j];
+        T[NS * a + j] = T[NS * b + j];
+        T[NS * b + j] = t;
+    }
+}
+
+/* the row of the largest |col[i]|, i = k .. NS - 1, at stride `stride` (first on ties) */
+static int pivot_ns(const crane_real *col, int stride, int k, crane_real *best_out)
+{
+    int i, p = k;
+    crane_real best = R_FABS(col[stride * k]);
+    for (i = k + 1; i < NS; ++i) { /* branch-free: the pivot rows are data-dependent */
+        const crane_real a = R_FABS(col[stride * i]);
+        p = a > best ? i : p;
+        best = a > best ? a : best;
+    }
+    *best_out = best;
+    return p;
+}
+
+/* row k of T divided by its pivot, with the pivot's own entry set to 1 / pivot (the
+ * in-place Gauss-Jordan convention), into T and into the copy pr */
+static void scale_row_ns(crane_real *T, int k, crane_real *pr)
+{
+    crane_real *rk = T + NS * k;
+    const crane_real inv = 1.0 / rk[k];
+    int j;
+    rk[k] = 1.0;
+    for (j = 0; j < NS; ++j) rk[j] *= inv;
+    memcpy(pr, rk, sizeof(crane_real) * NS);
+}
+
+/* row r of T eliminated by the scaled pivot row pr of step k (f = the row's entry k):
+ * r - f pr, and entry k = 0 - f pr[k]. The entry is written after the row's update
+ * (which computes garbage there): written before, a scalar store under the update's
+ * vector loads stalls the store forwarding. */
+static void eliminate_ns(crane_real *r, crane_real f, const crane_real *pr, int k)
+{
+    int j;
+    for (j = 0; j < NS; ++j) r[j] -= f * pr[j];
+    r[k] = 0.0 - f * pr[k];
+}
+
+static int gj_inverse_ns(crane_real *T, int *perm)
+{
+    crane_real pr1[NS], pr2[NS], c[NS], best;
+    int i, j, k, p;
+    /* Two pivot steps k, k + 1 per sweep over the rows: each row is loaded and stored
+     * once for both (the elimination is bound by its loads and stores). Every entry
+     * sees the same operations in the same order as in two sweeps: the same result,
+     * bit for bit, and the same pivots. */
+    for (k = 0; k + 1 < NS; k += 2) {
+        p = pivot_ns(T + k, NS, k, &best);
+        perm[k] = p;
+        if (!(best > 0.0) || !isfinite(best)) return 1;
+        if (p != k) swap_rows_ns(T, k, p);
+        scale_row_ns(T, k, pr1);
+        /* column k + 1 after step k (rows k + 1 ...): the pivot of step k + 1 */
+        for (i = k + 1; i < NS; ++i) {
+            const crane_real f1 = T[NS * i + k];
+            c[i] = f1 == 0.0 ? T[NS * i + k + 1] : T[NS * i + k + 1] - f1 * pr1[k + 1];
+        }
+        p = pivot_ns(c, 1, k + 1, &best);
+        perm[k + 1] = p;
+        if (!(best > 0.0) || !isfinite(best)) return 1;
+        if (p != k + 1) swap_rows_ns(T, k + 1, p); /* rows before step k: it is row-local */
+        {
+            crane_real *r = T + NS * (k + 1);
+            if (r[k] != 0.0) eliminate_ns(r, r[k], pr1, k);
+        }
+        scale_row_ns(T, k + 1, pr2);
+        if (pr1[k + 1] != 0.0) eliminate_ns(T + NS * k, pr1[k + 1], pr2, k + 1);
+        for (i = 0; i < NS; ++i) {
+            crane_real *ri = T + NS * i;
+            const crane_real f1 = ri[k];
+            crane_real f2;
+            if (i == k || i == k + 1) continue;
+            f2 = f1 == 0.0 ? ri[k + 1] : ri[k + 1] - f1 * pr1[k + 1];
+            if (f1 != 0.0 && f2 != 0.0) {
+                for (j = 0; j < NS; ++j) ri[j] = (ri[j] - f1 * pr1[j]) - f2 * pr2[j];
+                ri[k] = (0.0 - f1 * pr1[k]) - f2 * pr2[k];
+                ri[k + 1] = 0.0 - f2 * pr2[k + 1];
+            } else if (f1 != 0.0) {
+                eliminate_ns(ri, f1, pr1, k);
+            } else if (f2 != 0.0) {
+                eliminate_ns(ri, f2, pr2, k + 1);
+            }
+        }
+    }
+    if (k < NS) { /* NS odd: the last step alone */
+        p = pivot_ns(T + k, NS, k, &best);
+        perm[k] = p;
+        if (!(best > 0.0) || !isfinite(best)) return 1;
+        if (p != k) swap_rows_ns(T, k, p);
+        scale_row_ns(T, k, pr1);
+        for (i = 0; i < k; ++i) {
+            crane_real *ri = T + NS * i;
+            if (ri[k] != 0.0) eliminate_ns(ri, ri[k], pr1, k);
+        }
+    }
+    /* The row exchanges are not undone here (as column exchanges of T, 441 strided
+     * swaps): inv_apply_ns applies them to each solution instead, exactly. */
+    return 0;
+}
+
+/* x = inv(M) b from gj_inverse_ns's Z and row exchanges perm: inv(M) = Q' Z with Z
+ * the buffer read column-major and Q' = S_0 S_1 ... S_20 (S_k exchanges entries k and
+ * perm[k]), so x = Z b as 21 column axpys, then the exchanges from k = 20 down: the
+ * same sums as with the exchanges undone in the matrix. */
+static void inv_apply_ns(const crane_real *restrict Mi, const int *restrict perm,
+                         const crane_real *restrict b, crane_real *restrict x)
+{
+    int i, c, k;
+    for (i = 0; i < NS; ++i) x[i] = 0.0;
+    for (c = 0; c < NS; ++c) {
+        const crane_real bc = b[c];
+        const crane_real *restrict col = Mi + NS * c;
+        for (i = 0; i < NS; ++i) x[i] += col[i] * bc;
+    }
+    for (k = NS - 1; k >= 0; --k) {
+        const crane_real t = x[k];
+        x[k] = x[perm[k]];
+        x[perm[k]] = t;
+    }
+}
+
 /* Cholesky test of a symmetric 6x6 (lower triangle read). 1 if PD. */
 static int is_pd(const crane_real *P)
 {
@@ -297,14 +492,50 @@ static int is_pd(const crane_real *P)
     return 1;
 }
 
-/* Build E (I kron Ac' + Ac' kron I) D, the matrix of X -> Ac'X + X Ac on the
- * 21 lower-triangle unknowns of symmetric X, into w->M and LU-factor it.
- * Returns 0, or 1 if singular. */
-static int lyap_factor(const crane_real *Ac, crane_hinf_work *w)
+/* The two forms of a factored Lyapunov operator in w->M: the LU (w->piv, w->dinv)
+ * for the cold polish and the Hurwitz test, where the iterative refinement near the
+ * feasibility bound (condition numbers to 1e8) wants the LU's backward stability;
+ * the explicit inverse for the warm steps, whose solves it makes about three times
+ * faster (a warm step's accuracy comes from its residual, not from the solve). */
+enum { LYAP_LU = 0, LYAP_INVERSE = 1 };
+
+/* is_pd of two matrices at once: the two Cholesky factorisations interleaved, so
+ * that their chains of square roots and divisions (the test's latency) overlap.
+ * Each verdict is is_pd's: the same operations; a failed one continues on d = 1. */
+static void is_pd2(const crane_real *P1, const crane_real *P2, int *pd1, int *pd2)
 {
-    crane_real *M = w->M;
+    crane_real L1[36], L2[36];
+    int i, j, k, ok1 = 1, ok2 = 1;
+    for (j = 0; j < N; ++j) {
+        crane_real d1 = P1[j + N * j], d2 = P2[j + N * j];
+        for (k = 0; k < j; ++k) {
+            d1 -= L1[j + N * k] * L1[j + N * k];
+            d2 -= L2[j + N * k] * L2[j + N * k];
+        }
+        if (!(d1 > 0.0) || !isfinite(d1)) { ok1 = 0; d1 = 1.0; }
+        if (!(d2 > 0.0) || !isfinite(d2)) { ok2 = 0; d2 = 1.0; }
+        d1 = 1.0 / R_SQRT(d1);
+        d2 = 1.0 / R_SQRT(d2);
+        for (i = j + 1; i < N; ++i) {
+            crane_real s1 = P1[i + N * j], s2 = P2[i + N * j];
+            for (k = 0; k < j; ++k) {
+                s1 -= L1[i + N * k] * L1[j + N * k];
+                s2 -= L2[i + N * k] * L2[j + N * k];
+            }
+            L1[i + N * j] = s1 * d1;
+            L2[i + N * j] = s2 * d2;
+        }
+    }
+    *pd1 = ok1;
+    *pd2 = ok2;
+}
+
+/* E (I kron Ac' + Ac' kron I) D, the matrix of X -> Ac'X + X Ac on the 21
+ * lower-triangle unknowns of symmetric X, into M (21x21, column-major); lyap_factor
+ * builds it into w->M and factors it in `form`, returning 0, or 1 if singular. */
+static void lyap_operator(const crane_real *Ac, crane_real *M)
+{
     int i, j, k, c;
-    COUNT_OP(0);
     memset(M, 0, sizeof(crane_real) * NS * NS);
     for (j = 0; j < N; ++j) {
         for (i = j; i < N; ++i) {
@@ -316,20 +547,34 @@ static int lyap_factor(const crane_real *Ac, crane_hinf_work *w)
             }
         }
     }
-    return lu_factor_ns(M, w->piv, w->dinv);
 }
 
-/* X (symmetric, full) from the factored operator in w->M and R (lower triangle read). */
-static void lyap_solve(const crane_real *R, crane_real *X, crane_hinf_work *w)
+static int lyap_factor(const crane_real *Ac, crane_hinf_work *w, int form)
 {
+    COUNT_OP(0);
+    lyap_operator(Ac, w->M);
+    return form == LYAP_INVERSE ? gj_inverse_ns(w->M, w->piv) : lu_factor_ns(w->M, w->piv, w->dinv);
+}
+
+/* X (symmetric, full) from the operator factored in `form` in w->M and R (lower
+ * triangle read). */
+static void lyap_solve(const crane_real *R, crane_real *X, crane_hinf_work *w, int form)
+{
+    crane_real b[NS];
+    const crane_real *sol = w->rhs;
     int i, j;
     COUNT_OP(1);
     for (j = 0; j < N; ++j) {
         for (i = j; i < N; ++i) w->rhs[SIDX[i + N * j]] = R[i + N * j];
     }
-    lu_solve_ns(w->M, w->piv, w->dinv, w->rhs);
+    if (form == LYAP_INVERSE) {
+        inv_apply_ns(w->M, w->piv, w->rhs, b);
+        sol = b;
+    } else {
+        lu_solve_ns(w->M, w->piv, w->dinv, w->rhs);
+    }
     for (j = 0; j < N; ++j) {
-        for (i = 0; i < N; ++i) X[i + N * j] = w->rhs[SIDX[i + N * j]];
+        for (i = 0; i < N; ++i) X[i + N * j] = sol[SIDX[i + N * j]];
     }
 }
 
@@ -337,32 +582,61 @@ static void lyap_solve(const crane_real *R, crane_real *X, crane_hinf_work *w)
  * E (I kron Ac' + Ac' kron I) D p = E vec(R). Returns 0, or 1 if singular. */
 static int lyap_sym(const crane_real *Ac, const crane_real *R, crane_real *X, crane_hinf_work *w)
 {
-    if (lyap_factor(Ac, w)) return 1;
-    lyap_solve(R, X, w);
+    if (lyap_factor(Ac, w, LYAP_LU)) return 1;
+    lyap_solve(R, X, w, LYAP_LU);
     return 0;
 }
 
 /* Reuse of the last Newton operator across calls (chord steps, see riccati_core).
- * w->Z[0] holds CHORD_TAG while w->M / w->piv hold the LU of a Newton-Kleinman
- * operator (set by riccati_core, cleared by everything else that writes M or Z).
- * Correctness never depends on it: a chord step is only a cheaper way to
- * propose the next iterate, which is tested like any other; a stale or
- * garbage operator (uninitialised work) only costs an iteration. The pivot
- * indices are range-checked before use so that garbage cannot index out of
- * bounds. */
-#define CHORD_TAG ((crane_real)1.2345678e+30) /* representable in float and crane_real */
+ * w->Z[0] holds chord_tag(form) while w->M holds a Newton-Kleinman operator
+ * factored in that form (set by riccati_core, cleared by everything else that
+ * writes M or Z); a call reuses only its own form (warm steps the inverse, the
+ * cold polish the LU). Correctness never depends on it: a chord step is only a
+ * cheaper way to propose the next iterate, which is tested like any other; a
+ * stale or garbage operator (uninitialised work) only costs an iteration. The
+ * pivot indices of either form (the LU's, the inverse's row exchanges) are
+ * range-checked before use so that garbage cannot index out of bounds. */
+#define CHORD_TAG_LU ((crane_real)1.2345678e+30) /* representable in float and crane_real */
+#define CHORD_TAG_INVERSE ((crane_real)2.3456789e+30)
 #ifndef CHORD_RATE
 /* Slower chord contraction than this: refactor at the next step. A
- * factorisation costs about five chord steps; 1e-2 was the fastest of 1e-3,
- * 3e-3, 1e-2, 3e-2 on the s1 trajectory (3.22 vs 3.38 us per step at -O3). */
+ * factorisation (the inverse) costs about four chord steps (solve + residual);
+ * of 1e-2, 2e-2, 3e-2, 1e-2 gave the fastest median step with the true state in
+ * the loop (s1: 1.10 against 1.27 and 1.38 us), where a fresh operator serves many
+ * samples; with the estimate in the loop the larger rates refactor less (median
+ * 2.3 against 4.0 us) but their tail is no shorter (2026-12-18, docs/speed.md). */
 #define CHORD_RATE 1e-2
+#endif
+#ifndef CHORD_RATE_AGAIN
+/* Once this call has factored an operator of its own, a slower contraction than
+ * CHORD_RATE refactors only if it is slower than this or would not reach the stop
+ * rule within the iteration budget (chord_will_finish): a second factorisation in
+ * one call (0.7 % of the steps with CHORD_RATE alone) is the tail of the step's
+ * time (docs/speed.md). */
+#define CHORD_RATE_AGAIN 3e-2
 #endif
 #define CHORD_UNDO 0.5  /* a chord step that does not halve the residual is undone */
 
-static int chord_ready(const crane_hinf_work *w)
+/* 1 if chord steps contracting as the last one did (residual / res_prev) are at
+ * most CHORD_RATE_AGAIN and reach NEWTON_STOP within the `left` iterations of the
+ * budget: then a call that has factored an operator of its own keeps it */
+static int chord_will_finish(crane_real residual, crane_real res_prev, int left)
+{
+    const crane_real q = residual / res_prev;
+    if (!(q <= CHORD_RATE_AGAIN)) return 0;
+    if (residual <= CRANE_NEWTON_STOP) return 1;
+    return R_LOG(CRANE_NEWTON_STOP / residual) / R_LOG(q) <= (crane_real)left;
+}
+
+static crane_real chord_tag(int form)
+{
+    return form == LYAP_INVERSE ? CHORD_TAG_INVERSE : CHORD_TAG_LU;
+}
+
+static int chord_ready(const crane_hinf_work *w, int form)
 {
     int k;
-    if (!(w->Z[0] == CHORD_TAG)) return 0;
+    if (!(w->Z[0] == chord_tag(form))) return 0;
     for (k = 0; k < NS; ++k) {
         if (w->piv[k] < k || w->piv[k] >= NS) return 0;
     }
@@ -503,24 +777,24 @@ static void residual_dd(const double *A, const double *Q, const double *S,
 #endif
 
 /* The residual terms of P (exactly symmetric, full storage): w->T1 = S P,
- * w->T2 = P S P, R = A'P + PA + Q - PSP (into R, full, symmetric) and the
- * relative residual of hinf.relative_residual,
- * ||R||_F / (2||A'P||_F + ||Q||_F + ||PSP||_F). */
-static crane_real residual_terms(const crane_real *A, const crane_real *Q, const crane_real *S,
-                             const crane_real *P, crane_real *R, crane_hinf_work *w,
-                             const crane_real *S_lo)
+ * w->T2 = P S P, R = A'P + PA + Q - PSP (into R, full, symmetric), ||R||_F (into
+ * *nR) and the relative residual of hinf.relative_residual,
+ * ||R||_F / (2||A'P||_F + ||Q||_F + ||PSP||_F), with nQ = ||Q||_F. */
+static crane_real residual_terms(const crane_real *A, const crane_real *Q, crane_real nQ,
+                             const crane_real *S, const crane_real *P, crane_real *R,
+                             crane_hinf_work *w, const crane_real *S_lo, crane_real *nR)
 {
     crane_real PA[36];
     int i, j;
     COUNT_OP(2);
     /* PA = (A'P)' exactly (P is exactly symmetric, same summation order); column
      * axpys vectorise where the dot products of A'P do not */
-    mul66(P, A, PA);
-    mul66(P, S, w->T2); /* P S: S's zeros skipped; S P = (P S)' (P, S symmetric) */
+    mul66(P, A, PA, 1);
+    mul66(P, S, w->T2, 1); /* P S: S's zeros skipped; S P = (P S)' (P, S symmetric) */
     for (j = 0; j < N; ++j) {
         for (i = 0; i < N; ++i) w->T1[i + N * j] = w->T2[j + N * i];
     }
-    mul66(P, w->T1, w->T2);
+    mul66(P, w->T1, w->T2, 0); /* S P is dense */
     for (j = 0; j < N; ++j) { /* PSP symmetric by construction: mirror its lower triangle */
         for (i = j + 1; i < N; ++i) w->T2[j + N * i] = w->T2[i + N * j];
     }
@@ -536,9 +810,10 @@ static crane_real residual_terms(const crane_real *A, const crane_real *Q, const
     (void)S_lo;
 #endif
     {
-        crane_real scale = 2.0 * frob(PA, 36) + frob(Q, 36) + frob(w->T2, 36);
+        crane_real scale = 2.0 * frob(PA, 36) + nQ + frob(w->T2, 36);
         if (scale < CRANE_REAL_MIN) scale = CRANE_REAL_MIN;
-        return frob(R, 36) / scale;
+        *nR = frob(R, 36);
+        return *nR / scale;
     }
 }
 
@@ -562,19 +837,56 @@ static int tuning_ok(const crane_hinf_tuning *t)
     return 1;
 }
 
-/* S = (2/r) B B' - (1/rho^2) L L' (Eq 49) into w->S. */
-static void riccati_S(const crane_hinf_tuning *t, crane_hinf_work *w)
+/* tuning_ok(t), and (1/rho^2) L L' into w->LLt, unless t is bit for bit the tuning
+ * the work struct last found valid: a controller's tuning rarely changes, and both
+ * cost about as much as a 21x21 solve (each pass over 36 entries is a few per cent
+ * of a warm step). The stored L L' belongs to the stored tuning: a stale struct's
+ * (another problem's) is used only for that same tuning, and a garbage or
+ * NaN-filled struct has no tag. L L' is a sum of outer products over k, k
+ * ascending: every entry the same sum in the same order as its dot product (so the
+ * S of riccati_S is bit for bit that of the dot products), and exactly symmetric. */
+#define TUNING_TAG ((crane_real)4.5678912e+30) /* representable in float and crane_real */
+
+static int tuning_checked(const crane_hinf_tuning *t, crane_hinf_work *w)
 {
+    crane_real sl[36];
     int i, j, k;
-    crane_real a = 2.0 / t->r, b = 1.0 / (t->rho * t->rho);
-    for (j = 0; j < N; ++j) { /* lower triangle, mirrored: S exactly symmetric */
-        for (i = j; i < N; ++i) {
-            crane_real sb = 0.0, sl = 0.0;
-            for (k = 0; k < CRANE_NU; ++k) sb += w->B[i + N * k] * w->B[j + N * k];
-            for (k = 0; k < t->nL; ++k) sl += t->L[i + N * k] * t->L[j + N * k];
-            w->S[i + N * j] = w->S[j + N * i] = a * sb - b * sl;
+    if (t != NULL && w->tuning_tag == TUNING_TAG && same_bytes(t, &w->tuning_key, sizeof *t))
+        return 1;
+    w->tuning_tag = 0.0;
+    if (!tuning_ok(t)) return 0;
+    for (i = 0; i < 36; ++i) sl[i] = 0.0;
+    for (k = 0; k < t->nL; ++k) {
+        const crane_real *c = t->L + N * k;
+        for (j = 0; j < N; ++j) {
+            for (i = 0; i < N; ++i) sl[i + N * j] += c[i] * c[j];
         }
     }
+    {
+        const crane_real b = 1.0 / (t->rho * t->rho);
+        for (i = 0; i < 36; ++i) w->LLt[i] = b * sl[i];
+    }
+    w->Q_norm = frob(t->Q, 36);
+    memcpy(&w->tuning_key, t, sizeof *t);
+    w->tuning_tag = TUNING_TAG;
+    return 1;
+}
+
+/* S = (2/r) B B' - (1/rho^2) L L' (Eq 49) into w->S, with w->LLt of tuning_checked(t)
+ * (which also leaves ||Q||_F in w->Q_norm: riccati_core's callers call it first). */
+static void riccati_S(const crane_hinf_tuning *t, crane_hinf_work *w)
+{
+    crane_real sb[36];
+    int i, j, k;
+    const crane_real a = 2.0 / t->r;
+    for (i = 0; i < 36; ++i) sb[i] = 0.0;
+    for (k = 0; k < CRANE_NU; ++k) { /* B B' as outer products, as L L' above */
+        const crane_real *c = w->B + N * k;
+        for (j = 0; j < N; ++j) {
+            for (i = 0; i < N; ++i) sb[i + N * j] += c[i] * c[j];
+        }
+    }
+    for (i = 0; i < 36; ++i) w->S[i] = a * sb[i] - w->LLt[i];
 }
 
 #ifdef CRANE_EXT_RESIDUAL
@@ -669,29 +981,35 @@ static int in_range(const crane_real *v, int n)
 
 static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
                                  crane_hinf_info *info, crane_hinf_work *w, int cold,
-                                 const crane_real *S_lo)
+                                 const crane_real *S_lo, int *iterations)
 {
     const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
     const crane_real tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
     crane_real step = 0.0, residual, res_prev = 0.0, pmax, sigma, backward, R[36];
-    crane_real rn_prev = INFINITY;
+    crane_real rn = INFINITY, rn_prev = INFINITY; /* ||R||_F of this and of the last iterate */
+    crane_real nP = 0.0, pmax_P = 0.0; /* ||P||_F and max|P| of iterate nP_it */
+    int nP_it = -1;
     /* terms of the backward error's scale that do not change along the iteration */
-    const crane_real nA0 = frob(w->A, 36), nQ0 = frob(t->Q, 36), nS0 = frob(w->S, 36);
-    int it = 0, i, j, k, converged = 0, chord = chord_ready(w), last_chord = 0, contracting;
+    const crane_real nA0 = frob(w->A, 36), nQ0 = w->Q_norm, nS0 = frob(w->S, 36);
+    /* warm steps solve with the operator's inverse, the cold polish with its LU */
+    const int form = cold ? LYAP_LU : LYAP_INVERSE;
+    int it = 0, i, j, k, converged = 0, chord = chord_ready(w, form), last_chord = 0, contracting;
+    int pd_P, pd_W, factored = 0; /* this call has factored an operator */
 
     /* P symmetric from its lower triangle (the iterates stay exactly symmetric) */
     for (j = 0; j < N; ++j) {
         for (i = j + 1; i < N; ++i) w->P[j + N * i] = w->P[i + N * j];
     }
     for (;;) {
-        residual = residual_terms(w->A, t->Q, w->S, w->P, R, w, S_lo); /* T1 = SP, T2 = PSP */
+        residual = residual_terms(w->A, t->Q, nQ0, w->S, w->P, R, w, S_lo, &rn); /* T1 = SP, T2 = PSP */
         if (last_chord && !(residual <= CHORD_UNDO * res_prev)) {
             /* the chord step did not contract: undo it, continue with Newton */
             for (i = 0; i < 36; ++i) w->P[i] -= w->Pn[i];
-            residual = residual_terms(w->A, t->Q, w->S, w->P, R, w, S_lo);
+            residual = residual_terms(w->A, t->Q, nQ0, w->S, w->P, R, w, S_lo, &rn);
             chord = 0;
             step = INFINITY; /* no step was taken: not a convergence test */
-        } else if (last_chord && !(residual <= CHORD_RATE * res_prev)) {
+        } else if (last_chord && !(residual <= CHORD_RATE * res_prev) &&
+                   (!factored || !chord_will_finish(residual, res_prev, max_iter - it))) {
             chord = 0; /* slow contraction: the operator is stale, refactor */
         }
         last_chord = 0;
@@ -711,9 +1029,11 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
              * the chord / Newton steps), is below CRANE_FORWARD_TOL max(1, |P|).
              * It saves about one 21x21 solve + residual of the four a warm step
              * needed to reach NEWTON_STOP (measured along the 8 scenarios). */
-            crane_real rn = frob(R, 36), nP = frob(w->P, 36), q = rn / rn_prev;
+            crane_real q = rn / rn_prev;
+            nP = frob_max36(w->P, &pmax_P);
+            nP_it = it;
             if (rn <= RELAXED_BACKWARD * (nQ0 + 2.0 * nA0 * nP + nS0 * nP * nP) && q < 0.5) {
-                pmax = max_abs(w->P, 36);
+                pmax = pmax_P;
                 if (step * q / (1.0 - q) <= CRANE_FORWARD_TOL * (pmax > 1.0 ? pmax : 1.0)) {
                     converged = 1;
                     break;
@@ -738,14 +1058,14 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
              * near the bound that costs digits the Hamiltonian start had. */
             crane_real nP = frob(w->P, 36);
             crane_real sc = frob(t->Q, 36) + 2.0 * frob(w->A, 36) * nP + frob(w->S, 36) * nP * nP;
-            if (frob(R, 36) <= CRANE_REFINE_FLOOR * sc) {
+            if (rn <= CRANE_REFINE_FLOOR * sc) {
                 converged = 1;
                 break;
             }
         }
 #endif
         if (it > 0 && !(cold && EXT_POLISH)) {
-            pmax = max_abs(w->P, 36);
+            pmax = nP_it == it ? pmax_P : max_abs(w->P, 36);
             if (step <= tol * (pmax > 1.0 ? pmax : 1.0)) {
                 converged = 1;
                 break;
@@ -753,71 +1073,88 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
         }
         if (it == max_iter) break;
         ++it;
-        rn_prev = frob(R, 36);
-        for (i = 0; i < 36; ++i) {
-            w->Ac[i] = w->A[i] - w->T1[i];
-            w->T2[i] = -R[i];
-        }
-        /* Ac'D + D Ac = -R(P): Newton (operator of this iterate), or a chord step
-         * with the last factored operator (a previous iterate or sample) */
+        rn_prev = rn;
+        for (i = 0; i < 36; ++i) w->Pn[i] = -R[i]; /* the right-hand side (T2 keeps P S P) */
+        /* Ac'D + D Ac = -R(P): Newton (operator of this iterate, Ac = A - S P), or a
+         * chord step with the last factored operator (a previous iterate or sample) */
         if (chord) {
             last_chord = 1;
             res_prev = residual;
         } else {
-            if (lyap_factor(w->Ac, w)) {
+            for (i = 0; i < 36; ++i) w->Ac[i] = w->A[i] - w->T1[i];
+            if (lyap_factor(w->Ac, w, form)) {
                 w->Z[0] = 0.0;
                 set_info(info, w, NAN, step, it, 5);
                 return CRANE_NOT_CONVERGED;
             }
-            w->Z[0] = CHORD_TAG;
+            w->Z[0] = chord_tag(form);
+            factored = 1;
             chord = 1; /* the next steps reuse this operator while it contracts */
         }
-        lyap_solve(w->T2, w->Pn, w);
+        lyap_solve(w->Pn, w->Pn, w, form);
         if (last_chord && !chord_step_sane(w->Pn, w->P)) {
             /* a garbage / NaN-filled stored operator: refactor this iterate's operator
              * and take a Newton step instead (same iteration). Checked before P is
              * updated, since undoing a huge step by subtraction would lose P. */
             last_chord = 0;
-            if (lyap_factor(w->Ac, w)) {
+            for (i = 0; i < 36; ++i) w->Ac[i] = w->A[i] - w->T1[i];
+            if (lyap_factor(w->Ac, w, form)) {
                 w->Z[0] = 0.0;
                 set_info(info, w, NAN, step, it, 5);
                 return CRANE_NOT_CONVERGED;
             }
-            w->Z[0] = CHORD_TAG;
-            lyap_solve(w->T2, w->Pn, w);
+            w->Z[0] = chord_tag(form);
+            for (i = 0; i < 36; ++i) w->Pn[i] = -R[i];
+            lyap_solve(w->Pn, w->Pn, w, form);
         }
         step = 0.0;
-        for (i = 0; i < 36; ++i) {
-            crane_real d = R_FABS(w->Pn[i]);
-            if (d > step || isnan(d)) step = d;
-            w->P[i] += w->Pn[i];
-        }
-        if (!all_finite(w->P, 36)) {
-            set_info(info, w, NAN, step, it, 1);
-            return CRANE_NOT_CONVERGED;
+        {
+            int fin = 1; /* all_finite's test, in the same pass */
+            for (i = 0; i < 36; ++i) {
+                const crane_real d = R_FABS(w->Pn[i]);
+                step = d > step ? d : step;
+                w->P[i] += w->Pn[i];
+                fin &= R_FABS(w->P[i]) <= R_FINITE_MAX;
+            }
+            if (!fin) { /* info's step is NaN if a correction is (as max_abs) */
+                for (i = 0; i < 36; ++i) {
+                    if (isnan(w->Pn[i])) step = NAN;
+                }
+                set_info(info, w, NAN, step, it, 1);
+                return CRANE_NOT_CONVERGED;
+            }
         }
     }
     /* stopped by the cap while the last step still contracted (halved ||R||): more
      * budget would have helped, "budget exhausted"; otherwise "not converged" */
-    contracting = !converged && it > 0 && frob(R, 36) < CHORD_UNDO * rn_prev;
+    contracting = !converged && it > 0 && rn < CHORD_UNDO * rn_prev;
     if (!converged && !(residual < CRANE_RESIDUAL_TOL)) {
         set_info(info, w, residual, step, it, 6);
         return contracting ? CRANE_BUDGET_EXHAUSTED : CRANE_NOT_CONVERGED;
     }
-    /* hinf.judge: PD, backward error, A - S P Hurwitz with margin */
-    if (!is_pd(w->P)) {
+    /* hinf.judge: PD, backward error, A - S P Hurwitz with margin. The margin
+     * sigma = rel (||A|| + R_SQRT(||S|| ||Q||)) (Frobenius norms, hinf.hurwitz_margin)
+     * first: the Cholesky tests of P and of the certificate W below run together */
+    sigma = CRANE_HURWITZ_REL_MARGIN * (nA0 + R_SQRT(nS0 * nQ0));
+    /* Hurwitz certificate (as hinf.judge): with Ac = A - SP and R the
+     * residual just computed, (Ac + sigma I)'P + P (Ac + sigma I) = -W with
+     * W = Q + PSP - R - 2 sigma P holds identically. P > 0 and W > 0 (Cholesky)
+     * give, by Lyapunov's theorem, Re eig(Ac) < -sigma: the same condition as the
+     * Lyapunov test below, decided without a 21x21 solve. It is sufficient only;
+     * when W is not PD, the test below decides. */
+    for (i = 0; i < 36; ++i) w->Pn[i] = t->Q[i] + w->T2[i] - R[i] - 2.0 * sigma * w->P[i];
+    is_pd2(w->P, w->Pn, &pd_P, &pd_W);
+    if (!pd_P) {
         set_info(info, w, residual, step, it, 2);
         return CRANE_NO_SOLUTION;
     }
     {
-        /* backward error ||R|| / (||Q|| + 2||A|| ||P|| + ||S|| ||P||^2) and margin
-         * sigma = rel (||A|| + R_SQRT(||S|| ||Q||)), Frobenius norms (hinf.backward_error,
-         * hinf.hurwitz_margin) */
-        crane_real nA = frob(w->A, 36), nQ = frob(t->Q, 36), nS = frob(w->S, 36);
-        crane_real nP = frob(w->P, 36), scale = nQ + 2.0 * nA * nP + nS * nP * nP;
+        /* backward error ||R|| / (||Q|| + 2||A|| ||P|| + ||S|| ||P||^2) (hinf.backward_error) */
+        crane_real scale;
+        if (nP_it != it) nP = frob(w->P, 36); /* the relaxed stop's, if it measured this P */
+        scale = nQ0 + 2.0 * nA0 * nP + nS0 * nP * nP;
         if (scale < CRANE_REAL_MIN) scale = CRANE_REAL_MIN;
-        backward = frob(R, 36) / scale;
-        sigma = CRANE_HURWITZ_REL_MARGIN * (nA + R_SQRT(nS * nQ));
+        backward = rn / scale;
     }
     if (!(backward < CRANE_BACKWARD_TOL)) {
         /* stopped by the cap, not by the stop rule: the budget, not the problem */
@@ -826,15 +1163,8 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
         return converged ? CRANE_NO_SOLUTION
                          : (contracting ? CRANE_BUDGET_EXHAUSTED : CRANE_NOT_CONVERGED);
     }
-    /* Hurwitz certificate (as hinf.judge): with Ac = A - SP and R the
-     * residual just computed, (Ac + sigma I)'P + P (Ac + sigma I) = -W with
-     * W = Q + PSP - R - 2 sigma P holds identically. P > 0 (Cholesky above) and
-     * W > 0 (Cholesky) give, by Lyapunov's theorem, Re eig(Ac) < -sigma: the
-     * same condition as the Lyapunov test below, decided without a 21x21
-     * solve. It is sufficient only; when W is not PD, the test below decides. */
-    for (i = 0; i < 36; ++i) w->Pn[i] = t->Q[i] + w->T2[i] - R[i] - 2.0 * sigma * w->P[i];
-    if (!is_pd(w->Pn)) {
-        mul66(w->S, w->P, w->T1);
+    if (!pd_W) {
+        mul66(w->S, w->P, w->T1, 0);
         for (i = 0; i < 36; ++i) w->Ac[i] = w->A[i] - w->T1[i];
         for (i = 0; i < N; ++i) w->Ac[i + N * i] += sigma;
         for (i = 0; i < 36; ++i) w->T2[i] = 0.0;
@@ -860,6 +1190,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
     }
     set_info(info, w, residual, step, it, 0);
     set_acceptance(info, backward, sigma);
+    if (iterations != NULL) *iterations = it;
     return CRANE_OK;
 }
 
@@ -906,43 +1237,132 @@ crane_status crane_hinf_riccati(const crane_real A[36], const crane_real B[12],
 {
     crane_real Kl[12];
     crane_status s;
+    int iters;
     if (work == NULL || A == NULL || B == NULL || P_warm == NULL || P == NULL)
         return bad_input(info);
-    if (!tuning_ok(tuning) || !all_finite(A, 36) || !all_finite(B, 12) ||
+    if (!tuning_checked(tuning, work) || !all_finite(A, 36) || !all_finite(B, 12) ||
         !all_finite(P_warm, 36))
         return bad_input(info);
     memcpy(work->A, A, sizeof work->A);
     memcpy(work->B, B, sizeof work->B);
     memcpy(work->P, P_warm, sizeof work->P);
     riccati_S(tuning, work);
-    s = riccati_core(tuning, Kl, info, work, 0, NULL);
+    s = riccati_core(tuning, Kl, info, work, 0, NULL, &iters);
     if (s != CRANE_OK) return s;
     memcpy(P, work->P, sizeof work->P);
     if (K != NULL) memcpy(K, Kl, sizeof Kl);
     return CRANE_OK;
 }
 
-crane_status crane_hinf_step(const crane_real xhat[6], const crane_real u_prev[2],
-                             const crane_real x_d[6], const crane_real u_ff[2], const crane_real p[4],
-                             const crane_hinf_tuning *tuning, const crane_real P_warm[36],
-                             crane_real u[2], crane_real K[12], crane_real P[36],
-                             crane_hinf_info *info, crane_hinf_work *work)
+/* The warm start of crane_hinf_step. Along a smooth closed loop P(k) is a smooth
+ * sequence, so extrapolating the last accepted solutions starts Newton closer to
+ * P(k) than P(k-1) does: fewer chord steps on the settling part of a move
+ * (docs/speed.md). Three rules: P_warm = P(k-1) itself, the linear extrapolation
+ * 2 P(k-1) - P(k-2) and the quadratic 3 P(k-1) - 3 P(k-2) + P(k-3). After each
+ * accepted step every rule's distance (max norm) to the new P is measured and the
+ * next step uses the nearest, but an extrapolation only
+ *  - while the chain of calls is intact: P_warm is bit for bit the P the last
+ *    accepted step returned through this work struct (P_out), and the steps it
+ *    extrapolates are accepted steps of the same chain (chain_len);
+ *  - in steady tracking: the last step converged within EXTRAP_MAX_ITER
+ *    iterations. After a jump of the operating point (a move start, a new setpoint)
+ *    the differences of P carry no trend, and an extrapolation could start farther
+ *    away than P_warm; with a noisy estimate in the loop (3-4 iterations a step) it
+ *    is never used.
+ * Like the chord operator it only chooses the first iterate, which is tested like
+ * any other. */
+#define CHAIN_TAG ((crane_real)3.4567891e+30) /* representable in float and crane_real */
+#ifndef EXTRAP_MAX_ITER
+#define EXTRAP_MAX_ITER 2
+#endif
+#define EXTRAP_MAX_OFFSET 1e-2 /* an extrapolation moves P_warm by at most this, relative */
+
+static crane_real extrapolated(const crane_real *P_warm, const crane_hinf_work *w, int rule, int i)
+{
+    if (rule == 1) return 2.0 * P_warm[i] - w->P_in[i];
+    return 3.0 * (P_warm[i] - w->P_in[i]) + w->P_in2[i];
+}
+
+static void warm_start(const crane_real *P_warm, crane_hinf_work *w, int chain_ok)
+{
+    const int rule = chain_ok ? w->extrapolate : 0;
+    int i;
+    if (rule == 1 || rule == 2) {
+        /* steady tracking moves P by far less a sample than extrap_bound
+         * (EXTRAP_MAX_OFFSET max(1, max|P_warm|), stored with P_out); a larger offset,
+         * or a non-finite one (the comparison is false), is not a trend but a
+         * corrupted history: P_warm then */
+        const crane_real bound = w->extrap_bound;
+        int near = 1;
+        if (rule == 1) {
+            for (i = 0; i < 36; ++i) w->P[i] = extrapolated(P_warm, w, 1, i);
+        } else {
+            for (i = 0; i < 36; ++i) w->P[i] = extrapolated(P_warm, w, 2, i);
+        }
+        for (i = 0; i < 36; ++i) near &= R_FABS(w->P[i] - P_warm[i]) <= bound;
+        if (!near) memcpy(w->P, P_warm, sizeof w->P);
+    } else {
+        memcpy(w->P, P_warm, sizeof w->P);
+    }
+    w->chain = 0.0; /* set again only by an accepted step */
+}
+
+/* after an accepted step of `iterations` iterations (its P in w->P): the next step's
+ * start rule and the chain */
+static void warm_start_update(const crane_real *P_warm, crane_hinf_work *w, int chain_ok,
+                              int iterations)
+{
+    const int len = chain_ok && w->chain_len >= 1 && w->chain_len <= 3 ? w->chain_len : 0;
+    int i, rule = 0;
+    if (len >= 1 && iterations <= EXTRAP_MAX_ITER) {
+        /* max-norm distances of the three rules (branch-free maxima: vectorised) */
+        crane_real e0 = 0.0, e1 = 0.0, e2 = 0.0, pmax = 0.0;
+        for (i = 0; i < 36; ++i) {
+            const crane_real d0 = R_FABS(w->P[i] - P_warm[i]);
+            const crane_real d1 = R_FABS(w->P[i] - extrapolated(P_warm, w, 1, i));
+            const crane_real d2 = R_FABS(w->P[i] - extrapolated(P_warm, w, 2, i));
+            const crane_real a = R_FABS(w->P[i]);
+            e0 = d0 > e0 ? d0 : e0;
+            e1 = d1 > e1 ? d1 : e1;
+            e2 = d2 > e2 ? d2 : e2;
+            pmax = a > pmax ? a : pmax;
+        }
+        if (e1 < e0) rule = 1;
+        if (len >= 2 && e2 < (rule == 1 ? e1 : e0)) rule = 2; /* P_in2 is of this chain */
+        w->extrap_bound = EXTRAP_MAX_OFFSET * (pmax > 1.0 ? pmax : 1.0);
+    }
+    w->extrapolate = rule;
+    w->chain_len = chain_ok ? (len < 3 ? len + 1 : 3) : 1;
+    memcpy(w->P_in2, w->P_in, sizeof w->P_in2);
+    memcpy(w->P_in, P_warm, sizeof w->P_in);
+    memcpy(w->P_out, w->P, sizeof w->P_out);
+    w->chain = CHAIN_TAG;
+}
+
+/* crane_hinf_step's body: the function the CPU-specific clones are made of */
+CRANE_CLONES static crane_status step_body(const crane_real *xhat, const crane_real *u_prev,
+                                           const crane_real *x_d, const crane_real *u_ff,
+                                           const crane_real *p, const crane_hinf_tuning *tuning,
+                                           const crane_real *P_warm, crane_real *u, crane_real *K,
+                                           crane_real *P, crane_hinf_info *info,
+                                           crane_hinf_work *work)
 {
     crane_real Kl[12], ul[2], e[N];
     crane_status s;
-    int i, j;
+    int i, j, chain_ok, iters = 0;
     if (work == NULL || x_d == NULL || u_ff == NULL || P_warm == NULL || u == NULL ||
         K == NULL || P == NULL)
         return bad_input(info);
-    if (!tuning_ok(tuning) || !in_range(x_d, N) || !in_range(u_ff, CRANE_NU) ||
+    if (!tuning_checked(tuning, work) || !in_range(x_d, N) || !in_range(u_ff, CRANE_NU) ||
         !all_finite(P_warm, 36))
         return bad_input(info);
     /* Eqs 33-34 at (x*, u*) = (xhat(k), u(k-1)) */
     s = linearize_into(xhat, u_prev, p, work->A, work->B);
     if (s != CRANE_OK) return bad_input(info);
-    memcpy(work->P, P_warm, sizeof work->P);
+    chain_ok = work->chain == CHAIN_TAG && same_bytes(P_warm, work->P_out, sizeof work->P_out);
+    warm_start(P_warm, work, chain_ok);
     riccati_S(tuning, work);
-    s = riccati_core(tuning, Kl, info, work, 0, NULL);
+    s = riccati_core(tuning, Kl, info, work, 0, NULL, &iters);
     if (s != CRANE_OK) return s;
     for (i = 0; i < N; ++i) e[i] = xhat[i] - x_d[i];
     for (i = 0; i < CRANE_NU; ++i) { /* u = u_ff - K (xhat - x_d), Eq 48 + feedforward */
@@ -954,10 +1374,20 @@ crane_status crane_hinf_step(const crane_real xhat[6], const crane_real u_prev[2
         if (info != NULL) info->failed_check = 1; /* the rest of info is this call's */
         return CRANE_NO_SOLUTION;
     }
+    warm_start_update(P_warm, work, chain_ok, iters);
     memcpy(P, work->P, sizeof work->P);
     memcpy(K, Kl, sizeof Kl);
     memcpy(u, ul, sizeof ul);
     return CRANE_OK;
+}
+
+crane_status crane_hinf_step(const crane_real xhat[6], const crane_real u_prev[2],
+                             const crane_real x_d[6], const crane_real u_ff[2], const crane_real p[4],
+                             const crane_hinf_tuning *tuning, const crane_real P_warm[36],
+                             crane_real u[2], crane_real K[12], crane_real P[36],
+                             crane_hinf_info *info, crane_hinf_work *work)
+{
+    return step_body(xhat, u_prev, x_d, u_ff, p, tuning, P_warm, u, K, P, info, work);
 }
 
 crane_status crane_hinf_step_block(const crane_hinf_block *b)
@@ -986,7 +1416,11 @@ crane_status crane_hinf_cold_start(const crane_real A[36], const crane_real B[12
     int i, j, k, it, converged = 0;
     crane_status s;
     if (work == NULL || A == NULL || B == NULL || P == NULL) return bad_input(info);
-    if (!tuning_ok(tuning) || !all_finite(A, 36) || !all_finite(B, 12)) return bad_input(info);
+    /* a cold start begins a new problem: no state of the work struct is read before
+     * it is written (so a fresh struct needs no memset here) */
+    work->tuning_tag = 0.0;
+    work->chain = 0.0;
+    if (!tuning_checked(tuning, work) || !all_finite(A, 36) || !all_finite(B, 12)) return bad_input(info);
     LU = work->M;
     Zi = work->M + NH * NH;
     memcpy(work->A, A, sizeof work->A);
@@ -1090,9 +1524,9 @@ crane_status crane_hinf_cold_start(const crane_real A[36], const crane_real B[12
     polish = *tuning;
     if (polish.max_iter < CRANE_COLD_POLISH_ITER) polish.max_iter = CRANE_COLD_POLISH_ITER;
 #ifdef CRANE_EXT_RESIDUAL
-    s = riccati_core(&polish, Kl, info, work, 1, S_lo);
+    s = riccati_core(&polish, Kl, info, work, 1, S_lo, NULL);
 #else
-    s = riccati_core(&polish, Kl, info, work, 1, NULL);
+    s = riccati_core(&polish, Kl, info, work, 1, NULL, NULL);
 #endif
     if (s != CRANE_OK)
         return (s == CRANE_NOT_CONVERGED || s == CRANE_BUDGET_EXHAUSTED) ? CRANE_NO_SOLUTION : s;

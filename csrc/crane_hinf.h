@@ -7,15 +7,17 @@
  *      A = d(f + g u)/dx, B = g(x)            (crane_linearize, generated)
  *   2. solve the H-infinity Riccati equation (Eq 49)
  *      A'P + PA + Q - P S P = 0,  S = (2/r) B B' - (1/rho^2) L L'
- *      by Newton-Kleinman warm-started from the previous sample's P, in
- *      correction form: each step solves Ac'D + D Ac = -R(P), Ac = A - S P,
+ *      by Newton-Kleinman warm-started from the previous sample's P (or, in
+ *      steady tracking, from its extrapolation from the last accepted samples),
+ *      in correction form: each step solves Ac'D + D Ac = -R(P), Ac = A - S P,
  *      R the Riccati residual, as a 21x21 linear system in the symmetric
- *      unknowns (LU with partial pivoting), sets P += D, and stops at a
+ *      unknowns (its explicit inverse by Gauss-Jordan elimination with partial
+ *      pivoting; the cold start's polish uses its LU), sets P += D, and stops at a
  *      relative residual <= 1e-13, or earlier (relaxed stop) once the backward
  *      error is below 1e-13 and the forward error estimated from the last step
  *      and the contraction, |D| q / (1 - q), is below CRANE_FORWARD_TOL
  *      max(1, max|P|); at most tuning.max_iter steps (bounded time, worst case
- *      about 11 kflop per iteration + 13.5 kflop: docs/speed.md). The last factored
+ *      about 24 kflop per iteration + 13.5 kflop: docs/speed.md). The last factored
  *      operator may be reused
  *      from the work struct (chord steps; a step that does not halve the
  *      residual is undone and refactored); the work struct's contents never
@@ -58,12 +60,18 @@
  *   P 6x6 (36, symmetric), K 2x6 (12, K[i + 2*j] = K_ij).
  *
  * Memory: no heap allocation, no global or static mutable state. All scratch
- * lives in a caller-owned crane_hinf_work (sizeof about 8 KB, see
+ * lives in a caller-owned crane_hinf_work (sizeof about 10 KB, see
  * crane_hinf_work_size()), so two controllers with two work structs can run
  * interleaved or in separate threads. Stack use (locals only, no
- * recursion): about 1.5 KB for crane_hinf_step / crane_hinf_riccati (a few 6x6
- * temporaries), about 3 KB for crane_hinf_cold_start (12x6 least-squares
- * blocks); the 21x21 and 12x12 systems live in the work struct.
+ * recursion): about 2-2.5 KB for crane_hinf_step / crane_hinf_riccati (6x6 and
+ * 21-vector temporaries; docs/c-library.md), about 3 KB for crane_hinf_cold_start
+ * (12x6 least-squares blocks); the 21x21 and 12x12 systems live in the work struct.
+ *
+ * CPU clones: on x86-64 with GCC >= 6 or clang >= 14 and an ELF loader, the warm
+ * step is compiled twice, for AVX2 and for the baseline, and the loader picks one
+ * by the CPU (ifunc). AVX2 without FMA: both give bit for bit the same results.
+ * -DCRANE_NO_CLONES builds the baseline only (valgrind 3.19 does not decode every
+ * AVX instruction of the clone).
  *
  * Failure: every entry point returns a crane_status. On anything but
  * CRANE_OK the caller's output arrays (u, K, P) are left untouched - no NaN
@@ -172,14 +180,21 @@ typedef struct {
 /* Scratch space, owned by the caller (one per controller). Any content is
  * safe: stale (another problem's), garbage or NaN-filled contents never change
  * a result beyond round-off and never cause a failure a fresh struct would not
- * have. The only state read before it is written is the reuse of the last
- * Newton operator (chord steps): its tag, its pivot indices (range-checked) and
- * its factors, whose every step is tested (a non-finite chord step, or one
- * larger than max(1, max|P|), is replaced by a Newton step before P changes; a
- * non-contracting one is undone), so garbage costs at most one iteration of the
- * max_iter budget. No initialisation is needed; memcheck
- * reports the tag compare of a never-written struct as a read of uninitialised
- * memory, so zero it once (memset) when running under valgrind. */
+ * have. Three kinds of state are read before they are written, each behind a tag:
+ * - the last Newton operator (chord steps): its tag, its pivot indices
+ *   (range-checked) and its factors or inverse, whose every step is tested (a
+ *   non-finite chord step, or one larger than max(1, max|P|), is replaced by a
+ *   Newton step before P changes; a non-contracting one is undone), so garbage
+ *   costs at most one iteration of the max_iter budget;
+ * - crane_hinf_step's warm-start history (P_in, P_in2, P_out): used only while
+ *   P_warm equals P_out bit for bit, and an extrapolation only if it moves P_warm
+ *   by at most 1 % of max(1, max|P_warm|); it only chooses the first iterate;
+ * - the last valid tuning and its (1/rho^2) L L': used only if the tuning passed
+ *   equals the stored one bit for bit (a stale struct's L L' is that tuning's).
+ * No initialisation is needed (crane_hinf_cold_start writes the tags before it
+ * reads them); memcheck reports the tag compares of a never-written struct in
+ * crane_hinf_step / crane_hinf_riccati as reads of uninitialised memory, so zero
+ * it once (memset) when running those first under valgrind. */
 typedef struct {
     crane_real M[24 * 24];      /* 21x21 Lyapunov system / 12x12 sign-function matrix */
     crane_real Z[12 * 12];      /* sign-function iterate */
@@ -187,6 +202,17 @@ typedef struct {
     crane_real dinv[24];        /* reciprocal pivots of the factored 21x21 system */
     int piv[24];
     crane_real A[36], B[12], S[36], P[36], Pn[36], Ac[36], T1[36], T2[36];
+    /* crane_hinf_step's warm start (read only while `chain` holds its tag and P_warm
+       equals P_out bit for bit): the P returned by the last accepted step (P_out) and
+       by the two before it (P_in, P_in2), the number of such steps in a row (up to 3)
+       and the start rule of the next step (0 P_warm, 1 linear, 2 quadratic
+       extrapolation), with the largest offset it may apply (1 % of max(1, max|P_out|)) */
+    crane_real P_in[36], P_in2[36], P_out[36], chain, extrap_bound;
+    int chain_len, extrapolate;
+    /* the last tuning found valid, bit for bit, its (1/rho^2) L L' and ||Q||_F (read
+       only while tuning_tag holds its tag): a call with the same tuning skips them */
+    crane_hinf_tuning tuning_key;
+    crane_real LLt[36], Q_norm, tuning_tag;
 } crane_hinf_work;
 
 /* sizeof(crane_hinf_work), for callers (e.g. ctypes) that allocate it opaquely. */

@@ -25,7 +25,7 @@
 #define CRANE_HINF_VERSION_MINOR 1
 #define CRANE_HINF_VERSION_PATCH 0
 #define CRANE_HINF_VERSION_STRING "0.1.0"
-#define CRANE_HINF_ABI_VERSION 0
+#define CRANE_HINF_ABI_VERSION 1
 
 #ifndef CRANE_API /* a program embedding the sources may predefine it (e.g. empty) */
 #if defined(__GNUC__) && __GNUC__ >= 4 /* GCC and Clang */

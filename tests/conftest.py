@@ -38,6 +38,14 @@ def random_params(rng):
 needs_cc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 
 
+# C flags of every build that runs under valgrind: the library's warm step without
+# its AVX2 clone (csrc/crane_hinf.c CRANE_CLONES). Valgrind 3.19 (Debian 12) does not
+# decode every AVX instruction GCC emits for it (vmovq xmm, xmm: "unhandled
+# instruction bytes 0xC5 0x79 0xD6"); the baseline clone is the same C code, and
+# tests/test_clib.py checks that both give bit for bit the same results.
+MEMCHECK_CFLAGS = ["-DCRANE_NO_CLONES"]
+
+
 def under_memcheck(exe) -> str:
     """Run ``exe`` under valgrind memcheck (skip the test without valgrind); assert no
     memcheck error and a zero exit; return its stdout."""

@@ -41,6 +41,11 @@ def test_targets_are_judged_on_the_copied_numbers(summary):
     f = summary.figures(_results(naive=2e-3, p50=10.0, p999=15.0, cap=50.0))
     met = {name: ok for name, _, ok in summary.targets(f)}
     assert f["pure_c_ratio"] == pytest.approx(1000.0)  # 2 ms / median of 1, 2, 3 us
+    # with (naive pass, C run) pairs recorded, the ratio is the median within the pairs
+    # (the VM's speed drifts between the phases of one run), not across the run
+    paired = _results(naive=2e-3)
+    paired["bench"]["pure_c_step"]["paired_ratio"] = [900.0, 1100.0, 1500.0]
+    assert summary.figures(paired)["pure_c_ratio"] == pytest.approx(1100.0)
     assert met["pure C median >= 1000x naive"] is False  # the percentile p50 is 200x
     assert met["p99.9 <= 2x median"] is True
     assert met["max <= the documented cap"] is True

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from conftest import SEED, random_states
+from conftest import MEMCHECK_CFLAGS, SEED, random_states
 
 from crane_ctrl import cbackend, hinf, model, offsetfree, scenarios
 from crane_ctrl.errors import CBackendError, FilterError
@@ -149,9 +149,11 @@ def test_P_matches_scipy_at_1000_points(lib):
             break
     assert checked >= 1000, f"only {checked} feasible points"
     assert worst < REL_TOL, f"worst relative P difference {worst:.3g}"
-    # iterations count chord steps too (cheap: no refactorisation); from a nearby
-    # warm start they stay well inside the cap of 8 (CRANE_NEWTON_MAX_ITER)
-    assert max(iters) < 8 and np.median(iters) <= 4, np.bincount(iters)
+    # iterations count chord steps too (cheap: a solve with the operator's inverse is a
+    # fifteenth of a factorisation, so a call that has factored keeps its operator while
+    # it contracts and finishes within the budget); from a nearby warm start they stay
+    # inside the cap of 8 (CRANE_NEWTON_MAX_ITER)
+    assert max(iters) < 8 and np.median(iters) <= 5, np.bincount(iters)
 
 
 def test_cold_start_matches_scipy(lib):
@@ -536,9 +538,9 @@ def test_example_under_valgrind(tmp_path):
     if shutil.which("valgrind") is None:
         pytest.skip("valgrind not installed: memory check of the C example skipped")
     exe = tmp_path / "closed_loop"
-    proc = subprocess.run(["gcc", *STRICT, "-O1", "-g", f"-I{ROOT / 'csrc'}", f"-I{GEN}",
-                           str(ROOT / "examples" / "closed_loop.c"), *map(str, SRCS), "-lm",
-                           "-o", str(exe)], capture_output=True, text=True)
+    proc = subprocess.run(["gcc", *STRICT, *MEMCHECK_CFLAGS, "-O1", "-g", f"-I{ROOT / 'csrc'}",
+                           f"-I{GEN}", str(ROOT / "examples" / "closed_loop.c"), *map(str, SRCS),
+                           "-lm", "-o", str(exe)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     run = subprocess.run(["valgrind", "--error-exitcode=1", "--leak-check=full", "-q",
                           str(exe)], capture_output=True, text=True, timeout=300)
@@ -790,9 +792,9 @@ def test_example_with_filter_under_valgrind(tmp_path):
     if shutil.which("valgrind") is None:
         pytest.skip("valgrind not installed: memory check of the C example skipped")
     exe = tmp_path / "closed_loop"
-    proc = subprocess.run(["gcc", *STRICT, "-O1", "-g", f"-I{ROOT / 'csrc'}", f"-I{GEN}",
-                           str(ROOT / "examples" / "closed_loop.c"), *map(str, SRCS), "-lm",
-                           "-o", str(exe)], capture_output=True, text=True)
+    proc = subprocess.run(["gcc", *STRICT, *MEMCHECK_CFLAGS, "-O1", "-g", f"-I{ROOT / 'csrc'}",
+                           f"-I{GEN}", str(ROOT / "examples" / "closed_loop.c"), *map(str, SRCS),
+                           "-lm", "-o", str(exe)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     run = subprocess.run(["valgrind", "--error-exitcode=1", "--leak-check=full", "-q",
                           str(exe), "--filter"], capture_output=True, text=True, timeout=300)

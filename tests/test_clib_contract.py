@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import under_memcheck
+from conftest import MEMCHECK_CFLAGS, under_memcheck
 
 from crane_ctrl import hkf
 from crane_ctrl.errors import InputError
@@ -49,7 +49,8 @@ def contract_exe(tmp_path_factory):
     srcs = lib_sources()
     incs = sorted({f"-I{Path(s).parent}" for s in srcs})
     proc = subprocess.run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O1",
-                           "-g", *incs, str(ROOT / "tests" / "c" / "filter_contract.c"), *srcs,
+                           "-g", *MEMCHECK_CFLAGS, *incs,
+                           str(ROOT / "tests" / "c" / "filter_contract.c"), *srcs,
                            "-lm", "-o", str(exe)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     return exe

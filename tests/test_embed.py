@@ -172,7 +172,8 @@ def test_pkg_config_user_program_runs_one_control_step(route, request, tmp_path)
     exe = tmp_path / "one_step"
     run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror",
          ROOT / "examples" / "one_step.c", *flags, f"-Wl,-rpath,{prefix / 'lib'}", "-o", exe])
-    assert "libcranehinf.so.0" in run(["ldd", exe])  # the shared library, by SONAME
+    soname = f"libcranehinf.so.{header_macro('CRANE_HINF_ABI_VERSION')}"
+    assert soname in run(["ldd", exe])  # the shared library, by SONAME
     u = program_u(exe)
     np.testing.assert_allclose(u, python_step_u(), rtol=0, atol=1e-12)
 

@@ -430,11 +430,14 @@ def test_benchmark_header_names_cpu_governor_and_load(monkeypatch):
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 def test_benchmark_times_the_pure_c_example(monkeypatch):
     """The bench builds examples/closed_loop.c with the library's flags and reads the
-    example's own timing; a failed build is reported, not raised."""
+    example's own timing, with a paired measurement right before each run; a failed
+    build is reported, not raised."""
     from crane_ctrl import bench, cbackend
-    res = bench.pure_c_example(cbackend, runs=1)
+    calls = []
+    res = bench.pure_c_example(cbackend, runs=2, before_each=lambda: calls.append(1) or 7.0)
     assert "error" not in res, res
     assert res["median_us"][0] > 0 and res["max_us"][0] >= res["median_us"][0]
+    assert res["before"] == [7.0, 7.0] and len(calls) == len(res["median_us"]) == 2
     monkeypatch.setenv("CC", "false")  # a "compiler" that always fails
     assert "failed" in bench.pure_c_example(cbackend, runs=1)["error"]
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import under_memcheck
+from conftest import MEMCHECK_CFLAGS, under_memcheck
 
 from crane_ctrl import cbackend, cbuild, hinf, model, settings
 from crane_ctrl.errors import RiccatiError
@@ -27,7 +27,8 @@ def contract_exe(tmp_path_factory):
     exe = tmp_path_factory.mktemp("contract") / "hinf_contract"
     srcs = [str(s) for s in cbuild.sources() if s.suffix == ".c"]
     incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
-    proc = subprocess.run([cbuild.compiler(), *cbuild.flags()["warn"], "-O1", "-g", *incs,
+    proc = subprocess.run([cbuild.compiler(), *cbuild.flags()["warn"], *MEMCHECK_CFLAGS, "-O1",
+                           "-g", *incs,
                            str(CONTRACT), *srcs, "-lm", "-o", str(exe)],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

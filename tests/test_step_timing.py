@@ -51,12 +51,13 @@ def test_operation_counts_match_the_iterations(pct):
 
 
 def test_cap_is_the_counted_worst_case(pct):
-    # cap = entry + (m+1)(2 res + book) + m (fac + 2 solves) + acceptance + fac + solve + book
+    # cap = entry + (m+1)(2 res + book) + m (fac + 2 solves) + acceptance + its 21x21
+    # Lyapunov test (an LU factorisation and solve: the warm iterations use the inverse)
     m = pct["cap_max_iter"]
     assert m == 8  # max_iter 0: the library's default cap
     expect = (pct["entry_us"] + (m + 1) * (2 * pct["residual_us"] + pct["bookkeeping_us"])
               + m * (pct["factor_us"] + 2 * pct["solve_us"]) + pct["acceptance_us"]
-              + pct["factor_us"] + pct["solve_us"] + pct["bookkeeping_us"])
+              + pct["lu_factor_us"] + pct["lu_solve_us"] + pct["bookkeeping_us"])
     assert pct["cap_us"] == pytest.approx(expect, rel=1e-3)
     # no step did more work than the cap counts at max_iter (the acceptance's 21x21
     # Lyapunov test: one factorisation and one solve more)

@@ -20,27 +20,7 @@
 
 #include "crane_hinf.h"
 
-static int failures = 0;
-
-#define EXPECT(cond, ...)                                   \
-    do {                                                    \
-        if (!(cond)) {                                      \
-            fprintf(stderr, "FAIL %s:%d: ", __FILE__, __LINE__); \
-            fprintf(stderr, __VA_ARGS__);                   \
-            fprintf(stderr, "\n");                          \
-            ++failures;                                     \
-        }                                                   \
-    } while (0)
-
-static unsigned long long rng_state = 0x9E3779B97F4A7C15ULL;
-
-static unsigned long long next_u64(void)
-{
-    rng_state ^= rng_state >> 12;
-    rng_state ^= rng_state << 25;
-    rng_state ^= rng_state >> 27;
-    return rng_state * 2685821657736338717ULL;
-}
+#include "expect.h"
 
 static void fill_random(void *buf, size_t n)
 {
