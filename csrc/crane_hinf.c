@@ -31,8 +31,8 @@
  * an ELF loader (ifunc): for AVX2 and for the baseline, chosen once at load time by
  * the CPU; everything it calls in this file is inlined into it (flatten). AVX2 without FMA:
  * every operation and its order are the same, so both give bit for bit the same
- * results (tests/test_clib.py builds both); only the vector width differs (about
- * 20 % faster, docs/speed.md). -DCRANE_NO_CLONES builds the baseline only. */
+ * results (tests/test_step_internals.py builds both); only the vector width differs
+ * (s1_right: 1.11 -> 0.90 us a step, docs/speed.md). -DCRANE_NO_CLONES builds the baseline only. */
 #if !defined(CRANE_NO_CLONES) && defined(__x86_64__) && defined(__ELF__) && \
     ((defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 6) || \
      (defined(__clang__) && __clang_major__ >= 14))
@@ -335,14 +335,6 @@ static void lu_solve_ns(const crane_real *restrict M, const int *restrict piv,
     }
 }
 
-/* The explicit inverse of the 21x21 column-major M, in place, by Gauss-Jordan
- * elimination with partial pivoting on M' (the buffer read row-major is M', and
- * inv(M') read row-major is inv(M) column-major), so that every elimination runs
- * over a contiguous row. The warm steps' operator: a solve is then one 21x21
- * matrix-vector product whose 21 sums are independent (inv_apply_ns), against
- * the two triangular substitutions of an LU, each a chain of 21 dependent steps;
- * the inverse costs about 1.5 LU factorisations (docs/speed.md). Returns 0, or 1
- * on a zero / non-finite pivot. */
 static void swap_rows_ns(crane_real *T, int a, int b)
 {
     int j;
@@ -390,6 +382,14 @@ static void eliminate_ns(crane_real *r, crane_real f, const crane_real *pr, int 
     r[k] = 0.0 - f * pr[k];
 }
 
+/* The explicit inverse of the 21x21 column-major M, in place, by Gauss-Jordan
+ * elimination with partial pivoting on M' (the buffer read row-major is M', and
+ * inv(M') read row-major is inv(M) column-major), so that every elimination runs
+ * over a contiguous row. The warm steps' operator: a solve is then one 21x21
+ * matrix-vector product whose 21 sums are independent (inv_apply_ns), against
+ * the two triangular substitutions of an LU, each a chain of 21 dependent steps;
+ * the inverse costs about 1.5 LU factorisations (docs/speed.md). Returns 0, or 1
+ * on a zero / non-finite pivot; the row exchanges go to perm (inv_apply_ns). */
 static int gj_inverse_ns(crane_real *T, int *perm)
 {
     crane_real pr1[NS], pr2[NS], c[NS], best;
@@ -473,25 +473,6 @@ static void inv_apply_ns(const crane_real *restrict Mi, const int *restrict perm
     }
 }
 
-/* Cholesky test of a symmetric 6x6 (lower triangle read). 1 if PD. */
-static int is_pd(const crane_real *P)
-{
-    crane_real Lc[36];
-    int i, j, k;
-    for (j = 0; j < N; ++j) {
-        crane_real d = P[j + N * j];
-        for (k = 0; k < j; ++k) d -= Lc[j + N * k] * Lc[j + N * k];
-        if (!(d > 0.0) || !isfinite(d)) return 0;
-        d = 1.0 / R_SQRT(d); /* one division per column, not per entry */
-        for (i = j + 1; i < N; ++i) {
-            crane_real s = P[i + N * j];
-            for (k = 0; k < j; ++k) s -= Lc[i + N * k] * Lc[j + N * k];
-            Lc[i + N * j] = s * d;
-        }
-    }
-    return 1;
-}
-
 /* The two forms of a factored Lyapunov operator in w->M: the LU (w->piv, w->dinv)
  * for the cold polish and the Hurwitz test, where the iterative refinement near the
  * feasibility bound (condition numbers to 1e8) wants the LU's backward stability;
@@ -528,6 +509,15 @@ static void is_pd2(const crane_real *P1, const crane_real *P2, int *pd1, int *pd
     }
     *pd1 = ok1;
     *pd2 = ok2;
+}
+
+/* Cholesky test of a symmetric 6x6 (lower triangle read). 1 if PD. (Only the
+ * acceptance's rare 21x21 Lyapunov fallback tests one matrix alone.) */
+static int is_pd(const crane_real *P)
+{
+    int pd, same;
+    is_pd2(P, P, &pd, &same);
+    return pd;
 }
 
 /* E (I kron Ac' + Ac' kron I) D, the matrix of X -> Ac'X + X Ac on the 21
@@ -601,7 +591,7 @@ static int lyap_sym(const crane_real *Ac, const crane_real *R, crane_real *X, cr
 #ifndef CHORD_RATE
 /* Slower chord contraction than this: refactor at the next step. A
  * factorisation (the inverse) costs about four chord steps (solve + residual);
- * of 1e-2, 2e-2, 3e-2, 1e-2 gave the fastest median step with the true state in
+ * of the rates 1e-2, 2e-2 and 3e-2, 1e-2 gave the fastest median step with the true state in
  * the loop (s1: 1.10 against 1.27 and 1.38 us), where a fresh operator serves many
  * samples; with the estimate in the loop the larger rates refactor less (median
  * 2.3 against 4.0 us) but their tail is no shorter (2026-12-18, docs/speed.md). */
@@ -1237,7 +1227,6 @@ crane_status crane_hinf_riccati(const crane_real A[36], const crane_real B[12],
 {
     crane_real Kl[12];
     crane_status s;
-    int iters;
     if (work == NULL || A == NULL || B == NULL || P_warm == NULL || P == NULL)
         return bad_input(info);
     if (!tuning_checked(tuning, work) || !all_finite(A, 36) || !all_finite(B, 12) ||
@@ -1247,7 +1236,7 @@ crane_status crane_hinf_riccati(const crane_real A[36], const crane_real B[12],
     memcpy(work->B, B, sizeof work->B);
     memcpy(work->P, P_warm, sizeof work->P);
     riccati_S(tuning, work);
-    s = riccati_core(tuning, Kl, info, work, 0, NULL, &iters);
+    s = riccati_core(tuning, Kl, info, work, 0, NULL, NULL);
     if (s != CRANE_OK) return s;
     memcpy(P, work->P, sizeof work->P);
     if (K != NULL) memcpy(K, Kl, sizeof Kl);

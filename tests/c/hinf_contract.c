@@ -67,19 +67,9 @@ int main(void)
     crane_hinf_info info;
     double A[36], B[12], K[12], Pref[36], uref[2], P[36], u[2];
     crane_status st;
-    int i, pattern;
+    int pattern;
 
-    memset(&tun, 0, sizeof tun);
-    for (i = 0; i < 6; ++i) {
-        tun.L[i + 6 * i] = 1.0;
-    }
-    tun.Q[0] = tun.Q[14] = 20.0;
-    tun.Q[7] = tun.Q[21] = 1.0;
-    tun.Q[28] = 5.0;
-    tun.Q[35] = 0.5;
-    tun.nL = 6;
-    tun.r = 0.05;
-    tun.rho = 10.0;
+    default_tuning(&tun);
     uff[0] = 0.0;
     uff[1] = (p[0] + p[1]) * p[3];
 

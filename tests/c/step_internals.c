@@ -315,16 +315,7 @@ static void check_corruption(void)
 
 int main(void)
 {
-    int i;
-    memset(&tun, 0, sizeof tun);
-    for (i = 0; i < 6; ++i) tun.L[i + 6 * i] = 1.0;
-    tun.Q[0] = tun.Q[14] = 20.0;
-    tun.Q[7] = tun.Q[21] = 1.0;
-    tun.Q[28] = 5.0;
-    tun.Q[35] = 0.5;
-    tun.nL = 6;
-    tun.r = 0.05;
-    tun.rho = 10.0;
+    default_tuning(&tun);
     uff[0] = 0.0;
     uff[1] = (p[0] + p[1]) * p[3];
     check_inverse();
