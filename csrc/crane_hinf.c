@@ -589,12 +589,11 @@ static int lyap_sym(const crane_real *Ac, const crane_real *R, crane_real *X, cr
 #define CHORD_TAG_LU ((crane_real)1.2345678e+30) /* representable in float and crane_real */
 #define CHORD_TAG_INVERSE ((crane_real)2.3456789e+30)
 #ifndef CHORD_RATE
-/* Slower chord contraction than this: refactor at the next step. A
- * factorisation (the inverse) costs about four chord steps (solve + residual);
- * of the rates 1e-2, 2e-2 and 3e-2, 1e-2 gave the fastest median step with the true state in
- * the loop (s1: 1.10 against 1.27 and 1.38 us), where a fresh operator serves many
- * samples; with the estimate in the loop the larger rates refactor less (median
- * 2.3 against 4.0 us) but their tail is no shorter (2026-12-18, docs/speed.md). */
+/* Slower chord contraction than this: refactor at the next step, unless the
+ * operator may still serve (CHORD_DEBT_MAX). Of the rates 1e-2, 2e-2 and 3e-2,
+ * 1e-2 gave the fastest median step with the true state in the loop (s1: 1.10
+ * against 1.27 and 1.38 us), where a fresh operator serves many samples
+ * (2026-12-18, docs/speed.md). */
 #define CHORD_RATE 1e-2
 #endif
 #ifndef CHORD_RATE_AGAIN
@@ -605,15 +604,34 @@ static int lyap_sym(const crane_real *Ac, const crane_real *R, crane_real *X, cr
  * time (docs/speed.md). */
 #define CHORD_RATE_AGAIN 3e-2
 #endif
+#ifndef CHORD_DEBT_MAX
+/* A stored operator (factored at an earlier sample) that contracts slower than
+ * CHORD_RATE is kept while it has taken fewer than CHORD_DEBT_MAX slow steps since
+ * it was factored (w->chord_debt, counted at the call's start), contracts by
+ * CHORD_RATE_STALE and would reach the stop rule within the budget; never along a
+ * smooth trajectory (crane_hinf_step's `smooth`), where a slow operator is stale
+ * for good and a fresh one serves the next samples. A factorisation costs about ten
+ * chord steps (30 k against 2.7 k instructions), and with a noisy estimate in the
+ * loop a fresh operator contracts no faster at the next samples than an older one
+ * (the first chord step's median rate 0.0095 one sample after a factorisation,
+ * 0.009 five samples after): refactoring there bought one iteration at the price of
+ * ten. Estimate traces: 0.51 -> 0.34 factorisations a step, own-time p50 3.07 ->
+ * 2.10 us; true-state traces unchanged (2026-12-18, docs/speed.md). */
+#define CHORD_DEBT_MAX 4
+#endif
+#ifndef CHORD_RATE_STALE
+#define CHORD_RATE_STALE 5e-2 /* the slowest contraction a stored operator is kept at */
+#endif
 #define CHORD_UNDO 0.5  /* a chord step that does not halve the residual is undone */
 
 /* 1 if chord steps contracting as the last one did (residual / res_prev) are at
- * most CHORD_RATE_AGAIN and reach NEWTON_STOP within the `left` iterations of the
- * budget: then a call that has factored an operator of its own keeps it */
-static int chord_will_finish(crane_real residual, crane_real res_prev, int left)
+ * most q_max and reach NEWTON_STOP within the `left` iterations of the budget:
+ * then the operator is kept (CHORD_RATE_AGAIN, CHORD_DEBT_MAX) */
+static int chord_will_finish(crane_real residual, crane_real res_prev, int left,
+                             crane_real q_max)
 {
     const crane_real q = residual / res_prev;
-    if (!(q <= CHORD_RATE_AGAIN)) return 0;
+    if (!(q <= q_max)) return 0;
     if (residual <= CRANE_NEWTON_STOP) return 1;
     return R_LOG(CRANE_NEWTON_STOP / residual) / R_LOG(q) <= (crane_real)left;
 }
@@ -969,9 +987,12 @@ static int in_range(const crane_real *v, int n)
 #define EXT_POLISH 0
 #endif
 
+/* The Riccati iteration from w->P. cold: the cold start's polish (LU, its stop
+ * rules); smooth: along a smooth trajectory (crane_hinf_step), where a slow stored
+ * operator is refactored at once (no CHORD_DEBT_MAX). */
 static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
                                  crane_hinf_info *info, crane_hinf_work *w, int cold,
-                                 const crane_real *S_lo, int *iterations)
+                                 int smooth, const crane_real *S_lo, int *iterations)
 {
     const int max_iter = t->max_iter > 0 ? t->max_iter : CRANE_NEWTON_MAX_ITER;
     const crane_real tol = t->tol > 0.0 ? t->tol : CRANE_NEWTON_TOL;
@@ -985,6 +1006,9 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
     const int form = cold ? LYAP_LU : LYAP_INVERSE;
     int it = 0, i, j, k, converged = 0, chord = chord_ready(w, form), last_chord = 0, contracting;
     int pd_P, pd_W, factored = 0; /* this call has factored an operator */
+    /* a stored operator may serve this call's slow steps (CHORD_DEBT_MAX; NaN: no) */
+    const int debt_left = chord && !smooth && w->chord_debt >= 0.0 &&
+                          w->chord_debt < CHORD_DEBT_MAX;
 
     /* P symmetric from its lower triangle (the iterates stay exactly symmetric) */
     for (j = 0; j < N; ++j) {
@@ -998,9 +1022,15 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
             residual = residual_terms(w->A, t->Q, nQ0, w->S, w->P, R, w, S_lo, &rn);
             chord = 0;
             step = INFINITY; /* no step was taken: not a convergence test */
-        } else if (last_chord && !(residual <= CHORD_RATE * res_prev) &&
-                   (!factored || !chord_will_finish(residual, res_prev, max_iter - it))) {
-            chord = 0; /* slow contraction: the operator is stale, refactor */
+        } else if (last_chord && !(residual <= CHORD_RATE * res_prev)) {
+            /* slow contraction: refactor, unless this call's own operator will
+             * finish, or a stored one with debt left will (NaN debt: refactor) */
+            const int keep = factored
+                ? chord_will_finish(residual, res_prev, max_iter - it, CHORD_RATE_AGAIN)
+                : (debt_left &&
+                   chord_will_finish(residual, res_prev, max_iter - it, CHORD_RATE_STALE));
+            if (!keep) chord = 0;
+            else w->chord_debt += 1.0;
         }
         last_chord = 0;
         if (!isfinite(residual)) {
@@ -1078,6 +1108,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
                 return CRANE_NOT_CONVERGED;
             }
             w->Z[0] = chord_tag(form);
+            w->chord_debt = 0.0;
             factored = 1;
             chord = 1; /* the next steps reuse this operator while it contracts */
         }
@@ -1094,6 +1125,7 @@ static crane_status riccati_core(const crane_hinf_tuning *t, crane_real *Kout,
                 return CRANE_NOT_CONVERGED;
             }
             w->Z[0] = chord_tag(form);
+            w->chord_debt = 0.0;
             for (i = 0; i < 36; ++i) w->Pn[i] = -R[i];
             lyap_solve(w->Pn, w->Pn, w, form);
         }
@@ -1236,7 +1268,7 @@ crane_status crane_hinf_riccati(const crane_real A[36], const crane_real B[12],
     memcpy(work->B, B, sizeof work->B);
     memcpy(work->P, P_warm, sizeof work->P);
     riccati_S(tuning, work);
-    s = riccati_core(tuning, Kl, info, work, 0, NULL, NULL);
+    s = riccati_core(tuning, Kl, info, work, 0, 0, NULL, NULL);
     if (s != CRANE_OK) return s;
     memcpy(P, work->P, sizeof work->P);
     if (K != NULL) memcpy(K, Kl, sizeof Kl);
@@ -1302,8 +1334,8 @@ static void warm_start_update(const crane_real *P_warm, crane_hinf_work *w, int 
                               int iterations)
 {
     const int len = chain_ok && w->chain_len >= 1 && w->chain_len <= 3 ? w->chain_len : 0;
-    int i, rule = 0;
-    if (len >= 1 && iterations <= EXTRAP_MAX_ITER) {
+    int i, rule = 0, smooth = 0;
+    if (len >= 1) {
         /* max-norm distances of the three rules (branch-free maxima: vectorised) */
         crane_real e0 = 0.0, e1 = 0.0, e2 = 0.0, pmax = 0.0;
         for (i = 0; i < 36; ++i) {
@@ -1316,11 +1348,15 @@ static void warm_start_update(const crane_real *P_warm, crane_hinf_work *w, int 
             e2 = d2 > e2 ? d2 : e2;
             pmax = a > pmax ? a : pmax;
         }
-        if (e1 < e0) rule = 1;
-        if (len >= 2 && e2 < (rule == 1 ? e1 : e0)) rule = 2; /* P_in2 is of this chain */
-        w->extrap_bound = EXTRAP_MAX_OFFSET * (pmax > 1.0 ? pmax : 1.0);
+        smooth = e1 < e0;
+        if (iterations <= EXTRAP_MAX_ITER) { /* steady tracking: extrapolate */
+            if (smooth) rule = 1;
+            if (len >= 2 && e2 < (rule == 1 ? e1 : e0)) rule = 2; /* P_in2 is of this chain */
+            w->extrap_bound = EXTRAP_MAX_OFFSET * (pmax > 1.0 ? pmax : 1.0);
+        }
     }
     w->extrapolate = rule;
+    w->smooth = smooth;
     w->chain_len = chain_ok ? (len < 3 ? len + 1 : 3) : 1;
     memcpy(w->P_in2, w->P_in, sizeof w->P_in2);
     memcpy(w->P_in, P_warm, sizeof w->P_in);
@@ -1338,7 +1374,7 @@ CRANE_CLONES static crane_status step_body(const crane_real *xhat, const crane_r
 {
     crane_real Kl[12], ul[2], e[N];
     crane_status s;
-    int i, j, chain_ok, iters = 0;
+    int i, j, chain_ok, smooth, iters = 0;
     if (work == NULL || x_d == NULL || u_ff == NULL || P_warm == NULL || u == NULL ||
         K == NULL || P == NULL)
         return bad_input(info);
@@ -1349,9 +1385,12 @@ CRANE_CLONES static crane_status step_body(const crane_real *xhat, const crane_r
     s = linearize_into(xhat, u_prev, p, work->A, work->B);
     if (s != CRANE_OK) return bad_input(info);
     chain_ok = work->chain == CHAIN_TAG && same_bytes(P_warm, work->P_out, sizeof work->P_out);
+    /* along a smooth trajectory (the last step's P was nearer its linear extrapolation
+     * than the plain start) a slow stored operator is stale for good: no debt */
+    smooth = chain_ok && work->smooth == 1;
     warm_start(P_warm, work, chain_ok);
     riccati_S(tuning, work);
-    s = riccati_core(tuning, Kl, info, work, 0, NULL, &iters);
+    s = riccati_core(tuning, Kl, info, work, 0, smooth, NULL, &iters);
     if (s != CRANE_OK) return s;
     for (i = 0; i < N; ++i) e[i] = xhat[i] - x_d[i];
     for (i = 0; i < CRANE_NU; ++i) { /* u = u_ff - K (xhat - x_d), Eq 48 + feedforward */
@@ -1513,9 +1552,9 @@ crane_status crane_hinf_cold_start(const crane_real A[36], const crane_real B[12
     polish = *tuning;
     if (polish.max_iter < CRANE_COLD_POLISH_ITER) polish.max_iter = CRANE_COLD_POLISH_ITER;
 #ifdef CRANE_EXT_RESIDUAL
-    s = riccati_core(&polish, Kl, info, work, 1, S_lo, NULL);
+    s = riccati_core(&polish, Kl, info, work, 1, 0, S_lo, NULL);
 #else
-    s = riccati_core(&polish, Kl, info, work, 1, NULL, NULL);
+    s = riccati_core(&polish, Kl, info, work, 1, 0, NULL, NULL);
 #endif
     if (s != CRANE_OK)
         return (s == CRANE_NOT_CONVERGED || s == CRANE_BUDGET_EXHAUSTED) ? CRANE_NO_SOLUTION : s;

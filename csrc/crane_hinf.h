@@ -182,7 +182,8 @@ typedef struct {
  * a result beyond round-off and never cause a failure a fresh struct would not
  * have. Three kinds of state are read before they are written, each behind a tag:
  * - the last Newton operator (chord steps): its tag, its pivot indices
- *   (range-checked) and its factors or inverse, whose every step is tested (a
+ *   (range-checked), its debt (slow steps; NaN or out of range: refactored) and
+ *   its factors or inverse, whose every step is tested (a
  *   non-finite chord step, or one larger than max(1, max|P|), is replaced by a
  *   Newton step before P changes; a non-contracting one is undone), so garbage
  *   costs at most one iteration of the max_iter budget;
@@ -206,13 +207,17 @@ typedef struct {
        equals P_out bit for bit): the P returned by the last accepted step (P_out) and
        by the two before it (P_in, P_in2), the number of such steps in a row (up to 3)
        and the start rule of the next step (0 P_warm, 1 linear, 2 quadratic
-       extrapolation), with the largest offset it may apply (1 % of max(1, max|P_out|)) */
+       extrapolation), with the largest offset it may apply (1 % of max(1, max|P_out|)),
+       and whether P_out was nearer the linear extrapolation than P_warm (1: smooth) */
     crane_real P_in[36], P_in2[36], P_out[36], chain, extrap_bound;
-    int chain_len, extrapolate;
+    int chain_len, extrapolate, smooth;
     /* the last tuning found valid, bit for bit, its (1/rho^2) L L' and ||Q||_F (read
        only while tuning_tag holds its tag): a call with the same tuning skips them */
     crane_hinf_tuning tuning_key;
     crane_real LLt[36], Q_norm, tuning_tag;
+    /* slow chord steps taken with the stored operator since it was factored (read
+       only while Z[0] holds the operator's tag; garbage or NaN: it is refactored) */
+    crane_real chord_debt;
 } crane_hinf_work;
 
 /* sizeof(crane_hinf_work), for callers (e.g. ctypes) that allocate it opaquely. */

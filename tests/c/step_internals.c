@@ -19,7 +19,12 @@
  *      chain intact: CRANE_OK and the plain start's P to 1e-9;
  *   5. the tuning cache (its validation verdict): with a corrupted key or tag, or
  *      another tuning, the step gives the P of a fresh work struct bit for bit; a
- *      changed, invalid tuning is refused.
+ *      changed, invalid tuning is refused;
+ *   6. the stored operator's debt (CHORD_DEBT_MAX): along s1 with noise on the
+ *      state the controller sees (as the filter's estimate has), every step's P
+ *      equals to 1e-9 relative the P of the same step with the debt spent (the
+ *      rule before it: refactor at the first slow chord step), with fewer
+ *      factorisations; a corrupted debt (NaN, negative, huge) gives that P too.
  * Prints "internals ok" and returns 0, or names the first broken promise.
  */
 #include <math.h>
@@ -294,6 +299,7 @@ static void check_corruption(void)
         memcpy(f.M, c.M, sizeof f.M); /* and the same chord operator */
         memcpy(f.piv, c.piv, sizeof f.piv);
         f.Z[0] = c.Z[0];
+        f.chord_debt = c.chord_debt;
         st = crane_hinf_step(x, u_prev, xd, uff, p, &tp, P, u, K, Pfresh, &info, &f);
         EXPECT(st == CRANE_OK, "tuning cache '%s': the fresh struct's step: %s", names[pattern],
                crane_status_name(st));
@@ -313,6 +319,70 @@ static void check_corruption(void)
     }
 }
 
+/* 1 if the step factored an operator: w->M changed (M holds the inverse) */
+static int factored_in(const crane_hinf_work *before, const crane_hinf_work *after)
+{
+    return memcmp(before->M, after->M, NS * NS * sizeof after->M[0]) != 0;
+}
+
+/* 6. the debt of a stored operator */
+static void check_debt(void)
+{
+    static crane_hinf_work w, c, prev;
+    /* uniform noise of these amplitudes: 1 mm, 1 cm/s, 1 mm, 1 cm/s, 2 mrad, 0.02 rad/s */
+    static const double noise[6] = {1e-3, 1e-2, 1e-3, 1e-2, 2e-3, 2e-2};
+    static const char *names[] = {"NaN", "negative", "huge"};
+    crane_hinf_info info;
+    double x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0}, xh[6], A[36], B[12], P[36], Pc[36], K[12];
+    double u[2], uc[2], u_prev[2], worst = 0.0, worst_bad = 0.0;
+    long fact = 0, fact_spent = 0, kept = 0, n = 0;
+    int k, i, pattern;
+    crane_status st;
+
+    memcpy(u_prev, uff, sizeof u_prev);
+    st = crane_hinf_linearize(x, u_prev, p, A, B);
+    if (st == CRANE_OK) st = crane_hinf_cold_start(A, B, &tun, P, K, &info, &w);
+    EXPECT(st == CRANE_OK, "debt: cold start: %s", crane_status_name(st));
+    for (k = 0; k < 1000 && st == CRANE_OK; ++k) {
+        for (i = 0; i < 6; ++i) xh[i] = x[i] + noise[i] * 2.0 * uniform();
+        memcpy(&c, &w, sizeof c);
+        c.chord_debt = CHORD_DEBT_MAX; /* spent: refactor at the first slow step */
+        st = crane_hinf_step(xh, u_prev, xd, uff, p, &tun, P, uc, K, Pc, &info, &c);
+        EXPECT(st == CRANE_OK, "debt spent, step %d: %s", k, crane_status_name(st));
+        if (k % 50 == 7) { /* a corrupted debt */
+            for (pattern = 0; pattern < 3; ++pattern) {
+                static crane_hinf_work b;
+                double Pb[36], ub[2];
+                memcpy(&b, &w, sizeof b);
+                b.chord_debt = pattern == 0 ? NAN : (pattern == 1 ? -1.0 : 1e300);
+                st = crane_hinf_step(xh, u_prev, xd, uff, p, &tun, P, ub, K, Pb, &info, &b);
+                EXPECT(st == CRANE_OK, "debt '%s', step %d: %s", names[pattern], k,
+                       crane_status_name(st));
+                if (rel_diff(Pb, Pc, 36) > worst_bad) worst_bad = rel_diff(Pb, Pc, 36);
+            }
+        }
+        memcpy(&prev, &w, sizeof prev);
+        st = crane_hinf_step(xh, u_prev, xd, uff, p, &tun, P, u, K, P, &info, &w);
+        EXPECT(st == CRANE_OK, "debt, step %d: %s", k, crane_status_name(st));
+        if (k > 0) {
+            const int f = factored_in(&prev, &w), fs = factored_in(&prev, &c);
+            if (rel_diff(P, Pc, 36) > worst) worst = rel_diff(P, Pc, 36);
+            fact += f;
+            fact_spent += fs;
+            kept += fs && !f;
+            ++n;
+        }
+        if (plant_sample(x, u)) break;
+        memcpy(u_prev, u, sizeof u_prev);
+    }
+    EXPECT(worst <= 1e-9, "with the debt P differs from the debt-spent step's by %.3g", worst);
+    EXPECT(worst_bad <= 1e-9, "a corrupted debt: P differs by %.3g", worst_bad);
+    EXPECT(kept > 0 && 4 * fact < 3 * fact_spent,
+           "factorisations with the debt %ld, debt spent %ld (kept %ld)", fact, fact_spent, kept);
+    printf("# s1, noisy state: factorisations %ld with the debt, %ld with it spent, of %ld "
+           "steps; max rel. difference of P %.2e\n", fact, fact_spent, n, worst);
+}
+
 int main(void)
 {
     default_tuning(&tun);
@@ -321,6 +391,7 @@ int main(void)
     check_inverse();
     check_chain();
     check_corruption();
+    check_debt();
     if (failures) {
         fprintf(stderr, "%d failure(s)\n", failures);
         return 1;
