@@ -92,6 +92,8 @@ def figures(res: dict) -> dict:
     f["sim"] = _get(res["sim_time"], "runs")
     f["dask"] = _get(res["sweep_scaling"], "scaling_1_to_2_chunked")
     f["dask_runs"] = _get(res["sweep_scaling"], "growth", "counts")[-1]
+    # the same runs in forked processes without Dask (recorded since 2026-12-18)
+    f["dask_ceiling"] = res["sweep_scaling"].get("independent", {}).get("scaling_1_to_2")
     return f
 
 
@@ -124,8 +126,9 @@ def targets(f: dict) -> list:
              ("make sim <= 3 s after set-up", ", ".join(f"{k} {v:.1f} s"
                                                       for k, v in f["sim"].items()),
               min(f["sim"].values()) <= 3.0 and f["sim"]["figures drawn"] <= 3.0),
-             ("Dask 1 -> 2 workers >= 1.8x", f"{f['dask']:.2f}x ({f['dask_runs']} runs)",
-              f["dask"] >= 1.8)]
+             ("Dask 1 -> 2 workers >= 1.8x", f"{f['dask']:.2f}x ({f['dask_runs']} runs)" + (
+                 f"; two processes without Dask {f['dask_ceiling']:.2f}x"
+                 if f["dask_ceiling"] is not None else ""), f["dask"] >= 1.8)]
     return rows
 
 
@@ -167,7 +170,9 @@ def speed_block(f: dict) -> str:
                  f"RMSE {f32['rmse']:.1e} (relative); {f32['t_float']:.3g} vs "
                  f"{f32['t_double']:.3g} us")
     lines.append("make sim: " + ", ".join(f"{v:.1f} s ({k})" for k, v in f["sim"].items())
-                 + f"; Dask 1 -> 2 workers {f['dask']:.2f}x")
+                 + f"; Dask 1 -> 2 workers {f['dask']:.2f}x" + (
+                     f" (without Dask {f['dask_ceiling']:.2f}x)"
+                     if f["dask_ceiling"] is not None else ""))
     return "\n".join(lines) + "\n"
 
 

@@ -14,6 +14,11 @@ second:
   idle one waiting), the scaling from the medians; the task-per-run variant shows
   how much of the per-run cost is Dask's scheduling (a run of the C loop takes
   milliseconds, a task round trip is of the same order);
+- the machine's own ceiling: the same runs split over 1 and over 2 forked processes
+  without Dask (each warmed up, started together at a barrier, the slower one's time;
+  interleaved passes, the ratio of the medians): what two processes gain on this
+  machine at all (shared caches, a VM's sibling CPUs), against which Dask's 1 -> 2
+  scaling is its own overhead;
 - with 2 workers on growing run counts, chunked as ``sweep`` does, fitted as
   ``t = a + b n``: ``a`` is the fixed
   cost of a sweep on a running cluster, ``b`` the cost per run.
@@ -71,6 +76,34 @@ def time_serial(specs) -> float:
     elapsed = time.perf_counter() - tic
     _check(rows)
     return elapsed
+
+
+def _ceiling_child(specs, barrier, queue) -> None:
+    """One forked process of :func:`time_independent`: warm up, wait, run, report."""
+    sweep.run_one(specs[0])  # warm-up, untimed
+    barrier.wait()
+    tic = time.perf_counter()
+    rows = [sweep.run_one(s) for s in specs]
+    queue.put((time.perf_counter() - tic, sum(1 for r in rows if r.get("completed"))))
+
+
+def time_independent(specs, n_procs: int) -> float:
+    """Seconds for ``specs`` split over ``n_procs`` forked processes without Dask, all
+    started together after their warm-up: the slowest process's time."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    barrier, queue = ctx.Barrier(n_procs), ctx.Queue()
+    procs = [ctx.Process(target=_ceiling_child, args=(specs[i::n_procs], barrier, queue))
+             for i in range(n_procs)]
+    for proc in procs:
+        proc.start()
+    results = [queue.get() for _ in procs]
+    for proc in procs:
+        proc.join()
+    if sum(done for _, done in results) != len(specs):
+        raise SystemExit("error: runs of the ceiling measurement did not complete")
+    return max(t for t, _ in results)
 
 
 class Cluster:
@@ -144,6 +177,18 @@ def run(quick: bool = False, out=print) -> dict:
     res["serial"] = {"seconds": t, "runs_per_s": n_runs / t}
     out(f"\nserial, in-process (no Dask): {t:.2f} s, {n_runs / t:.1f} runs/s")
 
+    # the machine's ceiling, before any Dask thread exists in this process (fork);
+    # half the runs: the ratio, not the count, is what it measures
+    half = specs[:n_runs // 2]
+    ceiling = {1: [], 2: []}
+    for _ in range(REPEATS):
+        for n_procs in (1, 2):
+            ceiling[n_procs].append(time_independent(half, n_procs))
+    c1, c2 = statistics.median(ceiling[1]), statistics.median(ceiling[2])
+    res["independent"] = {"runs": len(half), "passes_s": ceiling, "scaling_1_to_2": c1 / c2}
+    out(f"without Dask, {len(half)} runs in 1 / 2 forked processes: median {c1:.2f} / "
+        f"{c2:.2f} s of {REPEATS} interleaved passes: {c1 / c2:.2f}x (the machine's ceiling)")
+
     per, clusters = {}, {}
     try:
         for n_workers in (1, 2):  # both up at once: the timings below interleave
@@ -190,7 +235,8 @@ def run(quick: bool = False, out=print) -> dict:
     chunked = per[2]["chunked_runs_per_s"] / per[1]["chunked_runs_per_s"]
     res["scaling_1_to_2_chunked"] = chunked
     out(f"1 -> 2 workers: {chunked:.2f}x the throughput in tasks of sweep.chunk_size runs "
-        f"(as sweep submits them), {scaling:.2f}x with a task per run")
+        f"(as sweep submits them), {scaling:.2f}x with a task per run; without Dask "
+        f"{res['independent']['scaling_1_to_2']:.2f}x")
     a, b = fit_line(list(growth), list(growth.values()))
     res["growth"] = {"counts": counts, "seconds": [growth[n] for n in counts],
                      "fixed_s": a, "per_run_s": b}
