@@ -169,6 +169,18 @@ static int plant_sample(double x[6], const double u[2])
     return 0;
 }
 
+/* the loops' start: u_prev the holding input, P the cold start's at x (work w) */
+static crane_status cold_start_at(const double *x, double *u_prev, double *P, crane_hinf_work *w)
+{
+    crane_hinf_info info;
+    double A[36], B[12], K[12];
+    crane_status st;
+    memcpy(u_prev, uff, 2 * sizeof u_prev[0]);
+    st = crane_hinf_linearize(x, u_prev, p, A, B);
+    if (st == CRANE_OK) st = crane_hinf_cold_start(A, B, &tun, P, K, &info, w);
+    return st;
+}
+
 /* one step from P_warm with a copy of w whose chain is broken: the plain start */
 static crane_status plain_step(const double *x, const double *u_prev, const double *P_warm,
                                const crane_hinf_work *w, double *P, int *iterations)
@@ -188,15 +200,13 @@ static void check_chain(void)
 {
     static crane_hinf_work w, keep;
     crane_hinf_info info;
-    double x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0}, A[36], B[12], P[36], Pw[36], Pp[36], K[12];
+    double x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0}, P[36], Pw[36], Pp[36], K[12];
     double u[2], u_prev[2], worst = 0.0;
     long it_chain = 0, it_plain = 0, used = 0, n = 0;
     int k, itp;
     crane_status st;
 
-    memcpy(u_prev, uff, sizeof u_prev);
-    st = crane_hinf_linearize(x, u_prev, p, A, B);
-    if (st == CRANE_OK) st = crane_hinf_cold_start(A, B, &tun, P, K, &info, &w);
+    st = cold_start_at(x, u_prev, P, &w);
     EXPECT(st == CRANE_OK, "cold start: %s", crane_status_name(st));
     for (k = 0; k < 1000 && st == CRANE_OK; ++k) {
         const int extrapolating = w.chain == CHAIN_TAG && w.extrapolate != 0;
@@ -250,14 +260,12 @@ static void check_corruption(void)
 {
     static crane_hinf_work w, c;
     crane_hinf_info info;
-    double x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0}, A[36], B[12], P[36], K[12], u[2], u_prev[2];
+    double x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0}, P[36], K[12], u[2], u_prev[2];
     double Pref[36], Pc[36], Pfresh[36];
     int k, pattern, itp;
     crane_status st;
 
-    memcpy(u_prev, uff, sizeof u_prev);
-    st = crane_hinf_linearize(x, u_prev, p, A, B);
-    if (st == CRANE_OK) st = crane_hinf_cold_start(A, B, &tun, P, K, &info, &w);
+    st = cold_start_at(x, u_prev, P, &w);
     for (k = 0; k < 700 && st == CRANE_OK; ++k) {
         st = crane_hinf_step(x, u_prev, xd, uff, p, &tun, P, u, K, P, &info, &w);
         if (plant_sample(x, u)) break;
@@ -333,15 +341,13 @@ static void check_debt(void)
     static const double noise[6] = {1e-3, 1e-2, 1e-3, 1e-2, 2e-3, 2e-2};
     static const char *names[] = {"NaN", "negative", "huge"};
     crane_hinf_info info;
-    double x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0}, xh[6], A[36], B[12], P[36], Pc[36], K[12];
+    double x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0}, xh[6], P[36], Pc[36], K[12];
     double u[2], uc[2], u_prev[2], worst = 0.0, worst_bad = 0.0;
     long fact = 0, fact_spent = 0, kept = 0, n = 0;
     int k, i, pattern;
     crane_status st;
 
-    memcpy(u_prev, uff, sizeof u_prev);
-    st = crane_hinf_linearize(x, u_prev, p, A, B);
-    if (st == CRANE_OK) st = crane_hinf_cold_start(A, B, &tun, P, K, &info, &w);
+    st = cold_start_at(x, u_prev, P, &w);
     EXPECT(st == CRANE_OK, "debt: cold start: %s", crane_status_name(st));
     for (k = 0; k < 1000 && st == CRANE_OK; ++k) {
         for (i = 0; i < 6; ++i) xh[i] = x[i] + noise[i] * 2.0 * uniform();
