@@ -365,24 +365,44 @@ def _end_rest_mask(n_ctrl: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=None)
+def _basis_function(n_ctrl: int) -> ca.Function:
+    """tau -> the basis of :func:`_knots` (n_ctrl,) and its first four derivatives in
+    tau at one point, by CasADi's B-spline (de Boor; its derivatives are B-splines of
+    lower degree). CasADi instead of ``scipy.interpolate.BSpline``: that package takes
+    ~0.4 s to import, a third of a fresh process's first plan; the two agree to
+    round-off (tests/test_planner.py::test_the_spline_basis_equals_scipys)."""
+    tau = ca.MX.sym("tau")
+    b = ca.bspline(tau, ca.DM(np.eye(n_ctrl).ravel(order="F")),
+                   [[float(k) for k in _knots(n_ctrl)]], [DEGREE], n_ctrl, {})
+    out = [b]
+    for _ in range(4):
+        out.append(ca.jacobian(out[-1], tau))
+    return ca.Function("plan_basis", [tau], out)
+
+
+def _basis_at(n_ctrl: int, tau) -> tuple:
+    """(B_0..B_4), each (len(tau), n_ctrl): d^k/dtau^k of the basis at tau in [0, 1]."""
+    tau = np.atleast_1d(np.asarray(tau, dtype=float))
+    out = _basis_function(n_ctrl).map(tau.size)(tau.reshape(1, -1))
+    return tuple(np.array(o).T for o in out)
+
+
+@lru_cache(maxsize=None)
 def _basis(n_ctrl: int, n_grid: int) -> tuple:
     """(B_0..B_4), each (n_grid, n_ctrl): d^k/dtau^k of the basis on the uniform tau grid."""
-    tau = np.linspace(0.0, 1.0, n_grid)
-    spl = _bspline(_knots(n_ctrl), np.eye(n_ctrl), DEGREE)
-    return tuple(np.asarray(spl.derivative(k)(tau) if k else spl(tau)) for k in range(5))
+    return _basis_at(n_ctrl, np.linspace(0.0, 1.0, n_grid))
 
 
-def _jets(C: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
+def _jets(C: np.ndarray, T: float, t: np.ndarray, basis: tuple | None = None) -> np.ndarray:
     """Flat-output jets (N, 2, 5) of the spline C (2, n_ctrl) with duration T at times t
     (before 0 the start's jet; after T at rest: the end's accelerations may be nonzero,
-    :func:`_end_rest_mask`)."""
+    :func:`_end_rest_mask`). ``basis``: :func:`_basis_at` at t / T in [0, 1], if the
+    caller has it (the dense check's fixed points, :func:`_check_basis`)."""
     t = np.atleast_1d(np.asarray(t, dtype=float))
-    tau = np.clip(t / T, 0.0, 1.0)
-    spl = _bspline(_knots(C.shape[1]), C.T, DEGREE)
-    out = np.empty((tau.size, 2, 5))
-    out[:, :, 0] = spl(tau)
-    for k in range(1, 5):
-        out[:, :, k] = spl.derivative(k)(tau) / T**k
+    B = _basis_at(C.shape[1], np.clip(t / T, 0.0, 1.0)) if basis is None else basis
+    out = np.empty((t.size, 2, 5))
+    for k in range(5):
+        out[:, :, k] = (B[k] @ C.T) / T**k
     out[t > T * (1 + 1e-12), :, 1:] = 0.0  # (round-off at t = T: the left limit)
     return out
 
@@ -865,14 +885,6 @@ def _describe(name: str, lo: float, hi: float) -> str:
             "T2_split_hi": "cable 2 tension at the heaviest cart of split_cart_mass",
             "cart_link": "cart acceleration + g along the link"}[name]
     return f"{what} in [{lo:.4g}, {hi:.4g}]"
-
-
-def _bspline(*args):
-    """``scipy.interpolate.BSpline(*args)``, imported on first use: the package takes
-    ~0.8 s to import and a plan loaded from the sim's plan cache never needs it."""
-    from scipy.interpolate import BSpline
-
-    return BSpline(*args)
 
 
 # --------------------------------------------------------------- the reference
@@ -1374,8 +1386,8 @@ class _Problem:
         """The start w (C, T) on this problem's spline closest (least squares) to C."""
         n = self.n
         tau = np.linspace(0.0, 1.0, 8 * n)
-        path = _bspline(_knots(C.shape[1]), C.T, DEGREE)(tau)
-        Cf = np.linalg.lstsq(_bspline(_knots(n), np.eye(n), DEGREE)(tau), path, rcond=None)[0]
+        path = _basis_at(C.shape[1], tau)[0] @ C.T
+        Cf = np.linalg.lstsq(_basis_at(n, tau)[0], path, rcond=None)[0]
         Cf[self.end_mask] = np.broadcast_to(self.move.p_end, Cf.shape)[self.end_mask]
         return np.concatenate([Cf.ravel(), [T]])
 
@@ -1530,6 +1542,13 @@ def _check_points(n_ctrl: int, n_grid: int) -> tuple[np.ndarray, np.ndarray]:
             np.unique(_knots(n_ctrl))[1:-1])
 
 
+@lru_cache(maxsize=8)
+def _check_basis(n_ctrl: int, n_grid: int) -> tuple:
+    """:func:`_basis_at` at the dense check's points (:func:`_check_points`, in order):
+    the same for every plan on this grid."""
+    return _basis_at(n_ctrl, np.concatenate(_check_points(n_ctrl, n_grid)))
+
+
 def _interval_excess(move: _Move, plan: _Continuous, names: list, lo, hi, n_ctrl: int,
                      n_grid: int) -> tuple[np.ndarray, np.ndarray]:
     """(low, high), each (len(names), n_grid - 1): by how much the rows G_NAMES[names] of
@@ -1542,7 +1561,7 @@ def _interval_excess(move: _Move, plan: _Continuous, names: list, lo, hi, n_ctrl
     t, knots = _check_points(n_ctrl, n_grid)
     span = np.minimum((knots * (n_grid - 1)).astype(int), n_grid - 2)
     G = _dense_g(plan.C, plan.T, move.params, move.geom, move.limits,
-                 np.concatenate([t, knots]) * plan.T)[names]
+                 np.concatenate([t, knots]) * plan.T, _check_basis(n_ctrl, n_grid))[names]
     Gu, Gk = G[:, :t.size], G[:, t.size:]
     low = (lo - Gu)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
     high = (Gu - hi)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
@@ -1644,8 +1663,10 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
                            f"{geom.T_max:g}] N (tensions {T_lo:.4g} .. {T_hi:.4g} N); "
                            "raise tension_margin", constraint="tension")
     # on the dense check's points, the knots (the torque's corners) among them
+    n_ctrl, n_grid = C.shape[1], plan.stats["n_grid"]
     Gf = _dense_g(C, T_opt, params, geom, limits,
-                  np.union1d(*_check_points(C.shape[1], plan.stats["n_grid"])) * T_opt)
+                  np.concatenate(_check_points(n_ctrl, n_grid)) * T_opt,
+                  _check_basis(n_ctrl, n_grid))
     peaks = {"theta_abs": float(np.abs(Gf[2]).max()),
              "tau_abs": float(np.abs(Gf[3:5]).max()),
              "power_abs": float(np.abs(Gf[5:7]).max()),
@@ -1696,10 +1717,11 @@ def _point_map(n: int) -> ca.Function:
     return _point_function().map(n)  # built once per length (the checks reuse two)
 
 
-def _dense_g(C, T, params, geom, limits, t) -> np.ndarray:
-    """Constraint values (11, len(t)) of the continuous plan at times t (for checks)."""
+def _dense_g(C, T, params, geom, limits, t, basis: tuple | None = None) -> np.ndarray:
+    """Constraint values (11, len(t)) of the continuous plan at times t (for checks);
+    ``basis`` as for :func:`_jets`."""
     point = _point_map(len(t))
-    Y = _jets(C, T, t)
+    Y = _jets(C, T, t, basis)
     H = np.concatenate(list(Y), axis=1)
     P = np.tile(params.vector()[:, None], (1, len(t)))
     Gv = np.tile(_geo_vector(geom, limits, params)[:, None], (1, len(t)))
@@ -1731,10 +1753,10 @@ def _fit_path(move: _Move, n: int, tau: np.ndarray, path: np.ndarray, T: float) 
     """w (C, T) of the spline on n control points closest (least squares) to the payload
     path (2, len(tau)) at tau = t / T, with the start's position and velocity met and the
     last DEGREE control points at the target (the end conditions of _end_rest_mask)."""
-    spl = _bspline(_knots(n), np.eye(n), DEGREE)
-    Bm = spl(tau)
+    Bm = _basis_at(n, tau)[0]
     jet0 = np.array([move.p_start, np.zeros(2)])  # start: position and velocity
-    E = np.array([np.asarray(spl.derivative(1)(0.0)), np.asarray(spl(0.0))])[::-1]
+    B0 = _basis_at(n, 0.0)
+    E = np.array([B0[1][0], B0[0][0]])[::-1]
     free = n - DEGREE  # the last DEGREE control points at p_end: a smooth stop (meets
     # the end conditions of _end_rest_mask)
     fixed = np.tile(move.p_end, (DEGREE, 1))

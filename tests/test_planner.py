@@ -31,6 +31,34 @@ def plans():
     return get
 
 
+@pytest.mark.parametrize("n_ctrl", [planner.COARSE[0], planner.N_CTRL, planner.N_CTRL_FINE])
+def test_the_spline_basis_equals_scipys(n_ctrl):
+    """The planner's B-spline basis and jets (CasADi's B-spline) against SciPy's BSpline,
+    an independent implementation, at random points, the knots and both ends."""
+    from scipy.interpolate import BSpline
+
+    knots = planner._knots(n_ctrl)
+    rng = np.random.default_rng(n_ctrl)
+    tau = np.concatenate([[0.0, 1.0], np.unique(knots), rng.uniform(0, 1, 200)])
+    spl = BSpline(knots, np.eye(n_ctrl), planner.DEGREE)
+    ours = planner._basis_at(n_ctrl, tau)
+    for k in range(5):
+        ref = spl.derivative(k)(tau) if k else spl(tau)
+        assert np.abs(ours[k] - ref).max() <= 1e-13 * np.abs(ref).max(), k
+    C, T = rng.standard_normal((2, n_ctrl)), 1.7
+    jets = planner._jets(C, T, tau * T)
+    path = BSpline(knots, C.T, planner.DEGREE)
+    for k in range(5):
+        ref = (path.derivative(k)(tau) if k else path(tau)) / T**k
+        if k:
+            ref[tau * T > T * (1 + 1e-12)] = 0.0
+        assert np.abs(jets[:, :, k] - ref).max() <= 1e-12 * np.abs(ref).max(), k
+    # the dense check's cached basis is the basis at its points
+    pts = np.concatenate(planner._check_points(n_ctrl, 81))
+    for a, b in zip(planner._check_basis(n_ctrl, 81), planner._basis_at(n_ctrl, pts)):
+        assert np.array_equal(a, b)
+
+
 def test_compact_flat_maps_match_the_generated_ones():
     rng = np.random.default_rng(SEED)
     f = planner._point_function()
