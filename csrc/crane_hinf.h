@@ -18,10 +18,11 @@
  *      and the contraction, |D| q / (1 - q), is below CRANE_FORWARD_TOL
  *      max(1, max|P|); at most tuning.max_iter steps (bounded time, worst case
  *      about 24 kflop per iteration + 13.5 kflop: docs/speed.md). The last factored
- *      operator may be reused
- *      from the work struct (chord steps; a step that does not halve the
- *      residual is undone and refactored); the work struct's contents never
- *      affect correctness, every iterate is checked;
+ *      operator may be reused from the work struct (chord steps; refactored when
+ *      it contracts slower than 1e-2, except for a few slow steps at up to 5e-2
+ *      off a smooth trajectory, where a noisy estimate moves the operating point;
+ *      a step that does not halve the residual is undone and refactored); the
+ *      work struct's contents never affect correctness, every iterate is checked;
  *   3. accept the solution exactly as crane_ctrl/hinf.py judge does:
  *      finite, positive definite (Cholesky), backward error
  *      ||R||_F / (||Q||_F + 2 ||A||_F ||P||_F + ||S||_F ||P||_F^2) < 1e-12,
