@@ -294,10 +294,10 @@ def pool_tasks(jobs, n_workers: int) -> list[list[Job]]:
     """The jobs grouped into the worker pool's tasks, the longest first.
 
     The planned moves (Table S) go into ``ceil(n_workers / 2)`` tasks (one with 2
-    workers): each process that plans pays the planner's NLP build and first solve
-    (about 0.5 s CPU; 1.7 s before the planner's spline basis moved from
-    scipy.interpolate to CasADi and other speed-ups), and with the default jobs the
-    8 moves take a little longer than all the other runs together (8.5 s against
+    workers): each process that plans pays the NLP's build with its first plan (0.52
+    against 0.30 s CPU for a later one; 0.73 s while the spline basis came from
+    scipy.interpolate, 2026-12-18, docs/planner.md), and with the default jobs the
+    8 moves took a little longer than all the other runs together (8.5 s against
     6.6 s in one run at load 4, docs/speed.md), which the other workers share
     meanwhile; the moves' progress
     lines come when their task ends. Then the runs that draw figures (~1 s per figure
