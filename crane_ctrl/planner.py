@@ -1549,6 +1549,14 @@ def _check_basis(n_ctrl: int, n_grid: int) -> tuple:
     return _basis_at(n_ctrl, np.concatenate(_check_points(n_ctrl, n_grid)))
 
 
+def _check_g(C, T, params, geom, limits, n_ctrl: int, n_grid: int) -> np.ndarray:
+    """:func:`_dense_g` at the dense check's points (:func:`_check_points`, in order:
+    the samples, then the knots) of the plan (C, T) on the spline of n_ctrl points."""
+    return _dense_g(C, T, params, geom, limits,
+                    np.concatenate(_check_points(n_ctrl, n_grid)) * T,
+                    _check_basis(n_ctrl, n_grid))
+
+
 def _interval_excess(move: _Move, plan: _Continuous, names: list, lo, hi, n_ctrl: int,
                      n_grid: int) -> tuple[np.ndarray, np.ndarray]:
     """(low, high), each (len(names), n_grid - 1): by how much the rows G_NAMES[names] of
@@ -1560,8 +1568,7 @@ def _interval_excess(move: _Move, plan: _Continuous, names: list, lo, hi, n_ctrl
     nt = len(names)
     t, knots = _check_points(n_ctrl, n_grid)
     span = np.minimum((knots * (n_grid - 1)).astype(int), n_grid - 2)
-    G = _dense_g(plan.C, plan.T, move.params, move.geom, move.limits,
-                 np.concatenate([t, knots]) * plan.T, _check_basis(n_ctrl, n_grid))[names]
+    G = _check_g(plan.C, plan.T, move.params, move.geom, move.limits, n_ctrl, n_grid)[names]
     Gu, Gk = G[:, :t.size], G[:, t.size:]
     low = (lo - Gu)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
     high = (Gu - hi)[:, :-1].reshape(nt, n_grid - 1, DIP_SAMPLES).max(2)
@@ -1663,10 +1670,7 @@ def _sampled_plan(move: _Move, plan: _Continuous, Ts: float, substeps: int,
                            f"{geom.T_max:g}] N (tensions {T_lo:.4g} .. {T_hi:.4g} N); "
                            "raise tension_margin", constraint="tension")
     # on the dense check's points, the knots (the torque's corners) among them
-    n_ctrl, n_grid = C.shape[1], plan.stats["n_grid"]
-    Gf = _dense_g(C, T_opt, params, geom, limits,
-                  np.concatenate(_check_points(n_ctrl, n_grid)) * T_opt,
-                  _check_basis(n_ctrl, n_grid))
+    Gf = _check_g(C, T_opt, params, geom, limits, C.shape[1], plan.stats["n_grid"])
     peaks = {"theta_abs": float(np.abs(Gf[2]).max()),
              "tau_abs": float(np.abs(Gf[3:5]).max()),
              "power_abs": float(np.abs(Gf[5:7]).max()),
