@@ -855,7 +855,8 @@ class SimConfig_C(ctypes.Structure):
                 ("use_filter", ctypes.c_int), ("hold", ctypes.c_int),
                 ("mass_estimate", ctypes.c_int), ("mass_range", ctypes.c_double * 2),
                 ("tension_projection", ctypes.c_int), ("tension_band", ctypes.c_double * 2),
-                ("motors", ctypes.c_double * 4), ("n_rho_fallback", ctypes.c_int),
+                ("motors", ctypes.c_double * 4), ("drum", ctypes.c_double * 3),
+                ("n_rho_fallback", ctypes.c_int),
                 ("rho_fallback", ctypes.c_double * MAX_RHO_FALLBACK),
                 ("rho_backoff", ctypes.c_double)]
 
@@ -871,8 +872,9 @@ SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
 SIM_OK, SIM_CONTROL_FAILED, SIM_FILTER_FAILED, SIM_DIVERGED, SIM_BAD_INPUT, \
     SIM_TENSION_SINGULAR = range(6)
 SIM_FLAG_COLD, SIM_FLAG_HELD, SIM_FLAG_FILTER, SIM_FLAG_PROJECTED, SIM_FLAG_BUDGET, \
-    SIM_FLAG_RHO_RAISED, SIM_FLAG_BACKED_OFF = 1, 2, 4, 8, 16, 32, 64
-SIM_RHO_RUNG_SHIFT = 8  # flags >> this: j + 1 of the rho_fallback factor that solved
+    SIM_FLAG_RHO_RAISED, SIM_FLAG_BACKED_OFF, SIM_FLAG_TORQUE_LIMITED, \
+    SIM_FLAG_TORQUE_INFEASIBLE = 1, 2, 4, 8, 16, 32, 64, 128, 256
+SIM_RHO_RUNG_SHIFT = 9  # flags >> this: j + 1 of the rho_fallback factor that solved
 
 
 def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = None,
@@ -957,6 +959,13 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
         extra["tension_projected"] = projected.astype(int)
         if projected.size:  # as the per-sample controllers' counts: present when > 0
             stats["tension_projected"] = int(projected.size)
+        if config.torque_limit:
+            for key, bit in (("torque_limited", SIM_FLAG_TORQUE_LIMITED),
+                             ("torque_infeasible", SIM_FLAG_TORQUE_INFEASIBLE)):
+                ks = np.nonzero(flags & bit)[0]
+                extra[key] = ks.astype(int)
+                if ks.size:
+                    stats[key] = int(ks.size)
     if config.mass_estimate != "none":  # the model p the C step used (same formula)
         est = [estimated_params(params.vector(), d, config.mass_estimate) for d in DH]
         extra["p_hat"] = np.array([e[0] for e in est])
@@ -1021,10 +1030,12 @@ def _sim_config(params, plant_params, config, geom) -> "SimConfig_C":
     cfg.mass_estimate = SIM_MASS_ESTIMATE[config.mass_estimate]
     cfg.mass_range[:] = list(MASS_ESTIMATE_RANGE)  # the clip, passed in (C keeps no copy)
     if config.tension_projection:
-        proj = TensionProjection(geom or CableGeometry(), config.projection_margin)
-        cfg.tension_projection = 1
+        g = geom or CableGeometry()
+        proj = TensionProjection(g, config.projection_margin)
+        cfg.tension_projection = 2 if config.torque_limit else 1
         cfg.tension_band[:] = [proj.lo, proj.hi]
         cfg.motors[:] = list(proj.motors)
+        cfg.drum[:] = [g.drum_radius, g.I_a, g.I_b]
     cfg.n_rho_fallback = len(config.rho_fallback)  # LoopConfig checked the factors
     cfg.rho_fallback[:len(config.rho_fallback)] = list(config.rho_fallback)
     cfg.rho_backoff = config.rho_backoff

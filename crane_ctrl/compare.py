@@ -114,6 +114,16 @@ class _Recorder:
         return self.inner.projected
 
     @property
+    def torque_limited(self):
+        """The wrapped controller's samples shaped by the torque limit."""
+        return self.inner.torque_limited
+
+    @property
+    def torque_infeasible(self):
+        """The wrapped controller's samples where no tension met the torque limit."""
+        return self.inner.torque_infeasible
+
+    @property
     def K(self):
         """The wrapped controller's gain."""
         return self.inner.K

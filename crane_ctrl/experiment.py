@@ -159,6 +159,12 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         # samples where the tension projection changed u (None: projection off)
         "tension_projected": (int(run.extra["tension_projected"].size)
                               if "tension_projected" in run.extra else None),
+        # samples where the winch torque limit shaped u, and where no tension in the
+        # band met it (None: loop.torque_limit off)
+        "torque_limited": (int(run.extra["torque_limited"].size)
+                           if "torque_limited" in run.extra else None),
+        "torque_infeasible": (int(run.extra["torque_infeasible"].size)
+                              if "torque_infeasible" in run.extra else None),
         # samples solved at a raised rho (rho scheduling; None: loop.rho_fallback off)
         "rho_raised": (int(run.extra["rho_raised"].size) if "rho_raised" in run.extra
                        else None),

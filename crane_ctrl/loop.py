@@ -250,6 +250,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         extra.update(p_hat=PH, mass_clipped=n_clipped)
     if config.tension_projection:
         extra["tension_projected"] = np.array(controller.projected, dtype=int)
+        if config.torque_limit:
+            extra.update(torque_extra(controller))
     if getattr(controller, "rho_fallback", ()):  # rho scheduling on (the controller's)
         extra.update(rho_raised_extra(controller.rho_raised))
     # the per-sample loop above stays inline: a call per sample would cost more than
@@ -294,6 +296,13 @@ def _weigh(reference, filt, controller, x_hat, k: int, t: float):
     return p_w, reference.record["plan_wall_s"]
 
 
+def torque_extra(controller) -> dict:
+    """``extra["torque_limited"]``, ``["torque_infeasible"]``: the samples where the winch
+    torque limit shaped u, and where no tension in the band met it."""
+    return {"torque_limited": np.array(controller.torque_limited, dtype=int),
+            "torque_infeasible": np.array(controller.torque_infeasible, dtype=int)}
+
+
 def _attach_projection(controller, config: LoopConfig, geom) -> None:
     """Give ``controller`` the tension projection of ``config`` (``crane_ctrl.tension``);
     ValueError if it cannot project its input."""
@@ -302,7 +311,8 @@ def _attach_projection(controller, config: LoopConfig, geom) -> None:
                          f"{getattr(controller, 'name', type(controller).__name__)!r} "
                          "cannot project its input (no set_tension_projection)")
     controller.set_tension_projection(
-        TensionProjection(geom or CableGeometry(), config.projection_margin))
+        TensionProjection(geom or CableGeometry(), config.projection_margin,
+                          torque_limit=config.torque_limit))
 
 
 def _make_filter(x0, params, config, filter_settings, disturbance_settings):

@@ -191,6 +191,9 @@ SETTINGS = (
     Setting("loop.tension_projection", "bool", True,
             "apply the closest cable-feasible input (Riccati input metric) where the "
             "feedback's tensions leave [T_min + margin, T_max - margin] (counted)", cli=True),
+    Setting("loop.torque_limit", "bool", False,
+            "with loop.tension_projection: also keep each winch torque within +-r_d "
+            "(T_max - margin), as the model predicts it at the estimate (counted)", cli=True),
     Setting("loop.projection_margin", "nonneg", 0.05,
             "tension margin (N) of loop.tension_projection on both sides of [T_min, T_max] "
             "(it acts at the estimated cart position)"),
@@ -498,6 +501,7 @@ class LoopConfig:
     offset_free: bool = default("loop.offset_free")
     mass_estimate: str = default("loop.mass_estimate")
     tension_projection: bool = default("loop.tension_projection")
+    torque_limit: bool = default("loop.torque_limit")
     projection_margin: float = default("loop.projection_margin")
     #: factors of rho tried on a sample without a valid solution (a tuple; () off)
     rho_fallback: tuple = tuple(default("loop.rho_fallback"))
@@ -519,9 +523,12 @@ class LoopConfig:
         if not (_number(self.projection_margin) and self.projection_margin >= 0):
             raise ValueError(f"projection_margin must be a finite number >= 0 N; got "
                              f"{self.projection_margin!r}")
-        for name in ("offset_free", "warm_start", "tension_projection"):
+        for name in ("offset_free", "warm_start", "tension_projection", "torque_limit"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False; got {getattr(self, name)!r}")
+        if self.torque_limit and not self.tension_projection:
+            raise ValueError("torque_limit=True needs tension_projection=True (the torque "
+                             "limit is part of the tension projection)")
         if self.mass_estimate != "none" and not self.offset_free:
             raise ValueError(f"mass_estimate={self.mass_estimate!r} needs offset_free=True "
                              "(the mass comes from the disturbance estimate)")
@@ -609,6 +616,7 @@ def run_settings(config: LoopConfig, tuning: Tuning, *, controller: str, seed: i
             "state_source": config.state_source, "offset_free": config.offset_free,
             "mass_estimate": config.mass_estimate, "riccati_policy": config.riccati_policy,
             "tension_projection": config.tension_projection,
+            **({"torque_limit": True} if config.torque_limit else {}),
             "projection_margin": config.projection_margin,
             **({"rho_fallback": list(config.rho_fallback)} if config.rho_fallback else {}),
             **({"rho_backoff": config.rho_backoff} if config.rho_backoff else {}),

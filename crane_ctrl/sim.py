@@ -898,6 +898,12 @@ def observations(ctx) -> list:
                if len(projected) == len(cab) else
                "The tension projection is off: the model's input is a cart force, so the "
                "controller does not know cables only pull.")
+        limited = [r["torque_limited"] for r in cab if r.get("torque_limited") is not None]
+        if len(limited) == len(cab):
+            infeasible = sum(r.get("torque_infeasible") or 0 for r in cab)
+            why += (f" The winch torque limit shaped {sum(limited)} of those samples, in "
+                    f"{sum(1 for n in limited if n)} runs (loop.torque_limit; no tension in "
+                    f"the band met it on {infeasible}).")
         out.append(f"- Cables: {len(slack)} of {len(cab)} step responses ask for a slack "
                    f"(or pushing) cable on some samples; the lowest tension asked for is "
                    f"{worst['cables']['T_min_seen']:.2f} N ({worst['name']}). {why}")

@@ -108,6 +108,7 @@ FLAT_SETTINGS = {"duration": "loop.duration", "state_source": "loop.state_source
                  "backend": "loop.backend", "mass_estimate": "loop.mass_estimate",
                  "rho_fallback": "loop.rho_fallback",
                  "tension_projection": "loop.tension_projection",
+                 "torque_limit": "loop.torque_limit",
                  "reference": "planner.reference"}
 #: old sweep-file spellings -> the names used everywhere else (warned about)
 DEPRECATED_KEYS = {"state": "state_source"}
@@ -125,7 +126,8 @@ RESOLVED = (["state_source", "duration", "seed", "riccati_policy"]
 METRICS = ([f"rmse_{s}" for s in STATE_NAMES] + ["rmse_pos"]
            + [f"tconv_{s}" for s in STATE_NAMES]
            + ["t_conv", "final_pos_error", "settling_time", "converged", "peak_swing", "effort",
-              "riccati_failures", "rho_raised", "tension_projected", "tension_violations",
+              "riccati_failures", "rho_raised", "tension_projected", "torque_limited",
+              "tension_violations",
               "slack_samples", "compute_time",
               "completed", "success", "error", "lost"])
 TIMING_COLUMNS = ("compute_time",)  # wall-clock: differ between otherwise identical runs
@@ -570,6 +572,8 @@ def _metrics(result, row: dict):
     # projection changed (loop.tension_projection); 0 with the setting off
     row["rho_raised"] = int(np.size(result.extra.get("rho_raised", ())))
     row["tension_projected"] = int(np.size(result.extra.get("tension_projected", ())))
+    # samples the winch torque limit shaped (loop.torque_limit); 0 with it off
+    row["torque_limited"] = int(np.size(result.extra.get("torque_limited", ())))
     row["compute_time"] = float(np.sum(result.step_times))
     try:
         counts = tension_counts(result.x, result.u, CableGeometry())

@@ -36,7 +36,7 @@ static const crane_abi_entry FIELDS[] = {
     F(crane_sim_config, substeps), F(crane_sim_config, n), F(crane_sim_config, use_filter),
     F(crane_sim_config, hold), F(crane_sim_config, mass_estimate),
     F(crane_sim_config, mass_range), F(crane_sim_config, tension_projection),
-    F(crane_sim_config, tension_band), F(crane_sim_config, motors),
+    F(crane_sim_config, tension_band), F(crane_sim_config, motors), F(crane_sim_config, drum),
     F(crane_sim_config, n_rho_fallback), F(crane_sim_config, rho_fallback),
     F(crane_sim_config, rho_backoff),
 };

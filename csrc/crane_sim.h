@@ -86,7 +86,12 @@ typedef enum {
                                      bits from CRANE_SIM_RHO_RUNG_SHIFT up */
 #define CRANE_SIM_FLAG_BACKED_OFF 64 /* rho itself solved but not rho / (1 + rho_backoff):
                                      the ladder gave K (with FLAG_RHO_RAISED) or FLAG_HELD */
-#define CRANE_SIM_RHO_RUNG_SHIFT 8
+#define CRANE_SIM_FLAG_TORQUE_LIMITED 128 /* tension_projection = 2: a winch torque limit
+                                     shaped u(k) (with FLAG_PROJECTED) */
+#define CRANE_SIM_FLAG_TORQUE_INFEASIBLE 256 /* tension_projection = 2: no tension in the
+                                     band met the torque limit; u(k) is the tension
+                                     projection (FLAG_PROJECTED if it moved u) */
+#define CRANE_SIM_RHO_RUNG_SHIFT 9
 
 typedef struct {
     double p_model[4];  /* the controller's (and filter's) model [M, m, L3, g], > 0 */
@@ -107,9 +112,16 @@ typedef struct {
     int tension_projection; /* 1: where u(k)'s cable tensions at the cart position of
                            xhat(k) leave tension_band, apply the closest input whose
                            tensions are inside (Euclidean: the Riccati cost's input
-                           weight r I; crane_ctrl/tension.py); flags[k] records it */
+                           weight r I; crane_ctrl/tension.py); flags[k] records it;
+                           2: the same, and the winch torques tau_i = r_d T_i - (I_i / r_d)
+                           Lddot_i predicted by the controller's model at xhat(k) kept
+                           within |tau_i| <= r_d tension_band[1] (crane_ctrl/tension.py:
+                           the closest input in that polygon; FLAG_TORQUE_LIMITED,
+                           FLAG_TORQUE_INFEASIBLE); 0: off */
     double tension_band[2]; /* with tension_projection: [lo, hi] N, lo < hi */
     double motors[4];   /* with tension_projection: motor positions x_a, y_a, x_b, y_b (m) */
+    double drum[3];     /* with tension_projection = 2: drum radius r_d > 0 (m) and the
+                           drum inertias I_a, I_b >= 0 (kg m^2) */
     int n_rho_fallback; /* rho scheduling: 0 off, else the number of factors below */
     double rho_fallback[CRANE_SIM_MAX_RHO_FALLBACK]; /* factors > 1, strictly increasing
                            (the caller's, settings.RHO_FALLBACK; no copy here): a sample

@@ -110,3 +110,115 @@ def test_the_baselines_project_like_the_hinf_controller():
         sol = lsq_linear(E, law[j], bounds=(GEOM.T_min + margin, GEOM.T_max - margin),
                          method="bvls", tol=1e-14)
         np.testing.assert_allclose(run.u[j], E @ sol.x, rtol=0, atol=1e-8)
+
+
+def _affine_maps(x, p):
+    """Tensions and winch torques as affine functions of the input at the state x, from
+    the cable layer and the model (cables.tensions, cables.winch_torques, model.xdot):
+    (Mt, ct, Mq, cq) with T = Mt v + ct, tau = Mq v + cq (exact: both are affine in v)."""
+    from crane_ctrl import model
+    from crane_ctrl.cables import winch_torques
+
+    def tq(v):
+        T = np.array(tensions(x[0], x[2], v, GEOM), dtype=float)
+        a = model.xdot(x, v, p)[[1, 3]]
+        return T, winch_torques(x, a, T, GEOM)
+
+    (T0, q0), (T1, q1), (T2, q2) = tq([0.0, 0.0]), tq([1.0, 0.0]), tq([0.0, 1.0])
+    return (np.column_stack([T1 - T0, T2 - T0]), T0, np.column_stack([q1 - q0, q2 - q0]), q0)
+
+
+def test_torque_limit_is_the_closest_feasible_input():
+    """With the winch torque limit the projection is the closest input (Euclidean) whose
+    tensions are in the band and whose torques, from cables.winch_torques with the
+    model's cart acceleration, are within r_d hi: against SciPy's SLSQP on the same
+    constraints built from the cable layer, at random states and inputs; where no input
+    meets both, SciPy's linprog finds the polygon empty too."""
+    from scipy.optimize import linprog, minimize
+
+    from crane_ctrl.tension import PROJECTED, TORQUE_INFEASIBLE, TORQUE_LIMITED
+
+    rng = np.random.default_rng(SEED + 1)
+    p = Params().vector()
+    proj = TensionProjection(GEOM, margin=0.5, torque_limit=True)
+    tmax = GEOM.drum_radius * proj.hi
+    counts = {"kept": 0, "tension": 0, "torque": 0, "infeasible": 0}
+    draws = [(np.array([rng.uniform(-1.5, 1.5), rng.normal(scale=1.5), rng.uniform(0.0, 2.6),
+                        rng.normal(scale=1.5), rng.uniform(-0.5, 0.5), rng.normal()]),
+              rng.normal(scale=40.0, size=2) + [0.0, 20.0]) for _ in range(300)]
+    # 30 m/s across both cables: each needs Lddot ~ 160 m/s^2 (the velocity across the
+    # cable squared over its length), more braking torque (I / r_d) Lddot than the band
+    # leaves: no tension in the band meets the limit
+    draws.append((np.array([0.0, 30.0, 1.0, 0.0, 0.0, 0.0]), np.array([0.0, 20.0])))
+    for x, u in draws:
+        v, what = proj.at_state(x, u, p)
+        Mt, ct, Mq, cq = _affine_maps(x, p)
+        A = np.vstack([Mt, -Mt, Mq, -Mq])
+        b = np.concatenate([proj.hi - ct, ct - proj.lo, tmax - cq, tmax + cq])
+        feasible_u = np.all(A @ u <= b + 1e-9)
+        if what == 0:
+            counts["kept"] += 1
+            assert feasible_u
+            np.testing.assert_array_equal(v, u)
+            continue
+        if what & TORQUE_INFEASIBLE:
+            counts["infeasible"] += 1
+            lp = linprog(np.zeros(2), A_ub=A, b_ub=b - 1e-7, bounds=[(None, None)] * 2)
+            assert lp.status == 2, "the polygon is not empty"
+            continue
+        assert what & PROJECTED and not feasible_u
+        counts["torque" if what & TORQUE_LIMITED else "tension"] += 1
+        # from u (infeasible) so that SLSQP walks to the optimum itself
+        ref = minimize(lambda w, u=u: 0.5 * np.sum((w - u) ** 2), u,
+                       jac=lambda w, u=u: w - u, method="SLSQP",
+                       constraints=[{"type": "ineq", "fun": lambda w, A=A, b=b: b - A @ w,
+                                     "jac": lambda w, A=A: -A}],
+                       options={"ftol": 1e-13, "maxiter": 500})
+        # status 8 ("positive directional derivative") is SLSQP's stop on the optimum
+        # within round-off: accepted with its point feasible
+        assert ref.status in (0, 8) and np.all(A @ ref.x <= b + 1e-7), ref.message
+        np.testing.assert_allclose(v, ref.x, atol=1e-6, rtol=0)
+        assert np.all(A @ v <= b + 1e-9 * (1 + np.abs(b)))  # the limits hold at v
+    # the draw exercises every branch
+    assert counts["torque"] > 50 and counts["tension"] > 20 and counts["kept"] > 20, counts
+    assert counts["infeasible"] >= 1, counts  # the crafted draw at least
+
+
+def test_torque_limit_equal_across_backends():
+    """s4_long_diagonal's step takes 7.5 N m from the right winch (limit r_d T_max = 5 N m)
+    without the torque limit; with it the torques of the applied input (true state: plant
+    = model, so the model's prediction is the torque) stay within r_d (T_max - margin),
+    and the four backends give the same inputs and the same limited samples."""
+    from crane_ctrl.cables import winch_series
+
+    sc = scenarios.get(["s4_long_diagonal"])[0]
+    P = Params()
+    ref = Setpoint(*sc.target, P)
+    runs = {}
+    for backend in ("fast", "reference", "c", "c-loop"):
+        cfg = LoopConfig(duration=2.0, state_source="true", backend=backend,
+                         torque_limit=True)
+        runs[backend] = loop.run_loop(ref, sc.x0(), params=P, config=cfg, geom=GEOM)
+    base = runs["fast"]
+    k = base.extra["torque_limited"]
+    assert k.size >= 3 and base.solver_stats["torque_limited"] == k.size
+    assert base.extra["torque_infeasible"].size == 0
+    assert set(k) <= set(base.extra["tension_projected"])
+    tau = winch_series(base.t, base.x, base.u, GEOM, params=P)["tau"]
+    limit = GEOM.drum_radius * (GEOM.T_max - base.settings["projection_margin"])
+    assert np.abs(tau).max() <= limit * (1 + 1e-9)
+    for name, run in runs.items():
+        for key in ("torque_limited", "torque_infeasible", "tension_projected"):
+            np.testing.assert_array_equal(run.extra[key], base.extra[key], err_msg=name)
+        np.testing.assert_allclose(run.u, base.u, atol=1e-9, rtol=0, err_msg=name)
+    off = loop.run_loop(ref, sc.x0(), params=P,
+                        config=LoopConfig(duration=2.0, state_source="true"), geom=GEOM)
+    assert winch_series(off.t, off.x, off.u, GEOM, params=P)["tau"].max() > 7.0
+    assert "torque_limited" not in off.extra
+
+
+def test_torque_limit_needs_the_tension_projection():
+    with pytest.raises(ValueError, match="torque_limit=True needs tension_projection=True"):
+        LoopConfig(tension_projection=False, torque_limit=True)
+    with pytest.raises(ValueError, match="torque_limit must be True or False"):
+        LoopConfig(torque_limit=1)
