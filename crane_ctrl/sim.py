@@ -218,7 +218,8 @@ def _settings(cfg, args) -> dict:
             "substeps": lc.substeps, "feedforward": lc.feedforward,
             "state_source": lc.state_source, "riccati_policy": lc.riccati_policy,
             "offset_free": lc.offset_free, "mass_estimate": lc.mass_estimate,
-            "tension_projection": lc.tension_projection, "planner": cfg.raw.get("planner"),
+            "tension_projection": lc.tension_projection, "torque_limit": lc.torque_limit,
+            "planner": cfg.raw.get("planner"),
             "sweep_payload": list(cfg.sweep_payload),
             "sweep_link": list(cfg.sweep_link),
             "Q_diag": np.diag(cfg.tuning.Q).tolist(), "r": cfg.tuning.r, "rho": cfg.tuning.rho,
@@ -606,18 +607,23 @@ def build_tables(ctx) -> dict:
              for n, v in ctx["min_rhos"].items()])
     cab = [r for r in records.values() if r.get("cables") and "error" not in r["cables"]]
     if cab:
+        # with loop.torque_limit: the samples it shaped, per run
+        limited = all(r.get("torque_limited") is not None for r in cab)
         tables["cables"] = report.Table(
             "Cable tensions and winch torques per run",
             ["run", "T min (N)", "T max (N)", "slack samples", "over-limit samples",
-             "peak torque 1 (N m)", "peak torque 2 (N m)"],
+             "peak torque 1 (N m)", "peak torque 2 (N m)"]
+            + (["torque-limited samples"] if limited else []),
             [[r["name"], f"{r['cables']['T_min_seen']:.2f}", f"{r['cables']['T_max_seen']:.2f}",
               r["cables"]["slack_samples"], r["cables"]["over_limit_samples"],
               f"{r['cables']['peak_torque'][0]:.3f}", f"{r['cables']['peak_torque'][1]:.3f}"]
-             for r in cab],
+             + ([r["torque_limited"]] if limited else []) for r in cab],
             f"Limits: T_min = {cfg.geom.T_min:g} N (slack), T_max = {cfg.geom.T_max:g} N; "
             "tensions of the applied u (cart forces), torques with drum inertia (limit r T_max = "
             f"{cfg.geom.drum_radius * cfg.geom.T_max:g} N m; planned moves keep "
-            "planner.torque_margin below it).")
+            "planner.torque_margin below it"
+            + ("; loop.torque_limit holds the torque the model predicts at the estimate "
+               "within r (T_max - projection_margin)" if limited else "") + ").")
     if ctx["transfer"]:
         rows = []
         for s in ctx["chosen"]:

@@ -222,3 +222,27 @@ def test_torque_limit_needs_the_tension_projection():
         LoopConfig(tension_projection=False, torque_limit=True)
     with pytest.raises(ValueError, match="torque_limit must be True or False"):
         LoopConfig(torque_limit=1)
+
+
+def test_sim_cli_takes_the_torque_limit(tmp_path):
+    """--torque-limit reaches the run through the settings (sim -> experiment -> loop): on
+    s8_swing_and_move's setpoint step (8.4 N m without it) the peak torque of the applied
+    input, from the report's cable metrics (cables.winch_series at the true state), stays
+    within the limit; the counts are in results.json and the report's cable table."""
+    import json
+
+    from crane_ctrl import sim
+
+    out = tmp_path / "o"
+    assert sim.main(["--only", "s8_swing_and_move", "--duration", "1.5", "--out", str(out),
+                     "--no-plots", "--quiet", "--jobs", "1", "--state-source", "true",
+                     "--reference", "step", "--torque-limit"]) == 0
+    data = json.loads((out / "results.json").read_text())
+    rec = data["runs"]["s8_swing_and_move"]
+    assert data["settings"]["torque_limit"] is True
+    assert rec["torque_limited"] >= 3 and rec["torque_infeasible"] == 0
+    limit = GEOM.drum_radius * (GEOM.T_max - LoopConfig().projection_margin)
+    assert max(rec["cables"]["peak_torque"]) <= limit * (1 + 1e-9)
+    report = (out / "report.md").read_text()
+    assert "torque-limited samples" in report
+    assert "| s8_swing_and_move | " in report
