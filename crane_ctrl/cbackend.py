@@ -120,6 +120,8 @@ _SIGNATURES = {
     "crane_sim_run": ([_VP] * 17, _INT),
     "crane_sim_run_offset_free": ([_VP] * 18, _INT),
     "crane_sim_work_size": ([], _SIZE),
+    "crane_cable_limits_check": ([_VP], _INT),
+    "crane_project_input": ([_VP] * 5, _INT),
     "crane_status_name": ([_INT], ctypes.c_char_p),
     "crane_check_name": ([_INT], ctypes.c_char_p),
     "crane_hkf_status_name": ([_INT], ctypes.c_char_p),
@@ -847,6 +849,24 @@ class CDisturbanceFilter(_CFilter):
                            step=k)
 
 
+class CableLimits_C(ctypes.Structure):
+    """Mirror of crane_cable_limits (csrc/crane_cables.h)."""
+
+    _fields_ = [("motors", ctypes.c_double * 4), ("tension_band", ctypes.c_double * 2),
+                ("torque_limit", ctypes.c_int), ("drum", ctypes.c_double * 3)]
+
+
+def cable_limits(projection) -> CableLimits_C:
+    """The crane_cable_limits of a ``tension.TensionProjection`` (band, motors, drums,
+    torque limit)."""
+    lim = CableLimits_C()
+    lim.motors[:] = list(projection.motors)
+    lim.tension_band[:] = [projection.lo, projection.hi]
+    lim.torque_limit = int(projection.torque_limit)
+    lim.drum[:] = list(projection.drum)
+    return lim
+
+
 class SimConfig_C(ctypes.Structure):
     """Mirror of crane_sim_config (csrc/crane_sim.h)."""
 
@@ -854,8 +874,7 @@ class SimConfig_C(ctypes.Structure):
                 ("Ts", ctypes.c_double), ("substeps", ctypes.c_int), ("n", ctypes.c_int),
                 ("use_filter", ctypes.c_int), ("hold", ctypes.c_int),
                 ("mass_estimate", ctypes.c_int), ("mass_range", ctypes.c_double * 2),
-                ("tension_projection", ctypes.c_int), ("tension_band", ctypes.c_double * 2),
-                ("motors", ctypes.c_double * 4), ("drum", ctypes.c_double * 3),
+                ("tension_projection", ctypes.c_int), ("cables", CableLimits_C),
                 ("n_rho_fallback", ctypes.c_int),
                 ("rho_fallback", ctypes.c_double * MAX_RHO_FALLBACK),
                 ("rho_backoff", ctypes.c_double)]
@@ -863,7 +882,7 @@ class SimConfig_C(ctypes.Structure):
 STRUCTS.update({"crane_hinf_tuning": Tuning_C, "crane_hinf_info": Info_C,
                 "crane_hinf_block": Block_C,
                 "crane_hkf_settings": HKFSettings_C, "crane_dhkf_settings": DHKFSettings_C,
-                "crane_sim_config": SimConfig_C})
+                "crane_sim_config": SimConfig_C, "crane_cable_limits": CableLimits_C})
 
 #: LoopConfig.mass_estimate -> crane_sim_config.mass_estimate
 SIM_MASS_ESTIMATE = {"none": 0, "cart": 1, "payload": 2}
@@ -893,9 +912,11 @@ def run_loop_c(reference, x0, *, params: Params, plant_params: Params | None = N
     in ``run_loop``. Equal to that Python loop to round-off (tests/test_clib.py).
     Differences: the cold start (k = 0) and the fallback after a failed step are the C
     sign-function solve, not SciPy; ``step_times`` holds the run's mean time per sample.
-    With ``config.tension_projection`` the C loop projects u (csrc/crane_sim.c
-    project_tensions, the arithmetic of ``crane_ctrl.tension``) on the band of ``geom``
-    (default geometry); the samples are in ``extra["tension_projected"]``.
+    With ``config.tension_projection`` the C loop projects u (csrc/crane_cables.c
+    ``crane_project_input``, the arithmetic of ``crane_ctrl.tension``) on the band of
+    ``geom`` (default geometry), with ``config.torque_limit`` also on its winch torques;
+    the samples are in ``extra["tension_projected"]`` (and ``["torque_limited"]``,
+    ``["torque_infeasible"]``).
 
     Raises ValueError for a configuration it does not run (``warm_start=False``),
     RiccatiError / FilterError / DivergenceError at the sample where the run stopped
@@ -1030,12 +1051,10 @@ def _sim_config(params, plant_params, config, geom) -> "SimConfig_C":
     cfg.mass_estimate = SIM_MASS_ESTIMATE[config.mass_estimate]
     cfg.mass_range[:] = list(MASS_ESTIMATE_RANGE)  # the clip, passed in (C keeps no copy)
     if config.tension_projection:
-        g = geom or CableGeometry()
-        proj = TensionProjection(g, config.projection_margin)
-        cfg.tension_projection = 2 if config.torque_limit else 1
-        cfg.tension_band[:] = [proj.lo, proj.hi]
-        cfg.motors[:] = list(proj.motors)
-        cfg.drum[:] = [g.drum_radius, g.I_a, g.I_b]
+        cfg.tension_projection = 1
+        cfg.cables = cable_limits(TensionProjection(geom or CableGeometry(),
+                                                    config.projection_margin,
+                                                    torque_limit=config.torque_limit))
     cfg.n_rho_fallback = len(config.rho_fallback)  # LoopConfig checked the factors
     cfg.rho_fallback[:len(config.rho_fallback)] = list(config.rho_fallback)
     cfg.rho_backoff = config.rho_backoff

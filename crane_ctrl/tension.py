@@ -17,8 +17,9 @@ is Euclidean; r drops out.) In tensions, ``v = E T`` and the problem is the box 
 (T0 is outside), either inside one edge (one tension at its bound, the other at its
 unconstrained optimum ``T_j = T0_j - H_ij / H_jj (b - T0_i)``) or at a corner.
 
-The C loop (csrc/crane_sim.c, ``project_tensions``) does the same arithmetic in the
-same order; tests/test_tension.py checks both against SciPy's bounded least squares.
+The C library (csrc/crane_cables.c, ``crane_project_input``, used by the C loop) does
+the same arithmetic in the same order; tests/test_tension.py checks both against
+SciPy's bounded least squares.
 
 **The winch torque limit** (``loop.torque_limit``, with the tension projection): motor i
 must give ``tau_i = r_d T_i - (I_i / r_d) Lddot_i`` (``cables.winch_torques``), and the
@@ -31,7 +32,7 @@ x2', x4' of ``f(x) + g(x) u`` at the estimate). So in the tensions ``tau = N T +
 and ``|tau_i| <= r_d hi`` (the static rated torque ``r_d T_max``, less the projection
 margin's share) are four more half-planes. The feasible tensions are then a convex
 polygon; the closest input in it is the minimiser on one of its eight lines or one of
-their intersections, found by enumeration (:func:`_polygon_candidates`). Where the
+their intersections, found by enumeration (:func:`_polygon_candidates`; in C the same). Where the
 tension-only projection already meets the torque limit it is kept (it is then also the
 optimum over the smaller set). Where no tension in the band meets the torque limit
 (the model's cart acceleration needs more torque than the winch has) the tension
@@ -93,9 +94,11 @@ class TensionProjection:
             raise ValueError(f"torque_limit must be True or False; got {torque_limit!r}")
         self.torque_limit = torque_limit
         self._accel = None  # _CartAcceleration, made at the first torque-limited sample
+        #: (r_d, I_a, I_b): the drums of the winch torque limit
+        self.drum = (float(geom.drum_radius), float(geom.I_a), float(geom.I_b))
         #: (r_d, I_a / r_d, I_b / r_d, tau_max = r_d hi) of the winch torque limit
-        self.winch = (float(geom.drum_radius), float(geom.I_a) / geom.drum_radius,
-                      float(geom.I_b) / geom.drum_radius, float(geom.drum_radius) * self.hi)
+        self.winch = (self.drum[0], self.drum[1] / self.drum[0], self.drum[2] / self.drum[0],
+                      self.drum[0] * self.hi)
 
     def __call__(self, x_R: float, y_R: float, u) -> tuple[np.ndarray, bool]:
         """(v (2,), projected): v = u if its tensions are in [lo, hi], else v*.

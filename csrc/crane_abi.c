@@ -36,7 +36,9 @@ static const crane_abi_entry FIELDS[] = {
     F(crane_sim_config, substeps), F(crane_sim_config, n), F(crane_sim_config, use_filter),
     F(crane_sim_config, hold), F(crane_sim_config, mass_estimate),
     F(crane_sim_config, mass_range), F(crane_sim_config, tension_projection),
-    F(crane_sim_config, tension_band), F(crane_sim_config, motors), F(crane_sim_config, drum),
+    F(crane_sim_config, cables),
+    F(crane_cable_limits, motors), F(crane_cable_limits, tension_band),
+    F(crane_cable_limits, torque_limit), F(crane_cable_limits, drum),
     F(crane_sim_config, n_rho_fallback), F(crane_sim_config, rho_fallback),
     F(crane_sim_config, rho_backoff),
 };
@@ -55,6 +57,7 @@ static const crane_abi_size SIZES[] = {
     { "crane_hkf_settings", sizeof(crane_hkf_settings) },
     { "crane_dhkf_settings", sizeof(crane_dhkf_settings) },
     { "crane_sim_config", sizeof(crane_sim_config) },
+    { "crane_cable_limits", sizeof(crane_cable_limits) },
 };
 
 size_t crane_abi_sizeof(const char *type)

@@ -29,8 +29,8 @@
  *   bound the sample's time (docs/speed.md)
  *   x(k+1) = `substeps` RK4 steps of h = Ts / substeps with u(k) held, on the
  *            plant parameters (which may differ from the model's)
- *   with tension_projection: u(k) <- the closest input with tensions in tension_band
- *            at the cart position of xhat(k), before it is applied, recorded and used
+ *   with tension_projection: u(k) <- crane_project_input (crane_cables.h) at xhat(k)
+ *            with the controller's model, before it is applied, recorded and used
  *            as u(k-1) / by the filter's prediction
  *   with the filter: crane_hkf_predict(u(k))
  * Offset-free (crane_sim_run_offset_free; loop.py with offset_free=True): the
@@ -53,6 +53,7 @@
 #define CRANE_SIM_H
 
 #include "crane_hinf.h"
+#include "crane_cables.h"
 #include "crane_dhkf.h"
 #include "crane_hkf.h"
 
@@ -70,8 +71,8 @@ typedef enum {
     CRANE_SIM_DIVERGED = 3,       /* plant state not finite */
     CRANE_SIM_BAD_INPUT = 4,      /* NULL pointer, n < 1, Ts / substeps / p out of range,
                                      non-finite x0 / x_d / u_ff / noise */
-    CRANE_SIM_TENSION_SINGULAR = 5 /* tension_projection: the cart estimate is on the line
-                                     through the motors (no tension map) */
+    CRANE_SIM_TENSION_SINGULAR = 5 /* tension_projection: the cart estimate is on a motor
+                                     or the line through the motors (no tension map) */
 } crane_sim_status;
 
 /* Per-sample flags, OR-ed into flags[k] (0: nothing to report). */
@@ -86,10 +87,10 @@ typedef enum {
                                      bits from CRANE_SIM_RHO_RUNG_SHIFT up */
 #define CRANE_SIM_FLAG_BACKED_OFF 64 /* rho itself solved but not rho / (1 + rho_backoff):
                                      the ladder gave K (with FLAG_RHO_RAISED) or FLAG_HELD */
-#define CRANE_SIM_FLAG_TORQUE_LIMITED 128 /* tension_projection = 2: a winch torque limit
+#define CRANE_SIM_FLAG_TORQUE_LIMITED 128 /* cables.torque_limit: a winch torque limit
                                      shaped u(k) (with FLAG_PROJECTED) */
-#define CRANE_SIM_FLAG_TORQUE_INFEASIBLE 256 /* tension_projection = 2: no tension in the
-                                     band met the torque limit; u(k) is the tension
+#define CRANE_SIM_FLAG_TORQUE_INFEASIBLE 256 /* cables.torque_limit: no tension in the band
+                                     met the torque limit; u(k) is the tension
                                      projection (FLAG_PROJECTED if it moved u) */
 #define CRANE_SIM_RHO_RUNG_SHIFT 9
 
@@ -109,19 +110,13 @@ typedef struct {
     double mass_range[2]; /* with mass_estimate: the clip [lo, hi] as factors of the
                            model's mass, 0 < lo <= hi, finite (the caller's constant,
                            offsetfree.MASS_ESTIMATE_RANGE; no copy of it here) */
-    int tension_projection; /* 1: where u(k)'s cable tensions at the cart position of
-                           xhat(k) leave tension_band, apply the closest input whose
-                           tensions are inside (Euclidean: the Riccati cost's input
-                           weight r I; crane_ctrl/tension.py); flags[k] records it;
-                           2: the same, and the winch torques tau_i = r_d T_i - (I_i / r_d)
-                           Lddot_i predicted by the controller's model at xhat(k) kept
-                           within |tau_i| <= r_d tension_band[1] (crane_ctrl/tension.py:
-                           the closest input in that polygon; FLAG_TORQUE_LIMITED,
-                           FLAG_TORQUE_INFEASIBLE); 0: off */
-    double tension_band[2]; /* with tension_projection: [lo, hi] N, lo < hi */
-    double motors[4];   /* with tension_projection: motor positions x_a, y_a, x_b, y_b (m) */
-    double drum[3];     /* with tension_projection = 2: drum radius r_d > 0 (m) and the
-                           drum inertias I_a, I_b >= 0 (kg m^2) */
+    int tension_projection; /* 1: u(k) <- crane_project_input(&cables, xhat(k), the
+                           controller's model p, u(k)) (crane_cables.h): the closest input
+                           whose cable tensions are in cables.tension_band and, with
+                           cables.torque_limit, whose winch torques are within their
+                           limit; flags[k] records it (FLAG_PROJECTED, FLAG_TORQUE_*);
+                           0: off */
+    crane_cable_limits cables; /* with tension_projection: the motors, the band, the drums */
     int n_rho_fallback; /* rho scheduling: 0 off, else the number of factors below */
     double rho_fallback[CRANE_SIM_MAX_RHO_FALLBACK]; /* factors > 1, strictly increasing
                            (the caller's, settings.RHO_FALLBACK; no copy here): a sample

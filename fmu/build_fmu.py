@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from crane_ctrl import __version__, cbuild, hkf  # noqa: E402
+from crane_ctrl.cables import CableGeometry  # noqa: E402
 from crane_ctrl.loop import LoopConfig, Tuning  # noqa: E402
 from crane_ctrl.model import Params  # noqa: E402
 from crane_ctrl.offsetfree import DisturbanceSettings  # noqa: E402
@@ -114,6 +115,24 @@ def controller_variables():
            "use theta_bar = 0 when the filter condition fails (else fmi2Error)"),
           ("offset_free", "Boolean", "parameter", bool(cfg.offset_free),
            "8-state disturbance filter; the step gets u_ff - d_hat (run_loop offset_free)")]
+    geom = CableGeometry()
+    v += [("tension_projection", "Boolean", "parameter", bool(cfg.tension_projection),
+           "apply the closest input whose cable tensions are in [T_min + projection_margin, "
+           "T_max - projection_margin] (crane_project_input; loop.tension_projection)"),
+          ("torque_limit", "Boolean", "parameter", bool(cfg.torque_limit),
+           "with tension_projection: also keep each winch torque within +-drum_radius "
+           "(T_max - projection_margin) as the model predicts it (loop.torque_limit)")]
+    v += [(name, "Real", "parameter", float(getattr(geom, name)), doc) for name, doc in (
+        ("x_a", "motor A (left) x m"), ("y_a", "motor A (left) y m"),
+        ("x_b", "motor B (right) x m"), ("y_b", "motor B (right) y m"),
+        ("T_min", "lowest cable tension N (slack below)"), ("T_max", "rated cable tension N"),
+        ("drum_radius", "winch drum radius m"), ("I_a", "drum inertia of motor A kg m^2"),
+        ("I_b", "drum inertia of motor B kg m^2"))]
+    v += [("projection_margin", "Real", "parameter", float(cfg.projection_margin),
+           "tension margin N of the projection on both sides of [T_min, T_max]"),
+          ("projected", "Integer", "output", None,
+           "the projection's bits at this sample: 1 u changed, 2 a winch torque limit "
+           "shaped it, 4 no tension in the band met the torque limit")]
     return v
 
 

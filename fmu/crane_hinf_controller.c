@@ -32,7 +32,14 @@
  * intensities q_d_x, q_d_y, the motion schedule q_x_rest / motion_speed /
  * motion_rate (offsetfree.DisturbanceSettings); the step gets u_ff - d_hat(k)
  * and d_hat is an output.
+ *
+ * tension_projection = true (the runtime's default): u(k) <- crane_project_input
+ * (crane_cables.h) at xhat(k) with the model, on the band [T_min + projection_margin,
+ * T_max - projection_margin] of the motors x_a .. y_b and, with torque_limit, on the
+ * winch torques (drum_radius, I_a, I_b); its bits are the output `projected`. The
+ * projected u is the output, u(k-1) of the next step and the filter's prediction input.
  */
+#include "crane_cables.h"
 #include "crane_dhkf.h"
 #include "crane_hinf.h"
 #include "crane_hkf.h"
@@ -53,6 +60,7 @@ typedef struct {
     double P[36], K[12];          /* controller: last accepted P, K */
     double Pn[36], Kn[12];        /* candidate at t_k */
     double u_prev[2], u[2];
+    crane_cable_limits cables;    /* with tension_projection */
     int have_P, have_Pn;
 } model_state;
 
@@ -118,6 +126,25 @@ static fmi2Status model_init(fmu *c)
     m->Pzprior[7 + 8 * 7] = c->r[VR_P0_d_y];
     m->u_prev[0] = 0.0;
     m->u_prev[1] = (m->p[0] + m->p[1]) * m->p[3]; /* holding input u(-1) */
+    m->cables.motors[0] = c->r[VR_x_a];
+    m->cables.motors[1] = c->r[VR_y_a];
+    m->cables.motors[2] = c->r[VR_x_b];
+    m->cables.motors[3] = c->r[VR_y_b];
+    m->cables.tension_band[0] = c->r[VR_T_min] + c->r[VR_projection_margin];
+    m->cables.tension_band[1] = c->r[VR_T_max] - c->r[VR_projection_margin];
+    m->cables.torque_limit = c->b[VRB_torque_limit] ? 1 : 0;
+    m->cables.drum[0] = c->r[VR_drum_radius];
+    m->cables.drum[1] = c->r[VR_I_a];
+    m->cables.drum[2] = c->r[VR_I_b];
+    if (c->b[VRB_tension_projection] &&
+        (crane_cable_limits_check(&m->cables) != CRANE_OK ||
+         !(c->r[VR_projection_margin] >= 0.0) || !(c->r[VR_T_min] >= 0.0)))
+        return fmu_fail(c, "cable parameters out of range: %s",
+                        "need finite motors, 0 <= T_min, projection_margin >= 0 leaving "
+                        "T_min + margin < T_max - margin, and with torque_limit "
+                        "drum_radius > 0, I_a, I_b >= 0");
+    if (c->b[VRB_torque_limit] && !c->b[VRB_tension_projection])
+        return fmu_fail(c, "torque_limit = true needs %s", "tension_projection = true");
     if (!(isfinite(Ts) && Ts > 0.0) || !(q > 0.0) || !all_finite(m->p, 4) ||
         !(m->tun.r > 0.0) || !(m->tun.rho > 0.0) || m->fs.substeps < 1 ||
         m->fs.substeps > CRANE_HKF_MAX_SUBSTEPS)
@@ -190,6 +217,16 @@ static fmi2Status model_outputs(fmu *c)
     } else {
         return fmu_fail(c, "control step failed: %s (set hold = true to keep the last gain)",
                         crane_status_name(st));
+    }
+    c->i[VRI_projected] = 0;
+    if (c->b[VRB_tension_projection]) {
+        int what;
+        crane_status ps = crane_project_input(&m->cables, m->xpost, m->p, m->u, &what);
+        if (ps != CRANE_OK)
+            return fmu_fail(c, "tension projection: %s",
+                            ps == CRANE_NO_SOLUTION ? "the cart estimate is on the line "
+                            "through the motors (no tension map)" : "bad input");
+        c->i[VRI_projected] = what;
     }
     c->r[VR_F1] = m->u[0];
     c->r[VR_F2] = m->u[1];

@@ -33,7 +33,7 @@ TARGETS = {
     "cortex-m4": ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"],
     "cortex-m7": ["-mcpu=cortex-m7", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv5-d16"],
 }
-ENTRIES = ("crane_hinf_step", "crane_hkf_step")
+ENTRIES = ("crane_hinf_step", "crane_hkf_step", "crane_project_input")
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 #: what the library may need from outside itself: <math.h>, memcpy / memset (which
 #: GCC may emit for struct copies anyway) and the compiler's runtime (libgcc)

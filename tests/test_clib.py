@@ -11,7 +11,7 @@ import pytest
 import scipy.linalg as sla
 from conftest import MEMCHECK_CFLAGS, SEED, random_states
 
-from crane_ctrl import cbackend, hinf, model, offsetfree, scenarios
+from crane_ctrl import cbackend, cbuild, hinf, model, offsetfree, scenarios
 from crane_ctrl.errors import CBackendError, FilterError
 from crane_ctrl.hinf import RiccatiError, check_solution, min_rho, riccati_S
 from crane_ctrl.hkf import FilterSettings, HInfKalmanFilter, measure
@@ -32,8 +32,8 @@ pytestmark = [pytest.mark.needs_cc,
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = model.generated_dir() / "c"
-SRCS = [ROOT / "csrc" / "crane_hinf.c", ROOT / "csrc" / "crane_hkf.c",
-        ROOT / "csrc" / "crane_dhkf.c", ROOT / "csrc" / "crane_sim.c", GEN / "crane_model.c"]
+#: the library's C sources, from csrc/files.mk (cbuild: the one list)
+SRCS = [p for p in cbuild.sources() if p.suffix == ".c"]
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 REL_TOL = 1e-9
 
@@ -1230,7 +1230,7 @@ def test_ctypes_structs_match_the_c_layout():
     assert cbackend.layout_differences(lib) == []
     assert set(cbackend.STRUCTS) == {"crane_hinf_tuning", "crane_hinf_info", "crane_hinf_block",
                                      "crane_hkf_settings", "crane_dhkf_settings",
-                                     "crane_sim_config"}
+                                     "crane_sim_config", "crane_cable_limits"}
     assert lib.crane_abi_sizeof(b"no_such_struct") == 0
     assert lib.crane_abi_offsetof(b"crane_sim_config", b"no_such_field") == -1
 

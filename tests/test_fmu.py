@@ -175,3 +175,55 @@ def test_controller_fmu_rejects_misuse(fmus):
                     modelIdentifier=md.coSimulation.modelIdentifier)
     with pytest.raises(Exception, match="[Ff]ailed to instantiate"):
         bad.instantiate()
+
+
+@pytest.mark.parametrize("name,torque_limit", [("s3_down_left", False),
+                                               ("s4_long_diagonal", True)])
+def test_controller_fmu_projects_like_run_loop(fmus, name, torque_limit):
+    """The FMU's tension projection (on by default, as loop.tension_projection) and its
+    winch torque limit: on setpoint steps where they act (s3 asks a cable to push, s4
+    the right winch for 7.5 N m), u and the projected samples of the FMU loop equal
+    run_loop(backend="c")'s, offset-free, with the filter's estimate."""
+    from crane_ctrl import scenarios
+
+    sc = scenarios.get([name])[0]
+    params = Params()
+    cfg = LoopConfig(backend="c", duration=DURATION, torque_limit=torque_limit)
+    ref = Setpoint([sc.target[0], 0.0, sc.target[1], 0.0, 0.0, 0.0], params)
+    x0 = sc.x0()
+    res = run_loop(ref, x0, params=params, config=cfg, seed=7)
+    ctrl = Slave(fmus["crane_hinf_controller"], "ctrl", torque_limit=torque_limit,
+                 xhat0_x_R=x0[0], xhat0_y_R=x0[2], xhat0_theta=x0[4])
+    plant = FastPlant(params, Ts=cfg.Ts, substeps=cfg.substeps)
+    rng = np.random.default_rng(7)
+    std = hkf.FilterSettings().meas_noise_std
+    x, U, bits = x0.copy(), [], []
+    for k in range(cfg.n_samples):
+        y = hkf.measure(x, rng, std)
+        x_d, u_ff = ref.at(k * cfg.Ts)
+        ctrl.set(x_R_meas=y[0], y_R_meas=y[1], theta_meas=y[2], F1_ff=u_ff[0], F2_ff=u_ff[1],
+                 **dict(zip(SETPOINT, x_d)))
+        u = ctrl.real("F1", "F2")
+        U.append(u)
+        bits.append(ctrl.fmu.getInteger([ctrl.vr["projected"]])[0])
+        x = plant.step(x, u)
+        ctrl.fmu.doStep(currentCommunicationPoint=k * cfg.Ts, communicationStepSize=cfg.Ts)
+    ctrl.close()
+    bits = np.array(bits)
+    assert np.max(np.abs(np.array(U) - res.u)) <= 1e-9
+    np.testing.assert_array_equal(np.nonzero(bits & 1)[0], res.extra["tension_projected"])
+    assert res.extra["tension_projected"].size >= 1
+    if torque_limit:
+        np.testing.assert_array_equal(np.nonzero(bits & 2)[0], res.extra["torque_limited"])
+        assert res.extra["torque_limited"].size >= 1
+    else:
+        assert not np.any(bits & 6)
+
+
+@pytest.mark.parametrize("params", [{"tension_projection": False, "torque_limit": True},
+                                    {"torque_limit": True, "drum_radius": 0.0},
+                                    {"projection_margin": 60.0}, {"T_min": -1.0}])
+def test_controller_fmu_rejects_bad_cable_parameters(fmus, params):
+    """Cable parameters out of range fail the initialisation (fmi2Error), not a run."""
+    with pytest.raises(Exception, match=r"status 3 \(error\)"):
+        Slave(fmus["crane_hinf_controller"], "ctrl", **params)

@@ -246,3 +246,82 @@ def test_sim_cli_takes_the_torque_limit(tmp_path):
     report = (out / "report.md").read_text()
     assert "torque-limited samples" in report
     assert "| s8_swing_and_move | " in report
+
+
+def _c_project(lib, lim, x, p, u):
+    """crane_project_input through ctypes: (status, v, what)."""
+    import ctypes
+
+    x, p = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(p, dtype=float)
+    v, what = np.array(u, dtype=float), ctypes.c_int(-1)
+    st = lib.crane_project_input(ctypes.byref(lim), x.ctypes.data, p.ctypes.data,
+                                 v.ctypes.data, ctypes.byref(what))
+    return st, v, what.value
+
+
+@pytest.mark.parametrize("torque_limit", [False, True])
+def test_the_c_projection_equals_the_python_one(torque_limit):
+    """csrc/crane_cables.c crane_project_input (the library's entry point for firmware
+    that calls crane_hinf_step itself) against TensionProjection.at_state: the same
+    bits and the same input to 1e-12 N on the draws of the SciPy comparison."""
+    import ctypes
+
+    from crane_ctrl import cbackend
+
+    lib = cbackend.load_library()
+    proj = TensionProjection(GEOM, margin=0.5, torque_limit=torque_limit)
+    lim = cbackend.cable_limits(proj)
+    assert lib.crane_cable_limits_check(ctypes.byref(lim)) == 0
+    rng = np.random.default_rng(SEED + 2)
+    p = Params().vector()
+    draws = [(np.array([rng.uniform(-1.5, 1.5), rng.normal(scale=1.5), rng.uniform(0.0, 2.6),
+                        rng.normal(scale=1.5), rng.uniform(-0.5, 0.5), rng.normal()]),
+              rng.normal(scale=40.0, size=2) + [0.0, 20.0]) for _ in range(300)]
+    # the crafted draw of the SciPy comparison: no tension in the band meets the limit
+    draws.append((np.array([0.0, 30.0, 1.0, 0.0, 0.0, 0.0]), np.array([0.0, 20.0])))
+    seen = set()
+    for x, u in draws:
+        v, what = proj.at_state(x, u, p)
+        st, vc, wc = _c_project(lib, lim, x, p, u)
+        assert st == 0 and wc == what
+        np.testing.assert_allclose(vc, v, atol=1e-12, rtol=0)
+        seen.add(what)
+    assert seen == ({0, 1, 3, 4} if torque_limit else {0, 1})
+
+
+def test_the_c_projection_refuses_bad_input():
+    """Bad limits, pointers or values give CRANE_BAD_INPUT (3), a cart on the motor line
+    CRANE_NO_SOLUTION (2); u is then untouched and what = 0."""
+    import ctypes
+
+    from crane_ctrl import cbackend
+
+    lib = cbackend.load_library()
+    p, x, u = Params().vector(), np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), [0.0, -50.0]
+    good = cbackend.cable_limits(TensionProjection(GEOM, torque_limit=True))
+    assert _c_project(lib, good, x, p, u)[0] == 0
+    cases = []
+    for field, value in (("tension_band", [5.0, 5.0]), ("tension_band", [np.nan, 9.0]),
+                         ("motors", [np.inf, 3.0, 2.0, 3.0]), ("drum", [0.0, 0.01, 0.01]),
+                         ("drum", [0.05, -1.0, 0.01]), ("torque_limit", 2)):
+        lim = cbackend.cable_limits(TensionProjection(GEOM, torque_limit=True))
+        if isinstance(value, list):
+            getattr(lim, field)[:] = value
+        else:
+            setattr(lim, field, value)
+        assert lib.crane_cable_limits_check(ctypes.byref(lim)) == 3, (field, value)
+        cases.append((lim, x, p, u))
+    cases += [(good, [0, 0, 1.0, np.nan, 0, 0], p, u), (good, x, p, [np.inf, 0.0]),
+              (good, x, [1.0, 0.0, 0.5, 9.81], u)]
+    for lim, xx, pp, uu in cases:
+        st, v, what = _c_project(lib, lim, xx, pp, uu)
+        assert st == 3 and what == 0
+        np.testing.assert_array_equal(v, uu)
+    # on the line through the motors (y = 3) and on a motor: no tension map
+    for xx in ([0.0, 0.0, 3.0, 0.0, 0.0, 0.0], [2.0, 0.0, 3.0, 0.0, 0.0, 0.0]):
+        st, v, what = _c_project(lib, good, xx, p, u)
+        assert st == 2 and what == 0
+        np.testing.assert_array_equal(v, u)
+    assert lib.crane_cable_limits_check(None) == 3
+    tension_only = cbackend.cable_limits(TensionProjection(GEOM))
+    assert _c_project(lib, tension_only, x, [0.0] * 4, u)[0] == 0  # p unused without torques
