@@ -3,7 +3,8 @@ documented exception, never another exception and never NaN in an output.
 
 Covered: the config loader (``config.validate`` + ``overlay`` + ``build`` on any
 TOML-like mapping, and ``config.load`` on any TOML text), ``Params``,
-``solve_hinf_are`` and both filters (``HInfKalmanFilter``, ``DisturbanceFilter``).
+``solve_hinf_are``, both filters (``HInfKalmanFilter``, ``DisturbanceFilter``) and the
+cable projection (``tension.TensionProjection.at_state``: feasible, idempotent, nearest).
 Documented exceptions: ConfigError (config), InputError / ValueError (bad
 arguments), RiccatiError (no valid Riccati solution), FilterError (the filter's
 condition or a non-finite propagation).
@@ -225,3 +226,46 @@ def test_filters_finite_or_documented_error(cls, run):
         P = np.asarray(f.P)
         assert np.all(np.isfinite(f.x_hat)) and np.all(np.isfinite(P))
         assert np.array_equal(P, P.T)
+
+
+# -- the cable projection (crane_ctrl.tension) -----------------------------------------
+_CART = st.tuples(st.floats(-1.8, 1.8), st.floats(-3.0, 3.0), st.floats(-0.5, 2.8),
+                  st.floats(-3.0, 3.0), st.floats(-1.0, 1.0), st.floats(-3.0, 3.0))
+_FORCE = st.tuples(st.floats(-300.0, 300.0), st.floats(-300.0, 300.0))
+
+
+@budget(60)
+@given(_CART, _FORCE, st.booleans())
+def test_the_projection_is_feasible_idempotent_and_no_point_is_closer(x, u, torque_limit):
+    """For any state below the motor line and any input: the projected input meets the
+    limits (tensions from cables.tensions, torques from cables.winch_torques with the
+    model's cart acceleration), projecting it again changes nothing, and no feasible
+    input on a grid around it is closer to u (the projection is the nearest point)."""
+    from crane_ctrl import model
+    from crane_ctrl.cables import CableGeometry, tensions, winch_torques
+    from crane_ctrl.tension import TORQUE_INFEASIBLE, TensionProjection
+
+    geom, p = CableGeometry(), Params().vector()
+    proj = TensionProjection(geom, margin=0.5, torque_limit=torque_limit)
+    x, u = np.array(x), np.array(u)
+    v, what = proj.at_state(x, u, p)
+    tmax = geom.drum_radius * proj.hi
+
+    def slack(w):  # >= 0 where w meets every limit (scaled to N and N m)
+        T = np.array(tensions(x[0], x[2], w, geom), dtype=float)
+        s = min(T.min() - proj.lo, proj.hi - T.max())
+        if torque_limit:
+            tau = winch_torques(x, model.xdot(x, w, p)[[1, 3]], T, geom)
+            s = min(s, (tmax - np.abs(tau).max()) / geom.drum_radius)
+        return s
+
+    if what & TORQUE_INFEASIBLE:
+        return  # no feasible input: the tension projection (the other tests check it)
+    assert slack(v) >= -1e-7
+    v2, what2 = proj.at_state(x, v, p)
+    assert what2 == 0 or np.allclose(v2, v, atol=1e-7, rtol=0)
+    d = np.linalg.norm(v - u)
+    for w in v + d * np.array([[c, s] for c, s in zip(np.cos(np.linspace(0, 6.2, 24)),
+                                                      np.sin(np.linspace(0, 6.2, 24)))]) * 0.5:
+        if slack(w) > 1e-9:  # a strictly feasible point half-way out from v
+            assert np.linalg.norm(w - u) >= d - 1e-7
