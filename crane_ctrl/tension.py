@@ -32,11 +32,12 @@ x2', x4' of ``f(x) + g(x) u`` at the estimate). So in the tensions ``tau = N T +
 and ``|tau_i| <= r_d hi`` (the static rated torque ``r_d T_max``, less the projection
 margin's share) are four more half-planes. The feasible tensions are then a convex
 polygon; the closest input in it is the minimiser on one of its eight lines or one of
-their intersections, found by enumeration (:func:`_polygon_candidates`; in C the same). Where the
-tension-only projection already meets the torque limit it is kept (it is then also the
-optimum over the smaller set). Where no tension in the band meets the torque limit
+their intersections, found by enumeration (:func:`_polygon_candidates`; in C the same).
+Where the tension-only projection already meets the torque limit it is kept (it is then
+also the optimum over the smaller set). Where no tension in the band meets the torque limit
 (the model's cart acceleration needs more torque than the winch has) the tension
-projection is applied and the sample counted as ``torque_infeasible``. The limit is
+projection is applied and the sample counted as ``torque_infeasible`` (so too where the
+model's prediction overflows, at estimates far outside any motion). The limit is
 the model's prediction at the estimate: with the plant off the model the torque it
 really takes differs (tests/test_tension.py measures both).
 """
@@ -122,15 +123,24 @@ class TensionProjection:
         ------
         WorkspaceError
             If the cart is on the line through the motors (no tension map).
+        ValueError
+            If values far outside any crane's make the arithmetic overflow (the C
+            library's CRANE_BAD_INPUT).
         """
         v, moved = self(float(x_hat[0]), float(x_hat[2]), u)
         if not self.torque_limit:
-            return v, PROJECTED if moved else 0
-        if self._accel is None:
-            self._accel = _CartAcceleration()
-        a0, G = self._accel(x_hat, p)
-        return project_torque(x_hat, float(u[0]), float(u[1]), self.motors, self.lo,
-                              self.hi, self.winch, a0, G, v, moved)
+            out = v, PROJECTED if moved else 0
+        else:
+            if self._accel is None:
+                self._accel = _CartAcceleration()
+            a0, G = self._accel(x_hat, p)
+            out = project_torque(x_hat, float(u[0]), float(u[1]), self.motors, self.lo,
+                                 self.hi, self.winch, a0, G, v, moved)
+        if not (math.isfinite(out[0][0]) and math.isfinite(out[0][1])):
+            raise ValueError(f"cable projection: the arithmetic overflowed at x_hat = "
+                             f"{np.asarray(x_hat).tolist()}, u = {np.asarray(u).tolist()} "
+                             "(values far outside any crane's)")
+        return out
 
 
 class _CartAcceleration:
@@ -224,13 +234,22 @@ def project(x_R, y_R, u1, u2, motors, lo, hi) -> tuple[np.ndarray, bool]:
     if lo <= t1 <= hi and lo <= t2 <= hi:
         return np.array([u1, u2]), False
     c = e1x * e2x + e1y * e2y  # H = [[1, c], [c, 1]] (unit columns)
-    best, b1, b2 = math.inf, 0.0, 0.0
-    for s1, s2 in _candidates(t1, t2, c, lo, hi):
+    b1, b2 = _nearest(_candidates(t1, t2, c, lo, hi), t1, t2, c)
+    return np.array([b1 * e1x + b2 * e2x, b1 * e1y + b2 * e2y]), True
+
+
+def _nearest(candidates, t1, t2, c):
+    """The candidate (s1, s2) nearest to (t1, t2) in the metric H = [[1, c], [c, 1]], the
+    first of equals; None without candidates. The first one is kept whatever its cost:
+    for |u| beyond ~1e150 N every cost overflows to inf, and a feasible input is still
+    returned (the first of the enumeration, not necessarily the nearest)."""
+    best, out = math.inf, None
+    for s1, s2 in candidates:
         d1, d2 = s1 - t1, s2 - t2
         cost = d1 * d1 + 2.0 * c * d1 * d2 + d2 * d2
-        if cost < best:
-            best, b1, b2 = cost, s1, s2
-    return np.array([b1 * e1x + b2 * e2x, b1 * e1y + b2 * e2y]), True
+        if out is None or cost < best:
+            best, out = cost, (s1, s2)
+    return out
 
 
 def _candidates(t1, t2, c, lo, hi):
@@ -330,6 +349,10 @@ def project_torque(x_hat, u1, u2, motors, lo, hi, winch, a0, G, v, moved):
     e1x, e1y, e2x, e2y, _, _ = _unit_vectors(float(x_hat[0]), float(x_hat[2]), motors)
     det = e1x * e2y - e1y * e2x  # nonzero: project() checked it
     N11, N12, N21, N22, t01, t02 = torque_map(x_hat, motors, winch, a0, G)
+    if not all(map(math.isfinite, (N11, N12, N21, N22, t01, t02))):
+        # an estimate so far out that the model's prediction overflows: no torque to
+        # limit by (reported as infeasible; v stays the tension projection)
+        return v, (PROJECTED if moved else 0) | TORQUE_INFEASIBLE
     tmax = winch[3]
     planes = _half_planes(lo, hi, tmax, N11, N12, N21, N22, t01, t02)
     vt1 = (float(v[0]) * e2y - float(v[1]) * e2x) / det  # the tensions of v
@@ -340,13 +363,9 @@ def project_torque(x_hat, u1, u2, motors, lo, hi, winch, a0, G, v, moved):
     t1 = (u1 * e2y - u2 * e2x) / det
     t2 = (e1x * u2 - e1y * u1) / det
     c = e1x * e2x + e1y * e2y
-    best, b1, b2 = math.inf, 0.0, 0.0
-    for s1, s2 in _polygon_candidates(t1, t2, c, planes):
-        d1, d2 = s1 - t1, s2 - t2
-        cost = d1 * d1 + 2.0 * c * d1 * d2 + d2 * d2
-        if cost < best:
-            best, b1, b2 = cost, s1, s2
-    if best == math.inf:  # no tension in the band meets the torque limit
+    best = _nearest(_polygon_candidates(t1, t2, c, planes), t1, t2, c)
+    if best is None:  # no tension in the band meets the torque limit
         return v, (PROJECTED if moved else 0) | TORQUE_INFEASIBLE
+    b1, b2 = best
     return (np.array([b1 * e1x + b2 * e2x, b1 * e1y + b2 * e2y]),
             PROJECTED | TORQUE_LIMITED)

@@ -23,7 +23,8 @@ crane_status crane_cable_limits_check(const crane_cable_limits *limits)
 {
     if (limits == NULL || !finite_all(limits->motors, 4) ||
         !finite_all(limits->tension_band, 2) ||
-        !(limits->tension_band[0] < limits->tension_band[1]) ||
+        !(limits->tension_band[0] >= 0.0 &&
+          limits->tension_band[0] < limits->tension_band[1]) ||
         (limits->torque_limit != 0 && limits->torque_limit != 1))
         return CRANE_BAD_INPUT;
     if (limits->torque_limit &&
@@ -33,17 +34,21 @@ crane_status crane_cable_limits_check(const crane_cable_limits *limits)
     return CRANE_OK;
 }
 
-/* Keep (s1, s2) if it beats the best cost so far (H = [[1, c], [c, 1]]). */
+/* Keep (s1, s2) if it is the first candidate or beats the best cost so far (H = [[1, c],
+ * [c, 1]]); *n counts the candidates. The first one is kept whatever its cost: for
+ * |u| beyond ~1e150 N every cost overflows to inf, and a feasible input is still
+ * returned (the first of the enumeration, not necessarily the nearest). */
 static void tension_candidate(double s1, double s2, double t1, double t2, double c,
-                              double *best, double *b1, double *b2)
+                              double *best, double *b1, double *b2, int *n)
 {
     double d1 = s1 - t1, d2 = s2 - t2;
     double cost = d1 * d1 + 2.0 * c * d1 * d2 + d2 * d2;
-    if (cost < *best) {
+    if (*n == 0 || cost < *best) {
         *best = cost;
         *b1 = s1;
         *b2 = s2;
     }
+    ++*n;
 }
 
 /* u <- the closest input (Euclidean) whose cable tensions at the cart (x_R, y_R) are in
@@ -57,7 +62,7 @@ static int project_tensions(double x_R, double y_R, const double motors[4], doub
     double dx2 = motors[2] - x_R, dy2 = motors[3] - y_R;
     double L1 = sqrt(dx1 * dx1 + dy1 * dy1), L2 = sqrt(dx2 * dx2 + dy2 * dy2);
     double e1x, e1y, e2x, e2y, det, t1, t2, c, s, best = INFINITY, b1 = 0.0, b2 = 0.0;
-    int i, j;
+    int i, j, n_cand = 0;
     if (L1 == 0.0 || L2 == 0.0) return -1;
     e1x = dx1 / L1;
     e1y = dy1 / L1;
@@ -72,16 +77,19 @@ static int project_tensions(double x_R, double y_R, const double motors[4], doub
     for (i = 0; i < 2; ++i) { /* T1 at a bound, T2 free */
         double b = i ? hi : lo;
         s = t2 - c * (b - t1);
-        if (lo <= s && s <= hi) tension_candidate(b, s, t1, t2, c, &best, &b1, &b2);
+        if (lo <= s && s <= hi)
+            tension_candidate(b, s, t1, t2, c, &best, &b1, &b2, &n_cand);
     }
     for (i = 0; i < 2; ++i) { /* T2 at a bound, T1 free */
         double b = i ? hi : lo;
         s = t1 - c * (b - t2);
-        if (lo <= s && s <= hi) tension_candidate(s, b, t1, t2, c, &best, &b1, &b2);
+        if (lo <= s && s <= hi)
+            tension_candidate(s, b, t1, t2, c, &best, &b1, &b2, &n_cand);
     }
     for (i = 0; i < 2; ++i)
         for (j = 0; j < 2; ++j)
-            tension_candidate(i ? hi : lo, j ? hi : lo, t1, t2, c, &best, &b1, &b2);
+            tension_candidate(i ? hi : lo, j ? hi : lo, t1, t2, c, &best, &b1, &b2,
+                              &n_cand);
     u[0] = b1 * e1x + b2 * e2x;
     u[1] = b1 * e1y + b2 * e2y;
     return 1;
@@ -118,6 +126,7 @@ static int project_torques(const crane_cable_limits *lim, const double xhat[6],
     double vx = xhat[1], vy = xhat[3], vv, ev1, ev2, c1, c2, G11, G12, G21, G22;
     double ge11, ge12, ge21, ge22, N11, N12, N21, N22, t01, t02, vt1, vt2, tau1, tau2;
     double t1, t2, c, best = INFINITY, b1 = 0.0, b2 = 0.0;
+    int n_cand = 0;
     const double *arg[2];
     double *res[1];
     int i, j;
@@ -147,6 +156,12 @@ static int project_torques(const crane_cable_limits *lim, const double xhat[6],
     t01 = k1 * (e1x * f[1] + e1y * f[3] - c1);
     t02 = k2 * (e2x * f[1] + e2y * f[3] - c2);
     {
+        const double map[6] = { N11, N12, N21, N22, t01, t02 };
+        /* an estimate so far out that the model's prediction overflows: no torque to
+           limit by (reported as infeasible; u stays the tension projection) */
+        if (!finite_all(map, 6)) return CRANE_PROJECT_TORQUE_INFEASIBLE;
+    }
+    {
         const double rows[8][3] = {
             { -1.0, 0.0, -lo }, { 1.0, 0.0, hi }, { 0.0, -1.0, -lo }, { 0.0, 1.0, hi },
             { N11, N12, tmax - t01 }, { -N11, -N12, tmax + t01 },
@@ -169,7 +184,7 @@ static int project_torques(const crane_cable_limits *lim, const double xhat[6],
         s1 = t1 + w1 * st;
         s2 = t2 + w2 * st;
         if (polygon_feasible(s1, s2, (const double(*)[3])pl))
-            tension_candidate(s1, s2, t1, t2, c, &best, &b1, &b2);
+            tension_candidate(s1, s2, t1, t2, c, &best, &b1, &b2, &n_cand);
     }
     for (i = 0; i < 8; ++i) { /* each intersection of two lines */
         for (j = i + 1; j < 8; ++j) {
@@ -181,10 +196,10 @@ static int project_torques(const crane_cable_limits *lim, const double xhat[6],
             s1 = (b * d2 - a2 * e) / dt;
             s2 = (a1 * e - b * d1) / dt;
             if (polygon_feasible(s1, s2, (const double(*)[3])pl))
-                tension_candidate(s1, s2, t1, t2, c, &best, &b1, &b2);
+                tension_candidate(s1, s2, t1, t2, c, &best, &b1, &b2, &n_cand);
         }
     }
-    if (best == INFINITY) return CRANE_PROJECT_TORQUE_INFEASIBLE;
+    if (n_cand == 0) return CRANE_PROJECT_TORQUE_INFEASIBLE;
     u[0] = b1 * e1x + b2 * e2x;
     u[1] = b1 * e1y + b2 * e2y;
     return CRANE_PROJECT_MOVED | CRANE_PROJECT_TORQUE_LIMITED;
@@ -196,8 +211,9 @@ crane_status crane_project_input(const crane_cable_limits *limits, const double 
     double v[2];
     int pr, i;
     if (what != NULL) *what = 0;
-    if (what == NULL || xhat == NULL || u == NULL || crane_cable_limits_check(limits) != CRANE_OK ||
-        !finite_all(xhat, 6) || !finite_all(u, 2))
+    if (what == NULL || xhat == NULL || u == NULL ||
+        crane_cable_limits_check(limits) != CRANE_OK || !finite_all(xhat, 6) ||
+        !finite_all(u, 2))
         return CRANE_BAD_INPUT;
     if (limits->torque_limit) {
         if (p == NULL) return CRANE_BAD_INPUT;
@@ -212,6 +228,10 @@ crane_status crane_project_input(const crane_cable_limits *limits, const double 
     if (pr < 0) return CRANE_NO_SOLUTION;
     *what = pr ? CRANE_PROJECT_MOVED : 0;
     if (limits->torque_limit) *what |= project_torques(limits, xhat, u, p, v);
+    if (!finite_all(v, 2)) { /* values so large that the arithmetic overflowed */
+        *what = 0;
+        return CRANE_BAD_INPUT;
+    }
     u[0] = v[0];
     u[1] = v[1];
     return CRANE_OK;

@@ -45,7 +45,8 @@ extern "C" {
 
 typedef struct {
     double motors[4];       /* motor positions x_a, y_a, x_b, y_b (m), finite */
-    double tension_band[2]; /* [lo, hi] N, finite, lo < hi (T_min + margin, T_max - margin) */
+    double tension_band[2]; /* [lo, hi] N, finite, 0 <= lo < hi (T_min + margin,
+                               T_max - margin) */
     int torque_limit;       /* 0: tensions only; 1: also |tau_i| <= drum[0] tension_band[1] */
     double drum[3];         /* with torque_limit: drum radius r_d > 0 (m), drum inertias
                                I_a, I_b >= 0 (kg m^2), finite */
@@ -58,8 +59,9 @@ CRANE_API crane_status crane_cable_limits_check(const crane_cable_limits *limits
 /* u <- the closest input within `limits` at the estimate xhat (6) with the model
  * p = [M, m, L3, g] (used with torque_limit only); *what <- the CRANE_PROJECT_* bits
  * (0: u was inside and is unchanged).
- * Returns CRANE_OK; CRANE_BAD_INPUT for NULL pointers, bad limits or a non-finite
- * xhat / u (or p with torque_limit, or p <= 0); CRANE_NO_SOLUTION if the cart is on a
+ * Returns CRANE_OK (u finite); CRANE_BAD_INPUT for NULL pointers, bad limits, a
+ * non-finite xhat / u (or p with torque_limit, or p <= 0), or values so large that the
+ * arithmetic overflows (u would not be finite); CRANE_NO_SOLUTION if the cart is on a
  * motor or on the line through the motors (no tension map). On an error u is
  * untouched and *what = 0 (if what is not NULL). */
 CRANE_API crane_status crane_project_input(const crane_cable_limits *limits,

@@ -27,15 +27,16 @@
 #endif
 #include "crane_model.h"
 
-/* The warm step (step_body) compiled twice on x86-64 with GCC >= 6 / clang >= 14 and
- * an ELF loader (ifunc): for AVX2 and for the baseline, chosen once at load time by
- * the CPU; everything it calls in this file is inlined into it (flatten). AVX2 without FMA:
+/* The warm step (step_body) compiled twice on x86-64 with GCC >= 6 and an ELF loader
+ * (ifunc): for AVX2 and for the baseline, chosen once at load time by the CPU;
+ * everything it calls in this file is inlined into it (flatten). AVX2 without FMA:
  * every operation and its order are the same, so both give bit for bit the same
  * results (tests/test_step_internals.py builds both); only the vector width differs
- * (s1_right: 1.11 -> 0.90 us a step, docs/speed.md). -DCRANE_NO_CLONES builds the baseline only. */
+ * (s1_right: 1.11 -> 0.90 us a step, docs/speed.md). -DCRANE_NO_CLONES builds the
+ * baseline only, as do other compilers: clang refuses target_clones with flatten, and
+ * without flatten the clone would call the baseline's helpers. */
 #if !defined(CRANE_NO_CLONES) && defined(__x86_64__) && defined(__ELF__) && \
-    ((defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 6) || \
-     (defined(__clang__) && __clang_major__ >= 14))
+    defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 6
 #define CRANE_CLONES __attribute__((target_clones("avx2", "default"), flatten))
 #else
 #define CRANE_CLONES

@@ -68,9 +68,10 @@
  * 21-vector temporaries; docs/c-library.md), about 3 KB for crane_hinf_cold_start
  * (12x6 least-squares blocks); the 21x21 and 12x12 systems live in the work struct.
  *
- * CPU clones: on x86-64 with GCC >= 6 or clang >= 14 and an ELF loader, the warm
- * step is compiled twice, for AVX2 and for the baseline, and the loader picks one
- * by the CPU (ifunc). AVX2 without FMA: both give bit for bit the same results.
+ * CPU clones: on x86-64 with GCC >= 6 and an ELF loader, the warm step is compiled
+ * twice, for AVX2 and for the baseline, and the loader picks one by the CPU (ifunc).
+ * AVX2 without FMA: both give bit for bit the same results. Clang and other compilers
+ * build the baseline (clang refuses target_clones together with flatten).
  * -DCRANE_NO_CLONES builds the baseline only (valgrind 3.19 does not decode every
  * AVX instruction of the clone).
  *

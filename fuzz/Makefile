@@ -1,7 +1,8 @@
 # fuzz/Makefile: libFuzzer harnesses (clang, AddressSanitizer + UndefinedBehaviorSanitizer)
-# over the C library: crane_hinf_step (fuzz_hinf_step.c) and the filter steps
-# (fuzz_filters.c: crane_hkf_* and crane_dhkf_*). Built from the library's own
-# sources as csrc/Makefile lists them (print-lib-srcs), nothing copied.
+# over the C library: crane_hinf_step (fuzz_hinf_step.c), the filter steps
+# (fuzz_filters.c: crane_hkf_* and crane_dhkf_*) and the cable limits (fuzz_cables.c:
+# crane_project_input). Built from the library's own sources as csrc/Makefile lists
+# them (print-lib-srcs), nothing copied.
 #
 #   make -C fuzz build          build/fuzz/<harness> for every harness (FUZZ_OPT ?= -O1;
 #                               the suite's short run builds with -O0, faster to compile)
@@ -19,7 +20,7 @@ CLANG ?= clang
 FUZZ_SECONDS ?= 600
 PYTHON ?= python3
 BUILD ?= ../build/fuzz
-HARNESSES := fuzz_hinf_step fuzz_filters
+HARNESSES := fuzz_hinf_step fuzz_filters fuzz_cables
 LIB_SRCS := $(shell $(MAKE) -s --no-print-directory -C ../csrc print-lib-srcs)
 LIB_INCS := $(addprefix -I,$(sort $(dir $(LIB_SRCS))))
 SAN := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined

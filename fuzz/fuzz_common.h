@@ -73,7 +73,7 @@ static int fz_int(fz_reader *r, int nominal)
 
 /* Fill n bytes of scratch memory as the input's next byte says: keep (stale
  * from the previous run), zeros, 0xFF, NaN doubles, or bytes of the input. */
-static void fz_fill(fz_reader *r, void *mem, size_t n)
+static inline void fz_fill(fz_reader *r, void *mem, size_t n) /* inline: unused by some */
 {
     uint8_t how = 0;
     size_t i;

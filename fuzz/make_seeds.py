@@ -50,6 +50,19 @@ def main() -> None:
         write("fuzz_filters", f"op{op}_theta_big", bytes([op]) + nominal(85) + b"\x03\x7f\x30")
         write("fuzz_filters", f"op{op}_four_steps", bytes([op]) + nominal(y_at + 2 + 3 + 2 + 6 + 36)
               + b"\x03" + b"\x04" * 8)
+    # fuzz_cables: motors 4, band 2, torque_limit (int), drum 3, xhat 6, p 4, u 2
+    write("fuzz_cables", "nominal", b"")
+    write("fuzz_cables", "tension_only", nominal(6) + b"\x00" + struct.pack("<i", 0))
+    u_at = 4 + 2 + 1 + 3 + 6 + 4
+    for i, (u1, u2) in enumerate(((0.0, -50.0), (300.0, 300.0), (1e200, -1e200),
+                                  (0.0, 20.0))):
+        write("fuzz_cables", f"u{i}", nominal(u_at) + raw(u1) + raw(u2))
+    for fname, at in {"motors": 0, "band": 4, "drum": 7, "xhat": 10, "p": 16}.items():
+        for i, v in enumerate(RAW[:4]):
+            write("fuzz_cables", f"{fname}_raw{i}", nominal(at) + raw(v))
+    # on the motor line, and 30 m/s across the cables (no tension meets the torque limit)
+    write("fuzz_cables", "on_motor_line", nominal(12) + raw(3.0))
+    write("fuzz_cables", "fast_cart", nominal(11) + raw(30.0))
 
 
 if __name__ == "__main__":

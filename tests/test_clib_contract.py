@@ -108,7 +108,12 @@ def fuzz_build(tmp_path_factory):
     return tmp
 
 
-@pytest.mark.parametrize("harness", ["fuzz_filters", "fuzz_hinf_step"])
+#: the harnesses of fuzz/Makefile (its HARNESSES line: the one list)
+HARNESSES = re.search(r"^HARNESSES := (.+)$", (ROOT / "fuzz" / "Makefile").read_text(),
+                      re.M).group(1).split()
+
+
+@pytest.mark.parametrize("harness", HARNESSES)
 def test_fuzz_harness_runs_clean(fuzz_build, harness):
     corpus = ROOT / "fuzz" / "corpus" / harness
     assert any(corpus.iterdir()), f"no seed corpus in {corpus}"

@@ -302,6 +302,7 @@ def test_the_c_projection_refuses_bad_input():
     assert _c_project(lib, good, x, p, u)[0] == 0
     cases = []
     for field, value in (("tension_band", [5.0, 5.0]), ("tension_band", [np.nan, 9.0]),
+                         ("tension_band", [-1.0, 9.0]),
                          ("motors", [np.inf, 3.0, 2.0, 3.0]), ("drum", [0.0, 0.01, 0.01]),
                          ("drum", [0.05, -1.0, 0.01]), ("torque_limit", 2)):
         lim = cbackend.cable_limits(TensionProjection(GEOM, torque_limit=True))
@@ -323,5 +324,35 @@ def test_the_c_projection_refuses_bad_input():
         assert st == 2 and what == 0
         np.testing.assert_array_equal(v, u)
     assert lib.crane_cable_limits_check(None) == 3
+    # finite values so large that the arithmetic overflows (a fuzzer's find): refused,
+    # u untouched, not an infinite u; Python raises for the same
+    for torque_limit in (False, True):
+        # tensions of 1.5e308 N in both cables: their sum along y is beyond the doubles
+        huge = TensionProjection(CableGeometry(T_min=1.5e308, T_max=1.7e308),
+                                 torque_limit=torque_limit)
+        st, v, what = _c_project(lib, cbackend.cable_limits(huge), x, p, u)
+        assert st == 3 and what == 0
+        np.testing.assert_array_equal(v, u)
+        with pytest.raises(ValueError, match="cable projection: the arithmetic overflowed"):
+            huge.at_state(x, np.array(u), p)
     tension_only = cbackend.cable_limits(TensionProjection(GEOM))
     assert _c_project(lib, tension_only, x, [0.0] * 4, u)[0] == 0  # p unused without torques
+
+
+def test_a_huge_input_still_gets_a_feasible_one():
+    """|u| = 1e200 N: every candidate's cost overflows to inf. The projection still
+    returns a feasible input (before, none beat the initial inf and u became 0, with
+    both tensions 0, outside the band), in Python and in C alike."""
+    from crane_ctrl import cbackend
+
+    lib = cbackend.load_library()
+    x, p = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), Params().vector()
+    for torque_limit in (False, True):
+        proj = TensionProjection(GEOM, margin=0.05, torque_limit=torque_limit)
+        for u in ([1e200, -1e200], [-1e300, 3e299], [0.0, 1e250]):
+            v, what = proj.at_state(x, np.array(u), p)
+            T = np.array(tensions(x[0], x[2], v, GEOM))
+            assert what & 1 and np.all((T >= proj.lo - 1e-9) & (T <= proj.hi + 1e-9)), (u, T)
+            st, vc, wc = _c_project(lib, cbackend.cable_limits(proj), x, p, u)
+            assert st == 0 and wc == what
+            np.testing.assert_array_equal(vc, v)
