@@ -1860,6 +1860,7 @@ def _closed_loop(ref, sc, params, plant_params, state_source, geom, extra=4.0,
             "rho_raised": len(ctrl.rho_raised),
             "rho_peak": max((r for _, r in ctrl.rho_raised), default=ctrl.tuning.rho),
             "projected": int(res.extra.get("tension_projected", np.zeros(0)).size),
+            "torque_limited": int(res.extra.get("torque_limited", np.zeros(0)).size),
             "weighing": weighing}
 
 
@@ -1922,7 +1923,8 @@ def nominal(names=None, *, out=print, rho_fallback=None) -> list:
 
 
 def robustness(names=None, *, out=print, projection=True, rho_fallback=None,
-               rho_backoff=None, weigh_time=0.0, true_model=False) -> list:
+               rho_backoff=None, weigh_time=0.0, true_model=False,
+               torque_limit=False) -> list:
     """Planned moves on plants with the payload or cart mass at -50 % / +100 %, filter
     estimate, offset-free, with and without the mass estimate of the mis-modelled mass
     (``LoopConfig.mass_estimate``), with the tension projection (``projection``):
@@ -1941,7 +1943,9 @@ def robustness(names=None, *, out=print, projection=True, rho_fallback=None,
     plus the nominal plan's duration plus 4 s); the weighed mass and its error against
     the true plant's are printed and summarised. ``true_model`` (an oracle, without a
     weighing): the move is planned on the true plant's masses and the controller and
-    filter use them from the start."""
+    filter use them from the start. ``torque_limit`` (``LoopConfig.torque_limit``, with
+    the projection): the loop also keeps the winch torques the model predicts within
+    their limit."""
     from . import scenarios
     from .weighing import WeighedMove
 
@@ -1968,8 +1972,8 @@ def robustness(names=None, *, out=print, projection=True, rho_fallback=None,
                 try:
                     r = _closed_loop(run_ref, sc, model, plant, "estimate", geom,
                                      mass_estimate=est, tension_projection=projection,
-                                     rho_fallback=rho_fallback, rho_backoff=rho_backoff,
-                                     duration=duration)
+                                     torque_limit=torque_limit, rho_fallback=rho_fallback,
+                                     rho_backoff=rho_backoff, duration=duration)
                 except CraneError as exc:
                     r = {"error": f"{type(exc).__name__}: {exc}"}
                 r["theta_bound"] = max(abs(float(sc.x0()[4])), limits.theta_max) + 0.05
@@ -1991,8 +1995,9 @@ def robustness(names=None, *, out=print, projection=True, rho_fallback=None,
                 out(f"{name:18s} {label:14s} mass_estimate={est:8s} settle "
                     f"{r['settling_time']:.2f} s  held {r['riccati_held']}  peak |theta| "
                     f"{r['peak_theta']:.3f}  outside [T_min, T_max] "
-                    f"{r['out_of_range_samples']}  projected {r['projected']}  rho raised "
-                    f"{r['rho_raised']} (max {r['rho_peak']:g}){weighed}")
+                    f"{r['out_of_range_samples']}  projected {r['projected']}"
+                    + (f" (torque-limited {r['torque_limited']})" if torque_limit else "")
+                    + f"  rho raised {r['rho_raised']} (max {r['rho_peak']:g}){weighed}")
     ok = [r for *_, r in rows if "error" not in r]
     conv = [r for r in ok if np.isfinite(r["settling_time"])]
     out(f"runs {len(rows)}: converged {len(conv)}, failed {len(rows) - len(ok)}; with 0 held "
@@ -2554,8 +2559,8 @@ def main(argv=None) -> int:
                         help="planned moves with payload/cart mass -50 %% / +100 %% (closed "
                              "loop, estimate, tension projection, with/without mass_estimate)")
     # the sim's option (loop.rho_fallback), its default the ladder; --rho-fallback '' off
-    settings.add_cli_options(parser, ["loop.rho_fallback", "loop.rho_backoff"],
-                             defaults_from_config=False)
+    settings.add_cli_options(parser, ["loop.rho_fallback", "loop.rho_backoff",
+                                      "loop.torque_limit"], defaults_from_config=False)
     # the weighing before the move (planner.weigh_time), e.g. --weigh-time 1.5
     settings.add_cli_options(parser, ["planner.weigh_time"])
     parser.add_argument("--true-model", action="store_true",
@@ -2645,6 +2650,9 @@ def main(argv=None) -> int:
             over = settings.cli_overrides(args)
         except CraneError as exc:
             raise SystemExit(f"error: {exc}") from None
+        if args.no_projection and over.get("loop.torque_limit"):
+            raise SystemExit("error: --torque-limit is part of the tension projection; drop "
+                             "--no-projection or --torque-limit")
         if args.true_model and over.get("planner.weigh_time", 0.0) > 0:
             raise SystemExit("error: --true-model is the oracle without a weighing; drop "
                              "--weigh-time or --true-model")
@@ -2652,7 +2660,8 @@ def main(argv=None) -> int:
                    rho_fallback=tuple(args.loop__rho_fallback or ()),
                    rho_backoff=args.loop__rho_backoff,
                    weigh_time=over.get("planner.weigh_time", 0.0),
-                   true_model=args.true_model)
+                   true_model=args.true_model,
+                   torque_limit=bool(over.get("loop.torque_limit", False)))
         return 0
     if not args.evaluate:
         parser.print_help()
