@@ -563,3 +563,28 @@ def test_a_resumed_sweep_reruns_the_rows_of_other_code(tmp_path, monkeypatch):
     now = {r["run_id"]: r for r in _rows(out / "results.csv")}
     assert len(now) == 2 and not set(now) & set(first)
     assert {r["run_id"] for r in _rows(out / "superseded.csv")} == set(first)
+
+
+def test_torque_limit_reaches_the_runs_and_its_column():
+    """The flat key torque_limit (loop.torque_limit) reaches the run: s8_swing_and_move's
+    setpoint step takes 8.4 N m without it; with it the row counts the samples the limit
+    shaped, the same count run_loop gives with the setting."""
+    from crane_ctrl import loop, refs, scenarios
+    from crane_ctrl.cables import CableGeometry
+    from crane_ctrl.model import Params
+
+    rows = {}
+    for on in (False, True):
+        plan = sweep.parse_sweep({"sweep": {"scenarios": ["s8_swing_and_move"],
+                                            "duration": 1.5, "state_source": "true",
+                                            "reference": "step", "torque_limit": on},
+                                  "grid": {"seed": [0]}}, "t")
+        rows[on] = sweep.run_one(plan.runs[0])
+        assert rows[on]["completed"] and rows[on]["error"] is None
+    assert rows[False]["torque_limited"] == 0
+    s = scenarios.get(["s8_swing_and_move"])[0]
+    res = loop.run_loop(refs.Setpoint(*s.target, Params()), s.x0(), params=Params(),
+                        geom=CableGeometry(),
+                        config=loop.LoopConfig(duration=1.5, state_source="true",
+                                               torque_limit=True))
+    assert rows[True]["torque_limited"] == res.extra["torque_limited"].size >= 3
