@@ -59,11 +59,14 @@ def rel_err(a, b):
     return np.abs(np.asarray(a) - np.asarray(b)).max() / max(np.abs(b).max(), 1e-300)
 
 
+@pytest.mark.parametrize("cc", ["gcc", pytest.param("clang", marks=pytest.mark.skipif(
+    shutil.which("clang") is None, reason="clang not installed (Debian: apt-get install "
+    "clang); its build failed once on GCC-only attributes (docs/reliability.md)"))])
 @pytest.mark.parametrize("opt", ["-O0", "-O2", "-O3"])
-def test_strict_build_and_no_heap(tmp_path, opt):
+def test_strict_build_and_no_heap(tmp_path, opt, cc):
     for src in SRCS:
         obj = tmp_path / (src.stem + ".o")
-        proc = subprocess.run(["gcc", *STRICT, opt, f"-I{ROOT / 'csrc'}", f"-I{GEN}", "-c",
+        proc = subprocess.run([cc, *STRICT, opt, f"-I{ROOT / 'csrc'}", f"-I{GEN}", "-c",
                                str(src), "-o", str(obj)], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
         undefined = subprocess.run(["nm", "-u", str(obj)], capture_output=True,
