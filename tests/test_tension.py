@@ -356,3 +356,41 @@ def test_a_huge_input_still_gets_a_feasible_one():
             st, vc, wc = _c_project(lib, cbackend.cable_limits(proj), x, p, u)
             assert st == 0 and wc == what
             np.testing.assert_array_equal(vc, v)
+
+
+def test_the_documented_c_snippet_compiles_and_agrees(tmp_path):
+    """docs/c-library.md's crane_project_input snippet, compiled as it stands by a plain
+    C compiler (-std=c99 -pedantic -Werror) inside a main that supplies xhat, p and u,
+    prints the input TensionProjection.at_state gives (to the printed 17 digits)."""
+    import re
+    import shutil
+    import subprocess
+
+    from crane_ctrl import cbuild
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not installed")
+    doc = (cbuild.csrc_dir().parent / "docs" / "c-library.md").read_text()
+    part = doc.split("**The cable limits after your own control step**", 1)[1]
+    snippet = re.search(r"```c\n(.*?)```", part, re.S).group(1)
+    x, p, u = [0.5, 1.0, 1.0, -0.5, 0.1, 0.0], [1.0, 1.0, 0.5, 10.0], [80.0, -40.0]
+    src = tmp_path / "snippet.c"
+    src.write_text("#include <stdio.h>\n#include \"crane_cables.h\"\nint main(void)\n{\n"
+                   f"    double xhat[6] = {{{', '.join(map(repr, x))}}};\n"
+                   f"    double p[4] = {{{', '.join(map(repr, p))}}};\n"
+                   f"    double u[2] = {{{', '.join(map(repr, u))}}};\n"
+                   + snippet + '    printf("%.17g %.17g %d\\n", u[0], u[1], what);\n'
+                   "    return 0;\n}\n")
+    srcs = [str(s) for s in cbuild.sources() if s.suffix == ".c"]
+    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
+    exe = tmp_path / "snippet"
+    proc = subprocess.run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror",
+                           "-O1", *incs, str(src), *srcs, "-lm", "-o", str(exe)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    # the snippet's limits: the default motors, band [0.55, 99.95] N, drums, torque limit
+    proj = TensionProjection(CableGeometry(), margin=0.05, torque_limit=True)
+    v, what = proj.at_state(np.array(x), np.array(u), np.array(p))
+    assert int(out[2]) == what and what & 1
+    np.testing.assert_allclose([float(out[0]), float(out[1])], v, rtol=0, atol=1e-12)
