@@ -205,26 +205,18 @@ class ProjectsInput:
         if what & PROJECTED:
             self.projected.append(k)
             self._count("tension_projected")
-        if what & (TORQUE_LIMITED | TORQUE_INFEASIBLE):
-            if what & TORQUE_LIMITED:
-                self.torque_limited.append(k)
-                self._count("torque_limited")
-            if what & TORQUE_INFEASIBLE:
-                self.torque_infeasible.append(k)
-                self._count("torque_infeasible")
+        if what & TORQUE_LIMITED:
+            self.torque_limited.append(k)
+            self._count("torque_limited")
+        if what & TORQUE_INFEASIBLE:
+            self.torque_infeasible.append(k)
+            self._count("torque_infeasible")
         return v
 
 
 def project(x_R, y_R, u1, u2, motors, lo, hi) -> tuple[np.ndarray, bool]:
     """The projection of :class:`TensionProjection` on plain floats (one sample)."""
-    xa, ya, xb, yb = motors
-    dx1, dy1 = xa - x_R, ya - y_R
-    dx2, dy2 = xb - x_R, yb - y_R
-    L1, L2 = math.sqrt(dx1 * dx1 + dy1 * dy1), math.sqrt(dx2 * dx2 + dy2 * dy2)
-    if L1 == 0.0 or L2 == 0.0:
-        raise WorkspaceError(f"tension projection: the cart ({x_R:.6g}, {y_R:.6g}) is on a "
-                             "motor")
-    e1x, e1y, e2x, e2y = dx1 / L1, dy1 / L1, dx2 / L2, dy2 / L2
+    e1x, e1y, e2x, e2y, _, _ = _unit_vectors(x_R, y_R, motors)
     det = e1x * e2y - e1y * e2x
     if not abs(det) >= SINGULAR_DET:
         raise WorkspaceError(f"tension projection: the cart ({x_R:.6g}, {y_R:.6g}) is on the "
@@ -269,20 +261,29 @@ def _candidates(t1, t2, c, lo, hi):
 
 
 def _unit_vectors(x_R, y_R, motors):
-    """(e1x, e1y, e2x, e2y, L1, L2): the unit vectors cart -> motor and the lengths."""
+    """(e1x, e1y, e2x, e2y, L1, L2): the unit vectors cart -> motor and the lengths.
+
+    Raises
+    ------
+    WorkspaceError
+        If the cart is on a motor.
+    """
     xa, ya, xb, yb = motors
     dx1, dy1 = xa - x_R, ya - y_R
     dx2, dy2 = xb - x_R, yb - y_R
     L1, L2 = math.sqrt(dx1 * dx1 + dy1 * dy1), math.sqrt(dx2 * dx2 + dy2 * dy2)
+    if L1 == 0.0 or L2 == 0.0:
+        raise WorkspaceError(f"tension projection: the cart ({x_R:.6g}, {y_R:.6g}) is on a "
+                             "motor")
     return dx1 / L1, dy1 / L1, dx2 / L2, dy2 / L2, L1, L2
 
 
-def torque_map(x_hat, motors, winch, a0, G) -> tuple:
+def torque_map(units, x_hat, winch, a0, G) -> tuple:
     """(N11, N12, N21, N22, tau01, tau02): the winch torques ``tau = N T + tau0`` as a
-    function of the tensions T at the estimate (module docstring); ``winch`` = (r_d,
-    I_a / r_d, I_b / r_d, tau_max), ``a0`` = (x2', x4') of f, ``G`` = rows x2', x4' of g
-    as (G11, G12, G21, G22)."""
-    e1x, e1y, e2x, e2y, L1, L2 = _unit_vectors(float(x_hat[0]), float(x_hat[2]), motors)
+    function of the tensions T at the estimate (module docstring); ``units`` = the
+    :func:`_unit_vectors` of its cart, ``winch`` = (r_d, I_a / r_d, I_b / r_d, tau_max),
+    ``a0`` = (x2', x4') of f, ``G`` = rows x2', x4' of g as (G11, G12, G21, G22)."""
+    e1x, e1y, e2x, e2y, L1, L2 = units
     vx, vy = float(x_hat[1]), float(x_hat[3])
     vv = vx * vx + vy * vy
     ev1, ev2 = e1x * vx + e1y * vy, e2x * vx + e2y * vy
@@ -346,9 +347,10 @@ def _polygon_candidates(t1, t2, c, planes):
 def project_torque(x_hat, u1, u2, motors, lo, hi, winch, a0, G, v, moved):
     """:meth:`TensionProjection.at_state` with the torque limit on plain floats; ``v``,
     ``moved``: the tension-only projection of (u1, u2) (:func:`project`)."""
-    e1x, e1y, e2x, e2y, _, _ = _unit_vectors(float(x_hat[0]), float(x_hat[2]), motors)
+    units = _unit_vectors(float(x_hat[0]), float(x_hat[2]), motors)
+    e1x, e1y, e2x, e2y = units[:4]
     det = e1x * e2y - e1y * e2x  # nonzero: project() checked it
-    N11, N12, N21, N22, t01, t02 = torque_map(x_hat, motors, winch, a0, G)
+    N11, N12, N21, N22, t01, t02 = torque_map(units, x_hat, winch, a0, G)
     if not all(map(math.isfinite, (N11, N12, N21, N22, t01, t02))):
         # an estimate so far out that the model's prediction overflows: no torque to
         # limit by (reported as infeasible; v stays the tension projection)

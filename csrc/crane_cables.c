@@ -51,23 +51,32 @@ static void tension_candidate(double s1, double s2, double t1, double t2, double
     ++*n;
 }
 
-/* u <- the closest input (Euclidean) whose cable tensions at the cart (x_R, y_R) are in
- * [lo, hi]: the box QP in the tensions, solved exactly by enumerating the edge minimisers
- * and the corners (tension.py project). Returns 0 (u inside, unchanged), 1 (projected),
- * -1 (on a motor, or cables aligned: no tension map). */
-static int project_tensions(double x_R, double y_R, const double motors[4], double lo,
-                            double hi, double u[2])
+/* ev <- (e1x, e1y, e2x, e2y, L1, L2): the unit vectors cart -> motor at (x_R, y_R) and
+ * the cable lengths (tension.py _unit_vectors). Returns -1 if the cart is on a motor. */
+static int unit_vectors(double x_R, double y_R, const double motors[4], double ev[6])
 {
     double dx1 = motors[0] - x_R, dy1 = motors[1] - y_R;
     double dx2 = motors[2] - x_R, dy2 = motors[3] - y_R;
     double L1 = sqrt(dx1 * dx1 + dy1 * dy1), L2 = sqrt(dx2 * dx2 + dy2 * dy2);
-    double e1x, e1y, e2x, e2y, det, t1, t2, c, s, best = INFINITY, b1 = 0.0, b2 = 0.0;
-    int i, j, n_cand = 0;
     if (L1 == 0.0 || L2 == 0.0) return -1;
-    e1x = dx1 / L1;
-    e1y = dy1 / L1;
-    e2x = dx2 / L2;
-    e2y = dy2 / L2;
+    ev[0] = dx1 / L1;
+    ev[1] = dy1 / L1;
+    ev[2] = dx2 / L2;
+    ev[3] = dy2 / L2;
+    ev[4] = L1;
+    ev[5] = L2;
+    return 0;
+}
+
+/* u <- the closest input (Euclidean) whose cable tensions at the cart with the unit
+ * vectors ev are in [lo, hi]: the box QP in the tensions, solved exactly by enumerating
+ * the edge minimisers and the corners (tension.py project). Returns 0 (u inside,
+ * unchanged), 1 (projected), -1 (cables aligned: no tension map). */
+static int project_tensions(const double ev[6], double lo, double hi, double u[2])
+{
+    const double e1x = ev[0], e1y = ev[1], e2x = ev[2], e2y = ev[3];
+    double det, t1, t2, c, s, best = INFINITY, b1 = 0.0, b2 = 0.0;
+    int i, j, n_cand = 0;
     det = e1x * e2y - e1y * e2x;
     if (!(fabs(det) >= 1e-9)) return -1; /* tension.SINGULAR_DET */
     t1 = (u[0] * e2y - u[1] * e2x) / det;
@@ -106,22 +115,20 @@ static int polygon_feasible(double s1, double s2, const double pl[8][3])
     return 1;
 }
 
-/* With the torque limit: u0 the controller's input, u (in) its tension projection.
- * Where the winch torques of u, predicted with the model p at xhat, pass r_d hi,
- * u <- the closest input whose tensions are in [lo, hi] and whose torques are within
- * the limit (tension.py project_torque: the same arithmetic and candidate order).
- * Returns the CRANE_PROJECT_TORQUE_* bits (and MOVED) it adds. The cart is off the
- * motor line (project_tensions checked it). */
+/* With the torque limit: u0 the controller's input, u (in) its tension projection, ev
+ * the cart's unit vectors (unit_vectors). Where the winch torques of u, predicted with
+ * the model p at xhat, pass r_d hi, u <- the closest input whose tensions are in
+ * [lo, hi] and whose torques are within the limit (tension.py project_torque: the same
+ * arithmetic and candidate order). Returns the CRANE_PROJECT_TORQUE_* bits (and MOVED)
+ * it adds. The cart is off the motor line (project_tensions checked it). */
 static int project_torques(const crane_cable_limits *lim, const double xhat[6],
-                           const double u0[2], const double p[4], double u[2])
+                           const double ev[6], const double u0[2], const double p[4],
+                           double u[2])
 {
-    const double *m = lim->motors, lo = lim->tension_band[0], hi = lim->tension_band[1];
+    const double lo = lim->tension_band[0], hi = lim->tension_band[1];
     const double r = lim->drum[0], k1 = lim->drum[1] / r, k2 = lim->drum[2] / r;
     const double tmax = r * hi;
-    double dx1 = m[0] - xhat[0], dy1 = m[1] - xhat[2], dx2 = m[2] - xhat[0];
-    double dy2 = m[3] - xhat[2];
-    double L1 = sqrt(dx1 * dx1 + dy1 * dy1), L2 = sqrt(dx2 * dx2 + dy2 * dy2);
-    double e1x = dx1 / L1, e1y = dy1 / L1, e2x = dx2 / L2, e2y = dy2 / L2;
+    const double e1x = ev[0], e1y = ev[1], e2x = ev[2], e2y = ev[3], L1 = ev[4], L2 = ev[5];
     double det = e1x * e2y - e1y * e2x, f[6], g[12], pl[8][3];
     double vx = xhat[1], vy = xhat[3], vv, ev1, ev2, c1, c2, G11, G12, G21, G22;
     double ge11, ge12, ge21, ge22, N11, N12, N21, N22, t01, t02, vt1, vt2, tau1, tau2;
@@ -208,7 +215,7 @@ static int project_torques(const crane_cable_limits *lim, const double xhat[6],
 crane_status crane_project_input(const crane_cable_limits *limits, const double xhat[6],
                                  const double p[4], double u[2], int *what)
 {
-    double v[2];
+    double v[2], ev[6];
     int pr, i;
     if (what != NULL) *what = 0;
     if (what == NULL || xhat == NULL || u == NULL ||
@@ -223,11 +230,11 @@ crane_status crane_project_input(const crane_cable_limits *limits, const double 
     }
     v[0] = u[0];
     v[1] = u[1];
-    pr = project_tensions(xhat[0], xhat[2], limits->motors, limits->tension_band[0],
-                          limits->tension_band[1], v);
+    if (unit_vectors(xhat[0], xhat[2], limits->motors, ev) < 0) return CRANE_NO_SOLUTION;
+    pr = project_tensions(ev, limits->tension_band[0], limits->tension_band[1], v);
     if (pr < 0) return CRANE_NO_SOLUTION;
     *what = pr ? CRANE_PROJECT_MOVED : 0;
-    if (limits->torque_limit) *what |= project_torques(limits, xhat, u, p, v);
+    if (limits->torque_limit) *what |= project_torques(limits, xhat, ev, u, p, v);
     if (!finite_all(v, 2)) { /* values so large that the arithmetic overflowed */
         *what = 0;
         return CRANE_BAD_INPUT;
