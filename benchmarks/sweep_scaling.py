@@ -10,10 +10,11 @@ second:
   up (modules imported, C library loaded) before the clock starts, so the 1 -> 2
   scaling is that of the sweep, not of the start-up (reported separately);
 - the same with a Dask task per ``sweep.chunk_size`` runs (``sweep.run_chunk``, what
-  ``sweep`` submits), REPEATS passes on each cluster in turn (both clusters up, the
-  idle one waiting), the scaling from the medians; the task-per-run variant shows
-  how much of the per-run cost is Dask's scheduling (a run of the C loop takes
-  milliseconds, a task round trip is of the same order);
+  ``sweep`` submits), REPEATS passes with 1 and 2 workers in turn, each on a cluster
+  of its own (started and warmed up untimed, closed after the pass: an idle cluster
+  beside it would take CPU from the 2-worker pass), the scaling from the medians; the
+  task-per-run variant shows how much of the per-run cost is Dask's scheduling (a run
+  of the C loop takes milliseconds, a task round trip is of the same order);
 - the machine's own ceiling: the same runs split over 1 and over 2 forked processes
   without Dask (each warmed up, started together at a barrier, the slower one's time;
   interleaved passes, the ratio of the medians): what two processes gain on this
@@ -33,6 +34,7 @@ more about the load than about the sweep.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import statistics
@@ -46,7 +48,7 @@ from crane_ctrl import bench, sweep  # noqa: E402
 BACKEND = "c-loop"
 DURATION = 2.0
 SCENARIO = "s1_right"
-REPEATS = 3  # interleaved 1- and 2-worker passes of the chunked sweep (median of each)
+REPEATS = 5  # interleaved 1- and 2-worker passes of the chunked sweep (median of each)
 
 
 def plan_runs(n: int, backend: str = BACKEND, seed: int = 0) -> list:
@@ -154,6 +156,19 @@ class Cluster:
         self.cluster.close()
 
 
+@contextlib.contextmanager
+def _cluster(n: int, warm_spec: dict):
+    """A warmed-up :class:`Cluster` of ``n`` workers, closed on exit (also on error)."""
+    cl = Cluster(n, warm_spec)
+    try:
+        yield cl
+    finally:
+        # closing a cluster restores distributed's log level (silence_logs), and the
+        # next one's shutdown would then log at INFO
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        cl.close()
+
+
 def fit_line(ns, ts):
     """Least-squares (a, b) of t = a + b n."""
     mn, mt = statistics.fmean(ns), statistics.fmean(ts)
@@ -189,46 +204,45 @@ def run(quick: bool = False, out=print) -> dict:
     out(f"without Dask, {len(half)} runs in 1 / 2 forked processes: median {c1:.2f} / "
         f"{c2:.2f} s of {REPEATS} interleaved passes: {c1 / c2:.2f}x (the machine's ceiling)")
 
-    per, clusters = {}, {}
-    try:
-        for n_workers in (1, 2):  # both up at once: the timings below interleave
-            clusters[n_workers] = cl = Cluster(n_workers, specs[0])
+    per = {}
+    for n_workers in (1, 2):
+        with _cluster(n_workers, specs[0]) as cl:
             t = cl.time_runs(specs)
-            per[n_workers] = {"seconds": t, "runs_per_s": n_runs / t,
-                              "runs_per_s_per_worker": n_runs / t / n_workers,
-                              "cluster_start_s": cl.start_s, "warm_up_s": cl.warm_s}
-            out(f"Dask, {n_workers} worker(s), a task per run: {t:.2f} s, "
-                f"{n_runs / t:.1f} runs/s, {n_runs / t / n_workers:.1f} runs/s per worker "
-                f"(cluster start {cl.start_s:.1f} s and warm-up {cl.warm_s:.1f} s not "
-                "included)")
-        # as sweep submits them (sweep.chunk_size runs per task), 1 and 2 workers in
-        # turn, REPEATS times: this VM's speed drifts by tens of per cent within a minute
-        # (one 1-worker pass took 7.7-11.9 s on 2026-12-17), so the scaling is the
-        # ratio of the medians of interleaved passes, not of one pass each
-        times = {1: [], 2: []}
-        for _ in range(REPEATS):
-            for n_workers in (1, 2):
-                times[n_workers].append(clusters[n_workers].time_runs(
-                    specs, chunk=sweep.chunk_size(n_runs, n_workers)))
+        per[n_workers] = {"seconds": t, "runs_per_s": n_runs / t,
+                          "runs_per_s_per_worker": n_runs / t / n_workers,
+                          "cluster_start_s": cl.start_s, "warm_up_s": cl.warm_s}
+        out(f"Dask, {n_workers} worker(s), a task per run: {t:.2f} s, "
+            f"{n_runs / t:.1f} runs/s, {n_runs / t / n_workers:.1f} runs/s per worker "
+            f"(cluster start {cl.start_s:.1f} s and warm-up {cl.warm_s:.1f} s not "
+            "included)")
+    # as sweep submits them (sweep.chunk_size runs per task), 1 and 2 workers in
+    # turn, REPEATS times: this VM's speed drifts by tens of per cent within a minute
+    # (one 1-worker pass took 7.7-11.9 s on 2026-12-17), so the scaling is the
+    # ratio of the medians of interleaved passes, not of one pass each. Each pass has
+    # its cluster to itself: an idle cluster kept up beside it takes about 7 % of a core
+    # (its worker's heartbeats and monitors, its scheduler; 0.35 + 0.38 s of CPU in 10 s
+    # idle, 2026-12-18), which the 2-worker pass, with both cores busy, pays and the
+    # 1-worker pass does not.
+    times = {1: [], 2: []}
+    for _ in range(REPEATS):
         for n_workers in (1, 2):
-            size = sweep.chunk_size(n_runs, n_workers)
-            tc = statistics.median(times[n_workers])
-            per[n_workers].update(chunked_seconds=tc, chunked_runs_per_s=n_runs / tc,
-                                  chunk=size, chunked_passes_s=times[n_workers])
-            out(f"Dask, {n_workers} worker(s), a task per {size} runs: median {tc:.2f} s of "
-                f"{REPEATS} interleaved passes ({', '.join(f'{t:.2f}' for t in times[n_workers])}"
-                f" s), {n_runs / tc:.1f} runs/s, {n_runs / tc / n_workers:.1f} runs/s per "
-                "worker")
-        # the smaller sweeps on the same running 2-worker cluster, chunked as sweep does
-        growth = {n: clusters[2].time_runs(specs[:n], chunk=sweep.chunk_size(n, 2))
+            with _cluster(n_workers, specs[0]) as cl:
+                times[n_workers].append(cl.time_runs(
+                    specs, chunk=sweep.chunk_size(n_runs, n_workers)))
+    for n_workers in (1, 2):
+        size = sweep.chunk_size(n_runs, n_workers)
+        tc = statistics.median(times[n_workers])
+        per[n_workers].update(chunked_seconds=tc, chunked_runs_per_s=n_runs / tc,
+                              chunk=size, chunked_passes_s=times[n_workers])
+        out(f"Dask, {n_workers} worker(s), a task per {size} runs: median {tc:.2f} s of "
+            f"{REPEATS} interleaved passes ({', '.join(f'{t:.2f}' for t in times[n_workers])}"
+            f" s), {n_runs / tc:.1f} runs/s, {n_runs / tc / n_workers:.1f} runs/s per "
+            "worker")
+    # the smaller sweeps on one running 2-worker cluster, chunked as sweep does
+    with _cluster(2, specs[0]) as cl:
+        growth = {n: cl.time_runs(specs[:n], chunk=sweep.chunk_size(n, 2))
                   for n in counts[:-1]}
-        growth[n_runs] = per[2]["chunked_seconds"]
-    finally:
-        # closing the first cluster restores distributed's log level (silence_logs),
-        # and the second one's shutdown then logs at INFO
-        logging.getLogger("distributed").setLevel(logging.CRITICAL)
-        for cl in clusters.values():
-            cl.close()
+    growth[n_runs] = per[2]["chunked_seconds"]
     res["dask"] = per
     scaling = per[2]["runs_per_s"] / per[1]["runs_per_s"]
     res["scaling_1_to_2"] = scaling

@@ -243,7 +243,24 @@ class SweepPlan:
                 else:  # choice
                     draw[key] = args[int(rng.integers(len(args)))]
             out.append(draw)
+        for key in sorted(k for k, (kind, _) in self.mc.items() if kind == "normal"):
+            values = [d[key] for d in out]
+            # a key's valid values are an interval: its lowest and highest draws decide
+            for j in sorted({int(np.argmin(values)), int(np.argmax(values))}):
+                self._check_draw(key, values[j], j)
         return out
+
+    def _check_draw(self, key: str, value: float, j: int) -> None:
+        """ConfigError if draw ``j`` of a normal entry is a value its key refuses: the
+        bounds of a uniform, loguniform or choice entry are checked when the file is read,
+        a normal one has none, and such a run would only fail when it runs."""
+        try:
+            _check(self.base, key, value, "montecarlo.", self.source)
+        except ConfigError as exc:
+            inner = str(exc).removeprefix(f"{self.source}: ")
+            raise ConfigError(f"{self.source}: draw {j + 1} of {self.mc_n} (sweep.seed "
+                              f"{self.settings['seed']}): {inner}; a normal distribution is "
+                              "unbounded: narrow it, or draw from a uniform one") from None
 
     def _expand(self) -> list[dict]:
         draws = self._draws()
@@ -403,6 +420,7 @@ def _swept(data: dict, base: dict, source: str) -> tuple[dict, dict, int]:
             raise ConfigError(f"{source}: montecarlo.n must be an integer >= 1; got {mc_n!r}")
         if not table:
             raise ConfigError(f"{source}: [montecarlo] has no key to draw (only n)")
+        _check_distribution_tables(table, source)
         for key, dist in table.items():
             mc[key] = _parse_distribution(
                 key, dist, source, check=lambda k, v: _check(base, k, v, "montecarlo.", source))
@@ -430,6 +448,33 @@ def _check_combination(base: dict, given: dict, source: str) -> None:
             if dotted.split(".")[0] in ESTIMATE_SECTIONS:
                 raise ConfigError(f"{source}: {given[key]}{key} needs state_source = "
                                   "\"estimate\" (with the true state there is no measurement)")
+
+
+def _is_sweep_key(key: str) -> bool:
+    """Whether ``key`` names something a sweep sets (a flat key or a config key)."""
+    found = _ELEMENT.match(key)
+    return key in FLAT_KEYS or (found["name"] if found else key) in BY_KEY
+
+
+def _check_distribution_tables(table: dict, source: str) -> None:
+    """ConfigError for a [montecarlo] key whose table is no single known distribution.
+
+    TOML reads ``r = { gamma = [1, 2] }`` like the dotted key ``r.gamma = [1, 2]``, and
+    :func:`_flatten` descends into every table but a known distribution's, so such a
+    table arrives as keys below a sweep key: name the key and its table instead."""
+    below: dict = {}
+    for key in table:
+        head, _, last = key.rpartition(".")
+        if head and _is_sweep_key(head) and not _is_sweep_key(key):
+            below.setdefault(head, []).append(last)
+    for head, names in below.items():
+        where = f"montecarlo.{head}"
+        unknown = [n for n in names if n not in DISTRIBUTIONS]
+        if len(names) > 1:
+            raise ConfigError(f"{source}: {where} must be one distribution table; got "
+                              f"{len(names)} entries: {', '.join(names)}")
+        raise ConfigError(f"{source}: {where}: unknown distribution {unknown[0]!r}; expected "
+                          f"one of {', '.join(DISTRIBUTIONS)}")
 
 
 def _parse_distribution(key, dist, source, check):

@@ -214,6 +214,20 @@ def test_monte_carlo_draws_are_seeded_and_inside_their_ranges():
     ("[sweep]\nscenarios = ['s1_right']\n", "nothing to sweep"),
     ("[grid]\nQ_diag = [[1, 2, 3]]\n", "Q_diag"),
     ("[montecarlo]\nn = 0\nr = { uniform = [0.1, 1] }\n", "montecarlo.n"),
+    # [montecarlo] distribution tables
+    ("[montecarlo]\nn = 3\nr = 3\n", "montecarlo.r must be one of { uniform"),
+    ("[montecarlo]\nn = 3\nr = { gamma = [1, 2] }\n", "montecarlo.r: unknown distribution 'gamma'"),
+    ("[montecarlo]\nn = 3\nr = { uniform = [0.1, 1], normal = [1, 2] }\n",
+     "montecarlo.r must be one distribution table; got 2 entries: uniform, normal"),
+    ("[montecarlo]\nn = 3\nr = { uniform = 0.5 }\n", "montecarlo.r.uniform must be a list"),
+    ("[montecarlo]\nn = 3\nr = { uniform = [0.1] }\n", "must be two numbers; got [0.1]"),
+    ("[montecarlo]\nn = 3\nr = { uniform = [0.1, inf] }\n", "must be two numbers"),
+    ("[montecarlo]\nn = 3\nr = { normal = [1, -0.1] }\n", "normal std must be >= 0"),
+    ("[montecarlo]\nn = 3\nr = { uniform = [1, 0.1] }\n", "needs lo < hi; got [1, 0.1]"),
+    ("[montecarlo]\nn = 3\nplant_m_pct = { loguniform = [-10, 10] }\n", "needs lo > 0"),
+    ("[montecarlo]\nn = 3\nr = { choice = [0.1, -1] }\n", "montecarlo.r must be a finite"),
+    # a normal entry's draws (r must be > 0)
+    ("[montecarlo]\nn = 20\nr = { normal = [0.5, 1] }\n", "of 20 (sweep.seed 0): montecarlo.r"),
 ])
 def test_invalid_sweep_files_give_one_clear_error(tmp_path, body, key, capsys):
     cfg = _write(tmp_path, body, "bad.toml")
@@ -223,6 +237,24 @@ def test_invalid_sweep_files_give_one_clear_error(tmp_path, body, key, capsys):
     assert msg.startswith(f"error: {cfg}: ") and "\n" not in msg
     assert key in msg
     assert not (tmp_path / "o").exists()  # nothing ran
+
+
+def test_normal_draws_outside_a_keys_range_are_refused_before_any_run():
+    """A normal entry has no bounds to check when the file is read; its draws are
+    checked instead, and the error names the lowest draw (found here by numpy directly)."""
+    data = {"sweep": {"scenarios": ["s1_right"], "seed": 3},
+            "montecarlo": {"n": 50, "r": {"normal": [0.5, 0.4]}}}
+    draws = np.random.default_rng(3).normal(0.5, 0.4, 50)
+    assert draws.min() < 0  # the test's premise: some draw is invalid
+    with pytest.raises(ConfigError) as info:
+        sweep.parse_sweep(data, "t.toml")
+    j = int(np.argmin(draws))
+    lowest = float(draws[j])
+    assert str(info.value).startswith(f"t.toml: draw {j + 1} of 50 (sweep.seed 3): "
+                                      f"montecarlo.r must be a finite number > 0; got {lowest!r}")
+    data["montecarlo"]["r"] = {"normal": [0.5, 0.01]}  # narrow enough: every draw > 0
+    plan = sweep.parse_sweep(data, "t.toml")
+    assert min(r["values"]["r"] for r in plan.runs) > 0
 
 
 def test_example_sweep_files_are_valid():
