@@ -279,6 +279,9 @@ def test_the_c_projection_equals_the_python_one(torque_limit):
               rng.normal(scale=40.0, size=2) + [0.0, 20.0]) for _ in range(300)]
     # the crafted draw of the SciPy comparison: no tension in the band meets the limit
     draws.append((np.array([0.0, 30.0, 1.0, 0.0, 0.0, 0.0]), np.array([0.0, 20.0])))
+    # an estimate so fast (3e305 m/s, a fuzzer's find) that the torque prediction
+    # overflows: infeasible, u kept as the tension projection leaves it (here inside)
+    draws.append((np.array([0.0, 3e305, 1.0, 0.0, 0.0, 0.0]), np.array([0.0, 20.0])))
     seen = set()
     for x, u in draws:
         v, what = proj.at_state(x, u, p)
@@ -287,6 +290,9 @@ def test_the_c_projection_equals_the_python_one(torque_limit):
         np.testing.assert_allclose(vc, v, atol=1e-12, rtol=0)
         seen.add(what)
     assert seen == ({0, 1, 3, 4} if torque_limit else {0, 1})
+    v, what = proj.at_state(*draws[-1], p)
+    assert what == (4 if torque_limit else 0)
+    np.testing.assert_array_equal(v, draws[-1][1])
 
 
 def test_the_c_projection_refuses_bad_input():
@@ -394,3 +400,22 @@ def test_the_documented_c_snippet_compiles_and_agrees(tmp_path):
     v, what = proj.at_state(np.array(x), np.array(u), np.array(p))
     assert int(out[2]) == what and what & 1
     np.testing.assert_allclose([float(out[0]), float(out[1])], v, rtol=0, atol=1e-12)
+
+
+def test_a_controller_counts_the_samples_where_no_tension_meets_the_torque_limit():
+    """ProjectsInput (every controller's projection): a sample where no tension in the
+    band meets the torque limit (the crafted draw above) is listed and counted, and u
+    leaves as the tension projection gives it."""
+    from crane_ctrl.tension import ProjectsInput
+
+    class Controller(ProjectsInput):
+        def __init__(self):
+            self.projected, self.stats, self.p = [], {}, Params().vector()
+
+    ctrl = Controller()
+    ctrl.set_tension_projection(TensionProjection(GEOM, margin=0.5, torque_limit=True))
+    x, u = np.array([0.0, 30.0, 1.0, 0.0, 0.0, 0.0]), np.array([0.0, 20.0])
+    v = ctrl.project_input(x, u, 7)
+    assert ctrl.torque_infeasible == [7] and ctrl.stats == {"torque_infeasible": 1}
+    assert ctrl.torque_limited == [] and ctrl.projected == []
+    np.testing.assert_array_equal(v, u)  # its tensions are in the band
