@@ -534,15 +534,6 @@ def solve_hinf_are(A, B, Q, *, r, rho, L=None, P_warm=None, explain=True,
         raise
 
 
-def is_feasible(A, B, Q, *, r, rho, L=None) -> bool:
-    """True if `solve_hinf_are` returns a solution at this rho."""
-    try:
-        solve_hinf_are(A, B, Q, r=r, rho=rho, L=L, explain=False)
-        return True
-    except RiccatiError:
-        return False
-
-
 def hamiltonian_feasible(A, Q, S):
     """The feasibility test of Eq 49 at one S: (ok, reason).
 
