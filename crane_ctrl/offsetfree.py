@@ -93,7 +93,7 @@ from .hkf import (
 from .model import NP, NU, NX, Params, as_vector
 from .settings import MASS_ESTIMATES  # noqa: F401  (re-exported: which mass moves)
 
-__all__ = ["DisturbanceSettings", "DisturbanceFilter", "predicted_offset", "steady_offset",
+__all__ = ["DisturbanceSettings", "DisturbanceFilter", "predicted_offset",
            "augmented_jacobian", "estimated_params", "MASS_ESTIMATES"]
 
 NZ = NX + NU  # augmented state [x (6), d (2)]
@@ -407,15 +407,3 @@ def predicted_offset(K, dW) -> np.ndarray:
     if K.shape != (NU, NX):
         raise ValueError(f"K must have shape (2, 6); got {K.shape}")
     return np.linalg.solve(K[:, [0, 2]], -np.array([0.0, float(dW)]))
-
-
-def steady_offset(result, window: float = 1.0) -> np.ndarray:
-    """Mean position error (x_R, y_R) over the last ``window`` seconds of a run (2,).
-
-    The mean removes the zero-mean noise-driven wander; a steady offset remains.
-    """
-    t = np.asarray(result.t)
-    if not (np.isfinite(window) and 0 < window <= t[-1] - t[0] + 1e-12):
-        raise ValueError(f"window must be in (0, run length]; got {window!r}")
-    sel = t >= t[-1] - window + 1e-12
-    return result.error[sel][:, [0, 2]].mean(axis=0)

@@ -277,3 +277,28 @@ def test_mass_estimate_settings_and_clipping(params):
     with pytest.raises(ValueError, match="lqr"):
         run_loop(Setpoint(*TARGET, params), x_start(), params=params, config=cfg,
                  controller=baselines.LQRController(params, Tuning()))
+
+
+@pytest.mark.parametrize("dm, dM", [(0.25, 0.0), (0.0, 0.5), (-0.3, 0.0)])
+def test_predicted_offset_is_the_steady_offset_without_offset_free_tracking(dm, dM):
+    """Why offset-free tracking exists: with a weight error dW and ``u = u_ff - K e``
+    the nonlinear closed loop settles where ``K[:, (0, 2)] e = -[0, dW]``
+    (``offsetfree.predicted_offset`` with the final gain), about 0.69 m per kg here."""
+    import dataclasses
+
+    from crane_ctrl import scenarios
+    from crane_ctrl.offsetfree import predicted_offset
+
+    p = model.Params()
+    plant = dataclasses.replace(p, m=p.m + dm, M=p.M + dM)
+    cfg = LoopConfig(backend="fast", offset_free=False, state_source="true", duration=12.0,
+                     tension_projection=False)
+    ctrl = make_controller(p, Tuning(), cfg)
+    sc = scenarios.get(["s1_right"])[0]
+    res = run_loop(Setpoint(*sc.start, p), sc.x0(), params=p, plant_params=plant, config=cfg,
+                   controller=ctrl)
+    offset = predicted_offset(ctrl.K, (dm + dM) * p.g)
+    np.testing.assert_allclose(res.error[-1, [0, 2]], offset, atol=1e-6, rtol=0)
+    assert 0.6 < -offset[1] / (dm + dM) < 0.75  # m per kg, the module docstring's figure
+    with pytest.raises(ValueError, match="K must have shape"):
+        predicted_offset(np.zeros((2, 5)), 1.0)
