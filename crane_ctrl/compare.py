@@ -217,7 +217,7 @@ def _partial(ctrl, exc) -> dict:
 
 
 def write_series(path, series) -> None:
-    """CSV with SERIES_COLUMNS, one row per sample."""
+    """CSV with SERIES_COLUMNS, one row per sample, 10 significant digits (``%.10g``)."""
     n = len(series["t"])
     cols = [series["t"].reshape(n, 1), series["x"], series["x_hat"], series["x_d"],
             series["u"], series["u_ff"], np.asarray(series["step_times"]).reshape(n, 1)]

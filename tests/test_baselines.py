@@ -306,3 +306,20 @@ def test_comparison_refuses_a_mass_estimate(tmp_path):
     cfg = loop.LoopConfig(state_source="true", mass_estimate="payload")
     with pytest.raises(ValueError, match="mass_estimate"):
         compare.run_comparison(None, tmp_path, config=cfg, quick=True)
+
+
+def test_series_csv_round_trip(tmp_path):
+    """compare.write_series keeps 10 significant digits, read_series gives the arrays
+    back under the RunResult names."""
+    rng = np.random.default_rng(3)
+    n = 5
+    series = {"t": np.arange(n) * 0.01, "x": rng.normal(size=(n, 6)),
+              "x_hat": rng.normal(size=(n, 6)) * 1e-7, "x_d": rng.normal(size=(n, 6)) * 1e5,
+              "u": rng.normal(size=(n, 2)), "u_ff": rng.normal(size=(n, 2)),
+              "step_times": rng.uniform(1e-6, 1e-3, n)}
+    compare.write_series(tmp_path / "s.csv", series)
+    assert (tmp_path / "s.csv").read_text().splitlines()[0] == ",".join(compare.SERIES_COLUMNS)
+    back = compare.read_series(tmp_path / "s.csv")
+    assert set(back) == set(series)
+    for key, value in series.items():
+        np.testing.assert_allclose(back[key], value, rtol=5e-10, atol=0, err_msg=key)

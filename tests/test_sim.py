@@ -24,11 +24,28 @@ PAPER = next((p for p in (Path(__file__).resolve().parents[2] / "shared" / "pape
              Path("/work/shared/paper.txt"))
 
 
-def read_csv(path):
-    with open(path, newline="") as fh:
+read_csv = report.read_csv  # its round trip: test_csv_round_trip_is_exact
+
+
+def test_csv_round_trip_is_exact(tmp_path):
+    """report.write_csv writes every float so that report.read_csv (and Python's csv
+    module, which it uses) gets the same bits back: repr of each float."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(20)
+    n = 7
+    arr = rng.normal(size=(n, 23)) * 10.0 ** rng.integers(-300, 300, size=(n, 23))
+    arr[0, :4] = [1 / 3, -0.0, 5e-324, 1.7976931348623157e308]
+    run = SimpleNamespace(t=arr[:, 0], x=arr[:, 1:7], x_hat=arr[:, 7:13], x_d=arr[:, 13:19],
+                          u=arr[:, 19:21], u_ff=arr[:, 21:23])
+    report.write_csv(run, tmp_path / "r.csv")
+    back = read_csv(tmp_path / "r.csv")
+    assert list(back) == report.CSV_COLUMNS
+    got = np.column_stack(list(back.values()))
+    assert got.tobytes() == arr.tobytes()  # -0.0 and the extremes included
+    with open(tmp_path / "r.csv", newline="") as fh:  # a plain csv reader agrees
         rows = list(csv.reader(fh))
-    arr = np.array(rows[1:], dtype=float)
-    return {name: arr[:, i] for i, name in enumerate(rows[0])}
+    assert rows[0] == report.CSV_COLUMNS and len(rows) == n + 1
 
 
 def conv_times_reference(t, err):
