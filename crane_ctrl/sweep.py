@@ -994,6 +994,39 @@ def summary_markdown(s: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _plot_axis(rows: list, key: str) -> tuple:
+    """(labels, position of each row) of a swept key on a plot axis: numeric values in
+    increasing order (labelled ``%g``), else the values as written, in the order of the
+    runs (e.g. ``loop.mass_estimate``: none, payload)."""
+    cells = [r[key] for r in rows]
+    values = [_float(c) for c in cells]
+    if all(math.isfinite(v) for v in values):
+        levels = sorted(set(values))
+        return [f"{v:g}" for v in levels], np.array([levels.index(v) for v in values])
+    levels = list(dict.fromkeys(cells))
+    return levels, np.array([levels.index(c) for c in cells])
+
+
+def heat_map_cells(rows: list, a: str, b: str) -> tuple:
+    """(labels of a, labels of b, success rate, median position RMSE of the successful
+    runs), the last two (len(b), len(a)) arrays over the cells of the grid keys a, b
+    (NaN where a cell has no run, or no successful one for the RMSE)."""
+    (la, xa), (lb, xb) = _plot_axis(rows, a), _plot_axis(rows, b)
+    succ = np.array([r["success"] == "true" for r in rows], dtype=float)
+    rmse = np.array([_float(r["rmse_pos"]) if r["success"] == "true" else math.nan
+                     for r in rows])
+    S = np.full((len(lb), len(la)), np.nan)
+    E = np.full((len(lb), len(la)), np.nan)
+    for i in range(len(lb)):
+        for j in range(len(la)):
+            sel = (xa == j) & (xb == i)
+            if sel.any():
+                S[i, j] = succ[sel].mean()
+                good = rmse[sel][np.isfinite(rmse[sel])]
+                E[i, j] = np.median(good) if good.size else np.nan
+    return la, lb, S, E
+
+
 def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
     """Heat maps (two grid keys) or line/scatter plots of success and RMSE."""
     import matplotlib  # noqa: PLC0415
@@ -1001,61 +1034,56 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
-    numeric = [k for k in plan.swept if k in plan.columns]
-    axes = plan.settings["plot"] or numeric[:2]
-    if not axes:
+    swept = [k for k in plan.swept if k in plan.columns]
+    axes = plan.settings["plot"] or swept[:2]
+    if not axes or not rows:
         return []
     outdir.mkdir(parents=True, exist_ok=True)
     succ = np.array([r["success"] == "true" for r in rows], dtype=float)
     rmse = np.array([_float(r["rmse_pos"]) if r["success"] == "true" else math.nan
                      for r in rows])
+    names = plan.settings["scenarios"]
+    over = ", ".join(names) if len(names) <= 3 else f"{len(names)} scenarios"
     written = []
     if len(axes) == 2 and all(a in plan.grid for a in axes):
         a, b = axes
-        va = sorted({_float(r[a]) for r in rows})
-        vb = sorted({_float(r[b]) for r in rows})
-        S = np.full((len(vb), len(va)), np.nan)
-        E = np.full((len(vb), len(va)), np.nan)
-        xa = np.array([va.index(_float(r[a])) for r in rows])
-        xb = np.array([vb.index(_float(r[b])) for r in rows])
-        for i in range(len(vb)):
-            for j in range(len(va)):
-                sel = (xa == j) & (xb == i)
-                if sel.any():
-                    S[i, j] = succ[sel].mean()
-                    good = rmse[sel][np.isfinite(rmse[sel])]
-                    E[i, j] = np.median(good) if good.size else np.nan
+        la, lb, S, E = heat_map_cells(rows, a, b)
         for name, Z, label, cmap in (("success", S, "success rate", "RdYlGn"),
-                                     ("rmse", E, "median position RMSE (m), successful runs",
-                                      "viridis")):
-            fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(va), 1.2 + 0.6 * len(vb)))
+                                     ("rmse", E, "median position RMSE (m)", "viridis")):
+            fig, ax = plt.subplots(figsize=(2.5 + 0.8 * len(la), 1.8 + 0.6 * len(lb)))
             im = ax.imshow(Z, origin="lower", aspect="auto", cmap=cmap,
                            vmin=0 if name != "rmse" else None,
                            vmax=1 if name != "rmse" else None)
-            ax.set_xticks(range(len(va)), [f"{v:g}" for v in va])
-            ax.set_yticks(range(len(vb)), [f"{v:g}" for v in vb])
+            ax.set_xticks(range(len(la)), la)
+            ax.set_yticks(range(len(lb)), lb)
             ax.set_xlabel(a)
             ax.set_ylabel(b)
-            for i in range(len(vb)):
-                for j in range(len(va)):
+            for i in range(len(lb)):
+                for j in range(len(la)):
                     if np.isfinite(Z[i, j]):
                         ax.text(j, i, f"{Z[i, j]:.2g}", ha="center", va="center", fontsize=7)
             fig.colorbar(im, ax=ax, label=label)
-            ax.set_title(f"{label} (over {', '.join(plan.settings['scenarios'])})", fontsize=8)
+            what = " of the successful runs" if name == "rmse" else ""
+            ax.set_title(f"{label}{what}, over {over}", fontsize=8)
             fig.tight_layout()
             p = outdir / f"{name}_{a}_{b}.png"
             fig.savefig(p, dpi=110)
             plt.close(fig)
             written.append(p)
     else:
-        x = np.array([_float(r[axes[0]]) for r in rows])
+        lx, x = _plot_axis(rows, axes[0])
+        numeric_x = all(math.isfinite(_float(r[axes[0]])) for r in rows)
+        x = np.array([_float(r[axes[0]]) for r in rows]) if numeric_x else x
         y = np.array([_float(r[axes[1]]) for r in rows]) if len(axes) == 2 else rmse
         fig, ax = plt.subplots(figsize=(6, 4))
         ax.scatter(x[succ == 1], y[succ == 1], c="tab:green", s=14, label="success")
         ax.scatter(x[succ == 0], y[succ == 0] if len(axes) == 2 else np.zeros((succ == 0).sum()),
                    c="tab:red", marker="x", s=14, label="failed / not converged")
+        if not numeric_x:
+            ax.set_xticks(range(len(lx)), lx)
         ax.set_xlabel(axes[0])
         ax.set_ylabel(axes[1] if len(axes) == 2 else "position RMSE (m)")
+        ax.set_title(f"over {over}", fontsize=8)
         ax.legend(fontsize=8)
         fig.tight_layout()
         p = outdir / f"success_{'_'.join(axes)}.png"

@@ -620,3 +620,46 @@ def test_torque_limit_reaches_the_runs_and_its_column():
                         config=loop.LoopConfig(duration=1.5, state_source="true",
                                                torque_limit=True))
     assert rows[True]["torque_limited"] == res.extra["torque_limited"].size >= 3
+
+
+def test_heat_maps_keep_each_value_of_a_text_key(tmp_path):
+    """A grid over a numeric and a text key (loop.mass_estimate): one cell per value
+    pair, counted here from the rows directly. Before, every text value parsed as NaN
+    and the two rows of the map were drawn as one, labelled "nan"."""
+    plan = sweep.load_sweep(Path(sweep.__file__).parent / "data" / "sweep_planned_payload.toml")
+    assert list(plan.grid) == ["plant.m_pct", "loop.mass_estimate"]
+    rng = np.random.default_rng(4)
+    rows = []
+    for m in ("-50.0", "100.0"):
+        for est in ("none", "payload"):
+            for _ in range(3):
+                ok = bool(rng.integers(2)) or est == "none"
+                rows.append({"plant.m_pct": m, "loop.mass_estimate": est,
+                             "success": "true" if ok else "false",
+                             "rmse_pos": f"{rng.uniform(0.01, 0.1):.6g}"})
+    la, lb, S, E = sweep.heat_map_cells(rows, "plant.m_pct", "loop.mass_estimate")
+    assert la == ["-50", "100"] and lb == ["none", "payload"]
+    for i, est in enumerate(lb):
+        for j, m in enumerate(("-50.0", "100.0")):
+            cell = [r for r in rows if r["plant.m_pct"] == m and r["loop.mass_estimate"] == est]
+            good = [float(r["rmse_pos"]) for r in cell if r["success"] == "true"]
+            assert S[i, j] == sum(r["success"] == "true" for r in cell) / len(cell)
+            if good:
+                assert E[i, j] == np.median(good)
+            else:
+                assert np.isnan(E[i, j])
+    written = sweep.plot(plan, rows, tmp_path / "plots")
+    assert [p.name for p in written] == ["success_plant.m_pct_loop.mass_estimate.png",
+                                         "rmse_plant.m_pct_loop.mass_estimate.png"]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written)
+
+
+def test_a_monte_carlo_sweep_plots_its_draws(tmp_path):
+    """One drawn key: a scatter of the runs over it (success and failures)."""
+    plan = sweep.parse_sweep({"sweep": {"scenarios": ["s1_right"]},
+                              "montecarlo": {"n": 6, "r": {"uniform": [0.05, 0.2]}}}, "t")
+    rows = [{"r": f"{run['values']['r']:.6g}", "success": "true" if k % 3 else "false",
+             "rmse_pos": "0.01"} for k, run in enumerate(plan.runs)]
+    written = sweep.plot(plan, rows, tmp_path / "plots")
+    assert [p.name for p in written] == ["success_r.png"]
+    assert written[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
