@@ -1039,9 +1039,6 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
     if not axes or not rows:
         return []
     outdir.mkdir(parents=True, exist_ok=True)
-    succ = np.array([r["success"] == "true" for r in rows], dtype=float)
-    rmse = np.array([_float(r["rmse_pos"]) if r["success"] == "true" else math.nan
-                     for r in rows])
     names = plan.settings["scenarios"]
     over = ", ".join(names) if len(names) <= 3 else f"{len(names)} scenarios"
     written = []
@@ -1071,6 +1068,9 @@ def plot(plan: SweepPlan, rows: list, outdir: Path) -> list:
             plt.close(fig)
             written.append(p)
     else:
+        succ = np.array([r["success"] == "true" for r in rows], dtype=float)
+        rmse = np.array([_float(r["rmse_pos"]) if r["success"] == "true" else math.nan
+                         for r in rows])
         lx, x = _plot_axis(rows, axes[0])
         numeric_x = all(math.isfinite(_float(r[axes[0]])) for r in rows)
         x = np.array([_float(r[axes[0]]) for r in rows]) if numeric_x else x
