@@ -207,3 +207,46 @@ def test_bad_transfer_arguments(kwargs, match):
     u_max = args.pop("u_max", None)
     with pytest.raises(ValueError, match=match):
         refs.flat_transfer(args["start"], args["end"], args["T"], args["params"], u_max=u_max)
+
+
+def _payload_y_acceleration(tr, T, n=4001):
+    """The payload's vertical acceleration along a transfer, by central differences of
+    its height y_R - L3 cos(theta) from x_d (not from the flat output's jets)."""
+    t = np.linspace(0.0, T, n)
+    X = np.array([tr.at(s)[0] for s in t])
+    y = X[:, 2] - P.L3 * np.cos(X[:, 4])
+    h = t[1] - t[0]
+    return (y[2:] - 2 * y[1:-1] + y[:-2]) / h**2
+
+
+def test_too_short_T_refused_where_the_payload_would_fall_faster_than_g():
+    """A fast descent: the link would have to push (payload acceleration below -g); the
+    suggested T is feasible by an independent finite-difference check, a little less
+    is not."""
+    start, end = (0.0, 2.0), (0.0, 0.8)
+    with pytest.raises(ValueError, match=r"T = 0\.5 s.*violates link tension") as info:
+        refs.flat_transfer(start, end, 0.5, P)
+    min_T = info.value.min_T
+    assert _payload_y_acceleration(refs.FlatTransfer(start, end, 0.5, P), 0.5).min() < -P.g
+    assert _payload_y_acceleration(refs.FlatTransfer(start, end, min_T, P), min_T).min() > -P.g
+    slower = 0.99 * min_T
+    assert _payload_y_acceleration(refs.FlatTransfer(start, end, slower, P), slower).min() < -P.g
+    refs.flat_transfer(start, end, min_T, P)  # accepted
+
+
+def test_too_short_T_refused_above_T_max():
+    """A lower T_max (20 N): the transfer's peak tension, recomputed with
+    cables.tensions on a finer grid, is above it at 1 s and within it at the
+    suggested T."""
+    from crane_ctrl.cables import tensions
+
+    geom = CableGeometry(T_max=20.0)
+    with pytest.raises(ValueError, match=r"T = 1 s.*cable 2 tension <= T_max = 20 N") as info:
+        refs.flat_transfer(START, END, 1.0, P, cables=geom)
+    min_T = info.value.min_T
+
+    def peak(T):
+        X, U = refs.FlatTransfer(START, END, T, P).sample(np.linspace(0.0, T, 4001))
+        return max(np.max(Ti) for Ti in tensions(X[:, 0], X[:, 2], U, geom))
+
+    assert peak(1.0) > 20.0 and peak(min_T) <= 20.0 + 1e-9 and peak(0.99 * min_T) > 20.0
