@@ -78,6 +78,17 @@ def test_projection_equal_across_backends():
     assert "tension_projected" not in off.extra
 
 
+def test_every_backend_refuses_a_cart_on_the_motor_line():
+    """A cart on the line through the motors has no tension map: every backend stops
+    the run with WorkspaceError at the first sample (the C loop through its status)."""
+    P = Params()
+    x0 = np.array([0.5, 0.0, GEOM.y_a, 0.0, 0.0, 0.0])
+    for backend in ("fast", "reference", "c", "c-loop"):
+        cfg = LoopConfig(duration=0.5, state_source="true", backend=backend)
+        with pytest.raises(WorkspaceError, match="line through the motors"):
+            loop.run_loop(Setpoint(0.0, 2.0, P), x0, params=P, config=cfg, geom=GEOM)
+
+
 def test_the_baselines_project_like_the_hinf_controller():
     """LQR with the projection (on by default): on s3_down_left's step its tensions stay
     in the band; where it acted, the applied input is SciPy's bounded least-squares
