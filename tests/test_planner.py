@@ -434,6 +434,18 @@ def test_no_transfer_names_the_constraint():
     assert issubclass(planner.PlannerError, ValueError)
 
 
+def test_a_duration_below_the_minimum_names_the_constraint_ipopt_could_not_meet():
+    """A fixed duration of 0.4 s for s2_up, below its minimum time (0.5806 s by the
+    direct OCP of test_minimum_time_matches_a_direct_optimal_control_solution): IPOPT
+    fails, and the error names the constraint its last point violates most, the value
+    and where."""
+    sc = scenarios.get(["s2_up"])[0]
+    with pytest.raises(planner.PlannerError, match=r"no transfer found \(IPOPT: \w+\): the "
+                       r"closest motion violates .* \(value .* at t = .* s of 0.4 s\)") as exc:
+        planner.plan_transfer(sc.x0(), sc.target, P, GEOM, duration=0.4)
+    assert exc.value.constraint in planner.G_NAMES
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"theta_max": 1.6}, "theta_max must be < pi/2"),
     ({"theta_max": 0.0}, "theta_max must be a finite number > 0"),
