@@ -8,6 +8,7 @@ time series (comparison table).
 
 import csv
 import json
+import re
 
 import casadi as ca
 import numpy as np
@@ -323,3 +324,25 @@ def test_series_csv_round_trip(tmp_path):
     assert set(back) == set(series)
     for key, value in series.items():
         np.testing.assert_allclose(back[key], value, rtol=5e-10, atol=0, err_msg=key)
+
+
+def test_a_run_that_stops_keeps_its_inputs_and_is_listed():
+    """s5's step with the cart 50 % lighter, rho scheduling off and riccati_policy
+    "raise": Eq 49 has no valid solution mid-move, the run stops there, and compare keeps
+    the controller's recorded inputs up to it (the true states as NaN), NaN metrics,
+    and lists the run under "Runs that stopped early"."""
+    from crane_ctrl.settings import LoopConfig, Tuning
+
+    sc = scenarios.get(["s5_long_left"])[0]
+    cfg = LoopConfig(backend="fast", state_source="true", duration=4.0,
+                     riccati_policy="raise", rho_fallback=())
+    r = compare.run_one({"scenario": sc, "controller": "hinf", "params": model.Params(),
+                         "tuning": Tuning(), "config": cfg, "delta": -0.5, "kind": "mass"})
+    k = int(re.match(r"sample k=(\d+) ", r["error"]).group(1))
+    assert "no valid H-infinity Riccati solution" in r["error"] and 0 < k < 400
+    assert r["series"]["u"].shape == (k, 2) and np.all(np.isnan(r["series"]["x"]))
+    np.testing.assert_allclose(r["series"]["t"], np.arange(k) * cfg.Ts, atol=1e-12)
+    assert r["metrics"]["diverged"] and np.isnan(r["metrics"]["rmse_x1"])
+    lines = compare._stopped_runs([r])
+    assert lines[0] == "Runs that stopped early (metrics shown as —):"
+    assert lines[2].startswith("- s5_long_left / hinf (mass, Δ = -50 %): sample k=")
