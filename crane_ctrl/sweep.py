@@ -406,7 +406,10 @@ def _swept(data: dict, base: dict, source: str) -> tuple[dict, dict, int]:
                 raise ConfigError(f"{source}: grid.{key} must be a non-empty list of values; "
                                   f"got {values!r}")
             if key == "scenario":
-                scenarios.get([str(v) for v in values])  # unknown names: with a hint
+                try:
+                    scenarios.get([str(v) for v in values])  # unknown names: with a hint
+                except ConfigError as exc:
+                    raise ConfigError(f"{source}: grid.scenario: {exc}") from None
                 grid[key] = list(values)
             else:
                 grid[key] = [_check(base, key, v, "grid.", source) for v in values]

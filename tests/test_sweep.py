@@ -228,6 +228,27 @@ def test_monte_carlo_draws_are_seeded_and_inside_their_ranges():
     ("[montecarlo]\nn = 3\nr = { choice = [0.1, -1] }\n", "montecarlo.r must be a finite"),
     # a normal entry's draws (r must be > 0)
     ("[montecarlo]\nn = 20\nr = { normal = [0.5, 1] }\n", "of 20 (sweep.seed 0): montecarlo.r"),
+    ("[montecarlo]\nr = { uniform = [0.1, 1] }\n", "montecarlo.n (number of draws) is missing"),
+    ("[montecarlo]\nn = 3\n", "[montecarlo] has no key to draw (only n)"),
+    # the file's structure
+    ("[sweep]\nscenarios = []\n[grid]\nrho = [4]\n", "sweep.scenarios must be a non-empty"),
+    ("[sweep]\nscenarios = ['s1_right', 's1_right']\n[grid]\nrho = [4]\n",
+     "lists a scenario twice"),
+    ("grid = 3\n", "[grid] must be a table"),
+    ("[sweep]\nrho = 4\n[grid]\nrho = [5]\n", "rho is given twice (sweep.rho and grid.rho)"),
+    ("[sweep]\nplot = ['rho', 'r', 'q1']\n[grid]\nrho = [4]\n", "sweep.plot must list one or two"),
+    ("[sweep]\nplot = ['nope']\n[grid]\nrho = [4]\n", "sweep.plot must list one or two"),
+    ("[grid]\nrho = [4, 4]\n", "the sweep lists the same run more than once"),
+    # config-form keys
+    ("[loop]\nstate_source = 'true'\n[grid]\n\"tuning.Q_diag[4]\" = ['x']\n",
+     "grid.tuning.Q_diag[4] must be a finite number; got 'x'"),
+    ("[loop]\nstate_source = 'true'\n[grid]\n\"tuning.Q_diag[9]\" = [1.0]\n",
+     "'tuning.Q_diag[9]' is not an element of a vector setting"),
+    ("[loop]\nstate_source = 'true'\n[grid]\nscenario = ['s1_right', 'nowhere']\n",
+     "grid.scenario: unknown scenario 'nowhere'"),
+    ("[loop]\nstate_source = 'true'\n[tuning]\nQ = [[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], "
+     "[0, 0, 1, 0, 0, 0], [0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 0, 0, 0, 1]]\n"
+     "[grid]\n\"tuning.Q_diag[4]\" = [2.0]\n", "needs tuning.Q_diag (the config gives the full"),
 ])
 def test_invalid_sweep_files_give_one_clear_error(tmp_path, body, key, capsys):
     cfg = _write(tmp_path, body, "bad.toml")
