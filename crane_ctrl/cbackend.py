@@ -454,8 +454,8 @@ class CHinfController(HinfControllerBase):
             # finite inputs of the right shapes whose model is not finite: the loop
             # has run away (e.g. x_R ~ 1e2 m, u ~ 1e6 N), a result, not a caller's error
             raise DivergenceError(f"sample k={k}: the C step rejected its input (model not "
-                                  f"finite at x_hat={list(buf[0:6])}, "
-                                  f"u_prev={list(buf[6:8])}): the closed loop diverged")
+                                  f"finite at x_hat={buf[0:6].tolist()}, "
+                                  f"u_prev={buf[6:8].tolist()}): the closed loop diverged")
         if status == CRANE_BUDGET_EXHAUSTED and self.K is not None and not self.rho_fallback:
             # bounded time: the iteration cap ended the step (K, P untouched) and no
             # SciPy solve follows; the controller's policy applies (hold: recorded). With

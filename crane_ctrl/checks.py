@@ -64,7 +64,9 @@ def _is_real(v) -> bool:
 
 
 def _short(value) -> str:
-    text = repr(value)
+    """``value`` for an error message: a NumPy scalar as its Python value (``-1.0``, not
+    NumPy 2's ``np.float64(-1.0)``), cut to 60 characters."""
+    text = repr(value.item() if isinstance(value, np.generic) else value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 

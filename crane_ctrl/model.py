@@ -46,7 +46,7 @@ class Params:
             v = real_number(value, f"Params.{name}")  # refuses bool, complex, str
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"Params.{name} must be a finite positive number; "
-                                 f"got {value!r}")
+                                 f"got {v!r}")
             object.__setattr__(self, name, v)
 
     def vector(self) -> np.ndarray:

@@ -519,7 +519,8 @@ class LoopConfig:
         for name in ("Ts", "duration"):
             v = getattr(self, name)
             if not (_number(v) and v > 0):
-                raise ValueError(f"{name} must be a finite positive number; got {v!r}")
+                raise ValueError(f"{name} must be a finite positive number; got "
+                                 f"{v.item() if isinstance(v, np.generic) else v!r}")
         if not (_number(self.projection_margin) and self.projection_margin >= 0):
             raise ValueError(f"projection_margin must be a finite number >= 0 N; got "
                              f"{self.projection_margin!r}")

@@ -288,8 +288,10 @@ def test_a_run_away_state_is_a_divergence_not_a_bad_call(lib):
     c = cbackend.CHinfController(params, Tuning(), policy="hold", lib=LIBPATH[0])
     c.step(x, u, x + 0.1, u, 0, 0.0)
     far = np.array([385.3, -30361.5, -66.7, -16942.3, 199.9, 4025.9])
-    with pytest.raises(DivergenceError, match="diverged"):
+    with pytest.raises(DivergenceError, match="diverged") as exc:
         c.step(far, np.array([-2124364.8, 85776.9]), x, u, 1, 0.01)
+    # the values as numbers (not numpy 2's "np.float64(385.3)" reprs)
+    assert "x_hat=[385.3, -30361.5, -66.7, -16942.3, 199.9, 4025.9]" in str(exc.value)
 
 
 @pytest.mark.parametrize("arg", range(6))

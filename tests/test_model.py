@@ -86,6 +86,19 @@ def test_params_rejects_bad_values(field, value):
         Params(**{field: value})
 
 
+def test_numpy_scalars_show_as_numbers_in_error_lines():
+    """NumPy 2 writes repr(np.float64(-1.0)) as 'np.float64(-1.0)'; the messages give
+    the number."""
+    from crane_ctrl.settings import LoopConfig, Tuning
+
+    for make, text in ((lambda: Params(M=np.float64(-1.0)), "got -1.0"),
+                       (lambda: Tuning(rho=np.float32(-2.0)), "got -2.0"),
+                       (lambda: LoopConfig(Ts=np.float64(-0.01)), "got -0.01")):
+        with pytest.raises(ValueError) as exc:
+            make()
+        assert str(exc.value).endswith(text) and "np." not in str(exc.value)
+
+
 @pytest.mark.parametrize("bad,match", [(np.zeros(5), r"x must have shape \(6,\)"),
                                        ([0, 0, np.nan, 0, 0, 0], "x must be finite")])
 def test_xdot_rejects_bad_state(bad, match, params):
