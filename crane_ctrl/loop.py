@@ -37,7 +37,7 @@ from .backends import (  # noqa: F401  (re-exported)
 )
 from .cables import CableGeometry
 from .controller import ReferenceHinfController
-from .errors import CraneError, DivergenceError
+from .errors import CraneError, DivergenceError, WorkspaceError
 from .fast import FastPlant
 from .hkf import FilterSettings, HInfKalmanFilter, measure
 from .metrics import BAND_FLOOR, BAND_FRACTION, convergence_times, rmse  # noqa: F401
@@ -224,9 +224,13 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
                 set_params(p_hat)
                 PH[k] = p_hat
                 n_clipped += clipped
-            u = np.asarray(step(x_hat, u_prev, x_d, u_ff - d_hat, k, t), dtype=float)
+            u_c = u_ff - d_hat
         else:
-            u = np.asarray(step(x_hat, u_prev, x_d, u_ff, k, t), dtype=float)
+            u_c = u_ff
+        try:
+            u = np.asarray(step(x_hat, u_prev, x_d, u_c, k, t), dtype=float)
+        except WorkspaceError as exc:  # the tension projection: where, as the C loop says
+            raise WorkspaceError(f"sample k={k} (t={t:.2f} s): {exc}") from None
         if u.shape != (2,) or not (isfinite(u[0]) and isfinite(u[1])):
             raise CraneError(f"sample k={k} (t={t:.2f} s): non-finite input {u.tolist()} "
                              f"from x_hat={x_hat.tolist()}")

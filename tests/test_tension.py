@@ -85,7 +85,8 @@ def test_every_backend_refuses_a_cart_on_the_motor_line():
     x0 = np.array([0.5, 0.0, GEOM.y_a, 0.0, 0.0, 0.0])
     for backend in ("fast", "reference", "c", "c-loop"):
         cfg = LoopConfig(duration=0.5, state_source="true", backend=backend)
-        with pytest.raises(WorkspaceError, match="line through the motors"):
+        with pytest.raises(WorkspaceError, match=r"^sample k=0 \(t=0\.00 s\): tension "
+                           r"projection: the cart.* on the line through the motors"):
             loop.run_loop(Setpoint(0.0, 2.0, P), x0, params=P, config=cfg, geom=GEOM)
 
 
