@@ -672,3 +672,26 @@ def test_the_identified_split_corrects_the_feedforward_from_its_sample_on(split_
     assert w["split"]["input_correction_max"] == pytest.approx(
         np.max(np.abs(du[k_id - k_w:])))
     assert np.max(np.abs(du[k_id - k_w:])) > 0.1  # N: a real correction, not a no-op
+
+
+def test_identify_split_says_why_it_keeps_the_weighed_split(split_runs):
+    """The move of the test above, made unfit for the fit two ways: noise of 50 N on the
+    recorded inputs (the standard error passes its gate, 0.1 x (M + m)), and a weighed
+    payload guess of 0.1 kg, which puts the plant's 0.5 kg outside MASS_ESTIMATE_RANGE x
+    the guess. Either way the weighed split is kept, with the reason."""
+    ref, res = split_runs["both"]
+    w = res.metrics["weighing"]
+    k0 = w["k"]
+    k1 = k0 + int(np.ceil(ref.T_min_time / 0.01 - 1e-9))
+    Y = res.run.x[k0:k1 + 1][:, [0, 2, 4]]
+    U = res.run.u[k0:k1]
+    noisy = U + np.random.default_rng(5).normal(scale=50.0, size=U.shape)
+    out = identify_split(Y, noisy, w["params"], 0.01)
+    assert not out["identified"] and out["params"] == list(w["params"])
+    assert out["reason"].startswith("standard error of m ") and out["m_se"] > 0.1 * 2.5
+    W = sum(w["params"][:2])
+    guess = [W - 0.1, 0.1, *w["params"][2:]]
+    out = identify_split(Y, U, guess, 0.01)
+    assert not out["identified"] and out["params"] == guess
+    assert out["reason"].startswith("split M = ") and "outside" in out["reason"]
+    assert abs(out["m"] - 0.5) < 0.15 * 0.5  # the fit itself still finds the plant's
