@@ -15,6 +15,13 @@ from crane_ctrl.tension import TensionProjection
 
 SEED = 20
 GEOM = CableGeometry()
+BACKENDS = ("fast", "reference", "c", "c-loop")
+
+
+def _run_on_each_backend(ref, x0, P, **config) -> dict:
+    """{backend: run_loop's result} of the same run on each of BACKENDS."""
+    return {b: loop.run_loop(ref, x0, params=P, config=LoopConfig(backend=b, **config),
+                             geom=GEOM) for b in BACKENDS}
 
 
 def test_projection_is_the_closest_feasible_input():
@@ -56,11 +63,8 @@ def test_projection_equal_across_backends():
     sc = scenarios.get(["s3_down_left"])[0]
     P = Params()
     ref = Setpoint(*sc.target, P)
-    runs = {}
-    for backend in ("fast", "reference", "c", "c-loop"):
-        cfg = LoopConfig(duration=1.0, state_source="true", backend=backend,
-                         tension_projection=True)
-        runs[backend] = loop.run_loop(ref, sc.x0(), params=P, config=cfg, geom=GEOM)
+    runs = _run_on_each_backend(ref, sc.x0(), P, duration=1.0, state_source="true",
+                                tension_projection=True)
     base = runs["fast"]
     k = base.extra["tension_projected"]
     assert k.size >= 1
@@ -83,7 +87,7 @@ def test_every_backend_refuses_a_cart_on_the_motor_line():
     the run with WorkspaceError at the first sample (the C loop through its status)."""
     P = Params()
     x0 = np.array([0.5, 0.0, GEOM.y_a, 0.0, 0.0, 0.0])
-    for backend in ("fast", "reference", "c", "c-loop"):
+    for backend in BACKENDS:
         cfg = LoopConfig(duration=0.5, state_source="true", backend=backend)
         with pytest.raises(WorkspaceError, match=r"^sample k=0 \(t=0\.00 s\): tension "
                            r"projection: the cart.* on the line through the motors"):
@@ -206,11 +210,8 @@ def test_torque_limit_equal_across_backends():
     sc = scenarios.get(["s4_long_diagonal"])[0]
     P = Params()
     ref = Setpoint(*sc.target, P)
-    runs = {}
-    for backend in ("fast", "reference", "c", "c-loop"):
-        cfg = LoopConfig(duration=2.0, state_source="true", backend=backend,
-                         torque_limit=True)
-        runs[backend] = loop.run_loop(ref, sc.x0(), params=P, config=cfg, geom=GEOM)
+    runs = _run_on_each_backend(ref, sc.x0(), P, duration=2.0, state_source="true",
+                                torque_limit=True)
     base = runs["fast"]
     k = base.extra["torque_limited"]
     assert k.size >= 3 and base.solver_stats["torque_limited"] == k.size
