@@ -63,10 +63,15 @@ def _is_real(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
 
 
+def plain(value):
+    """``value`` for an error message: a NumPy scalar as its Python value (its repr
+    ``-1.0``, not NumPy 2's ``np.float64(-1.0)``), anything else as it is."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
 def _short(value) -> str:
-    """``value`` for an error message: a NumPy scalar as its Python value (``-1.0``, not
-    NumPy 2's ``np.float64(-1.0)``), cut to 60 characters."""
-    text = repr(value.item() if isinstance(value, np.generic) else value)
+    """repr of :func:`plain` ``(value)``, cut to 60 characters."""
+    text = repr(plain(value))
     return text if len(text) <= 60 else text[:57] + "..."
 
 

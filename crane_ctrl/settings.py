@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .checks import plain
 from .errors import ConfigError
 from .hinf import NEWTON_MAX_ITER, validate_problem
 from .model import NX, as_vector
@@ -520,7 +521,7 @@ class LoopConfig:
             v = getattr(self, name)
             if not (_number(v) and v > 0):
                 raise ValueError(f"{name} must be a finite positive number; got "
-                                 f"{v.item() if isinstance(v, np.generic) else v!r}")
+                                 f"{plain(v)!r}")
         if not (_number(self.projection_margin) and self.projection_margin >= 0):
             raise ValueError(f"projection_margin must be a finite number >= 0 N; got "
                              f"{self.projection_margin!r}")
