@@ -598,10 +598,18 @@ class _CFilter:
         ValueError
             Non-finite or mis-shaped ``y`` (the C step returns BAD_INPUT).
         """
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
-            raise ValueError(f"k must be an integer step index; got {k!r}")
-        k = int(k)
-        self._y[:] = check_measurement(y)
+        # The C step checks y as check_measurement does (finite, |y_i| <= Y_MAX) and
+        # refuses it before it changes anything, so a float64 (3,) y with an int k goes
+        # straight in (the checks in Python cost several times the C update); a refused
+        # one is named below, anything else is checked here first.
+        if y.__class__ is np.ndarray and y.dtype == np.float64 and y.shape == (3,) \
+                and k.__class__ is int:
+            self._y[:] = y
+        else:
+            if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+                raise ValueError(f"k must be an integer step index; got {k!r}")
+            k = int(k)
+            self._y[:] = check_measurement(y)
         status = self._update_c(*self._upd_args)
         self.status = status
         if status == HKF_OK:
@@ -614,6 +622,7 @@ class _CFilter:
         if status == HKF_NOT_PD:
             raise self._not_pd_error(k, tag)
         if status == HKF_BAD_INPUT:
+            check_measurement(self._y)  # a refused y: its InputError
             raise ValueError(f"step {k}: the C filter rejected its input (y = "
                              f"{self._y.tolist()}, {self._state_name} = {self._x.tolist()})")
         raise FilterError(f"step {k}: corrected estimate not finite{tag}",
@@ -630,12 +639,17 @@ class _CFilter:
         ValueError
             Non-finite or mis-shaped ``u``.
         """
-        self._u[:] = as_vector(u, NU, "u")
+        # as in update: the C step refuses a non-finite u before it changes anything
+        if u.__class__ is np.ndarray and u.dtype == np.float64 and u.shape == (NU,):
+            self._u[:] = u
+        else:
+            self._u[:] = as_vector(u, NU, "u")
         status = self._predict_c(*self._pred_args)
         self.status = status
         if status == HKF_OK:
             return
         if status == HKF_BAD_INPUT:
+            as_vector(self._u, NU, "u")  # a non-finite u: its InputError
             raise ValueError(f"the C filter rejected its input (u = {self._u.tolist()}, "
                              f"{self._state_name} = {self._x.tolist()})")
         raise FilterError(f"propagated estimate is not finite (from {self._state_name} = "

@@ -777,6 +777,37 @@ def test_hkf_not_pd_prior_and_python_errors(lib):
         cbackend.CHKF(params, x0, on_failure="ignore", lib=LIBPATH[0])
 
 
+@pytest.mark.parametrize("cls", [cbackend.CHKF, cbackend.CDisturbanceFilter])
+def test_c_filter_unchecked_inputs_match_checked_and_refusals_name_the_input(cls):
+    """A float64 ndarray y / u and an int k go to the C step unchecked in Python (the C
+    step checks them): the same numbers, bit for bit, as inputs the wrapper checks first
+    (lists, np.int64 k); a refused one raises the Python check's error and changes
+    nothing."""
+    params = Params()
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    rng = np.random.default_rng(SEED)
+    fast, checked = (cls(params, x0, lib=LIBPATH[0]) for _ in range(2))
+    u = model.holding_input(x0, params) + np.array([0.5, -0.3])
+    for k in range(40):
+        y = np.array([0.01 * k, 1.0 - 0.005 * k, 0.02]) + 1e-3 * rng.standard_normal(3)
+        np.testing.assert_array_equal(fast.update(y, k), checked.update(y.tolist(),
+                                                                        np.int64(k)))
+        fast.predict(u)
+        checked.predict(u.tolist())
+        np.testing.assert_array_equal(fast.P, checked.P)
+    x_before, P_before = fast.x_hat, fast.P
+    refused = [(lambda: fast.update(np.array([np.nan, 1.0, 0.0]), 40), "y must be finite"),
+               (lambda: fast.update(np.array([0.0, 2e6, 0.0]), 40), r"y must have \|y_i\|"),
+               (lambda: fast.predict(np.array([np.inf, 20.0])), "u must be finite"),
+               (lambda: fast.update(np.zeros(4), 40), r"y must have shape \(3,\)"),
+               (lambda: fast.update(np.zeros(3), True), "k must be an integer")]
+    for call, message in refused:
+        with pytest.raises(ValueError, match=message):
+            call()
+        np.testing.assert_array_equal(fast.x_hat, x_before)
+        np.testing.assert_array_equal(fast.P, P_before)
+
+
 @pytest.mark.parametrize("scale", [0.3, 1.0, 3.0, 30.0, 300.0])
 def test_c_expm_matches_scipy(lib, scale):
     """Taylor 10 + 4 squarings up to ||A Ts||_1 = 2 (hkf.py), more squarings beyond."""
