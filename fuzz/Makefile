@@ -14,7 +14,9 @@
 #   make -C fuzz seeds          rewrite corpus/ from make_seeds.py (commit the diff)
 #   make fuzz (top level)       build + run, FUZZ_SECONDS ?= 600 in total
 #
-# Needs clang with libFuzzer (Debian: apt-get install clang). CLANG overrides the compiler.
+# Needs clang with libFuzzer and the sanitizer runtimes (Debian: apt-get install clang,
+# whose recommended libclang-rt-14-dev holds them; with --no-install-recommends add
+# libclang-rt-14-dev, else the link fails on libclang_rt.asan). CLANG overrides the compiler.
 
 CLANG ?= clang
 FUZZ_SECONDS ?= 600
