@@ -31,6 +31,7 @@ import numpy as np
 from . import model
 from .cables import CableGeometry
 from .cbuild import build_library, sources  # noqa: F401  (re-exported: the C backend's API)
+from .checks import all_finite
 from .controller import HinfControllerBase
 from .errors import CBackendError, DivergenceError, FilterError, RiccatiError, WorkspaceError
 from .hkf import C_MEAS, FilterSettings, check_measurement, filter_arguments
@@ -545,6 +546,19 @@ def make_filter_settings(p, settings: FilterSettings, Ts: float,
     return s
 
 
+_ONES = np.ones(NX + NU)
+
+
+def _state_vector(value, n: int, name: str) -> np.ndarray:
+    """:func:`model.as_vector` (value, n, name), for a float64 (n,) ndarray by
+    ``checks.all_finite`` (a filter's estimate reset every sample, as the benchmark's
+    harness does, would cost more than the filter's C update)."""
+    if value.__class__ is np.ndarray and value.dtype == np.float64 and value.shape == (n,) \
+            and all_finite(value, _ONES[:n]):
+        return value
+    return as_vector(value, n, name)
+
+
 class _CFilter:
     """What the C filters (``CHKF``, ``CDisturbanceFilter``) share: the state vector
     ``_x`` (n) and covariance ``_P`` (n x n, Fortran order) bound once to the C
@@ -711,7 +725,7 @@ class CHKF(_CFilter):
 
     @x_hat.setter
     def x_hat(self, value):
-        self._x[:] = as_vector(value, NX, "x_hat")
+        self._x[:] = _state_vector(value, NX, "x_hat")
 
     @property
     def R(self) -> np.ndarray:
@@ -849,7 +863,7 @@ class CDisturbanceFilter(_CFilter):
 
     @z_hat.setter
     def z_hat(self, value):
-        self._x[:] = as_vector(value, NX + NU, "z_hat")
+        self._x[:] = _state_vector(value, NX + NU, "z_hat")
 
     def _condition_error(self, k, tag) -> FilterError:
         theta = self.settings.theta_bar

@@ -63,6 +63,15 @@ def _is_real(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
 
 
+def all_finite(arr: np.ndarray, ones: np.ndarray) -> bool:
+    """``np.all(np.isfinite(arr))`` for a 1-D float64 array, usually as one BLAS dot with
+    ``ones`` (of its length): inf and NaN propagate through the dot as through a sum,
+    without a ufunc reduction's overhead (several microseconds on a 6-vector, about the
+    cost of a whole C filter update); a dot that overflows on finite entries is decided
+    by ``np.isfinite``."""
+    return math.isfinite(arr.dot(ones)) or bool(np.isfinite(arr).all())
+
+
 def plain(value):
     """``value`` for an error message: a NumPy scalar as its Python value (its repr
     ``-1.0``, not NumPy 2's ``np.float64(-1.0)``), anything else as it is."""

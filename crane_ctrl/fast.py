@@ -55,7 +55,7 @@ from scipy.linalg import lapack
 
 from . import compiled as compiled_c
 from . import model
-from .checks import real_array
+from .checks import all_finite, real_array
 from .controller import HinfControllerBase, usable_rho
 from .errors import CBackendError, InputError
 from .hinf import (
@@ -81,12 +81,6 @@ def _check_vector(value, n, name):
     if arr.shape != (n,):
         raise InputError(f"{name} must have shape ({n},); got {arr.shape}")
     return arr
-
-
-def _finite_sum(arr, ones):
-    """math.isfinite(arr.sum()) for a 1-D float array, as one BLAS dot with ones
-    (inf/NaN propagate through it like through sum; no ufunc-reduce overhead)."""
-    return math.isfinite(arr.dot(ones))
 
 
 def _not_finite(name, arr):
@@ -119,9 +113,10 @@ class FastLinearizer:
         """A = d(f + g u)/dx, B = g(x) at (x, u) (Eqs 33-34); x (6,), u (2,)."""
         self.x[:] = _check_vector(x, NX, "x")
         self.u[:] = _check_vector(u, NU, "u")
-        if not math.isfinite(self.x.sum() + self.u.sum()):
-            raise _not_finite("x" if not np.all(np.isfinite(self.x)) else "u",
-                              self.x if not np.all(np.isfinite(self.x)) else self.u)
+        if not math.isfinite(self.x.sum() + self.u.sum()):  # NaN, inf, or an overflow
+            bad_x = not np.all(np.isfinite(self.x))
+            if bad_x or not np.all(np.isfinite(self.u)):
+                raise _not_finite("x" if bad_x else "u", self.x if bad_x else self.u)
         self._trigger()
         return self.A, self.B
 
@@ -176,12 +171,12 @@ class FastPlant:
         except (ValueError, TypeError):  # say which input is wrong
             self._x[:] = _check_vector(x, NX, "x")
             self._u[:] = _check_vector(u, NU, "u")
-        if not math.isfinite(self._xu.dot(self._ones)):  # = isfinite(sum), see _finite_sum
+        if not all_finite(self._xu, self._ones):
             bad_x = not np.all(np.isfinite(self._x))
             raise _not_finite("x" if bad_x else "u", self._x if bad_x else self._u)
         self._trigger()
         out = self._out.copy()
-        if not math.isfinite(out.dot(self._ones6)):
+        if not all_finite(out, self._ones6):
             raise DivergenceError(f"plant state became non-finite from x={self._x.tolist()}, "
                                   f"u={self._u.tolist()}")
         return out
@@ -477,7 +472,7 @@ def fused_step_function(Q, r, L, n_iter=FUSED_ITERATIONS, solver="lapacklu") -> 
     piv = _min_pivot_function(n)
     piv_P, piv_W = piv(P), piv(W)
     # The checks of FastHinfController._warm as one number (one read in Python instead
-    # of six): residual converged; P finite (its sum, as _finite_sum), symmetric to
+    # of six): residual converged; P finite (its sum, as checks.all_finite's dot), symmetric to
     # 1e-10 relative, positive definite; then the certificate, else the eig test.
     p_ok = ca.logic_and(ca.logic_and(casadi_finite(ca.sum1(ca.sum2(P))),
                                      asym <= 1e-10 * ca.fmax(1.0, pabs)), piv_P > 0)
@@ -591,7 +586,7 @@ class FastHinfController(HinfControllerBase):
             self._u[:] = _check_vector(u_prev, NU, "u_prev")
             self._xd[:] = _check_vector(x_d, NX, "x_d")
             self._uff[:] = _check_vector(u_ff, NU, "u_ff")
-        if not _finite_sum(self._in_head, self._ones_head):
+        if not all_finite(self._in_head, self._ones_head):
             for name, arr in (("x_hat", self._x), ("u_prev", self._u), ("x_d", self._xd),
                               ("u_ff", self._uff)):
                 if not np.all(np.isfinite(arr)):

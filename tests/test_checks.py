@@ -5,6 +5,8 @@ InputError messages naming the value (issue 18)."""
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from crane_ctrl import checks, model
 from crane_ctrl.errors import InputError
@@ -158,6 +160,28 @@ def test_huge_rho_is_the_lqr_limit(rho):
     res = solve_hinf_are(A, B, Q_PAPER, r=0.05, rho=rho)
     P_lqr = sla.solve_continuous_are(A, B, Q_PAPER, 0.025 * np.eye(2))
     assert np.linalg.norm(res.P - P_lqr) < 1e-9 * np.linalg.norm(P_lqr)
+
+
+# ------------------------------------------------------------------ all_finite
+
+FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(FLOATS, min_size=1, max_size=12))
+def test_all_finite_is_np_isfinite(values):
+    arr = np.array(values)
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = checks.all_finite(arr, np.ones(arr.size))
+    assert got == bool(np.all(np.isfinite(arr)))
+
+
+def test_all_finite_on_entries_whose_sum_overflows():
+    big = np.finfo(float).max
+    with np.errstate(over="ignore", invalid="ignore"):
+        assert checks.all_finite(np.array([big, big, -0.0, 5e-324]), np.ones(4))
+        assert not checks.all_finite(np.array([big, big, np.nan]), np.ones(3))
+        assert not checks.all_finite(np.array([np.inf, -np.inf]), np.ones(2))
 
 
 # ------------------------------------------------------------------ measurements

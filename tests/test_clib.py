@@ -801,11 +801,23 @@ def test_c_filter_unchecked_inputs_match_checked_and_refusals_name_the_input(cls
                (lambda: fast.predict(np.array([np.inf, 20.0])), "u must be finite"),
                (lambda: fast.update(np.zeros(4), 40), r"y must have shape \(3,\)"),
                (lambda: fast.update(np.zeros(3), True), "k must be an integer")]
+    state = "x_hat" if cls is cbackend.CHKF else "z_hat"
+    n = getattr(fast, state).size
+    bad = np.zeros(n)
+    bad[2] = np.nan
+    refused.append((lambda: setattr(fast, state, bad), f"{state} must be finite"))
     for call, message in refused:
         with pytest.raises(ValueError, match=message):
             call()
         np.testing.assert_array_equal(fast.x_hat, x_before)
         np.testing.assert_array_equal(fast.P, P_before)
+    # the estimate's setter: a float64 ndarray as it is, anything else through as_vector
+    big = np.full(n, np.finfo(float).max)
+    with np.errstate(over="ignore"):
+        setattr(fast, state, big)  # finite, although its sum overflows
+    np.testing.assert_array_equal(getattr(fast, state), big)
+    setattr(checked, state, np.arange(n, dtype=float).tolist())
+    np.testing.assert_array_equal(getattr(checked, state), np.arange(n))
 
 
 @pytest.mark.parametrize("scale", [0.3, 1.0, 3.0, 30.0, 300.0])

@@ -327,6 +327,22 @@ def test_fast_plant_bad_input():
         fast.FastPlant(PARAMS, Ts=-1.0)
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_fast_plant_and_linearizer_take_finite_inputs_whose_sum_overflows():
+    """Their finiteness test is a sum (a dot with ones): for finite entries whose sum
+    overflows they decide by np.isfinite (they used to call the finite u non-finite)."""
+    big = np.finfo(float).max
+    x = np.array([big, 0.0, big, 0.0, 0.0, 0.0])  # a cart parked at rest far away
+    u = np.array([0.0, 20.0])
+    np.testing.assert_array_equal(fast.FastPlant(PARAMS).step(x, u), x)
+    fast.FastLinearizer(PARAMS)(x, u)
+    for call in (fast.FastPlant(PARAMS).step, fast.FastLinearizer(PARAMS)):
+        with pytest.raises(ValueError, match="u must be finite"):
+            call(x, np.array([0.0, np.nan]))
+        with pytest.raises(ValueError, match="x must be finite"):
+            call(np.r_[x[:5], np.inf], u)
+
+
 def test_fast_controller_bad_input():
     fc = fast.FastHinfController(PARAMS, TUNING)
     x = np.zeros(6)
