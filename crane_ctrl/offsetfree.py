@@ -90,7 +90,7 @@ from .hkf import (
     filter_arguments,
     propagated_covariance,
 )
-from .model import NP, NU, NX, Params, as_vector
+from .model import NP, NU, NX, Params, as_vector, bind_buffer
 from .settings import MASS_ESTIMATES  # noqa: F401  (re-exported: which mass moves)
 
 __all__ = ["DisturbanceSettings", "DisturbanceFilter", "predicted_offset",
@@ -276,7 +276,26 @@ class DisturbanceFilter:
         self._M_theta = self._CtRinvC - settings.theta_bar * W
         self._I = np.eye(NZ)
         self.fallback_steps: list[int] = []
-        self._fn = _propagator(settings.substeps)
+        self._make_buffers()
+
+    def _make_buffers(self):
+        # The propagator's inputs and outputs preallocated and bound to it: a call that
+        # converts NumPy arrays to CasADi matrices and back cost ~100 us of a ~150 us
+        # predict (hkf._propagator).
+        self._prop_in = [np.zeros(NZ), np.zeros(NU), np.zeros(NP), np.array([self.Ts])]
+        self._prop_out = [np.zeros(NZ), np.zeros(NZ * NZ), np.zeros(NZ * NZ), np.zeros(1)]
+        self._prop_buf, self._prop_eval = bind_buffer(_propagator(self.settings.substeps),
+                                                       self._prop_in, self._prop_out)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        for key in ("_prop_in", "_prop_out", "_prop_buf", "_prop_eval"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._make_buffers()
 
     @property
     def x_hat(self) -> np.ndarray:
@@ -350,17 +369,22 @@ class DisturbanceFilter:
         (z_hat and P unchanged); InputError for a bad ``u``.
         """
         u = as_vector(u, NU, "u")
-        zn, Ad, A, norm1 = self._fn(self.z_hat, u, self._p, self.Ts)
-        zn = np.asarray(zn, dtype=float).ravel()
-        if not np.all(np.isfinite(zn)):
+        z_in, u_in, p_in, _ = self._prop_in
+        z_in[:], u_in[:], p_in[:] = self.z_hat, u, self._p  # p: set_params may change it
+        self._prop_eval()
+        zn_out, Ad_out, A_out, norm1 = self._prop_out
+        zn = zn_out.copy()
+        if not np.isfinite(zn).all():
             raise FilterError(f"propagated estimate is not finite: {zn.tolist()}",
                               theta_bar=self.settings.theta_bar)
         q = self.dist.q_at(self.z_hat)  # d_x's intensity follows the motion
         Q = self._Q.copy()
         Q[NX, NX], Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
-        Pn = propagated_covariance(self.P, Q, np.asarray(Ad), A, norm1, self.Ts,
-                                   estimate=self.z_hat, u=u, name="z_hat",
-                                   theta_bar=self.settings.theta_bar)
+        # CasADi is column-major; C order as a converted DM has (the same products)
+        Ad = np.ascontiguousarray(Ad_out.reshape(NZ, NZ, order="F"))
+        Pn = propagated_covariance(self.P, Q, Ad, A_out.reshape(NZ, NZ, order="F"),
+                                   norm1[0], self.Ts, estimate=self.z_hat, u=u,
+                                   name="z_hat", theta_bar=self.settings.theta_bar)
         self._Q = Q
         self.P = Pn
         self.z_hat = zn

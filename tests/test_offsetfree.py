@@ -1,5 +1,6 @@
 """Offset-free tracking (crane_ctrl.offsetfree) against closed forms and finite differences."""
 
+import pickle
 import shutil
 
 import numpy as np
@@ -8,9 +9,15 @@ from conftest import SEED
 
 from crane_ctrl import model
 from crane_ctrl.errors import FilterError
-from crane_ctrl.hkf import C_MEAS, FilterSettings
+from crane_ctrl.hkf import C_MEAS, FilterSettings, propagated_covariance
 from crane_ctrl.loop import LoopConfig, Tuning, make_controller, run_loop
-from crane_ctrl.offsetfree import DisturbanceSettings, augmented_jacobian
+from crane_ctrl.offsetfree import (
+    NZ,
+    DisturbanceFilter,
+    DisturbanceSettings,
+    _propagator,
+    augmented_jacobian,
+)
 from crane_ctrl.refs import Setpoint
 
 # exact measurements; the filter keeps the default R (1 mm std): a 1e-12 R is ill-conditioned
@@ -302,3 +309,36 @@ def test_predicted_offset_is_the_steady_offset_without_offset_free_tracking(dm, 
     assert 0.6 < -offset[1] / (dm + dM) < 0.75  # m per kg, the module docstring's figure
     with pytest.raises(ValueError, match="K must have shape"):
         predicted_offset(np.zeros((2, 5)), 1.0)
+
+
+def test_predict_through_its_buffer_equals_a_plain_propagator_call(params):
+    """predict evaluates the propagator on preallocated arrays: the same numbers, bit for
+    bit, as a plain call (NumPy converted to CasADi matrices and back) followed by the
+    same covariance update, also after set_params changes the model; a pickled filter
+    rebuilds its buffer and continues alike."""
+    rng = np.random.default_rng(SEED)
+    f = DisturbanceFilter(params, np.array([0.1, 0.0, 1.2, 0.0, 0.05, 0.0]))
+    for k in range(60):
+        if k == 30:
+            f.set_params(params.vector() * np.array([1.2, 0.8, 1.0, 1.0]))
+        f.update(C_MEAS @ f.x_hat + 1e-3 * rng.standard_normal(3), k)
+        u = np.array([rng.normal(0, 2), 20 + rng.normal(0, 2)])
+        z, P = f.z_hat, f.P
+        zn, Ad, A, norm1 = _propagator(f.settings.substeps)(z, u, f.params, f.Ts)
+        q = f.dist.q_at(z)
+        Q = f._Q.copy()
+        Q[NZ - 2, NZ - 2], Q[NZ - 1, NZ - 1] = q[0] * f.Ts, q[1] * f.Ts
+        P_plain = propagated_covariance(P, Q, np.asarray(Ad), A, norm1, f.Ts, estimate=z,
+                                        u=u, name="z_hat", theta_bar=0.0)
+        f.predict(u)
+        np.testing.assert_array_equal(f.z_hat, np.asarray(zn).ravel())
+        np.testing.assert_array_equal(f.P, P_plain)
+    g = pickle.loads(pickle.dumps(f))
+    for k in range(60, 70):
+        y = C_MEAS @ f.x_hat + 1e-3 * rng.standard_normal(3)
+        u = np.array([0.5, 19.5])
+        for h in (f, g):
+            h.update(y, k)
+            h.predict(u)
+        np.testing.assert_array_equal(g.z_hat, f.z_hat)
+        np.testing.assert_array_equal(g.P, f.P)
