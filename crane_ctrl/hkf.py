@@ -133,7 +133,7 @@ def check_measurement(y) -> np.ndarray:
         Wrong shape or type, non-finite entry, or an entry beyond ``Y_MAX``.
     """
     y = as_vector(y, NY, "y")
-    if not np.all(np.abs(y) <= Y_MAX):
+    if not (np.abs(y) <= Y_MAX).all():
         raise InputError(f"y must have |y_i| <= {Y_MAX:g} (m, m, rad); got {y.tolist()}")
     return y
 
@@ -731,7 +731,7 @@ def measure(x_true, rng: np.random.Generator, std) -> np.ndarray:
     """
     x = as_vector(x_true, NX, "x_true")
     std = as_vector(std, NY, "std")
-    if np.any(std < 0):
+    if (std < 0).any():
         raise ValueError(f"std must be >= 0; got {std.tolist()}")
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")

@@ -184,7 +184,7 @@ def as_vector(value, n, name) -> np.ndarray:
     arr = real_array(value, name)
     if arr.shape != (n,):
         raise InputError(f"{name} must have shape ({n},); got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():  # the method: np.all's dispatch costs ~1.3 us more
         raise InputError(f"{name} must be finite; got {arr.tolist()}")
     return arr
 
