@@ -173,7 +173,7 @@ class DisturbanceSettings:
 
     @staticmethod
     def _pair(v) -> np.ndarray:
-        return np.broadcast_to(np.asarray(v, dtype=float), (NU,)).copy()
+        return np.array(v, dtype=float)  # __post_init__ stored the pair (x, y) of floats
 
     @property
     def q(self) -> np.ndarray:
