@@ -546,15 +546,12 @@ def make_filter_settings(p, settings: FilterSettings, Ts: float,
     return s
 
 
-_ONES = np.ones(NX + NU)
-
-
 def _state_vector(value, n: int, name: str) -> np.ndarray:
     """:func:`model.as_vector` (value, n, name), for a float64 (n,) ndarray by
     ``checks.all_finite`` (a filter's estimate reset every sample, as the benchmark's
     harness does, would cost more than the filter's C update)."""
     if value.__class__ is np.ndarray and value.dtype == np.float64 and value.shape == (n,) \
-            and all_finite(value, _ONES[:n]):
+            and all_finite(value):
         return value
     return as_vector(value, n, name)
 

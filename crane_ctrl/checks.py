@@ -63,12 +63,18 @@ def _is_real(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
 
 
-def all_finite(arr: np.ndarray, ones: np.ndarray) -> bool:
+_ONES: dict = {}  # length -> np.ones(length), the dot of all_finite
+
+
+def all_finite(arr: np.ndarray) -> bool:
     """``np.all(np.isfinite(arr))`` for a 1-D float64 array, usually as one BLAS dot with
-    ``ones`` (of its length): inf and NaN propagate through the dot as through a sum,
-    without a ufunc reduction's overhead (several microseconds on a 6-vector, about the
-    cost of a whole C filter update); a dot that overflows on finite entries is decided
-    by ``np.isfinite``."""
+    ones: inf and NaN propagate through the dot as through a sum, without a ufunc
+    reduction's overhead (several microseconds on a 6-vector, about the cost of a whole
+    C filter update); a dot that overflows on finite entries is decided by
+    ``np.isfinite``."""
+    ones = _ONES.get(arr.size)
+    if ones is None:
+        ones = _ONES[arr.size] = np.ones(arr.size)
     return math.isfinite(arr.dot(ones)) or bool(np.isfinite(arr).all())
 
 

@@ -113,10 +113,9 @@ class FastLinearizer:
         """A = d(f + g u)/dx, B = g(x) at (x, u) (Eqs 33-34); x (6,), u (2,)."""
         self.x[:] = _check_vector(x, NX, "x")
         self.u[:] = _check_vector(u, NU, "u")
-        if not math.isfinite(self.x.sum() + self.u.sum()):  # NaN, inf, or an overflow
-            bad_x = not np.all(np.isfinite(self.x))
-            if bad_x or not np.all(np.isfinite(self.u)):
-                raise _not_finite("x" if bad_x else "u", self.x if bad_x else self.u)
+        for name, arr in (("x", self.x), ("u", self.u)):
+            if not all_finite(arr):
+                raise _not_finite(name, arr)
         self._trigger()
         return self.A, self.B
 
@@ -158,8 +157,6 @@ class FastPlant:
         self._x = self._xu[:NX]
         self._u = self._xu[NX:]
         self._out = np.zeros(NX)
-        self._ones = np.ones(NX + NU)
-        self._ones6 = self._ones[:NX]
         self._buf, self._trigger = bind_buffer(self._f, (self._x, self._u, self._p), (self._out,))
 
     def step(self, x, u) -> np.ndarray:
@@ -171,12 +168,12 @@ class FastPlant:
         except (ValueError, TypeError):  # say which input is wrong
             self._x[:] = _check_vector(x, NX, "x")
             self._u[:] = _check_vector(u, NU, "u")
-        if not all_finite(self._xu, self._ones):
+        if not all_finite(self._xu):
             bad_x = not np.all(np.isfinite(self._x))
             raise _not_finite("x" if bad_x else "u", self._x if bad_x else self._u)
         self._trigger()
         out = self._out.copy()
-        if not all_finite(out, self._ones6):
+        if not all_finite(out):
             raise DivergenceError(f"plant state became non-finite from x={self._x.tolist()}, "
                                   f"u={self._u.tolist()}")
         return out
@@ -537,7 +534,6 @@ class FastHinfController(HinfControllerBase):
         inputs = (self._x, self._u, self._pv, self._xd, self._uff, self._P0, self._rho)
         self._pv[:] = self.p
         self._in_head = self._in[:2 * (NX + NU)]  # x, u_prev, x_d, u_ff
-        self._ones_head = np.ones(self._in_head.size)
         self._out = np.zeros(NX * NX + NU * NX + NU + 1 + 2 * NX * NX + NX * NX + NX * NU + 5)
         outs = split_views(self._out, (NX * NX, NU * NX, NU, 1, NX * NX, NX * NX, NX * NX,
                                        NX * NU, 1, 1, 1, 1, 1))
@@ -586,7 +582,7 @@ class FastHinfController(HinfControllerBase):
             self._u[:] = _check_vector(u_prev, NU, "u_prev")
             self._xd[:] = _check_vector(x_d, NX, "x_d")
             self._uff[:] = _check_vector(u_ff, NU, "u_ff")
-        if not all_finite(self._in_head, self._ones_head):
+        if not all_finite(self._in_head):
             for name, arr in (("x_hat", self._x), ("u_prev", self._u), ("x_d", self._xd),
                               ("u_ff", self._uff)):
                 if not np.all(np.isfinite(arr)):

@@ -172,16 +172,16 @@ FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64)
 def test_all_finite_is_np_isfinite(values):
     arr = np.array(values)
     with np.errstate(over="ignore", invalid="ignore"):
-        got = checks.all_finite(arr, np.ones(arr.size))
+        got = checks.all_finite(arr)
     assert got == bool(np.all(np.isfinite(arr)))
 
 
 def test_all_finite_on_entries_whose_sum_overflows():
     big = np.finfo(float).max
     with np.errstate(over="ignore", invalid="ignore"):
-        assert checks.all_finite(np.array([big, big, -0.0, 5e-324]), np.ones(4))
-        assert not checks.all_finite(np.array([big, big, np.nan]), np.ones(3))
-        assert not checks.all_finite(np.array([np.inf, -np.inf]), np.ones(2))
+        assert checks.all_finite(np.array([big, big, -0.0, 5e-324]))
+        assert not checks.all_finite(np.array([big, big, np.nan]))
+        assert not checks.all_finite(np.array([np.inf, -np.inf]))
 
 
 # ------------------------------------------------------------------ measurements
