@@ -37,8 +37,8 @@ Corrections to the printed Eq 71
    degree-10 Taylor polynomial with 4 squarings (error ~1e-16 relative for
    ``||A Ts||_1 <= 2``; the crane at rest has 0.5); above that bound
    ``scipy.linalg.expm`` is used. See ``_propagator``. ``update`` and ``predict``
-   are one CasADi call each (``fused=True``, the default; ``_fused_update``,
-   ``_fused_predict``), compiled to C once per machine (``compiled=True``, the
+   are one CasADi call each (``fused=True``, the default; ``fused_update``,
+   ``fused_predict``), compiled to C once per machine (``compiled=True``, the
    default; CasADi's VM without a compiler), NumPy/LAPACK with ``fused=False``.
 
 Numerics: with ``P^- = L L'`` (Cholesky) the condition is equivalent to
@@ -351,57 +351,57 @@ def _symmetric_product(A, B, n):
     return ca.densify(out)
 
 
-@lru_cache(maxsize=1)
-def _fused_update() -> ca.Function:
-    """SX Function (x, P, y, M, Rinv) -> (x_post, P_post, pivot_P, pivot_S): the
-    measurement update of Eq 70 as :meth:`HInfKalmanFilter.update` computes it in
-    NumPy/LAPACK (``P^- = L L'``, ``S = I + L' M L`` with ``M = C'R^-1 C -
-    theta_bar W``, ``P = X'X`` with ``X = Lc^-1 L'``, ``K = P C'R^-1``), in one call;
-    symmetric products computed on the lower triangle (hence symmetric exactly).
-    ``pivot_P``, ``pivot_S``: the smallest Cholesky pivots of ``P^-`` and ``S``; the
-    caller takes the result only when both are > 0 (else the NumPy path decides:
-    error or fallback, exactly as before)."""
-    x, P, y = ca.SX.sym("x", NX), ca.SX.sym("P", NX, NX), ca.SX.sym("y", NY)
-    M, Rinv = ca.SX.sym("M", NX, NX), ca.SX.sym("Rinv", NY, NY)
-    L, piv_P = _cholesky_sx(P, NX)
-    S = ca.SX.eye(NX) + _symmetric_product(L.T, ca.mtimes(M, L), NX)
-    Lc, piv_S = _cholesky_sx(S, NX)
-    X = ca.mtimes(_lower_inverse_sx(Lc, NX), L.T)
-    P_post = _symmetric_product(X.T, X, NX)
+def fused_update(n: int, name: str) -> ca.Function:
+    """SX Function (x, P, y, M, Rinv) -> (x_post, P_post, pivot_P, pivot_S, ok) named
+    ``name``: the measurement update of Eq 70 of an ``n``-state filter whose measured
+    states are MEASURED (the crane's; the offset-free filter appends d), as
+    :meth:`HInfKalmanFilter.update` computes it in NumPy/LAPACK (``P^- = L L'``,
+    ``S = I + L' M L`` with ``M = C'R^-1 C - theta_bar W``, ``P = X'X`` with
+    ``X = Lc^-1 L'``, ``K = P C'R^-1``), in one call; symmetric products computed on
+    the lower triangle (hence symmetric exactly). ``pivot_P``, ``pivot_S``: the
+    smallest Cholesky pivots of ``P^-`` and ``S``; ``ok`` is 1 when both are > 0,
+    ``|y_i| <= Y_MAX`` and the result is finite: the caller takes the result only then
+    (else its NumPy path decides: error or fallback, exactly as before)."""
+    x, P, y = ca.SX.sym("x", n), ca.SX.sym("P", n, n), ca.SX.sym("y", NY)
+    M, Rinv = ca.SX.sym("M", n, n), ca.SX.sym("Rinv", NY, NY)
+    L, piv_P = _cholesky_sx(P, n)
+    S = ca.SX.eye(n) + _symmetric_product(L.T, ca.mtimes(M, L), n)
+    Lc, piv_S = _cholesky_sx(S, n)
+    X = ca.mtimes(_lower_inverse_sx(Lc, n), L.T)
+    P_post = _symmetric_product(X.T, X, n)
     innovation = y - ca.vertcat(*[x[i] for i in MEASURED])
     # K (y - C x) = P C' R^-1 (y - C x): only the measured columns of P enter
     P_meas = ca.horzcat(*[P_post[:, i] for i in MEASURED])
     x_post = x + ca.mtimes(P_meas, ca.mtimes(Rinv, innovation))
-    # ok: the tests of HInfKalmanFilter.update in one number: |y_i| <= Y_MAX, both
-    # Cholesky factorisations exist, the result is finite (its sum, NaN compares false)
+    # ok: the tests of the NumPy update in one number: |y_i| <= Y_MAX, both Cholesky
+    # factorisations exist, the result is finite (its sum, NaN compares false)
     ok = ca.logic_and(piv_P > 0, piv_S > 0)
     for i in range(NY):
         ok = ca.logic_and(ok, ca.fabs(y[i]) <= Y_MAX)
     ok = ca.logic_and(ok, casadi_finite(ca.sum1(x_post) + ca.sum1(ca.vec(P_post))))
     outs = [ca.cse(o) for o in (x_post, P_post, piv_P, piv_S, ok)]
-    return ca.Function("hkf_fused_update", [x, P, y, M, Rinv], outs,
+    return ca.Function(name, [x, P, y, M, Rinv], outs,
                        ["x", "P", "y", "M", "Rinv"], ["x_post", "P_post", "pivot_P",
                                                      "pivot_S", "ok"])
 
 
-@lru_cache(maxsize=None)
-def _fused_predict(substeps: int) -> ca.Function:
-    """SX Function (x, u, p, Ts, P, Q) -> (x_next, P_next, A, norm1): the time update
-    of Eq 71 (corrected) in one call, i.e. :func:`_propagator` with
-    ``P_next = A_d P A_d' + Q`` appended (lower triangle computed, mirrored) and common
-    subexpressions merged (``ca.cse``: identical operations only, same arithmetic).
-    ``P_next`` uses the Taylor ``A_d``: the caller recomputes it with
-    ``scipy.linalg.expm`` when ``norm1 > EXPM_TAYLOR_MAX``."""
-    x, u, p, Ts = ca.SX.sym("x", NX), ca.SX.sym("u", NU), ca.SX.sym("p", NP), ca.SX.sym("Ts")
-    P, Q = ca.SX.sym("P", NX, NX), ca.SX.sym("Q", NX, NX)
-    xn, Ad, A, norm1 = _propagator(substeps)(x, u, p, Ts)
-    Pn = _symmetric_product(ca.mtimes(Ad, P), Ad.T, NX) + 0.5 * (Q + Q.T)
-    # ok: the tests of HInfKalmanFilter.predict in one number: ||A Ts||_1 within the
-    # Taylor bound, x_next and A finite (their sum)
+def fused_predict(propagator: ca.Function, n: int, name: str) -> ca.Function:
+    """SX Function (x, u, p, Ts, P, Q) -> (x_next, P_next, A, norm1, ok) named ``name``:
+    the time update of Eq 71 (corrected) of an ``n``-state filter in one call, i.e.
+    ``propagator`` ((x, u, p, Ts) -> (x_next, A_d, A, norm1), :func:`_propagator` or
+    the offset-free filter's) with ``P_next = A_d P A_d' + Q`` appended (lower triangle
+    computed, mirrored) and common subexpressions merged (``ca.cse``: identical
+    operations only, same arithmetic). ``P_next`` uses the Taylor ``A_d``: ``ok`` is 1
+    only when ``norm1 <= EXPM_TAYLOR_MAX`` and x_next and A are finite; else the caller
+    recomputes on its NumPy path (``scipy.linalg.expm``, the error)."""
+    x, u, p, Ts = ca.SX.sym("x", n), ca.SX.sym("u", NU), ca.SX.sym("p", NP), ca.SX.sym("Ts")
+    P, Q = ca.SX.sym("P", n, n), ca.SX.sym("Q", n, n)
+    xn, Ad, A, norm1 = propagator(x, u, p, Ts)
+    Pn = _symmetric_product(ca.mtimes(Ad, P), Ad.T, n) + 0.5 * (Q + Q.T)
     ok = ca.logic_and(norm1 <= EXPM_TAYLOR_MAX,
                       casadi_finite(ca.sum1(xn) + ca.sum1(ca.vec(A))))
     outs = [ca.cse(o) for o in (xn, Pn, A, norm1, ok)]
-    return ca.Function("hkf_fused_predict", [x, u, p, Ts, P, Q], outs,
+    return ca.Function(name, [x, u, p, Ts, P, Q], outs,
                        ["x", "u", "p", "Ts", "P", "Q"], ["x_next", "P_next", "A", "norm1",
                                                          "ok"])
 
@@ -410,21 +410,28 @@ def _fused_predict(substeps: int) -> ca.Function:
 EVAL_COMPILED, EVAL_VM, EVAL_NUMPY = "compiled C", "CasADi VM", "NumPy/LAPACK"
 
 
-@lru_cache(maxsize=None)
-def _fused_functions(substeps: int, compiled: bool):
-    """(update, predict, evaluation): :func:`_fused_update` and :func:`_fused_predict`
-    compiled to C in one library (``crane_ctrl.compiled``, built once per machine; the
-    same SX operations, so the same results as the VM), or, with ``compiled=False`` or
-    when compiling fails, the SX Functions themselves (CasADi's VM) and the reason."""
-    upd, pred = _fused_update(), _fused_predict(substeps)
+def compile_fused(update: ca.Function, predict: ca.Function, library: str, compiled: bool):
+    """(update, predict, evaluation): the two fused Functions compiled to C in one
+    library named ``library`` (``crane_ctrl.compiled``, built once per machine; the same
+    SX operations, so the same results as the VM), or, with ``compiled=False`` or when
+    compiling fails, the SX Functions themselves (CasADi's VM) and the reason."""
     if not compiled:
-        return upd, pred, EVAL_VM
+        return update, predict, EVAL_VM
     try:
-        upd_c, pred_c = compiled_c.compiled_functions([upd, pred], "hkf_fused",
+        upd_c, pred_c = compiled_c.compiled_functions([update, predict], library,
                                                        compiled_c.FAST_OPT_FLAGS)
     except CBackendError as e:  # no compiler, a failed build: the VM, same values
-        return upd, pred, f"{EVAL_VM} (not compiled: {e})"
+        return update, predict, f"{EVAL_VM} (not compiled: {e})"
     return upd_c, pred_c, EVAL_COMPILED
+
+
+@lru_cache(maxsize=None)
+def _fused_functions(substeps: int, compiled: bool):
+    """(update, predict, evaluation) of :class:`HInfKalmanFilter` (:func:`compile_fused`
+    of the 6-state :func:`fused_update` and :func:`fused_predict`)."""
+    return compile_fused(fused_update(NX, "hkf_fused_update"),
+                         fused_predict(_propagator(substeps), NX, "hkf_fused_predict"),
+                         "hkf_fused", compiled)
 
 
 def filter_arguments(params, settings, Ts, on_failure):
@@ -469,7 +476,7 @@ class HInfKalmanFilter:
         step and record the step index in ``fallback_steps``.
     fused : bool, default True
         Evaluate :meth:`update` and :meth:`predict` as one CasADi call each
-        (:func:`_fused_update`, :func:`_fused_predict`, bound once to preallocated
+        (:func:`fused_update`, :func:`fused_predict`, bound once to preallocated
         arrays) instead of NumPy/LAPACK operations and the propagator call. Same
         arithmetic up to summation order: equal to the NumPy path to 1e-12 along a
         trajectory (tests/test_hkf.py). A step whose Cholesky test fails, whose result

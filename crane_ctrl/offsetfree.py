@@ -82,15 +82,19 @@ from . import model
 from .errors import FilterError
 from .hkf import (
     C_MEAS,
+    EVAL_NUMPY,
     EXPM_ORDER,
     EXPM_SQUARINGS,
     NY,
     FilterSettings,
     check_measurement,
+    compile_fused,
     filter_arguments,
+    fused_predict,
+    fused_update,
     propagated_covariance,
 )
-from .model import NP, NU, NX, Params, as_vector, bind_buffer
+from .model import NP, NU, NX, Params, as_vector, bind_buffer, split_views
 from .settings import MASS_ESTIMATES  # noqa: F401  (re-exported: which mass moves)
 
 __all__ = ["DisturbanceSettings", "DisturbanceFilter", "predicted_offset",
@@ -230,11 +234,22 @@ def _propagator(substeps: int) -> ca.Function:
                        ["z", "u", "p", "Ts"], ["z_next", "A_d", "A", "norm1"])
 
 
+@lru_cache(maxsize=None)
+def _fused_functions(substeps: int, compiled: bool):
+    """(update, predict, evaluation) of :class:`DisturbanceFilter`: ``hkf.compile_fused``
+    of the 8-state ``hkf.fused_update`` and ``hkf.fused_predict`` of
+    :func:`_propagator`."""
+    return compile_fused(fused_update(NZ, "dhkf_fused_update"),
+                         fused_predict(_propagator(substeps), NZ, "dhkf_fused_predict"),
+                         "dhkf_fused", compiled)
+
+
 class DisturbanceFilter:
     """H-infinity Kalman filter (Eqs 70-71) on the state augmented with d (8 states).
 
     Same interface as :class:`crane_ctrl.hkf.HInfKalmanFilter` (``update(y, k)``
-    returns the (6,) crane-state estimate, ``predict(u)``), plus ``d_hat``.
+    returns the (6,) crane-state estimate, ``predict(u)``, ``fused``, ``compiled``,
+    ``evaluation``), plus ``d_hat``.
 
     Parameters
     ----------
@@ -245,16 +260,32 @@ class DisturbanceFilter:
     Ts : float, sampling period (s)
     on_failure : "raise" or "hold" (theta_bar = 0 for that step, recorded in
         ``fallback_steps``), as the plain filter
+    fused : bool, default True
+        ``update`` and ``predict`` as one CasADi call each (``hkf.fused_update``,
+        ``hkf.fused_predict`` on the 8 states), as the plain filter; a step whose
+        Cholesky test fails, whose result is not finite or whose ``||A Ts||_1``
+        exceeds the Taylor bound is redone on the NumPy path (``fused=False``), which
+        raises or falls back as before. Equal to that path to 1e-12 along a
+        trajectory (tests/test_offsetfree.py).
+    compiled : bool, default True
+        With ``fused``: the two Functions compiled to C (built once per machine and
+        cached), else, or without a working C compiler, CasADi's VM.
 
     Attributes
     ----------
-    x_hat : (6,);  d_hat : (2,) N;  z_hat : (8,);  P : (8, 8);  fallback_steps : list
+    x_hat : (6,);  d_hat : (2,) N;  z_hat : (8,);  P : (8, 8);  fallback_steps : list;
+    evaluation : str (``hkf.EVAL_COMPILED``, ``EVAL_VM`` with the reason when compiling
+    failed, or ``EVAL_NUMPY``)
     """
 
     def __init__(self, params: Params, x0_hat, settings: FilterSettings | None = None,
                  dist: DisturbanceSettings | None = None, Ts: float = 0.01,
-                 on_failure: str = "raise"):
+                 on_failure: str = "raise", *, fused: bool = True, compiled: bool = True):
         self._p, settings, Ts = filter_arguments(params, settings, Ts, on_failure)
+        for name, flag in (("fused", fused), ("compiled", compiled)):
+            if not isinstance(flag, bool):
+                raise ValueError(f"{name} must be True or False; got {flag!r}")
+        self.fused, self.compiled = fused, compiled
         dist = dist or DisturbanceSettings()
         if not isinstance(dist, DisturbanceSettings):
             raise ValueError(f"dist must be a DisturbanceSettings; got {type(dist).__name__}")
@@ -268,8 +299,8 @@ class DisturbanceFilter:
         Q[:NX, :NX] = settings.process_covariance(self.Ts)
         Q[NX:, NX:] = np.diag(dist.q * self.Ts)  # random walk over Ts (d_x: see predict)
         self._Q = Q
-        Rinv = np.linalg.inv(settings.measurement_covariance())
-        self._CtRinv = C_AUG.T @ Rinv
+        self._Rinv = np.linalg.inv(settings.measurement_covariance())
+        self._CtRinv = C_AUG.T @ self._Rinv
         self._CtRinvC = self._CtRinv @ C_AUG
         W = np.zeros((NZ, NZ))
         W[:NX, :NX] = settings.W  # H-inf inflation on the crane states only
@@ -286,10 +317,37 @@ class DisturbanceFilter:
         self._prop_out = [np.zeros(NZ), np.zeros(NZ * NZ), np.zeros(NZ * NZ), np.zeros(1)]
         self._prop_buf, self._prop_eval = bind_buffer(_propagator(self.settings.substeps),
                                                        self._prop_in, self._prop_out)
+        # The fused update and predict, bound as in hkf.HInfKalmanFilter (column-major;
+        # P, M, Q, R^-1 symmetric; the per-sample inputs of each one array)
+        upd, pred, evaluation = _fused_functions(self.settings.substeps,
+                                                 self.compiled and self.fused)
+        self.evaluation = evaluation if self.fused else EVAL_NUMPY
+        self._upd_head = np.zeros(NZ + NZ * NZ + NY)  # z, P, y
+        self._upd_in = [*split_views(self._upd_head, (NZ, NZ * NZ, NY)),
+                        np.array(self._M_theta, dtype=float).ravel(order="F"),
+                        np.array(self._Rinv, dtype=float).ravel(order="F")]
+        self._upd_flat = np.zeros(NZ + NZ * NZ + 3)  # z, P (one copy), two pivots, ok
+        self._upd_zP = self._upd_flat[:NZ + NZ * NZ]
+        self._upd_out = split_views(self._upd_flat, (NZ, NZ * NZ, 1, 1, 1))
+        self._upd_ok = self._upd_out[-1]
+        self._upd_buf, self._upd_eval = bind_buffer(upd, self._upd_in, self._upd_out)
+        self._pred_head = np.zeros(NZ + NU + NP + NZ * NZ + NZ * NZ)  # z, u, p, P, Q
+        pz, pu, pp, pP, pQ = split_views(self._pred_head, (NZ, NU, NP, NZ * NZ, NZ * NZ))
+        self._pred_in = [pz, pu, pp, np.array([self.Ts]), pP, pQ]
+        self._pred_flat = np.zeros(NZ + 2 * NZ * NZ + 2)  # z, P (one copy), A, norm1, ok
+        self._pred_zP = self._pred_flat[:NZ + NZ * NZ]
+        self._pred_out = split_views(self._pred_flat, (NZ, NZ * NZ, NZ * NZ, 1, 1))
+        self._pred_ok = self._pred_out[-1]
+        self._pred_buf, self._pred_eval = bind_buffer(pred, self._pred_in, self._pred_out)
+
+    _BUFFERS = ("_prop_in", "_prop_out", "_prop_buf", "_prop_eval", "_upd_head", "_upd_in",
+                "_upd_flat", "_upd_zP", "_upd_out", "_upd_ok", "_upd_buf", "_upd_eval",
+                "_pred_head", "_pred_in", "_pred_flat", "_pred_zP", "_pred_out", "_pred_ok",
+                "_pred_buf", "_pred_eval")
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        for key in ("_prop_in", "_prop_out", "_prop_buf", "_prop_eval"):
+        for key in self._BUFFERS:
             state.pop(key, None)
         return state
 
@@ -336,7 +394,22 @@ class DisturbanceFilter:
         Raises FilterError (``on_failure="raise"``) when the condition of Eq 70 fails;
         InputError for a ``y`` that `hkf.check_measurement` refuses.
         """
-        y = check_measurement(y)
+        # the fused call only for a float64 (3,) y and an int k, as in
+        # hkf.HInfKalmanFilter.update; anything else, or a result its "ok" refuses,
+        # goes the NumPy way, which validates, raises or falls back as before
+        if self.fused and y.__class__ is np.ndarray and y.shape == (NY,) \
+                and y.dtype == np.float64 and k.__class__ is int:
+            np.concatenate((self.z_hat, self.P.ravel(), y), out=self._upd_head)
+            self._upd_eval()
+            if self._upd_ok[0] == 1.0:
+                zP = self._upd_zP.copy()  # z_hat and P: views of one fresh array
+                self.z_hat = zP[:NZ]
+                self.P = zP[NZ:].reshape(NZ, NZ)
+                return zP[:NX].copy()
+        return self._update_numpy(check_measurement(y), k)
+
+    def _update_numpy(self, y, k: int) -> np.ndarray:
+        """The update of :meth:`update` in NumPy/LAPACK (validated y)."""
         L, info = lapack.dpotrf(self.P, lower=1, clean=1)
         if info != 0:
             raise FilterError(f"predicted covariance P^-({k}) of the augmented filter is not "
@@ -368,7 +441,25 @@ class DisturbanceFilter:
         Raises FilterError if the propagated estimate or covariance is not finite
         (z_hat and P unchanged); InputError for a bad ``u``.
         """
-        u = as_vector(u, NU, "u")
+        if self.fused and u.__class__ is np.ndarray and u.shape == (NU,) \
+                and u.dtype == np.float64:
+            q = self.dist.q_at(self.z_hat)  # d_x's intensity follows the motion
+            Q = self._Q.copy()
+            Q[NX, NX], Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
+            np.concatenate((self.z_hat, u, self._p, self.P.ravel(), Q.ravel()),
+                           out=self._pred_head)  # p: set_params may change it
+            self._pred_eval()
+            if self._pred_ok[0] == 1.0:  # ||A Ts||_1 within the Taylor bound, finite
+                zP = self._pred_zP.copy()
+                self._Q = Q
+                self.P = zP[NZ:].reshape(NZ, NZ)
+                self.z_hat = zP[:NZ]
+                return
+            # beyond the Taylor bound, or not finite: the NumPy path (expm, the error)
+        self._predict_numpy(as_vector(u, NU, "u"))
+
+    def _predict_numpy(self, u) -> None:
+        """The time update of :meth:`predict` with the propagator and NumPy (valid u)."""
         z_in, u_in, p_in, _ = self._prop_in
         z_in[:], u_in[:], p_in[:] = self.z_hat, u, self._p  # p: set_params may change it
         self._prop_eval()

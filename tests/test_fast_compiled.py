@@ -1,14 +1,15 @@
-"""The fast path's fused CasADi calls compiled to C (fast.FastHinfController and
-hkf.HInfKalmanFilter with compiled=True): the C LU of the compiled step against
-NumPy's LAPACK solve, compiled against CasADi's VM along a closed loop, and the VM
-fallback when no compiler works (it runs, says why, gives the VM's numbers)."""
+"""The fast path's fused CasADi calls compiled to C (fast.FastHinfController,
+hkf.HInfKalmanFilter and offsetfree.DisturbanceFilter with compiled=True): the C LU
+of the compiled step against NumPy's LAPACK solve, compiled against CasADi's VM along
+a closed loop, and the VM fallback when no compiler works (it runs, says why, gives
+the VM's numbers)."""
 
 import casadi as ca
 import numpy as np
 import pytest
 from conftest import needs_cc
 
-from crane_ctrl import compiled, fast, hkf, scenarios
+from crane_ctrl import compiled, fast, hkf, offsetfree, scenarios
 from crane_ctrl.loop import LoopConfig, Tuning, run_loop
 from crane_ctrl.model import Params
 from crane_ctrl.refs import Setpoint
@@ -55,9 +56,12 @@ def _closed_loop(compiled_flag, duration=2.0):
     return ctrl, res
 
 
-def _filter_run(compiled_flag, res):
+FILTERS = (hkf.HInfKalmanFilter, offsetfree.DisturbanceFilter)
+
+
+def _filter_run(compiled_flag, res, cls=hkf.HInfKalmanFilter):
     """The filter along a run's true states and inputs: (estimates, covariances)."""
-    f = hkf.HInfKalmanFilter(PARAMS, res.x[0] + 0.01, compiled=compiled_flag)
+    f = cls(PARAMS, res.x[0] + 0.01, compiled=compiled_flag)
     rng = np.random.default_rng(5)
     xs, Ps = [], []
     for k in range(len(res.u)):
@@ -79,11 +83,12 @@ def test_compiled_step_and_filter_agree_with_the_casadi_vm():
     np.testing.assert_allclose(c_res.u, v_res.u, rtol=1e-12, atol=1e-12 * np.abs(v_res.u).max())
     np.testing.assert_allclose(c_res.K_norm, v_res.K_norm, rtol=1e-12)
     np.testing.assert_allclose(c_ctrl.P, v_ctrl.P, rtol=1e-12, atol=1e-12 * np.abs(v_ctrl.P).max())
-    cf, c_x, c_P = _filter_run(True, v_res)
-    vf, v_x, v_P = _filter_run(False, v_res)
-    assert cf.evaluation == hkf.EVAL_COMPILED and vf.evaluation == hkf.EVAL_VM
-    np.testing.assert_allclose(c_x, v_x, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(c_P, v_P, rtol=1e-12, atol=1e-12 * np.abs(v_P).max())
+    for cls in FILTERS:
+        cf, c_x, c_P = _filter_run(True, v_res, cls)
+        vf, v_x, v_P = _filter_run(False, v_res, cls)
+        assert cf.evaluation == hkf.EVAL_COMPILED and vf.evaluation == hkf.EVAL_VM
+        np.testing.assert_allclose(c_x, v_x, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(c_P, v_P, rtol=1e-12, atol=1e-12 * np.abs(v_P).max())
 
 
 def test_without_a_compiler_the_vm_runs_and_says_why(monkeypatch, tmp_path):
@@ -92,19 +97,23 @@ def test_without_a_compiler_the_vm_runs_and_says_why(monkeypatch, tmp_path):
     monkeypatch.setenv("CRANE_HINF_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", "false")
     monkeypatch.setattr(fast, "_FUSED_CACHE", {})
-    hkf._fused_functions.cache_clear()
+    caches = (hkf._fused_functions, offsetfree._fused_functions)
+    for cache in caches:
+        cache.cache_clear()
     try:
         ctrl, res = _closed_loop(True, duration=0.5)
-        filt, xs, _ = _filter_run(True, res)
+        runs = [_filter_run(True, res, cls) for cls in FILTERS]
     finally:
-        hkf._fused_functions.cache_clear()  # the next filter compiles (or loads) again
-    for obj in (ctrl, filt):
+        for cache in caches:
+            cache.cache_clear()  # the next filter compiles (or loads) again
+    for obj in (ctrl, *(filt for filt, _, _ in runs)):
         assert obj.evaluation.startswith("CasADi VM (not compiled: compiling "), obj.evaluation
         assert "failed" in obj.evaluation
     vm_ctrl, vm_res = _closed_loop(False, duration=0.5)
-    _, vm_xs, _ = _filter_run(False, vm_res)
     assert np.array_equal(res.u, vm_res.u) and ctrl.stats == vm_ctrl.stats
-    assert np.array_equal(xs, vm_xs)
+    for cls, (_, xs, _) in zip(FILTERS, runs):
+        _, vm_xs, _ = _filter_run(False, vm_res, cls)
+        assert np.array_equal(xs, vm_xs)
 
 
 @pytest.mark.parametrize("compiled_flag", [True, False])

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from conftest import SEED
 
-from crane_ctrl import model
-from crane_ctrl.errors import FilterError
+from crane_ctrl import hkf, model
+from crane_ctrl.errors import FilterError, InputError
 from crane_ctrl.hkf import C_MEAS, FilterSettings, propagated_covariance
 from crane_ctrl.loop import LoopConfig, Tuning, make_controller, run_loop
 from crane_ctrl.offsetfree import (
@@ -312,12 +312,12 @@ def test_predicted_offset_is_the_steady_offset_without_offset_free_tracking(dm, 
 
 
 def test_predict_through_its_buffer_equals_a_plain_propagator_call(params):
-    """predict evaluates the propagator on preallocated arrays: the same numbers, bit for
-    bit, as a plain call (NumPy converted to CasADi matrices and back) followed by the
-    same covariance update, also after set_params changes the model; a pickled filter
-    rebuilds its buffer and continues alike."""
+    """predict (fused=False) evaluates the propagator on preallocated arrays: the same
+    numbers, bit for bit, as a plain call (NumPy converted to CasADi matrices and back)
+    followed by the same covariance update, also after set_params changes the model; a
+    pickled filter rebuilds its buffer and continues alike."""
     rng = np.random.default_rng(SEED)
-    f = DisturbanceFilter(params, np.array([0.1, 0.0, 1.2, 0.0, 0.05, 0.0]))
+    f = DisturbanceFilter(params, np.array([0.1, 0.0, 1.2, 0.0, 0.05, 0.0]), fused=False)
     for k in range(60):
         if k == 30:
             f.set_params(params.vector() * np.array([1.2, 0.8, 1.0, 1.0]))
@@ -342,3 +342,121 @@ def test_predict_through_its_buffer_equals_a_plain_propagator_call(params):
             h.predict(u)
         np.testing.assert_array_equal(g.z_hat, f.z_hat)
         np.testing.assert_array_equal(g.P, f.P)
+
+
+# -- the fused CasADi update / predict equal the NumPy/LAPACK path -------------------------
+
+def _moving_case(params, n=400, seed=SEED):
+    """Measurements of a crane 30 % heavier than the filter's model swinging and moving,
+    and the inputs: d_hat moves, d_x's intensity goes through rest and motion."""
+    rng = np.random.default_rng(seed)
+    plant = params.replace(M=1.3 * params.M)
+    x = np.array([0.0, 0.0, 1.0, 0.0, 0.1, 0.0])
+    xs, us = [], []
+    for k in range(n):
+        u = model.holding_input(x, plant) + np.array([3.0 * np.sin(0.02 * k), 0.0])
+        xs.append(x.copy())
+        us.append(u)
+        for _ in range(10):
+            x = np.asarray(model.function("rk4_step")(x, u, plant.vector(), 1e-3)).ravel()
+    ys = np.array(xs)[:, [0, 2, 4]] + 1e-3 * rng.standard_normal((n, 3))
+    return np.array(xs), ys, np.array(us)
+
+
+@pytest.mark.parametrize("theta_bar, Ts", [(0.5, 0.01), (0.0, 0.01), (0.5, 0.05)])
+def test_fused_calls_equal_numpy_path_along_a_trajectory(params, theta_bar, Ts):
+    """fused=True (one CasADi call per update and per predict, hkf.fused_update /
+    fused_predict on the 8 states) gives the NumPy/LAPACK filter's z_hat and P to 1e-12
+    along 400 samples of a heavier crane, with a set_params and a pickle round trip on
+    the way; at Ts = 0.05 ||A Ts||_1 > 2, so predict takes scipy's expm either way."""
+    xs, ys, us = _moving_case(params)
+    settings = FilterSettings(theta_bar=theta_bar)
+    x0 = xs[0] + np.array([0.02, 0.1, -0.01, 0.0, 0.03, 0.2])
+    fused = DisturbanceFilter(params, x0, settings, Ts=Ts)
+    plain = DisturbanceFilter(params, x0, settings, Ts=Ts, fused=False)
+    assert fused.evaluation == hkf.EVAL_COMPILED or fused.evaluation.startswith(hkf.EVAL_VM)
+    assert plain.evaluation == hkf.EVAL_NUMPY
+
+    def fused_only(f):
+        f._update_numpy = None  # the fused update must take every sample here
+        if Ts == 0.01:
+            f._predict_numpy = None  # and the fused predict (||A Ts||_1 <= 2)
+
+    fused_only(fused)
+    worst = {"z": 0.0, "P": 0.0}
+
+    def compare():
+        worst["z"] = max(worst["z"], np.abs(fused.z_hat - plain.z_hat).max()
+                         / (1 + np.abs(plain.z_hat).max()))
+        worst["P"] = max(worst["P"], np.abs(fused.P - plain.P).max() / np.abs(plain.P).max())
+
+    for k in range(len(ys)):
+        if k == 200:
+            # d_hat has found the heavier cart (-dM g, within 0.5 N) ...
+            assert abs(plain.d_hat[1] + 0.3 * params.M * params.g) < 0.5, plain.d_hat
+            p_new = params.vector() * np.array([1.3, 1.0, 1.0, 1.0])  # ... a weighing
+            fused.set_params(p_new)
+            plain.set_params(p_new)
+            fused = pickle.loads(pickle.dumps(fused))
+            fused_only(fused)
+        a = fused.update(ys[k], k)
+        plain.update(ys[k], k)
+        np.testing.assert_array_equal(a, fused.x_hat)  # what update returns is x_hat
+        compare()
+        fused.predict(us[k])
+        plain.predict(us[k])
+        compare()
+    assert worst["z"] < 1e-12 and worst["P"] < 1e-12, worst
+
+
+@pytest.mark.parametrize("theta_bar, p_vel", [(3000.0, 1e-4), (900.0, 1e-5)])
+def test_fused_hold_and_raise_follow_the_numpy_path(params, theta_bar, p_vel):
+    """Where the condition of Eq 70 fails the fused filter records the same fallback
+    steps (hold) and raises at the same step (raise) as fused=False."""
+    settings = FilterSettings(theta_bar=theta_bar, P0=np.diag([1e-6, p_vel] * 3))
+    rng = np.random.default_rng(SEED)
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    u = model.holding_input(x0, params)
+    ys = x0[[0, 2, 4]] + 1e-3 * rng.standard_normal((300, 3))
+    runs, steps = {}, {}
+    for fused in (True, False):
+        f = DisturbanceFilter(params, x0, settings=settings, on_failure="hold", fused=fused)
+        zs = []
+        for k, y in enumerate(ys):
+            f.update(y, k)
+            zs.append(f.z_hat)
+            f.predict(u)
+        runs[fused] = (f.fallback_steps, np.array(zs))
+        g = DisturbanceFilter(params, x0, settings=settings, fused=fused)
+        with pytest.raises(FilterError) as info:
+            for k, y in enumerate(ys):
+                g.update(y, k)
+                g.predict(u)
+        steps[fused] = info.value.step
+    assert runs[True][0] == runs[False][0] and len(runs[True][0]) > 0
+    assert steps[True] == steps[False] == runs[True][0][0]
+    # up to the first fallback the two agree to round-off (later S is near-singular on
+    # accepted steps, as in the C filter's test)
+    first = runs[True][0][0]
+    assert np.abs(runs[True][1][:first] - runs[False][1][:first]).max() < 1e-9
+
+
+def test_fused_flags_are_validated_and_bad_inputs_take_the_checked_path(params):
+    with pytest.raises(ValueError, match="fused must be True or False"):
+        DisturbanceFilter(params, np.zeros(6), fused=1)
+    with pytest.raises(ValueError, match="compiled must be True or False"):
+        DisturbanceFilter(params, np.zeros(6), compiled="yes")
+    f = DisturbanceFilter(params, x_start())
+    z, P = f.z_hat, f.P.copy()
+    for y in (np.array([np.nan, 1.0, 0.0]), np.array([0.0, 1e7, 0.0])):
+        with pytest.raises(InputError, match="y"):
+            f.update(y, 0)
+    with pytest.raises(InputError, match="u"):
+        f.predict(np.array([np.inf, 20.0]))
+    np.testing.assert_array_equal(f.z_hat, z)
+    np.testing.assert_array_equal(f.P, P)
+    # a list, an np.int64 step: the checked NumPy path, the same numbers to round-off
+    g = DisturbanceFilter(params, x_start())
+    a = f.update(np.array([0.001, 1.0, 0.0]), 0)
+    b = g.update([0.001, 1.0, 0.0], np.int64(0))
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-14)
