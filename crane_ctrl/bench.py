@@ -16,7 +16,8 @@ closed-loop trajectory):
 - the control step in a pure C loop: ``examples/closed_loop.c`` built with the
   library's flags and timed by itself (``clock_gettime`` per call);
 - the filter update + predict alone (Eqs 70-71): NumPy/LAPACK, fused CasADi (compiled
-  to C by default, and in CasADi's VM), C;
+  to C by default, and in CasADi's VM), C; the same for the offset-free filter of the
+  default loop (8 states: NumPy/LAPACK, fused, C);
 - a 10 s closed loop (1000 samples, plant included) per backend: through
   ``loop.run_loop(controller=...)`` with the same plant (``LOOP_PLANT``) and filter
   for naive, reference and fast; the C backend's loop is ``cbackend.run_loop_c``
@@ -429,6 +430,36 @@ def filter_paths(params, pts, hkf, cb) -> dict:
     return {name: path(f) for name, f in filters.items()}
 
 
+#: The offset-free filter's table: its NumPy path is the base.
+OFFSET_FREE_BASE = "dhkf NumPy/LAPACK (fused=False)"
+
+
+def offset_free_filter_paths(params, pts, hkf, cb) -> dict:
+    """:func:`filter_paths` for the filter of the default loop (``loop.offset_free``):
+    ``offsetfree.DisturbanceFilter`` on its NumPy/LAPACK path and fused, and the C
+    ``cbackend.CDisturbanceFilter``; the crane part of z_hat reset to the trajectory
+    each sample (d_hat kept)."""
+    from .offsetfree import DisturbanceFilter
+
+    rng = np.random.default_rng(1)
+    std = hkf.FilterSettings().meas_noise_std
+    ys = [hkf.measure(x, rng, std) for x, _, _, _ in pts]
+    x0 = pts[0][0]
+    filters = {OFFSET_FREE_BASE: DisturbanceFilter(params, x0, Ts=0.01, fused=False),
+               "dhkf fused CasADi (default)": DisturbanceFilter(params, x0, Ts=0.01)}
+    if cb is not None and hasattr(cb, "CDisturbanceFilter"):
+        filters["C (cbackend.CDisturbanceFilter)"] = cb.CDisturbanceFilter(params, x0, Ts=0.01)
+
+    def path(filt):
+        def go():
+            for k, ((x, u, _, _), y) in enumerate(zip(pts, ys)):
+                filt.update(y, k)
+                filt.predict(u)
+                filt.z_hat = np.concatenate((x, filt.z_hat[6:]))
+        return go
+    return {name: path(f) for name, f in filters.items()}
+
+
 def _ratio_table(title, res, base="naive"):
     lines = [f"\n{title}", f"  {'path':<34}{'median':>12}{'min':>12}{'max':>12}"
              f"{'speed-up':>10}" + ("" if base == "naive" else f"  (vs {base})")]
@@ -516,6 +547,11 @@ def run(quick=False, out=print, *, naive_linearizer) -> dict:
         results["filter"] = time_interleaved(filter_paths(params, pts, hkf, cb), reps, n_pts)
         out(_ratio_table("Filter update + predict alone (Eqs 70-71)", results["filter"],
                          base="hkf NumPy/LAPACK (fused=False)"))
+        results["filter_offset_free"] = time_interleaved(
+            offset_free_filter_paths(params, pts, hkf, cb), reps, n_pts)
+        out(_ratio_table("Offset-free filter (8 states, the default loop's) update + "
+                         "predict alone", results["filter_offset_free"],
+                         base=OFFSET_FREE_BASE))
     if cb is not None:
         results["c_call_overhead"] = _time_c_call_overhead(setup)
     results["closed_loop"] = _time_closed_loops(setup)
