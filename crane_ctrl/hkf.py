@@ -736,12 +736,26 @@ def measure(x_true, rng: np.random.Generator, std) -> np.ndarray:
     std : (3,) array_like
         Noise standard deviations (m, m, rad), >= 0 (zeros give exact measurements).
     """
+    x, std = measure_arguments(x_true, rng, std)
+    return measure_unchecked(x, rng, std)
+
+
+def measure_arguments(x_true, rng, std):
+    """``(x, std)`` as float64 arrays (6,) and (3,), checked as :func:`measure` checks
+    them (InputError / ValueError naming the argument), ``rng`` too."""
     x = as_vector(x_true, NX, "x_true")
     std = as_vector(std, NY, "std")
     if (std < 0).any():
         raise ValueError(f"std must be >= 0; got {std.tolist()}")
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
+    return x, std
+
+
+def measure_unchecked(x, rng, std) -> np.ndarray:
+    """:func:`measure` without its checks, for arguments :func:`measure_arguments` has
+    passed (the closed loop checks std and rng once, and its plant state is finite by
+    construction; the checks cost more than the draw)."""
     return C_MEAS @ x + std * rng.standard_normal(NY)
 
 

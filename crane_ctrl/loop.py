@@ -36,10 +36,11 @@ from .backends import (  # noqa: F401  (re-exported)
     resolve_backend,
 )
 from .cables import CableGeometry
+from .checks import all_finite
 from .controller import ReferenceHinfController
 from .errors import CraneError, DivergenceError, WorkspaceError
 from .fast import FastPlant
-from .hkf import FilterSettings, HInfKalmanFilter, measure
+from .hkf import FilterSettings, HInfKalmanFilter, measure_arguments, measure_unchecked
 from .metrics import BAND_FLOOR, BAND_FRACTION, convergence_times, rmse  # noqa: F401
 from .model import NX, Params
 from .offsetfree import DisturbanceFilter, estimated_params
@@ -154,6 +155,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         _attach_projection(controller, config, geom)
 
     filt, noise_std = _make_filter(x, params, config, filter_settings, disturbance_settings)
+    if filt is not None:  # checked once here; x is the plant's, finite by construction
+        noise_std = measure_arguments(x, rng, noise_std)[1]
     DH = np.zeros((N, 2)) if config.offset_free else None
     T, X, XH, XD, U, UFF, KN, step_times = _series(N, config.Ts)
     # u(-1): before t = 0 the crane hangs at rest, held against gravity. The
@@ -186,12 +189,11 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         if filt is not None:
             # state_source "true" (ideal sensing): the disturbance observer gets the
             # true positions without noise; only its d_hat is used.
-            y = measure(x, rng, noise_std)
+            y = measure_unchecked(x, rng, noise_std)
             if YM is not None:
                 YM[k] = y
             x_hat = filt.update(y, k)
-            if not np.all(np.isfinite(x_hat)) or (DH is not None
-                                                  and not np.all(np.isfinite(filt.d_hat))):
+            if not all_finite(x_hat) or (DH is not None and not all_finite(filt.d_hat)):
                 raise DivergenceError(f"sample k={k} (t={t:.2f} s): the filter's estimate "
                                       "became non-finite (the closed loop diverged)")
         if true_state:
