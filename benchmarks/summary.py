@@ -71,6 +71,10 @@ def figures(res: dict) -> dict:
     f["pure_c_median_s"] = statistics.median(_get(pc, "median_us")) * 1e-6
     pct = _get(b, "pure_c_percentiles")
     f["pct"] = pct
+    # along the planned moves (recorded since 2026-12-18; printed, the targets are judged
+    # on the setpoint steps of the issue's percentile run)
+    planned = b.get("pure_c_percentiles_planned", {})
+    f["pct_planned"] = planned if "own_p50" in planned else None
     # the ratio within each (naive pass, C run) pair when recorded (bench._time_pure_c:
     # the VM's speed drifts by up to 2x between the phases of one run)
     f["pure_c_ratio"] = (statistics.median(pc["paired_ratio"]) if "paired_ratio" in pc
@@ -108,7 +112,8 @@ def targets(f: dict) -> list:
             # it and includes preemption, which no cap on the step's work can bound
             ("p99.9 <= 2x median", f"own time {pct['own_p999'] / pct['own_p50']:.2f}x "
              f"({int(pct['steps'])} steps); first call (wall clock, preemption included) "
-             f"{f['tail_ratio']:.2f}x", pct["own_p999"] <= 2 * pct["own_p50"]),
+             f"{f['tail_ratio']:.2f}x" + _planned_note(f["pct_planned"]),
+             pct["own_p999"] <= 2 * pct["own_p50"]),
             ("max <= the documented cap", f"own max {pct['own_max']:.1f} us, cap "
              f"{pct['cap_us']:.1f} us; first call max {pct['max']:.1f} us",
              pct["own_max"] <= pct["cap_us"])]
@@ -130,6 +135,14 @@ def targets(f: dict) -> list:
                  f"; two processes without Dask {f['dask_ceiling']:.2f}x"
                  if f["dask_ceiling"] is not None else ""), f["dask"] >= 1.8)]
     return rows
+
+
+def _planned_note(planned) -> str:
+    """The planned moves' own-time tail beside the target's value ('' if not recorded)."""
+    if planned is None:
+        return ""
+    return (f"; along the planned moves own {planned['own_p999'] / planned['own_p50']:.2f}x "
+            f"(max {planned['own_max']:.1f} us, {int(planned['budget'])} budget exhausted)")
 
 
 def speed_block(f: dict) -> str:
@@ -160,6 +173,13 @@ def speed_block(f: dict) -> str:
                  f"max {_us(pct['own_max'])} us (cap "
                  f"{_us(pct['cap_us'])}); first call: p99.9 {_us(pct['p999'])}, max "
                  f"{_us(pct['max'])} us")
+    planned = f["pct_planned"]
+    if planned is not None:
+        lines.append(f"  along the planned moves: own time p50 {_us(planned['own_p50'])}, p99.9 "
+                     f"{_us(planned['own_p999'])} us "
+                     f"({planned['own_p999'] / planned['own_p50']:.2f}x), max "
+                     f"{_us(planned['own_max'])} us; budget exhausted "
+                     f"{int(planned['budget'])} of {int(planned['steps'])} steps")
     cc = f["c_call"]
     if "overhead_ratio" in cc:
         lines.append(f"Python -> C overhead of the C step (step minus the C work): _pystep "

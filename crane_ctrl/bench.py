@@ -205,23 +205,36 @@ def pure_c_example(cb, runs: int = 3, before_each=None) -> dict:
         return out
 
 
-def write_step_trace(path, params, tuning, names=None, config=None) -> int:
+def write_step_trace(path, params, tuning, names=None, config=None,
+                     planned: bool = False) -> int:
     """The controller's inputs along the closed loops of the built-in scenarios
     (``config``, default ``LoopConfig()``: filter estimate in the loop), for
     ``benchmarks/step_timing.c``: Q (36), L (36, padded), r, rho, nL, p (4) as
     doubles, the number of scenarios (int32), then per scenario its number of
     samples (int32) and per sample x_hat (6), u_prev (2), x_d (6), u_ff (2).
+    Each loop follows the scenario's setpoint step (the paper's experiment), or with
+    ``planned`` its minimum-time planned move under the default config's [planner]
+    and cable geometry (``make sim``'s main runs; planned here, no plan cache).
     Returns the number of samples written."""
+    from . import config as config_mod
     from . import scenarios
-    from .experiment import run_scenario
+    from .experiment import run_scenario, scenario_reference
 
     L = np.zeros((6, 6))
     L[:, :tuning.L.shape[1]] = tuning.L
     head = np.concatenate([tuning.Q.ravel(order="F"), L.ravel(order="F"),
                            [tuning.r, tuning.rho, tuning.L.shape[1]], params.vector()])
     chunks, total = [], 0
+    default = config_mod.load(None) if planned else None
     for sc in scenarios.get(names):
-        run = run_scenario(sc, params=params, tuning=tuning, config=config).run
+        if planned:
+            loop_cfg = config or default.loop
+            ref = scenario_reference(sc, params, default.geom, loop_cfg,
+                                     {**default.raw.get("planner", {}), "reference": "mintime"})
+            run = run_scenario(sc, params=params, tuning=tuning, config=loop_cfg,
+                               reference=ref, geom=default.geom).run
+        else:
+            run = run_scenario(sc, params=params, tuning=tuning, config=config).run
         u_prev = np.vstack([run.u_ff[:1], run.u[:-1]])
         rows = np.hstack([run.x_hat, u_prev, run.x_d, run.u_ff])
         chunks.append(rows)
@@ -276,10 +289,11 @@ def _parse_kv(stdout: str) -> dict:
 
 def pure_c_percentiles(min_steps: int = PERCENTILE_STEPS, max_iter: int = 0,
                        repeats: int = PERCENTILE_REPEATS, names=None,
-                       realtime: bool = True, opt=None) -> dict:
+                       realtime: bool = True, opt=None, planned: bool = False) -> dict:
     """The percentile run: build ``benchmarks/step_timing.c`` and ``benchmarks/step_cap.c``
     with the library's flags and run them on the traces of the built-in scenarios
-    (:func:`write_step_trace`, ``names`` None: all 8).
+    (:func:`write_step_trace`, ``names`` None: all 8; their setpoint steps, or with
+    ``planned`` their minimum-time planned moves).
 
     step_timing: p50/p99/p99.9/max of ``crane_hinf_step`` over at least ``min_steps``
     warm steps (move starts included), each input stepped ``repeats`` times from the
@@ -328,7 +342,7 @@ def pure_c_percentiles(min_steps: int = PERCENTILE_STEPS, max_iter: int = 0,
             if proc.returncode != 0:
                 errs = [ln for ln in proc.stderr.splitlines() if "error" in ln] or ["?"]
                 return {"error": f"building benchmarks/{exe.name}.c failed: {errs[0]}"}
-        write_step_trace(trace, Params(), Tuning(), names=names)
+        write_step_trace(trace, Params(), Tuning(), names=names, planned=planned)
         runs = {timing: [str(trace), str(min_steps), str(max_iter), "-", str(repeats)],
                 cap: [str(trace), str(max_iter)]}
         for exe, args in runs.items():
@@ -844,13 +858,21 @@ def _time_pure_c(setup: _Setup, results: dict, quick: bool) -> None:
     pct = pure_c_percentiles()  # >= 1e5 steps also with --quick (issue 22)
     results["pure_c_percentiles"] = pct
     out(_percentile_report(pct, results))
+    # the same along make sim's default reference: the minimum-time planned moves ask
+    # more of the step mid-move (near the crane's limits) than the setpoint steps do
+    pct = pure_c_percentiles(planned=True)
+    results["pure_c_percentiles_planned"] = pct
+    out(_percentile_report(pct, results, planned=True))
 
 
-def _percentile_report(pct: dict, results: dict) -> str:
+def _percentile_report(pct: dict, results: dict, planned: bool = False) -> str:
     """The percentile run's lines, with the ratios to the naive control step of this run
-    and the bounded-time targets of issue 22 (p99.9 <= 2x median, max <= the cap)."""
+    and the bounded-time targets of issue 22 (p99.9 <= 2x median, max <= the cap);
+    ``planned``: the run along the planned moves (:func:`write_step_trace`)."""
+    what = "planned moves" if planned else "setpoint steps"
     if "error" in pct:
-        return f"\nPure C percentile run (benchmarks/step_timing.c): {pct['error']}"
+        return (f"\nPure C percentile run along the {what} (benchmarks/step_timing.c): "
+                f"{pct['error']}")
     naive = results.get("step", {}).get("naive", {}).get("median")
     ratio = f"{naive / (pct['p50'] * 1e-6):.0f}x naive" if naive else "naive not timed"
     k = int(pct["repeats"])
@@ -865,8 +887,10 @@ def _percentile_report(pct: dict, results: dict) -> str:
                 f"max {pct[pre + 'max']:.1f} us")
 
     lines = [
-        f"\nPure C percentile run (benchmarks/step_timing.c, {pct['opt']}; the 8 built-in "
-        f"scenarios, filter estimate in the loop, cycled; cold start timed apart; each input "
+        f"\nPure C percentile run along the {what} (benchmarks/step_timing.c, {pct['opt']}; "
+        f"the 8 built-in scenarios"
+        f"{' along their minimum-time planned moves' if planned else ''}, filter estimate "
+        f"in the loop, cycled; cold start timed apart; each input "
         f"stepped {k} times from the same P and work struct; run under: {pct['sched']}; "
         f"load {os.getloadavg()[0]:.1f}):",
         f"  {int(pct['steps'])} warm steps, first call of each input (the loop's view): "

@@ -90,3 +90,22 @@ def test_result_files_round_trip(summary, tmp_path):
     for name, data in _results().items():
         (tmp_path / f"{name}.json").write_text(json.dumps(data))
     assert summary.figures(summary.load(tmp_path))["dask"] == 1.85
+
+
+def test_the_planned_moves_run_is_printed_not_judged(summary):
+    """The percentile run along the planned moves (bench.json since 2026-12-18) appears
+    beside the tail target and in the speed block; the target is judged on the setpoint
+    steps' run alone, and results without it still summarise."""
+    res = _results(p50=10.0, p999=15.0)
+    plain = summary.figures(res)
+    assert plain["pct_planned"] is None
+    assert "planned" not in summary.speed_block(plain)
+    res["bench"]["pure_c_percentiles_planned"] = {
+        "steps": 104000, "own_p50": 10.0, "own_p999": 40.0, "own_max": 60.0, "budget": 13}
+    f = summary.figures(res)
+    rows = {name: (value, ok) for name, value, ok in summary.targets(f)}
+    value, ok = rows["p99.9 <= 2x median"]
+    assert ok is True  # 1.5x on the setpoint steps; the planned moves' 4x is printed
+    assert "along the planned moves own 4.00x (max 60.0 us, 13 budget exhausted)" in value
+    assert ("along the planned moves: own time p50 10, p99.9 40 us (4.00x), max 60 us; "
+            "budget exhausted 13 of 104000 steps") in summary.speed_block(f)

@@ -2,6 +2,7 @@
 through bench.pure_c_percentiles, on one scenario at -O1 (the benchmark's
 correctness, not its speed)."""
 
+import numpy as np
 import pytest
 
 from crane_ctrl import bench, cbuild
@@ -63,3 +64,36 @@ def test_cap_is_the_counted_worst_case(pct):
     # Lyapunov test: one factorisation and one solve more)
     assert pct["max_fac"] <= m + 1 and pct["max_solves"] <= 2 * m + 1
     assert pct["max_res"] <= 2 * (m + 1)
+
+
+def _trace_rows(path):
+    """The (n, 16) rows (x_hat, u_prev, x_d, u_ff) of a one-scenario step trace."""
+    raw = path.read_bytes()
+    head = (36 + 36 + 3 + 4) * 8
+    assert np.frombuffer(raw, "<i4", 1, head)[0] == 1  # one scenario
+    n = int(np.frombuffer(raw, "<i4", 1, head + 4)[0])
+    return np.frombuffer(raw, "<f8", n * 16, head + 8).reshape(n, 16)
+
+
+def test_the_planned_trace_follows_the_planned_move(tmp_path):
+    """planned=True: the loop follows s1_right's minimum-time planned move (x_d leaves
+    the start and reaches the target in about a second), not the setpoint step (x_d at
+    the target from the first sample)."""
+    from crane_ctrl import scenarios
+    from crane_ctrl.loop import Tuning
+    from crane_ctrl.model import Params
+
+    sc = scenarios.get(["s1_right"])[0]
+    rows = {}
+    for planned in (False, True):
+        path = tmp_path / f"trace_{planned}.bin"
+        assert bench.write_step_trace(path, Params(), Tuning(), names=["s1_right"],
+                                      planned=planned) == 1000
+        rows[planned] = _trace_rows(path)
+    target, start = sc.x_target(), sc.x0()
+    step_xd, plan_xd = rows[False][:, 8:14], rows[True][:, 8:14]
+    np.testing.assert_allclose(step_xd, np.tile(target, (1000, 1)), atol=1e-12)
+    np.testing.assert_allclose(plan_xd[0], start, atol=1e-9)
+    np.testing.assert_allclose(plan_xd[-1], target, atol=1e-9)
+    moving = np.flatnonzero(np.abs(plan_xd[:, 0] - target[0]) > 1e-6)
+    assert 30 < moving[-1] < 300  # the move lasts 0.3-3 s of the 10 s run
