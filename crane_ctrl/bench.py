@@ -451,14 +451,15 @@ OFFSET_FREE_BASE = "dhkf NumPy/LAPACK (fused=False)"
 def offset_free_filter_paths(params, pts, hkf, cb) -> dict:
     """:func:`filter_paths` for the filter of the default loop (``loop.offset_free``):
     ``offsetfree.DisturbanceFilter`` on its NumPy/LAPACK path and fused, and the C
-    ``cbackend.CDisturbanceFilter``; the crane part of z_hat reset to the trajectory
-    each sample (d_hat kept)."""
+    ``cbackend.CDisturbanceFilter``; z_hat reset to [x, 0] each sample (with d_hat
+    kept, the jumps of the resets from the end of the points back to their start fed
+    it, until ||A Ts||_1 passed the Taylor bound and predict took SciPy's expm)."""
     from .offsetfree import DisturbanceFilter
 
     rng = np.random.default_rng(1)
     std = hkf.FilterSettings().meas_noise_std
     ys = [hkf.measure(x, rng, std) for x, _, _, _ in pts]
-    x0 = pts[0][0]
+    x0, d0 = pts[0][0], np.zeros(2)
     filters = {OFFSET_FREE_BASE: DisturbanceFilter(params, x0, Ts=0.01, fused=False),
                "dhkf fused CasADi (default)": DisturbanceFilter(params, x0, Ts=0.01)}
     if cb is not None and hasattr(cb, "CDisturbanceFilter"):
@@ -469,7 +470,7 @@ def offset_free_filter_paths(params, pts, hkf, cb) -> dict:
             for k, ((x, u, _, _), y) in enumerate(zip(pts, ys)):
                 filt.update(y, k)
                 filt.predict(u)
-                filt.z_hat = np.concatenate((x, filt.z_hat[6:]))
+                filt.z_hat = np.concatenate((x, d0))
         return go
     return {name: path(f) for name, f in filters.items()}
 
