@@ -145,6 +145,17 @@ def _planned_note(planned) -> str:
             f"(max {planned['own_max']:.1f} us, {int(planned['budget'])} budget exhausted)")
 
 
+def _planned_block_note(planned) -> str:
+    """The planned moves' run on the speed block's pure-C line ('' if not recorded; one
+    line: the README is a front page of at most 250 lines)."""
+    if planned is None:
+        return ""
+    return (f"; planned moves: own p50 {_us(planned['own_p50'])}, p99.9 "
+            f"{_us(planned['own_p999'])} us ({planned['own_p999'] / planned['own_p50']:.2f}x), "
+            f"max {_us(planned['own_max'])} us, budget exhausted {int(planned['budget'])} of "
+            f"{int(planned['steps'])}")
+
+
 def speed_block(f: dict) -> str:
     """The README's speed block (plain text, the first line SPEED_TITLE...)."""
     m = f["machine"]
@@ -172,14 +183,7 @@ def speed_block(f: dict) -> str:
                  f"p99.9 {_us(pct['own_p999'])} us ({pct['own_p999'] / pct['own_p50']:.2f}x), "
                  f"max {_us(pct['own_max'])} us (cap "
                  f"{_us(pct['cap_us'])}); first call: p99.9 {_us(pct['p999'])}, max "
-                 f"{_us(pct['max'])} us")
-    planned = f["pct_planned"]
-    if planned is not None:
-        lines.append(f"  along the planned moves: own time p50 {_us(planned['own_p50'])}, p99.9 "
-                     f"{_us(planned['own_p999'])} us "
-                     f"({planned['own_p999'] / planned['own_p50']:.2f}x), max "
-                     f"{_us(planned['own_max'])} us; budget exhausted "
-                     f"{int(planned['budget'])} of {int(planned['steps'])} steps")
+                 f"{_us(pct['max'])} us" + _planned_block_note(f["pct_planned"]))
     cc = f["c_call"]
     if "overhead_ratio" in cc:
         lines.append(f"Python -> C overhead of the C step (step minus the C work): _pystep "

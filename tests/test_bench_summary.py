@@ -107,5 +107,7 @@ def test_the_planned_moves_run_is_printed_not_judged(summary):
     value, ok = rows["p99.9 <= 2x median"]
     assert ok is True  # 1.5x on the setpoint steps; the planned moves' 4x is printed
     assert "along the planned moves own 4.00x (max 60.0 us, 13 budget exhausted)" in value
-    assert ("along the planned moves: own time p50 10, p99.9 40 us (4.00x), max 60 us; "
-            "budget exhausted 13 of 104000 steps") in summary.speed_block(f)
+    block = summary.speed_block(f)
+    assert ("max 40 us; planned moves: own p50 10, p99.9 40 us (4.00x), max 60 us, budget "
+            "exhausted 13 of 104000\n") in block  # on the pure-C line: no line added
+    assert len(block.splitlines()) == len(summary.speed_block(plain).splitlines())
