@@ -21,6 +21,8 @@ from crane_ctrl.hkf import (
     HInfKalmanFilter,
     estimation_rmse,
     measure,
+    measure_arguments,
+    measure_unchecked,
 )
 
 SEED = 20260513
@@ -505,3 +507,21 @@ def test_fused_hold_and_raise_follow_the_numpy_path():
 def test_fused_flag_is_validated():
     with pytest.raises(ValueError, match="fused must be True or False"):
         HInfKalmanFilter(PARAMS, np.zeros(6), fused=1)
+
+
+def test_the_loops_unchecked_measurement_is_measure():
+    """run_loop checks std and the generator once (measure_arguments) and draws with
+    measure_unchecked: from the same generator state the same y as measure, bit for bit,
+    and measure_arguments refuses what measure refuses."""
+    rng_a, rng_b = np.random.default_rng(SEED), np.random.default_rng(SEED)
+    std = [1e-3, 2e-3, 0.0]
+    x = np.array([0.3, 0.1, 1.2, -0.2, 0.05, 0.4])
+    x_c, std_c = measure_arguments(x, rng_b, std)
+    for _ in range(50):
+        np.testing.assert_array_equal(measure_unchecked(x_c, rng_b, std_c),
+                                      measure(x, rng_a, std))
+    for args, name in (((x, rng_a, [1, -1, 1]), "std"), ((np.zeros(4), rng_a, std), "x_true"),
+                       ((x, 0, std), "rng"), ((x * np.nan, rng_a, std), "x_true")):
+        for fn in (measure, measure_arguments):
+            with pytest.raises(ValueError, match=name):
+                fn(*args)
