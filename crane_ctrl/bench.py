@@ -58,6 +58,7 @@ from . import (  # noqa: E402
     model,
     outputs,
 )
+from .errors import CraneError  # noqa: E402
 from .loop import HinfController, LoopConfig, Tuning, run_loop  # noqa: E402
 from .model import Params  # noqa: E402
 
@@ -861,7 +862,10 @@ def _time_pure_c(setup: _Setup, results: dict, quick: bool) -> None:
     out(_percentile_report(pct, results))
     # the same along make sim's default reference: the minimum-time planned moves ask
     # more of the step mid-move (near the crane's limits) than the setpoint steps do
-    pct = pure_c_percentiles(planned=True)
+    try:
+        pct = pure_c_percentiles(planned=True)
+    except CraneError as exc:  # e.g. a move the planner cannot plan: the rest still runs
+        pct = {"error": f"the planned traces could not be written: {exc}"}
     results["pure_c_percentiles_planned"] = pct
     out(_percentile_report(pct, results, planned=True))
 

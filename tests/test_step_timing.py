@@ -97,3 +97,28 @@ def test_the_planned_trace_follows_the_planned_move(tmp_path):
     np.testing.assert_allclose(plan_xd[-1], target, atol=1e-9)
     moving = np.flatnonzero(np.abs(plan_xd[:, 0] - target[0]) > 1e-6)
     assert 30 < moving[-1] < 300  # the move lasts 0.3-3 s of the 10 s run
+
+
+def test_a_planner_failure_is_the_planned_runs_error(monkeypatch):
+    """The planned traces need 8 plans: a PlannerError becomes that run's one-line error
+    in the results (the benchmark goes on), as a build error of the programs does."""
+    from crane_ctrl.errors import PlannerError
+
+    def percentiles(planned=False, **kw):
+        if planned:
+            raise PlannerError("no plan (test)")
+        return {"error": "not run (test)"}
+
+    class Setup:
+        out, pts, n_pts, cb = staticmethod(lambda *a: None), [(None,) * 4], 1, None
+
+        @staticmethod
+        def controller(name):
+            return type("Naive", (), {"step": lambda self, *a: None})()
+
+    monkeypatch.setattr(bench, "pure_c_percentiles", percentiles)
+    monkeypatch.setattr(bench, "pure_c_example", lambda *a, **k: {"error": "not run"})
+    results = {}
+    bench._time_pure_c(Setup(), results, quick=True)
+    assert results["pure_c_percentiles_planned"] == {
+        "error": "the planned traces could not be written: no plan (test)"}
