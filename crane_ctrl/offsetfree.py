@@ -443,9 +443,7 @@ class DisturbanceFilter:
         """
         if self.fused and u.__class__ is np.ndarray and u.shape == (NU,) \
                 and u.dtype == np.float64:
-            q = self.dist.q_at(self.z_hat)  # d_x's intensity follows the motion
-            Q = self._Q.copy()
-            Q[NX, NX], Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
+            Q = self._process_noise()
             np.concatenate((self.z_hat, u, self._p, self.P.ravel(), Q.ravel()),
                            out=self._pred_head)  # p: set_params may change it
             self._pred_eval()
@@ -458,6 +456,14 @@ class DisturbanceFilter:
             # beyond the Taylor bound, or not finite: the NumPy path (expm, the error)
         self._predict_numpy(as_vector(u, NU, "u"))
 
+    def _process_noise(self) -> np.ndarray:
+        """This sample's Q (8, 8): the stored one with d's random-walk intensities of
+        ``dist.q_at(z_hat)`` over Ts (d_x's follows the motion)."""
+        q = self.dist.q_at(self.z_hat)
+        Q = self._Q.copy()
+        Q[NX, NX], Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
+        return Q
+
     def _predict_numpy(self, u) -> None:
         """The time update of :meth:`predict` with the propagator and NumPy (valid u)."""
         z_in, u_in, p_in, _ = self._prop_in
@@ -468,9 +474,7 @@ class DisturbanceFilter:
         if not np.isfinite(zn).all():
             raise FilterError(f"propagated estimate is not finite: {zn.tolist()}",
                               theta_bar=self.settings.theta_bar)
-        q = self.dist.q_at(self.z_hat)  # d_x's intensity follows the motion
-        Q = self._Q.copy()
-        Q[NX, NX], Q[NX + 1, NX + 1] = q[0] * self.Ts, q[1] * self.Ts
+        Q = self._process_noise()
         # CasADi is column-major; C order as a converted DM has (the same products)
         Ad = np.ascontiguousarray(Ad_out.reshape(NZ, NZ, order="F"))
         Pn = propagated_covariance(self.P, Q, Ad, A_out.reshape(NZ, NZ, order="F"),
