@@ -424,9 +424,6 @@ def filter_paths(params, pts, hkf, cb) -> dict:
     estimate reset to the trajectory each sample, as in the step + filter paths): the
     Python filter on its NumPy/LAPACK path and fused (one CasADi call each), and the
     C filter ``cbackend.CHKF`` when the library is there."""
-    rng = np.random.default_rng(1)
-    std = hkf.FilterSettings().meas_noise_std
-    ys = [hkf.measure(x, rng, std) for x, _, _, _ in pts]
     filters = {"hkf NumPy/LAPACK (fused=False)":
                hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01, fused=False),
                "hkf fused CasADi (default)": hkf.HInfKalmanFilter(params, pts[0][0], Ts=0.01),
@@ -435,12 +432,24 @@ def filter_paths(params, pts, hkf, cb) -> dict:
     if cb is not None and hasattr(cb, "CHKF"):
         filters["C (cbackend.CHKF)"] = cb.CHKF(params, pts[0][0], Ts=0.01)
 
+    def reset(filt, x):
+        filt.x_hat = x.copy()
+    return _filter_passes(filters, pts, hkf, reset)
+
+
+def _filter_passes(filters: dict, pts, hkf, reset) -> dict:
+    """name -> callable: one pass of each filter's update + predict along ``pts`` with
+    the same seeded measurements, then ``reset(filt, x)`` to the trajectory's state."""
+    rng = np.random.default_rng(1)
+    std = hkf.FilterSettings().meas_noise_std
+    ys = [hkf.measure(x, rng, std) for x, _, _, _ in pts]
+
     def path(filt):
         def go():
             for k, ((x, u, _, _), y) in enumerate(zip(pts, ys)):
                 filt.update(y, k)
                 filt.predict(u)
-                filt.x_hat = x.copy()
+                reset(filt, x)
         return go
     return {name: path(f) for name, f in filters.items()}
 
@@ -457,23 +466,15 @@ def offset_free_filter_paths(params, pts, hkf, cb) -> dict:
     it, until ||A Ts||_1 passed the Taylor bound and predict took SciPy's expm)."""
     from .offsetfree import DisturbanceFilter
 
-    rng = np.random.default_rng(1)
-    std = hkf.FilterSettings().meas_noise_std
-    ys = [hkf.measure(x, rng, std) for x, _, _, _ in pts]
     x0, d0 = pts[0][0], np.zeros(2)
     filters = {OFFSET_FREE_BASE: DisturbanceFilter(params, x0, Ts=0.01, fused=False),
                "dhkf fused CasADi (default)": DisturbanceFilter(params, x0, Ts=0.01)}
     if cb is not None and hasattr(cb, "CDisturbanceFilter"):
         filters["C (cbackend.CDisturbanceFilter)"] = cb.CDisturbanceFilter(params, x0, Ts=0.01)
 
-    def path(filt):
-        def go():
-            for k, ((x, u, _, _), y) in enumerate(zip(pts, ys)):
-                filt.update(y, k)
-                filt.predict(u)
-                filt.z_hat = np.concatenate((x, d0))
-        return go
-    return {name: path(f) for name, f in filters.items()}
+    def reset(filt, x):
+        filt.z_hat = np.concatenate((x, d0))
+    return _filter_passes(filters, pts, hkf, reset)
 
 
 def _ratio_table(title, res, base="naive"):
