@@ -263,6 +263,28 @@ def propagated_covariance(P, Q, Ad_taylor, A, norm1: float, Ts: float, *, estima
     return Pn
 
 
+def condition_factor(L, M, identity):
+    """Eq 70's condition in square-root form, for the 6-state and the offset-free
+    filters: with P^- = L L', ``S = I + sym(L' M L)`` (M = C'R^-1 C - theta_bar W) is
+    positive definite exactly when P^-^-1 + M is. Returns (Lc, info, S): Lc the lower
+    Cholesky factor of S, info LAPACK's (> 0: S is not positive definite)."""
+    S = L.T @ M @ L
+    S = identity + 0.5 * (S + S.T)
+    Lc, info = lapack.dpotrf(S, lower=1, clean=1)
+    return Lc, info, S
+
+
+def posterior_covariance(L, Lc) -> np.ndarray:
+    """P^- D = L S^-1 L' = G G' with G = L Lc^-T (Eq 70: (P^-^-1 + M)^-1), symmetrised,
+    from :func:`condition_factor`'s factors."""
+    # (dtrtri, not dtrtrs: scipy's dtrtrs takes ~2 ms under CPU contention
+    # because of OpenBLAS threading; dtrtri stays at a few us.)
+    Lc_inv, _ = lapack.dtrtri(Lc, lower=1)
+    X = Lc_inv @ L.T  # X = Lc^-1 L' = G'
+    P_post = X.T @ X
+    return 0.5 * (P_post + P_post.T)
+
+
 @lru_cache(maxsize=None)
 def _propagator(substeps: int) -> ca.Function:
     """CasADi Function (x, u, p, Ts) -> (x_next, A_d, A, norm1): ``substeps`` RK4
@@ -634,10 +656,7 @@ class HInfKalmanFilter:
             raise FilterError(f"predicted covariance P^-({k}) is not positive definite "
                               f"(theta_bar = {self.settings.theta_bar})",
                               theta_bar=self.settings.theta_bar, step=k)
-        # S = L' (P^-^-1 - theta W + C'R^-1 C) L; PD <=> the paper's condition (Eq 70).
-        S = L.T @ self._M_theta @ L
-        S = self._I + 0.5 * (S + S.T)
-        Lc, info = lapack.dpotrf(S, lower=1, clean=1)
+        Lc, info, S = condition_factor(L, self._M_theta, self._I)
         if info != 0:
             if self.on_failure == "raise":
                 eig = float(np.linalg.eigvalsh(S)[0])
@@ -649,16 +668,9 @@ class HInfKalmanFilter:
                     f"on_failure='hold'",
                     theta_bar=self.settings.theta_bar, step=k)
             self.fallback_steps.append(k)
-            S = L.T @ self._CtRinvC @ L  # theta_bar = 0: I + (PSD) is always PD
-            S = self._I + 0.5 * (S + S.T)
-            Lc, info = lapack.dpotrf(S, lower=1, clean=1)
-        # P^- D = L S^-1 L' = G G', G = L Lc^-T (posterior covariance, Eq 70).
-        # (dtrtri, not dtrtrs: scipy's dtrtrs takes ~2 ms under CPU contention
-        # because of OpenBLAS threading; dtrtri stays at a few us.)
-        Lc_inv, _ = lapack.dtrtri(Lc, lower=1)
-        X = Lc_inv @ L.T  # X = Lc^-1 L' = G'
-        P_post = X.T @ X
-        P_post = 0.5 * (P_post + P_post.T)
+            # theta_bar = 0: I + (PSD) is always PD
+            Lc, info, _ = condition_factor(L, self._CtRinvC, self._I)
+        P_post = posterior_covariance(L, Lc)
         K = P_post @ self._CtRinv  # K = P^- D C' R^-1 (Eq 70)
         innovation = y - C_MEAS @ self.x_hat
         self.x_hat = self.x_hat + K @ innovation

@@ -89,9 +89,11 @@ from .hkf import (
     FilterSettings,
     check_measurement,
     compile_fused,
+    condition_factor,
     filter_arguments,
     fused_predict,
     fused_update,
+    posterior_covariance,
     propagated_covariance,
 )
 from .model import NP, NU, NX, Params, as_vector, bind_buffer, split_views
@@ -414,9 +416,7 @@ class DisturbanceFilter:
         if info != 0:
             raise FilterError(f"predicted covariance P^-({k}) of the augmented filter is not "
                               "positive definite", theta_bar=self.settings.theta_bar, step=k)
-        S = L.T @ self._M_theta @ L
-        S = self._I + 0.5 * (S + S.T)
-        Lc, info = lapack.dpotrf(S, lower=1, clean=1)
+        Lc, info, _ = condition_factor(L, self._M_theta, self._I)
         if info != 0:
             if self.on_failure == "raise":
                 raise FilterError(f"H-infinity filter condition failed at step {k} (augmented "
@@ -424,12 +424,8 @@ class DisturbanceFilter:
                                   "theta_bar or use on_failure='hold'",
                                   theta_bar=self.settings.theta_bar, step=k)
             self.fallback_steps.append(int(k))
-            S = L.T @ self._CtRinvC @ L
-            Lc, info = lapack.dpotrf(self._I + 0.5 * (S + S.T), lower=1, clean=1)
-        Lc_inv, _ = lapack.dtrtri(Lc, lower=1)
-        X = Lc_inv @ L.T
-        P_post = X.T @ X  # (P^-^-1 - theta W + C'R^-1 C)^-1 (Eq 70)
-        P_post = 0.5 * (P_post + P_post.T)
+            Lc, info, _ = condition_factor(L, self._CtRinvC, self._I)
+        P_post = posterior_covariance(L, Lc)  # (P^-^-1 - theta W + C'R^-1 C)^-1 (Eq 70)
         Kf = P_post @ self._CtRinv
         self.z_hat = self.z_hat + Kf @ (y - C_AUG @ self.z_hat)
         self.P = P_post
