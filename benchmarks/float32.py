@@ -16,7 +16,8 @@ Two measurements, both printed:
 
 The float build is the C step and the generated model in float (the model's libm
 calls renamed to their float versions, ``MODEL_FLOAT_FLAGS``), gcc with
-``-fsingle-precision-constant -Wdouble-promotion -Werror``: no double arithmetic.
+``-fsingle-precision-constant -Wdouble-promotion -Werror``: no double arithmetic. A
+compiler without that flag (clang) is refused with the reason (:func:`unsupported`).
 """
 
 import argparse
@@ -48,13 +49,31 @@ def _sources():
     return src, incs
 
 
+def unsupported(cc: str) -> str | None:
+    """Why ``cc`` cannot build the float step, or None. The build needs GCC's
+    ``-fsingle-precision-constant``: it makes every unsuffixed literal of the C step and
+    of the generated model (CasADi writes ``2.``) a float. Clang has no such flag, and
+    without it each literal promotes its expression to double: a -Wdouble-promotion
+    error here, soft-double calls on a single-precision FPU."""
+    proc = subprocess.run([cc, "-fsingle-precision-constant", "-Werror", "-x", "c",
+                           "-fsyntax-only", "-"], input="int x;\n", capture_output=True,
+                          text=True)
+    if proc.returncode == 0:
+        return None
+    return (f"the float32 build needs -fsingle-precision-constant (GCC), which {cc} refuses "
+            f"({(proc.stderr.strip().splitlines() or ['?'])[-1][:160]}); set CC to gcc")
+
+
 def build(out_dir: Path, *, shared: bool, opt=None) -> Path:
     """Build the float step: a shared library (``shared``) or
     ``benchmarks/step_timing.c`` linked against it; ``opt`` defaults to the library's
     flags (csrc/flags.mk). Returns the path; raises RuntimeError with the compiler's
-    message if a build fails (-Werror)."""
+    message if a build fails (-Werror), or :func:`unsupported`'s reason."""
     src, incs = _sources()
     cc, warn = cbuild.compiler(), cbuild.flags()["warn"]
+    reason = unsupported(cc)
+    if reason is not None:
+        raise RuntimeError(reason)
     opt = cbuild.flags()["opt"] if opt is None else opt
     pic = ["-fPIC"] if shared else []
     objs = []
@@ -221,6 +240,10 @@ def main(argv=None) -> int:
                                  description="The float32 C step against the double one.")
     ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     args = ap.parse_args(argv)
+    reason = unsupported(cbuild.compiler())
+    if reason is not None:
+        print(f"error: {reason}", file=sys.stderr)
+        return 2
     res = {"machine": bench.machine_info()}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -42,8 +42,10 @@ needs_cc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not insta
 # its AVX2 clone (csrc/crane_hinf.c CRANE_CLONES). Valgrind 3.19 (Debian 12) does not
 # decode every AVX instruction GCC emits for it (vmovq xmm, xmm: "unhandled
 # instruction bytes 0xC5 0x79 0xD6"); the baseline clone is the same C code, and
-# tests/test_clib.py checks that both give bit for bit the same results.
-MEMCHECK_CFLAGS = ["-DCRANE_NO_CLONES"]
+# tests/test_clib.py checks that both give bit for bit the same results. DWARF 4 debug
+# information: valgrind 3.19 cannot read the DWARF 5 that clang (CC=clang) writes by
+# default ("unhandled dwarf2 abbrev form code 0x25 ... I can't recover"), and stops.
+MEMCHECK_CFLAGS = ["-DCRANE_NO_CLONES", "-gdwarf-4"]
 
 
 def under_memcheck(exe) -> str:

@@ -25,7 +25,28 @@ U_REL_BOUND = 1e-3
 @pytest.fixture(scope="module")
 def f32():
     from benchmarks import float32
+    from crane_ctrl import cbuild
+    reason = float32.unsupported(cbuild.compiler())
+    if reason is not None:  # CC=clang: tested below that it is refused with this reason
+        pytest.skip(reason)
     return float32
+
+
+def test_a_compiler_without_single_precision_constants_is_refused_by_name(tmp_path):
+    """A compiler that refuses -fsingle-precision-constant (a stand-in script here, as
+    clang does) gets one clear error naming it and the flag, not a -Werror failure
+    deep in the build; gcc is accepted."""
+    from benchmarks import float32
+
+    fake = tmp_path / "no-spc-cc"
+    fake.write_text("#!/bin/sh\necho \"error: optimization flag "
+                    "'-fsingle-precision-constant' is not supported\" >&2\nexit 1\n")
+    fake.chmod(0o755)
+    reason = float32.unsupported(str(fake))
+    assert reason is not None and str(fake) in reason
+    assert "-fsingle-precision-constant" in reason and "gcc" in reason
+    if shutil.which("gcc"):
+        assert float32.unsupported(shutil.which("gcc")) is None
 
 
 @pytest.fixture(scope="module")
