@@ -18,8 +18,9 @@
 #   make abi-symbols      rewrite csrc/abi/libcranehinf.symbols (commit the diff)
 #   make cmake-check      CMake configure, build and install into build/cmake-prefix
 #   make firmware-check   install the cross toolchains (apt-get, Debian) if missing, then
-#                         check the Cortex-M4/M7 builds and the aarch64 qemu run and
-#                         print code size and stack use (tests/firmware.py)
+#                         check the Cortex-M4/M7 builds, the aarch64 qemu run and the
+#                         emulated Cortex-M4/M7 runs and print code size and stack use
+#                         (tests/firmware.py)
 #   make fmu              FMI 2.0 co-simulation FMUs build/fmu/crane_hinf_controller.fmu
 #                         and build/fmu/crane_plant.fmu (uses the venv: fmpy's FMI headers)
 #   make fuzz             libFuzzer (clang, ASan + UBSan) over crane_hinf_step and the filter
@@ -96,12 +97,13 @@ abi-symbols:
 
 # Debian packages of the firmware checks (installed only by this target, never by `make test`)
 FIRMWARE_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi gcc-aarch64-linux-gnu \
-	libc6-dev-arm64-cross qemu-user
+	libc6-dev-arm64-cross qemu-user qemu-system-arm
 SUDO ?= $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 firmware-check: $(STAMP)
 	@if ! command -v arm-none-eabi-gcc >/dev/null || ! command -v aarch64-linux-gnu-gcc \
-	    >/dev/null || ! command -v qemu-aarch64 >/dev/null; then \
+	    >/dev/null || ! command -v qemu-aarch64 >/dev/null || ! command -v qemu-system-arm \
+	    >/dev/null; then \
 	  $(SUDO) apt-get update && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y \
 	    --no-install-recommends $(FIRMWARE_PACKAGES); fi
 	$(PY) -m pytest -q tests/test_firmware.py

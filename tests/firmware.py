@@ -1,5 +1,6 @@
 """Firmware builds of the C library, measured: Cortex-M4 / M7 code size and stack use of
-one control step, and the closed-loop example on aarch64 under qemu-user.
+one control step, the closed-loop example on aarch64 under qemu-user, and the same
+example bare metal on an emulated Cortex-M4 and M7 (qemu-system-arm's MPS2 boards).
 
 Used by tests/test_firmware.py, and run by ``make firmware-check`` as a script that
 prints the numbers quoted in the README::
@@ -40,6 +41,17 @@ STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 ALLOWED_EXTERNAL = re.compile(r"^(sin|cos|exp|log|pow|atan2|sqrt|fabs|floor|ceil|log2|"
                               r"ldexp|frexp|fmax|fmin|memcpy|memset|__aeabi_\w+|__\w+df\w*)$")
 QEMU_CC, QEMU = "aarch64-linux-gnu-gcc", "qemu-aarch64"
+#: the closed-loop example on the Cortex-M targets themselves: qemu-system-arm's board
+#: of each (ARM's MPS2 FPGA images), bare metal with newlib's semihosting
+QEMU_SYSTEM = "qemu-system-arm"
+BOARDS = {"cortex-m4": "mps2-an386", "cortex-m7": "mps2-an500"}
+CORTEX_M_STARTUP = ROOT / "tests" / "c" / "cortex_m_startup.c"
+#: POSIX's clock_gettime declared by newlib's <time.h> (the startup file defines it)
+CORTEX_M_POSIX = ["-D_POSIX_TIMERS=1", "-D_POSIX_MONOTONIC_CLOCK=1"]
+#: the Cortex-M runs against x86-64: their libm is newlib's, not glibc's, so sin / cos
+#: may differ in the last bit (measured 2026-12-18: 7.1e-14 on the M4, 5.3e-14 on the
+#: M7, over the 901 numbers, whose largest are the forces near 20 N)
+CORTEX_M_TOL = 1e-11
 
 
 def have_arm() -> bool:
@@ -48,6 +60,10 @@ def have_arm() -> bool:
 
 def have_qemu() -> bool:
     return all(shutil.which(t) for t in (QEMU_CC, QEMU))
+
+
+def have_qemu_system() -> bool:
+    return have_arm() and shutil.which(QEMU_SYSTEM) is not None
 
 
 def _run(cmd, **kw):
@@ -143,15 +159,57 @@ def worst_stack(out: Path, entry: str) -> dict:
     return {"bytes": total, "path": path, "external": sorted(external), "dynamic": dynamic}
 
 
+def _closed_loop_sources() -> tuple[list, list[Path]]:
+    """(include flags, sources) of examples/closed_loop.c: the example and its part of
+    the library (the control step, the filter, the model)."""
+    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
+    return incs, [ROOT / "examples" / "closed_loop.c",
+                  *[s for s in library_c_sources() if s.stem in ("crane_model", "crane_hinf",
+                                                                  "crane_hkf")]]
+
+
+def cortex_m_closed_loop(target: str, out: Path, args=("--exact",), opt="-O2") -> str:
+    """examples/closed_loop.c built for ``target`` (TARGETS: the library's flags,
+    bare metal with newlib and semihosting, tests/c/cortex_m_startup.c) and run on
+    qemu-system-arm's board for it (BOARDS); returns its output."""
+    out.mkdir(parents=True, exist_ok=True)
+    incs, srcs = _closed_loop_sources()
+    startup, elf = out / "cortex_m_startup.o", out / f"closed_loop_{target}.elf"
+    # the startup file: STRICT without -pedantic (its vector table holds function addresses)
+    _run([ARM_GCC, *TARGETS[target], *[f for f in STRICT if f != "-pedantic"], opt, "-c",
+          CORTEX_M_STARTUP, "-o", startup])
+    _run([ARM_GCC, *TARGETS[target], *STRICT, opt, *CORTEX_M_POSIX, *incs, "--specs=rdimon.specs",
+          "-Wl,--section-start=.vectors=0x0", startup, *srcs, "-lm", "-o", elf])
+    semihosting = ",".join(["enable=on", "target=native", "arg=closed_loop",
+                            *[f"arg={a}" for a in args]])
+    return _run([QEMU_SYSTEM, "-M", BOARDS[target], "-nographic", "-semihosting-config",
+                 semihosting, "-kernel", elf], timeout=600).stdout
+
+
+def native_closed_loop(out: Path, args=("--exact",), opt="-O2") -> str:
+    """examples/closed_loop.c built natively (gcc, the same flags as the emulated
+    builds) and run; returns its output."""
+    out.mkdir(parents=True, exist_ok=True)
+    incs, srcs = _closed_loop_sources()
+    exe = out / "closed_loop_native"
+    _run(["gcc", *STRICT, opt, *incs, *srcs, "-o", exe, "-lm"])
+    return _run([exe, *args]).stdout
+
+
+def max_difference(native: str, emulated: str) -> tuple[int, float]:
+    """(how many numbers, max |difference|) of two closed_loop outputs' trajectories;
+    inf when their lengths differ."""
+    a, b = trajectory_numbers(native), trajectory_numbers(emulated)
+    if len(a) != len(b):
+        return len(a), float("inf")
+    return len(a), max(abs(x - y) for x, y in zip(a, b))
+
+
 def qemu_closed_loop(out: Path, args=("--exact",), opt="-O2") -> tuple[str, str]:
     """examples/closed_loop.c built natively (gcc) and for aarch64 (static, run under
     qemu-aarch64), same flags; returns both outputs."""
     out.mkdir(parents=True, exist_ok=True)
-    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
-    # the example's part of the library: the control step, the filter, the model
-    srcs = [ROOT / "examples" / "closed_loop.c",
-            *[s for s in library_c_sources() if s.stem in ("crane_model", "crane_hinf",
-                                                            "crane_hkf")]]
+    incs, srcs = _closed_loop_sources()
     outputs = []
     for cc, extra, runner in (("gcc", [], []), (QEMU_CC, ["-static"], [QEMU])):
         exe = out / f"closed_loop_{cc}"
@@ -206,6 +264,18 @@ def main() -> int:
             status |= int(not diff <= 1e-12)
         else:
             print(f"# {QEMU_CC} / {QEMU} not found: qemu comparison skipped")
+        if have_qemu_system():
+            native = native_closed_loop(Path(tmp) / "native", ("--exact", "--filter"))
+            for target, board in BOARDS.items():
+                emulated = cortex_m_closed_loop(target, Path(tmp) / f"{target}-qemu",
+                                                ("--exact", "--filter"))
+                n, diff = max_difference(native, emulated)
+                print(f"# closed_loop --exact --filter: {target} (bare metal, newlib) on "
+                      f"{QEMU_SYSTEM} -M {board} vs x86-64, {n} numbers, "
+                      f"max |difference| = {diff:.3g}")
+                status |= int(not diff <= CORTEX_M_TOL)
+        else:
+            print(f"# {QEMU_SYSTEM} not found: the Cortex-M runs are skipped")
     return status
 
 

@@ -2,7 +2,9 @@
 (single-precision FPU, doubles in software) and Cortex-M7 (double-precision FPU)
 needing nothing outside <math.h> but memcpy / memset and the compiler runtime, the
 control step's stack is bounded (no recursion, no dynamic frames), and the
-closed-loop example built for aarch64 runs under qemu-user with the x86-64 results.
+closed-loop example built for aarch64 runs under qemu-user with the x86-64 results,
+and built bare metal for the Cortex-M4 and M7 it runs on qemu-system-arm's boards with
+the x86-64 results up to newlib's libm.
 
 The toolchains come from Debian (``make firmware-check`` installs them); without
 them these tests skip, and nothing is installed by the suite."""
@@ -13,6 +15,10 @@ import pytest
 needs_arm = pytest.mark.skipif(not firmware.have_arm(),
                                reason="arm-none-eabi-gcc not installed (make firmware-check "
                                       "installs gcc-arm-none-eabi libnewlib-arm-none-eabi)")
+needs_qemu_system = pytest.mark.skipif(
+    not firmware.have_qemu_system(),
+    reason="arm-none-eabi-gcc / qemu-system-arm not installed (make firmware-check installs "
+           "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)")
 needs_qemu = pytest.mark.skipif(not firmware.have_qemu(),
                                 reason="aarch64-linux-gnu-gcc / qemu-aarch64 not installed "
                                        "(make firmware-check installs gcc-aarch64-linux-gnu "
@@ -56,3 +62,20 @@ def test_closed_loop_on_aarch64_under_qemu_equals_x86(tmp_path):
     a, b = firmware.trajectory_numbers(native), firmware.trajectory_numbers(emulated)
     assert len(a) == len(b) > 800
     assert max(abs(x - y) for x, y in zip(a, b)) <= 1e-12
+
+
+@needs_qemu_system
+@pytest.mark.parametrize("target", sorted(firmware.BOARDS))
+def test_closed_loop_on_the_cortex_m_itself_equals_x86(target, tmp_path):
+    """The library on the firmware's own instruction set: examples/closed_loop.c built
+    bare metal for the Cortex-M4 (doubles in software) and M7 (double FPU) with the
+    library's flags, run on qemu-system-arm's MPS2 board for it, gives the x86-64
+    trajectory up to newlib's libm (last bits of sin / cos)."""
+    emulated = firmware.cortex_m_closed_loop(target, tmp_path / target, ("--exact", "--filter"),
+                                             opt="-O1")
+    native = firmware.native_closed_loop(tmp_path / "native", ("--exact", "--filter"),
+                                         opt="-O1")
+    assert "# status counts: ok 1000," in emulated  # every step solved, none held
+    n, diff = firmware.max_difference(native, emulated)
+    assert n > 800
+    assert diff <= firmware.CORTEX_M_TOL

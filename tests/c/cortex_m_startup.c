@@ -1,0 +1,49 @@
+/* Bare-metal start of a Cortex-M program under qemu-system-arm (ARM's MPS2 boards:
+ * mps2-an386 = Cortex-M4, mps2-an500 = Cortex-M7), for tests/firmware.py.
+ *
+ * The core reads its initial stack pointer and reset handler from address 0 (the
+ * vector table, placed there with -Wl,--section-start=.vectors=0x0). The reset
+ * handler enables the FPU, which is off at reset (CPACR), and enters newlib's crt0
+ * (_start, --specs=rdimon.specs), which takes its heap and stack from semihosting,
+ * clears .bss, reads argv from the semihosting command line, calls main and exits
+ * with its status through semihosting. A fault exits with status 70.
+ *
+ * newlib has no clock on these boards: clock_gettime reports time 0, so the
+ * examples' timings read 0 here (their results are what is compared).
+ *
+ * Harness code, not part of the library: built without -pedantic (a vector table
+ * holds function addresses as words). */
+#include <time.h>
+
+extern void _start(void);
+extern void _exit(int status);
+
+static unsigned long long boot_stack[16384]; /* 128 KB until crt0 sets its own */
+
+static void reset(void)
+{
+    *(volatile unsigned int *)0xE000ED88u |= 0xFu << 20; /* CP10, CP11: full access */
+    __asm volatile("dsb\n\tisb");
+    _start();
+}
+
+static void fault(void)
+{
+    _exit(70);
+}
+
+/* initial SP, reset, NMI, HardFault, MemManage, BusFault, UsageFault, 4 reserved,
+ * SVCall, DebugMonitor, reserved, PendSV, SysTick */
+__attribute__((section(".vectors"), used))
+void *const cortex_m_vectors[16] = {
+    (void *)(boot_stack + 16384), (void *)reset, (void *)fault, (void *)fault,
+    (void *)fault, (void *)fault, (void *)fault, 0, 0, 0, 0,
+    (void *)fault, (void *)fault, 0, (void *)fault, (void *)fault};
+
+int clock_gettime(clockid_t clock_id, struct timespec *tp)
+{
+    (void)clock_id;
+    tp->tv_sec = 0;
+    tp->tv_nsec = 0;
+    return 0;
+}
