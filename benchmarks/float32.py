@@ -124,6 +124,20 @@ def replay(exe: Path, trace: Path, dump: Path) -> tuple[np.ndarray, dict]:
     return np.fromfile(dump).reshape(-1, 39), stats
 
 
+def trace_lengths(trace: Path) -> list[int]:
+    """The number of samples of each scenario of a step trace (bench.write_step_trace:
+    a header of 79 doubles, the int32 count, then per scenario its int32 length and
+    16 doubles a sample)."""
+    lengths = []
+    with open(trace, "rb") as fh:
+        fh.seek(79 * 8)
+        for _ in range(int(np.frombuffer(fh.read(4), np.int32)[0])):
+            n = int(np.frombuffer(fh.read(4), np.int32)[0])
+            lengths.append(n)
+            fh.seek(16 * 8 * n, 1)
+    return lengths
+
+
 def open_loop_errors(f32: np.ndarray, f64: np.ndarray, lengths) -> list[dict]:
     """Per scenario: max relative error of P and u, float vs double, on OK steps."""
     out, start = [], 0
@@ -249,13 +263,7 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         trace = tmp / "trace.bin"
         bench.write_step_trace(trace, Params(), Tuning())
-        lengths = []
-        with open(trace, "rb") as fh:  # the per-scenario lengths of the trace
-            fh.seek(79 * 8)
-            for _ in range(int(np.frombuffer(fh.read(4), np.int32)[0])):
-                n = int(np.frombuffer(fh.read(4), np.int32)[0])
-                lengths.append(n)
-                fh.seek(16 * 8 * n, 1)
+        lengths = trace_lengths(trace)
         f32, t32 = replay(build(tmp, shared=False), trace, tmp / "f32.bin")
         f64, t64 = replay(build_double_timing(tmp), trace, tmp / "f64.bin")
         names = [s.name for s in scenarios.get()]

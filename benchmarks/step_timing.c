@@ -196,7 +196,7 @@ int main(int argc, char **argv)
                     for (m = 0; m < 36; ++m) row[3 + m] = (double)P[m];
                     fwrite(row, sizeof row, 1, dump);
                 }
-                if ((int)st >= 0 && (int)st < 8) counts[st]++;
+                if ((unsigned)st < 8u) counts[st]++; /* st may be a 1-byte enum (ARM EABI) */
                 iters_sum += info.iterations;
                 if (st != CRANE_OK) ++fails; /* hold: P, K, u untouched */
                 if (info.iterations >= 0 && info.iterations < 64) iters_hist[info.iterations]++;

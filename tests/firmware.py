@@ -186,6 +186,38 @@ def cortex_m_closed_loop(target: str, out: Path, args=("--exact",), opt="-O2") -
                  semihosting, "-kernel", elf], timeout=600).stdout
 
 
+def cortex_m4_float_replay(trace: Path, out: Path, opt="-O2"):
+    """The float32 step where it is meant to run: benchmarks/step_timing.c with the
+    step and the model in single precision (benchmarks/float32.py's flags, -Werror)
+    built bare metal for the Cortex-M4 (its single-precision FPU) and run on
+    mps2-an386 over ``trace`` (bench.write_step_trace; one pass, the library's default
+    budget, as benchmarks.float32.replay). Returns its rows (status, u (2), P (36))."""
+    import numpy as np
+
+    from benchmarks.float32 import FLOAT_FLAGS, MODEL_FLOAT_FLAGS
+
+    out.mkdir(parents=True, exist_ok=True)
+    src = {s.name: s for s in cbuild.sources()}
+    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
+    flags = [*TARGETS["cortex-m4"], opt]
+    objs = [out / "cortex_m_startup.o"]
+    _run([ARM_GCC, *flags, *[f for f in STRICT if f != "-pedantic"], "-c", CORTEX_M_STARTUP,
+          "-o", objs[0]])
+    for name, extra in (("crane_hinf.c", FLOAT_FLAGS), ("crane_version.c", ["-DCRANE_FLOAT32"]),
+                        ("crane_model.c", FLOAT_FLAGS + MODEL_FLOAT_FLAGS)):
+        objs.append(out / f"{name[:-2]}_f32.o")
+        _run([ARM_GCC, *flags, *STRICT, *extra, *incs, "-c", src[name], "-o", objs[-1]])
+    elf, dump = out / "step_timing_f32.elf", out / "dump_f32.bin"
+    _run([ARM_GCC, *flags, *STRICT, "-DCRANE_FLOAT32", *CORTEX_M_POSIX, *incs,
+          f"-I{ROOT / 'benchmarks'}", "--specs=rdimon.specs", "-Wl,--section-start=.vectors=0x0",
+          *objs, ROOT / "benchmarks" / "step_timing.c", "-lm", "-o", elf])
+    semihosting = ",".join(["enable=on", "target=native", "arg=step_timing", f"arg={trace}",
+                            "arg=1", "arg=0", f"arg={dump}"])
+    _run([QEMU_SYSTEM, "-M", BOARDS["cortex-m4"], "-nographic", "-semihosting-config",
+          semihosting, "-kernel", elf], timeout=600)
+    return np.fromfile(dump).reshape(-1, 39)
+
+
 def native_closed_loop(out: Path, args=("--exact",), opt="-O2") -> str:
     """examples/closed_loop.c built natively (gcc, the same flags as the emulated
     builds) and run; returns its output."""
@@ -227,6 +259,28 @@ def trajectory_numbers(text: str) -> list[float]:
         elif ln and not ln.startswith("#"):
             vals += [float(v) for v in ln.split()]
     return vals
+
+
+def _float_on_m4(out: Path) -> str:
+    """The float32 step on the emulated Cortex-M4 against the x86-64 double step along the
+    8 scenarios' recorded inputs (benchmarks/float32.py's measure), as one line."""
+    from benchmarks import float32
+    from crane_ctrl import bench
+    from crane_ctrl.loop import Tuning
+    from crane_ctrl.model import Params
+
+    out.mkdir(parents=True, exist_ok=True)
+    trace = out / "trace.bin"
+    bench.write_step_trace(trace, Params(), Tuning())
+    rows = cortex_m4_float_replay(trace, out)
+    f64, _ = float32.replay(float32.build_double_timing(out), trace, out / "f64.bin")
+    lengths = float32.trace_lengths(trace)
+    errs = float32.open_loop_errors(rows, f64, lengths)
+    p_err, u_err = max(e["P_rel_max"] for e in errs), max(e["u_rel_max"] for e in errs)
+    return (f"# float32 step on cortex-m4 ({QEMU_SYSTEM} -M {BOARDS['cortex-m4']}) vs the "
+            f"x86-64 double step, {len(rows)} recorded inputs: not ok "
+            f"{sum(e['float_not_ok'] for e in errs)}, max rel. error of P {p_err:.2g}, "
+            f"of u {u_err:.2g}")
 
 
 def main() -> int:
@@ -274,6 +328,7 @@ def main() -> int:
                       f"{QEMU_SYSTEM} -M {board} vs x86-64, {n} numbers, "
                       f"max |difference| = {diff:.3g}")
                 status |= int(not diff <= CORTEX_M_TOL)
+            print(_float_on_m4(Path(tmp) / "m4-float"))
         else:
             print(f"# {QEMU_SYSTEM} not found: the Cortex-M runs are skipped")
     return status

@@ -79,3 +79,28 @@ def test_closed_loop_on_the_cortex_m_itself_equals_x86(target, tmp_path):
     n, diff = firmware.max_difference(native, emulated)
     assert n > 800
     assert diff <= firmware.CORTEX_M_TOL
+
+
+@needs_qemu_system
+def test_float32_step_on_the_cortex_m4f_holds_its_documented_accuracy(tmp_path):
+    """The single-precision build on the FPU it is for: the float32 step built bare
+    metal for the Cortex-M4 (-Werror -Wdouble-promotion) and run on mps2-an386 along
+    two scenarios' recorded inputs solves every one, within docs/c-library.md's bounds
+    (tests/test_float32.py's) of the x86-64 double step on the same inputs."""
+    from test_float32 import P_REL_BOUND, U_REL_BOUND
+
+    from benchmarks import float32
+    from crane_ctrl import bench
+    from crane_ctrl.loop import Tuning
+    from crane_ctrl.model import Params
+
+    trace = tmp_path / "trace.bin"
+    bench.write_step_trace(trace, Params(), Tuning(), names=["s1_right", "s8_swing_and_move"])
+    rows = firmware.cortex_m4_float_replay(trace, tmp_path / "m4", opt="-O1")
+    f64, _ = float32.replay(float32.build_double_timing(tmp_path, opt=["-O1"]), trace,
+                            tmp_path / "f64.bin")
+    errs = float32.open_loop_errors(rows, f64, float32.trace_lengths(trace))
+    assert len(rows) == len(f64) == sum(e["steps"] for e in errs) > 1000
+    assert sum(e["float_not_ok"] for e in errs) == 0
+    assert max(e["P_rel_max"] for e in errs) <= P_REL_BOUND
+    assert max(e["u_rel_max"] for e in errs) <= U_REL_BOUND
