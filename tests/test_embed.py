@@ -189,6 +189,31 @@ def test_static_library_user_program_runs_one_control_step(make_prefix, tmp_path
     np.testing.assert_allclose(program_u(exe), python_step_u(), rtol=0, atol=1e-12)
 
 
+@needs_gcc
+@pytest.mark.parametrize("cxx", ["g++", "clang++"])
+def test_cpp_user_program_runs_one_control_step(cxx, make_prefix, tmp_path):
+    """Firmware and tools are often C++: every public header compiles in a C++11
+    translation unit (no C-only syntax such as restrict), a C++ program that takes the
+    address of every exported function (the ABI list) links against the static library
+    (C linkage: extern "C" in each header), and examples/one_step.c built as C++ gives
+    the same u."""
+    if shutil.which(cxx) is None:
+        pytest.skip(f"{cxx} not installed")
+    strict = [cxx, "-std=c++11", "-pedantic", "-Wall", "-Wextra", "-Werror",
+              f"-I{make_prefix / 'include'}"]
+    every = tmp_path / "every_header.cpp"
+    refs = ", ".join(f"reinterpret_cast<void (*)()>(&{f})" for f in committed_symbols())
+    every.write_text("".join(f'#include "{h}"\n' for h in HEADERS)
+                     + f"void (*const every_function[])() = {{{refs}}};\n"
+                     + "int main() { return every_function[0] == nullptr; }\n")
+    run([*strict, every, make_prefix / "lib" / "libcranehinf.a", "-lm", "-o",
+         tmp_path / "every_header"])
+    exe = tmp_path / "one_step_cpp"
+    run([*strict, "-x", "c++", ROOT / "examples" / "one_step.c", "-x", "none",
+         make_prefix / "lib" / "libcranehinf.a", "-lm", "-o", exe])
+    np.testing.assert_allclose(program_u(exe), python_step_u(), rtol=0, atol=1e-12)
+
+
 @needs_cmake
 def test_find_package_user_program_runs_one_control_step(cmake_prefix, tmp_path):
     build = tmp_path / "user"
