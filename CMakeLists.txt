@@ -9,6 +9,11 @@
 # find_package(crane_hinf) with the targets crane_hinf::crane_hinf (shared) and
 # crane_hinf::crane_hinf_static. The version and ABI number come from
 # csrc/crane_version.h, the compile flags from csrc/flags.mk (one place each).
+#
+# Cross builds for firmware (a toolchain file, e.g. cmake/arm-none-eabi-cortex-m4.cmake):
+# where the target platform has no shared libraries (bare metal) only libcranehinf.a
+# is built, and crane_hinf::crane_hinf names it; the examples, which run on the host,
+# are off by default when cross-compiling (CRANE_HINF_BUILD_SHARED / _EXAMPLES).
 cmake_minimum_required(VERSION 3.16)
 
 file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/csrc/crane_version.h" _crane_version_lines
@@ -52,10 +57,21 @@ endif()
 set(CRANE_PUBLIC_HEADERS ${CRANE_FILES_PUBLIC_HDRS})
 set(CRANE_SOURCES generated/c/crane_model.c ${CRANE_FILES_LIB_SRCS})
 
-# one set of position-independent objects for both libraries
+# The shared library where the target platform has them (bare-metal toolchains have
+# none: CMake would turn SHARED into a second libcranehinf.a, both written at once)
+get_property(_crane_shared_ok GLOBAL PROPERTY TARGET_SUPPORTS_SHARED_LIBS)
+option(CRANE_HINF_BUILD_SHARED "build the shared library libcranehinf.so too"
+       ${_crane_shared_ok})
+if(CRANE_HINF_BUILD_SHARED AND NOT _crane_shared_ok)
+  message(FATAL_ERROR "CRANE_HINF_BUILD_SHARED=ON, but the target platform "
+                      "(${CMAKE_SYSTEM_NAME}) has no shared libraries; set it OFF")
+endif()
+
+# one set of objects for both libraries (position-independent for the shared one)
 add_library(crane_hinf_objects OBJECT ${CRANE_SOURCES})
 set_target_properties(crane_hinf_objects PROPERTIES
-                      POSITION_INDEPENDENT_CODE ON C_VISIBILITY_PRESET hidden)
+                      POSITION_INDEPENDENT_CODE ${CRANE_HINF_BUILD_SHARED}
+                      C_VISIBILITY_PRESET hidden)
 target_include_directories(crane_hinf_objects PRIVATE csrc generated/c)
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(crane_hinf_objects PRIVATE ${CRANE_FLAGS_WARN} ${CRANE_FLAGS_LIB})
@@ -64,9 +80,14 @@ if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   endif()
 endif()
 
-find_library(CRANE_LIBM m)
+# libm: a library of its own for GCC and Clang everywhere (also newlib in a bare-metal
+# cross build, which find_library does not search); part of the C runtime with MSVC
+if(MSVC)
+  set(CRANE_LIBM "")
+else()
+  set(CRANE_LIBM m)
+endif()
 
-add_library(crane_hinf SHARED $<TARGET_OBJECTS:crane_hinf_objects>)
 # The static library holds one relocatable object whose hidden symbols are made
 # local (as csrc/Makefile does), so it exports the same CRANE_API list as the
 # shared one; without objcopy it is a plain archive of the objects.
@@ -84,28 +105,44 @@ if(CMAKE_OBJCOPY AND CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
 else()
   add_library(crane_hinf_static STATIC $<TARGET_OBJECTS:crane_hinf_objects>)
 endif()
-set_target_properties(crane_hinf PROPERTIES
-                      OUTPUT_NAME cranehinf VERSION ${PROJECT_VERSION} SOVERSION ${CRANE_ABI_VERSION})
 set_target_properties(crane_hinf_static PROPERTIES OUTPUT_NAME cranehinf)
-foreach(_t crane_hinf crane_hinf_static)
+if(CRANE_HINF_BUILD_SHARED)
+  add_library(crane_hinf SHARED $<TARGET_OBJECTS:crane_hinf_objects>)
+  set_target_properties(crane_hinf PROPERTIES OUTPUT_NAME cranehinf VERSION ${PROJECT_VERSION}
+                        SOVERSION ${CRANE_ABI_VERSION})
+  set(_crane_libs crane_hinf crane_hinf_static)
+else()
+  # crane_hinf::crane_hinf is then the static library, for the same target_link_libraries
+  add_library(crane_hinf INTERFACE)
+  target_link_libraries(crane_hinf INTERFACE crane_hinf_static)
+  set(_crane_libs crane_hinf_static)
+endif()
+foreach(_t IN LISTS _crane_libs)
   target_include_directories(${_t} PUBLIC
                              $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/csrc>
                              $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   if(CRANE_LIBM)
-    target_link_libraries(${_t} PRIVATE m)
+    target_link_libraries(${_t} PRIVATE ${CRANE_LIBM})
   endif()
   set_target_properties(${_t} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 endforeach()
 add_library(crane_hinf::crane_hinf ALIAS crane_hinf)
 add_library(crane_hinf::crane_hinf_static ALIAS crane_hinf_static)
 
-option(CRANE_HINF_BUILD_EXAMPLES "build examples/closed_loop and examples/one_step" ON)
+# the examples run on the host: off by default in a cross build
+if(CMAKE_CROSSCOMPILING)
+  set(_crane_examples OFF)
+else()
+  set(_crane_examples ON)
+endif()
+option(CRANE_HINF_BUILD_EXAMPLES "build examples/closed_loop and examples/one_step"
+       ${_crane_examples})
 if(CRANE_HINF_BUILD_EXAMPLES)
   # closed_loop also drives the internal generated plant model: it links the objects
   add_executable(closed_loop examples/closed_loop.c $<TARGET_OBJECTS:crane_hinf_objects>)
   target_include_directories(closed_loop PRIVATE csrc generated/c)
   if(CRANE_LIBM)
-    target_link_libraries(closed_loop PRIVATE m)
+    target_link_libraries(closed_loop PRIVATE ${CRANE_LIBM})
   endif()
   add_executable(one_step examples/one_step.c)
   target_link_libraries(one_step PRIVATE crane_hinf)

@@ -215,6 +215,34 @@ def test_cpp_user_program_runs_one_control_step(cxx, make_prefix, tmp_path):
 
 
 @needs_cmake
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
+                    reason="arm-none-eabi-gcc not installed (make firmware-check installs it)")
+def test_cmake_cross_build_for_a_cortex_m4_installs_the_static_library(tmp_path):
+    """The firmware integrator's route: cmake with cmake/arm-none-eabi-cortex-m4.cmake
+    (bare metal: no shared libraries, no host examples) builds and installs
+    libcranehinf.a alone, exporting the ABI list; a user project finds it with
+    find_package and links examples/one_step.c for the M4 against crane_hinf::crane_hinf
+    (with libm; newlib's stubs for the rest)."""
+    toolchain = ROOT / "cmake" / "arm-none-eabi-cortex-m4.cmake"
+    build, prefix, user = tmp_path / "build", tmp_path / "prefix", tmp_path / "user"
+    run(["cmake", "-S", ROOT, "-B", build, f"-DCMAKE_TOOLCHAIN_FILE={toolchain}",
+         "-DCMAKE_BUILD_TYPE=MinSizeRel"])
+    run(["cmake", "--build", build, "-j2"])
+    run(["cmake", "--install", build, "--prefix", prefix])
+    libs = sorted(p.name for p in (prefix / "lib").iterdir() if p.is_file())
+    assert libs == ["libcranehinf.a"]
+    nm = run(["arm-none-eabi-nm", "-g", "--defined-only", prefix / "lib" / "libcranehinf.a"])
+    assert sorted(ln.split()[-1] for ln in nm.splitlines() if len(ln.split()) == 3) \
+        == committed_symbols()
+    run(["cmake", "-S", ROOT / "examples" / "find_package", "-B", user,
+         f"-DCMAKE_TOOLCHAIN_FILE={toolchain}", f"-DCMAKE_PREFIX_PATH={prefix}",
+         "-DCMAKE_EXE_LINKER_FLAGS=--specs=nosys.specs"])
+    run(["cmake", "--build", user])
+    assert "crane_hinf_step" in run(["arm-none-eabi-nm", user / "one_step"])
+    assert "ARM" in run(["arm-none-eabi-readelf", "-h", user / "one_step"])
+
+
+@needs_cmake
 def test_find_package_user_program_runs_one_control_step(cmake_prefix, tmp_path):
     build = tmp_path / "user"
     run(["cmake", "-S", ROOT / "examples" / "find_package", "-B", build,
