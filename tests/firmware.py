@@ -48,6 +48,8 @@ BOARDS = {"cortex-m4": "mps2-an386", "cortex-m7": "mps2-an500"}
 CORTEX_M_STARTUP = ROOT / "tests" / "c" / "cortex_m_startup.c"
 #: POSIX's clock_gettime declared by newlib's <time.h> (the startup file defines it)
 CORTEX_M_POSIX = ["-D_POSIX_TIMERS=1", "-D_POSIX_MONOTONIC_CLOCK=1"]
+#: bare metal with newlib's semihosting, the vector table at address 0
+CORTEX_M_LINK = ["--specs=rdimon.specs", "-Wl,--section-start=.vectors=0x0"]
 #: the Cortex-M runs against x86-64: their libm is newlib's, not glibc's, so sin / cos
 #: may differ in the last bit (measured 2026-12-18: 7.1e-14 on the M4, 5.3e-14 on the
 #: M7, over the 901 numbers, whose largest are the forces near 20 N)
@@ -174,14 +176,25 @@ def cortex_m_closed_loop(target: str, out: Path, args=("--exact",), opt="-O2") -
     qemu-system-arm's board for it (BOARDS); returns its output."""
     out.mkdir(parents=True, exist_ok=True)
     incs, srcs = _closed_loop_sources()
-    startup, elf = out / "cortex_m_startup.o", out / f"closed_loop_{target}.elf"
-    # the startup file: STRICT without -pedantic (its vector table holds function addresses)
+    elf = out / f"closed_loop_{target}.elf"
+    _run([ARM_GCC, *TARGETS[target], *STRICT, opt, *CORTEX_M_POSIX, *incs, *CORTEX_M_LINK,
+          _cortex_m_startup(target, out, opt), *srcs, "-lm", "-o", elf])
+    return _run_on_board(target, elf, ["closed_loop", *args])
+
+
+def _cortex_m_startup(target: str, out: Path, opt: str) -> Path:
+    """tests/c/cortex_m_startup.c compiled for ``target`` into ``out``: STRICT without
+    -pedantic (its vector table holds function addresses)."""
+    obj = out / "cortex_m_startup.o"
     _run([ARM_GCC, *TARGETS[target], *[f for f in STRICT if f != "-pedantic"], opt, "-c",
-          CORTEX_M_STARTUP, "-o", startup])
-    _run([ARM_GCC, *TARGETS[target], *STRICT, opt, *CORTEX_M_POSIX, *incs, "--specs=rdimon.specs",
-          "-Wl,--section-start=.vectors=0x0", startup, *srcs, "-lm", "-o", elf])
-    semihosting = ",".join(["enable=on", "target=native", "arg=closed_loop",
-                            *[f"arg={a}" for a in args]])
+          CORTEX_M_STARTUP, "-o", obj])
+    return obj
+
+
+def _run_on_board(target: str, elf: Path, argv: list) -> str:
+    """``elf`` run on qemu-system-arm's board for ``target`` with the semihosting command
+    line ``argv``; its standard output."""
+    semihosting = ",".join(["enable=on", "target=native", *[f"arg={a}" for a in argv]])
     return _run([QEMU_SYSTEM, "-M", BOARDS[target], "-nographic", "-semihosting-config",
                  semihosting, "-kernel", elf], timeout=600).stdout
 
@@ -200,21 +213,16 @@ def cortex_m4_float_replay(trace: Path, out: Path, opt="-O2"):
     src = {s.name: s for s in cbuild.sources()}
     incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
     flags = [*TARGETS["cortex-m4"], opt]
-    objs = [out / "cortex_m_startup.o"]
-    _run([ARM_GCC, *flags, *[f for f in STRICT if f != "-pedantic"], "-c", CORTEX_M_STARTUP,
-          "-o", objs[0]])
+    objs = [_cortex_m_startup("cortex-m4", out, opt)]
     for name, extra in (("crane_hinf.c", FLOAT_FLAGS), ("crane_version.c", ["-DCRANE_FLOAT32"]),
                         ("crane_model.c", FLOAT_FLAGS + MODEL_FLOAT_FLAGS)):
         objs.append(out / f"{name[:-2]}_f32.o")
         _run([ARM_GCC, *flags, *STRICT, *extra, *incs, "-c", src[name], "-o", objs[-1]])
     elf, dump = out / "step_timing_f32.elf", out / "dump_f32.bin"
     _run([ARM_GCC, *flags, *STRICT, "-DCRANE_FLOAT32", *CORTEX_M_POSIX, *incs,
-          f"-I{ROOT / 'benchmarks'}", "--specs=rdimon.specs", "-Wl,--section-start=.vectors=0x0",
-          *objs, ROOT / "benchmarks" / "step_timing.c", "-lm", "-o", elf])
-    semihosting = ",".join(["enable=on", "target=native", "arg=step_timing", f"arg={trace}",
-                            "arg=1", "arg=0", f"arg={dump}"])
-    _run([QEMU_SYSTEM, "-M", BOARDS["cortex-m4"], "-nographic", "-semihosting-config",
-          semihosting, "-kernel", elf], timeout=600)
+          f"-I{ROOT / 'benchmarks'}", *CORTEX_M_LINK, *objs, ROOT / "benchmarks" / "step_timing.c",
+          "-lm", "-o", elf])
+    _run_on_board("cortex-m4", elf, ["step_timing", trace, 1, 0, dump])
     return np.fromfile(dump).reshape(-1, 39)
 
 
