@@ -193,18 +193,24 @@ def _cortex_m_startup(target: str, out: Path, opt: str) -> Path:
 
 def _run_on_board(target: str, elf: Path, argv: list) -> str:
     """``elf`` run on qemu-system-arm's board for ``target`` with the semihosting command
-    line ``argv``; its standard output."""
+    line ``argv``; its standard output. ``-icount shift=0``: one instruction is one ns of
+    virtual time, so the programs' clock (the start file's SysTick) counts instructions
+    and their "us" are thousands of instructions executed."""
     semihosting = ",".join(["enable=on", "target=native", *[f"arg={a}" for a in argv]])
-    return _run([QEMU_SYSTEM, "-M", BOARDS[target], "-nographic", "-semihosting-config",
-                 semihosting, "-kernel", elf], timeout=600).stdout
+    return _run([QEMU_SYSTEM, "-M", BOARDS[target], "-nographic", "-icount",
+                 "shift=0,align=off", "-semihosting-config", semihosting, "-kernel", elf],
+                timeout=600).stdout
 
 
-def cortex_m4_float_replay(trace: Path, out: Path, opt="-O2"):
-    """The float32 step where it is meant to run: benchmarks/step_timing.c with the
-    step and the model in single precision (benchmarks/float32.py's flags, -Werror)
-    built bare metal for the Cortex-M4 (its single-precision FPU) and run on
-    mps2-an386 over ``trace`` (bench.write_step_trace; one pass, the library's default
-    budget, as benchmarks.float32.replay). Returns its rows (status, u (2), P (36))."""
+def cortex_m4_step_replay(trace: Path, out: Path, opt="-O2", precision="float"):
+    """The control step along recorded inputs on the Cortex-M4: benchmarks/step_timing.c
+    built bare metal for it and run on mps2-an386 over ``trace``
+    (bench.write_step_trace; one pass, the library's default budget, as
+    benchmarks.float32.replay). ``precision`` "float": the step and the model in single
+    precision (benchmarks/float32.py's flags, -Werror) on the M4's FPU; "double": the
+    library as built for firmware (doubles in software). Returns its rows (status, u (2),
+    P (36)) and its key=value line (times in thousands of instructions, see
+    _run_on_board)."""
     import numpy as np
 
     from benchmarks.float32 import FLOAT_FLAGS, MODEL_FLOAT_FLAGS
@@ -213,17 +219,47 @@ def cortex_m4_float_replay(trace: Path, out: Path, opt="-O2"):
     src = {s.name: s for s in cbuild.sources()}
     incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
     flags = [*TARGETS["cortex-m4"], opt]
+    real = ["-DCRANE_FLOAT32"] if precision == "float" else []
     objs = [_cortex_m_startup("cortex-m4", out, opt)]
     for name, extra in (("crane_hinf.c", FLOAT_FLAGS), ("crane_version.c", ["-DCRANE_FLOAT32"]),
                         ("crane_model.c", FLOAT_FLAGS + MODEL_FLOAT_FLAGS)):
-        objs.append(out / f"{name[:-2]}_f32.o")
-        _run([ARM_GCC, *flags, *STRICT, *extra, *incs, "-c", src[name], "-o", objs[-1]])
-    elf, dump = out / "step_timing_f32.elf", out / "dump_f32.bin"
-    _run([ARM_GCC, *flags, *STRICT, "-DCRANE_FLOAT32", *CORTEX_M_POSIX, *incs,
-          f"-I{ROOT / 'benchmarks'}", *CORTEX_M_LINK, *objs, ROOT / "benchmarks" / "step_timing.c",
-          "-lm", "-o", elf])
-    _run_on_board("cortex-m4", elf, ["step_timing", trace, 1, 0, dump])
-    return np.fromfile(dump).reshape(-1, 39)
+        objs.append(out / f"{name[:-2]}_{precision}.o")
+        _run([ARM_GCC, *flags, *STRICT, *(extra if real else []), *incs, "-c", src[name],
+              "-o", objs[-1]])
+    elf, dump = out / f"step_timing_{precision}.elf", out / f"dump_{precision}.bin"
+    _run([ARM_GCC, *flags, *STRICT, *real, *CORTEX_M_POSIX, *incs, f"-I{ROOT / 'benchmarks'}",
+          *CORTEX_M_LINK, *objs, ROOT / "benchmarks" / "step_timing.c", "-lm", "-o", elf])
+    text = _run_on_board("cortex-m4", elf, ["step_timing", trace, 1, 0, dump])
+    line = next(ln for ln in text.splitlines() if ln.startswith("steps="))
+    stats = {k: float(v) for k, v in (kv.split("=") for kv in line.split())}
+    return np.fromfile(dump).reshape(-1, 39), stats
+
+
+def clock_check(target: str, out: Path) -> int:
+    """tests/c/cortex_m_clock_check.c on ``target``'s board: the ns its clock reads over a
+    loop of exactly 2 000 000 instructions (_run_on_board's instruction count)."""
+    out.mkdir(parents=True, exist_ok=True)
+    elf = out / f"clock_check_{target}.elf"
+    # GNU C: the loop is inline assembly
+    _run([ARM_GCC, *TARGETS[target], "-std=gnu99", "-Wall", "-Wextra", "-Werror", "-O1",
+          *CORTEX_M_POSIX, *CORTEX_M_LINK, _cortex_m_startup(target, out, "-O1"),
+          ROOT / "tests" / "c" / "cortex_m_clock_check.c", "-o", elf])
+    return int(_run_on_board(target, elf, ["clock_check"]).split()[0])
+
+
+def step_instructions(closed_loop_output: str) -> dict:
+    """Thousands of instructions per control step (median, max) and per filter sample
+    (mean) from an emulated closed_loop run's timing lines (_run_on_board)."""
+    out = {}
+    for ln in closed_loop_output.splitlines():
+        m = re.search(r"time per control step .* median ([0-9.]+) us, mean [0-9.]+ us, "
+                      r"max ([0-9.]+) us", ln)
+        if m:
+            out["step_median"], out["step_max"] = float(m.group(1)), float(m.group(2))
+        m = re.search(r"mean time per filter sample .*: ([0-9.]+) us", ln)
+        if m:
+            out["filter_mean"] = float(m.group(1))
+    return out
 
 
 def native_closed_loop(out: Path, args=("--exact",), opt="-O2") -> str:
@@ -269,9 +305,10 @@ def trajectory_numbers(text: str) -> list[float]:
     return vals
 
 
-def _float_on_m4(out: Path) -> str:
-    """The float32 step on the emulated Cortex-M4 against the x86-64 double step along the
-    8 scenarios' recorded inputs (benchmarks/float32.py's measure), as one line."""
+def _steps_on_m4(out: Path) -> list[str]:
+    """The float32 and the double step on the emulated Cortex-M4 along the 8 scenarios'
+    recorded inputs: the float step against the x86-64 double step
+    (benchmarks/float32.py's measure) and the instructions per step of both."""
     from benchmarks import float32
     from crane_ctrl import bench
     from crane_ctrl.loop import Tuning
@@ -280,15 +317,21 @@ def _float_on_m4(out: Path) -> str:
     out.mkdir(parents=True, exist_ok=True)
     trace = out / "trace.bin"
     bench.write_step_trace(trace, Params(), Tuning())
-    rows = cortex_m4_float_replay(trace, out)
+    rows, stats = cortex_m4_step_replay(trace, out, precision="float")
+    _, stats64 = cortex_m4_step_replay(trace, out, precision="double")
     f64, _ = float32.replay(float32.build_double_timing(out), trace, out / "f64.bin")
-    lengths = float32.trace_lengths(trace)
-    errs = float32.open_loop_errors(rows, f64, lengths)
+    errs = float32.open_loop_errors(rows, f64, float32.trace_lengths(trace))
     p_err, u_err = max(e["P_rel_max"] for e in errs), max(e["u_rel_max"] for e in errs)
-    return (f"# float32 step on cortex-m4 ({QEMU_SYSTEM} -M {BOARDS['cortex-m4']}) vs the "
-            f"x86-64 double step, {len(rows)} recorded inputs: not ok "
-            f"{sum(e['float_not_ok'] for e in errs)}, max rel. error of P {p_err:.2g}, "
-            f"of u {u_err:.2g}")
+    lines = [f"# float32 step on cortex-m4 ({QEMU_SYSTEM} -M {BOARDS['cortex-m4']}) vs the "
+             f"x86-64 double step, {len(rows)} recorded inputs: not ok "
+             f"{sum(e['float_not_ok'] for e in errs)}, max rel. error of P {p_err:.2g}, "
+             f"of u {u_err:.2g}"]
+    for name, st in (("float32", stats), ("double", stats64)):
+        lines.append(f"# cortex-m4 {name} step along them, thousands of instructions "
+                     f"(qemu -icount): p50 {st['p50']:.0f}, p99 {st['p99']:.0f}, "
+                     f"p99.9 {st['p999']:.0f}, max {st['max']:.0f}; cold start "
+                     f"{st['cold_p50']:.0f}; mean iterations {st['mean_iters']:.2f}")
+    return lines
 
 
 def main() -> int:
@@ -332,11 +375,14 @@ def main() -> int:
                 emulated = cortex_m_closed_loop(target, Path(tmp) / f"{target}-qemu",
                                                 ("--exact", "--filter"))
                 n, diff = max_difference(native, emulated)
+                ins = step_instructions(emulated)
                 print(f"# closed_loop --exact --filter: {target} (bare metal, newlib) on "
                       f"{QEMU_SYSTEM} -M {board} vs x86-64, {n} numbers, "
-                      f"max |difference| = {diff:.3g}")
+                      f"max |difference| = {diff:.3g}; thousands of instructions (qemu "
+                      f"-icount): control step median {ins['step_median']:.0f}, max "
+                      f"{ins['step_max']:.0f}; filter sample mean {ins['filter_mean']:.0f}")
                 status |= int(not diff <= CORTEX_M_TOL)
-            print(_float_on_m4(Path(tmp) / "m4-float"))
+            print("\n".join(_steps_on_m4(Path(tmp) / "m4-steps")))
         else:
             print(f"# {QEMU_SYSTEM} not found: the Cortex-M runs are skipped")
     return status

@@ -82,6 +82,16 @@ def test_closed_loop_on_the_cortex_m_itself_equals_x86(target, tmp_path):
 
 
 @needs_qemu_system
+@pytest.mark.parametrize("target", sorted(firmware.BOARDS))
+def test_the_emulated_clock_counts_instructions(target, tmp_path):
+    """The instrument behind the instruction counts of make firmware-check: over a loop
+    of exactly 2 000 000 instructions the start file's clock (SysTick under qemu
+    -icount shift=0) reads 2 000 000 ns, give or take the clock reads themselves and
+    its 40 ns tick."""
+    assert abs(firmware.clock_check(target, tmp_path) - 2_000_000) <= 1000
+
+
+@needs_qemu_system
 def test_float32_step_on_the_cortex_m4f_holds_its_documented_accuracy(tmp_path):
     """The single-precision build on the FPU it is for: the float32 step built bare
     metal for the Cortex-M4 (-Werror -Wdouble-promotion) and run on mps2-an386 along
@@ -96,7 +106,8 @@ def test_float32_step_on_the_cortex_m4f_holds_its_documented_accuracy(tmp_path):
 
     trace = tmp_path / "trace.bin"
     bench.write_step_trace(trace, Params(), Tuning(), names=["s1_right", "s8_swing_and_move"])
-    rows = firmware.cortex_m4_float_replay(trace, tmp_path / "m4", opt="-O1")
+    rows, stats = firmware.cortex_m4_step_replay(trace, tmp_path / "m4", opt="-O1")
+    assert stats["ok"] == len(rows)
     f64, _ = float32.replay(float32.build_double_timing(tmp_path, opt=["-O1"]), trace,
                             tmp_path / "f64.bin")
     errs = float32.open_loop_errors(rows, f64, float32.trace_lengths(trace))

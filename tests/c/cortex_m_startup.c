@@ -9,8 +9,10 @@
  * with its status through semihosting. A fault traps inside its handler, which
  * locks the core up: qemu then stops with "Lockup" and a non-zero exit.
  *
- * newlib has no clock on these boards: clock_gettime reports time 0, so the
- * programs' timings read 0 here (their results are what is compared), and
+ * newlib has no clock on these boards: clock_gettime counts the core clock with
+ * SysTick (25 MHz on MPS2; a 64-bit count from the 24-bit counter and its wraps).
+ * Under `qemu-system-arm -icount shift=0` one instruction takes one ns of virtual
+ * time, so a program's "us" are thousands of instructions executed (tests/firmware.py).
  * nanosleep returns at once. The heap lies in the boards' 16 MB PSRAM (_sbrk).
  *
  * Harness code, not part of the library: built without -pedantic (a vector table
@@ -23,10 +25,26 @@ extern void _start(void);
 
 static unsigned long long boot_stack[16384]; /* 128 KB until crt0 sets its own */
 
+#define SYST_CSR (*(volatile unsigned int *)0xE000E010u)
+#define SYST_RVR (*(volatile unsigned int *)0xE000E014u)
+#define SYST_CVR (*(volatile unsigned int *)0xE000E018u)
+#define SCB_ICSR (*(volatile unsigned int *)0xE000ED04u)
+#define SYSCLK_HZ 25000000u /* the MPS2 boards' core clock */
+
+static volatile unsigned long long systick_wraps;
+
+static void systick(void)
+{
+    ++systick_wraps;
+}
+
 static void reset(void)
 {
     *(volatile unsigned int *)0xE000ED88u |= 0xFu << 20; /* CP10, CP11: full access */
     __asm volatile("dsb\n\tisb");
+    SYST_RVR = 0xFFFFFFu; /* the full 24 bits */
+    SYST_CVR = 0u;
+    SYST_CSR = 7u; /* core clock, wrap interrupt, on */
     _start();
 }
 
@@ -41,13 +59,24 @@ __attribute__((section(".vectors"), used))
 void *const cortex_m_vectors[16] = {
     (void *)(boot_stack + 16384), (void *)reset, (void *)fault, (void *)fault,
     (void *)fault, (void *)fault, (void *)fault, 0, 0, 0, 0,
-    (void *)fault, (void *)fault, 0, (void *)fault, (void *)fault};
+    (void *)fault, (void *)fault, 0, (void *)fault, (void *)systick};
 
 int clock_gettime(clockid_t clock_id, struct timespec *tp)
 {
+    unsigned long long wraps, ticks, ns;
+    unsigned int count, pending;
     (void)clock_id;
-    tp->tv_sec = 0;
-    tp->tv_nsec = 0;
+    do { /* the handler ran between the reads: read again */
+        wraps = systick_wraps;
+        count = SYST_CVR;
+        pending = SCB_ICSR & (1u << 26); /* PENDSTSET: a wrap not yet counted */
+    } while (wraps != systick_wraps);
+    /* a pending wrap before the count was read left it in the upper half (reloaded) */
+    if (pending && count > 0x7FFFFFu) ++wraps;
+    ticks = wraps * 0x1000000ull + (0xFFFFFFu - count);
+    ns = ticks * (1000000000ull / SYSCLK_HZ);
+    tp->tv_sec = (time_t)(ns / 1000000000ull);
+    tp->tv_nsec = (long)(ns % 1000000000ull);
     return 0;
 }
 
