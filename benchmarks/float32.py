@@ -25,6 +25,7 @@ import ctypes
 import subprocess
 import sys
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,7 @@ def _sources():
     return src, incs
 
 
+@lru_cache(maxsize=None)  # one compiler probe per compiler and process
 def unsupported(cc: str) -> str | None:
     """Why ``cc`` cannot build the float step, or None. The build needs GCC's
     ``-fsingle-precision-constant``: it makes every unsuffixed literal of the C step and

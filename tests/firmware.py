@@ -281,17 +281,14 @@ def max_difference(native: str, emulated: str) -> tuple[int, float]:
     return len(a), max(abs(x - y) for x, y in zip(a, b))
 
 
-def qemu_closed_loop(out: Path, args=("--exact",), opt="-O2") -> tuple[str, str]:
-    """examples/closed_loop.c built natively (gcc) and for aarch64 (static, run under
-    qemu-aarch64), same flags; returns both outputs."""
+def aarch64_closed_loop(out: Path, args=("--exact",), opt="-O2") -> str:
+    """examples/closed_loop.c built for aarch64 (static, the flags of
+    native_closed_loop) and run under qemu-aarch64; returns its output."""
     out.mkdir(parents=True, exist_ok=True)
     incs, srcs = _closed_loop_sources()
-    outputs = []
-    for cc, extra, runner in (("gcc", [], []), (QEMU_CC, ["-static"], [QEMU])):
-        exe = out / f"closed_loop_{cc}"
-        _run([cc, *STRICT, opt, *extra, *incs, *srcs, "-o", exe, "-lm"])
-        outputs.append(_run([*runner, exe, *args]).stdout)
-    return outputs[0], outputs[1]
+    exe = out / f"closed_loop_{QEMU_CC}"
+    _run([QEMU_CC, *STRICT, opt, "-static", *incs, *srcs, "-o", exe, "-lm"])
+    return _run([QEMU, exe, *args]).stdout
 
 
 def trajectory_numbers(text: str) -> list[float]:
@@ -360,20 +357,18 @@ def main() -> int:
                       f"{size['bss']} | {size['library_bytes']} | {stack['bytes']} B | "
                       f"{', '.join(ext)} |")
                 print(f"#   deepest path: {' > '.join(stack['path'])}")
+        args = ("--exact", "--filter")
+        native = native_closed_loop(Path(tmp) / "native", args)
         if have_qemu():
-            native, emulated = qemu_closed_loop(Path(tmp) / "qemu", ("--exact", "--filter"))
-            a, b = trajectory_numbers(native), trajectory_numbers(emulated)
-            diff = max(abs(x - y) for x, y in zip(a, b)) if len(a) == len(b) else float("inf")
+            n, diff = max_difference(native, aarch64_closed_loop(Path(tmp) / "qemu", args))
             print(f"# closed_loop --exact --filter: aarch64 under {QEMU} vs x86-64, "
-                  f"{len(a)} numbers, max |difference| = {diff:.3g}")
+                  f"{n} numbers, max |difference| = {diff:.3g}")
             status |= int(not diff <= 1e-12)
         else:
             print(f"# {QEMU_CC} / {QEMU} not found: qemu comparison skipped")
         if have_qemu_system():
-            native = native_closed_loop(Path(tmp) / "native", ("--exact", "--filter"))
             for target, board in BOARDS.items():
-                emulated = cortex_m_closed_loop(target, Path(tmp) / f"{target}-qemu",
-                                                ("--exact", "--filter"))
+                emulated = cortex_m_closed_loop(target, Path(tmp) / f"{target}-qemu", args)
                 n, diff = max_difference(native, emulated)
                 ins = step_instructions(emulated)
                 print(f"# closed_loop --exact --filter: {target} (bare metal, newlib) on "

@@ -58,7 +58,8 @@ def test_one_step_links_alone_with_only_libm_outside(arm_build, entry):
 
 @needs_qemu
 def test_closed_loop_on_aarch64_under_qemu_equals_x86(tmp_path):
-    native, emulated = firmware.qemu_closed_loop(tmp_path, ("--exact", "--filter"), opt="-O1")
+    native = firmware.native_closed_loop(tmp_path, ("--exact", "--filter"), opt="-O1")
+    emulated = firmware.aarch64_closed_loop(tmp_path, ("--exact", "--filter"), opt="-O1")
     a, b = firmware.trajectory_numbers(native), firmware.trajectory_numbers(emulated)
     assert len(a) == len(b) > 800
     assert max(abs(x - y) for x, y in zip(a, b)) <= 1e-12
