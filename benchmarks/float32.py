@@ -1,18 +1,24 @@
 """``python -m benchmarks.float32``: the single-precision build of ``crane_hinf_step``
-(``-DCRANE_FLOAT32``, csrc/crane_hinf.h) against the double one along the 8 built-in
-scenarios (issue 22 item 3).
+and of the two filters (``-DCRANE_FLOAT32``, csrc/crane_real.h) against the double
+one along the 8 built-in scenarios (issue 22 item 3).
 
-Two measurements, both printed:
+Three measurements, all printed:
 
 - open loop, on the same inputs: the controller inputs recorded along each
   scenario's closed loop (``bench.write_step_trace``) replayed through
   ``benchmarks/step_timing.c`` built in float and in double, P chained from step
   to step in each precision: the largest relative error of P (max-norm) and of u
   (relative to max(1, |u|)), the status counts and the median time per step;
+- the filter on the same inputs: the measurements (the true state of the double
+  closed loop plus seeded noise) and inputs of each scenario fed to the offset-free
+  filter (``crane_dhkf``) built in float (``Float32DisturbanceFilter``) and in double
+  (``cbackend.CDisturbanceFilter``): the largest error of the estimate (m, m/s, rad,
+  rad/s, N) and of P relative to max|P|, and the fallback counts;
 - closed loop: each scenario run by ``experiment.run_scenario`` (default
-  ``LoopConfig``: filter estimate, offset-free) with the float step as the
-  controller (``Float32Controller``, ctypes) and with the double C step
-  (``cbackend.CHinfController``): the state RMSE of both.
+  ``LoopConfig``: filter estimate, offset-free) three ways: all double in C
+  (``cbackend.CHinfController`` and ``cbackend.CDisturbanceFilter``), the float step
+  with the double filter, and all float (``Float32Controller`` and
+  ``Float32DisturbanceFilter``): the state RMSE of each.
 
 The float build is the C step and the generated model in float (the model's libm
 calls renamed to their float versions, ``MODEL_FLOAT_FLAGS``), gcc with
@@ -22,6 +28,7 @@ compiler without that flag (clang) is refused with the reason (:func:`unsupporte
 
 import argparse
 import ctypes
+import functools
 import subprocess
 import sys
 import tempfile
@@ -32,10 +39,12 @@ import numpy as np
 
 from crane_ctrl import bench, cbackend, cbuild, scenarios
 from crane_ctrl.controller import HinfControllerBase
-from crane_ctrl.errors import RiccatiError
+from crane_ctrl.errors import CBackendError, RiccatiError
 from crane_ctrl.experiment import run_scenario
-from crane_ctrl.loop import Tuning
+from crane_ctrl.hkf import FilterSettings, filter_arguments
+from crane_ctrl.loop import LoopConfig, Tuning
 from crane_ctrl.model import Params
+from crane_ctrl.offsetfree import DisturbanceSettings
 
 ROOT = Path(__file__).resolve().parent.parent
 FLOAT_FLAGS = ["-DCRANE_FLOAT32", "-fsingle-precision-constant", "-Wdouble-promotion"]
@@ -67,8 +76,8 @@ def unsupported(cc: str) -> str | None:
 
 
 def build(out_dir: Path, *, shared: bool, opt=None) -> Path:
-    """Build the float step: a shared library (``shared``) or
-    ``benchmarks/step_timing.c`` linked against it; ``opt`` defaults to the library's
+    """Build the float step and filters: a shared library (``shared``) or
+    ``benchmarks/step_timing.c`` linked against them; ``opt`` defaults to the library's
     flags (csrc/flags.mk). Returns the path; raises RuntimeError with the compiler's
     message if a build fails (-Werror), or :func:`unsupported`'s reason."""
     src, incs = _sources()
@@ -79,7 +88,8 @@ def build(out_dir: Path, *, shared: bool, opt=None) -> Path:
     opt = cbuild.flags()["opt"] if opt is None else opt
     pic = ["-fPIC"] if shared else []
     objs = []
-    for name, extra in (("crane_hinf.c", FLOAT_FLAGS),
+    for name, extra in (("crane_hinf.c", FLOAT_FLAGS), ("crane_hkf.c", FLOAT_FLAGS),
+                        ("crane_dhkf.c", FLOAT_FLAGS), ("crane_abi.c", FLOAT_FLAGS),
                         ("crane_version.c", ["-DCRANE_FLOAT32"]),
                         ("crane_model.c", FLOAT_FLAGS + MODEL_FLOAT_FLAGS)):
         obj = out_dir / (name[:-2] + "_f32.o")
@@ -157,17 +167,66 @@ def open_loop_errors(f32: np.ndarray, f64: np.ndarray, lengths) -> list[dict]:
     return out
 
 
-class _TuningF(ctypes.Structure):
-    _fields_ = [("Q", ctypes.c_float * 36), ("L", ctypes.c_float * 36), ("r", ctypes.c_float),
-                ("rho", ctypes.c_float), ("tol", ctypes.c_float), ("nL", ctypes.c_int),
-                ("max_iter", ctypes.c_int)]
+#: the structs of the float build (crane_real fields); it has no crane_sim_config
+FLOAT_STRUCTS = ("crane_hinf_tuning", "crane_hinf_info", "crane_hinf_block",
+                 "crane_hkf_settings", "crane_dhkf_settings")
 
 
-class _InfoF(ctypes.Structure):
-    _fields_ = [("A", ctypes.c_float * 36), ("B", ctypes.c_float * 12),
-                ("residual", ctypes.c_float), ("step", ctypes.c_float),
-                ("iterations", ctypes.c_int), ("failed_check", ctypes.c_int),
-                ("backward_error", ctypes.c_float), ("margin", ctypes.c_float)]
+def _float_type(t):
+    if t is ctypes.c_double:
+        return ctypes.c_float
+    if isinstance(t, type) and issubclass(t, ctypes.Array):
+        return _float_type(t._type_) * t._length_
+    if isinstance(t, type) and issubclass(t, ctypes.Structure):
+        return float_mirror(t)
+    return t
+
+
+@lru_cache(maxsize=None)
+def float_mirror(cls):
+    """The ctypes mirror ``cls`` of ``cbackend`` (a struct of crane_real fields) as
+    the float build lays it out: every c_double a c_float, in arrays and nested
+    structs alike. Derived, not kept by hand; :func:`check_float_layout` checks it
+    against the float library's compiler (crane_abi.c)."""
+    fields = [(name, _float_type(t)) for name, t in cls._fields_]
+    return type(cls.__name__ + "_f32", (ctypes.Structure,), {"_fields_": fields})
+
+
+def to_float(obj):
+    """A :func:`float_mirror` instance holding the values of ``obj`` (rounded to float)."""
+    out = float_mirror(type(obj))()
+    for name, t in type(obj)._fields_:
+        value = getattr(obj, name)
+        if issubclass(t, ctypes.Structure):
+            setattr(out, name, to_float(value))
+        elif issubclass(t, ctypes.Array):
+            getattr(out, name)[:] = list(value)
+        else:
+            setattr(out, name, value)
+    return out
+
+
+def check_float_layout(lib) -> None:
+    """CBackendError if a float mirror differs from the float library's struct."""
+    diff = cbackend.layout_differences(
+        lib, {n: float_mirror(cbackend.STRUCTS[n]) for n in FLOAT_STRUCTS})
+    if diff:
+        raise CBackendError(f"the float build's structs differ from their mirrors: "
+                            f"{'; '.join(diff)}")
+
+
+@lru_cache(maxsize=None)
+def load_float_library(path: Path) -> ctypes.CDLL:
+    """The float shared library of :func:`build` (``shared=True``), layout-checked."""
+    lib = ctypes.CDLL(str(path))
+    for fn in ("crane_hinf_work_size", "crane_hkf_work_size", "crane_dhkf_work_size",
+               "crane_abi_sizeof"):
+        getattr(lib, fn).restype = ctypes.c_size_t
+    lib.crane_abi_offsetof.restype = ctypes.c_long
+    lib.crane_abi_field.restype = ctypes.c_char_p
+    lib.crane_hkf_status_name.restype = ctypes.c_char_p
+    check_float_layout(lib)
+    return lib
 
 
 def _fptr(a):
@@ -183,17 +242,11 @@ class Float32Controller(HinfControllerBase):
 
     def __init__(self, params: Params, tuning: Tuning, lib_path: Path, *, policy="hold"):
         super().__init__(params, tuning, policy=policy)
-        self.lib = ctypes.CDLL(str(lib_path))
-        self.lib.crane_hinf_work_size.restype = ctypes.c_size_t
+        self.lib = load_float_library(Path(lib_path))
         size = self.lib.crane_hinf_work_size()
         self._work = np.zeros((size + 7) // 8)
-        t = _TuningF()
-        L = np.zeros(36)
-        L[: tuning.L.size] = np.asarray(tuning.L).reshape(-1, order="F")
-        t.Q[:] = np.asarray(tuning.Q).reshape(-1, order="F").tolist()
-        t.L[:] = L.tolist()
-        t.r, t.rho, t.tol, t.nL, t.max_iter = tuning.r, tuning.rho, 0.0, tuning.L.shape[1], 0
-        self._tun, self._info = t, _InfoF()
+        self._tun = to_float(cbackend.make_tuning(tuning))
+        self._info = float_mirror(cbackend.Info_C)()
         self._in = np.zeros(16, dtype=np.float32)
         self._p = np.asarray(self.p, dtype=np.float32)
         self._Pf = np.zeros(36, dtype=np.float32)
@@ -236,19 +289,147 @@ class Float32Controller(HinfControllerBase):
         return i[14:16] - self.K @ (i[0:6] - i[8:14])
 
 
-def closed_loop(lib_path: Path, names=None) -> list[dict]:
-    """Per scenario: state RMSE (6,) with the float and with the double C step."""
+class _Float32Filter:
+    """What the float filters change in their double twins (``cbackend._CFilter``):
+    the state and covariance are crane_real = float, bound to the float library; the
+    loop sees float64 copies."""
+
+    _dtype = np.float32
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._P.astype(float)
+
+    @P.setter
+    def P(self, value):
+        cbackend._CFilter.P.fset(self, value)
+
+    def update(self, y, k: int) -> np.ndarray:
+        return super().update(y, k).astype(float)
+
+
+class Float32HKF(_Float32Filter, cbackend.CHKF):
+    """``crane_hkf`` of the float build behind ``cbackend.CHKF``'s contract."""
+
+    name = "hkf-c-float32"
+
+    def __init__(self, params, x0_hat, settings: FilterSettings | None = None,
+                 Ts: float = 0.01, on_failure: str = "raise", *, lib_path):
+        p, settings, Ts_f = filter_arguments(params, settings, Ts, on_failure)
+        self.settings, self.Ts, self.on_failure = settings, Ts_f, on_failure
+        self._Q = settings.process_covariance(Ts_f)
+        self._R = settings.measurement_covariance()
+        lib = load_float_library(Path(lib_path))
+        self._bind(lib, to_float(cbackend.make_filter_settings(p, settings, Ts_f, on_failure)),
+                   lib.crane_hkf_work_size(), cbackend.as_vector(x0_hat, 6, "x0_hat"),
+                   settings.P0)
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        return self._x.astype(float)
+
+    @x_hat.setter
+    def x_hat(self, value):
+        cbackend.CHKF.x_hat.fset(self, value)
+
+
+class Float32DisturbanceFilter(_Float32Filter, cbackend.CDisturbanceFilter):
+    """``crane_dhkf`` (the offset-free filter) of the float build behind
+    ``cbackend.CDisturbanceFilter``'s contract; ``lib_path``: :func:`build`'s shared
+    library."""
+
+    name = "dhkf-c-float32"
+
+    def __init__(self, params, x0_hat, settings: FilterSettings | None = None, dist=None,
+                 Ts: float = 0.01, on_failure: str = "raise", *, lib_path):
+        p, settings, Ts_f = filter_arguments(params, settings, Ts, on_failure)
+        dist = dist or DisturbanceSettings()
+        self.settings, self.dist, self.Ts, self.on_failure = settings, dist, Ts_f, on_failure
+        lib = load_float_library(Path(lib_path))
+        self._bind(lib, to_float(cbackend.make_disturbance_settings(p, settings, dist, Ts_f,
+                                                                    on_failure)),
+                   lib.crane_dhkf_work_size(),
+                   np.concatenate([cbackend.as_vector(x0_hat, 6, "x0_hat"), np.zeros(2)]),
+                   cbackend.disturbance_prior(settings, dist))
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        return self._x[:6].astype(float)
+
+    @property
+    def d_hat(self) -> np.ndarray:
+        return self._x[6:].astype(float)
+
+    @property
+    def z_hat(self) -> np.ndarray:
+        return self._x.astype(float)
+
+    @z_hat.setter
+    def z_hat(self, value):
+        cbackend.CDisturbanceFilter.z_hat.fset(self, value)
+
+
+def filter_replay(lib_path: Path, x: np.ndarray, u: np.ndarray, *, seed: int = 0,
+                  offset_free: bool = True) -> dict:
+    """A filter in float and in double on the same inputs: the offset-free filter
+    (``crane_dhkf``), or with ``offset_free=False`` the 6-state one (``crane_hkf``).
+    y(k) = the measured components of ``x`` (N, 6) plus the default noise (seeded),
+    u(k) = ``u`` (N, 2). Max |z_f - z_d| per component (m, m/s, m, m/s, rad, rad/s and
+    for the offset-free filter N, N), max of |P_f - P_d| / max|P_d| over the samples,
+    fallback counts; a failed float sample ends the replay (its step is reported)."""
+    settings, params = FilterSettings(), Params()
+    noise = np.random.default_rng(seed).standard_normal((len(x), 3)) * settings.meas_noise_std
+    y = x[:, [0, 2, 4]] + noise
+    x0_hat = x[0].copy()
+    x0_hat[[1, 3, 5]] = 0.0
+    f32, f64 = ((Float32DisturbanceFilter, cbackend.CDisturbanceFilter) if offset_free
+                else (Float32HKF, cbackend.CHKF))
+    ff = f32(params, x0_hat, settings=settings, on_failure="hold", lib_path=lib_path)
+    fd = f64(params, x0_hat, settings=settings, on_failure="hold")
+    state = "z_hat" if offset_free else "x_hat"
+    z_err, p_err, failed = np.zeros(8 if offset_free else 6), [], None
+    for k in range(len(x)):
+        try:
+            ff.update(y[k], k)
+        except Exception as exc:  # noqa: BLE001 - reported, not hidden
+            failed = f"step {k}: {exc}"
+            break
+        fd.update(y[k], k)
+        z_err = np.maximum(z_err, np.abs(getattr(ff, state) - getattr(fd, state)))
+        p_err.append(np.abs(ff.P - fd.P).max() / np.abs(fd.P).max())
+        ff.predict(u[k])
+        fd.predict(u[k])
+    return {"samples": len(p_err), "z_err_max": z_err, "P_rel_max": float(max(p_err)),
+            "P_rel_median": float(np.median(p_err)),
+            "fallback_f32": len(ff.fallback_steps), "fallback_f64": len(fd.fallback_steps),
+            "failed": failed}
+
+
+def closed_loop(lib_path: Path, names=None, config: LoopConfig | None = None) -> list[dict]:
+    """Per scenario: the state RMSE (6,) all double in C (the C step and the C offset-free
+    filter), with the float step (the double filter) and all float (step and filter);
+    samples held by the policy; and the double run's x and u (for :func:`filter_replay`)."""
     params, tun = Params(), Tuning()
     out = []
     for sc in scenarios.get(names):
-        fc = Float32Controller(params, tun, lib_path)
-        rf = run_scenario(sc, params=params, tuning=tun, controller=fc)
-        rd = run_scenario(sc, params=params, tuning=tun,
-                          controller=cbackend.CHinfController(params, tun, policy="hold"))
-        out.append({"scenario": sc.name, "rmse_f32": np.asarray(rf.metrics["rmse"]),
-                    "rmse_f64": np.asarray(rd.metrics["rmse"]),
-                    "held_f32": len(fc.failures), "held_f64": len(rd.run.riccati_failures)})
+        kw = dict(params=params, tuning=tun, config=config)
+        rd = run_scenario(sc, controller=cbackend.CHinfController(params, tun, policy="hold"),
+                          filter_class=cbackend.CDisturbanceFilter, **kw)
+        fs = Float32Controller(params, tun, lib_path)
+        rs = run_scenario(sc, controller=fs, filter_class=cbackend.CDisturbanceFilter, **kw)
+        fa = Float32Controller(params, tun, lib_path)
+        ra = run_scenario(sc, controller=fa, filter_class=functools.partial(
+            Float32DisturbanceFilter, lib_path=lib_path), **kw)
+        out.append({"scenario": sc.name, "rmse_f64": np.asarray(rd.metrics["rmse"]),
+                    "rmse_f32_step": np.asarray(rs.metrics["rmse"]),
+                    "rmse_f32": np.asarray(ra.metrics["rmse"]),
+                    "held_f64": len(rd.run.riccati_failures), "held_f32_step": len(fs.failures),
+                    "held_f32": len(fa.failures), "x": rd.run.x, "u": rd.run.u})
     return out
+
+
+def _rel(a, b) -> float:
+    return float(np.max(np.abs(a - b) / np.maximum(b, 1e-12)))
 
 
 def main(argv=None) -> int:
@@ -280,18 +461,34 @@ def main(argv=None) -> int:
         res["timing"] = {"float": t32, "double": t64}
         print(f"  median time per step: float {t32['p50']:.2f} us, double {t64['p50']:.2f} us; "
               f"mean iterations float {t32['mean_iters']:.2f}, double {t64['mean_iters']:.2f}")
-        print("closed loop (default LoopConfig), state RMSE float / double:")
+        lib = build(tmp, shared=True)
+        loops = closed_loop(lib)
+        print("offset-free filter on the same inputs (float vs double crane_dhkf):")
+        print(f"  {'scenario':16s} {'x_R m':>8s} {'xdot m/s':>9s} {'y_R m':>8s} {'theta rad':>9s}"
+              f" {'d_x N':>8s} {'d_y N':>8s} {'max rel P':>10s} {'fallback f/d':>12s}")
+        res["filter"] = []
+        for r in loops:
+            e = filter_replay(lib, r["x"], r["u"])
+            z = e["z_err_max"]
+            res["filter"].append({"scenario": r["scenario"], **e, "z_err_max": z.tolist()})
+            print(f"  {r['scenario']:16s} {z[0]:8.1e} {z[1]:9.1e} {z[2]:8.1e} {z[4]:9.1e} "
+                  f"{z[6]:8.1e} {z[7]:8.1e} {e['P_rel_max']:10.2e} "
+                  f"{e['fallback_f32']:>6d}/{e['fallback_f64']:<5d}"
+                  + (f"  FAILED {e['failed']}" if e["failed"] else ""))
+        print("closed loop (default LoopConfig), state RMSE: all double / float step / "
+              "all float:")
         res["closed_loop"] = []
-        for r in closed_loop(build(tmp, shared=True)):
-            worst = np.max(np.abs(r["rmse_f32"] - r["rmse_f64"]) / np.maximum(r["rmse_f64"],
-                                                                                 1e-12))
-            res["closed_loop"].append({**r, "rmse_f32": r["rmse_f32"].tolist(),
-                                       "rmse_f64": r["rmse_f64"].tolist(),
-                                       "max_rel_diff": float(worst)})
-            print(f"  {r['scenario']:16s} x_R {r['rmse_f32'][0]:.5f}/{r['rmse_f64'][0]:.5f}  "
-                  f"y_R {r['rmse_f32'][2]:.5f}/{r['rmse_f64'][2]:.5f}  theta "
-                  f"{r['rmse_f32'][4]:.5f}/{r['rmse_f64'][4]:.5f}  max rel diff {worst:.2e}  "
-                  f"held {r['held_f32']}/{r['held_f64']}")
+        for r in loops:
+            rec = {k: v for k, v in r.items() if k not in ("x", "u")}
+            rec["max_rel_diff_step"] = _rel(r["rmse_f32_step"], r["rmse_f64"])
+            rec["max_rel_diff"] = _rel(r["rmse_f32"], r["rmse_f64"])
+            res["closed_loop"].append({k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                                       for k, v in rec.items()})
+            a, b, c = r["rmse_f64"], r["rmse_f32_step"], r["rmse_f32"]
+            print(f"  {r['scenario']:16s} x_R {a[0]:.5f}/{b[0]:.5f}/{c[0]:.5f}  "
+                  f"theta {a[4]:.5f}/{b[4]:.5f}/{c[4]:.5f}  max rel diff "
+                  f"{rec['max_rel_diff_step']:.1e}/{rec['max_rel_diff']:.1e}  held "
+                  f"{r['held_f64']}/{r['held_f32_step']}/{r['held_f32']}")
     if args.json:
         bench.write_json(args.json, res)
     return 0

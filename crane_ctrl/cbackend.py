@@ -162,10 +162,11 @@ def load_library(path=None) -> ctypes.CDLL:
 STRUCTS = {}  # filled below the class definitions
 
 
-def layout_differences(lib) -> list:
-    """Where the ctypes mirrors differ from the C structs (crane_abi.c): list of str."""
+def layout_differences(lib, structs=None) -> list:
+    """Where the ctypes mirrors ``structs`` (C name -> class; default ``STRUCTS``) differ
+    from the C structs of ``lib`` (crane_abi.c): list of str."""
     out = []
-    for cname, cls in STRUCTS.items():
+    for cname, cls in (STRUCTS if structs is None else structs).items():
         size = lib.crane_abi_sizeof(cname.encode())
         if size != ctypes.sizeof(cls):
             out.append(f"sizeof({cname}) is {size} in C, {ctypes.sizeof(cls)} in Python")
@@ -565,15 +566,16 @@ class _CFilter:
     failed condition / a not-PD covariance exactly as their Python twin words it."""
 
     _update_fn = _predict_fn = _state_name = None
+    _dtype = np.float64  # crane_real of the library (the float32 build: benchmarks.float32)
 
     def _bind(self, lib, settings_c, work_bytes, x0, P0):
         self.lib = lib
         self._s = settings_c
         self._work = Workspace(work_bytes)
-        self._x = np.array(x0, dtype=float)
-        self._P = np.asfortranarray(np.array(P0, dtype=float))
-        self._y = np.zeros(3)
-        self._u = np.zeros(NU)
+        self._x = np.array(x0, dtype=self._dtype)
+        self._P = np.asfortranarray(np.array(P0, dtype=self._dtype))
+        self._y = np.zeros(3, dtype=self._dtype)
+        self._u = np.zeros(NU, dtype=self._dtype)
         self._fb = ctypes.c_int(0)
         self.fallback_steps: list[int] = []
         self.status = None

@@ -95,7 +95,7 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
                  tuning: Tuning | None = None, config: LoopConfig | None = None,
                  filter_settings=None, seed: int = 0, reference=None, controller=None,
                  geom=None, name: str | None = None,
-                 disturbance_settings=None) -> ScenarioResult:
+                 disturbance_settings=None, filter_class=None) -> ScenarioResult:
     """One closed-loop run of a scenario on the nonlinear plant, with its metrics.
 
     Parameters
@@ -104,7 +104,7 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
         Start (rest at ``x0()``) and target.
     params : Params, the controller's (and filter's) model; default nominal.
     plant_params : Params, the true crane; default ``params``.
-    tuning, config, filter_settings, seed, disturbance_settings : as for
+    tuning, config, filter_settings, seed, disturbance_settings, filter_class : as for
         :func:`crane_ctrl.loop.run_loop`.
     reference : object with ``at(t) -> (x_d, u_d)``; default a setpoint step to the
         target at t = 0 (``refs.Setpoint``).
@@ -132,7 +132,8 @@ def run_scenario(scenario, *, params: Params | None = None, plant_params: Params
     run = loop.run_loop(reference, scenario.x0(), params=params, plant_params=plant_params,
                         tuning=tuning, config=config, filter_settings=filter_settings,
                         seed=seed, name=name, controller=controller,
-                        disturbance_settings=disturbance_settings, geom=geom)
+                        disturbance_settings=disturbance_settings, geom=geom,
+                        filter_class=filter_class)
     wall = time.perf_counter() - tic
     settling_time, converged = settled(run.t, run.x, run.x_d[-1])
     metrics = {

@@ -76,7 +76,7 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
              tuning: Tuning | None = None, config: LoopConfig | None = None,
              filter_settings=None, seed: int = 0, name: str = "run",
              rho_schedule=None, controller=None, disturbance_settings=None,
-             geom=None) -> RunResult:
+             geom=None, filter_class=None) -> RunResult:
     """One closed-loop run on the nonlinear plant.
 
     Parameters
@@ -91,6 +91,11 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     rho_schedule : optional callable k -> rho (tests force infeasible rho mid-run)
     disturbance_settings : offsetfree.DisturbanceSettings for ``config.offset_free``
     geom : cables.CableGeometry of ``config.tension_projection`` (default geometry)
+    filter_class : optional class of the run's filter in place of
+        ``offsetfree.DisturbanceFilter`` (with ``config.offset_free``) or
+        ``hkf.HInfKalmanFilter``: the same constructor arguments and contract, e.g.
+        ``cbackend.CDisturbanceFilter`` or the float32 build's
+        (``benchmarks.float32``); needs a per-sample backend
 
     Returns
     -------
@@ -135,10 +140,14 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         _check_weighing(reference, config, controller)
     if config.backend == AUTO and controller is None:  # the backend this run uses, recorded
         config = dataclasses.replace(config, backend=resolve_backend(
-            config, rho_schedule=rho_schedule, per_sample=weighing))
+            config, rho_schedule=rho_schedule,
+            per_sample=weighing or filter_class is not None))
     if config.backend in WHOLE_LOOP and controller is None:
         if rho_schedule is not None:
             raise ValueError(f"rho_schedule is not supported by backend {config.backend!r}")
+        if filter_class is not None:
+            raise ValueError(f"filter_class is not supported by backend {config.backend!r} "
+                             f"(its filter is in C); per-sample backends: fast, reference, c")
         return WHOLE_LOOP[config.backend](
             reference, x0, params=params, plant_params=plant_params, tuning=tuning,
             config=config, filter_settings=filter_settings,
@@ -154,7 +163,8 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     if config.tension_projection:
         _attach_projection(controller, config, geom)
 
-    filt, noise_std = _make_filter(x, params, config, filter_settings, disturbance_settings)
+    filt, noise_std = _make_filter(x, params, config, filter_settings, disturbance_settings,
+                                   filter_class)
     if filt is not None:  # checked once here; x is the plant's, finite by construction
         noise_std = measure_arguments(x, rng, noise_std)[1]
     DH = np.zeros((N, 2)) if config.offset_free else None
@@ -321,21 +331,24 @@ def _attach_projection(controller, config: LoopConfig, geom) -> None:
                           torque_limit=config.torque_limit))
 
 
-def _make_filter(x0, params, config, filter_settings, disturbance_settings):
+def _make_filter(x0, params, config, filter_settings, disturbance_settings,
+                 filter_class=None):
     """(filter or None, measurement noise std (3,)) of a run: the H-infinity Kalman
-    filter for the estimate, its disturbance-augmented form for offset-free tracking."""
+    filter for the estimate, its disturbance-augmented form for offset-free tracking
+    (``filter_class``, if given, in place of either)."""
     if not (config.state_source == "estimate" or config.offset_free):
         return None, None
     filter_settings = filter_settings or FilterSettings()
     x0_hat = x0.copy()
     x0_hat[[1, 3, 5]] = 0.0  # velocities are not measured
     if config.offset_free:
-        filt = DisturbanceFilter(params, x0_hat, settings=filter_settings,
-                                 dist=disturbance_settings, Ts=config.Ts,
-                                 on_failure=config.riccati_policy)
+        filt = (filter_class or DisturbanceFilter)(
+            params, x0_hat, settings=filter_settings, dist=disturbance_settings,
+            Ts=config.Ts, on_failure=config.riccati_policy)
     else:
-        filt = HInfKalmanFilter(params, x0_hat, settings=filter_settings, Ts=config.Ts,
-                                on_failure=config.riccati_policy)
+        filt = (filter_class or HInfKalmanFilter)(
+            params, x0_hat, settings=filter_settings, Ts=config.Ts,
+            on_failure=config.riccati_policy)
     noise_std = (filt.settings.meas_noise_std if config.state_source == "estimate"
                  else np.zeros(3))
     return filt, noise_std

@@ -6,7 +6,9 @@
 #include "crane_dhkf.h"
 #include "crane_hinf.h"
 #include "crane_hkf.h"
+#ifndef CRANE_FLOAT32 /* the float32 build has no closed loop (crane_real.h) */
 #include "crane_sim.h"
+#endif
 
 typedef struct {
     const char *type;
@@ -32,6 +34,7 @@ static const crane_abi_entry FIELDS[] = {
     F(crane_hkf_settings, substeps), F(crane_hkf_settings, hold),
     F(crane_dhkf_settings, base), F(crane_dhkf_settings, q), F(crane_dhkf_settings, q_x_rest),
     F(crane_dhkf_settings, motion_speed), F(crane_dhkf_settings, motion_rate),
+#ifndef CRANE_FLOAT32
     F(crane_sim_config, p_model), F(crane_sim_config, p_plant), F(crane_sim_config, Ts),
     F(crane_sim_config, substeps), F(crane_sim_config, n), F(crane_sim_config, use_filter),
     F(crane_sim_config, hold), F(crane_sim_config, mass_estimate),
@@ -41,6 +44,7 @@ static const crane_abi_entry FIELDS[] = {
     F(crane_cable_limits, torque_limit), F(crane_cable_limits, drum),
     F(crane_sim_config, n_rho_fallback), F(crane_sim_config, rho_fallback),
     F(crane_sim_config, rho_backoff),
+#endif
 };
 
 #undef F
@@ -56,8 +60,10 @@ static const crane_abi_size SIZES[] = {
     { "crane_hinf_block", sizeof(crane_hinf_block) },
     { "crane_hkf_settings", sizeof(crane_hkf_settings) },
     { "crane_dhkf_settings", sizeof(crane_dhkf_settings) },
+#ifndef CRANE_FLOAT32
     { "crane_sim_config", sizeof(crane_sim_config) },
     { "crane_cable_limits", sizeof(crane_cable_limits) },
+#endif
 };
 
 size_t crane_abi_sizeof(const char *type)

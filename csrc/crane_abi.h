@@ -19,7 +19,9 @@ extern "C" {
 #endif
 
 /* sizeof the named struct (crane_hinf_tuning, crane_hinf_info, crane_hinf_block,
- * crane_hkf_settings, crane_dhkf_settings, crane_sim_config), 0 if the name is unknown. */
+ * crane_hkf_settings, crane_dhkf_settings, crane_sim_config, crane_cable_limits; the
+ * CRANE_FLOAT32 build has no crane_sim_config and crane_cable_limits), 0 if the name
+ * is unknown. */
 CRANE_API size_t crane_abi_sizeof(const char *type);
 
 /* offsetof(type, field) in bytes, -1 if the type or the field is unknown. */

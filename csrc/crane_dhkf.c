@@ -36,11 +36,11 @@ static int settings_ok(const crane_dhkf_settings *ds)
 
 /* The update into zo / Po: the shared update with W_aug = blockdiag(W, 0) (the
  * H-infinity inflation acts on the crane states only). */
-static crane_hkf_status update_into(const crane_dhkf_settings *ds, const double *y,
-                                    const double *z, const double *P, double *zo,
-                                    double *Po, int *fb)
+static crane_hkf_status update_into(const crane_dhkf_settings *ds, const crane_real *y,
+                                    const crane_real *z, const crane_real *P, crane_real *zo,
+                                    crane_real *Po, int *fb)
 {
-    double W[NZ * NZ];
+    crane_real W[NZ * NZ];
     int i, j;
     memset(W, 0, sizeof W);
     for (j = 0; j < NX; ++j) {
@@ -49,16 +49,16 @@ static crane_hkf_status update_into(const crane_dhkf_settings *ds, const double 
     return crane_kf_update(&ds->base, W, NZ, y, z, P, zo, Po, fb);
 }
 
-crane_hkf_status crane_dhkf_expm(const double A[64], double Ts, double Ad[64],
+crane_hkf_status crane_dhkf_expm(const crane_real A[64], crane_real Ts, crane_real Ad[64],
                                  int *squarings)
 {
     return crane_kf_expm(A, Ts, Ad, squarings, NZ);
 }
 
 /* Intensity of d_x over the next sample (DisturbanceSettings.q_at) at the corrected z. */
-static double q_x_at(const crane_dhkf_settings *ds, const double *z)
+static crane_real q_x_at(const crane_dhkf_settings *ds, const crane_real *z)
 {
-    double a, b, m;
+    crane_real a, b, m;
     if (!(ds->q_x_rest > 0.0)) return ds->q[0];
     a = z[1] / ds->motion_speed;
     b = z[5] / ds->motion_rate;
@@ -68,9 +68,9 @@ static double q_x_at(const crane_dhkf_settings *ds, const double *z)
 }
 
 /* The time update into zo / Po. */
-static crane_hkf_status predict_into(const crane_dhkf_settings *ds, const double *u,
-                                     const double *z, const double *P, double *zo,
-                                     double *Po, crane_dhkf_work *w)
+static crane_hkf_status predict_into(const crane_dhkf_settings *ds, const crane_real *u,
+                                     const crane_real *z, const crane_real *P, crane_real *zo,
+                                     crane_real *Po, crane_dhkf_work *w)
 {
     const crane_hkf_settings *s = &ds->base;
     crane_hkf_status st;
@@ -107,11 +107,11 @@ static crane_hkf_status predict_into(const crane_dhkf_settings *ds, const double
     return CRANE_HKF_OK;
 }
 
-crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const double y[3],
-                                   double z_hat[8], double P[64], int *fallback,
+crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const crane_real y[3],
+                                   crane_real z_hat[8], crane_real P[64], int *fallback,
                                    crane_dhkf_work *work)
 {
-    double zo[8], Po[64];
+    crane_real zo[8], Po[64];
     int fb = 0;
     crane_hkf_status st;
     if (fallback != NULL) *fallback = 0;
@@ -127,10 +127,10 @@ crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const double y[
     return CRANE_HKF_OK;
 }
 
-crane_hkf_status crane_dhkf_predict(const crane_dhkf_settings *s, const double u[2],
-                                    double z_hat[8], double P[64], crane_dhkf_work *work)
+crane_hkf_status crane_dhkf_predict(const crane_dhkf_settings *s, const crane_real u[2],
+                                    crane_real z_hat[8], crane_real P[64], crane_dhkf_work *work)
 {
-    double zo[8], Po[64];
+    crane_real zo[8], Po[64];
     crane_hkf_status st;
     if (work == NULL || u == NULL || z_hat == NULL || P == NULL || !settings_ok(s) ||
         !crane_kf_all_finite(u, 2) || !crane_kf_all_finite(z_hat, NZ) ||

@@ -30,7 +30,7 @@
  *         q_x' = q_x_rest + (q_x - q_x_rest) s   (q_x_rest <= 0: q_x' = q_x)
  *   P^-(k+1) = sym(A_d P A_d' + Q_aug)
  *
- * Conventions as crane_hkf.h: doubles, SI units, matrices column-major;
+ * Conventions as crane_hkf.h: crane_real, SI units, matrices column-major;
  *   z 8: [x_R, xdot_R, y_R, ydot_R, theta, thetadot, d_x N, d_y N]
  *   P 8x8 (64) symmetric covariance of z. The caller builds P^-(0) (e.g.
  *   blockdiag(P0, diag(P0_d))) and z^-(0) (e.g. [x0_hat, 0, 0]).
@@ -62,21 +62,21 @@ extern "C" {
 typedef struct {
     crane_hkf_settings base; /* p, W (6x6), Q (6x6, crane-state block per sample), R,
                                 theta_bar, Ts, substeps, hold: as crane_hkf */
-    double q[2];             /* random-walk intensities (q_x, q_y) N^2/s (q_x while
+    crane_real q[2];             /* random-walk intensities (q_x, q_y) N^2/s (q_x while
                                 moving), > 0; per sample Q_d = diag(q) Ts */
-    double q_x_rest;         /* intensity of d_x at rest N^2/s; <= 0: no schedule */
-    double motion_speed;     /* scale of xdot_R in the motion indicator m/s, > 0 */
-    double motion_rate;      /* scale of thetadot rad/s, > 0 */
+    crane_real q_x_rest;         /* intensity of d_x at rest N^2/s; <= 0: no schedule */
+    crane_real motion_speed;     /* scale of xdot_R in the motion indicator m/s, > 0 */
+    crane_real motion_rate;      /* scale of thetadot rad/s, > 0 */
 } crane_dhkf_settings;
 
 /* Scratch, owned by the caller (one per filter); any content, no initialisation
  * needed (crane_hkf.h, "Work struct"). */
 typedef struct {
-    double x[6], xn[6], ud[2], A[36], B[12], Aa[64], Ad[64], P[64], T[64];
-    double w[CRANE_HKF_RK4_W];
+    crane_real x[6], xn[6], ud[2], A[36], B[12], Aa[64], Ad[64], P[64], T[64];
+    crane_real w[CRANE_HKF_RK4_W];
     int iw[CRANE_HKF_RK4_IW];
-    const double *arg[8];
-    double *res[8];
+    const crane_real *arg[8];
+    crane_real *res[8];
 } crane_dhkf_work;
 
 /* sizeof(crane_dhkf_work), for callers (e.g. ctypes) that allocate it opaquely. */
@@ -89,8 +89,8 @@ CRANE_API size_t crane_dhkf_work_size(void);
  *   P[64]      in: P^-(k) (lower triangle read by the Cholesky); out: posterior (on OK)
  *   fallback   out, may be NULL: 1 if theta_bar = 0 was used (hold), else 0
  */
-CRANE_API crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const double y[3],
-                                             double z_hat[8], double P[64], int *fallback,
+CRANE_API crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const crane_real y[3],
+                                             crane_real z_hat[8], crane_real P[64], int *fallback,
                                              crane_dhkf_work *work);
 
 /*
@@ -99,15 +99,15 @@ CRANE_API crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const
  *   z_hat[8]   in: corrected z(k); out: z^-(k+1)                     (written on OK)
  *   P[64]      in: posterior; out: P^-(k+1) = sym(A_d P A_d' + Q_aug)  (written on OK)
  */
-CRANE_API crane_hkf_status crane_dhkf_predict(const crane_dhkf_settings *s, const double u[2],
-                                              double z_hat[8], double P[64], crane_dhkf_work *work);
+CRANE_API crane_hkf_status crane_dhkf_predict(const crane_dhkf_settings *s, const crane_real u[2],
+                                              crane_real z_hat[8], crane_real P[64], crane_dhkf_work *work);
 
 /*
  * A_d = expm(A Ts) for an 8x8 A (column-major) by the method above.
  *   squarings, may be NULL: out, the number of squarings (4 up to ||A Ts||_1 = 2).
  * CRANE_HKF_BAD_INPUT for non-finite A or Ts, or ||A Ts||_1 > 2^60.
  */
-CRANE_API crane_hkf_status crane_dhkf_expm(const double A[64], double Ts, double Ad[64],
+CRANE_API crane_hkf_status crane_dhkf_expm(const crane_real A[64], crane_real Ts, crane_real Ad[64],
                                            int *squarings);
 
 #ifdef __cplusplus

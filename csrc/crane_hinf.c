@@ -9,22 +9,7 @@
 #include <math.h>
 #include <string.h>
 
-/* libm in the step's precision (<tgmath.h> would do this, but newlib's is unusable) */
-#ifdef CRANE_FLOAT32
-#define R_FABS fabsf
-#define R_SQRT sqrtf
-#define R_LOG logf
-#define R_EXP expf
-#else
-#define R_FABS fabs
-#define R_SQRT sqrt
-#define R_LOG log
-#define R_EXP exp
-#endif
-
-#if defined(CRANE_FLOAT32) && !defined(casadi_real)
-#define casadi_real float /* the generated model in the step's precision (build it alike) */
-#endif
+#include "crane_precision.h" /* R_FABS, ...; before crane_model.h: casadi_real */
 #include "crane_model.h"
 
 /* The warm step (step_body) compiled twice on x86-64 with GCC >= 6 and an ELF loader

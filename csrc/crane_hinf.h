@@ -84,21 +84,15 @@
 
 #include <stddef.h>
 
+#include "crane_real.h"
 #include "crane_version.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/* Precision. The default build is double. -DCRANE_FLOAT32 (the generated model with
- * -Dcasadi_real=float -include crane_model_float32.h; benchmarks/float32.py) builds
- * the whole step in single precision for FPUs such as the Cortex-M4F's, with its own
- * tolerances below (measured accuracy and its limits: docs/c-library.md). */
-#ifdef CRANE_FLOAT32
-typedef float crane_real;
-#else
-typedef double crane_real;
-#endif
+/* crane_real: double, or float in the CRANE_FLOAT32 build (crane_real.h); the float
+ * build's own tolerances are below (measured accuracy and limits: docs/c-library.md). */
 
 #define CRANE_NX 6
 #define CRANE_NU 2

@@ -31,15 +31,15 @@ const char *crane_hkf_status_name(crane_hkf_status status)
     return "unknown status";
 }
 
-crane_hkf_status crane_hkf_expm(const double A[36], double Ts, double Ad[36], int *squarings)
+crane_hkf_status crane_hkf_expm(const crane_real A[36], crane_real Ts, crane_real Ad[36], int *squarings)
 {
     return crane_kf_expm(A, Ts, Ad, squarings, N);
 }
 
 /* The time update into xo / Po. */
-static crane_hkf_status predict_into(const crane_hkf_settings *s, const double *u,
-                                     const double *x_hat, const double *P, double *xo,
-                                     double *Po, crane_hkf_work *w)
+static crane_hkf_status predict_into(const crane_hkf_settings *s, const crane_real *u,
+                                     const crane_real *x_hat, const crane_real *P, crane_real *xo,
+                                     crane_real *Po, crane_hkf_work *w)
 {
     /* xhat^-(k+1): RK4 substeps with u held (Eq 71, corrected); A at (xhat(k), u(k)) */
     crane_hkf_status st = crane_kf_model_step(s, x_hat, u, w->x, w->A, w->B, w->xn, w->arg,
@@ -55,11 +55,11 @@ static crane_hkf_status predict_into(const crane_hkf_settings *s, const double *
     return CRANE_HKF_OK;
 }
 
-crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const double y[3],
-                                  double x_hat[6], double P[36], int *fallback,
+crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const crane_real y[3],
+                                  crane_real x_hat[6], crane_real P[36], int *fallback,
                                   crane_hkf_work *work)
 {
-    double xo[6], Po[36];
+    crane_real xo[6], Po[36];
     int fb = 0;
     crane_hkf_status st;
     if (fallback != NULL) *fallback = 0;
@@ -75,10 +75,10 @@ crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const double y[3]
     return CRANE_HKF_OK;
 }
 
-crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const double u[2],
-                                   double x_hat[6], double P[36], crane_hkf_work *work)
+crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const crane_real u[2],
+                                   crane_real x_hat[6], crane_real P[36], crane_hkf_work *work)
 {
-    double xo[6], Po[36];
+    crane_real xo[6], Po[36];
     crane_hkf_status st;
     if (work == NULL || u == NULL || x_hat == NULL || P == NULL || !crane_kf_settings_ok(s) ||
         !crane_kf_all_finite(u, 2) || !crane_kf_all_finite(x_hat, N) ||
@@ -91,11 +91,11 @@ crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const double u[2
     return CRANE_HKF_OK;
 }
 
-crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const double y[3],
-                                const double u[2], double x_hat[6], double P[36],
-                                double x_post[6], int *fallback, crane_hkf_work *work)
+crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const crane_real y[3],
+                                const crane_real u[2], crane_real x_hat[6], crane_real P[36],
+                                crane_real x_post[6], int *fallback, crane_hkf_work *work)
 {
-    double xc[6], Pc[36], xo[6], Po[36];
+    crane_real xc[6], Pc[36], xo[6], Po[36];
     int fb = 0;
     crane_hkf_status st;
     if (fallback != NULL) *fallback = 0;

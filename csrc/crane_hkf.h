@@ -28,7 +28,8 @@
  *   P^-(k+1) = sym(A_d P A_d' + Q)
  * sym(X) = (X + X') / 2.
  *
- * Conventions: all arrays double, dense, matrices COLUMN-MAJOR (element
+ * Conventions: all arrays crane_real (crane_real.h: double; float in the
+ * CRANE_FLOAT32 build), dense, matrices COLUMN-MAJOR (element
  * (i, j) of an n-row matrix is M[i + n*j]); SI units.
  *   x (xhat)  6: [x_R m, xdot_R m/s, y_R m (up), ydot_R m/s, theta rad, thetadot rad/s]
  *   u         2: [F1 N (on the cart along x), F2 N (along y)]
@@ -48,7 +49,7 @@
  *
  * Input range (anything outside it returns CRANE_HKF_BAD_INPUT before any
  * arithmetic, nothing written but *fallback = 0): no NULL pointer except
- * fallback / x_post; every double of y, u, x_hat, P and the settings finite;
+ * fallback / x_post; every number of y, u, x_hat, P and the settings finite;
  * |y_i| <= CRANE_HKF_Y_MAX; p[i] > 0, theta_bar >= 0, Ts > 0,
  * 1 <= substeps <= CRANE_HKF_MAX_SUBSTEPS, hold 0 or 1; R positive definite
  * (checked by Cholesky). Inside the range every result is either CRANE_HKF_OK
@@ -67,6 +68,7 @@
 
 #include <stddef.h>
 
+#include "crane_real.h"
 #include "crane_version.h"
 
 #ifdef __cplusplus
@@ -97,12 +99,12 @@ typedef enum {
 
 /* Filter constants (fill every field; nothing is precomputed). */
 typedef struct {
-    double p[4];      /* filter model parameters [M, m, L3, g], > 0 */
-    double W[36];     /* 6x6 symmetric PSD weight W of Eq 70, column-major */
-    double Q[36];     /* 6x6 process covariance Q (discrete, per sample), column-major */
-    double R[9];      /* 3x3 measurement covariance R, symmetric PD, column-major */
-    double theta_bar; /* H-infinity level of Eq 70, >= 0 (0: extended Kalman filter) */
-    double Ts;        /* sampling period s, > 0 */
+    crane_real p[4];      /* filter model parameters [M, m, L3, g], > 0 */
+    crane_real W[36];     /* 6x6 symmetric PSD weight W of Eq 70, column-major */
+    crane_real Q[36];     /* 6x6 process covariance Q (discrete, per sample), column-major */
+    crane_real R[9];      /* 3x3 measurement covariance R, symmetric PD, column-major */
+    crane_real theta_bar; /* H-infinity level of Eq 70, >= 0 (0: extended Kalman filter) */
+    crane_real Ts;        /* sampling period s, > 0 */
     int substeps;     /* RK4 substeps per sample, 1..CRANE_HKF_MAX_SUBSTEPS */
     int hold;         /* 0: condition failure -> CRANE_HKF_FILTER_CONDITION;
                          1: use theta_bar = 0 for that step, *fallback = 1 */
@@ -111,11 +113,11 @@ typedef struct {
 /* Scratch, owned by the caller (one per filter); any content, no initialisation
  * needed (see "Work struct" above). */
 typedef struct {
-    double x[6], xn[6], A[36], B[12], Ad[36], P[36], T[36];
-    double w[CRANE_HKF_RK4_W];
+    crane_real x[6], xn[6], A[36], B[12], Ad[36], P[36], T[36];
+    crane_real w[CRANE_HKF_RK4_W];
     int iw[CRANE_HKF_RK4_IW];
-    const double *arg[8];
-    double *res[8];
+    const crane_real *arg[8];
+    crane_real *res[8];
 } crane_hkf_work;
 
 /* sizeof(crane_hkf_work), for callers (e.g. ctypes) that allocate it opaquely. */
@@ -131,8 +133,8 @@ CRANE_API size_t crane_hkf_work_size(void);
  *   fallback   out, may be NULL: 1 if theta_bar = 0 was used (hold), else 0
  *   work       scratch, not NULL
  */
-CRANE_API crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const double y[3],
-                                            double x_hat[6], double P[36], int *fallback,
+CRANE_API crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const crane_real y[3],
+                                            crane_real x_hat[6], crane_real P[36], int *fallback,
                                             crane_hkf_work *work);
 
 /*
@@ -143,8 +145,8 @@ CRANE_API crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const d
  *   P[36]      in: posterior covariance; out: P^-(k+1) = sym(A_d P A_d' + Q) (on OK)
  *   work       scratch, not NULL
  */
-CRANE_API crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const double u[2],
-                                             double x_hat[6], double P[36], crane_hkf_work *work);
+CRANE_API crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const crane_real u[2],
+                                             crane_real x_hat[6], crane_real P[36], crane_hkf_work *work);
 
 /*
  * One full sample: update with y(k), then predict with u(k). All or nothing:
@@ -153,9 +155,9 @@ CRANE_API crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const 
  *   P[36]      in: P^-(k);    out: P^-(k+1)
  *   x_post[6]  out, may be NULL: corrected estimate xhat(k) (what the controller uses)
  */
-CRANE_API crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const double y[3],
-                                          const double u[2], double x_hat[6], double P[36],
-                                          double x_post[6], int *fallback, crane_hkf_work *work);
+CRANE_API crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const crane_real y[3],
+                                          const crane_real u[2], crane_real x_hat[6], crane_real P[36],
+                                          crane_real x_post[6], int *fallback, crane_hkf_work *work);
 
 /*
  * A_d = expm(A Ts) by the method described above (Taylor 10 + squarings).
@@ -163,7 +165,7 @@ CRANE_API crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const dou
  *   squarings, may be NULL: out, the number of squarings used (4 up to ||A Ts||_1 = 2).
  * CRANE_HKF_BAD_INPUT for non-finite A or Ts, or ||A Ts||_1 > 2^60.
  */
-CRANE_API crane_hkf_status crane_hkf_expm(const double A[36], double Ts, double Ad[36],
+CRANE_API crane_hkf_status crane_hkf_expm(const crane_real A[36], crane_real Ts, crane_real Ad[36],
                                           int *squarings);
 
 /* Short English name of a status ("ok", "filter condition", ...). */

@@ -31,6 +31,7 @@
 #include <string.h>
 
 #include "crane_hkf.h"
+#include "crane_precision.h" /* before crane_model.h: its casadi_real */
 #include "crane_model.h"
 
 #define CRANE_KF_MAXN 8
@@ -38,7 +39,7 @@
 #define CRANE_KF_NY 3
 
 
-static inline int crane_kf_all_finite(const double *v, int n)
+static inline int crane_kf_all_finite(const crane_real *v, int n)
 {
     int i;
     for (i = 0; i < n; ++i) {
@@ -47,11 +48,11 @@ static inline int crane_kf_all_finite(const double *v, int n)
     return 1;
 }
 
-static inline int crane_kf_measurement_ok(const double *y)
+static inline int crane_kf_measurement_ok(const crane_real *y)
 {
     int i;
     for (i = 0; i < CRANE_KF_NY; ++i) {
-        if (!(fabs(y[i]) <= CRANE_HKF_Y_MAX)) return 0; /* also false for NaN */
+        if (!(R_FABS(y[i]) <= CRANE_HKF_Y_MAX)) return 0; /* also false for NaN */
     }
     return 1;
 }
@@ -74,12 +75,12 @@ static inline int crane_kf_settings_ok(const crane_hkf_settings *s)
 }
 
 /* C = A B, n x n column-major (C must not alias A or B). */
-static inline void crane_kf_mul(const double *A, const double *B, double *C, int n)
+static inline void crane_kf_mul(const crane_real *A, const crane_real *B, crane_real *C, int n)
 {
     int i, j, k;
     for (j = 0; j < n; ++j) {
         for (i = 0; i < n; ++i) {
-            double s = 0.0;
+            crane_real s = 0.0;
             for (k = 0; k < n; ++k) s += A[i + n * k] * B[k + n * j];
             C[i + n * j] = s;
         }
@@ -87,12 +88,12 @@ static inline void crane_kf_mul(const double *A, const double *B, double *C, int
 }
 
 /* M <- (M + M') / 2 */
-static inline void crane_kf_symmetrise(double *M, int n)
+static inline void crane_kf_symmetrise(crane_real *M, int n)
 {
     int i, j;
     for (j = 0; j < n; ++j) {
         for (i = j + 1; i < n; ++i) {
-            double a = 0.5 * (M[i + n * j] + M[j + n * i]);
+            crane_real a = 0.5 * (M[i + n * j] + M[j + n * i]);
             M[i + n * j] = a;
             M[j + n * i] = a;
         }
@@ -101,18 +102,18 @@ static inline void crane_kf_symmetrise(double *M, int n)
 
 /* Lower Cholesky factor Lc of M (lower triangle read; the strict upper triangle
  * of Lc is zeroed, like LAPACK dpotrf + clean). 1 if M is positive definite. */
-static inline int crane_kf_cholesky(const double *M, int n, double *Lc)
+static inline int crane_kf_cholesky(const crane_real *M, int n, crane_real *Lc)
 {
     int i, j, k;
     for (j = 0; j < n; ++j) {
-        double d = M[j + n * j];
+        crane_real d = M[j + n * j];
         for (k = 0; k < j; ++k) d -= Lc[j + n * k] * Lc[j + n * k];
         if (!(d > 0.0) || !isfinite(d)) return 0;
-        d = sqrt(d);
+        d = R_SQRT(d);
         Lc[j + n * j] = d;
         for (i = 0; i < j; ++i) Lc[i + n * j] = 0.0;
         for (i = j + 1; i < n; ++i) {
-            double s = M[i + n * j];
+            crane_real s = M[i + n * j];
             for (k = 0; k < j; ++k) s -= Lc[i + n * k] * Lc[j + n * k];
             Lc[i + n * j] = s / d;
         }
@@ -121,14 +122,14 @@ static inline int crane_kf_cholesky(const double *M, int n, double *Lc)
 }
 
 /* Inverse of a lower-triangular matrix with nonzero diagonal (Li lower too). */
-static inline void crane_kf_tri_inverse(const double *L, double *Li, int n)
+static inline void crane_kf_tri_inverse(const crane_real *L, crane_real *Li, int n)
 {
     int i, j, k;
-    memset(Li, 0, sizeof(double) * (size_t)(n * n));
+    memset(Li, 0, sizeof(crane_real) * (size_t)(n * n));
     for (j = 0; j < n; ++j) {
         Li[j + n * j] = 1.0 / L[j + n * j];
         for (i = j + 1; i < n; ++i) {
-            double s = 0.0;
+            crane_real s = 0.0;
             for (k = j; k < i; ++k) s += L[i + n * k] * Li[k + n * j];
             Li[i + n * j] = -s / L[i + n * i];
         }
@@ -136,15 +137,15 @@ static inline void crane_kf_tri_inverse(const double *L, double *Li, int n)
 }
 
 /* S = I + sym(L' M L) */
-static inline void crane_kf_scaled_condition(const double *L, const double *M, double *S,
+static inline void crane_kf_scaled_condition(const crane_real *L, const crane_real *M, crane_real *S,
                                              int n)
 {
-    double T[CRANE_KF_NN];
+    crane_real T[CRANE_KF_NN];
     int i, j, k;
     crane_kf_mul(M, L, T, n);
     for (j = 0; j < n; ++j) {
         for (i = 0; i < n; ++i) {
-            double s = 0.0;
+            crane_real s = 0.0;
             for (k = 0; k < n; ++k) s += L[k + n * i] * T[k + n * j];
             S[i + n * j] = s;
         }
@@ -154,9 +155,9 @@ static inline void crane_kf_scaled_condition(const double *L, const double *M, d
 }
 
 /* R^-1 (3x3) by the adjugate, after a Cholesky PD check of R. 0 if R not PD. */
-static inline int crane_kf_inverse3(const double *R, double *Ri)
+static inline int crane_kf_inverse3(const crane_real *R, crane_real *Ri)
 {
-    double Lr[9], det;
+    crane_real Lr[9], det;
     int i;
     if (!crane_kf_cholesky(R, CRANE_KF_NY, Lr)) return 0;
     Ri[0] = R[4] * R[8] - R[7] * R[5];
@@ -174,16 +175,16 @@ static inline int crane_kf_inverse3(const double *R, double *Ri)
     return 1;
 }
 
-static inline crane_hkf_status crane_kf_update(const crane_hkf_settings *s, const double *W,
-                                               int n, const double *y, const double *x,
-                                               const double *P, double *xo, double *Po,
+static inline crane_hkf_status crane_kf_update(const crane_hkf_settings *s, const crane_real *W,
+                                               int n, const crane_real *y, const crane_real *x,
+                                               const crane_real *P, crane_real *xo, crane_real *Po,
                                                int *fb)
 {
-    double Ri[9], CtRi[CRANE_KF_MAXN * CRANE_KF_NY], CtRiC[CRANE_KF_NN], M[CRANE_KF_NN];
-    double L[CRANE_KF_NN];
-    double S[CRANE_KF_NN], Lc[CRANE_KF_NN];
-    double Lci[CRANE_KF_NN], X[CRANE_KF_NN];
-    double innov[CRANE_KF_NY];
+    crane_real Ri[9], CtRi[CRANE_KF_MAXN * CRANE_KF_NY], CtRiC[CRANE_KF_NN], M[CRANE_KF_NN];
+    crane_real L[CRANE_KF_NN];
+    crane_real S[CRANE_KF_NN], Lc[CRANE_KF_NN];
+    crane_real Lci[CRANE_KF_NN], X[CRANE_KF_NN];
+    crane_real innov[CRANE_KF_NY];
     const int meas[CRANE_KF_NY] = {0, 2, 4}; /* rows measured by y = C x (hkf.C_MEAS) */
     const int nn = n * n;
     int i, j, k;
@@ -191,8 +192,8 @@ static inline crane_hkf_status crane_kf_update(const crane_hkf_settings *s, cons
     if (n < CRANE_KF_NY || n > CRANE_KF_MAXN) return CRANE_HKF_BAD_INPUT;
     if (!crane_kf_inverse3(s->R, Ri)) return CRANE_HKF_BAD_INPUT;
     /* C'R^-1 (n x 3) and C'R^-1 C (n x n): C selects rows MEAS */
-    memset(CtRi, 0, sizeof(double) * (size_t)(n * CRANE_KF_NY));
-    memset(CtRiC, 0, sizeof(double) * (size_t)nn);
+    memset(CtRi, 0, sizeof(crane_real) * (size_t)(n * CRANE_KF_NY));
+    memset(CtRiC, 0, sizeof(crane_real) * (size_t)nn);
     for (j = 0; j < CRANE_KF_NY; ++j) {
         for (i = 0; i < CRANE_KF_NY; ++i) {
             CtRi[meas[i] + n * j] = Ri[i + CRANE_KF_NY * j];
@@ -214,14 +215,14 @@ static inline crane_hkf_status crane_kf_update(const crane_hkf_settings *s, cons
     crane_kf_tri_inverse(Lc, Lci, n);
     for (j = 0; j < n; ++j) {
         for (i = 0; i < n; ++i) {
-            double a = 0.0;
+            crane_real a = 0.0;
             for (k = 0; k < n; ++k) a += Lci[i + n * k] * L[j + n * k];
             X[i + n * j] = a;
         }
     }
     for (j = 0; j < n; ++j) {
         for (i = 0; i < n; ++i) {
-            double a = 0.0;
+            crane_real a = 0.0;
             for (k = 0; k < n; ++k) a += X[k + n * i] * X[k + n * j];
             Po[i + n * j] = a;
         }
@@ -230,9 +231,9 @@ static inline crane_hkf_status crane_kf_update(const crane_hkf_settings *s, cons
     /* K = P C'R^-1 (n x 3), x = x^- + K (y - C x^-) */
     for (i = 0; i < CRANE_KF_NY; ++i) innov[i] = y[i] - x[meas[i]];
     for (i = 0; i < n; ++i) {
-        double dx = 0.0;
+        crane_real dx = 0.0;
         for (j = 0; j < CRANE_KF_NY; ++j) {
-            double Kij = 0.0;
+            crane_real Kij = 0.0;
             for (k = 0; k < n; ++k) Kij += Po[i + n * k] * CtRi[k + n * j];
             dx += Kij * innov[j];
         }
@@ -242,10 +243,10 @@ static inline crane_hkf_status crane_kf_update(const crane_hkf_settings *s, cons
     return CRANE_HKF_OK;
 }
 
-static inline crane_hkf_status crane_kf_expm(const double *A, double Ts, double *Ad,
+static inline crane_hkf_status crane_kf_expm(const crane_real *A, crane_real Ts, crane_real *Ad,
                                              int *squarings, int n)
 {
-    double At[CRANE_KF_NN], Bs[CRANE_KF_NN], E[CRANE_KF_NN], T[CRANE_KF_NN], norm1 = 0.0;
+    crane_real At[CRANE_KF_NN], Bs[CRANE_KF_NN], E[CRANE_KF_NN], T[CRANE_KF_NN], norm1 = 0.0;
     const int nn = n * n;
     int i, j, nsq = CRANE_HKF_EXPM_SQUARINGS;
     if (n < 1 || n > CRANE_KF_MAXN || A == NULL || Ad == NULL || !crane_kf_all_finite(A, nn) ||
@@ -253,41 +254,41 @@ static inline crane_hkf_status crane_kf_expm(const double *A, double Ts, double 
         return CRANE_HKF_BAD_INPUT;
     for (i = 0; i < nn; ++i) At[i] = A[i] * Ts;
     for (j = 0; j < n; ++j) {
-        double c = 0.0;
-        for (i = 0; i < n; ++i) c += fabs(At[i + n * j]);
+        crane_real c = 0.0;
+        for (i = 0; i < n; ++i) c += R_FABS(At[i + n * j]);
         if (c > norm1) norm1 = c;
     }
-    if (!(norm1 <= ldexp(1.0, 60))) return CRANE_HKF_BAD_INPUT;
+    if (!(norm1 <= R_LDEXP(1.0, 60))) return CRANE_HKF_BAD_INPUT;
     /* beyond hkf's Taylor range: more squarings, same ||A Ts / 2^s||_1 <= 1/8 */
-    while (ldexp(norm1, -nsq) > CRANE_HKF_EXPM_TAYLOR_MAX / 16.0) ++nsq;
-    for (i = 0; i < nn; ++i) Bs[i] = ldexp(At[i], -nsq);
+    while (R_LDEXP(norm1, -nsq) > CRANE_HKF_EXPM_TAYLOR_MAX / 16.0) ++nsq;
+    for (i = 0; i < nn; ++i) Bs[i] = R_LDEXP(At[i], -nsq);
     /* Horner: E = I + Bs/j (I + Bs/(j+1) (...)), j = 10..1 */
-    memset(E, 0, sizeof(double) * (size_t)nn);
+    memset(E, 0, sizeof(crane_real) * (size_t)nn);
     for (i = 0; i < n; ++i) E[i + n * i] = 1.0;
     for (j = CRANE_HKF_EXPM_ORDER; j >= 1; --j) {
         crane_kf_mul(Bs, E, T, n);
-        for (i = 0; i < nn; ++i) E[i] = T[i] / (double)j;
+        for (i = 0; i < nn; ++i) E[i] = T[i] / (crane_real)j;
         for (i = 0; i < n; ++i) E[i + n * i] += 1.0;
     }
     for (j = 0; j < nsq; ++j) {
         crane_kf_mul(E, E, T, n);
-        memcpy(E, T, sizeof(double) * (size_t)nn);
+        memcpy(E, T, sizeof(crane_real) * (size_t)nn);
     }
     if (!crane_kf_all_finite(E, nn)) return CRANE_HKF_BAD_INPUT;
-    memcpy(Ad, E, sizeof(double) * (size_t)nn);
+    memcpy(Ad, E, sizeof(crane_real) * (size_t)nn);
     if (squarings != NULL) *squarings = nsq;
     return CRANE_HKF_OK;
 }
 
-static inline void crane_kf_propagate_covariance(const double *Ad, const double *P,
-                                                 const double *Q, double *Po, int n)
+static inline void crane_kf_propagate_covariance(const crane_real *Ad, const crane_real *P,
+                                                 const crane_real *Q, crane_real *Po, int n)
 {
-    double T[CRANE_KF_NN];
+    crane_real T[CRANE_KF_NN];
     int i, j, k;
     crane_kf_mul(Ad, P, T, n);
     for (j = 0; j < n; ++j) {
         for (i = 0; i < n; ++i) {
-            double a = 0.0;
+            crane_real a = 0.0;
             for (k = 0; k < n; ++k) a += T[i + n * k] * Ad[j + n * k];
             Po[i + n * j] = a + Q[i + n * j];
         }
@@ -302,13 +303,13 @@ static inline void crane_kf_propagate_covariance(const double *Ad, const double 
  * CRANE_HKF_BAD_INPUT if the generated model needs more scratch than reserved,
  * CRANE_HKF_DIVERGED if x_next or A is not finite. */
 static inline crane_hkf_status crane_kf_model_step(const crane_hkf_settings *s,
-                                                   const double *x, const double *u,
-                                                   double *x_next, double *A, double *B,
-                                                   double *xs, const double **arg,
-                                                   double **res, int *iw, double *wk)
+                                                   const crane_real *x, const crane_real *u,
+                                                   crane_real *x_next, crane_real *A, crane_real *B,
+                                                   crane_real *xs, const crane_real **arg,
+                                                   crane_real **res, int *iw, crane_real *wk)
 {
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
-    double h = s->Ts / (double)s->substeps;
+    crane_real h = s->Ts / (crane_real)s->substeps;
     int k;
     crane_rk4_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
     if (sz_arg > 8 || sz_res > 8 || sz_iw > CRANE_HKF_RK4_IW || sz_w > CRANE_HKF_RK4_W)
@@ -316,7 +317,7 @@ static inline crane_hkf_status crane_kf_model_step(const crane_hkf_settings *s,
     crane_linearize_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
     if (sz_arg > 8 || sz_res > 8 || sz_iw > CRANE_HKF_RK4_IW || sz_w > CRANE_HKF_RK4_W)
         return CRANE_HKF_BAD_INPUT;
-    memcpy(x_next, x, 6 * sizeof(double));
+    memcpy(x_next, x, 6 * sizeof(crane_real));
     for (k = 0; k < s->substeps; ++k) {
         arg[0] = x_next;
         arg[1] = u;
@@ -324,7 +325,7 @@ static inline crane_hkf_status crane_kf_model_step(const crane_hkf_settings *s,
         arg[3] = &h;
         res[0] = xs;
         if (crane_rk4_step(arg, res, iw, wk, 0) != 0) return CRANE_HKF_DIVERGED;
-        memcpy(x_next, xs, 6 * sizeof(double));
+        memcpy(x_next, xs, 6 * sizeof(crane_real));
     }
     arg[0] = x;
     arg[1] = u;

@@ -9,7 +9,7 @@
 # CRANE_LIB_SRCS:      the library's sources, in build order
 # CRANE_FLOAT32_HDRS:  force-included (-include) into the generated model by the
 #                      single-precision build (-DCRANE_FLOAT32; benchmarks/float32.py)
-CRANE_PUBLIC_HDRS := crane_version.h crane_hinf.h crane_cables.h crane_hkf.h crane_dhkf.h crane_sim.h crane_abi.h
-CRANE_INTERNAL_HDRS := crane_kf_core.h
+CRANE_PUBLIC_HDRS := crane_version.h crane_real.h crane_hinf.h crane_cables.h crane_hkf.h crane_dhkf.h crane_sim.h crane_abi.h
+CRANE_INTERNAL_HDRS := crane_precision.h crane_kf_core.h
 CRANE_LIB_SRCS := crane_version.c crane_hinf.c crane_cables.c crane_hkf.c crane_dhkf.c crane_sim.c crane_abi.c
 CRANE_FLOAT32_HDRS := crane_model_float32.h

@@ -1,7 +1,9 @@
-"""The single-precision build of crane_hinf_step (-DCRANE_FLOAT32; issue 22 item 3):
-it compiles warning-free with -Werror -Wdouble-promotion, runs, and holds the accuracy
-documented in docs/c-library.md against the double build on the same inputs; near the
-feasibility bound it refuses (the documented limit) instead of returning a wrong P."""
+"""The single-precision build of crane_hinf_step and of the two filters crane_hkf and
+crane_dhkf (-DCRANE_FLOAT32; issue 22 item 3): it compiles warning-free with -Werror
+-Wdouble-promotion, its structs are those its Python mirrors derive, it runs, and it
+holds the accuracy documented in docs/c-library.md against the double build on the
+same inputs; near the feasibility bound the step refuses (the documented limit)
+instead of returning a wrong P."""
 
 import ctypes
 import shutil
@@ -9,7 +11,7 @@ import shutil
 import numpy as np
 import pytest
 
-from crane_ctrl import bench, hinf, model
+from crane_ctrl import bench, cbackend, hinf, model
 from crane_ctrl.loop import LoopConfig, Tuning
 from crane_ctrl.model import Params
 
@@ -20,6 +22,10 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc
 # along the 8 scenarios; the test holds the documented bounds
 P_REL_BOUND = 2e-3
 U_REL_BOUND = 1e-3
+# docs/c-library.md, the filters in float: measured along the 8 scenarios max 2.4e-7 m
+# (x_R), 3.1e-7 m (y_R), 9.4e-8 rad (theta), 8.4e-6 m/s (a velocity), 4.4e-5 N (d_x),
+# 3.6e-4 N (d_y, against a weight of about 50 N) and 1.7e-5 (P relative)
+FILTER_BOUNDS = {"position": 2e-6, "angle": 1e-6, "velocity": 1e-4, "d": 3e-3, "P": 2e-4}
 
 
 @pytest.fixture(scope="module")
@@ -89,11 +95,12 @@ def test_float_refuses_near_the_bound(f32, builds):
     Bf = np.asarray(B.reshape(-1, order="F"), np.float32)
     for factor, expect in ((1.001, 2), (1.1, 0)):
         tun = Tuning(rho=bound * factor)
-        t = f32._TuningF()
+        t = f32.float_mirror(cbackend.Tuning_C)()
         t.Q[:] = tun.Q.reshape(-1, order="F").tolist()
         t.L[:] = np.eye(6).reshape(-1).tolist()
         t.r, t.rho, t.tol, t.nL, t.max_iter = tun.r, tun.rho, 0.0, 6, 0
-        P, K, info = np.zeros(36, np.float32), np.zeros(12, np.float32), f32._InfoF()
+        P, K = np.zeros(36, np.float32), np.zeros(12, np.float32)
+        info = f32.float_mirror(cbackend.Info_C)()
         st = lib.crane_hinf_cold_start(f32._fptr(Af), f32._fptr(Bf), ctypes.byref(t),
                                        f32._fptr(P), f32._fptr(K), ctypes.byref(info),
                                        f32._fptr(work))
@@ -104,3 +111,54 @@ def test_float_refuses_near_the_bound(f32, builds):
             P_ref = hinf.solve_hinf_are(A, B, tun.Q, r=tun.r, rho=tun.rho, L=tun.L).P
             err = np.abs(P.reshape(6, 6, order="F") - P_ref).max() / np.abs(P_ref).max()
             assert 1e-9 < err <= P_REL_BOUND
+
+
+def test_float_structs_are_the_derived_mirrors(f32, builds):
+    """Every struct of the float build (crane_abi.c compiled in float) has the layout of
+    its mirror derived from the double one (c_double -> c_float), and the check does
+    fail: the double mirrors, against the float library, differ in size and offsets."""
+    lib = f32.load_float_library(builds[3])  # raises CBackendError on a difference
+    f32.check_float_layout(lib)
+    wrong = cbackend.layout_differences(lib, {n: cbackend.STRUCTS[n] for n in
+                                              ("crane_hinf_tuning", "crane_hkf_settings")})
+    assert any("sizeof(crane_hinf_tuning)" in d for d in wrong), wrong
+    assert any("offsetof(crane_hkf_settings, theta_bar)" in d for d in wrong), wrong
+    # the float build has no closed loop: crane_sim_config is unknown to it
+    assert lib.crane_abi_sizeof(b"crane_sim_config") == 0
+    assert lib.crane_abi_sizeof(b"crane_hkf_settings") == (4 + 36 + 36 + 9 + 2) * 4 + 2 * 4
+
+
+@pytest.fixture(scope="module")
+def double_loop(f32, builds):
+    """x and u of s1_right's closed loop (3 s), all double in C (step and filter)."""
+    return f32.closed_loop(builds[3], names=["s1_right"], config=LoopConfig(duration=3.0))[0]
+
+
+@pytest.mark.parametrize("offset_free", [True, False], ids=["crane_dhkf", "crane_hkf"])
+def test_float_filters_match_double_on_the_same_inputs(f32, builds, double_loop, offset_free):
+    """Both filters in float along the same measurements and inputs as in double stay
+    within the documented bounds, never fall back or fail, and are really single
+    precision (their P differs from the double one by more than double round-off)."""
+    e = f32.filter_replay(builds[3], double_loop["x"], double_loop["u"],
+                          offset_free=offset_free)
+    assert e["failed"] is None and e["samples"] == len(double_loop["x"]) == 300
+    assert e["fallback_f32"] == e["fallback_f64"] == 0
+    z = e["z_err_max"]
+    assert max(z[0], z[2]) <= FILTER_BOUNDS["position"], z
+    assert z[4] <= FILTER_BOUNDS["angle"], z
+    assert max(z[1], z[3], z[5]) <= FILTER_BOUNDS["velocity"], z
+    if offset_free:
+        assert max(z[6], z[7]) <= FILTER_BOUNDS["d"], z
+    assert e["P_rel_max"] <= FILTER_BOUNDS["P"], e
+    assert e["P_rel_median"] > 1e-9, e  # single precision inside, not double
+
+
+def test_all_float_closed_loop_tracks_like_double(f32, double_loop):
+    """The float step with the float offset-free filter in the loop: the same state
+    RMSE as all double to 1e-3 relative (measured 2.7e-5 on s1_right), nothing held."""
+    r = double_loop
+    assert r["held_f64"] == r["held_f32_step"] == r["held_f32"] == 0
+    for name in ("rmse_f32_step", "rmse_f32"):
+        rel = np.abs(r[name] - r["rmse_f64"]) / r["rmse_f64"]
+        assert rel.max() <= 1e-3, (name, rel)
+        assert rel.max() > 0.0, name  # the float runs are runs of their own

@@ -168,3 +168,32 @@ def test_auto_equals_the_fast_path_and_records_its_backend(params, state_source)
     assert a.settings["backend"] == want and b.settings["backend"] == "fast"
     np.testing.assert_allclose(a.u, b.u, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(a.x, b.x, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("offset_free", [True, False])
+def test_filter_class_replaces_the_runs_filter(params, offset_free):
+    """``filter_class`` puts another filter of the same contract in the loop: the C
+    filters (an implementation of their own) give the Python filters' run to 1e-9;
+    ``auto`` then runs per sample, and the whole-loop backend refuses it by name."""
+    from crane_ctrl import backends, cbackend
+
+    if not backends.c_library_available():
+        pytest.skip("C library not available")
+    cls = cbackend.CDisturbanceFilter if offset_free else cbackend.CHKF
+    ref = Setpoint(-0.4, 1.4, params)
+    x0 = np.array([0.3, 0, 0.8, 0, 0.1, 0])
+    cfg = LoopConfig(duration=3, offset_free=offset_free)
+    made = []
+
+    def counted(*args, **kwargs):
+        made.append(cls(*args, **kwargs))
+        return made[-1]
+
+    a = run_loop(ref, x0, params=params, seed=3, config=cfg, filter_class=counted)
+    b = run_loop(ref, x0, params=params, seed=3, config=cfg)
+    assert len(made) == 1 and a.settings["backend"] == "c" and b.settings["backend"] == "c-loop"
+    np.testing.assert_allclose(a.u, b.u, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.x_hat, b.x_hat, rtol=1e-9, atol=1e-9)
+    with pytest.raises(ValueError, match="filter_class is not supported by backend 'c-loop'"):
+        run_loop(ref, x0, params=params, config=LoopConfig(duration=1, backend="c-loop"),
+                 filter_class=cls)
