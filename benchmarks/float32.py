@@ -131,9 +131,7 @@ def replay(exe: Path, trace: Path, dump: Path) -> tuple[np.ndarray, dict]:
     key=value timing line."""
     run = subprocess.run([str(exe), str(trace), "1", "0", str(dump)], capture_output=True,
                          text=True, check=True)
-    line = next(ln for ln in run.stdout.splitlines() if ln.startswith("steps="))
-    stats = {k: float(v) for k, v in (kv.split("=") for kv in line.split())}
-    return np.fromfile(dump).reshape(-1, 39), stats
+    return np.fromfile(dump).reshape(-1, 39), parse_timing_line(run.stdout)
 
 
 def trace_lengths(trace: Path) -> list[int]:
@@ -369,6 +367,91 @@ class Float32DisturbanceFilter(_Float32Filter, cbackend.CDisturbanceFilter):
         cbackend.CDisturbanceFilter.z_hat.fset(self, value)
 
 
+def replay_measurements(x: np.ndarray, settings: FilterSettings, seed: int = 0):
+    """(y (N, 3), x0_hat (6,)) of a filter replay along the true states ``x`` (N, 6): the
+    measured components plus seeded noise of ``settings.meas_noise_std``, and the start
+    the loop gives its filter (x(0) with the velocities zeroed)."""
+    noise = np.random.default_rng(seed).standard_normal((len(x), 3)) * settings.meas_noise_std
+    x0_hat = x[0].copy()
+    x0_hat[[1, 3, 5]] = 0.0
+    return x[:, [0, 2, 4]] + noise, x0_hat
+
+
+def write_filter_trace(path: Path, loops, seed: int = 0) -> int:
+    """The input of benchmarks/filter_timing.c: the default offset-free filter's settings
+    (``cbackend.make_disturbance_settings``, in its field order) and P^-(0), then per run
+    of ``loops`` (:func:`closed_loop`'s records: x, u) z^-(0) and the rows y (3), u (2)
+    of :func:`replay_measurements`. Returns the number of samples."""
+    settings, dist = FilterSettings(), DisturbanceSettings()
+    p, settings, Ts = filter_arguments(Params(), settings, 0.01, "hold")
+    c = cbackend.make_disturbance_settings(p, settings, dist, Ts, "hold")
+    b = c.base
+    head = [*b.p, *b.W, *b.Q, *b.R, b.theta_bar, b.Ts, b.substeps, b.hold, *c.q, c.q_x_rest,
+            c.motion_speed, c.motion_rate]
+    P0 = cbackend.disturbance_prior(settings, dist).reshape(-1, order="F")
+    n = 0
+    with open(path, "wb") as fh:
+        fh.write(np.asarray(head + list(P0), np.float64).tobytes())
+        fh.write(np.int32(len(loops)).tobytes())
+        for r in loops:
+            y, x0_hat = replay_measurements(r["x"], settings, seed)
+            fh.write(np.int32(len(y)).tobytes())
+            fh.write(np.concatenate([x0_hat, np.zeros(2)]).tobytes())
+            fh.write(np.hstack([y, r["u"]]).astype(np.float64).tobytes())
+            n += len(y)
+    return n
+
+
+def build_filter_timing(out_dir: Path, precision: str = "float", opt=None) -> Path:
+    """``benchmarks/filter_timing.c`` with the offset-free filter in ``precision``
+    ("float": the float build's flags, -Werror; "double": the library as it is)."""
+    src, incs = _sources()
+    cc, warn = cbuild.compiler(), cbuild.flags()["warn"]
+    opt = cbuild.flags()["opt"] if opt is None else opt
+    if precision == "float" and (reason := unsupported(cc)) is not None:
+        raise RuntimeError(reason)
+    real, model = (FLOAT_FLAGS, MODEL_FLOAT_FLAGS) if precision == "float" else ([], [])
+    objs = []
+    for name in ("crane_dhkf.c", "crane_hkf.c", "crane_version.c", "crane_model.c"):
+        obj = out_dir / f"{name[:-2]}_ft_{precision}.o"
+        cmd = [cc, *warn, *opt, *real, *(model if name == "crane_model.c" else []), *incs,
+               "-c", str(src[name]), "-o", str(obj)]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{precision} build of {name} failed: {proc.stderr.strip()[:500]}")
+        objs.append(str(obj))
+    out = out_dir / f"filter_timing_{precision}"
+    cmd = [cc, *warn, *opt, *(["-DCRANE_FLOAT32"] if real else []), *incs,
+           f"-I{ROOT / 'benchmarks'}", str(ROOT / "benchmarks" / "filter_timing.c"), *objs,
+           "-lm", "-o", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"linking {out.name} failed: {proc.stderr.strip()[:500]}")
+    return out
+
+
+def read_filter_dump(dump: Path) -> np.ndarray:
+    """filter_timing.c's DUMP: rows (status, fallback, z (8), P (64))."""
+    return np.fromfile(dump).reshape(-1, 74)
+
+
+def parse_timing_line(text: str) -> dict:
+    """The key=value line of step_timing.c / filter_timing.c."""
+    line = next(ln for ln in text.splitlines() if ln.startswith(("steps=", "samples=")))
+    return {k: float(v) for k, v in (kv.split("=") for kv in line.split())}
+
+
+def filter_dump_errors(a: np.ndarray, b: np.ndarray) -> dict:
+    """Two filter_timing dumps of one trace: max |z_a - z_b| per component, max of
+    |P_a - P_b| / max|P_b| per sample, and the statuses."""
+    ok = (a[:, 0] == 0) & (b[:, 0] == 0)
+    p_rel = np.abs(a[ok, 10:] - b[ok, 10:]).max(axis=1) / np.abs(b[ok, 10:]).max(axis=1)
+    return {"samples": len(a), "not_ok": int((a[:, 0] != 0).sum()),
+            "fallback": int(a[:, 1].sum()),
+            "z_err_max": np.abs(a[ok, 2:10] - b[ok, 2:10]).max(axis=0),
+            "P_rel_max": float(p_rel.max())}
+
+
 def filter_replay(lib_path: Path, x: np.ndarray, u: np.ndarray, *, seed: int = 0,
                   offset_free: bool = True) -> dict:
     """A filter in float and in double on the same inputs: the offset-free filter
@@ -378,10 +461,7 @@ def filter_replay(lib_path: Path, x: np.ndarray, u: np.ndarray, *, seed: int = 0
     for the offset-free filter N, N), max of |P_f - P_d| / max|P_d| over the samples,
     fallback counts; a failed float sample ends the replay (its step is reported)."""
     settings, params = FilterSettings(), Params()
-    noise = np.random.default_rng(seed).standard_normal((len(x), 3)) * settings.meas_noise_std
-    y = x[:, [0, 2, 4]] + noise
-    x0_hat = x[0].copy()
-    x0_hat[[1, 3, 5]] = 0.0
+    y, x0_hat = replay_measurements(x, settings, seed)
     f32, f64 = ((Float32DisturbanceFilter, cbackend.CDisturbanceFilter) if offset_free
                 else (Float32HKF, cbackend.CHKF))
     ff = f32(params, x0_hat, settings=settings, on_failure="hold", lib_path=lib_path)

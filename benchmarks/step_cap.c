@@ -139,11 +139,6 @@ static void time_blocks(const crane_hinf_work *w0, const crane_hinf_tuning *t, c
     }
 }
 
-static int cmp_double(const void *a, const void *b)
-{
-    const double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 typedef struct {
     int scen, k, it;

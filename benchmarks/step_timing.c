@@ -45,23 +45,6 @@
  */
 #include "step_trace.h"
 
-static int cmp_double(const void *a, const void *b)
-{
-    const double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
-/* the q-quantile of sorted v[n] (nearest rank) */
-static double quantile(const double *v, size_t n, double q)
-{
-    size_t k = (size_t)ceil(q * (double)n);
-    if (k < 1) k = 1;
-    if (k > n) k = n;
-    return v[k - 1];
-}
-
-
-
 int main(int argc, char **argv)
 {
     step_trace tr;

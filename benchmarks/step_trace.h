@@ -1,7 +1,9 @@
 /*
  * step_trace.h: what benchmarks/step_timing.c and benchmarks/step_cap.c share:
  * the step trace written by crane_ctrl/bench.py write_step_trace (tuning, model
- * parameters, per scenario the controller's inputs of every sample), and the timer. Header-only (static functions), for these two programs.
+ * parameters, per scenario the controller's inputs of every sample), the timer and the
+ * quantiles, the last two also used by benchmarks/filter_timing.c. Header-only (static
+ * functions), for these programs.
  */
 #ifndef STEP_TRACE_H
 #define STEP_TRACE_H
@@ -23,14 +25,14 @@
 #define HAVE_TSC 0
 #endif
 
-static double mono_s(void)
+static inline double mono_s(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static unsigned long long ticks(void)
+static inline unsigned long long ticks(void)
 {
 #if HAVE_TSC
     return __rdtsc();
@@ -42,7 +44,7 @@ static unsigned long long ticks(void)
 }
 
 /* seconds per tick */
-static double tick_seconds(void)
+static inline double tick_seconds(void)
 {
 #if HAVE_TSC
     double t0 = mono_s(), t1;
@@ -55,6 +57,21 @@ static double tick_seconds(void)
 #endif
 }
 
+static inline int cmp_double(const void *a, const void *b)
+{
+    const double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* the q-quantile of sorted v[n] (nearest rank) */
+static inline double quantile(const double *v, size_t n, double q)
+{
+    size_t k = (size_t)ceil(q * (double)n);
+    if (k < 1) k = 1;
+    if (k > n) k = n;
+    return v[k - 1];
+}
+
 typedef struct {
     crane_hinf_tuning tun;
     crane_real p[4];
@@ -65,7 +82,7 @@ typedef struct {
 
 /* Read TRACE into t (tuning with max_iter 0: the library's default). 0, or 1
  * with a one-line message on stderr. */
-static int read_trace(const char *path, step_trace *t)
+static inline int read_trace(const char *path, step_trace *t)
 {
     FILE *f = fopen(path, "rb");
     double hdr[36 + 36 + 2 + 1 + 4];

@@ -89,6 +89,7 @@ def figures(res: dict) -> dict:
     f["f32"] = {"P": max(r["P_rel_max"] for r in _get(f32, "open_loop")),
                 "u": max(r["u_rel_max"] for r in f32["open_loop"]),
                 "rmse": max(r["max_rel_diff"] for r in _get(f32, "closed_loop")),
+                "filter_P": max(r["P_rel_max"] for r in _get(f32, "filter")),
                 "not_ok": sum(r["float_not_ok"] for r in f32["open_loop"]),
                 "t_float": _get(f32, "timing", "float", "p50"),
                 "t_double": _get(f32, "timing", "double", "p50")}
@@ -127,7 +128,8 @@ def targets(f: dict) -> list:
               if "overhead_ratio" in cc else f"extension not available: "
               f"{cc.get('extension_note')}", cc.get("overhead_ratio", 1.0) <= 0.5),
              ("float32 accuracy table", f"P {f['f32']['P']:.1e}, u {f['f32']['u']:.1e}, "
-              f"closed-loop RMSE {f['f32']['rmse']:.1e} (relative)", True),
+              f"filter P {f['f32']['filter_P']:.1e}, closed-loop RMSE (step and filter "
+              f"in float) {f['f32']['rmse']:.1e} (relative)", True),
              ("make sim <= 3 s after set-up", ", ".join(f"{k} {v:.1f} s"
                                                       for k, v in f["sim"].items()),
               min(f["sim"].values()) <= 3.0 and f["sim"]["figures drawn"] <= 3.0),
@@ -190,8 +192,9 @@ def speed_block(f: dict) -> str:
                      f"extension {_us(cc['overhead_extension_us'])} us, ctypes "
                      f"{_us(cc['overhead_ctypes_us'])} us ({cc['overhead_ratio']:.2f}x)")
     f32 = f["f32"]
-    lines.append(f"float32 C step vs double: P {f32['P']:.1e}, u {f32['u']:.1e}, closed-loop "
-                 f"RMSE {f32['rmse']:.1e} (relative); {f32['t_float']:.3g} vs "
+    lines.append(f"float32 C step and filter vs double: step P {f32['P']:.1e}, u "
+                 f"{f32['u']:.1e}; filter P {f32['filter_P']:.1e}; closed-loop RMSE "
+                 f"{f32['rmse']:.1e} (relative); step {f32['t_float']:.3g} vs "
                  f"{f32['t_double']:.3g} us")
     lines.append("make sim: " + ", ".join(f"{v:.1f} s ({k})" for k, v in f["sim"].items())
                  + f"; Dask 1 -> 2 workers {f['dask']:.2f}x" + (

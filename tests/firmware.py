@@ -27,6 +27,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.float32 import parse_timing_line  # noqa: E402
 from crane_ctrl import cbuild  # noqa: E402
 
 ARM_GCC = "arm-none-eabi-gcc"
@@ -230,9 +231,34 @@ def cortex_m4_step_replay(trace: Path, out: Path, opt="-O2", precision="float"):
     _run([ARM_GCC, *flags, *STRICT, *real, *CORTEX_M_POSIX, *incs, f"-I{ROOT / 'benchmarks'}",
           *CORTEX_M_LINK, *objs, ROOT / "benchmarks" / "step_timing.c", "-lm", "-o", elf])
     text = _run_on_board("cortex-m4", elf, ["step_timing", trace, 1, 0, dump])
-    line = next(ln for ln in text.splitlines() if ln.startswith("steps="))
-    stats = {k: float(v) for k, v in (kv.split("=") for kv in line.split())}
-    return np.fromfile(dump).reshape(-1, 39), stats
+    return np.fromfile(dump).reshape(-1, 39), parse_timing_line(text)
+
+
+def cortex_m4_filter_replay(trace: Path, out: Path, opt="-O2", precision="float"):
+    """The offset-free filter (crane_dhkf update + predict) along recorded measurements
+    and inputs on the Cortex-M4: benchmarks/filter_timing.c built bare metal for it and
+    run on mps2-an386 over ``trace`` (benchmarks.float32.write_filter_trace).
+    ``precision`` as for :func:`cortex_m4_step_replay`. Returns its dump
+    (``float32.read_filter_dump``) and its key=value line (thousands of instructions)."""
+    from benchmarks.float32 import FLOAT_FLAGS, MODEL_FLOAT_FLAGS, read_filter_dump
+
+    out.mkdir(parents=True, exist_ok=True)
+    src = {s.name: s for s in cbuild.sources()}
+    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
+    flags = [*TARGETS["cortex-m4"], opt]
+    real = ["-DCRANE_FLOAT32"] if precision == "float" else []
+    objs = [_cortex_m_startup("cortex-m4", out, opt)]
+    for name, extra in (("crane_dhkf.c", FLOAT_FLAGS), ("crane_hkf.c", FLOAT_FLAGS),
+                        ("crane_version.c", ["-DCRANE_FLOAT32"]),
+                        ("crane_model.c", FLOAT_FLAGS + MODEL_FLOAT_FLAGS)):
+        objs.append(out / f"{name[:-2]}_filter_{precision}.o")
+        _run([ARM_GCC, *flags, *STRICT, *(extra if real else []), *incs, "-c", src[name],
+              "-o", objs[-1]])
+    elf, dump = out / f"filter_timing_{precision}.elf", out / f"filter_dump_{precision}.bin"
+    _run([ARM_GCC, *flags, *STRICT, *real, *CORTEX_M_POSIX, *incs, f"-I{ROOT / 'benchmarks'}",
+          *CORTEX_M_LINK, *objs, ROOT / "benchmarks" / "filter_timing.c", "-lm", "-o", elf])
+    text = _run_on_board("cortex-m4", elf, ["filter_timing", trace, dump])
+    return read_filter_dump(dump), parse_timing_line(text)
 
 
 def clock_check(target: str, out: Path) -> int:
@@ -328,6 +354,30 @@ def _steps_on_m4(out: Path) -> list[str]:
                      f"(qemu -icount): p50 {st['p50']:.0f}, p99 {st['p99']:.0f}, "
                      f"p99.9 {st['p999']:.0f}, max {st['max']:.0f}; cold start "
                      f"{st['cold_p50']:.0f}; mean iterations {st['mean_iters']:.2f}")
+    # the offset-free filter along the same scenarios' closed loops (all double in C)
+    lib = float32.build(out, shared=True)
+    ftrace = out / "filter_trace.bin"
+    float32.write_filter_trace(ftrace, float32.closed_loop(lib))
+    f_rows, f_stats = cortex_m4_filter_replay(ftrace, out, precision="float")
+    _, f_stats64 = cortex_m4_filter_replay(ftrace, out, precision="double")
+    exe = float32.build_filter_timing(out, "double")
+    _run([exe, ftrace, out / "filter_f64.bin"])
+    e = float32.filter_dump_errors(f_rows, float32.read_filter_dump(out / "filter_f64.bin"))
+    z = e["z_err_max"]
+    lines.append(f"# float32 offset-free filter (crane_dhkf) on cortex-m4 vs the x86-64 double "
+                 f"filter, {e['samples']} samples: not ok {e['not_ok']}, fallback "
+                 f"{e['fallback']}, max error x_R {z[0]:.2g} m, y_R {z[2]:.2g} m, theta "
+                 f"{z[4]:.2g} rad, d {max(z[6], z[7]):.2g} N, P {e['P_rel_max']:.2g} relative")
+    for name, st in (("float32", f_stats), ("double", f_stats64)):
+        lines.append(f"# cortex-m4 {name} filter sample (update + predict), thousands of "
+                     f"instructions: p50 {st['p50']:.0f}, p99 {st['p99']:.0f}, max "
+                     f"{st['max']:.0f}")
+    for name, st, fst in (("float32", stats, f_stats), ("double", stats64, f_stats64)):
+        worst = st["max"] + fst["max"]
+        lines.append(f"# cortex-m4 {name} step + filter a sample, thousands of instructions: "
+                     f"median {st['p50'] + fst['p50']:.0f}, worst {worst:.0f} (the two "
+                     f"maxima): at least {worst / 168:.2f} ms at 168 MHz (one instruction a "
+                     f"cycle at best) against the 10 ms sample")
     return lines
 
 

@@ -28,7 +28,7 @@ def _results(naive=2e-3, p50=10.0, p999=15.0, cap=35.0, own_max=30.0, ext=1.5, c
              "c_call_overhead": {"overhead_extension_us": ext, "overhead_ctypes_us": ctyp,
                                  "overhead_ratio": ext / ctyp}}
     f32 = {"open_loop": [{"P_rel_max": 1e-4, "u_rel_max": 2e-4, "float_not_ok": 0}],
-           "closed_loop": [{"max_rel_diff": 3e-5}],
+           "closed_loop": [{"max_rel_diff": 3e-5}], "filter": [{"P_rel_max": 2e-5}],
            "timing": {"float": {"p50": 4.0}, "double": {"p50": 7.0}}}
     return {"bench": bench, "float32": f32,
             "sweep_scaling": {"scaling_1_to_2_chunked": 1.85,

@@ -116,3 +116,34 @@ def test_float32_step_on_the_cortex_m4f_holds_its_documented_accuracy(tmp_path):
     assert sum(e["float_not_ok"] for e in errs) == 0
     assert max(e["P_rel_max"] for e in errs) <= P_REL_BOUND
     assert max(e["u_rel_max"] for e in errs) <= U_REL_BOUND
+
+
+@needs_qemu_system
+def test_float32_filter_on_the_cortex_m4f_holds_its_documented_accuracy(tmp_path):
+    """The float32 offset-free filter (crane_dhkf update + predict) built bare metal for
+    the Cortex-M4 and run on mps2-an386 along a closed loop's measurements and inputs:
+    no failure, no fallback, within tests/test_float32.py's bounds of the x86-64 double
+    filter on the same inputs, and really single precision."""
+    import subprocess
+
+    from test_float32 import FILTER_BOUNDS
+
+    from benchmarks import float32
+    from crane_ctrl.loop import LoopConfig
+
+    lib = float32.build(tmp_path, shared=True, opt=["-O1"])
+    loops = float32.closed_loop(lib, names=["s1_right", "s8_swing_and_move"],
+                                config=LoopConfig(duration=3.0))
+    trace = tmp_path / "filter_trace.bin"
+    assert float32.write_filter_trace(trace, loops) == 600
+    rows, stats = firmware.cortex_m4_filter_replay(trace, tmp_path / "m4", opt="-O1")
+    exe = float32.build_filter_timing(tmp_path, "double", opt=["-O1"])
+    subprocess.run([exe, trace, tmp_path / "f64.bin"], check=True, capture_output=True)
+    e = float32.filter_dump_errors(rows, float32.read_filter_dump(tmp_path / "f64.bin"))
+    assert stats["samples"] == e["samples"] == 600 and stats["failed"] == 0
+    assert e["not_ok"] == 0 and e["fallback"] == 0
+    z = e["z_err_max"]
+    assert max(z[0], z[2]) <= FILTER_BOUNDS["position"] and z[4] <= FILTER_BOUNDS["angle"], z
+    assert max(z[1], z[3], z[5]) <= FILTER_BOUNDS["velocity"], z
+    assert max(z[6], z[7]) <= FILTER_BOUNDS["d"], z
+    assert 1e-9 < e["P_rel_max"] <= FILTER_BOUNDS["P"], e

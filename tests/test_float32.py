@@ -162,3 +162,36 @@ def test_all_float_closed_loop_tracks_like_double(f32, double_loop):
         rel = np.abs(r[name] - r["rmse_f64"]) / r["rmse_f64"]
         assert rel.max() <= 1e-3, (name, rel)
         assert rel.max() > 0.0, name  # the float runs are runs of their own
+
+
+def test_filter_timing_program_replays_the_filter(f32, builds, double_loop):
+    """benchmarks/filter_timing.c (the Cortex-M4 run's program) on x86-64: in double it
+    gives the C filter's z and P as stepped through ctypes on the same trace to 1e-12,
+    in float it stays within the bounds above and counts every sample."""
+    import subprocess
+
+    from crane_ctrl.hkf import FilterSettings
+
+    tmp = builds[0]
+    trace = tmp / "filter_trace.bin"
+    assert f32.write_filter_trace(trace, [double_loop]) == 300
+    dumps = {}
+    for precision in ("double", "float"):
+        exe = f32.build_filter_timing(tmp, precision, opt=["-O1"])
+        out = subprocess.run([exe, trace, tmp / f"{precision}.bin"], check=True,
+                             capture_output=True, text=True).stdout
+        assert f32.parse_timing_line(out)["samples"] == 300
+        dumps[precision] = f32.read_filter_dump(tmp / f"{precision}.bin")
+    settings = FilterSettings()
+    y, x0_hat = f32.replay_measurements(double_loop["x"], settings)
+    filt = cbackend.CDisturbanceFilter(Params(), x0_hat, settings=settings, on_failure="hold")
+    for k, row in enumerate(dumps["double"]):
+        filt.update(y[k], k)
+        assert row[0] == 0 and row[1] == 0
+        np.testing.assert_allclose(row[2:10], filt.z_hat, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(row[10:], filt.P.reshape(-1, order="F"), rtol=1e-12,
+                                   atol=1e-15)
+        filt.predict(double_loop["u"][k])
+    e = f32.filter_dump_errors(dumps["float"], dumps["double"])
+    assert e["not_ok"] == 0 and e["P_rel_max"] <= FILTER_BOUNDS["P"]
+    assert max(e["z_err_max"][6:]) <= FILTER_BOUNDS["d"]
