@@ -288,11 +288,19 @@ class Float32Controller(HinfControllerBase):
 
 
 class _Float32Filter:
-    """What the float filters change in their double twins (``cbackend._CFilter``):
-    the state and covariance are crane_real = float, bound to the float library; the
-    loop sees float64 copies."""
+    """What the float filters change in their double twins (``cbackend._CFilter``): the
+    library (``lib``: :func:`build`'s shared library, required), the settings struct
+    and the state and covariance in crane_real = float; the loop sees float64 copies."""
 
     _dtype = np.float32
+
+    def _library(self, lib):
+        if lib is None:
+            raise ValueError("lib: the float build's shared library (benchmarks.float32.build)")
+        return load_float_library(Path(lib))
+
+    def _c_struct(self, settings_c):
+        return to_float(settings_c)
 
     @property
     def P(self) -> np.ndarray:
@@ -311,17 +319,6 @@ class Float32HKF(_Float32Filter, cbackend.CHKF):
 
     name = "hkf-c-float32"
 
-    def __init__(self, params, x0_hat, settings: FilterSettings | None = None,
-                 Ts: float = 0.01, on_failure: str = "raise", *, lib_path):
-        p, settings, Ts_f = filter_arguments(params, settings, Ts, on_failure)
-        self.settings, self.Ts, self.on_failure = settings, Ts_f, on_failure
-        self._Q = settings.process_covariance(Ts_f)
-        self._R = settings.measurement_covariance()
-        lib = load_float_library(Path(lib_path))
-        self._bind(lib, to_float(cbackend.make_filter_settings(p, settings, Ts_f, on_failure)),
-                   lib.crane_hkf_work_size(), cbackend.as_vector(x0_hat, 6, "x0_hat"),
-                   settings.P0)
-
     @property
     def x_hat(self) -> np.ndarray:
         return self._x.astype(float)
@@ -333,22 +330,9 @@ class Float32HKF(_Float32Filter, cbackend.CHKF):
 
 class Float32DisturbanceFilter(_Float32Filter, cbackend.CDisturbanceFilter):
     """``crane_dhkf`` (the offset-free filter) of the float build behind
-    ``cbackend.CDisturbanceFilter``'s contract; ``lib_path``: :func:`build`'s shared
-    library."""
+    ``cbackend.CDisturbanceFilter``'s contract."""
 
     name = "dhkf-c-float32"
-
-    def __init__(self, params, x0_hat, settings: FilterSettings | None = None, dist=None,
-                 Ts: float = 0.01, on_failure: str = "raise", *, lib_path):
-        p, settings, Ts_f = filter_arguments(params, settings, Ts, on_failure)
-        dist = dist or DisturbanceSettings()
-        self.settings, self.dist, self.Ts, self.on_failure = settings, dist, Ts_f, on_failure
-        lib = load_float_library(Path(lib_path))
-        self._bind(lib, to_float(cbackend.make_disturbance_settings(p, settings, dist, Ts_f,
-                                                                    on_failure)),
-                   lib.crane_dhkf_work_size(),
-                   np.concatenate([cbackend.as_vector(x0_hat, 6, "x0_hat"), np.zeros(2)]),
-                   cbackend.disturbance_prior(settings, dist))
 
     @property
     def x_hat(self) -> np.ndarray:
@@ -464,7 +448,7 @@ def filter_replay(lib_path: Path, x: np.ndarray, u: np.ndarray, *, seed: int = 0
     y, x0_hat = replay_measurements(x, settings, seed)
     f32, f64 = ((Float32DisturbanceFilter, cbackend.CDisturbanceFilter) if offset_free
                 else (Float32HKF, cbackend.CHKF))
-    ff = f32(params, x0_hat, settings=settings, on_failure="hold", lib_path=lib_path)
+    ff = f32(params, x0_hat, settings=settings, on_failure="hold", lib=lib_path)
     fd = f64(params, x0_hat, settings=settings, on_failure="hold")
     state = "z_hat" if offset_free else "x_hat"
     z_err, p_err, failed = np.zeros(8 if offset_free else 6), [], None
@@ -499,7 +483,7 @@ def closed_loop(lib_path: Path, names=None, config: LoopConfig | None = None) ->
         rs = run_scenario(sc, controller=fs, filter_class=cbackend.CDisturbanceFilter, **kw)
         fa = Float32Controller(params, tun, lib_path)
         ra = run_scenario(sc, controller=fa, filter_class=functools.partial(
-            Float32DisturbanceFilter, lib_path=lib_path), **kw)
+            Float32DisturbanceFilter, lib=lib_path), **kw)
         out.append({"scenario": sc.name, "rmse_f64": np.asarray(rd.metrics["rmse"]),
                     "rmse_f32_step": np.asarray(rs.metrics["rmse"]),
                     "rmse_f32": np.asarray(ra.metrics["rmse"]),

@@ -566,7 +566,17 @@ class _CFilter:
     failed condition / a not-PD covariance exactly as their Python twin words it."""
 
     _update_fn = _predict_fn = _state_name = None
-    _dtype = np.float64  # crane_real of the library (the float32 build: benchmarks.float32)
+    # crane_real of the library, its loader and its settings struct: overridden by the
+    # float32 build's filters (benchmarks.float32)
+    _dtype = np.float64
+
+    def _library(self, lib):
+        """The loaded C library of ``lib`` (a path, or None: the default build)."""
+        return load_library(lib)
+
+    def _c_struct(self, settings_c):
+        """The settings struct as the library lays it out (double: as it is)."""
+        return settings_c
 
     def _bind(self, lib, settings_c, work_bytes, x0, P0):
         self.lib = lib
@@ -710,10 +720,10 @@ class CHKF(_CFilter):
         self.settings = settings
         self.Ts = Ts_f
         self.on_failure = on_failure
-        self.lib = load_library(lib)
+        self.lib = self._library(lib)
         self._Q = settings.process_covariance(Ts_f)
         self._R = settings.measurement_covariance()
-        self._bind(self.lib, make_filter_settings(p, settings, Ts_f, on_failure),
+        self._bind(self.lib, self._c_struct(make_filter_settings(p, settings, Ts_f, on_failure)),
                    self.lib.crane_hkf_work_size(), as_vector(x0_hat, NX, "x0_hat"),
                    settings.P0)
 
@@ -839,8 +849,9 @@ class CDisturbanceFilter(_CFilter):
         if not isinstance(dist, DisturbanceSettings):
             raise ValueError(f"dist must be a DisturbanceSettings; got {type(dist).__name__}")
         self.settings, self.dist, self.Ts, self.on_failure = settings, dist, Ts_f, on_failure
-        c_lib = load_library(lib)
-        self._bind(c_lib, make_disturbance_settings(p, settings, dist, Ts_f, on_failure),
+        c_lib = self._library(lib)
+        self._bind(c_lib, self._c_struct(make_disturbance_settings(p, settings, dist, Ts_f,
+                                                                   on_failure)),
                    c_lib.crane_dhkf_work_size(),
                    np.concatenate([as_vector(x0_hat, NX, "x0_hat"), np.zeros(NU)]),
                    disturbance_prior(settings, dist))
