@@ -14,6 +14,12 @@
 # where the target platform has no shared libraries (bare metal) only libcranehinf.a
 # is built, and crane_hinf::crane_hinf names it; the examples, which run on the host,
 # are off by default when cross-compiling (CRANE_HINF_BUILD_SHARED / _EXAMPLES).
+#
+# Single precision for FPUs such as the Cortex-M4F's (-DCRANE_HINF_FLOAT32=ON, GCC):
+# crane_real = float in the control step, the two filters and the
+# generated model, with csrc/flags.mk's CRANE_FLOAT32 flags; the closed loop and the
+# cable layer (double only, CRANE_DOUBLE_ONLY of csrc/files.mk) are left out. The
+# library is then libcranehinf_f32 and its targets carry CRANE_FLOAT32 to their users.
 cmake_minimum_required(VERSION 3.16)
 
 file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/csrc/crane_version.h" _crane_version_lines
@@ -35,19 +41,20 @@ include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
 # csrc/flags.mk: CRANE_WARN (standard, warnings), CRANE_OPT (used when no
-# CMAKE_BUILD_TYPE is given), CRANE_LIB (visibility of the library's objects)
+# CMAKE_BUILD_TYPE is given), CRANE_LIB (visibility of the library's objects),
+# CRANE_FLOAT32 and CRANE_FLOAT32_MODEL (the single-precision build)
 file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/csrc/flags.mk" _crane_flag_lines
-     REGEX "^CRANE_(WARN|OPT|LIB) *:=")
+     REGEX "^CRANE_(WARN|OPT|LIB|FLOAT32|FLOAT32_MODEL) *:=")
 foreach(_line IN LISTS _crane_flag_lines)
-  string(REGEX MATCH "^CRANE_([A-Z]+) *:= *(.*)$" _m "${_line}")
+  string(REGEX MATCH "^CRANE_([A-Z0-9_]+) *:= *(.*)$" _m "${_line}")
   separate_arguments(CRANE_FLAGS_${CMAKE_MATCH_1} UNIX_COMMAND "${CMAKE_MATCH_2}")
 endforeach()
 
 # csrc/files.mk: the library's public headers and sources (the one list)
 file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/csrc/files.mk" _crane_file_lines
-     REGEX "^CRANE_(PUBLIC_HDRS|LIB_SRCS) *:=")
+     REGEX "^CRANE_(PUBLIC_HDRS|LIB_SRCS|FLOAT32_HDRS|DOUBLE_ONLY) *:=")
 foreach(_line IN LISTS _crane_file_lines)
-  string(REGEX MATCH "^CRANE_([A-Z_]+) *:= *(.*)$" _m "${_line}")
+  string(REGEX MATCH "^CRANE_([A-Z0-9_]+) *:= *(.*)$" _m "${_line}")
   separate_arguments(_crane_files UNIX_COMMAND "${CMAKE_MATCH_2}")
   list(TRANSFORM _crane_files PREPEND "csrc/" OUTPUT_VARIABLE CRANE_FILES_${CMAKE_MATCH_1})
 endforeach()
@@ -56,6 +63,26 @@ if(NOT CRANE_FILES_PUBLIC_HDRS OR NOT CRANE_FILES_LIB_SRCS)
 endif()
 set(CRANE_PUBLIC_HEADERS ${CRANE_FILES_PUBLIC_HDRS})
 set(CRANE_SOURCES generated/c/crane_model.c ${CRANE_FILES_LIB_SRCS})
+
+option(CRANE_HINF_FLOAT32 "build the single-precision library libcranehinf_f32" OFF)
+set(CRANE_LIB_NAME cranehinf)
+if(CRANE_HINF_FLOAT32)
+  # -fsingle-precision-constant is GCC's; without it every literal promotes to double
+  include(CheckCCompilerFlag)
+  check_c_compiler_flag(-fsingle-precision-constant CRANE_HAVE_SINGLE_PRECISION_CONSTANT)
+  if(NOT CRANE_HAVE_SINGLE_PRECISION_CONSTANT)
+    message(FATAL_ERROR "CRANE_HINF_FLOAT32=ON needs -fsingle-precision-constant (GCC), "
+                        "which ${CMAKE_C_COMPILER} (${CMAKE_C_COMPILER_ID}) refuses; use gcc")
+  endif()
+  list(REMOVE_ITEM CRANE_PUBLIC_HEADERS ${CRANE_FILES_DOUBLE_ONLY})
+  list(REMOVE_ITEM CRANE_SOURCES ${CRANE_FILES_DOUBLE_ONLY})
+  list(TRANSFORM CRANE_FILES_FLOAT32_HDRS PREPEND "${CMAKE_CURRENT_SOURCE_DIR}/"
+       OUTPUT_VARIABLE _crane_forced)
+  list(TRANSFORM _crane_forced PREPEND "-include;")
+  set_source_files_properties(generated/c/crane_model.c PROPERTIES COMPILE_OPTIONS
+                              "${CRANE_FLAGS_FLOAT32_MODEL};${_crane_forced}")
+  set(CRANE_LIB_NAME cranehinf_f32)
+endif()
 
 # The shared library where the target platform has them (bare-metal toolchains have
 # none: CMake would turn SHARED into a second libcranehinf.a, both written at once)
@@ -75,6 +102,9 @@ set_target_properties(crane_hinf_objects PROPERTIES
 target_include_directories(crane_hinf_objects PRIVATE csrc generated/c)
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(crane_hinf_objects PRIVATE ${CRANE_FLAGS_WARN} ${CRANE_FLAGS_LIB})
+  if(CRANE_HINF_FLOAT32)
+    target_compile_options(crane_hinf_objects PRIVATE ${CRANE_FLAGS_FLOAT32})
+  endif()
   if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
     target_compile_options(crane_hinf_objects PRIVATE ${CRANE_FLAGS_OPT})
   endif()
@@ -105,10 +135,10 @@ if(CMAKE_OBJCOPY AND CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
 else()
   add_library(crane_hinf_static STATIC $<TARGET_OBJECTS:crane_hinf_objects>)
 endif()
-set_target_properties(crane_hinf_static PROPERTIES OUTPUT_NAME cranehinf)
+set_target_properties(crane_hinf_static PROPERTIES OUTPUT_NAME ${CRANE_LIB_NAME})
 if(CRANE_HINF_BUILD_SHARED)
   add_library(crane_hinf SHARED $<TARGET_OBJECTS:crane_hinf_objects>)
-  set_target_properties(crane_hinf PROPERTIES OUTPUT_NAME cranehinf VERSION ${PROJECT_VERSION}
+  set_target_properties(crane_hinf PROPERTIES OUTPUT_NAME ${CRANE_LIB_NAME} VERSION ${PROJECT_VERSION}
                         SOVERSION ${CRANE_ABI_VERSION})
   set(_crane_libs crane_hinf crane_hinf_static)
 else()
@@ -125,6 +155,9 @@ foreach(_t IN LISTS _crane_libs)
     target_link_libraries(${_t} PRIVATE ${CRANE_LIBM})
   endif()
   set_target_properties(${_t} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+  if(CRANE_HINF_FLOAT32)  # its users must see crane_real = float too
+    target_compile_definitions(${_t} PUBLIC CRANE_FLOAT32)
+  endif()
 endforeach()
 add_library(crane_hinf::crane_hinf ALIAS crane_hinf)
 add_library(crane_hinf::crane_hinf_static ALIAS crane_hinf_static)
@@ -138,11 +171,13 @@ endif()
 option(CRANE_HINF_BUILD_EXAMPLES "build examples/closed_loop and examples/one_step"
        ${_crane_examples})
 if(CRANE_HINF_BUILD_EXAMPLES)
-  # closed_loop also drives the internal generated plant model: it links the objects
-  add_executable(closed_loop examples/closed_loop.c $<TARGET_OBJECTS:crane_hinf_objects>)
-  target_include_directories(closed_loop PRIVATE csrc generated/c)
-  if(CRANE_LIBM)
-    target_link_libraries(closed_loop PRIVATE ${CRANE_LIBM})
+  if(NOT CRANE_HINF_FLOAT32)  # closed_loop's plant and output are double
+    # closed_loop also drives the internal generated plant model: it links the objects
+    add_executable(closed_loop examples/closed_loop.c $<TARGET_OBJECTS:crane_hinf_objects>)
+    target_include_directories(closed_loop PRIVATE csrc generated/c)
+    if(CRANE_LIBM)
+      target_link_libraries(closed_loop PRIVATE ${CRANE_LIBM})
+    endif()
   endif()
   add_executable(one_step examples/one_step.c)
   target_link_libraries(one_step PRIVATE crane_hinf)
@@ -173,6 +208,12 @@ string(REGEX REPLACE "/$" "" PC_PREFIX "${PC_PREFIX}")
 set(PC_LIBDIR "\${prefix}/${CMAKE_INSTALL_LIBDIR}")
 set(PC_INCLUDEDIR "\${prefix}/${CMAKE_INSTALL_INCLUDEDIR}")
 set(PC_VERSION ${PROJECT_VERSION})
+set(PC_LIBNAME ${CRANE_LIB_NAME})
+if(CRANE_HINF_FLOAT32)
+  set(PC_CFLAGS " -DCRANE_FLOAT32")
+else()
+  set(PC_CFLAGS "")
+endif()
 configure_file(cmake/crane-hinf.pc.in ${CMAKE_CURRENT_BINARY_DIR}/crane-hinf.pc @ONLY)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/crane-hinf.pc
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

@@ -47,10 +47,18 @@ from crane_ctrl.model import Params
 from crane_ctrl.offsetfree import DisturbanceSettings
 
 ROOT = Path(__file__).resolve().parent.parent
-FLOAT_FLAGS = ["-DCRANE_FLOAT32", "-fsingle-precision-constant", "-Wdouble-promotion"]
+#: csrc/flags.mk's CRANE_FLOAT32: the float build's sources and model
+FLOAT_FLAGS = cbuild.flags()["float32"]
 #: the generated model in float: casadi_real and its libm calls (sin, cos, ...)
-MODEL_FLOAT_FLAGS = ["-Dcasadi_real=float", "-include",
-                     str(ROOT / "csrc" / "crane_model_float32.h")]
+MODEL_FLOAT_FLAGS = [*cbuild.flags()["float32_model"], "-include",
+                     str(cbuild.csrc_dir() / "crane_model_float32.h")]
+
+
+def float_sources() -> list[str]:
+    """The library sources of the float build (csrc/files.mk: LIB_SRCS without
+    DOUBLE_ONLY), the generated model last."""
+    lists = cbuild.file_lists()
+    return [n for n in lists["LIB_SRCS"] if n not in lists["DOUBLE_ONLY"]] + ["crane_model.c"]
 
 
 def _sources():
@@ -88,10 +96,8 @@ def build(out_dir: Path, *, shared: bool, opt=None) -> Path:
     opt = cbuild.flags()["opt"] if opt is None else opt
     pic = ["-fPIC"] if shared else []
     objs = []
-    for name, extra in (("crane_hinf.c", FLOAT_FLAGS), ("crane_hkf.c", FLOAT_FLAGS),
-                        ("crane_dhkf.c", FLOAT_FLAGS), ("crane_abi.c", FLOAT_FLAGS),
-                        ("crane_version.c", ["-DCRANE_FLOAT32"]),
-                        ("crane_model.c", FLOAT_FLAGS + MODEL_FLOAT_FLAGS)):
+    for name in float_sources():
+        extra = FLOAT_FLAGS + (MODEL_FLOAT_FLAGS if name == "crane_model.c" else [])
         obj = out_dir / (name[:-2] + "_f32.o")
         cmd = [cc, *warn, *opt, *pic, *extra, *incs, "-c", str(src[name]), "-o", str(obj)]
         proc = subprocess.run(cmd, capture_output=True, text=True)

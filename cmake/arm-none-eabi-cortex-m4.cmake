@@ -7,8 +7,8 @@
 # builds libcranehinf.a only (no shared libraries there; no host examples). The
 # flags are the firmware check's (tests/firmware.py TARGETS): Thumb-2, the
 # single-precision FPU (doubles in software). For a Cortex-M7 use
-# -mcpu=cortex-m7 -mfpu=fpv5-d16; for the float32 build add -DCRANE_FLOAT32
-# (docs/c-library.md, "Single precision").
+# -mcpu=cortex-m7 -mfpu=fpv5-d16. The single-precision library for the M4F's FPU:
+# add -DCRANE_HINF_FLOAT32=ON (libcranehinf_f32; docs/c-library.md, "Single precision").
 set(CMAKE_SYSTEM_NAME Generic)
 set(CMAKE_SYSTEM_PROCESSOR arm)
 set(CMAKE_C_COMPILER arm-none-eabi-gcc)

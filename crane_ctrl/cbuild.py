@@ -36,7 +36,7 @@ FLAGS_FILE = "flags.mk"
 #: csrc/files.mk: the library's headers and sources, the one list (Makefile, CMake and
 #: the amalgamation read it too)
 FILES_FILE = "files.mk"
-FILE_LISTS = ("PUBLIC_HDRS", "INTERNAL_HDRS", "LIB_SRCS", "FLOAT32_HDRS")
+FILE_LISTS = ("PUBLIC_HDRS", "INTERNAL_HDRS", "LIB_SRCS", "FLOAT32_HDRS", "DOUBLE_ONLY")
 
 
 def csrc_dir() -> Path:
@@ -55,7 +55,8 @@ def csrc_dir() -> Path:
 @lru_cache(maxsize=None)
 def file_lists() -> dict[str, list[str]]:
     """{"PUBLIC_HDRS": [...], "INTERNAL_HDRS": [...], "LIB_SRCS": [...],
-    "FLOAT32_HDRS": [...]}: the assignments of csrc/files.mk (names in csrc/)."""
+    "FLOAT32_HDRS": [...], "DOUBLE_ONLY": [...]}: the assignments of csrc/files.mk
+    (names in csrc/)."""
     text = (csrc_dir() / FILES_FILE).read_text()
     found = dict(re.findall(r"^CRANE_([A-Z0-9_]+)\s*:=\s*(.*?)\s*$", text, flags=re.M))
     if not set(FILE_LISTS) <= set(found):
@@ -73,17 +74,22 @@ def sources() -> list[Path]:
         src / name for name in lists["PUBLIC_HDRS"] + lists["INTERNAL_HDRS"] + lists["LIB_SRCS"]]
 
 
+#: the assignments of csrc/flags.mk
+FLAG_NAMES = ("WARN", "OPT", "LIB", "FLOAT32", "FLOAT32_MODEL")
+
+
 @lru_cache(maxsize=None)
 def flags() -> dict[str, list[str]]:
-    """{"warn": [...], "opt": [...], "lib": [...]}: the assignments of csrc/flags.mk
-    ("lib": flags for the library's own objects, e.g. symbol visibility)."""
+    """{"warn": [...], "opt": [...], "lib": [...], "float32": [...], "float32_model":
+    [...]}: the assignments of csrc/flags.mk ("lib": flags for the library's own
+    objects, e.g. symbol visibility; "float32", "float32_model": added for the
+    single-precision build, see the file)."""
     text = (csrc_dir() / FLAGS_FILE).read_text()
-    found = dict(re.findall(r"^CRANE_(WARN|OPT|LIB)\s*:=\s*(.*?)\s*$", text, flags=re.M))
-    if set(found) != {"WARN", "OPT", "LIB"}:
-        raise CBackendError(f"{csrc_dir() / FLAGS_FILE} must assign CRANE_WARN, CRANE_OPT and "
-                            f"CRANE_LIB; found {sorted(found)}")
-    return {"warn": found["WARN"].split(), "opt": found["OPT"].split(),
-            "lib": found["LIB"].split()}
+    found = dict(re.findall(r"^CRANE_([A-Z0-9_]+)\s*:=\s*(.*?)\s*$", text, flags=re.M))
+    if set(found) != set(FLAG_NAMES):
+        raise CBackendError(f"{csrc_dir() / FLAGS_FILE} must assign "
+                            f"{', '.join('CRANE_' + n for n in FLAG_NAMES)}; found {sorted(found)}")
+    return {name.lower(): found[name].split() for name in FLAG_NAMES}
 
 
 def compiler() -> str:

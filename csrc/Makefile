@@ -101,6 +101,7 @@ install: lib
 	ln -sf libcranehinf.so.$(VERSION) $(DESTDIR)$(LIBDIR)/libcranehinf.so
 	sed -e 's|@PC_PREFIX@|$(PREFIX)|' -e 's|@PC_LIBDIR@|$(LIBDIR)|' \
 	    -e 's|@PC_INCLUDEDIR@|$(INCLUDEDIR)|' -e 's|@PC_VERSION@|$(VERSION)|' \
+	    -e 's|@PC_LIBNAME@|cranehinf|' -e 's|@PC_CFLAGS@||' \
 	    ../cmake/crane-hinf.pc.in > $(DESTDIR)$(LIBDIR)/pkgconfig/crane-hinf.pc
 
 abi-symbols: $(BUILD)/libcranehinf.so

@@ -14,7 +14,9 @@
  *
  * Build with pkg-config:  cc one_step.c $(pkg-config --cflags --libs crane-hinf)
  * or with CMake:          find_package(crane_hinf) and link crane_hinf::crane_hinf
- * (examples/find_package/CMakeLists.txt).
+ * (examples/find_package/CMakeLists.txt). The numbers are crane_real: against the
+ * single-precision library (CMake's CRANE_HINF_FLOAT32, whose flags carry
+ * -DCRANE_FLOAT32) the same program runs in float.
  */
 #include <stdio.h>
 #include <string.h>
@@ -23,12 +25,12 @@
 
 int main(void)
 {
-    static const double qd[6] = {20.0, 1.0, 20.0, 1.0, 5.0, 0.5};
-    const double p[4] = {1.0, 1.0, 0.5, 10.0};
-    const double x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0};
-    const double x_d[6] = {0.5, 0.0, 1.2, 0.0, 0.0, 0.0};
-    const double u_ff[2] = {0.0, 20.0}; /* (M + m) g */
-    double A[36], B[12], P[36], K[12], u[2];
+    static const crane_real qd[6] = {20.0, 1.0, 20.0, 1.0, 5.0, 0.5};
+    const crane_real p[4] = {1.0, 1.0, 0.5, 10.0};
+    const crane_real x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0};
+    const crane_real x_d[6] = {0.5, 0.0, 1.2, 0.0, 0.0, 0.0};
+    const crane_real u_ff[2] = {0.0, 20.0}; /* (M + m) g */
+    crane_real A[36], B[12], P[36], K[12], u[2];
     crane_hinf_tuning tun;
     crane_hinf_work work;
     crane_hinf_info info;
@@ -58,6 +60,6 @@ int main(void)
         fprintf(stderr, "control step failed: %s\n", crane_status_name(st));
         return 1;
     }
-    printf("u %.17g %.17g\n", u[0], u[1]);
+    printf("u %.17g %.17g\n", (double)u[0], (double)u[1]);
     return 0;
 }

@@ -242,6 +242,76 @@ def test_cmake_cross_build_for_a_cortex_m4_installs_the_static_library(tmp_path)
     assert "ARM" in run(["arm-none-eabi-readelf", "-h", user / "one_step"])
 
 
+def double_only_api() -> set[str]:
+    """The CRANE_API functions declared in csrc/files.mk's DOUBLE_ONLY headers (what the
+    single-precision library leaves out), read from the headers."""
+    names = set()
+    for h in cbuild.file_lists()["DOUBLE_ONLY"]:
+        if h.endswith(".h"):
+            names |= set(re.findall(r"CRANE_API[^;(]*?\b(crane_\w+)\s*\(",
+                                    (CSRC / h).read_text()))
+    return names
+
+
+@needs_cmake
+@needs_nm
+def test_cmake_float32_library_installs_and_runs_one_step_in_single_precision(tmp_path):
+    """CRANE_HINF_FLOAT32=ON (the firmware integrator's single-precision library) builds
+    libcranehinf_f32 warning-free with the float flags, installs the headers and exports
+    the ABI list without the double-only files, and carries -DCRANE_FLOAT32 to its users
+    (find_package and pkg-config): examples/one_step.c built against it runs in float,
+    its u within 1e-4 relative of SciPy's and not equal to the double build's."""
+    build, prefix, user = tmp_path / "build", tmp_path / "prefix", tmp_path / "user"
+    run(["cmake", "-S", ROOT, "-B", build, "-DCRANE_HINF_FLOAT32=ON",
+         "-DCRANE_HINF_BUILD_EXAMPLES=OFF", "-DCMAKE_BUILD_TYPE=Debug"])
+    run(["cmake", "--build", build, "-j2"])
+    run(["cmake", "--install", build, "--prefix", prefix])
+    lists = cbuild.file_lists()
+    assert sorted(p.name for p in (prefix / "include").iterdir()) == sorted(
+        h for h in HEADERS if h not in lists["DOUBLE_ONLY"])
+    libs = sorted(p.name for p in (prefix / "lib").iterdir() if p.is_file())
+    assert libs[0] == "libcranehinf_f32.a" and all("_f32" in n for n in libs), libs
+    dropped = double_only_api()
+    assert {"crane_sim_run", "crane_project_input"} <= dropped
+    want = sorted(set(committed_symbols()) - dropped)
+    assert exported_symbols(prefix / "lib" / "libcranehinf_f32.so") == want
+    assert exported_symbols(prefix / "lib" / "libcranehinf_f32.a") == want
+    pc = (prefix / "lib" / "pkgconfig" / "crane-hinf.pc").read_text()
+    assert "-DCRANE_FLOAT32" in pc and "-lcranehinf_f32" in pc
+    run(["cmake", "-S", ROOT / "examples" / "find_package", "-B", user,
+         f"-DCMAKE_PREFIX_PATH={prefix}"])
+    run(["cmake", "--build", user])
+    u, u_ref = program_u(user / "one_step"), python_step_u()
+    rel = np.abs(u - u_ref).max() / np.abs(u_ref).max()
+    assert 1e-9 < rel <= 1e-4, (u, u_ref)
+
+
+@needs_cmake
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
+                    reason="arm-none-eabi-gcc not installed (make firmware-check installs it)")
+def test_cmake_float32_cross_build_for_a_cortex_m4f_calls_no_double_routine(tmp_path):
+    """The single-precision library cross-built for the Cortex-M4F with
+    cmake/arm-none-eabi-cortex-m4.cmake: its archive needs no soft-double routine
+    (no __aeabi_d*, no float <-> double conversion) and only float libm, so all its
+    arithmetic runs on the M4's single-precision FPU."""
+    toolchain = ROOT / "cmake" / "arm-none-eabi-cortex-m4.cmake"
+    build, prefix = tmp_path / "build", tmp_path / "prefix"
+    run(["cmake", "-S", ROOT, "-B", build, f"-DCMAKE_TOOLCHAIN_FILE={toolchain}",
+         "-DCRANE_HINF_FLOAT32=ON", "-DCMAKE_BUILD_TYPE=MinSizeRel"])
+    run(["cmake", "--build", build, "-j2"])
+    run(["cmake", "--install", build, "--prefix", prefix])
+    archive = prefix / "lib" / "libcranehinf_f32.a"
+    undefined = sorted({ln.split()[-1] for ln in run(["arm-none-eabi-nm", "-u", archive])
+                        .splitlines() if ln.strip() and not ln.endswith(":")})
+    assert "crane_hinf_step" in run(["arm-none-eabi-nm", "-g", "--defined-only", archive])
+    soft_double = [n for n in undefined if n.startswith("__aeabi_d") or n in
+                   ("__aeabi_f2d", "__aeabi_d2f", "__aeabi_i2d", "__aeabi_ui2d")]
+    assert soft_double == [], soft_double
+    libm_double = {"sin", "cos", "sqrt", "exp", "log", "pow", "atan2", "fabs", "ldexp"}
+    assert not libm_double & set(undefined), undefined
+    assert {"sinf", "cosf", "sqrtf"} <= set(undefined), undefined
+
+
 @needs_cmake
 def test_find_package_user_program_runs_one_control_step(cmake_prefix, tmp_path):
     build = tmp_path / "user"
