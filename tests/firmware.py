@@ -36,11 +36,17 @@ TARGETS = {
     "cortex-m7": ["-mcpu=cortex-m7", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv5-d16"],
 }
 ENTRIES = ("crane_hinf_step", "crane_hkf_step", "crane_project_input")
+#: the single-precision build (crane_real = float) for the M4F's FPU, and its entries
+FLOAT32_TARGET = "cortex-m4"
+FLOAT32_ENTRIES = ("crane_hinf_step", "crane_hkf_step", "crane_dhkf_update",
+                   "crane_dhkf_predict")
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
-#: what the library may need from outside itself: <math.h>, memcpy / memset (which
-#: GCC may emit for struct copies anyway) and the compiler's runtime (libgcc)
-ALLOWED_EXTERNAL = re.compile(r"^(sin|cos|exp|log|pow|atan2|sqrt|fabs|floor|ceil|log2|"
-                              r"ldexp|frexp|fmax|fmin|memcpy|memset|__aeabi_\w+|__\w+df\w*)$")
+#: what the library may need from outside itself: <math.h> (in double, or float in the
+#: single-precision build), memcpy / memmove / memset (which GCC may emit for copies
+#: anyway) and the compiler's runtime (libgcc)
+ALLOWED_EXTERNAL = re.compile(r"^((sin|cos|exp|log|pow|atan2|sqrt|fabs|floor|ceil|log2|"
+                              r"ldexp|frexp|fmax|fmin)f?|memcpy|memmove|memset|__aeabi_\w+|"
+                              r"__\w+df\w*)$")
 QEMU_CC, QEMU = "aarch64-linux-gnu-gcc", "qemu-aarch64"
 #: the closed-loop example on the Cortex-M targets themselves: qemu-system-arm's board
 #: of each (ARM's MPS2 FPGA images), bare metal with newlib's semihosting
@@ -80,15 +86,23 @@ def library_c_sources() -> list[Path]:
     return [s for s in cbuild.sources() if s.suffix == ".c"]
 
 
-def compile_arm(target: str, out: Path) -> tuple[list[Path], str]:
+def compile_arm(target: str, out: Path, precision: str = "double") -> tuple[list[Path], str]:
     """Compile every library source for ``target`` into ``out``; returns the objects
-    and all compiler diagnostics (empty when warning-free)."""
+    and all compiler diagnostics (empty when warning-free). ``precision`` "float": the
+    single-precision build's sources with its flags (benchmarks.float32)."""
+    from benchmarks.float32 import FLOAT_FLAGS, MODEL_FLOAT_FLAGS, float_sources
+
     out.mkdir(parents=True, exist_ok=True)
     incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
     objs, diags = [], ""
-    for src in library_c_sources():
+    sources = library_c_sources()
+    if precision == "float":
+        sources = [s for s in sources if s.name in float_sources()]
+    for src in sources:
         obj = out / f"{src.stem}.o"
-        proc = _run([ARM_GCC, *TARGETS[target], *STRICT, "-O2", "-ffunction-sections",
+        real = [] if precision != "float" else FLOAT_FLAGS + (
+            MODEL_FLOAT_FLAGS if src.name == "crane_model.c" else [])
+        proc = _run([ARM_GCC, *TARGETS[target], *STRICT, *real, "-O2", "-ffunction-sections",
                      "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su", *incs,
                      "-c", src, "-o", obj], cwd=out)
         diags += proc.stderr
@@ -116,6 +130,16 @@ def link_entry(target: str, objs: list[Path], entry: str, out: Path) -> dict:
         if len(parts) == 4 and parts[3] in ours:
             own += int(parts[1], 16)
     return {"text": text, "data": data, "bss": bss, "library_bytes": own}
+
+
+def soft_double_routines(elf: Path) -> list[str]:
+    """The soft-float double routines linked into ``elf`` (libgcc's __aeabi_d*, the
+    float <-> double and int -> double conversions): none in a build whose arithmetic
+    is all single precision."""
+    names = {ln.split()[-1] for ln in _run(["arm-none-eabi-nm", elf]).stdout.splitlines()
+             if ln.strip()}
+    return sorted(n for n in names if n.startswith("__aeabi_d") or n in
+                  ("__aeabi_f2d", "__aeabi_i2d", "__aeabi_ui2d", "__aeabi_l2d"))
 
 
 def call_graph(out: Path):
@@ -393,17 +417,23 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|---|")
     status = 0
     with tempfile.TemporaryDirectory() as tmp:
-        for target in TARGETS:
-            out = Path(tmp) / target
-            objs, diags = compile_arm(target, out)
+        builds = [(t, t, "double", ENTRIES) for t in TARGETS]
+        builds.append((f"{FLOAT32_TARGET} float32", FLOAT32_TARGET, "float", FLOAT32_ENTRIES))
+        for label, target, precision, entries in builds:
+            out = Path(tmp) / label.replace(" ", "-")
+            objs, diags = compile_arm(target, out, precision)
             if diags.strip():
-                print(f"{target}: compiler diagnostics:\n{diags}")
+                print(f"{label}: compiler diagnostics:\n{diags}")
                 status = 1
-            for entry in ENTRIES:
+            for entry in entries:
                 size = link_entry(target, objs, entry, out)
                 stack = worst_stack(out, entry)
                 ext = [e for e in stack["external"] if not e.startswith("__aeabi")]
-                print(f"| {target} | {entry} | {size['text']} | {size['data']} | "
+                soft_double = soft_double_routines(out / f"{entry}.elf")
+                if precision == "float" and soft_double:
+                    print(f"{label} {entry}: soft-double calls {soft_double}")
+                    status = 1
+                print(f"| {label} | {entry} | {size['text']} | {size['data']} | "
                       f"{size['bss']} | {size['library_bytes']} | {stack['bytes']} B | "
                       f"{', '.join(ext)} |")
                 print(f"#   deepest path: {' > '.join(stack['path'])}")

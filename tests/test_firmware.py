@@ -56,6 +56,27 @@ def test_one_step_links_alone_with_only_libm_outside(arm_build, entry):
     assert 0 < stack["bytes"] < 16384 and stack["path"][0] == entry
 
 
+@needs_arm
+def test_float32_entries_link_alone_without_soft_double(tmp_path):
+    """The single-precision build for the Cortex-M4F: warning-free with its flags, and
+    each entry (the step, the 6-state filter step, the offset-free filter's update and
+    predict) linked alone pulls in no soft-double routine of libgcc, only libm, with a
+    static stack; the double build's step, for contrast, does pull them in."""
+    objs, diags = firmware.compile_arm(firmware.FLOAT32_TARGET, tmp_path, "float")
+    assert diags.strip() == ""
+    for entry in firmware.FLOAT32_ENTRIES:
+        size = firmware.link_entry(firmware.FLOAT32_TARGET, objs, entry, tmp_path)
+        assert firmware.soft_double_routines(tmp_path / f"{entry}.elf") == [], entry
+        stack = firmware.worst_stack(tmp_path, entry)
+        outside = [e for e in stack["external"] if not firmware.ALLOWED_EXTERNAL.match(e)]
+        assert outside == [] and stack["dynamic"] == [], (entry, outside, stack["dynamic"])
+        assert 1000 < size["library_bytes"] and 0 < stack["bytes"] < 16384
+    dbl = tmp_path / "double"
+    objs, _ = firmware.compile_arm(firmware.FLOAT32_TARGET, dbl)
+    firmware.link_entry(firmware.FLOAT32_TARGET, objs, "crane_hinf_step", dbl)
+    assert "__aeabi_dmul" in firmware.soft_double_routines(dbl / "crane_hinf_step.elf")
+
+
 @needs_qemu
 def test_closed_loop_on_aarch64_under_qemu_equals_x86(tmp_path):
     native = firmware.native_closed_loop(tmp_path, ("--exact", "--filter"), opt="-O1")
