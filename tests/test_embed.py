@@ -365,9 +365,37 @@ def test_amalgamation_compiles_strictly_and_runs_the_example_identically(tmp_pat
     lists = cbuild.file_lists()
     for name, text in (("crane_hinf_amalgamated.h", lists["PUBLIC_HDRS"]),
                        ("crane_hinf_amalgamated.c",
-                        lists["INTERNAL_HDRS"] + lists["LIB_SRCS"])):
+                        lists["FLOAT32_HDRS"] + lists["INTERNAL_HDRS"] + lists["LIB_SRCS"])):
         found = re.findall(r"^/\* ===== (\S+) ", (amalg / name).read_text(), flags=re.M)
         assert [f for f in found if f != "crane_model.h" and f != "crane_model.c"] == text
+
+
+@needs_gcc
+@needs_nm
+def test_amalgamation_is_the_single_precision_library_with_the_float_flags(tmp_path):
+    """The same two amalgamated files compiled with csrc/flags.mk's CRANE_FLOAT32 flags
+    (-Werror -Wdouble-promotion): the model and every source in float, the double-only
+    files left out, only float libm called; examples/one_step.c on it (with
+    -DCRANE_FLOAT32) gives u within 1e-4 relative of SciPy's, and not the double u."""
+    run(["make", "-s", "-C", CSRC, "amalgamation", f"BUILD={tmp_path}"])
+    amalg = tmp_path / "amalgamation"
+    shims = tmp_path / "shims"
+    shims.mkdir()
+    (shims / "crane_hinf.h").write_text('#include "crane_hinf_amalgamated.h"\n')
+    obj = tmp_path / "amalg_f32.o"
+    run(["gcc", *cbuild.flags()["warn"], *cbuild.flags()["float32"], "-O1", "-c",
+         amalg / "crane_hinf_amalgamated.c", "-o", obj])
+    undefined = {ln.split()[-1] for ln in run(["nm", "-u", obj]).splitlines() if ln.strip()}
+    assert {"sinf", "cosf", "sqrtf"} <= undefined
+    assert not undefined & {"sin", "cos", "sqrt", "exp", "log", "pow", "atan2", "ldexp"}
+    defined = {ln.split()[-1] for ln in run(["nm", "-g", "--defined-only", obj]).splitlines()
+               if len(ln.split()) == 3}
+    assert not defined & double_only_api() and "crane_dhkf_update" in defined
+    exe = tmp_path / "one_step_f32"
+    run(["gcc", "-std=c99", "-DCRANE_FLOAT32", f"-I{shims}", f"-I{amalg}",
+         ROOT / "examples" / "one_step.c", obj, "-o", exe, "-lm"])
+    u, u_ref = program_u(exe), python_step_u()
+    assert 1e-9 < np.abs(u - u_ref).max() / np.abs(u_ref).max() <= 1e-4, (u, u_ref)
 
 
 def test_files_mk_lists_every_library_file_once():
