@@ -12,6 +12,11 @@
 #   make -C csrc abi-symbols   rewrite abi/libcranehinf.symbols from the built library
 #   make -C csrc print-lib-srcs  the library's sources (absolute paths)
 #   make -C csrc clean         remove the C build products
+#   FLOAT32=1                  (with lib, install, clean) the single-precision library
+#                              libcranehinf_f32 in $(BUILD)/float32: crane_real = float,
+#                              flags.mk's CRANE_FLOAT32 flags (GCC), without the
+#                              double-only files (files.mk's CRANE_DOUBLE_ONLY); its
+#                              crane-hinf.pc carries -DCRANE_FLOAT32
 #
 # The flags live in flags.mk and the file lists in files.mk (both shared with the
 # Python backend's build, CMake and the amalgamation).
@@ -31,54 +36,78 @@ PREFIX ?= /usr/local
 LIBDIR ?= $(PREFIX)/lib
 INCLUDEDIR ?= $(PREFIX)/include
 
+# the library: double, or with FLOAT32=1 single precision (crane_real = float)
+empty :=
+ifeq ($(FLOAT32),1)
+LIBNAME := cranehinf_f32
+OBJDIR := $(BUILD)/float32
+REAL := $(CRANE_FLOAT32)
+MODEL_REAL := $(CRANE_FLOAT32_MODEL) $(addprefix -include ,$(CRANE_FLOAT32_HDRS))
+PC_CFLAGS := $(empty) -DCRANE_FLOAT32
+DROP := $(CRANE_DOUBLE_ONLY)
+else
+LIBNAME := cranehinf
+OBJDIR := $(BUILD)
+REAL :=
+MODEL_REAL :=
+PC_CFLAGS :=
+DROP :=
+endif
+
 VERSION := $(shell awk '/^\#define CRANE_HINF_VERSION_(MAJOR|MINOR|PATCH) /{printf "%s%s", s, $$3; s = "."}' crane_version.h)
 ABI := $(shell awk '/^\#define CRANE_HINF_ABI_VERSION /{print $$3}' crane_version.h)
-SONAME := libcranehinf.so.$(ABI)
+SONAME := lib$(LIBNAME).so.$(ABI)
 
 # the installed (public) headers and the sources: files.mk, the one list
-PUBLIC_HDRS := $(CRANE_PUBLIC_HDRS)
-HDRS := $(PUBLIC_HDRS) $(CRANE_INTERNAL_HDRS) $(GEN)/crane_model.h
+PUBLIC_HDRS := $(filter-out $(DROP),$(CRANE_PUBLIC_HDRS))
+HDRS := $(CRANE_PUBLIC_HDRS) $(CRANE_INTERNAL_HDRS) $(GEN)/crane_model.h
 # the library's sources (fuzz/Makefile reads them with `make -s -C csrc print-lib-srcs`)
-LIB_SRCS := $(GEN)/crane_model.c $(CRANE_LIB_SRCS)
-OBJS := $(patsubst %.c,$(BUILD)/%.o,$(notdir $(LIB_SRCS)))
+LIB_SRCS := $(GEN)/crane_model.c $(filter-out $(DROP),$(CRANE_LIB_SRCS))
+OBJS := $(patsubst %.c,$(OBJDIR)/%.o,$(notdir $(LIB_SRCS)))
+LIB_A := $(OBJDIR)/lib$(LIBNAME).a
+LIB_SO := $(OBJDIR)/lib$(LIBNAME).so
 
 .PHONY: lib example amalgamation install abi-symbols clean print-lib-srcs
 
-lib: $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so
+lib: $(LIB_A) $(LIB_SO)
 
 # absolute paths of LIB_SRCS (their folders are the include folders)
 print-lib-srcs:
 	@echo $(abspath $(LIB_SRCS))
 
-$(BUILD):
-	mkdir -p $(BUILD)
+$(sort $(BUILD) $(OBJDIR)):
+	mkdir -p $@
 
 # the library's own objects: CRANE_LIB (-fvisibility=hidden) exports only CRANE_API
-$(BUILD)/crane_model.o: $(GEN)/crane_model.c $(GEN)/crane_model.h | $(BUILD)
-	$(CC) $(CFLAGS_ALL) $(CRANE_LIB) -c $< -o $@
+$(OBJDIR)/crane_model.o: $(GEN)/crane_model.c $(GEN)/crane_model.h | $(OBJDIR)
+	$(CC) $(CFLAGS_ALL) $(CRANE_LIB) $(REAL) $(MODEL_REAL) -c $< -o $@
 
-$(BUILD)/%.o: %.c $(HDRS) | $(BUILD)
-	$(CC) $(CFLAGS_ALL) $(CRANE_LIB) -c $< -o $@
+$(OBJDIR)/%.o: %.c $(HDRS) | $(OBJDIR)
+	$(CC) $(CFLAGS_ALL) $(CRANE_LIB) $(REAL) -c $< -o $@
 
 # The static archive holds one relocatable object whose hidden symbols are made
 # local, so it exports the same CRANE_API list as the shared library (the
 # generated model's crane_f, crane_g, ... cannot clash with a user's names).
 OBJCOPY ?= objcopy
-$(BUILD)/cranehinf_all.o: $(OBJS)
+$(OBJDIR)/$(LIBNAME)_all.o: $(OBJS)
 	$(CC) -r -nostdlib -o $@ $(OBJS)
 	$(OBJCOPY) --localize-hidden $@
 
-$(BUILD)/libcranehinf.a: $(BUILD)/cranehinf_all.o
+$(LIB_A): $(OBJDIR)/$(LIBNAME)_all.o
 	rm -f $@
-	ar rcs $@ $(BUILD)/cranehinf_all.o
+	ar rcs $@ $(OBJDIR)/$(LIBNAME)_all.o
 
-$(BUILD)/libcranehinf.so.$(VERSION): $(OBJS)
+$(LIB_SO).$(VERSION): $(OBJS)
 	$(CC) -shared -Wl,-soname,$(SONAME) -o $@ $(OBJS) $(LDLIBS)
 
-$(BUILD)/libcranehinf.so: $(BUILD)/libcranehinf.so.$(VERSION)
-	ln -sf libcranehinf.so.$(VERSION) $(BUILD)/$(SONAME)
-	ln -sf libcranehinf.so.$(VERSION) $@
+$(LIB_SO): $(LIB_SO).$(VERSION)
+	ln -sf lib$(LIBNAME).so.$(VERSION) $(OBJDIR)/$(SONAME)
+	ln -sf lib$(LIBNAME).so.$(VERSION) $@
 
+ifeq ($(FLOAT32),1)
+example abi-symbols:
+	@echo "make $@ is for the double library (closed_loop.c and the ABI list are double); drop FLOAT32=1" >&2; exit 1
+else
 # the example also drives the generated plant model (crane_rk4_step), which the
 # library keeps internal: it links the objects, not the shared library
 $(BUILD)/closed_loop: ../examples/closed_loop.c $(OBJS) $(HDRS)
@@ -86,6 +115,7 @@ $(BUILD)/closed_loop: ../examples/closed_loop.c $(OBJS) $(HDRS)
 
 example: $(BUILD)/closed_loop
 	$(BUILD)/closed_loop
+endif
 
 AMALG := $(BUILD)/amalgamation
 $(AMALG)/crane_hinf_amalgamated.c: ../cmake/amalgamate.sh files.mk $(HDRS) $(LIB_SRCS)
@@ -96,20 +126,22 @@ amalgamation: $(AMALG)/crane_hinf_amalgamated.c
 install: lib
 	mkdir -p $(DESTDIR)$(LIBDIR)/pkgconfig $(DESTDIR)$(INCLUDEDIR)
 	cp $(PUBLIC_HDRS) $(DESTDIR)$(INCLUDEDIR)/
-	cp $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so.$(VERSION) $(DESTDIR)$(LIBDIR)/
-	ln -sf libcranehinf.so.$(VERSION) $(DESTDIR)$(LIBDIR)/$(SONAME)
-	ln -sf libcranehinf.so.$(VERSION) $(DESTDIR)$(LIBDIR)/libcranehinf.so
+	cp $(LIB_A) $(LIB_SO).$(VERSION) $(DESTDIR)$(LIBDIR)/
+	ln -sf lib$(LIBNAME).so.$(VERSION) $(DESTDIR)$(LIBDIR)/$(SONAME)
+	ln -sf lib$(LIBNAME).so.$(VERSION) $(DESTDIR)$(LIBDIR)/lib$(LIBNAME).so
 	sed -e 's|@PC_PREFIX@|$(PREFIX)|' -e 's|@PC_LIBDIR@|$(LIBDIR)|' \
 	    -e 's|@PC_INCLUDEDIR@|$(INCLUDEDIR)|' -e 's|@PC_VERSION@|$(VERSION)|' \
-	    -e 's|@PC_LIBNAME@|cranehinf|' -e 's|@PC_CFLAGS@||' \
+	    -e 's|@PC_LIBNAME@|$(LIBNAME)|' -e 's|@PC_CFLAGS@|$(PC_CFLAGS)|' \
 	    ../cmake/crane-hinf.pc.in > $(DESTDIR)$(LIBDIR)/pkgconfig/crane-hinf.pc
 
-abi-symbols: $(BUILD)/libcranehinf.so
+ifneq ($(FLOAT32),1)
+abi-symbols: $(LIB_SO)
 	{ sed -n '/^#/p' abi/libcranehinf.symbols; \
-	  nm -D --defined-only $(BUILD)/libcranehinf.so | awk '{print $$3}' | LC_ALL=C sort; \
+	  nm -D --defined-only $(LIB_SO) | awk '{print $$3}' | LC_ALL=C sort; \
 	} > abi/libcranehinf.symbols.tmp
 	mv abi/libcranehinf.symbols.tmp abi/libcranehinf.symbols
+endif
 
 clean:
-	rm -f $(OBJS) $(BUILD)/cranehinf_all.o $(BUILD)/libcranehinf.a $(BUILD)/libcranehinf.so* $(BUILD)/closed_loop
+	rm -f $(OBJS) $(OBJDIR)/$(LIBNAME)_all.o $(LIB_A) $(LIB_SO)* $(OBJDIR)/closed_loop
 	rm -rf $(AMALG)

@@ -179,6 +179,39 @@ def test_pkg_config_user_program_runs_one_control_step(route, request, tmp_path)
 
 
 @needs_gcc
+@needs_nm
+@needs_pkg_config
+def test_makefile_route_float32_installs_the_single_precision_library(tmp_path):
+    """make -C csrc install FLOAT32=1: libcranehinf_f32 (SONAME libcranehinf_f32.so.ABI)
+    with the float build's headers and the ABI list without the double-only functions;
+    a program built with its pkg-config flags (which carry -DCRANE_FLOAT32) runs one
+    step in float, as the CMake and amalgamation float libraries do; the double-only
+    targets refuse with the reason."""
+    build, prefix = tmp_path / "build", tmp_path / "prefix"
+    run(["make", "-s", "-C", CSRC, "-j2", "install", "FLOAT32=1", f"BUILD={build}",
+         "OPT=-O1", f"PREFIX={prefix}"])
+    lists = cbuild.file_lists()
+    assert sorted(p.name for p in (prefix / "include").iterdir()) == sorted(
+        h for h in HEADERS if h not in lists["DOUBLE_ONLY"])
+    lib = prefix / "lib" / "libcranehinf_f32.so"
+    want = sorted(set(committed_symbols()) - double_only_api())
+    assert exported_symbols(lib) == want
+    assert exported_symbols(prefix / "lib" / "libcranehinf_f32.a") == want
+    assert soname(lib) == f"libcranehinf_f32.so.{header_macro('CRANE_HINF_ABI_VERSION')}"
+    env = dict(os.environ, PKG_CONFIG_PATH=str(prefix / "lib" / "pkgconfig"))
+    flags = run(["pkg-config", "--cflags", "--libs", "crane-hinf"], env=env).split()
+    assert "-DCRANE_FLOAT32" in flags and "-lcranehinf_f32" in flags
+    exe = tmp_path / "one_step"
+    run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror",
+         ROOT / "examples" / "one_step.c", *flags, f"-Wl,-rpath,{prefix / 'lib'}", "-o", exe])
+    u, u_ref = program_u(exe), python_step_u()
+    assert 1e-9 < np.abs(u - u_ref).max() / np.abs(u_ref).max() <= 1e-4, (u, u_ref)
+    proc = subprocess.run(["make", "-s", "-C", str(CSRC), "example", "FLOAT32=1",
+                           f"BUILD={build}"], capture_output=True, text=True)
+    assert proc.returncode != 0 and "double library" in proc.stderr
+
+
+@needs_gcc
 def test_static_library_user_program_runs_one_control_step(make_prefix, tmp_path):
     """Linked against libcranehinf.a (its model functions localised): same u."""
     exe = tmp_path / "one_step_static"
