@@ -138,6 +138,9 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
     weighing = getattr(reference, "weigh", None) is not None
     if weighing:
         _check_weighing(reference, config, controller)
+    if filter_class is not None and not callable(filter_class):
+        raise ValueError(f"filter_class must be a filter class (or a callable with its "
+                         f"constructor's arguments); got {filter_class!r}")
     if config.backend == AUTO and controller is None:  # the backend this run uses, recorded
         config = dataclasses.replace(config, backend=resolve_backend(
             config, rho_schedule=rho_schedule,

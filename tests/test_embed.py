@@ -320,6 +320,20 @@ def test_cmake_float32_library_installs_and_runs_one_step_in_single_precision(tm
 
 
 @needs_cmake
+@pytest.mark.skipif(shutil.which("clang") is None, reason="clang not installed")
+def test_cmake_float32_refuses_a_compiler_without_single_precision_constants(tmp_path):
+    """Clang has no -fsingle-precision-constant: configuring CRANE_HINF_FLOAT32=ON with it
+    stops with one message naming the flag and the compiler, not a build full of
+    -Wdouble-promotion errors."""
+    proc = subprocess.run(["cmake", "-S", str(ROOT), "-B", str(tmp_path / "build"),
+                           "-DCRANE_HINF_FLOAT32=ON", "-DCMAKE_C_COMPILER=clang"],
+                          capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "-fsingle-precision-constant" in proc.stderr and "Clang" in proc.stderr, \
+        proc.stderr[-2000:]
+
+
+@needs_cmake
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
                     reason="arm-none-eabi-gcc not installed (make firmware-check installs it)")
 def test_cmake_float32_cross_build_for_a_cortex_m4f_calls_no_double_routine(tmp_path):

@@ -197,3 +197,5 @@ def test_filter_class_replaces_the_runs_filter(params, offset_free):
     with pytest.raises(ValueError, match="filter_class is not supported by backend 'c-loop'"):
         run_loop(ref, x0, params=params, config=LoopConfig(duration=1, backend="c-loop"),
                  filter_class=cls)
+    with pytest.raises(ValueError, match="filter_class must be a filter class.*got 'hkf'"):
+        run_loop(ref, x0, params=params, config=cfg, filter_class="hkf")
