@@ -221,14 +221,13 @@ def check_float_layout(lib) -> None:
 
 @lru_cache(maxsize=None)
 def load_float_library(path: Path) -> ctypes.CDLL:
-    """The float shared library of :func:`build` (``shared=True``), layout-checked."""
+    """The float shared library of :func:`build` (``shared=True``), layout-checked. The
+    return types are cbackend's (``_SIGNATURES``) for each function it has; the
+    arguments are left unchecked, since cbackend's name its double structs."""
     lib = ctypes.CDLL(str(path))
-    for fn in ("crane_hinf_work_size", "crane_hkf_work_size", "crane_dhkf_work_size",
-               "crane_abi_sizeof"):
-        getattr(lib, fn).restype = ctypes.c_size_t
-    lib.crane_abi_offsetof.restype = ctypes.c_long
-    lib.crane_abi_field.restype = ctypes.c_char_p
-    lib.crane_hkf_status_name.restype = ctypes.c_char_p
+    for name, (_, restype) in cbackend._SIGNATURES.items():
+        if hasattr(lib, name):  # not crane_sim_* / crane_project_input (double only)
+            getattr(lib, name).restype = restype
     check_float_layout(lib)
     return lib
 

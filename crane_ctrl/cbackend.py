@@ -193,9 +193,11 @@ def check_layout(lib) -> None:
 
 
 def status_name(lib, code: int, kind: str = "hinf") -> str:
-    """The C library's name of a status code (crane_status_name & co.)."""
-    fn = {"hinf": lib.crane_status_name, "hkf": lib.crane_hkf_status_name,
-          "sim": lib.crane_sim_status_name}[kind]
+    """The C library's name of a status code (crane_status_name & co.). Only the kind's
+    own function is looked up: a library without the closed loop (the float32 build)
+    has no crane_sim_status_name."""
+    fn = getattr(lib, {"hinf": "crane_status_name", "hkf": "crane_hkf_status_name",
+                       "sim": "crane_sim_status_name"}[kind])
     return fn(int(code)).decode()
 
 

@@ -195,3 +195,41 @@ def test_filter_timing_program_replays_the_filter(f32, builds, double_loop):
     e = f32.filter_dump_errors(dumps["float"], dumps["double"])
     assert e["not_ok"] == 0 and e["P_rel_max"] <= FILTER_BOUNDS["P"]
     assert max(e["z_err_max"][6:]) <= FILTER_BOUNDS["d"]
+
+
+def test_float_filter_fails_by_name_at_the_edge_of_eq70s_condition(f32, builds, double_loop):
+    """Where the float filters fail, and how (docs/c-library.md): Eq 70's condition
+    P^-^-1 - theta_bar W + C'R^-1 C > 0 holds at the start for theta_bar < 4 (P0's
+    velocity variances are 0.5^2, W = I). At 3.99995 (1.25e-5 from the bound, relative)
+    both precisions run s1_right; at 3.999999 (2.5e-7) the float filter's P^-(1) is no
+    longer positive definite and it says so, a FilterError naming the step, while double
+    still runs;
+    beyond the bound both refuse the first sample (not an AttributeError of a double-only
+    function the float library lacks)."""
+    import dataclasses
+
+    from crane_ctrl.errors import FilterError
+    from crane_ctrl.hkf import FilterSettings
+
+    def first_failure(cls, theta, **kw):
+        settings = dataclasses.replace(FilterSettings(), theta_bar=theta)
+        y, x0_hat = f32.replay_measurements(double_loop["x"], settings)
+        filt = cls(Params(), x0_hat, settings=settings, **kw)
+        for k in range(len(y)):
+            try:
+                filt.update(y[k], k)
+                filt.predict(double_loop["u"][k])
+            except FilterError as exc:
+                return k, str(exc)
+        return None, None
+
+    lib = builds[3]
+    for cls32, cls64 in ((f32.Float32DisturbanceFilter, cbackend.CDisturbanceFilter),
+                         (f32.Float32HKF, cbackend.CHKF)):
+        assert first_failure(cls32, 3.99995, lib=lib) == (None, None)
+        k, msg = first_failure(cls32, 3.999999, lib=lib)
+        assert k == 1 and "P^-(1)" in msg and "not positive definite" in msg, msg
+        assert first_failure(cls64, 3.999999) == (None, None)
+        for cls, kw in ((cls32, {"lib": lib}), (cls64, {})):
+            k, msg = first_failure(cls, 5.0, **kw)
+            assert k == 0 and "condition failed at step 0" in msg, msg
