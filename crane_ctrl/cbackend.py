@@ -569,7 +569,7 @@ class _CFilter:
 
     _update_fn = _predict_fn = _state_name = None
     # crane_real of the library, its loader and its settings struct: overridden by the
-    # float32 build's filters (benchmarks.float32)
+    # float32 build's filters (benchmarks.float32_binding)
     _dtype = np.float64
 
     def _library(self, lib):

@@ -95,7 +95,7 @@ def run_loop(reference, x0, *, params: Params, plant_params: Params | None = Non
         ``offsetfree.DisturbanceFilter`` (with ``config.offset_free``) or
         ``hkf.HInfKalmanFilter``: the same constructor arguments and contract, e.g.
         ``cbackend.CDisturbanceFilter`` or the float32 build's
-        (``benchmarks.float32``); needs a per-sample backend
+        (``benchmarks.float32_binding``); needs a per-sample backend
 
     Returns
     -------

@@ -11,6 +11,7 @@ import shutil
 import numpy as np
 import pytest
 
+from benchmarks import float32_binding as fb
 from crane_ctrl import bench, cbackend, hinf, model
 from crane_ctrl.loop import LoopConfig, Tuning
 from crane_ctrl.model import Params
@@ -95,15 +96,15 @@ def test_float_refuses_near_the_bound(f32, builds):
     Bf = np.asarray(B.reshape(-1, order="F"), np.float32)
     for factor, expect in ((1.001, 2), (1.1, 0)):
         tun = Tuning(rho=bound * factor)
-        t = f32.float_mirror(cbackend.Tuning_C)()
+        t = fb.float_mirror(cbackend.Tuning_C)()
         t.Q[:] = tun.Q.reshape(-1, order="F").tolist()
         t.L[:] = np.eye(6).reshape(-1).tolist()
         t.r, t.rho, t.tol, t.nL, t.max_iter = tun.r, tun.rho, 0.0, 6, 0
         P, K = np.zeros(36, np.float32), np.zeros(12, np.float32)
-        info = f32.float_mirror(cbackend.Info_C)()
-        st = lib.crane_hinf_cold_start(f32._fptr(Af), f32._fptr(Bf), ctypes.byref(t),
-                                       f32._fptr(P), f32._fptr(K), ctypes.byref(info),
-                                       f32._fptr(work))
+        info = fb.float_mirror(cbackend.Info_C)()
+        st = lib.crane_hinf_cold_start(fb._fptr(Af), fb._fptr(Bf), ctypes.byref(t),
+                                       fb._fptr(P), fb._fptr(K), ctypes.byref(info),
+                                       fb._fptr(work))
         assert st == expect, (factor, st, info.failed_check)
         if expect == 2:
             assert info.failed_check == 4
@@ -117,8 +118,8 @@ def test_float_structs_are_the_derived_mirrors(f32, builds):
     """Every struct of the float build (crane_abi.c compiled in float) has the layout of
     its mirror derived from the double one (c_double -> c_float), and the check does
     fail: the double mirrors, against the float library, differ in size and offsets."""
-    lib = f32.load_float_library(builds[3])  # raises CBackendError on a difference
-    f32.check_float_layout(lib)
+    lib = fb.load_float_library(builds[3])  # raises CBackendError on a difference
+    fb.check_float_layout(lib)
     wrong = cbackend.layout_differences(lib, {n: cbackend.STRUCTS[n] for n in
                                               ("crane_hinf_tuning", "crane_hkf_settings")})
     assert any("sizeof(crane_hinf_tuning)" in d for d in wrong), wrong
@@ -224,8 +225,8 @@ def test_float_filter_fails_by_name_at_the_edge_of_eq70s_condition(f32, builds, 
         return None, None
 
     lib = builds[3]
-    for cls32, cls64 in ((f32.Float32DisturbanceFilter, cbackend.CDisturbanceFilter),
-                         (f32.Float32HKF, cbackend.CHKF)):
+    for cls32, cls64 in ((fb.Float32DisturbanceFilter, cbackend.CDisturbanceFilter),
+                         (fb.Float32HKF, cbackend.CHKF)):
         assert first_failure(cls32, 3.99995, lib=lib) == (None, None)
         k, msg = first_failure(cls32, 3.999999, lib=lib)
         assert k == 1 and "P^-(1)" in msg and "not positive definite" in msg, msg
