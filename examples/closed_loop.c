@@ -27,6 +27,12 @@
  *
  * Build and run: make c-example (or make -C csrc example); then
  * build/closed_loop --filter.
+ *
+ * The controller, the filter and the plant model are crane_real: built with
+ * -DCRANE_FLOAT32 -Dcasadi_real=float against the single-precision library objects
+ * (the model among them) the whole loop runs in float, the plant too
+ * (tests/firmware.py runs it so on the emulated Cortex-M4F). The noise, the errors
+ * and the timing stay double.
  */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
@@ -44,12 +50,12 @@
 #define DURATION 10.0
 #define MAX_SAMPLES 1000
 
-static int plant_sample(double x[6], const double u[2], const double p[4])
+static int plant_sample(crane_real x[6], const crane_real u[2], const crane_real p[4])
 {
-    const double h = TS / SUBSTEPS;
-    double xn[6];
-    const double *arg[4];
-    double *res[1];
+    const crane_real h = (crane_real)(TS / SUBSTEPS);
+    crane_real xn[6];
+    const crane_real *arg[4];
+    crane_real *res[1];
     int s;
     arg[1] = u;
     arg[2] = p;
@@ -82,27 +88,27 @@ static double gauss(unsigned long long *state)
 }
 
 /* The defaults of crane_ctrl/hkf.py FilterSettings for the nominal crane. */
-static void filter_defaults(crane_hkf_settings *fs, double P0[36], const double p[4])
+static void filter_defaults(crane_hkf_settings *fs, crane_real P0[36], const crane_real p[4])
 {
     const double q = 1e-2, std = 1e-3;
     const double p0d[6] = {0.01, 0.25, 0.01, 0.25, 0.01, 0.25};
     int i;
     memset(fs, 0, sizeof *fs);
-    memset(P0, 0, 36 * sizeof(double));
+    memset(P0, 0, 36 * sizeof(crane_real));
     memcpy(fs->p, p, sizeof fs->p);
     for (i = 0; i < 6; ++i) {
         fs->W[i + 6 * i] = 1.0;
-        P0[i + 6 * i] = p0d[i];
+        P0[i + 6 * i] = (crane_real)p0d[i];
     }
     for (i = 0; i < 3; ++i) { /* q [[Ts^3/3, Ts^2/2], [Ts^2/2, Ts]] per (pos, vel) pair */
         int a = 2 * i, b = 2 * i + 1;
-        fs->Q[a + 6 * a] = q * TS * TS * TS / 3.0;
-        fs->Q[a + 6 * b] = fs->Q[b + 6 * a] = q * TS * TS / 2.0;
-        fs->Q[b + 6 * b] = q * TS;
-        fs->R[i + 3 * i] = std * std;
+        fs->Q[a + 6 * a] = (crane_real)(q * TS * TS * TS / 3.0);
+        fs->Q[a + 6 * b] = fs->Q[b + 6 * a] = (crane_real)(q * TS * TS / 2.0);
+        fs->Q[b + 6 * b] = (crane_real)(q * TS);
+        fs->R[i + 3 * i] = (crane_real)(std * std);
     }
     fs->theta_bar = 0.5;
-    fs->Ts = TS;
+    fs->Ts = (crane_real)TS;
     fs->substeps = 4;
     fs->hold = 0;
 }
@@ -122,11 +128,11 @@ static double now_s(void)
 
 int main(int argc, char **argv)
 {
-    static const double qd[6] = {20.0, 1.0, 20.0, 1.0, 5.0, 0.5};
-    const double p[4] = {1.0, 1.0, 0.5, 10.0}; /* M, m, L3, g */
-    double x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0};
-    const double x_d[6] = {0.5, 0.0, 1.0, 0.0, 0.0, 0.0};
-    double u_ff[2], u[2], u_prev[2], K[12], P[36], A[36], B[12];
+    static const crane_real qd[6] = {20.0, 1.0, 20.0, 1.0, 5.0, 0.5};
+    const crane_real p[4] = {1.0, 1.0, 0.5, 10.0}; /* M, m, L3, g */
+    crane_real x[6] = {0.0, 0.0, 1.0, 0.0, 0.0, 0.0};
+    const crane_real x_d[6] = {0.5, 0.0, 1.0, 0.0, 0.0, 0.0};
+    crane_real u_ff[2], u[2], u_prev[2], K[12], P[36], A[36], B[12];
     crane_hinf_tuning tun;
     crane_hinf_work work;
     crane_hinf_info info;
@@ -137,7 +143,8 @@ int main(int argc, char **argv)
     crane_hkf_settings fs;
     crane_hkf_work fwork;
     crane_hkf_status fst;
-    double x_hat[6], Pf[36], y[3], sq_err[6] = {0, 0, 0, 0, 0, 0}, t_filter = 0.0;
+    crane_real x_hat[6], Pf[36], y[3];
+    double sq_err[6] = {0, 0, 0, 0, 0, 0}, t_filter = 0.0;
     unsigned long long seed = 20261213ULL;
     int fallback = 0, n_fallback = 0;
 
@@ -162,7 +169,7 @@ int main(int argc, char **argv)
         tun.L[i + 6 * i] = 1.0;
     }
     tun.nL = 6;
-    tun.r = 0.05;
+    tun.r = (crane_real)0.05;
     tun.rho = 10.0;
     tun.max_iter = 0; /* defaults */
     tun.tol = 0.0;
@@ -188,12 +195,12 @@ int main(int argc, char **argv)
                       : "true state feedback");
     printf("# t x_R xdot_R y_R ydot_R theta thetadot F1 F2\n");
     for (k = 0; k < n_samples; ++k) {
-        const double *xfb = x;
+        const crane_real *xfb = x;
         double tic;
         if (use_filter) {
-            y[0] = x[0] + 1e-3 * gauss(&seed);
-            y[1] = x[2] + 1e-3 * gauss(&seed);
-            y[2] = x[4] + 1e-3 * gauss(&seed);
+            y[0] = (crane_real)(x[0] + 1e-3 * gauss(&seed));
+            y[1] = (crane_real)(x[2] + 1e-3 * gauss(&seed));
+            y[2] = (crane_real)(x[4] + 1e-3 * gauss(&seed));
             tic = now_s();
             fst = crane_hkf_update(&fs, y, x_hat, Pf, &fallback, &fwork);
             t_filter += now_s() - tic;
@@ -203,7 +210,10 @@ int main(int argc, char **argv)
                 return 1;
             }
             n_fallback += fallback;
-            for (i = 0; i < 6; ++i) sq_err[i] += (x_hat[i] - x[i]) * (x_hat[i] - x[i]);
+            for (i = 0; i < 6; ++i) {
+                double e = (double)x_hat[i] - (double)x[i];
+                sq_err[i] += e * e;
+            }
             xfb = x_hat;
         }
         tic = now_s();
@@ -218,8 +228,8 @@ int main(int argc, char **argv)
         }
         if (k % 10 == 0) {
             printf("%.2f", k * TS);
-            for (i = 0; i < 6; ++i) printf(exact ? " %.17g" : " %.6f", x[i]);
-            printf(exact ? " %.17g %.17g\n" : " %.4f %.4f\n", u[0], u[1]);
+            for (i = 0; i < 6; ++i) printf(exact ? " %.17g" : " %.6f", (double)x[i]);
+            printf(exact ? " %.17g %.17g\n" : " %.4f %.4f\n", (double)u[0], (double)u[1]);
         }
         if (plant_sample(x, u, p)) {
             fprintf(stderr, "plant integration failed at k=%d\n", k);
@@ -238,7 +248,7 @@ int main(int argc, char **argv)
         memcpy(u_prev, u, sizeof u);
     }
     for (i = 0; i < 6; ++i) {
-        double d = x[i] - x_d[i];
+        double d = (double)x[i] - (double)x_d[i];
         err += d * d;
     }
     printf(exact ? "# final state error norm %.17g after %.1f s\n"

@@ -61,6 +61,10 @@ CORTEX_M_LINK = ["--specs=rdimon.specs", "-Wl,--section-start=.vectors=0x0"]
 #: may differ in the last bit (measured 2026-12-18: 7.1e-14 on the M4, 5.3e-14 on the
 #: M7, over the 901 numbers, whose largest are the forces near 20 N)
 CORTEX_M_TOL = 1e-11
+#: the same in float (the whole loop, the plant too): newlib's sinf / cosf against
+#: glibc's, measured 2026-12-18: 2.9e-5 on the M4 against the x86-64 float build, and
+#: 9.7e-4 against the double loop (forces near 20 N, float's rounding)
+CORTEX_M_FLOAT_TOL, FLOAT_VS_DOUBLE_TOL = 3e-4, 1e-2
 
 
 def have_arm() -> bool:
@@ -195,15 +199,37 @@ def _closed_loop_sources() -> tuple[list, list[Path]]:
                                                                   "crane_hkf")]]
 
 
-def cortex_m_closed_loop(target: str, out: Path, args=("--exact",), opt="-O2") -> str:
+def _closed_loop_build(cc: list, out: Path, opt: str, precision: str) -> list:
+    """The include flags and inputs of examples/closed_loop.c for the compiler command
+    ``cc``: the sources as they are in double; in "float" the library part compiled
+    into ``out`` with the float build's flags (benchmarks.float32) and the example
+    with -DCRANE_FLOAT32 and the model's casadi_real (its own double arithmetic, the
+    noise and the timing, stays double)."""
+    incs, srcs = _closed_loop_sources()
+    if precision != "float":
+        return [*incs, *srcs]
+    from benchmarks.float32 import FLOAT_FLAGS, MODEL_FLOAT_FLAGS
+    from crane_ctrl import cbuild as _cbuild
+
+    objs = []
+    for src in srcs[1:]:
+        objs.append(out / f"{src.stem}_closed_loop_f32.o")
+        extra = FLOAT_FLAGS + (MODEL_FLOAT_FLAGS if src.name == "crane_model.c" else [])
+        _run([*cc, *STRICT, opt, *extra, *incs, "-c", src, "-o", objs[-1]])
+    return ["-DCRANE_FLOAT32", *_cbuild.flags()["float32_model"], *incs, srcs[0], *objs]
+
+
+def cortex_m_closed_loop(target: str, out: Path, args=("--exact",), opt="-O2",
+                         precision="double") -> str:
     """examples/closed_loop.c built for ``target`` (TARGETS: the library's flags,
     bare metal with newlib and semihosting, tests/c/cortex_m_startup.c) and run on
-    qemu-system-arm's board for it (BOARDS); returns its output."""
+    qemu-system-arm's board for it (BOARDS); returns its output. ``precision``
+    "float": the whole loop in single precision (:func:`_closed_loop_build`)."""
     out.mkdir(parents=True, exist_ok=True)
-    incs, srcs = _closed_loop_sources()
-    elf = out / f"closed_loop_{target}.elf"
-    _run([ARM_GCC, *TARGETS[target], *STRICT, opt, *CORTEX_M_POSIX, *incs, *CORTEX_M_LINK,
-          _cortex_m_startup(target, out, opt), *srcs, "-lm", "-o", elf])
+    inputs = _closed_loop_build([ARM_GCC, *TARGETS[target]], out, opt, precision)
+    elf = out / f"closed_loop_{target}_{precision}.elf"
+    _run([ARM_GCC, *TARGETS[target], *STRICT, opt, *CORTEX_M_POSIX, *CORTEX_M_LINK,
+          _cortex_m_startup(target, out, opt), *inputs, "-lm", "-o", elf])
     return _run_on_board(target, elf, ["closed_loop", *args])
 
 
@@ -312,13 +338,14 @@ def step_instructions(closed_loop_output: str) -> dict:
     return out
 
 
-def native_closed_loop(out: Path, args=("--exact",), opt="-O2") -> str:
+def native_closed_loop(out: Path, args=("--exact",), opt="-O2", precision="double") -> str:
     """examples/closed_loop.c built natively (gcc, the same flags as the emulated
-    builds) and run; returns its output."""
+    builds; ``precision`` as for :func:`cortex_m_closed_loop`) and run; returns its
+    output."""
     out.mkdir(parents=True, exist_ok=True)
-    incs, srcs = _closed_loop_sources()
-    exe = out / "closed_loop_native"
-    _run(["gcc", *STRICT, opt, *incs, *srcs, "-o", exe, "-lm"])
+    exe = out / f"closed_loop_native_{precision}"
+    _run(["gcc", *STRICT, opt, *_closed_loop_build(["gcc"], out, opt, precision), "-o", exe,
+          "-lm"])
     return _run([exe, *args]).stdout
 
 
@@ -457,6 +484,18 @@ def main() -> int:
                       f"-icount): control step median {ins['step_median']:.0f}, max "
                       f"{ins['step_max']:.0f}; filter sample mean {ins['filter_mean']:.0f}")
                 status |= int(not diff <= CORTEX_M_TOL)
+            native_f = native_closed_loop(Path(tmp) / "native-float", args, precision="float")
+            emulated = cortex_m_closed_loop(FLOAT32_TARGET, Path(tmp) / "m4-float", args,
+                                            precision="float")
+            n, diff = max_difference(native_f, emulated)
+            _, diff_d = max_difference(native, emulated)
+            ins = step_instructions(emulated)
+            print(f"# closed_loop --exact --filter all in float32: {FLOAT32_TARGET} on "
+                  f"{QEMU_SYSTEM} -M {BOARDS[FLOAT32_TARGET]} vs the x86-64 float build, {n} "
+                  f"numbers, max |difference| = {diff:.3g} (vs the double loop {diff_d:.3g}); "
+                  f"thousands of instructions: control step median {ins['step_median']:.0f}, "
+                  f"max {ins['step_max']:.0f}; filter sample mean {ins['filter_mean']:.0f}")
+            status |= int(not (diff <= CORTEX_M_FLOAT_TOL and diff_d <= FLOAT_VS_DOUBLE_TOL))
             print("\n".join(_steps_on_m4(Path(tmp) / "m4-steps")))
         else:
             print(f"# {QEMU_SYSTEM} not found: the Cortex-M runs are skipped")

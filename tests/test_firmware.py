@@ -114,6 +114,25 @@ def test_the_emulated_clock_counts_instructions(target, tmp_path):
 
 
 @needs_qemu_system
+def test_the_whole_loop_in_float32_on_the_cortex_m4f(tmp_path):
+    """examples/closed_loop.c --filter in single precision (step, filter and plant) on
+    mps2-an386: every step solves, no fallback, the trajectory within
+    CORTEX_M_FLOAT_TOL of the x86-64 float build's (newlib's float libm against
+    glibc's) and within FLOAT_VS_DOUBLE_TOL of the double loop's; and it is float:
+    it differs from the double loop by more than the double builds differ."""
+    args = ("--exact", "--filter")
+    emulated = firmware.cortex_m_closed_loop(firmware.FLOAT32_TARGET, tmp_path / "m4", args,
+                                             opt="-O1", precision="float")
+    assert "ok 1000, not converged 0" in emulated and "# filter fallbacks 0" in emulated
+    native_f = firmware.native_closed_loop(tmp_path / "nf", args, opt="-O1", precision="float")
+    native_d = firmware.native_closed_loop(tmp_path / "nd", args, opt="-O1")
+    n, diff = firmware.max_difference(native_f, emulated)
+    assert n == 901 and diff <= firmware.CORTEX_M_FLOAT_TOL, diff
+    _, diff_d = firmware.max_difference(native_d, emulated)
+    assert 1e-6 < diff_d <= firmware.FLOAT_VS_DOUBLE_TOL, diff_d
+
+
+@needs_qemu_system
 def test_float32_step_on_the_cortex_m4f_holds_its_documented_accuracy(tmp_path):
     """The single-precision build on the FPU it is for: the float32 step built bare
     metal for the Cortex-M4 (-Werror -Wdouble-promotion) and run on mps2-an386 along
