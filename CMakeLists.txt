@@ -171,13 +171,14 @@ endif()
 option(CRANE_HINF_BUILD_EXAMPLES "build examples/closed_loop and examples/one_step"
        ${_crane_examples})
 if(CRANE_HINF_BUILD_EXAMPLES)
-  if(NOT CRANE_HINF_FLOAT32)  # closed_loop's plant and output are double
-    # closed_loop also drives the internal generated plant model: it links the objects
-    add_executable(closed_loop examples/closed_loop.c $<TARGET_OBJECTS:crane_hinf_objects>)
-    target_include_directories(closed_loop PRIVATE csrc generated/c)
-    if(CRANE_LIBM)
-      target_link_libraries(closed_loop PRIVATE ${CRANE_LIBM})
-    endif()
+  # closed_loop also drives the internal generated plant model: it links the objects
+  add_executable(closed_loop examples/closed_loop.c $<TARGET_OBJECTS:crane_hinf_objects>)
+  target_include_directories(closed_loop PRIVATE csrc generated/c)
+  if(CRANE_HINF_FLOAT32)  # the whole loop in float: the library's crane_real and model
+    target_compile_options(closed_loop PRIVATE -DCRANE_FLOAT32 ${CRANE_FLAGS_FLOAT32_MODEL})
+  endif()
+  if(CRANE_LIBM)
+    target_link_libraries(closed_loop PRIVATE ${CRANE_LIBM})
   endif()
   add_executable(one_step examples/one_step.c)
   target_link_libraries(one_step PRIVATE crane_hinf)

@@ -290,14 +290,19 @@ def double_only_api() -> set[str]:
 @needs_nm
 def test_cmake_float32_library_installs_and_runs_one_step_in_single_precision(tmp_path):
     """CRANE_HINF_FLOAT32=ON (the firmware integrator's single-precision library) builds
-    libcranehinf_f32 warning-free with the float flags, installs the headers and exports
+    libcranehinf_f32 warning-free with the float flags and the examples in float,
+    installs the headers and exports
     the ABI list without the double-only files, and carries -DCRANE_FLOAT32 to its users
     (find_package and pkg-config): examples/one_step.c built against it runs in float,
     its u within 1e-4 relative of SciPy's and not equal to the double build's."""
     build, prefix, user = tmp_path / "build", tmp_path / "prefix", tmp_path / "user"
     run(["cmake", "-S", ROOT, "-B", build, "-DCRANE_HINF_FLOAT32=ON",
-         "-DCRANE_HINF_BUILD_EXAMPLES=OFF", "-DCMAKE_BUILD_TYPE=Debug"])
+         "-DCMAKE_BUILD_TYPE=Debug"])
     run(["cmake", "--build", build, "-j2"])
+    # the examples in float too: closed_loop's whole loop (tests/test_firmware.py has
+    # its accuracy), one_step against the library
+    assert "ok 1000, not converged 0" in run([build / "closed_loop", "--filter"])
+    assert 1e-9 < np.abs(program_u(build / "one_step") - python_step_u()).max() <= 1e-4
     run(["cmake", "--install", build, "--prefix", prefix])
     lists = cbuild.file_lists()
     assert sorted(p.name for p in (prefix / "include").iterdir()) == sorted(
