@@ -12,7 +12,7 @@
 #   make -C csrc abi-symbols   rewrite abi/libcranehinf.symbols from the built library
 #   make -C csrc print-lib-srcs  the library's sources (absolute paths)
 #   make -C csrc clean         remove the C build products
-#   FLOAT32=1                  (with lib, install, clean) the single-precision library
+#   FLOAT32=1                  (with lib, install, example, clean) the single-precision library
 #                              libcranehinf_f32 in $(BUILD)/float32: crane_real = float,
 #                              flags.mk's CRANE_FLOAT32 flags (GCC), without the
 #                              double-only files (files.mk's CRANE_DOUBLE_ONLY); its
@@ -104,18 +104,15 @@ $(LIB_SO): $(LIB_SO).$(VERSION)
 	ln -sf lib$(LIBNAME).so.$(VERSION) $(OBJDIR)/$(SONAME)
 	ln -sf lib$(LIBNAME).so.$(VERSION) $@
 
-ifeq ($(FLOAT32),1)
-example abi-symbols:
-	@echo "make $@ is for the double library (closed_loop.c and the ABI list are double); drop FLOAT32=1" >&2; exit 1
-else
 # the example also drives the generated plant model (crane_rk4_step), which the
-# library keeps internal: it links the objects, not the shared library
-$(BUILD)/closed_loop: ../examples/closed_loop.c $(OBJS) $(HDRS)
-	$(CC) $(CFLAGS_ALL) ../examples/closed_loop.c $(OBJS) $(LDLIBS) -o $@
+# library keeps internal: it links the objects, not the shared library (with
+# FLOAT32=1 the whole loop runs in float: the example sees the library's crane_real)
+$(OBJDIR)/closed_loop: ../examples/closed_loop.c $(OBJS) $(HDRS)
+	$(CC) $(CFLAGS_ALL) $(if $(REAL),-DCRANE_FLOAT32 $(CRANE_FLOAT32_MODEL)) \
+	    ../examples/closed_loop.c $(OBJS) $(LDLIBS) -o $@
 
-example: $(BUILD)/closed_loop
-	$(BUILD)/closed_loop
-endif
+example: $(OBJDIR)/closed_loop
+	$(OBJDIR)/closed_loop
 
 AMALG := $(BUILD)/amalgamation
 $(AMALG)/crane_hinf_amalgamated.c: ../cmake/amalgamate.sh files.mk $(HDRS) $(LIB_SRCS)
@@ -134,7 +131,10 @@ install: lib
 	    -e 's|@PC_LIBNAME@|$(LIBNAME)|' -e 's|@PC_CFLAGS@|$(PC_CFLAGS)|' \
 	    ../cmake/crane-hinf.pc.in > $(DESTDIR)$(LIBDIR)/pkgconfig/crane-hinf.pc
 
-ifneq ($(FLOAT32),1)
+ifeq ($(FLOAT32),1)
+abi-symbols:
+	@echo "make $@ writes the double library's ABI list; drop FLOAT32=1" >&2; exit 1
+else
 abi-symbols: $(LIB_SO)
 	{ sed -n '/^#/p' abi/libcranehinf.symbols; \
 	  nm -D --defined-only $(LIB_SO) | awk '{print $$3}' | LC_ALL=C sort; \

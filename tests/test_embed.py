@@ -185,8 +185,8 @@ def test_makefile_route_float32_installs_the_single_precision_library(tmp_path):
     """make -C csrc install FLOAT32=1: libcranehinf_f32 (SONAME libcranehinf_f32.so.ABI)
     with the float build's headers and the ABI list without the double-only functions;
     a program built with its pkg-config flags (which carry -DCRANE_FLOAT32) runs one
-    step in float, as the CMake and amalgamation float libraries do; the double-only
-    targets refuse with the reason."""
+    step in float, as the CMake and amalgamation float libraries do; its example runs
+    the whole loop in float; abi-symbols (the double list) refuses with the reason."""
     build, prefix = tmp_path / "build", tmp_path / "prefix"
     run(["make", "-s", "-C", CSRC, "-j2", "install", "FLOAT32=1", f"BUILD={build}",
          "OPT=-O1", f"PREFIX={prefix}"])
@@ -206,9 +206,11 @@ def test_makefile_route_float32_installs_the_single_precision_library(tmp_path):
          ROOT / "examples" / "one_step.c", *flags, f"-Wl,-rpath,{prefix / 'lib'}", "-o", exe])
     u, u_ref = program_u(exe), python_step_u()
     assert 1e-9 < np.abs(u - u_ref).max() / np.abs(u_ref).max() <= 1e-4, (u, u_ref)
-    proc = subprocess.run(["make", "-s", "-C", str(CSRC), "example", "FLOAT32=1",
+    out = run(["make", "-s", "-C", CSRC, "example", "FLOAT32=1", f"BUILD={build}", "OPT=-O1"])
+    assert "ok 1000, not converged 0" in out  # closed_loop, the whole loop in float
+    proc = subprocess.run(["make", "-s", "-C", str(CSRC), "abi-symbols", "FLOAT32=1",
                            f"BUILD={build}"], capture_output=True, text=True)
-    assert proc.returncode != 0 and "double library" in proc.stderr
+    assert proc.returncode != 0 and "double library's ABI list" in proc.stderr
 
 
 @needs_gcc
