@@ -136,6 +136,29 @@ def link_entry(target: str, objs: list[Path], entry: str, out: Path) -> dict:
     return {"text": text, "data": data, "bss": bss, "library_bytes": own}
 
 
+WORK_STRUCTS = ("crane_hinf_work", "crane_dhkf_work", "crane_hkf_work")
+
+
+def work_struct_sizes(target: str, out: Path, precision: str = "double") -> dict:
+    """sizeof of each caller-owned work struct (WORK_STRUCTS) as ``target``'s compiler
+    lays it out, read from the constants of a compiled object (nothing runs)."""
+    out.mkdir(parents=True, exist_ok=True)
+    src, obj = out / f"work_sizes_{precision}.c", out / f"work_sizes_{precision}.o"
+    src.write_text('#include "crane_hinf.h"\n#include "crane_hkf.h"\n#include "crane_dhkf.h"\n'
+                   + "".join(f"const unsigned int size_{w} = sizeof({w});\n"
+                             for w in WORK_STRUCTS))
+    real = ["-DCRANE_FLOAT32"] if precision == "float" else []
+    _run([ARM_GCC, *TARGETS[target], *real, f"-I{cbuild.csrc_dir()}", "-c", src, "-o", obj])
+    sizes = {}
+    for ln in _run(["arm-none-eabi-nm", "-S", obj]).stdout.splitlines():
+        addr, size, _, name = ln.split()
+        sizes[name[len("size_"):]] = (int(addr, 16), int(size, 16))
+    raw = out / f"work_sizes_{precision}.bin"
+    _run(["arm-none-eabi-objcopy", "-O", "binary", "-j", ".rodata", obj, raw])
+    data = raw.read_bytes()
+    return {w: int.from_bytes(data[a:a + n], "little") for w, (a, n) in sizes.items()}
+
+
 def soft_double_routines(elf: Path) -> list[str]:
     """The soft-float double routines linked into ``elf`` (libgcc's __aeabi_d*, the
     float <-> double and int -> double conversions): none in a build whose arithmetic
@@ -464,6 +487,10 @@ def main() -> int:
                       f"{size['bss']} | {size['library_bytes']} | {stack['bytes']} B | "
                       f"{', '.join(ext)} |")
                 print(f"#   deepest path: {' > '.join(stack['path'])}")
+        for precision in ("double", "float"):
+            sizes = work_struct_sizes(FLOAT32_TARGET, Path(tmp) / "work-sizes", precision)
+            print(f"# {FLOAT32_TARGET} {precision}: work structs "
+                  + ", ".join(f"{w} {sizes[w]} B" for w in WORK_STRUCTS))
         args = ("--exact", "--filter")
         native = native_closed_loop(Path(tmp) / "native", args)
         if have_qemu():

@@ -57,6 +57,20 @@ def test_one_step_links_alone_with_only_libm_outside(arm_build, entry):
 
 
 @needs_arm
+def test_work_struct_sizes_on_the_cortex_m4(tmp_path):
+    """The instrument: crane_hinf_work holds no pointer, so its double size on the M4
+    equals the x86-64 library's own crane_hinf_work_size(); in float every work struct
+    is smaller, the step's about half."""
+    from crane_ctrl import cbackend
+
+    double = firmware.work_struct_sizes(firmware.FLOAT32_TARGET, tmp_path, "double")
+    single = firmware.work_struct_sizes(firmware.FLOAT32_TARGET, tmp_path, "float")
+    assert double["crane_hinf_work"] == cbackend.load_library().crane_hinf_work_size()
+    assert all(single[w] < double[w] for w in firmware.WORK_STRUCTS), (single, double)
+    assert 0.45 < single["crane_hinf_work"] / double["crane_hinf_work"] < 0.55
+
+
+@needs_arm
 def test_float32_entries_link_alone_without_soft_double(tmp_path):
     """The single-precision build for the Cortex-M4F: warning-free with its flags, and
     each entry (the step, the 6-state filter step, the offset-free filter's update and
