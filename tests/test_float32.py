@@ -234,3 +234,17 @@ def test_float_filter_fails_by_name_at_the_edge_of_eq70s_condition(f32, builds, 
         for cls, kw in ((cls32, {"lib": lib}), (cls64, {})):
             k, msg = first_failure(cls, 5.0, **kw)
             assert k == 0 and "condition failed at step 0" in msg, msg
+
+
+def test_the_documented_float_run_runs(f32, capsys):
+    """docs/c-library.md's snippet (the float controller on a scenario of your own) runs
+    as written and prints the state RMSE of a run that tracks."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "c-library.md").read_text()
+    code = re.search(r"To see the float controller on a scenario.*?```python\n(.*?)```", text,
+                     flags=re.S).group(1)
+    exec(compile(code, "docs/c-library.md", "exec"), {})
+    rmse = [float(v) for v in re.findall(r"[0-9.]+(?:e-?\d+)?", capsys.readouterr().out)]
+    assert len(rmse) == 6 and 0.1 < rmse[0] < 1.0, rmse
