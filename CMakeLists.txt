@@ -16,9 +16,9 @@
 # are off by default when cross-compiling (CRANE_HINF_BUILD_SHARED / _EXAMPLES).
 #
 # Single precision for FPUs such as the Cortex-M4F's (-DCRANE_HINF_FLOAT32=ON, GCC):
-# crane_real = float in the control step, the two filters and the
-# generated model, with csrc/flags.mk's CRANE_FLOAT32 flags; the closed loop and the
-# cable layer (double only, CRANE_DOUBLE_ONLY of csrc/files.mk) are left out. The
+# crane_real = float in the control step, the two filters, the cable limits and the
+# generated model, with csrc/flags.mk's CRANE_FLOAT32 flags; the closed loop in C
+# (double only, CRANE_DOUBLE_ONLY of csrc/files.mk) is left out. The
 # library is then libcranehinf_f32 and its targets carry CRANE_FLOAT32 to their users.
 cmake_minimum_required(VERSION 3.16)
 

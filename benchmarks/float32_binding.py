@@ -19,7 +19,7 @@ from crane_ctrl.model import Params
 
 #: the structs of the float build (crane_real fields); it has no crane_sim_config
 FLOAT_STRUCTS = ("crane_hinf_tuning", "crane_hinf_info", "crane_hinf_block",
-                 "crane_hkf_settings", "crane_dhkf_settings")
+                 "crane_hkf_settings", "crane_dhkf_settings", "crane_cable_limits")
 
 
 def _float_type(t):
@@ -72,7 +72,7 @@ def load_float_library(path: Path) -> ctypes.CDLL:
     arguments are left unchecked, since cbackend's name its double structs."""
     lib = ctypes.CDLL(str(path))
     for name, (_, restype) in cbackend._SIGNATURES.items():
-        if hasattr(lib, name):  # not crane_sim_* / crane_project_input (double only)
+        if hasattr(lib, name):  # not crane_sim_* (double only)
             getattr(lib, name).restype = restype
     check_float_layout(lib)
     return lib

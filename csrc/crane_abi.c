@@ -3,6 +3,7 @@
 
 #include <string.h>
 
+#include "crane_cables.h"
 #include "crane_dhkf.h"
 #include "crane_hinf.h"
 #include "crane_hkf.h"
@@ -40,11 +41,11 @@ static const crane_abi_entry FIELDS[] = {
     F(crane_sim_config, hold), F(crane_sim_config, mass_estimate),
     F(crane_sim_config, mass_range), F(crane_sim_config, tension_projection),
     F(crane_sim_config, cables),
-    F(crane_cable_limits, motors), F(crane_cable_limits, tension_band),
-    F(crane_cable_limits, torque_limit), F(crane_cable_limits, drum),
     F(crane_sim_config, n_rho_fallback), F(crane_sim_config, rho_fallback),
     F(crane_sim_config, rho_backoff),
 #endif
+    F(crane_cable_limits, motors), F(crane_cable_limits, tension_band),
+    F(crane_cable_limits, torque_limit), F(crane_cable_limits, drum),
 };
 
 #undef F
@@ -62,8 +63,8 @@ static const crane_abi_size SIZES[] = {
     { "crane_dhkf_settings", sizeof(crane_dhkf_settings) },
 #ifndef CRANE_FLOAT32
     { "crane_sim_config", sizeof(crane_sim_config) },
-    { "crane_cable_limits", sizeof(crane_cable_limits) },
 #endif
+    { "crane_cable_limits", sizeof(crane_cable_limits) },
 };
 
 size_t crane_abi_sizeof(const char *type)

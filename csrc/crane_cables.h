@@ -44,11 +44,11 @@ extern "C" {
                                              changed it) */
 
 typedef struct {
-    double motors[4];       /* motor positions x_a, y_a, x_b, y_b (m), finite */
-    double tension_band[2]; /* [lo, hi] N, finite, 0 <= lo < hi (T_min + margin,
+    crane_real motors[4];       /* motor positions x_a, y_a, x_b, y_b (m), finite */
+    crane_real tension_band[2]; /* [lo, hi] N, finite, 0 <= lo < hi (T_min + margin,
                                T_max - margin) */
     int torque_limit;       /* 0: tensions only; 1: also |tau_i| <= drum[0] tension_band[1] */
-    double drum[3];         /* with torque_limit: drum radius r_d > 0 (m), drum inertias
+    crane_real drum[3];         /* with torque_limit: drum radius r_d > 0 (m), drum inertias
                                I_a, I_b >= 0 (kg m^2), finite */
 } crane_cable_limits;
 
@@ -65,8 +65,8 @@ CRANE_API crane_status crane_cable_limits_check(const crane_cable_limits *limits
  * motor or on the line through the motors (no tension map). On an error u is
  * untouched and *what = 0 (if what is not NULL). */
 CRANE_API crane_status crane_project_input(const crane_cable_limits *limits,
-                                           const double xhat[6], const double p[4],
-                                           double u[2], int *what);
+                                           const crane_real xhat[6], const crane_real p[4],
+                                           crane_real u[2], int *what);
 
 #ifdef __cplusplus
 }

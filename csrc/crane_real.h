@@ -3,8 +3,8 @@
  * -DCRANE_FLOAT32 builds the control step (crane_hinf.h) and the two filters
  * (crane_hkf.h, crane_dhkf.h) in single precision for FPUs such as the Cortex-M4F's,
  * with the generated model compiled alike (-Dcasadi_real=float -include
- * crane_model_float32.h; benchmarks/float32.py). The closed loop in C (crane_sim.h)
- * and the cable layer (crane_cables.h) are double only. Measured accuracy of the
+ * crane_model_float32.h; benchmarks/float32.py), and the cable limits (crane_cables.h)
+ * too. The closed loop in C (crane_sim.h) is double only. Measured accuracy of the
  * float build and its limits: docs/c-library.md, "Single precision".
  */
 #ifndef CRANE_REAL_H

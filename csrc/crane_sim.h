@@ -58,7 +58,7 @@
 #include "crane_hkf.h"
 
 #ifdef CRANE_FLOAT32 /* its plant and outputs are double: crane_real.h */
-#error "crane_sim (the closed loop in C) is built in double only; the float32 build is crane_hinf, crane_hkf and crane_dhkf"
+#error "crane_sim (the closed loop in C) is built in double only; the float32 build is crane_hinf, crane_hkf, crane_dhkf and crane_cables"
 #endif
 
 #ifdef __cplusplus

@@ -39,7 +39,7 @@ ENTRIES = ("crane_hinf_step", "crane_hkf_step", "crane_project_input")
 #: the single-precision build (crane_real = float) for the M4F's FPU, and its entries
 FLOAT32_TARGET = "cortex-m4"
 FLOAT32_ENTRIES = ("crane_hinf_step", "crane_hkf_step", "crane_dhkf_update",
-                   "crane_dhkf_predict")
+                   "crane_dhkf_predict", "crane_project_input")
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 #: what the library may need from outside itself: <math.h> (in double, or float in the
 #: single-precision build), memcpy / memmove / memset (which GCC may emit for copies

@@ -312,7 +312,8 @@ def test_cmake_float32_library_installs_and_runs_one_step_in_single_precision(tm
     libs = sorted(p.name for p in (prefix / "lib").iterdir() if p.is_file())
     assert libs[0] == "libcranehinf_f32.a" and all("_f32" in n for n in libs), libs
     dropped = double_only_api()
-    assert {"crane_sim_run", "crane_project_input"} <= dropped
+    assert {"crane_sim_run", "crane_sim_status_name"} <= dropped
+    assert "crane_project_input" not in dropped  # the cable limits are in float too
     want = sorted(set(committed_symbols()) - dropped)
     assert exported_symbols(prefix / "lib" / "libcranehinf_f32.so") == want
     assert exported_symbols(prefix / "lib" / "libcranehinf_f32.a") == want

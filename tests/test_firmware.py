@@ -74,8 +74,9 @@ def test_work_struct_sizes_on_the_cortex_m4(tmp_path):
 def test_float32_entries_link_alone_without_soft_double(tmp_path):
     """The single-precision build for the Cortex-M4F: warning-free with its flags, and
     each entry (the step, the 6-state filter step, the offset-free filter's update and
-    predict) linked alone pulls in no soft-double routine of libgcc, only libm, with a
-    static stack; the double build's step, for contrast, does pull them in."""
+    predict, the cable limits) linked alone pulls in no soft-double routine of libgcc,
+    only libm, with a static stack; the double build's step, for contrast, does pull
+    them in."""
     objs, diags = firmware.compile_arm(firmware.FLOAT32_TARGET, tmp_path, "float")
     assert diags.strip() == ""
     for entry in firmware.FLOAT32_ENTRIES:

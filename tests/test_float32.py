@@ -248,3 +248,45 @@ def test_the_documented_float_run_runs(f32, capsys):
     exec(compile(code, "docs/c-library.md", "exec"), {})
     rmse = [float(v) for v in re.findall(r"[0-9.]+(?:e-?\d+)?", capsys.readouterr().out)]
     assert len(rmse) == 6 and 0.1 < rmse[0] < 1.0, rmse
+
+
+@pytest.mark.parametrize("torque_limit", [False, True])
+def test_float_cable_projection_is_feasible_and_as_close_as_double(f32, builds, torque_limit):
+    """crane_project_input in float (the cable layer on an M4F) on test_tension's draws:
+    the same status, the input within 1e-3 N of the double projection's (1e-3 relative
+    to max(1, |u|)), its tensions (in double arithmetic) in the band to 1e-4 N, the
+    tension projection no farther from the controller's input than double's, and the
+    same flags on all but at most 3 of the 300 draws."""
+    from test_tension import GEOM, SEED, _c_project
+
+    from crane_ctrl.tension import TensionProjection
+
+    lib32, lib64 = fb.load_float_library(builds[3]), cbackend.load_library()
+    proj = TensionProjection(GEOM, margin=0.5, torque_limit=torque_limit)
+    lim64 = cbackend.cable_limits(proj)
+    lim32 = fb.to_float(lim64)
+    lo, hi = proj.lo, proj.hi
+    rng = np.random.default_rng(SEED + 2)
+    p = Params().vector()
+    moved = flags_differ = 0
+    for _ in range(300):
+        x = np.array([rng.uniform(-1.5, 1.5), rng.normal(scale=1.5), rng.uniform(0.0, 2.6),
+                      rng.normal(scale=1.5), rng.uniform(-0.5, 0.5), rng.normal()])
+        u = rng.normal(scale=40.0, size=2) + [0.0, 20.0]
+        st, v, what = _c_project(lib64, lim64, x, p, u)
+        x32, p32 = x.astype(np.float32), p.astype(np.float32)
+        v32, what32 = u.astype(np.float32), ctypes.c_int(-1)
+        st32 = lib32.crane_project_input(ctypes.byref(lim32), fb._fptr(x32), fb._fptr(p32),
+                                         fb._fptr(v32), ctypes.byref(what32))
+        assert st32 == st == 0
+        v32 = v32.astype(float)
+        assert np.abs(v32 - v).max() <= 1e-3 * max(1.0, np.abs(v).max()), (x, u, v, v32)
+        m = np.array(lim64.motors).reshape(2, 2)  # rows: motor a, motor b
+        E = (m - x[[0, 2]]).T / np.linalg.norm(m - x[[0, 2]], axis=1)  # columns e1, e2
+        T = np.linalg.solve(E, v32)  # the float input's tensions, in double
+        assert np.all(T >= lo - 1e-4) and np.all(T <= hi + 1e-4), (x, u, T)
+        if not torque_limit:  # the tension projection is the nearest feasible input
+            assert np.sum((v32 - u) ** 2) <= np.sum((v - u) ** 2) * (1 + 1e-4) + 1e-6
+        moved += what != 0
+        flags_differ += what32.value != what
+    assert moved > 50 and flags_differ <= 3, (moved, flags_differ)
