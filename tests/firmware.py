@@ -232,14 +232,13 @@ def _closed_loop_build(cc: list, out: Path, opt: str, precision: str) -> list:
     if precision != "float":
         return [*incs, *srcs]
     from benchmarks.float32 import FLOAT_FLAGS, MODEL_FLOAT_FLAGS
-    from crane_ctrl import cbuild as _cbuild
 
     objs = []
     for src in srcs[1:]:
         objs.append(out / f"{src.stem}_closed_loop_f32.o")
         extra = FLOAT_FLAGS + (MODEL_FLOAT_FLAGS if src.name == "crane_model.c" else [])
         _run([*cc, *STRICT, opt, *extra, *incs, "-c", src, "-o", objs[-1]])
-    return ["-DCRANE_FLOAT32", *_cbuild.flags()["float32_model"], *incs, srcs[0], *objs]
+    return ["-DCRANE_FLOAT32", *cbuild.flags()["float32_model"], *incs, srcs[0], *objs]
 
 
 def cortex_m_closed_loop(target: str, out: Path, args=("--exact",), opt="-O2",
@@ -287,22 +286,9 @@ def cortex_m4_step_replay(trace: Path, out: Path, opt="-O2", precision="float"):
     _run_on_board)."""
     import numpy as np
 
-    from benchmarks.float32 import FLOAT_FLAGS, MODEL_FLOAT_FLAGS
-
-    out.mkdir(parents=True, exist_ok=True)
-    src = {s.name: s for s in cbuild.sources()}
-    incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
-    flags = [*TARGETS["cortex-m4"], opt]
-    real = ["-DCRANE_FLOAT32"] if precision == "float" else []
-    objs = [_cortex_m_startup("cortex-m4", out, opt)]
-    for name, extra in (("crane_hinf.c", FLOAT_FLAGS), ("crane_version.c", ["-DCRANE_FLOAT32"]),
-                        ("crane_model.c", FLOAT_FLAGS + MODEL_FLOAT_FLAGS)):
-        objs.append(out / f"{name[:-2]}_{precision}.o")
-        _run([ARM_GCC, *flags, *STRICT, *(extra if real else []), *incs, "-c", src[name],
-              "-o", objs[-1]])
-    elf, dump = out / f"step_timing_{precision}.elf", out / f"dump_{precision}.bin"
-    _run([ARM_GCC, *flags, *STRICT, *real, *CORTEX_M_POSIX, *incs, f"-I{ROOT / 'benchmarks'}",
-          *CORTEX_M_LINK, *objs, ROOT / "benchmarks" / "step_timing.c", "-lm", "-o", elf])
+    dump = out / f"dump_{precision}.bin"
+    elf = _cortex_m4_program("step_timing", ("crane_hinf.c", "crane_version.c", "crane_model.c"),
+                             out, opt, precision)
     text = _run_on_board("cortex-m4", elf, ["step_timing", trace, 1, 0, dump])
     return np.fromfile(dump).reshape(-1, 39), parse_timing_line(text)
 
@@ -313,25 +299,36 @@ def cortex_m4_filter_replay(trace: Path, out: Path, opt="-O2", precision="float"
     run on mps2-an386 over ``trace`` (benchmarks.float32.write_filter_trace).
     ``precision`` as for :func:`cortex_m4_step_replay`. Returns its dump
     (``float32.read_filter_dump``) and its key=value line (thousands of instructions)."""
-    from benchmarks.float32 import FLOAT_FLAGS, MODEL_FLOAT_FLAGS, read_filter_dump
+    from benchmarks.float32 import read_filter_dump
+
+    dump = out / f"filter_dump_{precision}.bin"
+    elf = _cortex_m4_program("filter_timing", ("crane_dhkf.c", "crane_hkf.c", "crane_version.c",
+                                               "crane_model.c"), out, opt, precision)
+    text = _run_on_board("cortex-m4", elf, ["filter_timing", trace, dump])
+    return read_filter_dump(dump), parse_timing_line(text)
+
+
+def _cortex_m4_program(program: str, lib_sources, out: Path, opt: str, precision: str) -> Path:
+    """benchmarks/<program>.c built bare metal for the Cortex-M4 with the library sources
+    ``lib_sources`` (names) and the start file; ``precision`` "float": the sources with
+    the float build's flags (benchmarks.float32), the program with -DCRANE_FLOAT32."""
+    from benchmarks.float32 import FLOAT_FLAGS, MODEL_FLOAT_FLAGS
 
     out.mkdir(parents=True, exist_ok=True)
     src = {s.name: s for s in cbuild.sources()}
     incs = sorted({f"-I{s.parent}" for s in cbuild.sources()})
     flags = [*TARGETS["cortex-m4"], opt]
-    real = ["-DCRANE_FLOAT32"] if precision == "float" else []
     objs = [_cortex_m_startup("cortex-m4", out, opt)]
-    for name, extra in (("crane_dhkf.c", FLOAT_FLAGS), ("crane_hkf.c", FLOAT_FLAGS),
-                        ("crane_version.c", ["-DCRANE_FLOAT32"]),
-                        ("crane_model.c", FLOAT_FLAGS + MODEL_FLOAT_FLAGS)):
-        objs.append(out / f"{name[:-2]}_filter_{precision}.o")
-        _run([ARM_GCC, *flags, *STRICT, *(extra if real else []), *incs, "-c", src[name],
-              "-o", objs[-1]])
-    elf, dump = out / f"filter_timing_{precision}.elf", out / f"filter_dump_{precision}.bin"
-    _run([ARM_GCC, *flags, *STRICT, *real, *CORTEX_M_POSIX, *incs, f"-I{ROOT / 'benchmarks'}",
-          *CORTEX_M_LINK, *objs, ROOT / "benchmarks" / "filter_timing.c", "-lm", "-o", elf])
-    text = _run_on_board("cortex-m4", elf, ["filter_timing", trace, dump])
-    return read_filter_dump(dump), parse_timing_line(text)
+    for name in lib_sources:
+        real = [] if precision != "float" else FLOAT_FLAGS + (
+            MODEL_FLOAT_FLAGS if name == "crane_model.c" else [])
+        objs.append(out / f"{name[:-2]}_{program}_{precision}.o")
+        _run([ARM_GCC, *flags, *STRICT, *real, *incs, "-c", src[name], "-o", objs[-1]])
+    elf = out / f"{program}_{precision}.elf"
+    _run([ARM_GCC, *flags, *STRICT, *(["-DCRANE_FLOAT32"] if precision == "float" else []),
+          *CORTEX_M_POSIX, *incs, f"-I{ROOT / 'benchmarks'}", *CORTEX_M_LINK, *objs,
+          ROOT / "benchmarks" / f"{program}.c", "-lm", "-o", elf])
+    return elf
 
 
 def clock_check(target: str, out: Path) -> int:
