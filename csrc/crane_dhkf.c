@@ -42,7 +42,7 @@ static crane_hkf_status update_into(const crane_dhkf_settings *ds, const crane_r
 {
     crane_real W[NZ * NZ];
     int i, j;
-    memset(W, 0, sizeof W);
+    crane_zero_real(W, NZ * NZ);
     for (j = 0; j < NX; ++j) {
         for (i = 0; i < NX; ++i) W[i + NZ * j] = ds->base.W[i + NX * j];
     }
@@ -83,7 +83,7 @@ static crane_hkf_status predict_into(const crane_dhkf_settings *ds, const crane_
                              w->w);
     if (st != CRANE_HKF_OK) return st;
     if (!crane_kf_all_finite(w->B, 12)) return CRANE_HKF_DIVERGED;
-    memset(w->Aa, 0, sizeof w->Aa);
+    crane_zero_real(w->Aa, NZ * NZ);
     for (j = 0; j < NX; ++j) {
         for (i = 0; i < NX; ++i) w->Aa[i + NZ * j] = w->A[i + NX * j];
     }
@@ -92,7 +92,7 @@ static crane_hkf_status predict_into(const crane_dhkf_settings *ds, const crane_
     }
     if (crane_dhkf_expm(w->Aa, s->Ts, w->Ad, NULL) != CRANE_HKF_OK) return CRANE_HKF_DIVERGED;
     /* P^-(k+1) = sym(A_d P A_d' + Q_aug), Q_aug = blockdiag(Q, diag(q_x(z), q_y) Ts) */
-    memset(w->T, 0, sizeof w->T);
+    crane_zero_real(w->T, NZ * NZ);
     for (j = 0; j < NX; ++j) {
         for (i = 0; i < NX; ++i) w->T[i + NZ * j] = s->Q[i + NX * j];
     }
@@ -100,10 +100,10 @@ static crane_hkf_status predict_into(const crane_dhkf_settings *ds, const crane_
     w->T[(NX + 1) + NZ * (NX + 1)] = ds->q[1] * s->Ts;
     crane_kf_propagate_covariance(w->Ad, P, w->T, w->P, NZ);
     if (!crane_kf_all_finite(w->P, 64)) return CRANE_HKF_DIVERGED;
-    memcpy(zo, w->x, sizeof w->x);
+    crane_copy_real(zo, w->x, NX);
     zo[NX] = z[NX];
     zo[NX + 1] = z[NX + 1];
-    memcpy(Po, w->P, sizeof w->P);
+    crane_copy_real(Po, w->P, NZ * NZ);
     return CRANE_HKF_OK;
 }
 
@@ -122,8 +122,8 @@ crane_hkf_status crane_dhkf_update(const crane_dhkf_settings *s, const crane_rea
     st = update_into(s, y, z_hat, P, zo, Po, &fb);
     if (fallback != NULL) *fallback = fb;
     if (st != CRANE_HKF_OK) return st;
-    memcpy(z_hat, zo, sizeof zo);
-    memcpy(P, Po, sizeof Po);
+    crane_copy_real(z_hat, zo, NZ);
+    crane_copy_real(P, Po, NZ * NZ);
     return CRANE_HKF_OK;
 }
 
@@ -138,7 +138,7 @@ crane_hkf_status crane_dhkf_predict(const crane_dhkf_settings *s, const crane_re
         return CRANE_HKF_BAD_INPUT;
     st = predict_into(s, u, z_hat, P, zo, Po, work);
     if (st != CRANE_HKF_OK) return st;
-    memcpy(z_hat, zo, sizeof zo);
-    memcpy(P, Po, sizeof Po);
+    crane_copy_real(z_hat, zo, NZ);
+    crane_copy_real(P, Po, NZ * NZ);
     return CRANE_HKF_OK;
 }

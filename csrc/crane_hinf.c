@@ -354,7 +354,7 @@ static void scale_row_ns(crane_real *T, int k, crane_real *pr)
     int j;
     rk[k] = 1.0;
     for (j = 0; j < NS; ++j) rk[j] *= inv;
-    memcpy(pr, rk, sizeof(crane_real) * NS);
+    crane_copy_real(pr, rk, NS);
 }
 
 /* row r of T eliminated by the scaled pivot row pr of step k (f = the row's entry k):
@@ -916,8 +916,8 @@ static void set_info(crane_hinf_info *info, const crane_hinf_work *w, crane_real
                      crane_real step, int iterations, int failed)
 {
     if (info == NULL) return;
-    memcpy(info->A, w->A, sizeof info->A);
-    memcpy(info->B, w->B, sizeof info->B);
+    crane_copy_real(info->A, w->A, 36);
+    crane_copy_real(info->B, w->B, 12);
     info->residual = residual;
     info->step = step;
     info->iterations = iterations;
@@ -1307,9 +1307,9 @@ static void warm_start(const crane_real *P_warm, crane_hinf_work *w, int chain_o
             for (i = 0; i < 36; ++i) w->P[i] = extrapolated(P_warm, w, 2, i);
         }
         for (i = 0; i < 36; ++i) near &= R_FABS(w->P[i] - P_warm[i]) <= bound;
-        if (!near) memcpy(w->P, P_warm, sizeof w->P);
+        if (!near) crane_copy_real(w->P, P_warm, 36);
     } else {
-        memcpy(w->P, P_warm, sizeof w->P);
+        crane_copy_real(w->P, P_warm, 36);
     }
     w->chain = 0.0; /* set again only by an accepted step */
 }
@@ -1344,9 +1344,9 @@ static void warm_start_update(const crane_real *P_warm, crane_hinf_work *w, int 
     w->extrapolate = rule;
     w->smooth = smooth;
     w->chain_len = chain_ok ? (len < 3 ? len + 1 : 3) : 1;
-    memcpy(w->P_in2, w->P_in, sizeof w->P_in2);
-    memcpy(w->P_in, P_warm, sizeof w->P_in);
-    memcpy(w->P_out, w->P, sizeof w->P_out);
+    crane_copy_real(w->P_in2, w->P_in, 36);
+    crane_copy_real(w->P_in, P_warm, 36);
+    crane_copy_real(w->P_out, w->P, 36);
     w->chain = CHAIN_TAG;
 }
 
@@ -1389,9 +1389,9 @@ CRANE_CLONES static crane_status step_body(const crane_real *xhat, const crane_r
         return CRANE_NO_SOLUTION;
     }
     warm_start_update(P_warm, work, chain_ok, iters);
-    memcpy(P, work->P, sizeof work->P);
-    memcpy(K, Kl, sizeof Kl);
-    memcpy(u, ul, sizeof ul);
+    crane_copy_real(P, work->P, 36);
+    crane_copy_real(K, Kl, 12);
+    crane_copy_real(u, ul, CRANE_NU);
     return CRANE_OK;
 }
 

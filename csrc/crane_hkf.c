@@ -50,8 +50,8 @@ static crane_hkf_status predict_into(const crane_hkf_settings *s, const crane_re
     /* P^-(k+1) = sym(A_d P A_d' + Q) */
     crane_kf_propagate_covariance(w->Ad, P, s->Q, w->P, N);
     if (!crane_kf_all_finite(w->P, 36)) return CRANE_HKF_DIVERGED;
-    memcpy(xo, w->x, sizeof w->x);
-    memcpy(Po, w->P, sizeof w->P);
+    crane_copy_real(xo, w->x, N);
+    crane_copy_real(Po, w->P, N * N);
     return CRANE_HKF_OK;
 }
 
@@ -70,8 +70,8 @@ crane_hkf_status crane_hkf_update(const crane_hkf_settings *s, const crane_real 
     st = crane_kf_update(s, s->W, N, y, x_hat, P, xo, Po, &fb);
     if (fallback != NULL) *fallback = fb;
     if (st != CRANE_HKF_OK) return st;
-    memcpy(x_hat, xo, sizeof xo);
-    memcpy(P, Po, sizeof Po);
+    crane_copy_real(x_hat, xo, N);
+    crane_copy_real(P, Po, N * N);
     return CRANE_HKF_OK;
 }
 
@@ -86,8 +86,8 @@ crane_hkf_status crane_hkf_predict(const crane_hkf_settings *s, const crane_real
         return CRANE_HKF_BAD_INPUT;
     st = predict_into(s, u, x_hat, P, xo, Po, work);
     if (st != CRANE_HKF_OK) return st;
-    memcpy(x_hat, xo, sizeof xo);
-    memcpy(P, Po, sizeof Po);
+    crane_copy_real(x_hat, xo, N);
+    crane_copy_real(P, Po, N * N);
     return CRANE_HKF_OK;
 }
 
@@ -109,8 +109,8 @@ crane_hkf_status crane_hkf_step(const crane_hkf_settings *s, const crane_real y[
     if (st != CRANE_HKF_OK) return st;
     st = predict_into(s, u, xc, Pc, xo, Po, work);
     if (st != CRANE_HKF_OK) return st;
-    if (x_post != NULL) memcpy(x_post, xc, sizeof xc);
-    memcpy(x_hat, xo, sizeof xo);
-    memcpy(P, Po, sizeof Po);
+    if (x_post != NULL) crane_copy_real(x_post, xc, N);
+    crane_copy_real(x_hat, xo, N);
+    crane_copy_real(P, Po, N * N);
     return CRANE_HKF_OK;
 }

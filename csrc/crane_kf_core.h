@@ -125,7 +125,7 @@ static inline int crane_kf_cholesky(const crane_real *M, int n, crane_real *Lc)
 static inline void crane_kf_tri_inverse(const crane_real *L, crane_real *Li, int n)
 {
     int i, j, k;
-    memset(Li, 0, sizeof(crane_real) * (size_t)(n * n));
+    crane_zero_real(Li, n * n);
     for (j = 0; j < n; ++j) {
         Li[j + n * j] = 1.0 / L[j + n * j];
         for (i = j + 1; i < n; ++i) {
@@ -192,8 +192,8 @@ static inline crane_hkf_status crane_kf_update(const crane_hkf_settings *s, cons
     if (n < CRANE_KF_NY || n > CRANE_KF_MAXN) return CRANE_HKF_BAD_INPUT;
     if (!crane_kf_inverse3(s->R, Ri)) return CRANE_HKF_BAD_INPUT;
     /* C'R^-1 (n x 3) and C'R^-1 C (n x n): C selects rows MEAS */
-    memset(CtRi, 0, sizeof(crane_real) * (size_t)(n * CRANE_KF_NY));
-    memset(CtRiC, 0, sizeof(crane_real) * (size_t)nn);
+    crane_zero_real(CtRi, n * CRANE_KF_NY);
+    crane_zero_real(CtRiC, nn);
     for (j = 0; j < CRANE_KF_NY; ++j) {
         for (i = 0; i < CRANE_KF_NY; ++i) {
             CtRi[meas[i] + n * j] = Ri[i + CRANE_KF_NY * j];
@@ -263,7 +263,7 @@ static inline crane_hkf_status crane_kf_expm(const crane_real *A, crane_real Ts,
     while (R_LDEXP(norm1, -nsq) > CRANE_HKF_EXPM_TAYLOR_MAX / 16.0) ++nsq;
     for (i = 0; i < nn; ++i) Bs[i] = R_LDEXP(At[i], -nsq);
     /* Horner: E = I + Bs/j (I + Bs/(j+1) (...)), j = 10..1 */
-    memset(E, 0, sizeof(crane_real) * (size_t)nn);
+    crane_zero_real(E, nn);
     for (i = 0; i < n; ++i) E[i + n * i] = 1.0;
     for (j = CRANE_HKF_EXPM_ORDER; j >= 1; --j) {
         crane_kf_mul(Bs, E, T, n);
@@ -272,10 +272,10 @@ static inline crane_hkf_status crane_kf_expm(const crane_real *A, crane_real Ts,
     }
     for (j = 0; j < nsq; ++j) {
         crane_kf_mul(E, E, T, n);
-        memcpy(E, T, sizeof(crane_real) * (size_t)nn);
+        crane_copy_real(E, T, nn);
     }
     if (!crane_kf_all_finite(E, nn)) return CRANE_HKF_BAD_INPUT;
-    memcpy(Ad, E, sizeof(crane_real) * (size_t)nn);
+    crane_copy_real(Ad, E, nn);
     if (squarings != NULL) *squarings = nsq;
     return CRANE_HKF_OK;
 }
@@ -317,7 +317,7 @@ static inline crane_hkf_status crane_kf_model_step(const crane_hkf_settings *s,
     crane_linearize_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
     if (sz_arg > 8 || sz_res > 8 || sz_iw > CRANE_HKF_RK4_IW || sz_w > CRANE_HKF_RK4_W)
         return CRANE_HKF_BAD_INPUT;
-    memcpy(x_next, x, 6 * sizeof(crane_real));
+    crane_copy_real(x_next, x, 6);
     for (k = 0; k < s->substeps; ++k) {
         arg[0] = x_next;
         arg[1] = u;
@@ -325,7 +325,7 @@ static inline crane_hkf_status crane_kf_model_step(const crane_hkf_settings *s,
         arg[3] = &h;
         res[0] = xs;
         if (crane_rk4_step(arg, res, iw, wk, 0) != 0) return CRANE_HKF_DIVERGED;
-        memcpy(x_next, xs, 6 * sizeof(crane_real));
+        crane_copy_real(x_next, xs, 6);
     }
     arg[0] = x;
     arg[1] = u;
