@@ -172,8 +172,10 @@ class DisturbanceSettings:
         """Intensities (q_x, q_y) for the next sample from the corrected estimate x_hat."""
         q = self.q
         if self.q_x_rest is not None:
-            s = min(1.0, (x_hat[1] / self.motion_speed) ** 2
-                    + (x_hat[5] / self.motion_rate) ** 2)
+            a, b = abs(x_hat[1] / self.motion_speed), abs(x_hat[5] / self.motion_rate)
+            # a or b >= 1 saturates s; tested first, the squares of a diverged estimate
+            # cannot overflow (the same s as min(1, a^2 + b^2) everywhere)
+            s = 1.0 if a >= 1.0 or b >= 1.0 else min(1.0, a * a + b * b)
             q[0] = self.q_x_rest + (q[0] - self.q_x_rest) * s
         return q
 
