@@ -74,17 +74,25 @@ static inline int crane_kf_settings_ok(const crane_hkf_settings *s)
     return 1;
 }
 
-/* C = A B, n x n column-major (C must not alias A or B). */
-static inline void crane_kf_mul(const crane_real *A, const crane_real *B, crane_real *C, int n)
+/* The rows i < m of C = A B, n x n column-major (C must not alias A or B; its other
+ * rows are not written). */
+static inline void crane_kf_mul_rows(const crane_real *A, const crane_real *B, crane_real *C,
+                                     int n, int m)
 {
     int i, j, k;
     for (j = 0; j < n; ++j) {
-        for (i = 0; i < n; ++i) {
+        for (i = 0; i < m; ++i) {
             crane_real s = 0.0;
             for (k = 0; k < n; ++k) s += A[i + n * k] * B[k + n * j];
             C[i + n * j] = s;
         }
     }
+}
+
+/* C = A B, n x n column-major (C must not alias A or B). */
+static inline void crane_kf_mul(const crane_real *A, const crane_real *B, crane_real *C, int n)
+{
+    crane_kf_mul_rows(A, B, C, n, n);
 }
 
 /* M <- (M + M') / 2 */
@@ -243,12 +251,43 @@ static inline crane_hkf_status crane_kf_update(const crane_hkf_settings *s, cons
     return CRANE_HKF_OK;
 }
 
+/* E = expm(Bs 2^nsq) by the Taylor polynomial of Bs (Horner: E = I + Bs/j (I +
+ * Bs/(j+1) (...)), j = 10..1) and nsq squarings, T scratch, where the rows i >= m of Bs
+ * are zero. Those rows are zero in every Horner term Bs E, so E keeps the rows of I
+ * there, through the squarings too (a row e_i' of E gives e_i' E = e_i'): only the
+ * rows i < m are computed, each entry with the same operations as when all are (the
+ * others come out as exact zeros and ones). For the offset-free filter (m = 6 of 8) a
+ * quarter of the exponential's products and divisions: on the Cortex-M4 the filter's
+ * sample went from 121 k to 106 k instructions in float (docs/speed.md). */
+static inline void crane_kf_taylor(const crane_real *Bs, crane_real *E, crane_real *T, int n,
+                                   int m, int nsq)
+{
+    int i, j, c;
+    crane_zero_real(E, n * n);
+    for (i = 0; i < n; ++i) E[i + n * i] = 1.0;
+    for (j = CRANE_HKF_EXPM_ORDER; j >= 1; --j) {
+        crane_kf_mul_rows(Bs, E, T, n, m);
+        for (c = 0; c < n; ++c) {
+            for (i = 0; i < m; ++i) E[i + n * c] = T[i + n * c] / (crane_real)j;
+        }
+        for (i = 0; i < m; ++i) E[i + n * i] += 1.0;
+    }
+    for (j = 0; j < nsq; ++j) {
+        crane_kf_mul_rows(E, E, T, n, m);
+        if (m == n) {
+            crane_copy_real(E, T, n * n);
+        } else {
+            for (c = 0; c < n; ++c) crane_copy_real(E + n * c, T + n * c, m);
+        }
+    }
+}
+
 static inline crane_hkf_status crane_kf_expm(const crane_real *A, crane_real Ts, crane_real *Ad,
                                              int *squarings, int n)
 {
     crane_real At[CRANE_KF_NN], Bs[CRANE_KF_NN], E[CRANE_KF_NN], T[CRANE_KF_NN], norm1 = 0.0;
     const int nn = n * n;
-    int i, j, nsq = CRANE_HKF_EXPM_SQUARINGS;
+    int i, j, m = n, nsq = CRANE_HKF_EXPM_SQUARINGS;
     if (n < 1 || n > CRANE_KF_MAXN || A == NULL || Ad == NULL || !crane_kf_all_finite(A, nn) ||
         !isfinite(Ts))
         return CRANE_HKF_BAD_INPUT;
@@ -262,18 +301,17 @@ static inline crane_hkf_status crane_kf_expm(const crane_real *A, crane_real Ts,
     /* beyond hkf's Taylor range: more squarings, same ||A Ts / 2^s||_1 <= 1/8 */
     while (R_LDEXP(norm1, -nsq) > CRANE_HKF_EXPM_TAYLOR_MAX / 16.0) ++nsq;
     for (i = 0; i < nn; ++i) Bs[i] = R_LDEXP(At[i], -nsq);
-    /* Horner: E = I + Bs/j (I + Bs/(j+1) (...)), j = 10..1 */
-    crane_zero_real(E, nn);
-    for (i = 0; i < n; ++i) E[i + n * i] = 1.0;
-    for (j = CRANE_HKF_EXPM_ORDER; j >= 1; --j) {
-        crane_kf_mul(Bs, E, T, n);
-        for (i = 0; i < nn; ++i) E[i] = T[i] / (crane_real)j;
-        for (i = 0; i < n; ++i) E[i + n * i] += 1.0;
+    /* Trailing rows of A that are zero (the offset-free filter's A_aug = [[A, B], [0, 0]]
+     * has two): crane_kf_taylor computes only the other rows */
+    while (m > 0) {
+        int zero = 1;
+        for (j = 0; j < n; ++j) zero &= A[(m - 1) + n * j] == 0.0;
+        if (!zero) break;
+        --m;
     }
-    for (j = 0; j < nsq; ++j) {
-        crane_kf_mul(E, E, T, n);
-        crane_copy_real(E, T, nn);
-    }
+    /* m == n as a constant: the loops' bounds stay known at compile time */
+    if (m == n) crane_kf_taylor(Bs, E, T, n, n, nsq);
+    else crane_kf_taylor(Bs, E, T, n, m, nsq);
     if (!crane_kf_all_finite(E, nn)) return CRANE_HKF_BAD_INPUT;
     crane_copy_real(Ad, E, nn);
     if (squarings != NULL) *squarings = nsq;
