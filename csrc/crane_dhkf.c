@@ -10,7 +10,6 @@
 #include "crane_dhkf.h"
 
 #include <math.h>
-#include <string.h>
 
 #include "crane_kf_core.h"
 #include "crane_model.h"

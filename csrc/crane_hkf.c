@@ -9,7 +9,6 @@
 #include "crane_hkf.h"
 
 #include <math.h>
-#include <string.h>
 
 #include "crane_kf_core.h"
 #include "crane_model.h"

@@ -28,7 +28,6 @@
 #define CRANE_KF_CORE_H
 
 #include <math.h>
-#include <string.h>
 
 #include "crane_hkf.h"
 #include "crane_precision.h" /* before crane_model.h: its casadi_real */
